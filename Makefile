@@ -1,0 +1,33 @@
+# Every user-facing job is a target here; `make help` lists them.
+SHELL := /bin/bash
+PY := .venv/bin/python
+DATASET ?= sphere-small
+OUT ?= datasets/$(DATASET)
+BLENDER ?= blender
+PYTEST_ARGS ?=
+
+.DEFAULT_GOAL := help
+.PHONY: help setup test test-slow lint demo clean
+
+help: ## list the targets
+	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | \
+	  awk 'BEGIN {FS = ":.*?## "}; {printf "  make %-14s %s\n", $$1, $$2}'
+
+setup: ## create .venv with the pinned set and the Debian libraries bpy needs (idempotent)
+	@bash scripts/setup.sh
+
+test: setup ## run the test suite (fast tests; slow ones are `make test-slow`)
+	$(PY) -m pytest -q $(PYTEST_ARGS)
+
+test-slow: setup ## run only the tests marked slow
+	$(PY) -m pytest -q -m slow $(PYTEST_ARGS)
+
+lint: setup ## ruff over the whole tree
+	$(PY) -m ruff check .
+	$(PY) -m ruff format --check .
+
+demo: setup ## the main job on a small default (render, train, evaluate, report)
+	@echo "make demo: not yet (the demo lands with the evaluation issue)"
+
+clean: ## remove caches and run logs (keeps .venv and datasets)
+	rm -rf .pytest_cache .ruff_cache runs lightning_logs

@@ -1,0 +1,93 @@
+"""The manifest schema: the contract between the renderer and every consumer.
+
+One Parquet file per shard under ``<dataset>/manifest/``; one row per rendered frame. Paths are
+relative to the dataset root. The dataset's name is stored in the schema metadata, so a reader
+can refuse a manifest of another dataset.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.dataset as ds
+import pyarrow.parquet as pq
+
+MANIFEST_DIR = "manifest"
+CARD_NAME = "dataset.json"
+
+# Split names. Single-frame datasets use all four; sequences use train/val/test; the sphere
+# set uses train/holdout/test (holdout feeds the over-fit rule of the SVR search).
+TRAIN, VAL, VAL_OFFLINE, TEST, HOLDOUT = "train", "val", "val_offline", "test", "holdout"
+SPLITS = (TRAIN, VAL, VAL_OFFLINE, TEST, HOLDOUT)
+
+SCHEMA = pa.schema(
+    [
+        ("sample_id", pa.int64()),  # unique per frame: sequence_id * frames + frame_index
+        ("sequence_id", pa.int64()),  # == sample_id for single-frame datasets
+        ("frame_index", pa.int16()),
+        ("time", pa.float64()),  # seconds since the sequence's first frame
+        ("x", pa.float64()),  # label: receiver reference point (or sphere centre), metres
+        ("y", pa.float64()),
+        ("z", pa.float64()),
+        ("roll", pa.float64()),  # degrees, rotational noise applied to the subject
+        ("pitch", pa.float64()),
+        ("yaw", pa.float64()),
+        ("split", pa.string()),
+        ("left_path", pa.string()),
+        ("right_path", pa.string()),
+        ("left_depth_path", pa.string()),  # null unless depth was rendered
+        ("right_depth_path", pa.string()),
+        ("left_mask_path", pa.string()),  # null unless masks were rendered
+        ("right_mask_path", pa.string()),
+        ("degradations", pa.list_(pa.string())),  # e.g. ["ground", "boom", "rotation"]
+    ]
+)
+LABEL_COLUMNS = ("x", "y", "z")
+DATASET_KEY = b"stereo_lightning.dataset"
+
+
+class ManifestError(ValueError):
+    """A manifest that cannot be used: missing, of another dataset, or lacking columns."""
+
+
+def schema_for(dataset_name: str) -> pa.Schema:
+    return SCHEMA.with_metadata({DATASET_KEY: dataset_name.encode()})
+
+
+def write_shard(table: pa.Table, path: Path) -> None:
+    """Write atomically: a reader (or a resumed run) never sees a half-written shard."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    pq.write_table(table, tmp)
+    os.replace(tmp, path)
+
+
+def shard_name(index: int, count: int) -> str:
+    return f"shard-{index:05d}-of-{count:05d}.parquet"
+
+
+def read_manifest(root: Path, dataset_name: str | None = None, columns=None) -> pa.Table:
+    """All shards of the dataset at ``root`` as one table, sorted by sample_id."""
+    folder = Path(root) / MANIFEST_DIR
+    files = sorted(folder.glob("shard-*.parquet")) if folder.is_dir() else []
+    if not files:
+        raise ManifestError(f"no manifest shards in {folder}")
+    schema = pq.read_schema(files[0])
+    missing = [name for name in (columns or SCHEMA.names) if name not in schema.names]
+    if missing:
+        raise ManifestError(f"{files[0]}: manifest lacks column(s) {', '.join(missing)}")
+    found = (schema.metadata or {}).get(DATASET_KEY, b"").decode()
+    if dataset_name is not None and found != dataset_name:
+        raise ManifestError(f"{folder} holds dataset {found!r}, not {dataset_name!r}")
+    table = ds.dataset([str(f) for f in files], format="parquet").to_table(columns=columns)
+    return table.sort_by("sample_id")
+
+
+def manifest_dataset_name(root: Path) -> str | None:
+    """The dataset name recorded in the first shard, or None if there is no manifest."""
+    files = sorted((Path(root) / MANIFEST_DIR).glob("shard-*.parquet"))
+    if not files:
+        return None
+    return (pq.read_schema(files[0]).metadata or {}).get(DATASET_KEY, b"").decode()
