@@ -7,7 +7,7 @@ BLENDER ?= blender
 PYTEST_ARGS ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-slow lint demo clean
+.PHONY: help setup test test-slow lint blender-deps demo clean
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | \
@@ -25,6 +25,9 @@ test-slow: setup ## run only the tests marked slow
 lint: setup ## ruff over the whole tree
 	$(PY) -m ruff check .
 	$(PY) -m ruff format --check .
+
+blender-deps: setup ## give a Blender executable's Python numpy/pyarrow/yaml (BLENDER=/path/to/blender)
+	@bash scripts/blender_deps.sh $(BLENDER)
 
 demo: setup ## the main job on a small default (render, train, evaluate, report)
 	@echo "make demo: not yet (the demo lands with the evaluation issue)"

@@ -16,6 +16,11 @@ def run_python(code_or_args, timeout=300, **kwargs):
     args = ["-c", code_or_args] if isinstance(code_or_args, str) else list(code_or_args)
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     return subprocess.run(
-        [sys.executable, *args], capture_output=True, text=True, timeout=timeout, env=env,
-        cwd=REPO, **kwargs,
+        [sys.executable, *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+        cwd=REPO,
+        **kwargs,
     )

@@ -1,0 +1,56 @@
+"""Benchmark records: every figure `make bench` produces lands in benchmarks.json.
+
+A record is {name, value, unit, command, date, machine}; merging replaces records of the same
+name, so reruns update figures in place and old ones stay comparable in git history.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import platform
+import sys
+from pathlib import Path
+
+
+def machine_description() -> str:
+    cpu = platform.machine()
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.exists():
+        names = [
+            ln.split(":", 1)[1].strip()
+            for ln in cpuinfo.read_text().splitlines()
+            if ln.startswith("model name")
+        ]
+        cpu = names[0] if names else cpu
+    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
+def record(name: str, value: float, unit: str, command: str | None = None) -> dict:
+    return {
+        "name": name,
+        "value": float(value),
+        "unit": unit,
+        "command": command or " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+        "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "machine": machine_description(),
+    }
+
+
+def merge_into(path: Path, records: list[dict]) -> None:
+    """Merge records into the JSON list at path (atomically), replacing same-named ones."""
+    path = Path(path)
+    existing = json.loads(path.read_text()) if path.exists() else []
+    by_name = {r["name"]: r for r in existing}
+    by_name.update({r["name"]: r for r in records})
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(sorted(by_name.values(), key=lambda r: r["name"]), indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def emit(records: list[dict], out: Path | None) -> None:
+    for r in records:
+        print(json.dumps(r))
+    if out is not None:
+        merge_into(out, records)
