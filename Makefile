@@ -5,9 +5,11 @@ DATASET ?= sphere-small
 OUT ?= datasets/$(DATASET)
 BLENDER ?= blender
 PYTEST_ARGS ?=
+WORKERS ?= 1
+RENDER_ARGS ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-slow lint blender-deps demo clean
+.PHONY: help setup test test-slow lint blender-deps render preview demo clean
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | \
@@ -28,6 +30,13 @@ lint: setup ## ruff over the whole tree
 
 blender-deps: setup ## give a Blender executable's Python numpy/pyarrow/yaml (BLENDER=/path/to/blender)
 	@bash scripts/blender_deps.sh $(BLENDER)
+
+render: setup ## render configs/render/$(DATASET).yaml into datasets/$(DATASET) (WORKERS=K; continues a killed render)
+	$(PY) blender/render_sequences.py --config configs/render/$(DATASET).yaml --out $(OUT) \
+	  --workers $(WORKERS) $(if $(wildcard $(OUT)/dataset.json),--resume) $(RENDER_ARGS)
+
+preview: setup ## contact sheet (left, right, |L-R|) and x/y/z histograms into reports/$(DATASET)/
+	$(PY) -m stereo_lightning.studio.preview --data $(OUT) --out reports/$(DATASET)
 
 demo: setup ## the main job on a small default (render, train, evaluate, report)
 	@echo "make demo: not yet (the demo lands with the evaluation issue)"

@@ -1,0 +1,452 @@
+"""Executing a plan: output-folder checks, the resumable render loop, workers, the manifest.
+
+The parent process never renders when it has workers: it checks the input, writes the card,
+starts K child processes of the same interpreter (or Blender executable), each rendering a
+disjoint part of the shard's sequences, and finally writes the shard's manifest from the plan.
+Nothing here imports bpy at module level, so a parent with workers never holds bpy and never
+forks a process that does.
+
+Resumability: every file is rendered to a temporary name in its final folder and renamed
+(atomic on POSIX), so a final name is always a complete file; a frame is complete when all its
+files exist, and complete frames are never rendered again. The manifest shard is written
+(atomically) only when every frame of the shard is complete.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import threading
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import pyarrow as pa
+
+from stereo_lightning.studio import card as cards
+from stereo_lightning.studio import seeding
+from stereo_lightning.studio.config import (
+    ConfigError,
+    StudioConfig,
+    check_assets,
+    load_config,
+    parse_resolution,
+    with_overrides,
+)
+from stereo_lightning.studio.manifest import (
+    CARD_NAME,
+    MANIFEST_DIR,
+    manifest_dataset_name,
+    shard_name,
+    write_shard,
+)
+from stereo_lightning.studio.plan import PATH_COLUMNS, build_plan, shard_sequences
+
+SCRIPT = Path(__file__).resolve().parent / "render_sequences.py"
+TEMP_PREFIX = ".tmp-"
+_SHARD_FILE = re.compile(r"^shard-(\d{5})-of-(\d{5})\.parquet$")
+
+
+class InputError(ValueError):
+    """Bad command-line input or an output folder that must not be written: exit 2."""
+
+
+@dataclass(frozen=True)
+class Job:
+    config: StudioConfig  # seed resolved
+    config_path: Path
+    out: Path
+    shard: tuple[int, int]  # (I, N)
+    workers: int
+    resume: bool
+    plan: pa.Table  # the shard's rows
+    existing_card: dict | None
+    command: list[str]
+
+
+# ---------------------------------------------------------------------------------------------
+# Input
+
+
+def parse_fraction(text: str, option: str) -> tuple[int, int]:
+    """'I/N' with 0 <= I < N."""
+    match = re.fullmatch(r"\s*(\d+)\s*/\s*(\d+)\s*", text or "")
+    if not match or not int(match.group(1)) < int(match.group(2)):
+        raise InputError(f"{option}: expected I/N with 0 <= I < N, got {text!r}")
+    return int(match.group(1)), int(match.group(2))
+
+
+def load_job_config(args) -> StudioConfig:
+    overrides = {
+        "count": args.count,
+        "seed": args.seed,
+        "camera.resolution": list(parse_resolution(args.resolution)) if args.resolution else None,
+        "render.engine": args.engine,
+    }
+    config = load_config(args.config, overrides)
+    check_assets(config)
+    return config
+
+
+def prepare(args, command: list[str], worker: tuple[int, int] | None = None) -> Job:
+    """Everything that can refuse the run, checked before anything is written. A worker
+    (k of K) trusts its parent, which checked the folder and wrote the card, and plans only
+    its own part of the shard."""
+    inspect_output = worker is None
+    config = load_job_config(args)
+    shard = parse_fraction(args.shard, "--shard") if args.shard else (0, 1)
+    if args.workers < 1:
+        raise InputError(f"--workers: must be >= 1, got {args.workers}")
+    out = Path(args.out)
+    existing = _inspect_output(out, config, shard) if inspect_output else None
+    if config.seed is None:
+        # A config without a seed gets one drawn now and recorded; a resumed run reuses it.
+        seed = existing["seed"] if existing else seeding.draw_dataset_seed()
+        config = with_overrides(config, {"seed": seed})
+    if existing:
+        differs = cards.config_mismatch(existing, config)
+        if differs:
+            before = _lookup(existing["config"], differs)
+            now = _lookup(config.to_dict(), differs)
+            raise InputError(
+                f"{out} holds a different dataset ({existing['name']!r}): {differs} is "
+                f"{before!r} there, {now!r} here; choose another --out"
+            )
+    sequences = shard_sequences(config.count, *shard)
+    if worker is not None:
+        sequences = worker_sequences(sequences, *worker)
+    plan = build_plan(config, sequences)
+    if inspect_output and existing and not args.resume and _shard_started(out, shard, plan):
+        raise InputError(
+            f"{out} already holds dataset {config.name!r}; pass --resume to continue it or "
+            f"choose another --out"
+        )
+    return Job(
+        config,
+        Path(args.config).resolve(),
+        out,
+        shard,
+        args.workers,
+        args.resume,
+        plan,
+        existing,
+        command,
+    )
+
+
+def _inspect_output(out: Path, config: StudioConfig, shard: tuple[int, int]) -> dict | None:
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a folder")
+    if not out.is_dir():
+        return None
+    try:
+        card = cards.read_card(out)
+    except ValueError as error:
+        raise InputError(str(error)) from None
+    found = manifest_dataset_name(out)
+    if found is not None and found != config.name:
+        raise InputError(f"{out} holds dataset {found!r} (manifest), not {config.name!r}")
+    if card is None:
+        visible = [p.name for p in out.iterdir() if not p.name.startswith(".")]
+        if visible:
+            raise InputError(
+                f"{out} is not empty and holds no {CARD_NAME}; refusing to write into it"
+            )
+        return None
+    if card["name"] != config.name:
+        raise InputError(f"{out} holds dataset {card['name']!r}, not {config.name!r}")
+    for path in (out / MANIFEST_DIR).glob("shard-*.parquet"):
+        match = _SHARD_FILE.match(path.name)
+        if match and int(match.group(2)) != shard[1]:
+            raise InputError(
+                f"{out} was rendered in {int(match.group(2))} shards ({path.name}); "
+                f"use --shard I/{int(match.group(2))}"
+            )
+    return card
+
+
+def _lookup(plain: dict, dotted: str):
+    node = plain
+    for part in dotted.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return None
+        node = node[part]
+    return node
+
+
+def _shard_started(out: Path, shard: tuple[int, int], plan: pa.Table) -> bool:
+    """Whether this shard wrote anything yet. Without sharding any existing dataset counts;
+    with it, other shards of the same dataset may already be there."""
+    if shard[1] == 1:
+        return True
+    if (out / MANIFEST_DIR / shard_name(*shard)).exists():
+        return True
+    return any((out / path).exists() for path in plan.column("left_path").to_pylist())
+
+
+# ---------------------------------------------------------------------------------------------
+# Frames
+
+
+def frame_files(row: dict) -> list[str]:
+    return [row[column] for column in PATH_COLUMNS if row[column] is not None]
+
+
+def frame_complete(out: Path, row: dict) -> bool:
+    return all((out / path).is_file() for path in frame_files(row))
+
+
+def temp_name(final: Path) -> Path:
+    """Same folder (so the rename is atomic), same extension (so Blender writes that format)."""
+    return final.with_name(f"{TEMP_PREFIX}{os.getpid()}-{final.name}")
+
+
+def remove_stale_temps(folder: Path) -> None:
+    """Leftovers of a killed render of this sequence; only this process owns the folder now."""
+    if folder.is_dir():
+        for path in folder.iterdir():
+            if path.name.startswith(TEMP_PREFIX):
+                path.unlink(missing_ok=True)
+
+
+def render_rows(
+    out: Path,
+    rows: Iterable[dict],
+    make_scene: Callable[[], object],
+    on_scene: Callable[[object], None] = lambda scene: None,
+    on_frame: Callable[[dict], None] = lambda row: None,
+    should_stop: Callable[[], bool] = lambda: False,
+) -> int:
+    """Render every incomplete frame of ``rows``; returns how many were rendered. The scene is
+    built on first need, so a fully complete part never starts Blender's scene."""
+    scene = None
+    cleaned: set[str] = set()
+    rendered = 0
+    for row in rows:
+        if frame_complete(out, row):
+            continue
+        if should_stop():
+            break
+        folder = (out / row["left_path"]).parent
+        if str(folder) not in cleaned:
+            remove_stale_temps(folder)
+            folder.mkdir(parents=True, exist_ok=True)
+            cleaned.add(str(folder))
+        if scene is None:
+            scene = make_scene()
+            on_scene(scene)
+        finals = {column: out / row[column] for column in PATH_COLUMNS if row[column] is not None}
+        temps = {column: temp_name(path) for column, path in finals.items()}
+        scene.render_pair(
+            position=(row["x"], row["y"], row["z"]),
+            rotation_deg=(row["roll"], row["pitch"], row["yaw"]),
+            left=temps["left_path"],
+            right=temps["right_path"],
+            left_depth=temps.get("left_depth_path"),
+            right_depth=temps.get("right_depth_path"),
+            left_mask=temps.get("left_mask_path"),
+            right_mask=temps.get("right_mask_path"),
+        )
+        for column, temp in temps.items():
+            if not temp.is_file():
+                raise RuntimeError(f"the scene did not write {temp}")
+            os.replace(temp, finals[column])
+        rendered += 1
+        on_frame(row)
+    return rendered
+
+
+def real_scene_factory(config: StudioConfig) -> Callable[[], object]:
+    def make():
+        from blender.scene import StudioScene  # imports bpy: only where frames are rendered
+
+        return StudioScene(config)
+
+    return make
+
+
+# ---------------------------------------------------------------------------------------------
+# Parent: card, workers, manifest
+
+
+def run(job: Job, make_scene: Callable[[], object], progress=None) -> int:
+    """Render the job's shard; returns the process exit code."""
+    config, out = job.config, job.out
+    rows = job.plan.to_pylist()
+    if job.existing_card is None:
+        cards.write_card(out, cards.build_card(config, None, job.command))
+    done = sum(frame_complete(out, row) for row in rows)
+    blender_version = (job.existing_card or {}).get("blender_version")
+    bar = progress(total=len(rows), initial=done, desc=config.name) if progress else None
+    try:
+        if done < len(rows):
+            if job.workers == 1:
+                versions = []
+                render_rows(
+                    out,
+                    rows,
+                    make_scene,
+                    on_scene=lambda scene: versions.append(scene.blender_version),
+                    on_frame=lambda row: bar and bar.update(1),
+                )
+                blender_version = versions[0] if versions else blender_version
+            else:
+                found = _run_workers(job, lambda: bar and bar.update(1))
+                blender_version = found or blender_version
+    finally:
+        if bar:
+            bar.close()
+    missing = [row for row in rows if not frame_complete(out, row)]
+    if missing:
+        print(
+            f"render_sequences: {len(missing)} frame(s) missing after rendering, first "
+            f"{frame_files(missing[0])[0]}",
+            file=sys.stderr,
+        )
+        return 1
+    write_shard(job.plan, out / MANIFEST_DIR / shard_name(*job.shard))
+    card = cards.read_card(out)
+    if blender_version and card.get("blender_version") != blender_version:
+        card["blender_version"] = blender_version
+        cards.write_card(out, card)
+    return 0
+
+
+def worker_command(args_for_worker: list[str]) -> list[str]:
+    """The same program in a fresh process: Blender's executable when we run inside Blender
+    (its Python cannot run scripts by itself), otherwise the same Python interpreter."""
+    bpy = sys.modules.get("bpy")
+    binary = getattr(getattr(bpy, "app", None), "binary_path", "") if bpy else ""
+    if binary and Path(binary).name.startswith("blender"):
+        return [
+            binary,
+            "-b",
+            "--factory-startup",
+            "--python-exit-code",
+            "1",
+            "-P",
+            str(SCRIPT),
+            "--",
+            *args_for_worker,
+        ]
+    return [sys.executable, str(SCRIPT), *args_for_worker]
+
+
+def _worker_args(job: Job, index: int, progress_fd: int) -> list[str]:
+    """The worker re-reads the config with the parent's resolved overrides (and seed)."""
+    config = job.config
+    width, height = config.camera.resolution
+    return [
+        "--config",
+        str(job.config_path),
+        "--out",
+        str(job.out),
+        "--count",
+        str(config.count),
+        "--seed",
+        str(config.seed),
+        "--resolution",
+        f"{width}x{height}",
+        "--engine",
+        config.render.engine,
+        "--shard",
+        f"{job.shard[0]}/{job.shard[1]}",
+        "--worker",
+        f"{index}/{job.workers}",
+        "--progress-fd",
+        str(progress_fd),
+    ]
+
+
+def _run_workers(job: Job, on_frame: Callable[[], None]) -> str | None:
+    procs, readers, logs, versions = [], [], [], []
+    try:
+        for index in range(job.workers):
+            read_fd, write_fd = os.pipe()
+            log = tempfile.TemporaryFile(mode="w+")
+            proc = subprocess.Popen(
+                worker_command(_worker_args(job, index, write_fd)),
+                stdout=subprocess.DEVNULL,
+                stderr=log,
+                pass_fds=(write_fd,),
+                env={**os.environ, "PYTHONUNBUFFERED": "1"},
+            )
+            os.close(write_fd)
+            reader = threading.Thread(
+                target=_read_progress, args=(read_fd, on_frame, versions), daemon=True
+            )
+            reader.start()
+            procs.append(proc)
+            readers.append(reader)
+            logs.append(log)
+        failed = None
+        for index, proc in enumerate(procs):
+            if proc.wait() != 0 and failed is None:
+                failed = index
+                for other in procs:
+                    if other.poll() is None:
+                        other.terminate()
+        for reader in readers:
+            reader.join()
+        if failed is not None:
+            logs[failed].seek(0)
+            lines = [line.strip() for line in logs[failed].read().splitlines() if line.strip()]
+            reason = lines[-1] if lines else f"exit code {procs[failed].returncode}"
+            raise RuntimeError(f"worker {failed} failed: {reason}")
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+        for log in logs:
+            log.close()
+    return versions[0] if versions else None
+
+
+def _read_progress(read_fd: int, on_frame, versions: list) -> None:
+    with os.fdopen(read_fd) as stream:
+        for line in stream:
+            kind, _, value = line.strip().partition(" ")
+            if kind == "frame":
+                on_frame()
+            elif kind == "version":
+                versions.append(value)
+
+
+# ---------------------------------------------------------------------------------------------
+# Worker
+
+
+def worker_sequences(sequences, index: int, count: int):
+    """Worker k of K takes every K-th sequence of the shard: a partition that does not depend
+    on what is already complete, so concurrent workers never overlap."""
+    return sequences[index::count]
+
+
+def run_worker(job: Job, progress_fd: int | None, make_scene) -> int:
+    """Render the worker's part (its job's plan holds only its sequences)."""
+    rows = job.plan.to_pylist()
+    stream = os.fdopen(progress_fd, "w", buffering=1) if progress_fd is not None else None
+    parent = os.getppid()
+
+    def report(line: str) -> None:
+        if stream:
+            stream.write(line + "\n")
+
+    render_rows(
+        job.out,
+        rows,
+        make_scene,
+        on_scene=lambda scene: report(f"version {scene.blender_version}"),
+        on_frame=lambda row: report(f"frame {row['sample_id']}"),
+        # An orphaned worker (its parent was killed) stops instead of racing a resumed run.
+        should_stop=lambda: os.getppid() != parent,
+    )
+    if stream:
+        stream.close()
+    return 0
+
+
+__all__ = ["ConfigError", "InputError", "Job", "prepare", "run", "run_worker"]

@@ -1,0 +1,104 @@
+"""Render a dataset of stereo pairs from a config (configs/render/*.yaml).
+
+Either with the bpy module:
+    .venv/bin/python blender/render_sequences.py --config C --out D [options]
+or inside a Blender executable (its Python needs numpy, pyyaml, pyarrow, tqdm: put what it
+lacks into .blender-deps/ with `pip install --target .blender-deps ...`):
+    blender -b --factory-startup --python-exit-code 1 -P blender/render_sequences.py -- \
+        --config C --out D [options]
+
+Every frame is decided by the plan (config + seed) before rendering, so the manifest rows and
+the image bytes do not depend on --workers or --shard, and a killed run continued with --resume
+renders only what is missing. Bad input prints one line on stderr and exits 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+# The repo root for `stereo_lightning` and `blender.*`; .blender-deps for what Blender's own
+# Python lacks. Done before any project import, since Blender does not put the script's folder
+# on sys.path.
+for _path in (REPO / ".blender-deps", REPO):
+    if str(_path) not in sys.path:
+        sys.path.insert(0, str(_path))
+
+EXIT_INPUT = 2
+PROGRAM = "render_sequences"
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse prints usage plus the error; a refusal here is exactly one line."""
+
+    def error(self, message):
+        print(f"{PROGRAM}: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_INPUT)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _OneLineParser(prog=PROGRAM, description=__doc__.split("\n\n")[0])
+    parser.add_argument("--config", required=True, help="render config YAML")
+    parser.add_argument("--out", required=True, help="dataset folder to write")
+    parser.add_argument("--count", type=int, help="override the config's count")
+    parser.add_argument("--seed", type=int, help="override the config's seed (0 is a seed)")
+    parser.add_argument("--resolution", metavar="WxH", help="override camera.resolution")
+    parser.add_argument("--engine", help="override render.engine (workbench | cycles)")
+    parser.add_argument("--shard", metavar="I/N", help="render only shard I of N (by sequence)")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        metavar="K",
+        help="render in K child processes (default 1: in this process)",
+    )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue a dataset already in --out; complete frames are kept",
+    )
+    parser.add_argument("--worker", help=argparse.SUPPRESS)  # set by the parent: k/K
+    parser.add_argument("--progress-fd", type=int, help=argparse.SUPPRESS)
+    return parser
+
+
+def script_arguments(argv: list[str]) -> list[str]:
+    """Under Blender the script's own arguments follow '--'."""
+    return argv[argv.index("--") + 1 :] if "--" in argv else argv[1:]
+
+
+def main(argv: list[str] | None = None, make_scene=None) -> int:
+    """``make_scene`` (a config -> scene factory) replaces the Blender scene in tests."""
+    argv = sys.argv if argv is None else argv
+    args = build_parser().parse_args(script_arguments(argv))
+
+    from blender import render_job
+    from stereo_lightning.studio.config import ConfigError
+
+    worker = None
+    try:
+        if args.worker:
+            worker = render_job.parse_fraction(args.worker, "--worker")
+        job = render_job.prepare(args, command=list(argv), worker=worker)
+    except (ConfigError, render_job.InputError) as error:
+        print(f"{PROGRAM}: {error}", file=sys.stderr)
+        return EXIT_INPUT
+    factory = (make_scene or render_job.real_scene_factory)(job.config)
+    if worker is not None:
+        return render_job.run_worker(job, args.progress_fd, factory)
+    from tqdm import tqdm
+
+    def progress(**kwargs):
+        return tqdm(unit="frame", file=sys.stderr, mininterval=0.5, dynamic_ncols=True, **kwargs)
+
+    try:
+        return render_job.run(job, factory, progress)
+    except RuntimeError as error:
+        print(f"{PROGRAM}: {error}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,124 @@
+"""Every difference between the Blender versions this project runs on, in one place.
+
+Verified against bpy 5.0.1 (the pip wheel, `.venv/bin/python`) and Debian's Blender 3.4.1
+(`blender -b --factory-startup --python-exit-code 1 -P ...`). Everything else in blender/scene
+calls these helpers instead of testing versions itself. The differences:
+
+- Compositor tree: 3.4 has `scene.use_nodes` + `scene.node_tree`; 5.0 removed both and takes a
+  `CompositorNodeTree` node group in `scene.compositing_node_group`.
+- File Output node: 3.4 has `base_path` and `file_slots` and appends the frame number
+  (`<path>0001.exr`); 5.0 has `directory`, `file_name` and `file_output_items` (one input per
+  item) and names the file `<file_name><item name>.exr`. Its format defaults to multilayer EXR
+  (`media_type`), which must be switched to a plain image first.
+- Single-channel EXR: 5.0 writes colour_mode 'BW' as one channel 'V'; 3.4 refuses 'BW' for EXR
+  (the enum lists it but rejects it), so depth goes out as three equal channels 'R', 'G', 'B'.
+  Readers take the first channel (see `read_depth_channel` in tests/test_scene.py).
+- Materials and worlds: 3.4 starts them with `use_nodes = False`; 5.0 always has a node tree and
+  deprecates `use_nodes` (setting it warns). Principled BSDF: 'Base Color' and 'Roughness'
+  exist in both; other inputs were renamed in 4.0 and are not used.
+- Cycles denoising: Debian's 3.4 is built without OpenImageDenoise; the wheel has it. Denoising
+  is off in both (it also biases sub-pixel edges, which the labels depend on).
+- Render engines: 'BLENDER_WORKBENCH' and 'CYCLES' in both. EEVEE ('BLENDER_EEVEE'; named
+  'BLENDER_EEVEE_NEXT' in 4.2–4.4) renders through software GL here at ~25 s a frame and is
+  not offered.
+- View transform: the default is 'Filmic' in 3.4 and 'AgX' in 5.0; 'Standard' exists in both
+  and is what the studio uses, so colours come out as configured.
+- OBJ import: `bpy.ops.wm.obj_import` in both (3.4 also had the old `import_scene.obj`).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import bpy
+
+VERSION = tuple(bpy.app.version)
+VERSION_STRING = bpy.app.version_string
+
+ENGINES = {"workbench": "BLENDER_WORKBENCH", "cycles": "CYCLES"}
+
+
+def engine_identifier(name: str) -> str:
+    if name not in ENGINES:
+        raise ValueError(f"render.engine: unknown engine {name!r}; use one of {sorted(ENGINES)}")
+    return ENGINES[name]
+
+
+def ensure_node_tree(datablock):
+    """The node tree of a material or world, creating it on versions that start without one."""
+    if datablock.node_tree is None:
+        datablock.use_nodes = True
+    return datablock.node_tree
+
+
+def compositor_tree(scene):
+    """A fresh, empty compositor node tree attached to the scene."""
+    if hasattr(scene, "compositing_node_group"):  # 5.0+
+        tree = bpy.data.node_groups.new("studio_compositor", "CompositorNodeTree")
+        scene.compositing_node_group = tree
+        return tree
+    scene.use_nodes = True
+    tree = scene.node_tree
+    for node in list(tree.nodes):
+        tree.nodes.remove(node)
+    return tree
+
+
+def new_float_file_output(tree, name: str):
+    """A File Output node writing one float channel as 32-bit EXR; returns (node, its input)."""
+    node = tree.nodes.new("CompositorNodeOutputFile")
+    node.name = node.label = name
+    fmt = node.format
+    if hasattr(fmt, "media_type"):  # 5.0+: default is multilayer EXR
+        fmt.media_type = "IMAGE"
+    fmt.file_format = "OPEN_EXR"
+    try:
+        fmt.color_mode = "BW"
+    except TypeError:  # 3.4 rejects BW for EXR
+        fmt.color_mode = "RGB"
+    fmt.color_depth = "32"
+    fmt.exr_codec = "ZIP"
+    if hasattr(node, "file_output_items"):  # 5.0+
+        node.file_output_items.clear()
+        node.file_output_items.new("FLOAT", "depth")
+        socket = node.inputs[0]
+    else:
+        socket = node.inputs[0]
+    return node, socket
+
+
+def point_file_output(node, directory: Path, stem: str) -> None:
+    """Make the File Output node write into `directory`, with a name starting with `stem`."""
+    if hasattr(node, "directory"):  # 5.0+
+        node.directory = str(directory)
+        node.file_name = stem
+    else:
+        node.base_path = str(directory)
+        node.file_slots[0].path = stem
+
+
+def written_file_output(directory: Path, stem: str) -> Path:
+    """The single file the File Output node wrote for `stem`: 5.0 appends the item's name,
+    3.4 the frame number (and either adds '.exr' only if render.use_file_extension is on)."""
+    found = [
+        Path(directory) / name
+        for name in os.listdir(directory)
+        if name.startswith(stem)  # no ".exr" when render.use_file_extension is off
+    ]
+    if len(found) != 1:
+        raise RuntimeError(f"expected one EXR named {stem}* in {directory}, found {found}")
+    return found[0]
+
+
+def configure_cycles(scene, samples: int) -> None:
+    cycles = scene.cycles
+    cycles.device = "CPU"
+    cycles.samples = int(samples)
+    cycles.use_denoising = False
+    cycles.use_adaptive_sampling = False  # equal noise for every frame and both cameras
+    cycles.seed = 0
+
+
+def shade_smooth(mesh, flags) -> None:
+    mesh.polygons.foreach_set("use_smooth", [bool(f) for f in flags])

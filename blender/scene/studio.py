@@ -1,0 +1,289 @@
+"""StudioScene: the whole Blender scene, built once per process; per sample only poses change.
+
+    scene = StudioScene(config)            # any object with the contract's attribute paths
+    scene.render_pair(position=(x, y, z), rotation_deg=(roll, pitch, yaw),
+                      left=Path, right=Path, left_depth=None, right_depth=None,
+                      left_mask=None, right_mask=None)
+
+Outputs: 8-bit RGB PNGs; depth as a 32-bit float OpenEXR of planar depth (metres along +X, the
+optical axis; 1e10 where nothing is hit; one channel 'V' under bpy 5.0, three equal channels
+under Blender 3.4: read the first); masks as 8-bit grey PNGs (255 receiver, 128 boom, 0 else;
+see build.MASK_*), rendered without anti-aliasing so every pixel is one class.
+
+World frame and rig per SPEC §1 and the config contract; the subject's label position is its
+reference point (the sphere's centre; the procedural receiver's bounding-box centre, see
+stereo_lightning/studio/aircraft.py; for an imported model, `receiver.reference_point_m`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import bpy
+
+from blender.scene import build, compat
+from blender.scene.boom_parts import boom_parts
+from blender.scene.receiver import build_receiver, resolve_asset
+from stereo_lightning.studio import aerial_texture
+
+CAMERA_EULER = (math.radians(90.0), 0.0, math.radians(-90.0))  # looks along +X, +Z up
+WORKBENCH_AA = "8"  # samples per pixel; sub-pixel edges carry the depth signal (SPEC §1)
+PNG_COMPRESSION = 15  # percent: fast to write, still lossless
+DEFAULT_CACHE = Path(tempfile.gettempdir()) / "stereo_lightning-cache"
+
+
+class StudioScene:
+    def __init__(self, config, cache_dir: Path | None = None):
+        self.config = config
+        self.cache_dir = Path(cache_dir) if cache_dir else DEFAULT_CACHE
+        self.blender_version = compat.VERSION_STRING
+        scene_cfg = config.scene
+        self._engine = compat.engine_identifier(config.render.engine)
+        if scene_cfg.subject not in ("receiver", "sphere"):
+            raise ValueError(f"scene.subject: unknown subject {scene_cfg.subject!r}")
+
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        self.scene = bpy.context.scene
+        self._configure_render()
+        self._build_world()
+        self.cameras = self._build_rig()
+        if scene_cfg.subject == "sphere":
+            self.subject = self._build_sphere()
+        else:
+            self.subject = build_receiver(self.scene, scene_cfg.receiver)
+        self.boom = self._build_boom() if scene_cfg.boom else None
+        self.ground = self._build_ground() if scene_cfg.ground.enabled else None
+        self._depth_node = self._build_depth_output()
+        self._mask_objects = self._tag_mask_colours()
+
+    # -- per sample ------------------------------------------------------------------------
+    def render_pair(
+        self,
+        position,
+        rotation_deg=(0.0, 0.0, 0.0),
+        *,
+        left: Path,
+        right: Path,
+        left_depth: Path | None = None,
+        right_depth: Path | None = None,
+        left_mask: Path | None = None,
+        right_mask: Path | None = None,
+    ) -> None:
+        """Pose the subject (reference point at `position`, rotated R = Rz·Ry·Rx by
+        (roll, pitch, yaw) degrees about it) and write both cameras' files."""
+        self.subject.location = tuple(float(v) for v in position)
+        self.subject.rotation_euler = tuple(math.radians(float(a)) for a in rotation_deg)
+        for side, image, depth, mask in (
+            ("left", left, left_depth, left_mask),
+            ("right", right, right_depth, right_mask),
+        ):
+            self.scene.camera = self.cameras[side]
+            self._render_image(Path(image), None if depth is None else Path(depth))
+            if mask is not None:
+                self._render_mask(Path(mask))
+
+    def _render_image(self, path: Path, depth: Path | None) -> None:
+        scene = self.scene
+        scene.render.use_compositing = depth is not None
+        self._depth_node.mute = depth is None
+        if depth is not None:
+            stem = f".tmp-{os.getpid()}-depth-"
+            compat.point_file_output(self._depth_node, depth.parent, stem)
+        settings = scene.render.image_settings
+        settings.file_format, settings.color_mode, settings.color_depth = "PNG", "RGB", "8"
+        settings.compression = PNG_COMPRESSION
+        self._render_to(path)
+        if depth is not None:
+            os.replace(compat.written_file_output(depth.parent, stem), depth)
+
+    def _render_mask(self, path: Path) -> None:
+        """Workbench, flat object colours, no anti-aliasing, no ground, black world."""
+        scene, shading, world = self.scene, self.scene.display.shading, self.scene.world
+        saved = (
+            scene.render.engine,
+            shading.light,
+            shading.color_type,
+            shading.show_shadows,
+            shading.show_specular_highlight,
+            scene.display.render_aa,
+            tuple(world.color),
+        )
+        scene.render.engine = "BLENDER_WORKBENCH"
+        shading.light, shading.color_type = "FLAT", "OBJECT"
+        shading.show_shadows = shading.show_specular_highlight = False
+        scene.display.render_aa = "OFF"
+        world.color = (0.0, 0.0, 0.0)
+        scene.render.use_compositing = False
+        if self.ground is not None:
+            self.ground.hide_render = True
+        settings = scene.render.image_settings
+        settings.file_format, settings.color_mode, settings.color_depth = "PNG", "BW", "8"
+        try:
+            self._render_to(path)
+        finally:
+            if self.ground is not None:
+                self.ground.hide_render = False
+            (
+                scene.render.engine,
+                shading.light,
+                shading.color_type,
+                shading.show_shadows,
+                shading.show_specular_highlight,
+                scene.display.render_aa,
+                world.color,
+            ) = saved
+
+    def _render_to(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.scene.render.filepath = str(path.resolve())
+        bpy.ops.render.render(write_still=True)
+        if not path.is_file():
+            raise RuntimeError(f"Blender did not write {path}")
+
+    # -- built once ------------------------------------------------------------------------
+    def _configure_render(self) -> None:
+        scene, render = self.scene, self.scene.render
+        width, height = (int(v) for v in self.config.camera.resolution)
+        render.resolution_x, render.resolution_y = width, height
+        render.resolution_percentage = 100
+        render.pixel_aspect_x = render.pixel_aspect_y = 1.0
+        render.use_motion_blur = False
+        render.use_file_extension = False  # write exactly the path asked for
+        render.use_compositing = False
+        render.use_sequencer = False
+        render.film_transparent = False
+        render.dither_intensity = 0.0  # no noise added to 8-bit output (masks stay exact)
+        render.engine = self._engine
+        scene.view_settings.view_transform = "Standard"  # colours as configured
+        scene.view_settings.look = "None"
+        scene.view_settings.exposure = 0.0
+        scene.view_settings.gamma = 1.0
+        scene.display.render_aa = WORKBENCH_AA
+        shading = scene.display.shading
+        shading.light = "STUDIO"
+        shading.color_type = "TEXTURE"  # material colour, or the active image node's texture
+        # Camera-space studio light (the usual front-lit look); both cameras share an orientation,
+        # so they see the same lighting.
+        shading.use_world_space_lighting = False
+        shading.show_cavity = False
+        shading.show_object_outline = False
+        shading.show_specular_highlight = True
+        # Workbench's shadow volumes double the frame time on the CPU rasteriser and add little
+        # here (the ground is hundreds of metres below); studio light alone shades the body.
+        shading.show_shadows = False
+        if self._engine == "CYCLES":
+            compat.configure_cycles(scene, self.config.render.cycles_samples)
+        scene.view_layers[0].use_pass_z = True
+
+    def _build_world(self) -> None:
+        sun_cfg = self.config.scene.sun
+        sky = tuple(float(c) for c in self.config.scene.sky_color[:3])
+        world = bpy.data.worlds.new("sky")
+        world.color = sky  # Workbench's background
+        tree = compat.ensure_node_tree(world)
+        background = next(n for n in tree.nodes if n.bl_idname == "ShaderNodeBackground")
+        background.inputs["Color"].default_value = (*sky, 1.0)
+        background.inputs["Strength"].default_value = 1.0
+        self.scene.world = world
+        # Direction towards the sun: azimuth from +X towards +Y, elevation above the horizon.
+        elevation, azimuth = math.radians(sun_cfg.elevation_deg), math.radians(sun_cfg.azimuth_deg)
+        towards = (
+            math.cos(elevation) * math.cos(azimuth),
+            math.cos(elevation) * math.sin(azimuth),
+            math.sin(elevation),
+        )
+        self.scene.display.light_direction = towards  # Workbench's shadow direction
+        light = bpy.data.lights.new("sun", "SUN")
+        light.energy = float(sun_cfg.strength)
+        light.angle = math.radians(0.53)  # the sun's disc: soft shadow edges
+        sun = build.link(self.scene, bpy.data.objects.new("sun", light))
+        # A sun shines along its local −Z; aim −Z opposite to `towards`.
+        sun.rotation_euler = (0.0, math.pi / 2 - elevation, azimuth)
+        self.sun = sun
+
+    def _build_rig(self) -> dict:
+        camera_cfg = self.config.camera
+        cameras = {}
+        for side, sign in (("left", 1.0), ("right", -1.0)):
+            data = bpy.data.cameras.new(f"camera_{side}")
+            data.type = "PERSP"
+            data.lens_unit = "FOV"
+            data.sensor_fit = "HORIZONTAL"
+            data.angle = math.radians(float(camera_cfg.hfov_deg))
+            data.shift_x = data.shift_y = 0.0
+            data.clip_start = 0.1  # the boom, nearest, is over a metre away; depth precision
+            data.clip_end = self._clip_end()
+            data.dof.use_dof = False
+            obj = build.link(self.scene, bpy.data.objects.new(f"camera_{side}", data))
+            obj.location = (0.0, sign * float(camera_cfg.baseline_m) / 2.0, 0.0)
+            obj.rotation_mode = "XYZ"
+            obj.rotation_euler = CAMERA_EULER
+            cameras[side] = obj
+        self.scene.camera = cameras["left"]
+        return cameras
+
+    def _clip_end(self) -> float:
+        ground = self.config.scene.ground
+        if not ground.enabled:
+            return 10_000.0
+        return 2.0 * (float(ground.size_m) + float(ground.depth_below_m))
+
+    def _build_sphere(self):
+        scene_cfg = self.config.scene
+        anchor = build.empty(self.scene, "subject")
+        anchor.rotation_mode = "XYZ"
+        mesh = build.uv_sphere_mesh("sphere", float(scene_cfg.sphere_radius_m))
+        # Matte: a specular highlight would read as "not red" to a colour threshold and move
+        # the centroid the sphere experiments measure.
+        matte = build.colour_material("sphere", scene_cfg.sphere_color, roughness=1.0)
+        mesh.materials.append(matte)
+        sphere = build.link(self.scene, bpy.data.objects.new("sphere", mesh))
+        sphere.parent = anchor
+        return anchor
+
+    def _build_boom(self):
+        mesh = build.mesh_from_parts("boom", boom_parts(), {})
+        return build.link(self.scene, bpy.data.objects.new("boom", mesh))
+
+    def _build_ground(self):
+        ground_cfg = self.config.scene.ground
+        size, depth = float(ground_cfg.size_m), float(ground_cfg.depth_below_m)
+        if ground_cfg.texture == "procedural":
+            tile_m = aerial_texture.TILE_PX * aerial_texture.METRES_PER_PIXEL
+            path = aerial_texture.cached_aerial_png(self.cache_dir, int(ground_cfg.texture_seed))
+            repeats = (size / tile_m, size / tile_m)
+        else:  # a user's image covers the whole plane once
+            path = resolve_asset(ground_cfg.texture, "scene.ground.texture")
+            repeats = (1.0, 1.0)
+        image = bpy.data.images.load(str(path), check_existing=True)
+        material = build.image_material("ground", image, uv_repeat=repeats != (1.0, 1.0))
+        # Starts `depth` behind the cameras (the lowest ray meets the ground well ahead).
+        mesh = build.ground_mesh("ground", -depth, size - depth, size / 2, -depth, repeats)
+        mesh.materials.append(material)
+        return build.link(self.scene, bpy.data.objects.new("ground", mesh))
+
+    def _build_depth_output(self):
+        tree = compat.compositor_tree(self.scene)
+        layers = tree.nodes.new("CompositorNodeRLayers")
+        node, socket = compat.new_float_file_output(tree, "depth")
+        tree.links.new(layers.outputs["Depth"], socket)
+        node.mute = True
+        return node
+
+    def _tag_mask_colours(self):
+        """Object colours for the mask render: receiver/sphere white, boom grey, rest black."""
+        tagged = []
+        for obj in self.scene.objects:
+            if obj.type != "MESH":
+                continue
+            if obj is self.boom:
+                obj.color = build.MASK_BOOM
+            elif obj is self.ground:
+                obj.color = (0.0, 0.0, 0.0, 1.0)
+            else:
+                obj.color = build.MASK_RECEIVER
+            tagged.append(obj)
+        return tagged

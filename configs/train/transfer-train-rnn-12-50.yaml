@@ -1,0 +1,31 @@
+# CNN-LSTM transfer-train on rnn-12-50 (SPEC §7: validation thesis table 8: transfer-train 6.19, transfer-static 24.78, full-train 11.17 cm; transfer-train test 6.69 cm).
+# Transfer variants start from the best medium CNN trained on cnn-12-50 (ground + boom).
+# python -m stereo_lightning fit --config configs/train/transfer-train-rnn-12-50.yaml --model.init_args.cnn_checkpoint PATH
+model:
+  class_path: stereo_lightning.tasks.SequenceRegressionTask
+  init_args:
+    cnn_arch: medium
+    variant: transfer-train
+    cnn_checkpoint: null  # REQUIRED: the best medium CNN checkpoint, e.g.
+    # --model.init_args.cnn_checkpoint runs/medium-cnn-12-50/version_0/checkpoints/best_epoch…_val_rmse….ckpt
+    input_size: [320, 180]  # (W, H) of each frame
+    frames: 4
+    hidden: 2048  # LSTM units per axis
+    lr: 0.001
+    weight_decay: 0.0
+data:
+  class_path: stereo_lightning.data.datamodules.StereoSequenceDataModule
+  init_args:
+    root: datasets/rnn-12-50
+    dataset_name: rnn-12-50
+    frames: 4
+    size: [320, 180]
+    batch_size: 16  # sequences per device
+    num_workers: 0
+trainer:
+  max_epochs: 100
+  logger:
+    class_path: lightning.pytorch.loggers.TensorBoardLogger
+    init_args: {save_dir: runs, name: transfer-train-rnn-12-50}
+early_stopping:
+  patience_epochs: 20

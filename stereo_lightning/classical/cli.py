@@ -1,0 +1,209 @@
+"""``python -m stereo_lightning.classical``: the SGBM + ICP baseline over a dataset split.
+
+    python -m stereo_lightning.classical --data datasets/X --split test \\
+        --out reports/X/classical.parquet [--bench-out benchmarks.json]
+
+Writes the predictions Parquet in the training CLI's schema (``sample_id, split, x_pred,
+y_pred, z_pred, x_true, y_true, z_true``) plus ``latency_ms`` (the whole pipeline per pair),
+``sgbm_ms``, ``cloud_ms``, ``icp_ms``, ``sensed_points`` and ``failed``; and beside it
+``<name>.latency.json``, benchmark records (median and p95 of each stage). A pair with too
+few sensed points to fit is *failed*: its prediction is the centre of the dataset's range on
+the optical axis (what one knows without looking), so the RMSE counts it instead of hiding it.
+
+The receiver's model cloud is ``<data>/receiver_points.npy``; when the dataset has none and
+its receiver is the procedural one, it is sampled from ``studio.aircraft`` and written there
+(with a .ply) first. The boom's pixels are masked from its known geometry when the dataset's
+card says the boom was rendered.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pyarrow.parquet as pq
+
+from stereo_lightning.benchrecord import emit, record
+from stereo_lightning.classical.boom import BoomGeometryError, boom_mask
+from stereo_lightning.classical.icp import ICPParams
+from stereo_lightning.classical.model_cloud import (
+    NPY_NAME,
+    ModelCloud,
+    load_cloud,
+    receiver_cloud,
+    save_cloud,
+)
+from stereo_lightning.classical.pipeline import (
+    STAGES,
+    ClassicalEstimator,
+    CloudParams,
+    NoReceiverError,
+)
+from stereo_lightning.classical.stereo import SGBMParams, num_disparities_for
+from stereo_lightning.evaluation.dataset import DatasetError, read_card, rig_from_card
+from stereo_lightning.evaluation.predictions import predictions_table
+from stereo_lightning.studio.aircraft import LENGTH_M, SPAN_M
+from stereo_lightning.studio.manifest import SPLITS, ManifestError, read_manifest
+
+EXIT_INPUT_ERROR = 2
+ALL_SPLITS = "all"
+# Beyond the farthest reference point, the receiver reaches at most its half-diagonal; past
+# that margin the cloud holds only ground, sky and mismatches.
+_FAR_MARGIN_M = 0.5 * float(np.hypot(LENGTH_M, SPAN_M)) + 2.0
+_NEAR_MARGIN_M = 0.5 * LENGTH_M + 0.5  # the nose, with ±5° of yaw, ahead of the reference
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m stereo_lightning.classical",
+        description="SGBM on the rectified pair → receiver point cloud → trimmed ICP.",
+    )
+    p.add_argument("--data", type=Path, required=True, help="dataset folder")
+    p.add_argument("--split", default="test", choices=[*SPLITS, ALL_SPLITS])
+    p.add_argument("--out", type=Path, required=True, help="predictions Parquet to write")
+    p.add_argument("--limit", type=int, help="only the first N samples of the split")
+    p.add_argument("--block-size", type=int, default=SGBMParams.block_size)
+    p.add_argument("--trim", type=float, default=ICPParams.trim)
+    p.add_argument("--no-boom-mask", action="store_true", help="keep the boom's pixels")
+    p.add_argument("--bench-out", type=Path, help="also merge the latency records into this")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        path, failed, count = run(args)
+    except (DatasetError, ManifestError, BoomGeometryError, ValueError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_INPUT_ERROR
+    print(f"wrote {path} ({count} pairs, {failed} failed)")
+    return 0
+
+
+def model_cloud_for(root: Path, card: dict) -> ModelCloud:
+    path = Path(root) / NPY_NAME
+    if path.is_file():
+        return load_cloud(path)
+    receiver = card.get("config", {}).get("scene", {}).get("receiver", {})
+    if receiver.get("model", "procedural") != "procedural":
+        raise DatasetError(
+            f"{path}: missing, and the receiver {receiver.get('model')!r} is not the "
+            "procedural one, whose cloud could be sampled here"
+        )
+    cloud = receiver_cloud()
+    scale = float(receiver.get("scale", 1.0))
+    rotation = receiver.get("rotation_deg", [0.0, 0.0, 0.0])
+    if scale != 1.0 or any(rotation):
+        raise DatasetError(f"{root}: a scaled or turned procedural receiver is not supported")
+    save_cloud(cloud, root)
+    return cloud
+
+
+def _check_output(args) -> None:
+    if args.out.suffix != ".parquet":
+        raise ValueError(f"--out {args.out}: give a .parquet file")
+    if args.out.exists() and not args.overwrite:
+        raise ValueError(f"--out {args.out} exists; pass --overwrite or another --out")
+    if args.limit is not None and args.limit < 1:
+        raise ValueError("--limit must be at least 1")
+
+
+def run(args) -> tuple[Path, int, int]:
+    _check_output(args)
+    card = read_card(args.data)
+    rig = rig_from_card(card, str(args.data))
+    if rig is None:
+        raise DatasetError(f"{args.data}: the card records no camera rig")
+    table = read_manifest(args.data)
+    rows = table.to_pylist()
+    if args.split != ALL_SPLITS:
+        rows = [row for row in rows if row["split"] == args.split]
+    if not rows:
+        raise DatasetError(f"{args.data}: split {args.split!r} is empty")
+    rows = rows[: args.limit] if args.limit else rows
+    labels = np.array([[row["x"], row["y"], row["z"]] for row in rows])
+    all_x = table.column("x").to_numpy()
+    nearest = max(1.0, float(all_x.min()) - _NEAR_MARGIN_M)
+    sgbm = SGBMParams(num_disparities=num_disparities_for(rig, nearest), block_size=args.block_size)
+    cloud = CloudParams(far_m=float(all_x.max()) + _FAR_MARGIN_M)
+    with_boom = "boom" in card.get("degradations", []) and not args.no_boom_mask
+    masks = None
+    if with_boom:
+        dilate = sgbm.block_size // 2 + 1
+        masks = tuple(boom_mask(rig, side, dilate_px=dilate) for side in ("left", "right"))
+    estimator = ClassicalEstimator(
+        rig, model_cloud_for(args.data, card), sgbm, cloud, ICPParams(trim=args.trim), masks
+    )
+    fallback = np.array([float(all_x.min() + all_x.max()) / 2, 0.0, 0.0])
+    predicted = np.empty_like(labels)
+    timings = {stage: np.empty(len(rows)) for stage in STAGES}
+    sensed = np.zeros(len(rows), dtype=np.int64)
+    failed = np.zeros(len(rows), dtype=bool)
+    for i, row in enumerate(rows):
+        left, right = (_read_image(args.data / row[key]) for key in ("left_path", "right_path"))
+        try:
+            estimate = estimator.estimate(left, right)
+        except NoReceiverError:
+            failed[i], predicted[i] = True, fallback
+            for stage in STAGES:
+                timings[stage][i] = np.nan
+            continue
+        predicted[i], sensed[i] = estimate.position, estimate.sensed_points
+        for stage in STAGES:
+            timings[stage][i] = estimate.timings_ms[stage]
+    metadata = {
+        "stereo_lightning.model": "classical sgbm+icp",
+        "stereo_lightning.dataset": card.get("name", ""),
+        "stereo_lightning.boom_mask": str(with_boom),
+        "stereo_lightning.sgbm": json.dumps(sgbm.__dict__),
+    }
+    result = predictions_table(
+        [row["sample_id"] for row in rows],
+        predicted,
+        labels,
+        [row["split"] for row in rows],
+        latency_ms=timings["total_ms"],
+        metadata=metadata,
+        extra={
+            **{stage: timings[stage] for stage in STAGES if stage != "total_ms"},
+            "sensed_points": sensed,
+            "failed": failed,
+        },
+    )
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = args.out.with_name(f".{args.out.name}.tmp-{os.getpid()}")
+    pq.write_table(result, tmp)
+    os.replace(tmp, args.out)
+    records = latency_records(timings, f"{rig.width}x{rig.height}", card.get("name", "dataset"))
+    latency_path = args.out.with_suffix(".latency.json")
+    latency_path.write_text(json.dumps(records, indent=2) + "\n")
+    if args.bench_out:
+        emit(records, args.bench_out)
+    return args.out, int(failed.sum()), len(rows)
+
+
+def latency_records(timings: dict[str, np.ndarray], resolution: str, dataset: str) -> list[dict]:
+    records = []
+    for stage in STAGES:
+        values = timings[stage][np.isfinite(timings[stage])]
+        if len(values) == 0:
+            continue
+        name = stage.removesuffix("_ms")
+        for statistic, value in (("median", np.median(values)), ("p95", np.percentile(values, 95))):
+            records.append(
+                record(f"classical_{name}_{statistic}_ms_{dataset}_{resolution}", value, "ms")
+            )
+    return records
+
+
+def _read_image(path: Path) -> np.ndarray:
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if image is None:
+        raise DatasetError(f"{path}: missing or unreadable image")
+    return image

@@ -1,0 +1,227 @@
+"""Trimmed point-to-point ICP of a partial sensed cloud onto the receiver's model cloud.
+
+The sensed cloud sees one side of the aircraft, partly occluded (by itself, by the boom) and
+with stereo outliers; the model cloud covers the whole surface. So correspondences go sensed →
+model (each sensed point to its nearest model point: surfaces the cameras do not see simply go
+unmatched), the model is restricted to surfaces facing the camera at the current pose (so a
+sensed point on the underside of a thin wing is not pulled to its top), and each iteration
+keeps only the closest ``trim`` fraction of pairs (trimmed ICP, robust to the outliers and to
+sensed points with no model counterpart). Each step solves the rigid transform in closed form
+(Kabsch/Umeyama via SVD).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from stereo_lightning.classical.model_cloud import ModelCloud
+from stereo_lightning.studio.camera import LEFT, RIGHT, StereoRig
+
+
+@dataclass(frozen=True)
+class ICPParams:
+    trim: float = 0.9  # fraction of the closest pairs kept each iteration
+    max_iterations: int = 30
+    tolerance_m: float = 5e-4  # stop when the translation moves less than this…
+    tolerance_rad: float = 5e-5  # …and the rotation turns less than this
+    visibility_rounds: int = 2  # re-select the camera-facing model surfaces at most this often
+
+    def __post_init__(self):
+        if not 0 < self.trim <= 1:
+            raise ValueError(f"trim must be in (0, 1], not {self.trim}")
+        if self.max_iterations < 1 or self.visibility_rounds < 1:
+            raise ValueError("max_iterations and visibility_rounds must be at least 1")
+
+
+@dataclass(frozen=True)
+class ICPResult:
+    rotation: np.ndarray  # (3, 3) body → world
+    translation: np.ndarray  # (3,) world position of the body origin (the reference point)
+    iterations: int
+    rms_m: float  # RMS distance of the kept pairs at the end
+    kept: int  # pairs kept in the last iteration
+
+
+def rigid_fit(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """R, t minimising Σ‖R·source + t − target‖² (Kabsch, reflection-safe)."""
+    source_mean, target_mean = source.mean(axis=0), target.mean(axis=0)
+    covariance = (source - source_mean).T @ (target - target_mean)
+    u, _, vt = np.linalg.svd(covariance)
+    sign = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+    rotation = vt.T @ np.diag([1.0, 1.0, sign]) @ u.T
+    return rotation, target_mean - rotation @ source_mean
+
+
+def facing(model: ModelCloud, rotation, translation, viewpoint) -> np.ndarray:
+    """Which model points face the viewpoint (a world point) at the pose."""
+    world_points = model.points @ rotation.T + translation
+    world_normals = model.normals @ rotation.T
+    return np.einsum("ij,ij->i", world_normals, np.asarray(viewpoint) - world_points) > 0
+
+
+def visible(
+    model: ModelCloud,
+    rotation,
+    translation,
+    viewpoint,
+    rig: StereoRig | None = None,
+    cell_rad: float = 0.004,
+    depth_tolerance_m: float = 0.3,
+) -> np.ndarray:
+    """Which model points the viewpoint sees at the pose: facing it, and not hidden behind a
+    nearer surface (a z-buffer over cells of ``cell_rad`` of view angle, a couple of pixels of
+    the 320-px rig: coarse enough that every cell holds model points, fine enough to keep
+    the tail behind the wing apart from the wing). With the rig, points outside either image
+    (a receiver cut by the frame's edge) are not seen either: stereo gives them no depth."""
+    world = model.points @ rotation.T + translation
+    rays = world - np.asarray(viewpoint)
+    front = facing(model, rotation, translation, viewpoint) & (rays[:, 0] > 0)
+    if rig is not None:
+        front &= rig.in_image(world, LEFT) & rig.in_image(world, RIGHT)
+    depth = np.linalg.norm(rays, axis=1)
+    # Angles about the viewing axis (+X): bins of the normalised image-plane coordinates.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = np.floor(rays[:, 1] / rays[:, 0] / cell_rad)
+        v = np.floor(rays[:, 2] / rays[:, 0] / cell_rad)
+    seen = front.copy()
+    if not front.any():
+        return seen
+    # A dense z-buffer over the cells the front-facing points occupy.
+    u, v = u[front].astype(np.int64), v[front].astype(np.int64)
+    u, v = u - u.min(), v - v.min()
+    cell = u * (v.max() + 1) + v
+    nearest = np.full(cell.max() + 1, np.inf)
+    np.minimum.at(nearest, cell, depth[front])
+    seen[front] = depth[front] <= nearest[cell] + depth_tolerance_m
+    return seen
+
+
+def centroid_guess(
+    sensed: np.ndarray, model: ModelCloud, viewpoint, rig: StereoRig | None = None
+) -> np.ndarray:
+    """Initial translation: move the centroid of the model surfaces the camera would see onto
+    the sensed cloud's centroid (rotation: the receiver's nominal attitude, the identity).
+
+    Only a start: stereo finds matches at edges and texture and none on large plain panels
+    (the tops of the wings), so the sensed density follows the texture, not the area, and the
+    centroids can lie metres apart along the line of sight; ``line_of_sight_search`` follows.
+    The visible surfaces depend on where the model is, so the guess is refined twice.
+    """
+    centre = sensed.mean(axis=0)
+    translation = centre
+    for _ in range(2):
+        seen = visible(model, np.eye(3), translation, viewpoint, rig)
+        # Sensed points are spread evenly in the image, so they weigh surfaces by their
+        # projected area: weigh the model's the same way (by the cosine to the line of sight).
+        rays = np.asarray(viewpoint) - (model.points + translation)
+        cosine = np.einsum("ij,ij->i", model.normals, rays) / np.linalg.norm(rays, axis=1)
+        weights = np.where(seen, cosine, 0.0)
+        if weights.sum() <= 0:
+            return centre
+        translation = centre - (weights[:, None] * model.points).sum(axis=0) / weights.sum()
+    return translation
+
+
+def line_of_sight_search(
+    sensed: np.ndarray,
+    model: ModelCloud,
+    translation: np.ndarray,
+    viewpoint,
+    rig: StereoRig | None = None,
+    span_m: float = 4.0,
+    step_m: float = 0.5,
+    refinements: int = 8,
+    trim: float = 0.8,
+    sample: int = 300,
+    model_sample: int = 8000,
+    seed: int = 0,
+    keep: int = 3,
+) -> list[np.ndarray]:
+    """Start from several depths along the line of sight and keep the best trimmed fit.
+
+    A centroid guess is good across the line of sight but poor along it (which surfaces the
+    stereo matcher resolves shifts the sensed centroid in depth), and ICP on a receiver seen
+    nose-on slides into a wrong depth from a metre off. So: starts every ``step_m`` over
+    ±``span_m`` along the line of sight, each refined by a few rigid ICP steps on a
+    subsample (the fit's minimum is sharp, so a start must first settle across the line of
+    sight, and turn by the receiver's few degrees, before its score means anything), scored
+    by the trimmed mean nearest-point distance. A few dozen small queries: cheap beside the full ICP. Returns the ``keep``
+    best starts that settled at least a metre apart (the caller runs ICP from each).
+    """
+    rng = np.random.default_rng(seed)
+    if len(sensed) > sample:
+        sensed = sensed[rng.choice(len(sensed), sample, replace=False)]
+    direction = np.asarray(translation, dtype=float) - np.asarray(viewpoint)
+    direction /= np.linalg.norm(direction)
+    if len(model.points) > model_sample:
+        pick = rng.choice(len(model.points), model_sample, replace=False)
+        model = ModelCloud(model.points[pick], model.normals[pick])
+    kept_count = max(1, int(round(trim * len(sensed))))
+    settled = []
+    for offset in np.arange(-span_m, span_m + step_m / 2, step_m):
+        candidate, rotation = translation + offset * direction, np.eye(3)
+        # What the camera sees (the frame's edges above all) depends on the depth: per start.
+        seen = visible(model, rotation, candidate, viewpoint, rig)
+        model_points = model.points[seen] if seen.sum() >= 3 else model.points
+        tree = cKDTree(model_points)
+        for _ in range(refinements + 1):
+            body = (sensed - candidate) @ rotation
+            distance, index = tree.query(body, workers=1)
+            kept = np.argpartition(distance, kept_count - 1)[:kept_count]
+            score = float(np.mean(distance[kept]))
+            step_rotation, step_translation = rigid_fit(model_points[index[kept]], body[kept])
+            candidate = rotation @ step_translation + candidate
+            rotation = rotation @ step_rotation
+        settled.append((score, candidate))
+    settled.sort(key=lambda pair: pair[0])
+    starts: list[np.ndarray] = []
+    for _, candidate in settled:
+        if all(np.linalg.norm(candidate - other) > 1.0 for other in starts):
+            starts.append(candidate)
+        if len(starts) == keep:
+            break
+    return starts
+
+
+def icp(
+    sensed: np.ndarray,
+    model: ModelCloud,
+    initial_translation: np.ndarray,
+    viewpoint,
+    params: ICPParams = ICPParams(),
+    initial_rotation: np.ndarray | None = None,
+    rig: StereoRig | None = None,
+) -> ICPResult:
+    """Align the model onto the sensed cloud; the result maps body → world."""
+    if len(sensed) < 3:
+        raise ValueError(f"ICP needs at least 3 sensed points, got {len(sensed)}")
+    rotation = np.eye(3) if initial_rotation is None else np.asarray(initial_rotation, float)
+    translation = np.asarray(initial_translation, dtype=float).copy()
+    keep_count = max(3, int(round(params.trim * len(sensed))))
+    iterations, rms, selection = 0, float("nan"), None
+    for _ in range(params.visibility_rounds):
+        seen = visible(model, rotation, translation, viewpoint, rig)
+        if not seen.any():
+            seen = np.ones(len(model.points), dtype=bool)
+        if selection is not None and np.array_equal(seen, selection):
+            break  # the same surfaces as last round: converged already
+        selection = seen
+        model_points = model.points[seen]
+        tree = cKDTree(model_points)
+        for _ in range(params.max_iterations):
+            iterations += 1
+            body = (sensed - translation) @ rotation  # sensed points in the body frame
+            distance, index = tree.query(body, workers=1)
+            kept = np.argpartition(distance, keep_count - 1)[:keep_count]
+            rms = float(np.sqrt(np.mean(distance[kept] ** 2)))
+            step_rotation, step_translation = rigid_fit(model_points[index[kept]], body[kept])
+            # body ≈ R_s·m + t_s, so world = R·(R_s·m + t_s) + t.
+            translation = rotation @ step_translation + translation
+            rotation = rotation @ step_rotation
+            angle = np.arccos(np.clip((np.trace(step_rotation) - 1) / 2, -1.0, 1.0))
+            if np.linalg.norm(step_translation) < params.tolerance_m and angle < params.tolerance_rad:
+                break
+    return ICPResult(rotation, translation, iterations, rms, keep_count)

@@ -1,0 +1,147 @@
+"""The classical baseline end to end: SGBM → receiver point cloud → ICP → reference point.
+
+One ``ClassicalEstimator`` per dataset (rig, model cloud, boom mask and parameters fixed);
+``estimate(left, right)`` returns the position of the receiver's reference point and the time
+each stage took.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from stereo_lightning.classical.boom import matches_in_mask
+from stereo_lightning.classical.icp import (
+    ICPParams,
+    ICPResult,
+    centroid_guess,
+    icp,
+    line_of_sight_search,
+)
+from stereo_lightning.classical.model_cloud import ModelCloud
+from stereo_lightning.classical.stereo import (
+    SGBMParams,
+    disparity_map,
+    point_cloud,
+    untextured_mask,
+)
+from stereo_lightning.studio.camera import LEFT, StereoRig
+
+STAGES = ("sgbm_ms", "cloud_ms", "icp_ms", "total_ms")
+
+
+@dataclass(frozen=True)
+class CloudParams:
+    """How the receiver's region is cut out of the disparity map."""
+
+    far_m: float = 40.0  # drop farther points: the ground (hundreds of metres down) and sky
+    max_points: int = 1500  # subsample the sensed cloud to this many points (ICP cost)
+    outlier_neighbours: int = 8  # statistical outlier removal: k nearest neighbours…
+    outlier_sigmas: float = 2.5  # …drop points whose mean distance is this many σ above the mean
+    max_radius_m: float = 13.0  # and points farther than this from the cloud's median
+    min_points: int = 50  # fewer than this and there is no receiver to fit
+    min_gradient: float = 2.0  # grey levels per pixel along the row (see untextured_mask)
+    seed: int = 0
+
+
+class NoReceiverError(RuntimeError):
+    """Too few sensed points in the receiver's region to run ICP."""
+
+
+def remove_outliers(points: np.ndarray, params: CloudParams) -> np.ndarray:
+    """Keep points near the cloud's median and not isolated from their neighbours.
+
+    Stereo mismatches scatter along the line of sight, far from the surfaces; the receiver is
+    at most about 12.2 m (its half-diagonal) from its reference point, so a radius around the
+    median (robust to the scatter) trims gross ones, and the neighbour statistic the rest.
+    """
+    if len(points) <= params.outlier_neighbours:
+        return points
+    median = np.median(points, axis=0)
+    points = points[np.linalg.norm(points - median, axis=1) <= params.max_radius_m]
+    if len(points) <= params.outlier_neighbours:
+        return points
+    distance, _ = cKDTree(points).query(points, k=params.outlier_neighbours + 1, workers=1)
+    mean_distance = distance[:, 1:].mean(axis=1)
+    limit = mean_distance.mean() + params.outlier_sigmas * mean_distance.std()
+    return points[mean_distance <= limit]
+
+
+@dataclass
+class Estimate:
+    position: np.ndarray  # (3,) world position of the reference point, metres
+    rotation: np.ndarray  # (3, 3) body → world
+    sensed_points: int  # after cutting and outlier removal
+    icp: ICPResult
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+
+class ClassicalEstimator:
+    def __init__(
+        self,
+        rig: StereoRig,
+        model: ModelCloud,
+        sgbm: SGBMParams = SGBMParams(),
+        cloud: CloudParams = CloudParams(),
+        icp_params: ICPParams = ICPParams(),
+        boom_masks: tuple[np.ndarray, np.ndarray] | None = None,
+    ):
+        """``boom_masks``: the (left, right) pixels a static boom covers (``boom.boom_mask``)."""
+        if boom_masks is not None and any(
+            m.shape != (rig.height, rig.width) for m in boom_masks
+        ):
+            raise ValueError("the boom masks must have the rig's image size")
+        self.rig, self.model = rig, model
+        self.sgbm, self.cloud, self.icp_params = sgbm, cloud, icp_params
+        self.boom_masks = boom_masks
+        self.viewpoint = rig.centre(LEFT)  # the sensed cloud is the left camera's view
+
+    def sensed_cloud(self, disparity: np.ndarray, left: np.ndarray) -> np.ndarray:
+        exclude = untextured_mask(left, self.sgbm.block_size, self.cloud.min_gradient)
+        if self.boom_masks is not None:
+            left_boom, right_boom = self.boom_masks
+            exclude |= left_boom | matches_in_mask(disparity, right_boom)
+        points, _ = point_cloud(disparity, self.rig, self.cloud.far_m, exclude)
+        if len(points) > self.cloud.max_points:
+            rng = np.random.default_rng(self.cloud.seed)
+            points = points[rng.choice(len(points), self.cloud.max_points, replace=False)]
+        return remove_outliers(points, self.cloud)
+
+    def estimate(self, left: np.ndarray, right: np.ndarray) -> Estimate:
+        expected = (self.rig.height, self.rig.width)
+        for side, image in (("left", left), ("right", right)):
+            if image.shape[:2] != expected:
+                raise ValueError(
+                    f"{side} image is {image.shape[1]}x{image.shape[0]}, "
+                    f"the rig {self.rig.width}x{self.rig.height}"
+                )
+        start = time.perf_counter()
+        disparity = disparity_map(left, right, self.sgbm)
+        after_sgbm = time.perf_counter()
+        sensed = self.sensed_cloud(disparity, left)
+        after_cloud = time.perf_counter()
+        if len(sensed) < self.cloud.min_points:
+            raise NoReceiverError(
+                f"only {len(sensed)} sensed points nearer than {self.cloud.far_m} m"
+            )
+        guess = centroid_guess(sensed, self.model, self.viewpoint, self.rig)
+        starts = line_of_sight_search(sensed, self.model, guess, self.viewpoint, self.rig)
+        # ICP from each of the best starts; the fit with the smallest trimmed RMS wins.
+        result = min(
+            (
+                icp(sensed, self.model, start, self.viewpoint, self.icp_params, rig=self.rig)
+                for start in starts
+            ),
+            key=lambda fit: fit.rms_m,
+        )
+        end = time.perf_counter()
+        timings = {
+            "sgbm_ms": 1e3 * (after_sgbm - start),
+            "cloud_ms": 1e3 * (after_cloud - after_sgbm),
+            "icp_ms": 1e3 * (end - after_cloud),
+            "total_ms": 1e3 * (end - start),
+        }
+        return Estimate(result.translation, result.rotation, len(sensed), result, timings)

@@ -1,0 +1,146 @@
+"""The training command line: ``python -m stereo_lightning fit|validate|test|predict --config x.yaml``.
+
+A LightningCLI over every task and DataModule (subclass mode: each YAML names its classes by
+class_path), with the thesis's defaults: at most 100 epochs, early stopping after 20 epochs
+without a better val_rmse, the best val_rmse checkpoint kept, TensorBoard logs under runs/,
+and the full config saved into each run's folder. Bad input (an unknown key, a bad value, bad
+data, a checkpoint of another architecture, an output that exists) ends with one line on stderr
+and exit status 2.
+"""
+
+from __future__ import annotations
+
+import re
+import sys
+from pathlib import Path
+
+import yaml
+from lightning.pytorch.callbacks import ModelCheckpoint
+from lightning.pytorch.cli import LightningArgumentParser, LightningCLI, SaveConfigCallback
+
+from stereo_lightning.data.cache import DataError
+from stereo_lightning.data.datamodules import BaseDataModule
+from stereo_lightning.models.errors import ModelError
+from stereo_lightning.tasks.base import BaseTask
+from stereo_lightning.tasks.callbacks import EpochEarlyStopping, PredictionWriter
+
+RUNS_DIR = "runs"
+TRAINER_DEFAULTS = {
+    "max_epochs": 100,
+    "log_every_n_steps": 10,
+    "logger": {
+        "class_path": "lightning.pytorch.loggers.TensorBoardLogger",
+        "init_args": {"save_dir": RUNS_DIR, "name": "default"},
+    },
+}
+
+
+class CLIInputError(Exception):
+    """The command line or a config file is wrong (raised instead of argparse's exit)."""
+
+
+class RunFolderTaken(Exception):
+    """A run folder already holds the config of another run."""
+
+
+class OneLineErrorParser(LightningArgumentParser):
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("allow_abbrev", False)  # "--trainer.max_epoch" must not pass
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str, ex: Exception | None = None):
+        raise CLIInputError(message) from ex
+
+
+class GuardedSaveConfig(SaveConfigCallback):
+    """Saves the full config into the run folder, but never over another run's config: a
+    folder (e.g. an explicit logger version) holding a different config is refused. The same
+    config again (a resumed run) is fine."""
+
+    IGNORED = ("ckpt_path",)
+
+    def setup(self, trainer, pl_module, stage: str) -> None:
+        if not self.already_saved and self.save_to_log_dir:
+            log_dir = trainer.log_dir  # collective: every rank asks
+            existing = Path(log_dir or ".") / self.config_filename
+            if trainer.is_global_zero and existing.is_file():
+                old = self._comparable(yaml.safe_load(existing.read_text()))
+                new = self._comparable(yaml.safe_load(self.parser.dump(self.config)))
+                if old != new:
+                    raise RunFolderTaken(
+                        f"{existing.parent} already holds a run of another config; "
+                        "choose another --trainer.logger.init_args.version or name"
+                    )
+        super().setup(trainer, pl_module, stage)
+
+    def _comparable(self, config) -> dict:
+        config = dict(config or {})
+        for key in self.IGNORED:
+            config.pop(key, None)
+        return config
+
+
+class StereoCLI(LightningCLI):
+    def _parse_ckpt_path(self) -> None:
+        # LightningCLI would overwrite the config's model arguments with those stored in the
+        # checkpoint, silently turning a "yolo" config into whatever the checkpoint holds. The
+        # model is always the config's; BaseTask.on_load_checkpoint refuses a checkpoint of
+        # another architecture with one line.
+        return
+
+    def add_arguments_to_parser(self, parser: LightningArgumentParser) -> None:
+        parser.add_lightning_class_args(EpochEarlyStopping, "early_stopping")
+        parser.add_lightning_class_args(ModelCheckpoint, "checkpoint")
+        parser.add_lightning_class_args(PredictionWriter, "prediction_writer")
+        parser.set_defaults(
+            {
+                "early_stopping.monitor": BaseTask.monitor,
+                "early_stopping.mode": BaseTask.mode,
+                "early_stopping.patience_epochs": 20,
+                "checkpoint.monitor": BaseTask.monitor,
+                "checkpoint.mode": BaseTask.mode,
+                # underscores only: a "/" or "=" in a file name makes trouble
+                "checkpoint.filename": "best_epoch{epoch:03d}_val_rmse{val_rmse:.4f}",
+                "checkpoint.auto_insert_metric_name": False,
+                "checkpoint.save_last": True,
+            }
+        )
+
+
+def build_cli(args: list[str] | None = None, run: bool = True) -> StereoCLI:
+    return StereoCLI(
+        BaseTask,
+        BaseDataModule,
+        subclass_mode_model=True,
+        subclass_mode_data=True,
+        seed_everything_default=0,
+        trainer_defaults=TRAINER_DEFAULTS,
+        save_config_callback=GuardedSaveConfig,
+        save_config_kwargs={"overwrite": True},
+        parser_class=OneLineErrorParser,
+        load_from_checkpoint_support=False,  # see StereoCLI._parse_ckpt_path
+        args=args,
+        run=run,
+    )
+
+
+INPUT_ERRORS = (CLIInputError, RunFolderTaken, DataError, ModelError, FileExistsError)
+
+
+def one_line(error: BaseException) -> str:
+    text = re.sub(r"\s+", " ", str(error)).strip()
+    # jsonargparse explains a bad subclass value by trying every Union member; the first
+    # member's complaint is the one that matters ("Option 'x' is not accepted").
+    match = re.match(r'(Parser key "[^"]+"): Does not validate .*? Errors: - (.*?)(?: - |$)', text)
+    if match:
+        text = f"{match[1]}: {match[2]}"
+    return text or type(error).__name__
+
+
+def main(args: list[str] | None = None) -> StereoCLI:
+    """Run the CLI; bad input exits with status 2 after one line on stderr."""
+    try:
+        return build_cli(args)
+    except INPUT_ERRORS as error:
+        print(f"error: {one_line(error)}", file=sys.stderr)
+        raise SystemExit(2) from None

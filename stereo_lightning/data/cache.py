@@ -1,0 +1,339 @@
+"""Decode and resize a dataset split once, into uint8 memmaps that training slices for free.
+
+Layout: ``<dataset>/cache/<split>-<W>x<H>-<view>[-gray][-f<T>]-<key>/`` holding
+``images.npy`` (N, H, W, C) or (N, T, H, W, C), ``labels.npy`` (N, 3) float32,
+``sample_ids.npy`` and ``sequence_ids.npy`` (N,) int64 and ``meta.json``. The key hashes the
+manifest rows used, the size, view, colour, frame count and the preprocessing code, so any
+change to one of them builds a new cache (and the stale one of the same split/size/view is
+removed). A cache folder is built under a temporary name and renamed when complete, so a
+reader never sees half of one.
+
+Every problem with the data is raised at set-up, before training starts, as a `DataError`
+whose message is one line naming the file or column.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+
+from stereo_lightning.studio.manifest import (
+    CARD_NAME,
+    LABEL_COLUMNS,
+    ManifestError,
+    read_manifest,
+)
+
+CACHE_DIR = "cache"
+VIEWS = ("diff", "left", "right")
+COLUMNS = (
+    "sample_id",
+    "sequence_id",
+    "frame_index",
+    *LABEL_COLUMNS,
+    "split",
+    "left_path",
+    "right_path",
+)
+LAYOUT_VERSION = 1  # bump when the files written here change meaning
+
+
+class DataError(ManifestError):
+    """Unusable data: the message is one line naming the file or column at fault."""
+
+
+@dataclass(frozen=True)
+class SplitArrays:
+    """One split, decoded: arrays are row-aligned; images is a read-only memmap."""
+
+    images: np.ndarray
+    labels: np.ndarray
+    sample_ids: np.ndarray
+    sequence_ids: np.ndarray
+    cache_dir: Path
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    @property
+    def images_path(self) -> Path:
+        return self.cache_dir / "images.npy"
+
+    def label_range(self, axis: int) -> tuple[float, float]:
+        column = self.labels[:, axis]
+        return float(column.min()), float(column.max())
+
+    @property
+    def x_range(self) -> tuple[float, float]:
+        return self.label_range(0)
+
+    @property
+    def y_range(self) -> tuple[float, float]:
+        return self.label_range(1)
+
+    @property
+    def z_range(self) -> tuple[float, float]:
+        return self.label_range(2)
+
+
+def load_split_arrays(
+    root: Path,
+    split: str,
+    size: tuple[int, int] = (320, 180),
+    view: str = "diff",
+    grayscale: bool = False,
+    frames: int = 1,
+    dataset_name: str | None = None,
+    workers: int | None = None,
+) -> SplitArrays:
+    """The split's arrays, from the cache when it is current, else decoded now.
+
+    `size` is (W, H). `frames` > 1 groups rows into sequences by sequence_id, ordered by
+    frame_index; the label and sample_id are those of the last frame. `dataset_name`, when
+    given, must be the name recorded in the manifest.
+    """
+    root = Path(root)
+    if view not in VIEWS:
+        raise DataError(f"view {view!r} is not one of {', '.join(VIEWS)}")
+    if frames < 1:
+        raise DataError(f"frames must be at least 1, got {frames}")
+    size = (int(size[0]), int(size[1]))
+    rows = _split_rows(root, split, dataset_name)
+    samples = _group_into_samples(root, rows, frames)
+    descriptor = f"{split}-{size[0]}x{size[1]}-{view}" + ("-gray" if grayscale else "")
+    descriptor += f"-f{frames}" if frames > 1 else ""
+    key = _cache_key(rows, descriptor)
+    cache_dir = root / CACHE_DIR / f"{descriptor}-{key}"
+    if not (cache_dir / "meta.json").exists():
+        _build(root, cache_dir, samples, size, view, grayscale, workers)
+        _remove_stale(root / CACHE_DIR, descriptor, keep=cache_dir)
+    return _open(cache_dir)
+
+
+def read_card(root: Path) -> dict:
+    path = Path(root) / CARD_NAME
+    if not path.exists():
+        return {}
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as error:
+        raise DataError(f"{path}: not valid JSON ({error.msg} at line {error.lineno})") from None
+
+
+def card_resolution(root: Path) -> tuple[int, int] | None:
+    """(W, H) the dataset card promises for every image, or None when the card gives none."""
+    resolution = read_card(root).get("camera", {}).get("resolution")
+    return None if resolution is None else (int(resolution[0]), int(resolution[1]))
+
+
+@dataclass(frozen=True)
+class _Samples:
+    """Per sample: the image paths of each frame (N, T) and the last frame's labels/ids."""
+
+    left: list[list[str]]
+    right: list[list[str]]
+    labels: np.ndarray
+    sample_ids: np.ndarray
+    sequence_ids: np.ndarray
+
+
+def _split_rows(root: Path, split: str, dataset_name: str | None) -> pa.Table:
+    try:
+        table = read_manifest(root, dataset_name, columns=list(COLUMNS))
+    except DataError:
+        raise
+    except ManifestError as error:
+        raise DataError(str(error)) from None
+    rows = table.filter(pc.equal(table["split"], split))
+    if rows.num_rows == 0:
+        present = sorted(set(table["split"].to_pylist()))
+        raise DataError(
+            f"{root}: split {split!r} is empty (the manifest has {', '.join(present) or 'none'})"
+        )
+    for column in LABEL_COLUMNS:
+        values = rows[column].to_numpy(zero_copy_only=False)
+        bad = ~np.isfinite(values.astype(np.float64))
+        if bad.any():
+            sample = rows["sample_id"][int(np.argmax(bad))].as_py()
+            raise DataError(f"{root}: label column {column!r} is NaN/inf at sample_id {sample}")
+    for column in ("left_path", "right_path"):
+        if rows[column].null_count:
+            raise DataError(f"{root}: column {column!r} has empty paths in split {split!r}")
+    return rows
+
+
+def _group_into_samples(root: Path, rows: pa.Table, frames: int) -> _Samples:
+    order = np.lexsort(
+        (
+            rows["frame_index"].to_numpy(),
+            rows["sequence_id"].to_numpy(),
+        )
+    )
+    sequence_ids = rows["sequence_id"].to_numpy()[order]
+    left = np.asarray(rows["left_path"].to_pylist(), dtype=object)[order]
+    right = np.asarray(rows["right_path"].to_pylist(), dtype=object)[order]
+    sample_ids = rows["sample_id"].to_numpy()[order]
+    labels = np.stack([rows[c].to_numpy() for c in LABEL_COLUMNS], axis=1)[order]
+    if frames == 1:
+        return _Samples(
+            left=[[p] for p in left],
+            right=[[p] for p in right],
+            labels=labels.astype(np.float32),
+            sample_ids=sample_ids.astype(np.int64),
+            sequence_ids=sequence_ids.astype(np.int64),
+        )
+    starts = np.flatnonzero(np.r_[True, sequence_ids[1:] != sequence_ids[:-1]])
+    counts = np.diff(np.r_[starts, len(sequence_ids)])
+    if (counts != frames).any():
+        bad = int(np.argmax(counts != frames))
+        raise DataError(
+            f"{root}: sequence_id {sequence_ids[starts[bad]]} has {counts[bad]} frames, "
+            f"expected {frames}"
+        )
+    last = starts + frames - 1
+    return _Samples(
+        left=[list(left[s : s + frames]) for s in starts],
+        right=[list(right[s : s + frames]) for s in starts],
+        labels=labels[last].astype(np.float32),
+        sample_ids=sample_ids[last].astype(np.int64),
+        sequence_ids=sequence_ids[last].astype(np.int64),
+    )
+
+
+def _cache_key(rows: pa.Table, descriptor: str) -> str:
+    digest = hashlib.sha256()
+    digest.update(f"{descriptor}|layout {LAYOUT_VERSION}|{_preprocessing_version()}".encode())
+    for column in COLUMNS:
+        values = rows[column]
+        if pa.types.is_string(values.type):
+            digest.update("\0".join(values.to_pylist()).encode())
+        else:
+            digest.update(np.ascontiguousarray(values.to_numpy()).tobytes())
+    return digest.hexdigest()[:16]
+
+
+def _preprocessing_version() -> str:
+    # The code itself is the version: any edit to the preprocessing rebuilds the caches.
+    from stereo_lightning import preprocessing
+
+    return hashlib.sha256(Path(preprocessing.__file__).read_bytes()).hexdigest()[:16]
+
+
+def _build(
+    root: Path,
+    cache_dir: Path,
+    samples: _Samples,
+    size: tuple[int, int],
+    view: str,
+    grayscale: bool,
+    workers: int | None,
+) -> None:
+    from stereo_lightning import preprocessing
+
+    for path_lists in (samples.left, samples.right):
+        for paths in path_lists:
+            for rel in paths:
+                if not (root / rel).is_file():
+                    raise DataError(f"{root / rel}: image missing")
+    expected = card_resolution(root)
+    count, frames = len(samples.labels), len(samples.left[0])
+    channels = 1 if grayscale else 3
+    width, height = size
+    shape = (count, height, width, channels)
+    if frames > 1:
+        shape = (count, frames, height, width, channels)
+    tmp = cache_dir.with_name(f".{cache_dir.name}.tmp-{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    try:
+        images = np.lib.format.open_memmap(tmp / "images.npy", "w+", np.uint8, shape)
+        flat = images.reshape(count * frames, height, width, channels)
+
+        def decode_one(index: int) -> None:
+            sample, frame = divmod(index, frames)
+            left = _decode(root / samples.left[sample][frame], expected)
+            right = _decode(root / samples.right[sample][frame], expected)
+            flat[index] = _prepare(preprocessing, left, right, size, view, grayscale)
+
+        with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
+            try:
+                for _ in pool.map(decode_one, range(count * frames)):
+                    pass
+            except BaseException:
+                pool.shutdown(cancel_futures=True)
+                raise
+        images.flush()
+        del flat, images
+        np.save(tmp / "labels.npy", samples.labels)
+        np.save(tmp / "sample_ids.npy", samples.sample_ids)
+        np.save(tmp / "sequence_ids.npy", samples.sequence_ids)
+        meta = {
+            "count": count,
+            "frames": frames,
+            "size": list(size),
+            "view": view,
+            "grayscale": grayscale,
+            "layout_version": LAYOUT_VERSION,
+        }
+        (tmp / "meta.json").write_text(json.dumps(meta, indent=2))
+        try:
+            os.replace(tmp, cache_dir)
+        except OSError:
+            # Another process finished the same cache first; theirs is as good as ours.
+            if not (cache_dir / "meta.json").exists():
+                raise
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _decode(path: Path, expected: tuple[int, int] | None) -> np.ndarray:
+    data = np.fromfile(path, dtype=np.uint8)
+    image = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
+    if image is None:
+        raise DataError(f"{path}: image truncated or unreadable")
+    if expected is not None and (image.shape[1], image.shape[0]) != expected:
+        raise DataError(
+            f"{path}: image is {image.shape[1]}x{image.shape[0]}, the dataset card says "
+            f"{expected[0]}x{expected[1]}"
+        )
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def _prepare(preprocessing, left, right, size, view, grayscale) -> np.ndarray:
+    # The same steps as the live predictor's (difference first, then resize): one module.
+    width, height = size
+    if view == "diff":
+        image = preprocessing.difference_image_uint8(left, right)
+    else:
+        image = left if view == "left" else right
+    image = preprocessing.resize_area(image, height, width)
+    if grayscale:
+        image = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+    return image.reshape(height, width, -1)
+
+
+def _remove_stale(cache_root: Path, descriptor: str, keep: Path) -> None:
+    for other in cache_root.glob(f"{descriptor}-*"):
+        suffix = other.name[len(descriptor) + 1 :]
+        if other != keep and other.is_dir() and "-" not in suffix:
+            shutil.rmtree(other, ignore_errors=True)
+
+
+def _open(cache_dir: Path) -> SplitArrays:
+    return SplitArrays(
+        images=np.load(cache_dir / "images.npy", mmap_mode="r"),
+        labels=np.load(cache_dir / "labels.npy"),
+        sample_ids=np.load(cache_dir / "sample_ids.npy"),
+        sequence_ids=np.load(cache_dir / "sequence_ids.npy"),
+        cache_dir=cache_dir,
+    )

@@ -1,0 +1,238 @@
+"""DataModules over the studio's Parquet manifests, served from the uint8 memmap cache.
+
+Why it is fast: a batch is one fancy-index of the memmap with sorted indices (`__getitems__`),
+not `batch_size` item reads stitched by a collate function; workers receive only the memmap's
+path and numpy arrays. Images stay uint8 NHWC until they are on the device, where
+`on_after_batch_transfer` makes them float in [0, 1] — four times less to copy, and the permuted
+NHWC tensor is already channels_last in memory.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from lightning.pytorch import LightningDataModule
+from lightning.pytorch.trainer.states import TrainerFn
+from torch.utils.data import DataLoader, Dataset
+
+from stereo_lightning.data.cache import DataError, SplitArrays, load_split_arrays
+
+ALL_SPLITS = "all"
+
+
+class MemmapSplit(Dataset):
+    """One cached split. Items are dicts: image (uint8, H×W×C or T×H×W×C), target (3,)
+    float32 metres, sample_id, and the split's name."""
+
+    def __init__(self, arrays: SplitArrays, split: str):
+        self.images_path = arrays.images_path
+        self.labels = np.ascontiguousarray(arrays.labels, dtype=np.float32)
+        self.sample_ids = np.ascontiguousarray(arrays.sample_ids, dtype=np.int64)
+        self.split = split
+        self._images: np.ndarray | None = None
+
+    @property
+    def images(self) -> np.ndarray:
+        if self._images is None:  # opened lazily, so each worker maps the file itself
+            self._images = np.load(self.images_path, mmap_mode="r")
+        return self._images
+
+    def __getstate__(self) -> dict:
+        # A pickled memmap would carry its data; a worker gets the path and maps it.
+        return {**self.__dict__, "_images": None}
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    def __getitem__(self, index: int) -> dict:
+        return self.__getitems__([index])
+
+    def __getitems__(self, indices) -> dict:
+        # Sorted indices read the file front to back; order inside a batch does not matter.
+        order = np.sort(np.asarray(indices, dtype=np.int64))
+        return {
+            "image": torch.from_numpy(self.images[order]),
+            "target": torch.from_numpy(self.labels[order]),
+            "sample_id": torch.from_numpy(self.sample_ids[order]),
+            "split": self.split,
+        }
+
+
+def _batch_as_is(batch: dict) -> dict:
+    """The dataset already returns whole batches (module-level so workers can pickle it)."""
+    return batch
+
+
+def images_to_float(images: torch.Tensor) -> torch.Tensor:
+    """uint8 (..., H, W, C) → float32 (..., C, H, W) in [0, 1]; a view permute, so a 4-D batch
+    comes out channels_last in memory."""
+    dims = images.dim()
+    order = (*range(dims - 3), dims - 1, dims - 3, dims - 2)
+    return images.permute(*order).float().div_(255.0)
+
+
+class BaseDataModule(LightningDataModule):
+    """Shared loading for the stereo datasets: which splits, which size, how to batch.
+
+    Args:
+        root: dataset folder (holding manifest/ and dataset.json).
+        dataset_name: when given, the manifest must record this name.
+        size: (W, H) the images are resized to: the model's input size.
+        view: "diff" (|L − R|, the thesis's input), "left" or "right".
+        grayscale: one channel instead of three.
+        batch_size: samples per batch (per device under DDP).
+        num_workers: DataLoader worker processes; 0 (load in the training process) is fastest
+            on few cores because a batch is one memmap slice.
+        decode_workers: threads that decode PNGs while a cache is built (default: all cores).
+        train_split, val_split, test_split: manifest splits used by fit/validate/test.
+        predict_split: a split name, or "all" for every split of the manifest.
+    """
+
+    frames = 1
+    known_splits: tuple[str, ...] = ()
+
+    def __init__(
+        self,
+        root: str,
+        dataset_name: str | None = None,
+        size: tuple[int, int] = (320, 180),
+        view: str = "diff",
+        grayscale: bool = False,
+        batch_size: int = 16,
+        num_workers: int = 0,
+        decode_workers: int | None = None,
+        train_split: str = "train",
+        val_split: str = "val",
+        test_split: str = "test",
+        predict_split: str = "test",
+    ):
+        super().__init__()
+        self.save_hyperparameters()
+        for name, split in (
+            ("train_split", train_split),
+            ("val_split", val_split),
+            ("test_split", test_split),
+        ):
+            if split not in self.known_splits:
+                raise DataError(
+                    f"{name} {split!r} is not a split of {type(self).__name__} "
+                    f"({', '.join(self.known_splits)})"
+                )
+        if predict_split != ALL_SPLITS and predict_split not in self.known_splits:
+            raise DataError(
+                f"predict_split {predict_split!r} is not one of "
+                f"{', '.join((*self.known_splits, ALL_SPLITS))}"
+            )
+        if batch_size < 1:
+            raise DataError(f"batch_size must be at least 1, got {batch_size}")
+        self.root = Path(root)
+        self.dataset_name = dataset_name
+        self.size = (int(size[0]), int(size[1]))
+        self.view = view
+        self.grayscale = grayscale
+        self.batch_size = batch_size
+        self.num_workers = num_workers
+        self.decode_workers = decode_workers
+        self.train_split, self.val_split, self.test_split = train_split, val_split, test_split
+        self.predict_split = predict_split
+        self.datasets: dict[str, MemmapSplit] = {}
+
+    @property
+    def channels(self) -> int:
+        return 1 if self.grayscale else 3
+
+    def arrays(self, split: str) -> SplitArrays:
+        """The cached arrays of one split (built on first use)."""
+        return load_split_arrays(
+            self.root,
+            split,
+            size=self.size,
+            view=self.view,
+            grayscale=self.grayscale,
+            frames=self.frames,
+            dataset_name=self.dataset_name,
+            workers=self.decode_workers,
+        )
+
+    def splits_for(self, stage: str | None) -> list[str]:
+        if stage in ("fit", TrainerFn.FITTING):
+            return [self.train_split, self.val_split]
+        if stage in ("validate", TrainerFn.VALIDATING):
+            return [self.val_split]
+        if stage in ("test", TrainerFn.TESTING):
+            return [self.test_split]
+        if stage in ("predict", TrainerFn.PREDICTING):
+            return self.predict_splits()
+        return [self.train_split, self.val_split, self.test_split]
+
+    def predict_splits(self) -> list[str]:
+        if self.predict_split != ALL_SPLITS:
+            return [self.predict_split]
+        from stereo_lightning.studio.manifest import read_manifest
+
+        present = set(read_manifest(self.root, self.dataset_name, ["sample_id", "split"])["split"].to_pylist())
+        return [s for s in self.known_splits if s in present]
+
+    def prepare_data(self) -> None:
+        # Runs once per node before setup: build every cache the coming stage needs, so DDP
+        # ranks only open finished ones.
+        stage = self.trainer.state.fn if self.trainer is not None else None
+        for split in self.splits_for(stage):
+            self.arrays(split)
+
+    def setup(self, stage: str) -> None:
+        for split in self.splits_for(stage):
+            if split not in self.datasets:
+                self.datasets[split] = MemmapSplit(self.arrays(split), split)
+
+    def _loader(self, split: str, shuffle: bool) -> DataLoader:
+        if split not in self.datasets:
+            self.datasets[split] = MemmapSplit(self.arrays(split), split)
+        return DataLoader(
+            self.datasets[split],
+            batch_size=self.batch_size,
+            shuffle=shuffle,
+            num_workers=self.num_workers,
+            collate_fn=_batch_as_is,
+            persistent_workers=self.num_workers > 0,
+            pin_memory=torch.cuda.is_available(),
+        )
+
+    def train_dataloader(self) -> DataLoader:
+        return self._loader(self.train_split, shuffle=True)
+
+    def val_dataloader(self) -> DataLoader:
+        return self._loader(self.val_split, shuffle=False)
+
+    def test_dataloader(self) -> DataLoader:
+        return self._loader(self.test_split, shuffle=False)
+
+    def predict_dataloader(self) -> list[DataLoader]:
+        return [self._loader(split, shuffle=False) for split in self.predict_splits()]
+
+    def on_after_batch_transfer(self, batch: dict, dataloader_idx: int) -> dict:
+        if batch["image"].dtype == torch.uint8:
+            batch["image"] = images_to_float(batch["image"])
+        return batch
+
+
+class StereoPairDataModule(BaseDataModule):
+    """Single stereo pairs (the cnn-* datasets): batches of (N, C, H, W) difference images."""
+
+    frames = 1
+    known_splits = ("train", "val", "val_offline", "test", "holdout")
+
+
+class StereoSequenceDataModule(BaseDataModule):
+    """Sequences of `frames` pairs (the rnn-* datasets), grouped by sequence_id in
+    frame_index order: batches of (N, T, C, H, W); the target is the last frame's position."""
+
+    known_splits = ("train", "val", "test")
+
+    def __init__(self, root: str, frames: int = 4, **kwargs):
+        if frames < 2:
+            raise DataError(f"frames must be at least 2 for sequences, got {frames}")
+        self.frames = frames
+        super().__init__(root, **kwargs)

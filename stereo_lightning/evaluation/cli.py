@@ -1,0 +1,84 @@
+"""``python -m stereo_lightning.evaluation``: score prediction files against a dataset.
+
+    python -m stereo_lightning.evaluation --data datasets/X --out reports/X \\
+        --predictions runs/yolo/test.parquet classical.parquet --labels YOLO SGBM+ICP
+
+Each predictions file is a Parquet of ``sample_id, x_pred, y_pred, z_pred, x_true, y_true,
+z_true`` (and optionally ``latency_ms``), as the training CLI's ``predict`` and
+``python -m stereo_lightning.classical`` write. To score a checkpoint, run ``predict`` on it
+first; the Makefile's ``evaluate`` target chains the two.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from stereo_lightning.evaluation.dataset import (
+    DatasetError,
+    dataset_rig,
+    manifest_labels,
+    read_card,
+)
+from stereo_lightning.evaluation.metrics import DEFAULT_BAND_EDGES_M, bands_from_edges
+from stereo_lightning.evaluation.predictions import check_against_manifest, read_predictions
+from stereo_lightning.evaluation.report import REPORT_MARKDOWN, build_report, write_report
+from stereo_lightning.studio.manifest import manifest_dataset_name
+
+EXIT_INPUT_ERROR = 2
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m stereo_lightning.evaluation",
+        description="Report RMSE, per-axis RMSE, MAE, R², p95 and range bands of predictions.",
+    )
+    p.add_argument("--data", type=Path, required=True, help="dataset folder (manifest + card)")
+    p.add_argument("--out", type=Path, required=True, help="report folder (created)")
+    p.add_argument(
+        "--predictions", type=Path, nargs="+", required=True, help="prediction Parquet files"
+    )
+    p.add_argument("--labels", nargs="+", help="one name per predictions file (default: stem)")
+    p.add_argument(
+        "--bands",
+        type=float,
+        nargs="+",
+        default=list(DEFAULT_BAND_EDGES_M),
+        help="range band edges in metres of true x (default: 12 20 30 50)",
+    )
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        report_path = run(args)
+    except (DatasetError, ValueError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_INPUT_ERROR
+    print(f"wrote {report_path}")
+    return 0
+
+
+def run(args) -> Path:
+    labels = args.labels or [path.stem for path in args.predictions]
+    if len(labels) != len(args.predictions):
+        raise ValueError(
+            f"--labels names {len(labels)} model(s) for {len(args.predictions)} predictions file(s)"
+        )
+    if len(set(labels)) != len(labels):
+        raise ValueError("--labels must be distinct")
+    bands_from_edges(args.bands)  # refuse bad edges before reading anything
+    card = read_card(args.data)
+    rig = dataset_rig(args.data)
+    manifest = manifest_labels(args.data)
+    models = []
+    for path, label in zip(args.predictions, labels, strict=True):
+        predictions = read_predictions(path, label)
+        check_against_manifest(predictions, manifest, str(path))
+        models.append(predictions)
+    dataset = card.get("name") or manifest_dataset_name(args.data) or str(args.data)
+    report = build_report(models, rig, dataset, [str(p) for p in args.predictions], args.bands)
+    write_report(report, models, args.out)
+    return Path(args.out) / REPORT_MARKDOWN

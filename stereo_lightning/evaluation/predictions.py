@@ -1,0 +1,123 @@
+"""Prediction files: one Parquet per model, one row per sample.
+
+Columns, as the training CLI's ``predict`` writes them (``stereo_lightning.tasks.callbacks.
+PredictionWriter``) and ``python -m stereo_lightning.classical`` too: ``sample_id`` (int64, the
+manifest's), ``split``, ``x_pred``, ``y_pred``, ``z_pred`` (the model's estimate of the
+receiver's reference point, metres) and ``x_true``, ``y_true``, ``z_true``. An optional
+``latency_ms`` column holds the time each prediction took; the report then quotes its median
+and 95th percentile. Other columns are ignored.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from stereo_lightning.evaluation.dataset import DatasetError
+
+PREDICTED_COLUMNS = ("x_pred", "y_pred", "z_pred")
+TRUE_COLUMNS = ("x_true", "y_true", "z_true")
+MANIFEST_LABELS = ("x", "y", "z")
+REQUIRED_COLUMNS = ("sample_id", *PREDICTED_COLUMNS, *TRUE_COLUMNS)
+LATENCY_COLUMN = "latency_ms"
+#: Labels pass through float32 caches on their way to a prediction file.
+LABEL_TOLERANCE_M = 1e-3
+
+
+@dataclass(frozen=True)
+class Predictions:
+    label: str
+    sample_ids: np.ndarray  # (N,) int64
+    predicted: np.ndarray  # (N, 3)
+    true: np.ndarray  # (N, 3)
+    latency_ms: np.ndarray | None = None  # (N,)
+
+
+def predictions_table(
+    sample_ids, predicted, true, split=None, latency_ms=None, metadata=None, extra=None
+) -> pa.Table:
+    """The prediction file's table; ``split`` is one name or one per row, ``extra`` maps more
+    column names to arrays."""
+    predicted = np.asarray(predicted, dtype=float)
+    true = np.asarray(true, dtype=float)
+    sample_ids = np.asarray(sample_ids, dtype=np.int64)
+    columns = {"sample_id": pa.array(sample_ids)}
+    if split is not None:
+        names = np.broadcast_to(np.asarray(split, dtype=object), sample_ids.shape)
+        columns["split"] = pa.array(list(names), type=pa.string())
+    for k, name in enumerate(PREDICTED_COLUMNS):
+        columns[name] = pa.array(predicted[:, k])
+    for k, name in enumerate(TRUE_COLUMNS):
+        columns[name] = pa.array(true[:, k])
+    if latency_ms is not None:
+        columns[LATENCY_COLUMN] = pa.array(np.asarray(latency_ms, dtype=float))
+    for name, values in (extra or {}).items():
+        columns[name] = pa.array(np.asarray(values))
+    table = pa.table(columns)
+    if metadata:
+        table = table.replace_schema_metadata({k: str(v) for k, v in metadata.items()})
+    return table
+
+
+def read_predictions(path: Path, label: str) -> Predictions:
+    path = Path(path)
+    if not path.is_file():
+        raise DatasetError(f"{path}: no such predictions file")
+    try:
+        table = pq.read_table(path)
+    except (pa.ArrowInvalid, OSError) as error:
+        raise DatasetError(f"{path}: not a readable Parquet file ({error})") from error
+    missing = [name for name in REQUIRED_COLUMNS if name not in table.column_names]
+    if missing:
+        raise DatasetError(f"{path}: lacks column(s) {', '.join(missing)}")
+    if table.num_rows == 0:
+        raise DatasetError(f"{path}: no rows")
+
+    def column(name):
+        return table.column(name).to_numpy(zero_copy_only=False)
+
+    sample_ids = column("sample_id").astype(np.int64)
+    if len(np.unique(sample_ids)) != len(sample_ids):
+        raise DatasetError(f"{path}: sample_id has duplicates")
+    predicted = np.stack([column(n) for n in PREDICTED_COLUMNS], axis=1).astype(float)
+    true = np.stack([column(n) for n in TRUE_COLUMNS], axis=1).astype(float)
+    if not (np.all(np.isfinite(predicted)) and np.all(np.isfinite(true))):
+        raise DatasetError(f"{path}: NaN or infinite positions")
+    latency = None
+    if LATENCY_COLUMN in table.column_names:
+        latency = column(LATENCY_COLUMN).astype(float)
+    order = np.argsort(sample_ids)
+    return Predictions(
+        label,
+        sample_ids[order],
+        predicted[order],
+        true[order],
+        None if latency is None else latency[order],
+    )
+
+
+def check_against_manifest(predictions: Predictions, labels: dict[str, np.ndarray], source: str):
+    """Refuse predictions of another dataset: every sample_id must be in the manifest with the
+    same true position."""
+    ids = labels["sample_id"]
+    order = np.argsort(ids)
+    where = np.searchsorted(ids[order], predictions.sample_ids)
+    where = np.clip(where, 0, len(ids) - 1)
+    found = ids[order][where] == predictions.sample_ids
+    if not found.all():
+        first = predictions.sample_ids[~found][0]
+        raise DatasetError(
+            f"{source}: {int((~found).sum())} sample_id(s) not in the dataset's manifest "
+            f"(first: {first}); predictions of another dataset?"
+        )
+    manifest_true = np.stack([labels[a][order][where] for a in MANIFEST_LABELS], axis=1)
+    worst = np.max(np.abs(manifest_true - predictions.true))
+    if worst > LABEL_TOLERANCE_M:
+        raise DatasetError(
+            f"{source}: true positions differ from the manifest's by up to {worst:.3f} m; "
+            "predictions of another dataset?"
+        )

@@ -1,0 +1,203 @@
+"""The evaluation report: one JSON of every number, a Markdown summary and residual plots.
+
+``build_report`` is pure (arrays in, a JSON-able dict out); the writers turn that dict into
+files. Tables are in centimetres like the thesis's; the JSON keeps metres.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from stereo_lightning.evaluation.metrics import (
+    AXES,
+    DEFAULT_BAND_EDGES_M,
+    PERCENTILE,
+    band_metrics,
+    position_metrics,
+)
+from stereo_lightning.evaluation.predictions import Predictions
+from stereo_lightning.studio.camera import StereoRig
+
+REPORT_JSON = "report.json"
+REPORT_MARKDOWN = "report.md"
+
+
+def latency_summary(latency_ms: np.ndarray | None) -> dict | None:
+    if latency_ms is None or len(latency_ms) == 0:
+        return None
+    return {
+        "median_ms": float(np.median(latency_ms)),
+        "p95_ms": float(np.percentile(latency_ms, PERCENTILE)),
+        "mean_ms": float(np.mean(latency_ms)),
+    }
+
+
+def model_report(predictions: Predictions, rig: StereoRig | None, edges) -> dict:
+    focal = rig.focal_px if rig is not None else None
+    baseline = rig.baseline_m if rig is not None else None
+    return {
+        "label": predictions.label,
+        "overall": position_metrics(predictions.predicted, predictions.true),
+        "bands": band_metrics(predictions.predicted, predictions.true, edges, focal, baseline),
+        "latency": latency_summary(predictions.latency_ms),
+    }
+
+
+def build_report(
+    models: list[Predictions],
+    rig: StereoRig | None,
+    dataset: str,
+    sources: list[str] | None = None,
+    edges=DEFAULT_BAND_EDGES_M,
+) -> dict:
+    report = {
+        "dataset": dataset,
+        "band_edges_m": [float(e) for e in edges],
+        "rig": None
+        if rig is None
+        else {
+            "focal_px": rig.focal_px,
+            "baseline_m": rig.baseline_m,
+            "resolution": [rig.width, rig.height],
+        },
+        "models": [model_report(p, rig, edges) for p in models],
+    }
+    for entry, source in zip(report["models"], sources or [], strict=False):
+        entry["source"] = source
+    return report
+
+
+def _cm(value) -> str:
+    return "—" if value is None or not np.isfinite(value) else f"{100 * value:.2f}"
+
+
+def _num(value, digits=4) -> str:
+    return "—" if value is None or not np.isfinite(value) else f"{value:.{digits}f}"
+
+
+def markdown(report: dict) -> str:
+    lines = [f"# Evaluation on `{report['dataset']}`", ""]
+    rig = report["rig"]
+    if rig:
+        width, height = rig["resolution"]
+        lines += [
+            f"Rig: {width}×{height} px, f = {rig['focal_px']:.2f} px, B = {rig['baseline_m']} m. "
+            "Errors in cm; RMSE is of the Euclidean error (SPEC §6); disparity pixels convert "
+            "each sample's depth (x) error dZ at depth Z to f·B·dZ/Z² at the dataset's "
+            "resolution.",
+            "",
+        ]
+    else:
+        lines += ["The dataset card records no rig: no disparity-pixel figures.", ""]
+    lines += [
+        "| model | n | RMSE | RMSE x | RMSE y | RMSE z | MAE | p95 | R² | latency median / p95 (ms) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for model in report["models"]:
+        m = model["overall"]
+        latency = model["latency"]
+        timing = f"{latency['median_ms']:.1f} / {latency['p95_ms']:.1f}" if latency else "—"
+        lines.append(
+            f"| {model['label']} | {m['count']} | {_cm(m['rmse_m'])} | {_cm(m['rmse_x_m'])} | "
+            f"{_cm(m['rmse_y_m'])} | {_cm(m['rmse_z_m'])} | {_cm(m['mae_m'])} | "
+            f"{_cm(m['p95_m'])} | {_num(m['r2'])} | {timing} |"
+        )
+    lines += ["", "## By range band (true x)", ""]
+    header = "| model | band | n | RMSE | RMSE x | p95 |"
+    rule = "|---|---|---:|---:|---:|---:|"
+    if rig:
+        header += " depth error (px disparity, RMSE / p95) | 1 px of disparity (m, near–far) |"
+        rule += "---:|---:|"
+    lines += [header, rule]
+    for model in report["models"]:
+        for band in model["bands"]:
+            row = (
+                f"| {model['label']} | {band['band']} | {band['count']} | "
+                f"{_cm(band.get('rmse_m'))} | {_cm(band.get('rmse_x_m'))} | "
+                f"{_cm(band.get('p95_m'))} |"
+            )
+            if rig:
+                row += (
+                    f" {_num(band.get('disparity_rmse_px'), 3)} / "
+                    f"{_num(band.get('disparity_p95_px'), 3)} | "
+                    f"{band['pixel_m_at_low']:.2f}–{band['pixel_m_at_high']:.2f} |"
+                )
+            lines.append(row)
+    lines += ["", "## Residuals", ""]
+    for model in report["models"]:
+        lines.append(f"![{model['label']}]({residual_plot_name(model['label'])})")
+    return "\n".join(lines) + "\n"
+
+
+def residual_plot_name(label: str) -> str:
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in label)
+    return f"residuals_{safe}.png"
+
+
+def plot_residuals(predictions: Predictions, path: Path) -> None:
+    """Per axis: the residual against that axis's true value (top) and against range (bottom)."""
+    import matplotlib
+
+    matplotlib.use("agg")
+    import matplotlib.pyplot as plt
+
+    residual = predictions.predicted - predictions.true
+    figure, axes = plt.subplots(2, 3, figsize=(12, 6.5), constrained_layout=True)
+    for k, axis in enumerate(AXES):
+        for row, (against, name) in enumerate(
+            ((predictions.true[:, k], f"true {axis} (m)"), (predictions.true[:, 0], "range x (m)"))
+        ):
+            ax = axes[row, k]
+            ax.scatter(against, 100 * residual[:, k], s=4, alpha=0.5)
+            ax.axhline(0.0, color="k", linewidth=0.8)
+            ax.set_xlabel(name)
+            ax.set_ylabel(f"{axis} residual (cm)")
+            ax.grid(alpha=0.3)
+    figure.suptitle(f"{predictions.label}: predicted − true")
+    figure.savefig(path, dpi=100)
+    plt.close(figure)
+
+
+def _finite_or_null(value):
+    """Strict JSON has no NaN: an undefined number (R² of a constant axis) becomes null."""
+    if isinstance(value, dict):
+        return {k: _finite_or_null(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite_or_null(v) for v in value]
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
+
+
+def write_report(report: dict, models: list[Predictions], out: Path) -> list[Path]:
+    """Write report.json, report.md and one residual PNG per model into ``out``.
+
+    Each file goes to a temporary name first, so an interrupted run leaves the previous report
+    whole.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+
+    def commit(tmp: Path, final: Path):
+        os.replace(tmp, final)
+        written.append(final)
+
+    for predictions in models:
+        final = out / residual_plot_name(predictions.label)
+        tmp = final.with_name(f".{final.stem}.tmp-{os.getpid()}.png")
+        plot_residuals(predictions, tmp)
+        commit(tmp, final)
+    for name, text in (
+        (REPORT_JSON, json.dumps(_finite_or_null(report), indent=2, allow_nan=False) + "\n"),
+        (REPORT_MARKDOWN, markdown(report)),
+    ):
+        final = out / name
+        tmp = final.with_name(f".{name}.tmp-{os.getpid()}")
+        tmp.write_text(text)
+        commit(tmp, final)
+    return written

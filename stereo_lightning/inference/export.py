@@ -1,0 +1,133 @@
+"""ONNX export of any network of the registry (CNNs and CNN-LSTMs), checked against PyTorch.
+
+Uses the TorchScript-based exporter (``dynamo=False``): torch 2.13's default dynamo exporter
+needs the ``onnxscript`` package, which this environment does not install. Opset 17; the
+batch dimension stays dynamic; the architecture tag is written to the model's metadata
+(``architecture``), so a deployed file still says what it is.
+
+    python -m stereo_lightning.inference.export CHECKPOINT OUT.onnx [--opset 17] [--overwrite]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from stereo_lightning.models.errors import ModelError
+
+DEFAULT_OPSET = 17
+INPUT_NAME, OUTPUT_NAME = "difference_images", "position"
+
+
+class ExportError(ModelError):
+    """The exported graph is missing, would overwrite a file, or disagrees with PyTorch."""
+
+
+def example_input(model: nn.Module, batch: int = 1, seed: int = 0) -> torch.Tensor:
+    """A random input of the shape the model takes: (B, C, H, W) or (B, T, C, H, W)."""
+    generator = torch.Generator().manual_seed(seed)
+    return torch.rand((batch, *model.input_size), generator=generator)
+
+
+def export_onnx(
+    model: nn.Module,
+    path: str | os.PathLike,
+    *,
+    opset: int = DEFAULT_OPSET,
+    overwrite: bool = False,
+) -> Path:
+    """Write ``model`` as ONNX to ``path`` (via a temporary name, so a failed export leaves no
+    partial file and an existing one untouched unless ``overwrite``)."""
+    import onnx
+
+    path = Path(path)
+    if path.exists() and not overwrite:
+        raise ExportError(f"{path} exists; pass overwrite=True (--overwrite) to replace it")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(path.name + ".partial")
+    model = model.eval()
+    with torch.no_grad(), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the legacy exporter's deprecation notice
+        torch.onnx.export(
+            model,
+            (example_input(model),),
+            str(partial),
+            dynamo=False,
+            opset_version=opset,
+            input_names=[INPUT_NAME],
+            output_names=[OUTPUT_NAME],
+            dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}},
+        )
+    graph = onnx.load(str(partial))
+    onnx.checker.check_model(graph)
+    entry = graph.metadata_props.add()
+    entry.key, entry.value = "architecture", model.architecture
+    onnx.save(graph, str(partial))
+    partial.replace(path)
+    return path
+
+
+def onnx_architecture(path: str | os.PathLike) -> str | None:
+    import onnx
+
+    props = {p.key: p.value for p in onnx.load(str(path), load_external_data=False).metadata_props}
+    return props.get("architecture")
+
+
+def max_difference_to_torch(
+    model: nn.Module, path: str | os.PathLike, batch: int = 2, seed: int = 1
+) -> float:
+    """Largest |ONNX − PyTorch| over one random batch, in the output's units (metres)."""
+    import onnxruntime
+
+    session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    x = example_input(model, batch, seed)
+    (onnx_out,) = session.run(None, {INPUT_NAME: x.numpy()})
+    with torch.no_grad():
+        torch_out = model.eval()(x).numpy()
+    return float(np.max(np.abs(onnx_out - torch_out)))
+
+
+def export_and_check(
+    model: nn.Module,
+    path: str | os.PathLike,
+    *,
+    opset: int = DEFAULT_OPSET,
+    overwrite: bool = False,
+    atol: float = 1e-4,
+) -> float:
+    path = export_onnx(model, path, opset=opset, overwrite=overwrite)
+    difference = max_difference_to_torch(model, path)
+    if not difference <= atol:
+        raise ExportError(f"{path}: ONNX output differs from PyTorch by {difference:.3g} > {atol}")
+    return difference
+
+
+def main(argv: list[str] | None = None) -> int:
+    from stereo_lightning.models.registry import load_model
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("checkpoint", help="Lightning checkpoint or state-dict file")
+    parser.add_argument("out", help="where to write the .onnx file")
+    parser.add_argument("--opset", type=int, default=DEFAULT_OPSET)
+    parser.add_argument("--overwrite", action="store_true")
+    args = parser.parse_args(argv)
+    try:
+        model = load_model(args.checkpoint)
+        difference = export_and_check(model, args.out, opset=args.opset, overwrite=args.overwrite)
+    except ModelError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    print(f"{args.out}: {model.architecture}, max |ONNX − torch| = {difference:.2g}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

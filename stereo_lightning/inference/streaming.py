@@ -1,0 +1,153 @@
+"""The CNN-LSTM on a live stream: one CNN pass per new frame, not four.
+
+The batch model sees a window of the last T = 4 frames and runs each axis's LSTM from a zero
+state over it. Live, frame t closes the window that began at t − 3 and takes part in the
+windows that began at t − 2, t − 1 and t; each of those needs exactly one more LSTM step, with
+frame t's CNN output as its input. So the predictor keeps, per axis, the cell state of the
+T − 1 windows still open and their recurrent pre-activations W_hh·h, already multiplied out:
+
+    push(frame):  CNN(frame) → x_t (one value per axis)
+                  gates = W_hh·h (kept) + w_ih·x_t + b     for the T − 1 open windows
+                  gates = w_ih·x_t + b                      for the window opening now
+                  (a zero state needs no W_hh·h: the first step is element-wise only)
+                  → the closing window's h → Dense(1) per axis → Dense(3→3) → (x, y, z)
+    prepare():    W_hh·h for the T − 1 windows that stay open: one matrix product per axis
+                  with T − 1 columns (the three axes in one batched product), which reads
+                  each 8192×2048 weight matrix once instead of T − 1 times.
+
+``push`` runs ``prepare`` first if the caller did not, so results are the same either way; a
+caller with idle time between frames calls ``prepare()`` right after ``push`` and the next
+``push`` costs one CNN pass plus element-wise work. The arithmetic is the batch model's, so
+the output matches ``CNNLSTM`` on the same 4 frames (to float rounding; tested to 1e-5).
+
+``mode="window"`` is the plain alternative kept as a reference: a ring of the last 4 CNN
+outputs and the head re-run over the window (3 recurrent steps per axis per frame).
+``precision="bf16"`` stores the recurrent matrices in bfloat16 and runs the W_hh·h products
+in it (cell arithmetic stays float32): half the memory traffic, outputs no longer exact.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+
+import numpy as np
+import torch
+
+from stereo_lightning.inference.runtime import TorchCNNRunner
+from stereo_lightning.models.cnn_lstm import CNNLSTM
+from stereo_lightning.models.recurrent import lstm_gates_to_state
+from stereo_lightning.preprocessing import network_input
+
+PRECISIONS = {"fp32": torch.float32, "bf16": torch.bfloat16}
+MODES = ("pipelined", "window")
+
+CNNRunner = Callable[[np.ndarray | torch.Tensor], torch.Tensor]
+
+
+class StreamingCNNLSTM:
+    def __init__(
+        self,
+        model: CNNLSTM,
+        *,
+        mode: str = "pipelined",
+        precision: str = "fp32",
+        cnn_runner: CNNRunner | None = None,
+    ):
+        if mode not in MODES:
+            raise ValueError(f"unknown streaming mode {mode!r}; choose one of {', '.join(MODES)}")
+        if precision not in PRECISIONS:
+            raise ValueError(f"unknown precision {precision!r}; choose one of fp32, bf16")
+        model = model.eval()
+        self.mode, self.precision = mode, precision
+        self.steps = model.sequence_length
+        self.input_size = model.cnn.input_size
+        self.run_cnn = cnn_runner or TorchCNNRunner(model.cnn)
+        with torch.no_grad():
+            branches = list(model.head.axes.values())
+            self.hidden = model.hidden_size
+            # (axes, 4H, H) for bmm; the reduced-precision copy replaces, not joins, the fp32.
+            self.recurrent = torch.stack([b.lstm.weight_hh for b in branches]).to(
+                PRECISIONS[precision]
+            )
+            self.input_weight = torch.stack([b.lstm.weight_ih[:, 0] for b in branches])  # (3, 4H)
+            self.bias = torch.stack([b.lstm.bias for b in branches])  # (3, 4H)
+            self.readout_weight = torch.stack([b.readout.weight[0] for b in branches])  # (3, H)
+            self.readout_bias = torch.cat([b.readout.bias for b in branches])  # (3,)
+            self.mix_weight = model.head.mix.weight.detach().clone()
+            self.mix_bias = model.head.mix.bias.detach().clone()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the stream (e.g. after a gap in the frames)."""
+        axes, open_windows = 3, self.steps - 1
+        self.frames_seen = 0
+        self.recent_positions: deque[torch.Tensor] = deque(maxlen=self.steps)  # CNN outputs
+        # Windows that have consumed 1, 2, …, T − 1 frames (oldest last). Zeros before the
+        # stream has filled them: a zero cell state and a zero W_hh·h are the zero LSTM state.
+        self.open_cells = torch.zeros(axes, open_windows, self.hidden)
+        self.open_recurrent = torch.zeros(axes, open_windows, 4 * self.hidden)
+        self._hidden_awaiting_product: torch.Tensor | None = None
+
+    # ------------------------------------------------------------------ public
+
+    def push(self, image: np.ndarray | torch.Tensor) -> np.ndarray | None:
+        """One (C, H, W) difference image → (x, y, z) of this frame, or None while fewer than
+        T frames have arrived."""
+        with torch.inference_mode():
+            position = self.run_cnn(image).to(torch.float32)
+            self.recent_positions.append(position)
+            self.frames_seen += 1
+            if self.mode == "window":
+                if self.frames_seen < self.steps:
+                    return None
+                return self._head_over_window(torch.stack(list(self.recent_positions))).numpy()
+            return self._advance(position)
+
+    def push_pair(self, left: np.ndarray, right: np.ndarray) -> np.ndarray | None:
+        """Left and right H×W×3 uint8 images of any size → ``push`` of their difference image,
+        preprocessed exactly as in training."""
+        _, height, width = self.input_size
+        return self.push(network_input(left, right, height, width))
+
+    def prepare(self) -> None:
+        """The recurrent products the next frame needs (pipelined mode; idempotent)."""
+        hidden = self._hidden_awaiting_product
+        if hidden is None:
+            return
+        with torch.inference_mode():
+            self.open_recurrent = self._recurrent_product(hidden)
+        self._hidden_awaiting_product = None
+
+    # ------------------------------------------------------------------ internals
+
+    def _recurrent_product(self, hidden: torch.Tensor) -> torch.Tensor:
+        """(3, n, H) hidden states → (3, n, 4H) W_hh·h, one batched product over the axes."""
+        product = torch.bmm(hidden.to(self.recurrent.dtype), self.recurrent.transpose(1, 2))
+        return product.to(torch.float32)
+
+    def _readout(self, final_hidden: torch.Tensor) -> torch.Tensor:
+        per_axis = (self.readout_weight * final_hidden).sum(-1) + self.readout_bias
+        return torch.addmv(self.mix_bias, self.mix_weight, per_axis)
+
+    def _advance(self, position: torch.Tensor) -> np.ndarray | None:
+        self.prepare()
+        input_part = self.input_weight * position[:, None] + self.bias  # (3, 4H)
+        hidden, cells = lstm_gates_to_state(
+            self.open_recurrent + input_part[:, None, :], self.open_cells
+        )
+        new_hidden, new_cell = lstm_gates_to_state(input_part[:, None, :], None)
+        output = self._readout(hidden[:, -1]) if self.frames_seen >= self.steps else None
+        # Every open window moves one along; the closing one leaves, the new one enters.
+        self.open_cells = torch.cat([new_cell, cells[:, :-1]], dim=1)
+        self._hidden_awaiting_product = torch.cat([new_hidden, hidden[:, :-1]], dim=1)
+        return None if output is None else output.numpy()
+
+    def _head_over_window(self, positions: torch.Tensor) -> torch.Tensor:
+        """(T, 3) CNN outputs → (3,): the head from a zero state over the window."""
+        input_parts = self.input_weight * positions[:, :, None] + self.bias  # (T, 3, 4H)
+        hidden, cell = lstm_gates_to_state(input_parts[0], None)
+        for step in range(1, positions.shape[0]):
+            recurrent = self._recurrent_product(hidden[:, None, :])[:, 0]
+            hidden, cell = lstm_gates_to_state(recurrent + input_parts[step], cell)
+        return self._readout(hidden)

@@ -1,0 +1,422 @@
+"""Render configs: YAML -> frozen, validated, nested dataclasses.
+
+The schema is /work/notes/config_contract.md: every key has a default, an unknown key is an
+error, and attribute access mirrors the YAML (``config.scene.ground.depth_below_m``). Every
+problem raises ConfigError whose message starts with the dotted key, so the command line can
+print it as the one line that explains a refusal.
+
+``splits`` is the one mapping that is replaced as a whole rather than merged: a YAML that names
+``{train, holdout, test}`` means those three splits and no others (missing names count 0).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+ASSET_DIR = REPO_ROOT / "blend_assets"
+
+KINDS = ("sphere_grid", "single", "sequence")
+SUBJECTS = ("receiver", "sphere")
+ENGINES = ("workbench", "cycles")
+TRAJECTORY_VARIANTS = ("12-50", "12-20")
+PROCEDURAL = "procedural"
+MODEL_SUFFIXES = (".blend", ".glb", ".gltf", ".obj", ".fbx")
+TEXTURE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr", ".hdr", ".webp")
+_NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
+
+
+class ConfigError(ValueError):
+    """A config that cannot be rendered; the message names the dotted key and the value."""
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    hfov_deg: float = 90.0
+    resolution: tuple[int, int] = (640, 360)  # width, height in pixels
+    baseline_m: float = 2.0
+
+
+@dataclass(frozen=True)
+class SphereGridConfig:
+    x_start_m: float = 20.0
+    x_stop_m: float = 44.0
+    step_m: float = 4.0
+
+
+@dataclass(frozen=True)
+class TrajectoryConfig:
+    variant: str = "12-50"
+
+
+@dataclass(frozen=True)
+class SamplingConfig:
+    x_range_m: tuple[float, float] = (12.0, 20.0)
+    rotation_noise_deg: float = 0.0
+    sphere_grid: SphereGridConfig = field(default_factory=SphereGridConfig)
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+
+
+@dataclass(frozen=True)
+class SplitsConfig:
+    """Split sizes at the thesis size; at any other size the same fractions are used."""
+
+    train: int = 30338
+    val: int = 5353
+    val_offline: int = 6299
+    test: int = 4666
+    holdout: int = 0
+
+    def counts(self) -> dict[str, int]:
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+    @property
+    def thesis_size(self) -> int:
+        return sum(self.counts().values())
+
+
+@dataclass(frozen=True)
+class ReceiverConfig:
+    model: str = PROCEDURAL
+    scale: float = 1.0
+    rotation_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    reference_point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    object_name: str | None = None
+
+
+@dataclass(frozen=True)
+class GroundConfig:
+    enabled: bool = True
+    depth_below_m: float = 1000.0
+    size_m: float = 40000.0
+    texture: str = PROCEDURAL
+    texture_seed: int = 7
+
+
+@dataclass(frozen=True)
+class SunConfig:
+    elevation_deg: float = 55.0
+    azimuth_deg: float = 30.0
+    strength: float = 3.0
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    subject: str = "receiver"
+    sphere_radius_m: float = 1.0
+    sphere_color: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    receiver: ReceiverConfig = field(default_factory=ReceiverConfig)
+    boom: bool = False
+    ground: GroundConfig = field(default_factory=GroundConfig)
+    sun: SunConfig = field(default_factory=SunConfig)
+    sky_color: tuple[float, float, float] = (0.45, 0.62, 0.85)
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    engine: str = "workbench"
+    cycles_samples: int = 16
+    depth: bool = False
+    mask: bool = False
+
+
+@dataclass(frozen=True)
+class StudioConfig:
+    name: str = "unnamed"
+    seed: int | None = None  # None: the command line draws one and records it in the card
+    count: int = 1
+    kind: str = "single"
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    sampling: SamplingConfig = field(default_factory=SamplingConfig)
+    splits: SplitsConfig = field(default_factory=SplitsConfig)
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    render: RenderConfig = field(default_factory=RenderConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        return to_plain(self)
+
+    def degradations(self) -> list[str]:
+        """The visual degradations of the thesis this dataset carries (a manifest column)."""
+        found = []
+        if self.scene.ground.enabled:
+            found.append("ground")
+        if self.scene.boom:
+            found.append("boom")
+        if self.sampling.rotation_noise_deg > 0:
+            found.append("rotation")
+        return found
+
+
+# ---------------------------------------------------------------------------------------------
+# Loading
+
+
+def load_config(path: Path | str, overrides: dict[str, Any] | None = None) -> StudioConfig:
+    """Read a YAML file, apply command-line overrides (dotted keys), validate everything."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"config file not found: {path}")
+    try:
+        raw = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as error:
+        raise ConfigError(f"{path}: not valid YAML ({str(error).splitlines()[0]})") from None
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{path}: the top level must be a mapping, not {type(raw).__name__}")
+    return config_from_dict(raw, overrides)
+
+
+def config_from_dict(raw: dict[str, Any], overrides: dict[str, Any] | None = None) -> StudioConfig:
+    raw = _with_overrides(raw, overrides or {})
+    config = _build(StudioConfig, raw, prefix="")
+    _validate(config)
+    return config
+
+
+def with_overrides(config: StudioConfig, overrides: dict[str, Any]) -> StudioConfig:
+    """A validated copy of ``config`` with dotted-key overrides applied."""
+    return config_from_dict(config.to_dict(), overrides)
+
+
+def parse_resolution(text: str) -> tuple[int, int]:
+    match = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
+    if not match:
+        raise ConfigError(f"camera.resolution: expected WIDTHxHEIGHT such as 320x180, got {text!r}")
+    return int(match.group(1)), int(match.group(2))
+
+
+def _with_overrides(raw: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    merged = _deep_copy(raw)
+    for dotted, value in overrides.items():
+        if value is None:
+            continue
+        node = merged
+        *parents, leaf = dotted.split(".")
+        for part in parents:
+            child = node.get(part)
+            if child is None:
+                child = node[part] = {}
+            if not isinstance(child, dict):
+                raise ConfigError(f"{dotted}: cannot override inside a non-mapping {part!r}")
+            node = child
+        node[leaf] = value
+    return merged
+
+
+def _deep_copy(value):
+    if isinstance(value, dict):
+        return {key: _deep_copy(item) for key, item in value.items()}
+    if isinstance(value, list):
+        return [_deep_copy(item) for item in value]
+    return value
+
+
+def _build(cls, raw: Any, prefix: str):
+    """Construct dataclass ``cls`` from a mapping, type-checking each leaf."""
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{prefix.rstrip('.') or 'config'}: expected a mapping, got {raw!r}")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    for key in raw:
+        if key not in names:
+            raise ConfigError(f"{prefix}{key}: unknown config key")
+    values = {}
+    for f in dataclasses.fields(cls):
+        if f.name not in raw:
+            continue
+        key = prefix + f.name
+        kind = hints[f.name]
+        if dataclasses.is_dataclass(kind):
+            if kind is SplitsConfig:
+                # Replaced as a whole: the named splits and no others.
+                defaults = {name: 0 for name in names_of(SplitsConfig)}
+                sub = raw[f.name]
+                if not isinstance(sub, dict):
+                    raise ConfigError(f"{key}: expected a mapping of split sizes, got {sub!r}")
+                values[f.name] = _build(kind, {**defaults, **sub}, key + ".")
+            else:
+                values[f.name] = _build(kind, raw[f.name], key + ".")
+        else:
+            values[f.name] = _coerce(kind, raw[f.name], key)
+    return cls(**values)
+
+
+def names_of(cls) -> list[str]:
+    return [f.name for f in dataclasses.fields(cls)]
+
+
+def _coerce(kind, value, key: str):
+    origin = typing.get_origin(kind)
+    args = typing.get_args(kind)
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        (inner,) = [arg for arg in args if arg is not type(None)]
+        return _coerce(inner, value, key)
+    if origin is tuple:
+        if not isinstance(value, list | tuple) or len(value) != len(args):
+            raise ConfigError(f"{key}: expected a list of {len(args)} numbers, got {value!r}")
+        return tuple(_coerce(arg, item, key) for arg, item in zip(args, value, strict=True))
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key}: expected true or false, got {value!r}")
+        return value
+    if kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key}: expected an integer, got {value!r}")
+        return value
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{key}: expected a number, got {value!r}")
+        if value != value or value in (float("inf"), float("-inf")):
+            raise ConfigError(f"{key}: expected a finite number, got {value!r}")
+        return float(value)
+    if kind is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key}: expected a string, got {value!r}")
+        return value
+    raise TypeError(f"config field {key} has an unsupported type {kind}")
+
+
+# ---------------------------------------------------------------------------------------------
+# Validation: ranges and cross-field rules
+
+
+def _fail(key: str, value: Any, why: str):
+    raise ConfigError(f"{key}: {why} (got {value!r})")
+
+
+def _positive(key: str, value: float):
+    if not value > 0:
+        _fail(key, value, "must be > 0")
+
+
+def _unit_colour(key: str, colour: tuple[float, ...]):
+    if not all(0.0 <= c <= 1.0 for c in colour):
+        _fail(key, list(colour), "each channel must lie in [0, 1]")
+
+
+def _validate(config: StudioConfig) -> None:
+    if not _NAME_PATTERN.match(config.name):
+        _fail("name", config.name, "must be letters, digits, '.', '_' or '-'")
+    if config.seed is not None and not 0 <= config.seed < 2**63:
+        _fail("seed", config.seed, "must lie in [0, 2**63)")
+    _positive("count", config.count)
+    if config.kind not in KINDS:
+        _fail("kind", config.kind, f"must be one of {', '.join(KINDS)}")
+
+    camera = config.camera
+    if not 0.0 < camera.hfov_deg < 180.0:
+        _fail("camera.hfov_deg", camera.hfov_deg, "must lie in (0, 180)")
+    if min(camera.resolution) <= 0:
+        _fail("camera.resolution", list(camera.resolution), "width and height must be > 0")
+    _positive("camera.baseline_m", camera.baseline_m)
+
+    sampling = config.sampling
+    low, high = sampling.x_range_m
+    if not low > 0:
+        _fail("sampling.x_range_m", list(sampling.x_range_m), "the nearer end must be > 0")
+    if low > high:
+        _fail("sampling.x_range_m", list(sampling.x_range_m), "min must not exceed max")
+    if not 0.0 <= sampling.rotation_noise_deg <= 90.0:
+        _fail("sampling.rotation_noise_deg", sampling.rotation_noise_deg, "must lie in [0, 90]")
+    grid = sampling.sphere_grid
+    _positive("sampling.sphere_grid.x_start_m", grid.x_start_m)
+    _positive("sampling.sphere_grid.step_m", grid.step_m)
+    if grid.x_stop_m < grid.x_start_m:
+        _fail("sampling.sphere_grid.x_stop_m", grid.x_stop_m, "must not be below x_start_m")
+    if sampling.trajectory.variant not in TRAJECTORY_VARIANTS:
+        _fail(
+            "sampling.trajectory.variant",
+            sampling.trajectory.variant,
+            f"must be one of {', '.join(TRAJECTORY_VARIANTS)}",
+        )
+
+    for name, size in config.splits.counts().items():
+        if size < 0:
+            _fail(f"splits.{name}", size, "must be >= 0")
+    if config.splits.thesis_size <= 0:
+        _fail("splits", config.splits.counts(), "at least one split must be > 0")
+
+    scene = config.scene
+    if scene.subject not in SUBJECTS:
+        _fail("scene.subject", scene.subject, f"must be one of {', '.join(SUBJECTS)}")
+    if config.kind == "sphere_grid" and scene.subject != "sphere":
+        _fail("scene.subject", scene.subject, "kind sphere_grid needs subject sphere")
+    _positive("scene.sphere_radius_m", scene.sphere_radius_m)
+    _unit_colour("scene.sphere_color", scene.sphere_color)
+    _unit_colour("scene.sky_color", scene.sky_color)
+    _positive("scene.receiver.scale", scene.receiver.scale)
+    _check_asset_name("scene.receiver.model", scene.receiver.model, MODEL_SUFFIXES)
+    ground = scene.ground
+    _positive("scene.ground.depth_below_m", ground.depth_below_m)
+    _positive("scene.ground.size_m", ground.size_m)
+    _check_asset_name("scene.ground.texture", ground.texture, TEXTURE_SUFFIXES)
+    if not -90.0 <= scene.sun.elevation_deg <= 90.0:
+        _fail("scene.sun.elevation_deg", scene.sun.elevation_deg, "must lie in [-90, 90]")
+    if scene.sun.strength < 0:
+        _fail("scene.sun.strength", scene.sun.strength, "must be >= 0")
+
+    if config.render.engine not in ENGINES:
+        _fail("render.engine", config.render.engine, f"must be one of {', '.join(ENGINES)}")
+    _positive("render.cycles_samples", config.render.cycles_samples)
+
+
+def _check_asset_name(key: str, value: str, suffixes: tuple[str, ...]):
+    if value == PROCEDURAL:
+        return
+    if Path(value).suffix.lower() not in suffixes:
+        _fail(key, value, f"must be {PROCEDURAL!r} or a file ending in {', '.join(suffixes)}")
+
+
+# ---------------------------------------------------------------------------------------------
+# Assets and plain forms
+
+
+def asset_path(value: str, key: str = "asset") -> Path:
+    """Resolve an asset named in a config: absolute, else the repo root, then blend_assets/."""
+    path = Path(value).expanduser()
+    candidates = [path] if path.is_absolute() else [REPO_ROOT / path, ASSET_DIR / path]
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate
+    where = " or ".join(str(c) for c in candidates)
+    raise ConfigError(f"{key}: asset file not found: {value!r} (looked for {where})")
+
+
+def check_assets(config: StudioConfig) -> None:
+    """Every file the scene will load exists (only for the subject and ground actually used)."""
+    scene = config.scene
+    if scene.subject == "receiver" and scene.receiver.model != PROCEDURAL:
+        asset_path(scene.receiver.model, "scene.receiver.model")
+    if scene.ground.enabled and scene.ground.texture != PROCEDURAL:
+        asset_path(scene.ground.texture, "scene.ground.texture")
+
+
+def to_plain(value):
+    """Dataclasses -> dicts, tuples -> lists: the JSON/YAML form recorded in the card."""
+    if dataclasses.is_dataclass(value):
+        return {f.name: to_plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, tuple | list):
+        return [to_plain(item) for item in value]
+    return value
+
+
+def first_difference(a: Any, b: Any, prefix: str = "") -> str | None:
+    """The first dotted key where two plain config forms differ, or None if they agree."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        for key in sorted(set(a) | set(b)):
+            found = first_difference(a.get(key), b.get(key), f"{prefix}{key}.")
+            if found is not None:
+                return found
+        return None
+    return None if a == b else prefix.rstrip(".")

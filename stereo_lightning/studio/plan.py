@@ -1,0 +1,141 @@
+"""The plan: every frame of a dataset decided from the config and the seed alone, before any
+rendering. Renderers only execute rows of it, so a row does not depend on which shard or worker
+renders it, or on whether the run was resumed.
+
+A *sequence* is the unit of sharding and splitting: four frames for ``kind: sequence``, one
+frame otherwise (then sequence_id == sample_id).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow as pa
+
+from stereo_lightning.studio import seeding
+from stereo_lightning.studio.camera import StereoRig
+from stereo_lightning.studio.config import StudioConfig
+from stereo_lightning.studio.manifest import SCHEMA, schema_for
+from stereo_lightning.studio.samplers import (
+    SamplingError,
+    sample_rotation,
+    sample_single_position,
+    sphere_grid,
+    visibility_for,
+)
+from stereo_lightning.studio.splits import assign_splits
+from stereo_lightning.studio.trajectories import VARIANTS, sample_trajectory
+
+IMAGE_DIR = "images"
+PATH_COLUMNS = (
+    "left_path",
+    "right_path",
+    "left_depth_path",
+    "right_depth_path",
+    "left_mask_path",
+    "right_mask_path",
+)
+
+
+def frames_per_sequence(config: StudioConfig) -> int:
+    if config.kind == "sequence":
+        return len(VARIANTS[config.sampling.trajectory.variant].times_s)
+    return 1
+
+
+def shard_sequences(total: int, shard_index: int, shard_count: int) -> np.ndarray:
+    """Sequence ids of shard I of N: every N-th sequence starting at I. The shards partition
+    the dataset and each one gets a fair mix of splits and distances."""
+    if not 0 <= shard_index < shard_count:
+        raise ValueError(f"shard {shard_index}/{shard_count}: need 0 <= I < N")
+    return np.arange(shard_index, total, shard_count, dtype=np.int64)
+
+
+def frame_paths(sequence_id: int, frame_index: int, depth: bool, mask: bool) -> dict:
+    """Relative paths of one frame's files; None for the outputs that are not rendered."""
+    stem = f"{IMAGE_DIR}/{sequence_id:06d}/{frame_index:02d}"
+    return {
+        "left_path": f"{stem}-left.png",
+        "right_path": f"{stem}-right.png",
+        "left_depth_path": f"{stem}-left-depth.exr" if depth else None,
+        "right_depth_path": f"{stem}-right-depth.exr" if depth else None,
+        "left_mask_path": f"{stem}-left-mask.png" if mask else None,
+        "right_mask_path": f"{stem}-right-mask.png" if mask else None,
+    }
+
+
+def sphere_positions(config: StudioConfig, rig: StereoRig, seed: int) -> np.ndarray:
+    """The grid points the dataset uses: the whole grid in sweep order, or, when ``count`` is
+    smaller, a seeded subset of it kept in sweep order."""
+    grid = sphere_grid(rig, config.sampling.sphere_grid, config.scene.sphere_radius_m)
+    if config.count > len(grid):
+        raise SamplingError(
+            f"count: {config.count} exceeds the {len(grid)} points of the sphere grid"
+        )
+    if config.count == len(grid):
+        return grid
+    chosen = seeding.generator(seed, 0, seeding.SUBSET).permutation(len(grid))[: config.count]
+    return grid[np.sort(chosen)]
+
+
+def build_plan(config: StudioConfig, sequences=None) -> pa.Table:
+    """Manifest rows (sorted by sample_id) of the given sequence ids, or of all of them."""
+    if config.seed is None:
+        raise ValueError("build_plan needs a resolved seed (the command line draws one)")
+    seed = config.seed
+    total = config.count
+    ids = np.arange(total) if sequences is None else np.unique(np.asarray(sequences, np.int64))
+    if ids.size and (ids[0] < 0 or ids[-1] >= total):
+        raise ValueError(f"sequence ids must lie in [0, {total})")
+    rig = StereoRig.from_config(config.camera)
+    frames = frames_per_sequence(config)
+    split_of = assign_splits(seed, config.splits, total)
+    noise = config.sampling.rotation_noise_deg
+    x_range = config.sampling.x_range_m
+
+    if config.kind == "sphere_grid":
+        grid = sphere_positions(config, rig, seed)
+    else:
+        visibility = visibility_for(config, rig)
+    variant = VARIANTS[config.sampling.trajectory.variant]
+
+    columns = {name: [] for name in SCHEMA.names}
+    degradations = config.degradations()
+    for sequence_id in ids.tolist():
+        rotation = sample_rotation(seed, sequence_id, noise)
+        if config.kind == "sphere_grid":
+            times, positions = np.zeros(1), grid[sequence_id][None]
+        elif config.kind == "single":
+            position = sample_single_position(seed, sequence_id, x_range, rotation, rig, visibility)
+            times, positions = np.zeros(1), position[None]
+        else:
+            trajectory = sample_trajectory(
+                seed, sequence_id, variant, x_range, rotation, rig, visibility
+            )
+            times, positions = trajectory.times_s, trajectory.positions
+        for frame_index in range(frames):
+            columns["sample_id"].append(sequence_id * frames + frame_index)
+            columns["sequence_id"].append(sequence_id)
+            columns["frame_index"].append(frame_index)
+            columns["time"].append(float(times[frame_index]))
+            for axis, value in zip("xyz", positions[frame_index], strict=True):
+                columns[axis].append(float(value))
+            for name, value in zip(("roll", "pitch", "yaw"), rotation, strict=True):
+                columns[name].append(float(value))
+            columns["split"].append(split_of[sequence_id])
+            paths = frame_paths(sequence_id, frame_index, config.render.depth, config.render.mask)
+            for name, value in paths.items():
+                columns[name].append(value)
+            columns["degradations"].append(list(degradations))
+    return pa.Table.from_pydict(columns, schema=schema_for(config.name))
+
+
+def split_counts(config: StudioConfig) -> dict[str, dict[str, int]]:
+    """Sequences and frames per split of the whole dataset (for the card)."""
+    names, counts = np.unique(
+        assign_splits(config.seed, config.splits, config.count).astype(str), return_counts=True
+    )
+    frames = frames_per_sequence(config)
+    return {
+        str(name): {"sequences": int(n), "frames": int(n) * frames}
+        for name, n in zip(names, counts, strict=True)
+    }

@@ -1,0 +1,188 @@
+"""`python -m stereo_lightning.svr fit|predict`: bad input is one line on stderr and exit 2."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from stereo_lightning.studio.manifest import TEST, ManifestError
+from stereo_lightning.svr.data import DEFAULT_VIEW, VIEWS
+from stereo_lightning.svr.search import Grid, SearchError
+
+PROG = "python -m stereo_lightning.svr"
+DEFAULT_GRID = Grid()
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    def error(self, message):
+        raise SystemExit(_fail(f"{self.prog}: {message}", 2))
+
+
+def _fail(message: str, status: int) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return status
+
+
+def _list_of(kind, allowed=None):
+    """A comma-separated option; 'none' stands for None where a value may be absent."""
+
+    def parse(text: str):
+        values = []
+        for item in text.split(","):
+            item = item.strip()
+            if item.lower() == "none" and kind is float:
+                values.append(None)
+                continue
+            try:
+                value = kind(item)
+            except ValueError:
+                raise argparse.ArgumentTypeError(f"{item!r} is not a {kind.__name__}") from None
+            if allowed is not None and value not in allowed:
+                raise argparse.ArgumentTypeError(f"{item!r} is not one of {', '.join(allowed)}")
+            values.append(value)
+        return tuple(values)
+
+    return parse
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not WxH, e.g. 640x360") from None
+    if width < 1 or height < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: width and height must be positive")
+    return width, height
+
+
+def _joined(values) -> str:
+    return ",".join(
+        "none" if v is None else f"{v:g}" if isinstance(v, float) else str(v) for v in values
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _OneLineParser(prog=PROG, description=__doc__)
+    jobs = parser.add_subparsers(dest="job", required=True, parser_class=_OneLineParser)
+
+    fit = jobs.add_parser("fit", help="search the grid, retrain the winner, test and report")
+    fit.add_argument("--data", type=Path, required=True, help="dataset root (datasets/sphere)")
+    fit.add_argument("--out", type=Path, required=True, help="new run folder (runs/svr/<name>)")
+    fit.add_argument(
+        "--view",
+        choices=VIEWS,
+        default=DEFAULT_VIEW,
+        help="image fed to HOG: left (thesis), right, or diff = |L-R|",
+    )
+    fit.add_argument(
+        "--size",
+        type=_size,
+        default=None,
+        help="WxH the images are resized to (default: the card's resolution)",
+    )
+    g = DEFAULT_GRID
+    fit.add_argument(
+        "--colours",
+        type=_list_of(str, ("gray", "rgb")),
+        default=g.colours,
+        help=f"default {_joined(g.colours)}",
+    )
+    fit.add_argument(
+        "--pca",
+        type=_list_of(float),
+        default=g.pca,
+        help=f"fractions of variance kept, none = no PCA; default {_joined(g.pca)}",
+    )
+    fit.add_argument("--C", type=_list_of(float), default=g.C, help=f"default {_joined(g.C)}")
+    fit.add_argument(
+        "--kernels",
+        type=_list_of(str, ("rbf", "linear")),
+        default=g.kernels,
+        help=f"default {_joined(g.kernels)}",
+    )
+    fit.add_argument(
+        "--cells",
+        type=_list_of(int),
+        default=g.cell_sizes,
+        help=f"HOG cell sizes (px); default {_joined(g.cell_sizes)}",
+    )
+    fit.add_argument(
+        "--bins",
+        type=_list_of(int),
+        default=g.bins,
+        help=f"HOG orientation bins; default {_joined(g.bins)}",
+    )
+    fit.add_argument(
+        "--blocks",
+        type=_list_of(int),
+        default=g.blocks,
+        help=f"HOG cells per block side; default {_joined(g.blocks)}",
+    )
+    fit.add_argument(
+        "--families",
+        type=_list_of(str, ("svr", "linear")),
+        default=g.families,
+        help=f"model families; default {_joined(g.families)}",
+    )
+    fit.add_argument(
+        "--overfit-ratio",
+        type=float,
+        default=10.0,
+        help="remove a winner whose holdout RMSE >= this x its train RMSE",
+    )
+    fit.add_argument("--max-searches", type=int, default=20)
+    fit.add_argument("--factor", type=int, default=3, help="halving factor")
+    fit.add_argument("--seed", type=int, default=0)
+    fit.add_argument("--jobs", type=int, default=2, help="worker processes")
+
+    predict = jobs.add_parser("predict", help="predictions of a saved fit as Parquet")
+    predict.add_argument("--model", type=Path, required=True, help="run folder or model.joblib")
+    predict.add_argument("--data", type=Path, required=True)
+    predict.add_argument("--split", default=TEST)
+    predict.add_argument("--out", type=Path, required=True, help="new .parquet file")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from stereo_lightning.svr.runs import InputError, fit, predict
+
+    try:
+        if args.job == "fit":
+            if args.overfit_ratio <= 1 or args.max_searches < 1 or args.factor < 2:
+                raise InputError("--overfit-ratio must be > 1, --max-searches >= 1, --factor >= 2")
+            if args.jobs < 1:
+                raise InputError("--jobs must be at least 1")
+            try:
+                grid = Grid(
+                    colours=args.colours,
+                    pca=args.pca,
+                    C=args.C,
+                    kernels=args.kernels,
+                    cell_sizes=args.cells,
+                    bins=args.bins,
+                    blocks=args.blocks,
+                    families=args.families,
+                )
+            except ValueError as error:
+                raise InputError(str(error)) from None
+            fit(
+                args.data,
+                args.out,
+                grid,
+                view=args.view,
+                size=args.size,
+                seed=args.seed,
+                n_jobs=args.jobs,
+                overfit_ratio=args.overfit_ratio,
+                max_searches=args.max_searches,
+                factor=args.factor,
+            )
+        else:
+            predict(args.model, args.data, args.split, args.out)
+    except (InputError, ManifestError) as error:  # DataError is a ManifestError
+        return _fail(str(error), 2)
+    except SearchError as error:
+        return _fail(str(error), 1)
+    return 0

@@ -1,0 +1,91 @@
+"""What a fitted run leaves beside its model: the JSON report, residual plots (thesis fig. 5),
+TensorBoard scalars, text and figures, and prediction tables."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from stereo_lightning.svr.metrics import AXES
+
+
+def write_json(data: dict, path: Path) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(json.dumps(data, indent=2, default=_jsonable) + "\n")
+    os.replace(tmp, path)
+
+
+def _jsonable(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"not JSON-serialisable: {type(value).__name__}")
+
+
+def write_predictions(
+    path: Path, sample_ids: np.ndarray, true: np.ndarray, predicted: np.ndarray
+) -> None:
+    """Parquet with sample_id, x/y/z (true) and x_pred/y_pred/z_pred, metres."""
+    columns = {"sample_id": pa.array(np.asarray(sample_ids, dtype=np.int64))}
+    for i, axis in enumerate(AXES):
+        columns[axis] = pa.array(np.asarray(true[:, i], dtype=np.float64))
+    for i, axis in enumerate(AXES):
+        columns[f"{axis}_pred"] = pa.array(np.asarray(predicted[:, i], dtype=np.float64))
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    pq.write_table(pa.table(columns), tmp)
+    os.replace(tmp, path)
+
+
+def candidates_markdown(rows: list[dict]) -> str:
+    """Thesis tables 2 and 3 in one: hyper-parameters, holdout ("validation") and train RMSE."""
+    lines = [
+        "| # | model | holdout RMSE (m) | train RMSE (m) | CV val RMSE (m) | CV train RMSE (m) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for rank, row in enumerate(rows, 1):
+        lines.append(
+            f"| {rank} | {row['name']} | {row['holdout_rmse']:.4f} | {row['train_rmse']:.4f} | "
+            f"{row['cv_validation_rmse']:.4f} | {row['cv_train_rmse']:.4f} |"
+        )
+    return "\n".join(lines)
+
+
+def write_figures_and_tensorboard(
+    out_dir: Path, report: dict, curves: dict[str, tuple[np.ndarray, np.ndarray]]
+) -> dict[str, str]:
+    """Residual figures per curve name ("train", "test": (predicted, true)) as PNG and to
+    TensorBoard, with the report's metrics and candidate tables. Returns the PNG names."""
+    # Late imports: matplotlib and torch's writer are only needed here, not to predict.
+    from torch.utils.tensorboard import SummaryWriter
+
+    from stereo_lightning.plots import residual_figure, save_figure
+
+    pngs = {}
+    writer = SummaryWriter(log_dir=str(out_dir / "tensorboard"))
+    try:
+        for split, metrics in report["metrics"].items():
+            for name, value in metrics.items():
+                if name != "count":
+                    writer.add_scalar(f"{split}_{name}", value, 0)
+        writer.add_text("winner", report["winner"]["name"], 0)
+        writer.add_text("top_candidates", candidates_markdown(report["top_candidates"]), 0)
+        if report["removed_overfitters"]:
+            writer.add_text(
+                "removed_overfitters", candidates_markdown(report["removed_overfitters"]), 0
+            )
+        for split, (predicted, true) in curves.items():
+            title = f"{report['winner']['name']}: {split} residuals"
+            figure = residual_figure(predicted, true, title=title)
+            writer.add_figure(f"residuals_{split}", figure, 0, close=False)
+            name = f"residuals_{split}.png"
+            save_figure(figure, out_dir / name)
+            pngs[split] = name
+    finally:
+        writer.close()
+    return pngs

@@ -1,0 +1,206 @@
+"""The two jobs: `fit` (search, over-fit rule, retrain, test, report) and `predict`.
+
+A fit run is written into a hidden staging folder beside `out` and renamed when complete, so
+`out` either holds a whole run or does not exist; an existing `out` is never touched.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import shutil
+import time
+from pathlib import Path
+
+import joblib
+import numpy as np
+
+from stereo_lightning import __version__
+from stereo_lightning.studio.manifest import HOLDOUT, TEST, TRAIN
+from stereo_lightning.svr.bank import build_bank
+from stereo_lightning.svr.data import load_split, native_size, split_counts
+from stereo_lightning.svr.metrics import position_metrics
+from stereo_lightning.svr.pipeline import build_pipeline
+from stereo_lightning.svr.report import (
+    write_figures_and_tensorboard,
+    write_json,
+    write_predictions,
+)
+from stereo_lightning.svr.search import Grid, describe, select_model
+
+MODEL_FILE = "model.joblib"
+REPORT_FILE = "report.json"
+TEST_PREDICTIONS_FILE = "test_predictions.parquet"
+BUNDLE_KIND = "stereo_lightning.svr/1"
+
+
+class InputError(ValueError):
+    """Bad input from the command line: reported as one line, exit status 2."""
+
+
+def fit(
+    data: Path,
+    out: Path,
+    grid: Grid,
+    view: str,
+    size: tuple[int, int] | None = None,
+    seed: int = 0,
+    n_jobs: int = 2,
+    overfit_ratio: float = 10.0,
+    max_searches: int = 20,
+    factor: int = 3,
+    log=print,
+) -> dict:
+    data, out = Path(data), Path(out)
+    if out.exists():
+        raise InputError(f"{out} already exists; choose a new --out (nothing was overwritten)")
+    started = time.perf_counter()
+    counts = split_counts(data)
+    size = size or native_size(data)
+    train, holdout, test = (load_split(data, s, size, view) for s in (TRAIN, HOLDOUT, TEST))
+    log(f"{data}: {len(train)} train, {len(holdout)} holdout, {len(test)} test at {size}, {view}")
+
+    staging = out.with_name(f".{out.name}.tmp-{os.getpid()}")
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir(parents=True)
+    try:
+        # The bank covers train then holdout rows; test images stay out of model selection.
+        bank_dir = staging / "feature_bank"
+        non_test_images = np.concatenate([train.images, holdout.images])
+        non_test_labels = np.concatenate([train.labels, holdout.labels])
+        t0 = time.perf_counter()
+        build_bank(non_test_images, bank_dir, grid.hog_settings(), n_jobs)
+        bank_seconds = time.perf_counter() - t0
+        log(f"HOG feature bank: {len(grid.hog_settings())} settings in {bank_seconds:.1f} s")
+        candidates = grid.candidates()
+        selection = select_model(
+            candidates,
+            str(bank_dir),
+            train.labels,
+            holdout.labels,
+            seed=seed,
+            n_jobs=n_jobs,
+            overfit_ratio=overfit_ratio,
+            max_searches=max_searches,
+            factor=factor,
+            log=log,
+        )
+        shutil.rmtree(bank_dir)
+
+        # Retrain the winner on all non-test data, from images this time.
+        model = build_pipeline(selection.winner).fit(non_test_images, non_test_labels)
+        non_test_predicted = model.predict(non_test_images)
+        test_predicted = model.predict(test.images)
+        report = {
+            "dataset": str(data),
+            "splits": counts,
+            "view": view,
+            "size": list(size),
+            "seed": seed,
+            "n_jobs": n_jobs,
+            "grid": grid.as_dict(),
+            "candidates": len(candidates),
+            "overfit_ratio": overfit_ratio,
+            "seconds": {
+                "feature_bank": bank_seconds,
+                "search": selection.seconds,
+                "total": time.perf_counter() - started,
+            },
+            "searches": selection.rounds,
+            "removed_overfitters": selection.removed,
+            "top_candidates": selection.top,
+            "winner": {
+                "params": selection.winner,
+                "name": describe(selection.winner),
+                "train_rmse": selection.winner_train_rmse,
+                "holdout_rmse": selection.winner_holdout_rmse,
+            },
+            "metrics": {
+                "non_test": position_metrics(non_test_labels, non_test_predicted),
+                "test": position_metrics(test.labels, test_predicted),
+            },
+            "versions": _versions(),
+        }
+        bundle = {
+            "kind": BUNDLE_KIND,
+            "pipeline": model,
+            "params": selection.winner,
+            "view": view,
+            "size": tuple(size),
+            "dataset": str(data),
+        }
+        _dump_atomic(bundle, staging / MODEL_FILE)
+        write_predictions(
+            staging / TEST_PREDICTIONS_FILE, test.sample_ids, test.labels, test_predicted
+        )
+        report["figures"] = write_figures_and_tensorboard(
+            staging,
+            report,
+            {"train": (non_test_predicted, non_test_labels), "test": (test_predicted, test.labels)},
+        )
+        report["seconds"]["total"] = time.perf_counter() - started
+        write_json(report, staging / REPORT_FILE)
+        if out.exists():
+            raise InputError(f"{out} appeared while fitting; the run stays in {staging}")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(staging, out)
+    except BaseException:
+        if not (staging / REPORT_FILE).exists():
+            shutil.rmtree(staging, ignore_errors=True)
+        raise
+    test_metrics = report["metrics"]["test"]
+    log(
+        f"winner {report['winner']['name']}: test RMSE {test_metrics['rmse']:.4f} m, "
+        f"R² {test_metrics['r2']:.4f}; run in {out}"
+    )
+    return report
+
+
+def load_bundle(path: Path) -> dict:
+    """A saved fit: `path` is the model file or the run folder holding it."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / MODEL_FILE
+    if not path.is_file():
+        raise InputError(f"{path}: no saved SVR model")
+    try:
+        bundle = joblib.load(path)
+    except Exception as error:  # a truncated or foreign pickle raises anything
+        raise InputError(f"{path}: not a readable model file ({type(error).__name__})") from None
+    if not isinstance(bundle, dict) or bundle.get("kind") != BUNDLE_KIND:
+        raise InputError(f"{path}: not a model saved by stereo_lightning.svr")
+    return bundle
+
+
+def predict(model: Path, data: Path, split: str, out: Path, log=print) -> Path:
+    """Predictions of a saved fit for one split, as Parquet (see `write_predictions`)."""
+    out = Path(out)
+    if out.exists():
+        raise InputError(f"{out} already exists; choose a new --out (nothing was overwritten)")
+    bundle = load_bundle(model)
+    arrays = load_split(Path(data), split, tuple(bundle["size"]), bundle["view"])
+    predicted = bundle["pipeline"].predict(arrays.images)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_predictions(out, arrays.sample_ids, arrays.labels, predicted)
+    metrics = position_metrics(arrays.labels, predicted)
+    log(f"{len(arrays)} {split} predictions in {out}: RMSE {metrics['rmse']:.4f} m")
+    return out
+
+
+def _dump_atomic(obj, path: Path) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    joblib.dump(obj, tmp)
+    os.replace(tmp, path)
+
+
+def _versions() -> dict:
+    import skimage
+    import sklearn
+
+    return {
+        "stereo_lightning": __version__,
+        "scikit-learn": sklearn.__version__,
+        "scikit-image": skimage.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+    }

@@ -1,0 +1,175 @@
+"""BaseTask: the training behaviour shared by every position-regression task.
+
+A task owns one network as the attribute ``model`` (a pure nn.Module from
+stereo_lightning.models), an MSE loss on (x, y, z) in metres, and the SPEC §6 metrics per epoch
+with train_/val_/test_ prefixes. Validation and test also draw residual plots (error against
+true value, per axis: thesis figs 10 and 17–20) into TensorBoard and as PNGs in the run folder.
+
+The network's architecture tag (e.g. ``yolo@3x180x320``) is stored in every checkpoint; loading
+a checkpoint of another architecture or input size fails with one line before any tensor is
+touched.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from pathlib import Path
+
+import torch
+from lightning.pytorch import LightningModule
+from torch import nn
+
+from stereo_lightning.metrics import position_metrics
+from stereo_lightning.models.errors import ArchitectureMismatch, InputSizeMismatch
+
+ARCHITECTURE_KEY = "stereo_lightning_architecture"
+
+
+class BaseTask(LightningModule, ABC):
+    monitor = "val_rmse"
+    mode = "min"
+
+    def __init__(self) -> None:
+        super().__init__()
+        # Collects the subclass's init args too (Lightning walks the __init__ frames).
+        self.save_hyperparameters()
+        self.model: nn.Module
+        self.configure_models()
+        self.configure_losses()
+        self.configure_metrics()
+        self._epoch_outputs: dict[str, list[tuple[torch.Tensor, torch.Tensor]]] = {}
+
+    @abstractmethod
+    def configure_models(self) -> None:
+        """Set ``self.model``."""
+
+    @property
+    @abstractmethod
+    def input_shape(self) -> tuple[int, ...]:
+        """The shape of one input sample, without the batch dimension."""
+
+    @property
+    def architecture(self) -> str:
+        return self.model.architecture
+
+    def configure_losses(self) -> None:
+        self.criterion = nn.MSELoss()
+
+    def configure_metrics(self) -> None:
+        metrics = position_metrics()
+        self.train_metrics = metrics.clone(prefix="train_")
+        self.val_metrics = metrics.clone(prefix="val_")
+        self.test_metrics = metrics.clone(prefix="test_")
+
+    def configure_optimizers(self):
+        trainable = [p for p in self.parameters() if p.requires_grad]
+        return torch.optim.Adam(
+            trainable, lr=self.hparams.lr, weight_decay=self.hparams.weight_decay
+        )
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        return self.model(images)
+
+    def setup(self, stage: str) -> None:
+        datamodule = getattr(self.trainer, "datamodule", None)
+        size, channels = getattr(datamodule, "size", None), getattr(datamodule, "channels", None)
+        if size is None or channels is None:
+            return
+        data_shape = (channels, size[1], size[0])
+        if tuple(self.input_shape[-3:]) != data_shape:
+            c, h, w = self.input_shape[-3:]
+            raise InputSizeMismatch(
+                f"data gives {channels}x{size[1]}x{size[0]} images (data.size {list(size)}), "
+                f"the model takes {c}x{h}x{w}"
+            )
+
+    # -- steps ---------------------------------------------------------------------------------
+    def _predict_and_loss(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
+        predicted = self(batch["image"])
+        return predicted, self.criterion(predicted, batch["target"])
+
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        predicted, loss = self._predict_and_loss(batch)
+        size = len(predicted)
+        self.log("train_loss", loss, on_step=True, on_epoch=True, prog_bar=True, batch_size=size)
+        self.train_metrics.update(predicted, batch["target"])
+        self.log_dict(self.train_metrics, on_step=False, on_epoch=True, batch_size=size)
+        return loss
+
+    def _evaluation_step(self, batch: dict, stage: str) -> None:
+        predicted, loss = self._predict_and_loss(batch)
+        size = len(predicted)
+        metrics = self.val_metrics if stage == "val" else self.test_metrics
+        metrics.update(predicted, batch["target"])
+        self.log(f"{stage}_loss", loss, on_step=False, on_epoch=True, batch_size=size)
+        self.log_dict(metrics, on_step=False, on_epoch=True, prog_bar=stage == "val", batch_size=size)
+        outputs = self._epoch_outputs.setdefault(stage, [])
+        outputs.append((predicted.detach().float(), batch["target"].detach().float()))
+
+    def validation_step(self, batch: dict, batch_idx: int) -> None:
+        self._evaluation_step(batch, "val")
+
+    def test_step(self, batch: dict, batch_idx: int) -> None:
+        self._evaluation_step(batch, "test")
+
+    def predict_step(self, batch: dict, batch_idx: int, dataloader_idx: int = 0) -> dict:
+        return {
+            "sample_id": batch["sample_id"],
+            "predicted": self(batch["image"]).float(),
+            "target": batch["target"].float(),
+            "split": batch.get("split", ""),
+        }
+
+    # -- residual plots ------------------------------------------------------------------------
+    def on_validation_epoch_start(self) -> None:
+        self._epoch_outputs["val"] = []
+
+    def on_test_epoch_start(self) -> None:
+        self._epoch_outputs["test"] = []
+
+    def on_validation_epoch_end(self) -> None:
+        if not self.trainer.sanity_checking:
+            self._plot_residuals("val")
+
+    def on_test_epoch_end(self) -> None:
+        self._plot_residuals("test")
+
+    def _plot_residuals(self, stage: str) -> None:
+        outputs = self._epoch_outputs.pop(stage, [])
+        if not outputs or not self.hparams.get("plot_residuals", True):
+            return
+        predicted = torch.cat([p for p, _ in outputs])
+        target = torch.cat([t for _, t in outputs])
+        if self.trainer.world_size > 1:  # DistributedSampler pads ranks to equal lengths
+            predicted = self.all_gather(predicted).flatten(0, 1)
+            target = self.all_gather(target).flatten(0, 1)
+        log_dir = self.trainer.log_dir  # a collective call: every rank asks
+        if not self.trainer.is_global_zero:
+            return
+        from stereo_lightning.plots import residual_figure, save_figure
+
+        title = f"{self.architecture}, {stage}, epoch {self.current_epoch}"
+        figure = residual_figure(predicted.cpu().numpy(), target.cpu().numpy(), title)
+        for logger in self.loggers:
+            if hasattr(logger.experiment, "add_figure"):
+                logger.experiment.add_figure(
+                    f"{stage}_residuals", figure, self.global_step, close=False
+                )
+        if log_dir is not None:
+            save_figure(figure, Path(log_dir) / f"residuals_{stage}.png")
+        else:
+            import matplotlib.pyplot as plt
+
+            plt.close(figure)
+
+    # -- checkpoints ---------------------------------------------------------------------------
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        checkpoint[ARCHITECTURE_KEY] = self.architecture
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        stored = checkpoint.get(ARCHITECTURE_KEY)
+        if stored != self.architecture:
+            raise ArchitectureMismatch(
+                f"the checkpoint holds {stored or 'an unknown architecture'}, "
+                f"this model is {self.architecture}"
+            )

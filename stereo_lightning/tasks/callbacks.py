@@ -1,0 +1,108 @@
+"""Callbacks the CLI always adds: early stopping counted in epochs, and a predictions writer."""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import torch
+from lightning.pytorch import LightningModule, Trainer
+from lightning.pytorch.callbacks import BasePredictionWriter, EarlyStopping
+
+
+class EpochEarlyStopping(EarlyStopping):
+    """EarlyStopping whose patience is in epochs, as the thesis means it ("20 epochs").
+
+    Lightning's `patience` counts validation checks; with `check_val_every_n_epoch` = k or
+    `val_check_interval` < 1 that is not epochs. Here `patience_epochs` is converted into
+    checks once the trainer is known.
+    """
+
+    def __init__(self, monitor: str = "val_rmse", patience_epochs: int = 20, **kwargs):
+        if patience_epochs < 1:
+            raise ValueError(f"patience_epochs must be at least 1, got {patience_epochs}")
+        super().__init__(monitor=monitor, patience=patience_epochs, **kwargs)
+        self.patience_epochs = patience_epochs
+
+    def setup(self, trainer: Trainer, pl_module: LightningModule, stage: str) -> None:
+        super().setup(trainer, pl_module, stage)
+        every = trainer.check_val_every_n_epoch or 1
+        interval = trainer.val_check_interval
+        checks_per_epoch = 1.0 / interval if isinstance(interval, float) and interval < 1 else 1.0
+        self.patience = max(1, math.ceil(self.patience_epochs * checks_per_epoch / every))
+
+
+class PredictionWriter(BasePredictionWriter):
+    """Writes one Parquet of predictions: sample_id, split, x/y/z_pred, x/y/z_true (metres).
+
+    Args:
+        output: the file; default ``<run folder>/predictions.parquet``.
+        overwrite: replace an existing file (otherwise predicting refuses to start).
+    """
+
+    COLUMNS = ("sample_id", "split", "x_pred", "y_pred", "z_pred", "x_true", "y_true", "z_true")
+
+    def __init__(self, output: str | None = None, overwrite: bool = False):
+        super().__init__(write_interval="batch")
+        self.output = output
+        self.overwrite = overwrite
+        self._rows: list[dict] = []
+        self._path: Path | None = None
+
+    def on_predict_start(self, trainer: Trainer, pl_module: LightningModule) -> None:
+        log_dir = trainer.log_dir  # collective: every rank asks
+        path = Path(self.output) if self.output else Path(log_dir or ".") / "predictions.parquet"
+        if path.exists() and not self.overwrite:
+            raise FileExistsError(
+                f"{path} exists; pass --prediction_writer.overwrite true or another "
+                "--prediction_writer.output"
+            )
+        self._path = path
+        self._rows = []
+
+    def write_on_batch_end(
+        self, trainer, pl_module, prediction, batch_indices, batch, batch_idx, dataloader_idx
+    ) -> None:
+        self._rows.append({key: prediction[key] for key in ("sample_id", "predicted", "target")})
+        self._rows[-1]["split"] = prediction["split"]
+
+    def on_predict_epoch_end(self, trainer: Trainer, pl_module: LightningModule) -> None:
+        if not self._rows:
+            return
+        splits = np.concatenate(
+            [np.full(len(r["sample_id"]), r["split"], dtype=object) for r in self._rows]
+        )
+        split_codes = {name: i for i, name in enumerate(dict.fromkeys(splits))}
+        codes = torch.tensor([split_codes[s] for s in splits], device=pl_module.device)
+        sample_ids = torch.cat([r["sample_id"] for r in self._rows])
+        predicted = torch.cat([r["predicted"] for r in self._rows])
+        target = torch.cat([r["target"] for r in self._rows])
+        if trainer.world_size > 1:  # ranks hold equal-length shards (padded by duplicates)
+            sample_ids, predicted, target, codes = (
+                pl_module.all_gather(t).flatten(0, 1) for t in (sample_ids, predicted, target, codes)
+            )
+        self._rows = []
+        if not trainer.is_global_zero:
+            return
+        names = list(split_codes)
+        frame = {
+            "sample_id": sample_ids.cpu().numpy().astype(np.int64),
+            "split": np.array(names, dtype=object)[codes.cpu().numpy()],
+        }
+        for axis, name in enumerate("xyz"):
+            frame[f"{name}_pred"] = predicted[:, axis].cpu().double().numpy()
+        for axis, name in enumerate("xyz"):
+            frame[f"{name}_true"] = target[:, axis].cpu().double().numpy()
+        table = pa.table(frame)
+        # Duplicates come only from DDP padding; keep one row per sample, sorted.
+        _, first = np.unique(frame["sample_id"], return_index=True)
+        table = table.take(pa.array(first))
+        assert self._path is not None
+        self._path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self._path.with_name(f".{self._path.name}.tmp-{os.getpid()}")
+        pq.write_table(table, tmp)
+        os.replace(tmp, self._path)

@@ -1,0 +1,256 @@
+"""The classical baseline's parts, and SGBM + ICP on a stereo pair rendered here in numpy.
+
+The synthetic pair is an exact pinhole render of the SPEC's rig (ray-cast ellipsoids with a
+3-D value-noise texture fixed to the body, 2×2 supersampled; a background at infinity, the
+same in both views), so the truth is known to the millimetre and the test measures only the
+baseline.
+"""
+
+import numpy as np
+import pytest
+
+from stereo_lightning.classical.icp import ICPParams, centroid_guess, icp, rigid_fit, visible
+from stereo_lightning.classical.model_cloud import (
+    ModelCloud,
+    load_cloud,
+    receiver_cloud,
+    sample_parts,
+    save_cloud,
+)
+from stereo_lightning.classical.pipeline import (
+    ClassicalEstimator,
+    CloudParams,
+    NoReceiverError,
+    remove_outliers,
+)
+from stereo_lightning.classical.stereo import (
+    SGBMParams,
+    disparity_map,
+    num_disparities_for,
+    point_cloud,
+)
+from stereo_lightning.studio import aircraft
+from stereo_lightning.studio.aircraft import Part
+from stereo_lightning.studio.camera import (
+    CAMERA_TO_WORLD_ROTATION,
+    LEFT,
+    RIGHT,
+    StereoRig,
+    rotation_matrix,
+)
+
+# A fuselage, a wing, one fin and one pod (centre, semi-axes; body frame): no mirror symmetry.
+ELLIPSOIDS = (
+    ((0.0, 0.0, 0.0), (3.5, 0.8, 0.8)),
+    ((-0.5, 0.0, -0.3), (1.2, 5.0, 0.2)),
+    ((2.6, 0.0, 0.9), (0.8, 0.12, 0.9)),
+    ((-1.0, -2.2, -0.5), (1.1, 0.35, 0.35)),
+)
+
+
+def value_noise(points: np.ndarray, spacing: float, seed: int = 0) -> np.ndarray:
+    """Smooth 3-D noise in [0, 1]: hashed lattice values, smoothstep-trilinear between them."""
+    grid = points / spacing
+    corner = np.floor(grid).astype(np.int64)
+    f = grid - corner
+    f = f * f * (3 - 2 * f)
+    table = np.random.default_rng(seed).random(1 << 16)
+    out = np.zeros(points.shape[:-1])
+    for dx in (0, 1):
+        for dy in (0, 1):
+            for dz in (0, 1):
+                key = (
+                    (corner[..., 0] + dx) * 73856093
+                    ^ (corner[..., 1] + dy) * 19349663
+                    ^ (corner[..., 2] + dz) * 83492791
+                )
+                weight = (
+                    (f[..., 0] if dx else 1 - f[..., 0])
+                    * (f[..., 1] if dy else 1 - f[..., 1])
+                    * (f[..., 2] if dz else 1 - f[..., 2])
+                )
+                out += weight * table[key & 0xFFFF]
+    return out
+
+
+def render(rig: StereoRig, side: str, rotation, position, supersample: int = 2) -> np.ndarray:
+    """A grey uint8 image of the ellipsoids at the pose, seen by one camera of the rig."""
+    h, w, s = rig.height, rig.width, supersample
+    cols, rows = np.meshgrid((np.arange(w * s) + 0.5) / s, (np.arange(h * s) + 0.5) / s)
+    cx, cy = rig.principal_point
+    rays = np.stack([(cols - cx) / rig.focal_px, (rows - cy) / rig.focal_px, np.ones_like(cols)], -1)
+    rays = rays @ CAMERA_TO_WORLD_ROTATION.T @ rotation  # to the body frame
+    origin = (rig.centre(side) - position) @ rotation
+    nearest = np.full(rays.shape[:2], np.inf)
+    for centre, semi in ELLIPSOIDS:
+        o, d = (origin - centre) / semi, rays / semi  # the ellipsoid becomes the unit sphere
+        a, b, c = np.sum(d * d, -1), 2 * np.sum(o * d, -1), np.sum(o * o) - 1
+        disc = b * b - 4 * a * c
+        t = np.where(disc >= 0, (-b - np.sqrt(np.maximum(disc, 0))) / (2 * a), np.inf)
+        nearest = np.where((t > 0) & (t < nearest), t, nearest)
+    hit = np.isfinite(nearest)
+    background = np.random.default_rng(1).random((h * s, w * s))
+    import cv2
+
+    image = 0.3 + 2 * (cv2.GaussianBlur(background, (0, 0), 2 * s) - 0.5)
+    image[hit] = 0.1 + 0.8 * value_noise(origin + rays[hit] * nearest[hit][:, None], 0.1)
+    image = image.reshape(h, s, w, s).mean(axis=(1, 3))
+    return np.clip(image * 255, 0, 255).astype(np.uint8)
+
+
+def ellipsoid_cloud(count: int, seed: int = 0) -> ModelCloud:
+    """Points uniform by area on the ellipsoids (rejection on the area element), normals."""
+    rng = np.random.default_rng(seed)
+    points, normals = [], []
+    per = count // len(ELLIPSOIDS)
+    semis = np.array([s for _, s in ELLIPSOIDS])
+    # Knud Thomsen's area approximation, to share the points out by area.
+    areas = 4 * np.pi * ((np.prod(semis, 1) ** 1.6 * np.sum(semis**-1.6, 1)) / 3) ** (1 / 1.6)
+    for (centre, semi), n in zip(ELLIPSOIDS, rng.multinomial(count, areas / areas.sum()), strict=True):
+        a, b, c = semi
+        kept = []
+        while sum(len(k) for k in kept) < n:
+            u = rng.normal(size=(4 * n + 16, 3))
+            u /= np.linalg.norm(u, axis=1, keepdims=True)
+            element = np.sqrt((b * c * u[:, 0]) ** 2 + (a * c * u[:, 1]) ** 2 + (a * b * u[:, 2]) ** 2)
+            kept.append(u[rng.random(len(u)) < element / max(b * c, a * c, a * b)])
+        u = np.concatenate(kept)[:n]
+        normal = u / np.asarray(semi)
+        points.append(u * semi + centre)
+        normals.append(normal / np.linalg.norm(normal, axis=1, keepdims=True))
+    del per
+    return ModelCloud(np.concatenate(points), np.concatenate(normals))
+
+
+RIG_640 = StereoRig(640, 360, 90.0, 2.0)
+
+
+@pytest.fixture(scope="module")
+def estimator_640():
+    sgbm = SGBMParams(num_disparities=num_disparities_for(RIG_640, 8.0))
+    return ClassicalEstimator(RIG_640, ellipsoid_cloud(30_000), sgbm, CloudParams(far_m=30.0))
+
+
+# Measured over 8 random poses at 12–20 m with ±5° rotations (640×360, this renderer): the
+# worst error was 5.3 cm, the RMSE 4.2 cm. One pixel of disparity is 22–63 cm of depth here,
+# so that is sub-pixel stereo (≈0.1 px) averaged over ~2,000 points; 7 cm leaves room for
+# platform differences in OpenCV while still failing a depth or lateral slip of one surface.
+TOLERANCE_M = 0.07
+
+
+@pytest.mark.parametrize(
+    "position, rotation_deg",
+    [((14.6, 2.3, -0.8), (3.0, -2.0, 4.0)), ((18.6, -0.7, 0.2), (-4.0, 4.0, -5.0))],
+)
+def test_sgbm_and_icp_recover_a_known_pose_from_a_rendered_pair(
+    estimator_640, position, rotation_deg
+):
+    rotation, position = rotation_matrix(*rotation_deg), np.asarray(position)
+    left = render(RIG_640, LEFT, rotation, position)
+    right = render(RIG_640, RIGHT, rotation, position)
+    estimate = estimator_640.estimate(left, right)
+    assert np.linalg.norm(estimate.position - position) < TOLERANCE_M
+    angle = np.degrees(np.arccos(np.clip((np.trace(estimate.rotation.T @ rotation) - 1) / 2, -1, 1)))
+    assert angle < 2.0
+    assert estimate.sensed_points > 500
+    assert set(estimate.timings_ms) == {"sgbm_ms", "cloud_ms", "icp_ms", "total_ms"}
+    assert estimate.timings_ms["total_ms"] >= estimate.timings_ms["icp_ms"] > 0
+
+
+def test_disparity_of_a_rendered_pair_gives_the_true_depths():
+    rig = StereoRig(320, 180, 90.0, 2.0)
+    rotation, position = np.eye(3), np.array([12.0, 0.0, 0.0])
+    left, right = render(rig, LEFT, rotation, position), render(rig, RIGHT, rotation, position)
+    disparity = disparity_map(left, right, SGBMParams(num_disparities=48))
+    points, pixels = point_cloud(disparity, rig, far_m=30.0)
+    assert len(points) > 300
+    # Every sensed point lies on an ellipsoid: its implicit value is ≈ 1 on one of them.
+    body = points - position
+    closest = np.min(
+        [np.abs(np.linalg.norm((body - c) / s, axis=1) - 1) * min(s) for c, s in ELLIPSOIDS],
+        axis=0,
+    )
+    assert np.median(closest) < 0.1  # one pixel of disparity is 45 cm at 12 m
+    assert pixels.shape == (len(points), 2)
+
+
+def test_rigid_fit_recovers_an_exact_transform():
+    rng = np.random.default_rng(0)
+    source = rng.normal(size=(50, 3))
+    rotation = rotation_matrix(10.0, -20.0, 30.0)
+    target = source @ rotation.T + [1.0, 2.0, 3.0]
+    found_rotation, found_translation = rigid_fit(source, target)
+    np.testing.assert_allclose(found_rotation, rotation, atol=1e-9)
+    np.testing.assert_allclose(found_translation, [1.0, 2.0, 3.0], atol=1e-9)
+
+
+def test_trimmed_icp_ignores_outliers_and_converges_from_a_metre_off():
+    model = receiver_cloud(20_000, seed=1)
+    viewpoint = np.array([0.0, 1.0, 0.0])
+    rotation, position = rotation_matrix(2.0, -3.0, 4.0), np.array([16.0, 1.0, -0.5])
+    seen = visible(model, rotation, position, viewpoint)
+    rng = np.random.default_rng(2)
+    sensed = model.points[seen][rng.choice(seen.sum(), 1500, replace=False)] @ rotation.T + position
+    outliers = position + rng.uniform(-8, 8, size=(150, 3))  # 10 % junk in the region
+    result = icp(np.vstack([sensed, outliers]), model, position + [0.8, -0.4, 0.3], viewpoint)
+    assert np.linalg.norm(result.translation - position) < 0.02
+    assert result.kept == round(0.8 * 1650)
+
+
+def test_centroid_guess_lands_within_a_metre_on_a_clean_partial_view():
+    model = receiver_cloud(20_000, seed=1)
+    viewpoint, position = np.array([0.0, 1.0, 0.0]), np.array([15.0, -2.0, 1.0])
+    sensed = model.points[visible(model, np.eye(3), position, viewpoint)] + position
+    assert np.linalg.norm(centroid_guess(sensed, model, viewpoint) - position) < 1.0
+
+
+def test_visibility_keeps_the_near_side_and_drops_hidden_surfaces():
+    model = sample_parts([Part("a", "box", (0, 0, 0), (1, 1, 1), (0.5,) * 3)], 6000)
+    seen = visible(model, np.eye(3), np.array([10.0, 0.0, 0.0]), np.zeros(3))
+    # Seen head-on from −X: only the −X face (normal (−1, 0, 0)) faces the camera.
+    assert seen.any()
+    np.testing.assert_allclose(model.normals[seen], [[-1.0, 0.0, 0.0]] * seen.sum(), atol=1e-9)
+
+
+def test_receiver_cloud_covers_the_aircraft_and_round_trips(tmp_path):
+    cloud = receiver_cloud(5000, seed=3)
+    lo, hi = aircraft.bounding_box()
+    assert np.all(cloud.points >= lo - 1e-6) and np.all(cloud.points <= hi + 1e-6)
+    assert np.allclose(np.linalg.norm(cloud.normals, axis=1), 1.0)
+    # Area-uniform: the wings (about a third of the area) hold about a third of the points.
+    assert np.ptp(cloud.points, axis=0) == pytest.approx(hi - lo, abs=0.3)
+    npy, ply = save_cloud(cloud, tmp_path)
+    again = load_cloud(npy)
+    np.testing.assert_allclose(again.points, cloud.points, atol=1e-5)
+    header = ply.read_text().splitlines()[:10]
+    assert "element vertex 5000" in header
+    np.testing.assert_array_equal(receiver_cloud(5000, seed=3).points, cloud.points)
+
+
+def test_outlier_removal_drops_isolated_points():
+    rng = np.random.default_rng(0)
+    surface = rng.uniform(-2, 2, size=(2000, 3)) * [1, 1, 0.05] + [15, 0, 0]
+    junk = rng.uniform(-12, 12, size=(40, 3)) + [15, 0, 0]
+    kept = remove_outliers(np.vstack([surface, junk]), CloudParams())
+    assert len(kept) >= 1900
+    assert np.sum(np.abs(kept[:, 2]) > 1.0) <= 4
+
+
+def test_an_empty_view_is_refused_with_a_clear_error():
+    rig = StereoRig(160, 90, 90.0, 2.0)
+    blank = np.full((90, 160), 128, dtype=np.uint8)
+    estimator = ClassicalEstimator(rig, receiver_cloud(2000), SGBMParams(num_disparities=32))
+    with pytest.raises(NoReceiverError, match="sensed points"):
+        estimator.estimate(blank, blank)
+    with pytest.raises(ValueError, match="160x90"):
+        estimator.estimate(blank[:, :100], blank[:, :100])
+
+
+def test_bad_parameters_are_refused():
+    with pytest.raises(ValueError, match="multiple of 16"):
+        SGBMParams(num_disparities=40)
+    with pytest.raises(ValueError, match="odd"):
+        SGBMParams(block_size=4)
+    with pytest.raises(ValueError, match="trim"):
+        ICPParams(trim=0.0)
+    assert num_disparities_for(StereoRig(320, 180, 90.0, 2.0), 3.5) == 96  # 91.4 px at 3.5 m

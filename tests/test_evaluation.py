@@ -1,0 +1,194 @@
+"""The evaluation: hand-computed numbers from known predictions, and the CLI's report."""
+
+import json
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from fake_dataset import write_fake_dataset
+from stereo_lightning.evaluation.cli import main
+from stereo_lightning.evaluation.metrics import (
+    band_metrics,
+    disparity_error_px,
+    position_metrics,
+)
+from stereo_lightning.evaluation.predictions import predictions_table
+from stereo_lightning.studio.camera import StereoRig
+from stereo_lightning.studio.manifest import CARD_NAME, read_manifest
+
+# Four samples whose errors are 3-4-5 and 6-8-10 triangles: distances 0.5, 1, 2, 0 m.
+TRUE = np.array([[12.0, 0.0, 0.0], [16.0, 1.0, -1.0], [20.0, 2.0, 0.0], [50.0, -2.0, 1.0]])
+ERROR = np.array([[0.3, 0.4, 0.0], [0.0, 0.0, 1.0], [1.2, 0.0, 1.6], [0.0, 0.0, 0.0]])
+PREDICTED = TRUE + ERROR
+FOCAL_PX, BASELINE_M = 160.0, 2.0  # 320 px wide, 90° HFOV: f·B = 320 px·m
+
+
+def test_overall_metrics_match_the_hand_computed_values():
+    m = position_metrics(PREDICTED, TRUE)
+    assert m["count"] == 4
+    assert m["rmse_m"] == pytest.approx(np.sqrt((0.25 + 1 + 4 + 0) / 4))
+    assert m["mean_distance_m"] == pytest.approx((0.5 + 1 + 2 + 0) / 4)
+    assert m["mae_m"] == pytest.approx((0.3 + 0.4 + 1 + 1.2 + 1.6) / 12)
+    # sorted distances 0, 0.5, 1, 2; the 95th percentile sits at rank 0.95·3 = 2.85.
+    assert m["p95_m"] == pytest.approx(1 + 0.85 * (2 - 1))
+    assert m["max_m"] == pytest.approx(2.0)
+    assert m["rmse_x_m"] == pytest.approx(np.sqrt((0.09 + 1.44) / 4))
+    assert m["rmse_y_m"] == pytest.approx(np.sqrt(0.16 / 4))
+    assert m["rmse_z_m"] == pytest.approx(np.sqrt((1 + 2.56) / 4))
+    assert m["mae_z_m"] == pytest.approx((1 + 1.6) / 4)
+    assert m["bias_x_m"] == pytest.approx((0.3 + 1.2) / 4)
+    # x: mean 24.5, SS_tot = 12.5² + 8.5² + 4.5² + 25.5²
+    r2_x = 1 - 1.53 / (12.5**2 + 8.5**2 + 4.5**2 + 25.5**2)
+    r2_y = 1 - 0.16 / (0.25**2 + 0.75**2 + 1.75**2 + 2.25**2)
+    r2_z = 1 - 3.56 / 2.0  # z: 0, −1, 0, 1 has mean 0 and SS_tot 2
+    assert m["r2_x"] == pytest.approx(r2_x)
+    assert m["r2_y"] == pytest.approx(r2_y)
+    assert m["r2_z"] == pytest.approx(r2_z)
+    assert m["r2"] == pytest.approx((r2_x + r2_y + r2_z) / 3)
+    assert m["rmse_m"] ** 2 == pytest.approx(
+        m["rmse_x_m"] ** 2 + m["rmse_y_m"] ** 2 + m["rmse_z_m"] ** 2
+    )
+
+
+def test_r2_agrees_with_scikit_learn():
+    from sklearn.metrics import r2_score
+
+    rng = np.random.default_rng(0)
+    true = rng.normal(size=(50, 3)) * [3, 2, 1] + [16, 0, 0]
+    predicted = true + rng.normal(scale=0.3, size=true.shape)
+    assert position_metrics(predicted, true)["r2"] == pytest.approx(r2_score(true, predicted))
+
+
+def test_perfect_predictions_score_zero_error_and_r2_one():
+    m = position_metrics(TRUE, TRUE)
+    assert m["rmse_m"] == 0 and m["p95_m"] == 0 and m["r2"] == 1
+
+
+def test_bad_arrays_are_refused():
+    with pytest.raises(ValueError, match="shape"):
+        position_metrics(PREDICTED[:, :2], TRUE[:, :2])
+    with pytest.raises(ValueError, match="NaN"):
+        position_metrics(np.full((4, 3), np.nan), TRUE)
+    with pytest.raises(ValueError, match="increasing"):
+        band_metrics(PREDICTED, TRUE, edges=(20, 12))
+
+
+def test_disparity_conversion_is_f_b_dz_over_z_squared():
+    # SPEC §1: at 320 px, one pixel of disparity is 45 cm of depth at 12 m and 1.25 m at 20 m.
+    assert disparity_error_px(0.45, 12.0, FOCAL_PX, BASELINE_M) == pytest.approx(1.0)
+    assert disparity_error_px(1.25, 20.0, FOCAL_PX, BASELINE_M) == pytest.approx(1.0)
+    assert disparity_error_px(0.3, 12.0, FOCAL_PX, BASELINE_M) == pytest.approx(320 * 0.3 / 144)
+    # The same as differencing the exact disparities, to first order.
+    rig = StereoRig(320, 180, 90.0, 2.0)
+    assert rig.focal_px == pytest.approx(FOCAL_PX)
+    exact = rig.disparity(30.0) - rig.disparity(30.01)
+    assert disparity_error_px(0.01, 30.0, rig.focal_px, 2.0) == pytest.approx(exact, rel=1e-3)
+
+
+def test_band_breakdown_matches_the_hand_computed_values():
+    rows = band_metrics(PREDICTED, TRUE, (12, 20, 30, 50), FOCAL_PX, BASELINE_M)
+    assert [r["band"] for r in rows] == ["12–20 m", "20–30 m", "30–50 m"]
+    # Half-open bands: 20 m falls in 20–30, and the last band keeps its top edge (50 m).
+    assert [r["count"] for r in rows] == [2, 1, 1]
+    near, middle, far = rows
+    assert near["rmse_m"] == pytest.approx(np.sqrt((0.25 + 1) / 2))
+    assert middle["rmse_m"] == pytest.approx(2.0)
+    assert far["rmse_m"] == pytest.approx(0.0)
+    # Depth errors in disparity pixels: 0.3 m at 12 m and 0 at 16 m; 1.2 m at 20 m.
+    assert near["disparity_rmse_px"] == pytest.approx(np.sqrt(((320 * 0.3 / 144) ** 2) / 2))
+    assert near["disparity_mae_px"] == pytest.approx(320 * 0.3 / 144 / 2)
+    assert middle["disparity_rmse_px"] == pytest.approx(320 * 1.2 / 400)
+    assert near["pixel_m_at_low"] == pytest.approx(0.45)
+    assert near["pixel_m_at_high"] == pytest.approx(1.25)
+    assert far["pixel_m_at_high"] == pytest.approx(7.8125)
+
+
+def test_an_empty_band_is_reported_with_count_zero():
+    rows = band_metrics(PREDICTED[:2], TRUE[:2], (12, 20, 30))
+    assert rows[1]["count"] == 0 and "rmse_m" not in rows[1]
+
+
+# -- the command line ----------------------------------------------------------------------
+
+
+@pytest.fixture
+def dataset(tmp_path):
+    root = write_fake_dataset(tmp_path / "data", name="fake-eval", size=(64, 36))
+    card = json.loads((root / CARD_NAME).read_text())
+    card["camera"] = StereoRig(64, 36, 90.0, 2.0).card()
+    (root / CARD_NAME).write_text(json.dumps(card))
+    return root
+
+
+def _write_predictions(root, path, offset, latency=None):
+    table = read_manifest(root, columns=["sample_id", "x", "y", "z", "split"])
+    test = table.filter(table.column("split").to_numpy(zero_copy_only=False) == "test")
+    true = np.stack([test.column(a).to_numpy() for a in "xyz"], axis=1)
+    ids = test.column("sample_id").to_numpy()
+    latencies = None if latency is None else np.full(len(ids), latency)
+    pq.write_table(predictions_table(ids, true + offset, true, "test", latencies), path)
+    return true
+
+
+def test_cli_writes_the_report_with_the_known_numbers(dataset, tmp_path):
+    a, b = tmp_path / "a.parquet", tmp_path / "b.parquet"
+    true = _write_predictions(dataset, a, [0.03, 0.04, 0.0])
+    _write_predictions(dataset, b, [0.0, 0.0, -0.1], latency=12.5)
+    out = tmp_path / "report"
+    args = ["--data", str(dataset), "--out", str(out), "--predictions", str(a), str(b)]
+    assert main([*args, "--labels", "net", "classical"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["dataset"] == "fake-eval"
+    net, classical = report["models"]
+    assert net["label"] == "net" and net["overall"]["count"] == len(true)
+    assert net["overall"]["rmse_m"] == pytest.approx(0.05)
+    assert net["overall"]["rmse_y_m"] == pytest.approx(0.04)
+    assert classical["overall"]["p95_m"] == pytest.approx(0.1)
+    assert classical["latency"]["median_ms"] == pytest.approx(12.5)
+    assert net["latency"] is None
+    # The rig of the card (64 px, 90°: f = 32 px) converts the 3 cm depth error to pixels.
+    near = net["bands"][0]
+    in_near = true[(true[:, 0] >= 12) & (true[:, 0] < 20), 0]
+    expected = np.sqrt(np.mean((32 * 2 * 0.03 / in_near**2) ** 2))
+    assert near["disparity_rmse_px"] == pytest.approx(expected)
+    text = (out / "report.md").read_text()
+    assert "| net |" in text and "| classical |" in text and "5.00" in text
+    for label in ("net", "classical"):
+        assert (out / f"residuals_{label}.png").stat().st_size > 1000
+
+
+def test_cli_refuses_predictions_of_another_dataset_and_writes_nothing(dataset, tmp_path, capsys):
+    bad = tmp_path / "bad.parquet"
+    table = predictions_table([0, 1], np.ones((2, 3)) * 15, np.ones((2, 3)) * 15)
+    pq.write_table(table, bad)
+    out = tmp_path / "report"
+    assert main(["--data", str(dataset), "--out", str(out), "--predictions", str(bad)]) == 2
+    assert "another dataset" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_cli_refuses_a_file_without_the_prediction_columns(dataset, tmp_path, capsys):
+    bad = tmp_path / "bad.parquet"
+    pq.write_table(read_manifest(dataset), bad)
+    out = tmp_path / "report"
+    assert main(["--data", str(dataset), "--out", str(out), "--predictions", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "x_pred" in err and err.count("\n") == 1
+    assert not out.exists()
+
+
+def test_cli_refuses_mismatched_labels(dataset, tmp_path, capsys):
+    a = tmp_path / "a.parquet"
+    _write_predictions(dataset, a, [0, 0, 0])
+    out = tmp_path / "report"
+    args = ["--data", str(dataset), "--out", str(out), "--predictions", str(a)]
+    assert main([*args, "--labels", "x", "y"]) == 2
+    assert "--labels" in capsys.readouterr().err
+
+
+def test_the_training_clis_prediction_files_have_the_columns_the_evaluation_reads():
+    from stereo_lightning.evaluation.predictions import REQUIRED_COLUMNS
+    from stereo_lightning.tasks.callbacks import PredictionWriter
+
+    assert set(REQUIRED_COLUMNS) <= set(PredictionWriter.COLUMNS)

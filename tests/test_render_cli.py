@@ -1,0 +1,279 @@
+"""The render command line's logic with a fake scene (no Blender): checks, resume, shards.
+
+The real scene is exercised through a subprocess in test_render_cli_blender.py."""
+
+import importlib.util
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from stereo_lightning.studio.card import read_card
+from stereo_lightning.studio.config import load_config
+from stereo_lightning.studio.manifest import read_manifest
+from stereo_lightning.studio.plan import build_plan
+
+from conftest import REPO, run_python
+
+_spec = importlib.util.spec_from_file_location(
+    "render_sequences", REPO / "blender" / "render_sequences.py"
+)
+render_sequences = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(render_sequences)
+
+CONFIG = """name: cli-test
+seed: 3
+count: 6
+kind: single
+camera: {hfov_deg: 90.0, resolution: [16, 9]}
+splits: {train: 4, val: 1, test: 1}
+"""
+
+
+class Killed(BaseException):
+    """Stands for SIGKILL: nothing after it runs, no except clause sees it."""
+
+
+class FakeScene:
+    """Writes a tiny PNG whose pixels encode the pose, like a deterministic renderer."""
+
+    blender_version = "fake-1.0"
+    calls = 0
+    die_after = None  # die while writing the (die_after + 1)-th pair
+
+    def __init__(self, config):
+        self.size = config.camera.resolution
+
+    def render_pair(self, position, rotation_deg, *, left, right, **extra):
+        if FakeScene.die_after is not None and FakeScene.calls >= FakeScene.die_after:
+            left.write_bytes(b"\x89PNG half")  # a truncated temporary file left behind
+            raise Killed
+        FakeScene.calls += 1
+        for path, sign in ((left, 1), (right, -1)):
+            value = np.uint8(int(abs(sign * position[1] * 10)) % 256)
+            Image.fromarray(np.full((self.size[1], self.size[0], 3), value)).save(path)
+        for path in extra.values():
+            assert path is None
+
+
+@pytest.fixture
+def config_path(tmp_path):
+    FakeScene.calls, FakeScene.die_after = 0, None
+    path = tmp_path / "cli.yaml"
+    path.write_text(CONFIG)
+    return path
+
+
+def render(*args, scene=FakeScene):
+    return render_sequences.main(
+        ["render_sequences.py", *map(str, args)], make_scene=lambda config: lambda: scene(config)
+    )
+
+
+def one_line_error(capsys) -> str:
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0, err
+    return err
+
+
+def snapshot(root):
+    return {
+        p: (p.stat().st_mtime_ns, p.read_bytes()) for p in sorted(root.rglob("*")) if p.is_file()
+    }
+
+
+def test_render_writes_card_images_and_manifest(tmp_path, config_path):
+    out = tmp_path / "data"
+    assert render("--config", config_path, "--out", out) == 0
+    plan = build_plan(load_config(config_path))
+    manifest = read_manifest(out, "cli-test")
+    assert manifest.to_pylist() == plan.to_pylist()
+    for row in manifest.to_pylist():
+        assert Image.open(out / row["left_path"]).size == (16, 9)
+    card = read_card(out)
+    assert card["blender_version"] == "fake-1.0" and card["seed"] == 3
+    assert card["splits"]["train"]["sequences"] == 4
+    assert not list(out.rglob(".tmp-*"))
+
+
+def test_existing_dataset_needs_resume_and_resume_renders_nothing(tmp_path, config_path, capsys):
+    out = tmp_path / "data"
+    render("--config", config_path, "--out", out)
+    before = snapshot(out)
+    capsys.readouterr()
+    assert render("--config", config_path, "--out", out) == 2
+    assert "--resume" in one_line_error(capsys)
+    FakeScene.calls = 0
+    assert render("--config", config_path, "--out", out, "--resume") == 0
+    assert FakeScene.calls == 0
+    after = snapshot(out)
+    manifest = out / "manifest" / "shard-00000-of-00001.parquet"
+    assert {p: v for p, v in after.items() if p != manifest and p.name != "dataset.json"} == {
+        p: v for p, v in before.items() if p != manifest and p.name != "dataset.json"
+    }
+
+
+def test_resume_after_a_kill_renders_only_what_is_missing(tmp_path, config_path):
+    out = tmp_path / "data"
+    FakeScene.die_after = 3
+    with pytest.raises(Killed):
+        render("--config", config_path, "--out", out)
+    assert not (out / "manifest").exists()  # no manifest until every frame is there
+    assert list(out.rglob(".tmp-*"))  # the half-written temporary file
+    done = {p: p.stat().st_mtime_ns for p in out.rglob("*.png") if not p.name.startswith(".")}
+    assert len(done) == 6  # three complete pairs, no truncated final file
+    FakeScene.die_after, FakeScene.calls = None, 0
+    assert render("--config", config_path, "--out", out, "--resume") == 0
+    assert FakeScene.calls == 3
+    assert all(p.stat().st_mtime_ns == t for p, t in done.items())
+    ids = read_manifest(out, "cli-test").column("sample_id").to_pylist()
+    assert ids == list(range(6))
+    assert not list(out.rglob(".tmp-*"))
+    for path in out.rglob("*.png"):
+        Image.open(path).load()
+
+
+def test_shards_fill_one_dataset_and_agree_with_one_run(tmp_path, config_path, capsys):
+    whole, sharded = tmp_path / "whole", tmp_path / "sharded"
+    render("--config", config_path, "--out", whole)
+    assert render("--config", config_path, "--out", sharded, "--shard", "1/2") == 0
+    assert render("--config", config_path, "--out", sharded, "--shard", "0/2") == 0
+    assert sorted(p.name for p in (sharded / "manifest").iterdir()) == [
+        "shard-00000-of-00002.parquet",
+        "shard-00001-of-00002.parquet",
+    ]
+    assert read_manifest(sharded, "cli-test").equals(read_manifest(whole, "cli-test"))
+    for path in (whole / "images").rglob("*.png"):
+        assert path.read_bytes() == (sharded / path.relative_to(whole)).read_bytes()
+    capsys.readouterr()
+    assert render("--config", config_path, "--out", sharded, "--shard", "0/2") == 2
+    assert "--resume" in one_line_error(capsys)
+    assert render("--config", config_path, "--out", sharded, "--shard", "0/3", "--resume") == 2
+    assert "2 shards" in one_line_error(capsys)
+
+
+def test_a_folder_of_another_dataset_is_refused_untouched(tmp_path, config_path, capsys):
+    out = tmp_path / "data"
+    render("--config", config_path, "--out", out)
+    before = snapshot(out)
+    other = tmp_path / "other.yaml"
+    for text, expected in (
+        (CONFIG.replace("seed: 3", "seed: 4"), "seed"),
+        (CONFIG.replace("count: 6", "count: 7"), "count"),
+        (CONFIG.replace("name: cli-test", "name: cli-other"), "cli-other"),
+    ):
+        other.write_text(text)
+        capsys.readouterr()
+        assert render("--config", other, "--out", out, "--resume") == 2
+        message = one_line_error(capsys)
+        assert expected in message and str(out) in message
+    capsys.readouterr()
+    assert render("--config", config_path, "--out", out, "--seed", "9", "--resume") == 2
+    assert "seed" in one_line_error(capsys)
+    assert snapshot(out) == before
+
+
+def test_a_non_empty_folder_without_a_card_is_refused(tmp_path, config_path, capsys):
+    out = tmp_path / "data"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    assert render("--config", config_path, "--out", out) == 2
+    assert "dataset.json" in one_line_error(capsys)
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["--shard", "2/2"], "--shard"),
+        (["--shard", "x"], "--shard"),
+        (["--workers", "0"], "--workers"),
+        (["--resolution", "big"], "camera.resolution"),
+        (["--engine", "eevee"], "render.engine"),
+        (["--count", "0"], "count"),
+        (["--count", "many"], "--count"),
+        (["--bogus"], "--bogus"),
+    ],
+)
+def test_bad_options_exit_2_with_one_line(tmp_path, config_path, capsys, args, expected):
+    out = tmp_path / "data"
+    try:
+        code = render("--config", config_path, "--out", out, *args)
+    except SystemExit as exit_:  # argparse's own refusals
+        code = exit_.code
+    assert code == 2
+    assert expected in one_line_error(capsys)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("edit", "expected"),
+    [
+        (lambda t: t + "colour: red\n", "colour: unknown config key"),
+        (lambda t: t.replace("hfov_deg: 90.0", "hfov_deg: 190.0"), "camera.hfov_deg"),
+        (lambda t: t + "sampling: {x_range_m: [20, 12]}\n", "sampling.x_range_m"),
+        (lambda t: t + "scene: {receiver: {model: gone.glb}}\n", "scene.receiver.model"),
+    ],
+)
+def test_bad_configs_exit_2_through_the_real_command(tmp_path, config_path, edit, expected):
+    config_path.write_text(edit(CONFIG))
+    out = tmp_path / "data"
+    result = run_python(
+        [
+            str(REPO / "blender/render_sequences.py"),
+            "--config",
+            str(config_path),
+            "--out",
+            str(out),
+        ],
+        timeout=60,
+    )
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and expected in lines[0], result.stderr
+    assert not out.exists()
+
+
+def test_a_config_without_seed_records_the_drawn_seed_and_resume_keeps_it(tmp_path, config_path):
+    config_path.write_text(CONFIG.replace("seed: 3\n", ""))
+    out = tmp_path / "data"
+    FakeScene.die_after = 2
+    with pytest.raises(Killed):
+        render("--config", config_path, "--out", out)
+    seed = read_card(out)["seed"]
+    assert isinstance(seed, int)
+    FakeScene.die_after = None
+    assert render("--config", config_path, "--out", out, "--resume") == 0
+    assert read_card(out)["seed"] == seed
+    assert render("--config", config_path, "--out", tmp_path / "zero", "--seed", "0") == 0
+    assert read_card(tmp_path / "zero")["seed"] == 0  # 0 is a seed, not "draw one"
+
+
+HELP_WITHOUT_BPY = """
+import runpy, sys
+sys.argv = ["render_sequences.py", "--help"]
+try:
+    runpy.run_path(sys.argv_path, run_name="__main__")
+except SystemExit as exit_:
+    print("exit", exit_.code, "bpy" in sys.modules)
+"""
+
+
+def test_help_works_without_importing_bpy():
+    script = str(REPO / "blender/render_sequences.py")
+    result = run_python(HELP_WITHOUT_BPY.replace("sys.argv_path", repr(script)), timeout=60)
+    assert result.returncode == 0, result.stderr
+    for option in (
+        "--config",
+        "--out",
+        "--count",
+        "--seed",
+        "--resolution",
+        "--engine",
+        "--shard",
+        "--workers",
+        "--resume",
+    ):
+        assert option in result.stdout
+    assert "--progress-fd" not in result.stdout
+    assert result.stdout.strip().endswith("exit 0 False")

@@ -1,0 +1,357 @@
+"""The bpy scene (blender/scene): geometry of the rig, depth, boom, ground, masks, imports.
+
+bpy runs only in subprocesses (conftest.run_python); each test renders a few 64×36 pairs.
+Expected pixels come from the plan side's pinhole model (stereo_lightning/studio/camera.py), so
+these tests also pin the renderer to the geometry the labels are computed with.
+"""
+
+import json
+import shutil
+import subprocess
+import textwrap
+
+import numpy as np
+import OpenEXR
+import pytest
+from PIL import Image
+
+from stereo_lightning.studio import aircraft
+from stereo_lightning.studio.aerial_texture import aerial_image, write_png
+from stereo_lightning.studio.camera import StereoRig
+
+from conftest import REPO, run_python
+
+W, H = 64, 36
+RIG = StereoRig(W, H, 90.0, 2.0)
+
+# Runs in the child: builds a StudioScene from the config dict in argv[1] and renders the jobs
+# in argv[2] (a JSON list of render_pair keyword arguments).
+RENDER = """
+import json, sys
+from blender.scene import StudioScene
+from stereo_lightning.studio.config import config_from_dict
+config = config_from_dict(json.loads(sys.argv[1]))
+scene = StudioScene(config, cache_dir=sys.argv[3])
+for job in json.loads(sys.argv[2]):
+    scene.render_pair(**job)
+print("BLENDER", scene.blender_version)
+"""
+
+
+def config(subject="sphere", boom=False, ground=False, engine="workbench", **scene):
+    return {
+        "name": "test",
+        "camera": {"hfov_deg": 90.0, "resolution": [W, H], "baseline_m": 2.0},
+        "scene": {"subject": subject, "boom": boom, "ground": {"enabled": ground}, **scene},
+        "render": {"engine": engine, "cycles_samples": 16},
+    }
+
+
+def render(tmp_path, cfg, jobs, cache=None):
+    for job in jobs:
+        for key in ("left", "right", "left_depth", "right_depth", "left_mask", "right_mask"):
+            if key in job:
+                job[key] = str(tmp_path / job[key])
+    result = run_python(
+        ["-c", RENDER, json.dumps(cfg), json.dumps(jobs), str(cache or tmp_path / "cache")]
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    return result
+
+
+def rgb(path):
+    return np.asarray(Image.open(path).convert("RGB")).astype(float)
+
+
+def read_depth_channel(path):
+    """Planar depth in metres: bpy 5.0 writes one channel 'V', Blender 3.4 writes R=G=B."""
+    with OpenEXR.File(str(path)) as exr:
+        channels = exr.channels()
+        name = "V" if "V" in channels else sorted(channels)[0]
+        pixels = channels[name].pixels
+    return pixels[..., 0] if pixels.ndim == 3 else pixels
+
+
+def centroid(weights):
+    """Weighted mean of pixel centres (index + 0.5); weights may be a boolean mask."""
+    weights = np.asarray(weights, dtype=float)
+    assert weights.sum() > 0, "nothing found"
+    rows, cols = np.indices(weights.shape)
+    total = weights.sum()
+    return np.array([(weights * (cols + 0.5)).sum(), (weights * (rows + 0.5)).sum()]) / total
+
+
+def red(image):
+    """How much of each pixel is sphere, against a plain sky (the corner's colour): its colour
+    distance from the sky, full at 80 % of red's. Anti-aliased edges weigh in by coverage, so
+    the centroid is sub-pixel. Not a red threshold: studio light leaves one side dark."""
+    sky = image[0, 0]
+    distance = np.abs(image - sky).sum(axis=2)
+    return np.clip(distance / (0.8 * np.abs(sky - [255, 0, 0]).sum()), 0.0, 1.0)
+
+
+def sphere_image_centre(position, side, radius=1.0):
+    """Where the centroid of a sphere's image lies: its outline is an ellipse whose centre sits
+    slightly farther out from the principal point than the projected centre (perspective)."""
+    camera = RIG.to_camera(np.asarray(position, dtype=float), side)
+    alpha = np.arctan2(np.hypot(camera[0], camera[1]), camera[2])
+    beta = np.arcsin(radius / np.linalg.norm(camera))
+    rho = RIG.focal_px * (np.tan(alpha - beta) + np.tan(alpha + beta)) / 2
+    direction = camera[:2] / max(np.hypot(camera[0], camera[1]), 1e-12)
+    return np.array(RIG.principal_point) + rho * direction
+
+
+SPHERE_POSITIONS = [(6.0, 0.0, 0.0), (7.0, 1.5, -0.8), (8.0, -2.0, 1.0)]
+
+
+@pytest.mark.parametrize("engine", ["workbench", "cycles"])
+def test_sphere_lands_on_its_projection_and_triangulates_to_its_label(tmp_path, engine):
+    jobs = [
+        {
+            "position": list(p),
+            "left": f"l{i}.png",
+            "right": f"r{i}.png",
+            "left_depth": f"ld{i}.exr",
+            "right_depth": f"rd{i}.exr",
+        }
+        for i, p in enumerate(SPHERE_POSITIONS)
+    ]
+    render(tmp_path, config(engine=engine), jobs)
+    for i, position in enumerate(SPHERE_POSITIONS):
+        centres = {}
+        for side in ("left", "right"):
+            image = rgb(tmp_path / f"{side[0]}{i}.png")
+            assert image.shape == (H, W, 3)
+            centres[side] = centroid(red(image))
+            expected, _ = RIG.project(np.array(position), side)
+            # Within a pixel: a wrong sign, baseline or FOV would move it by several.
+            assert np.abs(centres[side] - expected).max() < 1.0, (side, position, centres[side])
+            # And within 0.2 px of the exact centre of the sphere's image.
+            exact = sphere_image_centre(position, side)
+            assert np.abs(centres[side] - exact).max() < 0.2, (side, position, centres[side])
+        # Depth from the centroids' disparity. Two errors: perspective pushes each centroid
+        # outwards (exactly `bias` metres of depth, computed from the exact image centres), and
+        # each centroid is good to 0.2 px, so the disparity to 0.4 px: Z²·0.4/(f·B) metres.
+        x = position[0]
+        triangulated = RIG.triangulate(centres["left"], centres["right"])
+        exact = RIG.triangulate(*(sphere_image_centre(position, s) for s in ("left", "right")))
+        bias = abs(exact[0] - x)
+        assert abs(triangulated[0] - x) < bias + x**2 * 0.4 / (RIG.focal_px * 2.0), triangulated
+        # The depth EXR at the pixel under the projected centre: the planar depth of that
+        # pixel's ray where it meets the sphere (to 2 cm: depth-buffer precision, not pixels).
+        for side in ("left", "right"):
+            depth = read_depth_channel(tmp_path / f"{side[0]}d{i}.exr")
+            assert depth.shape == (H, W)
+            (u, v), _ = RIG.project(np.array(position), side)
+            col, row = int(u), int(v)
+            ray = RIG.back_project(np.array([col + 0.5, row + 0.5]), 1.0, side) - RIG.centre(side)
+            offset = RIG.centre(side) - np.array(position)
+            b, c = ray @ offset, offset @ offset - 1.0
+            t = (-b - np.sqrt(b * b - (ray @ ray) * c)) / (ray @ ray)
+            assert depth[row, col] == pytest.approx(t, abs=0.02), (side, position)
+            assert depth[0, 0] > 1e3, "sky: nothing hit"
+
+
+def test_boom_shows_in_both_masks_and_hides_part_of_a_low_receiver(tmp_path):
+    pose = {"position": [14.0, 0.0, -3.0], "rotation_deg": [0.0, 0.0, 0.0]}
+    job = {**pose, "left": "l.png", "right": "r.png", "left_mask": "lm.png", "right_mask": "rm.png"}
+    render(tmp_path / "boom", config("receiver", boom=True), [dict(job)])
+    render(tmp_path / "none", config("receiver", boom=False), [dict(job)])
+    for side in ("l", "r"):
+        with_boom = np.asarray(Image.open(tmp_path / "boom" / f"{side}m.png"))
+        without = np.asarray(Image.open(tmp_path / "none" / f"{side}m.png"))
+        assert with_boom.shape == (H, W) and with_boom.dtype == np.uint8
+        assert set(np.unique(with_boom)) <= {0, 128, 255}, "masks are not anti-aliased"
+        boom_pixels = with_boom == 128
+        assert boom_pixels.mean() > 0.02, "the boom reaches into the view"
+        assert not (without == 128).any(), "no boom in the no-boom scene"
+        receiver_with, receiver_without = (with_boom == 255).sum(), (without == 255).sum()
+        assert receiver_without > 20
+        assert receiver_with < receiver_without, "the boom occludes part of the receiver"
+        # The boom is drawn in the colour image too, where the mask says.
+        colour_with = rgb(tmp_path / "boom" / f"{side}.png")
+        colour_without = rgb(tmp_path / "none" / f"{side}.png")
+        changed = np.abs(colour_with - colour_without).sum(axis=2) > 30
+        assert changed[boom_pixels].mean() > 0.8
+
+
+def test_procedural_receiver_covers_the_projection_of_its_own_vertices(tmp_path):
+    # Nose toward the cameras, span along Y, reference point at the label: the mask's extent
+    # equals the extent of the projected aircraft vertices (a pixel at most, from sampling).
+    position, rotation = np.array([22.0, 1.0, -0.5]), (4.0, -3.0, 6.0)
+    job = {"position": list(position), "rotation_deg": list(rotation)}
+    job |= {"left": "l.png", "right": "r.png", "left_mask": "lm.png", "right_mask": "rm.png"}
+    render(tmp_path, config("receiver"), [job])
+    vertices = np.concatenate([part.mesh()[0] for part in aircraft.RECEIVER_PARTS])
+    world = vertices @ aircraft.rotation_matrix(rotation).T + position
+    for side in ("left", "right"):
+        mask = np.asarray(Image.open(tmp_path / f"{side[0]}m.png")) == 255
+        rows, cols = np.nonzero(mask)
+        pixels, _ = RIG.project(world, side)
+        expected = np.array(
+            [pixels[:, 0].min(), pixels[:, 0].max(), pixels[:, 1].min(), pixels[:, 1].max()]
+        )
+        found = np.array([cols.min(), cols.max() + 1, rows.min(), rows.max() + 1], dtype=float)
+        assert np.abs(found - expected).max() < 1.0, (side, found, expected)
+
+
+def test_ground_texture_is_visible_below_the_horizon(tmp_path):
+    texture = tmp_path / "aerial.png"
+    write_png(texture, aerial_image(3, size_px=256, metres_per_pixel=40.0))
+    job = {"position": [40.0, 0.0, 12.0], "left": "l.png", "right": "r.png"}
+    textured = config()
+    textured["scene"]["ground"] = {"enabled": True, "texture": str(texture)}
+    render(tmp_path / "ground", textured, [dict(job)])
+    render(tmp_path / "plain", config(ground=False), [dict(job)])
+    sky = np.array([0.45, 0.62, 0.85]) ** (1 / 2.2) * 255  # roughly, through the sRGB curve
+    for side in ("l", "r"):
+        below = rgb(tmp_path / "ground" / f"{side}.png")[H // 2 + 4 :]
+        assert below.std(axis=(0, 1)).max() > 8, "textured ground is not uniform"
+        assert np.abs(below.mean(axis=(0, 1)) - sky).max() > 30, "ground, not sky, below"
+        plain = rgb(tmp_path / "plain" / f"{side}.png")[H // 2 + 4 :]
+        assert plain.std(axis=(0, 1)).max() < 1.0, "without ground: only sky"
+        above = rgb(tmp_path / "ground" / f"{side}.png")[:4]
+        assert above.std(axis=(0, 1)).max() < 1.0, "above the horizon: sky"
+
+
+def test_procedural_ground_renders_in_workbench_and_cycles(tmp_path):
+    # The default cache folder is shared between runs, so the 2048² tile is drawn once.
+    job = {"position": [16.0, 0.0, 0.0], "left": "l.png", "right": "r.png"}
+    for engine in ("workbench", "cycles"):
+        render(
+            tmp_path / engine,
+            config("receiver", ground=True, engine=engine),
+            [dict(job)],
+            cache="/tmp/stereo_lightning-cache",
+        )
+        below = rgb(tmp_path / engine / "l.png")[H - 8 :]
+        assert below.std(axis=(0, 1)).max() > 5, engine
+        _, green, blue = below.mean(axis=(0, 1))
+        assert blue < green, f"{engine}: farmland (blue under green) below, not sky"
+
+
+def test_an_imported_model_is_placed_by_its_reference_point(tmp_path):
+    # A 2 m cube modelled off-centre (corner at the origin), brought back by reference_point.
+    obj = tmp_path / "cube.obj"
+    corners = [(x, y, z) for x in (0, 2) for y in (0, 2) for z in (0, 2)]
+    faces = [(1, 3, 4, 2), (5, 6, 8, 7), (1, 2, 6, 5), (3, 7, 8, 4), (1, 5, 7, 3), (2, 4, 8, 6)]
+    obj.write_text(
+        "".join(f"v {x} {y} {z}\n" for x, y, z in corners)
+        + "".join("f " + " ".join(map(str, f)) + "\n" for f in faces)
+    )
+    # Blender's OBJ importer turns the file's Y-up into Z-up, (x, y, z) -> (x, −z, y): the
+    # cube's centre (1, 1, 1) arrives at (1, −1, 1), and at half that after scale 0.5.
+    receiver = {"model": str(obj), "scale": 0.5, "reference_point_m": [0.5, -0.5, 0.5]}
+    position = [6.0, 1.0, 0.5]
+    job = {
+        "position": position,
+        "left": "l.png",
+        "right": "r.png",
+        "left_mask": "lm.png",
+        "right_mask": "rm.png",
+    }
+    render(tmp_path, config("receiver", receiver=receiver), [job])
+    for side in ("left", "right"):
+        mask = np.asarray(Image.open(tmp_path / f"{side[0]}m.png")) == 255
+        expected, _ = RIG.project(np.array(position), side)
+        assert np.abs(centroid(mask) - expected).max() < 1.0, side
+        # A 1 m cube at 6 m: about f·1/6 ≈ 5 px across.
+        assert 3 <= mask.any(axis=0).sum() <= 8
+
+
+def test_a_missing_model_is_one_clear_error():
+    code = textwrap.dedent(
+        """
+        from types import SimpleNamespace as NS
+        from blender.scene import StudioScene
+        from stereo_lightning.studio.config import config_from_dict
+        config = config_from_dict({"name": "t", "scene": {"ground": {"enabled": False}}})
+        bad = NS(**{**vars(config), "scene": NS(**{**vars(config.scene),
+                 "receiver": NS(**{**vars(config.scene.receiver), "model": "nope/missing.glb"})})})
+        try:
+            StudioScene(bad)
+        except FileNotFoundError as error:
+            print("ERROR", error)
+        """
+    )
+    result = run_python(code)
+    assert result.returncode == 0, result.stderr[-2000:]
+    line = next(x for x in result.stdout.splitlines() if x.startswith("ERROR"))
+    assert "scene.receiver.model" in line and "nope/missing.glb" in line
+
+
+def test_per_sample_renders_add_no_data_blocks(tmp_path):
+    code = textwrap.dedent(
+        """
+        import sys, bpy
+        from pathlib import Path
+        from blender.scene import StudioScene
+        from stereo_lightning.studio.config import config_from_dict
+        config = config_from_dict({"name": "t", "camera": {"resolution": [32, 18]},
+                                   "scene": {"boom": True, "ground": {"enabled": False}}})
+        scene = StudioScene(config)
+        out = Path(sys.argv[1])
+        def counts():
+            return {k: len(getattr(bpy.data, k)) for k in
+                    ("images", "meshes", "materials", "objects", "node_groups", "textures")}
+        def pair(i):
+            scene.render_pair((15 + i % 3, 0, 0), (i, 0, 0), left=out / "l.png",
+                              right=out / "r.png", left_depth=out / "ld.exr",
+                              left_mask=out / "lm.png")
+        pair(0)
+        before = counts()
+        for i in range(1, 6):
+            pair(i)
+        print("COUNTS", before == counts(), before, counts())
+        """
+    )
+    result = run_python(["-c", code, str(tmp_path)])
+    assert result.returncode == 0, result.stderr[-2000:]
+    line = next(x for x in result.stdout.splitlines() if x.startswith("COUNTS"))
+    assert line.startswith("COUNTS True"), line
+
+
+BLENDER_SCRIPT = """
+import sys
+sys.path.insert(0, sys.argv[sys.argv.index("--") + 1])
+from types import SimpleNamespace as NS
+from pathlib import Path
+from blender.scene import StudioScene
+out = Path(sys.argv[-1])
+config = NS(
+    camera=NS(hfov_deg=90.0, resolution=(64, 36), baseline_m=2.0),
+    scene=NS(subject="sphere", sphere_radius_m=1.0, sphere_color=(1.0, 0.0, 0.0), boom=False,
+             receiver=None, ground=NS(enabled=False), sky_color=(0.45, 0.62, 0.85),
+             sun=NS(elevation_deg=55.0, azimuth_deg=30.0, strength=3.0)),
+    render=NS(engine="workbench", cycles_samples=16, depth=True, mask=True),
+)
+scene = StudioScene(config)
+scene.render_pair((7.0, 1.5, -0.8), (0, 0, 0), left=out / "l.png", right=out / "r.png",
+                  left_depth=out / "ld.exr", right_depth=out / "rd.exr",
+                  left_mask=out / "lm.png", right_mask=out / "rm.png")
+print("BLENDER", scene.blender_version)
+"""
+
+
+@pytest.mark.blender_exe
+@pytest.mark.skipif(shutil.which("blender") is None, reason="no `blender` executable on PATH")
+def test_the_scene_renders_under_the_blender_executable(tmp_path):
+    script = tmp_path / "render.py"
+    script.write_text(BLENDER_SCRIPT)
+    command = ["blender", "-b", "--factory-startup", "--python-exit-code", "1", "-P", str(script)]
+    result = subprocess.run(
+        [*command, "--", str(REPO), str(tmp_path)], capture_output=True, text=True, timeout=300
+    )
+    assert "No module named 'numpy'" not in result.stdout + result.stderr, (
+        "Blender's Python lacks numpy: apt-get install python3-numpy"
+    )
+    assert result.returncode == 0, (result.stdout + result.stderr)[-3000:]
+    position = np.array([7.0, 1.5, -0.8])
+    for side in ("left", "right"):
+        image = rgb(tmp_path / f"{side[0]}.png")
+        expected, _ = RIG.project(position, side)
+        assert np.abs(centroid(red(image)) - expected).max() < 1.0, side
+        mask = np.asarray(Image.open(tmp_path / f"{side[0]}m.png"))
+        assert np.abs(centroid(mask == 255) - expected).max() < 1.0, side
+        depth = read_depth_channel(tmp_path / f"{side[0]}d.exr")
+        assert depth.min() == pytest.approx(position[0] - 1.0, abs=0.15)  # the nearest point

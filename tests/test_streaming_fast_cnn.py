@@ -1,0 +1,38 @@
+"""The inference form of a CNN (up-sampling folded into the next conv) gives the same outputs."""
+
+import pytest
+import torch
+from torch import nn
+
+from stereo_lightning.inference.fast_cnn import fold_upsample_into_conv, inference_cnn
+from stereo_lightning.inference.runtime import TorchCNNRunner
+from stereo_lightning.models import build_cnn
+
+
+@pytest.mark.parametrize("kernel", [1, 3, 5, 7])
+@pytest.mark.parametrize(("height", "width"), [(9, 14), (6, 5)])
+def test_folded_conv_equals_upsample_then_conv(kernel, height, width):
+    torch.manual_seed(kernel)
+    conv = nn.Conv2d(4, 3, kernel, padding=kernel // 2)
+    reference = nn.Sequential(nn.Upsample(scale_factor=2, mode="nearest"), conv)
+    x = torch.randn(2, 4, height, width)
+    with torch.no_grad():
+        expected = reference(x)
+        folded = fold_upsample_into_conv(conv)(x)
+    assert folded.shape == expected.shape == (2, 3, 2 * height, 2 * width)
+    torch.testing.assert_close(folded, expected, rtol=1e-5, atol=1e-5)
+
+
+def test_yolo_inference_form_is_folded_and_equal_and_leaves_the_original_alone():
+    torch.manual_seed(0)
+    cnn = build_cnn("yolo").eval()
+    fast = inference_cnn(cnn)
+    assert any(isinstance(m, nn.PixelShuffle) for m in fast.modules())
+    assert not any(isinstance(m, nn.Upsample) for m in fast.modules())
+    assert any(isinstance(m, nn.Upsample) for m in cnn.modules()), "original untouched"
+    x = torch.rand(1, 3, 180, 320)
+    with torch.no_grad():
+        torch.testing.assert_close(fast.features(x), cnn.features(x), rtol=1e-4, atol=1e-6)
+        runner = TorchCNNRunner(cnn)
+        torch.testing.assert_close(runner(x[0]), cnn(x)[0], rtol=1e-4, atol=1e-6)
+    assert cnn.features[0].weight.is_contiguous(), "the runner does not change the caller's CNN"

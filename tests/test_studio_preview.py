@@ -1,0 +1,44 @@
+"""The preview script: a contact sheet and x/y/z histograms of a rendered dataset."""
+
+import numpy as np
+from PIL import Image
+
+from stereo_lightning.studio import preview
+from stereo_lightning.studio.card import build_card, write_card
+from stereo_lightning.studio.config import config_from_dict
+from stereo_lightning.studio.manifest import write_shard
+from stereo_lightning.studio.plan import build_plan
+
+
+def _fake_dataset(root):
+    config = config_from_dict(
+        {"name": "preview-test", "seed": 2, "count": 5, "kind": "sequence",
+         "camera": {"resolution": [32, 18]},
+         "splits": {"train": 3, "val": 1, "test": 1}}
+    )  # fmt: skip
+    plan = build_plan(config)
+    for row in plan.to_pylist():
+        for column, value in (("left_path", 40), ("right_path", 200)):
+            path = root / row[column]
+            path.parent.mkdir(parents=True, exist_ok=True)
+            Image.fromarray(np.full((18, 32, 3), value, np.uint8)).save(path)
+    write_shard(plan, root / "manifest" / "shard-00000-of-00001.parquet")
+    write_card(root, build_card(config, "test", ["test"]))
+    return plan
+
+
+def test_preview_writes_both_figures_from_label_frames(tmp_path):
+    plan = _fake_dataset(tmp_path / "data")
+    labels = preview.label_rows(plan)
+    assert [row["frame_index"] for row in labels] == [3] * 5  # the 4th frame is the label
+    out = tmp_path / "report"
+    assert preview.main(["--data", str(tmp_path / "data"), "--out", str(out)]) == 0
+    for name in ("samples.png", "positions.png"):
+        with Image.open(out / name) as image:
+            assert image.size[0] > 300 and image.size[1] > 150
+
+
+def test_preview_refuses_a_folder_that_is_not_a_dataset(tmp_path, capsys):
+    assert preview.main(["--data", str(tmp_path), "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "dataset.json" in err

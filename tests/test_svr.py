@@ -1,0 +1,334 @@
+"""The SVR baseline (thesis chapter II) on generated sphere-like data in the real layout."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import joblib
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+from skimage.feature import hog as skimage_hog
+
+from stereo_lightning.studio.manifest import (
+    CARD_NAME,
+    MANIFEST_DIR,
+    schema_for,
+    shard_name,
+    write_shard,
+)
+from stereo_lightning.svr.bank import BankedHog, HogSetting, build_bank
+from stereo_lightning.svr.cli import main
+from stereo_lightning.svr.hog import LUMA_WEIGHTS, image_hog
+from stereo_lightning.svr.metrics import euclidean_rmse
+from stereo_lightning.svr.pipeline import HogFeatures
+from stereo_lightning.svr.search import halving_min_resources
+
+REPO = Path(__file__).resolve().parents[1]
+SPHERE_RADIUS_M = 1.0
+HFOV_DEG = 52.5  # configs/render/sphere.yaml: the field that puts ~229 points on the grid
+TINY = (64, 36)
+
+
+def focal_px(width: int) -> float:
+    return width / 2 / np.tan(np.radians(HFOV_DEG) / 2)
+
+
+# --- a sphere-like dataset: the sphere set's rig, a red ball on the thesis's 4 m grid ---
+
+
+def sphere_positions(size: tuple[int, int], radius: float = SPHERE_RADIUS_M) -> np.ndarray:
+    """Thesis 2.2.1: x = 20, 24, …, 44 m; on each plane y and z sweep in 4 m steps from the
+    lowest whole metre at which the ball is whole in both cameras (y = ±1 m)."""
+    width, height = size
+    focal = focal_px(width)
+    positions = []
+    for x in range(20, 45, 4):
+        r_px = focal * radius / x
+        half_y = (width / 2 - r_px) * x / focal - 1.0  # the baseline narrows the common field
+        half_z = (height / 2 - r_px) * x / focal
+        for z in np.arange(np.ceil(-half_z), half_z + 1e-9, 4.0):
+            for y in np.arange(np.ceil(-half_y), half_y + 1e-9, 4.0):
+                positions.append((x, y, z))
+    return np.array(positions, dtype=np.float64)
+
+
+def draw_sphere(position, camera_y: float, size: tuple[int, int], radius: float) -> np.ndarray:
+    """RGB uint8: a shaded red disc with an anti-aliased rim on a grey-blue background."""
+    width, height = size
+    focal = focal_px(width)
+    x, y, z = position
+    u = width / 2 - focal * (y - camera_y) / x
+    v = height / 2 - focal * z / x
+    r_px = focal * radius / x
+    rows, cols = np.mgrid[0:height, 0:width] + 0.5
+    distance = np.hypot(cols - u, rows - v)
+    coverage = np.clip(r_px - distance + 0.5, 0.0, 1.0)[..., None]
+    shade = np.sqrt(np.clip(1 - (distance / max(r_px, 1e-6)) ** 2, 0, 1))[..., None]
+    ball = np.array([200.0, 12.0, 10.0]) * (0.45 + 0.55 * shade)
+    background = np.array([70.0, 90.0, 120.0])
+    return np.round(coverage * ball + (1 - coverage) * background).astype(np.uint8)
+
+
+def write_sphere_dataset(
+    root: Path,
+    count: int,
+    size: tuple[int, int] = TINY,
+    radius: float = SPHERE_RADIUS_M,
+    seed: int = 0,
+    splits: tuple[str, ...] = ("train", "holdout", "test"),
+    name: str = "sphere",
+) -> Path:
+    """`count` positions drawn from the grid; 10 % test, 10 % holdout, the rest train."""
+    rng = np.random.default_rng(seed)
+    grid = sphere_positions(size, radius)
+    positions = grid[np.sort(rng.choice(len(grid), size=min(count, len(grid)), replace=False))]
+    n = len(positions)
+    n_small = max(2, round(0.1 * n))
+    labels = np.array(
+        [splits[0]] * (n - 2 * n_small) + [splits[1]] * n_small + [splits[2]] * n_small
+    )
+    rng.shuffle(labels)
+    rows = {field: [] for field in schema_for(name).names}
+    for sample_id, (position, split) in enumerate(zip(positions, labels, strict=True)):
+        paths = []
+        for side, camera_y in (("left", 1.0), ("right", -1.0)):
+            rel = f"images/{sample_id:05d}_{side}.png"
+            (root / rel).parent.mkdir(parents=True, exist_ok=True)
+            image = draw_sphere(position, camera_y, size, radius)
+            cv2.imwrite(str(root / rel), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+            paths.append(rel)
+        values = {
+            "sample_id": sample_id,
+            "sequence_id": sample_id,
+            "frame_index": 0,
+            "time": 0.0,
+            "x": position[0],
+            "y": position[1],
+            "z": position[2],
+            "roll": 0.0,
+            "pitch": 0.0,
+            "yaw": 0.0,
+            "split": str(split),
+            "left_path": paths[0],
+            "right_path": paths[1],
+            "left_depth_path": None,
+            "right_depth_path": None,
+            "left_mask_path": None,
+            "right_mask_path": None,
+            "degradations": [],
+        }
+        for field, value in values.items():
+            rows[field].append(value)
+    table = pa.Table.from_pydict(rows, schema=schema_for(name))
+    write_shard(table, root / MANIFEST_DIR / shard_name(0, 1))
+    card = {"name": name, "camera": {"resolution": list(size)}}
+    (root / CARD_NAME).write_text(json.dumps(card))
+    return root
+
+
+@pytest.fixture(scope="module")
+def sphere_set(tmp_path_factory) -> Path:
+    return write_sphere_dataset(tmp_path_factory.mktemp("sphere"), count=60, radius=2.0)
+
+
+TINY_GRID = [
+    "--cells",
+    "8",
+    "--bins",
+    "5",
+    "--blocks",
+    "1,2",
+    "--pca",
+    "none,0.9",
+    "--C",
+    "30",
+    "--kernels",
+    "rbf",
+    "--jobs",
+    "1",
+]
+
+
+# --- HOG ------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("colour", ["gray", "rgb"])
+def test_hog_equals_skimage_for_every_grid_setting(colour):
+    rng = np.random.default_rng(1)
+    image = draw_sphere((20.0, 3.0, -1.0), 1.0, (163, 90), 3.0)
+    image = np.clip(image + rng.integers(-20, 20, image.shape), 0, 255).astype(np.uint8)
+    settings = [(c, b, k) for c in (8, 16) for b in (4, 5, 9) for k in (1, 2, 3)]
+    ours = image_hog(image, colour, settings)
+    for cell, bins, block in settings:
+        kwargs = dict(
+            orientations=bins, pixels_per_cell=(cell, cell), cells_per_block=(block, block)
+        )
+        if colour == "gray":
+            reference = skimage_hog(image.astype(np.float64) @ LUMA_WEIGHTS, **kwargs)
+        else:
+            reference = skimage_hog(image, channel_axis=-1, **kwargs)
+        assert ours[cell, bins, block].shape == reference.shape
+        np.testing.assert_allclose(ours[cell, bins, block], reference, atol=1e-6)
+
+
+def test_bank_look_up_equals_features_of_the_images(tmp_path):
+    images = np.stack([draw_sphere((x, 0.0, 0.0), 1.0, TINY, 2.0) for x in (20.0, 28.0, 36.0)])
+    settings = [HogSetting(c, 8, 4, k) for c in ("gray", "rgb") for k in (1, 2)]
+    build_bank(images, tmp_path, settings, n_jobs=2)
+    rows = np.array([[2], [0]])
+    for s in settings:
+        params = dict(
+            colour=s.colour, cell_size=s.cell_size, bins=s.bins, cells_per_block=s.cells_per_block
+        )
+        banked = BankedHog(bank_dir=str(tmp_path), **params).transform(rows)
+        direct = HogFeatures(**params).transform(images[[2, 0]])
+        np.testing.assert_array_equal(banked, direct)
+
+
+# --- search mechanics -----------------------------------------------------------------------
+
+
+def test_halving_starts_small_enough_that_the_last_round_uses_all_samples():
+    # 183 train samples (229 - 2 x 10 %), the full grid: rounds of 20, 60 and 180 samples.
+    assert halving_min_resources(183, 1296, 3) == 20
+    # Few candidates: they, not the samples, limit the rounds.
+    assert halving_min_resources(183, 3, 3) == 61
+
+
+def test_euclidean_rmse_is_the_root_mean_squared_distance():
+    true = np.zeros((2, 3))
+    predicted = np.array([[3.0, 4.0, 0.0], [0.0, 0.0, 0.0]])
+    assert euclidean_rmse(true, predicted) == pytest.approx(np.sqrt(25 / 2))
+
+
+# --- the command line, end to end -----------------------------------------------------------
+
+
+def test_fit_reports_saves_and_the_model_reloads_to_predict_the_same(sphere_set, tmp_path):
+    run = tmp_path / "run"
+    assert main(["fit", "--data", str(sphere_set), "--out", str(run), *TINY_GRID]) == 0
+    report = json.loads((run / "report.json").read_text())
+    assert report["view"] == "left" and report["size"] == list(TINY)
+    assert report["candidates"] == 2 * 2 * 2 * 2  # colours x blocks x PCA x (SVR + linear)
+    top = report["top_candidates"]
+    assert 1 <= len(top) <= 5 and top[0]["params"] == report["winner"]["params"]
+    for row in top:
+        assert row["train_rmse"] >= 0 and row["holdout_rmse"] > 0 and row["cv_validation_rmse"] > 0
+    test = report["metrics"]["test"]
+    assert test["count"] == report["splits"]["test"] and np.isfinite(test["rmse"])
+    assert {"rmse_x", "mae_y", "r2_z", "p95", "r2"} <= set(test)
+    assert (run / "residuals_test.png").is_file() and (run / "residuals_train.png").is_file()
+    assert list((run / "tensorboard").glob("events.out.tfevents.*"))
+    assert not (run / "feature_bank").exists()
+
+    saved = pq.read_table(run / "test_predictions.parquet")
+    out = tmp_path / "predictions.parquet"
+    assert main(["predict", "--model", str(run), "--data", str(sphere_set), "--out", str(out)]) == 0
+    again = pq.read_table(out)
+    assert again.column_names == ["sample_id", "x", "y", "z", "x_pred", "y_pred", "z_pred"]
+
+    def columns(table, names):
+        return np.stack([table[name].to_numpy() for name in names], axis=1)
+
+    predicted = ["x_pred", "y_pred", "z_pred"]
+    np.testing.assert_array_equal(again["sample_id"].to_numpy(), saved["sample_id"].to_numpy())
+    np.testing.assert_allclose(columns(again, predicted), columns(saved, predicted))
+    rmse = euclidean_rmse(columns(again, ["x", "y", "z"]), columns(again, predicted))
+    assert rmse == pytest.approx(test["rmse"], rel=1e-6)
+
+    bundle = joblib.load(run / "model.joblib")
+    assert bundle["params"] == report["winner"]["params"]
+
+
+def test_overfit_rule_removes_the_interpolating_winner_and_searches_again(sphere_set, tmp_path):
+    # With far more HOG features than samples, least squares interpolates the train split
+    # (train RMSE ~ 0), so it over-fits by any ratio; it still beats an SVR with C = 0.01,
+    # which predicts little more than the mean, in cross-validation.
+    run = tmp_path / "run"
+    args = [
+        "--colours",
+        "gray",
+        "--cells",
+        "8",
+        "--bins",
+        "9",
+        "--blocks",
+        "2",
+        "--pca",
+        "none",
+        "--C",
+        "0.01",
+        "--kernels",
+        "rbf",
+        "--families",
+        "svr,linear",
+        "--jobs",
+        "1",
+    ]
+    assert main(["fit", "--data", str(sphere_set), "--out", str(run), *args]) == 0
+    report = json.loads((run / "report.json").read_text())
+    first, second = report["searches"]
+    assert first["winner"].startswith("linear regression, no PCA") and first["overfits"]
+    assert first["train_rmse"] * 10 <= first["holdout_rmse"]
+    assert [r["name"] for r in report["removed_overfitters"]] == [first["winner"]]
+    assert second["candidates"] == first["candidates"] - 1 and not second["overfits"]
+    assert report["winner"]["params"]["model__family"] == "svr"
+
+
+def _run_cli(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "stereo_lightning.svr", *args],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        timeout=120,
+    )
+
+
+def test_bad_input_is_one_line_and_exit_2(sphere_set, tmp_path):
+    missing = _run_cli("fit", "--data", str(tmp_path / "nowhere"), "--out", str(tmp_path / "a"))
+    assert missing.returncode == 2 and "no manifest shards" in missing.stderr
+    assert len(missing.stderr.strip().splitlines()) == 1
+
+    unknown = _run_cli(
+        "fit", "--data", str(sphere_set), "--out", str(tmp_path / "b"), "--gamma", "1"
+    )
+    assert unknown.returncode == 2 and len(unknown.stderr.strip().splitlines()) == 1
+    assert "--gamma" in unknown.stderr
+
+    pca = _run_cli("fit", "--data", str(sphere_set), "--out", str(tmp_path / "c"), "--pca", "1.5")
+    assert pca.returncode == 2 and "pca" in pca.stderr
+
+    existing = tmp_path / "existing"
+    existing.mkdir()
+    (existing / "keep.txt").write_text("mine")
+    taken = _run_cli("fit", "--data", str(sphere_set), "--out", str(existing))
+    assert taken.returncode == 2 and "already exists" in taken.stderr
+    assert (existing / "keep.txt").read_text() == "mine"
+
+    bogus = tmp_path / "bogus.joblib"
+    joblib.dump({"kind": "some-cnn"}, bogus)
+    foreign = _run_cli(
+        "predict",
+        "--model",
+        str(bogus),
+        "--data",
+        str(sphere_set),
+        "--out",
+        str(tmp_path / "p.parquet"),
+    )
+    assert foreign.returncode == 2 and "not a model saved by stereo_lightning.svr" in foreign.stderr
+    assert not (tmp_path / "p.parquet").exists()
+
+
+def test_a_manifest_without_holdout_split_is_refused(tmp_path):
+    root = write_sphere_dataset(tmp_path / "cnn-like", count=20, splits=("train", "val", "test"))
+    result = _run_cli("fit", "--data", str(root), "--out", str(tmp_path / "run"))
+    assert result.returncode == 2 and "no holdout split" in result.stderr
+    assert not (tmp_path / "run").exists()

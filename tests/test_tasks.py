@@ -1,0 +1,154 @@
+"""Tasks through the Python API: learning, checkpoints, architecture checks, freezing."""
+
+import numpy as np
+import pytest
+import torch
+from lightning.pytorch import Trainer
+from lightning.pytorch.callbacks import ModelCheckpoint
+
+from fake_dataset import write_fake_dataset
+from stereo_lightning.data.datamodules import StereoPairDataModule, StereoSequenceDataModule
+from stereo_lightning.models.errors import ArchitectureMismatch, InputSizeMismatch, ModelError
+from stereo_lightning.tasks import PositionRegressionTask, SequenceRegressionTask
+from stereo_lightning.tasks.callbacks import EpochEarlyStopping
+
+SIZE = (64, 36)
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    # Two OpenMP threads on a shared 2-core machine are many times slower than one.
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="module")
+def pairs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("d") / "pairs"
+    return write_fake_dataset(root, name="pairs", splits={"train": 8, "val": 4}, size=SIZE)
+
+
+@pytest.fixture(scope="module")
+def sequences(tmp_path_factory):
+    root = tmp_path_factory.mktemp("d") / "seqs"
+    return write_fake_dataset(root, name="seqs", kind="sequence", size=SIZE)
+
+
+def _trainer(tmp_path, **kwargs):
+    defaults = {
+        "logger": False,
+        "enable_checkpointing": False,
+        "enable_progress_bar": False,
+        "enable_model_summary": False,
+        "num_sanity_val_steps": 0,
+        "default_root_dir": tmp_path,
+    }
+    return Trainer(**{**defaults, **kwargs})
+
+
+def _tiny(**kwargs):
+    return PositionRegressionTask(
+        arch="tiny", input_size=SIZE, lr=0.01, plot_residuals=False, **kwargs
+    )
+
+
+def _predictions(task, datamodule):
+    task.eval()
+    with torch.no_grad():
+        batch = datamodule.on_after_batch_transfer(next(iter(datamodule.val_dataloader())), 0)
+        return task(batch["image"]).numpy()
+
+
+def test_tiny_cnn_overfits_a_few_samples(pairs, tmp_path):
+    torch.manual_seed(0)
+    datamodule = StereoPairDataModule(str(pairs), size=SIZE, batch_size=4, val_split="train")
+    task = _tiny()
+    before = _trainer(tmp_path).validate(task, datamodule, verbose=False)[0]["val_rmse"]
+    trainer = _trainer(tmp_path, max_epochs=40, check_val_every_n_epoch=1000)
+    trainer.fit(task, datamodule)
+    after = trainer.validate(task, datamodule, verbose=False)[0]["val_rmse"]
+    labels = datamodule.datasets["train"].labels
+    mean_predictor = np.sqrt(((labels - labels.mean(0)) ** 2).sum(1).mean())
+    assert after < before / 10, (before, after)
+    assert after < mean_predictor / 4, (mean_predictor, after)
+
+
+def test_checkpoint_reloads_to_the_same_predictions_and_architecture(pairs, tmp_path):
+    datamodule = StereoPairDataModule(str(pairs), size=SIZE, batch_size=4)
+    task = _tiny()
+    checkpoint = ModelCheckpoint(dirpath=tmp_path, filename="tiny", monitor="val_rmse")
+    trainer = _trainer(tmp_path, max_epochs=2, enable_checkpointing=True, callbacks=[checkpoint])
+    trainer.fit(task, datamodule)
+    path = tmp_path / "tiny.ckpt"
+    stored = torch.load(path, weights_only=False)
+    assert stored["hyper_parameters"]["arch"] == "tiny"
+    reloaded = PositionRegressionTask.load_from_checkpoint(path)
+    np.testing.assert_array_equal(_predictions(reloaded, datamodule), _predictions(task, datamodule))
+
+    with pytest.raises(ArchitectureMismatch, match="holds tiny@3x36x64, this model is tiny@1x36x64"):
+        PositionRegressionTask.load_from_checkpoint(path, in_channels=1)
+
+
+def _cnn_checkpoint(path, arch="tiny", size=SIZE):
+    task = PositionRegressionTask(arch=arch, input_size=size)
+    trainer = _trainer(path.parent, max_epochs=0)
+    trainer.strategy.connect(task)
+    trainer.save_checkpoint(path)
+    return path, task
+
+
+def test_transfer_starts_from_the_cnn_checkpoint_and_static_freezes_it(sequences, tmp_path):
+    path, cnn_task = _cnn_checkpoint(tmp_path / "cnn.ckpt")
+    task = SequenceRegressionTask(
+        cnn_arch="tiny", variant="transfer-static", cnn_checkpoint=str(path), input_size=SIZE,
+        hidden=8, lr=0.01,
+    )  # fmt: skip
+    for name, tensor in cnn_task.model.state_dict().items():
+        if isinstance(tensor, torch.Tensor):
+            torch.testing.assert_close(task.model.cnn.state_dict()[name], tensor)
+    frozen = {k: v.clone() for k, v in task.model.cnn.state_dict().items() if "weight" in k}
+    datamodule = StereoSequenceDataModule(str(sequences), size=SIZE, batch_size=3)
+    _trainer(tmp_path, max_epochs=1, limit_val_batches=0).fit(task, datamodule)
+    for name, tensor in frozen.items():
+        torch.testing.assert_close(task.model.cnn.state_dict()[name], tensor)
+    head = task.model.head.axes["x"].readout.weight
+    assert head.requires_grad and not next(task.model.cnn.parameters()).requires_grad
+
+
+def test_transfer_refuses_a_cnn_checkpoint_of_another_size_or_architecture(tmp_path):
+    path, _ = _cnn_checkpoint(tmp_path / "cnn.ckpt")
+    with pytest.raises(ArchitectureMismatch) as error:
+        SequenceRegressionTask(
+            cnn_arch="tiny", variant="transfer-train", cnn_checkpoint=str(path),
+            input_size=(32, 18), hidden=8,
+        )  # fmt: skip
+    assert "tiny@3x36x64" in str(error.value) and "\n" not in str(error.value)
+    with pytest.raises(ArchitectureMismatch):
+        SequenceRegressionTask(
+            cnn_arch="yolo", variant="transfer-train", cnn_checkpoint=str(path), hidden=8
+        )
+    with pytest.raises(ModelError, match="set model.init_args.cnn_checkpoint"):
+        SequenceRegressionTask(cnn_arch="tiny", variant="transfer-train", input_size=SIZE)
+
+
+def test_data_of_another_size_than_the_model_is_refused_at_setup(pairs, tmp_path):
+    datamodule = StereoPairDataModule(str(pairs), size=(32, 18), batch_size=4)
+    with pytest.raises(InputSizeMismatch, match="data gives 3x18x32 images"):
+        _trainer(tmp_path, max_epochs=1).fit(_tiny(), datamodule)
+
+
+@pytest.mark.parametrize(
+    ("every_n_epochs", "val_check_interval", "expected_checks"),
+    [(1, 1.0, 20), (2, 1.0, 10), (3, 1.0, 7), (1, 0.25, 80)],
+)
+def test_early_stopping_patience_counts_epochs(
+    tmp_path, every_n_epochs, val_check_interval, expected_checks
+):
+    callback = EpochEarlyStopping(patience_epochs=20)
+    trainer = _trainer(
+        tmp_path, check_val_every_n_epoch=every_n_epochs, val_check_interval=val_check_interval
+    )
+    callback.setup(trainer, _tiny(), "fit")
+    assert callback.patience == expected_checks
