@@ -3,7 +3,7 @@
 Either with the bpy module:
     .venv/bin/python blender/render_sequences.py --config C --out D [options]
 or inside a Blender executable (its Python needs numpy, pyyaml, pyarrow, tqdm: put what it
-lacks into .blender-deps/ with `pip install --target .blender-deps ...`):
+lacks into .blender-deps/ with `make blender-deps BLENDER=/path/to/blender`):
     blender -b --factory-startup --python-exit-code 1 -P blender/render_sequences.py -- \
         --config C --out D [options]
 
@@ -19,12 +19,13 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-# The repo root for `stereo_lightning` and `blender.*`; .blender-deps for what Blender's own
-# Python lacks. Done before any project import, since Blender does not put the script's folder
-# on sys.path.
-for _path in (REPO / ".blender-deps", REPO):
-    if str(_path) not in sys.path:
-        sys.path.insert(0, str(_path))
+# The repo root for `stereo_lightning` and `blender.*`; .blender-deps (`make blender-deps`) for
+# what Blender's own Python lacks, appended so that an interpreter's own packages win. Done
+# before any project import, since Blender does not put the script's folder on sys.path.
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+if str(REPO / ".blender-deps") not in sys.path:
+    sys.path.append(str(REPO / ".blender-deps"))
 
 EXIT_INPUT = 2
 PROGRAM = "render_sequences"

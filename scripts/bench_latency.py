@@ -1,24 +1,26 @@
 """Batch-1 CPU latency of the thesis's CNNs and of the streaming CNN-LSTM per new frame.
 
-    .venv/bin/python scripts/bench_latency.py [--out benchmarks.json] [--threads 2]
+    .venv/bin/python scripts/bench_latency.py [--out benchmarks.json] [--threads 1,2]
         [--iterations 50] [--cnns small,medium,large,yolo,yolo_strided] [--skip-stream]
 
 Prints one JSON record per figure ({name, value, unit, command, date, machine}) and merges
 them into --out. Weights are random (latency does not depend on their values). Each figure is
 the median (and the 95th percentile) over --iterations timed calls after warm-up; the machine
 is shared, so compare figures from one run; ``_min_ms`` is the least disturbed call and the
-run records the load average it ran under. Records:
+run records the load average it ran under. Every name ends in ``_t<threads>``; single-thread
+figures also get ``_cpu_median_ms``, the calling thread's CPU time per call, which leaves out
+the time other processes held the cores. Records:
 
-- ``cnn_<name>_batch1_{median,p95}_ms``: the tuned path the live predictors use (inference
-  form with up-sampling folded into the next conv, channels-last, ``inference_mode``);
-  YOLO also gets ``..._untuned_...`` (plain eager) and ``..._channels_last_...`` (no folding)
-  and ``..._onnxruntime_...`` (the folded graph in onnxruntime), to show where the time goes.
-- ``cnn_lstm_yolo_stream_push_{median,p95}_ms``: new frame → answer (CNN pass + element-wise
-  LSTM step), with ``prepare()`` done in the idle time between frames;
-  ``..._prepare_...``: that idle-time work (the recurrent products);
-  ``..._frame_total_...``: both back to back, i.e. the cost when frames arrive with no idle
-  time; each for ``fp32`` (exact) and ``bf16`` (reduced-precision products);
-  ``cnn_lstm_yolo_stream_window_fp32_...``: the plain ring-of-4 predictor (head re-run).
+- ``cnn_<name>_batch1_t<n>_{median,p95,min}_ms``: the tuned path the live predictors use
+  (inference form with up-sampling folded into the next conv, channels-last,
+  ``inference_mode``); YOLO also gets ``_untuned`` (plain eager, contiguous),
+  ``_channels_last`` (no folding) and ``_onnxruntime`` (the folded graph in onnxruntime).
+- ``cnn_lstm_yolo_stream_<setup>_push_…``: new frame → answer (one CNN pass + the element-wise
+  LSTM step), with ``prepare()`` done in the idle time between frames; ``_prepare_…``: that
+  idle-time work (the recurrent products); ``_frame_total_…``: both back to back, the cost
+  when frames arrive with no idle time. Setups: ``fp32`` (exact), ``fp32_onnxruntime_cnn``
+  (exact head, CNN in onnxruntime), ``bf16`` (bfloat16 recurrent products), and
+  ``window_fp32`` (the plain ring-of-4 predictor that re-runs the head every frame).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
@@ -44,18 +47,32 @@ from stereo_lightning.models import CNNLSTM, build_cnn
 THESIS_CNNS = ("small", "medium", "large", "yolo", "yolo_strided")
 
 
-def timings(call: Callable[[], object], iterations: int, warmup: int = 3) -> list[float]:
+@dataclass
+class Timings:
+    """Per-call wall time and CPU time of the calling thread, in ms. With one intra-op thread
+    all the work runs in the calling thread, so its CPU time is the call's cost without the
+    waits that other processes on the shared cores add to the wall time."""
+
+    wall: list[float] = field(default_factory=list)
+    cpu: list[float] = field(default_factory=list)
+
+    def timed(self, call: Callable[[], object]) -> None:
+        wall, cpu = time.perf_counter(), time.thread_time()
+        call()
+        self.cpu.append((time.thread_time() - cpu) * 1e3)
+        self.wall.append((time.perf_counter() - wall) * 1e3)
+
+
+def timings(call: Callable[[], object], iterations: int, warmup: int = 3) -> Timings:
     for _ in range(warmup):
         call()
-    elapsed = []
+    result = Timings()
     for _ in range(iterations):
-        start = time.perf_counter()
-        call()
-        elapsed.append((time.perf_counter() - start) * 1e3)
-    return elapsed
+        result.timed(call)
+    return result
 
 
-def runner_timings(runner: Callable[[torch.Tensor], object], image, count: int) -> list[float]:
+def runner_timings(runner: Callable[[torch.Tensor], object], image, count: int) -> Timings:
     return timings(lambda: runner(image), count)
 
 
@@ -64,43 +81,45 @@ def percentile(values: list[float], fraction: float) -> float:
     return ordered[min(len(ordered) - 1, round(fraction * (len(ordered) - 1)))]
 
 
-def summary(name: str, elapsed: list[float]) -> list[dict]:
-    return [
-        record(f"{name}_median_ms", statistics.median(elapsed), "ms"),
-        record(f"{name}_p95_ms", percentile(elapsed, 0.95), "ms"),
-        record(f"{name}_min_ms", min(elapsed), "ms"),  # the least disturbed call
+def summary(name: str, measured: Timings | list[float]) -> list[dict]:
+    wall = measured.wall if isinstance(measured, Timings) else measured
+    records = [
+        record(f"{name}_median_ms", statistics.median(wall), "ms"),
+        record(f"{name}_p95_ms", percentile(wall, 0.95), "ms"),
+        record(f"{name}_min_ms", min(wall), "ms"),  # the least disturbed call
     ]
+    if isinstance(measured, Timings) and name.endswith("_t1"):
+        records.append(record(f"{name}_cpu_median_ms", statistics.median(measured.cpu), "ms"))
+    return records
 
 
 def random_image(cnn) -> torch.Tensor:
     return torch.rand(cnn.input_size, generator=torch.Generator().manual_seed(0))
 
 
-def bench_cnns(names: list[str], iterations: int, threads: int) -> list[dict]:
+def bench_cnns(names: list[str], iterations: int, thread_counts: list[int]) -> list[dict]:
     records = []
     for name in names:
         cnn = build_cnn(name).eval()
         image = random_image(cnn)
         # Small and Large take seconds a call on two cores: fewer iterations there.
         count = iterations if name in ("yolo", "yolo_strided") else max(5, iterations // 10)
-        runner = TorchCNNRunner(cnn)  # its own inference copy of the weights
-        if name != "yolo":
-            del cnn  # Small is 1.8 GB a copy
-        records += summary(f"cnn_{name}_batch1", runner_timings(runner, image, count))
+        runners = {"": TorchCNNRunner(cnn)}  # each runner holds its own inference copy
         if name == "yolo":
-            untuned = TorchCNNRunner(cnn, channels_last=False, fold_upsampling=False)
-            records += summary("cnn_yolo_batch1_untuned", runner_timings(untuned, image, count))
-            unfolded = TorchCNNRunner(cnn, fold_upsampling=False)
-            records += summary(
-                "cnn_yolo_batch1_channels_last", runner_timings(unfolded, image, count)
-            )
-            with tempfile.TemporaryDirectory() as folder:
-                path = export_onnx(inference_cnn(cnn), Path(folder) / "yolo.onnx")
-                onnx_runner = OnnxCNNRunner(path, cnn.input_size, threads=threads)
-                records += summary(
-                    "cnn_yolo_batch1_onnxruntime", runner_timings(onnx_runner, image, count)
-                )
-        del runner
+            runners["_untuned"] = TorchCNNRunner(cnn, channels_last=False, fold_upsampling=False)
+            runners["_channels_last"] = TorchCNNRunner(cnn, fold_upsampling=False)
+            folder = tempfile.TemporaryDirectory()
+            onnx_path = export_onnx(inference_cnn(cnn), Path(folder.name) / "yolo.onnx")
+        del cnn  # Small is 1.8 GB a copy
+        for threads in thread_counts:
+            torch.set_num_threads(threads)
+            if name == "yolo":
+                runners["_onnxruntime"] = OnnxCNNRunner(onnx_path, image.shape, threads=threads)
+            for variant, runner in runners.items():
+                elapsed = runner_timings(runner, image, count)
+                records += summary(f"cnn_{name}_batch1{variant}_t{threads}", elapsed)
+        if name == "yolo":
+            folder.cleanup()
     return records
 
 
@@ -116,55 +135,70 @@ def random_cnn_lstm(cnn_name: str) -> CNNLSTM:
     return model.eval()
 
 
-def bench_stream(iterations: int) -> list[dict]:
+def stream_timings(stream: StreamingCNNLSTM, image, iterations: int) -> dict[str, Timings]:
+    for _ in range(4):  # fill the window
+        stream.push(image)
+        stream.prepare()
+    parts = {"push": Timings(), "prepare": Timings(), "frame_total": Timings()}
+    for _ in range(iterations):
+        before = len(parts["push"].wall)
+        parts["push"].timed(lambda: stream.push(image))
+        parts["prepare"].timed(stream.prepare)
+        for clock in ("wall", "cpu"):
+            push, prepare = getattr(parts["push"], clock), getattr(parts["prepare"], clock)
+            getattr(parts["frame_total"], clock).append(push[before] + prepare[before])
+    return parts
+
+
+def bench_stream(iterations: int, thread_counts: list[int]) -> list[dict]:
     model = random_cnn_lstm("yolo")
     image = random_image(model.cnn)
-    cnn_runner = TorchCNNRunner(model.cnn)
+    torch_cnn = TorchCNNRunner(model.cnn)
+    folder = tempfile.TemporaryDirectory()
+    onnx_path = export_onnx(inference_cnn(model.cnn), Path(folder.name) / "yolo.onnx")
     records = []
-    for precision in ("fp32", "bf16"):
-        stream = StreamingCNNLSTM(model, precision=precision, cnn_runner=cnn_runner)
-        for _ in range(4):  # fill the window
-            stream.push(image)
-        push, prepare, total = [], [], []
-        for _ in range(iterations):
-            start = time.perf_counter()
-            stream.push(image)
-            middle = time.perf_counter()
-            stream.prepare()
-            end = time.perf_counter()
-            push.append((middle - start) * 1e3)
-            prepare.append((end - middle) * 1e3)
-            total.append((end - start) * 1e3)
-        prefix = f"cnn_lstm_yolo_stream_{precision}"
-        records += summary(f"{prefix}_push", push)
-        records += summary(f"{prefix}_prepare", prepare)
-        records += summary(f"{prefix}_frame_total", total)
-    window = StreamingCNNLSTM(model, mode="window", cnn_runner=cnn_runner)
-    records += summary(
-        "cnn_lstm_yolo_stream_window_fp32_frame_total",
-        timings(lambda: window.push(image), max(5, iterations // 2), warmup=4),
-    )
+    for threads in thread_counts:
+        torch.set_num_threads(threads)
+        onnx_cnn = OnnxCNNRunner(onnx_path, image.shape, threads=threads)
+        setups = {
+            "fp32": StreamingCNNLSTM(model, cnn_runner=torch_cnn),
+            "fp32_onnxruntime_cnn": StreamingCNNLSTM(model, cnn_runner=onnx_cnn),
+            "bf16": StreamingCNNLSTM(model, precision="bf16", cnn_runner=torch_cnn),
+        }
+        for label, stream in setups.items():
+            for part, elapsed in stream_timings(stream, image, iterations).items():
+                records += summary(f"cnn_lstm_yolo_stream_{label}_{part}_t{threads}", elapsed)
+        window = StreamingCNNLSTM(model, mode="window", cnn_runner=torch_cnn)
+        elapsed = timings(lambda w=window: w.push(image), max(5, iterations // 2), warmup=4)
+        records += summary(f"cnn_lstm_yolo_stream_window_fp32_frame_total_t{threads}", elapsed)
+    folder.cleanup()
     return records
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, help="benchmarks.json to merge the records into")
-    parser.add_argument("--threads", type=int, default=2, help="intra-op threads (2 cores)")
+    parser.add_argument("--threads", default="1,2", help="intra-op thread counts to try")
     parser.add_argument("--iterations", type=int, default=50)
     parser.add_argument("--cnns", default=",".join(THESIS_CNNS))
     parser.add_argument("--skip-stream", action="store_true")
     args = parser.parse_args(argv)
     names = [n for n in args.cnns.split(",") if n]
     unknown = sorted(set(names) - set(THESIS_CNNS))
-    if unknown or args.iterations < 1 or args.threads < 1:
-        print(f"error: unknown CNN(s) {unknown} or non-positive count", file=sys.stderr)
+    try:
+        thread_counts = [int(n) for n in args.threads.split(",")]
+    except ValueError:
+        thread_counts = []
+    if unknown or args.iterations < 1 or not thread_counts or min(thread_counts) < 1:
+        print(
+            f"error: bad arguments (unknown CNNs {unknown}, threads {args.threads!r}, "
+            f"iterations {args.iterations})",
+            file=sys.stderr,
+        )
         return 2
-    torch.set_num_threads(args.threads)
-    records = bench_cnns(names, args.iterations, args.threads)
+    records = bench_cnns(names, args.iterations, thread_counts)
     if not args.skip_stream:
-        records += bench_stream(args.iterations)
-    records.append(record("bench_latency_torch_threads", args.threads, "threads"))
+        records += bench_stream(args.iterations, thread_counts)
     # Other work on the same cores inflates medians and p95s: record how busy they were.
     records.append(record("bench_latency_load_average_1min", os.getloadavg()[0], "runnable"))
     emit(records, args.out)

@@ -22,11 +22,12 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-THROUGHPUT = [
-    ("workbench", (640, 360)),
-    ("workbench", (320, 180)),
-    ("cycles", (640, 360)),
-    ("cycles", (320, 180)),
+THROUGHPUT = [  # engine, resolution, Workbench anti-aliasing samples (the scene's default: 8)
+    ("workbench", (640, 360), "8"),
+    ("workbench", (640, 360), "5"),
+    ("workbench", (320, 180), "8"),
+    ("cycles", (640, 360), "8"),
+    ("cycles", (320, 180), "8"),
 ]
 MEMORY_RESOLUTION = (64, 36)
 
@@ -62,12 +63,12 @@ def rss_mib() -> float:
         return int(statm.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
-def measure_throughput(engine: str, resolution, pairs: int) -> dict:
+def measure_throughput(engine: str, resolution, workbench_aa: str, pairs: int) -> dict:
     from blender.scene import StudioScene
 
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder)
-        scene = StudioScene(studio_config(engine, resolution))
+        scene = StudioScene(studio_config(engine, resolution), workbench_aa=workbench_aa)
         poses_iter = poses(pairs + 1)
         position, rotation = next(poses_iter)  # warm-up: first-render set-up is not per pair
         scene.render_pair(position, rotation, left=out / "l.png", right=out / "r.png")
@@ -126,8 +127,9 @@ def child(args) -> int:
     if args.child == "memory":
         result = measure_memory(args.memory_frames)
     else:
-        engine, size = args.child.split(":")
-        result = measure_throughput(engine, tuple(map(int, size.split("x"))), args.pairs)
+        engine, size, workbench_aa = args.child.split(":")
+        resolution = tuple(map(int, size.split("x")))
+        result = measure_throughput(engine, resolution, workbench_aa, args.pairs)
     print("RESULT " + json.dumps(result), flush=True)
     return 0
 
@@ -157,9 +159,13 @@ def main(argv=None) -> int:
     )
     records = []
     if args.only in (None, "throughput"):
-        for engine, (width, height) in THROUGHPUT:
-            result = run_child(f"{engine}:{width}x{height}", args)
+        for engine, (width, height), workbench_aa in THROUGHPUT:
+            result = run_child(f"{engine}:{width}x{height}:{workbench_aa}", args)
             name = f"render_{engine}_{width}x{height}_receiver_ground_boom"
+            if engine == "workbench":
+                name += f"_aa{workbench_aa}"
+            else:
+                name += "_16spp"
             records.append(record(name, result["pairs_per_s"], "pairs/s", command))
             records.append(record(f"{name}_cpu", result["cpu_s_per_pair"], "cpu_s/pair", command))
             print(json.dumps(records[-2]), json.dumps(records[-1]), sep="\n", flush=True)

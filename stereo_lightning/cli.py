@@ -1,4 +1,4 @@
-"""The training command line: ``python -m stereo_lightning fit|validate|test|predict --config x.yaml``.
+"""The training command line: ``python -m stereo_lightning fit|validate|test|predict -c x.yaml``.
 
 A LightningCLI over every task and DataModule (subclass mode: each YAML names its classes by
 class_path), with the thesis's defaults: at most 100 epochs, early stopping after 20 epochs
@@ -107,8 +107,10 @@ class StereoCLI(LightningCLI):
         )
 
 
-def build_cli(args: list[str] | None = None, run: bool = True) -> StereoCLI:
-    return StereoCLI(
+def build_cli(
+    args: list[str] | None = None, run: bool = True, cli_class: type[StereoCLI] = StereoCLI
+) -> StereoCLI:
+    return cli_class(
         BaseTask,
         BaseDataModule,
         subclass_mode_model=True,
@@ -137,10 +139,23 @@ def one_line(error: BaseException) -> str:
     return text or type(error).__name__
 
 
+def input_error(error: BaseException) -> BaseException | None:
+    """The input error behind `error`, if any: jsonargparse re-raises an exception from a
+    class's __init__ as a ValueError listing every Union member it tried."""
+    while error is not None:
+        if isinstance(error, INPUT_ERRORS):
+            return error
+        error = error.__cause__ or error.__context__
+    return None
+
+
 def main(args: list[str] | None = None) -> StereoCLI:
     """Run the CLI; bad input exits with status 2 after one line on stderr."""
     try:
         return build_cli(args)
-    except INPUT_ERRORS as error:
-        print(f"error: {one_line(error)}", file=sys.stderr)
+    except Exception as error:
+        cause = input_error(error)
+        if cause is None:
+            raise
+        print(f"error: {one_line(cause)}", file=sys.stderr)
         raise SystemExit(2) from None

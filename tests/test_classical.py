@@ -78,7 +78,9 @@ def render(rig: StereoRig, side: str, rotation, position, supersample: int = 2) 
     h, w, s = rig.height, rig.width, supersample
     cols, rows = np.meshgrid((np.arange(w * s) + 0.5) / s, (np.arange(h * s) + 0.5) / s)
     cx, cy = rig.principal_point
-    rays = np.stack([(cols - cx) / rig.focal_px, (rows - cy) / rig.focal_px, np.ones_like(cols)], -1)
+    rays = np.stack(
+        [(cols - cx) / rig.focal_px, (rows - cy) / rig.focal_px, np.ones_like(cols)], -1
+    )
     rays = rays @ CAMERA_TO_WORLD_ROTATION.T @ rotation  # to the body frame
     origin = (rig.centre(side) - position) @ rotation
     nearest = np.full(rays.shape[:2], np.inf)
@@ -106,13 +108,17 @@ def ellipsoid_cloud(count: int, seed: int = 0) -> ModelCloud:
     semis = np.array([s for _, s in ELLIPSOIDS])
     # Knud Thomsen's area approximation, to share the points out by area.
     areas = 4 * np.pi * ((np.prod(semis, 1) ** 1.6 * np.sum(semis**-1.6, 1)) / 3) ** (1 / 1.6)
-    for (centre, semi), n in zip(ELLIPSOIDS, rng.multinomial(count, areas / areas.sum()), strict=True):
+    for (centre, semi), n in zip(
+        ELLIPSOIDS, rng.multinomial(count, areas / areas.sum()), strict=True
+    ):
         a, b, c = semi
         kept = []
         while sum(len(k) for k in kept) < n:
             u = rng.normal(size=(4 * n + 16, 3))
             u /= np.linalg.norm(u, axis=1, keepdims=True)
-            element = np.sqrt((b * c * u[:, 0]) ** 2 + (a * c * u[:, 1]) ** 2 + (a * b * u[:, 2]) ** 2)
+            element = np.sqrt(
+                (b * c * u[:, 0]) ** 2 + (a * c * u[:, 1]) ** 2 + (a * b * u[:, 2]) ** 2
+            )
             kept.append(u[rng.random(len(u)) < element / max(b * c, a * c, a * b)])
         u = np.concatenate(kept)[:n]
         normal = u / np.asarray(semi)
@@ -132,7 +138,7 @@ def estimator_640():
 
 
 # Measured over 8 random poses at 12–20 m with ±5° rotations (640×360, this renderer): the
-# worst error was 5.3 cm, the RMSE 4.2 cm. One pixel of disparity is 22–63 cm of depth here,
+# worst error was 4.7 cm, the RMSE 3.5 cm. One pixel of disparity is 22–63 cm of depth here,
 # so that is sub-pixel stereo (≈0.1 px) averaged over ~2,000 points; 7 cm leaves room for
 # platform differences in OpenCV while still failing a depth or lateral slip of one surface.
 TOLERANCE_M = 0.07
@@ -150,7 +156,9 @@ def test_sgbm_and_icp_recover_a_known_pose_from_a_rendered_pair(
     right = render(RIG_640, RIGHT, rotation, position)
     estimate = estimator_640.estimate(left, right)
     assert np.linalg.norm(estimate.position - position) < TOLERANCE_M
-    angle = np.degrees(np.arccos(np.clip((np.trace(estimate.rotation.T @ rotation) - 1) / 2, -1, 1)))
+    angle = np.degrees(
+        np.arccos(np.clip((np.trace(estimate.rotation.T @ rotation) - 1) / 2, -1, 1))
+    )
     assert angle < 2.0
     assert estimate.sensed_points > 500
     assert set(estimate.timings_ms) == {"sgbm_ms", "cloud_ms", "icp_ms", "total_ms"}
@@ -192,9 +200,11 @@ def test_trimmed_icp_ignores_outliers_and_converges_from_a_metre_off():
     rng = np.random.default_rng(2)
     sensed = model.points[seen][rng.choice(seen.sum(), 1500, replace=False)] @ rotation.T + position
     outliers = position + rng.uniform(-8, 8, size=(150, 3))  # 10 % junk in the region
-    result = icp(np.vstack([sensed, outliers]), model, position + [0.8, -0.4, 0.3], viewpoint)
+    result = icp(
+        np.vstack([sensed, outliers]), model, position + np.array([0.8, -0.4, 0.3]), viewpoint
+    )
     assert np.linalg.norm(result.translation - position) < 0.02
-    assert result.kept == round(0.8 * 1650)
+    assert result.kept == round(ICPParams().trim * 1650)
 
 
 def test_centroid_guess_lands_within_a_metre_on_a_clean_partial_view():
@@ -230,7 +240,7 @@ def test_receiver_cloud_covers_the_aircraft_and_round_trips(tmp_path):
 def test_outlier_removal_drops_isolated_points():
     rng = np.random.default_rng(0)
     surface = rng.uniform(-2, 2, size=(2000, 3)) * [1, 1, 0.05] + [15, 0, 0]
-    junk = rng.uniform(-12, 12, size=(40, 3)) + [15, 0, 0]
+    junk = rng.uniform(-12, 12, size=(40, 3)) + np.array([15, 0, 0])
     kept = remove_outliers(np.vstack([surface, junk]), CloudParams())
     assert len(kept) >= 1900
     assert np.sum(np.abs(kept[:, 2]) > 1.0) <= 4
@@ -254,3 +264,31 @@ def test_bad_parameters_are_refused():
     with pytest.raises(ValueError, match="trim"):
         ICPParams(trim=0.0)
     assert num_disparities_for(StereoRig(320, 180, 90.0, 2.0), 3.5) == 96  # 91.4 px at 3.5 m
+
+
+def test_the_boom_mask_covers_the_boom_differently_in_each_view():
+    from stereo_lightning.classical.boom import boom_mask
+    from stereo_lightning.studio.boom import nozzle_tip
+
+    rig = StereoRig(320, 180, 90.0, 2.0)
+    left, right = boom_mask(rig, LEFT, dilate_px=0), boom_mask(rig, RIGHT, dilate_px=0)
+    for mask, side in ((left, LEFT), (right, RIGHT)):
+        assert 0.01 < mask.mean() < 0.4
+        # Just short of the nozzle's tip, on its axis, is boom; the sky above is not.
+        (u, v), _ = rig.project(nozzle_tip() - [0.1, 0.0, -0.03], side)
+        assert mask[int(v), int(u)]
+        assert not mask[:20].any()
+    assert (left != right).mean() > 0.01  # the cameras see it from either side
+    assert boom_mask(rig, LEFT, dilate_px=2).sum() > left.sum()
+
+
+def test_a_match_that_lands_on_the_right_views_boom_is_flagged():
+    from stereo_lightning.classical.boom import matches_in_mask
+
+    disparity = np.full((4, 40), 10.0)
+    disparity[0, :] = np.nan
+    right_mask = np.zeros((4, 40), dtype=bool)
+    right_mask[:, 5:8] = True
+    hit = matches_in_mask(disparity, right_mask)
+    assert hit[1:, 15:18].all() and hit[1:].sum() == 9  # left column c matches right c − 10
+    assert not hit[0].any()  # no disparity, no match

@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 import torch
 
-from fake_dataset import write_fake_dataset
 from stereo_lightning.data.cache import DataError
 from stereo_lightning.data.datamodules import (
     StereoPairDataModule,
     StereoSequenceDataModule,
     images_to_float,
 )
+
+from fake_dataset import write_fake_dataset
 
 SIZE = (64, 36)
 

@@ -6,7 +6,6 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from fake_dataset import write_fake_dataset
 from stereo_lightning.evaluation.cli import main
 from stereo_lightning.evaluation.metrics import (
     band_metrics,
@@ -16,6 +15,8 @@ from stereo_lightning.evaluation.metrics import (
 from stereo_lightning.evaluation.predictions import predictions_table
 from stereo_lightning.studio.camera import StereoRig
 from stereo_lightning.studio.manifest import CARD_NAME, read_manifest
+
+from fake_dataset import write_fake_dataset
 
 # Four samples whose errors are 3-4-5 and 6-8-10 triangles: distances 0.5, 1, 2, 0 m.
 TRUE = np.array([[12.0, 0.0, 0.0], [16.0, 1.0, -1.0], [20.0, 2.0, 0.0], [50.0, -2.0, 1.0]])
@@ -158,6 +159,21 @@ def test_cli_writes_the_report_with_the_known_numbers(dataset, tmp_path):
         assert (out / f"residuals_{label}.png").stat().st_size > 1000
 
 
+def test_cli_scores_only_the_requested_split(dataset, tmp_path):
+    table = read_manifest(dataset, columns=["sample_id", "x", "y", "z", "split"])
+    true = np.stack([table.column(a).to_numpy() for a in "xyz"], axis=1)
+    in_val = table.column("split").to_numpy(zero_copy_only=False) == "val"
+    predicted = true + np.where(in_val[:, None], [0.0, 0.0, 0.2], [0.0, 0.0, 5.0])
+    every = tmp_path / "every.parquet"
+    pq.write_table(predictions_table(table.column("sample_id").to_numpy(), predicted, true), every)
+    out = tmp_path / "report"
+    args = ["--data", str(dataset), "--out", str(out), "--predictions", str(every)]
+    assert main([*args, "--split", "val"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["models"][0]["overall"]["count"] == in_val.sum()
+    assert report["models"][0]["overall"]["rmse_m"] == pytest.approx(0.2)
+
+
 def test_cli_refuses_predictions_of_another_dataset_and_writes_nothing(dataset, tmp_path, capsys):
     bad = tmp_path / "bad.parquet"
     table = predictions_table([0, 1], np.ones((2, 3)) * 15, np.ones((2, 3)) * 15)
@@ -176,6 +192,14 @@ def test_cli_refuses_a_file_without_the_prediction_columns(dataset, tmp_path, ca
     err = capsys.readouterr().err
     assert "x_pred" in err and err.count("\n") == 1
     assert not out.exists()
+
+
+def test_cli_points_a_checkpoint_to_predict(dataset, tmp_path, capsys):
+    ckpt = tmp_path / "best.ckpt"
+    ckpt.write_bytes(b"weights")
+    args = ["--data", str(dataset), "--out", str(tmp_path / "r"), "--predictions", str(ckpt)]
+    assert main(args) == 2
+    assert "predict" in capsys.readouterr().err
 
 
 def test_cli_refuses_mismatched_labels(dataset, tmp_path, capsys):

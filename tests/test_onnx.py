@@ -1,6 +1,7 @@
 """ONNX export of the networks, checked in onnxruntime against PyTorch."""
 
 import numpy as np
+import onnx
 import onnxruntime
 import pytest
 import torch
@@ -82,3 +83,18 @@ def test_cli_exports_a_lightning_checkpoint_and_exits_2_on_bad_input(tmp_path, c
     assert main([str(tmp_path / "missing.ckpt"), str(tmp_path / "x.onnx")]) == 2
     assert "does not exist" in capsys.readouterr().err
     assert main([str(checkpoint), str(tmp_path / "out.onnx")]) == 2, "would overwrite"
+
+
+def test_cli_inference_form_of_a_cnn_lstm_on_yolo_matches_the_checkpoint(tmp_path):
+    torch.manual_seed(0)
+    model = with_realistic_outputs(build_cnn_lstm("yolo", "full_train", hidden=16))
+    checkpoint = tmp_path / "seq.ckpt"
+    torch.save({"state_dict": {f"model.{k}": v for k, v in model.state_dict().items()}}, checkpoint)
+    out = tmp_path / "seq.onnx"
+    assert main([str(checkpoint), str(out), "--inference-form"]) == 0
+    session = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    x = example_input(model, 1)
+    (onnx_out,) = session.run(None, {INPUT_NAME: x.numpy()})
+    with torch.no_grad():
+        np.testing.assert_allclose(onnx_out, model(x).numpy(), rtol=1e-5, atol=1e-4)
+    assert any(node.op_type == "DepthToSpace" for node in onnx.load(out).graph.node)

@@ -46,9 +46,8 @@ def test_workers_and_shards_give_the_same_dataset(tmp_path):
         left = np.asarray(Image.open(together / path).convert("RGB"))
         right = np.asarray(Image.open(sharded / path).convert("RGB"))
         assert left.shape == (36, 64, 3) and np.array_equal(left, right), path
-    # Byte-identical files, once the scene stops writing run-dependent metadata.
-    if not any(_stamped(data) for data in first.values()):
-        assert first == second
+    assert not any(_stamped(data) for data in first.values()), "run-dependent PNG metadata"
+    assert first == second, "byte-identical image files"
 
 
 def test_resume_after_sigkill_keeps_complete_frames_and_finishes(tmp_path):

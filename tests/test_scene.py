@@ -8,7 +8,9 @@ these tests also pin the renderer to the geometry the labels are computed with.
 import json
 import shutil
 import subprocess
+import tempfile
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import OpenEXR
@@ -22,6 +24,8 @@ from stereo_lightning.studio.camera import StereoRig
 from conftest import REPO, run_python
 
 W, H = 64, 36
+# The scene's default cache folder: the 2048² procedural tile is drawn once per machine.
+SHARED_CACHE = Path(tempfile.gettempdir()) / "stereo_lightning-cache"
 RIG = StereoRig(W, H, 90.0, 2.0)
 
 # Runs in the child: builds a StudioScene from the config dict in argv[1] and renders the jobs
@@ -38,10 +42,10 @@ print("BLENDER", scene.blender_version)
 """
 
 
-def config(subject="sphere", boom=False, ground=False, engine="workbench", **scene):
+def config(subject="sphere", boom=False, ground=False, engine="workbench", size=(W, H), **scene):
     return {
         "name": "test",
-        "camera": {"hfov_deg": 90.0, "resolution": [W, H], "baseline_m": 2.0},
+        "camera": {"hfov_deg": 90.0, "resolution": list(size), "baseline_m": 2.0},
         "scene": {"subject": subject, "boom": boom, "ground": {"enabled": ground}, **scene},
         "render": {"engine": engine, "cycles_samples": 16},
     }
@@ -99,6 +103,19 @@ def sphere_image_centre(position, side, radius=1.0):
     rho = RIG.focal_px * (np.tan(alpha - beta) + np.tan(alpha + beta)) / 2
     direction = camera[:2] / max(np.hypot(camera[0], camera[1]), 1e-12)
     return np.array(RIG.principal_point) + rho * direction
+
+
+def assert_mask_covers_box(mask, centre, size, side, tolerance=1.0):
+    """The mask's pixel extent equals that of the projected corners of an axis-aligned box
+    (up to pixel-centre sampling), which pins position, scale and frame of a model."""
+    half = np.asarray(size, dtype=float) / 2
+    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    pixels, _ = RIG.project(np.asarray(centre) + corners * half, side)
+    rows, cols = np.nonzero(mask)
+    found = np.array([cols.min(), cols.max() + 1, rows.min(), rows.max() + 1], dtype=float)
+    lo, hi = pixels.min(axis=0), pixels.max(axis=0)
+    expected = np.array([lo[0], hi[0], lo[1], hi[1]])
+    assert np.abs(found - expected).max() < tolerance, (side, found, expected)
 
 
 SPHERE_POSITIONS = [(6.0, 0.0, 0.0), (7.0, 1.5, -0.8), (8.0, -2.0, 1.0)]
@@ -177,22 +194,26 @@ def test_boom_shows_in_both_masks_and_hides_part_of_a_low_receiver(tmp_path):
 
 def test_procedural_receiver_covers_the_projection_of_its_own_vertices(tmp_path):
     # Nose toward the cameras, span along Y, reference point at the label: the mask's extent
-    # equals the extent of the projected aircraft vertices (a pixel at most, from sampling).
-    position, rotation = np.array([22.0, 1.0, -0.5]), (4.0, -3.0, 6.0)
+    # equals the extent of the projected aircraft vertices, up to pixel sampling.
+    # 128×72, so that the 0.32 m-thick wing tips are over a pixel thick at 18 m.
+    position, rotation = np.array([18.0, 1.0, -0.5]), (4.0, -3.0, 6.0)
     job = {"position": list(position), "rotation_deg": list(rotation)}
     job |= {"left": "l.png", "right": "r.png", "left_mask": "lm.png", "right_mask": "rm.png"}
-    render(tmp_path, config("receiver"), [job])
+    rig = StereoRig(128, 72, 90.0, 2.0)
+    render(tmp_path, config("receiver", size=(128, 72)), [job])
     vertices = np.concatenate([part.mesh()[0] for part in aircraft.RECEIVER_PARTS])
     world = vertices @ aircraft.rotation_matrix(rotation).T + position
     for side in ("left", "right"):
         mask = np.asarray(Image.open(tmp_path / f"{side[0]}m.png")) == 255
         rows, cols = np.nonzero(mask)
-        pixels, _ = RIG.project(world, side)
+        pixels, _ = rig.project(world, side)
         expected = np.array(
             [pixels[:, 0].min(), pixels[:, 0].max(), pixels[:, 1].min(), pixels[:, 1].max()]
         )
         found = np.array([cols.min(), cols.max() + 1, rows.min(), rows.max() + 1], dtype=float)
-        assert np.abs(found - expected).max() < 1.0, (side, found, expected)
+        # Pixel-centre sampling moves an edge up to a pixel inwards, a little more where the
+        # outermost part (a fin tip, 0.16 m thick: 0.6 px here) is thinner than a pixel.
+        assert np.abs(found - expected).max() < 1.5, (side, found, expected)
 
 
 def test_ground_texture_is_visible_below_the_horizon(tmp_path):
@@ -222,7 +243,7 @@ def test_procedural_ground_renders_in_workbench_and_cycles(tmp_path):
             tmp_path / engine,
             config("receiver", ground=True, engine=engine),
             [dict(job)],
-            cache="/tmp/stereo_lightning-cache",
+            cache=str(SHARED_CACHE),
         )
         below = rgb(tmp_path / engine / "l.png")[H - 8 :]
         assert below.std(axis=(0, 1)).max() > 5, engine
@@ -253,10 +274,39 @@ def test_an_imported_model_is_placed_by_its_reference_point(tmp_path):
     render(tmp_path, config("receiver", receiver=receiver), [job])
     for side in ("left", "right"):
         mask = np.asarray(Image.open(tmp_path / f"{side[0]}m.png")) == 255
-        expected, _ = RIG.project(np.array(position), side)
-        assert np.abs(centroid(mask) - expected).max() < 1.0, side
-        # A 1 m cube at 6 m: about f·1/6 ≈ 5 px across.
-        assert 3 <= mask.any(axis=0).sum() <= 8
+        assert_mask_covers_box(mask, position, (1.0, 1.0, 1.0), side)
+
+
+MAKE_MODELS = """
+import sys, bpy
+from pathlib import Path
+out = Path(sys.argv[1])
+bpy.ops.wm.read_factory_settings(use_empty=True)
+bpy.ops.mesh.primitive_cube_add(size=2.0, location=(3.0, 0.0, 0.0))
+bpy.context.object.name = "fuselage"
+bpy.ops.mesh.primitive_cube_add(size=1.0, location=(3.0, 4.0, 0.0))
+bpy.context.object.name = "decoy"  # must stay behind when object_name picks "fuselage"
+bpy.ops.wm.save_as_mainfile(filepath=str(out / "model.blend"))
+bpy.data.objects.remove(bpy.data.objects["decoy"])
+bpy.ops.export_scene.gltf(filepath=str(out / "model.glb"), export_format="GLB")
+"""
+
+
+@pytest.mark.parametrize("suffix", [".blend", ".glb"])
+def test_blend_and_gltf_models_are_placed_by_their_reference_point(tmp_path, suffix):
+    result = run_python(["-c", MAKE_MODELS, str(tmp_path)])
+    assert result.returncode == 0, result.stderr[-2000:]
+    # A 2 m cube centred 3 m along the model's x; glTF keeps it there after the round trip.
+    receiver = {"model": str(tmp_path / f"model{suffix}"), "reference_point_m": [3.0, 0.0, 0.0]}
+    if suffix == ".blend":
+        receiver["object_name"] = "fuselage"
+    position = [8.0, -1.0, 0.5]
+    job = {"position": position, "left": "l.png", "right": "r.png"}
+    job |= {"left_mask": "lm.png", "right_mask": "rm.png"}
+    render(tmp_path, config("receiver", receiver=receiver), [job])
+    for side in ("left", "right"):
+        mask = np.asarray(Image.open(tmp_path / f"{side[0]}m.png")) == 255
+        assert_mask_covers_box(mask, position, (2.0, 2.0, 2.0), side)  # and no decoy
 
 
 def test_a_missing_model_is_one_clear_error():
@@ -313,45 +363,74 @@ def test_per_sample_renders_add_no_data_blocks(tmp_path):
 
 BLENDER_SCRIPT = """
 import sys
-sys.path.insert(0, sys.argv[sys.argv.index("--") + 1])
+args = sys.argv[sys.argv.index("--") + 1 :]
+sys.path.insert(0, args[0])
+sys.path.append(args[0] + "/.blender-deps")  # what `make blender-deps` gives Blender's Python
 from types import SimpleNamespace as NS
 from pathlib import Path
 from blender.scene import StudioScene
-out = Path(sys.argv[-1])
+out, subject, engine = Path(args[1]), args[2], args[3]
+receiver = NS(model="procedural", scale=1.0, rotation_deg=(0, 0, 0), reference_point_m=(0, 0, 0),
+              object_name=None)
+ground = NS(enabled=subject == "receiver", depth_below_m=1000.0, size_m=40000.0,
+            texture="procedural", texture_seed=7)
 config = NS(
     camera=NS(hfov_deg=90.0, resolution=(64, 36), baseline_m=2.0),
-    scene=NS(subject="sphere", sphere_radius_m=1.0, sphere_color=(1.0, 0.0, 0.0), boom=False,
-             receiver=None, ground=NS(enabled=False), sky_color=(0.45, 0.62, 0.85),
-             sun=NS(elevation_deg=55.0, azimuth_deg=30.0, strength=3.0)),
-    render=NS(engine="workbench", cycles_samples=16, depth=True, mask=True),
+    scene=NS(subject=subject, sphere_radius_m=1.0, sphere_color=(1.0, 0.0, 0.0),
+             boom=subject == "receiver", receiver=receiver, ground=ground,
+             sky_color=(0.45, 0.62, 0.85), sun=NS(elevation_deg=55.0, azimuth_deg=30.0,
+             strength=3.0)),
+    render=NS(engine=engine, cycles_samples=8, depth=True, mask=True),
 )
-scene = StudioScene(config)
-scene.render_pair((7.0, 1.5, -0.8), (0, 0, 0), left=out / "l.png", right=out / "r.png",
+scene = StudioScene(config, cache_dir=args[4])
+position = (7.0, 1.5, -0.8) if subject == "sphere" else (16.0, 0.0, -2.0)
+scene.render_pair(position, (0, 0, 0), left=out / "l.png", right=out / "r.png",
                   left_depth=out / "ld.exr", right_depth=out / "rd.exr",
                   left_mask=out / "lm.png", right_mask=out / "rm.png")
 print("BLENDER", scene.blender_version)
 """
 
 
-@pytest.mark.blender_exe
-@pytest.mark.skipif(shutil.which("blender") is None, reason="no `blender` executable on PATH")
-def test_the_scene_renders_under_the_blender_executable(tmp_path):
+def run_blender(tmp_path, subject, engine):
     script = tmp_path / "render.py"
     script.write_text(BLENDER_SCRIPT)
+    out = tmp_path / f"{subject}-{engine}"
     command = ["blender", "-b", "--factory-startup", "--python-exit-code", "1", "-P", str(script)]
+    arguments = [str(REPO), str(out), subject, engine, str(SHARED_CACHE)]
     result = subprocess.run(
-        [*command, "--", str(REPO), str(tmp_path)], capture_output=True, text=True, timeout=300
+        [*command, "--", *arguments], capture_output=True, text=True, timeout=300
     )
     assert "No module named 'numpy'" not in result.stdout + result.stderr, (
-        "Blender's Python lacks numpy: apt-get install python3-numpy"
+        "Blender's Python lacks numpy: run `make blender-deps`"
     )
     assert result.returncode == 0, (result.stdout + result.stderr)[-3000:]
+    return out
+
+
+@pytest.mark.blender_exe
+@pytest.mark.skipif(shutil.which("blender") is None, reason="no `blender` executable on PATH")
+def test_the_sphere_renders_under_the_blender_executable(tmp_path):
+    out = run_blender(tmp_path, "sphere", "workbench")
     position = np.array([7.0, 1.5, -0.8])
     for side in ("left", "right"):
-        image = rgb(tmp_path / f"{side[0]}.png")
+        image = rgb(out / f"{side[0]}.png")
         expected, _ = RIG.project(position, side)
         assert np.abs(centroid(red(image)) - expected).max() < 1.0, side
-        mask = np.asarray(Image.open(tmp_path / f"{side[0]}m.png"))
+        mask = np.asarray(Image.open(out / f"{side[0]}m.png"))
         assert np.abs(centroid(mask == 255) - expected).max() < 1.0, side
-        depth = read_depth_channel(tmp_path / f"{side[0]}d.exr")
+        depth = read_depth_channel(out / f"{side[0]}d.exr")
         assert depth.min() == pytest.approx(position[0] - 1.0, abs=0.15)  # the nearest point
+
+
+@pytest.mark.blender_exe
+@pytest.mark.skipif(shutil.which("blender") is None, reason="no `blender` executable on PATH")
+@pytest.mark.parametrize("engine", ["workbench", "cycles"])
+def test_the_receiver_scene_renders_under_the_blender_executable(tmp_path, engine):
+    out = run_blender(tmp_path, "receiver", engine)
+    for side in ("l", "r"):
+        mask = np.asarray(Image.open(out / f"{side}m.png"))
+        assert (mask == 255).sum() > 20 and (mask == 128).sum() > 20, "receiver and boom"
+        below = rgb(out / f"{side}.png")[H - 6 :][~(mask[H - 6 :] > 0)]
+        assert below.std(axis=0).max() > 5, "textured ground"
+        depth = read_depth_channel(out / f"{side}d.exr")
+        assert 5.0 < depth[mask == 255].min() < 16.0

@@ -36,3 +36,13 @@ def test_yolo_inference_form_is_folded_and_equal_and_leaves_the_original_alone()
         runner = TorchCNNRunner(cnn)
         torch.testing.assert_close(runner(x[0]), cnn(x)[0], rtol=1e-4, atol=1e-6)
     assert cnn.features[0].weight.is_contiguous(), "the runner does not change the caller's CNN"
+
+
+def test_the_inference_form_is_not_loadable_as_the_architecture():
+    from stereo_lightning.models import ArchitectureMismatch
+
+    fast = inference_cnn(build_cnn("yolo"))
+    with pytest.raises(ArchitectureMismatch, match=r"yolo@3x180x320\+folded"):
+        build_cnn("yolo").load_state_dict(fast.state_dict())
+    tiny = build_cnn("tiny")  # nothing to fold: the copy is the architecture itself
+    build_cnn("tiny").load_state_dict(inference_cnn(tiny).state_dict())

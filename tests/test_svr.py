@@ -14,6 +14,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 from skimage.feature import hog as skimage_hog
+from sklearn.decomposition import PCA
+from sklearn.linear_model import LinearRegression
 
 from stereo_lightning.studio.manifest import (
     CARD_NAME,
@@ -22,11 +24,17 @@ from stereo_lightning.studio.manifest import (
     shard_name,
     write_shard,
 )
-from stereo_lightning.svr.bank import BankedHog, HogSetting, build_bank
+from stereo_lightning.svr.bank import BankedHogPca, HogSetting, build_bank
 from stereo_lightning.svr.cli import main
 from stereo_lightning.svr.hog import LUMA_WEIGHTS, image_hog
 from stereo_lightning.svr.metrics import euclidean_rmse
-from stereo_lightning.svr.pipeline import HogFeatures
+from stereo_lightning.svr.pipeline import (
+    HogFeatures,
+    OptionalPca,
+    PositionRegressor,
+    build_pipeline,
+    build_search_pipeline,
+)
 from stereo_lightning.svr.search import halving_min_resources
 
 REPO = Path(__file__).resolve().parents[1]
@@ -177,18 +185,76 @@ def test_hog_equals_skimage_for_every_grid_setting(colour):
         np.testing.assert_allclose(ours[cell, bins, block], reference, atol=1e-6)
 
 
-def test_bank_look_up_equals_features_of_the_images(tmp_path):
-    images = np.stack([draw_sphere((x, 0.0, 0.0), 1.0, TINY, 2.0) for x in (20.0, 28.0, 36.0)])
-    settings = [HogSetting(c, 8, 4, k) for c in ("gray", "rgb") for k in (1, 2)]
+def _bank_of_spheres(tmp_path, settings, count=24):
+    rng = np.random.default_rng(3)
+    grid = sphere_positions(TINY, 2.0)
+    images = np.stack(
+        [draw_sphere(p, 1.0, TINY, 2.0) for p in grid[rng.choice(len(grid), count, replace=False)]]
+    )
     build_bank(images, tmp_path, settings, n_jobs=2)
-    rows = np.array([[2], [0]])
+    return images
+
+
+def test_bank_look_up_equals_hog_of_the_images(tmp_path):
+    settings = [HogSetting(c, 8, 4, k) for c in ("gray", "rgb") for k in (1, 2)]
+    images = _bank_of_spheres(tmp_path, settings, count=5)
+    rows = np.array([[2], [0], [4]])
     for s in settings:
         params = dict(
             colour=s.colour, cell_size=s.cell_size, bins=s.bins, cells_per_block=s.cells_per_block
         )
-        banked = BankedHog(bank_dir=str(tmp_path), **params).transform(rows)
-        direct = HogFeatures(**params).transform(images[[2, 0]])
+        banked = BankedHogPca(bank_dir=str(tmp_path), **params).fit(rows).transform(rows)
+        direct = HogFeatures(**params).transform(images[rows[:, 0]])
         np.testing.assert_array_equal(banked, direct)
+
+
+@pytest.mark.parametrize("variance", [0.5, 0.9])
+@pytest.mark.parametrize(
+    "model",
+    [
+        {"model__family": "linear"},
+        {"model__family": "svr", "model__kernel": "rbf", "model__C": 10.0},
+        {"model__family": "svr", "model__kernel": "linear", "model__C": 1.0},
+    ],
+)
+def test_search_pipeline_on_the_bank_predicts_as_the_image_pipeline(tmp_path, variance, model):
+    # The search fits through the Gram matrix (dual PCA); the saved model runs on images.
+    setting = HogSetting("rgb", 8, 5, 2)
+    images = _bank_of_spheres(tmp_path, [setting])
+    labels = np.random.default_rng(4).normal(size=(len(images), 3)) * 5
+    params = {
+        "hog__colour": setting.colour,
+        "hog__cell_size": setting.cell_size,
+        "hog__bins": setting.bins,
+        "hog__cells_per_block": setting.cells_per_block,
+        "reduce__variance": variance,
+        **model,
+    }
+    fit_rows, new_rows = np.arange(4, 24), np.arange(4)
+    on_bank = build_search_pipeline(params, str(tmp_path)).fit(fit_rows[:, None], labels[fit_rows])
+    on_images = build_pipeline(params).fit(images[fit_rows], labels[fit_rows])
+    bank_pca, image_pca = on_bank.named_steps["features"], on_images.named_steps["reduce"]
+    assert bank_pca.projection_.shape[1] == image_pca.components_.shape[0]
+    np.testing.assert_allclose(
+        on_bank.predict(new_rows[:, None]), on_images.predict(images[new_rows]), atol=1e-6
+    )
+
+
+def test_wide_pca_and_least_squares_equal_scikit_learn():
+    rng = np.random.default_rng(5)
+    X = rng.normal(size=(30, 400)) * np.linspace(5, 0.1, 400)
+    y, new = rng.normal(size=(30, 3)), rng.normal(size=(6, 400))
+    for variance in (0.5, 0.9):
+        ours, theirs = OptionalPca(variance).fit(X), PCA(variance, svd_solver="full").fit(X)
+        assert ours.components_.shape == theirs.components_.shape
+        np.testing.assert_allclose(
+            np.abs(ours.transform(new)), np.abs(theirs.transform(new)), atol=1e-9
+        )
+    ours = PositionRegressor(family="linear").fit(X, y)
+    np.testing.assert_allclose(
+        ours.predict(new), LinearRegression().fit(X, y).predict(new), atol=1e-9
+    )
+    np.testing.assert_allclose(ours.predict(X), y, atol=1e-9)  # wide: it interpolates
 
 
 # --- search mechanics -----------------------------------------------------------------------

@@ -6,11 +6,12 @@ import torch
 from lightning.pytorch import Trainer
 from lightning.pytorch.callbacks import ModelCheckpoint
 
-from fake_dataset import write_fake_dataset
 from stereo_lightning.data.datamodules import StereoPairDataModule, StereoSequenceDataModule
 from stereo_lightning.models.errors import ArchitectureMismatch, InputSizeMismatch, ModelError
 from stereo_lightning.tasks import PositionRegressionTask, SequenceRegressionTask
 from stereo_lightning.tasks.callbacks import EpochEarlyStopping
+
+from fake_dataset import write_fake_dataset
 
 SIZE = (64, 36)
 
@@ -85,9 +86,13 @@ def test_checkpoint_reloads_to_the_same_predictions_and_architecture(pairs, tmp_
     stored = torch.load(path, weights_only=False)
     assert stored["hyper_parameters"]["arch"] == "tiny"
     reloaded = PositionRegressionTask.load_from_checkpoint(path)
-    np.testing.assert_array_equal(_predictions(reloaded, datamodule), _predictions(task, datamodule))
+    np.testing.assert_array_equal(
+        _predictions(reloaded, datamodule), _predictions(task, datamodule)
+    )
 
-    with pytest.raises(ArchitectureMismatch, match="holds tiny@3x36x64, this model is tiny@1x36x64"):
+    with pytest.raises(
+        ArchitectureMismatch, match="holds tiny@3x36x64, this model is tiny@1x36x64"
+    ):
         PositionRegressionTask.load_from_checkpoint(path, in_channels=1)
 
 
@@ -129,13 +134,13 @@ def test_transfer_refuses_a_cnn_checkpoint_of_another_size_or_architecture(tmp_p
         SequenceRegressionTask(
             cnn_arch="yolo", variant="transfer-train", cnn_checkpoint=str(path), hidden=8
         )
-    with pytest.raises(ModelError, match="set model.init_args.cnn_checkpoint"):
+    with pytest.raises(ModelError, match=r"set model\.init_args\.cnn_checkpoint"):
         SequenceRegressionTask(cnn_arch="tiny", variant="transfer-train", input_size=SIZE)
 
 
 def test_data_of_another_size_than_the_model_is_refused_at_setup(pairs, tmp_path):
     datamodule = StereoPairDataModule(str(pairs), size=(32, 18), batch_size=4)
-    with pytest.raises(InputSizeMismatch, match="data gives 3x18x32 images"):
+    with pytest.raises(InputSizeMismatch, match="data gives 3x18x32 samples"):
         _trainer(tmp_path, max_epochs=1).fit(_tiny(), datamodule)
 
 

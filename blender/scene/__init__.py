@@ -1,7 +1,7 @@
 """The bpy side of the data studio: one scene built per process, then only poses change.
 
-`from blender.scene import StudioScene` imports bpy; the pure geometry modules here
-(`boom_parts`) and this package itself import without it, so the test process can use them.
+`from blender.scene import StudioScene` imports bpy; this package itself imports without it.
+The geometry it builds is pure data in stereo_lightning.studio (aircraft, boom).
 """
 
 from __future__ import annotations

@@ -110,10 +110,10 @@ def ground_mesh(name: str, x_min: float, x_max: float, half_width: float, z: flo
     ]
     mesh.from_pydata(corners, [], [(0, 1, 2, 3)])
     uv_layer = mesh.uv_layers.new(name="UVMap")
-    # Image rows run north (+Y) to south; the image's u follows +X (aft), v follows +Y (left).
+    # The image's u runs along +X (aft), v along +Y (left); above 1 the texture repeats.
     span_u, span_v = uv_span
     uvs = [(0.0, 0.0), (span_u, 0.0), (span_u, span_v), (0.0, span_v)]
-    for loop, uv in zip(mesh.loops, [uvs[i] for i in (0, 1, 2, 3)], strict=True):
-        uv_layer.data[loop.index].uv = uv
+    for loop in mesh.loops:
+        uv_layer.data[loop.index].uv = uvs[loop.vertex_index]
     mesh.update()
     return mesh

@@ -65,27 +65,57 @@ def compositor_tree(scene):
     return tree
 
 
-def new_float_file_output(tree, name: str):
-    """A File Output node writing one float channel as 32-bit EXR; returns (node, its input)."""
+def _new_file_output(tree, name: str, file_format: str, item_type: str):
+    """A File Output node writing one plain image (not multilayer); returns (node, its input)."""
     node = tree.nodes.new("CompositorNodeOutputFile")
     node.name = node.label = name
     fmt = node.format
     if hasattr(fmt, "media_type"):  # 5.0+: default is multilayer EXR
         fmt.media_type = "IMAGE"
-    fmt.file_format = "OPEN_EXR"
+    fmt.file_format = file_format
+    if hasattr(node, "file_output_items"):  # 5.0+
+        node.file_output_items.clear()
+        node.file_output_items.new(item_type, name)
+    return node, node.inputs[0]
+
+
+def new_float_file_output(tree, name: str):
+    """A File Output node writing one float channel as 32-bit EXR; returns (node, its input)."""
+    node, socket = _new_file_output(tree, name, "OPEN_EXR", "FLOAT")
+    fmt = node.format
     try:
         fmt.color_mode = "BW"
     except TypeError:  # 3.4 rejects BW for EXR
         fmt.color_mode = "RGB"
     fmt.color_depth = "32"
     fmt.exr_codec = "ZIP"
-    if hasattr(node, "file_output_items"):  # 5.0+
-        node.file_output_items.clear()
-        node.file_output_items.new("FLOAT", "depth")
-        socket = node.inputs[0]
-    else:
-        socket = node.inputs[0]
     return node, socket
+
+
+def new_png_file_output(tree, name: str, compression: int):
+    """A File Output node writing an 8-bit RGB PNG through the scene's view transform (as a
+    render is saved); returns (node, its input)."""
+    node, socket = _new_file_output(tree, name, "PNG", "RGBA")
+    fmt = node.format
+    fmt.color_mode, fmt.color_depth, fmt.compression = "RGB", "8", int(compression)
+    if hasattr(node, "save_as_render"):  # 5.0+; 3.4 always applies the view transform
+        node.save_as_render = True
+    return node, socket
+
+
+def new_downscale(tree, factor: int):
+    """A Scale node shrinking its input by an integer `factor` with bilinear filtering. At 1/2
+    each output pixel centre falls on the corner shared by a 2×2 block of input pixels, so
+    bilinear sampling there is exactly the block's mean (the box filter of 2×2
+    supersampling), in linear light."""
+    node = tree.nodes.new("CompositorNodeScale")
+    node.inputs["X"].default_value = node.inputs["Y"].default_value = 1.0 / factor
+    if "Interpolation" in node.inputs:  # 5.0+: options are menu sockets
+        node.inputs["Type"].default_value = "Relative"
+        node.inputs["Interpolation"].default_value = "Bilinear"
+    else:  # 3.4: a property; it always samples bilinearly
+        node.space = "RELATIVE"
+    return node
 
 
 def point_file_output(node, directory: Path, stem: str) -> None:
@@ -118,6 +148,14 @@ def configure_cycles(scene, samples: int) -> None:
     cycles.use_denoising = False
     cycles.use_adaptive_sampling = False  # equal noise for every frame and both cameras
     cycles.seed = 0
+    # Sun and sky light a convex aircraft over ground far below: direct light and a bounce or
+    # two carry the picture; the default 12 bounces only cost time.
+    cycles.max_bounces = 4
+    cycles.diffuse_bounces = 2
+    cycles.glossy_bounces = 2
+    cycles.transmission_bounces = cycles.volume_bounces = 0
+    cycles.transparent_max_bounces = 2
+    cycles.caustics_reflective = cycles.caustics_refractive = False
 
 
 def shade_smooth(mesh, flags) -> None:

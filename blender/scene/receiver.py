@@ -4,6 +4,10 @@ Either way the result is one empty, `subject`, whose origin is the receiver's re
 (the label position) and whose rotation is the sample's (roll, pitch, yaw). An imported model
 hangs under a second empty that applies the config's scale, then rotation_deg, then moves
 reference_point_m (a point in the model frame after scale and rotation) onto the origin.
+
+The model frame is the model as Blender's importers bring it in with their default options:
+glTF and OBJ (Y-up files) arrive turned to Z-up, (x, y, z) -> (x, −z, y); .blend files keep
+their coordinates. Every imported mesh counts as receiver in the masks.
 """
 
 from __future__ import annotations
@@ -97,8 +101,6 @@ def _append_from_blend(scene, path: Path, object_name) -> None:
             target.objects = [object_name]
         else:
             target.objects = available
-    # Appending an object does not append its parent unless asked; children of the named
-    # object come along only when named, which is what a user picking one object expects.
 
 
 def _copy_base_colour_to_viewport(material) -> None:

@@ -25,23 +25,40 @@ from pathlib import Path
 import bpy
 
 from blender.scene import build, compat
-from blender.scene.boom_parts import boom_parts
 from blender.scene.receiver import build_receiver, resolve_asset
 from stereo_lightning.studio import aerial_texture
+from stereo_lightning.studio.boom import boom_parts
 
 CAMERA_EULER = (math.radians(90.0), 0.0, math.radians(-90.0))  # looks along +X, +Z up
-WORKBENCH_AA = "8"  # samples per pixel; sub-pixel edges carry the depth signal (SPEC §1)
+# Anti-aliasing of the Workbench colour image: sub-pixel edges carry the depth signal (SPEC §1).
+# Workbench's own (render_aa '5'/'8'/...: jittered redraws, accumulated) costs ~65 ms of CPU per
+# sample at 640×360 on the CPU rasteriser, '8' ~1.2 CPU-s a pair. Rendering at twice the size
+# without it and averaging each 2×2 block in the compositor costs ~0.4 CPU-s a pair, and its
+# sphere centroids and disparities are as accurate as '8' (docs/render_antialiasing.md).
+SUPERSAMPLE = 2  # 1 (Workbench's own anti-aliasing only) or 2
+WORKBENCH_AA = "OFF"  # render_aa of the colour render, on top of SUPERSAMPLE
 PNG_COMPRESSION = 15  # percent: fast to write, still lossless
 DEFAULT_CACHE = Path(tempfile.gettempdir()) / "stereo_lightning-cache"
 
 
 class StudioScene:
-    def __init__(self, config, cache_dir: Path | None = None):
+    def __init__(
+        self,
+        config,
+        cache_dir: Path | None = None,
+        workbench_aa: str = WORKBENCH_AA,
+        supersample: int = SUPERSAMPLE,
+    ):
         self.config = config
+        self._workbench_aa = workbench_aa
+        if supersample not in (1, 2):
+            raise ValueError(f"supersample: 1 or 2, got {supersample!r}")
         self.cache_dir = Path(cache_dir) if cache_dir else DEFAULT_CACHE
         self.blender_version = compat.VERSION_STRING
         scene_cfg = config.scene
         self._engine = compat.engine_identifier(config.render.engine)
+        # Cycles anti-aliases through its samples and pixel filter.
+        self._supersample = supersample if self._engine == "BLENDER_WORKBENCH" else 1
         if scene_cfg.subject not in ("receiver", "sphere"):
             raise ValueError(f"scene.subject: unknown subject {scene_cfg.subject!r}")
 
@@ -56,8 +73,8 @@ class StudioScene:
             self.subject = build_receiver(self.scene, scene_cfg.receiver)
         self.boom = self._build_boom() if scene_cfg.boom else None
         self.ground = self._build_ground() if scene_cfg.ground.enabled else None
-        self._depth_node = self._build_depth_output()
-        self._mask_objects = self._tag_mask_colours()
+        self._depth_node, self._colour_node = self._build_compositor()
+        self._tag_mask_colours()
 
     # -- per sample ------------------------------------------------------------------------
     def render_pair(
@@ -86,18 +103,56 @@ class StudioScene:
                 self._render_mask(Path(mask))
 
     def _render_image(self, path: Path, depth: Path | None) -> None:
-        scene = self.scene
-        scene.render.use_compositing = depth is not None
-        self._depth_node.mute = depth is None
+        if self._supersample == 1:
+            # One render: the image as Blender saves it, depth from the same render.
+            self._set_compositor_outputs(depth=depth)
+            settings = self.scene.render.image_settings
+            settings.file_format, settings.color_mode, settings.color_depth = "PNG", "RGB", "8"
+            settings.compression = PNG_COMPRESSION
+            self._render_to(path)
+            self._collect_compositor_outputs(depth=depth)
+            return
+        # The image at SUPERSAMPLE× the size, shrunk by the compositor, which writes the PNG.
+        self.scene.render.resolution_percentage = 100 * self._supersample
+        try:
+            self._set_compositor_outputs(colour=path)
+            self._render_composited()
+            self._collect_compositor_outputs(colour=path)
+        finally:
+            self.scene.render.resolution_percentage = 100
         if depth is not None:
-            stem = f".tmp-{os.getpid()}-depth-"
-            compat.point_file_output(self._depth_node, depth.parent, stem)
-        settings = scene.render.image_settings
-        settings.file_format, settings.color_mode, settings.color_depth = "PNG", "RGB", "8"
-        settings.compression = PNG_COMPRESSION
-        self._render_to(path)
-        if depth is not None:
-            os.replace(compat.written_file_output(depth.parent, stem), depth)
+            # Depth of each pixel's centre ray, as with Workbench's anti-aliasing (its first,
+            # unjittered sample): the 2×2 render has no sample there, so one render at 1×.
+            display, saved_aa = self.scene.display, self.scene.display.render_aa
+            display.render_aa = "OFF"
+            try:
+                self._set_compositor_outputs(depth=depth)
+                self._render_composited()
+                self._collect_compositor_outputs(depth=depth)
+            finally:
+                display.render_aa = saved_aa
+
+    def _set_compositor_outputs(self, colour: Path | None = None, depth: Path | None = None):
+        """Mute the File Output nodes not wanted; aim the others at a temporary name."""
+        self.scene.render.use_compositing = colour is not None or depth is not None
+        for node, target in ((self._colour_node, colour), (self._depth_node, depth)):
+            node.mute = target is None
+            if target is not None:
+                compat.point_file_output(node, target.parent, self._output_stem(node))
+
+    def _collect_compositor_outputs(self, colour: Path | None = None, depth: Path | None = None):
+        for node, target in ((self._colour_node, colour), (self._depth_node, depth)):
+            if target is not None:
+                stem = self._output_stem(node)
+                os.replace(compat.written_file_output(target.parent, stem), target)
+
+    @staticmethod
+    def _output_stem(node) -> str:
+        return f".tmp-{os.getpid()}-{node.name}-"
+
+    def _render_composited(self) -> None:
+        """A render whose files are all written by the compositor's File Output nodes."""
+        bpy.ops.render.render(write_still=False)
 
     def _render_mask(self, path: Path) -> None:
         """Workbench, flat object colours, no anti-aliasing, no ground, black world."""
@@ -117,6 +172,7 @@ class StudioScene:
         scene.display.render_aa = "OFF"
         world.color = (0.0, 0.0, 0.0)
         scene.render.use_compositing = False
+        scene.render.resolution_percentage = 100
         if self.ground is not None:
             self.ground.hide_render = True
         settings = scene.render.image_settings
@@ -151,6 +207,10 @@ class StudioScene:
         render.resolution_percentage = 100
         render.pixel_aspect_x = render.pixel_aspect_y = 1.0
         render.use_motion_blur = False
+        # No render metadata (date, render time, ...) in the files: same frame, same bytes.
+        for flag in dir(render):
+            if flag.startswith("use_stamp"):
+                setattr(render, flag, False)
         render.use_file_extension = False  # write exactly the path asked for
         render.use_compositing = False
         render.use_sequencer = False
@@ -161,7 +221,7 @@ class StudioScene:
         scene.view_settings.look = "None"
         scene.view_settings.exposure = 0.0
         scene.view_settings.gamma = 1.0
-        scene.display.render_aa = WORKBENCH_AA
+        scene.display.render_aa = self._workbench_aa
         shading = scene.display.shading
         shading.light = "STUDIO"
         shading.color_type = "TEXTURE"  # material colour, or the active image node's texture
@@ -265,17 +325,27 @@ class StudioScene:
         mesh.materials.append(material)
         return build.link(self.scene, bpy.data.objects.new("ground", mesh))
 
-    def _build_depth_output(self):
+    def _build_compositor(self):
+        """Two File Output nodes, muted until wanted: planar depth (EXR) and the colour image
+        shrunk by SUPERSAMPLE (PNG; used when supersampling)."""
         tree = compat.compositor_tree(self.scene)
+        if hasattr(tree, "execution_mode"):  # 3.4: whole-frame, not tiled, execution
+            tree.execution_mode = "FULL_FRAME"
         layers = tree.nodes.new("CompositorNodeRLayers")
-        node, socket = compat.new_float_file_output(tree, "depth")
+        depth, socket = compat.new_float_file_output(tree, "depth")
         tree.links.new(layers.outputs["Depth"], socket)
-        node.mute = True
-        return node
+        colour, socket = compat.new_png_file_output(tree, "colour", PNG_COMPRESSION)
+        if self._supersample > 1:
+            shrink = compat.new_downscale(tree, self._supersample)
+            tree.links.new(layers.outputs["Image"], shrink.inputs["Image"])
+            tree.links.new(shrink.outputs[0], socket)
+        else:
+            tree.links.new(layers.outputs["Image"], socket)
+        depth.mute = colour.mute = True
+        return depth, colour
 
-    def _tag_mask_colours(self):
+    def _tag_mask_colours(self) -> None:
         """Object colours for the mask render: receiver/sphere white, boom grey, rest black."""
-        tagged = []
         for obj in self.scene.objects:
             if obj.type != "MESH":
                 continue
@@ -285,5 +355,3 @@ class StudioScene:
                 obj.color = (0.0, 0.0, 0.0, 1.0)
             else:
                 obj.color = build.MASK_RECEIVER
-            tagged.append(obj)
-        return tagged

@@ -13,29 +13,10 @@ import cv2
 import numpy as np
 
 from stereo_lightning.classical.model_cloud import triangles_of
+from stereo_lightning.studio.boom import boom_parts
 from stereo_lightning.studio.camera import StereoRig
 
 _SUBPIXEL_BITS = 4
-
-
-class BoomGeometryError(RuntimeError):
-    """The boom's geometry module is not importable from here."""
-
-
-def boom_parts():
-    """The scene's boom parts (``stereo_lightning.studio.boom`` if the studio moves it into the
-    package, else the repository's ``blender.scene.boom_parts``, which imports no bpy)."""
-    try:
-        from stereo_lightning.studio.boom import boom_parts as parts
-    except ImportError:
-        try:
-            from blender.scene.boom_parts import boom_parts as parts
-        except ImportError as error:
-            raise BoomGeometryError(
-                "the boom's geometry (blender/scene/boom_parts.py) is not importable; "
-                "run from the repository root"
-            ) from error
-    return parts()
 
 
 def boom_mask(rig: StereoRig, side: str, parts=None, dilate_px: int = 3) -> np.ndarray:

@@ -29,7 +29,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from stereo_lightning.benchrecord import emit, record
-from stereo_lightning.classical.boom import BoomGeometryError, boom_mask
+from stereo_lightning.classical.boom import boom_mask
 from stereo_lightning.classical.icp import ICPParams
 from stereo_lightning.classical.model_cloud import (
     NPY_NAME,
@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
         path, failed, count = run(args)
-    except (DatasetError, ManifestError, BoomGeometryError, ValueError) as error:
+    except (DatasetError, ManifestError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return EXIT_INPUT_ERROR
     print(f"wrote {path} ({count} pairs, {failed} failed)")
@@ -105,6 +105,32 @@ def model_cloud_for(root: Path, card: dict) -> ModelCloud:
     return cloud
 
 
+def build_estimator(
+    root: Path,
+    card: dict,
+    all_x: np.ndarray,
+    block_size: int = SGBMParams.block_size,
+    trim: float = ICPParams.trim,
+    mask_boom: bool = True,
+) -> tuple[ClassicalEstimator, bool]:
+    """The estimator for a dataset: its rig, its receiver's cloud, a disparity range from
+    the nearest nose to the farthest tail of its labels' range, and the boom's mask when
+    the boom was rendered. Returns it and whether the boom is masked."""
+    rig = rig_from_card(card, str(root))
+    if rig is None:
+        raise DatasetError(f"{root}: the card records no camera rig")
+    nearest = max(1.0, float(np.min(all_x)) - _NEAR_MARGIN_M)
+    sgbm = SGBMParams(num_disparities=num_disparities_for(rig, nearest), block_size=block_size)
+    cloud = CloudParams(far_m=float(np.max(all_x)) + _FAR_MARGIN_M)
+    with_boom = "boom" in card.get("degradations", []) and mask_boom
+    masks = None
+    if with_boom:
+        dilate = sgbm.block_size // 2 + 1  # SGBM smears a near edge's disparity a half-block
+        masks = tuple(boom_mask(rig, side, dilate_px=dilate) for side in ("left", "right"))
+    model = model_cloud_for(root, card)
+    return ClassicalEstimator(rig, model, sgbm, cloud, ICPParams(trim=trim), masks), with_boom
+
+
 def _check_output(args) -> None:
     if args.out.suffix != ".parquet":
         raise ValueError(f"--out {args.out}: give a .parquet file")
@@ -117,9 +143,6 @@ def _check_output(args) -> None:
 def run(args) -> tuple[Path, int, int]:
     _check_output(args)
     card = read_card(args.data)
-    rig = rig_from_card(card, str(args.data))
-    if rig is None:
-        raise DatasetError(f"{args.data}: the card records no camera rig")
     table = read_manifest(args.data)
     rows = table.to_pylist()
     if args.split != ALL_SPLITS:
@@ -129,17 +152,10 @@ def run(args) -> tuple[Path, int, int]:
     rows = rows[: args.limit] if args.limit else rows
     labels = np.array([[row["x"], row["y"], row["z"]] for row in rows])
     all_x = table.column("x").to_numpy()
-    nearest = max(1.0, float(all_x.min()) - _NEAR_MARGIN_M)
-    sgbm = SGBMParams(num_disparities=num_disparities_for(rig, nearest), block_size=args.block_size)
-    cloud = CloudParams(far_m=float(all_x.max()) + _FAR_MARGIN_M)
-    with_boom = "boom" in card.get("degradations", []) and not args.no_boom_mask
-    masks = None
-    if with_boom:
-        dilate = sgbm.block_size // 2 + 1
-        masks = tuple(boom_mask(rig, side, dilate_px=dilate) for side in ("left", "right"))
-    estimator = ClassicalEstimator(
-        rig, model_cloud_for(args.data, card), sgbm, cloud, ICPParams(trim=args.trim), masks
+    estimator, with_boom = build_estimator(
+        args.data, card, all_x, args.block_size, args.trim, mask_boom=not args.no_boom_mask
     )
+    sgbm = estimator.sgbm
     fallback = np.array([float(all_x.min() + all_x.max()) / 2, 0.0, 0.0])
     predicted = np.empty_like(labels)
     timings = {stage: np.empty(len(rows)) for stage in STAGES}
@@ -149,10 +165,10 @@ def run(args) -> tuple[Path, int, int]:
         left, right = (_read_image(args.data / row[key]) for key in ("left_path", "right_path"))
         try:
             estimate = estimator.estimate(left, right)
-        except NoReceiverError:
+        except NoReceiverError as error:
             failed[i], predicted[i] = True, fallback
             for stage in STAGES:
-                timings[stage][i] = np.nan
+                timings[stage][i] = (error.timings_ms or {}).get(stage, np.nan)
             continue
         predicted[i], sensed[i] = estimate.position, estimate.sensed_points
         for stage in STAGES:
@@ -180,6 +196,7 @@ def run(args) -> tuple[Path, int, int]:
     tmp = args.out.with_name(f".{args.out.name}.tmp-{os.getpid()}")
     pq.write_table(result, tmp)
     os.replace(tmp, args.out)
+    rig = estimator.rig
     records = latency_records(timings, f"{rig.width}x{rig.height}", card.get("name", "dataset"))
     latency_path = args.out.with_suffix(".latency.json")
     latency_path.write_text(json.dumps(records, indent=2) + "\n")

@@ -148,8 +148,8 @@ def line_of_sight_search(
     ±``span_m`` along the line of sight, each refined by a few rigid ICP steps on a
     subsample (the fit's minimum is sharp, so a start must first settle across the line of
     sight, and turn by the receiver's few degrees, before its score means anything), scored
-    by the trimmed mean nearest-point distance. A few dozen small queries: cheap beside the full ICP. Returns the ``keep``
-    best starts that settled at least a metre apart (the caller runs ICP from each).
+    by the trimmed mean nearest-point distance: a few dozen small queries. Returns the
+    ``keep`` best starts that settled at least a metre apart (the caller runs ICP from each).
     """
     rng = np.random.default_rng(seed)
     if len(sensed) > sample:
@@ -159,7 +159,7 @@ def line_of_sight_search(
     if len(model.points) > model_sample:
         pick = rng.choice(len(model.points), model_sample, replace=False)
         model = ModelCloud(model.points[pick], model.normals[pick])
-    kept_count = max(1, int(round(trim * len(sensed))))
+    kept_count = max(1, round(trim * len(sensed)))
     settled = []
     for offset in np.arange(-span_m, span_m + step_m / 2, step_m):
         candidate, rotation = translation + offset * direction, np.eye(3)
@@ -200,7 +200,7 @@ def icp(
         raise ValueError(f"ICP needs at least 3 sensed points, got {len(sensed)}")
     rotation = np.eye(3) if initial_rotation is None else np.asarray(initial_rotation, float)
     translation = np.asarray(initial_translation, dtype=float).copy()
-    keep_count = max(3, int(round(params.trim * len(sensed))))
+    keep_count = max(3, round(params.trim * len(sensed)))
     iterations, rms, selection = 0, float("nan"), None
     for _ in range(params.visibility_rounds):
         seen = visible(model, rotation, translation, viewpoint, rig)
@@ -222,6 +222,9 @@ def icp(
             translation = rotation @ step_translation + translation
             rotation = rotation @ step_rotation
             angle = np.arccos(np.clip((np.trace(step_rotation) - 1) / 2, -1.0, 1.0))
-            if np.linalg.norm(step_translation) < params.tolerance_m and angle < params.tolerance_rad:
+            if (
+                np.linalg.norm(step_translation) < params.tolerance_m
+                and angle < params.tolerance_rad
+            ):
                 break
     return ICPResult(rotation, translation, iterations, rms, keep_count)

@@ -31,7 +31,11 @@ class ModelCloud:
     normals: np.ndarray  # (N, 3) unit, outward
 
     def __post_init__(self):
-        if self.points.ndim != 2 or self.points.shape[1] != 3 or self.normals.shape != self.points.shape:
+        if (
+            self.points.ndim != 2
+            or self.points.shape[1] != 3
+            or self.normals.shape != self.points.shape
+        ):
             raise ValueError("a model cloud needs (N, 3) points and (N, 3) normals")
         if len(self.points) == 0:
             raise ValueError("a model cloud needs at least one point")
@@ -39,9 +43,7 @@ class ModelCloud:
 
 def triangles_of(vertices: np.ndarray, faces: Iterable[tuple[int, ...]]) -> np.ndarray:
     """Fan-triangulate convex polygons: (T, 3, 3) corner coordinates, winding kept."""
-    corners = [
-        (face[0], face[k], face[k + 1]) for face in faces for k in range(1, len(face) - 1)
-    ]
+    corners = [(face[0], face[k], face[k + 1]) for face in faces for k in range(1, len(face) - 1)]
     return np.asarray(vertices, dtype=float)[np.asarray(corners)]
 
 
@@ -111,5 +113,7 @@ def load_cloud(path: Path) -> ModelCloud:
     except (OSError, ValueError) as error:
         raise ValueError(f"{path}: not a readable .npy file ({error})") from error
     if data.ndim != 2 or data.shape[1] != 6:
-        raise ValueError(f"{path}: expected an (N, 6) array of x, y, z, nx, ny, nz, got {data.shape}")
+        raise ValueError(
+            f"{path}: expected an (N, 6) array of x, y, z, nx, ny, nz, got {data.shape}"
+        )
     return ModelCloud(data[:, :3].astype(float), data[:, 3:].astype(float))

@@ -38,7 +38,7 @@ class CloudParams:
     """How the receiver's region is cut out of the disparity map."""
 
     far_m: float = 40.0  # drop farther points: the ground (hundreds of metres down) and sky
-    max_points: int = 1500  # subsample the sensed cloud to this many points (ICP cost)
+    max_points: int = 1000  # subsample the sensed cloud to this many points (ICP cost)
     outlier_neighbours: int = 8  # statistical outlier removal: k nearest neighbours…
     outlier_sigmas: float = 2.5  # …drop points whose mean distance is this many σ above the mean
     max_radius_m: float = 13.0  # and points farther than this from the cloud's median
@@ -48,7 +48,10 @@ class CloudParams:
 
 
 class NoReceiverError(RuntimeError):
-    """Too few sensed points in the receiver's region to run ICP."""
+    """Too few sensed points in the receiver's region to run ICP; ``timings_ms`` holds what
+    the stages before the refusal took."""
+
+    timings_ms: dict[str, float] | None = None
 
 
 def remove_outliers(points: np.ndarray, params: CloudParams) -> np.ndarray:
@@ -84,18 +87,18 @@ class ClassicalEstimator:
         self,
         rig: StereoRig,
         model: ModelCloud,
-        sgbm: SGBMParams = SGBMParams(),
-        cloud: CloudParams = CloudParams(),
-        icp_params: ICPParams = ICPParams(),
+        sgbm: SGBMParams | None = None,
+        cloud: CloudParams | None = None,
+        icp_params: ICPParams | None = None,
         boom_masks: tuple[np.ndarray, np.ndarray] | None = None,
     ):
         """``boom_masks``: the (left, right) pixels a static boom covers (``boom.boom_mask``)."""
-        if boom_masks is not None and any(
-            m.shape != (rig.height, rig.width) for m in boom_masks
-        ):
+        if boom_masks is not None and any(m.shape != (rig.height, rig.width) for m in boom_masks):
             raise ValueError("the boom masks must have the rig's image size")
         self.rig, self.model = rig, model
-        self.sgbm, self.cloud, self.icp_params = sgbm, cloud, icp_params
+        self.sgbm = sgbm or SGBMParams()
+        self.cloud = cloud or CloudParams()
+        self.icp_params = icp_params or ICPParams()
         self.boom_masks = boom_masks
         self.viewpoint = rig.centre(LEFT)  # the sensed cloud is the left camera's view
 
@@ -124,12 +127,22 @@ class ClassicalEstimator:
         sensed = self.sensed_cloud(disparity, left)
         after_cloud = time.perf_counter()
         if len(sensed) < self.cloud.min_points:
-            raise NoReceiverError(
+            error = NoReceiverError(
                 f"only {len(sensed)} sensed points nearer than {self.cloud.far_m} m"
             )
+            # A refusal costs time too: a latency that skipped the failures would flatter.
+            error.timings_ms = {
+                "sgbm_ms": 1e3 * (after_sgbm - start),
+                "cloud_ms": 1e3 * (after_cloud - after_sgbm),
+                "icp_ms": 0.0,
+                "total_ms": 1e3 * (after_cloud - start),
+            }
+            raise error
         guess = centroid_guess(sensed, self.model, self.viewpoint, self.rig)
         starts = line_of_sight_search(sensed, self.model, guess, self.viewpoint, self.rig)
-        # ICP from each of the best starts; the fit with the smallest trimmed RMS wins.
+        # ICP from each of the best starts; the smallest trimmed RMS wins. (Ranking the starts
+        # by a short ICP instead was measured to pick a wrong basin: the right one can
+        # converge slowly along the line of sight.)
         result = min(
             (
                 icp(sensed, self.model, start, self.viewpoint, self.icp_params, rig=self.rig)

@@ -34,7 +34,9 @@ class SGBMParams:
 
     def __post_init__(self):
         if self.num_disparities <= 0 or self.num_disparities % 16:
-            raise ValueError(f"num_disparities must be a positive multiple of 16, not {self.num_disparities}")
+            raise ValueError(
+                f"num_disparities must be a positive multiple of 16, not {self.num_disparities}"
+            )
         if self.block_size < 1 or self.block_size % 2 == 0:
             raise ValueError(f"block_size must be odd and positive, not {self.block_size}")
 

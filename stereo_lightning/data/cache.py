@@ -238,8 +238,6 @@ def _build(
     grayscale: bool,
     workers: int | None,
 ) -> None:
-    from stereo_lightning import preprocessing
-
     for path_lists in (samples.left, samples.right):
         for paths in path_lists:
             for rel in paths:
@@ -257,23 +255,18 @@ def _build(
     tmp.mkdir(parents=True)
     try:
         images = np.lib.format.open_memmap(tmp / "images.npy", "w+", np.uint8, shape)
-        flat = images.reshape(count * frames, height, width, channels)
-
-        def decode_one(index: int) -> None:
-            sample, frame = divmod(index, frames)
-            left = _decode(root / samples.left[sample][frame], expected)
-            right = _decode(root / samples.right[sample][frame], expected)
-            flat[index] = _prepare(preprocessing, left, right, size, view, grayscale)
-
-        with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
-            try:
-                for _ in pool.map(decode_one, range(count * frames)):
-                    pass
-            except BaseException:
-                pool.shutdown(cancel_futures=True)
-                raise
+        _decode_into(
+            images.reshape(count * frames, height, width, channels),
+            root,
+            samples,
+            expected,
+            size,
+            view,
+            grayscale,
+            workers,
+        )
         images.flush()
-        del flat, images
+        del images  # close the map before the folder is renamed
         np.save(tmp / "labels.npy", samples.labels)
         np.save(tmp / "sample_ids.npy", samples.sample_ids)
         np.save(tmp / "sequence_ids.npy", samples.sequence_ids)
@@ -294,6 +287,28 @@ def _build(
                 raise
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _decode_into(flat: np.ndarray, root, samples, expected, size, view, grayscale, workers) -> None:
+    """Decode every frame into its row of `flat` (N·T rows), on threads: OpenCV's decoding
+    and resizing release the GIL."""
+    from stereo_lightning import preprocessing
+
+    frames = len(samples.left[0])
+
+    def decode_one(index: int) -> None:
+        sample, frame = divmod(index, frames)
+        left = _decode(root / samples.left[sample][frame], expected)
+        right = _decode(root / samples.right[sample][frame], expected)
+        flat[index] = _prepare(preprocessing, left, right, size, view, grayscale)
+
+    with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
+        try:
+            for _ in pool.map(decode_one, range(len(flat))):
+                pass
+        except BaseException:
+            pool.shutdown(cancel_futures=True)  # stop at the first bad file
+            raise
 
 
 def _decode(path: Path, expected: tuple[int, int] | None) -> np.ndarray:

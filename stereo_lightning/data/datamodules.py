@@ -172,7 +172,9 @@ class BaseDataModule(LightningDataModule):
             return [self.predict_split]
         from stereo_lightning.studio.manifest import read_manifest
 
-        present = set(read_manifest(self.root, self.dataset_name, ["sample_id", "split"])["split"].to_pylist())
+        present = set(
+            read_manifest(self.root, self.dataset_name, ["sample_id", "split"])["split"].to_pylist()
+        )
         return [s for s in self.known_splits if s in present]
 
     def prepare_data(self) -> None:

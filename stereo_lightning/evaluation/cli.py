@@ -22,9 +22,13 @@ from stereo_lightning.evaluation.dataset import (
     read_card,
 )
 from stereo_lightning.evaluation.metrics import DEFAULT_BAND_EDGES_M, bands_from_edges
-from stereo_lightning.evaluation.predictions import check_against_manifest, read_predictions
+from stereo_lightning.evaluation.predictions import (
+    check_against_manifest,
+    read_predictions,
+    select_split,
+)
 from stereo_lightning.evaluation.report import REPORT_MARKDOWN, build_report, write_report
-from stereo_lightning.studio.manifest import manifest_dataset_name
+from stereo_lightning.studio.manifest import SPLITS, manifest_dataset_name
 
 EXIT_INPUT_ERROR = 2
 
@@ -40,6 +44,11 @@ def parser() -> argparse.ArgumentParser:
         "--predictions", type=Path, nargs="+", required=True, help="prediction Parquet files"
     )
     p.add_argument("--labels", nargs="+", help="one name per predictions file (default: stem)")
+    p.add_argument(
+        "--split",
+        choices=SPLITS,
+        help="score only the samples the manifest puts in this split (default: every row)",
+    )
     p.add_argument(
         "--bands",
         type=float,
@@ -77,8 +86,12 @@ def run(args) -> Path:
     for path, label in zip(args.predictions, labels, strict=True):
         predictions = read_predictions(path, label)
         check_against_manifest(predictions, manifest, str(path))
+        if args.split is not None:
+            predictions = select_split(predictions, manifest, args.split, str(path))
         models.append(predictions)
     dataset = card.get("name") or manifest_dataset_name(args.data) or str(args.data)
+    if args.split is not None:
+        dataset = f"{dataset} ({args.split})"
     report = build_report(models, rig, dataset, [str(p) for p in args.predictions], args.bands)
     write_report(report, models, args.out)
     return Path(args.out) / REPORT_MARKDOWN

@@ -73,7 +73,9 @@ def manifest_labels(root: Path, split: str | None = None) -> dict[str, np.ndarra
         table = read_manifest(Path(root), columns=["sample_id", "x", "y", "z", "split"])
     except ManifestError as error:
         raise DatasetError(str(error)) from error
-    columns = {name: table.column(name).to_numpy(zero_copy_only=False) for name in table.column_names}
+    columns = {
+        name: table.column(name).to_numpy(zero_copy_only=False) for name in table.column_names
+    }
     if split is not None:
         keep = columns["split"] == split
         if not keep.any():

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 
@@ -22,7 +23,9 @@ PERCENTILE = 95.0
 def _as_positions(array, name: str) -> np.ndarray:
     positions = np.asarray(array, dtype=float)
     if positions.ndim != 2 or positions.shape[1] != 3:
-        raise ValueError(f"{name}: expected an (N, 3) array of x, y, z, got shape {positions.shape}")
+        raise ValueError(
+            f"{name}: expected an (N, 3) array of x, y, z, got shape {positions.shape}"
+        )
     if not np.all(np.isfinite(positions)):
         raise ValueError(f"{name}: contains NaN or infinite values")
     return positions
@@ -102,9 +105,9 @@ class Band:
 
 def bands_from_edges(edges: Sequence[float]) -> tuple[Band, ...]:
     edges = [float(e) for e in edges]
-    if len(edges) < 2 or any(b <= a for a, b in zip(edges, edges[1:], strict=False)):
+    if len(edges) < 2 or any(b <= a for a, b in pairwise(edges)):
         raise ValueError(f"band edges must be at least two increasing depths, got {edges}")
-    return tuple(Band(a, b) for a, b in zip(edges, edges[1:], strict=False))
+    return tuple(Band(a, b) for a, b in pairwise(edges))
 
 
 def band_metrics(

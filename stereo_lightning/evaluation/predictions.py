@@ -65,6 +65,11 @@ def predictions_table(
 
 def read_predictions(path: Path, label: str) -> Predictions:
     path = Path(path)
+    if path.suffix == ".ckpt":
+        raise DatasetError(
+            f"{path}: a checkpoint, not predictions; run `python -m stereo_lightning predict` "
+            "on it first (`make evaluate CKPTS=...` does)"
+        )
     if not path.is_file():
         raise DatasetError(f"{path}: no such predictions file")
     try:
@@ -97,6 +102,24 @@ def read_predictions(path: Path, label: str) -> Predictions:
         predicted[order],
         true[order],
         None if latency is None else latency[order],
+    )
+
+
+def select_split(
+    predictions: Predictions, labels: dict[str, np.ndarray], split: str, source: str
+) -> Predictions:
+    """The rows of samples that the manifest puts in ``split`` (after check_against_manifest)."""
+    in_split = set(labels["sample_id"][labels["split"] == split].tolist())
+    keep = np.array([sid in in_split for sid in predictions.sample_ids.tolist()], dtype=bool)
+    if not keep.any():
+        raise DatasetError(f"{source}: no predictions for split {split!r}")
+    latency = None if predictions.latency_ms is None else predictions.latency_ms[keep]
+    return Predictions(
+        predictions.label,
+        predictions.sample_ids[keep],
+        predictions.predicted[keep],
+        predictions.true[keep],
+        latency,
     )
 
 

@@ -27,12 +27,16 @@ REPORT_MARKDOWN = "report.md"
 
 
 def latency_summary(latency_ms: np.ndarray | None) -> dict | None:
-    if latency_ms is None or len(latency_ms) == 0:
+    if latency_ms is None:
+        return None
+    latency_ms = latency_ms[np.isfinite(latency_ms)]  # a model may not time every sample
+    if len(latency_ms) == 0:
         return None
     return {
         "median_ms": float(np.median(latency_ms)),
         "p95_ms": float(np.percentile(latency_ms, PERCENTILE)),
         "mean_ms": float(np.mean(latency_ms)),
+        "timed": len(latency_ms),
     }
 
 
@@ -94,7 +98,8 @@ def markdown(report: dict) -> str:
     else:
         lines += ["The dataset card records no rig: no disparity-pixel figures.", ""]
     lines += [
-        "| model | n | RMSE | RMSE x | RMSE y | RMSE z | MAE | p95 | R² | latency median / p95 (ms) |",
+        "| model | n | RMSE | RMSE x | RMSE y | RMSE z | MAE | p95 | R² "
+        "| latency median / p95 (ms) |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for model in report["models"]:

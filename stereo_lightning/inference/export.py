@@ -6,11 +6,16 @@ batch dimension stays dynamic; the architecture tag is written to the model's me
 (``architecture``), so a deployed file still says what it is.
 
     python -m stereo_lightning.inference.export CHECKPOINT OUT.onnx [--opset 17] [--overwrite]
+        [--inference-form]
+
+``--inference-form`` exports the CNN with its up-sampling folded into the next conv (see
+``fast_cnn``): the same function, fewer operations.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import os
 import sys
 import warnings
@@ -20,6 +25,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from stereo_lightning.inference.fast_cnn import inference_cnn
+from stereo_lightning.models.cnn_lstm import CNNLSTM
 from stereo_lightning.models.errors import ModelError
 
 DEFAULT_OPSET = 17
@@ -110,6 +117,16 @@ def export_and_check(
     return difference
 
 
+def with_inference_cnn(model: nn.Module) -> nn.Module:
+    """``model`` (a CNN or a CNN-LSTM) with its CNN in the folded inference form."""
+    if isinstance(model, CNNLSTM):
+        model = copy.copy(model)  # shares the head; only the CNN is replaced
+        model._modules = dict(model._modules)
+        model.cnn = inference_cnn(model.cnn)
+        return model
+    return inference_cnn(model)
+
+
 def main(argv: list[str] | None = None) -> int:
     from stereo_lightning.models.registry import load_model
 
@@ -118,9 +135,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("out", help="where to write the .onnx file")
     parser.add_argument("--opset", type=int, default=DEFAULT_OPSET)
     parser.add_argument("--overwrite", action="store_true")
+    parser.add_argument("--inference-form", action="store_true", help="fold up-sampling")
     args = parser.parse_args(argv)
     try:
         model = load_model(args.checkpoint)
+        if args.inference_form:
+            model = with_inference_cnn(model)
         difference = export_and_check(model, args.out, opset=args.opset, overwrite=args.overwrite)
     except ModelError as error:
         print(f"error: {error}", file=sys.stderr)

@@ -21,6 +21,7 @@ import torch
 from torch import nn
 
 from stereo_lightning.models.cnn import StereoCNN
+from stereo_lightning.models.tagging import TAG_KEY, encode_tag
 
 
 def _foldable(upsample: nn.Module, conv: nn.Module) -> bool:
@@ -63,7 +64,11 @@ def fold_upsample_into_conv(conv: nn.Conv2d) -> nn.Sequential:
 
 
 def inference_cnn(cnn: StereoCNN) -> StereoCNN:
-    """A copy of ``cnn`` in eval mode with every foldable up-sampling folded; same outputs."""
+    """A copy of ``cnn`` in eval mode with every foldable up-sampling folded; same outputs.
+
+    Its layers differ from the architecture's, so its weights carry the tag
+    ``<architecture>+folded`` and no network accepts them: build the inference form from the
+    trained weights each time rather than saving it."""
     fast = copy.deepcopy(cnn).eval()
     layers = list(fast.features)
     rebuilt: list[nn.Module] = []
@@ -75,5 +80,7 @@ def inference_cnn(cnn: StereoCNN) -> StereoCNN:
         else:
             rebuilt.append(layers[i])
             i += 1
-    fast.features = nn.Sequential(*rebuilt)
+    if len(rebuilt) != len(layers):
+        fast.features = nn.Sequential(*rebuilt)
+        fast.register_buffer(TAG_KEY, encode_tag(f"{cnn.architecture}+folded"))
     return fast

@@ -123,9 +123,7 @@ _YOLO_LAYERS = (
     MaxPool(),
     *_SIXTEENS,
     Upsample(),
-    *_THESIS_HEAD[:1],
-    Conv(8, 5),
-    Conv(8, 3),
+    *_THESIS_HEAD,  # the same three convs again, on the up-sampled map
     MaxPool(),
     *_SIXTEENS,
     MaxPool(),
@@ -163,7 +161,7 @@ TINY_DEFAULT_INPUT = (3, 36, 64)
 
 
 def tiny_spec(input_size: tuple[int, int, int] = TINY_DEFAULT_INPUT) -> CNNSpec:
-    """NOT from the thesis: a few-thousand-parameter CNN for tests and CPU smoke runs."""
+    """NOT from the thesis: a ~18k-parameter CNN (at 3×36×64) for tests and CPU smoke runs."""
     return CNNSpec(
         "tiny",
         tuple(int(n) for n in input_size),

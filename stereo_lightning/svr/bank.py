@@ -1,15 +1,14 @@
 """A feature bank: the HOG features of every search image, once per HOG setting, on disk.
 
 The grid search fits thousands of pipelines, but HOG has only 36 settings and is a function of
-the image alone, so every setting is computed once per image before the search. The search's
-inputs are then row numbers into the bank (`BankedHog`), and worker processes read the
-features through memory maps instead of receiving copies.
+the image alone, so every setting is computed once per image before the search, with the Gram
+matrix X Xᵀ of its features. The search's inputs are then row numbers into the bank
+(`BankedHogPca`); worker processes read it through memory maps instead of receiving copies.
 """
 
 from __future__ import annotations
 
 import itertools
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,6 +18,7 @@ from numpy.lib.format import open_memmap
 from sklearn.base import BaseEstimator, TransformerMixin
 
 from stereo_lightning.svr.hog import GRAY, check_images, image_hog
+from stereo_lightning.svr.wide import pca_component_count
 
 
 @dataclass(frozen=True)
@@ -39,6 +39,24 @@ class HogSetting:
 
 def bank_path(bank_dir: str | Path, setting: HogSetting) -> Path:
     return Path(bank_dir) / setting.file_name
+
+
+def gram_path(bank_dir: str | Path, setting: HogSetting) -> Path:
+    return Path(bank_dir) / f"gram-{setting.file_name}"
+
+
+def _write_gram(bank_dir: Path, setting: HogSetting, chunk: int = 64) -> None:
+    """X Xᵀ (N, N) in float64 of the setting's features, read in row chunks."""
+    features = np.load(bank_path(bank_dir, setting), mmap_mode="r")
+    gram = np.empty((len(features), len(features)))
+    for a in range(0, len(features), chunk):
+        block = np.asarray(features[a : a + chunk], dtype=np.float64)
+        for b in range(0, a + chunk, chunk):
+            other = block if b == a else np.asarray(features[b : b + chunk], dtype=np.float64)
+            product = block @ other.T
+            gram[a : a + len(block), b : b + len(other)] = product
+            gram[b : b + len(other), a : a + len(block)] = product.T
+    np.save(gram_path(bank_dir, setting), gram)
 
 
 def _fill_rows(images, start, stop, bank_dir, settings) -> None:
@@ -71,26 +89,68 @@ def build_bank(
     Parallel(n_jobs=n_jobs)(
         delayed(_fill_rows)(images, a, b, bank_dir, settings) for a, b in chunks
     )
+    Parallel(n_jobs=n_jobs)(delayed(_write_gram)(bank_dir, s) for s in settings)
 
 
-class BankedHog(TransformerMixin, BaseEstimator):
-    """HOG by look-up: X is a column of bank row numbers; the output equals `HogFeatures` on
-    the images of those rows."""
+class BankedHogPca(TransformerMixin, BaseEstimator):
+    """HOG then PCA by look-up, equal to `HogFeatures` → `OptionalPca` on the images of the rows
+    in X (a column of bank row numbers), up to the sign of each component.
 
-    def __init__(self, bank_dir="", colour=GRAY, cell_size=8, bins=9, cells_per_block=3):
+    With a fraction of variance, PCA runs on the bank's Gram matrix of the training rows (the
+    dual form): the eigenvectors of the centred Gram are the left singular vectors of the
+    centred features, so the projections need no pass over the (up to 271,674) features.
+    Without one (`variance=None`) it returns the raw features.
+    """
+
+    def __init__(
+        self, bank_dir="", colour=GRAY, cell_size=8, bins=9, cells_per_block=3, variance=None
+    ):
         self.bank_dir = bank_dir
         self.colour = colour
         self.cell_size = cell_size
         self.bins = bins
         self.cells_per_block = cells_per_block
+        self.variance = variance
+
+    def _setting(self) -> HogSetting:
+        return HogSetting(self.colour, self.cell_size, self.bins, self.cells_per_block)
+
+    def _features(self) -> np.ndarray:
+        return np.load(bank_path(self.bank_dir, self._setting()), mmap_mode="r")
+
+    def _gram(self) -> np.ndarray:
+        return np.load(gram_path(self.bank_dir, self._setting()), mmap_mode="r")
 
     def fit(self, X, y=None):
+        if self.variance is None:
+            return self
+        self.train_rows_ = _rows(X)
+        kernel = np.asarray(self._gram()[np.ix_(self.train_rows_, self.train_rows_)])
+        self.column_means_ = kernel.mean(axis=0)
+        self.total_mean_ = kernel.mean()
+        centred = self._centre(kernel)
+        values, vectors = np.linalg.eigh(centred)
+        order = np.argsort(values)[::-1]
+        values, vectors = np.clip(values[order], 0.0, None), vectors[:, order]
+        shape = (len(kernel), self._features().shape[1])
+        k = pca_component_count(values, shape, self.variance)
+        # Projections of the training rows are U·s; of any row, centred kernel row · U / s.
+        self.projection_ = vectors[:, :k] / np.sqrt(values[:k])[None, :]
         return self
 
+    def _centre(self, kernel: np.ndarray) -> np.ndarray:
+        """(x − μ)·(x_i − μ) from x·x_i, μ being the mean of the training rows."""
+        row_means = kernel.mean(axis=1, keepdims=True)
+        return kernel - row_means - self.column_means_[None, :] + self.total_mean_
+
     def transform(self, X):
-        setting = HogSetting(self.colour, self.cell_size, self.bins, self.cells_per_block)
-        path = bank_path(self.bank_dir, setting)
-        if not os.path.exists(path):
-            raise FileNotFoundError(f"no feature bank for {setting} at {path}")
-        rows = np.asarray(X, dtype=np.int64).reshape(-1)
-        return np.asarray(np.load(path, mmap_mode="r")[rows])
+        rows = _rows(X)
+        if self.variance is None:
+            return np.asarray(self._features()[rows])
+        return self._centre(np.asarray(self._gram()[np.ix_(rows, self.train_rows_)])) @ (
+            self.projection_
+        )
+
+
+def _rows(X) -> np.ndarray:
+    return np.asarray(X, dtype=np.int64).reshape(-1)

@@ -6,6 +6,7 @@ so a grid candidate is a small dict that serialises to JSON and can be excluded 
 
 from __future__ import annotations
 
+import numpy as np
 from sklearn.base import BaseEstimator, RegressorMixin, TransformerMixin
 from sklearn.decomposition import PCA
 from sklearn.linear_model import LinearRegression
@@ -13,8 +14,9 @@ from sklearn.multioutput import MultiOutputRegressor
 from sklearn.pipeline import Pipeline
 from sklearn.svm import SVR
 
-from stereo_lightning.svr.bank import BankedHog
+from stereo_lightning.svr.bank import BankedHogPca
 from stereo_lightning.svr.hog import GRAY, hog_features
+from stereo_lightning.svr.wide import min_norm_least_squares, pca_fit
 
 SVR_FAMILY, LINEAR_FAMILY = "svr", "linear"
 FAMILIES = (SVR_FAMILY, LINEAR_FAMILY)
@@ -45,19 +47,20 @@ class OptionalPca(TransformerMixin, BaseEstimator):
         self.variance = variance
 
     def fit(self, X, y=None):
-        self.fit_transform(X)
+        self.mean_ = self.components_ = None
+        if self.variance is None:
+            return self
+        if X.shape[0] < X.shape[1]:
+            self.mean_, self.components_ = pca_fit(X, self.variance)
+        else:  # "full" is the solver that accepts a fraction of variance for n_components
+            pca = PCA(n_components=self.variance, svd_solver="full").fit(X)
+            self.mean_, self.components_ = pca.mean_, pca.components_
         return self
 
-    def fit_transform(self, X, y=None):
-        if self.variance is None:
-            self.pca_ = None
-            return X
-        # "full" is the solver that accepts a fraction of variance for n_components.
-        self.pca_ = PCA(n_components=self.variance, svd_solver="full")
-        return self.pca_.fit_transform(X)
-
     def transform(self, X):
-        return X if self.pca_ is None else self.pca_.transform(X)
+        if self.components_ is None:
+            return X
+        return (np.asarray(X, dtype=np.float64) - self.mean_) @ self.components_.T
 
 
 class PositionRegressor(RegressorMixin, BaseEstimator):
@@ -71,7 +74,7 @@ class PositionRegressor(RegressorMixin, BaseEstimator):
 
     def fit(self, X, y):
         if self.family == LINEAR_FAMILY:
-            self.model_ = LinearRegression()
+            self.model_ = _WideLinearRegression() if X.shape[0] < X.shape[1] else LinearRegression()
         elif self.family == SVR_FAMILY:
             self.model_ = MultiOutputRegressor(SVR(kernel=self.kernel, C=self.C))
         else:
@@ -83,9 +86,51 @@ class PositionRegressor(RegressorMixin, BaseEstimator):
         return self.model_.predict(X)
 
 
-def build_pipeline(params: dict, bank_dir: str | None = None) -> Pipeline:
-    """The pipeline of one grid candidate; on a feature bank when bank_dir is given (inputs are
-    bank row numbers), else on images."""
-    hog = BankedHog(bank_dir=bank_dir) if bank_dir is not None else HogFeatures()
-    pipeline = Pipeline([("hog", hog), ("reduce", OptionalPca()), ("model", PositionRegressor())])
-    return pipeline.set_params(**params)
+class _WideLinearRegression:
+    """LinearRegression's minimum-norm solution, computed through the Gram matrix."""
+
+    def fit(self, X, y):
+        self.coef_, self.intercept_ = min_norm_least_squares(X, y)
+        return self
+
+    def predict(self, X):
+        return np.asarray(X, dtype=np.float64) @ self.coef_ + self.intercept_
+
+
+def build_pipeline(params: dict) -> Pipeline:
+    """The image pipeline of one grid candidate (parameters as `Grid.candidates` gives them)."""
+    steps = [("hog", HogFeatures()), ("reduce", OptionalPca()), ("model", PositionRegressor())]
+    return Pipeline(steps).set_params(**params)
+
+
+def to_search_params(params: dict) -> dict:
+    """A candidate's parameters for `build_search_pipeline`, whose first step does HOG + PCA."""
+    renamed = {}
+    for name, value in params.items():
+        if name == "reduce__variance":
+            renamed["features__variance"] = value
+        elif name.startswith("hog__"):
+            renamed["features__" + name.removeprefix("hog__")] = value
+        else:
+            renamed[name] = value
+    return renamed
+
+
+def from_search_params(params: dict) -> dict:
+    """The inverse of `to_search_params`."""
+    renamed = {}
+    for name, value in params.items():
+        if name == "features__variance":
+            renamed["reduce__variance"] = value
+        elif name.startswith("features__"):
+            renamed["hog__" + name.removeprefix("features__")] = value
+        else:
+            renamed[name] = value
+    return renamed
+
+
+def build_search_pipeline(params: dict, bank_dir: str) -> Pipeline:
+    """The same candidate on a feature bank: inputs are bank row numbers, and HOG + PCA are
+    look-ups in the bank (equal to the image pipeline's, up to the sign of each component)."""
+    steps = [("features", BankedHogPca(bank_dir=bank_dir)), ("model", PositionRegressor())]
+    return Pipeline(steps).set_params(**to_search_params(params))

@@ -20,7 +20,14 @@ from sklearn.model_selection import HalvingGridSearchCV, KFold
 from stereo_lightning.svr.bank import HogSetting
 from stereo_lightning.svr.hog import COLOURS, GRAY, RGB
 from stereo_lightning.svr.metrics import euclidean_rmse, rmse_scorer
-from stereo_lightning.svr.pipeline import KERNELS, LINEAR_FAMILY, SVR_FAMILY, build_pipeline
+from stereo_lightning.svr.pipeline import (
+    KERNELS,
+    LINEAR_FAMILY,
+    SVR_FAMILY,
+    build_search_pipeline,
+    from_search_params,
+    to_search_params,
+)
 
 CV_FOLDS = 5
 
@@ -31,10 +38,12 @@ class SearchError(RuntimeError):
 
 @dataclass(frozen=True)
 class Grid:
-    """SPEC §5's grid. `pca` None means no PCA (the thesis's "HOG only" models)."""
+    """SPEC §5's grid. A `pca` of None adds the thesis's "HOG only" models (no PCA); it is off
+    by default because an SVR on raw HOG features (up to 271,674 of them at 640×360) took
+    libsvm more than 8 minutes for one fit here. Linear regression without PCA is cheap."""
 
     colours: tuple[str, ...] = (GRAY, RGB)
-    pca: tuple[float | None, ...] = (None, 0.5, 0.7, 0.9)
+    pca: tuple[float | None, ...] = (0.5, 0.7, 0.9)
     C: tuple[float, ...] = (0.01, 1.0, 10.0, 30.0)
     kernels: tuple[str, ...] = KERNELS
     cell_sizes: tuple[int, ...] = (8, 16)
@@ -138,8 +147,8 @@ def run_halving_search(
         raise SearchError("no candidate left in the grid")
     rows = np.arange(len(labels)).reshape(-1, 1)
     search = HalvingGridSearchCV(
-        build_pipeline({}, bank_dir=bank_dir),
-        [{name: [value] for name, value in c.items()} for c in candidates],
+        build_search_pipeline({}, bank_dir),
+        [{name: [value] for name, value in to_search_params(c).items()} for c in candidates],
         factor=factor,
         min_resources=halving_min_resources(len(labels), len(candidates), factor),
         cv=KFold(CV_FOLDS, shuffle=True, random_state=seed),
@@ -166,17 +175,20 @@ def ranked_candidates(search: HalvingGridSearchCV) -> list[dict]:
     order = sorted(
         latest.values(), key=lambda i: (-results["iter"][i], -results["mean_test_score"][i])
     )
-    return [
-        {
-            "params": dict(results["params"][i]),
-            "name": describe(results["params"][i]),
-            "round": int(results["iter"][i]),
-            "samples": int(results["n_resources"][i]),
-            "cv_validation_rmse": float(-results["mean_test_score"][i]),
-            "cv_train_rmse": float(-results["mean_train_score"][i]),
-        }
-        for i in order
-    ]
+    ranked = []
+    for i in order:
+        params = from_search_params(results["params"][i])
+        ranked.append(
+            {
+                "params": params,
+                "name": describe(params),
+                "round": int(results["iter"][i]),
+                "samples": int(results["n_resources"][i]),
+                "cv_validation_rmse": float(-results["mean_test_score"][i]),
+                "cv_train_rmse": float(-results["mean_train_score"][i]),
+            }
+        )
+    return ranked
 
 
 def train_and_holdout_rmse(
@@ -186,7 +198,7 @@ def train_and_holdout_rmse(
     n_train = len(train_labels)
     train_rows = np.arange(n_train).reshape(-1, 1)
     holdout_rows = np.arange(n_train, n_train + len(holdout_labels)).reshape(-1, 1)
-    model = build_pipeline(params, bank_dir=bank_dir).fit(train_rows, train_labels)
+    model = build_search_pipeline(params, bank_dir).fit(train_rows, train_labels)
     return (
         euclidean_rmse(train_labels, model.predict(train_rows)),
         euclidean_rmse(holdout_labels, model.predict(holdout_rows)),

@@ -75,12 +75,14 @@ class BaseTask(LightningModule, ABC):
         size, channels = getattr(datamodule, "size", None), getattr(datamodule, "channels", None)
         if size is None or channels is None:
             return
+        frames = getattr(datamodule, "frames", 1)
         data_shape = (channels, size[1], size[0])
-        if tuple(self.input_shape[-3:]) != data_shape:
-            c, h, w = self.input_shape[-3:]
+        data_shape = (frames, *data_shape) if frames > 1 else data_shape
+        if tuple(self.input_shape) != data_shape:
+            shown = "x".join(str(n) for n in self.input_shape)
             raise InputSizeMismatch(
-                f"data gives {channels}x{size[1]}x{size[0]} images (data.size {list(size)}), "
-                f"the model takes {c}x{h}x{w}"
+                f"data gives {'x'.join(map(str, data_shape))} samples "
+                f"(data.size {list(size)}, {frames} frame(s)), the model takes {shown}"
             )
 
     # -- steps ---------------------------------------------------------------------------------
@@ -91,7 +93,10 @@ class BaseTask(LightningModule, ABC):
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         predicted, loss = self._predict_and_loss(batch)
         size = len(predicted)
-        self.log("train_loss", loss, on_step=True, on_epoch=True, prog_bar=True, batch_size=size)
+        self.log(
+            "train_loss", loss, on_step=True, on_epoch=True, prog_bar=True, batch_size=size,
+            sync_dist=True,
+        )  # fmt: skip
         self.train_metrics.update(predicted, batch["target"])
         self.log_dict(self.train_metrics, on_step=False, on_epoch=True, batch_size=size)
         return loss
@@ -101,8 +106,12 @@ class BaseTask(LightningModule, ABC):
         size = len(predicted)
         metrics = self.val_metrics if stage == "val" else self.test_metrics
         metrics.update(predicted, batch["target"])
-        self.log(f"{stage}_loss", loss, on_step=False, on_epoch=True, batch_size=size)
-        self.log_dict(metrics, on_step=False, on_epoch=True, prog_bar=stage == "val", batch_size=size)
+        self.log(
+            f"{stage}_loss", loss, on_step=False, on_epoch=True, batch_size=size, sync_dist=True
+        )
+        self.log_dict(
+            metrics, on_step=False, on_epoch=True, prog_bar=stage == "val", batch_size=size
+        )
         outputs = self._epoch_outputs.setdefault(stage, [])
         outputs.append((predicted.detach().float(), batch["target"].detach().float()))
 
@@ -155,7 +164,7 @@ class BaseTask(LightningModule, ABC):
                 logger.experiment.add_figure(
                     f"{stage}_residuals", figure, self.global_step, close=False
                 )
-        if log_dir is not None:
+        if self.trainer.loggers and not self.trainer.fast_dev_run:  # else log_dir is the cwd
             save_figure(figure, Path(log_dir) / f"residuals_{stage}.png")
         else:
             import matplotlib.pyplot as plt

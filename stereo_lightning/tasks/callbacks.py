@@ -67,31 +67,31 @@ class PredictionWriter(BasePredictionWriter):
     def write_on_batch_end(
         self, trainer, pl_module, prediction, batch_indices, batch, batch_idx, dataloader_idx
     ) -> None:
-        self._rows.append({key: prediction[key] for key in ("sample_id", "predicted", "target")})
-        self._rows[-1]["split"] = prediction["split"]
+        rows = {key: prediction[key] for key in ("sample_id", "predicted", "target")}
+        self._rows.append({**rows, "split": prediction["split"], "loader": dataloader_idx})
 
     def on_predict_epoch_end(self, trainer: Trainer, pl_module: LightningModule) -> None:
         if not self._rows:
             return
-        splits = np.concatenate(
-            [np.full(len(r["sample_id"]), r["split"], dtype=object) for r in self._rows]
+        # Split names travel as the loader's index: the same on every rank under DDP.
+        names = {r["loader"]: r["split"] for r in self._rows}
+        codes = torch.cat([torch.full_like(r["sample_id"], r["loader"]) for r in self._rows]).to(
+            pl_module.device
         )
-        split_codes = {name: i for i, name in enumerate(dict.fromkeys(splits))}
-        codes = torch.tensor([split_codes[s] for s in splits], device=pl_module.device)
         sample_ids = torch.cat([r["sample_id"] for r in self._rows])
         predicted = torch.cat([r["predicted"] for r in self._rows])
         target = torch.cat([r["target"] for r in self._rows])
         if trainer.world_size > 1:  # ranks hold equal-length shards (padded by duplicates)
             sample_ids, predicted, target, codes = (
-                pl_module.all_gather(t).flatten(0, 1) for t in (sample_ids, predicted, target, codes)
+                pl_module.all_gather(t).flatten(0, 1)
+                for t in (sample_ids, predicted, target, codes)
             )
         self._rows = []
         if not trainer.is_global_zero:
             return
-        names = list(split_codes)
         frame = {
             "sample_id": sample_ids.cpu().numpy().astype(np.int64),
-            "split": np.array(names, dtype=object)[codes.cpu().numpy()],
+            "split": np.array([names[int(c)] for c in codes.cpu()], dtype=object),
         }
         for axis, name in enumerate("xyz"):
             frame[f"{name}_pred"] = predicted[:, axis].cpu().double().numpy()

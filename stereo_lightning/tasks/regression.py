@@ -3,6 +3,8 @@ a sequence of them (chapter IV)."""
 
 from __future__ import annotations
 
+import torch
+
 from stereo_lightning.models import build_cnn, build_cnn_lstm
 from stereo_lightning.models.errors import ModelError
 from stereo_lightning.tasks.base import BaseTask
@@ -19,6 +21,8 @@ class PositionRegressionTask(BaseTask):
         lr: Adam learning rate.
         weight_decay: Adam weight decay.
         plot_residuals: draw residual plots at validation and test.
+        channels_last: keep the convolution weights NHWC, the layout the DataModules deliver
+            (faster on CPU and on GPU tensor cores; the weights' values are unchanged).
     """
 
     def __init__(
@@ -29,6 +33,7 @@ class PositionRegressionTask(BaseTask):
         lr: float = 1e-3,
         weight_decay: float = 0.0,
         plot_residuals: bool = True,
+        channels_last: bool = True,
     ):
         super().__init__()
 
@@ -41,6 +46,8 @@ class PositionRegressionTask(BaseTask):
         if self.hparams.lr <= 0:
             raise ModelError(f"lr must be positive, got {self.hparams.lr}")
         self.model = build_cnn(self.hparams.arch, input_size=self.input_shape)
+        if self.hparams.channels_last:
+            self.model.to(memory_format=torch.channels_last)
 
 
 class SequenceRegressionTask(BaseTask):
@@ -61,6 +68,7 @@ class SequenceRegressionTask(BaseTask):
         lr: Adam learning rate.
         weight_decay: Adam weight decay.
         plot_residuals: draw residual plots at validation and test.
+        channels_last: keep the CNN's convolution weights NHWC (see PositionRegressionTask).
     """
 
     def __init__(
@@ -74,6 +82,7 @@ class SequenceRegressionTask(BaseTask):
         lr: float = 1e-3,
         weight_decay: float = 0.0,
         plot_residuals: bool = True,
+        channels_last: bool = True,
     ):
         super().__init__()
 
@@ -98,3 +107,5 @@ class SequenceRegressionTask(BaseTask):
             sequence_length=self.hparams.frames,
             cnn_input_size=self.input_shape[1:],
         )
+        if self.hparams.channels_last:
+            self.model.cnn.to(memory_format=torch.channels_last)

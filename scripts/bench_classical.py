@@ -1,0 +1,91 @@
+"""Latency of the classical baseline (SGBM, point cloud, ICP, whole pipeline) per resolution.
+
+    .venv/bin/python scripts/bench_classical.py --data datasets/A [datasets/B ...] \\
+        [--pairs 20] [--out benchmarks.json]
+
+Each dataset is timed at its own resolution (render a 320×180 and a 640×360 set to compare
+them: `render_sequences.py --resolution 640x360`). One warm-up pair is run and not counted.
+Records (stereo_lightning.benchrecord): classical_<stage>_<median|p95>_ms_<W>x<H>, wall clock
+per pair; the position RMSE over the timed pairs is recorded too
+(classical_rmse_m_<dataset>_<W>x<H>), so a speed-up that breaks the fit shows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from stereo_lightning.benchrecord import emit, record  # noqa: E402
+from stereo_lightning.classical.cli import build_estimator  # noqa: E402
+from stereo_lightning.classical.pipeline import STAGES, NoReceiverError  # noqa: E402
+from stereo_lightning.evaluation.dataset import DatasetError, read_card  # noqa: E402
+from stereo_lightning.studio.manifest import read_manifest  # noqa: E402
+
+
+def bench_dataset(root: Path, pairs: int) -> list[dict]:
+    card = read_card(root)
+    table = read_manifest(root)
+    rows = table.to_pylist()[: pairs + 1]
+    estimator, _ = build_estimator(root, card, table.column("x").to_numpy())
+    rig = estimator.rig
+    timings = {stage: [] for stage in STAGES}
+    errors = []
+    for i, row in enumerate(rows):
+        left = cv2.imread(str(root / row["left_path"]))
+        right = cv2.imread(str(root / row["right_path"]))
+        if left is None or right is None:
+            raise DatasetError(f"{root}: unreadable image of sample {row['sample_id']}")
+        try:
+            estimate = estimator.estimate(left, right)
+        except NoReceiverError:
+            continue
+        if i == 0:
+            continue  # warm-up: first-call costs (allocation, thread pools)
+        for stage in STAGES:
+            timings[stage].append(estimate.timings_ms[stage])
+        errors.append(np.linalg.norm(estimate.position - [row["x"], row["y"], row["z"]]))
+    resolution = f"{rig.width}x{rig.height}"
+    records = []
+    for stage in STAGES:
+        values = np.asarray(timings[stage])
+        if len(values) == 0:
+            continue
+        name = stage.removesuffix("_ms")
+        records.append(record(f"classical_{name}_median_ms_{resolution}", np.median(values), "ms"))
+        records.append(
+            record(f"classical_{name}_p95_ms_{resolution}", np.percentile(values, 95), "ms")
+        )
+    if errors:
+        rmse = float(np.sqrt(np.mean(np.square(errors))))
+        name = f"classical_rmse_m_{card.get('name', root.name)}_{resolution}"
+        records.append(record(name, rmse, "m"))
+    return records
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--data", type=Path, nargs="+", required=True, help="dataset folders")
+    parser.add_argument("--pairs", type=int, default=20, help="timed pairs per dataset")
+    parser.add_argument("--out", type=Path, help="merge the records into this JSON list")
+    args = parser.parse_args(argv)
+    if args.pairs < 1:
+        print("error: --pairs must be at least 1", file=sys.stderr)
+        return 2
+    try:
+        records = [r for root in args.data for r in bench_dataset(root, args.pairs)]
+    except (DatasetError, ValueError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    emit(records, args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

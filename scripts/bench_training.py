@@ -1,0 +1,160 @@
+"""Training throughput of the YOLO-inspired CNN at 320×180 on this machine's cores, and the
+throughput of the data loader alone (it must be many times faster than training).
+
+    .venv/bin/python scripts/bench_training.py [--frames 320] [--out benchmarks.json]
+
+The data is a generated stand-in (tests/fake_dataset.py: the studio's on-disk layout) of
+`--frames` pairs at 320×180; the cache is built once, then timed reads are memmap slices.
+Training runs through the real Lightning Trainer, task and DataModule; the first steps
+(allocation, warm-up) are not timed. Prints JSON records, one a line, and merges them into
+--out when given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests"))  # the dataset generator lives beside the tests
+
+import torch  # noqa: E402
+from lightning.pytorch import Callback, Trainer  # noqa: E402
+
+from stereo_lightning.benchrecord import emit, record  # noqa: E402
+from stereo_lightning.data.datamodules import StereoPairDataModule  # noqa: E402
+from stereo_lightning.tasks import PositionRegressionTask  # noqa: E402
+
+from fake_dataset import write_fake_dataset  # noqa: E402
+
+SIZE = (320, 180)
+
+
+class StepTimer(Callback):
+    """Wall time of training batches after `warmup` of them (data loading included)."""
+
+    def __init__(self, warmup: int):
+        self.warmup = warmup
+        self.samples = 0
+        self.start: float | None = None
+        self.end: float | None = None
+
+    def on_train_batch_start(self, trainer, pl_module, batch, batch_idx) -> None:
+        if trainer.global_step == self.warmup:
+            self.start = time.perf_counter()
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        if self.start is not None:
+            self.samples += len(batch["target"])
+            self.end = time.perf_counter()
+
+    @property
+    def samples_per_s(self) -> float:
+        return self.samples / (self.end - self.start)
+
+
+def loader_samples_per_s(datamodule: StereoPairDataModule, epochs: int) -> float:
+    loader = datamodule.train_dataloader()
+    next(iter(loader))  # workers started, file mapped
+    samples, start = 0, time.perf_counter()
+    for _ in range(epochs):
+        for batch in loader:
+            samples += len(datamodule.on_after_batch_transfer(batch, 0)["target"])
+    return samples / (time.perf_counter() - start)
+
+
+def train_samples_per_s(
+    datamodule, channels_last: bool, threads: int, steps: int, warmup: int
+) -> float:
+    torch.set_num_threads(threads)
+    torch.manual_seed(0)
+    task = PositionRegressionTask(arch="yolo", plot_residuals=False, channels_last=channels_last)
+    timer = StepTimer(warmup)
+    trainer = Trainer(
+        max_steps=warmup + steps,
+        limit_val_batches=0,
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        callbacks=[timer],
+        accelerator="cpu",
+    )
+    trainer.fit(task, datamodule)
+    return timer.samples_per_s
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--frames", type=int, default=320, help="generated training pairs")
+    parser.add_argument("--batch-size", type=int, default=16)
+    parser.add_argument("--steps", type=int, default=12, help="timed training steps per variant")
+    parser.add_argument("--warmup", type=int, default=2, help="untimed steps first")
+    parser.add_argument("--workdir", type=Path, help="where the dataset goes (default: a temp dir)")
+    parser.add_argument("--out", type=Path, help="merge the records into this benchmarks.json")
+    args = parser.parse_args(argv)
+    cores = os.cpu_count() or 1
+    command = "python scripts/bench_training.py " + " ".join(argv or sys.argv[1:])
+    records = []
+
+    with tempfile.TemporaryDirectory() as tmp:
+        root = write_fake_dataset(
+            (args.workdir or Path(tmp)) / "bench-pairs",
+            name="bench-pairs",
+            splits={"train": args.frames, "val": 8},
+            size=SIZE,
+        )
+        datamodule = StereoPairDataModule(str(root), size=SIZE, batch_size=args.batch_size)
+        start = time.perf_counter()
+        datamodule.setup("fit")
+        build_s = time.perf_counter() - start
+        records.append(
+            record("cache_build_frames_per_s_320x180", args.frames / build_s, "frames/s", command)
+        )
+
+        loader_rates = {}
+        for workers in (0, 1, 2):
+            candidate = StereoPairDataModule(
+                str(root), size=SIZE, batch_size=args.batch_size, num_workers=workers
+            )
+            candidate.setup("fit")
+            loader_rates[workers] = loader_samples_per_s(candidate, epochs=5)
+            name = f"loader_samples_per_s_320x180_bs{args.batch_size}_workers{workers}"
+            records.append(record(name, loader_rates[workers], "samples/s", command))
+
+        train_rates = {}
+        for threads in sorted({1, cores}):
+            for channels_last in (False, True):
+                rate = train_samples_per_s(
+                    datamodule, channels_last, threads, args.steps, args.warmup
+                )
+                train_rates[(threads, channels_last)] = rate
+                layout = "channels_last" if channels_last else "nchw"
+                name = f"train_samples_per_s_yolo_320x180_bs{args.batch_size}"
+                name += f"_threads{threads}_{layout}"
+                records.append(record(name, rate, "samples/s", command))
+
+    best_train = max(train_rates.values())
+    best_loader = max(loader_rates.values())
+    records.append(
+        record(
+            f"train_samples_per_s_yolo_320x180_bs{args.batch_size}",
+            best_train,
+            "samples/s",
+            command,
+        )
+    )
+    records.append(
+        record("loader_over_training_throughput", best_loader / best_train, "x", command)
+    )
+    load = os.getloadavg()[0]
+    records.append(record("bench_training_load_average_1min", load, f"on {cores} cores", command))
+    emit(records, args.out)
+
+
+if __name__ == "__main__":
+    main()

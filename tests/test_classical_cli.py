@@ -1,0 +1,89 @@
+"""``python -m stereo_lightning.classical``: the predictions file, latency records, refusals."""
+
+import json
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from stereo_lightning.classical.cli import main
+from stereo_lightning.classical.model_cloud import NPY_NAME, PLY_NAME
+from stereo_lightning.evaluation.predictions import REQUIRED_COLUMNS
+from stereo_lightning.studio.camera import StereoRig
+from stereo_lightning.studio.manifest import CARD_NAME, read_manifest
+
+from fake_dataset import write_fake_dataset
+
+
+@pytest.fixture
+def dataset(tmp_path):
+    root = write_fake_dataset(tmp_path / "data", name="fake-classical", size=(64, 36))
+    card = json.loads((root / CARD_NAME).read_text())
+    card["camera"] = StereoRig(64, 36, 90.0, 2.0).card()
+    (root / CARD_NAME).write_text(json.dumps(card))
+    return root
+
+
+def test_writes_predictions_in_the_training_schema_with_latencies(dataset, tmp_path):
+    out = tmp_path / "classical.parquet"
+    bench = tmp_path / "benchmarks.json"
+    args = ["--data", str(dataset), "--split", "test", "--out", str(out), "--bench-out", str(bench)]
+    assert main(args) == 0
+    table = pq.read_table(out)
+    assert set(REQUIRED_COLUMNS) <= set(table.column_names)
+    assert {"latency_ms", "sgbm_ms", "icp_ms", "sensed_points", "failed"} <= set(table.column_names)
+    manifest = read_manifest(dataset)
+    test_ids = [r["sample_id"] for r in manifest.to_pylist() if r["split"] == "test"]
+    assert table.column("sample_id").to_pylist() == test_ids
+    assert set(table.column("split").to_pylist()) == {"test"}
+    predicted = np.stack([table.column(c).to_numpy() for c in ("x_pred", "y_pred", "z_pred")])
+    assert np.all(np.isfinite(predicted))  # failed pairs get the range's centre, not NaN
+    # The procedural receiver's cloud is sampled once and kept with the dataset.
+    assert (dataset / NPY_NAME).is_file() and (dataset / PLY_NAME).is_file()
+    records = json.loads(out.with_suffix(".latency.json").read_text())
+    names = {r["name"] for r in records}
+    assert "classical_total_median_ms_fake-classical_64x36" in names
+    assert {r["name"] for r in json.loads(bench.read_text())} == names
+
+
+def test_a_pair_with_nothing_to_fit_is_failed_and_predicted_at_the_range_centre(dataset, tmp_path):
+    import cv2
+
+    rows = read_manifest(dataset).to_pylist()
+    first = next(r for r in rows if r["split"] == "test")
+    for key in ("left_path", "right_path"):
+        cv2.imwrite(str(dataset / first[key]), np.full((36, 64, 3), 90, dtype=np.uint8))
+    out = tmp_path / "classical.parquet"
+    assert main(["--data", str(dataset), "--out", str(out)]) == 0
+    table = pq.read_table(out).to_pylist()
+    failed = [r for r in table if r["failed"]]
+    assert [r["sample_id"] for r in failed] == [first["sample_id"]]
+    xs = [r["x"] for r in rows]
+    assert failed[0]["x_pred"] == pytest.approx((min(xs) + max(xs)) / 2)
+    assert (failed[0]["y_pred"], failed[0]["z_pred"]) == (0.0, 0.0)
+    assert failed[0]["sgbm_ms"] > 0 and failed[0]["icp_ms"] == 0.0  # its time still counts
+
+
+def test_refuses_to_overwrite_and_a_card_without_a_rig(dataset, tmp_path, capsys):
+    out = tmp_path / "classical.parquet"
+    out.write_bytes(b"keep me")
+    assert main(["--data", str(dataset), "--out", str(out)]) == 2
+    assert "exists" in capsys.readouterr().err
+    assert out.read_bytes() == b"keep me"
+    card = json.loads((dataset / CARD_NAME).read_text())
+    del card["camera"]
+    (dataset / CARD_NAME).write_text(json.dumps(card))
+    fresh = tmp_path / "fresh.parquet"
+    assert main(["--data", str(dataset), "--out", str(fresh)]) == 2
+    err = capsys.readouterr().err
+    assert "camera rig" in err and err.count("\n") == 1
+    assert not fresh.exists()
+
+
+def test_refuses_a_missing_image(dataset, tmp_path, capsys):
+    first = next(r for r in read_manifest(dataset).to_pylist() if r["split"] == "test")
+    (dataset / first["left_path"]).unlink()
+    out = tmp_path / "classical.parquet"
+    assert main(["--data", str(dataset), "--out", str(out)]) == 2
+    assert "unreadable image" in capsys.readouterr().err
+    assert not out.exists()

@@ -1,0 +1,53 @@
+"""The classical baseline on pairs the studio renders (Workbench, 320×180, the procedural A-10).
+
+Slow: it renders through Blender in a subprocess. The tolerance is measured, not hoped for:
+on 40 pairs of cnn-12-20-bg-rot-small (17–20 m mostly) the baseline's median error was 12 cm
+and its RMSE 23 cm, with single misfits near 1 m where only the fuselage and tails gave
+matches (plain grey wings against the ground give SGBM nothing). At 320 px one pixel of
+disparity is 0.9–1.1 m of depth at 17–19 m, where these three fixed-seed pairs lie (measured
+errors 0.14, 0.28 and 0.42 m, RMSE 0.30 m): 0.6 m per pair (about half a pixel) and an RMSE
+under 0.4 m leave room for another OpenCV build and still fail a fit in a wrong basin (1–2 m).
+"""
+
+import numpy as np
+import pytest
+
+from stereo_lightning.classical.cli import build_estimator
+from stereo_lightning.evaluation.dataset import read_card
+from stereo_lightning.studio.manifest import read_manifest
+
+from conftest import run_python
+
+PER_PAIR_TOLERANCE_M = 0.6
+RMSE_TOLERANCE_M = 0.4
+
+
+@pytest.mark.slow
+def test_the_baseline_recovers_rendered_positions(tmp_path):
+    import cv2
+
+    root = tmp_path / "bg"
+    result = run_python(
+        [
+            "blender/render_sequences.py",
+            "--config",
+            "configs/render/cnn-12-20-bg-small.yaml",
+            "--out",
+            str(root),
+            "--count",
+            "3",
+        ]
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    table = read_manifest(root)
+    estimator, masked = build_estimator(root, read_card(root), table.column("x").to_numpy())
+    assert not masked  # no boom in this dataset
+    assert (root / "receiver_points.npy").is_file()  # written for the dataset on first use
+    errors = []
+    for row in table.to_pylist():
+        left = cv2.imread(str(root / row["left_path"]))
+        right = cv2.imread(str(root / row["right_path"]))
+        estimate = estimator.estimate(left, right)
+        errors.append(np.linalg.norm(estimate.position - [row["x"], row["y"], row["z"]]))
+    assert max(errors) < PER_PAIR_TOLERANCE_M, errors
+    assert np.sqrt(np.mean(np.square(errors))) < RMSE_TOLERANCE_M, errors

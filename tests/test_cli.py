@@ -1,0 +1,304 @@
+"""The training CLI in-process, with the repository's own configs: fit/test/predict, logs,
+checkpoints, predictions, and one-line refusals of bad input."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+import pytest
+import torch
+import yaml
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+from stereo_lightning.cli import StereoCLI, build_cli, main
+from stereo_lightning.data.datamodules import MemmapSplit
+from stereo_lightning.studio.manifest import read_manifest
+from stereo_lightning.tasks import PositionRegressionTask
+
+from fake_dataset import write_fake_dataset
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIGS = REPO / "configs" / "train"
+SMALL = (64, 36)
+
+
+@pytest.fixture(autouse=True)
+def one_thread(monkeypatch):
+    monkeypatch.setattr("sys.argv", ["stereo_lightning"])  # pytest's own flags are not ours
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # two OpenMP threads on a shared 2-core machine crawl
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="module")
+def datasets(tmp_path_factory):
+    base = tmp_path_factory.mktemp("datasets")
+    return {
+        "tiny": write_fake_dataset(base / "tiny", name="tiny", size=SMALL),
+        "pairs": write_fake_dataset(base / "pairs", name="pairs", size=(320, 180)),
+        "seqs": write_fake_dataset(
+            base / "seqs",
+            name="seqs",
+            kind="sequence",
+            size=(320, 180),
+            splits={"train": 2, "val": 2, "test": 2},
+        ),
+    }
+
+
+def tiny_config(tmp_path: Path, root: Path, **model) -> Path:
+    config = {
+        "model": {
+            "class_path": "stereo_lightning.tasks.PositionRegressionTask",
+            "init_args": {"arch": "tiny", "input_size": list(SMALL), "lr": 0.01, **model},
+        },
+        "data": {
+            "class_path": "stereo_lightning.data.datamodules.StereoPairDataModule",
+            "init_args": {"root": str(root), "size": list(SMALL), "batch_size": 4},
+        },
+        "trainer": {"max_epochs": 3, "enable_progress_bar": False, "log_every_n_steps": 1},
+    }
+    path = tmp_path / f"tiny-{len(list(tmp_path.glob('tiny-*.yaml')))}.yaml"
+    path.write_text(yaml.safe_dump(config))
+    return path
+
+
+def data_args(root: Path, batch_size: int = 2) -> list[str]:
+    return [
+        "--data.init_args.root", str(root),
+        "--data.init_args.dataset_name", root.name,
+        "--data.init_args.batch_size", str(batch_size),
+    ]  # fmt: skip
+
+
+def refused(capsys, args: list[str], match: str) -> str:
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
+        main(args)
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("error: ") and match in err[-1], err[-1]
+    assert not any("Traceback" in line for line in err)
+    return err[-1]
+
+
+class ParseOnlyCLI(StereoCLI):
+    def instantiate_classes(self) -> None:  # check the config, build nothing
+        pass
+
+
+@pytest.mark.parametrize("config", sorted(CONFIGS.glob("*.yaml")), ids=lambda p: p.stem)
+def test_every_train_config_parses(config):
+    cli = build_cli(["--config", str(config)], run=False, cli_class=ParseOnlyCLI)
+    model, data = cli.config["model"], cli.config["data"]
+    assert model["class_path"].startswith("stereo_lightning.tasks.")
+    assert data["init_args"]["dataset_name"] == Path(data["init_args"]["root"]).name
+    assert list(model["init_args"]["input_size"]) == list(data["init_args"]["size"])
+    assert cli.config["trainer"]["logger"]["init_args"]["name"] == config.stem
+
+
+def fast_dev_run(config: str, root: Path, *extra: str):
+    cli = main(
+        ["fit", "--config", str(CONFIGS / config), *data_args(root), "--trainer.fast_dev_run", "1",
+         "--trainer.enable_progress_bar", "false", *extra]
+    )  # fmt: skip
+    assert cli.trainer.state.finished and cli.trainer.global_step == 1
+    return cli
+
+
+@pytest.mark.parametrize("config", ["yolo-cnn-12-20-bg.yaml", "yolo-cnn-12-20-bg-small.yaml"])
+def test_fast_dev_run_of_the_cnn_configs(config, datasets, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    cli = fast_dev_run(config, datasets["pairs"])
+    assert cli.model.model.architecture == "yolo@3x180x320"
+
+
+def test_fast_dev_run_of_full_train_cnn_lstm(datasets, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    cli = fast_dev_run(
+        "full-train-rnn-12-20.yaml", datasets["seqs"], "--model.init_args.hidden", "32"
+    )
+    assert cli.model.model.architecture == "cnn_lstm[yolo_strided@3x180x320,h32,t4]"
+
+
+def test_fast_dev_run_of_transfer_train_from_a_cnn_checkpoint(
+    datasets, tmp_path, monkeypatch, capsys
+):
+    monkeypatch.chdir(tmp_path)
+    cnn = PositionRegressionTask(arch="yolo")
+    checkpoint = {"state_dict": {f"model.{k}": v for k, v in cnn.model.state_dict().items()}}
+    torch.save(checkpoint, tmp_path / "yolo.ckpt")
+    cli = fast_dev_run(
+        "transfer-train-rnn-12-20.yaml", datasets["seqs"], "--model.init_args.hidden", "32",
+        "--model.init_args.cnn_checkpoint", str(tmp_path / "yolo.ckpt"),
+    )  # fmt: skip
+    assert cli.model.model.architecture == "cnn_lstm[yolo@3x180x320,h32,t4]"
+    refused(  # no checkpoint: the transfer variants refuse to start from random weights
+        capsys,
+        ["fit", "--config", str(CONFIGS / "transfer-train-rnn-12-20.yaml"),
+         *data_args(datasets["seqs"]), "--trainer.fast_dev_run", "1"],
+        "set model.init_args.cnn_checkpoint",
+    )  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def trained_run(datasets, tmp_path_factory):
+    """One tiny run of 3 epochs through `fit`, shared by the tests that read its outputs."""
+    work = tmp_path_factory.mktemp("run")
+    config = tiny_config(work, datasets["tiny"])
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(work)
+        patch.setattr("sys.argv", ["stereo_lightning"])
+        torch.set_num_threads(1)
+        cli = main(["fit", "--config", str(config)])
+    run_dir = work / cli.trainer.log_dir  # relative to the working folder, as runs/ is
+    return {"work": work, "config": config, "run_dir": run_dir, "cli": cli}
+
+
+def test_fit_writes_config_checkpoints_plots_and_tensorboard_metrics(trained_run):
+    run_dir = trained_run["run_dir"]
+    assert run_dir.parent.parent == trained_run["work"] / "runs"
+    saved = yaml.safe_load((run_dir / "config.yaml").read_text())
+    assert saved["model"]["init_args"]["arch"] == "tiny"
+    assert saved["early_stopping"]["patience_epochs"] == 20
+    assert saved["trainer"]["max_epochs"] == 3
+    names = sorted(p.name for p in (run_dir / "checkpoints").iterdir())
+    assert "last.ckpt" in names
+    best = [n for n in names if n.startswith("best_epoch")]
+    assert len(best) == 1 and "=" not in best[0] and "/" not in best[0]
+    assert (run_dir / "residuals_val.png").stat().st_size > 10_000
+
+    events = EventAccumulator(str(run_dir), size_guidance={"scalars": 0, "images": 0})
+    events.Reload()
+    scalars = set(events.Tags()["scalars"])
+    for stage in ("train", "val"):
+        for metric in ("rmse", "rmse_x", "rmse_y", "rmse_z", "mae", "r2", "p95"):
+            assert f"{stage}_{metric}" in scalars
+    assert len(events.Scalars("val_rmse")) == 3  # one point per epoch: a learning curve
+    assert len(events.Scalars("train_rmse")) == 3
+    assert "val_residuals" in events.Tags()["images"]
+
+
+def test_test_and_predict_from_the_checkpoint(trained_run, datasets, capsys):
+    run_dir, config = trained_run["run_dir"], trained_run["config"]
+    best = next((run_dir / "checkpoints").glob("best_epoch*.ckpt"))
+    output = trained_run["work"] / "predictions.parquet"
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(trained_run["work"])
+        tested = main(["test", "--config", str(config), "--ckpt_path", str(best)])
+        main(
+            ["predict", "--config", str(config), "--ckpt_path", str(best),
+             "--data.init_args.predict_split", "val_offline",
+             "--prediction_writer.output", str(output)]
+        )  # fmt: skip
+        assert (Path(tested.trainer.log_dir) / "residuals_test.png").exists()
+        assert "test_rmse" in tested.trainer.callback_metrics
+
+        predictions = pq.read_table(output)
+        assert predictions.schema.names == [
+            "sample_id", "split", "x_pred", "y_pred", "z_pred", "x_true", "y_true", "z_true"
+        ]  # fmt: skip
+        manifest = read_manifest(datasets["tiny"])
+        rows = manifest.filter(pc.equal(manifest["split"], "val_offline"))
+        assert predictions["sample_id"].to_pylist() == rows["sample_id"].to_pylist()
+        assert set(predictions["split"].to_pylist()) == {"val_offline"}
+        np.testing.assert_allclose(predictions["x_true"], rows["x"], rtol=1e-6)
+
+        # The checkpoint, reloaded outside the CLI, predicts the same numbers.
+        task = PositionRegressionTask.load_from_checkpoint(best).eval()
+        datamodule = tested.datamodule
+        dataset = MemmapSplit(datamodule.arrays("val_offline"), "val_offline")
+        images = datamodule.on_after_batch_transfer(dataset.__getitems__(range(4)), 0)["image"]
+        with torch.no_grad():
+            again = task(images).numpy()
+        stored = np.stack([predictions[f"{a}_pred"].to_numpy() for a in "xyz"], axis=1)
+        np.testing.assert_allclose(stored, again, rtol=1e-5, atol=1e-5)
+
+        before = output.read_bytes()
+        refused(
+            capsys,
+            ["predict", "--config", str(config), "--ckpt_path", str(best),
+             "--prediction_writer.output", str(output)],
+            "predictions.parquet exists",
+        )  # fmt: skip
+        assert output.read_bytes() == before
+
+
+def test_checkpoint_of_another_architecture_is_refused_in_one_line(trained_run, capsys):
+    best = next((trained_run["run_dir"] / "checkpoints").glob("best_epoch*.ckpt"))
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(trained_run["work"])
+        refused(
+            capsys,
+            ["test", "--config", str(trained_run["config"]), "--ckpt_path", str(best),
+             "--model.init_args.in_channels", "1", "--data.init_args.grayscale", "true"],
+            "the checkpoint holds tiny@3x36x64, this model is tiny@1x36x64",
+        )  # fmt: skip
+
+
+def test_a_run_folder_of_another_config_is_not_overwritten(trained_run, capsys):
+    run_dir = trained_run["run_dir"]
+    before = (run_dir / "config.yaml").read_text()
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(trained_run["work"])
+        refused(
+            capsys,
+            ["fit", "--config", str(trained_run["config"]), "--model.init_args.lr", "0.5",
+             "--trainer.logger.init_args.version", run_dir.name],
+            "already holds a run of another config",
+        )  # fmt: skip
+    assert (run_dir / "config.yaml").read_text() == before
+
+
+@pytest.mark.parametrize(
+    ("extra", "match"),
+    [
+        (["--model.init_args.bogus", "1"], "Option 'bogus' is not accepted"),
+        (["--model.init_args.lr", "fast"], 'Parser key "lr"'),
+        (["--trainer.max_epoch", "3"], "unrecognized arguments: --trainer.max_epoch"),
+        (["--data.init_args.dataset_name", "cnn-12-50"], "holds dataset 'tiny', not 'cnn-12-50'"),
+        (["--model.init_args.arch", "huge"], "unknown CNN 'huge'"),
+        (["--model.init_args.lr", "-1"], "lr must be positive"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(datasets, tmp_path, monkeypatch, capsys, extra, match):
+    monkeypatch.chdir(tmp_path)
+    config = tiny_config(tmp_path, datasets["tiny"])
+    refused(capsys, ["fit", "--config", str(config), *extra], match)
+    assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").rglob("*.ckpt"))
+
+
+def test_unknown_key_in_a_config_file_is_one_line(datasets, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    config = yaml.safe_load(tiny_config(tmp_path, datasets["tiny"]).read_text())
+    config["trainer"]["max_epoch"] = 3
+    path = tmp_path / "typo.yaml"
+    path.write_text(yaml.safe_dump(config))
+    refused(capsys, ["fit", "--config", str(path)], "trainer.max_epoch")
+
+
+@pytest.mark.slow
+def test_ddp_on_two_cpu_processes_fits_and_predicts_every_sample_once(datasets, tmp_path):
+    config = tiny_config(tmp_path, datasets["tiny"])
+    ddp = ["--trainer.strategy", "ddp", "--trainer.devices", "2", "--trainer.accelerator", "cpu"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
+
+    def run(*args):  # a real command line: DDP relaunches it once per rank
+        command = [sys.executable, "-m", "stereo_lightning", *args]
+        return subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True)
+
+    result = run("fit", "--config", str(config), *ddp)
+    assert result.returncode == 0, result.stderr[-3000:]
+    best = next((tmp_path / "runs" / "default").glob("version_0/checkpoints/best_epoch*.ckpt"))
+    output = tmp_path / "all.parquet"
+    result = run(
+        "predict", "--config", str(config), *ddp, "--ckpt_path", str(best),
+        "--data.init_args.predict_split", "all", "--prediction_writer.output", str(output),
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert pq.read_table(output)["sample_id"].to_pylist() == list(range(24))
