@@ -6,10 +6,16 @@ OUT ?= datasets/$(DATASET)
 BLENDER ?= blender
 PYTEST_ARGS ?=
 WORKERS ?= 1
+ARCH ?= yolo
+VARIANT ?= transfer-train
+DATA ?= datasets/cnn-12-20-bg-small
+CNN_CKPT ?=
+TRAIN_ARGS ?=
+SVR_ARGS ?=
 RENDER_ARGS ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-slow lint blender-deps render preview demo clean
+.PHONY: help setup test test-slow lint blender-deps render preview train-cnn train-rnn train-svr tensorboard demo clean
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | \
@@ -37,6 +43,20 @@ render: setup ## render configs/render/$(DATASET).yaml into datasets/$(DATASET) 
 
 preview: setup ## contact sheet (left, right, |L-R|) and x/y/z histograms into reports/$(DATASET)/
 	$(PY) -m stereo_lightning.studio.preview --data $(OUT) --out reports/$(DATASET)
+
+train-cnn: setup ## train a CNN: ARCH=yolo|small|medium|large DATA=datasets/cnn-12-20-bg
+	$(PY) -m stereo_lightning fit --config configs/train/$(ARCH)-$(notdir $(DATA)).yaml \
+	  --data.init_args.root $(DATA) $(TRAIN_ARGS)
+
+train-rnn: setup ## train a CNN-LSTM: VARIANT=transfer-train|transfer-static|full-train CNN_CKPT=… DATA=datasets/rnn-12-50
+	$(PY) -m stereo_lightning fit --config configs/train/$(VARIANT)-$(notdir $(DATA)).yaml \
+	  --data.init_args.root $(DATA) $(if $(CNN_CKPT),--model.init_args.cnn_checkpoint $(CNN_CKPT)) $(TRAIN_ARGS)
+
+train-svr: setup ## the SVR baseline of thesis chapter II: DATA=datasets/sphere
+	$(PY) -m stereo_lightning.svr fit --data $(DATA) --out runs/svr/$(notdir $(DATA)) $(SVR_ARGS)
+
+tensorboard: setup ## learning curves and residual plots of every run under runs/
+	$(PY) -m tensorboard.main --logdir runs
 
 demo: setup ## the main job on a small default (render, train, evaluate, report)
 	@echo "make demo: not yet (the demo lands with the evaluation issue)"

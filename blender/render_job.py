@@ -361,6 +361,18 @@ def _worker_args(job: Job, index: int, progress_fd: int) -> list[str]:
     ]
 
 
+def worker_environment(workers: int, cores: int | None = None) -> dict[str, str]:
+    """A worker's environment. Mesa's llvmpipe rasteriser (Workbench's OpenGL here) starts one
+    thread per core in every process: K workers would run K× that many on the same cores,
+    preempting each other inside every draw. Each gets its share of the cores instead, unless
+    the caller set LP_NUM_THREADS itself."""
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    if "LP_NUM_THREADS" not in env:
+        cores = cores or len(os.sched_getaffinity(0))
+        env["LP_NUM_THREADS"] = str(max(1, cores // workers))
+    return env
+
+
 def _run_workers(job: Job, on_frame: Callable[[], None]) -> str | None:
     procs, readers, logs, versions = [], [], [], []
     try:
@@ -372,7 +384,7 @@ def _run_workers(job: Job, on_frame: Callable[[], None]) -> str | None:
                 stdout=subprocess.DEVNULL,
                 stderr=log,
                 pass_fds=(write_fd,),
-                env={**os.environ, "PYTHONUNBUFFERED": "1"},
+                env=worker_environment(job.workers),
             )
             os.close(write_fd)
             reader = threading.Thread(

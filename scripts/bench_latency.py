@@ -9,7 +9,8 @@ the median (and the 95th percentile) over --iterations timed calls after warm-up
 is shared, so compare figures from one run; ``_min_ms`` is the least disturbed call and the
 run records the load average it ran under. Every name ends in ``_t<threads>``; single-thread
 figures also get ``_cpu_median_ms``, the calling thread's CPU time per call, which leaves out
-the time other processes held the cores. Records:
+the time other processes held the cores. ``OMP_WAIT_POLICY`` defaults to ``PASSIVE`` here
+(see below); set it in the environment to compare. Records:
 
 - ``cnn_<name>_batch1_t<n>_{median,p95,min}_ms``: the tuned path the live predictors use
   (inference form with up-sampling folded into the next conv, channels-last,
@@ -19,8 +20,10 @@ the time other processes held the cores. Records:
   LSTM step), with ``prepare()`` done in the idle time between frames; ``_prepare_…``: that
   idle-time work (the recurrent products); ``_frame_total_…``: both back to back, the cost
   when frames arrive with no idle time. Setups: ``fp32`` (exact), ``fp32_onnxruntime_cnn``
-  (exact head, CNN in onnxruntime), ``bf16`` (bfloat16 recurrent products), and
-  ``window_fp32`` (the plain ring-of-4 predictor that re-runs the head every frame).
+  (exact head, CNN in onnxruntime), ``bf16`` (bfloat16 recurrent products),
+  ``fp32_overlap_frame_total`` (frames back to back, each frame's products on a worker
+  thread beside the next CNN pass) and ``window_fp32`` (the plain ring-of-4 predictor that
+  re-runs the head every frame).
 """
 
 from __future__ import annotations
@@ -34,6 +37,11 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+
+# Before torch loads OpenMP: spinning worker threads wait for a sibling that another process
+# has pre-empted, and on these 2 shared cores made 2-thread calls ~10× slower than 1-thread
+# ones (352 vs 33 ms for YOLO); passive waiting brings 2 threads back to 32 ms.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import torch
 
@@ -168,6 +176,13 @@ def bench_stream(iterations: int, thread_counts: list[int]) -> list[dict]:
         for label, stream in setups.items():
             for part, elapsed in stream_timings(stream, image, iterations).items():
                 records += summary(f"cnn_lstm_yolo_stream_{label}_{part}_t{threads}", elapsed)
+        # Frames back to back, the products of each overlapping the next CNN pass.
+        with StreamingCNNLSTM(model, cnn_runner=torch_cnn, overlap=True) as overlapped:
+            elapsed = timings(lambda s=overlapped: s.push(image), iterations, warmup=4)
+        # Wall time only: the calling thread's CPU time leaves out the worker's share.
+        records += summary(
+            f"cnn_lstm_yolo_stream_fp32_overlap_frame_total_t{threads}", elapsed.wall
+        )
         window = StreamingCNNLSTM(model, mode="window", cnn_runner=torch_cnn)
         elapsed = timings(lambda w=window: w.push(image), max(5, iterations // 2), warmup=4)
         records += summary(f"cnn_lstm_yolo_stream_window_fp32_frame_total_t{threads}", elapsed)
@@ -201,6 +216,8 @@ def main(argv: list[str] | None = None) -> int:
         records += bench_stream(args.iterations, thread_counts)
     # Other work on the same cores inflates medians and p95s: record how busy they were.
     records.append(record("bench_latency_load_average_1min", os.getloadavg()[0], "runnable"))
+    passive = os.environ.get("OMP_WAIT_POLICY", "").upper() == "PASSIVE"
+    records.append(record("bench_latency_omp_wait_passive", float(passive), "bool"))
     emit(records, args.out)
     return 0
 

@@ -35,26 +35,33 @@ SIZE = (320, 180)
 
 
 class StepTimer(Callback):
-    """Wall time of training batches after `warmup` of them (data loading included)."""
+    """Wall and CPU time of training batches after `warmup` of them (loading included).
+
+    On a shared machine wall time depends on the neighbours; samples per CPU-second of this
+    process (times the threads used) is the better estimate of what the cores can do alone.
+    """
 
     def __init__(self, warmup: int):
         self.warmup = warmup
         self.samples = 0
-        self.start: float | None = None
-        self.end: float | None = None
+        self.start = self.end = self.cpu_start = self.cpu_end = 0.0
 
     def on_train_batch_start(self, trainer, pl_module, batch, batch_idx) -> None:
-        if trainer.global_step == self.warmup:
-            self.start = time.perf_counter()
+        if trainer.global_step == self.warmup and not self.samples:
+            self.start, self.cpu_start = time.perf_counter(), time.process_time()
 
     def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
-        if self.start is not None:
+        if trainer.global_step > self.warmup:
             self.samples += len(batch["target"])
-            self.end = time.perf_counter()
+            self.end, self.cpu_end = time.perf_counter(), time.process_time()
 
     @property
     def samples_per_s(self) -> float:
         return self.samples / (self.end - self.start)
+
+    @property
+    def samples_per_cpu_s(self) -> float:
+        return self.samples / (self.cpu_end - self.cpu_start)
 
 
 def loader_samples_per_s(datamodule: StereoPairDataModule, epochs: int) -> float:
@@ -69,7 +76,8 @@ def loader_samples_per_s(datamodule: StereoPairDataModule, epochs: int) -> float
 
 def train_samples_per_s(
     datamodule, channels_last: bool, threads: int, steps: int, warmup: int
-) -> float:
+) -> tuple[float, float]:
+    """(samples per wall second, samples per CPU-second of this process)."""
     torch.set_num_threads(threads)
     torch.manual_seed(0)
     task = PositionRegressionTask(arch="yolo", plot_residuals=False, channels_last=channels_last)
@@ -85,7 +93,7 @@ def train_samples_per_s(
         accelerator="cpu",
     )
     trainer.fit(task, datamodule)
-    return timer.samples_per_s
+    return timer.samples_per_s, timer.samples_per_cpu_s
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -129,7 +137,7 @@ def main(argv: list[str] | None = None) -> None:
         train_rates = {}
         for threads in sorted({1, cores}):
             for channels_last in (False, True):
-                rate = train_samples_per_s(
+                rate, per_cpu_s = train_samples_per_s(
                     datamodule, channels_last, threads, args.steps, args.warmup
                 )
                 train_rates[(threads, channels_last)] = rate
@@ -137,6 +145,8 @@ def main(argv: list[str] | None = None) -> None:
                 name = f"train_samples_per_s_yolo_320x180_bs{args.batch_size}"
                 name += f"_threads{threads}_{layout}"
                 records.append(record(name, rate, "samples/s", command))
+                cpu_name = name.replace("_per_s_", "_per_cpu_s_")
+                records.append(record(cpu_name, per_cpu_s, "samples/CPU-s", command))
 
     best_train = max(train_rates.values())
     best_loader = max(loader_rates.values())

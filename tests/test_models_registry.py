@@ -132,6 +132,10 @@ def test_unreadable_checkpoints_fail_in_one_line(tmp_path):
     truncated.write_bytes(truncated.read_bytes()[:100])
     with pytest.raises(ModelError, match="not readable"):
         load_model(truncated)
+    foreign = tmp_path / "resnet.pt"
+    torch.save({"conv1.weight": torch.zeros(4, 3, 7, 7)}, foreign)
+    with pytest.raises(ArchitectureMismatch, match="no architecture this project builds"):
+        load_model(foreign)
 
 
 def test_tags_round_trip_through_build_from_architecture():

@@ -52,6 +52,19 @@ def test_stream_equals_the_batch_model(model, frames, mode, prepare_between_fram
     np.testing.assert_allclose(np.stack(outputs[3:]), expected, rtol=0, atol=1e-5)
 
 
+@pytest.mark.parametrize("prepare_between_frames", [True, False])
+def test_overlapped_stream_equals_the_batch_model(model, frames, prepare_between_frames):
+    with StreamingCNNLSTM(model, overlap=True) as stream:
+        outputs = []
+        for frame in frames:
+            outputs.append(stream.push(frame))
+            if prepare_between_frames:
+                stream.prepare()
+        assert stream._worker is not None
+    assert stream._worker is None, "closed on leaving the block"
+    np.testing.assert_allclose(np.stack(outputs[3:]), batch_answers(model, frames), atol=1e-5)
+
+
 def test_the_stream_caches_cnn_outputs_and_runs_the_cnn_once_per_frame(model, frames):
     calls = []
 

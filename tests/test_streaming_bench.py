@@ -2,6 +2,7 @@
 
 import importlib.util
 import json
+import os
 import sys
 
 from conftest import REPO
@@ -9,7 +10,10 @@ from conftest import REPO
 spec = importlib.util.spec_from_file_location("bench_latency", REPO / "scripts/bench_latency.py")
 bench_latency = importlib.util.module_from_spec(spec)
 sys.modules["bench_latency"] = bench_latency  # dataclasses look their module up there
-spec.loader.exec_module(bench_latency)
+_wait_policy = os.environ.get("OMP_WAIT_POLICY")
+spec.loader.exec_module(bench_latency)  # sets a default OMP_WAIT_POLICY: undo it here
+if _wait_policy is None:
+    os.environ.pop("OMP_WAIT_POLICY", None)
 
 
 def test_percentile_and_summary():

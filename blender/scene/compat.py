@@ -23,6 +23,10 @@ calls these helpers instead of testing versions itself. The differences:
   not offered.
 - View transform: the default is 'Filmic' in 3.4 and 'AgX' in 5.0; 'Standard' exists in both
   and is what the studio uses, so colours come out as configured.
+- Compositor output size: 5.0's File Output node writes an image at its input's size; 3.4's
+  writes every image at the render's size (a smaller input sits centred on a black canvas), so
+  the 2×2 supersampling (studio.SUPERSAMPLE) is 5.0-only; under 3.4 the studio falls back to
+  Workbench's own 8-sample anti-aliasing.
 - OBJ import: `bpy.ops.wm.obj_import` in both (3.4 also had the old `import_scene.obj`).
 """
 
@@ -37,6 +41,10 @@ VERSION = tuple(bpy.app.version)
 VERSION_STRING = bpy.app.version_string
 
 ENGINES = {"workbench": "BLENDER_WORKBENCH", "cycles": "CYCLES"}
+# Whether a File Output node writes its input at the input's size. 5.0 does (a render at 2×
+# shrunk by a Scale node comes out at 1×); 3.4 puts the shrunk image, centred, on a canvas of
+# the render's size, whatever the Scale node's space or the tree's execution mode.
+DOWNSCALING_COMPOSITOR = VERSION >= (5, 0)
 
 
 def engine_identifier(name: str) -> str:
@@ -104,17 +112,14 @@ def new_png_file_output(tree, name: str, compression: int):
 
 
 def new_downscale(tree, factor: int):
-    """A Scale node shrinking its input by an integer `factor` with bilinear filtering. At 1/2
-    each output pixel centre falls on the corner shared by a 2×2 block of input pixels, so
-    bilinear sampling there is exactly the block's mean (the box filter of 2×2
-    supersampling), in linear light."""
+    """A Scale node shrinking its input by an integer `factor` with bilinear filtering (5.0+:
+    see DOWNSCALING_COMPOSITOR). At 1/2 each output pixel centre falls on the corner shared by
+    a 2×2 block of input pixels, so bilinear sampling there is exactly the block's mean (the
+    box filter of 2×2 supersampling), in linear light."""
     node = tree.nodes.new("CompositorNodeScale")
+    node.inputs["Type"].default_value = "Relative"
+    node.inputs["Interpolation"].default_value = "Bilinear"
     node.inputs["X"].default_value = node.inputs["Y"].default_value = 1.0 / factor
-    if "Interpolation" in node.inputs:  # 5.0+: options are menu sockets
-        node.inputs["Type"].default_value = "Relative"
-        node.inputs["Interpolation"].default_value = "Bilinear"
-    else:  # 3.4: a property; it always samples bilinearly
-        node.space = "RELATIVE"
     return node
 
 

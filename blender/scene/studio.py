@@ -5,7 +5,7 @@
                       left=Path, right=Path, left_depth=None, right_depth=None,
                       left_mask=None, right_mask=None)
 
-Outputs: 8-bit RGB PNGs; depth as a 32-bit float OpenEXR of planar depth (metres along +X, the
+Outputs: 8-bit RGB PNGs (Workbench: 2×2 supersampled, see SUPERSAMPLE); depth as a 32-bit float OpenEXR of planar depth (metres along +X, the
 optical axis; 1e10 where nothing is hit; one channel 'V' under bpy 5.0, three equal channels
 under Blender 3.4: read the first); masks as 8-bit grey PNGs (255 receiver, 128 boom, 0 else;
 see build.MASK_*), rendered without anti-aliasing so every pixel is one class.
@@ -31,12 +31,15 @@ from stereo_lightning.studio.boom import boom_parts
 
 CAMERA_EULER = (math.radians(90.0), 0.0, math.radians(-90.0))  # looks along +X, +Z up
 # Anti-aliasing of the Workbench colour image: sub-pixel edges carry the depth signal (SPEC §1).
-# Workbench's own (render_aa '5'/'8'/...: jittered redraws, accumulated) costs ~65 ms of CPU per
-# sample at 640×360 on the CPU rasteriser, '8' ~1.2 CPU-s a pair. Rendering at twice the size
-# without it and averaging each 2×2 block in the compositor costs ~0.4 CPU-s a pair, and its
-# sphere centroids and disparities are as accurate as '8' (docs/render_antialiasing.md).
+# Workbench's own (render_aa '5', '8', ...: jittered redraws, accumulated) costs ~65 ms of CPU
+# a sample at 640×360 on the CPU rasteriser ('8': ~1.1 CPU-s a pair), and its jitter pattern
+# shifts the whole image by ~0.1 px. Rendering at 2× without it and averaging each 2×2 block
+# in linear light (the compositor) costs ~0.4 CPU-s a pair, unshifted, with sphere centroids
+# and disparities as precise as '8' (0.013 vs 0.014 px RMS disparity at 640×360:
+# `scripts/bench_render.py --only quality`). Masks and depth stay 1× renders without it.
 SUPERSAMPLE = 2  # 1 (Workbench's own anti-aliasing only) or 2
 WORKBENCH_AA = "OFF"  # render_aa of the colour render, on top of SUPERSAMPLE
+FALLBACK_AA = "8"  # where the compositor cannot shrink (Blender 3.4): Workbench's, as precise
 PNG_COMPRESSION = 15  # percent: fast to write, still lossless
 DEFAULT_CACHE = Path(tempfile.gettempdir()) / "stereo_lightning-cache"
 
@@ -50,9 +53,11 @@ class StudioScene:
         supersample: int = SUPERSAMPLE,
     ):
         self.config = config
-        self._workbench_aa = workbench_aa
         if supersample not in (1, 2):
             raise ValueError(f"supersample: 1 or 2, got {supersample!r}")
+        if supersample > 1 and not compat.DOWNSCALING_COMPOSITOR:
+            supersample, workbench_aa = 1, FALLBACK_AA
+        self._workbench_aa = workbench_aa
         self.cache_dir = Path(cache_dir) if cache_dir else DEFAULT_CACHE
         self.blender_version = compat.VERSION_STRING
         scene_cfg = config.scene
@@ -329,8 +334,6 @@ class StudioScene:
         """Two File Output nodes, muted until wanted: planar depth (EXR) and the colour image
         shrunk by SUPERSAMPLE (PNG; used when supersampling)."""
         tree = compat.compositor_tree(self.scene)
-        if hasattr(tree, "execution_mode"):  # 3.4: whole-frame, not tiled, execution
-            tree.execution_mode = "FULL_FRAME"
         layers = tree.nodes.new("CompositorNodeRLayers")
         depth, socket = compat.new_float_file_output(tree, "depth")
         tree.links.new(layers.outputs["Depth"], socket)

@@ -20,6 +20,10 @@ caller with idle time between frames calls ``prepare()`` right after ``push`` an
 ``push`` costs one CNN pass plus element-wise work. The arithmetic is the batch model's, so
 the output matches ``CNNLSTM`` on the same 4 frames (to float rounding; tested to 1e-5).
 
+``overlap=True`` starts ``prepare`` on a worker thread the moment ``push`` has answered, so
+with frames arriving back to back the products of one frame run beside the next frame's CNN
+pass on the second core.
+
 ``mode="window"`` is the plain alternative kept as a reference: a ring of the last 4 CNN
 outputs and the head re-run over the window (3 recurrent steps per axis per frame).
 ``precision="bf16"`` stores the recurrent matrices in bfloat16 and runs the W_hh·h products
@@ -32,6 +36,7 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 
 import numpy as np
 import torch
@@ -56,6 +61,7 @@ class StreamingCNNLSTM:
         precision: str = "fp32",
         cnn_runner: CNNRunner | None = None,
         block_rows: int = 512,
+        overlap: bool = False,
     ):
         if mode not in MODES:
             raise ValueError(f"unknown streaming mode {mode!r}; choose one of {', '.join(MODES)}")
@@ -81,10 +87,20 @@ class StreamingCNNLSTM:
             self.readout_bias = torch.cat([b.readout.bias for b in branches])  # (3,)
             self.mix_weight = model.head.mix.weight.detach().clone()
             self.mix_bias = model.head.mix.bias.detach().clone()
+        # With overlap, prepare() runs on a worker thread as soon as push() has answered, so
+        # on two cores the next frame's CNN pass and the recurrent products run side by side
+        # (torch releases the GIL in both).
+        self._worker = (
+            ThreadPoolExecutor(max_workers=1, thread_name_prefix="lstm-prepare")
+            if overlap and mode == "pipelined"
+            else None
+        )
+        self._pending: Future | None = None
         self.reset()
 
     def reset(self) -> None:
         """Forget the stream (e.g. after a gap in the frames)."""
+        self._wait_for_products()
         axes, open_windows = 3, self.steps - 1
         self.frames_seen = 0
         self.recent_positions: deque[torch.Tensor] = deque(maxlen=self.steps)  # CNN outputs
@@ -116,15 +132,41 @@ class StreamingCNNLSTM:
         return self.push(network_input(left, right, height, width))
 
     def prepare(self) -> None:
-        """The recurrent products the next frame needs (pipelined mode; idempotent)."""
+        """The recurrent products the next frame needs (pipelined mode; idempotent). With
+        ``overlap`` they are already under way: this waits for them."""
+        self._wait_for_products()
+        self._compute_products()  # a no-op when the background job has done it
+
+    def close(self) -> None:
+        """Stop the worker thread of ``overlap`` (the predictor stays usable without it)."""
+        self._wait_for_products()
+        if self._worker is not None:
+            self._worker.shutdown()
+            self._worker = None
+
+    def __enter__(self) -> StreamingCNNLSTM:
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ internals
+
+    def _wait_for_products(self) -> bool:
+        """Wait for a background prepare, re-raising its error; False if none was running."""
+        pending, self._pending = self._pending, None
+        if pending is None:
+            return False
+        pending.result()
+        return True
+
+    def _compute_products(self) -> None:
         hidden = self._hidden_awaiting_product
         if hidden is None:
             return
         with torch.inference_mode():
             self.open_recurrent = self._recurrent_product(hidden)
         self._hidden_awaiting_product = None
-
-    # ------------------------------------------------------------------ internals
 
     def _recurrent_product(self, hidden: torch.Tensor) -> torch.Tensor:
         """(3, n, H) hidden states → (3, n, 4H) W_hh·h.
@@ -160,6 +202,8 @@ class StreamingCNNLSTM:
         # Every open window moves one along; the closing one leaves, the new one enters.
         self.open_cells = torch.cat([new_cell, cells[:, :-1]], dim=1)
         self._hidden_awaiting_product = torch.cat([new_hidden, hidden[:, :-1]], dim=1)
+        if self._worker is not None:
+            self._pending = self._worker.submit(self._compute_products)
         return None if output is None else output.numpy()
 
     def _head_over_window(self, positions: torch.Tensor) -> torch.Tensor:

@@ -181,8 +181,8 @@ def architecture_of(source: StateSource) -> str:
 def _prefix_for(module: nn.Module, state: Mapping[str, object]) -> str | None:
     anchor = next(iter(dict(module.named_parameters())))  # e.g. "features.0.weight"
     prefixes = [key[: -len(anchor)] for key in state if key.endswith(anchor)]
-    # "cnn.features.0.weight" also ends with "features.0.weight": the shortest prefix is the
-    # module itself, unless it is only a "cnn." inside a CNN-LSTM that the target is not.
+    # "model." for a Lightning checkpoint, "model.cnn." for the CNN inside a CNN-LSTM's;
+    # the shortest match is the outermost copy of the module.
     return min(prefixes, key=len) if prefixes else None
 
 
@@ -225,7 +225,10 @@ def build_from_architecture(tag: str, negative_slope: float = KERAS_LEAKY_SLOPE)
 def load_model(source: StateSource, negative_slope: float = KERAS_LEAKY_SLOPE) -> nn.Module:
     """The trained network a checkpoint holds, rebuilt from its architecture tag, in eval mode."""
     state = read_state_dict(source)
+    architecture = architecture_of(state)
+    if architecture == "unknown":
+        raise ArchitectureMismatch("these weights are of no architecture this project builds")
     with torch.device("meta"):  # no random init of weights that are about to be replaced
-        model = build_from_architecture(architecture_of(state), negative_slope)
+        model = build_from_architecture(architecture, negative_slope)
     load_weights(model, state, assign=True)
     return model.eval()
