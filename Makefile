@@ -12,6 +12,7 @@ DATA ?= datasets/cnn-12-20-bg-small
 CNN_CKPT ?=
 TRAIN_ARGS ?=
 SVR_ARGS ?=
+DEMO_ARGS ?=
 RENDER_ARGS ?=
 
 .DEFAULT_GOAL := help
@@ -59,7 +60,7 @@ tensorboard: setup ## learning curves and residual plots of every run under runs
 	$(PY) -m tensorboard.main --logdir runs
 
 demo: setup ## the main job on a small default (render, train, evaluate, report)
-	@echo "make demo: not yet (the demo lands with the evaluation issue)"
+	$(PY) -m stereo_lightning.demo $(DEMO_ARGS)
 
 clean: ## remove caches and run logs (keeps .venv and datasets)
 	rm -rf .pytest_cache .ruff_cache runs lightning_logs

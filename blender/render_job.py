@@ -43,6 +43,7 @@ from stereo_lightning.studio.manifest import (
     shard_name,
     write_shard,
 )
+from stereo_lightning.studio.model_cloud import receiver_cloud, save_cloud
 from stereo_lightning.studio.plan import PATH_COLUMNS, build_plan, shard_sequences
 
 SCRIPT = Path(__file__).resolve().parent / "render_sequences.py"
@@ -278,6 +279,9 @@ def run(job: Job, make_scene: Callable[[], object], progress=None) -> int:
     rows = job.plan.to_pylist()
     if job.existing_card is None:
         cards.write_card(out, cards.build_card(config, None, job.command))
+        if config.scene.subject == "receiver" and config.scene.receiver.model == "procedural":
+            # The geometry ICP aligns to (the classical baseline), exactly what is rendered.
+            save_cloud(receiver_cloud(), out)
     done = sum(frame_complete(out, row) for row in rows)
     blender_version = (job.existing_card or {}).get("blender_version")
     bar = progress(total=len(rows), initial=done, desc=config.name) if progress else None

@@ -10,9 +10,9 @@ throughput  The real render path: `blender/render_sequences.py --config CONFIG -
             ground, for Workbench at 640×360 and 320×180 (K = 1 and 2, and the best of them) and
             Cycles at 16 samples (K = 1: Cycles threads over the cores itself). pairs/s is the
             steady rate, from the output files' times after each worker's first pair (process
-            start and scene building excluded); cpu_s/pair counts every process of the run,
-            start-up included. On a shared machine CPU seconds per pair are the steadier
-            figure; the load average is recorded beside them.
+            start and scene building excluded), the better of two runs; cpu_s/pair counts
+            every process of that run, start-up included: on a shared machine the steadier
+            figure. The load average is recorded beside them.
 memory      Resident memory over a long in-process run (--memory-frames pairs with depth and
             masks) at 64×36: small so it fits the time (growth is per render, not per pixel).
 quality     Why the studio supersamples: a sphere at 12–20 m in the 640×360 rig, its image
@@ -44,11 +44,14 @@ CONFIG = REPO / "configs" / "render" / "cnn-12-20-bg-rot-boom-small.yaml"
 SCENE = "receiver_ground_boom"
 # engine, resolution, pairs per run, worker counts tried
 THROUGHPUT = [
-    ("workbench", (640, 360), 40, (1, 2)),
-    ("workbench", (320, 180), 60, (1, 2)),
+    ("workbench", (640, 360), 24, (1, 2)),
+    ("workbench", (320, 180), 40, (1, 2)),
     ("cycles", (640, 360), 3, (1,)),
     ("cycles", (320, 180), 5, (1,)),
 ]
+# Runs per worker count, alternating (1, 2, 2, 1): other jobs' load comes and goes, so the best
+# of two in either order compares the counts more fairly than one run each.
+ROUNDS = 2
 MEMORY_RESOLUTION = (64, 36)
 # name, Workbench render_aa, supersampling factor (the studio's default first)
 AA_METHODS = [
@@ -110,9 +113,14 @@ def throughput_records(command: str) -> list[dict]:
         name = f"render_{engine}_{width}x{height}_{SCENE}"
         if engine == "cycles":
             name += "_16spp"
+        runs = {workers: [] for workers in worker_counts}
+        for round_index in range(ROUNDS if len(worker_counts) > 1 else 1):
+            order = worker_counts if round_index % 2 == 0 else worker_counts[::-1]
+            for workers in order:
+                runs[workers].append(measure_render_cli(engine, (width, height), count, workers))
         results = {}
-        for workers in worker_counts:
-            found = results[workers] = measure_render_cli(engine, (width, height), count, workers)
+        for workers, found in runs.items():
+            found = results[workers] = max(found, key=lambda run: run["pairs_per_s"])
             stem = f"{name}_workers{workers}"
             records += [
                 record(f"{stem}_pairs_per_s", found["pairs_per_s"], "pairs/s", command),
@@ -188,7 +196,7 @@ def measure_memory(frames: int) -> dict:
             if index in (49, frames // 2, frames - 1):
                 samples.append(rss_mib())
         blocks = sum(len(getattr(bpy.data, k)) for k in ("images", "meshes", "objects"))
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    peak = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, *samples)
     return {"rss_after_50": samples[0], "rss_mid": samples[1], "rss_end": samples[2],
             "peak": peak, "data_blocks": blocks}  # fmt: skip
 

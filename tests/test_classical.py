@@ -10,13 +10,6 @@ import numpy as np
 import pytest
 
 from stereo_lightning.classical.icp import ICPParams, centroid_guess, icp, rigid_fit, visible
-from stereo_lightning.classical.model_cloud import (
-    ModelCloud,
-    load_cloud,
-    receiver_cloud,
-    sample_parts,
-    save_cloud,
-)
 from stereo_lightning.classical.pipeline import (
     ClassicalEstimator,
     CloudParams,
@@ -37,6 +30,13 @@ from stereo_lightning.studio.camera import (
     RIGHT,
     StereoRig,
     rotation_matrix,
+)
+from stereo_lightning.studio.model_cloud import (
+    ModelCloud,
+    load_cloud,
+    receiver_cloud,
+    sample_parts,
+    save_cloud,
 )
 
 # A fuselage, a wing, one fin and one pod (centre, semi-axes; body frame): no mirror symmetry.

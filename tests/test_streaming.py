@@ -10,6 +10,10 @@ from stereo_lightning.models import InputSizeMismatch, build_cnn, build_cnn_lstm
 from stereo_lightning.preprocessing import network_input
 
 FRAMES = 9
+# 1e-5 m, plus fp32's own precision at these magnitudes (outputs of up to ~10 m): the batch
+# model runs the CNN on many frames at once, the stream on one, and oneDNN's kernels for the
+# two batch sizes sum in different orders (seen: 1.05e-5 at 5.2 m once under heavy load).
+SAME = {"rtol": 2e-6, "atol": 1e-5}
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +53,7 @@ def test_stream_equals_the_batch_model(model, frames, mode, prepare_between_fram
     assert all(output is None for output in outputs[:3]), "no answer before 4 frames"
     expected = batch_answers(model, frames)
     assert np.abs(expected).max() > 1.0, "the test model's outputs are not trivially small"
-    np.testing.assert_allclose(np.stack(outputs[3:]), expected, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(np.stack(outputs[3:]), expected, **SAME)
 
 
 @pytest.mark.parametrize("prepare_between_frames", [True, False])
@@ -62,7 +66,7 @@ def test_overlapped_stream_equals_the_batch_model(model, frames, prepare_between
                 stream.prepare()
         assert stream._worker is not None
     assert stream._worker is None, "closed on leaving the block"
-    np.testing.assert_allclose(np.stack(outputs[3:]), batch_answers(model, frames), atol=1e-5)
+    np.testing.assert_allclose(np.stack(outputs[3:]), batch_answers(model, frames), **SAME)
 
 
 def test_the_stream_caches_cnn_outputs_and_runs_the_cnn_once_per_frame(model, frames):
@@ -87,7 +91,7 @@ def test_reset_starts_a_new_stream(model, frames):
     stream.reset()
     outputs = [stream.push(frame) for frame in frames[5:]]
     assert outputs[:3] == [None, None, None]
-    np.testing.assert_allclose(outputs[3], batch_answers(model, frames[5:])[0], atol=1e-5)
+    np.testing.assert_allclose(outputs[3], batch_answers(model, frames[5:])[0], **SAME)
 
 
 def test_bf16_path_is_separate_close_and_not_exact(model, frames):

@@ -5,9 +5,10 @@
                       left=Path, right=Path, left_depth=None, right_depth=None,
                       left_mask=None, right_mask=None)
 
-Outputs: 8-bit RGB PNGs (Workbench: 2×2 supersampled, see SUPERSAMPLE); depth as a 32-bit float OpenEXR of planar depth (metres along +X, the
-optical axis; 1e10 where nothing is hit; one channel 'V' under bpy 5.0, three equal channels
-under Blender 3.4: read the first); masks as 8-bit grey PNGs (255 receiver, 128 boom, 0 else;
+Outputs: 8-bit RGB PNGs (Workbench's 2×2 supersampled, see SUPERSAMPLE); depth as a 32-bit
+float OpenEXR of planar depth (metres along +X, the optical axis, through each pixel's centre;
+1e10 where nothing is hit; one channel 'V' under bpy 5.0, three equal channels under Blender
+3.4: read the first); masks as 8-bit grey PNGs (255 receiver, 128 boom, 0 else;
 see build.MASK_*), rendered without anti-aliasing so every pixel is one class.
 
 World frame and rig per SPEC §1 and the config contract; the subject's label position is its

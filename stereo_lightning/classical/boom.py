@@ -12,9 +12,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from stereo_lightning.classical.model_cloud import triangles_of
 from stereo_lightning.studio.boom import boom_parts
 from stereo_lightning.studio.camera import StereoRig
+from stereo_lightning.studio.model_cloud import triangles_of
 
 _SUBPIXEL_BITS = 4
 

@@ -31,13 +31,6 @@ import pyarrow.parquet as pq
 from stereo_lightning.benchrecord import emit, record
 from stereo_lightning.classical.boom import boom_mask
 from stereo_lightning.classical.icp import ICPParams
-from stereo_lightning.classical.model_cloud import (
-    NPY_NAME,
-    ModelCloud,
-    load_cloud,
-    receiver_cloud,
-    save_cloud,
-)
 from stereo_lightning.classical.pipeline import (
     STAGES,
     ClassicalEstimator,
@@ -49,6 +42,13 @@ from stereo_lightning.evaluation.dataset import DatasetError, read_card, rig_fro
 from stereo_lightning.evaluation.predictions import predictions_table
 from stereo_lightning.studio.aircraft import LENGTH_M, SPAN_M
 from stereo_lightning.studio.manifest import SPLITS, ManifestError, read_manifest
+from stereo_lightning.studio.model_cloud import (
+    NPY_NAME,
+    ModelCloud,
+    load_cloud,
+    receiver_cloud,
+    save_cloud,
+)
 
 EXIT_INPUT_ERROR = 2
 ALL_SPLITS = "all"

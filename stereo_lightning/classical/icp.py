@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from stereo_lightning.classical.model_cloud import ModelCloud
 from stereo_lightning.studio.camera import LEFT, RIGHT, StereoRig
+from stereo_lightning.studio.model_cloud import ModelCloud
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,6 @@ from stereo_lightning.classical.icp import (
     icp,
     line_of_sight_search,
 )
-from stereo_lightning.classical.model_cloud import ModelCloud
 from stereo_lightning.classical.stereo import (
     SGBMParams,
     disparity_map,
@@ -29,6 +28,7 @@ from stereo_lightning.classical.stereo import (
     untextured_mask,
 )
 from stereo_lightning.studio.camera import LEFT, StereoRig
+from stereo_lightning.studio.model_cloud import ModelCloud
 
 STAGES = ("sgbm_ms", "cloud_ms", "icp_ms", "total_ms")
 

@@ -1,0 +1,31 @@
+# CNN-LSTM transfer-train on rnn-12-20-small (SPEC §7: validation thesis table 9: transfer-train 1.61, transfer-static 55.33, full-train 3.17 cm; transfer-train test 1.43 cm).
+# CPU smoke run on the small render: minutes on 2 cores; numbers mean little.
+# Transfer variants start from the best yolo CNN trained on cnn-12-20-bg (ground only, thesis 4.2.1).
+# python -m stereo_lightning fit --config configs/train/transfer-train-rnn-12-20-small.yaml --model.init_args.cnn_checkpoint PATH
+model:
+  class_path: stereo_lightning.tasks.SequenceRegressionTask
+  init_args:
+    cnn_arch: yolo
+    variant: transfer-train
+    cnn_checkpoint: null  # REQUIRED: a yolo CNN checkpoint trained on cnn-12-20-bg-small (make demo passes it)
+    input_size: [320, 180]  # (W, H) of each frame
+    frames: 4
+    hidden: 2048  # LSTM units per axis
+    lr: 0.001
+    weight_decay: 0.0
+data:
+  class_path: stereo_lightning.data.datamodules.StereoSequenceDataModule
+  init_args:
+    root: datasets/rnn-12-20-small
+    dataset_name: rnn-12-20-small
+    frames: 4
+    size: [320, 180]
+    batch_size: 8  # sequences per device
+    num_workers: 0
+trainer:
+  max_epochs: 5
+  logger:
+    class_path: lightning.pytorch.loggers.TensorBoardLogger
+    init_args: {save_dir: runs, name: transfer-train-rnn-12-20-small}
+early_stopping:
+  patience_epochs: 20

@@ -1,0 +1,276 @@
+"""`make demo`: the whole pipeline on a small default, with real numbers from this run.
+
+Each step is the command a user would type (render, fit, predict, evaluate), run as a child
+process, so the demo exercises exactly the public entry points and this process imports
+neither bpy nor torch. Steps whose output already exists are skipped, so an interrupted demo
+continues where it stopped. The report (``reports/demo/report.md`` and ``report.json``) puts
+every number beside the thesis's, and says how small the run was.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+PY = sys.executable
+
+SPHERE, PAIRS, SEQUENCES = "sphere-small", "cnn-12-20-bg-small", "rnn-12-20-small"
+
+# SPEC.md section 7: what the thesis reports for the closest model and data.
+THESIS = {
+    "svr": ("SVR (HOG + PCA), sphere, test", "114.5 cm, R² 0.9754"),
+    "yolo": ("YOLO-inspired CNN, 12–20 m bg, test", "3.56 cm; 12.4 ms per prediction"),
+    "cnn_lstm": ("CNN-LSTM Transfer-train, 12–20 m, test", "1.43 cm; > 300 ms per prediction"),
+    "classical": ("stereo block matching + ICP (other data)", "≈ 10 cm; ≈ 90 ms pipeline at 2K"),
+}
+
+
+@dataclass
+class Settings:
+    out: Path
+    runs: Path
+    datasets: Path
+    cnn_epochs: int
+    rnn_epochs: int
+    workers: int
+
+
+def run(step: str, args: list[str], log: Path) -> float:
+    """Run one step, its output into a log file; a failure stops the demo with its tail."""
+    log.parent.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    print(f"[demo] {step} …", flush=True)
+    env = {**os.environ, "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY", "PASSIVE")}
+    with log.open("w") as handle:
+        result = subprocess.run(args, cwd=REPO, stdout=handle, stderr=subprocess.STDOUT, env=env)
+    seconds = time.perf_counter() - started
+    if result.returncode != 0:
+        tail = "\n".join(log.read_text().splitlines()[-15:])
+        raise SystemExit(f"demo: step '{step}' failed (exit {result.returncode}); {log}:\n{tail}")
+    print(f"[demo] {step}: {seconds:.0f} s", flush=True)
+    return seconds
+
+
+def render(name: str, s: Settings, timings: dict) -> Path:
+    out = s.datasets / name
+    args = [PY, "blender/render_sequences.py", "--config", f"configs/render/{name}.yaml"]
+    args += ["--out", str(out), "--workers", str(s.workers)]
+    if (out / "dataset.json").exists():
+        args.append("--resume")  # renders only what is missing; refuses another dataset
+    timings[f"render {name}"] = run(f"render {name}", args, s.out / "logs" / f"render-{name}.log")
+    return out
+
+
+def newest(pattern: str, root: Path) -> Path:
+    found = sorted(root.glob(pattern), key=lambda p: p.stat().st_mtime)
+    if not found:
+        raise SystemExit(f"demo: nothing matches {root}/{pattern}")
+    return found[-1]
+
+
+def train(config: str, name: str, s: Settings, epochs: int, timings: dict, extra=()) -> Path:
+    """Fit, then predict the test split with the best checkpoint; returns the predictions."""
+    predictions = s.out / "predictions" / f"{name}.parquet"
+    if predictions.exists():
+        return predictions
+    common = ["--trainer.logger.init_args.save_dir", str(s.runs)]
+    common += ["--trainer.logger.init_args.name", name]
+    fit = [PY, "-m", "stereo_lightning", "fit", "--config", config, *common]
+    fit += ["--trainer.max_epochs", str(epochs), *extra]
+    timings[f"train {name}"] = run(f"train {name}", fit, s.out / "logs" / f"fit-{name}.log")
+    run_dir = newest(f"{name}/version_*", s.runs)
+    best = newest("checkpoints/best_*.ckpt", run_dir)
+    predict = [PY, "-m", "stereo_lightning", "predict", "--config", str(run_dir / "config.yaml")]
+    predict += ["--ckpt_path", str(best), "--prediction_writer.output", str(predictions)]
+    predict += ["--trainer.logger", "false"]
+    run(f"predict {name}", predict, s.out / "logs" / f"predict-{name}.log")
+    return predictions
+
+
+def fit_svr(data: Path, s: Settings, timings: dict) -> Path:
+    predictions = s.out / "predictions" / "svr.parquet"
+    if predictions.exists():
+        return predictions
+    run_dir = s.runs / "svr"
+    if run_dir.exists():
+        run_dir = s.runs / f"svr-{int(time.time())}"  # the SVR CLI never reuses a folder
+    fit = [PY, "-m", "stereo_lightning.svr", "fit", "--data", str(data), "--out", str(run_dir)]
+    timings["fit SVR"] = run("fit SVR (full grid)", fit, s.out / "logs" / "fit-svr.log")
+    predict = [PY, "-m", "stereo_lightning.svr", "predict", "--model", str(run_dir)]
+    predict += ["--data", str(data), "--split", "test", "--out", str(predictions)]
+    run("predict SVR", predict, s.out / "logs" / "predict-svr.log")
+    return predictions
+
+
+def classical(data: Path, s: Settings, timings: dict) -> Path:
+    predictions = s.out / "predictions" / "classical.parquet"
+    if not predictions.exists():
+        args = [PY, "-m", "stereo_lightning.classical", "--data", str(data), "--split", "test"]
+        args += ["--out", str(predictions)]
+        timings["SGBM + ICP"] = run("SGBM + ICP", args, s.out / "logs" / "classical.log")
+    return predictions
+
+
+def evaluate(data: Path, entries: list[tuple[str, Path]], s: Settings) -> dict:
+    out = s.out / data.name
+    args = [PY, "-m", "stereo_lightning.evaluation", "--data", str(data), "--out", str(out)]
+    args += ["--split", "test", "--predictions", *[str(p) for _, p in entries]]
+    args += ["--labels", *[label for label, _ in entries]]
+    run(f"evaluate on {data.name}", args, s.out / "logs" / f"evaluate-{data.name}.log")
+    return json.loads((out / "report.json").read_text())
+
+
+def latencies(s: Settings) -> dict[str, float]:
+    """Batch-1 latency of the YOLO CNN and of the streaming CNN-LSTM per new frame (ms)."""
+    path = s.out / "latency.json"
+    if not path.exists():
+        args = [PY, "scripts/bench_latency.py", "--cnns", "yolo", "--iterations", "30"]
+        args += ["--out", str(path)]
+        run("latency", args, s.out / "logs" / "latency.log")
+    records = json.loads(path.read_text())
+
+    def best(pattern: str) -> float | None:
+        values = [r["value"] for r in records if re.fullmatch(pattern, r["name"])]
+        return min(values) if values else None
+
+    return {
+        "yolo": best(r"cnn_yolo_.*_median_ms"),
+        "cnn_lstm": best(r"stream.*total.*_median_ms") or best(r"stream.*_median_ms"),
+    }
+
+
+def cm(value) -> str:
+    return "—" if value is None else f"{100 * value:.2f}"
+
+
+def table_rows(reports: dict, latency: dict) -> list[list[str]]:
+    rows = []
+    for key, (dataset, label) in {
+        "svr": (SPHERE, "SVR"),
+        "yolo": (PAIRS, "YOLO-inspired CNN"),
+        "classical": (PAIRS, "SGBM + ICP"),
+        "cnn_lstm": (SEQUENCES, "CNN-LSTM Transfer-train"),
+    }.items():
+        entry = next(m for m in reports[dataset]["models"] if m["label"] == label)
+        o = entry["overall"]
+        if key in latency and latency[key] is not None:
+            ms = f"{latency[key]:.1f}"
+        elif entry.get("latency"):
+            ms = f"{entry['latency']['median_ms']:.1f}"
+        else:
+            ms = "—"
+        axes = " / ".join(cm(o[f"rmse_{a}_m"]) for a in "xyz")
+        rows.append(
+            [
+                label,
+                dataset,
+                str(o["count"]),
+                cm(o["rmse_m"]),
+                axes,
+                f"{o['r2']:.4f}",
+                ms,
+                f"{THESIS[key][1]} ({THESIS[key][0]})",
+            ]
+        )
+    return rows
+
+
+def write_report(reports: dict, latency: dict, timings: dict, s: Settings) -> str:
+    header = [
+        "model",
+        "data",
+        "test n",
+        "RMSE cm",
+        "RMSE x / y / z cm",
+        "R²",
+        "latency ms",
+        "thesis",
+    ]
+    rows = table_rows(reports, latency)
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    table = "\n".join(lines)
+    cards = {n: json.loads((s.datasets / n / "dataset.json").read_text()) for n in reports}
+    sizes = ", ".join(
+        f"{n}: {c['frames']} frames at {c['camera']['resolution'][0]}×"
+        f"{c['camera']['resolution'][1]}"
+        for n, c in cards.items()
+    )
+    spent = ", ".join(f"{k} {v:.0f} s" for k, v in timings.items())
+    text = f"""# make demo — results of this run
+
+{table}
+
+**How small this run was.** Datasets {sizes} (the thesis: 229 sphere images, 46,656 pairs,
+15,625 sequences at 320×180 and 640×360). The CNN trained for at most {s.cnn_epochs} epochs and
+the CNN-LSTM for {s.rnn_epochs} (the thesis: up to 100 with early stopping, on two V100s). The
+test splits hold a few dozen samples, so these numbers carry wide error bars and say that the
+pipeline works end to end, not how good the models can get. Latency is batch 1 on this
+machine's CPU ({os.cpu_count()} cores): the CNN's and the streaming CNN-LSTM's per new frame from
+`scripts/bench_latency.py`, the SGBM + ICP pipeline's per pair as it ran. The thesis's numbers
+are for its own data; only the SGBM + ICP row here is measured on the same test split as the
+CNN.
+
+Per-dataset reports with range bands, disparity-pixel errors and residual plots:
+{", ".join(f"[{n}]({n}/report.md)" for n in reports)}. Step times: {spent}.
+"""
+    (s.out / "report.md").write_text(text)
+    (s.out / "report.json").write_text(
+        json.dumps({"reports": reports, "latency_ms": latency, "timings_s": timings}, indent=2)
+    )
+    return table
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=REPO / "reports" / "demo")
+    parser.add_argument("--runs", type=Path, default=REPO / "runs" / "demo")
+    parser.add_argument("--datasets", type=Path, default=REPO / "datasets")
+    parser.add_argument("--cnn-epochs", type=int, default=15)
+    parser.add_argument("--rnn-epochs", type=int, default=8)
+    parser.add_argument("--workers", type=int, default=2, help="render processes")
+    args = parser.parse_args(argv)
+    s = Settings(args.out, args.runs, args.datasets, args.cnn_epochs, args.rnn_epochs, args.workers)
+    s.out.mkdir(parents=True, exist_ok=True)
+    timings: dict[str, float] = {}
+    started = time.perf_counter()
+
+    sphere = render(SPHERE, s, timings)
+    pairs = render(PAIRS, s, timings)
+    sequences = render(SEQUENCES, s, timings)
+
+    svr = fit_svr(sphere, s, timings)
+    yolo = train(f"configs/train/yolo-{PAIRS}.yaml", "yolo", s, s.cnn_epochs, timings)
+    cnn_ckpt = newest("checkpoints/best_*.ckpt", newest("yolo/version_*", s.runs))
+    lstm = train(
+        f"configs/train/transfer-train-{SEQUENCES}.yaml",
+        "cnn-lstm",
+        s,
+        s.rnn_epochs,
+        timings,
+        extra=["--model.init_args.cnn_checkpoint", str(cnn_ckpt)],
+    )
+    sgbm = classical(pairs, s, timings)
+
+    reports = {
+        SPHERE: evaluate(sphere, [("SVR", svr)], s),
+        PAIRS: evaluate(pairs, [("YOLO-inspired CNN", yolo), ("SGBM + ICP", sgbm)], s),
+        SEQUENCES: evaluate(sequences, [("CNN-LSTM Transfer-train", lstm)], s),
+    }
+    table = write_report(reports, latencies(s), timings, s)
+    print(f"\n{table}\n")
+    minutes = (time.perf_counter() - started) / 60
+    print(f"[demo] done in {minutes:.1f} min; report: {s.out / 'report.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
