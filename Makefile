@@ -13,10 +13,12 @@ CNN_CKPT ?=
 TRAIN_ARGS ?=
 SVR_ARGS ?=
 DEMO_ARGS ?=
+CKPTS ?=
+SPLIT ?= test
 RENDER_ARGS ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-slow lint blender-deps render preview train-cnn train-rnn train-svr tensorboard demo clean
+.PHONY: help setup test test-slow lint blender-deps render preview train-cnn train-rnn train-svr tensorboard evaluate bench demo clean
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | \
@@ -58,6 +60,20 @@ train-svr: setup ## the SVR baseline of thesis chapter II: DATA=datasets/sphere
 
 tensorboard: setup ## learning curves and residual plots of every run under runs/
 	$(PY) -m tensorboard.main --logdir runs
+
+evaluate: setup ## report for CKPTS="a.ckpt b.ckpt" and SGBM + ICP on DATA's SPLIT (default test)
+	bash scripts/evaluate_checkpoints.sh $(DATA) $(SPLIT) reports/evaluate/$(notdir $(DATA)) $(CKPTS)
+
+bench: setup ## every benchmark: figures into benchmarks.json, their table into BENCHMARKS.md
+	$(PY) scripts/bench_render.py --out benchmarks.json
+	$(PY) scripts/bench_training.py --out benchmarks.json
+	$(PY) scripts/bench_latency.py --out benchmarks.json
+	$(MAKE) render DATASET=cnn-12-20-bg-rot-small
+	$(MAKE) render DATASET=cnn-12-20-bg-rot-boom-small
+	$(PY) scripts/bench_classical.py --data datasets/cnn-12-20-bg-rot-small \
+	  datasets/cnn-12-20-bg-rot-boom-small --pairs 20 --out benchmarks.json
+	$(PY) scripts/bench_svr.py --out benchmarks.json
+	$(PY) scripts/benchmarks_table.py benchmarks.json BENCHMARKS.md
 
 demo: setup ## the main job on a small default (render, train, evaluate, report)
 	$(PY) -m stereo_lightning.demo $(DEMO_ARGS)

@@ -8,10 +8,9 @@ import os
 from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
 import pyarrow.parquet as pq
 
-from stereo_lightning.svr.metrics import AXES
+from stereo_lightning.evaluation.predictions import predictions_table
 
 
 def write_json(data: dict, path: Path) -> None:
@@ -29,16 +28,13 @@ def _jsonable(value):
 
 
 def write_predictions(
-    path: Path, sample_ids: np.ndarray, true: np.ndarray, predicted: np.ndarray
+    path: Path, sample_ids: np.ndarray, split: str, true: np.ndarray, predicted: np.ndarray
 ) -> None:
-    """Parquet with sample_id, x/y/z (true) and x_pred/y_pred/z_pred, metres."""
-    columns = {"sample_id": pa.array(np.asarray(sample_ids, dtype=np.int64))}
-    for i, axis in enumerate(AXES):
-        columns[axis] = pa.array(np.asarray(true[:, i], dtype=np.float64))
-    for i, axis in enumerate(AXES):
-        columns[f"{axis}_pred"] = pa.array(np.asarray(predicted[:, i], dtype=np.float64))
+    """The prediction file every model of the project writes (`stereo_lightning.evaluation.
+    predictions`): sample_id, split, x/y/z_pred, x/y/z_true, metres."""
+    table = predictions_table(sample_ids, predicted, true, split=split)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    pq.write_table(pa.table(columns), tmp)
+    pq.write_table(table, tmp)
     os.replace(tmp, path)
 
 

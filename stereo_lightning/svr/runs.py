@@ -131,7 +131,7 @@ def fit(
         }
         _dump_atomic(bundle, staging / MODEL_FILE)
         write_predictions(
-            staging / TEST_PREDICTIONS_FILE, test.sample_ids, test.labels, test_predicted
+            staging / TEST_PREDICTIONS_FILE, test.sample_ids, TEST, test.labels, test_predicted
         )
         report["figures"] = write_figures_and_tensorboard(
             staging,
@@ -181,7 +181,7 @@ def predict(model: Path, data: Path, split: str, out: Path, log=print) -> Path:
     arrays = load_split(Path(data), split, tuple(bundle["size"]), bundle["view"])
     predicted = bundle["pipeline"].predict(arrays.images)
     out.parent.mkdir(parents=True, exist_ok=True)
-    write_predictions(out, arrays.sample_ids, arrays.labels, predicted)
+    write_predictions(out, arrays.sample_ids, split, arrays.labels, predicted)
     metrics = position_metrics(arrays.labels, predicted)
     log(f"{len(arrays)} {split} predictions in {out}: RMSE {metrics['rmse']:.4f} m")
     return out
