@@ -15,7 +15,7 @@ for ckpt in "$@"; do
     "$PY" -m stereo_lightning predict --config "$run_dir/config.yaml" --ckpt_path "$ckpt" \
         --data.init_args.root "$data" --data.init_args.predict_split "$split" \
         --prediction_writer.output "$out" --prediction_writer.overwrite true \
-        --trainer.logger false
+        --trainer.logger false --trainer.default_root_dir "$report/predict-${out##*/}"
     predictions+=("$out") labels+=("$label")
 done
 "$PY" -m stereo_lightning.classical --data "$data" --split "$split" \

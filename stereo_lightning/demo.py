@@ -41,6 +41,7 @@ class Settings:
     cnn_epochs: int
     rnn_epochs: int
     workers: int
+    svr_args: list[str]
 
 
 def run(step: str, args: list[str], log: Path) -> float:
@@ -76,12 +77,15 @@ def newest(pattern: str, root: Path) -> Path:
     return found[-1]
 
 
-def train(config: str, name: str, s: Settings, epochs: int, timings: dict, extra=()) -> Path:
+def train(
+    config: str, data: Path, name: str, s: Settings, epochs: int, timings: dict, extra=()
+) -> Path:
     """Fit, then predict the test split with the best checkpoint; returns the predictions."""
     predictions = s.out / "predictions" / f"{name}.parquet"
     if predictions.exists():
         return predictions
-    common = ["--trainer.logger.init_args.save_dir", str(s.runs)]
+    common = ["--data.init_args.root", str(data)]
+    common += ["--trainer.logger.init_args.save_dir", str(s.runs)]
     common += ["--trainer.logger.init_args.name", name]
     fit = [PY, "-m", "stereo_lightning", "fit", "--config", config, *common]
     fit += ["--trainer.max_epochs", str(epochs), *extra]
@@ -90,7 +94,8 @@ def train(config: str, name: str, s: Settings, epochs: int, timings: dict, extra
     best = newest("checkpoints/best_*.ckpt", run_dir)
     predict = [PY, "-m", "stereo_lightning", "predict", "--config", str(run_dir / "config.yaml")]
     predict += ["--ckpt_path", str(best), "--prediction_writer.output", str(predictions)]
-    predict += ["--trainer.logger", "false"]
+    # No logger: the predict run's own config lands in its own folder, not in a training run.
+    predict += ["--trainer.logger", "false", "--trainer.default_root_dir", str(s.out / name)]
     run(f"predict {name}", predict, s.out / "logs" / f"predict-{name}.log")
     return predictions
 
@@ -103,7 +108,9 @@ def fit_svr(data: Path, s: Settings, timings: dict) -> Path:
     if run_dir.exists():
         run_dir = s.runs / f"svr-{int(time.time())}"  # the SVR CLI never reuses a folder
     fit = [PY, "-m", "stereo_lightning.svr", "fit", "--data", str(data), "--out", str(run_dir)]
-    timings["fit SVR"] = run("fit SVR (full grid)", fit, s.out / "logs" / "fit-svr.log")
+    fit += s.svr_args
+    grid = "full grid" if not s.svr_args else " ".join(s.svr_args)
+    timings["fit SVR"] = run(f"fit SVR ({grid})", fit, s.out / "logs" / "fit-svr.log")
     predict = [PY, "-m", "stereo_lightning.svr", "predict", "--model", str(run_dir)]
     predict += ["--data", str(data), "--split", "test", "--out", str(predictions)]
     run("predict SVR", predict, s.out / "logs" / "predict-svr.log")
@@ -234,11 +241,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=REPO / "reports" / "demo")
     parser.add_argument("--runs", type=Path, default=REPO / "runs" / "demo")
     parser.add_argument("--datasets", type=Path, default=REPO / "datasets")
-    parser.add_argument("--cnn-epochs", type=int, default=15)
-    parser.add_argument("--rnn-epochs", type=int, default=8)
+    parser.add_argument("--cnn-epochs", type=int, default=10)
+    parser.add_argument("--rnn-epochs", type=int, default=4)
     parser.add_argument("--workers", type=int, default=2, help="render processes")
+    parser.add_argument(
+        "--svr-args",
+        default="",
+        help='extra `svr fit` options, e.g. "--C 1,30" (default: full grid)',
+    )
     args = parser.parse_args(argv)
-    s = Settings(args.out, args.runs, args.datasets, args.cnn_epochs, args.rnn_epochs, args.workers)
+    s = Settings(
+        args.out,
+        args.runs,
+        args.datasets,
+        args.cnn_epochs,
+        args.rnn_epochs,
+        args.workers,
+        args.svr_args.split(),
+    )
     s.out.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
     started = time.perf_counter()
@@ -248,10 +268,11 @@ def main(argv: list[str] | None = None) -> int:
     sequences = render(SEQUENCES, s, timings)
 
     svr = fit_svr(sphere, s, timings)
-    yolo = train(f"configs/train/yolo-{PAIRS}.yaml", "yolo", s, s.cnn_epochs, timings)
+    yolo = train(f"configs/train/yolo-{PAIRS}.yaml", pairs, "yolo", s, s.cnn_epochs, timings)
     cnn_ckpt = newest("checkpoints/best_*.ckpt", newest("yolo/version_*", s.runs))
     lstm = train(
         f"configs/train/transfer-train-{SEQUENCES}.yaml",
+        sequences,
         "cnn-lstm",
         s,
         s.rnn_epochs,
