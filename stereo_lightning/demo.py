@@ -149,8 +149,11 @@ def latencies(s: Settings) -> dict[str, float]:
         return min(values) if values else None
 
     return {
-        "yolo": best(r"cnn_yolo_.*_median_ms"),
-        "cnn_lstm": best(r"stream.*total.*_median_ms") or best(r"stream.*_median_ms"),
+        # wall-clock medians of the exact (fp32) paths; the *_cpu_* records are CPU time
+        "yolo": best(r"cnn_yolo_batch1_(?!untuned).*_t\d+_median_ms"),
+        "cnn_lstm": best(
+            r"cnn_lstm_yolo_stream_fp32(_onnxruntime_cnn)?_frame_total_t\d+_median_ms"
+        ),
     }
 
 
