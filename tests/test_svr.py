@@ -14,9 +14,15 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 from skimage.feature import hog as skimage_hog
+from sklearn.compose import TransformedTargetRegressor
 from sklearn.decomposition import PCA
 from sklearn.linear_model import LinearRegression
+from sklearn.multioutput import MultiOutputRegressor
+from sklearn.preprocessing import StandardScaler
+from sklearn.svm import SVR
 
+from stereo_lightning.evaluation.cli import main as evaluate
+from stereo_lightning.studio.camera import StereoRig
 from stereo_lightning.studio.manifest import (
     CARD_NAME,
     MANIFEST_DIR,
@@ -36,6 +42,7 @@ from stereo_lightning.svr.pipeline import (
     build_search_pipeline,
 )
 from stereo_lightning.svr.search import halving_min_resources
+from stereo_lightning.tasks.callbacks import PredictionWriter
 
 REPO = Path(__file__).resolve().parents[1]
 SPHERE_RADIUS_M = 1.0
@@ -135,7 +142,7 @@ def write_sphere_dataset(
             rows[field].append(value)
     table = pa.Table.from_pydict(rows, schema=schema_for(name))
     write_shard(table, root / MANIFEST_DIR / shard_name(0, 1))
-    card = {"name": name, "camera": {"resolution": list(size)}}
+    card = {"name": name, "camera": StereoRig(*size, HFOV_DEG, 2.0).card()}
     (root / CARD_NAME).write_text(json.dumps(card))
     return root
 
@@ -208,17 +215,19 @@ def test_bank_look_up_equals_hog_of_the_images(tmp_path):
         np.testing.assert_array_equal(banked, direct)
 
 
-@pytest.mark.parametrize("variance", [0.5, 0.9])
+@pytest.mark.parametrize("variance", [0.5, 0.9, None])
 @pytest.mark.parametrize(
     "model",
     [
         {"model__family": "linear"},
-        {"model__family": "svr", "model__kernel": "rbf", "model__C": 10.0},
-        {"model__family": "svr", "model__kernel": "linear", "model__C": 1.0},
+        {"model__family": "svr", "model__kernel": "rbf", "model__C": 10.0, "model__tol": 1e-9},
+        {"model__family": "svr", "model__kernel": "linear", "model__C": 1.0, "model__tol": 1e-9},
     ],
 )
 def test_search_pipeline_on_the_bank_predicts_as_the_image_pipeline(tmp_path, variance, model):
-    # The search fits through the Gram matrix (dual PCA); the saved model runs on images.
+    # The search fits through the Gram matrix (dual PCA, or compact coordinates without PCA);
+    # the saved model runs on images. libsvm stops within `tol` of the optimum along a path
+    # that rounding can change, so the SVRs here converge tightly to compare the features.
     setting = HogSetting("rgb", 8, 5, 2)
     images = _bank_of_spheres(tmp_path, [setting])
     labels = np.random.default_rng(4).normal(size=(len(images), 3)) * 5
@@ -234,7 +243,8 @@ def test_search_pipeline_on_the_bank_predicts_as_the_image_pipeline(tmp_path, va
     on_bank = build_search_pipeline(params, str(tmp_path)).fit(fit_rows[:, None], labels[fit_rows])
     on_images = build_pipeline(params).fit(images[fit_rows], labels[fit_rows])
     bank_pca, image_pca = on_bank.named_steps["features"], on_images.named_steps["reduce"]
-    assert bank_pca.projection_.shape[1] == image_pca.components_.shape[0]
+    if variance is not None:
+        assert bank_pca.projection_.shape[1] == image_pca.components_.shape[0]
     np.testing.assert_allclose(
         on_bank.predict(new_rows[:, None]), on_images.predict(images[new_rows]), atol=1e-6
     )
@@ -257,6 +267,36 @@ def test_wide_pca_and_least_squares_equal_scikit_learn():
     np.testing.assert_allclose(ours.predict(X), y, atol=1e-9)  # wide: it interpolates
 
 
+def test_target_scaling_keeps_predictions_in_metres():
+    # Labels in the sphere set's ranges (x 20-44 m, y ±20 m, z ±12 m) on HOG-like features.
+    rng = np.random.default_rng(6)
+    labels = np.column_stack(
+        [rng.uniform(20, 44, 80), rng.uniform(-20, 20, 80), rng.uniform(-12, 12, 80)]
+    )
+    features = np.tanh(labels @ rng.normal(size=(3, 12)) / 30) * 0.2 + rng.normal(0, 1e-3, (80, 12))
+    train, new = slice(0, 60), slice(60, 80)
+    tight = dict(C=10.0, tol=1e-10)  # libsvm's stopping point moves with rounding otherwise
+    for kernel in ("rbf", "linear"):
+        ours = PositionRegressor("svr", kernel, **tight).fit(features[train], labels[train])
+        predicted = ours.predict(features[new])
+        # In metres, near the truth: far better than predicting the mean of each axis.
+        assert euclidean_rmse(labels[new], predicted) < 0.5 * euclidean_rmse(
+            labels[new], np.broadcast_to(labels[train].mean(axis=0), predicted.shape)
+        )
+        # The same model in centimetres predicts 100x: C and epsilon see standardised targets.
+        in_cm = PositionRegressor("svr", kernel, **tight).fit(features[train], 100 * labels[train])
+        np.testing.assert_allclose(in_cm.predict(features[new]), 100 * predicted, rtol=1e-9)
+        # scikit-learn's own target scaler and gamma="scale", on the centred features.
+        centred = features - features[train].mean(axis=0)
+        scale = np.sqrt(np.mean(np.sum(centred[train] ** 2, axis=1)))
+        inputs = centred if kernel == "rbf" else centred / scale
+        reference = TransformedTargetRegressor(
+            MultiOutputRegressor(SVR(kernel=kernel, gamma="scale", **tight)),
+            transformer=StandardScaler(),
+        ).fit(inputs[train], labels[train])
+        np.testing.assert_allclose(predicted, reference.predict(inputs[new]), atol=1e-9)
+
+
 # --- search mechanics -----------------------------------------------------------------------
 
 
@@ -265,6 +305,37 @@ def test_halving_starts_small_enough_that_the_last_round_uses_all_samples():
     assert halving_min_resources(183, 1296, 3) == 20
     # Few candidates: they, not the samples, limit the rounds.
     assert halving_min_resources(183, 3, 3) == 61
+
+
+def test_the_search_without_callback_contexts_equals_scikit_learns():
+    # The search drops scikit-learn 1.9's per-fit callback contexts (their pickling grew with
+    # the square of the fits); it must still choose and score as HalvingGridSearchCV does.
+    from sklearn.linear_model import Ridge
+    from sklearn.model_selection import KFold
+
+    from stereo_lightning.svr import search
+
+    rng = np.random.default_rng(7)
+    X = rng.normal(size=(90, 5))
+    y = X @ rng.normal(size=5) + rng.normal(0, 0.5, 90)
+    grid = {"alpha": [0.01, 0.1, 1.0, 10.0, 100.0, 1000.0], "fit_intercept": [True, False]}
+    results = []
+    for kind in (search._HalvingGridSearch, search.HalvingGridSearchCV):
+        found = kind(
+            Ridge(),
+            grid,
+            factor=2,
+            cv=KFold(5, shuffle=True, random_state=0),
+            random_state=0,
+            n_jobs=2,
+        ).fit(X, y)
+        results.append(found)
+    ours, theirs = results
+    assert ours.best_params_ == theirs.best_params_
+    assert ours.cv_results_["params"] == theirs.cv_results_["params"]
+    np.testing.assert_array_equal(
+        ours.cv_results_["mean_test_score"], theirs.cv_results_["mean_test_score"]
+    )
 
 
 def test_euclidean_rmse_is_the_root_mean_squared_distance():
@@ -297,7 +368,8 @@ def test_fit_reports_saves_and_the_model_reloads_to_predict_the_same(sphere_set,
     out = tmp_path / "predictions.parquet"
     assert main(["predict", "--model", str(run), "--data", str(sphere_set), "--out", str(out)]) == 0
     again = pq.read_table(out)
-    assert again.column_names == ["sample_id", "x", "y", "z", "x_pred", "y_pred", "z_pred"]
+    assert again.column_names == list(PredictionWriter.COLUMNS)  # the CNNs' own schema
+    assert set(again["split"].to_pylist()) == {"test"}
 
     def columns(table, names):
         return np.stack([table[name].to_numpy() for name in names], axis=1)
@@ -305,8 +377,17 @@ def test_fit_reports_saves_and_the_model_reloads_to_predict_the_same(sphere_set,
     predicted = ["x_pred", "y_pred", "z_pred"]
     np.testing.assert_array_equal(again["sample_id"].to_numpy(), saved["sample_id"].to_numpy())
     np.testing.assert_allclose(columns(again, predicted), columns(saved, predicted))
-    rmse = euclidean_rmse(columns(again, ["x", "y", "z"]), columns(again, predicted))
+    rmse = euclidean_rmse(columns(again, ["x_true", "y_true", "z_true"]), columns(again, predicted))
     assert rmse == pytest.approx(test["rmse"], rel=1e-6)
+
+    # The evaluation CLI reads the file as it reads a CNN's and finds the same RMSE.
+    reports = tmp_path / "evaluation"
+    args = ["--data", str(sphere_set), "--predictions", str(out), "--split", "test"]
+    assert evaluate([*args, "--labels", "SVR", "--out", str(reports)]) == 0
+    (evaluated,) = json.loads((reports / "report.json").read_text())["models"]
+    assert evaluated["label"] == "SVR"
+    assert evaluated["overall"]["rmse_m"] == pytest.approx(test["rmse"], rel=1e-6)
+    assert evaluated["overall"]["count"] == test["count"]
 
     bundle = joblib.load(run / "model.joblib")
     assert bundle["params"] == report["winner"]["params"]

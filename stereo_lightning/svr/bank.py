@@ -9,6 +9,7 @@ matrix X Xᵀ of its features. The search's inputs are then row numbers into the
 from __future__ import annotations
 
 import itertools
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,7 +19,7 @@ from numpy.lib.format import open_memmap
 from sklearn.base import BaseEstimator, TransformerMixin
 
 from stereo_lightning.svr.hog import GRAY, check_images, image_hog
-from stereo_lightning.svr.wide import pca_component_count
+from stereo_lightning.svr.wide import kept_rank, pca_component_count
 
 
 @dataclass(frozen=True)
@@ -99,11 +100,25 @@ class BankedHogPca(TransformerMixin, BaseEstimator):
     With a fraction of variance, PCA runs on the bank's Gram matrix of the training rows (the
     dual form): the eigenvectors of the centred Gram are the left singular vectors of the
     centred features, so the projections need no pass over the (up to 271,674) features.
-    Without one (`variance=None`) it returns the raw features.
+    Without one (`variance=None`) it returns the raw features, or with `compact` their
+    coordinates in the span of the centred training rows plus one more, the norm of what lies
+    outside it (zero for the training rows): at most n numbers a row that give every inner
+    product and distance between a training row and any row exactly, which is all a kernel
+    model or least squares fitted on those training rows ever uses.
+
+    The search fits the same (setting, variance, training rows) once per model candidate and
+    fold, so the eigen-decomposition is kept per process (`_DECOMPOSITIONS`).
     """
 
     def __init__(
-        self, bank_dir="", colour=GRAY, cell_size=8, bins=9, cells_per_block=3, variance=None
+        self,
+        bank_dir="",
+        colour=GRAY,
+        cell_size=8,
+        bins=9,
+        cells_per_block=3,
+        variance=None,
+        compact=False,
     ):
         self.bank_dir = bank_dir
         self.colour = colour
@@ -111,6 +126,7 @@ class BankedHogPca(TransformerMixin, BaseEstimator):
         self.bins = bins
         self.cells_per_block = cells_per_block
         self.variance = variance
+        self.compact = compact
 
     def _setting(self) -> HogSetting:
         return HogSetting(self.colour, self.cell_size, self.bins, self.cells_per_block)
@@ -122,34 +138,79 @@ class BankedHogPca(TransformerMixin, BaseEstimator):
         return np.load(gram_path(self.bank_dir, self._setting()), mmap_mode="r")
 
     def fit(self, X, y=None):
-        if self.variance is None:
+        if self.variance is None and not self.compact:
             return self
         self.train_rows_ = _rows(X)
+        path = gram_path(self.bank_dir, self._setting())
+        stat = path.stat()  # a rebuilt bank at the same path must not hit the cache
+        key = (str(path), stat.st_mtime_ns, stat.st_size, self.variance, self.train_rows_.tobytes())
+        fitted = _DECOMPOSITIONS.get(key)
+        if fitted is None:
+            fitted = self._decompose()
+            _DECOMPOSITIONS.put(key, fitted)
+        self.column_means_, self.total_mean_, self.projection_ = fitted
+        return self
+
+    def _decompose(self) -> tuple[np.ndarray, float, np.ndarray]:
         kernel = np.asarray(self._gram()[np.ix_(self.train_rows_, self.train_rows_)])
-        self.column_means_ = kernel.mean(axis=0)
-        self.total_mean_ = kernel.mean()
-        centred = self._centre(kernel)
+        column_means, total_mean = kernel.mean(axis=0), float(kernel.mean())
+        centred = _centre(kernel, column_means, total_mean)
         values, vectors = np.linalg.eigh(centred)
         order = np.argsort(values)[::-1]
         values, vectors = np.clip(values[order], 0.0, None), vectors[:, order]
         shape = (len(kernel), self._features().shape[1])
-        k = pca_component_count(values, shape, self.variance)
+        if self.variance is None:
+            k = kept_rank(values, shape)
+        else:
+            k = pca_component_count(values, shape, self.variance)
         # Projections of the training rows are U·s; of any row, centred kernel row · U / s.
-        self.projection_ = vectors[:, :k] / np.sqrt(values[:k])[None, :]
-        return self
-
-    def _centre(self, kernel: np.ndarray) -> np.ndarray:
-        """(x − μ)·(x_i − μ) from x·x_i, μ being the mean of the training rows."""
-        row_means = kernel.mean(axis=1, keepdims=True)
-        return kernel - row_means - self.column_means_[None, :] + self.total_mean_
+        return column_means, total_mean, vectors[:, :k] / np.sqrt(values[:k])[None, :]
 
     def transform(self, X):
         rows = _rows(X)
-        if self.variance is None:
+        if self.variance is None and not self.compact:
             return np.asarray(self._features()[rows])
-        return self._centre(np.asarray(self._gram()[np.ix_(rows, self.train_rows_)])) @ (
-            self.projection_
-        )
+        gram = self._gram()
+        cross = np.asarray(gram[np.ix_(rows, self.train_rows_)])
+        coordinates = _centre(cross, self.column_means_, self.total_mean_) @ self.projection_
+        if self.variance is not None:
+            return coordinates
+        # ‖x − μ‖² from the Gram: x·x − 2 mean_i x·x_i + mean_ij x_i·x_j.
+        squared_norm = gram[rows, rows] - 2 * cross.mean(axis=1) + self.total_mean_
+        outside = np.maximum(squared_norm - np.sum(coordinates**2, axis=1), 0.0)
+        # Training rows lie in the span: their rounding residue would be a feature of noise.
+        outside[np.isin(rows, self.train_rows_)] = 0.0
+        return np.column_stack([coordinates, np.sqrt(outside)])
+
+
+def _centre(kernel: np.ndarray, column_means: np.ndarray, total_mean: float) -> np.ndarray:
+    """(x − μ)·(x_i − μ) from x·x_i, μ being the mean of the training rows."""
+    row_means = kernel.mean(axis=1, keepdims=True)
+    return kernel - row_means - column_means[None, :] + total_mean
+
+
+class _LastUsed:
+    """A small least-recently-used map (the search's candidates of one HOG setting and PCA
+    fraction come one after the other, five folds each)."""
+
+    def __init__(self, size: int):
+        self.size = size
+        self._items: OrderedDict = OrderedDict()
+
+    def get(self, key):
+        if key in self._items:
+            self._items.move_to_end(key)
+            return self._items[key]
+        return None
+
+    def put(self, key, value) -> None:
+        self._items[key] = value
+        self._items.move_to_end(key)
+        while len(self._items) > self.size:
+            self._items.popitem(last=False)
+
+
+_DECOMPOSITIONS = _LastUsed(64)
 
 
 def _rows(X) -> np.ndarray:

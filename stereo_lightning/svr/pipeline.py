@@ -10,7 +10,6 @@ import numpy as np
 from sklearn.base import BaseEstimator, RegressorMixin, TransformerMixin
 from sklearn.decomposition import PCA
 from sklearn.linear_model import LinearRegression
-from sklearn.multioutput import MultiOutputRegressor
 from sklearn.pipeline import Pipeline
 from sklearn.svm import SVR
 
@@ -65,25 +64,77 @@ class OptionalPca(TransformerMixin, BaseEstimator):
 
 class PositionRegressor(RegressorMixin, BaseEstimator):
     """x, y, z from features: one SVR per axis (SVR is single-output) or one linear regression.
-    `kernel` and `C` apply to the SVR family only."""
+    `kernel`, `C`, `epsilon` and `tol` (libsvm's stopping tolerance, scikit-learn's default)
+    apply to the SVR family only.
 
-    def __init__(self, family=SVR_FAMILY, kernel="rbf", C=1.0):
+    The SVRs see standardised inputs and targets, and predictions come back in metres:
+    - each target axis is standardised (mean 0, standard deviation 1), so `epsilon` (default
+      0.1) and `C` mean the same on every axis and for any unit (on raw metres libsvm
+      needed up to six times more iterations, linear kernel and C = 30, 144 samples);
+    - features are centred and divided by the root mean squared norm of the centred training
+      rows. For the RBF kernel this equals scikit-learn's ``gamma="scale"`` on centred features
+      (the tests compare them); the linear kernel gets the same unit scale.
+    Both kernels are computed once per fit and passed to libsvm precomputed (one n × n matrix
+    for the three axes), and only the support vectors of any axis are kept to predict.
+    """
+
+    def __init__(self, family=SVR_FAMILY, kernel="rbf", C=1.0, epsilon=0.1, tol=1e-3):
         self.family = family
         self.kernel = kernel
         self.C = C
+        self.epsilon = epsilon
+        self.tol = tol
 
     def fit(self, X, y):
         if self.family == LINEAR_FAMILY:
             self.model_ = _WideLinearRegression() if X.shape[0] < X.shape[1] else LinearRegression()
-        elif self.family == SVR_FAMILY:
-            self.model_ = MultiOutputRegressor(SVR(kernel=self.kernel, C=self.C))
-        else:
+            self.model_.fit(X, y)
+            return self
+        if self.family != SVR_FAMILY:
             raise ValueError(f"family must be one of {FAMILIES}, not {self.family!r}")
-        self.model_.fit(X, y)
+        if self.kernel not in KERNELS:
+            raise ValueError(f"kernel must be one of {KERNELS}, not {self.kernel!r}")
+        X = np.asarray(X, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64).reshape(len(X), -1)
+        self.target_mean_ = y.mean(axis=0)
+        spread = y.std(axis=0)
+        self.target_scale_ = np.where(spread > 0, spread, 1.0)
+        targets = (y - self.target_mean_) / self.target_scale_
+        self.feature_mean_ = X.mean(axis=0)
+        rows = X - self.feature_mean_
+        norm = float(np.sqrt(np.mean(np.sum(rows**2, axis=1))))
+        self.feature_scale_ = norm if norm > 0 else 1.0
+        rows /= self.feature_scale_
+        kernel = _kernel(self.kernel, rows, rows)
+        axes = [
+            SVR(kernel="precomputed", C=self.C, epsilon=self.epsilon, tol=self.tol).fit(
+                kernel, targets[:, i]
+            )
+            for i in range(targets.shape[1])
+        ]
+        support = np.unique(np.concatenate([svr.support_ for svr in axes]))
+        self.support_rows_ = rows[support]
+        self.dual_coef_ = np.zeros((len(support), len(axes)))
+        for i, svr in enumerate(axes):
+            self.dual_coef_[np.searchsorted(support, svr.support_), i] = svr.dual_coef_[0]
+        self.intercept_ = np.array([svr.intercept_[0] for svr in axes])
         return self
 
     def predict(self, X):
-        return self.model_.predict(X)
+        if self.family == LINEAR_FAMILY:
+            return self.model_.predict(X)
+        rows = (np.asarray(X, dtype=np.float64) - self.feature_mean_) / self.feature_scale_
+        standardised = _kernel(self.kernel, rows, self.support_rows_) @ self.dual_coef_
+        return (standardised + self.intercept_) * self.target_scale_ + self.target_mean_
+
+
+def _kernel(kind: str, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Linear or RBF (gamma 1) kernel between the rows of a and b, scaled features."""
+    inner = a @ b.T
+    if kind == "linear":
+        return inner
+    squared = np.sum(a**2, axis=1)[:, None] + np.sum(b**2, axis=1)[None, :] - 2 * inner
+    return np.exp(-np.maximum(squared, 0.0))
 
 
 class _WideLinearRegression:
@@ -131,6 +182,8 @@ def from_search_params(params: dict) -> dict:
 
 def build_search_pipeline(params: dict, bank_dir: str) -> Pipeline:
     """The same candidate on a feature bank: inputs are bank row numbers, and HOG + PCA are
-    look-ups in the bank (equal to the image pipeline's, up to the sign of each component)."""
-    steps = [("features", BankedHogPca(bank_dir=bank_dir)), ("model", PositionRegressor())]
+    look-ups in the bank (equal to the image pipeline's, up to the sign of each component;
+    without PCA, compact coordinates that give the same kernels and least squares)."""
+    features = BankedHogPca(bank_dir=bank_dir, compact=True)
+    steps = [("features", features), ("model", PositionRegressor())]
     return Pipeline(steps).set_params(**to_search_params(params))

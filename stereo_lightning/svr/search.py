@@ -38,9 +38,11 @@ class SearchError(RuntimeError):
 
 @dataclass(frozen=True)
 class Grid:
-    """SPEC §5's grid. A `pca` of None adds the thesis's "HOG only" models (no PCA); it is off
-    by default because an SVR on raw HOG features (up to 271,674 of them at 640×360) took
-    libsvm more than 8 minutes for one fit here. Linear regression without PCA is cheap."""
+    """SPEC §5's grid (972 candidates). A `pca` of None adds the thesis's "HOG only" models
+    (no PCA). The search fits those through the bank's Gram matrix as cheaply as the others
+    (`BankedHogPca(compact=True)`); only the retrained winner sees the raw features (up to
+    271,674 of them at 640×360). They are off by default, as SPEC §5's grid has no such
+    value; `--pca none,0.5,0.7,0.9` adds them."""
 
     colours: tuple[str, ...] = (GRAY, RGB)
     pca: tuple[float | None, ...] = (0.5, 0.7, 0.9)
@@ -134,6 +136,22 @@ def halving_min_resources(n_samples: int, n_candidates: int, factor: int) -> int
     return max(smallest, n_samples // factor ** (rounds - 1))
 
 
+class _HalvingGridSearch(HalvingGridSearchCV):
+    """HalvingGridSearchCV without scikit-learn 1.9's per-fit callback contexts.
+
+    Each fit's context links to its parent, which lists every sibling, so pickling one fit
+    for a worker process pickles the contexts of all the round's fits: the first round of the
+    full grid (4,860 fits) spent most of its time pickling. No callbacks are used here, and
+    scikit-learn's own fit runs without a context when given none; the search is otherwise
+    the stock one (a test compares their results)."""
+
+    def _run_search(self, evaluate_candidates, *, callback_ctx=None):
+        def evaluate_without_contexts(candidate_params, cv=None, more_results=None, **_):
+            return evaluate_candidates(candidate_params, cv=cv, more_results=more_results)
+
+        super()._run_search(evaluate_without_contexts, callback_ctx=callback_ctx)
+
+
 def run_halving_search(
     candidates: list[dict],
     bank_dir: str,
@@ -146,7 +164,7 @@ def run_halving_search(
     if not candidates:
         raise SearchError("no candidate left in the grid")
     rows = np.arange(len(labels)).reshape(-1, 1)
-    search = HalvingGridSearchCV(
+    search = _HalvingGridSearch(
         build_search_pipeline({}, bank_dir),
         [{name: [value] for name, value in to_search_params(c).items()} for c in candidates],
         factor=factor,

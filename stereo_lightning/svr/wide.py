@@ -24,7 +24,7 @@ def _centred_gram_eigen(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return mean, centred, np.clip(values[order], 0.0, None), vectors[:, order]
 
 
-def _kept_rank(values: np.ndarray, shape: tuple[int, int]) -> int:
+def kept_rank(values: np.ndarray, shape: tuple[int, int]) -> int:
     """How many singular values pass numpy's lstsq cut-off (eps · max(shape) · the largest)."""
     singular = np.sqrt(values)
     if singular[0] == 0:
@@ -36,7 +36,7 @@ def pca_component_count(values: np.ndarray, shape: tuple[int, int], variance: fl
     """The fewest components explaining `variance` of the variance, chosen as scikit-learn's
     PCA chooses them for a fractional n_components; `values` are the centred Gram's
     eigenvalues, descending."""
-    rank = _kept_rank(values, shape)
+    rank = kept_rank(values, shape)
     if rank == 0:
         raise ValueError("PCA of constant features")
     ratio = values[:rank] / values[:rank].sum()
@@ -58,7 +58,7 @@ def min_norm_least_squares(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np
     minimum-norm solution when features outnumber samples, as LinearRegression finds it."""
     y = np.asarray(y, dtype=np.float64)
     mean, centred, values, vectors = _centred_gram_eigen(X)
-    rank = _kept_rank(values, X.shape)
+    rank = kept_rank(values, X.shape)
     y_mean = y.mean(axis=0)
     # coef = Xcᵀ G⁺ yc with G = Xc Xcᵀ, through G's eigenvectors.
     dual = vectors[:, :rank] @ ((vectors[:, :rank].T @ (y - y_mean)) / values[:rank, None])
