@@ -297,6 +297,18 @@ def test_target_scaling_keeps_predictions_in_metres():
         np.testing.assert_allclose(predicted, reference.predict(inputs[new]), atol=1e-9)
 
 
+def test_libsvm_iterations_are_bounded_and_a_capped_fit_still_predicts():
+    # libsvm can cycle at the optimum of a rank-deficient kernel without meeting tol; the
+    # bound stops it, and the fit says which axes it stopped.
+    rng = np.random.default_rng(8)
+    features = rng.normal(size=(40, 4))
+    labels = features @ rng.normal(size=(4, 3)) * 10 + 30
+    free = PositionRegressor("svr", "linear", C=30.0).fit(features, labels)
+    capped = PositionRegressor("svr", "linear", C=30.0, max_iter=3).fit(features, labels)
+    assert not any(free.capped_) and all(capped.capped_)
+    assert np.all(np.isfinite(capped.predict(features)))
+
+
 # --- search mechanics -----------------------------------------------------------------------
 
 

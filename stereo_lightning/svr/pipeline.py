@@ -6,9 +6,12 @@ so a grid candidate is a small dict that serialises to JSON and can be excluded 
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from sklearn.base import BaseEstimator, RegressorMixin, TransformerMixin
 from sklearn.decomposition import PCA
+from sklearn.exceptions import ConvergenceWarning
 from sklearn.linear_model import LinearRegression
 from sklearn.pipeline import Pipeline
 from sklearn.svm import SVR
@@ -64,8 +67,14 @@ class OptionalPca(TransformerMixin, BaseEstimator):
 
 class PositionRegressor(RegressorMixin, BaseEstimator):
     """x, y, z from features: one SVR per axis (SVR is single-output) or one linear regression.
-    `kernel`, `C`, `epsilon` and `tol` (libsvm's stopping tolerance, scikit-learn's default)
-    apply to the SVR family only.
+    `kernel`, `C`, `epsilon`, `tol` (libsvm's stopping tolerance, scikit-learn's default) and
+    `max_iter` apply to the SVR family only.
+
+    `max_iter` (default: the larger of 100,000 and 1,000 per sample) bounds libsvm's
+    iterations: on some rank-deficient kernels (e.g. 16 samples with 6 PCA components, linear
+    kernel, C = 30) its solver reaches the optimum and then cycles without meeting `tol`, for
+    ten minutes and more; converging fits of the sphere sets took at most 75,000 iterations
+    for 144 samples. `capped_` tells which axes hit the bound.
 
     The SVRs see standardised inputs and targets, and predictions come back in metres:
     - each target axis is standardised (mean 0, standard deviation 1), so `epsilon` (default
@@ -78,12 +87,15 @@ class PositionRegressor(RegressorMixin, BaseEstimator):
     for the three axes), and only the support vectors of any axis are kept to predict.
     """
 
-    def __init__(self, family=SVR_FAMILY, kernel="rbf", C=1.0, epsilon=0.1, tol=1e-3):
+    def __init__(
+        self, family=SVR_FAMILY, kernel="rbf", C=1.0, epsilon=0.1, tol=1e-3, max_iter=None
+    ):
         self.family = family
         self.kernel = kernel
         self.C = C
         self.epsilon = epsilon
         self.tol = tol
+        self.max_iter = max_iter
 
     def fit(self, X, y):
         if self.family == LINEAR_FAMILY:
@@ -106,12 +118,15 @@ class PositionRegressor(RegressorMixin, BaseEstimator):
         self.feature_scale_ = norm if norm > 0 else 1.0
         rows /= self.feature_scale_
         kernel = _kernel(self.kernel, rows, rows)
-        axes = [
-            SVR(kernel="precomputed", C=self.C, epsilon=self.epsilon, tol=self.tol).fit(
-                kernel, targets[:, i]
-            )
-            for i in range(targets.shape[1])
-        ]
+        limit = self.max_iter or max(100_000, 1_000 * len(rows))
+        settings = dict(C=self.C, epsilon=self.epsilon, tol=self.tol, max_iter=limit)
+        with warnings.catch_warnings():  # a capped fit is reported in capped_, not per fit
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            axes = [
+                SVR(kernel="precomputed", **settings).fit(kernel, targets[:, i])
+                for i in range(targets.shape[1])
+            ]
+        self.capped_ = [bool(svr.n_iter_ >= limit) for svr in axes]
         support = np.unique(np.concatenate([svr.support_ for svr in axes]))
         self.support_rows_ = rows[support]
         self.dual_coef_ = np.zeros((len(support), len(axes)))

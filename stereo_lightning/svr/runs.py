@@ -31,7 +31,8 @@ from stereo_lightning.svr.search import Grid, describe, select_model
 MODEL_FILE = "model.joblib"
 REPORT_FILE = "report.json"
 TEST_PREDICTIONS_FILE = "test_predictions.parquet"
-BUNDLE_KIND = "stereo_lightning.svr/1"
+# /2: the regressor standardises its targets and keeps support vectors, not libsvm models.
+BUNDLE_KIND = "stereo_lightning.svr/2"
 
 
 class InputError(ValueError):
@@ -167,7 +168,10 @@ def load_bundle(path: Path) -> dict:
         bundle = joblib.load(path)
     except Exception as error:  # a truncated or foreign pickle raises anything
         raise InputError(f"{path}: not a readable model file ({type(error).__name__})") from None
-    if not isinstance(bundle, dict) or bundle.get("kind") != BUNDLE_KIND:
+    kind = bundle.get("kind") if isinstance(bundle, dict) else None
+    if isinstance(kind, str) and kind.startswith("stereo_lightning.svr/") and kind != BUNDLE_KIND:
+        raise InputError(f"{path}: saved as {kind}, this version reads {BUNDLE_KIND}; fit again")
+    if kind != BUNDLE_KIND:
         raise InputError(f"{path}: not a model saved by stereo_lightning.svr")
     return bundle
 
