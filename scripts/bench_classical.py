@@ -52,19 +52,25 @@ def bench_dataset(root: Path, pairs: int) -> list[dict]:
             timings[stage].append(estimate.timings_ms[stage])
         errors.append(np.linalg.norm(estimate.position - [row["x"], row["y"], row["z"]]))
     resolution = f"{rig.width}x{rig.height}"
+    # The dataset's name in every record: two datasets at one resolution must not collide.
+    dataset = card.get("name", root.name)
     records = []
     for stage in STAGES:
         values = np.asarray(timings[stage])
         if len(values) == 0:
             continue
         name = stage.removesuffix("_ms")
-        records.append(record(f"classical_{name}_median_ms_{resolution}", np.median(values), "ms"))
         records.append(
-            record(f"classical_{name}_p95_ms_{resolution}", np.percentile(values, 95), "ms")
+            record(f"classical_{name}_median_ms_{dataset}_{resolution}", np.median(values), "ms")
+        )
+        records.append(
+            record(
+                f"classical_{name}_p95_ms_{dataset}_{resolution}", np.percentile(values, 95), "ms"
+            )
         )
     if errors:
         rmse = float(np.sqrt(np.mean(np.square(errors))))
-        name = f"classical_rmse_m_{card.get('name', root.name)}_{resolution}"
+        name = f"classical_rmse_m_{dataset}_{resolution}"
         records.append(record(name, rmse, "m"))
     return records
 
