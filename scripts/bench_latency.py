@@ -19,8 +19,10 @@ the time other processes held the cores. ``OMP_WAIT_POLICY`` defaults to ``PASSI
 - ``cnn_lstm_yolo_stream_<setup>_push_…``: new frame → answer (one CNN pass + the element-wise
   LSTM step), with ``prepare()`` done in the idle time between frames; ``_prepare_…``: that
   idle-time work (the recurrent products); ``_frame_total_…``: both back to back, the cost
-  when frames arrive with no idle time. Setups: ``fp32`` (exact), ``fp32_onnxruntime_cnn``
-  (exact head, CNN in onnxruntime), ``bf16`` (bfloat16 recurrent products),
+  when frames arrive with no idle time. Setups: ``fp32`` (exact; recurrent products in
+  onnxruntime), ``fp32_onnxruntime_cnn`` (the same, CNN in onnxruntime too),
+  ``fp32_torch_products`` (exact, products as blocked torch mat-vecs), ``int8`` and
+  ``int8_onnxruntime_cnn`` (8-bit recurrent weights), ``bf16`` (bfloat16 products in torch),
   ``fp32_overlap_frame_total`` (frames back to back, each frame's products on a worker
   thread beside the next CNN pass) and ``window_fp32`` (the plain ring-of-4 predictor that
   re-runs the head every frame).
@@ -171,7 +173,12 @@ def bench_stream(iterations: int, thread_counts: list[int]) -> list[dict]:
         setups = {
             "fp32": StreamingCNNLSTM(model, cnn_runner=torch_cnn),
             "fp32_onnxruntime_cnn": StreamingCNNLSTM(model, cnn_runner=onnx_cnn),
-            "bf16": StreamingCNNLSTM(model, precision="bf16", cnn_runner=torch_cnn),
+            "fp32_torch_products": StreamingCNNLSTM(model, products="torch", cnn_runner=torch_cnn),
+            "int8": StreamingCNNLSTM(model, precision="int8", cnn_runner=torch_cnn),
+            "int8_onnxruntime_cnn": StreamingCNNLSTM(model, precision="int8", cnn_runner=onnx_cnn),
+            "bf16": StreamingCNNLSTM(
+                model, precision="bf16", products="torch", cnn_runner=torch_cnn
+            ),
         }
         for label, stream in setups.items():
             for part, elapsed in stream_timings(stream, image, iterations).items():

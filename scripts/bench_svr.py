@@ -80,13 +80,14 @@ def bench(name: str) -> list[dict]:
     command = " ".join([".venv/bin/python", *relative])
     key = "svr_" + name.replace("-", "_")
     print(
-        f"{name}: {report['winner']['name']}; test RMSE {test['rmse']:.3f} m, R² {test['r2']:.4f} "
+        f"{name}: {report['winner']['name']}; test RMSE {test['rmse_m']:.3f} m, "
+        f"R² {test['r2']:.4f} "
         f"(thesis 1.145 m, 0.9754); search {report['seconds']['search']:.0f} s, "
         f"fit {wall:.0f} s at load {load:.2f}",
         flush=True,
     )
     return [
-        record(f"{key}_test_rmse_m", test["rmse"], "m", command),
+        record(f"{key}_test_rmse_m", test["rmse_m"], "m", command),
         record(f"{key}_test_r2", test["r2"], "1", command),
         record(f"{key}_search_s", report["seconds"]["search"], "s", command),
         record(f"{key}_fit_s", wall, "s", command),

@@ -10,6 +10,7 @@ from stereo_lightning.evaluation.cli import main
 from stereo_lightning.evaluation.metrics import (
     band_metrics,
     disparity_error_px,
+    euclidean_rmse,
     position_metrics,
 )
 from stereo_lightning.evaluation.predictions import predictions_table
@@ -23,6 +24,44 @@ TRUE = np.array([[12.0, 0.0, 0.0], [16.0, 1.0, -1.0], [20.0, 2.0, 0.0], [50.0, -
 ERROR = np.array([[0.3, 0.4, 0.0], [0.0, 0.0, 1.0], [1.2, 0.0, 1.6], [0.0, 0.0, 0.0]])
 PREDICTED = TRUE + ERROR
 FOCAL_PX, BASELINE_M = 160.0, 2.0  # 320 px wide, 90° HFOV: f·B = 320 px·m
+
+
+def test_an_error_of_3_4_0_scores_rmse_5_and_3_4_0_per_axis():
+    true = np.array([[12.0, 0.0, 0.0], [20.0, 1.0, -1.0], [30.0, -1.0, 2.0]])
+    predicted = true + np.array([3.0, 4.0, 0.0])
+    m = position_metrics(predicted, true)
+    assert euclidean_rmse(predicted, true) == pytest.approx(5.0)
+    assert euclidean_rmse(true, predicted) == pytest.approx(5.0)  # symmetric: a sklearn scorer
+    assert (m["count"], m["rmse_m"], m["mean_distance_m"], m["p95_m"], m["max_m"]) == (
+        3,
+        pytest.approx(5.0),
+        pytest.approx(5.0),
+        pytest.approx(5.0),
+        pytest.approx(5.0),
+    )
+    assert [m[f"rmse_{a}_m"] for a in "xyz"] == pytest.approx([3.0, 4.0, 0.0])
+    assert [m[f"mae_{a}_m"] for a in "xyz"] == pytest.approx([3.0, 4.0, 0.0])
+    assert [m[f"bias_{a}_m"] for a in "xyz"] == pytest.approx([3.0, 4.0, 0.0])
+    assert m["mae_m"] == pytest.approx(7.0 / 3)
+    # A constant offset: SS_res 3·3² = 27 over x's SS_tot (26² + 2² + 28²)/9 about its mean
+    # 62/3; 3·4² = 48 over y's SS_tot 2; z perfect.
+    r2_x, r2_y = 1 - 27 / (1464 / 9), 1 - 48 / 2
+    assert [m["r2_x"], m["r2_y"], m["r2_z"]] == pytest.approx([r2_x, r2_y, 1.0])
+    assert m["r2"] == pytest.approx((r2_x + r2_y + 1.0) / 3)
+
+
+def test_the_squared_distances_are_averaged_before_the_root():
+    # distances 5 and 0: sqrt((25 + 0) / 2), not the mean distance 2.5 nor 5/sqrt(6).
+    predicted = np.array([[3.0, 4.0, 0.0], [0.0, 0.0, 0.0]])
+    true = np.zeros((2, 3))
+    assert position_metrics(predicted, true)["rmse_m"] == pytest.approx(np.sqrt(12.5))
+    assert position_metrics(predicted, true)["mean_distance_m"] == pytest.approx(2.5)
+
+
+def test_r2_of_a_constant_true_axis_is_undefined_and_left_out_of_the_mean():
+    true = np.array([[12.0, 0.0, 1.0], [20.0, 1.0, 1.0], [30.0, 2.0, 1.0]])
+    m = position_metrics(true + np.array([0.0, 0.0, 0.5]), true)
+    assert np.isnan(m["r2_z"]) and m["r2_x"] == 1 and m["r2"] == 1
 
 
 def test_overall_metrics_match_the_hand_computed_values():

@@ -51,3 +51,18 @@ def test_prefixed_clones_are_independent():
     val.update(torch.zeros(4, 3), torch.zeros(4, 3))
     assert float(train.compute()["train_rmse"]) == pytest.approx(np.sqrt(3))
     assert float(val.compute()["val_rmse"]) == 0.0
+
+
+def test_the_training_metrics_agree_with_the_reports_numpy_ones(predictions):
+    """The torch side (per epoch, across devices) and the numpy side (evaluation, SVR report)
+    are two implementations of SPEC §6: same names but for the unit suffix, same numbers."""
+    from stereo_lightning.evaluation.metrics import position_metrics as numpy_metrics
+
+    predicted, true = predictions
+    metrics = position_metrics()
+    metrics.update(torch.tensor(predicted).float(), torch.tensor(true).float())
+    values = {key: float(value) for key, value in metrics.compute().items()}
+    expected = numpy_metrics(predicted, true)
+    for key, value in values.items():
+        numpy_key = key if key == "r2" else f"{key}_m"
+        assert value == pytest.approx(expected[numpy_key], rel=1e-4), key

@@ -314,13 +314,13 @@ def test_a_missing_model_is_one_clear_error():
         """
         from types import SimpleNamespace as NS
         from blender.scene import StudioScene
-        from stereo_lightning.studio.config import config_from_dict
+        from stereo_lightning.studio.config import ConfigError, config_from_dict
         config = config_from_dict({"name": "t", "scene": {"ground": {"enabled": False}}})
         bad = NS(**{**vars(config), "scene": NS(**{**vars(config.scene),
                  "receiver": NS(**{**vars(config.scene.receiver), "model": "nope/missing.glb"})})})
         try:
             StudioScene(bad)
-        except FileNotFoundError as error:
+        except ConfigError as error:
             print("ERROR", error)
         """
     )
@@ -336,7 +336,7 @@ def test_per_sample_renders_add_no_data_blocks(tmp_path):
         import sys, bpy
         from pathlib import Path
         from blender.scene import StudioScene
-        from stereo_lightning.studio.config import config_from_dict
+        from stereo_lightning.studio.config import ConfigError, config_from_dict
         config = config_from_dict({"name": "t", "camera": {"resolution": [32, 18]},
                                    "scene": {"boom": True, "ground": {"enabled": False}}})
         scene = StudioScene(config)

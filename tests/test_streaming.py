@@ -41,10 +41,11 @@ def batch_answers(model, frames):
         return model(windows).numpy()
 
 
+@pytest.mark.parametrize("products", ["onnxruntime", "torch"])
 @pytest.mark.parametrize("mode", ["pipelined", "window"])
 @pytest.mark.parametrize("prepare_between_frames", [True, False])
-def test_stream_equals_the_batch_model(model, frames, mode, prepare_between_frames):
-    stream = StreamingCNNLSTM(model, mode=mode)
+def test_stream_equals_the_batch_model(model, frames, mode, prepare_between_frames, products):
+    stream = StreamingCNNLSTM(model, mode=mode, products=products)
     outputs = []
     for frame in frames:
         outputs.append(stream.push(frame))
@@ -94,14 +95,18 @@ def test_reset_starts_a_new_stream(model, frames):
     np.testing.assert_allclose(outputs[3], batch_answers(model, frames[5:])[0], **SAME)
 
 
-def test_bf16_path_is_separate_close_and_not_exact(model, frames):
+@pytest.mark.parametrize(("products", "precision"), [("torch", "bf16"), ("onnxruntime", "int8")])
+def test_reduced_precision_is_close_and_not_exact(model, frames, products, precision):
     exact = StreamingCNNLSTM(model, precision="fp32")
-    reduced = StreamingCNNLSTM(model, precision="bf16")
-    assert exact.recurrent.dtype == torch.float32
-    assert reduced.recurrent.dtype == torch.bfloat16
+    reduced = StreamingCNNLSTM(model, precision=precision, products=products)
     a = np.stack([exact.push(f) for f in frames][3:])
     b = np.stack([reduced.push(f) for f in frames][3:])
     assert 0 < np.abs(a - b).max() < 0.05 * np.abs(a).max()
+
+
+def test_bf16_weights_replace_the_fp32_ones(model):
+    reduced = StreamingCNNLSTM(model, precision="bf16", products="torch")
+    assert reduced._recurrent_product.weights.dtype == torch.bfloat16
 
 
 def test_bad_options_and_frames_fail_in_one_line(model):
@@ -109,6 +114,12 @@ def test_bad_options_and_frames_fail_in_one_line(model):
         StreamingCNNLSTM(model, mode="batch")
     with pytest.raises(ValueError, match="unknown precision"):
         StreamingCNNLSTM(model, precision="int4")
+    with pytest.raises(ValueError, match="unknown products backend"):
+        StreamingCNNLSTM(model, products="numpy")
+    with pytest.raises(ValueError, match="int8 needs the onnxruntime products backend"):
+        StreamingCNNLSTM(model, precision="int8", products="torch")
+    with pytest.raises(ValueError, match="bf16 needs the torch products backend"):
+        StreamingCNNLSTM(model, precision="bf16")
     with pytest.raises(InputSizeMismatch, match=r"\(3, 36, 64\)"):
         StreamingCNNLSTM(model).push(torch.rand(3, 72, 128))
 

@@ -14,6 +14,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 from skimage.feature import hog as skimage_hog
+from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.compose import TransformedTargetRegressor
 from sklearn.decomposition import PCA
 from sklearn.linear_model import LinearRegression
@@ -22,6 +23,7 @@ from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVR
 
 from stereo_lightning.evaluation.cli import main as evaluate
+from stereo_lightning.evaluation.metrics import euclidean_rmse
 from stereo_lightning.studio.camera import StereoRig
 from stereo_lightning.studio.manifest import (
     CARD_NAME,
@@ -33,7 +35,6 @@ from stereo_lightning.studio.manifest import (
 from stereo_lightning.svr.bank import BankedHogPca, HogSetting, build_bank
 from stereo_lightning.svr.cli import main
 from stereo_lightning.svr.hog import LUMA_WEIGHTS, image_hog
-from stereo_lightning.svr.metrics import euclidean_rmse
 from stereo_lightning.svr.pipeline import (
     HogFeatures,
     OptionalPca,
@@ -41,7 +42,7 @@ from stereo_lightning.svr.pipeline import (
     build_pipeline,
     build_search_pipeline,
 )
-from stereo_lightning.svr.search import halving_min_resources
+from stereo_lightning.svr.search import halving_min_resources, rmse_scorer
 from stereo_lightning.tasks.callbacks import PredictionWriter
 
 REPO = Path(__file__).resolve().parents[1]
@@ -350,10 +351,15 @@ def test_the_search_without_callback_contexts_equals_scikit_learns():
     )
 
 
-def test_euclidean_rmse_is_the_root_mean_squared_distance():
-    true = np.zeros((2, 3))
-    predicted = np.array([[3.0, 4.0, 0.0], [0.0, 0.0, 0.0]])
-    assert euclidean_rmse(true, predicted) == pytest.approx(np.sqrt(25 / 2))
+def test_the_search_scores_by_the_negative_euclidean_rmse():
+    # The scorer is SPEC §6's RMSE (tests/test_evaluation.py checks its numbers), negated.
+    class Known(RegressorMixin, BaseEstimator):
+        def predict(self, rows):
+            return np.array([[3.0, 4.0, 0.0], [0.0, 0.0, 0.0]])
+
+    assert rmse_scorer(Known(), np.zeros((2, 1)), np.zeros((2, 3))) == pytest.approx(
+        -np.sqrt(25 / 2)
+    )
 
 
 # --- the command line, end to end -----------------------------------------------------------
@@ -370,8 +376,8 @@ def test_fit_reports_saves_and_the_model_reloads_to_predict_the_same(sphere_set,
     for row in top:
         assert row["train_rmse"] >= 0 and row["holdout_rmse"] > 0 and row["cv_validation_rmse"] > 0
     test = report["metrics"]["test"]
-    assert test["count"] == report["splits"]["test"] and np.isfinite(test["rmse"])
-    assert {"rmse_x", "mae_y", "r2_z", "p95", "r2"} <= set(test)
+    assert test["count"] == report["splits"]["test"] and np.isfinite(test["rmse_m"])
+    assert {"rmse_x_m", "mae_y_m", "r2_z", "p95_m", "r2"} <= set(test)
     assert (run / "residuals_test.png").is_file() and (run / "residuals_train.png").is_file()
     assert list((run / "tensorboard").glob("events.out.tfevents.*"))
     assert not (run / "feature_bank").exists()
@@ -389,8 +395,8 @@ def test_fit_reports_saves_and_the_model_reloads_to_predict_the_same(sphere_set,
     predicted = ["x_pred", "y_pred", "z_pred"]
     np.testing.assert_array_equal(again["sample_id"].to_numpy(), saved["sample_id"].to_numpy())
     np.testing.assert_allclose(columns(again, predicted), columns(saved, predicted))
-    rmse = euclidean_rmse(columns(again, ["x_true", "y_true", "z_true"]), columns(again, predicted))
-    assert rmse == pytest.approx(test["rmse"], rel=1e-6)
+    rmse = euclidean_rmse(columns(again, predicted), columns(again, ["x_true", "y_true", "z_true"]))
+    assert rmse == pytest.approx(test["rmse_m"], rel=1e-6)
 
     # The evaluation CLI reads the file as it reads a CNN's and finds the same RMSE.
     reports = tmp_path / "evaluation"
@@ -398,7 +404,7 @@ def test_fit_reports_saves_and_the_model_reloads_to_predict_the_same(sphere_set,
     assert evaluate([*args, "--labels", "SVR", "--out", str(reports)]) == 0
     (evaluated,) = json.loads((reports / "report.json").read_text())["models"]
     assert evaluated["label"] == "SVR"
-    assert evaluated["overall"]["rmse_m"] == pytest.approx(test["rmse"], rel=1e-6)
+    assert evaluated["overall"]["rmse_m"] == pytest.approx(test["rmse_m"], rel=1e-6)
     assert evaluated["overall"]["count"] == test["count"]
 
     bundle = joblib.load(run / "model.joblib")

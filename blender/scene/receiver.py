@@ -19,21 +19,9 @@ import bpy
 
 from blender.scene import build
 from stereo_lightning.studio.aircraft import RECEIVER_PARTS
+from stereo_lightning.studio.config import asset_path
 
-REPO = Path(__file__).resolve().parents[2]
-ASSET_DIR = REPO / "blend_assets"
 PROCEDURAL = "procedural"
-
-
-def resolve_asset(value: str, key: str) -> Path:
-    """An asset named in a config: absolute, else under the repo root, then blend_assets/."""
-    path = Path(str(value)).expanduser()
-    candidates = [path] if path.is_absolute() else [REPO / path, ASSET_DIR / path]
-    for candidate in candidates:
-        if candidate.is_file():
-            return candidate
-    where = " or ".join(str(c) for c in candidates)
-    raise FileNotFoundError(f"{key}: file not found: {value!r} (looked for {where})")
 
 
 def build_receiver(scene, receiver_cfg):
@@ -44,7 +32,7 @@ def build_receiver(scene, receiver_cfg):
         body = build.link(scene, bpy.data.objects.new("receiver", mesh))
         body.parent = anchor
         return anchor
-    path = resolve_asset(receiver_cfg.model, "scene.receiver.model")
+    path = asset_path(receiver_cfg.model, "scene.receiver.model")
     model_frame = build.empty(scene, "receiver_model_frame", parent=anchor)
     model_frame.rotation_mode = "XYZ"
     model_frame.rotation_euler = tuple(math.radians(float(a)) for a in receiver_cfg.rotation_deg)

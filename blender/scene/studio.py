@@ -26,9 +26,10 @@ from pathlib import Path
 import bpy
 
 from blender.scene import build, compat
-from blender.scene.receiver import build_receiver, resolve_asset
+from blender.scene.receiver import build_receiver
 from stereo_lightning.studio import aerial_texture
 from stereo_lightning.studio.boom import boom_parts
+from stereo_lightning.studio.config import asset_path
 
 CAMERA_EULER = (math.radians(90.0), 0.0, math.radians(-90.0))  # looks along +X, +Z up
 # Anti-aliasing of the Workbench colour image: sub-pixel edges carry the depth signal (SPEC §1).
@@ -322,7 +323,7 @@ class StudioScene:
             path = aerial_texture.cached_aerial_png(self.cache_dir, int(ground_cfg.texture_seed))
             repeats = (size / tile_m, size / tile_m)
         else:  # a user's image covers the whole plane once
-            path = resolve_asset(ground_cfg.texture, "scene.ground.texture")
+            path = asset_path(ground_cfg.texture, "scene.ground.texture")
             repeats = (1.0, 1.0)
         image = bpy.data.images.load(str(path), check_existing=True)
         material = build.image_material("ground", image, uv_repeat=repeats != (1.0, 1.0))

@@ -2,7 +2,8 @@
 
 Everything here is numpy over (N, 3) arrays of predicted and true positions (x, y, z in metres,
 world frame: +X is depth away from the cameras), so the same code scores a learned model, the SVR
-and the classical baseline.
+(its search's scorer and its report) and the classical baseline; no torch, no scikit-learn. The
+training's per-epoch numbers are the torchmetrics twins in `stereo_lightning.metrics`.
 """
 
 from __future__ import annotations
@@ -31,6 +32,16 @@ def _as_positions(array, name: str) -> np.ndarray:
     return positions
 
 
+def euclidean_rmse(predicted, true) -> float:
+    """sqrt(mean over samples of the squared Euclidean distance ‖p − t‖²), metres: SPEC §6.
+
+    Symmetric in its arguments, so it also serves as a scikit-learn score function
+    ``(y_true, y_pred)``; unchecked (a search scores many folds), see `position_metrics`.
+    """
+    error = np.asarray(predicted, dtype=float) - np.asarray(true, dtype=float)
+    return float(np.sqrt(np.mean(np.sum(error**2, axis=1))))
+
+
 def position_metrics(predicted, true) -> dict[str, float]:
     """RMSE of the Euclidean error (the thesis's metric), its per-axis parts, MAE, R² and p95.
 
@@ -53,7 +64,7 @@ def position_metrics(predicted, true) -> dict[str, float]:
     distance = np.linalg.norm(residual, axis=1)
     metrics = {
         "count": len(true),
-        "rmse_m": float(np.sqrt(np.mean(distance**2))),
+        "rmse_m": euclidean_rmse(predicted, true),
         "mae_m": float(np.mean(np.abs(residual))),
         "mean_distance_m": float(np.mean(distance)),
         "p95_m": float(np.percentile(distance, PERCENTILE)),

@@ -13,7 +13,6 @@ from pathlib import Path
 import numpy as np
 
 from stereo_lightning.evaluation.metrics import (
-    AXES,
     DEFAULT_BAND_EDGES_M,
     PERCENTILE,
     band_metrics,
@@ -143,37 +142,13 @@ def residual_plot_name(label: str) -> str:
     return f"residuals_{safe}.png"
 
 
-def plot_residuals(predictions: Predictions, path: Path) -> None:
-    """Per axis: the residual against that axis's true value (top) and against range (bottom)."""
-    import matplotlib
-
-    matplotlib.use("agg")
-    import matplotlib.pyplot as plt
-
-    residual = predictions.predicted - predictions.true
-    figure, axes = plt.subplots(2, 3, figsize=(12, 6.5), constrained_layout=True)
-    for k, axis in enumerate(AXES):
-        for row, (against, name) in enumerate(
-            ((predictions.true[:, k], f"true {axis} (m)"), (predictions.true[:, 0], "range x (m)"))
-        ):
-            ax = axes[row, k]
-            ax.scatter(against, 100 * residual[:, k], s=4, alpha=0.5)
-            ax.axhline(0.0, color="k", linewidth=0.8)
-            ax.set_xlabel(name)
-            ax.set_ylabel(f"{axis} residual (cm)")
-            ax.grid(alpha=0.3)
-    figure.suptitle(f"{predictions.label}: predicted − true")
-    figure.savefig(path, dpi=100)
-    plt.close(figure)
-
-
-def _finite_or_null(value):
+def finite_or_null(value):
     """Strict JSON has no NaN: an undefined number (R² of a constant axis) becomes null."""
     if isinstance(value, dict):
-        return {k: _finite_or_null(v) for k, v in value.items()}
+        return {k: finite_or_null(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_finite_or_null(v) for v in value]
-    if isinstance(value, float) and not np.isfinite(value):
+        return [finite_or_null(v) for v in value]
+    if isinstance(value, float | np.floating) and not np.isfinite(value):
         return None
     return value
 
@@ -192,13 +167,19 @@ def write_report(report: dict, models: list[Predictions], out: Path) -> list[Pat
         os.replace(tmp, final)
         written.append(final)
 
+    # Late import: matplotlib is only needed for the figures, not to build the report.
+    from stereo_lightning.plots import residual_figure, save_figure
+
     for predictions in models:
-        final = out / residual_plot_name(predictions.label)
-        tmp = final.with_name(f".{final.stem}.tmp-{os.getpid()}.png")
-        plot_residuals(predictions, tmp)
-        commit(tmp, final)
+        figure = residual_figure(
+            predictions.predicted,
+            predictions.true,
+            title=f"{predictions.label}: predicted − true",
+            against_range=True,
+        )
+        written.append(save_figure(figure, out / residual_plot_name(predictions.label)))
     for name, text in (
-        (REPORT_JSON, json.dumps(_finite_or_null(report), indent=2, allow_nan=False) + "\n"),
+        (REPORT_JSON, json.dumps(finite_or_null(report), indent=2, allow_nan=False) + "\n"),
         (REPORT_MARKDOWN, markdown(report)),
     ):
         final = out / name

@@ -11,9 +11,9 @@ T − 1 windows still open and their recurrent pre-activations W_hh·h, already 
                   gates = w_ih·x_t + b                      for the window opening now
                   (a zero state needs no W_hh·h: the first step is element-wise only)
                   → the closing window's h → Dense(1) per axis → Dense(3→3) → (x, y, z)
-    prepare():    W_hh·h for the T − 1 windows that stay open, per axis, over cache-sized
-                  row blocks of W_hh, so each 8192×2048 matrix is read from memory once for
-                  all T − 1 vectors instead of T − 1 times.
+    prepare():    W_hh·h for the T − 1 windows that stay open, per axis, as one product
+                  of each 8192×2048 matrix with all T − 1 vectors, so the matrix is read
+                  from memory once per frame instead of T − 1 times.
 
 ``push`` runs ``prepare`` first if the caller did not, so results are the same either way; a
 caller with idle time between frames calls ``prepare()`` right after ``push`` and the next
@@ -26,10 +26,14 @@ pass on the second core.
 
 ``mode="window"`` is the plain alternative kept as a reference: a ring of the last 4 CNN
 outputs and the head re-run over the window (3 recurrent steps per axis per frame).
-``precision="bf16"`` stores the recurrent matrices in bfloat16 and runs the W_hh·h products
-in it (cell arithmetic stays float32): half the memory traffic, outputs no longer exact. It
-pays only on CPUs with native bfloat16 (AVX512-BF16, AMX): on this AVX2-only machine the bf16
-products measured about 2× slower than fp32, so fp32 is the default and the exact path.
+
+The recurrent products run in onnxruntime by default (``products="onnxruntime"``: its GEMM
+reads each matrix once for all windows, the fastest exact path measured here) or in torch
+(``products="torch"``); see ``recurrent_products``. Reduced precision replaces, not joins, the
+exact path, and the outputs are then no longer the batch model's: ``precision="int8"``
+(onnxruntime; 8-bit weights, a quarter of the bytes) or ``precision="bf16"`` (torch; pays only
+on CPUs with native bfloat16 — AVX512-BF16, AMX — and on this AVX2-only machine measured about
+2× slower than fp32). ``fp32`` is the default and the exact path.
 """
 
 from __future__ import annotations
@@ -41,12 +45,12 @@ from concurrent.futures import Future, ThreadPoolExecutor
 import numpy as np
 import torch
 
+from stereo_lightning.inference.recurrent_products import recurrent_products
 from stereo_lightning.inference.runtime import TorchCNNRunner
 from stereo_lightning.models.cnn_lstm import CNNLSTM
 from stereo_lightning.models.recurrent import lstm_gates_to_state
 from stereo_lightning.preprocessing import network_input
 
-PRECISIONS = {"fp32": torch.float32, "bf16": torch.bfloat16}
 MODES = ("pipelined", "window")
 
 CNNRunner = Callable[[np.ndarray | torch.Tensor], torch.Tensor]
@@ -59,27 +63,26 @@ class StreamingCNNLSTM:
         *,
         mode: str = "pipelined",
         precision: str = "fp32",
+        products: str = "onnxruntime",
         cnn_runner: CNNRunner | None = None,
         block_rows: int = 512,
         overlap: bool = False,
     ):
         if mode not in MODES:
             raise ValueError(f"unknown streaming mode {mode!r}; choose one of {', '.join(MODES)}")
-        if precision not in PRECISIONS:
-            raise ValueError(f"unknown precision {precision!r}; choose one of fp32, bf16")
-        if block_rows < 1:
-            raise ValueError(f"block_rows must be positive, got {block_rows}")
         model = model.eval()
-        self.mode, self.precision, self.block_rows = mode, precision, block_rows
+        self.mode, self.precision, self.products = mode, precision, products
         self.steps = model.sequence_length
         self.input_size = model.cnn.input_size
         self.run_cnn = cnn_runner or TorchCNNRunner(model.cnn)
         with torch.no_grad():
             branches = list(model.head.axes.values())
             self.hidden = model.hidden_size
-            # (axes, 4H, H); the reduced-precision copy replaces, not joins, the fp32 one.
-            self.recurrent = torch.stack([b.lstm.weight_hh for b in branches]).to(
-                PRECISIONS[precision]
+            self._recurrent_product = recurrent_products(
+                torch.stack([b.lstm.weight_hh for b in branches]),  # (axes, 4H, H)
+                products,
+                precision,
+                block_rows,
             )
             self.input_weight = torch.stack([b.lstm.weight_ih[:, 0] for b in branches])  # (3, 4H)
             self.bias = torch.stack([b.lstm.bias for b in branches])  # (3, 4H)
@@ -167,25 +170,6 @@ class StreamingCNNLSTM:
         with torch.inference_mode():
             self.open_recurrent = self._recurrent_product(hidden)
         self._hidden_awaiting_product = None
-
-    def _recurrent_product(self, hidden: torch.Tensor) -> torch.Tensor:
-        """(3, n, H) hidden states → (3, n, 4H) W_hh·h.
-
-        Matrix-vector products over row blocks of W_hh small enough to stay in the last-level
-        cache (4 MB in fp32), so each block comes from memory once for all n vectors. On this
-        machine's BLAS a (4H×H)·(H×n) GEMM with n = 3 is 2–3× slower than n separate
-        matrix-vector products, and the products are memory-bound: blocking is what reads
-        the 67 MB matrix once."""
-        hidden = hidden.to(self.recurrent.dtype)
-        axes, count, _ = hidden.shape
-        out = torch.empty(axes, count, 4 * self.hidden, dtype=self.recurrent.dtype)
-        for axis in range(axes):
-            weight, vectors, result = self.recurrent[axis], hidden[axis], out[axis]
-            for start in range(0, weight.shape[0], self.block_rows):
-                block = weight[start : start + self.block_rows]
-                for j in range(count):
-                    torch.mv(block, vectors[j], out=result[j, start : start + self.block_rows])
-        return out.to(torch.float32)
 
     def _readout(self, final_hidden: torch.Tensor) -> torch.Tensor:
         per_axis = (self.readout_weight * final_hidden).sum(-1) + self.readout_bias

@@ -11,11 +11,14 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from stereo_lightning.evaluation.predictions import predictions_table
+from stereo_lightning.evaluation.report import finite_or_null
 
 
 def write_json(data: dict, path: Path) -> None:
+    """Strict JSON, atomically: an undefined metric (R² of a constant axis) is null."""
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(data, indent=2, default=_jsonable) + "\n")
+    text = json.dumps(finite_or_null(data), indent=2, allow_nan=False, default=_jsonable)
+    tmp.write_text(text + "\n")
     os.replace(tmp, path)
 
 

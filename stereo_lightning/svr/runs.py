@@ -16,10 +16,10 @@ import joblib
 import numpy as np
 
 from stereo_lightning import __version__
+from stereo_lightning.evaluation.metrics import position_metrics
 from stereo_lightning.studio.manifest import HOLDOUT, TEST, TRAIN
 from stereo_lightning.svr.bank import build_bank
 from stereo_lightning.svr.data import load_split, native_size, split_counts
-from stereo_lightning.svr.metrics import position_metrics
 from stereo_lightning.svr.pipeline import build_pipeline
 from stereo_lightning.svr.report import (
     write_figures_and_tensorboard,
@@ -117,8 +117,8 @@ def fit(
                 "holdout_rmse": selection.winner_holdout_rmse,
             },
             "metrics": {
-                "non_test": position_metrics(non_test_labels, non_test_predicted),
-                "test": position_metrics(test.labels, test_predicted),
+                "non_test": position_metrics(non_test_predicted, non_test_labels),
+                "test": position_metrics(test_predicted, test.labels),
             },
             "versions": _versions(),
         }
@@ -151,7 +151,7 @@ def fit(
         raise
     test_metrics = report["metrics"]["test"]
     log(
-        f"winner {report['winner']['name']}: test RMSE {test_metrics['rmse']:.4f} m, "
+        f"winner {report['winner']['name']}: test RMSE {test_metrics['rmse_m']:.4f} m, "
         f"R² {test_metrics['r2']:.4f}; run in {out}"
     )
     return report
@@ -186,8 +186,8 @@ def predict(model: Path, data: Path, split: str, out: Path, log=print) -> Path:
     predicted = bundle["pipeline"].predict(arrays.images)
     out.parent.mkdir(parents=True, exist_ok=True)
     write_predictions(out, arrays.sample_ids, split, arrays.labels, predicted)
-    metrics = position_metrics(arrays.labels, predicted)
-    log(f"{len(arrays)} {split} predictions in {out}: RMSE {metrics['rmse']:.4f} m")
+    metrics = position_metrics(predicted, arrays.labels)
+    log(f"{len(arrays)} {split} predictions in {out}: RMSE {metrics['rmse_m']:.4f} m")
     return out
 
 

@@ -15,11 +15,12 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from sklearn.experimental import enable_halving_search_cv  # noqa: F401  (registers the class)
+from sklearn.metrics import make_scorer
 from sklearn.model_selection import HalvingGridSearchCV, KFold
 
+from stereo_lightning.evaluation.metrics import euclidean_rmse
 from stereo_lightning.svr.bank import HogSetting
 from stereo_lightning.svr.hog import COLOURS, GRAY, RGB
-from stereo_lightning.svr.metrics import euclidean_rmse, rmse_scorer
 from stereo_lightning.svr.pipeline import (
     KERNELS,
     LINEAR_FAMILY,
@@ -30,6 +31,8 @@ from stereo_lightning.svr.pipeline import (
 )
 
 CV_FOLDS = 5
+# The SPEC §6 metric; scikit-learn maximises scores, so the search ranks by negative RMSE.
+rmse_scorer = make_scorer(euclidean_rmse, greater_is_better=False)
 
 
 class SearchError(RuntimeError):
@@ -218,8 +221,8 @@ def train_and_holdout_rmse(
     holdout_rows = np.arange(n_train, n_train + len(holdout_labels)).reshape(-1, 1)
     model = build_search_pipeline(params, bank_dir).fit(train_rows, train_labels)
     return (
-        euclidean_rmse(train_labels, model.predict(train_rows)),
-        euclidean_rmse(holdout_labels, model.predict(holdout_rows)),
+        euclidean_rmse(model.predict(train_rows), train_labels),
+        euclidean_rmse(model.predict(holdout_rows), holdout_labels),
     )
 
 

@@ -1,0 +1,105 @@
+"""A trained CNN-LSTM run through the streaming predictor over a dataset's sequences, into a
+prediction file that ``make evaluate`` compares with the batch model's.
+
+    python -m stereo_lightning.inference.stream_predict CHECKPOINT --data DATASET
+        --out PREDICTIONS.parquet [--split test] [--precision fp32|int8|bf16]
+        [--products onnxruntime|torch] [--overwrite]
+
+Each sequence's frames are pushed one by one into a fresh stream, so the answer after the
+last frame is the prediction for the sequence, exactly what the batch model gives at fp32 and
+what the reduced-precision paths change: running this once per precision is how their effect
+on RMSE is measured. ``latency_ms`` is the wall time of the last frame's ``push`` with no
+idle time before it (its recurrent products included): the per-frame cost of frames arriving
+back to back.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import torch
+
+from stereo_lightning.evaluation.predictions import predictions_table
+from stereo_lightning.inference.recurrent_products import BACKENDS
+from stereo_lightning.inference.streaming import StreamingCNNLSTM
+from stereo_lightning.models.cnn_lstm import CNNLSTM
+from stereo_lightning.models.errors import ArchitectureMismatch, ModelError
+
+
+def stream_predictions(
+    stream: StreamingCNNLSTM, images: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(N, T, H, W, C) uint8 difference images → (N, 3) positions and (N,) last-frame ms."""
+    positions, latencies = [], []
+    for sequence in images:
+        stream.reset()
+        # A copy off the read-only memmap, then the DataModules' images_to_float.
+        frames = torch.from_numpy(np.array(sequence)).permute(0, 3, 1, 2).float().div_(255.0)
+        for frame in frames[:-1]:
+            stream.push(frame)
+        started = time.perf_counter()
+        positions.append(stream.push(frames[-1]))
+        latencies.append((time.perf_counter() - started) * 1e3)
+    return np.stack(positions), np.asarray(latencies)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from stereo_lightning.data.cache import load_split_arrays
+    from stereo_lightning.models.registry import load_model
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("checkpoint", help="CNN-LSTM Lightning checkpoint or state-dict file")
+    parser.add_argument("--data", type=Path, required=True, help="a rendered sequence dataset")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--split", default="test")
+    parser.add_argument("--precision", default="fp32", choices=("fp32", "int8", "bf16"))
+    parser.add_argument("--products", default="onnxruntime", choices=BACKENDS)
+    parser.add_argument("--overwrite", action="store_true")
+    args = parser.parse_args(argv)
+    try:
+        if args.out.exists() and not args.overwrite:
+            raise ModelError(f"{args.out} exists; pass --overwrite to replace it")
+        model = load_model(args.checkpoint)
+        if not isinstance(model, CNNLSTM):
+            raise ArchitectureMismatch(
+                f"{args.checkpoint} holds a {model.architecture}, not a CNN-LSTM"
+            )
+        channels, height, width = model.cnn.input_size
+        arrays = load_split_arrays(
+            args.data,
+            args.split,
+            size=(width, height),
+            grayscale=channels == 1,
+            frames=model.sequence_length,
+        )
+        stream = StreamingCNNLSTM(model, precision=args.precision, products=args.products)
+        predicted, latency = stream_predictions(stream, arrays.images)
+    except (ModelError, ValueError) as error:  # DataError is a ValueError
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    table = predictions_table(
+        arrays.sample_ids,
+        predicted,
+        arrays.labels,
+        split=args.split,
+        latency_ms=latency,
+        metadata={"architecture": model.architecture, "precision": args.precision},
+    )
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    partial = args.out.with_name(args.out.name + ".partial")
+    pq.write_table(table, partial)
+    partial.replace(args.out)
+    print(
+        f"{args.out}: {len(predicted)} sequences, {args.precision} products in "
+        f"{args.products}, last-frame latency median {np.median(latency):.1f} ms"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
