@@ -292,3 +292,14 @@ def test_a_match_that_lands_on_the_right_views_boom_is_flagged():
     hit = matches_in_mask(disparity, right_mask)
     assert hit[1:, 15:18].all() and hit[1:].sum() == 9  # left column c matches right c − 10
     assert not hit[0].any()  # no disparity, no match
+
+
+def test_model_downsampling_keeps_both_faces_of_a_thin_wing():
+    from stereo_lightning.classical.icp import downsample
+
+    cloud = receiver_cloud(8000)
+    coarse = downsample(cloud, 0.5)
+    assert len(coarse.points) < len(cloud.points) / 2
+    # The wing's upper and lower skins share voxels; the normal octant keeps them apart.
+    assert (coarse.normals[:, 2] > 0.9).any() and (coarse.normals[:, 2] < -0.9).any()
+    assert downsample(cloud, 0.0) is cloud

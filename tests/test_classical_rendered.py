@@ -5,8 +5,10 @@ on 40 pairs of cnn-12-20-bg-rot-small (17–20 m mostly) the baseline's median e
 and its RMSE 23 cm, with single misfits near 1 m where only the fuselage and tails gave
 matches (plain grey wings against the ground give SGBM nothing). At 320 px one pixel of
 disparity is 0.9–1.1 m of depth at 17–19 m, where these three fixed-seed pairs lie (measured
-errors 0.14, 0.28 and 0.42 m, RMSE 0.30 m): 0.6 m per pair (about half a pixel) and an RMSE
-under 0.4 m leave room for another OpenCV build and still fail a fit in a wrong basin (1–2 m).
+errors 0.14, 0.28 and 0.42 m, RMSE 0.30 m, with the old 5-px SGBM block; 0.23, 0.14 and 0.18 m,
+RMSE 0.18 m, with the 3-px block and the accelerated ICP): 0.35 m per pair and an RMSE under
+0.25 m leave room for another OpenCV build, and fail both the old error level and a fit in a
+wrong basin (0.5–2 m).
 """
 
 import numpy as np
@@ -18,8 +20,8 @@ from stereo_lightning.studio.manifest import read_manifest
 
 from conftest import run_python
 
-PER_PAIR_TOLERANCE_M = 0.6
-RMSE_TOLERANCE_M = 0.4
+PER_PAIR_TOLERANCE_M = 0.35
+RMSE_TOLERANCE_M = 0.25
 
 
 @pytest.mark.slow

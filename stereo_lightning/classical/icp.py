@@ -28,6 +28,9 @@ class ICPParams:
     tolerance_m: float = 5e-4  # stop when the translation moves less than this…
     tolerance_rad: float = 5e-5  # …and the rotation turns less than this
     visibility_rounds: int = 2  # re-select the camera-facing model surfaces at most this often
+    max_acceleration: float = 16.0  # Besl–McKay: at most this multiple of the plain step…
+    alignment_cosine: float = 0.9  # …while successive steps are this well aligned
+    radius_m: float = 5.0  # a radian of rotation weighs like this many metres in that test
 
     def __post_init__(self):
         if not 0 < self.trim <= 1:
@@ -139,6 +142,7 @@ def line_of_sight_search(
     model_sample: int = 8000,
     seed: int = 0,
     keep: int = 3,
+    separation_m: float = 1.0,
 ) -> list[np.ndarray]:
     """Start from several depths along the line of sight and keep the best trimmed fit.
 
@@ -179,11 +183,28 @@ def line_of_sight_search(
     settled.sort(key=lambda pair: pair[0])
     starts: list[np.ndarray] = []
     for _, candidate in settled:
-        if all(np.linalg.norm(candidate - other) > 1.0 for other in starts):
+        if all(np.linalg.norm(candidate - other) > separation_m for other in starts):
             starts.append(candidate)
         if len(starts) == keep:
             break
     return starts
+
+
+def _rotation_power(rotation: np.ndarray, power: float) -> np.ndarray:
+    """R^power: the same axis, the angle scaled (Rodrigues)."""
+    angle = np.arccos(np.clip((np.trace(rotation) - 1) / 2, -1.0, 1.0))
+    if angle < 1e-12:
+        return np.eye(3)
+    axis = np.array(
+        [
+            rotation[2, 1] - rotation[1, 2],
+            rotation[0, 2] - rotation[2, 0],
+            rotation[1, 0] - rotation[0, 1],
+        ]
+    ) / (2 * np.sin(angle))
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    theta = power * angle
+    return np.eye(3) + np.sin(theta) * k + (1 - np.cos(theta)) * (k @ k)
 
 
 def icp(
@@ -195,7 +216,15 @@ def icp(
     initial_rotation: np.ndarray | None = None,
     rig: StereoRig | None = None,
 ) -> ICPResult:
-    """Align the model onto the sensed cloud; the result maps body → world."""
+    """Align the model onto the sensed cloud; the result maps body → world.
+
+    Point-to-point ICP converges linearly, and slowly where the cloud constrains a direction
+    weakly: a receiver seen nose-on is one-sided and most of its surfaces run along the line
+    of sight, so plain ICP creeps in depth a few centimetres an iteration and stops half a
+    metre short. Besl and McKay's remedy (their ICP paper, 1992, "accelerated ICP"): while
+    successive steps point the same way, take a multiple of the step (doubling, at most
+    ``params.max_acceleration``), and fall back to the plain step when the trimmed RMS rises.
+    """
     if len(sensed) < 3:
         raise ValueError(f"ICP needs at least 3 sensed points, got {len(sensed)}")
     rotation = np.eye(3) if initial_rotation is None else np.asarray(initial_rotation, float)
@@ -211,20 +240,63 @@ def icp(
         selection = seen
         model_points = model.points[seen]
         tree = cKDTree(model_points)
+        factor, previous = 1.0, None  # acceleration; (rms, pose, plain step, direction) before
         for _ in range(params.max_iterations):
             iterations += 1
             body = (sensed - translation) @ rotation  # sensed points in the body frame
             distance, index = tree.query(body, workers=1)
             kept = np.argpartition(distance, keep_count - 1)[:keep_count]
             rms = float(np.sqrt(np.mean(distance[kept] ** 2)))
-            step_rotation, step_translation = rigid_fit(model_points[index[kept]], body[kept])
-            # body ≈ R_s·m + t_s, so world = R·(R_s·m + t_s) + t.
-            translation = rotation @ step_translation + translation
-            rotation = rotation @ step_rotation
+            if previous is not None and factor > 1 and rms > previous[0]:
+                # The extrapolated step overshot: back to the last pose, take its plain step.
+                rms, rotation, translation, step_rotation, step_translation, _ = previous
+                factor, direction = 1.0, None
+            else:
+                step_rotation, step_translation = rigid_fit(model_points[index[kept]], body[kept])
+                direction = np.concatenate(
+                    [rotation @ step_translation, params.radius_m * _rotation_vector(step_rotation)]
+                )
+                if previous is not None and previous[5] is not None:
+                    cosine = (
+                        direction
+                        @ previous[5]
+                        / (np.linalg.norm(direction) * np.linalg.norm(previous[5]) + 1e-300)
+                    )
+                    aligned = cosine > params.alignment_cosine
+                    factor = min(2 * factor, params.max_acceleration) if aligned else 1.0
+                previous = (rms, rotation, translation, step_rotation, step_translation, direction)
             angle = np.arccos(np.clip((np.trace(step_rotation) - 1) / 2, -1.0, 1.0))
             if (
                 np.linalg.norm(step_translation) < params.tolerance_m
                 and angle < params.tolerance_rad
             ):
                 break
+            # body ≈ R_s·m + t_s, so world = R·(R_s·m + t_s) + t.
+            translation = rotation @ (factor * step_translation) + translation
+            rotation = rotation @ _rotation_power(step_rotation, factor)
     return ICPResult(rotation, translation, iterations, rms, keep_count)
+
+
+def _rotation_vector(rotation: np.ndarray) -> np.ndarray:
+    angle = np.arccos(np.clip((np.trace(rotation) - 1) / 2, -1.0, 1.0))
+    if angle < 1e-12:
+        return np.zeros(3)
+    axis = np.array(
+        [
+            rotation[2, 1] - rotation[1, 2],
+            rotation[0, 2] - rotation[2, 0],
+            rotation[1, 0] - rotation[0, 1],
+        ]
+    ) / (2 * np.sin(angle))
+    return angle * axis
+
+
+def downsample(model: ModelCloud, voxel_m: float) -> ModelCloud:
+    """One model point per voxel of ``voxel_m`` and normal octant (so both faces of a thin
+    wing survive): ICP's cost follows the model's size, its accuracy the voxel far less."""
+    if voxel_m <= 0:
+        return model
+    key = np.hstack([np.floor(model.points / voxel_m), model.normals > 0]).astype(np.int64)
+    _, index = np.unique(key, axis=0, return_index=True)
+    index.sort()
+    return ModelCloud(model.points[index], model.normals[index])

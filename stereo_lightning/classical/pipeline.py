@@ -18,6 +18,7 @@ from stereo_lightning.classical.icp import (
     ICPParams,
     ICPResult,
     centroid_guess,
+    downsample,
     icp,
     line_of_sight_search,
 )
@@ -83,6 +84,8 @@ class Estimate:
 
 
 class ClassicalEstimator:
+    model_voxel_m = 0.2
+
     def __init__(
         self,
         rig: StereoRig,
@@ -95,7 +98,10 @@ class ClassicalEstimator:
         """``boom_masks``: the (left, right) pixels a static boom covers (``boom.boom_mask``)."""
         if boom_masks is not None and any(m.shape != (rig.height, rig.width) for m in boom_masks):
             raise ValueError("the boom masks must have the rig's image size")
-        self.rig, self.model = rig, model
+        self.rig = rig
+        # ICP's cost follows the model's size: one point per 20-cm voxel (8.6k of the 30k) was
+        # measured as accurate (19.6 against 20.4 cm at 10 cm) and 12 % faster.
+        self.model = downsample(model, self.model_voxel_m)
         self.sgbm = sgbm or SGBMParams()
         self.cloud = cloud or CloudParams()
         self.icp_params = icp_params or ICPParams()
