@@ -3,6 +3,10 @@
     .venv/bin/python scripts/bench_latency.py [--out benchmarks.json] [--threads 1,2]
         [--iterations 50] [--cnns small,medium,large,yolo,yolo_strided] [--skip-stream]
 
+Also records the machine's ceilings (``machine_sgemm_t<n>_gflops``,
+``machine_matvec_t<n>_gbytes_per_s``) and the work per frame they bound
+(``cnn_yolo_folded_gflop_per_frame``, ``cnn_lstm_head_recurrent_mbytes_per_frame``).
+
 Prints one JSON record per figure ({name, value, unit, command, date, machine}) and merges
 them into --out. Weights are random (latency does not depend on their values). Each figure is
 the median (and the 95th percentile) over --iterations timed calls after warm-up; the machine
@@ -133,6 +137,35 @@ def bench_cnns(names: list[str], iterations: int, thread_counts: list[int]) -> l
     return records
 
 
+def bench_machine(thread_counts: list[int]) -> list[dict]:
+    """The two ceilings the latency targets meet: dense fp32 GEMM throughput (a 2048³ matrix
+    product, about the best any convolution can do) and memory bandwidth (one fp32
+    8192×2048 matrix-vector product, the LSTM head's operation), beside the work per frame
+    (the folded YOLO CNN's FLOPs, the head's recurrent weights)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    records = []
+    a, b = torch.randn(2048, 2048), torch.randn(2048, 2048)
+    weight, vector = torch.randn(8192, 2048), torch.randn(2048)
+    for threads in thread_counts:
+        torch.set_num_threads(threads)
+        gemm = timings(lambda: a @ b, 10)
+        flops = 2 * 2048**3 / (statistics.median(gemm.wall) / 1e3)
+        records.append(record(f"machine_sgemm_t{threads}_gflops", flops / 1e9, "GFLOP/s"))
+        matvec = timings(lambda: torch.mv(weight, vector), 30)
+        bandwidth = weight.numel() * 4 / (statistics.median(matvec.wall) / 1e3)
+        records.append(record(f"machine_matvec_t{threads}_gbytes_per_s", bandwidth / 1e9, "GB/s"))
+    cnn = inference_cnn(build_cnn("yolo"))
+    with FlopCounterMode(display=False) as counter, torch.inference_mode():
+        cnn(random_image(cnn)[None])
+    records.append(
+        record("cnn_yolo_folded_gflop_per_frame", counter.get_total_flops() / 1e9, "GFLOP")
+    )
+    head_bytes = 3 * 4 * 2048 * 2048 * 4  # three 8192×2048 fp32 W_hh, read once per frame
+    records.append(record("cnn_lstm_head_recurrent_mbytes_per_frame", head_bytes / 1e6, "MB"))
+    return records
+
+
 def random_cnn_lstm(cnn_name: str) -> CNNLSTM:
     """A full-size CNN-LSTM with random weights, without the ~20 s orthogonal init."""
     with torch.device("meta"):
@@ -218,7 +251,8 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
-    records = bench_cnns(names, args.iterations, thread_counts)
+    records = bench_machine(thread_counts)
+    records += bench_cnns(names, args.iterations, thread_counts)
     if not args.skip_stream:
         records += bench_stream(args.iterations, thread_counts)
     # Other work on the same cores inflates medians and p95s: record how busy they were.

@@ -25,6 +25,7 @@ def checkpoint(tmp_path_factory):
     model = build_cnn_lstm("tiny", "full_train", hidden=32).eval()
     with torch.no_grad():
         model.cnn.regressor[-1].bias.copy_(torch.tensor([15.0, 2.0, -1.0]))
+    model.head.output_scaling.set_statistics([16.0, 0.5, -1.0], [2.5, 5.0, 3.5])
     path = tmp_path_factory.mktemp("ckpt") / "cnn_lstm.ckpt"
     state = {f"model.{k}": v for k, v in model.state_dict().items()}
     torch.save({"state_dict": state}, path)

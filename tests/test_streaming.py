@@ -27,6 +27,10 @@ def model():
         model.cnn.regressor[-1].weight.mul_(30.0)  # frame-to-frame variation of ~0.1–1 m
         for branch in model.head.axes.values():
             branch.readout.weight.mul_(20.0)
+    # Trained networks end in their targets' de-standardisation: the stream must apply it too.
+    # Outputs stay of realistic size: the CNN's bias above becomes the scaling's mean.
+    model.cnn.output_scaling.set_statistics([0.0, 0.0, 0.0], [1.5, 1.2, 1.1])
+    model.head.output_scaling.set_statistics([1.0, 0.5, -1.0], [0.8, 0.6, 0.7])
     return model
 
 

@@ -7,6 +7,7 @@ from lightning.pytorch import Trainer
 from lightning.pytorch.callbacks import ModelCheckpoint
 
 from stereo_lightning.data.datamodules import StereoPairDataModule, StereoSequenceDataModule
+from stereo_lightning.models import load_model
 from stereo_lightning.models.errors import ArchitectureMismatch, InputSizeMismatch, ModelError
 from stereo_lightning.tasks import PositionRegressionTask, SequenceRegressionTask
 from stereo_lightning.tasks.callbacks import EpochEarlyStopping
@@ -76,6 +77,57 @@ def test_tiny_cnn_overfits_a_few_samples(pairs, tmp_path):
     assert after < mean_predictor / 4, (mean_predictor, after)
 
 
+def test_tiny_cnn_learns_at_the_demo_learning_rate(pairs, tmp_path):
+    # Adam at lr 1e-3 moves each weight ~1e-3 a step: without target standardisation the
+    # output (~0 at init) crawls toward targets of ~16 m and stays worse than the mean.
+    torch.manual_seed(0)
+    datamodule = StereoPairDataModule(str(pairs), size=SIZE, batch_size=4, val_split="train")
+    task = PositionRegressionTask(arch="tiny", input_size=SIZE, lr=1e-3, plot_residuals=False)
+    trainer = _trainer(tmp_path, max_epochs=30, check_val_every_n_epoch=1000)
+    trainer.fit(task, datamodule)
+    after = trainer.validate(task, datamodule, verbose=False)[0]["val_rmse"]
+    labels = datamodule.datasets["train"].labels
+    mean_predictor = np.sqrt(((labels - labels.mean(0)) ** 2).sum(1).mean())
+    assert after < mean_predictor / 2, (mean_predictor, after)
+
+
+def test_targets_are_standardised_with_the_train_split_and_outputs_stay_in_metres(pairs, tmp_path):
+    datamodule = StereoPairDataModule(str(pairs), size=SIZE, batch_size=4)
+    task = _tiny()
+    assert task.target_scaling.is_identity
+    _trainer(tmp_path, fast_dev_run=1).fit(task, datamodule)
+    train = datamodule.datasets["train"].labels
+    val = datamodule.datasets["val"].labels
+    scaling = task.model.output_scaling  # inside the network: every consumer gets metres
+    np.testing.assert_allclose(scaling.mean.numpy(), train.mean(0), rtol=1e-5)
+    np.testing.assert_allclose(scaling.std.numpy(), train.std(0), rtol=1e-5)
+    assert not np.allclose(scaling.mean.numpy(), val.mean(0), rtol=1e-3)
+    # A barely trained network predicts about the train mean, in metres.
+    predicted = _predictions(task, datamodule)
+    assert np.all(np.abs(predicted - train.mean(0)) < 3 * train.std(0)), predicted
+    # The statistics are buffers: no parameter more, and never re-set by a later fit.
+    assert all("output_scaling" not in name for name, _ in task.named_parameters())
+    other = write_fake_dataset(tmp_path / "other", name="other", splits={"train": 4, "val": 2})
+    _trainer(tmp_path, fast_dev_run=1).fit(task, StereoPairDataModule(str(other), size=SIZE))
+    np.testing.assert_allclose(scaling.mean.numpy(), train.mean(0), rtol=1e-5)
+
+
+def test_checkpoints_from_before_the_scaling_load_as_metres(pairs, tmp_path):
+    path, task = _cnn_checkpoint(tmp_path / "cnn.ckpt")
+    stored = torch.load(path, weights_only=False)
+    stored["state_dict"] = {
+        k: v for k, v in stored["state_dict"].items() if "output_scaling" not in k
+    }
+    torch.save(stored, path)
+    reloaded = PositionRegressionTask.load_from_checkpoint(path)
+    assert reloaded.target_scaling.is_identity
+    network = load_model(path)
+    assert network.output_scaling.is_identity
+    images = torch.rand(2, 3, SIZE[1], SIZE[0])
+    with torch.no_grad():
+        torch.testing.assert_close(network(images), task.eval()(images))
+
+
 def test_checkpoint_reloads_to_the_same_predictions_and_architecture(pairs, tmp_path):
     datamodule = StereoPairDataModule(str(pairs), size=SIZE, batch_size=4)
     task = _tiny()
@@ -86,6 +138,8 @@ def test_checkpoint_reloads_to_the_same_predictions_and_architecture(pairs, tmp_
     stored = torch.load(path, weights_only=False)
     assert stored["hyper_parameters"]["arch"] == "tiny"
     reloaded = PositionRegressionTask.load_from_checkpoint(path)
+    torch.testing.assert_close(reloaded.target_scaling.std, task.target_scaling.std)
+    assert not reloaded.target_scaling.is_identity
     np.testing.assert_array_equal(
         _predictions(reloaded, datamodule), _predictions(task, datamodule)
     )
@@ -120,6 +174,30 @@ def test_transfer_starts_from_the_cnn_checkpoint_and_static_freezes_it(sequences
         torch.testing.assert_close(task.model.cnn.state_dict()[name], tensor)
     head = task.model.head.axes["x"].readout.weight
     assert head.requires_grad and not next(task.model.cnn.parameters()).requires_grad
+
+
+def test_transfer_keeps_the_cnns_scaling_and_standardises_the_head_on_the_sequences(
+    sequences, tmp_path
+):
+    cnn_task = PositionRegressionTask(arch="tiny", input_size=SIZE)
+    cnn_task.target_scaling.set_statistics([16.0, 0.2, 1.1], [2.4, 6.2, 4.9])
+    trainer = _trainer(tmp_path, max_epochs=0)
+    trainer.strategy.connect(cnn_task)
+    trainer.save_checkpoint(tmp_path / "cnn.ckpt")
+    task = SequenceRegressionTask(
+        cnn_arch="tiny", variant="transfer-train", cnn_checkpoint=str(tmp_path / "cnn.ckpt"),
+        input_size=SIZE, hidden=8,
+    )  # fmt: skip
+    datamodule = StereoSequenceDataModule(str(sequences), size=SIZE, batch_size=3)
+    _trainer(tmp_path, fast_dev_run=1).fit(task, datamodule)
+    # The CNN still hands the head metres, as it did in its own task...
+    torch.testing.assert_close(task.model.cnn.output_scaling.std, cnn_task.target_scaling.std)
+    torch.testing.assert_close(task.model.cnn.output_scaling.mean, cnn_task.target_scaling.mean)
+    # ... and the head regresses the sequences' own standardised targets.
+    labels = datamodule.datasets["train"].labels
+    np.testing.assert_allclose(task.target_scaling.mean.numpy(), labels.mean(0), rtol=1e-5)
+    np.testing.assert_allclose(task.target_scaling.std.numpy(), labels.std(0), rtol=1e-5)
+    assert task.target_scaling is task.model.head.output_scaling
 
 
 def test_transfer_refuses_a_cnn_checkpoint_of_another_size_or_architecture(tmp_path):

@@ -156,6 +156,14 @@ class BaseDataModule(LightningDataModule):
             workers=self.decode_workers,
         )
 
+    def target_statistics(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per-axis mean and standard deviation (metres, float64) of the train split's
+        targets: what a task standardises its targets with. Only the train split is read, so
+        validation and test data never shape the model."""
+        from stereo_lightning.models.scaling import target_statistics
+
+        return target_statistics(self.arrays(self.train_split).labels)
+
     def splits_for(self, stage: str | None) -> list[str]:
         if stage in ("fit", TrainerFn.FITTING):
             return [self.train_split, self.val_split]

@@ -10,7 +10,7 @@ T − 1 windows still open and their recurrent pre-activations W_hh·h, already 
                   gates = W_hh·h (kept) + w_ih·x_t + b     for the T − 1 open windows
                   gates = w_ih·x_t + b                      for the window opening now
                   (a zero state needs no W_hh·h: the first step is element-wise only)
-                  → the closing window's h → Dense(1) per axis → Dense(3→3) → (x, y, z)
+                  → the closing window's h → Dense(1) per axis → Dense(3→3) → metres
     prepare():    W_hh·h for the T − 1 windows that stay open, per axis, as one product
                   of each 8192×2048 matrix with all T − 1 vectors, so the matrix is read
                   from memory once per frame instead of T − 1 times.
@@ -90,6 +90,7 @@ class StreamingCNNLSTM:
             self.readout_bias = torch.cat([b.readout.bias for b in branches])  # (3,)
             self.mix_weight = model.head.mix.weight.detach().clone()
             self.mix_bias = model.head.mix.bias.detach().clone()
+            self.output_scaling = model.head.output_scaling  # standardised units → metres
         # With overlap, prepare() runs on a worker thread as soon as push() has answered, so
         # on two cores the next frame's CNN pass and the recurrent products run side by side
         # (torch releases the GIL in both).
@@ -173,7 +174,7 @@ class StreamingCNNLSTM:
 
     def _readout(self, final_hidden: torch.Tensor) -> torch.Tensor:
         per_axis = (self.readout_weight * final_hidden).sum(-1) + self.readout_bias
-        return torch.addmv(self.mix_bias, self.mix_weight, per_axis)
+        return self.output_scaling(torch.addmv(self.mix_bias, self.mix_weight, per_axis)[None])[0]
 
     def _advance(self, position: torch.Tensor) -> np.ndarray | None:
         self.prepare()

@@ -3,7 +3,9 @@
 Every network is built from a declarative spec: a list of layers, then the dense widths. The
 thesis's Keras summaries are the source; the layer tables below are those summaries, so a reader
 can check one against the other line by line. All activations are LeakyReLU except after the
-last linear layer (3 outputs: x, y, z in metres).
+last linear layer (3 outputs: x, y, z), which is followed by a fixed de-standardisation
+(``output_scaling``, buffers; see stereo_lightning.models.scaling): the layers regress
+standardised targets and the network's output is in metres.
 
 Two Keras habits are kept on purpose, because the thesis trained with them:
 - LeakyReLU's negative slope is Keras's default, 0.3 (PyTorch's default is 0.01);
@@ -23,6 +25,7 @@ import torch
 from torch import nn
 
 from stereo_lightning.models.errors import InputSizeMismatch, ModelError
+from stereo_lightning.models.scaling import TargetScaling
 from stereo_lightning.models.tagging import attach_architecture_tag
 
 KERAS_LEAKY_SLOPE = 0.3
@@ -173,9 +176,10 @@ def tiny_spec(input_size: tuple[int, int, int] = TINY_DEFAULT_INPUT) -> CNNSpec:
 
 
 class StereoCNN(nn.Module):
-    """Difference image (N, C, H, W) → position (N, 3). The input size is fixed by the dense
-    layer and checked in forward, so a mis-sized image fails with one line, not a matmul error.
-    """
+    """Difference image (N, C, H, W) → position (N, 3) in metres. The input size is fixed by the
+    dense layer and checked in forward, so a mis-sized image fails with one line, not a matmul
+    error. ``output_scaling`` holds the training targets' per-axis mean and std (buffers, set by
+    the task before training; the identity in a fresh network)."""
 
     def __init__(self, spec: CNNSpec, negative_slope: float = KERAS_LEAKY_SLOPE):
         super().__init__()
@@ -189,6 +193,7 @@ class StereoCNN(nn.Module):
             regressor += [nn.Linear(width_in, width_out), nn.LeakyReLU(negative_slope)]
         regressor.append(nn.Linear(widths[-1], spec.outputs))
         self.regressor = nn.Sequential(*regressor)
+        self.output_scaling = TargetScaling(spec.outputs)
         keras_init_(self)
         attach_architecture_tag(self, self.architecture)
 
@@ -207,7 +212,7 @@ class StereoCNN(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         self.check_input(x)
-        return self.regressor(self.features(x))
+        return self.output_scaling(self.regressor(self.features(x)))
 
 
 def _feature_layers(spec: CNNSpec, negative_slope: float) -> list[nn.Module]:

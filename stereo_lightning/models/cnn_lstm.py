@@ -4,7 +4,10 @@ The CNN turns each of the 4 difference images into (x, y, z); each axis then has
 (one layer, 2,048 hidden units, input size 1) over that axis's 4 values, followed by Dense(1);
 the three outputs are concatenated and pass a Dense(3→3). The label is the position in the
 last frame. The thesis does not show an activation after the Dense(1)s or the Dense(3→3), and
-a regression output needs none, so both are linear.
+a regression output needs none, so both are linear. Like the CNN, the head ends in a fixed
+de-standardisation (``head.output_scaling``, buffers): the Dense(3→3) regresses standardised
+targets, the head's output is in metres. The CNN keeps its own scaling, so it hands the LSTMs
+per-frame positions in metres, as it did when it was trained on its own.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from torch import nn
 from stereo_lightning.models.cnn import StereoCNN, keras_init_
 from stereo_lightning.models.errors import InputSizeMismatch
 from stereo_lightning.models.recurrent import KerasLSTM
+from stereo_lightning.models.scaling import TargetScaling
 from stereo_lightning.models.tagging import attach_architecture_tag
 
 AXES = ("x", "y", "z")
@@ -35,20 +39,22 @@ class AxisBranch(nn.Module):
 
 
 class AxisLSTMHead(nn.Module):
-    """(B, T, 3) per-frame positions → (B, 3) position in the last frame."""
+    """(B, T, 3) per-frame positions → (B, 3) position in the last frame, in metres:
+    ``output_scaling(mix(readouts))``."""
 
     def __init__(self, hidden_size: int = THESIS_HIDDEN):
         super().__init__()
         self.hidden_size = hidden_size
         self.axes = nn.ModuleDict({axis: AxisBranch(hidden_size) for axis in AXES})
         self.mix = nn.Linear(len(AXES), len(AXES))
+        self.output_scaling = TargetScaling(len(AXES))
         keras_init_(self)  # the Dense layers; each LSTM initialises itself
 
     def forward(self, per_frame: torch.Tensor) -> torch.Tensor:
         per_axis = [
             branch(per_frame[:, :, i : i + 1]) for i, branch in enumerate(self.axes.values())
         ]
-        return self.mix(torch.cat(per_axis, dim=-1))
+        return self.output_scaling(self.mix(torch.cat(per_axis, dim=-1)))
 
 
 class CNNLSTM(nn.Module):

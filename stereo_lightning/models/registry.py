@@ -34,6 +34,7 @@ from stereo_lightning.models.cnn import (
 )
 from stereo_lightning.models.cnn_lstm import CNNLSTM, THESIS_HIDDEN, THESIS_SEQUENCE_LENGTH
 from stereo_lightning.models.errors import ArchitectureMismatch, ModelError, UnknownArchitecture
+from stereo_lightning.models.scaling import fill_missing_scaling
 from stereo_lightning.models.tagging import TAG_KEY, decode_tag, encode_tag
 
 CNN_NAMES = (*THESIS_SPECS, "tiny")
@@ -156,6 +157,8 @@ def _infer_untagged(state: Mapping[str, object]) -> str | None:
     prefixes = {key[: -len(anchor)] for key in state if key.endswith(anchor)}
     for prefix in sorted(prefixes, key=len):
         shapes = _shapes_under(state, prefix)
+        # Parameters only: the scaling buffers are there in new weights, absent in old ones.
+        shapes = {k: v for k, v in shapes.items() if not k.startswith("output_scaling.")}
         for spec in THESIS_SPECS.values():
             with torch.device("meta"):
                 expected = {k: tuple(v.shape) for k, v in StereoCNN(spec).named_parameters()}
@@ -200,6 +203,7 @@ def load_weights(module: StereoCNN | CNNLSTM, source: StateSource, assign: bool 
         own[TAG_KEY] = encode_tag(_infer_untagged(own) or "unknown")
         if isinstance(module, CNNLSTM) and f"cnn.{TAG_KEY}" not in own:
             own[f"cnn.{TAG_KEY}"] = encode_tag(module.cnn.architecture)
+    fill_missing_scaling(module, own)  # weights from before the target scaling: metres
     # The tag is checked before any tensor is copied: a mismatch leaves the module untouched.
     module.load_state_dict(own, strict=True, assign=assign)
 

@@ -1,9 +1,17 @@
 """BaseTask: the training behaviour shared by every position-regression task.
 
 A task owns one network as the attribute ``model`` (a pure nn.Module from
-stereo_lightning.models), an MSE loss on (x, y, z) in metres, and the SPEC §6 metrics per epoch
-with train_/val_/test_ prefixes. Validation and test also draw residual plots (error against
-true value, per axis: thesis figs 10 and 17–20) into TensorBoard and as PNGs in the run folder.
+stereo_lightning.models), an MSE loss on standardised (x, y, z), and the SPEC §6 metrics per
+epoch with train_/val_/test_ prefixes. Validation and test also draw residual plots (error
+against true value, per axis: thesis figs 10 and 17–20) into TensorBoard and as PNGs in the run
+folder.
+
+Targets are standardised per axis with the mean and std of the train split's targets, which the
+task asks the DataModule for (``target_statistics()``) when fitting starts. They are stored in
+the network itself (its ``output_scaling`` buffers, stereo_lightning.models.scaling), whose
+output stays in metres: predictions, metrics, plots, checkpoints and exported networks are all
+in metres; only ``train_loss``/``val_loss`` are in standardised units (1 ≈ predicting the
+mean). Statistics already set (a trained network, a resumed run) are never replaced.
 
 The network's architecture tag (e.g. ``yolo@3x180x320``) is stored in every checkpoint; loading
 a checkpoint of another architecture or input size fails with one line before any tensor is
@@ -17,10 +25,12 @@ from pathlib import Path
 
 import torch
 from lightning.pytorch import LightningModule
+from lightning.pytorch.utilities import rank_zero_info, rank_zero_warn
 from torch import nn
 
 from stereo_lightning.metrics import position_metrics
 from stereo_lightning.models.errors import ArchitectureMismatch, InputSizeMismatch
+from stereo_lightning.models.scaling import TargetScaling, fill_missing_scaling
 
 ARCHITECTURE_KEY = "stereo_lightning_architecture"
 
@@ -51,6 +61,11 @@ class BaseTask(LightningModule, ABC):
     @property
     def architecture(self) -> str:
         return self.model.architecture
+
+    @property
+    def target_scaling(self) -> TargetScaling:
+        """The network's final de-standardisation, which the loss standardises with."""
+        return self.model.output_scaling
 
     def configure_losses(self) -> None:
         self.criterion = nn.MSELoss()
@@ -84,11 +99,33 @@ class BaseTask(LightningModule, ABC):
                 f"data gives {'x'.join(map(str, data_shape))} samples "
                 f"(data.size {list(size)}, {frames} frame(s)), the model takes {shown}"
             )
+        if stage in ("fit", "fitting"):
+            self.standardise_targets_from(datamodule)
+
+    def standardise_targets_from(self, datamodule) -> None:
+        """Set the target statistics from the DataModule's train split, unless the network
+        already holds some (a checkpoint's are restored after setup and win anyway)."""
+        scaling = self.target_scaling
+        if not scaling.is_identity:
+            return
+        if not hasattr(datamodule, "target_statistics"):
+            rank_zero_warn(
+                "the DataModule has no target_statistics(): targets are not standardised"
+            )
+            return
+        mean, std = datamodule.target_statistics()
+        scaling.set_statistics(mean, std)
+        shown = ", ".join(
+            f"{a} {m:.3f} ± {d:.3f}" for a, m, d in zip("xyz", mean, std, strict=True)
+        )
+        rank_zero_info(f"targets standardised with the train split's statistics (m): {shown}")
 
     # -- steps ---------------------------------------------------------------------------------
     def _predict_and_loss(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
-        predicted = self(batch["image"])
-        return predicted, self.criterion(predicted, batch["target"])
+        predicted = self(batch["image"])  # metres
+        scaling = self.target_scaling
+        loss = self.criterion(scaling.standardise(predicted), scaling.standardise(batch["target"]))
+        return predicted, loss
 
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         predicted, loss = self._predict_and_loss(batch)
@@ -182,3 +219,5 @@ class BaseTask(LightningModule, ABC):
                 f"the checkpoint holds {stored or 'an unknown architecture'}, "
                 f"this model is {self.architecture}"
             )
+        # Checkpoints from before the target scaling were trained in metres: the identity.
+        fill_missing_scaling(self.model, checkpoint.get("state_dict", {}), prefix="model.")

@@ -87,6 +87,12 @@ class SequenceRegressionTask(BaseTask):
         super().__init__()
 
     @property
+    def target_scaling(self):
+        """The head's de-standardisation; a transferred CNN keeps its own (it still hands the
+        head per-frame positions in metres)."""
+        return self.model.head.output_scaling
+
+    @property
     def input_shape(self) -> tuple[int, int, int, int]:
         width, height = self.hparams.input_size
         return (self.hparams.frames, 3, height, width)
