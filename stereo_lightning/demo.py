@@ -30,6 +30,8 @@ THESIS = {
     "yolo": ("YOLO-inspired CNN, 12–20 m bg, test", "3.56 cm; 12.4 ms per prediction"),
     "cnn_lstm": ("CNN-LSTM Transfer-train, 12–20 m, test", "1.43 cm; > 300 ms per prediction"),
     "classical": ("stereo block matching + ICP (other data)", "≈ 10 cm; ≈ 90 ms pipeline at 2K"),
+    "cnn_lstm_stream_fp32": ("CNN-LSTM inference with cached frames", "75 ms expected"),
+    "cnn_lstm_stream_int8": ("CNN-LSTM inference with cached frames", "75 ms expected"),
 }
 
 
@@ -117,6 +119,18 @@ def fit_svr(data: Path, s: Settings, timings: dict) -> Path:
     return predictions
 
 
+def stream(checkpoint: Path, data: Path, precision: str, s: Settings, timings: dict) -> Path:
+    """The CNN-LSTM through the streaming predictor at ``precision``, over the test split."""
+    predictions = s.out / "predictions" / f"cnn-lstm-stream-{precision}.parquet"
+    if not predictions.exists():
+        args = [PY, "-m", "stereo_lightning.inference.stream_predict", str(checkpoint)]
+        args += ["--data", str(data), "--split", "test", "--precision", precision]
+        args += ["--out", str(predictions)]
+        log = s.out / "logs" / f"stream-{precision}.log"
+        timings[f"stream {precision}"] = run(f"stream CNN-LSTM ({precision})", args, log)
+    return predictions
+
+
 def classical(data: Path, s: Settings, timings: dict) -> Path:
     predictions = s.out / "predictions" / "classical.parquet"
     if not predictions.exists():
@@ -168,6 +182,8 @@ def table_rows(reports: dict, latency: dict) -> list[list[str]]:
         "yolo": (PAIRS, "YOLO-inspired CNN"),
         "classical": (PAIRS, "SGBM + ICP"),
         "cnn_lstm": (SEQUENCES, "CNN-LSTM Transfer-train"),
+        "cnn_lstm_stream_fp32": (SEQUENCES, "CNN-LSTM streaming, fp32"),
+        "cnn_lstm_stream_int8": (SEQUENCES, "CNN-LSTM streaming, int8"),
     }.items():
         entry = next(m for m in reports[dataset]["models"] if m["label"] == label)
         o = entry["overall"]
@@ -225,9 +241,13 @@ the CNN-LSTM for {s.rnn_epochs} (the thesis: up to 100 with early stopping, on t
 test splits hold a few dozen samples, so these numbers carry wide error bars and say that the
 pipeline works end to end, not how good the models can get. Latency is batch 1 on this
 machine's CPU ({os.cpu_count()} cores): the CNN's and the streaming CNN-LSTM's per new frame from
-`scripts/bench_latency.py`, the SGBM + ICP pipeline's per pair as it ran. The thesis's numbers
-are for its own data; only the SGBM + ICP row here is measured on the same test split as the
-CNN.
+`scripts/bench_latency.py`, the SGBM + ICP pipeline's per pair as it ran. The two streaming
+rows are the trained CNN-LSTM run frame by frame (`stereo_lightning.inference.stream_predict`,
+one CNN pass per new frame, the open windows' LSTM states kept): at fp32 its answers are the
+batch model's, at int8 (8-bit recurrent weights) they show what the faster path costs in
+accuracy; their latency is the last frame's, recurrent products included, as they ran. The
+thesis's numbers are for its own data; only the SGBM + ICP row here is measured on the same
+test split as the CNN.
 
 Per-dataset reports with range bands, disparity-pixel errors and residual plots:
 {", ".join(f"[{n}]({n}/report.md)" for n in reports)}. Step times: {spent}.
@@ -282,12 +302,22 @@ def main(argv: list[str] | None = None) -> int:
         timings,
         extra=["--model.init_args.cnn_checkpoint", str(cnn_ckpt)],
     )
+    lstm_ckpt = newest("checkpoints/best_*.ckpt", newest("cnn-lstm/version_*", s.runs))
+    streamed = {p: stream(lstm_ckpt, sequences, p, s, timings) for p in ("fp32", "int8")}
     sgbm = classical(pairs, s, timings)
 
     reports = {
         SPHERE: evaluate(sphere, [("SVR", svr)], s),
         PAIRS: evaluate(pairs, [("YOLO-inspired CNN", yolo), ("SGBM + ICP", sgbm)], s),
-        SEQUENCES: evaluate(sequences, [("CNN-LSTM Transfer-train", lstm)], s),
+        SEQUENCES: evaluate(
+            sequences,
+            [
+                ("CNN-LSTM Transfer-train", lstm),
+                ("CNN-LSTM streaming, fp32", streamed["fp32"]),
+                ("CNN-LSTM streaming, int8", streamed["int8"]),
+            ],
+            s,
+        ),
     }
     table = write_report(reports, latencies(s), timings, s)
     print(f"\n{table}\n")

@@ -9,7 +9,14 @@ baseline.
 import numpy as np
 import pytest
 
-from stereo_lightning.classical.icp import ICPParams, centroid_guess, icp, rigid_fit, visible
+from stereo_lightning.classical.icp import (
+    ICPParams,
+    centroid_guess,
+    icp,
+    rigid_fit,
+    translation_search,
+    visible,
+)
 from stereo_lightning.classical.pipeline import (
     ClassicalEstimator,
     CloudParams,
@@ -212,6 +219,47 @@ def test_centroid_guess_lands_within_a_metre_on_a_clean_partial_view():
     viewpoint, position = np.array([0.0, 1.0, 0.0]), np.array([15.0, -2.0, 1.0])
     sensed = model.points[visible(model, np.eye(3), position, viewpoint)] + position
     assert np.linalg.norm(centroid_guess(sensed, model, viewpoint) - position) < 1.0
+
+
+def test_translation_search_recovers_a_start_metres_short_and_aside():
+    # The failure it exists for: stereo points crowd the textured front, so the centroid
+    # guess lands metres too near (and a metre or more aside); ICP from there locks short.
+    model = receiver_cloud(20_000, seed=1)
+    viewpoint, position = np.array([0.0, 1.0, 0.0]), np.array([17.0, 0.5, -1.0])
+    seen = visible(model, np.eye(3), position, viewpoint)
+    front = seen & (model.points[:, 0] < 0)  # the nose half only: the textured surfaces
+    sensed = model.points[front] + position
+    guess = position + np.array([-3.0, 1.0, 0.0])
+    _, best = translation_search(sensed, model, guess, viewpoint)[0]
+    assert np.linalg.norm(best - position) < 0.5  # a start in the right basin…
+    result = icp(sensed, model, best, viewpoint)
+    assert np.linalg.norm(result.translation - position) < 0.05  # …that ICP then settles
+
+
+def test_fixed_rotation_icp_keeps_the_attitude_and_finds_the_translation():
+    model = receiver_cloud(20_000, seed=1)
+    viewpoint, position = np.array([0.0, 1.0, 0.0]), np.array([16.0, -1.0, 0.5])
+    sensed = model.points[visible(model, np.eye(3), position, viewpoint)] + position
+    start = position + np.array([0.4, 0.3, -0.2])
+    result = icp(sensed, model, start, viewpoint, fixed_rotation=True)
+    np.testing.assert_array_equal(result.rotation, np.eye(3))
+    assert np.linalg.norm(result.translation - position) < 0.02
+
+
+def test_visibility_drops_model_points_behind_a_masked_occluder():
+    rig = StereoRig(320, 180, 90.0, 2.0)
+    model = receiver_cloud(20_000, seed=1)
+    position = np.array([16.0, 0.0, 0.0])
+    seen = visible(model, np.eye(3), position, rig.centre(LEFT), rig)
+    left = np.zeros((rig.height, rig.width), dtype=bool)
+    left[:, : rig.width // 2] = True  # the left half of the left image hidden
+    right = np.zeros_like(left)
+    masked = visible(model, np.eye(3), position, rig.centre(LEFT), rig, masks=(left, right))
+    assert masked.sum() < seen.sum() and not np.any(masked & ~seen)
+    pixels, _ = rig.project(model.points[masked] + position, LEFT)
+    assert np.all(pixels[:, 0] >= rig.width // 2)
+    everything = (np.ones_like(left), right)
+    assert not visible(model, np.eye(3), position, rig.centre(LEFT), rig, masks=everything).any()
 
 
 def test_visibility_keeps_the_near_side_and_drops_hidden_surfaces():

@@ -58,6 +58,7 @@ def test_a_pair_with_nothing_to_fit_is_failed_and_predicted_at_the_range_centre(
     table = pq.read_table(out).to_pylist()
     failed = [r for r in table if r["failed"]]
     assert [r["sample_id"] for r in failed] == [first["sample_id"]]
+    assert failed[0]["low_confidence"]  # a failed pair is never a confident one
     xs = [r["x"] for r in rows]
     assert failed[0]["x_pred"] == pytest.approx((min(xs) + max(xs)) / 2)
     assert (failed[0]["y_pred"], failed[0]["z_pred"]) == (0.0, 0.0)
@@ -87,3 +88,16 @@ def test_refuses_a_missing_image(dataset, tmp_path, capsys):
     assert main(["--data", str(dataset), "--out", str(out)]) == 2
     assert "unreadable image" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_the_rotation_limit_follows_the_cards_rotation_noise(dataset):
+    from stereo_lightning.classical.cli import build_estimator
+
+    card = json.loads((dataset / CARD_NAME).read_text())
+    xs = read_manifest(dataset).column("x").to_numpy()
+    card.setdefault("config", {}).setdefault("sampling", {})["rotation_noise_deg"] = 5.0
+    estimator, _ = build_estimator(dataset, card, xs)
+    assert estimator.max_rotation_deg == pytest.approx(np.sqrt(3) * 5.0 + 3.0)
+    card["config"]["sampling"]["rotation_noise_deg"] = 0.0
+    estimator, _ = build_estimator(dataset, card, xs)
+    assert estimator.max_rotation_deg == 0.0  # no noise: the attitude is fixed

@@ -6,7 +6,9 @@ and its RMSE 23 cm, with single misfits near 1 m where only the fuselage and tai
 matches (plain grey wings against the ground give SGBM nothing). At 320 px one pixel of
 disparity is 0.9–1.1 m of depth at 17–19 m, where these three fixed-seed pairs lie (measured
 errors 0.14, 0.28 and 0.42 m, RMSE 0.30 m, with the old 5-px SGBM block; 0.23, 0.14 and 0.18 m,
-RMSE 0.18 m, with the 3-px block and the accelerated ICP): 0.35 m per pair and an RMSE under
+RMSE 0.18 m, with the 3-px block and the accelerated ICP; 0.22, 0.13 and 0.16 m, RMSE 0.17 m,
+with the grid of translation-only starts, the 2000-point cloud and the attitude fixed, this
+set having no rotation noise): 0.35 m per pair and an RMSE under
 0.25 m leave room for another OpenCV build, and fail both the old error level and a fit in a
 wrong basin (0.5–2 m).
 """

@@ -5,10 +5,16 @@
 
 Writes the predictions Parquet in the training CLI's schema (``sample_id, split, x_pred,
 y_pred, z_pred, x_true, y_true, z_true``) plus ``latency_ms`` (the whole pipeline per pair),
-``sgbm_ms``, ``cloud_ms``, ``icp_ms``, ``sensed_points`` and ``failed``; and beside it
-``<name>.latency.json``, benchmark records (median and p95 of each stage). A pair with too
-few sensed points to fit is *failed*: its prediction is the centre of the dataset's range on
-the optical axis (what one knows without looking), so the RMSE counts it instead of hiding it.
+``sgbm_ms``, ``cloud_ms``, ``icp_ms``, ``sensed_points``, ``failed`` and ``low_confidence``;
+and beside it ``<name>.latency.json``, benchmark records (median and p95 of each stage). A
+pair with too few sensed points to fit is *failed*: its prediction is the centre of the
+dataset's range on the optical axis (what one knows without looking), so the RMSE counts it
+instead of hiding it. A pair is *low-confidence* when it failed, when fewer than
+``CloudParams.confident_points`` sensed points remain (the boom hides most of the receiver),
+or when the free ICP fit turned beyond the dataset's rotation noise (√3 × ``rotation_noise_deg``
++ 3°; its position is then the fixed-attitude fit's): its prediction is still written and
+counted in the RMSE; the flag says which rows to distrust. A dataset without rotation noise
+is fitted with the attitude fixed.
 
 The receiver's model cloud is ``<data>/receiver_points.npy``; when the dataset has none and
 its receiver is the procedural one, it is sampled from ``studio.aircraft`` and written there
@@ -128,7 +134,14 @@ def build_estimator(
         dilate = sgbm.block_size // 2 + 1  # SGBM smears a near edge's disparity a half-block
         masks = tuple(boom_mask(rig, side, dilate_px=dilate) for side in ("left", "right"))
     model = model_cloud_for(root, card)
-    return ClassicalEstimator(rig, model, sgbm, cloud, ICPParams(trim=trim), masks), with_boom
+    # The receiver turns by at most the noise about each axis (√3 × it in all); 3° of margin.
+    # Without rotation noise the attitude is known: 0 fixes it.
+    noise = float(card.get("config", {}).get("sampling", {}).get("rotation_noise_deg", 0.0))
+    max_rotation = np.sqrt(3) * noise + 3.0 if noise > 0 else 0.0
+    estimator = ClassicalEstimator(
+        rig, model, sgbm, cloud, ICPParams(trim=trim), masks, max_rotation_deg=max_rotation
+    )
+    return estimator, with_boom
 
 
 def _check_output(args) -> None:
@@ -161,16 +174,18 @@ def run(args) -> tuple[Path, int, int]:
     timings = {stage: np.empty(len(rows)) for stage in STAGES}
     sensed = np.zeros(len(rows), dtype=np.int64)
     failed = np.zeros(len(rows), dtype=bool)
+    low_confidence = np.zeros(len(rows), dtype=bool)
     for i, row in enumerate(rows):
         left, right = (_read_image(args.data / row[key]) for key in ("left_path", "right_path"))
         try:
             estimate = estimator.estimate(left, right)
         except NoReceiverError as error:
-            failed[i], predicted[i] = True, fallback
+            failed[i], low_confidence[i], predicted[i] = True, True, fallback
             for stage in STAGES:
                 timings[stage][i] = (error.timings_ms or {}).get(stage, np.nan)
             continue
         predicted[i], sensed[i] = estimate.position, estimate.sensed_points
+        low_confidence[i] = estimate.low_confidence
         for stage in STAGES:
             timings[stage][i] = estimate.timings_ms[stage]
     metadata = {
@@ -190,6 +205,7 @@ def run(args) -> tuple[Path, int, int]:
             **{stage: timings[stage] for stage in STAGES if stage != "total_ms"},
             "sensed_points": sensed,
             "failed": failed,
+            "low_confidence": low_confidence,
         },
     )
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -73,12 +73,15 @@ def visible(
     rig: StereoRig | None = None,
     cell_rad: float = 0.004,
     depth_tolerance_m: float = 0.3,
+    masks: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Which model points the viewpoint sees at the pose: facing it, and not hidden behind a
     nearer surface (a z-buffer over cells of ``cell_rad`` of view angle, a couple of pixels of
     the 320-px rig: coarse enough that every cell holds model points, fine enough to keep
     the tail behind the wing apart from the wing). With the rig, points outside either image
-    (a receiver cut by the frame's edge) are not seen either: stereo gives them no depth."""
+    (a receiver cut by the frame's edge) are not seen either: stereo gives them no depth; nor,
+    with ``masks`` (left, right: the pixels a static occluder covers, the boom), are points
+    that land on them in either image (the sensed cloud drops those pixels too)."""
     world = model.points @ rotation.T + translation
     rays = world - np.asarray(viewpoint)
     front = facing(model, rotation, translation, viewpoint) & (rays[:, 0] > 0)
@@ -99,24 +102,37 @@ def visible(
     nearest = np.full(cell.max() + 1, np.inf)
     np.minimum.at(nearest, cell, depth[front])
     seen[front] = depth[front] <= nearest[cell] + depth_tolerance_m
+    if masks is not None and rig is not None and seen.any():
+        index = np.flatnonzero(seen)
+        for side, mask in zip((LEFT, RIGHT), masks, strict=True):
+            pixels, _ = rig.project(world[index], side)
+            col = np.clip(np.floor(pixels[:, 0]).astype(np.int64), 0, rig.width - 1)
+            row = np.clip(np.floor(pixels[:, 1]).astype(np.int64), 0, rig.height - 1)
+            index = index[~mask[row, col]]
+        seen[:] = False
+        seen[index] = True
     return seen
 
 
 def centroid_guess(
-    sensed: np.ndarray, model: ModelCloud, viewpoint, rig: StereoRig | None = None
+    sensed: np.ndarray,
+    model: ModelCloud,
+    viewpoint,
+    rig: StereoRig | None = None,
+    masks: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Initial translation: move the centroid of the model surfaces the camera would see onto
     the sensed cloud's centroid (rotation: the receiver's nominal attitude, the identity).
 
     Only a start: stereo finds matches at edges and texture and none on large plain panels
     (the tops of the wings), so the sensed density follows the texture, not the area, and the
-    centroids can lie metres apart along the line of sight; ``line_of_sight_search`` follows.
+    centroids can lie metres apart along the line of sight; ``translation_search`` follows.
     The visible surfaces depend on where the model is, so the guess is refined twice.
     """
     centre = sensed.mean(axis=0)
     translation = centre
     for _ in range(2):
-        seen = visible(model, np.eye(3), translation, viewpoint, rig)
+        seen = visible(model, np.eye(3), translation, viewpoint, rig, masks=masks)
         # Sensed points are spread evenly in the image, so they weigh surfaces by their
         # projected area: weigh the model's the same way (by the cosine to the line of sight).
         rays = np.asarray(viewpoint) - (model.points + translation)
@@ -128,66 +144,70 @@ def centroid_guess(
     return translation
 
 
-def line_of_sight_search(
+def translation_search(
     sensed: np.ndarray,
     model: ModelCloud,
     translation: np.ndarray,
     viewpoint,
     rig: StereoRig | None = None,
-    span_m: float = 4.0,
-    step_m: float = 0.5,
-    refinements: int = 8,
+    masks: tuple[np.ndarray, np.ndarray] | None = None,
+    depth_offsets_m: tuple[float, ...] = (0.0, 1.5, 3.0, 4.5, 6.0),
+    lateral_offsets_m: tuple[float, ...] = (-1.5, 0.0, 1.5),
+    iterations: int = 10,
+    visibility_rounds: int = 1,
     trim: float = 0.8,
-    sample: int = 300,
-    model_sample: int = 8000,
+    sample: int = 200,
+    model_sample: int = 3000,
     seed: int = 0,
-    keep: int = 3,
-    separation_m: float = 1.0,
-) -> list[np.ndarray]:
-    """Start from several depths along the line of sight and keep the best trimmed fit.
+) -> list[tuple[float, np.ndarray]]:
+    """Translation-only ICP (the receiver's nominal attitude) from a grid of starts around
+    the guess; returns (score, translation) best first, scored by the trimmed mean
+    nearest-point distance.
 
-    A centroid guess is good across the line of sight but poor along it (which surfaces the
-    stereo matcher resolves shifts the sensed centroid in depth), and ICP on a receiver seen
-    nose-on slides into a wrong depth from a metre off. So: starts every ``step_m`` over
-    ±``span_m`` along the line of sight, each refined by a few rigid ICP steps on a
-    subsample (the fit's minimum is sharp, so a start must first settle across the line of
-    sight, and turn by the receiver's few degrees, before its score means anything), scored
-    by the trimmed mean nearest-point distance: a few dozen small queries. Returns the
-    ``keep`` best starts that settled at least a metre apart (the caller runs ICP from each).
+    The centroid guess lands short: stereo finds points where the texture is, crowded on the
+    nose, canopy and engines, while the model's visible surfaces include the plain wings, so
+    the guess falls 0–3 m (up to 5 m with the boom) too far forward along the receiver's own
+    axis (world +X at the nominal attitude, *not* the line of sight, which for a receiver
+    well below the camera dips 30°), and up to 1.6 m aside. ICP started in front of the
+    receiver locks into false fits; started up to ~4 m behind it, it comes forward onto the
+    true pose. So the starts lie behind the guess along +X (``depth_offsets_m``) and beside
+    it along Y (``lateral_offsets_m``). Rotation stays fixed: the receiver turns by a few
+    degrees at most, and three degrees of freedom settle in a few cheap iterations (a step
+    is a mean) on a subsample; the full ICP then starts from the best. Measured on 40 pairs
+    of cnn-12-20-bg-rot-small with a 1000-point sensed cloud: no pair left in a wrong basin
+    (RMSE 15.3 cm, against 14.8 cm for ICP started at the true pose; 19.6 cm with the
+    earlier depth-only search along the line of sight, 15.7 cm with this grid along it);
+    with the boom 53 cm (was 197; 134 along the line of sight). 200 sensed and 3000 model
+    points, 10 iterations: the search takes ~60 ms of CPU (300/4000/15: 14.9 cm, +60 ms).
     """
     rng = np.random.default_rng(seed)
     if len(sensed) > sample:
         sensed = sensed[rng.choice(len(sensed), sample, replace=False)]
-    direction = np.asarray(translation, dtype=float) - np.asarray(viewpoint)
-    direction /= np.linalg.norm(direction)
     if len(model.points) > model_sample:
         pick = rng.choice(len(model.points), model_sample, replace=False)
         model = ModelCloud(model.points[pick], model.normals[pick])
+    depth_axis, across = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
     kept_count = max(1, round(trim * len(sensed)))
     settled = []
-    for offset in np.arange(-span_m, span_m + step_m / 2, step_m):
-        candidate, rotation = translation + offset * direction, np.eye(3)
-        # What the camera sees (the frame's edges above all) depends on the depth: per start.
-        seen = visible(model, rotation, candidate, viewpoint, rig)
-        model_points = model.points[seen] if seen.sum() >= 3 else model.points
-        tree = cKDTree(model_points)
-        for _ in range(refinements + 1):
-            body = (sensed - candidate) @ rotation
-            distance, index = tree.query(body, workers=1)
-            kept = np.argpartition(distance, kept_count - 1)[:kept_count]
-            score = float(np.mean(distance[kept]))
-            step_rotation, step_translation = rigid_fit(model_points[index[kept]], body[kept])
-            candidate = rotation @ step_translation + candidate
-            rotation = rotation @ step_rotation
-        settled.append((score, candidate))
+    for depth in depth_offsets_m:
+        for lateral in lateral_offsets_m:
+            candidate = translation + depth * depth_axis + lateral * across
+            for _ in range(visibility_rounds):
+                seen = visible(model, np.eye(3), candidate, viewpoint, rig, masks=masks)
+                model_points = model.points[seen] if seen.sum() >= 3 else model.points
+                tree = cKDTree(model_points)
+                for _ in range(iterations + 1):
+                    distance, index = tree.query(sensed - candidate, workers=1)
+                    kept = np.argpartition(distance, kept_count - 1)[:kept_count]
+                    step = (sensed[kept] - candidate - model_points[index[kept]]).mean(axis=0)
+                    candidate = candidate + step
+                    if np.linalg.norm(step) < 1e-3:
+                        break
+            distance, _ = tree.query(sensed - candidate, workers=1)
+            score = float(np.mean(np.partition(distance, kept_count - 1)[:kept_count]))
+            settled.append((score, candidate))
     settled.sort(key=lambda pair: pair[0])
-    starts: list[np.ndarray] = []
-    for _, candidate in settled:
-        if all(np.linalg.norm(candidate - other) > separation_m for other in starts):
-            starts.append(candidate)
-        if len(starts) == keep:
-            break
-    return starts
+    return settled
 
 
 def _rotation_power(rotation: np.ndarray, power: float) -> np.ndarray:
@@ -215,6 +235,8 @@ def icp(
     params: ICPParams = ICPParams(),
     initial_rotation: np.ndarray | None = None,
     rig: StereoRig | None = None,
+    masks: tuple[np.ndarray, np.ndarray] | None = None,
+    fixed_rotation: bool = False,
 ) -> ICPResult:
     """Align the model onto the sensed cloud; the result maps body → world.
 
@@ -224,6 +246,7 @@ def icp(
     metre short. Besl and McKay's remedy (their ICP paper, 1992, "accelerated ICP"): while
     successive steps point the same way, take a multiple of the step (doubling, at most
     ``params.max_acceleration``), and fall back to the plain step when the trimmed RMS rises.
+    ``fixed_rotation``: translation only (the fallback when the free fit turns implausibly).
     """
     if len(sensed) < 3:
         raise ValueError(f"ICP needs at least 3 sensed points, got {len(sensed)}")
@@ -232,7 +255,7 @@ def icp(
     keep_count = max(3, round(params.trim * len(sensed)))
     iterations, rms, selection = 0, float("nan"), None
     for _ in range(params.visibility_rounds):
-        seen = visible(model, rotation, translation, viewpoint, rig)
+        seen = visible(model, rotation, translation, viewpoint, rig, masks=masks)
         if not seen.any():
             seen = np.ones(len(model.points), dtype=bool)
         if selection is not None and np.array_equal(seen, selection):
@@ -252,7 +275,13 @@ def icp(
                 rms, rotation, translation, step_rotation, step_translation, _ = previous
                 factor, direction = 1.0, None
             else:
-                step_rotation, step_translation = rigid_fit(model_points[index[kept]], body[kept])
+                if fixed_rotation:
+                    step_rotation = np.eye(3)
+                    step_translation = (body[kept] - model_points[index[kept]]).mean(axis=0)
+                else:
+                    step_rotation, step_translation = rigid_fit(
+                        model_points[index[kept]], body[kept]
+                    )
                 direction = np.concatenate(
                     [rotation @ step_translation, params.radius_m * _rotation_vector(step_rotation)]
                 )

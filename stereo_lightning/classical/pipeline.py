@@ -20,7 +20,7 @@ from stereo_lightning.classical.icp import (
     centroid_guess,
     downsample,
     icp,
-    line_of_sight_search,
+    translation_search,
 )
 from stereo_lightning.classical.stereo import (
     SGBMParams,
@@ -39,11 +39,14 @@ class CloudParams:
     """How the receiver's region is cut out of the disparity map."""
 
     far_m: float = 40.0  # drop farther points: the ground (hundreds of metres down) and sky
-    max_points: int = 1000  # subsample the sensed cloud to this many points (ICP cost)
+    # Subsample the sensed cloud to this many points (ICP cost): 2000 against 1000 was
+    # measured at 14.0 against 15.3 cm RMSE on 40 pairs, ICP 148 against 125 ms CPU.
+    max_points: int = 2000
     outlier_neighbours: int = 8  # statistical outlier removal: k nearest neighbours…
     outlier_sigmas: float = 2.5  # …drop points whose mean distance is this many σ above the mean
     max_radius_m: float = 13.0  # and points farther than this from the cloud's median
     min_points: int = 50  # fewer than this and there is no receiver to fit
+    confident_points: int = 300  # fewer than this (the boom hides most of it): low confidence
     min_gradient: float = 2.0  # grey levels per pixel along the row (see untextured_mask)
     seed: int = 0
 
@@ -81,6 +84,10 @@ class Estimate:
     sensed_points: int  # after cutting and outlier removal
     icp: ICPResult
     timings_ms: dict[str, float] = field(default_factory=dict)
+    rotation_deg: float = 0.0  # the fit's turn from the nominal attitude (before any fallback)
+    # Few sensed points, or a free fit turned beyond the dataset's rotation noise (then the
+    # position is the fixed-attitude fit's): the prediction is kept, flagged.
+    low_confidence: bool = False
 
 
 class ClassicalEstimator:
@@ -94,8 +101,12 @@ class ClassicalEstimator:
         cloud: CloudParams | None = None,
         icp_params: ICPParams | None = None,
         boom_masks: tuple[np.ndarray, np.ndarray] | None = None,
+        max_rotation_deg: float = 15.0,
     ):
-        """``boom_masks``: the (left, right) pixels a static boom covers (``boom.boom_mask``)."""
+        """``boom_masks``: the (left, right) pixels a static boom covers (``boom.boom_mask``);
+        ``max_rotation_deg``: the largest plausible turn from the nominal attitude (from the
+        dataset's rotation noise); a fit turned farther is replaced by a fixed-attitude fit,
+        and 0 fixes the attitude from the start (a dataset without rotation noise)."""
         if boom_masks is not None and any(m.shape != (rig.height, rig.width) for m in boom_masks):
             raise ValueError("the boom masks must have the rig's image size")
         self.rig = rig
@@ -106,6 +117,7 @@ class ClassicalEstimator:
         self.cloud = cloud or CloudParams()
         self.icp_params = icp_params or ICPParams()
         self.boom_masks = boom_masks
+        self.max_rotation_deg = float(max_rotation_deg)
         self.viewpoint = rig.centre(LEFT)  # the sensed cloud is the left camera's view
 
     def sensed_cloud(self, disparity: np.ndarray, left: np.ndarray) -> np.ndarray:
@@ -144,18 +156,24 @@ class ClassicalEstimator:
                 "total_ms": 1e3 * (after_cloud - start),
             }
             raise error
-        guess = centroid_guess(sensed, self.model, self.viewpoint, self.rig)
-        starts = line_of_sight_search(sensed, self.model, guess, self.viewpoint, self.rig)
-        # ICP from each of the best starts; the smallest trimmed RMS wins. (Ranking the starts
-        # by a short ICP instead was measured to pick a wrong basin: the right one can
-        # converge slowly along the line of sight.)
-        result = min(
-            (
-                icp(sensed, self.model, start, self.viewpoint, self.icp_params, rig=self.rig)
-                for start in starts
-            ),
-            key=lambda fit: fit.rms_m,
+        masks = self.boom_masks
+        guess = centroid_guess(sensed, self.model, self.viewpoint, self.rig, masks)
+        _, start_translation = translation_search(
+            sensed, self.model, guess, self.viewpoint, self.rig, masks
+        )[0]
+        fit = dict(viewpoint=self.viewpoint, params=self.icp_params, rig=self.rig, masks=masks)
+        # A receiver rendered at its nominal attitude (no rotation noise) is fitted with the
+        # attitude fixed: three degrees of freedom, not six.
+        result = icp(
+            sensed, self.model, start_translation, **fit, fixed_rotation=self.max_rotation_deg <= 0
         )
+        rotation_deg = _angle_deg(result.rotation)
+        low_confidence = len(sensed) < self.cloud.confident_points
+        if rotation_deg > self.max_rotation_deg and self.max_rotation_deg > 0:
+            # The receiver turns by the dataset's few degrees: a fit turned tens of degrees
+            # has matched the wrong surfaces (with the boom hiding most of the receiver).
+            result = icp(sensed, self.model, start_translation, **fit, fixed_rotation=True)
+            low_confidence = True
         end = time.perf_counter()
         timings = {
             "sgbm_ms": 1e3 * (after_sgbm - start),
@@ -163,4 +181,16 @@ class ClassicalEstimator:
             "icp_ms": 1e3 * (end - after_cloud),
             "total_ms": 1e3 * (end - start),
         }
-        return Estimate(result.translation, result.rotation, len(sensed), result, timings)
+        return Estimate(
+            result.translation,
+            result.rotation,
+            len(sensed),
+            result,
+            timings,
+            rotation_deg,
+            low_confidence,
+        )
+
+
+def _angle_deg(rotation: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip((np.trace(rotation) - 1) / 2, -1.0, 1.0))))

@@ -1,0 +1,68 @@
+"""make demo's results table: our numbers in cm beside the thesis's, one row per model."""
+
+import json
+
+from stereo_lightning import demo
+
+
+def model_entry(label, rmse_m, latency_ms=None):
+    overall = {"count": 20, "rmse_m": rmse_m, "r2": 0.5}
+    overall |= {f"rmse_{axis}_m": rmse_m / 2 for axis in "xyz"}
+    entry = {"label": label, "overall": overall}
+    if latency_ms is not None:
+        entry["latency"] = {"median_ms": latency_ms}
+    return entry
+
+
+def fake_reports():
+    return {
+        demo.SPHERE: {"models": [model_entry("SVR", 1.5)]},
+        demo.PAIRS: {
+            "models": [model_entry("YOLO-inspired CNN", 0.25), model_entry("SGBM + ICP", 0.2, 90)]
+        },
+        demo.SEQUENCES: {
+            "models": [
+                model_entry("CNN-LSTM Transfer-train", 0.5),
+                model_entry("CNN-LSTM streaming, fp32", 0.5, 48.0),
+                model_entry("CNN-LSTM streaming, int8", 0.52, 41.0),
+            ]
+        },
+    }
+
+
+def test_rows_give_centimetres_latency_and_the_thesis_beside_each_model():
+    rows = {
+        row[0]: row for row in demo.table_rows(fake_reports(), {"yolo": 19.5, "cnn_lstm": None})
+    }
+    assert list(rows) == [
+        "SVR",
+        "YOLO-inspired CNN",
+        "SGBM + ICP",
+        "CNN-LSTM Transfer-train",
+        "CNN-LSTM streaming, fp32",
+        "CNN-LSTM streaming, int8",
+    ]
+    yolo = rows["YOLO-inspired CNN"]
+    assert yolo[1] == demo.PAIRS and yolo[3] == "25.00" and yolo[4] == "12.50 / 12.50 / 12.50"
+    assert yolo[6] == "19.5" and "3.56 cm" in yolo[7]
+    assert rows["SGBM + ICP"][6] == "90.0"  # from the prediction file's latency column
+    assert rows["CNN-LSTM Transfer-train"][6] == "—"
+    assert rows["CNN-LSTM streaming, int8"][3] == "52.00"
+    assert rows["CNN-LSTM streaming, int8"][6] == "41.0"
+
+
+def test_the_report_says_how_small_the_run_was(tmp_path):
+    datasets = tmp_path / "datasets"
+    for name in (demo.SPHERE, demo.PAIRS, demo.SEQUENCES):
+        (datasets / name).mkdir(parents=True)
+        card = {"frames": 240, "camera": {"resolution": [320, 180]}}
+        (datasets / name / "dataset.json").write_text(json.dumps(card))
+    settings = demo.Settings(tmp_path / "out", tmp_path / "runs", datasets, 10, 4, 2, [])
+    settings.out.mkdir()
+    table = demo.write_report(fake_reports(), {"yolo": 19.5}, {"fit SVR": 60.0}, settings)
+    text = (settings.out / "report.md").read_text()
+    assert table in text
+    assert f"{demo.PAIRS}: 240 frames at 320×180" in text
+    assert "at most 10 epochs" in text
+    saved = json.loads((settings.out / "report.json").read_text())
+    assert saved["latency_ms"] == {"yolo": 19.5} and saved["timings_s"] == {"fit SVR": 60.0}
