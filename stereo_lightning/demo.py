@@ -22,12 +22,17 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 PY = sys.executable
 
-SPHERE, PAIRS, SEQUENCES = "sphere-small", "cnn-12-20-bg-small", "rnn-12-20-small"
+# The CNN learns on pairs with the boom because the sequences its CNN-LSTM inherits it for
+# have the boom (thesis 4.2.2).
+SPHERE, PAIRS, SEQUENCES = "sphere-small", "cnn-12-20-bg-rot-boom-small", "rnn-12-20-small"
 
 # SPEC.md section 7: what the thesis reports for the closest model and data.
 THESIS = {
     "svr": ("SVR (HOG + PCA), sphere, test", "114.5 cm, R² 0.9754"),
-    "yolo": ("YOLO-inspired CNN, 12–20 m bg, test", "3.56 cm; 12.4 ms per prediction"),
+    "yolo": (
+        "YOLO-inspired CNN, 12–20 m bg + rot + boom, test",
+        "8.36 cm; 12.4 ms per prediction",
+    ),
     "cnn_lstm": ("CNN-LSTM Transfer-train, 12–20 m, test", "1.43 cm; > 300 ms per prediction"),
     "classical": ("stereo block matching + ICP (other data)", "≈ 10 cm; ≈ 90 ms pipeline at 2K"),
     "cnn_lstm_stream_fp32": ("CNN-LSTM inference with cached frames", "75 ms expected"),
@@ -265,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", type=Path, default=REPO / "runs" / "demo")
     parser.add_argument("--datasets", type=Path, default=REPO / "datasets")
     parser.add_argument("--cnn-epochs", type=int, default=10)
-    parser.add_argument("--rnn-epochs", type=int, default=4)
+    parser.add_argument("--rnn-epochs", type=int, default=8)
     parser.add_argument("--workers", type=int, default=2, help="render processes")
     parser.add_argument(
         "--svr-args",

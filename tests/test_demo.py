@@ -44,7 +44,7 @@ def test_rows_give_centimetres_latency_and_the_thesis_beside_each_model():
     ]
     yolo = rows["YOLO-inspired CNN"]
     assert yolo[1] == demo.PAIRS and yolo[3] == "25.00" and yolo[4] == "12.50 / 12.50 / 12.50"
-    assert yolo[6] == "19.5" and "3.56 cm" in yolo[7]
+    assert yolo[6] == "19.5" and "8.36 cm" in yolo[7]
     assert rows["SGBM + ICP"][6] == "90.0"  # from the prediction file's latency column
     assert rows["CNN-LSTM Transfer-train"][6] == "—"
     assert rows["CNN-LSTM streaming, int8"][3] == "52.00"

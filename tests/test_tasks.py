@@ -7,7 +7,7 @@ from lightning.pytorch import Trainer
 from lightning.pytorch.callbacks import ModelCheckpoint
 
 from stereo_lightning.data.datamodules import StereoPairDataModule, StereoSequenceDataModule
-from stereo_lightning.models import load_model
+from stereo_lightning.models import build_cnn, load_model
 from stereo_lightning.models.errors import ArchitectureMismatch, InputSizeMismatch, ModelError
 from stereo_lightning.tasks import PositionRegressionTask, SequenceRegressionTask
 from stereo_lightning.tasks.callbacks import EpochEarlyStopping
@@ -235,3 +235,53 @@ def test_early_stopping_patience_counts_epochs(
     )
     callback.setup(trainer, _tiny(), "fit")
     assert callback.patience == expected_checks
+
+
+def test_the_transferred_cnn_gets_its_own_learning_rate():
+    task = SequenceRegressionTask(
+        cnn_arch="tiny", variant="full-train", input_size=SIZE, hidden=8, lr=0.01,
+        cnn_lr_factor=0.1,
+    )  # fmt: skip
+    head_group, cnn_group = task.configure_optimizers().param_groups
+    assert head_group["lr"] == 0.01 and cnn_group["lr"] == pytest.approx(0.001)
+    head_ids = {id(p) for p in task.model.head.parameters()}
+    assert {id(p) for p in head_group["params"]} == head_ids
+    assert {id(p) for p in cnn_group["params"]} == {id(p) for p in task.model.cnn.parameters()}
+    with pytest.raises(ModelError, match=r"cnn_lr_factor must be in \(0, 1\], got 0"):
+        SequenceRegressionTask(cnn_arch="tiny", variant="full-train", input_size=SIZE,
+                               hidden=8, cnn_lr_factor=0)  # fmt: skip
+
+
+def test_a_frozen_cnn_is_left_out_of_the_optimiser(tmp_path, pairs):
+    path = tmp_path / "cnn.ckpt"
+    cnn = build_cnn("tiny")
+    torch.save({"state_dict": {f"model.{k}": v for k, v in cnn.state_dict().items()}}, path)
+    task = SequenceRegressionTask(
+        cnn_arch="tiny", variant="transfer-static", cnn_checkpoint=str(path), input_size=SIZE,
+        hidden=8,
+    )  # fmt: skip
+    (group,) = task.configure_optimizers().param_groups
+    assert {id(p) for p in group["params"]} == {id(p) for p in task.model.head.parameters()}
+
+
+@pytest.mark.parametrize(("warmup_epochs", "cnn_moves"), [(1, False), (0, True)])
+def test_the_transferred_cnn_stays_frozen_through_its_warmup(
+    sequences, tmp_path, warmup_epochs, cnn_moves
+):
+    path = tmp_path / "cnn.ckpt"
+    cnn = build_cnn("tiny")
+    torch.save({"state_dict": {f"model.{k}": v for k, v in cnn.state_dict().items()}}, path)
+    task = SequenceRegressionTask(
+        cnn_arch="tiny", variant="transfer-train", cnn_checkpoint=str(path), input_size=SIZE,
+        hidden=8, cnn_warmup_epochs=warmup_epochs, plot_residuals=False,
+    )  # fmt: skip
+    before_cnn = [p.detach().clone() for p in task.model.cnn.parameters()]
+    before_head = [p.detach().clone() for p in task.model.head.parameters()]
+    datamodule = StereoSequenceDataModule(str(sequences), size=SIZE, batch_size=3)
+    _trainer(tmp_path, max_epochs=1, limit_val_batches=0).fit(task, datamodule)
+    assert _changed(before_head, task.model.head.parameters())
+    assert _changed(before_cnn, task.model.cnn.parameters()) is cnn_moves
+
+
+def _changed(before, parameters) -> bool:
+    return any(not torch.equal(a, b) for a, b in zip(before, parameters, strict=True))

@@ -7,11 +7,13 @@ model:
   init_args:
     cnn_arch: yolo
     variant: transfer-train
-    cnn_checkpoint: null  # REQUIRED: a yolo CNN checkpoint trained on cnn-12-20-bg-small (make demo passes it)
+    cnn_checkpoint: null  # REQUIRED: a yolo CNN checkpoint trained on cnn-12-20-bg-rot-boom-small (make demo passes it)
     input_size: [320, 180]  # (W, H) of each frame
     frames: 4
     hidden: 2048  # LSTM units per axis
     lr: 0.001
+    cnn_lr_factor: 0.1  # the transferred CNN learns 10x slower than the random head (see the task)
+    cnn_warmup_epochs: 4  # and stays frozen while the head learns to use it
     weight_decay: 0.0
 data:
   class_path: stereo_lightning.data.datamodules.StereoSequenceDataModule
@@ -20,10 +22,10 @@ data:
     dataset_name: rnn-12-20-small
     frames: 4
     size: [320, 180]
-    batch_size: 8  # sequences per device
+    batch_size: 4  # sequences per device; more steps from few sequences
     num_workers: 0
 trainer:
-  max_epochs: 5
+  max_epochs: 8
   logger:
     class_path: lightning.pytorch.loggers.TensorBoardLogger
     init_args: {save_dir: runs, name: transfer-train-rnn-12-20-small}

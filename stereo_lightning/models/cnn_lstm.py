@@ -75,10 +75,14 @@ class CNNLSTM(nn.Module):
         self.hidden_size = hidden_size
         self.sequence_length = sequence_length
         self.input_size = (sequence_length, *cnn.input_size)
-        self.cnn_frozen = freeze_cnn
-        if freeze_cnn:
-            self.cnn.requires_grad_(False)
+        self.cnn_frozen = False
+        self.set_cnn_frozen(freeze_cnn)
         attach_architecture_tag(self, self.architecture)
+
+    def set_cnn_frozen(self, frozen: bool) -> None:
+        """Freeze (or thaw) the CNN: no gradients, and its forward builds no graph."""
+        self.cnn_frozen = frozen
+        self.cnn.requires_grad_(not frozen)
 
     @property
     def architecture(self) -> str:

@@ -66,6 +66,15 @@ class SequenceRegressionTask(BaseTask):
         frames: images per sequence.
         hidden: LSTM hidden units per axis.
         lr: Adam learning rate.
+        cnn_lr_factor: the CNN's learning rate is ``lr · cnn_lr_factor`` (1: one rate for
+            all, the thesis's setting). Below 1 protects a transferred CNN from the large
+            gradients of a head that is still random: on the demo's 46 training sequences,
+            Transfer-train at one rate of 1e-3 took the CNN's own last-frame RMSE from 1.7 m
+            to 6.4 m within the first epoch, and the CNN-LSTM never beat the mean.
+        cnn_warmup_epochs: Transfer-train only: the CNN stays frozen for this many epochs
+            while the random head learns to use it, then trains at ``lr · cnn_lr_factor``. On
+            the demo's data even a 10× lower rate from the start took the CNN's last-frame
+            RMSE from 1.7 m to 4.2 m.
         weight_decay: Adam weight decay.
         plot_residuals: draw residual plots at validation and test.
         channels_last: keep the CNN's convolution weights NHWC (see PositionRegressionTask).
@@ -80,6 +89,8 @@ class SequenceRegressionTask(BaseTask):
         frames: int = 4,
         hidden: int = 2048,
         lr: float = 1e-3,
+        cnn_lr_factor: float = 1.0,
+        cnn_warmup_epochs: int = 0,
         weight_decay: float = 0.0,
         plot_residuals: bool = True,
         channels_last: bool = True,
@@ -97,9 +108,27 @@ class SequenceRegressionTask(BaseTask):
         width, height = self.hparams.input_size
         return (self.hparams.frames, 3, height, width)
 
+    def on_train_epoch_start(self) -> None:
+        if self.hparams.variant.replace("_", "-") == "transfer-train":
+            self.model.set_cnn_frozen(self.current_epoch < self.hparams.cnn_warmup_epochs)
+
+    def configure_optimizers(self):
+        head = [p for p in self.model.head.parameters() if p.requires_grad]
+        cnn = [p for p in self.model.cnn.parameters() if p.requires_grad]
+        groups = [{"params": head, "lr": self.hparams.lr}]
+        if cnn:  # none in Transfer-static
+            groups.append({"params": cnn, "lr": self.hparams.lr * self.hparams.cnn_lr_factor})
+        return torch.optim.Adam(groups, weight_decay=self.hparams.weight_decay)
+
     def configure_models(self) -> None:
         if self.hparams.lr <= 0:
             raise ModelError(f"lr must be positive, got {self.hparams.lr}")
+        if not 0 < self.hparams.cnn_lr_factor <= 1:
+            raise ModelError(f"cnn_lr_factor must be in (0, 1], got {self.hparams.cnn_lr_factor}")
+        if self.hparams.cnn_warmup_epochs < 0:
+            raise ModelError(
+                f"cnn_warmup_epochs must be 0 or more, got {self.hparams.cnn_warmup_epochs}"
+            )
         variant, checkpoint = self.hparams.variant, self.hparams.cnn_checkpoint
         if variant.replace("_", "-").startswith("transfer") and checkpoint is None:
             raise ModelError(

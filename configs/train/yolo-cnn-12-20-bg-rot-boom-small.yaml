@@ -1,0 +1,27 @@
+# YOLO-inspired CNN on cnn-12-20-bg-rot-boom-small (SPEC §7: validation thesis table 4: small 14.93, medium 10.53, large 10.21, yolo 8.39 cm; yolo test 8.36 cm).
+# CPU run on the 300-pair render, the CNN `make demo` trains and hands to the CNN-LSTM (whose sequences have the boom too).
+# python -m stereo_lightning fit --config configs/train/yolo-cnn-12-20-bg-rot-boom-small.yaml
+model:
+  class_path: stereo_lightning.tasks.PositionRegressionTask
+  init_args:
+    arch: yolo
+    input_size: [320, 180]  # (W, H); fixed by the architecture
+    lr: 0.001
+    weight_decay: 0.0
+data:
+  class_path: stereo_lightning.data.datamodules.StereoPairDataModule
+  init_args:
+    root: datasets/cnn-12-20-bg-rot-boom-small
+    dataset_name: cnn-12-20-bg-rot-boom-small
+    size: [320, 180]  # (W, H); must equal model.init_args.input_size
+    batch_size: 16  # per device
+    num_workers: 0
+    val_split: val  # online validation; `validate --data.init_args.val_split val_offline` for the tables
+    test_split: test
+trainer:
+  max_epochs: 10
+  logger:
+    class_path: lightning.pytorch.loggers.TensorBoardLogger
+    init_args: {save_dir: runs, name: yolo-cnn-12-20-bg-rot-boom-small}
+early_stopping:
+  patience_epochs: 20
