@@ -212,18 +212,12 @@ def translation_search(
 
 def _rotation_power(rotation: np.ndarray, power: float) -> np.ndarray:
     """R^power: the same axis, the angle scaled (Rodrigues)."""
-    angle = np.arccos(np.clip((np.trace(rotation) - 1) / 2, -1.0, 1.0))
-    if angle < 1e-12:
+    vector = power * _rotation_vector(rotation)
+    theta = float(np.linalg.norm(vector))
+    if theta < 1e-12:
         return np.eye(3)
-    axis = np.array(
-        [
-            rotation[2, 1] - rotation[1, 2],
-            rotation[0, 2] - rotation[2, 0],
-            rotation[1, 0] - rotation[0, 1],
-        ]
-    ) / (2 * np.sin(angle))
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    theta = power * angle
+    x, y, z = vector / theta
+    k = np.array([[0, -z, y], [z, 0, -x], [-y, x, 0]])
     return np.eye(3) + np.sin(theta) * k + (1 - np.cos(theta)) * (k @ k)
 
 
