@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 import pyarrow as pa
 
+from stereo_lightning.studio.camera import StereoRig
 from stereo_lightning.studio.manifest import (
     CARD_NAME,
     MANIFEST_DIR,
@@ -111,7 +112,8 @@ def write_fake_dataset(
             sequence_id += 1
     table = pa.Table.from_pydict(rows, schema=schema_for(name))
     write_manifest(root, table, shards)
-    card = {"name": name, "kind": kind, "camera": {"resolution": [width, height]}}
+    # The rig project_disc draws with: 90° HFOV, cameras at y = ±1 m.
+    card = {"name": name, "kind": kind, "camera": StereoRig(width, height, 90.0, 2.0).card()}
     (root / CARD_NAME).write_text(json.dumps(card, indent=2))
     return root
 

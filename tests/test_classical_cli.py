@@ -8,7 +8,6 @@ import pytest
 
 from stereo_lightning.classical.cli import main
 from stereo_lightning.evaluation.predictions import REQUIRED_COLUMNS
-from stereo_lightning.studio.camera import StereoRig
 from stereo_lightning.studio.manifest import CARD_NAME, read_manifest
 from stereo_lightning.studio.model_cloud import NPY_NAME, PLY_NAME
 
@@ -17,11 +16,7 @@ from fake_dataset import write_fake_dataset
 
 @pytest.fixture
 def dataset(tmp_path):
-    root = write_fake_dataset(tmp_path / "data", name="fake-classical", size=(64, 36))
-    card = json.loads((root / CARD_NAME).read_text())
-    card["camera"] = StereoRig(64, 36, 90.0, 2.0).card()
-    (root / CARD_NAME).write_text(json.dumps(card))
-    return root
+    return write_fake_dataset(tmp_path / "data", name="fake-classical", size=(64, 36))
 
 
 def test_writes_predictions_in_the_training_schema_with_latencies(dataset, tmp_path):

@@ -15,7 +15,7 @@ from stereo_lightning.evaluation.metrics import (
 )
 from stereo_lightning.evaluation.predictions import predictions_table
 from stereo_lightning.studio.camera import StereoRig
-from stereo_lightning.studio.manifest import CARD_NAME, read_manifest
+from stereo_lightning.studio.manifest import read_manifest
 
 from fake_dataset import write_fake_dataset
 
@@ -154,11 +154,7 @@ def test_an_empty_band_is_reported_with_count_zero():
 
 @pytest.fixture
 def dataset(tmp_path):
-    root = write_fake_dataset(tmp_path / "data", name="fake-eval", size=(64, 36))
-    card = json.loads((root / CARD_NAME).read_text())
-    card["camera"] = StereoRig(64, 36, 90.0, 2.0).card()
-    (root / CARD_NAME).write_text(json.dumps(card))
-    return root
+    return write_fake_dataset(tmp_path / "data", name="fake-eval", size=(64, 36))
 
 
 def _write_predictions(root, path, offset, latency=None):
