@@ -94,15 +94,15 @@ def red(image):
     return np.clip(distance / (0.8 * np.abs(sky - [255, 0, 0]).sum()), 0.0, 1.0)
 
 
-def sphere_image_centre(position, side, radius=1.0):
+def sphere_image_centre(position, side, radius=1.0, rig=RIG):
     """Where the centroid of a sphere's image lies: its outline is an ellipse whose centre sits
     slightly farther out from the principal point than the projected centre (perspective)."""
-    camera = RIG.to_camera(np.asarray(position, dtype=float), side)
+    camera = rig.to_camera(np.asarray(position, dtype=float), side)
     alpha = np.arctan2(np.hypot(camera[0], camera[1]), camera[2])
     beta = np.arcsin(radius / np.linalg.norm(camera))
-    rho = RIG.focal_px * (np.tan(alpha - beta) + np.tan(alpha + beta)) / 2
+    rho = rig.focal_px * (np.tan(alpha - beta) + np.tan(alpha + beta)) / 2
     direction = camera[:2] / max(np.hypot(camera[0], camera[1]), 1e-12)
-    return np.array(RIG.principal_point) + rho * direction
+    return np.array(rig.principal_point) + rho * direction
 
 
 def assert_mask_covers_box(mask, centre, size, side, tolerance=1.0):
@@ -434,3 +434,25 @@ def test_the_receiver_scene_renders_under_the_blender_executable(tmp_path, engin
         assert below.std(axis=0).max() > 5, "textured ground"
         depth = read_depth_channel(out / f"{side}d.exr")
         assert 5.0 < depth[mask == 255].min() < 16.0
+
+
+def test_sphere_masks_sit_on_the_exact_projection_to_a_tenth_of_a_pixel(tmp_path):
+    """At the demo's 320×180 the binary mask's centroid is free of shading (unlike the colour
+    image's) and of coarse pixel quantisation, so it pins the renderer to the labels' pinhole
+    model: a quarter-pixel shift (pixel corners for centres, an off-by-one in supersampling)
+    would move it by 0.25 px; measured here within 0.04 px."""
+    width, height = 320, 180
+    rig = StereoRig(width, height, 90.0, 2.0)
+    positions = [(14.0, 0.0, 0.0), (15.0, 3.0, -2.0), (17.0, -4.0, 3.0)]
+    jobs = [
+        {"position": list(p), "left": f"l{i}.png", "right": f"r{i}.png"}
+        | {"left_mask": f"lm{i}.png", "right_mask": f"rm{i}.png"}
+        for i, p in enumerate(positions)
+    ]
+    render(tmp_path, config(size=(width, height)), jobs)
+    for i, position in enumerate(positions):
+        for side in ("left", "right"):
+            mask = np.asarray(Image.open(tmp_path / f"{side[0]}m{i}.png"))
+            found = centroid((mask if mask.ndim == 2 else mask[..., 0]) == 255)
+            exact = sphere_image_centre(position, side, rig=rig)
+            assert np.abs(found - exact).max() < 0.1, (side, position, found - exact)
