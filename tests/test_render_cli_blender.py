@@ -116,9 +116,11 @@ print(json.dumps(found))
 
 
 def test_rendered_sphere_lands_where_the_rig_projects_it(tmp_path):
-    """camera.py and the Blender rig agree: the sphere's mask centroid sits at the projected
-    centre (to the small outward shift of an off-axis sphere's elliptical image)."""
+    """camera.py and the Blender rig agree: the sphere's mask centroid sits at the centre of
+    the sphere's exact (elliptical, perspective) image, and its disparity is the rig's."""
     import json
+
+    from test_scene import sphere_image_centre
 
     from stereo_lightning.studio.camera import StereoRig
     from stereo_lightning.studio.config import load_config
@@ -129,10 +131,12 @@ def test_rendered_sphere_lands_where_the_rig_projects_it(tmp_path):
     )
     assert result.returncode == 0, result.stderr[-3000:]
     centroids = np.array(json.loads(result.stdout.strip().splitlines()[-1])).reshape(-1, 2, 2)
-    rig = StereoRig.from_config(load_config(SPHERE).camera)
+    config = load_config(SPHERE)
+    rig, radius = StereoRig.from_config(config.camera), config.scene.sphere_radius_m
     for position, (left, right) in zip(positions, centroids, strict=True):
-        projected_left, _ = rig.project(position, "left")
-        projected_right, _ = rig.project(position, "right")
-        assert np.allclose(left, projected_left, atol=0.3), (position, left, projected_left)
-        assert np.allclose(right, projected_right, atol=0.3), (position, right, projected_right)
-        assert abs((left[0] - right[0]) - rig.disparity(position[0])) < 0.3
+        exact_left = sphere_image_centre(position, "left", radius, rig)
+        exact_right = sphere_image_centre(position, "right", radius, rig)
+        assert np.allclose(left, exact_left, atol=0.3), (position, left, exact_left)
+        assert np.allclose(right, exact_right, atol=0.3), (position, right, exact_right)
+        # The disparity of the two exact images (the rig's f·B/x plus their perspective shifts).
+        assert abs((left[0] - right[0]) - (exact_left[0] - exact_right[0])) < 0.3

@@ -16,7 +16,7 @@ from conftest import REPO
 
 CNN = SplitsConfig(30338, 5353, 6299, 4666, 0)
 RNN = SplitsConfig(11952, 2110, 0, 1563, 0)
-SPHERE = SplitsConfig(187, 0, 0, 23, 23)
+SPHERE = SplitsConfig(184, 0, 0, 23, 23)
 
 
 def test_split_sizes_are_exact_at_thesis_size():
@@ -27,7 +27,7 @@ def test_split_sizes_are_exact_at_thesis_size():
         "test": 4666,
     }
     assert split_sizes(RNN, 15625) == {"train": 11952, "val": 2110, "test": 1563}
-    assert split_sizes(SPHERE, 233) == {"train": 187, "test": 23, "holdout": 23}
+    assert split_sizes(SPHERE, 230) == {"train": 184, "test": 23, "holdout": 23}
 
 
 @pytest.mark.parametrize("total", [1, 2, 7, 100, 229, 301, 9999])
@@ -106,11 +106,11 @@ def test_a_sample_does_not_depend_on_the_dataset_size():
 def test_sphere_plan_uses_the_whole_grid_or_a_seeded_subset():
     config = load_config(REPO / "configs/render/sphere-small.yaml")
     plan = build_plan(config)
-    assert plan.num_rows == 233
+    assert plan.num_rows == 230
     assert split_counts(config) == {
         "holdout": {"sequences": 23, "frames": 23},
         "test": {"sequences": 23, "frames": 23},
-        "train": {"sequences": 187, "frames": 187},
+        "train": {"sequences": 184, "frames": 184},
     }
     subset = build_plan(config_from_dict({**config.to_dict(), "count": 10}))
     assert subset.num_rows == 10

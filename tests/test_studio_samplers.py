@@ -26,11 +26,12 @@ RECEIVER = ReceiverVisibility(RIG, procedural_receiver_outline())
 def test_sphere_grid_follows_thesis_2_2_1():
     config = load_config(REPO / "configs/render/sphere.yaml")
     rig = StereoRig.from_config(config.camera)
-    centres = sphere_grid(rig, config.sampling.sphere_grid, 1.0)
-    assert len(centres) == config.count == 233  # the thesis: 229 with its (unknown) camera
+    radius = config.scene.sphere_radius_m
+    centres = sphere_grid(rig, config.sampling.sphere_grid, radius)
+    assert len(centres) == config.count == 230  # the thesis: 229 with its (unknown) camera
     assert set(np.unique(centres[:, 0])) == {20.0, 24.0, 28.0, 32.0, 36.0, 40.0, 44.0}
     assert np.all(centres == np.round(centres))  # whole metres
-    assert rig.sphere_fully_visible(centres, 1.0).all()
+    assert rig.sphere_fully_visible(centres, radius).all()
     for x in np.unique(centres[:, 0]):
         plane = centres[centres[:, 0] == x]
         # Sweep: bottom-right first, right to left (+Y is left), then bottom to top.
@@ -42,12 +43,13 @@ def test_sphere_grid_follows_thesis_2_2_1():
         assert (y0, z0) == (plane[:, 1].min(), plane[:, 2].min())
         # The start is the first whole metre from the bottom right where the sphere fits,
         # and no further grid point fits on the far sides.
-        assert not rig.sphere_fully_visible(np.array([[x, y0 - 1, z0]]), 1.0)[0]
-        assert not rig.sphere_fully_visible(np.array([[x, y0, z0 - 1]]), 1.0)[0]
+        assert not rig.sphere_fully_visible(np.array([[x, y0 - 1, z0]]), radius)[0]
+        assert not rig.sphere_fully_visible(np.array([[x, y0, z0 - 1]]), radius)[0]
         top_left = (x, plane[:, 1].max() + 4, plane[:, 2].max() + 4)
-        assert not rig.sphere_fully_visible(np.array([[x, top_left[1], z0]]), 1.0)[0]
-        assert not rig.sphere_fully_visible(np.array([[x, y0, top_left[2]]]), 1.0)[0]
-    assert len(sphere_grid(RIG, SphereGridConfig(), 1.0)) > 233  # a wider lens holds more
+        assert not rig.sphere_fully_visible(np.array([[x, top_left[1], z0]]), radius)[0]
+        assert not rig.sphere_fully_visible(np.array([[x, y0, top_left[2]]]), radius)[0]
+    assert len(sphere_grid(RIG, SphereGridConfig(), radius)) > 230  # a wider lens holds more
+    assert len(sphere_grid(rig, SphereGridConfig(), 1.0)) > 230  # and a smaller sphere
 
 
 def test_sphere_grid_refuses_a_range_where_nothing_fits():

@@ -47,7 +47,7 @@ from stereo_lightning.tasks.callbacks import PredictionWriter
 
 REPO = Path(__file__).resolve().parents[1]
 SPHERE_RADIUS_M = 1.0
-HFOV_DEG = 52.5  # configs/render/sphere.yaml: the field that puts ~229 points on the grid
+HFOV_DEG = 52.5  # a 1 m sphere's field for ~229 grid points (configs/render/sphere.yaml: 4 m, 63°)
 TINY = (64, 36)
 
 
