@@ -252,7 +252,7 @@ def measure_quality(workbench_aa: str, supersample: int, pairs: int) -> dict:
                     np.array([(weights * (cols + 0.5)).sum(), (weights * (rows + 0.5)).sum()])
                     / weights.sum()
                 )
-                exact[side] = sphere_image_centre(rig, position, side)
+                exact[side] = rig.sphere_image_centre(position, side, 1.0)
                 errors.append(found[side] - exact[side])
             error = (found["left"][0] - found["right"][0]) - (exact["left"][0] - exact["right"][0])
             disparity_errors.append(error)
@@ -266,19 +266,6 @@ def measure_quality(workbench_aa: str, supersample: int, pairs: int) -> dict:
         "depth_rms_cm": float(100 * np.sqrt(np.mean(np.square(depth_errors)))),
         "cpu_s_per_pair": cpu / pairs,
     }
-
-
-def sphere_image_centre(rig, position, side, radius=1.0):
-    """The centre of a sphere's image: its outline is an ellipse whose centre lies slightly
-    farther from the principal point than the projected centre (perspective)."""
-    import numpy as np
-
-    camera = rig.to_camera(np.asarray(position, dtype=float), side)
-    alpha = np.arctan2(np.hypot(camera[0], camera[1]), camera[2])
-    beta = np.arcsin(radius / np.linalg.norm(camera))
-    rho = rig.focal_px * (np.tan(alpha - beta) + np.tan(alpha + beta)) / 2
-    direction = camera[:2] / max(np.hypot(camera[0], camera[1]), 1e-12)
-    return np.array(rig.principal_point) + rho * direction
 
 
 def child(args) -> int:

@@ -120,8 +120,6 @@ def test_rendered_sphere_lands_where_the_rig_projects_it(tmp_path):
     the sphere's exact (elliptical, perspective) image, and its disparity is the rig's."""
     import json
 
-    from test_scene import sphere_image_centre
-
     from stereo_lightning.studio.camera import StereoRig
     from stereo_lightning.studio.config import load_config
 
@@ -134,8 +132,8 @@ def test_rendered_sphere_lands_where_the_rig_projects_it(tmp_path):
     config = load_config(SPHERE)
     rig, radius = StereoRig.from_config(config.camera), config.scene.sphere_radius_m
     for position, (left, right) in zip(positions, centroids, strict=True):
-        exact_left = sphere_image_centre(position, "left", radius, rig)
-        exact_right = sphere_image_centre(position, "right", radius, rig)
+        exact_left = rig.sphere_image_centre(position, "left", radius)
+        exact_right = rig.sphere_image_centre(position, "right", radius)
         assert np.allclose(left, exact_left, atol=0.3), (position, left, exact_left)
         assert np.allclose(right, exact_right, atol=0.3), (position, right, exact_right)
         # The disparity of the two exact images (the rig's f·B/x plus their perspective shifts).

@@ -94,17 +94,6 @@ def red(image):
     return np.clip(distance / (0.8 * np.abs(sky - [255, 0, 0]).sum()), 0.0, 1.0)
 
 
-def sphere_image_centre(position, side, radius=1.0, rig=RIG):
-    """Where the centroid of a sphere's image lies: its outline is an ellipse whose centre sits
-    slightly farther out from the principal point than the projected centre (perspective)."""
-    camera = rig.to_camera(np.asarray(position, dtype=float), side)
-    alpha = np.arctan2(np.hypot(camera[0], camera[1]), camera[2])
-    beta = np.arcsin(radius / np.linalg.norm(camera))
-    rho = rig.focal_px * (np.tan(alpha - beta) + np.tan(alpha + beta)) / 2
-    direction = camera[:2] / max(np.hypot(camera[0], camera[1]), 1e-12)
-    return np.array(rig.principal_point) + rho * direction
-
-
 def assert_mask_covers_box(mask, centre, size, side, tolerance=1.0):
     """The mask's pixel extent equals that of the projected corners of an axis-aligned box
     (up to pixel-centre sampling), which pins position, scale and frame of a model."""
@@ -144,14 +133,16 @@ def test_sphere_lands_on_its_projection_and_triangulates_to_its_label(tmp_path, 
             # Within a pixel: a wrong sign, baseline or FOV would move it by several.
             assert np.abs(centres[side] - expected).max() < 1.0, (side, position, centres[side])
             # And within 0.2 px of the exact centre of the sphere's image.
-            exact = sphere_image_centre(position, side)
+            exact = RIG.sphere_image_centre(position, side, 1.0)
             assert np.abs(centres[side] - exact).max() < 0.2, (side, position, centres[side])
         # Depth from the centroids' disparity. Two errors: perspective pushes each centroid
         # outwards (exactly `bias` metres of depth, computed from the exact image centres), and
         # each centroid is good to 0.2 px, so the disparity to 0.4 px: Z²·0.4/(f·B) metres.
         x = position[0]
         triangulated = RIG.triangulate(centres["left"], centres["right"])
-        exact = RIG.triangulate(*(sphere_image_centre(position, s) for s in ("left", "right")))
+        exact = RIG.triangulate(
+            *(RIG.sphere_image_centre(position, s, 1.0) for s in ("left", "right"))
+        )
         bias = abs(exact[0] - x)
         assert abs(triangulated[0] - x) < bias + x**2 * 0.4 / (RIG.focal_px * 2.0), triangulated
         # The depth EXR at the pixel under the projected centre: the planar depth of that
@@ -454,5 +445,5 @@ def test_sphere_masks_sit_on_the_exact_projection_to_a_tenth_of_a_pixel(tmp_path
         for side in ("left", "right"):
             mask = np.asarray(Image.open(tmp_path / f"{side[0]}m{i}.png"))
             found = centroid((mask if mask.ndim == 2 else mask[..., 0]) == 255)
-            exact = sphere_image_centre(position, side, rig=rig)
+            exact = rig.sphere_image_centre(position, side, 1.0)
             assert np.abs(found - exact).max() < 0.1, (side, position, found - exact)

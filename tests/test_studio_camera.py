@@ -88,3 +88,18 @@ def test_rotation_convention_is_z_y_x():
     assert np.allclose(
         r, rotation_matrix(0, 0, 30) @ rotation_matrix(0, 20, 0) @ rotation_matrix(10, 0, 0)
     )
+
+
+def test_a_spheres_image_centre_lies_beyond_its_projected_centre_off_axis():
+    rig = StereoRig(320, 180, 90.0, 2.0)
+    on_axis = rig.centre("left") + np.array([20.0, 0.0, 0.0])
+    np.testing.assert_allclose(rig.sphere_image_centre(on_axis, "left", 4.0), rig.principal_point)
+    off_axis = np.array([20.0, 6.0, 4.0])
+    projected, _ = rig.project(off_axis, "left")
+    image_centre = rig.sphere_image_centre(off_axis, "left", 4.0)
+    outward = projected - np.array(rig.principal_point)
+    shift = image_centre - projected
+    assert 1.0 < np.linalg.norm(shift) < 3.0  # 2.1 px for a 4 m sphere at 22 m, 16° off axis
+    np.testing.assert_allclose(shift / np.linalg.norm(shift), outward / np.linalg.norm(outward))
+    # A point-sized sphere's image centre is its projection.
+    np.testing.assert_allclose(rig.sphere_image_centre(off_axis, "left", 1e-6), projected)

@@ -63,6 +63,11 @@ def _predictions(task, datamodule):
         return task(batch["image"]).numpy()
 
 
+def _mean_predictor_rmse(labels) -> float:
+    """The RMSE of always answering the labels' mean: what a model that learned nothing gets."""
+    return float(np.sqrt(((labels - labels.mean(0)) ** 2).sum(1).mean()))
+
+
 def test_tiny_cnn_overfits_a_few_samples(pairs, tmp_path):
     torch.manual_seed(0)
     datamodule = StereoPairDataModule(str(pairs), size=SIZE, batch_size=4, val_split="train")
@@ -71,8 +76,7 @@ def test_tiny_cnn_overfits_a_few_samples(pairs, tmp_path):
     trainer = _trainer(tmp_path, max_epochs=40, check_val_every_n_epoch=1000)
     trainer.fit(task, datamodule)
     after = trainer.validate(task, datamodule, verbose=False)[0]["val_rmse"]
-    labels = datamodule.datasets["train"].labels
-    mean_predictor = np.sqrt(((labels - labels.mean(0)) ** 2).sum(1).mean())
+    mean_predictor = _mean_predictor_rmse(datamodule.datasets["train"].labels)
     assert after < before / 10, (before, after)
     assert after < mean_predictor / 4, (mean_predictor, after)
 
@@ -86,8 +90,7 @@ def test_tiny_cnn_learns_at_the_demo_learning_rate(pairs, tmp_path):
     trainer = _trainer(tmp_path, max_epochs=30, check_val_every_n_epoch=1000)
     trainer.fit(task, datamodule)
     after = trainer.validate(task, datamodule, verbose=False)[0]["val_rmse"]
-    labels = datamodule.datasets["train"].labels
-    mean_predictor = np.sqrt(((labels - labels.mean(0)) ** 2).sum(1).mean())
+    mean_predictor = _mean_predictor_rmse(datamodule.datasets["train"].labels)
     assert after < mean_predictor / 2, (mean_predictor, after)
 
 

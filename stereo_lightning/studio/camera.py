@@ -173,6 +173,17 @@ class StereoRig:
             )
         return visible
 
+    def sphere_image_centre(self, centre_world, side: str, radius_m: float) -> np.ndarray:
+        """The (u, v) centre of a sphere's image. Its outline is an ellipse whose centre lies
+        slightly farther from the principal point than the projected centre (perspective):
+        what an unbiased centroid of the rendered sphere measures."""
+        camera = self.to_camera(np.asarray(centre_world, dtype=float), side)
+        alpha = np.arctan2(np.hypot(camera[0], camera[1]), camera[2])
+        beta = np.arcsin(radius_m / np.linalg.norm(camera))
+        rho = self.focal_px * (np.tan(alpha - beta) + np.tan(alpha + beta)) / 2
+        direction = camera[:2] / max(np.hypot(camera[0], camera[1]), 1e-12)
+        return np.array(self.principal_point) + rho * direction
+
     def card(self) -> dict:
         """The rig as recorded in dataset.json."""
         return {
