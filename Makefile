@@ -16,9 +16,11 @@ DEMO_ARGS ?=
 CKPTS ?=
 SPLIT ?= test
 RENDER_ARGS ?=
+SCALE ?= medium
+SEED ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-slow lint blender-deps render preview train-cnn train-rnn train-svr tensorboard evaluate bench demo clean
+.PHONY: help setup test test-slow lint blender-deps render preview train-cnn train-rnn train-svr tensorboard evaluate bench demo reproduce clean
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | \
@@ -77,6 +79,10 @@ bench: setup ## every benchmark: figures into benchmarks.json, their table into 
 
 demo: setup ## the main job on a small default (render, train, evaluate, report)
 	$(PY) -m stereo_lightning.demo $(DEMO_ARGS)
+
+reproduce: setup ## the largest CPU reproduction: SCALE=medium|small SEED=N; rerun to continue after a kill
+	$(PY) -m stereo_lightning.reproduce --scale $(SCALE) $(if $(SEED),--seed $(SEED)) \
+	  $(if $(filter medium,$(SCALE)),$(if $(SEED),,--bench-out benchmarks.json))
 
 clean: ## remove caches and run logs (keeps .venv and datasets)
 	rm -rf .pytest_cache .ruff_cache runs lightning_logs

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import statistics
 import sys
 import tempfile
@@ -52,6 +53,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import torch
 
 from stereo_lightning.benchrecord import emit, record
+from stereo_lightning.hardware import default_precision
 from stereo_lightning.inference.export import export_onnx
 from stereo_lightning.inference.fast_cnn import inference_cnn
 from stereo_lightning.inference.runtime import OnnxCNNRunner, TorchCNNRunner
@@ -118,10 +120,14 @@ def bench_cnns(names: list[str], iterations: int, thread_counts: list[int]) -> l
         image = random_image(cnn)
         # Small and Large take seconds a call on two cores: fewer iterations there.
         count = iterations if name in ("yolo", "yolo_strided") else max(5, iterations // 10)
-        runners = {"": TorchCNNRunner(cnn)}  # each runner holds its own inference copy
+        # each runner holds its own inference copy
+        runners = {"": TorchCNNRunner(cnn, precision="fp32")}
         if name == "yolo":
-            runners["_untuned"] = TorchCNNRunner(cnn, channels_last=False, fold_upsampling=False)
-            runners["_channels_last"] = TorchCNNRunner(cnn, fold_upsampling=False)
+            runners["_bf16"] = TorchCNNRunner(cnn, precision="bf16")
+            runners["_untuned"] = TorchCNNRunner(
+                cnn, channels_last=False, fold_upsampling=False, precision="fp32"
+            )
+            runners["_channels_last"] = TorchCNNRunner(cnn, fold_upsampling=False, precision="fp32")
             folder = tempfile.TemporaryDirectory()
             onnx_path = export_onnx(inference_cnn(cnn), Path(folder.name) / "yolo.onnx")
         del cnn  # Small is 1.8 GB a copy
@@ -147,11 +153,15 @@ def bench_machine(thread_counts: list[int]) -> list[dict]:
     records = []
     a, b = torch.randn(2048, 2048), torch.randn(2048, 2048)
     weight, vector = torch.randn(8192, 2048), torch.randn(2048)
+    a16, b16 = a.bfloat16(), b.bfloat16()
     for threads in thread_counts:
         torch.set_num_threads(threads)
         gemm = timings(lambda: a @ b, 10)
         flops = 2 * 2048**3 / (statistics.median(gemm.wall) / 1e3)
         records.append(record(f"machine_sgemm_t{threads}_gflops", flops / 1e9, "GFLOP/s"))
+        gemm16 = timings(lambda: a16 @ b16, 10)
+        flops16 = 2 * 2048**3 / (statistics.median(gemm16.wall) / 1e3)
+        records.append(record(f"machine_bf16_gemm_t{threads}_gflops", flops16 / 1e9, "GFLOP/s"))
         matvec = timings(lambda: torch.mv(weight, vector), 30)
         bandwidth = weight.numel() * 4 / (statistics.median(matvec.wall) / 1e3)
         records.append(record(f"machine_matvec_t{threads}_gbytes_per_s", bandwidth / 1e9, "GB/s"))
@@ -196,7 +206,7 @@ def stream_timings(stream: StreamingCNNLSTM, image, iterations: int) -> dict[str
 def bench_stream(iterations: int, thread_counts: list[int]) -> list[dict]:
     model = random_cnn_lstm("yolo")
     image = random_image(model.cnn)
-    torch_cnn = TorchCNNRunner(model.cnn)
+    torch_cnn = TorchCNNRunner(model.cnn, precision="fp32")
     folder = tempfile.TemporaryDirectory()
     onnx_path = export_onnx(inference_cnn(model.cnn), Path(folder.name) / "yolo.onnx")
     records = []
@@ -212,6 +222,8 @@ def bench_stream(iterations: int, thread_counts: list[int]) -> list[dict]:
             "bf16": StreamingCNNLSTM(
                 model, precision="bf16", products="torch", cnn_runner=torch_cnn
             ),
+            # bf16 everywhere: the recurrent products and the CNN's weights
+            "bf16_bf16_cnn": StreamingCNNLSTM(model, precision="bf16"),
         }
         for label, stream in setups.items():
             for part, elapsed in stream_timings(stream, image, iterations).items():
@@ -228,6 +240,30 @@ def bench_stream(iterations: int, thread_counts: list[int]) -> list[dict]:
         records += summary(f"cnn_lstm_yolo_stream_window_fp32_frame_total_t{threads}", elapsed)
     folder.cleanup()
     return records
+
+
+def headline_records(records: list[dict], names: list[str], skip_stream: bool) -> list[dict]:
+    """The issue's two latency figures at this CPU's default precision (bf16 where native),
+    the best thread count: YOLO at batch 1 and the streaming CNN-LSTM per new frame."""
+    precision = default_precision()
+    by_name = {r["name"]: r["value"] for r in records}
+
+    def best(pattern: str) -> float | None:
+        values = [v for n, v in by_name.items() if re.fullmatch(pattern, n)]
+        return min(values) if values else None
+
+    headline = []
+    yolo_variant = "_bf16" if precision == "bf16" else ""
+    yolo = best(rf"cnn_yolo_batch1{yolo_variant}_t\d+_median_ms")
+    if "yolo" in names and yolo is not None:
+        headline.append(record("latency_yolo_bs1_ms", yolo, "ms", precision=precision))
+    stream_variant = "bf16_bf16_cnn" if precision == "bf16" else "fp32"
+    stream = best(rf"cnn_lstm_yolo_stream_{stream_variant}_frame_total_t\d+_median_ms")
+    if not skip_stream and stream is not None:
+        headline.append(
+            record("latency_cnn_lstm_stream_frame_ms", stream, "ms", precision=precision)
+        )
+    return headline
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -255,6 +291,7 @@ def main(argv: list[str] | None = None) -> int:
     records += bench_cnns(names, args.iterations, thread_counts)
     if not args.skip_stream:
         records += bench_stream(args.iterations, thread_counts)
+    records += headline_records(records, names, args.skip_stream)
     # Other work on the same cores inflates medians and p95s: record how busy they were.
     records.append(record("bench_latency_load_average_1min", os.getloadavg()[0], "runnable"))
     passive = os.environ.get("OMP_WAIT_POLICY", "").upper() == "PASSIVE"

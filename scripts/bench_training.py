@@ -27,6 +27,7 @@ from lightning.pytorch import Callback, Trainer  # noqa: E402
 
 from stereo_lightning.benchrecord import emit, record  # noqa: E402
 from stereo_lightning.data.datamodules import StereoPairDataModule  # noqa: E402
+from stereo_lightning.hardware import native_bf16  # noqa: E402
 from stereo_lightning.tasks import PositionRegressionTask  # noqa: E402
 
 from fake_dataset import write_fake_dataset  # noqa: E402
@@ -75,7 +76,7 @@ def loader_samples_per_s(datamodule: StereoPairDataModule, epochs: int) -> float
 
 
 def train_samples_per_s(
-    datamodule, channels_last: bool, threads: int, steps: int, warmup: int
+    datamodule, channels_last: bool, threads: int, steps: int, warmup: int, precision="32-true"
 ) -> tuple[float, float]:
     """(samples per wall second, samples per CPU-second of this process)."""
     torch.set_num_threads(threads)
@@ -91,6 +92,7 @@ def train_samples_per_s(
         enable_model_summary=False,
         callbacks=[timer],
         accelerator="cpu",
+        precision=precision,
     )
     trainer.fit(task, datamodule)
     return timer.samples_per_s, timer.samples_per_cpu_s
@@ -147,6 +149,27 @@ def main(argv: list[str] | None = None) -> None:
                 records.append(record(name, rate, "samples/s", command))
                 cpu_name = name.replace("_per_s_", "_per_cpu_s_")
                 records.append(record(cpu_name, per_cpu_s, "samples/CPU-s", command))
+
+        # fp32 against bf16 autocast (the default where the CPU has AMX / AVX512-BF16), same
+        # data, all cores, channels-last: the ratio is what the default buys on this CPU.
+        by_precision = {}
+        for label, precision in (("fp32", "32-true"), ("bf16", "bf16-mixed")):
+            rate, _ = train_samples_per_s(
+                datamodule, True, cores, args.steps, args.warmup, precision
+            )
+            by_precision[label] = rate
+            records.append(
+                record(f"train_yolo_samples_per_s_{label}", rate, "samples/s", command, precision)
+            )
+        records.append(
+            record(
+                "train_yolo_bf16_over_fp32",
+                by_precision["bf16"] / by_precision["fp32"],
+                "x",
+                command,
+                f"native bf16: {native_bf16()}",
+            )
+        )
 
     best_train = max(train_rates.values())
     best_loader = max(loader_rates.values())

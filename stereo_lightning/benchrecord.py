@@ -27,8 +27,11 @@ def machine_description() -> str:
     return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
-def record(name: str, value: float, unit: str, command: str | None = None) -> dict:
-    return {
+def record(
+    name: str, value: float, unit: str, command: str | None = None, precision: str | None = None
+) -> dict:
+    """One figure; ``precision`` (e.g. "bf16-mixed", "fp32") where the figure depends on it."""
+    entry = {
         "name": name,
         "value": float(value),
         "unit": unit,
@@ -36,6 +39,9 @@ def record(name: str, value: float, unit: str, command: str | None = None) -> di
         "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "machine": machine_description(),
     }
+    if precision is not None:
+        entry["precision"] = precision
+    return entry
 
 
 def merge_into(path: Path, records: list[dict]) -> None:

@@ -20,6 +20,7 @@ from lightning.pytorch.cli import LightningArgumentParser, LightningCLI, SaveCon
 
 from stereo_lightning.data.cache import DataError
 from stereo_lightning.data.datamodules import BaseDataModule
+from stereo_lightning.hardware import default_trainer_precision
 from stereo_lightning.models.errors import ModelError
 from stereo_lightning.tasks.base import BaseTask
 from stereo_lightning.tasks.callbacks import EpochEarlyStopping, PredictionWriter
@@ -55,9 +56,11 @@ class OneLineErrorParser(LightningArgumentParser):
 class GuardedSaveConfig(SaveConfigCallback):
     """Saves the full config into the run folder, but never over another run's config: a
     folder (e.g. an explicit logger version) holding a different config is refused. The same
-    config again (a resumed run) is fine."""
+    config again (a resumed run) is fine, and so is one that differs only in
+    ``trainer.max_epochs`` (a run continued for more epochs)."""
 
     IGNORED = ("ckpt_path",)
+    IGNORED_TRAINER = ("max_epochs",)
 
     def setup(self, trainer, pl_module, stage: str) -> None:
         if not self.already_saved and self.save_to_log_dir:
@@ -74,13 +77,35 @@ class GuardedSaveConfig(SaveConfigCallback):
         super().setup(trainer, pl_module, stage)
 
     def _comparable(self, config) -> dict:
-        config = dict(config or {})
+        config = _without_nulls(dict(config or {}))
         for key in self.IGNORED:
             config.pop(key, None)
+        trainer = dict(config.get("trainer") or {})
+        for key in self.IGNORED_TRAINER:
+            trainer.pop(key, None)
+        config["trainer"] = trainer
         return config
 
 
+def _without_nulls(value):
+    """A config with its null entries dropped: the saved YAML spells out defaults that are
+    null, a fresh dump of the same config may leave them out."""
+    if isinstance(value, dict):
+        return {k: _without_nulls(v) for k, v in value.items() if v is not None}
+    if isinstance(value, list):
+        return [_without_nulls(v) for v in value]
+    return value
+
+
 class StereoCLI(LightningCLI):
+    def before_instantiate_classes(self) -> None:
+        # No precision given: bf16 where the CPU computes it natively (AMX / AVX512-BF16),
+        # fp32 elsewhere. Written into the config, so every run's saved config.yaml says
+        # which one it trained with; `--trainer.precision 32-true` is fp32 anywhere.
+        config = self.config[self.subcommand] if self.subcommand else self.config
+        if config.get("trainer") is not None and config["trainer"].get("precision") is None:
+            config["trainer"]["precision"] = default_precision_for(config["trainer"])
+
     def _parse_ckpt_path(self) -> None:
         # LightningCLI would overwrite the config's model arguments with those stored in the
         # checkpoint, silently turning a "yolo" config into whatever the checkpoint holds. The
@@ -105,6 +130,16 @@ class StereoCLI(LightningCLI):
                 "checkpoint.save_last": True,
             }
         )
+
+
+def default_precision_for(trainer: dict) -> str:
+    """The default precision for the accelerator the trainer will use."""
+    import torch
+
+    accelerator = str(trainer.get("accelerator") or "auto")
+    if accelerator in ("gpu", "cuda") or (accelerator == "auto" and torch.cuda.is_available()):
+        return "bf16-mixed" if torch.cuda.is_bf16_supported() else "16-mixed"
+    return default_trainer_precision()
 
 
 def build_cli(

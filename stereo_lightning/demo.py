@@ -13,14 +13,12 @@ import argparse
 import json
 import os
 import re
-import subprocess
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-PY = sys.executable
+from stereo_lightning.steps import PY, REPO, newest, render_args, run_step
 
 # The CNN learns on pairs with the boom because the sequences its CNN-LSTM inherits it for
 # have the boom (thesis 4.2.2).
@@ -53,35 +51,16 @@ class Settings:
 
 def run(step: str, args: list[str], log: Path) -> float:
     """Run one step, its output into a log file; a failure stops the demo with its tail."""
-    log.parent.mkdir(parents=True, exist_ok=True)
-    started = time.perf_counter()
-    print(f"[demo] {step} …", flush=True)
-    env = {**os.environ, "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY", "PASSIVE")}
-    with log.open("w") as handle:
-        result = subprocess.run(args, cwd=REPO, stdout=handle, stderr=subprocess.STDOUT, env=env)
-    seconds = time.perf_counter() - started
-    if result.returncode != 0:
-        tail = "\n".join(log.read_text().splitlines()[-15:])
-        raise SystemExit(f"demo: step '{step}' failed (exit {result.returncode}); {log}:\n{tail}")
-    print(f"[demo] {step}: {seconds:.0f} s", flush=True)
-    return seconds
+    if log.exists():
+        log.unlink()  # a rerun's log is that run's alone
+    return run_step(step, args, log, program="demo")
 
 
 def render(name: str, s: Settings, timings: dict) -> Path:
     out = s.datasets / name
-    args = [PY, "blender/render_sequences.py", "--config", f"configs/render/{name}.yaml"]
-    args += ["--out", str(out), "--workers", str(s.workers)]
-    if (out / "dataset.json").exists():
-        args.append("--resume")  # renders only what is missing; refuses another dataset
+    args = render_args(f"configs/render/{name}.yaml", out, s.workers)
     timings[f"render {name}"] = run(f"render {name}", args, s.out / "logs" / f"render-{name}.log")
     return out
-
-
-def newest(pattern: str, root: Path) -> Path:
-    found = sorted(root.glob(pattern), key=lambda p: p.stat().st_mtime)
-    if not found:
-        raise SystemExit(f"demo: nothing matches {root}/{pattern}")
-    return found[-1]
 
 
 def train(

@@ -9,6 +9,10 @@ matplotlib.use("agg")
 
 REPO = Path(__file__).resolve().parents[1]
 
+# Tests compare numbers across code paths; the CPU-dependent bf16 default would make them differ
+# between machine types. The default itself is tested with the flags patched (test_hardware).
+os.environ.setdefault("STEREO_PRECISION", "fp32")
+
 
 def run_python(code_or_args, timeout=300, **kwargs):
     """Run Python in a fresh process: bpy is never imported into the test process itself,

@@ -302,3 +302,48 @@ def test_ddp_on_two_cpu_processes_fits_and_predicts_every_sample_once(datasets, 
     )  # fmt: skip
     assert result.returncode == 0, result.stderr[-3000:]
     assert pq.read_table(output)["sample_id"].to_pylist() == list(range(24))
+
+
+def test_a_killed_fit_continues_from_last_ckpt_in_the_same_run_folder(datasets, tmp_path):
+    """What `make reproduce` does after a kill: the same command, a fixed version and
+    --ckpt_path last.ckpt continue from the last finished epoch (the best checkpoint and the
+    early-stopping state come back with it)."""
+    config = tiny_config(tmp_path, datasets["tiny"])
+    fixed = ["--trainer.logger.init_args.version", "run1"]
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(tmp_path)
+        first = main(["fit", "--config", str(config), *fixed, "--trainer.max_epochs", "2"])
+        run_dir = tmp_path / first.trainer.log_dir
+        last = run_dir / "checkpoints" / "last.ckpt"
+        assert torch.load(last, weights_only=False)["epoch"] == 1  # refreshed every epoch
+        wait = first.trainer.early_stopping_callback.wait_count
+        again = main(
+            ["fit", "--config", str(config), *fixed, "--trainer.max_epochs", "3",
+             "--ckpt_path", str(last)]
+        )  # fmt: skip
+    assert tmp_path / again.trainer.log_dir == run_dir
+    assert again.trainer.current_epoch == 3 and torch.load(last, weights_only=False)["epoch"] == 2
+    assert again.trainer.early_stopping_callback.wait_count in (0, wait + 1)
+    events = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
+    events.Reload()
+    assert [e.step for e in events.Scalars("val_rmse")] == sorted(
+        {e.step for e in events.Scalars("val_rmse")}
+    )
+    assert len({e.step for e in events.Scalars("val_rmse")}) == 3
+
+
+def test_training_precision_defaults_to_the_cpus_and_is_saved(datasets, tmp_path, monkeypatch):
+    from stereo_lightning import cli as cli_module
+
+    monkeypatch.chdir(tmp_path)
+    config = tiny_config(tmp_path, datasets["tiny"])
+    monkeypatch.setattr(cli_module, "default_trainer_precision", lambda: "bf16-mixed")
+    run = main(["fit", "--config", str(config), "--trainer.max_epochs", "1"])
+    assert run.trainer.precision == "bf16-mixed"
+    saved = yaml.safe_load((tmp_path / run.trainer.log_dir / "config.yaml").read_text())
+    assert saved["trainer"]["precision"] == "bf16-mixed"
+    explicit = main(
+        ["fit", "--config", str(config), "--trainer.max_epochs", "1",
+         "--trainer.precision", "32-true"]
+    )  # fmt: skip
+    assert explicit.trainer.precision == "32-true"

@@ -118,3 +118,75 @@ def test_bad_arguments_are_one_line(pairs, kwargs, match):
 def test_sequences_have_no_offline_validation_split(sequences):
     with pytest.raises(DataError, match="val_offline"):
         StereoSequenceDataModule(str(sequences), val_split="val_offline")
+
+
+def test_train_fractions_are_fixed_nested_subsets_and_shape_the_statistics(pairs):
+    from stereo_lightning.data.datamodules import train_subset
+
+    quarter, half = train_subset(100, 0.25), train_subset(100, 0.5)
+    assert len(quarter) == 25 and len(half) == 50 and set(quarter) <= set(half)
+    np.testing.assert_array_equal(quarter, train_subset(100, 0.25))
+    assert train_subset(100, 1.0) is None
+
+    whole = StereoPairDataModule(str(pairs), size=SIZE, batch_size=4)
+    part = StereoPairDataModule(str(pairs), size=SIZE, batch_size=4, train_fraction=0.5)
+    whole.setup("fit"), part.setup("fit")
+    train = part.datasets["train"]
+    assert len(train) == 6 and len(part.datasets["val"]) == len(whole.datasets["val"])
+    rows = train_subset(12, 0.5)
+    np.testing.assert_array_equal(train.sample_ids, whole.datasets["train"].sample_ids[rows])
+    batch = train.__getitems__([0, 1])
+    np.testing.assert_array_equal(
+        batch["image"][1].numpy(), whole.datasets["train"].images[rows[1]]
+    )
+    np.testing.assert_allclose(part.target_statistics()[0], train.labels.mean(axis=0), rtol=1e-5)
+
+
+def test_mirroring_flips_the_image_and_negates_y_only_where_asked():
+    from stereo_lightning.data.datamodules import mirror_left_right
+
+    images = torch.arange(2 * 3 * 2 * 4, dtype=torch.float32).reshape(2, 3, 2, 4)
+    targets = torch.tensor([[15.0, 2.0, -1.0], [13.0, -3.0, 0.5]])
+    flipped, new_targets = mirror_left_right(images, targets, torch.tensor([True, False]))
+    torch.testing.assert_close(flipped[0], images[0].flip(-1))
+    torch.testing.assert_close(flipped[1], images[1])
+    torch.testing.assert_close(new_targets, torch.tensor([[15.0, -2.0, -1.0], [13.0, -3.0, 0.5]]))
+
+
+def test_mirroring_applies_to_training_batches_only(pairs):
+    datamodule = StereoPairDataModule(str(pairs), size=SIZE, batch_size=12, mirror=True)
+    datamodule.setup("fit")
+    raw = datamodule.datasets["train"].__getitems__(range(12))
+
+    class FakeTrainer:
+        training = False
+
+    datamodule.trainer = FakeTrainer()
+    same = datamodule.on_after_batch_transfer({**raw, "target": raw["target"].clone()}, 0)
+    torch.testing.assert_close(same["target"], raw["target"])
+    FakeTrainer.training = True
+    torch.manual_seed(0)
+    batch = datamodule.on_after_batch_transfer({**raw, "target": raw["target"].clone()}, 0)
+    flipped = batch["target"][:, 1] != raw["target"][:, 1]
+    assert 0 < int(flipped.sum()) < 12
+    torch.testing.assert_close(batch["target"][:, 1].abs(), raw["target"][:, 1].abs())
+
+
+def test_last_frame_only_gives_one_pair_per_sequence(sequences):
+    datamodule = StereoPairDataModule(
+        str(sequences), size=SIZE, batch_size=4, last_frame_only=True, predict_split="test"
+    )
+    datamodule.setup("predict")
+    last = datamodule.datasets["test"]
+    sequence = StereoSequenceDataModule(str(sequences), size=SIZE, batch_size=4)
+    sequence.setup("test")
+    windows = sequence.datasets["test"]
+    np.testing.assert_array_equal(np.sort(last.sample_ids), np.sort(windows.sample_ids))
+    order = np.argsort(last.sample_ids)
+    np.testing.assert_array_equal(
+        last.images[order], windows.images[np.argsort(windows.sample_ids), -1]
+    )
+    with pytest.raises(DataError, match="last_frame_only"):
+        from stereo_lightning.data.cache import load_split_arrays
+
+        load_split_arrays(sequences, "test", size=SIZE, frames=4, last_frame_only=True)

@@ -73,6 +73,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--split", default="test", choices=[*SPLITS, ALL_SPLITS])
     p.add_argument("--out", type=Path, required=True, help="predictions Parquet to write")
     p.add_argument("--limit", type=int, help="only the first N samples of the split")
+    p.add_argument(
+        "--last-frames",
+        action="store_true",
+        help="sequence datasets: only each sequence's last frame (what a CNN-LSTM predicts)",
+    )
     p.add_argument("--block-size", type=int, default=SGBMParams.block_size)
     p.add_argument("--trim", type=float, default=ICPParams.trim)
     p.add_argument("--no-boom-mask", action="store_true", help="keep the boom's pixels")
@@ -160,6 +165,8 @@ def run(args) -> tuple[Path, int, int]:
     rows = table.to_pylist()
     if args.split != ALL_SPLITS:
         rows = [row for row in rows if row["split"] == args.split]
+    if args.last_frames:
+        rows = last_frames(rows)
     if not rows:
         raise DatasetError(f"{args.data}: split {args.split!r} is empty")
     rows = rows[: args.limit] if args.limit else rows
@@ -219,6 +226,17 @@ def run(args) -> tuple[Path, int, int]:
     if args.bench_out:
         emit(records, args.bench_out)
     return args.out, int(failed.sum()), len(rows)
+
+
+def last_frames(rows: list[dict]) -> list[dict]:
+    """The row of each sequence with the highest frame_index, in manifest order."""
+    last: dict[int, dict] = {}
+    for row in rows:
+        kept = last.get(row["sequence_id"])
+        if kept is None or row["frame_index"] > kept["frame_index"]:
+            last[row["sequence_id"]] = row
+    chosen = {id(row) for row in last.values()}
+    return [row for row in rows if id(row) in chosen]
 
 
 def latency_records(timings: dict[str, np.ndarray], resolution: str, dataset: str) -> list[dict]:

@@ -95,12 +95,14 @@ def load_split_arrays(
     frames: int = 1,
     dataset_name: str | None = None,
     workers: int | None = None,
+    last_frame_only: bool = False,
 ) -> SplitArrays:
     """The split's arrays, from the cache when it is current, else decoded now.
 
     `size` is (W, H). `frames` > 1 groups rows into sequences by sequence_id, ordered by
-    frame_index; the label and sample_id are those of the last frame. `dataset_name`, when
-    given, must be the name recorded in the manifest.
+    frame_index; the label and sample_id are those of the last frame. `last_frame_only` keeps
+    one row per sequence, its last frame: the pair a CNN-LSTM's answer is compared on.
+    `dataset_name`, when given, must be the name recorded in the manifest.
     """
     root = Path(root)
     if view not in VIEWS:
@@ -108,10 +110,15 @@ def load_split_arrays(
     if frames < 1:
         raise DataError(f"frames must be at least 1, got {frames}")
     size = (int(size[0]), int(size[1]))
+    if last_frame_only and frames != 1:
+        raise DataError(f"last_frame_only selects single frames; frames is {frames}")
     rows = _split_rows(root, split, dataset_name)
+    if last_frame_only:
+        rows = _last_frames(rows)
     samples = _group_into_samples(root, rows, frames)
     descriptor = f"{split}-{size[0]}x{size[1]}-{view}" + ("-gray" if grayscale else "")
     descriptor += f"-f{frames}" if frames > 1 else ""
+    descriptor += "-last" if last_frame_only else ""
     key = _cache_key(rows, descriptor)
     cache_dir = root / CACHE_DIR / f"{descriptor}-{key}"
     if not (cache_dir / "meta.json").exists():
@@ -170,6 +177,15 @@ def _split_rows(root: Path, split: str, dataset_name: str | None) -> pa.Table:
         if rows[column].null_count:
             raise DataError(f"{root}: column {column!r} has empty paths in split {split!r}")
     return rows
+
+
+def _last_frames(rows: pa.Table) -> pa.Table:
+    """The row of each sequence with the highest frame_index."""
+    sequence_ids = rows["sequence_id"].to_numpy()
+    frame_index = rows["frame_index"].to_numpy()
+    order = np.lexsort((frame_index, sequence_ids))
+    is_last = np.r_[sequence_ids[order][1:] != sequence_ids[order][:-1], True]
+    return rows.take(pa.array(np.sort(order[is_last])))
 
 
 def _group_into_samples(root: Path, rows: pa.Table, frames: int) -> _Samples:

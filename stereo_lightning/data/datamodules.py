@@ -26,10 +26,13 @@ class MemmapSplit(Dataset):
     """One cached split. Items are dicts: image (uint8, H×W×C or T×H×W×C), target (3,)
     float32 metres, sample_id, and the split's name."""
 
-    def __init__(self, arrays: SplitArrays, split: str):
+    def __init__(self, arrays: SplitArrays, split: str, rows: np.ndarray | None = None):
+        """``rows``: sorted indices of the cached samples to serve (default: all of them)."""
         self.images_path = arrays.images_path
-        self.labels = np.ascontiguousarray(arrays.labels, dtype=np.float32)
-        self.sample_ids = np.ascontiguousarray(arrays.sample_ids, dtype=np.int64)
+        self.rows = None if rows is None else np.ascontiguousarray(rows, dtype=np.int64)
+        keep = slice(None) if rows is None else self.rows
+        self.labels = np.ascontiguousarray(arrays.labels[keep], dtype=np.float32)
+        self.sample_ids = np.ascontiguousarray(arrays.sample_ids[keep], dtype=np.int64)
         self.split = split
         self._images: np.ndarray | None = None
 
@@ -52,8 +55,9 @@ class MemmapSplit(Dataset):
     def __getitems__(self, indices) -> dict:
         # Sorted indices read the file front to back; order inside a batch does not matter.
         order = np.sort(np.asarray(indices, dtype=np.int64))
+        stored = order if self.rows is None else self.rows[order]
         return {
-            "image": torch.from_numpy(self.images[order]),
+            "image": torch.from_numpy(self.images[stored]),
             "target": torch.from_numpy(self.labels[order]),
             "sample_id": torch.from_numpy(self.sample_ids[order]),
             "split": self.split,
@@ -63,6 +67,33 @@ class MemmapSplit(Dataset):
 def _batch_as_is(batch: dict) -> dict:
     """The dataset already returns whole batches (module-level so workers can pickle it)."""
     return batch
+
+
+def train_subset(count: int, fraction: float) -> np.ndarray | None:
+    """Sorted indices of a fixed random ``fraction`` of ``count`` samples (None: all). The
+    permutation is seeded once, so a smaller fraction is a subset of a larger one and every
+    run with the same fraction trains on the same samples."""
+    if fraction >= 1.0:
+        return None
+    keep = max(1, round(count * fraction))
+    return np.sort(np.random.default_rng(TRAIN_SUBSET_SEED).permutation(count)[:keep])
+
+
+TRAIN_SUBSET_SEED = 20220301
+
+
+def mirror_left_right(images: torch.Tensor, targets: torch.Tensor, flip: torch.Tensor):
+    """Mirror the samples where ``flip`` is set: the world seen in a mirror through the
+    plane y = 0. Both cameras swap places and both images flip left–right, and |L − R| is
+    symmetric in L and R, so the difference image simply flips; the position maps to
+    (x, −y, z). Exact for a receiver and boom that are mirror-symmetric about their own
+    vertical plane (the procedural A-10 and the boom are); the ground texture and the
+    renderer's lighting are mirrored too, which changes nothing the label depends on."""
+    shape = (-1,) + (1,) * (images.dim() - 1)
+    images = torch.where(flip.view(shape), images.flip(-1), images)
+    sign = torch.ones_like(targets)
+    sign[:, 1] = torch.where(flip, -1.0, 1.0).to(targets.dtype)
+    return images, targets * sign
 
 
 def images_to_float(images: torch.Tensor) -> torch.Tensor:
@@ -88,6 +119,11 @@ class BaseDataModule(LightningDataModule):
         decode_workers: threads that decode PNGs while a cache is built (default: all cores).
         train_split, val_split, test_split: manifest splits used by fit/validate/test.
         predict_split: a split name, or "all" for every split of the manifest.
+        train_fraction: train on this fixed random fraction of the train split (learning
+            curves); validation and test splits are always whole. Smaller fractions are
+            subsets of larger ones.
+        mirror: augment training batches by mirroring half of the samples left–right, with
+            y → −y (see ``mirror_left_right``); off in the thesis's recipe.
     """
 
     frames = 1
@@ -107,6 +143,8 @@ class BaseDataModule(LightningDataModule):
         val_split: str = "val",
         test_split: str = "test",
         predict_split: str = "test",
+        train_fraction: float = 1.0,
+        mirror: bool = False,
     ):
         super().__init__()
         self.save_hyperparameters()
@@ -127,6 +165,10 @@ class BaseDataModule(LightningDataModule):
             )
         if batch_size < 1:
             raise DataError(f"batch_size must be at least 1, got {batch_size}")
+        if not 0 < train_fraction <= 1:
+            raise DataError(f"train_fraction must be in (0, 1], got {train_fraction}")
+        self.train_fraction = float(train_fraction)
+        self.mirror = bool(mirror)
         self.root = Path(root)
         self.dataset_name = dataset_name
         self.size = (int(size[0]), int(size[1]))
@@ -154,7 +196,17 @@ class BaseDataModule(LightningDataModule):
             frames=self.frames,
             dataset_name=self.dataset_name,
             workers=self.decode_workers,
+            **self.cache_options(),
         )
+
+    def cache_options(self) -> dict:
+        """Extra arguments of load_split_arrays for this kind of data."""
+        return {}
+
+    def split_dataset(self, split: str) -> MemmapSplit:
+        arrays = self.arrays(split)
+        rows = train_subset(len(arrays), self.train_fraction) if split == self.train_split else None
+        return MemmapSplit(arrays, split, rows)
 
     def target_statistics(self) -> tuple[np.ndarray, np.ndarray]:
         """Per-axis mean and standard deviation (metres, float64) of the train split's
@@ -162,7 +214,7 @@ class BaseDataModule(LightningDataModule):
         validation and test data never shape the model."""
         from stereo_lightning.models.scaling import target_statistics
 
-        return target_statistics(self.arrays(self.train_split).labels)
+        return target_statistics(self.split_dataset(self.train_split).labels)
 
     def splits_for(self, stage: str | None) -> list[str]:
         if stage in ("fit", TrainerFn.FITTING):
@@ -195,11 +247,11 @@ class BaseDataModule(LightningDataModule):
     def setup(self, stage: str) -> None:
         for split in self.splits_for(stage):
             if split not in self.datasets:
-                self.datasets[split] = MemmapSplit(self.arrays(split), split)
+                self.datasets[split] = self.split_dataset(split)
 
     def _loader(self, split: str, shuffle: bool) -> DataLoader:
         if split not in self.datasets:
-            self.datasets[split] = MemmapSplit(self.arrays(split), split)
+            self.datasets[split] = self.split_dataset(split)
         return DataLoader(
             self.datasets[split],
             batch_size=self.batch_size,
@@ -225,6 +277,11 @@ class BaseDataModule(LightningDataModule):
     def on_after_batch_transfer(self, batch: dict, dataloader_idx: int) -> dict:
         if batch["image"].dtype == torch.uint8:
             batch["image"] = images_to_float(batch["image"])
+        if self.mirror and self.trainer is not None and self.trainer.training:
+            flip = torch.rand(len(batch["target"]), device=batch["target"].device) < 0.5
+            batch["image"], batch["target"] = mirror_left_right(
+                batch["image"], batch["target"], flip
+            )
         return batch
 
 
@@ -233,6 +290,15 @@ class StereoPairDataModule(BaseDataModule):
 
     frames = 1
     known_splits = ("train", "val", "val_offline", "test", "holdout")
+
+    def __init__(self, root: str, last_frame_only: bool = False, **kwargs):
+        """``last_frame_only``: on a sequence dataset, one pair per sequence, its last frame
+        (the pair a CNN-LSTM's answer is scored on: "CNN on the last frame")."""
+        self.last_frame_only = bool(last_frame_only)
+        super().__init__(root, **kwargs)
+
+    def cache_options(self) -> dict:
+        return {"last_frame_only": True} if self.last_frame_only else {}
 
 
 class StereoSequenceDataModule(BaseDataModule):

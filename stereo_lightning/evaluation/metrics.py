@@ -52,7 +52,9 @@ def position_metrics(predicted, true) -> dict[str, float]:
       ``mean_distance_m`` = mean ‖p − t‖.
     - ``r2`` = mean over axes of 1 − SS_res/SS_tot (scikit-learn's ``uniform_average``, what
       the thesis's SVR reports); ``r2_x``… per axis; NaN for an axis whose truth is constant.
-    - ``p95_m`` = 95th percentile of ‖p − t‖ (linear interpolation, numpy's default).
+    - ``median_m`` = median of ‖p − t‖ and ``p95_m`` its 95th percentile (linear
+      interpolation, numpy's default): beside the RMSE they tell a few failures by metres
+      (a high RMSE over a low median) from an error every sample shares.
     """
     predicted = _as_positions(predicted, "predicted")
     true = _as_positions(true, "true")
@@ -67,6 +69,7 @@ def position_metrics(predicted, true) -> dict[str, float]:
         "rmse_m": euclidean_rmse(predicted, true),
         "mae_m": float(np.mean(np.abs(residual))),
         "mean_distance_m": float(np.mean(distance)),
+        "median_m": float(np.median(distance)),
         "p95_m": float(np.percentile(distance, PERCENTILE)),
         "max_m": float(np.max(distance)),
     }

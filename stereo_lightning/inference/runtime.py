@@ -4,7 +4,10 @@
 - ``TorchCNNRunner``: eager PyTorch under ``inference_mode`` on an inference copy of the CNN
   (up-sampling folded into the next conv, see ``fast_cnn``), channels-last by default (the
   fastest layout for these small-channel convolutions on oneDNN). The caller's CNN is not
-  modified.
+  modified. ``precision="bf16"`` (the default where the CPU multiplies bf16 natively, see
+  ``stereo_lightning.hardware``) runs the convolutions and hidden dense layers with bf16
+  weights; the last dense layer and the de-standardisation stay fp32, so the metres are not
+  rounded to bf16's 8 bits. ``precision="fp32"`` is the exact path.
 - ``OnnxCNNRunner``: the exported ONNX graph in onnxruntime.
 """
 
@@ -16,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from stereo_lightning.hardware import default_precision
 from stereo_lightning.inference.fast_cnn import inference_cnn
 from stereo_lightning.models.cnn import StereoCNN
 from stereo_lightning.models.errors import InputSizeMismatch
@@ -32,17 +36,38 @@ def as_image_tensor(image: np.ndarray | torch.Tensor, input_size: tuple[int, ...
     return tensor.unsqueeze(0)
 
 
+PRECISIONS = ("fp32", "bf16")
+
+
 class TorchCNNRunner:
-    def __init__(self, cnn: StereoCNN, channels_last: bool = True, fold_upsampling: bool = True):
+    def __init__(
+        self,
+        cnn: StereoCNN,
+        channels_last: bool = True,
+        fold_upsampling: bool = True,
+        precision: str | None = None,
+    ):
+        self.precision = precision or default_precision()
+        if self.precision not in PRECISIONS:
+            raise ValueError(
+                f"unknown CNN precision {self.precision!r}; choose one of {', '.join(PRECISIONS)}"
+            )
         self.cnn = inference_cnn(cnn) if fold_upsampling else copy.deepcopy(cnn).eval()
         self.input_size = cnn.input_size
         self.memory_format = torch.channels_last if channels_last else torch.contiguous_format
         self.cnn.to(memory_format=self.memory_format)
+        self.dtype = torch.bfloat16 if self.precision == "bf16" else torch.float32
+        if self.precision == "bf16":
+            self.cnn.features.to(self.dtype)
+            self.cnn.regressor[:-1].to(self.dtype)  # the last Linear stays fp32
 
     def __call__(self, image: np.ndarray | torch.Tensor) -> torch.Tensor:
         batch = as_image_tensor(image, self.input_size).contiguous(memory_format=self.memory_format)
         with torch.inference_mode():
-            return self.cnn(batch)[0]
+            if self.dtype == torch.float32:
+                return self.cnn(batch)[0]
+            hidden = self.cnn.regressor[:-1](self.cnn.features(batch.to(self.dtype)))
+            return self.cnn.output_scaling(self.cnn.regressor[-1](hidden.float()))[0]
 
 
 class OnnxCNNRunner:

@@ -57,8 +57,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--data", type=Path, required=True, help="a rendered sequence dataset")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--split", default="test")
-    parser.add_argument("--precision", default="fp32", choices=("fp32", "int8", "bf16"))
-    parser.add_argument("--products", default="onnxruntime", choices=BACKENDS)
+    parser.add_argument(
+        "--precision",
+        choices=("fp32", "int8", "bf16"),
+        help="default: bf16 where the CPU computes it natively, else fp32 (exact)",
+    )
+    parser.add_argument(
+        "--products", choices=BACKENDS, help="default: torch for bf16, else onnxruntime"
+    )
     parser.add_argument("--overwrite", action="store_true")
     args = parser.parse_args(argv)
     try:
@@ -88,15 +94,15 @@ def main(argv: list[str] | None = None) -> int:
         arrays.labels,
         split=args.split,
         latency_ms=latency,
-        metadata={"architecture": model.architecture, "precision": args.precision},
+        metadata={"architecture": model.architecture, "precision": stream.precision},
     )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     partial = args.out.with_name(args.out.name + ".partial")
     pq.write_table(table, partial)
     partial.replace(args.out)
     print(
-        f"{args.out}: {len(predicted)} sequences, {args.precision} products in "
-        f"{args.products}, last-frame latency median {np.median(latency):.1f} ms"
+        f"{args.out}: {len(predicted)} sequences, {stream.precision} products in "
+        f"{stream.products}, last-frame latency median {np.median(latency):.1f} ms"
     )
     return 0
 

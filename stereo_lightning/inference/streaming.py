@@ -33,7 +33,12 @@ reads each matrix once for all windows, the fastest exact path measured here) or
 exact path, and the outputs are then no longer the batch model's: ``precision="int8"``
 (onnxruntime; 8-bit weights, a quarter of the bytes) or ``precision="bf16"`` (torch; pays only
 on CPUs with native bfloat16 — AVX512-BF16, AMX — and on this AVX2-only machine measured about
-2× slower than fp32). ``fp32`` is the default and the exact path.
+2× slower than fp32). ``fp32`` is the exact path.
+
+The default (``precision=None``) is bf16 where the CPU multiplies bf16 natively (AMX,
+AVX512-BF16; ``stereo_lightning.hardware``): the recurrent weights in bf16 halve the bytes each
+frame reads, the products run in torch, and the CNN runs with bf16 weights too. Elsewhere the
+default is fp32, exact. ``precision="fp32"`` is the exact path on any CPU.
 """
 
 from __future__ import annotations
@@ -45,6 +50,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 import numpy as np
 import torch
 
+from stereo_lightning.hardware import default_precision
 from stereo_lightning.inference.recurrent_products import recurrent_products
 from stereo_lightning.inference.runtime import TorchCNNRunner
 from stereo_lightning.models.cnn_lstm import CNNLSTM
@@ -62,8 +68,8 @@ class StreamingCNNLSTM:
         model: CNNLSTM,
         *,
         mode: str = "pipelined",
-        precision: str = "fp32",
-        products: str = "onnxruntime",
+        precision: str | None = None,
+        products: str | None = None,
         cnn_runner: CNNRunner | None = None,
         block_rows: int = 512,
         overlap: bool = False,
@@ -71,10 +77,14 @@ class StreamingCNNLSTM:
         if mode not in MODES:
             raise ValueError(f"unknown streaming mode {mode!r}; choose one of {', '.join(MODES)}")
         model = model.eval()
+        precision = precision or default_precision()
+        products = products or ("torch" if precision == "bf16" else "onnxruntime")
         self.mode, self.precision, self.products = mode, precision, products
         self.steps = model.sequence_length
         self.input_size = model.cnn.input_size
-        self.run_cnn = cnn_runner or TorchCNNRunner(model.cnn)
+        # The CNN runs exactly unless the recurrent products are reduced to bf16 too.
+        cnn_precision = "bf16" if precision == "bf16" else "fp32"
+        self.run_cnn = cnn_runner or TorchCNNRunner(model.cnn, precision=cnn_precision)
         with torch.no_grad():
             branches = list(model.head.axes.values())
             self.hidden = model.hidden_size

@@ -1,0 +1,604 @@
+"""`make reproduce`: the largest reproduction of the thesis this CPU can make, in one command.
+
+Renders a 12–20 m single-pair set (ground, rotation noise, boom) and a 12–20 m sequence set;
+trains the YOLO-inspired CNN with early stopping, on all of the train split and on 1/16 and 1/4
+of it (the learning curve); trains a Transfer-train CNN-LSTM from the best CNN; runs SGBM + ICP
+on the same test splits; scores "CNN on the last frame" of each test sequence beside the
+CNN-LSTM; and writes ``report.md`` and ``report.json`` with the thesis's numbers beside ours.
+
+Every step is a public command run as a child process (see stereo_lightning.steps). A step
+whose result exists is skipped; a killed render continues with ``--resume``; a killed fit
+continues from its run folder's ``last.ckpt`` (the last finished epoch, with the same best
+checkpoint and early-stopping state). So rerunning the same command after a kill, at any
+point, continues where it stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from stereo_lightning.steps import PY, REPO, newest, render_args, run_step
+
+PROGRAM = "reproduce"
+RUN_VERSION = "run"  # one fixed run folder per model, so a rerun continues it
+FIT_DONE = "fit.done"
+
+
+@dataclass(frozen=True)
+class Scale:
+    """What one SCALE renders and trains. Counts of None keep the render config's."""
+
+    pairs_config: str
+    sequences_config: str
+    cnn_train_config: str
+    rnn_train_config: str
+    pairs_count: int | None = None
+    sequences_count: int | None = None
+    cnn_max_epochs: int = 100
+    rnn_max_epochs: int = 100
+    patience_epochs: int = 20
+    learning_curve_fractions: tuple[float, ...] = (1 / 16, 1 / 4)
+    rnn_extra: tuple[str, ...] = ()
+
+
+SCALES = {
+    # 5,000 pairs (3,251 train) and 1,500 sequences (1,147 train) at 320×180. To fit two
+    # CNN recipes, the learning curve and the CNN-LSTM into 2 hours on 2 cores, fits stop
+    # after 10 epochs without a better validation RMSE (the thesis: 20) and at 40 epochs
+    # (CNN) or 20 (CNN-LSTM); docs/reproduction.md says what that costs.
+    "medium": Scale(
+        "cnn-12-20-bg-rot-boom-medium",
+        "rnn-12-20-medium",
+        "yolo-cnn-12-20-bg-rot-boom-medium",
+        "transfer-train-rnn-12-20-medium",
+        cnn_max_epochs=40,
+        rnn_max_epochs=20,
+        patience_epochs=10,
+    ),
+    # Minutes, for tests: the pipeline, not the numbers.
+    "small": Scale(
+        "cnn-12-20-bg-rot-boom-small",
+        "rnn-12-20-small",
+        "yolo-cnn-12-20-bg-rot-boom-small",
+        "transfer-train-rnn-12-20-small",
+        pairs_count=96,
+        sequences_count=40,
+        cnn_max_epochs=2,
+        rnn_max_epochs=2,
+        patience_epochs=2,
+        learning_curve_fractions=(1 / 4,),
+        rnn_extra=("--model.init_args.cnn_warmup_epochs", "1"),
+    ),
+}
+
+# What the thesis reports for the same models and data (its tables; test splits).
+THESIS_M = {
+    "yolo": 0.0836,  # YOLO-inspired CNN, 12–20 m bg + rot + boom, test
+    "cnn_lstm": 0.0143,  # CNN-LSTM Transfer-train, 12–20 m, test
+    "classical": 0.10,  # stereo block matching + ICP, industry figure on other data
+}
+THESIS_TEXT = {
+    "yolo": "8.36 cm (12–20 m bg+rot+boom, 46,656 pairs)",
+    "cnn_lstm": "1.43 cm (12–20 m, 15,625 sequences)",
+    "cnn_last_frame": "— (not reported)",
+    "classical": "≈ 10 cm (industry figure, other data)",
+}
+
+
+@dataclass
+class Settings:
+    scale_name: str
+    scale: Scale
+    seed: int | None
+    out: Path
+    runs: Path
+    datasets: Path
+    workers: int
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def suffix(self) -> str:
+        return "" if self.seed is None else f"-seed{self.seed}"
+
+    def dataset(self, config_name: str) -> Path:
+        return self.datasets / f"{config_name}{self.suffix}"
+
+    def log(self, name: str) -> Path:
+        return self.out / "logs" / f"{name}.log"
+
+
+TIMINGS = "timings.json"  # every step's seconds, summed over the invocations that ran it
+
+
+def step(s: Settings, name: str, args: list[str], log: str) -> None:
+    path = s.out / TIMINGS
+    if not s.timings and path.exists():
+        s.timings.update(json.loads(path.read_text()))
+    seconds = run_step(name, args, s.log(log), PROGRAM)
+    s.timings[name] = s.timings.get(name, 0.0) + seconds
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(s.timings, indent=2) + "\n")
+
+
+def render(s: Settings, config_name: str, count: int | None) -> Path:
+    out = s.dataset(config_name)
+    extra = [] if count is None else ["--count", str(count)]
+    extra += [] if s.seed is None else ["--seed", str(s.seed)]
+    args = render_args(f"configs/render/{config_name}.yaml", out, s.workers, extra)
+    step(s, f"render {out.name}", args, f"render-{out.name}")
+    return out
+
+
+def fit(s: Settings, name: str, config: str, data: Path, epochs: int, extra=()) -> Path:
+    """Fit one model into runs/<name>/run; continues from last.ckpt after a kill. Returns
+    the run folder."""
+    run_dir = s.runs / name / RUN_VERSION
+    if (run_dir / FIT_DONE).exists():
+        return run_dir
+    args = [PY, "-m", "stereo_lightning", "fit", "--config", f"configs/train/{config}.yaml"]
+    args += [
+        "--data.init_args.root",
+        str(data),
+        "--data.init_args.dataset_name",
+        dataset_name(data),
+    ]
+    args += ["--trainer.logger.init_args.save_dir", str(s.runs)]
+    args += ["--trainer.logger.init_args.name", name]
+    args += ["--trainer.logger.init_args.version", RUN_VERSION]
+    args += ["--trainer.max_epochs", str(epochs)]
+    args += ["--early_stopping.patience_epochs", str(s.scale.patience_epochs), *extra]
+    last = run_dir / "checkpoints" / "last.ckpt"
+    if last.exists():
+        args += ["--ckpt_path", str(last)]
+    step(s, f"train {name}", args, f"fit-{name}")
+    (run_dir / FIT_DONE).write_text(time.strftime("%Y-%m-%dT%H:%M:%S\n"))
+    return run_dir
+
+
+def best_checkpoint(run_dir: Path) -> Path:
+    return newest("checkpoints/best_*.ckpt", run_dir)
+
+
+def predict(s: Settings, name: str, run_dir: Path, extra=()) -> Path:
+    """Predictions of the run's best checkpoint (its own test split unless ``extra`` says)."""
+    predictions = s.out / "predictions" / f"{name}.parquet"
+    if predictions.exists():
+        return predictions
+    args = [PY, "-m", "stereo_lightning", "predict", "--config", str(run_dir / "config.yaml")]
+    args += ["--ckpt_path", str(best_checkpoint(run_dir))]
+    args += [
+        "--prediction_writer.output",
+        str(predictions),
+        "--prediction_writer.overwrite",
+        "true",
+    ]
+    args += [
+        "--trainer.logger",
+        "false",
+        "--trainer.default_root_dir",
+        str(s.out / "predict" / name),
+    ]
+    step(s, f"predict {name}", [*args, *extra], f"predict-{name}")
+    return predictions
+
+
+def classical(s: Settings, data: Path, name: str, last_frames: bool = False) -> Path:
+    predictions = s.out / "predictions" / f"{name}.parquet"
+    if not predictions.exists():
+        args = [PY, "-m", "stereo_lightning.classical", "--data", str(data), "--split", "test"]
+        args += ["--out", str(predictions)] + (["--last-frames"] if last_frames else [])
+        step(s, f"SGBM + ICP on {data.name}", args, f"classical-{name}")
+    return predictions
+
+
+def evaluate(s: Settings, data: Path, entries: list[tuple[str, Path]]) -> dict:
+    out = s.out / data.name
+    args = [PY, "-m", "stereo_lightning.evaluation", "--data", str(data), "--out", str(out)]
+    args += ["--split", "test", "--predictions", *[str(p) for _, p in entries]]
+    args += ["--labels", *[label for label, _ in entries]]
+    step(s, f"evaluate on {data.name}", args, f"evaluate-{data.name}")
+    return json.loads((out / "report.json").read_text())
+
+
+def dataset_name(data: Path) -> str:
+    return json.loads((Path(data) / "dataset.json").read_text())["name"]
+
+
+# -- what the runs say ---------------------------------------------------------------------------
+def run_summary(run_dir: Path) -> dict:
+    """Best epoch, epochs run and precision of a finished fit, from its folder."""
+    import yaml
+
+    config = yaml.safe_load((run_dir / "config.yaml").read_text())
+    best = best_checkpoint(run_dir).name  # best_epoch012_val_rmse1.2345.ckpt
+    epoch = int(best.split("_")[1].removeprefix("epoch"))
+    val_rmse = float(best.removesuffix(".ckpt").split("val_rmse")[1])
+    metrics = run_dir / "metrics.json"
+    summary = {
+        "best_epoch": epoch,
+        "best_val_rmse_m": val_rmse,
+        "precision": str(config["trainer"].get("precision")),
+        "train_fraction": float(config["data"]["init_args"].get("train_fraction", 1.0)),
+    }
+    if metrics.exists():
+        summary.update(json.loads(metrics.read_text()))
+    return summary
+
+
+def fit_learning_curve(points: list[tuple[int, float]], target_m: float) -> dict:
+    """Least-squares line through (log n, log RMSE): RMSE ≈ a·n^b. Returns the exponent b,
+    the prefactor a and the train-set size at which the line reaches ``target_m``."""
+    import numpy as np
+
+    n = np.array([p[0] for p in points], dtype=float)
+    rmse = np.array([p[1] for p in points], dtype=float)
+    if len(points) < 2 or len(set(n.tolist())) < 2:
+        return {"exponent": None, "prefactor_m": None, "size_at_target": None}
+    slope, intercept = np.polyfit(np.log(n), np.log(rmse), 1)
+    size = math.exp((math.log(target_m) - intercept) / slope) if slope < 0 else None
+    return {
+        "exponent": float(slope),
+        "prefactor_m": float(math.exp(intercept)),
+        "size_at_target": size,
+        "target_m": target_m,
+    }
+
+
+def plot_learning_curve(points, fit_result, classical_m: float, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    figure, axes = plt.subplots(figsize=(6, 4.2))
+    n = np.array([p[0] for p in points], dtype=float)
+    rmse = np.array([p[1] for p in points], dtype=float)
+    axes.loglog(n, rmse, "o", color="C0", label="YOLO-inspired CNN, test")
+    if fit_result["exponent"] is not None:
+        reach = fit_result["size_at_target"] or n.max() * 4
+        grid = np.geomspace(n.min(), max(n.max(), min(reach, n.max() * 1e4)), 100)
+        axes.loglog(
+            grid,
+            fit_result["prefactor_m"] * grid ** fit_result["exponent"],
+            "--",
+            color="C0",
+            label=f"fit: RMSE ∝ n^{fit_result['exponent']:.2f}",
+        )
+    axes.axhline(classical_m, color="C3", label="SGBM + ICP, same test split")
+    axes.axhline(THESIS_M["yolo"], color="0.5", linestyle=":", label="thesis, 46,656 pairs")
+    axes.set_xlabel("training pairs")
+    axes.set_ylabel("test RMSE (m)")
+    axes.legend(fontsize=8)
+    axes.grid(True, which="both", alpha=0.3)
+    figure.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
+def model_row(report: dict, label: str) -> dict:
+    return next(m for m in report["models"] if m["label"] == label)["overall"]
+
+
+def cm(value) -> str:
+    return "—" if value is None else f"{100 * value:.1f}"
+
+
+def table(rows: list[tuple[str, dict, str]]) -> str:
+    header = "| model | test n | RMSE cm | x / y / z RMSE cm | median cm | p95 cm | R² | thesis |"
+    lines = [header, "|---|---|---|---|---|---|---|---|"]
+    for label, o, thesis in rows:
+        axes = " / ".join(cm(o[f"rmse_{a}_m"]) for a in "xyz")
+        lines.append(
+            f"| {label} | {o['count']} | {cm(o['rmse_m'])} | {axes} | {cm(o.get('median_m'))} "
+            f"| {cm(o['p95_m'])} | {o['r2']:.3f} | {thesis} |"
+        )
+    return "\n".join(lines)
+
+
+def verdict(ours: float, baseline: float, ours_label: str, baseline_label: str) -> str:
+    numbers = f"{cm(ours)} cm against {cm(baseline)} cm"
+    if ours < baseline:
+        ratio = f"{baseline / ours:.2f}× lower RMSE"
+        return f"**{ours_label} beats {baseline_label}**: {numbers} ({ratio})."
+    return (
+        f"**{ours_label} does not beat {baseline_label}**: {numbers} "
+        f"({ours / baseline:.2f}× higher RMSE)."
+    )
+
+
+# -- the whole job -------------------------------------------------------------------------------
+# The CNN recipes trained at every scale: the thesis's, and the same with left–right mirroring
+# (stereo_lightning.data.datamodules.mirror_left_right), which doubles what the train split
+# shows the network and keeps every label exact. The CNN-LSTM starts from the one with the
+# lower validation RMSE; the test split only reports.
+RECIPES = {
+    "thesis": ("YOLO-inspired CNN, thesis recipe", ()),
+    "mirror": ("YOLO-inspired CNN, + mirroring", ("--data.init_args.mirror", "true")),
+}
+
+
+def reproduce(s: Settings) -> dict:
+    sc = s.scale
+    pairs = render(s, sc.pairs_config, sc.pairs_count)
+    sequences = render(s, sc.sequences_config, sc.sequences_count)
+
+    cnn_runs, cnn_predictions = {}, {}
+    for recipe, (_, extra) in RECIPES.items():
+        name = f"yolo-{recipe}"
+        cnn_runs[recipe] = fit(s, name, sc.cnn_train_config, pairs, sc.cnn_max_epochs, extra)
+        cnn_predictions[recipe] = predict(s, name, cnn_runs[recipe])
+    chosen = min(cnn_runs, key=lambda r: run_summary(cnn_runs[r])["best_val_rmse_m"])
+    cnn_run = cnn_runs[chosen]
+
+    # "CNN on the last frame": the CNN the CNN-LSTM starts from, on the same sequences.
+    last_frame = predict(
+        s,
+        "cnn-last-frame",
+        cnn_run,
+        [
+            "--data.init_args.root", str(sequences),
+            "--data.init_args.dataset_name", dataset_name(sequences),
+            "--data.init_args.last_frame_only", "true",
+            "--data.init_args.predict_split", "test",
+            "--data.init_args.mirror", "false",
+        ],
+    )  # fmt: skip
+    lstm_extra = ["--model.init_args.cnn_checkpoint", str(best_checkpoint(cnn_run))]
+    lstm_run = fit(
+        s, "cnn-lstm", sc.rnn_train_config, sequences, sc.rnn_max_epochs,
+        [*lstm_extra, *sc.rnn_extra],
+    )  # fmt: skip
+    lstm = predict(s, "cnn-lstm", lstm_run)
+    sgbm_pairs = classical(s, pairs, "classical-pairs")
+    sgbm_sequences = classical(s, sequences, "classical-sequences", last_frames=True)
+
+    # The learning curve, with the chosen recipe: the same validation and test splits.
+    curve_runs, curve_predictions = {1.0: cnn_run}, {1.0: cnn_predictions[chosen]}
+    for fraction in sc.learning_curve_fractions:
+        name = f"yolo-{chosen}-train{fraction:.4f}"
+        extra = [*RECIPES[chosen][1], "--data.init_args.train_fraction", repr(fraction)]
+        curve_runs[fraction] = fit(s, name, sc.cnn_train_config, pairs, sc.cnn_max_epochs, extra)
+        curve_predictions[fraction] = predict(s, name, curve_runs[fraction])
+
+    pair_report = evaluate(
+        s,
+        pairs,
+        [
+            *[(RECIPES[r][0], cnn_predictions[r]) for r in RECIPES],
+            ("SGBM + ICP", sgbm_pairs),
+            *[(curve_label(f), curve_predictions[f]) for f in sc.learning_curve_fractions],
+        ],
+    )
+    sequence_report = evaluate(
+        s,
+        sequences,
+        [
+            ("CNN-LSTM Transfer-train", lstm),
+            ("CNN on the last frame", last_frame),
+            ("SGBM + ICP, last frame", sgbm_sequences),
+        ],
+    )
+    return write_report(
+        s, pairs, sequences, pair_report, sequence_report, cnn_runs, chosen, curve_runs
+    )
+
+
+def curve_label(fraction: float) -> str:
+    return f"YOLO-inspired CNN, {fraction:g} of train"
+
+
+def write_report(
+    s, pairs, sequences, pair_report, sequence_report, cnn_runs, chosen, curve_runs
+) -> dict:
+    from stereo_lightning.hardware import cpu_model
+
+    recipes = {r: model_row(pair_report, RECIPES[r][0]) for r in cnn_runs}
+    recipe_runs = {r: run_summary(d) for r, d in cnn_runs.items()}
+    yolo = recipes[chosen]
+    sgbm = model_row(pair_report, "SGBM + ICP")
+    lstm = model_row(sequence_report, "CNN-LSTM Transfer-train")
+    last = model_row(sequence_report, "CNN on the last frame")
+    sgbm_last = model_row(sequence_report, "SGBM + ICP, last frame")
+    runs = {f: run_summary(d) for f, d in curve_runs.items()}
+    lstm_summary = run_summary(s.runs / "cnn-lstm" / RUN_VERSION)
+    train_pairs = split_size(pairs, "train")
+    points = []
+    for fraction in sorted(curve_runs):
+        label = RECIPES[chosen][0] if fraction == 1.0 else curve_label(fraction)
+        size = train_pairs if fraction == 1.0 else max(1, round(train_pairs * fraction))
+        points.append((size, model_row(pair_report, label)["rmse_m"]))
+    curve = fit_learning_curve(points, THESIS_M["yolo"])
+    plot_learning_curve(points, curve, sgbm["rmse_m"], s.out / "learning_curve.png")
+    precision = runs[1.0]["precision"]
+    cpu = cpu_model()
+
+    pair_table = table(
+        [
+            *[(RECIPES[r][0], recipes[r], THESIS_TEXT["yolo"]) for r in cnn_runs],
+            ("SGBM + ICP", sgbm, THESIS_TEXT["classical"]),
+        ]
+    )
+    selection = ", ".join(
+        f"{r} {cm(recipe_runs[r]['best_val_rmse_m'])} cm at epoch {recipe_runs[r]['best_epoch']}"
+        for r in cnn_runs
+    )
+    sequence_table = table(
+        [
+            ("CNN-LSTM Transfer-train", lstm, THESIS_TEXT["cnn_lstm"]),
+            ("CNN on the last frame", last, THESIS_TEXT["cnn_last_frame"]),
+            ("SGBM + ICP, last frame", sgbm_last, THESIS_TEXT["classical"]),
+        ]
+    )
+    curve_lines = "\n".join(f"| {n:,} | {cm(r)} |" for n, r in points)
+    if curve["exponent"] is None:
+        curve_text = "Too few points to fit a curve."
+    else:
+        reach = curve["size_at_target"]
+        reach_text = f"{reach:,.0f} training pairs" if reach else "never (the curve does not fall)"
+        curve_text = (
+            f"Fitted exponent **{curve['exponent']:.2f}** (RMSE ∝ n^b over {len(points)} sizes); "
+            f"extrapolated, the thesis's 8.36 cm would need {reach_text} "
+            f"(the thesis trained on 30,338)."
+        )
+    sequence_verdict = verdict(
+        lstm["rmse_m"], last["rmse_m"], "The Transfer-train CNN-LSTM", "the CNN on the last frame"
+    )
+    step_times = ", ".join(f"{k} {v / 60:.1f} min" for k, v in s.timings.items()) or "none"
+    text = f"""# make reproduce — SCALE={s.scale_name}{"" if s.seed is None else f", SEED={s.seed}"}
+
+Machine: {cpu}, training precision `{precision}`. Datasets: `{pairs.name}`
+({split_size(pairs, "train"):,} train / {split_size(pairs, "val"):,} val /
+{split_size(pairs, "test"):,} test pairs) and `{sequences.name}`
+({split_size(sequences, "train"):,} / {split_size(sequences, "val"):,} /
+{split_size(sequences, "test"):,} sequences), 320×180, the thesis's split fractions. Every
+number below is on the test split, touched only after model selection on the validation split.
+How the variant, the recipe and the scale were chosen: `docs/reproduction.md`.
+
+## Single pairs: the CNN against classical stereo
+
+{pair_table}
+
+{verdict(yolo["rmse_m"], sgbm["rmse_m"], f"The YOLO-inspired CNN ({chosen} recipe)", "SGBM + ICP")}
+The recipe was chosen on the validation split (best validation RMSE: {selection});
+the CNN-LSTM and the learning curve use it. Thesis recipe's test RMSE against SGBM + ICP:
+{cm(recipes["thesis"]["rmse_m"])} against {cm(sgbm["rmse_m"])} cm.
+
+## Sequences: the CNN-LSTM against its own CNN
+
+{sequence_table}
+
+{sequence_verdict}
+Best epoch {lstm_summary["best_epoch"]} (validation RMSE {cm(lstm_summary["best_val_rmse_m"])} cm).
+"CNN on the last frame" is the CNN the CNN-LSTM was initialised from, run on the fourth frame
+of each test sequence: what the recurrent head has to beat.
+
+## Learning curve
+
+| training pairs | test RMSE cm |
+|---|---|
+{curve_lines}
+
+{curve_text} ![learning curve](learning_curve.png)
+
+Per-dataset reports (range bands, disparity-pixel errors, residual plots):
+[{pairs.name}]({pairs.name}/report.md), [{sequences.name}]({sequences.name}/report.md).
+Step times (summed over every invocation that ran them): {step_times}.
+"""
+    s.out.mkdir(parents=True, exist_ok=True)
+    (s.out / "report.md").write_text(text)
+    result = {
+        "scale": s.scale_name,
+        "seed": s.seed,
+        "machine": cpu,
+        "precision": precision,
+        "pairs": {
+            "dataset": pairs.name,
+            "chosen_recipe": chosen,
+            "yolo": yolo,
+            "yolo_by_recipe": recipes,
+            "sgbm_icp": sgbm,
+        },
+        "sequences": {
+            "dataset": sequences.name,
+            "cnn_lstm": lstm,
+            "cnn_last_frame": last,
+            "sgbm_icp_last_frame": sgbm_last,
+        },
+        "learning_curve": {"points": points, **curve},
+        "runs": {
+            "yolo_by_recipe": recipe_runs,
+            "learning_curve": {str(k): v for k, v in runs.items()},
+            "cnn_lstm": lstm_summary,
+        },
+        "thesis_m": THESIS_M,
+        "timings_s": s.timings,
+    }
+    (s.out / "report.json").write_text(json.dumps(result, indent=2) + "\n")
+    return result
+
+
+def split_size(data: Path, split: str) -> int:
+    """Samples (sequences for a sequence set) of one split, from the manifest."""
+    from stereo_lightning.studio.manifest import read_manifest
+
+    table = read_manifest(data, columns=["sample_id", "sequence_id", "split"])
+    names = table["split"].to_pylist()
+    ids = [
+        s for s, name in zip(table["sequence_id"].to_pylist(), names, strict=True) if name == split
+    ]
+    return len(set(ids))
+
+
+def benchmark_records(result: dict) -> list[dict]:
+    from stereo_lightning.benchrecord import record
+
+    command = "make reproduce" + (
+        f" SCALE={result['scale']}" if result["scale"] != "medium" else ""
+    )
+    precision = result["precision"]
+    values = [
+        ("reproduce_yolo_test_rmse_m", result["pairs"]["yolo"]["rmse_m"], "m"),
+        ("reproduce_sgbm_icp_test_rmse_m", result["pairs"]["sgbm_icp"]["rmse_m"], "m"),
+        ("reproduce_yolo_test_median_m", result["pairs"]["yolo"]["median_m"], "m"),
+        ("reproduce_sgbm_icp_test_median_m", result["pairs"]["sgbm_icp"]["median_m"], "m"),
+        ("reproduce_cnn_lstm_test_rmse_m", result["sequences"]["cnn_lstm"]["rmse_m"], "m"),
+        (
+            "reproduce_cnn_last_frame_test_rmse_m",
+            result["sequences"]["cnn_last_frame"]["rmse_m"],
+            "m",
+        ),
+        ("reproduce_learning_curve_exponent", result["learning_curve"]["exponent"], "1"),
+        *[
+            (f"reproduce_yolo_{recipe}_recipe_test_rmse_m", row["rmse_m"], "m")
+            for recipe, row in result["pairs"].get("yolo_by_recipe", {}).items()
+        ],
+    ]
+    return [
+        record(name, value, unit, command, precision=precision)
+        for name, value, unit in values
+        if value is not None
+    ]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog=PROGRAM, description=__doc__.splitlines()[0])
+    parser.add_argument("--scale", default="medium", choices=sorted(SCALES))
+    parser.add_argument("--seed", type=int, help="the datasets' seed (default: the configs')")
+    parser.add_argument("--out", type=Path, help="report folder (default reports/reproduce…)")
+    parser.add_argument("--runs", type=Path, help="training runs (default runs/reproduce…)")
+    parser.add_argument("--datasets", type=Path, default=REPO / "datasets")
+    parser.add_argument("--workers", type=int, default=2, help="render processes")
+    parser.add_argument("--bench-out", type=Path, help="merge the headline figures into this")
+    args = parser.parse_args(argv)
+    tag = "" if args.scale == "medium" and args.seed is None else f"-{args.scale}"
+    tag += "" if args.seed is None else f"-seed{args.seed}"
+    s = Settings(
+        args.scale,
+        SCALES[args.scale],
+        args.seed,
+        args.out or REPO / "reports" / f"reproduce{tag}",
+        args.runs or REPO / "runs" / f"reproduce{tag}",
+        args.datasets,
+        args.workers,
+    )
+    started = time.perf_counter()
+    result = reproduce(s)
+    if args.bench_out:
+        from stereo_lightning.benchrecord import emit
+
+        emit(benchmark_records(result), args.bench_out)
+    minutes = (time.perf_counter() - started) / 60
+    print(f"[{PROGRAM}] done in {minutes:.1f} min; report: {s.out / 'report.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

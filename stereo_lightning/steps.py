@@ -1,0 +1,55 @@
+"""Running the public commands as child processes: what `make demo` and `make reproduce` are
+made of. Each step's output goes to its own log; a failure stops the caller with the log's
+tail. The caller imports neither bpy nor torch, and never forks after importing them."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+PY = sys.executable
+
+
+class StepFailed(SystemExit):
+    """A child command exited non-zero; the message holds the tail of its log."""
+
+
+def run_step(step: str, args: list[str], log: Path, program: str = "demo") -> float:
+    """Run one command from the repository's root, its output into ``log``; returns seconds."""
+    log.parent.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    print(f"[{program}] {step} …", flush=True)
+    env = {**os.environ, "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY", "PASSIVE")}
+    with log.open("a") as handle:
+        handle.write(f"$ {' '.join(map(str, args))}\n")
+        handle.flush()
+        result = subprocess.run(args, cwd=REPO, stdout=handle, stderr=subprocess.STDOUT, env=env)
+    seconds = time.perf_counter() - started
+    if result.returncode != 0:
+        tail = "\n".join(log.read_text().splitlines()[-15:])
+        raise StepFailed(
+            f"{program}: step '{step}' failed (exit {result.returncode}); {log}:\n{tail}"
+        )
+    print(f"[{program}] {step}: {seconds:.0f} s", flush=True)
+    return seconds
+
+
+def newest(pattern: str, root: Path) -> Path:
+    found = sorted(Path(root).glob(pattern), key=lambda p: p.stat().st_mtime)
+    if not found:
+        raise SystemExit(f"nothing matches {root}/{pattern}")
+    return found[-1]
+
+
+def render_args(config: str, out: Path, workers: int, extra: list[str] = ()) -> list[str]:
+    """The render command; continues the dataset when ``out`` already holds one (the
+    renderer refuses a folder holding another dataset)."""
+    args = [PY, "blender/render_sequences.py", "--config", config, "--out", str(out)]
+    args += ["--workers", str(workers), *extra]
+    if (Path(out) / "dataset.json").exists():
+        args.append("--resume")
+    return args

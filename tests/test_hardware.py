@@ -1,0 +1,42 @@
+"""The precision default: bf16 only where the CPU multiplies bf16 natively."""
+
+import pytest
+
+from stereo_lightning import hardware
+
+
+@pytest.fixture(autouse=True)
+def no_override(monkeypatch):
+    monkeypatch.delenv(hardware.PRECISION_ENV, raising=False)
+
+
+@pytest.mark.parametrize(
+    ("flags", "expected"),
+    [
+        ({"avx2", "amx_bf16", "amx_tile"}, "bf16"),
+        ({"avx512f", "avx512_bf16"}, "bf16"),
+        ({"avx2", "avx512f"}, "fp32"),  # an AMD EPYC without bf16 units
+        (set(), "fp32"),
+    ],
+)
+def test_bf16_where_the_flags_say_it_is_native(flags, expected):
+    assert hardware.default_precision(frozenset(flags)) == expected
+    lightning = {"bf16": "bf16-mixed", "fp32": "32-true"}[expected]
+    assert hardware.default_trainer_precision(frozenset(flags)) == lightning
+
+
+def test_the_environment_overrides_the_flags(monkeypatch):
+    monkeypatch.setenv(hardware.PRECISION_ENV, "fp32")
+    assert hardware.default_precision(frozenset({"amx_bf16"})) == "fp32"
+    monkeypatch.setenv(hardware.PRECISION_ENV, "half")
+    with pytest.raises(ValueError, match="must be bf16 or fp32"):
+        hardware.default_precision()
+
+
+def test_flags_and_model_are_read_from_a_cpuinfo_file(tmp_path):
+    cpuinfo = tmp_path / "cpuinfo"
+    cpuinfo.write_text(
+        "processor\t: 0\nmodel name\t: Test CPU 9000\nflags\t\t: fpu sse avx512_bf16\n"
+    )
+    assert hardware.cpu_model(cpuinfo) == "Test CPU 9000"
+    assert "avx512_bf16" in hardware.cpu_flags.__wrapped__(cpuinfo)

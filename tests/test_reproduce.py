@@ -1,0 +1,80 @@
+"""make reproduce: the learning-curve fit, the report's tables and verdicts, its records."""
+
+import math
+
+import pytest
+
+from stereo_lightning import reproduce
+
+
+def test_the_learning_curve_fit_recovers_a_power_law_and_where_it_reaches_the_target():
+    sizes = [200, 800, 3200]
+    points = [(n, 5.0 * n**-0.4) for n in sizes]
+    fit = reproduce.fit_learning_curve(points, target_m=0.1)
+    assert fit["exponent"] == pytest.approx(-0.4)
+    assert fit["prefactor_m"] == pytest.approx(5.0)
+    assert fit["size_at_target"] == pytest.approx((0.1 / 5.0) ** (1 / -0.4))
+
+
+def test_a_curve_that_does_not_fall_never_reaches_the_target():
+    fit = reproduce.fit_learning_curve([(100, 1.0), (400, 1.2)], target_m=0.1)
+    assert fit["exponent"] > 0 and fit["size_at_target"] is None
+    assert reproduce.fit_learning_curve([(100, 1.0)], 0.1)["exponent"] is None
+
+
+def overall(rmse, median=None):
+    row = {"count": 10, "rmse_m": rmse, "median_m": median or rmse / 2, "p95_m": rmse * 2}
+    row |= {"r2": 0.9} | {f"rmse_{a}_m": rmse / math.sqrt(3) for a in "xyz"}
+    return row
+
+
+def test_table_rows_are_centimetres_with_median_and_p95():
+    text = reproduce.table([("CNN", overall(0.5, 0.2), "8.36 cm")])
+    row = text.splitlines()[2]
+    assert row.startswith("| CNN | 10 | 50.0 | 28.9 / 28.9 / 28.9 | 20.0 | 100.0 | 0.900 |")
+    assert "8.36 cm" in row
+
+
+def test_the_verdict_says_who_wins_and_by_how_much():
+    assert "beats" in reproduce.verdict(0.4, 0.8, "A", "B") and "2.00×" in reproduce.verdict(
+        0.4, 0.8, "A", "B"
+    )
+    losing = reproduce.verdict(1.2, 0.6, "A", "B")
+    assert "does not beat" in losing and "2.00× higher" in losing
+
+
+def test_benchmark_records_carry_the_issue_names_machine_and_precision():
+    result = {
+        "scale": "medium",
+        "precision": "bf16-mixed",
+        "pairs": {"yolo": overall(0.5), "sgbm_icp": overall(0.6)},
+        "sequences": {"cnn_lstm": overall(0.3), "cnn_last_frame": overall(0.4)},
+        "learning_curve": {"exponent": -0.4},
+    }
+    records = {r["name"]: r for r in reproduce.benchmark_records(result)}
+    for name in (
+        "reproduce_yolo_test_rmse_m",
+        "reproduce_sgbm_icp_test_rmse_m",
+        "reproduce_cnn_lstm_test_rmse_m",
+        "reproduce_cnn_last_frame_test_rmse_m",
+        "reproduce_learning_curve_exponent",
+    ):
+        assert records[name]["precision"] == "bf16-mixed" and records[name]["machine"]
+        assert records[name]["command"] == "make reproduce"
+    assert records["reproduce_cnn_lstm_test_rmse_m"]["value"] == 0.3
+
+
+def test_the_learning_curve_plot_is_written(tmp_path):
+    points = [(200, 2.0), (800, 1.2), (3200, 0.8)]
+    fit = reproduce.fit_learning_curve(points, 0.0836)
+    reproduce.plot_learning_curve(points, fit, 0.6, tmp_path / "curve.png")
+    assert (tmp_path / "curve.png").stat().st_size > 10_000
+
+
+def test_settings_name_datasets_by_seed(tmp_path):
+    s = reproduce.Settings("small", reproduce.SCALES["small"], 7, tmp_path, tmp_path, tmp_path, 1)
+    assert s.dataset("rnn-12-20-small").name == "rnn-12-20-small-seed7"
+    s = reproduce.Settings(
+        "small", reproduce.SCALES["small"], None, tmp_path, tmp_path, tmp_path, 1
+    )
+    assert s.dataset("rnn-12-20-small").name == "rnn-12-20-small"
