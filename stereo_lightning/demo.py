@@ -24,7 +24,7 @@ from stereo_lightning.steps import PY, REPO, newest, render_args, run_step
 # have the boom (thesis 4.2.2).
 SPHERE, PAIRS, SEQUENCES = "sphere-small", "cnn-12-20-bg-rot-boom-small", "rnn-12-20-small"
 
-# SPEC.md section 7: what the thesis reports for the closest model and data.
+# docs/thesis.md §7: what the thesis reports for the closest model and data.
 THESIS = {
     "svr": ("SVR (HOG + PCA), sphere, test", "114.5 cm, R² 0.9754"),
     "yolo": (

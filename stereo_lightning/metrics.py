@@ -1,4 +1,4 @@
-"""Position-regression metrics (SPEC §6), as torchmetrics, so they sync across devices.
+"""Position-regression metrics (docs/thesis.md §6), as torchmetrics, so they sync across devices.
 
 All of them accumulate per step and compute once per epoch: R² and a percentile are not
 averages of per-batch values (and R² of a batch of one is undefined).

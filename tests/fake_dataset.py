@@ -2,7 +2,7 @@
 
 The images are a stereo pinhole view of a bright disc standing in for the receiver, so the
 position really is recoverable from |L − R|: a tiny network can learn it, and tests of learning
-can fail. Rig as SPEC §1 (cameras at y = ±1 m, 90° HFOV, looking along +X).
+can fail. Rig as docs/thesis.md §1 (cameras at y = ±1 m, 90° HFOV, looking along +X).
 """
 
 from __future__ import annotations

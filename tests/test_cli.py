@@ -305,9 +305,9 @@ def test_ddp_on_two_cpu_processes_fits_and_predicts_every_sample_once(datasets, 
 
 
 def test_a_killed_fit_continues_from_last_ckpt_in_the_same_run_folder(datasets, tmp_path):
-    """What `make reproduce` does after a kill: the same command, a fixed version and
-    --ckpt_path last.ckpt continue from the last finished epoch (the best checkpoint and the
-    early-stopping state come back with it)."""
+    """What `make reproduce` does after a kill: the same command with a fixed version and
+    --ckpt_path last continues from the last finished epoch in the same folder (the best
+    checkpoint and the early-stopping state come back with it)."""
     config = tiny_config(tmp_path, datasets["tiny"])
     fixed = ["--trainer.logger.init_args.version", "run1"]
     with pytest.MonkeyPatch.context() as patch:
@@ -319,7 +319,7 @@ def test_a_killed_fit_continues_from_last_ckpt_in_the_same_run_folder(datasets, 
         wait = first.trainer.early_stopping_callback.wait_count
         again = main(
             ["fit", "--config", str(config), *fixed, "--trainer.max_epochs", "3",
-             "--ckpt_path", str(last)]
+             "--ckpt_path", "last"]
         )  # fmt: skip
     assert tmp_path / again.trainer.log_dir == run_dir
     assert again.trainer.current_epoch == 3 and torch.load(last, weights_only=False)["epoch"] == 2

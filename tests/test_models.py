@@ -1,4 +1,4 @@
-"""The networks of SPEC §4: exact parameter counts, layer rules, input checks.
+"""The networks of docs/thesis.md §4: exact parameter counts, layer rules, input checks.
 
 The 100M–450M-parameter CNNs are only ever built on the meta device here (no memory, no init).
 """

@@ -1,4 +1,4 @@
-"""The set-up contract: the pins SPEC.md section 8 explains; CI runs the README command."""
+"""The set-up contract: the pins docs/thesis.md §8 explains; CI runs the README command."""
 
 from pathlib import Path
 

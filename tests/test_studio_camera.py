@@ -58,7 +58,7 @@ def test_disparity_is_f_b_over_z_and_triangulation_inverts_it():
 
 
 def test_depth_resolution_matches_the_spec():
-    # SPEC §1: at 320 px and 90°, one pixel of disparity is ~45 cm at 12 m, 7.8 m at 50 m.
+    # docs/thesis.md §1: at 320 px and 90°, one pixel of disparity is ~45 cm at 12 m, 7.8 m at 50 m.
     rig = StereoRig(320, 180, 90.0, 2.0)
     for z, step in ((12.0, 0.45), (20.0, 1.25), (50.0, 7.8)):
         assert z**2 / (rig.focal_px * rig.baseline_m) == pytest.approx(step, abs=0.02)

@@ -352,7 +352,7 @@ def test_the_search_without_callback_contexts_equals_scikit_learns():
 
 
 def test_the_search_scores_by_the_negative_euclidean_rmse():
-    # The scorer is SPEC §6's RMSE (tests/test_evaluation.py checks its numbers), negated.
+    # The scorer is docs/thesis.md §6's RMSE (tests/test_evaluation.py checks its numbers), negated.
     class Known(RegressorMixin, BaseEstimator):
         def predict(self, rows):
             return np.array([[3.0, 4.0, 0.0], [0.0, 0.0, 0.0]])

@@ -1,4 +1,4 @@
-# CNN-LSTM full-train on rnn-12-50 (SPEC §7: validation thesis table 8: transfer-train 6.19, transfer-static 24.78, full-train 11.17 cm; transfer-train test 6.69 cm).
+# CNN-LSTM full-train on rnn-12-50 (docs/thesis.md §7: validation thesis table 8: transfer-train 6.19, transfer-static 24.78, full-train 11.17 cm; transfer-train test 6.69 cm).
 # Transfer variants start from the best medium CNN trained on cnn-12-50 (ground + boom).
 # python -m stereo_lightning fit --config configs/train/full-train-rnn-12-50.yaml
 model:

@@ -1,4 +1,4 @@
-# Medium CNN on cnn-12-50 (SPEC §7: thesis table 7 (validation): medium 34.15 cm; medium test 32.54 cm (table 10)).
+# Medium CNN on cnn-12-50 (docs/thesis.md §7: thesis table 7 (validation): medium 34.15 cm; medium test 32.54 cm (table 10)).
 # python -m stereo_lightning fit --config configs/train/medium-cnn-12-50.yaml
 model:
   class_path: stereo_lightning.tasks.PositionRegressionTask

@@ -1,4 +1,4 @@
-# Small CNN on cnn-12-20-bg-rot (SPEC §7: validation thesis table 4: small 14.30, medium 11.68, large 9.47, yolo 6.16 cm; yolo test 6.28 cm).
+# Small CNN on cnn-12-20-bg-rot (docs/thesis.md §7: validation thesis table 4: small 14.30, medium 11.68, large 9.47, yolo 6.16 cm; yolo test 6.28 cm).
 # python -m stereo_lightning fit --config configs/train/small-cnn-12-20-bg-rot.yaml
 model:
   class_path: stereo_lightning.tasks.PositionRegressionTask

@@ -1,4 +1,4 @@
-# Small CNN on cnn-12-20-bg (SPEC §7: validation (offline) thesis table 4: small 6.87, medium 5.64, large 5.10, yolo 3.50 cm; yolo test 3.56 cm).
+# Small CNN on cnn-12-20-bg (docs/thesis.md §7: validation (offline) thesis table 4: small 6.87, medium 5.64, large 5.10, yolo 3.50 cm; yolo test 3.56 cm).
 # python -m stereo_lightning fit --config configs/train/small-cnn-12-20-bg.yaml
 model:
   class_path: stereo_lightning.tasks.PositionRegressionTask

@@ -1,4 +1,4 @@
-# CNN-LSTM transfer-static on rnn-12-20 (SPEC §7: validation thesis table 9: transfer-train 1.61, transfer-static 55.33, full-train 3.17 cm; transfer-train test 1.43 cm).
+# CNN-LSTM transfer-static on rnn-12-20 (docs/thesis.md §7: validation thesis table 9: transfer-train 1.61, transfer-static 55.33, full-train 3.17 cm; transfer-train test 1.43 cm).
 # Transfer variants start from the best yolo CNN trained on cnn-12-20-bg (ground only, thesis 4.2.1).
 # python -m stereo_lightning fit --config configs/train/transfer-static-rnn-12-20.yaml --model.init_args.cnn_checkpoint PATH
 model:

@@ -1,4 +1,4 @@
-# YOLO-inspired CNN on cnn-12-20-bg-rot-boom (SPEC §7: validation thesis table 4: small 14.93, medium 10.53, large 10.21, yolo 8.39 cm; yolo test 8.36 cm).
+# YOLO-inspired CNN on cnn-12-20-bg-rot-boom (docs/thesis.md §7: validation thesis table 4: small 14.93, medium 10.53, large 10.21, yolo 8.39 cm; yolo test 8.36 cm).
 # python -m stereo_lightning fit --config configs/train/yolo-cnn-12-20-bg-rot-boom.yaml
 model:
   class_path: stereo_lightning.tasks.PositionRegressionTask

@@ -1,4 +1,4 @@
-# YOLO-inspired CNN on cnn-12-20-bg-small (SPEC §7: validation (offline) thesis table 4: small 6.87, medium 5.64, large 5.10, yolo 3.50 cm; yolo test 3.56 cm).
+# YOLO-inspired CNN on cnn-12-20-bg-small (docs/thesis.md §7: validation (offline) thesis table 4: small 6.87, medium 5.64, large 5.10, yolo 3.50 cm; yolo test 3.56 cm).
 # CPU smoke run on the 300-pair render: a few minutes on 2 cores; numbers mean little.
 # python -m stereo_lightning fit --config configs/train/yolo-cnn-12-20-bg-small.yaml
 model:

@@ -1,4 +1,4 @@
-"""The networks as plain ``torch.nn.Module``s: the thesis's CNNs and CNN-LSTM (SPEC §4).
+"""The networks as plain ``torch.nn.Module``s: the thesis's CNNs and CNN-LSTM (docs/thesis.md §4).
 
 Training behaviour lives elsewhere (the Lightning tasks); export and the live predictors need
 only this package.

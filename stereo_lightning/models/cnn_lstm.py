@@ -1,4 +1,4 @@
-"""The CNN-LSTM of thesis chapter IV (SPEC §4).
+"""The CNN-LSTM of thesis chapter IV (docs/thesis.md §4).
 
 The CNN turns each of the 4 difference images into (x, y, z); each axis then has its own LSTM
 (one layer, 2,048 hidden units, input size 1) over that axis's 4 values, followed by Dense(1);

@@ -1,4 +1,4 @@
-"""The tanker's refuelling boom as pure data (no bpy), in the world frame of SPEC §1.
+"""The tanker's refuelling boom as pure data (no bpy), in the world frame of docs/thesis.md §1.
 
 Static, mounted midway between the cameras just below them, and reaching aft and down into the
 view: a fairing tube, a thinner telescoping tube ending in a nozzle, and two ruddevators in a V

@@ -1,6 +1,6 @@
 """Render configs: YAML -> frozen, validated, nested dataclasses.
 
-The schema is /work/notes/config_contract.md: every key has a default, an unknown key is an
+The schema is the dataclasses below: every key has a default, an unknown key is an
 error, and attribute access mirrors the YAML (``config.scene.ground.depth_below_m``). Every
 problem raises ConfigError whose message starts with the dotted key, so the command line can
 print it as the one line that explains a refusal.

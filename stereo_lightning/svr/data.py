@@ -19,7 +19,7 @@ from stereo_lightning.studio.manifest import HOLDOUT, TEST, TRAIN, ManifestError
 
 VIEWS = ("left", "right", "diff")
 DEFAULT_VIEW = "left"
-DEFAULT_SIZE = (640, 360)  # SPEC §1's rendered resolution, used when the card gives none
+DEFAULT_SIZE = (640, 360)  # docs/thesis.md §1's rendered resolution, used when the card gives none
 REQUIRED_SPLITS = (TRAIN, HOLDOUT, TEST)
 
 
@@ -48,7 +48,7 @@ def split_counts(root: Path) -> dict[str, int]:
 
 
 def native_size(root: Path) -> tuple[int, int]:
-    """(W, H) from the dataset card, else SPEC §1's rendered resolution."""
+    """(W, H) from the dataset card, else docs/thesis.md §1's rendered resolution."""
     from stereo_lightning.data.cache import card_resolution
 
     return card_resolution(Path(root)) or DEFAULT_SIZE

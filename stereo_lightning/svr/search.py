@@ -1,4 +1,4 @@
-"""The chapter II model selection: a halving grid search over SPEC §5's grid, 5-fold CV on the
+"""The chapter II model selection: a halving grid search over docs/thesis.md §5's grid, 5-fold CV on the
 train split, and the over-fit rule on the holdout split.
 
 Over-fit rule (thesis 2.2.2): the search's winner is refitted on the train split; if its train
@@ -31,7 +31,7 @@ from stereo_lightning.svr.pipeline import (
 )
 
 CV_FOLDS = 5
-# The SPEC §6 metric; scikit-learn maximises scores, so the search ranks by negative RMSE.
+# The docs/thesis.md §6 metric; scikit-learn maximises scores, so the search ranks by negative RMSE.
 rmse_scorer = make_scorer(euclidean_rmse, greater_is_better=False)
 
 
@@ -41,10 +41,10 @@ class SearchError(RuntimeError):
 
 @dataclass(frozen=True)
 class Grid:
-    """SPEC §5's grid (972 candidates). A `pca` of None adds the thesis's "HOG only" models
+    """docs/thesis.md §5's grid (972 candidates). A `pca` of None adds the thesis's "HOG only" models
     (no PCA). The search fits those through the bank's Gram matrix as cheaply as the others
     (`BankedHogPca(compact=True)`); only the retrained winner sees the raw features (up to
-    271,674 of them at 640×360). They are off by default, as SPEC §5's grid has no such
+    271,674 of them at 640×360). They are off by default, as docs/thesis.md §5's grid has no such
     value; `--pca none,0.5,0.7,0.9` adds them."""
 
     colours: tuple[str, ...] = (GRAY, RGB)

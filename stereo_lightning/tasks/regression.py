@@ -52,7 +52,7 @@ class PositionRegressionTask(BaseTask):
 
 class SequenceRegressionTask(BaseTask):
     """(x, y, z) in the last frame from a sequence of |L − R| images: CNN per frame, then one
-    LSTM per axis (SPEC §4).
+    LSTM per axis (docs/thesis.md §4).
 
     Args:
         cnn_arch: the per-frame CNN: the one the checkpoint holds for the transfer variants
