@@ -75,6 +75,9 @@ bench: setup ## every benchmark: figures into benchmarks.json, their table into 
 	$(PY) scripts/bench_classical.py --data datasets/cnn-12-20-bg-rot-small \
 	  datasets/cnn-12-20-bg-rot-boom-small --pairs 20 --out benchmarks.json
 	$(PY) scripts/bench_svr.py --out benchmarks.json
+	$(if $(wildcard datasets/cnn-12-20-bg-rot-boom-medium/dataset.json),\
+	  $(PY) scripts/bench_precision_accuracy.py --out benchmarks.json,\
+	  @echo "bench: skipping the bf16 accuracy check: run make reproduce first (it renders its data)")
 	$(PY) scripts/benchmarks_table.py benchmarks.json BENCHMARKS.md
 
 demo: setup ## the main job on a small default (render, train, evaluate, report)

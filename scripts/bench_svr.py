@@ -5,8 +5,8 @@
 Each dataset is datasets/<name>, reused when its manifest is complete, else rendered from
 configs/render/<name>.yaml first (2 workers; a render killed half-way is resumed). The fit is
 the command a user runs, `python -m stereo_lightning.svr fit --data datasets/<name>` with the
-default grid (docs/thesis.md §5: 972 candidates, 5-fold halving search, over-fit rule), into a new run
-folder under runs/bench/. Records (stereo_lightning.benchrecord), key = the dataset name with
+default grid (docs/thesis.md §5: 972 candidates, 5-fold halving search, over-fit rule), into a new
+run folder under runs/bench/. Records (stereo_lightning.benchrecord), key = the dataset name with
 '-' as '_': svr_<key>_test_rmse_m and svr_<key>_test_r2 (the winner retrained on all non-test
 data, on the test split; the thesis: 1.145 m and 0.9754 on its sphere set),
 svr_<key>_search_s (model selection: every search, the over-fit checks, the top-5 refits),

@@ -1,7 +1,7 @@
 """The classical baseline's parts, and SGBM + ICP on a stereo pair rendered here in numpy.
 
-The synthetic pair is an exact pinhole render of the docs/thesis.md's rig (ray-cast ellipsoids with a
-3-D value-noise texture fixed to the body, 2×2 supersampled; a background at infinity, the
+The synthetic pair is an exact pinhole render of the rig of docs/thesis.md §1 (ray-cast ellipsoids
+with a 3-D value-noise texture fixed to the body, 2×2 supersampled; a background at infinity, the
 same in both views), so the truth is known to the millimetre and the test measures only the
 baseline.
 """

@@ -115,7 +115,7 @@ def test_bad_arrays_are_refused():
 
 
 def test_disparity_conversion_is_f_b_dz_over_z_squared():
-    # docs/thesis.md §1: at 320 px, one pixel of disparity is 45 cm of depth at 12 m and 1.25 m at 20 m.
+    # docs/thesis.md §1: at 320 px, a pixel of disparity is 45 cm of depth at 12 m, 1.25 m at 20 m.
     assert disparity_error_px(0.45, 12.0, FOCAL_PX, BASELINE_M) == pytest.approx(1.0)
     assert disparity_error_px(1.25, 20.0, FOCAL_PX, BASELINE_M) == pytest.approx(1.0)
     assert disparity_error_px(0.3, 12.0, FOCAL_PX, BASELINE_M) == pytest.approx(320 * 0.3 / 144)

@@ -55,7 +55,8 @@ def test_prefixed_clones_are_independent():
 
 def test_the_training_metrics_agree_with_the_reports_numpy_ones(predictions):
     """The torch side (per epoch, across devices) and the numpy side (evaluation, SVR report)
-    are two implementations of docs/thesis.md §6: same names but for the unit suffix, same numbers."""
+    are two implementations of docs/thesis.md §6: the same names but the unit suffix, same
+    numbers."""
     from stereo_lightning.evaluation.metrics import position_metrics as numpy_metrics
 
     predicted, true = predictions

@@ -1,5 +1,6 @@
 """make reproduce: the learning-curve fit, the report's tables and verdicts, its records."""
 
+import json
 import math
 
 import pytest
@@ -78,3 +79,60 @@ def test_settings_name_datasets_by_seed(tmp_path):
         "small", reproduce.SCALES["small"], None, tmp_path, tmp_path, tmp_path, 1
     )
     assert s.dataset("rnn-12-20-small").name == "rnn-12-20-small"
+
+
+@pytest.fixture
+def recorded_steps(monkeypatch):
+    calls = []
+    monkeypatch.setattr(
+        reproduce, "run_step", lambda name, args, log, program: calls.append(args) or 1.5
+    )
+    return calls
+
+
+def settings(tmp_path):
+    return reproduce.Settings(
+        "small", reproduce.SCALES["small"], None, tmp_path / "out", tmp_path / "runs",
+        tmp_path / "datasets", 1,
+    )  # fmt: skip
+
+
+def fake_data(tmp_path):
+    data = tmp_path / "datasets" / "pairs"
+    data.mkdir(parents=True)
+    (data / "dataset.json").write_text(json.dumps({"name": "pairs"}))
+    return data
+
+
+def test_a_fit_trains_into_a_fixed_folder_and_continues_from_last_ckpt(tmp_path, recorded_steps):
+    s, data = settings(tmp_path), fake_data(tmp_path)
+    run_dir = reproduce.fit(s, "yolo-thesis", "yolo-cfg", data, 5)
+    first = recorded_steps[-1]
+    assert run_dir == s.runs / "yolo-thesis" / "run" and (run_dir / reproduce.FIT_DONE).exists()
+    assert first[first.index("--trainer.logger.init_args.version") + 1] == "run"
+    assert first[first.index("--data.init_args.dataset_name") + 1] == "pairs"
+    assert "--ckpt_path" not in first
+
+    reproduce.fit(s, "yolo-thesis", "yolo-cfg", data, 5)  # finished: nothing runs
+    assert len(recorded_steps) == 1
+
+    (run_dir / reproduce.FIT_DONE).unlink()  # as if killed mid-fit
+    (run_dir / "checkpoints").mkdir(parents=True)
+    (run_dir / "checkpoints" / "last.ckpt").write_bytes(b"")
+    reproduce.fit(s, "yolo-thesis", "yolo-cfg", data, 5)
+    resumed = recorded_steps[-1]
+    assert resumed[resumed.index("--ckpt_path") + 1] == str(run_dir / "checkpoints" / "last.ckpt")
+    timings = json.loads((s.out / reproduce.TIMINGS).read_text())
+    assert timings == {"train yolo-thesis": 3.0}  # summed over both invocations
+
+
+def test_renders_resume_and_pass_the_seed(tmp_path, recorded_steps):
+    s, data = settings(tmp_path), fake_data(tmp_path)
+    s.seed = 7
+    (s.datasets / "cnn-12-20-bg-rot-boom-small-seed7").mkdir()
+    (s.datasets / "cnn-12-20-bg-rot-boom-small-seed7" / "dataset.json").write_text("{}")
+    out = reproduce.render(s, "cnn-12-20-bg-rot-boom-small", 96)
+    args = recorded_steps[-1]
+    assert out.name == "cnn-12-20-bg-rot-boom-small-seed7" and "--resume" in args
+    assert args[args.index("--seed") + 1] == "7" and args[args.index("--count") + 1] == "96"
+    assert data.exists()

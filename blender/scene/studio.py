@@ -11,8 +11,8 @@ float OpenEXR of planar depth (metres along +X, the optical axis, through each p
 3.4: read the first); masks as 8-bit grey PNGs (255 receiver, 128 boom, 0 else;
 see build.MASK_*), rendered without anti-aliasing so every pixel is one class.
 
-World frame and rig per docs/thesis.md §1 and the config contract; the subject's label position is its
-reference point (the sphere's centre; the procedural receiver's bounding-box centre, see
+World frame and rig per docs/thesis.md §1 and the config contract; the subject's label position is
+its reference point (the sphere's centre; the procedural receiver's bounding-box centre, see
 stereo_lightning/studio/aircraft.py; for an imported model, `receiver.reference_point_m`).
 """
 
@@ -32,7 +32,8 @@ from stereo_lightning.studio.boom import boom_parts
 from stereo_lightning.studio.config import asset_path
 
 CAMERA_EULER = (math.radians(90.0), 0.0, math.radians(-90.0))  # looks along +X, +Z up
-# Anti-aliasing of the Workbench colour image: sub-pixel edges carry the depth signal (docs/thesis.md §1).
+# Anti-aliasing of the Workbench colour image: sub-pixel edges carry the depth signal
+# (docs/thesis.md §1).
 # Workbench's own (render_aa '5', '8', ...: jittered redraws, accumulated) costs ~65 ms of CPU
 # a sample at 640×360 on the CPU rasteriser ('8': ~1.1 CPU-s a pair), and its jitter pattern
 # shifts the whole image by ~0.1 px. Rendering at 2× without it and averaging each 2×2 block

@@ -1,4 +1,5 @@
-"""Position-error metrics from arrays: the docs/thesis.md's §6 numbers, plus range bands and disparity pixels.
+"""Position-error metrics from arrays: docs/thesis.md §6 numbers, plus range bands and disparity
+pixels.
 
 Everything here is numpy over (N, 3) arrays of predicted and true positions (x, y, z in metres,
 world frame: +X is depth away from the cameras), so the same code scores a learned model, the SVR
@@ -33,7 +34,8 @@ def _as_positions(array, name: str) -> np.ndarray:
 
 
 def euclidean_rmse(predicted, true) -> float:
-    """sqrt(mean over samples of the squared Euclidean distance ‖p − t‖²), metres: docs/thesis.md §6.
+    """sqrt(mean over samples of the squared Euclidean distance ‖p − t‖²) in metres
+    (docs/thesis.md §6).
 
     Symmetric in its arguments, so it also serves as a scikit-learn score function
     ``(y_true, y_pred)``; unchecked (a search scores many folds), see `position_metrics`.
@@ -91,9 +93,9 @@ def disparity_error_px(depth_error_m, depth_m, focal_px: float, baseline_m: floa
     """The disparity error, in pixels, that a depth error dZ at depth Z amounts to on this rig.
 
     Disparity d = f·B/Z, so |∂d/∂Z| = f·B/Z² and a depth error dZ is f·B·dZ/Z² pixels: the
-    yardstick that says whether an error is sub-pixel stereo or gross (docs/thesis.md §1: one pixel is
-    45 cm at 12 m, 7.8 m at 50 m at 320 px). Depth is the world X coordinate (the cameras look
-    along +X, no toe-in).
+    yardstick that says whether an error is sub-pixel stereo or gross (docs/thesis.md §1: one
+    pixel is 45 cm at 12 m, 7.8 m at 50 m at 320 px). Depth is the world X coordinate (the
+    cameras look along +X, no toe-in).
     """
     if focal_px <= 0 or baseline_m <= 0:
         raise ValueError("focal length and baseline must be positive")

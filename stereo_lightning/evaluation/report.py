@@ -89,7 +89,8 @@ def markdown(report: dict) -> str:
         width, height = rig["resolution"]
         lines += [
             f"Rig: {width}×{height} px, f = {rig['focal_px']:.2f} px, B = {rig['baseline_m']} m. "
-            "Errors in cm; RMSE is of the Euclidean error (docs/thesis.md §6); disparity pixels convert "
+            "Errors in cm; RMSE is of the Euclidean error (docs/thesis.md §6); "
+            "disparity pixels convert "
             "each sample's depth (x) error dZ at depth Z to f·B·dZ/Z² at the dataset's "
             "resolution.",
             "",

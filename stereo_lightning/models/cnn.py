@@ -1,4 +1,4 @@
-"""The single-frame CNNs of the thesis (Appendix A, as corrected in docs/thesis.md §4), plus a tiny one.
+"""The thesis's single-frame CNNs (Appendix A, corrected in docs/thesis.md §4), and a tiny one.
 
 Every network is built from a declarative spec: a list of layers, then the dense widths. The
 thesis's Keras summaries are the source; the layer tables below are those summaries, so a reader

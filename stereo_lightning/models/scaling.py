@@ -9,8 +9,9 @@ regress standardised targets (about zero mean, unit spread), and the network's o
 every consumer (tasks, metrics, plots, ONNX export, the live predictors), is in metres.
 
 The statistics are buffers, not parameters: they travel in every ``state_dict`` and checkpoint,
-no optimiser touches them, and the parameter counts of docs/thesis.md §4 are unchanged. A fresh network
-holds the identity (mean 0, std 1), which is also what weights saved before this existed mean.
+no optimiser touches them, and the parameter counts of docs/thesis.md §4 are unchanged. A fresh
+network holds the identity (mean 0, std 1), which is also what weights saved before this existed
+mean.
 """
 
 from __future__ import annotations

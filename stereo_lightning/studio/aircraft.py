@@ -1,6 +1,6 @@
 """The procedural receiver: an A-10-class aircraft as pure data (no bpy).
 
-Body frame (the docs/thesis.md's world axes with the receiver at rest): +X aft (the nose faces the tanker
+Body frame (docs/thesis.md world axes with the receiver at rest): +X aft (the nose faces the tanker
 at −X), +Y to the left, +Z up. Metres. The receiver's **reference point**, the point its label
 position names, is the centre of its axis-aligned bounding box at rest, and it is the origin of
 this frame: every part below is already shifted so that the box is centred on (0, 0, 0).

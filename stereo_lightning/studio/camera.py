@@ -1,4 +1,4 @@
-"""The stereo rig of docs/thesis.md §1 as pinhole geometry: intrinsics, poses, projection, triangulation.
+"""The stereo rig of docs/thesis.md §1: intrinsics, poses, projection, triangulation.
 
 World frame: origin midway between the cameras, +X aft (the viewing direction), +Y left as seen
 looking aft, +Z up. Left camera at (0, +B/2, 0), right at (0, −B/2, 0), both looking along +X,

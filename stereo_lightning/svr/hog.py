@@ -1,8 +1,8 @@
 """Histograms of oriented gradients, vectorised, equal to `skimage.feature.hog` (L2-Hys).
 
 `skimage.feature.hog` normalises its blocks in a Python loop: about 150 ms for one 640×360 image
-with 8×8 cells, which makes the 36 HOG settings of the docs/thesis.md §5 grid cost many minutes for a few
-hundred images. This module computes the same features with numpy (the tests compare it with
+with 8×8 cells, which makes the 36 HOG settings of the docs/thesis.md §5 grid cost many minutes for
+a few hundred images. This module computes the same features with numpy (the tests compare it with
 skimage for every cell size, bin count and block size of the grid, grey and colour), and shares
 the gradient and the cell histograms between the settings that differ only in block size.
 """

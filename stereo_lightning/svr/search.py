@@ -1,5 +1,5 @@
-"""The chapter II model selection: a halving grid search over docs/thesis.md §5's grid, 5-fold CV on the
-train split, and the over-fit rule on the holdout split.
+"""The chapter II model selection: a halving grid search over docs/thesis.md §5's grid, 5-fold CV
+on the train split, and the over-fit rule on the holdout split.
 
 Over-fit rule (thesis 2.2.2): the search's winner is refitted on the train split; if its train
 RMSE is at least `overfit_ratio` (10) times smaller than its RMSE on the holdout split, that
@@ -41,8 +41,8 @@ class SearchError(RuntimeError):
 
 @dataclass(frozen=True)
 class Grid:
-    """docs/thesis.md §5's grid (972 candidates). A `pca` of None adds the thesis's "HOG only" models
-    (no PCA). The search fits those through the bank's Gram matrix as cheaply as the others
+    """docs/thesis.md §5's grid (972 candidates). A `pca` of None adds the thesis's "HOG only"
+    models (no PCA). The search fits those through the bank's Gram matrix as cheaply as the others
     (`BankedHogPca(compact=True)`); only the retrained winner sees the raw features (up to
     271,674 of them at 640×360). They are off by default, as docs/thesis.md §5's grid has no such
     value; `--pca none,0.5,0.7,0.9` adds them."""

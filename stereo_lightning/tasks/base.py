@@ -1,8 +1,8 @@
 """BaseTask: the training behaviour shared by every position-regression task.
 
 A task owns one network as the attribute ``model`` (a pure nn.Module from
-stereo_lightning.models), an MSE loss on standardised (x, y, z), and the docs/thesis.md §6 metrics per
-epoch with train_/val_/test_ prefixes. Validation and test also draw residual plots (error
+stereo_lightning.models), an MSE loss on standardised (x, y, z), and the docs/thesis.md §6 metrics
+per epoch with train_/val_/test_ prefixes. Validation and test also draw residual plots (error
 against true value, per axis: thesis figs 10 and 17–20) into TensorBoard and as PNGs in the run
 folder.
 
