@@ -6,16 +6,22 @@ disjoint part of the shard's sequences, and finally writes the shard's manifest 
 Nothing here imports bpy at module level, so a parent with workers never holds bpy and never
 forks a process that does.
 
-Resumability: every file is rendered to a temporary name in its final folder and renamed
-(atomic on POSIX), so a final name is always a complete file; a frame is complete when all its
-files exist, and complete frames are never rendered again. The manifest shard is written
-(atomically) only when every frame of the shard is complete.
+Resumability: every file is rendered to a temporary name in its final folder, checked (a
+zero-byte or truncated image is refused) and renamed (atomic on POSIX), and then its size and
+SHA-256 are recorded beside it (stereo_lightning.studio.frame_records). A frame is complete when
+every file matches its record; complete frames are never rendered again, and a frame whose file
+was cut short or changed is rendered again. The manifest shard is written (atomically) only
+when every frame of the shard is complete. One render at a time per shard and folder
+(stereo_lightning.studio.render_lock); a write that fails for lack of space or permission ends
+the run with one line naming the folder.
 """
 
 from __future__ import annotations
 
+import errno
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -36,6 +42,13 @@ from stereo_lightning.studio.config import (
     parse_resolution,
     with_overrides,
 )
+from stereo_lightning.studio.frame_records import (
+    BrokenFile,
+    append_frame,
+    check_image,
+    frame_verified,
+    load_records,
+)
 from stereo_lightning.studio.manifest import (
     CARD_NAME,
     MANIFEST_DIR,
@@ -45,6 +58,7 @@ from stereo_lightning.studio.manifest import (
 )
 from stereo_lightning.studio.model_cloud import receiver_cloud, save_cloud
 from stereo_lightning.studio.plan import PATH_COLUMNS, build_plan, shard_sequences
+from stereo_lightning.studio.render_lock import LockHeld, RenderLock
 
 SCRIPT = Path(__file__).resolve().parent / "render_sequences.py"
 TEMP_PREFIX = ".tmp-"
@@ -53,6 +67,17 @@ _SHARD_FILE = re.compile(r"^shard-(\d{5})-of-(\d{5})\.parquet$")
 
 class InputError(ValueError):
     """Bad command-line input or an output folder that must not be written: exit 2."""
+
+
+class OutputError(RuntimeError):
+    """The output folder cannot take what the render writes (full, read-only, no permission)."""
+
+
+WRITE_ERRORS = (errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EPERM, errno.EDQUOT)
+
+
+def output_error(folder: Path, error: OSError) -> OutputError:
+    return OutputError(f"cannot write into {folder}: {error.strerror or error}")
 
 
 @dataclass(frozen=True)
@@ -196,8 +221,32 @@ def frame_files(row: dict) -> list[str]:
     return [row[column] for column in PATH_COLUMNS if row[column] is not None]
 
 
-def frame_complete(out: Path, row: dict) -> bool:
-    return all((out / path).is_file() for path in frame_files(row))
+class FrameLedger:
+    """Which frames of an output folder are complete, from the records beside the images
+    (read once per folder)."""
+
+    def __init__(self, out: Path):
+        self.out = out
+        self._records: dict[Path, dict] = {}
+
+    def complete(self, row: dict) -> bool:
+        files = frame_files(row)
+        folder = (self.out / files[0]).parent
+        if folder not in self._records:
+            self._records[folder] = load_records(folder)
+        return frame_verified(self.out, files, self._records[folder])
+
+
+def _check_written(temp: Path, folder: Path) -> None:
+    """A file the scene wrote must be a whole image; an empty or cut-short one on a full disk
+    is a write error (the renderer does not always report it)."""
+    try:
+        check_image(temp)
+    except BrokenFile as error:
+        temp.unlink(missing_ok=True)
+        if shutil.disk_usage(folder).free < 1 << 20:
+            raise OutputError(f"cannot write into {folder}: no space left on device") from None
+        raise RuntimeError(f"the scene wrote a broken file: {error}") from None
 
 
 def temp_name(final: Path) -> Path:
@@ -226,38 +275,52 @@ def render_rows(
     scene = None
     cleaned: set[str] = set()
     rendered = 0
+    ledger = FrameLedger(out)
     for row in rows:
-        if frame_complete(out, row):
+        if ledger.complete(row):
             continue
         if should_stop():
             break
         folder = (out / row["left_path"]).parent
-        if str(folder) not in cleaned:
-            remove_stale_temps(folder)
-            folder.mkdir(parents=True, exist_ok=True)
-            cleaned.add(str(folder))
-        if scene is None:
-            scene = make_scene()
-            on_scene(scene)
-        finals = {column: out / row[column] for column in PATH_COLUMNS if row[column] is not None}
-        temps = {column: temp_name(path) for column, path in finals.items()}
-        scene.render_pair(
-            position=(row["x"], row["y"], row["z"]),
-            rotation_deg=(row["roll"], row["pitch"], row["yaw"]),
-            left=temps["left_path"],
-            right=temps["right_path"],
-            left_depth=temps.get("left_depth_path"),
-            right_depth=temps.get("right_depth_path"),
-            left_mask=temps.get("left_mask_path"),
-            right_mask=temps.get("right_mask_path"),
-        )
-        for column, temp in temps.items():
-            if not temp.is_file():
-                raise RuntimeError(f"the scene did not write {temp}")
-            os.replace(temp, finals[column])
+        try:
+            if str(folder) not in cleaned:
+                remove_stale_temps(folder)
+                folder.mkdir(parents=True, exist_ok=True)
+                cleaned.add(str(folder))
+            if scene is None:
+                scene = make_scene()
+                on_scene(scene)
+            _render_frame(out, row, scene, folder)
+        except OSError as error:
+            if error.errno in WRITE_ERRORS:
+                raise output_error(folder, error) from None
+            raise
         rendered += 1
         on_frame(row)
     return rendered
+
+
+def _render_frame(out: Path, row: dict, scene, folder: Path) -> None:
+    """Render one frame to temporary names, check, rename, record."""
+    finals = {column: out / row[column] for column in PATH_COLUMNS if row[column] is not None}
+    temps = {column: temp_name(path) for column, path in finals.items()}
+    scene.render_pair(
+        position=(row["x"], row["y"], row["z"]),
+        rotation_deg=(row["roll"], row["pitch"], row["yaw"]),
+        left=temps["left_path"],
+        right=temps["right_path"],
+        left_depth=temps.get("left_depth_path"),
+        right_depth=temps.get("right_depth_path"),
+        left_mask=temps.get("left_mask_path"),
+        right_mask=temps.get("right_mask_path"),
+    )
+    for temp in temps.values():
+        if not temp.is_file():
+            raise RuntimeError(f"the scene did not write {temp}")
+        _check_written(temp, folder)
+    for column, temp in temps.items():
+        os.replace(temp, finals[column])
+    append_frame(out, frame_files(row))
 
 
 def real_scene_factory(config: StudioConfig) -> Callable[[], object]:
@@ -274,7 +337,27 @@ def real_scene_factory(config: StudioConfig) -> Callable[[], object]:
 
 
 def run(job: Job, make_scene: Callable[[], object], progress=None) -> int:
-    """Render the job's shard; returns the process exit code."""
+    """Render the job's shard under its lock; returns the process exit code."""
+    lock = RenderLock(job.out, job.shard)
+    try:
+        lock.acquire()
+    except LockHeld as error:
+        raise InputError(str(error)) from None
+    except OSError as error:
+        if error.errno in WRITE_ERRORS:
+            raise output_error(job.out, error) from None
+        raise
+    try:
+        return _run_locked(job, make_scene, progress)
+    except OSError as error:
+        if error.errno in WRITE_ERRORS:
+            raise output_error(job.out, error) from None
+        raise
+    finally:
+        lock.release()
+
+
+def _run_locked(job: Job, make_scene: Callable[[], object], progress=None) -> int:
     config, out = job.config, job.out
     rows = job.plan.to_pylist()
     if job.existing_card is None:
@@ -282,7 +365,7 @@ def run(job: Job, make_scene: Callable[[], object], progress=None) -> int:
         if config.scene.subject == "receiver" and config.scene.receiver.model == "procedural":
             # The geometry ICP aligns to (the classical baseline), exactly what is rendered.
             save_cloud(receiver_cloud(), out)
-    done = sum(frame_complete(out, row) for row in rows)
+    done = sum(FrameLedger(out).complete(row) for row in rows)
     blender_version = (job.existing_card or {}).get("blender_version")
     bar = progress(total=len(rows), initial=done, desc=config.name) if progress else None
     try:
@@ -303,7 +386,8 @@ def run(job: Job, make_scene: Callable[[], object], progress=None) -> int:
     finally:
         if bar:
             bar.close()
-    missing = [row for row in rows if not frame_complete(out, row)]
+    ledger = FrameLedger(out)
+    missing = [row for row in rows if not ledger.complete(row)]
     if missing:
         print(
             f"render_sequences: {len(missing)} frame(s) missing after rendering, first "
@@ -465,4 +549,4 @@ def run_worker(job: Job, progress_fd: int | None, make_scene) -> int:
     return 0
 
 
-__all__ = ["ConfigError", "InputError", "Job", "prepare", "run", "run_worker"]
+__all__ = ["ConfigError", "InputError", "Job", "OutputError", "prepare", "run", "run_worker"]

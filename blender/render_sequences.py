@@ -88,7 +88,11 @@ def main(argv: list[str] | None = None, make_scene=None) -> int:
         return EXIT_INPUT
     factory = (make_scene or render_job.real_scene_factory)(job.config)
     if worker is not None:
-        return render_job.run_worker(job, args.progress_fd, factory)
+        try:
+            return render_job.run_worker(job, args.progress_fd, factory)
+        except render_job.OutputError as error:  # its last line is what the parent reports
+            print(f"{PROGRAM}: {error}", file=sys.stderr)
+            return 1
     from tqdm import tqdm
 
     def progress(**kwargs):
@@ -96,6 +100,9 @@ def main(argv: list[str] | None = None, make_scene=None) -> int:
 
     try:
         return render_job.run(job, factory, progress)
+    except render_job.InputError as error:  # another render holds the folder
+        print(f"{PROGRAM}: {error}", file=sys.stderr)
+        return EXIT_INPUT
     except RuntimeError as error:
         print(f"{PROGRAM}: {error}", file=sys.stderr)
         return 1

@@ -410,11 +410,13 @@ def write_report(
     runs = {f: run_summary(d) for f, d in curve_runs.items()}
     lstm_summary = run_summary(s.runs / "cnn-lstm" / RUN_VERSION)
     train_pairs = split_size(pairs, "train")
-    points = []
+    points, curve_rows = [], []
     for fraction in sorted(curve_runs):
         label = RECIPES[chosen][0] if fraction == 1.0 else curve_label(fraction)
         size = train_pairs if fraction == 1.0 else max(1, round(train_pairs * fraction))
-        points.append((size, model_row(pair_report, label)["rmse_m"]))
+        row = model_row(pair_report, label)
+        points.append((size, row["rmse_m"]))
+        curve_rows.append((size, row, runs[fraction]))
     curve = fit_learning_curve(points, THESIS_M["yolo"])
     plot_learning_curve(points, curve, sgbm["rmse_m"], s.out / "learning_curve.png")
     precision = runs[1.0]["precision"]
@@ -437,7 +439,12 @@ def write_report(
             ("SGBM + ICP, last frame", sgbm_last, THESIS_TEXT["classical"]),
         ]
     )
-    curve_lines = "\n".join(f"| {n:,} | {cm(r)} |" for n, r in points)
+    curve_lines = "\n".join(
+        f"| {n:,} | {cm(row['rmse_m'])} | "
+        + " / ".join(cm(row[f"rmse_{a}_m"]) for a in "xyz")
+        + f" | {cm(row['median_m'])} | {cm(run['best_val_rmse_m'])} | {run['best_epoch']} |"
+        for n, row, run in curve_rows
+    )
     if curve["exponent"] is None:
         curve_text = "Too few points to fit a curve."
     else:
@@ -482,8 +489,8 @@ of each test sequence: what the recurrent head has to beat.
 
 ## Learning curve
 
-| training pairs | test RMSE cm |
-|---|---|
+| training pairs | test RMSE cm | x / y / z cm | median cm | best val RMSE cm | best epoch |
+|---|---|---|---|---|---|
 {curve_lines}
 
 {curve_text} ![learning curve](learning_curve.png)

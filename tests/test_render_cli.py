@@ -277,3 +277,93 @@ def test_help_works_without_importing_bpy():
         assert option in result.stdout
     assert "--progress-fd" not in result.stdout
     assert result.stdout.strip().endswith("exit 0 False")
+
+
+def test_a_truncated_or_emptied_frame_is_rendered_again_on_resume(tmp_path, config_path):
+    out = tmp_path / "data"
+    assert render("--config", config_path, "--out", out) == 0
+    pngs = sorted(p for p in out.rglob("*.png"))
+    whole = {p: p.read_bytes() for p in pngs}
+    pngs[0].write_bytes(whole[pngs[0]][: len(whole[pngs[0]]) // 2])  # cut short
+    pngs[3].write_bytes(b"")  # what a full disk leaves
+    FakeScene.calls = 0
+    assert render("--config", config_path, "--out", out, "--resume") == 0
+    assert FakeScene.calls == 2  # exactly the two broken frames
+    assert all(p.read_bytes() == whole[p] for p in pngs)
+
+
+def test_frames_without_records_are_checked_and_adopted(tmp_path, config_path):
+    from stereo_lightning.studio.frame_records import RECORDS_NAME
+
+    out = tmp_path / "data"
+    assert render("--config", config_path, "--out", out) == 0
+    for records in out.rglob(RECORDS_NAME):  # as rendered before records existed
+        records.unlink()
+    broken = sorted(out.rglob("*-right.png"))[1]
+    broken.write_bytes(broken.read_bytes()[:-4])  # no IEND: truncated
+    FakeScene.calls = 0
+    assert render("--config", config_path, "--out", out, "--resume") == 0
+    assert FakeScene.calls == 1
+    assert len(list(out.rglob(RECORDS_NAME))) == 6
+
+
+class EmptyFileScene(FakeScene):
+    """A renderer on a full disk that does not notice: zero-byte files."""
+
+    def render_pair(self, position, rotation_deg, *, left, right, **extra):
+        left.write_bytes(b"")
+        right.write_bytes(b"")
+
+
+class NoSpaceScene(FakeScene):
+    def render_pair(self, position, rotation_deg, *, left, right, **extra):
+        raise OSError(28, "No space left on device", str(left))
+
+
+@pytest.mark.parametrize("scene", [EmptyFileScene, NoSpaceScene], ids=["silent", "reported"])
+def test_a_full_disk_ends_with_one_line_naming_the_folder(
+    tmp_path, config_path, capsys, monkeypatch, scene
+):
+    import shutil
+    from collections import namedtuple
+
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: usage(1 << 30, 1 << 30, 0))
+    out = tmp_path / "data"
+    capsys.readouterr()
+    assert render("--config", config_path, "--out", out, scene=scene) == 1
+    lines = capsys.readouterr().err.strip().splitlines()  # the progress bar, then the error
+    err = lines[-1]
+    assert not any("Traceback" in line for line in lines)
+    assert "cannot write into" in err and str(out / "images") in err
+    assert "no space left" in err.lower()
+    assert not [p for p in out.rglob("*.png") if not p.name.startswith(".tmp-")]
+    assert not (out / "manifest").exists()
+
+
+def test_a_second_render_into_a_locked_folder_is_refused_and_a_stale_lock_is_taken(
+    tmp_path, config_path, capsys
+):
+    import json
+    import os
+    import socket
+    import subprocess
+    import sys
+
+    from stereo_lightning.studio.render_lock import lock_path
+
+    out = tmp_path / "data"
+    out.mkdir()
+    lock = lock_path(out, (0, 1))
+    alive = os.getppid()  # a process that is certainly running
+    lock.write_text(json.dumps({"host": socket.gethostname(), "pid": alive, "started": 0}))
+    capsys.readouterr()
+    assert render("--config", config_path, "--out", out) == 2
+    assert f"being rendered by process {alive}" in one_line_error(capsys)
+    assert not (out / "dataset.json").exists()
+
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True).stdout.strip()  # fmt: skip
+    lock.write_text(json.dumps({"host": socket.gethostname(), "pid": int(gone), "started": 0}))
+    assert render("--config", config_path, "--out", out) == 0  # stale: taken over
+    assert not lock.exists()  # released at the end
