@@ -367,3 +367,26 @@ def test_a_second_render_into_a_locked_folder_is_refused_and_a_stale_lock_is_tak
     lock.write_text(json.dumps({"host": socket.gethostname(), "pid": int(gone), "started": 0}))
     assert render("--config", config_path, "--out", out) == 0  # stale: taken over
     assert not lock.exists()  # released at the end
+
+
+@pytest.mark.parametrize(
+    ("key", "filename", "content", "match"),
+    [
+        ("ground: {enabled: true, texture: TEXTURE}", "fake.png", b"not an image", "not a PNG"),
+        ("receiver: {model: TEXTURE}", "notes.obj", b"hello\n", "needs vertices and faces"),
+    ],
+)
+def test_a_bad_user_asset_is_refused_before_anything_is_written(
+    tmp_path, config_path, capsys, key, filename, content, match
+):
+    asset = tmp_path / filename
+    asset.write_bytes(content)
+    config_path.write_text(
+        CONFIG + "scene:\n  subject: receiver\n  " + key.replace("TEXTURE", str(asset)) + "\n"
+    )
+    out = tmp_path / "data"
+    capsys.readouterr()
+    assert render("--config", config_path, "--out", out) == 2
+    err = one_line_error(capsys)
+    assert match in err and ("scene.ground.texture" in err or "scene.receiver.model" in err)
+    assert not out.exists()

@@ -394,12 +394,22 @@ def asset_path(value: str, key: str = "asset") -> Path:
 
 
 def check_assets(config: StudioConfig) -> None:
-    """Every file the scene will load exists (only for the subject and ground actually used)."""
+    """Every file the scene will load exists and is what its name says (only for the subject
+    and ground actually used): checked before anything is written."""
+    from stereo_lightning.studio.asset_check import check_image_file, check_model_file
+
     scene = config.scene
+    checks = []
     if scene.subject == "receiver" and scene.receiver.model != PROCEDURAL:
-        asset_path(scene.receiver.model, "scene.receiver.model")
+        checks.append(("scene.receiver.model", scene.receiver.model, check_model_file))
     if scene.ground.enabled and scene.ground.texture != PROCEDURAL:
-        asset_path(scene.ground.texture, "scene.ground.texture")
+        checks.append(("scene.ground.texture", scene.ground.texture, check_image_file))
+    for key, value, check in checks:
+        path = asset_path(value, key)
+        try:
+            check(path)
+        except (ValueError, OSError) as error:
+            raise ConfigError(f"{key}: {error}") from None
 
 
 def to_plain(value):

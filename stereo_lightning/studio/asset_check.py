@@ -1,0 +1,89 @@
+"""Is a user's asset file what its name says? Checked from its bytes, before anything renders.
+
+A ground image must be a whole image file of a format Blender reads (PNG, JPEG, TIFF, OpenEXR,
+BMP, TGA); a receiver model must be a mesh file of a format the scene imports (.blend, .glb,
+.gltf, .obj, .fbx) with geometry in it. The checks read headers and (for text formats) the
+content, with no image or 3-D library, so Blender's own Python runs them too. A file that
+passes may still fail inside Blender (a .blend without a mesh object, say); a file that fails
+would certainly have produced a wrong or failed render.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+IMAGE_MAGIC = {
+    ".png": (b"\x89PNG\r\n\x1a\n",),
+    ".jpg": (b"\xff\xd8\xff",),
+    ".jpeg": (b"\xff\xd8\xff",),
+    ".tif": (b"II*\x00", b"MM\x00*"),
+    ".tiff": (b"II*\x00", b"MM\x00*"),
+    ".exr": (b"\x76\x2f\x31\x01",),
+    ".bmp": (b"BM",),
+}
+BLEND_MAGIC = (b"BLENDER", b"\x1f\x8b", b"\x28\xb5\x2f\xfd")  # plain, gzip, zstd
+MODEL_TYPES = (".blend", ".glb", ".gltf", ".obj", ".fbx")
+
+
+def check_image_file(path: Path) -> None:
+    """Raise ValueError naming what is wrong with an image asset."""
+    data = _read(path)
+    suffix = path.suffix.lower()
+    if suffix == ".tga":
+        if len(data) < 18 or data[2] not in (1, 2, 3, 9, 10, 11):
+            raise ValueError(f"{path} is not a TGA image")
+        return
+    magics = IMAGE_MAGIC.get(suffix)
+    if magics is None:
+        known = ", ".join(sorted({*IMAGE_MAGIC, ".tga"}))
+        raise ValueError(f"{path}: unsupported image type {suffix!r} (use {known})")
+    if not any(data.startswith(m) for m in magics):
+        raise ValueError(
+            f"{path} is not a {suffix[1:].upper()} image (its first bytes say otherwise)"
+        )
+    if suffix == ".png" and not data.endswith(b"IEND\xaeB`\x82"):
+        raise ValueError(f"{path}: PNG cut short (no IEND chunk)")
+    if suffix in (".jpg", ".jpeg") and b"\xff\xd9" not in data[-64:]:
+        raise ValueError(f"{path}: JPEG cut short (no end-of-image marker)")
+
+
+def check_model_file(path: Path) -> None:
+    """Raise ValueError naming what is wrong with a receiver model."""
+    data = _read(path)
+    suffix = path.suffix.lower()
+    if suffix not in MODEL_TYPES:
+        raise ValueError(
+            f"{path}: unsupported model type {suffix!r} (use {', '.join(MODEL_TYPES)})"
+        )
+    if suffix == ".blend" and not data.startswith(BLEND_MAGIC):
+        raise ValueError(f"{path} is not a Blender file")
+    if suffix == ".glb" and not data.startswith(b"glTF"):
+        raise ValueError(f"{path} is not a binary glTF file")
+    if suffix == ".gltf":
+        try:
+            meshes = json.loads(data.decode("utf-8")).get("meshes")
+        except (UnicodeDecodeError, json.JSONDecodeError, AttributeError):
+            raise ValueError(f"{path} is not a glTF (JSON) file") from None
+        if not meshes:
+            raise ValueError(f"{path}: the glTF file holds no mesh")
+    if suffix == ".obj":
+        lines = data.decode("utf-8", errors="replace").splitlines()
+        vertices = sum(line.startswith("v ") for line in lines)
+        faces = sum(line.startswith("f ") for line in lines)
+        if vertices < 3 or faces < 1:
+            raise ValueError(
+                f"{path}: an OBJ mesh needs vertices and faces "
+                f"({vertices} 'v' and {faces} 'f' lines)"
+            )
+    if suffix == ".fbx" and not (
+        data.startswith(b"Kaydara FBX Binary") or b"FBXHeaderExtension" in data[:4096]
+    ):
+        raise ValueError(f"{path} is not an FBX file")
+
+
+def _read(path: Path) -> bytes:
+    data = Path(path).read_bytes()
+    if not data:
+        raise ValueError(f"{path} is empty")
+    return data

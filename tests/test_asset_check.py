@@ -1,0 +1,56 @@
+"""User assets are checked from their bytes before a render writes anything."""
+
+import pytest
+
+from stereo_lightning.studio.asset_check import check_image_file, check_model_file
+from stereo_lightning.studio.aerial_texture import aerial_image, write_png
+
+CUBE_OBJ = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\n"
+
+
+def test_real_images_and_meshes_pass(tmp_path):
+    png = tmp_path / "ground.png"
+    write_png(png, aerial_image(1, size_px=64, metres_per_pixel=10.0))
+    check_image_file(png)
+    obj = tmp_path / "cube.obj"
+    obj.write_text(CUBE_OBJ)
+    check_model_file(obj)
+    blend = tmp_path / "plane.blend"
+    blend.write_bytes(b"BLENDER-v300" + bytes(64))
+    check_model_file(blend)
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "match"),
+    [
+        ("text.png", b"this is not an image\n", "is not a PNG image"),
+        ("empty.png", b"", "is empty"),
+        ("cut.png", b"\x89PNG\r\n\x1a\n" + bytes(40), "cut short"),
+        ("photo.jpg", b"GIF89a", "is not a JPG image"),
+        ("ground.webp", b"RIFF", "unsupported image type"),
+    ],
+)
+def test_bad_ground_images_are_named(tmp_path, name, content, match):
+    path = tmp_path / name
+    path.write_bytes(content)
+    with pytest.raises(ValueError, match=match):
+        check_image_file(path)
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "match"),
+    [
+        ("notes.obj", b"hello world\n", "needs vertices and faces"),
+        ("empty.obj", b"", "is empty"),
+        ("random.blend", bytes(range(256)), "is not a Blender file"),
+        ("random.fbx", bytes(range(256)), "is not an FBX file"),
+        ("random.glb", b"\x00" * 20, "is not a binary glTF"),
+        ("nomesh.gltf", b'{"asset": {"version": "2.0"}}', "holds no mesh"),
+        ("model.stl", b"solid x", "unsupported model type"),
+    ],
+)
+def test_bad_receiver_models_are_named(tmp_path, name, content, match):
+    path = tmp_path / name
+    path.write_bytes(content)
+    with pytest.raises(ValueError, match=match):
+        check_model_file(path)
