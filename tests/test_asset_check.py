@@ -2,8 +2,8 @@
 
 import pytest
 
-from stereo_lightning.studio.asset_check import check_image_file, check_model_file
 from stereo_lightning.studio.aerial_texture import aerial_image, write_png
+from stereo_lightning.studio.asset_check import check_image_file, check_model_file
 
 CUBE_OBJ = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\n"
 
