@@ -53,6 +53,7 @@ from stereo_lightning.studio.manifest import (
     CARD_NAME,
     MANIFEST_DIR,
     manifest_dataset_name,
+    shard_is_current,
     shard_name,
     write_shard,
 )
@@ -62,6 +63,7 @@ from stereo_lightning.studio.render_lock import LockHeld, RenderLock
 
 SCRIPT = Path(__file__).resolve().parent / "render_sequences.py"
 TEMP_PREFIX = ".tmp-"
+OWN_PREFIXES = (TEMP_PREFIX, ".render-shard-")  # what a render leaves at the folder's top
 _SHARD_FILE = re.compile(r"^shard-(\d{5})-of-(\d{5})\.parquet$")
 
 
@@ -176,8 +178,10 @@ def _inspect_output(out: Path, config: StudioConfig, shard: tuple[int, int]) -> 
     if found is not None and found != config.name:
         raise InputError(f"{out} holds dataset {found!r} (manifest), not {config.name!r}")
     if card is None:
-        visible = [p.name for p in out.iterdir() if not p.name.startswith(".")]
-        if visible:
+        # Only a render's own leftovers (a stale lock, temporary files) may be there; anything
+        # else, hidden files such as .git/ included, belongs to someone else.
+        foreign = [p.name for p in out.iterdir() if not p.name.startswith(OWN_PREFIXES)]
+        if foreign:
             raise InputError(
                 f"{out} is not empty and holds no {CARD_NAME}; refusing to write into it"
             )
@@ -344,9 +348,11 @@ def run(job: Job, make_scene: Callable[[], object], progress=None) -> int:
     except LockHeld as error:
         raise InputError(str(error)) from None
     except OSError as error:
-        if error.errno in WRITE_ERRORS:
-            raise output_error(job.out, error) from None
-        raise
+        if error.errno not in WRITE_ERRORS:
+            raise
+        if _complete_and_current(job):  # a finished dataset on read-only storage
+            return 0
+        raise output_error(job.out, error) from None
     try:
         return _run_locked(job, make_scene, progress)
     except OSError as error:
@@ -395,12 +401,21 @@ def _run_locked(job: Job, make_scene: Callable[[], object], progress=None) -> in
             file=sys.stderr,
         )
         return 1
-    write_shard(job.plan, out / MANIFEST_DIR / shard_name(*job.shard))
+    shard_path = out / MANIFEST_DIR / shard_name(*job.shard)
+    if not shard_is_current(shard_path, job.plan):  # a complete dataset needs no write
+        write_shard(job.plan, shard_path)
     card = cards.read_card(out)
     if blender_version and card.get("blender_version") != blender_version:
         card["blender_version"] = blender_version
         cards.write_card(out, card)
     return 0
+
+
+def _complete_and_current(job: Job) -> bool:
+    ledger = FrameLedger(job.out)
+    rows = job.plan.to_pylist()
+    shard_path = job.out / MANIFEST_DIR / shard_name(*job.shard)
+    return all(ledger.complete(row) for row in rows) and shard_is_current(shard_path, job.plan)
 
 
 def worker_command(args_for_worker: list[str]) -> list[str]:

@@ -70,13 +70,29 @@ def script_arguments(argv: list[str]) -> list[str]:
     return argv[argv.index("--") + 1 :] if "--" in argv else argv[1:]
 
 
+def missing_module_message(name: str) -> str:
+    """One line for an interpreter without the project's packages (a Blender executable's own
+    Python before `make blender-deps`)."""
+    bpy = sys.modules.get("bpy")
+    binary = getattr(getattr(bpy, "app", None), "binary_path", "") if bpy else ""
+    if binary:
+        fix = f"make blender-deps BLENDER={binary}"
+    else:
+        fix = "make setup, then run it with .venv/bin/python"
+    return f"{PROGRAM}: this Python ({sys.executable}) has no module {name!r}; run `{fix}`"
+
+
 def main(argv: list[str] | None = None, make_scene=None) -> int:
     """``make_scene`` (a config -> scene factory) replaces the Blender scene in tests."""
     argv = sys.argv if argv is None else argv
     args = build_parser().parse_args(script_arguments(argv))
 
-    from blender import render_job
-    from stereo_lightning.studio.config import ConfigError
+    try:
+        from blender import render_job
+        from stereo_lightning.studio.config import ConfigError
+    except ModuleNotFoundError as error:
+        print(missing_module_message(error.name), file=sys.stderr)
+        return EXIT_INPUT
 
     worker = None
     try:

@@ -22,5 +22,5 @@ done
     --out "$report/classical.parquet" --overwrite
 predictions+=("$report/classical.parquet") labels+=("SGBM+ICP")
 "$PY" -m stereo_lightning.evaluation --data "$data" --split "$split" --out "$report" \
-    --predictions "${predictions[@]}" --labels "${labels[@]}"
+    --predictions "${predictions[@]}" --labels "${labels[@]}" --overwrite
 echo "evaluate: $report/report.md"

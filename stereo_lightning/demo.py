@@ -127,7 +127,7 @@ def classical(data: Path, s: Settings, timings: dict) -> Path:
 def evaluate(data: Path, entries: list[tuple[str, Path]], s: Settings) -> dict:
     out = s.out / data.name
     args = [PY, "-m", "stereo_lightning.evaluation", "--data", str(data), "--out", str(out)]
-    args += ["--split", "test", "--predictions", *[str(p) for _, p in entries]]
+    args += ["--split", "test", "--overwrite", "--predictions", *[str(p) for _, p in entries]]
     args += ["--labels", *[label for label, _ in entries]]
     run(f"evaluate on {data.name}", args, s.out / "logs" / f"evaluate-{data.name}.log")
     return json.loads((out / "report.json").read_text())

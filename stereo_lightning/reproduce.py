@@ -200,7 +200,7 @@ def classical(s: Settings, data: Path, name: str, last_frames: bool = False) -> 
 def evaluate(s: Settings, data: Path, entries: list[tuple[str, Path]]) -> dict:
     out = s.out / data.name
     args = [PY, "-m", "stereo_lightning.evaluation", "--data", str(data), "--out", str(out)]
-    args += ["--split", "test", "--predictions", *[str(p) for _, p in entries]]
+    args += ["--split", "test", "--overwrite", "--predictions", *[str(p) for _, p in entries]]
     args += ["--labels", *[label for label, _ in entries]]
     step(s, f"evaluate on {data.name}", args, f"evaluate-{data.name}")
     return json.loads((out / "report.json").read_text())

@@ -194,6 +194,23 @@ def test_cli_writes_the_report_with_the_known_numbers(dataset, tmp_path):
         assert (out / f"residuals_{label}.png").stat().st_size > 1000
 
 
+def test_cli_keeps_an_existing_report_unless_told_to_overwrite(dataset, tmp_path, capsys):
+    a = tmp_path / "a.parquet"
+    _write_predictions(dataset, a, [0.03, 0.04, 0.0])
+    out = tmp_path / "report"
+    args = ["--data", str(dataset), "--out", str(out), "--predictions", str(a)]
+    assert main(args) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    _write_predictions(dataset, a, [0.3, 0.0, 0.0])
+    capsys.readouterr()
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert "report.md exists; pass --overwrite" in err and "\n" not in err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert main([*args, "--overwrite"]) == 0
+    assert json.loads((out / "report.json").read_text())["models"][0]["overall"]["rmse_m"] > 0.2
+
+
 def test_cli_scores_only_the_requested_split(dataset, tmp_path):
     table = read_manifest(dataset, columns=["sample_id", "x", "y", "z", "split"])
     true = np.stack([table.column(a).to_numpy() for a in "xyz"], axis=1)

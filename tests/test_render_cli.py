@@ -390,3 +390,56 @@ def test_a_bad_user_asset_is_refused_before_anything_is_written(
     err = one_line_error(capsys)
     assert match in err and ("scene.ground.texture" in err or "scene.receiver.model" in err)
     assert not out.exists()
+
+
+def test_a_python_without_the_projects_packages_gets_one_line(tmp_path, config_path):
+    """What Blender's own Python says before `make blender-deps`: no traceback."""
+    blocker = tmp_path / "sitecustomize.py"  # make pyarrow unimportable in the child
+    blocker.write_text(
+        "import sys\nclass Block:\n    def find_spec(self, name, path=None, target=None):\n"
+        "        if name.split('.')[0] == 'pyarrow':\n"
+        "            raise ModuleNotFoundError(\"No module named 'pyarrow'\", name='pyarrow')\n"
+        "sys.meta_path.insert(0, Block())\n"
+    )
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "PYTHONPATH": f"{tmp_path}{os.pathsep}{REPO}"}
+    result = subprocess.run(
+        [sys.executable, str(REPO / "blender" / "render_sequences.py"), "--config",
+         str(config_path), "--out", str(tmp_path / "data")],
+        capture_output=True, text=True, env=env,
+    )  # fmt: skip
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "has no module 'pyarrow'" in lines[0], result.stderr
+    assert not (tmp_path / "data").exists()
+
+
+def test_a_folder_holding_only_a_git_repository_is_not_written_into(tmp_path, config_path, capsys):
+    out = tmp_path / "data"
+    (out / ".git").mkdir(parents=True)
+    capsys.readouterr()
+    assert render("--config", config_path, "--out", out) == 2
+    assert "is not empty" in one_line_error(capsys)
+    assert sorted(p.name for p in out.iterdir()) == [".git"]
+
+
+def test_resume_of_a_complete_dataset_writes_nothing(tmp_path, config_path):
+    out = tmp_path / "data"
+    assert render("--config", config_path, "--out", out) == 0
+    before = snapshot(out)
+    assert render("--config", config_path, "--out", out, "--resume") == 0
+    assert snapshot(out) == before  # not even the manifest or the card
+
+
+def test_a_truncated_manifest_shard_is_rewritten_on_resume(tmp_path, config_path):
+    out = tmp_path / "data"
+    assert render("--config", config_path, "--out", out) == 0
+    shard = next((out / "manifest").glob("shard-*.parquet"))
+    whole = shard.read_bytes()
+    shard.write_bytes(whole[:50])
+    FakeScene.calls = 0
+    assert render("--config", config_path, "--out", out, "--resume") == 0
+    assert FakeScene.calls == 0 and shard.read_bytes() == whole

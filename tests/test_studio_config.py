@@ -70,6 +70,7 @@ def test_unknown_keys_are_named(raw, key):
         ({"camera": {"baseline_m": -2}}, "camera.baseline_m", "-2"),
         ({"sampling": {"x_range_m": [20, 12]}}, "sampling.x_range_m", "20"),
         ({"sampling": {"x_range_m": [-1, 12]}}, "sampling.x_range_m", "-1"),
+        ({"sampling": {"x_range_m": [1e308, 1e308]}}, "sampling.x_range_m", "1e+308"),
         ({"sampling": {"rotation_noise_deg": -1}}, "sampling.rotation_noise_deg", "-1"),
         ({"sampling": {"sphere_grid": {"step_m": 0}}}, "sampling.sphere_grid.step_m", "0"),
         ({"sampling": {"trajectory": {"variant": "9-9"}}}, "sampling.trajectory.variant", "9-9"),

@@ -49,6 +49,7 @@ def parser() -> argparse.ArgumentParser:
         choices=SPLITS,
         help="score only the samples the manifest puts in this split (default: every row)",
     )
+    p.add_argument("--overwrite", action="store_true", help="replace a report already in --out")
     p.add_argument(
         "--bands",
         type=float,
@@ -79,6 +80,11 @@ def run(args) -> Path:
     if len(set(labels)) != len(labels):
         raise ValueError("--labels must be distinct")
     bands_from_edges(args.bands)  # refuse bad edges before reading anything
+    existing = Path(args.out) / REPORT_MARKDOWN
+    if existing.exists() and not args.overwrite:
+        raise ValueError(
+            f"{existing} exists; pass --overwrite to replace it or choose another --out"
+        )
     card = read_card(args.data)
     rig = dataset_rig(args.data)
     manifest = manifest_labels(args.data)

@@ -38,6 +38,10 @@ class ConfigError(ValueError):
     """A config that cannot be rendered; the message names the dotted key and the value."""
 
 
+# The farthest a subject may be placed: a camera 10 km away sees a receiver as a few pixels.
+MAX_RANGE_M = 10_000.0
+
+
 @dataclass(frozen=True)
 class CameraConfig:
     hfov_deg: float = 90.0
@@ -327,11 +331,15 @@ def _validate(config: StudioConfig) -> None:
         _fail("sampling.x_range_m", list(sampling.x_range_m), "the nearer end must be > 0")
     if low > high:
         _fail("sampling.x_range_m", list(sampling.x_range_m), "min must not exceed max")
+    if high > MAX_RANGE_M:  # also keeps the samplers' arithmetic finite
+        _fail("sampling.x_range_m", list(sampling.x_range_m), f"must stay within {MAX_RANGE_M:g} m")
     if not 0.0 <= sampling.rotation_noise_deg <= 90.0:
         _fail("sampling.rotation_noise_deg", sampling.rotation_noise_deg, "must lie in [0, 90]")
     grid = sampling.sphere_grid
     _positive("sampling.sphere_grid.x_start_m", grid.x_start_m)
     _positive("sampling.sphere_grid.step_m", grid.step_m)
+    if grid.x_stop_m > MAX_RANGE_M:
+        _fail("sampling.sphere_grid.x_stop_m", grid.x_stop_m, f"must stay within {MAX_RANGE_M:g} m")
     if grid.x_stop_m < grid.x_start_m:
         _fail("sampling.sphere_grid.x_stop_m", grid.x_stop_m, "must not be below x_start_m")
     if sampling.trajectory.variant not in TRAJECTORY_VARIANTS:

@@ -47,6 +47,14 @@ def check_image(path: Path) -> None:
         raise BrokenFile(f"{path}: not an OpenEXR file ({size} bytes)")
 
 
+def _is_whole(path: Path) -> bool:
+    try:
+        check_image(path)
+    except BrokenFile:
+        return False
+    return True
+
+
 def digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -95,6 +103,8 @@ def frame_verified(out: Path, relatives: list[str], records: dict[str, list]) ->
             append_frame(out, relatives)
         except BrokenFile:
             return False
+        except OSError:  # read-only storage: whole, but its record cannot be kept
+            return all(_is_whole(p) for p in paths)
         records.update(load_records(paths[0].parent))
         return True
     for rel, path in zip(relatives, paths, strict=True):

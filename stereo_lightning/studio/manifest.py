@@ -74,20 +74,43 @@ def read_manifest(root: Path, dataset_name: str | None = None, columns=None) -> 
     files = sorted(folder.glob("shard-*.parquet")) if folder.is_dir() else []
     if not files:
         raise ManifestError(f"no manifest shards in {folder}")
-    schema = pq.read_schema(files[0])
+    try:
+        schema = pq.read_schema(files[0])
+    except (pa.ArrowInvalid, OSError) as error:
+        raise ManifestError(f"{files[0]}: unreadable manifest shard ({error})") from None
     missing = [name for name in (columns or SCHEMA.names) if name not in schema.names]
     if missing:
         raise ManifestError(f"{files[0]}: manifest lacks column(s) {', '.join(missing)}")
     found = (schema.metadata or {}).get(DATASET_KEY, b"").decode()
     if dataset_name is not None and found != dataset_name:
         raise ManifestError(f"{folder} holds dataset {found!r}, not {dataset_name!r}")
-    table = ds.dataset([str(f) for f in files], format="parquet").to_table(columns=columns)
+    try:
+        table = ds.dataset([str(f) for f in files], format="parquet").to_table(columns=columns)
+    except (pa.ArrowInvalid, OSError) as error:
+        raise ManifestError(
+            f"{folder}: a manifest shard is truncated or unreadable ({error})"
+        ) from None
     return table.sort_by("sample_id")
 
 
 def manifest_dataset_name(root: Path) -> str | None:
-    """The dataset name recorded in the first shard, or None if there is no manifest."""
+    """The dataset name recorded in the first shard, or None if there is no readable manifest
+    (a shard cut short by a kill is rewritten from the plan when its render is resumed)."""
     files = sorted((Path(root) / MANIFEST_DIR).glob("shard-*.parquet"))
     if not files:
         return None
-    return (pq.read_schema(files[0]).metadata or {}).get(DATASET_KEY, b"").decode()
+    try:
+        schema = pq.read_schema(files[0])
+    except (pa.ArrowInvalid, OSError):
+        return None
+    return (schema.metadata or {}).get(DATASET_KEY, b"").decode()
+
+
+def shard_is_current(path: Path, table: pa.Table) -> bool:
+    """Whether the shard file at ``path`` already holds exactly ``table`` (its rows and the
+    dataset name): a complete dataset's resume then writes nothing."""
+    try:
+        existing = pq.read_table(path)
+    except (FileNotFoundError, pa.ArrowInvalid, OSError):
+        return False
+    return existing.equals(table) and existing.schema.metadata == table.schema.metadata
