@@ -113,6 +113,26 @@ class StereoCLI(LightningCLI):
         # another architecture with one line.
         return
 
+    def _check_checkpoint(self) -> None:
+        """A named checkpoint file must be a whole one: a missing, truncated or foreign file
+        is refused in one line before the Trainer touches it."""
+        path = self.config[self.subcommand].get("ckpt_path")
+        if path is None or str(path) in ("last", "best", "hpc", "registry"):
+            return
+        check_checkpoint_file(Path(path))
+
+    def before_fit(self) -> None:
+        self._check_checkpoint()
+
+    def before_validate(self) -> None:
+        self._check_checkpoint()
+
+    def before_test(self) -> None:
+        self._check_checkpoint()
+
+    def before_predict(self) -> None:
+        self._check_checkpoint()
+
     def add_arguments_to_parser(self, parser: LightningArgumentParser) -> None:
         parser.add_lightning_class_args(EpochEarlyStopping, "early_stopping")
         parser.add_lightning_class_args(ModelCheckpoint, "checkpoint")
@@ -130,6 +150,24 @@ class StereoCLI(LightningCLI):
                 "checkpoint.save_last": True,
             }
         )
+
+
+def check_checkpoint_file(path: Path) -> None:
+    """torch writes checkpoints as zip archives holding ``<name>/data.pkl``; a file that is
+    not one (cut short, garbage, another format) cannot be loaded."""
+    import zipfile
+
+    if not path.is_file():
+        raise CLIInputError(f"--ckpt_path {path}: no such file")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            names = archive.namelist()
+    except (zipfile.BadZipFile, OSError):
+        raise CLIInputError(
+            f"--ckpt_path {path}: not a PyTorch checkpoint (truncated or another format)"
+        ) from None
+    if not any(name.endswith("data.pkl") for name in names):
+        raise CLIInputError(f"--ckpt_path {path}: a zip archive, but not a PyTorch checkpoint")
 
 
 def default_precision_for(trainer: dict) -> str:

@@ -347,3 +347,21 @@ def test_training_precision_defaults_to_the_cpus_and_is_saved(datasets, tmp_path
          "--trainer.precision", "32-true"]
     )  # fmt: skip
     assert explicit.trainer.precision == "32-true"
+
+
+@pytest.mark.parametrize("kind", ["missing", "truncated", "garbage"])
+@pytest.mark.parametrize("subcommand", ["fit", "test", "predict"])
+def test_a_bad_checkpoint_file_is_one_line(trained_run, tmp_path, capsys, kind, subcommand):
+    best = next((trained_run["run_dir"] / "checkpoints").glob("best_epoch*.ckpt"))
+    bad = tmp_path / "bad.ckpt"
+    if kind == "truncated":
+        bad.write_bytes(best.read_bytes()[:1000])
+    elif kind == "garbage":
+        bad.write_bytes(b"not a checkpoint at all" * 10)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(trained_run["work"])
+        refused(
+            capsys,
+            [subcommand, "--config", str(trained_run["config"]), "--ckpt_path", str(bad)],
+            "no such file" if kind == "missing" else "not a PyTorch checkpoint",
+        )
