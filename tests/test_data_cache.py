@@ -170,3 +170,26 @@ def test_unreadable_card_is_named(pairs):
     _one_line_error(pairs, "dataset.json: not valid JSON")
     (pairs / "dataset.json").write_text(json.dumps({"name": "pairs"}))  # a card without size
     assert load_split_arrays(pairs, "train", size=SIZE).images.shape[0] == 12
+
+
+def test_a_read_only_dataset_caches_elsewhere(tmp_path, monkeypatch):
+    import os
+
+    from stereo_lightning.data.cache import default_cache_root
+
+    root = write_fake_dataset(tmp_path / "ro", name="ro", size=(64, 36))
+    assert default_cache_root(root) == root / CACHE_DIR
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    monkeypatch.setattr(os, "access", lambda path, mode: False)  # as if mounted read-only
+    elsewhere = default_cache_root(root)
+    assert elsewhere.parent == tmp_path / "xdg" / "stereo_lightning"
+    arrays = load_split_arrays(root, "train", size=(64, 36))
+    assert arrays.cache_dir.parent == elsewhere and not (root / CACHE_DIR).exists()
+
+
+def test_an_unwritable_cache_folder_is_one_line(tmp_path):
+    root = write_fake_dataset(tmp_path / "d", name="d", size=(64, 36))
+    blocker = tmp_path / "file"
+    blocker.write_text("a file where the cache folder should go")
+    with pytest.raises(DataError, match="cannot write the decoded cache into"):
+        load_split_arrays(root, "train", size=(64, 36), cache_root=blocker / "cache")

@@ -96,13 +96,15 @@ def load_split_arrays(
     dataset_name: str | None = None,
     workers: int | None = None,
     last_frame_only: bool = False,
+    cache_root: Path | None = None,
 ) -> SplitArrays:
     """The split's arrays, from the cache when it is current, else decoded now.
 
     `size` is (W, H). `frames` > 1 groups rows into sequences by sequence_id, ordered by
     frame_index; the label and sample_id are those of the last frame. `last_frame_only` keeps
     one row per sequence, its last frame: the pair a CNN-LSTM's answer is compared on.
-    `dataset_name`, when given, must be the name recorded in the manifest.
+    `dataset_name`, when given, must be the name recorded in the manifest. `cache_root` is
+    where the cache lives (default: see `default_cache_root`).
     """
     root = Path(root)
     if view not in VIEWS:
@@ -120,11 +122,30 @@ def load_split_arrays(
     descriptor += f"-f{frames}" if frames > 1 else ""
     descriptor += "-last" if last_frame_only else ""
     key = _cache_key(rows, descriptor)
-    cache_dir = root / CACHE_DIR / f"{descriptor}-{key}"
+    cache_root = Path(cache_root) if cache_root is not None else default_cache_root(root)
+    cache_dir = cache_root / f"{descriptor}-{key}"
     if not (cache_dir / "meta.json").exists():
-        _build(root, cache_dir, samples, size, view, grayscale, workers)
-        _remove_stale(root / CACHE_DIR, descriptor, keep=cache_dir)
+        try:
+            _build(root, cache_dir, samples, size, view, grayscale, workers)
+        except OSError as error:
+            raise DataError(
+                f"cannot write the decoded cache into {cache_root} ({error.strerror or error}); "
+                "give data.init_args.cache_dir a writable folder"
+            ) from None
+        _remove_stale(cache_root, descriptor, keep=cache_dir)
     return _open(cache_dir)
+
+
+def default_cache_root(root: Path) -> Path:
+    """``<dataset>/cache`` when the dataset folder is writable; for a read-only dataset, a
+    folder of its own under the user's cache ($XDG_CACHE_HOME or ~/.cache)."""
+    root = Path(root)
+    inside = root / CACHE_DIR
+    if os.access(inside if inside.exists() else root, os.W_OK):
+        return inside
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    tag = hashlib.sha256(str(root.resolve()).encode()).hexdigest()[:12]
+    return base / "stereo_lightning" / f"{root.name}-{tag}"
 
 
 def read_card(root: Path) -> dict:

@@ -124,6 +124,8 @@ class BaseDataModule(LightningDataModule):
             subsets of larger ones.
         mirror: augment training batches by mirroring half of the samples left–right, with
             y → −y (see ``mirror_left_right``); off in the thesis's recipe.
+        cache_dir: where the decoded cache is kept (default ``<root>/cache``, or a folder under
+            ~/.cache/stereo_lightning when the dataset is read-only).
     """
 
     frames = 1
@@ -145,6 +147,7 @@ class BaseDataModule(LightningDataModule):
         predict_split: str = "test",
         train_fraction: float = 1.0,
         mirror: bool = False,
+        cache_dir: str | None = None,
     ):
         super().__init__()
         self.save_hyperparameters()
@@ -169,6 +172,7 @@ class BaseDataModule(LightningDataModule):
             raise DataError(f"train_fraction must be in (0, 1], got {train_fraction}")
         self.train_fraction = float(train_fraction)
         self.mirror = bool(mirror)
+        self.cache_dir = None if cache_dir is None else Path(cache_dir)
         self.root = Path(root)
         self.dataset_name = dataset_name
         self.size = (int(size[0]), int(size[1]))
@@ -196,6 +200,7 @@ class BaseDataModule(LightningDataModule):
             frames=self.frames,
             dataset_name=self.dataset_name,
             workers=self.decode_workers,
+            cache_root=self.cache_dir,
             **self.cache_options(),
         )
 
