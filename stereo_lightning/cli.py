@@ -10,6 +10,7 @@ and exit status 2.
 
 from __future__ import annotations
 
+import errno
 import re
 import sys
 from pathlib import Path
@@ -229,6 +230,23 @@ def main(args: list[str] | None = None) -> StereoCLI:
     except Exception as error:
         cause = input_error(error)
         if cause is None:
-            raise
+            write_error = unwritable(error)
+            if write_error is None:
+                raise
+            where = write_error.filename or "the output folder"
+            print(f"error: cannot write {where}: {write_error.strerror}", file=sys.stderr)
+            raise SystemExit(2) from None
         print(f"error: {one_line(cause)}", file=sys.stderr)
         raise SystemExit(2) from None
+
+
+WRITE_ERRNOS = (errno.EACCES, errno.EROFS, errno.ENOSPC, errno.EPERM, errno.EDQUOT)
+
+
+def unwritable(error: BaseException | None) -> OSError | None:
+    """The full, read-only or forbidden output behind `error`, if any."""
+    while error is not None:
+        if isinstance(error, OSError) and error.errno in WRITE_ERRNOS:
+            return error
+        error = error.__cause__ or error.__context__
+    return None

@@ -365,3 +365,33 @@ def test_a_bad_checkpoint_file_is_one_line(trained_run, tmp_path, capsys, kind, 
             [subcommand, "--config", str(trained_run["config"]), "--ckpt_path", str(bad)],
             "no such file" if kind == "missing" else "not a PyTorch checkpoint",
         )
+
+
+def test_a_read_only_runs_folder_is_one_line(datasets, tmp_path, monkeypatch, capsys):
+    import os
+
+    if os.geteuid() == 0:
+        # root writes through permission bits: stand in for a read-only folder with a file
+        # where the runs folder should be (mkdir fails with ENOTDIR, not a write errno), so
+        # patch the logger's folder creation instead.
+        import errno
+
+        import lightning.fabric.utilities.cloud_io as cloud_io
+
+        def refuse(*args, **kwargs):
+            raise PermissionError(errno.EACCES, "Permission denied", str(tmp_path / "runs"))
+
+        monkeypatch.setattr(cloud_io, "_is_dir", lambda *a, **k: False)
+        monkeypatch.setattr(os, "makedirs", refuse)
+    else:
+        (tmp_path / "runs").mkdir()
+        (tmp_path / "runs").chmod(0o500)
+    monkeypatch.chdir(tmp_path)
+    config = tiny_config(tmp_path, datasets["tiny"])
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
+        main(["fit", "--config", str(config), "--trainer.max_epochs", "1"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("error: cannot write") and "Permission denied" in err[-1]
+    assert not any("Traceback" in line for line in err)

@@ -67,6 +67,11 @@ def main(argv: list[str] | None = None) -> int:
     except (DatasetError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return EXIT_INPUT_ERROR
+    except OSError as error:  # a full, read-only or forbidden --out
+        print(
+            f"error: cannot write {error.filename or args.out}: {error.strerror}", file=sys.stderr
+        )
+        return EXIT_INPUT_ERROR
     print(f"wrote {report_path}")
     return 0
 
