@@ -395,3 +395,24 @@ def test_a_read_only_runs_folder_is_one_line(datasets, tmp_path, monkeypatch, ca
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("error: cannot write") and "Permission denied" in err[-1]
     assert not any("Traceback" in line for line in err)
+
+
+def test_a_resumed_fit_ends_where_the_uninterrupted_one_does(datasets, tmp_path):
+    """Killed after an epoch and continued with --ckpt_path last: the same weights, to float
+    tolerance, as three epochs in one go (the shuffle's and the mirror's random state travel
+    in the checkpoint)."""
+    config = tiny_config(tmp_path, datasets["tiny"])
+    mirror = ["--data.init_args.mirror", "true"]
+
+    def weights(version: str, *extra):
+        with pytest.MonkeyPatch.context() as patch:
+            patch.chdir(tmp_path)
+            version_args = ["--trainer.logger.init_args.version", version]
+            cli = main(["fit", "--config", str(config), *mirror, *version_args, *extra])
+        return {k: v.clone() for k, v in cli.model.state_dict().items()}
+
+    straight = weights("straight", "--trainer.max_epochs", "3")
+    weights("resumed", "--trainer.max_epochs", "1")
+    resumed = weights("resumed", "--trainer.max_epochs", "3", "--ckpt_path", "last")
+    for name, value in straight.items():
+        torch.testing.assert_close(resumed[name], value, rtol=1e-5, atol=1e-6, msg=name)

@@ -20,9 +20,11 @@ touched.
 
 from __future__ import annotations
 
+import random
 from abc import ABC, abstractmethod
 from pathlib import Path
 
+import numpy as np
 import torch
 from lightning.pytorch import LightningModule
 from lightning.pytorch.utilities import rank_zero_info, rank_zero_warn
@@ -33,6 +35,35 @@ from stereo_lightning.models.errors import ArchitectureMismatch, InputSizeMismat
 from stereo_lightning.models.scaling import TargetScaling, fill_missing_scaling
 
 ARCHITECTURE_KEY = "stereo_lightning_architecture"
+RNG_KEY = "stereo_lightning_rng_states"
+
+
+def rng_states() -> dict:
+    """torch's, numpy's and Python's global random states as tensors and plain numbers, which
+    a checkpoint loaded with ``weights_only=True`` accepts."""
+    _, keys, position, has_gauss, gauss = np.random.get_state()  # noqa: NPY002 - the global one
+    version, python_state, gauss_next = random.getstate()
+    return {
+        "torch": torch.get_rng_state(),
+        "numpy": {
+            "keys": torch.from_numpy(keys.astype(np.int64)),
+            "position": int(position),
+            "has_gauss": int(has_gauss),
+            "gauss": float(gauss),
+        },
+        "python": {"version": version, "state": list(python_state), "gauss_next": gauss_next},
+    }
+
+
+def restore_rng_states(states: dict) -> None:
+    torch.set_rng_state(states["torch"])
+    numpy = states["numpy"]
+    keys = numpy["keys"].numpy().astype(np.uint32)
+    np.random.set_state(  # noqa: NPY002
+        ("MT19937", keys, numpy["position"], numpy["has_gauss"], numpy["gauss"])
+    )
+    python = states["python"]
+    random.setstate((python["version"], tuple(python["state"]), python["gauss_next"]))
 
 
 class BaseTask(LightningModule, ABC):
@@ -211,6 +242,9 @@ class BaseTask(LightningModule, ABC):
     # -- checkpoints ---------------------------------------------------------------------------
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint[ARCHITECTURE_KEY] = self.architecture
+        # The random state at the end of the epoch: a fit resumed from this checkpoint shuffles
+        # and augments its next epochs exactly as the uninterrupted fit would have.
+        checkpoint[RNG_KEY] = rng_states()
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         stored = checkpoint.get(ARCHITECTURE_KEY)
@@ -221,3 +255,6 @@ class BaseTask(LightningModule, ABC):
             )
         # Checkpoints from before the target scaling were trained in metres: the identity.
         fill_missing_scaling(self.model, checkpoint.get("state_dict", {}), prefix="model.")
+        fitting = self._trainer is not None and self.trainer.state.fn == "fit"
+        if RNG_KEY in checkpoint and fitting:
+            restore_rng_states(checkpoint[RNG_KEY])
