@@ -8,7 +8,9 @@ PYTEST_ARGS ?=
 WORKERS ?= 1
 ARCH ?= yolo
 VARIANT ?= transfer-train
-DATA ?= datasets/cnn-12-20-bg-small
+DATA ?= datasets/cnn-12-20-bg-rot-boom-small
+# The training config; by default the one named after the model and the data folder.
+CONFIG ?=
 CNN_CKPT ?=
 TRAIN_ARGS ?=
 SVR_ARGS ?=
@@ -42,20 +44,27 @@ lint: setup ## ruff over the whole tree
 blender-deps: setup ## give a Blender executable's Python numpy/pyarrow/yaml (BLENDER=/path/to/blender)
 	@bash scripts/blender_deps.sh $(BLENDER)
 
-render: setup ## render configs/render/$(DATASET).yaml into datasets/$(DATASET) (WORKERS=K; continues a killed render)
+render: setup ## render configs/render/DATASET.yaml into datasets/DATASET (WORKERS=K; continues a killed render)
 	$(PY) blender/render_sequences.py --config configs/render/$(DATASET).yaml --out $(OUT) \
 	  --workers $(WORKERS) $(if $(wildcard $(OUT)/dataset.json),--resume) $(RENDER_ARGS)
 
-preview: setup ## contact sheet (left, right, |L-R|) and x/y/z histograms into reports/$(DATASET)/
+preview: setup ## contact sheet (left, right, |L-R|) and x/y/z histograms into reports/DATASET/
 	$(PY) -m stereo_lightning.studio.preview --data $(OUT) --out reports/$(DATASET)
 
-train-cnn: setup ## train a CNN: ARCH=yolo|small|medium|large DATA=datasets/cnn-12-20-bg
-	$(PY) -m stereo_lightning fit --config configs/train/$(ARCH)-$(notdir $(DATA)).yaml \
-	  --data.init_args.root $(DATA) $(TRAIN_ARGS)
+train-cnn: setup ## train a CNN: ARCH=yolo|small|medium|large DATA=datasets/… [CONFIG=configs/train/….yaml]
+	@config=$${CONFIG:-configs/train/$(ARCH)-$(notdir $(DATA)).yaml}; \
+	  test -f "$$config" || { echo "train-cnn: no $$config; pass CONFIG=configs/train/<model>-<dataset>.yaml (any config of the same model trains on DATA)" >&2; exit 2; }; \
+	  test -f "$(DATA)/dataset.json" || { echo "train-cnn: $(DATA) holds no dataset; render it first (make render DATASET=…)" >&2; exit 2; }; \
+	  set -x; $(PY) -m stereo_lightning fit --config "$$config" \
+	  --data.init_args.root $(DATA) --data.init_args.dataset_name "$$($(PY) -c 'import json,sys; print(json.load(open(sys.argv[1]))["name"])' $(DATA)/dataset.json)" $(TRAIN_ARGS)
 
-train-rnn: setup ## train a CNN-LSTM: VARIANT=transfer-train|transfer-static|full-train CNN_CKPT=… DATA=datasets/rnn-12-50
-	$(PY) -m stereo_lightning fit --config configs/train/$(VARIANT)-$(notdir $(DATA)).yaml \
-	  --data.init_args.root $(DATA) $(if $(CNN_CKPT),--model.init_args.cnn_checkpoint $(CNN_CKPT)) $(TRAIN_ARGS)
+train-rnn: setup ## train a CNN-LSTM: VARIANT=transfer-train|transfer-static|full-train CNN_CKPT=… DATA=datasets/rnn-12-50 [CONFIG=…]
+	@config=$${CONFIG:-configs/train/$(VARIANT)-$(notdir $(DATA)).yaml}; \
+	  test -f "$$config" || { echo "train-rnn: no $$config; pass CONFIG=configs/train/<variant>-<dataset>.yaml" >&2; exit 2; }; \
+	  test -f "$(DATA)/dataset.json" || { echo "train-rnn: $(DATA) holds no dataset; render it first (make render DATASET=…)" >&2; exit 2; }; \
+	  set -x; $(PY) -m stereo_lightning fit --config "$$config" \
+	  --data.init_args.root $(DATA) --data.init_args.dataset_name "$$($(PY) -c 'import json,sys; print(json.load(open(sys.argv[1]))["name"])' $(DATA)/dataset.json)" \
+	  $(if $(CNN_CKPT),--model.init_args.cnn_checkpoint $(CNN_CKPT)) $(TRAIN_ARGS)
 
 train-svr: setup ## the SVR baseline of thesis chapter II: DATA=datasets/sphere
 	$(PY) -m stereo_lightning.svr fit --data $(DATA) --out runs/svr/$(notdir $(DATA)) $(SVR_ARGS)
@@ -64,6 +73,7 @@ tensorboard: setup ## learning curves and residual plots of every run under runs
 	$(PY) -m tensorboard.main --logdir runs
 
 evaluate: setup ## report for CKPTS="a.ckpt b.ckpt" and SGBM + ICP on DATA's SPLIT (default test)
+	$(if $(CKPTS),,@echo "evaluate: no CKPTS given: only SGBM + ICP is scored (CKPTS=\"runs/…/best_….ckpt …\")" >&2)
 	bash scripts/evaluate_checkpoints.sh $(DATA) $(SPLIT) reports/evaluate/$(notdir $(DATA)) $(CKPTS)
 
 bench: setup ## every benchmark: figures into benchmarks.json, their table into BENCHMARKS.md
