@@ -180,6 +180,7 @@ def test_fit_writes_config_checkpoints_plots_and_tensorboard_metrics(trained_run
         for metric in ("rmse", "rmse_x", "rmse_y", "rmse_z", "mae", "r2", "p95"):
             assert f"{stage}_{metric}" in scalars
     assert len(events.Scalars("val_rmse")) == 3  # one point per epoch: a learning curve
+    assert [e.value for e in events.Scalars("lr")] == pytest.approx([0.01] * 3)
     assert len(events.Scalars("train_rmse")) == 3
     assert "val_residuals" in events.Tags()["images"]
 

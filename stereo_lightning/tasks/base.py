@@ -204,6 +204,21 @@ class BaseTask(LightningModule, ABC):
     def on_test_epoch_start(self) -> None:
         self._epoch_outputs["test"] = []
 
+    def on_train_epoch_start(self) -> None:
+        self.log_learning_rates()
+
+    def learning_rate_names(self, groups: int) -> list[str]:
+        """TensorBoard tags of the optimiser's parameter groups' learning rates."""
+        return ["lr"] if groups == 1 else [f"lr_group{i}" for i in range(groups)]
+
+    def log_learning_rates(self) -> None:
+        optimizers = self.trainer.optimizers if self._trainer is not None else []
+        if not optimizers:
+            return
+        groups = optimizers[0].param_groups
+        for name, group in zip(self.learning_rate_names(len(groups)), groups, strict=True):
+            self.log(name, float(group["lr"]), on_step=False, on_epoch=True, sync_dist=True)
+
     def on_validation_epoch_end(self) -> None:
         if not self.trainer.sanity_checking:
             self._plot_residuals("val")

@@ -111,6 +111,10 @@ class SequenceRegressionTask(BaseTask):
     def on_train_epoch_start(self) -> None:
         if self.hparams.variant.replace("_", "-") == "transfer-train":
             self.model.set_cnn_frozen(self.current_epoch < self.hparams.cnn_warmup_epochs)
+        super().on_train_epoch_start()
+
+    def learning_rate_names(self, groups: int) -> list[str]:
+        return ["lr_head", "lr_cnn"][:groups]
 
     def configure_optimizers(self):
         head = [p for p in self.model.head.parameters() if p.requires_grad]
