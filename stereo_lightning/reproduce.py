@@ -395,6 +395,24 @@ def curve_label(fraction: float) -> str:
     return f"YOLO-inspired CNN, {fraction:g} of train"
 
 
+def confident_only(predictions: Path) -> dict:
+    """SGBM + ICP's metrics over the pairs it does not flag ``low_confidence`` itself (too few
+    sensed points, or a fit turned beyond the rotation noise), and how many it flags: where
+    the classical pipeline is strong and how often it knows it is not."""
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    from stereo_lightning.evaluation.metrics import position_metrics
+
+    table = pq.read_table(predictions)
+    column = lambda name: table[name].to_numpy()  # noqa: E731
+    predicted = np.stack([column(f"{a}_pred") for a in "xyz"], axis=1)
+    true = np.stack([column(f"{a}_true") for a in "xyz"], axis=1)
+    flagged = column("low_confidence").astype(bool)
+    kept = position_metrics(predicted[~flagged], true[~flagged]) if (~flagged).any() else {}
+    return {"flagged": int(flagged.sum()), "failed": int(column("failed").sum()), **kept}
+
+
 def write_report(
     s, pairs, sequences, pair_report, sequence_report, cnn_runs, chosen, curve_runs
 ) -> dict:
@@ -404,6 +422,7 @@ def write_report(
     recipe_runs = {r: run_summary(d) for r, d in cnn_runs.items()}
     yolo = recipes[chosen]
     sgbm = model_row(pair_report, "SGBM + ICP")
+    sgbm_confident = confident_only(s.out / "predictions" / "classical-pairs.parquet")
     lstm = model_row(sequence_report, "CNN-LSTM Transfer-train")
     last = model_row(sequence_report, "CNN on the last frame")
     sgbm_last = model_row(sequence_report, "SGBM + ICP, last frame")
@@ -422,11 +441,23 @@ def write_report(
     precision = runs[1.0]["precision"]
     cpu = cpu_model()
 
+    confident_rows = []
+    if sgbm_confident.get("count"):
+        label = f"SGBM + ICP, the {sgbm_confident['count']} pairs it does not flag"
+        confident_rows.append((label, sgbm_confident, "—"))
     pair_table = table(
         [
             *[(RECIPES[r][0], recipes[r], THESIS_TEXT["yolo"]) for r in cnn_runs],
             ("SGBM + ICP", sgbm, THESIS_TEXT["classical"]),
+            *confident_rows,
         ]
+    )
+    flag_text = (
+        f"SGBM + ICP flags {sgbm_confident['flagged']} of {sgbm['count']} test pairs "
+        f"low-confidence ({sgbm_confident['failed']} with too few sensed points for any fit, "
+        "predicted at the range's centre on the optical axis); every flagged pair still counts "
+        "in its RMSE, as in the thesis's metric. The last row leaves them out, to show what the "
+        "pipeline does where it trusts itself; it is not comparable with the CNN's rows."
     )
     selection = ", ".join(
         f"{r} {cm(recipe_runs[r]['best_val_rmse_m'])} cm at epoch {recipe_runs[r]['best_epoch']}"
@@ -458,6 +489,7 @@ def write_report(
     sequence_verdict = verdict(
         lstm["rmse_m"], last["rmse_m"], "The Transfer-train CNN-LSTM", "the CNN on the last frame"
     )
+    total_minutes = sum(s.timings.values()) / 60
     step_times = ", ".join(f"{k} {v / 60:.1f} min" for k, v in s.timings.items()) or "none"
     text = f"""# make reproduce — SCALE={s.scale_name}{"" if s.seed is None else f", SEED={s.seed}"}
 
@@ -475,8 +507,10 @@ How the variant, the recipe and the scale were chosen: `docs/reproduction.md`.
 
 {verdict(yolo["rmse_m"], sgbm["rmse_m"], f"The YOLO-inspired CNN ({chosen} recipe)", "SGBM + ICP")}
 The recipe was chosen on the validation split (best validation RMSE: {selection});
-the CNN-LSTM and the learning curve use it. Thesis recipe's test RMSE against SGBM + ICP:
-{cm(recipes["thesis"]["rmse_m"])} against {cm(sgbm["rmse_m"])} cm.
+the CNN-LSTM and the learning curve use it. The thesis recipe alone:
+{cm(recipes["thesis"]["rmse_m"])} cm against SGBM + ICP's {cm(sgbm["rmse_m"])} cm.
+
+{flag_text}
 
 ## Sequences: the CNN-LSTM against its own CNN
 
@@ -497,7 +531,8 @@ of each test sequence: what the recurrent head has to beat.
 
 Per-dataset reports (range bands, disparity-pixel errors, residual plots):
 [{pairs.name}]({pairs.name}/report.md), [{sequences.name}]({sequences.name}/report.md).
-Step times (summed over every invocation that ran them): {step_times}.
+Step times (summed over every invocation that ran them; {total_minutes:.0f} min in all):
+{step_times}.
 """
     s.out.mkdir(parents=True, exist_ok=True)
     (s.out / "report.md").write_text(text)
@@ -512,6 +547,7 @@ Step times (summed over every invocation that ran them): {step_times}.
             "yolo": yolo,
             "yolo_by_recipe": recipes,
             "sgbm_icp": sgbm,
+            "sgbm_icp_unflagged": sgbm_confident,
         },
         "sequences": {
             "dataset": sequences.name,
@@ -527,6 +563,7 @@ Step times (summed over every invocation that ran them): {step_times}.
         },
         "thesis_m": THESIS_M,
         "timings_s": s.timings,
+        "total_minutes": total_minutes,
     }
     (s.out / "report.json").write_text(json.dumps(result, indent=2) + "\n")
     return result
