@@ -115,7 +115,11 @@ def main(argv: list[str] | None = None, make_scene=None) -> int:
         return tqdm(unit="frame", file=sys.stderr, mininterval=0.5, dynamic_ncols=True, **kwargs)
 
     try:
-        return render_job.run(job, factory, progress)
+        code = render_job.run(job, factory, progress)
+        if code == 0:
+            frames = job.plan.num_rows
+            print(f"{PROGRAM}: {frames} frames and their manifest in {job.out}", file=sys.stderr)
+        return code
     except render_job.InputError as error:  # another render holds the folder
         print(f"{PROGRAM}: {error}", file=sys.stderr)
         return EXIT_INPUT

@@ -99,6 +99,13 @@ def _without_nulls(value):
 
 
 class StereoCLI(LightningCLI):
+    def after_fit(self) -> None:
+        """Say where the run went: its folder and its best checkpoint."""
+        trainer = self.trainer
+        if trainer.is_global_zero and trainer.log_dir and not trainer.fast_dev_run:
+            best = getattr(trainer.checkpoint_callback, "best_model_path", "") or "none"
+            print(f"run folder: {trainer.log_dir}; best checkpoint: {best}", file=sys.stderr)
+
     def before_instantiate_classes(self) -> None:
         # No precision given: bf16 where the CPU computes it natively (AMX / AVX512-BF16),
         # fp32 elsewhere. Written into the config, so every run's saved config.yaml says
