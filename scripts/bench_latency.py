@@ -223,7 +223,8 @@ def bench_stream(iterations: int, thread_counts: list[int]) -> list[dict]:
                 model, precision="bf16", products="torch", cnn_runner=torch_cnn
             ),
             # bf16 everywhere: the recurrent products and the CNN's weights
-            "bf16_bf16_cnn": StreamingCNNLSTM(model, precision="bf16"),
+            "bf16_bf16_cnn": StreamingCNNLSTM(model, precision="bf16", cnn_precision="bf16"),
+            "int8_bf16_cnn": StreamingCNNLSTM(model, precision="int8", cnn_precision="bf16"),
         }
         for label, stream in setups.items():
             for part, elapsed in stream_timings(stream, image, iterations).items():

@@ -123,7 +123,7 @@ def test_bad_options_and_frames_fail_in_one_line(model):
     with pytest.raises(ValueError, match="int8 needs the onnxruntime products backend"):
         StreamingCNNLSTM(model, precision="int8", products="torch")
     with pytest.raises(ValueError, match="bf16 needs the torch products backend"):
-        StreamingCNNLSTM(model, precision="bf16")
+        StreamingCNNLSTM(model, precision="bf16", products="onnxruntime")
     with pytest.raises(InputSizeMismatch, match=r"\(3, 36, 64\)"):
         StreamingCNNLSTM(model).push(torch.rand(3, 72, 128))
 
@@ -150,3 +150,17 @@ def test_pair_predictor_gives_the_cnns_answer_for_any_image_size():
         with torch.no_grad():
             expected = cnn(torch.from_numpy(network_input(left, right, 36, 64))[None])[0]
         np.testing.assert_allclose(predictor(left, right), expected.numpy(), atol=1e-6)
+
+
+def test_the_default_follows_the_cpu_and_bf16_defaults_to_torch_products(model, monkeypatch):
+    from stereo_lightning import hardware
+
+    monkeypatch.setenv(hardware.PRECISION_ENV, "bf16")
+    stream = StreamingCNNLSTM(model)
+    assert (stream.precision, stream.products, stream.cnn_precision) == ("bf16", "torch", "bf16")
+    exact = StreamingCNNLSTM(model, precision="fp32")
+    assert (exact.products, exact.cnn_precision) == ("onnxruntime", "fp32")
+    mixed = StreamingCNNLSTM(model, precision="int8")
+    assert (mixed.products, mixed.cnn_precision) == ("onnxruntime", "bf16")
+    monkeypatch.setenv(hardware.PRECISION_ENV, "fp32")
+    assert StreamingCNNLSTM(model).precision == "fp32"

@@ -46,3 +46,22 @@ def test_the_inference_form_is_not_loadable_as_the_architecture():
         build_cnn("yolo").load_state_dict(fast.state_dict())
     tiny = build_cnn("tiny")  # nothing to fold: the copy is the architecture itself
     build_cnn("tiny").load_state_dict(inference_cnn(tiny).state_dict())
+
+
+def test_the_bf16_runner_is_close_to_fp32_and_keeps_metres_in_fp32():
+    torch.manual_seed(0)
+    cnn = build_cnn("tiny", input_size=(3, 36, 64)).eval()
+    cnn.output_scaling.set_statistics([16.0, 0.0, 0.0], [2.3, 4.0, 3.0])
+    image = torch.rand(3, 36, 64)
+    exact = TorchCNNRunner(cnn, precision="fp32")(image)
+    reduced_runner = TorchCNNRunner(cnn, precision="bf16")
+    reduced = reduced_runner(image)
+    assert reduced.dtype == torch.float32
+    assert reduced_runner.cnn.regressor[-1].weight.dtype == torch.float32  # the last layer
+    assert reduced_runner.cnn.features[0].weight.dtype == torch.bfloat16
+    # bf16 keeps 8 bits of mantissa in the hidden layers: centimetres, not the ~6 cm step
+    # that rounding a 16 m output to bf16 would cost.
+    torch.testing.assert_close(reduced, exact, atol=0.05, rtol=0.0)
+    assert not torch.equal(reduced, exact)
+    with pytest.raises(ValueError, match="unknown CNN precision"):
+        TorchCNNRunner(cnn, precision="fp16")

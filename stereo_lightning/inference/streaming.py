@@ -38,7 +38,9 @@ on CPUs with native bfloat16 — AVX512-BF16, AMX — and on this AVX2-only mach
 The default (``precision=None``) is bf16 where the CPU multiplies bf16 natively (AMX,
 AVX512-BF16; ``stereo_lightning.hardware``): the recurrent weights in bf16 halve the bytes each
 frame reads, the products run in torch, and the CNN runs with bf16 weights too. Elsewhere the
-default is fp32, exact. ``precision="fp32"`` is the exact path on any CPU.
+default is fp32, exact. ``precision="fp32"`` is the exact path on any CPU. ``cnn_precision``
+sets the CNN's apart (default: fp32 on the exact path, else the CPU's default), so int8
+products can run beside a bf16 CNN.
 """
 
 from __future__ import annotations
@@ -70,6 +72,7 @@ class StreamingCNNLSTM:
         mode: str = "pipelined",
         precision: str | None = None,
         products: str | None = None,
+        cnn_precision: str | None = None,
         cnn_runner: CNNRunner | None = None,
         block_rows: int = 512,
         overlap: bool = False,
@@ -82,8 +85,10 @@ class StreamingCNNLSTM:
         self.mode, self.precision, self.products = mode, precision, products
         self.steps = model.sequence_length
         self.input_size = model.cnn.input_size
-        # The CNN runs exactly unless the recurrent products are reduced to bf16 too.
-        cnn_precision = "bf16" if precision == "bf16" else "fp32"
+        # The exact path stays exact; a reduced one runs the CNN at the CPU's default too.
+        if cnn_precision is None:
+            cnn_precision = "fp32" if precision == "fp32" else default_precision()
+        self.cnn_precision = cnn_precision
         self.run_cnn = cnn_runner or TorchCNNRunner(model.cnn, precision=cnn_precision)
         with torch.no_grad():
             branches = list(model.head.axes.values())
