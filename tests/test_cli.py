@@ -417,3 +417,11 @@ def test_a_resumed_fit_ends_where_the_uninterrupted_one_does(datasets, tmp_path)
     resumed = weights("resumed", "--trainer.max_epochs", "3", "--ckpt_path", "last")
     for name, value in straight.items():
         torch.testing.assert_close(resumed[name], value, rtol=1e-5, atol=1e-6, msg=name)
+
+
+def test_a_truncated_manifest_shard_is_one_line(tmp_path, monkeypatch, capsys):
+    root = write_fake_dataset(tmp_path / "cut", name="cut", size=SMALL)
+    shard = sorted((root / "manifest").glob("shard-*.parquet"))[-1]
+    shard.write_bytes(shard.read_bytes()[:100])
+    monkeypatch.chdir(tmp_path)
+    refused(capsys, ["fit", "--config", str(tiny_config(tmp_path, root))], "manifest")

@@ -443,3 +443,26 @@ def test_a_truncated_manifest_shard_is_rewritten_on_resume(tmp_path, config_path
     FakeScene.calls = 0
     assert render("--config", config_path, "--out", out, "--resume") == 0
     assert FakeScene.calls == 0 and shard.read_bytes() == whole
+
+
+def test_read_only_storage_refuses_a_new_render_and_accepts_a_complete_one(
+    tmp_path, config_path, capsys, monkeypatch
+):
+    import errno
+
+    from stereo_lightning.studio import render_lock
+
+    out = tmp_path / "data"
+    assert render("--config", config_path, "--out", out) == 0
+    before = snapshot(out)
+
+    def read_only(self):
+        raise OSError(errno.EROFS, "Read-only file system", str(self.path))
+
+    monkeypatch.setattr(render_lock.RenderLock, "acquire", read_only)
+    assert render("--config", config_path, "--out", out, "--resume") == 0  # nothing to do
+    assert snapshot(out) == before
+    capsys.readouterr()
+    assert render("--config", config_path, "--out", tmp_path / "fresh") == 1
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err == f"render_sequences: cannot write into {tmp_path / 'fresh'}: Read-only file system"
