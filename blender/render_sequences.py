@@ -15,6 +15,7 @@ renders only what is missing. Bad input prints one line on stderr and exits 2.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -28,7 +29,8 @@ if str(REPO / ".blender-deps") not in sys.path:
     sys.path.append(str(REPO / ".blender-deps"))
 
 EXIT_INPUT = 2
-PROGRAM = "render_sequences"
+# "stereo-lightning render" when run through the console command (stereo_lightning.console).
+PROGRAM = os.environ.get("STEREO_LIGHTNING_PROG") or "render_sequences"
 
 
 class _OneLineParser(argparse.ArgumentParser):

@@ -18,6 +18,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from stereo_lightning.console import program
 from stereo_lightning.steps import PY, REPO, newest, render_args, run_step
 
 # The CNN learns on pairs with the boom because the sequences its CNN-LSTM inherits it for
@@ -244,7 +245,9 @@ Per-dataset reports with range bands, disparity-pixel errors and residual plots:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog=program("python -m stereo_lightning.demo"), description=__doc__.splitlines()[0]
+    )
     parser.add_argument("--out", type=Path, default=REPO / "reports" / "demo")
     parser.add_argument("--runs", type=Path, default=REPO / "runs" / "demo")
     parser.add_argument("--datasets", type=Path, default=REPO / "datasets")

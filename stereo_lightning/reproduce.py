@@ -23,6 +23,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from stereo_lightning.console import program
 from stereo_lightning.steps import PY, REPO, newest, render_args, run_step
 
 PROGRAM = "reproduce"
@@ -613,7 +614,10 @@ def benchmark_records(result: dict) -> list[dict]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog=PROGRAM, description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog=program("python -m stereo_lightning.reproduce"),
+        description=__doc__.splitlines()[0],
+    )
     parser.add_argument("--scale", default="medium", choices=sorted(SCALES))
     parser.add_argument("--seed", type=int, help="the datasets' seed (default: the configs')")
     parser.add_argument("--out", type=Path, help="report folder (default reports/reproduce…)")

@@ -44,6 +44,7 @@ from stereo_lightning.classical.pipeline import (
     NoReceiverError,
 )
 from stereo_lightning.classical.stereo import SGBMParams, num_disparities_for
+from stereo_lightning.console import program
 from stereo_lightning.evaluation.dataset import DatasetError, read_card, rig_from_card
 from stereo_lightning.evaluation.predictions import predictions_table
 from stereo_lightning.studio.aircraft import LENGTH_M, SPAN_M
@@ -66,7 +67,7 @@ _NEAR_MARGIN_M = 0.5 * LENGTH_M + 0.5  # the nose, with ±5° of yaw, ahead of t
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog="python -m stereo_lightning.classical",
+        prog=program("python -m stereo_lightning.classical"),
         description="SGBM on the rectified pair → receiver point cloud → trimmed ICP.",
     )
     p.add_argument("--data", type=Path, required=True, help="dataset folder")

@@ -15,6 +15,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from stereo_lightning.console import program
 from stereo_lightning.evaluation.dataset import (
     DatasetError,
     dataset_rig,
@@ -35,7 +36,7 @@ EXIT_INPUT_ERROR = 2
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog="python -m stereo_lightning.evaluation",
+        prog=program("python -m stereo_lightning.evaluation"),
         description="Report RMSE, per-axis RMSE, MAE, R², p95 and range bands of predictions.",
     )
     p.add_argument("--data", type=Path, required=True, help="dataset folder (manifest + card)")

@@ -25,6 +25,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from stereo_lightning.console import program
 from stereo_lightning.inference.fast_cnn import inference_cnn
 from stereo_lightning.models.cnn_lstm import CNNLSTM
 from stereo_lightning.models.errors import ModelError
@@ -130,7 +131,10 @@ def with_inference_cnn(model: nn.Module) -> nn.Module:
 def main(argv: list[str] | None = None) -> int:
     from stereo_lightning.models.registry import load_model
 
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        prog=program("python -m stereo_lightning.inference.export"),
+        description=__doc__.split("\n\n")[0],
+    )
     parser.add_argument("checkpoint", help="Lightning checkpoint or state-dict file")
     parser.add_argument("out", help="where to write the .onnx file")
     parser.add_argument("--opset", type=int, default=DEFAULT_OPSET)

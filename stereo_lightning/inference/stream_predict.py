@@ -24,6 +24,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import torch
 
+from stereo_lightning.console import program
 from stereo_lightning.evaluation.predictions import predictions_table
 from stereo_lightning.inference.recurrent_products import BACKENDS
 from stereo_lightning.inference.streaming import StreamingCNNLSTM
@@ -52,7 +53,10 @@ def main(argv: list[str] | None = None) -> int:
     from stereo_lightning.data.cache import load_split_arrays
     from stereo_lightning.models.registry import load_model
 
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        prog=program("python -m stereo_lightning.inference.stream_predict"),
+        description=__doc__.split("\n\n")[0],
+    )
     parser.add_argument("checkpoint", help="CNN-LSTM Lightning checkpoint or state-dict file")
     parser.add_argument("--data", type=Path, required=True, help="a rendered sequence dataset")
     parser.add_argument("--out", type=Path, required=True)

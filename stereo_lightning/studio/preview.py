@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stereo_lightning.console import program
 from stereo_lightning.studio.card import read_card
 from stereo_lightning.studio.manifest import ManifestError, read_manifest
 
@@ -87,7 +88,10 @@ def position_histograms(rows: list[dict], path: Path, title: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        prog=program("python -m stereo_lightning.studio.preview"),
+        description=__doc__.split("\n\n")[0],
+    )
     parser.add_argument("--data", required=True, help="a rendered dataset folder")
     parser.add_argument("--out", help="where to write the PNGs (default reports/<name>)")
     parser.add_argument("--samples", type=int, default=4, help="rows of the contact sheet")

@@ -6,11 +6,12 @@ import argparse
 import sys
 from pathlib import Path
 
+from stereo_lightning.console import program
 from stereo_lightning.studio.manifest import TEST, ManifestError
 from stereo_lightning.svr.data import DEFAULT_VIEW, VIEWS
 from stereo_lightning.svr.search import Grid, SearchError
 
-PROG = "python -m stereo_lightning.svr"
+PROG = program("python -m stereo_lightning.svr")
 DEFAULT_GRID = Grid()
 
 
