@@ -27,7 +27,8 @@ def test_real_images_and_meshes_pass(tmp_path):
         ("empty.png", b"", "is empty"),
         ("cut.png", b"\x89PNG\r\n\x1a\n" + bytes(40), "cut short"),
         ("photo.jpg", b"GIF89a", "is not a JPG image"),
-        ("ground.webp", b"RIFF", "unsupported image type"),
+        ("ground.gif", b"GIF89a", "unsupported image type"),
+        ("fake.webp", b"RIFF\x00\x00\x00\x00WAVE", "is not a WEBP image"),
     ],
 )
 def test_bad_ground_images_are_named(tmp_path, name, content, match):

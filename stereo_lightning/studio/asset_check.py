@@ -1,7 +1,7 @@
 """Is a user's asset file what its name says? Checked from its bytes, before anything renders.
 
 A ground image must be a whole image file of a format Blender reads (PNG, JPEG, TIFF, OpenEXR,
-BMP, TGA); a receiver model must be a mesh file of a format the scene imports (.blend, .glb,
+Radiance HDR, WebP, BMP, TGA); a receiver model must be a mesh file of a format the scene imports (.blend, .glb,
 .gltf, .obj, .fbx) with geometry in it. The checks read headers and (for text formats) the
 content, with no image or 3-D library, so Blender's own Python runs them too. A file that
 passes may still fail inside Blender (a .blend without a mesh object, say); a file that fails
@@ -21,6 +21,8 @@ IMAGE_MAGIC = {
     ".tiff": (b"II*\x00", b"MM\x00*"),
     ".exr": (b"\x76\x2f\x31\x01",),
     ".bmp": (b"BM",),
+    ".hdr": (b"#?RADIANCE", b"#?RGBE"),
+    ".webp": (b"RIFF",),
 }
 BLEND_MAGIC = (b"BLENDER", b"\x1f\x8b", b"\x28\xb5\x2f\xfd")  # plain, gzip, zstd
 MODEL_TYPES = (".blend", ".glb", ".gltf", ".obj", ".fbx")
@@ -42,6 +44,8 @@ def check_image_file(path: Path) -> None:
         raise ValueError(
             f"{path} is not a {suffix[1:].upper()} image (its first bytes say otherwise)"
         )
+    if suffix == ".webp" and data[8:12] != b"WEBP":
+        raise ValueError(f"{path} is not a WEBP image (its first bytes say otherwise)")
     if suffix == ".png" and not data.endswith(b"IEND\xaeB`\x82"):
         raise ValueError(f"{path}: PNG cut short (no IEND chunk)")
     if suffix in (".jpg", ".jpeg") and b"\xff\xd9" not in data[-64:]:
