@@ -26,6 +26,7 @@ REPO = Path(__file__).resolve().parents[1]
 # job: (module, what it does). fit/validate/test/predict share the training CLI.
 JOBS = {
     "render": ("blender.render_sequences", "render a dataset from a render config (bpy)"),
+    "degrade": ("stereo_lightning.studio.degrade", "a degraded copy of a clean dataset"),
     "preview": ("stereo_lightning.studio.preview", "contact sheet and histograms of a dataset"),
     "fit": ("stereo_lightning.cli", "train a network (LightningCLI)"),
     "validate": ("stereo_lightning.cli", "validate a checkpoint"),

@@ -113,7 +113,14 @@ def write_fake_dataset(
     table = pa.Table.from_pydict(rows, schema=schema_for(name))
     write_manifest(root, table, shards)
     # The rig project_disc draws with: 90° HFOV, cameras at y = ±1 m.
-    card = {"name": name, "kind": kind, "camera": StereoRig(width, height, 90.0, 2.0).card()}
+    card = {
+        "name": name,
+        "kind": kind,
+        "seed": seed,
+        "config": {"name": name, "seed": seed, "kind": kind},
+        "camera": StereoRig(width, height, 90.0, 2.0).card(),
+        "degradations": [],
+    }
     (root / CARD_NAME).write_text(json.dumps(card, indent=2))
     return root
 

@@ -1,9 +1,10 @@
 """Is a user's asset file what its name says? Checked from its bytes, before anything renders.
 
-A ground image must be a whole image file of a format Blender reads (PNG, JPEG, TIFF, OpenEXR,
-Radiance HDR, WebP, BMP, TGA); a receiver model must be a mesh file of a format the scene imports (.blend, .glb,
-.gltf, .obj, .fbx) with geometry in it. The checks read headers and (for text formats) the
-content, with no image or 3-D library, so Blender's own Python runs them too. A file that
+A ground image must be a whole image file of a format Blender reads (PNG, JPEG, TIFF,
+OpenEXR, Radiance HDR, WebP, BMP, TGA); a receiver model must be a mesh file of a format the
+scene imports (.blend, .glb, .gltf, .obj, .fbx) with geometry in it. The checks read headers
+and (for text formats) the content, with no image or 3-D library, so Blender's own Python runs
+them too. A file that
 passes may still fail inside Blender (a .blend without a mesh object, say); a file that fails
 would certainly have produced a wrong or failed render.
 """

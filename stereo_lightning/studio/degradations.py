@@ -66,7 +66,7 @@ def blur_kernel(length_px: float, angle_deg: float) -> np.ndarray:
     centre = (size - 1) / 2
     for t in np.linspace(-(length_px - 1) / 2, (length_px - 1) / 2, steps):
         u, v = centre + t * direction
-        col, row = int(round(u)), int(round(v))
+        col, row = round(u), round(v)
         if 0 <= row < size and 0 <= col < size:
             kernel[row, col] += 1.0
     return kernel / kernel.sum()
@@ -105,9 +105,7 @@ def jpeg(image: np.ndarray, quality: int) -> np.ndarray:
     return cv2.imdecode(data, cv2.IMREAD_COLOR)[..., ::-1].copy()
 
 
-def distort_points(
-    xy: np.ndarray, k1: float, k2: float, p1: float, p2: float
-) -> np.ndarray:
+def distort_points(xy: np.ndarray, k1: float, k2: float, p1: float, p2: float) -> np.ndarray:
     """Brown–Conrady on normalised coordinates (x = (u − cx)/f, y = (v − cy)/f)."""
     x, y = xy[..., 0], xy[..., 1]
     r2 = x * x + y * y
