@@ -158,6 +158,7 @@ def fit(s: Settings, name: str, config: str, data: Path, epochs: int, extra=()) 
     if last.exists():
         args += ["--ckpt_path", str(last)]
     step(s, f"train {name}", args, f"fit-{name}")
+    run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / FIT_DONE).write_text(time.strftime("%Y-%m-%dT%H:%M:%S\n"))
     return run_dir
 
