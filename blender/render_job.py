@@ -405,10 +405,33 @@ def _run_locked(job: Job, make_scene: Callable[[], object], progress=None) -> in
     if not shard_is_current(shard_path, job.plan):  # a complete dataset needs no write
         write_shard(job.plan, shard_path)
     card = cards.read_card(out)
+    if not blender_version and not card.get("blender_version"):
+        # Every frame was there already (a render killed after its frames, before its card
+        # was finished): ask Blender itself rather than leave the card without a version.
+        blender_version = blender_version_of_this_interpreter()
     if blender_version and card.get("blender_version") != blender_version:
         card["blender_version"] = blender_version
         cards.write_card(out, card)
     return 0
+
+
+def blender_version_of_this_interpreter() -> str | None:
+    """The version of the Blender this render runs with, from a child process (the parent
+    never imports bpy itself); None if it cannot tell."""
+    code = "import bpy; print('BLENDER_VERSION=' + bpy.app.version_string)"
+    command = worker_command([])
+    if command[0] == sys.executable:
+        command = [sys.executable, "-c", code]
+    else:  # a Blender executable: the same binary, evaluating the line
+        command = [command[0], "-b", "--factory-startup", "--python-expr", code]
+    try:
+        result = subprocess.run(command, capture_output=True, text=True, timeout=120)
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    for line in result.stdout.splitlines():
+        if line.startswith("BLENDER_VERSION="):
+            return line.removeprefix("BLENDER_VERSION=").strip()
+    return None
 
 
 def _complete_and_current(job: Job) -> bool:

@@ -466,3 +466,18 @@ def test_read_only_storage_refuses_a_new_render_and_accepts_a_complete_one(
     assert render("--config", config_path, "--out", tmp_path / "fresh") == 1
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert err == f"render_sequences: cannot write into {tmp_path / 'fresh'}: Read-only file system"
+
+
+def test_a_card_left_without_blender_version_gets_it_on_resume(tmp_path, config_path):
+    import json
+
+    out = tmp_path / "data"
+    assert render("--config", config_path, "--out", out) == 0
+    card = json.loads((out / "dataset.json").read_text())
+    card["blender_version"] = None  # killed after the frames, before the card was finished
+    (out / "dataset.json").write_text(json.dumps(card))
+    FakeScene.calls = 0
+    assert render("--config", config_path, "--out", out, "--resume") == 0
+    assert FakeScene.calls == 0  # nothing rendered, so no scene to ask
+    version = json.loads((out / "dataset.json").read_text())["blender_version"]
+    assert version and version[0].isdigit()  # from the bpy this interpreter has
