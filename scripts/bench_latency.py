@@ -258,11 +258,12 @@ def headline_records(records: list[dict], names: list[str], skip_stream: bool) -
     yolo = best(rf"cnn_yolo_batch1{yolo_variant}_t\d+_median_ms")
     if "yolo" in names and yolo is not None:
         headline.append(record("latency_yolo_bs1_ms", yolo, "ms", precision=precision))
-    stream_variant = "bf16_bf16_cnn" if precision == "bf16" else "fp32"
+    stream_variant = "int8_bf16_cnn" if precision == "bf16" else "fp32"  # the streaming default
     stream = best(rf"cnn_lstm_yolo_stream_{stream_variant}_frame_total_t\d+_median_ms")
     if not skip_stream and stream is not None:
+        stream_precision = "int8 products, bf16 CNN" if precision == "bf16" else "fp32"
         headline.append(
-            record("latency_cnn_lstm_stream_frame_ms", stream, "ms", precision=precision)
+            record("latency_cnn_lstm_stream_frame_ms", stream, "ms", precision=stream_precision)
         )
     return headline
 

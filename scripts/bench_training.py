@@ -167,7 +167,7 @@ def main(argv: list[str] | None = None) -> None:
                 by_precision["bf16"] / by_precision["fp32"],
                 "x",
                 command,
-                f"native bf16: {native_bf16()}",
+                "bf16-mixed vs 32-true" if native_bf16() else "bf16-mixed (emulated) vs 32-true",
             )
         )
 

@@ -152,12 +152,14 @@ def test_pair_predictor_gives_the_cnns_answer_for_any_image_size():
         np.testing.assert_allclose(predictor(left, right), expected.numpy(), atol=1e-6)
 
 
-def test_the_default_follows_the_cpu_and_bf16_defaults_to_torch_products(model, monkeypatch):
+def test_the_default_follows_the_cpu(model, monkeypatch):
     from stereo_lightning import hardware
 
     monkeypatch.setenv(hardware.PRECISION_ENV, "bf16")
     stream = StreamingCNNLSTM(model)
-    assert (stream.precision, stream.products, stream.cnn_precision) == ("bf16", "torch", "bf16")
+    assert (stream.precision, stream.products, stream.cnn_precision) == (
+        "int8", "onnxruntime", "bf16"
+    )  # fmt: skip
     exact = StreamingCNNLSTM(model, precision="fp32")
     assert (exact.products, exact.cnn_precision) == ("onnxruntime", "fp32")
     mixed = StreamingCNNLSTM(model, precision="int8")

@@ -41,6 +41,10 @@ class TorchRecurrentProducts:
 
     def __call__(self, hidden: torch.Tensor) -> torch.Tensor:
         hidden = hidden.to(self.weights.dtype)
+        if self.weights.dtype == torch.bfloat16:
+            # bf16 matrix-vector products take a slow path; one batched h·Wᵀ GEMM per axis
+            # reads each matrix once at oneDNN's speed (13.5 against 25.5 ms on one AMX core).
+            return torch.bmm(hidden, self.weights.transpose(1, 2)).to(torch.float32)
         axes, count, _ = hidden.shape
         rows = self.weights.shape[1]
         out = torch.empty(axes, count, rows, dtype=self.weights.dtype)

@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--precision",
         choices=("fp32", "int8", "bf16"),
-        help="default: bf16 where the CPU computes it natively, else fp32 (exact)",
+        help="default: int8 products with a bf16 CNN where bf16 is native, else fp32 (exact)",
     )
     parser.add_argument(
         "--products", choices=BACKENDS, help="default: torch for bf16, else onnxruntime"

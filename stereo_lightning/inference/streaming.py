@@ -35,12 +35,13 @@ exact path, and the outputs are then no longer the batch model's: ``precision="i
 on CPUs with native bfloat16 — AVX512-BF16, AMX — and on this AVX2-only machine measured about
 2× slower than fp32). ``fp32`` is the exact path.
 
-The default (``precision=None``) is bf16 where the CPU multiplies bf16 natively (AMX,
-AVX512-BF16; ``stereo_lightning.hardware``): the recurrent weights in bf16 halve the bytes each
-frame reads, the products run in torch, and the CNN runs with bf16 weights too. Elsewhere the
-default is fp32, exact. ``precision="fp32"`` is the exact path on any CPU. ``cnn_precision``
-sets the CNN's apart (default: fp32 on the exact path, else the CPU's default), so int8
-products can run beside a bf16 CNN.
+The default (``precision=None``) follows the CPU (``stereo_lightning.hardware``). Where it
+multiplies bf16 natively (AMX, AVX512-BF16) the CNN runs with bf16 weights and the recurrent
+products with 8-bit weights in onnxruntime: on the AMX machine, one core, the three
+8192×2048 products took 2.1 ms in int8 against 13.5 ms in bf16 (torch's batched GEMM) and
+17.4 ms in fp32, and int8 moved the demo's RMSE by 0.03 cm. Elsewhere the default is fp32,
+exact. ``precision="fp32"`` is the exact path on any CPU; ``cnn_precision`` sets the CNN's
+apart (default: fp32 on the exact path, else the CPU's default).
 """
 
 from __future__ import annotations
@@ -80,7 +81,10 @@ class StreamingCNNLSTM:
         if mode not in MODES:
             raise ValueError(f"unknown streaming mode {mode!r}; choose one of {', '.join(MODES)}")
         model = model.eval()
-        precision = precision or default_precision()
+        if precision is None:  # the CPU's fastest path; exact where bf16 is not native
+            native = default_precision() == "bf16"
+            precision = "int8" if native else "fp32"
+            cnn_precision = cnn_precision or ("bf16" if native else "fp32")
         products = products or ("torch" if precision == "bf16" else "onnxruntime")
         self.mode, self.precision, self.products = mode, precision, products
         self.steps = model.sequence_length
