@@ -16,7 +16,6 @@ import sys
 from pathlib import Path
 
 import yaml
-from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI, SaveConfigCallback
 
 from stereo_lightning.data.cache import DataError
@@ -24,7 +23,11 @@ from stereo_lightning.data.datamodules import BaseDataModule
 from stereo_lightning.hardware import default_trainer_precision
 from stereo_lightning.models.errors import ModelError
 from stereo_lightning.tasks.base import BaseTask
-from stereo_lightning.tasks.callbacks import EpochEarlyStopping, PredictionWriter
+from stereo_lightning.tasks.callbacks import (
+    AtomicModelCheckpoint,
+    EpochEarlyStopping,
+    PredictionWriter,
+)
 
 RUNS_DIR = "runs"
 TRAINER_DEFAULTS = {
@@ -143,7 +146,7 @@ class StereoCLI(LightningCLI):
 
     def add_arguments_to_parser(self, parser: LightningArgumentParser) -> None:
         parser.add_lightning_class_args(EpochEarlyStopping, "early_stopping")
-        parser.add_lightning_class_args(ModelCheckpoint, "checkpoint")
+        parser.add_lightning_class_args(AtomicModelCheckpoint, "checkpoint")
         parser.add_lightning_class_args(PredictionWriter, "prediction_writer")
         parser.set_defaults(
             {

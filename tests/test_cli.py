@@ -425,3 +425,21 @@ def test_a_truncated_manifest_shard_is_one_line(tmp_path, monkeypatch, capsys):
     shard.write_bytes(shard.read_bytes()[:100])
     monkeypatch.chdir(tmp_path)
     refused(capsys, ["fit", "--config", str(tiny_config(tmp_path, root))], "manifest")
+
+
+def test_a_kill_during_a_checkpoint_write_leaves_last_ckpt_whole(trained_run, monkeypatch):
+    from stereo_lightning.tasks.callbacks import AtomicModelCheckpoint
+
+    last = trained_run["run_dir"] / "checkpoints" / "last.ckpt"
+    before = last.read_bytes()
+    trainer = trained_run["cli"].trainer
+
+    def killed_mid_write(filepath, weights_only=False):
+        Path(filepath).write_bytes(before[: len(before) // 3])
+        raise KeyboardInterrupt  # stands for SIGKILL: nothing after it runs
+
+    monkeypatch.setattr(trainer, "save_checkpoint", killed_mid_write)
+    callback = AtomicModelCheckpoint(dirpath=str(last.parent))
+    with pytest.raises(KeyboardInterrupt):
+        callback._save_checkpoint(trainer, str(last))
+    assert last.read_bytes() == before

@@ -11,7 +11,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import torch
 from lightning.pytorch import LightningModule, Trainer
-from lightning.pytorch.callbacks import BasePredictionWriter, EarlyStopping
+from lightning.pytorch.callbacks import BasePredictionWriter, EarlyStopping, ModelCheckpoint
 
 
 class EpochEarlyStopping(EarlyStopping):
@@ -34,6 +34,21 @@ class EpochEarlyStopping(EarlyStopping):
         interval = trainer.val_check_interval
         checks_per_epoch = 1.0 / interval if isinstance(interval, float) and interval < 1 else 1.0
         self.patience = max(1, math.ceil(self.patience_epochs * checks_per_epoch / every))
+
+
+class AtomicModelCheckpoint(ModelCheckpoint):
+    """ModelCheckpoint whose files appear whole or not at all: each is written under a
+    temporary name beside its final one and renamed, so a kill during a write leaves the
+    previous ``last.ckpt`` (and best checkpoint) intact for ``--ckpt_path last``."""
+
+    def _save_checkpoint(self, trainer: Trainer, filepath: str) -> None:
+        final = Path(filepath)
+        temporary = final.with_name(f".{final.name}.tmp-{os.getpid()}")
+        super()._save_checkpoint(trainer, str(temporary))
+        if trainer.is_global_zero and temporary.exists():
+            os.replace(temporary, final)
+        trainer.strategy.barrier("atomic_checkpoint")
+        self._last_checkpoint_saved = str(final)
 
 
 class PredictionWriter(BasePredictionWriter):
