@@ -214,9 +214,11 @@ def bench_stream(iterations: int, thread_counts: list[int]) -> list[dict]:
         torch.set_num_threads(threads)
         onnx_cnn = OnnxCNNRunner(onnx_path, image.shape, threads=threads)
         setups = {
-            "fp32": StreamingCNNLSTM(model, cnn_runner=torch_cnn),
-            "fp32_onnxruntime_cnn": StreamingCNNLSTM(model, cnn_runner=onnx_cnn),
-            "fp32_torch_products": StreamingCNNLSTM(model, products="torch", cnn_runner=torch_cnn),
+            "fp32": StreamingCNNLSTM(model, precision="fp32", cnn_runner=torch_cnn),
+            "fp32_onnxruntime_cnn": StreamingCNNLSTM(model, precision="fp32", cnn_runner=onnx_cnn),
+            "fp32_torch_products": StreamingCNNLSTM(
+                model, precision="fp32", products="torch", cnn_runner=torch_cnn
+            ),
             "int8": StreamingCNNLSTM(model, precision="int8", cnn_runner=torch_cnn),
             "int8_onnxruntime_cnn": StreamingCNNLSTM(model, precision="int8", cnn_runner=onnx_cnn),
             "bf16": StreamingCNNLSTM(
@@ -230,13 +232,15 @@ def bench_stream(iterations: int, thread_counts: list[int]) -> list[dict]:
             for part, elapsed in stream_timings(stream, image, iterations).items():
                 records += summary(f"cnn_lstm_yolo_stream_{label}_{part}_t{threads}", elapsed)
         # Frames back to back, the products of each overlapping the next CNN pass.
-        with StreamingCNNLSTM(model, cnn_runner=torch_cnn, overlap=True) as overlapped:
+        with StreamingCNNLSTM(
+            model, precision="fp32", cnn_runner=torch_cnn, overlap=True
+        ) as overlapped:
             elapsed = timings(lambda s=overlapped: s.push(image), iterations, warmup=4)
         # Wall time only: the calling thread's CPU time leaves out the worker's share.
         records += summary(
             f"cnn_lstm_yolo_stream_fp32_overlap_frame_total_t{threads}", elapsed.wall
         )
-        window = StreamingCNNLSTM(model, mode="window", cnn_runner=torch_cnn)
+        window = StreamingCNNLSTM(model, precision="fp32", mode="window", cnn_runner=torch_cnn)
         elapsed = timings(lambda w=window: w.push(image), max(5, iterations // 2), warmup=4)
         records += summary(f"cnn_lstm_yolo_stream_window_fp32_frame_total_t{threads}", elapsed)
     folder.cleanup()

@@ -50,16 +50,17 @@ class Scale:
 
 SCALES = {
     # 5,000 pairs (3,251 train) and 1,500 sequences (1,147 train) at 320×180. To fit two
-    # CNN recipes, the learning curve and the CNN-LSTM into 2 hours on 2 cores, fits stop
-    # after 10 epochs without a better validation RMSE (the thesis: 20) and at 40 epochs
-    # (CNN) or 20 (CNN-LSTM); docs/reproduction.md says what that costs.
+    # CNN recipes, the learning curve and the CNN-LSTM into about 2 hours on 2 cores, fits
+    # stop after 10 epochs without a better validation RMSE (the thesis: 20) and at 40 epochs
+    # (CNN) or 12 (CNN-LSTM: 3 with its CNN frozen, then 2.5 min an epoch on the AMX
+    # machine); docs/reproduction.md says what that costs.
     "medium": Scale(
         "cnn-12-20-bg-rot-boom-medium",
         "rnn-12-20-medium",
         "yolo-cnn-12-20-bg-rot-boom-medium",
         "transfer-train-rnn-12-20-medium",
         cnn_max_epochs=40,
-        rnn_max_epochs=20,
+        rnn_max_epochs=12,
         patience_epochs=10,
     ),
     # Minutes, for tests: the pipeline, not the numbers.

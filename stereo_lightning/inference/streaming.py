@@ -83,7 +83,8 @@ class StreamingCNNLSTM:
         model = model.eval()
         if precision is None:  # the CPU's fastest path; exact where bf16 is not native
             native = default_precision() == "bf16"
-            precision = "int8" if native else "fp32"
+            reduced = "bf16" if products == "torch" else "int8"  # what each backend offers
+            precision = reduced if native else "fp32"
             cnn_precision = cnn_precision or ("bf16" if native else "fp32")
         products = products or ("torch" if precision == "bf16" else "onnxruntime")
         self.mode, self.precision, self.products = mode, precision, products
