@@ -226,19 +226,26 @@ def frame_files(row: dict) -> list[str]:
 
 
 class FrameLedger:
-    """Which frames of an output folder are complete, from the records beside the images
-    (read once per folder)."""
+    """Which frames of an output folder are complete, from the records beside the images.
+
+    A frame found complete stays complete for the ledger's life (the shard's lock keeps other
+    renders out), so one ledger serves a whole run and hashes each complete frame once; a frame
+    not yet complete is checked against its folder's records as they are now, since a worker
+    process may have written it since."""
 
     def __init__(self, out: Path):
         self.out = out
-        self._records: dict[Path, dict] = {}
+        self._complete: set[int] = set()
 
     def complete(self, row: dict) -> bool:
+        if row["sample_id"] in self._complete:
+            return True
         files = frame_files(row)
-        folder = (self.out / files[0]).parent
-        if folder not in self._records:
-            self._records[folder] = load_records(folder)
-        return frame_verified(self.out, files, self._records[folder])
+        records = load_records((self.out / files[0]).parent)
+        if not frame_verified(self.out, files, records):
+            return False
+        self._complete.add(row["sample_id"])
+        return True
 
 
 def _check_written(temp: Path, folder: Path) -> None:
@@ -273,13 +280,14 @@ def render_rows(
     on_scene: Callable[[object], None] = lambda scene: None,
     on_frame: Callable[[dict], None] = lambda row: None,
     should_stop: Callable[[], bool] = lambda: False,
+    ledger: FrameLedger | None = None,
 ) -> int:
     """Render every incomplete frame of ``rows``; returns how many were rendered. The scene is
     built on first need, so a fully complete part never starts Blender's scene."""
     scene = None
     cleaned: set[str] = set()
     rendered = 0
-    ledger = FrameLedger(out)
+    ledger = ledger or FrameLedger(out)
     for row in rows:
         if ledger.complete(row):
             continue
@@ -371,7 +379,8 @@ def _run_locked(job: Job, make_scene: Callable[[], object], progress=None) -> in
         if config.scene.subject == "receiver" and config.scene.receiver.model == "procedural":
             # The geometry ICP aligns to (the classical baseline), exactly what is rendered.
             save_cloud(receiver_cloud(), out)
-    done = sum(FrameLedger(out).complete(row) for row in rows)
+    ledger = FrameLedger(out)  # one for the whole run: each complete frame is hashed once
+    done = sum(ledger.complete(row) for row in rows)
     blender_version = (job.existing_card or {}).get("blender_version")
     bar = progress(total=len(rows), initial=done, desc=config.name) if progress else None
     try:
@@ -384,6 +393,7 @@ def _run_locked(job: Job, make_scene: Callable[[], object], progress=None) -> in
                     make_scene,
                     on_scene=lambda scene: versions.append(scene.blender_version),
                     on_frame=lambda row: bar and bar.update(1),
+                    ledger=ledger,
                 )
                 blender_version = versions[0] if versions else blender_version
             else:
@@ -392,7 +402,6 @@ def _run_locked(job: Job, make_scene: Callable[[], object], progress=None) -> in
     finally:
         if bar:
             bar.close()
-    ledger = FrameLedger(out)
     missing = [row for row in rows if not ledger.complete(row)]
     if missing:
         print(
