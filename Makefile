@@ -79,7 +79,9 @@ evaluate: setup ## report for CKPTS="a.ckpt b.ckpt" and SGBM + ICP on DATA's SPL
 bench: setup ## every benchmark: figures into benchmarks.json, their table into BENCHMARKS.md
 	$(PY) scripts/bench_render.py --out benchmarks.json
 	$(PY) scripts/bench_training.py --out benchmarks.json
-	$(PY) scripts/bench_latency.py --out benchmarks.json
+	# The latency targets are for an idle machine: OpenMP's default (active) wait, not the
+	# script's passive default for shared cores.
+	OMP_WAIT_POLICY=ACTIVE $(PY) scripts/bench_latency.py --out benchmarks.json
 	$(MAKE) render DATASET=cnn-12-20-bg-rot-small
 	$(MAKE) render DATASET=cnn-12-20-bg-rot-boom-small
 	$(PY) scripts/bench_classical.py --data datasets/cnn-12-20-bg-rot-small \

@@ -27,8 +27,8 @@ the time other processes held the cores. ``OMP_WAIT_POLICY`` defaults to ``PASSI
   onnxruntime), ``fp32_onnxruntime_cnn`` (the same, CNN in onnxruntime too),
   ``fp32_torch_products`` (exact, products as blocked torch mat-vecs), ``int8`` and
   ``int8_onnxruntime_cnn`` (8-bit recurrent weights), ``bf16`` (bfloat16 products in torch),
-  ``fp32_overlap_frame_total`` (frames back to back, each frame's products on a worker
-  thread beside the next CNN pass) and ``window_fp32`` (the plain ring-of-4 predictor that
+  ``fp32_overlap_frame_total`` and ``int8_bf16_cnn_overlap_frame_total`` (frames back to
+  back, each frame's products on a worker thread beside the next CNN pass) and ``window_fp32`` (the plain ring-of-4 predictor that
   re-runs the head every frame).
 """
 
@@ -232,14 +232,17 @@ def bench_stream(iterations: int, thread_counts: list[int]) -> list[dict]:
             for part, elapsed in stream_timings(stream, image, iterations).items():
                 records += summary(f"cnn_lstm_yolo_stream_{label}_{part}_t{threads}", elapsed)
         # Frames back to back, the products of each overlapping the next CNN pass.
-        with StreamingCNNLSTM(
-            model, precision="fp32", cnn_runner=torch_cnn, overlap=True
-        ) as overlapped:
-            elapsed = timings(lambda s=overlapped: s.push(image), iterations, warmup=4)
-        # Wall time only: the calling thread's CPU time leaves out the worker's share.
-        records += summary(
-            f"cnn_lstm_yolo_stream_fp32_overlap_frame_total_t{threads}", elapsed.wall
-        )
+        overlapped_setups = {
+            "fp32": {"precision": "fp32", "cnn_runner": torch_cnn},
+            "int8_bf16_cnn": {"precision": "int8", "cnn_precision": "bf16"},
+        }
+        for label, options in overlapped_setups.items():
+            with StreamingCNNLSTM(model, overlap=True, **options) as overlapped:
+                elapsed = timings(lambda s=overlapped: s.push(image), iterations, warmup=4)
+            # Wall time only: the calling thread's CPU time leaves out the worker's share.
+            records += summary(
+                f"cnn_lstm_yolo_stream_{label}_overlap_frame_total_t{threads}", elapsed.wall
+            )
         window = StreamingCNNLSTM(model, precision="fp32", mode="window", cnn_runner=torch_cnn)
         elapsed = timings(lambda w=window: w.push(image), max(5, iterations // 2), warmup=4)
         records += summary(f"cnn_lstm_yolo_stream_window_fp32_frame_total_t{threads}", elapsed)
