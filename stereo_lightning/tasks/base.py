@@ -66,6 +66,14 @@ def restore_rng_states(states: dict) -> None:
     random.setstate((python["version"], tuple(python["state"]), python["gauss_next"]))
 
 
+def adam(params, **options) -> torch.optim.Adam:
+    """The thesis's optimiser, with the fused kernel: one pass over each parameter's memory
+    instead of several. The CNN-LSTM's 50 M recurrent weights made the unfused step 0.27 s of
+    a 1.1 s batch (bf16-mixed, AMX CPU); fused, 0.07–0.11 s. Same algorithm, so only float
+    rounding differs."""
+    return torch.optim.Adam(params, fused=True, **options)
+
+
 class BaseTask(LightningModule, ABC):
     monitor = "val_rmse"
     mode = "min"
@@ -109,9 +117,7 @@ class BaseTask(LightningModule, ABC):
 
     def configure_optimizers(self):
         trainable = [p for p in self.parameters() if p.requires_grad]
-        return torch.optim.Adam(
-            trainable, lr=self.hparams.lr, weight_decay=self.hparams.weight_decay
-        )
+        return adam(trainable, lr=self.hparams.lr, weight_decay=self.hparams.weight_decay)
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         return self.model(images)

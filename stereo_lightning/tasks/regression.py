@@ -7,7 +7,7 @@ import torch
 
 from stereo_lightning.models import build_cnn, build_cnn_lstm
 from stereo_lightning.models.errors import ModelError
-from stereo_lightning.tasks.base import BaseTask
+from stereo_lightning.tasks.base import BaseTask, adam
 
 
 class PositionRegressionTask(BaseTask):
@@ -122,7 +122,7 @@ class SequenceRegressionTask(BaseTask):
         groups = [{"params": head, "lr": self.hparams.lr}]
         if cnn:  # none in Transfer-static
             groups.append({"params": cnn, "lr": self.hparams.lr * self.hparams.cnn_lr_factor})
-        return torch.optim.Adam(groups, weight_decay=self.hparams.weight_decay)
+        return adam(groups, weight_decay=self.hparams.weight_decay)
 
     def configure_models(self) -> None:
         if self.hparams.lr <= 0:
