@@ -22,7 +22,7 @@ SCALE ?= medium
 SEED ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-slow lint blender-deps render preview train-cnn train-rnn train-svr tensorboard evaluate bench demo reproduce clean
+.PHONY: help setup test test-slow lint blender-deps render preview train-cnn train-rnn train-svr tensorboard evaluate robustness bench demo reproduce clean
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | \
@@ -75,6 +75,10 @@ tensorboard: setup ## learning curves and residual plots of every run under runs
 evaluate: setup ## report for CKPTS="a.ckpt b.ckpt" and SGBM + ICP on DATA's SPLIT (default test)
 	$(if $(CKPTS),,@echo "evaluate: no CKPTS given: only SGBM + ICP is scored (CKPTS=\"runs/…/best_….ckpt …\")" >&2)
 	bash scripts/evaluate_checkpoints.sh $(DATA) $(SPLIT) reports/evaluate/$(notdir $(DATA)) $(CKPTS)
+
+robustness: setup ## RMSE against level of each degradation for CKPTS="…" and SGBM + ICP on DATA's SPLIT (LIMIT=N pairs)
+	$(PY) -m stereo_lightning.robustness --data $(DATA) --split $(SPLIT) \
+	  $(if $(CKPTS),--ckpts $(CKPTS)) $(if $(LIMIT),--limit $(LIMIT)) $(ROBUSTNESS_ARGS)
 
 bench: setup ## every benchmark: figures into benchmarks.json, their table into BENCHMARKS.md
 	$(PY) scripts/bench_render.py --out benchmarks.json

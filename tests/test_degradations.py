@@ -144,6 +144,27 @@ def test_a_degraded_copy_keeps_the_labels_records_the_draws_and_ignores_the_work
     assert (one / first).read_bytes() != (clean / first).read_bytes()
 
 
+def test_a_split_copy_holds_that_split_only_and_a_limit_keeps_the_first_samples(clean, tmp_path):
+    code, out = degrade(clean, tmp_path, CONFIG, "test-only", "--split", "test", "--limit", "3")
+    assert code == 0
+    clean_test = [
+        s for s, split in zip(*read_manifest(clean).select(["sample_id", "split"]).to_pydict()
+                              .values(), strict=True) if split == "test"
+    ]  # fmt: skip
+    copied = read_manifest(out, "clean-degraded")
+    assert copied["sample_id"].to_pylist() == sorted(clean_test)[:3]
+    assert set(copied["split"].to_pylist()) == {"test"}
+    card = json.loads((out / "dataset.json").read_text())
+    assert card["splits"] == {"test": {"sequences": 3, "frames": 3}}
+    assert len(list(out.rglob("*.png"))) == 6
+
+
+def test_a_split_the_dataset_lacks_is_refused(clean, tmp_path, capsys):
+    code, out = degrade(clean, tmp_path, CONFIG, "nosplit", "--split", "tset")
+    assert code == 2 and not out.exists()
+    assert "--split tset: not in the dataset" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize(
     ("text", "match"),
     [

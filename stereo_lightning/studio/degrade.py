@@ -1,7 +1,7 @@
 """``python -m stereo_lightning.studio.degrade``: a clean dataset → a degraded copy of it.
 
     python -m stereo_lightning.studio.degrade --data datasets/CLEAN --config D.yaml \\
-        --out datasets/DEGRADED [--workers K]
+        --out datasets/DEGRADED [--workers K] [--split test] [--limit N]
 
 The degraded dataset has the same layout, manifest rows and labels as the clean one (so every
 reader takes it as it is); its images are the clean ones after the degradations of the config,
@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute  # noqa: F401  (pa.compute)
 import yaml
 
 from stereo_lightning.console import program
@@ -282,12 +283,44 @@ def prepare(args) -> dict:
         raise DegradeError(
             f"{clean}: haze needs the depth pass; render the clean set with render.depth: true"
         )
+    table = select_rows(table, getattr(args, "split", None), getattr(args, "limit", None))
     out = Path(args.out)
     if out.exists() and any(out.iterdir()):
         raise DegradeError(f"--out {out}: exists and is not empty; choose another folder")
     if args.workers < 1:
         raise DegradeError(f"--workers: must be >= 1, got {args.workers}")
     return {"clean": clean, "card": card, "config": config, "table": table, "out": out}
+
+
+def select_rows(table: pa.Table, split: str | None, limit: int | None) -> pa.Table:
+    """The rows of one split (all when None), cut to its first ``limit`` sequences (a pair set's
+    samples are sequences of one frame) in sample order, so a limited copy is always the same
+    samples."""
+    if split is not None:
+        names = set(table["split"].to_pylist())
+        if split not in names:
+            raise DegradeError(f"--split {split}: not in the dataset (it has {sorted(names)})")
+        table = table.filter(pa.compute.equal(table["split"], split))
+    if limit is not None:
+        if limit < 1:
+            raise DegradeError(f"--limit: must be >= 1, got {limit}")
+        table = table.sort_by("sample_id")
+        keep = list(dict.fromkeys(table["sequence_id"].to_pylist()))[:limit]
+        table = table.filter(pa.compute.is_in(table["sequence_id"], pa.array(keep)))
+    return table
+
+
+def copied_split_counts(rows: list[dict]) -> dict[str, dict[str, int]]:
+    """Sequences and frames per split of what was copied (the card's ``splits``)."""
+    counts: dict[str, dict[str, int]] = {}
+    seen: set[int] = set()
+    for row in rows:
+        entry = counts.setdefault(row["split"], {"sequences": 0, "frames": 0})
+        entry["frames"] += 1
+        if row["sequence_id"] not in seen:
+            seen.add(row["sequence_id"])
+            entry["sequences"] += 1
+    return dict(sorted(counts.items()))
 
 
 def run(args) -> Path:
@@ -332,6 +365,7 @@ def run(args) -> Path:
             "degradation_config": config,
             "degradation_seed": seed,
             "degradations": sorted({*card.get("degradations", []), *kinds}),
+            "splits": copied_split_counts(rows),
             "created_by": " ".join(
                 [program("python -m stereo_lightning.studio.degrade"), *sys.argv[1:]]
             ),
@@ -350,6 +384,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="a new (or empty) folder for the degraded set")
     p.add_argument(
         "--workers", type=int, default=1, help="processes (the bytes do not depend on it)"
+    )
+    p.add_argument("--split", help="copy only this split (default: all)")
+    p.add_argument(
+        "--limit", type=int, help="copy only the first N sequences (pairs) of what is copied"
     )
     return p
 

@@ -1,0 +1,430 @@
+"""`make robustness`: how each model's error grows as the images degrade.
+
+    python -m stereo_lightning.robustness --data datasets/CLEAN [--ckpts A.ckpt B.ckpt]
+        [--labels a b] [--split test] [--limit N] [--sweeps configs/robustness/sweeps.yaml]
+        [--out reports/robustness/CLEAN] [--work datasets/robustness/CLEAN] [--workers 2]
+
+For every degradation of the sweeps config and every level of it, the split is degraded from
+the clean renders (``stereo_lightning.studio.degrade --split``), every checkpoint predicts it
+(the training CLI's ``predict`` with the run's own config) and SGBM + ICP runs on it; the clean
+split is level 0. The report (``report.md``, ``report.json`` and one PNG per degradation: RMSE
+against level, one line per model) gives each model's RMSE, median and p95 at every level and
+the level at which its RMSE first reaches twice its clean value (interpolated linearly between
+the two levels around the crossing).
+
+Every step is a public command run as a child process (``stereo_lightning.steps``), and a step
+whose output exists is skipped: a degraded level is complete when its card exists (the degrade
+command writes it last), a prediction when its file exists. Rerunning after a kill continues.
+A degradation the clean set cannot take (haze without the depth pass) is listed as skipped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from stereo_lightning.console import program
+from stereo_lightning.steps import PY, REPO, StepFailed, run_step
+
+PROGRAM = "robustness"
+DEFAULT_SWEEPS = REPO / "configs" / "robustness" / "sweeps.yaml"
+SGBM_LABEL = "SGBM + ICP"
+
+
+class RobustnessError(ValueError):
+    """Bad input: the message is the one line printed."""
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """One degradation swept over one parameter; ``none`` places the clean level on the axis."""
+
+    kind: str
+    parameter: str
+    values: tuple[float, ...]
+    none: float
+    unit: str = ""
+    fixed: tuple[tuple[str, object], ...] = ()
+
+    def step(self, value: float) -> dict:
+        return {"kind": self.kind, **dict(self.fixed), self.parameter: value}
+
+
+def load_sweeps(path: Path) -> list[Sweep]:
+    """The sweeps config, every level checked as the degrade command checks its config."""
+    from stereo_lightning.studio.degrade import PARAMETERS, DegradeError, _check_step
+
+    try:
+        raw = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as error:
+        raise RobustnessError(f"{path}: unreadable sweeps config ({error})") from None
+    if not isinstance(raw, dict) or set(raw) != {"sweeps"} or not isinstance(raw["sweeps"], dict):
+        raise RobustnessError(f"{path}: expected one key, 'sweeps', mapping kinds to sweeps")
+    sweeps = []
+    for kind, entry in raw["sweeps"].items():
+        where = f"sweeps.{kind}"
+        if kind not in PARAMETERS:
+            raise RobustnessError(f"{where}: unknown degradation (one of {', '.join(PARAMETERS)})")
+        if not isinstance(entry, dict):
+            raise RobustnessError(f"{where}: expected a mapping")
+        unknown = sorted(set(entry) - {"parameter", "values", "none", "unit", "fixed"})
+        if unknown:
+            raise RobustnessError(f"{where}.{unknown[0]}: unknown key")
+        for key in ("parameter", "values", "none"):
+            if key not in entry:
+                raise RobustnessError(f"{where}.{key}: required")
+        values, fixed = entry["values"], entry.get("fixed") or {}
+        if not isinstance(values, list) or not values:
+            raise RobustnessError(f"{where}.values: give a non-empty list of levels")
+        if not isinstance(fixed, dict):
+            raise RobustnessError(f"{where}.fixed: expected a mapping")
+        if entry["parameter"] in fixed:
+            raise RobustnessError(f"{where}.fixed: holds the swept parameter")
+        sweep = Sweep(
+            kind, str(entry["parameter"]), tuple(values), entry["none"],
+            str(entry.get("unit", "")), tuple(fixed.items()),
+        )  # fmt: skip
+        for index, value in enumerate(values):
+            try:
+                _check_step(index, sweep.step(value))
+            except DegradeError as error:
+                raise RobustnessError(f"{where}.values: {error}") from None
+        sweeps.append(sweep)
+    if not sweeps:
+        raise RobustnessError(f"{path}: no sweeps")
+    return sweeps
+
+
+@dataclass
+class Settings:
+    data: Path
+    split: str
+    limit: int | None
+    models: dict[str, Path]  # label → checkpoint
+    out: Path
+    work: Path
+    workers: int
+
+    def log(self, name: str) -> Path:
+        return self.out / "logs" / f"{name}.log"
+
+
+def check_inputs(s: Settings) -> dict:
+    """The clean set's card and whether it has a depth pass; one line for anything wrong."""
+    from stereo_lightning.studio.card import read_card
+    from stereo_lightning.studio.manifest import ManifestError, read_manifest
+
+    try:
+        card = read_card(s.data)
+    except ValueError as error:
+        raise RobustnessError(str(error)) from None
+    if card is None:
+        raise RobustnessError(f"--data {s.data}: no dataset card (dataset.json)")
+    try:
+        table = read_manifest(s.data, card["name"], columns=["sample_id", "split", "left_depth_path"])
+    except ManifestError as error:
+        raise RobustnessError(str(error)) from None
+    if s.split not in set(table["split"].to_pylist()):
+        raise RobustnessError(f"--split {s.split}: not in {s.data}")
+    for label, checkpoint in s.models.items():
+        if not checkpoint.is_file():
+            raise RobustnessError(f"--ckpts: {checkpoint} does not exist")
+        if not run_config(checkpoint).is_file():
+            raise RobustnessError(
+                f"--ckpts: {checkpoint} is not in a run folder with its config.yaml "
+                f"(expected {run_config(checkpoint)})"
+            )
+    if s.workers < 1:
+        raise RobustnessError(f"--workers: must be >= 1, got {s.workers}")
+    return {"card": card, "has_depth": table["left_depth_path"].null_count == 0}
+
+
+def run_config(checkpoint: Path) -> Path:
+    """runs/<name>/<version>/checkpoints/x.ckpt → runs/<name>/<version>/config.yaml"""
+    return checkpoint.parent.parent / "config.yaml"
+
+
+def checkpoint_label(checkpoint: Path) -> str:
+    return checkpoint.parent.parent.parent.name  # the run's name: runs/<name>/<version>/…
+
+
+# -- steps ---------------------------------------------------------------------------------------
+def degraded_level(s: Settings, clean_name: str, sweep: Sweep, index: int) -> Path:
+    """The split degraded at one level of one sweep (index 1…); made once."""
+    out = s.work / f"{sweep.kind}-{index}"
+    if (out / "dataset.json").exists():
+        return out
+    if out.exists():  # a killed degrade: its partial copy is ours to redo
+        shutil.rmtree(out)
+    config = s.out / "configs" / f"{sweep.kind}-{index}.yaml"
+    config.parent.mkdir(parents=True, exist_ok=True)
+    name = f"{clean_name}-{sweep.kind}-{index}"
+    value = sweep.values[index - 1]
+    config.write_text(yaml.safe_dump({"name": name, "degradations": [sweep.step(value)]}))
+    args = [PY, "-m", "stereo_lightning.studio.degrade", "--data", str(s.data)]
+    args += ["--config", str(config), "--out", str(out), "--split", s.split]
+    args += ["--workers", str(s.workers)]
+    args += [] if s.limit is None else ["--limit", str(s.limit)]
+    run_step(f"degrade {sweep.kind} level {index}", args, s.log(f"degrade-{out.name}"), PROGRAM)
+    return out
+
+
+def model_predictions(s: Settings, label: str, checkpoint: Path, data: Path) -> Path:
+    from stereo_lightning.reproduce import dataset_name
+
+    predictions = s.out / "predictions" / data.name / f"{safe(label)}.parquet"
+    if predictions.exists():
+        return predictions
+    args = [PY, "-m", "stereo_lightning", "predict", "--config", str(run_config(checkpoint))]
+    args += ["--ckpt_path", str(checkpoint)]
+    args += ["--data.init_args.root", str(data)]
+    args += ["--data.init_args.dataset_name", dataset_name(data)]
+    args += ["--data.init_args.predict_split", s.split]
+    args += ["--prediction_writer.output", str(predictions)]
+    args += ["--trainer.logger", "false"]
+    args += ["--trainer.default_root_dir", str(s.out / "predict" / data.name / safe(label))]
+    run_step(f"predict {label} on {data.name}", args, s.log(f"predict-{data.name}"), PROGRAM)
+    return predictions
+
+
+def classical_predictions(s: Settings, data: Path, sequences: bool) -> Path:
+    predictions = s.out / "predictions" / data.name / "sgbm-icp.parquet"
+    if predictions.exists():
+        return predictions
+    args = [PY, "-m", "stereo_lightning.classical", "--data", str(data), "--split", s.split]
+    args += ["--out", str(predictions)] + (["--last-frames"] if sequences else [])
+    if data == s.data and s.limit is not None:
+        args += ["--limit", str(s.limit)]  # the degraded copies hold the limited split already
+    run_step(f"SGBM + ICP on {data.name}", args, s.log(f"classical-{data.name}"), PROGRAM)
+    return predictions
+
+
+def safe(label: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "-" for c in label)
+
+
+def scores(predictions: Path, split: str, samples: set[int] | None) -> dict:
+    """Position metrics of one predictions file over the split (and the samples kept)."""
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    from stereo_lightning.evaluation.metrics import position_metrics
+
+    table = pq.read_table(predictions).to_pydict()
+    keep = [
+        i
+        for i, (sample, name) in enumerate(zip(table["sample_id"], table["split"], strict=True))
+        if name == split and (samples is None or sample in samples)
+    ]
+    predicted = np.array([[table[f"{a}_pred"][i] for a in "xyz"] for i in keep])
+    true = np.array([[table[f"{a}_true"][i] for a in "xyz"] for i in keep])
+    return position_metrics(predicted, true)
+
+
+def level_samples(data: Path) -> set[int]:
+    from stereo_lightning.studio.manifest import read_manifest
+
+    return set(read_manifest(data, columns=["sample_id"])["sample_id"].to_pylist())
+
+
+# -- what the numbers say ------------------------------------------------------------------------
+def doubling_level(sweep: Sweep, rmse: list[float]) -> float | None:
+    """The swept parameter's value at which RMSE first reaches twice the clean RMSE (level 0),
+    interpolated linearly between the levels around the crossing; None if it never does."""
+    axis = [sweep.none, *sweep.values]
+    target = 2 * rmse[0]
+    for k in range(1, len(rmse)):
+        if rmse[k] >= target:
+            low, high = rmse[k - 1], rmse[k]
+            fraction = (target - low) / (high - low) if high > low else 1.0
+            return float(axis[k - 1] + fraction * (axis[k] - axis[k - 1]))
+    return None
+
+
+def plot_sweep(sweep: Sweep, results: dict[str, list[float]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    levels = list(range(len(sweep.values) + 1))
+    figure, axes = plt.subplots(figsize=(6, 4.2))
+    for k, (label, rmse) in enumerate(results.items()):
+        colour = f"C{k}"
+        axes.plot(levels, rmse, "o-", color=colour, label=label)
+        axes.plot([0], [rmse[0]], "s", color=colour, markersize=9, markerfacecolor="none")
+        axes.axhline(2 * rmse[0], color=colour, linestyle=":", linewidth=0.8)
+    unit = f" ({sweep.unit})" if sweep.unit else ""
+    axes.set_xticks(levels, [f"none\n({sweep.none:g})", *[f"{v:g}" for v in sweep.values]])
+    axes.set_xlabel(f"{sweep.kind}: {sweep.parameter}{unit}")
+    axes.set_ylabel("RMSE (m)")
+    axes.set_yscale("log")
+    axes.set_title("square: clean; dotted: twice the clean RMSE", fontsize=9)
+    axes.legend(fontsize=8)
+    axes.grid(True, which="both", alpha=0.3)
+    figure.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+def cm(value: float | None) -> str:
+    return "—" if value is None else f"{100 * value:.1f}"
+
+
+def write_report(s: Settings, result: dict) -> None:
+    s.out.mkdir(parents=True, exist_ok=True)
+    (s.out / "report.json").write_text(json.dumps(result, indent=2) + "\n")
+    labels = result["models"]
+    lines = [
+        f"# Robustness of {', '.join(labels)} on {s.data.name} ({s.split})",
+        "",
+        f"`{result['command']}`. Each degradation is applied alone to the clean {s.split} "
+        f"split ({result['samples']} samples), at each level of the sweep; level 0 is the "
+        "clean split. RMSE in cm (median / p95 beside it).",
+        "",
+        "## Where the RMSE doubles",
+        "",
+        "| degradation | parameter | " + " | ".join(labels) + " |",
+        "|---|---|" + "---|" * len(labels),
+    ]
+    for kind, sweep in result["sweeps"].items():
+        unit = f" ({sweep['unit']})" if sweep["unit"] else ""
+        cells = [
+            "beyond the sweep" if sweep["doubles_at"][m] is None else f"{sweep['doubles_at'][m]:g}"
+            for m in labels
+        ]
+        lines.append(f"| {kind} | {sweep['parameter']}{unit} | " + " | ".join(cells) + " |")
+    for kind, reason in result["skipped"].items():
+        lines.append(f"| {kind} | skipped: {reason} |" + " |" * len(labels))
+    for kind, sweep in result["sweeps"].items():
+        unit = f" ({sweep['unit']})" if sweep["unit"] else ""
+        lines += [
+            "",
+            f"## {kind}",
+            "",
+            f"![{kind}]({kind}.png)",
+            "",
+            f"| level | {sweep['parameter']}{unit} | " + " | ".join(labels) + " |",
+            "|---|---|" + "---|" * len(labels),
+        ]
+        for level, value in enumerate([sweep["none"], *sweep["values"]]):
+            cells = []
+            for m in labels:
+                row = sweep["metrics"][m][level]
+                cells.append(f"{cm(row['rmse_m'])} ({cm(row['median_m'])} / {cm(row['p95_m'])})")
+            shown = f"none ({value:g})" if level == 0 else f"{value:g}"
+            lines.append(f"| {level} | {shown} | " + " | ".join(cells) + " |")
+    (s.out / "report.md").write_text("\n".join(lines) + "\n")
+
+
+# -- the whole job -------------------------------------------------------------------------------
+def robustness(s: Settings, sweeps: list[Sweep], command: str) -> dict:
+    inputs = check_inputs(s)
+    card = inputs["card"]
+    sequences = card.get("kind") == "sequence" or card.get("frames_per_sequence", 1) > 1
+    labels = [*s.models, SGBM_LABEL]
+
+    def predictions_for(data: Path) -> dict[str, Path]:
+        found = {m: model_predictions(s, m, c, data) for m, c in s.models.items()}
+        found[SGBM_LABEL] = classical_predictions(s, data, sequences)
+        return found
+
+    clean = predictions_for(s.data)
+    first_level = None
+    result = {"command": command, "data": str(s.data), "split": s.split, "limit": s.limit,
+              "models": labels, "sweeps": {}, "skipped": {}}  # fmt: skip
+    for sweep in sweeps:
+        if sweep.kind == "haze" and not inputs["has_depth"]:
+            result["skipped"]["haze"] = "the clean set has no depth pass (render.depth: true)"
+            continue
+        levels = [degraded_level(s, card["name"], sweep, i) for i in range(1, len(sweep.values) + 1)]
+        first_level = first_level or levels[0]
+        samples = level_samples(levels[0])  # the clean level is scored on the same samples
+        per_level = [clean, *[predictions_for(level) for level in levels]]
+        metrics = {
+            m: [scores(p[m], s.split, samples) for p in per_level] for m in labels
+        }
+        rmse = {m: [row["rmse_m"] for row in metrics[m]] for m in labels}
+        result["sweeps"][sweep.kind] = {
+            "parameter": sweep.parameter,
+            "unit": sweep.unit,
+            "none": sweep.none,
+            "values": list(sweep.values),
+            "fixed": dict(sweep.fixed),
+            "rmse_m": rmse,
+            "metrics": {
+                m: [{k: row[k] for k in ("count", "rmse_m", "median_m", "p95_m")} for row in rows]
+                for m, rows in metrics.items()
+            },
+            "doubles_at": {m: doubling_level(sweep, rmse[m]) for m in labels},
+        }
+        plot_sweep(sweep, rmse, s.out / f"{sweep.kind}.png")
+    result["samples"] = len(level_samples(first_level)) if first_level else 0
+    write_report(s, result)
+    return result
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=program("python -m stereo_lightning.robustness"),
+        description=__doc__.splitlines()[0],
+    )
+    p.add_argument("--data", type=Path, required=True, help="the clean dataset")
+    p.add_argument("--ckpts", type=Path, nargs="*", default=[], help="checkpoints to sweep")
+    p.add_argument("--labels", nargs="*", help="one name per checkpoint (default: run names)")
+    p.add_argument("--split", default="test")
+    p.add_argument("--limit", type=int, help="only the first N samples of the split")
+    p.add_argument("--sweeps", type=Path, default=DEFAULT_SWEEPS)
+    p.add_argument("--out", type=Path, help="report folder (default reports/robustness/<data>)")
+    p.add_argument("--work", type=Path, help="degraded copies (default datasets/robustness/<data>)")
+    p.add_argument("--workers", type=int, default=2, help="degrade processes")
+    return p
+
+
+def settings_from(args) -> Settings:
+    labels = args.labels or [checkpoint_label(c) for c in args.ckpts]
+    if len(labels) != len(args.ckpts):
+        raise RobustnessError(f"--labels: {len(labels)} given for {len(args.ckpts)} checkpoints")
+    if len(set(labels)) != len(labels) or SGBM_LABEL in labels:
+        raise RobustnessError(f"--labels: must be distinct and not {SGBM_LABEL!r}: {labels}")
+    if args.limit is not None and args.limit < 1:
+        raise RobustnessError(f"--limit: must be >= 1, got {args.limit}")
+    name = args.data.name
+    return Settings(
+        data=args.data,
+        split=args.split,
+        limit=args.limit,
+        models=dict(zip(labels, args.ckpts, strict=True)),
+        out=args.out or REPO / "reports" / "robustness" / name,
+        work=args.work or REPO / "datasets" / "robustness" / name,
+        workers=args.workers,
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = parser().parse_args(argv)
+    command = " ".join([program("python -m stereo_lightning.robustness"), *argv])
+    try:
+        s = settings_from(args)
+        sweeps = load_sweeps(args.sweeps)
+        robustness(s, sweeps, command)
+    except RobustnessError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    except StepFailed as failed:
+        print(failed, file=sys.stderr)
+        return 1
+    print(f"[{PROGRAM}] report: {s.out / 'report.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

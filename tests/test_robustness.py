@@ -1,0 +1,119 @@
+"""`make robustness`: sweeps, the doubling level, and a whole run on a tiny fake dataset."""
+
+import json
+
+import pytest
+import torch
+import yaml
+
+from stereo_lightning.cli import main as cli_main
+from stereo_lightning.robustness import (
+    RobustnessError,
+    Sweep,
+    doubling_level,
+    load_sweeps,
+)
+from stereo_lightning.robustness import main as robustness_main
+from tests.fake_dataset import write_fake_dataset
+
+SMALL = (64, 36)
+
+
+def test_the_default_sweeps_load_with_five_levels_each():
+    sweeps = load_sweeps("configs/robustness/sweeps.yaml")
+    assert {s.kind for s in sweeps} == {
+        "sensor_noise", "exposure", "motion_blur", "haze", "jpeg", "lens_distortion"
+    }  # fmt: skip
+    assert all(len(s.values) >= 5 for s in sweeps)
+
+
+@pytest.mark.parametrize(
+    ("sweeps", "match"),
+    [
+        ({"sweeps": {"fog": {"parameter": "x", "values": [1], "none": 0}}}, "unknown degradation"),
+        ({"sweeps": {"jpeg": {"parameter": "quality", "values": [500], "none": 100}}}, "outside"),
+        ({"sweeps": {"jpeg": {"parameter": "quality", "none": 100}}}, "values: required"),
+        ({"sweeps": {"jpeg": {"parameter": "q", "values": [5], "none": 100}}}, "unknown key"),
+        ({"sweeps": {"jpeg": {"parameter": "quality", "values": [5], "none": 1, "lvl": 2}}},
+         "lvl: unknown key"),
+        ({"levels": {}}, "expected one key"),
+    ],
+)
+def test_a_bad_sweeps_config_names_the_problem(tmp_path, sweeps, match):
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(sweeps))
+    with pytest.raises(RobustnessError, match=match):
+        load_sweeps(path)
+
+
+def test_the_doubling_level_is_interpolated_between_the_levels_around_it():
+    sweep = Sweep("jpeg", "quality", (80, 40, 20), none=100)
+    # 1.0 clean, 1.5 at 80, 3.0 at 40: 2.0 is a third of the way from 80 to 40.
+    assert doubling_level(sweep, [1.0, 1.5, 3.0, 4.0]) == pytest.approx(80 - 40 / 3)
+    assert doubling_level(sweep, [1.0, 1.1, 1.2, 1.9]) is None
+    assert doubling_level(sweep, [1.0, 2.0, 3.0, 4.0]) == pytest.approx(80)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    base = tmp_path_factory.mktemp("robust")
+    data = write_fake_dataset(base / "clean", name="clean", size=SMALL)
+    config = base / "tiny.yaml"
+    config.write_text(yaml.safe_dump({
+        "model": {"class_path": "stereo_lightning.tasks.PositionRegressionTask",
+                  "init_args": {"arch": "tiny", "input_size": list(SMALL), "lr": 0.01}},
+        "data": {"class_path": "stereo_lightning.data.datamodules.StereoPairDataModule",
+                 "init_args": {"root": str(data), "dataset_name": "clean",
+                               "size": list(SMALL), "batch_size": 4}},
+        "trainer": {"max_epochs": 2, "enable_progress_bar": False},
+    }))  # fmt: skip
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(base)
+        patch.setattr("sys.argv", ["stereo_lightning"])
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        cli = cli_main(["fit", "--config", str(config)])
+        torch.set_num_threads(threads)
+    run_dir = base / cli.trainer.log_dir
+    return {"base": base, "data": data, "ckpt": next(run_dir.glob("checkpoints/best_*.ckpt"))}
+
+
+def test_a_sweep_scores_every_model_at_every_level_and_a_rerun_redoes_nothing(tiny_run, capsys):
+    base = tiny_run["base"]
+    sweeps = base / "sweeps.yaml"
+    sweeps.write_text(yaml.safe_dump({"sweeps": {
+        "jpeg": {"parameter": "quality", "values": [50, 5], "none": 100},
+        "haze": {"parameter": "beta_per_m", "values": [0.01], "none": 0},
+    }}))  # fmt: skip
+    args = ["--data", str(tiny_run["data"]), "--ckpts", str(tiny_run["ckpt"]),
+            "--labels", "tiny", "--sweeps", str(sweeps), "--out", str(base / "report"),
+            "--work", str(base / "work"), "--workers", "1"]  # fmt: skip
+    assert robustness_main(args) == 0
+    report = json.loads((base / "report" / "report.json").read_text())
+    assert report["models"] == ["tiny", "SGBM + ICP"]
+    assert "depth pass" in report["skipped"]["haze"]
+    jpeg = report["sweeps"]["jpeg"]
+    for label in report["models"]:
+        assert len(jpeg["rmse_m"][label]) == 3
+        assert all(row["count"] == 4 for row in jpeg["metrics"][label])  # the 4 test pairs
+    # quality 5 wrecks the fine edges SGBM matches on; the clean images are untouched.
+    assert jpeg["rmse_m"]["SGBM + ICP"][2] != jpeg["rmse_m"]["SGBM + ICP"][0]
+    assert (base / "report" / "jpeg.png").stat().st_size > 10_000
+    text = (base / "report" / "report.md").read_text()
+    assert "## Where the RMSE doubles" in text and "| jpeg | quality |" in text
+    card = json.loads((base / "work" / "jpeg-2" / "dataset.json").read_text())
+    assert card["splits"] == {"test": {"sequences": 4, "frames": 4}}
+
+    capsys.readouterr()
+    assert robustness_main(args) == 0
+    assert "…" not in capsys.readouterr().out  # every step's output existed: nothing ran
+
+
+def test_a_checkpoint_outside_a_run_folder_is_one_line(tiny_run, tmp_path, capsys):
+    loose = tmp_path / "loose.ckpt"
+    loose.write_bytes(tiny_run["ckpt"].read_bytes())
+    code = robustness_main(["--data", str(tiny_run["data"]), "--ckpts", str(loose),
+                            "--out", str(tmp_path / "r"), "--work", str(tmp_path / "w")])
+    assert code == 2
+    assert "not in a run folder with its config.yaml" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists() and not (tmp_path / "w").exists()
