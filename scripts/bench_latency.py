@@ -28,8 +28,8 @@ the time other processes held the cores. ``OMP_WAIT_POLICY`` defaults to ``PASSI
   ``fp32_torch_products`` (exact, products as blocked torch mat-vecs), ``int8`` and
   ``int8_onnxruntime_cnn`` (8-bit recurrent weights), ``bf16`` (bfloat16 products in torch),
   ``fp32_overlap_frame_total`` and ``int8_bf16_cnn_overlap_frame_total`` (frames back to
-  back, each frame's products on a worker thread beside the next CNN pass) and ``window_fp32`` (the plain ring-of-4 predictor that
-  re-runs the head every frame).
+  back, each frame's products on a worker thread beside the next CNN pass) and
+  ``window_fp32`` (the plain ring-of-4 predictor that re-runs the head every frame).
 """
 
 from __future__ import annotations

@@ -38,7 +38,7 @@ JOBS = {
     "stream": ("stereo_lightning.inference.stream_predict", "stream a CNN-LSTM over sequences"),
     "export": ("stereo_lightning.inference.export", "export a checkpoint to ONNX"),
     "reproduce": ("stereo_lightning.reproduce", "the CPU reproduction (make reproduce)"),
-    "robustness": ("stereo_lightning.robustness", "RMSE against degradation level (make robustness)"),
+    "robustness": ("stereo_lightning.robustness", "error against degradation level"),
     "demo": ("stereo_lightning.demo", "the whole pipeline on a small default (make demo)"),
 }
 TRAINING = ("fit", "validate", "test", "predict")

@@ -127,12 +127,13 @@ def check_inputs(s: Settings) -> dict:
     if card is None:
         raise RobustnessError(f"--data {s.data}: no dataset card (dataset.json)")
     try:
-        table = read_manifest(s.data, card["name"], columns=["sample_id", "split", "left_depth_path"])
+        columns = ["sample_id", "split", "left_depth_path"]
+        table = read_manifest(s.data, card["name"], columns=columns)
     except ManifestError as error:
         raise RobustnessError(str(error)) from None
     if s.split not in set(table["split"].to_pylist()):
         raise RobustnessError(f"--split {s.split}: not in {s.data}")
-    for label, checkpoint in s.models.items():
+    for checkpoint in s.models.values():
         if not checkpoint.is_file():
             raise RobustnessError(f"--ckpts: {checkpoint} does not exist")
         if not run_config(checkpoint).is_file():
@@ -344,13 +345,12 @@ def robustness(s: Settings, sweeps: list[Sweep], command: str) -> dict:
         if sweep.kind == "haze" and not inputs["has_depth"]:
             result["skipped"]["haze"] = "the clean set has no depth pass (render.depth: true)"
             continue
-        levels = [degraded_level(s, card["name"], sweep, i) for i in range(1, len(sweep.values) + 1)]
+        indices = range(1, len(sweep.values) + 1)
+        levels = [degraded_level(s, card["name"], sweep, i) for i in indices]
         first_level = first_level or levels[0]
         samples = level_samples(levels[0])  # the clean level is scored on the same samples
         per_level = [clean, *[predictions_for(level) for level in levels]]
-        metrics = {
-            m: [scores(p[m], s.split, samples) for p in per_level] for m in labels
-        }
+        metrics = {m: [scores(p[m], s.split, samples) for p in per_level] for m in labels}
         rmse = {m: [row["rmse_m"] for row in metrics[m]] for m in labels}
         result["sweeps"][sweep.kind] = {
             "parameter": sweep.parameter,

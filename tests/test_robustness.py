@@ -34,8 +34,10 @@ def test_the_default_sweeps_load_with_five_levels_each():
         ({"sweeps": {"jpeg": {"parameter": "quality", "values": [500], "none": 100}}}, "outside"),
         ({"sweeps": {"jpeg": {"parameter": "quality", "none": 100}}}, "values: required"),
         ({"sweeps": {"jpeg": {"parameter": "q", "values": [5], "none": 100}}}, "unknown key"),
-        ({"sweeps": {"jpeg": {"parameter": "quality", "values": [5], "none": 1, "lvl": 2}}},
-         "lvl: unknown key"),
+        (
+            {"sweeps": {"jpeg": {"parameter": "quality", "values": [5], "none": 1, "lvl": 2}}},
+            "lvl: unknown key",
+        ),
         ({"levels": {}}, "expected one key"),
     ],
 )
@@ -112,8 +114,18 @@ def test_a_sweep_scores_every_model_at_every_level_and_a_rerun_redoes_nothing(ti
 def test_a_checkpoint_outside_a_run_folder_is_one_line(tiny_run, tmp_path, capsys):
     loose = tmp_path / "loose.ckpt"
     loose.write_bytes(tiny_run["ckpt"].read_bytes())
-    code = robustness_main(["--data", str(tiny_run["data"]), "--ckpts", str(loose),
-                            "--out", str(tmp_path / "r"), "--work", str(tmp_path / "w")])
+    code = robustness_main(
+        [
+            "--data",
+            str(tiny_run["data"]),
+            "--ckpts",
+            str(loose),
+            "--out",
+            str(tmp_path / "r"),
+            "--work",
+            str(tmp_path / "w"),
+        ]
+    )
     assert code == 2
     assert "not in a run folder with its config.yaml" in capsys.readouterr().err
     assert not (tmp_path / "r").exists() and not (tmp_path / "w").exists()

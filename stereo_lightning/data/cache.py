@@ -27,6 +27,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from stereo_lightning.data.randomise import TrainDegradations
 from stereo_lightning.studio.manifest import (
     CARD_NAME,
     LABEL_COLUMNS,
@@ -97,6 +98,7 @@ def load_split_arrays(
     workers: int | None = None,
     last_frame_only: bool = False,
     cache_root: Path | None = None,
+    degradations: TrainDegradations | None = None,
 ) -> SplitArrays:
     """The split's arrays, from the cache when it is current, else decoded now.
 
@@ -104,7 +106,9 @@ def load_split_arrays(
     frame_index; the label and sample_id are those of the last frame. `last_frame_only` keeps
     one row per sequence, its last frame: the pair a CNN-LSTM's answer is compared on.
     `dataset_name`, when given, must be the name recorded in the manifest. `cache_root` is
-    where the cache lives (default: see `default_cache_root`).
+    where the cache lives (default: see `default_cache_root`). `degradations` (domain
+    randomisation, see `stereo_lightning.data.randomise`) degrades each sample's images per
+    draw before preprocessing, ``degradations.copies`` draws per sample.
     """
     root = Path(root)
     if view not in VIEWS:
@@ -121,12 +125,17 @@ def load_split_arrays(
     descriptor = f"{split}-{size[0]}x{size[1]}-{view}" + ("-gray" if grayscale else "")
     descriptor += f"-f{frames}" if frames > 1 else ""
     descriptor += "-last" if last_frame_only else ""
-    key = _cache_key(rows, descriptor)
+    transform = None
+    if degradations is not None:
+        descriptor += "-randomised"
+        samples = _replicate(samples, degradations.copies)
+        transform = _randomiser(root, samples, degradations)
+    key = _cache_key(rows, descriptor, _randomisation_version(degradations))
     cache_root = Path(cache_root) if cache_root is not None else default_cache_root(root)
     cache_dir = cache_root / f"{descriptor}-{key}"
     if not (cache_dir / "meta.json").exists():
         try:
-            _build(root, cache_dir, samples, size, view, grayscale, workers)
+            _build(root, cache_dir, samples, size, view, grayscale, workers, transform)
         except OSError as error:
             raise DataError(
                 f"cannot write the decoded cache into {cache_root} ({error.strerror or error}); "
@@ -173,6 +182,48 @@ class _Samples:
     labels: np.ndarray
     sample_ids: np.ndarray
     sequence_ids: np.ndarray
+    copy_index: np.ndarray | None = None  # which randomisation draw each sample is
+
+
+def _replicate(samples: _Samples, copies: int) -> _Samples:
+    """``copies`` consecutive blocks of the samples, block k to get draw k."""
+    return _Samples(
+        left=samples.left * copies,
+        right=samples.right * copies,
+        labels=np.tile(samples.labels, (copies, 1)),
+        sample_ids=np.tile(samples.sample_ids, copies),
+        sequence_ids=np.tile(samples.sequence_ids, copies),
+        copy_index=np.repeat(np.arange(copies), len(samples.labels)),
+    )
+
+
+def _randomiser(root: Path, samples: _Samples, degradations: TrainDegradations):
+    """(left, right, sample, frame) → the degraded pair: the draw of its sequence and copy."""
+    from stereo_lightning.data.randomise import degrade_pair
+
+    card = read_card(root)
+    seed = degradations.seed if degradations.seed is not None else card.get("seed")
+    if seed is None or "camera" not in card:
+        raise DataError(f"{root}: train_degradations need the dataset card's seed and camera")
+
+    def transform(left, right, sample: int, frame: int):
+        return degrade_pair(
+            left, right, degradations, int(seed), int(samples.sequence_ids[sample]), frame,
+            int(samples.copy_index[sample]), card["camera"],
+        )  # fmt: skip
+
+    return transform
+
+
+def _randomisation_version(degradations: TrainDegradations | None) -> str:
+    """The config and the degradation code: an edit to either rebuilds the cache."""
+    if degradations is None:
+        return ""
+    from stereo_lightning.studio import degradations as ops
+    from stereo_lightning.studio import degrade
+
+    code = Path(ops.__file__).read_bytes() + Path(degrade.__file__).read_bytes()
+    return f"{degradations.key}|{hashlib.sha256(code).hexdigest()[:16]}"
 
 
 def _split_rows(root: Path, split: str, dataset_name: str | None) -> pa.Table:
@@ -247,9 +298,11 @@ def _group_into_samples(root: Path, rows: pa.Table, frames: int) -> _Samples:
     )
 
 
-def _cache_key(rows: pa.Table, descriptor: str) -> str:
+def _cache_key(rows: pa.Table, descriptor: str, extra: str = "") -> str:
     digest = hashlib.sha256()
     digest.update(f"{descriptor}|layout {LAYOUT_VERSION}|{_preprocessing_version()}".encode())
+    if extra:
+        digest.update(extra.encode())
     for column in COLUMNS:
         values = rows[column]
         if pa.types.is_string(values.type):
@@ -274,6 +327,7 @@ def _build(
     view: str,
     grayscale: bool,
     workers: int | None,
+    transform=None,
 ) -> None:
     for path_lists in (samples.left, samples.right):
         for paths in path_lists:
@@ -301,6 +355,7 @@ def _build(
             view,
             grayscale,
             workers,
+            transform,
         )
         images.flush()
         del images  # close the map before the folder is renamed
@@ -326,9 +381,12 @@ def _build(
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _decode_into(flat: np.ndarray, root, samples, expected, size, view, grayscale, workers) -> None:
+def _decode_into(
+    flat: np.ndarray, root, samples, expected, size, view, grayscale, workers, transform=None
+) -> None:
     """Decode every frame into its row of `flat` (N·T rows), on threads: OpenCV's decoding
-    and resizing release the GIL."""
+    and resizing release the GIL. `transform` (left, right, sample, frame) → (left, right)
+    runs on the decoded images first."""
     from stereo_lightning import preprocessing
 
     frames = len(samples.left[0])
@@ -337,6 +395,8 @@ def _decode_into(flat: np.ndarray, root, samples, expected, size, view, grayscal
         sample, frame = divmod(index, frames)
         left = _decode(root / samples.left[sample][frame], expected)
         right = _decode(root / samples.right[sample][frame], expected)
+        if transform is not None:
+            left, right = transform(left, right, sample, frame)
         flat[index] = _prepare(preprocessing, left, right, size, view, grayscale)
 
     with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:

@@ -18,6 +18,7 @@ from lightning.pytorch.trainer.states import TrainerFn
 from torch.utils.data import DataLoader, Dataset
 
 from stereo_lightning.data.cache import DataError, SplitArrays, load_split_arrays
+from stereo_lightning.data.randomise import RandomiseError, load_train_degradations
 
 ALL_SPLITS = "all"
 
@@ -124,6 +125,11 @@ class BaseDataModule(LightningDataModule):
             subsets of larger ones.
         mirror: augment training batches by mirroring half of the samples left–right, with
             y → −y (see ``mirror_left_right``); off in the thesis's recipe.
+        train_degradations: a degradation config (the degrade command's format) drawn per
+            training sample: domain randomisation (``stereo_lightning.data.randomise``); the
+            validation and test splits stay clean. Off in the thesis's recipe.
+        train_degradation_copies: draws per training sample (the train split grows as many
+            times over).
         cache_dir: where the decoded cache is kept (default ``<root>/cache``, or a folder under
             ~/.cache/stereo_lightning when the dataset is read-only).
     """
@@ -147,6 +153,8 @@ class BaseDataModule(LightningDataModule):
         predict_split: str = "test",
         train_fraction: float = 1.0,
         mirror: bool = False,
+        train_degradations: str | None = None,
+        train_degradation_copies: int = 1,
         cache_dir: str | None = None,
     ):
         super().__init__()
@@ -172,6 +180,16 @@ class BaseDataModule(LightningDataModule):
             raise DataError(f"train_fraction must be in (0, 1], got {train_fraction}")
         self.train_fraction = float(train_fraction)
         self.mirror = bool(mirror)
+        self.train_degradations = None
+        if train_degradations is not None:
+            try:
+                self.train_degradations = load_train_degradations(
+                    train_degradations, train_degradation_copies
+                )
+            except RandomiseError as error:
+                raise DataError(str(error)) from None
+        elif train_degradation_copies != 1:
+            raise DataError("train_degradation_copies needs train_degradations")
         self.cache_dir = None if cache_dir is None else Path(cache_dir)
         self.root = Path(root)
         self.dataset_name = dataset_name
@@ -201,6 +219,7 @@ class BaseDataModule(LightningDataModule):
             dataset_name=self.dataset_name,
             workers=self.decode_workers,
             cache_root=self.cache_dir,
+            degradations=self.train_degradations if split == self.train_split else None,
             **self.cache_options(),
         )
 

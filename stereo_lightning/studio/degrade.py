@@ -20,6 +20,9 @@ every draw is seeded from (seed, sample, degradation), so the output's bytes dep
       - {kind: jpeg, quality: [30, 90]}
       - {kind: lens_distortion, k1: -0.05, k2: 0.0, p1: 0.0, p2: 0.0}
 
+Any step may also give ``probability: p`` (0–1): it then applies to each sample with that
+probability, drawn per sample like its parameters (recorded as ``applied``).
+
 For sequences, ``motion_blur`` with ``exposure_s`` blurs each frame along the image velocity of
 the receiver's label point, from the trajectory (finite differences over the frame times).
 Bad input (an unknown kind or key, a value out of range, a clean dataset without depth for
@@ -39,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.compute  # noqa: F401  (pa.compute)
+import pyarrow.compute as pc
 import yaml
 
 from stereo_lightning.console import program
@@ -113,11 +116,13 @@ def _check_step(index: int, step) -> dict:
         raise DegradeError(
             f"{where}.kind: unknown degradation {kind!r} (one of {', '.join(ops.KINDS)})"
         )
-    allowed = PARAMETERS[kind]
+    allowed = {**PARAMETERS[kind], "probability": (0.0, 1.0)}
     checked = {"kind": kind, **DEFAULTS[kind]}
     for key, value in step.items():
         if key == "kind":
             continue
+        if key == "probability" and isinstance(value, list):
+            raise DegradeError(f"{where}.probability: expected a number in [0, 1]")
         if key not in allowed:
             raise DegradeError(
                 f"{where}.{key}: unknown key for {kind} (one of {', '.join(allowed)})"
@@ -147,10 +152,13 @@ def _check_value(where: str, value, bounds: tuple[float, float], colour: bool):
 
 
 def draw_parameters(step: dict, rng: np.random.Generator) -> dict:
-    """One sample's parameters: ranges drawn uniformly, numbers kept."""
+    """One sample's parameters: ranges drawn uniformly, numbers kept. With a ``probability``,
+    whether the step applies to this sample is drawn first (``applied``)."""
     drawn = {}
+    if "probability" in step:
+        drawn["applied"] = bool(rng.random() < step["probability"])
     for key, value in step.items():
-        if key == "kind":
+        if key in ("kind", "probability"):
             continue
         if isinstance(value, list) and key != "airlight":
             drawn[key] = float(rng.uniform(value[0], value[1]))
@@ -183,6 +191,8 @@ def image_velocity(rows: list[dict], focal_px: float, camera_y: float) -> dict[i
 def degrade_image(image, steps, parameters, rig, depth, rng_for) -> np.ndarray:
     for index, (step, params) in enumerate(zip(steps, parameters, strict=True)):
         kind = step["kind"]
+        if not params.get("applied", True):
+            continue
         if kind == "sensor_noise":
             image = ops.sensor_noise(
                 image, rng_for(index), params["full_well_e"], params["read_sigma_dn"]
@@ -300,13 +310,13 @@ def select_rows(table: pa.Table, split: str | None, limit: int | None) -> pa.Tab
         names = set(table["split"].to_pylist())
         if split not in names:
             raise DegradeError(f"--split {split}: not in the dataset (it has {sorted(names)})")
-        table = table.filter(pa.compute.equal(table["split"], split))
+        table = table.filter(pc.equal(table["split"], split))
     if limit is not None:
         if limit < 1:
             raise DegradeError(f"--limit: must be >= 1, got {limit}")
         table = table.sort_by("sample_id")
         keep = list(dict.fromkeys(table["sequence_id"].to_pylist()))[:limit]
-        table = table.filter(pa.compute.is_in(table["sequence_id"], pa.array(keep)))
+        table = table.filter(pc.is_in(table["sequence_id"], pa.array(keep)))
     return table
 
 
