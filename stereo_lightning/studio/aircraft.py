@@ -20,6 +20,8 @@ from types import MappingProxyType
 
 import numpy as np
 
+from stereo_lightning.rotations import euler_to_matrix
+
 LENGTH_M = 16.26
 SPAN_M = 17.53
 HEIGHT_M = 4.47
@@ -39,19 +41,7 @@ _RINGS = 8  # latitude bands of an ellipsoid; even, so one ring lies on the equa
 def rotation_matrix(rotation_deg) -> np.ndarray:
     """R = Rz(yaw) @ Ry(pitch) @ Rx(roll) for (roll, pitch, yaw) in degrees: the contract's
     convention, equal to Blender's rotation_mode 'XYZ' with euler (roll, pitch, yaw)."""
-    roll, pitch, yaw = np.radians(np.asarray(rotation_deg, dtype=float))
-    cr, sr, cp, sp, cy, sy = (
-        np.cos(roll),
-        np.sin(roll),
-        np.cos(pitch),
-        np.sin(pitch),
-        np.cos(yaw),
-        np.sin(yaw),
-    )
-    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-    return rz @ ry @ rx
+    return euler_to_matrix(rotation_deg)
 
 
 @dataclass(frozen=True)

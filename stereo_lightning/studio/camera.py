@@ -22,6 +22,7 @@ from functools import cached_property
 
 import numpy as np
 
+from stereo_lightning.rotations import euler_to_matrix
 from stereo_lightning.studio.config import CameraConfig
 
 LEFT, RIGHT = "left", "right"
@@ -212,9 +213,4 @@ def _side(side: str) -> str:
 
 def rotation_matrix(roll_deg, pitch_deg, yaw_deg) -> np.ndarray:
     """R = Rz(yaw) @ Ry(pitch) @ Rx(roll): Blender's 'XYZ' Euler with (roll, pitch, yaw)."""
-    r, p, y = np.radians([roll_deg, pitch_deg, yaw_deg])
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-    return rz @ ry @ rx
+    return euler_to_matrix((roll_deg, pitch_deg, yaw_deg))
