@@ -60,11 +60,15 @@ def write_fake_dataset(
     frames: int = 4,
     seed: int = 0,
     shards: int = 2,
+    attitude_noise_deg: float = 0.0,
 ) -> Path:
     """Write a dataset of `kind` "single" (pairs) or "sequence" (`frames` per sequence).
 
-    `splits` counts pairs (single) or sequences (sequence) per split.
+    `splits` counts pairs (single) or sequences (sequence) per split. `attitude_noise_deg`
+    draws roll, pitch and yaw per sequence uniformly in ±that (labels only: the disc looks
+    the same at every attitude), from an RNG of its own, so the images do not change.
     """
+    attitude_rng = np.random.default_rng(seed + 1)
     root = Path(root)
     rng = np.random.default_rng(seed)
     splits = dict(splits or (SINGLE_SPLITS if kind == "single" else SEQUENCE_SPLITS))
@@ -77,6 +81,7 @@ def write_fake_dataset(
         for _ in range(count):
             final = np.array([rng.uniform(12, 20), rng.uniform(-4, 4), rng.uniform(-2.5, 2.5)])
             velocity = np.array([-1.0, 0.5, 0.25]) * rng.uniform(0.2, 1.0)
+            attitude = attitude_rng.uniform(-1, 1, 3) * attitude_noise_deg
             for frame in range(per_sequence):
                 t = 0.25 * frame
                 position = final - velocity * 0.25 * (per_sequence - 1) + velocity * t
@@ -95,9 +100,9 @@ def write_fake_dataset(
                     "x": position[0],
                     "y": position[1],
                     "z": position[2],
-                    "roll": 0.0,
-                    "pitch": 0.0,
-                    "yaw": 0.0,
+                    "roll": attitude[0],
+                    "pitch": attitude[1],
+                    "yaw": attitude[2],
                     "split": split,
                     "left_path": paths[0],
                     "right_path": paths[1],

@@ -1,7 +1,8 @@
 """Decode and resize a dataset split once, into uint8 memmaps that training slices for free.
 
 Layout: ``<dataset>/cache/<split>-<W>x<H>-<view>[-gray][-f<T>]-<key>/`` holding
-``images.npy`` (N, H, W, C) or (N, T, H, W, C), ``labels.npy`` (N, 3) float32,
+``images.npy`` (N, H, W, C) or (N, T, H, W, C), ``labels.npy`` (N, 3) float32 metres,
+``attitudes.npy`` (N, 3) float32 roll, pitch, yaw in degrees,
 ``sample_ids.npy`` and ``sequence_ids.npy`` (N,) int64 and ``meta.json``. The key hashes the
 manifest rows used, the size, view, colour, frame count and the preprocessing code, so any
 change to one of them builds a new cache (and the stale one of the same split/size/view is
@@ -29,6 +30,7 @@ import pyarrow.compute as pc
 
 from stereo_lightning.data.randomise import TrainDegradations
 from stereo_lightning.studio.manifest import (
+    ATTITUDE_COLUMNS,
     CARD_NAME,
     LABEL_COLUMNS,
     ManifestError,
@@ -42,11 +44,12 @@ COLUMNS = (
     "sequence_id",
     "frame_index",
     *LABEL_COLUMNS,
+    *ATTITUDE_COLUMNS,
     "split",
     "left_path",
     "right_path",
 )
-LAYOUT_VERSION = 1  # bump when the files written here change meaning
+LAYOUT_VERSION = 2  # bump when the files written here change meaning (2: attitudes.npy)
 
 
 class DataError(ManifestError):
@@ -62,6 +65,7 @@ class SplitArrays:
     sample_ids: np.ndarray
     sequence_ids: np.ndarray
     cache_dir: Path
+    attitudes: np.ndarray | None = None  # (N, 3) roll, pitch, yaw in degrees
 
     def __len__(self) -> int:
         return len(self.labels)
@@ -182,6 +186,7 @@ class _Samples:
     labels: np.ndarray
     sample_ids: np.ndarray
     sequence_ids: np.ndarray
+    attitudes: np.ndarray
     copy_index: np.ndarray | None = None  # which randomisation draw each sample is
 
 
@@ -193,6 +198,7 @@ def _replicate(samples: _Samples, copies: int) -> _Samples:
         labels=np.tile(samples.labels, (copies, 1)),
         sample_ids=np.tile(samples.sample_ids, copies),
         sequence_ids=np.tile(samples.sequence_ids, copies),
+        attitudes=np.tile(samples.attitudes, (copies, 1)),
         copy_index=np.repeat(np.arange(copies), len(samples.labels)),
     )
 
@@ -272,6 +278,7 @@ def _group_into_samples(root: Path, rows: pa.Table, frames: int) -> _Samples:
     right = np.asarray(rows["right_path"].to_pylist(), dtype=object)[order]
     sample_ids = rows["sample_id"].to_numpy()[order]
     labels = np.stack([rows[c].to_numpy() for c in LABEL_COLUMNS], axis=1)[order]
+    attitudes = np.stack([rows[c].to_numpy() for c in ATTITUDE_COLUMNS], axis=1)[order]
     if frames == 1:
         return _Samples(
             left=[[p] for p in left],
@@ -279,6 +286,7 @@ def _group_into_samples(root: Path, rows: pa.Table, frames: int) -> _Samples:
             labels=labels.astype(np.float32),
             sample_ids=sample_ids.astype(np.int64),
             sequence_ids=sequence_ids.astype(np.int64),
+            attitudes=attitudes.astype(np.float32),
         )
     starts = np.flatnonzero(np.r_[True, sequence_ids[1:] != sequence_ids[:-1]])
     counts = np.diff(np.r_[starts, len(sequence_ids)])
@@ -295,6 +303,7 @@ def _group_into_samples(root: Path, rows: pa.Table, frames: int) -> _Samples:
         labels=labels[last].astype(np.float32),
         sample_ids=sample_ids[last].astype(np.int64),
         sequence_ids=sequence_ids[last].astype(np.int64),
+        attitudes=attitudes[last].astype(np.float32),
     )
 
 
@@ -360,6 +369,7 @@ def _build(
         images.flush()
         del images  # close the map before the folder is renamed
         np.save(tmp / "labels.npy", samples.labels)
+        np.save(tmp / "attitudes.npy", samples.attitudes)
         np.save(tmp / "sample_ids.npy", samples.sample_ids)
         np.save(tmp / "sequence_ids.npy", samples.sequence_ids)
         meta = {
@@ -445,6 +455,7 @@ def _open(cache_dir: Path) -> SplitArrays:
     return SplitArrays(
         images=np.load(cache_dir / "images.npy", mmap_mode="r"),
         labels=np.load(cache_dir / "labels.npy"),
+        attitudes=np.load(cache_dir / "attitudes.npy"),
         sample_ids=np.load(cache_dir / "sample_ids.npy"),
         sequence_ids=np.load(cache_dir / "sequence_ids.npy"),
         cache_dir=cache_dir,

@@ -25,7 +25,8 @@ ALL_SPLITS = "all"
 
 class MemmapSplit(Dataset):
     """One cached split. Items are dicts: image (uint8, H×W×C or T×H×W×C), target (3,)
-    float32 metres, sample_id, and the split's name."""
+    float32 metres, attitude (3,) roll, pitch, yaw in degrees, sample_id, and the split's
+    name."""
 
     def __init__(self, arrays: SplitArrays, split: str, rows: np.ndarray | None = None):
         """``rows``: sorted indices of the cached samples to serve (default: all of them)."""
@@ -33,6 +34,7 @@ class MemmapSplit(Dataset):
         self.rows = None if rows is None else np.ascontiguousarray(rows, dtype=np.int64)
         keep = slice(None) if rows is None else self.rows
         self.labels = np.ascontiguousarray(arrays.labels[keep], dtype=np.float32)
+        self.attitudes = np.ascontiguousarray(arrays.attitudes[keep], dtype=np.float32)
         self.sample_ids = np.ascontiguousarray(arrays.sample_ids[keep], dtype=np.int64)
         self.split = split
         self._images: np.ndarray | None = None
@@ -61,6 +63,7 @@ class MemmapSplit(Dataset):
             "image": torch.from_numpy(self.images[stored]),
             "target": torch.from_numpy(self.labels[order]),
             "sample_id": torch.from_numpy(self.sample_ids[order]),
+            "attitude": torch.from_numpy(self.attitudes[order]),
             "split": self.split,
         }
 
@@ -95,6 +98,15 @@ def mirror_left_right(images: torch.Tensor, targets: torch.Tensor, flip: torch.T
     sign = torch.ones_like(targets)
     sign[:, 1] = torch.where(flip, -1.0, 1.0).to(targets.dtype)
     return images, targets * sign
+
+
+def mirror_attitudes(attitudes: torch.Tensor, flip: torch.Tensor) -> torch.Tensor:
+    """The attitude seen in the same mirror: M·R·M with M = diag(1, −1, 1) turns
+    Rz(yaw) Ry(pitch) Rx(roll) into Rz(−yaw) Ry(pitch) Rx(−roll)."""
+    sign = torch.ones_like(attitudes)
+    negate = torch.where(flip, -1.0, 1.0).to(attitudes.dtype)
+    sign[:, 0], sign[:, 2] = negate, negate
+    return attitudes * sign
 
 
 def images_to_float(images: torch.Tensor) -> torch.Tensor:
@@ -306,6 +318,8 @@ class BaseDataModule(LightningDataModule):
             batch["image"], batch["target"] = mirror_left_right(
                 batch["image"], batch["target"], flip
             )
+            if "attitude" in batch:
+                batch["attitude"] = mirror_attitudes(batch["attitude"], flip)
         return batch
 
 

@@ -45,6 +45,7 @@ SCHEMA = pa.schema(
     ]
 )
 LABEL_COLUMNS = ("x", "y", "z")
+ATTITUDE_COLUMNS = ("roll", "pitch", "yaw")  # degrees; R = Rz(yaw) Ry(pitch) Rx(roll)
 DATASET_KEY = b"stereo_lightning.dataset"
 
 

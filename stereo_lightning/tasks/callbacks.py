@@ -51,8 +51,17 @@ class AtomicModelCheckpoint(ModelCheckpoint):
         self._last_checkpoint_saved = str(final)
 
 
+# predict_step's optional outputs → their columns in the file.
+EXTRA_OUTPUTS = {
+    "attitude_pred": ("roll_pred", "pitch_pred", "yaw_pred"),
+    "attitude_true": ("roll_true", "pitch_true", "yaw_true"),
+    "sigma": ("sigma_x_m", "sigma_y_m", "sigma_z_m"),
+}
+
+
 class PredictionWriter(BasePredictionWriter):
-    """Writes one Parquet of predictions: sample_id, split, x/y/z_pred, x/y/z_true (metres).
+    """Writes one Parquet of predictions: sample_id, split, x/y/z_pred, x/y/z_true (metres);
+    with a pose task also roll/pitch/yaw_pred and _true (degrees) and sigma_x/y/z_m (metres).
 
     Args:
         output: the file; default ``<run folder>/predictions.parquet``.
@@ -83,6 +92,7 @@ class PredictionWriter(BasePredictionWriter):
         self, trainer, pl_module, prediction, batch_indices, batch, batch_idx, dataloader_idx
     ) -> None:
         rows = {key: prediction[key] for key in ("sample_id", "predicted", "target")}
+        rows.update({key: prediction[key] for key in EXTRA_OUTPUTS if key in prediction})
         self._rows.append({**rows, "split": prediction["split"], "loader": dataloader_idx})
 
     def on_predict_epoch_end(self, trainer: Trainer, pl_module: LightningModule) -> None:
@@ -96,11 +106,17 @@ class PredictionWriter(BasePredictionWriter):
         sample_ids = torch.cat([r["sample_id"] for r in self._rows])
         predicted = torch.cat([r["predicted"] for r in self._rows])
         target = torch.cat([r["target"] for r in self._rows])
+        extras = {
+            key: torch.cat([r[key] for r in self._rows]).float()
+            for key in EXTRA_OUTPUTS
+            if key in self._rows[0]
+        }
         if trainer.world_size > 1:  # ranks hold equal-length shards (padded by duplicates)
             sample_ids, predicted, target, codes = (
                 pl_module.all_gather(t).flatten(0, 1)
                 for t in (sample_ids, predicted, target, codes)
             )
+            extras = {k: pl_module.all_gather(v).flatten(0, 1) for k, v in extras.items()}
         self._rows = []
         if not trainer.is_global_zero:
             return
@@ -112,6 +128,10 @@ class PredictionWriter(BasePredictionWriter):
             frame[f"{name}_pred"] = predicted[:, axis].cpu().double().numpy()
         for axis, name in enumerate("xyz"):
             frame[f"{name}_true"] = target[:, axis].cpu().double().numpy()
+        for key, columns in EXTRA_OUTPUTS.items():
+            if key in extras:
+                for k, column in enumerate(columns):
+                    frame[column] = extras[key][:, k].cpu().double().numpy()
         table = pa.table(frame)
         # Duplicates come only from DDP padding; keep one row per sample, sorted.
         _, first = np.unique(frame["sample_id"], return_index=True)

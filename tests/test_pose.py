@@ -1,0 +1,173 @@
+"""6-DoF and uncertainty: the rotation maths, the heads, and a tiny fit through the CLI."""
+
+import math
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+import torch
+import yaml
+
+from stereo_lightning import rotations
+from stereo_lightning.cli import main
+from stereo_lightning.data.datamodules import mirror_attitudes
+from stereo_lightning.models import build_cnn
+from stereo_lightning.models.pose import (
+    PoseCNN,
+    euler_to_matrix,
+    gaussian_nll,
+    geodesic_deg,
+    matrix_to_euler,
+    six_d_to_matrix,
+)
+from stereo_lightning.tasks.pose import pose_metrics
+
+from fake_dataset import write_fake_dataset
+
+SMALL = (64, 36)
+
+
+def test_the_torch_convention_is_the_datasets():
+    angles = torch.tensor([[10.0, -20.0, 30.0], [-170.0, 80.0, 5.0]])
+    np.testing.assert_allclose(
+        euler_to_matrix(angles).numpy(), rotations.euler_to_matrix(angles.numpy()), atol=1e-6
+    )
+    np.testing.assert_allclose(matrix_to_euler(euler_to_matrix(angles)).numpy(), angles,
+                               atol=1e-4)  # fmt: skip
+
+
+def test_six_d_gives_a_rotation_and_keeps_one_that_already_is():
+    six = torch.randn(64, 6)
+    matrix = six_d_to_matrix(six)
+    identity = torch.eye(3).expand(64, 3, 3)
+    torch.testing.assert_close(matrix @ matrix.transpose(1, 2), identity, atol=1e-5, rtol=0)
+    assert torch.allclose(torch.linalg.det(matrix), torch.ones(64), atol=1e-5)
+    rotation = euler_to_matrix(torch.tensor([[5.0, 6.0, -7.0]]))
+    again = six_d_to_matrix(torch.cat([rotation[:, :, 0], rotation[:, :, 1]], dim=1))
+    torch.testing.assert_close(again, rotation, atol=1e-6, rtol=0)
+
+
+def test_mirroring_an_attitude_is_m_r_m():
+    angles = torch.tensor([[4.0, -3.0, 2.0]])
+    m = torch.diag(torch.tensor([1.0, -1.0, 1.0]))
+    mirrored = mirror_attitudes(angles, torch.tensor([True]))
+    torch.testing.assert_close(euler_to_matrix(mirrored)[0], m @ euler_to_matrix(angles)[0] @ m)
+    torch.testing.assert_close(mirror_attitudes(angles, torch.tensor([False])), angles)
+
+
+def test_the_pose_cnn_keeps_the_thesis_cnn_and_starts_at_identity_and_the_spread():
+    cnn = build_cnn("yolo")
+    count = sum(p.numel() for p in cnn.parameters())
+    model = PoseCNN(cnn, attitude=True, uncertainty=True)
+    assert sum(p.numel() for p in model.cnn.parameters()) == count
+    assert sum(p.numel() for p in model.parameters()) == count + 32 * 6 + 6 + 32 * 3 + 3
+    assert model.architecture == "yolo@3x180x320+attitude+sigma"
+    with torch.no_grad():
+        parts = model.split(model(torch.rand(2, 3, 180, 320)))
+        position = cnn(torch.rand(2, 3, 180, 320))
+    assert parts["position"].shape == position.shape == (2, 3)
+    torch.testing.assert_close(parts["rotation"], torch.eye(3).expand(2, 3, 3))
+    torch.testing.assert_close(parts["log_sigma"], torch.zeros(2, 3))
+
+
+def test_the_nll_is_the_gaussians_and_is_least_at_the_true_sigma():
+    residual = torch.full((1000, 3), 0.5)
+    value = gaussian_nll(residual, torch.full((1000, 3), math.log(0.5)))
+    expected = math.log(0.5) + 0.5 + 0.5 * math.log(2 * math.pi)
+    assert float(value) == pytest.approx(expected)
+    scan = [float(gaussian_nll(residual, torch.full((1000, 3), math.log(s))))
+            for s in (0.3, 0.5, 0.8)]  # fmt: skip
+    assert scan[1] < scan[0] and scan[1] < scan[2]
+
+
+def test_calibration_metrics_of_a_known_gaussian():
+    generator = torch.Generator().manual_seed(0)
+    sigma = torch.full((20000, 3), 0.2)
+    error = torch.randn(20000, 3, generator=generator) * 0.2
+    true = euler_to_matrix(torch.zeros(20000, 3))
+    turned = euler_to_matrix(torch.tensor([[0.0, 0.0, 3.0]]).expand(20000, 3))
+    metrics = pose_metrics({"position": error, "target": torch.zeros(20000, 3), "sigma": sigma,
+                            "rotation": turned, "true_rotation": true})  # fmt: skip
+    assert metrics["coverage_1sigma"] == pytest.approx(0.683, abs=0.01)
+    assert metrics["coverage_2sigma"] == pytest.approx(0.954, abs=0.005)
+    assert metrics["rotation_rmse_deg"] == pytest.approx(3.0, abs=1e-3)
+    assert metrics["yaw_rmse_deg"] == pytest.approx(3.0, abs=1e-3)
+    assert metrics["roll_rmse_deg"] == pytest.approx(0.0, abs=1e-3)
+    assert float(geodesic_deg(turned[:1], true[:1])) == pytest.approx(3.0, abs=1e-3)
+
+
+@pytest.fixture(scope="module")
+def pose_run(tmp_path_factory):
+    base = tmp_path_factory.mktemp("pose")
+    data = write_fake_dataset(base / "rot", name="rot", size=SMALL, attitude_noise_deg=5.0)
+    config = base / "pose.yaml"
+    config.write_text(yaml.safe_dump({
+        "model": {"class_path": "stereo_lightning.tasks.PoseRegressionTask",
+                  "init_args": {"arch": "tiny", "input_size": list(SMALL), "lr": 0.01,
+                                "attitude": True, "uncertainty": True}},
+        "data": {"class_path": "stereo_lightning.data.datamodules.StereoPairDataModule",
+                 "init_args": {"root": str(data), "size": list(SMALL), "batch_size": 4,
+                               "mirror": True}},
+        "trainer": {"max_epochs": 2, "enable_progress_bar": False, "log_every_n_steps": 1},
+    }))  # fmt: skip
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(base)
+        patch.setattr("sys.argv", ["stereo_lightning"])
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        cli = main(["fit", "--config", str(config)])
+        torch.set_num_threads(threads)
+    return {"base": base, "config": config, "cli": cli,
+            "ckpt": next((base / cli.trainer.log_dir).glob("checkpoints/best_*.ckpt"))}  # fmt: skip
+
+
+def test_a_pose_fit_logs_rotation_and_calibration_metrics(pose_run):
+    logged = pose_run["cli"].trainer.callback_metrics
+    for name in (
+        "val_rmse",
+        "val_rotation_rmse_deg",
+        "val_yaw_rmse_deg",
+        "val_coverage_1sigma",
+        "val_coverage_2sigma",
+        "val_nll",
+        "train_loss_attitude",
+        "train_loss_nll",
+    ):
+        assert name in logged, name
+    assert 0.0 <= float(logged["val_coverage_1sigma"]) <= float(logged["val_coverage_2sigma"])
+    assert 0.0 < float(logged["val_rotation_rmse_deg"]) < 30.0
+
+
+def test_pose_predictions_carry_attitude_and_sigma(pose_run):
+    output = pose_run["base"] / "pose.parquet"
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(pose_run["base"])
+        patch.setattr("sys.argv", ["stereo_lightning"])
+        main(["predict", "--config", str(pose_run["config"]), "--ckpt_path",
+              str(pose_run["ckpt"]), "--prediction_writer.output", str(output)])  # fmt: skip
+    table = pq.read_table(output).to_pydict()
+    for column in (
+        "roll_pred",
+        "pitch_pred",
+        "yaw_pred",
+        "roll_true",
+        "yaw_true",
+        "sigma_x_m",
+        "sigma_y_m",
+        "sigma_z_m",
+    ):
+        assert column in table and len(table[column]) == 4, column
+    assert all(s > 0 for s in table["sigma_x_m"])
+    assert any(abs(r) > 0.1 for r in table["roll_true"])  # the fake set's attitudes
+
+
+def test_a_pose_checkpoint_is_refused_by_the_position_task(pose_run, capsys):
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(pose_run["base"])
+        patch.setattr("sys.argv", ["stereo_lightning"])
+        with pytest.raises(SystemExit) as exit_info:
+            main(["test", "--config", str(pose_run["config"]),
+                  "--model.class_path", "stereo_lightning.tasks.PositionRegressionTask",
+                  "--ckpt_path", str(pose_run["ckpt"])])  # fmt: skip
+    assert exit_info.value.code == 2
+    assert "tiny@3x36x64+attitude+sigma" in capsys.readouterr().err
