@@ -16,7 +16,9 @@ from fake_dataset import write_fake_dataset
 
 @pytest.fixture
 def dataset(tmp_path):
-    return write_fake_dataset(tmp_path / "data", name="fake-classical", size=(64, 36))
+    return write_fake_dataset(
+        tmp_path / "data", name="fake-classical", size=(64, 36), attitude_noise_deg=3.0
+    )
 
 
 def test_writes_predictions_in_the_training_schema_with_latencies(dataset, tmp_path):
@@ -57,6 +59,9 @@ def test_a_pair_with_nothing_to_fit_is_failed_and_predicted_at_the_range_centre(
     xs = [r["x"] for r in rows]
     assert failed[0]["x_pred"] == pytest.approx((min(xs) + max(xs)) / 2)
     assert (failed[0]["y_pred"], failed[0]["z_pred"]) == (0.0, 0.0)
+    # ... and the nominal attitude, beside the true one from the manifest.
+    assert (failed[0]["roll_pred"], failed[0]["pitch_pred"], failed[0]["yaw_pred"]) == (0, 0, 0)
+    assert failed[0]["yaw_true"] == pytest.approx(first["yaw"])
     assert failed[0]["sgbm_ms"] > 0 and failed[0]["icp_ms"] == 0.0  # its time still counts
 
 

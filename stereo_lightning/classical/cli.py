@@ -5,7 +5,8 @@
 
 Writes the predictions Parquet in the training CLI's schema (``sample_id, split, x_pred,
 y_pred, z_pred, x_true, y_true, z_true``) plus ``latency_ms`` (the whole pipeline per pair),
-``sgbm_ms``, ``cloud_ms``, ``icp_ms``, ``sensed_points``, ``failed`` and ``low_confidence``;
+``sgbm_ms``, ``cloud_ms``, ``icp_ms``, ``sensed_points``, ``failed``, ``low_confidence`` and
+ICP's attitude, ``roll/pitch/yaw_pred`` beside ``_true`` (degrees, the datasets' convention);
 and beside it ``<name>.latency.json``, benchmark records (median and p95 of each stage). A
 pair with too few sensed points to fit is *failed*: its prediction is the centre of the
 dataset's range on the optical axis (what one knows without looking), so the RMSE counts it
@@ -47,6 +48,7 @@ from stereo_lightning.classical.stereo import SGBMParams, num_disparities_for
 from stereo_lightning.console import program
 from stereo_lightning.evaluation.dataset import DatasetError, read_card, rig_from_card
 from stereo_lightning.evaluation.predictions import predictions_table
+from stereo_lightning.rotations import ANGLES, matrix_to_euler
 from stereo_lightning.studio.aircraft import LENGTH_M, SPAN_M
 from stereo_lightning.studio.manifest import SPLITS, ManifestError, read_manifest
 from stereo_lightning.studio.model_cloud import (
@@ -179,6 +181,10 @@ def run(args) -> tuple[Path, int, int]:
     sgbm = estimator.sgbm
     fallback = np.array([float(all_x.min() + all_x.max()) / 2, 0.0, 0.0])
     predicted = np.empty_like(labels)
+    # ICP's body → world turn as the datasets' (roll, pitch, yaw); a failed pair gets the
+    # nominal attitude, zero, what one knows without looking.
+    attitude = np.zeros_like(labels)
+    true_attitude = np.array([[row[a] for a in ANGLES] for row in rows], dtype=np.float64)
     timings = {stage: np.empty(len(rows)) for stage in STAGES}
     sensed = np.zeros(len(rows), dtype=np.int64)
     failed = np.zeros(len(rows), dtype=bool)
@@ -193,6 +199,7 @@ def run(args) -> tuple[Path, int, int]:
                 timings[stage][i] = (error.timings_ms or {}).get(stage, np.nan)
             continue
         predicted[i], sensed[i] = estimate.position, estimate.sensed_points
+        attitude[i] = matrix_to_euler(estimate.rotation)
         low_confidence[i] = estimate.low_confidence
         for stage in STAGES:
             timings[stage][i] = estimate.timings_ms[stage]
@@ -211,6 +218,8 @@ def run(args) -> tuple[Path, int, int]:
         metadata=metadata,
         extra={
             **{stage: timings[stage] for stage in STAGES if stage != "total_ms"},
+            **{f"{a}_pred": attitude[:, k] for k, a in enumerate(ANGLES)},
+            **{f"{a}_true": true_attitude[:, k] for k, a in enumerate(ANGLES)},
             "sensed_points": sensed,
             "failed": failed,
             "low_confidence": low_confidence,

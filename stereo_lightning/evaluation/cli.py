@@ -58,11 +58,19 @@ def parser() -> argparse.ArgumentParser:
         default=list(DEFAULT_BAND_EDGES_M),
         help="range band edges in metres of true x (default: 12 20 30 50)",
     )
+    p.add_argument(
+        "--calibration-split",
+        default="val",
+        help="fit a temperature on predicted sigmas on this split's rows, when a predictions "
+        "file has sigmas and such rows (default val; 'none' to skip)",
+    )
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    if args.calibration_split == "none":
+        args.calibration_split = None
     try:
         report_path = run(args)
     except (DatasetError, ValueError) as error:
@@ -75,6 +83,21 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INPUT_ERROR
     print(f"wrote {report_path}")
     return 0
+
+
+def calibration_temperature(predictions, manifest, args, source: str) -> float | None:
+    """The σ temperature fitted on the file's ``--calibration-split`` rows, if it has σ and
+    such rows (predict with ``--data.init_args.predict_split all`` to have them)."""
+    from stereo_lightning.evaluation.calibration import fit_temperature
+
+    split = args.calibration_split
+    if predictions.sigma is None or split is None or split == args.split:
+        return None
+    try:
+        held_out = select_split(predictions, manifest, split, source)
+    except DatasetError:
+        return None
+    return fit_temperature(held_out.predicted - held_out.true, held_out.sigma)
 
 
 def run(args) -> Path:
@@ -94,16 +117,21 @@ def run(args) -> Path:
     card = read_card(args.data)
     rig = dataset_rig(args.data)
     manifest = manifest_labels(args.data)
-    models = []
+    models, temperatures = [], {}
     for path, label in zip(args.predictions, labels, strict=True):
         predictions = read_predictions(path, label)
         check_against_manifest(predictions, manifest, str(path))
+        temperature = calibration_temperature(predictions, manifest, args, str(path))
+        if temperature is not None:
+            temperatures[label] = temperature
         if args.split is not None:
             predictions = select_split(predictions, manifest, args.split, str(path))
         models.append(predictions)
     dataset = card.get("name") or manifest_dataset_name(args.data) or str(args.data)
     if args.split is not None:
         dataset = f"{dataset} ({args.split})"
-    report = build_report(models, rig, dataset, [str(p) for p in args.predictions], args.bands)
+    report = build_report(
+        models, rig, dataset, [str(p) for p in args.predictions], args.bands, temperatures
+    )
     write_report(report, models, args.out)
     return Path(args.out) / REPORT_MARKDOWN

@@ -5,12 +5,15 @@ PredictionWriter``) and ``python -m stereo_lightning.classical`` too: ``sample_i
 manifest's), ``split``, ``x_pred``, ``y_pred``, ``z_pred`` (the model's estimate of the
 receiver's reference point, metres) and ``x_true``, ``y_true``, ``z_true``. An optional
 ``latency_ms`` column holds the time each prediction took; the report then quotes its median
-and 95th percentile. Other columns are ignored.
+and 95th percentile. Optional ``roll_pred``, ``pitch_pred``, ``yaw_pred`` with ``roll_true``…
+(degrees, docs/data-format.md's convention) add the attitude errors, and ``sigma_x_m``,
+``sigma_y_m``, ``sigma_z_m`` (a predicted per-axis standard deviation, metres) the
+calibration of that uncertainty. Other columns are ignored.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +27,9 @@ TRUE_COLUMNS = ("x_true", "y_true", "z_true")
 MANIFEST_LABELS = ("x", "y", "z")
 REQUIRED_COLUMNS = ("sample_id", *PREDICTED_COLUMNS, *TRUE_COLUMNS)
 LATENCY_COLUMN = "latency_ms"
+ATTITUDE_PRED_COLUMNS = ("roll_pred", "pitch_pred", "yaw_pred")
+ATTITUDE_TRUE_COLUMNS = ("roll_true", "pitch_true", "yaw_true")
+SIGMA_COLUMNS = ("sigma_x_m", "sigma_y_m", "sigma_z_m")
 #: Labels pass through float32 caches on their way to a prediction file.
 LABEL_TOLERANCE_M = 1e-3
 
@@ -35,6 +41,9 @@ class Predictions:
     predicted: np.ndarray  # (N, 3)
     true: np.ndarray  # (N, 3)
     latency_ms: np.ndarray | None = None  # (N,)
+    attitude_pred: np.ndarray | None = None  # (N, 3) degrees
+    attitude_true: np.ndarray | None = None  # (N, 3) degrees
+    sigma: np.ndarray | None = None  # (N, 3) metres
 
 
 def predictions_table(
@@ -96,12 +105,27 @@ def read_predictions(path: Path, label: str) -> Predictions:
     if LATENCY_COLUMN in table.column_names:
         latency = column(LATENCY_COLUMN).astype(float)
     order = np.argsort(sample_ids)
+
+    def optional(names):
+        if not all(n in table.column_names for n in names):
+            return None
+        values = np.stack([column(n) for n in names], axis=1).astype(float)[order]
+        if not np.all(np.isfinite(values)):
+            raise DatasetError(f"{path}: NaN or infinite values in {', '.join(names)}")
+        return values
+
+    sigma = optional(SIGMA_COLUMNS)
+    if sigma is not None and not np.all(sigma > 0):
+        raise DatasetError(f"{path}: sigma columns must be positive")
     return Predictions(
         label,
         sample_ids[order],
         predicted[order],
         true[order],
         None if latency is None else latency[order],
+        optional(ATTITUDE_PRED_COLUMNS),
+        optional(ATTITUDE_TRUE_COLUMNS),
+        sigma,
     )
 
 
@@ -113,13 +137,19 @@ def select_split(
     keep = np.array([sid in in_split for sid in predictions.sample_ids.tolist()], dtype=bool)
     if not keep.any():
         raise DatasetError(f"{source}: no predictions for split {split!r}")
-    latency = None if predictions.latency_ms is None else predictions.latency_ms[keep]
-    return Predictions(
-        predictions.label,
-        predictions.sample_ids[keep],
-        predictions.predicted[keep],
-        predictions.true[keep],
-        latency,
+
+    def kept(values):
+        return None if values is None else values[keep]
+
+    return replace(
+        predictions,
+        sample_ids=predictions.sample_ids[keep],
+        predicted=predictions.predicted[keep],
+        true=predictions.true[keep],
+        latency_ms=kept(predictions.latency_ms),
+        attitude_pred=kept(predictions.attitude_pred),
+        attitude_true=kept(predictions.attitude_true),
+        sigma=kept(predictions.sigma),
     )
 
 

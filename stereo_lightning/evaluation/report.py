@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stereo_lightning.evaluation.calibration import calibration_metrics
 from stereo_lightning.evaluation.metrics import (
     DEFAULT_BAND_EDGES_M,
     PERCENTILE,
@@ -19,6 +20,7 @@ from stereo_lightning.evaluation.metrics import (
     position_metrics,
 )
 from stereo_lightning.evaluation.predictions import Predictions
+from stereo_lightning.rotations import rotation_metrics
 from stereo_lightning.studio.camera import StereoRig
 
 REPORT_JSON = "report.json"
@@ -39,15 +41,30 @@ def latency_summary(latency_ms: np.ndarray | None) -> dict | None:
     }
 
 
-def model_report(predictions: Predictions, rig: StereoRig | None, edges) -> dict:
+def model_report(
+    predictions: Predictions, rig: StereoRig | None, edges, temperature: float | None = None
+) -> dict:
     focal = rig.focal_px if rig is not None else None
     baseline = rig.baseline_m if rig is not None else None
-    return {
+    report = {
         "label": predictions.label,
         "overall": position_metrics(predictions.predicted, predictions.true),
         "bands": band_metrics(predictions.predicted, predictions.true, edges, focal, baseline),
         "latency": latency_summary(predictions.latency_ms),
     }
+    if predictions.attitude_pred is not None and predictions.attitude_true is not None:
+        report["attitude"] = rotation_metrics(predictions.attitude_pred, predictions.attitude_true)
+        report["zero_rotation"] = rotation_metrics(
+            np.zeros_like(predictions.attitude_true), predictions.attitude_true
+        )
+    if predictions.sigma is not None:
+        residual = predictions.predicted - predictions.true
+        report["calibration"] = {"raw": calibration_metrics(residual, predictions.sigma)}
+        if temperature is not None:
+            report["calibration"]["calibrated"] = calibration_metrics(
+                residual, predictions.sigma, temperature
+            )
+    return report
 
 
 def build_report(
@@ -56,6 +73,7 @@ def build_report(
     dataset: str,
     sources: list[str] | None = None,
     edges=DEFAULT_BAND_EDGES_M,
+    temperatures: dict[str, float] | None = None,
 ) -> dict:
     report = {
         "dataset": dataset,
@@ -67,7 +85,7 @@ def build_report(
             "baseline_m": rig.baseline_m,
             "resolution": [rig.width, rig.height],
         },
-        "models": [model_report(p, rig, edges) for p in models],
+        "models": [model_report(p, rig, edges, (temperatures or {}).get(p.label)) for p in models],
     }
     for entry, source in zip(report["models"], sources or [], strict=False):
         entry["source"] = source
@@ -132,10 +150,66 @@ def markdown(report: dict) -> str:
                     f"{band['pixel_m_at_low']:.2f}–{band['pixel_m_at_high']:.2f} |"
                 )
             lines.append(row)
+    lines += attitude_section(report) + uncertainty_section(report)
     lines += ["", "## Residuals", ""]
     for model in report["models"]:
         lines.append(f"![{model['label']}]({residual_plot_name(model['label'])})")
     return "\n".join(lines) + "\n"
+
+
+def attitude_section(report: dict) -> list[str]:
+    with_attitude = [m for m in report["models"] if "attitude" in m]
+    if not with_attitude:
+        return []
+    lines = [
+        "",
+        "## Attitude (degrees)",
+        "",
+        "Geodesic error: the single turn between the predicted and the true attitude.",
+        "",
+        "| model | geodesic RMSE | median | p95 | roll RMSE / p95 | pitch RMSE / p95 "
+        "| yaw RMSE / p95 |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    rows = [(m["label"], m["attitude"]) for m in with_attitude]
+    rows.append(("predicting zero rotation", with_attitude[0]["zero_rotation"]))
+    for label, a in rows:
+        angles = " | ".join(
+            f"{a[f'{n}_rmse_deg']:.2f} / {a[f'{n}_p95_deg']:.2f}" for n in ("roll", "pitch", "yaw")
+        )
+        lines.append(
+            f"| {label} | {a['rotation_rmse_deg']:.2f} | {a['rotation_median_deg']:.2f} | "
+            f"{a['rotation_p95_deg']:.2f} | {angles} |"
+        )
+    return lines
+
+
+def uncertainty_section(report: dict) -> list[str]:
+    with_sigma = [m for m in report["models"] if "calibration" in m]
+    if not with_sigma:
+        return []
+    lines = [
+        "",
+        "## Uncertainty",
+        "",
+        "Share of per-axis errors inside 1σ and 2σ (a calibrated Gaussian: 68.3 % and 95.4 %); "
+        "calibrated: σ times a temperature fitted on the validation split. Risk–coverage: the "
+        "RMSE (cm) of the most confident half, and of all.",
+        "",
+        "| model | σ | T | within 1σ | within 2σ | NLL | RMSE, 50 % kept | RMSE, all |",
+        "|---|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for model in with_sigma:
+        for name, c in model["calibration"].items():
+            curve = dict(zip(c["risk_coverage"]["fraction"], c["risk_coverage"]["rmse_m"],
+                             strict=True))  # fmt: skip
+            half = curve.get(0.5, float("nan"))
+            lines.append(
+                f"| {model['label']} | {name} | {c['temperature']:.2f} | "
+                f"{100 * c['coverage_1sigma']:.1f} % | {100 * c['coverage_2sigma']:.1f} % | "
+                f"{c['nll']:.3f} | {_cm(half)} | {_cm(curve[1.0])} |"
+            )
+    return lines
 
 
 def residual_plot_name(label: str) -> str:

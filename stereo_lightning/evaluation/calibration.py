@@ -1,0 +1,88 @@
+"""Is a predicted σ to be trusted? Calibration of per-axis Gaussian uncertainties (numpy only).
+
+For residuals r = predicted − true and predicted standard deviations σ (both (N, 3), metres):
+
+- **coverage** at k σ: the share of per-axis errors with |r| ≤ k·σ; a calibrated Gaussian
+  gives 0.683 at 1σ and 0.954 at 2σ.
+- **NLL**: mean per-axis Gaussian negative log-likelihood (nats; lower is better).
+- **reliability**: for nominal central intervals p = 0.1 … 0.9, the observed share inside
+  ±z_p·σ (z_p the normal quantile); a calibrated model lies on the diagonal.
+- **temperature**: one factor T on every σ fitted on a validation split; the NLL of T·σ is
+  least at T² = mean((r/σ)²), in closed form.
+- **risk–coverage**: samples ordered by their predicted uncertainty (the norm of σ), the RMSE
+  of the most confident fraction kept; ``flag`` says which samples exceed a threshold.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+NOMINAL = np.round(np.arange(0.1, 0.91, 0.1), 2)
+
+
+def _normal_quantile(p: np.ndarray) -> np.ndarray:
+    """z with P(|Z| ≤ z) = p for a standard normal Z (by bisection on erf: no scipy)."""
+    low, high = np.zeros_like(p, dtype=float), np.full_like(p, 10.0, dtype=float)
+    for _ in range(80):
+        middle = (low + high) / 2
+        inside = np.array([math.erf(m / math.sqrt(2)) for m in np.ravel(middle)]).reshape(
+            middle.shape
+        )
+        low, high = np.where(inside < p, middle, low), np.where(inside < p, high, middle)
+    return (low + high) / 2
+
+
+def coverage(residual, sigma, k: float) -> float:
+    return float(np.mean(np.abs(residual) <= k * sigma))
+
+
+def nll(residual, sigma) -> float:
+    sigma = np.asarray(sigma, dtype=float)
+    standardised = np.asarray(residual) / sigma
+    return float(np.mean(np.log(sigma) + 0.5 * standardised**2) + 0.5 * math.log(2 * math.pi))
+
+
+def fit_temperature(residual, sigma) -> float:
+    """The factor T that minimises the NLL of T·σ: sqrt(mean((r/σ)²))."""
+    return float(np.sqrt(np.mean((np.asarray(residual) / np.asarray(sigma)) ** 2)))
+
+
+def reliability(residual, sigma) -> dict[str, list[float]]:
+    z = _normal_quantile(NOMINAL)
+    observed = [coverage(residual, sigma, float(k)) for k in z]
+    return {"nominal": NOMINAL.tolist(), "observed": observed}
+
+
+def risk_coverage(residual, sigma, fractions=None) -> dict[str, list[float]]:
+    """RMSE (Euclidean, metres) of the samples kept when only the most confident fraction
+    (smallest ‖σ‖) is kept, per fraction."""
+    residual, sigma = np.asarray(residual, dtype=float), np.asarray(sigma, dtype=float)
+    fractions = np.asarray(fractions if fractions is not None else np.linspace(0.1, 1.0, 10))
+    order = np.argsort(np.linalg.norm(sigma, axis=1), kind="stable")
+    squared = np.sum(residual[order] ** 2, axis=1)
+    rmse = []
+    for fraction in fractions:
+        kept = max(1, round(float(fraction) * len(order)))
+        rmse.append(float(np.sqrt(np.mean(squared[:kept]))))
+    return {"fraction": [float(f) for f in fractions], "rmse_m": rmse}
+
+
+def flag(sigma, threshold_m: float) -> np.ndarray:
+    """Samples whose predicted uncertainty (‖σ‖, metres) exceeds the threshold."""
+    return np.linalg.norm(np.asarray(sigma, dtype=float), axis=1) > threshold_m
+
+
+def calibration_metrics(residual, sigma, temperature: float = 1.0) -> dict:
+    """Everything above for σ scaled by ``temperature``."""
+    scaled = np.asarray(sigma, dtype=float) * temperature
+    return {
+        "temperature": float(temperature),
+        "coverage_1sigma": coverage(residual, scaled, 1.0),
+        "coverage_2sigma": coverage(residual, scaled, 2.0),
+        "nll": nll(residual, scaled),
+        "sigma_median_m": float(np.median(scaled)),
+        "reliability": reliability(residual, scaled),
+        "risk_coverage": risk_coverage(residual, scaled),
+    }

@@ -1,0 +1,82 @@
+"""Uncertainty calibration and the attitude/uncertainty sections of the evaluation report."""
+
+import json
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from stereo_lightning.evaluation.calibration import (
+    calibration_metrics,
+    fit_temperature,
+    flag,
+    reliability,
+    risk_coverage,
+)
+from stereo_lightning.evaluation.cli import main
+from stereo_lightning.evaluation.predictions import predictions_table
+from stereo_lightning.studio.manifest import read_manifest
+
+from fake_dataset import write_fake_dataset
+
+
+def gaussian(n=40000, sigma=0.1, seed=0):
+    rng = np.random.default_rng(seed)
+    return rng.normal(0, sigma, (n, 3)), np.full((n, 3), sigma)
+
+
+def test_a_calibrated_gaussian_covers_68_and_95_percent_and_lies_on_the_diagonal():
+    residual, sigma = gaussian()
+    metrics = calibration_metrics(residual, sigma)
+    assert metrics["coverage_1sigma"] == pytest.approx(0.683, abs=0.006)
+    assert metrics["coverage_2sigma"] == pytest.approx(0.954, abs=0.004)
+    curve = reliability(residual, sigma)
+    np.testing.assert_allclose(curve["observed"], curve["nominal"], atol=0.01)
+
+
+def test_the_temperature_undoes_an_overconfident_sigma_and_lowers_the_nll():
+    residual, sigma = gaussian()
+    overconfident = sigma / 3
+    temperature = fit_temperature(residual, overconfident)
+    assert temperature == pytest.approx(3.0, rel=0.01)
+    before = calibration_metrics(residual, overconfident)
+    after = calibration_metrics(residual, overconfident, temperature)
+    assert before["coverage_1sigma"] < 0.3 and after["coverage_1sigma"] == pytest.approx(
+        0.683, abs=0.01
+    )
+    assert after["nll"] < before["nll"]
+
+
+def test_risk_coverage_keeps_the_confident_samples_first_and_flag_uses_the_norm():
+    residual = np.array([[0.1, 0, 0], [1.0, 0, 0], [0.2, 0, 0], [2.0, 0, 0]])
+    sigma = np.array([[0.1] * 3, [1.0] * 3, [0.2] * 3, [2.0] * 3])
+    curve = risk_coverage(residual, sigma, fractions=[0.5, 1.0])
+    assert curve["rmse_m"][0] == pytest.approx(np.sqrt((0.01 + 0.04) / 2))
+    assert curve["rmse_m"][1] == pytest.approx(np.sqrt((0.01 + 1 + 0.04 + 4) / 4))
+    assert flag(sigma, threshold_m=1.0).tolist() == [False, True, False, True]
+
+
+def test_the_report_has_attitude_against_zero_rotation_and_calibrated_sigma(tmp_path):
+    data = write_fake_dataset(tmp_path / "d", name="pose-eval", attitude_noise_deg=5.0)
+    rows = read_manifest(data).to_pylist()
+    true = np.array([[r["x"], r["y"], r["z"]] for r in rows])
+    attitude = np.array([[r["roll"], r["pitch"], r["yaw"]] for r in rows])
+    rng = np.random.default_rng(1)
+    residual = rng.normal(0, 0.3, true.shape)
+    extra = {f"{a}_pred": attitude[:, k] * 0.5 for k, a in enumerate(("roll", "pitch", "yaw"))}
+    extra |= {f"{a}_true": attitude[:, k] for k, a in enumerate(("roll", "pitch", "yaw"))}
+    extra |= {f"sigma_{a}_m": np.full(len(rows), 0.1) for a in "xyz"}  # 3× overconfident
+    path = tmp_path / "pose.parquet"
+    pq.write_table(predictions_table([r["sample_id"] for r in rows], true + residual, true,
+                                     [r["split"] for r in rows], extra=extra), path)  # fmt: skip
+    out = tmp_path / "report"
+    assert main(["--data", str(data), "--out", str(out), "--split", "test",
+                 "--predictions", str(path), "--labels", "pose"]) == 0  # fmt: skip
+    model = json.loads((out / "report.json").read_text())["models"][0]
+    assert model["attitude"]["rotation_rmse_deg"] < model["zero_rotation"]["rotation_rmse_deg"]
+    calibrated = model["calibration"]["calibrated"]
+    assert calibrated["temperature"] > 1.5  # fitted on the val rows
+    assert calibrated["coverage_2sigma"] > model["calibration"]["raw"]["coverage_2sigma"]
+    text = (out / "report.md").read_text()
+    assert "## Attitude (degrees)" in text and "predicting zero rotation" in text
+    assert "## Uncertainty" in text and "| pose | calibrated |" in text
