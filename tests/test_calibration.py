@@ -80,3 +80,30 @@ def test_the_report_has_attitude_against_zero_rotation_and_calibrated_sigma(tmp_
     text = (out / "report.md").read_text()
     assert "## Attitude (degrees)" in text and "predicting zero rotation" in text
     assert "## Uncertainty" in text and "| pose | calibrated |" in text
+
+
+def test_an_ensemble_averages_positions_and_rotations_and_its_sigma_is_the_spread(tmp_path):
+    from stereo_lightning.evaluation.ensemble import main as ensemble_main
+
+    ids, true = np.arange(4), np.zeros((4, 3))
+    paths = []
+    for k, offset in enumerate((-0.1, 0.0, 0.1)):
+        extra = {"roll_pred": np.full(4, 2.0 * (k - 1)), "pitch_pred": np.zeros(4),
+                 "yaw_pred": np.full(4, 10.0), "roll_true": np.zeros(4),
+                 "pitch_true": np.zeros(4), "yaw_true": np.zeros(4)}  # fmt: skip
+        path = tmp_path / f"m{k}.parquet"
+        pq.write_table(predictions_table(ids, true + offset, true, "test", extra=extra), path)
+        paths.append(path)
+    out = tmp_path / "ensemble.parquet"
+    assert ensemble_main(["--predictions", *map(str, paths), "--out", str(out)]) == 0
+    table = pq.read_table(out).to_pydict()
+    np.testing.assert_allclose(table["x_pred"], 0.0, atol=1e-12)
+    np.testing.assert_allclose(table["sigma_x_m"], 0.1)  # std of -0.1, 0, 0.1 with ddof 1
+    np.testing.assert_allclose(table["roll_pred"], 0.0, atol=1e-6)
+    np.testing.assert_allclose(table["yaw_pred"], 10.0, atol=1e-6)
+    # Members of other samples are refused in one line, and nothing is written.
+    pq.write_table(predictions_table(ids + 10, true, true, "test"), tmp_path / "other.parquet")
+    again = tmp_path / "again.parquet"
+    assert ensemble_main(["--predictions", str(paths[0]), str(tmp_path / "other.parquet"),
+                          "--out", str(again)]) == 2  # fmt: skip
+    assert not again.exists()
