@@ -171,3 +171,33 @@ def test_a_pose_checkpoint_is_refused_by_the_position_task(pose_run, capsys):
                   "--ckpt_path", str(pose_run["ckpt"])])  # fmt: skip
     assert exit_info.value.code == 2
     assert "tiny@3x36x64+attitude+sigma" in capsys.readouterr().err
+
+
+def test_the_pair_predictor_and_onnx_give_the_pose_models_outputs(pose_run, tmp_path):
+    import onnxruntime
+
+    from stereo_lightning.inference.export import export_and_check, with_inference_cnn
+    from stereo_lightning.inference.pair import PairPredictor
+    from stereo_lightning.models.registry import load_model
+    from stereo_lightning.preprocessing import network_input
+
+    model = load_model(pose_run["ckpt"])
+    assert isinstance(model, PoseCNN) and model.architecture.endswith("+attitude+sigma")
+    rng = np.random.default_rng(0)
+    left, right = (rng.integers(0, 255, (36, 64, 3), dtype=np.uint8) for _ in range(2))
+    image = torch.from_numpy(network_input(left, right, 36, 64))[None]
+    with torch.no_grad():
+        parts = model.split(model(image))
+    live = PairPredictor(model)(left, right)  # fp32 here (tests run at fp32)
+    np.testing.assert_allclose(live["position"], parts["position"][0], atol=1e-5)
+    np.testing.assert_allclose(live["attitude_deg"], matrix_to_euler(parts["rotation"])[0],
+                               atol=1e-4)  # fmt: skip
+    np.testing.assert_allclose(live["sigma_m"], model.sigma_metres(parts["log_sigma"])[0],
+                               rtol=1e-5)  # fmt: skip
+    assert export_and_check(with_inference_cnn(model), tmp_path / "pose.onnx") < 1e-4
+    session = onnxruntime.InferenceSession(str(tmp_path / "pose.onnx"))
+    assert [o.name for o in session.get_outputs()] == ["position", "rotation", "sigma_m"]
+    position, rotation, sigma = session.run(None, {"difference_images": image.numpy()})
+    np.testing.assert_allclose(position[0], live["position"], atol=1e-4)
+    np.testing.assert_allclose(sigma[0], live["sigma_m"], rtol=1e-4)
+    assert rotation.shape == (1, 3, 3)

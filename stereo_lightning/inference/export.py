@@ -9,7 +9,9 @@ batch dimension stays dynamic; the architecture tag is written to the model's me
         [--inference-form]
 
 ``--inference-form`` exports the CNN with its up-sampling folded into the next conv (see
-``fast_cnn``): the same function, fewer operations.
+``fast_cnn``): the same function, fewer operations. A pose network (``PoseCNN``) is exported
+with named outputs ``position`` (N, 3) metres, ``rotation`` (N, 3, 3) body → world and
+``sigma_m`` (N, 3) metres, those it has.
 """
 
 from __future__ import annotations
@@ -29,9 +31,33 @@ from stereo_lightning.console import program
 from stereo_lightning.inference.fast_cnn import inference_cnn
 from stereo_lightning.models.cnn_lstm import CNNLSTM
 from stereo_lightning.models.errors import ModelError
+from stereo_lightning.models.pose import PoseCNN
 
 DEFAULT_OPSET = 17
 INPUT_NAME, OUTPUT_NAME = "difference_images", "position"
+POSE_OUTPUTS = ("position", "rotation", "sigma_m")  # what a PoseCNN's graph gives, in order
+
+
+class PoseOutputs(nn.Module):
+    """A PoseCNN as a caller wants it: ``position`` (N, 3) metres, ``rotation`` (N, 3, 3)
+    body → world, ``sigma_m`` (N, 3) metres (those the network has), as named outputs."""
+
+    def __init__(self, pose: PoseCNN):
+        super().__init__()
+        self.pose = pose
+        self.input_size = pose.input_size
+        self.architecture = pose.architecture
+        self.names = [n for n, has in zip(POSE_OUTPUTS, (True, pose.attitude, pose.uncertainty),
+                                          strict=True) if has]  # fmt: skip
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        parts = self.pose.split(self.pose(x))
+        outputs = [parts["position"]]
+        if "rotation" in parts:
+            outputs.append(parts["rotation"])
+        if "log_sigma" in parts:
+            outputs.append(self.pose.sigma_metres(parts["log_sigma"]))
+        return tuple(outputs)
 
 
 class ExportError(ModelError):
@@ -60,7 +86,10 @@ def export_onnx(
         raise ExportError(f"{path} exists; pass overwrite=True (--overwrite) to replace it")
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(path.name + ".partial")
+    if isinstance(model, PoseCNN):
+        model = PoseOutputs(model)
     model = model.eval()
+    outputs = model.names if isinstance(model, PoseOutputs) else [OUTPUT_NAME]
     with torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the legacy exporter's deprecation notice
         torch.onnx.export(
@@ -70,8 +99,8 @@ def export_onnx(
             dynamo=False,
             opset_version=opset,
             input_names=[INPUT_NAME],
-            output_names=[OUTPUT_NAME],
-            dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}},
+            output_names=outputs,
+            dynamic_axes={INPUT_NAME: {0: "batch"}, **{name: {0: "batch"} for name in outputs}},
         )
     graph = onnx.load(str(partial))
     onnx.checker.check_model(graph)
@@ -92,15 +121,21 @@ def onnx_architecture(path: str | os.PathLike) -> str | None:
 def max_difference_to_torch(
     model: nn.Module, path: str | os.PathLike, batch: int = 2, seed: int = 1
 ) -> float:
-    """Largest |ONNX − PyTorch| over one random batch, in the output's units (metres)."""
+    """Largest |ONNX − PyTorch| over one random batch and every output, in the outputs'
+    units (metres; a PoseCNN's rotation matrix is unitless)."""
     import onnxruntime
 
+    if isinstance(model, PoseCNN):
+        model = PoseOutputs(model)
     session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     x = example_input(model, batch, seed)
-    (onnx_out,) = session.run(None, {INPUT_NAME: x.numpy()})
+    onnx_outputs = session.run(None, {INPUT_NAME: x.numpy()})
     with torch.no_grad():
-        torch_out = model.eval()(x).numpy()
-    return float(np.max(np.abs(onnx_out - torch_out)))
+        torch_outputs = model.eval()(x)
+    if isinstance(torch_outputs, torch.Tensor):
+        torch_outputs = (torch_outputs,)
+    pairs = zip(onnx_outputs, torch_outputs, strict=True)
+    return max(float(np.max(np.abs(o - t.numpy()))) for o, t in pairs)
 
 
 def export_and_check(
@@ -119,8 +154,8 @@ def export_and_check(
 
 
 def with_inference_cnn(model: nn.Module) -> nn.Module:
-    """``model`` (a CNN or a CNN-LSTM) with its CNN in the folded inference form."""
-    if isinstance(model, CNNLSTM):
+    """``model`` (a CNN, a PoseCNN or a CNN-LSTM) with its CNN in the folded inference form."""
+    if isinstance(model, CNNLSTM | PoseCNN):
         model = copy.copy(model)  # shares the head; only the CNN is replaced
         model._modules = dict(model._modules)
         model.cnn = inference_cnn(model.cnn)

@@ -23,6 +23,7 @@ from stereo_lightning.hardware import default_precision
 from stereo_lightning.inference.fast_cnn import inference_cnn
 from stereo_lightning.models.cnn import StereoCNN
 from stereo_lightning.models.errors import InputSizeMismatch
+from stereo_lightning.models.pose import PoseCNN
 
 
 def as_image_tensor(image: np.ndarray | torch.Tensor, input_size: tuple[int, ...]) -> torch.Tensor:
@@ -47,6 +48,11 @@ class TorchCNNRunner:
         fold_upsampling: bool = True,
         precision: str | None = None,
     ):
+        # A PoseCNN: its CNN runs as any CNN here, its heads beside it on the last hidden layer.
+        self.pose = None
+        if isinstance(cnn, PoseCNN):
+            self.pose = copy.deepcopy(cnn).eval()
+            cnn = cnn.cnn
         self.precision = precision or default_precision()
         if self.precision not in PRECISIONS:
             raise ValueError(
@@ -64,10 +70,13 @@ class TorchCNNRunner:
     def __call__(self, image: np.ndarray | torch.Tensor) -> torch.Tensor:
         batch = as_image_tensor(image, self.input_size).contiguous(memory_format=self.memory_format)
         with torch.inference_mode():
-            if self.dtype == torch.float32:
+            if self.dtype == torch.float32 and self.pose is None:
                 return self.cnn(batch)[0]
-            hidden = self.cnn.regressor[:-1](self.cnn.features(batch.to(self.dtype)))
-            return self.cnn.output_scaling(self.cnn.regressor[-1](hidden.float()))[0]
+            hidden = self.cnn.regressor[:-1](self.cnn.features(batch.to(self.dtype))).float()
+            position = self.cnn.output_scaling(self.cnn.regressor[-1](hidden))
+            if self.pose is None:
+                return position[0]
+            return torch.cat([position, *self.pose.head_outputs(hidden)], dim=1)[0]
 
 
 class OnnxCNNRunner:

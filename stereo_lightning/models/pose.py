@@ -44,11 +44,12 @@ class PoseCNN(nn.Module):
         hidden = cnn.regressor[-1].in_features
         self.attitude_head = nn.Linear(hidden, 6) if attitude else None
         self.log_sigma_head = nn.Linear(hidden, 3) if uncertainty else None
-        if attitude:  # start at the identity attitude: columns (1, 0, 0) and (0, 1, 0)
+        on_meta = cnn.regressor[-1].weight.is_meta  # a shell for weights about to be loaded
+        if attitude and not on_meta:  # start at the identity: columns (1, 0, 0), (0, 1, 0)
             nn.init.zeros_(self.attitude_head.weight)
             with torch.no_grad():
                 self.attitude_head.bias.copy_(torch.tensor([1.0, 0, 0, 0, 1.0, 0]))
-        if uncertainty:  # start at σ = the target spread
+        if uncertainty and not on_meta:  # start at σ = the target spread
             nn.init.zeros_(self.log_sigma_head.weight)
             nn.init.zeros_(self.log_sigma_head.bias)
         attach_architecture_tag(self, self.architecture)
@@ -65,12 +66,21 @@ class PoseCNN(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         self.cnn.check_input(x)
         hidden = self.cnn.regressor[:-1](self.cnn.features(x))
-        outputs = [self.cnn.output_scaling(self.cnn.regressor[-1](hidden))]
+        position = self.cnn.output_scaling(self.cnn.regressor[-1](hidden))
+        return torch.cat([position, *self.head_outputs(hidden)], dim=1)
+
+    def head_outputs(self, hidden: torch.Tensor) -> list[torch.Tensor]:
+        """The heads' columns from the CNN's last hidden layer (what the live predictors run
+        beside their own form of the CNN)."""
+        outputs = []
         if self.attitude_head is not None:
             outputs.append(self.attitude_head(hidden))
         if self.log_sigma_head is not None:
             outputs.append(self.log_sigma_head(hidden).clamp(*LOG_SIGMA_RANGE))
-        return torch.cat(outputs, dim=1)
+        return outputs
+
+    def sigma_metres(self, log_sigma: torch.Tensor) -> torch.Tensor:
+        return torch.exp(log_sigma.float()) * self.cnn.output_scaling.std.float()
 
     def split(self, output: torch.Tensor) -> dict[str, torch.Tensor]:
         """The forward pass's columns by meaning: position (metres), rotation (N, 3, 3),
@@ -91,8 +101,14 @@ def six_d_to_matrix(six: torch.Tensor) -> torch.Tensor:
     a, b = six[:, :3].float(), six[:, 3:].float()
     first = F.normalize(a, dim=1)
     second = F.normalize(b - (first * b).sum(1, keepdim=True) * first, dim=1)
-    third = torch.cross(first, second, dim=1)
-    return torch.stack([first, second, third], dim=2)
+    return torch.stack([first, second, cross(first, second)], dim=2)
+
+
+def cross(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """(N, 3) × (N, 3), written out: ONNX's legacy exporter has no cross product."""
+    a0, a1, a2 = a.unbind(1)
+    b0, b1, b2 = b.unbind(1)
+    return torch.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], dim=1)
 
 
 def euler_to_matrix(angles_deg: torch.Tensor) -> torch.Tensor:

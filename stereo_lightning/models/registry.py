@@ -215,8 +215,17 @@ _CNN_TAG = re.compile(r"(?P<name>[a-z_]+)@(?P<c>\d+)x(?P<h>\d+)x(?P<w>\d+)$")
 _CNN_LSTM_TAG = re.compile(r"cnn_lstm\[(?P<cnn>[^,\]]+),h(?P<hidden>\d+),t(?P<steps>\d+)\]$")
 
 
+POSE_HEADS = ("+attitude", "+sigma")  # PoseCNN's tag suffixes (stereo_lightning.models.pose)
+
+
 def build_from_architecture(tag: str, negative_slope: float = KERAS_LEAKY_SLOPE) -> nn.Module:
     """An untrained network of the architecture a tag names (the inverse of ``.architecture``)."""
+    if tag.endswith(POSE_HEADS):
+        from stereo_lightning.models.pose import PoseCNN
+
+        base = tag.removesuffix("+sigma").removesuffix("+attitude")
+        attitude, sigma = f"{base}+attitude" in tag, tag.endswith("+sigma")
+        return PoseCNN(build_from_architecture(base, negative_slope), attitude, sigma)
     if match := _CNN_LSTM_TAG.match(tag):
         cnn = build_from_architecture(match["cnn"], negative_slope)
         return CNNLSTM(cnn, int(match["hidden"]), int(match["steps"]))

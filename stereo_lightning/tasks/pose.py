@@ -120,7 +120,7 @@ class PoseRegressionTask(PositionRegressionTask):
         self._pose_outputs.setdefault(stage, []).append(entry)
 
     def sigma_metres(self, log_sigma: torch.Tensor) -> torch.Tensor:
-        return torch.exp(log_sigma.float()) * self.target_scaling.std.float()
+        return self.model.sigma_metres(log_sigma)
 
     def on_train_epoch_start(self) -> None:
         self._pose_outputs["train"] = []
