@@ -207,6 +207,31 @@ def test_procedural_receiver_covers_the_projection_of_its_own_vertices(tmp_path)
         assert np.abs(found - expected).max() < 1.5, (side, found, expected)
 
 
+def test_the_attitude_convention_is_what_the_pixels_show(tmp_path):
+    # docs/data-format.md: R = Rz(yaw) Ry(pitch) Rx(roll), body → world. A large attitude,
+    # rendered, covers the projection of the vertices turned by that matrix, and not by the
+    # same angles composed the other way round (which a mixed-up convention would give).
+    position, rotation = np.array([18.0, 0.5, 0.0]), (20.0, -15.0, 35.0)
+    job = {"position": list(position), "rotation_deg": list(rotation)}
+    job |= {"left": "l.png", "right": "r.png", "left_mask": "lm.png", "right_mask": "rm.png"}
+    rig = StereoRig(128, 72, 90.0, 2.0)
+    render(tmp_path, config("receiver", size=(128, 72)), [job])
+    vertices = np.concatenate([part.mesh()[0] for part in aircraft.RECEIVER_PARTS])
+    about_one_axis = ((rotation[0], 0, 0), (0, rotation[1], 0), (0, 0, rotation[2]))
+    roll, pitch, yaw = (aircraft.rotation_matrix(angles) for angles in about_one_axis)
+    conventions = {"contract": yaw @ pitch @ roll, "reversed": roll @ pitch @ yaw}
+    np.testing.assert_allclose(conventions["contract"], aircraft.rotation_matrix(rotation))
+    mask = np.asarray(Image.open(tmp_path / "lm.png")) == 255
+    rows, cols = np.nonzero(mask)
+    found = np.array([cols.min(), cols.max() + 1, rows.min(), rows.max() + 1], dtype=float)
+    miss = {}
+    for name, matrix in conventions.items():
+        pixels, _ = rig.project(vertices @ matrix.T + position, "left")
+        expected = [pixels[:, 0].min(), pixels[:, 0].max(), pixels[:, 1].min(), pixels[:, 1].max()]
+        miss[name] = np.abs(found - np.array(expected)).max()
+    assert miss["contract"] < 1.5 and miss["reversed"] > 3.0, miss
+
+
 def test_ground_texture_is_visible_below_the_horizon(tmp_path):
     texture = tmp_path / "aerial.png"
     write_png(texture, aerial_image(3, size_px=256, metres_per_pixel=40.0))
