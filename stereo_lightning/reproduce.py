@@ -46,6 +46,7 @@ class Scale:
     patience_epochs: int = 20
     learning_curve_fractions: tuple[float, ...] = (1 / 16, 1 / 4)
     rnn_extra: tuple[str, ...] = ()
+    pose_train_config: str | None = None  # the 6-DoF row: position, attitude and σ
 
 
 SCALES = {
@@ -59,6 +60,7 @@ SCALES = {
         "rnn-12-20-medium",
         "yolo-cnn-12-20-bg-rot-boom-medium",
         "transfer-train-rnn-12-20-medium",
+        pose_train_config="pose-yolo-cnn-12-20-bg-rot-boom-medium",
         cnn_max_epochs=40,
         rnn_max_epochs=12,
         patience_epochs=10,
@@ -69,6 +71,7 @@ SCALES = {
         "rnn-12-20-small",
         "yolo-cnn-12-20-bg-rot-boom-small",
         "transfer-train-rnn-12-20-small",
+        pose_train_config="pose-yolo-cnn-12-20-bg-rot-boom-small",
         pairs_count=96,
         sequences_count=40,
         cnn_max_epochs=2,
@@ -193,11 +196,18 @@ def predict(s: Settings, name: str, run_dir: Path, extra=()) -> Path:
 
 def classical(s: Settings, data: Path, name: str, last_frames: bool = False) -> Path:
     predictions = s.out / "predictions" / f"{name}.parquet"
-    if not predictions.exists():
+    if not predictions.exists() or not has_attitude(predictions):  # older files lack ICP's
         args = [PY, "-m", "stereo_lightning.classical", "--data", str(data), "--split", "test"]
-        args += ["--out", str(predictions)] + (["--last-frames"] if last_frames else [])
+        args += ["--out", str(predictions), "--overwrite"]
+        args += ["--last-frames"] if last_frames else []
         step(s, f"SGBM + ICP on {data.name}", args, f"classical-{name}")
     return predictions
+
+
+def has_attitude(predictions: Path) -> bool:
+    import pyarrow.parquet as pq
+
+    return "roll_pred" in pq.read_schema(predictions).names
 
 
 def evaluate(s: Settings, data: Path, entries: list[tuple[str, Path]]) -> dict:
@@ -322,6 +332,7 @@ def verdict(ours: float, baseline: float, ours_label: str, baseline_label: str) 
 # (stereo_lightning.data.datamodules.mirror_left_right), which doubles what the train split
 # shows the network and keeps every label exact. The CNN-LSTM starts from the one with the
 # lower validation RMSE; the test split only reports.
+POSE_LABEL = "YOLO-inspired CNN + attitude + σ (beyond the thesis)"
 RECIPES = {
     "thesis": ("YOLO-inspired CNN, thesis recipe", ()),
     "mirror": ("YOLO-inspired CNN, + mirroring", ("--data.init_args.mirror", "true")),
@@ -340,6 +351,14 @@ def reproduce(s: Settings) -> dict:
         cnn_predictions[recipe] = predict(s, name, cnn_runs[recipe])
     chosen = min(cnn_runs, key=lambda r: run_summary(cnn_runs[r])["best_val_rmse_m"])
     cnn_run = cnn_runs[chosen]
+
+    # Beyond the thesis, the 6-DoF row: the same CNN with attitude and σ heads, predicted on
+    # every split so that the evaluation fits σ's temperature on the validation split.
+    pose = []
+    if sc.pose_train_config:
+        pose_run = fit(s, "yolo-pose", sc.pose_train_config, pairs, sc.cnn_max_epochs)
+        every_split = ["--data.init_args.predict_split", "all"]
+        pose = [(POSE_LABEL, predict(s, "yolo-pose", pose_run, every_split))]
 
     # "CNN on the last frame": the CNN the CNN-LSTM starts from, on the same sequences.
     last_frame = predict(
@@ -378,6 +397,7 @@ def reproduce(s: Settings) -> dict:
             *[(RECIPES[r][0], cnn_predictions[r]) for r in RECIPES],
             ("SGBM + ICP", sgbm_pairs),
             *[(curve_label(f), curve_predictions[f]) for f in sc.learning_curve_fractions],
+            *pose,
         ],
     )
     sequence_report = evaluate(
@@ -492,6 +512,8 @@ def write_report(
     sequence_verdict = verdict(
         lstm["rmse_m"], last["rmse_m"], "The Transfer-train CNN-LSTM", "the CNN on the last frame"
     )
+    pose = pose_summary(pair_report)
+    pose_text = pose_section(pose) if pose else ""
     total_minutes = sum(s.timings.values()) / 60
     step_times = ", ".join(f"{k} {v / 60:.1f} min" for k, v in s.timings.items()) or "none"
     text = f"""# make reproduce — SCALE={s.scale_name}{"" if s.seed is None else f", SEED={s.seed}"}
@@ -514,7 +536,7 @@ the CNN-LSTM and the learning curve use it. The thesis recipe alone:
 {cm(recipes["thesis"]["rmse_m"])} cm against SGBM + ICP's {cm(sgbm["rmse_m"])} cm.
 
 {flag_text}
-
+{pose_text}
 ## Sequences: the CNN-LSTM against its own CNN
 
 {sequence_table}
@@ -559,6 +581,7 @@ Step times (summed over every invocation that ran them; {total_minutes:.0f} min 
             "sgbm_icp_last_frame": sgbm_last,
         },
         "learning_curve": {"points": points, **curve},
+        "pose": pose,
         "runs": {
             "yolo_by_recipe": recipe_runs,
             "learning_curve": {str(k): v for k, v in runs.items()},
@@ -570,6 +593,67 @@ Step times (summed over every invocation that ran them; {total_minutes:.0f} min 
     }
     (s.out / "report.json").write_text(json.dumps(result, indent=2) + "\n")
     return result
+
+
+def model_entry(report: dict, label: str) -> dict | None:
+    return next((m for m in report["models"] if m["label"] == label), None)
+
+
+def pose_summary(pair_report: dict) -> dict | None:
+    """The 6-DoF row's attitude and calibration beside SGBM + ICP's attitude."""
+    pose = model_entry(pair_report, POSE_LABEL)
+    if pose is None or "attitude" not in pose:
+        return None
+    sgbm = model_entry(pair_report, "SGBM + ICP") or {}
+    calibration = pose.get("calibration", {})
+    return {
+        "position": pose["overall"],
+        "attitude": pose["attitude"],
+        "zero_rotation": pose["zero_rotation"],
+        "icp_attitude": sgbm.get("attitude"),
+        "calibration_raw": calibration.get("raw"),
+        "calibration": calibration.get("calibrated") or calibration.get("raw"),
+    }
+
+
+def pose_section(pose: dict) -> str:
+    a, zero, icp = pose["attitude"], pose["zero_rotation"], pose["icp_attitude"]
+
+    def row(label, m):
+        angles = " / ".join(f"{m[f'{n}_rmse_deg']:.2f}" for n in ("roll", "pitch", "yaw"))
+        return (
+            f"| {label} | {m['rotation_rmse_deg']:.2f} | {m['rotation_median_deg']:.2f} | "
+            f"{m['rotation_p95_deg']:.2f} | {angles} |"
+        )
+
+    rows = [row("CNN + attitude head", a), row("predicting zero rotation", zero)]
+    if icp:
+        rows.append(row("SGBM + ICP (its fit's rotation)", icp))
+    lines = [
+        "",
+        "## Beyond the thesis: attitude and uncertainty (6-DoF row)",
+        "",
+        "The same YOLO-inspired CNN with a 6-D rotation head and a per-axis σ head on its last "
+        f"hidden layer; its position RMSE is {cm(pose['position']['rmse_m'])} cm (table above).",
+        "",
+        "| attitude (test) | geodesic RMSE ° | median ° | p95 ° | roll / pitch / yaw RMSE ° |",
+        "|---|---|---|---|---|",
+        *rows,
+    ]
+    raw, calibrated = pose["calibration_raw"], pose["calibration"]
+    if raw:
+        lines += [
+            "",
+            "| σ (test) | temperature | within 1σ | within 2σ | NLL |",
+            "|---|---|---|---|---|",
+        ]
+        for label, c in (("as predicted", raw), ("calibrated on validation", calibrated)):
+            lines.append(
+                f"| {label} | {c['temperature']:.2f} | {100 * c['coverage_1sigma']:.1f} % | "
+                f"{100 * c['coverage_2sigma']:.1f} % | {c['nll']:.3f} |"
+            )
+        lines.append("\nA calibrated Gaussian σ covers 68.3 % at 1σ and 95.4 % at 2σ.")
+    return "\n".join(lines) + "\n"
 
 
 def split_size(data: Path, split: str) -> int:
@@ -608,6 +692,26 @@ def benchmark_records(result: dict) -> list[dict]:
             for recipe, row in result["pairs"].get("yolo_by_recipe", {}).items()
         ],
     ]
+    pose = result.get("pose")
+    if pose:
+        values += [
+            ("reproduce_pose_rotation_error_deg", pose["attitude"]["rotation_rmse_deg"], "deg"),
+            (
+                "reproduce_pose_zero_rotation_error_deg",
+                pose["zero_rotation"]["rotation_rmse_deg"],
+                "deg",
+            ),
+            (
+                "reproduce_icp_rotation_error_deg",
+                (pose["icp_attitude"] or {}).get("rotation_rmse_deg"),
+                "deg",
+            ),
+        ]
+        if pose["calibration"]:
+            values += [
+                ("reproduce_pose_coverage_1sigma", pose["calibration"]["coverage_1sigma"], "1"),
+                ("reproduce_pose_coverage_2sigma", pose["calibration"]["coverage_2sigma"], "1"),
+            ]
     return [
         record(name, value, unit, command, precision=precision)
         for name, value, unit in values

@@ -65,6 +65,35 @@ def test_benchmark_records_carry_the_issue_names_machine_and_precision():
     assert records["reproduce_cnn_lstm_test_rmse_m"]["value"] == 0.3
 
 
+def test_the_pose_row_gives_the_issue_records_and_its_section():
+    rotation = {f"{n}_rmse_deg": 1.0 for n in ("roll", "pitch", "yaw")}
+    rotation |= {"rotation_rmse_deg": 2.0, "rotation_median_deg": 1.5, "rotation_p95_deg": 4.0}
+    zero = {**rotation, "rotation_rmse_deg": 5.0}
+    calibration = {"temperature": 1.4, "coverage_1sigma": 0.69, "coverage_2sigma": 0.95,
+                   "nll": -0.2}  # fmt: skip
+    report = {"models": [
+        {"label": reproduce.POSE_LABEL, "overall": overall(0.6), "attitude": rotation,
+         "zero_rotation": zero, "calibration": {"raw": {**calibration, "temperature": 1.0},
+                                                "calibrated": calibration}},
+        {"label": "SGBM + ICP", "overall": overall(0.9), "attitude": {**rotation,
+                                                                      "rotation_rmse_deg": 3.0}},
+    ]}  # fmt: skip
+    pose = reproduce.pose_summary(report)
+    result = {
+        "scale": "medium", "precision": "bf16-mixed", "pose": pose,
+        "pairs": {"yolo": overall(0.5), "sgbm_icp": overall(0.6)},
+        "sequences": {"cnn_lstm": overall(0.3), "cnn_last_frame": overall(0.4)},
+        "learning_curve": {"exponent": -0.4},
+    }  # fmt: skip
+    records = {r["name"]: r["value"] for r in reproduce.benchmark_records(result)}
+    assert records["reproduce_pose_rotation_error_deg"] == 2.0
+    assert records["reproduce_pose_zero_rotation_error_deg"] == 5.0
+    assert records["reproduce_icp_rotation_error_deg"] == 3.0
+    assert records["reproduce_pose_coverage_1sigma"] == 0.69  # after calibration
+    text = reproduce.pose_section(pose)
+    assert "predicting zero rotation | 5.00" in text and "calibrated on validation | 1.40" in text
+
+
 def test_the_learning_curve_plot_is_written(tmp_path):
     points = [(200, 2.0), (800, 1.2), (3200, 0.8)]
     fit = reproduce.fit_learning_curve(points, 0.0836)

@@ -1,0 +1,31 @@
+# Beyond the thesis: position, attitude and a per-axis σ from the YOLO-inspired CNN, on the
+# rotation-noise set of `make reproduce` (cnn-12-20-bg-rot-boom-medium, ±5° per angle). The
+# CNN is the thesis's, unchanged; a 6-D rotation head and a log-σ head read its last hidden
+# layer (stereo_lightning/models/pose.py). Mirroring, as the reproduction's better recipe
+# (it maps the attitude too: roll → −roll, yaw → −yaw).
+# python -m stereo_lightning fit --config configs/train/pose-yolo-cnn-12-20-bg-rot-boom-medium.yaml
+model:
+  class_path: stereo_lightning.tasks.PoseRegressionTask
+  init_args:
+    arch: yolo
+    input_size: [320, 180]  # (W, H); fixed by the architecture
+    lr: 0.001
+    attitude: true
+    uncertainty: true
+    attitude_weight: 1.0
+data:
+  class_path: stereo_lightning.data.datamodules.StereoPairDataModule
+  init_args:
+    root: datasets/cnn-12-20-bg-rot-boom-medium
+    dataset_name: cnn-12-20-bg-rot-boom-medium
+    size: [320, 180]  # (W, H); must equal model.init_args.input_size
+    batch_size: 32
+    num_workers: 0
+    mirror: true
+trainer:
+  max_epochs: 40
+  logger:
+    class_path: lightning.pytorch.loggers.TensorBoardLogger
+    init_args: {save_dir: runs, name: pose-yolo-cnn-12-20-bg-rot-boom-medium}
+early_stopping:
+  patience_epochs: 10
