@@ -29,7 +29,9 @@ the time other processes held the cores. ``OMP_WAIT_POLICY`` defaults to ``PASSI
   ``int8_onnxruntime_cnn`` (8-bit recurrent weights), ``bf16`` (bfloat16 products in torch),
   ``fp32_overlap_frame_total`` and ``int8_bf16_cnn_overlap_frame_total`` (frames back to
   back, each frame's products on a worker thread beside the next CNN pass) and
-  ``window_fp32`` (the plain ring-of-4 predictor that re-runs the head every frame).
+  ``window_fp32`` (the plain ring-of-4 predictor that re-runs the head every frame), and
+  ``int8_bf16_cnn_pose`` (the default with attitude and σ outputs; headline
+  ``latency_cnn_lstm_stream_pose_cost_ratio`` is its frame time over the plain default's).
 """
 
 from __future__ import annotations
@@ -59,6 +61,7 @@ from stereo_lightning.inference.fast_cnn import inference_cnn
 from stereo_lightning.inference.runtime import OnnxCNNRunner, TorchCNNRunner
 from stereo_lightning.inference.streaming import StreamingCNNLSTM
 from stereo_lightning.models import CNNLSTM, build_cnn
+from stereo_lightning.models.pose import PoseCNN
 
 THESIS_CNNS = ("small", "medium", "large", "yolo", "yolo_strided")
 
@@ -176,10 +179,14 @@ def bench_machine(thread_counts: list[int]) -> list[dict]:
     return records
 
 
-def random_cnn_lstm(cnn_name: str) -> CNNLSTM:
-    """A full-size CNN-LSTM with random weights, without the ~20 s orthogonal init."""
+def random_cnn_lstm(cnn_name: str, pose: bool = False) -> CNNLSTM:
+    """A full-size CNN-LSTM with random weights, without the ~20 s orthogonal init; ``pose``
+    gives it the attitude head (on its CNN) and σ (on its LSTM states)."""
     with torch.device("meta"):
-        model = CNNLSTM(build_cnn(cnn_name))
+        cnn = build_cnn(cnn_name)
+        if pose:
+            cnn = PoseCNN(cnn, attitude=True, uncertainty=True)
+        model = CNNLSTM(cnn, uncertainty=pose)
     model = model.to_empty(device="cpu")
     generator = torch.Generator().manual_seed(0)
     with torch.no_grad():
@@ -205,6 +212,7 @@ def stream_timings(stream: StreamingCNNLSTM, image, iterations: int) -> dict[str
 
 def bench_stream(iterations: int, thread_counts: list[int]) -> list[dict]:
     model = random_cnn_lstm("yolo")
+    pose_model = random_cnn_lstm("yolo", pose=True)
     image = random_image(model.cnn)
     torch_cnn = TorchCNNRunner(model.cnn, precision="fp32")
     folder = tempfile.TemporaryDirectory()
@@ -227,6 +235,10 @@ def bench_stream(iterations: int, thread_counts: list[int]) -> list[dict]:
             # bf16 everywhere: the recurrent products and the CNN's weights
             "bf16_bf16_cnn": StreamingCNNLSTM(model, precision="bf16", cnn_precision="bf16"),
             "int8_bf16_cnn": StreamingCNNLSTM(model, precision="int8", cnn_precision="bf16"),
+            # The default with the pose outputs (attitude and σ): what the new outputs cost.
+            "int8_bf16_cnn_pose": StreamingCNNLSTM(
+                pose_model, precision="int8", cnn_precision="bf16"
+            ),
         }
         for label, stream in setups.items():
             for part, elapsed in stream_timings(stream, image, iterations).items():
@@ -272,6 +284,13 @@ def headline_records(records: list[dict], names: list[str], skip_stream: bool) -
         headline.append(
             record("latency_cnn_lstm_stream_frame_ms", stream, "ms", precision=stream_precision)
         )
+        pose = best(r"cnn_lstm_yolo_stream_int8_bf16_cnn_pose_frame_total_t\d+_median_ms")
+        plain = best(r"cnn_lstm_yolo_stream_int8_bf16_cnn_frame_total_t\d+_median_ms")
+        if pose is not None and plain:
+            headline.append(record("latency_cnn_lstm_stream_pose_frame_ms", pose, "ms",
+                                   precision="int8 products, bf16 CNN"))  # fmt: skip
+            headline.append(record("latency_cnn_lstm_stream_pose_cost_ratio", pose / plain, "1",
+                                   precision="int8 products, bf16 CNN"))  # fmt: skip
     return headline
 
 

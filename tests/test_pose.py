@@ -201,3 +201,72 @@ def test_the_pair_predictor_and_onnx_give_the_pose_models_outputs(pose_run, tmp_
     np.testing.assert_allclose(position[0], live["position"], atol=1e-4)
     np.testing.assert_allclose(sigma[0], live["sigma_m"], rtol=1e-4)
     assert rotation.shape == (1, 3, 3)
+
+
+@pytest.fixture(scope="module")
+def pose_sequence_run(pose_run, tmp_path_factory):
+    """A CNN-LSTM transferred from the pose CNN, with σ on its LSTM states."""
+    base = tmp_path_factory.mktemp("pose-seq")
+    data = write_fake_dataset(
+        base / "seqs",
+        name="seqs",
+        kind="sequence",
+        size=SMALL,
+        splits={"train": 4, "val": 2, "test": 2},
+        attitude_noise_deg=5.0,
+    )
+    config = base / "seq.yaml"
+    config.write_text(yaml.safe_dump({
+        "model": {"class_path": "stereo_lightning.tasks.PoseSequenceRegressionTask",
+                  "init_args": {"cnn_arch": "tiny", "variant": "transfer-train",
+                                "cnn_checkpoint": str(pose_run["ckpt"]), "hidden": 16,
+                                "input_size": list(SMALL), "uncertainty": True}},
+        "data": {"class_path": "stereo_lightning.data.datamodules.StereoSequenceDataModule",
+                 "init_args": {"root": str(data), "size": list(SMALL), "batch_size": 2}},
+        "trainer": {"max_epochs": 1, "enable_progress_bar": False, "log_every_n_steps": 1},
+    }))  # fmt: skip
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(base)
+        patch.setattr("sys.argv", ["stereo_lightning"])
+        cli = main(["fit", "--config", str(config)])
+    return {"base": base, "data": data, "cli": cli,
+            "ckpt": next((base / cli.trainer.log_dir).glob("checkpoints/best_*.ckpt"))}  # fmt: skip
+
+
+def test_a_pose_cnn_lstm_logs_attitude_and_sigma_and_streams_them_like_the_batch_model(
+    pose_sequence_run, tmp_path
+):
+    from stereo_lightning.inference.export import export_and_check
+    from stereo_lightning.inference.streaming import StreamingCNNLSTM
+    from stereo_lightning.models.cnn_lstm import CNNLSTM
+    from stereo_lightning.models.registry import load_model
+
+    logged = pose_sequence_run["cli"].trainer.callback_metrics
+    assert "val_rotation_rmse_deg" in logged and "val_coverage_1sigma" in logged
+    model = load_model(pose_sequence_run["ckpt"])
+    assert isinstance(model, CNNLSTM) and model.attitude and model.uncertainty
+    assert model.architecture.endswith("+sigma")
+    frames = torch.rand(1, 4, 3, 36, 64)
+    with torch.no_grad():
+        parts = model.split(model(frames))
+    stream = StreamingCNNLSTM(model, precision="fp32", cnn_precision="fp32")
+    for frame in frames[0, :-1]:
+        assert stream.push(frame) is None
+    answer = stream.push(frames[0, -1])
+    np.testing.assert_allclose(answer["position"], parts["position"][0], atol=1e-5)
+    np.testing.assert_allclose(answer["attitude_deg"], matrix_to_euler(parts["rotation"])[0],
+                               atol=1e-3)  # fmt: skip
+    np.testing.assert_allclose(answer["sigma_m"], model.sigma_metres(parts["log_sigma"])[0],
+                               rtol=1e-4)  # fmt: skip
+    assert export_and_check(model, tmp_path / "seq.onnx") < 1e-4
+
+
+def test_streamed_pose_predictions_carry_attitude_and_sigma_columns(pose_sequence_run, tmp_path):
+    from stereo_lightning.inference.stream_predict import main as stream_main
+
+    out = tmp_path / "stream.parquet"
+    assert stream_main([str(pose_sequence_run["ckpt"]), "--data", str(pose_sequence_run["data"]),
+                        "--out", str(out), "--precision", "fp32"]) == 0  # fmt: skip
+    table = pq.read_table(out).to_pydict()
+    for column in ("roll_pred", "yaw_true", "sigma_x_m", "sigma_z_m"):
+        assert len(table[column]) == 2, column

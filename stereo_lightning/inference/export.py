@@ -38,11 +38,19 @@ INPUT_NAME, OUTPUT_NAME = "difference_images", "position"
 POSE_OUTPUTS = ("position", "rotation", "sigma_m")  # what a PoseCNN's graph gives, in order
 
 
-class PoseOutputs(nn.Module):
-    """A PoseCNN as a caller wants it: ``position`` (N, 3) metres, ``rotation`` (N, 3, 3)
-    body → world, ``sigma_m`` (N, 3) metres (those the network has), as named outputs."""
+def has_pose_heads(model: nn.Module) -> bool:
+    """A PoseCNN, or a CNN-LSTM with attitude or σ."""
+    return isinstance(model, PoseCNN) or (
+        isinstance(model, CNNLSTM) and (model.attitude or model.uncertainty)
+    )
 
-    def __init__(self, pose: PoseCNN):
+
+class PoseOutputs(nn.Module):
+    """A pose network (PoseCNN, or a CNN-LSTM with pose heads) as a caller wants it:
+    ``position`` (N, 3) metres, ``rotation`` (N, 3, 3) body → world, ``sigma_m`` (N, 3)
+    metres (those the network has), as named outputs."""
+
+    def __init__(self, pose: PoseCNN | CNNLSTM):
         super().__init__()
         self.pose = pose
         self.input_size = pose.input_size
@@ -86,7 +94,7 @@ def export_onnx(
         raise ExportError(f"{path} exists; pass overwrite=True (--overwrite) to replace it")
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(path.name + ".partial")
-    if isinstance(model, PoseCNN):
+    if has_pose_heads(model):
         model = PoseOutputs(model)
     model = model.eval()
     outputs = model.names if isinstance(model, PoseOutputs) else [OUTPUT_NAME]
@@ -125,7 +133,7 @@ def max_difference_to_torch(
     units (metres; a PoseCNN's rotation matrix is unitless)."""
     import onnxruntime
 
-    if isinstance(model, PoseCNN):
+    if has_pose_heads(model):
         model = PoseOutputs(model)
     session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     x = example_input(model, batch, seed)
@@ -158,7 +166,7 @@ def with_inference_cnn(model: nn.Module) -> nn.Module:
     if isinstance(model, CNNLSTM | PoseCNN):
         model = copy.copy(model)  # shares the head; only the CNN is replaced
         model._modules = dict(model._modules)
-        model.cnn = inference_cnn(model.cnn)
+        model.cnn = with_inference_cnn(model.cnn)  # a CNN-LSTM's CNN may be a PoseCNN
         return model
     return inference_cnn(model)
 

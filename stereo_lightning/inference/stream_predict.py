@@ -34,9 +34,10 @@ from stereo_lightning.models.errors import ArchitectureMismatch, ModelError
 
 def stream_predictions(
     stream: StreamingCNNLSTM, images: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """(N, T, H, W, C) uint8 difference images → (N, 3) positions and (N,) last-frame ms."""
-    positions, latencies = [], []
+) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """(N, T, H, W, C) uint8 difference images → (N, 3) positions, (N,) last-frame ms and,
+    for a network with pose heads, ``attitude_deg`` and ``sigma_m`` (N, 3) each."""
+    positions, latencies, extras = [], [], {}
     for sequence in images:
         stream.reset()
         # A copy off the read-only memmap, then the DataModules' images_to_float.
@@ -44,9 +45,28 @@ def stream_predictions(
         for frame in frames[:-1]:
             stream.push(frame)
         started = time.perf_counter()
-        positions.append(stream.push(frames[-1]))
+        answer = stream.push(frames[-1])
         latencies.append((time.perf_counter() - started) * 1e3)
-    return np.stack(positions), np.asarray(latencies)
+        if isinstance(answer, dict):
+            for key, value in answer.items():
+                if key != "position":
+                    extras.setdefault(key, []).append(value)
+            answer = answer["position"]
+        positions.append(answer)
+    return np.stack(positions), np.asarray(latencies), {k: np.stack(v) for k, v in extras.items()}
+
+
+def extra_columns(extras: dict[str, np.ndarray], true_attitudes: np.ndarray) -> dict:
+    """The pose outputs as the prediction file's columns (docs/data-format.md)."""
+    columns = {}
+    if "attitude_deg" in extras:
+        for k, angle in enumerate(("roll", "pitch", "yaw")):
+            columns[f"{angle}_pred"] = extras["attitude_deg"][:, k]
+            columns[f"{angle}_true"] = true_attitudes[:, k]
+    if "sigma_m" in extras:
+        for k, axis in enumerate("xyz"):
+            columns[f"sigma_{axis}_m"] = extras["sigma_m"][:, k]
+    return columns
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -88,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
             frames=model.sequence_length,
         )
         stream = StreamingCNNLSTM(model, precision=args.precision, products=args.products)
-        predicted, latency = stream_predictions(stream, arrays.images)
+        predicted, latency, extras = stream_predictions(stream, arrays.images)
     except (ModelError, ValueError) as error:  # DataError is a ValueError
         print(f"error: {error}", file=sys.stderr)
         return 2
@@ -99,6 +119,7 @@ def main(argv: list[str] | None = None) -> int:
         split=args.split,
         latency_ms=latency,
         metadata={"architecture": model.architecture, "precision": stream.precision},
+        extra=extra_columns(extras, arrays.attitudes),
     )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     partial = args.out.with_name(args.out.name + ".partial")

@@ -24,6 +24,10 @@ the output matches ``CNNLSTM`` on the same 4 frames (to float rounding; tested t
 with frames arriving back to back the products of one frame run beside the next frame's CNN
 pass on the second core.
 
+A CNN-LSTM with pose heads (docs/pose.md) streams them too: ``push`` then returns a dict of
+``position``, ``attitude_deg`` (from this frame's pose CNN) and ``sigma_m`` (from the closing
+window's LSTM states, three more dot products), whichever the network has.
+
 ``mode="window"`` is the plain alternative kept as a reference: a ring of the last 4 CNN
 outputs and the head re-run over the window (3 recurrent steps per axis per frame).
 
@@ -88,6 +92,7 @@ class StreamingCNNLSTM:
             cnn_precision = cnn_precision or ("bf16" if native else "fp32")
         products = products or ("torch" if precision == "bf16" else "onnxruntime")
         self.mode, self.precision, self.products = mode, precision, products
+        self.pose = model if (model.attitude or model.uncertainty) else None
         self.steps = model.sequence_length
         self.input_size = model.cnn.input_size
         # The exact path stays exact; a reduced one runs the CNN at the CPU's default too.
@@ -108,6 +113,10 @@ class StreamingCNNLSTM:
             self.bias = torch.stack([b.lstm.bias for b in branches])  # (3, 4H)
             self.readout_weight = torch.stack([b.readout.weight[0] for b in branches])  # (3, H)
             self.readout_bias = torch.cat([b.readout.bias for b in branches])  # (3,)
+            self.sigma_weight = self.sigma_bias = None
+            if model.uncertainty:
+                self.sigma_weight = torch.stack([b.log_sigma.weight[0] for b in branches])
+                self.sigma_bias = torch.cat([b.log_sigma.bias for b in branches])
             self.mix_weight = model.head.mix.weight.detach().clone()
             self.mix_bias = model.head.mix.bias.detach().clone()
             self.output_scaling = model.head.output_scaling  # standardised units → metres
@@ -140,13 +149,16 @@ class StreamingCNNLSTM:
         """One (C, H, W) difference image → (x, y, z) of this frame, or None while fewer than
         T frames have arrived."""
         with torch.inference_mode():
-            position = self.run_cnn(image).to(torch.float32)
+            outputs = self.run_cnn(image).to(torch.float32)
+            position = outputs[:3]
+            self._frame_attitude = outputs[3:9] if self.pose is not None else None
             self.recent_positions.append(position)
             self.frames_seen += 1
             if self.mode == "window":
                 if self.frames_seen < self.steps:
                     return None
-                return self._head_over_window(torch.stack(list(self.recent_positions))).numpy()
+                window = torch.stack(list(self.recent_positions))
+                return self._answer(*self._head_over_window(window))
             return self._advance(position)
 
     def push_pair(self, left: np.ndarray, right: np.ndarray) -> np.ndarray | None:
@@ -196,6 +208,21 @@ class StreamingCNNLSTM:
         per_axis = (self.readout_weight * final_hidden).sum(-1) + self.readout_bias
         return self.output_scaling(torch.addmv(self.mix_bias, self.mix_weight, per_axis)[None])[0]
 
+    def _answer(self, position: torch.Tensor, final_hidden: torch.Tensor):
+        """The push's answer: the position, or with pose heads the dict of every output."""
+        if self.pose is None:
+            return position.numpy()
+        from stereo_lightning.models.pose import LOG_SIGMA_RANGE, matrix_to_euler, six_d_to_matrix
+
+        answer = {"position": position.numpy()}
+        if self.pose.attitude:
+            rotation = six_d_to_matrix(self._frame_attitude[None])
+            answer["attitude_deg"] = matrix_to_euler(rotation)[0].numpy()
+        if self.sigma_weight is not None:
+            log_sigma = (self.sigma_weight * final_hidden).sum(-1) + self.sigma_bias
+            answer["sigma_m"] = self.pose.sigma_metres(log_sigma.clamp(*LOG_SIGMA_RANGE)).numpy()
+        return answer
+
     def _advance(self, position: torch.Tensor) -> np.ndarray | None:
         self.prepare()
         input_part = self.input_weight * position[:, None] + self.bias  # (3, 4H)
@@ -203,19 +230,21 @@ class StreamingCNNLSTM:
             self.open_recurrent + input_part[:, None, :], self.open_cells
         )
         new_hidden, new_cell = lstm_gates_to_state(input_part[:, None, :], None)
-        output = self._readout(hidden[:, -1]) if self.frames_seen >= self.steps else None
+        closing = hidden[:, -1]
+        output = self._readout(closing) if self.frames_seen >= self.steps else None
         # Every open window moves one along; the closing one leaves, the new one enters.
         self.open_cells = torch.cat([new_cell, cells[:, :-1]], dim=1)
         self._hidden_awaiting_product = torch.cat([new_hidden, hidden[:, :-1]], dim=1)
         if self._worker is not None:
             self._pending = self._worker.submit(self._compute_products)
-        return None if output is None else output.numpy()
+        return None if output is None else self._answer(output, closing)
 
-    def _head_over_window(self, positions: torch.Tensor) -> torch.Tensor:
-        """(T, 3) CNN outputs → (3,): the head from a zero state over the window."""
+    def _head_over_window(self, positions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(T, 3) CNN outputs → (3,) position and the final (3, H) LSTM states: the head from a
+        zero state over the window."""
         input_parts = self.input_weight * positions[:, :, None] + self.bias  # (T, 3, 4H)
         hidden, cell = lstm_gates_to_state(input_parts[0], None)
         for step in range(1, positions.shape[0]):
             recurrent = self._recurrent_product(hidden[:, None, :])[:, 0]
             hidden, cell = lstm_gates_to_state(recurrent + input_parts[step], cell)
-        return self._readout(hidden)
+        return self._readout(hidden), hidden

@@ -80,9 +80,12 @@ def build_cnn_lstm(
     sequence_length: int = THESIS_SEQUENCE_LENGTH,
     cnn_input_size: tuple[int, int, int] | None = None,
     negative_slope: float = KERAS_LEAKY_SLOPE,
+    uncertainty: bool = False,
 ) -> CNNLSTM:
     """The thesis's CNN-LSTM variants. Transfer variants need the trained CNN's weights (a
-    state dict, a Lightning checkpoint dict, or a path to either); Full-train starts random."""
+    state dict, a Lightning checkpoint dict, or a path to either); Full-train starts random.
+    A transferred pose CNN (docs/pose.md) brings its attitude head; ``uncertainty`` adds the
+    per-axis σ on the LSTM states."""
     key = _canonical(variant)
     if key not in VARIANTS:
         raise UnknownArchitecture(
@@ -94,8 +97,14 @@ def build_cnn_lstm(
     if key != "full_train":
         if cnn_state_dict is None:
             raise ModelError(f"{key} needs the trained CNN's weights (cnn_state_dict)")
+        cnn_state_dict = read_state_dict(cnn_state_dict)
+        tag = architecture_of(cnn_state_dict)
+        if tag.endswith(POSE_HEADS) and tag.startswith(f"{cnn.architecture}+"):
+            cnn = build_from_architecture(tag, negative_slope)  # the pose CNN, heads and all
         load_weights(cnn, cnn_state_dict)
-    return CNNLSTM(cnn, hidden, sequence_length, freeze_cnn=key == "transfer_static")
+    return CNNLSTM(
+        cnn, hidden, sequence_length, freeze_cnn=key == "transfer_static", uncertainty=uncertainty
+    )
 
 
 def count_parameters(module: nn.Module, trainable_only: bool = False) -> int:
@@ -212,7 +221,9 @@ load_cnn_weights = load_weights
 
 
 _CNN_TAG = re.compile(r"(?P<name>[a-z_]+)@(?P<c>\d+)x(?P<h>\d+)x(?P<w>\d+)$")
-_CNN_LSTM_TAG = re.compile(r"cnn_lstm\[(?P<cnn>[^,\]]+),h(?P<hidden>\d+),t(?P<steps>\d+)\]$")
+_CNN_LSTM_TAG = re.compile(
+    r"cnn_lstm\[(?P<cnn>[^,\]]+),h(?P<hidden>\d+),t(?P<steps>\d+)\](?P<sigma>\+sigma)?$"
+)
 
 
 POSE_HEADS = ("+attitude", "+sigma")  # PoseCNN's tag suffixes (stereo_lightning.models.pose)
@@ -220,15 +231,16 @@ POSE_HEADS = ("+attitude", "+sigma")  # PoseCNN's tag suffixes (stereo_lightning
 
 def build_from_architecture(tag: str, negative_slope: float = KERAS_LEAKY_SLOPE) -> nn.Module:
     """An untrained network of the architecture a tag names (the inverse of ``.architecture``)."""
+    if match := _CNN_LSTM_TAG.match(tag):
+        cnn = build_from_architecture(match["cnn"], negative_slope)
+        hidden, steps = int(match["hidden"]), int(match["steps"])
+        return CNNLSTM(cnn, hidden, steps, uncertainty=bool(match["sigma"]))
     if tag.endswith(POSE_HEADS):
         from stereo_lightning.models.pose import PoseCNN
 
         base = tag.removesuffix("+sigma").removesuffix("+attitude")
         attitude, sigma = f"{base}+attitude" in tag, tag.endswith("+sigma")
         return PoseCNN(build_from_architecture(base, negative_slope), attitude, sigma)
-    if match := _CNN_LSTM_TAG.match(tag):
-        cnn = build_from_architecture(match["cnn"], negative_slope)
-        return CNNLSTM(cnn, int(match["hidden"]), int(match["steps"]))
     if match := _CNN_TAG.match(tag):
         size = (int(match["c"]), int(match["h"]), int(match["w"]))
         return build_cnn(match["name"], input_size=size, negative_slope=negative_slope)

@@ -1,7 +1,13 @@
 """LightningModules: the training behaviour around the networks of stereo_lightning.models."""
 
 from stereo_lightning.tasks.base import BaseTask
-from stereo_lightning.tasks.pose import PoseRegressionTask
+from stereo_lightning.tasks.pose import PoseRegressionTask, PoseSequenceRegressionTask
 from stereo_lightning.tasks.regression import PositionRegressionTask, SequenceRegressionTask
 
-__all__ = ["BaseTask", "PoseRegressionTask", "PositionRegressionTask", "SequenceRegressionTask"]
+__all__ = [
+    "BaseTask",
+    "PoseRegressionTask",
+    "PoseSequenceRegressionTask",
+    "PositionRegressionTask",
+    "SequenceRegressionTask",
+]

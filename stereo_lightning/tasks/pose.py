@@ -18,7 +18,7 @@ import math
 
 import torch
 
-from stereo_lightning.models import build_cnn
+from stereo_lightning.models import build_cnn, build_cnn_lstm
 from stereo_lightning.models.errors import ModelError
 from stereo_lightning.models.pose import (
     PoseCNN,
@@ -28,48 +28,15 @@ from stereo_lightning.models.pose import (
     matrix_to_euler,
     rotation_loss,
 )
-from stereo_lightning.tasks.regression import PositionRegressionTask
+from stereo_lightning.tasks.regression import PositionRegressionTask, SequenceRegressionTask
 
 
-class PoseRegressionTask(PositionRegressionTask):
-    """PositionRegressionTask plus:
+class PoseTraining:
+    """The losses, metrics and predictions of a network with ``split`` (PoseCNN, or a CNNLSTM
+    with pose heads), for a task whose position training is the thesis's. Put it before the
+    task class: ``class X(PoseTraining, PositionRegressionTask)``."""
 
-    Args:
-        attitude: regress the receiver's attitude (6-D rotation head).
-        uncertainty: regress a per-axis σ of the position (Gaussian NLL).
-        attitude_weight: weight of the rotation loss against the position's MSE.
-    """
-
-    def __init__(
-        self,
-        arch: str = "yolo",
-        input_size: tuple[int, int] = (320, 180),
-        in_channels: int = 3,
-        lr: float = 1e-3,
-        weight_decay: float = 0.0,
-        plot_residuals: bool = True,
-        channels_last: bool = True,
-        attitude: bool = True,
-        uncertainty: bool = False,
-        attitude_weight: float = 1.0,
-    ):
-        super().__init__(
-            arch, input_size, in_channels, lr, weight_decay, plot_residuals, channels_last
-        )
-
-    def configure_models(self) -> None:
-        if not (self.hparams.attitude or self.hparams.uncertainty):
-            raise ModelError("PoseRegressionTask needs attitude, uncertainty or both")
-        weight = self.hparams.attitude_weight
-        if weight < 0:
-            raise ModelError(f"attitude_weight must be 0 or more, got {weight}")
-        if self.hparams.lr <= 0:
-            raise ModelError(f"lr must be positive, got {self.hparams.lr}")
-        cnn = build_cnn(self.hparams.arch, input_size=self.input_shape)
-        self.model = PoseCNN(cnn, self.hparams.attitude, self.hparams.uncertainty)
-        if self.hparams.channels_last:
-            self.model.to(memory_format=torch.channels_last)
-        self._pose_outputs: dict[str, list[dict]] = {}
+    attitude_weight = 1.0
 
     # -- steps ---------------------------------------------------------------------------------
     def _outputs_and_losses(self, batch: dict) -> tuple[dict, dict]:
@@ -87,7 +54,8 @@ class PoseRegressionTask(PositionRegressionTask):
     def _total(self, losses: dict) -> torch.Tensor:
         total = losses["position"]
         if "attitude" in losses:
-            total = total + self.hparams.attitude_weight * losses["attitude"]
+            weight = self.hparams.get("attitude_weight", self.attitude_weight)
+            total = total + weight * losses["attitude"]
         if "nll" in losses:
             total = total + losses["nll"]
         return total
@@ -170,6 +138,94 @@ class PoseRegressionTask(PositionRegressionTask):
         if "log_sigma" in parts:
             out["sigma"] = self.sigma_metres(parts["log_sigma"])
         return out
+
+
+class PoseRegressionTask(PoseTraining, PositionRegressionTask):
+    """PositionRegressionTask plus:
+
+    Args:
+        attitude: regress the receiver's attitude (6-D rotation head).
+        uncertainty: regress a per-axis σ of the position (Gaussian NLL).
+        attitude_weight: weight of the rotation loss against the position's MSE.
+    """
+
+    def __init__(
+        self,
+        arch: str = "yolo",
+        input_size: tuple[int, int] = (320, 180),
+        in_channels: int = 3,
+        lr: float = 1e-3,
+        weight_decay: float = 0.0,
+        plot_residuals: bool = True,
+        channels_last: bool = True,
+        attitude: bool = True,
+        uncertainty: bool = False,
+        attitude_weight: float = 1.0,
+    ):
+        super().__init__(
+            arch, input_size, in_channels, lr, weight_decay, plot_residuals, channels_last
+        )
+
+    def configure_models(self) -> None:
+        if not (self.hparams.attitude or self.hparams.uncertainty):
+            raise ModelError("PoseRegressionTask needs attitude, uncertainty or both")
+        weight = self.hparams.attitude_weight
+        if weight < 0:
+            raise ModelError(f"attitude_weight must be 0 or more, got {weight}")
+        if self.hparams.lr <= 0:
+            raise ModelError(f"lr must be positive, got {self.hparams.lr}")
+        cnn = build_cnn(self.hparams.arch, input_size=self.input_shape)
+        self.model = PoseCNN(cnn, self.hparams.attitude, self.hparams.uncertainty)
+        if self.hparams.channels_last:
+            self.model.to(memory_format=torch.channels_last)
+        self._pose_outputs: dict[str, list[dict]] = {}
+
+
+class PoseSequenceRegressionTask(PoseTraining, SequenceRegressionTask):
+    """SequenceRegressionTask with the pose heads: the attitude of a transferred pose CNN
+    (``cnn_checkpoint`` of a PoseRegressionTask with ``attitude``), and with ``uncertainty`` a
+    per-axis σ on the LSTM states. Other arguments as SequenceRegressionTask's."""
+
+    def __init__(
+        self,
+        cnn_arch: str = "yolo",
+        variant: str = "transfer-train",
+        cnn_checkpoint: str | None = None,
+        input_size: tuple[int, int] = (320, 180),
+        frames: int = 4,
+        hidden: int = 2048,
+        lr: float = 1e-3,
+        cnn_lr_factor: float = 1.0,
+        cnn_warmup_epochs: int = 0,
+        weight_decay: float = 0.0,
+        plot_residuals: bool = True,
+        channels_last: bool = True,
+        uncertainty: bool = True,
+        attitude_weight: float = 1.0,
+    ):
+        super().__init__(
+            cnn_arch, variant, cnn_checkpoint, input_size, frames, hidden, lr, cnn_lr_factor,
+            cnn_warmup_epochs, weight_decay, plot_residuals, channels_last,
+        )  # fmt: skip
+
+    def build_model(self):
+        return build_cnn_lstm(
+            self.hparams.cnn_arch,
+            self.hparams.variant,
+            self.hparams.cnn_checkpoint,
+            self.hparams.hidden,
+            sequence_length=self.hparams.frames,
+            cnn_input_size=self.input_shape[1:],
+            uncertainty=self.hparams.uncertainty,
+        )
+
+    def configure_models(self) -> None:
+        super().configure_models()
+        if not (self.model.attitude or self.model.uncertainty):
+            raise ModelError(
+                "PoseSequenceRegressionTask needs uncertainty or a pose CNN in cnn_checkpoint"
+            )
+        self._pose_outputs = {}
 
 
 def pose_metrics(joined: dict[str, torch.Tensor]) -> dict[str, float]:

@@ -97,6 +97,16 @@ class SequenceRegressionTask(BaseTask):
     ):
         super().__init__()
 
+    def build_model(self):
+        return build_cnn_lstm(
+            self.hparams.cnn_arch,
+            self.hparams.variant,
+            self.hparams.cnn_checkpoint,
+            self.hparams.hidden,
+            sequence_length=self.hparams.frames,
+            cnn_input_size=self.input_shape[1:],
+        )
+
     @property
     def target_scaling(self):
         """The head's de-standardisation; a transferred CNN keeps its own (it still hands the
@@ -138,13 +148,6 @@ class SequenceRegressionTask(BaseTask):
             raise ModelError(
                 f"variant {variant} starts from a trained CNN: set model.init_args.cnn_checkpoint"
             )
-        self.model = build_cnn_lstm(
-            self.hparams.cnn_arch,
-            self.hparams.variant,
-            self.hparams.cnn_checkpoint,
-            self.hparams.hidden,
-            sequence_length=self.hparams.frames,
-            cnn_input_size=self.input_shape[1:],
-        )
+        self.model = self.build_model()
         if self.hparams.channels_last:
             self.model.cnn.to(memory_format=torch.channels_last)
