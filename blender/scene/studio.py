@@ -26,6 +26,7 @@ from pathlib import Path
 import bpy
 
 from blender.scene import build, compat
+from blender.scene.quiet import quiet_render
 from blender.scene.receiver import build_receiver
 from stereo_lightning.studio import aerial_texture
 from stereo_lightning.studio.boom import boom_parts
@@ -160,7 +161,8 @@ class StudioScene:
 
     def _render_composited(self) -> None:
         """A render whose files are all written by the compositor's File Output nodes."""
-        bpy.ops.render.render(write_still=False)
+        with quiet_render():
+            bpy.ops.render.render(write_still=False)
 
     def _render_mask(self, path: Path) -> None:
         """Workbench, flat object colours, no anti-aliasing, no ground, black world."""
@@ -203,7 +205,8 @@ class StudioScene:
     def _render_to(self, path: Path) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         self.scene.render.filepath = str(path.resolve())
-        bpy.ops.render.render(write_still=True)
+        with quiet_render():
+            bpy.ops.render.render(write_still=True)
         if not path.is_file():
             raise RuntimeError(f"Blender did not write {path}")
 
