@@ -47,6 +47,7 @@ class Scale:
     learning_curve_fractions: tuple[float, ...] = (1 / 16, 1 / 4)
     rnn_extra: tuple[str, ...] = ()
     pose_train_config: str | None = None  # the 6-DoF row: position, attitude and σ
+    pose_max_epochs: int = 100
 
 
 SCALES = {
@@ -61,6 +62,7 @@ SCALES = {
         "yolo-cnn-12-20-bg-rot-boom-medium",
         "transfer-train-rnn-12-20-medium",
         pose_train_config="pose-yolo-cnn-12-20-bg-rot-boom-medium",
+        pose_max_epochs=25,  # the mirrored CNN's best epoch was the 24th; the 2-hour budget
         cnn_max_epochs=40,
         rnn_max_epochs=12,
         patience_epochs=10,
@@ -72,6 +74,7 @@ SCALES = {
         "yolo-cnn-12-20-bg-rot-boom-small",
         "transfer-train-rnn-12-20-small",
         pose_train_config="pose-yolo-cnn-12-20-bg-rot-boom-small",
+        pose_max_epochs=2,
         pairs_count=96,
         sequences_count=40,
         cnn_max_epochs=2,
@@ -356,7 +359,7 @@ def reproduce(s: Settings) -> dict:
     # every split so that the evaluation fits σ's temperature on the validation split.
     pose = []
     if sc.pose_train_config:
-        pose_run = fit(s, "yolo-pose", sc.pose_train_config, pairs, sc.cnn_max_epochs)
+        pose_run = fit(s, "yolo-pose", sc.pose_train_config, pairs, sc.pose_max_epochs)
         every_split = ["--data.init_args.predict_split", "all"]
         pose = [(POSE_LABEL, predict(s, "yolo-pose", pose_run, every_split))]
 
