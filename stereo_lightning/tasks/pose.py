@@ -1,15 +1,16 @@
-"""Beyond the thesis: position with attitude and/or a per-axis uncertainty from one |L − R|.
+"""Beyond the thesis: position with attitude and/or a per-axis uncertainty (docs/pose.md).
 
-The position is trained exactly as in ``PositionRegressionTask`` (MSE on standardised
-targets); the heads of ``stereo_lightning.models.pose`` add their own terms:
+``PoseRegressionTask`` (one |L − R|, a ``PoseCNN``) and ``PoseSequenceRegressionTask`` (a
+CNN-LSTM whose CNN is a transferred pose CNN, with σ on its LSTM states) train the position
+exactly as their thesis counterparts (MSE on standardised targets); the pose heads add:
 
     loss = MSE(position) + attitude_weight · ‖R̂ − R‖²_F + NLL(σ | detached residual)
 
 Logged per epoch beside the position metrics (``<stage>_`` prefix): ``rotation_rmse_deg``
 (geodesic), ``rotation_p95_deg``, ``roll/pitch/yaw_rmse_deg``; and ``coverage_1sigma``,
 ``coverage_2sigma`` (the share of per-axis errors inside 1σ and 2σ; a calibrated Gaussian
-gives 0.683 and 0.954) and ``nll`` (per axis, metres). Predictions carry roll/pitch/yaw
-(degrees) and σ per axis (metres).
+gives 0.683 and 0.954), ``nll`` (per axis, metres) and ``sigma_mean_m``. Predictions carry
+roll/pitch/yaw (degrees) and σ per axis (metres).
 """
 
 from __future__ import annotations
