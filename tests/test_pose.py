@@ -6,7 +6,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 import torch
-import yaml
+from tiny_fit import fit_config
 
 from stereo_lightning import rotations
 from stereo_lightning.cli import main
@@ -100,8 +100,7 @@ def test_calibration_metrics_of_a_known_gaussian():
 def pose_run(tmp_path_factory):
     base = tmp_path_factory.mktemp("pose")
     data = write_fake_dataset(base / "rot", name="rot", size=SMALL, attitude_noise_deg=5.0)
-    config = base / "pose.yaml"
-    config.write_text(yaml.safe_dump({
+    return fit_config(base, {
         "model": {"class_path": "stereo_lightning.tasks.PoseRegressionTask",
                   "init_args": {"arch": "tiny", "input_size": list(SMALL), "lr": 0.01,
                                 "attitude": True, "uncertainty": True}},
@@ -109,16 +108,7 @@ def pose_run(tmp_path_factory):
                  "init_args": {"root": str(data), "size": list(SMALL), "batch_size": 4,
                                "mirror": True}},
         "trainer": {"max_epochs": 2, "enable_progress_bar": False, "log_every_n_steps": 1},
-    }))  # fmt: skip
-    with pytest.MonkeyPatch.context() as patch:
-        patch.chdir(base)
-        patch.setattr("sys.argv", ["stereo_lightning"])
-        threads = torch.get_num_threads()
-        torch.set_num_threads(1)
-        cli = main(["fit", "--config", str(config)])
-        torch.set_num_threads(threads)
-    return {"base": base, "config": config, "cli": cli,
-            "ckpt": next((base / cli.trainer.log_dir).glob("checkpoints/best_*.ckpt"))}  # fmt: skip
+    }, "pose")  # fmt: skip
 
 
 def test_a_pose_fit_logs_rotation_and_calibration_metrics(pose_run):
@@ -215,8 +205,7 @@ def pose_sequence_run(pose_run, tmp_path_factory):
         splits={"train": 4, "val": 2, "test": 2},
         attitude_noise_deg=5.0,
     )
-    config = base / "seq.yaml"
-    config.write_text(yaml.safe_dump({
+    run = fit_config(base, {
         "model": {"class_path": "stereo_lightning.tasks.PoseSequenceRegressionTask",
                   "init_args": {"cnn_arch": "tiny", "variant": "transfer-train",
                                 "cnn_checkpoint": str(pose_run["ckpt"]), "hidden": 16,
@@ -224,13 +213,8 @@ def pose_sequence_run(pose_run, tmp_path_factory):
         "data": {"class_path": "stereo_lightning.data.datamodules.StereoSequenceDataModule",
                  "init_args": {"root": str(data), "size": list(SMALL), "batch_size": 2}},
         "trainer": {"max_epochs": 1, "enable_progress_bar": False, "log_every_n_steps": 1},
-    }))  # fmt: skip
-    with pytest.MonkeyPatch.context() as patch:
-        patch.chdir(base)
-        patch.setattr("sys.argv", ["stereo_lightning"])
-        cli = main(["fit", "--config", str(config)])
-    return {"base": base, "data": data, "cli": cli,
-            "ckpt": next((base / cli.trainer.log_dir).glob("checkpoints/best_*.ckpt"))}  # fmt: skip
+    }, "seq")  # fmt: skip
+    return {**run, "data": data}
 
 
 def test_a_pose_cnn_lstm_logs_attitude_and_sigma_and_streams_them_like_the_batch_model(

@@ -3,10 +3,8 @@
 import json
 
 import pytest
-import torch
 import yaml
 
-from stereo_lightning.cli import main as cli_main
 from stereo_lightning.robustness import (
     RobustnessError,
     Sweep,
@@ -15,6 +13,7 @@ from stereo_lightning.robustness import (
 )
 from stereo_lightning.robustness import main as robustness_main
 from tests.fake_dataset import write_fake_dataset
+from tests.tiny_fit import fit_config
 
 SMALL = (64, 36)
 
@@ -60,24 +59,15 @@ def test_the_doubling_level_is_interpolated_between_the_levels_around_it():
 def tiny_run(tmp_path_factory):
     base = tmp_path_factory.mktemp("robust")
     data = write_fake_dataset(base / "clean", name="clean", size=SMALL)
-    config = base / "tiny.yaml"
-    config.write_text(yaml.safe_dump({
+    run = fit_config(base, {
         "model": {"class_path": "stereo_lightning.tasks.PositionRegressionTask",
                   "init_args": {"arch": "tiny", "input_size": list(SMALL), "lr": 0.01}},
         "data": {"class_path": "stereo_lightning.data.datamodules.StereoPairDataModule",
                  "init_args": {"root": str(data), "dataset_name": "clean",
                                "size": list(SMALL), "batch_size": 4}},
         "trainer": {"max_epochs": 2, "enable_progress_bar": False},
-    }))  # fmt: skip
-    with pytest.MonkeyPatch.context() as patch:
-        patch.chdir(base)
-        patch.setattr("sys.argv", ["stereo_lightning"])
-        threads = torch.get_num_threads()
-        torch.set_num_threads(1)
-        cli = cli_main(["fit", "--config", str(config)])
-        torch.set_num_threads(threads)
-    run_dir = base / cli.trainer.log_dir
-    return {"base": base, "data": data, "ckpt": next(run_dir.glob("checkpoints/best_*.ckpt"))}
+    })  # fmt: skip
+    return {**run, "data": data}
 
 
 def test_a_sweep_scores_every_model_at_every_level_and_a_rerun_redoes_nothing(tiny_run, capsys):
