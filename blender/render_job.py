@@ -32,6 +32,7 @@ from pathlib import Path
 
 import pyarrow as pa
 
+from stereo_lightning import errors
 from stereo_lightning.studio import card as cards
 from stereo_lightning.studio import seeding
 from stereo_lightning.studio.config import (
@@ -67,7 +68,7 @@ OWN_PREFIXES = (TEMP_PREFIX, ".render-shard-")  # what a render leaves at the fo
 _SHARD_FILE = re.compile(r"^shard-(\d{5})-of-(\d{5})\.parquet$")
 
 
-class InputError(ValueError):
+class InputError(errors.InputError):
     """Bad command-line input or an output folder that must not be written: exit 2."""
 
 

@@ -30,6 +30,7 @@ from pathlib import Path
 import yaml
 
 from stereo_lightning.console import program
+from stereo_lightning.errors import InputError
 from stereo_lightning.steps import PY, REPO, StepFailed, run_step
 
 PROGRAM = "robustness"
@@ -37,7 +38,7 @@ DEFAULT_SWEEPS = REPO / "configs" / "robustness" / "sweeps.yaml"
 SGBM_LABEL = "SGBM + ICP"
 
 
-class RobustnessError(ValueError):
+class RobustnessError(InputError):
     """Bad input: the message is the one line printed."""
 
 
@@ -416,7 +417,7 @@ def main(argv: list[str] | None = None) -> int:
         s = settings_from(args)
         sweeps = load_sweeps(args.sweeps)
         robustness(s, sweeps, command)
-    except RobustnessError as error:
+    except InputError as error:  # ours, and the dataset readers' and degrade's
         print(f"error: {error}", file=sys.stderr)
         return 2
     except StepFailed as failed:

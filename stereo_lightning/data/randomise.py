@@ -22,8 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
+from stereo_lightning.errors import InputError
 
-class RandomiseError(ValueError):
+
+class RandomiseError(InputError):
     """Bad input: the message is the one line printed."""
 
 

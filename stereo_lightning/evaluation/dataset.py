@@ -14,11 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
+from stereo_lightning.errors import InputError
 from stereo_lightning.studio.camera import StereoRig
 from stereo_lightning.studio.manifest import CARD_NAME, ManifestError, read_manifest
 
 
-class DatasetError(ValueError):
+class DatasetError(InputError):
     """A dataset folder the evaluation cannot use; the message names the file and the problem."""
 
 

@@ -25,6 +25,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from stereo_lightning.console import program
+from stereo_lightning.errors import EXIT_INPUT_ERROR, InputError
 from stereo_lightning.evaluation.dataset import DatasetError
 from stereo_lightning.evaluation.predictions import Predictions, predictions_table, read_predictions
 from stereo_lightning.rotations import ANGLES, euler_to_matrix, matrix_to_euler
@@ -95,9 +96,9 @@ def main(argv: list[str] | None = None) -> int:
         by_id = dict(zip(splits["sample_id"], splits["split"], strict=True))
         write(result, [by_id[i] for i in result["sample_ids"].tolist()], args.out,
               [m.label for m in members])  # fmt: skip
-    except DatasetError as error:
+    except InputError as error:
         print(f"error: {error}", file=sys.stderr)
-        return 2
+        return EXIT_INPUT_ERROR
     print(f"wrote {args.out} ({len(members)} members, {len(result['sample_ids'])} samples)")
     return 0
 

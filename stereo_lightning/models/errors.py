@@ -1,7 +1,9 @@
 """The ways a network refuses bad input. All are ValueErrors, so a CLI can map them to exit 2."""
 
+from stereo_lightning.errors import InputError
 
-class ModelError(ValueError):
+
+class ModelError(InputError):
     """Base class: a model was asked for something it cannot be or do."""
 
 

@@ -21,6 +21,8 @@ from typing import Any
 
 import yaml
 
+from stereo_lightning.errors import InputError
+
 REPO_ROOT = Path(__file__).resolve().parents[2]
 ASSET_DIR = REPO_ROOT / "blend_assets"
 
@@ -34,7 +36,7 @@ TEXTURE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr", ".hdr", ".
 _NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 
 
-class ConfigError(ValueError):
+class ConfigError(InputError):
     """A config that cannot be rendered; the message names the dotted key and the value."""
 
 

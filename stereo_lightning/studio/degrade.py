@@ -46,6 +46,7 @@ import pyarrow.compute as pc
 import yaml
 
 from stereo_lightning.console import program
+from stereo_lightning.errors import InputError
 from stereo_lightning.studio import degradations as ops
 from stereo_lightning.studio.card import read_card, write_card
 from stereo_lightning.studio.frame_records import append_frame
@@ -83,7 +84,7 @@ DEFAULTS = {
 REQUIRED = {"haze": ("beta_per_m",), "jpeg": ("quality",)}
 
 
-class DegradeError(ValueError):
+class DegradeError(InputError):
     """Bad input: the message is the one line printed."""
 
 

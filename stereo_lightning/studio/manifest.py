@@ -14,6 +14,8 @@ import pyarrow as pa
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
+from stereo_lightning.errors import InputError
+
 MANIFEST_DIR = "manifest"
 CARD_NAME = "dataset.json"
 
@@ -44,12 +46,13 @@ SCHEMA = pa.schema(
         ("degradations", pa.list_(pa.string())),  # e.g. ["ground", "boom", "rotation"]
     ]
 )
+
 LABEL_COLUMNS = ("x", "y", "z")
 ATTITUDE_COLUMNS = ("roll", "pitch", "yaw")  # degrees; R = Rz(yaw) Ry(pitch) Rx(roll)
 DATASET_KEY = b"stereo_lightning.dataset"
 
 
-class ManifestError(ValueError):
+class ManifestError(InputError):
     """A manifest that cannot be used: missing, of another dataset, or lacking columns."""
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import joblib
 import numpy as np
 
-from stereo_lightning import __version__
+from stereo_lightning import __version__, errors
 from stereo_lightning.evaluation.metrics import position_metrics
 from stereo_lightning.studio.manifest import HOLDOUT, TEST, TRAIN
 from stereo_lightning.svr.bank import build_bank
@@ -35,7 +35,7 @@ TEST_PREDICTIONS_FILE = "test_predictions.parquet"
 BUNDLE_KIND = "stereo_lightning.svr/2"
 
 
-class InputError(ValueError):
+class InputError(errors.InputError):
     """Bad input from the command line: reported as one line, exit status 2."""
 
 
