@@ -183,6 +183,8 @@ def test_fit_writes_config_checkpoints_plots_and_tensorboard_metrics(trained_run
     assert [e.value for e in events.Scalars("lr")] == pytest.approx([0.01] * 3)
     assert len(events.Scalars("train_rmse")) == 3
     assert "val_residuals" in events.Tags()["images"]
+    best_rmse = float(best[0].removesuffix(".ckpt").split("val_rmse")[1])
+    assert events.Scalars("hp_metric")[-1].value == pytest.approx(best_rmse, abs=1e-4)
 
 
 def test_test_and_predict_from_the_checkpoint(trained_run, datasets, capsys):

@@ -213,6 +213,15 @@ class BaseTask(LightningModule, ABC):
     def on_train_epoch_start(self) -> None:
         self.log_learning_rates()
 
+    def on_train_end(self) -> None:
+        # TensorBoard's hparams view shows the last ``hp_metric``; the logger writes −1 at the
+        # start. The fit's figure of merit replaces it: the best monitored value (val_rmse, m).
+        best = getattr(self.trainer.checkpoint_callback, "best_model_score", None)
+        if best is None or not self.trainer.is_global_zero:
+            return
+        for logger in self.loggers:
+            logger.log_metrics({"hp_metric": float(best)}, step=self.global_step)
+
     def learning_rate_names(self, groups: int) -> list[str]:
         """TensorBoard tags of the optimiser's parameter groups' learning rates."""
         return ["lr"] if groups == 1 else [f"lr_group{i}" for i in range(groups)]
