@@ -298,10 +298,8 @@ def write_report(s: Settings, result: dict) -> None:
     ]
     for kind, sweep in result["sweeps"].items():
         unit = f" ({sweep['unit']})" if sweep["unit"] else ""
-        cells = [
-            "beyond the sweep" if sweep["doubles_at"][m] is None else f"{sweep['doubles_at'][m]:g}"
-            for m in labels
-        ]
+        doubles = [sweep["doubles_at"][m] for m in labels]
+        cells = ["beyond the sweep" if d is None else f"{d:.3g}" for d in doubles]
         lines.append(f"| {kind} | {sweep['parameter']}{unit} | " + " | ".join(cells) + " |")
     for kind, reason in result["skipped"].items():
         lines.append(f"| {kind} | skipped: {reason} |" + " |" * len(labels))

@@ -56,6 +56,15 @@ def test_motion_blur_spreads_a_point_along_its_direction():
     assert np.array_equal(ops.motion_blur(image, 1.0, 0.0), image)
 
 
+def test_a_two_pixel_blur_spreads_a_point_as_a_quarter_a_half_and_a_quarter():
+    np.testing.assert_allclose(ops.blur_kernel(2.0, 0.0)[2, 1:4], [0.25, 0.5, 0.25])
+    diagonal = ops.blur_kernel(6.0, 45.0)
+    assert diagonal.sum() == pytest.approx(1.0)
+    np.testing.assert_allclose(diagonal, diagonal[::-1, ::-1], atol=1e-12)  # about its centre
+    rows, cols = np.nonzero(diagonal > 1e-12)
+    assert len(rows) >= 5 and np.all(rows + cols == len(diagonal) - 1)  # up and to the right
+
+
 def test_haze_at_zero_beta_is_the_identity_and_far_pixels_become_the_airlight():
     image = np.random.default_rng(3).integers(0, 256, (36, 64, 3), dtype=np.uint8)
     depth = np.full((36, 64), 500.0)

@@ -57,19 +57,38 @@ def exposure(image: np.ndarray, gain: float, gamma: float = 1.0) -> np.ndarray:
 
 
 def blur_kernel(length_px: float, angle_deg: float) -> np.ndarray:
-    """A normalised line of ``length_px`` pixels through the centre, anti-aliased by
-    supersampling; length 0 or 1 is the identity."""
-    size = int(np.ceil(length_px)) | 1
-    kernel = np.zeros((size, size))
-    steps = max(1, int(length_px * 8))
-    direction = np.array([np.cos(np.radians(angle_deg)), -np.sin(np.radians(angle_deg))])
+    """A point moving ``length_px`` pixels during the exposure: each kernel pixel weighs the
+    length of the segment (centred, at ``angle_deg``) that crosses its square, so a 2-px blur
+    spreads a point as ¼ ½ ¼ and a 9-px one over exactly 9 pixels; normalised to sum 1."""
+    size = (int(np.ceil(length_px)) + 2) | 1
     centre = (size - 1) / 2
-    for t in np.linspace(-(length_px - 1) / 2, (length_px - 1) / 2, steps):
-        u, v = centre + t * direction
-        col, row = round(u), round(v)
-        if 0 <= row < size and 0 <= col < size:
-            kernel[row, col] += 1.0
+    direction = np.array([np.cos(np.radians(angle_deg)), -np.sin(np.radians(angle_deg))])
+    start = np.array([centre, centre]) - direction * length_px / 2
+    kernel = np.zeros((size, size))
+    for row in range(size):
+        for col in range(size):
+            kernel[row, col] = _length_inside(start, direction, length_px, col, row)
+    if kernel.sum() <= 0:  # a zero-length segment: the identity
+        kernel[int(centre), int(centre)] = 1.0
     return kernel / kernel.sum()
+
+
+def _length_inside(start, direction, length, col, row) -> float:
+    """Length of start + t·direction, t in [0, length], inside the square of pixel (col, row)
+    (Liang–Barsky clipping)."""
+    low, high = 0.0, float(length)
+    for axis, centre in ((0, col), (1, row)):
+        d, p = direction[axis], start[axis]
+        lo_edge, hi_edge = centre - 0.5, centre + 0.5
+        if abs(d) < 1e-12:
+            if not lo_edge <= p <= hi_edge:
+                return 0.0
+            continue
+        t0, t1 = sorted(((lo_edge - p) / d, (hi_edge - p) / d))
+        low, high = max(low, t0), min(high, t1)
+        if high <= low:
+            return 0.0
+    return high - low
 
 
 def motion_blur(image: np.ndarray, length_px: float, angle_deg: float) -> np.ndarray:
