@@ -30,7 +30,7 @@ from pathlib import Path
 import yaml
 
 from stereo_lightning.console import program
-from stereo_lightning.errors import InputError
+from stereo_lightning.errors import InputError, exit_on_input_error
 from stereo_lightning.steps import PY, REPO, StepFailed, run_step
 
 PROGRAM = "robustness"
@@ -407,17 +407,15 @@ def settings_from(args) -> Settings:
     )
 
 
+@exit_on_input_error  # ours, and the dataset readers' and degrade's
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser().parse_args(argv)
     command = " ".join([program("python -m stereo_lightning.robustness"), *argv])
+    s = settings_from(args)
+    sweeps = load_sweeps(args.sweeps)
     try:
-        s = settings_from(args)
-        sweeps = load_sweeps(args.sweeps)
         robustness(s, sweeps, command)
-    except InputError as error:  # ours, and the dataset readers' and degrade's
-        print(f"error: {error}", file=sys.stderr)
-        return 2
     except StepFailed as failed:
         print(failed, file=sys.stderr)
         return 1

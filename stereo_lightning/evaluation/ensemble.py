@@ -25,7 +25,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from stereo_lightning.console import program
-from stereo_lightning.errors import EXIT_INPUT_ERROR, InputError
+from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.dataset import DatasetError
 from stereo_lightning.evaluation.predictions import Predictions, predictions_table, read_predictions
 from stereo_lightning.rotations import ANGLES, euler_to_matrix, matrix_to_euler
@@ -78,6 +78,7 @@ def write(result: dict, splits, path: Path, labels: list[str]) -> None:
     os.replace(tmp, path)
 
 
+@exit_on_input_error
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog=program("python -m stereo_lightning.evaluation.ensemble"),
@@ -87,18 +88,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--overwrite", action="store_true")
     args = parser.parse_args(argv)
-    try:
-        if args.out.exists() and not args.overwrite:
-            raise DatasetError(f"--out {args.out} exists; pass --overwrite or another --out")
-        members = [read_predictions(p, p.stem) for p in args.predictions]
-        result = combine(members)
-        splits = pq.read_table(args.predictions[0], columns=["sample_id", "split"]).to_pydict()
-        by_id = dict(zip(splits["sample_id"], splits["split"], strict=True))
-        write(result, [by_id[i] for i in result["sample_ids"].tolist()], args.out,
-              [m.label for m in members])  # fmt: skip
-    except InputError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return EXIT_INPUT_ERROR
+    if args.out.exists() and not args.overwrite:
+        raise DatasetError(f"--out {args.out} exists; pass --overwrite or another --out")
+    members = [read_predictions(p, p.stem) for p in args.predictions]
+    result = combine(members)
+    splits = pq.read_table(args.predictions[0], columns=["sample_id", "split"]).to_pydict()
+    by_id = dict(zip(splits["sample_id"], splits["split"], strict=True))
+    write(result, [by_id[i] for i in result["sample_ids"].tolist()], args.out,
+          [m.label for m in members])  # fmt: skip
     print(f"wrote {args.out} ({len(members)} members, {len(result['sample_ids'])} samples)")
     return 0
 
