@@ -276,6 +276,49 @@ def plot_sweep(sweep: Sweep, results: dict[str, list[float]], path: Path) -> Non
     plt.close(figure)
 
 
+def contact_sheet(clean: Path, levels: dict[str, list[Path]], path: Path) -> None:
+    """One frame (the first sample's left image) clean and at every level of every sweep: a
+    row per degradation, a column per level."""
+    import cv2
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from stereo_lightning.studio.manifest import read_manifest
+
+    sample = min(level_samples(next(iter(levels.values()))[0]))  # in every degraded copy
+    table = read_manifest(clean, columns=["sample_id", "left_path"]).to_pydict()
+    relative = table["left_path"][table["sample_id"].index(sample)]
+
+    def image(folder: Path):
+        picture = cv2.imread(str(folder / relative), cv2.IMREAD_COLOR)
+        return None if picture is None else picture[..., ::-1]
+
+    columns = 1 + max(len(row) for row in levels.values())
+    figure, axes = plt.subplots(
+        len(levels), columns, figsize=(1.9 * columns, 1.2 * len(levels)), squeeze=False
+    )
+    for r, (kind, row) in enumerate(levels.items()):
+        for c, folder in enumerate([clean, *row]):
+            axis = axes[r][c]
+            picture = image(folder)
+            if picture is not None:
+                axis.imshow(picture)
+            axis.set_xticks([])
+            axis.set_yticks([])
+            if c == 0:
+                axis.set_ylabel(kind, fontsize=7)
+            if r == 0:
+                axis.set_title("clean" if c == 0 else f"level {c}", fontsize=7)
+        for c in range(1 + len(row), columns):
+            axes[r][c].axis("off")
+    figure.tight_layout(pad=0.3)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
 def cm(value: float | None) -> str:
     return "—" if value is None else f"{100 * value:.1f}"
 
@@ -290,6 +333,8 @@ def write_report(s: Settings, result: dict) -> None:
         f"`{result['command']}`. Each degradation is applied alone to the clean {s.split} "
         f"split ({result['samples']} samples), at each level of the sweep; level 0 is the "
         "clean split. RMSE in cm (median / p95 beside it).",
+        "",
+        "![one frame at every level](contact_sheet.png)",
         "",
         "## Where the RMSE doubles",
         "",
@@ -338,6 +383,7 @@ def robustness(s: Settings, sweeps: list[Sweep], command: str) -> dict:
 
     clean = predictions_for(s.data)
     first_level = None
+    sheet_rows: dict[str, list[Path]] = {}
     result = {"command": command, "data": str(s.data), "split": s.split, "limit": s.limit,
               "models": labels, "sweeps": {}, "skipped": {}}  # fmt: skip
     for sweep in sweeps:
@@ -347,6 +393,7 @@ def robustness(s: Settings, sweeps: list[Sweep], command: str) -> dict:
         indices = range(1, len(sweep.values) + 1)
         levels = [degraded_level(s, card["name"], sweep, i) for i in indices]
         first_level = first_level or levels[0]
+        sheet_rows[sweep.kind] = levels
         samples = level_samples(levels[0])  # the clean level is scored on the same samples
         per_level = [clean, *[predictions_for(level) for level in levels]]
         metrics = {m: [scores(p[m], s.split, samples) for p in per_level] for m in labels}
@@ -366,6 +413,8 @@ def robustness(s: Settings, sweeps: list[Sweep], command: str) -> dict:
         }
         plot_sweep(sweep, rmse, s.out / f"{sweep.kind}.png")
     result["samples"] = len(level_samples(first_level)) if first_level else 0
+    if sheet_rows:
+        contact_sheet(s.data, sheet_rows, s.out / "contact_sheet.png")
     write_report(s, result)
     return result
 

@@ -184,6 +184,7 @@ def test_a_split_the_dataset_lacks_is_refused(clean, tmp_path, capsys):
         ("degradations: [{kind: exposure, brightness: 2}]", "unknown key for exposure"),
         ("degrade: []", "degrade: unknown config key"),
         ("degradations: [{kind: haze, beta_per_m: 0.01}]", "haze needs the depth pass"),
+        ("degradations: [{kind: lens_distortion, k1: [-0.3, 0]}]", "fold the image back"),
     ],
 )
 def test_bad_degradation_input_is_one_line_and_writes_nothing(clean, tmp_path, capsys, text, match):

@@ -91,6 +91,7 @@ def test_a_sweep_scores_every_model_at_every_level_and_a_rerun_redoes_nothing(ti
     # quality 5 wrecks the fine edges SGBM matches on; the clean images are untouched.
     assert jpeg["rmse_m"]["SGBM + ICP"][2] != jpeg["rmse_m"]["SGBM + ICP"][0]
     assert (base / "report" / "jpeg.png").stat().st_size > 10_000
+    assert (base / "report" / "contact_sheet.png").stat().st_size > 5_000
     text = (base / "report" / "report.md").read_text()
     assert "## Where the RMSE doubles" in text and "| jpeg | quality |" in text
     card = json.loads((base / "work" / "jpeg-2" / "dataset.json").read_text())

@@ -34,4 +34,6 @@ sweeps:
     parameter: k1                  # Brown–Conrady radial term (barrel when negative)
     unit: ""
     none: 0
-    values: [-0.02, -0.05, -0.1, -0.2, -0.3]
+    # Barrel distortion folds back before the corners of a 90° image beyond k1 ≈ −0.11
+    # (the degrade command refuses such values).
+    values: [-0.02, -0.04, -0.06, -0.08, -0.1]

@@ -295,12 +295,31 @@ def prepare(args) -> dict:
             f"{clean}: haze needs the depth pass; render the clean set with render.depth: true"
         )
     table = select_rows(table, getattr(args, "split", None), getattr(args, "limit", None))
+    for index, step in enumerate(config["degradations"]):
+        if step["kind"] == "lens_distortion":
+            check_invertible(index, step, card["camera"])
     out = Path(args.out)
     if out.exists() and any(out.iterdir()):
         raise DegradeError(f"--out {out}: exists and is not empty; choose another folder")
     if args.workers < 1:
         raise DegradeError(f"--workers: must be >= 1, got {args.workers}")
     return {"clean": clean, "card": card, "config": config, "table": table, "out": out}
+
+
+def check_invertible(index: int, step: dict, rig: dict) -> None:
+    """Brown–Conrady's radial part folds back beyond the radius where d(r·(1 + k1 r² + k2 r⁴))/dr
+    reaches zero; past it no ideal point maps to the pixel and the image would be made up. The
+    whole image (out to its corners) must lie inside that radius."""
+    width, height = rig["resolution"]
+    corner = float(np.hypot(width / 2, height / 2) / rig["focal_px"])  # normalised radius
+    r = np.linspace(0.0, corner, 256)
+    for k1 in np.atleast_1d(step["k1"]):
+        for k2 in np.atleast_1d(step["k2"]):
+            if np.any(1 + 3 * k1 * r**2 + 5 * k2 * r**4 <= 0):
+                raise DegradeError(
+                    f"degradations[{index}]: k1 = {k1:g}, k2 = {k2:g} fold the image back "
+                    f"before its corners (normalised radius {corner:.2f}); use a smaller |k1|"
+                )
 
 
 def select_rows(table: pa.Table, split: str | None, limit: int | None) -> pa.Table:
