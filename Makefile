@@ -92,8 +92,11 @@ bench: setup ## every benchmark: figures into benchmarks.json, their table into 
 	  datasets/cnn-12-20-bg-rot-boom-small --pairs 20 --out benchmarks.json
 	$(PY) scripts/bench_svr.py --out benchmarks.json
 	$(if $(wildcard datasets/cnn-12-20-bg-rot-boom-medium/dataset.json),\
-	  $(PY) scripts/bench_precision_accuracy.py --out benchmarks.json,\
+	  $(PY) scripts/bench_precision_accuracy.py --seeds 0 1 --out benchmarks.json,\
 	  @echo "bench: skipping the bf16 accuracy check: run make reproduce first (it renders its data)")
+	$(if $(wildcard runs/reproduce/yolo-mirror/run/fit.done),\
+	  $(PY) scripts/bench_robustness.py --out benchmarks.json,\
+	  @echo "bench: skipping the robustness timing: run make reproduce first (its CNN is timed)")
 	$(PY) scripts/benchmarks_table.py benchmarks.json BENCHMARKS.md
 
 demo: setup ## the main job on a small default (render, train, evaluate, report)

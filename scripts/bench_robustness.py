@@ -1,0 +1,68 @@
+"""How long `make robustness` takes: one CNN and SGBM + ICP on 100 test pairs, every sweep.
+
+    .venv/bin/python scripts/bench_robustness.py [--data datasets/cnn-12-20-bg-rot-boom-medium]
+        [--ckpt runs/reproduce/yolo-mirror/run/checkpoints/best_….ckpt] [--limit 100]
+        [--out benchmarks.json]
+
+Runs the robustness command from scratch into a temporary report and work folder (nothing is
+reused from an earlier run) and records ``robustness_minutes`` with the number of sweeps and
+levels it covered (``robustness_levels``). Needs `make reproduce`'s dataset and CNN.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from stereo_lightning.benchrecord import emit, record  # noqa: E402
+from stereo_lightning.hardware import default_precision  # noqa: E402
+from stereo_lightning.robustness import main as robustness_main  # noqa: E402
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--data", type=Path, default=REPO / "datasets/cnn-12-20-bg-rot-boom-medium")
+    parser.add_argument("--ckpt", type=Path, help="default: the reproduction's mirrored CNN")
+    parser.add_argument("--limit", type=int, default=100)
+    parser.add_argument("--out", type=Path, help="benchmarks.json to merge the records into")
+    args = parser.parse_args(argv)
+    checkpoint = args.ckpt or next(
+        iter(sorted((REPO / "runs/reproduce/yolo-mirror/run/checkpoints").glob("best_*.ckpt"))),
+        None,
+    )
+    if checkpoint is None or not (args.data / "dataset.json").exists():
+        print("error: run `make reproduce` first (its dataset and CNN are timed)", file=sys.stderr)
+        return 2
+    command = "python scripts/bench_robustness.py " + " ".join(argv or sys.argv[1:])
+    with tempfile.TemporaryDirectory() as tmp:
+        report, work = Path(tmp) / "report", Path(tmp) / "work"
+        started = time.perf_counter()
+        code = robustness_main(
+            ["--data", str(args.data), "--ckpts", str(checkpoint), "--limit", str(args.limit),
+             "--out", str(report), "--work", str(work)]
+        )  # fmt: skip
+        minutes = (time.perf_counter() - started) / 60
+        if code != 0:
+            return code
+        result = json.loads((report / "report.json").read_text())
+    levels = sum(len(s["values"]) for s in result["sweeps"].values())
+    emit(
+        [
+            record("robustness_minutes", minutes, "min", command, default_precision()),
+            record("robustness_levels", levels, "levels", command),
+            record("robustness_pairs", result["samples"], "pairs", command),
+        ],
+        args.out,
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
