@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import os
 from pathlib import Path
 
@@ -59,3 +60,43 @@ def save_figure(figure: Figure, path: Path) -> Path:
     tmp.replace(path)
     plt.close(figure)
     return path
+
+
+def calibration_figure(residual: np.ndarray, sigma: np.ndarray, calibration: dict, title: str):
+    """Three panels for a predicted per-axis σ: reliability (observed against nominal coverage
+    of the central intervals), |error| against σ (binned by σ, per axis pooled), and
+    risk–coverage (the RMSE of the most confident fraction kept). ``calibration`` is one entry
+    of ``evaluation.calibration.calibration_metrics`` (its temperature is applied to σ)."""
+    import matplotlib.pyplot as plt
+
+    scaled = np.asarray(sigma) * calibration["temperature"]
+    figure, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    nominal = calibration["reliability"]["nominal"]
+    axes[0].plot([0, 1], [0, 1], ":", color="0.5", label="calibrated")
+    axes[0].plot(nominal, calibration["reliability"]["observed"], "o-", label="observed")
+    axes[0].set_xlabel("nominal coverage")
+    axes[0].set_ylabel("share of errors inside")
+    axes[0].legend(fontsize=8)
+    error, spread = np.abs(np.asarray(residual)).ravel(), scaled.ravel()
+    edges = np.quantile(spread, np.linspace(0, 1, 11))
+    centres, rms = [], []
+    for low, high in itertools.pairwise(edges):
+        inside = (spread >= low) & (spread <= high)
+        if inside.any():
+            centres.append(float(np.median(spread[inside])))
+            rms.append(float(np.sqrt(np.mean(error[inside] ** 2))))
+    top = max(max(centres), max(rms)) * 1.1
+    axes[1].plot([0, top], [0, top], ":", color="0.5", label="RMS error = σ")
+    axes[1].plot(centres, rms, "o-", label="per σ decile")
+    axes[1].set_xlabel("predicted σ (m)")
+    axes[1].set_ylabel("RMS error (m)")
+    axes[1].legend(fontsize=8)
+    curve = calibration["risk_coverage"]
+    axes[2].plot(curve["fraction"], curve["rmse_m"], "o-")
+    axes[2].set_xlabel("fraction kept (most confident first)")
+    axes[2].set_ylabel("RMSE of those kept (m)")
+    for axis in axes:
+        axis.grid(True, alpha=0.3)
+    figure.suptitle(f"{title} (T = {calibration['temperature']:.2f})", fontsize=10)
+    figure.tight_layout()
+    return figure

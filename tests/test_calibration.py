@@ -80,6 +80,7 @@ def test_the_report_has_attitude_against_zero_rotation_and_calibrated_sigma(tmp_
     text = (out / "report.md").read_text()
     assert "## Attitude (degrees)" in text and "predicting zero rotation" in text
     assert "## Uncertainty" in text and "| pose | calibrated |" in text
+    assert (out / "calibration_pose.png").stat().st_size > 10_000 and "calibration_pose.png" in text
 
 
 def test_an_ensemble_averages_positions_and_rotations_and_its_sigma_is_the_spread(tmp_path):

@@ -151,6 +151,11 @@ def markdown(report: dict) -> str:
                 )
             lines.append(row)
     lines += attitude_section(report) + uncertainty_section(report)
+    lines += [
+        f"![{m['label']} σ calibration]({calibration_plot_name(m['label'])})"
+        for m in report["models"]
+        if "calibration" in m
+    ]
     lines += ["", "## Residuals", ""]
     for model in report["models"]:
         lines.append(f"![{model['label']}]({residual_plot_name(model['label'])})")
@@ -212,6 +217,10 @@ def uncertainty_section(report: dict) -> list[str]:
     return lines
 
 
+def calibration_plot_name(label: str) -> str:
+    return residual_plot_name(label).replace("residuals_", "calibration_", 1)
+
+
 def residual_plot_name(label: str) -> str:
     safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in label)
     return f"residuals_{safe}.png"
@@ -243,7 +252,19 @@ def write_report(report: dict, models: list[Predictions], out: Path) -> list[Pat
         written.append(final)
 
     # Late import: matplotlib is only needed for the figures, not to build the report.
-    from stereo_lightning.plots import residual_figure, save_figure
+    from stereo_lightning.plots import calibration_figure, residual_figure, save_figure
+
+    entries = {m["label"]: m for m in report["models"]}
+    for predictions in models:
+        calibration = entries.get(predictions.label, {}).get("calibration")
+        if predictions.sigma is None or not calibration:
+            continue
+        chosen = calibration.get("calibrated") or calibration["raw"]
+        figure = calibration_figure(
+            predictions.predicted - predictions.true, predictions.sigma, chosen,
+            f"{predictions.label}: σ calibration",
+        )  # fmt: skip
+        written.append(save_figure(figure, out / calibration_plot_name(predictions.label)))
 
     for predictions in models:
         figure = residual_figure(
