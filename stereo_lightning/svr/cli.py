@@ -9,7 +9,7 @@ from pathlib import Path
 from stereo_lightning.console import program
 from stereo_lightning.studio.manifest import TEST, ManifestError
 from stereo_lightning.svr.data import DEFAULT_VIEW, VIEWS
-from stereo_lightning.svr.search import Grid, SearchError
+from stereo_lightning.svr.search import Grid, SearchError, SearchSettings
 
 PROG = program("python -m stereo_lightning.svr")
 DEFAULT_GRID = Grid()
@@ -151,11 +151,14 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         if args.job == "fit":
-            if args.overfit_ratio <= 1 or args.max_searches < 1 or args.factor < 2:
-                raise InputError("--overfit-ratio must be > 1, --max-searches >= 1, --factor >= 2")
-            if args.jobs < 1:
-                raise InputError("--jobs must be at least 1")
             try:
+                settings = SearchSettings(
+                    seed=args.seed,
+                    n_jobs=args.jobs,
+                    overfit_ratio=args.overfit_ratio,
+                    max_searches=args.max_searches,
+                    factor=args.factor,
+                )
                 grid = Grid(
                     colours=args.colours,
                     pca=args.pca,
@@ -168,18 +171,7 @@ def main(argv: list[str] | None = None) -> int:
                 )
             except ValueError as error:
                 raise InputError(str(error)) from None
-            fit(
-                args.data,
-                args.out,
-                grid,
-                view=args.view,
-                size=args.size,
-                seed=args.seed,
-                n_jobs=args.jobs,
-                overfit_ratio=args.overfit_ratio,
-                max_searches=args.max_searches,
-                factor=args.factor,
-            )
+            fit(args.data, args.out, grid, view=args.view, size=args.size, settings=settings)
         else:
             predict(args.model, args.data, args.split, args.out)
     except (InputError, ManifestError) as error:  # DataError is a ManifestError

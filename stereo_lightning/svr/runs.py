@@ -26,7 +26,7 @@ from stereo_lightning.svr.report import (
     write_json,
     write_predictions,
 )
-from stereo_lightning.svr.search import Grid, describe, select_model
+from stereo_lightning.svr.search import Grid, SearchSettings, describe, select_model
 
 MODEL_FILE = "model.joblib"
 REPORT_FILE = "report.json"
@@ -45,11 +45,7 @@ def fit(
     grid: Grid,
     view: str,
     size: tuple[int, int] | None = None,
-    seed: int = 0,
-    n_jobs: int = 2,
-    overfit_ratio: float = 10.0,
-    max_searches: int = 20,
-    factor: int = 3,
+    settings: SearchSettings = SearchSettings(),  # noqa: B008  (frozen, so one is shared safely)
     log=print,
 ) -> dict:
     data, out = Path(data), Path(out)
@@ -70,7 +66,7 @@ def fit(
         non_test_images = np.concatenate([train.images, holdout.images])
         non_test_labels = np.concatenate([train.labels, holdout.labels])
         t0 = time.perf_counter()
-        build_bank(non_test_images, bank_dir, grid.hog_settings(), n_jobs)
+        build_bank(non_test_images, bank_dir, grid.hog_settings(), settings.n_jobs)
         bank_seconds = time.perf_counter() - t0
         log(f"HOG feature bank: {len(grid.hog_settings())} settings in {bank_seconds:.1f} s")
         candidates = grid.candidates()
@@ -79,11 +75,7 @@ def fit(
             str(bank_dir),
             train.labels,
             holdout.labels,
-            seed=seed,
-            n_jobs=n_jobs,
-            overfit_ratio=overfit_ratio,
-            max_searches=max_searches,
-            factor=factor,
+            settings,
             log=log,
         )
         shutil.rmtree(bank_dir)
@@ -97,11 +89,11 @@ def fit(
             "splits": counts,
             "view": view,
             "size": list(size),
-            "seed": seed,
-            "n_jobs": n_jobs,
+            "seed": settings.seed,
+            "n_jobs": settings.n_jobs,
             "grid": grid.as_dict(),
             "candidates": len(candidates),
-            "overfit_ratio": overfit_ratio,
+            "overfit_ratio": settings.overfit_ratio,
             "seconds": {
                 "feature_bank": bank_seconds,
                 "search": selection.seconds,

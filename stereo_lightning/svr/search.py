@@ -155,13 +155,32 @@ class _HalvingGridSearch(HalvingGridSearchCV):
         super()._run_search(evaluate_without_contexts, callback_ctx=callback_ctx)
 
 
+@dataclass(frozen=True)
+class SearchSettings:
+    """How the model is selected, once for the CLI, the run and the search: the CV and halving
+    seed, worker processes, the over-fit rule (a winner whose holdout RMSE is at least
+    ``overfit_ratio`` times its train RMSE is removed and the search runs again, at most
+    ``max_searches`` times), the halving factor and how many runners-up the report keeps."""
+
+    seed: int = 0
+    n_jobs: int = 2
+    overfit_ratio: float = 10.0
+    max_searches: int = 20
+    factor: int = 3
+    top_k: int = 5
+
+    def __post_init__(self):
+        if self.overfit_ratio <= 1 or self.max_searches < 1 or self.factor < 2:
+            raise ValueError("--overfit-ratio must be > 1, --max-searches >= 1, --factor >= 2")
+        if self.n_jobs < 1:
+            raise ValueError("--jobs must be at least 1")
+
+
 def run_halving_search(
     candidates: list[dict],
     bank_dir: str,
     labels: np.ndarray,
-    seed: int,
-    n_jobs: int,
-    factor: int = 3,
+    settings: SearchSettings,
 ) -> HalvingGridSearchCV:
     """One halving grid search over the bank rows 0..len(labels)-1 (the train split)."""
     if not candidates:
@@ -170,15 +189,15 @@ def run_halving_search(
     search = _HalvingGridSearch(
         build_search_pipeline({}, bank_dir),
         [{name: [value] for name, value in to_search_params(c).items()} for c in candidates],
-        factor=factor,
-        min_resources=halving_min_resources(len(labels), len(candidates), factor),
-        cv=KFold(CV_FOLDS, shuffle=True, random_state=seed),
+        factor=settings.factor,
+        min_resources=halving_min_resources(len(labels), len(candidates), settings.factor),
+        cv=KFold(CV_FOLDS, shuffle=True, random_state=settings.seed),
         scoring=rmse_scorer,
         refit=False,
         error_score="raise",
         return_train_score=True,
-        random_state=seed,
-        n_jobs=n_jobs,
+        random_state=settings.seed,
+        n_jobs=settings.n_jobs,
     )
     search.fit(rows, labels)
     return search
@@ -242,12 +261,7 @@ def select_model(
     bank_dir: str,
     train_labels: np.ndarray,
     holdout_labels: np.ndarray,
-    seed: int = 0,
-    n_jobs: int = 2,
-    overfit_ratio: float = 10.0,
-    max_searches: int = 20,
-    top_k: int = 5,
-    factor: int = 3,
+    settings: SearchSettings = SearchSettings(),
     log=print,
 ) -> SelectionResult:
     """Search, apply the over-fit rule, repeat without each over-fitting winner."""
@@ -255,15 +269,15 @@ def select_model(
     candidates = list(grid_candidates)
     removed: list[dict] = []
     rounds: list[dict] = []
-    for attempt in range(1, max_searches + 1):
+    for attempt in range(1, settings.max_searches + 1):
         t0 = time.perf_counter()
-        search = run_halving_search(candidates, bank_dir, train_labels, seed, n_jobs, factor)
+        search = run_halving_search(candidates, bank_dir, train_labels, settings)
         ranked = ranked_candidates(search)
         best = ranked[0]
         train_rmse, holdout_rmse = train_and_holdout_rmse(
             best["params"], bank_dir, train_labels, holdout_labels
         )
-        overfits = train_rmse * overfit_ratio <= holdout_rmse
+        overfits = train_rmse * settings.overfit_ratio <= holdout_rmse
         rounds.append(
             {
                 "search": attempt,
@@ -282,7 +296,7 @@ def select_model(
         )
         if not overfits:
             top = []
-            for entry in ranked[:top_k]:
+            for entry in ranked[: settings.top_k]:
                 train, holdout = (
                     (train_rmse, holdout_rmse)
                     if entry is best
@@ -303,6 +317,6 @@ def select_model(
         removed.append({**best, "train_rmse": train_rmse, "holdout_rmse": holdout_rmse})
         candidates = [c for c in candidates if c != best["params"]]
     raise SearchError(
-        f"{max_searches} searches in a row chose an over-fitting winner; "
+        f"{settings.max_searches} searches in a row chose an over-fitting winner; "
         "raise --max-searches or narrow the grid"
     )
