@@ -19,6 +19,7 @@ the run with one line naming the folder.
 from __future__ import annotations
 
 import errno
+import json
 import os
 import re
 import shutil
@@ -39,6 +40,7 @@ from stereo_lightning.studio.config import (
     ConfigError,
     StudioConfig,
     check_assets,
+    config_from_dict,
     load_config,
     parse_resolution,
     with_overrides,
@@ -109,6 +111,11 @@ def parse_fraction(text: str, option: str) -> tuple[int, int]:
 
 
 def load_job_config(args) -> StudioConfig:
+    resolved = getattr(args, "resolved_config", None)
+    if resolved:  # a worker: its parent's config, as the parent resolved it
+        config = config_from_dict(json.loads(Path(resolved).read_text()))
+        check_assets(config)
+        return config
     overrides = {
         "count": args.count,
         "seed": args.seed,
@@ -471,23 +478,15 @@ def worker_command(args_for_worker: list[str]) -> list[str]:
     return [sys.executable, str(SCRIPT), *args_for_worker]
 
 
-def _worker_args(job: Job, index: int, progress_fd: int) -> list[str]:
-    """The worker re-reads the config with the parent's resolved overrides (and seed)."""
-    config = job.config
-    width, height = config.camera.resolution
+def _worker_args(job: Job, index: int, progress_fd: int, resolved: Path) -> list[str]:
+    """The worker takes the parent's resolved config (``resolved``, JSON) as it is."""
     return [
         "--config",
         str(job.config_path),
+        "--resolved-config",
+        str(resolved),
         "--out",
         str(job.out),
-        "--count",
-        str(config.count),
-        "--seed",
-        str(config.seed),
-        "--resolution",
-        f"{width}x{height}",
-        "--engine",
-        config.render.engine,
         "--shard",
         f"{job.shard[0]}/{job.shard[1]}",
         "--worker",
@@ -511,12 +510,16 @@ def worker_environment(workers: int, cores: int | None = None) -> dict[str, str]
 
 def _run_workers(job: Job, on_frame: Callable[[], None]) -> str | None:
     procs, readers, logs, versions = [], [], [], []
+    resolved_file = tempfile.NamedTemporaryFile("w", suffix=".json", delete=False)
+    with resolved_file:
+        json.dump(job.config.to_dict(), resolved_file)
+    resolved = Path(resolved_file.name)
     try:
         for index in range(job.workers):
             read_fd, write_fd = os.pipe()
             log = tempfile.TemporaryFile(mode="w+")
             proc = subprocess.Popen(
-                worker_command(_worker_args(job, index, write_fd)),
+                worker_command(_worker_args(job, index, write_fd, resolved)),
                 stdout=subprocess.DEVNULL,
                 stderr=log,
                 pass_fds=(write_fd,),
@@ -550,6 +553,7 @@ def _run_workers(job: Job, on_frame: Callable[[], None]) -> str | None:
                 proc.kill()
         for log in logs:
             log.close()
+        resolved.unlink(missing_ok=True)
     return versions[0] if versions else None
 
 

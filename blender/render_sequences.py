@@ -63,6 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="continue a dataset already in --out; complete frames are kept",
     )
     parser.add_argument("--worker", help=argparse.SUPPRESS)  # set by the parent: k/K
+    # The parent's config, overrides and drawn seed applied, as JSON: a worker renders exactly
+    # what its parent checked and planned, without re-reading and re-resolving the YAML.
+    parser.add_argument("--resolved-config", help=argparse.SUPPRESS)
     parser.add_argument("--progress-fd", type=int, help=argparse.SUPPRESS)
     return parser
 
