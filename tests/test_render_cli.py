@@ -93,6 +93,11 @@ def test_render_writes_card_images_and_manifest(tmp_path, config_path):
     card = read_card(out)
     assert card["blender_version"] == "fake-1.0" and card["seed"] == 3
     assert card["splits"]["train"]["sequences"] == 4
+    assert "stereo rig" in card["intended_use"]
+    config = load_config(config_path)
+    ground = "one ground texture" if config.scene.ground.enabled else "no ground"
+    assert any(note.startswith(ground) for note in card["limitations"])
+    assert any("calibration error" in note for note in card["limitations"])
     assert not list(out.rglob(".tmp-*"))
 
 

@@ -2,8 +2,10 @@
 
 It records the config (with the seed resolved), the rig (K in pixels, both camera-to-world
 poses, baseline, resolution), the engine, the Blender and project versions, the counts per
-split and the command that created it. It also identifies the dataset: a render into a folder
-whose card records another config is refused.
+split and the command that created it, and, as a dataset card should, what the data are for
+and what they leave out (``intended_use``, ``limitations``: read from the config, so they stay
+true to it). It also identifies the dataset: a render into a folder whose card records another
+config is refused.
 """
 
 from __future__ import annotations
@@ -41,9 +43,42 @@ def build_card(config: StudioConfig, blender_version: str | None, command: list[
         "frames": config.count * frames,
         "splits": split_counts(config),
         "degradations": config.degradations(),
+        "intended_use": INTENDED_USE,
+        "limitations": limitations(config),
         "created_by": " ".join(command),
         "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
     }
+
+
+INTENDED_USE = (
+    "Training and comparing estimators of a receiver aircraft's position (and attitude) from a "
+    "rigid, calibrated, boom-mounted stereo rig, and benchmarking them against classical "
+    "stereo on identical test splits; not a substitute for flight data."
+)
+
+
+def limitations(config: StudioConfig) -> list[str]:
+    """What a user of these data must not assume, from the config that made them."""
+    scene, sampling = config.scene, config.sampling
+    notes = []
+    if scene.ground.enabled:
+        notes.append(
+            f"one ground texture ({scene.ground.texture}) {scene.ground.depth_below_m:g} m below "
+            "the rig in every frame: the background of |L - R| never changes, so a model can "
+            "learn to ignore it"
+        )
+    else:
+        notes.append("no ground: plain sky behind every subject")
+    subject = scene.receiver.model if scene.subject == "receiver" else scene.subject
+    notes.append(f"one subject ({subject}); no other aircraft in view")
+    notes.append(
+        f"lighting fixed for the whole dataset (sun at {scene.sun.elevation_deg:g} deg "
+        f"elevation, {scene.sun.azimuth_deg:g} deg azimuth; {config.render.engine} renderer)"
+    )
+    notes.append("an exact rig (no calibration error) and noise-free renders")
+    if sampling.rotation_noise_deg == 0:
+        notes.append("the receiver at its nominal attitude in every frame")
+    return notes
 
 
 def card_path(root: Path) -> Path:
