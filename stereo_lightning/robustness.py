@@ -15,12 +15,16 @@ the two levels around the crossing).
 Every step is a public command run as a child process (``stereo_lightning.steps``), and a step
 whose output exists is skipped: a degraded level is complete when its card exists (the degrade
 command writes it last), a prediction when its file exists. Rerunning after a kill continues.
+A level's folder is named by a hash of what it depends on (the clean set, split, limit, step
+and the degradation code) and a prediction's by its checkpoint's path, size and time, so a
+changed sweep, a fixed degradation or a retrained checkpoint is never served from a stale copy.
 A degradation the clean set cannot take (haze without the depth pass) is listed as skipped.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import shutil
 import sys
@@ -157,18 +161,38 @@ def checkpoint_label(checkpoint: Path) -> str:
 
 
 # -- steps ---------------------------------------------------------------------------------------
-def degraded_level(s: Settings, clean_name: str, sweep: Sweep, index: int) -> Path:
+def level_key(s: Settings, card: dict, step: dict) -> str:
+    """What a degraded copy depends on — the clean set, the split and limit, the step and the
+    degradation code — hashed, so that a changed sweep or a fixed degradation makes a new copy
+    instead of reusing a stale one."""
+    from stereo_lightning.studio import degradations
+    from stereo_lightning.studio import degrade as degrade_module
+
+    code = b"".join(Path(m.__file__).read_bytes() for m in (degradations, degrade_module))
+    identity = {"clean": [card["name"], card["seed"]], "split": s.split, "limit": s.limit,
+                "step": step, "code": hashlib.sha256(code).hexdigest()}  # fmt: skip
+    return hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:8]
+
+
+def checkpoint_key(checkpoint: Path) -> str:
+    """A checkpoint's path, size and time: another file under the same label predicts anew."""
+    stat = checkpoint.stat()
+    identity = f"{checkpoint.resolve()}|{stat.st_size}|{stat.st_mtime_ns}"
+    return hashlib.sha256(identity.encode()).hexdigest()[:8]
+
+
+def degraded_level(s: Settings, card: dict, sweep: Sweep, index: int) -> Path:
     """The split degraded at one level of one sweep (index 1…); made once."""
-    out = s.work / f"{sweep.kind}-{index}"
+    step = sweep.step(sweep.values[index - 1])
+    out = s.work / f"{sweep.kind}-{index}-{level_key(s, card, step)}"
     if (out / "dataset.json").exists():
         return out
     if out.exists():  # a killed degrade: its partial copy is ours to redo
         shutil.rmtree(out)
     config = s.out / "configs" / f"{sweep.kind}-{index}.yaml"
     config.parent.mkdir(parents=True, exist_ok=True)
-    name = f"{clean_name}-{sweep.kind}-{index}"
-    value = sweep.values[index - 1]
-    config.write_text(yaml.safe_dump({"name": name, "degradations": [sweep.step(value)]}))
+    name = f"{card['name']}-{sweep.kind}-{index}"
+    config.write_text(yaml.safe_dump({"name": name, "degradations": [step]}))
     args = [PY, "-m", "stereo_lightning.studio.degrade", "--data", str(s.data)]
     args += ["--config", str(config), "--out", str(out), "--split", s.split]
     args += ["--workers", str(s.workers)]
@@ -180,7 +204,8 @@ def degraded_level(s: Settings, clean_name: str, sweep: Sweep, index: int) -> Pa
 def model_predictions(s: Settings, label: str, checkpoint: Path, data: Path) -> Path:
     from stereo_lightning.reproduce import dataset_name
 
-    predictions = s.out / "predictions" / data.name / f"{safe(label)}.parquet"
+    name = f"{safe(label)}-{checkpoint_key(checkpoint)}"
+    predictions = s.out / "predictions" / data.name / f"{name}.parquet"
     if predictions.exists():
         return predictions
     args = [PY, "-m", "stereo_lightning", "predict", "--config", str(run_config(checkpoint))]
@@ -391,7 +416,7 @@ def robustness(s: Settings, sweeps: list[Sweep], command: str) -> dict:
             result["skipped"]["haze"] = "the clean set has no depth pass (render.depth: true)"
             continue
         indices = range(1, len(sweep.values) + 1)
-        levels = [degraded_level(s, card["name"], sweep, i) for i in indices]
+        levels = [degraded_level(s, card, sweep, i) for i in indices]
         first_level = first_level or levels[0]
         sheet_rows[sweep.kind] = levels
         samples = level_samples(levels[0])  # the clean level is scored on the same samples

@@ -94,12 +94,20 @@ def test_a_sweep_scores_every_model_at_every_level_and_a_rerun_redoes_nothing(ti
     assert (base / "report" / "contact_sheet.png").stat().st_size > 5_000
     text = (base / "report" / "report.md").read_text()
     assert "## Where the RMSE doubles" in text and "| jpeg | quality |" in text
-    card = json.loads((base / "work" / "jpeg-2" / "dataset.json").read_text())
+    card = json.loads(next((base / "work").glob("jpeg-2-*/dataset.json")).read_text())
     assert card["splits"] == {"test": {"sequences": 4, "frames": 4}}
 
     capsys.readouterr()
     assert robustness_main(args) == 0
     assert "…" not in capsys.readouterr().out  # every step's output existed: nothing ran
+
+    # A changed level is a new copy, never the stale one under the same kind and index.
+    sweeps.write_text(yaml.safe_dump({"sweeps": {
+        "jpeg": {"parameter": "quality", "values": [50, 20], "none": 100}}}))  # fmt: skip
+    assert robustness_main(args) == 0
+    ran = capsys.readouterr().out
+    assert "degrade jpeg level 2 …" in ran and "degrade jpeg level 1 …" not in ran
+    assert len(list((base / "work").glob("jpeg-2-*"))) == 2
 
 
 def test_a_checkpoint_outside_a_run_folder_is_one_line(tiny_run, tmp_path, capsys):
