@@ -165,12 +165,10 @@ def level_key(s: Settings, card: dict, step: dict) -> str:
     """What a degraded copy depends on — the clean set, the split and limit, the step and the
     degradation code — hashed, so that a changed sweep or a fixed degradation makes a new copy
     instead of reusing a stale one."""
-    from stereo_lightning.studio import degradations
-    from stereo_lightning.studio import degrade as degrade_module
+    from stereo_lightning.studio.degrade import code_version
 
-    code = b"".join(Path(m.__file__).read_bytes() for m in (degradations, degrade_module))
     identity = {"clean": [card["name"], card["seed"]], "split": s.split, "limit": s.limit,
-                "step": step, "code": hashlib.sha256(code).hexdigest()}  # fmt: skip
+                "step": step, "code": code_version()}  # fmt: skip
     return hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:8]
 
 

@@ -225,11 +225,9 @@ def _randomisation_version(degradations: TrainDegradations | None) -> str:
     """The config and the degradation code: an edit to either rebuilds the cache."""
     if degradations is None:
         return ""
-    from stereo_lightning.studio import degradations as ops
-    from stereo_lightning.studio import degrade
+    from stereo_lightning.studio.degrade import code_version
 
-    code = Path(ops.__file__).read_bytes() + Path(degrade.__file__).read_bytes()
-    return f"{degradations.key}|{hashlib.sha256(code).hexdigest()[:16]}"
+    return f"{degradations.key}|{code_version()}"
 
 
 def _split_rows(root: Path, split: str, dataset_name: str | None) -> pa.Table:

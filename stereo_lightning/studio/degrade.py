@@ -88,6 +88,15 @@ class DegradeError(InputError):
     """Bad input: the message is the one line printed."""
 
 
+def code_version() -> str:
+    """A hash of the degradation code (this module and ``degradations``): caches of degraded
+    images name it, so a fixed degradation is never served from a stale copy."""
+    import hashlib
+
+    code = Path(__file__).read_bytes() + Path(ops.__file__).read_bytes()
+    return hashlib.sha256(code).hexdigest()[:16]
+
+
 def load_degradation_config(path: Path) -> dict:
     try:
         raw = yaml.safe_load(Path(path).read_text())
