@@ -71,9 +71,12 @@ def test_the_report_has_attitude_against_zero_rotation_and_calibrated_sigma(tmp_
                                      [r["split"] for r in rows], extra=extra), path)  # fmt: skip
     out = tmp_path / "report"
     assert main(["--data", str(data), "--out", str(out), "--split", "test",
-                 "--predictions", str(path), "--labels", "pose"]) == 0  # fmt: skip
+                 "--predictions", str(path), "--labels", "pose",
+                 "--sigma-threshold", "0.5"]) == 0  # fmt: skip
     model = json.loads((out / "report.json").read_text())["models"][0]
     assert model["attitude"]["rotation_rmse_deg"] < model["zero_rotation"]["rotation_rmse_deg"]
+    raw_flags = model["calibration"]["raw"]["flags"]  # σ 0.1 m per axis: ‖σ‖ 0.17 m < 0.5
+    assert raw_flags["flagged_fraction"] == 0 and raw_flags["threshold_m"] == 0.5
     calibrated = model["calibration"]["calibrated"]
     assert calibrated["temperature"] > 1.5  # fitted on the val rows
     assert calibrated["coverage_2sigma"] > model["calibration"]["raw"]["coverage_2sigma"]

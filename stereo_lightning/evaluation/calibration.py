@@ -74,10 +74,25 @@ def flag(sigma, threshold_m: float) -> np.ndarray:
     return np.linalg.norm(np.asarray(sigma, dtype=float), axis=1) > threshold_m
 
 
-def calibration_metrics(residual, sigma, temperature: float = 1.0) -> dict:
-    """Everything above for σ scaled by ``temperature``."""
-    scaled = np.asarray(sigma, dtype=float) * temperature
+def flagged_summary(residual, sigma, threshold_m: float) -> dict:
+    """How many predictions ``flag`` marks at ``threshold_m`` and the RMSE of the kept ones."""
+    flagged = flag(sigma, threshold_m)
+    kept = np.asarray(residual, dtype=float)[~flagged]
     return {
+        "threshold_m": float(threshold_m),
+        "flagged_fraction": float(flagged.mean()),
+        "kept_rmse_m": float(np.sqrt(np.mean(np.sum(kept**2, axis=1)))) if len(kept) else None,
+    }
+
+
+def calibration_metrics(
+    residual, sigma, temperature: float = 1.0, threshold_m: float | None = None
+) -> dict:
+    """Everything above for σ scaled by ``temperature`` (and the flags at ``threshold_m``)."""
+    scaled = np.asarray(sigma, dtype=float) * temperature
+    flags = {} if threshold_m is None else {"flags": flagged_summary(residual, scaled, threshold_m)}
+    return {
+        **flags,
         "temperature": float(temperature),
         "coverage_1sigma": coverage(residual, scaled, 1.0),
         "coverage_2sigma": coverage(residual, scaled, 2.0),

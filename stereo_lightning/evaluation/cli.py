@@ -59,6 +59,12 @@ def parser() -> argparse.ArgumentParser:
         help="range band edges in metres of true x (default: 12 20 30 50)",
     )
     p.add_argument(
+        "--sigma-threshold",
+        type=float,
+        metavar="METRES",
+        help="flag predictions whose ‖σ‖ exceeds this and report the RMSE of the rest",
+    )
+    p.add_argument(
         "--calibration-split",
         default="val",
         help="fit a temperature on predicted sigmas on this split's rows, when a predictions "
@@ -130,8 +136,11 @@ def run(args) -> Path:
     dataset = card.get("name") or manifest_dataset_name(args.data) or str(args.data)
     if args.split is not None:
         dataset = f"{dataset} ({args.split})"
+    if args.sigma_threshold is not None and not args.sigma_threshold > 0:
+        raise ValueError(f"--sigma-threshold must be positive, got {args.sigma_threshold}")
     report = build_report(
-        models, rig, dataset, [str(p) for p in args.predictions], args.bands, temperatures
-    )
+        models, rig, dataset, [str(p) for p in args.predictions], args.bands, temperatures,
+        args.sigma_threshold,
+    )  # fmt: skip
     write_report(report, models, args.out)
     return Path(args.out) / REPORT_MARKDOWN

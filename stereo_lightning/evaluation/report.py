@@ -42,7 +42,11 @@ def latency_summary(latency_ms: np.ndarray | None) -> dict | None:
 
 
 def model_report(
-    predictions: Predictions, rig: StereoRig | None, edges, temperature: float | None = None
+    predictions: Predictions,
+    rig: StereoRig | None,
+    edges,
+    temperature: float | None = None,
+    sigma_threshold_m: float | None = None,
 ) -> dict:
     focal = rig.focal_px if rig is not None else None
     baseline = rig.baseline_m if rig is not None else None
@@ -59,10 +63,11 @@ def model_report(
         )
     if predictions.sigma is not None:
         residual = predictions.predicted - predictions.true
-        report["calibration"] = {"raw": calibration_metrics(residual, predictions.sigma)}
+        raw = calibration_metrics(residual, predictions.sigma, threshold_m=sigma_threshold_m)
+        report["calibration"] = {"raw": raw}
         if temperature is not None:
             report["calibration"]["calibrated"] = calibration_metrics(
-                residual, predictions.sigma, temperature
+                residual, predictions.sigma, temperature, sigma_threshold_m
             )
     return report
 
@@ -74,6 +79,7 @@ def build_report(
     sources: list[str] | None = None,
     edges=DEFAULT_BAND_EDGES_M,
     temperatures: dict[str, float] | None = None,
+    sigma_threshold_m: float | None = None,
 ) -> dict:
     report = {
         "dataset": dataset,
@@ -85,7 +91,10 @@ def build_report(
             "baseline_m": rig.baseline_m,
             "resolution": [rig.width, rig.height],
         },
-        "models": [model_report(p, rig, edges, (temperatures or {}).get(p.label)) for p in models],
+        "models": [
+            model_report(p, rig, edges, (temperatures or {}).get(p.label), sigma_threshold_m)
+            for p in models
+        ],
     }
     for entry, source in zip(report["models"], sources or [], strict=False):
         entry["source"] = source
@@ -201,18 +210,26 @@ def uncertainty_section(report: dict) -> list[str]:
         "calibrated: σ times a temperature fitted on the validation split. Risk–coverage: the "
         "RMSE (cm) of the most confident half, and of all.",
         "",
-        "| model | σ | T | within 1σ | within 2σ | NLL | RMSE, 50 % kept | RMSE, all |",
-        "|---|---|---:|---:|---:|---:|---:|---:|",
+        "| model | σ | T | within 1σ | within 2σ | NLL | RMSE, 50 % kept | RMSE, all "
+        "| flagged (‖σ‖ > threshold) | RMSE of the rest |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for model in with_sigma:
         for name, c in model["calibration"].items():
             curve = dict(zip(c["risk_coverage"]["fraction"], c["risk_coverage"]["rmse_m"],
                              strict=True))  # fmt: skip
             half = curve.get(0.5, float("nan"))
+            flags = c.get("flags")
+            flagged = (
+                f"{100 * flags['flagged_fraction']:.1f} % at {flags['threshold_m']:g} m | "
+                f"{_cm(flags['kept_rmse_m'])} |"
+                if flags
+                else "— | — |"
+            )
             lines.append(
                 f"| {model['label']} | {name} | {c['temperature']:.2f} | "
                 f"{100 * c['coverage_1sigma']:.1f} % | {100 * c['coverage_2sigma']:.1f} % | "
-                f"{c['nll']:.3f} | {_cm(half)} | {_cm(curve[1.0])} |"
+                f"{c['nll']:.3f} | {_cm(half)} | {_cm(curve[1.0])} | {flagged}"
             )
     return lines
 
