@@ -153,3 +153,22 @@ def test_card_records_rig_config_and_counts(tmp_path):
     assert config_mismatch(again, config) is None
     assert config_mismatch(again, _config(seed=8)) == "seed"
     assert read_card(tmp_path / "none") is None
+
+
+def test_only_split_renders_that_splits_sequences_with_the_full_plans_poses():
+    full = build_plan(_config()).to_pylist()
+    held_out = _config(render={"only_split": "test", "engine": "cycles"})
+    rows = build_plan(held_out).to_pylist()
+    assert rows and {r["split"] for r in rows} == {"test"}
+    expected = [r for r in full if r["split"] == "test"]
+    for key in ("sample_id", "x", "y", "z", "roll", "pitch", "yaw", "left_path"):
+        assert [r[key] for r in rows] == [r[key] for r in expected]
+    card = build_card(held_out, "5.0.1", ["render"])
+    assert set(card["splits"]) == {"test"} and card["frames"] == len(rows)
+
+
+def test_an_unknown_only_split_is_refused():
+    from stereo_lightning.studio.config import ConfigError
+
+    with pytest.raises(ConfigError, match="render.only_split"):
+        _config(render={"only_split": "tset"})

@@ -28,6 +28,7 @@ CARD_FORMAT = 1
 def build_card(config: StudioConfig, blender_version: str | None, command: list[str]) -> dict:
     rig = StereoRig.from_config(config.camera)
     frames = frames_per_sequence(config)
+    splits = split_counts(config)
     return {
         "format": CARD_FORMAT,
         "name": config.name,
@@ -38,10 +39,10 @@ def build_card(config: StudioConfig, blender_version: str | None, command: list[
         "engine": config.render.engine,
         "blender_version": blender_version,
         "project_version": stereo_lightning.__version__,
-        "sequences": config.count,
+        "sequences": sum(c["sequences"] for c in splits.values()),
         "frames_per_sequence": frames,
-        "frames": config.count * frames,
-        "splits": split_counts(config),
+        "frames": sum(c["frames"] for c in splits.values()),
+        "splits": splits,
         "degradations": config.degradations(),
         "intended_use": INTENDED_USE,
         "limitations": limitations(config),

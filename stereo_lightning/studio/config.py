@@ -132,6 +132,9 @@ class RenderConfig:
     cycles_samples: int = 16
     depth: bool = False
     mask: bool = False
+    # Render only the sequences of this split, with the plan's poses unchanged: the same
+    # config with another engine and only_split: test is a renderer hold-out test set.
+    only_split: str | None = None
 
 
 @dataclass(frozen=True)
@@ -379,6 +382,10 @@ def _validate(config: StudioConfig) -> None:
     if config.render.engine not in ENGINES:
         _fail("render.engine", config.render.engine, f"must be one of {', '.join(ENGINES)}")
     _positive("render.cycles_samples", config.render.cycles_samples)
+    splits = [f.name for f in dataclasses.fields(SplitsConfig)]
+    only = config.render.only_split
+    if only is not None and only not in splits:
+        _fail("render.only_split", only, f"must be one of {', '.join(splits)} or null")
 
 
 def _check_asset_name(key: str, value: str, suffixes: tuple[str, ...]):

@@ -89,6 +89,8 @@ def build_plan(config: StudioConfig, sequences=None) -> pa.Table:
     rig = StereoRig.from_config(config.camera)
     frames = frames_per_sequence(config)
     split_of = assign_splits(seed, config.splits, total)
+    if config.render.only_split is not None:  # the same poses, one split's sequences only
+        ids = ids[split_of[ids] == config.render.only_split]
     noise = config.sampling.rotation_noise_deg
     x_range = config.sampling.x_range_m
 
@@ -131,9 +133,10 @@ def build_plan(config: StudioConfig, sequences=None) -> pa.Table:
 
 def split_counts(config: StudioConfig) -> dict[str, dict[str, int]]:
     """Sequences and frames per split of the whole dataset (for the card)."""
-    names, counts = np.unique(
-        assign_splits(config.seed, config.splits, config.count).astype(str), return_counts=True
-    )
+    splits = assign_splits(config.seed, config.splits, config.count).astype(str)
+    if config.render.only_split is not None:
+        splits = splits[splits == config.render.only_split]
+    names, counts = np.unique(splits, return_counts=True)
     frames = frames_per_sequence(config)
     return {
         str(name): {"sequences": int(n), "frames": int(n) * frames}
