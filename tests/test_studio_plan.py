@@ -170,5 +170,5 @@ def test_only_split_renders_that_splits_sequences_with_the_full_plans_poses():
 def test_an_unknown_only_split_is_refused():
     from stereo_lightning.studio.config import ConfigError
 
-    with pytest.raises(ConfigError, match="render.only_split"):
+    with pytest.raises(ConfigError, match=r"render\.only_split"):
         _config(render={"only_split": "tset"})
