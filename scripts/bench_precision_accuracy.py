@@ -34,6 +34,7 @@ from stereo_lightning.benchrecord import emit, record  # noqa: E402
 from stereo_lightning.hardware import cpu_model  # noqa: E402
 from stereo_lightning.reproduce import (  # noqa: E402
     SCALES,
+    TIMINGS,
     Settings,
     fit,
     run_summary,
@@ -58,7 +59,9 @@ def precision_fit(s: Settings, data: Path, label: str, seed: int, args) -> dict:
     name = f"{label}-seed{seed}"
     run_dir = fit(s, name, CONFIG, data, args.epochs, extra)
     summary = run_summary(run_dir)
-    summary["fit_s"] = s.timings.get(f"train {name}")
+    timings = s.out / TIMINGS  # every invocation's seconds, also those of an earlier one
+    recorded = json.loads(timings.read_text()) if timings.exists() else {}
+    summary["fit_s"] = recorded.get(f"train {name}")
     return summary
 
 
@@ -102,6 +105,10 @@ def write_report(out: Path, results: dict, verdict: dict, args, command: str) ->
         f"`{command}` on {cpu_model()}: the YOLO-inspired CNN with mirroring, on "
         f"{args.fraction:g} of the train split of {args.data.name}, early stopping after "
         f"{args.patience} epochs without improvement (at most {args.epochs}).",
+        "",
+        "Fit minutes are wall time of the invocation that finished a fit (a killed one is not "
+        "counted); other jobs may "
+        "have shared the cores, so they are no speed figure (`scripts/bench_training.py` is).",
         "",
         "| precision | seed | best val RMSE cm | best epoch | fit min |",
         "|---|---|---|---|---|",
