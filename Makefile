@@ -20,6 +20,7 @@ SPLIT ?= test
 RENDER_ARGS ?=
 SCALE ?= medium
 SEED ?=
+POSE ?=
 
 .DEFAULT_GOAL := help
 .PHONY: help setup test test-slow lint blender-deps render preview train-cnn train-rnn train-svr tensorboard evaluate robustness bench demo reproduce clean
@@ -102,8 +103,8 @@ bench: setup ## every benchmark: figures into benchmarks.json, their table into 
 demo: setup ## the main job on a small default (render, train, evaluate, report)
 	$(PY) -m stereo_lightning.demo $(DEMO_ARGS)
 
-reproduce: setup ## the largest CPU reproduction: SCALE=medium|small SEED=N; rerun to continue after a kill
-	$(PY) -m stereo_lightning.reproduce --scale $(SCALE) $(if $(SEED),--seed $(SEED)) \
+reproduce: setup ## the largest CPU reproduction: SCALE=medium|small SEED=N POSE=1 (6-DoF row); rerun to continue after a kill
+	$(PY) -m stereo_lightning.reproduce --scale $(SCALE) $(if $(SEED),--seed $(SEED)) $(if $(POSE),--pose) \
 	  $(if $(filter medium,$(SCALE)),$(if $(SEED),,--bench-out benchmarks.json))
 
 clean: ## remove caches and run logs (keeps .venv and datasets)

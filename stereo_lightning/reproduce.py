@@ -109,6 +109,7 @@ class Settings:
     datasets: Path
     workers: int
     timings: dict[str, float] = field(default_factory=dict)
+    pose: bool = False  # the 6-DoF row beyond the thesis (make reproduce POSE=1)
 
     @property
     def suffix(self) -> str:
@@ -358,7 +359,7 @@ def reproduce(s: Settings) -> dict:
     # Beyond the thesis, the 6-DoF row: the same CNN with attitude and σ heads, predicted on
     # every split so that the evaluation fits σ's temperature on the validation split.
     pose = []
-    if sc.pose_train_config:
+    if sc.pose_train_config and s.pose:
         pose_run = fit(s, "yolo-pose", sc.pose_train_config, pairs, sc.pose_max_epochs)
         every_split = ["--data.init_args.predict_split", "all"]
         pose = [(POSE_LABEL, predict(s, "yolo-pose", pose_run, every_split))]
@@ -734,6 +735,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--datasets", type=Path, default=REPO / "datasets")
     parser.add_argument("--workers", type=int, default=2, help="render processes")
     parser.add_argument("--bench-out", type=Path, help="merge the headline figures into this")
+    parser.add_argument(
+        "--pose",
+        action="store_true",
+        help="add the 6-DoF row beyond the thesis: the CNN with attitude and σ heads "
+        "(about 35 more minutes at SCALE=medium on the AMX machine)",
+    )
     args = parser.parse_args(argv)
     tag = "" if args.scale == "medium" and args.seed is None else f"-{args.scale}"
     tag += "" if args.seed is None else f"-seed{args.seed}"
@@ -745,6 +752,7 @@ def main(argv: list[str] | None = None) -> int:
         args.runs or REPO / "runs" / f"reproduce{tag}",
         args.datasets,
         args.workers,
+        pose=args.pose,
     )
     started = time.perf_counter()
     result = reproduce(s)

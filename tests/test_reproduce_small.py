@@ -16,7 +16,7 @@ def command(tmp_path):
     return [
         sys.executable, "-m", "stereo_lightning.reproduce", "--scale", "small",
         "--out", str(tmp_path / "report"), "--runs", str(tmp_path / "runs"),
-        "--datasets", str(tmp_path / "datasets"), "--workers", "1",
+        "--datasets", str(tmp_path / "datasets"), "--workers", "1", "--pose",
     ]  # fmt: skip
 
 
@@ -44,7 +44,9 @@ def test_small_reproduction_survives_a_kill_and_writes_its_report(tmp_path):
     )
     assert report["learning_curve"]["exponent"] is not None
     text = (tmp_path / "report" / "report.md").read_text()
-    for row in ("SGBM + ICP", "CNN on the last frame", "CNN-LSTM Transfer-train", "median cm"):
+    for row in ("SGBM + ICP", "CNN on the last frame", "CNN-LSTM Transfer-train", "median cm",
+                "predicting zero rotation", "calibrated on validation"):  # fmt: skip
         assert row in text
+    assert report["pose"]["zero_rotation"]["rotation_rmse_deg"] > 0
     resumed = (tmp_path / "report" / "logs" / "fit-yolo-thesis.log").read_text()
     assert "--ckpt_path" in resumed  # the second invocation continued the killed fit
