@@ -35,6 +35,7 @@ import yaml
 
 from stereo_lightning.console import program
 from stereo_lightning.errors import InputError, exit_on_input_error
+from stereo_lightning.reproduce import cm
 from stereo_lightning.steps import PY, REPO, StepFailed, run_step
 
 PROGRAM = "robustness"
@@ -340,10 +341,6 @@ def contact_sheet(clean: Path, levels: dict[str, list[Path]], path: Path) -> Non
     path.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(path, dpi=110)
     plt.close(figure)
-
-
-def cm(value: float | None) -> str:
-    return "—" if value is None else f"{100 * value:.1f}"
 
 
 def write_report(s: Settings, result: dict) -> None:

@@ -19,7 +19,7 @@ import math
 
 import torch
 
-from stereo_lightning.models import build_cnn, build_cnn_lstm
+from stereo_lightning.models import build_cnn
 from stereo_lightning.models.errors import ModelError
 from stereo_lightning.models.pose import (
     PoseCNN,
@@ -173,13 +173,12 @@ class PoseRegressionTask(PoseTraining, PositionRegressionTask):
         weight = self.hparams.attitude_weight
         if weight < 0:
             raise ModelError(f"attitude_weight must be 0 or more, got {weight}")
-        if self.hparams.lr <= 0:
-            raise ModelError(f"lr must be positive, got {self.hparams.lr}")
-        cnn = build_cnn(self.hparams.arch, input_size=self.input_shape)
-        self.model = PoseCNN(cnn, self.hparams.attitude, self.hparams.uncertainty)
-        if self.hparams.channels_last:
-            self.model.to(memory_format=torch.channels_last)
+        super().configure_models()
         self._pose_outputs: dict[str, list[dict]] = {}
+
+    def build_model(self) -> PoseCNN:
+        cnn = build_cnn(self.hparams.arch, input_size=self.input_shape)
+        return PoseCNN(cnn, self.hparams.attitude, self.hparams.uncertainty)
 
 
 class PoseSequenceRegressionTask(PoseTraining, SequenceRegressionTask):
@@ -208,17 +207,6 @@ class PoseSequenceRegressionTask(PoseTraining, SequenceRegressionTask):
             cnn_arch, variant, cnn_checkpoint, input_size, frames, hidden, lr, cnn_lr_factor,
             cnn_warmup_epochs, weight_decay, plot_residuals, channels_last,
         )  # fmt: skip
-
-    def build_model(self):
-        return build_cnn_lstm(
-            self.hparams.cnn_arch,
-            self.hparams.variant,
-            self.hparams.cnn_checkpoint,
-            self.hparams.hidden,
-            sequence_length=self.hparams.frames,
-            cnn_input_size=self.input_shape[1:],
-            uncertainty=self.hparams.uncertainty,
-        )
 
     def configure_models(self) -> None:
         super().configure_models()

@@ -45,9 +45,12 @@ class PositionRegressionTask(BaseTask):
     def configure_models(self) -> None:
         if self.hparams.lr <= 0:
             raise ModelError(f"lr must be positive, got {self.hparams.lr}")
-        self.model = build_cnn(self.hparams.arch, input_size=self.input_shape)
+        self.model = self.build_model()
         if self.hparams.channels_last:
             self.model.to(memory_format=torch.channels_last)
+
+    def build_model(self):
+        return build_cnn(self.hparams.arch, input_size=self.input_shape)
 
 
 class SequenceRegressionTask(BaseTask):
@@ -105,6 +108,7 @@ class SequenceRegressionTask(BaseTask):
             self.hparams.hidden,
             sequence_length=self.hparams.frames,
             cnn_input_size=self.input_shape[1:],
+            uncertainty=self.hparams.get("uncertainty", False),  # PoseSequenceRegressionTask's
         )
 
     @property
