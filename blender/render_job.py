@@ -63,6 +63,8 @@ from stereo_lightning.studio.manifest import (
 from stereo_lightning.studio.model_cloud import receiver_cloud, save_cloud
 from stereo_lightning.studio.plan import PATH_COLUMNS, build_plan, shard_sequences
 from stereo_lightning.studio.render_lock import LockHeld, RenderLock
+from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS as RIG_ERROR_COLUMNS
+from stereo_lightning.studio.rig_error import RightCameraError
 
 SCRIPT = Path(__file__).resolve().parent / "render_sequences.py"
 TEMP_PREFIX = ".tmp-"
@@ -333,6 +335,7 @@ def _render_frame(out: Path, row: dict, scene, folder: Path) -> None:
         right_depth=temps.get("right_depth_path"),
         left_mask=temps.get("left_mask_path"),
         right_mask=temps.get("right_mask_path"),
+        right_error=RightCameraError.from_values(row[c] for c in RIG_ERROR_COLUMNS),
     )
     for temp in temps.values():
         if not temp.is_file():

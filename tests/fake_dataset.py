@@ -18,6 +18,7 @@ from stereo_lightning.studio.camera import StereoRig
 from stereo_lightning.studio.manifest import (
     CARD_NAME,
     MANIFEST_DIR,
+    OPTIONAL_DEFAULTS,
     schema_for,
     shard_name,
     write_shard,
@@ -111,6 +112,7 @@ def write_fake_dataset(
                     "left_mask_path": None,
                     "right_mask_path": None,
                     "degradations": ["ground"],
+                    **OPTIONAL_DEFAULTS,  # a perfect rig
                 }
                 for field, value in values.items():
                     rows[field].append(value)

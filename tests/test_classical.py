@@ -23,6 +23,7 @@ from stereo_lightning.classical.pipeline import (
     NoReceiverError,
     remove_outliers,
 )
+from stereo_lightning.classical.rig_correction import orientation_homography, scaled_rig
 from stereo_lightning.classical.stereo import (
     SGBMParams,
     disparity_map,
@@ -32,7 +33,6 @@ from stereo_lightning.classical.stereo import (
 from stereo_lightning.studio import aircraft
 from stereo_lightning.studio.aircraft import Part
 from stereo_lightning.studio.camera import (
-    CAMERA_TO_WORLD_ROTATION,
     LEFT,
     RIGHT,
     StereoRig,
@@ -45,6 +45,7 @@ from stereo_lightning.studio.model_cloud import (
     sample_parts,
     save_cloud,
 )
+from stereo_lightning.studio.rig_error import RightCameraError
 
 # A fuselage, a wing, one fin and one pod (centre, semi-axes; body frame): no mirror symmetry.
 ELLIPSOIDS = (
@@ -88,7 +89,7 @@ def render(rig: StereoRig, side: str, rotation, position, supersample: int = 2) 
     rays = np.stack(
         [(cols - cx) / rig.focal_px, (rows - cy) / rig.focal_px, np.ones_like(cols)], -1
     )
-    rays = rays @ CAMERA_TO_WORLD_ROTATION.T @ rotation  # to the body frame
+    rays = rays @ rig.rotation(side).T @ rotation  # to the body frame
     origin = (rig.centre(side) - position) @ rotation
     nearest = np.full(rays.shape[:2], np.inf)
     for centre, semi in ELLIPSOIDS:
@@ -170,6 +171,31 @@ def test_sgbm_and_icp_recover_a_known_pose_from_a_rendered_pair(
     assert estimate.sensed_points > 500
     assert set(estimate.timings_ms) == {"sgbm_ms", "cloud_ms", "icp_ms", "total_ms"}
     assert estimate.timings_ms["total_ms"] >= estimate.timings_ms["icp_ms"] > 0
+
+
+def test_told_the_true_rig_sgbm_and_icp_undo_a_calibration_error(estimator_640):
+    """A right camera turned 0.3° in yaw with a 3 % longer baseline: assuming the nominal rig
+    the depth is biased by tens of centimetres; told the truth (rig_correction) the pipeline
+    is as precise as on a perfect rig."""
+    error = RightCameraError(roll_deg=0.2, pitch_deg=-0.15, yaw_deg=0.3, baseline_scale=1.03)
+    true = RIG_640.with_error(error)
+    rotation, position = rotation_matrix(2.0, -1.0, 3.0), np.array([14.6, 2.3, -0.8])
+    left, right = render(true, LEFT, rotation, position), render(true, RIGHT, rotation, position)
+    assumed = estimator_640.estimate(left, right)
+    told = estimator_640.estimate(left, right, error)
+    assert np.linalg.norm(assumed.position - position) > 0.3
+    assert np.linalg.norm(told.position - position) < TOLERANCE_M
+
+
+def test_the_orientation_homography_moves_each_pixel_to_the_nominal_cameras():
+    error = RightCameraError(roll_deg=0.5, pitch_deg=-0.3, yaw_deg=0.4, baseline_scale=1.03)
+    points = np.array([[15.0, 1.0, -0.5], [18.0, -2.0, 1.0], [30.0, 6.0, 3.0]])
+    seen, _ = RIG_640.with_error(error).project(points, RIGHT)
+    wanted, _ = scaled_rig(RIG_640, error).project(points, RIGHT)
+    homography = orientation_homography(RIG_640, error)
+    moved = np.c_[seen - 0.5, np.ones(len(seen))] @ homography.T  # OpenCV's pixel centres
+    assert np.allclose(moved[:, :2] / moved[:, 2:] + 0.5, wanted, atol=1e-9)
+    assert np.abs(seen - wanted).max() > 2.0  # the turn moves them by pixels
 
 
 def test_disparity_of_a_rendered_pair_gives_the_true_depths():

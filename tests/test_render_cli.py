@@ -52,8 +52,8 @@ class FakeScene:
         for path, sign in ((left, 1), (right, -1)):
             value = np.uint8(int(abs(sign * position[1] * 10)) % 256)
             Image.fromarray(np.full((self.size[1], self.size[0], 3), value)).save(path)
-        for path in extra.values():
-            assert path is None
+        for name, path in extra.items():
+            assert path is None or name == "right_error"
 
 
 @pytest.fixture

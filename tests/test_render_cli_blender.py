@@ -14,6 +14,7 @@ from stereo_lightning.studio.manifest import read_manifest
 from conftest import REPO, run_python
 
 SCRIPT = str(REPO / "blender" / "render_sequences.py")
+SIDES = ("left", "right")
 SPHERE = str(REPO / "configs" / "render" / "sphere-small.yaml")
 TINY = ["--resolution", "64x36"]
 
@@ -138,3 +139,57 @@ def test_rendered_sphere_lands_where_the_rig_projects_it(tmp_path):
         assert np.allclose(right, exact_right, atol=0.3), (position, right, exact_right)
         # The disparity of the two exact images (the rig's f·B/x plus their perspective shifts).
         assert abs((left[0] - right[0]) - (exact_left[0] - exact_right[0])) < 0.3
+
+
+MISCALIBRATED = """name: sphere-miscalibrated
+seed: 11
+kind: sphere_grid
+count: 8
+camera:
+  hfov_deg: 63.0
+  resolution: [64, 36]
+  baseline_m: 2.0
+  right_error:
+    yaw_deg: 1.0
+    baseline_scale: 1.05
+    per_sequence: {roll_deg: 3.0, pitch_deg: 2.0, yaw_deg: 2.0, baseline_scale: 0.1}
+sampling:
+  sphere_grid: {x_start_m: 20.0, x_stop_m: 44.0, step_m: 4.0}
+splits: {train: 8}
+scene: {subject: sphere, sphere_radius_m: 4.0, sphere_color: [1.0, 0.0, 0.0], boom: false,
+        ground: {enabled: false}}
+render: {engine: workbench, mask: true}
+"""
+
+
+def test_a_miscalibrated_right_camera_renders_where_the_card_says_it_is(tmp_path):
+    """From dataset.json alone (its rule and seed) each sequence's true right camera is
+    recovered, and the rendered sphere sits where that camera projects it; the nominal rig
+    misses it by pixels. The manifest's columns hold the same error."""
+    from stereo_lightning.studio.card import read_card, true_rig
+    from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS, RightCameraError
+
+    config = tmp_path / "miscalibrated.yaml"
+    config.write_text(MISCALIBRATED)
+    out = tmp_path / "data"
+    result = run_python([SCRIPT, "--config", str(config), "--out", str(out)], 240)
+    assert result.returncode == 0, result.stderr[-3000:]
+    card = read_card(out)
+    assert "calibration" in card["degradations"] and card["calibration_error"]["enabled"]
+    nominal_misses = []
+    for row in read_manifest(out, "sphere-miscalibrated").to_pylist():
+        masks = [np.asarray(Image.open(out / row[f"{s}_mask_path"])) > 127 for s in SIDES]
+        if any(m[0].any() or m[-1].any() or m[:, 0].any() or m[:, -1].any() for m in masks):
+            continue  # cut by the frame: its centroid is not the sphere's
+        rig = true_rig(card, row["sequence_id"])
+        assert rig.right_error == RightCameraError.from_values(row[c] for c in MANIFEST_COLUMNS)
+        assert not rig.right_error.is_nominal
+        centre = (row["x"], row["y"], row["z"])
+        for side, mask in zip(SIDES, masks, strict=True):
+            rows, cols = np.nonzero(mask)
+            found = np.array([cols.mean() + 0.5, rows.mean() + 0.5])
+            expected = rig.sphere_image_centre(centre, side, 4.0)
+            assert np.allclose(found, expected, atol=0.35), (side, row, found, expected)
+        nominal = rig.nominal.sphere_image_centre(centre, "right", 4.0)
+        nominal_misses.append(np.abs(found - nominal).max())
+    assert len(nominal_misses) >= 3 and max(nominal_misses) > 1.0, nominal_misses

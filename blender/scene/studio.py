@@ -24,13 +24,16 @@ import tempfile
 from pathlib import Path
 
 import bpy
+from mathutils import Matrix
 
 from blender.scene import build, compat
 from blender.scene.quiet import quiet_render
 from blender.scene.receiver import build_receiver
 from stereo_lightning.studio import aerial_texture
 from stereo_lightning.studio.boom import boom_parts
+from stereo_lightning.studio.camera import StereoRig
 from stereo_lightning.studio.config import asset_path
+from stereo_lightning.studio.rig_error import RightCameraError
 
 CAMERA_EULER = (math.radians(90.0), 0.0, math.radians(-90.0))  # looks along +X, +Z up
 # Anti-aliasing of the Workbench colour image: sub-pixel edges carry the depth signal
@@ -97,11 +100,17 @@ class StudioScene:
         right_depth: Path | None = None,
         left_mask: Path | None = None,
         right_mask: Path | None = None,
+        right_error=None,
     ) -> None:
         """Pose the subject (reference point at `position`, rotated R = Rz·Ry·Rx by
-        (roll, pitch, yaw) degrees about it) and write both cameras' files."""
+        (roll, pitch, yaw) degrees about it), place the right camera where a calibration
+        error puts it (``right_error``: a RightCameraError; None, the nominal rig) and write
+        both cameras' files."""
         self.subject.location = tuple(float(v) for v in position)
         self.subject.rotation_euler = tuple(math.radians(float(a)) for a in rotation_deg)
+        if right_error is not None and not isinstance(right_error, RightCameraError):
+            right_error = RightCameraError.from_values(right_error)  # (roll, pitch, yaw, scale)
+        self._place_right_camera(right_error or RightCameraError())
         for side, image, depth, mask in (
             ("left", left, left_depth, left_mask),
             ("right", right, right_depth, right_mask),
@@ -110,6 +119,13 @@ class StudioScene:
             self._render_image(Path(image), None if depth is None else Path(depth))
             if mask is not None:
                 self._render_mask(Path(mask))
+
+    def _place_right_camera(self, error: RightCameraError) -> None:
+        if error == self._right_error:
+            return
+        pose = self._nominal_rig.with_error(error).blender_pose("right")
+        self.cameras["right"].matrix_world = Matrix([list(row) for row in pose])
+        self._right_error = error
 
     def _render_image(self, path: Path, depth: Path | None) -> None:
         if self._supersample == 1:
@@ -294,6 +310,8 @@ class StudioScene:
             obj.rotation_euler = CAMERA_EULER
             cameras[side] = obj
         self.scene.camera = cameras["left"]
+        self._nominal_rig = StereoRig.from_config(camera_cfg)
+        self._right_error = RightCameraError()
         return cameras
 
     def _clip_end(self) -> float:

@@ -36,7 +36,6 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from stereo_lightning.benchrecord import emit, record
-from stereo_lightning.classical.boom import boom_mask
 from stereo_lightning.classical.icp import ICPParams
 from stereo_lightning.classical.pipeline import (
     STAGES,
@@ -58,9 +57,12 @@ from stereo_lightning.studio.model_cloud import (
     receiver_cloud,
     save_cloud,
 )
+from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS as RIG_ERROR_COLUMNS
+from stereo_lightning.studio.rig_error import RightCameraError
 
 EXIT_INPUT_ERROR = 2
 ALL_SPLITS = "all"
+RIGS = ("nominal", "true")
 # Beyond the farthest reference point, the receiver reaches at most its half-diagonal; past
 # that margin the cloud holds only ground, sky and mismatches.
 _FAR_MARGIN_M = 0.5 * float(np.hypot(LENGTH_M, SPAN_M)) + 2.0
@@ -84,6 +86,13 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--block-size", type=int, default=SGBMParams.block_size)
     p.add_argument("--trim", type=float, default=ICPParams.trim)
     p.add_argument("--no-boom-mask", action="store_true", help="keep the boom's pixels")
+    p.add_argument(
+        "--rig",
+        choices=RIGS,
+        default="nominal",
+        help="the calibration SGBM assumes: the card's nominal rig (what a real system has) "
+        "or each frame's true one (a miscalibrated dataset's manifest columns)",
+    )
     p.add_argument("--bench-out", type=Path, help="also merge the latency records into this")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     return p
@@ -137,17 +146,15 @@ def build_estimator(
     sgbm = SGBMParams(num_disparities=num_disparities_for(rig, nearest), block_size=block_size)
     cloud = CloudParams(far_m=float(np.max(all_x)) + _FAR_MARGIN_M)
     with_boom = "boom" in card.get("degradations", []) and mask_boom
-    masks = None
-    if with_boom:
-        dilate = sgbm.block_size // 2 + 1  # SGBM smears a near edge's disparity a half-block
-        masks = tuple(boom_mask(rig, side, dilate_px=dilate) for side in ("left", "right"))
+    # SGBM smears a near edge's disparity over half a block.
+    dilate = sgbm.block_size // 2 + 1 if with_boom else None
     model = model_cloud_for(root, card)
     # The receiver turns by at most the noise about each axis (√3 × it in all); 3° of margin.
     # Without rotation noise the attitude is known: 0 fixes it.
     noise = float(card.get("config", {}).get("sampling", {}).get("rotation_noise_deg", 0.0))
     max_rotation = np.sqrt(3) * noise + 3.0 if noise > 0 else 0.0
     estimator = ClassicalEstimator(
-        rig, model, sgbm, cloud, ICPParams(trim=trim), masks, max_rotation_deg=max_rotation
+        rig, model, sgbm, cloud, ICPParams(trim=trim), dilate, max_rotation_deg=max_rotation
     )
     return estimator, with_boom
 
@@ -191,8 +198,11 @@ def run(args) -> tuple[Path, int, int]:
     low_confidence = np.zeros(len(rows), dtype=bool)
     for i, row in enumerate(rows):
         left, right = (_read_image(args.data / row[key]) for key in ("left_path", "right_path"))
+        told = None
+        if args.rig == "true":
+            told = RightCameraError.from_values(row[c] for c in RIG_ERROR_COLUMNS)
         try:
-            estimate = estimator.estimate(left, right)
+            estimate = estimator.estimate(left, right, told)
         except NoReceiverError as error:
             failed[i], low_confidence[i], predicted[i] = True, True, fallback
             for stage in STAGES:
@@ -207,6 +217,7 @@ def run(args) -> tuple[Path, int, int]:
         "stereo_lightning.model": "classical sgbm+icp",
         "stereo_lightning.dataset": card.get("name", ""),
         "stereo_lightning.boom_mask": str(with_boom),
+        "stereo_lightning.rig": args.rig,
         "stereo_lightning.sgbm": json.dumps(sgbm.__dict__),
     }
     result = predictions_table(

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from stereo_lightning.classical.boom import matches_in_mask
+from stereo_lightning.classical.boom import boom_mask, matches_in_mask
 from stereo_lightning.classical.icp import (
     ICPParams,
     ICPResult,
@@ -22,14 +22,16 @@ from stereo_lightning.classical.icp import (
     icp,
     translation_search,
 )
+from stereo_lightning.classical.rig_correction import scaled_rig, to_nominal_orientation
 from stereo_lightning.classical.stereo import (
     SGBMParams,
     disparity_map,
     point_cloud,
     untextured_mask,
 )
-from stereo_lightning.studio.camera import LEFT, StereoRig
+from stereo_lightning.studio.camera import LEFT, SIDES, StereoRig
 from stereo_lightning.studio.model_cloud import ModelCloud
+from stereo_lightning.studio.rig_error import RightCameraError
 
 STAGES = ("sgbm_ms", "cloud_ms", "icp_ms", "total_ms")
 
@@ -100,15 +102,14 @@ class ClassicalEstimator:
         sgbm: SGBMParams | None = None,
         cloud: CloudParams | None = None,
         icp_params: ICPParams | None = None,
-        boom_masks: tuple[np.ndarray, np.ndarray] | None = None,
+        boom_dilate_px: int | None = None,
         max_rotation_deg: float = 15.0,
     ):
-        """``boom_masks``: the (left, right) pixels a static boom covers (``boom.boom_mask``);
-        ``max_rotation_deg``: the largest plausible turn from the nominal attitude (from the
-        dataset's rotation noise); a fit turned farther is replaced by a fixed-attitude fit,
-        and 0 fixes the attitude from the start (a dataset without rotation noise)."""
-        if boom_masks is not None and any(m.shape != (rig.height, rig.width) for m in boom_masks):
-            raise ValueError("the boom masks must have the rig's image size")
+        """``boom_dilate_px``: leave out the pixels the static boom covers, grown by this many
+        (None: keep them; ``boom.boom_mask``); ``max_rotation_deg``: the largest plausible
+        turn from the nominal attitude (from the dataset's rotation noise); a fit turned
+        farther is replaced by a fixed-attitude fit, and 0 fixes the attitude from the start
+        (a dataset without rotation noise)."""
         self.rig = rig
         # ICP's cost follows the model's size: one point per 20-cm voxel (8.6k of the 30k) was
         # measured as accurate (19.6 against 20.4 cm at 10 cm) and 12 % faster.
@@ -116,22 +117,42 @@ class ClassicalEstimator:
         self.sgbm = sgbm or SGBMParams()
         self.cloud = cloud or CloudParams()
         self.icp_params = icp_params or ICPParams()
-        self.boom_masks = boom_masks
+        self.boom_dilate_px = boom_dilate_px
+        self._boom_masks: dict[StereoRig, tuple[np.ndarray, np.ndarray]] = {}
         self.max_rotation_deg = float(max_rotation_deg)
         self.viewpoint = rig.centre(LEFT)  # the sensed cloud is the left camera's view
 
-    def sensed_cloud(self, disparity: np.ndarray, left: np.ndarray) -> np.ndarray:
+    def boom_masks(self, rig: StereoRig | None = None) -> tuple[np.ndarray, np.ndarray] | None:
+        """The (left, right) pixels the boom covers in ``rig`` (default: the estimator's)."""
+        rig = rig or self.rig
+        if self.boom_dilate_px is None:
+            return None
+        if rig not in self._boom_masks:
+            dilate = self.boom_dilate_px
+            self._boom_masks[rig] = tuple(boom_mask(rig, s, dilate_px=dilate) for s in SIDES)
+        return self._boom_masks[rig]
+
+    def sensed_cloud(
+        self, disparity: np.ndarray, left: np.ndarray, rig: StereoRig | None = None
+    ) -> np.ndarray:
+        rig = rig or self.rig
         exclude = untextured_mask(left, self.sgbm.block_size, self.cloud.min_gradient)
-        if self.boom_masks is not None:
-            left_boom, right_boom = self.boom_masks
+        masks = self.boom_masks(rig)
+        if masks is not None:
+            left_boom, right_boom = masks
             exclude |= left_boom | matches_in_mask(disparity, right_boom)
-        points, _ = point_cloud(disparity, self.rig, self.cloud.far_m, exclude)
+        points, _ = point_cloud(disparity, rig, self.cloud.far_m, exclude)
         if len(points) > self.cloud.max_points:
             rng = np.random.default_rng(self.cloud.seed)
             points = points[rng.choice(len(points), self.cloud.max_points, replace=False)]
         return remove_outliers(points, self.cloud)
 
-    def estimate(self, left: np.ndarray, right: np.ndarray) -> Estimate:
+    def estimate(
+        self, left: np.ndarray, right: np.ndarray, right_error: RightCameraError | None = None
+    ) -> Estimate:
+        """``right_error``: the pair's true calibration error, when the estimator is to be
+        told it (``rig_correction``); None: the nominal rig is assumed, as a real system
+        must."""
         expected = (self.rig.height, self.rig.width)
         for side, image in (("left", left), ("right", right)):
             if image.shape[:2] != expected:
@@ -140,9 +161,13 @@ class ClassicalEstimator:
                     f"the rig {self.rig.width}x{self.rig.height}"
                 )
         start = time.perf_counter()
+        rig = self.rig
+        if right_error is not None and not right_error.is_nominal:
+            right = to_nominal_orientation(self.rig, right_error, right)
+            rig = scaled_rig(self.rig, right_error)
         disparity = disparity_map(left, right, self.sgbm)
         after_sgbm = time.perf_counter()
-        sensed = self.sensed_cloud(disparity, left)
+        sensed = self.sensed_cloud(disparity, left, rig)
         after_cloud = time.perf_counter()
         if len(sensed) < self.cloud.min_points:
             error = NoReceiverError(
@@ -156,12 +181,12 @@ class ClassicalEstimator:
                 "total_ms": 1e3 * (after_cloud - start),
             }
             raise error
-        masks = self.boom_masks
-        guess = centroid_guess(sensed, self.model, self.viewpoint, self.rig, masks)
+        masks = self.boom_masks(rig)
+        guess = centroid_guess(sensed, self.model, self.viewpoint, rig, masks)
         _, start_translation = translation_search(
-            sensed, self.model, guess, self.viewpoint, self.rig, masks
+            sensed, self.model, guess, self.viewpoint, rig, masks
         )[0]
-        fit = dict(viewpoint=self.viewpoint, params=self.icp_params, rig=self.rig, masks=masks)
+        fit = dict(viewpoint=self.viewpoint, params=self.icp_params, rig=rig, masks=masks)
         # A receiver rendered at its nominal attitude (no rotation noise) is fitted with the
         # attitude fixed: three degrees of freedom, not six.
         result = icp(

@@ -22,7 +22,13 @@ from torch import nn
 
 from stereo_lightning.models.cnn import StereoCNN, keras_init_
 from stereo_lightning.models.errors import InputSizeMismatch
-from stereo_lightning.models.pose import LOG_SIGMA_RANGE, PoseCNN, six_d_to_matrix
+from stereo_lightning.models.pose import (
+    LOG_SIGMA_RANGE,
+    PoseCNN,
+    compose,
+    ray_rotation,
+    six_d_to_matrix,
+)
 from stereo_lightning.models.recurrent import KerasLSTM
 from stereo_lightning.models.scaling import TargetScaling
 from stereo_lightning.models.tagging import attach_architecture_tag
@@ -148,7 +154,11 @@ class CNNLSTM(nn.Module):
         """As ``PoseCNN.split``: position (metres), rotation (N, 3, 3), log_sigma."""
         parts = {"position": output[:, :3].contiguous()}
         if self.attitude:
-            parts["rotation"] = six_d_to_matrix(output[:, 3:9])
+            rotation = six_d_to_matrix(output[:, 3:9])
+            if self.cnn.allocentric:  # relative to the line of sight to the refined position
+                parts["relative_rotation"] = rotation
+                rotation = compose(ray_rotation(parts["position"]), rotation)
+            parts["rotation"] = rotation
         if self.uncertainty:
             parts["log_sigma"] = output[:, -3:]
         return parts

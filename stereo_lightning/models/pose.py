@@ -11,6 +11,11 @@ linear heads:
   network regressing either must learn a discontinuity (or the loss must handle the sign).
   The 6-D form needs neither. The loss is the squared Frobenius distance between the
   predicted and the true matrix (2·(3 − 2·cos θ − …), smooth everywhere, ∝ θ² for small θ).
+  With ``allocentric``, the head regresses the attitude *relative to the line of sight* to
+  the receiver, and the world attitude is ``ray_rotation(position) @ that``. An image shows
+  the receiver as seen along its ray: 6 m off-axis at 15 m the same attitude looks 22° turned,
+  four times the rotation noise, so a camera-frame target asks the network to undo the
+  perspective of every position. Relative to the ray, the target is what the pixels show.
 - **uncertainty**: per-axis log σ of the position in standardised units (σ in metres is
   σ_std · the train split's std per axis). See ``gaussian_nll`` for how it is trained.
 
@@ -29,18 +34,28 @@ from torch import nn
 from stereo_lightning.models.cnn import StereoCNN
 from stereo_lightning.models.tagging import attach_architecture_tag
 
+ALLOCENTRIC_TAG = "+attitude@ray"  # the tag of an attitude relative to the line of sight
 LOG_SIGMA_RANGE = (-7.0, 3.0)  # σ in standardised units: from 0.1 % to 20× the target spread
 
 
 class PoseCNN(nn.Module):
-    def __init__(self, cnn: StereoCNN, attitude: bool = True, uncertainty: bool = False):
+    def __init__(
+        self,
+        cnn: StereoCNN,
+        attitude: bool = True,
+        uncertainty: bool = False,
+        allocentric: bool = False,
+    ):
         super().__init__()
         if not (attitude or uncertainty):
             raise ValueError("PoseCNN needs attitude, uncertainty or both")
+        if allocentric and not attitude:
+            raise ValueError("PoseCNN: allocentric needs attitude")
         self.cnn = cnn
         self.name = cnn.name
         self.input_size = cnn.input_size
         self.attitude, self.uncertainty = attitude, uncertainty
+        self.allocentric = allocentric
         hidden = cnn.regressor[-1].in_features
         self.attitude_head = nn.Linear(hidden, 6) if attitude else None
         self.log_sigma_head = nn.Linear(hidden, 3) if uncertainty else None
@@ -56,7 +71,8 @@ class PoseCNN(nn.Module):
 
     @property
     def architecture(self) -> str:
-        heads = ("+attitude" if self.attitude else "") + ("+sigma" if self.uncertainty else "")
+        attitude = ALLOCENTRIC_TAG if self.allocentric else "+attitude"
+        heads = (attitude if self.attitude else "") + ("+sigma" if self.uncertainty else "")
         return f"{self.cnn.architecture}{heads}"
 
     @property
@@ -83,12 +99,17 @@ class PoseCNN(nn.Module):
         return torch.exp(log_sigma.float()) * self.cnn.output_scaling.std.float()
 
     def split(self, output: torch.Tensor) -> dict[str, torch.Tensor]:
-        """The forward pass's columns by meaning: position (metres), rotation (N, 3, 3),
-        log_sigma (standardised units)."""
+        """The forward pass's columns by meaning: position (metres), rotation (N, 3, 3, body
+        → world), log_sigma (standardised units); with ``allocentric`` also
+        ``relative_rotation``, the head's attitude relative to the line of sight."""
         parts = {"position": output[:, :3].contiguous()}
         column = 3
         if self.attitude:
-            parts["rotation"] = six_d_to_matrix(output[:, column : column + 6])
+            rotation = six_d_to_matrix(output[:, column : column + 6])
+            if self.allocentric:
+                parts["relative_rotation"] = rotation
+                rotation = compose(ray_rotation(parts["position"]), rotation)
+            parts["rotation"] = rotation
             column += 6
         if self.uncertainty:
             parts["log_sigma"] = output[:, column : column + 3]
@@ -102,6 +123,34 @@ def six_d_to_matrix(six: torch.Tensor) -> torch.Tensor:
     first = F.normalize(a, dim=1)
     second = F.normalize(b - (first * b).sum(1, keepdim=True) * first, dim=1)
     return torch.stack([first, second, cross(first, second)], dim=2)
+
+
+def ray_rotation(position: torch.Tensor) -> torch.Tensor:
+    """(N, 3) → (N, 3, 3): the least rotation taking the rig's viewing direction (+X) onto the
+    line of sight to ``position`` (from the rig's origin). Rodrigues' formula about X × d,
+    written without a division by sin θ, so it is smooth at θ = 0."""
+    direction = F.normalize(position.float(), dim=1)
+    cosine = direction[:, 0]
+    # axis · sin θ = X × d = (0, −d_z, d_y); R = I + [k]× + [k]×² / (1 + cos θ)
+    zero = torch.zeros_like(cosine)
+    k = torch.stack([zero, -direction[:, 2], direction[:, 1]], dim=1)
+    k0, k1, k2 = k.unbind(1)
+    skew = torch.stack(
+        [
+            torch.stack([zero, -k2, k1], dim=1),
+            torch.stack([k2, zero, -k0], dim=1),
+            torch.stack([-k1, k0, zero], dim=1),
+        ],
+        dim=1,
+    )
+    eye = torch.eye(3, dtype=skew.dtype, device=skew.device).expand_as(skew)
+    return eye + skew + compose(skew, skew) / (1.0 + cosine).clamp_min(1e-6)[:, None, None]
+
+
+def compose(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """(N, 3, 3) @ (N, 3, 3) in float32 even under bf16 autocast (which would round a
+    rotation to 0.2°), written out so that ONNX's exporter needs nothing special."""
+    return (a.float()[:, :, :, None] * b.float()[:, None, :, :]).sum(2)
 
 
 def cross(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -134,7 +183,7 @@ def matrix_to_euler(matrix: torch.Tensor) -> torch.Tensor:
 
 
 def geodesic_deg(predicted: torch.Tensor, true: torch.Tensor) -> torch.Tensor:
-    relative = predicted @ true.transpose(1, 2)
+    relative = compose(predicted, true.transpose(1, 2))
     cosine = (relative.diagonal(dim1=1, dim2=2).sum(1) - 1.0) / 2.0
     return torch.rad2deg(torch.acos(cosine.clamp(-1.0, 1.0)))
 

@@ -226,7 +226,7 @@ _CNN_LSTM_TAG = re.compile(
 )
 
 
-POSE_HEADS = ("+attitude", "+sigma")  # PoseCNN's tag suffixes (stereo_lightning.models.pose)
+POSE_HEADS = ("+attitude", "+attitude@ray", "+sigma")  # PoseCNN tag suffixes (models/pose.py)
 
 
 def build_from_architecture(tag: str, negative_slope: float = KERAS_LEAKY_SLOPE) -> nn.Module:
@@ -236,11 +236,16 @@ def build_from_architecture(tag: str, negative_slope: float = KERAS_LEAKY_SLOPE)
         hidden, steps = int(match["hidden"]), int(match["steps"])
         return CNNLSTM(cnn, hidden, steps, uncertainty=bool(match["sigma"]))
     if tag.endswith(POSE_HEADS):
-        from stereo_lightning.models.pose import PoseCNN
+        from stereo_lightning.models.pose import ALLOCENTRIC_TAG, PoseCNN
 
-        base = tag.removesuffix("+sigma").removesuffix("+attitude")
-        attitude, sigma = f"{base}+attitude" in tag, tag.endswith("+sigma")
-        return PoseCNN(build_from_architecture(base, negative_slope), attitude, sigma)
+        sigma = tag.endswith("+sigma")
+        base = tag.removesuffix("+sigma")
+        allocentric = base.endswith(ALLOCENTRIC_TAG)
+        base = base.removesuffix(ALLOCENTRIC_TAG)
+        attitude = allocentric or base.endswith("+attitude")
+        base = base.removesuffix("+attitude")
+        cnn = build_from_architecture(base, negative_slope)
+        return PoseCNN(cnn, attitude, sigma, allocentric)
     if match := _CNN_TAG.match(tag):
         size = (int(match["c"]), int(match["h"]), int(match["w"]))
         return build_cnn(match["name"], input_size=size, negative_slope=negative_slope)

@@ -2,7 +2,10 @@
 
 World frame: origin midway between the cameras, +X aft (the viewing direction), +Y left as seen
 looking aft, +Z up. Left camera at (0, +B/2, 0), right at (0, −B/2, 0), both looking along +X,
-no toe-in, identical intrinsics, no distortion.
+no toe-in, identical intrinsics, no distortion. A rig with a ``right_error``
+(stereo_lightning/studio/rig_error.py) is the *true* rig of a miscalibrated render: its right
+camera turned and its baseline scaled; the disparity and triangulation helpers below describe
+the rectified nominal rig and ignore it.
 
 Camera axes (the poses below, and every camera-frame quantity here) follow the computer-vision
 convention: x right in the image, y down in the image, z forward along the optical axis, so the
@@ -17,13 +20,14 @@ and the principal point of a W×H image is (W/2, H/2), where Blender puts the op
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
 
 from stereo_lightning.rotations import euler_to_matrix
 from stereo_lightning.studio.config import CameraConfig
+from stereo_lightning.studio.rig_error import RightCameraError
 
 LEFT, RIGHT = "left", "right"
 SIDES = (LEFT, RIGHT)
@@ -40,11 +44,20 @@ class StereoRig:
     height: int
     hfov_deg: float
     baseline_m: float
+    right_error: RightCameraError = field(default_factory=RightCameraError)
 
     @classmethod
     def from_config(cls, camera: CameraConfig) -> StereoRig:
+        """The nominal rig of a config (its calibration error is per sequence: ``with_error``)."""
         width, height = camera.resolution
         return cls(width, height, camera.hfov_deg, camera.baseline_m)
+
+    def with_error(self, error: RightCameraError) -> StereoRig:
+        return replace(self, right_error=error)
+
+    @property
+    def nominal(self) -> StereoRig:
+        return replace(self, right_error=RightCameraError())
 
     # -- intrinsics ------------------------------------------------------------------------
     @cached_property
@@ -68,12 +81,20 @@ class StereoRig:
     # -- extrinsics ------------------------------------------------------------------------
     def centre(self, side: str) -> np.ndarray:
         half = self.baseline_m / 2.0
-        return np.array([0.0, half if _side(side) == LEFT else -half, 0.0])
+        if _side(side) == LEFT:
+            return np.array([0.0, half, 0.0])
+        return np.array([0.0, half - self.baseline_m * self.right_error.baseline_scale, 0.0])
+
+    def rotation(self, side: str) -> np.ndarray:
+        """Camera-to-world rotation (columns: the camera's x, y, z axes in the world)."""
+        if _side(side) == LEFT or self.right_error.is_nominal:
+            return CAMERA_TO_WORLD_ROTATION
+        return self.right_error.rotation() @ CAMERA_TO_WORLD_ROTATION
 
     def pose(self, side: str) -> np.ndarray:
         """Camera-to-world 4×4 transform, computer-vision camera axes (see module docstring)."""
         pose = np.eye(4)
-        pose[:3, :3] = CAMERA_TO_WORLD_ROTATION
+        pose[:3, :3] = self.rotation(side)
         pose[:3, 3] = self.centre(side)
         return pose
 
@@ -84,7 +105,7 @@ class StereoRig:
     # -- projection ------------------------------------------------------------------------
     def to_camera(self, points_world, side: str) -> np.ndarray:
         points = np.asarray(points_world, dtype=float)
-        return (points - self.centre(side)) @ CAMERA_TO_WORLD_ROTATION
+        return (points - self.centre(side)) @ self.rotation(side)
 
     def project(self, points_world, side: str) -> tuple[np.ndarray, np.ndarray]:
         """World points (..., 3) -> pixel coordinates (..., 2) and depth (...,) in metres.
@@ -112,14 +133,19 @@ class StereoRig:
             ],
             axis=-1,
         )
-        return camera @ CAMERA_TO_WORLD_ROTATION.T + self.centre(side)
+        return camera @ self.rotation(side).T + self.centre(side)
+
+    @property
+    def true_baseline_m(self) -> float:
+        return self.baseline_m * self.right_error.baseline_scale
 
     def disparity(self, depth):
-        """Horizontal disparity u_left − u_right in pixels of a point at ``depth``: f·B/Z."""
-        return self.focal_px * self.baseline_m / np.asarray(depth, dtype=float)
+        """Horizontal disparity u_left − u_right in pixels of a point at ``depth``: f·B/Z, B the
+        true baseline (the rectified pair's: a turned right camera is not modelled here)."""
+        return self.focal_px * self.true_baseline_m / np.asarray(depth, dtype=float)
 
     def depth_from_disparity(self, disparity):
-        return self.focal_px * self.baseline_m / np.asarray(disparity, dtype=float)
+        return self.focal_px * self.true_baseline_m / np.asarray(disparity, dtype=float)
 
     def triangulate(self, pixels_left, pixels_right) -> np.ndarray:
         """World points from matched pixels of the rectified pair (rows agree up to noise)."""
@@ -198,6 +224,7 @@ class StereoRig:
             "camera_axes": "x right, y down, z forward (optical axis); camera-to-world 4x4",
             "pose_left": self.pose(LEFT).tolist(),
             "pose_right": self.pose(RIGHT).tolist(),
+            "right_error": self.right_error.card(),
             "blender_pose_left": self.blender_pose(LEFT).tolist(),
             "blender_pose_right": self.blender_pose(RIGHT).tolist(),
             "blender_camera_euler_deg": list(BLENDER_CAMERA_EULER_DEG),

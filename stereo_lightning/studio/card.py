@@ -17,10 +17,17 @@ from pathlib import Path
 from typing import Any
 
 import stereo_lightning
+from stereo_lightning.errors import InputError
 from stereo_lightning.studio.camera import StereoRig
-from stereo_lightning.studio.config import StudioConfig, first_difference
+from stereo_lightning.studio.config import (
+    StudioConfig,
+    config_from_dict,
+    first_difference,
+    to_plain,
+)
 from stereo_lightning.studio.manifest import CARD_NAME
 from stereo_lightning.studio.plan import frames_per_sequence, split_counts
+from stereo_lightning.studio.rig_error import error_for_sequence
 
 CARD_FORMAT = 1
 
@@ -44,6 +51,7 @@ def build_card(config: StudioConfig, blender_version: str | None, command: list[
         "frames": sum(c["frames"] for c in splits.values()),
         "splits": splits,
         "degradations": config.degradations(),
+        "calibration_error": calibration_error_section(config, rig),
         "intended_use": INTENDED_USE,
         "limitations": limitations(config),
         "created_by": " ".join(command),
@@ -76,10 +84,47 @@ def limitations(config: StudioConfig) -> list[str]:
         f"lighting fixed for the whole dataset (sun at {scene.sun.elevation_deg:g} deg "
         f"elevation, {scene.sun.azimuth_deg:g} deg azimuth; {config.render.engine} renderer)"
     )
-    notes.append("an exact rig (no calibration error) and noise-free renders")
+    if config.camera.right_error.enabled:
+        notes.append(
+            "the right camera is miscalibrated (calibration_error): a model or a stereo matcher "
+            "that assumes the nominal rig sees a biased disparity; renders are noise-free"
+        )
+    else:
+        notes.append("an exact rig (no calibration error) and noise-free renders")
     if sampling.rotation_noise_deg == 0:
         notes.append("the receiver at its nominal attitude in every frame")
     return notes
+
+
+def calibration_error_section(config: StudioConfig, rig: StereoRig) -> dict:
+    """How the true right camera differs from the nominal rig in ``camera``: the rule, and
+    for an error without per-sequence spread the true right pose itself."""
+    error = config.camera.right_error
+    section = {
+        "enabled": error.enabled,
+        "rule": (
+            "true right camera = nominal right camera turned by R = Rz(yaw) Ry(pitch) Rx(roll) "
+            "about world axes through its centre, at left centre + baseline_scale x nominal "
+            "offset; per sequence: the fixed values plus uniform draws within +/- per_sequence, "
+            "seeded by (seed, sequence_id, 'rig_error'); each frame's values are in the "
+            "manifest columns right_*_error_deg and baseline_scale (docs/data-format.md)"
+        ),
+        "fixed": {k: v for k, v in to_plain(error).items() if k != "per_sequence"},
+        "per_sequence_half_width": to_plain(error.per_sequence),
+    }
+    if error.enabled and not any(to_plain(error.per_sequence).values()):
+        true = rig.with_error(error_for_sequence(error, config.seed or 0, 0))
+        section["true_pose_right"] = true.pose("right").tolist()
+    return section
+
+
+def true_rig(card: dict, sequence_id: int) -> StereoRig:
+    """The rig one sequence was truly rendered with, from the card alone."""
+    camera = card["camera"]
+    width, height = (int(v) for v in camera["resolution"])
+    nominal = StereoRig(width, height, float(camera["hfov_deg"]), float(camera["baseline_m"]))
+    error = card["config"].get("camera", {}).get("right_error") or {}
+    return nominal.with_error(error_for_sequence(error, int(card["seed"]), sequence_id))
 
 
 def card_path(root: Path) -> Path:
@@ -110,5 +155,12 @@ def read_card(root: Path) -> dict | None:
 
 
 def config_mismatch(card: dict[str, Any], config: StudioConfig) -> str | None:
-    """The first config key where the card's dataset differs from ``config``, or None."""
-    return first_difference(card["config"], config.to_dict())
+    """The first config key where the card's dataset differs from ``config``, or None. The
+    card's config is read through today's schema first, so a key added since (with its
+    default) does not orphan a dataset rendered before it existed."""
+    recorded = card["config"]
+    try:
+        recorded = config_from_dict(recorded).to_dict()
+    except InputError:
+        pass  # a key since removed or renamed: compared as written, so it is reported
+    return first_difference(recorded, config.to_dict())

@@ -45,10 +45,37 @@ MAX_RANGE_M = 10_000.0
 
 
 @dataclass(frozen=True)
+class RightErrorSpread:
+    """Half-widths of the uniform per-sequence draw added to the fixed error."""
+
+    roll_deg: float = 0.0
+    pitch_deg: float = 0.0
+    yaw_deg: float = 0.0
+    baseline_scale: float = 0.0
+
+
+@dataclass(frozen=True)
+class RightErrorConfig:
+    """Calibration error: the true right camera against the nominal rig
+    (stereo_lightning/studio/rig_error.py). All zero (scale 1): a perfect rig."""
+
+    roll_deg: float = 0.0
+    pitch_deg: float = 0.0
+    yaw_deg: float = 0.0
+    baseline_scale: float = 1.0
+    per_sequence: RightErrorSpread = field(default_factory=RightErrorSpread)
+
+    @property
+    def enabled(self) -> bool:
+        return self != RightErrorConfig()
+
+
+@dataclass(frozen=True)
 class CameraConfig:
     hfov_deg: float = 90.0
     resolution: tuple[int, int] = (640, 360)  # width, height in pixels
     baseline_m: float = 2.0
+    right_error: RightErrorConfig = field(default_factory=RightErrorConfig)
 
 
 @dataclass(frozen=True)
@@ -161,6 +188,8 @@ class StudioConfig:
             found.append("boom")
         if self.sampling.rotation_noise_deg > 0:
             found.append("rotation")
+        if self.camera.right_error.enabled:
+            found.append("calibration")
         return found
 
 
@@ -329,6 +358,7 @@ def _validate(config: StudioConfig) -> None:
     if min(camera.resolution) <= 0:
         _fail("camera.resolution", list(camera.resolution), "width and height must be > 0")
     _positive("camera.baseline_m", camera.baseline_m)
+    _validate_right_error(camera.right_error)
 
     sampling = config.sampling
     low, high = sampling.x_range_m
@@ -386,6 +416,29 @@ def _validate(config: StudioConfig) -> None:
     only = config.render.only_split
     if only is not None and only not in splits:
         _fail("render.only_split", only, f"must be one of {', '.join(splits)} or null")
+
+
+# A calibration that is off by more than this is a different rig, not a drifted one.
+MAX_RIG_ERROR_DEG = 10.0
+MAX_BASELINE_ERROR = 0.5
+
+
+def _validate_right_error(error: RightErrorConfig) -> None:
+    spread = error.per_sequence
+    for name in ("roll_deg", "pitch_deg", "yaw_deg"):
+        fixed, width = getattr(error, name), getattr(spread, name)
+        if not 0.0 <= width <= MAX_RIG_ERROR_DEG:
+            _fail(f"camera.right_error.per_sequence.{name}", width,
+                  f"must lie in [0, {MAX_RIG_ERROR_DEG:g}]")  # fmt: skip
+        if abs(fixed) + width > MAX_RIG_ERROR_DEG:
+            _fail(f"camera.right_error.{name}", fixed,
+                  f"with its spread must stay within ±{MAX_RIG_ERROR_DEG:g}°")  # fmt: skip
+    if not 0.0 <= spread.baseline_scale <= MAX_BASELINE_ERROR:
+        _fail("camera.right_error.per_sequence.baseline_scale", spread.baseline_scale,
+              f"must lie in [0, {MAX_BASELINE_ERROR:g}]")  # fmt: skip
+    if abs(error.baseline_scale - 1.0) + spread.baseline_scale > MAX_BASELINE_ERROR:
+        _fail("camera.right_error.baseline_scale", error.baseline_scale,
+              f"with its spread must stay within 1 ± {MAX_BASELINE_ERROR:g}")  # fmt: skip
 
 
 def _check_asset_name(key: str, value: str, suffixes: tuple[str, ...]):

@@ -44,8 +44,20 @@ SCHEMA = pa.schema(
         ("left_mask_path", pa.string()),  # null unless masks were rendered
         ("right_mask_path", pa.string()),
         ("degradations", pa.list_(pa.string())),  # e.g. ["ground", "boom", "rotation"]
+        # The true right camera against the nominal rig (studio/rig_error.py); 0, 0, 0, 1 for
+        # a perfect rig. Manifests written before these columns existed read as perfect.
+        ("right_roll_error_deg", pa.float64()),
+        ("right_pitch_error_deg", pa.float64()),
+        ("right_yaw_error_deg", pa.float64()),
+        ("baseline_scale", pa.float64()),
     ]
 )
+OPTIONAL_DEFAULTS = {
+    "right_roll_error_deg": 0.0,
+    "right_pitch_error_deg": 0.0,
+    "right_yaw_error_deg": 0.0,
+    "baseline_scale": 1.0,
+}
 
 LABEL_COLUMNS = ("x", "y", "z")
 ATTITUDE_COLUMNS = ("roll", "pitch", "yaw")  # degrees; R = Rz(yaw) Ry(pitch) Rx(roll)
@@ -82,19 +94,27 @@ def read_manifest(root: Path, dataset_name: str | None = None, columns=None) -> 
         schema = pq.read_schema(files[0])
     except (pa.ArrowInvalid, OSError) as error:
         raise ManifestError(f"{files[0]}: unreadable manifest shard ({error})") from None
-    missing = [name for name in (columns or SCHEMA.names) if name not in schema.names]
+    wanted = list(columns or SCHEMA.names)
+    missing = [n for n in wanted if n not in schema.names and n not in OPTIONAL_DEFAULTS]
     if missing:
         raise ManifestError(f"{files[0]}: manifest lacks column(s) {', '.join(missing)}")
     found = (schema.metadata or {}).get(DATASET_KEY, b"").decode()
     if dataset_name is not None and found != dataset_name:
         raise ManifestError(f"{folder} holds dataset {found!r}, not {dataset_name!r}")
+    # Asked for nothing in particular: every stored column (a degraded copy's extras too).
+    stored = schema.names if columns is None else [n for n in wanted if n in schema.names]
     try:
-        table = ds.dataset([str(f) for f in files], format="parquet").to_table(columns=columns)
+        table = ds.dataset([str(f) for f in files], format="parquet").to_table(columns=stored)
     except (pa.ArrowInvalid, OSError) as error:
         raise ManifestError(
             f"{folder}: a manifest shard is truncated or unreadable ({error})"
         ) from None
-    return table.sort_by("sample_id")
+    for name in wanted:
+        if name not in stored:
+            value = pa.array([OPTIONAL_DEFAULTS[name]] * table.num_rows, pa.float64())
+            table = table.append_column(name, value)
+    order = wanted + [n for n in stored if n not in wanted]
+    return table.select(order).sort_by("sample_id")
 
 
 def manifest_dataset_name(root: Path) -> str | None:

@@ -15,6 +15,8 @@ from stereo_lightning.studio import seeding
 from stereo_lightning.studio.camera import StereoRig
 from stereo_lightning.studio.config import StudioConfig
 from stereo_lightning.studio.manifest import SCHEMA, schema_for
+from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS as RIG_ERROR_COLUMNS
+from stereo_lightning.studio.rig_error import error_for_sequence
 from stereo_lightning.studio.samplers import (
     SamplingError,
     sample_rotation,
@@ -102,8 +104,10 @@ def build_plan(config: StudioConfig, sequences=None) -> pa.Table:
 
     columns = {name: [] for name in SCHEMA.names}
     degradations = config.degradations()
+    right_error = config.camera.right_error
     for sequence_id in ids.tolist():
         rotation = sample_rotation(seed, sequence_id, noise)
+        rig_error = error_for_sequence(right_error, seed, sequence_id).values()
         if config.kind == "sphere_grid":
             times, positions = np.zeros(1), grid[sequence_id][None]
         elif config.kind == "single":
@@ -128,6 +132,8 @@ def build_plan(config: StudioConfig, sequences=None) -> pa.Table:
             for name, value in paths.items():
                 columns[name].append(value)
             columns["degradations"].append(list(degradations))
+            for name, value in zip(RIG_ERROR_COLUMNS, rig_error, strict=True):
+                columns[name].append(value)
     return pa.Table.from_pydict(columns, schema=schema_for(config.name))
 
 

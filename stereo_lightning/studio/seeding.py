@@ -18,6 +18,7 @@ ROTATION = "rotation"
 TRAJECTORY = "trajectory"
 SPLITS = "splits"
 SUBSET = "subset"
+RIG_ERROR = "rig_error"
 
 
 def sub_seed(seed: int, index: int, purpose: str) -> int:

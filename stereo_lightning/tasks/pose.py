@@ -23,10 +23,12 @@ from stereo_lightning.models import build_cnn
 from stereo_lightning.models.errors import ModelError
 from stereo_lightning.models.pose import (
     PoseCNN,
+    compose,
     euler_to_matrix,
     gaussian_nll,
     geodesic_deg,
     matrix_to_euler,
+    ray_rotation,
     rotation_loss,
 )
 from stereo_lightning.tasks.regression import PositionRegressionTask, SequenceRegressionTask
@@ -47,7 +49,12 @@ class PoseTraining:
         losses = {"position": (residual**2).mean()}
         if "rotation" in parts:
             parts["true_rotation"] = euler_to_matrix(batch["attitude"])
-            losses["attitude"] = rotation_loss(parts["rotation"], parts["true_rotation"])
+            if "relative_rotation" in parts:  # against the true line of sight's frame
+                ray = ray_rotation(batch["target"])
+                relative = compose(ray.transpose(1, 2), parts["true_rotation"])
+                losses["attitude"] = rotation_loss(parts["relative_rotation"], relative)
+            else:
+                losses["attitude"] = rotation_loss(parts["rotation"], parts["true_rotation"])
         if "log_sigma" in parts:
             losses["nll"] = gaussian_nll(residual.detach().float(), parts["log_sigma"].float())
         return parts, losses
@@ -148,6 +155,9 @@ class PoseRegressionTask(PoseTraining, PositionRegressionTask):
         attitude: regress the receiver's attitude (6-D rotation head).
         uncertainty: regress a per-axis σ of the position (Gaussian NLL).
         attitude_weight: weight of the rotation loss against the position's MSE.
+        allocentric: regress the attitude relative to the line of sight to the receiver (what
+            the image shows; models/pose.py), turned into the world attitude with the
+            predicted position.
     """
 
     def __init__(
@@ -162,6 +172,7 @@ class PoseRegressionTask(PoseTraining, PositionRegressionTask):
         attitude: bool = True,
         uncertainty: bool = False,
         attitude_weight: float = 1.0,
+        allocentric: bool = False,
     ):
         super().__init__(
             arch, input_size, in_channels, lr, weight_decay, plot_residuals, channels_last
@@ -178,7 +189,8 @@ class PoseRegressionTask(PoseTraining, PositionRegressionTask):
 
     def build_model(self) -> PoseCNN:
         cnn = build_cnn(self.hparams.arch, input_size=self.input_shape)
-        return PoseCNN(cnn, self.hparams.attitude, self.hparams.uncertainty)
+        hp = self.hparams
+        return PoseCNN(cnn, hp.attitude, hp.uncertainty, hp.get("allocentric", False))
 
 
 class PoseSequenceRegressionTask(PoseTraining, SequenceRegressionTask):
