@@ -37,6 +37,9 @@ from stereo_lightning.console import program
 from stereo_lightning.errors import InputError, exit_on_input_error
 from stereo_lightning.reproduce import cm
 from stereo_lightning.steps import PY, REPO, StepFailed, run_step
+from stereo_lightning.studio.card import read_card
+from stereo_lightning.studio.manifest import ManifestError, read_manifest
+from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS as RIG_ERROR_COLUMNS
 
 PROGRAM = "robustness"
 DEFAULT_SWEEPS = REPO / "configs" / "robustness" / "sweeps.yaml"
@@ -116,6 +119,7 @@ class Settings:
     out: Path
     work: Path
     workers: int
+    calibration: Path | None = None  # the split rendered with calibration error
 
     def log(self, name: str) -> Path:
         return self.out / "logs" / f"{name}.log"
@@ -123,9 +127,6 @@ class Settings:
 
 def check_inputs(s: Settings) -> dict:
     """The clean set's card and whether it has a depth pass; one line for anything wrong."""
-    from stereo_lightning.studio.card import read_card
-    from stereo_lightning.studio.manifest import ManifestError, read_manifest
-
     try:
         card = read_card(s.data)
     except ValueError as error:
@@ -219,15 +220,18 @@ def model_predictions(s: Settings, label: str, checkpoint: Path, data: Path) -> 
     return predictions
 
 
-def classical_predictions(s: Settings, data: Path, sequences: bool) -> Path:
-    predictions = s.out / "predictions" / data.name / "sgbm-icp.parquet"
+def classical_predictions(s: Settings, data: Path, sequences: bool, rig="nominal") -> Path:
+    told = rig != "nominal"
+    suffix = "-true-rig" if told else ""
+    predictions = s.out / "predictions" / data.name / f"sgbm-icp{suffix}.parquet"
     if predictions.exists():
         return predictions
     args = [PY, "-m", "stereo_lightning.classical", "--data", str(data), "--split", s.split]
-    args += ["--out", str(predictions)] + (["--last-frames"] if sequences else [])
-    if data == s.data and s.limit is not None:
+    args += ["--out", str(predictions), "--rig", rig] + (["--last-frames"] if sequences else [])
+    if data in (s.data, s.calibration) and s.limit is not None:
         args += ["--limit", str(s.limit)]  # the degraded copies hold the limited split already
-    run_step(f"SGBM + ICP on {data.name}", args, s.log(f"classical-{data.name}"), PROGRAM)
+    label = f"SGBM + ICP{' (true rig)' if told else ''} on {data.name}"
+    run_step(label, args, s.log(f"classical-{data.name}{suffix}"), PROGRAM)
     return predictions
 
 
@@ -254,9 +258,54 @@ def scores(predictions: Path, split: str, samples: set[int] | None) -> dict:
 
 
 def level_samples(data: Path) -> set[int]:
-    from stereo_lightning.studio.manifest import read_manifest
-
     return set(read_manifest(data, columns=["sample_id"])["sample_id"].to_pylist())
+
+
+def check_calibration_set(s: Settings, card: dict) -> dict:
+    """The miscalibrated render must be of the same poses (seed) and hold the split."""
+    try:
+        found = read_card(s.calibration)
+    except ValueError as error:
+        raise RobustnessError(str(error)) from None
+    if found is None:
+        raise RobustnessError(f"--calibration-data {s.calibration}: no dataset card")
+    if not found.get("calibration_error", {}).get("enabled"):
+        raise RobustnessError(f"--calibration-data {s.calibration}: rendered without error")
+    if found.get("seed") != card.get("seed"):
+        raise RobustnessError(
+            f"--calibration-data {s.calibration}: seed {found.get('seed')} is not the clean "
+            f"set's {card.get('seed')}, so its poses are others"
+        )
+    try:
+        table = read_manifest(s.calibration, found["name"], columns=["split"])
+    except ManifestError as error:
+        raise RobustnessError(str(error)) from None
+    if s.split not in set(table["split"].to_pylist()):
+        raise RobustnessError(f"--calibration-data {s.calibration}: no {s.split} split")
+    return found
+
+
+def calibration_section(s: Settings, clean: dict[str, Path]) -> dict:
+    """Every model and SGBM + ICP on the miscalibrated render, against the same samples of
+    the clean split; SGBM + ICP also told each pair's true rig."""
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    models = {m: model_predictions(s, m, c, s.calibration) for m, c in s.models.items()}
+    nominal = classical_predictions(s, s.calibration, False)
+    told = classical_predictions(s, s.calibration, False, rig="true")
+    samples = set(pq.read_table(nominal, columns=["sample_id"])["sample_id"].to_pylist())
+    rows = {}
+    for label, path in [*models.items(), (SGBM_LABEL, nominal)]:
+        rows[label] = {"clean": scores(clean[label], s.split, samples),
+                       "miscalibrated": scores(path, s.split, samples)}  # fmt: skip
+    rows[SGBM_LABEL]["told_true_rig"] = scores(told, s.split, samples)
+    errors = read_manifest(s.calibration, columns=["sample_id", *RIG_ERROR_COLUMNS]).to_pydict()
+    spread = {c: float(np.max(np.abs(np.asarray(errors[c]) - (c == "baseline_scale"))))
+              for c in RIG_ERROR_COLUMNS}  # fmt: skip
+    return {"data": str(s.calibration), "samples": len(samples), "largest_error": spread,
+            "rows": {m: {k: {q: v[q] for q in ("count", "rmse_m", "median_m", "p95_m")}
+                         for k, v in r.items()} for m, r in rows.items()}}  # fmt: skip
 
 
 # -- what the numbers say ------------------------------------------------------------------------
@@ -386,13 +435,41 @@ def write_report(s: Settings, result: dict) -> None:
                 cells.append(f"{cm(row['rmse_m'])} ({cm(row['median_m'])} / {cm(row['p95_m'])})")
             shown = f"none ({value:g})" if level == 0 else f"{value:g}"
             lines.append(f"| {level} | {shown} | " + " | ".join(cells) + " |")
+    if "calibration" in result:
+        lines += calibration_lines(result["calibration"])
     (s.out / "report.md").write_text("\n".join(lines) + "\n")
+
+
+def calibration_lines(section: dict) -> list[str]:
+    largest = section["largest_error"]
+    lines = [
+        "",
+        "## Calibration error (rendered)",
+        "",
+        f"The same poses rendered with a drifted right camera (`{section['data']}`; per pair up "
+        f"to {largest['right_yaw_error_deg']:.2g}° yaw, {largest['right_pitch_error_deg']:.2g}° "
+        f"pitch, {largest['right_roll_error_deg']:.2g}° roll and "
+        f"{100 * largest['baseline_scale']:.2g} % baseline; {section['samples']} pairs). "
+        "Every model assumes the nominal rig; SGBM + ICP is also told each pair's true rig. "
+        "RMSE in cm (median / p95).",
+        "",
+        "| model | clean | miscalibrated, nominal rig | miscalibrated, told the true rig |",
+        "|---|---|---|---|",
+    ]
+    for label, row in section["rows"].items():
+        cells = [row[k] for k in ("clean", "miscalibrated", "told_true_rig") if k in row]
+        shown = [f"{cm(c['rmse_m'])} ({cm(c['median_m'])} / {cm(c['p95_m'])})" for c in cells]
+        shown += ["—"] * (3 - len(shown))
+        lines.append(f"| {label} | " + " | ".join(shown) + " |")
+    return lines
 
 
 # -- the whole job -------------------------------------------------------------------------------
 def robustness(s: Settings, sweeps: list[Sweep], command: str) -> dict:
     inputs = check_inputs(s)
     card = inputs["card"]
+    if s.calibration is not None:
+        check_calibration_set(s, card)
     sequences = card.get("kind") == "sequence" or card.get("frames_per_sequence", 1) > 1
     labels = [*s.models, SGBM_LABEL]
 
@@ -432,6 +509,8 @@ def robustness(s: Settings, sweeps: list[Sweep], command: str) -> dict:
             "doubles_at": {m: doubling_level(sweep, rmse[m]) for m in labels},
         }
         plot_sweep(sweep, rmse, s.out / f"{sweep.kind}.png")
+    if s.calibration is not None:
+        result["calibration"] = calibration_section(s, clean)
     result["samples"] = len(level_samples(first_level)) if first_level else 0
     if sheet_rows:
         contact_sheet(s.data, sheet_rows, s.out / "contact_sheet.png")
@@ -453,6 +532,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="report folder (default reports/robustness/<data>)")
     p.add_argument("--work", type=Path, help="degraded copies (default datasets/robustness/<data>)")
     p.add_argument("--workers", type=int, default=2, help="degrade processes")
+    p.add_argument(
+        "--calibration-data",
+        type=Path,
+        help="the same split rendered with calibration error (camera.right_error), to score "
+        "every model and SGBM + ICP told the nominal and the true rig",
+    )
     return p
 
 
@@ -473,6 +558,7 @@ def settings_from(args) -> Settings:
         out=args.out or REPO / "reports" / "robustness" / name,
         work=args.work or REPO / "datasets" / "robustness" / name,
         workers=args.workers,
+        calibration=args.calibration_data,
     )
 
 

@@ -128,3 +128,68 @@ def test_a_checkpoint_outside_a_run_folder_is_one_line(tiny_run, tmp_path, capsy
     assert code == 2
     assert "not in a run folder with its config.yaml" in capsys.readouterr().err
     assert not (tmp_path / "r").exists() and not (tmp_path / "w").exists()
+
+
+def miscalibrated_copy(clean, out, yaw_deg: float = 0.4):
+    """The clean fake set under another name, its card and manifest saying that its right
+    camera was turned by ``yaw_deg`` (the pixels are the clean ones)."""
+    import shutil
+
+    import pyarrow as pa
+
+    from stereo_lightning.studio.manifest import read_manifest, schema_for
+    from tests.fake_dataset import write_manifest
+
+    shutil.copytree(clean, out, ignore=shutil.ignore_patterns("cache"))
+    card = json.loads((out / "dataset.json").read_text())
+    card["calibration_error"] = {"enabled": yaw_deg != 0}
+    (out / "dataset.json").write_text(json.dumps(card))
+    table = read_manifest(out)
+    index = table.schema.get_field_index("right_yaw_error_deg")
+    table = table.set_column(
+        index, "right_yaw_error_deg", pa.array([yaw_deg] * table.num_rows, pa.float64())
+    )
+    write_manifest(out, table.cast(schema_for(card["name"])))
+    return out
+
+
+def test_the_calibration_section_scores_every_model_and_sgbm_told_the_true_rig(tiny_run):
+    base = tiny_run["base"]
+    calibration = miscalibrated_copy(tiny_run["data"], base / "calibrated")
+    sweeps = base / "no-sweeps.yaml"
+    sweeps.write_text(yaml.safe_dump({"sweeps": {
+        "jpeg": {"parameter": "quality", "values": [50], "none": 100}}}))  # fmt: skip
+    out = base / "calibration-report"
+    args = ["--data", str(tiny_run["data"]), "--ckpts", str(tiny_run["ckpt"]),
+            "--labels", "tiny", "--sweeps", str(sweeps), "--out", str(out),
+            "--work", str(base / "work"), "--workers", "1",
+            "--calibration-data", str(calibration)]  # fmt: skip
+    assert robustness_main(args) == 0
+    section = json.loads((out / "report.json").read_text())["calibration"]
+    assert section["samples"] == 4 and section["largest_error"]["right_yaw_error_deg"] == 0.4
+    assert set(section["rows"]) == {"tiny", "SGBM + ICP"}
+    sgbm = section["rows"]["SGBM + ICP"]
+    # The pixels are perfect, so SGBM assuming the nominal rig scores as on the clean split,
+    # and told of a turn that is not there it warps the right image and scores otherwise.
+    assert sgbm["miscalibrated"]["rmse_m"] == pytest.approx(sgbm["clean"]["rmse_m"])
+    assert sgbm["told_true_rig"]["rmse_m"] != pytest.approx(sgbm["clean"]["rmse_m"])
+    assert "told_true_rig" not in section["rows"]["tiny"]
+    assert "## Calibration error (rendered)" in (out / "report.md").read_text()
+
+
+def test_a_calibration_set_without_error_is_refused_in_one_line(tiny_run, tmp_path, capsys):
+    perfect = miscalibrated_copy(tiny_run["data"], tmp_path / "perfect", yaw_deg=0.0)
+    code = robustness_main(
+        [
+            "--data",
+            str(tiny_run["data"]),
+            "--out",
+            str(tmp_path / "r"),
+            "--work",
+            str(tmp_path / "w"),
+            "--calibration-data",
+            str(perfect),
+        ]
+    )
+    assert code == 2
+    assert "rendered without error" in capsys.readouterr().err.strip()

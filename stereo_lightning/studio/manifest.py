@@ -103,6 +103,7 @@ def read_manifest(root: Path, dataset_name: str | None = None, columns=None) -> 
         raise ManifestError(f"{folder} holds dataset {found!r}, not {dataset_name!r}")
     # Asked for nothing in particular: every stored column (a degraded copy's extras too).
     stored = schema.names if columns is None else [n for n in wanted if n in schema.names]
+    stored = stored if "sample_id" in stored else [*stored, "sample_id"]  # the sort key
     try:
         table = ds.dataset([str(f) for f in files], format="parquet").to_table(columns=stored)
     except (pa.ArrowInvalid, OSError) as error:
@@ -113,8 +114,8 @@ def read_manifest(root: Path, dataset_name: str | None = None, columns=None) -> 
         if name not in stored:
             value = pa.array([OPTIONAL_DEFAULTS[name]] * table.num_rows, pa.float64())
             table = table.append_column(name, value)
-    order = wanted + [n for n in stored if n not in wanted]
-    return table.select(order).sort_by("sample_id")
+    extras = [n for n in stored if n not in wanted] if columns is None else []
+    return table.sort_by("sample_id").select(wanted + extras)
 
 
 def manifest_dataset_name(root: Path) -> str | None:
