@@ -77,10 +77,10 @@ evaluate: setup ## report for CKPTS="a.ckpt b.ckpt" and SGBM + ICP on DATA's SPL
 	$(if $(CKPTS),,@echo "evaluate: no CKPTS given: only SGBM + ICP is scored (CKPTS=\"runs/…/best_….ckpt …\")" >&2)
 	bash scripts/evaluate_checkpoints.sh $(DATA) $(SPLIT) reports/evaluate/$(notdir $(DATA)) $(CKPTS)
 
-robustness: setup ## RMSE against level of each degradation for CKPTS="…" and SGBM + ICP on DATA's SPLIT (LIMIT=N pairs; CALIBRATION_DATA= a miscalibrated render of it)
+robustness: setup ## RMSE against level of each degradation for CKPTS="…" and SGBM + ICP on DATA's SPLIT (LIMIT=N pairs; RENDERED="…" re-renders of its poses)
 	$(PY) -m stereo_lightning.robustness --data $(DATA) --split $(SPLIT) \
 	  $(if $(CKPTS),--ckpts $(CKPTS)) $(if $(LIMIT),--limit $(LIMIT)) \
-	  $(if $(CALIBRATION_DATA),--calibration-data $(CALIBRATION_DATA)) $(ROBUSTNESS_ARGS)
+	  $(if $(RENDERED),--rendered-data $(RENDERED)) $(ROBUSTNESS_ARGS)
 
 bench: setup ## every benchmark: figures into benchmarks.json, their table into BENCHMARKS.md
 	$(PY) scripts/bench_render.py --out benchmarks.json

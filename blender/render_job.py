@@ -65,6 +65,7 @@ from stereo_lightning.studio.plan import PATH_COLUMNS, build_plan, shard_sequenc
 from stereo_lightning.studio.render_lock import LockHeld, RenderLock
 from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS as RIG_ERROR_COLUMNS
 from stereo_lightning.studio.rig_error import RightCameraError
+from stereo_lightning.studio.scene_draws import SceneDraw
 
 SCRIPT = Path(__file__).resolve().parent / "render_sequences.py"
 TEMP_PREFIX = ".tmp-"
@@ -336,6 +337,7 @@ def _render_frame(out: Path, row: dict, scene, folder: Path) -> None:
         left_mask=temps.get("left_mask_path"),
         right_mask=temps.get("right_mask_path"),
         right_error=RightCameraError.from_values(row[c] for c in RIG_ERROR_COLUMNS),
+        scene_draw=SceneDraw.from_row(row),
     )
     for temp in temps.values():
         if not temp.is_file():

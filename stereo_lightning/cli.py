@@ -61,7 +61,8 @@ class GuardedSaveConfig(SaveConfigCallback):
     """Saves the full config into the run folder, but never over another run's config: a
     folder (e.g. an explicit logger version) holding a different config is refused. The same
     config again (a resumed run) is fine, and so is one that differs only in
-    ``trainer.max_epochs`` (a run continued for more epochs)."""
+    ``trainer.max_epochs`` (a run continued for more epochs) or in the linked
+    ``data.init_args.size``."""
 
     IGNORED = ("ckpt_path",)
     IGNORED_TRAINER = ("max_epochs",)
@@ -88,6 +89,10 @@ class GuardedSaveConfig(SaveConfigCallback):
         for key in self.IGNORED_TRAINER:
             trainer.pop(key, None)
         config["trainer"] = trainer
+        data = dict(config.get("data") or {})
+        # Linked from model.init_args.input_size; runs saved before the link wrote it out.
+        data["init_args"] = {k: v for k, v in (data.get("init_args") or {}).items() if k != "size"}
+        config["data"] = data
         return config
 
 
@@ -148,6 +153,8 @@ class StereoCLI(LightningCLI):
         parser.add_lightning_class_args(EpochEarlyStopping, "early_stopping")
         parser.add_lightning_class_args(AtomicModelCheckpoint, "checkpoint")
         parser.add_lightning_class_args(PredictionWriter, "prediction_writer")
+        # The image size is the model's, stated once: the DataModule resizes to it.
+        parser.link_arguments("model.init_args.input_size", "data.init_args.size", apply_on="parse")
         parser.set_defaults(
             {
                 "early_stopping.monitor": BaseTask.monitor,

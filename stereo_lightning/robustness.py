@@ -119,7 +119,7 @@ class Settings:
     out: Path
     work: Path
     workers: int
-    calibration: Path | None = None  # the split rendered with calibration error
+    rendered: tuple[Path, ...] = ()  # the same poses rendered again under other conditions
 
     def log(self, name: str) -> Path:
         return self.out / "logs" / f"{name}.log"
@@ -228,7 +228,7 @@ def classical_predictions(s: Settings, data: Path, sequences: bool, rig="nominal
         return predictions
     args = [PY, "-m", "stereo_lightning.classical", "--data", str(data), "--split", s.split]
     args += ["--out", str(predictions), "--rig", rig] + (["--last-frames"] if sequences else [])
-    if data in (s.data, s.calibration) and s.limit is not None:
+    if (data == s.data or data in s.rendered) and s.limit is not None:
         args += ["--limit", str(s.limit)]  # the degraded copies hold the limited split already
     label = f"SGBM + ICP{' (true rig)' if told else ''} on {data.name}"
     run_step(label, args, s.log(f"classical-{data.name}{suffix}"), PROGRAM)
@@ -261,51 +261,60 @@ def level_samples(data: Path) -> set[int]:
     return set(read_manifest(data, columns=["sample_id"])["sample_id"].to_pylist())
 
 
-def check_calibration_set(s: Settings, card: dict) -> dict:
-    """The miscalibrated render must be of the same poses (seed) and hold the split."""
+def check_rendered_set(s: Settings, card: dict, data: Path) -> dict:
+    """A re-render must be of the same poses (the clean set's seed) and hold the split."""
     try:
-        found = read_card(s.calibration)
+        found = read_card(data)
     except ValueError as error:
         raise RobustnessError(str(error)) from None
     if found is None:
-        raise RobustnessError(f"--calibration-data {s.calibration}: no dataset card")
-    if not found.get("calibration_error", {}).get("enabled"):
-        raise RobustnessError(f"--calibration-data {s.calibration}: rendered without error")
+        raise RobustnessError(f"--rendered-data {data}: no dataset card")
     if found.get("seed") != card.get("seed"):
         raise RobustnessError(
-            f"--calibration-data {s.calibration}: seed {found.get('seed')} is not the clean "
-            f"set's {card.get('seed')}, so its poses are others"
+            f"--rendered-data {data}: seed {found.get('seed')} is not the clean set's "
+            f"{card.get('seed')}, so its poses are others"
         )
+    if found.get("name") == card.get("name"):
+        raise RobustnessError(f"--rendered-data {data}: that is the clean set itself")
     try:
-        table = read_manifest(s.calibration, found["name"], columns=["split"])
+        table = read_manifest(data, found["name"], columns=["split"])
     except ManifestError as error:
         raise RobustnessError(str(error)) from None
     if s.split not in set(table["split"].to_pylist()):
-        raise RobustnessError(f"--calibration-data {s.calibration}: no {s.split} split")
+        raise RobustnessError(f"--rendered-data {data}: no {s.split} split")
     return found
 
 
-def calibration_section(s: Settings, clean: dict[str, Path]) -> dict:
-    """Every model and SGBM + ICP on the miscalibrated render, against the same samples of
-    the clean split; SGBM + ICP also told each pair's true rig."""
+def rendered_section(s: Settings, data: Path, clean: dict[str, Path]) -> dict:
+    """Every model and SGBM + ICP on a re-render of the same poses (another engine, a drifted
+    rig, varied ground or light), against the same samples of the clean split; on a drifted
+    rig SGBM + ICP is also told each pair's true rig."""
     import numpy as np
     import pyarrow.parquet as pq
 
-    models = {m: model_predictions(s, m, c, s.calibration) for m, c in s.models.items()}
-    nominal = classical_predictions(s, s.calibration, False)
-    told = classical_predictions(s, s.calibration, False, rig="true")
+    card = read_card(data)
+    drifted = bool(card.get("calibration_error", {}).get("enabled"))
+    models = {m: model_predictions(s, m, c, data) for m, c in s.models.items()}
+    nominal = classical_predictions(s, data, False)
     samples = set(pq.read_table(nominal, columns=["sample_id"])["sample_id"].to_pylist())
     rows = {}
     for label, path in [*models.items(), (SGBM_LABEL, nominal)]:
         rows[label] = {"clean": scores(clean[label], s.split, samples),
-                       "miscalibrated": scores(path, s.split, samples)}  # fmt: skip
-    rows[SGBM_LABEL]["told_true_rig"] = scores(told, s.split, samples)
-    errors = read_manifest(s.calibration, columns=["sample_id", *RIG_ERROR_COLUMNS]).to_pydict()
-    spread = {c: float(np.max(np.abs(np.asarray(errors[c]) - (c == "baseline_scale"))))
-              for c in RIG_ERROR_COLUMNS}  # fmt: skip
-    return {"data": str(s.calibration), "samples": len(samples), "largest_error": spread,
-            "rows": {m: {k: {q: v[q] for q in ("count", "rmse_m", "median_m", "p95_m")}
-                         for k, v in r.items()} for m, r in rows.items()}}  # fmt: skip
+                       "rendered": scores(path, s.split, samples)}  # fmt: skip
+    section = {"data": str(data), "name": card["name"], "engine": card.get("engine"),
+               "degradations": card.get("degradations", []), "limitations":
+               card.get("limitations", []), "samples": len(samples)}  # fmt: skip
+    if drifted:
+        told = classical_predictions(s, data, False, rig="true")
+        rows[SGBM_LABEL]["told_true_rig"] = scores(told, s.split, samples)
+        errors = read_manifest(data, columns=["sample_id", *RIG_ERROR_COLUMNS]).to_pydict()
+        section["largest_rig_error"] = {
+            c: float(np.max(np.abs(np.asarray(errors[c]) - (c == "baseline_scale"))))
+            for c in RIG_ERROR_COLUMNS
+        }
+    section["rows"] = {m: {k: {q: v[q] for q in ("count", "rmse_m", "median_m", "p95_m")}
+                           for k, v in r.items()} for m, r in rows.items()}  # fmt: skip
+    return section
 
 
 # -- what the numbers say ------------------------------------------------------------------------
@@ -435,31 +444,37 @@ def write_report(s: Settings, result: dict) -> None:
                 cells.append(f"{cm(row['rmse_m'])} ({cm(row['median_m'])} / {cm(row['p95_m'])})")
             shown = f"none ({value:g})" if level == 0 else f"{value:g}"
             lines.append(f"| {level} | {shown} | " + " | ".join(cells) + " |")
-    if "calibration" in result:
-        lines += calibration_lines(result["calibration"])
+    for section in result.get("rendered", []):
+        lines += rendered_lines(section)
     (s.out / "report.md").write_text("\n".join(lines) + "\n")
 
 
-def calibration_lines(section: dict) -> list[str]:
-    largest = section["largest_error"]
+def rendered_lines(section: dict) -> list[str]:
+    told = "largest_rig_error" in section
+    what = ", ".join(section["degradations"]) or "none"
     lines = [
         "",
-        "## Calibration error (rendered)",
+        f"## Re-rendered: {section['name']}",
         "",
-        f"The same poses rendered with a drifted right camera (`{section['data']}`; per pair up "
-        f"to {largest['right_yaw_error_deg']:.2g}° yaw, {largest['right_pitch_error_deg']:.2g}° "
-        f"pitch, {largest['right_roll_error_deg']:.2g}° roll and "
-        f"{100 * largest['baseline_scale']:.2g} % baseline; {section['samples']} pairs). "
-        "Every model assumes the nominal rig; SGBM + ICP is also told each pair's true rig. "
-        "RMSE in cm (median / p95).",
-        "",
-        "| model | clean | miscalibrated, nominal rig | miscalibrated, told the true rig |",
-        "|---|---|---|---|",
+        f"The same poses rendered again (`{section['data']}`, {section['engine']}; its "
+        f"conditions: {what}; {section['samples']} pairs). RMSE in cm (median / p95).",
     ]
+    if told:
+        largest = section["largest_rig_error"]
+        lines += [
+            "",
+            f"The right camera drifted per pair by up to {largest['right_yaw_error_deg']:.2g}° "
+            f"yaw, {largest['right_pitch_error_deg']:.2g}° pitch, "
+            f"{largest['right_roll_error_deg']:.2g}° roll and "
+            f"{100 * largest['baseline_scale']:.2g} % baseline. Every model assumes the "
+            "nominal rig; SGBM + ICP is also told each pair's true rig.",
+        ]
+    header = "| model | clean | re-rendered |" + (" told the true rig |" if told else "")
+    lines += ["", header, "|---|---|---|" + ("---|" if told else "")]
+    keys = ("clean", "rendered", "told_true_rig") if told else ("clean", "rendered")
     for label, row in section["rows"].items():
-        cells = [row[k] for k in ("clean", "miscalibrated", "told_true_rig") if k in row]
-        shown = [f"{cm(c['rmse_m'])} ({cm(c['median_m'])} / {cm(c['p95_m'])})" for c in cells]
-        shown += ["—"] * (3 - len(shown))
+        shown = [f"{cm(row[k]['rmse_m'])} ({cm(row[k]['median_m'])} / {cm(row[k]['p95_m'])})"
+                 if k in row else "—" for k in keys]  # fmt: skip
         lines.append(f"| {label} | " + " | ".join(shown) + " |")
     return lines
 
@@ -468,8 +483,8 @@ def calibration_lines(section: dict) -> list[str]:
 def robustness(s: Settings, sweeps: list[Sweep], command: str) -> dict:
     inputs = check_inputs(s)
     card = inputs["card"]
-    if s.calibration is not None:
-        check_calibration_set(s, card)
+    for data in s.rendered:
+        check_rendered_set(s, card, data)
     sequences = card.get("kind") == "sequence" or card.get("frames_per_sequence", 1) > 1
     labels = [*s.models, SGBM_LABEL]
 
@@ -509,8 +524,8 @@ def robustness(s: Settings, sweeps: list[Sweep], command: str) -> dict:
             "doubles_at": {m: doubling_level(sweep, rmse[m]) for m in labels},
         }
         plot_sweep(sweep, rmse, s.out / f"{sweep.kind}.png")
-    if s.calibration is not None:
-        result["calibration"] = calibration_section(s, clean)
+    if s.rendered:
+        result["rendered"] = [rendered_section(s, data, clean) for data in s.rendered]
     result["samples"] = len(level_samples(first_level)) if first_level else 0
     if sheet_rows:
         contact_sheet(s.data, sheet_rows, s.out / "contact_sheet.png")
@@ -533,10 +548,13 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--work", type=Path, help="degraded copies (default datasets/robustness/<data>)")
     p.add_argument("--workers", type=int, default=2, help="degrade processes")
     p.add_argument(
-        "--calibration-data",
+        "--rendered-data",
         type=Path,
-        help="the same split rendered with calibration error (camera.right_error), to score "
-        "every model and SGBM + ICP told the nominal and the true rig",
+        nargs="*",
+        default=[],
+        help="the same poses rendered again (another engine, a drifted rig: camera.right_error, "
+        "varied ground or light): every model and SGBM + ICP are scored on each; on a drifted "
+        "rig SGBM + ICP is also told the true one",
     )
     return p
 
@@ -558,7 +576,7 @@ def settings_from(args) -> Settings:
         out=args.out or REPO / "reports" / "robustness" / name,
         work=args.work or REPO / "datasets" / "robustness" / name,
         workers=args.workers,
-        calibration=args.calibration_data,
+        rendered=tuple(args.rendered_data),
     )
 
 

@@ -59,7 +59,7 @@ def tiny_config(tmp_path: Path, root: Path, **model) -> Path:
         },
         "data": {
             "class_path": "stereo_lightning.data.datamodules.StereoPairDataModule",
-            "init_args": {"root": str(root), "size": list(SMALL), "batch_size": 4},
+            "init_args": {"root": str(root), "batch_size": 4},
         },
         "trainer": {"max_epochs": 3, "enable_progress_bar": False, "log_every_n_steps": 1},
     }
@@ -98,7 +98,8 @@ def test_every_train_config_parses(config):
     model, data = cli.config["model"], cli.config["data"]
     assert model["class_path"].startswith("stereo_lightning.tasks.")
     assert data["init_args"]["dataset_name"] == Path(data["init_args"]["root"]).name
-    assert list(model["init_args"]["input_size"]) == list(data["init_args"]["size"])
+    assert list(model["init_args"]["input_size"]) == list(data["init_args"]["size"])  # linked
+    assert "size:" not in config.read_text().replace("_size:", ""), "stated once: input_size"
     assert cli.config["trainer"]["logger"]["init_args"]["name"] == config.stem
 
 

@@ -105,7 +105,7 @@ def pose_run(tmp_path_factory):
                   "init_args": {"arch": "tiny", "input_size": list(SMALL), "lr": 0.01,
                                 "attitude": True, "uncertainty": True}},
         "data": {"class_path": "stereo_lightning.data.datamodules.StereoPairDataModule",
-                 "init_args": {"root": str(data), "size": list(SMALL), "batch_size": 4,
+                 "init_args": {"root": str(data), "batch_size": 4,
                                "mirror": True}},
         "trainer": {"max_epochs": 2, "enable_progress_bar": False, "log_every_n_steps": 1},
     }, "pose")  # fmt: skip
@@ -211,7 +211,7 @@ def pose_sequence_run(pose_run, tmp_path_factory):
                                 "cnn_checkpoint": str(pose_run["ckpt"]), "hidden": 16,
                                 "input_size": list(SMALL), "uncertainty": True}},
         "data": {"class_path": "stereo_lightning.data.datamodules.StereoSequenceDataModule",
-                 "init_args": {"root": str(data), "size": list(SMALL), "batch_size": 2}},
+                 "init_args": {"root": str(data), "batch_size": 2}},
         "trainer": {"max_epochs": 1, "enable_progress_bar": False, "log_every_n_steps": 1},
     }, "seq")  # fmt: skip
     return {**run, "data": data}

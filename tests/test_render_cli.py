@@ -53,7 +53,7 @@ class FakeScene:
             value = np.uint8(int(abs(sign * position[1] * 10)) % 256)
             Image.fromarray(np.full((self.size[1], self.size[0], 3), value)).save(path)
         for name, path in extra.items():
-            assert path is None or name == "right_error"
+            assert path is None or name in ("right_error", "scene_draw")
 
 
 @pytest.fixture

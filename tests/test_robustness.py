@@ -64,7 +64,7 @@ def tiny_run(tmp_path_factory):
                   "init_args": {"arch": "tiny", "input_size": list(SMALL), "lr": 0.01}},
         "data": {"class_path": "stereo_lightning.data.datamodules.StereoPairDataModule",
                  "init_args": {"root": str(data), "dataset_name": "clean",
-                               "size": list(SMALL), "batch_size": 4}},
+                               "batch_size": 4}},
         "trainer": {"max_epochs": 2, "enable_progress_bar": False},
     })  # fmt: skip
     return {**run, "data": data}
@@ -143,6 +143,7 @@ def miscalibrated_copy(clean, out, yaw_deg: float = 0.4):
     shutil.copytree(clean, out, ignore=shutil.ignore_patterns("cache"))
     card = json.loads((out / "dataset.json").read_text())
     card["calibration_error"] = {"enabled": yaw_deg != 0}
+    card["name"] = card["config"]["name"] = out.name
     (out / "dataset.json").write_text(json.dumps(card))
     table = read_manifest(out)
     index = table.schema.get_field_index("right_yaw_error_deg")
@@ -163,33 +164,27 @@ def test_the_calibration_section_scores_every_model_and_sgbm_told_the_true_rig(t
     args = ["--data", str(tiny_run["data"]), "--ckpts", str(tiny_run["ckpt"]),
             "--labels", "tiny", "--sweeps", str(sweeps), "--out", str(out),
             "--work", str(base / "work"), "--workers", "1",
-            "--calibration-data", str(calibration)]  # fmt: skip
+            "--rendered-data", str(calibration)]  # fmt: skip
     assert robustness_main(args) == 0
-    section = json.loads((out / "report.json").read_text())["calibration"]
-    assert section["samples"] == 4 and section["largest_error"]["right_yaw_error_deg"] == 0.4
+    (section,) = json.loads((out / "report.json").read_text())["rendered"]
+    assert section["samples"] == 4 and section["largest_rig_error"]["right_yaw_error_deg"] == 0.4
     assert set(section["rows"]) == {"tiny", "SGBM + ICP"}
     sgbm = section["rows"]["SGBM + ICP"]
     # The pixels are perfect, so SGBM assuming the nominal rig scores as on the clean split,
     # and told of a turn that is not there it warps the right image and scores otherwise.
-    assert sgbm["miscalibrated"]["rmse_m"] == pytest.approx(sgbm["clean"]["rmse_m"])
+    assert sgbm["rendered"]["rmse_m"] == pytest.approx(sgbm["clean"]["rmse_m"])
     assert sgbm["told_true_rig"]["rmse_m"] != pytest.approx(sgbm["clean"]["rmse_m"])
     assert "told_true_rig" not in section["rows"]["tiny"]
-    assert "## Calibration error (rendered)" in (out / "report.md").read_text()
+    text = (out / "report.md").read_text()
+    assert "## Re-rendered: calibrated" in text and "told the true rig" in text
 
 
-def test_a_calibration_set_without_error_is_refused_in_one_line(tiny_run, tmp_path, capsys):
-    perfect = miscalibrated_copy(tiny_run["data"], tmp_path / "perfect", yaw_deg=0.0)
-    code = robustness_main(
-        [
-            "--data",
-            str(tiny_run["data"]),
-            "--out",
-            str(tmp_path / "r"),
-            "--work",
-            str(tmp_path / "w"),
-            "--calibration-data",
-            str(perfect),
-        ]
-    )
-    assert code == 2
-    assert "rendered without error" in capsys.readouterr().err.strip()
+def test_a_rerender_of_other_poses_is_refused_in_one_line(tiny_run, tmp_path, capsys):
+    other = miscalibrated_copy(tiny_run["data"], tmp_path / "other")
+    card = json.loads((other / "dataset.json").read_text())
+    (other / "dataset.json").write_text(json.dumps({**card, "seed": card["seed"] + 1}))
+    args = ["--data", str(tiny_run["data"]), "--out", str(tmp_path / "r"),
+            "--work", str(tmp_path / "w"), "--rendered-data", str(other)]  # fmt: skip
+    assert robustness_main(args) == 2
+    assert "so its poses are others" in capsys.readouterr().err.strip()
+    assert not (tmp_path / "r").exists()

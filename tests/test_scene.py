@@ -472,3 +472,63 @@ def test_sphere_masks_sit_on_the_exact_projection_to_a_tenth_of_a_pixel(tmp_path
             found = centroid((mask if mask.ndim == 2 else mask[..., 0]) == 255)
             exact = rig.sphere_image_centre(position, side, 1.0)
             assert np.abs(found - exact).max() < 0.1, (side, position, found - exact)
+
+
+def scene_draw(**changes):
+    """The per-sequence draw that equals the default config's fixed ground, sun and sky."""
+    fixed = {
+        "ground_texture": "procedural:7", "ground_offset_x_m": 0.0, "ground_offset_y_m": 0.0,
+        "ground_rotation_deg": 0.0, "ground_depth_m": 1000.0, "sun_elevation_deg": 55.0,
+        "sun_azimuth_deg": 30.0, "sun_strength": 3.0, "sky_red": 0.45, "sky_green": 0.62,
+        "sky_blue": 0.85,
+    }  # fmt: skip
+    return {**fixed, **changes}
+
+
+def test_a_sequences_ground_slides_by_metres_and_its_sky_takes_the_drawn_colour(tmp_path):
+    from stereo_lightning.studio.aerial_texture import METRES_PER_PIXEL, TILE_PX
+
+    tile_m = TILE_PX * METRES_PER_PIXEL
+    cfg = config("receiver", ground=True)
+    cfg["scene"]["ground"]["per_sequence"] = {"offset_m": tile_m, "texture_seeds": [8]}
+    draws = {
+        "none": None,
+        "fixed": scene_draw(),
+        "one_tile": scene_draw(ground_offset_x_m=tile_m, ground_offset_y_m=-tile_m),
+        "half_tile": scene_draw(ground_offset_x_m=tile_m / 2),
+        "turned": scene_draw(ground_rotation_deg=90.0),
+        "other_tile": scene_draw(ground_texture="procedural:8"),
+        "red_sky": scene_draw(sky_red=0.9, sky_green=0.1, sky_blue=0.1),
+    }
+    jobs = []
+    for name, draw in draws.items():
+        job = {"position": [16.0, 0.0, 0.0], "left": f"{name}.png", "right": f"{name}-r.png"}
+        jobs.append(job if draw is None else {**job, "scene_draw": draw})
+    render(tmp_path, cfg, jobs, cache=str(SHARED_CACHE))
+    image = {name: rgb(tmp_path / f"{name}.png") for name in draws}
+    ground = slice(H - 8, H)
+    assert np.array_equal(image["fixed"], image["none"]), "the fixed draw is the config's scene"
+    # The tile repeats every tile_m metres: a whole tile later the ground is the same.
+    assert np.abs(image["one_tile"][ground] - image["none"][ground]).max() <= 2
+    for name in ("half_tile", "turned", "other_tile"):
+        assert np.abs(image[name][ground] - image["none"][ground]).mean() > 5, name
+    sky_pixel = image["red_sky"][0, 0]
+    expected = np.array([0.9, 0.1, 0.1]) ** (1 / 2.2) * 255  # roughly, through the sRGB curve
+    assert np.abs(sky_pixel - expected).max() < 25, sky_pixel
+    assert np.array_equal(image["red_sky"][ground], image["none"][ground])
+
+
+def test_the_drawn_sun_lights_cycles_renders_and_leaves_workbench_unchanged(tmp_path):
+    """Workbench lights every scene with its camera-space studio light (docs/robustness.md)."""
+    brightness = {}
+    for engine in ("cycles", "workbench"):
+        jobs = [{"position": [16.0, 0.0, 0.0], "left": f"{engine}-{s}.png",
+                 "right": f"{engine}-{s}-r.png", "scene_draw": scene_draw(sun_strength=s)}
+                for s in (0.5, 3.0)]  # fmt: skip
+        render(tmp_path, config("receiver", ground=True, engine=engine), jobs, SHARED_CACHE)
+        brightness[engine] = [
+            rgb(tmp_path / f"{engine}-{s}.png")[H - 8 :].mean() for s in (0.5, 3.0)
+        ]
+    dim, bright = brightness["cycles"]
+    assert bright > dim + 10, brightness
+    assert brightness["workbench"][0] == brightness["workbench"][1], brightness

@@ -34,6 +34,7 @@ from stereo_lightning.studio.boom import boom_parts
 from stereo_lightning.studio.camera import StereoRig
 from stereo_lightning.studio.config import asset_path
 from stereo_lightning.studio.rig_error import RightCameraError
+from stereo_lightning.studio.scene_draws import PROCEDURAL_PREFIX, SceneDraw, texture_choices
 
 CAMERA_EULER = (math.radians(90.0), 0.0, math.radians(-90.0))  # looks along +X, +Z up
 # Anti-aliasing of the Workbench colour image: sub-pixel edges carry the depth signal
@@ -101,16 +102,23 @@ class StudioScene:
         left_mask: Path | None = None,
         right_mask: Path | None = None,
         right_error=None,
+        scene_draw: SceneDraw | None = None,
     ) -> None:
         """Pose the subject (reference point at `position`, rotated R = Rz·Ry·Rx by
         (roll, pitch, yaw) degrees about it), place the right camera where a calibration
         error puts it (``right_error``: a RightCameraError; None, the nominal rig) and write
-        both cameras' files."""
+        both cameras' files. ``scene_draw``: the sequence's ground, sun and sky
+        (stereo_lightning/studio/scene_draws.py); None keeps the config's fixed ones."""
         self.subject.location = tuple(float(v) for v in position)
         self.subject.rotation_euler = tuple(math.radians(float(a)) for a in rotation_deg)
         if right_error is not None and not isinstance(right_error, RightCameraError):
             right_error = RightCameraError.from_values(right_error)  # (roll, pitch, yaw, scale)
         self._place_right_camera(right_error or RightCameraError())
+        if scene_draw is not None:
+            if not isinstance(scene_draw, SceneDraw):
+                scene_draw = SceneDraw(**scene_draw)
+            self._place_ground(scene_draw)
+            self._light(scene_draw)
         for side, image, depth, mask in (
             ("left", left, left_depth, left_mask),
             ("right", right, right_depth, right_mask),
@@ -267,29 +275,36 @@ class StudioScene:
 
     def _build_world(self) -> None:
         sun_cfg = self.config.scene.sun
-        sky = tuple(float(c) for c in self.config.scene.sky_color[:3])
         world = bpy.data.worlds.new("sky")
+        compat.ensure_node_tree(world)
+        self.scene.world = world
+        light = bpy.data.lights.new("sun", "SUN")
+        light.angle = math.radians(0.53)  # the sun's disc: soft shadow edges
+        self.sun = build.link(self.scene, bpy.data.objects.new("sun", light))
+        self._aim_sun(sun_cfg.elevation_deg, sun_cfg.azimuth_deg, sun_cfg.strength)
+        self._set_sky(self.config.scene.sky_color[:3])
+        self._light_draw = None
+
+    def _set_sky(self, colour) -> None:
+        sky = tuple(float(c) for c in colour)
+        world = self.scene.world
         world.color = sky  # Workbench's background
-        tree = compat.ensure_node_tree(world)
-        background = next(n for n in tree.nodes if n.bl_idname == "ShaderNodeBackground")
+        background = next(n for n in world.node_tree.nodes if n.bl_idname == "ShaderNodeBackground")
         background.inputs["Color"].default_value = (*sky, 1.0)
         background.inputs["Strength"].default_value = 1.0
-        self.scene.world = world
+
+    def _aim_sun(self, elevation_deg: float, azimuth_deg: float, strength: float) -> None:
         # Direction towards the sun: azimuth from +X towards +Y, elevation above the horizon.
-        elevation, azimuth = math.radians(sun_cfg.elevation_deg), math.radians(sun_cfg.azimuth_deg)
+        elevation, azimuth = math.radians(elevation_deg), math.radians(azimuth_deg)
         towards = (
             math.cos(elevation) * math.cos(azimuth),
             math.cos(elevation) * math.sin(azimuth),
             math.sin(elevation),
         )
         self.scene.display.light_direction = towards  # Workbench's shadow direction
-        light = bpy.data.lights.new("sun", "SUN")
-        light.energy = float(sun_cfg.strength)
-        light.angle = math.radians(0.53)  # the sun's disc: soft shadow edges
-        sun = build.link(self.scene, bpy.data.objects.new("sun", light))
+        self.sun.data.energy = float(strength)
         # A sun shines along its local −Z; aim −Z opposite to `towards`.
-        sun.rotation_euler = (0.0, math.pi / 2 - elevation, azimuth)
-        self.sun = sun
+        self.sun.rotation_euler = (0.0, math.pi / 2 - elevation, azimuth)
 
     def _build_rig(self) -> dict:
         camera_cfg = self.config.camera
@@ -340,19 +355,62 @@ class StudioScene:
     def _build_ground(self):
         ground_cfg = self.config.scene.ground
         size, depth = float(ground_cfg.size_m), float(ground_cfg.depth_below_m)
-        if ground_cfg.texture == "procedural":
-            tile_m = aerial_texture.TILE_PX * aerial_texture.METRES_PER_PIXEL
-            path = aerial_texture.cached_aerial_png(self.cache_dir, int(ground_cfg.texture_seed))
-            repeats = (size / tile_m, size / tile_m)
-        else:  # a user's image covers the whole plane once
-            path = asset_path(ground_cfg.texture, "scene.ground.texture")
-            repeats = (1.0, 1.0)
-        image = bpy.data.images.load(str(path), check_existing=True)
-        material = build.image_material("ground", image, uv_repeat=repeats != (1.0, 1.0))
+        self._ground_materials = {name: self._ground_material(name)
+                                  for name in texture_choices(self.config)}  # fmt: skip
+        first = next(iter(self._ground_materials))
+        material, self._metres_per_uv = self._ground_materials[first]
+        repeats = (size / self._metres_per_uv, size / self._metres_per_uv)
         # Starts `depth` behind the cameras (the lowest ray meets the ground well ahead).
         mesh = build.ground_mesh("ground", -depth, size - depth, size / 2, -depth, repeats)
         mesh.materials.append(material)
+        self._ground_uvs = [tuple(d.uv) for d in mesh.uv_layers[0].data]
+        # The UV under the rig (world x = y = 0), about which a drawn turn turns the texture.
+        self._uv_under_rig = (depth / self._metres_per_uv, size / 2 / self._metres_per_uv)
+        self._ground_draw = None
         return build.link(self.scene, bpy.data.objects.new("ground", mesh))
+
+    def _ground_material(self, name: str):
+        """The material showing one texture choice and the metres one UV unit spans."""
+        size = float(self.config.scene.ground.size_m)
+        if name.startswith(PROCEDURAL_PREFIX):  # a tile repeated over the plane
+            seed = int(name[len(PROCEDURAL_PREFIX) :])
+            path = aerial_texture.cached_aerial_png(self.cache_dir, seed)
+            metres, repeat = aerial_texture.TILE_PX * aerial_texture.METRES_PER_PIXEL, True
+        else:  # a user's image covers the whole plane once
+            path = asset_path(name, "scene.ground.texture")
+            metres, repeat = size, False
+        image = bpy.data.images.load(str(path), check_existing=True)
+        return build.image_material(f"ground {name}", image, uv_repeat=repeat), metres
+
+    def _place_ground(self, draw: SceneDraw) -> None:
+        """The sequence's texture, slid and turned about the point under the rig, at its
+        depth. An affine map of the UVs: exact on the plane's four corners."""
+        key = (draw.ground_texture, draw.ground_offset_x_m, draw.ground_offset_y_m,
+               draw.ground_rotation_deg, draw.ground_depth_m)  # fmt: skip
+        if self.ground is None or key == self._ground_draw:
+            return
+        material, metres = self._ground_materials[draw.ground_texture]
+        mesh = self.ground.data
+        mesh.materials[0] = material
+        scale = self._metres_per_uv / metres  # another texture spans other metres per UV
+        angle = math.radians(draw.ground_rotation_deg)
+        cos, sin = math.cos(angle), math.sin(angle)
+        cu, cv = (c * scale for c in self._uv_under_rig)
+        du, dv = draw.ground_offset_x_m / metres, draw.ground_offset_y_m / metres
+        for data, (u, v) in zip(mesh.uv_layers[0].data, self._ground_uvs, strict=True):
+            u, v = u * scale - cu, v * scale - cv
+            data.uv = (cos * u - sin * v + cu + du, sin * u + cos * v + cv + dv)
+        self.ground.location.z = float(self.config.scene.ground.depth_below_m) - draw.ground_depth_m
+        mesh.update()
+        self._ground_draw = key
+
+    def _light(self, draw: SceneDraw) -> None:
+        key = (draw.sun_elevation_deg, draw.sun_azimuth_deg, draw.sun_strength, draw.sky_color)
+        if key == self._light_draw:
+            return
+        self._aim_sun(draw.sun_elevation_deg, draw.sun_azimuth_deg, draw.sun_strength)
+        self._set_sky(draw.sky_color)
+        self._light_draw = key
 
     def _build_compositor(self):
         """Two File Output nodes, muted until wanted: planar depth (EXR) and the colour image

@@ -19,7 +19,6 @@ data:
     root: datasets/rnn-12-20-small
     dataset_name: rnn-12-20-small
     frames: 4
-    size: [320, 180]
     batch_size: 8  # sequences per device
     num_workers: 0
 trainer:

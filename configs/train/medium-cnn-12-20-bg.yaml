@@ -4,7 +4,7 @@ model:
   class_path: stereo_lightning.tasks.PositionRegressionTask
   init_args:
     arch: medium
-    input_size: [320, 180]  # (W, H); fixed by the architecture
+    input_size: [320, 180]  # (W, H); fixed by the architecture; the data are resized to it
     lr: 0.001
     weight_decay: 0.0
 data:
@@ -12,7 +12,6 @@ data:
   init_args:
     root: datasets/cnn-12-20-bg
     dataset_name: cnn-12-20-bg
-    size: [320, 180]  # (W, H); must equal model.init_args.input_size
     batch_size: 32  # per device
     num_workers: 0
     val_split: val  # online validation; `validate --data.init_args.val_split val_offline` for the tables

@@ -8,7 +8,7 @@ model:
   class_path: stereo_lightning.tasks.PoseRegressionTask
   init_args:
     arch: yolo
-    input_size: [320, 180]  # (W, H); fixed by the architecture
+    input_size: [320, 180]  # (W, H); fixed by the architecture; the data are resized to it
     lr: 0.001
     attitude: true
     uncertainty: true
@@ -18,7 +18,6 @@ data:
   init_args:
     root: datasets/cnn-12-20-bg-rot-boom-small
     dataset_name: cnn-12-20-bg-rot-boom-small
-    size: [320, 180]  # (W, H); must equal model.init_args.input_size
     batch_size: 16
     num_workers: 0
     mirror: true

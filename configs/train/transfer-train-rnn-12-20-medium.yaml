@@ -24,7 +24,6 @@ data:
     root: datasets/rnn-12-20-medium
     dataset_name: rnn-12-20-medium
     frames: 4
-    size: [320, 180]
     batch_size: 8  # sequences per device
     num_workers: 0
 trainer:

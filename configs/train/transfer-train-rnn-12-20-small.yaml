@@ -21,7 +21,6 @@ data:
     root: datasets/rnn-12-20-small
     dataset_name: rnn-12-20-small
     frames: 4
-    size: [320, 180]
     batch_size: 4  # sequences per device; more steps from few sequences
     num_workers: 0
 trainer:

@@ -6,7 +6,7 @@ model:
   class_path: stereo_lightning.tasks.PositionRegressionTask
   init_args:
     arch: yolo
-    input_size: [320, 180]  # (W, H); fixed by the architecture
+    input_size: [320, 180]  # (W, H); fixed by the architecture; the data are resized to it
     lr: 0.001
     weight_decay: 0.0
 data:
@@ -14,7 +14,6 @@ data:
   init_args:
     root: datasets/cnn-12-20-bg-rot-boom-medium
     dataset_name: cnn-12-20-bg-rot-boom-medium
-    size: [320, 180]  # (W, H); must equal model.init_args.input_size
     batch_size: 32  # per device
     num_workers: 0
     val_split: val

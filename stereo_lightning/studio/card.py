@@ -28,6 +28,7 @@ from stereo_lightning.studio.config import (
 from stereo_lightning.studio.manifest import CARD_NAME
 from stereo_lightning.studio.plan import frames_per_sequence, split_counts
 from stereo_lightning.studio.rig_error import error_for_sequence
+from stereo_lightning.studio.scene_draws import texture_choices
 
 CARD_FORMAT = 1
 
@@ -70,7 +71,13 @@ def limitations(config: StudioConfig) -> list[str]:
     """What a user of these data must not assume, from the config that made them."""
     scene, sampling = config.scene, config.sampling
     notes = []
-    if scene.ground.enabled:
+    if scene.ground.enabled and scene.ground.per_sequence.enabled:
+        notes.append(
+            f"the ground drawn per sequence from {len(texture_choices(config))} texture(s), "
+            "slid, turned and at varied depth (manifest columns ground_*): still flat "
+            "farmland-like terrain, no relief, no buildings, no water"
+        )
+    elif scene.ground.enabled:
         notes.append(
             f"one ground texture ({scene.ground.texture}) {scene.ground.depth_below_m:g} m below "
             "the rig in every frame: the background of |L - R| never changes, so a model can "
@@ -80,10 +87,16 @@ def limitations(config: StudioConfig) -> list[str]:
         notes.append("no ground: plain sky behind every subject")
     subject = scene.receiver.model if scene.subject == "receiver" else scene.subject
     notes.append(f"one subject ({subject}); no other aircraft in view")
-    notes.append(
-        f"lighting fixed for the whole dataset (sun at {scene.sun.elevation_deg:g} deg "
-        f"elevation, {scene.sun.azimuth_deg:g} deg azimuth; {config.render.engine} renderer)"
-    )
+    if scene.sun.per_sequence.enabled or scene.sky_color_per_sequence > 0:
+        lit = "the sun drawn per sequence" if scene.sun.per_sequence.enabled else "a fixed sun"
+        sky = ", the sky colour drawn per sequence" if scene.sky_color_per_sequence > 0 else ""
+        where = " (Workbench ignores the sun: its studio light is fixed)"
+        notes.append(f"{lit}{sky}{where if config.render.engine == 'workbench' else ''}")
+    else:
+        notes.append(
+            f"lighting fixed for the whole dataset (sun at {scene.sun.elevation_deg:g} deg "
+            f"elevation, {scene.sun.azimuth_deg:g} deg azimuth; {config.render.engine} renderer)"
+        )
     if config.camera.right_error.enabled:
         notes.append(
             "the right camera is miscalibrated (calibration_error): a model or a stereo matcher "

@@ -126,12 +126,42 @@ class ReceiverConfig:
 
 
 @dataclass(frozen=True)
+class GroundVariation:
+    """Per-sequence draws that change the ground under the rig (uniform in ± each half-width;
+    stereo_lightning/studio/scene_draws.py). All zero and empty: the same ground everywhere."""
+
+    offset_m: float = 0.0  # the texture slides by up to this along X and along Y
+    rotation_deg: float = 0.0  # and turns by up to this about the vertical
+    depth_below_m: float = 0.0  # the ground's depth below the rig varies by up to this
+    texture_seeds: tuple[int, ...] = ()  # more procedural tiles to draw from
+    textures: tuple[str, ...] = ()  # the user's ground images to draw from (blend_assets/)
+
+    @property
+    def enabled(self) -> bool:
+        return self != GroundVariation()
+
+
+@dataclass(frozen=True)
 class GroundConfig:
     enabled: bool = True
     depth_below_m: float = 1000.0
     size_m: float = 40000.0
     texture: str = PROCEDURAL
     texture_seed: int = 7
+    per_sequence: GroundVariation = field(default_factory=GroundVariation)
+
+
+@dataclass(frozen=True)
+class SunVariation:
+    """Half-widths of per-sequence draws around the sun's fixed values."""
+
+    elevation_deg: float = 0.0
+    azimuth_deg: float = 0.0
+    strength: float = 0.0
+
+    @property
+    def enabled(self) -> bool:
+        return self != SunVariation()
 
 
 @dataclass(frozen=True)
@@ -139,6 +169,7 @@ class SunConfig:
     elevation_deg: float = 55.0
     azimuth_deg: float = 30.0
     strength: float = 3.0
+    per_sequence: SunVariation = field(default_factory=SunVariation)
 
 
 @dataclass(frozen=True)
@@ -151,6 +182,7 @@ class SceneConfig:
     ground: GroundConfig = field(default_factory=GroundConfig)
     sun: SunConfig = field(default_factory=SunConfig)
     sky_color: tuple[float, float, float] = (0.45, 0.62, 0.85)
+    sky_color_per_sequence: float = 0.0  # half-width of a draw added to each channel
 
 
 @dataclass(frozen=True)
@@ -190,6 +222,11 @@ class StudioConfig:
             found.append("rotation")
         if self.camera.right_error.enabled:
             found.append("calibration")
+        scene = self.scene
+        if scene.ground.enabled and scene.ground.per_sequence.enabled:
+            found.append("ground_variation")
+        if scene.sun.per_sequence.enabled or scene.sky_color_per_sequence > 0:
+            found.append("light_variation")
         return found
 
 
@@ -300,6 +337,10 @@ def _coerce(kind, value, key: str):
             return None
         (inner,) = [arg for arg in args if arg is not type(None)]
         return _coerce(inner, value, key)
+    if origin is tuple and len(args) == 2 and args[1] is Ellipsis:  # tuple[X, ...]: a list
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{key}: expected a list, got {value!r}")
+        return tuple(_coerce(args[0], item, key) for item in value)
     if origin is tuple:
         if not isinstance(value, list | tuple) or len(value) != len(args):
             raise ConfigError(f"{key}: expected a list of {len(args)} numbers, got {value!r}")
@@ -404,6 +445,7 @@ def _validate(config: StudioConfig) -> None:
     _positive("scene.ground.depth_below_m", ground.depth_below_m)
     _positive("scene.ground.size_m", ground.size_m)
     _check_asset_name("scene.ground.texture", ground.texture, TEXTURE_SUFFIXES)
+    _validate_variation(scene)
     if not -90.0 <= scene.sun.elevation_deg <= 90.0:
         _fail("scene.sun.elevation_deg", scene.sun.elevation_deg, "must lie in [-90, 90]")
     if scene.sun.strength < 0:
@@ -416,6 +458,33 @@ def _validate(config: StudioConfig) -> None:
     only = config.render.only_split
     if only is not None and only not in splits:
         _fail("render.only_split", only, f"must be one of {', '.join(splits)} or null")
+
+
+def _validate_variation(scene: SceneConfig) -> None:
+    ground, key = scene.ground, "scene.ground.per_sequence"
+    spread = ground.per_sequence
+    for name in ("offset_m", "rotation_deg", "depth_below_m"):
+        if getattr(spread, name) < 0:
+            _fail(f"{key}.{name}", getattr(spread, name), "must be >= 0")
+    if spread.rotation_deg > 180:
+        _fail(f"{key}.rotation_deg", spread.rotation_deg, "must lie in [0, 180]")
+    if spread.depth_below_m >= ground.depth_below_m:
+        _fail(f"{key}.depth_below_m", spread.depth_below_m,
+              f"must stay below scene.ground.depth_below_m ({ground.depth_below_m:g})")  # fmt: skip
+    for index, name in enumerate(spread.textures):
+        _check_asset_name(f"{key}.textures[{index}]", name, TEXTURE_SUFFIXES)
+        if name == PROCEDURAL:
+            _fail(f"{key}.textures[{index}]", name, "give procedural tiles as texture_seeds")
+    sun, key = scene.sun.per_sequence, "scene.sun.per_sequence"
+    for name in ("elevation_deg", "azimuth_deg", "strength"):
+        if getattr(sun, name) < 0:
+            _fail(f"{key}.{name}", getattr(sun, name), "must be >= 0")
+    if abs(scene.sun.elevation_deg) + sun.elevation_deg > 90:
+        _fail(f"{key}.elevation_deg", sun.elevation_deg, "would take the sun past the zenith")
+    if sun.strength > scene.sun.strength:
+        _fail(f"{key}.strength", sun.strength, "must not exceed scene.sun.strength")
+    if not 0.0 <= scene.sky_color_per_sequence <= 1.0:
+        _fail("scene.sky_color_per_sequence", scene.sky_color_per_sequence, "must lie in [0, 1]")
 
 
 # A calibration that is off by more than this is a different rig, not a drifted one.
@@ -474,6 +543,10 @@ def check_assets(config: StudioConfig) -> None:
         checks.append(("scene.receiver.model", scene.receiver.model, check_model_file))
     if scene.ground.enabled and scene.ground.texture != PROCEDURAL:
         checks.append(("scene.ground.texture", scene.ground.texture, check_image_file))
+    if scene.ground.enabled:
+        for index, name in enumerate(scene.ground.per_sequence.textures):
+            key = f"scene.ground.per_sequence.textures[{index}]"
+            checks.append((key, name, check_image_file))
     for key, value, check in checks:
         path = asset_path(value, key)
         try:

@@ -50,14 +50,36 @@ SCHEMA = pa.schema(
         ("right_pitch_error_deg", pa.float64()),
         ("right_yaw_error_deg", pa.float64()),
         ("baseline_scale", pa.float64()),
+        # Each sequence's ground, sun and sky (studio/scene_draws.py): the texture
+        # ("procedural:<seed>" or a file), its slide (m) and turn (degrees), the ground's depth
+        # below the rig (m), the sun's elevation and azimuth (degrees) and strength, and the
+        # sky's linear RGB. Null in manifests written before these columns existed: the card's
+        # fixed values then hold for every frame.
+        ("ground_texture", pa.string()),
+        ("ground_offset_x_m", pa.float64()),
+        ("ground_offset_y_m", pa.float64()),
+        ("ground_rotation_deg", pa.float64()),
+        ("ground_depth_m", pa.float64()),
+        ("sun_elevation_deg", pa.float64()),
+        ("sun_azimuth_deg", pa.float64()),
+        ("sun_strength", pa.float64()),
+        ("sky_red", pa.float64()),
+        ("sky_green", pa.float64()),
+        ("sky_blue", pa.float64()),
     ]
 )
+# Columns added after datasets were rendered without them: what an older manifest reads as.
 OPTIONAL_DEFAULTS = {
     "right_roll_error_deg": 0.0,
     "right_pitch_error_deg": 0.0,
     "right_yaw_error_deg": 0.0,
     "baseline_scale": 1.0,
-}
+    **dict.fromkeys(
+        ["ground_texture", "ground_offset_x_m", "ground_offset_y_m", "ground_rotation_deg",
+         "ground_depth_m", "sun_elevation_deg", "sun_azimuth_deg", "sun_strength", "sky_red",
+         "sky_green", "sky_blue"]
+    ),
+}  # fmt: skip
 
 LABEL_COLUMNS = ("x", "y", "z")
 ATTITUDE_COLUMNS = ("roll", "pitch", "yaw")  # degrees; R = Rz(yaw) Ry(pitch) Rx(roll)
@@ -112,7 +134,8 @@ def read_manifest(root: Path, dataset_name: str | None = None, columns=None) -> 
         ) from None
     for name in wanted:
         if name not in stored:
-            value = pa.array([OPTIONAL_DEFAULTS[name]] * table.num_rows, pa.float64())
+            kind = SCHEMA.field(name).type
+            value = pa.array([OPTIONAL_DEFAULTS[name]] * table.num_rows, kind)
             table = table.append_column(name, value)
     extras = [n for n in stored if n not in wanted] if columns is None else []
     return table.sort_by("sample_id").select(wanted + extras)

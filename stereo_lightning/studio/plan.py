@@ -24,6 +24,8 @@ from stereo_lightning.studio.samplers import (
     sphere_grid,
     visibility_for,
 )
+from stereo_lightning.studio.scene_draws import MANIFEST_COLUMNS as SCENE_COLUMNS
+from stereo_lightning.studio.scene_draws import draw_for_sequence
 from stereo_lightning.studio.splits import assign_splits
 from stereo_lightning.studio.trajectories import VARIANTS, sample_trajectory
 
@@ -108,6 +110,7 @@ def build_plan(config: StudioConfig, sequences=None) -> pa.Table:
     for sequence_id in ids.tolist():
         rotation = sample_rotation(seed, sequence_id, noise)
         rig_error = error_for_sequence(right_error, seed, sequence_id).values()
+        scene_draw = draw_for_sequence(config, seed, sequence_id).values()
         if config.kind == "sphere_grid":
             times, positions = np.zeros(1), grid[sequence_id][None]
         elif config.kind == "single":
@@ -133,6 +136,8 @@ def build_plan(config: StudioConfig, sequences=None) -> pa.Table:
                 columns[name].append(value)
             columns["degradations"].append(list(degradations))
             for name, value in zip(RIG_ERROR_COLUMNS, rig_error, strict=True):
+                columns[name].append(value)
+            for name, value in zip(SCENE_COLUMNS, scene_draw, strict=True):
                 columns[name].append(value)
     return pa.Table.from_pydict(columns, schema=schema_for(config.name))
 

@@ -19,6 +19,7 @@ TRAJECTORY = "trajectory"
 SPLITS = "splits"
 SUBSET = "subset"
 RIG_ERROR = "rig_error"
+SCENE = "scene"
 
 
 def sub_seed(seed: int, index: int, purpose: str) -> int:
