@@ -34,6 +34,7 @@ from pathlib import Path
 import pyarrow as pa
 
 from stereo_lightning import errors
+from stereo_lightning.dataset import Dataset
 from stereo_lightning.studio import card as cards
 from stereo_lightning.studio import seeding
 from stereo_lightning.studio.config import (
@@ -61,7 +62,7 @@ from stereo_lightning.studio.manifest import (
     write_shard,
 )
 from stereo_lightning.studio.model_cloud import receiver_cloud, save_cloud
-from stereo_lightning.studio.plan import PATH_COLUMNS, build_plan, shard_sequences
+from stereo_lightning.studio.plan import PATH_COLUMNS, build_plan, families_of, shard_sequences
 from stereo_lightning.studio.render_lock import LockHeld, RenderLock
 from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS as RIG_ERROR_COLUMNS
 from stereo_lightning.studio.rig_error import RightCameraError
@@ -181,10 +182,7 @@ def _inspect_output(out: Path, config: StudioConfig, shard: tuple[int, int]) -> 
         raise InputError(f"--out {out}: exists and is not a folder")
     if not out.is_dir():
         return None
-    try:
-        card = cards.read_card(out)
-    except ValueError as error:
-        raise InputError(str(error)) from None
+    card = Dataset(out).card(required=False)
     found = manifest_dataset_name(out)
     if found is not None and found != config.name:
         raise InputError(f"{out} holds dataset {found!r} (manifest), not {config.name!r}")
@@ -338,6 +336,7 @@ def _render_frame(out: Path, row: dict, scene, folder: Path) -> None:
         right_mask=temps.get("right_mask_path"),
         right_error=RightCameraError.from_values(row[c] for c in RIG_ERROR_COLUMNS),
         scene_draw=SceneDraw.from_row(row),
+        receiver_family=row["receiver_family"],
     )
     for temp in temps.values():
         if not temp.is_file():
@@ -389,9 +388,11 @@ def _run_locked(job: Job, make_scene: Callable[[], object], progress=None) -> in
     rows = job.plan.to_pylist()
     if job.existing_card is None:
         cards.write_card(out, cards.build_card(config, None, job.command))
-        if config.scene.subject == "receiver" and config.scene.receiver.model == "procedural":
-            # The geometry ICP aligns to (the classical baseline), exactly what is rendered.
-            save_cloud(receiver_cloud(), out)
+        families = families_of(config)
+        if families:  # the geometry ICP aligns to (the classical baseline), as rendered
+            save_cloud(receiver_cloud(family=families[0]), out)
+            for name in families if len(families) > 1 else ():
+                save_cloud(receiver_cloud(family=name), out, family=name)
     ledger = FrameLedger(out)  # one for the whole run: each complete frame is hashed once
     done = sum(ledger.complete(row) for row in rows)
     blender_version = (job.existing_card or {}).get("blender_version")
@@ -426,7 +427,7 @@ def _run_locked(job: Job, make_scene: Callable[[], object], progress=None) -> in
     shard_path = out / MANIFEST_DIR / shard_name(*job.shard)
     if not shard_is_current(shard_path, job.plan):  # a complete dataset needs no write
         write_shard(job.plan, shard_path)
-    card = cards.read_card(out)
+    card = Dataset(out).card(required=False)
     if not blender_version and not card.get("blender_version"):
         # Every frame was there already (a render killed after its frames, before its card
         # was finished): ask Blender itself rather than leave the card without a version.

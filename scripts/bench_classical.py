@@ -25,12 +25,12 @@ sys.path.insert(0, str(REPO))
 from stereo_lightning.benchrecord import emit, record  # noqa: E402
 from stereo_lightning.classical.cli import build_estimator  # noqa: E402
 from stereo_lightning.classical.pipeline import STAGES, NoReceiverError  # noqa: E402
-from stereo_lightning.evaluation.dataset import DatasetError, read_card  # noqa: E402
+from stereo_lightning.dataset import Dataset, DatasetError  # noqa: E402
 from stereo_lightning.studio.manifest import read_manifest  # noqa: E402
 
 
 def bench_dataset(root: Path, pairs: int) -> list[dict]:
-    card = read_card(root)
+    card = Dataset(root).card()
     table = read_manifest(root)
     rows = table.to_pylist()[: pairs + 1]
     estimator, _ = build_estimator(root, card, table.column("x").to_numpy())

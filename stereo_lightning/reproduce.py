@@ -62,7 +62,7 @@ SCALES = {
         "yolo-cnn-12-20-bg-rot-boom-medium",
         "transfer-train-rnn-12-20-medium",
         pose_train_config="pose-yolo-cnn-12-20-bg-rot-boom-medium",
-        pose_max_epochs=25,  # the mirrored CNN's best epoch was the 24th; the 2-hour budget
+        pose_max_epochs=30,  # the allocentric head still improved at epoch 14 of 20 (docs/pose.md)
         cnn_max_epochs=40,
         rnn_max_epochs=12,
         patience_epochs=10,

@@ -34,10 +34,10 @@ from pathlib import Path
 import yaml
 
 from stereo_lightning.console import program
+from stereo_lightning.dataset import Dataset
 from stereo_lightning.errors import InputError, exit_on_input_error
 from stereo_lightning.reproduce import cm
 from stereo_lightning.steps import PY, REPO, StepFailed, run_step
-from stereo_lightning.studio.card import read_card
 from stereo_lightning.studio.manifest import ManifestError, read_manifest
 from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS as RIG_ERROR_COLUMNS
 
@@ -128,7 +128,7 @@ class Settings:
 def check_inputs(s: Settings) -> dict:
     """The clean set's card and whether it has a depth pass; one line for anything wrong."""
     try:
-        card = read_card(s.data)
+        card = Dataset(s.data).card(required=False)
     except ValueError as error:
         raise RobustnessError(str(error)) from None
     if card is None:
@@ -264,7 +264,7 @@ def level_samples(data: Path) -> set[int]:
 def check_rendered_set(s: Settings, card: dict, data: Path) -> dict:
     """A re-render must be of the same poses (the clean set's seed) and hold the split."""
     try:
-        found = read_card(data)
+        found = Dataset(data).card(required=False)
     except ValueError as error:
         raise RobustnessError(str(error)) from None
     if found is None:
@@ -292,7 +292,7 @@ def rendered_section(s: Settings, data: Path, clean: dict[str, Path]) -> dict:
     import numpy as np
     import pyarrow.parquet as pq
 
-    card = read_card(data)
+    card = Dataset(data).card()
     drifted = bool(card.get("calibration_error", {}).get("enabled"))
     models = {m: model_predictions(s, m, c, data) for m, c in s.models.items()}
     nominal = classical_predictions(s, data, False)
@@ -304,6 +304,18 @@ def rendered_section(s: Settings, data: Path, clean: dict[str, Path]) -> dict:
     section = {"data": str(data), "name": card["name"], "engine": card.get("engine"),
                "degradations": card.get("degradations", []), "limitations":
                card.get("limitations", []), "samples": len(samples)}  # fmt: skip
+    families = Dataset(data).manifest(["sample_id", "receiver_family"]).to_pydict()
+    by_family: dict[str, set[int]] = {}
+    for sample, name in zip(families["sample_id"], families["receiver_family"], strict=True):
+        if sample in samples and name is not None:
+            by_family.setdefault(name, set()).add(sample)
+    if len(by_family) > 1:  # a set that mixes receivers: each model's error per family
+        groups = sorted(by_family.items())
+        section["per_family"] = {
+            label: {name: scores(path, s.split, ids)["rmse_m"] for name, ids in groups}
+            for label, path in [*models.items(), (SGBM_LABEL, nominal)]
+        }
+        section["family_counts"] = {name: len(ids) for name, ids in sorted(by_family.items())}
     if drifted:
         told = classical_predictions(s, data, False, rig="true")
         rows[SGBM_LABEL]["told_true_rig"] = scores(told, s.split, samples)
@@ -476,6 +488,14 @@ def rendered_lines(section: dict) -> list[str]:
         shown = [f"{cm(row[k]['rmse_m'])} ({cm(row[k]['median_m'])} / {cm(row[k]['p95_m'])})"
                  if k in row else "—" for k in keys]  # fmt: skip
         lines.append(f"| {label} | " + " | ".join(shown) + " |")
+    if "per_family" in section:
+        counts = section["family_counts"]
+        names = list(counts)
+        pairs = ", ".join(f"{n} {c}" for n, c in counts.items())
+        lines += ["", f"RMSE in cm per receiver family (pairs: {pairs}):", ""]
+        lines += ["| model | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+        for label, row in section["per_family"].items():
+            lines.append(f"| {label} | " + " | ".join(cm(row[n]) for n in names) + " |")
     return lines
 
 

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from stereo_lightning.classical.cli import build_estimator
-from stereo_lightning.evaluation.dataset import read_card
+from stereo_lightning.dataset import Dataset
 from stereo_lightning.studio.manifest import read_manifest
 
 from conftest import run_python
@@ -44,7 +44,7 @@ def test_the_baseline_recovers_rendered_positions(tmp_path):
     )
     assert result.returncode == 0, result.stderr[-2000:]
     table = read_manifest(root)
-    estimator, masked = build_estimator(root, read_card(root), table.column("x").to_numpy())
+    estimator, masked = build_estimator(root, Dataset(root).card(), table.column("x").to_numpy())
     assert not masked  # no boom in this dataset
     assert (root / "receiver_points.npy").is_file()  # written for the dataset on first use
     errors = []

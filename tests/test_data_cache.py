@@ -11,6 +11,7 @@ import pytest
 from stereo_lightning import preprocessing
 from stereo_lightning.data import cache
 from stereo_lightning.data.cache import CACHE_DIR, DataError, load_split_arrays
+from stereo_lightning.errors import InputError
 from stereo_lightning.studio.manifest import read_manifest
 
 from fake_dataset import write_fake_dataset, write_manifest
@@ -98,7 +99,7 @@ def test_cache_is_reused_and_rebuilt_when_the_manifest_changes(pairs, monkeypatc
 
 def _one_line_error(root, match, **kwargs):
     kwargs = {"split": "train", "size": SIZE, **kwargs}
-    with pytest.raises(DataError, match=match) as error:
+    with pytest.raises(InputError, match=match) as error:  # DataError, DatasetError: one line
         load_split_arrays(root, **kwargs)
     message = str(error.value)
     assert "\n" not in message
@@ -167,7 +168,7 @@ def test_sequence_with_a_missing_frame_is_named(sequences):
 
 def test_unreadable_card_is_named(pairs):
     (pairs / "dataset.json").write_text("{not json")
-    _one_line_error(pairs, "dataset.json: not valid JSON")
+    _one_line_error(pairs, "dataset.json: unreadable dataset card")
     (pairs / "dataset.json").write_text(json.dumps({"name": "pairs"}))  # a card without size
     assert load_split_arrays(pairs, "train", size=SIZE).images.shape[0] == 12
 

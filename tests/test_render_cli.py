@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from stereo_lightning.studio.card import read_card
+from stereo_lightning.dataset import Dataset
 from stereo_lightning.studio.config import load_config
 from stereo_lightning.studio.manifest import read_manifest
 from stereo_lightning.studio.plan import build_plan
@@ -53,7 +53,7 @@ class FakeScene:
             value = np.uint8(int(abs(sign * position[1] * 10)) % 256)
             Image.fromarray(np.full((self.size[1], self.size[0], 3), value)).save(path)
         for name, path in extra.items():
-            assert path is None or name in ("right_error", "scene_draw")
+            assert path is None or name in ("right_error", "scene_draw", "receiver_family")
 
 
 @pytest.fixture
@@ -90,7 +90,7 @@ def test_render_writes_card_images_and_manifest(tmp_path, config_path):
     assert manifest.to_pylist() == plan.to_pylist()
     for row in manifest.to_pylist():
         assert Image.open(out / row["left_path"]).size == (16, 9)
-    card = read_card(out)
+    card = Dataset(out).card()
     assert card["blender_version"] == "fake-1.0" and card["seed"] == 3
     assert card["splits"]["train"]["sequences"] == 4
     assert "stereo rig" in card["intended_use"]
@@ -245,13 +245,13 @@ def test_a_config_without_seed_records_the_drawn_seed_and_resume_keeps_it(tmp_pa
     FakeScene.die_after = 2
     with pytest.raises(Killed):
         render("--config", config_path, "--out", out)
-    seed = read_card(out)["seed"]
+    seed = Dataset(out).card()["seed"]
     assert isinstance(seed, int)
     FakeScene.die_after = None
     assert render("--config", config_path, "--out", out, "--resume") == 0
-    assert read_card(out)["seed"] == seed
+    assert Dataset(out).card()["seed"] == seed
     assert render("--config", config_path, "--out", tmp_path / "zero", "--seed", "0") == 0
-    assert read_card(tmp_path / "zero")["seed"] == 0  # 0 is a seed, not "draw one"
+    assert Dataset(tmp_path / "zero").card()["seed"] == 0  # 0 is a seed, not "draw one"
 
 
 HELP_WITHOUT_BPY = """

@@ -166,7 +166,7 @@ def test_a_miscalibrated_right_camera_renders_where_the_card_says_it_is(tmp_path
     """From dataset.json alone (its rule and seed) each sequence's true right camera is
     recovered, and the rendered sphere sits where that camera projects it; the nominal rig
     misses it by pixels. The manifest's columns hold the same error."""
-    from stereo_lightning.studio.card import read_card, true_rig
+    from stereo_lightning.dataset import Dataset
     from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS, RightCameraError
 
     config = tmp_path / "miscalibrated.yaml"
@@ -174,14 +174,15 @@ def test_a_miscalibrated_right_camera_renders_where_the_card_says_it_is(tmp_path
     out = tmp_path / "data"
     result = run_python([SCRIPT, "--config", str(config), "--out", str(out)], 240)
     assert result.returncode == 0, result.stderr[-3000:]
-    card = read_card(out)
+    dataset = Dataset(out)
+    card = dataset.card()
     assert "calibration" in card["degradations"] and card["calibration_error"]["enabled"]
     nominal_misses = []
     for row in read_manifest(out, "sphere-miscalibrated").to_pylist():
         masks = [np.asarray(Image.open(out / row[f"{s}_mask_path"])) > 127 for s in SIDES]
         if any(m[0].any() or m[-1].any() or m[:, 0].any() or m[:, -1].any() for m in masks):
             continue  # cut by the frame: its centroid is not the sphere's
-        rig = true_rig(card, row["sequence_id"])
+        rig = dataset.true_rig(row["sequence_id"])
         assert rig.right_error == RightCameraError.from_values(row[c] for c in MANIFEST_COLUMNS)
         assert not rig.right_error.is_nominal
         centre = (row["x"], row["y"], row["z"])

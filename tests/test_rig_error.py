@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
+from stereo_lightning.dataset import Dataset
 from stereo_lightning.studio.camera import LEFT, RIGHT, StereoRig
-from stereo_lightning.studio.card import build_card, config_mismatch, true_rig
+from stereo_lightning.studio.card import build_card, config_mismatch, write_card
 from stereo_lightning.studio.config import ConfigError, config_from_dict
 from stereo_lightning.studio.plan import build_plan
 from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS, RightCameraError, error_for_sequence
@@ -32,15 +33,16 @@ def test_per_sequence_errors_are_seeded_bounded_and_independent_of_the_others():
     assert error_for_sequence(config.camera.right_error, 6, 7) != errors[7]  # another seed
 
 
-def test_the_plan_writes_each_frames_error_and_the_card_rebuilds_it():
+def test_the_plan_writes_each_frames_error_and_the_card_rebuilds_it(tmp_path):
     config = miscalibrated(per_sequence=SPREAD)
     plan = build_plan(config).to_pylist()
     card = build_card(config, None, ["test"])
+    write_card(tmp_path, card)
     assert "calibration" in card["degradations"] and card["calibration_error"]["enabled"]
     for row in plan[:10]:
         written = RightCameraError.from_values(row[c] for c in MANIFEST_COLUMNS)
         assert not written.is_nominal
-        assert true_rig(card, row["sequence_id"]).right_error == written
+        assert Dataset(tmp_path).true_rig(row["sequence_id"]).right_error == written
 
 
 def test_the_true_right_camera_turns_about_its_centre_and_moves_along_the_baseline():

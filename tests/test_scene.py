@@ -382,22 +382,16 @@ import sys
 args = sys.argv[sys.argv.index("--") + 1 :]
 sys.path.insert(0, args[0])
 sys.path.append(args[0] + "/.blender-deps")  # what `make blender-deps` gives Blender's Python
-from types import SimpleNamespace as NS
 from pathlib import Path
 from blender.scene import StudioScene
+from stereo_lightning.studio.config import config_from_dict
 out, subject, engine = Path(args[1]), args[2], args[3]
-receiver = NS(model="procedural", scale=1.0, rotation_deg=(0, 0, 0), reference_point_m=(0, 0, 0),
-              object_name=None)
-ground = NS(enabled=subject == "receiver", depth_below_m=1000.0, size_m=40000.0,
-            texture="procedural", texture_seed=7)
-config = NS(
-    camera=NS(hfov_deg=90.0, resolution=(64, 36), baseline_m=2.0),
-    scene=NS(subject=subject, sphere_radius_m=1.0, sphere_color=(1.0, 0.0, 0.0),
-             boom=subject == "receiver", receiver=receiver, ground=ground,
-             sky_color=(0.45, 0.62, 0.85), sun=NS(elevation_deg=55.0, azimuth_deg=30.0,
-             strength=3.0)),
-    render=NS(engine=engine, cycles_samples=8, depth=True, mask=True),
-)
+config = config_from_dict({
+    "camera": {"hfov_deg": 90.0, "resolution": [64, 36], "baseline_m": 2.0},
+    "scene": {"subject": subject, "sphere_radius_m": 1.0, "boom": subject == "receiver",
+              "ground": {"enabled": subject == "receiver"}},
+    "render": {"engine": engine, "cycles_samples": 8, "depth": True, "mask": True},
+})
 scene = StudioScene(config, cache_dir=args[4])
 position = (7.0, 1.5, -0.8) if subject == "sphere" else (16.0, 0.0, -2.0)
 scene.render_pair(position, (0, 0, 0), left=out / "l.png", right=out / "r.png",
@@ -532,3 +526,32 @@ def test_the_drawn_sun_lights_cycles_renders_and_leaves_workbench_unchanged(tmp_
     dim, bright = brightness["cycles"]
     assert bright > dim + 10, brightness
     assert brightness["workbench"][0] == brightness["workbench"][1], brightness
+
+
+def test_each_receiver_family_renders_where_its_own_vertices_project(tmp_path):
+    """A config that mixes families builds each once and shows the one a pair asks for."""
+    from stereo_lightning.studio.receivers import family
+
+    position, rotation = np.array([22.0, 0.5, -0.5]), (3.0, -2.0, 4.0)
+    rig = StereoRig(128, 72, 90.0, 2.0)
+    cfg = config("receiver", size=(128, 72))
+    cfg["scene"]["receiver"] = {"families": ["fighter", "transport", "a10"]}
+    jobs = [
+        {"position": list(position), "rotation_deg": list(rotation), "receiver_family": name,
+         "left": f"{name}.png", "right": f"{name}-r.png", "left_mask": f"{name}-m.png"}
+        for name in ("fighter", "transport")
+    ]  # fmt: skip
+    render(tmp_path, cfg, jobs)
+    extents = {}
+    for name in ("fighter", "transport"):
+        vertices = np.concatenate([part.mesh()[0] for part in family(name).parts])
+        pixels, _ = rig.project(vertices @ aircraft.rotation_matrix(rotation).T + position, "left")
+        expected = np.array(
+            [pixels[:, 0].min(), pixels[:, 0].max(), pixels[:, 1].min(), pixels[:, 1].max()]
+        )
+        rows, cols = np.nonzero(np.asarray(Image.open(tmp_path / f"{name}-m.png")) == 255)
+        found = np.array([cols.min(), cols.max() + 1, rows.min(), rows.max() + 1], dtype=float)
+        assert np.abs(found - expected).max() < 1.6, (name, found, expected)
+        extents[name] = found[1] - found[0]
+    # 25 m of transport span against 10 m of fighter: one body at a time in the image.
+    assert extents["transport"] > 2 * extents["fighter"], extents

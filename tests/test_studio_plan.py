@@ -6,7 +6,8 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from stereo_lightning.studio.card import build_card, config_mismatch, read_card, write_card
+from stereo_lightning.dataset import Dataset
+from stereo_lightning.studio.card import build_card, config_mismatch, write_card
 from stereo_lightning.studio.config import SplitsConfig, config_from_dict, load_config
 from stereo_lightning.studio.manifest import SCHEMA, read_manifest, schema_for, write_shard
 from stereo_lightning.studio.plan import build_plan, shard_sequences, split_counts
@@ -143,7 +144,7 @@ def test_card_records_rig_config_and_counts(tmp_path):
     config = _config()
     card = build_card(config, "5.0.1", ["render", "--config", "x.yaml"])
     write_card(tmp_path, card)
-    again = read_card(tmp_path)
+    again = Dataset(tmp_path).card()
     assert again == json.loads(json.dumps(card))
     assert again["camera"]["K"][0][0] == pytest.approx(320.0)
     assert again["camera"]["pose_left"][1][3] == 1.0 and again["camera"]["pose_right"][1][3] == -1.0
@@ -152,7 +153,7 @@ def test_card_records_rig_config_and_counts(tmp_path):
     assert again["blender_version"] == "5.0.1" and again["created_by"] == "render --config x.yaml"
     assert config_mismatch(again, config) is None
     assert config_mismatch(again, _config(seed=8)) == "seed"
-    assert read_card(tmp_path / "none") is None
+    assert Dataset(tmp_path / "none").card(required=False) is None
 
 
 def test_only_split_renders_that_splits_sequences_with_the_full_plans_poses():

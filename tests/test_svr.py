@@ -28,6 +28,7 @@ from stereo_lightning.studio.camera import StereoRig
 from stereo_lightning.studio.manifest import (
     CARD_NAME,
     MANIFEST_DIR,
+    OPTIONAL_DEFAULTS,
     schema_for,
     shard_name,
     write_shard,
@@ -138,6 +139,7 @@ def write_sphere_dataset(
             "left_mask_path": None,
             "right_mask_path": None,
             "degradations": [],
+            **OPTIONAL_DEFAULTS,
         }
         for field, value in values.items():
             rows[field].append(value)

@@ -1,4 +1,4 @@
-"""The receiver aircraft: the procedural A-10 of aircraft.py, or the user's model.
+"""The receiver aircraft: the procedural families of receivers.py, or the user's model.
 
 Either way the result is one empty, `subject`, whose origin is the receiver's reference point
 (the label position) and whose rotation is the sample's (roll, pitch, yaw). An imported model
@@ -18,20 +18,26 @@ from pathlib import Path
 import bpy
 
 from blender.scene import build
-from stereo_lightning.studio.aircraft import RECEIVER_PARTS
 from stereo_lightning.studio.config import asset_path
+from stereo_lightning.studio.receivers import family
 
 PROCEDURAL = "procedural"
 
 
-def build_receiver(scene, receiver_cfg):
+def build_receiver(scene, receiver_cfg) -> tuple:
+    """(the anchor, {family name: its body object}); every procedural family of the config
+    is built once, and ``show_family`` picks the one a sequence drew."""
     anchor = build.empty(scene, "subject")
     anchor.rotation_mode = "XYZ"
     if str(receiver_cfg.model) == PROCEDURAL:
-        mesh = build.mesh_from_parts("receiver", RECEIVER_PARTS, {})
-        body = build.link(scene, bpy.data.objects.new("receiver", mesh))
-        body.parent = anchor
-        return anchor
+        bodies = {}
+        for name in receiver_cfg.families:
+            mesh = build.mesh_from_parts(f"receiver_{name}", family(name).parts, {})
+            body = build.link(scene, bpy.data.objects.new(f"receiver_{name}", mesh))
+            body.parent = anchor
+            bodies[name] = body
+        show_family(bodies, receiver_cfg.families[0])
+        return anchor, bodies
     path = asset_path(receiver_cfg.model, "scene.receiver.model")
     model_frame = build.empty(scene, "receiver_model_frame", parent=anchor)
     model_frame.rotation_mode = "XYZ"
@@ -51,7 +57,17 @@ def build_receiver(scene, receiver_cfg):
         for slot in obj.material_slots:
             if slot.material is not None:
                 _copy_base_colour_to_viewport(slot.material)
-    return anchor
+    return anchor, {}
+
+
+def show_family(bodies: dict, name: str | None) -> None:
+    """Render only the body of family ``name`` (None: a user's model, nothing to pick)."""
+    if name is None or not bodies:
+        return
+    if name not in bodies:
+        raise ValueError(f"receiver family {name!r} was not built (built: {', '.join(bodies)})")
+    for other, body in bodies.items():
+        body.hide_render = other != name
 
 
 def _import_model(scene, path: Path, object_name) -> list:

@@ -28,7 +28,7 @@ from mathutils import Matrix
 
 from blender.scene import build, compat
 from blender.scene.quiet import quiet_render
-from blender.scene.receiver import build_receiver
+from blender.scene.receiver import build_receiver, show_family
 from stereo_lightning.studio import aerial_texture
 from stereo_lightning.studio.boom import boom_parts
 from stereo_lightning.studio.camera import StereoRig
@@ -81,9 +81,9 @@ class StudioScene:
         self._build_world()
         self.cameras = self._build_rig()
         if scene_cfg.subject == "sphere":
-            self.subject = self._build_sphere()
+            self.subject, self._bodies = self._build_sphere(), {}
         else:
-            self.subject = build_receiver(self.scene, scene_cfg.receiver)
+            self.subject, self._bodies = build_receiver(self.scene, scene_cfg.receiver)
         self.boom = self._build_boom() if scene_cfg.boom else None
         self.ground = self._build_ground() if scene_cfg.ground.enabled else None
         self._depth_node, self._colour_node = self._build_compositor()
@@ -103,17 +103,20 @@ class StudioScene:
         right_mask: Path | None = None,
         right_error=None,
         scene_draw: SceneDraw | None = None,
+        receiver_family: str | None = None,
     ) -> None:
         """Pose the subject (reference point at `position`, rotated R = Rz·Ry·Rx by
         (roll, pitch, yaw) degrees about it), place the right camera where a calibration
         error puts it (``right_error``: a RightCameraError; None, the nominal rig) and write
         both cameras' files. ``scene_draw``: the sequence's ground, sun and sky
-        (stereo_lightning/studio/scene_draws.py); None keeps the config's fixed ones."""
+        (stereo_lightning/studio/scene_draws.py); None keeps the config's fixed ones.
+        ``receiver_family``: which procedural family to show (None: the config's first)."""
         self.subject.location = tuple(float(v) for v in position)
         self.subject.rotation_euler = tuple(math.radians(float(a)) for a in rotation_deg)
         if right_error is not None and not isinstance(right_error, RightCameraError):
             right_error = RightCameraError.from_values(right_error)  # (roll, pitch, yaw, scale)
         self._place_right_camera(right_error or RightCameraError())
+        show_family(self._bodies, receiver_family)
         if scene_draw is not None:
             if not isinstance(scene_draw, SceneDraw):
                 scene_draw = SceneDraw(**scene_draw)

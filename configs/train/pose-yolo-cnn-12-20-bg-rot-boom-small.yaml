@@ -1,7 +1,8 @@
 # Beyond the thesis: position, attitude and a per-axis σ from the YOLO-inspired CNN, on the
 # rotation-noise set of `make reproduce` (SCALE=small: the pipeline, not the numbers). The
-# CNN is the thesis's, unchanged; a 6-D rotation head and a log-σ head read its last hidden
-# layer (stereo_lightning/models/pose.py). Mirroring, as the reproduction's better recipe
+# CNN is the thesis's, unchanged; a 6-D rotation head (the attitude relative to the line of
+# sight, turned into the world attitude with the predicted position) and a log-σ head read its
+# last hidden layer (stereo_lightning/models/pose.py; docs/pose.md). Mirroring, as the reproduction's better recipe
 # (it maps the attitude too: roll → −roll, yaw → −yaw).
 # python -m stereo_lightning fit --config configs/train/pose-yolo-cnn-12-20-bg-rot-boom-small.yaml
 model:
@@ -12,7 +13,8 @@ model:
     lr: 0.001
     attitude: true
     uncertainty: true
-    attitude_weight: 1.0
+    attitude_weight: 20.0  # the rotation term's spread is ~0.01 against the position's ~0.1-1
+    allocentric: true  # the attitude relative to the line of sight: what the pixels show
 data:
   class_path: stereo_lightning.data.datamodules.StereoPairDataModule
   init_args:

@@ -45,14 +45,14 @@ from stereo_lightning.classical.pipeline import (
 )
 from stereo_lightning.classical.stereo import SGBMParams, num_disparities_for
 from stereo_lightning.console import program
-from stereo_lightning.evaluation.dataset import DatasetError, read_card, rig_from_card
+from stereo_lightning.dataset import Dataset, DatasetError
 from stereo_lightning.evaluation.predictions import predictions_table
 from stereo_lightning.rotations import ANGLES, matrix_to_euler
 from stereo_lightning.studio.aircraft import LENGTH_M, SPAN_M
-from stereo_lightning.studio.manifest import SPLITS, ManifestError, read_manifest
+from stereo_lightning.studio.manifest import SPLITS, ManifestError
 from stereo_lightning.studio.model_cloud import (
-    NPY_NAME,
     ModelCloud,
+    cloud_names,
     load_cloud,
     receiver_cloud,
     save_cloud,
@@ -109,22 +109,26 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def model_cloud_for(root: Path, card: dict) -> ModelCloud:
-    path = Path(root) / NPY_NAME
+def model_cloud_for(root: Path, card: dict, family: str | None = None) -> ModelCloud:
+    """The receiver cloud ICP aligns to: the dataset's (``receiver_points.npy``), or in a set
+    that mixes families, the one of ``family`` (the row's ``receiver_family``)."""
+    receiver = card.get("config", {}).get("scene", {}).get("receiver", {})
+    families = list(receiver.get("families") or ["a10"])
+    mixed = family is not None and len(families) > 1
+    path = Path(root) / cloud_names(family if mixed else None)[0]
     if path.is_file():
         return load_cloud(path)
-    receiver = card.get("config", {}).get("scene", {}).get("receiver", {})
     if receiver.get("model", "procedural") != "procedural":
         raise DatasetError(
             f"{path}: missing, and the receiver {receiver.get('model')!r} is not the "
             "procedural one, whose cloud could be sampled here"
         )
-    cloud = receiver_cloud()
+    cloud = receiver_cloud(family=family or families[0])
     scale = float(receiver.get("scale", 1.0))
     rotation = receiver.get("rotation_deg", [0.0, 0.0, 0.0])
     if scale != 1.0 or any(rotation):
         raise DatasetError(f"{root}: a scaled or turned procedural receiver is not supported")
-    save_cloud(cloud, root)
+    save_cloud(cloud, root, family if mixed else None)
     return cloud
 
 
@@ -135,20 +139,19 @@ def build_estimator(
     block_size: int = SGBMParams.block_size,
     trim: float = ICPParams.trim,
     mask_boom: bool = True,
+    family: str | None = None,
 ) -> tuple[ClassicalEstimator, bool]:
     """The estimator for a dataset: its rig, its receiver's cloud, a disparity range from
     the nearest nose to the farthest tail of its labels' range, and the boom's mask when
     the boom was rendered. Returns it and whether the boom is masked."""
-    rig = rig_from_card(card, str(root))
-    if rig is None:
-        raise DatasetError(f"{root}: the card records no camera rig")
+    rig = Dataset(root).rig()
     nearest = max(1.0, float(np.min(all_x)) - _NEAR_MARGIN_M)
     sgbm = SGBMParams(num_disparities=num_disparities_for(rig, nearest), block_size=block_size)
     cloud = CloudParams(far_m=float(np.max(all_x)) + _FAR_MARGIN_M)
     with_boom = "boom" in card.get("degradations", []) and mask_boom
     # SGBM smears a near edge's disparity over half a block.
     dilate = sgbm.block_size // 2 + 1 if with_boom else None
-    model = model_cloud_for(root, card)
+    model = model_cloud_for(root, card, family)
     # The receiver turns by at most the noise about each axis (√3 × it in all); 3° of margin.
     # Without rotation noise the attitude is known: 0 fixes it.
     noise = float(card.get("config", {}).get("sampling", {}).get("rotation_noise_deg", 0.0))
@@ -170,8 +173,8 @@ def _check_output(args) -> None:
 
 def run(args) -> tuple[Path, int, int]:
     _check_output(args)
-    card = read_card(args.data)
-    table = read_manifest(args.data)
+    data = Dataset(args.data)
+    card, table = data.card(), data.manifest()
     rows = table.to_pylist()
     if args.split != ALL_SPLITS:
         rows = [row for row in rows if row["split"] == args.split]
@@ -182,9 +185,17 @@ def run(args) -> tuple[Path, int, int]:
     rows = rows[: args.limit] if args.limit else rows
     labels = np.array([[row["x"], row["y"], row["z"]] for row in rows])
     all_x = table.column("x").to_numpy()
-    estimator, with_boom = build_estimator(
-        args.data, card, all_x, args.block_size, args.trim, mask_boom=not args.no_boom_mask
-    )
+    estimators = {}
+
+    def estimator_for(family: str | None) -> tuple[ClassicalEstimator, bool]:
+        if family not in estimators:  # one per receiver family the rows hold
+            estimators[family] = build_estimator(
+                args.data, card, all_x, args.block_size, args.trim,
+                mask_boom=not args.no_boom_mask, family=family,
+            )  # fmt: skip
+        return estimators[family]
+
+    estimator, with_boom = estimator_for(rows[0]["receiver_family"])
     sgbm = estimator.sgbm
     fallback = np.array([float(all_x.min() + all_x.max()) / 2, 0.0, 0.0])
     predicted = np.empty_like(labels)
@@ -201,6 +212,7 @@ def run(args) -> tuple[Path, int, int]:
         told = None
         if args.rig == "true":
             told = RightCameraError.from_values(row[c] for c in RIG_ERROR_COLUMNS)
+        estimator = estimator_for(row["receiver_family"])[0]
         try:
             estimate = estimator.estimate(left, right, told)
         except NoReceiverError as error:

@@ -29,9 +29,9 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from stereo_lightning.data.randomise import TrainDegradations
+from stereo_lightning.dataset import Dataset
 from stereo_lightning.studio.manifest import (
     ATTITUDE_COLUMNS,
-    CARD_NAME,
     LABEL_COLUMNS,
     ManifestError,
     read_manifest,
@@ -161,22 +161,6 @@ def default_cache_root(root: Path) -> Path:
     return base / "stereo_lightning" / f"{root.name}-{tag}"
 
 
-def read_card(root: Path) -> dict:
-    path = Path(root) / CARD_NAME
-    if not path.exists():
-        return {}
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as error:
-        raise DataError(f"{path}: not valid JSON ({error.msg} at line {error.lineno})") from None
-
-
-def card_resolution(root: Path) -> tuple[int, int] | None:
-    """(W, H) the dataset card promises for every image, or None when the card gives none."""
-    resolution = read_card(root).get("camera", {}).get("resolution")
-    return None if resolution is None else (int(resolution[0]), int(resolution[1]))
-
-
 @dataclass(frozen=True)
 class _Samples:
     """Per sample: the image paths of each frame (N, T) and the last frame's labels/ids."""
@@ -207,7 +191,7 @@ def _randomiser(root: Path, samples: _Samples, degradations: TrainDegradations):
     """(left, right, sample, frame) → the degraded pair: the draw of its sequence and copy."""
     from stereo_lightning.data.randomise import degrade_pair
 
-    card = read_card(root)
+    card = Dataset(root).card(required=False) or {}
     seed = degradations.seed if degradations.seed is not None else card.get("seed")
     if seed is None or "camera" not in card:
         raise DataError(f"{root}: train_degradations need the dataset card's seed and camera")
@@ -341,7 +325,7 @@ def _build(
             for rel in paths:
                 if not (root / rel).is_file():
                     raise DataError(f"{root / rel}: image missing")
-    expected = card_resolution(root)
+    expected = Dataset(root).resolution()
     count, frames = len(samples.labels), len(samples.left[0])
     channels = 1 if grayscale else 3
     width, height = size

@@ -16,12 +16,7 @@ import sys
 from pathlib import Path
 
 from stereo_lightning.console import program
-from stereo_lightning.evaluation.dataset import (
-    DatasetError,
-    dataset_rig,
-    manifest_labels,
-    read_card,
-)
+from stereo_lightning.dataset import Dataset, DatasetError
 from stereo_lightning.evaluation.metrics import DEFAULT_BAND_EDGES_M, bands_from_edges
 from stereo_lightning.evaluation.predictions import (
     check_against_manifest,
@@ -120,9 +115,8 @@ def run(args) -> Path:
         raise ValueError(
             f"{existing} exists; pass --overwrite to replace it or choose another --out"
         )
-    card = read_card(args.data)
-    rig = dataset_rig(args.data)
-    manifest = manifest_labels(args.data)
+    data = Dataset(args.data)
+    card, rig, manifest = data.card(), data.rig(required=False), data.labels()
     models, temperatures = [], {}
     for path, label in zip(args.predictions, labels, strict=True):
         predictions = read_predictions(path, label)

@@ -25,8 +25,8 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from stereo_lightning.console import program
+from stereo_lightning.dataset import DatasetError
 from stereo_lightning.errors import exit_on_input_error
-from stereo_lightning.evaluation.dataset import DatasetError
 from stereo_lightning.evaluation.predictions import Predictions, predictions_table, read_predictions
 from stereo_lightning.rotations import ANGLES, euler_to_matrix, matrix_to_euler
 

@@ -20,7 +20,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from stereo_lightning.evaluation.dataset import DatasetError
+from stereo_lightning.dataset import DatasetError
 
 PREDICTED_COLUMNS = ("x_pred", "y_pred", "z_pred")
 TRUE_COLUMNS = ("x_true", "y_true", "z_true")

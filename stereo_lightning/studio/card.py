@@ -26,7 +26,7 @@ from stereo_lightning.studio.config import (
     to_plain,
 )
 from stereo_lightning.studio.manifest import CARD_NAME
-from stereo_lightning.studio.plan import frames_per_sequence, split_counts
+from stereo_lightning.studio.plan import families_of, frames_per_sequence, split_counts
 from stereo_lightning.studio.rig_error import error_for_sequence
 from stereo_lightning.studio.scene_draws import texture_choices
 
@@ -85,8 +85,16 @@ def limitations(config: StudioConfig) -> list[str]:
         )
     else:
         notes.append("no ground: plain sky behind every subject")
-    subject = scene.receiver.model if scene.subject == "receiver" else scene.subject
-    notes.append(f"one subject ({subject}); no other aircraft in view")
+    families = families_of(config)
+    if len(families) > 1:
+        notes.append(
+            f"procedural receivers of {len(families)} families ({', '.join(families)}), one "
+            "per sequence (manifest column receiver_family); no other aircraft in view"
+        )
+    else:
+        subject = scene.receiver.model if scene.subject == "receiver" else scene.subject
+        subject = f"{subject}: {families[0]}" if families else subject
+        notes.append(f"one subject ({subject}); no other aircraft in view")
     if scene.sun.per_sequence.enabled or scene.sky_color_per_sequence > 0:
         lit = "the sun drawn per sequence" if scene.sun.per_sequence.enabled else "a fixed sun"
         sky = ", the sky colour drawn per sequence" if scene.sky_color_per_sequence > 0 else ""
@@ -131,15 +139,6 @@ def calibration_error_section(config: StudioConfig, rig: StereoRig) -> dict:
     return section
 
 
-def true_rig(card: dict, sequence_id: int) -> StereoRig:
-    """The rig one sequence was truly rendered with, from the card alone."""
-    camera = card["camera"]
-    width, height = (int(v) for v in camera["resolution"])
-    nominal = StereoRig(width, height, float(camera["hfov_deg"]), float(camera["baseline_m"]))
-    error = card["config"].get("camera", {}).get("right_error") or {}
-    return nominal.with_error(error_for_sequence(error, int(card["seed"]), sequence_id))
-
-
 def card_path(root: Path) -> Path:
     return Path(root) / CARD_NAME
 
@@ -151,20 +150,6 @@ def write_card(root: Path, card: dict) -> None:
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     tmp.write_text(json.dumps(card, indent=2) + "\n")
     os.replace(tmp, path)
-
-
-def read_card(root: Path) -> dict | None:
-    """The card at ``root``, None if there is none; ValueError if it is not a card."""
-    path = card_path(root)
-    if not path.is_file():
-        return None
-    try:
-        card = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as error:
-        raise ValueError(f"{path}: unreadable dataset card ({error})") from None
-    if not isinstance(card, dict) or "config" not in card or "name" not in card:
-        raise ValueError(f"{path}: not a dataset card of this project")
-    return card
 
 
 def config_mismatch(card: dict[str, Any], config: StudioConfig) -> str | None:

@@ -119,6 +119,9 @@ class SplitsConfig:
 @dataclass(frozen=True)
 class ReceiverConfig:
     model: str = PROCEDURAL
+    # The procedural families to draw from, one per sequence (stereo_lightning/studio/
+    # receivers.py): a10, fighter, transport. Ignored for a user's model.
+    families: tuple[str, ...] = ("a10",)
     scale: float = 1.0
     rotation_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
     reference_point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -440,6 +443,7 @@ def _validate(config: StudioConfig) -> None:
     _unit_colour("scene.sphere_color", scene.sphere_color)
     _unit_colour("scene.sky_color", scene.sky_color)
     _positive("scene.receiver.scale", scene.receiver.scale)
+    _validate_families(scene.receiver.families)
     _check_asset_name("scene.receiver.model", scene.receiver.model, MODEL_SUFFIXES)
     ground = scene.ground
     _positive("scene.ground.depth_below_m", ground.depth_below_m)
@@ -458,6 +462,20 @@ def _validate(config: StudioConfig) -> None:
     only = config.render.only_split
     if only is not None and only not in splits:
         _fail("render.only_split", only, f"must be one of {', '.join(splits)} or null")
+
+
+RECEIVER_FAMILIES = ("a10", "fighter", "transport")  # stereo_lightning/studio/receivers.py
+
+
+def _validate_families(families: tuple[str, ...]) -> None:
+    key = "scene.receiver.families"
+    if not families:
+        _fail(key, list(families), "name at least one family")
+    for name in families:
+        if name not in RECEIVER_FAMILIES:
+            _fail(key, list(families), f"{name!r} is not one of {', '.join(RECEIVER_FAMILIES)}")
+    if len(set(families)) != len(families):
+        _fail(key, list(families), "names a family twice")
 
 
 def _validate_variation(scene: SceneConfig) -> None:

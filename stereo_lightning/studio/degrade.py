@@ -46,9 +46,10 @@ import pyarrow.compute as pc
 import yaml
 
 from stereo_lightning.console import program
+from stereo_lightning.dataset import Dataset
 from stereo_lightning.errors import InputError
 from stereo_lightning.studio import degradations as ops
-from stereo_lightning.studio.card import read_card, write_card
+from stereo_lightning.studio.card import write_card
 from stereo_lightning.studio.frame_records import append_frame
 from stereo_lightning.studio.manifest import (
     MANIFEST_DIR,
@@ -286,7 +287,7 @@ def degrade_frame(job: dict) -> tuple[int, dict]:
 def prepare(args) -> dict:
     clean = Path(args.data)
     try:
-        card = read_card(clean)
+        card = Dataset(clean).card(required=False)
     except ValueError as error:
         raise DegradeError(str(error)) from None
     if card is None:

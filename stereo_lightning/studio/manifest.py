@@ -66,6 +66,9 @@ SCHEMA = pa.schema(
         ("sky_red", pa.float64()),
         ("sky_green", pa.float64()),
         ("sky_blue", pa.float64()),
+        # The procedural receiver family of the sequence (studio/receivers.py: a10, fighter,
+        # transport); null for a sphere or a user's model, and in older manifests.
+        ("receiver_family", pa.string()),
     ]
 )
 # Columns added after datasets were rendered without them: what an older manifest reads as.
@@ -77,7 +80,7 @@ OPTIONAL_DEFAULTS = {
     **dict.fromkeys(
         ["ground_texture", "ground_offset_x_m", "ground_offset_y_m", "ground_rotation_deg",
          "ground_depth_m", "sun_elevation_deg", "sun_azimuth_deg", "sun_strength", "sky_red",
-         "sky_green", "sky_blue"]
+         "sky_green", "sky_blue", "receiver_family"]
     ),
 }  # fmt: skip
 

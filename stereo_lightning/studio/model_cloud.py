@@ -1,13 +1,14 @@
 """The receiver's model point cloud: points and outward normals sampled on its surfaces.
 
 ICP aligns the sensed cloud with this one, so it must be the very geometry the renderer drew:
-it is sampled from the meshes of ``stereo_lightning.studio.aircraft.RECEIVER_PARTS`` (the
+it is sampled from the parts of its family in ``stereo_lightning.studio.receivers`` (the
 renderer builds its Blender meshes from the same vertices), uniformly by area, with a fixed
 seed. The cloud is in the receiver's body frame, whose origin is the label's reference point,
 so the translation ICP finds *is* the estimated position.
 
 On disk (``<dataset>/receiver_points.npy``): float32 (N, 6), columns x, y, z, nx, ny, nz; the
-same as ASCII PLY (``receiver_points.ply``) for viewers.
+same as ASCII PLY (``receiver_points.ply``) for viewers. That is the dataset's first family; a
+dataset that mixes families also has ``receiver_points-<family>.npy`` (and ``.ply``) for each.
 """
 
 from __future__ import annotations
@@ -71,20 +72,30 @@ def sample_parts(parts, count: int = DEFAULT_POINTS, seed: int = DEFAULT_SEED) -
     return sample_triangles(triangles, count, np.random.default_rng(seed))
 
 
-def receiver_cloud(count: int = DEFAULT_POINTS, seed: int = DEFAULT_SEED) -> ModelCloud:
-    """The procedural A-10's cloud (body frame, reference point at the origin)."""
-    from stereo_lightning.studio.aircraft import RECEIVER_PARTS
+def receiver_cloud(
+    count: int = DEFAULT_POINTS, seed: int = DEFAULT_SEED, family: str = "a10"
+) -> ModelCloud:
+    """A procedural family's cloud (body frame, reference point at the origin)."""
+    from stereo_lightning.studio.receivers import family as receiver_family
 
-    return sample_parts(RECEIVER_PARTS, count, seed)
+    return sample_parts(receiver_family(family).parts, count, seed)
 
 
-def save_cloud(cloud: ModelCloud, folder: Path) -> tuple[Path, Path]:
-    """Write receiver_points.npy and receiver_points.ply into ``folder`` (atomically)."""
+def cloud_names(family: str | None = None) -> tuple[str, str]:
+    """The .npy and .ply names: the dataset's own (None) or one family's of a mixed set."""
+    if family is None:
+        return NPY_NAME, PLY_NAME
+    return f"receiver_points-{family}.npy", f"receiver_points-{family}.ply"
+
+
+def save_cloud(cloud: ModelCloud, folder: Path, family: str | None = None) -> tuple[Path, Path]:
+    """Write the .npy and .ply of ``cloud_names(family)`` into ``folder`` (atomically)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     data = np.hstack([cloud.points, cloud.normals]).astype(np.float32)
-    npy, ply = folder / NPY_NAME, folder / PLY_NAME
-    tmp = folder / f".{NPY_NAME}.tmp-{os.getpid()}.npy"
+    npy_name, ply_name = cloud_names(family)
+    npy, ply = folder / npy_name, folder / ply_name
+    tmp = folder / f".{npy_name}.tmp-{os.getpid()}.npy"
     np.save(tmp, data)
     os.replace(tmp, npy)
     header = "\n".join(
@@ -97,7 +108,7 @@ def save_cloud(cloud: ModelCloud, folder: Path) -> tuple[Path, Path]:
             "end_header",
         ]
     )
-    tmp = folder / f".{PLY_NAME}.tmp-{os.getpid()}"
+    tmp = folder / f".{ply_name}.tmp-{os.getpid()}"
     with open(tmp, "w") as handle:
         handle.write(header + "\n")
         np.savetxt(handle, data, fmt="%.5f")

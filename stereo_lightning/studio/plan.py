@@ -13,7 +13,7 @@ import pyarrow as pa
 
 from stereo_lightning.studio import seeding
 from stereo_lightning.studio.camera import StereoRig
-from stereo_lightning.studio.config import StudioConfig
+from stereo_lightning.studio.config import PROCEDURAL, StudioConfig
 from stereo_lightning.studio.manifest import SCHEMA, schema_for
 from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS as RIG_ERROR_COLUMNS
 from stereo_lightning.studio.rig_error import error_for_sequence
@@ -101,7 +101,9 @@ def build_plan(config: StudioConfig, sequences=None) -> pa.Table:
     if config.kind == "sphere_grid":
         grid = sphere_positions(config, rig, seed)
     else:
-        visibility = visibility_for(config, rig)
+        # A user's model (no family) is taken to share the A-10's outline (samplers.py).
+        names = families_of(config) or ("a10",)
+        visibility = {name: visibility_for(config, rig, name) for name in names}
     variant = VARIANTS[config.sampling.trajectory.variant]
 
     columns = {name: [] for name in SCHEMA.names}
@@ -111,14 +113,16 @@ def build_plan(config: StudioConfig, sequences=None) -> pa.Table:
         rotation = sample_rotation(seed, sequence_id, noise)
         rig_error = error_for_sequence(right_error, seed, sequence_id).values()
         scene_draw = draw_for_sequence(config, seed, sequence_id).values()
+        family = family_for_sequence(config, seed, sequence_id)
+        seen_by = None if config.kind == "sphere_grid" else visibility[family or "a10"]
         if config.kind == "sphere_grid":
             times, positions = np.zeros(1), grid[sequence_id][None]
         elif config.kind == "single":
-            position = sample_single_position(seed, sequence_id, x_range, rotation, rig, visibility)
+            position = sample_single_position(seed, sequence_id, x_range, rotation, rig, seen_by)
             times, positions = np.zeros(1), position[None]
         else:
             trajectory = sample_trajectory(
-                seed, sequence_id, variant, x_range, rotation, rig, visibility
+                seed, sequence_id, variant, x_range, rotation, rig, seen_by
             )
             times, positions = trajectory.times_s, trajectory.positions
         for frame_index in range(frames):
@@ -139,7 +143,27 @@ def build_plan(config: StudioConfig, sequences=None) -> pa.Table:
                 columns[name].append(value)
             for name, value in zip(SCENE_COLUMNS, scene_draw, strict=True):
                 columns[name].append(value)
+            columns["receiver_family"].append(family)
     return pa.Table.from_pydict(columns, schema=schema_for(config.name))
+
+
+def families_of(config: StudioConfig) -> tuple[str, ...]:
+    """The procedural receiver families a dataset draws from (none for a sphere or a user's
+    model)."""
+    scene = config.scene
+    if scene.subject != "receiver" or scene.receiver.model != PROCEDURAL:
+        return ()
+    return scene.receiver.families
+
+
+def family_for_sequence(config: StudioConfig, seed: int, sequence_id: int) -> str | None:
+    """One family per sequence, drawn uniformly (its own stream: a dataset of one family draws
+    nothing, so its positions are those it always had)."""
+    families = families_of(config)
+    if len(families) <= 1:
+        return families[0] if families else None
+    pick = seeding.generator(seed, sequence_id, seeding.RECEIVER).random()
+    return families[min(int(pick * len(families)), len(families) - 1)]
 
 
 def split_counts(config: StudioConfig) -> dict[str, dict[str, int]]:

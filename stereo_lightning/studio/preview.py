@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from stereo_lightning.console import program
-from stereo_lightning.studio.card import read_card
+from stereo_lightning.dataset import Dataset
 from stereo_lightning.studio.manifest import ManifestError, read_manifest
 
 
@@ -98,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     root = Path(args.data)
     try:
-        card = read_card(root)
+        card = Dataset(root).card(required=False)
         if card is None:
             raise ManifestError(f"{root}: no dataset.json (not a rendered dataset)")
         manifest = read_manifest(root, card["name"])

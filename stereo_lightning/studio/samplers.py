@@ -57,12 +57,13 @@ class ReceiverOutline:
         return float(np.linalg.norm(self.points, axis=1).max())
 
 
-def procedural_receiver_outline(scale: float = 1.0) -> ReceiverOutline:
-    """The outline of the procedural A-10; an imported model is taken to share it (its config
-    rotation/scale bring it to the same pose and size), scaled by ``receiver.scale``."""
-    from stereo_lightning.studio import aircraft
+def procedural_receiver_outline(scale: float = 1.0, family: str = "a10") -> ReceiverOutline:
+    """The outline of a procedural family (stereo_lightning/studio/receivers.py); an imported
+    model is taken to share the A-10's (its config rotation/scale bring it to the same pose
+    and size), scaled by ``receiver.scale``."""
+    from stereo_lightning.studio.receivers import family as receiver_family
 
-    return ReceiverOutline.from_key_points(aircraft.key_points(), scale)
+    return ReceiverOutline.from_key_points(dict(receiver_family(family).key_points), scale)
 
 
 class Visibility:
@@ -105,10 +106,11 @@ class ReceiverVisibility(Visibility):
         return ok
 
 
-def visibility_for(config: StudioConfig, rig: StereoRig) -> Visibility:
+def visibility_for(config: StudioConfig, rig: StereoRig, family: str = "a10") -> Visibility:
     if config.scene.subject == "sphere":
         return SphereVisibility(rig, config.scene.sphere_radius_m)
-    return ReceiverVisibility(rig, procedural_receiver_outline(config.scene.receiver.scale))
+    scale = config.scene.receiver.scale
+    return ReceiverVisibility(rig, procedural_receiver_outline(scale, family))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -20,6 +20,7 @@ SPLITS = "splits"
 SUBSET = "subset"
 RIG_ERROR = "rig_error"
 SCENE = "scene"
+RECEIVER = "receiver"
 
 
 def sub_seed(seed: int, index: int, purpose: str) -> int:

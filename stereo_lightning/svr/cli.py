@@ -147,6 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    from stereo_lightning.errors import InputError as BaseInputError
     from stereo_lightning.svr.runs import InputError, fit, predict
 
     try:
@@ -174,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
             fit(args.data, args.out, grid, view=args.view, size=args.size, settings=settings)
         else:
             predict(args.model, args.data, args.split, args.out)
-    except (InputError, ManifestError) as error:  # DataError is a ManifestError
+    except (BaseInputError, ManifestError) as error:  # every bad input: one line, exit 2
         return _fail(str(error), 2)
     except SearchError as error:
         return _fail(str(error), 1)

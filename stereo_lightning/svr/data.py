@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from stereo_lightning.studio.manifest import HOLDOUT, TEST, TRAIN, ManifestError, read_manifest
+from stereo_lightning.dataset import Dataset
+from stereo_lightning.studio.manifest import HOLDOUT, TEST, TRAIN, ManifestError
 
 VIEWS = ("left", "right", "diff")
 DEFAULT_VIEW = "left"
@@ -35,9 +36,7 @@ class Split:
 
 def split_counts(root: Path) -> dict[str, int]:
     """Rows per split; refuses a manifest without the splits the search needs."""
-    table = read_manifest(Path(root), columns=["sample_id", "split"])  # sorted by sample_id
-    names, counts = np.unique(np.asarray(table["split"].to_pylist(), dtype=str), return_counts=True)
-    found = dict(zip(names.tolist(), counts.tolist(), strict=True))
+    found = Dataset(root).split_counts()
     missing = [s for s in REQUIRED_SPLITS if found.get(s, 0) == 0]
     if missing:
         raise ManifestError(
@@ -49,9 +48,7 @@ def split_counts(root: Path) -> dict[str, int]:
 
 def native_size(root: Path) -> tuple[int, int]:
     """(W, H) from the dataset card, else docs/thesis.md §1's rendered resolution."""
-    from stereo_lightning.data.cache import card_resolution
-
-    return card_resolution(Path(root)) or DEFAULT_SIZE
+    return Dataset(root).resolution() or DEFAULT_SIZE
 
 
 def load_split(root: Path, split: str, size: tuple[int, int], view: str) -> Split:

@@ -1,0 +1,139 @@
+"""One rendered dataset folder, read one way: card, manifest, rig, splits, model cloud.
+
+Every command that reads a dataset (training caches, the SVR, SGBM + ICP, the evaluation, the
+robustness report, degrade, preview, resumed renders) opens it as ``Dataset(root)``, so a
+missing or broken file means the same thing everywhere: a ``DatasetError`` (an InputError:
+one line naming the file, exit 2). The one exception is asked for by name:
+``card(required=False)`` is None for a folder with no card yet (a render about to start).
+The format itself is docs/data-format.md. Pure Python (no torch, no bpy): Blender's
+interpreter reads datasets through it too.
+"""
+
+from __future__ import annotations
+
+import json
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+from stereo_lightning.errors import InputError
+from stereo_lightning.studio.camera import StereoRig
+from stereo_lightning.studio.manifest import CARD_NAME, ManifestError, read_manifest
+from stereo_lightning.studio.rig_error import error_for_sequence
+
+
+class DatasetError(InputError):
+    """A dataset folder that cannot be used; the message names the file and the problem."""
+
+
+class Dataset:
+    def __init__(self, root: Path | str):
+        self.root = Path(root)
+
+    def __repr__(self) -> str:
+        return f"Dataset({str(self.root)!r})"
+
+    # -- the card ------------------------------------------------------------------------------
+    @property
+    def card_path(self) -> Path:
+        return self.root / CARD_NAME
+
+    def card(self, required: bool = True) -> dict | None:
+        """The card (dataset.json). Missing: DatasetError, or None when not ``required``;
+        unreadable or not a card of this project: DatasetError either way."""
+        path = self.card_path
+        if not path.is_file():
+            if required:
+                raise DatasetError(f"{path}: no dataset card")
+            return None
+        try:
+            card = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as error:
+            raise DatasetError(f"{path}: unreadable dataset card ({error})") from None
+        if not isinstance(card, dict) or "name" not in card:
+            raise DatasetError(f"{path}: not a dataset card of this project")
+        return card
+
+    @cached_property
+    def name(self) -> str:
+        return self.card()["name"]
+
+    def resolution(self) -> tuple[int, int] | None:
+        """(W, H) the card promises for every image; None without a card or a camera."""
+        card = self.card(required=False) or {}
+        resolution = (card.get("camera") or {}).get("resolution")
+        return None if resolution is None else (int(resolution[0]), int(resolution[1]))
+
+    # -- the rig -------------------------------------------------------------------------------
+    def rig(self, required: bool = True) -> StereoRig | None:
+        """The nominal rig (what every model and SGBM assume), checked against the card's K;
+        a card without one: DatasetError, or None when not ``required``."""
+        card = self.card()
+        if _rig_section(card) is None and not required:
+            return None
+        return rig_from_card(card, str(self.card_path))
+
+    def true_rig(self, sequence_id: int) -> StereoRig:
+        """The rig one sequence was truly rendered with (calibration error; studio/rig_error.py)."""
+        card = self.card()
+        error = ((card.get("config") or {}).get("camera") or {}).get("right_error") or {}
+        return self.rig().with_error(error_for_sequence(error, int(card["seed"]), sequence_id))
+
+    # -- the manifest --------------------------------------------------------------------------
+    def manifest(self, columns: list[str] | None = None, split: str | None = None) -> pa.Table:
+        """The manifest's rows (sorted by sample_id), refused if it names another dataset than
+        the card; optionally only ``columns`` and one ``split``."""
+        card = self.card(required=False)
+        wanted = None if columns is None else list(dict.fromkeys([*columns, "split"]))
+        try:
+            table = read_manifest(self.root, card["name"] if card else None, columns=wanted)
+        except ManifestError as error:
+            raise DatasetError(str(error)) from None
+        if split is not None:
+            keep = np.asarray(table["split"].to_pylist(), dtype=object) == split
+            if not keep.any():
+                raise DatasetError(f"{self.root}: split {split!r} is empty or absent")
+            table = table.filter(pa.array(keep))
+        return table if columns is None or "split" in columns else table.drop(["split"])
+
+    def split_counts(self) -> dict[str, int]:
+        """Frames per split, from the manifest."""
+        splits = self.manifest(["sample_id", "split"])["split"].to_pylist()
+        names, counts = np.unique(np.asarray(splits, dtype=str), return_counts=True)
+        return dict(zip(names.tolist(), counts.tolist(), strict=True))
+
+    def labels(self, split: str | None = None) -> dict[str, np.ndarray]:
+        """sample_id, x, y, z and split as arrays, optionally of one split."""
+        table = self.manifest(["sample_id", "x", "y", "z", "split"], split)
+        return {name: table[name].to_numpy(zero_copy_only=False) for name in table.column_names}
+
+
+def _rig_section(card: dict) -> dict | None:
+    for key in ("camera", "rig"):
+        section = card.get(key)
+        if isinstance(section, dict) and "baseline_m" in section:
+            return section
+    return None
+
+
+def rig_from_card(card: dict, source: str = CARD_NAME) -> StereoRig:
+    """The card's nominal rig, checked against its recorded K (a card written with other
+    conventions is refused rather than misread)."""
+    section = _rig_section(card)
+    if section is None:
+        raise DatasetError(f"{source}: the card records no camera rig")
+    try:
+        width, height = (int(v) for v in section["resolution"])
+        baseline = float(section["baseline_m"])
+        hfov = section.get("hfov_deg")
+        if hfov is None:
+            focal = float(section["focal_px"])
+            hfov = float(np.degrees(2 * np.arctan(width / 2 / focal)))
+        rig = StereoRig(width, height, float(hfov), baseline)
+    except (KeyError, TypeError, ValueError) as error:
+        raise DatasetError(f"{source}: camera section incomplete or malformed ({error})") from None
+    if "K" in section and not np.allclose(np.asarray(section["K"], float), rig.K, rtol=1e-6):
+        raise DatasetError(f"{source}: recorded K disagrees with a {width}x{height}, {hfov}° rig")
+    return rig

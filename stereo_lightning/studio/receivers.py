@@ -1,0 +1,239 @@
+"""Procedural receiver families: the A-10-class of aircraft.py and two more, built from parts.
+
+Every family is pure data in the body frame of docs/data-format.md (+X aft, the nose facing the
+tanker at −X; +Y left; +Z up; metres) and follows one rule for its **label point**: the centre
+of its axis-aligned bounding box at rest, which is the origin of its frame (the parts are
+shifted so). Each has the key points the visibility sampler needs (``nose``,
+``fuselage_centre``, ``tail``, both ``*_wingtip`` and ``*_mid_wing``; stereo_lightning/studio/
+samplers.py), and its model cloud is sampled from the same meshes the renderer builds.
+
+- ``a10``: the A-10-class of stereo_lightning/studio/aircraft.py (16.3 m long, 17.5 m span,
+  low straight wing, twin engines on the rear fuselage, twin fins).
+- ``fighter``: a single-engine, single-fin fighter of the F-16's size (15.0 m long, 10.0 m
+  span, mid-mounted swept wing, one nozzle).
+- ``transport``: a high-wing twin-turboprop transport (20.6 m long, 25.0 m span, engines under
+  the wing, upswept tail, one fin and a low tailplane).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import MappingProxyType
+
+import numpy as np
+
+from stereo_lightning.studio import aircraft
+from stereo_lightning.studio.aircraft import CANOPY_TINT, HULL_GREY, INTAKE_DARK, LIGHT_GREY, Part
+
+DEFAULT_FAMILY = "a10"
+FIGHTER_GREY = (0.30, 0.33, 0.36)
+TRANSPORT_GREY = (0.27, 0.30, 0.27)  # a green-grey transport scheme
+
+
+@dataclass(frozen=True)
+class Family:
+    name: str
+    parts: tuple[Part, ...]  # body frame, bounding box centred on the origin
+    key_points: MappingProxyType  # name → (3,) body-frame point
+
+    def bounding_box(self) -> tuple[np.ndarray, np.ndarray]:
+        vertices = np.concatenate([part.mesh()[0] for part in self.parts])
+        return vertices.min(axis=0), vertices.max(axis=0)
+
+    @property
+    def size_m(self) -> np.ndarray:
+        lo, hi = self.bounding_box()
+        return hi - lo
+
+
+def _centred(name: str, parts, points: dict) -> Family:
+    """Shift a design (nose at x = 0) so that its bounding box is centred on the origin."""
+    vertices = np.concatenate([part.mesh()[0] for part in parts])
+    reference = (vertices.min(axis=0) + vertices.max(axis=0)) / 2
+    shifted = tuple(part.shifted(-reference) for part in parts)
+    named = {k: np.asarray(v, dtype=float) - reference for k, v in points.items()}
+    return Family(name, shifted, MappingProxyType(named))
+
+
+def _wing_halves(prefix, x, root_y, z, chord, half_span, thickness, colour, taper, sweep):
+    """A left and a right tapered half (the right is the left turned 180° about X)."""
+    centre_y = root_y + half_span / 2
+    return [
+        Part(
+            f"{prefix}_{side}",
+            "tapered_slab",
+            (x, sign * centre_y, z),
+            (chord, half_span, thickness),
+            colour,
+            rotation_deg=rotation,
+            taper=taper,
+            sweep=sweep,
+        )
+        for side, sign, rotation in (("left", 1.0, (0.0, 0.0, 0.0)), ("right", -1.0, (180.0, 0, 0)))
+    ]
+
+
+def _wing_points(x_root_le, root_y, z, chord, half_span, taper, sweep) -> dict:
+    mid_chord = chord * (1 + taper) / 2
+    mid_x = x_root_le + sweep / 2 + mid_chord / 2
+    tip_x = x_root_le + sweep + chord * taper / 2
+    mid_y, tip_y = root_y + half_span / 2, root_y + half_span
+    return {
+        "left_wingtip": (tip_x, tip_y, z),
+        "right_wingtip": (tip_x, -tip_y, z),
+        "left_mid_wing": (mid_x, mid_y, z),
+        "right_mid_wing": (mid_x, -mid_y, z),
+    }
+
+
+def _fighter() -> Family:
+    # Wing: 4.6 m root chord at x 6.2…10.8, 40° leading-edge sweep, tips 4.98 m out (10.0 m).
+    wing_le, wing_chord, wing_root_y, wing_half, wing_taper, wing_sweep = (
+        6.2,
+        4.6,
+        0.75,
+        4.23,
+        0.25,
+        3.5,
+    )
+    fin_le, fin_chord, fin_root_z, fin_height = 11.0, 3.4, 0.7, 3.0
+    parts = [
+        Part("fuselage_nose", "ellipsoid", (2.6, 0.0, 0.0), (5.2, 1.2, 1.3), FIGHTER_GREY),
+        Part(
+            "fuselage_mid", "cylinder_x", (7.9, 0.0, 0.0), (8.6, 1.5, 1.5), FIGHTER_GREY, taper=0.75
+        ),
+        Part("nozzle", "cylinder_x", (13.7, 0.0, 0.0), (2.6, 1.1, 1.1), INTAKE_DARK, taper=0.8),
+        Part("canopy", "ellipsoid", (3.9, 0.0, 0.7), (2.8, 0.8, 0.75), CANOPY_TINT),
+        Part("intake", "box", (5.8, 0.0, -0.85), (2.6, 1.0, 0.5), FIGHTER_GREY),
+        *_wing_halves(
+            "wing",
+            wing_le + wing_chord / 2,
+            wing_root_y,
+            0.0,
+            wing_chord,
+            wing_half,
+            0.22,
+            FIGHTER_GREY,
+            wing_taper,
+            wing_sweep,
+        ),
+        *_wing_halves("stabiliser", 13.4, 0.7, 0.0, 2.3, 2.0, 0.12, FIGHTER_GREY, 0.4, 1.3),
+        Part(
+            "fin",
+            "tapered_slab",
+            (fin_le + fin_chord / 2, 0.0, fin_root_z + fin_height / 2),
+            (fin_chord, fin_height, 0.14),
+            FIGHTER_GREY,
+            rotation_deg=(90.0, 0.0, 0.0),
+            taper=0.4,
+            sweep=2.2,
+        ),
+    ]
+    points = {
+        "nose": (0.0, 0.0, 0.0),
+        "tail": (15.0, 0.0, 0.0),
+        "fuselage_centre": (7.5, 0.0, 0.0),
+        "fin_top": (fin_le + 2.2 + fin_chord * 0.4 / 2, 0.0, fin_root_z + fin_height),
+        **_wing_points(wing_le, wing_root_y, 0.0, wing_chord, wing_half, wing_taper, wing_sweep),
+    }
+    return _centred("fighter", parts, points)
+
+
+def _transport() -> Family:
+    wing_le, wing_chord, wing_root_y, wing_half, wing_taper, wing_sweep = (
+        7.5,
+        3.0,
+        1.4,
+        11.1,
+        0.55,
+        0.3,
+    )
+    wing_z, nacelle_y, nacelle_z = 1.55, 4.3, 1.05
+    fin_le, fin_chord, fin_root_z, fin_height = 16.6, 4.0, 1.1, 4.2
+    parts = [
+        Part("fuselage_nose", "ellipsoid", (2.5, 0.0, 0.0), (5.0, 2.8, 2.9), TRANSPORT_GREY),
+        Part("fuselage_mid", "cylinder_x", (9.5, 0.0, 0.0), (9.0, 2.8, 2.9), TRANSPORT_GREY),
+        Part(
+            "fuselage_tail",
+            "cylinder_x",
+            (17.0, 0.0, 0.55),
+            (6.0, 2.6, 2.2),
+            TRANSPORT_GREY,
+            taper=0.35,
+        ),
+        Part("cockpit", "ellipsoid", (2.3, 0.0, 0.85), (1.8, 2.1, 0.7), CANOPY_TINT),
+        Part(
+            "wing_centre",
+            "box",
+            (wing_le + wing_chord / 2, 0.0, wing_z),
+            (wing_chord, 2 * wing_root_y, 0.36),
+            TRANSPORT_GREY,
+        ),
+        *_wing_halves(
+            "wing",
+            wing_le + wing_chord / 2,
+            wing_root_y,
+            wing_z,
+            wing_chord,
+            wing_half,
+            0.32,
+            TRANSPORT_GREY,
+            wing_taper,
+            wing_sweep,
+        ),
+        *_wing_halves("tailplane", 19.2, 1.0, 1.0, 2.4, 4.2, 0.16, TRANSPORT_GREY, 0.5, 0.8),
+        Part(
+            "fin",
+            "tapered_slab",
+            (fin_le + fin_chord / 2, 0.0, fin_root_z + fin_height / 2),
+            (fin_chord, fin_height, 0.48),
+            TRANSPORT_GREY,
+            rotation_deg=(90.0, 0.0, 0.0),
+            taper=0.55,
+            sweep=1.8,
+        ),
+    ]
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        parts += [
+            Part(
+                f"nacelle_{side}",
+                "cylinder_x",
+                (7.9, sign * nacelle_y, nacelle_z),
+                (4.2, 1.2, 1.3),
+                TRANSPORT_GREY,
+                taper=0.7,
+            ),
+            Part(
+                f"spinner_{side}",
+                "ellipsoid",
+                (5.6, sign * nacelle_y, nacelle_z),
+                (0.8, 0.6, 0.6),
+                LIGHT_GREY,
+            ),
+            Part(
+                f"sponson_{side}", "ellipsoid", (9.5, sign * 1.6, -1.1), (4.5, 0.9, 1.0), HULL_GREY
+            ),
+        ]
+    points = {
+        "nose": (0.0, 0.0, 0.0),
+        "tail": (19.9, 0.0, 0.55),
+        "fuselage_centre": (9.5, 0.0, 0.0),
+        "fin_top": (fin_le + 1.8 + fin_chord * 0.55 / 2, 0.0, fin_root_z + fin_height),
+        "left_engine": (7.9, nacelle_y, nacelle_z),
+        "right_engine": (7.9, -nacelle_y, nacelle_z),
+        **_wing_points(wing_le, wing_root_y, wing_z, wing_chord, wing_half, wing_taper, wing_sweep),
+    }
+    return _centred("transport", parts, points)
+
+
+FAMILIES: MappingProxyType = MappingProxyType(
+    {
+        "a10": Family("a10", aircraft.RECEIVER_PARTS, MappingProxyType(aircraft.key_points())),
+        "fighter": _fighter(),
+        "transport": _transport(),
+    }
+)
+
+
+def family(name: str) -> Family:
+    return FAMILIES[name]
