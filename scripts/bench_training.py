@@ -3,7 +3,8 @@ throughput of the data loader alone (it must be many times faster than training)
 
     .venv/bin/python scripts/bench_training.py [--frames 320] [--out benchmarks.json]
 
-The data is a generated stand-in (tests/fake_dataset.py: the studio's on-disk layout) of
+The data is a generated stand-in (stereo_lightning/testing/fake_dataset.py: the studio's
+on-disk layout) of
 `--frames` pairs at 320×180; the cache is built once, then timed reads are memmap slices.
 Training runs through the real Lightning Trainer, task and DataModule; the first steps
 (allocation, warm-up) are not timed. Prints JSON records, one a line, and merges them into
@@ -20,7 +21,6 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tests"))  # the dataset generator lives beside the tests
 
 import torch  # noqa: E402
 from lightning.pytorch import Callback, Trainer  # noqa: E402
@@ -29,8 +29,7 @@ from stereo_lightning.benchrecord import emit, record  # noqa: E402
 from stereo_lightning.data.datamodules import StereoPairDataModule  # noqa: E402
 from stereo_lightning.hardware import native_bf16  # noqa: E402
 from stereo_lightning.tasks import PositionRegressionTask  # noqa: E402
-
-from fake_dataset import write_fake_dataset  # noqa: E402
+from stereo_lightning.testing import write_fake_dataset  # noqa: E402
 
 SIZE = (320, 180)
 

@@ -5,8 +5,7 @@ import subprocess
 import pytest
 
 from stereo_lightning import console
-
-from conftest import REPO, run_python
+from tests.helpers import REPO, run_python
 
 
 def test_the_job_list_is_printed_without_arguments(capsys):

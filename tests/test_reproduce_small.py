@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from conftest import REPO
+from tests.helpers import REPO
 
 
 def command(tmp_path):

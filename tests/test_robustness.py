@@ -12,7 +12,7 @@ from stereo_lightning.robustness import (
     load_sweeps,
 )
 from stereo_lightning.robustness import main as robustness_main
-from tests.fake_dataset import write_fake_dataset
+from stereo_lightning.testing import write_fake_dataset
 from tests.tiny_fit import fit_config
 
 SMALL = (64, 36)
@@ -138,7 +138,7 @@ def miscalibrated_copy(clean, out, yaw_deg: float = 0.4):
     import pyarrow as pa
 
     from stereo_lightning.studio.manifest import read_manifest, schema_for
-    from tests.fake_dataset import write_manifest
+    from stereo_lightning.testing import write_manifest
 
     shutil.copytree(clean, out, ignore=shutil.ignore_patterns("cache"))
     card = json.loads((out / "dataset.json").read_text())

@@ -3,7 +3,7 @@
 import numpy as np
 from PIL import Image
 
-from conftest import run_python
+from tests.helpers import run_python
 
 RENDER_ONE_FRAME = """
 import sys, bpy

@@ -12,7 +12,7 @@ calls these helpers instead of testing versions itself. The differences:
   (`media_type`), which must be switched to a plain image first.
 - Single-channel EXR: 5.0 writes colour_mode 'BW' as one channel 'V'; 3.4 refuses 'BW' for EXR
   (the enum lists it but rejects it), so depth goes out as three equal channels 'R', 'G', 'B'.
-  Readers take the first channel (see `read_depth_channel` in tests/test_scene.py).
+  Readers take the first channel (see `read_depth_channel` in tests/blender/test_scene.py).
 - Materials and worlds: 3.4 starts them with `use_nodes = False`; 5.0 always has a node tree and
   deprecates `use_nodes` (setting it warns). Principled BSDF: 'Base Color' and 'Roughness'
   exist in both; other inputs were renamed in 4.0 and are not used.

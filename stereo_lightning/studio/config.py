@@ -230,6 +230,8 @@ class StudioConfig:
             found.append("ground_variation")
         if scene.sun.per_sequence.enabled or scene.sky_color_per_sequence > 0:
             found.append("light_variation")
+        if scene.subject == "receiver" and len(scene.receiver.families) > 1:
+            found.append("receiver_families")
         return found
 
 

@@ -89,12 +89,18 @@ class DegradeError(InputError):
     """Bad input: the message is the one line printed."""
 
 
+# Bump when a change to this module changes the bytes it writes (the per-frame pipeline,
+# seeding, PNG settings); the operations themselves are versioned by their source below.
+PIPELINE_VERSION = 1
+
+
 def code_version() -> str:
-    """A hash of the degradation code (this module and ``degradations``): caches of degraded
-    images name it, so a fixed degradation is never served from a stale copy."""
+    """A hash of what makes a degraded image: the operations' code (``degradations``) and
+    ``PIPELINE_VERSION``. Caches of degraded images name it, so a fixed degradation is never
+    served from a stale copy, while an edit that changes no pixel (an import) keeps them."""
     import hashlib
 
-    code = Path(__file__).read_bytes() + Path(ops.__file__).read_bytes()
+    code = Path(ops.__file__).read_bytes() + f"|pipeline {PIPELINE_VERSION}".encode()
     return hashlib.sha256(code).hexdigest()[:16]
 
 

@@ -55,48 +55,74 @@ def _centred(name: str, parts, points: dict) -> Family:
     return Family(name, shifted, MappingProxyType(named))
 
 
-def _wing_halves(prefix, x, root_y, z, chord, half_span, thickness, colour, taper, sweep):
-    """A left and a right tapered half (the right is the left turned 180° about X)."""
-    centre_y = root_y + half_span / 2
-    return [
-        Part(
-            f"{prefix}_{side}",
+@dataclass(frozen=True)
+class Surface:
+    """A tapered lifting surface in the design frame: its root's leading edge at ``le`` (x),
+    ``root`` out from the centreline (y for a wing, z for a fin), at height (or side) ``at``."""
+
+    le: float
+    root: float
+    at: float
+    chord: float
+    span: float  # of one half (a wing) or of the whole fin
+    thickness: float
+    taper: float
+    sweep: float
+
+    def wing(self, prefix: str, colour) -> tuple[list[Part], dict]:
+        """Left and right halves (the right is the left turned 180° about X), and the tip and
+        mid-span key points of each."""
+        centre_y, x = self.root + self.span / 2, self.le + self.chord / 2
+        size = (self.chord, self.span, self.thickness)
+        parts = [
+            Part(
+                f"{prefix}_{side}",
+                "tapered_slab",
+                (x, sign * centre_y, self.at),
+                size,
+                colour,
+                rotation_deg=rotation,
+                taper=self.taper,
+                sweep=self.sweep,
+            )
+            for side, sign, rotation in (("left", 1, (0.0, 0, 0)), ("right", -1, (180.0, 0, 0)))
+        ]
+        mid_x = self.le + self.sweep / 2 + self.chord * (1 + self.taper) / 4
+        tip_x = self.le + self.sweep + self.chord * self.taper / 2
+        tip_y = self.root + self.span
+        points = {
+            "left_wingtip": (tip_x, tip_y, self.at),
+            "right_wingtip": (tip_x, -tip_y, self.at),
+            "left_mid_wing": (mid_x, centre_y, self.at),
+            "right_mid_wing": (mid_x, -centre_y, self.at),
+        }
+        return parts, points
+
+    def fin(self, colour) -> tuple[Part, tuple[float, float, float]]:
+        """One fin on the centreline (a slab turned 90° about X: its tip points up), and the
+        centre of its tip."""
+        centre = (self.le + self.chord / 2, 0.0, self.root + self.span / 2)
+        part = Part(
+            "fin",
             "tapered_slab",
-            (x, sign * centre_y, z),
-            (chord, half_span, thickness),
+            centre,
+            (self.chord, self.span, self.thickness),
             colour,
-            rotation_deg=rotation,
-            taper=taper,
-            sweep=sweep,
+            rotation_deg=(90.0, 0.0, 0.0),
+            taper=self.taper,
+            sweep=self.sweep,
         )
-        for side, sign, rotation in (("left", 1.0, (0.0, 0.0, 0.0)), ("right", -1.0, (180.0, 0, 0)))
-    ]
-
-
-def _wing_points(x_root_le, root_y, z, chord, half_span, taper, sweep) -> dict:
-    mid_chord = chord * (1 + taper) / 2
-    mid_x = x_root_le + sweep / 2 + mid_chord / 2
-    tip_x = x_root_le + sweep + chord * taper / 2
-    mid_y, tip_y = root_y + half_span / 2, root_y + half_span
-    return {
-        "left_wingtip": (tip_x, tip_y, z),
-        "right_wingtip": (tip_x, -tip_y, z),
-        "left_mid_wing": (mid_x, mid_y, z),
-        "right_mid_wing": (mid_x, -mid_y, z),
-    }
+        top = (self.le + self.sweep + self.chord * self.taper / 2, 0.0, self.root + self.span)
+        return part, top
 
 
 def _fighter() -> Family:
-    # Wing: 4.6 m root chord at x 6.2…10.8, 40° leading-edge sweep, tips 4.98 m out (10.0 m).
-    wing_le, wing_chord, wing_root_y, wing_half, wing_taper, wing_sweep = (
-        6.2,
-        4.6,
-        0.75,
-        4.23,
-        0.25,
-        3.5,
+    # Wing: 4.6 m root chord from x 6.2, 40° leading-edge sweep, tips 4.98 m out (10.0 m span).
+    wing, wing_points = Surface(6.2, 0.75, 0.0, 4.6, 4.23, 0.22, 0.25, 3.5).wing(
+        "wing", FIGHTER_GREY
     )
-    fin_le, fin_chord, fin_root_z, fin_height = 11.0, 3.4, 0.7, 3.0
+    tail, _ = Surface(12.25, 0.7, 0.0, 2.3, 2.0, 0.12, 0.4, 1.3).wing("stabiliser", FIGHTER_GREY)
+    fin, fin_top = Surface(11.0, 0.7, 0.0, 3.4, 3.0, 0.14, 0.4, 2.2).fin(FIGHTER_GREY)
     parts = [
         Part("fuselage_nose", "ellipsoid", (2.6, 0.0, 0.0), (5.2, 1.2, 1.3), FIGHTER_GREY),
         Part(
@@ -105,51 +131,26 @@ def _fighter() -> Family:
         Part("nozzle", "cylinder_x", (13.7, 0.0, 0.0), (2.6, 1.1, 1.1), INTAKE_DARK, taper=0.8),
         Part("canopy", "ellipsoid", (3.9, 0.0, 0.7), (2.8, 0.8, 0.75), CANOPY_TINT),
         Part("intake", "box", (5.8, 0.0, -0.85), (2.6, 1.0, 0.5), FIGHTER_GREY),
-        *_wing_halves(
-            "wing",
-            wing_le + wing_chord / 2,
-            wing_root_y,
-            0.0,
-            wing_chord,
-            wing_half,
-            0.22,
-            FIGHTER_GREY,
-            wing_taper,
-            wing_sweep,
-        ),
-        *_wing_halves("stabiliser", 13.4, 0.7, 0.0, 2.3, 2.0, 0.12, FIGHTER_GREY, 0.4, 1.3),
-        Part(
-            "fin",
-            "tapered_slab",
-            (fin_le + fin_chord / 2, 0.0, fin_root_z + fin_height / 2),
-            (fin_chord, fin_height, 0.14),
-            FIGHTER_GREY,
-            rotation_deg=(90.0, 0.0, 0.0),
-            taper=0.4,
-            sweep=2.2,
-        ),
+        *wing,
+        *tail,
+        fin,
     ]
     points = {
         "nose": (0.0, 0.0, 0.0),
         "tail": (15.0, 0.0, 0.0),
         "fuselage_centre": (7.5, 0.0, 0.0),
-        "fin_top": (fin_le + 2.2 + fin_chord * 0.4 / 2, 0.0, fin_root_z + fin_height),
-        **_wing_points(wing_le, wing_root_y, 0.0, wing_chord, wing_half, wing_taper, wing_sweep),
+        "fin_top": fin_top,
+        **wing_points,
     }
     return _centred("fighter", parts, points)
 
 
 def _transport() -> Family:
-    wing_le, wing_chord, wing_root_y, wing_half, wing_taper, wing_sweep = (
-        7.5,
-        3.0,
-        1.4,
-        11.1,
-        0.55,
-        0.3,
-    )
-    wing_z, nacelle_y, nacelle_z = 1.55, 4.3, 1.05
-    fin_le, fin_chord, fin_root_z, fin_height = 16.6, 4.0, 1.1, 4.2
+    wing_surface = Surface(7.5, 1.4, 1.55, 3.0, 11.1, 0.32, 0.55, 0.3)
+    wing, wing_points = wing_surface.wing("wing", TRANSPORT_GREY)
+    tail, _ = Surface(18.0, 1.0, 1.0, 2.4, 4.2, 0.16, 0.5, 0.8).wing("tailplane", TRANSPORT_GREY)
+    fin, fin_top = Surface(16.6, 1.1, 0.0, 4.0, 4.2, 0.48, 0.55, 1.8).fin(TRANSPORT_GREY)
+    nacelle_y, nacelle_z = 4.3, 1.05
     parts = [
         Part("fuselage_nose", "ellipsoid", (2.5, 0.0, 0.0), (5.0, 2.8, 2.9), TRANSPORT_GREY),
         Part("fuselage_mid", "cylinder_x", (9.5, 0.0, 0.0), (9.0, 2.8, 2.9), TRANSPORT_GREY),
@@ -162,36 +163,10 @@ def _transport() -> Family:
             taper=0.35,
         ),
         Part("cockpit", "ellipsoid", (2.3, 0.0, 0.85), (1.8, 2.1, 0.7), CANOPY_TINT),
-        Part(
-            "wing_centre",
-            "box",
-            (wing_le + wing_chord / 2, 0.0, wing_z),
-            (wing_chord, 2 * wing_root_y, 0.36),
-            TRANSPORT_GREY,
-        ),
-        *_wing_halves(
-            "wing",
-            wing_le + wing_chord / 2,
-            wing_root_y,
-            wing_z,
-            wing_chord,
-            wing_half,
-            0.32,
-            TRANSPORT_GREY,
-            wing_taper,
-            wing_sweep,
-        ),
-        *_wing_halves("tailplane", 19.2, 1.0, 1.0, 2.4, 4.2, 0.16, TRANSPORT_GREY, 0.5, 0.8),
-        Part(
-            "fin",
-            "tapered_slab",
-            (fin_le + fin_chord / 2, 0.0, fin_root_z + fin_height / 2),
-            (fin_chord, fin_height, 0.48),
-            TRANSPORT_GREY,
-            rotation_deg=(90.0, 0.0, 0.0),
-            taper=0.55,
-            sweep=1.8,
-        ),
+        Part("wing_centre", "box", (9.0, 0.0, wing_surface.at), (3.0, 2.8, 0.36), TRANSPORT_GREY),
+        *wing,
+        *tail,
+        fin,
     ]
     for side, sign in (("left", 1.0), ("right", -1.0)):
         parts += [
@@ -218,10 +193,10 @@ def _transport() -> Family:
         "nose": (0.0, 0.0, 0.0),
         "tail": (19.9, 0.0, 0.55),
         "fuselage_centre": (9.5, 0.0, 0.0),
-        "fin_top": (fin_le + 1.8 + fin_chord * 0.55 / 2, 0.0, fin_root_z + fin_height),
+        "fin_top": fin_top,
         "left_engine": (7.9, nacelle_y, nacelle_z),
         "right_engine": (7.9, -nacelle_y, nacelle_z),
-        **_wing_points(wing_le, wing_root_y, wing_z, wing_chord, wing_half, wing_taper, wing_sweep),
+        **wing_points,
     }
     return _centred("transport", parts, points)
 

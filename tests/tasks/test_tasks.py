@@ -11,8 +11,7 @@ from stereo_lightning.models import build_cnn, load_model
 from stereo_lightning.models.errors import ArchitectureMismatch, InputSizeMismatch, ModelError
 from stereo_lightning.tasks import PositionRegressionTask, SequenceRegressionTask
 from stereo_lightning.tasks.callbacks import EpochEarlyStopping
-
-from fake_dataset import write_fake_dataset
+from stereo_lightning.testing import write_fake_dataset
 
 SIZE = (64, 36)
 

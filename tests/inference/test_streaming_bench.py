@@ -5,7 +5,7 @@ import json
 import os
 import sys
 
-from conftest import REPO
+from tests.helpers import REPO
 
 spec = importlib.util.spec_from_file_location("bench_latency", REPO / "scripts/bench_latency.py")
 bench_latency = importlib.util.module_from_spec(spec)

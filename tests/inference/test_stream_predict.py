@@ -9,8 +9,7 @@ from stereo_lightning.data.cache import load_split_arrays
 from stereo_lightning.data.datamodules import images_to_float
 from stereo_lightning.inference import stream_predict
 from stereo_lightning.models import build_cnn, build_cnn_lstm
-
-from fake_dataset import write_fake_dataset
+from stereo_lightning.testing import write_fake_dataset
 
 
 @pytest.fixture(scope="module")

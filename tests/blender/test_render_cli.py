@@ -12,8 +12,7 @@ from stereo_lightning.dataset import Dataset
 from stereo_lightning.studio.config import load_config
 from stereo_lightning.studio.manifest import read_manifest
 from stereo_lightning.studio.plan import build_plan
-
-from conftest import REPO, run_python
+from tests.helpers import REPO, run_python
 
 _spec = importlib.util.spec_from_file_location(
     "render_sequences", REPO / "blender" / "render_sequences.py"

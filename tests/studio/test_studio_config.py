@@ -11,8 +11,7 @@ from stereo_lightning.studio.config import (
     parse_resolution,
     with_overrides,
 )
-
-from conftest import REPO
+from tests.helpers import REPO
 
 BASE = {"name": "t", "seed": 1, "count": 10}
 

@@ -6,7 +6,6 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 import torch
-from tiny_fit import fit_config
 
 from stereo_lightning import rotations
 from stereo_lightning.cli import main
@@ -21,8 +20,8 @@ from stereo_lightning.models.pose import (
     six_d_to_matrix,
 )
 from stereo_lightning.tasks.pose import pose_metrics
-
-from fake_dataset import write_fake_dataset
+from stereo_lightning.testing import write_fake_dataset
+from tests.tiny_fit import fit_config
 
 SMALL = (64, 36)
 

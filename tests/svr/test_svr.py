@@ -46,7 +46,7 @@ from stereo_lightning.svr.pipeline import (
 from stereo_lightning.svr.search import halving_min_resources, rmse_scorer
 from stereo_lightning.tasks.callbacks import PredictionWriter
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SPHERE_RADIUS_M = 1.0
 HFOV_DEG = 52.5  # a 1 m sphere's field for ~229 grid points (configs/render/sphere.yaml: 4 m, 63°)
 TINY = (64, 36)
@@ -354,7 +354,8 @@ def test_the_search_without_callback_contexts_equals_scikit_learns():
 
 
 def test_the_search_scores_by_the_negative_euclidean_rmse():
-    # The scorer is docs/thesis.md §6's RMSE (tests/test_evaluation.py checks its numbers), negated.
+    # The scorer is docs/thesis.md §6's RMSE, negated (tests/evaluation/test_evaluation.py
+    # checks its numbers).
     class Known(RegressorMixin, BaseEstimator):
         def predict(self, rows):
             return np.array([[3.0, 4.0, 0.0], [0.0, 0.0, 0.0]])

@@ -11,8 +11,7 @@ import OpenEXR
 from PIL import Image
 
 from blender.render_job import worker_environment
-
-from conftest import run_python
+from tests.helpers import run_python
 
 # Renders one left image through the studio (2×2 supersampled), then the same view at 2× with
 # no anti-aliasing as linear float EXR: the reference the studio's image must be the mean of.

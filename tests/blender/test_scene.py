@@ -20,8 +20,7 @@ from PIL import Image
 from stereo_lightning.studio import aircraft
 from stereo_lightning.studio.aerial_texture import aerial_image, write_png
 from stereo_lightning.studio.camera import StereoRig
-
-from conftest import REPO, run_python
+from tests.helpers import REPO, run_python
 
 W, H = 64, 36
 # The scene's default cache folder: the 2048² procedural tile is drawn once per machine.

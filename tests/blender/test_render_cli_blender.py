@@ -10,8 +10,7 @@ import numpy as np
 from PIL import Image
 
 from stereo_lightning.studio.manifest import read_manifest
-
-from conftest import REPO, run_python
+from tests.helpers import REPO, run_python
 
 SCRIPT = str(REPO / "blender" / "render_sequences.py")
 SIDES = ("left", "right")

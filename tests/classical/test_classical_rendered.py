@@ -19,8 +19,7 @@ import pytest
 from stereo_lightning.classical.cli import build_estimator
 from stereo_lightning.dataset import Dataset
 from stereo_lightning.studio.manifest import read_manifest
-
-from conftest import run_python
+from tests.helpers import run_python
 
 PER_PAIR_TOLERANCE_M = 0.35
 RMSE_TOLERANCE_M = 0.25

@@ -18,10 +18,9 @@ from stereo_lightning.cli import StereoCLI, build_cli, main
 from stereo_lightning.data.datamodules import MemmapSplit
 from stereo_lightning.studio.manifest import read_manifest
 from stereo_lightning.tasks import PositionRegressionTask
+from stereo_lightning.testing import write_fake_dataset
 
-from fake_dataset import write_fake_dataset
-
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 CONFIGS = REPO / "configs" / "train"
 SMALL = (64, 36)
 

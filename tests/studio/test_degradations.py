@@ -8,8 +8,7 @@ import pytest
 from stereo_lightning.studio import degradations as ops
 from stereo_lightning.studio.degrade import main as degrade_main
 from stereo_lightning.studio.manifest import read_manifest
-
-from fake_dataset import write_fake_dataset
+from stereo_lightning.testing import write_fake_dataset
 
 
 def grey(value: int, size=(36, 64)) -> np.ndarray:

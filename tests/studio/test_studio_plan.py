@@ -12,8 +12,7 @@ from stereo_lightning.studio.config import SplitsConfig, config_from_dict, load_
 from stereo_lightning.studio.manifest import SCHEMA, read_manifest, schema_for, write_shard
 from stereo_lightning.studio.plan import build_plan, shard_sequences, split_counts
 from stereo_lightning.studio.splits import assign_splits, split_sizes
-
-from conftest import REPO
+from tests.helpers import REPO
 
 CNN = SplitsConfig(30338, 5353, 6299, 4666, 0)
 RNN = SplitsConfig(11952, 2110, 0, 1563, 0)

@@ -9,8 +9,7 @@ from stereo_lightning.data.datamodules import StereoPairDataModule, StereoSequen
 from stereo_lightning.data.randomise import RandomiseError, load_train_degradations
 from stereo_lightning.studio.degrade import DegradeError, _check_step, draw_parameters
 from stereo_lightning.studio.seeding import generator
-
-from fake_dataset import write_fake_dataset
+from stereo_lightning.testing import write_fake_dataset
 
 NOISE = {"degradations": [{"kind": "sensor_noise", "full_well_e": 0, "read_sigma_dn": [4, 8]}]}
 

@@ -16,8 +16,7 @@ from stereo_lightning.studio.samplers import (
     sphere_grid,
 )
 from stereo_lightning.studio.trajectories import VARIANTS, positions_at, sample_trajectory
-
-from conftest import REPO
+from tests.helpers import REPO
 
 RIG = StereoRig(640, 360, 90.0, 2.0)
 RECEIVER = ReceiverVisibility(RIG, procedural_receiver_outline())

@@ -12,8 +12,7 @@ from stereo_lightning.data.datamodules import (
     StereoSequenceDataModule,
     images_to_float,
 )
-
-from fake_dataset import write_fake_dataset
+from stereo_lightning.testing import write_fake_dataset
 
 SIZE = (64, 36)
 

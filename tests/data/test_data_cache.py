@@ -13,8 +13,7 @@ from stereo_lightning.data import cache
 from stereo_lightning.data.cache import CACHE_DIR, DataError, load_split_arrays
 from stereo_lightning.errors import InputError
 from stereo_lightning.studio.manifest import read_manifest
-
-from fake_dataset import write_fake_dataset, write_manifest
+from stereo_lightning.testing import write_fake_dataset, write_manifest
 
 SIZE = (64, 36)
 

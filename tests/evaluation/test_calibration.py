@@ -16,8 +16,7 @@ from stereo_lightning.evaluation.calibration import (
 from stereo_lightning.evaluation.cli import main
 from stereo_lightning.evaluation.predictions import predictions_table
 from stereo_lightning.studio.manifest import read_manifest
-
-from fake_dataset import write_fake_dataset
+from stereo_lightning.testing import write_fake_dataset
 
 
 def gaussian(n=40000, sigma=0.1, seed=0):

@@ -16,8 +16,7 @@ from stereo_lightning.evaluation.metrics import (
 from stereo_lightning.evaluation.predictions import predictions_table
 from stereo_lightning.studio.camera import StereoRig
 from stereo_lightning.studio.manifest import read_manifest
-
-from fake_dataset import write_fake_dataset
+from stereo_lightning.testing import write_fake_dataset
 
 # Four samples whose errors are 3-4-5 and 6-8-10 triangles: distances 0.5, 1, 2, 0 m.
 TRUE = np.array([[12.0, 0.0, 0.0], [16.0, 1.0, -1.0], [20.0, 2.0, 0.0], [50.0, -2.0, 1.0]])
