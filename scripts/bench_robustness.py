@@ -1,18 +1,23 @@
 """How long `make robustness` takes: one CNN and SGBM + ICP on 100 test pairs, every sweep.
 
-    .venv/bin/python scripts/bench_robustness.py [--data datasets/cnn-12-20-bg-rot-boom-medium]
+    .venv/bin/python scripts/bench_robustness.py
+        [--data datasets/cnn-12-20-bg-rot-boom-medium-depth-test]
         [--ckpt runs/reproduce/yolo-mirror/run/checkpoints/best_….ckpt] [--limit 100]
         [--out benchmarks.json]
 
 Runs the robustness command from scratch into a temporary report and work folder (nothing is
 reused from an earlier run) and records ``robustness_minutes`` with the number of sweeps and
-levels it covered (``robustness_levels``). Needs `make reproduce`'s dataset and CNN.
+levels it covered (``robustness_levels``). The default data are the reproduction's test pairs
+with the depth pass (configs/render/cnn-12-20-bg-rot-boom-medium-depth-test.yaml, rendered
+first if missing, untimed), so that haze is swept too: all seven degradations. Needs `make
+reproduce`'s CNN.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import subprocess
 import sys
 import tempfile
 import time
@@ -25,10 +30,12 @@ from stereo_lightning.benchrecord import emit, record  # noqa: E402
 from stereo_lightning.hardware import default_precision  # noqa: E402
 from stereo_lightning.robustness import main as robustness_main  # noqa: E402
 
+DEPTH_TEST = "cnn-12-20-bg-rot-boom-medium-depth-test"
+
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--data", type=Path, default=REPO / "datasets/cnn-12-20-bg-rot-boom-medium")
+    parser.add_argument("--data", type=Path, default=REPO / "datasets" / DEPTH_TEST)
     parser.add_argument("--ckpt", type=Path, help="default: the reproduction's mirrored CNN")
     parser.add_argument("--limit", type=int, default=100)
     parser.add_argument("--out", type=Path, help="benchmarks.json to merge the records into")
@@ -37,8 +44,16 @@ def main(argv: list[str] | None = None) -> int:
         iter(sorted((REPO / "runs/reproduce/yolo-mirror/run/checkpoints").glob("best_*.ckpt"))),
         None,
     )
-    if checkpoint is None or not (args.data / "dataset.json").exists():
-        print("error: run `make reproduce` first (its dataset and CNN are timed)", file=sys.stderr)
+    if checkpoint is None:
+        print("error: run `make reproduce` first (its CNN is timed)", file=sys.stderr)
+        return 2
+    if args.data.name == DEPTH_TEST and not (args.data / "manifest").is_dir():
+        render = [sys.executable, str(REPO / "blender" / "render_sequences.py"), "--config",
+                  str(REPO / "configs" / "render" / f"{DEPTH_TEST}.yaml"), "--out",
+                  str(args.data), "--workers", "2", "--resume"]  # fmt: skip
+        subprocess.run(render, check=True, cwd=REPO)
+    if not (args.data / "dataset.json").exists():
+        print(f"error: --data {args.data}: no dataset card", file=sys.stderr)
         return 2
     command = "python scripts/bench_robustness.py " + " ".join(argv or sys.argv[1:])
     with tempfile.TemporaryDirectory() as tmp:
