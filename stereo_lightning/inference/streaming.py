@@ -212,11 +212,19 @@ class StreamingCNNLSTM:
         """The push's answer: the position, or with pose heads the dict of every output."""
         if self.pose is None:
             return position.numpy()
-        from stereo_lightning.models.pose import LOG_SIGMA_RANGE, matrix_to_euler, six_d_to_matrix
+        from stereo_lightning.models.pose import (
+            LOG_SIGMA_RANGE,
+            compose,
+            matrix_to_euler,
+            ray_rotation,
+            six_d_to_matrix,
+        )
 
         answer = {"position": position.numpy()}
         if self.pose.attitude:
             rotation = six_d_to_matrix(self._frame_attitude[None])
+            if self.pose.cnn.allocentric:  # relative to the line of sight to the refined position
+                rotation = compose(ray_rotation(position[None]), rotation)
             answer["attitude_deg"] = matrix_to_euler(rotation)[0].numpy()
         if self.sigma_weight is not None:
             log_sigma = (self.sigma_weight * final_hidden).sum(-1) + self.sigma_bias

@@ -46,6 +46,27 @@ def test_six_d_gives_a_rotation_and_keeps_one_that_already_is():
     torch.testing.assert_close(again, rotation, atol=1e-6, rtol=0)
 
 
+def test_an_allocentric_attitude_is_turned_by_the_line_of_sight_to_the_predicted_position():
+    from stereo_lightning.models.pose import ray_rotation, six_d_to_matrix
+
+    cnn = build_cnn("tiny", input_size=(3, 36, 64))
+    model = PoseCNN(cnn, attitude=True, uncertainty=False, allocentric=True)
+    assert model.architecture.endswith("+attitude@ray")
+    parts = model.split(model(torch.rand(3, 3, 36, 64)))
+    relative, world = parts["relative_rotation"], parts["rotation"]
+    ray = ray_rotation(parts["position"])
+    torch.testing.assert_close(world, ray @ relative, atol=1e-6, rtol=0)
+    # The ray frame takes the viewing axis onto the direction of the position.
+    direction = torch.nn.functional.normalize(parts["position"], dim=1)
+    torch.testing.assert_close(ray[:, :, 0], direction, atol=1e-6, rtol=0)
+    # At the head's start (identity relative), a receiver off-axis looks turned by its ray.
+    off_axis = torch.tensor([[15.0, 6.0, -3.0]])
+    angle = geodesic_deg(ray_rotation(off_axis), torch.eye(3)[None])
+    expected = math.degrees(math.acos(15.0 / math.sqrt(15.0**2 + 6.0**2 + 3.0**2)))  # 24.1°
+    assert float(angle) == pytest.approx(expected, abs=1e-3)
+    assert torch.allclose(six_d_to_matrix(torch.tensor([[1.0, 0, 0, 0, 1, 0]])), torch.eye(3))
+
+
 def test_mirroring_an_attitude_is_m_r_m():
     angles = torch.tensor([[4.0, -3.0, 2.0]])
     m = torch.diag(torch.tensor([1.0, -1.0, 1.0]))
@@ -102,7 +123,8 @@ def pose_run(tmp_path_factory):
     return fit_config(base, {
         "model": {"class_path": "stereo_lightning.tasks.PoseRegressionTask",
                   "init_args": {"arch": "tiny", "input_size": list(SMALL), "lr": 0.01,
-                                "attitude": True, "uncertainty": True}},
+                                "attitude": True, "uncertainty": True, "allocentric": True,
+                                "attitude_weight": 20.0}},
         "data": {"class_path": "stereo_lightning.data.datamodules.StereoPairDataModule",
                  "init_args": {"root": str(data), "batch_size": 4,
                                "mirror": True}},
@@ -159,7 +181,7 @@ def test_a_pose_checkpoint_is_refused_by_the_position_task(pose_run, capsys):
                   "--model.class_path", "stereo_lightning.tasks.PositionRegressionTask",
                   "--ckpt_path", str(pose_run["ckpt"])])  # fmt: skip
     assert exit_info.value.code == 2
-    assert "tiny@3x36x64+attitude+sigma" in capsys.readouterr().err
+    assert "tiny@3x36x64+attitude@ray+sigma" in capsys.readouterr().err
 
 
 def test_the_pair_predictor_and_onnx_give_the_pose_models_outputs(pose_run, tmp_path):
@@ -171,7 +193,8 @@ def test_the_pair_predictor_and_onnx_give_the_pose_models_outputs(pose_run, tmp_
     from stereo_lightning.preprocessing import network_input
 
     model = load_model(pose_run["ckpt"])
-    assert isinstance(model, PoseCNN) and model.architecture.endswith("+attitude+sigma")
+    assert isinstance(model, PoseCNN) and model.architecture.endswith("+attitude@ray+sigma")
+    assert model.allocentric
     rng = np.random.default_rng(0)
     left, right = (rng.integers(0, 255, (36, 64, 3), dtype=np.uint8) for _ in range(2))
     image = torch.from_numpy(network_input(left, right, 36, 64))[None]
@@ -190,6 +213,8 @@ def test_the_pair_predictor_and_onnx_give_the_pose_models_outputs(pose_run, tmp_
     np.testing.assert_allclose(position[0], live["position"], atol=1e-4)
     np.testing.assert_allclose(sigma[0], live["sigma_m"], rtol=1e-4)
     assert rotation.shape == (1, 3, 3)
+    onnx_attitude = matrix_to_euler(torch.from_numpy(rotation))[0].numpy()
+    np.testing.assert_allclose(onnx_attitude, live["attitude_deg"], atol=1e-3)
 
 
 @pytest.fixture(scope="module")
