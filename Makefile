@@ -74,8 +74,8 @@ tensorboard: setup ## learning curves and residual plots of every run under runs
 	$(PY) -m tensorboard.main --logdir runs
 
 evaluate: setup ## report for CKPTS="a.ckpt b.ckpt" and SGBM + ICP on DATA's SPLIT (default test)
-	$(if $(CKPTS),,@echo "evaluate: no CKPTS given: only SGBM + ICP is scored (CKPTS=\"runs/…/best_….ckpt …\")" >&2)
-	bash scripts/evaluate_checkpoints.sh $(DATA) $(SPLIT) reports/evaluate/$(notdir $(DATA)) $(CKPTS)
+	$(PY) -m stereo_lightning.evaluation.compare --data $(DATA) --split $(SPLIT) \
+	  $(if $(CKPTS),--ckpts $(CKPTS))
 
 robustness: setup ## RMSE against level of each degradation for CKPTS="…" and SGBM + ICP on DATA's SPLIT (LIMIT=N pairs; RENDERED="…" re-renders of its poses)
 	$(PY) -m stereo_lightning.robustness --data $(DATA) --split $(SPLIT) \

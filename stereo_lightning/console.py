@@ -35,6 +35,7 @@ JOBS = {
     "svr": ("stereo_lightning.svr.cli", "the SVR baseline: fit | predict"),
     "classical": ("stereo_lightning.classical.cli", "SGBM + ICP over a dataset split"),
     "evaluate": ("stereo_lightning.evaluation.cli", "score prediction files: report + plots"),
+    "compare": ("stereo_lightning.evaluation.compare", "checkpoints + SGBM + ICP on a split"),
     "ensemble": ("stereo_lightning.evaluation.ensemble", "seeded models' files -> mean + sigma"),
     "stream": ("stereo_lightning.inference.stream_predict", "stream a CNN-LSTM over sequences"),
     "export": ("stereo_lightning.inference.export", "export a checkpoint to ONNX"),

@@ -1,0 +1,117 @@
+"""`make evaluate`: checkpoints and SGBM + ICP on one split, scored in one report.
+
+    stereo-lightning compare --data datasets/D [--split test] [--ckpts A.ckpt B.ckpt]
+        [--out reports/evaluate/D]
+
+Each checkpoint predicts the split through its own run's ``config.yaml`` (so a model is always
+fed as it was trained), SGBM + ICP runs on the same split, and ``stereo-lightning evaluate``
+compares every prediction file in ``<out>/report.md``. Each step is a public command run as a
+child process (``stereo_lightning.steps``), its output in ``<out>/logs/``. Without checkpoints
+only SGBM + ICP is scored, and the command says so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from stereo_lightning.console import program
+from stereo_lightning.dataset import Dataset
+from stereo_lightning.errors import InputError, exit_on_input_error
+from stereo_lightning.steps import PY, REPO, StepFailed, run_step
+
+PROGRAM = "compare"
+SGBM_LABEL = "SGBM+ICP"
+
+
+class CompareError(InputError):
+    """Bad input: the message is the one line printed."""
+
+
+def run_folder(checkpoint: Path) -> Path:
+    """runs/<name>/<version>/checkpoints/x.ckpt → runs/<name>/<version>"""
+    return checkpoint.parent.parent
+
+
+def label_of(checkpoint: Path) -> str:
+    run = run_folder(checkpoint)
+    return f"{run.parent.name}/{run.name}"
+
+
+def check(args) -> None:
+    Dataset(args.data).manifest(["sample_id", "split"], split=args.split)  # one line if not
+    for checkpoint in args.ckpts:
+        if not checkpoint.is_file():
+            raise CompareError(f"--ckpts: {checkpoint} does not exist")
+        if not (run_folder(checkpoint) / "config.yaml").is_file():
+            raise CompareError(
+                f"--ckpts: {checkpoint} is not in a run folder with its config.yaml "
+                f"(expected {run_folder(checkpoint) / 'config.yaml'})"
+            )
+    labels = [label_of(c) for c in args.ckpts]
+    if len(set(labels)) != len(labels):
+        raise CompareError(f"--ckpts: two checkpoints of one run: {labels}")
+
+
+def compare(args) -> Path:
+    out: Path = args.out
+    log = out / "logs"
+    predictions, labels = [], []
+    for checkpoint in args.ckpts:
+        label = label_of(checkpoint)
+        path = out / f"{label.replace('/', '-')}.parquet"
+        command = [PY, "-m", "stereo_lightning", "predict"]
+        command += ["--config", str(run_folder(checkpoint) / "config.yaml")]
+        command += ["--ckpt_path", str(checkpoint), "--data.init_args.root", str(args.data)]
+        command += ["--data.init_args.dataset_name", Dataset(args.data).name]
+        command += ["--data.init_args.predict_split", args.split]
+        command += ["--prediction_writer.output", str(path)]
+        command += ["--prediction_writer.overwrite", "true", "--trainer.logger", "false"]
+        command += ["--trainer.default_root_dir", str(out / "predict" / path.stem)]
+        run_step(f"predict {label}", command, log / f"predict-{path.stem}.log", PROGRAM)
+        predictions.append(path)
+        labels.append(label)
+    classical = out / "classical.parquet"
+    command = [PY, "-m", "stereo_lightning.classical", "--data", str(args.data)]
+    command += ["--split", args.split, "--out", str(classical), "--overwrite"]
+    run_step("SGBM + ICP", command, log / "classical.log", PROGRAM)
+    predictions.append(classical)
+    labels.append(SGBM_LABEL)
+    command = [PY, "-m", "stereo_lightning.evaluation", "--data", str(args.data)]
+    command += ["--split", args.split, "--out", str(out), "--overwrite"]
+    command += ["--predictions", *map(str, predictions), "--labels", *labels]
+    run_step("evaluate", command, log / "evaluate.log", PROGRAM)
+    return out / "report.md"
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=program("python -m stereo_lightning.evaluation.compare"),
+        description=__doc__.splitlines()[0],
+    )
+    p.add_argument("--data", type=Path, required=True, help="the dataset folder")
+    p.add_argument("--split", default="test")
+    p.add_argument("--ckpts", type=Path, nargs="*", default=[], help="checkpoints to score")
+    p.add_argument("--out", type=Path, help="report folder (default reports/evaluate/<data>)")
+    return p
+
+
+@exit_on_input_error
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    args.out = args.out or REPO / "reports" / "evaluate" / args.data.name
+    check(args)
+    if not args.ckpts:
+        print(f"[{PROGRAM}] no --ckpts: only SGBM + ICP is scored", file=sys.stderr)
+    try:
+        report = compare(args)
+    except StepFailed as failed:
+        print(failed, file=sys.stderr)
+        return 1
+    print(f"[{PROGRAM}] report: {report}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
