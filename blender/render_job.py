@@ -62,7 +62,8 @@ from stereo_lightning.studio.manifest import (
     write_shard,
 )
 from stereo_lightning.studio.model_cloud import receiver_cloud, save_cloud
-from stereo_lightning.studio.plan import PATH_COLUMNS, build_plan, families_of, shard_sequences
+from stereo_lightning.studio.plan import PATH_COLUMNS, build_plan, shard_sequences
+from stereo_lightning.studio.receivers import families_of
 from stereo_lightning.studio.render_lock import LockHeld, RenderLock
 from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS as RIG_ERROR_COLUMNS
 from stereo_lightning.studio.rig_error import RightCameraError

@@ -185,7 +185,7 @@ def random_cnn_lstm(cnn_name: str, pose: bool = False) -> CNNLSTM:
     with torch.device("meta"):
         cnn = build_cnn(cnn_name)
         if pose:
-            cnn = PoseCNN(cnn, attitude=True, uncertainty=True)
+            cnn = PoseCNN(cnn, attitude=True, uncertainty=True, allocentric=True)
         model = CNNLSTM(cnn, uncertainty=pose)
     model = model.to_empty(device="cpu")
     generator = torch.Generator().manual_seed(0)

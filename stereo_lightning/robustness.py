@@ -60,6 +60,12 @@ class Sweep:
     none: float
     unit: str = ""
     fixed: tuple[tuple[str, object], ...] = ()
+    name: str = ""  # when one degradation is swept twice (exposure's gain and its gamma)
+
+    @property
+    def label(self) -> str:
+        """The sweep's name in folders, plots and the report (default: its degradation)."""
+        return self.name or self.kind
 
     def step(self, value: float) -> dict:
         return {"kind": self.kind, **dict(self.fixed), self.parameter: value}
@@ -76,13 +82,14 @@ def load_sweeps(path: Path) -> list[Sweep]:
     if not isinstance(raw, dict) or set(raw) != {"sweeps"} or not isinstance(raw["sweeps"], dict):
         raise RobustnessError(f"{path}: expected one key, 'sweeps', mapping kinds to sweeps")
     sweeps = []
-    for kind, entry in raw["sweeps"].items():
-        where = f"sweeps.{kind}"
-        if kind not in PARAMETERS:
-            raise RobustnessError(f"{where}: unknown degradation (one of {', '.join(PARAMETERS)})")
+    for name, entry in raw["sweeps"].items():
+        where = f"sweeps.{name}"
         if not isinstance(entry, dict):
             raise RobustnessError(f"{where}: expected a mapping")
-        unknown = sorted(set(entry) - {"parameter", "values", "none", "unit", "fixed"})
+        kind = entry.get("kind", name)  # a second sweep of one degradation names its kind
+        if kind not in PARAMETERS:
+            raise RobustnessError(f"{where}: unknown degradation (one of {', '.join(PARAMETERS)})")
+        unknown = sorted(set(entry) - {"kind", "parameter", "values", "none", "unit", "fixed"})
         if unknown:
             raise RobustnessError(f"{where}.{unknown[0]}: unknown key")
         for key in ("parameter", "values", "none"):
@@ -97,7 +104,7 @@ def load_sweeps(path: Path) -> list[Sweep]:
             raise RobustnessError(f"{where}.fixed: holds the swept parameter")
         sweep = Sweep(
             kind, str(entry["parameter"]), tuple(values), entry["none"],
-            str(entry.get("unit", "")), tuple(fixed.items()),
+            str(entry.get("unit", "")), tuple(fixed.items()), "" if name == kind else str(name),
         )  # fmt: skip
         for index, value in enumerate(values):
             try:
@@ -184,20 +191,20 @@ def checkpoint_key(checkpoint: Path) -> str:
 def degraded_level(s: Settings, card: dict, sweep: Sweep, index: int) -> Path:
     """The split degraded at one level of one sweep (index 1…); made once."""
     step = sweep.step(sweep.values[index - 1])
-    out = s.work / f"{sweep.kind}-{index}-{level_key(s, card, step)}"
+    out = s.work / f"{sweep.label}-{index}-{level_key(s, card, step)}"
     if (out / "dataset.json").exists():
         return out
     if out.exists():  # a killed degrade: its partial copy is ours to redo
         shutil.rmtree(out)
-    config = s.out / "configs" / f"{sweep.kind}-{index}.yaml"
+    config = s.out / "configs" / f"{sweep.label}-{index}.yaml"
     config.parent.mkdir(parents=True, exist_ok=True)
-    name = f"{card['name']}-{sweep.kind}-{index}"
+    name = f"{card['name']}-{sweep.label}-{index}"
     config.write_text(yaml.safe_dump({"name": name, "degradations": [step]}))
     args = [PY, "-m", "stereo_lightning.studio.degrade", "--data", str(s.data)]
     args += ["--config", str(config), "--out", str(out), "--split", s.split]
     args += ["--workers", str(s.workers)]
     args += [] if s.limit is None else ["--limit", str(s.limit)]
-    run_step(f"degrade {sweep.kind} level {index}", args, s.log(f"degrade-{out.name}"), PROGRAM)
+    run_step(f"degrade {sweep.label} level {index}", args, s.log(f"degrade-{out.name}"), PROGRAM)
     return out
 
 
@@ -358,7 +365,7 @@ def plot_sweep(sweep: Sweep, results: dict[str, list[float]], path: Path) -> Non
         axes.axhline(2 * rmse[0], color=colour, linestyle=":", linewidth=0.8)
     unit = f" ({sweep.unit})" if sweep.unit else ""
     axes.set_xticks(levels, [f"none\n({sweep.none:g})", *[f"{v:g}" for v in sweep.values]])
-    axes.set_xlabel(f"{sweep.kind}: {sweep.parameter}{unit}")
+    axes.set_xlabel(f"{sweep.label}: {sweep.parameter}{unit}")
     axes.set_ylabel("RMSE (m)")
     axes.set_yscale("log")
     axes.set_title("square: clean; dotted: twice the clean RMSE", fontsize=9)
@@ -525,12 +532,12 @@ def robustness(s: Settings, sweeps: list[Sweep], command: str) -> dict:
         indices = range(1, len(sweep.values) + 1)
         levels = [degraded_level(s, card, sweep, i) for i in indices]
         first_level = first_level or levels[0]
-        sheet_rows[sweep.kind] = levels
+        sheet_rows[sweep.label] = levels
         samples = level_samples(levels[0])  # the clean level is scored on the same samples
         per_level = [clean, *[predictions_for(level) for level in levels]]
         metrics = {m: [scores(p[m], s.split, samples) for p in per_level] for m in labels}
         rmse = {m: [row["rmse_m"] for row in metrics[m]] for m in labels}
-        result["sweeps"][sweep.kind] = {
+        result["sweeps"][sweep.label] = {
             "parameter": sweep.parameter,
             "unit": sweep.unit,
             "none": sweep.none,
@@ -543,7 +550,7 @@ def robustness(s: Settings, sweeps: list[Sweep], command: str) -> dict:
             },
             "doubles_at": {m: doubling_level(sweep, rmse[m]) for m in labels},
         }
-        plot_sweep(sweep, rmse, s.out / f"{sweep.kind}.png")
+        plot_sweep(sweep, rmse, s.out / f"{sweep.label}.png")
     if s.rendered:
         result["rendered"] = [rendered_section(s, data, clean) for data in s.rendered]
     result["samples"] = len(level_samples(first_level)) if first_level else 0

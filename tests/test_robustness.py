@@ -20,9 +20,11 @@ SMALL = (64, 36)
 
 def test_the_default_sweeps_load_with_five_levels_each():
     sweeps = load_sweeps("configs/robustness/sweeps.yaml")
-    assert {s.kind for s in sweeps} == {
-        "sensor_noise", "exposure", "motion_blur", "haze", "jpeg", "lens_distortion"
-    }  # fmt: skip
+    assert [s.label for s in sweeps] == [
+        "sensor_noise", "exposure", "gamma", "motion_blur", "haze", "jpeg", "lens_distortion"
+    ]  # fmt: skip
+    gamma = next(s for s in sweeps if s.label == "gamma")
+    assert gamma.kind == "exposure" and gamma.step(2.0) == {"kind": "exposure", "gamma": 2.0}
     assert all(len(s.values) >= 5 for s in sweeps)
 
 

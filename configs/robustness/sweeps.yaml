@@ -1,6 +1,7 @@
 # What `make robustness` sweeps: per degradation, one parameter over levels from mild to
 # clearly severe (the clean images are level 0, placed on the plot's axis at `none`). `fixed`
-# holds the degradation's other parameters; a value may be [low, high], drawn per sample.
+# holds the degradation's other parameters; a value may be [low, high], drawn per sample. A
+# second sweep of one degradation gets its own name and says its `kind`.
 # Units and meanings: stereo_lightning/studio/degrade.py and docs/data-format.md.
 sweeps:
   sensor_noise:
@@ -14,6 +15,12 @@ sweeps:
     unit: "×"
     none: 1.0
     values: [0.5, 0.25, 0.12, 0.06, 0.03]
+  gamma:
+    kind: exposure
+    parameter: gamma               # a display gamma on the encoded values (> 1 darkens)
+    unit: ""
+    none: 1.0
+    values: [1.25, 1.5, 2.0, 2.5, 3.0]
   motion_blur:
     parameter: length_px           # a line kernel this long, in a random direction per pair
     unit: px

@@ -26,7 +26,8 @@ from stereo_lightning.studio.config import (
     to_plain,
 )
 from stereo_lightning.studio.manifest import CARD_NAME
-from stereo_lightning.studio.plan import families_of, frames_per_sequence, split_counts
+from stereo_lightning.studio.plan import frames_per_sequence, split_counts
+from stereo_lightning.studio.receivers import families_of
 from stereo_lightning.studio.rig_error import error_for_sequence
 from stereo_lightning.studio.scene_draws import texture_choices
 

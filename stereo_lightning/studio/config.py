@@ -22,6 +22,7 @@ from typing import Any
 import yaml
 
 from stereo_lightning.errors import InputError
+from stereo_lightning.studio.receivers import FAMILY_NAMES
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 ASSET_DIR = REPO_ROOT / "blend_assets"
@@ -466,16 +467,13 @@ def _validate(config: StudioConfig) -> None:
         _fail("render.only_split", only, f"must be one of {', '.join(splits)} or null")
 
 
-RECEIVER_FAMILIES = ("a10", "fighter", "transport")  # stereo_lightning/studio/receivers.py
-
-
 def _validate_families(families: tuple[str, ...]) -> None:
     key = "scene.receiver.families"
     if not families:
         _fail(key, list(families), "name at least one family")
     for name in families:
-        if name not in RECEIVER_FAMILIES:
-            _fail(key, list(families), f"{name!r} is not one of {', '.join(RECEIVER_FAMILIES)}")
+        if name not in FAMILY_NAMES:
+            _fail(key, list(families), f"{name!r} is not one of {', '.join(FAMILY_NAMES)}")
     if len(set(families)) != len(families):
         _fail(key, list(families), "names a family twice")
 

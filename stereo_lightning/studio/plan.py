@@ -13,8 +13,9 @@ import pyarrow as pa
 
 from stereo_lightning.studio import seeding
 from stereo_lightning.studio.camera import StereoRig
-from stereo_lightning.studio.config import PROCEDURAL, StudioConfig
+from stereo_lightning.studio.config import StudioConfig
 from stereo_lightning.studio.manifest import SCHEMA, schema_for
+from stereo_lightning.studio.receivers import families_of, family_for_sequence
 from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS as RIG_ERROR_COLUMNS
 from stereo_lightning.studio.rig_error import error_for_sequence
 from stereo_lightning.studio.samplers import (
@@ -145,25 +146,6 @@ def build_plan(config: StudioConfig, sequences=None) -> pa.Table:
                 columns[name].append(value)
             columns["receiver_family"].append(family)
     return pa.Table.from_pydict(columns, schema=schema_for(config.name))
-
-
-def families_of(config: StudioConfig) -> tuple[str, ...]:
-    """The procedural receiver families a dataset draws from (none for a sphere or a user's
-    model)."""
-    scene = config.scene
-    if scene.subject != "receiver" or scene.receiver.model != PROCEDURAL:
-        return ()
-    return scene.receiver.families
-
-
-def family_for_sequence(config: StudioConfig, seed: int, sequence_id: int) -> str | None:
-    """One family per sequence, drawn uniformly (its own stream: a dataset of one family draws
-    nothing, so its positions are those it always had)."""
-    families = families_of(config)
-    if len(families) <= 1:
-        return families[0] if families else None
-    pick = seeding.generator(seed, sequence_id, seeding.RECEIVER).random()
-    return families[min(int(pick * len(families)), len(families) - 1)]
 
 
 def split_counts(config: StudioConfig) -> dict[str, dict[str, int]]:

@@ -22,10 +22,11 @@ from types import MappingProxyType
 
 import numpy as np
 
-from stereo_lightning.studio import aircraft
+from stereo_lightning.studio import aircraft, seeding
 from stereo_lightning.studio.aircraft import CANOPY_TINT, HULL_GREY, INTAKE_DARK, LIGHT_GREY, Part
 
 DEFAULT_FAMILY = "a10"
+FAMILY_NAMES = ("a10", "fighter", "transport")  # what scene.receiver.families may name
 FIGHTER_GREY = (0.30, 0.33, 0.36)
 TRANSPORT_GREY = (0.27, 0.30, 0.27)  # a green-grey transport scheme
 
@@ -210,5 +211,29 @@ FAMILIES: MappingProxyType = MappingProxyType(
 )
 
 
+assert tuple(FAMILIES) == FAMILY_NAMES
+
+
 def family(name: str) -> Family:
     return FAMILIES[name]
+
+
+def families_of(config) -> tuple[str, ...]:
+    """The procedural receiver families a dataset draws from (none for a sphere or a user's
+    model)."""
+    from stereo_lightning.studio.config import PROCEDURAL  # config imports FAMILY_NAMES
+
+    scene = config.scene
+    if scene.subject != "receiver" or scene.receiver.model != PROCEDURAL:
+        return ()
+    return scene.receiver.families
+
+
+def family_for_sequence(config, seed: int, sequence_id: int) -> str | None:
+    """One family per sequence, drawn uniformly (its own stream: a dataset of one family draws
+    nothing, so its positions are those it always had)."""
+    families = families_of(config)
+    if len(families) <= 1:
+        return families[0] if families else None
+    pick = seeding.generator(seed, sequence_id, seeding.RECEIVER).random()
+    return families[min(int(pick * len(families)), len(families) - 1)]

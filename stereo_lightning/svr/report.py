@@ -64,6 +64,7 @@ def write_figures_and_tensorboard(
     from torch.utils.tensorboard import SummaryWriter
 
     from stereo_lightning.plots import residual_figure, save_figure
+    from stereo_lightning.tag_units import units_markdown
 
     pngs = {}
     writer = SummaryWriter(log_dir=str(out_dir / "tensorboard"))
@@ -72,6 +73,7 @@ def write_figures_and_tensorboard(
             for name, value in metrics.items():
                 if name != "count":
                     writer.add_scalar(f"{split}_{name}", value, 0)
+        writer.add_text("units", units_markdown(), 0)
         writer.add_text("winner", report["winner"]["name"], 0)
         writer.add_text("top_candidates", candidates_markdown(report["top_candidates"]), 0)
         if report["removed_overfitters"]:

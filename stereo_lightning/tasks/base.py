@@ -33,6 +33,7 @@ from torch import nn
 from stereo_lightning.metrics import position_metrics
 from stereo_lightning.models.errors import ArchitectureMismatch, InputSizeMismatch
 from stereo_lightning.models.scaling import TargetScaling, fill_missing_scaling
+from stereo_lightning.tag_units import units_markdown
 
 ARCHITECTURE_KEY = "stereo_lightning_architecture"
 RNG_KEY = "stereo_lightning_rng_states"
@@ -212,6 +213,15 @@ class BaseTask(LightningModule, ABC):
 
     def on_train_epoch_start(self) -> None:
         self.log_learning_rates()
+
+    def on_fit_start(self) -> None:
+        # Once per run: the unit of every tag (stereo_lightning/tag_units.py).
+        if not self.trainer.is_global_zero:
+            return
+        for logger in self.loggers:
+            writer = getattr(logger, "experiment", None)
+            if hasattr(writer, "add_text"):
+                writer.add_text("units", units_markdown(), 0)
 
     def on_train_end(self) -> None:
         # TensorBoard's hparams view shows the last ``hp_metric``; the logger writes −1 at the

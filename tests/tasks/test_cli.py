@@ -17,6 +17,7 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 from stereo_lightning.cli import StereoCLI, build_cli, main
 from stereo_lightning.data.datamodules import MemmapSplit
 from stereo_lightning.studio.manifest import read_manifest
+from stereo_lightning.tag_units import unit_of
 from stereo_lightning.tasks import PositionRegressionTask
 from stereo_lightning.testing import write_fake_dataset
 
@@ -185,6 +186,12 @@ def test_fit_writes_config_checkpoints_plots_and_tensorboard_metrics(trained_run
     assert "val_residuals" in events.Tags()["images"]
     best_rmse = float(best[0].removesuffix(".ckpt").split("val_rmse")[1])
     assert events.Scalars("hp_metric")[-1].value == pytest.approx(best_rmse, abs=1e-4)
+    # Every scalar tag has its unit in the run's "units" text (stereo_lightning/tag_units.py).
+    assert "units/text_summary" in events.Tags()["tensors"]
+    units = events.Tensors("units/text_summary")[0].tensor_proto.string_val[0].decode()
+    assert "| `<stage>_rmse` | m" in units
+    missing = [tag for tag in scalars if tag != "epoch" and unit_of(tag) is None]
+    assert not missing, f"tags without a unit: {missing}"
 
 
 def test_test_and_predict_from_the_checkpoint(trained_run, datasets, capsys):
