@@ -43,9 +43,13 @@ def unit_of(tag: str) -> str | None:
             break
     if tag.startswith("lr_group"):
         tag = "lr"
+    for suffix in ("_step", "_epoch"):  # Lightning's per-step and per-epoch copies
+        if tag not in UNITS and tag.endswith(suffix):
+            tag = tag[: -len(suffix)]
     return UNITS.get(tag)
 
 
 def units_markdown() -> str:
     rows = [f"| `<stage>_{metric}` | {unit} |" for metric, unit in UNITS.items()]
-    return "\n".join(["| tag | unit |", "|---|---|", *rows])
+    note = "A tag ending in `_step` or `_epoch` is the per-step or per-epoch value of its metric."
+    return "\n".join(["| tag | unit |", "|---|---|", *rows, "", note])

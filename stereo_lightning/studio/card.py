@@ -20,6 +20,7 @@ import stereo_lightning
 from stereo_lightning.errors import InputError
 from stereo_lightning.studio.camera import StereoRig
 from stereo_lightning.studio.config import (
+    REPO_ROOT,
     StudioConfig,
     config_from_dict,
     first_difference,
@@ -145,11 +146,55 @@ def card_path(root: Path) -> Path:
 
 
 def write_card(root: Path, card: dict) -> None:
-    """Atomically: a reader never sees half a card."""
+    """Atomically (a reader never sees half a card), and beside it the card for people,
+    ``README.md``, filled from docs/dataset-card-template.md."""
     path = card_path(root)
     path.parent.mkdir(parents=True, exist_ok=True)
+    _write_atomically(path, json.dumps(card, indent=2) + "\n")
+    _write_atomically(Path(root) / HUMAN_CARD_NAME, human_card(card))
+
+
+HUMAN_CARD_NAME = "README.md"
+HUMAN_CARD_TEMPLATE = REPO_ROOT / "docs" / "dataset-card-template.md"
+
+
+def human_card(card: dict) -> str:
+    """The Markdown card of a dataset: the template with the card's values filled in."""
+    camera = card.get("camera") or {}
+    width, height = camera.get("resolution", ["?", "?"])
+    splits = card.get("splits") or {}
+    rows = [f"| {n} | {c['sequences']} | {c['frames']} |" for n, c in splits.items()]
+    config = card.get("config") or {}
+    render = config.get("render") or {}
+    extras = [name for name, on in (("depth", render.get("depth")), ("masks", render.get("mask")))
+              if on]  # fmt: skip
+    values = {
+        "name": card.get("name", "?"),
+        "kind_text": "Single stereo pairs" if card.get("kind") != "sequence" else "Sequences",
+        "frames": card.get("frames", "?"),
+        "sequences": card.get("sequences", "?"),
+        "engine": card.get("engine", "?"),
+        "blender_version": card.get("blender_version") or "unknown",
+        "project_version": card.get("project_version", "?"),
+        "width": width,
+        "height": height,
+        "baseline_m": camera.get("baseline_m", "?"),
+        "hfov_deg": camera.get("hfov_deg", "?"),
+        "seed": card.get("seed", "?"),
+        "split_rows": "\n".join(rows),
+        "degradations": ", ".join(card.get("degradations") or []) or "nothing",
+        "intended_use": card.get("intended_use", ""),
+        "limitations": "\n".join(f"- {note}" for note in card.get("limitations") or []),
+        "extras": f", with {' and '.join(extras)}" if extras else "",
+        "created_by": card.get("created_by", "?"),
+        "created_utc": card.get("created_utc", "?"),
+    }
+    return HUMAN_CARD_TEMPLATE.read_text().format(**values)
+
+
+def _write_atomically(path: Path, text: str) -> None:
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(card, indent=2) + "\n")
+    tmp.write_text(text)
     os.replace(tmp, path)
 
 

@@ -153,6 +153,13 @@ def test_card_records_rig_config_and_counts(tmp_path):
     assert config_mismatch(again, config) is None
     assert config_mismatch(again, _config(seed=8)) == "seed"
     assert Dataset(tmp_path / "none").card(required=False) is None
+    # The card for people, beside it: the template filled from the same values.
+    readme = (tmp_path / "README.md").read_text()
+    assert readme.startswith(f"# Dataset card: {card['name']}")
+    assert "{" not in readme, "every placeholder of the template is filled"
+    for note in card["limitations"]:
+        assert f"- {note}" in readme
+    assert card["intended_use"] in readme and "render --config x.yaml" in readme
 
 
 def test_only_split_renders_that_splits_sequences_with_the_full_plans_poses():
