@@ -93,27 +93,10 @@ def write_fake_dataset(
                     (root / rel).parent.mkdir(parents=True, exist_ok=True)
                     cv2.imwrite(str(root / rel), project_disc(position, camera_y, size, background))
                     paths.append(rel)
-                values = {
-                    "sample_id": sample_id,
-                    "sequence_id": sequence_id,
-                    "frame_index": frame,
-                    "time": t,
-                    "x": position[0],
-                    "y": position[1],
-                    "z": position[2],
-                    "roll": attitude[0],
-                    "pitch": attitude[1],
-                    "yaw": attitude[2],
-                    "split": split,
-                    "left_path": paths[0],
-                    "right_path": paths[1],
-                    "left_depth_path": None,
-                    "right_depth_path": None,
-                    "left_mask_path": None,
-                    "right_mask_path": None,
-                    "degradations": ["ground"],
-                    **OPTIONAL_DEFAULTS,  # a perfect rig
-                }
+                values = manifest_row(
+                    sample_id, split, position, paths, sequence_id=sequence_id,
+                    frame_index=frame, time=t, attitude=attitude, degradations=["ground"],
+                )  # fmt: skip
                 for field, value in values.items():
                     rows[field].append(value)
             sequence_id += 1
@@ -130,6 +113,38 @@ def write_fake_dataset(
     }
     (root / CARD_NAME).write_text(json.dumps(card, indent=2))
     return root
+
+
+def manifest_row(
+    sample_id: int,
+    split: str,
+    position,
+    paths: list[str],
+    sequence_id: int | None = None,
+    frame_index: int = 0,
+    time: float = 0.0,
+    attitude=(0.0, 0.0, 0.0),
+    degradations: list[str] | None = None,
+) -> dict:
+    """One frame's manifest values: the given ones, no depth or masks, a perfect rig and the
+    columns' other defaults."""
+    return {
+        "sample_id": sample_id,
+        "sequence_id": sample_id if sequence_id is None else sequence_id,
+        "frame_index": frame_index,
+        "time": time,
+        **{axis: float(v) for axis, v in zip("xyz", position, strict=True)},
+        **{angle: float(v) for angle, v in zip(("roll", "pitch", "yaw"), attitude, strict=True)},
+        "split": str(split),
+        "left_path": paths[0],
+        "right_path": paths[1],
+        "left_depth_path": None,
+        "right_depth_path": None,
+        "left_mask_path": None,
+        "right_mask_path": None,
+        "degradations": list(degradations or []),
+        **OPTIONAL_DEFAULTS,
+    }
 
 
 def write_manifest(root: Path, table: pa.Table, shards: int = 2) -> None:

@@ -25,14 +25,7 @@ from sklearn.svm import SVR
 from stereo_lightning.evaluation.cli import main as evaluate
 from stereo_lightning.evaluation.metrics import euclidean_rmse
 from stereo_lightning.studio.camera import StereoRig
-from stereo_lightning.studio.manifest import (
-    CARD_NAME,
-    MANIFEST_DIR,
-    OPTIONAL_DEFAULTS,
-    schema_for,
-    shard_name,
-    write_shard,
-)
+from stereo_lightning.studio.manifest import CARD_NAME, schema_for
 from stereo_lightning.svr.bank import BankedHogPca, HogSetting, build_bank
 from stereo_lightning.svr.cli import main
 from stereo_lightning.svr.hog import LUMA_WEIGHTS, image_hog
@@ -45,6 +38,7 @@ from stereo_lightning.svr.pipeline import (
 )
 from stereo_lightning.svr.search import halving_min_resources, rmse_scorer
 from stereo_lightning.tasks.callbacks import PredictionWriter
+from stereo_lightning.testing import manifest_row, write_manifest
 
 REPO = Path(__file__).resolve().parents[2]
 SPHERE_RADIUS_M = 1.0
@@ -120,31 +114,10 @@ def write_sphere_dataset(
             image = draw_sphere(position, camera_y, size, radius)
             cv2.imwrite(str(root / rel), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
             paths.append(rel)
-        values = {
-            "sample_id": sample_id,
-            "sequence_id": sample_id,
-            "frame_index": 0,
-            "time": 0.0,
-            "x": position[0],
-            "y": position[1],
-            "z": position[2],
-            "roll": 0.0,
-            "pitch": 0.0,
-            "yaw": 0.0,
-            "split": str(split),
-            "left_path": paths[0],
-            "right_path": paths[1],
-            "left_depth_path": None,
-            "right_depth_path": None,
-            "left_mask_path": None,
-            "right_mask_path": None,
-            "degradations": [],
-            **OPTIONAL_DEFAULTS,
-        }
+        values = manifest_row(sample_id, split, position, paths)
         for field, value in values.items():
             rows[field].append(value)
-    table = pa.Table.from_pydict(rows, schema=schema_for(name))
-    write_shard(table, root / MANIFEST_DIR / shard_name(0, 1))
+    write_manifest(root, pa.Table.from_pydict(rows, schema=schema_for(name)), shards=1)
     card = {"name": name, "camera": StereoRig(*size, HFOV_DEG, 2.0).card()}
     (root / CARD_NAME).write_text(json.dumps(card))
     return root
