@@ -82,13 +82,20 @@ class Dataset:
         return self.rig().with_error(error_for_sequence(error, int(card["seed"]), sequence_id))
 
     # -- the manifest --------------------------------------------------------------------------
-    def manifest(self, columns: list[str] | None = None, split: str | None = None) -> pa.Table:
+    def manifest(
+        self,
+        columns: list[str] | None = None,
+        split: str | None = None,
+        dataset_name: str | None = None,
+    ) -> pa.Table:
         """The manifest's rows (sorted by sample_id), refused if it names another dataset than
-        the card; optionally only ``columns`` and one ``split``."""
-        card = self.card(required=False)
+        ``dataset_name`` (default: the card's); optionally only ``columns`` and one ``split``."""
+        if dataset_name is None:
+            card = self.card(required=False)
+            dataset_name = card["name"] if card else None
         wanted = None if columns is None else list(dict.fromkeys([*columns, "split"]))
         try:
-            table = read_manifest(self.root, card["name"] if card else None, columns=wanted)
+            table = read_manifest(self.root, dataset_name, columns=wanted)
         except ManifestError as error:
             raise DatasetError(str(error)) from None
         if split is not None:

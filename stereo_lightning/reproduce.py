@@ -662,9 +662,9 @@ def pose_section(pose: dict) -> str:
 
 def split_size(data: Path, split: str) -> int:
     """Samples (sequences for a sequence set) of one split, from the manifest."""
-    from stereo_lightning.studio.manifest import read_manifest
+    from stereo_lightning.dataset import Dataset
 
-    table = read_manifest(data, columns=["sample_id", "sequence_id", "split"])
+    table = Dataset(data).manifest(["sample_id", "sequence_id", "split"])
     names = table["split"].to_pylist()
     ids = [
         s for s, name in zip(table["sequence_id"].to_pylist(), names, strict=True) if name == split

@@ -38,7 +38,7 @@ from stereo_lightning.dataset import Dataset
 from stereo_lightning.errors import InputError, exit_on_input_error
 from stereo_lightning.reproduce import cm
 from stereo_lightning.steps import PY, REPO, StepFailed, run_step
-from stereo_lightning.studio.manifest import ManifestError, read_manifest
+from stereo_lightning.studio.manifest import OPTIONAL_DEFAULTS
 from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS as RIG_ERROR_COLUMNS
 
 PROGRAM = "robustness"
@@ -140,11 +140,7 @@ def check_inputs(s: Settings) -> dict:
         raise RobustnessError(str(error)) from None
     if card is None:
         raise RobustnessError(f"--data {s.data}: no dataset card (dataset.json)")
-    try:
-        columns = ["sample_id", "split", "left_depth_path"]
-        table = read_manifest(s.data, card["name"], columns=columns)
-    except ManifestError as error:
-        raise RobustnessError(str(error)) from None
+    table = Dataset(s.data).manifest(["sample_id", "split", "left_depth_path"])
     if s.split not in set(table["split"].to_pylist()):
         raise RobustnessError(f"--split {s.split}: not in {s.data}")
     for checkpoint in s.models.values():
@@ -265,7 +261,7 @@ def scores(predictions: Path, split: str, samples: set[int] | None) -> dict:
 
 
 def level_samples(data: Path) -> set[int]:
-    return set(read_manifest(data, columns=["sample_id"])["sample_id"].to_pylist())
+    return set(Dataset(data).manifest(["sample_id"])["sample_id"].to_pylist())
 
 
 def check_rendered_set(s: Settings, card: dict, data: Path) -> dict:
@@ -283,10 +279,7 @@ def check_rendered_set(s: Settings, card: dict, data: Path) -> dict:
         )
     if found.get("name") == card.get("name"):
         raise RobustnessError(f"--rendered-data {data}: that is the clean set itself")
-    try:
-        table = read_manifest(data, found["name"], columns=["split"])
-    except ManifestError as error:
-        raise RobustnessError(str(error)) from None
+    table = Dataset(data).manifest(["split"])
     if s.split not in set(table["split"].to_pylist()):
         raise RobustnessError(f"--rendered-data {data}: no {s.split} split")
     return found
@@ -299,7 +292,8 @@ def rendered_section(s: Settings, data: Path, clean: dict[str, Path]) -> dict:
     import numpy as np
     import pyarrow.parquet as pq
 
-    card = Dataset(data).card()
+    dataset = Dataset(data)
+    card = dataset.card()
     drifted = bool(card.get("calibration_error", {}).get("enabled"))
     models = {m: model_predictions(s, m, c, data) for m, c in s.models.items()}
     nominal = classical_predictions(s, data, False)
@@ -311,7 +305,7 @@ def rendered_section(s: Settings, data: Path, clean: dict[str, Path]) -> dict:
     section = {"data": str(data), "name": card["name"], "engine": card.get("engine"),
                "degradations": card.get("degradations", []), "limitations":
                card.get("limitations", []), "samples": len(samples)}  # fmt: skip
-    families = Dataset(data).manifest(["sample_id", "receiver_family"]).to_pydict()
+    families = dataset.manifest(["sample_id", "receiver_family"]).to_pydict()
     by_family: dict[str, set[int]] = {}
     for sample, name in zip(families["sample_id"], families["receiver_family"], strict=True):
         if sample in samples and name is not None:
@@ -326,9 +320,9 @@ def rendered_section(s: Settings, data: Path, clean: dict[str, Path]) -> dict:
     if drifted:
         told = classical_predictions(s, data, False, rig="true")
         rows[SGBM_LABEL]["told_true_rig"] = scores(told, s.split, samples)
-        errors = read_manifest(data, columns=["sample_id", *RIG_ERROR_COLUMNS]).to_pydict()
-        section["largest_rig_error"] = {
-            c: float(np.max(np.abs(np.asarray(errors[c]) - (c == "baseline_scale"))))
+        errors = dataset.manifest(["sample_id", *RIG_ERROR_COLUMNS]).to_pydict()
+        section["largest_rig_error"] = {  # the farthest any pair is from a perfect rig
+            c: float(np.max(np.abs(np.asarray(errors[c]) - OPTIONAL_DEFAULTS[c])))
             for c in RIG_ERROR_COLUMNS
         }
     section["rows"] = {m: {k: {q: v[q] for q in ("count", "rmse_m", "median_m", "p95_m")}
@@ -386,10 +380,8 @@ def contact_sheet(clean: Path, levels: dict[str, list[Path]], path: Path) -> Non
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from stereo_lightning.studio.manifest import read_manifest
-
     sample = min(level_samples(next(iter(levels.values()))[0]))  # in every degraded copy
-    table = read_manifest(clean, columns=["sample_id", "left_path"]).to_pydict()
+    table = Dataset(clean).manifest(["sample_id", "left_path"]).to_pydict()
     relative = table["left_path"][table["sample_id"].index(sample)]
 
     def image(folder: Path):

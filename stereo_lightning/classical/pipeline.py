@@ -127,10 +127,12 @@ class ClassicalEstimator:
         rig = rig or self.rig
         if self.boom_dilate_px is None:
             return None
-        if rig not in self._boom_masks:
-            dilate = self.boom_dilate_px
-            self._boom_masks[rig] = tuple(boom_mask(rig, s, dilate_px=dilate) for s in SIDES)
-        return self._boom_masks[rig]
+        if rig in self._boom_masks:
+            return self._boom_masks[rig]
+        masks = tuple(boom_mask(rig, side, dilate_px=self.boom_dilate_px) for side in SIDES)
+        if rig == self.rig:  # a drifted rig differs per sequence: kept only for the pair
+            self._boom_masks[rig] = masks
+        return masks
 
     def sensed_cloud(
         self, disparity: np.ndarray, left: np.ndarray, rig: StereoRig | None = None

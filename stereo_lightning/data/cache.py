@@ -29,12 +29,11 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from stereo_lightning.data.randomise import TrainDegradations
-from stereo_lightning.dataset import Dataset
+from stereo_lightning.dataset import Dataset, DatasetError
 from stereo_lightning.studio.manifest import (
     ATTITUDE_COLUMNS,
     LABEL_COLUMNS,
     ManifestError,
-    read_manifest,
 )
 
 CACHE_DIR = "cache"
@@ -216,10 +215,8 @@ def _randomisation_version(degradations: TrainDegradations | None) -> str:
 
 def _split_rows(root: Path, split: str, dataset_name: str | None) -> pa.Table:
     try:
-        table = read_manifest(root, dataset_name, columns=list(COLUMNS))
-    except DataError:
-        raise
-    except ManifestError as error:
+        table = Dataset(root).manifest(list(COLUMNS), dataset_name=dataset_name)
+    except DatasetError as error:
         raise DataError(str(error)) from None
     rows = table.filter(pc.equal(table["split"], split))
     if rows.num_rows == 0:

@@ -266,11 +266,10 @@ class BaseDataModule(LightningDataModule):
     def predict_splits(self) -> list[str]:
         if self.predict_split != ALL_SPLITS:
             return [self.predict_split]
-        from stereo_lightning.studio.manifest import read_manifest
+        from stereo_lightning.dataset import Dataset
 
-        present = set(
-            read_manifest(self.root, self.dataset_name, ["sample_id", "split"])["split"].to_pylist()
-        )
+        manifest = Dataset(self.root).manifest(["split"], dataset_name=self.dataset_name)
+        present = set(manifest["split"].to_pylist())
         return [s for s in self.known_splits if s in present]
 
     def prepare_data(self) -> None:

@@ -53,8 +53,6 @@ from stereo_lightning.studio.card import write_card
 from stereo_lightning.studio.frame_records import append_frame
 from stereo_lightning.studio.manifest import (
     MANIFEST_DIR,
-    ManifestError,
-    read_manifest,
     schema_for,
     shard_name,
     write_shard,
@@ -299,10 +297,7 @@ def prepare(args) -> dict:
     if card is None:
         raise DegradeError(f"{clean}: no dataset card (dataset.json); render it first")
     config = load_degradation_config(args.config)
-    try:
-        table = read_manifest(clean, card["name"])
-    except ManifestError as error:
-        raise DegradeError(str(error)) from None
+    table = Dataset(clean).manifest()
     if (
         any(s["kind"] == "haze" for s in config["degradations"])
         and table["left_depth_path"].null_count

@@ -17,7 +17,7 @@ import numpy as np
 
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
-from stereo_lightning.studio.manifest import ManifestError, read_manifest
+from stereo_lightning.studio.manifest import ManifestError
 
 
 def _load_rgb(path: Path) -> np.ndarray:
@@ -101,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
         card = Dataset(root).card(required=False)
         if card is None:
             raise ManifestError(f"{root}: no dataset.json (not a rendered dataset)")
-        manifest = read_manifest(root, card["name"])
+        manifest = Dataset(root).manifest()
     except (ManifestError, ValueError) as error:
         print(f"preview: {error}", file=sys.stderr)
         return 2
