@@ -37,7 +37,7 @@ from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
 from stereo_lightning.errors import InputError, exit_on_input_error
 from stereo_lightning.reproduce import cm
-from stereo_lightning.steps import PY, REPO, StepFailed, run_step
+from stereo_lightning.steps import PY, REPO, StepFailed, predict_command, run_config, run_step
 from stereo_lightning.studio.manifest import OPTIONAL_DEFAULTS
 from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS as RIG_ERROR_COLUMNS
 
@@ -156,11 +156,6 @@ def check_inputs(s: Settings) -> dict:
     return {"card": card, "has_depth": table["left_depth_path"].null_count == 0}
 
 
-def run_config(checkpoint: Path) -> Path:
-    """runs/<name>/<version>/checkpoints/x.ckpt → runs/<name>/<version>/config.yaml"""
-    return checkpoint.parent.parent / "config.yaml"
-
-
 def checkpoint_label(checkpoint: Path) -> str:
     return checkpoint.parent.parent.parent.name  # the run's name: runs/<name>/<version>/…
 
@@ -205,20 +200,12 @@ def degraded_level(s: Settings, card: dict, sweep: Sweep, index: int) -> Path:
 
 
 def model_predictions(s: Settings, label: str, checkpoint: Path, data: Path) -> Path:
-    from stereo_lightning.reproduce import dataset_name
-
     name = f"{safe(label)}-{checkpoint_key(checkpoint)}"
     predictions = s.out / "predictions" / data.name / f"{name}.parquet"
     if predictions.exists():
         return predictions
-    args = [PY, "-m", "stereo_lightning", "predict", "--config", str(run_config(checkpoint))]
-    args += ["--ckpt_path", str(checkpoint)]
-    args += ["--data.init_args.root", str(data)]
-    args += ["--data.init_args.dataset_name", dataset_name(data)]
-    args += ["--data.init_args.predict_split", s.split]
-    args += ["--prediction_writer.output", str(predictions)]
-    args += ["--trainer.logger", "false"]
-    args += ["--trainer.default_root_dir", str(s.out / "predict" / data.name / safe(label))]
+    root_dir = s.out / "predict" / data.name / safe(label)
+    args = predict_command(checkpoint, data, s.split, predictions, root_dir)
     run_step(f"predict {label} on {data.name}", args, s.log(f"predict-{data.name}"), PROGRAM)
     return predictions
 

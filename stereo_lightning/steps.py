@@ -14,6 +14,27 @@ REPO = Path(__file__).resolve().parents[1]
 PY = sys.executable
 
 
+def run_config(checkpoint: Path) -> Path:
+    """runs/<name>/<version>/checkpoints/x.ckpt → runs/<name>/<version>/config.yaml"""
+    return Path(checkpoint).parent.parent / "config.yaml"
+
+
+def predict_command(
+    checkpoint: Path, data: Path, split: str, output: Path, root_dir: Path, overwrite=False
+) -> list[str]:
+    """The training CLI's ``predict`` of a checkpoint on one split of ``data``, through its
+    run's own config.yaml (a model is always fed as it was trained), into ``output``."""
+    from stereo_lightning.dataset import Dataset
+
+    args = [PY, "-m", "stereo_lightning", "predict", "--config", str(run_config(checkpoint))]
+    args += ["--ckpt_path", str(checkpoint), "--data.init_args.root", str(data)]
+    args += ["--data.init_args.dataset_name", Dataset(data).name]
+    args += ["--data.init_args.predict_split", split, "--prediction_writer.output", str(output)]
+    args += ["--prediction_writer.overwrite", "true"] if overwrite else []
+    args += ["--trainer.logger", "false", "--trainer.default_root_dir", str(root_dir)]
+    return args
+
+
 class StepFailed(SystemExit):
     """A child command exited non-zero; the message holds the tail of its log."""
 

@@ -19,7 +19,7 @@ from pathlib import Path
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
 from stereo_lightning.errors import InputError, exit_on_input_error
-from stereo_lightning.steps import PY, REPO, StepFailed, run_step
+from stereo_lightning.steps import PY, REPO, StepFailed, predict_command, run_config, run_step
 
 PROGRAM = "compare"
 SGBM_LABEL = "SGBM+ICP"
@@ -29,13 +29,8 @@ class CompareError(InputError):
     """Bad input: the message is the one line printed."""
 
 
-def run_folder(checkpoint: Path) -> Path:
-    """runs/<name>/<version>/checkpoints/x.ckpt → runs/<name>/<version>"""
-    return checkpoint.parent.parent
-
-
 def label_of(checkpoint: Path) -> str:
-    run = run_folder(checkpoint)
+    run = run_config(checkpoint).parent
     return f"{run.parent.name}/{run.name}"
 
 
@@ -44,10 +39,10 @@ def check(args) -> None:
     for checkpoint in args.ckpts:
         if not checkpoint.is_file():
             raise CompareError(f"--ckpts: {checkpoint} does not exist")
-        if not (run_folder(checkpoint) / "config.yaml").is_file():
+        if not run_config(checkpoint).is_file():
             raise CompareError(
                 f"--ckpts: {checkpoint} is not in a run folder with its config.yaml "
-                f"(expected {run_folder(checkpoint) / 'config.yaml'})"
+                f"(expected {run_config(checkpoint)})"
             )
     labels = [label_of(c) for c in args.ckpts]
     if len(set(labels)) != len(labels):
@@ -61,14 +56,8 @@ def compare(args) -> Path:
     for checkpoint in args.ckpts:
         label = label_of(checkpoint)
         path = out / f"{label.replace('/', '-')}.parquet"
-        command = [PY, "-m", "stereo_lightning", "predict"]
-        command += ["--config", str(run_folder(checkpoint) / "config.yaml")]
-        command += ["--ckpt_path", str(checkpoint), "--data.init_args.root", str(args.data)]
-        command += ["--data.init_args.dataset_name", Dataset(args.data).name]
-        command += ["--data.init_args.predict_split", args.split]
-        command += ["--prediction_writer.output", str(path)]
-        command += ["--prediction_writer.overwrite", "true", "--trainer.logger", "false"]
-        command += ["--trainer.default_root_dir", str(out / "predict" / path.stem)]
+        root_dir = out / "predict" / path.stem
+        command = predict_command(checkpoint, args.data, args.split, path, root_dir, True)
         run_step(f"predict {label}", command, log / f"predict-{path.stem}.log", PROGRAM)
         predictions.append(path)
         labels.append(label)
