@@ -21,9 +21,10 @@ RENDER_ARGS ?=
 SCALE ?= medium
 SEED ?=
 POSE ?=
+GAP_ARGS ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-slow lint blender-deps render preview train-cnn train-rnn train-svr tensorboard evaluate robustness bench demo reproduce clean
+.PHONY: help setup test test-slow lint blender-deps render preview train-cnn train-rnn train-svr tensorboard evaluate robustness bench demo reproduce fit-rig gap clean
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | \
@@ -107,6 +108,12 @@ demo: setup ## the main job on a small default (render, train, evaluate, report)
 reproduce: setup ## the largest CPU reproduction: SCALE=medium|small SEED=N POSE=1 (6-DoF row); rerun to continue after a kill
 	$(PY) -m stereo_lightning.reproduce --scale $(SCALE) $(if $(SEED),--seed $(SEED)) $(if $(POSE),--pose) \
 	  $(if $(filter medium,$(SCALE)),$(if $(SEED),,--bench-out benchmarks.json))
+
+fit-rig: setup ## the field of view that explains the thesis's stated extents (reports/thesis-rig/)
+	$(PY) scripts/fit_thesis_rig.py
+
+gap: setup ## the gap to the thesis, one factor at a time at 813 training pairs (GAP_ARGS=…); rerun to continue
+	$(PY) -m stereo_lightning.pipelines.gap $(GAP_ARGS)
 
 clean: ## remove caches and run logs (keeps .venv and datasets)
 	rm -rf .pytest_cache .ruff_cache runs lightning_logs

@@ -30,8 +30,10 @@ the time other processes held the cores. ``OMP_WAIT_POLICY`` defaults to ``PASSI
   ``fp32_overlap_frame_total`` and ``int8_bf16_cnn_overlap_frame_total`` (frames back to
   back, each frame's products on a worker thread beside the next CNN pass) and
   ``window_fp32`` (the plain ring-of-4 predictor that re-runs the head every frame), and
-  ``int8_bf16_cnn_pose`` (the default with attitude and σ outputs; headline
-  ``latency_cnn_lstm_stream_pose_cost_ratio`` is its frame time over the plain default's).
+  ``int8_bf16_cnn_pose`` and ``fp32_pose`` (the two defaults with attitude and σ outputs;
+  headline ``latency_cnn_lstm_stream_pose_cost_ratio`` is the frame time of this CPU's
+  default with them over the plain default's). Where bf16 is emulated (no AMX, no
+  AVX512-BF16) every bf16 figure is recorded as skipped, with the reason, never timed.
 """
 
 from __future__ import annotations
@@ -54,8 +56,8 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import torch
 
-from stereo_lightning.benchrecord import emit, record
-from stereo_lightning.hardware import default_precision
+from stereo_lightning.benchrecord import emit, record, skipped
+from stereo_lightning.hardware import default_precision, emulation_reason
 from stereo_lightning.inference.export import export_onnx
 from stereo_lightning.inference.fast_cnn import inference_cnn
 from stereo_lightning.inference.runtime import OnnxCNNRunner, TorchCNNRunner
@@ -64,6 +66,8 @@ from stereo_lightning.models import CNNLSTM, build_cnn
 from stereo_lightning.models.pose import PoseCNN
 
 THESIS_CNNS = ("small", "medium", "large", "yolo", "yolo_strided")
+# None where bf16 is native; else why every bf16 figure is recorded as skipped, not timed.
+BF16_EMULATED = emulation_reason("bf16")
 
 
 @dataclass
@@ -126,7 +130,8 @@ def bench_cnns(names: list[str], iterations: int, thread_counts: list[int]) -> l
         # each runner holds its own inference copy
         runners = {"": TorchCNNRunner(cnn, precision="fp32")}
         if name == "yolo":
-            runners["_bf16"] = TorchCNNRunner(cnn, precision="bf16")
+            if BF16_EMULATED is None:
+                runners["_bf16"] = TorchCNNRunner(cnn, precision="bf16")
             runners["_untuned"] = TorchCNNRunner(
                 cnn, channels_last=False, fold_upsampling=False, precision="fp32"
             )
@@ -143,6 +148,8 @@ def bench_cnns(names: list[str], iterations: int, thread_counts: list[int]) -> l
                 records += summary(f"cnn_{name}_batch1{variant}_t{threads}", elapsed)
         if name == "yolo":
             folder.cleanup()
+            if BF16_EMULATED is not None:
+                records.append(skipped(f"cnn_{name}_batch1_bf16_median_ms", "ms", BF16_EMULATED))
     return records
 
 
@@ -156,15 +163,19 @@ def bench_machine(thread_counts: list[int]) -> list[dict]:
     records = []
     a, b = torch.randn(2048, 2048), torch.randn(2048, 2048)
     weight, vector = torch.randn(8192, 2048), torch.randn(2048)
-    a16, b16 = a.bfloat16(), b.bfloat16()
+    a16, b16 = (a.bfloat16(), b.bfloat16()) if BF16_EMULATED is None else (None, None)
     for threads in thread_counts:
         torch.set_num_threads(threads)
         gemm = timings(lambda: a @ b, 10)
         flops = 2 * 2048**3 / (statistics.median(gemm.wall) / 1e3)
         records.append(record(f"machine_sgemm_t{threads}_gflops", flops / 1e9, "GFLOP/s"))
-        gemm16 = timings(lambda: a16 @ b16, 10)
-        flops16 = 2 * 2048**3 / (statistics.median(gemm16.wall) / 1e3)
-        records.append(record(f"machine_bf16_gemm_t{threads}_gflops", flops16 / 1e9, "GFLOP/s"))
+        bf16_name = f"machine_bf16_gemm_t{threads}_gflops"
+        if BF16_EMULATED is None:
+            gemm16 = timings(lambda: a16 @ b16, 10)
+            flops16 = 2 * 2048**3 / (statistics.median(gemm16.wall) / 1e3)
+            records.append(record(bf16_name, flops16 / 1e9, "GFLOP/s"))
+        else:
+            records.append(skipped(bf16_name, "GFLOP/s", BF16_EMULATED))
         matvec = timings(lambda: torch.mv(weight, vector), 30)
         bandwidth = weight.numel() * 4 / (statistics.median(matvec.wall) / 1e3)
         records.append(record(f"machine_matvec_t{threads}_gbytes_per_s", bandwidth / 1e9, "GB/s"))
@@ -229,25 +240,33 @@ def bench_stream(iterations: int, thread_counts: list[int]) -> list[dict]:
             ),
             "int8": StreamingCNNLSTM(model, precision="int8", cnn_runner=torch_cnn),
             "int8_onnxruntime_cnn": StreamingCNNLSTM(model, precision="int8", cnn_runner=onnx_cnn),
-            "bf16": StreamingCNNLSTM(
-                model, precision="bf16", products="torch", cnn_runner=torch_cnn
-            ),
-            # bf16 everywhere: the recurrent products and the CNN's weights
-            "bf16_bf16_cnn": StreamingCNNLSTM(model, precision="bf16", cnn_precision="bf16"),
-            "int8_bf16_cnn": StreamingCNNLSTM(model, precision="int8", cnn_precision="bf16"),
-            # The default with the pose outputs (attitude and σ): what the new outputs cost.
-            "int8_bf16_cnn_pose": StreamingCNNLSTM(
-                pose_model, precision="int8", cnn_precision="bf16"
-            ),
+            # The fp32 default with the pose outputs (attitude and σ): what they cost.
+            "fp32_pose": StreamingCNNLSTM(pose_model, precision="fp32"),
         }
+        if BF16_EMULATED is None:
+            setups |= {
+                "bf16": StreamingCNNLSTM(
+                    model, precision="bf16", products="torch", cnn_runner=torch_cnn
+                ),
+                # bf16 everywhere: the recurrent products and the CNN's weights
+                "bf16_bf16_cnn": StreamingCNNLSTM(model, precision="bf16", cnn_precision="bf16"),
+                "int8_bf16_cnn": StreamingCNNLSTM(model, precision="int8", cnn_precision="bf16"),
+                # The bf16 default with the pose outputs.
+                "int8_bf16_cnn_pose": StreamingCNNLSTM(
+                    pose_model, precision="int8", cnn_precision="bf16"
+                ),
+            }
+        else:
+            for label in ("bf16", "bf16_bf16_cnn", "int8_bf16_cnn", "int8_bf16_cnn_pose"):
+                name = f"cnn_lstm_yolo_stream_{label}_frame_total_t{threads}_median_ms"
+                records.append(skipped(name, "ms", BF16_EMULATED))
         for label, stream in setups.items():
             for part, elapsed in stream_timings(stream, image, iterations).items():
                 records += summary(f"cnn_lstm_yolo_stream_{label}_{part}_t{threads}", elapsed)
         # Frames back to back, the products of each overlapping the next CNN pass.
-        overlapped_setups = {
-            "fp32": {"precision": "fp32", "cnn_runner": torch_cnn},
-            "int8_bf16_cnn": {"precision": "int8", "cnn_precision": "bf16"},
-        }
+        overlapped_setups = {"fp32": {"precision": "fp32", "cnn_runner": torch_cnn}}
+        if BF16_EMULATED is None:
+            overlapped_setups["int8_bf16_cnn"] = {"precision": "int8", "cnn_precision": "bf16"}
         for label, options in overlapped_setups.items():
             with StreamingCNNLSTM(model, overlap=True, **options) as overlapped:
                 elapsed = timings(lambda s=overlapped: s.push(image), iterations, warmup=4)
@@ -266,7 +285,7 @@ def headline_records(records: list[dict], names: list[str], skip_stream: bool) -
     """The issue's two latency figures at this CPU's default precision (bf16 where native),
     the best thread count: YOLO at batch 1 and the streaming CNN-LSTM per new frame."""
     precision = default_precision()
-    by_name = {r["name"]: r["value"] for r in records}
+    by_name = {r["name"]: r["value"] for r in records if r["value"] is not None}
 
     def best(pattern: str) -> float | None:
         values = [v for n, v in by_name.items() if re.fullmatch(pattern, n)]
@@ -284,13 +303,12 @@ def headline_records(records: list[dict], names: list[str], skip_stream: bool) -
         headline.append(
             record("latency_cnn_lstm_stream_frame_ms", stream, "ms", precision=stream_precision)
         )
-        pose = best(r"cnn_lstm_yolo_stream_int8_bf16_cnn_pose_frame_total_t\d+_median_ms")
-        plain = best(r"cnn_lstm_yolo_stream_int8_bf16_cnn_frame_total_t\d+_median_ms")
-        if pose is not None and plain:
+        pose = best(rf"cnn_lstm_yolo_stream_{stream_variant}_pose_frame_total_t\d+_median_ms")
+        if pose is not None and stream:
             headline.append(record("latency_cnn_lstm_stream_pose_frame_ms", pose, "ms",
-                                   precision="int8 products, bf16 CNN"))  # fmt: skip
-            headline.append(record("latency_cnn_lstm_stream_pose_cost_ratio", pose / plain, "1",
-                                   precision="int8 products, bf16 CNN"))  # fmt: skip
+                                   precision=stream_precision))  # fmt: skip
+            headline.append(record("latency_cnn_lstm_stream_pose_cost_ratio", pose / stream, "1",
+                                   precision=stream_precision))  # fmt: skip
     return headline
 
 

@@ -30,8 +30,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from stereo_lightning.benchrecord import emit, record  # noqa: E402
-from stereo_lightning.hardware import cpu_model  # noqa: E402
+from stereo_lightning.benchrecord import emit, record, skipped  # noqa: E402
+from stereo_lightning.hardware import cpu_model, emulation_reason  # noqa: E402
 from stereo_lightning.reproduce import (  # noqa: E402
     SCALES,
     TIMINGS,
@@ -152,6 +152,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {args.data} holds no dataset (run `make reproduce` first)", file=sys.stderr)
         return 2
     command = "python scripts/bench_precision_accuracy.py " + " ".join(argv or sys.argv[1:])
+    emulated = emulation_reason("bf16")
+    if emulated:  # hours of emulated bf16 training would answer nothing about native bf16
+        names = ["precision_check_bf16_minus_fp32_val_rmse_m"]
+        emit([skipped(name, "m", emulated, command) for name in names], args.out)
+        print(f"skipped: {emulated}")
+        return 0
     s = settings(args.runs, args.report, args.patience)
     started = time.perf_counter()
     results: dict[str, list[dict]] = {label: [] for label in PRECISIONS}

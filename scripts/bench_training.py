@@ -25,9 +25,9 @@ REPO = Path(__file__).resolve().parents[1]
 import torch  # noqa: E402
 from lightning.pytorch import Callback, Trainer  # noqa: E402
 
-from stereo_lightning.benchrecord import emit, record  # noqa: E402
+from stereo_lightning.benchrecord import emit, record, skipped  # noqa: E402
 from stereo_lightning.data.datamodules import StereoPairDataModule  # noqa: E402
-from stereo_lightning.hardware import native_bf16  # noqa: E402
+from stereo_lightning.hardware import emulation_reason  # noqa: E402
 from stereo_lightning.tasks import PositionRegressionTask  # noqa: E402
 from stereo_lightning.testing import write_fake_dataset  # noqa: E402
 
@@ -152,23 +152,24 @@ def main(argv: list[str] | None = None) -> None:
         # fp32 against bf16 autocast (the default where the CPU has AMX / AVX512-BF16), same
         # data, all cores, channels-last: the ratio is what the default buys on this CPU.
         by_precision = {}
+        emulated = emulation_reason("bf16")
         for label, precision in (("fp32", "32-true"), ("bf16", "bf16-mixed")):
+            name = f"train_yolo_samples_per_s_{label}"
+            if label == "bf16" and emulated:
+                records.append(skipped(name, "samples/s", emulated, command))
+                continue
             rate, _ = train_samples_per_s(
                 datamodule, True, cores, args.steps, args.warmup, precision
             )
             by_precision[label] = rate
+            records.append(record(name, rate, "samples/s", command, precision))
+        if emulated:
+            records.append(skipped("train_yolo_bf16_over_fp32", "x", emulated, command))
+        else:
+            ratio = by_precision["bf16"] / by_precision["fp32"]
             records.append(
-                record(f"train_yolo_samples_per_s_{label}", rate, "samples/s", command, precision)
+                record("train_yolo_bf16_over_fp32", ratio, "x", command, "bf16-mixed vs 32-true")
             )
-        records.append(
-            record(
-                "train_yolo_bf16_over_fp32",
-                by_precision["bf16"] / by_precision["fp32"],
-                "x",
-                command,
-                "bf16-mixed vs 32-true" if native_bf16() else "bf16-mixed (emulated) vs 32-true",
-            )
-        )
 
     best_train = max(train_rates.values())
     best_loader = max(loader_rates.values())

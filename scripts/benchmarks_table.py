@@ -21,7 +21,10 @@ def table(records: list[dict]) -> str:
     ]
     for r in sorted(records, key=lambda r: r["name"]):
         value = r["value"]
-        shown = f"{value:.4g}" if isinstance(value, float) else str(value)
+        if value is None:
+            shown = f"skipped: {r.get('skipped', 'not measured')}"
+        else:
+            shown = f"{value:.4g}" if isinstance(value, float) else str(value)
         lines.append(
             f"| {r['name']} | {shown} | {r['unit']} | {r.get('precision', '')} | "
             f"{r['date'][:16]} | "

@@ -1,9 +1,9 @@
-"""``python -m stereo_lightning fit|validate|test|predict --config configs/train/….yaml``."""
+"""``python -m stereo_lightning <job> …``: the same front door as the ``stereo-lightning``
+console command, every job included (fit, validate, test, predict, render, classical, …)."""
 
 import sys
 
-from stereo_lightning.cli import main
+from stereo_lightning.console import main
 
 if __name__ == "__main__":
-    sys.argv[0] = "python -m stereo_lightning"  # not "__main__.py" in the help
-    main()
+    sys.exit(main())

@@ -44,6 +44,15 @@ def record(
     return entry
 
 
+def skipped(name: str, unit: str, reason: str, command: str | None = None) -> dict:
+    """A figure deliberately not measured on this machine (e.g. a precision the CPU emulates):
+    recorded with no value and the reason, so that a reader sees the gap and why."""
+    entry = record(name, 0.0, unit, command)
+    entry["value"] = None
+    entry["skipped"] = reason
+    return entry
+
+
 def merge_into(path: Path, records: list[dict]) -> None:
     """Merge records into the JSON list at path (atomically), replacing same-named ones."""
     path = Path(path)

@@ -10,7 +10,6 @@ and exit status 2.
 
 from __future__ import annotations
 
-import errno
 import re
 import sys
 from pathlib import Path
@@ -20,8 +19,10 @@ from lightning.pytorch.cli import LightningArgumentParser, LightningCLI, SaveCon
 
 from stereo_lightning.data.cache import DataError
 from stereo_lightning.data.datamodules import BaseDataModule
+from stereo_lightning.errors import unwritable, write_error_line
 from stereo_lightning.hardware import default_trainer_precision
 from stereo_lightning.models.errors import ModelError
+from stereo_lightning.models.registry import load_checkpoint_file
 from stereo_lightning.tasks.base import BaseTask
 from stereo_lightning.tasks.callbacks import (
     AtomicModelCheckpoint,
@@ -35,7 +36,10 @@ TRAINER_DEFAULTS = {
     "log_every_n_steps": 10,
     "logger": {
         "class_path": "lightning.pytorch.loggers.TensorBoardLogger",
-        "init_args": {"save_dir": RUNS_DIR, "name": "default"},
+        # No −1 placeholder for hp_metric at the start of every fit, test or predict: the fit
+        # writes the best val_rmse at its end (BaseTask.on_train_end), and a later `test` in
+        # the run's folder must not cover it in TensorBoard's HPARAMS view.
+        "init_args": {"save_dir": RUNS_DIR, "name": "default", "default_hp_metric": False},
     },
 }
 
@@ -68,6 +72,14 @@ class GuardedSaveConfig(SaveConfigCallback):
     IGNORED_TRAINER = ("max_epochs",)
 
     def setup(self, trainer, pl_module, stage: str) -> None:
+        if stage != "fit" and not self.already_saved and self.save_to_log_dir:
+            # validate/test/predict of a trained run read its folder, never rewrite its
+            # config: skip where one is there already or where no logger gives a folder
+            # (predicting with --trainer.logger false must not drop config.yaml in the cwd).
+            log_dir = trainer.log_dir  # collective: every rank asks
+            existing = Path(log_dir or ".") / self.config_filename
+            if trainer.logger is None or existing.is_file():
+                self.already_saved = True
         if not self.already_saved and self.save_to_log_dir:
             log_dir = trainer.log_dir  # collective: every rank asks
             existing = Path(log_dir or ".") / self.config_filename
@@ -149,6 +161,18 @@ class StereoCLI(LightningCLI):
     def before_predict(self) -> None:
         self._check_checkpoint()
 
+    def _prepare_subcommand_kwargs(self, subcommand: str) -> dict:
+        """Lightning loads ``--ckpt_path`` with the unpickler ``weights_only`` picks: always the
+        restricted one, whatever the command line says (a checkpoint is data)."""
+        kwargs = super()._prepare_subcommand_kwargs(subcommand)
+        if kwargs.get("weights_only") is False:
+            raise CLIInputError(
+                "--weights_only false is refused: checkpoints are loaded as data, never as code"
+            )
+        if "weights_only" in self._subcommand_method_arguments[subcommand]:
+            kwargs["weights_only"] = True
+        return kwargs
+
     def add_arguments_to_parser(self, parser: LightningArgumentParser) -> None:
         parser.add_lightning_class_args(EpochEarlyStopping, "early_stopping")
         parser.add_lightning_class_args(AtomicModelCheckpoint, "checkpoint")
@@ -186,6 +210,10 @@ def check_checkpoint_file(path: Path) -> None:
         ) from None
     if not any(name.endswith("data.pkl") for name in names):
         raise CLIInputError(f"--ckpt_path {path}: a zip archive, but not a PyTorch checkpoint")
+    try:  # the restricted unpickler, tensors left on disk: refuses a pickle that names code
+        load_checkpoint_file(path, mmap=True)
+    except ModelError as error:
+        raise CLIInputError(f"--ckpt_path: {error}") from None
 
 
 def default_precision_for(trainer: dict) -> str:
@@ -250,20 +278,7 @@ def main(args: list[str] | None = None) -> StereoCLI:
             write_error = unwritable(error)
             if write_error is None:
                 raise
-            where = write_error.filename or "the output folder"
-            print(f"error: cannot write {where}: {write_error.strerror}", file=sys.stderr)
+            print(f"error: {write_error_line(write_error)}", file=sys.stderr)
             raise SystemExit(2) from None
         print(f"error: {one_line(cause)}", file=sys.stderr)
         raise SystemExit(2) from None
-
-
-WRITE_ERRNOS = (errno.EACCES, errno.EROFS, errno.ENOSPC, errno.EPERM, errno.EDQUOT)
-
-
-def unwritable(error: BaseException | None) -> OSError | None:
-    """The full, read-only or forbidden output behind `error`, if any."""
-    while error is not None:
-        if isinstance(error, OSError) and error.errno in WRITE_ERRNOS:
-            return error
-        error = error.__cause__ or error.__context__
-    return None

@@ -144,12 +144,16 @@ def latencies(s: Settings) -> dict[str, float]:
     records = json.loads(path.read_text())
 
     def best(pattern: str) -> float | None:
-        values = [r["value"] for r in records if re.fullmatch(pattern, r["name"])]
+        values = [
+            r["value"]
+            for r in records
+            if re.fullmatch(pattern, r["name"]) and r["value"] is not None
+        ]
         return min(values) if values else None
 
     return {
         # wall-clock medians of the exact (fp32) paths; the *_cpu_* records are CPU time
-        "yolo": best(r"cnn_yolo_batch1_(?!untuned).*_t\d+_median_ms"),
+        "yolo": best(r"cnn_yolo_batch1_t\d+_median_ms"),  # the tuned fp32 path, no variant
         "cnn_lstm": best(
             r"cnn_lstm_yolo_stream_fp32(_onnxruntime_cnn)?_frame_total_t\d+_median_ms"
         ),

@@ -8,19 +8,49 @@ commands share. Pure Python: Blender's interpreter imports it too.
 
 from __future__ import annotations
 
+import errno
+import os
 import sys
 from collections.abc import Callable
 from functools import wraps
+from pathlib import Path
 
 EXIT_INPUT_ERROR = 2
+# An output that cannot be written (read-only, forbidden, full) is the user's to fix, as bad
+# input is: one line, exit 2, never a traceback.
+WRITE_ERRNOS = (errno.EACCES, errno.EROFS, errno.ENOSPC, errno.EPERM, errno.EDQUOT)
 
 
 class InputError(ValueError):
     """Bad input: the message is the one line printed; nothing already written is touched."""
 
 
+def unwritable(error: BaseException | None) -> OSError | None:
+    """The full, read-only or forbidden output behind ``error`` (or its causes), if any."""
+    while error is not None:
+        if isinstance(error, OSError) and error.errno in WRITE_ERRNOS:
+            return error
+        error = error.__cause__ or error.__context__
+    return None
+
+
+def write_error_line(error: OSError) -> str:
+    where = error.filename or "the output folder"
+    return f"cannot write {where}: {error.strerror or os.strerror(error.errno)}"
+
+
+def check_writable_folder(folder: Path, what: str = "--out") -> None:
+    """Refuse, before any work, an output folder that exists but cannot be written to: a job
+    that runs for minutes must not fail only when it saves."""
+    folder = Path(folder)
+    existing = next((p for p in (folder, *folder.parents) if p.exists()), None)
+    if existing is not None and not os.access(existing, os.W_OK | os.X_OK):
+        raise InputError(f"{what} {folder}: {existing} is not writable")
+
+
 def exit_on_input_error(main: Callable[..., int]) -> Callable[..., int]:
-    """A command's ``main`` that prints ``error: <message>`` and returns 2 on InputError."""
+    """A command's ``main`` that prints ``error: <message>`` and returns 2 on InputError or
+    on an output it cannot write."""
 
     @wraps(main)
     def guarded(*args, **kwargs) -> int:
@@ -28,6 +58,11 @@ def exit_on_input_error(main: Callable[..., int]) -> Callable[..., int]:
             return main(*args, **kwargs)
         except InputError as error:
             print(f"error: {error}", file=sys.stderr)
+            return EXIT_INPUT_ERROR
+        except OSError as error:
+            if unwritable(error) is None:
+                raise
+            print(f"error: {write_error_line(unwritable(error))}", file=sys.stderr)
             return EXIT_INPUT_ERROR
 
     return guarded

@@ -40,6 +40,16 @@ def native_bf16(flags: frozenset[str] | None = None) -> bool:
     return any(flag in flags for flag in BF16_FLAGS)
 
 
+def emulation_reason(precision: str, flags: frozenset[str] | None = None) -> str | None:
+    """Why ``precision`` must not be timed, tested at size or defaulted to on this CPU, or None
+    where it runs natively. bf16 without AMX or AVX512-BF16 is emulated: measured on the AMD
+    EPYC type, a bf16 matrix product ran about 30× slower than fp32 (a 2048³ one takes minutes).
+    """
+    if precision.lower().startswith("bf16") and not native_bf16(flags):
+        return f"bf16 is emulated on this CPU ({cpu_model()}: neither {' nor '.join(BF16_FLAGS)})"
+    return None
+
+
 def default_precision(flags: frozenset[str] | None = None) -> str:
     """ "bf16" where the CPU computes it natively, else "fp32"; $STEREO_PRECISION wins."""
     chosen = os.environ.get(PRECISION_ENV, "").strip().lower()

@@ -39,6 +39,7 @@ from stereo_lightning.errors import InputError, exit_on_input_error
 from stereo_lightning.reproduce import cm
 from stereo_lightning.steps import PY, REPO, StepFailed, predict_command, run_config, run_step
 from stereo_lightning.studio.manifest import OPTIONAL_DEFAULTS
+from stereo_lightning.studio.plain_yaml import read_plain_yaml
 from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS as RIG_ERROR_COLUMNS
 
 PROGRAM = "robustness"
@@ -76,7 +77,7 @@ def load_sweeps(path: Path) -> list[Sweep]:
     from stereo_lightning.studio.degrade import PARAMETERS, DegradeError, _check_step
 
     try:
-        raw = yaml.safe_load(Path(path).read_text())
+        raw = read_plain_yaml(path)
     except (OSError, yaml.YAMLError) as error:
         raise RobustnessError(f"{path}: unreadable sweeps config ({error})") from None
     if not isinstance(raw, dict) or set(raw) != {"sweeps"} or not isinstance(raw["sweeps"], dict):

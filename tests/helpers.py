@@ -22,3 +22,28 @@ def run_python(code_or_args, timeout=300, **kwargs):
         cwd=REPO,
         **kwargs,
     )
+
+
+class _Payload:
+    """Unpickled in full, this creates ``marker``: the proof that a loader ran a file's code."""
+
+    def __init__(self, marker: Path):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (os.system, (f"touch '{self.marker}'",))
+
+
+def pickle_payload(marker: Path) -> bytes:
+    import pickle
+
+    return pickle.dumps({"kind": "stereo_lightning.svr/2", "pipeline": _Payload(marker)})
+
+
+def payload_checkpoint(path: Path, marker: Path, state_dict: dict | None = None) -> Path:
+    """A torch checkpoint (a real zip archive with data.pkl) whose pickle runs a command:
+    ``state_dict`` (e.g. a real network's) makes it pass every check short of unpickling."""
+    import torch
+
+    torch.save({"state_dict": state_dict or {}, "hyper_parameters": _Payload(marker)}, path)
+    return path

@@ -46,3 +46,10 @@ def test_the_console_script_is_installed():
         pytest.skip("not installed in this environment (make setup installs it)")
     result = subprocess.run([str(script)], capture_output=True, text=True)
     assert result.returncode == 0 and "usage: stereo-lightning" in result.stdout
+
+
+def test_python_dash_m_is_the_same_front_door_for_every_job():
+    listed = run_python(["-m", "stereo_lightning"], timeout=60)
+    assert listed.returncode == 0 and "classical" in listed.stdout and "render" in listed.stdout
+    classical = run_python(["-m", "stereo_lightning", "classical", "--help"], timeout=60)
+    assert classical.returncode == 0 and "stereo-lightning classical" in classical.stdout

@@ -40,3 +40,10 @@ def test_flags_and_model_are_read_from_a_cpuinfo_file(tmp_path):
     )
     assert hardware.cpu_model(cpuinfo) == "Test CPU 9000"
     assert "avx512_bf16" in hardware.cpu_flags.__wrapped__(cpuinfo)
+
+
+def test_bf16_is_named_emulated_only_without_the_flags():
+    reason = hardware.emulation_reason("bf16-mixed", frozenset({"avx2"}))
+    assert reason and "emulated" in reason and "amx_bf16" in reason
+    assert hardware.emulation_reason("bf16", frozenset({"amx_bf16"})) is None
+    assert hardware.emulation_reason("fp32", frozenset({"avx2"})) is None

@@ -72,44 +72,55 @@ def tiny_run(tmp_path_factory):
     return {**run, "data": data}
 
 
-def test_a_sweep_scores_every_model_at_every_level_and_a_rerun_redoes_nothing(tiny_run, capsys):
+@pytest.fixture(scope="module")
+def first_sweep(tiny_run):
+    """One robustness run of two sweeps (its report checked below, its reruns after)."""
     base = tiny_run["base"]
     sweeps = base / "sweeps.yaml"
     sweeps.write_text(yaml.safe_dump({"sweeps": {
-        "jpeg": {"parameter": "quality", "values": [50, 5], "none": 100},
+        "jpeg": {"parameter": "quality", "values": [5], "none": 100},
         "haze": {"parameter": "beta_per_m", "values": [0.01], "none": 0},
     }}))  # fmt: skip
     args = ["--data", str(tiny_run["data"]), "--ckpts", str(tiny_run["ckpt"]),
             "--labels", "tiny", "--sweeps", str(sweeps), "--out", str(base / "report"),
             "--work", str(base / "work"), "--workers", "1"]  # fmt: skip
     assert robustness_main(args) == 0
+    return {"base": base, "sweeps": sweeps, "args": args}
+
+
+def test_a_sweep_scores_every_model_at_every_level(first_sweep):
+    base = first_sweep["base"]
     report = json.loads((base / "report" / "report.json").read_text())
     assert report["models"] == ["tiny", "SGBM + ICP"]
     assert "depth pass" in report["skipped"]["haze"]
     jpeg = report["sweeps"]["jpeg"]
     for label in report["models"]:
-        assert len(jpeg["rmse_m"][label]) == 3
+        assert len(jpeg["rmse_m"][label]) == 2  # clean and quality 5
         assert all(row["count"] == 4 for row in jpeg["metrics"][label])  # the 4 test pairs
     # quality 5 wrecks the fine edges SGBM matches on; the clean images are untouched.
-    assert jpeg["rmse_m"]["SGBM + ICP"][2] != jpeg["rmse_m"]["SGBM + ICP"][0]
+    assert jpeg["rmse_m"]["SGBM + ICP"][1] != jpeg["rmse_m"]["SGBM + ICP"][0]
     assert (base / "report" / "jpeg.png").stat().st_size > 10_000
     assert (base / "report" / "contact_sheet.png").stat().st_size > 5_000
     text = (base / "report" / "report.md").read_text()
     assert "## Where the RMSE doubles" in text and "| jpeg | quality |" in text
-    card = json.loads(next((base / "work").glob("jpeg-2-*/dataset.json")).read_text())
+    card = json.loads(next((base / "work").glob("jpeg-1-*/dataset.json")).read_text())
     assert card["splits"] == {"test": {"sequences": 4, "frames": 4}}
 
+
+def test_a_rerun_redoes_nothing_and_a_changed_level_is_a_new_copy(first_sweep, capsys):
+    base, args = first_sweep["base"], first_sweep["args"]
     capsys.readouterr()
     assert robustness_main(args) == 0
     assert "…" not in capsys.readouterr().out  # every step's output existed: nothing ran
 
-    # A changed level is a new copy, never the stale one under the same kind and index.
-    sweeps.write_text(yaml.safe_dump({"sweeps": {
-        "jpeg": {"parameter": "quality", "values": [50, 20], "none": 100}}}))  # fmt: skip
+    # A changed level is a new copy, never the stale one under the same kind and index;
+    # an unchanged level is not made again.
+    first_sweep["sweeps"].write_text(yaml.safe_dump({"sweeps": {
+        "jpeg": {"parameter": "quality", "values": [20], "none": 100}}}))  # fmt: skip
     assert robustness_main(args) == 0
     ran = capsys.readouterr().out
-    assert "degrade jpeg level 2 …" in ran and "degrade jpeg level 1 …" not in ran
-    assert len(list((base / "work").glob("jpeg-2-*"))) == 2
+    assert "degrade jpeg level 1 …" in ran and "predict tiny on clean" not in ran
+    assert len(list((base / "work").glob("jpeg-1-*"))) == 2
 
 
 def test_a_checkpoint_outside_a_run_folder_is_one_line(tiny_run, tmp_path, capsys):
@@ -156,13 +167,15 @@ def miscalibrated_copy(clean, out, yaw_deg: float = 0.4):
     return out
 
 
-def test_the_calibration_section_scores_every_model_and_sgbm_told_the_true_rig(tiny_run):
+def test_the_calibration_section_scores_every_model_and_sgbm_told_the_true_rig(
+    tiny_run, first_sweep
+):
     base = tiny_run["base"]
     calibration = miscalibrated_copy(tiny_run["data"], base / "calibrated")
-    sweeps = base / "no-sweeps.yaml"
-    sweeps.write_text(yaml.safe_dump({"sweeps": {
-        "jpeg": {"parameter": "quality", "values": [50], "none": 100}}}))  # fmt: skip
-    out = base / "calibration-report"
+    sweeps = base / "no-sweeps.yaml"  # first_sweep's level, in its report folder: only the
+    sweeps.write_text(yaml.safe_dump({"sweeps": {  # re-rendered set's predictions are new
+        "jpeg": {"parameter": "quality", "values": [5], "none": 100}}}))  # fmt: skip
+    out = base / "report"
     args = ["--data", str(tiny_run["data"]), "--ckpts", str(tiny_run["ckpt"]),
             "--labels", "tiny", "--sweeps", str(sweeps), "--out", str(out),
             "--work", str(base / "work"), "--workers", "1",

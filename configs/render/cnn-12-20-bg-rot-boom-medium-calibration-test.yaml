@@ -11,7 +11,7 @@ seed: 2022
 kind: single
 count: 5000
 camera:
-  hfov_deg: 90.0
+  hfov_deg: 70.0
   resolution: [320, 180]
   baseline_m: 2.0
   right_error:

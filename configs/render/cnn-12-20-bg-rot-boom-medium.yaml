@@ -6,7 +6,7 @@ name: cnn-12-20-bg-rot-boom-medium
 seed: 2022
 kind: single
 count: 5000
-camera: {hfov_deg: 90.0, resolution: [320, 180], baseline_m: 2.0}
+camera: {hfov_deg: 70.0, resolution: [320, 180], baseline_m: 2.0}
 sampling:
   x_range_m: [12.0, 20.0]
   rotation_noise_deg: 5.0

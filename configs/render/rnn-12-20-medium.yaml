@@ -6,7 +6,7 @@ name: rnn-12-20-medium
 seed: 2022
 kind: sequence
 count: 1500
-camera: {hfov_deg: 90.0, resolution: [320, 180], baseline_m: 2.0}
+camera: {hfov_deg: 70.0, resolution: [320, 180], baseline_m: 2.0}
 sampling:
   x_range_m: [12.0, 20.0]
   rotation_noise_deg: 0.0

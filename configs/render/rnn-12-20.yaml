@@ -4,7 +4,7 @@ name: rnn-12-20
 seed: 2022
 kind: sequence
 count: 15625
-camera: {hfov_deg: 90.0, resolution: [640, 360], baseline_m: 2.0}
+camera: {hfov_deg: 70.0, resolution: [640, 360], baseline_m: 2.0}
 sampling:
   x_range_m: [12.0, 20.0]
   rotation_noise_deg: 0.0

@@ -46,6 +46,7 @@ from stereo_lightning.classical.pipeline import (
 from stereo_lightning.classical.stereo import SGBMParams, num_disparities_for
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset, DatasetError
+from stereo_lightning.errors import check_writable_folder, unwritable, write_error_line
 from stereo_lightning.evaluation.predictions import predictions_table
 from stereo_lightning.rotations import ANGLES, matrix_to_euler
 from stereo_lightning.studio.aircraft import LENGTH_M, SPAN_M
@@ -104,6 +105,11 @@ def main(argv: list[str] | None = None) -> int:
         path, failed, count = run(args)
     except (DatasetError, ManifestError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
+        return EXIT_INPUT_ERROR
+    except OSError as error:
+        if unwritable(error) is None:
+            raise
+        print(f"error: {write_error_line(unwritable(error))}", file=sys.stderr)
         return EXIT_INPUT_ERROR
     print(f"wrote {path} ({count} pairs, {failed} failed)")
     return 0
@@ -167,6 +173,7 @@ def _check_output(args) -> None:
         raise ValueError(f"--out {args.out}: give a .parquet file")
     if args.out.exists() and not args.overwrite:
         raise ValueError(f"--out {args.out} exists; pass --overwrite or another --out")
+    check_writable_folder(args.out.parent)  # before the whole split runs, not after
     if args.limit is not None and args.limit < 1:
         raise ValueError("--limit must be at least 1")
 

@@ -90,6 +90,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.out.exists() and not args.overwrite:
         raise DatasetError(f"--out {args.out} exists; pass --overwrite or another --out")
+    if any(args.out.resolve() == p.resolve() for p in args.predictions):
+        raise DatasetError(f"--out {args.out} is one of the --predictions; choose another --out")
     members = [read_predictions(p, p.stem) for p in args.predictions]
     result = combine(members)
     splits = pq.read_table(args.predictions[0], columns=["sample_id", "split"]).to_pydict()

@@ -28,6 +28,7 @@ import torch
 from torch import nn
 
 from stereo_lightning.console import program
+from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.inference.fast_cnn import inference_cnn
 from stereo_lightning.models.cnn_lstm import CNNLSTM
 from stereo_lightning.models.errors import ModelError
@@ -87,7 +88,6 @@ def export_onnx(
 ) -> Path:
     """Write ``model`` as ONNX to ``path`` (via a temporary name, so a failed export leaves no
     partial file and an existing one untouched unless ``overwrite``)."""
-    import onnx
 
     path = Path(path)
     if path.exists() and not overwrite:
@@ -98,6 +98,17 @@ def export_onnx(
         model = PoseOutputs(model)
     model = model.eval()
     outputs = model.names if isinstance(model, PoseOutputs) else [OUTPUT_NAME]
+    try:
+        _write_onnx(model, partial, opset, outputs)
+        partial.replace(path)
+    finally:
+        partial.unlink(missing_ok=True)  # a full disk or a failed check leaves nothing behind
+    return path
+
+
+def _write_onnx(model: nn.Module, partial: Path, opset: int, outputs: list[str]) -> None:
+    import onnx
+
     with torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the legacy exporter's deprecation notice
         torch.onnx.export(
@@ -115,8 +126,6 @@ def export_onnx(
     entry = graph.metadata_props.add()
     entry.key, entry.value = "architecture", model.architecture
     onnx.save(graph, str(partial))
-    partial.replace(path)
-    return path
 
 
 def onnx_architecture(path: str | os.PathLike) -> str | None:
@@ -171,6 +180,7 @@ def with_inference_cnn(model: nn.Module) -> nn.Module:
     return inference_cnn(model)
 
 
+@exit_on_input_error
 def main(argv: list[str] | None = None) -> int:
     from stereo_lightning.models.registry import load_model
 

@@ -17,3 +17,7 @@ class ArchitectureMismatch(ModelError):
 
 class InputSizeMismatch(ModelError):
     """A tensor of the wrong shape reached a network's forward."""
+
+
+class UnsafeCheckpoint(ModelError):
+    """A checkpoint whose pickle asks for more than weights: refused, never unpickled in full."""

@@ -33,7 +33,12 @@ from stereo_lightning.models.cnn import (
     tiny_spec,
 )
 from stereo_lightning.models.cnn_lstm import CNNLSTM, THESIS_HIDDEN, THESIS_SEQUENCE_LENGTH
-from stereo_lightning.models.errors import ArchitectureMismatch, ModelError, UnknownArchitecture
+from stereo_lightning.models.errors import (
+    ArchitectureMismatch,
+    ModelError,
+    UnknownArchitecture,
+    UnsafeCheckpoint,
+)
 from stereo_lightning.models.scaling import fill_missing_scaling
 from stereo_lightning.models.tagging import TAG_KEY, decode_tag, encode_tag
 
@@ -120,11 +125,7 @@ def read_state_dict(source: StateSource) -> dict[str, object]:
         path = Path(source)
         if not path.is_file():
             raise ModelError(f"checkpoint {path} does not exist")
-        try:
-            source = _torch_load(path)
-        except (RuntimeError, EOFError, OSError, pickle.UnpicklingError, ValueError) as error:
-            first_line = (str(error).strip().splitlines() or [type(error).__name__])[0]
-            raise ModelError(f"checkpoint {path} is not readable: {first_line}") from None
+        source = load_checkpoint_file(path)
     if isinstance(source, Mapping) and isinstance(source.get("state_dict"), Mapping):
         source = source["state_dict"]
     if not isinstance(source, Mapping):
@@ -133,13 +134,21 @@ def read_state_dict(source: StateSource) -> dict[str, object]:
     return {key.replace("_orig_mod.", ""): value for key, value in source.items()}
 
 
-def _torch_load(path: Path) -> object:
+def load_checkpoint_file(path: Path, *, mmap: bool = False) -> object:
+    """A checkpoint's contents, read as data: torch's restricted unpickler only (tensors,
+    containers, numbers, strings), never the full one, so a file whose pickle names a Python
+    callable (``os.system``, a class to build) is refused instead of run. The project's own
+    checkpoints need nothing more. ``mmap`` leaves the tensors on disk (a cheap check)."""
     try:
-        return torch.load(path, map_location="cpu", weights_only=True)
+        return torch.load(path, map_location="cpu", weights_only=True, mmap=mmap)
     except pickle.UnpicklingError:
-        # A Lightning checkpoint whose hyper-parameters hold non-tensor objects: the
-        # project's own file, so the full unpickler is acceptable here.
-        return torch.load(path, map_location="cpu", weights_only=False)
+        raise UnsafeCheckpoint(
+            f"checkpoint {path} holds Python objects beyond weights and plain values; "
+            "refused: a checkpoint is loaded as data, never as code"
+        ) from None
+    except (RuntimeError, EOFError, OSError, ValueError, KeyError) as error:
+        first_line = (str(error).strip().splitlines() or [type(error).__name__])[0]
+        raise ModelError(f"checkpoint {path} is not readable: {first_line}") from None
 
 
 def _outermost_tag(state: Mapping[str, object]) -> tuple[str, str] | None:

@@ -12,7 +12,14 @@ would certainly have produced a wrong or failed render.
 from __future__ import annotations
 
 import json
+import struct
+import zlib
 from pathlib import Path
+
+# A ground image larger than this is refused before Blender allocates it: 8192² RGBA float is
+# already 1 GiB, and a header may claim 60000² with a few bytes behind it.
+MAX_IMAGE_PIXELS = 8192 * 8192
+_PNG_CHANNELS = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}  # colour type → samples per pixel
 
 IMAGE_MAGIC = {
     ".png": (b"\x89PNG\r\n\x1a\n",),
@@ -49,8 +56,62 @@ def check_image_file(path: Path) -> None:
         raise ValueError(f"{path} is not a WEBP image (its first bytes say otherwise)")
     if suffix == ".png" and not data.endswith(b"IEND\xaeB`\x82"):
         raise ValueError(f"{path}: PNG cut short (no IEND chunk)")
+    if suffix == ".png":
+        _check_png(path, data)
     if suffix in (".jpg", ".jpeg") and b"\xff\xd9" not in data[-64:]:
         raise ValueError(f"{path}: JPEG cut short (no end-of-image marker)")
+
+
+def _check_png(path: Path, data: bytes) -> None:
+    """Every chunk's CRC, a bounded size, and the image data inflated in full to exactly the
+    bytes its header promises: Blender reads a damaged PNG as magenta and goes on."""
+    position, header, compressed = 8, None, []
+    while position < len(data):
+        if position + 12 > len(data):
+            raise ValueError(f"{path}: PNG cut short inside a chunk")
+        (length,) = struct.unpack(">I", data[position : position + 4])
+        kind = data[position + 4 : position + 8]
+        body = data[position + 8 : position + 8 + length]
+        stored = data[position + 8 + length : position + 12 + length]
+        if len(body) != length or len(stored) != 4:
+            raise ValueError(f"{path}: PNG cut short inside its {kind!r} chunk")
+        if zlib.crc32(kind + body) != struct.unpack(">I", stored)[0]:
+            raise ValueError(f"{path}: PNG damaged (bad checksum in its {kind.decode()} chunk)")
+        if kind == b"IHDR":
+            header = struct.unpack(">IIBBBBB", body)
+        elif kind == b"IDAT":
+            compressed.append(body)
+        position += 12 + length
+    if header is None or not compressed:
+        raise ValueError(f"{path}: PNG without a header or image data")
+    width, height, depth, colour, _, _, interlace = header
+    if width * height > MAX_IMAGE_PIXELS:
+        raise ValueError(f"{path}: {width}×{height} PNG is larger than {MAX_IMAGE_PIXELS:,} px")
+    if colour not in _PNG_CHANNELS:
+        raise ValueError(f"{path}: PNG of unknown colour type {colour}")
+    row_bytes = (width * _PNG_CHANNELS[colour] * depth + 7) // 8
+    expected = height * (1 + row_bytes)  # a filter byte per row
+    if interlace:  # Adam7: seven sub-images, each row with its filter byte
+        expected = sum(
+            rows * (1 + (cols * _PNG_CHANNELS[colour] * depth + 7) // 8)
+            for rows, cols in _adam7_passes(width, height)
+            if rows and cols
+        )
+    inflater = zlib.decompressobj()
+    try:
+        inflated = inflater.decompress(b"".join(compressed), expected + 1)
+    except zlib.error:
+        raise ValueError(f"{path}: PNG damaged (its image data does not inflate)") from None
+    if len(inflated) != expected or not inflater.eof:
+        raise ValueError(f"{path}: PNG damaged (image data of the wrong size)")
+
+
+def _adam7_passes(width: int, height: int) -> list[tuple[int, int]]:
+    starts = ((0, 0, 8, 8), (0, 4, 8, 8), (4, 0, 8, 4), (0, 2, 4, 4), (2, 0, 4, 2), (0, 1, 2, 2))
+    passes = [
+        ((height - y0 + dy - 1) // dy, (width - x0 + dx - 1) // dx) for y0, x0, dy, dx in starts
+    ]
+    return [*passes, (height // 2, width)]
 
 
 def check_model_file(path: Path) -> None:

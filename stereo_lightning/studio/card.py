@@ -45,7 +45,7 @@ def build_card(config: StudioConfig, blender_version: str | None, command: list[
         "kind": config.kind,
         "seed": config.seed,
         "config": config.to_dict(),
-        "camera": rig.card(),
+        "camera": camera_section(config, rig),
         "engine": config.render.engine,
         "blender_version": blender_version,
         "project_version": stereo_lightning.__version__,
@@ -117,6 +117,24 @@ def limitations(config: StudioConfig) -> list[str]:
     if sampling.rotation_noise_deg == 0:
         notes.append("the receiver at its nominal attitude in every frame")
     return notes
+
+
+def camera_section(config: StudioConfig, rig: StereoRig) -> dict:
+    """The nominal rig. Where the right camera is miscalibrated, its ``right_error`` says so
+    and what the error is, instead of the nominal rig's zeros that a reader would take for
+    the truth (the per-pair values: the manifest; the rule: ``calibration_error``)."""
+    section = rig.card()
+    error = config.camera.right_error
+    if error.enabled:
+        section["right_error"] = {
+            "nominal": section["right_error"],
+            "true_differs": True,
+            "fixed": {k: v for k, v in to_plain(error).items() if k != "per_sequence"},
+            "per_sequence_half_width": to_plain(error.per_sequence),
+            "see": "calibration_error (the rule) and the manifest's right_*_error_deg and "
+            "baseline_scale columns (each pair's true values)",
+        }
+    return section
 
 
 def calibration_error_section(config: StudioConfig, rig: StereoRig) -> dict:

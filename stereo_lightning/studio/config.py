@@ -22,6 +22,7 @@ from typing import Any
 import yaml
 
 from stereo_lightning.errors import InputError
+from stereo_lightning.studio.plain_yaml import read_plain_yaml
 from stereo_lightning.studio.receivers import FAMILY_NAMES
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -246,11 +247,15 @@ def load_config(path: Path | str, overrides: dict[str, Any] | None = None) -> St
     if not path.is_file():
         raise ConfigError(f"config file not found: {path}")
     try:
-        raw = yaml.safe_load(path.read_text()) or {}
+        raw = read_plain_yaml(path)
     except yaml.YAMLError as error:
         raise ConfigError(f"{path}: not valid YAML ({str(error).splitlines()[0]})") from None
+    if raw is None or raw == {}:
+        raise ConfigError(f"{path}: an empty config; a render config names at least its dataset")
     if not isinstance(raw, dict):
         raise ConfigError(f"{path}: the top level must be a mapping, not {type(raw).__name__}")
+    if "name" not in raw:
+        raise ConfigError(f"{path}: name: missing; every render config names its dataset")
     return config_from_dict(raw, overrides)
 
 
@@ -390,12 +395,18 @@ def _unit_colour(key: str, colour: tuple[float, ...]):
         _fail(key, list(colour), "each channel must lie in [0, 1]")
 
 
+MAX_COUNT = 10_000_000  # 200× the thesis's largest set
+MAX_RESOLUTION_PX = 8192  # 8K; the thesis rendered 640×360
+
+
 def _validate(config: StudioConfig) -> None:
     if not _NAME_PATTERN.match(config.name):
         _fail("name", config.name, "must be letters, digits, '.', '_' or '-'")
     if config.seed is not None and not 0 <= config.seed < 2**63:
         _fail("seed", config.seed, "must lie in [0, 2**63)")
     _positive("count", config.count)
+    if config.count > MAX_COUNT:  # the plan holds every sample before the first renders
+        _fail("count", config.count, f"must be at most {MAX_COUNT:,}")
     if config.kind not in KINDS:
         _fail("kind", config.kind, f"must be one of {', '.join(KINDS)}")
 
@@ -404,6 +415,12 @@ def _validate(config: StudioConfig) -> None:
         _fail("camera.hfov_deg", camera.hfov_deg, "must lie in (0, 180)")
     if min(camera.resolution) <= 0:
         _fail("camera.resolution", list(camera.resolution), "width and height must be > 0")
+    if max(camera.resolution) > MAX_RESOLUTION_PX:  # beyond it the render buffers fail
+        _fail(
+            "camera.resolution",
+            list(camera.resolution),
+            f"must be at most {MAX_RESOLUTION_PX} px a side",
+        )
     _positive("camera.baseline_m", camera.baseline_m)
     _validate_right_error(camera.right_error)
 

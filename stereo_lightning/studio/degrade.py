@@ -47,7 +47,7 @@ import yaml
 
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
-from stereo_lightning.errors import InputError
+from stereo_lightning.errors import InputError, check_writable_folder, exit_on_input_error
 from stereo_lightning.studio import degradations as ops
 from stereo_lightning.studio.card import write_card
 from stereo_lightning.studio.frame_records import append_frame
@@ -57,6 +57,7 @@ from stereo_lightning.studio.manifest import (
     shard_name,
     write_shard,
 )
+from stereo_lightning.studio.plain_yaml import read_plain_yaml
 from stereo_lightning.studio.seeding import generator
 
 # kind → {parameter: (low, high) of what is allowed}; lists are fixed-length colour triples.
@@ -104,7 +105,7 @@ def code_version() -> str:
 
 def load_degradation_config(path: Path) -> dict:
     try:
-        raw = yaml.safe_load(Path(path).read_text())
+        raw = read_plain_yaml(path)
     except (OSError, yaml.YAMLError) as error:
         raise DegradeError(f"{path}: unreadable degradation config ({error})") from None
     if not isinstance(raw, dict):
@@ -365,8 +366,25 @@ def copied_split_counts(rows: list[dict]) -> dict[str, dict[str, int]]:
 
 
 def run(args) -> Path:
+    """Degrade into a hidden folder beside ``--out`` and rename it when whole: a failure
+    (a damaged source image, a full disk) leaves nothing that would block the retry."""
     job = prepare(args)
-    clean, card, config, table, out = (job[k] for k in ("clean", "card", "config", "table", "out"))
+    final = job["out"]
+    check_writable_folder(final.parent)
+    staging = final.with_name(f".{final.name}.tmp-{os.getpid()}")
+    shutil.rmtree(staging, ignore_errors=True)
+    try:
+        _degrade_into(staging, job, args)
+        if final.exists():
+            final.rmdir()  # prepare() let only an empty folder through
+        os.replace(staging, final)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return final
+
+
+def _degrade_into(out: Path, job: dict, args) -> None:
+    clean, card, config, table = (job[k] for k in ("clean", "card", "config", "table"))
     seed = int(config["seed"] if config["seed"] is not None else card["seed"])
     name = config["name"] or f"{card['name']}-degraded"
     rig = card["camera"]
@@ -412,7 +430,6 @@ def run(args) -> Path:
             ),
         },
     )
-    return out
 
 
 def parser() -> argparse.ArgumentParser:
@@ -433,13 +450,10 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+@exit_on_input_error
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
-    try:
-        out = run(args)
-    except DegradeError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
+    out = run(args)
     print(f"degraded dataset in {out}", file=sys.stderr)
     return 0
 

@@ -138,7 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("--jobs", type=int, default=2, help="worker processes")
 
     predict = jobs.add_parser("predict", help="predictions of a saved fit as Parquet")
-    predict.add_argument("--model", type=Path, required=True, help="run folder or model.joblib")
+    predict.add_argument("--model", type=Path, required=True, help="run folder (or its model.json)")
     predict.add_argument("--data", type=Path, required=True)
     predict.add_argument("--split", default=TEST)
     predict.add_argument("--out", type=Path, required=True, help="new .parquet file")

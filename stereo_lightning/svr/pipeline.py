@@ -99,8 +99,11 @@ class PositionRegressor(RegressorMixin, BaseEstimator):
 
     def fit(self, X, y):
         if self.family == LINEAR_FAMILY:
-            self.model_ = _WideLinearRegression() if X.shape[0] < X.shape[1] else LinearRegression()
-            self.model_.fit(X, y)
+            if X.shape[0] < X.shape[1]:
+                self.model_ = LinearMap(*min_norm_least_squares(X, y))
+            else:
+                fitted = LinearRegression().fit(X, y)
+                self.model_ = LinearMap(np.atleast_2d(fitted.coef_).T, fitted.intercept_)
             return self
         if self.family != SVR_FAMILY:
             raise ValueError(f"family must be one of {FAMILIES}, not {self.family!r}")
@@ -152,12 +155,15 @@ def _kernel(kind: str, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.exp(-np.maximum(squared, 0.0))
 
 
-class _WideLinearRegression:
-    """LinearRegression's minimum-norm solution, computed through the Gram matrix."""
+class LinearMap:
+    """A fitted least-squares model as its arrays: features (N, F) @ coef (F, T) + intercept;
+    the minimum-norm solution (through the Gram matrix) where features outnumber samples."""
 
-    def fit(self, X, y):
-        self.coef_, self.intercept_ = min_norm_least_squares(X, y)
-        return self
+    def __init__(self, coef: np.ndarray, intercept: np.ndarray):
+        self.coef_, self.intercept_ = np.asarray(coef), np.asarray(intercept)
+
+    def as_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.coef_, self.intercept_
 
     def predict(self, X):
         return np.asarray(X, dtype=np.float64) @ self.coef_ + self.intercept_

@@ -12,12 +12,12 @@ import shutil
 import time
 from pathlib import Path
 
-import joblib
 import numpy as np
 
 from stereo_lightning import __version__, errors
 from stereo_lightning.evaluation.metrics import position_metrics
 from stereo_lightning.studio.manifest import HOLDOUT, TEST, TRAIN
+from stereo_lightning.svr import model_file
 from stereo_lightning.svr.bank import build_bank
 from stereo_lightning.svr.data import load_split, native_size, split_counts
 from stereo_lightning.svr.pipeline import build_pipeline
@@ -28,11 +28,8 @@ from stereo_lightning.svr.report import (
 )
 from stereo_lightning.svr.search import Grid, SearchSettings, describe, select_model
 
-MODEL_FILE = "model.joblib"
 REPORT_FILE = "report.json"
 TEST_PREDICTIONS_FILE = "test_predictions.parquet"
-# /2: the regressor standardises its targets and keeps support vectors, not libsvm models.
-BUNDLE_KIND = "stereo_lightning.svr/2"
 
 
 class InputError(errors.InputError):
@@ -114,15 +111,8 @@ def fit(
             },
             "versions": _versions(),
         }
-        bundle = {
-            "kind": BUNDLE_KIND,
-            "pipeline": model,
-            "params": selection.winner,
-            "view": view,
-            "size": tuple(size),
-            "dataset": str(data),
-        }
-        _dump_atomic(bundle, staging / MODEL_FILE)
+        meta = {"params": selection.winner, "view": view, "size": list(size)}
+        model_file.save(model, {**meta, "dataset": str(data)}, staging)
         write_predictions(
             staging / TEST_PREDICTIONS_FILE, test.sample_ids, TEST, test.labels, test_predicted
         )
@@ -150,22 +140,13 @@ def fit(
 
 
 def load_bundle(path: Path) -> dict:
-    """A saved fit: `path` is the model file or the run folder holding it."""
-    path = Path(path)
-    if path.is_dir():
-        path = path / MODEL_FILE
-    if not path.is_file():
-        raise InputError(f"{path}: no saved SVR model")
+    """A saved fit (its pipeline, parameters, view and size): ``path`` is the run folder or
+    one of its model files; read as data (JSON + npz), never unpickled."""
     try:
-        bundle = joblib.load(path)
-    except Exception as error:  # a truncated or foreign pickle raises anything
-        raise InputError(f"{path}: not a readable model file ({type(error).__name__})") from None
-    kind = bundle.get("kind") if isinstance(bundle, dict) else None
-    if isinstance(kind, str) and kind.startswith("stereo_lightning.svr/") and kind != BUNDLE_KIND:
-        raise InputError(f"{path}: saved as {kind}, this version reads {BUNDLE_KIND}; fit again")
-    if kind != BUNDLE_KIND:
-        raise InputError(f"{path}: not a model saved by stereo_lightning.svr")
-    return bundle
+        pipeline, meta = model_file.load(path)
+    except model_file.ModelFileError as error:
+        raise InputError(str(error)) from None
+    return {**meta, "pipeline": pipeline}
 
 
 def predict(model: Path, data: Path, split: str, out: Path, log=print) -> Path:
@@ -181,12 +162,6 @@ def predict(model: Path, data: Path, split: str, out: Path, log=print) -> Path:
     metrics = position_metrics(predicted, arrays.labels)
     log(f"{len(arrays)} {split} predictions in {out}: RMSE {metrics['rmse_m']:.4f} m")
     return out
-
-
-def _dump_atomic(obj, path: Path) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    joblib.dump(obj, tmp)
-    os.replace(tmp, path)
 
 
 def _versions() -> dict:

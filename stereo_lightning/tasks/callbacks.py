@@ -39,7 +39,28 @@ class EpochEarlyStopping(EarlyStopping):
 class AtomicModelCheckpoint(ModelCheckpoint):
     """ModelCheckpoint whose files appear whole or not at all: each is written under a
     temporary name beside its final one and renamed, so a kill during a write leaves the
-    previous ``last.ckpt`` (and best checkpoint) intact for ``--ckpt_path last``."""
+    previous ``last.ckpt`` (and best checkpoint) intact for ``--ckpt_path last``.
+
+    ``last.ckpt`` is written at the end of every epoch, improving or not: Lightning 2.6 writes
+    it only when a top-k checkpoint was saved at the same step, so a fit killed after epochs
+    that did not improve would resume from the last improvement and lose them. The callback
+    runs after the other callbacks (Lightning orders checkpoints last), so the early-stopping
+    count and the RNG states in the file are those of the epoch just ended."""
+
+    def on_validation_end(self, trainer: Trainer, pl_module: LightningModule) -> None:
+        super().on_validation_end(trainer, pl_module)
+        if not self._should_save_on_train_epoch_end(trainer):
+            self._save_last_if_missed(trainer)
+
+    def on_train_epoch_end(self, trainer: Trainer, pl_module: LightningModule) -> None:
+        super().on_train_epoch_end(trainer, pl_module)
+        if self._should_save_on_train_epoch_end(trainer):
+            self._save_last_if_missed(trainer)
+
+    def _save_last_if_missed(self, trainer: Trainer) -> None:
+        # skipped: sanity check, fast_dev_run, or a checkpoint already written at this step
+        if self.save_last and not self._should_skip_saving_checkpoint(trainer):
+            self._save_last_checkpoint(trainer, self._monitor_candidates(trainer))
 
     def _save_checkpoint(self, trainer: Trainer, filepath: str) -> None:
         final = Path(filepath)

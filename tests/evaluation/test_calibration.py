@@ -110,3 +110,8 @@ def test_an_ensemble_averages_positions_and_rotations_and_its_sigma_is_the_sprea
     assert ensemble_main(["--predictions", str(paths[0]), str(tmp_path / "other.parquet"),
                           "--out", str(again)]) == 2  # fmt: skip
     assert not again.exists()
+    # An output that is one of its own inputs is refused, even with --overwrite.
+    before = paths[0].read_bytes()
+    args = ["--predictions", *map(str, paths), "--out", str(paths[0]), "--overwrite"]
+    assert ensemble_main(args) == 2
+    assert paths[0].read_bytes() == before

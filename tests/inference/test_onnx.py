@@ -1,5 +1,7 @@
 """ONNX export of the networks, checked in onnxruntime against PyTorch."""
 
+from pathlib import Path
+
 import numpy as np
 import onnx
 import onnxruntime
@@ -98,3 +100,26 @@ def test_cli_inference_form_of_a_cnn_lstm_on_yolo_matches_the_checkpoint(tmp_pat
     with torch.no_grad():
         np.testing.assert_allclose(onnx_out, model(x).numpy(), rtol=1e-5, atol=1e-4)
     assert any(node.op_type == "DepthToSpace" for node in onnx.load(out).graph.node)
+
+
+def test_an_export_onto_a_full_disk_is_one_line_and_leaves_no_partial_file(
+    tmp_path, monkeypatch, capsys
+):
+    import errno
+
+    from stereo_lightning.inference.export import main as export_main
+    from stereo_lightning.models import build_cnn
+
+    checkpoint = tmp_path / "tiny.pt"
+    torch.save(build_cnn("tiny", input_size=(3, 36, 64)).state_dict(), checkpoint)
+
+    def full_disk(model, args, path, **kwargs):
+        Path(path).write_bytes(b"half an ONNX graph")
+        raise OSError(errno.ENOSPC, "No space left on device", path)
+
+    monkeypatch.setattr(torch.onnx, "export", full_disk)
+    out = tmp_path / "m.onnx"
+    assert export_main([str(checkpoint), str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: cannot write") and "No space left" in err and "\n" not in err
+    assert list(tmp_path.iterdir()) == [checkpoint]

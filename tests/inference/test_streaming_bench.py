@@ -48,6 +48,19 @@ def test_a_cheap_cnn_is_timed_and_merged_into_the_output(tmp_path, capsys):
     assert {r["name"] for r in printed} == set(stored)
 
 
+def test_an_emulated_bf16_is_recorded_as_skipped_and_never_timed(monkeypatch):
+    monkeypatch.setattr(bench_latency, "BF16_EMULATED", "bf16 is emulated on this CPU")
+
+    def no_bf16(*args, **kwargs):
+        raise AssertionError("a bf16 product was timed on a CPU that emulates it")
+
+    monkeypatch.setattr(bench_latency.torch.Tensor, "bfloat16", no_bf16)
+    records = {r["name"]: r for r in bench_latency.bench_machine([1])}
+    gemm = records["machine_bf16_gemm_t1_gflops"]
+    assert gemm["value"] is None and gemm["skipped"] == "bf16 is emulated on this CPU"
+    assert records["machine_sgemm_t1_gflops"]["value"] > 0
+
+
 def test_bad_arguments_exit_2(capsys):
     assert bench_latency.main(["--cnns", "resnet"]) == 2
     assert bench_latency.main(["--threads", "two"]) == 2

@@ -55,3 +55,37 @@ def test_bad_receiver_models_are_named(tmp_path, name, content, match):
     path.write_bytes(content)
     with pytest.raises(ValueError, match=match):
         check_model_file(path)
+
+
+def _chunk(kind: bytes, body: bytes) -> bytes:
+    import struct
+    import zlib
+
+    return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+
+
+def _png(width: int, height: int, pixels: bytes, damage_idat: bool = False) -> bytes:
+    import struct
+    import zlib
+
+    header = _chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0))
+    idat = _chunk(b"IDAT", zlib.compress(pixels))
+    if damage_idat:
+        idat = idat[:-5] + bytes([idat[-5] ^ 0xFF]) + idat[-4:]  # the CRC no longer matches
+    return b"\x89PNG\r\n\x1a\n" + header + idat + _chunk(b"IEND", b"")
+
+
+def test_a_png_is_decoded_in_full_before_blender_sees_it(tmp_path):
+    path = tmp_path / "ground.png"
+    rows = b"".join(b"\x00" + bytes(3 * 4) for _ in range(3))  # 4×3 RGB, filter 0
+    path.write_bytes(_png(4, 3, rows))
+    check_image_file(path)  # whole: passes
+    cases = {
+        "bad checksum in its IDAT chunk": _png(4, 3, rows, damage_idat=True),
+        "larger than": _png(60000, 60000, rows),  # a header promising 3.6 G pixels
+        "wrong size": _png(4, 4, rows),  # fewer rows than the header says
+    }
+    for match, content in cases.items():
+        path.write_bytes(content)
+        with pytest.raises(ValueError, match=match):
+            check_image_file(path)

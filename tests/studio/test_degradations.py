@@ -192,3 +192,32 @@ def test_bad_degradation_input_is_one_line_and_writes_nothing(clean, tmp_path, c
     err = capsys.readouterr().err.strip()
     assert code == 2 and match in err and "\n" not in err
     assert not out.exists()
+
+
+def test_a_failed_degrade_leaves_nothing_that_blocks_its_retry(clean, tmp_path, capsys):
+    import errno
+    import shutil
+
+    broken = tmp_path / "broken-source"
+    shutil.copytree(clean, broken)
+    first = sorted(broken.rglob("*_left.png"))[0]
+    good = first.read_bytes()
+    first.write_bytes(good[: len(good) // 2])  # a source image cut short
+    code, out = degrade(broken, tmp_path, CONFIG, "retry")
+    assert code == 2 and "error:" in capsys.readouterr().err
+    assert not out.exists() and not list(tmp_path.glob(".retry.tmp-*"))
+    first.write_bytes(good)
+    code, out = degrade(broken, tmp_path, CONFIG, "retry")
+    assert code == 0 and (out / "dataset.json").exists()
+    capsys.readouterr()
+
+    # A full disk midway: one line, and again nothing left behind.
+    def full_disk(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "x.png"))
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr("stereo_lightning.studio.degrade.write_card", full_disk)
+        code, full = degrade(clean, tmp_path, CONFIG, "full")
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and err.startswith("error: cannot write") and "\n" not in err
+    assert not full.exists() and not list(tmp_path.glob(".full.tmp-*"))

@@ -39,6 +39,9 @@ def test_the_plan_writes_each_frames_error_and_the_card_rebuilds_it(tmp_path):
     card = build_card(config, None, ["test"])
     write_card(tmp_path, card)
     assert "calibration" in card["degradations"] and card["calibration_error"]["enabled"]
+    # The nominal rig's section does not pass the nominal zeros off as the right camera's.
+    shown = card["camera"]["right_error"]
+    assert shown["true_differs"] and shown["per_sequence_half_width"] == SPREAD
     for row in plan[:10]:
         written = RightCameraError.from_values(row[c] for c in MANIFEST_COLUMNS)
         assert not written.is_nominal

@@ -124,6 +124,37 @@ def test_bad_files_are_config_errors(tmp_path):
     (tmp_path / "broken.yaml").write_text("name: [\n")
     with pytest.raises(ConfigError, match="not valid YAML"):
         load_config(tmp_path / "broken.yaml")
+    for empty in ("", "# nothing\n", "{}\n"):
+        (tmp_path / "empty.yaml").write_text(empty)
+        with pytest.raises(ConfigError, match=r"empty\.yaml: an empty config"):
+            load_config(tmp_path / "empty.yaml")
+    (tmp_path / "nameless.yaml").write_text("count: 3\n")
+    with pytest.raises(ConfigError, match=r"nameless\.yaml: name: missing"):
+        load_config(tmp_path / "nameless.yaml")
+
+
+def _alias_bomb(levels: int = 9, width: int = 9, where: str = "name") -> str:
+    lines = ["a0: &a0 x"]
+    for level in range(1, levels):
+        lines.append(f"a{level}: &a{level} [{', '.join([f'*a{level - 1}'] * width)}]")
+    return "\n".join([*lines, f"{where}: *a{levels - 1}"]) + "\n"
+
+
+@pytest.mark.parametrize("where", ["name", "no_such_key"])
+def test_an_alias_bomb_is_refused_before_it_expands(tmp_path, where):
+    path = tmp_path / "bomb.yaml"
+    path.write_text(_alias_bomb(where=where))  # 9^9 nodes if expanded
+    with pytest.raises(ConfigError, match=r"line 2: YAML alias \*a0 refused"):
+        load_config(path)
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [("count", 10**12, "at most 10,000,000"), ("camera.resolution", [100000, 100000], "8192 px")],
+)
+def test_sizes_beyond_the_machine_are_refused(key, value, message):
+    with pytest.raises(ConfigError, match=f"^{key}: .*{message}"):
+        config_from_dict(BASE, {key: value})
 
 
 def test_missing_assets_are_named():

@@ -8,7 +8,6 @@ import sys
 from pathlib import Path
 
 import cv2
-import joblib
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -36,9 +35,11 @@ from stereo_lightning.svr.pipeline import (
     build_pipeline,
     build_search_pipeline,
 )
+from stereo_lightning.svr.runs import load_bundle
 from stereo_lightning.svr.search import halving_min_resources, rmse_scorer
 from stereo_lightning.tasks.callbacks import PredictionWriter
 from stereo_lightning.testing import manifest_row, write_manifest
+from tests.helpers import pickle_payload
 
 REPO = Path(__file__).resolve().parents[2]
 SPHERE_RADIUS_M = 1.0
@@ -383,8 +384,9 @@ def test_fit_reports_saves_and_the_model_reloads_to_predict_the_same(sphere_set,
     assert evaluated["overall"]["rmse_m"] == pytest.approx(test["rmse_m"], rel=1e-6)
     assert evaluated["overall"]["count"] == test["count"]
 
-    bundle = joblib.load(run / "model.joblib")
+    bundle = load_bundle(run)
     assert bundle["params"] == report["winner"]["params"]
+    assert sorted(p.name for p in run.glob("model.*")) == ["model.json", "model.npz"]
 
 
 def test_overfit_rule_removes_the_interpolating_winner_and_searches_again(sphere_set, tmp_path):
@@ -453,19 +455,20 @@ def test_bad_input_is_one_line_and_exit_2(sphere_set, tmp_path):
     assert taken.returncode == 2 and "already exists" in taken.stderr
     assert (existing / "keep.txt").read_text() == "mine"
 
-    bogus = tmp_path / "bogus.joblib"
-    joblib.dump({"kind": "some-cnn"}, bogus)
-    foreign = _run_cli(
-        "predict",
-        "--model",
-        str(bogus),
-        "--data",
-        str(sphere_set),
-        "--out",
-        str(tmp_path / "p.parquet"),
-    )
-    assert foreign.returncode == 2 and "not a model saved by stereo_lightning.svr" in foreign.stderr
-    assert not (tmp_path / "p.parquet").exists()
+    # A pickle that would run code when loaded: refused by its name, never opened.
+    marker = tmp_path / "payload-ran"
+    bogus = tmp_path / "model.joblib"
+    bogus.write_bytes(pickle_payload(marker))
+    for model in (bogus, tmp_path):
+        foreign = _run_cli(
+            "predict", "--model", str(model), "--data", str(sphere_set),
+            "--out", str(tmp_path / "p.parquet"),
+        )  # fmt: skip
+        assert foreign.returncode == 2 and len(foreign.stderr.strip().splitlines()) == 1
+        assert (
+            "no saved SVR model" in foreign.stderr or "pickles are never loaded" in foreign.stderr
+        )
+    assert not marker.exists() and not (tmp_path / "p.parquet").exists()
 
 
 def test_a_manifest_without_holdout_split_is_refused(tmp_path):

@@ -161,6 +161,33 @@ def trained_run(datasets, tmp_path_factory):
     return {"work": work, "config": config, "run_dir": run_dir, "cli": cli}
 
 
+def test_a_runs_own_config_tests_and_predicts_in_its_folder_without_rewriting_it(
+    trained_run, tmp_path
+):
+    """The README's form: ``test --config <run>/config.yaml`` with the run's fixed version
+    lands in the run's own folder, whose config.yaml the fit wrote and nothing rewrites; two
+    predictions without a logger leave no config.yaml where they ran."""
+    run_dir = trained_run["run_dir"]
+    saved = yaml.safe_load((run_dir / "config.yaml").read_text())
+    saved["trainer"]["logger"]["init_args"]["version"] = run_dir.name
+    config = tmp_path / "fixed.yaml"
+    config.write_text(yaml.safe_dump(saved))
+    before = (run_dir / "config.yaml").read_bytes()
+    best = next((run_dir / "checkpoints").glob("best_epoch*.ckpt"))
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(trained_run["work"])
+        tested = main(["test", "--config", str(config), "--ckpt_path", str(best)])
+        assert Path(tested.trainer.log_dir).resolve() == run_dir.resolve()
+        patch.chdir(tmp_path)
+        for name in ("a", "b"):
+            main(["predict", "--config", str(config), "--ckpt_path", str(best),
+                  "--trainer.logger", "false", "--trainer.default_root_dir", str(tmp_path),
+                  "--prediction_writer.output", str(tmp_path / f"{name}.parquet")])  # fmt: skip
+    assert (run_dir / "config.yaml").read_bytes() == before
+    assert not (tmp_path / "config.yaml").exists()
+    assert (tmp_path / "a.parquet").exists() and (tmp_path / "b.parquet").exists()
+
+
 def test_fit_writes_config_checkpoints_plots_and_tensorboard_metrics(trained_run):
     run_dir = trained_run["run_dir"]
     assert run_dir.parent.parent == trained_run["work"] / "runs"
