@@ -29,6 +29,9 @@ GAP_ARGS ?=
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | \
 	  awk 'BEGIN {FS = ":.*?## "}; {printf "  make %-14s %s\n", $$1, $$2}'
+	@echo "Extra arguments, passed through as they are: RENDER_ARGS (render), TRAIN_ARGS"
+	@echo "  (train-cnn, train-rnn), SVR_ARGS (train-svr), ROBUSTNESS_ARGS (robustness),"
+	@echo "  DEMO_ARGS (demo), GAP_ARGS (gap), PYTEST_ARGS (test)."
 
 setup: ## create .venv with the pinned set and the Debian libraries bpy needs (idempotent)
 	@bash scripts/setup.sh
@@ -58,7 +61,8 @@ train-cnn: setup ## train a CNN: ARCH=yolo|small|medium|large DATA=datasets/… 
 	  test -f "$$config" || { echo "train-cnn: no $$config; pass CONFIG=configs/train/<model>-<dataset>.yaml (any config of the same model trains on DATA)" >&2; exit 2; }; \
 	  test -f "$(DATA)/dataset.json" || { echo "train-cnn: $(DATA) holds no dataset; render it first (make render DATASET=…)" >&2; exit 2; }; \
 	  set -x; $(PY) -m stereo_lightning fit --config "$$config" \
-	  --data.init_args.root $(DATA) --data.init_args.dataset_name "$$($(PY) -c 'import json,sys; print(json.load(open(sys.argv[1]))["name"])' $(DATA)/dataset.json)" $(TRAIN_ARGS)
+	  --data.init_args.root $(DATA) --data.init_args.dataset_name "$$($(PY) -c 'import json,sys; print(json.load(open(sys.argv[1]))["name"])' $(DATA)/dataset.json)" \
+	  --trainer.logger.init_args.name $(ARCH)-$(notdir $(DATA)) $(TRAIN_ARGS)
 
 train-rnn: setup ## train a CNN-LSTM: VARIANT=transfer-train|transfer-static|full-train CNN_CKPT=… DATA=datasets/rnn-12-50 [CONFIG=…]
 	@config=$${CONFIG:-configs/train/$(VARIANT)-$(notdir $(DATA)).yaml}; \
@@ -66,6 +70,7 @@ train-rnn: setup ## train a CNN-LSTM: VARIANT=transfer-train|transfer-static|ful
 	  test -f "$(DATA)/dataset.json" || { echo "train-rnn: $(DATA) holds no dataset; render it first (make render DATASET=…)" >&2; exit 2; }; \
 	  set -x; $(PY) -m stereo_lightning fit --config "$$config" \
 	  --data.init_args.root $(DATA) --data.init_args.dataset_name "$$($(PY) -c 'import json,sys; print(json.load(open(sys.argv[1]))["name"])' $(DATA)/dataset.json)" \
+	  --trainer.logger.init_args.name $(VARIANT)-$(notdir $(DATA)) \
 	  $(if $(CNN_CKPT),--model.init_args.cnn_checkpoint $(CNN_CKPT)) $(TRAIN_ARGS)
 
 train-svr: setup ## the SVR baseline of thesis chapter II: DATA=datasets/sphere

@@ -61,7 +61,7 @@ from stereo_lightning.studio.manifest import (
     shard_name,
     write_shard,
 )
-from stereo_lightning.studio.model_cloud import receiver_cloud, save_cloud
+from stereo_lightning.studio.model_cloud import cloud_names, receiver_cloud, save_cloud
 from stereo_lightning.studio.plan import PATH_COLUMNS, build_plan, shard_sequences
 from stereo_lightning.studio.receivers import families_of
 from stereo_lightning.studio.render_lock import LockHeld, RenderLock
@@ -101,6 +101,7 @@ class Job:
     plan: pa.Table  # the shard's rows
     existing_card: dict | None
     command: list[str]
+    replaces_frameless: bool = False  # a failed first attempt's card, to go under the lock
 
 
 # ---------------------------------------------------------------------------------------------
@@ -147,6 +148,12 @@ def prepare(args, command: list[str], worker: tuple[int, int] | None = None) -> 
         # A config without a seed gets one drawn now and recorded; a resumed run reuses it.
         seed = existing["seed"] if existing else seeding.draw_dataset_seed()
         config = with_overrides(config, {"seed": seed})
+    replaces = bool(existing) and bool(cards.config_mismatch(existing, config))
+    replaces = replaces and not _holds_frames(out)
+    if replaces:
+        # A first attempt that failed before its first frame (a resolution the renderer could
+        # not allocate, say) left a card and nothing else: a corrected retry replaces it.
+        existing = None
     if existing:
         differs = cards.config_mismatch(existing, config)
         if differs:
@@ -175,6 +182,7 @@ def prepare(args, command: list[str], worker: tuple[int, int] | None = None) -> 
         plan,
         existing,
         command,
+        replaces_frameless=replaces,
     )
 
 
@@ -206,6 +214,20 @@ def _inspect_output(out: Path, config: StudioConfig, shard: tuple[int, int]) -> 
                 f"use --shard I/{int(match.group(2))}"
             )
     return card
+
+
+def _holds_frames(out: Path) -> bool:
+    """Whether any frame file or manifest shard of a render is in ``out``."""
+    images = out / "images"
+    frame = next((p for p in images.rglob("*") if p.is_file()), None) if images.is_dir() else None
+    return frame is not None or any((out / MANIFEST_DIR).glob("shard-*.parquet"))
+
+
+def _forget_frameless_dataset(out: Path) -> None:
+    for name in (CARD_NAME, "README.md"):
+        (out / name).unlink(missing_ok=True)
+    for cloud in out.glob("receiver_points*"):
+        cloud.unlink()
 
 
 def _lookup(plain: dict, dotted: str):
@@ -387,13 +409,11 @@ def run(job: Job, make_scene: Callable[[], object], progress=None) -> int:
 def _run_locked(job: Job, make_scene: Callable[[], object], progress=None) -> int:
     config, out = job.config, job.out
     rows = job.plan.to_pylist()
+    if job.replaces_frameless:
+        _forget_frameless_dataset(out)
     if job.existing_card is None:
         cards.write_card(out, cards.build_card(config, None, job.command))
-        families = families_of(config)
-        if families:  # the geometry ICP aligns to (the classical baseline), as rendered
-            save_cloud(receiver_cloud(family=families[0]), out)
-            for name in families if len(families) > 1 else ():
-                save_cloud(receiver_cloud(family=name), out, family=name)
+    write_missing_clouds(out, config)
     ledger = FrameLedger(out)  # one for the whole run: each complete frame is hashed once
     done = sum(ledger.complete(row) for row in rows)
     blender_version = (job.existing_card or {}).get("blender_version")
@@ -437,6 +457,21 @@ def _run_locked(job: Job, make_scene: Callable[[], object], progress=None) -> in
         card["blender_version"] = blender_version
         cards.write_card(out, card)
     return 0
+
+
+def write_missing_clouds(out: Path, config: StudioConfig) -> None:
+    """The geometry ICP aligns to (the classical baseline), as rendered: part of the dataset as
+    much as its frames, so a resumed render writes whichever file a kill or a full disk left
+    out (and removes the temporary it left)."""
+    families = families_of(config)
+    if not families:
+        return
+    wanted = [(None, families[0])] + [(name, name) for name in families if len(families) > 1]
+    for stale in out.glob(".receiver_points*.tmp-*"):
+        stale.unlink(missing_ok=True)
+    for label, family in wanted:
+        if not all((out / name).is_file() for name in cloud_names(label)):
+            save_cloud(receiver_cloud(family=family), out, family=label)
 
 
 def blender_version_of_this_interpreter() -> str | None:

@@ -23,6 +23,7 @@ from stereo_lightning.errors import unwritable, write_error_line
 from stereo_lightning.hardware import default_trainer_precision
 from stereo_lightning.models.errors import ModelError
 from stereo_lightning.models.registry import load_checkpoint_file
+from stereo_lightning.studio.render_lock import FolderLock, LockHeld
 from stereo_lightning.tasks.base import BaseTask
 from stereo_lightning.tasks.callbacks import (
     AtomicModelCheckpoint,
@@ -59,6 +60,9 @@ class OneLineErrorParser(LightningArgumentParser):
 
     def error(self, message: str, ex: Exception | None = None):
         raise CLIInputError(message) from ex
+
+
+FIT_LOCK = ".fit.lock"
 
 
 class GuardedSaveConfig(SaveConfigCallback):
@@ -125,6 +129,9 @@ class StereoCLI(LightningCLI):
         if trainer.is_global_zero and trainer.log_dir and not trainer.fast_dev_run:
             best = getattr(trainer.checkpoint_callback, "best_model_path", "") or "none"
             print(f"run folder: {trainer.log_dir}; best checkpoint: {best}", file=sys.stderr)
+        lock = getattr(self, "_run_lock", None)
+        if lock is not None:
+            lock.release()
 
     def before_instantiate_classes(self) -> None:
         # No precision given: bf16 where the CPU computes it natively (AMX / AVX512-BF16),
@@ -151,6 +158,20 @@ class StereoCLI(LightningCLI):
 
     def before_fit(self) -> None:
         self._check_checkpoint()
+        self._take_run_folder()
+
+    def _take_run_folder(self) -> None:
+        """One fit per run folder, as one render per dataset shard: a second fit into the
+        same fixed version while the first runs is refused, naming the first's process,
+        before it writes anything there. A killed fit's lock is stale and taken over."""
+        run_dir = self.trainer.log_dir  # collective: every rank asks
+        if not self.trainer.is_global_zero or not run_dir or self.trainer.fast_dev_run:
+            return
+        self._run_lock = FolderLock(Path(run_dir) / FIT_LOCK, "trained")
+        try:
+            self._run_lock.acquire()
+        except LockHeld as error:
+            raise RunFolderTaken(str(error)) from None
 
     def before_validate(self) -> None:
         self._check_checkpoint()

@@ -20,6 +20,7 @@ import pyarrow as pa
 
 from stereo_lightning.errors import InputError
 from stereo_lightning.studio.camera import StereoRig
+from stereo_lightning.studio.card import DIGEST_KEY, card_digest
 from stereo_lightning.studio.manifest import CARD_NAME, ManifestError, read_manifest
 from stereo_lightning.studio.rig_error import error_for_sequence
 
@@ -54,6 +55,12 @@ class Dataset:
             raise DatasetError(f"{path}: unreadable dataset card ({error})") from None
         if not isinstance(card, dict) or "name" not in card:
             raise DatasetError(f"{path}: not a dataset card of this project")
+        stored = card.get(DIGEST_KEY)  # cards written before digests existed have none
+        if stored is not None and stored != card_digest(card):
+            raise DatasetError(
+                f"{path}: edited after it was written (its digest no longer matches); the "
+                "images were rendered with the values it had: restore it or render again"
+            )
         return card
 
     @cached_property

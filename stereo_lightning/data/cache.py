@@ -19,6 +19,7 @@ import hashlib
 import json
 import os
 import shutil
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +31,7 @@ import pyarrow.compute as pc
 
 from stereo_lightning.data.randomise import TrainDegradations
 from stereo_lightning.dataset import Dataset, DatasetError
+from stereo_lightning.studio.frame_records import load_records
 from stereo_lightning.studio.manifest import (
     ATTITUDE_COLUMNS,
     LABEL_COLUMNS,
@@ -37,7 +39,7 @@ from stereo_lightning.studio.manifest import (
 )
 
 CACHE_DIR = "cache"
-VIEWS = ("diff", "left", "right")
+VIEWS = ("diff", "left", "right", "pair")  # pair: left and right stacked on channels
 COLUMNS = (
     "sample_id",
     "sequence_id",
@@ -324,7 +326,7 @@ def _build(
                     raise DataError(f"{root / rel}: image missing")
     expected = Dataset(root).resolution()
     count, frames = len(samples.labels), len(samples.left[0])
-    channels = 1 if grayscale else 3
+    channels = (1 if grayscale else 3) * (2 if view == "pair" else 1)
     width, height = size
     shape = (count, height, width, channels)
     if frames > 1:
@@ -379,11 +381,12 @@ def _decode_into(
     from stereo_lightning import preprocessing
 
     frames = len(samples.left[0])
+    recorded = RecordedChecksums(Path(root))
 
     def decode_one(index: int) -> None:
         sample, frame = divmod(index, frames)
-        left = _decode(root / samples.left[sample][frame], expected)
-        right = _decode(root / samples.right[sample][frame], expected)
+        left = _decode(root, samples.left[sample][frame], expected, recorded)
+        right = _decode(root, samples.right[sample][frame], expected, recorded)
         if transform is not None:
             left, right = transform(left, right, sample, frame)
         flat[index] = _prepare(preprocessing, left, right, size, view, grayscale)
@@ -397,8 +400,33 @@ def _decode_into(
             raise
 
 
-def _decode(path: Path, expected: tuple[int, int] | None) -> np.ndarray:
+class RecordedChecksums:
+    """The SHA-256 the render recorded for each file (``.frames.jsonl`` beside the images),
+    read once per folder. The cache is built once, so its bytes are checked then: two images
+    swapped or edited since rendering would train on wrong labels without a word."""
+
+    def __init__(self, root: Path):
+        self.root, self._folders, self._lock = root, {}, threading.Lock()
+
+    def check(self, relative: str, data: bytes) -> None:
+        folder = (self.root / relative).parent
+        with self._lock:
+            if folder not in self._folders:
+                self._folders[folder] = load_records(folder)
+        record = self._folders[folder].get(relative)
+        if record is not None and hashlib.sha256(data).hexdigest() != record[1]:
+            raise DataError(
+                f"{self.root / relative}: not the file the render wrote (its checksum differs "
+                "from the dataset's record: swapped, edited or damaged since)"
+            )
+
+
+def _decode(
+    root: Path, relative: str, expected: tuple[int, int] | None, recorded: RecordedChecksums
+) -> np.ndarray:
+    path = Path(root) / relative
     data = np.fromfile(path, dtype=np.uint8)
+    recorded.check(relative, data.tobytes())
     image = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
     if image is None:
         raise DataError(f"{path}: image truncated or unreadable")
@@ -413,6 +441,10 @@ def _decode(path: Path, expected: tuple[int, int] | None) -> np.ndarray:
 def _prepare(preprocessing, left, right, size, view, grayscale) -> np.ndarray:
     # The same steps as the live predictor's (difference first, then resize): one module.
     width, height = size
+    if view == "pair":
+        halves = [_prepare(preprocessing, left, right, size, side, grayscale)
+                  for side in ("left", "right")]  # fmt: skip
+        return np.concatenate(halves, axis=-1)
     if view == "diff":
         image = preprocessing.difference_image_uint8(left, right)
     else:

@@ -124,7 +124,8 @@ class BaseDataModule(LightningDataModule):
         root: dataset folder (holding manifest/ and dataset.json).
         dataset_name: when given, the manifest must record this name.
         size: (W, H) the images are resized to: the model's input size.
-        view: "diff" (|L − R|, the thesis's input), "left" or "right".
+        view: "diff" (|L − R|, the thesis's input), "left", "right" or "pair" (both images,
+            stacked on channels: the key-point model's input).
         grayscale: one channel instead of three.
         batch_size: samples per batch (per device under DDP).
         num_workers: DataLoader worker processes; 0 (load in the training process) is fastest
@@ -217,7 +218,7 @@ class BaseDataModule(LightningDataModule):
 
     @property
     def channels(self) -> int:
-        return 1 if self.grayscale else 3
+        return (1 if self.grayscale else 3) * (2 if self.view == "pair" else 1)
 
     def arrays(self, split: str) -> SplitArrays:
         """The cached arrays of one split (built on first use)."""

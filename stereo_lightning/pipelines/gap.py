@@ -13,13 +13,18 @@ runs/gap and reports/gap, so a rerun (or the next session) continues where a kil
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from stereo_lightning.console import program
+from stereo_lightning.evaluation.bootstrap import interval, ratio_interval
+from stereo_lightning.evaluation.predictions import read_predictions
 from stereo_lightning.reproduce import (
     RECIPES,
     SCALES,
@@ -52,9 +57,12 @@ VARIANTS = (
             "mirror"),
     Variant("fitted-rig-mirror", "70° rig (fitted), + mirroring", "cnn-12-20-bg-rot-boom-medium",
             "mirror"),
+    Variant("fitted-rig-640-mirror", "70° rig, rendered 640×360 and downscaled, + mirroring",
+            "cnn-12-20-bg-rot-boom-medium-640", "mirror"),
 )  # fmt: skip
-# What runs first when time is short: the new default, then the rig factor, then the recipe.
-DEFAULT_ORDER = ("fitted-rig-mirror", "old-rig-mirror", "old-rig-thesis")
+# What runs first when time is short: the new default, then the rig factor, the thesis's
+# image pipeline and the recipe. The report orders them as VARIANTS does.
+DEFAULT_ORDER = ("fitted-rig-mirror", "old-rig-mirror", "fitted-rig-640-mirror", "old-rig-thesis")
 
 
 def settings(out: Path, runs: Path, datasets: Path, workers: int) -> Settings:
@@ -76,23 +84,62 @@ def run_variant(s: Settings, variant: Variant, fraction: float) -> dict:
         "label": variant.label,
         "data": pairs.name,
         "fit": run_summary(run_dir),
-        "cnn": summary(rows[variant.label]),
-        "classical": summary(rows["SGBM + ICP"]),
+        "cnn": summary(rows[variant.label], cnn),
+        "classical": summary(rows["SGBM + ICP"], sgbm),
     }
 
 
-def summary(entry: dict) -> dict:
+def distances(predictions: Path) -> np.ndarray:
+    """Per-pair Euclidean errors (m) of a prediction file, in sample order."""
+    found = read_predictions(predictions, predictions.stem)
+    order = np.argsort(found.sample_ids)
+    return np.linalg.norm(found.predicted[order] - found.true[order], axis=1)
+
+
+def summary(entry: dict, predictions: Path) -> dict:
     overall = entry["overall"]
     keys = ("count", "rmse_m", "median_m", "p95_m", "rmse_x_m", "rmse_y_m", "rmse_z_m")
-    return {key: overall.get(key) for key in keys}
+    errors = distances(predictions)
+    return {
+        **{key: overall.get(key) for key in keys},
+        "predictions": str(predictions),
+        "rmse_interval_m": list(interval(errors, "rmse")),
+        "median_interval_m": list(interval(errors, "median")),
+    }
+
+
+def factors(results: list[dict], model: str = "cnn") -> list[dict]:
+    """Each neighbouring pair's RMSE ratio (after / before) with its 90 % interval (the two
+    variants' test pairs are drawn apart, so unpaired unless they are one dataset), and the
+    product of the ratios beside the total change from the first variant to the last."""
+    rows = []
+    for before, after in itertools.pairwise(results):
+        a, b = (distances(Path(r[model]["predictions"])) for r in (after, before))
+        paired = after["data"] == before["data"]
+        rows.append({
+            "from": before["label"], "to": after["label"],
+            "ratio": after[model]["rmse_m"] / before[model]["rmse_m"],
+            "interval": list(ratio_interval(a, b, "rmse", paired=paired)),
+            "paired": paired,
+        })  # fmt: skip
+    return rows
+
+
+def _cm_interval(row: dict, key: str) -> str:
+    low, high = row[f"{key}_interval_m"]
+    return f"{100 * row[f'{key}_m']:.1f} [{100 * low:.1f}, {100 * high:.1f}]"
 
 
 def write_report(out: Path, results: list[dict], fraction: float) -> Path:
+    order = [v.key for v in VARIANTS]
+    results = sorted(results, key=lambda r: order.index(r["variant"]))
     lines = [
         "# The gap, one factor at a time",
         "",
         f"Training set: {fraction:g} of the medium set's train split; test: each variant's own "
         "test split. Written by `python -m stereo_lightning.pipelines.gap`.",
+        "",
+        "RMSE and median with their 90 % bootstrap interval over the test pairs.",
         "",
         "| variant | model | n | RMSE cm | median cm | p95 cm | x / y / z RMSE cm | best epoch |",
         "|---|---|---|---|---|---|---|---|",
@@ -104,11 +151,27 @@ def write_report(out: Path, results: list[dict], fraction: float) -> Path:
             epoch = result["fit"]["best_epoch"] if model == "cnn" else "—"
             name = "CNN" if model == "cnn" else "SGBM + ICP"
             lines.append(
-                f"| {result['label']} | {name} | {row['count']} | {100 * row['rmse_m']:.1f} | "
-                f"{100 * row['median_m']:.1f} | {100 * row['p95_m']:.1f} | {axes} | {epoch} |"
+                f"| {result['label']} | {name} | {row['count']} | {_cm_interval(row, 'rmse')} | "
+                f"{_cm_interval(row, 'median')} | {100 * row['p95_m']:.1f} | {axes} | {epoch} |"
             )
+    chain = {model: factors(results, model) for model in ("cnn", "classical")}
+    if chain["cnn"]:
+        lines += ["", "## One factor at a time: RMSE after / before", "",
+                  "| from | to | CNN | SGBM + ICP |", "|---|---|---|---|"]  # fmt: skip
+        for cnn, sgbm in zip(chain["cnn"], chain["classical"], strict=True):
+            cells = [f"{f['ratio']:.2f} [{f['interval'][0]:.2f}, {f['interval'][1]:.2f}]"
+                     for f in (cnn, sgbm)]  # fmt: skip
+            lines.append(f"| {cnn['from']} | {cnn['to']} | {cells[0]} | {cells[1]} |")
+        product = float(np.prod([f["ratio"] for f in chain["cnn"]]))
+        total = results[-1]["cnn"]["rmse_m"] / results[0]["cnn"]["rmse_m"]
+        lines += [
+            "",
+            f"CNN: the factors multiply to {product:.3f}; first to last variant: "
+            f"{total:.3f} (they agree by construction when every variant is measured).",
+        ]
     out.mkdir(parents=True, exist_ok=True)
-    (out / "report.json").write_text(json.dumps(results, indent=2) + "\n")
+    payload = {"fraction": fraction, "variants": results, "factors": chain}
+    (out / "report.json").write_text(json.dumps(payload, indent=2) + "\n")
     (out / "report.md").write_text("\n".join(lines) + "\n")
     return out / "report.md"
 

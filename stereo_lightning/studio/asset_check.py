@@ -3,8 +3,10 @@
 A ground image must be a whole image file of a format Blender reads (PNG, JPEG, TIFF,
 OpenEXR, Radiance HDR, WebP, BMP, TGA); a receiver model must be a mesh file of a format the
 scene imports (.blend, .glb, .gltf, .obj, .fbx) with geometry in it. The checks read headers
-and (for text formats) the content, with no image or 3-D library, so Blender's own Python runs
-them too. A file that
+and (for text formats) the content, and a PNG's chunks and image data in full, with the
+standard library only, so Blender's own Python runs them too; where Pillow is installed (the
+project's environment) every other image is decoded in full as well. libjpeg conceals some
+damage inside a JPEG's scan data (it decodes what it can): that is not caught. A file that
 passes may still fail inside Blender (a .blend without a mesh object, say); a file that fails
 would certainly have produced a wrong or failed render.
 """
@@ -58,8 +60,31 @@ def check_image_file(path: Path) -> None:
         raise ValueError(f"{path}: PNG cut short (no IEND chunk)")
     if suffix == ".png":
         _check_png(path, data)
+    _decode_with_pillow_if_there(path)
     if suffix in (".jpg", ".jpeg") and b"\xff\xd9" not in data[-64:]:
         raise ValueError(f"{path}: JPEG cut short (no end-of-image marker)")
+
+
+def _decode_with_pillow_if_there(path: Path) -> None:
+    """Decode the whole image where Pillow is installed (the project's environment; a bare
+    Blender's Python lacks it and keeps the checks above): a JPEG or TIFF damaged inside, or a
+    header promising more than MAX_IMAGE_PIXELS, is refused before Blender reads it."""
+    try:
+        from PIL import Image
+    except ImportError:
+        return
+    if path.suffix.lower() in (".exr", ".hdr"):  # Pillow reads neither
+        return
+    try:
+        with Image.open(path) as image:
+            if image.width * image.height > MAX_IMAGE_PIXELS:
+                raise ValueError(
+                    f"{path}: {image.width}×{image.height} image is larger than "
+                    f"{MAX_IMAGE_PIXELS:,} px"
+                )
+            image.load()
+    except (OSError, SyntaxError, Image.DecompressionBombError) as error:
+        raise ValueError(f"{path}: damaged image ({error})") from None
 
 
 def _check_png(path: Path, data: bytes) -> None:

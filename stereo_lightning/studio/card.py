@@ -10,6 +10,7 @@ config is refused.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from datetime import UTC, datetime
@@ -163,11 +164,23 @@ def card_path(root: Path) -> Path:
     return Path(root) / CARD_NAME
 
 
+DIGEST_KEY = "digest"
+
+
+def card_digest(card: dict) -> str:
+    """SHA-256 of the card's content without its digest (keys sorted): a card edited by hand
+    after rendering (a baseline, a focal length) no longer matches it, and readers refuse it."""
+    content = {k: v for k, v in card.items() if k != DIGEST_KEY}
+    text = json.dumps(content, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return "sha256:" + hashlib.sha256(text.encode()).hexdigest()
+
+
 def write_card(root: Path, card: dict) -> None:
-    """Atomically (a reader never sees half a card), and beside it the card for people,
-    ``README.md``, filled from docs/dataset-card-template.md."""
+    """Atomically (a reader never sees half a card), with its digest, and beside it the card
+    for people, ``README.md``, filled from docs/dataset-card-template.md."""
     path = card_path(root)
     path.parent.mkdir(parents=True, exist_ok=True)
+    card = {**card, DIGEST_KEY: card_digest(card)}
     _write_atomically(path, json.dumps(card, indent=2) + "\n")
     _write_atomically(Path(root) / HUMAN_CARD_NAME, human_card(card))
 

@@ -1,4 +1,5 @@
-"""One render at a time per dataset shard: a lock file in the output folder.
+"""One render at a time per dataset shard (and one fit per run folder): a lock file in the
+output folder.
 
 ``.render-shard-I-of-N.lock`` holds the owner's host name and process id. A second render of
 the same shard into the same folder is refused at once, naming the owner; a lock whose process
@@ -33,9 +34,11 @@ def _alive(pid: int) -> bool:
     return True
 
 
-class RenderLock:
-    def __init__(self, out: Path, shard: tuple[int, int]):
-        self.path = lock_path(out, shard)
+class FolderLock:
+    """A lock file whose owner ``activity`` writes the folder ("rendered", "trained")."""
+
+    def __init__(self, path: Path, activity: str = "rendered"):
+        self.path, self.activity = Path(path), activity
         self.owned = False
 
     def acquire(self) -> None:
@@ -64,12 +67,12 @@ class RenderLock:
             return  # unreadable: written by a process killed mid-write
         if host != socket.gethostname():
             raise LockHeld(
-                f"{self.path.parent} is being rendered by process {pid} on {host}; "
-                f"if that render is gone, delete {self.path.name}"
+                f"{self.path.parent} is being {self.activity} by process {pid} on {host}; "
+                f"if that process is gone, delete {self.path.name}"
             )
         if pid != os.getpid() and _alive(pid):
             raise LockHeld(
-                f"{self.path.parent} is being rendered by process {pid} "
+                f"{self.path.parent} is being {self.activity} by process {pid} "
                 f"(lock {self.path.name}); wait for it or stop it"
             )
 
@@ -84,3 +87,8 @@ class RenderLock:
 
     def __exit__(self, *exc) -> None:
         self.release()
+
+
+class RenderLock(FolderLock):
+    def __init__(self, out: Path, shard: tuple[int, int]):
+        super().__init__(lock_path(out, shard), "rendered")

@@ -57,6 +57,12 @@ class AtomicModelCheckpoint(ModelCheckpoint):
         if self._should_save_on_train_epoch_end(trainer):
             self._save_last_if_missed(trainer)
 
+    def on_train_end(self, trainer: Trainer, pl_module: LightningModule) -> None:
+        # Lightning 2.6 writes last.ckpt here even under fast_dev_run (into ./checkpoints);
+        # a smoke run writes nothing.
+        if not trainer.fast_dev_run:
+            super().on_train_end(trainer, pl_module)
+
     def _save_last_if_missed(self, trainer: Trainer) -> None:
         # skipped: sanity check, fast_dev_run, or a checkpoint already written at this step
         if self.save_last and not self._should_skip_saving_checkpoint(trainer):

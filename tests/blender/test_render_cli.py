@@ -477,11 +477,40 @@ def test_a_card_left_without_blender_version_gets_it_on_resume(tmp_path, config_
 
     out = tmp_path / "data"
     assert render("--config", config_path, "--out", out) == 0
+    from stereo_lightning.studio.card import write_card
+
     card = json.loads((out / "dataset.json").read_text())
     card["blender_version"] = None  # killed after the frames, before the card was finished
-    (out / "dataset.json").write_text(json.dumps(card))
+    write_card(out, card)  # as the render wrote it at its start
     FakeScene.calls = 0
     assert render("--config", config_path, "--out", out, "--resume") == 0
     assert FakeScene.calls == 0  # nothing rendered, so no scene to ask
     version = json.loads((out / "dataset.json").read_text())["blender_version"]
     assert version and version[0].isdigit()  # from the bpy this interpreter has
+
+
+def test_a_resume_writes_the_cloud_a_full_disk_left_out(tmp_path, config_path):
+    out = tmp_path / "data"
+    assert render("--config", config_path, "--out", out) == 0
+    cloud = out / "receiver_points.ply"
+    whole = cloud.read_bytes()
+    cloud.unlink()
+    (out / ".receiver_points.ply.tmp-123").write_text("half")
+    assert render("--config", config_path, "--out", out, "--resume") == 0
+    assert cloud.read_bytes() == whole and not list(out.glob(".receiver_points*"))
+
+
+def test_a_failed_first_attempt_without_frames_is_replaced_by_the_corrected_config(
+    tmp_path, config_path
+):
+    class CannotAllocate(FakeScene):
+        def render_pair(self, *args, **kwargs):
+            raise RuntimeError("Failed to allocate GPU buffers")
+
+    out = tmp_path / "data"
+    too_big = tmp_path / "too-big.yaml"
+    too_big.write_text(CONFIG.replace("[16, 9]", "[32, 18]"))
+    assert render("--config", too_big, "--out", out, scene=CannotAllocate) != 0
+    assert (out / "dataset.json").exists() and not list(out.rglob("*.png"))
+    assert render("--config", config_path, "--out", out) == 0  # not "a different dataset"
+    assert Dataset(out).card()["camera"]["resolution"] == [16, 9]

@@ -1,6 +1,7 @@
 """The decoded memmap cache: contents, reuse, invalidation, and one-line errors on bad data."""
 
 import json
+import shutil
 
 import cv2
 import numpy as np
@@ -193,3 +194,20 @@ def test_an_unwritable_cache_folder_is_one_line(tmp_path):
     blocker.write_text("a file where the cache folder should go")
     with pytest.raises(DataError, match="cannot write the decoded cache into"):
         load_split_arrays(root, "train", size=(64, 36), cache_root=blocker / "cache")
+
+
+def test_two_images_swapped_after_rendering_are_caught_when_the_cache_is_built(pairs):
+    from stereo_lightning.studio.frame_records import append_frame
+
+    table = read_manifest(pairs)
+    rows = table.filter(pc.equal(table["split"], "train")).to_pylist()
+    for row in rows:  # what a render records beside its frames
+        append_frame(pairs, [row["left_path"], row["right_path"]])
+    load_split_arrays(pairs, split="train", size=SIZE)  # as rendered: builds
+    shutil.rmtree(pairs / CACHE_DIR)
+    first, second = (pairs / rows[i]["left_path"] for i in (0, 1))
+    a, b = first.read_bytes(), second.read_bytes()
+    first.write_bytes(b)
+    second.write_bytes(a)
+    message = _one_line_error(pairs, "not the file the render wrote")
+    assert rows[0]["left_path"] in message or rows[1]["left_path"] in message

@@ -89,3 +89,17 @@ def test_a_png_is_decoded_in_full_before_blender_sees_it(tmp_path):
         path.write_bytes(content)
         with pytest.raises(ValueError, match=match):
             check_image_file(path)
+
+
+def test_a_tiff_cut_short_is_decoded_and_refused(tmp_path):
+    import numpy as np
+    from PIL import Image
+
+    path = tmp_path / "ground.tif"
+    pixels = np.random.default_rng(0).integers(0, 255, (96, 128, 3), dtype="uint8")
+    Image.fromarray(pixels).save(path)
+    check_image_file(path)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])  # its magic and header are intact
+    with pytest.raises(ValueError, match="damaged image"):
+        check_image_file(path)

@@ -90,3 +90,20 @@ def test_a_card_written_before_a_key_existed_still_matches_its_config():
     del card["config"]["camera"]["right_error"]  # as rendered before calibration error existed
     assert config_mismatch(card, config) is None
     assert config_mismatch(card, miscalibrated(yaw_deg=0.2)) == "camera.right_error.yaw_deg"
+
+
+def test_a_card_edited_after_rendering_is_refused_by_every_reader(tmp_path):
+    import json
+
+    from stereo_lightning.dataset import DatasetError
+
+    write_card(tmp_path, build_card(miscalibrated(), None, ["test"]))
+    assert Dataset(tmp_path).card()["digest"].startswith("sha256:")
+    card = json.loads((tmp_path / "dataset.json").read_text())
+    card["camera"]["baseline_m"] = 2.2  # the images were rendered with 2 m
+    (tmp_path / "dataset.json").write_text(json.dumps(card, indent=2))
+    with pytest.raises(DatasetError, match="edited after it was written"):
+        Dataset(tmp_path).card()
+    del card["digest"]  # a card from before digests: read as it is
+    (tmp_path / "dataset.json").write_text(json.dumps(card))
+    assert Dataset(tmp_path).card()["camera"]["baseline_m"] == 2.2

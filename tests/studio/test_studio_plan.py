@@ -144,7 +144,7 @@ def test_card_records_rig_config_and_counts(tmp_path):
     card = build_card(config, "5.0.1", ["render", "--config", "x.yaml"])
     write_card(tmp_path, card)
     again = Dataset(tmp_path).card()
-    assert again == json.loads(json.dumps(card))
+    assert {k: v for k, v in again.items() if k != "digest"} == json.loads(json.dumps(card))
     assert again["camera"]["K"][0][0] == pytest.approx(320.0)
     assert again["camera"]["pose_left"][1][3] == 1.0 and again["camera"]["pose_right"][1][3] == -1.0
     assert again["camera"]["baseline_m"] == 2.0 and again["seed"] == 4

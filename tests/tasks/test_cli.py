@@ -479,3 +479,27 @@ def test_a_kill_during_a_checkpoint_write_leaves_last_ckpt_whole(trained_run, mo
     with pytest.raises(KeyboardInterrupt):
         callback._save_checkpoint(trainer, str(last))
     assert last.read_bytes() == before
+
+
+def test_a_second_fit_into_a_run_folder_in_use_is_refused(datasets, tmp_path, capsys):
+    import json
+    import os
+    import socket
+
+    config = tiny_config(tmp_path, datasets["tiny"])
+    run_dir = tmp_path / "runs" / "default" / "shared"
+    run_dir.mkdir(parents=True)
+    owner = {"host": socket.gethostname(), "pid": os.getppid(), "started": 0}  # alive
+    (run_dir / ".fit.lock").write_text(json.dumps(owner))
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(tmp_path)
+        refused(capsys, ["fit", "--config", str(config), "--trainer.max_epochs", "1",
+                         "--trainer.logger.init_args.version", "shared"],
+                f"is being trained by process {os.getppid()}")  # fmt: skip
+    assert not list(run_dir.glob("events.*")) and not (run_dir / "checkpoints").exists()
+    (run_dir / ".fit.lock").write_text(json.dumps({**owner, "pid": 2**22 + 7}))  # gone: stale
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(tmp_path)
+        main(["fit", "--config", str(config), "--trainer.max_epochs", "1",
+              "--trainer.logger.init_args.version", "shared"])  # fmt: skip
+    assert (run_dir / "checkpoints" / "last.ckpt").exists() and not (run_dir / ".fit.lock").exists()

@@ -1,0 +1,62 @@
+"""Pairs for the stereo key-point model: both images (not their difference) and where each
+landmark of the receiver lands in each, from the dataset's poses and rigs."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from stereo_lightning.data.cache import DataError
+from stereo_lightning.data.datamodules import MemmapSplit, StereoPairDataModule
+
+
+class LandmarkSplit(MemmapSplit):
+    """A cached split whose batches also hold ``landmarks`` (N, 2, K, 2): pixels in the
+    network's input size, for the left and right image, and ``landmark_visible`` (N, 2, K)."""
+
+    def __init__(self, arrays, split, rows, pixels: np.ndarray, visible: np.ndarray):
+        super().__init__(arrays, split, rows)
+        self.pixels = np.ascontiguousarray(pixels, dtype=np.float32)
+        self.visible = np.ascontiguousarray(visible)
+
+    def __getitems__(self, indices) -> dict:
+        batch = super().__getitems__(indices)
+        order = np.sort(np.asarray(indices, dtype=np.int64))
+        batch["landmarks"] = torch.from_numpy(self.pixels[order])
+        batch["landmark_visible"] = torch.from_numpy(self.visible[order])
+        return batch
+
+
+class KeypointPairDataModule(StereoPairDataModule):
+    """StereoPairDataModule with ``view="pair"`` and landmark labels (docs/keypoints.md).
+    Mirroring is refused: it would swap the cameras, and with them the rig the labels use."""
+
+    def __init__(self, root: str, view: str = "pair", mirror: bool = False, **kwargs):
+        if view != "pair":
+            raise DataError(f"the key-point model takes view 'pair', not {view!r}")
+        if mirror:
+            raise DataError("mirror: not for the key-point model (it would swap the cameras)")
+        super().__init__(root, view=view, mirror=False, **kwargs)
+
+    def rig(self):
+        """The dataset's nominal rig (native resolution): what predictions triangulate with."""
+        from stereo_lightning.dataset import Dataset
+
+        return Dataset(self.root).rig()
+
+    def split_dataset(self, split: str) -> MemmapSplit:
+        from stereo_lightning.dataset import Dataset
+        from stereo_lightning.keypoints.labels import dataset_landmarks
+
+        base = super().split_dataset(split)
+        found = dataset_landmarks(self.root, split)
+        index = {int(s): i for i, s in enumerate(found.sample_ids.tolist())}
+        missing = [int(s) for s in base.sample_ids if int(s) not in index]
+        if missing:
+            raise DataError(f"{self.root}: no pose for sample {missing[0]} of split {split!r}")
+        order = np.array([index[int(s)] for s in base.sample_ids], dtype=np.int64)
+        native = Dataset(self.root).resolution() or self.size
+        scale = np.array([self.size[0] / native[0], self.size[1] / native[1]])
+        pixels = found.pixels[order] * scale  # corner-origin pixels scale with the image
+        visible = found.visible[order] & found.valid[order][:, None, :]
+        return LandmarkSplit(self.arrays(split), split, base.rows, pixels, visible)

@@ -1,0 +1,65 @@
+"""Intervals for the headline figures: percentile bootstrap over test samples (numpy only).
+
+An RMSE set by a few failures moves with the test draw (SGBM + ICP's did by 1.6× between two
+draws of the same rules), so a figure or a ratio between two models means little without its
+spread. Each interval resamples the samples with replacement (independently for the two sides
+of a ratio unless they are the same samples, then pairwise) and takes the central ``level``
+of the statistic's bootstrap distribution.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+LEVEL = 0.90
+DRAWS = 2000
+
+
+def rmse(distances: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(distances))))
+
+
+def median(distances: np.ndarray) -> float:
+    return float(np.median(distances))
+
+
+STATISTICS: dict[str, Callable[[np.ndarray], float]] = {"rmse": rmse, "median": median}
+
+
+def _bounds(values: np.ndarray, level: float) -> tuple[float, float]:
+    tail = (1 - level) / 2 * 100
+    low, high = np.percentile(values, [tail, 100 - tail])
+    return float(low), float(high)
+
+
+def interval(
+    distances: np.ndarray, statistic: str = "rmse", draws: int = DRAWS, seed: int = 0,
+    level: float = LEVEL,
+) -> tuple[float, float]:  # fmt: skip
+    """The ``level`` bootstrap interval of one statistic of per-sample error distances."""
+    distances = np.asarray(distances, dtype=float)
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(0, len(distances), size=(draws, len(distances)))
+    function = STATISTICS[statistic]
+    return _bounds(np.array([function(distances[p]) for p in picks]), level)
+
+
+def ratio_interval(
+    numerator: np.ndarray, denominator: np.ndarray, statistic: str = "rmse",
+    paired: bool = False, draws: int = DRAWS, seed: int = 0, level: float = LEVEL,
+) -> tuple[float, float]:  # fmt: skip
+    """The interval of statistic(numerator) / statistic(denominator). ``paired``: the two
+    arrays are the same samples in the same order (two models on one test split)."""
+    a, b = np.asarray(numerator, dtype=float), np.asarray(denominator, dtype=float)
+    if paired and len(a) != len(b):
+        raise ValueError(f"paired samples must match: {len(a)} against {len(b)}")
+    rng = np.random.default_rng(seed)
+    function = STATISTICS[statistic]
+    ratios = np.empty(draws)
+    for k in range(draws):
+        pick_a = rng.integers(0, len(a), len(a))
+        pick_b = pick_a if paired else rng.integers(0, len(b), len(b))
+        ratios[k] = function(a[pick_a]) / function(b[pick_b])
+    return _bounds(ratios, level)

@@ -1,0 +1,183 @@
+"""From key points in two images to the receiver's pose and its σ (numpy only).
+
+    labels = project_landmarks(rig, position, attitude_deg, template_points)
+    points, covariances = triangulate(rig, left_px, right_px, sigma_px)
+    pose = fit_pose(template_points, points, covariances)
+
+Triangulation is the linear (DLT) two-view solution through each camera's own pose, so it is
+exact for any rig the dataset records: the nominal one, or a drifted right camera's true pose
+(``Dataset.true_rig``). The pose is the weighted least-squares rigid motion of the family's
+template onto the triangulated points (Kabsch, weights from each point's covariance); the
+template's origin is the label's reference point, so the translation is the label position.
+σ is carried to first order: pixel σ → each point's covariance (the triangulation's
+Jacobian) → the pose's covariance (the fit's Jacobian). Both Jacobians are taken by central
+differences of the closed-form solutions: a few dozen 4×4 and 3×3 SVDs per pair.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from stereo_lightning.rotations import euler_to_matrix, matrix_to_euler
+from stereo_lightning.studio.camera import LEFT, RIGHT, StereoRig
+
+_STEP_PX = 1e-3  # central-difference step in pixels
+_STEP_M = 1e-4  # and in metres
+
+
+@dataclass(frozen=True)
+class LandmarkLabels:
+    """Where each landmark of one pair lands: pixels (2, K, 2) for (left, right), depth along
+    each camera's axis (2, K) and whether it projects inside each image (2, K)."""
+
+    pixels: np.ndarray
+    depth: np.ndarray
+    inside: np.ndarray
+
+
+@dataclass(frozen=True)
+class PoseFit:
+    position: np.ndarray  # (3,) the label point, metres
+    rotation: np.ndarray  # (3, 3) body → world
+    position_covariance: np.ndarray  # (3, 3) m²
+    rotation_sigma_deg: float  # 1σ of the turn, degrees (the rotation's covariance, summed)
+    residual_m: float  # weighted RMS distance of template to points after the fit
+    used: int  # landmarks that took part
+
+    @property
+    def attitude_deg(self) -> np.ndarray:
+        return matrix_to_euler(self.rotation)
+
+    @property
+    def sigma_m(self) -> np.ndarray:
+        return np.sqrt(np.diag(self.position_covariance))
+
+
+def world_points(position, attitude_deg, body_points) -> np.ndarray:
+    """Body-frame points (K, 3) of a receiver at ``position`` with ``attitude_deg``."""
+    rotation = euler_to_matrix(np.asarray(attitude_deg, dtype=float))
+    return np.asarray(position, dtype=float) + np.asarray(body_points, dtype=float) @ rotation.T
+
+
+def project_landmarks(rig: StereoRig, position, attitude_deg, body_points) -> LandmarkLabels:
+    """Each landmark's pixels in both images of ``rig`` (give the pair's true rig)."""
+    world = world_points(position, attitude_deg, body_points)
+    pixels, depths, inside = [], [], []
+    for side in (LEFT, RIGHT):
+        uv, depth = rig.project(world, side)
+        pixels.append(uv)
+        depths.append(depth)
+        inside.append(rig.in_image(world, side))
+    return LandmarkLabels(np.stack(pixels), np.stack(depths), np.stack(inside))
+
+
+def projection_matrix(rig: StereoRig, side: str) -> np.ndarray:
+    """3×4 P = K [Rᵀ | −Rᵀ c] of one camera (R camera-to-world, c its centre)."""
+    rotation, centre = rig.rotation(side), rig.centre(side)
+    return rig.K @ np.hstack([rotation.T, (-rotation.T @ centre)[:, None]])
+
+
+def _dlt(p_left: np.ndarray, p_right: np.ndarray, left: np.ndarray, right: np.ndarray):
+    """(..., 3) points from (..., 2) pixel pairs: the null vector of the 4×4 DLT system."""
+    rows = np.stack(
+        [
+            left[..., :1] * p_left[2] - p_left[0],
+            left[..., 1:2] * p_left[2] - p_left[1],
+            right[..., :1] * p_right[2] - p_right[0],
+            right[..., 1:2] * p_right[2] - p_right[1],
+        ],
+        axis=-2,
+    )
+    _, _, vt = np.linalg.svd(rows)
+    homogeneous = vt[..., -1, :]
+    with np.errstate(divide="ignore", invalid="ignore"):  # rays that meet at infinity
+        return homogeneous[..., :3] / homogeneous[..., 3:]
+
+
+def triangulate(rig: StereoRig, left_px, right_px, sigma_px=None) -> tuple[np.ndarray, np.ndarray]:
+    """(K, 3) world points from matched (K, 2) pixels of the two images, and their (K, 3, 3)
+    covariances from per-point pixel σ ``sigma_px`` ((K,) or (K, 2) for left and right; the
+    same σ in u and v); zero covariances without σ."""
+    left, right = np.asarray(left_px, dtype=float), np.asarray(right_px, dtype=float)
+    p_left, p_right = projection_matrix(rig, LEFT), projection_matrix(rig, RIGHT)
+    points = _dlt(p_left, p_right, left, right)
+    count = len(points)
+    covariances = np.zeros((count, 3, 3))
+    if sigma_px is None:
+        return points, covariances
+    sigma = np.broadcast_to(np.asarray(sigma_px, dtype=float).reshape(count, -1), (count, 2))
+    jacobian = np.empty((count, 3, 4))
+    for k in range(4):  # u_left, v_left, u_right, v_right
+        step = np.zeros((count, 4))
+        step[:, k] = _STEP_PX
+        plus = _dlt(p_left, p_right, left + step[:, :2], right + step[:, 2:])
+        minus = _dlt(p_left, p_right, left - step[:, :2], right - step[:, 2:])
+        jacobian[:, :, k] = (plus - minus) / (2 * _STEP_PX)
+    variances = np.repeat(sigma**2, 2, axis=1)  # (K, 4): σ_left², σ_left², σ_right², σ_right²
+    covariances = np.einsum("kij,kj,klj->kil", jacobian, variances, jacobian)
+    return points, covariances
+
+
+def point_weights(covariances: np.ndarray) -> np.ndarray:
+    """Isotropic weights 1 / trace(Σ) (1 where no covariance is known)."""
+    trace = np.trace(covariances, axis1=-2, axis2=-1)
+    return np.where(trace > 0, 1.0 / np.where(trace > 0, trace, 1.0), 1.0)
+
+
+def _kabsch(template_points, points, weights) -> tuple[np.ndarray, np.ndarray]:
+    """R, t minimising Σ w ‖R q + t − x‖² (a proper rotation)."""
+    w = weights / weights.sum()
+    q_mean, x_mean = w @ template_points, w @ points
+    cross = (template_points - q_mean).T @ ((points - x_mean) * w[:, None])
+    u, _, vt = np.linalg.svd(cross)
+    flip = np.sign(np.linalg.det(vt.T @ u.T))
+    rotation = vt.T @ np.diag([1.0, 1.0, flip]) @ u.T
+    return rotation, x_mean - rotation @ q_mean
+
+
+def _rotation_vector(rotation: np.ndarray) -> np.ndarray:
+    angle = np.arccos(np.clip((np.trace(rotation) - 1) / 2, -1.0, 1.0))
+    if angle < 1e-12:
+        return np.zeros(3)
+    axis = np.array([rotation[2, 1] - rotation[1, 2], rotation[0, 2] - rotation[2, 0],
+                     rotation[1, 0] - rotation[0, 1]]) / (2 * np.sin(angle))  # fmt: skip
+    return angle * axis
+
+
+def fit_pose(template_points, points, covariances=None, use=None) -> PoseFit:
+    """The rigid motion of the template (K, 3) onto triangulated points (K, 3), weighted by
+    their covariances (K, 3, 3); ``use`` (K,) bool leaves out undetected landmarks."""
+    template_points = np.asarray(template_points, dtype=float)
+    points = np.asarray(points, dtype=float)
+    count = len(points)
+    covariances = np.zeros((count, 3, 3)) if covariances is None else np.asarray(covariances)
+    use = np.ones(count, dtype=bool) if use is None else np.asarray(use, dtype=bool)
+    use &= np.isfinite(points).all(axis=1)
+    if use.sum() < 3:
+        raise ValueError(f"a pose needs 3 landmarks or more, got {int(use.sum())}")
+    q, x, cov = template_points[use], points[use], covariances[use]
+    weights = point_weights(cov)
+    rotation, translation = _kabsch(q, x, weights)
+    fitted = q @ rotation.T + translation
+    residual = float(np.sqrt(np.sum(weights * np.sum((fitted - x) ** 2, axis=1)) / weights.sum()))
+
+    # d(t, rotation vector) / d(every point coordinate), then Σ_pose = J Σ_points Jᵀ.
+    jacobian = np.empty((6, x.size))
+    for index in range(x.size):
+        step = np.zeros(x.size)
+        step[index] = _STEP_M
+        outputs = []
+        for sign in (1.0, -1.0):
+            r, t = _kabsch(q, x + sign * step.reshape(x.shape), weights)
+            outputs.append(np.concatenate([t, _rotation_vector(r @ rotation.T)]))
+        jacobian[:, index] = (outputs[0] - outputs[1]) / (2 * _STEP_M)
+    blocks = np.zeros((x.size, x.size))
+    for k in range(len(x)):
+        blocks[3 * k : 3 * k + 3, 3 * k : 3 * k + 3] = cov[k]
+    pose_covariance = jacobian @ blocks @ jacobian.T
+    rotation_sigma = float(np.degrees(np.sqrt(np.trace(pose_covariance[3:, 3:]))))
+    return PoseFit(
+        translation, rotation, pose_covariance[:3, :3], rotation_sigma, residual, int(use.sum())
+    )

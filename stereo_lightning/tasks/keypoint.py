@@ -1,0 +1,149 @@
+"""The stereo key-point model as a LightningModule (docs/keypoints.md).
+
+Training minimises the heat maps' focal loss and the offsets' L1 on both images of each pair.
+Every step also decodes the landmarks, triangulates them through the dataset's rig and fits the
+family's template, so the logged position metrics (``val_rmse`` and the rest, in metres) are
+those of the whole estimator and early stopping watches what a user gets.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from stereo_lightning.keypoints.geometry import fit_pose, triangulate
+from stereo_lightning.keypoints.heatmaps import decode, focal_loss, heatmap_targets, offset_loss
+from stereo_lightning.keypoints.landmarks import template
+from stereo_lightning.models.errors import ModelError
+from stereo_lightning.models.keypoint import STRIDE, KeypointNet
+from stereo_lightning.tasks.base import BaseTask
+
+# Where no pose can be fitted (fewer than 3 landmarks seen in both images) the estimate is the
+# ray through the image centre at this depth: counted in every metric, never dropped.
+FALLBACK_RANGE_M = 16.0
+# A triangulated landmark outside this depth range is a mismatch between the two images (an
+# untrained network's, or a wrong peak): left out of the fit.
+PLAUSIBLE_DEPTH_M = (1.0, 500.0)
+
+
+class KeypointTask(BaseTask):
+    """Args:
+    input_size: (W, H) of each image the network sees (the DataModule resizes to it).
+    family: the receiver family whose landmarks are detected (a10, fighter, transport).
+    width: channels of the network's first stage.
+    lr, weight_decay: Adam's.
+    offset_weight: weight of the offsets' L1 beside the heat maps' focal loss.
+    sigma_cells: spread of the target Gaussians, in heat-map cells (4 px).
+    min_confidence: a landmark counts as detected above this peak probability.
+    """
+
+    def __init__(
+        self,
+        input_size: tuple[int, int] = (320, 180),
+        family: str = "a10",
+        width: int = 16,
+        lr: float = 1e-3,
+        weight_decay: float = 0.0,
+        offset_weight: float = 1.0,
+        sigma_cells: float = 1.0,
+        min_confidence: float = 0.1,
+        plot_residuals: bool = True,
+    ):
+        super().__init__()
+
+    @property
+    def input_shape(self) -> tuple[int, int, int]:
+        width, height = self.hparams.input_size
+        return (6, height, width)
+
+    def configure_models(self) -> None:
+        if self.hparams.lr <= 0:
+            raise ModelError(f"lr must be positive, got {self.hparams.lr}")
+        try:
+            names, points = template(self.hparams.family)
+        except KeyError:
+            raise ModelError(f"family: unknown receiver family {self.hparams.family!r}") from None
+        self.landmark_names = names
+        self.register_buffer("template_points", torch.tensor(points, dtype=torch.float64))
+        width, height = self.hparams.input_size
+        self.model = KeypointNet(len(names), (3, height, width), self.hparams.width)
+        self._rig = None
+
+    def standardise_targets_from(self, datamodule) -> None:
+        """Nothing to standardise: the network regresses pixels, the geometry metres."""
+
+    def setup(self, stage: str) -> None:
+        super().setup(stage)
+        datamodule = getattr(self.trainer, "datamodule", None)
+        if datamodule is not None and hasattr(datamodule, "rig"):
+            self._rig = datamodule.rig()
+            self._native = (self._rig.width, self._rig.height)
+
+    # -- the network on both images --------------------------------------------------------
+    def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(N, 6, H, W) pairs → heat maps and offsets of (2N, …): the N left images, then the
+        N right ones, through the same weights."""
+        both = torch.cat([images[:, :3], images[:, 3:]], dim=0)
+        return self.model(both)
+
+    def _loss(self, heat, offsets, batch) -> torch.Tensor:
+        n = len(batch["image"])
+        pixels = batch["landmarks"].transpose(0, 1).reshape(2 * n, -1, 2)
+        visible = batch["landmark_visible"].transpose(0, 1).reshape(2 * n, -1)
+        targets, offset_targets, peaks, on_grid = heatmap_targets(
+            pixels, visible, heat.shape[-2:], STRIDE, self.hparams.sigma_cells
+        )
+        return focal_loss(heat, targets) + self.hparams.offset_weight * offset_loss(
+            offsets, offset_targets, peaks, on_grid
+        )
+
+    # -- from heat maps to a pose ----------------------------------------------------------
+    def estimate(self, heat: torch.Tensor, offsets: torch.Tensor) -> dict[str, np.ndarray]:
+        """Per pair: position (N, 3) m, attitude (N, 3) deg, σ (N, 3) m, landmarks used (N,)."""
+        if self._rig is None:
+            raise ModelError("the key-point model needs its DataModule's rig to triangulate")
+        pixels, confidence, sigma = (t.detach().cpu().double().numpy() for t in decode(
+            heat, offsets, STRIDE))  # fmt: skip
+        width, height = self.hparams.input_size
+        scale = np.array([self._native[0] / width, self._native[1] / height])
+        pixels = pixels * scale
+        sigma = sigma * scale.mean()
+        n = len(pixels) // 2
+        body = self.template_points.cpu().numpy()
+        found = {"position": np.zeros((n, 3)), "attitude": np.zeros((n, 3)),
+                 "sigma": np.full((n, 3), np.inf), "used": np.zeros(n, dtype=int)}  # fmt: skip
+        for i in range(n):
+            seen = confidence[i] > self.hparams.min_confidence
+            seen &= confidence[n + i] > self.hparams.min_confidence
+            points, covariances = triangulate(
+                self._rig, pixels[i], pixels[n + i], np.stack([sigma[i], sigma[n + i]], 1)
+            )
+            seen &= (points[:, 0] > PLAUSIBLE_DEPTH_M[0]) & (points[:, 0] < PLAUSIBLE_DEPTH_M[1])
+            try:
+                pose = fit_pose(body, points, covariances, use=seen)
+            except ValueError:  # fewer than three landmarks in both images
+                found["position"][i] = [FALLBACK_RANGE_M, 0.0, 0.0]
+                continue
+            found["position"][i], found["attitude"][i] = pose.position, pose.attitude_deg
+            found["sigma"][i], found["used"][i] = pose.sigma_m, pose.used
+        return found
+
+    def _predict_and_loss(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
+        heat, offsets = self(batch["image"])
+        loss = self._loss(heat, offsets, batch)
+        found = self.estimate(heat, offsets)
+        predicted = torch.as_tensor(found["position"], dtype=torch.float32, device=loss.device)
+        return predicted, loss
+
+    def predict_step(self, batch: dict, batch_idx: int, dataloader_idx: int = 0) -> dict:
+        heat, offsets = self(batch["image"])
+        found = self.estimate(heat, offsets)
+        return {
+            "sample_id": batch["sample_id"],
+            "predicted": torch.as_tensor(found["position"], dtype=torch.float32),
+            "target": batch["target"].float(),
+            "attitude_pred": torch.as_tensor(found["attitude"], dtype=torch.float32),
+            "attitude_true": batch["attitude"].float(),
+            "sigma": torch.as_tensor(found["sigma"], dtype=torch.float32),
+            "split": batch.get("split", ""),
+        }

@@ -1,0 +1,94 @@
+"""Key points → pose: landmarks, projection, triangulation, rigid fit and σ (numpy only)."""
+
+import numpy as np
+import pytest
+
+from stereo_lightning.keypoints.geometry import (
+    fit_pose,
+    project_landmarks,
+    triangulate,
+    world_points,
+)
+from stereo_lightning.keypoints.landmarks import MIN_LANDMARKS, template
+from stereo_lightning.rotations import euler_to_matrix, geodesic_deg
+from stereo_lightning.studio.camera import StereoRig
+from stereo_lightning.studio.rig_error import RightCameraError
+
+RIG = StereoRig(hfov_deg=70.0, width=320, height=180, baseline_m=2.0)
+POSE = (np.array([16.0, 0.3, -0.8]), np.array([3.0, -2.0, 4.0]))
+
+
+@pytest.mark.parametrize("family", ["a10", "fighter", "transport"])
+def test_every_family_has_enough_landmarks_spread_in_three_dimensions(family):
+    names, points = template(family)
+    assert len(names) >= MIN_LANDMARKS and len(set(names)) == len(names)
+    assert "left_tailplane_tip" in names and "right_wingtip" in names
+    spread = np.linalg.svd(points - points.mean(0), compute_uv=False)
+    assert spread[-1] > 1.0  # not flat: the fit pins all three angles
+
+
+@pytest.mark.parametrize("rig_error", [None, RightCameraError(0.5, 0.3, -0.3, 1.02)])
+def test_exact_pixels_give_the_exact_pose_through_the_rig_they_were_seen_with(rig_error):
+    rig = RIG if rig_error is None else RIG.with_error(rig_error)
+    _, body = template("a10")
+    labels = project_landmarks(rig, *POSE, body)
+    assert labels.inside.all() and (labels.depth > 0).all()
+    points, _ = triangulate(rig, labels.pixels[0], labels.pixels[1])
+    np.testing.assert_allclose(points, world_points(*POSE, body), atol=1e-6)
+    pose = fit_pose(body, points)
+    np.testing.assert_allclose(pose.position, POSE[0], atol=1e-6)
+    assert geodesic_deg(pose.rotation, euler_to_matrix(POSE[1])) < 1e-6
+    if rig_error is not None:  # the nominal rig misreads a drifted pair by centimetres or more
+        nominal, _ = triangulate(RIG, labels.pixels[0], labels.pixels[1])
+        assert np.linalg.norm(fit_pose(body, nominal).position - POSE[0]) > 0.05
+
+
+def test_sigma_carried_from_pixels_matches_the_spread_of_noisy_fits():
+    _, body = template("a10")
+    labels = project_landmarks(RIG, *POSE, body)
+    sigma_px = 0.5
+    rng = np.random.default_rng(0)
+    positions, predicted = [], None
+    for _ in range(300):
+        noisy = labels.pixels + rng.normal(0, sigma_px, labels.pixels.shape)
+        points, covariances = triangulate(RIG, noisy[0], noisy[1], np.full(len(body), sigma_px))
+        pose = fit_pose(body, points, covariances)
+        positions.append(pose.position)
+        predicted = pose.sigma_m
+    empirical = np.std(positions, axis=0)
+    # First-order σ against 300 noisy fits: within 25 % on every axis.
+    np.testing.assert_allclose(predicted, empirical, rtol=0.25)
+    assert predicted[0] > predicted[1]  # depth is the least certain axis
+
+
+def test_undetected_landmarks_are_left_out_and_too_few_are_refused():
+    _, body = template("transport")
+    labels = project_landmarks(RIG, *POSE, body)
+    points, _ = triangulate(RIG, labels.pixels[0], labels.pixels[1])
+    points[:4] = np.nan  # not found
+    pose = fit_pose(body, points)
+    assert pose.used == len(body) - 4
+    np.testing.assert_allclose(pose.position, POSE[0], atol=1e-6)
+    with pytest.raises(ValueError, match="3 landmarks or more"):
+        fit_pose(body, points, use=np.arange(len(body)) < 6)
+
+
+def test_a_datasets_labels_land_where_its_rig_projects_each_landmark(tmp_path):
+    from stereo_lightning.keypoints.labels import dataset_landmarks
+    from stereo_lightning.testing import write_fake_dataset
+
+    root = write_fake_dataset(tmp_path / "pairs", name="pairs", attitude_noise_deg=5.0)
+    found = dataset_landmarks(root, split="train")
+    assert found.pixels.shape[1:] == (2, len(template("a10")[0]), 2) and found.valid.all()
+    from stereo_lightning.dataset import Dataset
+
+    labels = Dataset(root).manifest(split="train").to_pylist()[0]
+    rig = Dataset(root).true_rig(labels["sequence_id"])
+    exact = project_landmarks(
+        rig, [labels[a] for a in "xyz"], [labels[a] for a in ("roll", "pitch", "yaw")],
+        template("a10")[1],
+    )  # fmt: skip
+    np.testing.assert_allclose(found.pixels[0], exact.pixels)
+    # Left and right agree in v (a rectified rig) and differ by the disparity f·B/Z in u.
+    np.testing.assert_allclose(found.pixels[:, 0, :, 1], found.pixels[:, 1, :, 1], atol=1e-9)
+    assert (found.pixels[:, 0, :, 0] > found.pixels[:, 1, :, 0]).all()

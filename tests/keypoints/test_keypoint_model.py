@@ -1,0 +1,82 @@
+"""The key-point network, its heat maps, and a tiny fit through the training CLI."""
+
+import json
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+import torch
+
+from stereo_lightning.keypoints.heatmaps import decode, heatmap_targets
+from stereo_lightning.models.keypoint import STRIDE
+from stereo_lightning.testing import write_fake_dataset
+from tests.tiny_fit import fit_config
+
+SMALL = (64, 36)
+
+
+def test_targets_decode_back_to_the_exact_pixels():
+    pixels = torch.tensor([[[10.3, 7.9], [41.0, 20.2], [2.2, 30.6]]], dtype=torch.float64)
+    visible = torch.tensor([[True, True, False]])
+    heat, offsets, peaks, on_grid = heatmap_targets(pixels, visible, (9, 16), STRIDE)
+    assert on_grid.tolist() == [[True, True, False]] and heat[0, 2].max() == 0
+    assert (
+        heat[0, 0].max() == 1.0
+        and heat[0, 0].flatten().argmax() == peaks[0, 0, 0] * 16 + peaks[0, 0, 1]
+    )
+    # Perfect logits: the target as a probability, the exact offsets everywhere.
+    logits = torch.logit(heat.clamp(1e-6, 1 - 1e-6))
+    offset_maps = offsets[..., None, None].expand(1, 3, 2, 9, 16).reshape(1, 6, 9, 16)
+    decoded, confidence, sigma = decode(logits, offset_maps, STRIDE)
+    np.testing.assert_allclose(decoded[0, :2].numpy(), pixels[0, :2].numpy(), atol=1e-5)
+    assert (confidence[0, :2] > 0.99).all() and (sigma[0, :2] < 4.0).all()
+
+
+def test_the_network_shares_its_weights_between_the_two_images():
+    from stereo_lightning.tasks.keypoint import KeypointTask
+
+    task = KeypointTask(input_size=SMALL, width=4)
+    left, right = torch.rand(2, 3, 36, 64), torch.rand(2, 3, 36, 64)
+    heat, _ = task(torch.cat([left, right], dim=1))
+    alone, _ = task.model(right)
+    torch.testing.assert_close(heat[2:], alone)
+    assert heat.shape == (4, 13, 9, 16)
+    assert sum(p.numel() for p in task.model.parameters()) < 20_000
+
+
+@pytest.fixture(scope="module")
+def keypoint_run(tmp_path_factory):
+    base = tmp_path_factory.mktemp("keypoints")
+    data = write_fake_dataset(base / "pairs", name="pairs", size=SMALL, attitude_noise_deg=5.0)
+    run = fit_config(base, {
+        "model": {"class_path": "stereo_lightning.tasks.KeypointTask",
+                  "init_args": {"input_size": list(SMALL), "width": 4, "lr": 0.01}},
+        "data": {"class_path": "stereo_lightning.data.keypoint_data.KeypointPairDataModule",
+                 "init_args": {"root": str(data), "batch_size": 4}},
+        "trainer": {"max_epochs": 2, "enable_progress_bar": False, "log_every_n_steps": 1},
+    })  # fmt: skip
+    return {**run, "data": data}
+
+
+def test_a_fit_logs_the_estimators_metres_and_predicts_pose_and_sigma(keypoint_run):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from stereo_lightning.cli import main
+
+    run_dir = keypoint_run["run_dir"]
+    events = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
+    events.Reload()
+    assert len(events.Scalars("val_rmse")) == 2 and "train_loss_epoch" in events.Tags()["scalars"]
+    assert next((run_dir / "checkpoints").glob("best_epoch*.ckpt"))
+    out = keypoint_run["base"] / "predictions.parquet"
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(keypoint_run["base"])
+        patch.setattr("sys.argv", ["stereo_lightning"])
+        main(["predict", "--config", str(run_dir / "config.yaml"),
+              "--ckpt_path", str(keypoint_run["ckpt"]), "--trainer.logger", "false",
+              "--prediction_writer.output", str(out)])  # fmt: skip
+    table = pq.read_table(out)
+    assert {"sigma_x_m", "roll_pred", "x_pred"} <= set(table.column_names)
+    assert table.num_rows == 4 and np.isfinite(table["x_pred"].to_numpy()).all()
+    saved = json.dumps(table.schema.names)
+    assert "yaw_true" in saved
