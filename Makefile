@@ -118,7 +118,7 @@ fit-rig: setup ## the field of view that explains the thesis's stated extents (r
 	$(PY) scripts/fit_thesis_rig.py
 
 gap: setup ## the gap to the thesis, one factor at a time at 813 training pairs (GAP_ARGS=…); rerun to continue
-	$(PY) -m stereo_lightning.pipelines.gap $(GAP_ARGS)
+	$(PY) -m stereo_lightning.pipelines.gap --bench-out benchmarks.json $(GAP_ARGS)
 
 clean: ## remove caches and run logs (keeps .venv and datasets)
 	rm -rf .pytest_cache .ruff_cache runs lightning_logs

@@ -267,6 +267,28 @@ def fit_learning_curve(points: list[tuple[int, float]], target_m: float) -> dict
     }
 
 
+def learning_curve_interval(s: Settings, chosen: str, fractions, points) -> dict | None:
+    """The exponent's and the target size's 90 % intervals, from each curve point's test
+    predictions (the same test pairs at every size); None if a file is missing."""
+    import numpy as np
+
+    from stereo_lightning.evaluation.bootstrap import curve_interval
+    from stereo_lightning.evaluation.predictions import read_predictions
+
+    distances = []
+    for fraction in fractions:
+        name = f"yolo-{chosen}" if fraction == 1.0 else f"yolo-{chosen}-train{fraction:.4f}"
+        path = s.out / "predictions" / f"{name}.parquet"
+        if not path.exists() or len(points) < 2:
+            return None
+        found = read_predictions(path, name)
+        order = np.argsort(found.sample_ids)
+        distances.append(np.linalg.norm(found.predicted[order] - found.true[order], axis=1))
+    sizes = sorted(n for n, _ in points)
+    found = curve_interval(sizes, distances, THESIS_M["yolo"])
+    return {key: [float(v) for v in value] for key, value in found.items()}
+
+
 def plot_learning_curve(points, fit_result, classical_m: float, path: Path) -> None:
     import matplotlib
 
@@ -464,6 +486,7 @@ def write_report(
         points.append((size, row["rmse_m"]))
         curve_rows.append((size, row, runs[fraction]))
     curve = fit_learning_curve(points, THESIS_M["yolo"])
+    curve["interval"] = learning_curve_interval(s, chosen, sorted(curve_runs), points)
     plot_learning_curve(points, curve, sgbm["rmse_m"], s.out / "learning_curve.png")
     precision = runs[1.0]["precision"]
     cpu = cpu_model()
@@ -513,6 +536,14 @@ def write_report(
             f"extrapolated, the thesis's 8.36 cm would need {reach_text} "
             f"(the thesis trained on 30,338)."
         )
+        if curve["interval"]:
+            (low, high), (near, far) = curve["interval"]["exponent"], curve["interval"][
+                "size_at_target"]  # fmt: skip
+            curve_text += (
+                f" 90 % bootstrap interval over the test pairs (resampled together for every "
+                f"size): exponent [{low:.2f}, {high:.2f}], size for 8.36 cm "
+                f"[{near:,.0f}, {far:,.0f}] pairs."
+            )
     sequence_verdict = verdict(
         lstm["rmse_m"], last["rmse_m"], "The Transfer-train CNN-LSTM", "the CNN on the last frame"
     )
@@ -691,6 +722,19 @@ def benchmark_records(result: dict) -> list[dict]:
             "m",
         ),
         ("reproduce_learning_curve_exponent", result["learning_curve"]["exponent"], "1"),
+        *[
+            (f"reproduce_learning_curve_exponent_{end}", value, "1")
+            for end, value in zip(
+                ("low", "high"),
+                (result["learning_curve"].get("interval") or {}).get("exponent", ()),
+                strict=False,
+            )
+        ],
+        (
+            "reproduce_thesis_size_pairs_needed",
+            result["learning_curve"].get("size_at_target"),
+            "pairs",
+        ),
         *[
             (f"reproduce_yolo_{recipe}_recipe_test_rmse_m", row["rmse_m"], "m")
             for recipe, row in result["pairs"].get("yolo_by_recipe", {}).items()

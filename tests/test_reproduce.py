@@ -165,3 +165,28 @@ def test_renders_resume_and_pass_the_seed(tmp_path, recorded_steps):
     assert out.name == "cnn-12-20-bg-rot-boom-small-seed7" and "--resume" in args
     assert args[args.index("--seed") + 1] == "7" and args[args.index("--count") + 1] == "96"
     assert data.exists()
+
+
+def test_the_learning_curves_interval_comes_from_each_points_test_predictions(tmp_path):
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    from stereo_lightning.evaluation.predictions import predictions_table
+    from stereo_lightning.reproduce import SCALES, Settings, learning_curve_interval
+
+    s = Settings("small", SCALES["small"], None, tmp_path, tmp_path, tmp_path, 1)
+    (tmp_path / "predictions").mkdir()
+    ids, true = np.arange(60), np.zeros((60, 3))
+    rng = np.random.default_rng(0)
+    points = []
+    for fraction, size, error in ((0.25, 100, 2.0), (1.0, 400, 1.0)):
+        name = "yolo-mirror" if fraction == 1.0 else f"yolo-mirror-train{fraction:.4f}"
+        offsets = rng.normal(0, error, (60, 3))
+        pq.write_table(predictions_table(ids, offsets, true, "test"),
+                       tmp_path / "predictions" / f"{name}.parquet")  # fmt: skip
+        points.append((size, float(np.sqrt(np.mean(np.sum(offsets**2, axis=1))))))
+    found = learning_curve_interval(s, "mirror", [0.25, 1.0], points)
+    low, high = found["exponent"]
+    b = np.polyfit(np.log([100, 400]), np.log([p[1] for p in points]), 1)[0]
+    assert low <= b <= high and high < 0
+    assert learning_curve_interval(s, "thesis", [0.25, 1.0], points) is None  # no such files

@@ -63,3 +63,32 @@ def ratio_interval(
         pick_b = pick_a if paired else rng.integers(0, len(b), len(b))
         ratios[k] = function(a[pick_a]) / function(b[pick_b])
     return _bounds(ratios, level)
+
+
+def power_law(sizes, rmses) -> tuple[float, float]:
+    """(exponent b, prefactor a) of the least-squares line through (log n, log RMSE)."""
+    slope, intercept = np.polyfit(np.log(np.asarray(sizes, float)), np.log(rmses), 1)
+    return float(slope), float(np.exp(intercept))
+
+
+def curve_interval(
+    sizes, distances: list[np.ndarray], target_m: float, draws: int = DRAWS, seed: int = 0,
+    level: float = LEVEL,
+) -> dict:  # fmt: skip
+    """The ``level`` intervals of a learning curve's exponent and of the training-set size at
+    which it reaches ``target_m``. ``distances``: each size's per-pair errors on the same test
+    pairs in the same order, resampled together (a test draw moves every point at once)."""
+    arrays = [np.asarray(d, dtype=float) for d in distances]
+    count = len(arrays[0])
+    if any(len(a) != count for a in arrays):
+        raise ValueError("every curve point needs the same test pairs")
+    rng = np.random.default_rng(seed)
+    exponents, reaches = np.empty(draws), np.empty(draws)
+    for k in range(draws):
+        pick = rng.integers(0, count, count)
+        b, a = power_law(sizes, [rmse(d[pick]) for d in arrays])
+        exponents[k] = b
+        reaches[k] = (target_m / a) ** (1 / b) if b < 0 else np.inf
+    low, high = _bounds(exponents, level)
+    reach_low, reach_high = _bounds(reaches, level)
+    return {"exponent": (low, high), "size_at_target": (reach_low, reach_high)}

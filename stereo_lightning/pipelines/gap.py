@@ -176,6 +176,24 @@ def write_report(out: Path, results: list[dict], fraction: float) -> Path:
     return out / "report.md"
 
 
+def benchmark_records(results: list[dict], fraction: float) -> list[dict]:
+    """Each variant's CNN and SGBM + ICP test RMSE and median, with their 90 % intervals."""
+    from stereo_lightning.benchrecord import record
+
+    command = "make gap" + ("" if fraction == 0.25 else f" GAP_ARGS='--train-fraction {fraction}'")
+    records = []
+    for result in results:
+        precision = result["fit"].get("precision")
+        for model in ("cnn", "classical"):
+            row = result[model]
+            stem = f"gap_{result['variant'].replace('-', '_')}_{model}_test"
+            for key in ("rmse", "median"):
+                records.append(record(f"{stem}_{key}_m", row[f"{key}_m"], "m", command, precision))
+                for end, value in zip(("low", "high"), row[f"{key}_interval_m"], strict=True):
+                    records.append(record(f"{stem}_{key}_{end}_m", value, "m", command, precision))
+    return records
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog=program("python -m stereo_lightning.pipelines.gap"),
@@ -188,6 +206,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", type=Path, default=REPO / "runs" / "gap")
     parser.add_argument("--datasets", type=Path, default=REPO / "datasets")
     parser.add_argument("--workers", type=int, default=2, help="render processes")
+    parser.add_argument("--bench-out", type=Path, help="merge the figures into this")
     args = parser.parse_args(argv)
     chosen = [name for name in args.variants.split(",") if name]
     unknown = [name for name in chosen if name not in known]
@@ -201,6 +220,10 @@ def main(argv: list[str] | None = None) -> int:
     for name in chosen:
         results.append(run_variant(s, known[name], args.train_fraction))
         write_report(args.out, results, args.train_fraction)  # what is done so far
+    if args.bench_out:
+        from stereo_lightning.benchrecord import emit
+
+        emit(benchmark_records(results, args.train_fraction), args.bench_out)
     minutes = (time.perf_counter() - started) / 60
     print(f"[{PROGRAM}] done in {minutes:.1f} min; report: {args.out / 'report.md'}")
     return 0

@@ -71,7 +71,13 @@ class AtomicModelCheckpoint(ModelCheckpoint):
     def _save_checkpoint(self, trainer: Trainer, filepath: str) -> None:
         final = Path(filepath)
         temporary = final.with_name(f".{final.name}.tmp-{os.getpid()}")
-        super()._save_checkpoint(trainer, str(temporary))
+        try:
+            super()._save_checkpoint(trainer, str(temporary))
+        except OSError as error:
+            # Lightning stages the file in the system's temp folder first: name the
+            # checkpoint the user asked for, not the staging copy, and leave no half of it.
+            temporary.unlink(missing_ok=True)
+            raise OSError(error.errno, error.strerror, str(final)) from error
         if trainer.is_global_zero and temporary.exists():
             os.replace(temporary, final)
         trainer.strategy.barrier("atomic_checkpoint")

@@ -1,9 +1,11 @@
 """The stereo key-point model as a LightningModule (docs/keypoints.md).
 
 Training minimises the heat maps' focal loss and the offsets' L1 on both images of each pair.
-Every step also decodes the landmarks, triangulates them through the dataset's rig and fits the
-family's template, so the logged position metrics (``val_rmse`` and the rest, in metres) are
-those of the whole estimator and early stopping watches what a user gets.
+Every validation and test step also decodes the landmarks, triangulates them through the
+dataset's rig and fits the family's template, so the logged position metrics (``val_rmse`` and
+the rest, in metres) are those of the whole estimator and early stopping watches what a user
+gets. Training steps log the loss only (no train_rmse): the geometry would cost as much as
+the network there.
 """
 
 from __future__ import annotations
@@ -134,6 +136,17 @@ class KeypointTask(BaseTask):
         found = self.estimate(heat, offsets)
         predicted = torch.as_tensor(found["position"], dtype=torch.float32, device=loss.device)
         return predicted, loss
+
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        """The heat-map and offset losses only: the geometry runs on validation and test,
+        where the position metrics are logged (a training epoch stays a network's cost)."""
+        heat, offsets = self(batch["image"])
+        loss = self._loss(heat, offsets, batch)
+        self.log(
+            "train_loss", loss, on_step=True, on_epoch=True, prog_bar=True,
+            batch_size=len(batch["image"]), sync_dist=True,
+        )  # fmt: skip
+        return loss
 
     def predict_step(self, batch: dict, batch_idx: int, dataloader_idx: int = 0) -> dict:
         heat, offsets = self(batch["image"])

@@ -24,3 +24,22 @@ def test_a_ratio_of_a_model_with_itself_is_one_when_paired_and_spread_when_not()
     assert low < 1.0 < high
     twice = ratio_interval(2 * errors, errors, "median", paired=True)
     assert twice == pytest.approx((2.0, 2.0))
+
+
+def test_a_curve_of_known_slope_has_it_inside_its_interval():
+    from stereo_lightning.evaluation.bootstrap import curve_interval, power_law
+
+    rng = np.random.default_rng(3)
+    base = rng.exponential(1.0, 400)
+    sizes = [200, 800, 3200]
+    distances = [base * (n / 200) ** -0.5 for n in sizes]  # the same pairs, scaled: b = −0.5
+    b, a = power_law(sizes, [rmse(d) for d in distances])
+    assert b == pytest.approx(-0.5)
+    found = curve_interval(sizes, distances, target_m=0.1)
+    low, high = found["exponent"]
+    assert low == pytest.approx(-0.5) and high == pytest.approx(-0.5)  # every draw: b = −0.5
+    reach = (0.1 / a) ** (1 / b)
+    assert found["size_at_target"][0] <= reach * (1 + 1e-6)
+    noisy = [rng.exponential(1.0, 400) * (n / 200) ** -0.5 for n in sizes]
+    low, high = curve_interval(sizes, noisy, 0.1)["exponent"]
+    assert low < high

@@ -45,6 +45,12 @@ def test_the_report_orders_the_chain_and_gives_each_factor_its_interval(tmp_path
     low, high = results[0]["cnn"]["rmse_interval_m"]
     assert low <= results[0]["cnn"]["rmse_m"] <= high
     assert "## One factor at a time" in text and "[" in text
+    from stereo_lightning.pipelines.gap import benchmark_records
+
+    names = {r["name"]: r for r in benchmark_records(results, 0.25)}
+    low = names["gap_fitted_rig_mirror_cnn_test_rmse_low_m"]["value"]
+    assert low <= names["gap_fitted_rig_mirror_cnn_test_rmse_m"]["value"]
+    assert names["gap_old_rig_thesis_classical_test_median_m"]["command"] == "make gap"
 
 
 def test_unknown_variants_and_fractions_are_refused(capsys):

@@ -1,6 +1,7 @@
 """``last.ckpt`` after every epoch, improving or not: a fit killed after epochs that did not
 improve resumes after them, with the early-stopping count they left."""
 
+import pytest
 import torch
 from lightning.pytorch import Callback, Trainer
 
@@ -48,3 +49,20 @@ def test_last_is_the_epoch_that_ran_not_the_last_improvement(tmp_path):
 
     trainer, stopping = _fit(tmp_path, datamodule, 4, tmp_path / "checkpoints/last.ckpt")
     assert trainer.current_epoch == 4 and stopping.wait_count == 3  # one epoch more, not three
+
+
+def test_a_full_disk_names_the_checkpoint_not_the_staging_copy(tmp_path, monkeypatch):
+    import errno
+
+    from lightning.pytorch.callbacks import ModelCheckpoint
+
+    def full_disk(self, trainer, filepath):
+        open(filepath, "wb").write(b"half a checkpoint")
+        raise OSError(errno.ENOSPC, "No space left on device", "/tmp/tmpabc123")
+
+    monkeypatch.setattr(ModelCheckpoint, "_save_checkpoint", full_disk)
+    checkpoint = AtomicModelCheckpoint(dirpath=tmp_path)
+    with pytest.raises(OSError) as error:
+        checkpoint._save_checkpoint(None, str(tmp_path / "last.ckpt"))
+    assert error.value.filename == str(tmp_path / "last.ckpt") and error.value.errno == errno.ENOSPC
+    assert list(tmp_path.iterdir()) == []
