@@ -18,6 +18,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
 from stereo_lightning.steps import PY, REPO, newest, render_args, run_step
 
@@ -169,7 +170,7 @@ def table_rows(reports: dict, latency: dict) -> list[list[str]]:
     for key, (dataset, label) in {
         "svr": (SPHERE, "SVR"),
         "yolo": (PAIRS, "YOLO-inspired CNN"),
-        "classical": (PAIRS, "SGBM + ICP"),
+        "classical": (PAIRS, CLASSICAL_LABEL),
         "cnn_lstm": (SEQUENCES, "CNN-LSTM Transfer-train"),
         "cnn_lstm_stream_fp32": (SEQUENCES, "CNN-LSTM streaming, fp32"),
         "cnn_lstm_stream_int8": (SEQUENCES, "CNN-LSTM streaming, int8"),
@@ -299,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
 
     reports = {
         SPHERE: evaluate(sphere, [("SVR", svr)], s),
-        PAIRS: evaluate(pairs, [("YOLO-inspired CNN", yolo), ("SGBM + ICP", sgbm)], s),
+        PAIRS: evaluate(pairs, [("YOLO-inspired CNN", yolo), (CLASSICAL_LABEL, sgbm)], s),
         SEQUENCES: evaluate(
             sequences,
             [

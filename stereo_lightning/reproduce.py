@@ -23,6 +23,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
 from stereo_lightning.steps import PY, REPO, newest, render_args, run_step
 
@@ -421,7 +422,7 @@ def reproduce(s: Settings) -> dict:
         pairs,
         [
             *[(RECIPES[r][0], cnn_predictions[r]) for r in RECIPES],
-            ("SGBM + ICP", sgbm_pairs),
+            (CLASSICAL_LABEL, sgbm_pairs),
             *[(curve_label(f), curve_predictions[f]) for f in sc.learning_curve_fractions],
             *pose,
         ],
@@ -470,7 +471,7 @@ def write_report(
     recipes = {r: model_row(pair_report, RECIPES[r][0]) for r in cnn_runs}
     recipe_runs = {r: run_summary(d) for r, d in cnn_runs.items()}
     yolo = recipes[chosen]
-    sgbm = model_row(pair_report, "SGBM + ICP")
+    sgbm = model_row(pair_report, CLASSICAL_LABEL)
     sgbm_confident = confident_only(s.out / "predictions" / "classical-pairs.parquet")
     lstm = model_row(sequence_report, "CNN-LSTM Transfer-train")
     last = model_row(sequence_report, "CNN on the last frame")
@@ -498,7 +499,7 @@ def write_report(
     pair_table = table(
         [
             *[(RECIPES[r][0], recipes[r], THESIS_TEXT["yolo"]) for r in cnn_runs],
-            ("SGBM + ICP", sgbm, THESIS_TEXT["classical"]),
+            (CLASSICAL_LABEL, sgbm, THESIS_TEXT["classical"]),
             *confident_rows,
         ]
     )
@@ -639,7 +640,7 @@ def pose_summary(pair_report: dict) -> dict | None:
     pose = model_entry(pair_report, POSE_LABEL)
     if pose is None or "attitude" not in pose:
         return None
-    sgbm = model_entry(pair_report, "SGBM + ICP") or {}
+    sgbm = model_entry(pair_report, CLASSICAL_LABEL) or {}
     calibration = pose.get("calibration", {})
     return {
         "position": pose["overall"],

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import yaml
 
+from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
 from stereo_lightning.errors import InputError, exit_on_input_error
@@ -44,7 +45,7 @@ from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS as RIG_ERROR_COLU
 
 PROGRAM = "robustness"
 DEFAULT_SWEEPS = REPO / "configs" / "robustness" / "sweeps.yaml"
-SGBM_LABEL = "SGBM + ICP"
+SGBM_LABEL = CLASSICAL_LABEL
 
 
 class RobustnessError(InputError):

@@ -1,7 +1,7 @@
 """``python -m stereo_lightning.evaluation``: score prediction files against a dataset.
 
     python -m stereo_lightning.evaluation --data datasets/X --out reports/X \\
-        --predictions runs/yolo/test.parquet classical.parquet --labels YOLO SGBM+ICP
+        --predictions runs/yolo/test.parquet classical.parquet --labels YOLO "SGBM + ICP"
 
 Each predictions file is a Parquet of ``sample_id, x_pred, y_pred, z_pred, x_true, y_true,
 z_true`` (and optionally ``latency_ms``), as the training CLI's ``predict`` and

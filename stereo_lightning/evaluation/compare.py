@@ -16,13 +16,14 @@ import argparse
 import sys
 from pathlib import Path
 
+from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
 from stereo_lightning.errors import InputError, exit_on_input_error
 from stereo_lightning.steps import PY, REPO, StepFailed, predict_command, run_config, run_step
 
 PROGRAM = "compare"
-SGBM_LABEL = "SGBM+ICP"
+SGBM_LABEL = CLASSICAL_LABEL
 
 
 class CompareError(InputError):

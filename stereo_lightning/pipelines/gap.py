@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
 from stereo_lightning.evaluation.bootstrap import interval, ratio_interval
 from stereo_lightning.evaluation.predictions import read_predictions
@@ -77,7 +78,7 @@ def run_variant(s: Settings, variant: Variant, fraction: float) -> dict:
     run_dir = fit(s, name, SCALES["medium"].cnn_train_config, pairs, s.scale.cnn_max_epochs, extra)
     cnn = predict(s, name, run_dir)
     sgbm = classical(s, pairs, f"classical-{variant.render_config}")
-    report = evaluate(s, pairs, [(variant.label, cnn), ("SGBM + ICP", sgbm)])
+    report = evaluate(s, pairs, [(variant.label, cnn), (CLASSICAL_LABEL, sgbm)])
     rows = {entry["label"]: entry for entry in report["models"]}
     return {
         "variant": variant.key,
@@ -85,7 +86,7 @@ def run_variant(s: Settings, variant: Variant, fraction: float) -> dict:
         "data": pairs.name,
         "fit": run_summary(run_dir),
         "cnn": summary(rows[variant.label], cnn),
-        "classical": summary(rows["SGBM + ICP"], sgbm),
+        "classical": summary(rows[CLASSICAL_LABEL], sgbm),
     }
 
 
@@ -149,7 +150,7 @@ def write_report(out: Path, results: list[dict], fraction: float) -> Path:
             row = result[model]
             axes = " / ".join(f"{100 * row[f'rmse_{a}_m']:.1f}" for a in "xyz")
             epoch = result["fit"]["best_epoch"] if model == "cnn" else "—"
-            name = "CNN" if model == "cnn" else "SGBM + ICP"
+            name = "CNN" if model == "cnn" else CLASSICAL_LABEL
             lines.append(
                 f"| {result['label']} | {name} | {row['count']} | {_cm_interval(row, 'rmse')} | "
                 f"{_cm_interval(row, 'median')} | {100 * row['p95_m']:.1f} | {axes} | {epoch} |"

@@ -33,7 +33,7 @@ def test_every_checkpoint_and_sgbm_are_scored_in_one_report(tiny_run, capsys):
     assert f"report: {out / 'report.md'}" in capsys.readouterr().out
     report = json.loads((out / "report.json").read_text())
     labels = [model["label"] for model in report["models"]]
-    assert labels[-1] == "SGBM+ICP" and labels[0].endswith("/version_0")
+    assert labels[-1] == "SGBM + ICP" and labels[0].endswith("/version_0")
     assert all(model["overall"]["count"] == 4 for model in report["models"])  # 4 test pairs
 
 
