@@ -167,8 +167,8 @@ def write_report(out: Path, results: list[dict], fraction: float) -> Path:
         total = results[-1]["cnn"]["rmse_m"] / results[0]["cnn"]["rmse_m"]
         lines += [
             "",
-            f"CNN: the factors multiply to {product:.3f}; first to last variant: "
-            f"{total:.3f} (they agree by construction when every variant is measured).",
+            f"CNN: the factors multiply to {product:.3f}, the change from the first variant to "
+            f"the last ({total:.3f}); each row is one factor's share of it.",
         ]
     out.mkdir(parents=True, exist_ok=True)
     payload = {"fraction": fraction, "variants": results, "factors": chain}
