@@ -27,6 +27,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -459,6 +460,9 @@ def _run_locked(job: Job, make_scene: Callable[[], object], progress=None) -> in
     return 0
 
 
+STALE_TEMP_S = 60.0
+
+
 def write_missing_clouds(out: Path, config: StudioConfig) -> None:
     """The geometry ICP aligns to (the classical baseline), as rendered: part of the dataset as
     much as its frames, so a resumed render writes whichever file a kill or a full disk left
@@ -467,8 +471,11 @@ def write_missing_clouds(out: Path, config: StudioConfig) -> None:
     if not families:
         return
     wanted = [(None, families[0])] + [(name, name) for name in families if len(families) > 1]
+    # A temporary older than a minute is a killed writer's (a cloud is written in well under a
+    # second); a younger one may be another shard's, writing now into the same folder.
     for stale in out.glob(".receiver_points*.tmp-*"):
-        stale.unlink(missing_ok=True)
+        if time.time() - stale.stat().st_mtime > STALE_TEMP_S:
+            stale.unlink(missing_ok=True)
     for label, family in wanted:
         if not all((out / name).is_file() for name in cloud_names(label)):
             save_cloud(receiver_cloud(family=family), out, family=label)

@@ -495,9 +495,15 @@ def test_a_resume_writes_the_cloud_a_full_disk_left_out(tmp_path, config_path):
     cloud = out / "receiver_points.ply"
     whole = cloud.read_bytes()
     cloud.unlink()
-    (out / ".receiver_points.ply.tmp-123").write_text("half")
+    import os
+    import time
+
+    stale, fresh = out / ".receiver_points.ply.tmp-123", out / ".receiver_points.ply.tmp-456"
+    stale.write_text("half")
+    os.utime(stale, (time.time() - 3600,) * 2)  # a killed writer's, an hour ago
+    fresh.write_text("another shard writing now")
     assert render("--config", config_path, "--out", out, "--resume") == 0
-    assert cloud.read_bytes() == whole and not list(out.glob(".receiver_points*"))
+    assert cloud.read_bytes() == whole and not stale.exists() and fresh.exists()
 
 
 def test_a_failed_first_attempt_without_frames_is_replaced_by_the_corrected_config(
