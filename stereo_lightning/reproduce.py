@@ -271,10 +271,8 @@ def fit_learning_curve(points: list[tuple[int, float]], target_m: float) -> dict
 def learning_curve_interval(s: Settings, chosen: str, fractions, points) -> dict | None:
     """The exponent's and the target size's 90 % intervals, from each curve point's test
     predictions (the same test pairs at every size); None if a file is missing."""
-    import numpy as np
-
     from stereo_lightning.evaluation.bootstrap import curve_interval
-    from stereo_lightning.evaluation.predictions import read_predictions
+    from stereo_lightning.evaluation.predictions import error_distances
 
     distances = []
     for fraction in fractions:
@@ -282,9 +280,7 @@ def learning_curve_interval(s: Settings, chosen: str, fractions, points) -> dict
         path = s.out / "predictions" / f"{name}.parquet"
         if not path.exists() or len(points) < 2:
             return None
-        found = read_predictions(path, name)
-        order = np.argsort(found.sample_ids)
-        distances.append(np.linalg.norm(found.predicted[order] - found.true[order], axis=1))
+        distances.append(error_distances(path))
     sizes = sorted(n for n, _ in points)
     found = curve_interval(sizes, distances, THESIS_M["yolo"])
     return {key: [float(v) for v in value] for key, value in found.items()}

@@ -129,6 +129,13 @@ def read_predictions(path: Path, label: str) -> Predictions:
     )
 
 
+def error_distances(path: Path) -> np.ndarray:
+    """Per-sample Euclidean errors (m) of a prediction file, in sample-id order."""
+    found = read_predictions(path, Path(path).stem)
+    order = np.argsort(found.sample_ids)
+    return np.linalg.norm(found.predicted[order] - found.true[order], axis=1)
+
+
 def select_split(
     predictions: Predictions, labels: dict[str, np.ndarray], split: str, source: str
 ) -> Predictions:

@@ -154,7 +154,7 @@ def fit_pose(template_points, points, covariances=None, use=None) -> PoseFit:
     count = len(points)
     covariances = np.zeros((count, 3, 3)) if covariances is None else np.asarray(covariances)
     use = np.ones(count, dtype=bool) if use is None else np.asarray(use, dtype=bool)
-    use &= np.isfinite(points).all(axis=1)
+    use = use & np.isfinite(points).all(axis=1)  # a new array: the caller's mask stays as given
     if use.sum() < 3:
         raise ValueError(f"a pose needs 3 landmarks or more, got {int(use.sum())}")
     q, x, cov = template_points[use], points[use], covariances[use]

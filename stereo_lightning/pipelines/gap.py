@@ -25,7 +25,7 @@ import numpy as np
 from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
 from stereo_lightning.evaluation.bootstrap import interval, ratio_interval
-from stereo_lightning.evaluation.predictions import read_predictions
+from stereo_lightning.evaluation.predictions import error_distances
 from stereo_lightning.reproduce import (
     RECIPES,
     SCALES,
@@ -90,17 +90,10 @@ def run_variant(s: Settings, variant: Variant, fraction: float) -> dict:
     }
 
 
-def distances(predictions: Path) -> np.ndarray:
-    """Per-pair Euclidean errors (m) of a prediction file, in sample order."""
-    found = read_predictions(predictions, predictions.stem)
-    order = np.argsort(found.sample_ids)
-    return np.linalg.norm(found.predicted[order] - found.true[order], axis=1)
-
-
 def summary(entry: dict, predictions: Path) -> dict:
     overall = entry["overall"]
     keys = ("count", "rmse_m", "median_m", "p95_m", "rmse_x_m", "rmse_y_m", "rmse_z_m")
-    errors = distances(predictions)
+    errors = error_distances(predictions)
     return {
         **{key: overall.get(key) for key in keys},
         "predictions": str(predictions),
@@ -115,7 +108,7 @@ def factors(results: list[dict], model: str = "cnn") -> list[dict]:
     product of the ratios beside the total change from the first variant to the last."""
     rows = []
     for before, after in itertools.pairwise(results):
-        a, b = (distances(Path(r[model]["predictions"])) for r in (after, before))
+        a, b = (error_distances(Path(r[model]["predictions"])) for r in (after, before))
         paired = after["data"] == before["data"]
         rows.append({
             "from": before["label"], "to": after["label"],

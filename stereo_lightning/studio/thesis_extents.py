@@ -121,12 +121,12 @@ def scan(
         for stated in THESIS_SETS:
             path = f"{config_dir}/{stated.config}.yaml"
             changes = {"camera.hfov_deg": float(hfov), "seed": seed, **(overrides or {})}
-            if stated.count is None:
-                base = load_config(path)
-                changes["count"] = sequences if base.kind == "sequence" else pairs
-            config = load_config(path, changes)
             if stated.count is not None:  # the grid's size is what is measured
                 config = _whole_grid(path, changes)
+            else:
+                kind = load_config(path).kind
+                changes["count"] = sequences if kind == "sequence" else pairs
+                config = load_config(path, changes)
             found = measure(config, stated.near_x_m)
             rows.append(
                 {

@@ -65,7 +65,6 @@ class KeypointTask(BaseTask):
             names, points = template(self.hparams.family)
         except KeyError:
             raise ModelError(f"family: unknown receiver family {self.hparams.family!r}") from None
-        self.landmark_names = names
         self.register_buffer("template_points", torch.tensor(points, dtype=torch.float64))
         width, height = self.hparams.input_size
         self.model = KeypointNet(len(names), (3, height, width), self.hparams.width)
