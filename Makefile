@@ -24,7 +24,7 @@ POSE ?=
 GAP_ARGS ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-slow lint blender-deps render preview train-cnn train-rnn train-svr tensorboard evaluate robustness bench demo reproduce fit-rig gap clean
+.PHONY: help setup test test-slow test-hostile lint blender-deps render preview train-cnn train-rnn train-svr tensorboard evaluate robustness bench demo reproduce fit-rig gap clean
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | \
@@ -41,6 +41,9 @@ test: setup ## run the test suite (fast tests; slow ones are `make test-slow`)
 
 test-slow: setup ## run only the tests marked slow
 	$(PY) -m pytest -q -m slow $(PYTEST_ARGS)
+
+test-hostile: setup ## the hostile user's battery: every misuse once refused wrongly, as a fresh process
+	$(PY) -m pytest -q -m slow tests/hostile $(PYTEST_ARGS)
 
 lint: setup ## ruff over the whole tree
 	$(PY) -m ruff check .

@@ -142,22 +142,21 @@ class StereoCLI(LightningCLI):
             config["trainer"]["precision"] = default_precision_for(config["trainer"])
 
     def _parse_ckpt_path(self) -> None:
-        # LightningCLI would overwrite the config's model arguments with those stored in the
-        # checkpoint, silently turning a "yolo" config into whatever the checkpoint holds. The
-        # model is always the config's; BaseTask.on_load_checkpoint refuses a checkpoint of
-        # another architecture with one line.
-        return
-
-    def _check_checkpoint(self) -> None:
-        """A named checkpoint file must be a whole one: a missing, truncated or foreign file
-        is refused in one line before the Trainer touches it."""
-        path = self.config[self.subcommand].get("ckpt_path")
+        """LightningCLI would overwrite the config's model arguments with those stored in the
+        checkpoint, silently turning a "yolo" config into whatever the checkpoint holds. The
+        model is always the config's; BaseTask.on_load_checkpoint refuses a checkpoint of
+        another architecture with one line. What happens here instead: a named checkpoint
+        file must be a whole one, holding data only. Lightning calls this right after parsing,
+        before the seed, the Trainer and their log lines, so a missing, truncated, foreign or
+        code-carrying file is refused in one line before anything else is said or done."""
+        subcommand = self.config.get("subcommand")
+        config = self.config[subcommand] if subcommand else self.config
+        path = config.get("ckpt_path")
         if path is None or str(path) in ("last", "best", "hpc", "registry"):
             return
         check_checkpoint_file(Path(path))
 
     def before_fit(self) -> None:
-        self._check_checkpoint()
         self._take_run_folder()
 
     def _take_run_folder(self) -> None:
@@ -172,15 +171,6 @@ class StereoCLI(LightningCLI):
             self._run_lock.acquire()
         except LockHeld as error:
             raise RunFolderTaken(str(error)) from None
-
-    def before_validate(self) -> None:
-        self._check_checkpoint()
-
-    def before_test(self) -> None:
-        self._check_checkpoint()
-
-    def before_predict(self) -> None:
-        self._check_checkpoint()
 
     def _prepare_subcommand_kwargs(self, subcommand: str) -> dict:
         """Lightning loads ``--ckpt_path`` with the unpickler ``weights_only`` picks: always the

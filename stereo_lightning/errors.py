@@ -19,6 +19,8 @@ EXIT_INPUT_ERROR = 2
 # An output that cannot be written (read-only, forbidden, full) is the user's to fix, as bad
 # input is: one line, exit 2, never a traceback.
 WRITE_ERRNOS = (errno.EACCES, errno.EROFS, errno.ENOSPC, errno.EPERM, errno.EDQUOT)
+# A file where the output's folder should be: open() says ENOTDIR, mkdir() EEXIST.
+IN_THE_WAY_ERRNOS = (errno.ENOTDIR, errno.EEXIST)
 
 
 class InputError(ValueError):
@@ -28,7 +30,7 @@ class InputError(ValueError):
 def unwritable(error: BaseException | None) -> OSError | None:
     """The full, read-only or forbidden output behind ``error`` (or its causes), if any."""
     while error is not None:
-        if isinstance(error, OSError) and error.errno in WRITE_ERRNOS:
+        if isinstance(error, OSError) and error.errno in WRITE_ERRNOS + IN_THE_WAY_ERRNOS:
             return error
         error = error.__cause__ or error.__context__
     return None
@@ -36,6 +38,8 @@ def unwritable(error: BaseException | None) -> OSError | None:
 
 def write_error_line(error: OSError) -> str:
     where = error.filename or "the output folder"
+    if error.errno in IN_THE_WAY_ERRNOS:
+        return f"cannot write {where}: a file stands where a folder is needed"
     return f"cannot write {where}: {error.strerror or os.strerror(error.errno)}"
 
 
@@ -44,6 +48,8 @@ def check_writable_folder(folder: Path, what: str = "--out") -> None:
     that runs for minutes must not fail only when it saves."""
     folder = Path(folder)
     existing = next((p for p in (folder, *folder.parents) if p.exists()), None)
+    if existing is not None and not existing.is_dir():
+        raise InputError(f"{what} {folder}: {existing} is a file, not a folder")
     if existing is not None and not os.access(existing, os.W_OK | os.X_OK):
         raise InputError(f"{what} {folder}: {existing} is not writable")
 

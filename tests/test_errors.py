@@ -32,3 +32,18 @@ def test_a_write_error_is_one_line_and_exit_2_other_errors_are_not_hidden(capsys
     with pytest.raises(FileNotFoundError):  # a bug, not the user's output: the traceback stays
         full("missing")
     assert unwritable(RuntimeError("wrapped")) is None
+
+
+def test_a_file_where_the_output_folder_should_be_is_one_line(tmp_path, capsys):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    with pytest.raises(InputError, match=r"a-file is a file, not a folder"):
+        check_writable_folder(blocker / "out")
+
+    @exit_on_input_error
+    def save(where):
+        where.mkdir(parents=True, exist_ok=True)  # EEXIST; open() under it would be ENOTDIR
+        return 0
+
+    assert save(blocker) == 2
+    assert capsys.readouterr().err.strip().endswith("a file stands where a folder is needed")

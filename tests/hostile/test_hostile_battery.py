@@ -1,0 +1,320 @@
+"""The hostile user's battery, run as that user runs it: every command a fresh process, from
+the console (``python -m stereo_lightning <job>``, ``python blender/render_sequences.py``).
+
+Each trial is a thing a user did that once ended in a traceback, a wrong result with exit 0,
+or code run from a data file. Each must now end with exit status 2 and one line naming the
+problem, or (where the input was fine) succeed with the right result; no trial may leave a
+marker file behind (the proof that a pickle ran) or destroy what was already written.
+
+Slow (about three minutes: each trial imports torch or bpy afresh), so opt-in:
+``make test-hostile``. The default suite tests each behaviour in-process.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+import subprocess
+import sys
+import zlib
+from pathlib import Path
+
+import pytest
+
+from stereo_lightning.testing import write_fake_dataset
+from tests.helpers import REPO, payload_checkpoint, pickle_payload
+
+pytestmark = pytest.mark.slow
+
+SMALL = (64, 36)
+TINY_RENDER = """name: {name}
+seed: 3
+count: 2
+kind: single
+camera: {{hfov_deg: 70.0, resolution: [16, 9]}}
+splits: {{train: 1, val: 1, test: 0}}
+"""
+
+
+def python(args, cwd: Path, timeout: float = 240) -> subprocess.CompletedProcess:
+    """A fresh process of this interpreter in ``cwd`` (a relative path in a config lands
+    there, never in the repository)."""
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    return subprocess.run([sys.executable, *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout, env=env, cwd=cwd)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory):
+    return tmp_path_factory.mktemp("hostile")
+
+
+@pytest.fixture
+def job(base):
+    """One console job, as ``python -m stereo_lightning <job> …`` run in the battery's folder."""
+    return lambda *args, timeout=240: python(["-m", "stereo_lightning", *args], base, timeout)
+
+
+@pytest.fixture
+def render(base):
+    script = REPO / "blender" / "render_sequences.py"
+    return lambda *args, timeout=240: python([script, *args], base, timeout)
+
+
+# What Lightning says on every start, before a refusal that needs its Trainer (a run folder
+# in use is only known once the Trainer names it).
+LIGHTNING_BANNER = ("Seed set to", "GPU available", "TPU available", "HPU available", "💡 Tip")
+
+
+def refused(result, *mentions: str) -> str:
+    """Exit 2, no traceback, and one line saying what is wrong (Lightning's banner aside)."""
+    said = (result.stderr + result.stdout).strip()
+    assert "Traceback" not in said, said[-3000:]
+    assert result.returncode == 2, said[-3000:]
+    lines = [
+        line for line in result.stderr.strip().splitlines()
+        if line.strip() and not line.startswith((*LIGHTNING_BANNER, "usage:", "  "))
+    ]  # fmt: skip
+    assert len(lines) == 1, result.stderr[-3000:]
+    for mention in mentions:
+        assert mention.lower() in lines[0].lower(), lines[0]
+    return lines[0]
+
+
+@pytest.fixture(scope="module")
+def pairs(base):
+    return write_fake_dataset(base / "pairs", name="pairs", size=SMALL)
+
+
+@pytest.fixture(scope="module")
+def run(base, pairs):
+    """A real tiny fit, whose run folder the trials then misuse."""
+    from tests.tiny_fit import fit_config
+
+    return fit_config(base, {
+        "model": {"class_path": "stereo_lightning.tasks.PositionRegressionTask",
+                  "init_args": {"arch": "tiny", "input_size": list(SMALL)}},
+        "data": {"class_path": "stereo_lightning.data.datamodules.StereoPairDataModule",
+                 "init_args": {"root": str(pairs), "batch_size": 4}},
+        "trainer": {"max_epochs": 1, "enable_progress_bar": False},
+    })  # fmt: skip
+
+
+@pytest.fixture
+def evil(tmp_path, run):
+    """A checkpoint with the tiny run's real weights and a command in its pickle."""
+    import torch
+
+    marker = tmp_path / "payload-ran"
+    weights = torch.load(run["ckpt"], weights_only=True)["state_dict"]
+    return payload_checkpoint(tmp_path / "evil.ckpt", marker, weights), marker
+
+
+# -- 0. code from data files ---------------------------------------------------------------
+def test_export_stream_and_every_training_job_refuse_a_payload_checkpoint(
+    job, evil, run, tmp_path
+):
+    path, marker = evil
+    trials = [
+        ["export", path, tmp_path / "m.onnx"],
+        ["stream", path, "--data", run["base"], "--out", tmp_path / "s.parquet"],
+    ]
+    for subcommand in ("fit", "validate", "test", "predict"):
+        trials.append([subcommand, "--config", run["config"], "--ckpt_path", path,
+                       "--trainer.logger.init_args.save_dir", tmp_path / "runs"])  # fmt: skip
+    for args in trials:
+        refused(job(*args))
+        assert not marker.exists(), args
+    assert not (tmp_path / "m.onnx").exists() and not list(tmp_path.glob("*.partial"))
+
+
+def test_a_cnn_lstm_refuses_a_payload_as_its_cnn_checkpoint(job, evil, tmp_path):
+    path, marker = evil
+    sequences = write_fake_dataset(tmp_path / "seqs", name="seqs", kind="sequence", size=SMALL)
+    result = job(
+        "fit", "--model", "stereo_lightning.tasks.SequenceRegressionTask",
+        "--model.init_args.cnn_arch", "tiny", "--model.init_args.input_size", "[64, 36]",
+        "--model.init_args.cnn_checkpoint", path,
+        "--data", "stereo_lightning.data.datamodules.StereoSequenceDataModule",
+        "--data.init_args.root", sequences, "--trainer.max_epochs", "1",
+        "--trainer.logger.init_args.save_dir", tmp_path / "runs",
+    )  # fmt: skip
+    refused(result)
+    assert not marker.exists()
+
+
+def test_the_pair_predictor_and_the_svr_refuse_pickles(job, evil, tmp_path):
+    path, marker = evil
+    code = (f"from stereo_lightning.models.registry import load_model\n"
+            f"load_model({str(path)!r})")  # fmt: skip
+    loaded = python(["-c", code], tmp_path)
+    assert loaded.returncode != 0 and "never as code" in loaded.stderr and not marker.exists()
+    folder = tmp_path / "svr-model"
+    folder.mkdir()
+    (folder / "model.joblib").write_bytes(pickle_payload(marker))
+    refused(job("svr", "predict", "--model", folder / "model.joblib", "--data", tmp_path,
+                "--out", tmp_path / "svr.parquet"))  # fmt: skip
+    assert not marker.exists()
+
+
+# -- 1. configs that used to hang, render defaults, or allocate terabytes ------------------
+def _alias_bomb(where: str) -> str:
+    lines = ["a0: &a0 x"] + [f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 9)}]" for i in range(1, 9)]
+    return "\n".join([*lines, f"{where}: *a8"]) + "\n"
+
+
+@pytest.mark.parametrize(
+    "text, mention",
+    [
+        (_alias_bomb("name"), "alias"),
+        (_alias_bomb("no_such_key"), "alias"),
+        ("", "empty"),
+        ("# nothing but a comment\n", "empty"),
+        ("count: 3\n", "name"),
+        ("name: x\ncount: 1000000000000\n", "count"),
+        ("name: x\ncamera: {resolution: [100000, 100000]}\n", "resolution"),
+        ("name: x\ncamera: {hfov_deg: .nan}\n", "hfov_deg"),
+        ("name: x\nno_such_key: 1\n", "no_such_key"),
+        ("name: ../../escape\n", "name"),
+        ("name: !!python/object/apply:os.system ['touch pwned']\n", ""),
+    ],
+    ids=["alias-name", "alias-unknown", "empty", "comment-only", "nameless", "count",
+         "resolution", "nan", "unknown-key", "traversal", "python-tag"],
+)  # fmt: skip
+def test_a_bad_render_config_is_refused_before_anything_is_written(
+    render, tmp_path, text, mention
+):
+    config = tmp_path / "bad.yaml"
+    config.write_text(text)
+    out = tmp_path / "out"
+    refused(render("--config", config, "--out", out, timeout=60), mention)
+    assert not out.exists() and not (REPO / "pwned").exists()
+
+
+def _png(width: int, height: int, pixels: bytes, damage_idat: bool = False) -> bytes:
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+
+    idat = chunk(b"IDAT", zlib.compress(pixels))
+    if damage_idat:
+        idat = idat[:-5] + bytes([idat[-5] ^ 0xFF]) + idat[-4:]
+    header = chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0))
+    return b"\x89PNG\r\n\x1a\n" + header + idat + chunk(b"IEND", b"")
+
+
+@pytest.mark.parametrize("damage", ["idat-crc", "huge-header", "truncated"])
+def test_a_corrupt_ground_image_is_refused_before_anything_is_written(render, tmp_path, damage):
+    rows = b"".join(b"\x00" + bytes(range(48)) for _ in range(16))  # 16×16 RGB, filter 0
+    content = {
+        "idat-crc": _png(16, 16, rows, damage_idat=True),
+        "huge-header": _png(60000, 60000, rows),
+        "truncated": _png(16, 16, rows)[:60],
+    }[damage]
+    image = tmp_path / "ground.png"
+    image.write_bytes(content)
+    config = tmp_path / "ground.yaml"
+    config.write_text(TINY_RENDER.format(name="ground") + f"scene: {{ground: {{texture: {image}}}}}\n")
+    out = tmp_path / "out"
+    refused(render("--config", config, "--out", out, timeout=60), "ground.png")
+    assert not out.exists()
+
+
+# -- 2. silently wrong ----------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def rendered(base):
+    """A real render (bpy), small: its card has a digest and its frames SHA-256 records."""
+    config = base / "rendered.yaml"
+    config.write_text(TINY_RENDER.format(name="rendered").replace("[16, 9]", "[64, 36]")
+                      .replace("count: 2", "count: 4").replace("test: 0", "test: 2"))  # fmt: skip
+    out = base / "rendered"
+    made = python([REPO / "blender" / "render_sequences.py", "--config", config, "--out", out],
+                  base, timeout=600)  # fmt: skip
+    assert made.returncode == 0, made.stderr[-2000:]
+    return out
+
+
+def _copy(dataset: Path, where: Path) -> Path:
+    import shutil
+
+    return Path(shutil.copytree(dataset, where, ignore=shutil.ignore_patterns("cache")))
+
+
+def test_swapped_images_are_refused_when_read_for_training(job, rendered, tmp_path):
+    data = _copy(rendered, tmp_path / "swapped")
+    images = sorted((data / "images").rglob("*left*.png"))
+    first, second = images[0].read_bytes(), images[1].read_bytes()
+    images[0].write_bytes(second)
+    images[1].write_bytes(first)
+    refused(job("fit", "--model", "stereo_lightning.tasks.PositionRegressionTask",
+                "--model.init_args.arch", "tiny", "--model.init_args.input_size", "[64, 36]",
+                "--data", "stereo_lightning.data.datamodules.StereoPairDataModule",
+                "--data.init_args.root", data, "--trainer.max_epochs", "1",
+                "--trainer.logger.init_args.save_dir", tmp_path / "runs"),
+            "not the file the render wrote")  # fmt: skip
+
+
+def test_a_card_edited_after_rendering_is_refused(job, rendered, tmp_path):
+    data = _copy(rendered, tmp_path / "edited")
+    card = json.loads((data / "dataset.json").read_text())
+    card["camera"]["baseline_m"] = 2 * card["camera"]["baseline_m"]
+    (data / "dataset.json").write_text(json.dumps(card))
+    refused(job("classical", "--data", data, "--out", tmp_path / "c.parquet"), "dataset.json")
+    assert not (tmp_path / "c.parquet").exists()
+
+
+def test_an_ensemble_never_overwrites_its_own_input(job, run, tmp_path):
+    predictions = tmp_path / "p.parquet"
+    made = job("predict", "--config", run["config"], "--ckpt_path", run["ckpt"],
+               "--trainer.logger", "false", "--prediction_writer.output", predictions)  # fmt: skip
+    assert made.returncode == 0, made.stderr[-2000:]
+    before = predictions.read_bytes()
+    refused(job("ensemble", "--predictions", predictions, predictions, "--out", predictions,
+                "--overwrite"))  # fmt: skip
+    assert predictions.read_bytes() == before
+
+
+def test_testing_a_run_with_its_own_config_works_and_leaves_the_config_as_it_was(job, run):
+    config = run["run_dir"] / "config.yaml"
+    before = config.read_bytes()
+    result = job("test", "--config", config, "--ckpt_path", run["ckpt"])
+    assert result.returncode == 0 and "Traceback" not in result.stderr, result.stderr[-2000:]
+    assert config.read_bytes() == before
+
+
+# -- 3. half-made outputs -------------------------------------------------------------------
+def test_a_truncated_source_leaves_no_degraded_folder_and_the_retry_works(job, tmp_path):
+    data = write_fake_dataset(tmp_path / "clean", name="clean", size=SMALL)
+    image = sorted((data / "images").rglob("*right*.png"))[0]
+    whole = image.read_bytes()
+    image.write_bytes(whole[: len(whole) // 2])
+    degrade_config = sorted((REPO / "configs" / "degrade").glob("*.yaml"))[0]
+    out = tmp_path / "degraded"
+    refused(job("degrade", "--data", data, "--config", degrade_config, "--out", out))
+    assert not out.exists() or not any(out.iterdir())
+    image.write_bytes(whole)
+    retried = job("degrade", "--data", data, "--config", degrade_config, "--out", out)
+    assert retried.returncode == 0, retried.stderr[-2000:]
+
+
+def test_outputs_under_a_file_are_one_line_and_leave_nothing(job, run, pairs, tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    refused(job("export", run["ckpt"], blocker / "m.onnx"), "a-file")
+    refused(job("classical", "--data", pairs, "--out", blocker / "c.parquet"), "a-file")
+    data = write_fake_dataset(tmp_path / "clean", name="clean", size=SMALL)
+    degrade_config = sorted((REPO / "configs" / "degrade").glob("*.yaml"))[0]
+    refused(job("degrade", "--data", data, "--config", degrade_config, "--out", blocker / "d"))
+    assert blocker.read_text() == "not a folder"
+
+
+def test_a_second_fit_into_a_run_folder_in_use_is_refused(job, run):
+    lock = run["run_dir"] / ".fit.lock"
+    lock.write_text(json.dumps({"host": "elsewhere", "pid": 1, "started": 0}))
+    try:
+        result = job("fit", "--config", run["config"],
+                     "--trainer.logger.init_args.save_dir", run["base"] / "runs",
+                     "--trainer.logger.init_args.version", run["run_dir"].name)  # fmt: skip
+    finally:
+        lock.unlink()
+    refused(result, "elsewhere")
