@@ -36,6 +36,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from stereo_lightning.benchrecord import emit, record
+from stereo_lightning.classical.hybrid import LearnedStarts, decide
 from stereo_lightning.classical.icp import ICPParams
 from stereo_lightning.classical.pipeline import (
     STAGES,
@@ -47,7 +48,7 @@ from stereo_lightning.classical.stereo import SGBMParams, num_disparities_for
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset, DatasetError
 from stereo_lightning.errors import check_writable_folder, unwritable, write_error_line
-from stereo_lightning.evaluation.predictions import predictions_table
+from stereo_lightning.evaluation.predictions import SIGMA_COLUMNS, predictions_table
 from stereo_lightning.rotations import ANGLES, matrix_to_euler
 from stereo_lightning.studio.aircraft import LENGTH_M, SPAN_M
 from stereo_lightning.studio.manifest import SPLITS, ManifestError
@@ -93,6 +94,13 @@ def parser() -> argparse.ArgumentParser:
         default="nominal",
         help="the calibration SGBM assumes: the card's nominal rig (what a real system has) "
         "or each frame's true one (a miscalibrated dataset's manifest columns)",
+    )
+    p.add_argument(
+        "--start-from",
+        type=Path,
+        help="a learned model's predictions of the same split: ICP also starts from each "
+        "estimate (keeping the better residual), and where ICP fails or flags itself the "
+        "learned estimate is the answer, with its σ (the hybrid; column `path` says which)",
     )
     p.add_argument("--bench-out", type=Path, help="also merge the latency records into this")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
@@ -202,6 +210,10 @@ def run(args) -> tuple[Path, int, int]:
             )  # fmt: skip
         return estimators[family]
 
+    learned = None
+    if args.start_from is not None:
+        learned = LearnedStarts(args.start_from)
+        learned.check_covers(row["sample_id"] for row in rows)
     estimator, with_boom = estimator_for(rows[0]["receiver_family"])
     sgbm = estimator.sgbm
     fallback = np.array([float(all_x.min() + all_x.max()) / 2, 0.0, 0.0])
@@ -214,26 +226,38 @@ def run(args) -> tuple[Path, int, int]:
     sensed = np.zeros(len(rows), dtype=np.int64)
     failed = np.zeros(len(rows), dtype=bool)
     low_confidence = np.zeros(len(rows), dtype=bool)
+    sigma = np.zeros_like(labels)
+    paths = np.full(len(rows), "classical", dtype=object)
     for i, row in enumerate(rows):
         left, right = (_read_image(args.data / row[key]) for key in ("left_path", "right_path"))
         told = None
         if args.rig == "true":
             told = RightCameraError.from_values(row[c] for c in RIG_ERROR_COLUMNS)
         estimator = estimator_for(row["receiver_family"])[0]
+        start = learned.start(row["sample_id"]) if learned is not None else None
         try:
-            estimate = estimator.estimate(left, right, told)
+            estimate = estimator.estimate(left, right, told, start=start)
         except NoReceiverError as error:
             failed[i], low_confidence[i], predicted[i] = True, True, fallback
             for stage in STAGES:
                 timings[stage][i] = (error.timings_ms or {}).get(stage, np.nan)
-            continue
-        predicted[i], sensed[i] = estimate.position, estimate.sensed_points
-        attitude[i] = matrix_to_euler(estimate.rotation)
-        low_confidence[i] = estimate.low_confidence
-        for stage in STAGES:
-            timings[stage][i] = estimate.timings_ms[stage]
+            estimate = None
+        else:
+            predicted[i], sensed[i] = estimate.position, estimate.sensed_points
+            attitude[i] = matrix_to_euler(estimate.rotation)
+            low_confidence[i] = estimate.low_confidence
+            for stage in STAGES:
+                timings[stage][i] = estimate.timings_ms[stage]
+        if learned is not None:
+            decision = decide(estimate, learned.answer(row["sample_id"]))
+            predicted[i], attitude[i], sigma[i] = (
+                decision.position,
+                decision.attitude_deg,
+                decision.sigma_m,
+            )
+            paths[i] = decision.path
     metadata = {
-        "stereo_lightning.model": "classical sgbm+icp",
+        "stereo_lightning.model": "classical sgbm+icp" if learned is None else "hybrid",
         "stereo_lightning.dataset": card.get("name", ""),
         "stereo_lightning.boom_mask": str(with_boom),
         "stereo_lightning.rig": args.rig,
@@ -253,6 +277,7 @@ def run(args) -> tuple[Path, int, int]:
             "sensed_points": sensed,
             "failed": failed,
             "low_confidence": low_confidence,
+            **(_hybrid_columns(paths, sigma) if learned is not None else {}),
         },
     )
     args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -266,6 +291,12 @@ def run(args) -> tuple[Path, int, int]:
     if args.bench_out:
         emit(records, args.bench_out)
     return args.out, int(failed.sum()), len(rows)
+
+
+def _hybrid_columns(paths: np.ndarray, sigma: np.ndarray) -> dict:
+    """What the hybrid adds: which path decided each pair, and its σ. ``failed`` and
+    ``low_confidence`` stay ICP's own flags (the learned estimate answered those pairs)."""
+    return {"path": paths.astype(str), **{n: sigma[:, k] for k, n in enumerate(SIGMA_COLUMNS)}}
 
 
 def last_frames(rows: list[dict]) -> list[dict]:

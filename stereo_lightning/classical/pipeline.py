@@ -90,6 +90,9 @@ class Estimate:
     # Few sensed points, or a free fit turned beyond the dataset's rotation noise (then the
     # position is the fixed-attitude fit's): the prediction is kept, flagged.
     low_confidence: bool = False
+    # Which start ICP's kept fit came from: its own translation search, or a learned
+    # estimate handed in (``estimate(start=…)``), whichever ended with the smaller residual.
+    started_from: str = "search"
 
 
 class ClassicalEstimator:
@@ -150,11 +153,18 @@ class ClassicalEstimator:
         return remove_outliers(points, self.cloud)
 
     def estimate(
-        self, left: np.ndarray, right: np.ndarray, right_error: RightCameraError | None = None
+        self,
+        left: np.ndarray,
+        right: np.ndarray,
+        right_error: RightCameraError | None = None,
+        start: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> Estimate:
         """``right_error``: the pair's true calibration error, when the estimator is to be
         told it (``rig_correction``); None: the nominal rig is assumed, as a real system
-        must."""
+        must. ``start``: a (position, body → world rotation) from elsewhere (a learned
+        model): ICP also runs from there, and the fit with the smaller trimmed residual is
+        kept (both fits see the same sensed points and keep the same number of pairs, so
+        their residuals compare)."""
         expected = (self.rig.height, self.rig.width)
         for side, image in (("left", left), ("right", right)):
             if image.shape[:2] != expected:
@@ -162,7 +172,7 @@ class ClassicalEstimator:
                     f"{side} image is {image.shape[1]}x{image.shape[0]}, "
                     f"the rig {self.rig.width}x{self.rig.height}"
                 )
-        start = time.perf_counter()
+        began = time.perf_counter()
         rig = self.rig
         if right_error is not None and not right_error.is_nominal:
             right = to_nominal_orientation(self.rig, right_error, right)
@@ -177,10 +187,10 @@ class ClassicalEstimator:
             )
             # A refusal costs time too: a latency that skipped the failures would flatter.
             error.timings_ms = {
-                "sgbm_ms": 1e3 * (after_sgbm - start),
+                "sgbm_ms": 1e3 * (after_sgbm - began),
                 "cloud_ms": 1e3 * (after_cloud - after_sgbm),
                 "icp_ms": 0.0,
-                "total_ms": 1e3 * (after_cloud - start),
+                "total_ms": 1e3 * (after_cloud - began),
             }
             raise error
         masks = self.boom_masks(rig)
@@ -191,9 +201,15 @@ class ClassicalEstimator:
         fit = dict(viewpoint=self.viewpoint, params=self.icp_params, rig=rig, masks=masks)
         # A receiver rendered at its nominal attitude (no rotation noise) is fitted with the
         # attitude fixed: three degrees of freedom, not six.
-        result = icp(
-            sensed, self.model, start_translation, **fit, fixed_rotation=self.max_rotation_deg <= 0
-        )
+        fixed = self.max_rotation_deg <= 0
+        result = icp(sensed, self.model, start_translation, **fit, fixed_rotation=fixed)
+        started_from = "search"
+        if start is not None:
+            position, rotation = (np.asarray(v, dtype=float) for v in start)
+            learned = icp(sensed, self.model, position, **fit, fixed_rotation=fixed,
+                          initial_rotation=None if fixed else rotation)  # fmt: skip
+            if learned.rms_m < result.rms_m:
+                result, start_translation, started_from = learned, position, "learned"
         rotation_deg = _angle_deg(result.rotation)
         low_confidence = len(sensed) < self.cloud.confident_points
         if rotation_deg > self.max_rotation_deg and self.max_rotation_deg > 0:
@@ -203,10 +219,10 @@ class ClassicalEstimator:
             low_confidence = True
         end = time.perf_counter()
         timings = {
-            "sgbm_ms": 1e3 * (after_sgbm - start),
+            "sgbm_ms": 1e3 * (after_sgbm - began),
             "cloud_ms": 1e3 * (after_cloud - after_sgbm),
             "icp_ms": 1e3 * (end - after_cloud),
-            "total_ms": 1e3 * (end - start),
+            "total_ms": 1e3 * (end - began),
         }
         return Estimate(
             result.translation,
@@ -216,6 +232,7 @@ class ClassicalEstimator:
             timings,
             rotation_deg,
             low_confidence,
+            started_from,
         )
 
 

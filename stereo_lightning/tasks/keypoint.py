@@ -23,6 +23,8 @@ from stereo_lightning.tasks.base import BaseTask
 # Where no pose can be fitted (fewer than 3 landmarks seen in both images) the estimate is the
 # ray through the image centre at this depth: counted in every metric, never dropped.
 FALLBACK_RANGE_M = 16.0
+# …and its σ: wide enough to say "not seen" (a prediction file's σ must be finite).
+FALLBACK_SIGMA_M = 10.0
 # A triangulated landmark outside this depth range is a mismatch between the two images (an
 # untrained network's, or a wrong peak): left out of the fit.
 PLAUSIBLE_DEPTH_M = (1.0, 500.0)
@@ -112,7 +114,7 @@ class KeypointTask(BaseTask):
         n = len(pixels) // 2
         body = self.template_points.cpu().numpy()
         found = {"position": np.zeros((n, 3)), "attitude": np.zeros((n, 3)),
-                 "sigma": np.full((n, 3), np.inf), "used": np.zeros(n, dtype=int)}  # fmt: skip
+                 "sigma": np.full((n, 3), FALLBACK_SIGMA_M), "used": np.zeros(n, dtype=int)}  # fmt: skip
         for i in range(n):
             seen = confidence[i] > self.hparams.min_confidence
             seen &= confidence[n + i] > self.hparams.min_confidence

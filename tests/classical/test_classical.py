@@ -377,3 +377,18 @@ def test_model_downsampling_keeps_both_faces_of_a_thin_wing():
     # The wing's upper and lower skins share voxels; the normal octant keeps them apart.
     assert (coarse.normals[:, 2] > 0.9).any() and (coarse.normals[:, 2] < -0.9).any()
     assert downsample(cloud, 0.0) is cloud
+
+
+def test_a_learned_start_is_kept_only_when_its_fit_ends_with_the_smaller_residual(estimator_640):
+    rotation, position = rotation_matrix(3.0, -2.0, 4.0), np.array([14.6, 2.3, -0.8])
+    left = render(RIG_640, LEFT, rotation, position)
+    right = render(RIG_640, RIGHT, rotation, position)
+    alone = estimator_640.estimate(left, right)
+    # A start metres off lands ICP in a worse minimum than its own search: the search's fit stays.
+    astray = estimator_640.estimate(left, right, start=(position + [6.0, 5.0, 3.0], np.eye(3)))
+    assert astray.started_from == "search"
+    np.testing.assert_allclose(astray.position, alone.position)
+    # A start at the truth ends no worse than the search, and within the tolerance.
+    near = estimator_640.estimate(left, right, start=(position, rotation))
+    assert near.icp.rms_m <= alone.icp.rms_m + 1e-12
+    assert np.linalg.norm(near.position - position) < TOLERANCE_M

@@ -100,3 +100,49 @@ def test_the_rotation_limit_follows_the_cards_rotation_noise(dataset):
     card["config"]["sampling"]["rotation_noise_deg"] = 0.0
     estimator, _ = build_estimator(dataset, card, xs)
     assert estimator.max_rotation_deg == 0.0  # no noise: the attitude is fixed
+
+
+def _learned_file(dataset, path, offset=(0.0, 0.0, 0.0), drop=None, sigma=0.5):
+    """A learned model's predictions of the test split: the truth moved by ``offset``."""
+    from stereo_lightning.evaluation.predictions import predictions_table
+
+    rows = [r for r in read_manifest(dataset).to_pylist() if r["split"] == "test"]
+    rows = [r for r in rows if r["sample_id"] != drop]
+    true = np.array([[r["x"], r["y"], r["z"]] for r in rows])
+    attitude = {f"{a}_pred": np.array([r[a] for r in rows]) for a in ("roll", "pitch", "yaw")}
+    sigmas = {f"sigma_{a}_m": np.full(len(rows), sigma) for a in "xyz"}
+    table = predictions_table([r["sample_id"] for r in rows], true + offset, true, "test",
+                              extra={**attitude, **sigmas})  # fmt: skip
+    pq.write_table(table, path)
+    return path
+
+
+def test_the_hybrid_answers_with_the_learned_estimate_where_icp_fails(dataset, tmp_path):
+    import cv2
+
+    rows = read_manifest(dataset).to_pylist()
+    first = next(r for r in rows if r["split"] == "test")
+    for key in ("left_path", "right_path"):  # nothing to see: ICP has no cloud
+        cv2.imwrite(str(dataset / first[key]), np.full((36, 64, 3), 90, dtype=np.uint8))
+    learned = _learned_file(dataset, tmp_path / "learned.parquet", offset=(0.3, 0.0, 0.0))
+    out = tmp_path / "hybrid.parquet"
+    assert main(["--data", str(dataset), "--out", str(out), "--start-from", str(learned)]) == 0
+    table = {r["sample_id"]: r for r in pq.read_table(out).to_pylist()}
+    failed = table[first["sample_id"]]
+    assert failed["failed"] and failed["path"] == "learned"
+    assert failed["x_pred"] == pytest.approx(first["x"] + 0.3)
+    assert failed["yaw_pred"] == pytest.approx(first["yaw"]) and failed["sigma_x_m"] == 0.5
+    for row in table.values():  # every pair says which path decided it, with a σ
+        assert row["path"] in ("classical", "classical-from-learned", "learned")
+        assert row["path"] != "learned" or row["low_confidence"]
+        assert row["sigma_y_m"] > 0
+
+
+def test_the_hybrid_refuses_a_learned_file_that_misses_a_pair(dataset, tmp_path, capsys):
+    drop = next(r for r in read_manifest(dataset).to_pylist() if r["split"] == "test")
+    learned = _learned_file(dataset, tmp_path / "l.parquet", drop=drop["sample_id"])
+    out = tmp_path / "hybrid.parquet"
+    assert main(["--data", str(dataset), "--out", str(out), "--start-from", str(learned)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: --start-from") and f"sample {drop['sample_id']}" in err
+    assert "\n" not in err and not out.exists()

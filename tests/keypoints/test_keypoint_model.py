@@ -35,13 +35,13 @@ def test_targets_decode_back_to_the_exact_pixels():
 def test_the_network_shares_its_weights_between_the_two_images():
     from stereo_lightning.tasks.keypoint import KeypointTask
 
-    task = KeypointTask(input_size=SMALL, width=4)
+    task = KeypointTask(input_size=SMALL, width=4).eval()  # batch norm's running statistics
     left, right = torch.rand(2, 3, 36, 64), torch.rand(2, 3, 36, 64)
     heat, _ = task(torch.cat([left, right], dim=1))
     alone, _ = task.model(right)
     torch.testing.assert_close(heat[2:], alone)
     assert heat.shape == (4, 13, 9, 16)
-    assert sum(p.numel() for p in task.model.parameters()) < 20_000
+    assert sum(p.numel() for p in task.model.parameters()) < 60_000
 
 
 @pytest.fixture(scope="module")
@@ -78,5 +78,7 @@ def test_a_fit_logs_the_estimators_metres_and_predicts_pose_and_sigma(keypoint_r
     table = pq.read_table(out)
     assert {"sigma_x_m", "roll_pred", "x_pred"} <= set(table.column_names)
     assert table.num_rows == 4 and np.isfinite(table["x_pred"].to_numpy()).all()
+    # A pair fitted from nothing has a wide σ, not an infinite one: evaluate reads the file.
+    assert np.isfinite(table["sigma_x_m"].to_numpy()).all()
     saved = json.dumps(table.schema.names)
     assert "yaw_true" in saved

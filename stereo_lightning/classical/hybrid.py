@@ -1,0 +1,86 @@
+"""Learned start, classical finish: SGBM + ICP seeded by a learned model's estimate.
+
+Classical stereo is centimetres off wherever its cloud is whole and metres off where it is
+not (the boom hides the receiver, or SGBM finds nothing); a learned model is never that
+precise and never that lost. So each pair runs ICP from its own translation search and from
+the learned estimate, keeping the fit with the smaller residual; where ICP flags itself
+(too few points, or a fit turned beyond the dataset's rotation noise) or has no cloud at all,
+the learned estimate is the answer, with its σ. Which of the three decided is written per
+pair (``path``): ``classical`` (ICP from its own search), ``classical-from-learned`` (ICP
+from the learned start) or ``learned``.
+
+numpy only: the learned estimates come from a prediction file (any model's; docs/
+data-format.md), read by ``evaluation.predictions``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from stereo_lightning.dataset import DatasetError
+from stereo_lightning.evaluation.predictions import read_predictions
+from stereo_lightning.rotations import euler_to_matrix, matrix_to_euler
+
+LABEL = "SGBM + ICP, learned start"
+PATHS = ("classical", "classical-from-learned", "learned")
+# A classical fit's σ per axis: its trimmed ICP residual (the spread of the sensed surface
+# about the model), never below this. Coarse by design; `evaluate` measures its coverage.
+MIN_CLASSICAL_SIGMA_M = 0.02
+
+
+@dataclass(frozen=True)
+class Decision:
+    position: np.ndarray  # (3,) m
+    attitude_deg: np.ndarray  # (3,) roll, pitch, yaw
+    sigma_m: np.ndarray  # (3,)
+    path: str
+
+
+class LearnedStarts:
+    """A learned model's prediction file, by sample id: the start ICP also runs from and the
+    answer where ICP cannot give one."""
+
+    def __init__(self, path: Path):
+        found = read_predictions(path, "learned")
+        self.path = Path(path)
+        self.index = {int(s): i for i, s in enumerate(found.sample_ids.tolist())}
+        self.position = found.predicted
+        n = len(found.sample_ids)
+        self.attitude = found.attitude_pred if found.attitude_pred is not None else np.zeros((n, 3))
+        if found.sigma is None:
+            # Without its own σ a learned file speaks for itself through its error: the RMS
+            # per axis over its rows is what a user of it should expect.
+            spread = np.sqrt(np.mean((found.predicted - found.true) ** 2, axis=0))
+            self.sigma = np.broadcast_to(spread, (n, 3)).copy()
+        else:
+            self.sigma = found.sigma
+
+    def check_covers(self, sample_ids) -> None:
+        missing = [int(s) for s in sample_ids if int(s) not in self.index]
+        if missing:
+            raise DatasetError(
+                f"--start-from {self.path}: no estimate for sample {missing[0]} "
+                f"({len(missing)} of the split's pairs missing); predict the same split"
+            )
+
+    def start(self, sample_id: int) -> tuple[np.ndarray, np.ndarray]:
+        """(position, body → world rotation) for ICP."""
+        i = self.index[int(sample_id)]
+        return self.position[i], euler_to_matrix(self.attitude[i])
+
+    def answer(self, sample_id: int) -> Decision:
+        i = self.index[int(sample_id)]
+        return Decision(self.position[i], self.attitude[i], self.sigma[i], "learned")
+
+
+def decide(estimate, learned: Decision) -> Decision:
+    """The hybrid's answer for one pair: ICP's fit unless it failed (``estimate`` None) or
+    flagged itself, else the learned estimate."""
+    if estimate is None or estimate.low_confidence:
+        return learned
+    sigma = np.full(3, max(float(estimate.icp.rms_m), MIN_CLASSICAL_SIGMA_M))
+    path = "classical" if estimate.started_from == "search" else "classical-from-learned"
+    return Decision(estimate.position, matrix_to_euler(estimate.rotation), sigma, path)
