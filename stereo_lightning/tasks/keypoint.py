@@ -113,8 +113,12 @@ class KeypointTask(BaseTask):
         sigma = sigma * scale.mean()
         n = len(pixels) // 2
         body = self.template_points.cpu().numpy()
-        found = {"position": np.zeros((n, 3)), "attitude": np.zeros((n, 3)),
-                 "sigma": np.full((n, 3), FALLBACK_SIGMA_M), "used": np.zeros(n, dtype=int)}  # fmt: skip
+        found = {
+            "position": np.zeros((n, 3)),
+            "attitude": np.zeros((n, 3)),
+            "sigma": np.full((n, 3), FALLBACK_SIGMA_M),
+            "used": np.zeros(n, dtype=int),
+        }
         for i in range(n):
             seen = confidence[i] > self.hparams.min_confidence
             seen &= confidence[n + i] > self.hparams.min_confidence

@@ -385,7 +385,8 @@ def test_a_learned_start_is_kept_only_when_its_fit_ends_with_the_smaller_residua
     right = render(RIG_640, RIGHT, rotation, position)
     alone = estimator_640.estimate(left, right)
     # A start metres off lands ICP in a worse minimum than its own search: the search's fit stays.
-    astray = estimator_640.estimate(left, right, start=(position + [6.0, 5.0, 3.0], np.eye(3)))
+    astray_start = position + np.array([6.0, 5.0, 3.0])
+    astray = estimator_640.estimate(left, right, start=(astray_start, np.eye(3)))
     assert astray.started_from == "search"
     np.testing.assert_allclose(astray.position, alone.position)
     # A start at the truth ends no worse than the search, and within the tolerance.

@@ -112,9 +112,7 @@ def evil(tmp_path, run):
 
 
 # -- 0. code from data files ---------------------------------------------------------------
-def test_export_stream_and_every_training_job_refuse_a_payload_checkpoint(
-    job, evil, run, tmp_path
-):
+def test_export_stream_and_every_training_job_refuse_a_payload_checkpoint(job, evil, run, tmp_path):
     path, marker = evil
     trials = [
         ["export", path, tmp_path / "m.onnx"],
@@ -182,9 +180,7 @@ def _alias_bomb(where: str) -> str:
     ids=["alias-name", "alias-unknown", "empty", "comment-only", "nameless", "count",
          "resolution", "nan", "unknown-key", "traversal", "python-tag"],
 )  # fmt: skip
-def test_a_bad_render_config_is_refused_before_anything_is_written(
-    render, tmp_path, text, mention
-):
+def test_a_bad_render_config_is_refused_before_anything_is_written(render, tmp_path, text, mention):
     config = tmp_path / "bad.yaml"
     config.write_text(text)
     out = tmp_path / "out"
@@ -194,7 +190,9 @@ def test_a_bad_render_config_is_refused_before_anything_is_written(
 
 def _png(width: int, height: int, pixels: bytes, damage_idat: bool = False) -> bytes:
     def chunk(kind: bytes, body: bytes) -> bytes:
-        return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+        return (
+            struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+        )
 
     idat = chunk(b"IDAT", zlib.compress(pixels))
     if damage_idat:
@@ -214,7 +212,9 @@ def test_a_corrupt_ground_image_is_refused_before_anything_is_written(render, tm
     image = tmp_path / "ground.png"
     image.write_bytes(content)
     config = tmp_path / "ground.yaml"
-    config.write_text(TINY_RENDER.format(name="ground") + f"scene: {{ground: {{texture: {image}}}}}\n")
+    config.write_text(
+        TINY_RENDER.format(name="ground") + f"scene: {{ground: {{texture: {image}}}}}\n"
+    )
     out = tmp_path / "out"
     refused(render("--config", config, "--out", out, timeout=60), "ground.png")
     assert not out.exists()
