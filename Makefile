@@ -22,16 +22,17 @@ SCALE ?= medium
 SEED ?=
 POSE ?=
 GAP_ARGS ?=
+KEYPOINTS_ARGS ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-slow test-hostile lint blender-deps render preview train-cnn train-rnn train-svr tensorboard evaluate robustness bench demo reproduce fit-rig gap clean
+.PHONY: help setup test test-slow test-hostile lint blender-deps render preview train-cnn train-rnn train-svr tensorboard evaluate robustness bench demo reproduce fit-rig gap keypoints clean
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | \
 	  awk 'BEGIN {FS = ":.*?## "}; {printf "  make %-14s %s\n", $$1, $$2}'
 	@echo "Extra arguments, passed through as they are: RENDER_ARGS (render), TRAIN_ARGS"
 	@echo "  (train-cnn, train-rnn), SVR_ARGS (train-svr), ROBUSTNESS_ARGS (robustness),"
-	@echo "  DEMO_ARGS (demo), GAP_ARGS (gap), PYTEST_ARGS (test)."
+	@echo "  DEMO_ARGS (demo), GAP_ARGS (gap), KEYPOINTS_ARGS (keypoints), PYTEST_ARGS (test)."
 
 setup: ## create .venv with the pinned set and the Debian libraries bpy needs (idempotent)
 	@bash scripts/setup.sh
@@ -122,6 +123,9 @@ fit-rig: setup ## the field of view that explains the thesis's stated extents (r
 
 gap: setup ## the gap to the thesis, one factor at a time at 813 training pairs (GAP_ARGS=…); rerun to continue
 	$(PY) -m stereo_lightning.pipelines.gap --bench-out benchmarks.json $(GAP_ARGS)
+
+keypoints: setup ## the stereo key-point model and the hybrid on the reproduction's test pairs (KEYPOINTS_ARGS=…); rerun to continue
+	$(PY) -m stereo_lightning.pipelines.keypoints --bench-out benchmarks.json $(KEYPOINTS_ARGS)
 
 clean: ## remove caches and run logs (keeps .venv and datasets)
 	rm -rf .pytest_cache .ruff_cache runs lightning_logs

@@ -20,24 +20,21 @@ from pathlib import Path
 
 from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
+from stereo_lightning.evaluation.thesis import REPORTED
 from stereo_lightning.steps import PY, REPO, newest, render_args, run_step
 
 # The CNN learns on pairs with the boom because the sequences its CNN-LSTM inherits it for
 # have the boom (thesis 4.2.2).
 SPHERE, PAIRS, SEQUENCES = "sphere-small", "cnn-12-20-bg-rot-boom-small", "rnn-12-20-small"
 
-# docs/thesis.md §7: what the thesis reports for the closest model and data.
+# docs/thesis.md §7: what the thesis reports for the closest model and data, per demo row.
 THESIS = {
-    "svr": ("SVR (HOG + PCA), sphere, test", "114.5 cm, R² 0.9754"),
-    "yolo": (
-        "YOLO-inspired CNN, 12–20 m bg + rot + boom, test",
-        "8.36 cm; 12.4 ms per prediction",
-    ),
-    "cnn_lstm": ("CNN-LSTM Transfer-train, 12–20 m, test", "1.43 cm; > 300 ms per prediction"),
-    "classical": ("stereo block matching + ICP (other data)", "≈ 10 cm; ≈ 90 ms pipeline at 2K"),
-    "cnn_lstm_stream_fp32": ("CNN-LSTM inference with cached frames", "75 ms expected"),
-    "cnn_lstm_stream_int8": ("CNN-LSTM inference with cached frames", "75 ms expected"),
-}
+    row: (REPORTED[key].what, REPORTED[key].text)
+    for row, key in (
+        ("svr", "svr"), ("yolo", "yolo"), ("cnn_lstm", "cnn_lstm"), ("classical", "classical"),
+        ("cnn_lstm_stream_fp32", "cnn_lstm_stream"), ("cnn_lstm_stream_int8", "cnn_lstm_stream"),
+    )
+}  # fmt: skip
 
 
 @dataclass

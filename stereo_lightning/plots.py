@@ -51,12 +51,12 @@ def _residual_panel(panel, against: np.ndarray, errors: np.ndarray, xlabel: str,
     panel.grid(alpha=0.3)
 
 
-def save_figure(figure: Figure, path: Path) -> Path:
-    """Write the figure as PNG (atomically) and close it."""
+def save_figure(figure: Figure, path: Path, dpi: int = 110) -> Path:
+    """Write the figure as PNG (atomically: a reader never sees half a file) and close it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}.png")
-    figure.savefig(tmp, dpi=110)
+    figure.savefig(tmp, dpi=dpi)
     tmp.replace(path)
     plt.close(figure)
     return path

@@ -25,6 +25,8 @@ from pathlib import Path
 
 from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
+from stereo_lightning.evaluation.thesis import REPORTED, TRAINING_PAIRS
+from stereo_lightning.evaluation.thesis import figure as thesis_figure
 from stereo_lightning.steps import PY, REPO, newest, render_args, run_step
 
 PROGRAM = "reproduce"
@@ -87,16 +89,9 @@ SCALES = {
 }
 
 # What the thesis reports for the same models and data (its tables; test splits).
-THESIS_M = {
-    "yolo": 0.0836,  # YOLO-inspired CNN, 12–20 m bg + rot + boom, test
-    "cnn_lstm": 0.0143,  # CNN-LSTM Transfer-train, 12–20 m, test
-    "classical": 0.10,  # stereo block matching + ICP, industry figure on other data
-}
+THESIS_M = {key: REPORTED[key].metres for key in ("yolo", "cnn_lstm", "classical")}
 THESIS_TEXT = {
-    "yolo": "8.36 cm (12–20 m bg+rot+boom, 46,656 pairs)",
-    "cnn_lstm": "1.43 cm (12–20 m, 15,625 sequences)",
-    "cnn_last_frame": "— (not reported)",
-    "classical": "≈ 10 cm (industry figure, other data)",
+    key: thesis_figure(key) for key in ("yolo", "cnn_lstm", "cnn_last_frame", "classical")
 }
 
 
@@ -293,6 +288,8 @@ def plot_learning_curve(points, fit_result, classical_m: float, path: Path) -> N
     import matplotlib.pyplot as plt
     import numpy as np
 
+    from stereo_lightning.plots import save_figure
+
     figure, axes = plt.subplots(figsize=(6, 4.2))
     n = np.array([p[0] for p in points], dtype=float)
     rmse = np.array([p[1] for p in points], dtype=float)
@@ -314,9 +311,7 @@ def plot_learning_curve(points, fit_result, classical_m: float, path: Path) -> N
     axes.legend(fontsize=8)
     axes.grid(True, which="both", alpha=0.3)
     figure.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
+    save_figure(figure, path, dpi=120)
 
 
 def model_row(report: dict, label: str) -> dict:
@@ -531,7 +526,7 @@ def write_report(
         curve_text = (
             f"Fitted exponent **{curve['exponent']:.2f}** (RMSE ∝ n^b over {len(points)} sizes); "
             f"extrapolated, the thesis's 8.36 cm would need {reach_text} "
-            f"(the thesis trained on 30,338)."
+            f"(the thesis trained on {TRAINING_PAIRS:,})."
         )
         if curve["interval"]:
             (low, high), (near, far) = curve["interval"]["exponent"], curve["interval"][

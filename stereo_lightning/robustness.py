@@ -339,6 +339,8 @@ def plot_sweep(sweep: Sweep, results: dict[str, list[float]], path: Path) -> Non
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from stereo_lightning.plots import save_figure
+
     levels = list(range(len(sweep.values) + 1))
     figure, axes = plt.subplots(figsize=(6, 4.2))
     for k, (label, rmse) in enumerate(results.items()):
@@ -355,9 +357,7 @@ def plot_sweep(sweep: Sweep, results: dict[str, list[float]], path: Path) -> Non
     axes.legend(fontsize=8)
     axes.grid(True, which="both", alpha=0.3)
     figure.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
+    save_figure(figure, path)
 
 
 def contact_sheet(clean: Path, levels: dict[str, list[Path]], path: Path) -> None:
@@ -368,6 +368,8 @@ def contact_sheet(clean: Path, levels: dict[str, list[Path]], path: Path) -> Non
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from stereo_lightning.plots import save_figure
 
     sample = min(level_samples(next(iter(levels.values()))[0]))  # in every degraded copy
     table = Dataset(clean).manifest(["sample_id", "left_path"]).to_pydict()
@@ -396,9 +398,7 @@ def contact_sheet(clean: Path, levels: dict[str, list[Path]], path: Path) -> Non
         for c in range(1 + len(row), columns):
             axes[r][c].axis("off")
     figure.tight_layout(pad=0.3)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
+    save_figure(figure, path)
 
 
 def write_report(s: Settings, result: dict) -> None:

@@ -44,6 +44,8 @@ def contact_sheet(root: Path, rows: list[dict], path: Path, samples: int, seed: 
     matplotlib.use("agg")
     import matplotlib.pyplot as plt
 
+    from stereo_lightning.plots import save_figure
+
     chosen = np.random.default_rng(seed).choice(len(rows), min(samples, len(rows)), replace=False)
     chosen = sorted(int(i) for i in chosen)
     figure, axes = plt.subplots(len(chosen), 3, figsize=(9, 1.9 * len(chosen)), squeeze=False)
@@ -64,8 +66,7 @@ def contact_sheet(root: Path, rows: list[dict], path: Path, samples: int, seed: 
             fontsize=7,
         )
     figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
+    save_figure(figure, path)
 
 
 def position_histograms(rows: list[dict], path: Path, title: str) -> None:
@@ -73,6 +74,8 @@ def position_histograms(rows: list[dict], path: Path, title: str) -> None:
 
     matplotlib.use("agg")
     import matplotlib.pyplot as plt
+
+    from stereo_lightning.plots import save_figure
 
     figure, axes = plt.subplots(1, 3, figsize=(11, 3.2))
     for ax, axis in zip(axes, "xyz", strict=True):
@@ -83,8 +86,7 @@ def position_histograms(rows: list[dict], path: Path, title: str) -> None:
     axes[0].set_ylabel("samples")
     figure.suptitle(f"{title}: {len(rows)} labels", fontsize=10)
     figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
+    save_figure(figure, path)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,199 @@
+"""The estimator beyond the thesis, measured on the reproduction's test pairs.
+
+    python -m stereo_lightning.pipelines.keypoints [--train-fraction 0.25] [--bench-out F]
+
+Fits the stereo key-point model (docs/keypoints.md) on a fraction of the fitted-rig medium
+set's train split, predicts its test split, runs SGBM + ICP on its own and started from the
+key-point estimates (the hybrid: ``classical --start-from``), and scores all three with
+``evaluate``: RMSE, median, p95 and attitude with 90 % bootstrap intervals, and which path
+decided the hybrid's pairs. Every step is kept under runs/keypoints and reports/keypoints, so
+a rerun (or the next session) continues where a kill stopped it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+
+from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
+from stereo_lightning.classical.hybrid import LABEL as HYBRID_LABEL
+from stereo_lightning.classical.hybrid import PATHS
+from stereo_lightning.console import program
+from stereo_lightning.evaluation.bootstrap import interval
+from stereo_lightning.evaluation.predictions import error_distances
+from stereo_lightning.reproduce import (
+    SCALES,
+    Settings,
+    classical,
+    evaluate,
+    fit,
+    predict,
+    render,
+    run_summary,
+    step,
+)
+from stereo_lightning.steps import PY, REPO
+
+PROGRAM = "keypoints"
+RENDER_CONFIG = "cnn-12-20-bg-rot-boom-medium"  # the fitted 70° rig
+TRAIN_CONFIG = "keypoint-cnn-12-20-bg-rot-boom-medium"
+KEYPOINT_LABEL = "Stereo key points"
+MAX_EPOCHS, PATIENCE_EPOCHS = 60, 10
+
+
+def settings(out: Path, runs: Path, datasets: Path, workers: int) -> Settings:
+    scale = SCALES["medium"]
+    return Settings("medium", scale, None, out, runs, datasets, workers)
+
+
+def hybrid(s: Settings, data: Path, start_from: Path, name: str) -> Path:
+    predictions = s.out / "predictions" / f"{name}.parquet"
+    if not predictions.exists():
+        args = [PY, "-m", "stereo_lightning.classical", "--data", str(data), "--split", "test"]
+        args += ["--start-from", str(start_from), "--out", str(predictions), "--overwrite"]
+        step(s, f"SGBM + ICP from {start_from.stem}", args, f"hybrid-{name}")
+    return predictions
+
+
+def run(s: Settings, fraction: float) -> dict:
+    pairs = render(s, RENDER_CONFIG, None)
+    name = f"keypoint-train{fraction:.4f}"
+    extra = ["--data.init_args.train_fraction", repr(fraction)]
+    extra += ["--early_stopping.patience_epochs", str(PATIENCE_EPOCHS)]  # after the scale's
+    run_dir = fit(s, name, TRAIN_CONFIG, pairs, MAX_EPOCHS, extra)
+    keypoints = predict(s, name, run_dir)
+    sgbm = classical(s, pairs, f"classical-{RENDER_CONFIG}")
+    mixed = hybrid(s, pairs, keypoints, f"hybrid-{name}")
+    entries = [(KEYPOINT_LABEL, keypoints), (HYBRID_LABEL, mixed), (CLASSICAL_LABEL, sgbm)]
+    report = evaluate(s, pairs, entries)
+    rows = {entry["label"]: entry for entry in report["models"]}
+    return {
+        "fraction": fraction,
+        "data": pairs.name,
+        "fit": run_summary(run_dir),
+        "models": {label: summary(rows[label], path) for label, path in entries},
+        "hybrid_paths": path_counts(mixed),
+    }
+
+
+def summary(entry: dict, predictions: Path) -> dict:
+    overall = entry["overall"]
+    keys = ("count", "rmse_m", "median_m", "p95_m", "rmse_x_m", "rmse_y_m", "rmse_z_m")
+    errors = error_distances(predictions)
+    found = {key: overall.get(key) for key in keys}
+    found["rmse_interval_m"] = list(interval(errors, "rmse"))
+    found["median_interval_m"] = list(interval(errors, "median"))
+    found["beyond_2m"] = int(np.sum(errors > 2.0))
+    attitude = entry.get("attitude") or {}
+    found["rotation_rmse_deg"] = attitude.get("rotation_rmse_deg")
+    found["predictions"] = str(predictions)
+    return found
+
+
+def path_counts(predictions: Path) -> dict[str, int]:
+    paths = pq.read_table(predictions, columns=["path"]).column("path").to_pylist()
+    return {path: paths.count(path) for path in PATHS}
+
+
+def write_report(out: Path, result: dict) -> Path:
+    fit_summary = result["fit"]
+    lines = [
+        "# The stereo key-point estimator and the hybrid, on the reproduction's test pairs",
+        "",
+        f"Data: `{result['data']}` (the fitted 70° rig). The key-point model trained on "
+        f"{result['fraction']:g} of its train split (best epoch {fit_summary['best_epoch']}, "
+        f"precision {fit_summary.get('precision')}); test: its test split. Written by "
+        "`python -m stereo_lightning.pipelines.keypoints` (`make keypoints`).",
+        "",
+        "RMSE and median with their 90 % bootstrap interval over the test pairs.",
+        "",
+        "| model | n | RMSE cm | median cm | p95 cm | x / y / z RMSE cm | > 2 m | attitude RMSE |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for label, row in result["models"].items():
+        axes = " / ".join(f"{100 * row[f'rmse_{a}_m']:.1f}" for a in "xyz")
+        rotation = row["rotation_rmse_deg"]
+        lines.append(
+            f"| {label} | {row['count']} | {_cm(row, 'rmse')} | {_cm(row, 'median')} | "
+            f"{100 * row['p95_m']:.1f} | {axes} | {row['beyond_2m']} | "
+            f"{'—' if rotation is None else f'{rotation:.2f}°'} |"
+        )
+    counts = result["hybrid_paths"]
+    lines += [
+        "",
+        "Which path decided the hybrid's pairs: "
+        + ", ".join(f"{path} {count}" for path, count in counts.items())
+        + " (`learned`: ICP failed or flagged itself, and the key-point estimate answered).",
+    ]
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "report.json").write_text(json.dumps(result, indent=2) + "\n")
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+    return out / "report.md"
+
+
+def _cm(row: dict, key: str) -> str:
+    low, high = row[f"{key}_interval_m"]
+    return f"{100 * row[f'{key}_m']:.1f} [{100 * low:.1f}, {100 * high:.1f}]"
+
+
+def benchmark_records(result: dict) -> list[dict]:
+    """The key-point model's and the hybrid's test figures: named as the reproduction's when
+    trained on the whole train split, by their training fraction otherwise."""
+    from stereo_lightning.benchrecord import record
+
+    fraction = result["fraction"]
+    prefix = "reproduce" if fraction == 1 else f"keypoints_train{fraction:g}".replace(".", "_")
+    command = "make keypoints" + (
+        "" if fraction == 0.25 else f" KEYPOINTS_ARGS='--train-fraction {fraction}'"
+    )
+    precision = result["fit"].get("precision")
+    records = []
+    for key, label in (("keypoint", KEYPOINT_LABEL), ("hybrid", HYBRID_LABEL)):
+        row = result["models"][label]
+        for stat in ("rmse", "median"):
+            name = f"{prefix}_{key}_test_{stat}"
+            records.append(record(f"{name}_m", row[f"{stat}_m"], "m", command, precision))
+            for end, value in zip(("low", "high"), row[f"{stat}_interval_m"], strict=True):
+                records.append(record(f"{name}_{end}_m", value, "m", command, precision))
+    rotation = result["models"][KEYPOINT_LABEL]["rotation_rmse_deg"]
+    if rotation is not None:
+        records.append(record(f"{prefix}_keypoint_rotation_error_deg", rotation, "deg", command,
+                              precision))  # fmt: skip
+    return records
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog=program("python -m stereo_lightning.pipelines.keypoints"),
+        description=__doc__.splitlines()[0],
+    )
+    parser.add_argument("--train-fraction", type=float, default=0.25)
+    parser.add_argument("--out", type=Path, default=REPO / "reports" / "keypoints")
+    parser.add_argument("--runs", type=Path, default=REPO / "runs" / "keypoints")
+    parser.add_argument("--datasets", type=Path, default=REPO / "datasets")
+    parser.add_argument("--workers", type=int, default=2, help="render processes")
+    parser.add_argument("--bench-out", type=Path, help="merge the figures into this")
+    args = parser.parse_args(argv)
+    if not 0 < args.train_fraction <= 1:
+        parser.error(f"--train-fraction must lie in (0, 1], got {args.train_fraction}")
+    started = time.perf_counter()
+    s = settings(args.out, args.runs, args.datasets, args.workers)
+    result = run(s, args.train_fraction)
+    report = write_report(args.out, result)
+    if args.bench_out:
+        from stereo_lightning.benchrecord import emit
+
+        emit(benchmark_records(result), args.bench_out)
+    minutes = (time.perf_counter() - started) / 60
+    print(f"[{PROGRAM}] done in {minutes:.1f} min; report: {report}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

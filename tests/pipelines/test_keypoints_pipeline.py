@@ -1,0 +1,57 @@
+"""make keypoints's report and records: intervals beside every figure, the hybrid's paths."""
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from stereo_lightning.classical.hybrid import LABEL as HYBRID_LABEL
+from stereo_lightning.evaluation.predictions import predictions_table
+from stereo_lightning.pipelines.keypoints import (
+    KEYPOINT_LABEL,
+    benchmark_records,
+    main,
+    path_counts,
+    summary,
+    write_report,
+)
+
+
+def _model(tmp_path, name: str, error_m: float, paths=None) -> tuple[dict, object]:
+    ids, true = np.arange(40), np.zeros((40, 3))
+    offsets = np.random.default_rng(len(name)).normal(0, error_m, (40, 3))
+    extra = {} if paths is None else {"path": np.array(paths)}
+    path = tmp_path / f"{name}.parquet"
+    pq.write_table(predictions_table(ids, true + offsets, true, "test", extra=extra), path)
+    distance = np.linalg.norm(offsets, axis=1)
+    entry = {"overall": {"count": 40, "rmse_m": float(np.sqrt(np.mean(distance**2))),
+                         "median_m": float(np.median(distance)), "p95_m": 1.0,
+                         "rmse_x_m": 0.1, "rmse_y_m": 0.1, "rmse_z_m": 0.1},
+             "attitude": {"rotation_rmse_deg": 1.5}}  # fmt: skip
+    return summary(entry, path), path
+
+
+def test_the_report_and_records_carry_intervals_and_the_hybrids_paths(tmp_path):
+    paths = ["classical"] * 30 + ["classical-from-learned"] * 6 + ["learned"] * 4
+    keypoint, _ = _model(tmp_path, "kp", 1.5)
+    mixed, mixed_path = _model(tmp_path, "hybrid", 0.2, paths)
+    assert path_counts(mixed_path) == {"classical": 30, "classical-from-learned": 6, "learned": 4}
+    result = {"fraction": 0.25, "data": "pairs", "fit": {"best_epoch": 9, "precision": "32-true"},
+              "models": {KEYPOINT_LABEL: keypoint, HYBRID_LABEL: mixed},
+              "hybrid_paths": path_counts(mixed_path)}  # fmt: skip
+    text = write_report(tmp_path / "report", result).read_text()
+    assert "learned 4" in text and "1.50°" in text and "best epoch 9" in text
+    records = {r["name"]: r for r in benchmark_records(result)}
+    low = records["keypoints_train0_25_hybrid_test_rmse_low_m"]["value"]
+    high = records["keypoints_train0_25_hybrid_test_rmse_high_m"]["value"]
+    assert low <= records["keypoints_train0_25_hybrid_test_rmse_m"]["value"] <= high
+    assert records["keypoints_train0_25_keypoint_rotation_error_deg"]["value"] == 1.5
+    # Trained on the whole train split, the figures are the reproduction's.
+    whole = {r["name"] for r in benchmark_records({**result, "fraction": 1.0})}
+    assert {"reproduce_keypoint_test_rmse_m", "reproduce_hybrid_test_median_m",
+            "reproduce_keypoint_rotation_error_deg"} <= whole  # fmt: skip
+
+
+def test_a_fraction_outside_the_unit_interval_is_refused():
+    with pytest.raises(SystemExit) as stop:
+        main(["--train-fraction", "1.5"])
+    assert stop.value.code == 2
