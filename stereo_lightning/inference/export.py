@@ -1,4 +1,5 @@
-"""ONNX export of any network of the registry (CNNs and CNN-LSTMs), checked against PyTorch.
+"""ONNX export of any network of the registry (CNNs, CNN-LSTMs, the key-point network),
+checked against PyTorch.
 
 Uses the TorchScript-based exporter (``dynamo=False``): torch 2.13's default dynamo exporter
 needs the ``onnxscript`` package, which this environment does not install. Opset 17; the
@@ -11,7 +12,8 @@ batch dimension stays dynamic; the architecture tag is written to the model's me
 ``--inference-form`` exports the CNN with its up-sampling folded into the next conv (see
 ``fast_cnn``): the same function, fewer operations. A pose network (``PoseCNN``) is exported
 with named outputs ``position`` (N, 3) metres, ``rotation`` (N, 3, 3) body → world and
-``sigma_m`` (N, 3) metres, those it has.
+``sigma_m`` (N, 3) metres, those it has. The key-point network takes ``images`` (N, 3, H, W),
+one image per row (a pair is two rows), and gives ``heat_logits`` and ``offsets``.
 """
 
 from __future__ import annotations
@@ -32,11 +34,19 @@ from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.inference.fast_cnn import inference_cnn
 from stereo_lightning.models.cnn_lstm import CNNLSTM
 from stereo_lightning.models.errors import ModelError
+from stereo_lightning.models.keypoint import KeypointNet
 from stereo_lightning.models.pose import PoseCNN
 
 DEFAULT_OPSET = 17
 INPUT_NAME, OUTPUT_NAME = "difference_images", "position"
 POSE_OUTPUTS = ("position", "rotation", "sigma_m")  # what a PoseCNN's graph gives, in order
+# The key-point network sees one image at a time (a pair is two rows of the batch) and gives
+# heat-map logits and offsets; the geometry after it (keypoints.estimator) stays in numpy.
+KEYPOINT_INPUT, KEYPOINT_OUTPUTS = "images", ("heat_logits", "offsets")
+
+
+def input_name(model: nn.Module) -> str:
+    return KEYPOINT_INPUT if isinstance(model, KeypointNet) else INPUT_NAME
 
 
 def has_pose_heads(model: nn.Module) -> bool:
@@ -98,6 +108,8 @@ def export_onnx(
         model = PoseOutputs(model)
     model = model.eval()
     outputs = model.names if isinstance(model, PoseOutputs) else [OUTPUT_NAME]
+    if isinstance(model, KeypointNet):
+        outputs = list(KEYPOINT_OUTPUTS)
     try:
         _write_onnx(model, partial, opset, outputs)
         partial.replace(path)
@@ -117,9 +129,12 @@ def _write_onnx(model: nn.Module, partial: Path, opset: int, outputs: list[str])
             str(partial),
             dynamo=False,
             opset_version=opset,
-            input_names=[INPUT_NAME],
+            input_names=[input_name(model)],
             output_names=outputs,
-            dynamic_axes={INPUT_NAME: {0: "batch"}, **{name: {0: "batch"} for name in outputs}},
+            dynamic_axes={
+                input_name(model): {0: "batch"},
+                **{name: {0: "batch"} for name in outputs},
+            },
         )
     graph = onnx.load(str(partial))
     onnx.checker.check_model(graph)
@@ -146,7 +161,7 @@ def max_difference_to_torch(
         model = PoseOutputs(model)
     session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     x = example_input(model, batch, seed)
-    onnx_outputs = session.run(None, {INPUT_NAME: x.numpy()})
+    onnx_outputs = session.run(None, {input_name(model): x.numpy()})
     with torch.no_grad():
         torch_outputs = model.eval()(x)
     if isinstance(torch_outputs, torch.Tensor):

@@ -36,3 +36,49 @@ class PairPredictor:
             if "log_sigma" in parts:
                 result["sigma_m"] = self.pose.sigma_metres(parts["log_sigma"])[0].numpy()
         return result
+
+
+class KeypointPairPredictor:
+    """``predictor(left, right)`` for the stereo key-point network: H×W×3 uint8 RGB images of
+    the rig's size → a dict of ``position`` (3,) metres, ``attitude_deg`` (3,), ``sigma_m``
+    (3,) and ``landmarks_used``. The network runs on both images in one batch (through torch,
+    or an ONNX session's ``run_network``); the geometry is the training task's own
+    (``keypoints.estimator``), through the rig the pair was taken with."""
+
+    def __init__(self, network, rig, family: str, run_network=None):
+        from stereo_lightning.keypoints.estimator import KeypointGeometry
+        from stereo_lightning.models.keypoint import STRIDE
+
+        _, height, width = network.input_size
+        self.size = (width, height)
+        self.geometry = KeypointGeometry(rig, family, self.size, STRIDE)
+        self.network = network.eval()
+        self.run_network = run_network or self._run_torch
+
+    def _run_torch(self, images: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        with torch.no_grad():
+            heat, offsets = self.network(torch.from_numpy(images))
+        return heat.numpy(), offsets.numpy()
+
+    def __call__(self, left: np.ndarray, right: np.ndarray) -> dict:
+        from stereo_lightning.preprocessing import resize_area, to_chw_float
+
+        rig = self.geometry.rig
+        for side, image in (("left", left), ("right", right)):
+            if image.shape[:2] != (rig.height, rig.width):
+                raise ValueError(
+                    f"{side} image is {image.shape[1]}x{image.shape[0]}, the rig "
+                    f"{rig.width}x{rig.height}: the landmarks are triangulated in its pixels"
+                )
+        width, height = self.size
+        images = np.stack(
+            [to_chw_float(resize_area(image, height, width)) for image in (left, right)]
+        )
+        heat, offsets = self.run_network(images)
+        found = self.geometry.poses(torch.as_tensor(heat), torch.as_tensor(offsets))
+        return {
+            "position": found["position"][0],
+            "attitude_deg": found["attitude"][0],
+            "sigma_m": found["sigma"][0],
+            "landmarks_used": int(found["used"][0]),
+        }

@@ -11,9 +11,13 @@ about 60 px) never learned which landmark was which (docs/keypoints.md).
 
 from __future__ import annotations
 
+import re
+
 import torch
 import torch.nn.functional as F
 from torch import nn
+
+from stereo_lightning.models.tagging import attach_architecture_tag
 
 STRIDE = 4
 # The heat maps start at a probability of 0.1 everywhere (CenterNet's prior), so the focal
@@ -54,6 +58,7 @@ class KeypointNet(nn.Module):
         self.heat = nn.Conv2d(decoder, landmarks, 1)
         self.offset = nn.Conv2d(decoder, 2 * landmarks, 1)
         nn.init.constant_(self.heat.bias, HEAT_PRIOR_BIAS)
+        attach_architecture_tag(self, self.architecture)
 
     @property
     def architecture(self) -> str:
@@ -73,3 +78,17 @@ class KeypointNet(nn.Module):
             top = self.smooth[i](lateral + up)
         features = self.head(top)
         return self.heat(features), self.offset(features)
+
+
+KEYPOINT_TAG = re.compile(
+    r"keypoint-fpn\[k(?P<k>\d+),w(?P<width>\d+)\]@(?P<c>\d+)x(?P<h>\d+)x(?P<w>\d+)"
+)
+
+
+def build_from_tag(tag: str) -> KeypointNet | None:
+    """The untrained network a tag names (the inverse of ``.architecture``), else None."""
+    match = KEYPOINT_TAG.fullmatch(tag)
+    if match is None:
+        return None
+    size = (int(match["c"]), int(match["h"]), int(match["w"]))
+    return KeypointNet(int(match["k"]), size, int(match["width"]))

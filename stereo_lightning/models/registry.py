@@ -42,6 +42,9 @@ from stereo_lightning.models.errors import (
 from stereo_lightning.models.scaling import fill_missing_scaling
 from stereo_lightning.models.tagging import TAG_KEY, decode_tag, encode_tag
 
+# Where a LightningModule (tasks.base.BaseTask) writes its network's tag in a checkpoint.
+CHECKPOINT_ARCHITECTURE_KEY = "stereo_lightning_architecture"
+
 CNN_NAMES = (*THESIS_SPECS, "tiny")
 VARIANTS = ("transfer_train", "transfer_static", "full_train")
 
@@ -127,7 +130,11 @@ def read_state_dict(source: StateSource) -> dict[str, object]:
             raise ModelError(f"checkpoint {path} does not exist")
         source = load_checkpoint_file(path)
     if isinstance(source, Mapping) and isinstance(source.get("state_dict"), Mapping):
+        stored = source.get(CHECKPOINT_ARCHITECTURE_KEY)
         source = source["state_dict"]
+        if isinstance(stored, str) and not any(key.endswith(TAG_KEY) for key in source):
+            # A network that carried no tag buffer yet: the task wrote its tag beside it.
+            source = {**source, f"model.{TAG_KEY}": encode_tag(stored)}
     if not isinstance(source, Mapping):
         raise ModelError(f"expected a state dict, got {type(source).__name__}")
     # torch.compile wraps modules as `_orig_mod`; its keys are otherwise the module's own.
@@ -258,6 +265,10 @@ def build_from_architecture(tag: str, negative_slope: float = KERAS_LEAKY_SLOPE)
     if match := _CNN_TAG.match(tag):
         size = (int(match["c"]), int(match["h"]), int(match["w"]))
         return build_cnn(match["name"], input_size=size, negative_slope=negative_slope)
+    from stereo_lightning.models.keypoint import build_from_tag as build_keypoint_net
+
+    if (network := build_keypoint_net(tag)) is not None:
+        return network
     raise UnknownArchitecture(f"cannot build architecture {tag!r}")
 
 

@@ -32,10 +32,10 @@ from torch import nn
 
 from stereo_lightning.metrics import position_metrics
 from stereo_lightning.models.errors import ArchitectureMismatch, InputSizeMismatch
+from stereo_lightning.models.registry import CHECKPOINT_ARCHITECTURE_KEY as ARCHITECTURE_KEY
 from stereo_lightning.models.scaling import TargetScaling, fill_missing_scaling
 from stereo_lightning.tag_units import units_markdown
 
-ARCHITECTURE_KEY = "stereo_lightning_architecture"
 RNG_KEY = "stereo_lightning_rng_states"
 
 

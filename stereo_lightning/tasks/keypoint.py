@@ -13,21 +13,13 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from stereo_lightning.keypoints.geometry import fit_pose, triangulate
-from stereo_lightning.keypoints.heatmaps import decode, focal_loss, heatmap_targets, offset_loss
+from stereo_lightning.keypoints.estimator import KeypointGeometry
+from stereo_lightning.keypoints.heatmaps import focal_loss, heatmap_targets, offset_loss
 from stereo_lightning.keypoints.landmarks import template
 from stereo_lightning.models.errors import ModelError
 from stereo_lightning.models.keypoint import STRIDE, KeypointNet
+from stereo_lightning.models.tagging import TAG_KEY, encode_tag
 from stereo_lightning.tasks.base import BaseTask
-
-# Where no pose can be fitted (fewer than 3 landmarks seen in both images) the estimate is the
-# ray through the image centre at this depth: counted in every metric, never dropped.
-FALLBACK_RANGE_M = 16.0
-# …and its σ: wide enough to say "not seen" (a prediction file's σ must be finite).
-FALLBACK_SIGMA_M = 10.0
-# A triangulated landmark outside this depth range is a mismatch between the two images (an
-# untrained network's, or a wrong peak): left out of the fit.
-PLAUSIBLE_DEPTH_M = (1.0, 500.0)
 
 
 class KeypointTask(BaseTask):
@@ -67,10 +59,11 @@ class KeypointTask(BaseTask):
             names, points = template(self.hparams.family)
         except KeyError:
             raise ModelError(f"family: unknown receiver family {self.hparams.family!r}") from None
+        # Saved with the weights: the template the landmarks were trained against.
         self.register_buffer("template_points", torch.tensor(points, dtype=torch.float64))
         width, height = self.hparams.input_size
         self.model = KeypointNet(len(names), (3, height, width), self.hparams.width)
-        self._rig = None
+        self._geometry = None
 
     def standardise_targets_from(self, datamodule) -> None:
         """Nothing to standardise: the network regresses pixels, the geometry metres."""
@@ -79,8 +72,17 @@ class KeypointTask(BaseTask):
         super().setup(stage)
         datamodule = getattr(self.trainer, "datamodule", None)
         if datamodule is not None and hasattr(datamodule, "rig"):
-            self._rig = datamodule.rig()
-            self._native = (self._rig.width, self._rig.height)
+            self._geometry = KeypointGeometry(
+                datamodule.rig(), self.hparams.family, tuple(self.hparams.input_size), STRIDE,
+                self.hparams.min_confidence,
+            )  # fmt: skip
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        # Checkpoints written before the network carried its architecture tag.
+        checkpoint.get("state_dict", {}).setdefault(
+            f"model.{TAG_KEY}", encode_tag(self.model.architecture)
+        )
+        super().on_load_checkpoint(checkpoint)
 
     # -- the network on both images --------------------------------------------------------
     def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -103,37 +105,9 @@ class KeypointTask(BaseTask):
     # -- from heat maps to a pose ----------------------------------------------------------
     def estimate(self, heat: torch.Tensor, offsets: torch.Tensor) -> dict[str, np.ndarray]:
         """Per pair: position (N, 3) m, attitude (N, 3) deg, σ (N, 3) m, landmarks used (N,)."""
-        if self._rig is None:
+        if self._geometry is None:
             raise ModelError("the key-point model needs its DataModule's rig to triangulate")
-        pixels, confidence, sigma = (t.detach().cpu().double().numpy() for t in decode(
-            heat, offsets, STRIDE))  # fmt: skip
-        width, height = self.hparams.input_size
-        scale = np.array([self._native[0] / width, self._native[1] / height])
-        pixels = pixels * scale
-        sigma = sigma * scale.mean()
-        n = len(pixels) // 2
-        body = self.template_points.cpu().numpy()
-        found = {
-            "position": np.zeros((n, 3)),
-            "attitude": np.zeros((n, 3)),
-            "sigma": np.full((n, 3), FALLBACK_SIGMA_M),
-            "used": np.zeros(n, dtype=int),
-        }
-        for i in range(n):
-            seen = confidence[i] > self.hparams.min_confidence
-            seen &= confidence[n + i] > self.hparams.min_confidence
-            points, covariances = triangulate(
-                self._rig, pixels[i], pixels[n + i], np.stack([sigma[i], sigma[n + i]], 1)
-            )
-            seen &= (points[:, 0] > PLAUSIBLE_DEPTH_M[0]) & (points[:, 0] < PLAUSIBLE_DEPTH_M[1])
-            try:
-                pose = fit_pose(body, points, covariances, use=seen)
-            except ValueError:  # fewer than three landmarks in both images
-                found["position"][i] = [FALLBACK_RANGE_M, 0.0, 0.0]
-                continue
-            found["position"][i], found["attitude"][i] = pose.position, pose.attitude_deg
-            found["sigma"][i], found["used"][i] = pose.sigma_m, pose.used
-        return found
+        return self._geometry.poses(heat, offsets)
 
     def _predict_and_loss(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
         heat, offsets = self(batch["image"])

@@ -6,6 +6,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 import torch
+from PIL import Image
 
 from stereo_lightning.keypoints.heatmaps import decode, heatmap_targets
 from stereo_lightning.models.keypoint import STRIDE
@@ -82,3 +83,47 @@ def test_a_fit_logs_the_estimators_metres_and_predicts_pose_and_sigma(keypoint_r
     assert np.isfinite(table["sigma_x_m"].to_numpy()).all()
     saved = json.dumps(table.schema.names)
     assert "yaw_true" in saved
+
+
+def test_the_live_predictor_and_onnx_give_the_trained_tasks_own_answer(keypoint_run, tmp_path):
+    """The checkpoint rebuilt from its tag, run on one test pair as a deployed system would
+    (torch, then the exported ONNX graph), gives what the task's predict gave for it."""
+    import onnxruntime
+
+    from stereo_lightning.dataset import Dataset
+    from stereo_lightning.inference.export import export_and_check
+    from stereo_lightning.inference.pair import KeypointPairPredictor
+    from stereo_lightning.models.keypoint import KeypointNet
+    from stereo_lightning.models.registry import load_model
+    from stereo_lightning.tasks.keypoint import KeypointTask
+
+    data, ckpt = keypoint_run["data"], keypoint_run["ckpt"]
+    network = load_model(ckpt)
+    assert isinstance(network, KeypointNet) and network.architecture.startswith("keypoint-fpn")
+    dataset = Dataset(data)
+    row = next(r for r in dataset.manifest().to_pylist() if r["split"] == "test")
+    left, right = (
+        np.asarray(Image.open(data / row[k]).convert("RGB")) for k in ("left_path", "right_path")
+    )
+    predictor = KeypointPairPredictor(network, dataset.rig(), "a10")
+    live = predictor(left, right)
+
+    task = KeypointTask.load_from_checkpoint(ckpt, weights_only=True).eval()
+    task._geometry = predictor.geometry
+    pair = np.concatenate(
+        [np.asarray(i, dtype=np.float32).transpose(2, 0, 1) / 255 for i in (left, right)]
+    )
+    with torch.no_grad():
+        expected = task.estimate(*task(torch.from_numpy(pair)[None]))
+    np.testing.assert_allclose(live["position"], expected["position"][0], atol=1e-5)
+    np.testing.assert_allclose(live["sigma_m"], expected["sigma"][0], atol=1e-5)
+
+    onnx_path = tmp_path / "keypoints.onnx"
+    assert export_and_check(network, onnx_path) <= 1e-4
+    session = onnxruntime.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+    assert [o.name for o in session.get_outputs()] == ["heat_logits", "offsets"]
+    served = KeypointPairPredictor(network, dataset.rig(), "a10",
+                                   run_network=lambda x: session.run(None, {"images": x}))  # fmt: skip
+    np.testing.assert_allclose(served(left, right)["position"], live["position"], atol=1e-3)
+    with pytest.raises(ValueError, match="the rig"):
+        predictor(left[:-2], right[:-2])

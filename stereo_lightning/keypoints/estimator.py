@@ -1,0 +1,62 @@
+"""From a network's heat maps to poses: decode each landmark in both images, triangulate the
+pairs through the rig, fit the family's template (docs/keypoints.md). Shared by the training
+task (validation, test, predict) and the live pair predictor, so both give the same answer.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from stereo_lightning.keypoints.geometry import fit_pose, triangulate
+from stereo_lightning.keypoints.heatmaps import decode
+from stereo_lightning.keypoints.landmarks import template
+from stereo_lightning.studio.camera import StereoRig
+
+# Where no pose can be fitted (fewer than 3 landmarks seen in both images) the estimate is the
+# ray through the image centre at this depth: counted in every metric, never dropped…
+FALLBACK_RANGE_M = 16.0
+# …and its σ: wide enough to say "not seen" (a prediction file's σ must be finite).
+FALLBACK_SIGMA_M = 10.0
+# A triangulated landmark outside this depth range is a mismatch between the two images (an
+# untrained network's, or a wrong peak): left out of the fit.
+PLAUSIBLE_DEPTH_M = (1.0, 500.0)
+
+
+class KeypointGeometry:
+    """``poses(heat, offsets)`` for a network's outputs on N pairs (the N left images, then
+    the N right ones) → position (N, 3) m, attitude (N, 3) deg, σ (N, 3) m and the number of
+    landmarks each fit used (N,)."""
+
+    def __init__(self, rig: StereoRig, family: str, input_size: tuple[int, int], stride: int,
+                 min_confidence: float = 0.1):  # fmt: skip
+        self.rig, self.stride, self.min_confidence = rig, stride, min_confidence
+        self.body = np.asarray(template(family)[1], dtype=float)
+        width, height = input_size
+        # Pixels at the network's input size → pixels of the rig's images.
+        self.scale = np.array([rig.width / width, rig.height / height])
+
+    def poses(self, heat: torch.Tensor, offsets: torch.Tensor) -> dict[str, np.ndarray]:
+        decoded = decode(heat, offsets, self.stride)
+        pixels, confidence, sigma = (t.detach().cpu().double().numpy() for t in decoded)
+        pixels, sigma = pixels * self.scale, sigma * self.scale.mean()
+        n = len(pixels) // 2
+        found = {
+            "position": np.tile([FALLBACK_RANGE_M, 0.0, 0.0], (n, 1)),
+            "attitude": np.zeros((n, 3)),
+            "sigma": np.full((n, 3), FALLBACK_SIGMA_M),
+            "used": np.zeros(n, dtype=int),
+        }
+        for i in range(n):
+            seen = (confidence[i] > self.min_confidence) & (confidence[n + i] > self.min_confidence)
+            points, covariances = triangulate(
+                self.rig, pixels[i], pixels[n + i], np.stack([sigma[i], sigma[n + i]], 1)
+            )
+            seen &= (points[:, 0] > PLAUSIBLE_DEPTH_M[0]) & (points[:, 0] < PLAUSIBLE_DEPTH_M[1])
+            try:
+                pose = fit_pose(self.body, points, covariances, use=seen)
+            except ValueError:  # fewer than three landmarks in both images
+                continue
+            found["position"][i], found["attitude"][i] = pose.position, pose.attitude_deg
+            found["sigma"][i], found["used"][i] = pose.sigma_m, pose.used
+        return found
