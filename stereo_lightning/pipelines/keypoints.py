@@ -44,6 +44,11 @@ PROGRAM = "keypoints"
 RENDER_CONFIG = "cnn-12-20-bg-rot-boom-medium"  # the fitted 70° rig
 TRAIN_CONFIG = "keypoint-cnn-12-20-bg-rot-boom-medium"
 KEYPOINT_LABEL = "Stereo key points"
+CNN_HYBRID_LABEL = "SGBM + ICP, CNN start"
+# make gap's CNN on the same pairs (mirroring, 813 training pairs): a second learned start.
+GAP_CNN_PREDICTIONS = (
+    REPO / "reports" / "gap" / "predictions" / "fitted-rig-mirror-train0.2500.parquet"
+)
 MAX_EPOCHS, PATIENCE_EPOCHS = 60, 10
 
 
@@ -61,7 +66,7 @@ def hybrid(s: Settings, data: Path, start_from: Path, name: str) -> Path:
     return predictions
 
 
-def run(s: Settings, fraction: float) -> dict:
+def run(s: Settings, fraction: float, cnn_predictions: Path | None = None) -> dict:
     pairs = render(s, RENDER_CONFIG, None)
     name = f"keypoint-train{fraction:.4f}"
     extra = ["--data.init_args.train_fraction", repr(fraction)]
@@ -71,6 +76,12 @@ def run(s: Settings, fraction: float) -> dict:
     sgbm = classical(s, pairs, f"classical-{RENDER_CONFIG}")
     mixed = hybrid(s, pairs, keypoints, f"hybrid-{name}")
     entries = [(KEYPOINT_LABEL, keypoints), (HYBRID_LABEL, mixed), (CLASSICAL_LABEL, sgbm)]
+    paths = {HYBRID_LABEL: path_counts(mixed)}
+    if cnn_predictions is not None and cnn_predictions.is_file():
+        # Any learned file can start it: the thesis CNN's too (make gap's, same test split).
+        from_cnn = hybrid(s, pairs, cnn_predictions, f"hybrid-{cnn_predictions.stem}")
+        entries.insert(2, (CNN_HYBRID_LABEL, from_cnn))
+        paths[CNN_HYBRID_LABEL] = path_counts(from_cnn)
     report = evaluate(s, pairs, entries)
     rows = {entry["label"]: entry for entry in report["models"]}
     return {
@@ -78,7 +89,7 @@ def run(s: Settings, fraction: float) -> dict:
         "data": pairs.name,
         "fit": run_summary(run_dir),
         "models": {label: summary(rows[label], path) for label, path in entries},
-        "hybrid_paths": path_counts(mixed),
+        "hybrid_paths": paths,
     }
 
 
@@ -124,13 +135,10 @@ def write_report(out: Path, result: dict) -> Path:
             f"{100 * row['p95_m']:.1f} | {axes} | {row['beyond_2m']} | "
             f"{'—' if rotation is None else f'{rotation:.2f}°'} |"
         )
-    counts = result["hybrid_paths"]
-    lines += [
-        "",
-        "Which path decided the hybrid's pairs: "
-        + ", ".join(f"{path} {count}" for path, count in counts.items())
-        + " (`learned`: ICP failed or flagged itself, and the key-point estimate answered).",
-    ]
+    lines += ["", "Which path decided each hybrid's pairs (`learned`: ICP failed or flagged "
+              "itself, and the learned estimate answered):", ""]  # fmt: skip
+    for label, counts in result["hybrid_paths"].items():
+        lines.append(f"- {label}: " + ", ".join(f"{p} {n}" for p, n in counts.items()))
     out.mkdir(parents=True, exist_ok=True)
     (out / "report.json").write_text(json.dumps(result, indent=2) + "\n")
     (out / "report.md").write_text("\n".join(lines) + "\n")
@@ -179,12 +187,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--datasets", type=Path, default=REPO / "datasets")
     parser.add_argument("--workers", type=int, default=2, help="render processes")
     parser.add_argument("--bench-out", type=Path, help="merge the figures into this")
+    parser.add_argument("--cnn-predictions", type=Path, default=GAP_CNN_PREDICTIONS,
+                        help="a CNN's test predictions, a second start for the hybrid (skipped "
+                        "when missing)")  # fmt: skip
     args = parser.parse_args(argv)
     if not 0 < args.train_fraction <= 1:
         parser.error(f"--train-fraction must lie in (0, 1], got {args.train_fraction}")
     started = time.perf_counter()
     s = settings(args.out, args.runs, args.datasets, args.workers)
-    result = run(s, args.train_fraction)
+    result = run(s, args.train_fraction, args.cnn_predictions)
     report = write_report(args.out, result)
     if args.bench_out:
         from stereo_lightning.benchrecord import emit

@@ -122,8 +122,11 @@ def test_the_live_predictor_and_onnx_give_the_trained_tasks_own_answer(keypoint_
     assert export_and_check(network, onnx_path) <= 1e-4
     session = onnxruntime.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
     assert [o.name for o in session.get_outputs()] == ["heat_logits", "offsets"]
-    served = KeypointPairPredictor(network, dataset.rig(), "a10",
-                                   run_network=lambda x: session.run(None, {"images": x}))  # fmt: skip
+
+    def run_onnx(images):
+        return session.run(None, {"images": images})
+
+    served = KeypointPairPredictor(network, dataset.rig(), "a10", run_network=run_onnx)
     np.testing.assert_allclose(served(left, right)["position"], live["position"], atol=1e-3)
     with pytest.raises(ValueError, match="the rig"):
         predictor(left[:-2], right[:-2])

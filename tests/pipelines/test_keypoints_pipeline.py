@@ -37,9 +37,13 @@ def test_the_report_and_records_carry_intervals_and_the_hybrids_paths(tmp_path):
     assert path_counts(mixed_path) == {"classical": 30, "classical-from-learned": 6, "learned": 4}
     result = {"fraction": 0.25, "data": "pairs", "fit": {"best_epoch": 9, "precision": "32-true"},
               "models": {KEYPOINT_LABEL: keypoint, HYBRID_LABEL: mixed},
-              "hybrid_paths": path_counts(mixed_path)}  # fmt: skip
+              "hybrid_paths": {HYBRID_LABEL: path_counts(mixed_path)}}  # fmt: skip
     text = write_report(tmp_path / "report", result).read_text()
-    assert "learned 4" in text and "1.50°" in text and "best epoch 9" in text
+    assert (
+        f"{HYBRID_LABEL}: classical 30, classical-from-learned 6, learned 4" in text
+        and "1.50°" in text
+        and "best epoch 9" in text
+    )
     records = {r["name"]: r for r in benchmark_records(result)}
     low = records["keypoints_train0_25_hybrid_test_rmse_low_m"]["value"]
     high = records["keypoints_train0_25_hybrid_test_rmse_high_m"]["value"]
