@@ -39,24 +39,58 @@ class StepFailed(SystemExit):
     """A child command exited non-zero; the message holds the tail of its log."""
 
 
+# A step quiet for this long says how far it is: its time so far and its log's last line
+# (a progress bar with its ETA, where the command draws one).
+HEARTBEAT_S = 60.0
+
+
 def run_step(step: str, args: list[str], log: Path, program: str = "demo") -> float:
-    """Run one command from the repository's root, its output into ``log``; returns seconds."""
+    """Run one command from the repository's root, its output into ``log``; returns seconds.
+    Says where the log is as it starts, and every ``HEARTBEAT_S`` how far the step is."""
     log.parent.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
-    print(f"[{program}] {step} …", flush=True)
+    print(f"[{program}] {step} … (log: {_shown(log)})", flush=True)
     env = {**os.environ, "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY", "PASSIVE")}
     with log.open("a") as handle:
         handle.write(f"$ {' '.join(map(str, args))}\n")
         handle.flush()
-        result = subprocess.run(args, cwd=REPO, stdout=handle, stderr=subprocess.STDOUT, env=env)
+        process = subprocess.Popen(args, cwd=REPO, stdout=handle, stderr=subprocess.STDOUT, env=env)
+        try:
+            while True:
+                try:
+                    returncode = process.wait(timeout=HEARTBEAT_S)
+                    break
+                except subprocess.TimeoutExpired:
+                    minutes = (time.perf_counter() - started) / 60
+                    print(f"[{program}] {step}: {minutes:.0f} min so far; {latest_line(log)}",
+                          flush=True)  # fmt: skip
+        except BaseException:  # Ctrl-C or a kill of the caller: the child goes too
+            process.kill()
+            process.wait()
+            raise
     seconds = time.perf_counter() - started
-    if result.returncode != 0:
+    if returncode != 0:
         tail = "\n".join(log.read_text().splitlines()[-15:])
-        raise StepFailed(
-            f"{program}: step '{step}' failed (exit {result.returncode}); {log}:\n{tail}"
-        )
+        raise StepFailed(f"{program}: step '{step}' failed (exit {returncode}); {log}:\n{tail}")
     print(f"[{program}] {step}: {seconds:.0f} s", flush=True)
     return seconds
+
+
+def latest_line(log: Path, width: int = 140) -> str:
+    """The last thing a log says: its final line, or a progress bar's latest redraw."""
+    with log.open("rb") as handle:
+        handle.seek(max(0, log.stat().st_size - 8192))
+        text = handle.read().decode("utf-8", errors="replace")
+    parts = [part.strip() for part in text.replace("\r", "\n").split("\n") if part.strip()]
+    last = parts[-1] if parts else "(nothing logged yet)"
+    return last if len(last) <= width else last[: width - 1] + "…"
+
+
+def _shown(path: Path) -> str:
+    try:
+        return str(Path(path).resolve().relative_to(REPO))
+    except ValueError:
+        return str(path)
 
 
 def newest(pattern: str, root: Path) -> Path:

@@ -1,0 +1,33 @@
+"""A step of make demo / reproduce says where its log is and, while it runs, how far it is."""
+
+import sys
+
+import pytest
+
+from stereo_lightning import steps
+
+
+def test_a_long_step_names_its_log_and_prints_a_heartbeat_with_its_progress(
+    tmp_path, monkeypatch, capsys
+):
+    monkeypatch.setattr(steps, "HEARTBEAT_S", 0.2)
+    code = (
+        "import time\n"
+        "for i in range(4):\n"
+        "    print(f'\\r{i}/4 it', end='', flush=True)\n"
+        "    time.sleep(0.25)\n"
+    )
+    log = tmp_path / "logs" / "slow.log"
+    steps.run_step("slow thing", [sys.executable, "-c", code], log, program="demo")
+    said = capsys.readouterr().out.splitlines()
+    assert said[0] == f"[demo] slow thing … (log: {log})"
+    beats = [line for line in said if "min so far" in line]
+    assert beats and any("/4 it" in line for line in beats)
+    assert said[-1].startswith("[demo] slow thing: ")
+
+
+def test_a_failed_step_stops_with_its_logs_tail(tmp_path):
+    log = tmp_path / "fail.log"
+    with pytest.raises(steps.StepFailed, match="exit 3"):
+        steps.run_step("fails", [sys.executable, "-c", "print('why'); raise SystemExit(3)"], log)
+    assert "why" in log.read_text()
