@@ -54,6 +54,7 @@ from pathlib import Path
 # ones (352 vs 33 ms for YOLO); passive waiting brings 2 threads back to 32 ms.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
+import numpy as np
 import torch
 
 from stereo_lightning.benchrecord import emit, record, skipped
@@ -150,6 +151,57 @@ def bench_cnns(names: list[str], iterations: int, thread_counts: list[int]) -> l
             folder.cleanup()
             if BF16_EMULATED is not None:
                 records.append(skipped(f"cnn_{name}_batch1_bf16_median_ms", "ms", BF16_EMULATED))
+    return records
+
+
+def exact_heat_maps(rig, body: np.ndarray, stride: int, grid: tuple[int, int]):
+    """Logits and offsets a perfect network would give for one pose: every landmark found,
+    so the timed geometry runs the whole triangulation and fit, not an early fallback."""
+    from stereo_lightning.keypoints.geometry import project_landmarks
+    from stereo_lightning.keypoints.heatmaps import heatmap_targets
+
+    labels = project_landmarks(rig, np.array([16.0, 0.3, -0.8]), np.array([3.0, -2.0, 4.0]), body)
+    pixels = torch.as_tensor(labels.pixels, dtype=torch.float64)  # (2, K, 2): left, right
+    visible = torch.as_tensor(labels.inside)
+    heat, offsets, _, _ = heatmap_targets(pixels, visible, grid, stride)
+    logits = torch.logit(heat.float().clamp(1e-4, 1 - 1e-4))
+    offset_maps = offsets.float()[..., None, None].expand(*offsets.shape, *grid)
+    return logits, offset_maps.reshape(2, -1, *grid)
+
+
+def bench_keypoint_pair(iterations: int, thread_counts: list[int]) -> list[dict]:
+    """One pair through the stereo key-point estimator at fp32 (docs/keypoints.md): the
+    network on both images (random weights: the cost does not depend on them) and the
+    geometry (decode, triangulate, fit) on exact heat maps of every landmark."""
+    from stereo_lightning.keypoints.estimator import KeypointGeometry
+    from stereo_lightning.keypoints.landmarks import template
+    from stereo_lightning.models.keypoint import STRIDE, KeypointNet
+    from stereo_lightning.studio.camera import StereoRig
+
+    rig = StereoRig(hfov_deg=70.0, width=320, height=180, baseline_m=2.0)
+    body = np.asarray(template("a10")[1], dtype=float)
+    network = KeypointNet(len(body), (3, rig.height, rig.width)).eval()
+    geometry = KeypointGeometry(rig, "a10", (rig.width, rig.height), STRIDE)
+    images = torch.rand((2, 3, rig.height, rig.width), generator=torch.Generator().manual_seed(0))
+    heat, offsets = exact_heat_maps(rig, body, STRIDE, (rig.height // STRIDE, rig.width // STRIDE))
+    assert geometry.poses(heat, offsets)["used"][0] == len(body)  # the whole fit is timed
+    records = []
+    for threads in thread_counts:
+        torch.set_num_threads(threads)
+
+        def network_only():
+            with torch.no_grad():
+                network(images)
+
+        net = timings(network_only, iterations)
+        fit = timings(lambda: geometry.poses(heat, offsets), iterations)
+        total = Timings(
+            [n + f for n, f in zip(net.wall, fit.wall, strict=True)],
+            [n + f for n, f in zip(net.cpu, fit.cpu, strict=True)],
+        )
+        records += summary(f"keypoint_pair_network_t{threads}", net)
+        records += summary(f"keypoint_pair_geometry_t{threads}", fit)
+        records += summary(f"keypoint_pair_total_t{threads}", total)
     return records
 
 
@@ -309,6 +361,9 @@ def headline_records(records: list[dict], names: list[str], skip_stream: bool) -
                                    precision=stream_precision))  # fmt: skip
             headline.append(record("latency_cnn_lstm_stream_pose_cost_ratio", pose / stream, "1",
                                    precision=stream_precision))  # fmt: skip
+    keypoint = best(r"keypoint_pair_total_t\d+_median_ms")
+    if keypoint is not None:
+        headline.append(record("latency_keypoint_pair_ms", keypoint, "ms", precision="fp32"))
     return headline
 
 
@@ -337,6 +392,7 @@ def main(argv: list[str] | None = None) -> int:
     records += bench_cnns(names, args.iterations, thread_counts)
     if not args.skip_stream:
         records += bench_stream(args.iterations, thread_counts)
+    records += bench_keypoint_pair(args.iterations, thread_counts)
     records += headline_records(records, names, args.skip_stream)
     # Other work on the same cores inflates medians and p95s: record how busy they were.
     records.append(record("bench_latency_load_average_1min", os.getloadavg()[0], "runnable"))

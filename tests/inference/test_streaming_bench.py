@@ -46,6 +46,11 @@ def test_a_cheap_cnn_is_timed_and_merged_into_the_output(tmp_path, capsys):
     assert stored["cnn_yolo_strided_batch1_t1_median_ms"]["value"] > 0
     assert 0 < stored["cnn_yolo_strided_batch1_t1_cpu_median_ms"]["value"]
     assert {r["name"] for r in printed} == set(stored)
+    # The key-point estimator's pair: network plus the whole geometry, at fp32.
+    total = stored["latency_keypoint_pair_ms"]
+    assert total["precision"] == "fp32" and total["value"] > 0
+    network = stored["keypoint_pair_network_t1_median_ms"]["value"]
+    assert stored["keypoint_pair_geometry_t1_median_ms"]["value"] > 0 and network > 0
 
 
 def test_an_emulated_bf16_is_recorded_as_skipped_and_never_timed(monkeypatch):
