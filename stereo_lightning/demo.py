@@ -21,7 +21,16 @@ from pathlib import Path
 from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
 from stereo_lightning.evaluation.thesis import REPORTED
-from stereo_lightning.steps import PY, REPO, newest, render_args, run_step
+from stereo_lightning.steps import (
+    PY,
+    REPO,
+    classical_command,
+    evaluate_command,
+    fit_command,
+    newest,
+    render_args,
+    run_step,
+)
 
 # The CNN learns on pairs with the boom because the sequences its CNN-LSTM inherits it for
 # have the boom (thesis 4.2.2).
@@ -69,11 +78,7 @@ def train(
     predictions = s.out / "predictions" / f"{name}.parquet"
     if predictions.exists():
         return predictions
-    common = ["--data.init_args.root", str(data)]
-    common += ["--trainer.logger.init_args.save_dir", str(s.runs)]
-    common += ["--trainer.logger.init_args.name", name]
-    fit = [PY, "-m", "stereo_lightning", "fit", "--config", config, *common]
-    fit += ["--trainer.max_epochs", str(epochs), *extra]
+    fit = fit_command(config, data, save_dir=s.runs, name=name, max_epochs=epochs, extra=extra)
     timings[f"train {name}"] = run(f"train {name}", fit, s.out / "logs" / f"fit-{name}.log")
     run_dir = newest(f"{name}/version_*", s.runs)
     best = newest("checkpoints/best_*.ckpt", run_dir)
@@ -117,17 +122,14 @@ def stream(checkpoint: Path, data: Path, precision: str, s: Settings, timings: d
 def classical(data: Path, s: Settings, timings: dict) -> Path:
     predictions = s.out / "predictions" / "classical.parquet"
     if not predictions.exists():
-        args = [PY, "-m", "stereo_lightning.classical", "--data", str(data), "--split", "test"]
-        args += ["--out", str(predictions)]
+        args = classical_command(data, predictions)
         timings["SGBM + ICP"] = run("SGBM + ICP", args, s.out / "logs" / "classical.log")
     return predictions
 
 
 def evaluate(data: Path, entries: list[tuple[str, Path]], s: Settings) -> dict:
     out = s.out / data.name
-    args = [PY, "-m", "stereo_lightning.evaluation", "--data", str(data), "--out", str(out)]
-    args += ["--split", "test", "--overwrite", "--predictions", *[str(p) for _, p in entries]]
-    args += ["--labels", *[label for label, _ in entries]]
+    args = evaluate_command(data, out, entries)
     run(f"evaluate on {data.name}", args, s.out / "logs" / f"evaluate-{data.name}.log")
     return json.loads((out / "report.json").read_text())
 

@@ -27,7 +27,16 @@ from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
 from stereo_lightning.evaluation.thesis import REPORTED, TRAINING_PAIRS
 from stereo_lightning.evaluation.thesis import figure as thesis_figure
-from stereo_lightning.steps import PY, REPO, newest, render_args, run_step
+from stereo_lightning.steps import (
+    PY,
+    REPO,
+    classical_command,
+    evaluate_command,
+    fit_command,
+    newest,
+    render_args,
+    run_step,
+)
 
 PROGRAM = "reproduce"
 RUN_VERSION = "run"  # one fixed run folder per model, so a rerun continues it
@@ -146,18 +155,11 @@ def fit(s: Settings, name: str, config: str, data: Path, epochs: int, extra=()) 
     run_dir = s.runs / name / RUN_VERSION
     if (run_dir / FIT_DONE).exists():
         return run_dir
-    args = [PY, "-m", "stereo_lightning", "fit", "--config", f"configs/train/{config}.yaml"]
-    args += [
-        "--data.init_args.root",
-        str(data),
-        "--data.init_args.dataset_name",
-        dataset_name(data),
-    ]
-    args += ["--trainer.logger.init_args.save_dir", str(s.runs)]
-    args += ["--trainer.logger.init_args.name", name]
-    args += ["--trainer.logger.init_args.version", RUN_VERSION]
-    args += ["--trainer.max_epochs", str(epochs)]
-    args += ["--early_stopping.patience_epochs", str(s.scale.patience_epochs), *extra]
+    patience = ["--early_stopping.patience_epochs", str(s.scale.patience_epochs)]
+    args = fit_command(
+        f"configs/train/{config}.yaml", data, save_dir=s.runs, name=name, version=RUN_VERSION,
+        dataset_name=dataset_name(data), max_epochs=epochs, extra=[*patience, *extra],
+    )  # fmt: skip
     last = run_dir / "checkpoints" / "last.ckpt"
     if last.exists():
         args += ["--ckpt_path", str(last)]
@@ -197,9 +199,7 @@ def predict(s: Settings, name: str, run_dir: Path, extra=()) -> Path:
 def classical(s: Settings, data: Path, name: str, last_frames: bool = False) -> Path:
     predictions = s.out / "predictions" / f"{name}.parquet"
     if not predictions.exists() or not has_attitude(predictions):  # older files lack ICP's
-        args = [PY, "-m", "stereo_lightning.classical", "--data", str(data), "--split", "test"]
-        args += ["--out", str(predictions), "--overwrite"]
-        args += ["--last-frames"] if last_frames else []
+        args = classical_command(data, predictions, overwrite=True, last_frames=last_frames)
         step(s, f"SGBM + ICP on {data.name}", args, f"classical-{name}")
     return predictions
 
@@ -212,9 +212,7 @@ def has_attitude(predictions: Path) -> bool:
 
 def evaluate(s: Settings, data: Path, entries: list[tuple[str, Path]]) -> dict:
     out = s.out / data.name
-    args = [PY, "-m", "stereo_lightning.evaluation", "--data", str(data), "--out", str(out)]
-    args += ["--split", "test", "--overwrite", "--predictions", *[str(p) for _, p in entries]]
-    args += ["--labels", *[label for label, _ in entries]]
+    args = evaluate_command(data, out, entries)
     step(s, f"evaluate on {data.name}", args, f"evaluate-{data.name}")
     return json.loads((out / "report.json").read_text())
 

@@ -38,7 +38,15 @@ from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
 from stereo_lightning.errors import InputError, exit_on_input_error
 from stereo_lightning.reproduce import cm
-from stereo_lightning.steps import PY, REPO, StepFailed, predict_command, run_config, run_step
+from stereo_lightning.steps import (
+    PY,
+    REPO,
+    StepFailed,
+    classical_command,
+    predict_command,
+    run_config,
+    run_step,
+)
 from stereo_lightning.studio.manifest import OPTIONAL_DEFAULTS
 from stereo_lightning.studio.plain_yaml import read_plain_yaml
 from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS as RIG_ERROR_COLUMNS
@@ -218,10 +226,10 @@ def classical_predictions(s: Settings, data: Path, sequences: bool, rig="nominal
     predictions = s.out / "predictions" / data.name / f"sgbm-icp{suffix}.parquet"
     if predictions.exists():
         return predictions
-    args = [PY, "-m", "stereo_lightning.classical", "--data", str(data), "--split", s.split]
-    args += ["--out", str(predictions), "--rig", rig] + (["--last-frames"] if sequences else [])
-    if (data == s.data or data in s.rendered) and s.limit is not None:
-        args += ["--limit", str(s.limit)]  # the degraded copies hold the limited split already
+    # The degraded copies hold the limited split already.
+    limit = s.limit if data == s.data or data in s.rendered else None
+    args = classical_command(data, predictions, split=s.split, last_frames=sequences, rig=rig,
+                             limit=limit)  # fmt: skip
     label = f"SGBM + ICP{' (true rig)' if told else ''} on {data.name}"
     run_step(label, args, s.log(f"classical-{data.name}{suffix}"), PROGRAM)
     return predictions

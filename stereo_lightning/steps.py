@@ -35,6 +35,48 @@ def predict_command(
     return args
 
 
+def fit_command(
+    config: str | Path, data: Path, *, save_dir: Path, name: str, version: str | None = None,
+    dataset_name: str | None = None, max_epochs: int | None = None, extra=(),
+) -> list[str]:  # fmt: skip
+    """The training CLI's ``fit`` of ``config`` on ``data``, into ``save_dir/name/version``."""
+    args = [PY, "-m", "stereo_lightning", "fit", "--config", str(config)]
+    args += ["--data.init_args.root", str(data)]
+    if dataset_name is not None:
+        args += ["--data.init_args.dataset_name", dataset_name]
+    args += ["--trainer.logger.init_args.save_dir", str(save_dir)]
+    args += ["--trainer.logger.init_args.name", name]
+    if version is not None:
+        args += ["--trainer.logger.init_args.version", version]
+    if max_epochs is not None:
+        args += ["--trainer.max_epochs", str(max_epochs)]
+    return [*args, *map(str, extra)]
+
+
+def classical_command(
+    data: Path, out: Path, *, split: str = "test", overwrite: bool = False,
+    last_frames: bool = False, rig: str = "nominal", limit: int | None = None,
+    start_from: Path | None = None,
+) -> list[str]:  # fmt: skip
+    """SGBM + ICP over one split (``start_from``: the hybrid, from a learned file)."""
+    args = [PY, "-m", "stereo_lightning.classical", "--data", str(data), "--split", split]
+    args += ["--out", str(out), "--rig", rig]
+    args += ["--overwrite"] if overwrite else []
+    args += ["--last-frames"] if last_frames else []
+    args += ["--limit", str(limit)] if limit is not None else []
+    args += ["--start-from", str(start_from)] if start_from is not None else []
+    return args
+
+
+def evaluate_command(
+    data: Path, out: Path, entries: list[tuple[str, Path]], split: str = "test"
+) -> list[str]:
+    """``evaluate`` of labelled prediction files on one split, into ``out`` (replaced)."""
+    args = [PY, "-m", "stereo_lightning.evaluation", "--data", str(data), "--out", str(out)]
+    args += ["--split", split, "--overwrite", "--predictions", *[str(p) for _, p in entries]]
+    return [*args, "--labels", *[label for label, _ in entries]]
+
+
 class StepFailed(SystemExit):
     """A child command exited non-zero; the message holds the tail of its log."""
 

@@ -20,7 +20,15 @@ from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
 from stereo_lightning.errors import InputError, exit_on_input_error
-from stereo_lightning.steps import PY, REPO, StepFailed, predict_command, run_config, run_step
+from stereo_lightning.steps import (
+    REPO,
+    StepFailed,
+    classical_command,
+    evaluate_command,
+    predict_command,
+    run_config,
+    run_step,
+)
 
 PROGRAM = "compare"
 SGBM_LABEL = CLASSICAL_LABEL
@@ -63,14 +71,12 @@ def compare(args) -> Path:
         predictions.append(path)
         labels.append(label)
     classical = out / "classical.parquet"
-    command = [PY, "-m", "stereo_lightning.classical", "--data", str(args.data)]
-    command += ["--split", args.split, "--out", str(classical), "--overwrite"]
+    command = classical_command(args.data, classical, split=args.split, overwrite=True)
     run_step("SGBM + ICP", command, log / "classical.log", PROGRAM)
     predictions.append(classical)
     labels.append(SGBM_LABEL)
-    command = [PY, "-m", "stereo_lightning.evaluation", "--data", str(args.data)]
-    command += ["--split", args.split, "--out", str(out), "--overwrite"]
-    command += ["--predictions", *map(str, predictions), "--labels", *labels]
+    command = evaluate_command(args.data, out, list(zip(labels, predictions, strict=True)),
+                               split=args.split)  # fmt: skip
     run_step("evaluate", command, log / "evaluate.log", PROGRAM)
     return out / "report.md"
 

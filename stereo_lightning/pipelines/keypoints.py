@@ -38,7 +38,7 @@ from stereo_lightning.reproduce import (
     run_summary,
     step,
 )
-from stereo_lightning.steps import PY, REPO
+from stereo_lightning.steps import REPO, classical_command
 
 PROGRAM = "keypoints"
 RENDER_CONFIG = "cnn-12-20-bg-rot-boom-medium"  # the fitted 70° rig
@@ -60,8 +60,7 @@ def settings(out: Path, runs: Path, datasets: Path, workers: int) -> Settings:
 def hybrid(s: Settings, data: Path, start_from: Path, name: str) -> Path:
     predictions = s.out / "predictions" / f"{name}.parquet"
     if not predictions.exists():
-        args = [PY, "-m", "stereo_lightning.classical", "--data", str(data), "--split", "test"]
-        args += ["--start-from", str(start_from), "--out", str(predictions), "--overwrite"]
+        args = classical_command(data, predictions, overwrite=True, start_from=start_from)
         step(s, f"SGBM + ICP from {start_from.stem}", args, f"hybrid-{name}")
     return predictions
 
