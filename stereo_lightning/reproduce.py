@@ -438,18 +438,18 @@ def confident_only(predictions: Path) -> dict:
     """SGBM + ICP's metrics over the pairs it does not flag ``low_confidence`` itself (too few
     sensed points, or a fit turned beyond the rotation noise), and how many it flags: where
     the classical pipeline is strong and how often it knows it is not."""
-    import numpy as np
-    import pyarrow.parquet as pq
-
     from stereo_lightning.evaluation.metrics import position_metrics
+    from stereo_lightning.evaluation.predictions import flag_columns, read_predictions
 
-    table = pq.read_table(predictions)
-    column = lambda name: table[name].to_numpy()  # noqa: E731
-    predicted = np.stack([column(f"{a}_pred") for a in "xyz"], axis=1)
-    true = np.stack([column(f"{a}_true") for a in "xyz"], axis=1)
-    flagged = column("low_confidence").astype(bool)
-    kept = position_metrics(predicted[~flagged], true[~flagged]) if (~flagged).any() else {}
-    return {"flagged": int(flagged.sum()), "failed": int(column("failed").sum()), **kept}
+    found = read_predictions(predictions, CLASSICAL_LABEL)
+    flags = flag_columns(predictions, ("low_confidence", "failed"))
+    flagged = flags["low_confidence"].astype(bool)
+    kept = (
+        position_metrics(found.predicted[~flagged], found.true[~flagged])
+        if (~flagged).any()
+        else {}
+    )
+    return {"flagged": int(flagged.sum()), "failed": int(flags["failed"].sum()), **kept}
 
 
 def write_report(

@@ -242,19 +242,17 @@ def safe(label: str) -> str:
 def scores(predictions: Path, split: str, samples: set[int] | None) -> dict:
     """Position metrics of one predictions file over the split (and the samples kept)."""
     import numpy as np
-    import pyarrow.parquet as pq
 
     from stereo_lightning.evaluation.metrics import position_metrics
+    from stereo_lightning.evaluation.predictions import read_predictions
 
-    table = pq.read_table(predictions).to_pydict()
-    keep = [
-        i
-        for i, (sample, name) in enumerate(zip(table["sample_id"], table["split"], strict=True))
-        if name == split and (samples is None or sample in samples)
-    ]
-    predicted = np.array([[table[f"{a}_pred"][i] for a in "xyz"] for i in keep])
-    true = np.array([[table[f"{a}_true"][i] for a in "xyz"] for i in keep])
-    return position_metrics(predicted, true)
+    found = read_predictions(predictions, predictions.stem)
+    keep = np.ones(len(found.sample_ids), dtype=bool)
+    if found.split is not None:
+        keep &= found.split == split
+    if samples is not None:
+        keep &= np.isin(found.sample_ids, sorted(samples))
+    return position_metrics(found.predicted[keep], found.true[keep])
 
 
 def level_samples(data: Path) -> set[int]:

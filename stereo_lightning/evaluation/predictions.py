@@ -44,6 +44,7 @@ class Predictions:
     attitude_pred: np.ndarray | None = None  # (N, 3) degrees
     attitude_true: np.ndarray | None = None  # (N, 3) degrees
     sigma: np.ndarray | None = None  # (N, 3) metres
+    split: np.ndarray | None = None  # (N,) the split each row was predicted on, where written
 
 
 def predictions_table(
@@ -126,7 +127,19 @@ def read_predictions(path: Path, label: str) -> Predictions:
         optional(ATTITUDE_PRED_COLUMNS),
         optional(ATTITUDE_TRUE_COLUMNS),
         sigma,
+        np.asarray(column("split"), dtype=object)[order] if "split" in table.column_names else None,
     )
+
+
+def flag_columns(path: Path, names: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """Per-row columns a model adds (SGBM + ICP's ``failed``, ``low_confidence``; the
+    hybrid's ``path``), in the sample-id order of ``read_predictions``."""
+    table = pq.read_table(path)
+    missing = [name for name in names if name not in table.column_names]
+    if missing:
+        raise DatasetError(f"{path}: lacks column(s) {', '.join(missing)}")
+    order = np.argsort(table.column("sample_id").to_numpy())
+    return {name: table.column(name).to_numpy(zero_copy_only=False)[order] for name in names}
 
 
 def error_distances(path: Path) -> np.ndarray:

@@ -267,3 +267,27 @@ def test_the_training_clis_prediction_files_have_the_columns_the_evaluation_read
     from stereo_lightning.tasks.callbacks import PredictionWriter
 
     assert set(REQUIRED_COLUMNS) <= set(PredictionWriter.COLUMNS)
+
+
+def test_a_models_own_columns_and_splits_come_back_in_sample_order(tmp_path):
+    from stereo_lightning.dataset import DatasetError
+    from stereo_lightning.evaluation.predictions import flag_columns, read_predictions
+
+    ids = np.array([5, 2, 9])
+    table = predictions_table(ids, np.zeros((3, 3)), np.zeros((3, 3)), ["test", "val", "test"],
+                              extra={"low_confidence": np.array([True, False, False])})  # fmt: skip
+    path = tmp_path / "p.parquet"
+    pq.write_table(table, path)
+    found = read_predictions(path, "p")
+    assert found.sample_ids.tolist() == [2, 5, 9] and found.split.tolist() == [
+        "val",
+        "test",
+        "test",
+    ]
+    assert flag_columns(path, ("low_confidence",))["low_confidence"].tolist() == [
+        False,
+        True,
+        False,
+    ]
+    with pytest.raises(DatasetError, match="lacks column"):
+        flag_columns(path, ("failed",))
