@@ -31,6 +31,9 @@ class KeypointTask(BaseTask):
     offset_weight: weight of the offsets' L1 beside the heat maps' focal loss.
     sigma_cells: spread of the target Gaussians, in heat-map cells (4 px).
     min_confidence: a landmark counts as detected above this peak probability.
+    lr_patience_epochs, lr_factor: the learning rate is multiplied by ``lr_factor`` after this
+        many epochs without a better ``val_rmse`` (0: constant). At a constant 1e-3 the first
+        813-pair fit's validation RMSE swung between 0.86 and 1.5 m from epoch to epoch.
     """
 
     def __init__(
@@ -44,6 +47,8 @@ class KeypointTask(BaseTask):
         sigma_cells: float = 1.0,
         min_confidence: float = 0.1,
         plot_residuals: bool = True,
+        lr_patience_epochs: int = 3,
+        lr_factor: float = 0.3,
     ):
         super().__init__()
 
@@ -52,9 +57,25 @@ class KeypointTask(BaseTask):
         width, height = self.hparams.input_size
         return (6, height, width)
 
+    def configure_optimizers(self):
+        optimizer = super().configure_optimizers()
+        if self.hparams.lr_patience_epochs <= 0:
+            return optimizer
+        plateau = torch.optim.lr_scheduler.ReduceLROnPlateau(
+            optimizer, mode=self.mode, factor=self.hparams.lr_factor,
+            patience=self.hparams.lr_patience_epochs,
+        )  # fmt: skip
+        return {"optimizer": optimizer,
+                "lr_scheduler": {"scheduler": plateau, "monitor": self.monitor}}  # fmt: skip
+
     def configure_models(self) -> None:
         if self.hparams.lr <= 0:
             raise ModelError(f"lr must be positive, got {self.hparams.lr}")
+        if self.hparams.lr_patience_epochs < 0 or not 0 < self.hparams.lr_factor < 1:
+            raise ModelError(
+                "lr_patience_epochs must be ≥ 0 and lr_factor in (0, 1), got "
+                f"{self.hparams.lr_patience_epochs} and {self.hparams.lr_factor}"
+            )
         try:
             names, points = template(self.hparams.family)
         except KeyError:

@@ -130,3 +130,17 @@ def test_the_live_predictor_and_onnx_give_the_trained_tasks_own_answer(keypoint_
     np.testing.assert_allclose(served(left, right)["position"], live["position"], atol=1e-3)
     with pytest.raises(ValueError, match="the rig"):
         predictor(left[:-2], right[:-2])
+
+
+def test_the_learning_rate_falls_on_a_validation_plateau_and_bad_settings_are_refused():
+    from stereo_lightning.models.errors import ModelError
+    from stereo_lightning.tasks.keypoint import KeypointTask
+
+    found = KeypointTask(input_size=SMALL, width=4, lr_patience_epochs=2).configure_optimizers()
+    plateau = found["lr_scheduler"]["scheduler"]
+    assert isinstance(plateau, torch.optim.lr_scheduler.ReduceLROnPlateau)
+    assert found["lr_scheduler"]["monitor"] == "val_rmse" and plateau.patience == 2
+    constant = KeypointTask(input_size=SMALL, width=4, lr_patience_epochs=0)
+    assert isinstance(constant.configure_optimizers(), torch.optim.Adam)
+    with pytest.raises(ModelError, match="lr_factor"):
+        KeypointTask(input_size=SMALL, width=4, lr_factor=1.5)
