@@ -7,7 +7,8 @@ set's train split, predicts its test split, runs SGBM + ICP on its own and start
 key-point estimates (the hybrid: ``classical --start-from``), and scores all three with
 ``evaluate``: RMSE, median, p95 and attitude with 90 % bootstrap intervals, and which path
 decided the hybrid's pairs. Every step is kept under runs/keypoints and reports/keypoints, so
-a rerun (or the next session) continues where a kill stopped it.
+a rerun (or the next session) continues where a kill stopped it. Each training fraction
+has its own folder, reports/keypoints/train<fraction>/.
 """
 
 from __future__ import annotations
@@ -193,9 +194,11 @@ def main(argv: list[str] | None = None) -> int:
     if not 0 < args.train_fraction <= 1:
         parser.error(f"--train-fraction must lie in (0, 1], got {args.train_fraction}")
     started = time.perf_counter()
-    s = settings(args.out, args.runs, args.datasets, args.workers)
+    # One folder per training size: each keeps its own predictions, evaluation and report.
+    out = args.out / f"train{args.train_fraction:g}"
+    s = settings(out, args.runs, args.datasets, args.workers)
     result = run(s, args.train_fraction, args.cnn_predictions)
-    report = write_report(args.out, result)
+    report = write_report(out, result)
     if args.bench_out:
         from stereo_lightning.benchrecord import emit
 
