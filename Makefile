@@ -23,6 +23,8 @@ SEED ?=
 POSE ?=
 GAP_ARGS ?=
 KEYPOINTS_ARGS ?=
+TB_PORT ?= 6006
+TB_HOST ?= localhost
 
 .DEFAULT_GOAL := help
 .PHONY: help setup test test-slow test-hostile lint blender-deps render preview train-cnn train-rnn train-svr tensorboard evaluate robustness bench demo reproduce fit-rig gap keypoints clean
@@ -80,8 +82,8 @@ train-rnn: setup ## train a CNN-LSTM: VARIANT=transfer-train|transfer-static|ful
 train-svr: setup ## the SVR baseline of thesis chapter II: DATA=datasets/sphere
 	$(PY) -m stereo_lightning.svr fit --data $(DATA) --out runs/svr/$(notdir $(DATA)) $(SVR_ARGS)
 
-tensorboard: setup ## learning curves and residual plots of every run under runs/
-	$(PY) -m tensorboard.main --logdir runs
+tensorboard: setup ## learning curves and residual plots of every run under runs/ (TB_PORT=6006 TB_HOST=localhost)
+	$(PY) -m tensorboard.main --logdir runs --port $(TB_PORT) --host $(TB_HOST)
 
 evaluate: setup ## report for CKPTS="a.ckpt b.ckpt" and SGBM + ICP on DATA's SPLIT (default test)
 	$(PY) -m stereo_lightning.evaluation.compare --data $(DATA) --split $(SPLIT) \

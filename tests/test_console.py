@@ -53,3 +53,13 @@ def test_python_dash_m_is_the_same_front_door_for_every_job():
     assert listed.returncode == 0 and "classical" in listed.stdout and "render" in listed.stdout
     classical = run_python(["-m", "stereo_lightning", "classical", "--help"], timeout=60)
     assert classical.returncode == 0 and "stereo-lightning classical" in classical.stdout
+
+
+def test_the_readme_names_every_job_of_the_console():
+    from tests.helpers import REPO
+
+    readme = (REPO / "README.md").read_text()
+    start = readme.index("Every job is also one console command")
+    paragraph = readme[start : readme.index("\n\n", start)]
+    missing = [job for job in console.JOBS if f"`{job}`" not in paragraph]
+    assert not missing, f"README's list of jobs lacks {missing}"

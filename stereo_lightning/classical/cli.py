@@ -85,8 +85,19 @@ def parser() -> argparse.ArgumentParser:
         action="store_true",
         help="sequence datasets: only each sequence's last frame (what a CNN-LSTM predicts)",
     )
-    p.add_argument("--block-size", type=int, default=SGBMParams.block_size)
-    p.add_argument("--trim", type=float, default=ICPParams.trim)
+    p.add_argument(
+        "--block-size",
+        type=int,
+        default=SGBMParams.block_size,
+        help="SGBM's matching window, pixels a side (odd; default %(default)s)",
+    )
+    p.add_argument(
+        "--trim",
+        type=float,
+        default=ICPParams.trim,
+        help="the fraction of closest point pairs ICP keeps each iteration, in (0, 1] "
+        "(default %(default)s)",
+    )
     p.add_argument("--no-boom-mask", action="store_true", help="keep the boom's pixels")
     p.add_argument(
         "--rig",
