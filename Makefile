@@ -84,11 +84,11 @@ tensorboard: setup ## learning curves and residual plots of every run under runs
 	$(PY) -m tensorboard.main --logdir runs
 
 evaluate: setup ## report for CKPTS="a.ckpt b.ckpt" and SGBM + ICP on DATA's SPLIT (default test)
-	$(PY) -m stereo_lightning.evaluation.compare --data $(DATA) --split $(SPLIT) \
+	$(PY) -m stereo_lightning.pipelines.compare --data $(DATA) --split $(SPLIT) \
 	  $(if $(CKPTS),--ckpts $(CKPTS))
 
 robustness: setup ## RMSE against level of each degradation for CKPTS="…" and SGBM + ICP on DATA's SPLIT (LIMIT=N pairs; RENDERED="…" re-renders of its poses)
-	$(PY) -m stereo_lightning.robustness --data $(DATA) --split $(SPLIT) \
+	$(PY) -m stereo_lightning.pipelines.robustness --data $(DATA) --split $(SPLIT) \
 	  $(if $(CKPTS),--ckpts $(CKPTS)) $(if $(LIMIT),--limit $(LIMIT)) \
 	  $(if $(RENDERED),--rendered-data $(RENDERED)) $(ROBUSTNESS_ARGS)
 
@@ -112,10 +112,10 @@ bench: setup ## every benchmark: figures into benchmarks.json, their table into 
 	$(PY) scripts/benchmarks_table.py benchmarks.json BENCHMARKS.md
 
 demo: setup ## the main job on a small default (render, train, evaluate, report)
-	$(PY) -m stereo_lightning.demo $(DEMO_ARGS)
+	$(PY) -m stereo_lightning.pipelines.demo $(DEMO_ARGS)
 
 reproduce: setup ## the largest CPU reproduction: SCALE=medium|small SEED=N POSE=1 (6-DoF row); rerun to continue after a kill
-	$(PY) -m stereo_lightning.reproduce --scale $(SCALE) $(if $(SEED),--seed $(SEED)) $(if $(POSE),--pose) \
+	$(PY) -m stereo_lightning.pipelines.reproduce --scale $(SCALE) $(if $(SEED),--seed $(SEED)) $(if $(POSE),--pose) \
 	  $(if $(filter medium,$(SCALE)),$(if $(SEED),,--bench-out benchmarks.json))
 
 fit-rig: setup ## the field of view that explains the thesis's stated extents (reports/thesis-rig/)

@@ -5,9 +5,10 @@
 
 Each dataset is timed at its own resolution (render a 320×180 and a 640×360 set to compare
 them: `render_sequences.py --resolution 640x360`). One warm-up pair is run and not counted.
-Records (stereo_lightning.benchrecord): classical_<stage>_<median|p95>_ms_<W>x<H>, wall clock
-per pair; the position RMSE over the timed pairs is recorded too
-(classical_rmse_m_<dataset>_<W>x<H>), so a speed-up that breaks the fit shows.
+Records (stereo_lightning.machine.benchrecord):
+classical_<stage>_<median|p95>_ms_<W>x<H>, wall clock per pair; the position RMSE over the
+timed pairs is recorded too (classical_rmse_m_<dataset>_<W>x<H>), so a speed-up that breaks
+the fit shows.
 """
 
 from __future__ import annotations
@@ -22,10 +23,10 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from stereo_lightning.benchrecord import emit, record  # noqa: E402
 from stereo_lightning.classical.cli import build_estimator  # noqa: E402
 from stereo_lightning.classical.pipeline import STAGES, NoReceiverError  # noqa: E402
 from stereo_lightning.dataset import Dataset, DatasetError  # noqa: E402
+from stereo_lightning.machine.benchrecord import emit, record  # noqa: E402
 from stereo_lightning.studio.manifest import read_manifest  # noqa: E402
 
 

@@ -57,12 +57,12 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import numpy as np
 import torch
 
-from stereo_lightning.benchrecord import emit, record, skipped
-from stereo_lightning.hardware import default_precision, emulation_reason
 from stereo_lightning.inference.export import export_onnx
 from stereo_lightning.inference.fast_cnn import inference_cnn
 from stereo_lightning.inference.runtime import OnnxCNNRunner, TorchCNNRunner
 from stereo_lightning.inference.streaming import StreamingCNNLSTM
+from stereo_lightning.machine.benchrecord import emit, record, skipped
+from stereo_lightning.machine.hardware import default_precision, emulation_reason
 from stereo_lightning.models import CNNLSTM, build_cnn
 from stereo_lightning.models.pose import PoseCNN
 

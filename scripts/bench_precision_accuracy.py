@@ -30,9 +30,9 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from stereo_lightning.benchrecord import emit, record, skipped  # noqa: E402
-from stereo_lightning.hardware import cpu_model, emulation_reason  # noqa: E402
-from stereo_lightning.reproduce import (  # noqa: E402
+from stereo_lightning.machine.benchrecord import emit, record, skipped  # noqa: E402
+from stereo_lightning.machine.hardware import cpu_model, emulation_reason  # noqa: E402
+from stereo_lightning.pipelines.reproduce import (  # noqa: E402
     SCALES,
     TIMINGS,
     Settings,

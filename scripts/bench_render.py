@@ -19,7 +19,7 @@ quality     Why the studio supersamples: a sphere at 12–20 m in the 640×360 r
             centroid and left–right disparity against the exact centre of its image, for each
             anti-aliasing method, with the CPU seconds per pair of each (in-process).
 
-Records go through stereo_lightning/benchrecord.py: printed as JSON lines and, with --out,
+Records go through stereo_lightning/machine/benchrecord.py: printed as JSON lines and, with --out,
 merged into that JSON list (benchmarks.json).
 """
 
@@ -38,7 +38,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from stereo_lightning.benchrecord import emit, merge_into, record  # noqa: E402
+from stereo_lightning.machine.benchrecord import emit, merge_into, record  # noqa: E402
 
 CONFIG = REPO / "configs" / "render" / "cnn-12-20-bg-rot-boom-small.yaml"
 SCENE = "receiver_ground_boom"

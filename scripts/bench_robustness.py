@@ -26,9 +26,9 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from stereo_lightning.benchrecord import emit, record  # noqa: E402
-from stereo_lightning.hardware import default_precision  # noqa: E402
-from stereo_lightning.robustness import main as robustness_main  # noqa: E402
+from stereo_lightning.machine.benchrecord import emit, record  # noqa: E402
+from stereo_lightning.machine.hardware import default_precision  # noqa: E402
+from stereo_lightning.pipelines.robustness import main as robustness_main  # noqa: E402
 
 DEPTH_TEST = "cnn-12-20-bg-rot-boom-medium-depth-test"
 

@@ -6,10 +6,11 @@ Each dataset is datasets/<name>, reused when its manifest is complete, else rend
 configs/render/<name>.yaml first (2 workers; a render killed half-way is resumed). The fit is
 the command a user runs, `python -m stereo_lightning.svr fit --data datasets/<name>` with the
 default grid (docs/thesis.md §5: 972 candidates, 5-fold halving search, over-fit rule), into a new
-run folder under runs/bench/. Records (stereo_lightning.benchrecord), key = the dataset name with
-'-' as '_': svr_<key>_test_rmse_m and svr_<key>_test_r2 (the winner retrained on all non-test
-data, on the test split; the thesis: 1.145 m and 0.9754 on its sphere set),
-svr_<key>_search_s (model selection: every search, the over-fit checks, the top-5 refits),
+run folder under runs/bench/. Records (stereo_lightning.machine.benchrecord), key = the
+dataset name with '-' as '_': svr_<key>_test_rmse_m and svr_<key>_test_r2 (the winner
+retrained on all non-test data, on the test split; the thesis: 1.145 m and 0.9754 on its
+sphere set), svr_<key>_search_s (model selection: every search, the over-fit checks, the
+top-5 refits),
 svr_<key>_fit_s (the whole command: images, feature bank, search, retrain, report) and
 svr_<key>_load_1min (the mean 1-minute load average at the start and end of the fit: the
 cores are shared, so a timing means little without it).
@@ -29,7 +30,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from stereo_lightning.benchrecord import emit, record  # noqa: E402
+from stereo_lightning.machine.benchrecord import emit, record  # noqa: E402
 from stereo_lightning.studio.manifest import ManifestError  # noqa: E402
 from stereo_lightning.svr.data import split_counts  # noqa: E402
 

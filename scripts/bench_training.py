@@ -25,9 +25,9 @@ REPO = Path(__file__).resolve().parents[1]
 import torch  # noqa: E402
 from lightning.pytorch import Callback, Trainer  # noqa: E402
 
-from stereo_lightning.benchrecord import emit, record, skipped  # noqa: E402
 from stereo_lightning.data.datamodules import StereoPairDataModule  # noqa: E402
-from stereo_lightning.hardware import emulation_reason  # noqa: E402
+from stereo_lightning.machine.benchrecord import emit, record, skipped  # noqa: E402
+from stereo_lightning.machine.hardware import emulation_reason  # noqa: E402
 from stereo_lightning.tasks import PositionRegressionTask  # noqa: E402
 from stereo_lightning.testing import write_fake_dataset  # noqa: E402
 

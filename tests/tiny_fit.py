@@ -12,7 +12,7 @@ import yaml
 def fit_config(base: Path, config: dict, name: str = "tiny") -> dict:
     """Write ``config`` beside ``base``, fit it there on one thread; returns the config path,
     the CLI, the run folder and its best checkpoint."""
-    from stereo_lightning.cli import main
+    from stereo_lightning.tasks.cli import main
 
     path = base / f"{name}.yaml"
     path.write_text(yaml.safe_dump(config))

@@ -35,7 +35,6 @@ import cv2
 import numpy as np
 import pyarrow.parquet as pq
 
-from stereo_lightning.benchrecord import emit, record
 from stereo_lightning.classical.hybrid import LearnedStarts, decide
 from stereo_lightning.classical.icp import ICPParams
 from stereo_lightning.classical.pipeline import (
@@ -49,6 +48,7 @@ from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset, DatasetError
 from stereo_lightning.errors import check_writable_folder, unwritable, write_error_line
 from stereo_lightning.evaluation.predictions import SIGMA_COLUMNS, predictions_table
+from stereo_lightning.machine.benchrecord import emit, record
 from stereo_lightning.rotations import ANGLES, matrix_to_euler
 from stereo_lightning.studio.aircraft import LENGTH_M, SPAN_M
 from stereo_lightning.studio.manifest import SPLITS, ManifestError

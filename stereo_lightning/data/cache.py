@@ -304,7 +304,7 @@ def _cache_key(rows: pa.Table, descriptor: str, extra: str = "") -> str:
 
 def _preprocessing_version() -> str:
     # The code itself is the version: any edit to the preprocessing rebuilds the caches.
-    from stereo_lightning import preprocessing
+    from stereo_lightning.models import preprocessing
 
     return hashlib.sha256(Path(preprocessing.__file__).read_bytes()).hexdigest()[:16]
 
@@ -378,7 +378,7 @@ def _decode_into(
     """Decode every frame into its row of `flat` (N·T rows), on threads: OpenCV's decoding
     and resizing release the GIL. `transform` (left, right, sample, frame) → (left, right)
     runs on the decoded images first."""
-    from stereo_lightning import preprocessing
+    from stereo_lightning.models import preprocessing
 
     frames = len(samples.left[0])
     recorded = RecordedChecksums(Path(root))

@@ -4,7 +4,7 @@ pixels.
 Everything here is numpy over (N, 3) arrays of predicted and true positions (x, y, z in metres,
 world frame: +X is depth away from the cameras), so the same code scores a learned model, the SVR
 (its search's scorer and its report) and the classical baseline; no torch, no scikit-learn. The
-training's per-epoch numbers are the torchmetrics twins in `stereo_lightning.metrics`.
+training's per-epoch numbers are the torchmetrics twins in `stereo_lightning.tasks.metrics`.
 """
 
 from __future__ import annotations

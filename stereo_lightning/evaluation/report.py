@@ -269,7 +269,7 @@ def write_report(report: dict, models: list[Predictions], out: Path) -> list[Pat
         written.append(final)
 
     # Late import: matplotlib is only needed for the figures, not to build the report.
-    from stereo_lightning.plots import calibration_figure, residual_figure, save_figure
+    from stereo_lightning.evaluation.plots import calibration_figure, residual_figure, save_figure
 
     entries = {m["label"]: m for m in report["models"]}
     for predictions in models:

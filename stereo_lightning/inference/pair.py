@@ -10,7 +10,7 @@ from stereo_lightning.inference.runtime import TorchCNNRunner
 from stereo_lightning.inference.streaming import CNNRunner
 from stereo_lightning.models.cnn import StereoCNN
 from stereo_lightning.models.pose import PoseCNN, matrix_to_euler
-from stereo_lightning.preprocessing import network_input
+from stereo_lightning.models.preprocessing import network_input
 
 
 class PairPredictor:
@@ -61,7 +61,7 @@ class KeypointPairPredictor:
         return heat.numpy(), offsets.numpy()
 
     def __call__(self, left: np.ndarray, right: np.ndarray) -> dict:
-        from stereo_lightning.preprocessing import resize_area, to_chw_float
+        from stereo_lightning.models.preprocessing import resize_area, to_chw_float
 
         rig = self.geometry.rig
         for side, image in (("left", left), ("right", right)):

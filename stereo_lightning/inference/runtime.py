@@ -5,7 +5,7 @@
   (up-sampling folded into the next conv, see ``fast_cnn``), channels-last by default (the
   fastest layout for these small-channel convolutions on oneDNN). The caller's CNN is not
   modified. ``precision="bf16"`` (the default where the CPU multiplies bf16 natively, see
-  ``stereo_lightning.hardware``) runs the convolutions and hidden dense layers with bf16
+  ``stereo_lightning.machine.hardware``) runs the convolutions and hidden dense layers with bf16
   weights; the last dense layer and the de-standardisation stay fp32, so the metres are not
   rounded to bf16's 8 bits. ``precision="fp32"`` is the exact path.
 - ``OnnxCNNRunner``: the exported ONNX graph in onnxruntime.
@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from stereo_lightning.hardware import default_precision
 from stereo_lightning.inference.fast_cnn import inference_cnn
+from stereo_lightning.machine.hardware import default_precision
 from stereo_lightning.models.cnn import StereoCNN
 from stereo_lightning.models.errors import InputSizeMismatch
 from stereo_lightning.models.pose import PoseCNN

@@ -39,7 +39,7 @@ exact path, and the outputs are then no longer the batch model's: ``precision="i
 on CPUs with native bfloat16 — AVX512-BF16, AMX — and on this AVX2-only machine measured about
 2× slower than fp32). ``fp32`` is the exact path.
 
-The default (``precision=None``) follows the CPU (``stereo_lightning.hardware``). Where it
+The default (``precision=None``) follows the CPU (``stereo_lightning.machine.hardware``). Where it
 multiplies bf16 natively (AMX, AVX512-BF16) the CNN runs with bf16 weights and the recurrent
 products with 8-bit weights in onnxruntime: on the AMX machine, one core, the three
 8192×2048 products took 2.1 ms in int8 against 13.5 ms in bf16 (torch's batched GEMM) and
@@ -57,12 +57,12 @@ from concurrent.futures import Future, ThreadPoolExecutor
 import numpy as np
 import torch
 
-from stereo_lightning.hardware import default_precision
 from stereo_lightning.inference.recurrent_products import recurrent_products
 from stereo_lightning.inference.runtime import TorchCNNRunner
+from stereo_lightning.machine.hardware import default_precision
 from stereo_lightning.models.cnn_lstm import CNNLSTM
+from stereo_lightning.models.preprocessing import network_input
 from stereo_lightning.models.recurrent import lstm_gates_to_state
-from stereo_lightning.preprocessing import network_input
 
 MODES = ("pipelined", "window")
 

@@ -26,7 +26,7 @@ from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
 from stereo_lightning.evaluation.bootstrap import interval, ratio_interval
 from stereo_lightning.evaluation.predictions import error_distances
-from stereo_lightning.reproduce import (
+from stereo_lightning.pipelines.reproduce import (
     RECIPES,
     SCALES,
     Settings,
@@ -37,7 +37,7 @@ from stereo_lightning.reproduce import (
     render,
     run_summary,
 )
-from stereo_lightning.steps import REPO
+from stereo_lightning.pipelines.steps import REPO
 
 PROGRAM = "gap"
 
@@ -172,7 +172,7 @@ def write_report(out: Path, results: list[dict], fraction: float) -> Path:
 
 def benchmark_records(results: list[dict], fraction: float) -> list[dict]:
     """Each variant's CNN and SGBM + ICP test RMSE and median, with their 90 % intervals."""
-    from stereo_lightning.benchrecord import record
+    from stereo_lightning.machine.benchrecord import record
 
     command = "make gap" + ("" if fraction == 0.25 else f" GAP_ARGS='--train-fraction {fraction}'")
     records = []
@@ -215,7 +215,7 @@ def main(argv: list[str] | None = None) -> int:
         results.append(run_variant(s, known[name], args.train_fraction))
         write_report(args.out, results, args.train_fraction)  # what is done so far
     if args.bench_out:
-        from stereo_lightning.benchrecord import emit
+        from stereo_lightning.machine.benchrecord import emit
 
         emit(benchmark_records(results, args.train_fraction), args.bench_out)
     minutes = (time.perf_counter() - started) / 60

@@ -27,7 +27,7 @@ from stereo_lightning.classical.hybrid import PATHS
 from stereo_lightning.console import program
 from stereo_lightning.evaluation.bootstrap import interval
 from stereo_lightning.evaluation.predictions import error_distances
-from stereo_lightning.reproduce import (
+from stereo_lightning.pipelines.reproduce import (
     SCALES,
     Settings,
     classical,
@@ -38,7 +38,7 @@ from stereo_lightning.reproduce import (
     run_summary,
     step,
 )
-from stereo_lightning.steps import REPO, classical_command
+from stereo_lightning.pipelines.steps import REPO, classical_command
 
 PROGRAM = "keypoints"
 RENDER_CONFIG = "cnn-12-20-bg-rot-boom-medium"  # the fitted 70° rig
@@ -152,7 +152,7 @@ def _cm(row: dict, key: str) -> str:
 def benchmark_records(result: dict) -> list[dict]:
     """The key-point model's and the hybrid's test figures: named as the reproduction's when
     trained on the whole train split, by their training fraction otherwise."""
-    from stereo_lightning.benchrecord import record
+    from stereo_lightning.machine.benchrecord import record
 
     fraction = result["fraction"]
     prefix = "reproduce" if fraction == 1 else f"keypoints_train{fraction:g}".replace(".", "_")
@@ -197,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
     result = run(s, args.train_fraction, args.cnn_predictions)
     report = write_report(args.out, result)
     if args.bench_out:
-        from stereo_lightning.benchrecord import emit
+        from stereo_lightning.machine.benchrecord import emit
 
         emit(benchmark_records(result), args.bench_out)
     minutes = (time.perf_counter() - started) / 60

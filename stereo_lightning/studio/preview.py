@@ -44,7 +44,7 @@ def contact_sheet(root: Path, rows: list[dict], path: Path, samples: int, seed: 
     matplotlib.use("agg")
     import matplotlib.pyplot as plt
 
-    from stereo_lightning.plots import save_figure
+    from stereo_lightning.evaluation.plots import save_figure
 
     chosen = np.random.default_rng(seed).choice(len(rows), min(samples, len(rows)), replace=False)
     chosen = sorted(int(i) for i in chosen)
@@ -75,7 +75,7 @@ def position_histograms(rows: list[dict], path: Path, title: str) -> None:
     matplotlib.use("agg")
     import matplotlib.pyplot as plt
 
-    from stereo_lightning.plots import save_figure
+    from stereo_lightning.evaluation.plots import save_figure
 
     figure, axes = plt.subplots(1, 3, figsize=(11, 3.2))
     for ax, axis in zip(axes, "xyz", strict=True):

@@ -63,8 +63,8 @@ def write_figures_and_tensorboard(
     # Late imports: matplotlib and torch's writer are only needed here, not to predict.
     from torch.utils.tensorboard import SummaryWriter
 
-    from stereo_lightning.plots import residual_figure, save_figure
-    from stereo_lightning.tag_units import units_markdown
+    from stereo_lightning.evaluation.plots import residual_figure, save_figure
+    from stereo_lightning.tasks.tag_units import units_markdown
 
     pngs = {}
     writer = SummaryWriter(log_dir=str(out_dir / "tensorboard"))

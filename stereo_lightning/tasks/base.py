@@ -30,11 +30,11 @@ from lightning.pytorch import LightningModule
 from lightning.pytorch.utilities import rank_zero_info, rank_zero_warn
 from torch import nn
 
-from stereo_lightning.metrics import position_metrics
 from stereo_lightning.models.errors import ArchitectureMismatch, InputSizeMismatch
 from stereo_lightning.models.registry import CHECKPOINT_ARCHITECTURE_KEY as ARCHITECTURE_KEY
 from stereo_lightning.models.scaling import TargetScaling, fill_missing_scaling
-from stereo_lightning.tag_units import units_markdown
+from stereo_lightning.tasks.metrics import position_metrics
+from stereo_lightning.tasks.tag_units import units_markdown
 
 RNG_KEY = "stereo_lightning_rng_states"
 
@@ -215,7 +215,7 @@ class BaseTask(LightningModule, ABC):
         self.log_learning_rates()
 
     def on_fit_start(self) -> None:
-        # Once per run: the unit of every tag (stereo_lightning/tag_units.py).
+        # Once per run: the unit of every tag (stereo_lightning/tasks/tag_units.py).
         if not self.trainer.is_global_zero:
             return
         for logger in self.loggers:
@@ -263,7 +263,7 @@ class BaseTask(LightningModule, ABC):
         log_dir = self.trainer.log_dir  # a collective call: every rank asks
         if not self.trainer.is_global_zero:
             return
-        from stereo_lightning.plots import residual_figure, save_figure
+        from stereo_lightning.evaluation.plots import residual_figure, save_figure
 
         title = f"{self.architecture}, {stage}, epoch {self.current_epoch}"
         figure = residual_figure(predicted.cpu().numpy(), target.cpu().numpy(), title)

@@ -9,10 +9,10 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pytest
 
-from stereo_lightning import preprocessing
 from stereo_lightning.data import cache
 from stereo_lightning.data.cache import CACHE_DIR, DataError, load_split_arrays
 from stereo_lightning.errors import InputError
+from stereo_lightning.models import preprocessing
 from stereo_lightning.studio.manifest import read_manifest
 from stereo_lightning.testing import write_fake_dataset, write_manifest
 

@@ -5,7 +5,7 @@ import pytest
 import torch
 from sklearn.metrics import r2_score
 
-from stereo_lightning.metrics import position_metrics
+from stereo_lightning.tasks.metrics import position_metrics
 
 
 @pytest.fixture

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from stereo_lightning.plots import residual_figure, save_figure
+from stereo_lightning.evaluation.plots import residual_figure, save_figure
 
 TRUE = np.array([[12.0, 0.0, 0.0], [20.0, 1.0, -1.0], [30.0, -1.0, 2.0]])
 

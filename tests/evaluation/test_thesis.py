@@ -4,7 +4,7 @@ from stereo_lightning.evaluation.thesis import REPORTED, TRAINING_PAIRS, figure
 
 
 def test_every_report_quotes_the_one_table():
-    from stereo_lightning import demo, reproduce
+    from stereo_lightning.pipelines import demo, reproduce
 
     assert reproduce.THESIS_M["yolo"] == REPORTED["yolo"].metres == 0.0836
     assert reproduce.THESIS_TEXT["yolo"] == figure("yolo") and "8.36 cm" in figure("yolo")

@@ -7,7 +7,7 @@ import torch
 from stereo_lightning.inference.pair import PairPredictor
 from stereo_lightning.inference.streaming import StreamingCNNLSTM
 from stereo_lightning.models import InputSizeMismatch, build_cnn, build_cnn_lstm
-from stereo_lightning.preprocessing import network_input
+from stereo_lightning.models.preprocessing import network_input
 
 FRAMES = 9
 # 1e-5 m, plus fp32's own precision at these magnitudes (outputs of up to ~10 m): the batch
@@ -153,7 +153,7 @@ def test_pair_predictor_gives_the_cnns_answer_for_any_image_size():
 
 
 def test_the_default_follows_the_cpu(model, monkeypatch):
-    from stereo_lightning import hardware
+    from stereo_lightning.machine import hardware
 
     monkeypatch.setenv(hardware.PRECISION_ENV, "bf16")
     stream = StreamingCNNLSTM(model)

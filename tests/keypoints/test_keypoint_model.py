@@ -62,7 +62,7 @@ def keypoint_run(tmp_path_factory):
 def test_a_fit_logs_the_estimators_metres_and_predicts_pose_and_sigma(keypoint_run):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    from stereo_lightning.cli import main
+    from stereo_lightning.tasks.cli import main
 
     run_dir = keypoint_run["run_dir"]
     events = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})

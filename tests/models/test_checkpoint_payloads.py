@@ -3,10 +3,11 @@ point that loads one, in one line with exit status 2, and the command never runs
 
 import pytest
 
-# Imported here, not in a test: Lightning's log handler binds the stderr of its first import.
-from stereo_lightning.cli import main as training_cli
 from stereo_lightning.models.errors import UnsafeCheckpoint
 from stereo_lightning.models.registry import build_cnn, load_model, read_state_dict
+
+# Imported here, not in a test: Lightning's log handler binds the stderr of its first import.
+from stereo_lightning.tasks.cli import main as training_cli
 from stereo_lightning.testing import write_fake_dataset
 from tests.helpers import payload_checkpoint
 from tests.tiny_fit import fit_config

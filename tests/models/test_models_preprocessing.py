@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from stereo_lightning.preprocessing import difference_image_uint8, network_input
+from stereo_lightning.models.preprocessing import difference_image_uint8, network_input
 
 
 def pair(height, width, seed=0):

@@ -14,11 +14,11 @@ import torch
 import yaml
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from stereo_lightning.cli import StereoCLI, build_cli, main
 from stereo_lightning.data.datamodules import MemmapSplit
 from stereo_lightning.studio.manifest import read_manifest
-from stereo_lightning.tag_units import unit_of
 from stereo_lightning.tasks import PositionRegressionTask
+from stereo_lightning.tasks.cli import StereoCLI, build_cli, main
+from stereo_lightning.tasks.tag_units import unit_of
 from stereo_lightning.testing import write_fake_dataset
 
 REPO = Path(__file__).resolve().parents[2]
@@ -213,7 +213,7 @@ def test_fit_writes_config_checkpoints_plots_and_tensorboard_metrics(trained_run
     assert "val_residuals" in events.Tags()["images"]
     best_rmse = float(best[0].removesuffix(".ckpt").split("val_rmse")[1])
     assert events.Scalars("hp_metric")[-1].value == pytest.approx(best_rmse, abs=1e-4)
-    # Every scalar tag has its unit in the run's "units" text (stereo_lightning/tag_units.py).
+    # Every scalar tag has its unit in the run's "units" text (stereo_lightning/tasks/tag_units.py).
     assert "units/text_summary" in events.Tags()["tensors"]
     units = events.Tensors("units/text_summary")[0].tensor_proto.string_val[0].decode()
     assert "| `<stage>_rmse` | m" in units
@@ -370,7 +370,7 @@ def test_a_killed_fit_continues_from_last_ckpt_in_the_same_run_folder(datasets, 
 
 
 def test_training_precision_defaults_to_the_cpus_and_is_saved(datasets, tmp_path, monkeypatch):
-    from stereo_lightning import cli as cli_module
+    from stereo_lightning.tasks import cli as cli_module
 
     monkeypatch.chdir(tmp_path)
     config = tiny_config(tmp_path, datasets["tiny"])

@@ -8,7 +8,6 @@ import pytest
 import torch
 
 from stereo_lightning import rotations
-from stereo_lightning.cli import main
 from stereo_lightning.data.datamodules import mirror_attitudes
 from stereo_lightning.models import build_cnn
 from stereo_lightning.models.pose import (
@@ -19,6 +18,7 @@ from stereo_lightning.models.pose import (
     matrix_to_euler,
     six_d_to_matrix,
 )
+from stereo_lightning.tasks.cli import main
 from stereo_lightning.tasks.pose import pose_metrics
 from stereo_lightning.testing import write_fake_dataset
 from tests.tiny_fit import fit_config
@@ -189,8 +189,8 @@ def test_the_pair_predictor_and_onnx_give_the_pose_models_outputs(pose_run, tmp_
 
     from stereo_lightning.inference.export import export_and_check, with_inference_cnn
     from stereo_lightning.inference.pair import PairPredictor
+    from stereo_lightning.models.preprocessing import network_input
     from stereo_lightning.models.registry import load_model
-    from stereo_lightning.preprocessing import network_input
 
     model = load_model(pose_run["ckpt"])
     assert isinstance(model, PoseCNN) and model.architecture.endswith("+attitude@ray+sigma")

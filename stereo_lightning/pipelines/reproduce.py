@@ -6,7 +6,7 @@ of it (the learning curve); trains a Transfer-train CNN-LSTM from the best CNN; 
 on the same test splits; scores "CNN on the last frame" of each test sequence beside the
 CNN-LSTM; and writes ``report.md`` and ``report.json`` with the thesis's numbers beside ours.
 
-Every step is a public command run as a child process (see stereo_lightning.steps). A step
+Every step is a public command run as a child process (see stereo_lightning.pipelines.steps). A step
 whose result exists is skipped; a killed render continues with ``--resume``; a killed fit
 continues from its run folder's ``last.ckpt`` (the last finished epoch, with the same best
 checkpoint and early-stopping state). So rerunning the same command after a kill, at any
@@ -27,7 +27,7 @@ from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
 from stereo_lightning.evaluation.thesis import REPORTED, TRAINING_PAIRS
 from stereo_lightning.evaluation.thesis import figure as thesis_figure
-from stereo_lightning.steps import (
+from stereo_lightning.pipelines.steps import (
     PY,
     REPO,
     classical_command,
@@ -286,7 +286,7 @@ def plot_learning_curve(points, fit_result, classical_m: float, path: Path) -> N
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from stereo_lightning.plots import save_figure
+    from stereo_lightning.evaluation.plots import save_figure
 
     figure, axes = plt.subplots(figsize=(6, 4.2))
     n = np.array([p[0] for p in points], dtype=float)
@@ -455,7 +455,7 @@ def confident_only(predictions: Path) -> dict:
 def write_report(
     s, pairs, sequences, pair_report, sequence_report, cnn_runs, chosen, curve_runs
 ) -> dict:
-    from stereo_lightning.hardware import cpu_model
+    from stereo_lightning.machine.hardware import cpu_model
 
     recipes = {r: model_row(pair_report, RECIPES[r][0]) for r in cnn_runs}
     recipe_runs = {r: run_summary(d) for r, d in cnn_runs.items()}
@@ -694,7 +694,7 @@ def split_size(data: Path, split: str) -> int:
 
 
 def benchmark_records(result: dict) -> list[dict]:
-    from stereo_lightning.benchrecord import record
+    from stereo_lightning.machine.benchrecord import record
 
     command = "make reproduce" + (
         f" SCALE={result['scale']}" if result["scale"] != "medium" else ""
@@ -759,7 +759,7 @@ def benchmark_records(result: dict) -> list[dict]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog=program("python -m stereo_lightning.reproduce"),
+        prog=program("python -m stereo_lightning.pipelines.reproduce"),
         description=__doc__.splitlines()[0],
     )
     parser.add_argument("--scale", default="medium", choices=sorted(SCALES))
@@ -791,7 +791,7 @@ def main(argv: list[str] | None = None) -> int:
     started = time.perf_counter()
     result = reproduce(s)
     if args.bench_out:
-        from stereo_lightning.benchrecord import emit
+        from stereo_lightning.machine.benchrecord import emit
 
         emit(benchmark_records(result), args.bench_out)
     minutes = (time.perf_counter() - started) / 60

@@ -14,7 +14,7 @@ from tests.helpers import REPO
 
 def command(tmp_path):
     return [
-        sys.executable, "-m", "stereo_lightning.reproduce", "--scale", "small",
+        sys.executable, "-m", "stereo_lightning.pipelines.reproduce", "--scale", "small",
         "--out", str(tmp_path / "report"), "--runs", str(tmp_path / "runs"),
         "--datasets", str(tmp_path / "datasets"), "--workers", "1", "--pose",
     ]  # fmt: skip

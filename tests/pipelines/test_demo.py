@@ -2,7 +2,7 @@
 
 import json
 
-from stereo_lightning import demo
+from stereo_lightning.pipelines import demo
 
 
 def model_entry(label, rmse_m, latency_ms=None):

@@ -1,11 +1,11 @@
-"""`make evaluate` (stereo_lightning/evaluation/compare.py): checkpoints and SGBM + ICP, one
+"""`make evaluate` (stereo_lightning/pipelines/compare.py): checkpoints and SGBM + ICP, one
 report; bad input in one line."""
 
 import json
 
 import pytest
 
-from stereo_lightning.evaluation.compare import main as compare_main
+from stereo_lightning.pipelines.compare import main as compare_main
 from stereo_lightning.testing import write_fake_dataset
 from tests.tiny_fit import fit_config
 

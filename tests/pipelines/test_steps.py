@@ -4,7 +4,7 @@ import sys
 
 import pytest
 
-from stereo_lightning import steps
+from stereo_lightning.pipelines import steps
 
 
 def test_a_long_step_names_its_log_and_prints_a_heartbeat_with_its_progress(

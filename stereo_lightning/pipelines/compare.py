@@ -6,8 +6,8 @@
 Each checkpoint predicts the split through its own run's ``config.yaml`` (so a model is always
 fed as it was trained), SGBM + ICP runs on the same split, and ``stereo-lightning evaluate``
 compares every prediction file in ``<out>/report.md``. Each step is a public command run as a
-child process (``stereo_lightning.steps``), its output in ``<out>/logs/``. Without checkpoints
-only SGBM + ICP is scored, and the command says so.
+child process (``stereo_lightning.pipelines.steps``), its output in ``<out>/logs/``. Without
+checkpoints only SGBM + ICP is scored, and the command says so.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
 from stereo_lightning.errors import InputError, exit_on_input_error
-from stereo_lightning.steps import (
+from stereo_lightning.pipelines.steps import (
     REPO,
     StepFailed,
     classical_command,
@@ -83,7 +83,7 @@ def compare(args) -> Path:
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog=program("python -m stereo_lightning.evaluation.compare"),
+        prog=program("python -m stereo_lightning.pipelines.compare"),
         description=__doc__.splitlines()[0],
     )
     p.add_argument("--data", type=Path, required=True, help="the dataset folder")

@@ -1,6 +1,6 @@
 """`make robustness`: how each model's error grows as the images degrade.
 
-    python -m stereo_lightning.robustness --data datasets/CLEAN [--ckpts A.ckpt B.ckpt]
+    python -m stereo_lightning.pipelines.robustness --data datasets/CLEAN [--ckpts A.ckpt B.ckpt]
         [--labels a b] [--split test] [--limit N] [--sweeps configs/robustness/sweeps.yaml]
         [--out reports/robustness/CLEAN] [--work datasets/robustness/CLEAN] [--workers 2]
 
@@ -12,9 +12,10 @@ against level, one line per model) gives each model's RMSE, median and p95 at ev
 the level at which its RMSE first reaches twice its clean value (interpolated linearly between
 the two levels around the crossing).
 
-Every step is a public command run as a child process (``stereo_lightning.steps``), and a step
-whose output exists is skipped: a degraded level is complete when its card exists (the degrade
-command writes it last), a prediction when its file exists. Rerunning after a kill continues.
+Every step is a public command run as a child process (``stereo_lightning.pipelines.steps``),
+and a step whose output exists is skipped: a degraded level is complete when its card exists
+(the degrade command writes it last), a prediction when its file exists. Rerunning after a
+kill continues.
 A level's folder is named by a hash of what it depends on (the clean set, split, limit, step
 and the degradation code) and a prediction's by its checkpoint's path, size and time, so a
 changed sweep, a fixed degradation or a retrained checkpoint is never served from a stale copy.
@@ -37,8 +38,8 @@ from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
 from stereo_lightning.errors import InputError, exit_on_input_error
-from stereo_lightning.reproduce import cm
-from stereo_lightning.steps import (
+from stereo_lightning.pipelines.reproduce import cm
+from stereo_lightning.pipelines.steps import (
     PY,
     REPO,
     StepFailed,
@@ -345,7 +346,7 @@ def plot_sweep(sweep: Sweep, results: dict[str, list[float]], path: Path) -> Non
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from stereo_lightning.plots import save_figure
+    from stereo_lightning.evaluation.plots import save_figure
 
     levels = list(range(len(sweep.values) + 1))
     figure, axes = plt.subplots(figsize=(6, 4.2))
@@ -375,7 +376,7 @@ def contact_sheet(clean: Path, levels: dict[str, list[Path]], path: Path) -> Non
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from stereo_lightning.plots import save_figure
+    from stereo_lightning.evaluation.plots import save_figure
 
     sample = min(level_samples(next(iter(levels.values()))[0]))  # in every degraded copy
     table = Dataset(clean).manifest(["sample_id", "left_path"]).to_pydict()
@@ -549,7 +550,7 @@ def robustness(s: Settings, sweeps: list[Sweep], command: str) -> dict:
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog=program("python -m stereo_lightning.robustness"),
+        prog=program("python -m stereo_lightning.pipelines.robustness"),
         description=__doc__.splitlines()[0],
     )
     p.add_argument("--data", type=Path, required=True, help="the clean dataset")
@@ -598,7 +599,7 @@ def settings_from(args) -> Settings:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser().parse_args(argv)
-    command = " ".join([program("python -m stereo_lightning.robustness"), *argv])
+    command = " ".join([program("python -m stereo_lightning.pipelines.robustness"), *argv])
     s = settings_from(args)
     sweeps = load_sweeps(args.sweeps)
     try:

@@ -21,7 +21,7 @@ from pathlib import Path
 from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
 from stereo_lightning.evaluation.thesis import REPORTED
-from stereo_lightning.steps import (
+from stereo_lightning.pipelines.steps import (
     PY,
     REPO,
     classical_command,
@@ -250,7 +250,8 @@ Per-dataset reports with range bands, disparity-pixel errors and residual plots:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog=program("python -m stereo_lightning.demo"), description=__doc__.splitlines()[0]
+        prog=program("python -m stereo_lightning.pipelines.demo"),
+        description=__doc__.splitlines()[0],
     )
     parser.add_argument("--out", type=Path, default=REPO / "reports" / "demo")
     parser.add_argument("--runs", type=Path, default=REPO / "runs" / "demo")

@@ -2,7 +2,7 @@
 
 import pytest
 
-from stereo_lightning import hardware
+from stereo_lightning.machine import hardware
 
 
 @pytest.fixture(autouse=True)

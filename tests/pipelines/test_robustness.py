@@ -5,13 +5,13 @@ import json
 import pytest
 import yaml
 
-from stereo_lightning.robustness import (
+from stereo_lightning.pipelines.robustness import (
     RobustnessError,
     Sweep,
     doubling_level,
     load_sweeps,
 )
-from stereo_lightning.robustness import main as robustness_main
+from stereo_lightning.pipelines.robustness import main as robustness_main
 from stereo_lightning.testing import write_fake_dataset
 from tests.tiny_fit import fit_config
 

@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from stereo_lightning import reproduce
+from stereo_lightning.pipelines import reproduce
 
 
 def test_the_learning_curve_fit_recovers_a_power_law_and_where_it_reaches_the_target():
@@ -172,7 +172,7 @@ def test_the_learning_curves_interval_comes_from_each_points_test_predictions(tm
     import pyarrow.parquet as pq
 
     from stereo_lightning.evaluation.predictions import predictions_table
-    from stereo_lightning.reproduce import SCALES, Settings, learning_curve_interval
+    from stereo_lightning.pipelines.reproduce import SCALES, Settings, learning_curve_interval
 
     s = Settings("small", SCALES["small"], None, tmp_path, tmp_path, tmp_path, 1)
     (tmp_path / "predictions").mkdir()
