@@ -8,11 +8,11 @@ forks a process that does.
 
 Resumability: every file is rendered to a temporary name in its final folder, checked (a
 zero-byte or truncated image is refused) and renamed (atomic on POSIX), and then its size and
-SHA-256 are recorded beside it (stereo_lightning.studio.frame_records). A frame is complete when
+SHA-256 are recorded beside it (stereo_lightning.dataset.frame_records). A frame is complete when
 every file matches its record; complete frames are never rendered again, and a frame whose file
 was cut short or changed is rendered again. The manifest shard is written (atomically) only
 when every frame of the shard is complete. One render at a time per shard and folder
-(stereo_lightning.studio.render_lock); a write that fails for lack of space or permission ends
+(stereo_lightning.dataset.lock); a write that fails for lack of space or permission ends
 the run with one line naming the folder.
 """
 
@@ -36,7 +36,23 @@ import pyarrow as pa
 
 from stereo_lightning import errors
 from stereo_lightning.dataset import Dataset
-from stereo_lightning.studio import card as cards
+from stereo_lightning.dataset import card as cards
+from stereo_lightning.dataset.frame_records import (
+    BrokenFile,
+    append_frame,
+    check_image,
+    frame_verified,
+    load_records,
+)
+from stereo_lightning.dataset.lock import LockHeld, RenderLock
+from stereo_lightning.dataset.manifest import (
+    CARD_NAME,
+    MANIFEST_DIR,
+    manifest_dataset_name,
+    shard_is_current,
+    shard_name,
+    write_shard,
+)
 from stereo_lightning.studio import seeding
 from stereo_lightning.studio.config import (
     ConfigError,
@@ -47,25 +63,9 @@ from stereo_lightning.studio.config import (
     parse_resolution,
     with_overrides,
 )
-from stereo_lightning.studio.frame_records import (
-    BrokenFile,
-    append_frame,
-    check_image,
-    frame_verified,
-    load_records,
-)
-from stereo_lightning.studio.manifest import (
-    CARD_NAME,
-    MANIFEST_DIR,
-    manifest_dataset_name,
-    shard_is_current,
-    shard_name,
-    write_shard,
-)
 from stereo_lightning.studio.model_cloud import cloud_names, receiver_cloud, save_cloud
 from stereo_lightning.studio.plan import PATH_COLUMNS, build_plan, shard_sequences
 from stereo_lightning.studio.receivers import families_of
-from stereo_lightning.studio.render_lock import LockHeld, RenderLock
 from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS as RIG_ERROR_COLUMNS
 from stereo_lightning.studio.rig_error import RightCameraError
 from stereo_lightning.studio.scene_draws import SceneDraw

@@ -26,8 +26,8 @@ sys.path.insert(0, str(REPO))
 from stereo_lightning.classical.cli import build_estimator  # noqa: E402
 from stereo_lightning.classical.pipeline import STAGES, NoReceiverError  # noqa: E402
 from stereo_lightning.dataset import Dataset, DatasetError  # noqa: E402
+from stereo_lightning.dataset.manifest import read_manifest  # noqa: E402
 from stereo_lightning.machine.benchrecord import emit, record  # noqa: E402
-from stereo_lightning.studio.manifest import read_manifest  # noqa: E402
 
 
 def bench_dataset(root: Path, pairs: int) -> list[dict]:

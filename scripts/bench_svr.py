@@ -30,8 +30,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from stereo_lightning.dataset.manifest import ManifestError  # noqa: E402
 from stereo_lightning.machine.benchrecord import emit, record  # noqa: E402
-from stereo_lightning.studio.manifest import ManifestError  # noqa: E402
 from stereo_lightning.svr.data import split_counts  # noqa: E402
 
 PY = sys.executable

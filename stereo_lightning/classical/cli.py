@@ -46,12 +46,12 @@ from stereo_lightning.classical.pipeline import (
 from stereo_lightning.classical.stereo import SGBMParams, num_disparities_for
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset, DatasetError
+from stereo_lightning.dataset.manifest import SPLITS, ManifestError
 from stereo_lightning.errors import check_writable_folder, unwritable, write_error_line
 from stereo_lightning.evaluation.predictions import SIGMA_COLUMNS, predictions_table
 from stereo_lightning.machine.benchrecord import emit, record
 from stereo_lightning.rotations import ANGLES, matrix_to_euler
 from stereo_lightning.studio.aircraft import LENGTH_M, SPAN_M
-from stereo_lightning.studio.manifest import SPLITS, ManifestError
 from stereo_lightning.studio.model_cloud import (
     ModelCloud,
     cloud_names,

@@ -31,8 +31,8 @@ import pyarrow.compute as pc
 
 from stereo_lightning.data.randomise import TrainDegradations
 from stereo_lightning.dataset import Dataset, DatasetError
-from stereo_lightning.studio.frame_records import load_records
-from stereo_lightning.studio.manifest import (
+from stereo_lightning.dataset.frame_records import load_records
+from stereo_lightning.dataset.manifest import (
     ATTITUDE_COLUMNS,
     LABEL_COLUMNS,
     ManifestError,

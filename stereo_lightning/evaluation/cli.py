@@ -17,6 +17,7 @@ from pathlib import Path
 
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset, DatasetError
+from stereo_lightning.dataset.manifest import SPLITS, manifest_dataset_name
 from stereo_lightning.evaluation.metrics import DEFAULT_BAND_EDGES_M, bands_from_edges
 from stereo_lightning.evaluation.predictions import (
     check_against_manifest,
@@ -24,7 +25,6 @@ from stereo_lightning.evaluation.predictions import (
     select_split,
 )
 from stereo_lightning.evaluation.report import REPORT_MARKDOWN, build_report, write_report
-from stereo_lightning.studio.manifest import SPLITS, manifest_dataset_name
 
 EXIT_INPUT_ERROR = 2
 

@@ -37,6 +37,7 @@ import yaml
 from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
+from stereo_lightning.dataset.manifest import OPTIONAL_DEFAULTS
 from stereo_lightning.errors import InputError, exit_on_input_error
 from stereo_lightning.pipelines.reproduce import cm
 from stereo_lightning.pipelines.steps import (
@@ -48,7 +49,6 @@ from stereo_lightning.pipelines.steps import (
     run_config,
     run_step,
 )
-from stereo_lightning.studio.manifest import OPTIONAL_DEFAULTS
 from stereo_lightning.studio.plain_yaml import read_plain_yaml
 from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS as RIG_ERROR_COLUMNS
 

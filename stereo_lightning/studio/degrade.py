@@ -47,16 +47,16 @@ import yaml
 
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
-from stereo_lightning.errors import InputError, check_writable_folder, exit_on_input_error
-from stereo_lightning.studio import degradations as ops
-from stereo_lightning.studio.card import write_card
-from stereo_lightning.studio.frame_records import append_frame
-from stereo_lightning.studio.manifest import (
+from stereo_lightning.dataset.card import write_card
+from stereo_lightning.dataset.frame_records import append_frame
+from stereo_lightning.dataset.manifest import (
     MANIFEST_DIR,
     schema_for,
     shard_name,
     write_shard,
 )
+from stereo_lightning.errors import InputError, check_writable_folder, exit_on_input_error
+from stereo_lightning.studio import degradations as ops
 from stereo_lightning.studio.plain_yaml import read_plain_yaml
 from stereo_lightning.studio.seeding import generator
 

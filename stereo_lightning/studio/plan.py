@@ -11,10 +11,10 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
+from stereo_lightning.dataset.manifest import SCHEMA, schema_for
 from stereo_lightning.studio import seeding
 from stereo_lightning.studio.camera import StereoRig
 from stereo_lightning.studio.config import StudioConfig
-from stereo_lightning.studio.manifest import SCHEMA, schema_for
 from stereo_lightning.studio.receivers import families_of, family_for_sequence
 from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS as RIG_ERROR_COLUMNS
 from stereo_lightning.studio.rig_error import error_for_sequence

@@ -17,7 +17,7 @@ import numpy as np
 
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
-from stereo_lightning.studio.manifest import ManifestError
+from stereo_lightning.dataset.manifest import ManifestError
 
 
 def _load_rgb(path: Path) -> np.ndarray:

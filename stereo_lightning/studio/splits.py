@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from stereo_lightning.dataset.manifest import SPLITS
 from stereo_lightning.studio import seeding
 from stereo_lightning.studio.config import SplitsConfig
-from stereo_lightning.studio.manifest import SPLITS
 
 
 def split_sizes(splits: SplitsConfig, total: int) -> dict[str, int]:

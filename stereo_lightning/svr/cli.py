@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from stereo_lightning.console import program
-from stereo_lightning.studio.manifest import TEST, ManifestError
+from stereo_lightning.dataset.manifest import TEST, ManifestError
 from stereo_lightning.svr.data import DEFAULT_VIEW, VIEWS
 from stereo_lightning.svr.search import Grid, SearchError, SearchSettings
 

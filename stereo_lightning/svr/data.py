@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from stereo_lightning.dataset import Dataset
-from stereo_lightning.studio.manifest import HOLDOUT, TEST, TRAIN, ManifestError
+from stereo_lightning.dataset.manifest import HOLDOUT, TEST, TRAIN, ManifestError
 
 VIEWS = ("left", "right", "diff")
 DEFAULT_VIEW = "left"

@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from stereo_lightning import __version__, errors
+from stereo_lightning.dataset.manifest import HOLDOUT, TEST, TRAIN
 from stereo_lightning.evaluation.metrics import position_metrics
-from stereo_lightning.studio.manifest import HOLDOUT, TEST, TRAIN
 from stereo_lightning.svr import model_file
 from stereo_lightning.svr.bank import build_bank
 from stereo_lightning.svr.data import load_split, native_size, split_counts

@@ -19,11 +19,11 @@ from lightning.pytorch.cli import LightningArgumentParser, LightningCLI, SaveCon
 
 from stereo_lightning.data.cache import DataError
 from stereo_lightning.data.datamodules import BaseDataModule
+from stereo_lightning.dataset.lock import FolderLock, LockHeld
 from stereo_lightning.errors import unwritable, write_error_line
 from stereo_lightning.machine.hardware import default_trainer_precision
 from stereo_lightning.models.errors import ModelError
 from stereo_lightning.models.registry import load_checkpoint_file
-from stereo_lightning.studio.render_lock import FolderLock, LockHeld
 from stereo_lightning.tasks.base import BaseTask
 from stereo_lightning.tasks.callbacks import (
     AtomicModelCheckpoint,

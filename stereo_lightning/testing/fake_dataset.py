@@ -14,8 +14,7 @@ import cv2
 import numpy as np
 import pyarrow as pa
 
-from stereo_lightning.studio.camera import StereoRig
-from stereo_lightning.studio.manifest import (
+from stereo_lightning.dataset.manifest import (
     CARD_NAME,
     MANIFEST_DIR,
     OPTIONAL_DEFAULTS,
@@ -23,6 +22,7 @@ from stereo_lightning.studio.manifest import (
     shard_name,
     write_shard,
 )
+from stereo_lightning.studio.camera import StereoRig
 
 DISC_RADIUS_M = 3.0
 SINGLE_SPLITS = {"train": 12, "val": 4, "val_offline": 4, "test": 4}

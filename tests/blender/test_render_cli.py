@@ -9,8 +9,8 @@ import pytest
 from PIL import Image
 
 from stereo_lightning.dataset import Dataset
+from stereo_lightning.dataset.manifest import read_manifest
 from stereo_lightning.studio.config import load_config
-from stereo_lightning.studio.manifest import read_manifest
 from stereo_lightning.studio.plan import build_plan
 from tests.helpers import REPO, run_python
 
@@ -297,7 +297,7 @@ def test_a_truncated_or_emptied_frame_is_rendered_again_on_resume(tmp_path, conf
 
 
 def test_frames_without_records_are_checked_and_adopted(tmp_path, config_path):
-    from stereo_lightning.studio.frame_records import RECORDS_NAME
+    from stereo_lightning.dataset.frame_records import RECORDS_NAME
 
     out = tmp_path / "data"
     assert render("--config", config_path, "--out", out) == 0
@@ -354,7 +354,7 @@ def test_a_second_render_into_a_locked_folder_is_refused_and_a_stale_lock_is_tak
     import subprocess
     import sys
 
-    from stereo_lightning.studio.render_lock import lock_path
+    from stereo_lightning.dataset.lock import lock_path
 
     out = tmp_path / "data"
     out.mkdir()
@@ -454,7 +454,7 @@ def test_read_only_storage_refuses_a_new_render_and_accepts_a_complete_one(
 ):
     import errno
 
-    from stereo_lightning.studio import render_lock
+    from stereo_lightning.dataset import lock as render_lock
 
     out = tmp_path / "data"
     assert render("--config", config_path, "--out", out) == 0
@@ -477,7 +477,7 @@ def test_a_card_left_without_blender_version_gets_it_on_resume(tmp_path, config_
 
     out = tmp_path / "data"
     assert render("--config", config_path, "--out", out) == 0
-    from stereo_lightning.studio.card import write_card
+    from stereo_lightning.dataset.card import write_card
 
     card = json.loads((out / "dataset.json").read_text())
     card["blender_version"] = None  # killed after the frames, before the card was finished

@@ -9,7 +9,7 @@ import time
 import numpy as np
 from PIL import Image
 
-from stereo_lightning.studio.manifest import read_manifest
+from stereo_lightning.dataset.manifest import read_manifest
 from tests.helpers import REPO, run_python
 
 SCRIPT = str(REPO / "blender" / "render_sequences.py")

@@ -7,8 +7,8 @@ import pyarrow.parquet as pq
 import pytest
 
 from stereo_lightning.classical.cli import main
+from stereo_lightning.dataset.manifest import CARD_NAME, read_manifest
 from stereo_lightning.evaluation.predictions import REQUIRED_COLUMNS
-from stereo_lightning.studio.manifest import CARD_NAME, read_manifest
 from stereo_lightning.studio.model_cloud import NPY_NAME, PLY_NAME
 from stereo_lightning.testing import write_fake_dataset
 

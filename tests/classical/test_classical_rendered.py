@@ -18,7 +18,7 @@ import pytest
 
 from stereo_lightning.classical.cli import build_estimator
 from stereo_lightning.dataset import Dataset
-from stereo_lightning.studio.manifest import read_manifest
+from stereo_lightning.dataset.manifest import read_manifest
 from tests.helpers import run_python
 
 PER_PAIR_TOLERANCE_M = 0.35

@@ -11,9 +11,9 @@ import pytest
 
 from stereo_lightning.data import cache
 from stereo_lightning.data.cache import CACHE_DIR, DataError, load_split_arrays
+from stereo_lightning.dataset.manifest import read_manifest
 from stereo_lightning.errors import InputError
 from stereo_lightning.models import preprocessing
-from stereo_lightning.studio.manifest import read_manifest
 from stereo_lightning.testing import write_fake_dataset, write_manifest
 
 SIZE = (64, 36)
@@ -197,7 +197,7 @@ def test_an_unwritable_cache_folder_is_one_line(tmp_path):
 
 
 def test_two_images_swapped_after_rendering_are_caught_when_the_cache_is_built(pairs):
-    from stereo_lightning.studio.frame_records import append_frame
+    from stereo_lightning.dataset.frame_records import append_frame
 
     table = read_manifest(pairs)
     rows = table.filter(pc.equal(table["split"], "train")).to_pylist()

@@ -6,6 +6,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from stereo_lightning.dataset.manifest import read_manifest
 from stereo_lightning.evaluation.calibration import (
     calibration_metrics,
     fit_temperature,
@@ -15,7 +16,6 @@ from stereo_lightning.evaluation.calibration import (
 )
 from stereo_lightning.evaluation.cli import main
 from stereo_lightning.evaluation.predictions import predictions_table
-from stereo_lightning.studio.manifest import read_manifest
 from stereo_lightning.testing import write_fake_dataset
 
 

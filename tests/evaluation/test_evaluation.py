@@ -6,6 +6,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from stereo_lightning.dataset.manifest import read_manifest
 from stereo_lightning.evaluation.cli import main
 from stereo_lightning.evaluation.metrics import (
     band_metrics,
@@ -15,7 +16,6 @@ from stereo_lightning.evaluation.metrics import (
 )
 from stereo_lightning.evaluation.predictions import predictions_table
 from stereo_lightning.studio.camera import StereoRig
-from stereo_lightning.studio.manifest import read_manifest
 from stereo_lightning.testing import write_fake_dataset
 
 # Four samples whose errors are 3-4-5 and 6-8-10 triangles: distances 0.5, 1, 2, 0 m.

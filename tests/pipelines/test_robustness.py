@@ -150,7 +150,7 @@ def miscalibrated_copy(clean, out, yaw_deg: float = 0.4):
 
     import pyarrow as pa
 
-    from stereo_lightning.studio.manifest import read_manifest, schema_for
+    from stereo_lightning.dataset.manifest import read_manifest, schema_for
     from stereo_lightning.testing import write_manifest
 
     shutil.copytree(clean, out, ignore=shutil.ignore_patterns("cache"))

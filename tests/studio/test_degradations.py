@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
+from stereo_lightning.dataset.manifest import read_manifest
 from stereo_lightning.studio import degradations as ops
 from stereo_lightning.studio.degrade import main as degrade_main
-from stereo_lightning.studio.manifest import read_manifest
 from stereo_lightning.testing import write_fake_dataset
 
 

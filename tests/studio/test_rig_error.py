@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from stereo_lightning.dataset import Dataset
+from stereo_lightning.dataset.card import build_card, config_mismatch, write_card
 from stereo_lightning.studio.camera import LEFT, RIGHT, StereoRig
-from stereo_lightning.studio.card import build_card, config_mismatch, write_card
 from stereo_lightning.studio.config import ConfigError, config_from_dict
 from stereo_lightning.studio.plan import build_plan
 from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS, RightCameraError, error_for_sequence

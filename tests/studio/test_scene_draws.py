@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from stereo_lightning.studio.card import build_card
+from stereo_lightning.dataset.card import build_card
 from stereo_lightning.studio.config import ConfigError, config_from_dict
 from stereo_lightning.studio.plan import build_plan
 from stereo_lightning.studio.scene_draws import MANIFEST_COLUMNS, SceneDraw, draw_for_sequence

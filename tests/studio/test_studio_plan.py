@@ -7,9 +7,9 @@ import pyarrow as pa
 import pytest
 
 from stereo_lightning.dataset import Dataset
-from stereo_lightning.studio.card import build_card, config_mismatch, write_card
+from stereo_lightning.dataset.card import build_card, config_mismatch, write_card
+from stereo_lightning.dataset.manifest import SCHEMA, read_manifest, schema_for, write_shard
 from stereo_lightning.studio.config import SplitsConfig, config_from_dict, load_config
-from stereo_lightning.studio.manifest import SCHEMA, read_manifest, schema_for, write_shard
 from stereo_lightning.studio.plan import build_plan, shard_sequences, split_counts
 from stereo_lightning.studio.splits import assign_splits, split_sizes
 from tests.helpers import REPO

@@ -3,10 +3,10 @@
 import numpy as np
 from PIL import Image
 
+from stereo_lightning.dataset.card import build_card, write_card
+from stereo_lightning.dataset.manifest import write_shard
 from stereo_lightning.studio import preview
-from stereo_lightning.studio.card import build_card, write_card
 from stereo_lightning.studio.config import config_from_dict
-from stereo_lightning.studio.manifest import write_shard
 from stereo_lightning.studio.plan import build_plan
 
 

@@ -21,10 +21,10 @@ from sklearn.multioutput import MultiOutputRegressor
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVR
 
+from stereo_lightning.dataset.manifest import CARD_NAME, schema_for
 from stereo_lightning.evaluation.cli import main as evaluate
 from stereo_lightning.evaluation.metrics import euclidean_rmse
 from stereo_lightning.studio.camera import StereoRig
-from stereo_lightning.studio.manifest import CARD_NAME, schema_for
 from stereo_lightning.svr.bank import BankedHogPca, HogSetting, build_bank
 from stereo_lightning.svr.cli import main
 from stereo_lightning.svr.hog import LUMA_WEIGHTS, image_hog

@@ -15,7 +15,7 @@ import yaml
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from stereo_lightning.data.datamodules import MemmapSplit
-from stereo_lightning.studio.manifest import read_manifest
+from stereo_lightning.dataset.manifest import read_manifest
 from stereo_lightning.tasks import PositionRegressionTask
 from stereo_lightning.tasks.cli import StereoCLI, build_cli, main
 from stereo_lightning.tasks.tag_units import unit_of

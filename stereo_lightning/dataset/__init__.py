@@ -5,8 +5,10 @@ robustness report, degrade, preview, resumed renders) opens it as ``Dataset(root
 missing or broken file means the same thing everywhere: a ``DatasetError`` (an InputError:
 one line naming the file, exit 2). The one exception is asked for by name:
 ``card(required=False)`` is None for a folder with no card yet (a render about to start).
-The format itself is docs/data-format.md. Pure Python (no torch, no bpy): Blender's
-interpreter reads datasets through it too.
+The format itself is docs/data-format.md; this package holds all of it: the manifest schema
+(``manifest``), the card (``card``), the frames' checksums (``frame_records``) and the lock a
+writer holds on a folder (``lock``). Pure Python (no torch, no bpy): Blender's interpreter
+reads and writes datasets through it too.
 """
 
 from __future__ import annotations
@@ -18,10 +20,9 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
+from stereo_lightning.dataset.manifest import CARD_NAME, ManifestError, read_manifest
 from stereo_lightning.errors import InputError
 from stereo_lightning.studio.camera import StereoRig
-from stereo_lightning.studio.card import DIGEST_KEY, card_digest
-from stereo_lightning.studio.manifest import CARD_NAME, ManifestError, read_manifest
 from stereo_lightning.studio.rig_error import error_for_sequence
 
 
@@ -55,6 +56,10 @@ class Dataset:
             raise DatasetError(f"{path}: unreadable dataset card ({error})") from None
         if not isinstance(card, dict) or "name" not in card:
             raise DatasetError(f"{path}: not a dataset card of this project")
+        # Here, not at the top: the card module writes cards from a studio config, and the
+        # studio's plan imports this package's manifest.
+        from stereo_lightning.dataset.card import DIGEST_KEY, card_digest
+
         stored = card.get(DIGEST_KEY)  # cards written before digests existed have none
         if stored is not None and stored != card_digest(card):
             raise DatasetError(

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import stereo_lightning
+from stereo_lightning.dataset.manifest import CARD_NAME
 from stereo_lightning.errors import InputError
 from stereo_lightning.studio.camera import StereoRig
 from stereo_lightning.studio.config import (
@@ -27,7 +28,6 @@ from stereo_lightning.studio.config import (
     first_difference,
     to_plain,
 )
-from stereo_lightning.studio.manifest import CARD_NAME
 from stereo_lightning.studio.plan import frames_per_sequence, split_counts
 from stereo_lightning.studio.receivers import families_of
 from stereo_lightning.studio.rig_error import error_for_sequence
