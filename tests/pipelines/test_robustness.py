@@ -5,13 +5,13 @@ import json
 import pytest
 import yaml
 
-from stereo_lightning.robustness import (
+from stereo_lightning.pipelines.robustness import (
     RobustnessError,
     Sweep,
     doubling_level,
     load_sweeps,
 )
-from stereo_lightning.robustness import main as robustness_main
+from stereo_lightning.pipelines.robustness import main as robustness_main
 from stereo_lightning.testing import write_fake_dataset
 from tests.tiny_fit import fit_config
 
@@ -150,7 +150,7 @@ def miscalibrated_copy(clean, out, yaw_deg: float = 0.4):
 
     import pyarrow as pa
 
-    from stereo_lightning.studio.manifest import read_manifest, schema_for
+    from stereo_lightning.dataset.manifest import read_manifest, schema_for
     from stereo_lightning.testing import write_manifest
 
     shutil.copytree(clean, out, ignore=shutil.ignore_patterns("cache"))
