@@ -67,7 +67,7 @@ DEFAULT_ORDER = ("fitted-rig-mirror", "old-rig-mirror", "fitted-rig-640-mirror",
 
 
 def settings(out: Path, runs: Path, datasets: Path, workers: int) -> Settings:
-    return Settings("medium", SCALES["medium"], None, out, runs, datasets, workers)
+    return Settings("medium", SCALES["medium"], None, out, runs, datasets, workers, program=PROGRAM)
 
 
 def run_variant(s: Settings, variant: Variant, fraction: float) -> dict:

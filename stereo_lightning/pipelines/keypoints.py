@@ -55,7 +55,7 @@ MAX_EPOCHS, PATIENCE_EPOCHS = 60, 10
 
 def settings(out: Path, runs: Path, datasets: Path, workers: int) -> Settings:
     scale = SCALES["medium"]
-    return Settings("medium", scale, None, out, runs, datasets, workers)
+    return Settings("medium", scale, None, out, runs, datasets, workers, program=PROGRAM)
 
 
 def hybrid(s: Settings, data: Path, start_from: Path, name: str) -> Path:

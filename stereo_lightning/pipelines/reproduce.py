@@ -115,6 +115,7 @@ class Settings:
     workers: int
     timings: dict[str, float] = field(default_factory=dict)
     pose: bool = False  # the 6-DoF row beyond the thesis (make reproduce POSE=1)
+    program: str = PROGRAM  # the job whose steps these are, as its progress lines name it
 
     @property
     def suffix(self) -> str:
@@ -134,7 +135,7 @@ def step(s: Settings, name: str, args: list[str], log: str) -> None:
     path = s.out / TIMINGS
     if not s.timings and path.exists():
         s.timings.update(json.loads(path.read_text()))
-    seconds = run_step(name, args, s.log(log), PROGRAM)
+    seconds = run_step(name, args, s.log(log), s.program)
     s.timings[name] = s.timings.get(name, 0.0) + seconds
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(s.timings, indent=2) + "\n")
