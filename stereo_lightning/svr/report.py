@@ -64,7 +64,7 @@ def write_figures_and_tensorboard(
     from torch.utils.tensorboard import SummaryWriter
 
     from stereo_lightning.evaluation.plots import residual_figure, save_figure
-    from stereo_lightning.tasks.tag_units import units_markdown
+    from stereo_lightning.tasks.tag_units import tensorboard_name, units_markdown
 
     pngs = {}
     writer = SummaryWriter(log_dir=str(out_dir / "tensorboard"))
@@ -72,7 +72,7 @@ def write_figures_and_tensorboard(
         for split, metrics in report["metrics"].items():
             for name, value in metrics.items():
                 if name != "count":
-                    writer.add_scalar(f"{split}_{name}", value, 0)
+                    writer.add_scalar(f"{split}_{tensorboard_name(name)}", value, 0)
         writer.add_text("units", units_markdown(), 0)
         writer.add_text("winner", report["winner"]["name"], 0)
         writer.add_text("top_candidates", candidates_markdown(report["top_candidates"]), 0)

@@ -223,9 +223,18 @@ class BaseTask(LightningModule, ABC):
             if hasattr(writer, "add_text"):
                 writer.add_text("units", units_markdown(), 0)
 
+    def on_validation_end(self) -> None:
+        # TensorBoard's hparams view shows the last ``hp_metric``: the best monitored value so
+        # far (val_rmse, m), written after every validation (the checkpoint callback, whose
+        # hook runs first, has just updated it), so a killed fit shows its best, not nothing.
+        if self.trainer.sanity_checking or self.trainer.state.fn != "fit":
+            return
+        self._log_hp_metric()
+
     def on_train_end(self) -> None:
-        # TensorBoard's hparams view shows the last ``hp_metric``; the logger writes −1 at the
-        # start. The fit's figure of merit replaces it: the best monitored value (val_rmse, m).
+        self._log_hp_metric()
+
+    def _log_hp_metric(self) -> None:
         best = getattr(self.trainer.checkpoint_callback, "best_model_score", None)
         if best is None or not self.trainer.is_global_zero:
             return

@@ -15,8 +15,20 @@ UNITS = {
     "rmse_y": "m",
     "rmse_z": "m",
     "mae": "m (mean absolute coordinate error)",
+    "mae_x": "m",
+    "mae_y": "m",
+    "mae_z": "m",
+    "bias_x": "m (mean signed error: predicted − true)",
+    "bias_y": "m (mean signed error: predicted − true)",
+    "bias_z": "m (mean signed error: predicted − true)",
+    "mean_distance": "m (mean Euclidean error)",
+    "median": "m (median Euclidean error)",
     "p95": "m (95th percentile of the Euclidean error)",
+    "max": "m (largest Euclidean error)",
     "r2": "1 (coefficient of determination, mean over axes)",
+    "r2_x": "1 (coefficient of determination of x)",
+    "r2_y": "1 (coefficient of determination of y)",
+    "r2_z": "1 (coefficient of determination of z)",
     "loss": "1 (MSE of the targets standardised by the train split's spread; pose: + terms)",
     "loss_position": "1 (standardised MSE)",
     "loss_attitude": "1 (squared Frobenius distance of rotation matrices)",
@@ -30,19 +42,39 @@ UNITS = {
     "coverage_2sigma": "fraction of per-axis errors within 2 σ",
     "nll": "nats per axis (σ and errors in metres)",
     "sigma_mean_m": "m",
-    "lr": "learning rate (Adam)",
-    "hp_metric": "m (the best val_rmse of the run)",
 }
-STAGES = ("train_", "val_", "test_", "holdout_")
+# Tags without a stage.
+STAGELESS = {
+    "lr": "learning rate (Adam), per epoch",
+    "lr_group<i>": "learning rate of parameter group i",
+    "lr_head": "CNN-LSTM: learning rate of the LSTM and the dense head",
+    "lr_cnn": "CNN-LSTM: learning rate of the CNN (cnn_lr_factor × lr); while the CNN is "
+    "frozen in the warm-up epochs its weights do not move whatever this reads",
+    "hp_metric": "m (the best val_rmse so far; written at each validation, so never a placeholder)",
+    "epoch": "the epoch number (Lightning's own tag)",
+}
+STAGES = ("train_", "val_", "test_", "holdout_", "non_test_")
+STAGE_NOTE = (
+    "Stages: `train`, `val`, `test`; the SVR's `holdout` (its over-fit check) and `non_test` "
+    "(train + holdout: the data its winner is refitted on, scored there)."
+)
+
+
+def tensorboard_name(metric: str) -> str:
+    """A metric of ``evaluation.metrics`` (``rmse_m``) as a tag's metric part (``rmse``):
+    metres are the tags' default unit, so the SVR's tags read as the networks' do."""
+    return metric.removesuffix("_m") if metric.removesuffix("_m") in UNITS else metric
 
 
 def unit_of(tag: str) -> str | None:
-    for stage in STAGES:
+    if tag in STAGELESS:
+        return STAGELESS[tag]
+    if tag.startswith("lr_group"):
+        return STAGELESS["lr_group<i>"]
+    for stage in sorted(STAGES, key=len, reverse=True):  # non_test_ before test_
         if tag.startswith(stage):
             tag = tag[len(stage) :]
             break
-    if tag.startswith("lr_group"):
-        tag = "lr"
     for suffix in ("_step", "_epoch"):  # Lightning's per-step and per-epoch copies
         if tag not in UNITS and tag.endswith(suffix):
             tag = tag[: -len(suffix)]
@@ -51,5 +83,6 @@ def unit_of(tag: str) -> str | None:
 
 def units_markdown() -> str:
     rows = [f"| `<stage>_{metric}` | {unit} |" for metric, unit in UNITS.items()]
+    rows += [f"| `{tag}` | {unit} |" for tag, unit in STAGELESS.items()]
     note = "A tag ending in `_step` or `_epoch` is the per-step or per-epoch value of its metric."
-    return "\n".join(["| tag | unit |", "|---|---|", *rows, "", note])
+    return "\n".join(["| tag | unit |", "|---|---|", *rows, "", STAGE_NOTE, note])
