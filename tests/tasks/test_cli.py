@@ -1,6 +1,7 @@
 """The training CLI in-process, with the repository's own configs: fit/test/predict, logs,
 checkpoints, predictions, and one-line refusals of bad input."""
 
+import itertools
 import os
 import subprocess
 import sys
@@ -215,7 +216,7 @@ def test_fit_writes_config_checkpoints_plots_and_tensorboard_metrics(trained_run
     assert events.Scalars("hp_metric")[-1].value == pytest.approx(best_rmse, abs=1e-4)
     # Written after every validation (the best so far): a killed fit still shows its best.
     so_far = [e.value for e in events.Scalars("hp_metric")]
-    assert len(so_far) >= 3 and all(b <= a + 1e-9 for a, b in zip(so_far, so_far[1:]))
+    assert len(so_far) >= 3 and all(b <= a + 1e-9 for a, b in itertools.pairwise(so_far))
     # Every scalar tag has its unit in the run's "units" text (stereo_lightning/tasks/tag_units.py).
     assert "units/text_summary" in events.Tags()["tensors"]
     units = events.Tensors("units/text_summary")[0].tensor_proto.string_val[0].decode()
