@@ -18,7 +18,6 @@ the run with one line naming the folder.
 
 from __future__ import annotations
 
-import errno
 import json
 import os
 import re
@@ -84,7 +83,7 @@ class OutputError(RuntimeError):
     """The output folder cannot take what the render writes (full, read-only, no permission)."""
 
 
-WRITE_ERRORS = (errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EPERM, errno.EDQUOT)
+WRITE_ERRORS = errors.WRITE_ERRNOS  # the project's one list (stereo_lightning/errors.py)
 
 
 def output_error(folder: Path, error: OSError) -> OutputError:

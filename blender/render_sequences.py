@@ -94,6 +94,7 @@ def main(argv: list[str] | None = None, make_scene=None) -> int:
 
     try:
         from blender import render_job
+        from stereo_lightning.errors import unwritable, write_error_line
         from stereo_lightning.studio.config import ConfigError
     except ModuleNotFoundError as error:
         print(missing_module_message(error.name), file=sys.stderr)
@@ -106,6 +107,11 @@ def main(argv: list[str] | None = None, make_scene=None) -> int:
         job = render_job.prepare(args, command=list(argv), worker=worker)
     except (ConfigError, render_job.InputError) as error:
         print(f"{PROGRAM}: {error}", file=sys.stderr)
+        return EXIT_INPUT
+    except OSError as error:  # a full, read-only or blocked --out: the user's to fix
+        if unwritable(error) is None:
+            raise
+        print(f"{PROGRAM}: {write_error_line(unwritable(error))}", file=sys.stderr)
         return EXIT_INPUT
     factory = (make_scene or render_job.real_scene_factory)(job.config)
     if worker is not None:
@@ -127,6 +133,15 @@ def main(argv: list[str] | None = None, make_scene=None) -> int:
         return code
     except render_job.InputError as error:  # another render holds the folder
         print(f"{PROGRAM}: {error}", file=sys.stderr)
+        return EXIT_INPUT
+    except render_job.OutputError as error:  # full or read-only --out: the user's to fix
+        print(f"{PROGRAM}: {error}; what was written is kept (--resume goes on)", file=sys.stderr)
+        return EXIT_INPUT
+    except OSError as error:  # the disk filled up: what was written is kept, --resume goes on
+        if unwritable(error) is None:
+            raise
+        line = write_error_line(unwritable(error))
+        print(f"{PROGRAM}: {line}; free space and rerun with --resume", file=sys.stderr)
         return EXIT_INPUT
     except RuntimeError as error:
         print(f"{PROGRAM}: {error}", file=sys.stderr)

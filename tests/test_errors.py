@@ -2,6 +2,7 @@
 
 import errno
 import os
+from pathlib import Path
 
 import pytest
 
@@ -47,3 +48,39 @@ def test_a_file_where_the_output_folder_should_be_is_one_line(tmp_path, capsys):
 
     assert save(blocker) == 2
     assert capsys.readouterr().err.strip().endswith("a file stands where a folder is needed")
+
+
+def test_a_write_error_in_another_thread_is_kept_for_the_one_line_not_printed(capsys):
+    import threading
+
+    from stereo_lightning.tasks.cli import ThreadWriteErrors
+
+    def logger_thread():  # TensorBoard's event writer on a full disk
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    before = threading.excepthook
+    with ThreadWriteErrors() as threads:
+        worker = threading.Thread(target=logger_thread)
+        worker.start()
+        worker.join()
+    assert [e.errno for e in threads.found] == [errno.ENOSPC]
+    assert "Traceback" not in capsys.readouterr().err
+    assert threading.excepthook is before  # put back as it was
+
+
+def test_a_short_write_of_the_receiver_cloud_is_a_full_disk_and_leaves_no_temporary(
+    tmp_path, monkeypatch
+):
+    import numpy as np
+
+    from stereo_lightning.studio.model_cloud import receiver_cloud, save_cloud
+
+    def short_write(path, data):
+        Path(path).write_bytes(b"\x93NUMPY")
+        raise OSError("6112 requested and 0 written")  # numpy's words, no errno
+
+    monkeypatch.setattr(np, "save", short_write)
+    with pytest.raises(OSError) as error:
+        save_cloud(receiver_cloud(), tmp_path)
+    assert error.value.errno == errno.ENOSPC and unwritable(error.value) is error.value
+    assert not list(tmp_path.iterdir())

@@ -13,6 +13,7 @@ dataset that mixes families also has ``receiver_points-<family>.npy`` (and ``.pl
 
 from __future__ import annotations
 
+import errno
 import os
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -96,7 +97,13 @@ def save_cloud(cloud: ModelCloud, folder: Path, family: str | None = None) -> tu
     npy_name, ply_name = cloud_names(family)
     npy, ply = folder / npy_name, folder / ply_name
     tmp = folder / f".{npy_name}.tmp-{os.getpid()}.npy"
-    np.save(tmp, data)
+    try:
+        np.save(tmp, data)
+    except OSError as error:
+        tmp.unlink(missing_ok=True)
+        if error.errno is None:  # numpy's short write ("N requested and M written"): disk full
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(npy)) from error
+        raise
     os.replace(tmp, npy)
     header = "\n".join(
         [
@@ -109,9 +116,13 @@ def save_cloud(cloud: ModelCloud, folder: Path, family: str | None = None) -> tu
         ]
     )
     tmp = folder / f".{ply_name}.tmp-{os.getpid()}"
-    with open(tmp, "w") as handle:
-        handle.write(header + "\n")
-        np.savetxt(handle, data, fmt="%.5f")
+    try:
+        with open(tmp, "w") as handle:
+            handle.write(header + "\n")
+            np.savetxt(handle, data, fmt="%.5f")
+    except OSError:
+        tmp.unlink(missing_ok=True)  # a full disk leaves no temporary to clear up
+        raise
     os.replace(tmp, ply)
     return npy, ply
 

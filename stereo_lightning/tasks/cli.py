@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import re
 import sys
+import threading
 from pathlib import Path
 
 import yaml
@@ -279,17 +280,48 @@ def input_error(error: BaseException) -> BaseException | None:
     return None
 
 
+class ThreadWriteErrors:
+    """While active, a write error in another thread (TensorBoard's event writer on a full
+    disk) is kept instead of printed as that thread's traceback: the command ends with the
+    one line of the rule, whichever thread met the full disk first."""
+
+    def __init__(self):
+        self.found: list[OSError] = []
+
+    def __enter__(self) -> ThreadWriteErrors:
+        self._previous = threading.excepthook
+
+        def hook(args) -> None:
+            error = unwritable(args.exc_value)
+            if error is None:
+                self._previous(args)
+            else:
+                self.found.append(error)
+
+        threading.excepthook = hook
+        return self
+
+    def __exit__(self, *exc) -> None:
+        threading.excepthook = self._previous
+
+
 def main(args: list[str] | None = None) -> StereoCLI:
-    """Run the CLI; bad input exits with status 2 after one line on stderr."""
-    try:
-        return build_cli(args)
-    except Exception as error:
-        cause = input_error(error)
-        if cause is None:
-            write_error = unwritable(error)
-            if write_error is None:
-                raise
-            print(f"error: {write_error_line(write_error)}", file=sys.stderr)
+    """Run the CLI; bad input and unwritable outputs exit with status 2 after one line on
+    stderr."""
+    with ThreadWriteErrors() as threads:
+        try:
+            cli = build_cli(args)
+        except Exception as error:
+            cause = input_error(error)
+            if cause is None:
+                write_error = unwritable(error) or (threads.found[0] if threads.found else None)
+                if write_error is None:
+                    raise
+                print(f"error: {write_error_line(write_error)}", file=sys.stderr)
+                raise SystemExit(2) from None
+            print(f"error: {one_line(cause)}", file=sys.stderr)
             raise SystemExit(2) from None
-        print(f"error: {one_line(cause)}", file=sys.stderr)
-        raise SystemExit(2) from None
+    if threads.found:  # only the logger's thread failed: the run's logs are incomplete
+        print(f"error: {write_error_line(threads.found[0])} (the TensorBoard log)", file=sys.stderr)
+        raise SystemExit(2)
+    return cli

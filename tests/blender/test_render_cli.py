@@ -335,7 +335,7 @@ def test_a_full_disk_ends_with_one_line_naming_the_folder(
     monkeypatch.setattr(shutil, "disk_usage", lambda path: usage(1 << 30, 1 << 30, 0))
     out = tmp_path / "data"
     capsys.readouterr()
-    assert render("--config", config_path, "--out", out, scene=scene) == 1
+    assert render("--config", config_path, "--out", out, scene=scene) == 2  # the user's to fix
     lines = capsys.readouterr().err.strip().splitlines()  # the progress bar, then the error
     err = lines[-1]
     assert not any("Traceback" in line for line in lines)
@@ -467,9 +467,11 @@ def test_read_only_storage_refuses_a_new_render_and_accepts_a_complete_one(
     assert render("--config", config_path, "--out", out, "--resume") == 0  # nothing to do
     assert snapshot(out) == before
     capsys.readouterr()
-    assert render("--config", config_path, "--out", tmp_path / "fresh") == 1
+    assert render("--config", config_path, "--out", tmp_path / "fresh") == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]
-    assert err == f"render_sequences: cannot write into {tmp_path / 'fresh'}: Read-only file system"
+    assert err.startswith(
+        f"render_sequences: cannot write into {tmp_path / 'fresh'}: Read-only file system"
+    )
 
 
 def test_a_card_left_without_blender_version_gets_it_on_resume(tmp_path, config_path):

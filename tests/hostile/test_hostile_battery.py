@@ -318,3 +318,80 @@ def test_a_second_fit_into_a_run_folder_in_use_is_refused(job, run):
     finally:
         lock.unlink()
     refused(result, "elsewhere")
+
+
+# -- 4. a full disk, for real (a tmpfs; needs root and mount, as CI's machine has) ----------
+@pytest.fixture
+def full_disk(tmp_path):
+    """An 8 MiB tmpfs, filled but for ``free`` bytes (``fill(free)``); unmounted afterwards
+    (the receiver cloud alone is 2.5 MB)."""
+    import contextlib
+
+    mount = tmp_path / "disk"
+    mount.mkdir()
+    made = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=8m", "tmpfs", str(mount)],
+                          capture_output=True, text=True)  # fmt: skip
+    if made.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {made.stderr.strip() or made.returncode}")
+
+    def fill(free: int) -> Path:
+        ballast = mount / "ballast"
+        with contextlib.suppress(OSError), ballast.open("wb") as handle:
+            handle.write(b"\0" * (os.statvfs(mount).f_bavail * os.statvfs(mount).f_frsize - free))
+        return mount
+
+    try:
+        yield fill
+    finally:
+        subprocess.run(["umount", str(mount)], capture_output=True)
+
+
+def test_degrade_and_export_into_a_full_disk_leave_nothing_and_say_so(
+    job, run, full_disk, tmp_path
+):
+    disk = full_disk(free=16 * 1024)
+    data = write_fake_dataset(tmp_path / "clean", name="clean", size=SMALL)
+    degrade_config = sorted((REPO / "configs" / "degrade").glob("*.yaml"))[0]
+    refused(job("degrade", "--data", data, "--config", degrade_config, "--out", disk / "d"),
+            "No space left")  # fmt: skip
+    assert not (disk / "d").exists() or not any((disk / "d").iterdir())
+    refused(job("export", run["ckpt"], disk / "m.onnx"), "No space left")
+    assert sorted(p.name for p in disk.iterdir()) in (["ballast"], ["ballast", "d"])
+    retried = job("degrade", "--data", data, "--config", degrade_config, "--out", tmp_path / "d")
+    assert retried.returncode == 0, retried.stderr[-2000:]
+
+
+def test_a_render_that_ran_out_of_disk_resumes_whole_once_there_is_space(
+    render, full_disk, tmp_path
+):
+    disk = full_disk(free=40 * 1024)
+    config = tmp_path / "disk.yaml"
+    config.write_text(TINY_RENDER.format(name="disk").replace("[16, 9]", "[64, 36]")
+                      .replace("count: 2", "count: 6").replace("test: 0", "test: 4"))  # fmt: skip
+    out = disk / "data"
+    refused(render("--config", config, "--out", out, timeout=600), "No space left", "--resume")
+    (disk / "ballast").unlink()  # space again, a few minutes later:
+    for temporary in out.glob(".*.tmp-*"):  # (a younger one may be a live shard's)
+        os.utime(temporary, (temporary.stat().st_atime - 300, temporary.stat().st_mtime - 300))
+    resumed = render("--config", config, "--out", out, "--resume", timeout=600)
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert (out / "receiver_points.ply").is_file() and (out / "receiver_points.npy").is_file()
+    assert not [p.name for p in out.rglob("*") if ".tmp" in p.name]
+    from stereo_lightning.dataset import Dataset
+
+    assert Dataset(out).manifest().num_rows == 6
+
+
+def test_a_fit_whose_run_folder_fills_up_says_so_in_one_line(job, pairs, full_disk):
+    disk = full_disk(free=16 * 1024)
+    result = job("fit", "--model", "stereo_lightning.tasks.PositionRegressionTask",
+                 "--model.init_args.arch", "tiny", "--model.init_args.input_size", "[64, 36]",
+                 "--data", "stereo_lightning.data.datamodules.StereoPairDataModule",
+                 "--data.init_args.root", pairs, "--trainer.max_epochs", "2",
+                 "--trainer.logger.init_args.save_dir", disk / "runs")  # fmt: skip
+    # The fit had started (its summary and warnings are said): no traceback, from any thread,
+    # and its last word is the one line of the rule.
+    said = result.stderr + result.stdout
+    assert result.returncode == 2 and "Traceback" not in said, said[-3000:]
+    last = result.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: cannot write") and "No space left" in last, last
