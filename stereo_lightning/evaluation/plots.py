@@ -22,8 +22,9 @@ def residual_figure(
 ) -> Figure:
     """Predicted − true (m) against the true value (m) for x, y and z; (N, 3) arrays.
 
-    With ``against_range`` a second row plots each axis's error against the range, the true x
-    (the cameras look along +X), where the depth-dependent error of stereo shows.
+    With ``against_range`` a second row plots the error against the range, the true x (the
+    cameras look along +X), where the depth-dependent error of stereo shows: the Euclidean
+    error first (x against range is the panel above it), then y and z.
     """
     predicted, true = np.asarray(predicted, float), np.asarray(true, float)
     errors = predicted - true
@@ -33,30 +34,40 @@ def residual_figure(
     )
     for axis, name in enumerate(AXES):
         panel = panels[0, axis]
-        _residual_panel(panel, true[:, axis], errors[:, axis], f"true {name} (m)", name)
+        _residual_panel(panel, true[:, axis], errors[:, axis], f"true {name} (m)")
+        panel.set_ylabel(f"error in {name} (m)")
         rmse = float(np.sqrt(np.mean(errors[:, axis] ** 2)))
-        panel.set_title(f"{name}: RMSE {100 * rmse:.2f} cm")
-        if against_range:
-            _residual_panel(panels[1, axis], true[:, 0], errors[:, axis], "range, true x (m)", name)
+        panel.set_title(f"{name}: RMSE {rmse:.3f} m")  # the axes' unit
+    if against_range:
+        distance = np.linalg.norm(errors, axis=1)
+        _residual_panel(panels[1, 0], true[:, 0], distance, "range: true x (m)", zero=False)
+        panels[1, 0].set_ylabel("Euclidean error (m)")
+        panels[1, 0].set_title(f"all axes: RMSE {float(np.sqrt(np.mean(distance**2))):.3f} m")
+        for axis in (1, 2):
+            _residual_panel(panels[1, axis], true[:, 0], errors[:, axis], "range: true x (m)")
+            panels[1, axis].set_ylabel(f"error in {AXES[axis]} (m)")
     if title:
         figure.suptitle(title)
     return figure
 
 
-def _residual_panel(panel, against: np.ndarray, errors: np.ndarray, xlabel: str, name: str):
-    panel.scatter(against, errors, s=4, alpha=0.5, linewidths=0)
-    panel.axhline(0.0, color="black", linewidth=0.8)
+def _residual_panel(panel, against: np.ndarray, errors: np.ndarray, xlabel: str, zero=True):
+    # Markers a reader sees (≈ 3 px at 110 dpi), translucent where thousands overlap.
+    alpha = 0.6 if len(errors) < 2000 else 0.3
+    panel.scatter(against, errors, s=10, alpha=alpha, linewidths=0)
+    if zero:
+        panel.axhline(0.0, color="black", linewidth=0.8)
     panel.set_xlabel(xlabel)
-    panel.set_ylabel(f"error in {name} (m)")
     panel.grid(alpha=0.3)
 
 
 def save_figure(figure: Figure, path: Path, dpi: int = 110) -> Path:
-    """Write the figure as PNG (atomically: a reader never sees half a file) and close it."""
+    """Write the figure as PNG (atomically: a reader never sees half a file) and close it;
+    its title goes into the PNG's ``Title`` text too, so a script can tell figures apart."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}.png")
-    figure.savefig(tmp, dpi=dpi)
+    figure.savefig(tmp, dpi=dpi, metadata={"Title": figure.get_suptitle()})
     tmp.replace(path)
     plt.close(figure)
     return path

@@ -224,22 +224,37 @@ class BaseTask(LightningModule, ABC):
                 writer.add_text("units", units_markdown(), 0)
 
     def on_validation_end(self) -> None:
-        # TensorBoard's hparams view shows the last ``hp_metric``: the best monitored value so
-        # far (val_rmse, m), written after every validation (the checkpoint callback, whose
-        # hook runs first, has just updated it), so a killed fit shows its best, not nothing.
+        """After each validation of a fit: keep the residual figure if this epoch is the best
+        so far, and write ``hp_metric`` (TensorBoard's hparams view shows its last value) as
+        the best monitored value so far (val_rmse, m), so a killed fit shows its best. The
+        checkpoint callback itself updates its best only at the end of the training epoch,
+        after this hook, so the best is followed here."""
         if self.trainer.sanity_checking or self.trainer.state.fn != "fit":
             return
-        self._log_hp_metric()
+        current = self.trainer.callback_metrics.get(self.monitor)
+        previous = self._best_so_far()
+        improved = current is not None and (previous is None or float(current) <= previous)
+        if improved:
+            self._best_monitored = float(current)
+        self._save_val_figure(keep=improved)
+        self._log_hp_metric(self._best_so_far())
 
     def on_train_end(self) -> None:
-        self._log_hp_metric()
+        self._log_hp_metric(self._best_so_far())
 
-    def _log_hp_metric(self) -> None:
-        best = getattr(self.trainer.checkpoint_callback, "best_model_score", None)
+    def _best_so_far(self) -> float | None:
+        """The lowest monitored value of this fit, a resumed one's earlier epochs included."""
+        found = [getattr(self, "_best_monitored", None)]
+        stored = getattr(self.trainer.checkpoint_callback, "best_model_score", None)
+        found.append(None if stored is None else float(stored))
+        found = [value for value in found if value is not None]
+        return min(found) if found else None
+
+    def _log_hp_metric(self, best: float | None) -> None:
         if best is None or not self.trainer.is_global_zero:
             return
         for logger in self.loggers:
-            logger.log_metrics({"hp_metric": float(best)}, step=self.global_step)
+            logger.log_metrics({"hp_metric": best}, step=self.global_step)
 
     def learning_rate_names(self, groups: int) -> list[str]:
         """TensorBoard tags of the optimiser's parameter groups' learning rates."""
@@ -282,7 +297,29 @@ class BaseTask(LightningModule, ABC):
                     f"{stage}_residuals", figure, self.global_step, close=False
                 )
         if self.trainer.loggers and not self.trainer.fast_dev_run:  # else log_dir is the cwd
-            save_figure(figure, Path(log_dir) / f"residuals_{stage}.png")
+            path = Path(log_dir) / f"residuals_{stage}.png"
+            if stage == "val" and self.trainer.state.fn == "fit":
+                # Kept until on_validation_end knows whether this epoch is the best checkpoint's:
+                # the run folder's figure is the model the run hands on, not the last epoch.
+                self._pending_val_figure = (figure, path)
+                return
+            save_figure(figure, path)
+        else:
+            import matplotlib.pyplot as plt
+
+            plt.close(figure)
+
+    def _save_val_figure(self, keep: bool) -> None:
+        pending = getattr(self, "_pending_val_figure", None)
+        self._pending_val_figure = None
+        if pending is None:
+            return
+        figure, path = pending
+        if keep:
+            from stereo_lightning.evaluation.plots import save_figure
+
+            figure.suptitle(f"{figure.get_suptitle()} (best so far)")
+            save_figure(figure, path)
         else:
             import matplotlib.pyplot as plt
 

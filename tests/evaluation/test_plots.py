@@ -15,15 +15,20 @@ def test_one_panel_per_axis_and_a_row_against_range_on_request(against_range, pa
     )
     axes = figure.get_axes()
     assert len(axes) == panels
+    # Titles in the axes' unit, metres.
     assert [a.get_title() for a in axes[:3]] == [
-        "x: RMSE 3.00 cm",
-        "y: RMSE 4.00 cm",
-        "z: RMSE 0.00 cm",
+        "x: RMSE 0.030 m",
+        "y: RMSE 0.040 m",
+        "z: RMSE 0.000 m",
     ]
     assert [a.get_xlabel() for a in axes[:3]] == ["true x (m)", "true y (m)", "true z (m)"]
     if against_range:
-        assert {a.get_xlabel() for a in axes[3:]} == {"range, true x (m)"}
-        # Row 2, panel y: the y errors (0.04 m) against the true x.
+        assert {a.get_xlabel() for a in axes[3:]} == {"range: true x (m)"}
+        # Row 2 does not repeat x against true x: the Euclidean error (0.05 m) comes first…
+        first = axes[3].collections[0].get_offsets()
+        np.testing.assert_allclose(first, np.column_stack([TRUE[:, 0], [0.05] * 3]))
+        assert axes[3].get_title() == "all axes: RMSE 0.050 m"
+        # …then the y errors (0.04 m) against the true x.
         offsets = axes[4].collections[0].get_offsets()
         np.testing.assert_allclose(offsets, np.column_stack([TRUE[:, 0], [0.04] * 3]))
     assert figure.texts[0].get_text() == "net"

@@ -201,6 +201,12 @@ def test_fit_writes_config_checkpoints_plots_and_tensorboard_metrics(trained_run
     best = [n for n in names if n.startswith("best_epoch")]
     assert len(best) == 1 and "=" not in best[0] and "/" not in best[0]
     assert (run_dir / "residuals_val.png").stat().st_size > 10_000
+    # The run folder's figure is the best checkpoint's epoch, not the last one's.
+    from PIL import Image
+
+    best_epoch = int(best[0].split("_")[1].removeprefix("epoch"))
+    title = Image.open(run_dir / "residuals_val.png").text["Title"]
+    assert title.endswith(f"epoch {best_epoch} (best so far)"), title
 
     events = EventAccumulator(str(run_dir), size_guidance={"scalars": 0, "images": 0})
     events.Reload()

@@ -14,9 +14,11 @@ SIZE = (64, 36)
 
 
 class WorseningValidation(Callback):
-    """Makes every epoch after the first a non-improving one: val_rmse 1, 2, 3, …"""
+    """Makes every epoch after the first a non-improving one: val_rmse 1, 2, 3, … Set at the
+    end of the training epoch, just before the checkpoint and early-stopping callbacks read
+    it (a read of ``callback_metrics`` during validation refreshes it from the real ones)."""
 
-    def on_validation_end(self, trainer, pl_module):
+    def on_train_epoch_end(self, trainer, pl_module):
         trainer.callback_metrics["val_rmse"] = torch.tensor(1.0 + trainer.current_epoch)
 
 
