@@ -146,7 +146,9 @@ def markdown(report: dict) -> str:
         rule += "---:|---:|"
     lines += [header, rule]
     for model in report["models"]:
-        for band in model["bands"]:
+        # A band no sample of the split falls in (20–50 m on a 12–20 m set) says nothing: the
+        # JSON keeps it (count 0), the table leaves it out.
+        for band in (b for b in model["bands"] if b["count"] > 0):
             row = (
                 f"| {model['label']} | {band['band']} | {band['count']} | "
                 f"{_cm(band.get('rmse_m'))} | {_cm(band.get('rmse_x_m'))} | "

@@ -189,6 +189,9 @@ def test_cli_writes_the_report_with_the_known_numbers(dataset, tmp_path):
     assert near["disparity_rmse_px"] == pytest.approx(expected)
     text = (out / "report.md").read_text()
     assert "| net |" in text and "| classical |" in text and "5.00" in text
+    # Bands no test sample falls in stay in the JSON with count 0, not in the table.
+    for band in net["bands"]:
+        assert (f"| net | {band['band']} |" in text) == (band["count"] > 0)
     for label in ("net", "classical"):
         assert (out / f"residuals_{label}.png").stat().st_size > 1000
 
