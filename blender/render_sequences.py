@@ -137,12 +137,6 @@ def main(argv: list[str] | None = None, make_scene=None) -> int:
     except render_job.OutputError as error:  # full or read-only --out: the user's to fix
         print(f"{PROGRAM}: {error}; what was written is kept (--resume goes on)", file=sys.stderr)
         return EXIT_INPUT
-    except OSError as error:  # the disk filled up: what was written is kept, --resume goes on
-        if unwritable(error) is None:
-            raise
-        line = write_error_line(unwritable(error))
-        print(f"{PROGRAM}: {line}; free space and rerun with --resume", file=sys.stderr)
-        return EXIT_INPUT
     except RuntimeError as error:
         print(f"{PROGRAM}: {error}", file=sys.stderr)
         return 1
