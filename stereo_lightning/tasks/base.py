@@ -33,7 +33,7 @@ from torch import nn
 from stereo_lightning.models.errors import ArchitectureMismatch, InputSizeMismatch
 from stereo_lightning.models.registry import CHECKPOINT_ARCHITECTURE_KEY as ARCHITECTURE_KEY
 from stereo_lightning.models.scaling import TargetScaling, fill_missing_scaling
-from stereo_lightning.tasks.metrics import position_metrics
+from stereo_lightning.tasks.metrics import position_metric_collection
 from stereo_lightning.tasks.tag_units import units_markdown
 
 RNG_KEY = "stereo_lightning_rng_states"
@@ -111,7 +111,7 @@ class BaseTask(LightningModule, ABC):
         self.criterion = nn.MSELoss()
 
     def configure_metrics(self) -> None:
-        metrics = position_metrics()
+        metrics = position_metric_collection()
         self.train_metrics = metrics.clone(prefix="train_")
         self.val_metrics = metrics.clone(prefix="val_")
         self.test_metrics = metrics.clone(prefix="test_")

@@ -75,7 +75,7 @@ class EuclideanErrorPercentile(Metric):
         return torch.quantile(errors.float(), self.q)
 
 
-def position_metrics(prefix: str = "") -> MetricCollection:
+def position_metric_collection(prefix: str = "") -> MetricCollection:
     """rmse, rmse_x/y/z, mae (mean absolute coordinate error), r2 (averaged over the three
     axes), p95 (95th percentile of the Euclidean error); keys get `prefix` (e.g. "val_")."""
     metrics = {

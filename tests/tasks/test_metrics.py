@@ -1,11 +1,12 @@
-"""The docs/thesis.md §6 metrics against their definitions, accumulated over uneven batches."""
+"""The training metrics (docs/thesis.md §6, torchmetrics) against their definitions and the
+numpy ones of evaluation.metrics, accumulated over uneven batches."""
 
 import numpy as np
 import pytest
 import torch
 from sklearn.metrics import r2_score
 
-from stereo_lightning.tasks.metrics import position_metrics
+from stereo_lightning.tasks.metrics import position_metric_collection
 
 
 @pytest.fixture
@@ -18,7 +19,7 @@ def predictions():
 
 def test_metrics_match_their_definitions_over_batches_including_one_of_one(predictions):
     predicted, true = predictions
-    metrics = position_metrics("val_")
+    metrics = position_metric_collection("val_")
     for batch in np.split(np.arange(len(true)), [1, 17, 40]):  # sizes 1, 16, 23, 1
         metrics.update(torch.tensor(predicted[batch]).float(), torch.tensor(true[batch]).float())
     values = {key: float(value) for key, value in metrics.compute().items()}
@@ -37,7 +38,7 @@ def test_metrics_match_their_definitions_over_batches_including_one_of_one(predi
 
 
 def test_rmse_is_the_euclidean_one_not_the_mean_over_coordinates():
-    metrics = position_metrics()
+    metrics = position_metric_collection()
     metrics.update(torch.tensor([[3.0, 4.0, 0.0]]), torch.zeros(1, 3))
     metrics.update(torch.zeros(1, 3), torch.zeros(1, 3))
     # distances 5 and 0 -> sqrt((25 + 0) / 2); the coordinate-wise RMSE would be 5/sqrt(6)
@@ -45,7 +46,7 @@ def test_rmse_is_the_euclidean_one_not_the_mean_over_coordinates():
 
 
 def test_prefixed_clones_are_independent():
-    base = position_metrics()
+    base = position_metric_collection()
     train, val = base.clone(prefix="train_"), base.clone(prefix="val_")
     train.update(torch.ones(4, 3), torch.zeros(4, 3))
     val.update(torch.zeros(4, 3), torch.zeros(4, 3))
@@ -60,7 +61,7 @@ def test_the_training_metrics_agree_with_the_reports_numpy_ones(predictions):
     from stereo_lightning.evaluation.metrics import position_metrics as numpy_metrics
 
     predicted, true = predictions
-    metrics = position_metrics()
+    metrics = position_metric_collection()
     metrics.update(torch.tensor(predicted).float(), torch.tensor(true).float())
     values = {key: float(value) for key, value in metrics.compute().items()}
     expected = numpy_metrics(predicted, true)
