@@ -24,7 +24,6 @@ from stereo_lightning.dataset import DatasetError
 from stereo_lightning.evaluation.predictions import read_predictions
 from stereo_lightning.rotations import euler_to_matrix, matrix_to_euler
 
-LABEL = "SGBM + ICP, learned start"
 PATHS = ("classical", "classical-from-learned", "learned")
 # A classical fit's σ per axis: its trimmed ICP residual (the spread of the sensed surface
 # about the model), never below this. Coarse by design; `evaluate` measures its coverage.

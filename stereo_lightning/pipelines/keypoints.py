@@ -23,7 +23,6 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
-from stereo_lightning.classical.hybrid import LABEL as HYBRID_LABEL
 from stereo_lightning.classical.hybrid import PATHS
 from stereo_lightning.console import program
 from stereo_lightning.evaluation.bootstrap import interval
@@ -45,6 +44,7 @@ PROGRAM = "keypoints"
 RENDER_CONFIG = "cnn-12-20-bg-rot-boom-medium"  # the fitted 70° rig
 TRAIN_CONFIG = "keypoint-cnn-12-20-bg-rot-boom-medium"
 KEYPOINT_LABEL = "Stereo key points"
+HYBRID_LABEL = "SGBM + ICP, key-point start"  # the hybrid (classical.hybrid) from them
 CNN_HYBRID_LABEL = "SGBM + ICP, CNN start"
 # make gap's CNN on the same pairs (mirroring, 813 training pairs): a second learned start.
 GAP_CNN_PREDICTIONS = (

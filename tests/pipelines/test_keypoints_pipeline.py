@@ -4,9 +4,9 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from stereo_lightning.classical.hybrid import LABEL as HYBRID_LABEL
 from stereo_lightning.evaluation.predictions import predictions_table
 from stereo_lightning.pipelines.keypoints import (
+    HYBRID_LABEL,
     KEYPOINT_LABEL,
     benchmark_records,
     main,
