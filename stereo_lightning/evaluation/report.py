@@ -301,4 +301,9 @@ def write_report(report: dict, models: list[Predictions], out: Path) -> list[Pat
         tmp = final.with_name(f".{name}.tmp-{os.getpid()}")
         tmp.write_text(text)
         commit(tmp, final)
+    # A replaced report's figures of models it no longer holds would sit beside it as if
+    # they were its own: only this report's figures stay (the report itself is written).
+    for stale in [*out.glob("residuals_*.png"), *out.glob("calibration_*.png")]:
+        if stale not in written:
+            stale.unlink(missing_ok=True)
     return written

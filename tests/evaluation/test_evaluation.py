@@ -294,3 +294,13 @@ def test_a_models_own_columns_and_splits_come_back_in_sample_order(tmp_path):
     ]
     with pytest.raises(DatasetError, match="lacks column"):
         flag_columns(path, ("failed",))
+
+
+def test_a_replaced_report_keeps_no_figure_of_a_model_it_no_longer_holds(dataset, tmp_path):
+    a = tmp_path / "a.parquet"
+    _write_predictions(dataset, a, [0.03, 0.04, 0.0])
+    out = tmp_path / "report"
+    args = ["--data", str(dataset), "--out", str(out), "--predictions", str(a)]
+    assert main([*args, "--labels", "old name"]) == 0
+    assert main([*args, "--labels", "new name", "--overwrite"]) == 0
+    assert sorted(p.name for p in out.glob("*.png")) == ["residuals_new_name.png"]
