@@ -146,6 +146,18 @@ def _rotation_vector(rotation: np.ndarray) -> np.ndarray:
     return angle * axis
 
 
+def variance_factor(residuals: np.ndarray, covariances: np.ndarray, weights: np.ndarray) -> float:
+    """How much more the fit's residuals (K, 3) spread than their covariances (K, 3, 3) allow,
+    in the fit's own weighted metric: Σ w|r|² over Σ w·tr(Σ), with the 6 degrees of freedom
+    the fit takes; at least 1 (1 where there are no covariances or no redundancy)."""
+    count = residuals.size
+    expected = float(np.sum(weights * np.trace(covariances, axis1=1, axis2=2)))
+    if count <= 6 or expected <= 0:
+        return 1.0
+    found = float(np.sum(weights * np.sum(residuals**2, axis=1)))
+    return max(1.0, found / expected * count / (count - 6))
+
+
 def fit_pose(template_points, points, covariances=None, use=None) -> PoseFit:
     """The rigid motion of the template (K, 3) onto triangulated points (K, 3), weighted by
     their covariances (K, 3, 3); ``use`` (K,) bool leaves out undetected landmarks."""
@@ -177,6 +189,11 @@ def fit_pose(template_points, points, covariances=None, use=None) -> PoseFit:
     for k in range(len(x)):
         blocks[3 * k : 3 * k + 3, 3 * k : 3 * k + 3] = cov[k]
     pose_covariance = jacobian @ blocks @ jacobian.T
+    # A wrong peak is as sharp as a right one, so the heat maps' spreads alone can be sure of
+    # a wrong pose. What gives it away is the template not fitting: the a-posteriori variance
+    # factor (χ² of the fit's residuals over its degrees of freedom) scales the covariance up
+    # where the landmarks disagree more than their spreads allow, never down.
+    pose_covariance = pose_covariance * variance_factor(fitted - x, cov, weights)
     rotation_sigma = float(np.degrees(np.sqrt(np.trace(pose_covariance[3:, 3:]))))
     return PoseFit(
         translation, rotation, pose_covariance[:3, :3], rotation_sigma, residual, int(use.sum())

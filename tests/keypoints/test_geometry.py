@@ -7,6 +7,7 @@ from stereo_lightning.keypoints.geometry import (
     fit_pose,
     project_landmarks,
     triangulate,
+    variance_factor,
     world_points,
 )
 from stereo_lightning.keypoints.landmarks import MIN_LANDMARKS, template
@@ -92,3 +93,17 @@ def test_a_datasets_labels_land_where_its_rig_projects_each_landmark(tmp_path):
     # Left and right agree in v (a rectified rig) and differ by the disparity f·B/Z in u.
     np.testing.assert_allclose(found.pixels[:, 0, :, 1], found.pixels[:, 1, :, 1], atol=1e-9)
     assert (found.pixels[:, 0, :, 0] > found.pixels[:, 1, :, 0]).all()
+
+
+def test_a_landmark_that_does_not_fit_the_template_widens_the_sigma():
+    """A wrong peak is as sharp as a right one: the fit's residual, not the heat maps' spread,
+    is what says the pose is doubtful (the a-posteriori variance factor)."""
+    _, body = template("a10")
+    labels = project_landmarks(RIG, *POSE, body)
+    sigma = np.full(len(body), 0.5)
+    clean = fit_pose(body, *triangulate(RIG, labels.pixels[0], labels.pixels[1], sigma))
+    wrong = labels.pixels.copy()
+    wrong[0, 3] += [25.0, 0.0]  # one landmark's left peak on the wrong part of the aircraft
+    doubtful = fit_pose(body, *triangulate(RIG, wrong[0], wrong[1], sigma))
+    assert np.all(doubtful.sigma_m > 3 * clean.sigma_m)
+    assert variance_factor(np.zeros((4, 3)), np.zeros((4, 3, 3)), np.ones(4)) == 1.0
