@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 from pathlib import Path
 
 import cv2
@@ -46,8 +45,8 @@ from stereo_lightning.classical.pipeline import (
 from stereo_lightning.classical.stereo import SGBMParams, num_disparities_for
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset, DatasetError
-from stereo_lightning.dataset.manifest import SPLITS, ManifestError
-from stereo_lightning.errors import check_writable_folder, unwritable, write_error_line
+from stereo_lightning.dataset.manifest import SPLITS
+from stereo_lightning.errors import InputError, check_writable_folder, exit_on_input_error
 from stereo_lightning.evaluation.predictions import SIGMA_COLUMNS, predictions_table
 from stereo_lightning.machine.benchrecord import emit, record
 from stereo_lightning.rotations import ANGLES, matrix_to_euler
@@ -62,7 +61,6 @@ from stereo_lightning.studio.model_cloud import (
 from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS as RIG_ERROR_COLUMNS
 from stereo_lightning.studio.rig_error import RightCameraError
 
-EXIT_INPUT_ERROR = 2
 ALL_SPLITS = "all"
 RIGS = ("nominal", "true")
 # Beyond the farthest reference point, the receiver reaches at most its half-diagonal; past
@@ -118,18 +116,13 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+@exit_on_input_error
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
         path, failed, count = run(args)
-    except (DatasetError, ManifestError, ValueError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return EXIT_INPUT_ERROR
-    except OSError as error:
-        if unwritable(error) is None:
-            raise
-        print(f"error: {write_error_line(unwritable(error))}", file=sys.stderr)
-        return EXIT_INPUT_ERROR
+    except ValueError as error:  # a bad parameter, or images of another size than the rig's
+        raise InputError(str(error)) from None
     print(f"wrote {path} ({count} pairs, {failed} failed)")
     return 0
 
