@@ -17,6 +17,8 @@ SVR_ARGS ?=
 DEMO_ARGS ?=
 CKPTS ?=
 SPLIT ?= test
+PREDICTIONS ?=
+REPORT ?= reports/evaluate
 RENDER_ARGS ?=
 SCALE ?= medium
 SEED ?=
@@ -27,7 +29,7 @@ TB_PORT ?= 6006
 TB_HOST ?= localhost
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-slow test-hostile lint blender-deps render preview train-cnn train-rnn train-svr tensorboard evaluate robustness bench demo reproduce fit-rig gap keypoints clean
+.PHONY: help setup test test-slow test-hostile lint blender-deps render preview train-cnn train-rnn train-svr tensorboard compare evaluate robustness bench demo reproduce fit-rig gap keypoints clean
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | \
@@ -85,9 +87,13 @@ train-svr: setup ## the SVR baseline of thesis chapter II: DATA=datasets/sphere
 tensorboard: setup ## learning curves and residual plots of every run under runs/ (TB_PORT=6006 TB_HOST=localhost)
 	$(PY) -m tensorboard.main --logdir runs --port $(TB_PORT) --host $(TB_HOST)
 
-evaluate: setup ## report for CKPTS="a.ckpt b.ckpt" and SGBM + ICP on DATA's SPLIT (default test)
+compare: setup ## predict CKPTS="a.ckpt b.ckpt", run SGBM + ICP on DATA's SPLIT (default test), score all in one report
 	$(PY) -m stereo_lightning.pipelines.compare --data $(DATA) --split $(SPLIT) \
 	  $(if $(CKPTS),--ckpts $(CKPTS))
+
+evaluate: setup ## score prediction files PREDICTIONS="a.parquet b.parquet" on DATA's SPLIT into REPORT (default reports/evaluate)
+	$(PY) -m stereo_lightning.evaluation --data $(DATA) --split $(SPLIT) --out $(REPORT) \
+	  --overwrite --predictions $(PREDICTIONS)
 
 robustness: setup ## RMSE against level of each degradation for CKPTS="…" and SGBM + ICP on DATA's SPLIT (LIMIT=N pairs; RENDERED="…" re-renders of its poses)
 	$(PY) -m stereo_lightning.pipelines.robustness --data $(DATA) --split $(SPLIT) \

@@ -63,3 +63,14 @@ def test_the_readme_names_every_job_of_the_console():
     paragraph = readme[start : readme.index("\n\n", start)]
     missing = [job for job in console.JOBS if f"`{job}`" not in paragraph]
     assert not missing, f"README's list of jobs lacks {missing}"
+
+
+def test_every_make_target_the_readme_names_exists():
+    import re
+
+    from tests.helpers import REPO
+
+    targets = set(re.findall(r"^([a-z][a-z-]*):", (REPO / "Makefile").read_text(), re.M))
+    named = set(re.findall(r"`make ([a-z][a-z-]*)", (REPO / "README.md").read_text()))
+    assert {"compare", "evaluate", "keypoints", "test-hostile"} <= named
+    assert not named - targets, f"README names make targets that do not exist: {named - targets}"

@@ -78,7 +78,7 @@ def read_predictions(path: Path, label: str) -> Predictions:
     if path.suffix == ".ckpt":
         raise DatasetError(
             f"{path}: a checkpoint, not predictions; run `python -m stereo_lightning predict` "
-            "on it first (`make evaluate CKPTS=...` does)"
+            "on it first (`make compare CKPTS=...` does)"
         )
     if not path.is_file():
         raise DatasetError(f"{path}: no such predictions file")

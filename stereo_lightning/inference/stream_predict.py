@@ -1,5 +1,5 @@
 """A trained CNN-LSTM run through the streaming predictor over a dataset's sequences, into a
-prediction file that ``make evaluate`` compares with the batch model's.
+prediction file that ``make evaluate`` scores with the batch model's.
 
     python -m stereo_lightning.inference.stream_predict CHECKPOINT --data DATASET
         --out PREDICTIONS.parquet [--split test] [--precision fp32|int8|bf16]

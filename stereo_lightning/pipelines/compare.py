@@ -1,4 +1,4 @@
-"""`make evaluate`: checkpoints and SGBM + ICP on one split, scored in one report.
+"""`make compare`: checkpoints and SGBM + ICP on one split, scored in one report.
 
     stereo-lightning compare --data datasets/D [--split test] [--ckpts A.ckpt B.ckpt]
         [--out reports/evaluate/D]

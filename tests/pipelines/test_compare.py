@@ -1,4 +1,4 @@
-"""`make evaluate` (stereo_lightning/pipelines/compare.py): checkpoints and SGBM + ICP, one
+"""`make compare` (stereo_lightning/pipelines/compare.py): checkpoints and SGBM + ICP, one
 report; bad input in one line."""
 
 import json
