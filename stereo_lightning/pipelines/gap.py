@@ -91,6 +91,7 @@ def run_variant(s: Settings, variant: Variant, fraction: float) -> dict:
 
 
 def summary(entry: dict, predictions: Path) -> dict:
+    """One model's row of an evaluate report, with bootstrap intervals over its test pairs."""
     overall = entry["overall"]
     keys = ("count", "rmse_m", "median_m", "p95_m", "rmse_x_m", "rmse_y_m", "rmse_z_m")
     errors = error_distances(predictions)
@@ -119,7 +120,8 @@ def factors(results: list[dict], model: str = "cnn") -> list[dict]:
     return rows
 
 
-def _cm_interval(row: dict, key: str) -> str:
+def cm_interval(row: dict, key: str) -> str:
+    """A summary row's figure in cm with its 90 % interval: '115.6 [110.1, 120.8]'."""
     low, high = row[f"{key}_interval_m"]
     return f"{100 * row[f'{key}_m']:.1f} [{100 * low:.1f}, {100 * high:.1f}]"
 
@@ -145,8 +147,8 @@ def write_report(out: Path, results: list[dict], fraction: float) -> Path:
             epoch = result["fit"]["best_epoch"] if model == "cnn" else "—"
             name = "CNN" if model == "cnn" else CLASSICAL_LABEL
             lines.append(
-                f"| {result['label']} | {name} | {row['count']} | {_cm_interval(row, 'rmse')} | "
-                f"{_cm_interval(row, 'median')} | {100 * row['p95_m']:.1f} | {axes} | {epoch} |"
+                f"| {result['label']} | {name} | {row['count']} | {cm_interval(row, 'rmse')} | "
+                f"{cm_interval(row, 'median')} | {100 * row['p95_m']:.1f} | {axes} | {epoch} |"
             )
     chain = {model: factors(results, model) for model in ("cnn", "classical")}
     if chain["cnn"]:

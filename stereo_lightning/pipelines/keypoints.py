@@ -25,8 +25,9 @@ import pyarrow.parquet as pq
 from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.classical.hybrid import PATHS
 from stereo_lightning.console import program
-from stereo_lightning.evaluation.bootstrap import interval
 from stereo_lightning.evaluation.predictions import error_distances
+from stereo_lightning.pipelines.gap import cm_interval
+from stereo_lightning.pipelines.gap import summary as interval_summary
 from stereo_lightning.pipelines.reproduce import (
     SCALES,
     Settings,
@@ -94,16 +95,10 @@ def run(s: Settings, fraction: float, cnn_predictions: Path | None = None) -> di
 
 
 def summary(entry: dict, predictions: Path) -> dict:
-    overall = entry["overall"]
-    keys = ("count", "rmse_m", "median_m", "p95_m", "rmse_x_m", "rmse_y_m", "rmse_z_m")
-    errors = error_distances(predictions)
-    found = {key: overall.get(key) for key in keys}
-    found["rmse_interval_m"] = list(interval(errors, "rmse"))
-    found["median_interval_m"] = list(interval(errors, "median"))
-    found["beyond_2m"] = int(np.sum(errors > 2.0))
-    attitude = entry.get("attitude") or {}
-    found["rotation_rmse_deg"] = attitude.get("rotation_rmse_deg")
-    found["predictions"] = str(predictions)
+    """make gap's row (figures and intervals), with the errors beyond 2 m and the attitude."""
+    found = interval_summary(entry, predictions)
+    found["beyond_2m"] = int(np.sum(error_distances(predictions) > 2.0))
+    found["rotation_rmse_deg"] = (entry.get("attitude") or {}).get("rotation_rmse_deg")
     return found
 
 
@@ -131,7 +126,8 @@ def write_report(out: Path, result: dict) -> Path:
         axes = " / ".join(f"{100 * row[f'rmse_{a}_m']:.1f}" for a in "xyz")
         rotation = row["rotation_rmse_deg"]
         lines.append(
-            f"| {label} | {row['count']} | {_cm(row, 'rmse')} | {_cm(row, 'median')} | "
+            f"| {label} | {row['count']} | {cm_interval(row, 'rmse')} | "
+            f"{cm_interval(row, 'median')} | "
             f"{100 * row['p95_m']:.1f} | {axes} | {row['beyond_2m']} | "
             f"{'—' if rotation is None else f'{rotation:.2f}°'} |"
         )
@@ -143,11 +139,6 @@ def write_report(out: Path, result: dict) -> Path:
     (out / "report.json").write_text(json.dumps(result, indent=2) + "\n")
     (out / "report.md").write_text("\n".join(lines) + "\n")
     return out / "report.md"
-
-
-def _cm(row: dict, key: str) -> str:
-    low, high = row[f"{key}_interval_m"]
-    return f"{100 * row[f'{key}_m']:.1f} [{100 * low:.1f}, {100 * high:.1f}]"
 
 
 def benchmark_records(result: dict) -> list[dict]:
