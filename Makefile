@@ -5,6 +5,9 @@ DATASET ?= sphere-small
 OUT ?= datasets/$(DATASET)
 BLENDER ?= blender
 PYTEST_ARGS ?=
+# Test processes: one per core (pytest-xdist); whole files stay on one process, so a
+# module's fixtures are built once. PYTEST_WORKERS=0 runs everything in this process.
+PYTEST_WORKERS ?= auto
 WORKERS ?= 1
 ARCH ?= yolo
 VARIANT ?= transfer-train
@@ -29,7 +32,7 @@ TB_PORT ?= 6006
 TB_HOST ?= localhost
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-slow test-hostile lint blender-deps render preview train-cnn train-rnn train-svr tensorboard compare evaluate robustness bench demo reproduce fit-rig gap keypoints clean
+.PHONY: help setup test test-slow test-slurm test-hostile lint blender-deps render preview train-cnn train-rnn train-svr tensorboard compare evaluate robustness bench demo reproduce fit-rig gap keypoints clean
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | \
@@ -37,15 +40,21 @@ help: ## list the targets
 	@echo "Extra arguments, passed through as they are: RENDER_ARGS (render), TRAIN_ARGS"
 	@echo "  (train-cnn, train-rnn), SVR_ARGS (train-svr), ROBUSTNESS_ARGS (robustness),"
 	@echo "  DEMO_ARGS (demo), GAP_ARGS (gap), KEYPOINTS_ARGS (keypoints), PYTEST_ARGS (test)."
+	@echo "  PYTEST_WORKERS (test): test processes, auto = one per core, 0 = none."
 
 setup: ## create .venv with the pinned set and the Debian libraries bpy needs (idempotent)
 	@bash scripts/setup.sh
 
 test: setup ## run the test suite (fast tests; slow ones are `make test-slow`)
-	$(PY) -m pytest -q $(PYTEST_ARGS)
+	$(PY) -m pytest -q -n $(PYTEST_WORKERS) --dist loadfile $(PYTEST_ARGS)
 
-test-slow: setup ## run only the tests marked slow
+test-slow: setup ## run only the tests marked slow (the Slurm ones included: installs Slurm)
+	@bash scripts/slurm/install-local.sh
 	$(PY) -m pytest -q -m slow $(PYTEST_ARGS)
+
+test-slurm: setup ## the README's Slurm render array and DDP fit under a one-node Slurm (installs slurm-wlm, munge)
+	@bash scripts/slurm/install-local.sh
+	$(PY) -m pytest -q -m slow tests/scaleout $(PYTEST_ARGS)
 
 test-hostile: setup ## the hostile user's battery: every misuse once refused wrongly, as a fresh process
 	$(PY) -m pytest -q -m slow tests/hostile $(PYTEST_ARGS)

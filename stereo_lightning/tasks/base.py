@@ -251,8 +251,12 @@ class BaseTask(LightningModule, ABC):
         return min(found) if found else None
 
     def _log_hp_metric(self, best: float | None) -> None:
+        """Once per value and step: the end of training repeats the last validation's."""
         if best is None or not self.trainer.is_global_zero:
             return
+        if getattr(self, "_hp_metric_logged", None) == (best, self.global_step):
+            return
+        self._hp_metric_logged = (best, self.global_step)
         for logger in self.loggers:
             logger.log_metrics({"hp_metric": best}, step=self.global_step)
 

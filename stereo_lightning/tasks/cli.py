@@ -127,9 +127,12 @@ class StereoCLI(LightningCLI):
     def after_fit(self) -> None:
         """Say where the run went: its folder and its best checkpoint."""
         trainer = self.trainer
-        if trainer.is_global_zero and trainer.log_dir and not trainer.fast_dev_run:
+        # Collective (a broadcast under DDP): every rank asks, or rank 0 waits for a rank
+        # that has already left, and the fit ends in a gloo error after it finished.
+        log_dir = trainer.log_dir
+        if trainer.is_global_zero and log_dir and not trainer.fast_dev_run:
             best = getattr(trainer.checkpoint_callback, "best_model_path", "") or "none"
-            print(f"run folder: {trainer.log_dir}; best checkpoint: {best}", file=sys.stderr)
+            print(f"run folder: {log_dir}; best checkpoint: {best}", file=sys.stderr)
         lock = getattr(self, "_run_lock", None)
         if lock is not None:
             lock.release()

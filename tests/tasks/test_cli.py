@@ -220,9 +220,10 @@ def test_fit_writes_config_checkpoints_plots_and_tensorboard_metrics(trained_run
     assert "val_residuals" in events.Tags()["images"]
     best_rmse = float(best[0].removesuffix(".ckpt").split("val_rmse")[1])
     assert events.Scalars("hp_metric")[-1].value == pytest.approx(best_rmse, abs=1e-4)
-    # Written after every validation (the best so far): a killed fit still shows its best.
+    # Written after every validation (the best so far): a killed fit still shows its best;
+    # once per epoch, the end of training repeating nothing.
     so_far = [e.value for e in events.Scalars("hp_metric")]
-    assert len(so_far) >= 3 and all(b <= a + 1e-9 for a, b in itertools.pairwise(so_far))
+    assert len(so_far) == 3 and all(b <= a + 1e-9 for a, b in itertools.pairwise(so_far))
     # Every scalar tag has its unit in the run's "units" text (stereo_lightning/tasks/tag_units.py).
     assert "units/text_summary" in events.Tags()["tensors"]
     units = events.Tensors("units/text_summary")[0].tensor_proto.string_val[0].decode()
