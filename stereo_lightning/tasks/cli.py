@@ -31,6 +31,7 @@ from stereo_lightning.tasks.callbacks import (
     EpochEarlyStopping,
     PredictionWriter,
 )
+from stereo_lightning.tasks.tag_units import metrics_table
 
 RUNS_DIR = "runs"
 TRAINER_DEFAULTS = {
@@ -144,6 +145,8 @@ class StereoCLI(LightningCLI):
         config = self.config[self.subcommand] if self.subcommand else self.config
         if config.get("trainer") is not None and config["trainer"].get("precision") is None:
             config["trainer"]["precision"] = default_precision_for(config["trainer"])
+        if self.subcommand in ("validate", "test", "predict"):
+            _log_into_the_run_of_its_config(config)
 
     def _parse_ckpt_path(self) -> None:
         """LightningCLI would overwrite the config's model arguments with those stored in the
@@ -186,7 +189,26 @@ class StereoCLI(LightningCLI):
             )
         if "weights_only" in self._subcommand_method_arguments[subcommand]:
             kwargs["weights_only"] = True
+        if subcommand in ("validate", "test"):
+            kwargs["verbose"] = False  # Lightning's table has no units: after_test prints ours
         return kwargs
+
+    def after_test(self) -> None:
+        self._print_metrics("test")
+
+    def after_validate(self) -> None:
+        self._print_metrics("val")
+
+    def _print_metrics(self, stage: str) -> None:
+        if not self.trainer.is_global_zero:
+            return
+        metrics = {
+            tag: float(value)
+            for tag, value in sorted(self.trainer.callback_metrics.items())
+            if tag.startswith(f"{stage}_") and getattr(value, "numel", lambda: 1)() == 1
+        }
+        if metrics:
+            print(f"{stage} metrics:\n{metrics_table(metrics)}")
 
     def add_arguments_to_parser(self, parser: LightningArgumentParser) -> None:
         parser.add_lightning_class_args(EpochEarlyStopping, "early_stopping")
@@ -229,6 +251,25 @@ def check_checkpoint_file(path: Path) -> None:
         load_checkpoint_file(path, mmap=True)
     except ModelError as error:
         raise CLIInputError(f"--ckpt_path: {error}") from None
+
+
+def _log_into_the_run_of_its_config(config) -> None:
+    """``test --config runs/<name>/version_0/config.yaml``: the fit saved its config with the
+    logger's version unset (the next free one), which would open version_1 beside the run.
+    A config read from inside a run folder of its own logger names that run instead."""
+    logger = (config.get("trainer") or {}).get("logger")
+    files = config.get("config") or []
+    if not files or not hasattr(logger, "get") or logger.get("init_args") is None:
+        return
+    init = logger["init_args"]
+    if init.get("version") is not None or init.get("save_dir") is None:
+        return
+    run_dir = Path(str(files[-1])).resolve().parent
+    name = init.get("name") or ""
+    if (run_dir / "checkpoints").is_dir() and run_dir.parent == (
+        Path(str(init["save_dir"])) / name
+    ).resolve():
+        init["version"] = run_dir.name
 
 
 def default_precision_for(trainer: dict) -> str:

@@ -86,3 +86,17 @@ def units_markdown() -> str:
     rows += [f"| `{tag}` | {unit} |" for tag, unit in STAGELESS.items()]
     note = "A tag ending in `_step` or `_epoch` is the per-step or per-epoch value of its metric."
     return "\n".join(["| tag | unit |", "|---|---|", *rows, "", STAGE_NOTE, note])
+
+
+def short_unit(tag: str) -> str:
+    """The unit alone ("m", "degrees", "1"), without its explanation; "" when unknown."""
+    unit = unit_of(tag)
+    return unit.split(" (")[0] if unit else ""
+
+
+def metrics_table(metrics: dict[str, float]) -> str:
+    """The metrics a test or validation printed, one per line with its unit."""
+    width = max((len(tag) for tag in metrics), default=0)
+    return "\n".join(
+        f"  {tag:<{width}}  {value:>10.4f}  {short_unit(tag)}" for tag, value in metrics.items()
+    )

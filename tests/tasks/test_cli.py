@@ -3,6 +3,7 @@ checkpoints, predictions, and one-line refusals of bad input."""
 
 import itertools
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -187,6 +188,30 @@ def test_a_runs_own_config_tests_and_predicts_in_its_folder_without_rewriting_it
     assert (run_dir / "config.yaml").read_bytes() == before
     assert not (tmp_path / "config.yaml").exists()
     assert (tmp_path / "a.parquet").exists() and (tmp_path / "b.parquet").exists()
+
+
+def test_the_readmes_test_command_lands_in_the_run_it_names(trained_run, capsys):
+    """``test --config runs/<name>/version_0/config.yaml`` as the README writes it, the fit's
+    config unchanged (its logger version null): the test's metrics go into version_0, and no
+    version_1 appears beside it."""
+    run_dir = trained_run["run_dir"]
+    saved = yaml.safe_load((run_dir / "config.yaml").read_text())
+    assert saved["trainer"]["logger"]["init_args"].get("version") is None
+    best = next((run_dir / "checkpoints").glob("best_epoch*.ckpt"))
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(trained_run["work"])
+        capsys.readouterr()
+        tested = main(["test", "--config", str(run_dir / "config.yaml"), "--ckpt_path", str(best)])
+        assert Path(tested.trainer.log_dir).resolve() == run_dir.resolve()
+    # The printed metrics carry their units (Lightning's own table has none).
+    printed = capsys.readouterr().out
+    rmse = float(tested.trainer.callback_metrics["test_rmse"])
+    assert re.search(rf"test_rmse +{rmse:.4f}  m\n", printed), printed
+    assert re.search(r"test_r2 +-?[0-9.]+  1\n", printed) and "Test metric" not in printed
+    assert sorted(p.name for p in run_dir.parent.iterdir()) == [run_dir.name]
+    events = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
+    events.Reload()
+    assert "test_rmse" in events.Tags()["scalars"]
 
 
 def test_fit_writes_config_checkpoints_plots_and_tensorboard_metrics(trained_run):
