@@ -9,6 +9,7 @@ of the statistic's bootstrap distribution.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -30,7 +31,9 @@ STATISTICS: dict[str, Callable[[np.ndarray], float]] = {"rmse": rmse, "median": 
 
 def _bounds(values: np.ndarray, level: float) -> tuple[float, float]:
     tail = (1 - level) / 2 * 100
-    low, high = np.percentile(values, [tail, 100 - tail])
+    # Interpolating between two infinite draws gives nan; those bounds are infinite.
+    method = "linear" if np.isfinite(values).all() else "higher"
+    low, high = np.percentile(values, [tail, 100 - tail], method=method)
     return float(low), float(high)
 
 
@@ -71,6 +74,15 @@ def power_law(sizes, rmses) -> tuple[float, float]:
     return float(slope), float(np.exp(intercept))
 
 
+def reach(prefactor: float, exponent: float, target: float) -> float:
+    """The n at which prefactor·n^exponent falls to ``target``; inf where it never does or
+    only beyond what a float holds (a nearly flat draw of the bootstrap)."""
+    if exponent >= 0:
+        return np.inf
+    log_n = math.log(target / prefactor) / exponent
+    return math.exp(log_n) if log_n < 700 else np.inf
+
+
 def curve_interval(
     sizes, distances: list[np.ndarray], target_m: float, draws: int = DRAWS, seed: int = 0,
     level: float = LEVEL,
@@ -88,7 +100,7 @@ def curve_interval(
         pick = rng.integers(0, count, count)
         b, a = power_law(sizes, [rmse(d[pick]) for d in arrays])
         exponents[k] = b
-        reaches[k] = (target_m / a) ** (1 / b) if b < 0 else np.inf
+        reaches[k] = reach(a, b, target_m)
     low, high = _bounds(exponents, level)
     reach_low, reach_high = _bounds(reaches, level)
     return {"exponent": (low, high), "size_at_target": (reach_low, reach_high)}

@@ -23,10 +23,15 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
-from stereo_lightning.evaluation.thesis import REPORTED, TRAINING_PAIRS
-from stereo_lightning.evaluation.thesis import figure as thesis_figure
+from stereo_lightning.pipelines.reproduce_report import (
+    THESIS_M,
+    curve_id,
+    curve_label,
+    format_report,
+    label_of,
+    plot_learning_curve,
+)
 from stereo_lightning.pipelines.steps import (
     PY,
     REPO,
@@ -95,12 +100,6 @@ SCALES = {
         learning_curve_fractions=(1 / 4,),
         rnn_extra=("--model.init_args.cnn_warmup_epochs", "1"),
     ),
-}
-
-# What the thesis reports for the same models and data (its tables; test splits).
-THESIS_M = {key: REPORTED[key].metres for key in ("yolo", "cnn_lstm", "classical")}
-THESIS_TEXT = {
-    key: thesis_figure(key) for key in ("yolo", "cnn_lstm", "cnn_last_frame", "classical")
 }
 
 
@@ -280,68 +279,13 @@ def learning_curve_interval(s: Settings, chosen: str, fractions, points) -> dict
     return {key: [float(v) for v in value] for key, value in found.items()}
 
 
-def plot_learning_curve(points, fit_result, classical_m: float, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    from stereo_lightning.evaluation.plots import save_figure
-
-    figure, axes = plt.subplots(figsize=(6, 4.2))
-    n = np.array([p[0] for p in points], dtype=float)
-    rmse = np.array([p[1] for p in points], dtype=float)
-    axes.loglog(n, rmse, "o", color="C0", label="YOLO-inspired CNN, test")
-    if fit_result["exponent"] is not None:
-        reach = fit_result["size_at_target"] or n.max() * 4
-        grid = np.geomspace(n.min(), max(n.max(), min(reach, n.max() * 1e4)), 100)
-        axes.loglog(
-            grid,
-            fit_result["prefactor_m"] * grid ** fit_result["exponent"],
-            "--",
-            color="C0",
-            label=f"fit: RMSE ∝ n^{fit_result['exponent']:.2f}",
-        )
-    axes.axhline(classical_m, color="C3", label="SGBM + ICP, same test split")
-    axes.axhline(THESIS_M["yolo"], color="0.5", linestyle=":", label="thesis, 46,656 pairs")
-    axes.set_xlabel("training pairs")
-    axes.set_ylabel("test RMSE (m)")
-    axes.legend(fontsize=8)
-    axes.grid(True, which="both", alpha=0.3)
-    figure.tight_layout()
-    save_figure(figure, path, dpi=120)
+def model_entry(report: dict, row_id: str) -> dict | None:
+    """The evaluation report's row of ``row_id`` (reproduce_report.ROW_LABELS)."""
+    return next((m for m in report["models"] if m["label"] == label_of(row_id)), None)
 
 
-def model_row(report: dict, label: str) -> dict:
-    return next(m for m in report["models"] if m["label"] == label)["overall"]
-
-
-def cm(value) -> str:
-    return "—" if value is None else f"{100 * value:.1f}"
-
-
-def table(rows: list[tuple[str, dict, str]]) -> str:
-    header = "| model | test n | RMSE cm | x / y / z RMSE cm | median cm | p95 cm | R² | thesis |"
-    lines = [header, "|---|---|---|---|---|---|---|---|"]
-    for label, o, thesis in rows:
-        axes = " / ".join(cm(o[f"rmse_{a}_m"]) for a in "xyz")
-        lines.append(
-            f"| {label} | {o['count']} | {cm(o['rmse_m'])} | {axes} | {cm(o.get('median_m'))} "
-            f"| {cm(o['p95_m'])} | {o['r2']:.3f} | {thesis} |"
-        )
-    return "\n".join(lines)
-
-
-def verdict(ours: float, baseline: float, ours_label: str, baseline_label: str) -> str:
-    numbers = f"{cm(ours)} cm against {cm(baseline)} cm"
-    if ours < baseline:
-        ratio = f"{baseline / ours:.2f}× lower RMSE"
-        return f"**{ours_label} beats {baseline_label}**: {numbers} ({ratio})."
-    return (
-        f"**{ours_label} does not beat {baseline_label}**: {numbers} "
-        f"({ours / baseline:.2f}× higher RMSE)."
-    )
+def model_row(report: dict, row_id: str) -> dict:
+    return model_entry(report, row_id)["overall"]
 
 
 # -- the whole job -------------------------------------------------------------------------------
@@ -349,10 +293,10 @@ def verdict(ours: float, baseline: float, ours_label: str, baseline_label: str) 
 # (stereo_lightning.data.datamodules.mirror_left_right), which doubles what the train split
 # shows the network and keeps every label exact. The CNN-LSTM starts from the one with the
 # lower validation RMSE; the test split only reports.
-POSE_LABEL = "YOLO-inspired CNN + attitude + σ (beyond the thesis)"
+POSE_LABEL = label_of("pose")
 RECIPES = {
-    "thesis": ("YOLO-inspired CNN, thesis recipe", ()),
-    "mirror": ("YOLO-inspired CNN, + mirroring", ("--data.init_args.mirror", "true")),
+    "thesis": (label_of("yolo-thesis"), ()),
+    "mirror": (label_of("yolo-mirror"), ("--data.init_args.mirror", "true")),
 }
 
 
@@ -411,8 +355,8 @@ def reproduce(s: Settings) -> dict:
         s,
         pairs,
         [
-            *[(RECIPES[r][0], cnn_predictions[r]) for r in RECIPES],
-            (CLASSICAL_LABEL, sgbm_pairs),
+            *[(label_of(f"yolo-{r}"), cnn_predictions[r]) for r in RECIPES],
+            (label_of("sgbm-icp"), sgbm_pairs),
             *[(curve_label(f), curve_predictions[f]) for f in sc.learning_curve_fractions],
             *pose,
         ],
@@ -421,18 +365,16 @@ def reproduce(s: Settings) -> dict:
         s,
         sequences,
         [
-            ("CNN-LSTM Transfer-train", lstm),
-            ("CNN on the last frame", last_frame),
-            ("SGBM + ICP, last frame", sgbm_sequences),
+            (label_of("cnn-lstm"), lstm),
+            (label_of("cnn-last-frame"), last_frame),
+            (label_of("sgbm-icp-last-frame"), sgbm_sequences),
         ],
     )
-    return write_report(
+    result = build_results(
         s, pairs, sequences, pair_report, sequence_report, cnn_runs, chosen, curve_runs
     )
-
-
-def curve_label(fraction: float) -> str:
-    return f"YOLO-inspired CNN, {fraction:g} of train"
+    write_report(s, result)
+    return result
 
 
 def confident_only(predictions: Path) -> dict:
@@ -442,7 +384,7 @@ def confident_only(predictions: Path) -> dict:
     from stereo_lightning.evaluation.metrics import position_metrics
     from stereo_lightning.evaluation.predictions import flag_columns, read_predictions
 
-    found = read_predictions(predictions, CLASSICAL_LABEL)
+    found = read_predictions(predictions, label_of("sgbm-icp"))
     flags = flag_columns(predictions, ("low_confidence", "failed"))
     flagged = flags["low_confidence"].astype(bool)
     kept = (
@@ -453,184 +395,82 @@ def confident_only(predictions: Path) -> dict:
     return {"flagged": int(flagged.sum()), "failed": int(flags["failed"].sum()), **kept}
 
 
-def write_report(
+def build_results(
     s, pairs, sequences, pair_report, sequence_report, cnn_runs, chosen, curve_runs
 ) -> dict:
+    """Everything the report says, as data (``report.json``): each model's test metrics by
+    short id, the runs' best epochs, the learning curve's fit and interval, split sizes and
+    step times. Reads the run folders and prediction files; formats nothing."""
     from stereo_lightning.machine.hardware import cpu_model
 
-    recipes = {r: model_row(pair_report, RECIPES[r][0]) for r in cnn_runs}
-    recipe_runs = {r: run_summary(d) for r, d in cnn_runs.items()}
-    yolo = recipes[chosen]
-    sgbm = model_row(pair_report, CLASSICAL_LABEL)
-    sgbm_confident = confident_only(s.out / "predictions" / "classical-pairs.parquet")
-    lstm = model_row(sequence_report, "CNN-LSTM Transfer-train")
-    last = model_row(sequence_report, "CNN on the last frame")
-    sgbm_last = model_row(sequence_report, "SGBM + ICP, last frame")
+    recipes = {r: model_row(pair_report, f"yolo-{r}") for r in cnn_runs}
     runs = {f: run_summary(d) for f, d in curve_runs.items()}
-    lstm_summary = run_summary(s.runs / "cnn-lstm" / RUN_VERSION)
     train_pairs = split_size(pairs, "train")
-    points, curve_rows = [], []
+    rows = []
     for fraction in sorted(curve_runs):
-        label = RECIPES[chosen][0] if fraction == 1.0 else curve_label(fraction)
         size = train_pairs if fraction == 1.0 else max(1, round(train_pairs * fraction))
-        row = model_row(pair_report, label)
-        points.append((size, row["rmse_m"]))
-        curve_rows.append((size, row, runs[fraction]))
+        row_id = f"yolo-{chosen}" if fraction == 1.0 else curve_id(fraction)
+        metrics = model_row(pair_report, row_id)
+        rows.append(
+            {"pairs": size, "fraction": fraction, "metrics": metrics, "run": runs[fraction]}
+        )
+    points = [(row["pairs"], row["metrics"]["rmse_m"]) for row in rows]
     curve = fit_learning_curve(points, THESIS_M["yolo"])
     curve["interval"] = learning_curve_interval(s, chosen, sorted(curve_runs), points)
-    plot_learning_curve(points, curve, sgbm["rmse_m"], s.out / "learning_curve.png")
-    precision = runs[1.0]["precision"]
-    cpu = cpu_model()
 
-    confident_rows = []
-    if sgbm_confident.get("count"):
-        label = f"SGBM + ICP, the {sgbm_confident['count']} pairs it does not flag"
-        confident_rows.append((label, sgbm_confident, "—"))
-    pair_table = table(
-        [
-            *[(RECIPES[r][0], recipes[r], THESIS_TEXT["yolo"]) for r in cnn_runs],
-            (CLASSICAL_LABEL, sgbm, THESIS_TEXT["classical"]),
-            *confident_rows,
-        ]
-    )
-    flag_text = (
-        f"SGBM + ICP flags {sgbm_confident['flagged']} of {sgbm['count']} test pairs "
-        f"low-confidence ({sgbm_confident['failed']} with too few sensed points for any fit, "
-        "predicted at the range's centre on the optical axis); every flagged pair still counts "
-        "in its RMSE, as in the thesis's metric. The last row leaves them out, to show what the "
-        "pipeline does where it trusts itself; it is not comparable with the CNN's rows."
-    )
-    selection = ", ".join(
-        f"{r} {cm(recipe_runs[r]['best_val_rmse_m'])} cm at epoch {recipe_runs[r]['best_epoch']}"
-        for r in cnn_runs
-    )
-    sequence_table = table(
-        [
-            ("CNN-LSTM Transfer-train", lstm, THESIS_TEXT["cnn_lstm"]),
-            ("CNN on the last frame", last, THESIS_TEXT["cnn_last_frame"]),
-            ("SGBM + ICP, last frame", sgbm_last, THESIS_TEXT["classical"]),
-        ]
-    )
-    curve_lines = "\n".join(
-        f"| {n:,} | {cm(row['rmse_m'])} | "
-        + " / ".join(cm(row[f"rmse_{a}_m"]) for a in "xyz")
-        + f" | {cm(row['median_m'])} | {cm(run['best_val_rmse_m'])} | {run['best_epoch']} |"
-        for n, row, run in curve_rows
-    )
-    if curve["exponent"] is None:
-        curve_text = "Too few points to fit a curve."
-    else:
-        reach = curve["size_at_target"]
-        reach_text = f"{reach:,.0f} training pairs" if reach else "never (the curve does not fall)"
-        curve_text = (
-            f"Fitted exponent **{curve['exponent']:.2f}** (RMSE ∝ n^b over {len(points)} sizes); "
-            f"extrapolated, the thesis's 8.36 cm would need {reach_text} "
-            f"(the thesis trained on {TRAINING_PAIRS:,})."
-        )
-        if curve["interval"]:
-            (low, high), (near, far) = curve["interval"]["exponent"], curve["interval"][
-                "size_at_target"]  # fmt: skip
-            curve_text += (
-                f" 90 % bootstrap interval over the test pairs (resampled together for every "
-                f"size): exponent [{low:.2f}, {high:.2f}], size for 8.36 cm "
-                f"[{near:,.0f}, {far:,.0f}] pairs."
-            )
-    sequence_verdict = verdict(
-        lstm["rmse_m"], last["rmse_m"], "The Transfer-train CNN-LSTM", "the CNN on the last frame"
-    )
-    pose = pose_summary(pair_report)
-    pose_text = pose_section(pose) if pose else ""
-    total_minutes = sum(s.timings.values()) / 60
-    step_times = ", ".join(f"{k} {v / 60:.1f} min" for k, v in s.timings.items()) or "none"
-    text = f"""# make reproduce — SCALE={s.scale_name}{"" if s.seed is None else f", SEED={s.seed}"}
+    def splits(data):
+        return {name: split_size(data, name) for name in ("train", "val", "test")}
 
-Machine: {cpu}, training precision `{precision}`. Datasets: `{pairs.name}`
-({split_size(pairs, "train"):,} train / {split_size(pairs, "val"):,} val /
-{split_size(pairs, "test"):,} test pairs) and `{sequences.name}`
-({split_size(sequences, "train"):,} / {split_size(sequences, "val"):,} /
-{split_size(sequences, "test"):,} sequences), 320×180, the thesis's split fractions. Every
-number below is on the test split, touched only after model selection on the validation split.
-How the variant, the recipe and the scale were chosen: `docs/reproduction.md`.
-
-## Single pairs: the CNN against classical stereo
-
-{pair_table}
-
-{verdict(yolo["rmse_m"], sgbm["rmse_m"], f"The YOLO-inspired CNN ({chosen} recipe)", "SGBM + ICP")}
-The recipe was chosen on the validation split (best validation RMSE: {selection});
-the CNN-LSTM and the learning curve use it. The thesis recipe alone:
-{cm(recipes["thesis"]["rmse_m"])} cm against SGBM + ICP's {cm(sgbm["rmse_m"])} cm.
-
-{flag_text}
-{pose_text}
-## Sequences: the CNN-LSTM against its own CNN
-
-{sequence_table}
-
-{sequence_verdict}
-Best epoch {lstm_summary["best_epoch"]} (validation RMSE {cm(lstm_summary["best_val_rmse_m"])} cm).
-"CNN on the last frame" is the CNN the CNN-LSTM was initialised from, run on the fourth frame
-of each test sequence: what the recurrent head has to beat.
-
-## Learning curve
-
-| training pairs | test RMSE cm | x / y / z cm | median cm | best val RMSE cm | best epoch |
-|---|---|---|---|---|---|
-{curve_lines}
-
-{curve_text} ![learning curve](learning_curve.png)
-
-Per-dataset reports (range bands, disparity-pixel errors, residual plots):
-[{pairs.name}]({pairs.name}/report.md), [{sequences.name}]({sequences.name}/report.md).
-Step times (summed over every invocation that ran them; {total_minutes:.0f} min in all):
-{step_times}.
-"""
-    s.out.mkdir(parents=True, exist_ok=True)
-    (s.out / "report.md").write_text(text)
-    result = {
+    return {
         "scale": s.scale_name,
         "seed": s.seed,
-        "machine": cpu,
-        "precision": precision,
+        "machine": cpu_model(),
+        "precision": runs[1.0]["precision"],
         "pairs": {
             "dataset": pairs.name,
+            "splits": splits(pairs),
             "chosen_recipe": chosen,
-            "yolo": yolo,
+            "yolo": recipes[chosen],
             "yolo_by_recipe": recipes,
-            "sgbm_icp": sgbm,
-            "sgbm_icp_unflagged": sgbm_confident,
+            "sgbm_icp": model_row(pair_report, "sgbm-icp"),
+            "sgbm_icp_unflagged": confident_only(s.out / "predictions" / "classical-pairs.parquet"),
         },
         "sequences": {
             "dataset": sequences.name,
-            "cnn_lstm": lstm,
-            "cnn_last_frame": last,
-            "sgbm_icp_last_frame": sgbm_last,
+            "splits": splits(sequences),
+            "cnn_lstm": model_row(sequence_report, "cnn-lstm"),
+            "cnn_last_frame": model_row(sequence_report, "cnn-last-frame"),
+            "sgbm_icp_last_frame": model_row(sequence_report, "sgbm-icp-last-frame"),
         },
-        "learning_curve": {"points": points, **curve},
-        "pose": pose,
+        "learning_curve": {"points": points, "rows": rows, **curve},
+        "pose": pose_summary(pair_report),
         "runs": {
-            "yolo_by_recipe": recipe_runs,
+            "yolo_by_recipe": {r: run_summary(d) for r, d in cnn_runs.items()},
             "learning_curve": {str(k): v for k, v in runs.items()},
-            "cnn_lstm": lstm_summary,
+            "cnn_lstm": run_summary(s.runs / "cnn-lstm" / RUN_VERSION),
         },
         "thesis_m": THESIS_M,
-        "timings_s": s.timings,
-        "total_minutes": total_minutes,
+        "timings_s": dict(s.timings),
+        "total_minutes": sum(s.timings.values()) / 60,
     }
+
+
+def write_report(s: Settings, result: dict) -> None:
+    """report.md, report.json and the learning-curve figure into the report folder."""
+    s.out.mkdir(parents=True, exist_ok=True)
+    curve = result["learning_curve"]
+    classical_m = result["pairs"]["sgbm_icp"]["rmse_m"]
+    plot_learning_curve(curve["points"], curve, classical_m, s.out / "learning_curve.png")
+    (s.out / "report.md").write_text(format_report(result))
     (s.out / "report.json").write_text(json.dumps(result, indent=2) + "\n")
-    return result
-
-
-def model_entry(report: dict, label: str) -> dict | None:
-    return next((m for m in report["models"] if m["label"] == label), None)
 
 
 def pose_summary(pair_report: dict) -> dict | None:
     """The 6-DoF row's attitude and calibration beside SGBM + ICP's attitude."""
-    pose = model_entry(pair_report, POSE_LABEL)
+    pose = model_entry(pair_report, "pose")
     if pose is None or "attitude" not in pose:
         return None
-    sgbm = model_entry(pair_report, CLASSICAL_LABEL) or {}
+    sgbm = model_entry(pair_report, "sgbm-icp") or {}
     calibration = pose.get("calibration", {})
     return {
         "position": pose["overall"],
@@ -640,46 +480,6 @@ def pose_summary(pair_report: dict) -> dict | None:
         "calibration_raw": calibration.get("raw"),
         "calibration": calibration.get("calibrated") or calibration.get("raw"),
     }
-
-
-def pose_section(pose: dict) -> str:
-    a, zero, icp = pose["attitude"], pose["zero_rotation"], pose["icp_attitude"]
-
-    def row(label, m):
-        angles = " / ".join(f"{m[f'{n}_rmse_deg']:.2f}" for n in ("roll", "pitch", "yaw"))
-        return (
-            f"| {label} | {m['rotation_rmse_deg']:.2f} | {m['rotation_median_deg']:.2f} | "
-            f"{m['rotation_p95_deg']:.2f} | {angles} |"
-        )
-
-    rows = [row("CNN + attitude head", a), row("predicting zero rotation", zero)]
-    if icp:
-        rows.append(row("SGBM + ICP (its fit's rotation)", icp))
-    lines = [
-        "",
-        "## Beyond the thesis: attitude and uncertainty (6-DoF row)",
-        "",
-        "The same YOLO-inspired CNN with a 6-D rotation head and a per-axis σ head on its last "
-        f"hidden layer; its position RMSE is {cm(pose['position']['rmse_m'])} cm (table above).",
-        "",
-        "| attitude (test) | geodesic RMSE ° | median ° | p95 ° | roll / pitch / yaw RMSE ° |",
-        "|---|---|---|---|---|",
-        *rows,
-    ]
-    raw, calibrated = pose["calibration_raw"], pose["calibration"]
-    if raw:
-        lines += [
-            "",
-            "| σ (test) | temperature | within 1σ | within 2σ | NLL |",
-            "|---|---|---|---|---|",
-        ]
-        for label, c in (("as predicted", raw), ("calibrated on validation", calibrated)):
-            lines.append(
-                f"| {label} | {c['temperature']:.2f} | {100 * c['coverage_1sigma']:.1f} % | "
-                f"{100 * c['coverage_2sigma']:.1f} % | {c['nll']:.3f} |"
-            )
-        lines.append("\nA calibrated Gaussian σ covers 68.3 % at 1σ and 95.4 % at 2σ.")
-    return "\n".join(lines) + "\n"
 
 
 def split_size(data: Path, split: str) -> int:

@@ -43,3 +43,15 @@ def test_a_curve_of_known_slope_has_it_inside_its_interval():
     noisy = [rng.exponential(1.0, 400) * (n / 200) ** -0.5 for n in sizes]
     low, high = curve_interval(sizes, noisy, 0.1)["exponent"]
     assert low < high
+
+
+def test_a_nearly_flat_draw_never_reaches_the_target_instead_of_overflowing():
+    from stereo_lightning.evaluation.bootstrap import curve_interval, reach
+
+    assert reach(2.0, -1e-4, 0.0836) == np.inf and reach(2.0, 0.1, 0.0836) == np.inf
+    assert reach(1.0, -0.5, 0.1) == pytest.approx(100.0)
+    rng = np.random.default_rng(0)
+    flat = [rng.normal(0, 1, (8, 3)) for _ in range(3)]  # three sizes, no trend: b near 0
+    distances = [np.linalg.norm(d, axis=1) for d in flat]
+    found = curve_interval([1, 4, 16], distances, target_m=0.0836)
+    assert found["size_at_target"][1] == np.inf

@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from stereo_lightning.pipelines import reproduce
+from stereo_lightning.pipelines import reproduce, reproduce_report
 
 
 def test_the_learning_curve_fit_recovers_a_power_law_and_where_it_reaches_the_target():
@@ -30,17 +30,17 @@ def overall(rmse, median=None):
 
 
 def test_table_rows_are_centimetres_with_median_and_p95():
-    text = reproduce.table([("CNN", overall(0.5, 0.2), "8.36 cm")])
+    text = reproduce_report.table([("CNN", overall(0.5, 0.2), "8.36 cm")])
     row = text.splitlines()[2]
     assert row.startswith("| CNN | 10 | 50.0 | 28.9 / 28.9 / 28.9 | 20.0 | 100.0 | 0.900 |")
     assert "8.36 cm" in row
 
 
 def test_the_verdict_says_who_wins_and_by_how_much():
-    assert "beats" in reproduce.verdict(0.4, 0.8, "A", "B") and "2.00×" in reproduce.verdict(
+    assert "beats" in reproduce_report.verdict(
         0.4, 0.8, "A", "B"
-    )
-    losing = reproduce.verdict(1.2, 0.6, "A", "B")
+    ) and "2.00×" in reproduce_report.verdict(0.4, 0.8, "A", "B")
+    losing = reproduce_report.verdict(1.2, 0.6, "A", "B")
     assert "does not beat" in losing and "2.00× higher" in losing
 
 
@@ -90,7 +90,7 @@ def test_the_pose_row_gives_the_issue_records_and_its_section():
     assert records["reproduce_pose_zero_rotation_error_deg"] == 5.0
     assert records["reproduce_icp_rotation_error_deg"] == 3.0
     assert records["reproduce_pose_coverage_1sigma"] == 0.69  # after calibration
-    text = reproduce.pose_section(pose)
+    text = reproduce_report.pose_section(pose)
     assert "predicting zero rotation | 5.00" in text and "calibrated on validation | 1.40" in text
 
 
@@ -190,3 +190,80 @@ def test_the_learning_curves_interval_comes_from_each_points_test_predictions(tm
     b = np.polyfit(np.log([100, 400]), np.log([p[1] for p in points]), 1)[0]
     assert low <= b <= high and high < 0
     assert learning_curve_interval(s, "thesis", [0.25, 1.0], points) is None  # no such files
+
+
+def fake_run(run_dir, epoch: int, val_rmse: float, fraction: float = 1.0):
+    import yaml
+
+    (run_dir / "checkpoints").mkdir(parents=True)
+    (run_dir / "checkpoints" / f"best_epoch{epoch:03d}_val_rmse{val_rmse:.4f}.ckpt").touch()
+    config = {"trainer": {"precision": "32-true"}, "data": {"init_args": {}}}
+    if fraction != 1.0:
+        config["data"]["init_args"]["train_fraction"] = fraction
+    (run_dir / "config.yaml").write_text(yaml.safe_dump(config))
+    return run_dir
+
+
+def test_the_report_is_built_from_the_runs_and_written_by_id(tmp_path):
+    """The whole report from the files a reproduction leaves: run folders, prediction files,
+    the evaluation reports; its rows found by short id, its text from the result alone."""
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    from stereo_lightning.evaluation.predictions import predictions_table
+    from stereo_lightning.testing.fake_dataset import write_fake_dataset
+
+    pairs = write_fake_dataset(tmp_path / "pairs", name="pairs", splits={"train": 16, "val": 4,
+                                                                         "test": 8})  # fmt: skip
+    sequences = write_fake_dataset(tmp_path / "seqs", name="seqs", kind="sequence",
+                                   splits={"train": 4, "val": 2, "test": 2})  # fmt: skip
+    s = reproduce.Settings("medium", reproduce.SCALES["medium"], None, tmp_path / "out",
+                           tmp_path / "runs", tmp_path, 1)  # fmt: skip
+    cnn_runs = {
+        "thesis": fake_run(s.runs / "yolo-thesis" / "run", 30, 2.1),
+        "mirror": fake_run(s.runs / "yolo-mirror" / "run", 26, 1.6),
+    }
+    curve_runs = {1.0: cnn_runs["mirror"]}
+    for fraction, rmse in ((1 / 16, 3.0), (1 / 4, 2.2)):
+        name = f"yolo-mirror-train{fraction:.4f}"
+        curve_runs[fraction] = fake_run(s.runs / name / "run", 12, rmse, fraction)
+    fake_run(s.runs / "cnn-lstm" / "run", 7, 0.5)
+    (s.out / "predictions").mkdir(parents=True)
+    ids, true = np.arange(8), np.zeros((8, 3))
+    flags = {"low_confidence": np.array([1, 0, 0, 0, 0, 0, 0, 1]), "failed": np.eye(8)[0]}
+    pq.write_table(predictions_table(ids, np.full((8, 3), 0.1), true, "test", extra=flags),
+                   s.out / "predictions" / "classical-pairs.parquet")  # fmt: skip
+    labels = reproduce_report.ROW_LABELS
+    pair_report = {"models": [
+        {"label": labels["yolo-thesis"], "overall": overall(2.0)},
+        {"label": labels["yolo-mirror"], "overall": overall(1.5)},
+        {"label": labels["sgbm-icp"], "overall": overall(1.75, 0.115)},
+        {"label": reproduce.curve_label(1 / 16), "overall": overall(3.1)},
+        {"label": reproduce.curve_label(1 / 4), "overall": overall(2.3)},
+    ]}  # fmt: skip
+    sequence_report = {"models": [
+        {"label": labels["cnn-lstm"], "overall": overall(0.54)},
+        {"label": labels["cnn-last-frame"], "overall": overall(0.9)},
+        {"label": labels["sgbm-icp-last-frame"], "overall": overall(1.2)},
+    ]}  # fmt: skip
+    result = reproduce.build_results(
+        s, pairs, sequences, pair_report, sequence_report, cnn_runs, "mirror", curve_runs
+    )
+    assert result["pairs"]["yolo"]["rmse_m"] == 1.5 and result["pairs"]["chosen_recipe"] == "mirror"
+    assert result["pairs"]["sgbm_icp_unflagged"]["flagged"] == 2
+    assert result["pairs"]["sgbm_icp_unflagged"]["failed"] == 1
+    assert [row["pairs"] for row in result["learning_curve"]["rows"]] == [1, 4, 16]
+    assert result["learning_curve"]["exponent"] < 0
+    assert result["sequences"]["splits"] == {"train": 4, "val": 2, "test": 2}
+    text = reproduce.format_report(result)
+    assert f"| {labels['yolo-mirror']} | 10 | 150.0 |" in text
+    assert "**The YOLO-inspired CNN (mirror recipe) beats SGBM + ICP**" in text
+    assert "SGBM + ICP flags 2 of 10 test pairs low-confidence (1 with too few" in text
+    assert (
+        "mirror 160.0 cm at epoch 26" in text and "Best epoch 7 (validation RMSE 50.0 cm)" in text
+    )
+    assert "| 16 | 150.0 |" in text and "(16 train / 4 val /\n8 test pairs)" in text
+    reproduce.write_report(s, result)
+    assert (s.out / "report.md").read_text() == text
+    assert json.loads((s.out / "report.json").read_text())["pairs"]["yolo"]["rmse_m"] == 1.5
+    assert (s.out / "learning_curve.png").stat().st_size > 10_000
