@@ -75,12 +75,10 @@ OWN_PREFIXES = (TEMP_PREFIX, ".render-shard-")  # what a render leaves at the fo
 _SHARD_FILE = re.compile(r"^shard-(\d{5})-of-(\d{5})\.parquet$")
 
 
-class InputError(errors.InputError):
-    """Bad command-line input or an output folder that must not be written: exit 2."""
-
-
-class OutputError(RuntimeError):
-    """The output folder cannot take what the render writes (full, read-only, no permission)."""
+# The project's own error classes (stereo_lightning/errors.py), under the names the render's
+# callers use: bad input or a folder held by another render; an --out that cannot be written.
+InputError = errors.InputError
+OutputError = errors.OutputError
 
 
 WRITE_ERRORS = errors.WRITE_ERRNOS  # the project's one list (stereo_lightning/errors.py)

@@ -28,21 +28,15 @@ if str(REPO) not in sys.path:
 if str(REPO / ".blender-deps") not in sys.path:
     sys.path.append(str(REPO / ".blender-deps"))
 
-EXIT_INPUT = 2
+from stereo_lightning.errors import EXIT_INPUT_ERROR as EXIT_INPUT  # noqa: E402 (stdlib only)
+from stereo_lightning.errors import OneLineParser  # noqa: E402
+
 # "stereo-lightning render" when run through the console command (stereo_lightning.console).
 PROGRAM = os.environ.get("STEREO_LIGHTNING_PROG") or "render_sequences"
 
 
-class _OneLineParser(argparse.ArgumentParser):
-    """argparse prints usage plus the error; a refusal here is exactly one line."""
-
-    def error(self, message):
-        print(f"{PROGRAM}: {message}", file=sys.stderr)
-        raise SystemExit(EXIT_INPUT)
-
-
 def build_parser() -> argparse.ArgumentParser:
-    parser = _OneLineParser(prog=PROGRAM, description=__doc__.split("\n\n")[0])
+    parser = OneLineParser(prog=PROGRAM, description=__doc__.split("\n\n")[0])
     parser.add_argument("--config", required=True, help="render config YAML")
     parser.add_argument("--out", required=True, help="dataset folder to write")
     parser.add_argument("--count", type=int, help="override the config's count")
@@ -105,7 +99,7 @@ def main(argv: list[str] | None = None, make_scene=None) -> int:
         if args.worker:
             worker = render_job.parse_fraction(args.worker, "--worker")
         job = render_job.prepare(args, command=list(argv), worker=worker)
-    except (ConfigError, render_job.InputError) as error:
+    except (ConfigError, render_job.InputError) as error:  # an OutputError is one too
         print(f"{PROGRAM}: {error}", file=sys.stderr)
         return EXIT_INPUT
     except OSError as error:  # a full, read-only or blocked --out: the user's to fix
@@ -131,11 +125,11 @@ def main(argv: list[str] | None = None, make_scene=None) -> int:
             frames = job.plan.num_rows
             print(f"{PROGRAM}: {frames} frames and their manifest in {job.out}", file=sys.stderr)
         return code
-    except render_job.InputError as error:  # another render holds the folder
-        print(f"{PROGRAM}: {error}", file=sys.stderr)
-        return EXIT_INPUT
     except render_job.OutputError as error:  # full or read-only --out: the user's to fix
         print(f"{PROGRAM}: {error}; what was written is kept (--resume goes on)", file=sys.stderr)
+        return EXIT_INPUT
+    except render_job.InputError as error:  # another render holds the folder
+        print(f"{PROGRAM}: {error}", file=sys.stderr)
         return EXIT_INPUT
     except RuntimeError as error:
         print(f"{PROGRAM}: {error}", file=sys.stderr)

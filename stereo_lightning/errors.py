@@ -2,12 +2,16 @@
 
 Every error a user's input can cause (a config key that does not exist, a value out of range,
 a missing or truncated file, a dataset, manifest or checkpoint of another kind) is an
-``InputError``; its message is the whole line. ``exit_on_input_error`` is the handler the
-commands share. Pure Python: Blender's interpreter imports it too.
+``InputError``; its message is the whole line. An output that cannot be written (full,
+read-only, forbidden) is the user's to fix too: an ``OutputError``, or the ``OSError`` itself.
+``exit_on_input_error`` is the one handler every job's ``main`` is wrapped in, and
+``OneLineParser`` the one argparse parser whose refusals are one line. Pure Python: Blender's
+interpreter imports it too.
 """
 
 from __future__ import annotations
 
+import argparse
 import errno
 import os
 import sys
@@ -25,6 +29,18 @@ IN_THE_WAY_ERRNOS = (errno.ENOTDIR, errno.EEXIST)
 
 class InputError(ValueError):
     """Bad input: the message is the one line printed; nothing already written is touched."""
+
+
+class OutputError(InputError):
+    """An output that cannot take what is written (full, read-only, no permission)."""
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse prints its usage and then the error; a refusal here is exactly one line."""
+
+    def error(self, message):
+        print(f"{self.prog}: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_INPUT_ERROR)
 
 
 def unwritable(error: BaseException | None) -> OSError | None:
@@ -71,4 +87,5 @@ def exit_on_input_error(main: Callable[..., int]) -> Callable[..., int]:
             print(f"error: {write_error_line(unwritable(error))}", file=sys.stderr)
             return EXIT_INPUT_ERROR
 
+    guarded.guards_input_errors = True  # what tests/test_errors.py looks for on every job
     return guarded

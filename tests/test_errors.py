@@ -84,3 +84,54 @@ def test_a_short_write_of_the_receiver_cloud_is_a_full_disk_and_leaves_no_tempor
         save_cloud(receiver_cloud(), tmp_path)
     assert error.value.errno == errno.ENOSPC and unwritable(error.value) is error.value
     assert not list(tmp_path.iterdir())
+
+
+# Jobs whose refusals another layer words: LightningCLI's parser and checks (the training
+# jobs), and the render, whose workers report to their parent with exit 1.
+OWN_HANDLERS = {"fit", "validate", "test", "predict", "render"}
+
+
+def test_every_job_is_wrapped_in_the_one_handler():
+    import importlib
+
+    from stereo_lightning.console import JOBS
+
+    for job, (module, _) in JOBS.items():
+        if job in OWN_HANDLERS:
+            continue
+        main = importlib.import_module(module).main
+        assert getattr(main, "guards_input_errors", False), f"{job}: main is not guarded"
+
+
+def test_no_module_keeps_a_copy_of_the_rule():
+    """One exit status, one base class, one parser, one handler: nothing redefines them."""
+    import re
+
+    from tests.helpers import REPO
+
+    copies = re.compile(
+        r"^EXIT_INPUT_ERROR = |^class InputError\(|^class OutputError\(|"
+        r"^class _?OneLine\w*Parser\(argparse|except \([^)]*\bValueError\) as error:\n\s+print",
+        re.M,
+    )
+    found = []
+    for path in [*(REPO / "stereo_lightning").rglob("*.py"), *(REPO / "blender").glob("*.py")]:
+        if path.name == "errors.py" and path.parent.name == "stereo_lightning":
+            continue
+        found += [
+            f"{path.relative_to(REPO)}: {m.group(0)!r}" for m in copies.finditer(path.read_text())
+        ]
+    assert not found, found
+
+
+def test_an_output_error_is_an_input_error_and_the_parser_refuses_in_one_line(capsys):
+    from stereo_lightning.errors import OneLineParser, OutputError
+
+    assert issubclass(OutputError, InputError)
+    parser = OneLineParser(prog="stereo-lightning job")
+    parser.add_argument("--count", type=int)
+    with pytest.raises(SystemExit) as exit_info:
+        parser.parse_args(["--count", "many"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("stereo-lightning job: argument --count")

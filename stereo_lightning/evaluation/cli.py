@@ -12,12 +12,12 @@ first; the Makefile's ``evaluate`` target chains the two.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset, DatasetError
 from stereo_lightning.dataset.manifest import SPLITS, manifest_dataset_name
+from stereo_lightning.errors import InputError, exit_on_input_error
 from stereo_lightning.evaluation.metrics import DEFAULT_BAND_EDGES_M, bands_from_edges
 from stereo_lightning.evaluation.predictions import (
     check_against_manifest,
@@ -25,8 +25,6 @@ from stereo_lightning.evaluation.predictions import (
     select_split,
 )
 from stereo_lightning.evaluation.report import REPORT_MARKDOWN, build_report, write_report
-
-EXIT_INPUT_ERROR = 2
 
 
 def parser() -> argparse.ArgumentParser:
@@ -68,20 +66,12 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+@exit_on_input_error
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     if args.calibration_split == "none":
         args.calibration_split = None
-    try:
-        report_path = run(args)
-    except (DatasetError, ValueError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return EXIT_INPUT_ERROR
-    except OSError as error:  # a full, read-only or forbidden --out
-        print(
-            f"error: cannot write {error.filename or args.out}: {error.strerror}", file=sys.stderr
-        )
-        return EXIT_INPUT_ERROR
+    report_path = run(args)
     print(f"wrote {report_path}")
     return 0
 
@@ -104,15 +94,15 @@ def calibration_temperature(predictions, manifest, args, source: str) -> float |
 def run(args) -> Path:
     labels = args.labels or [path.stem for path in args.predictions]
     if len(labels) != len(args.predictions):
-        raise ValueError(
+        raise InputError(
             f"--labels names {len(labels)} model(s) for {len(args.predictions)} predictions file(s)"
         )
     if len(set(labels)) != len(labels):
-        raise ValueError("--labels must be distinct")
+        raise InputError("--labels must be distinct")
     bands_from_edges(args.bands)  # refuse bad edges before reading anything
     existing = Path(args.out) / REPORT_MARKDOWN
     if existing.exists() and not args.overwrite:
-        raise ValueError(
+        raise InputError(
             f"{existing} exists; pass --overwrite to replace it or choose another --out"
         )
     data = Dataset(args.data)
@@ -131,7 +121,7 @@ def run(args) -> Path:
     if args.split is not None:
         dataset = f"{dataset} ({args.split})"
     if args.sigma_threshold is not None and not args.sigma_threshold > 0:
-        raise ValueError(f"--sigma-threshold must be positive, got {args.sigma_threshold}")
+        raise InputError(f"--sigma-threshold must be positive, got {args.sigma_threshold}")
     report = build_report(
         models, rig, dataset, [str(p) for p in args.predictions], args.bands, temperatures,
         args.sigma_threshold,

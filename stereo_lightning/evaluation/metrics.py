@@ -15,6 +15,8 @@ from itertools import pairwise
 
 import numpy as np
 
+from stereo_lightning.errors import InputError  # a ValueError: callers that catch it still do
+
 AXES = ("x", "y", "z")
 #: The issue's bands; the last edge covers the 12–50 m sets. Samples outside every band are
 #: counted in the overall numbers only.
@@ -25,11 +27,11 @@ PERCENTILE = 95.0
 def _as_positions(array, name: str) -> np.ndarray:
     positions = np.asarray(array, dtype=float)
     if positions.ndim != 2 or positions.shape[1] != 3:
-        raise ValueError(
+        raise InputError(
             f"{name}: expected an (N, 3) array of x, y, z, got shape {positions.shape}"
         )
     if not np.all(np.isfinite(positions)):
-        raise ValueError(f"{name}: contains NaN or infinite values")
+        raise InputError(f"{name}: contains NaN or infinite values")
     return positions
 
 
@@ -61,9 +63,9 @@ def position_metrics(predicted, true) -> dict[str, float]:
     predicted = _as_positions(predicted, "predicted")
     true = _as_positions(true, "true")
     if predicted.shape != true.shape:
-        raise ValueError(f"predicted has shape {predicted.shape}, true {true.shape}")
+        raise InputError(f"predicted has shape {predicted.shape}, true {true.shape}")
     if len(true) == 0:
-        raise ValueError("no samples to score")
+        raise InputError("no samples to score")
     residual = predicted - true
     distance = np.linalg.norm(residual, axis=1)
     metrics = {
@@ -122,7 +124,7 @@ class Band:
 def bands_from_edges(edges: Sequence[float]) -> tuple[Band, ...]:
     edges = [float(e) for e in edges]
     if len(edges) < 2 or any(b <= a for a, b in pairwise(edges)):
-        raise ValueError(f"band edges must be at least two increasing depths, got {edges}")
+        raise InputError(f"band edges must be at least two increasing depths, got {edges}")
     return tuple(Band(a, b) for a, b in pairwise(edges))
 
 

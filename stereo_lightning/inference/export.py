@@ -209,14 +209,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--overwrite", action="store_true")
     parser.add_argument("--inference-form", action="store_true", help="fold up-sampling")
     args = parser.parse_args(argv)
-    try:
-        model = load_model(args.checkpoint)
-        if args.inference_form:
-            model = with_inference_cnn(model)
-        difference = export_and_check(model, args.out, opset=args.opset, overwrite=args.overwrite)
-    except ModelError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
+    model = load_model(args.checkpoint)
+    if args.inference_form:
+        model = with_inference_cnn(model)
+    difference = export_and_check(model, args.out, opset=args.opset, overwrite=args.overwrite)
     print(f"{args.out}: {model.architecture}, max |ONNX − torch| = {difference:.2g}")
     return 0
 

@@ -25,6 +25,7 @@ import pyarrow.parquet as pq
 import torch
 
 from stereo_lightning.console import program
+from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.predictions import predictions_table
 from stereo_lightning.inference.recurrent_products import BACKENDS
 from stereo_lightning.inference.streaming import StreamingCNNLSTM
@@ -69,6 +70,7 @@ def extra_columns(extras: dict[str, np.ndarray], true_attitudes: np.ndarray) -> 
     return columns
 
 
+@exit_on_input_error
 def main(argv: list[str] | None = None) -> int:
     from stereo_lightning.data.cache import load_split_arrays
     from stereo_lightning.models.registry import load_model
@@ -91,27 +93,23 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--overwrite", action="store_true")
     args = parser.parse_args(argv)
-    try:
-        if args.out.exists() and not args.overwrite:
-            raise ModelError(f"{args.out} exists; pass --overwrite to replace it")
-        model = load_model(args.checkpoint)
-        if not isinstance(model, CNNLSTM):
-            raise ArchitectureMismatch(
-                f"{args.checkpoint} holds a {model.architecture}, not a CNN-LSTM"
-            )
-        channels, height, width = model.cnn.input_size
-        arrays = load_split_arrays(
-            args.data,
-            args.split,
-            size=(width, height),
-            grayscale=channels == 1,
-            frames=model.sequence_length,
+    if args.out.exists() and not args.overwrite:
+        raise ModelError(f"{args.out} exists; pass --overwrite to replace it")
+    model = load_model(args.checkpoint)
+    if not isinstance(model, CNNLSTM):
+        raise ArchitectureMismatch(
+            f"{args.checkpoint} holds a {model.architecture}, not a CNN-LSTM"
         )
-        stream = StreamingCNNLSTM(model, precision=args.precision, products=args.products)
-        predicted, latency, extras = stream_predictions(stream, arrays.images)
-    except (ModelError, ValueError) as error:  # DataError is a ValueError
-        print(f"error: {error}", file=sys.stderr)
-        return 2
+    channels, height, width = model.cnn.input_size
+    arrays = load_split_arrays(
+        args.data,
+        args.split,
+        size=(width, height),
+        grayscale=channels == 1,
+        frames=model.sequence_length,
+    )
+    stream = StreamingCNNLSTM(model, precision=args.precision, products=args.products)
+    predicted, latency, extras = stream_predictions(stream, arrays.images)
     table = predictions_table(
         arrays.sample_ids,
         predicted,

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
+from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.thesis import REPORTED
 from stereo_lightning.pipelines.steps import (
     PY,
@@ -248,6 +249,7 @@ Per-dataset reports with range bands, disparity-pixel errors and residual plots:
     return table
 
 
+@exit_on_input_error
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog=program("python -m stereo_lightning.pipelines.demo"),

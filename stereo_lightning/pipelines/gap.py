@@ -24,6 +24,7 @@ import numpy as np
 
 from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
+from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.bootstrap import interval, ratio_interval
 from stereo_lightning.evaluation.predictions import error_distances
 from stereo_lightning.pipelines.reproduce import (
@@ -190,6 +191,7 @@ def benchmark_records(results: list[dict], fraction: float) -> list[dict]:
     return records
 
 
+@exit_on_input_error
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog=program("python -m stereo_lightning.pipelines.gap"),

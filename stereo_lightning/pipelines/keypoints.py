@@ -25,6 +25,7 @@ import pyarrow.parquet as pq
 from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.classical.hybrid import PATHS
 from stereo_lightning.console import program
+from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.predictions import error_distances
 from stereo_lightning.pipelines.gap import cm_interval
 from stereo_lightning.pipelines.gap import summary as interval_summary
@@ -167,6 +168,7 @@ def benchmark_records(result: dict) -> list[dict]:
     return records
 
 
+@exit_on_input_error
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog=program("python -m stereo_lightning.pipelines.keypoints"),

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from stereo_lightning.console import program
+from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.pipelines.reproduce_report import (
     THESIS_M,
     curve_id,
@@ -558,6 +559,7 @@ def benchmark_records(result: dict) -> list[dict]:
     ]
 
 
+@exit_on_input_error
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog=program("python -m stereo_lightning.pipelines.reproduce"),

@@ -18,6 +18,7 @@ import numpy as np
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
 from stereo_lightning.dataset.manifest import ManifestError
+from stereo_lightning.errors import exit_on_input_error
 
 
 def _load_rgb(path: Path) -> np.ndarray:
@@ -89,6 +90,7 @@ def position_histograms(rows: list[dict], path: Path, title: str) -> None:
     save_figure(figure, path)
 
 
+@exit_on_input_error
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog=program("python -m stereo_lightning.studio.preview"),
@@ -99,14 +101,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--samples", type=int, default=4, help="rows of the contact sheet")
     args = parser.parse_args(argv)
     root = Path(args.data)
-    try:
-        card = Dataset(root).card(required=False)
-        if card is None:
-            raise ManifestError(f"{root}: no dataset.json (not a rendered dataset)")
-        manifest = Dataset(root).manifest()
-    except (ManifestError, ValueError) as error:
-        print(f"preview: {error}", file=sys.stderr)
-        return 2
+    card = Dataset(root).card(required=False)
+    if card is None:
+        raise ManifestError(f"{root}: no dataset.json (not a rendered dataset)")
+    manifest = Dataset(root).manifest()
     out = Path(args.out) if args.out else Path("reports") / card["name"]
     out.mkdir(parents=True, exist_ok=True)
     rows = label_rows(manifest)

@@ -7,17 +7,13 @@ import sys
 from pathlib import Path
 
 from stereo_lightning.console import program
-from stereo_lightning.dataset.manifest import TEST, ManifestError
+from stereo_lightning.dataset.manifest import TEST
+from stereo_lightning.errors import InputError, OneLineParser, exit_on_input_error
 from stereo_lightning.svr.data import DEFAULT_VIEW, VIEWS
 from stereo_lightning.svr.search import Grid, SearchError, SearchSettings
 
 PROG = program("python -m stereo_lightning.svr")
 DEFAULT_GRID = Grid()
-
-
-class _OneLineParser(argparse.ArgumentParser):
-    def error(self, message):
-        raise SystemExit(_fail(f"{self.prog}: {message}", 2))
 
 
 def _fail(message: str, status: int) -> int:
@@ -64,8 +60,8 @@ def _joined(values) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _OneLineParser(prog=PROG, description=__doc__)
-    jobs = parser.add_subparsers(dest="job", required=True, parser_class=_OneLineParser)
+    parser = OneLineParser(prog=PROG, description=__doc__)
+    jobs = parser.add_subparsers(dest="job", required=True, parser_class=OneLineParser)
 
     fit = jobs.add_parser("fit", help="search the grid, retrain the winner, test and report")
     fit.add_argument("--data", type=Path, required=True, help="dataset root (datasets/sphere)")
@@ -145,10 +141,10 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@exit_on_input_error
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from stereo_lightning.errors import InputError as BaseInputError
-    from stereo_lightning.svr.runs import InputError, fit, predict
+    from stereo_lightning.svr.runs import fit, predict
 
     try:
         if args.job == "fit":
@@ -175,8 +171,6 @@ def main(argv: list[str] | None = None) -> int:
             fit(args.data, args.out, grid, view=args.view, size=args.size, settings=settings)
         else:
             predict(args.model, args.data, args.split, args.out)
-    except (BaseInputError, ManifestError) as error:  # every bad input: one line, exit 2
-        return _fail(str(error), 2)
     except SearchError as error:
         return _fail(str(error), 1)
     return 0

@@ -32,8 +32,7 @@ REPORT_FILE = "report.json"
 TEST_PREDICTIONS_FILE = "test_predictions.parquet"
 
 
-class InputError(errors.InputError):
-    """Bad input from the command line: reported as one line, exit status 2."""
+InputError = errors.InputError  # what a bad --data, --out or --model raises here
 
 
 def fit(
