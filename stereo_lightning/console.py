@@ -21,7 +21,7 @@ from pathlib import Path
 
 NAME = "stereo-lightning"
 PROG_ENV = "STEREO_LIGHTNING_PROG"  # how a job's parser names itself when run from here
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[1]  # the repository root: the one place it is computed
 
 # job: (module, what it does). fit/validate/test/predict share the training CLI.
 JOBS = {

@@ -10,7 +10,8 @@ import sys
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[2]
+from stereo_lightning.console import REPO
+
 PY = sys.executable
 
 

@@ -21,11 +21,11 @@ from typing import Any
 
 import yaml
 
+from stereo_lightning.console import REPO as REPO_ROOT  # the one place it is computed
 from stereo_lightning.errors import InputError
 from stereo_lightning.studio.plain_yaml import read_plain_yaml
-from stereo_lightning.studio.receivers import FAMILY_NAMES
+from stereo_lightning.studio.rig_error import RightCameraError
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
 ASSET_DIR = REPO_ROOT / "blend_assets"
 
 KINDS = ("sphere_grid", "single", "sequence")
@@ -33,6 +33,8 @@ SUBJECTS = ("receiver", "sphere")
 ENGINES = ("workbench", "cycles")
 TRAJECTORY_VARIANTS = ("12-50", "12-20")
 PROCEDURAL = "procedural"
+# The procedural receiver families (stereo_lightning/studio/receivers.py builds each).
+FAMILY_NAMES = ("a10", "fighter", "transport")  # what scene.receiver.families may name
 MODEL_SUFFIXES = (".blend", ".glb", ".gltf", ".obj", ".fbx")
 TEXTURE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr", ".hdr", ".webp")
 _NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
@@ -57,14 +59,11 @@ class RightErrorSpread:
 
 
 @dataclass(frozen=True)
-class RightErrorConfig:
-    """Calibration error: the true right camera against the nominal rig
-    (stereo_lightning/studio/rig_error.py). All zero (scale 1): a perfect rig."""
+class RightErrorConfig(RightCameraError):
+    """Calibration error: the true right camera against the nominal rig, its fixed part (the
+    fields of rig_error.RightCameraError, one shape) plus a per-sequence spread. All zero
+    (scale 1): a perfect rig."""
 
-    roll_deg: float = 0.0
-    pitch_deg: float = 0.0
-    yaw_deg: float = 0.0
-    baseline_scale: float = 1.0
     per_sequence: RightErrorSpread = field(default_factory=RightErrorSpread)
 
     @property

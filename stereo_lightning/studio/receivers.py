@@ -24,9 +24,9 @@ import numpy as np
 
 from stereo_lightning.studio import aircraft, seeding
 from stereo_lightning.studio.aircraft import CANOPY_TINT, HULL_GREY, INTAKE_DARK, LIGHT_GREY, Part
+from stereo_lightning.studio.config import FAMILY_NAMES, PROCEDURAL
 
 DEFAULT_FAMILY = "a10"
-FAMILY_NAMES = ("a10", "fighter", "transport")  # what scene.receiver.families may name
 FIGHTER_GREY = (0.30, 0.33, 0.36)
 TRANSPORT_GREY = (0.27, 0.30, 0.27)  # a green-grey transport scheme
 
@@ -221,8 +221,6 @@ def family(name: str) -> Family:
 def families_of(config) -> tuple[str, ...]:
     """The procedural receiver families a dataset draws from (none for a sphere or a user's
     model)."""
-    from stereo_lightning.studio.config import PROCEDURAL  # config imports FAMILY_NAMES
-
     scene = config.scene
     if scene.subject != "receiver" or scene.receiver.model != PROCEDURAL:
         return ()

@@ -45,7 +45,7 @@ class RightCameraError:
 
     @property
     def is_nominal(self) -> bool:
-        return self == RightCameraError()
+        return self.values() == RightCameraError().values()  # a subclass's extras aside
 
     def rotation(self) -> np.ndarray:
         """The world-frame turn applied to the nominal right camera's orientation."""
