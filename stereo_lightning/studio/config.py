@@ -29,6 +29,7 @@ from stereo_lightning.studio.rig_error import RightCameraError
 ASSET_DIR = REPO_ROOT / "blend_assets"
 
 KINDS = ("sphere_grid", "single", "sequence")
+SPLIT_NAMES = ("train", "val", "val_offline", "test", "holdout")  # SplitsConfig's fields
 SUBJECTS = ("receiver", "sphere")
 ENGINES = ("workbench", "cycles")
 TRAJECTORY_VARIANTS = ("12-50", "12-20")
@@ -46,16 +47,135 @@ class ConfigError(InputError):
 
 # The farthest a subject may be placed: a camera 10 km away sees a receiver as a few pixels.
 MAX_RANGE_M = 10_000.0
+MAX_COUNT = 10_000_000  # 200× the thesis's largest set; the plan holds every sample at once
+MAX_RESOLUTION_PX = 8192  # 8K (the thesis rendered 640×360); beyond it the render buffers fail
+# A calibration that is off by more than this is a different rig, not a drifted one.
+MAX_RIG_ERROR_DEG = 10.0
+MAX_BASELINE_ERROR = 0.5
+
+
+# ---------------------------------------------------------------------------------------------
+# Rules beside each field: ``checked(default, rule, …)``; ``_build`` runs a field's rules on its
+# value with its dotted key as it reads it. What relates two fields is ``_validate``'s.
+
+
+def _fail(key: str, value: Any, why: str):
+    shown = list(value) if isinstance(value, tuple) else value
+    raise ConfigError(f"{key}: {why} (got {shown!r})")
+
+
+def checked(default=dataclasses.MISSING, *rules, factory=dataclasses.MISSING):
+    if factory is not dataclasses.MISSING:
+        return field(default_factory=factory, metadata={"rules": rules})
+    return field(default=default, metadata={"rules": rules})
+
+
+def positive(key, value):
+    if not value > 0:
+        _fail(key, value, "must be > 0")
+
+
+def at_least_zero(key, value):
+    if value < 0:
+        _fail(key, value, "must be >= 0")
+
+
+def within(low: float, high: float, open_ends: bool = False):
+    def rule(key, value):
+        inside = low < value < high if open_ends else low <= value <= high
+        if not inside:
+            ends = f"({low:g}, {high:g})" if open_ends else f"[{low:g}, {high:g}]"
+            _fail(key, value, f"must lie in {ends}")
+
+    return rule
+
+
+def one_of(choices: tuple[str, ...], or_null: bool = False):
+    def rule(key, value):
+        if value is None and or_null:
+            return
+        if value not in choices:
+            _fail(key, value, f"must be one of {', '.join(choices)}{' or null' * or_null}")
+
+    return rule
+
+
+def unit_colour(key, colour):
+    if not all(0.0 <= c <= 1.0 for c in colour):
+        _fail(key, colour, "each channel must lie in [0, 1]")
+
+
+def asset_name(suffixes: tuple[str, ...]):
+    def rule(key, value):
+        if value != PROCEDURAL and Path(value).suffix.lower() not in suffixes:
+            _fail(key, value, f"must be {PROCEDURAL!r} or a file ending in {', '.join(suffixes)}")
+
+    return rule
+
+
+def user_textures(key, names):
+    for index, name in enumerate(names):
+        asset_name(TEXTURE_SUFFIXES)(f"{key}[{index}]", name)
+        if name == PROCEDURAL:
+            _fail(f"{key}[{index}]", name, "give procedural tiles as texture_seeds")
+
+
+def dataset_name(key, value):
+    if not _NAME_PATTERN.match(value):
+        _fail(key, value, "must be letters, digits, '.', '_' or '-'")
+
+
+def seed_range(key, value):
+    if value is not None and not 0 <= value < 2**63:
+        _fail(key, value, "must lie in [0, 2**63)")
+
+
+def frame_count(key, value):
+    positive(key, value)
+    if value > MAX_COUNT:
+        _fail(key, value, f"must be at most {MAX_COUNT:,}")
+
+
+def resolution(key, value):
+    if min(value) <= 0:
+        _fail(key, value, "width and height must be > 0")
+    if max(value) > MAX_RESOLUTION_PX:
+        _fail(key, value, f"must be at most {MAX_RESOLUTION_PX} px a side")
+
+
+def range_m(key, value):
+    low, high = value
+    if not low > 0:
+        _fail(key, value, "the nearer end must be > 0")
+    if low > high:
+        _fail(key, value, "min must not exceed max")
+    if high > MAX_RANGE_M:  # also keeps the samplers' arithmetic finite
+        _fail(key, value, f"must stay within {MAX_RANGE_M:g} m")
+
+
+def nearer_than_max_range(key, value):
+    if value > MAX_RANGE_M:
+        _fail(key, value, f"must stay within {MAX_RANGE_M:g} m")
+
+
+def families(key, names):
+    if not names:
+        _fail(key, names, "name at least one family")
+    for name in names:
+        if name not in FAMILY_NAMES:
+            _fail(key, names, f"{name!r} is not one of {', '.join(FAMILY_NAMES)}")
+    if len(set(names)) != len(names):
+        _fail(key, names, "names a family twice")
 
 
 @dataclass(frozen=True)
 class RightErrorSpread:
     """Half-widths of the uniform per-sequence draw added to the fixed error."""
 
-    roll_deg: float = 0.0
-    pitch_deg: float = 0.0
-    yaw_deg: float = 0.0
-    baseline_scale: float = 0.0
+    roll_deg: float = checked(0.0, within(0.0, MAX_RIG_ERROR_DEG))
+    pitch_deg: float = checked(0.0, within(0.0, MAX_RIG_ERROR_DEG))
+    yaw_deg: float = checked(0.0, within(0.0, MAX_RIG_ERROR_DEG))
+    baseline_scale: float = checked(0.0, within(0.0, MAX_BASELINE_ERROR))
 
 
 @dataclass(frozen=True)
@@ -73,28 +193,28 @@ class RightErrorConfig(RightCameraError):
 
 @dataclass(frozen=True)
 class CameraConfig:
-    hfov_deg: float = 90.0
-    resolution: tuple[int, int] = (640, 360)  # width, height in pixels
-    baseline_m: float = 2.0
+    hfov_deg: float = checked(90.0, within(0.0, 180.0, open_ends=True))
+    resolution: tuple[int, int] = checked((640, 360), resolution)  # width, height in pixels
+    baseline_m: float = checked(2.0, positive)
     right_error: RightErrorConfig = field(default_factory=RightErrorConfig)
 
 
 @dataclass(frozen=True)
 class SphereGridConfig:
-    x_start_m: float = 20.0
-    x_stop_m: float = 44.0
-    step_m: float = 4.0
+    x_start_m: float = checked(20.0, positive)
+    x_stop_m: float = checked(44.0, nearer_than_max_range)
+    step_m: float = checked(4.0, positive)
 
 
 @dataclass(frozen=True)
 class TrajectoryConfig:
-    variant: str = "12-50"
+    variant: str = checked("12-50", one_of(TRAJECTORY_VARIANTS))
 
 
 @dataclass(frozen=True)
 class SamplingConfig:
-    x_range_m: tuple[float, float] = (12.0, 20.0)
-    rotation_noise_deg: float = 0.0
+    x_range_m: tuple[float, float] = checked((12.0, 20.0), range_m)
+    rotation_noise_deg: float = checked(0.0, within(0.0, 90.0))
     sphere_grid: SphereGridConfig = field(default_factory=SphereGridConfig)
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
 
@@ -103,11 +223,11 @@ class SamplingConfig:
 class SplitsConfig:
     """Split sizes at the thesis size; at any other size the same fractions are used."""
 
-    train: int = 30338
-    val: int = 5353
-    val_offline: int = 6299
-    test: int = 4666
-    holdout: int = 0
+    train: int = checked(30338, at_least_zero)
+    val: int = checked(5353, at_least_zero)
+    val_offline: int = checked(6299, at_least_zero)
+    test: int = checked(4666, at_least_zero)
+    holdout: int = checked(0, at_least_zero)
 
     def counts(self) -> dict[str, int]:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
@@ -119,11 +239,11 @@ class SplitsConfig:
 
 @dataclass(frozen=True)
 class ReceiverConfig:
-    model: str = PROCEDURAL
+    model: str = checked(PROCEDURAL, asset_name(MODEL_SUFFIXES))
     # The procedural families to draw from, one per sequence (stereo_lightning/studio/
     # receivers.py): a10, fighter, transport. Ignored for a user's model.
-    families: tuple[str, ...] = ("a10",)
-    scale: float = 1.0
+    families: tuple[str, ...] = checked(("a10",), families)
+    scale: float = checked(1.0, positive)
     rotation_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
     reference_point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     object_name: str | None = None
@@ -134,11 +254,11 @@ class GroundVariation:
     """Per-sequence draws that change the ground under the rig (uniform in ± each half-width;
     stereo_lightning/studio/scene_draws.py). All zero and empty: the same ground everywhere."""
 
-    offset_m: float = 0.0  # the texture slides by up to this along X and along Y
-    rotation_deg: float = 0.0  # and turns by up to this about the vertical
-    depth_below_m: float = 0.0  # the ground's depth below the rig varies by up to this
+    offset_m: float = checked(0.0, at_least_zero)  # the texture slides by up to this along X, Y
+    rotation_deg: float = checked(0.0, within(0.0, 180.0))  # and turns by up to this
+    depth_below_m: float = checked(0.0, at_least_zero)  # the ground's depth varies by up to this
     texture_seeds: tuple[int, ...] = ()  # more procedural tiles to draw from
-    textures: tuple[str, ...] = ()  # the user's ground images to draw from (blend_assets/)
+    textures: tuple[str, ...] = checked((), user_textures)  # the user's ground images to draw from
 
     @property
     def enabled(self) -> bool:
@@ -148,9 +268,9 @@ class GroundVariation:
 @dataclass(frozen=True)
 class GroundConfig:
     enabled: bool = True
-    depth_below_m: float = 1000.0
-    size_m: float = 40000.0
-    texture: str = PROCEDURAL
+    depth_below_m: float = checked(1000.0, positive)
+    size_m: float = checked(40000.0, positive)
+    texture: str = checked(PROCEDURAL, asset_name(TEXTURE_SUFFIXES))
     texture_seed: int = 7
     per_sequence: GroundVariation = field(default_factory=GroundVariation)
 
@@ -159,9 +279,9 @@ class GroundConfig:
 class SunVariation:
     """Half-widths of per-sequence draws around the sun's fixed values."""
 
-    elevation_deg: float = 0.0
-    azimuth_deg: float = 0.0
-    strength: float = 0.0
+    elevation_deg: float = checked(0.0, at_least_zero)
+    azimuth_deg: float = checked(0.0, at_least_zero)
+    strength: float = checked(0.0, at_least_zero)
 
     @property
     def enabled(self) -> bool:
@@ -170,42 +290,43 @@ class SunVariation:
 
 @dataclass(frozen=True)
 class SunConfig:
-    elevation_deg: float = 55.0
+    elevation_deg: float = checked(55.0, within(-90.0, 90.0))
     azimuth_deg: float = 30.0
-    strength: float = 3.0
+    strength: float = checked(3.0, at_least_zero)
     per_sequence: SunVariation = field(default_factory=SunVariation)
 
 
 @dataclass(frozen=True)
 class SceneConfig:
-    subject: str = "receiver"
-    sphere_radius_m: float = 1.0
-    sphere_color: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    subject: str = checked("receiver", one_of(SUBJECTS))
+    sphere_radius_m: float = checked(1.0, positive)
+    sphere_color: tuple[float, float, float] = checked((1.0, 0.0, 0.0), unit_colour)
     receiver: ReceiverConfig = field(default_factory=ReceiverConfig)
     boom: bool = False
     ground: GroundConfig = field(default_factory=GroundConfig)
     sun: SunConfig = field(default_factory=SunConfig)
-    sky_color: tuple[float, float, float] = (0.45, 0.62, 0.85)
-    sky_color_per_sequence: float = 0.0  # half-width of a draw added to each channel
+    sky_color: tuple[float, float, float] = checked((0.45, 0.62, 0.85), unit_colour)
+    # The half-width of a draw added to each channel.
+    sky_color_per_sequence: float = checked(0.0, within(0.0, 1.0))
 
 
 @dataclass(frozen=True)
 class RenderConfig:
-    engine: str = "workbench"
-    cycles_samples: int = 16
+    engine: str = checked("workbench", one_of(ENGINES))
+    cycles_samples: int = checked(16, positive)
     depth: bool = False
     mask: bool = False
     # Render only the sequences of this split, with the plan's poses unchanged: the same
     # config with another engine and only_split: test is a renderer hold-out test set.
-    only_split: str | None = None
+    only_split: str | None = checked(None, one_of(SPLIT_NAMES, or_null=True))
 
 
 @dataclass(frozen=True)
 class StudioConfig:
-    name: str = "unnamed"
-    seed: int | None = None  # None: the command line draws one and records it in the card
-    count: int = 1
-    kind: str = "single"
+    name: str = checked("unnamed", dataset_name)
+    seed: int | None = checked(None, seed_range)  # None: drawn by the command line, in the card
+    count: int = checked(1, frame_count)
+    kind: str = checked("single", one_of(KINDS))
     camera: CameraConfig = field(default_factory=CameraConfig)
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
     splits: SplitsConfig = field(default_factory=SplitsConfig)
@@ -332,6 +453,8 @@ def _build(cls, raw: Any, prefix: str):
                 values[f.name] = _build(kind, raw[f.name], key + ".")
         else:
             values[f.name] = _coerce(kind, raw[f.name], key)
+            for rule in f.metadata.get("rules", ()):
+                rule(key, values[f.name])
     return cls(**values)
 
 
@@ -377,178 +500,42 @@ def _coerce(kind, value, key: str):
 
 
 # ---------------------------------------------------------------------------------------------
-# Validation: ranges and cross-field rules
-
-
-def _fail(key: str, value: Any, why: str):
-    raise ConfigError(f"{key}: {why} (got {value!r})")
-
-
-def _positive(key: str, value: float):
-    if not value > 0:
-        _fail(key, value, "must be > 0")
-
-
-def _unit_colour(key: str, colour: tuple[float, ...]):
-    if not all(0.0 <= c <= 1.0 for c in colour):
-        _fail(key, list(colour), "each channel must lie in [0, 1]")
-
-
-MAX_COUNT = 10_000_000  # 200× the thesis's largest set
-MAX_RESOLUTION_PX = 8192  # 8K; the thesis rendered 640×360
+# Validation: what relates two fields (each field's own range is checked beside it)
 
 
 def _validate(config: StudioConfig) -> None:
-    if not _NAME_PATTERN.match(config.name):
-        _fail("name", config.name, "must be letters, digits, '.', '_' or '-'")
-    if config.seed is not None and not 0 <= config.seed < 2**63:
-        _fail("seed", config.seed, "must lie in [0, 2**63)")
-    _positive("count", config.count)
-    if config.count > MAX_COUNT:  # the plan holds every sample before the first renders
-        _fail("count", config.count, f"must be at most {MAX_COUNT:,}")
-    if config.kind not in KINDS:
-        _fail("kind", config.kind, f"must be one of {', '.join(KINDS)}")
-
-    camera = config.camera
-    if not 0.0 < camera.hfov_deg < 180.0:
-        _fail("camera.hfov_deg", camera.hfov_deg, "must lie in (0, 180)")
-    if min(camera.resolution) <= 0:
-        _fail("camera.resolution", list(camera.resolution), "width and height must be > 0")
-    if max(camera.resolution) > MAX_RESOLUTION_PX:  # beyond it the render buffers fail
-        _fail(
-            "camera.resolution",
-            list(camera.resolution),
-            f"must be at most {MAX_RESOLUTION_PX} px a side",
-        )
-    _positive("camera.baseline_m", camera.baseline_m)
-    _validate_right_error(camera.right_error)
-
-    sampling = config.sampling
-    low, high = sampling.x_range_m
-    if not low > 0:
-        _fail("sampling.x_range_m", list(sampling.x_range_m), "the nearer end must be > 0")
-    if low > high:
-        _fail("sampling.x_range_m", list(sampling.x_range_m), "min must not exceed max")
-    if high > MAX_RANGE_M:  # also keeps the samplers' arithmetic finite
-        _fail("sampling.x_range_m", list(sampling.x_range_m), f"must stay within {MAX_RANGE_M:g} m")
-    if not 0.0 <= sampling.rotation_noise_deg <= 90.0:
-        _fail("sampling.rotation_noise_deg", sampling.rotation_noise_deg, "must lie in [0, 90]")
-    grid = sampling.sphere_grid
-    _positive("sampling.sphere_grid.x_start_m", grid.x_start_m)
-    _positive("sampling.sphere_grid.step_m", grid.step_m)
-    if grid.x_stop_m > MAX_RANGE_M:
-        _fail("sampling.sphere_grid.x_stop_m", grid.x_stop_m, f"must stay within {MAX_RANGE_M:g} m")
+    if config.kind == "sphere_grid" and config.scene.subject != "sphere":
+        _fail("scene.subject", config.scene.subject, "kind sphere_grid needs subject sphere")
+    grid = config.sampling.sphere_grid
     if grid.x_stop_m < grid.x_start_m:
         _fail("sampling.sphere_grid.x_stop_m", grid.x_stop_m, "must not be below x_start_m")
-    if sampling.trajectory.variant not in TRAJECTORY_VARIANTS:
-        _fail(
-            "sampling.trajectory.variant",
-            sampling.trajectory.variant,
-            f"must be one of {', '.join(TRAJECTORY_VARIANTS)}",
-        )
-
-    for name, size in config.splits.counts().items():
-        if size < 0:
-            _fail(f"splits.{name}", size, "must be >= 0")
     if config.splits.thesis_size <= 0:
         _fail("splits", config.splits.counts(), "at least one split must be > 0")
-
-    scene = config.scene
-    if scene.subject not in SUBJECTS:
-        _fail("scene.subject", scene.subject, f"must be one of {', '.join(SUBJECTS)}")
-    if config.kind == "sphere_grid" and scene.subject != "sphere":
-        _fail("scene.subject", scene.subject, "kind sphere_grid needs subject sphere")
-    _positive("scene.sphere_radius_m", scene.sphere_radius_m)
-    _unit_colour("scene.sphere_color", scene.sphere_color)
-    _unit_colour("scene.sky_color", scene.sky_color)
-    _positive("scene.receiver.scale", scene.receiver.scale)
-    _validate_families(scene.receiver.families)
-    _check_asset_name("scene.receiver.model", scene.receiver.model, MODEL_SUFFIXES)
-    ground = scene.ground
-    _positive("scene.ground.depth_below_m", ground.depth_below_m)
-    _positive("scene.ground.size_m", ground.size_m)
-    _check_asset_name("scene.ground.texture", ground.texture, TEXTURE_SUFFIXES)
-    _validate_variation(scene)
-    if not -90.0 <= scene.sun.elevation_deg <= 90.0:
-        _fail("scene.sun.elevation_deg", scene.sun.elevation_deg, "must lie in [-90, 90]")
-    if scene.sun.strength < 0:
-        _fail("scene.sun.strength", scene.sun.strength, "must be >= 0")
-
-    if config.render.engine not in ENGINES:
-        _fail("render.engine", config.render.engine, f"must be one of {', '.join(ENGINES)}")
-    _positive("render.cycles_samples", config.render.cycles_samples)
-    splits = [f.name for f in dataclasses.fields(SplitsConfig)]
-    only = config.render.only_split
-    if only is not None and only not in splits:
-        _fail("render.only_split", only, f"must be one of {', '.join(splits)} or null")
-
-
-def _validate_families(families: tuple[str, ...]) -> None:
-    key = "scene.receiver.families"
-    if not families:
-        _fail(key, list(families), "name at least one family")
-    for name in families:
-        if name not in FAMILY_NAMES:
-            _fail(key, list(families), f"{name!r} is not one of {', '.join(FAMILY_NAMES)}")
-    if len(set(families)) != len(families):
-        _fail(key, list(families), "names a family twice")
+    _validate_right_error(config.camera.right_error)
+    _validate_variation(config.scene)
 
 
 def _validate_variation(scene: SceneConfig) -> None:
     ground, key = scene.ground, "scene.ground.per_sequence"
-    spread = ground.per_sequence
-    for name in ("offset_m", "rotation_deg", "depth_below_m"):
-        if getattr(spread, name) < 0:
-            _fail(f"{key}.{name}", getattr(spread, name), "must be >= 0")
-    if spread.rotation_deg > 180:
-        _fail(f"{key}.rotation_deg", spread.rotation_deg, "must lie in [0, 180]")
-    if spread.depth_below_m >= ground.depth_below_m:
-        _fail(f"{key}.depth_below_m", spread.depth_below_m,
+    if ground.per_sequence.depth_below_m >= ground.depth_below_m:
+        _fail(f"{key}.depth_below_m", ground.per_sequence.depth_below_m,
               f"must stay below scene.ground.depth_below_m ({ground.depth_below_m:g})")  # fmt: skip
-    for index, name in enumerate(spread.textures):
-        _check_asset_name(f"{key}.textures[{index}]", name, TEXTURE_SUFFIXES)
-        if name == PROCEDURAL:
-            _fail(f"{key}.textures[{index}]", name, "give procedural tiles as texture_seeds")
     sun, key = scene.sun.per_sequence, "scene.sun.per_sequence"
-    for name in ("elevation_deg", "azimuth_deg", "strength"):
-        if getattr(sun, name) < 0:
-            _fail(f"{key}.{name}", getattr(sun, name), "must be >= 0")
     if abs(scene.sun.elevation_deg) + sun.elevation_deg > 90:
         _fail(f"{key}.elevation_deg", sun.elevation_deg, "would take the sun past the zenith")
     if sun.strength > scene.sun.strength:
         _fail(f"{key}.strength", sun.strength, "must not exceed scene.sun.strength")
-    if not 0.0 <= scene.sky_color_per_sequence <= 1.0:
-        _fail("scene.sky_color_per_sequence", scene.sky_color_per_sequence, "must lie in [0, 1]")
-
-
-# A calibration that is off by more than this is a different rig, not a drifted one.
-MAX_RIG_ERROR_DEG = 10.0
-MAX_BASELINE_ERROR = 0.5
 
 
 def _validate_right_error(error: RightErrorConfig) -> None:
     spread = error.per_sequence
     for name in ("roll_deg", "pitch_deg", "yaw_deg"):
-        fixed, width = getattr(error, name), getattr(spread, name)
-        if not 0.0 <= width <= MAX_RIG_ERROR_DEG:
-            _fail(f"camera.right_error.per_sequence.{name}", width,
-                  f"must lie in [0, {MAX_RIG_ERROR_DEG:g}]")  # fmt: skip
-        if abs(fixed) + width > MAX_RIG_ERROR_DEG:
-            _fail(f"camera.right_error.{name}", fixed,
+        if abs(getattr(error, name)) + getattr(spread, name) > MAX_RIG_ERROR_DEG:
+            _fail(f"camera.right_error.{name}", getattr(error, name),
                   f"with its spread must stay within ±{MAX_RIG_ERROR_DEG:g}°")  # fmt: skip
-    if not 0.0 <= spread.baseline_scale <= MAX_BASELINE_ERROR:
-        _fail("camera.right_error.per_sequence.baseline_scale", spread.baseline_scale,
-              f"must lie in [0, {MAX_BASELINE_ERROR:g}]")  # fmt: skip
     if abs(error.baseline_scale - 1.0) + spread.baseline_scale > MAX_BASELINE_ERROR:
         _fail("camera.right_error.baseline_scale", error.baseline_scale,
               f"with its spread must stay within 1 ± {MAX_BASELINE_ERROR:g}")  # fmt: skip
-
-
-def _check_asset_name(key: str, value: str, suffixes: tuple[str, ...]):
-    if value == PROCEDURAL:
-        return
-    if Path(value).suffix.lower() not in suffixes:
-        _fail(key, value, f"must be {PROCEDURAL!r} or a file ending in {', '.join(suffixes)}")
 
 
 # ---------------------------------------------------------------------------------------------
