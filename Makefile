@@ -118,7 +118,7 @@ bench: setup ## every benchmark: figures into benchmarks.json, their table into 
 	$(MAKE) render DATASET=cnn-12-20-bg-rot-small
 	$(MAKE) render DATASET=cnn-12-20-bg-rot-boom-small
 	$(PY) scripts/bench_classical.py --data datasets/cnn-12-20-bg-rot-small \
-	  datasets/cnn-12-20-bg-rot-boom-small --pairs 20 --out benchmarks.json
+	  datasets/cnn-12-20-bg-rot-boom-small --pairs 20 --hybrid --out benchmarks.json
 	$(PY) scripts/bench_svr.py --out benchmarks.json
 	$(if $(wildcard datasets/cnn-12-20-bg-rot-boom-medium/dataset.json),\
 	  $(PY) scripts/bench_precision_accuracy.py --seeds 0 1 --out benchmarks.json,\

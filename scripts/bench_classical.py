@@ -9,6 +9,13 @@ Records (stereo_lightning.machine.benchrecord):
 classical_<stage>_<median|p95>_ms_<W>x<H>, wall clock per pair; the position RMSE over the
 timed pairs is recorded too (classical_rmse_m_<dataset>_<W>x<H>), so a speed-up that breaks
 the fit shows.
+
+``--hybrid`` also times the live hybrid (inference.hybrid_pair: the stereo key-point network on
+both images, its geometry, then SGBM + ICP from its own search and from the key-point start)
+on the same pairs: hybrid_<learned|classical|total>_<median|p95>_ms_<dataset>_<W>x<H>, and
+``latency_hybrid_pair_ms``, the median total over every timed pair. The network has random
+weights unless ``--keypoint-checkpoint`` names a trained one: its cost does not depend on them,
+ICP's a little (a far start takes more iterations), so the record says which it was.
 """
 
 from __future__ import annotations
@@ -76,17 +83,84 @@ def bench_dataset(root: Path, pairs: int) -> list[dict]:
     return records
 
 
+def hybrid_predictor(estimator, checkpoint: Path | None):
+    import torch
+
+    from stereo_lightning.inference.hybrid_pair import HybridPairPredictor
+    from stereo_lightning.inference.pair import KeypointPairPredictor
+    from stereo_lightning.keypoints.landmarks import template
+    from stereo_lightning.models.keypoint import KeypointNet
+
+    rig = estimator.rig
+    if checkpoint is None:
+        torch.manual_seed(0)
+        network = KeypointNet(len(template("a10")[1]), (3, rig.height, rig.width))
+    else:
+        from stereo_lightning.models.registry import load_model
+
+        network = load_model(checkpoint)
+    return HybridPairPredictor(KeypointPairPredictor(network, rig, "a10"), estimator)
+
+
+def hybrid_record(name: str, value: float, weights: str) -> dict:
+    """A hybrid timing: fp32 (the key-point network's precision here), with which weights."""
+    return {**record(name, value, "ms", precision="fp32"), "weights": weights}
+
+
+def bench_hybrid(root: Path, pairs: int, checkpoint: Path | None) -> tuple[list[dict], list]:
+    import torch
+
+    torch.set_num_threads(1)  # the classical half is single-threaded; so is a pair's budget
+    card = Dataset(root).card()
+    table = read_manifest(root)
+    rows = table.to_pylist()[: pairs + 1]
+    estimator, _ = build_estimator(root, card, table.column("x").to_numpy())
+    hybrid = hybrid_predictor(estimator, checkpoint)
+    parts = {"learned_ms": [], "classical_ms": [], "total_ms": []}
+    for i, row in enumerate(rows):
+        left = cv2.imread(str(root / row["left_path"]))[:, :, ::-1].copy()  # RGB, as trained
+        right = cv2.imread(str(root / row["right_path"]))[:, :, ::-1].copy()
+        found = hybrid(left, right)
+        if i == 0:
+            continue  # warm-up
+        for part, value in found["timings_ms"].items():
+            parts[part].append(value)
+    rig = estimator.rig
+    dataset, resolution = card.get("name", root.name), f"{rig.width}x{rig.height}"
+    weights = "random" if checkpoint is None else str(checkpoint)
+    records = []
+    for part, values in parts.items():
+        name = part.removesuffix("_ms")
+        for stat, value in (("median", np.median(values)), ("p95", np.percentile(values, 95))):
+            records.append(
+                hybrid_record(f"hybrid_{name}_{stat}_ms_{dataset}_{resolution}", value, weights)
+            )
+    return records, parts["total_ms"]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=Path, nargs="+", required=True, help="dataset folders")
     parser.add_argument("--pairs", type=int, default=20, help="timed pairs per dataset")
     parser.add_argument("--out", type=Path, help="merge the records into this JSON list")
+    parser.add_argument("--hybrid", action="store_true", help="time the live hybrid too")
+    parser.add_argument("--keypoint-checkpoint", type=Path, help="the hybrid's trained network")
     args = parser.parse_args(argv)
     if args.pairs < 1:
         print("error: --pairs must be at least 1", file=sys.stderr)
         return 2
     try:
         records = [r for root in args.data for r in bench_dataset(root, args.pairs)]
+        if args.hybrid:
+            totals = []
+            for root in args.data:
+                found, total = bench_hybrid(root, args.pairs, args.keypoint_checkpoint)
+                records += found
+                totals += total
+            weights = (
+                "random" if args.keypoint_checkpoint is None else str(args.keypoint_checkpoint)
+            )
+            records.append(hybrid_record("latency_hybrid_pair_ms", np.median(totals), weights))
     except (DatasetError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

@@ -393,3 +393,32 @@ def test_a_learned_start_is_kept_only_when_its_fit_ends_with_the_smaller_residua
     near = estimator_640.estimate(left, right, start=(position, rotation))
     assert near.icp.rms_m <= alone.icp.rms_m + 1e-12
     assert np.linalg.norm(near.position - position) < TOLERANCE_M
+
+
+def test_the_live_hybrid_finishes_a_learned_start_and_falls_back_where_icp_has_no_cloud(
+    estimator_640,
+):
+    """inference.hybrid_pair: one pair, the batch hybrid's rule. A learned estimate 60 cm
+    off is finished by ICP to centimetres; a pair with no receiver in range keeps the learned
+    answer and its σ."""
+    from stereo_lightning.inference.hybrid_pair import HybridPairPredictor
+
+    rotation, position = rotation_matrix(3.0, -2.0, 4.0), np.array([14.6, 2.3, -0.8])
+    off = np.array([0.6, -0.3, 0.2])
+    guess = {"position": position + off, "attitude_deg": np.array([2.0, -1.0, 3.0]),
+             "sigma_m": np.array([0.5, 0.3, 0.3])}  # fmt: skip
+    hybrid = HybridPairPredictor(lambda left, right: guess, estimator_640)
+    found = hybrid(
+        render(RIG_640, LEFT, rotation, position), render(RIG_640, RIGHT, rotation, position)
+    )
+    assert found["path"] in ("classical", "classical-from-learned")
+    assert np.linalg.norm(found["position"] - position) < TOLERANCE_M
+    assert (found["sigma_m"] >= 0.02).all() and (found["sigma_m"] < 0.2).all()
+    timings = found["timings_ms"]
+    assert timings["total_ms"] >= timings["classical_ms"] > 0 and timings["learned_ms"] >= 0
+
+    far = np.array([500.0, 0.0, 0.0])  # beyond the cloud's 30 m: nothing sensed
+    empty = hybrid(render(RIG_640, LEFT, rotation, far), render(RIG_640, RIGHT, rotation, far))
+    assert empty["path"] == "learned"
+    assert np.array_equal(empty["position"], guess["position"])
+    assert np.array_equal(empty["sigma_m"], guess["sigma_m"])
