@@ -44,6 +44,15 @@ class KeypointPairDataModule(StereoPairDataModule):
 
         return Dataset(self.root).rig()
 
+    def rotation_noise_deg(self) -> float | None:
+        """The dataset's per-axis attitude spread (``sampling.rotation_noise_deg``): a fit
+        turned beyond it is flagged low-confidence."""
+        from stereo_lightning.dataset import Dataset
+
+        card = Dataset(self.root).card()
+        noise = ((card.get("config") or {}).get("sampling") or {}).get("rotation_noise_deg")
+        return None if noise is None else float(noise)
+
     def split_dataset(self, split: str) -> MemmapSplit:
         from stereo_lightning.dataset import Dataset
         from stereo_lightning.keypoints.labels import dataset_landmarks

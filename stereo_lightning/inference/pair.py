@@ -41,17 +41,21 @@ class PairPredictor:
 class KeypointPairPredictor:
     """``predictor(left, right)`` for the stereo key-point network: H×W×3 uint8 RGB images of
     the rig's size → a dict of ``position`` (3,) metres, ``attitude_deg`` (3,), ``sigma_m``
-    (3,) and ``landmarks_used``. The network runs on both images in one batch (through torch,
-    or an ONNX session's ``run_network``); the geometry is the training task's own
-    (``keypoints.estimator``), through the rig the pair was taken with."""
+    (3,), ``landmarks_used`` and ``low_confidence`` (no fit, or one turned beyond
+    ``max_attitude_deg``: the dataset's rotation noise, where it is given). The network runs
+    on both images in one batch (through torch, or an ONNX session's ``run_network``); the
+    geometry is the training task's own (``keypoints.estimator``), through the rig the pair
+    was taken with."""
 
-    def __init__(self, network, rig, family: str, run_network=None):
+    def __init__(self, network, rig, family: str, run_network=None, max_attitude_deg=None):
         from stereo_lightning.keypoints.estimator import KeypointGeometry
         from stereo_lightning.models.keypoint import STRIDE
 
         _, height, width = network.input_size
         self.size = (width, height)
-        self.geometry = KeypointGeometry(rig, family, self.size, STRIDE)
+        self.geometry = KeypointGeometry(
+            rig, family, self.size, STRIDE, max_attitude_deg=max_attitude_deg
+        )
         self.network = network.eval()
         self.run_network = run_network or self._run_torch
 
@@ -81,4 +85,5 @@ class KeypointPairPredictor:
             "attitude_deg": found["attitude"][0],
             "sigma_m": found["sigma"][0],
             "landmarks_used": int(found["used"][0]),
+            "low_confidence": bool(found["low_confidence"][0]),
         }

@@ -25,12 +25,16 @@ PLAUSIBLE_DEPTH_M = (1.0, 500.0)
 
 class KeypointGeometry:
     """``poses(heat, offsets)`` for a network's outputs on N pairs (the N left images, then
-    the N right ones) → position (N, 3) m, attitude (N, 3) deg, σ (N, 3) m and the number of
-    landmarks each fit used (N,)."""
+    the N right ones) → position (N, 3) m, attitude (N, 3) deg, σ (N, 3) m, the number of
+    landmarks each fit used (N,) and ``low_confidence`` (N,): no fit, or a fit turned beyond
+    ``max_attitude_deg`` on some axis (the dataset's rotation noise), the rule SGBM + ICP
+    flags itself by. On the 813-pair model's 500 test pairs that rule flagged all 24 errors
+    above 2 m (160 pairs in all; docs/keypoints.md)."""
 
     def __init__(self, rig: StereoRig, family: str, input_size: tuple[int, int], stride: int,
-                 min_confidence: float = 0.1):  # fmt: skip
+                 min_confidence: float = 0.1, max_attitude_deg: float | None = None):  # fmt: skip
         self.rig, self.stride, self.min_confidence = rig, stride, min_confidence
+        self.max_attitude_deg = max_attitude_deg
         self.body = np.asarray(template(family)[1], dtype=float)
         width, height = input_size
         # Pixels at the network's input size → pixels of the rig's images.
@@ -46,6 +50,7 @@ class KeypointGeometry:
             "attitude": np.zeros((n, 3)),
             "sigma": np.full((n, 3), FALLBACK_SIGMA_M),
             "used": np.zeros(n, dtype=int),
+            "low_confidence": np.ones(n, dtype=bool),
         }
         for i in range(n):
             seen = (confidence[i] > self.min_confidence) & (confidence[n + i] > self.min_confidence)
@@ -59,4 +64,7 @@ class KeypointGeometry:
                 continue
             found["position"][i], found["attitude"][i] = pose.position, pose.attitude_deg
             found["sigma"][i], found["used"][i] = pose.sigma_m, pose.used
+            turned = np.abs(pose.attitude_deg).max()
+            limit = self.max_attitude_deg
+            found["low_confidence"][i] = limit is not None and limit > 0 and turned > limit
         return found

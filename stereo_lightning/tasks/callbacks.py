@@ -89,6 +89,7 @@ EXTRA_OUTPUTS = {
     "attitude_pred": ("roll_pred", "pitch_pred", "yaw_pred"),
     "attitude_true": ("roll_true", "pitch_true", "yaw_true"),
     "sigma": ("sigma_x_m", "sigma_y_m", "sigma_z_m"),
+    "low_confidence": ("low_confidence",),  # 1 where the estimate flags itself (key points)
 }
 
 

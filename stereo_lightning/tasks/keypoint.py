@@ -93,9 +93,10 @@ class KeypointTask(BaseTask):
         super().setup(stage)
         datamodule = getattr(self.trainer, "datamodule", None)
         if datamodule is not None and hasattr(datamodule, "rig"):
+            noise = getattr(datamodule, "rotation_noise_deg", lambda: None)()
             self._geometry = KeypointGeometry(
                 datamodule.rig(), self.hparams.family, tuple(self.hparams.input_size), STRIDE,
-                self.hparams.min_confidence,
+                self.hparams.min_confidence, max_attitude_deg=noise,
             )  # fmt: skip
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
@@ -158,5 +159,6 @@ class KeypointTask(BaseTask):
             "attitude_pred": torch.as_tensor(found["attitude"], dtype=torch.float32),
             "attitude_true": batch["attitude"].float(),
             "sigma": torch.as_tensor(found["sigma"], dtype=torch.float32),
+            "low_confidence": torch.as_tensor(found["low_confidence"])[:, None],
             "split": batch.get("split", ""),
         }

@@ -107,3 +107,41 @@ def test_a_landmark_that_does_not_fit_the_template_widens_the_sigma():
     doubtful = fit_pose(body, *triangulate(RIG, wrong[0], wrong[1], sigma))
     assert np.all(doubtful.sigma_m > 3 * clean.sigma_m)
     assert variance_factor(np.zeros((4, 3)), np.zeros((4, 3, 3)), np.ones(4)) == 1.0
+
+
+def perfect_heat_maps(rig, position, attitude_deg, body, stride=4):
+    """What a perfect network gives for one pose: every landmark's peak and offset."""
+    import torch
+
+    from stereo_lightning.keypoints.heatmaps import heatmap_targets
+
+    grid = (rig.height // stride, rig.width // stride)
+    labels = project_landmarks(rig, np.asarray(position), np.asarray(attitude_deg), body)
+    pixels = torch.as_tensor(labels.pixels, dtype=torch.float64)
+    heat, offsets, _, _ = heatmap_targets(pixels, torch.as_tensor(labels.inside), grid, stride)
+    logits = torch.logit(heat.float().clamp(1e-4, 1 - 1e-4))
+    offset_maps = offsets.float()[..., None, None].expand(*offsets.shape, *grid)
+    return logits, offset_maps.reshape(2, -1, *grid)
+
+
+def test_a_fit_turned_beyond_the_datasets_rotation_noise_flags_itself():
+    """The rule SGBM + ICP flags itself by: on the 813-pair model's test pairs it caught every
+    error above 2 m. Within the noise the fit stands; beyond it, or with no fit, it is flagged;
+    with no limit only a missing fit is."""
+    import torch
+
+    from stereo_lightning.keypoints.estimator import KeypointGeometry
+
+    _, body = template("a10")
+    body = np.asarray(body, dtype=float)
+    limited = KeypointGeometry(RIG, "a10", (RIG.width, RIG.height), 4, max_attitude_deg=5.0)
+    free = KeypointGeometry(RIG, "a10", (RIG.width, RIG.height), 4)
+    for attitude, flagged in (((3.0, -2.0, 4.0), False), ((2.0, 9.0, -1.0), True)):
+        heat, offsets = perfect_heat_maps(RIG, POSE[0], attitude, body)
+        found = limited.poses(heat, offsets)
+        assert np.abs(found["position"][0] - POSE[0]).max() < 0.05
+        assert bool(found["low_confidence"][0]) is flagged, attitude
+        assert not free.poses(heat, offsets)["low_confidence"][0]
+    heat, offsets = perfect_heat_maps(RIG, POSE[0], POSE[1], body)
+    nothing = free.poses(torch.full_like(heat, -20.0), offsets)  # no peak anywhere
+    assert nothing["low_confidence"][0] and nothing["used"][0] == 0

@@ -77,7 +77,7 @@ def test_a_fit_logs_the_estimators_metres_and_predicts_pose_and_sigma(keypoint_r
               "--ckpt_path", str(keypoint_run["ckpt"]), "--trainer.logger", "false",
               "--prediction_writer.output", str(out)])  # fmt: skip
     table = pq.read_table(out)
-    assert {"sigma_x_m", "roll_pred", "x_pred"} <= set(table.column_names)
+    assert {"sigma_x_m", "roll_pred", "x_pred", "low_confidence"} <= set(table.column_names)
     assert table.num_rows == 4 and np.isfinite(table["x_pred"].to_numpy()).all()
     # A pair fitted from nothing has a wide σ, not an infinite one: evaluate reads the file.
     assert np.isfinite(table["sigma_x_m"].to_numpy()).all()
