@@ -26,7 +26,7 @@ from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.classical.hybrid import PATHS
 from stereo_lightning.console import program
 from stereo_lightning.errors import exit_on_input_error
-from stereo_lightning.evaluation.predictions import error_distances
+from stereo_lightning.evaluation.predictions import error_distances, flag_columns
 from stereo_lightning.pipelines.gap import cm_interval
 from stereo_lightning.pipelines.gap import summary as interval_summary
 from stereo_lightning.pipelines.reproduce import (
@@ -96,10 +96,22 @@ def run(s: Settings, fraction: float, cnn_predictions: Path | None = None) -> di
 
 
 def summary(entry: dict, predictions: Path) -> dict:
-    """make gap's row (figures and intervals), with the errors beyond 2 m and the attitude."""
+    """make gap's row (figures and intervals), with the errors beyond 2 m and the attitude;
+    where the file flags its own estimates (``low_confidence``), how many, how many errors
+    beyond 2 m it left unflagged, and the RMSE and median of the pairs it trusts."""
     found = interval_summary(entry, predictions)
-    found["beyond_2m"] = int(np.sum(error_distances(predictions) > 2.0))
+    errors = error_distances(predictions)
+    found["beyond_2m"] = int(np.sum(errors > 2.0))
     found["rotation_rmse_deg"] = (entry.get("attitude") or {}).get("rotation_rmse_deg")
+    if "low_confidence" in pq.read_schema(predictions).names:
+        flagged = flag_columns(predictions, ("low_confidence",))["low_confidence"].astype(bool)
+        kept = errors[~flagged]
+        found["self_flags"] = {
+            "flagged": int(flagged.sum()),
+            "beyond_2m_unflagged": int(np.sum(kept > 2.0)),
+            "kept_rmse_m": float(np.sqrt(np.mean(kept**2))) if len(kept) else None,
+            "kept_median_m": float(np.median(kept)) if len(kept) else None,
+        }
     return found
 
 
@@ -132,6 +144,20 @@ def write_report(out: Path, result: dict) -> Path:
             f"{100 * row['p95_m']:.1f} | {axes} | {row['beyond_2m']} | "
             f"{'—' if rotation is None else f'{rotation:.2f}°'} |"
         )
+    flagged = {label: row["self_flags"] for label, row in result["models"].items()
+               if row.get("self_flags")}  # fmt: skip
+    if flagged:
+        lines += ["", "Where each estimator trusts itself: the pairs it flags `low_confidence` "
+                  "(SGBM + ICP: too few sensed points or a fit turned beyond the rotation "
+                  "noise; the key points: no fit, or one turned beyond it), and the rest. "
+                  "Flagged pairs count in every figure above.", "",
+                  "| model | flagged | > 2 m not flagged | RMSE of the rest cm | "
+                  "median of the rest cm |", "|---|---|---|---|---|"]  # fmt: skip
+        for label, f in flagged.items():
+            rest = [("—" if f[k] is None else f"{100 * f[k]:.1f}")
+                    for k in ("kept_rmse_m", "kept_median_m")]  # fmt: skip
+            lines.append(f"| {label} | {f['flagged']} | {f['beyond_2m_unflagged']} | "
+                         f"{rest[0]} | {rest[1]} |")  # fmt: skip
     lines += ["", "Which path decided each hybrid's pairs (`learned`: ICP failed or flagged "
               "itself, and the learned estimate answered):", ""]  # fmt: skip
     for label, counts in result["hybrid_paths"].items():

@@ -16,10 +16,13 @@ from stereo_lightning.pipelines.keypoints import (
 )
 
 
-def _model(tmp_path, name: str, error_m: float, paths=None) -> tuple[dict, object]:
+def _model(tmp_path, name: str, error_m: float, paths=None, flags=None) -> tuple[dict, object]:
     ids, true = np.arange(40), np.zeros((40, 3))
     offsets = np.random.default_rng(len(name)).normal(0, error_m, (40, 3))
+    if flags is not None:
+        offsets[np.asarray(flags, dtype=bool)] = 3.0  # the flagged pairs are the lost ones
     extra = {} if paths is None else {"path": np.array(paths)}
+    extra |= {} if flags is None else {"low_confidence": np.asarray(flags, dtype=float)}
     path = tmp_path / f"{name}.parquet"
     pq.write_table(predictions_table(ids, true + offsets, true, "test", extra=extra), path)
     distance = np.linalg.norm(offsets, axis=1)
@@ -32,7 +35,8 @@ def _model(tmp_path, name: str, error_m: float, paths=None) -> tuple[dict, objec
 
 def test_the_report_and_records_carry_intervals_and_the_hybrids_paths(tmp_path):
     paths = ["classical"] * 30 + ["classical-from-learned"] * 6 + ["learned"] * 4
-    keypoint, _ = _model(tmp_path, "kp", 1.5)
+    keypoint, _ = _model(tmp_path, "kp", 0.3, flags=[1] * 5 + [0] * 35)
+    assert keypoint["beyond_2m"] == 5 and keypoint["self_flags"]["beyond_2m_unflagged"] == 0
     mixed, mixed_path = _model(tmp_path, "hybrid", 0.2, paths)
     assert path_counts(mixed_path) == {"classical": 30, "classical-from-learned": 6, "learned": 4}
     result = {"fraction": 0.25, "data": "pairs", "fit": {"best_epoch": 9, "precision": "32-true"},
@@ -44,6 +48,9 @@ def test_the_report_and_records_carry_intervals_and_the_hybrids_paths(tmp_path):
         and "1.50°" in text
         and "best epoch 9" in text
     )
+    flags = keypoint["self_flags"]
+    assert f"| {KEYPOINT_LABEL} | 5 | 0 | {100 * flags['kept_rmse_m']:.1f} |" in text
+    assert "self_flags" not in mixed  # a file without the column has no such row
     records = {r["name"]: r for r in benchmark_records(result)}
     low = records["keypoints_train0_25_hybrid_test_rmse_low_m"]["value"]
     high = records["keypoints_train0_25_hybrid_test_rmse_high_m"]["value"]
