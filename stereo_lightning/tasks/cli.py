@@ -13,6 +13,7 @@ from __future__ import annotations
 import re
 import sys
 import threading
+import warnings
 from pathlib import Path
 
 import yaml
@@ -32,6 +33,11 @@ from stereo_lightning.tasks.callbacks import (
     PredictionWriter,
 )
 from stereo_lightning.tasks.tag_units import metrics_table
+
+# On a machine with Slurm installed Lightning warns at every fit run outside a job that srun
+# "is available but not used": a fit on a login node or a workstation is not a mistake, and
+# under srun (scripts/slurm/fit-ddp.sbatch) it is silent anyway.
+warnings.filterwarnings("ignore", message=r"The `srun` command is available on your system")
 
 RUNS_DIR = "runs"
 TRAINER_DEFAULTS = {
