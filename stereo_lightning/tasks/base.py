@@ -34,6 +34,7 @@ from stereo_lightning.models.errors import ArchitectureMismatch, InputSizeMismat
 from stereo_lightning.models.registry import CHECKPOINT_ARCHITECTURE_KEY as ARCHITECTURE_KEY
 from stereo_lightning.models.scaling import TargetScaling, fill_missing_scaling
 from stereo_lightning.tasks.metrics import position_metric_collection
+from stereo_lightning.tasks.tag_descriptions import describe_scalars
 from stereo_lightning.tasks.tag_units import units_markdown
 
 RNG_KEY = "stereo_lightning_rng_states"
@@ -124,6 +125,9 @@ class BaseTask(LightningModule, ABC):
         return self.model(images)
 
     def setup(self, stage: str) -> None:
+        if self.trainer.is_global_zero:  # other ranks' experiments write nothing
+            for logger in self.loggers:
+                describe_scalars(getattr(logger, "experiment", None))
         datamodule = getattr(self.trainer, "datamodule", None)
         size, channels = getattr(datamodule, "size", None), getattr(datamodule, "channels", None)
         if size is None or channels is None:

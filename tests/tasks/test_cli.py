@@ -255,6 +255,9 @@ def test_fit_writes_config_checkpoints_plots_and_tensorboard_metrics(trained_run
     assert "| `<stage>_rmse` | m" in units
     missing = [tag for tag in scalars if tag != "epoch" and unit_of(tag) is None]
     assert not missing, f"tags without a unit: {missing}"
+    # …and each chart says its unit itself: the tag's TensorBoard description.
+    assert events.SummaryMetadata("val_rmse").summary_description.startswith("unit: m")
+    assert events.SummaryMetadata("lr").summary_description.startswith("unit: learning rate")
 
 
 def test_test_and_predict_from_the_checkpoint(trained_run, datasets, capsys):
