@@ -132,7 +132,8 @@ class BaseDataModule(LightningDataModule):
             on few cores because a batch is one memmap slice.
         decode_workers: threads that decode PNGs while a cache is built (default: all cores).
         train_split, val_split, test_split: manifest splits used by fit/validate/test.
-        predict_split: a split name, or "all" for every split of the manifest.
+        predict_split: a split name, several comma-separated ("val,test": the test split and
+            the one σ is calibrated on), or "all" for every split of the manifest.
         train_fraction: train on this fixed random fraction of the train split (learning
             curves); validation and test splits are always whole. Smaller fractions are
             subsets of larger ones.
@@ -182,10 +183,12 @@ class BaseDataModule(LightningDataModule):
                     f"{name} {split!r} is not a split of {type(self).__name__} "
                     f"({', '.join(self.known_splits)})"
                 )
-        if predict_split != ALL_SPLITS and predict_split not in self.known_splits:
+        named = [] if predict_split == ALL_SPLITS else predict_split.split(",")
+        unknown = [name for name in named if name not in self.known_splits]
+        if unknown or (predict_split != ALL_SPLITS and not named):
             raise DataError(
                 f"predict_split {predict_split!r} is not one of "
-                f"{', '.join((*self.known_splits, ALL_SPLITS))}"
+                f"{', '.join((*self.known_splits, ALL_SPLITS))} (or several, comma-separated)"
             )
         if batch_size < 1:
             raise DataError(f"batch_size must be at least 1, got {batch_size}")
@@ -266,7 +269,7 @@ class BaseDataModule(LightningDataModule):
 
     def predict_splits(self) -> list[str]:
         if self.predict_split != ALL_SPLITS:
-            return [self.predict_split]
+            return self.predict_split.split(",")
         from stereo_lightning.dataset import Dataset
 
         manifest = Dataset(self.root).manifest(["split"], dataset_name=self.dataset_name)

@@ -74,7 +74,8 @@ def run(s: Settings, fraction: float, cnn_predictions: Path | None = None) -> di
     extra = ["--data.init_args.train_fraction", repr(fraction)]
     extra += ["--early_stopping.patience_epochs", str(PATIENCE_EPOCHS)]  # after the scale's
     run_dir = fit(s, name, TRAIN_CONFIG, pairs, MAX_EPOCHS, extra)
-    keypoints = predict(s, name, run_dir)
+    # The validation split too: evaluate fits σ's temperature there (and scores the test).
+    keypoints = predict(s, name, run_dir, ["--data.init_args.predict_split", "val,test"])
     sgbm = classical(s, pairs, f"classical-{RENDER_CONFIG}")
     mixed = hybrid(s, pairs, keypoints, f"hybrid-{name}")
     entries = [(KEYPOINT_LABEL, keypoints), (HYBRID_LABEL, mixed), (CLASSICAL_LABEL, sgbm)]

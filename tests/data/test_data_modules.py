@@ -80,6 +80,9 @@ def test_predict_on_all_splits_covers_every_sample_once(pairs):
     assert [loader.dataset.split for loader in loaders] == ["train", "val", "val_offline", "test"]
     ids = np.concatenate([b["sample_id"].numpy() for loader in loaders for b in loader])
     assert sorted(ids) == list(range(24))
+    two = StereoPairDataModule(str(pairs), size=SIZE, predict_split="val,test", batch_size=3)
+    two.setup("predict")
+    assert [loader.dataset.split for loader in two.predict_dataloader()] == ["val", "test"]
 
 
 def test_workers_receive_the_path_not_the_pixels(pairs):
@@ -106,6 +109,7 @@ def test_images_to_float_permutes_sequences_too():
     [
         ({"val_split": "validation"}, "val_split 'validation' is not a split"),
         ({"predict_split": "everything"}, "predict_split 'everything' is not one of"),
+        ({"predict_split": "val,tset"}, "predict_split 'val,tset' is not one of"),
         ({"batch_size": 0}, "batch_size must be at least 1"),
     ],
 )
