@@ -8,7 +8,9 @@ For residuals r = predicted − true and predicted standard deviations σ (both 
 - **reliability**: for nominal central intervals p = 0.1 … 0.9, the observed share inside
   ±z_p·σ (z_p the normal quantile); a calibrated model lies on the diagonal.
 - **temperature**: one factor T on every σ fitted on a validation split; the NLL of T·σ is
-  least at T² = mean((r/σ)²), in closed form.
+  least at T² = mean((r/σ)²), in closed form (``nll``). A few gross errors set that mean, so
+  for heavy-tailed errors ``coverage`` fits T to put 68.3 % of the per-axis errors inside
+  1σ instead (the 68.3 % quantile of |r/σ|).
 - **risk–coverage**: samples ordered by their predicted uncertainty (the norm of σ), the RMSE
   of the most confident fraction kept; ``flag`` says which samples exceed a threshold.
 """
@@ -44,9 +46,19 @@ def nll(residual, sigma) -> float:
     return float(np.mean(np.log(sigma) + 0.5 * standardised**2) + 0.5 * math.log(2 * math.pi))
 
 
-def fit_temperature(residual, sigma) -> float:
-    """The factor T that minimises the NLL of T·σ: sqrt(mean((r/σ)²))."""
-    return float(np.sqrt(np.mean((np.asarray(residual) / np.asarray(sigma)) ** 2)))
+TEMPERATURE_METHODS = ("nll", "coverage")
+ONE_SIGMA = 0.6827  # P(|Z| ≤ 1) for a standard normal Z
+
+
+def fit_temperature(residual, sigma, method: str = "nll") -> float:
+    """The factor T on σ: ``nll`` minimises the NLL of T·σ, sqrt(mean((r/σ)²)); ``coverage``
+    puts 68.3 % of the per-axis errors inside T·σ."""
+    standardised = np.abs(np.asarray(residual) / np.asarray(sigma))
+    if method == "coverage":
+        return float(np.quantile(standardised, ONE_SIGMA))
+    if method != "nll":
+        raise ValueError(f"unknown temperature method {method!r}; one of {TEMPERATURE_METHODS}")
+    return float(np.sqrt(np.mean(standardised**2)))
 
 
 def reliability(residual, sigma) -> dict[str, list[float]]:

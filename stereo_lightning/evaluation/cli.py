@@ -18,6 +18,7 @@ from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset, DatasetError
 from stereo_lightning.dataset.manifest import SPLITS, manifest_dataset_name
 from stereo_lightning.errors import InputError, exit_on_input_error
+from stereo_lightning.evaluation.calibration import TEMPERATURE_METHODS
 from stereo_lightning.evaluation.metrics import DEFAULT_BAND_EDGES_M, bands_from_edges
 from stereo_lightning.evaluation.predictions import (
     check_against_manifest,
@@ -58,6 +59,13 @@ def parser() -> argparse.ArgumentParser:
         help="flag predictions whose ‖σ‖ exceeds this and report the RMSE of the rest",
     )
     p.add_argument(
+        "--calibration-method",
+        choices=TEMPERATURE_METHODS,
+        default="nll",
+        help="how the temperature is fitted: nll (least Gaussian NLL; set by the largest "
+        "errors) or coverage (68.3 %% of the per-axis errors inside 1σ; for heavy tails)",
+    )
+    p.add_argument(
         "--calibration-split",
         default="val",
         help="fit a temperature on predicted sigmas on this split's rows, when a predictions "
@@ -88,7 +96,9 @@ def calibration_temperature(predictions, manifest, args, source: str) -> float |
         held_out = select_split(predictions, manifest, split, source)
     except DatasetError:
         return None
-    return fit_temperature(held_out.predicted - held_out.true, held_out.sigma)
+    return fit_temperature(
+        held_out.predicted - held_out.true, held_out.sigma, args.calibration_method
+    )
 
 
 def run(args) -> Path:
@@ -124,7 +134,7 @@ def run(args) -> Path:
         raise InputError(f"--sigma-threshold must be positive, got {args.sigma_threshold}")
     report = build_report(
         models, rig, dataset, [str(p) for p in args.predictions], args.bands, temperatures,
-        args.sigma_threshold,
+        args.sigma_threshold, args.calibration_method,
     )  # fmt: skip
     write_report(report, models, args.out)
     return Path(args.out) / REPORT_MARKDOWN

@@ -80,9 +80,11 @@ def build_report(
     edges=DEFAULT_BAND_EDGES_M,
     temperatures: dict[str, float] | None = None,
     sigma_threshold_m: float | None = None,
+    calibration_method: str = "nll",
 ) -> dict:
     report = {
         "dataset": dataset,
+        "calibration_method": calibration_method,
         "band_edges_m": [float(e) for e in edges],
         "rig": None
         if rig is None
@@ -200,6 +202,12 @@ def attitude_section(report: dict) -> list[str]:
     return lines
 
 
+TEMPERATURE_TEXT = {
+    "nll": "least Gaussian NLL there",
+    "coverage": "putting 68.3 % of its per-axis errors inside 1σ",
+}
+
+
 def uncertainty_section(report: dict) -> list[str]:
     with_sigma = [m for m in report["models"] if "calibration" in m]
     if not with_sigma:
@@ -209,7 +217,8 @@ def uncertainty_section(report: dict) -> list[str]:
         "## Uncertainty",
         "",
         "Share of per-axis errors inside 1σ and 2σ (a calibrated Gaussian: 68.3 % and 95.4 %); "
-        "calibrated: σ times a temperature fitted on the validation split. Risk–coverage: the "
+        "calibrated: σ times a temperature fitted on the validation split"
+        f" ({TEMPERATURE_TEXT[report.get('calibration_method', 'nll')]}). Risk–coverage: the "
         "RMSE (cm) of the most confident half, and of all.",
         "",
         "| model | σ | T | within 1σ | within 2σ | NLL | RMSE, 50 % kept | RMSE, all "

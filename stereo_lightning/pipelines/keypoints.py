@@ -85,7 +85,9 @@ def run(s: Settings, fraction: float, cnn_predictions: Path | None = None) -> di
         from_cnn = hybrid(s, pairs, cnn_predictions, f"hybrid-{cnn_predictions.stem}")
         entries.insert(2, (CNN_HYBRID_LABEL, from_cnn))
         paths[CNN_HYBRID_LABEL] = path_counts(from_cnn)
-    report = evaluate(s, pairs, entries)
+    # σ's temperature to 68.3 % coverage on the validation split: the key points' errors are
+    # heavy-tailed, and the NLL temperature is set by the few gross ones (docs/keypoints.md).
+    report = evaluate(s, pairs, entries, ["--calibration-method", "coverage"])
     rows = {entry["label"]: entry for entry in report["models"]}
     return {
         "fraction": fraction,

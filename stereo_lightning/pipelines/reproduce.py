@@ -211,9 +211,9 @@ def has_attitude(predictions: Path) -> bool:
     return "roll_pred" in pq.read_schema(predictions).names
 
 
-def evaluate(s: Settings, data: Path, entries: list[tuple[str, Path]]) -> dict:
+def evaluate(s: Settings, data: Path, entries: list[tuple[str, Path]], extra=()) -> dict:
     out = s.out / data.name
-    args = evaluate_command(data, out, entries)
+    args = evaluate_command(data, out, entries, extra=extra)
     step(s, f"evaluate on {data.name}", args, f"evaluate-{data.name}")
     return json.loads((out / "report.json").read_text())
 

@@ -70,12 +70,12 @@ def classical_command(
 
 
 def evaluate_command(
-    data: Path, out: Path, entries: list[tuple[str, Path]], split: str = "test"
+    data: Path, out: Path, entries: list[tuple[str, Path]], split: str = "test", extra=()
 ) -> list[str]:
     """``evaluate`` of labelled prediction files on one split, into ``out`` (replaced)."""
     args = [PY, "-m", "stereo_lightning.evaluation", "--data", str(data), "--out", str(out)]
     args += ["--split", split, "--overwrite", "--predictions", *[str(p) for _, p in entries]]
-    return [*args, "--labels", *[label for label, _ in entries]]
+    return [*args, "--labels", *[label for label, _ in entries], *extra]
 
 
 class StepFailed(SystemExit):

@@ -46,6 +46,23 @@ def test_the_temperature_undoes_an_overconfident_sigma_and_lowers_the_nll():
     assert after["nll"] < before["nll"]
 
 
+def test_a_few_gross_errors_set_the_nll_temperature_and_not_the_coverage_one():
+    """Heavy tails (the key-point model's: a wrong peak is metres off): the NLL temperature
+    widens σ for the 3 % of gross errors and over-covers the rest; the coverage one puts 68 %
+    inside 1σ and leaves the tails to 2σ."""
+    residual, sigma = gaussian()
+    residual[: len(residual) // 33] *= 30  # 3 % of the rows thirty times off
+    nll_t = fit_temperature(residual, sigma, "nll")
+    coverage_t = fit_temperature(residual, sigma, "coverage")
+    assert nll_t > 4 and coverage_t == pytest.approx(1.0, rel=0.06)
+    assert calibration_metrics(residual, sigma, nll_t)["coverage_1sigma"] > 0.95
+    assert calibration_metrics(residual, sigma, coverage_t)["coverage_1sigma"] == pytest.approx(
+        0.683, abs=0.002
+    )
+    with pytest.raises(ValueError, match="unknown temperature method"):
+        fit_temperature(residual, sigma, "median")
+
+
 def test_risk_coverage_keeps_the_confident_samples_first_and_flag_uses_the_norm():
     residual = np.array([[0.1, 0, 0], [1.0, 0, 0], [0.2, 0, 0], [2.0, 0, 0]])
     sigma = np.array([[0.1] * 3, [1.0] * 3, [0.2] * 3, [2.0] * 3])
@@ -83,6 +100,11 @@ def test_the_report_has_attitude_against_zero_rotation_and_calibrated_sigma(tmp_
     assert "## Attitude (degrees)" in text and "predicting zero rotation" in text
     assert "## Uncertainty" in text and "| pose | calibrated |" in text
     assert (out / "calibration_pose.png").stat().st_size > 10_000 and "calibration_pose.png" in text
+    assert "least Gaussian NLL there" in text
+    assert main(["--data", str(data), "--out", str(out), "--split", "test", "--overwrite",
+                 "--predictions", str(path), "--labels", "pose",
+                 "--calibration-method", "coverage"]) == 0  # fmt: skip
+    assert "putting 68.3 % of its per-axis errors inside 1σ" in (out / "report.md").read_text()
 
 
 def test_an_ensemble_averages_positions_and_rotations_and_its_sigma_is_the_spread(tmp_path):
