@@ -21,6 +21,12 @@ FALLBACK_SIGMA_M = 10.0
 # A triangulated landmark outside this depth range is a mismatch between the two images (an
 # untrained network's, or a wrong peak): left out of the fit.
 PLAUSIBLE_DEPTH_M = (1.0, 500.0)
+# A fit turned beyond the rotation noise is kept, flagged, with its σ widened this much: the
+# heat maps' spread does not see a wrong peak, the flag does. Chosen on the 813-pair model's
+# validation split as the largest factor that keeps 2σ coverage at 90 % after calibration
+# (1: 90.5 %, 2: 92.5 %, 3: 91.4 %, 5: 89.4 %), where it takes the RMSE of the tenth it is
+# surest of from 1.06 m to 0.19 m (docs/keypoints.md).
+FLAGGED_SIGMA_FACTOR = 3.0
 
 
 class KeypointGeometry:
@@ -66,5 +72,8 @@ class KeypointGeometry:
             found["sigma"][i], found["used"][i] = pose.sigma_m, pose.used
             turned = np.abs(pose.attitude_deg).max()
             limit = self.max_attitude_deg
-            found["low_confidence"][i] = limit is not None and limit > 0 and turned > limit
+            flagged = limit is not None and limit > 0 and turned > limit
+            found["low_confidence"][i] = flagged
+            if flagged:
+                found["sigma"][i] *= FLAGGED_SIGMA_FACTOR
         return found

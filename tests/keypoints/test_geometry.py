@@ -130,7 +130,7 @@ def test_a_fit_turned_beyond_the_datasets_rotation_noise_flags_itself():
     with no limit only a missing fit is."""
     import torch
 
-    from stereo_lightning.keypoints.estimator import KeypointGeometry
+    from stereo_lightning.keypoints.estimator import FLAGGED_SIGMA_FACTOR, KeypointGeometry
 
     _, body = template("a10")
     body = np.asarray(body, dtype=float)
@@ -141,7 +141,10 @@ def test_a_fit_turned_beyond_the_datasets_rotation_noise_flags_itself():
         found = limited.poses(heat, offsets)
         assert np.abs(found["position"][0] - POSE[0]).max() < 0.05
         assert bool(found["low_confidence"][0]) is flagged, attitude
-        assert not free.poses(heat, offsets)["low_confidence"][0]
+        unlimited = free.poses(heat, offsets)
+        assert not unlimited["low_confidence"][0]
+        widened = found["sigma"][0] / unlimited["sigma"][0]
+        np.testing.assert_allclose(widened, FLAGGED_SIGMA_FACTOR if flagged else 1.0)
     heat, offsets = perfect_heat_maps(RIG, POSE[0], POSE[1], body)
     nothing = free.poses(torch.full_like(heat, -20.0), offsets)  # no peak anywhere
     assert nothing["low_confidence"][0] and nothing["used"][0] == 0
