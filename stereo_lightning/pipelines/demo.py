@@ -29,6 +29,7 @@ from stereo_lightning.pipelines.steps import (
     evaluate_command,
     fit_command,
     newest,
+    predict_command,
     render_args,
     run_step,
 )
@@ -83,10 +84,8 @@ def train(
     timings[f"train {name}"] = run(f"train {name}", fit, s.out / "logs" / f"fit-{name}.log")
     run_dir = newest(f"{name}/version_*", s.runs)
     best = newest("checkpoints/best_*.ckpt", run_dir)
-    predict = [PY, "-m", "stereo_lightning", "predict", "--config", str(run_dir / "config.yaml")]
-    predict += ["--ckpt_path", str(best), "--prediction_writer.output", str(predictions)]
     # No logger: the predict run's own config lands in its own folder, not in a training run.
-    predict += ["--trainer.logger", "false", "--trainer.default_root_dir", str(s.out / name)]
+    predict = predict_command(best, None, None, predictions, s.out / name)
     run(f"predict {name}", predict, s.out / "logs" / f"predict-{name}.log")
     return predictions
 

@@ -34,12 +34,12 @@ from stereo_lightning.pipelines.reproduce_report import (
     plot_learning_curve,
 )
 from stereo_lightning.pipelines.steps import (
-    PY,
     REPO,
     classical_command,
     evaluate_command,
     fit_command,
     newest,
+    predict_command,
     render_args,
     run_step,
 )
@@ -179,20 +179,9 @@ def predict(s: Settings, name: str, run_dir: Path, extra=()) -> Path:
     predictions = s.out / "predictions" / f"{name}.parquet"
     if predictions.exists():
         return predictions
-    args = [PY, "-m", "stereo_lightning", "predict", "--config", str(run_dir / "config.yaml")]
-    args += ["--ckpt_path", str(best_checkpoint(run_dir))]
-    args += [
-        "--prediction_writer.output",
-        str(predictions),
-        "--prediction_writer.overwrite",
-        "true",
-    ]
-    args += [
-        "--trainer.logger",
-        "false",
-        "--trainer.default_root_dir",
-        str(s.out / "predict" / name),
-    ]
+    args = predict_command(
+        best_checkpoint(run_dir), None, None, predictions, s.out / "predict" / name, True
+    )
     step(s, f"predict {name}", [*args, *extra], f"predict-{name}")
     return predictions
 

@@ -21,16 +21,21 @@ def run_config(checkpoint: Path) -> Path:
 
 
 def predict_command(
-    checkpoint: Path, data: Path, split: str, output: Path, root_dir: Path, overwrite=False
-) -> list[str]:
+    checkpoint: Path, data: Path | None, split: str | None, output: Path, root_dir: Path,
+    overwrite=False,
+) -> list[str]:  # fmt: skip
     """The training CLI's ``predict`` of a checkpoint on one split of ``data``, through its
-    run's own config.yaml (a model is always fed as it was trained), into ``output``."""
+    run's own config.yaml (a model is always fed as it was trained), into ``output``. ``data``
+    or ``split`` None: the run's own dataset, or its config's predict split."""
     from stereo_lightning.dataset import Dataset
 
     args = [PY, "-m", "stereo_lightning", "predict", "--config", str(run_config(checkpoint))]
-    args += ["--ckpt_path", str(checkpoint), "--data.init_args.root", str(data)]
-    args += ["--data.init_args.dataset_name", Dataset(data).name]
-    args += ["--data.init_args.predict_split", split, "--prediction_writer.output", str(output)]
+    args += ["--ckpt_path", str(checkpoint)]
+    if data is not None:
+        args += ["--data.init_args.root", str(data)]
+        args += ["--data.init_args.dataset_name", Dataset(data).name]
+    args += [] if split is None else ["--data.init_args.predict_split", split]
+    args += ["--prediction_writer.output", str(output)]
     args += ["--prediction_writer.overwrite", "true"] if overwrite else []
     args += ["--trainer.logger", "false", "--trainer.default_root_dir", str(root_dir)]
     return args

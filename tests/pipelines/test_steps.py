@@ -31,3 +31,23 @@ def test_a_failed_step_stops_with_its_logs_tail(tmp_path):
     with pytest.raises(steps.StepFailed, match="exit 3"):
         steps.run_step("fails", [sys.executable, "-c", "print('why'); raise SystemExit(3)"], log)
     assert "why" in log.read_text()
+
+
+def test_every_core_jobs_command_line_is_built_by_its_one_builder():
+    """render, fit, predict, classical and evaluate are spelled out in pipelines/steps.py
+    alone (render_args, fit_command, predict_command, classical_command, evaluate_command):
+    a pipeline that writes such a command line by hand fails here."""
+    import re
+
+    from tests.helpers import REPO
+
+    hand_built = re.compile(
+        r'"-m",\s*"stereo_lightning(?:\.classical|\.evaluation)?"(?:,\s*"(?:fit|predict)")?'
+        r"|render_sequences\.py"
+    )
+    found = []
+    for path in sorted((REPO / "stereo_lightning" / "pipelines").glob("*.py")):
+        if path.name == "steps.py":
+            continue
+        found += [f"{path.name}: {m.group(0)}" for m in hand_built.finditer(path.read_text())]
+    assert not found, found
