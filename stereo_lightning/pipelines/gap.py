@@ -168,9 +168,16 @@ def write_report(out: Path, results: list[dict], fraction: float) -> Path:
         ]
     out.mkdir(parents=True, exist_ok=True)
     payload = {"fraction": fraction, "variants": results, "factors": chain}
-    (out / "report.json").write_text(json.dumps(payload, indent=2) + "\n")
-    (out / "report.md").write_text("\n".join(lines) + "\n")
-    return out / "report.md"
+    stem = report_stem(fraction)
+    (out / f"{stem}.json").write_text(json.dumps(payload, indent=2) + "\n")
+    (out / f"{stem}.md").write_text("\n".join(lines) + "\n")
+    return out / f"{stem}.md"
+
+
+def report_stem(fraction: float) -> str:
+    """``report`` at the default 813 pairs; another size's report beside it, never over it
+    (the runs, predictions and SGBM + ICP's files are already apart or shared)."""
+    return "report" if fraction == 0.25 else f"report-train{fraction:g}"
 
 
 def benchmark_records(results: list[dict], fraction: float) -> list[dict]:
@@ -198,11 +205,19 @@ def main(argv: list[str] | None = None) -> int:
         description=__doc__.splitlines()[0],
     )
     known = {v.key: v for v in VARIANTS}
-    parser.add_argument("--variants", default=",".join(DEFAULT_ORDER), help="in this order")
-    parser.add_argument("--train-fraction", type=float, default=0.25)
-    parser.add_argument("--out", type=Path, default=REPO / "reports" / "gap")
-    parser.add_argument("--runs", type=Path, default=REPO / "runs" / "gap")
-    parser.add_argument("--datasets", type=Path, default=REPO / "datasets")
+    parser.add_argument(
+        "--variants", default=",".join(DEFAULT_ORDER),
+        help=f"comma-separated, in this order (default {','.join(DEFAULT_ORDER)})",
+    )  # fmt: skip
+    parser.add_argument(
+        "--train-fraction", type=float, default=0.25,
+        help="the share of each variant's train split every fit uses (default 0.25: 813 "
+        "pairs; 1: all 3,251, the decomposition at the reproduction's size)",
+    )  # fmt: skip
+    parser.add_argument("--out", type=Path, default=REPO / "reports" / "gap", help="report folder")
+    parser.add_argument("--runs", type=Path, default=REPO / "runs" / "gap", help="run folders")
+    parser.add_argument("--datasets", type=Path, default=REPO / "datasets",
+                        help="where the variants' datasets are rendered")  # fmt: skip
     parser.add_argument("--workers", type=int, default=2, help="render processes")
     parser.add_argument("--bench-out", type=Path, help="merge the figures into this")
     args = parser.parse_args(argv)
@@ -223,7 +238,8 @@ def main(argv: list[str] | None = None) -> int:
 
         emit(benchmark_records(results, args.train_fraction), args.bench_out)
     minutes = (time.perf_counter() - started) / 60
-    print(f"[{PROGRAM}] done in {minutes:.1f} min; report: {args.out / 'report.md'}")
+    report = args.out / f"{report_stem(args.train_fraction)}.md"
+    print(f"[{PROGRAM}] done in {minutes:.1f} min; report: {report}")
     return 0
 
 

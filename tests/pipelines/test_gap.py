@@ -51,6 +51,13 @@ def test_the_report_orders_the_chain_and_gives_each_factor_its_interval(tmp_path
     low = names["gap_fitted_rig_mirror_cnn_test_rmse_low_m"]["value"]
     assert low <= names["gap_fitted_rig_mirror_cnn_test_rmse_m"]["value"]
     assert names["gap_old_rig_thesis_classical_test_median_m"]["command"] == "make gap"
+    # Another training size writes its own report beside the 813-pair one, never over it.
+    before = (tmp_path / "report" / "report.md").read_text()
+    whole = write_report(tmp_path / "report", results, 1.0)
+    assert (
+        whole.name == "report-train1.md"
+        and (tmp_path / "report" / "report.md").read_text() == before
+    )
 
 
 def test_unknown_variants_and_fractions_are_refused(capsys):
