@@ -26,7 +26,7 @@ from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.bootstrap import interval, ratio_interval
-from stereo_lightning.evaluation.predictions import error_distances
+from stereo_lightning.evaluation.predictions import error_distances, read_predictions
 from stereo_lightning.pipelines.reproduce import (
     RECIPES,
     SCALES,
@@ -105,13 +105,14 @@ def summary(entry: dict, predictions: Path) -> dict:
 
 
 def factors(results: list[dict], model: str = "cnn") -> list[dict]:
-    """Each neighbouring pair's RMSE ratio (after / before) with its 90 % interval (the two
-    variants' test pairs are drawn apart, so unpaired unless they are one dataset), and the
-    product of the ratios beside the total change from the first variant to the last."""
+    """Each neighbouring pair's RMSE ratio (after / before) with its 90 % interval, and the
+    product of the ratios beside the total change from the first variant to the last. Paired
+    where both variants' test sets are the same poses (one dataset, or one plan rendered two
+    ways, as the 640×360 pipeline is); unpaired where a rig change drew other poses."""
     rows = []
     for before, after in itertools.pairwise(results):
         a, b = (error_distances(Path(r[model]["predictions"])) for r in (after, before))
-        paired = after["data"] == before["data"]
+        paired = same_test_poses(*(Path(r[model]["predictions"]) for r in (after, before)))
         rows.append({
             "from": before["label"], "to": after["label"],
             "ratio": after[model]["rmse_m"] / before[model]["rmse_m"],
@@ -119,6 +120,15 @@ def factors(results: list[dict], model: str = "cnn") -> list[dict]:
             "paired": paired,
         })  # fmt: skip
     return rows
+
+
+def same_test_poses(first: Path, second: Path) -> bool:
+    """Whether two prediction files score the same samples at the same true positions."""
+    a, b = (read_predictions(path, path.stem) for path in (first, second))
+    if not np.array_equal(np.sort(a.sample_ids), np.sort(b.sample_ids)):
+        return False
+    order_a, order_b = np.argsort(a.sample_ids), np.argsort(b.sample_ids)
+    return bool(np.allclose(a.true[order_a], b.true[order_b], atol=1e-6))
 
 
 def cm_interval(row: dict, key: str) -> str:

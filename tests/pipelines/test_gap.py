@@ -11,7 +11,9 @@ from stereo_lightning.pipelines.gap import VARIANTS, main, summary, write_report
 
 
 def _variant(tmp_path, key: str, data: str, error_m: float) -> dict:
-    ids, true = np.arange(40), np.zeros((40, 3))
+    ids = np.arange(40)
+    # Each rig's plan draws its own poses; one plan rendered twice (the 640 pipeline) has one.
+    true = np.random.default_rng(len(data)).normal(15.0, 2.0, (40, 3))
     rows = {}
     for model, scale in (("cnn", error_m), ("classical", 0.1)):
         offsets = np.random.default_rng(len(key)).normal(0, scale, (40, 3))
@@ -66,3 +68,17 @@ def test_unknown_variants_and_fractions_are_refused(capsys):
             main(args)
         assert stop.value.code == 2
     assert "unknown variants" in capsys.readouterr().err
+
+
+def test_one_plan_rendered_two_ways_is_compared_paired(tmp_path):
+    """The 640×360 pipeline renders the fitted rig's own plan: the same test poses in another
+    dataset, so its factor is paired; another rig's plan is not."""
+    from stereo_lightning.pipelines.gap import same_test_poses
+
+    ids, true = np.arange(30), np.random.default_rng(0).normal(15.0, 2.0, (30, 3))
+    paths = {}
+    for name, truth in (("native", true), ("640", true), ("other-rig", true + 0.5)):
+        paths[name] = tmp_path / f"{name}.parquet"
+        pq.write_table(predictions_table(ids, truth + 0.1, truth, "test"), paths[name])
+    assert same_test_poses(paths["native"], paths["640"])
+    assert not same_test_poses(paths["native"], paths["other-rig"])
