@@ -109,6 +109,8 @@ robustness: setup ## RMSE against level of each degradation for CKPTS="…" and 
 	  $(if $(CKPTS),--ckpts $(CKPTS)) $(if $(LIMIT),--limit $(LIMIT)) \
 	  $(if $(RENDERED),--rendered-data $(RENDERED)) $(ROBUSTNESS_ARGS)
 
+KEYPOINT_CHECKPOINT = $(firstword $(wildcard runs/keypoints/keypoint-train1.0000/run/checkpoints/best_*.ckpt))
+
 bench: setup ## every benchmark: figures into benchmarks.json, their table into BENCHMARKS.md
 	$(PY) scripts/bench_render.py --out benchmarks.json
 	$(PY) scripts/bench_training.py --out benchmarks.json
@@ -118,7 +120,13 @@ bench: setup ## every benchmark: figures into benchmarks.json, their table into 
 	$(MAKE) render DATASET=cnn-12-20-bg-rot-small
 	$(MAKE) render DATASET=cnn-12-20-bg-rot-boom-small
 	$(PY) scripts/bench_classical.py --data datasets/cnn-12-20-bg-rot-small \
-	  datasets/cnn-12-20-bg-rot-boom-small --pairs 20 --hybrid --out benchmarks.json
+	  datasets/cnn-12-20-bg-rot-boom-small --pairs 20 --out benchmarks.json
+	# The live hybrid needs a trained key-point network (its start decides ICP's work):
+	# make keypoints KEYPOINTS_ARGS="--train-fraction 1" trains it on the medium set.
+	$(if $(KEYPOINT_CHECKPOINT),\
+	  $(PY) scripts/bench_classical.py --data datasets/cnn-12-20-bg-rot-boom-medium --pairs 40 \
+	    --hybrid --keypoint-checkpoint $(KEYPOINT_CHECKPOINT) --out benchmarks.json,\
+	  @echo "bench: skipping the live hybrid: run make keypoints KEYPOINTS_ARGS=\"--train-fraction 1\" first")
 	$(PY) scripts/bench_svr.py --out benchmarks.json
 	$(if $(wildcard datasets/cnn-12-20-bg-rot-boom-medium/dataset.json),\
 	  $(PY) scripts/bench_precision_accuracy.py --seeds 0 1 --out benchmarks.json,\

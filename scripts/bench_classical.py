@@ -11,8 +11,9 @@ timed pairs is recorded too (classical_rmse_m_<dataset>_<W>x<H>), so a speed-up 
 the fit shows.
 
 ``--hybrid`` also times the live hybrid (inference.hybrid_pair: the stereo key-point network on
-both images, its geometry, then SGBM + ICP from its own search and from the key-point start)
-on the same pairs: hybrid_<learned|classical|total>_<median|p95>_ms_<dataset>_<W>x<H>, and
+both images and its geometry, beside SGBM and the cloud on a second thread; then ICP from the
+key-point start, and from its own search where the key points flag themselves) on the test
+pairs: hybrid_<learned|sensing|fit|total>_<median|p95>_ms_<dataset>_<W>x<H>, and
 ``latency_hybrid_pair_ms``, the median total over every timed pair. The network has random
 weights unless ``--keypoint-checkpoint`` names a trained one: its cost does not depend on them,
 ICP's a little (a far start takes more iterations), so the record says which it was.
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 from pathlib import Path
 
 import cv2
@@ -83,11 +85,15 @@ def bench_dataset(root: Path, pairs: int) -> list[dict]:
     return records
 
 
-def hybrid_predictor(estimator, checkpoint: Path | None):
+def hybrid_predictor(estimator, checkpoint: Path | None, onnx_folder: Path, card: dict):
+    """The live hybrid with the key-point network in onnxruntime at one thread (the faster
+    runtime on both images here: docs/keypoints.md), exported into ``onnx_folder``; its
+    key points flag a fit turned beyond the dataset's rotation noise, as its predictions do."""
     import torch
 
+    from stereo_lightning.inference.export import export_onnx
     from stereo_lightning.inference.hybrid_pair import HybridPairPredictor
-    from stereo_lightning.inference.pair import KeypointPairPredictor
+    from stereo_lightning.inference.pair import KeypointPairPredictor, OnnxKeypointRunner
     from stereo_lightning.keypoints.landmarks import template
     from stereo_lightning.models.keypoint import KeypointNet
 
@@ -99,7 +105,15 @@ def hybrid_predictor(estimator, checkpoint: Path | None):
         from stereo_lightning.models.registry import load_model
 
         network = load_model(checkpoint)
-    return HybridPairPredictor(KeypointPairPredictor(network, rig, "a10"), estimator)
+    runner = OnnxKeypointRunner(export_onnx(network, onnx_folder / "keypoints.onnx"), threads=1)
+    noise = ((card.get("config") or {}).get("sampling") or {}).get("rotation_noise_deg")
+    learned = KeypointPairPredictor(network, rig, "a10", run_network=runner,
+                                    max_attitude_deg=noise)  # fmt: skip
+    return HybridPairPredictor(learned, estimator)
+
+
+# onnxruntime's and the thread pool's first calls are slow: this many pairs are not counted.
+HYBRID_WARMUP = 5
 
 
 def hybrid_record(name: str, value: float, weights: str) -> dict:
@@ -110,21 +124,29 @@ def hybrid_record(name: str, value: float, weights: str) -> dict:
 def bench_hybrid(root: Path, pairs: int, checkpoint: Path | None) -> tuple[list[dict], list]:
     import torch
 
-    torch.set_num_threads(1)  # the classical half is single-threaded; so is a pair's budget
+    # One core for the network, the other for SGBM beside it (OpenCV's own threads would
+    # take the network's core: 56 against 61 ms a pair, measured on the AMD EPYC).
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
     card = Dataset(root).card()
     table = read_manifest(root)
-    rows = table.to_pylist()[: pairs + 1]
+    rows = table.to_pylist()
+    # A trained network is timed on pairs it did not learn from (its start sets ICP's work).
+    rows = ([r for r in rows if r.get("split") == "test"] or rows)[: pairs + HYBRID_WARMUP]
     estimator, _ = build_estimator(root, card, table.column("x").to_numpy())
-    hybrid = hybrid_predictor(estimator, checkpoint)
-    parts = {"learned_ms": [], "classical_ms": [], "total_ms": []}
+    folder = tempfile.TemporaryDirectory()
+    hybrid = hybrid_predictor(estimator, checkpoint, Path(folder.name), card)
+    parts = {part: [] for part in ("learned_ms", "sensing_ms", "fit_ms", "total_ms")}
     for i, row in enumerate(rows):
         left = cv2.imread(str(root / row["left_path"]))[:, :, ::-1].copy()  # RGB, as trained
         right = cv2.imread(str(root / row["right_path"]))[:, :, ::-1].copy()
         found = hybrid(left, right)
-        if i == 0:
-            continue  # warm-up
+        if i < HYBRID_WARMUP:
+            continue
         for part, value in found["timings_ms"].items():
             parts[part].append(value)
+    folder.cleanup()
+    cv2.setNumThreads(-1)  # OpenCV's default again, for whatever is timed next
     rig = estimator.rig
     dataset, resolution = card.get("name", root.name), f"{rig.width}x{rig.height}"
     weights = "random" if checkpoint is None else str(checkpoint)

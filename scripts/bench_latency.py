@@ -39,6 +39,7 @@ the time other processes held the cores. ``OMP_WAIT_POLICY`` defaults to ``PASSI
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import re
 import statistics
@@ -59,6 +60,7 @@ import torch
 
 from stereo_lightning.inference.export import export_onnx
 from stereo_lightning.inference.fast_cnn import inference_cnn
+from stereo_lightning.inference.pair import OnnxKeypointRunner
 from stereo_lightning.inference.runtime import OnnxCNNRunner, TorchCNNRunner
 from stereo_lightning.inference.streaming import StreamingCNNLSTM
 from stereo_lightning.machine.benchrecord import emit, record, skipped
@@ -185,6 +187,8 @@ def bench_keypoint_pair(iterations: int, thread_counts: list[int]) -> list[dict]
     images = torch.rand((2, 3, rig.height, rig.width), generator=torch.Generator().manual_seed(0))
     heat, offsets = exact_heat_maps(rig, body, STRIDE, (rig.height // STRIDE, rig.width // STRIDE))
     assert geometry.poses(heat, offsets)["used"][0] == len(body)  # the whole fit is timed
+    folder = tempfile.TemporaryDirectory()
+    onnx_path = export_onnx(network, Path(folder.name) / "keypoints.onnx")
     records = []
     for threads in thread_counts:
         torch.set_num_threads(threads)
@@ -193,15 +197,19 @@ def bench_keypoint_pair(iterations: int, thread_counts: list[int]) -> list[dict]
             with torch.no_grad():
                 network(images)
 
-        net = timings(network_only, iterations)
-        fit = timings(lambda: geometry.poses(heat, offsets), iterations)
-        total = Timings(
-            [n + f for n, f in zip(net.wall, fit.wall, strict=True)],
-            [n + f for n, f in zip(net.cpu, fit.cpu, strict=True)],
-        )
-        records += summary(f"keypoint_pair_network_t{threads}", net)
-        records += summary(f"keypoint_pair_geometry_t{threads}", fit)
-        records += summary(f"keypoint_pair_total_t{threads}", total)
+        onnx = OnnxKeypointRunner(onnx_path, threads)
+        onnx_only = functools.partial(onnx, images.numpy())
+        for runtime, run in (("", network_only), ("_onnxruntime", onnx_only)):
+            net = timings(run, iterations)
+            fit = timings(lambda: geometry.poses(heat, offsets), iterations)
+            total = Timings(
+                [n + f for n, f in zip(net.wall, fit.wall, strict=True)],
+                [n + f for n, f in zip(net.cpu, fit.cpu, strict=True)],
+            )
+            records += summary(f"keypoint_pair{runtime}_network_t{threads}", net)
+            records += summary(f"keypoint_pair{runtime}_geometry_t{threads}", fit)
+            records += summary(f"keypoint_pair{runtime}_total_t{threads}", total)
+    folder.cleanup()
     return records
 
 
@@ -361,7 +369,8 @@ def headline_records(records: list[dict], names: list[str], skip_stream: bool) -
                                    precision=stream_precision))  # fmt: skip
             headline.append(record("latency_cnn_lstm_stream_pose_cost_ratio", pose / stream, "1",
                                    precision=stream_precision))  # fmt: skip
-    keypoint = best(r"keypoint_pair_total_t\d+_median_ms")
+    # The deployed path is whichever runtime is faster on this CPU.
+    keypoint = best(r"keypoint_pair(_onnxruntime)?_total_t\d+_median_ms")
     if keypoint is not None:
         headline.append(record("latency_keypoint_pair_ms", keypoint, "ms", precision="fp32"))
     return headline

@@ -239,8 +239,9 @@ def run(args) -> tuple[Path, int, int]:
             told = RightCameraError.from_values(row[c] for c in RIG_ERROR_COLUMNS)
         estimator = estimator_for(row["receiver_family"])[0]
         start = learned.start(row["sample_id"]) if learned is not None else None
+        search = learned is None or not learned.is_trusted(row["sample_id"])
         try:
-            estimate = estimator.estimate(left, right, told, start=start)
+            estimate = estimator.estimate(left, right, told, start=start, search=search)
         except NoReceiverError as error:
             failed[i], low_confidence[i], predicted[i] = True, True, fallback
             for stage in STAGES:

@@ -3,11 +3,12 @@
 Classical stereo is centimetres off wherever its cloud is whole and metres off where it is
 not (the boom hides the receiver, or SGBM finds nothing); a learned model is never that
 precise and never that lost. So each pair runs ICP from its own translation search and from
-the learned estimate, keeping the fit with the smaller residual; where ICP flags itself
-(too few points, or a fit turned beyond the dataset's rotation noise) or has no cloud at all,
-the learned estimate is the answer, with its σ. Which of the three decided is written per
-pair (``path``): ``classical`` (ICP from its own search), ``classical-from-learned`` (ICP
-from the learned start) or ``learned``.
+the learned estimate, keeping the fit with the smaller residual; where the learned model
+vouches for its estimate (does not flag it ``low_confidence``), ICP runs from it alone. Where
+ICP flags itself (too few points, or a fit turned beyond the dataset's rotation noise) or has
+no cloud at all, the learned estimate is the answer, with its σ. Which of the three decided
+is written per pair (``path``): ``classical`` (ICP from its own search),
+``classical-from-learned`` (ICP from the learned start) or ``learned``.
 
 numpy only: the learned estimates come from a prediction file (any model's; docs/
 data-format.md), read by ``evaluation.predictions``.
@@ -19,9 +20,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
 
 from stereo_lightning.dataset import DatasetError
-from stereo_lightning.evaluation.predictions import read_predictions
+from stereo_lightning.evaluation.predictions import flag_columns, read_predictions
 from stereo_lightning.rotations import euler_to_matrix, matrix_to_euler
 
 PATHS = ("classical", "classical-from-learned", "learned")
@@ -56,6 +58,14 @@ class LearnedStarts:
             self.sigma = np.broadcast_to(spread, (n, 3)).copy()
         else:
             self.sigma = found.sigma
+        # A file that flags its own estimates (the key-point model's ``low_confidence``) is
+        # trusted where it does not: ICP only refines there (ClassicalEstimator.estimate's
+        # ``search``). A file without the flag is never trusted: ICP searches as well.
+        if "low_confidence" in pq.read_schema(path).names:
+            flags = flag_columns(path, ("low_confidence",))["low_confidence"].astype(bool)
+            self.trusted = ~flags
+        else:
+            self.trusted = np.zeros(n, dtype=bool)
 
     def check_covers(self, sample_ids) -> None:
         missing = [int(s) for s in sample_ids if int(s) not in self.index]
@@ -69,6 +79,9 @@ class LearnedStarts:
         """(position, body → world rotation) for ICP."""
         i = self.index[int(sample_id)]
         return self.position[i], euler_to_matrix(self.attitude[i])
+
+    def is_trusted(self, sample_id: int) -> bool:
+        return bool(self.trusted[self.index[int(sample_id)]])
 
     def answer(self, sample_id: int) -> Decision:
         i = self.index[int(sample_id)]

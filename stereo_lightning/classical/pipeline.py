@@ -8,7 +8,7 @@ each stage took.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -79,6 +79,17 @@ def remove_outliers(points: np.ndarray, params: CloudParams) -> np.ndarray:
     return points[mean_distance <= limit]
 
 
+@dataclass(frozen=True)
+class SensedCloud:
+    """What SGBM saw of the receiver: its points (N, 3) in the world frame, the rig they
+    were triangulated through (the nominal one, or the told true rig) and what each stage
+    took (``sgbm_ms``, ``cloud_ms``)."""
+
+    points: np.ndarray
+    rig: StereoRig
+    timings_ms: dict[str, float]
+
+
 @dataclass
 class Estimate:
     position: np.ndarray  # (3,) world position of the reference point, metres
@@ -97,6 +108,13 @@ class Estimate:
 
 class ClassicalEstimator:
     model_voxel_m = 0.2
+    # From a trusted start ICP only refines: 800 sensed points, one choice of the visible
+    # surfaces, a 3-mm tolerance and 20 iterations kept the key-point hybrid's RMSE, median
+    # and p95 on 200 test pairs (16.0, 7.0, 20.7 cm against 15.9, 7.0, 20.7 with the search's
+    # settings) in half the fit's time (9.8 against 19.3 ms; docs/keypoints.md).
+    refine_points = 800
+    refine_tolerance_m = 3e-3
+    refine_iterations = 20
 
     def __init__(
         self,
@@ -120,6 +138,13 @@ class ClassicalEstimator:
         self.sgbm = sgbm or SGBMParams()
         self.cloud = cloud or CloudParams()
         self.icp_params = icp_params or ICPParams()
+        self.refine_params = replace(
+            self.icp_params,
+            tolerance_m=max(self.icp_params.tolerance_m, self.refine_tolerance_m),
+            tolerance_rad=max(self.icp_params.tolerance_rad, self.refine_tolerance_m / 10),
+            max_iterations=min(self.icp_params.max_iterations, self.refine_iterations),
+            visibility_rounds=1,
+        )
         self.boom_dilate_px = boom_dilate_px
         self._boom_masks: dict[StereoRig, tuple[np.ndarray, np.ndarray]] = {}
         self.max_rotation_deg = float(max_rotation_deg)
@@ -152,19 +177,68 @@ class ClassicalEstimator:
             points = points[rng.choice(len(points), self.cloud.max_points, replace=False)]
         return remove_outliers(points, self.cloud)
 
+    def _fit(self, sensed, rig, start, search: bool) -> tuple[ICPResult, float, bool, str]:
+        """ICP from the translation search (``search``) and from ``start``, keeping the
+        smaller trimmed residual; a fit turned beyond the dataset's noise is redone with
+        the attitude fixed (and says so: ``turned``). Returns the fit, its turn from the
+        nominal attitude, ``turned`` and which start it kept. Without the search the start
+        is trusted: ICP runs from it alone with ``refine_params``, on at most
+        ``refine_points`` of the sensed points (near the answer that costs nothing
+        measurable, docs/keypoints.md)."""
+        masks = self.boom_masks(rig)
+        params = self.icp_params if search else self.refine_params
+        if not search and len(sensed) > self.refine_points:
+            rng = np.random.default_rng(self.cloud.seed)
+            sensed = sensed[rng.choice(len(sensed), self.refine_points, replace=False)]
+        fit = dict(viewpoint=self.viewpoint, params=params, rig=rig, masks=masks)
+        # A receiver rendered at its nominal attitude (no rotation noise) is fitted with the
+        # attitude fixed: three degrees of freedom, not six.
+        fixed = self.max_rotation_deg <= 0
+        result, started_from = None, "search"
+        if search:
+            guess = centroid_guess(sensed, self.model, self.viewpoint, rig, masks)
+            _, start_translation = translation_search(
+                sensed, self.model, guess, self.viewpoint, rig, masks
+            )[0]
+            result = icp(sensed, self.model, start_translation, **fit, fixed_rotation=fixed)
+        if start is not None:
+            position, rotation = (np.asarray(v, dtype=float) for v in start)
+            learned = icp(sensed, self.model, position, **fit, fixed_rotation=fixed,
+                          initial_rotation=None if fixed else rotation)  # fmt: skip
+            if result is None or learned.rms_m < result.rms_m:
+                result, start_translation, started_from = learned, position, "learned"
+        rotation_deg = _angle_deg(result.rotation)
+        turned = rotation_deg > self.max_rotation_deg and self.max_rotation_deg > 0
+        if turned:
+            # The receiver turns by the dataset's few degrees: a fit turned tens of degrees
+            # has matched the wrong surfaces (with the boom hiding most of the receiver).
+            result = icp(sensed, self.model, start_translation, **fit, fixed_rotation=True)
+        return result, rotation_deg, turned, started_from
+
     def estimate(
         self,
         left: np.ndarray,
         right: np.ndarray,
         right_error: RightCameraError | None = None,
         start: tuple[np.ndarray, np.ndarray] | None = None,
+        search: bool = True,
     ) -> Estimate:
         """``right_error``: the pair's true calibration error, when the estimator is to be
         told it (``rig_correction``); None: the nominal rig is assumed, as a real system
         must. ``start``: a (position, body → world rotation) from elsewhere (a learned
         model): ICP also runs from there, and the fit with the smaller trimmed residual is
         kept (both fits see the same sensed points and keep the same number of pairs, so
-        their residuals compare)."""
+        their residuals compare). ``search=False`` trusts the start (the learned model did
+        not flag it): ICP runs from it alone, the search only if that fit turns implausibly;
+        the hybrid's fast path (classical.hybrid). ``sense`` then ``fit`` in one call."""
+        return self.fit(self.sense(left, right, right_error), start, search)
+
+    def sense(
+        self, left: np.ndarray, right: np.ndarray, right_error: RightCameraError | None = None
+    ) -> SensedCloud:
+        """SGBM and the receiver's sensed cloud; NoReceiverError where it is too thin to fit.
+        Apart from ``fit`` so that a caller can run it beside a learned model (it needs
+        neither the start nor the GIL for most of its time)."""
         expected = (self.rig.height, self.rig.width)
         for side, image in (("left", left), ("right", right)):
             if image.shape[:2] != expected:
@@ -179,55 +253,48 @@ class ClassicalEstimator:
             rig = scaled_rig(self.rig, right_error)
         disparity = disparity_map(left, right, self.sgbm)
         after_sgbm = time.perf_counter()
-        sensed = self.sensed_cloud(disparity, left, rig)
+        points = self.sensed_cloud(disparity, left, rig)
         after_cloud = time.perf_counter()
-        if len(sensed) < self.cloud.min_points:
-            error = NoReceiverError(
-                f"only {len(sensed)} sensed points nearer than {self.cloud.far_m} m"
-            )
-            # A refusal costs time too: a latency that skipped the failures would flatter.
-            error.timings_ms = {
-                "sgbm_ms": 1e3 * (after_sgbm - began),
-                "cloud_ms": 1e3 * (after_cloud - after_sgbm),
-                "icp_ms": 0.0,
-                "total_ms": 1e3 * (after_cloud - began),
-            }
-            raise error
-        masks = self.boom_masks(rig)
-        guess = centroid_guess(sensed, self.model, self.viewpoint, rig, masks)
-        _, start_translation = translation_search(
-            sensed, self.model, guess, self.viewpoint, rig, masks
-        )[0]
-        fit = dict(viewpoint=self.viewpoint, params=self.icp_params, rig=rig, masks=masks)
-        # A receiver rendered at its nominal attitude (no rotation noise) is fitted with the
-        # attitude fixed: three degrees of freedom, not six.
-        fixed = self.max_rotation_deg <= 0
-        result = icp(sensed, self.model, start_translation, **fit, fixed_rotation=fixed)
-        started_from = "search"
-        if start is not None:
-            position, rotation = (np.asarray(v, dtype=float) for v in start)
-            learned = icp(sensed, self.model, position, **fit, fixed_rotation=fixed,
-                          initial_rotation=None if fixed else rotation)  # fmt: skip
-            if learned.rms_m < result.rms_m:
-                result, start_translation, started_from = learned, position, "learned"
-        rotation_deg = _angle_deg(result.rotation)
-        low_confidence = len(sensed) < self.cloud.confident_points
-        if rotation_deg > self.max_rotation_deg and self.max_rotation_deg > 0:
-            # The receiver turns by the dataset's few degrees: a fit turned tens of degrees
-            # has matched the wrong surfaces (with the boom hiding most of the receiver).
-            result = icp(sensed, self.model, start_translation, **fit, fixed_rotation=True)
-            low_confidence = True
-        end = time.perf_counter()
         timings = {
             "sgbm_ms": 1e3 * (after_sgbm - began),
             "cloud_ms": 1e3 * (after_cloud - after_sgbm),
-            "icp_ms": 1e3 * (end - after_cloud),
-            "total_ms": 1e3 * (end - began),
         }
+        if len(points) < self.cloud.min_points:
+            error = NoReceiverError(
+                f"only {len(points)} sensed points nearer than {self.cloud.far_m} m"
+            )
+            # A refusal costs time too: a latency that skipped the failures would flatter.
+            error.timings_ms = {**timings, "icp_ms": 0.0, "total_ms": sum(timings.values())}
+            raise error
+        return SensedCloud(points, rig, timings)
+
+    def fit(
+        self,
+        sensed: SensedCloud,
+        start: tuple[np.ndarray, np.ndarray] | None = None,
+        search: bool = True,
+    ) -> Estimate:
+        """ICP of the model onto a sensed cloud (``estimate`` says what ``start`` and
+        ``search`` do); the timings are the cloud's stages and this one's."""
+        began = time.perf_counter()
+        points, rig = sensed.points, sensed.rig
+        result, rotation_deg, turned, started_from = self._fit(
+            points, rig, start, search=search or start is None
+        )
+        if turned and not search and start is not None:
+            # The trusted start led ICP astray: the pair gets the whole search as well, as
+            # an untrusted start does.
+            result, rotation_deg, turned, started_from = self._fit(points, rig, start, True)
+        # Few sensed points (the boom hides most of it) or a fit turned implausibly: the
+        # prediction is kept, flagged.
+        low_confidence = turned or len(points) < self.cloud.confident_points
+        icp_ms = 1e3 * (time.perf_counter() - began)
+        timings = {**sensed.timings_ms, "icp_ms": icp_ms}
+        timings["total_ms"] = sum(timings.values())
         return Estimate(
             result.translation,
             result.rotation,
-            len(sensed),
+            len(points),
             result,
             timings,
             rotation_deg,

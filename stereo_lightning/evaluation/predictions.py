@@ -131,21 +131,30 @@ def read_predictions(path: Path, label: str) -> Predictions:
     )
 
 
-def flag_columns(path: Path, names: tuple[str, ...]) -> dict[str, np.ndarray]:
+def flag_columns(
+    path: Path, names: tuple[str, ...], split: str | None = None
+) -> dict[str, np.ndarray]:
     """Per-row columns a model adds (SGBM + ICP's ``failed``, ``low_confidence``; the
-    hybrid's ``path``), in the sample-id order of ``read_predictions``."""
+    hybrid's ``path``), in the sample-id order of ``read_predictions``; with ``split``, only
+    the rows predicted on that split (a file may hold several: the validation split too)."""
     table = pq.read_table(path)
     missing = [name for name in names if name not in table.column_names]
     if missing:
         raise DatasetError(f"{path}: lacks column(s) {', '.join(missing)}")
     order = np.argsort(table.column("sample_id").to_numpy())
+    if split is not None and "split" in table.column_names:
+        names_of_rows = np.asarray(table.column("split").to_pylist(), dtype=object)[order]
+        order = order[names_of_rows == split]
     return {name: table.column(name).to_numpy(zero_copy_only=False)[order] for name in names}
 
 
-def error_distances(path: Path) -> np.ndarray:
-    """Per-sample Euclidean errors (m) of a prediction file, in sample-id order."""
+def error_distances(path: Path, split: str | None = None) -> np.ndarray:
+    """Per-sample Euclidean errors (m) of a prediction file, in sample-id order; with
+    ``split``, of the rows predicted on that split only (where the file records splits)."""
     found = read_predictions(path, Path(path).stem)
     order = np.argsort(found.sample_ids)
+    if split is not None and found.split is not None:
+        order = order[found.split[order] == split]
     return np.linalg.norm(found.predicted[order] - found.true[order], axis=1)
 
 

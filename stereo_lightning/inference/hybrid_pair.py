@@ -2,15 +2,19 @@
 
 ``HybridPairPredictor(learned, estimator)(left, right)`` runs the learned pair predictor
 (the stereo key-point model's ``KeypointPairPredictor``, or a pose CNN's ``PairPredictor``:
-anything returning ``position``, ``attitude_deg`` and ``sigma_m``), then SGBM + ICP from its
-own translation search and from the learned estimate, and answers as the batch hybrid does
-(``classical.hybrid.decide``, the same rule and the same output): ICP's better fit unless it
-has no cloud or flags itself, else the learned estimate with its σ.
+anything returning ``position``, ``attitude_deg`` and ``sigma_m``) and, beside it on a second
+thread, SGBM and the sensed cloud (OpenCV and numpy's large operations let go of the GIL, so
+on two cores the two halves overlap); then ICP from the learned estimate, and from its own
+translation search unless the learned estimate vouches for itself (``low_confidence``
+False). It answers as the batch hybrid does (``classical.hybrid.decide``, the same rule and
+the same output): ICP's better fit unless it has no cloud or flags itself, else the learned
+estimate with its σ.
 """
 
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -22,26 +26,31 @@ from stereo_lightning.rotations import euler_to_matrix
 class HybridPairPredictor:
     """``predictor(left, right)`` → dict of ``position`` (3,) m, ``attitude_deg`` (3,),
     ``sigma_m`` (3,), ``path`` (classical | classical-from-learned | learned) and
-    ``timings_ms`` (learned, classical, total)."""
+    ``timings_ms``: ``learned_ms`` and ``sensing_ms`` (SGBM and the cloud; the two overlap),
+    ``fit_ms`` (ICP, after both) and ``total_ms``, the pair's wall clock."""
 
     def __init__(self, learned, estimator):
         self.learned = learned
         self.estimator = estimator
+        self._sensing = ThreadPoolExecutor(1, thread_name_prefix="sgbm")
 
     def __call__(self, left: np.ndarray, right: np.ndarray, right_error=None) -> dict:
         began = time.perf_counter()
+        sensing = self._sensing.submit(self._sense, left, right, right_error)
         found = self.learned(left, right)
+        learned_ms = 1e3 * (time.perf_counter() - began)
         position = np.asarray(found["position"], dtype=float)
         attitude = np.asarray(found.get("attitude_deg", np.zeros(3)), dtype=float)
         sigma = np.asarray(found.get("sigma_m", np.full(3, np.nan)), dtype=float)
         learned = Decision(position, attitude, sigma, "learned")
-        after_learned = time.perf_counter()
-        try:
-            estimate = self.estimator.estimate(
-                left, right, right_error, start=(position, euler_to_matrix(attitude))
-            )
-        except NoReceiverError:
-            estimate = None
+        sensed, sensing_ms = sensing.result()
+        after_both = time.perf_counter()
+        estimate = None
+        if sensed is not None:
+            estimate = self.estimator.fit(
+                sensed, start=(position, euler_to_matrix(attitude)),
+                search=bool(found.get("low_confidence", True)),  # as classical.hybrid does
+            )  # fmt: skip
         decision = decide(estimate, learned)
         end = time.perf_counter()
         return {
@@ -50,8 +59,17 @@ class HybridPairPredictor:
             "sigma_m": decision.sigma_m,
             "path": decision.path,
             "timings_ms": {
-                "learned_ms": 1e3 * (after_learned - began),
-                "classical_ms": 1e3 * (end - after_learned),
+                "learned_ms": learned_ms,
+                "sensing_ms": sensing_ms,
+                "fit_ms": 1e3 * (end - after_both),
                 "total_ms": 1e3 * (end - began),
             },
         }
+
+    def _sense(self, left, right, right_error):
+        began = time.perf_counter()
+        try:
+            sensed = self.estimator.sense(left, right, right_error)
+        except NoReceiverError:
+            sensed = None
+        return sensed, 1e3 * (time.perf_counter() - began)

@@ -87,3 +87,25 @@ class KeypointPairPredictor:
             "landmarks_used": int(found["used"][0]),
             "low_confidence": bool(found["low_confidence"][0]),
         }
+
+
+class OnnxKeypointRunner:
+    """The key-point network exported to ONNX (``inference.export``), in onnxruntime: a
+    ``run_network`` for ``KeypointPairPredictor``. At one thread on the 2-core AMD EPYC it
+    ran both images in 12.6 ms against torch's 21.0 (docs/keypoints.md), which is what lets a
+    pair's network and its SGBM share two cores."""
+
+    def __init__(self, onnx_path, threads: int = 1):
+        import onnxruntime
+
+        options = onnxruntime.SessionOptions()
+        options.intra_op_num_threads = threads
+        options.inter_op_num_threads = 1
+        self.session = onnxruntime.InferenceSession(
+            str(onnx_path), options, providers=["CPUExecutionProvider"]
+        )
+        self.input_name = self.session.get_inputs()[0].name
+
+    def __call__(self, images: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        heat, offsets = self.session.run(None, {self.input_name: images})
+        return heat, offsets

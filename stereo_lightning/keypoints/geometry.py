@@ -10,8 +10,9 @@ exact for any rig the dataset records: the nominal one, or a drifted right camer
 template onto the triangulated points (Kabsch, weights from each point's covariance); the
 template's origin is the label's reference point, so the translation is the label position.
 σ is carried to first order: pixel σ → each point's covariance (the triangulation's
-Jacobian) → the pose's covariance (the fit's Jacobian). Both Jacobians are taken by central
-differences of the closed-form solutions: a few dozen 4×4 and 3×3 SVDs per pair.
+Jacobian) → the pose's covariance (the fit's Jacobian). The triangulation's Jacobian is taken
+by central differences of the DLT solution (eight batched SVDs per pair), the fit's in closed
+form (``pose_jacobian``).
 """
 
 from __future__ import annotations
@@ -24,7 +25,6 @@ from stereo_lightning.rotations import euler_to_matrix, matrix_to_euler
 from stereo_lightning.studio.camera import LEFT, RIGHT, StereoRig
 
 _STEP_PX = 1e-3  # central-difference step in pixels
-_STEP_M = 1e-4  # and in metres
 
 
 @dataclass(frozen=True)
@@ -158,6 +158,37 @@ def variance_factor(residuals: np.ndarray, covariances: np.ndarray, weights: np.
     return max(1.0, found / expected * count / (count - 6))
 
 
+def _cross_matrix(vectors: np.ndarray) -> np.ndarray:
+    """(..., 3) → (..., 3, 3) with [a]ₓ b = a × b."""
+    x, y, z = vectors[..., 0], vectors[..., 1], vectors[..., 2]
+    zero = np.zeros_like(x)
+    return np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1),
+                     np.stack([-y, x, zero], -1)], -2)  # fmt: skip
+
+
+def pose_jacobian(template_points, rotation, weights) -> np.ndarray:
+    """(6, 3K) d(translation, rotation vector) / d(every point coordinate) of the weighted
+    Kabsch fit, to first order (Gauss–Newton: the residuals' own curvature left out, which
+    at centimetres of residual over a span of metres is nothing).
+
+    A small turn ω of the fit (R → exp([ω]ₓ)·R) moves each centred template point p_k =
+    R(q_k − q̄) by ω × p_k, so the normal equations give ω = A⁻¹ Σ w_k p_k × δx_k with
+    A = Σ w_k (|p_k|² I − p_k p_kᵀ), and t = x̄ − R q̄ moves by Σ w_k δx_k + [R q̄]ₓ ω.
+    Closed form, where central differences took 6K Kabsch fits (80 % of a pair's geometry)."""
+    w = weights / weights.sum()
+    q_mean = w @ template_points
+    centred = (template_points - q_mean) @ rotation.T  # p_k
+    normal = np.einsum("k,kij->ij", w, np.einsum("ki,ki->k", centred, centred)[:, None, None]
+                       * np.eye(3) - centred[:, :, None] * centred[:, None, :])  # fmt: skip
+    turn = np.linalg.inv(normal)
+    per_point_turn = turn @ (w[:, None, None] * _cross_matrix(centred))  # (K, 3, 3)
+    per_point_shift = (
+        w[:, None, None] * np.eye(3) + _cross_matrix(rotation @ q_mean) @ per_point_turn
+    )
+    jacobian = np.concatenate([per_point_shift, per_point_turn], axis=1)  # (K, 6, 3)
+    return jacobian.transpose(1, 0, 2).reshape(6, -1)
+
+
 def fit_pose(template_points, points, covariances=None, use=None) -> PoseFit:
     """The rigid motion of the template (K, 3) onto triangulated points (K, 3), weighted by
     their covariances (K, 3, 3); ``use`` (K,) bool leaves out undetected landmarks."""
@@ -175,16 +206,7 @@ def fit_pose(template_points, points, covariances=None, use=None) -> PoseFit:
     fitted = q @ rotation.T + translation
     residual = float(np.sqrt(np.sum(weights * np.sum((fitted - x) ** 2, axis=1)) / weights.sum()))
 
-    # d(t, rotation vector) / d(every point coordinate), then Σ_pose = J Σ_points Jᵀ.
-    jacobian = np.empty((6, x.size))
-    for index in range(x.size):
-        step = np.zeros(x.size)
-        step[index] = _STEP_M
-        outputs = []
-        for sign in (1.0, -1.0):
-            r, t = _kabsch(q, x + sign * step.reshape(x.shape), weights)
-            outputs.append(np.concatenate([t, _rotation_vector(r @ rotation.T)]))
-        jacobian[:, index] = (outputs[0] - outputs[1]) / (2 * _STEP_M)
+    jacobian = pose_jacobian(q, rotation, weights)
     blocks = np.zeros((x.size, x.size))
     for k in range(len(x)):
         blocks[3 * k : 3 * k + 3, 3 * k : 3 * k + 3] = cov[k]

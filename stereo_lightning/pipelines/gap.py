@@ -95,7 +95,7 @@ def summary(entry: dict, predictions: Path) -> dict:
     """One model's row of an evaluate report, with bootstrap intervals over its test pairs."""
     overall = entry["overall"]
     keys = ("count", "rmse_m", "median_m", "p95_m", "rmse_x_m", "rmse_y_m", "rmse_z_m")
-    errors = error_distances(predictions)
+    errors = error_distances(predictions, "test")  # a file may hold the validation split too
     return {
         **{key: overall.get(key) for key in keys},
         "predictions": str(predictions),

@@ -103,11 +103,13 @@ def summary(entry: dict, predictions: Path) -> dict:
     where the file flags its own estimates (``low_confidence``), how many, how many errors
     beyond 2 m it left unflagged, and the RMSE and median of the pairs it trusts."""
     found = interval_summary(entry, predictions)
-    errors = error_distances(predictions)
+    errors = error_distances(predictions, "test")
     found["beyond_2m"] = int(np.sum(errors > 2.0))
     found["rotation_rmse_deg"] = (entry.get("attitude") or {}).get("rotation_rmse_deg")
     if "low_confidence" in pq.read_schema(predictions).names:
-        flagged = flag_columns(predictions, ("low_confidence",))["low_confidence"].astype(bool)
+        flagged = flag_columns(predictions, ("low_confidence",), "test")["low_confidence"].astype(
+            bool
+        )
         kept = errors[~flagged]
         found["self_flags"] = {
             "flagged": int(flagged.sum()),

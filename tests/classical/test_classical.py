@@ -395,6 +395,28 @@ def test_a_learned_start_is_kept_only_when_its_fit_ends_with_the_smaller_residua
     assert np.linalg.norm(near.position - position) < TOLERANCE_M
 
 
+def test_a_trusted_start_is_refined_alone_and_the_search_is_left_out(estimator_640, monkeypatch):
+    """``search=False`` (the learned estimate did not flag itself): ICP from the start only,
+    on at most ``refine_points`` sensed points, as accurate as the two-start fit here."""
+    import stereo_lightning.classical.pipeline as pipeline
+
+    rotation, position = rotation_matrix(3.0, -2.0, 4.0), np.array([14.6, 2.3, -0.8])
+    left = render(RIG_640, LEFT, rotation, position)
+    right = render(RIG_640, RIGHT, rotation, position)
+    start = (position + np.array([0.4, -0.2, 0.1]), rotation_matrix(2.0, -1.0, 3.0))
+    searched = estimator_640.estimate(left, right, start=start)
+    searches = []
+    real_search = pipeline.translation_search
+    monkeypatch.setattr(pipeline, "translation_search",
+                        lambda *a, **k: searches.append(1) or real_search(*a, **k))  # fmt: skip
+    trusted = estimator_640.estimate(left, right, start=start, search=False)
+    assert not searches and trusted.started_from == "learned"
+    assert trusted.icp.kept <= round(estimator_640.icp_params.trim * estimator_640.refine_points)
+    assert np.linalg.norm(trusted.position - position) < TOLERANCE_M
+    assert abs(np.linalg.norm(trusted.position - searched.position)) < TOLERANCE_M
+    assert trusted.sensed_points == searched.sensed_points  # the flag counts the whole cloud
+
+
 def test_the_live_hybrid_finishes_a_learned_start_and_falls_back_where_icp_has_no_cloud(
     estimator_640,
 ):
@@ -415,7 +437,8 @@ def test_the_live_hybrid_finishes_a_learned_start_and_falls_back_where_icp_has_n
     assert np.linalg.norm(found["position"] - position) < TOLERANCE_M
     assert (found["sigma_m"] >= 0.02).all() and (found["sigma_m"] < 0.2).all()
     timings = found["timings_ms"]
-    assert timings["total_ms"] >= timings["classical_ms"] > 0 and timings["learned_ms"] >= 0
+    assert timings["total_ms"] >= timings["fit_ms"] > 0 and timings["learned_ms"] >= 0
+    assert timings["total_ms"] >= max(timings["learned_ms"], timings["sensing_ms"]) > 0
 
     far = np.array([500.0, 0.0, 0.0])  # beyond the cloud's 30 m: nothing sensed
     empty = hybrid(render(RIG_640, LEFT, rotation, far), render(RIG_640, RIGHT, rotation, far))

@@ -102,8 +102,9 @@ def test_the_rotation_limit_follows_the_cards_rotation_noise(dataset):
     assert estimator.max_rotation_deg == 0.0  # no noise: the attitude is fixed
 
 
-def _learned_file(dataset, path, offset=(0.0, 0.0, 0.0), drop=None, sigma=0.5):
-    """A learned model's predictions of the test split: the truth moved by ``offset``."""
+def _learned_file(dataset, path, offset=(0.0, 0.0, 0.0), drop=None, sigma=0.5, flags=None):
+    """A learned model's predictions of the test split: the truth moved by ``offset``; with
+    ``flags`` (a value per row, or one for all), its own ``low_confidence``."""
     from stereo_lightning.evaluation.predictions import predictions_table
 
     rows = [r for r in read_manifest(dataset).to_pylist() if r["split"] == "test"]
@@ -111,8 +112,11 @@ def _learned_file(dataset, path, offset=(0.0, 0.0, 0.0), drop=None, sigma=0.5):
     true = np.array([[r["x"], r["y"], r["z"]] for r in rows])
     attitude = {f"{a}_pred": np.array([r[a] for r in rows]) for a in ("roll", "pitch", "yaw")}
     sigmas = {f"sigma_{a}_m": np.full(len(rows), sigma) for a in "xyz"}
+    extra = {**attitude, **sigmas}
+    if flags is not None:
+        extra["low_confidence"] = np.broadcast_to(np.asarray(flags, dtype=bool), len(rows))
     table = predictions_table([r["sample_id"] for r in rows], true + offset, true, "test",
-                              extra={**attitude, **sigmas})  # fmt: skip
+                              extra=extra)  # fmt: skip
     pq.write_table(table, path)
     return path
 
@@ -146,3 +150,33 @@ def test_the_hybrid_refuses_a_learned_file_that_misses_a_pair(dataset, tmp_path,
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: --start-from") and f"sample {drop['sample_id']}" in err
     assert "\n" not in err and not out.exists()
+
+
+def test_the_hybrid_searches_only_where_the_learned_file_flags_itself(
+    dataset, tmp_path, monkeypatch
+):
+    """A file with ``low_confidence`` is trusted where it is False (ICP refines it alone) and
+    searched where it is True; a file without the column is searched everywhere."""
+    from stereo_lightning.classical.hybrid import LearnedStarts
+    from stereo_lightning.classical.pipeline import ClassicalEstimator
+
+    test_ids = [r["sample_id"] for r in read_manifest(dataset).to_pylist() if r["split"] == "test"]
+    flags = np.arange(len(test_ids)) % 2 == 1
+    flagged = _learned_file(dataset, tmp_path / "flagged.parquet", flags=flags)
+    plain = _learned_file(dataset, tmp_path / "plain.parquet")
+    starts = LearnedStarts(flagged)
+    assert [starts.is_trusted(i) for i in test_ids] == list(~flags)
+    assert not any(LearnedStarts(plain).is_trusted(i) for i in test_ids)
+
+    asked = []
+    real = ClassicalEstimator.estimate
+
+    def spy(self, *args, search=True, **kwargs):
+        asked.append(search)
+        return real(self, *args, search=search, **kwargs)
+
+    monkeypatch.setattr(ClassicalEstimator, "estimate", spy)
+    out = tmp_path / "hybrid.parquet"
+    assert main(["--data", str(dataset), "--out", str(out), "--start-from", str(flagged)]) == 0
+    order = [r["sample_id"] for r in read_manifest(dataset).to_pylist() if r["split"] == "test"]
+    assert asked == [bool(flags[test_ids.index(i)]) for i in order]

@@ -304,3 +304,27 @@ def test_a_replaced_report_keeps_no_figure_of_a_model_it_no_longer_holds(dataset
     assert main([*args, "--labels", "old name"]) == 0
     assert main([*args, "--labels", "new name", "--overwrite"]) == 0
     assert sorted(p.name for p in out.glob("*.png")) == ["residuals_new_name.png"]
+
+
+def test_errors_and_flags_of_one_split_leave_the_others_out(tmp_path):
+    """A prediction file may hold the validation split beside the test split (σ's
+    temperature is fitted there): a test figure reads the test rows only."""
+    from stereo_lightning.evaluation.predictions import (
+        error_distances,
+        flag_columns,
+        predictions_table,
+    )
+
+    true = np.zeros((4, 3))
+    predicted = np.array([[1.0, 0, 0], [2.0, 0, 0], [3.0, 0, 0], [4.0, 0, 0]])
+    flags = {"low_confidence": np.array([True, False, True, True])}
+    table = predictions_table([3, 0, 2, 1], predicted, true, ["val", "test", "val", "test"],
+                              extra=flags)  # fmt: skip
+    path = tmp_path / "p.parquet"
+    pq.write_table(table, path)
+    np.testing.assert_allclose(error_distances(path), [2.0, 4.0, 3.0, 1.0])  # by sample id
+    np.testing.assert_allclose(error_distances(path, "test"), [2.0, 4.0])
+    assert flag_columns(path, ("low_confidence",), "test")["low_confidence"].tolist() == [
+        False,
+        True,
+    ]

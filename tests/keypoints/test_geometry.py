@@ -4,7 +4,10 @@ import numpy as np
 import pytest
 
 from stereo_lightning.keypoints.geometry import (
+    _kabsch,
+    _rotation_vector,
     fit_pose,
+    pose_jacobian,
     project_landmarks,
     triangulate,
     variance_factor,
@@ -60,6 +63,28 @@ def test_sigma_carried_from_pixels_matches_the_spread_of_noisy_fits():
     # First-order σ against 300 noisy fits: within 25 % on every axis.
     np.testing.assert_allclose(predicted, empirical, rtol=0.25)
     assert predicted[0] > predicted[1]  # depth is the least certain axis
+
+
+@pytest.mark.parametrize(("noise_m", "tolerance"), [(0.0, 1e-6), (0.03, 0.03)])
+def test_the_fits_closed_form_jacobian_is_its_central_difference(noise_m, tolerance):
+    # Exact where the template fits (no residual); within a few per cent of the largest
+    # entry at the centimetres of residual real landmarks leave.
+    _, body = template("a10")
+    rng = np.random.default_rng(1)
+    points = world_points(*POSE, body) + rng.normal(0, noise_m, body.shape)
+    weights = rng.uniform(0.5, 2.0, len(body))
+    rotation, _ = _kabsch(body, points, weights)
+    step, numeric = 1e-5, np.empty((6, points.size))
+    for index in range(points.size):
+        shift = np.zeros(points.size)
+        shift[index] = step
+        ends = []
+        for sign in (1.0, -1.0):
+            r, t = _kabsch(body, points + sign * shift.reshape(points.shape), weights)
+            ends.append(np.concatenate([t, _rotation_vector(r @ rotation.T)]))
+        numeric[:, index] = (ends[0] - ends[1]) / (2 * step)
+    found = pose_jacobian(body, rotation, weights)
+    assert np.abs(found - numeric).max() <= tolerance * np.abs(numeric).max()
 
 
 def test_undetected_landmarks_are_left_out_and_too_few_are_refused():

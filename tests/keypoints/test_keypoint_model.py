@@ -92,7 +92,7 @@ def test_the_live_predictor_and_onnx_give_the_trained_tasks_own_answer(keypoint_
 
     from stereo_lightning.dataset import Dataset
     from stereo_lightning.inference.export import export_and_check
-    from stereo_lightning.inference.pair import KeypointPairPredictor
+    from stereo_lightning.inference.pair import KeypointPairPredictor, OnnxKeypointRunner
     from stereo_lightning.models.keypoint import KeypointNet
     from stereo_lightning.models.registry import load_model
     from stereo_lightning.tasks.keypoint import KeypointTask
@@ -123,10 +123,9 @@ def test_the_live_predictor_and_onnx_give_the_trained_tasks_own_answer(keypoint_
     session = onnxruntime.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
     assert [o.name for o in session.get_outputs()] == ["heat_logits", "offsets"]
 
-    def run_onnx(images):
-        return session.run(None, {"images": images})
-
-    served = KeypointPairPredictor(network, dataset.rig(), "a10", run_network=run_onnx)
+    served = KeypointPairPredictor(
+        network, dataset.rig(), "a10", run_network=OnnxKeypointRunner(onnx_path, threads=1)
+    )
     np.testing.assert_allclose(served(left, right)["position"], live["position"], atol=1e-3)
     with pytest.raises(ValueError, match="the rig"):
         predictor(left[:-2], right[:-2])
