@@ -26,6 +26,7 @@ RENDER_ARGS ?=
 SCALE ?= medium
 SEED ?=
 POSE ?=
+KEYPOINTS ?=
 GAP_ARGS ?=
 KEYPOINTS_ARGS ?=
 TB_PORT ?= 6006
@@ -139,8 +140,8 @@ bench: setup ## every benchmark: figures into benchmarks.json, their table into 
 demo: setup ## the main job on a small default (render, train, evaluate, report)
 	$(PY) -m stereo_lightning.pipelines.demo $(DEMO_ARGS)
 
-reproduce: setup ## the largest CPU reproduction: SCALE=medium|small SEED=N POSE=1 (6-DoF row); rerun to continue after a kill
-	$(PY) -m stereo_lightning.pipelines.reproduce --scale $(SCALE) $(if $(SEED),--seed $(SEED)) $(if $(POSE),--pose) \
+reproduce: setup ## the largest CPU reproduction: SCALE=medium|small SEED=N POSE=1 (6-DoF row) KEYPOINTS=1 (key points, hybrid); rerun to continue after a kill
+	$(PY) -m stereo_lightning.pipelines.reproduce --scale $(SCALE) $(if $(SEED),--seed $(SEED)) $(if $(POSE),--pose) $(if $(KEYPOINTS),--keypoints) \
 	  $(if $(filter medium,$(SCALE)),$(if $(SEED),,--bench-out benchmarks.json))
 
 fit-rig: setup ## the field of view that explains the thesis's stated extents (reports/thesis-rig/)

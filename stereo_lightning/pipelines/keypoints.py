@@ -8,7 +8,9 @@ key-point estimates (the hybrid: ``classical --start-from``), and scores all thr
 ``evaluate``: RMSE, median, p95 and attitude with 90 % bootstrap intervals, and which path
 decided the hybrid's pairs. Every step is kept under runs/keypoints and reports/keypoints, so
 a rerun (or the next session) continues where a kill stopped it. Each training fraction
-has its own folder, reports/keypoints/train<fraction>/.
+has its own folder, reports/keypoints/train<fraction>/. ``make reproduce KEYPOINTS=1`` runs
+the same (``run``) on the whole train split beside the thesis's rows, and on the last frame
+of each test sequence.
 """
 
 from __future__ import annotations
@@ -43,16 +45,15 @@ from stereo_lightning.pipelines.reproduce import (
 from stereo_lightning.pipelines.steps import REPO, classical_command
 
 PROGRAM = "keypoints"
-RENDER_CONFIG = "cnn-12-20-bg-rot-boom-medium"  # the fitted 70° rig
-TRAIN_CONFIG = "keypoint-cnn-12-20-bg-rot-boom-medium"
 KEYPOINT_LABEL = "Stereo key points"
 HYBRID_LABEL = "SGBM + ICP, key-point start"  # the hybrid (classical.hybrid) from them
 CNN_HYBRID_LABEL = "SGBM + ICP, CNN start"
+# The same estimators on the last frame of each test sequence (make reproduce KEYPOINTS=1).
+LAST_FRAME = ", last frame"
 # make gap's CNN on the same pairs (mirroring, 813 training pairs): a second learned start.
 GAP_CNN_PREDICTIONS = (
     REPO / "reports" / "gap" / "predictions" / "fitted-rig-mirror-train0.2500.parquet"
 )
-MAX_EPOCHS, PATIENCE_EPOCHS = 60, 10
 
 
 def settings(out: Path, runs: Path, datasets: Path, workers: int) -> Settings:
@@ -60,42 +61,88 @@ def settings(out: Path, runs: Path, datasets: Path, workers: int) -> Settings:
     return Settings("medium", scale, None, out, runs, datasets, workers, program=PROGRAM)
 
 
-def hybrid(s: Settings, data: Path, start_from: Path, name: str) -> Path:
+def hybrid(s: Settings, data: Path, start_from: Path, name: str, last_frames=False) -> Path:
     predictions = s.out / "predictions" / f"{name}.parquet"
     if not predictions.exists():
-        args = classical_command(data, predictions, overwrite=True, start_from=start_from)
+        args = classical_command(data, predictions, overwrite=True, start_from=start_from,
+                                 last_frames=last_frames)  # fmt: skip
         step(s, f"SGBM + ICP from {start_from.stem}", args, f"hybrid-{name}")
     return predictions
 
 
-def run(s: Settings, fraction: float, cnn_predictions: Path | None = None) -> dict:
-    pairs = render(s, RENDER_CONFIG, None)
+def run(
+    s: Settings,
+    fraction: float,
+    cnn_predictions: Path | None = None,
+    sequences: Path | None = None,
+    sgbm: tuple[Path | None, Path | None] = (None, None),
+) -> dict:
+    """Fit the key-point model on ``fraction`` of the scale's pair set, and score it, SGBM +
+    ICP and the hybrid on its test pairs; with ``sequences``, on the last frame of each test
+    sequence too. ``sgbm``: SGBM + ICP's prediction files (pairs, last frames) where a caller
+    has them already (make reproduce); else they are made here."""
+    pairs = render(s, s.scale.pairs_config, s.scale.pairs_count)
     name = f"keypoint-train{fraction:.4f}"
     extra = ["--data.init_args.train_fraction", repr(fraction)]
-    extra += ["--early_stopping.patience_epochs", str(PATIENCE_EPOCHS)]  # after the scale's
-    run_dir = fit(s, name, TRAIN_CONFIG, pairs, MAX_EPOCHS, extra)
+    run_dir = fit(s, name, s.scale.keypoint_train_config, pairs, s.scale.keypoint_max_epochs,
+                  extra)  # fmt: skip
     # The validation split too: evaluate fits σ's temperature there (and scores the test).
     keypoints = predict(s, name, run_dir, ["--data.init_args.predict_split", "val,test"])
-    sgbm = classical(s, pairs, f"classical-{RENDER_CONFIG}")
+    classical_pairs = sgbm[0] or classical(s, pairs, f"classical-{pairs.name}")
     mixed = hybrid(s, pairs, keypoints, f"hybrid-{name}")
-    entries = [(KEYPOINT_LABEL, keypoints), (HYBRID_LABEL, mixed), (CLASSICAL_LABEL, sgbm)]
+    entries = [
+        (KEYPOINT_LABEL, keypoints),
+        (HYBRID_LABEL, mixed),
+        (CLASSICAL_LABEL, classical_pairs),
+    ]
     paths = {HYBRID_LABEL: path_counts(mixed)}
     if cnn_predictions is not None and cnn_predictions.is_file():
-        # Any learned file can start it: the thesis CNN's too (make gap's, same test split).
+        # Any learned file can start it: the thesis CNN's too (same test split).
         from_cnn = hybrid(s, pairs, cnn_predictions, f"hybrid-{cnn_predictions.stem}")
         entries.insert(2, (CNN_HYBRID_LABEL, from_cnn))
         paths[CNN_HYBRID_LABEL] = path_counts(from_cnn)
-    # σ's temperature to 68.3 % coverage on the validation split: the key points' errors are
-    # heavy-tailed, and the NLL temperature is set by the few gross ones (docs/keypoints.md).
-    report = evaluate(s, pairs, entries, ["--calibration-method", "coverage"])
-    rows = {entry["label"]: entry for entry in report["models"]}
-    return {
+    result = {
         "fraction": fraction,
         "data": pairs.name,
         "fit": run_summary(run_dir),
-        "models": {label: summary(rows[label], path) for label, path in entries},
+        **scored(s, pairs, entries),
         "hybrid_paths": paths,
     }
+    if sequences is not None:
+        result["sequences"] = last_frames(s, name, run_dir, sequences, sgbm[1])
+    return result
+
+
+def last_frames(s: Settings, name: str, run_dir: Path, sequences: Path, sgbm: Path | None) -> dict:
+    """The key points, the hybrid and SGBM + ICP on the last frame of each sequence: the
+    frame the thesis's CNN-LSTM is scored on, each frame on its own (no memory)."""
+    from stereo_lightning.pipelines.reproduce import dataset_name
+
+    on_last_frames = [
+        "--data.init_args.root", str(sequences),
+        "--data.init_args.dataset_name", dataset_name(sequences),
+        "--data.init_args.last_frame_only", "true",
+        "--data.init_args.predict_split", "val,test",
+    ]  # fmt: skip
+    keypoints = predict(s, f"{name}-last-frame", run_dir, on_last_frames)
+    classical_last = sgbm or classical(s, sequences, "classical-sequences", last_frames=True)
+    mixed = hybrid(s, sequences, keypoints, f"hybrid-{name}-last-frame", last_frames=True)
+    entries = [(KEYPOINT_LABEL + LAST_FRAME, keypoints), (HYBRID_LABEL + LAST_FRAME, mixed),
+               (CLASSICAL_LABEL + LAST_FRAME, classical_last)]  # fmt: skip
+    return {
+        "data": sequences.name,
+        **scored(s, sequences, entries),
+        "hybrid_paths": {HYBRID_LABEL + LAST_FRAME: path_counts(mixed)},
+    }
+
+
+def scored(s: Settings, data: Path, entries: list[tuple[str, Path]]) -> dict:
+    """``evaluate``'s rows of ``entries`` with their intervals. σ's temperature is fitted to
+    68.3 % coverage on the validation split: the key points' errors are heavy-tailed, and the
+    NLL temperature is set by the few gross ones (docs/keypoints.md)."""
+    report = evaluate(s, data, entries, ["--calibration-method", "coverage"])
+    rows = {entry["label"]: entry for entry in report["models"]}
+    return {"models": {label: summary(rows[label], path) for label, path in entries}}
 
 
 def summary(entry: dict, predictions: Path) -> dict:
@@ -130,13 +177,34 @@ def write_report(out: Path, result: dict) -> Path:
     lines = [
         "# The stereo key-point estimator and the hybrid, on the reproduction's test pairs",
         "",
-        f"Data: `{result['data']}` (the fitted 70° rig). The key-point model trained on "
-        f"{result['fraction']:g} of its train split (best epoch {fit_summary['best_epoch']}, "
-        f"precision {fit_summary.get('precision')}); test: its test split. Written by "
+        f"Data: `{result['data']}`. The key-point model trained on {result['fraction']:g} of "
+        f"its train split (best epoch {fit_summary['best_epoch']}, precision "
+        f"{fit_summary.get('precision')}); test: its test split. Written by "
         "`python -m stereo_lightning.pipelines.keypoints` (`make keypoints`).",
         "",
-        "RMSE and median with their 90 % bootstrap interval over the test pairs.",
-        "",
+        *format_tables(result),
+    ]
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "report.json").write_text(json.dumps(result, indent=2) + "\n")
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+    return out / "report.md"
+
+
+def format_tables(result: dict) -> list[str]:
+    """The scored rows (and, where ``run`` scored them, the sequences' last frames) as
+    Markdown: the metrics table, where each estimator trusts itself, and which path decided
+    each hybrid's pairs. Shared with make reproduce's report."""
+    lines = ["RMSE and median with their 90 % bootstrap interval over the test pairs.", ""]
+    lines += _model_tables(result)
+    if result.get("sequences"):
+        lines += ["", f"On the last frame of each test sequence of `{result['sequences']['data']}` "
+                  "(each frame on its own):", ""]  # fmt: skip
+        lines += _model_tables(result["sequences"])
+    return lines
+
+
+def _model_tables(result: dict) -> list[str]:
+    lines = [
         "| model | n | RMSE cm | median cm | p95 cm | x / y / z RMSE cm | > 2 m | attitude RMSE |",
         "|---|---|---|---|---|---|---|---|",
     ]
@@ -164,23 +232,21 @@ def write_report(out: Path, result: dict) -> Path:
             lines.append(f"| {label} | {f['flagged']} | {f['beyond_2m_unflagged']} | "
                          f"{rest[0]} | {rest[1]} |")  # fmt: skip
     lines += ["", "Which path decided each hybrid's pairs (`learned`: ICP failed or flagged "
-              "itself, and the learned estimate answered):", ""]  # fmt: skip
+              "itself, and the learned estimate answered; `classical-from-learned`: ICP from "
+              "the learned start, alone where the key points vouched for it):", ""]  # fmt: skip
     for label, counts in result["hybrid_paths"].items():
         lines.append(f"- {label}: " + ", ".join(f"{p} {n}" for p, n in counts.items()))
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "report.json").write_text(json.dumps(result, indent=2) + "\n")
-    (out / "report.md").write_text("\n".join(lines) + "\n")
-    return out / "report.md"
+    return lines
 
 
-def benchmark_records(result: dict) -> list[dict]:
+def benchmark_records(result: dict, command: str | None = None) -> list[dict]:
     """The key-point model's and the hybrid's test figures: named as the reproduction's when
     trained on the whole train split, by their training fraction otherwise."""
     from stereo_lightning.machine.benchrecord import record
 
     fraction = result["fraction"]
     prefix = "reproduce" if fraction == 1 else f"keypoints_train{fraction:g}".replace(".", "_")
-    command = "make keypoints" + (
+    command = command or "make keypoints" + (
         "" if fraction == 0.25 else f" KEYPOINTS_ARGS='--train-fraction {fraction}'"
     )
     precision = result["fit"].get("precision")

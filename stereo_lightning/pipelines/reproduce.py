@@ -66,6 +66,8 @@ class Scale:
     rnn_extra: tuple[str, ...] = ()
     pose_train_config: str | None = None  # the 6-DoF row: position, attitude and σ
     pose_max_epochs: int = 100
+    keypoint_train_config: str | None = None  # beyond the thesis: key points and the hybrid
+    keypoint_max_epochs: int = 100
 
 
 SCALES = {
@@ -81,6 +83,8 @@ SCALES = {
         "transfer-train-rnn-12-20-medium",
         pose_train_config="pose-yolo-cnn-12-20-bg-rot-boom-medium",
         pose_max_epochs=30,  # the allocentric head still improved at epoch 14 of 20 (docs/pose.md)
+        keypoint_train_config="keypoint-cnn-12-20-bg-rot-boom-medium",
+        keypoint_max_epochs=60,  # early stopping chose epoch 24 of 35 on all 3,251 pairs
         cnn_max_epochs=40,
         rnn_max_epochs=12,
         patience_epochs=10,
@@ -93,6 +97,8 @@ SCALES = {
         "transfer-train-rnn-12-20-small",
         pose_train_config="pose-yolo-cnn-12-20-bg-rot-boom-small",
         pose_max_epochs=2,
+        keypoint_train_config="keypoint-cnn-12-20-bg-rot-boom-small",
+        keypoint_max_epochs=2,
         pairs_count=96,
         sequences_count=40,
         cnn_max_epochs=2,
@@ -115,6 +121,7 @@ class Settings:
     workers: int
     timings: dict[str, float] = field(default_factory=dict)
     pose: bool = False  # the 6-DoF row beyond the thesis (make reproduce POSE=1)
+    keypoints: bool = False  # key points and the hybrid (make reproduce KEYPOINTS=1)
     program: str = PROGRAM  # the job whose steps these are, as its progress lines name it
 
     @property
@@ -363,8 +370,25 @@ def reproduce(s: Settings) -> dict:
     result = build_results(
         s, pairs, sequences, pair_report, sequence_report, cnn_runs, chosen, curve_runs
     )
+    if s.keypoints and sc.keypoint_train_config:
+        result["keypoints"] = beyond_the_thesis(
+            s, cnn_predictions[chosen], sequences, (sgbm_pairs, sgbm_sequences)
+        )
     write_report(s, result)
     return result
+
+
+def beyond_the_thesis(s: Settings, cnn_predictions: Path, sequences: Path, sgbm) -> dict:
+    """The stereo key-point model on the whole train split, the hybrid from it and from the
+    chosen CNN, on the test pairs and the sequences' last frames (pipelines.keypoints),
+    scored apart so that the thesis's rows keep their own σ calibration. Its steps' report
+    folder is ``keypoints/`` under this one; its runs sit beside the CNNs'."""
+    from dataclasses import replace
+
+    from stereo_lightning.pipelines.keypoints import run
+
+    beside = replace(s, out=s.out / "keypoints", timings={})
+    return run(beside, 1.0, cnn_predictions, sequences, sgbm)
 
 
 def confident_only(predictions: Path) -> dict:
@@ -541,11 +565,16 @@ def benchmark_records(result: dict) -> list[dict]:
                 ("reproduce_pose_coverage_1sigma", pose["calibration"]["coverage_1sigma"], "1"),
                 ("reproduce_pose_coverage_2sigma", pose["calibration"]["coverage_2sigma"], "1"),
             ]
-    return [
+    records = [
         record(name, value, unit, command, precision=precision)
         for name, value, unit in values
         if value is not None
     ]
+    if result.get("keypoints"):
+        from stereo_lightning.pipelines.keypoints import benchmark_records as keypoint_records
+
+        records += keypoint_records(result["keypoints"], command + " KEYPOINTS=1")
+    return records
 
 
 @exit_on_input_error
@@ -561,6 +590,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--datasets", type=Path, default=REPO / "datasets")
     parser.add_argument("--workers", type=int, default=2, help="render processes")
     parser.add_argument("--bench-out", type=Path, help="merge the headline figures into this")
+    parser.add_argument(
+        "--keypoints",
+        action="store_true",
+        help="add the stereo key-point model and the hybrid beyond the thesis (about 110 more "
+        "minutes at SCALE=medium on the 2-core AMD EPYC)",
+    )
     parser.add_argument(
         "--pose",
         action="store_true",
@@ -579,6 +614,7 @@ def main(argv: list[str] | None = None) -> int:
         args.datasets,
         args.workers,
         pose=args.pose,
+        keypoints=args.keypoints,
     )
     started = time.perf_counter()
     result = reproduce(s)

@@ -246,6 +246,28 @@ def _curve_section(result: dict) -> str:
 """
 
 
+def _keypoints_section(result: dict) -> str:
+    """Beyond the thesis (``KEYPOINTS=1``): the stereo key-point model and the hybrid."""
+    found = result.get("keypoints")
+    if not found:
+        return ""
+    from stereo_lightning.pipelines.keypoints import format_tables
+
+    run = found["fit"]
+    tables = "\n".join(format_tables(found))
+    return f"""
+## Beyond the thesis: stereo key points, and SGBM + ICP started from them
+
+The stereo key-point model (docs/keypoints.md) trained on the same train split (best epoch
+{run["best_epoch"]}, validation RMSE {cm(run["best_val_rmse_m"])} cm); the hybrid is SGBM + ICP
+started from its estimates (and, a second row, from the chosen CNN's). σ's temperature is
+fitted to 68.3 % coverage on the validation split. Per-dataset reports under
+[keypoints/](keypoints/).
+
+{tables}
+"""
+
+
 def _splits(sizes: dict) -> str:
     return f"{sizes['train']:,}", f"{sizes['val']:,}", f"{sizes['test']:,}"
 
@@ -271,7 +293,7 @@ How the variant, the recipe and the scale were chosen: `docs/reproduction.md`.
 
 {_pair_section(result)}
 {_sequence_section(result)}
-{_curve_section(result)}
+{_curve_section(result)}{_keypoints_section(result)}
 Per-dataset reports (range bands, disparity-pixel errors, residual plots):
 [{p["dataset"]}]({p["dataset"]}/report.md), [{q["dataset"]}]({q["dataset"]}/report.md).
 Step times (summed over every invocation that ran them; {result["total_minutes"]:.0f} min in all):

@@ -138,6 +138,7 @@ class Settings:
     work: Path
     workers: int
     rendered: tuple[Path, ...] = ()  # the same poses rendered again under other conditions
+    hybrid_from: tuple[str, ...] = ()  # labels whose estimates start SGBM + ICP (the hybrid)
 
     def log(self, name: str) -> Path:
         return self.out / "logs" / f"{name}.log"
@@ -221,19 +222,37 @@ def model_predictions(s: Settings, label: str, checkpoint: Path, data: Path) -> 
     return predictions
 
 
-def classical_predictions(s: Settings, data: Path, sequences: bool, rig="nominal") -> Path:
+def classical_predictions(
+    s: Settings, data: Path, sequences: bool, rig="nominal", start: tuple[str, Path] | None = None
+) -> Path:
+    """SGBM + ICP on one set; with ``start`` (a label and its prediction file on the same
+    set), the hybrid started from that model's estimates (``classical --start-from``)."""
     told = rig != "nominal"
     suffix = "-true-rig" if told else ""
-    predictions = s.out / "predictions" / data.name / f"sgbm-icp{suffix}.parquet"
+    stem = "sgbm-icp" if start is None else f"hybrid-{safe(start[0])}-{file_key(start[1])}"
+    predictions = s.out / "predictions" / data.name / f"{stem}{suffix}.parquet"
     if predictions.exists():
         return predictions
     # The degraded copies hold the limited split already.
     limit = s.limit if data == s.data or data in s.rendered else None
+    start_from = None if start is None else start[1]
     args = classical_command(data, predictions, split=s.split, last_frames=sequences, rig=rig,
-                             limit=limit)  # fmt: skip
-    label = f"SGBM + ICP{' (true rig)' if told else ''} on {data.name}"
-    run_step(label, args, s.log(f"classical-{data.name}{suffix}"), PROGRAM)
+                             limit=limit, start_from=start_from)  # fmt: skip
+    name = SGBM_LABEL if start is None else hybrid_label(start[0])
+    label = f"{name}{' (true rig)' if told else ''} on {data.name}"
+    run_step(label, args, s.log(f"classical-{data.name}-{stem}{suffix}"), PROGRAM)
     return predictions
+
+
+def hybrid_label(learned: str) -> str:
+    return f"{SGBM_LABEL} from {learned}"
+
+
+def file_key(path: Path) -> str:
+    """A prediction file's name, size and time: a new start file runs the hybrid anew."""
+    stat = path.stat()
+    identity = f"{path.name}|{stat.st_size}|{stat.st_mtime_ns}"
+    return hashlib.sha256(identity.encode()).hexdigest()[:8]
 
 
 def safe(label: str) -> str:
@@ -293,9 +312,11 @@ def rendered_section(s: Settings, data: Path, clean: dict[str, Path]) -> dict:
     drifted = bool(card.get("calibration_error", {}).get("enabled"))
     models = {m: model_predictions(s, m, c, data) for m, c in s.models.items()}
     nominal = classical_predictions(s, data, False)
+    hybrids = {hybrid_label(m): classical_predictions(s, data, False, start=(m, models[m]))
+               for m in s.hybrid_from}  # fmt: skip
     samples = set(pq.read_table(nominal, columns=["sample_id"])["sample_id"].to_pylist())
     rows = {}
-    for label, path in [*models.items(), (SGBM_LABEL, nominal)]:
+    for label, path in [*models.items(), (SGBM_LABEL, nominal), *hybrids.items()]:
         rows[label] = {"clean": scores(clean[label], s.split, samples),
                        "rendered": scores(path, s.split, samples)}  # fmt: skip
     section = {"data": str(data), "name": card["name"], "engine": card.get("engine"),
@@ -310,12 +331,15 @@ def rendered_section(s: Settings, data: Path, clean: dict[str, Path]) -> dict:
         groups = sorted(by_family.items())
         section["per_family"] = {
             label: {name: scores(path, s.split, ids)["rmse_m"] for name, ids in groups}
-            for label, path in [*models.items(), (SGBM_LABEL, nominal)]
+            for label, path in [*models.items(), (SGBM_LABEL, nominal), *hybrids.items()]
         }
         section["family_counts"] = {name: len(ids) for name, ids in sorted(by_family.items())}
     if drifted:
         told = classical_predictions(s, data, False, rig="true")
         rows[SGBM_LABEL]["told_true_rig"] = scores(told, s.split, samples)
+        for m in s.hybrid_from:  # its SGBM + ICP told; the learned start is as it was
+            told = classical_predictions(s, data, False, rig="true", start=(m, models[m]))
+            rows[hybrid_label(m)]["told_true_rig"] = scores(told, s.split, samples)
         errors = dataset.manifest(["sample_id", *RIG_ERROR_COLUMNS]).to_pydict()
         section["largest_rig_error"] = {  # the farthest any pair is from a perfect rig
             c: float(np.max(np.abs(np.asarray(errors[c]) - OPTIONAL_DEFAULTS[c])))
@@ -474,7 +498,8 @@ def rendered_lines(section: dict) -> list[str]:
             f"yaw, {largest['right_pitch_error_deg']:.2g}° pitch, "
             f"{largest['right_roll_error_deg']:.2g}° roll and "
             f"{100 * largest['baseline_scale']:.2g} % baseline. Every model assumes the "
-            "nominal rig; SGBM + ICP is also told each pair's true rig.",
+            "nominal rig; SGBM + ICP (alone, and in each hybrid from a model's unchanged "
+            "start) is also told each pair's true rig.",
         ]
     header = "| model | clean | re-rendered |" + (" told the true rig |" if told else "")
     lines += ["", header, "|---|---|---|" + ("---|" if told else "")]
@@ -501,11 +526,13 @@ def robustness(s: Settings, sweeps: list[Sweep], command: str) -> dict:
     for data in s.rendered:
         check_rendered_set(s, card, data)
     sequences = card.get("kind") == "sequence" or card.get("frames_per_sequence", 1) > 1
-    labels = [*s.models, SGBM_LABEL]
+    labels = [*s.models, SGBM_LABEL, *[hybrid_label(m) for m in s.hybrid_from]]
 
     def predictions_for(data: Path) -> dict[str, Path]:
         found = {m: model_predictions(s, m, c, data) for m, c in s.models.items()}
         found[SGBM_LABEL] = classical_predictions(s, data, sequences)
+        for m in s.hybrid_from:
+            found[hybrid_label(m)] = classical_predictions(s, data, sequences, start=(m, found[m]))
         return found
 
     clean = predictions_for(s.data)
@@ -571,6 +598,13 @@ def parser() -> argparse.ArgumentParser:
         "varied ground or light): every model and SGBM + ICP are scored on each; on a drifted "
         "rig SGBM + ICP is also told the true one",
     )
+    p.add_argument(
+        "--hybrid-from",
+        nargs="*",
+        default=[],
+        help="labels of --ckpts whose estimates also start SGBM + ICP (the hybrid, "
+        "classical --start-from), scored as one more row at every level",
+    )
     return p
 
 
@@ -582,6 +616,9 @@ def settings_from(args) -> Settings:
         raise RobustnessError(f"--labels: must be distinct and not {SGBM_LABEL!r}: {labels}")
     if args.limit is not None and args.limit < 1:
         raise RobustnessError(f"--limit: must be >= 1, got {args.limit}")
+    unknown = [m for m in args.hybrid_from if m not in labels]
+    if unknown:
+        raise RobustnessError(f"--hybrid-from: {unknown[0]!r} is not one of --labels {labels}")
     name = args.data.name
     return Settings(
         data=args.data,
@@ -592,6 +629,7 @@ def settings_from(args) -> Settings:
         work=args.work or REPO / "datasets" / "robustness" / name,
         workers=args.workers,
         rendered=tuple(args.rendered_data),
+        hybrid_from=tuple(args.hybrid_from),
     )
 
 

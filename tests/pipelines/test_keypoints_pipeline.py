@@ -8,6 +8,7 @@ from stereo_lightning.evaluation.predictions import predictions_table
 from stereo_lightning.pipelines.keypoints import (
     HYBRID_LABEL,
     KEYPOINT_LABEL,
+    LAST_FRAME,
     benchmark_records,
     main,
     path_counts,
@@ -66,3 +67,25 @@ def test_a_fraction_outside_the_unit_interval_is_refused():
     with pytest.raises(SystemExit) as stop:
         main(["--train-fraction", "1.5"])
     assert stop.value.code == 2
+
+
+def test_the_last_frames_get_their_table_and_make_reproduce_a_section_of_its_own(tmp_path):
+    from stereo_lightning.pipelines.reproduce_report import _keypoints_section
+
+    paths = ["classical-from-learned"] * 36 + ["learned"] * 4
+    keypoint, _ = _model(tmp_path, "kp", 0.3)
+    mixed, mixed_path = _model(tmp_path, "hybrid", 0.2, paths)
+    last, _ = _model(tmp_path, "kp-last", 0.4)
+    result = {"fraction": 1.0, "data": "pairs",
+              "fit": {"best_epoch": 24, "best_val_rmse_m": 0.317, "precision": "32-true"},
+              "models": {KEYPOINT_LABEL: keypoint, HYBRID_LABEL: mixed},
+              "hybrid_paths": {HYBRID_LABEL: path_counts(mixed_path)},
+              "sequences": {"data": "seqs", "models": {KEYPOINT_LABEL + LAST_FRAME: last},
+                            "hybrid_paths": {}}}  # fmt: skip
+    section = _keypoints_section({"keypoints": result})
+    assert section.startswith("\n## Beyond the thesis") and "best epoch\n24" in section
+    assert "validation RMSE 31.7 cm" in section
+    assert f"| {KEYPOINT_LABEL}{LAST_FRAME} | 40 |" in section and "`seqs`" in section
+    assert _keypoints_section({}) == ""  # without KEYPOINTS=1 the report has no such section
+    records = {r["name"]: r for r in benchmark_records(result, "make reproduce KEYPOINTS=1")}
+    assert records["reproduce_hybrid_test_rmse_m"]["command"] == "make reproduce KEYPOINTS=1"

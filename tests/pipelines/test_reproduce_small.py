@@ -16,7 +16,7 @@ def command(tmp_path):
     return [
         sys.executable, "-m", "stereo_lightning.pipelines.reproduce", "--scale", "small",
         "--out", str(tmp_path / "report"), "--runs", str(tmp_path / "runs"),
-        "--datasets", str(tmp_path / "datasets"), "--workers", "1", "--pose",
+        "--datasets", str(tmp_path / "datasets"), "--workers", "1", "--pose", "--keypoints",
     ]  # fmt: skip
 
 
@@ -48,5 +48,13 @@ def test_small_reproduction_survives_a_kill_and_writes_its_report(tmp_path):
                 "predicting zero rotation", "calibrated on validation"):  # fmt: skip
         assert row in text
     assert report["pose"]["zero_rotation"]["rotation_rmse_deg"] > 0
+    # Beyond the thesis: the key points and the hybrid, on the pairs and the last frames.
+    beyond = report["keypoints"]
+    assert set(beyond["models"]) >= {"Stereo key points", "SGBM + ICP, key-point start"}
+    last = beyond["sequences"]["models"]
+    assert (
+        last["Stereo key points, last frame"]["count"] == report["sequences"]["cnn_lstm"]["count"]
+    )
+    assert "## Beyond the thesis" in text and "Stereo key points, last frame" in text
     resumed = (tmp_path / "report" / "logs" / "fit-yolo-thesis.log").read_text()
     assert "--ckpt_path" in resumed  # the second invocation continued the killed fit

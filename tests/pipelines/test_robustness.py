@@ -194,6 +194,37 @@ def test_the_calibration_section_scores_every_model_and_sgbm_told_the_true_rig(
     assert "## Re-rendered: calibrated" in text and "told the true rig" in text
 
 
+def test_the_hybrid_from_a_model_is_one_more_row_everywhere_and_told_the_true_rig(
+    tiny_run, first_sweep, capsys
+):
+    base = tiny_run["base"]
+    calibration = miscalibrated_copy(tiny_run["data"], base / "calibrated-hybrid")
+    sweeps = base / "jpeg-only.yaml"
+    sweeps.write_text(yaml.safe_dump({"sweeps": {
+        "jpeg": {"parameter": "quality", "values": [5], "none": 100}}}))  # fmt: skip
+    out = base / "report-hybrid"
+    args = ["--data", str(tiny_run["data"]), "--ckpts", str(tiny_run["ckpt"]),
+            "--labels", "tiny", "--sweeps", str(sweeps), "--out", str(out),
+            "--work", str(base / "work"), "--workers", "1",
+            "--rendered-data", str(calibration)]  # fmt: skip
+    assert robustness_main([*args, "--hybrid-from", "other"]) == 2
+    assert "--hybrid-from: 'other' is not one of --labels" in capsys.readouterr().err
+    assert robustness_main([*args, "--hybrid-from", "tiny"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["models"] == ["tiny", "SGBM + ICP", "SGBM + ICP from tiny"]
+    assert [
+        row["count"] for row in report["sweeps"]["jpeg"]["metrics"]["SGBM + ICP from tiny"]
+    ] == [
+        4,
+        4,
+    ]
+    (section,) = report["rendered"]
+    assert "told_true_rig" in section["rows"]["SGBM + ICP from tiny"]
+    hybrids = sorted((out / "predictions").glob("*/hybrid-tiny-*.parquet"))
+    assert len(hybrids) == 4  # clean, jpeg 5, the re-render, and it told the true rig
+    assert "| SGBM + ICP from tiny |" in (out / "report.md").read_text()
+
+
 def test_a_rerender_of_other_poses_is_refused_in_one_line(tiny_run, tmp_path, capsys):
     other = miscalibrated_copy(tiny_run["data"], tmp_path / "other")
     card = json.loads((other / "dataset.json").read_text())
