@@ -27,16 +27,48 @@ class LandmarkSplit(MemmapSplit):
         return batch
 
 
+RIGS = ("nominal", "true")
+
+
 class KeypointPairDataModule(StereoPairDataModule):
     """StereoPairDataModule with ``view="pair"`` and landmark labels (docs/keypoints.md).
-    Mirroring is refused: it would swap the cameras, and with them the rig the labels use."""
+    Mirroring is refused: it would swap the cameras, and with them the rig the labels use.
+    ``rig``: what predictions triangulate through, the dataset's nominal rig (what a real
+    system assumes) or each pair's ``true`` one (its recorded calibration error: the model
+    told the drifted rig, as ``classical --rig true`` is)."""
 
-    def __init__(self, root: str, view: str = "pair", mirror: bool = False, **kwargs):
+    def __init__(
+        self, root: str, view: str = "pair", mirror: bool = False, rig: str = "nominal", **kwargs
+    ):
         if view != "pair":
             raise DataError(f"the key-point model takes view 'pair', not {view!r}")
         if mirror:
             raise DataError("mirror: not for the key-point model (it would swap the cameras)")
+        if rig not in RIGS:
+            raise DataError(f"rig must be one of {', '.join(RIGS)}, not {rig!r}")
         super().__init__(root, view=view, mirror=False, **kwargs)
+        self.triangulation_rig = rig
+        self._errors: dict[int, tuple] | None = None
+
+    def pair_rigs(self, sample_ids) -> list | None:
+        """Each pair's true rig (``rig="true"``), or None (every pair: the nominal rig)."""
+        if self.triangulation_rig == "nominal":
+            return None
+        from stereo_lightning.dataset import Dataset
+        from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS, RightCameraError
+
+        dataset = Dataset(self.root)
+        if self._errors is None:
+            table = dataset.manifest(["sample_id", *MANIFEST_COLUMNS]).to_pydict()
+            self._errors = {
+                int(sample): tuple(table[c][i] for c in MANIFEST_COLUMNS)
+                for i, sample in enumerate(table["sample_id"])
+            }
+        nominal = dataset.rig()
+        return [
+            nominal.with_error(RightCameraError.from_values(self._errors[int(s)]))
+            for s in sample_ids
+        ]
 
     def rig(self):
         """The dataset's nominal rig (native resolution): what predictions triangulate with."""

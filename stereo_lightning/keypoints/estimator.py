@@ -46,7 +46,9 @@ class KeypointGeometry:
         # Pixels at the network's input size → pixels of the rig's images.
         self.scale = np.array([rig.width / width, rig.height / height])
 
-    def poses(self, heat: torch.Tensor, offsets: torch.Tensor) -> dict[str, np.ndarray]:
+    def poses(self, heat: torch.Tensor, offsets: torch.Tensor, rigs=None) -> dict[str, np.ndarray]:
+        """``rigs``: one rig per pair to triangulate through (each pair's true rig, a drifted
+        right camera's included); None: every pair through the nominal one."""
         decoded = decode(heat, offsets, self.stride)
         pixels, confidence, sigma = (t.detach().cpu().double().numpy() for t in decoded)
         pixels, sigma = pixels * self.scale, sigma * self.scale.mean()
@@ -60,8 +62,9 @@ class KeypointGeometry:
         }
         for i in range(n):
             seen = (confidence[i] > self.min_confidence) & (confidence[n + i] > self.min_confidence)
+            rig = self.rig if rigs is None else rigs[i]
             points, covariances = triangulate(
-                self.rig, pixels[i], pixels[n + i], np.stack([sigma[i], sigma[n + i]], 1)
+                rig, pixels[i], pixels[n + i], np.stack([sigma[i], sigma[n + i]], 1)
             )
             seen &= (points[:, 0] > PLAUSIBLE_DEPTH_M[0]) & (points[:, 0] < PLAUSIBLE_DEPTH_M[1])
             try:

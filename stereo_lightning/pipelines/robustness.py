@@ -211,15 +211,31 @@ def degraded_level(s: Settings, card: dict, sweep: Sweep, index: int) -> Path:
     return out
 
 
-def model_predictions(s: Settings, label: str, checkpoint: Path, data: Path) -> Path:
-    name = f"{safe(label)}-{checkpoint_key(checkpoint)}"
+def model_predictions(
+    s: Settings, label: str, checkpoint: Path, data: Path, told_true_rig: bool = False
+) -> Path:
+    """One checkpoint's predictions on one set; ``told_true_rig``: triangulated through each
+    pair's true rig (the key-point model's ``rig: true``)."""
+    suffix = "-true-rig" if told_true_rig else ""
+    name = f"{safe(label)}-{checkpoint_key(checkpoint)}{suffix}"
     predictions = s.out / "predictions" / data.name / f"{name}.parquet"
     if predictions.exists():
         return predictions
-    root_dir = s.out / "predict" / data.name / safe(label)
+    root_dir = s.out / "predict" / data.name / f"{safe(label)}{suffix}"
     args = predict_command(checkpoint, data, s.split, predictions, root_dir)
-    run_step(f"predict {label} on {data.name}", args, s.log(f"predict-{data.name}"), PROGRAM)
+    args += ["--data.init_args.rig", "true"] if told_true_rig else []
+    told = " (true rig)" if told_true_rig else ""
+    run_step(f"predict {label}{told} on {data.name}", args,
+             s.log(f"predict-{data.name}{suffix}"), PROGRAM)  # fmt: skip
     return predictions
+
+
+def can_be_told_the_rig(checkpoint: Path) -> bool:
+    """Whether the checkpoint's DataModule takes each pair's true rig (the key-point one):
+    the thesis's CNNs see |L − R| and have no rig to be told."""
+    config = yaml.safe_load(run_config(checkpoint).read_text()) or {}
+    data = (config.get("data") or {}).get("class_path", "")
+    return data.endswith("KeypointPairDataModule")
 
 
 def classical_predictions(
@@ -337,8 +353,13 @@ def rendered_section(s: Settings, data: Path, clean: dict[str, Path]) -> dict:
     if drifted:
         told = classical_predictions(s, data, False, rig="true")
         rows[SGBM_LABEL]["told_true_rig"] = scores(told, s.split, samples)
-        for m in s.hybrid_from:  # its SGBM + ICP told; the learned start is as it was
-            told = classical_predictions(s, data, False, rig="true", start=(m, models[m]))
+        told_models = {m: model_predictions(s, m, c, data, told_true_rig=True)
+                       for m, c in s.models.items() if can_be_told_the_rig(c)}  # fmt: skip
+        for m, path in told_models.items():
+            rows[m]["told_true_rig"] = scores(path, s.split, samples)
+        for m in s.hybrid_from:  # both halves told, where the learned one can be
+            start = (m, told_models.get(m, models[m]))
+            told = classical_predictions(s, data, False, rig="true", start=start)
             rows[hybrid_label(m)]["told_true_rig"] = scores(told, s.split, samples)
         errors = dataset.manifest(["sample_id", *RIG_ERROR_COLUMNS]).to_pydict()
         section["largest_rig_error"] = {  # the farthest any pair is from a perfect rig
@@ -498,8 +519,8 @@ def rendered_lines(section: dict) -> list[str]:
             f"yaw, {largest['right_pitch_error_deg']:.2g}° pitch, "
             f"{largest['right_roll_error_deg']:.2g}° roll and "
             f"{100 * largest['baseline_scale']:.2g} % baseline. Every model assumes the "
-            "nominal rig; SGBM + ICP (alone, and in each hybrid from a model's unchanged "
-            "start) is also told each pair's true rig.",
+            "nominal rig; SGBM + ICP, the key-point model and each hybrid are also told "
+            "each pair's true rig (the thesis's CNNs have no rig to be told).",
         ]
     header = "| model | clean | re-rendered |" + (" told the true rig |" if told else "")
     lines += ["", header, "|---|---|---|" + ("---|" if told else "")]

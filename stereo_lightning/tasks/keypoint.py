@@ -10,7 +10,6 @@ the network there.
 
 from __future__ import annotations
 
-import numpy as np
 import torch
 
 from stereo_lightning.keypoints.estimator import KeypointGeometry
@@ -85,6 +84,7 @@ class KeypointTask(BaseTask):
         width, height = self.hparams.input_size
         self.model = KeypointNet(len(names), (3, height, width), self.hparams.width)
         self._geometry = None
+        self._pair_rigs = None  # the DataModule's per-pair true rigs, where it is told them
 
     def standardise_targets_from(self, datamodule) -> None:
         """Nothing to standardise: the network regresses pixels, the geometry metres."""
@@ -98,6 +98,7 @@ class KeypointTask(BaseTask):
                 datamodule.rig(), self.hparams.family, tuple(self.hparams.input_size), STRIDE,
                 self.hparams.min_confidence, max_attitude_deg=noise,
             )  # fmt: skip
+            self._pair_rigs = getattr(datamodule, "pair_rigs", None)
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         # Checkpoints written before the network carried its architecture tag.
@@ -125,11 +126,12 @@ class KeypointTask(BaseTask):
         )
 
     # -- from heat maps to a pose ----------------------------------------------------------
-    def estimate(self, heat: torch.Tensor, offsets: torch.Tensor) -> dict[str, np.ndarray]:
-        """Per pair: position (N, 3) m, attitude (N, 3) deg, σ (N, 3) m, landmarks used (N,)."""
+    def estimate(self, heat: torch.Tensor, offsets: torch.Tensor, rigs=None) -> dict:
+        """Per pair: position (N, 3) m, attitude (N, 3) deg, σ (N, 3) m, landmarks used (N,);
+        ``rigs``, one per pair, to triangulate through instead of the nominal rig."""
         if self._geometry is None:
             raise ModelError("the key-point model needs its DataModule's rig to triangulate")
-        return self._geometry.poses(heat, offsets)
+        return self._geometry.poses(heat, offsets, rigs)
 
     def _predict_and_loss(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
         heat, offsets = self(batch["image"])
@@ -150,8 +152,11 @@ class KeypointTask(BaseTask):
         return loss
 
     def predict_step(self, batch: dict, batch_idx: int, dataloader_idx: int = 0) -> dict:
+        """Predictions triangulate through each pair's true rig where the DataModule is told
+        it (``rig: true``); training, validation and test always through the nominal one."""
         heat, offsets = self(batch["image"])
-        found = self.estimate(heat, offsets)
+        rigs = None if self._pair_rigs is None else self._pair_rigs(batch["sample_id"].tolist())
+        found = self.estimate(heat, offsets, rigs)
         return {
             "sample_id": batch["sample_id"],
             "predicted": torch.as_tensor(found["position"], dtype=torch.float32),

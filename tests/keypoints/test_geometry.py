@@ -173,3 +173,27 @@ def test_a_fit_turned_beyond_the_datasets_rotation_noise_flags_itself():
     heat, offsets = perfect_heat_maps(RIG, POSE[0], POSE[1], body)
     nothing = free.poses(torch.full_like(heat, -20.0), offsets)  # no peak anywhere
     assert nothing["low_confidence"][0] and nothing["used"][0] == 0
+
+
+def test_poses_triangulate_each_pair_through_the_rig_it_is_given():
+    """KeypointGeometry.poses with one rig per pair (a drifted right camera's true rig) finds
+    the pose exactly; through the nominal rig the same heat maps are centimetres off."""
+    import torch
+
+    from stereo_lightning.keypoints.estimator import KeypointGeometry
+    from stereo_lightning.keypoints.heatmaps import heatmap_targets
+
+    drifted = RIG.with_error(RightCameraError(0.5, 0.3, -0.3, 1.02))
+    _, body = template("a10")
+    labels = project_landmarks(drifted, *POSE, body)
+    stride, grid = 4, (RIG.height // 4, RIG.width // 4)
+    pixels = torch.as_tensor(labels.pixels, dtype=torch.float64)
+    heat, offsets, _, _ = heatmap_targets(pixels, torch.as_tensor(labels.inside), grid, stride)
+    logits = torch.logit(heat.float().clamp(1e-4, 1 - 1e-4))
+    offset_maps = offsets.float()[..., None, None].expand(*offsets.shape, *grid)
+    offset_maps = offset_maps.reshape(2, -1, *grid)
+    geometry = KeypointGeometry(RIG, "a10", (RIG.width, RIG.height), stride)
+    told = geometry.poses(logits, offset_maps, rigs=[drifted])
+    assumed = geometry.poses(logits, offset_maps)
+    assert np.linalg.norm(told["position"][0] - POSE[0]) < 0.01
+    assert np.linalg.norm(assumed["position"][0] - POSE[0]) > 0.05

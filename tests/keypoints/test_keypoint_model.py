@@ -85,6 +85,48 @@ def test_a_fit_logs_the_estimators_metres_and_predicts_pose_and_sigma(keypoint_r
     assert "yaw_true" in saved
 
 
+def test_predictions_told_the_true_rig_triangulate_through_each_pairs_drift(keypoint_run, tmp_path):
+    """``--data.init_args.rig true``: each pair's recorded calibration error is the rig the
+    key points are triangulated through; ``nominal`` ignores it; anything else is refused."""
+    import pyarrow as pa
+
+    from stereo_lightning.data.cache import DataError
+    from stereo_lightning.data.keypoint_data import KeypointPairDataModule
+    from stereo_lightning.dataset.manifest import read_manifest
+    from stereo_lightning.tasks.cli import main
+    from stereo_lightning.testing import write_manifest
+
+    data = keypoint_run["data"]
+    table = read_manifest(data)
+    index = table.schema.get_field_index("right_yaw_error_deg")
+    drifted = table.set_column(index, "right_yaw_error_deg",
+                               pa.array([0.4] * table.num_rows, pa.float64()))  # fmt: skip
+    write_manifest(data, drifted.cast(table.schema))
+    try:
+        ids = table["sample_id"].to_pylist()[:2]
+        (rig,) = set(KeypointPairDataModule(str(data), rig="true").pair_rigs(ids))
+        assert rig.right_error.yaw_deg == pytest.approx(0.4)
+        assert KeypointPairDataModule(str(data)).pair_rigs(ids) is None
+        with pytest.raises(DataError, match="rig must be one of nominal, true"):
+            KeypointPairDataModule(str(data), rig="drifted")
+        found = {}
+        for told in ("nominal", "true"):
+            out = tmp_path / f"{told}.parquet"
+            with pytest.MonkeyPatch.context() as patch:
+                patch.chdir(keypoint_run["base"])
+                patch.setattr("sys.argv", ["stereo_lightning"])
+                main(["predict", "--config", str(keypoint_run["run_dir"] / "config.yaml"),
+                      "--ckpt_path", str(keypoint_run["ckpt"]), "--trainer.logger", "false",
+                      "--data.init_args.rig", told,
+                      "--prediction_writer.output", str(out)])  # fmt: skip
+            found[told] = pq.read_table(out)["x_pred"].to_numpy()
+        fitted = found["nominal"] != 16.0  # pairs the untrained network found a pose for
+        assert fitted.any()
+        assert not np.allclose(found["nominal"][fitted], found["true"][fitted])
+    finally:
+        write_manifest(data, table)  # the module's other tests see the clean manifest
+
+
 def test_the_live_predictor_and_onnx_give_the_trained_tasks_own_answer(keypoint_run, tmp_path):
     """The checkpoint rebuilt from its tag, run on one test pair as a deployed system would
     (torch, then the exported ONNX graph), gives what the task's predict gave for it."""

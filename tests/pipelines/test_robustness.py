@@ -234,3 +234,21 @@ def test_a_rerender_of_other_poses_is_refused_in_one_line(tiny_run, tmp_path, ca
     assert robustness_main(args) == 2
     assert "so its poses are others" in capsys.readouterr().err.strip()
     assert not (tmp_path / "r").exists()
+
+
+def test_only_a_model_with_a_rig_to_be_told_is_predicted_told_the_true_rig(tmp_path):
+    from stereo_lightning.pipelines.robustness import can_be_told_the_rig
+
+    found = {}
+    for name, data_class in (
+        ("kp", "stereo_lightning.data.keypoint_data.KeypointPairDataModule"),
+        ("cnn", "stereo_lightning.data.datamodules.StereoPairDataModule"),
+    ):
+        checkpoint = tmp_path / name / "run" / "checkpoints" / "best.ckpt"
+        checkpoint.parent.mkdir(parents=True)
+        checkpoint.write_bytes(b"")
+        (tmp_path / name / "run" / "config.yaml").write_text(
+            yaml.safe_dump({"data": {"class_path": data_class}})
+        )
+        found[name] = can_be_told_the_rig(checkpoint)
+    assert found == {"kp": True, "cnn": False}
