@@ -104,6 +104,7 @@ def run(
     result = {
         "fraction": fraction,
         "data": pairs.name,
+        "data_root": str(pairs),
         "fit": run_summary(run_dir),
         **scored(s, pairs, entries),
         "hybrid_paths": paths,
