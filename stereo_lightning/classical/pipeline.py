@@ -209,7 +209,7 @@ class ClassicalEstimator:
                 result, start_translation, started_from = learned, position, "learned"
         rotation_deg = _angle_deg(result.rotation)
         turned = rotation_deg > self.max_rotation_deg and self.max_rotation_deg > 0
-        if turned:
+        if turned and search:  # a trusted start that turned is searched afresh (estimate)
             # The receiver turns by the dataset's few degrees: a fit turned tens of degrees
             # has matched the wrong surfaces (with the boom hiding most of the receiver).
             result = icp(sensed, self.model, start_translation, **fit, fixed_rotation=True)
