@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from stereo_lightning.keypoints.geometry import fit_pose, triangulate
+from stereo_lightning.keypoints.geometry import fit_pose, refine_pose, triangulate
 from stereo_lightning.keypoints.heatmaps import decode
 from stereo_lightning.keypoints.landmarks import template
 from stereo_lightning.studio.camera import StereoRig
@@ -71,6 +71,10 @@ class KeypointGeometry:
                 pose = fit_pose(self.body, points, covariances, use=seen)
             except ValueError:  # fewer than three landmarks in both images
                 continue
+            # From the triangulated fit to the pose that best reprojects into both images.
+            used = seen & np.isfinite(points).all(axis=1)
+            pose = refine_pose(rig, self.body, np.stack([pixels[i], pixels[n + i]]),
+                               np.stack([sigma[i], sigma[n + i]]), used, pose)  # fmt: skip
             found["position"][i], found["attitude"][i] = pose.position, pose.attitude_deg
             found["sigma"][i], found["used"][i] = pose.sigma_m, pose.used
             turned = np.abs(pose.attitude_deg).max()

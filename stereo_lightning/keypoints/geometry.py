@@ -220,3 +220,79 @@ def fit_pose(template_points, points, covariances=None, use=None) -> PoseFit:
     return PoseFit(
         translation, rotation, pose_covariance[:3, :3], rotation_sigma, residual, int(use.sum())
     )
+
+
+# The two-view refinement's robust loss: a landmark's image residual beyond this many of its
+# own σ counts linearly, not squared (Huber), so one wrong peak cannot drag the pose.
+HUBER_SIGMAS = 2.0
+REFINE_ITERATIONS = 10
+
+
+def _rotation_from_vector(vector: np.ndarray) -> np.ndarray:
+    theta = float(np.linalg.norm(vector))
+    if theta < 1e-12:
+        return np.eye(3)
+    k = _cross_matrix(vector / theta)
+    return np.eye(3) + np.sin(theta) * k + (1 - np.cos(theta)) * (k @ k)
+
+
+def refine_pose(rig: StereoRig, template_points, pixels, sigma_px, use, start: PoseFit) -> PoseFit:
+    """The pose that best reprojects the template into both images: Gauss–Newton on every
+    seen landmark's pixel residual in the left and the right image, each over its own σ,
+    with a Huber loss (``HUBER_SIGMAS``), from the triangulated fit ``start``.
+
+    Why: triangulation turns a pixel's error into a depth error the baseline magnifies
+    (at 16 m, one pixel of disparity is about a metre), and the rigid fit of the triangulated
+    points weighs each point by one isotropic figure, so that depth noise turns the template.
+    In the images every residual is a pixel with its own σ; the fit there keeps the
+    triangulation's depth noise out of the attitude. ``pixels`` (2, K, 2) and ``sigma_px``
+    (2, K) are the left and right detections; ``use`` (K,) the landmarks seen in both.
+    σ: the Gauss–Newton covariance (JᵀWJ)⁻¹, scaled up by the a-posteriori variance
+    factor where the residuals spread more than their σ allow."""
+    body = np.asarray(template_points, dtype=float)[use]
+    observed = np.asarray(pixels, dtype=float)[:, use]  # (2, k, 2)
+    weights = 1.0 / np.maximum(np.asarray(sigma_px, dtype=float)[:, use], 1e-6)  # (2, k)
+    cameras = [projection_matrix(rig, side) for side in (LEFT, RIGHT)]
+    rotation, translation = start.rotation, start.position.copy()
+
+    def linearised(rotation, translation):
+        """Whitened residuals (2·2k,) and their Jacobian (2·2k, 6) in (δt, ω)."""
+        turned = body @ rotation.T  # R q
+        world = turned + translation
+        residuals, jacobians = [], []
+        for side, camera in enumerate(cameras):
+            h = world @ camera[:, :3].T + camera[:, 3]
+            uv = h[:, :2] / h[:, 2:]
+            # d(u, v)/dX = (P_row − (u, v)·P_2) / h_2; dX/d(δt, ω) = [I, −[Rq]ₓ].
+            d_uv = (camera[None, :2, :3] - uv[:, :, None] * camera[None, 2:3, :3]) / h[:, 2:, None]
+            d_pose = np.concatenate(
+                [np.broadcast_to(np.eye(3), (len(body), 3, 3)), -_cross_matrix(turned)], axis=2
+            )
+            w = weights[side][:, None]
+            residuals.append(((uv - observed[side]) * w).ravel())
+            jacobians.append((d_uv @ d_pose * w[:, :, None]).reshape(-1, 6))
+        return np.concatenate(residuals), np.concatenate(jacobians)
+
+    for _ in range(REFINE_ITERATIONS):
+        residual, jacobian = linearised(rotation, translation)
+        norm = np.hypot(residual[0::2], residual[1::2])  # per landmark and image, in σ
+        robust = np.repeat(np.where(norm <= HUBER_SIGMAS, 1.0, HUBER_SIGMAS / norm), 2)
+        scaled = np.sqrt(robust)
+        step = -np.linalg.lstsq(jacobian * scaled[:, None], residual * scaled, rcond=None)[0]
+        translation = translation + step[:3]
+        rotation = _rotation_from_vector(step[3:]) @ rotation
+        if np.linalg.norm(step[:3]) < 1e-5 and np.linalg.norm(step[3:]) < 1e-6:
+            break
+    residual, jacobian = linearised(rotation, translation)
+    information = jacobian.T @ jacobian
+    try:
+        covariance = np.linalg.inv(information)
+    except np.linalg.LinAlgError:
+        return start
+    dof = len(residual) - 6
+    factor = max(1.0, float(residual @ residual) / dof) if dof > 0 else 1.0
+    covariance = covariance * factor
+    rotation_sigma = float(np.degrees(np.sqrt(np.trace(covariance[3:, 3:]))))
+    # residual_m stays the triangulated fit's: the refinement's residuals are pixels.
+    return PoseFit(translation, rotation, covariance[:3, :3], rotation_sigma, start.residual_m,
+                   start.used)  # fmt: skip

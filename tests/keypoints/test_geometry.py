@@ -9,6 +9,7 @@ from stereo_lightning.keypoints.geometry import (
     fit_pose,
     pose_jacobian,
     project_landmarks,
+    refine_pose,
     triangulate,
     variance_factor,
     world_points,
@@ -197,3 +198,34 @@ def test_poses_triangulate_each_pair_through_the_rig_it_is_given():
     assumed = geometry.poses(logits, offset_maps)
     assert np.linalg.norm(told["position"][0] - POSE[0]) < 0.01
     assert np.linalg.norm(assumed["position"][0] - POSE[0]) > 0.05
+
+
+def test_the_two_view_refinement_beats_the_triangulated_fit_and_carries_its_sigma():
+    """Pixel noise becomes depth noise in triangulation, which turns the rigid fit; fitting
+    the template's reprojection in both images does not. Exact pixels give the exact pose;
+    over 300 noisy draws the refined attitude error is well below the triangulated fit's, its
+    position error no larger, and its σ matches the spread of its positions."""
+    _, body = template("a10")
+    labels = project_landmarks(RIG, *POSE, body)
+    seen = np.ones(len(body), dtype=bool)
+    sigma = np.full((2, len(body)), 0.7)
+    points, covariances = triangulate(RIG, labels.pixels[0], labels.pixels[1], sigma.T)
+    exact = refine_pose(RIG, body, labels.pixels, sigma, seen, fit_pose(body, points, covariances))
+    np.testing.assert_allclose(exact.position, POSE[0], atol=1e-6)
+    rng = np.random.default_rng(3)
+    truth = euler_to_matrix(POSE[1])
+    turns, positions, predicted = {"fit": [], "refined": []}, {"fit": [], "refined": []}, None
+    for _ in range(300):
+        noisy = labels.pixels + rng.normal(0, 0.7, labels.pixels.shape)
+        points, covariances = triangulate(RIG, noisy[0], noisy[1], sigma.T)
+        fitted = fit_pose(body, points, covariances)
+        refined = refine_pose(RIG, body, noisy, sigma, seen, fitted)
+        for key, pose in (("fit", fitted), ("refined", refined)):
+            turns[key].append(geodesic_deg(pose.rotation, truth))
+            positions[key].append(pose.position)
+        predicted = refined.sigma_m
+    rms = {k: float(np.sqrt(np.mean(np.square(v)))) for k, v in turns.items()}
+    assert rms["refined"] < 0.6 * rms["fit"]
+    spread = {k: np.linalg.norm(np.std(v, axis=0)) for k, v in positions.items()}
+    assert spread["refined"] <= 1.05 * spread["fit"]
+    np.testing.assert_allclose(predicted, np.std(positions["refined"], axis=0), rtol=0.25)
