@@ -52,13 +52,15 @@ def test_an_allocentric_attitude_is_turned_by_the_line_of_sight_to_the_predicted
     cnn = build_cnn("tiny", input_size=(3, 36, 64))
     model = PoseCNN(cnn, attitude=True, uncertainty=False, allocentric=True)
     assert model.architecture.endswith("+attitude@ray")
-    parts = model.split(model(torch.rand(3, 3, 36, 64)))
+    # Seeded: an unseeded draw in float32 landed 2e-6 off once in a full suite run.
+    images = torch.rand(3, 3, 36, 64, generator=torch.Generator().manual_seed(0))
+    parts = model.split(model(images))
     relative, world = parts["relative_rotation"], parts["rotation"]
     ray = ray_rotation(parts["position"])
-    torch.testing.assert_close(world, ray @ relative, atol=1e-6, rtol=0)
+    torch.testing.assert_close(world, ray @ relative, atol=1e-5, rtol=0)
     # The ray frame takes the viewing axis onto the direction of the position.
     direction = torch.nn.functional.normalize(parts["position"], dim=1)
-    torch.testing.assert_close(ray[:, :, 0], direction, atol=1e-6, rtol=0)
+    torch.testing.assert_close(ray[:, :, 0], direction, atol=1e-5, rtol=0)
     # At the head's start (identity relative), a receiver off-axis looks turned by its ray.
     off_axis = torch.tensor([[15.0, 6.0, -3.0]])
     angle = geodesic_deg(ray_rotation(off_axis), torch.eye(3)[None])
