@@ -48,6 +48,7 @@ import yaml
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
 from stereo_lightning.dataset.card import write_card
+from stereo_lightning.dataset.depth import read_depth
 from stereo_lightning.dataset.frame_records import append_frame
 from stereo_lightning.dataset.manifest import (
     MANIFEST_DIR,
@@ -238,15 +239,6 @@ def _read_png(path: Path) -> np.ndarray:
     return image[..., ::-1]
 
 
-def _read_depth(path: Path) -> np.ndarray:
-    import OpenEXR
-
-    with OpenEXR.File(str(path)) as exr:
-        channels = exr.channels()
-        name = next(iter(channels))
-        return np.asarray(channels[name].pixels, dtype=np.float64)
-
-
 def _write_png(image: np.ndarray, path: Path) -> None:
     import cv2
 
@@ -276,7 +268,7 @@ def degrade_frame(job: dict) -> tuple[int, dict]:
         image = _read_png(clean / row[f"{side}_path"])
         depth = None
         if any(s["kind"] == "haze" for s in steps):
-            depth = _read_depth(clean / row[f"{side}_depth_path"])
+            depth = read_depth(clean / row[f"{side}_depth_path"])
 
         def rng_for(index, side=side):
             return generator(seed, sample, f"degrade/{index}/{steps[index]['kind']}/{side}")

@@ -121,6 +121,36 @@ def test_a_datasets_labels_land_where_its_rig_projects_each_landmark(tmp_path):
     assert (found.pixels[:, 0, :, 0] > found.pixels[:, 1, :, 0]).all()
 
 
+def test_a_depth_pass_marks_the_landmarks_something_nearer_covers(tmp_path):
+    """Where a set has depth EXRs, a landmark is hidden in an image where the depth at its
+    pixel is nearer than it by more than the margin; without them there is no such mark."""
+    import OpenEXR
+    import pyarrow as pa
+
+    from stereo_lightning.dataset.manifest import read_manifest
+    from stereo_lightning.keypoints.labels import dataset_landmarks
+    from stereo_lightning.testing import write_fake_dataset, write_manifest
+
+    root = write_fake_dataset(tmp_path / "pairs", name="pairs", size=(320, 180))
+    assert dataset_landmarks(root).hidden is None
+    table = read_manifest(root)
+    far = np.full((180, 320), 1000.0, dtype=np.float32)
+    wall = far.copy()
+    wall[:, :160] = 2.0  # something 2 m from the left camera over the image's left half
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    for name, depth in (("left.exr", wall), ("right.exr", far)):
+        OpenEXR.File(header, {"Z": depth}).write(str(root / name))
+    for column, name in (("left_depth_path", "left.exr"), ("right_depth_path", "right.exr")):
+        index = table.schema.get_field_index(column)
+        table = table.set_column(index, column, pa.array([name] * table.num_rows, pa.string()))
+    write_manifest(root, table)
+    found = dataset_landmarks(root)
+    left_half = found.visible[:, 0] & (found.pixels[:, 0, :, 0] < 160)
+    assert left_half.any() and (found.visible[:, 0] & ~left_half).any()
+    np.testing.assert_array_equal(found.hidden[:, 0], left_half)
+    assert not found.hidden[:, 1].any()
+
+
 def test_a_landmark_that_does_not_fit_the_template_widens_the_sigma():
     """A wrong peak is as sharp as a right one: the fit's residual, not the heat maps' spread,
     is what says the pose is doubtful (the a-posteriori variance factor)."""
