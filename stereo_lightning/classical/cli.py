@@ -69,13 +69,27 @@ _FAR_MARGIN_M = 0.5 * float(np.hypot(LENGTH_M, SPAN_M)) + 2.0
 _NEAR_MARGIN_M = 0.5 * LENGTH_M + 0.5  # the nose, with ±5° of yaw, ahead of the reference
 
 
+def split_names(text: str) -> str:
+    """``--split``: ``all``, one split, or splits joined by commas (checked one by one)."""
+    names = text.split(",")
+    if text == ALL_SPLITS or (names and all(n in SPLITS for n in names)):
+        return text
+    raise argparse.ArgumentTypeError(
+        f"{text!r}: give {ALL_SPLITS}, or split names from {', '.join(SPLITS)} joined by commas"
+    )
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog=program("python -m stereo_lightning.classical"),
         description="SGBM on the rectified pair → receiver point cloud → trimmed ICP.",
     )
     p.add_argument("--data", type=Path, required=True, help="dataset folder")
-    p.add_argument("--split", default="test", choices=[*SPLITS, ALL_SPLITS])
+    p.add_argument(
+        "--split", default="test", type=split_names,
+        help=f"one of {', '.join([*SPLITS, ALL_SPLITS])}, or several joined by commas "
+        "(val,test: the hybrid's σ can then be calibrated on val)",
+    )  # fmt: skip
     p.add_argument("--out", type=Path, required=True, help="predictions Parquet to write")
     p.add_argument("--limit", type=int, help="only the first N samples of the split")
     p.add_argument(
@@ -196,7 +210,7 @@ def run(args) -> tuple[Path, int, int]:
     card, table = data.card(), data.manifest()
     rows = table.to_pylist()
     if args.split != ALL_SPLITS:
-        rows = [row for row in rows if row["split"] == args.split]
+        rows = [row for row in rows if row["split"] in args.split.split(",")]
     if args.last_frames:
         rows = last_frames(rows)
     if not rows:

@@ -61,11 +61,15 @@ def settings(out: Path, runs: Path, datasets: Path, workers: int) -> Settings:
     return Settings("medium", scale, None, out, runs, datasets, workers, program=PROGRAM)
 
 
-def hybrid(s: Settings, data: Path, start_from: Path, name: str, last_frames=False) -> Path:
+def hybrid(
+    s: Settings, data: Path, start_from: Path, name: str, last_frames=False, split="test"
+) -> Path:
+    """SGBM + ICP started from a learned file; ``split="val,test"`` where that file holds the
+    validation split too, so that ``evaluate`` can calibrate the hybrid's σ there."""
     predictions = s.out / "predictions" / f"{name}.parquet"
     if not predictions.exists():
         args = classical_command(data, predictions, overwrite=True, start_from=start_from,
-                                 last_frames=last_frames)  # fmt: skip
+                                 last_frames=last_frames, split=split)  # fmt: skip
         step(s, f"SGBM + ICP from {start_from.stem}", args, f"hybrid-{name}")
     return predictions
 
@@ -89,7 +93,7 @@ def run(
     # The validation split too: evaluate fits σ's temperature there (and scores the test).
     keypoints = predict(s, name, run_dir, ["--data.init_args.predict_split", "val,test"])
     classical_pairs = sgbm[0] or classical(s, pairs, f"classical-{pairs.name}")
-    mixed = hybrid(s, pairs, keypoints, f"hybrid-{name}")
+    mixed = hybrid(s, pairs, keypoints, f"hybrid-{name}", split="val,test")
     entries = [
         (KEYPOINT_LABEL, keypoints),
         (HYBRID_LABEL, mixed),
@@ -127,7 +131,8 @@ def last_frames(s: Settings, name: str, run_dir: Path, sequences: Path, sgbm: Pa
     ]  # fmt: skip
     keypoints = predict(s, f"{name}-last-frame", run_dir, on_last_frames)
     classical_last = sgbm or classical(s, sequences, "classical-sequences", last_frames=True)
-    mixed = hybrid(s, sequences, keypoints, f"hybrid-{name}-last-frame", last_frames=True)
+    mixed = hybrid(s, sequences, keypoints, f"hybrid-{name}-last-frame", last_frames=True,
+                   split="val,test")  # fmt: skip
     entries = [(KEYPOINT_LABEL + LAST_FRAME, keypoints), (HYBRID_LABEL + LAST_FRAME, mixed),
                (CLASSICAL_LABEL + LAST_FRAME, classical_last)]  # fmt: skip
     return {
@@ -169,7 +174,8 @@ def summary(entry: dict, predictions: Path) -> dict:
 
 
 def path_counts(predictions: Path) -> dict[str, int]:
-    paths = pq.read_table(predictions, columns=["path"]).column("path").to_pylist()
+    """How many test pairs each path decided (a file may hold the validation split too)."""
+    paths = flag_columns(predictions, ("path",), "test")["path"].tolist()
     return {path: paths.count(path) for path in PATHS}
 
 

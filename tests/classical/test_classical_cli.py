@@ -180,3 +180,18 @@ def test_the_hybrid_searches_only_where_the_learned_file_flags_itself(
     assert main(["--data", str(dataset), "--out", str(out), "--start-from", str(flagged)]) == 0
     order = [r["sample_id"] for r in read_manifest(dataset).to_pylist() if r["split"] == "test"]
     assert asked == [bool(flags[test_ids.index(i)]) for i in order]
+
+
+def test_several_splits_joined_by_commas_are_run_and_a_bad_name_is_one_line(
+    dataset, tmp_path, capsys
+):
+    out = tmp_path / "both.parquet"
+    assert main(["--data", str(dataset), "--split", "val,test", "--out", str(out)]) == 0
+    found = pq.read_table(out)["split"].to_pylist()
+    rows = [r["split"] for r in read_manifest(dataset).to_pylist() if r["split"] in ("val", "test")]
+    assert sorted(found) == sorted(rows) and {"val", "test"} <= set(found)
+    with pytest.raises(SystemExit) as stop:
+        main(["--data", str(dataset), "--split", "val,tset", "--out", str(tmp_path / "x.parquet")])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "'val,tset'" in err and "joined by commas" in err
