@@ -236,6 +236,17 @@ def _rotation_from_vector(vector: np.ndarray) -> np.ndarray:
     return np.eye(3) + np.sin(theta) * k + (1 - np.cos(theta)) * (k @ k)
 
 
+# How far the refinement may move the position from the triangulated fit, in that fit's σ
+# (its norm over the three axes), with a floor for fits whose σ is small. On the 3,251-pair
+# model's 500 test pairs the largest move was 1.05 m (a pair whose error it took from 2.82 to
+# 2.23 m); detections collapsed onto one pixel walk tens of metres.
+DEPARTURE_SIGMAS, DEPARTURE_FLOOR_M = 4.0, 2.0
+
+
+def departure_limit(start: PoseFit) -> float:
+    return max(DEPARTURE_FLOOR_M, DEPARTURE_SIGMAS * float(np.linalg.norm(start.sigma_m)))
+
+
 def refine_pose(rig: StereoRig, template_points, pixels, sigma_px, use, start: PoseFit) -> PoseFit:
     """The pose that best reprojects the template into both images: Gauss–Newton on every
     seen landmark's pixel residual in the left and the right image, each over its own σ,
@@ -273,6 +284,12 @@ def refine_pose(rig: StereoRig, template_points, pixels, sigma_px, use, start: P
             jacobians.append((d_uv @ d_pose * w[:, :, None]).reshape(-1, 6))
         return np.concatenate(residuals), np.concatenate(jacobians)
 
+    def robust_cost(residual):
+        norm = np.hypot(residual[0::2], residual[1::2])
+        return float(np.sum(np.where(norm <= HUBER_SIGMAS, norm**2 / 2,
+                                     HUBER_SIGMAS * (norm - HUBER_SIGMAS / 2))))  # fmt: skip
+
+    start_cost = robust_cost(linearised(rotation, translation)[0])
     for _ in range(REFINE_ITERATIONS):
         residual, jacobian = linearised(rotation, translation)
         norm = np.hypot(residual[0::2], residual[1::2])  # per landmark and image, in σ
@@ -288,6 +305,15 @@ def refine_pose(rig: StereoRig, template_points, pixels, sigma_px, use, start: P
     try:
         covariance = np.linalg.inv(information)
     except np.linalg.LinAlgError:
+        return start
+    moved = float(np.linalg.norm(translation - start.position))
+    if not (np.isfinite(covariance).all() and np.isfinite(translation).all()
+            and np.isfinite(residual).all() and np.all(np.diag(covariance) >= 0)
+            and robust_cost(residual) <= start_cost
+            and moved <= departure_limit(start)):  # fmt: skip
+        # Landmarks behind a camera or all in a line (a wrecked image's detections), a step
+        # that made the fit worse, or one that walked off along the line of sight far beyond
+        # what the triangulated fit's σ allows: no well-posed refinement, the fit stands.
         return start
     dof = len(residual) - 6
     factor = max(1.0, float(residual @ residual) / dof) if dof > 0 else 1.0

@@ -259,3 +259,18 @@ def test_the_two_view_refinement_beats_the_triangulated_fit_and_carries_its_sigm
     spread = {k: np.linalg.norm(np.std(v, axis=0)) for k, v in positions.items()}
     assert spread["refined"] <= 1.05 * spread["fit"]
     np.testing.assert_allclose(predicted, np.std(positions["refined"], axis=0), rtol=0.25)
+
+
+def test_a_refinement_without_a_well_posed_answer_keeps_the_triangulated_fit():
+    """Detections all on one pixel (what a wrecked image can give) pin nothing: the fit
+    would walk tens of metres down the line of sight to shrink the aircraft onto it, far
+    beyond the start's σ, so the refinement returns its start, whose σ stays finite."""
+    _, body = template("a10")
+    labels = project_landmarks(RIG, *POSE, body)
+    seen = np.ones(len(body), dtype=bool)
+    sigma = np.full((2, len(body)), 0.7)
+    points, covariances = triangulate(RIG, labels.pixels[0], labels.pixels[1], sigma.T)
+    start = fit_pose(body, points, covariances)
+    collapsed = np.broadcast_to(labels.pixels[:, :1], labels.pixels.shape)
+    found = refine_pose(RIG, body, collapsed, sigma, seen, start)
+    assert found is start and np.isfinite(found.sigma_m).all()
