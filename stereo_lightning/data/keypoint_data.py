@@ -14,16 +14,21 @@ class LandmarkSplit(MemmapSplit):
     """A cached split whose batches also hold ``landmarks`` (N, 2, K, 2): pixels in the
     network's input size, for the left and right image, and ``landmark_visible`` (N, 2, K)."""
 
-    def __init__(self, arrays, split, rows, pixels: np.ndarray, visible: np.ndarray):
+    def __init__(self, arrays, split, rows, pixels: np.ndarray, visible: np.ndarray,
+                 family_index: np.ndarray | None = None):  # fmt: skip
         super().__init__(arrays, split, rows)
         self.pixels = np.ascontiguousarray(pixels, dtype=np.float32)
         self.visible = np.ascontiguousarray(visible)
+        count = len(self.pixels)
+        index = np.zeros(count, np.int64) if family_index is None else family_index
+        self.family_index = np.ascontiguousarray(index, dtype=np.int64)
 
     def __getitems__(self, indices) -> dict:
         batch = super().__getitems__(indices)
         order = np.sort(np.asarray(indices, dtype=np.int64))
         batch["landmarks"] = torch.from_numpy(self.pixels[order])
         batch["landmark_visible"] = torch.from_numpy(self.visible[order])
+        batch["family_index"] = torch.from_numpy(self.family_index[order])  # into .families
         return batch
 
 
@@ -100,4 +105,18 @@ class KeypointPairDataModule(StereoPairDataModule):
         scale = np.array([self.size[0] / native[0], self.size[1] / native[1]])
         pixels = found.pixels[order] * scale  # corner-origin pixels scale with the image
         visible = found.visible[order] & found.valid[order][:, None, :]
-        return LandmarkSplit(self.arrays(split), split, base.rows, pixels, visible)
+        names = self.families()
+        family_index = np.array([names.index(f) for f in found.families[order]], dtype=np.int64)
+        return LandmarkSplit(self.arrays(split), split, base.rows, pixels, visible, family_index)
+
+    def families(self) -> list[str]:
+        """The receiver families of the dataset's frames, sorted (a batch's ``family_index``
+        indexes this list)."""
+        from stereo_lightning.dataset import Dataset
+        from stereo_lightning.keypoints.labels import DEFAULT_FAMILY
+
+        table = Dataset(self.root).manifest()
+        found = (
+            table["receiver_family"].to_pylist() if "receiver_family" in table.column_names else []
+        )
+        return sorted({f or DEFAULT_FAMILY for f in found} or {DEFAULT_FAMILY})

@@ -37,18 +37,24 @@ class KeypointGeometry:
     flags itself by. On the 813-pair model's 500 test pairs that rule flagged all 24 errors
     above 2 m (160 pairs in all; docs/keypoints.md)."""
 
-    def __init__(self, rig: StereoRig, family: str, input_size: tuple[int, int], stride: int,
+    def __init__(self, rig: StereoRig, family, input_size: tuple[int, int], stride: int,
                  min_confidence: float = 0.1, max_attitude_deg: float | None = None):  # fmt: skip
+        """``family``: one receiver family's name, or several (a model trained on a set that
+        mixes them: heat map k is landmark k of whichever family a pair shows)."""
         self.rig, self.stride, self.min_confidence = rig, stride, min_confidence
         self.max_attitude_deg = max_attitude_deg
-        self.body = np.asarray(template(family)[1], dtype=float)
+        names = [family] if isinstance(family, str) else list(family)
+        self.bodies = {name: np.asarray(template(name)[1], dtype=float) for name in names}
+        self.body = self.bodies[names[0]]
         width, height = input_size
         # Pixels at the network's input size → pixels of the rig's images.
         self.scale = np.array([rig.width / width, rig.height / height])
 
-    def poses(self, heat: torch.Tensor, offsets: torch.Tensor, rigs=None) -> dict[str, np.ndarray]:
+    def poses(self, heat: torch.Tensor, offsets: torch.Tensor, rigs=None,
+              families=None) -> dict[str, np.ndarray]:  # fmt: skip
         """``rigs``: one rig per pair to triangulate through (each pair's true rig, a drifted
-        right camera's included); None: every pair through the nominal one."""
+        right camera's included); None: every pair through the nominal one. ``families``: each
+        pair's receiver family (a set that mixes them); None: the first family's template."""
         decoded = decode(heat, offsets, self.stride)
         pixels, confidence, sigma = (t.detach().cpu().double().numpy() for t in decoded)
         pixels, sigma = pixels * self.scale, sigma * self.scale.mean()
@@ -61,20 +67,24 @@ class KeypointGeometry:
             "low_confidence": np.ones(n, dtype=bool),
         }
         for i in range(n):
-            seen = (confidence[i] > self.min_confidence) & (confidence[n + i] > self.min_confidence)
+            body = self.body if families is None else self.bodies[families[i]]
+            k = len(body)  # a family with fewer landmarks leaves the last heat maps unused
+            seen = (confidence[i, :k] > self.min_confidence) & (
+                confidence[n + i, :k] > self.min_confidence
+            )
             rig = self.rig if rigs is None else rigs[i]
             points, covariances = triangulate(
-                rig, pixels[i], pixels[n + i], np.stack([sigma[i], sigma[n + i]], 1)
+                rig, pixels[i, :k], pixels[n + i, :k], np.stack([sigma[i, :k], sigma[n + i, :k]], 1)
             )
             seen &= (points[:, 0] > PLAUSIBLE_DEPTH_M[0]) & (points[:, 0] < PLAUSIBLE_DEPTH_M[1])
             try:
-                pose = fit_pose(self.body, points, covariances, use=seen)
+                pose = fit_pose(body, points, covariances, use=seen)
             except ValueError:  # fewer than three landmarks in both images
                 continue
             # From the triangulated fit to the pose that best reprojects into both images.
             used = seen & np.isfinite(points).all(axis=1)
-            pose = refine_pose(rig, self.body, np.stack([pixels[i], pixels[n + i]]),
-                               np.stack([sigma[i], sigma[n + i]]), used, pose)  # fmt: skip
+            pose = refine_pose(rig, body, np.stack([pixels[i, :k], pixels[n + i, :k]]),
+                               np.stack([sigma[i, :k], sigma[n + i, :k]]), used, pose)  # fmt: skip
             found["position"][i], found["attitude"][i] = pose.position, pose.attitude_deg
             found["sigma"][i], found["used"][i] = pose.sigma_m, pose.used
             turned = np.abs(pose.attitude_deg).max()

@@ -24,7 +24,9 @@ from stereo_lightning.tasks.base import BaseTask
 class KeypointTask(BaseTask):
     """Args:
     input_size: (W, H) of each image the network sees (the DataModule resizes to it).
-    family: the receiver family whose landmarks are detected (a10, fighter, transport).
+    family: the receiver family whose landmarks are detected (a10, fighter, transport), or a
+        list of them for a set that mixes families: heat map k is then landmark k of the
+        family each pair shows (the DataModule says which), as many maps as the largest has.
     width: channels of the network's first stage.
     lr, weight_decay: Adam's.
     offset_weight: weight of the offsets' L1 beside the heat maps' focal loss.
@@ -38,7 +40,7 @@ class KeypointTask(BaseTask):
     def __init__(
         self,
         input_size: tuple[int, int] = (320, 180),
-        family: str = "a10",
+        family: str | list[str] = "a10",
         width: int = 16,
         lr: float = 1e-3,
         weight_decay: float = 0.0,
@@ -50,6 +52,11 @@ class KeypointTask(BaseTask):
         lr_factor: float = 0.3,
     ):
         super().__init__()
+
+    @property
+    def families(self) -> list[str]:
+        family = self.hparams.family
+        return [family] if isinstance(family, str) else list(family)
 
     @property
     def input_shape(self) -> tuple[int, int, int]:
@@ -76,15 +83,18 @@ class KeypointTask(BaseTask):
                 f"{self.hparams.lr_patience_epochs} and {self.hparams.lr_factor}"
             )
         try:
-            names, points = template(self.hparams.family)
-        except KeyError:
-            raise ModelError(f"family: unknown receiver family {self.hparams.family!r}") from None
-        # Saved with the weights: the template the landmarks were trained against.
+            templates = [template(name) for name in self.families]
+        except KeyError as error:
+            raise ModelError(f"family: unknown receiver family {error.args[0]!r}") from None
+        # Saved with the weights: the (first) template the landmarks were trained against.
+        points = templates[0][1]
         self.register_buffer("template_points", torch.tensor(points, dtype=torch.float64))
         width, height = self.hparams.input_size
-        self.model = KeypointNet(len(names), (3, height, width), self.hparams.width)
+        count = max(len(names) for names, _ in templates)
+        self.model = KeypointNet(count, (3, height, width), self.hparams.width)
         self._geometry = None
         self._pair_rigs = None  # the DataModule's per-pair true rigs, where it is told them
+        self._data_families: list[str] | None = None  # what a batch's family_index indexes
 
     def standardise_targets_from(self, datamodule) -> None:
         """Nothing to standardise: the network regresses pixels, the geometry metres."""
@@ -95,9 +105,16 @@ class KeypointTask(BaseTask):
         if datamodule is not None and hasattr(datamodule, "rig"):
             noise = getattr(datamodule, "rotation_noise_deg", lambda: None)()
             self._geometry = KeypointGeometry(
-                datamodule.rig(), self.hparams.family, tuple(self.hparams.input_size), STRIDE,
+                datamodule.rig(), self.families, tuple(self.hparams.input_size), STRIDE,
                 self.hparams.min_confidence, max_attitude_deg=noise,
             )  # fmt: skip
+            self._data_families = getattr(datamodule, "families", lambda: self.families[:1])()
+            unknown = sorted(set(self._data_families) - set(self.families))
+            if unknown:
+                raise ModelError(
+                    f"the dataset holds receiver famil{'y' if len(unknown) == 1 else 'ies'} "
+                    f"{', '.join(unknown)} the model was not given (family: {self.families})"
+                )
             self._pair_rigs = getattr(datamodule, "pair_rigs", None)
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
@@ -126,17 +143,21 @@ class KeypointTask(BaseTask):
         )
 
     # -- from heat maps to a pose ----------------------------------------------------------
-    def estimate(self, heat: torch.Tensor, offsets: torch.Tensor, rigs=None) -> dict:
+    def estimate(self, heat: torch.Tensor, offsets: torch.Tensor, rigs=None, batch=None) -> dict:
         """Per pair: position (N, 3) m, attitude (N, 3) deg, σ (N, 3) m, landmarks used (N,);
-        ``rigs``, one per pair, to triangulate through instead of the nominal rig."""
+        ``rigs``, one per pair, to triangulate through instead of the nominal rig; ``batch``
+        says each pair's receiver family where the model knows several."""
         if self._geometry is None:
             raise ModelError("the key-point model needs its DataModule's rig to triangulate")
-        return self._geometry.poses(heat, offsets, rigs)
+        families = None
+        if batch is not None and "family_index" in batch and len(self.families) > 1:
+            families = [self._data_families[i] for i in batch["family_index"].tolist()]
+        return self._geometry.poses(heat, offsets, rigs, families)
 
     def _predict_and_loss(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
         heat, offsets = self(batch["image"])
         loss = self._loss(heat, offsets, batch)
-        found = self.estimate(heat, offsets)
+        found = self.estimate(heat, offsets, batch=batch)
         predicted = torch.as_tensor(found["position"], dtype=torch.float32, device=loss.device)
         return predicted, loss
 
@@ -156,7 +177,7 @@ class KeypointTask(BaseTask):
         it (``rig: true``); training, validation and test always through the nominal one."""
         heat, offsets = self(batch["image"])
         rigs = None if self._pair_rigs is None else self._pair_rigs(batch["sample_id"].tolist())
-        found = self.estimate(heat, offsets, rigs)
+        found = self.estimate(heat, offsets, rigs, batch)
         return {
             "sample_id": batch["sample_id"],
             "predicted": torch.as_tensor(found["position"], dtype=torch.float32),

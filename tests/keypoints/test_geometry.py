@@ -274,3 +274,38 @@ def test_a_refinement_without_a_well_posed_answer_keeps_the_triangulated_fit():
     collapsed = np.broadcast_to(labels.pixels[:, :1], labels.pixels.shape)
     found = refine_pose(RIG, body, collapsed, sigma, seen, start)
     assert found is start and np.isfinite(found.sigma_m).all()
+
+
+def _exact_maps(rig, body, stride=4):
+    """The heat maps and offsets a perfect network gives for ``body`` at POSE (one pair)."""
+    import torch
+
+    from stereo_lightning.keypoints.heatmaps import heatmap_targets
+
+    labels = project_landmarks(rig, *POSE, body)
+    grid = (rig.height // stride, rig.width // stride)
+    pixels = torch.as_tensor(labels.pixels, dtype=torch.float64)
+    heat, offsets, _, _ = heatmap_targets(pixels, torch.as_tensor(labels.inside), grid, stride)
+    logits = torch.logit(heat.float().clamp(1e-4, 1 - 1e-4))
+    offset_maps = offsets.float()[..., None, None].expand(*offsets.shape, *grid)
+    return logits, offset_maps.reshape(2, -1, *grid)
+
+
+def test_a_model_of_several_families_fits_each_pair_with_its_own_template():
+    import torch
+
+    from stereo_lightning.keypoints.estimator import KeypointGeometry
+
+    _, a10 = template("a10")
+    _, fighter = template("fighter")
+    assert len(fighter) < len(a10)  # the fighter's pair leaves the last heat maps unused
+    heat, offsets = _exact_maps(RIG, fighter)
+    pad = len(a10) - len(fighter)  # the network has as many maps as the largest family
+    heat = torch.cat([heat, torch.full((2, pad, *heat.shape[-2:]), -9.0)], dim=1)
+    offsets = torch.cat([offsets, torch.zeros((2, 2 * pad, *offsets.shape[-2:]))], dim=1)
+    geometry = KeypointGeometry(RIG, ["a10", "fighter"], (RIG.width, RIG.height), 4)
+    right = geometry.poses(heat, offsets, families=["fighter"])
+    assert np.linalg.norm(right["position"][0] - POSE[0]) < 0.01
+    assert right["used"][0] == len(fighter)
+    wrong = geometry.poses(heat, offsets, families=["a10"])
+    assert np.linalg.norm(wrong["position"][0] - POSE[0]) > 0.05

@@ -185,3 +185,45 @@ def test_the_learning_rate_falls_on_a_validation_plateau_and_bad_settings_are_re
     assert isinstance(constant.configure_optimizers(), torch.optim.Adam)
     with pytest.raises(ModelError, match="lr_factor"):
         KeypointTask(input_size=SMALL, width=4, lr_factor=1.5)
+
+
+def test_a_model_of_several_families_trains_on_a_mixed_set_and_one_family_is_refused(
+    tmp_path, capsys
+):
+    """family: [a10, fighter] on a set whose pairs alternate between them: each batch says
+    each pair's family, the fit runs and predicts; a model given one family refuses the set."""
+    import pyarrow as pa
+
+    from stereo_lightning.data.keypoint_data import KeypointPairDataModule
+    from stereo_lightning.dataset.manifest import read_manifest
+    from stereo_lightning.testing import write_manifest
+
+    data = write_fake_dataset(tmp_path / "mixed", name="mixed", size=SMALL, attitude_noise_deg=5.0)
+    table = read_manifest(data)
+    names = ["a10" if i % 2 else "fighter" for i in range(table.num_rows)]
+    index = table.schema.get_field_index("receiver_family")
+    write_manifest(data, table.set_column(index, "receiver_family", pa.array(names, pa.string())))
+    module = KeypointPairDataModule(str(data), batch_size=4)
+    assert module.families() == ["a10", "fighter"]
+    module.setup("fit")
+    batch = next(iter(module.val_dataloader()))
+    assert set(batch["family_index"].tolist()) <= {0, 1}
+
+    config = {
+        "model": {"class_path": "stereo_lightning.tasks.KeypointTask",
+                  "init_args": {"input_size": list(SMALL), "width": 4, "lr": 0.01,
+                                "family": ["a10", "fighter"]}},
+        "data": {"class_path": "stereo_lightning.data.keypoint_data.KeypointPairDataModule",
+                 "init_args": {"root": str(data), "batch_size": 4}},
+        "trainer": {"max_epochs": 1, "enable_progress_bar": False},
+    }  # fmt: skip
+    run = fit_config(tmp_path, config, name="mixed")
+    assert next((run["run_dir"] / "checkpoints").glob("best_epoch*.ckpt"))
+    config["model"]["init_args"]["family"] = "a10"
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as stop:
+        fit_config(tmp_path, config, name="one-family")
+    assert stop.value.code == 2
+    assert "error: the dataset holds receiver family fighter the model was not given" in (
+        capsys.readouterr().err
+    )
