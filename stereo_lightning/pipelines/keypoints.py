@@ -19,6 +19,7 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -56,8 +57,14 @@ GAP_CNN_PREDICTIONS = (
 )
 
 
-def settings(out: Path, runs: Path, datasets: Path, workers: int) -> Settings:
+FAMILIES = "-families"  # the medium set's plan with three receiver families (--families)
+
+
+def settings(out: Path, runs: Path, datasets: Path, workers: int, families=False) -> Settings:
     scale = SCALES["medium"]
+    if families:
+        scale = replace(scale, pairs_config=scale.pairs_config + FAMILIES,
+                        keypoint_train_config=scale.keypoint_train_config + FAMILIES)  # fmt: skip
     return Settings("medium", scale, None, out, runs, datasets, workers, program=PROGRAM)
 
 
@@ -113,6 +120,9 @@ def run(
         **scored(s, pairs, entries),
         "hybrid_paths": paths,
     }
+    by_family = per_family(pairs, entries)
+    if by_family:
+        result["per_family"] = by_family
     if sequences is not None:
         result["sequences"] = last_frames(s, name, run_dir, sequences, sgbm[1])
     return result
@@ -140,6 +150,33 @@ def last_frames(s: Settings, name: str, run_dir: Path, sequences: Path, sgbm: Pa
         **scored(s, sequences, entries),
         "hybrid_paths": {HYBRID_LABEL + LAST_FRAME: path_counts(mixed)},
     }
+
+
+def per_family(data: Path, entries: list[tuple[str, Path]]) -> dict | None:
+    """Each model's test RMSE and median per receiver family, where the set mixes them."""
+    from stereo_lightning.dataset import Dataset
+    from stereo_lightning.evaluation.predictions import read_predictions
+
+    table = Dataset(data).manifest(["sample_id", "receiver_family"], split="test").to_pydict()
+    family_of = dict(zip(table["sample_id"], table["receiver_family"], strict=True))
+    names = sorted({f for f in family_of.values() if f})
+    if len(names) < 2:
+        return None
+    found = {}
+    for label, path in entries:
+        rows = read_predictions(path, label)
+        keep = (
+            rows.split == "test" if rows.split is not None else np.ones(len(rows.sample_ids), bool)
+        )
+        errors = np.linalg.norm(rows.predicted - rows.true, axis=1)
+        families = np.array([family_of.get(int(i)) for i in rows.sample_ids], dtype=object)
+        found[label] = {
+            name: {"count": int(np.sum(keep & (families == name))),
+                   "rmse_m": float(np.sqrt(np.mean(errors[keep & (families == name)] ** 2))),
+                   "median_m": float(np.median(errors[keep & (families == name)]))}
+            for name in names if np.any(keep & (families == name))
+        }  # fmt: skip
+    return found
 
 
 def scored(s: Settings, data: Path, entries: list[tuple[str, Path]]) -> dict:
@@ -203,6 +240,15 @@ def format_tables(result: dict) -> list[str]:
     each hybrid's pairs. Shared with make reproduce's report."""
     lines = ["RMSE and median with their 90 % bootstrap interval over the test pairs.", ""]
     lines += _model_tables(result)
+    if result.get("per_family"):
+        names = sorted({n for rows in result["per_family"].values() for n in rows})
+        header = "| model | " + " | ".join(names) + " |"
+        lines += ["", "Per receiver family (test pairs; RMSE / median cm):", "", header,
+                  "|---|" + "---|" * len(names)]  # fmt: skip
+        for label, rows in result["per_family"].items():
+            cells = [f"{100 * rows[n]['rmse_m']:.1f} / {100 * rows[n]['median_m']:.1f} "
+                     f"(n {rows[n]['count']})" if n in rows else "—" for n in names]  # fmt: skip
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
     if result.get("sequences"):
         lines += ["", f"On the last frame of each test sequence of `{result['sequences']['data']}` "
                   "(each frame on its own):", ""]  # fmt: skip
@@ -253,6 +299,11 @@ def benchmark_records(result: dict, command: str | None = None) -> list[dict]:
 
     fraction = result["fraction"]
     prefix = "reproduce" if fraction == 1 else f"keypoints_train{fraction:g}".replace(".", "_")
+    if result["data"].endswith(FAMILIES):  # the three-family set: figures of their own
+        prefix = f"keypoints_families_train{fraction:g}".replace(".", "_")
+        command = (
+            command or f"make keypoints KEYPOINTS_ARGS='--families --train-fraction {fraction}'"
+        )
     command = command or "make keypoints" + (
         "" if fraction == 0.25 else f" KEYPOINTS_ARGS='--train-fraction {fraction}'"
     )
@@ -279,6 +330,9 @@ def main(argv: list[str] | None = None) -> int:
         description=__doc__.splitlines()[0],
     )
     parser.add_argument("--train-fraction", type=float, default=0.25)
+    parser.add_argument("--families", action="store_true",
+                        help="train and score on the medium plan with three receiver families "
+                        "(reports/keypoints/families/, per-family rows)")  # fmt: skip
     parser.add_argument("--out", type=Path, default=REPO / "reports" / "keypoints")
     parser.add_argument("--runs", type=Path, default=REPO / "runs" / "keypoints")
     parser.add_argument("--datasets", type=Path, default=REPO / "datasets")
@@ -292,9 +346,13 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--train-fraction must lie in (0, 1], got {args.train_fraction}")
     started = time.perf_counter()
     # One folder per training size: each keeps its own predictions, evaluation and report.
-    out = args.out / f"train{args.train_fraction:g}"
-    s = settings(out, args.runs, args.datasets, args.workers)
-    result = run(s, args.train_fraction, args.cnn_predictions)
+    folder = args.out / "families" if args.families else args.out
+    out = folder / f"train{args.train_fraction:g}"
+    runs = args.runs / "families" if args.families else args.runs
+    s = settings(out, runs, args.datasets, args.workers, families=args.families)
+    # make gap's CNN saw the A-10 set only: no second start on the three-family one.
+    cnn = None if args.families else args.cnn_predictions
+    result = run(s, args.train_fraction, cnn)
     report = write_report(out, result)
     if args.bench_out:
         from stereo_lightning.machine.benchrecord import emit

@@ -89,3 +89,37 @@ def test_the_last_frames_get_their_table_and_make_reproduce_a_section_of_its_own
     assert _keypoints_section({}) == ""  # without KEYPOINTS=1 the report has no such section
     records = {r["name"]: r for r in benchmark_records(result, "make reproduce KEYPOINTS=1")}
     assert records["reproduce_hybrid_test_rmse_m"]["command"] == "make reproduce KEYPOINTS=1"
+
+
+def test_a_set_of_several_families_is_scored_per_family_and_named_apart(tmp_path):
+    import pyarrow as pa
+
+    from stereo_lightning.dataset.manifest import read_manifest
+    from stereo_lightning.pipelines.keypoints import per_family, settings
+    from stereo_lightning.testing import write_fake_dataset, write_manifest
+
+    data = write_fake_dataset(tmp_path / "mixed", name="mixed", splits={"train": 4, "test": 6})
+    table = read_manifest(data)
+    names = ["a10", "fighter", "transport"] * (table.num_rows // 3 + 1)
+    index = table.schema.get_field_index("receiver_family")
+    families = pa.array(names[: table.num_rows], pa.string())
+    write_manifest(data, table.set_column(index, "receiver_family", families))
+    rows = [r for r in read_manifest(data).to_pylist() if r["split"] == "test"]
+    true = np.array([[r["x"], r["y"], r["z"]] for r in rows])
+    off = np.array([[0.1 if r["receiver_family"] == "fighter" else 0.0, 0, 0] for r in rows])
+    path = tmp_path / "kp.parquet"
+    pq.write_table(
+        predictions_table([r["sample_id"] for r in rows], true + off, true, "test"), path
+    )
+    found = per_family(data, [(KEYPOINT_LABEL, path)])[KEYPOINT_LABEL]
+    assert found["fighter"]["rmse_m"] == pytest.approx(0.1) and found["a10"]["rmse_m"] == 0.0
+    assert sum(row["count"] for row in found.values()) == len(rows)
+    s = settings(tmp_path / "out", tmp_path / "runs", tmp_path, 1, families=True)
+    assert s.scale.pairs_config.endswith("-families")
+    assert s.scale.keypoint_train_config.endswith("-families")
+    row = {"rmse_m": 0.1, "median_m": 0.1, "rmse_interval_m": [0.1, 0.1],
+           "median_interval_m": [0.1, 0.1], "rotation_rmse_deg": None}  # fmt: skip
+    result = {"fraction": 0.25, "data": "x-families", "fit": {"precision": "32-true"},
+              "models": {KEYPOINT_LABEL: row, HYBRID_LABEL: row}}  # fmt: skip
+    names = {r["name"] for r in benchmark_records(result)}
+    assert "keypoints_families_train0_25_keypoint_test_rmse_m" in names
