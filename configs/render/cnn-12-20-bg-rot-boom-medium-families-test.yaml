@@ -1,7 +1,9 @@
 # Other receivers, rendered: the 500 test sequences of cnn-12-20-bg-rot-boom-medium (the same
 # seed, count and splits: the same rotations, and the A-10 sequences at the same positions)
-# with one of three procedural families per sequence: the A-10-class the models were trained on,
-# a single-engine fighter and a high-wing transport (stereo_lightning/studio/receivers.py).
+# with the A-10-class the models were trained on or a single-engine fighter, per sequence
+# (stereo_lightning/studio/receivers.py). The high-wing transport (25 m span) is left out: at
+# the fitted rig's 70° it is wholly in view only from about 18 m, so no 12–20 m plan can hold
+# it (cnn-12-20-bg-rot-boom-medium-families.yaml has all three at 20–28 m).
 # `make robustness … RENDERED=…` scores every model on it, per family (docs/robustness.md).
 # python blender/render_sequences.py --config configs/render/cnn-12-20-bg-rot-boom-medium-families-test.yaml \
 #   --out datasets/cnn-12-20-bg-rot-boom-medium-families-test --workers 2
@@ -16,7 +18,7 @@ sampling:
 splits: {train: 30338, val: 5353, val_offline: 6299, test: 4666}  # thesis 3.2.1
 scene:
   subject: receiver
-  receiver: {model: procedural, families: [a10, fighter, transport]}
+  receiver: {model: procedural, families: [a10, fighter]}
   boom: true
   ground: {enabled: true, depth_below_m: 1000.0, texture: procedural, texture_seed: 7}
 render: {engine: workbench, only_split: test}
