@@ -33,7 +33,7 @@ TB_PORT ?= 6006
 TB_HOST ?= localhost
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-slow test-slurm test-hostile lint blender-deps render preview train-cnn train-rnn train-svr tensorboard compare evaluate robustness bench demo reproduce fit-rig gap keypoints keypoint-curve clean
+.PHONY: help setup test test-slow test-slurm test-hostile lint blender-deps render preview train-cnn train-rnn train-svr tensorboard compare evaluate robustness bench demo reproduce fit-rig gap keypoints keypoint-curve curve clean
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | \
@@ -152,6 +152,9 @@ gap: setup ## the gap to the thesis, one factor at a time at 813 training pairs 
 
 keypoints: setup ## the stereo key-point model and the hybrid on the reproduction's test pairs (KEYPOINTS_ARGS=…); rerun to continue
 	$(PY) -m stereo_lightning.pipelines.keypoints --bench-out benchmarks.json $(KEYPOINTS_ARGS)
+
+curve: setup ## the CNN's learning curve at five sizes, two seeds at the three smallest (reports/curve/; after make gap's whole-split fit); rerun to continue
+	$(PY) -m stereo_lightning.pipelines.curve --bench-out benchmarks.json
 
 keypoint-curve: setup ## the key-point model's learning curve from the sizes make keypoints trained (reports/keypoints/curve.md)
 	$(PY) -m stereo_lightning.pipelines.keypoint_curve --bench-out benchmarks.json

@@ -104,3 +104,28 @@ def curve_interval(
     low, high = _bounds(exponents, level)
     reach_low, reach_high = _bounds(reaches, level)
     return {"exponent": (low, high), "size_at_target": (reach_low, reach_high)}
+
+
+def seeded_curve_interval(
+    sizes, distances: list[list[np.ndarray]], target_m: float, draws: int = DRAWS, seed: int = 0,
+    level: float = LEVEL,
+) -> dict:  # fmt: skip
+    """``curve_interval`` where a size may have several fits (seeds): ``distances[i]`` holds
+    one array per seed of size i, every array over the same test pairs in the same order.
+    Each draw resamples the test pairs (together for every size) and, at each size, one of
+    its seeds: the interval covers both the test draw and the training seed."""
+    per_size = [[np.asarray(d, dtype=float) for d in seeds] for seeds in distances]
+    count = len(per_size[0][0])
+    if any(len(d) != count for seeds in per_size for d in seeds):
+        raise ValueError("every curve point needs the same test pairs")
+    rng = np.random.default_rng(seed)
+    exponents, reaches = np.empty(draws), np.empty(draws)
+    for k in range(draws):
+        pick = rng.integers(0, count, count)
+        chosen = [seeds[rng.integers(0, len(seeds))] for seeds in per_size]
+        b, a = power_law(sizes, [rmse(d[pick]) for d in chosen])
+        exponents[k] = b
+        reaches[k] = reach(a, b, target_m)
+    low, high = _bounds(exponents, level)
+    reach_low, reach_high = _bounds(reaches, level)
+    return {"exponent": (low, high), "size_at_target": (reach_low, reach_high)}

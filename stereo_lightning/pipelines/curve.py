@@ -1,0 +1,215 @@
+"""The CNN's learning curve at five sizes, fit to bear an extrapolation to the thesis's size.
+
+    python -m stereo_lightning.pipelines.curve [--bench-out benchmarks.json]
+
+The thesis's YOLO-inspired CNN with mirroring on the fitted-rig medium set, at 1/16, 1/8, 1/4,
+1/2 and all of its train split, two training seeds at the three smallest sizes, early stopping
+as ``make reproduce`` (10 epochs of patience) under an epoch cap of 100, which a fit that
+converges does not reach (the report gives every fit's best epoch and says where a cap bound).
+The power law RMSE ≈ a·n^b is fitted through each size's mean RMSE over its seeds; its
+exponent and the training-set size at which it reaches the thesis's 8.36 cm get 90 %
+bootstrap intervals over the test pairs and the seeds (``seeded_curve_interval``). Writes
+``reports/curve/report.md``, ``report.json`` and ``learning_curve.png``; with ``--bench-out``,
+``reproduce_learning_curve_exponent`` (``_low``, ``_high``) and
+``reproduce_thesis_size_pairs_needed`` (``_low``, ``_high``).
+
+The fits live in runs/gap under make gap's names (``fitted-rig-mirror-train<fraction>``, a
+second seed with ``-seed1``): the same recipe, seed and data, so the gap's 1/4 and whole-split
+fits are the curve's too and neither job trains them twice. Every step is resumable: rerun the
+same command after a kill.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from stereo_lightning.console import program
+from stereo_lightning.errors import exit_on_input_error
+from stereo_lightning.pipelines.reproduce import (
+    RECIPES,
+    SCALES,
+    Settings,
+    fit,
+    fit_learning_curve,
+    predict,
+    render,
+    run_summary,
+    split_size,
+)
+from stereo_lightning.pipelines.reproduce_report import THESIS_M
+from stereo_lightning.pipelines.steps import REPO
+
+PROGRAM = "curve"
+FRACTIONS = (1 / 16, 1 / 8, 1 / 4, 1 / 2, 1.0)
+SECOND_SEED_BELOW = 0.3  # the three smallest sizes get a second training seed
+MAX_EPOCHS = 100
+NAME = "fitted-rig-mirror"  # make gap's variant: the fitted rig, mirroring
+
+
+def fit_name(fraction: float, seed: int) -> str:
+    return f"{NAME}-train{fraction:.4f}" + ("" if seed == 0 else f"-seed{seed}")
+
+
+def seeds_for(fraction: float) -> tuple[int, ...]:
+    return (0, 1) if fraction < SECOND_SEED_BELOW else (0,)
+
+
+def run_curve(s: Settings, fractions=FRACTIONS) -> dict:
+    """Fit and predict every size and seed (skipping what exists); the curve and its
+    intervals from the test predictions."""
+    from stereo_lightning.evaluation.bootstrap import seeded_curve_interval
+    from stereo_lightning.evaluation.predictions import error_distances
+
+    pairs = render(s, s.scale.pairs_config, s.scale.pairs_count)
+    train_pairs = split_size(pairs, "train")
+    rows, distances = [], []
+    for fraction in fractions:
+        per_seed = []
+        for seed in seeds_for(fraction):
+            name = fit_name(fraction, seed)
+            extra = [*RECIPES["mirror"][1], "--data.init_args.train_fraction", repr(fraction)]
+            extra += [] if seed == 0 else ["--seed_everything", str(seed)]
+            run_dir = fit(s, name, s.scale.cnn_train_config, pairs, MAX_EPOCHS, extra)
+            predictions = predict(s, name, run_dir)
+            errors = error_distances(predictions, "test")
+            summary = run_summary(run_dir)
+            per_seed.append(errors)
+            rows.append({"fraction": fraction, "seed": seed,
+                         "pairs": max(1, round(train_pairs * fraction)),
+                         "rmse_m": float(np.sqrt(np.mean(errors**2))),
+                         "median_m": float(np.median(errors)),
+                         "best_epoch": summary["best_epoch"],
+                         "epochs_cap": epoch_cap(run_dir)})  # fmt: skip
+        distances.append(per_seed)
+    sizes = [max(1, round(train_pairs * f)) for f in fractions]
+    means = [float(np.mean([r["rmse_m"] for r in rows if r["fraction"] == f])) for f in fractions]
+    curve = fit_learning_curve(list(zip(sizes, means, strict=True)), THESIS_M["yolo"])
+    found = seeded_curve_interval(sizes, distances, THESIS_M["yolo"])
+    curve["interval"] = {key: [float(v) for v in value] for key, value in found.items()}
+    return {"data": pairs.name, "train_pairs": train_pairs, "rows": rows,
+            "points": list(zip(sizes, means, strict=True)), **curve}  # fmt: skip
+
+
+def epoch_cap(run_dir: Path) -> int | None:
+    """The max_epochs the fit ran under (make gap's fits: 40; the curve's own: 100)."""
+    import yaml
+
+    config = yaml.safe_load((run_dir / "config.yaml").read_text())
+    return (config.get("trainer") or {}).get("max_epochs")
+
+
+def format_report(result: dict) -> str:
+    lines = [
+        "# The CNN's learning curve at five sizes",
+        "",
+        f"The YOLO-inspired CNN with mirroring on `{result['data']}` (the fitted 70° rig), "
+        f"{result['train_pairs']:,} training pairs in all, scored on its test split. Written "
+        "by `python -m stereo_lightning.pipelines.curve` (`make curve`).",
+        "",
+        "| training pairs | seed | test RMSE cm | median cm | best epoch | epoch cap |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in result["rows"]:
+        bound = row["epochs_cap"] is not None and row["best_epoch"] >= row["epochs_cap"] - 1
+        epoch = f"{row['best_epoch']}{' (the cap bound)' if bound else ''}"
+        lines.append(f"| {row['pairs']:,} | {row['seed']} | {100 * row['rmse_m']:.1f} | "
+                     f"{100 * row['median_m']:.1f} | {epoch} | {row['epochs_cap']} |")  # fmt: skip
+    if result["exponent"] is not None:
+        (low, high), (near, far) = (result["interval"][k] for k in ("exponent", "size_at_target"))
+        reach = result["size_at_target"]
+        reach_text = f"{reach:,.0f}" if reach else "never (the curve does not fall)"
+        lines += [
+            "",
+            f"RMSE ∝ n^**{result['exponent']:.2f}** [{low:.2f}, {high:.2f}] through each size's "
+            f"mean over its seeds; the thesis's 8.36 cm at {reach_text} training pairs "
+            f"[{near:,.0f}, {far:,.0f}] (the thesis trained on 30,338). Intervals: 90 % "
+            "bootstrap over the test pairs and the seeds.",
+        ]
+    lines += ["", "![learning curve](learning_curve.png)"]
+    return "\n".join(lines) + "\n"
+
+
+def plot(result: dict, path: Path) -> None:
+    import matplotlib
+    import matplotlib.ticker
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from stereo_lightning.evaluation.plots import save_figure
+
+    figure, axes = plt.subplots(figsize=(6, 4))
+    rows = result["rows"]
+    axes.plot([r["pairs"] for r in rows], [100 * r["rmse_m"] for r in rows], "o", alpha=0.6,
+              label="each fit")  # fmt: skip
+    sizes = np.array([p[0] for p in result["points"]], dtype=float)
+    if result["exponent"] is not None:
+        line = result["prefactor_m"] * sizes ** result["exponent"]
+        axes.plot(sizes, 100 * line, "-", label=f"n^{result['exponent']:.2f}")
+    axes.axhline(100 * THESIS_M["yolo"], linestyle=":", color="grey", label="thesis 8.36 cm")
+    axes.set(xscale="log", yscale="log", xlabel="training pairs", ylabel="test RMSE (cm)",
+             title="YOLO-inspired CNN: test RMSE against training-set size")  # fmt: skip
+    for axis in (axes.xaxis, axes.yaxis):
+        axis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:,.0f}"))
+    axes.grid(True, which="both", alpha=0.3)
+    axes.legend()
+    figure.tight_layout()
+    save_figure(figure, path)
+
+
+def benchmark_records(result: dict, precision: str | None) -> list[dict]:
+    from stereo_lightning.machine.benchrecord import record
+
+    command = "make curve"
+    found = []
+    values = {"reproduce_learning_curve_exponent": (result["exponent"], "exponent", "1"),
+              "reproduce_thesis_size_pairs_needed": (result["size_at_target"], "size_at_target",
+                                                     "pairs")}  # fmt: skip
+    for name, (value, key, unit) in values.items():
+        if value is None:
+            continue
+        found.append(record(name, value, unit, command, precision))
+        for end, bound in zip(("low", "high"), result["interval"][key], strict=True):
+            found.append(record(f"{name}_{end}", bound, unit, command, precision))
+    return found
+
+
+@exit_on_input_error
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog=program("python -m stereo_lightning.pipelines.curve"),
+        description=__doc__.splitlines()[0],
+    )
+    parser.add_argument("--out", type=Path, default=REPO / "reports" / "curve")
+    parser.add_argument("--runs", type=Path, default=REPO / "runs" / "gap",
+                        help="run folders (make gap's: its fits are shared)")  # fmt: skip
+    parser.add_argument("--datasets", type=Path, default=REPO / "datasets")
+    parser.add_argument("--workers", type=int, default=2, help="render processes")
+    parser.add_argument("--bench-out", type=Path, help="merge the figures into this")
+    args = parser.parse_args(argv)
+    s = Settings("medium", SCALES["medium"], None, args.out, args.runs, args.datasets,
+                 args.workers, program=PROGRAM)  # fmt: skip
+    started = time.perf_counter()
+    result = run_curve(s)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "report.json").write_text(json.dumps(result, indent=2) + "\n")
+    (args.out / "report.md").write_text(format_report(result))
+    plot(result, args.out / "learning_curve.png")
+    if args.bench_out:
+        from stereo_lightning.machine.benchrecord import emit
+
+        precision = run_summary(args.runs / fit_name(1.0, 0) / "run").get("precision")
+        emit(benchmark_records(result, precision), args.bench_out)
+    minutes = (time.perf_counter() - started) / 60
+    print(f"[{PROGRAM}] done in {minutes:.1f} min; report: {args.out / 'report.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

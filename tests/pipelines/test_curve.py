@@ -1,0 +1,53 @@
+"""make curve: five sizes, two seeds at the smallest, intervals over test pairs and seeds."""
+
+import numpy as np
+
+from stereo_lightning.evaluation.bootstrap import curve_interval, seeded_curve_interval
+from stereo_lightning.pipelines.curve import (
+    FRACTIONS,
+    benchmark_records,
+    fit_name,
+    format_report,
+    seeds_for,
+)
+
+
+def _errors(rmse_m: float, rng) -> np.ndarray:
+    """300 test pairs' error distances whose RMSE is about ``rmse_m``."""
+    return np.linalg.norm(rng.normal(0, rmse_m / np.sqrt(3), (300, 3)), axis=1)
+
+
+def test_the_seeds_widen_the_exponents_interval_around_the_true_power_law():
+    rng = np.random.default_rng(0)
+    sizes = [200, 400, 800, 1600, 3200]
+    truth = [1.0 * (n / 200) ** -0.5 for n in sizes]  # RMSE ∝ n^-0.5
+    one = [_errors(r, rng) for r in truth]
+    # A second seed 20 % off at the three smallest sizes: the fit's own spread.
+    two = [[d, d * (1.2 if i < 3 else 1.0)] for i, d in enumerate(one)]
+    plain = curve_interval(sizes, one, 0.0836, draws=400)
+    seeded = seeded_curve_interval(sizes, two, 0.0836, draws=400)
+    assert plain["exponent"][0] < -0.5 < plain["exponent"][1]
+    width = {
+        k: v["exponent"][1] - v["exponent"][0] for k, v in (("plain", plain), ("seeded", seeded))
+    }
+    assert width["seeded"] > width["plain"]
+
+
+def test_the_plan_shares_the_gaps_fits_and_the_report_says_where_a_cap_bound():
+    assert fit_name(0.25, 0) == "fitted-rig-mirror-train0.2500"  # make gap's own run
+    assert fit_name(0.0625, 1) == "fitted-rig-mirror-train0.0625-seed1"
+    assert [len(seeds_for(f)) for f in FRACTIONS] == [2, 2, 2, 1, 1]
+    rows = [{"fraction": f, "seed": 0, "pairs": int(3251 * f), "rmse_m": 1.0 * f**-0.4,
+             "median_m": 0.7, "best_epoch": 39 if f == 1.0 else 12, "epochs_cap": 40}
+            for f in FRACTIONS]  # fmt: skip
+    result = {"data": "pairs", "train_pairs": 3251, "rows": rows, "exponent": -0.4,
+              "prefactor_m": 30.0, "size_at_target": 2.0e7,
+              "interval": {"exponent": [-0.5, -0.3], "size_at_target": [1e6, 1e9]}}  # fmt: skip
+    text = format_report(result)
+    assert "| 3,251 | 0 | 100.0 | 70.0 | 39 (the cap bound) | 40 |" in text
+    assert "n^**-0.40** [-0.50, -0.30]" in text and "20,000,000 training pairs" in text
+    names = {r["name"] for r in benchmark_records(result, "32-true")}
+    assert {
+        "reproduce_learning_curve_exponent_low",
+        "reproduce_thesis_size_pairs_needed_high",
+    } <= names
