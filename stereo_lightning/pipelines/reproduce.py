@@ -526,9 +526,10 @@ def benchmark_records(result: dict) -> list[dict]:
             result["sequences"]["cnn_last_frame"]["rmse_m"],
             "m",
         ),
-        ("reproduce_learning_curve_exponent", result["learning_curve"]["exponent"], "1"),
+        # Its own three-size curve; make curve's five sizes and seeds own the plain names.
+        ("reproduce_curve3_exponent", result["learning_curve"]["exponent"], "1"),
         *[
-            (f"reproduce_learning_curve_exponent_{end}", value, "1")
+            (f"reproduce_curve3_exponent_{end}", value, "1")
             for end, value in zip(
                 ("low", "high"),
                 (result["learning_curve"].get("interval") or {}).get("exponent", ()),
@@ -536,7 +537,7 @@ def benchmark_records(result: dict) -> list[dict]:
             )
         ],
         (
-            "reproduce_thesis_size_pairs_needed",
+            "reproduce_curve3_thesis_size_pairs_needed",
             result["learning_curve"].get("size_at_target"),
             "pairs",
         ),

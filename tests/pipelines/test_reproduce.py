@@ -58,7 +58,7 @@ def test_benchmark_records_carry_the_issue_names_machine_and_precision():
         "reproduce_sgbm_icp_test_rmse_m",
         "reproduce_cnn_lstm_test_rmse_m",
         "reproduce_cnn_last_frame_test_rmse_m",
-        "reproduce_learning_curve_exponent",
+        "reproduce_curve3_exponent",
     ):
         assert records[name]["precision"] == "bf16-mixed" and records[name]["machine"]
         assert records[name]["command"] == "make reproduce"
