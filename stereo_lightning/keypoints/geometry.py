@@ -236,15 +236,12 @@ def _rotation_from_vector(vector: np.ndarray) -> np.ndarray:
     return np.eye(3) + np.sin(theta) * k + (1 - np.cos(theta)) * (k @ k)
 
 
-# How far the refinement may move the position from the triangulated fit, in that fit's σ
-# (its norm over the three axes), with a floor for fits whose σ is small. On the 3,251-pair
-# model's 500 test pairs the largest move was 1.05 m (a pair whose error it took from 2.82 to
-# 2.23 m); detections collapsed onto one pixel walk tens of metres.
-DEPARTURE_SIGMAS, DEPARTURE_FLOOR_M = 4.0, 2.0
-
-
-def departure_limit(start: PoseFit) -> float:
-    return max(DEPARTURE_FLOOR_M, DEPARTURE_SIGMAS * float(np.linalg.norm(start.sigma_m)))
+# How far the refinement may move the position from the triangulated fit. It corrects that
+# fit's depth error (about 1.7 m at 20 m for one pixel of disparity); a larger move is the
+# fit walking down the line of sight to shrink wrong detections onto each other (an untrained
+# network's or a wrecked image's), which lowers the pixel residual without finding the
+# aircraft. On the 3,251-pair model's 500 test pairs the largest move was 1.05 m.
+MAX_DEPARTURE_M = 3.0
 
 
 def refine_pose(rig: StereoRig, template_points, pixels, sigma_px, use, start: PoseFit) -> PoseFit:
@@ -310,10 +307,10 @@ def refine_pose(rig: StereoRig, template_points, pixels, sigma_px, use, start: P
     if not (np.isfinite(covariance).all() and np.isfinite(translation).all()
             and np.isfinite(residual).all() and np.all(np.diag(covariance) >= 0)
             and robust_cost(residual) <= start_cost
-            and moved <= departure_limit(start)):  # fmt: skip
+            and moved <= MAX_DEPARTURE_M):  # fmt: skip
         # Landmarks behind a camera or all in a line (a wrecked image's detections), a step
-        # that made the fit worse, or one that walked off along the line of sight far beyond
-        # what the triangulated fit's σ allows: no well-posed refinement, the fit stands.
+        # that made the fit worse, or one that walked off along the line of sight: no
+        # well-posed refinement, the triangulated fit stands.
         return start
     dof = len(residual) - 6
     factor = max(1.0, float(residual @ residual) / dof) if dof > 0 else 1.0
