@@ -237,11 +237,11 @@ def _rotation_from_vector(vector: np.ndarray) -> np.ndarray:
 
 
 # How far the refinement may move the position from the triangulated fit. It corrects that
-# fit's depth error (about 1.7 m at 20 m for one pixel of disparity); a larger move is the
-# fit walking down the line of sight to shrink wrong detections onto each other (an untrained
-# network's or a wrecked image's), which lowers the pixel residual without finding the
-# aircraft. On the 3,251-pair model's 500 test pairs the largest move was 1.05 m.
-MAX_DEPARTURE_M = 3.0
+# fit's depth error, metres at times: on the 813-pair model's 500 test pairs the largest move
+# was 5.9 m, and the 12 moves beyond 3 m took those pairs' median error from 4.6 m to 0.45 m.
+# Detections that disagree (an untrained network's, a wrecked image's) let it walk down the
+# line of sight instead, to 10¹² m, shrinking the aircraft onto them.
+MAX_DEPARTURE_M = 10.0
 
 
 def refine_pose(rig: StereoRig, template_points, pixels, sigma_px, use, start: PoseFit) -> PoseFit:
