@@ -165,17 +165,16 @@ def per_family(data: Path, entries: list[tuple[str, Path]]) -> dict | None:
     found = {}
     for label, path in entries:
         rows = read_predictions(path, label)
-        keep = (
-            rows.split == "test" if rows.split is not None else np.ones(len(rows.sample_ids), bool)
-        )
+        keep = np.ones(len(rows.sample_ids), bool) if rows.split is None else rows.split == "test"
         errors = np.linalg.norm(rows.predicted - rows.true, axis=1)
         families = np.array([family_of.get(int(i)) for i in rows.sample_ids], dtype=object)
-        found[label] = {
-            name: {"count": int(np.sum(keep & (families == name))),
-                   "rmse_m": float(np.sqrt(np.mean(errors[keep & (families == name)] ** 2))),
-                   "median_m": float(np.median(errors[keep & (families == name)]))}
-            for name in names if np.any(keep & (families == name))
-        }  # fmt: skip
+        found[label] = {}
+        for name in names:
+            mask = keep & (families == name)
+            if mask.any():
+                found[label][name] = {"count": int(mask.sum()),
+                                      "rmse_m": float(np.sqrt(np.mean(errors[mask] ** 2))),
+                                      "median_m": float(np.median(errors[mask]))}  # fmt: skip
     return found
 
 
