@@ -90,20 +90,7 @@ def curve_interval(
     """The ``level`` intervals of a learning curve's exponent and of the training-set size at
     which it reaches ``target_m``. ``distances``: each size's per-pair errors on the same test
     pairs in the same order, resampled together (a test draw moves every point at once)."""
-    arrays = [np.asarray(d, dtype=float) for d in distances]
-    count = len(arrays[0])
-    if any(len(a) != count for a in arrays):
-        raise ValueError("every curve point needs the same test pairs")
-    rng = np.random.default_rng(seed)
-    exponents, reaches = np.empty(draws), np.empty(draws)
-    for k in range(draws):
-        pick = rng.integers(0, count, count)
-        b, a = power_law(sizes, [rmse(d[pick]) for d in arrays])
-        exponents[k] = b
-        reaches[k] = reach(a, b, target_m)
-    low, high = _bounds(exponents, level)
-    reach_low, reach_high = _bounds(reaches, level)
-    return {"exponent": (low, high), "size_at_target": (reach_low, reach_high)}
+    return seeded_curve_interval(sizes, [[d] for d in distances], target_m, draws, seed, level)
 
 
 def seeded_curve_interval(
@@ -122,7 +109,9 @@ def seeded_curve_interval(
     exponents, reaches = np.empty(draws), np.empty(draws)
     for k in range(draws):
         pick = rng.integers(0, count, count)
-        chosen = [seeds[rng.integers(0, len(seeds))] for seeds in per_size]
+        # A size with one fit draws no seed, so a curve without seeds resamples as before.
+        chosen = [seeds[rng.integers(0, len(seeds))] if len(seeds) > 1 else seeds[0]
+                  for seeds in per_size]  # fmt: skip
         b, a = power_law(sizes, [rmse(d[pick]) for d in chosen])
         exponents[k] = b
         reaches[k] = reach(a, b, target_m)
