@@ -153,29 +153,21 @@ def last_frames(s: Settings, name: str, run_dir: Path, sequences: Path, sgbm: Pa
 
 
 def per_family(data: Path, entries: list[tuple[str, Path]]) -> dict | None:
-    """Each model's test RMSE and median per receiver family, where the set mixes them."""
+    """Each model's test RMSE and median per receiver family, where the set mixes them (the
+    grouping and the scores are make robustness's)."""
     from stereo_lightning.dataset import Dataset
-    from stereo_lightning.evaluation.predictions import read_predictions
+    from stereo_lightning.pipelines.robustness import samples_by_family, scores
 
-    table = Dataset(data).manifest(["sample_id", "receiver_family"], split="test").to_pydict()
-    family_of = dict(zip(table["sample_id"], table["receiver_family"], strict=True))
-    names = sorted({f for f in family_of.values() if f})
-    if len(names) < 2:
+    test = Dataset(data).manifest(["sample_id"], split="test")["sample_id"].to_pylist()
+    groups = samples_by_family(data, set(test))
+    if len(groups) < 2:
         return None
-    found = {}
-    for label, path in entries:
-        rows = read_predictions(path, label)
-        keep = np.ones(len(rows.sample_ids), bool) if rows.split is None else rows.split == "test"
-        errors = np.linalg.norm(rows.predicted - rows.true, axis=1)
-        families = np.array([family_of.get(int(i)) for i in rows.sample_ids], dtype=object)
-        found[label] = {}
-        for name in names:
-            mask = keep & (families == name)
-            if mask.any():
-                found[label][name] = {"count": int(mask.sum()),
-                                      "rmse_m": float(np.sqrt(np.mean(errors[mask] ** 2))),
-                                      "median_m": float(np.median(errors[mask]))}  # fmt: skip
-    return found
+    keys = ("count", "rmse_m", "median_m")
+    return {
+        label: {name: {k: v for k, v in scores(path, "test", ids).items() if k in keys}
+                for name, ids in groups.items()}
+        for label, path in entries
+    }  # fmt: skip
 
 
 def scored(s: Settings, data: Path, entries: list[tuple[str, Path]]) -> dict:

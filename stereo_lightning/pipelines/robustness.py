@@ -291,6 +291,17 @@ def scores(predictions: Path, split: str, samples: set[int] | None) -> dict:
     return position_metrics(found.predicted[keep], found.true[keep])
 
 
+def samples_by_family(data: Path, samples: set[int]) -> dict[str, set[int]]:
+    """The given samples of a set by receiver family, sorted by name (rows without one left
+    out): one group per family where the set mixes them."""
+    families = Dataset(data).manifest(["sample_id", "receiver_family"]).to_pydict()
+    by_family: dict[str, set[int]] = {}
+    for sample, name in zip(families["sample_id"], families["receiver_family"], strict=True):
+        if sample in samples and name is not None:
+            by_family.setdefault(name, set()).add(sample)
+    return dict(sorted(by_family.items()))
+
+
 def level_samples(data: Path) -> set[int]:
     return set(Dataset(data).manifest(["sample_id"])["sample_id"].to_pylist())
 
@@ -338,11 +349,7 @@ def rendered_section(s: Settings, data: Path, clean: dict[str, Path]) -> dict:
     section = {"data": str(data), "name": card["name"], "engine": card.get("engine"),
                "degradations": card.get("degradations", []), "limitations":
                card.get("limitations", []), "samples": len(samples)}  # fmt: skip
-    families = dataset.manifest(["sample_id", "receiver_family"]).to_pydict()
-    by_family: dict[str, set[int]] = {}
-    for sample, name in zip(families["sample_id"], families["receiver_family"], strict=True):
-        if sample in samples and name is not None:
-            by_family.setdefault(name, set()).add(sample)
+    by_family = samples_by_family(data, samples)
     if len(by_family) > 1:  # a set that mixes receivers: each model's error per family
         groups = sorted(by_family.items())
         section["per_family"] = {
