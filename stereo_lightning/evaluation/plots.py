@@ -61,6 +61,21 @@ def _residual_panel(panel, against: np.ndarray, errors: np.ndarray, xlabel: str,
     panel.grid(alpha=0.3)
 
 
+def plain_log_ticks(axes, xticks=None) -> None:
+    """Log axes labelled in plain numbers (centimetres, pairs), not powers of ten: the y
+    axis's minor ticks too, the x axis's none (they would run together), and ``xticks`` (the
+    sizes a curve was measured at) where given."""
+    import matplotlib.ticker
+
+    plain = matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:,.0f}")
+    axes.xaxis.set_major_formatter(plain)
+    axes.yaxis.set_major_formatter(plain)
+    axes.yaxis.set_minor_formatter(plain)
+    axes.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    if xticks is not None:
+        axes.set_xticks(sorted(xticks))
+
+
 def save_figure(figure: Figure, path: Path, dpi: int = 110) -> Path:
     """Write the figure as PNG (atomically: a reader never sees half a file) and close it;
     its title goes into the PNG's ``Title`` text too, so a script can tell figures apart."""

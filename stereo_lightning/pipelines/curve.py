@@ -137,12 +137,11 @@ def format_report(result: dict) -> str:
 
 def plot(result: dict, path: Path) -> None:
     import matplotlib
-    import matplotlib.ticker
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from stereo_lightning.evaluation.plots import save_figure
+    from stereo_lightning.evaluation.plots import plain_log_ticks, save_figure
 
     figure, axes = plt.subplots(figsize=(6, 4))
     rows = result["rows"]
@@ -155,8 +154,7 @@ def plot(result: dict, path: Path) -> None:
     axes.axhline(100 * THESIS_M["yolo"], linestyle=":", color="grey", label="thesis 8.36 cm")
     axes.set(xscale="log", yscale="log", xlabel="training pairs", ylabel="test RMSE (cm)",
              title="YOLO-inspired CNN: test RMSE against training-set size")  # fmt: skip
-    for axis in (axes.xaxis, axes.yaxis):
-        axis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:,.0f}"))
+    plain_log_ticks(axes, {r["pairs"] for r in rows})
     axes.grid(True, which="both", alpha=0.3)
     axes.legend()
     figure.tight_layout()

@@ -123,12 +123,11 @@ def format_curve(curves: dict, cnn_exponent: float | None) -> str:
 
 def plot(curves: dict, path: Path) -> None:
     import matplotlib
-    import matplotlib.ticker
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from stereo_lightning.evaluation.plots import save_figure
+    from stereo_lightning.evaluation.plots import plain_log_ticks, save_figure
 
     figure, axes = plt.subplots(figsize=(6, 4))
     for key, label in ESTIMATORS.items():
@@ -138,12 +137,7 @@ def plot(curves: dict, path: Path) -> None:
     axes.set(xscale="log", yscale="log", xlabel="training pairs", ylabel="test RMSE (cm)",
              title="Test RMSE against training-set size, fitted 70° rig")  # fmt: skip
     axes.grid(True, which="both", alpha=0.3)
-    plain = matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:,.0f}")
-    for axis in (axes.xaxis, axes.yaxis):  # centimetres and pairs, not powers of ten
-        axis.set_major_formatter(plain)
-    axes.yaxis.set_minor_formatter(plain)  # the x axis's minor ticks would run together
-    axes.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-    axes.set_xticks(sorted({r["pairs"] for c in curves.values() for r in c["rows"]}))
+    plain_log_ticks(axes, {r["pairs"] for c in curves.values() for r in c["rows"]})
     axes.legend()
     figure.tight_layout()
     save_figure(figure, path)
