@@ -54,6 +54,7 @@ class KeypointPairDataModule(StereoPairDataModule):
         super().__init__(root, view=view, mirror=False, **kwargs)
         self.triangulation_rig = rig
         self._errors: dict[int, tuple] | None = None
+        self._families: list[str] | None = None
 
     def pair_rigs(self, sample_ids) -> list | None:
         """Each pair's true rig (``rig="true"``), or None (every pair: the nominal rig)."""
@@ -112,11 +113,12 @@ class KeypointPairDataModule(StereoPairDataModule):
     def families(self) -> list[str]:
         """The receiver families of the dataset's frames, sorted (a batch's ``family_index``
         indexes this list)."""
-        from stereo_lightning.dataset import Dataset
-        from stereo_lightning.keypoints.labels import DEFAULT_FAMILY
+        if self._families is None:  # read once: every split and the task ask for it
+            from stereo_lightning.dataset import Dataset
+            from stereo_lightning.keypoints.labels import DEFAULT_FAMILY
 
-        table = Dataset(self.root).manifest()
-        found = (
-            table["receiver_family"].to_pylist() if "receiver_family" in table.column_names else []
-        )
-        return sorted({f or DEFAULT_FAMILY for f in found} or {DEFAULT_FAMILY})
+            table = Dataset(self.root).manifest()
+            column = "receiver_family"
+            found = table[column].to_pylist() if column in table.column_names else []
+            self._families = sorted({f or DEFAULT_FAMILY for f in found} or {DEFAULT_FAMILY})
+        return list(self._families)
