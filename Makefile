@@ -12,7 +12,8 @@ WORKERS ?= 1
 ARCH ?= yolo
 VARIANT ?= transfer-train
 DATA ?= datasets/cnn-12-20-bg-rot-boom-small
-# The training config; by default the one named after the model and the data folder.
+# The training recipe (configs/train/model/<ARCH or VARIANT>.yaml unless given); the run is
+# named after the model and the data folder (runs/<model>-<dataset>/).
 CONFIG ?=
 CNN_CKPT ?=
 TRAIN_ARGS ?=
@@ -74,21 +75,17 @@ render: setup ## render configs/render/DATASET.yaml into datasets/DATASET (WORKE
 preview: setup ## contact sheet (left, right, |L-R|) and x/y/z histograms into reports/DATASET/
 	$(PY) -m stereo_lightning.studio.preview --data $(OUT) --out reports/$(DATASET)
 
-train-cnn: setup ## train a CNN: ARCH=yolo|small|medium|large DATA=datasets/… [CONFIG=configs/train/….yaml]
-	@config=$${CONFIG:-configs/train/$(ARCH)-$(notdir $(DATA)).yaml}; \
-	  test -f "$$config" || { echo "train-cnn: no $$config; pass CONFIG=configs/train/<model>-<dataset>.yaml (any config of the same model trains on DATA)" >&2; exit 2; }; \
+train-cnn: setup ## train a CNN: ARCH=yolo|small|medium|large (a recipe in configs/train/model/) DATA=datasets/… [CONFIG=…]
+	@config=$${CONFIG:-configs/train/model/$(ARCH).yaml}; \
+	  test -f "$$config" || { echo "train-cnn: no $$config; ARCH names a recipe in configs/train/model/ (or pass CONFIG=path)" >&2; exit 2; }; \
 	  test -f "$(DATA)/dataset.json" || { echo "train-cnn: $(DATA) holds no dataset; render it first (make render DATASET=…)" >&2; exit 2; }; \
-	  set -x; $(PY) -m stereo_lightning fit --config "$$config" \
-	  --data.init_args.root $(DATA) --data.init_args.dataset_name "$$($(PY) -c 'import json,sys; print(json.load(open(sys.argv[1]))["name"])' $(DATA)/dataset.json)" \
-	  --trainer.logger.init_args.name $(ARCH)-$(notdir $(DATA)) $(TRAIN_ARGS)
+	  set -x; $(PY) -m stereo_lightning fit --config "$$config" --data.init_args.root $(DATA) $(TRAIN_ARGS)
 
-train-rnn: setup ## train a CNN-LSTM: VARIANT=transfer-train|transfer-static|full-train CNN_CKPT=… DATA=datasets/rnn-12-50 [CONFIG=…]
-	@config=$${CONFIG:-configs/train/$(VARIANT)-$(notdir $(DATA)).yaml}; \
-	  test -f "$$config" || { echo "train-rnn: no $$config; pass CONFIG=configs/train/<variant>-<dataset>.yaml" >&2; exit 2; }; \
+train-rnn: setup ## train a CNN-LSTM: VARIANT=transfer-train|transfer-static|full-train (transfer-*-from-medium for 12–50 m) CNN_CKPT=… DATA=datasets/rnn-12-50
+	@config=$${CONFIG:-configs/train/model/$(VARIANT).yaml}; \
+	  test -f "$$config" || { echo "train-rnn: no $$config; VARIANT names a recipe in configs/train/model/ (or pass CONFIG=path)" >&2; exit 2; }; \
 	  test -f "$(DATA)/dataset.json" || { echo "train-rnn: $(DATA) holds no dataset; render it first (make render DATASET=…)" >&2; exit 2; }; \
-	  set -x; $(PY) -m stereo_lightning fit --config "$$config" \
-	  --data.init_args.root $(DATA) --data.init_args.dataset_name "$$($(PY) -c 'import json,sys; print(json.load(open(sys.argv[1]))["name"])' $(DATA)/dataset.json)" \
-	  --trainer.logger.init_args.name $(VARIANT)-$(notdir $(DATA)) \
+	  set -x; $(PY) -m stereo_lightning fit --config "$$config" --data.init_args.root $(DATA) \
 	  $(if $(CNN_CKPT),--model.init_args.cnn_checkpoint $(CNN_CKPT)) $(TRAIN_ARGS)
 
 train-svr: setup ## the SVR baseline of thesis chapter II: DATA=datasets/sphere

@@ -40,7 +40,7 @@ from stereo_lightning.pipelines.reproduce import (  # noqa: E402
     run_summary,
 )
 
-CONFIG = "yolo-cnn-12-20-bg-rot-boom-medium"
+RECIPE = "yolo"  # configs/train/model/yolo.yaml
 PRECISIONS = {"fp32": "32-true", "bf16": "bf16-mixed"}
 
 
@@ -57,7 +57,7 @@ def precision_fit(s: Settings, data: Path, label: str, seed: int, args) -> dict:
     extra += ["--trainer.precision", PRECISIONS[label], "--seed_everything", str(seed)]
     extra += ["--trainer.enable_progress_bar", "false"]
     name = f"{label}-seed{seed}"
-    run_dir = fit(s, name, CONFIG, data, args.epochs, extra)
+    run_dir = fit(s, name, RECIPE, data, args.epochs, extra)
     summary = run_summary(run_dir)
     timings = s.out / TIMINGS  # every invocation's seconds, also those of an earlier one
     recorded = json.loads(timings.read_text()) if timings.exists() else {}

@@ -1,7 +1,8 @@
 """``stereo-lightning``: one console command for every job, installed by ``make setup``.
 
     stereo-lightning render --config configs/render/cnn-12-20-bg-small.yaml --out datasets/x
-    stereo-lightning fit --config configs/train/yolo-cnn-12-20-bg-small.yaml
+    stereo-lightning fit --config configs/train/model/yolo.yaml \
+        --config configs/train/data/cnn-12-20-bg.yaml
     stereo-lightning evaluate --data datasets/x --out reports/x --predictions p.parquet
     stereo-lightning reproduce --scale small
 

@@ -75,7 +75,7 @@ def run_curve(s: Settings, fractions=FRACTIONS) -> dict:
             name = fit_name(fraction, seed)
             extra = [*RECIPES["mirror"][1], "--data.init_args.train_fraction", repr(fraction)]
             extra += [] if seed == 0 else ["--seed_everything", str(seed)]
-            run_dir = fit(s, name, s.scale.cnn_train_config, pairs, MAX_EPOCHS, extra)
+            run_dir = fit(s, name, s.scale.cnn_recipe, pairs, MAX_EPOCHS, extra)
             predictions = predict(s, name, run_dir)
             errors = error_distances(predictions, "test")
             summary = run_summary(run_dir)

@@ -284,10 +284,10 @@ def main(argv: list[str] | None = None) -> int:
     sequences = render(SEQUENCES, s, timings)
 
     svr = fit_svr(sphere, s, timings)
-    yolo = train(f"configs/train/yolo-{PAIRS}.yaml", pairs, "yolo", s, s.cnn_epochs, timings)
+    yolo = train("configs/train/model/yolo-quick.yaml", pairs, "yolo", s, s.cnn_epochs, timings)
     cnn_ckpt = newest("checkpoints/best_*.ckpt", newest("yolo/version_*", s.runs))
     lstm = train(
-        f"configs/train/transfer-train-{SEQUENCES}.yaml",
+        "configs/train/model/transfer-train-warmup-quick.yaml",
         sequences,
         "cnn-lstm",
         s,

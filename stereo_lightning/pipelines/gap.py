@@ -76,7 +76,7 @@ def run_variant(s: Settings, variant: Variant, fraction: float) -> dict:
     pairs = render(s, variant.render_config, None)
     name = f"{variant.key}-train{fraction:.4f}"
     extra = [*RECIPES[variant.recipe][1], "--data.init_args.train_fraction", repr(fraction)]
-    run_dir = fit(s, name, SCALES["medium"].cnn_train_config, pairs, s.scale.cnn_max_epochs, extra)
+    run_dir = fit(s, name, SCALES["medium"].cnn_recipe, pairs, s.scale.cnn_max_epochs, extra)
     cnn = predict(s, name, run_dir)
     sgbm = classical(s, pairs, f"classical-{variant.render_config}")
     report = evaluate(s, pairs, [(variant.label, cnn), (CLASSICAL_LABEL, sgbm)])

@@ -64,7 +64,7 @@ def settings(out: Path, runs: Path, datasets: Path, workers: int, families=False
     scale = SCALES["medium"]
     if families:
         scale = replace(scale, pairs_config=scale.pairs_config + FAMILIES,
-                        keypoint_train_config=scale.keypoint_train_config + FAMILIES)  # fmt: skip
+                        keypoint_recipe=scale.keypoint_recipe + FAMILIES)  # fmt: skip
     return Settings("medium", scale, None, out, runs, datasets, workers, program=PROGRAM)
 
 
@@ -95,7 +95,7 @@ def run(
     pairs = render(s, s.scale.pairs_config, s.scale.pairs_count)
     name = f"keypoint-train{fraction:.4f}"
     extra = ["--data.init_args.train_fraction", repr(fraction)]
-    run_dir = fit(s, name, s.scale.keypoint_train_config, pairs, s.scale.keypoint_max_epochs,
+    run_dir = fit(s, name, s.scale.keypoint_recipe, pairs, s.scale.keypoint_max_epochs,
                   extra)  # fmt: skip
     # The validation split too: evaluate fits σ's temperature there (and scores the test).
     keypoints = predict(s, name, run_dir, ["--data.init_args.predict_split", "val,test"])

@@ -51,12 +51,14 @@ FIT_DONE = "fit.done"
 
 @dataclass(frozen=True)
 class Scale:
-    """What one SCALE renders and trains. Counts of None keep the render config's."""
+    """What one SCALE renders and trains: render configs (configs/render/<name>.yaml) and
+    training recipes (configs/train/model/<recipe>.yaml). Counts of None keep the render
+    config's."""
 
     pairs_config: str
     sequences_config: str
-    cnn_train_config: str
-    rnn_train_config: str
+    cnn_recipe: str
+    rnn_recipe: str
     pairs_count: int | None = None
     sequences_count: int | None = None
     cnn_max_epochs: int = 100
@@ -64,9 +66,9 @@ class Scale:
     patience_epochs: int = 20
     learning_curve_fractions: tuple[float, ...] = (1 / 16, 1 / 4)
     rnn_extra: tuple[str, ...] = ()
-    pose_train_config: str | None = None  # the 6-DoF row: position, attitude and σ
+    pose_recipe: str | None = None  # the 6-DoF row: position, attitude and σ
     pose_max_epochs: int = 100
-    keypoint_train_config: str | None = None  # beyond the thesis: key points and the hybrid
+    keypoint_recipe: str | None = None  # beyond the thesis: key points and the hybrid
     keypoint_max_epochs: int = 100
 
 
@@ -79,11 +81,11 @@ SCALES = {
     "medium": Scale(
         "cnn-12-20-bg-rot-boom-medium",
         "rnn-12-20-medium",
-        "yolo-cnn-12-20-bg-rot-boom-medium",
-        "transfer-train-rnn-12-20-medium",
-        pose_train_config="pose-yolo-cnn-12-20-bg-rot-boom-medium",
+        "yolo",
+        "transfer-train-warmup",
+        pose_recipe="pose-yolo",
         pose_max_epochs=30,  # the allocentric head still improved at epoch 14 of 20 (docs/pose.md)
-        keypoint_train_config="keypoint-cnn-12-20-bg-rot-boom-medium",
+        keypoint_recipe="keypoint",
         keypoint_max_epochs=60,  # early stopping chose epoch 24 of 35 on all 3,251 pairs
         cnn_max_epochs=40,
         rnn_max_epochs=12,
@@ -93,11 +95,11 @@ SCALES = {
     "small": Scale(
         "cnn-12-20-bg-rot-boom-small",
         "rnn-12-20-small",
-        "yolo-cnn-12-20-bg-rot-boom-small",
-        "transfer-train-rnn-12-20-small",
-        pose_train_config="pose-yolo-cnn-12-20-bg-rot-boom-small",
+        "yolo-quick",
+        "transfer-train-warmup-quick",
+        pose_recipe="pose-yolo-quick",
         pose_max_epochs=2,
-        keypoint_train_config="keypoint-cnn-12-20-bg-rot-boom-small",
+        keypoint_recipe="keypoint-quick",
         keypoint_max_epochs=2,
         pairs_count=96,
         sequences_count=40,
@@ -157,15 +159,15 @@ def render(s: Settings, config_name: str, count: int | None) -> Path:
     return out
 
 
-def fit(s: Settings, name: str, config: str, data: Path, epochs: int, extra=()) -> Path:
-    """Fit one model into runs/<name>/run; continues from last.ckpt after a kill. Returns
-    the run folder."""
+def fit(s: Settings, name: str, recipe: str, data: Path, epochs: int, extra=()) -> Path:
+    """Fit one recipe (configs/train/model/<recipe>.yaml) on ``data`` into runs/<name>/run;
+    continues from last.ckpt after a kill. Returns the run folder."""
     run_dir = s.runs / name / RUN_VERSION
     if (run_dir / FIT_DONE).exists():
         return run_dir
     patience = ["--early_stopping.patience_epochs", str(s.scale.patience_epochs)]
     args = fit_command(
-        f"configs/train/{config}.yaml", data, save_dir=s.runs, name=name, version=RUN_VERSION,
+        f"configs/train/model/{recipe}.yaml", data, save_dir=s.runs, name=name, version=RUN_VERSION,
         dataset_name=dataset_name(data), max_epochs=epochs, extra=[*patience, *extra],
     )  # fmt: skip
     last = run_dir / "checkpoints" / "last.ckpt"
@@ -305,7 +307,7 @@ def reproduce(s: Settings) -> dict:
     cnn_runs, cnn_predictions = {}, {}
     for recipe, (_, extra) in RECIPES.items():
         name = f"yolo-{recipe}"
-        cnn_runs[recipe] = fit(s, name, sc.cnn_train_config, pairs, sc.cnn_max_epochs, extra)
+        cnn_runs[recipe] = fit(s, name, sc.cnn_recipe, pairs, sc.cnn_max_epochs, extra)
         cnn_predictions[recipe] = predict(s, name, cnn_runs[recipe])
     chosen = min(cnn_runs, key=lambda r: run_summary(cnn_runs[r])["best_val_rmse_m"])
     cnn_run = cnn_runs[chosen]
@@ -313,8 +315,8 @@ def reproduce(s: Settings) -> dict:
     # Beyond the thesis, the 6-DoF row: the same CNN with attitude and σ heads, predicted on
     # every split so that the evaluation fits σ's temperature on the validation split.
     pose = []
-    if sc.pose_train_config and s.pose:
-        pose_run = fit(s, "yolo-pose", sc.pose_train_config, pairs, sc.pose_max_epochs)
+    if sc.pose_recipe and s.pose:
+        pose_run = fit(s, "yolo-pose", sc.pose_recipe, pairs, sc.pose_max_epochs)
         every_split = ["--data.init_args.predict_split", "all"]
         pose = [(POSE_LABEL, predict(s, "yolo-pose", pose_run, every_split))]
 
@@ -333,7 +335,7 @@ def reproduce(s: Settings) -> dict:
     )  # fmt: skip
     lstm_extra = ["--model.init_args.cnn_checkpoint", str(best_checkpoint(cnn_run))]
     lstm_run = fit(
-        s, "cnn-lstm", sc.rnn_train_config, sequences, sc.rnn_max_epochs,
+        s, "cnn-lstm", sc.rnn_recipe, sequences, sc.rnn_max_epochs,
         [*lstm_extra, *sc.rnn_extra],
     )  # fmt: skip
     lstm = predict(s, "cnn-lstm", lstm_run)
@@ -345,7 +347,7 @@ def reproduce(s: Settings) -> dict:
     for fraction in sc.learning_curve_fractions:
         name = f"yolo-{chosen}-train{fraction:.4f}"
         extra = [*RECIPES[chosen][1], "--data.init_args.train_fraction", repr(fraction)]
-        curve_runs[fraction] = fit(s, name, sc.cnn_train_config, pairs, sc.cnn_max_epochs, extra)
+        curve_runs[fraction] = fit(s, name, sc.cnn_recipe, pairs, sc.cnn_max_epochs, extra)
         curve_predictions[fraction] = predict(s, name, curve_runs[fraction])
 
     pair_report = evaluate(
@@ -370,7 +372,7 @@ def reproduce(s: Settings) -> dict:
     result = build_results(
         s, pairs, sequences, pair_report, sequence_report, cnn_runs, chosen, curve_runs
     )
-    if s.keypoints and sc.keypoint_train_config:
+    if s.keypoints and sc.keypoint_recipe:
         result["keypoints"] = beyond_the_thesis(
             s, cnn_predictions[chosen], sequences, (sgbm_pairs, sgbm_sequences)
         )

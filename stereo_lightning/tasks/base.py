@@ -90,6 +90,12 @@ class BaseTask(LightningModule, ABC):
         self.configure_metrics()
         self._epoch_outputs: dict[str, list[tuple[torch.Tensor, torch.Tensor]]] = {}
 
+    @classmethod
+    def run_name_prefix(cls, init_args) -> str:
+        """What a run of this task is called before its dataset's name (``yolo`` in
+        ``runs/yolo-cnn-12-20-bg``), from the task's parsed ``init_args``."""
+        return cls.__name__.removesuffix("Task").lower()
+
     @abstractmethod
     def configure_models(self) -> None:
         """Set ``self.model``."""

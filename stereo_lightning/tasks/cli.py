@@ -10,6 +10,7 @@ and exit status 2.
 
 from __future__ import annotations
 
+import importlib
 import re
 import sys
 import threading
@@ -48,7 +49,8 @@ TRAINER_DEFAULTS = {
         # No −1 placeholder for hp_metric at the start of every fit, test or predict: the fit
         # writes the best val_rmse at its end (BaseTask.on_train_end), and a later `test` in
         # the run's folder must not cover it in TensorBoard's HPARAMS view.
-        "init_args": {"save_dir": RUNS_DIR, "name": "default", "default_hp_metric": False},
+        # No name: the run is named after its model and its data (_name_the_run).
+        "init_args": {"save_dir": RUNS_DIR, "name": None, "default_hp_metric": False},
     },
 }
 
@@ -151,6 +153,7 @@ class StereoCLI(LightningCLI):
         config = self.config[self.subcommand] if self.subcommand else self.config
         if config.get("trainer") is not None and config["trainer"].get("precision") is None:
             config["trainer"]["precision"] = default_precision_for(config["trainer"])
+        _name_the_run(config)
         if self.subcommand in ("validate", "test", "predict"):
             _log_into_the_run_of_its_config(config)
 
@@ -257,6 +260,26 @@ def check_checkpoint_file(path: Path) -> None:
         load_checkpoint_file(path, mmap=True)
     except ModelError as error:
         raise CLIInputError(f"--ckpt_path: {error}") from None
+
+
+def _name_the_run(config) -> None:
+    """A run its config and command line leave unnamed is named after what it trains and the
+    data it trains on, ``<model>-<dataset folder>`` (``yolo-cnn-12-20-bg``): a recipe composed
+    with any dataset (``--config model/yolo.yaml --config data/….yaml``, or a root of one's
+    own) lands in a folder of its own, never under another dataset's name."""
+    logger = (config.get("trainer") or {}).get("logger")
+    if not hasattr(logger, "get") or logger.get("init_args") is None:
+        return
+    model, data = config.get("model"), config.get("data")
+    if logger["init_args"].get("name") is not None or model is None or data is None:
+        return
+    root = (data.get("init_args") or {}).get("root")
+    if root is None:
+        return
+    module, _, name = str(model["class_path"]).rpartition(".")
+    task = getattr(importlib.import_module(module), name)
+    prefix = task.run_name_prefix(model["init_args"])
+    logger["init_args"]["name"] = f"{prefix}-{Path(str(root)).name}"
 
 
 def _log_into_the_run_of_its_config(config) -> None:

@@ -25,6 +25,10 @@ class PositionRegressionTask(BaseTask):
             (faster on CPU and on GPU tensor cores; the weights' values are unchanged).
     """
 
+    @classmethod
+    def run_name_prefix(cls, init_args) -> str:
+        return str(init_args["arch"])
+
     def __init__(
         self,
         arch: str = "yolo",
@@ -82,6 +86,10 @@ class SequenceRegressionTask(BaseTask):
         plot_residuals: draw residual plots at validation and test.
         channels_last: keep the CNN's convolution weights NHWC (see PositionRegressionTask).
     """
+
+    @classmethod
+    def run_name_prefix(cls, init_args) -> str:
+        return str(init_args["variant"])
 
     def __init__(
         self,

@@ -116,7 +116,7 @@ def test_a_set_of_several_families_is_scored_per_family_and_named_apart(tmp_path
     assert sum(row["count"] for row in found.values()) == len(rows)
     s = settings(tmp_path / "out", tmp_path / "runs", tmp_path, 1, families=True)
     assert s.scale.pairs_config.endswith("-families")
-    assert s.scale.keypoint_train_config.endswith("-families")
+    assert s.scale.keypoint_recipe.endswith("-families")
     row = {"rmse_m": 0.1, "median_m": 0.1, "rmse_interval_m": [0.1, 0.1],
            "median_interval_m": [0.1, 0.1], "rotation_rmse_deg": None}  # fmt: skip
     result = {"fraction": 0.25, "data": "x-families", "fit": {"precision": "32-true"},

@@ -24,7 +24,8 @@ from stereo_lightning.tasks.tag_units import unit_of
 from stereo_lightning.testing import write_fake_dataset
 
 REPO = Path(__file__).resolve().parents[2]
-CONFIGS = REPO / "configs" / "train"
+RECIPES = REPO / "configs" / "train" / "model"
+DATA_FILES = REPO / "configs" / "train" / "data"
 SMALL = (64, 36)
 
 
@@ -94,38 +95,72 @@ class ParseOnlyCLI(StereoCLI):
         pass
 
 
-@pytest.mark.parametrize("config", sorted(CONFIGS.glob("*.yaml")), ids=lambda p: p.stem)
-def test_every_train_config_parses(config):
-    cli = build_cli(["--config", str(config)], run=False, cli_class=ParseOnlyCLI)
-    model, data = cli.config["model"], cli.config["data"]
+def composed(recipe: Path, data_file: Path, *extra: str):
+    args = ["--config", str(recipe), "--config", str(data_file), *extra]
+    return build_cli(args, run=False, cli_class=ParseOnlyCLI).config
+
+
+def data_file_for(recipe: Path) -> Path:
+    sequences = "Sequence" in yaml.safe_load(recipe.read_text())["model"]["class_path"]
+    return DATA_FILES / ("rnn-12-20.yaml" if sequences else "cnn-12-20-bg.yaml")
+
+
+@pytest.mark.parametrize("recipe", sorted(RECIPES.glob("*.yaml")), ids=lambda p: p.stem)
+def test_every_recipe_composes_with_a_data_file_into_a_run_named_after_both(recipe):
+    data_file = data_file_for(recipe)
+    config = composed(recipe, data_file)
+    model, data = config["model"], config["data"]
     assert model["class_path"].startswith("stereo_lightning.tasks.")
-    assert data["init_args"]["dataset_name"] == Path(data["init_args"]["root"]).name
+    assert data["init_args"]["root"] == f"datasets/{data_file.stem}"
+    assert data["init_args"]["dataset_name"] is None  # the DataModule reads it from the root
     assert list(model["init_args"]["input_size"]) == list(data["init_args"]["size"])  # linked
-    assert "size:" not in config.read_text().replace("_size:", ""), "stated once: input_size"
-    assert cli.config["trainer"]["logger"]["init_args"]["name"] == config.stem
+    assert "size:" not in recipe.read_text().replace("_size:", ""), "stated once: input_size"
+    assert "root:" not in recipe.read_text(), "a recipe names no dataset"
+    name = config["trainer"]["logger"]["init_args"]["name"]
+    prefix = {"PoseRegressionTask": "pose-yolo", "KeypointTask": "keypoint"}.get(
+        model["class_path"].rpartition(".")[2],
+        model["init_args"].get("variant") or model["init_args"].get("arch"),
+    )
+    assert name == f"{prefix}-{data_file.stem}"
 
 
-def fast_dev_run(config: str, root: Path, *extra: str):
+@pytest.mark.parametrize("data_file", sorted(DATA_FILES.glob("*.yaml")), ids=lambda p: p.stem)
+def test_every_data_file_names_a_dataset_render_config_and_composes(data_file):
+    assert (REPO / "configs" / "render" / data_file.name).is_file()
+    recipe = RECIPES / ("transfer-train.yaml" if data_file.stem.startswith("rnn-") else "yolo.yaml")
+    config = composed(recipe, data_file)
+    assert config["data"]["init_args"]["root"] == f"datasets/{data_file.stem}"
+    assert yaml.safe_load(data_file.read_text()).keys() == {"data"}, "a data file holds data only"
+
+
+def test_a_run_named_on_the_command_line_keeps_its_name():
+    config = composed(RECIPES / "yolo.yaml", DATA_FILES / "cnn-12-20-bg.yaml",
+                      "--trainer.logger.init_args.name", "mine")  # fmt: skip
+    assert config["trainer"]["logger"]["init_args"]["name"] == "mine"
+    config = composed(RECIPES / "yolo.yaml", DATA_FILES / "cnn-12-20-bg.yaml",
+                      "--data.init_args.root", "/data/my-boom-pairs")  # fmt: skip
+    assert config["trainer"]["logger"]["init_args"]["name"] == "yolo-my-boom-pairs"
+
+
+def fast_dev_run(recipe: str, root: Path, *extra: str):
     cli = main(
-        ["fit", "--config", str(CONFIGS / config), *data_args(root), "--trainer.fast_dev_run", "1",
+        ["fit", "--config", str(RECIPES / recipe), *data_args(root), "--trainer.fast_dev_run", "1",
          "--trainer.enable_progress_bar", "false", *extra]
     )  # fmt: skip
     assert cli.trainer.state.finished and cli.trainer.global_step == 1
     return cli
 
 
-@pytest.mark.parametrize("config", ["yolo-cnn-12-20-bg.yaml", "yolo-cnn-12-20-bg-small.yaml"])
-def test_fast_dev_run_of_the_cnn_configs(config, datasets, tmp_path, monkeypatch):
+@pytest.mark.parametrize("recipe", ["yolo.yaml", "yolo-quick.yaml"])
+def test_fast_dev_run_of_the_cnn_recipes(recipe, datasets, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    cli = fast_dev_run(config, datasets["pairs"])
+    cli = fast_dev_run(recipe, datasets["pairs"])
     assert cli.model.model.architecture == "yolo@3x180x320"
 
 
 def test_fast_dev_run_of_full_train_cnn_lstm(datasets, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    cli = fast_dev_run(
-        "full-train-rnn-12-20.yaml", datasets["seqs"], "--model.init_args.hidden", "32"
-    )
+    cli = fast_dev_run("full-train.yaml", datasets["seqs"], "--model.init_args.hidden", "32")
     assert cli.model.model.architecture == "cnn_lstm[yolo_strided@3x180x320,h32,t4]"
 
 
@@ -137,13 +172,13 @@ def test_fast_dev_run_of_transfer_train_from_a_cnn_checkpoint(
     checkpoint = {"state_dict": {f"model.{k}": v for k, v in cnn.model.state_dict().items()}}
     torch.save(checkpoint, tmp_path / "yolo.ckpt")
     cli = fast_dev_run(
-        "transfer-train-rnn-12-20.yaml", datasets["seqs"], "--model.init_args.hidden", "32",
+        "transfer-train.yaml", datasets["seqs"], "--model.init_args.hidden", "32",
         "--model.init_args.cnn_checkpoint", str(tmp_path / "yolo.ckpt"),
     )  # fmt: skip
     assert cli.model.model.architecture == "cnn_lstm[yolo@3x180x320,h32,t4]"
     refused(  # no checkpoint: the transfer variants refuse to start from random weights
         capsys,
-        ["fit", "--config", str(CONFIGS / "transfer-train-rnn-12-20.yaml"),
+        ["fit", "--config", str(RECIPES / "transfer-train.yaml"),
          *data_args(datasets["seqs"]), "--trainer.fast_dev_run", "1"],
         "set model.init_args.cnn_checkpoint",
     )  # fmt: skip
@@ -370,7 +405,7 @@ def test_ddp_on_two_cpu_processes_fits_and_predicts_every_sample_once(datasets, 
 
     result = run("fit", "--config", str(config), *ddp)
     assert result.returncode == 0, result.stderr[-3000:]
-    best = next((tmp_path / "runs" / "default").glob("version_0/checkpoints/best_epoch*.ckpt"))
+    best = next((tmp_path / "runs" / "tiny-tiny").glob("version_0/checkpoints/best_epoch*.ckpt"))
     output = tmp_path / "all.parquet"
     result = run(
         "predict", "--config", str(config), *ddp, "--ckpt_path", str(best),
@@ -526,7 +561,7 @@ def test_a_second_fit_into_a_run_folder_in_use_is_refused(datasets, tmp_path, ca
     import socket
 
     config = tiny_config(tmp_path, datasets["tiny"])
-    run_dir = tmp_path / "runs" / "default" / "shared"
+    run_dir = tmp_path / "runs" / "tiny-tiny" / "shared"
     run_dir.mkdir(parents=True)
     owner = {"host": socket.gethostname(), "pid": os.getppid(), "started": 0}  # alive
     (run_dir / ".fit.lock").write_text(json.dumps(owner))

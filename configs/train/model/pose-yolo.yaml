@@ -1,10 +1,10 @@
-# Beyond the thesis: position, attitude and a per-axis σ from the YOLO-inspired CNN, on the
-# rotation-noise set of `make reproduce` (cnn-12-20-bg-rot-boom-medium, ±5° per angle). The
-# CNN is the thesis's, unchanged; a 6-D rotation head (the attitude relative to the line of
+# Beyond the thesis: position, attitude and a per-axis σ from the YOLO-inspired CNN (docs/pose.md).
+# The CNN is the thesis's, unchanged; a 6-D rotation head (the attitude relative to the line of
 # sight, turned into the world attitude with the predicted position) and a log-σ head read its
-# last hidden layer (stereo_lightning/models/pose.py; docs/pose.md). Mirroring, as the reproduction's better recipe
-# (it maps the attitude too: roll → −roll, yaw → −yaw).
-# python -m stereo_lightning fit --config configs/train/pose-yolo-cnn-12-20-bg-rot-boom-medium.yaml
+# last hidden layer (stereo_lightning/models/pose.py).
+# The pose model of `make reproduce` (SCALE=medium), on pairs with rotation noise.
+# Compose with a pair dataset: python -m stereo_lightning fit --config configs/train/model/pose-yolo.yaml --config configs/train/data/<dataset>.yaml
+# (the run is named pose-yolo-<dataset> under runs/ unless --trainer.logger.init_args.name says otherwise)
 model:
   class_path: stereo_lightning.tasks.PoseRegressionTask
   init_args:
@@ -18,15 +18,13 @@ model:
 data:
   class_path: stereo_lightning.data.datamodules.StereoPairDataModule
   init_args:
-    root: datasets/cnn-12-20-bg-rot-boom-medium
-    dataset_name: cnn-12-20-bg-rot-boom-medium
     batch_size: 32
     num_workers: 0
-    mirror: true
+    mirror: true  # the reproduction's better recipe; it maps the attitude too (roll → −roll, yaw → −yaw)
 trainer:
   max_epochs: 40
   logger:
     class_path: lightning.pytorch.loggers.TensorBoardLogger
-    init_args: {save_dir: runs, name: pose-yolo-cnn-12-20-bg-rot-boom-medium}
+    init_args: {save_dir: runs}
 early_stopping:
   patience_epochs: 10

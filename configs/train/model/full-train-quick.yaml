@@ -1,6 +1,6 @@
-# CNN-LSTM full-train on rnn-12-20 (docs/thesis.md §7: validation thesis table 9: transfer-train 1.61, transfer-static 55.33, full-train 3.17 cm; transfer-train test 1.43 cm).
-# Transfer variants start from the best yolo CNN trained on cnn-12-20-bg (ground only, thesis 4.2.1).
-# python -m stereo_lightning fit --config configs/train/full-train-rnn-12-20.yaml
+# The full-train CNN-LSTM for a CPU smoke run on a small render: minutes on 2 cores; numbers mean little.
+# Compose with a sequence dataset: python -m stereo_lightning fit --config configs/train/model/full-train-quick.yaml --config configs/train/data/<dataset>.yaml
+# (the run is named full-train-<dataset> under runs/ unless --trainer.logger.init_args.name says otherwise)
 model:
   class_path: stereo_lightning.tasks.SequenceRegressionTask
   init_args:
@@ -15,15 +15,13 @@ model:
 data:
   class_path: stereo_lightning.data.datamodules.StereoSequenceDataModule
   init_args:
-    root: datasets/rnn-12-20
-    dataset_name: rnn-12-20
     frames: 4
-    batch_size: 16  # sequences per device
+    batch_size: 8  # sequences per device
     num_workers: 0
 trainer:
-  max_epochs: 100
+  max_epochs: 5
   logger:
     class_path: lightning.pytorch.loggers.TensorBoardLogger
-    init_args: {save_dir: runs, name: full-train-rnn-12-20}
+    init_args: {save_dir: runs}
 early_stopping:
   patience_epochs: 20

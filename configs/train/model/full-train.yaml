@@ -1,6 +1,6 @@
-# CNN-LSTM full-train on rnn-12-50 (docs/thesis.md §7: validation thesis table 8: transfer-train 6.19, transfer-static 24.78, full-train 11.17 cm; transfer-train test 6.69 cm).
-# Transfer variants start from the best medium CNN trained on cnn-12-50 (ground + boom).
-# python -m stereo_lightning fit --config configs/train/full-train-rnn-12-50.yaml
+# The thesis's CNN-LSTM, full-train: CNN and LSTMs from random weights together (docs/thesis.md §7, tables 8 and 9).
+# Compose with a sequence dataset: python -m stereo_lightning fit --config configs/train/model/full-train.yaml --config configs/train/data/<dataset>.yaml
+# (the run is named full-train-<dataset> under runs/ unless --trainer.logger.init_args.name says otherwise)
 model:
   class_path: stereo_lightning.tasks.SequenceRegressionTask
   init_args:
@@ -15,8 +15,6 @@ model:
 data:
   class_path: stereo_lightning.data.datamodules.StereoSequenceDataModule
   init_args:
-    root: datasets/rnn-12-50
-    dataset_name: rnn-12-50
     frames: 4
     batch_size: 16  # sequences per device
     num_workers: 0
@@ -24,6 +22,6 @@ trainer:
   max_epochs: 100
   logger:
     class_path: lightning.pytorch.loggers.TensorBoardLogger
-    init_args: {save_dir: runs, name: full-train-rnn-12-50}
+    init_args: {save_dir: runs}
 early_stopping:
   patience_epochs: 20
