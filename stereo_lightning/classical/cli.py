@@ -268,7 +268,7 @@ def run(args) -> tuple[Path, int, int]:
             for stage in STAGES:
                 timings[stage][i] = estimate.timings_ms[stage]
         if learned is not None:
-            decision = decide(estimate, learned.answer(row["sample_id"]))
+            decision = decide(estimate, learned.answer(row["sample_id"]), not search)
             predicted[i], attitude[i], sigma[i] = (
                 decision.position,
                 decision.attitude_deg,

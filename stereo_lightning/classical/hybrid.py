@@ -6,9 +6,12 @@ precise and never that lost. So each pair runs ICP from its own translation sear
 the learned estimate, keeping the fit with the smaller residual; where the learned model
 vouches for its estimate (does not flag it ``low_confidence``), ICP runs from it alone. Where
 ICP flags itself (too few points, or a fit turned beyond the dataset's rotation noise) or has
-no cloud at all, the learned estimate is the answer, with its σ. Which of the three decided
+no cloud at all, the learned estimate is the answer, with its σ; and so it is where the
+learned model vouches for its estimate and ICP, refining from it, lands further away than
+the learned σ allows (a cloud warped by a drifted rig fits well and wrongly). Which decided
 is written per pair (``path``): ``classical`` (ICP from its own search),
-``classical-from-learned`` (ICP from the learned start) or ``learned``.
+``classical-from-learned`` (ICP from the learned start), ``learned`` (no usable ICP fit) or
+``learned-over-icp`` (a vouched-for estimate kept against ICP's).
 
 numpy only: the learned estimates come from a prediction file (any model's; docs/
 data-format.md), read by ``evaluation.predictions``.
@@ -16,7 +19,7 @@ data-format.md), read by ``evaluation.predictions``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +29,13 @@ from stereo_lightning.dataset import DatasetError
 from stereo_lightning.evaluation.predictions import flag_columns, read_predictions
 from stereo_lightning.rotations import euler_to_matrix, matrix_to_euler
 
-PATHS = ("classical", "classical-from-learned", "learned")
+PATHS = ("classical", "classical-from-learned", "learned", "learned-over-icp")
+# A vouched-for learned estimate is kept where ICP moves it by more than this many times its
+# σ (the length of the per-axis σ). On make robustness's 100 test pairs of the fitted rig, with
+# the key points' raw σ (docs/robustness.md): 5 left the clean rig's hybrid as it was and
+# took the drifted rig's from 101 to 45 cm RMSE (27.6 to 19.7 told the true rig), where
+# ICP's fit of a warped cloud had won by its own residual.
+HOLD_SIGMAS = 5.0
 # A classical fit's σ per axis: its trimmed ICP residual (the spread of the sensed surface
 # about the model), never below this. Coarse by design; `evaluate` measures its coverage.
 MIN_CLASSICAL_SIGMA_M = 0.02
@@ -88,11 +97,16 @@ class LearnedStarts:
         return Decision(self.position[i], self.attitude[i], self.sigma[i], "learned")
 
 
-def decide(estimate, learned: Decision) -> Decision:
+def decide(estimate, learned: Decision, trusted: bool = False) -> Decision:
     """The hybrid's answer for one pair: ICP's fit unless it failed (``estimate`` None) or
-    flagged itself, else the learned estimate."""
+    flagged itself, or unless the learned estimate is ``trusted`` (its model vouched for it)
+    and ICP's fit lies beyond HOLD_SIGMAS of its σ; else the learned estimate."""
     if estimate is None or estimate.low_confidence:
         return learned
+    if trusted:
+        departure = float(np.linalg.norm(np.asarray(estimate.position) - learned.position))
+        if departure > HOLD_SIGMAS * float(np.linalg.norm(learned.sigma_m)):
+            return replace(learned, path="learned-over-icp")
     sigma = np.full(3, max(float(estimate.icp.rms_m), MIN_CLASSICAL_SIGMA_M))
     path = "classical" if estimate.started_from == "search" else "classical-from-learned"
     return Decision(estimate.position, matrix_to_euler(estimate.rotation), sigma, path)

@@ -25,7 +25,7 @@ from stereo_lightning.rotations import euler_to_matrix
 
 class HybridPairPredictor:
     """``predictor(left, right)`` → dict of ``position`` (3,) m, ``attitude_deg`` (3,),
-    ``sigma_m`` (3,), ``path`` (classical | classical-from-learned | learned) and
+    ``sigma_m`` (3,), ``path`` (one of classical.hybrid.PATHS) and
     ``timings_ms``: ``learned_ms`` and ``sensing_ms`` (SGBM and the cloud; the two overlap),
     ``fit_ms`` (ICP, after both) and ``total_ms``, the pair's wall clock."""
 
@@ -46,12 +46,12 @@ class HybridPairPredictor:
         sensed, sensing_ms = sensing.result()
         after_both = time.perf_counter()
         estimate = None
+        trusted = not bool(found.get("low_confidence", True))  # as classical.hybrid reads it
         if sensed is not None:
             estimate = self.estimator.fit(
-                sensed, start=(position, euler_to_matrix(attitude)),
-                search=bool(found.get("low_confidence", True)),  # as classical.hybrid does
-            )  # fmt: skip
-        decision = decide(estimate, learned)
+                sensed, start=(position, euler_to_matrix(attitude)), search=not trusted
+            )
+        decision = decide(estimate, learned, trusted)
         end = time.perf_counter()
         return {
             "position": decision.position,

@@ -26,7 +26,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
-from stereo_lightning.classical.hybrid import PATHS
+from stereo_lightning.classical.hybrid import HOLD_SIGMAS, PATHS
 from stereo_lightning.console import program
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.predictions import error_distances, flag_columns
@@ -277,7 +277,9 @@ def _model_tables(result: dict) -> list[str]:
                          f"{rest[0]} | {rest[1]} |")  # fmt: skip
     lines += ["", "Which path decided each hybrid's pairs (`learned`: ICP failed or flagged "
               "itself, and the learned estimate answered; `classical-from-learned`: ICP from "
-              "the learned start, alone where the key points vouched for it):", ""]  # fmt: skip
+              "the learned start, alone where the key points vouched for it; "
+              "`learned-over-icp`: the key points vouched for their estimate and ICP's fit "
+              f"lay beyond {HOLD_SIGMAS:g} of their σ from it):", ""]  # fmt: skip
     for label, counts in result["hybrid_paths"].items():
         lines.append(f"- {label}: " + ", ".join(f"{p} {n}" for p, n in counts.items()))
     return lines

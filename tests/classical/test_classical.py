@@ -445,3 +445,12 @@ def test_the_live_hybrid_finishes_a_learned_start_and_falls_back_where_icp_has_n
     assert empty["path"] == "learned"
     assert np.array_equal(empty["position"], guess["position"])
     assert np.array_equal(empty["sigma_m"], guess["sigma_m"])
+
+    # Vouched for (low_confidence False) with a σ that cannot reach 70 cm: ICP only refines
+    # from it, and its fit, beyond HOLD_SIGMAS of that σ, does not overrule it.
+    sure = {**guess, "sigma_m": np.full(3, 0.02), "low_confidence": False}
+    held = HybridPairPredictor(lambda left, right: sure, estimator_640)(
+        render(RIG_640, LEFT, rotation, position), render(RIG_640, RIGHT, rotation, position)
+    )
+    assert held["path"] == "learned-over-icp"
+    assert np.array_equal(held["position"], sure["position"])

@@ -7,6 +7,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from stereo_lightning.classical.cli import main
+from stereo_lightning.classical.hybrid import PATHS
 from stereo_lightning.dataset.manifest import CARD_NAME, read_manifest
 from stereo_lightning.evaluation.predictions import REQUIRED_COLUMNS
 from stereo_lightning.studio.model_cloud import NPY_NAME, PLY_NAME
@@ -137,7 +138,7 @@ def test_the_hybrid_answers_with_the_learned_estimate_where_icp_fails(dataset, t
     assert failed["x_pred"] == pytest.approx(first["x"] + 0.3)
     assert failed["yaw_pred"] == pytest.approx(first["yaw"]) and failed["sigma_x_m"] == 0.5
     for row in table.values():  # every pair says which path decided it, with a σ
-        assert row["path"] in ("classical", "classical-from-learned", "learned")
+        assert row["path"] in PATHS
         assert row["path"] != "learned" or row["low_confidence"]
         assert row["sigma_y_m"] > 0
 

@@ -39,7 +39,12 @@ def test_the_report_and_records_carry_intervals_and_the_hybrids_paths(tmp_path):
     keypoint, _ = _model(tmp_path, "kp", 0.3, flags=[1] * 5 + [0] * 35)
     assert keypoint["beyond_2m"] == 5 and keypoint["self_flags"]["beyond_2m_unflagged"] == 0
     mixed, mixed_path = _model(tmp_path, "hybrid", 0.2, paths)
-    assert path_counts(mixed_path) == {"classical": 30, "classical-from-learned": 6, "learned": 4}
+    assert path_counts(mixed_path) == {
+        "classical": 30,
+        "classical-from-learned": 6,
+        "learned": 4,
+        "learned-over-icp": 0,
+    }
     result = {"fraction": 0.25, "data": "pairs", "fit": {"best_epoch": 9, "precision": "32-true"},
               "models": {KEYPOINT_LABEL: keypoint, HYBRID_LABEL: mixed},
               "hybrid_paths": {HYBRID_LABEL: path_counts(mixed_path)}}  # fmt: skip
