@@ -87,14 +87,18 @@ def run(
     cnn_predictions: Path | None = None,
     sequences: Path | None = None,
     sgbm: tuple[Path | None, Path | None] = (None, None),
+    train_degradations: Path | None = None,
 ) -> dict:
     """Fit the key-point model on ``fraction`` of the scale's pair set, and score it, SGBM +
     ICP and the hybrid on its test pairs; with ``sequences``, on the last frame of each test
     sequence too. ``sgbm``: SGBM + ICP's prediction files (pairs, last frames) where a caller
-    has them already (make reproduce); else they are made here."""
+    has them already (make reproduce); else they are made here. ``train_degradations``: a
+    degradation config drawn per training pair (domain randomisation; the DataModule's)."""
     pairs = render(s, s.scale.pairs_config, s.scale.pairs_count)
     name = f"keypoint-train{fraction:.4f}"
     extra = ["--data.init_args.train_fraction", repr(fraction)]
+    if train_degradations is not None:
+        extra += ["--data.init_args.train_degradations", str(train_degradations)]
     run_dir = fit(s, name, s.scale.keypoint_recipe, pairs, s.scale.keypoint_max_epochs,
                   extra)  # fmt: skip
     # The validation split too: evaluate fits σ's temperature there (and scores the test).
@@ -114,6 +118,7 @@ def run(
         paths[CNN_HYBRID_LABEL] = path_counts(from_cnn)
     result = {
         "fraction": fraction,
+        "train_degradations": None if train_degradations is None else str(train_degradations),
         "data": pairs.name,
         "data_root": str(pairs),
         "fit": run_summary(run_dir),
@@ -213,8 +218,8 @@ def write_report(out: Path, result: dict) -> Path:
         "# The stereo key-point estimator and the hybrid, on the reproduction's test pairs",
         "",
         f"Data: `{result['data']}`. The key-point model trained on {result['fraction']:g} of "
-        f"its train split (best epoch {fit_summary['best_epoch']}, precision "
-        f"{fit_summary.get('precision')}); test: its test split. Written by "
+        f"its train split{randomised_note(result)} (best epoch {fit_summary['best_epoch']}, "
+        f"precision {fit_summary.get('precision')}); test: its test split, clean. Written by "
         "`python -m stereo_lightning.pipelines.keypoints` (`make keypoints`).",
         "",
         *format_tables(result),
@@ -223,6 +228,11 @@ def write_report(out: Path, result: dict) -> Path:
     (out / "report.json").write_text(json.dumps(result, indent=2) + "\n")
     (out / "report.md").write_text("\n".join(lines) + "\n")
     return out / "report.md"
+
+
+def randomised_note(result: dict) -> str:
+    config = result.get("train_degradations")
+    return "" if config is None else f", each training pair degraded per sample by `{config}`"
 
 
 def format_tables(result: dict) -> list[str]:
@@ -297,6 +307,12 @@ def benchmark_records(result: dict, command: str | None = None) -> list[dict]:
         command = (
             command or f"make keypoints KEYPOINTS_ARGS='--families --train-fraction {fraction}'"
         )
+    if result.get("train_degradations"):  # domain randomised: figures of their own
+        prefix = f"keypoints_randomised_train{fraction:g}".replace(".", "_")
+        command = command or (
+            "make keypoints KEYPOINTS_ARGS='--train-degradations "
+            f"{result['train_degradations']} --train-fraction {fraction}'"
+        )
     command = command or "make keypoints" + (
         "" if fraction == 0.25 else f" KEYPOINTS_ARGS='--train-fraction {fraction}'"
     )
@@ -326,6 +342,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--families", action="store_true",
                         help="train and score on the medium plan with three receiver families "
                         "(reports/keypoints/families/, per-family rows)")  # fmt: skip
+    parser.add_argument("--train-degradations", type=Path,
+                        help="a degradation config drawn per training pair, e.g. "
+                        "configs/degrade/randomise.yaml (reports/keypoints/randomised/)",
+                        )  # fmt: skip
     parser.add_argument("--out", type=Path, default=REPO / "reports" / "keypoints")
     parser.add_argument("--runs", type=Path, default=REPO / "runs" / "keypoints")
     parser.add_argument("--datasets", type=Path, default=REPO / "datasets")
@@ -339,13 +359,17 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--train-fraction must lie in (0, 1], got {args.train_fraction}")
     started = time.perf_counter()
     # One folder per training size: each keeps its own predictions, evaluation and report.
-    folder = args.out / "families" if args.families else args.out
+    if args.train_degradations is not None and not args.train_degradations.is_file():
+        parser.error(f"--train-degradations {args.train_degradations}: no such file")
+    variant = [*(["families"] if args.families else []),
+               *(["randomised"] if args.train_degradations else [])]  # fmt: skip
+    folder = args.out.joinpath(*variant)
     out = folder / f"train{args.train_fraction:g}"
-    runs = args.runs / "families" if args.families else args.runs
+    runs = args.runs.joinpath(*variant)
     s = settings(out, runs, args.datasets, args.workers, families=args.families)
     # make gap's CNN saw the A-10 set only: no second start on the three-family one.
     cnn = None if args.families else args.cnn_predictions
-    result = run(s, args.train_fraction, cnn)
+    result = run(s, args.train_fraction, cnn, train_degradations=args.train_degradations)
     report = write_report(out, result)
     if args.bench_out:
         from stereo_lightning.machine.benchrecord import emit

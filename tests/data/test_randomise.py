@@ -120,3 +120,30 @@ def test_an_identity_degradation_leaves_the_cache_as_the_clean_one(pairs, tmp_pa
                              degradations=identity)  # fmt: skip
     clean = load_split_arrays(pairs, "train", size=(32, 18), cache_root=tmp_path / "c")
     np.testing.assert_array_equal(np.asarray(same.images), np.asarray(clean.images))
+
+
+def test_the_key_points_train_on_degraded_pairs_with_each_copys_landmarks_its_sources(
+    pairs, tmp_path
+):
+    """The key-point DataModule (both images, landmark labels) takes the same randomisation:
+    both images of a training pair degraded, two copies each, every copy labelled with its
+    own pair's landmarks; the shipped photometric config loads."""
+    from stereo_lightning.data.keypoint_data import KeypointPairDataModule
+    from tests.helpers import REPO
+
+    load_train_degradations(REPO / "configs" / "degrade" / "randomise-photometric.yaml")
+    cache = str(tmp_path / "c")
+    clean = KeypointPairDataModule(str(pairs), size=(64, 36), cache_dir=cache)
+    noisy = KeypointPairDataModule(
+        str(pairs), size=(64, 36), cache_dir=cache,
+        train_degradations=config(tmp_path, NOISE), train_degradation_copies=2,
+    )  # fmt: skip
+    before, after = clean.split_dataset("train"), noisy.split_dataset("train")
+    assert len(after) == 2 * len(before)
+    first = before.__getitems__(list(range(len(before))))
+    both = after.__getitems__(list(range(len(after))))
+    sources = {int(s): i for i, s in enumerate(first["sample_id"].tolist())}
+    for j, sample in enumerate(both["sample_id"].tolist()):
+        i = sources[int(sample)]
+        assert np.array_equal(both["landmarks"][j].numpy(), first["landmarks"][i].numpy())
+        assert not np.array_equal(both["image"][j].numpy(), first["image"][i].numpy())

@@ -128,3 +128,20 @@ def test_a_set_of_several_families_is_scored_per_family_and_named_apart(tmp_path
               "models": {KEYPOINT_LABEL: row, HYBRID_LABEL: row}}  # fmt: skip
     names = {r["name"] for r in benchmark_records(result)}
     assert "keypoints_families_train0_25_keypoint_test_rmse_m" in names
+
+
+def test_a_randomised_fit_has_its_own_records_and_says_so_in_its_report(tmp_path):
+    from stereo_lightning.pipelines.keypoints import randomised_note
+
+    row = {"rmse_m": 0.2, "median_m": 0.1, "rmse_interval_m": [0.1, 0.3],
+           "median_interval_m": [0.1, 0.1], "rotation_rmse_deg": 1.0}  # fmt: skip
+    config = "configs/degrade/randomise-photometric.yaml"
+    result = {"fraction": 0.25, "data": "x", "fit": {"precision": "32-true"},
+              "train_degradations": config,
+              "models": {KEYPOINT_LABEL: row, HYBRID_LABEL: row}}  # fmt: skip
+    records = {r["name"]: r for r in benchmark_records(result)}
+    found = records["keypoints_randomised_train0_25_keypoint_test_rmse_m"]
+    assert found["value"] == 0.2 and f"--train-degradations {config}" in found["command"]
+    assert not any(name.startswith("keypoints_train") for name in records)
+    assert config in randomised_note(result)
+    assert randomised_note({**result, "train_degradations": None}) == ""
