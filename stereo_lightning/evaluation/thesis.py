@@ -41,6 +41,7 @@ REPORTED = {
 
 # The thesis's 12–20 m pair set: 46,656 pairs, of which its networks trained on this many.
 TRAINING_PAIRS = 30_338
+TRAINING_SEQUENCES = 11_952  # rnn-12-20's train split (docs/thesis.md §3)
 
 
 def figure(key: str) -> str:

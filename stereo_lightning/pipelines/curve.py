@@ -13,6 +13,12 @@ bootstrap intervals over the test pairs and the seeds (``seeded_curve_interval``
 ``reproduce_learning_curve_exponent`` (``_low``, ``_high``) and
 ``reproduce_thesis_size_pairs_needed`` (``_low``, ``_high``).
 
+The CNN-LSTM at three sizes beside it: make reproduce's recipe (transfer-train with the
+frozen warm-up) on 1/4, 1/2 and all of the fitted-rig medium sequences' train split, each
+started from the whole-split CNN above, so that only the sequences' count moves; an epoch
+cap of 30 (an epoch of the CNN-LSTM costs several of the CNN's), whose binding the report
+says, and RMSE ≈ a·n^b through the three with the same intervals.
+
 The fits live in runs/gap under make gap's names (``fitted-rig-mirror-train<fraction>``, a
 second seed with ``-seed1``): the same recipe, seed and data, so the gap's 1/4 and whole-split
 fits are the curve's too and neither job trains them twice. Every step is resumable: rerun the
@@ -31,10 +37,12 @@ import numpy as np
 
 from stereo_lightning.console import program
 from stereo_lightning.errors import exit_on_input_error
+from stereo_lightning.evaluation.thesis import TRAINING_PAIRS, TRAINING_SEQUENCES
 from stereo_lightning.pipelines.reproduce import (
     RECIPES,
     SCALES,
     Settings,
+    best_checkpoint,
     fit,
     fit_learning_curve,
     predict,
@@ -50,6 +58,8 @@ FRACTIONS = (1 / 16, 1 / 8, 1 / 4, 1 / 2, 1.0)
 SECOND_SEED_BELOW = 0.3  # the three smallest sizes get a second training seed
 MAX_EPOCHS = 100
 NAME = "fitted-rig-mirror"  # make gap's variant: the fitted rig, mirroring
+LSTM_FRACTIONS = (1 / 4, 1 / 2, 1.0)
+LSTM_MAX_EPOCHS = 30
 
 
 def fit_name(fraction: float, seed: int) -> str:
@@ -96,6 +106,39 @@ def run_curve(s: Settings, fractions=FRACTIONS) -> dict:
             "points": list(zip(sizes, means, strict=True)), **curve}  # fmt: skip
 
 
+def run_lstm_curve(s: Settings, fractions=LSTM_FRACTIONS) -> dict:
+    """The CNN-LSTM on ``fractions`` of the sequences' train split, each from the whole-split
+    CNN of run_curve (fitted first); one seed per size."""
+    from stereo_lightning.evaluation.bootstrap import curve_interval, interval
+    from stereo_lightning.evaluation.predictions import error_distances
+
+    sequences = render(s, s.scale.sequences_config, s.scale.sequences_count)
+    train_sequences = split_size(sequences, "train")
+    cnn = best_checkpoint(s.runs / fit_name(1.0, 0) / "run")
+    rows, distances = [], []
+    for fraction in fractions:
+        name = f"cnn-lstm-{NAME}-train{fraction:.4f}"
+        extra = ["--model.init_args.cnn_checkpoint", str(cnn), *s.scale.rnn_extra,
+                 "--data.init_args.train_fraction", repr(fraction)]  # fmt: skip
+        run_dir = fit(s, name, s.scale.rnn_recipe, sequences, LSTM_MAX_EPOCHS, extra)
+        errors = error_distances(predict(s, name, run_dir), "test")
+        distances.append(errors)
+        low, high = interval(errors, "rmse")
+        rows.append({"fraction": fraction, "seed": 0,
+                     "pairs": max(1, round(train_sequences * fraction)),
+                     "rmse_m": float(np.sqrt(np.mean(errors**2))), "rmse_interval_m": [low, high],
+                     "median_m": float(np.median(errors)),
+                     "best_epoch": run_summary(run_dir)["best_epoch"],
+                     "epochs_cap": epoch_cap(run_dir)})  # fmt: skip
+    sizes = [r["pairs"] for r in rows]
+    points = [(r["pairs"], r["rmse_m"]) for r in rows]
+    curve = fit_learning_curve(points, THESIS_M["cnn_lstm"])
+    found = curve_interval(sizes, distances, THESIS_M["cnn_lstm"])
+    curve["interval"] = {key: [float(v) for v in value] for key, value in found.items()}
+    return {"data": sequences.name, "train_sequences": train_sequences, "rows": rows,
+            "points": points, **curve}  # fmt: skip
+
+
 def epoch_cap(run_dir: Path) -> int | None:
     """The max_epochs the fit ran under (make gap's fits: 40; the curve's own: 100)."""
     import yaml
@@ -112,38 +155,77 @@ def format_report(result: dict) -> str:
         f"{result['train_pairs']:,} training pairs in all, scored on its test split. Written "
         "by `python -m stereo_lightning.pipelines.curve` (`make curve`).",
         "",
-        "| training pairs | seed | test RMSE cm | median cm | best epoch | epoch cap |",
-        "|---|---|---|---|---|---|",
+        *fits_table(result["rows"], "training pairs"),
+        *curve_sentence(result, THESIS_M["yolo"], "training pairs", TRAINING_PAIRS),
+        "",
+        "![learning curve](learning_curve.png)",
     ]
-    for row in result["rows"]:
+    lstm = result.get("cnn_lstm")
+    if lstm:
+        lines += [
+            "",
+            "## The CNN-LSTM at three sizes",
+            "",
+            f"Transfer-train (make reproduce's recipe) on `{lstm['data']}`, "
+            f"{lstm['train_sequences']:,} training sequences in all, each fit started from the "
+            "whole-split CNN above; scored on the last frame of each test sequence.",
+            "",
+            *fits_table(lstm["rows"], "training sequences"),
+            *curve_sentence(lstm, THESIS_M["cnn_lstm"], "training sequences", TRAINING_SEQUENCES),
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def fits_table(rows: list[dict], size: str) -> list[str]:
+    lines = [f"| {size} | seed | test RMSE cm | median cm | best epoch | epoch cap |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    for row in rows:
         bound = row["epochs_cap"] is not None and row["best_epoch"] >= row["epochs_cap"] - 1
         epoch = f"{row['best_epoch']}{' (the cap bound)' if bound else ''}"
         lines.append(f"| {row['pairs']:,} | {row['seed']} | {100 * row['rmse_m']:.1f} | "
                      f"{100 * row['median_m']:.1f} | {epoch} | {row['epochs_cap']} |")  # fmt: skip
-    if result["exponent"] is not None:
-        (low, high), (near, far) = (result["interval"][k] for k in ("exponent", "size_at_target"))
-        reach = result["size_at_target"]
-        reach_text = f"{reach:,.0f}" if reach else "never (the curve does not fall)"
-        lines += [
-            "",
-            f"RMSE ∝ n^**{result['exponent']:.2f}** [{low:.2f}, {high:.2f}] through each size's "
-            f"mean over its seeds; the thesis's 8.36 cm at {reach_text} training pairs "
-            f"[{near:,.0f}, {far:,.0f}] (the thesis trained on 30,338). Intervals: 90 % "
-            "bootstrap over the test pairs and the seeds.",
-        ]
-    lines += ["", "![learning curve](learning_curve.png)"]
-    return "\n".join(lines) + "\n"
+    return lines
+
+
+def curve_sentence(result: dict, target_m: float, unit: str, thesis_size: int) -> list[str]:
+    if result["exponent"] is None:
+        return []
+    (low, high), (near, far) = (result["interval"][k] for k in ("exponent", "size_at_target"))
+    reach = result["size_at_target"]
+    reach_text = f"{reach:,.0f}" if reach else "never (the curve does not fall)"
+    return [
+        "",
+        f"RMSE ∝ n^**{result['exponent']:.2f}** [{low:.2f}, {high:.2f}] through each size's "
+        f"mean over its seeds; the thesis's {100 * target_m:.2f} cm at {reach_text} {unit} "
+        f"[{near:,.0f}, {far:,.0f}] (the thesis trained on {thesis_size:,}). Intervals: 90 % "
+        "bootstrap over the test pairs and the seeds.",
+    ]
 
 
 def plot(result: dict, path: Path) -> None:
+    """Test RMSE against training-set size on log axes: the CNN's, and beside it the
+    CNN-LSTM's where make curve fitted it, each with its power law and the thesis's figure."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from stereo_lightning.evaluation.plots import plain_log_ticks, save_figure
+    from stereo_lightning.evaluation.plots import save_figure
 
-    figure, axes = plt.subplots(figsize=(6, 4))
+    panels = [(result, "yolo", "YOLO-inspired CNN", "training pairs")]
+    if result.get("cnn_lstm"):
+        panels.append((result["cnn_lstm"], "cnn_lstm", "CNN-LSTM (transfer-train)",
+                       "training sequences"))  # fmt: skip
+    figure, axes = plt.subplots(1, len(panels), figsize=(6 * len(panels), 4), squeeze=False)
+    for (found, key, title, size), ax in zip(panels, axes[0], strict=True):
+        _curve_panel(ax, found, THESIS_M[key], title, size)
+    figure.tight_layout()
+    save_figure(figure, path)
+
+
+def _curve_panel(axes, result: dict, target_m: float, title: str, size: str) -> None:
+    from stereo_lightning.evaluation.plots import plain_log_ticks
+
     rows = result["rows"]
     axes.plot([r["pairs"] for r in rows], [100 * r["rmse_m"] for r in rows], "o", alpha=0.6,
               label="each fit")  # fmt: skip
@@ -151,14 +233,13 @@ def plot(result: dict, path: Path) -> None:
     if result["exponent"] is not None:
         line = result["prefactor_m"] * sizes ** result["exponent"]
         axes.plot(sizes, 100 * line, "-", label=f"n^{result['exponent']:.2f}")
-    axes.axhline(100 * THESIS_M["yolo"], linestyle=":", color="grey", label="thesis 8.36 cm")
-    axes.set(xscale="log", yscale="log", xlabel="training pairs", ylabel="test RMSE (cm)",
-             title="YOLO-inspired CNN: test RMSE against training-set size")  # fmt: skip
+    axes.axhline(100 * target_m, linestyle=":", color="grey",
+                 label=f"thesis {100 * target_m:.2f} cm")  # fmt: skip
+    axes.set(xscale="log", yscale="log", xlabel=size, ylabel="test RMSE (cm)",
+             title=f"{title}: test RMSE against training-set size")  # fmt: skip
     plain_log_ticks(axes, {r["pairs"] for r in rows})
     axes.grid(True, which="both", alpha=0.3)
     axes.legend()
-    figure.tight_layout()
-    save_figure(figure, path)
 
 
 def benchmark_records(result: dict, precision: str | None) -> list[dict]:
@@ -175,6 +256,18 @@ def benchmark_records(result: dict, precision: str | None) -> list[dict]:
         found.append(record(name, value, unit, command, precision))
         for end, bound in zip(("low", "high"), result["interval"][key], strict=True):
             found.append(record(f"{name}_{end}", bound, unit, command, precision))
+    lstm = result.get("cnn_lstm")
+    if lstm:
+        whole = max(lstm["rows"], key=lambda row: row["fraction"])
+        name = "curve_cnn_lstm_whole_split_test_rmse"
+        found.append(record(f"{name}_m", whole["rmse_m"], "m", command, precision))
+        for end, bound in zip(("low", "high"), whole["rmse_interval_m"], strict=True):
+            found.append(record(f"{name}_{end}_m", bound, "m", command, precision))
+        if lstm["exponent"] is not None:
+            name = "curve_cnn_lstm_exponent"
+            found.append(record(name, lstm["exponent"], "1", command, precision))
+            for end, bound in zip(("low", "high"), lstm["interval"]["exponent"], strict=True):
+                found.append(record(f"{name}_{end}", bound, "1", command, precision))
     return found
 
 
@@ -195,6 +288,7 @@ def main(argv: list[str] | None = None) -> int:
                  args.workers, program=PROGRAM)  # fmt: skip
     started = time.perf_counter()
     result = run_curve(s)
+    result["cnn_lstm"] = run_lstm_curve(s)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "report.json").write_text(json.dumps(result, indent=2) + "\n")
     (args.out / "report.md").write_text(format_report(result))

@@ -51,3 +51,36 @@ def test_the_plan_shares_the_gaps_fits_and_the_report_says_where_a_cap_bound():
         "reproduce_learning_curve_exponent_low",
         "reproduce_thesis_size_pairs_needed_high",
     } <= names
+
+
+def test_the_cnn_lstms_sizes_have_their_section_figure_panel_and_records(tmp_path):
+    from PIL import Image
+
+    from stereo_lightning.pipelines.curve import LSTM_FRACTIONS, plot
+
+    rows = [{"fraction": f, "seed": 0, "pairs": int(3251 * f), "rmse_m": 1.0 * f**-0.4,
+             "median_m": 0.7, "best_epoch": 12, "epochs_cap": 40} for f in FRACTIONS]  # fmt: skip
+    lstm_rows = [{"fraction": f, "seed": 0, "pairs": int(1147 * f), "rmse_m": 0.5 * f**-0.3,
+                  "rmse_interval_m": [0.4 * f**-0.3, 0.6 * f**-0.3], "median_m": 0.3,
+                  "best_epoch": 29 if f == 1.0 else 9, "epochs_cap": 30}
+                 for f in LSTM_FRACTIONS]  # fmt: skip
+    curve = {"exponent": -0.3, "prefactor_m": 4.0, "size_at_target": 5.0e6,
+             "interval": {"exponent": [-0.4, -0.2], "size_at_target": [1e5, 1e9]}}  # fmt: skip
+    result = {"data": "pairs", "train_pairs": 3251, "rows": rows, "exponent": -0.4,
+              "prefactor_m": 30.0, "size_at_target": 2.0e7,
+              "points": [(r["pairs"], r["rmse_m"]) for r in rows],
+              "interval": {"exponent": [-0.5, -0.3], "size_at_target": [1e6, 1e9]},
+              "cnn_lstm": {"data": "seqs", "train_sequences": 1147, "rows": lstm_rows,
+                           "points": [(r["pairs"], r["rmse_m"]) for r in lstm_rows],
+                           **curve}}  # fmt: skip
+    text = format_report(result)
+    section = text.split("## The CNN-LSTM at three sizes")[1]
+    assert "| 1,147 | 0 | 50.0 | 30.0 | 29 (the cap bound) | 30 |" in section
+    assert "1.43 cm at 5,000,000 training sequences" in section and "11,952" in section
+    records = {r["name"]: r["value"] for r in benchmark_records(result, "32-true")}
+    assert records["curve_cnn_lstm_whole_split_test_rmse_m"] == 0.5
+    assert records["curve_cnn_lstm_whole_split_test_rmse_high_m"] == 0.6
+    assert records["curve_cnn_lstm_exponent_low"] == -0.4
+    plot(result, tmp_path / "curve.png")
+    width, height = Image.open(tmp_path / "curve.png").size
+    assert width > 1.8 * height  # two panels side by side
