@@ -150,7 +150,7 @@ gap: setup ## the gap to the thesis, one factor at a time at 813 training pairs 
 keypoints: setup ## the stereo key-point model and the hybrid on the reproduction's test pairs (KEYPOINTS_ARGS=…); rerun to continue
 	$(PY) -m stereo_lightning.pipelines.keypoints --bench-out benchmarks.json $(KEYPOINTS_ARGS)
 
-curve: setup ## the CNN's learning curve at five sizes, two seeds at the three smallest (reports/curve/; after make gap's whole-split fit); rerun to continue
+curve: setup ## the CNN's learning curve at five sizes (two seeds at the three smallest) and the CNN-LSTM's at three (reports/curve/; after make gap's whole-split fit); rerun to continue
 	$(PY) -m stereo_lightning.pipelines.curve --bench-out benchmarks.json
 
 keypoint-curve: setup ## the key-point model's learning curve from the sizes make keypoints trained (reports/keypoints/curve.md)
