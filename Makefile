@@ -34,7 +34,7 @@ TB_PORT ?= 6006
 TB_HOST ?= localhost
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-slow test-slurm test-hostile lint blender-deps render preview train-cnn train-rnn train-svr tensorboard compare evaluate robustness bench demo reproduce fit-rig gap keypoints keypoint-curve curve clean
+.PHONY: help setup test test-slow test-slurm test-hostile lint blender-deps render preview train-cnn train-rnn train-svr tensorboard compare evaluate robustness bench demo demo-seeds reproduce fit-rig gap keypoints keypoint-curve curve clean
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | \
@@ -136,6 +136,9 @@ bench: setup ## every benchmark: figures into benchmarks.json, their table into 
 
 demo: setup ## the main job on a small default (render, train, evaluate, report)
 	$(PY) -m stereo_lightning.pipelines.demo $(DEMO_ARGS)
+
+demo-seeds: setup ## the demo's CNN and CNN-LSTM at training seeds 0, 1, 2 and their spread (reports/demo-seeds/; DEMO_ARGS="--seeds …"); rerun to continue
+	$(PY) -m stereo_lightning.pipelines.demo_seeds $(DEMO_ARGS)
 
 reproduce: setup ## the largest CPU reproduction: SCALE=medium|small SEED=N POSE=1 (6-DoF row) KEYPOINTS=1 (key points, hybrid); rerun to continue after a kill
 	$(PY) -m stereo_lightning.pipelines.reproduce --scale $(SCALE) $(if $(SEED),--seed $(SEED)) $(if $(POSE),--pose) $(if $(KEYPOINTS),--keypoints) \

@@ -43,6 +43,7 @@ THESIS = {
     row: (REPORTED[key].what, REPORTED[key].text)
     for row, key in (
         ("svr", "svr"), ("yolo", "yolo"), ("cnn_lstm", "cnn_lstm"), ("classical", "classical"),
+        ("cnn_last_frame", "cnn_last_frame"),
         ("cnn_lstm_stream_fp32", "cnn_lstm_stream"), ("cnn_lstm_stream_int8", "cnn_lstm_stream"),
     )
 }  # fmt: skip
@@ -57,6 +58,7 @@ class Settings:
     rnn_epochs: int
     workers: int
     svr_args: list[str]
+    seed: int = 0  # the training seed of both fits (seed_everything)
 
 
 def run(step: str, args: list[str], log: Path) -> float:
@@ -80,6 +82,7 @@ def train(
     predictions = s.out / "predictions" / f"{name}.parquet"
     if predictions.exists():
         return predictions
+    extra = [*extra, "--seed_everything", str(s.seed)]
     fit = fit_command(config, data, save_dir=s.runs, name=name, max_epochs=epochs, extra=extra)
     timings[f"train {name}"] = run(f"train {name}", fit, s.out / "logs" / f"fit-{name}.log")
     run_dir = newest(f"{name}/version_*", s.runs)
@@ -88,6 +91,41 @@ def train(
     predict = predict_command(best, None, None, predictions, s.out / name)
     run(f"predict {name}", predict, s.out / "logs" / f"predict-{name}.log")
     return predictions
+
+
+CNN_LABEL, CNN_LAST_FRAME_LABEL = "YOLO-inspired CNN", "YOLO-inspired CNN, last frame"
+LSTM_LABEL = "CNN-LSTM Transfer-train"
+
+
+@dataclass(frozen=True)
+class Learned:
+    """The demo's learned models: prediction files and the checkpoints they came from."""
+
+    cnn: Path  # the CNN on the test pairs
+    cnn_last_frame: Path  # the same CNN on each test sequence's last frame
+    lstm: Path
+    cnn_checkpoint: Path
+    lstm_checkpoint: Path
+
+
+def train_learned(pairs: Path, sequences: Path, s: Settings, timings: dict) -> Learned:
+    """The YOLO-inspired CNN on the pairs, the Transfer-train CNN-LSTM from it on the
+    sequences, and the CNN on the sequences' last frames: the baseline the CNN-LSTM must beat
+    to earn its frames."""
+    cnn = train("configs/train/model/yolo-quick.yaml", pairs, "yolo", s, s.cnn_epochs, timings)
+    cnn_checkpoint = newest("checkpoints/best_*.ckpt", newest("yolo/version_*", s.runs))
+    lstm = train(
+        "configs/train/model/transfer-train-warmup-quick.yaml", sequences, "cnn-lstm", s,
+        s.rnn_epochs, timings, extra=["--model.init_args.cnn_checkpoint", str(cnn_checkpoint)],
+    )  # fmt: skip
+    lstm_checkpoint = newest("checkpoints/best_*.ckpt", newest("cnn-lstm/version_*", s.runs))
+    last_frame = s.out / "predictions" / "yolo-last-frame.parquet"
+    if not last_frame.exists():
+        args = predict_command(cnn_checkpoint, sequences, "test", last_frame, s.out / "yolo")
+        args += ["--data.init_args.last_frame_only", "true"]
+        run("predict CNN on the sequences' last frames", args,
+            s.out / "logs" / "predict-yolo-last-frame.log")  # fmt: skip
+    return Learned(cnn, last_frame, lstm, cnn_checkpoint, lstm_checkpoint)
 
 
 def fit_svr(data: Path, s: Settings, timings: dict) -> Path:
@@ -168,9 +206,10 @@ def table_rows(reports: dict, latency: dict) -> list[list[str]]:
     rows = []
     for key, (dataset, label) in {
         "svr": (SPHERE, "SVR"),
-        "yolo": (PAIRS, "YOLO-inspired CNN"),
+        "yolo": (PAIRS, CNN_LABEL),
         "classical": (PAIRS, CLASSICAL_LABEL),
-        "cnn_lstm": (SEQUENCES, "CNN-LSTM Transfer-train"),
+        "cnn_lstm": (SEQUENCES, LSTM_LABEL),
+        "cnn_last_frame": (SEQUENCES, CNN_LAST_FRAME_LABEL),
         "cnn_lstm_stream_fp32": (SEQUENCES, "CNN-LSTM streaming, fp32"),
         "cnn_lstm_stream_int8": (SEQUENCES, "CNN-LSTM streaming, int8"),
     }.items():
@@ -196,6 +235,25 @@ def table_rows(reports: dict, latency: dict) -> list[list[str]]:
             ]
         )
     return rows
+
+
+def overall(reports: dict, dataset: str, label: str) -> dict:
+    return next(m for m in reports[dataset]["models"] if m["label"] == label)["overall"]
+
+
+def lstm_verdict(reports: dict) -> str:
+    """Does the CNN-LSTM earn its frames in this run? It must beat its own CNN on the same
+    last frames and the test split's mean (R² > 0)."""
+    lstm = overall(reports, SEQUENCES, LSTM_LABEL)
+    cnn = overall(reports, SEQUENCES, CNN_LAST_FRAME_LABEL)
+    beats_cnn, beats_mean = lstm["rmse_m"] < cnn["rmse_m"], lstm["r2"] > 0
+    verdict = "earns its frames" if beats_cnn and beats_mean else "does not earn its frames"
+    return (
+        f"**The CNN-LSTM {verdict} in this run**: {cm(lstm['rmse_m'])} cm, R² "
+        f"{lstm['r2']:.2f}, against {cm(cnn['rmse_m'])} cm for the CNN it started from on the "
+        f"same {cnn['count']} last frames ({'beaten' if beats_cnn else 'not beaten'}) and the "
+        f"test split's own mean (R² 0: {'beaten' if beats_mean else 'not beaten'})."
+    )
 
 
 def write_report(reports: dict, latency: dict, timings: dict, s: Settings) -> str:
@@ -224,19 +282,21 @@ def write_report(reports: dict, latency: dict, timings: dict, s: Settings) -> st
 
 {table}
 
+{lstm_verdict(reports)}
+
 **How small this run was.** Datasets {sizes} (the thesis: 229 sphere images, 46,656 pairs,
 15,625 sequences at 320×180 and 640×360). The CNN trained for at most {s.cnn_epochs} epochs and
-the CNN-LSTM for {s.rnn_epochs} (the thesis: up to 100 with early stopping, on two V100s). The
-test splits hold a few dozen samples, so these numbers carry wide error bars and say that the
-pipeline works end to end, not how good the models can get. Latency is batch 1 on this
-machine's CPU ({os.cpu_count()} cores): the CNN's and the streaming CNN-LSTM's per new frame from
-`scripts/bench_latency.py`, the SGBM + ICP pipeline's per pair as it ran. The two streaming
-rows are the trained CNN-LSTM run frame by frame (`stereo_lightning.inference.stream_predict`,
-one CNN pass per new frame, the open windows' LSTM states kept): at fp32 its answers are the
-batch model's, at int8 (8-bit recurrent weights) they show what the faster path costs in
-accuracy; their latency is the last frame's, recurrent products included, as they ran. The
-thesis's numbers are for its own data; only the SGBM + ICP row here is measured on the same
-test split as the CNN.
+the CNN-LSTM for {s.rnn_epochs}, training seed {s.seed} (the thesis: up to 100 with early
+stopping, on two V100s). The test splits hold a few dozen samples, so these numbers carry wide
+error bars and say that the pipeline works end to end, not how good the models can get. Latency
+is batch 1 on this machine's CPU ({os.cpu_count()} cores): the CNN's and the streaming
+CNN-LSTM's per new frame from `scripts/bench_latency.py`, the SGBM + ICP pipeline's per pair as
+it ran. The two streaming rows are the trained CNN-LSTM run frame by frame
+(`stereo_lightning.inference.stream_predict`, one CNN pass per new frame, the open windows' LSTM
+states kept): at fp32 its answers are the batch model's, at int8 (8-bit recurrent weights) they
+show what the faster path costs in accuracy; their latency is the last frame's, recurrent
+products included, as they ran. The thesis's numbers are for its own data; only the SGBM + ICP
+row here is measured on the same test split as the CNN.
 
 Per-dataset reports with range bands, disparity-pixel errors and residual plots:
 {", ".join(f"[{n}]({n}/report.md)" for n in reports)}. Step times: {spent}.
@@ -254,26 +314,32 @@ def main(argv: list[str] | None = None) -> int:
         prog=program("python -m stereo_lightning.pipelines.demo"),
         description=__doc__.splitlines()[0],
     )
-    parser.add_argument("--out", type=Path, default=REPO / "reports" / "demo")
-    parser.add_argument("--runs", type=Path, default=REPO / "runs" / "demo")
+    parser.add_argument("--out", type=Path, help="default reports/demo (--seed N: demo-seedN)")
+    parser.add_argument("--runs", type=Path, help="default runs/demo (--seed N: demo-seedN)")
     parser.add_argument("--datasets", type=Path, default=REPO / "datasets")
     parser.add_argument("--cnn-epochs", type=int, default=10)
     parser.add_argument("--rnn-epochs", type=int, default=8)
     parser.add_argument("--workers", type=int, default=2, help="render processes")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="the training seed of the CNN and the CNN-LSTM")  # fmt: skip
     parser.add_argument(
         "--svr-args",
         default="",
         help='extra `svr fit` options, e.g. "--C 1,30" (default: full grid)',
     )
     args = parser.parse_args(argv)
+    # Another seed, another folder: a finished step is skipped by its output, so seeds must
+    # not share one.
+    folder = "demo" if args.seed == 0 else f"demo-seed{args.seed}"
     s = Settings(
-        args.out,
-        args.runs,
+        args.out or REPO / "reports" / folder,
+        args.runs or REPO / "runs" / folder,
         args.datasets,
         args.cnn_epochs,
         args.rnn_epochs,
         args.workers,
         args.svr_args.split(),
+        args.seed,
     )
     s.out.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
@@ -284,28 +350,20 @@ def main(argv: list[str] | None = None) -> int:
     sequences = render(SEQUENCES, s, timings)
 
     svr = fit_svr(sphere, s, timings)
-    yolo = train("configs/train/model/yolo-quick.yaml", pairs, "yolo", s, s.cnn_epochs, timings)
-    cnn_ckpt = newest("checkpoints/best_*.ckpt", newest("yolo/version_*", s.runs))
-    lstm = train(
-        "configs/train/model/transfer-train-warmup-quick.yaml",
-        sequences,
-        "cnn-lstm",
-        s,
-        s.rnn_epochs,
-        timings,
-        extra=["--model.init_args.cnn_checkpoint", str(cnn_ckpt)],
-    )
-    lstm_ckpt = newest("checkpoints/best_*.ckpt", newest("cnn-lstm/version_*", s.runs))
-    streamed = {p: stream(lstm_ckpt, sequences, p, s, timings) for p in ("fp32", "int8")}
+    learned = train_learned(pairs, sequences, s, timings)
+    streamed = {
+        p: stream(learned.lstm_checkpoint, sequences, p, s, timings) for p in ("fp32", "int8")
+    }
     sgbm = classical(pairs, s, timings)
 
     reports = {
         SPHERE: evaluate(sphere, [("SVR", svr)], s),
-        PAIRS: evaluate(pairs, [("YOLO-inspired CNN", yolo), (CLASSICAL_LABEL, sgbm)], s),
+        PAIRS: evaluate(pairs, [(CNN_LABEL, learned.cnn), (CLASSICAL_LABEL, sgbm)], s),
         SEQUENCES: evaluate(
             sequences,
             [
-                ("CNN-LSTM Transfer-train", lstm),
+                (LSTM_LABEL, learned.lstm),
+                (CNN_LAST_FRAME_LABEL, learned.cnn_last_frame),
                 ("CNN-LSTM streaming, fp32", streamed["fp32"]),
                 ("CNN-LSTM streaming, int8", streamed["int8"]),
             ],

@@ -23,6 +23,7 @@ def fake_reports():
         demo.SEQUENCES: {
             "models": [
                 model_entry("CNN-LSTM Transfer-train", 0.5),
+                model_entry("YOLO-inspired CNN, last frame", 0.6),
                 model_entry("CNN-LSTM streaming, fp32", 0.5, 48.0),
                 model_entry("CNN-LSTM streaming, int8", 0.52, 41.0),
             ]
@@ -39,6 +40,7 @@ def test_rows_give_centimetres_latency_and_the_thesis_beside_each_model():
         "YOLO-inspired CNN",
         "SGBM + ICP",
         "CNN-LSTM Transfer-train",
+        "YOLO-inspired CNN, last frame",
         "CNN-LSTM streaming, fp32",
         "CNN-LSTM streaming, int8",
     ]
@@ -63,6 +65,19 @@ def test_the_report_says_how_small_the_run_was(tmp_path):
     text = (settings.out / "report.md").read_text()
     assert table in text
     assert f"{demo.PAIRS}: 240 frames at 320×180" in text
-    assert "at most 10 epochs" in text
+    assert "at most 10 epochs" in text and "training seed 0" in text
+    assert "**The CNN-LSTM earns its frames in this run**: 50.00 cm" in text
+    assert "60.00 cm for the CNN it started from on the same 20 last frames (beaten)" in text
     saved = json.loads((settings.out / "report.json").read_text())
     assert saved["latency_ms"] == {"yolo": 19.5} and saved["timings_s"] == {"fit SVR": 60.0}
+
+
+def test_a_cnn_lstm_no_better_than_its_cnn_or_the_mean_is_said_not_to_earn_its_frames():
+    reports = fake_reports()
+    lstm = reports[demo.SEQUENCES]["models"][0]["overall"]
+    lstm["rmse_m"] = 0.7  # worse than the CNN's 0.6 on the same last frames
+    text = demo.lstm_verdict(reports)
+    assert "does not earn its frames" in text and "(not beaten)" in text
+    lstm["rmse_m"], lstm["r2"] = 0.4, -0.1  # better than the CNN, worse than the mean
+    text = demo.lstm_verdict(reports)
+    assert "does not earn its frames" in text and "R² 0: not beaten" in text

@@ -1,0 +1,123 @@
+"""`make demo-seeds`: the demo's learned rows at several training seeds, and their spread.
+
+    python -m stereo_lightning.pipelines.demo_seeds [--seeds 0,1,2]
+
+The demo trains its CNN and CNN-LSTM on a few hundred samples for a few epochs, so what they
+reach moves with the training seed. This runs the demo's own learned steps
+(``demo.train_learned``: the same renders, recipes and epochs) once per seed, into
+reports/demo-seeds/seed<N>/ and runs/demo-seeds/seed<N>/, scores each as the demo does, and
+tabulates per seed the CNN's and the CNN-LSTM's test RMSE and R², the CNN on the sequences'
+last frames, and whether the CNN-LSTM earned its frames (beat that CNN and the test split's
+mean); then the range over the seeds. Steps already done are skipped, so a rerun continues.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from stereo_lightning.console import program
+from stereo_lightning.errors import OneLineParser, exit_on_input_error
+from stereo_lightning.pipelines import demo
+from stereo_lightning.pipelines.steps import REPO
+
+COLUMNS = {  # report key: (dataset, model label)
+    "cnn": (demo.PAIRS, demo.CNN_LABEL),
+    "cnn_last_frame": (demo.SEQUENCES, demo.CNN_LAST_FRAME_LABEL),
+    "cnn_lstm": (demo.SEQUENCES, demo.LSTM_LABEL),
+}
+
+
+def run_seed(seed: int, out: Path, runs: Path, datasets: Path, epochs: tuple[int, int]) -> dict:
+    """The demo's learned models at one training seed, scored on the demo's test splits."""
+    s = demo.Settings(out / f"seed{seed}", runs / f"seed{seed}", datasets, *epochs, 2, [], seed)
+    s.out.mkdir(parents=True, exist_ok=True)
+    timings: dict[str, float] = {}
+    pairs = demo.render(demo.PAIRS, s, timings)
+    sequences = demo.render(demo.SEQUENCES, s, timings)
+    learned = demo.train_learned(pairs, sequences, s, timings)
+    reports = {
+        demo.PAIRS: demo.evaluate(pairs, [(demo.CNN_LABEL, learned.cnn)], s),
+        demo.SEQUENCES: demo.evaluate(sequences, [(demo.LSTM_LABEL, learned.lstm),
+                                                  (demo.CNN_LAST_FRAME_LABEL,
+                                                   learned.cnn_last_frame)], s),
+    }  # fmt: skip
+    row = {"seed": seed}
+    for key, (dataset, label) in COLUMNS.items():
+        found = demo.overall(reports, dataset, label)
+        row[key] = {"rmse_m": found["rmse_m"], "r2": found["r2"], "count": found["count"]}
+    row["earns_its_frames"] = bool(
+        row["cnn_lstm"]["rmse_m"] < row["cnn_last_frame"]["rmse_m"] and row["cnn_lstm"]["r2"] > 0
+    )
+    return row
+
+
+def format_report(rows: list[dict], epochs: tuple[int, int]) -> str:
+    lines = [
+        "# make demo's learned rows at several training seeds",
+        "",
+        f"The demo's CNN ({epochs[0]} epochs at most) and Transfer-train CNN-LSTM ({epochs[1]}) "
+        "on the demo's renders, one fit of each per training seed; test RMSE in cm and R². "
+        "Written by `python -m stereo_lightning.pipelines.demo_seeds` (`make demo-seeds`).",
+        "",
+        "| seed | CNN, test pairs | CNN, sequences' last frames | CNN-LSTM | "
+        "CNN-LSTM earns its frames |",
+        "|---|---|---|---|---|",
+    ]
+    for row in rows:
+        cells = [f"{100 * row[k]['rmse_m']:.1f} (R² {row[k]['r2']:.2f})" for k in COLUMNS]
+        lines.append(f"| {row['seed']} | " + " | ".join(cells) +
+                     f" | {'yes' if row['earns_its_frames'] else 'no'} |")  # fmt: skip
+    ranges = []
+    for key, (_, label) in COLUMNS.items():
+        values = [100 * row[key]["rmse_m"] for row in rows]
+        ranges.append(f"{label} {min(values):.1f}–{max(values):.1f} cm")
+    earned = sum(row["earns_its_frames"] for row in rows)
+    lines += [
+        "",
+        f"Range over {len(rows)} seeds: " + "; ".join(ranges) + ". The CNN-LSTM earned its "
+        f"frames (beat the CNN it started from on the same last frames, and R² > 0, the test "
+        f"split's own mean) in {earned} of {len(rows)}.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def seed_list(text: str) -> list[int]:
+    try:
+        seeds = [int(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seeds joined by commas, got {text!r}") from None
+    if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
+        raise argparse.ArgumentTypeError(f"expected distinct seeds ≥ 0, got {text!r}")
+    return seeds
+
+
+@exit_on_input_error
+def main(argv: list[str] | None = None) -> int:
+    parser = OneLineParser(
+        prog=program("python -m stereo_lightning.pipelines.demo_seeds"),
+        description=__doc__.splitlines()[0],
+    )
+    parser.add_argument("--seeds", type=seed_list, default=[0, 1, 2])
+    parser.add_argument("--out", type=Path, default=REPO / "reports" / "demo-seeds")
+    parser.add_argument("--runs", type=Path, default=REPO / "runs" / "demo-seeds")
+    parser.add_argument("--datasets", type=Path, default=REPO / "datasets")
+    parser.add_argument("--cnn-epochs", type=int, default=10)
+    parser.add_argument("--rnn-epochs", type=int, default=8)
+    args = parser.parse_args(argv)
+    started = time.perf_counter()
+    epochs = (args.cnn_epochs, args.rnn_epochs)
+    rows = [run_seed(seed, args.out, args.runs, args.datasets, epochs) for seed in args.seeds]
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "report.json").write_text(json.dumps({"rows": rows}, indent=2) + "\n")
+    (args.out / "report.md").write_text(format_report(rows, epochs))
+    minutes = (time.perf_counter() - started) / 60
+    print(f"[demo-seeds] done in {minutes:.1f} min; report: {args.out / 'report.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
