@@ -217,7 +217,8 @@ def write_report(out: Path, result: dict) -> Path:
     lines = [
         "# The stereo key-point estimator and the hybrid, on the reproduction's test pairs",
         "",
-        f"Data: `{result['data']}`. The key-point model trained on {result['fraction']:g} of "
+        f"Data: `{result['data']}`. The key-point model trained on "
+        f"{'all' if result['fraction'] == 1 else format(result['fraction'], 'g')} of "
         f"its train split{randomised_note(result)} (best epoch {fit_summary['best_epoch']}, "
         f"precision {fit_summary.get('precision')}); test: its test split, clean. Written by "
         "`python -m stereo_lightning.pipelines.keypoints` (`make keypoints`).",
