@@ -114,6 +114,11 @@ def read_manifest(root: Path, dataset_name: str | None = None, columns=None) -> 
     folder = Path(root) / MANIFEST_DIR
     files = sorted(folder.glob("shard-*.parquet")) if folder.is_dir() else []
     if not files:
+        if not Path(root).exists():  # the commonest case: a dataset not rendered yet
+            raise ManifestError(
+                f"no manifest shards in {folder}: {root} does not exist (render it first, "
+                f"make render DATASET={Path(root).name})"
+            )
         raise ManifestError(f"no manifest shards in {folder}")
     try:
         schema = pq.read_schema(files[0])

@@ -159,6 +159,10 @@ def test_no_manifest_is_named(tmp_path):
     _one_line_error(tmp_path, "no manifest shards")
 
 
+def test_a_dataset_not_rendered_yet_says_how_to_render_it(tmp_path):
+    _one_line_error(tmp_path / "cnn-12-20-bg", "does not exist .*make render DATASET=cnn-12-20-bg")
+
+
 def test_sequence_with_a_missing_frame_is_named(sequences):
     table = read_manifest(sequences)
     keep = pc.invert(pc.equal(table["sample_id"], 2))
