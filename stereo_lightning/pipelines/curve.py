@@ -125,7 +125,7 @@ def run_lstm_curve(s: Settings, fractions=LSTM_FRACTIONS) -> dict:
         distances.append(errors)
         low, high = interval(errors, "rmse")
         rows.append({"fraction": fraction, "seed": 0,
-                     "pairs": max(1, round(train_sequences * fraction)),
+                     "pairs": max(1, round(train_sequences * fraction)),  # sequences here
                      "rmse_m": float(np.sqrt(np.mean(errors**2))), "rmse_interval_m": [low, high],
                      "median_m": float(np.median(errors)),
                      "best_epoch": run_summary(run_dir)["best_epoch"],
