@@ -49,6 +49,7 @@ def run_seed(seed: int, out: Path, runs: Path, datasets: Path, epochs: tuple[int
     for key, (dataset, label) in COLUMNS.items():
         found = demo.overall(reports, dataset, label)
         row[key] = {"rmse_m": found["rmse_m"], "r2": found["r2"], "count": found["count"]}
+    row["beat_the_mean"] = bool(row["cnn"]["r2"] > 0 and row["cnn_lstm"]["r2"] > 0)
     row["earns_its_frames"] = bool(
         row["cnn_lstm"]["rmse_m"] < row["cnn_last_frame"]["rmse_m"] and row["cnn_lstm"]["r2"] > 0
     )
@@ -64,23 +65,25 @@ def format_report(rows: list[dict], epochs: tuple[int, int]) -> str:
         "Written by `python -m stereo_lightning.pipelines.demo_seeds` (`make demo-seeds`).",
         "",
         "| seed | CNN, test pairs | CNN, sequences' last frames | CNN-LSTM | "
-        "CNN-LSTM earns its frames |",
-        "|---|---|---|---|---|",
+        "both beat the mean | CNN-LSTM beats its CNN |",
+        "|---|---|---|---|---|---|",
     ]
     for row in rows:
         cells = [f"{100 * row[k]['rmse_m']:.1f} (R² {row[k]['r2']:.2f})" for k in COLUMNS]
-        lines.append(f"| {row['seed']} | " + " | ".join(cells) +
-                     f" | {'yes' if row['earns_its_frames'] else 'no'} |")  # fmt: skip
+        cells += ["yes" if row[k] else "no" for k in ("beat_the_mean", "earns_its_frames")]
+        lines.append(f"| {row['seed']} | " + " | ".join(cells) + " |")
     ranges = []
     for key, (_, label) in COLUMNS.items():
         values = [100 * row[key]["rmse_m"] for row in rows]
         ranges.append(f"{label} {min(values):.1f}–{max(values):.1f} cm")
     earned = sum(row["earns_its_frames"] for row in rows)
+    above = sum(row["beat_the_mean"] for row in rows)
     lines += [
         "",
-        f"Range over {len(rows)} seeds: " + "; ".join(ranges) + ". The CNN-LSTM earned its "
-        f"frames (beat the CNN it started from on the same last frames, and R² > 0, the test "
-        f"split's own mean) in {earned} of {len(rows)}.",
+        f"Range over {len(rows)} seeds: " + "; ".join(ranges) + ". Both learned rows beat the "
+        f"mean predictor (R² > 0 on their test split; R² 0 is the split's own mean) in {above} "
+        f"of {len(rows)}; the CNN-LSTM also beat the CNN it started from, on the same last "
+        f"frames, in {earned} of {len(rows)}.",
     ]
     return "\n".join(lines) + "\n"
 
