@@ -173,10 +173,25 @@ def fit(s: Settings, name: str, recipe: str, data: Path, epochs: int, extra=()) 
     last = run_dir / "checkpoints" / "last.ckpt"
     if last.exists():
         args += ["--ckpt_path", str(last)]
+        # A fit continued on the other machine type keeps the precision it began with (the
+        # default follows the CPU: bf16 with AMX, fp32 without), so one run is one precision.
+        began = saved_precision(run_dir)
+        args += [] if began is None else ["--trainer.precision", began]
     step(s, f"train {name}", args, f"fit-{name}")
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / FIT_DONE).write_text(time.strftime("%Y-%m-%dT%H:%M:%S\n"))
     return run_dir
+
+
+def saved_precision(run_dir: Path) -> str | None:
+    """The trainer precision a run folder's saved config records, if it has one."""
+    import yaml
+
+    path = run_dir / "config.yaml"
+    if not path.is_file():
+        return None
+    precision = (yaml.safe_load(path.read_text()).get("trainer") or {}).get("precision")
+    return None if precision is None else str(precision)
 
 
 def best_checkpoint(run_dir: Path) -> Path:

@@ -151,8 +151,16 @@ def test_a_fit_trains_into_a_fixed_folder_and_continues_from_last_ckpt(tmp_path,
     reproduce.fit(s, "yolo-thesis", "yolo-cfg", data, 5)
     resumed = recorded_steps[-1]
     assert resumed[resumed.index("--ckpt_path") + 1] == str(run_dir / "checkpoints" / "last.ckpt")
+    assert "--trainer.precision" not in resumed  # no saved config: the CPU's default
     timings = json.loads((s.out / reproduce.TIMINGS).read_text())
     assert timings == {"train yolo-thesis": 3.0}  # summed over both invocations
+
+    # Begun in fp32 on a machine without AMX, continued on one with it: still fp32.
+    (run_dir / reproduce.FIT_DONE).unlink()
+    (run_dir / "config.yaml").write_text("trainer:\n  precision: 32-true\n")
+    reproduce.fit(s, "yolo-thesis", "yolo-cfg", data, 5)
+    again = recorded_steps[-1]
+    assert again[again.index("--trainer.precision") + 1] == "32-true"
 
 
 def test_renders_resume_and_pass_the_seed(tmp_path, recorded_steps):
