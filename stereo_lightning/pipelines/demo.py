@@ -241,12 +241,19 @@ def overall(reports: dict, dataset: str, label: str) -> dict:
     return next(m for m in reports[dataset]["models"] if m["label"] == label)["overall"]
 
 
-def lstm_verdict(reports: dict) -> str:
-    """Does the CNN-LSTM earn its frames in this run? It must beat its own CNN on the same
-    last frames and the test split's mean (R² > 0)."""
+def lstm_beats(reports: dict) -> tuple[bool, bool]:
+    """Whether the CNN-LSTM beat its own CNN on the same last frames, and the test split's
+    mean (R² > 0): it earns its frames where both hold."""
     lstm = overall(reports, SEQUENCES, LSTM_LABEL)
     cnn = overall(reports, SEQUENCES, CNN_LAST_FRAME_LABEL)
-    beats_cnn, beats_mean = lstm["rmse_m"] < cnn["rmse_m"], lstm["r2"] > 0
+    return bool(lstm["rmse_m"] < cnn["rmse_m"]), bool(lstm["r2"] > 0)
+
+
+def lstm_verdict(reports: dict) -> str:
+    """Does the CNN-LSTM earn its frames in this run? (``lstm_beats``)"""
+    lstm = overall(reports, SEQUENCES, LSTM_LABEL)
+    cnn = overall(reports, SEQUENCES, CNN_LAST_FRAME_LABEL)
+    beats_cnn, beats_mean = lstm_beats(reports)
     verdict = "earns its frames" if beats_cnn and beats_mean else "does not earn its frames"
     return (
         f"**The CNN-LSTM {verdict} in this run**: {cm(lstm['rmse_m'])} cm, R² "

@@ -49,10 +49,9 @@ def run_seed(seed: int, out: Path, runs: Path, datasets: Path, epochs: tuple[int
     for key, (dataset, label) in COLUMNS.items():
         found = demo.overall(reports, dataset, label)
         row[key] = {"rmse_m": found["rmse_m"], "r2": found["r2"], "count": found["count"]}
-    row["beat_the_mean"] = bool(row["cnn"]["r2"] > 0 and row["cnn_lstm"]["r2"] > 0)
-    row["earns_its_frames"] = bool(
-        row["cnn_lstm"]["rmse_m"] < row["cnn_last_frame"]["rmse_m"] and row["cnn_lstm"]["r2"] > 0
-    )
+    beats_cnn, beats_mean = demo.lstm_beats(reports)
+    row["beat_the_mean"] = bool(row["cnn"]["r2"] > 0 and beats_mean)
+    row["earns_its_frames"] = beats_cnn and beats_mean
     return row
 
 
