@@ -125,6 +125,13 @@ def parser() -> argparse.ArgumentParser:
         "estimate (keeping the better residual), and where ICP fails or flags itself the "
         "learned estimate is the answer, with its σ (the hybrid; column `path` says which)",
     )
+    p.add_argument(
+        "--trust-sigma-m",
+        type=float,
+        help="with --start-from: trust an estimate the learned file vouches for (ICP only "
+        "refines it, and the 5σ rule keeps it) only where its σ is no longer than this "
+        "(metres; classical.hybrid.trust_bound fits one on a clean validation split)",
+    )
     p.add_argument("--bench-out", type=Path, help="also merge the latency records into this")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     return p
@@ -205,6 +212,10 @@ def _check_output(args) -> None:
 
 
 def run(args) -> tuple[Path, int, int]:
+    if args.trust_sigma_m is not None and not args.trust_sigma_m > 0:
+        raise InputError(f"--trust-sigma-m must be positive metres, got {args.trust_sigma_m}")
+    if args.trust_sigma_m is not None and args.start_from is None:
+        raise InputError("--trust-sigma-m needs --start-from (it bounds a learned file's trust)")
     _check_output(args)
     data = Dataset(args.data)
     card, table = data.card(), data.manifest()
@@ -230,7 +241,7 @@ def run(args) -> tuple[Path, int, int]:
 
     learned = None
     if args.start_from is not None:
-        learned = LearnedStarts(args.start_from)
+        learned = LearnedStarts(args.start_from, args.trust_sigma_m)
         learned.check_covers(row["sample_id"] for row in rows)
     estimator, with_boom = estimator_for(rows[0]["receiver_family"])
     sgbm = estimator.sgbm
@@ -280,6 +291,7 @@ def run(args) -> tuple[Path, int, int]:
         "stereo_lightning.dataset": card.get("name", ""),
         "stereo_lightning.boom_mask": str(with_boom),
         "stereo_lightning.rig": args.rig,
+        "stereo_lightning.trust_sigma_m": str(args.trust_sigma_m),
         "stereo_lightning.sgbm": json.dumps(sgbm.__dict__),
     }
     result = predictions_table(

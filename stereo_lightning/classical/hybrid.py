@@ -53,7 +53,7 @@ class LearnedStarts:
     """A learned model's prediction file, by sample id: the start ICP also runs from and the
     answer where ICP cannot give one."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, trust_sigma_m: float | None = None):
         found = read_predictions(path, "learned")
         self.path = Path(path)
         self.index = {int(s): i for i, s in enumerate(found.sample_ids.tolist())}
@@ -75,6 +75,11 @@ class LearnedStarts:
             self.trusted = ~flags
         else:
             self.trusted = np.zeros(n, dtype=bool)
+        # ``trust_sigma_m``: and only where its σ is no longer than this (``trust_bound``):
+        # a network shown what it was not trained on vouches for wrong answers, with a
+        # longer σ than its answers on clean data have.
+        if trust_sigma_m is not None:
+            self.trusted &= np.linalg.norm(self.sigma, axis=1) <= trust_sigma_m
 
     def check_covers(self, sample_ids) -> None:
         missing = [int(s) for s in sample_ids if int(s) not in self.index]
@@ -95,6 +100,25 @@ class LearnedStarts:
     def answer(self, sample_id: int) -> Decision:
         i = self.index[int(sample_id)]
         return Decision(self.position[i], self.attitude[i], self.sigma[i], "learned")
+
+
+TRUST_QUANTILE = 0.95
+
+
+def trust_bound(path: Path, split: str = "val", quantile: float = TRUST_QUANTILE) -> float | None:
+    """The ‖σ‖ within which a learned file's vouched-for estimates on ``split`` (its clean
+    validation rows) fall, at ``quantile``: the bound ``LearnedStarts`` may trust within.
+    None where the file has no σ, no self-flags or no such rows."""
+    names = pq.read_schema(path).names
+    if "low_confidence" not in names or "sigma_x_m" not in names:
+        return None
+    columns = ["split", "low_confidence", "sigma_x_m", "sigma_y_m", "sigma_z_m"]
+    table = pq.read_table(path, columns=columns).to_pydict()
+    kept = (np.array(table["split"]) == split) & ~np.array(table["low_confidence"], dtype=bool)
+    if not kept.any():
+        return None
+    sigma = np.stack([np.array(table[f"sigma_{a}_m"], dtype=float)[kept] for a in "xyz"], 1)
+    return float(np.quantile(np.linalg.norm(sigma, axis=1), quantile))
 
 
 def decide(estimate, learned: Decision, trusted: bool = False) -> Decision:

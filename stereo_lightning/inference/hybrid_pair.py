@@ -29,9 +29,10 @@ class HybridPairPredictor:
     ``timings_ms``: ``learned_ms`` and ``sensing_ms`` (SGBM and the cloud; the two overlap),
     ``fit_ms`` (ICP, after both) and ``total_ms``, the pair's wall clock."""
 
-    def __init__(self, learned, estimator):
+    def __init__(self, learned, estimator, trust_sigma_m: float | None = None):
         self.learned = learned
         self.estimator = estimator
+        self.trust_sigma_m = trust_sigma_m  # as classical --trust-sigma-m
         self._sensing = ThreadPoolExecutor(1, thread_name_prefix="sgbm")
 
     def __call__(self, left: np.ndarray, right: np.ndarray, right_error=None) -> dict:
@@ -47,6 +48,8 @@ class HybridPairPredictor:
         after_both = time.perf_counter()
         estimate = None
         trusted = not bool(found.get("low_confidence", True))  # as classical.hybrid reads it
+        if self.trust_sigma_m is not None:
+            trusted = trusted and bool(np.linalg.norm(sigma) <= self.trust_sigma_m)
         if sensed is not None:
             estimate = self.estimator.fit(
                 sensed, start=(position, euler_to_matrix(attitude)), search=not trusted

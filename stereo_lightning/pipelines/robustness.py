@@ -139,6 +139,7 @@ class Settings:
     workers: int
     rendered: tuple[Path, ...] = ()  # the same poses rendered again under other conditions
     hybrid_from: tuple[str, ...] = ()  # labels whose estimates start SGBM + ICP (the hybrid)
+    hybrid_trust_sigma_m: float | None = None  # classical --trust-sigma-m for the hybrids
 
     def log(self, name: str) -> Path:
         return self.out / "logs" / f"{name}.log"
@@ -246,6 +247,8 @@ def classical_predictions(
     told = rig != "nominal"
     suffix = "-true-rig" if told else ""
     stem = "sgbm-icp" if start is None else f"hybrid-{safe(start[0])}-{file_key(start[1])}"
+    trust = None if start is None else s.hybrid_trust_sigma_m
+    stem += "" if trust is None else f"-trust{trust:g}"
     predictions = s.out / "predictions" / data.name / f"{stem}{suffix}.parquet"
     if predictions.exists():
         return predictions
@@ -253,7 +256,7 @@ def classical_predictions(
     limit = s.limit if data == s.data or data in s.rendered else None
     start_from = None if start is None else start[1]
     args = classical_command(data, predictions, split=s.split, last_frames=sequences, rig=rig,
-                             limit=limit, start_from=start_from)  # fmt: skip
+                             limit=limit, start_from=start_from, trust_sigma_m=trust)  # fmt: skip
     name = SGBM_LABEL if start is None else hybrid_label(start[0])
     label = f"{name}{' (true rig)' if told else ''} on {data.name}"
     run_step(label, args, s.log(f"classical-{data.name}-{stem}{suffix}"), PROGRAM)
@@ -633,6 +636,12 @@ def parser() -> argparse.ArgumentParser:
         help="labels of --ckpts whose estimates also start SGBM + ICP (the hybrid, "
         "classical --start-from), scored as one more row at every level",
     )
+    p.add_argument(
+        "--hybrid-trust-sigma-m",
+        type=float,
+        help="the hybrids trust a vouched-for estimate only within this σ length (metres; "
+        "classical --trust-sigma-m)",
+    )
     return p
 
 
@@ -644,6 +653,9 @@ def settings_from(args) -> Settings:
         raise RobustnessError(f"--labels: must be distinct and not {SGBM_LABEL!r}: {labels}")
     if args.limit is not None and args.limit < 1:
         raise RobustnessError(f"--limit: must be >= 1, got {args.limit}")
+    if args.hybrid_trust_sigma_m is not None and not args.hybrid_trust_sigma_m > 0:
+        raise RobustnessError(f"--hybrid-trust-sigma-m: must be positive, got "
+                              f"{args.hybrid_trust_sigma_m}")  # fmt: skip
     unknown = [m for m in args.hybrid_from if m not in labels]
     if unknown:
         raise RobustnessError(f"--hybrid-from: {unknown[0]!r} is not one of --labels {labels}")
@@ -658,6 +670,7 @@ def settings_from(args) -> Settings:
         workers=args.workers,
         rendered=tuple(args.rendered_data),
         hybrid_from=tuple(args.hybrid_from),
+        hybrid_trust_sigma_m=args.hybrid_trust_sigma_m,
     )
 
 

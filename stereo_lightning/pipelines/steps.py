@@ -62,15 +62,17 @@ def fit_command(
 def classical_command(
     data: Path, out: Path, *, split: str = "test", overwrite: bool = False,
     last_frames: bool = False, rig: str = "nominal", limit: int | None = None,
-    start_from: Path | None = None,
+    start_from: Path | None = None, trust_sigma_m: float | None = None,
 ) -> list[str]:  # fmt: skip
-    """SGBM + ICP over one split (``start_from``: the hybrid, from a learned file)."""
+    """SGBM + ICP over one split (``start_from``: the hybrid, from a learned file, trusted
+    within ``trust_sigma_m``)."""
     args = [PY, "-m", "stereo_lightning.classical", "--data", str(data), "--split", split]
     args += ["--out", str(out), "--rig", rig]
     args += ["--overwrite"] if overwrite else []
     args += ["--last-frames"] if last_frames else []
     args += ["--limit", str(limit)] if limit is not None else []
     args += ["--start-from", str(start_from)] if start_from is not None else []
+    args += ["--trust-sigma-m", repr(trust_sigma_m)] if trust_sigma_m is not None else []
     return args
 
 

@@ -454,3 +454,9 @@ def test_the_live_hybrid_finishes_a_learned_start_and_falls_back_where_icp_has_n
     )
     assert held["path"] == "learned-over-icp"
     assert np.array_equal(held["position"], sure["position"])
+    # The same answer beyond a trust bound on its σ is searched, and ICP's fit stands.
+    bounded = HybridPairPredictor(lambda left, right: sure, estimator_640, trust_sigma_m=0.01)(
+        render(RIG_640, LEFT, rotation, position), render(RIG_640, RIGHT, rotation, position)
+    )
+    assert bounded["path"] in ("classical", "classical-from-learned")
+    assert np.linalg.norm(bounded["position"] - position) < TOLERANCE_M

@@ -196,3 +196,39 @@ def test_several_splits_joined_by_commas_are_run_and_a_bad_name_is_one_line(
     assert stop.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert "'val,tset'" in err and "joined by commas" in err
+
+
+def test_a_trust_bound_keeps_the_long_sigma_estimates_searched_and_is_checked(
+    dataset, tmp_path, monkeypatch, capsys
+):
+    """--trust-sigma-m: a vouched-for estimate is trusted (ICP only refines it) only where its
+    σ is no longer than the bound; the bound must be positive and needs a learned file."""
+    from stereo_lightning.classical.hybrid import LearnedStarts, trust_bound
+    from stereo_lightning.classical.pipeline import ClassicalEstimator
+
+    test_ids = [r["sample_id"] for r in read_manifest(dataset).to_pylist() if r["split"] == "test"]
+    short = _learned_file(dataset, tmp_path / "short.parquet", sigma=0.1, flags=False)
+    long = _learned_file(dataset, tmp_path / "long.parquet", sigma=0.5, flags=False)
+    assert all(LearnedStarts(long).is_trusted(i) for i in test_ids)  # no bound: the flag alone
+    assert not any(LearnedStarts(long, 0.3).is_trusted(i) for i in test_ids)  # ‖σ‖ 0.87 m
+    assert all(LearnedStarts(short, 0.3).is_trusted(i) for i in test_ids)  # ‖σ‖ 0.17 m
+    assert trust_bound(short, split="test") == pytest.approx(0.1 * np.sqrt(3))
+    assert trust_bound(short, split="val") is None  # no validation rows in it
+
+    asked = []
+    real = ClassicalEstimator.estimate
+
+    def spy(self, *args, search=True, **kwargs):
+        asked.append(search)
+        return real(self, *args, search=search, **kwargs)
+
+    monkeypatch.setattr(ClassicalEstimator, "estimate", spy)
+    out = tmp_path / "hybrid.parquet"
+    command = ["--data", str(dataset), "--out", str(out), "--start-from", str(long)]
+    assert main([*command, "--trust-sigma-m", "0.3"]) == 0
+    assert asked and all(asked)  # every pair searched: none within the bound
+    for bad, match in (("0", "must be positive"), ("-1", "must be positive")):
+        assert main([*command, "--overwrite", "--trust-sigma-m", bad]) == 2
+        assert match in capsys.readouterr().err
+    alone = ["--data", str(dataset), "--out", str(tmp_path / "x.parquet"), "--trust-sigma-m", "1"]
+    assert main(alone) == 2 and "needs --start-from" in capsys.readouterr().err

@@ -224,6 +224,30 @@ def test_the_hybrid_from_a_model_is_one_more_row_everywhere_and_told_the_true_ri
     assert len(hybrids) == 4  # clean, jpeg 5, the re-render, and it told the true rig
     assert "| SGBM + ICP from tiny |" in (out / "report.md").read_text()
 
+    # A trust bound on the hybrids' learned σ: refused when not positive, else a copy of its
+    # own beside the unbounded one (the file name says the bound).
+    assert robustness_main([*args, "--hybrid-from", "tiny", "--hybrid-trust-sigma-m", "0"]) == 2
+    assert "--hybrid-trust-sigma-m: must be positive" in capsys.readouterr().err
+
+
+def test_a_hybrid_trust_bound_runs_a_copy_of_its_own_with_the_bound(tmp_path, monkeypatch):
+    from dataclasses import replace
+
+    from stereo_lightning.pipelines import robustness
+
+    ran = []
+    monkeypatch.setattr(robustness, "run_step", lambda label, args, log, program: ran.append(args))
+    data, start = tmp_path / "clean", tmp_path / "kp.parquet"
+    start.write_bytes(b"x")
+    s = robustness.Settings(data, "test", 10, {}, tmp_path / "out", tmp_path / "work", 1)
+    plain = robustness.classical_predictions(s, data, False, start=("kp", start))
+    bounded = robustness.classical_predictions(
+        replace(s, hybrid_trust_sigma_m=0.3), data, False, start=("kp", start)
+    )
+    assert plain != bounded and bounded.name.endswith("-trust0.3.parquet")
+    assert "--trust-sigma-m" not in ran[0]
+    assert ran[1][ran[1].index("--trust-sigma-m") + 1] == "0.3"
+
 
 def test_a_rerender_of_other_poses_is_refused_in_one_line(tiny_run, tmp_path, capsys):
     other = miscalibrated_copy(tiny_run["data"], tmp_path / "other")
