@@ -26,7 +26,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
-from stereo_lightning.classical.hybrid import HOLD_SIGMAS, PATHS
+from stereo_lightning.classical.hybrid import HOLD_SIGMAS, PATHS, trust_bound
 from stereo_lightning.console import program
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.predictions import error_distances, flag_columns
@@ -69,14 +69,20 @@ def settings(out: Path, runs: Path, datasets: Path, workers: int, families=False
 
 
 def hybrid(
-    s: Settings, data: Path, start_from: Path, name: str, last_frames=False, split="test"
-) -> Path:
+    s: Settings, data: Path, start_from: Path, name: str, last_frames=False, split="test",
+    trust_from: Path | None = None,
+) -> Path:  # fmt: skip
     """SGBM + ICP started from a learned file; ``split="val,test"`` where that file holds the
-    validation split too, so that ``evaluate`` can calibrate the hybrid's σ there."""
-    predictions = s.out / "predictions" / f"{name}.parquet"
+    validation split too, so that ``evaluate`` can calibrate the hybrid's σ there.
+    ``trust_from``: a learned file with clean validation rows (the key points' own) whose σ
+    bounds where the start is trusted (``classical.hybrid.trust_bound``)."""
+    bound = None if trust_from is None else trust_bound(trust_from)
+    suffix = "" if bound is None else f"-trust{bound:.3f}"
+    predictions = s.out / "predictions" / f"{name}{suffix}.parquet"
     if not predictions.exists():
         args = classical_command(data, predictions, overwrite=True, start_from=start_from,
-                                 last_frames=last_frames, split=split)  # fmt: skip
+                                 last_frames=last_frames, split=split,
+                                 trust_sigma_m=bound)  # fmt: skip
         step(s, f"SGBM + ICP from {start_from.stem}", args, f"hybrid-{name}")
     return predictions
 
@@ -104,7 +110,7 @@ def run(
     # The validation split too: evaluate fits σ's temperature there (and scores the test).
     keypoints = predict(s, name, run_dir, ["--data.init_args.predict_split", "val,test"])
     classical_pairs = sgbm[0] or classical(s, pairs, f"classical-{pairs.name}")
-    mixed = hybrid(s, pairs, keypoints, f"hybrid-{name}", split="val,test")
+    mixed = hybrid(s, pairs, keypoints, f"hybrid-{name}", split="val,test", trust_from=keypoints)
     entries = [
         (KEYPOINT_LABEL, keypoints),
         (HYBRID_LABEL, mixed),
@@ -147,7 +153,7 @@ def last_frames(s: Settings, name: str, run_dir: Path, sequences: Path, sgbm: Pa
     keypoints = predict(s, f"{name}-last-frame", run_dir, on_last_frames)
     classical_last = sgbm or classical(s, sequences, "classical-sequences", last_frames=True)
     mixed = hybrid(s, sequences, keypoints, f"hybrid-{name}-last-frame", last_frames=True,
-                   split="val,test")  # fmt: skip
+                   split="val,test", trust_from=keypoints)  # fmt: skip
     entries = [(KEYPOINT_LABEL + LAST_FRAME, keypoints), (HYBRID_LABEL + LAST_FRAME, mixed),
                (CLASSICAL_LABEL + LAST_FRAME, classical_last)]  # fmt: skip
     return {
@@ -288,7 +294,8 @@ def _model_tables(result: dict) -> list[str]:
                          f"{rest[0]} | {rest[1]} |")  # fmt: skip
     lines += ["", "Which path decided each hybrid's pairs (`learned`: ICP failed or flagged "
               "itself, and the learned estimate answered; `classical-from-learned`: ICP from "
-              "the learned start, alone where the key points vouched for it; "
+              "the learned start, alone where the key points vouched for it within their trust "
+              "bound, the 95th percentile of ‖σ‖ on their clean validation pairs; "
               "`learned-over-icp`: the key points vouched for their estimate and ICP's fit "
               f"lay beyond {HOLD_SIGMAS:g} of their σ from it):", ""]  # fmt: skip
     for label, counts in result["hybrid_paths"].items():
