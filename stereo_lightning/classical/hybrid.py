@@ -8,7 +8,10 @@ vouches for its estimate (does not flag it ``low_confidence``), ICP runs from it
 ICP flags itself (too few points, or a fit turned beyond the dataset's rotation noise) or has
 no cloud at all, the learned estimate is the answer, with its σ; and so it is where the
 learned model vouches for its estimate and ICP, refining from it, lands further away than
-the learned σ allows (a cloud warped by a drifted rig fits well and wrongly). Which decided
+the learned σ allows (a cloud warped by a drifted rig fits well and wrongly). Given a trust
+bound (``trust_bound``: the σ length of the model's own clean validation answers), an
+estimate is vouched for only within it: shown what it was not trained on, a network vouches
+for wrong answers, with longer σ. Which decided
 is written per pair (``path``): ``classical`` (ICP from its own search),
 ``classical-from-learned`` (ICP from the learned start), ``learned`` (no usable ICP fit) or
 ``learned-over-icp`` (a vouched-for estimate kept against ICP's).
