@@ -44,6 +44,17 @@ def record(
     return entry
 
 
+def with_interval(
+    stem: str, value: float, bounds, unit: str, command: str | None = None,
+    precision: str | None = None, suffix: str = "",
+) -> list[dict]:  # fmt: skip
+    """A figure and its interval: ``<stem><suffix>``, ``<stem>_low<suffix>`` and
+    ``<stem>_high<suffix>`` (``suffix`` the unit's, e.g. "_m")."""
+    low, high = bounds
+    return [record(f"{stem}{end}{suffix}", v, unit, command, precision)
+            for end, v in (("", value), ("_low", low), ("_high", high))]  # fmt: skip
+
+
 def skipped(name: str, unit: str, reason: str, command: str | None = None) -> dict:
     """A figure deliberately not measured on this machine (e.g. a precision the CPU emulates):
     recorded with no value and the reason, so that a reader sees the gap and why."""

@@ -243,7 +243,7 @@ def _curve_panel(axes, result: dict, target_m: float, title: str, size: str) -> 
 
 
 def benchmark_records(result: dict, precision: str | None) -> list[dict]:
-    from stereo_lightning.machine.benchrecord import record
+    from stereo_lightning.machine.benchrecord import with_interval
 
     command = "make curve"
     found = []
@@ -251,23 +251,20 @@ def benchmark_records(result: dict, precision: str | None) -> list[dict]:
               "reproduce_thesis_size_pairs_needed": (result["size_at_target"], "size_at_target",
                                                      "pairs")}  # fmt: skip
     for name, (value, key, unit) in values.items():
-        if value is None:
-            continue
-        found.append(record(name, value, unit, command, precision))
-        for end, bound in zip(("low", "high"), result["interval"][key], strict=True):
-            found.append(record(f"{name}_{end}", bound, unit, command, precision))
+        if value is not None:
+            found += with_interval(name, value, result["interval"][key], unit, command, precision)
     lstm = result.get("cnn_lstm")
     if lstm:
         whole = max(lstm["rows"], key=lambda row: row["fraction"])
-        name = "curve_cnn_lstm_whole_split_test_rmse"
-        found.append(record(f"{name}_m", whole["rmse_m"], "m", command, precision))
-        for end, bound in zip(("low", "high"), whole["rmse_interval_m"], strict=True):
-            found.append(record(f"{name}_{end}_m", bound, "m", command, precision))
+        found += with_interval(
+            "curve_cnn_lstm_whole_split_test_rmse", whole["rmse_m"], whole["rmse_interval_m"],
+            "m", command, precision, suffix="_m",
+        )  # fmt: skip
         if lstm["exponent"] is not None:
-            name = "curve_cnn_lstm_exponent"
-            found.append(record(name, lstm["exponent"], "1", command, precision))
-            for end, bound in zip(("low", "high"), lstm["interval"]["exponent"], strict=True):
-                found.append(record(f"{name}_{end}", bound, "1", command, precision))
+            found += with_interval(
+                "curve_cnn_lstm_exponent", lstm["exponent"], lstm["interval"]["exponent"], "1",
+                command, precision,
+            )  # fmt: skip
     return found
 
 

@@ -153,21 +153,10 @@ def test_the_hybrid_refuses_a_learned_file_that_misses_a_pair(dataset, tmp_path,
     assert "\n" not in err and not out.exists()
 
 
-def test_the_hybrid_searches_only_where_the_learned_file_flags_itself(
-    dataset, tmp_path, monkeypatch
-):
-    """A file with ``low_confidence`` is trusted where it is False (ICP refines it alone) and
-    searched where it is True; a file without the column is searched everywhere."""
-    from stereo_lightning.classical.hybrid import LearnedStarts
+@pytest.fixture
+def searches_asked(monkeypatch) -> list[bool]:
+    """The ``search`` argument of every ClassicalEstimator.estimate call, in order."""
     from stereo_lightning.classical.pipeline import ClassicalEstimator
-
-    test_ids = [r["sample_id"] for r in read_manifest(dataset).to_pylist() if r["split"] == "test"]
-    flags = np.arange(len(test_ids)) % 2 == 1
-    flagged = _learned_file(dataset, tmp_path / "flagged.parquet", flags=flags)
-    plain = _learned_file(dataset, tmp_path / "plain.parquet")
-    starts = LearnedStarts(flagged)
-    assert [starts.is_trusted(i) for i in test_ids] == list(~flags)
-    assert not any(LearnedStarts(plain).is_trusted(i) for i in test_ids)
 
     asked = []
     real = ClassicalEstimator.estimate
@@ -177,6 +166,25 @@ def test_the_hybrid_searches_only_where_the_learned_file_flags_itself(
         return real(self, *args, search=search, **kwargs)
 
     monkeypatch.setattr(ClassicalEstimator, "estimate", spy)
+    return asked
+
+
+def test_the_hybrid_searches_only_where_the_learned_file_flags_itself(
+    dataset, tmp_path, searches_asked
+):
+    """A file with ``low_confidence`` is trusted where it is False (ICP refines it alone) and
+    searched where it is True; a file without the column is searched everywhere."""
+    from stereo_lightning.classical.hybrid import LearnedStarts
+
+    test_ids = [r["sample_id"] for r in read_manifest(dataset).to_pylist() if r["split"] == "test"]
+    flags = np.arange(len(test_ids)) % 2 == 1
+    flagged = _learned_file(dataset, tmp_path / "flagged.parquet", flags=flags)
+    plain = _learned_file(dataset, tmp_path / "plain.parquet")
+    starts = LearnedStarts(flagged)
+    assert [starts.is_trusted(i) for i in test_ids] == list(~flags)
+    assert not any(LearnedStarts(plain).is_trusted(i) for i in test_ids)
+
+    asked = searches_asked
     out = tmp_path / "hybrid.parquet"
     assert main(["--data", str(dataset), "--out", str(out), "--start-from", str(flagged)]) == 0
     order = [r["sample_id"] for r in read_manifest(dataset).to_pylist() if r["split"] == "test"]
@@ -199,12 +207,11 @@ def test_several_splits_joined_by_commas_are_run_and_a_bad_name_is_one_line(
 
 
 def test_a_trust_bound_keeps_the_long_sigma_estimates_searched_and_is_checked(
-    dataset, tmp_path, monkeypatch, capsys
+    dataset, tmp_path, searches_asked, capsys
 ):
     """--trust-sigma-m: a vouched-for estimate is trusted (ICP only refines it) only where its
     σ is no longer than the bound; the bound must be positive and needs a learned file."""
     from stereo_lightning.classical.hybrid import LearnedStarts, trust_bound
-    from stereo_lightning.classical.pipeline import ClassicalEstimator
 
     test_ids = [r["sample_id"] for r in read_manifest(dataset).to_pylist() if r["split"] == "test"]
     short = _learned_file(dataset, tmp_path / "short.parquet", sigma=0.1, flags=False)
@@ -215,14 +222,7 @@ def test_a_trust_bound_keeps_the_long_sigma_estimates_searched_and_is_checked(
     assert trust_bound(short, split="test") == pytest.approx(0.1 * np.sqrt(3))
     assert trust_bound(short, split="val") is None  # no validation rows in it
 
-    asked = []
-    real = ClassicalEstimator.estimate
-
-    def spy(self, *args, search=True, **kwargs):
-        asked.append(search)
-        return real(self, *args, search=search, **kwargs)
-
-    monkeypatch.setattr(ClassicalEstimator, "estimate", spy)
+    asked = searches_asked
     out = tmp_path / "hybrid.parquet"
     command = ["--data", str(dataset), "--out", str(out), "--start-from", str(long)]
     assert main([*command, "--trust-sigma-m", "0.3"]) == 0
