@@ -108,6 +108,8 @@ robustness: setup ## RMSE against level of each degradation for CKPTS="…" and 
 	  $(if $(RENDERED),--rendered-data $(RENDERED)) $(ROBUSTNESS_ARGS)
 
 KEYPOINT_CHECKPOINT = $(firstword $(wildcard runs/keypoints/keypoint-train1.0000/run/checkpoints/best_*.ckpt))
+# Its own validation and test predictions: the trust bound the hybrid is scored with.
+KEYPOINT_PREDICTIONS = $(wildcard reports/keypoints/predictions/keypoint-train1.0000.parquet)
 
 bench: setup ## every benchmark: figures into benchmarks.json, their table into BENCHMARKS.md
 	$(PY) scripts/bench_render.py --out benchmarks.json
@@ -123,7 +125,8 @@ bench: setup ## every benchmark: figures into benchmarks.json, their table into 
 	# make keypoints KEYPOINTS_ARGS="--train-fraction 1" trains it on the medium set.
 	$(if $(KEYPOINT_CHECKPOINT),\
 	  $(PY) scripts/bench_classical.py --data datasets/cnn-12-20-bg-rot-boom-medium --pairs 40 \
-	    --hybrid --keypoint-checkpoint $(KEYPOINT_CHECKPOINT) --out benchmarks.json,\
+	    --hybrid --keypoint-checkpoint $(KEYPOINT_CHECKPOINT) \
+	    $(if $(KEYPOINT_PREDICTIONS),--trust-from $(KEYPOINT_PREDICTIONS)) --out benchmarks.json,\
 	  @echo "bench: skipping the live hybrid: run make keypoints KEYPOINTS_ARGS=\"--train-fraction 1\" first")
 	$(PY) scripts/bench_svr.py --out benchmarks.json
 	$(if $(wildcard datasets/cnn-12-20-bg-rot-boom-medium/dataset.json),\

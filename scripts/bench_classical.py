@@ -17,6 +17,9 @@ pairs: hybrid_<learned|sensing|fit|total>_<median|p95>_ms_<dataset>_<W>x<H>, and
 ``latency_hybrid_pair_ms``, the median total over every timed pair. The network has random
 weights unless ``--keypoint-checkpoint`` names a trained one: its cost does not depend on them,
 ICP's a little (a far start takes more iterations), so the record says which it was.
+``--trust-from`` names the key points' own predictions on their clean validation split: the
+hybrid then trusts a vouched-for start only within their σ bound
+(``classical.hybrid.trust_bound``), as `make keypoints` scores it; the record gives the bound.
 """
 
 from __future__ import annotations
@@ -85,7 +88,10 @@ def bench_dataset(root: Path, pairs: int) -> list[dict]:
     return records
 
 
-def hybrid_predictor(estimator, checkpoint: Path | None, onnx_folder: Path, card: dict):
+def hybrid_predictor(
+    estimator, checkpoint: Path | None, onnx_folder: Path, card: dict,
+    trust_sigma_m: float | None = None,
+):  # fmt: skip
     """The live hybrid with the key-point network in onnxruntime at one thread (the faster
     runtime on both images here: docs/keypoints.md), exported into ``onnx_folder``; its
     key points flag a fit turned beyond the dataset's rotation noise, as its predictions do."""
@@ -109,19 +115,23 @@ def hybrid_predictor(estimator, checkpoint: Path | None, onnx_folder: Path, card
     noise = ((card.get("config") or {}).get("sampling") or {}).get("rotation_noise_deg")
     learned = KeypointPairPredictor(network, rig, "a10", run_network=runner,
                                     max_attitude_deg=noise)  # fmt: skip
-    return HybridPairPredictor(learned, estimator)
+    return HybridPairPredictor(learned, estimator, trust_sigma_m=trust_sigma_m)
 
 
 # onnxruntime's and the thread pool's first calls are slow: this many pairs are not counted.
 HYBRID_WARMUP = 5
 
 
-def hybrid_record(name: str, value: float, weights: str) -> dict:
-    """A hybrid timing: fp32 (the key-point network's precision here), with which weights."""
-    return {**record(name, value, "ms", precision="fp32"), "weights": weights}
+def hybrid_record(name: str, value: float, weights: str, trust_sigma_m: float | None) -> dict:
+    """A hybrid timing: fp32 (the key-point network's precision here), with which weights and
+    which trust bound (None: every vouched-for start trusted)."""
+    return {**record(name, value, "ms", precision="fp32"), "weights": weights,
+            "trust_sigma_m": trust_sigma_m}  # fmt: skip
 
 
-def bench_hybrid(root: Path, pairs: int, checkpoint: Path | None) -> tuple[list[dict], list]:
+def bench_hybrid(
+    root: Path, pairs: int, checkpoint: Path | None, trust_sigma_m: float | None = None
+) -> tuple[list[dict], list]:
     import torch
 
     # One core for the network, the other for SGBM beside it (OpenCV's own threads would
@@ -135,7 +145,7 @@ def bench_hybrid(root: Path, pairs: int, checkpoint: Path | None) -> tuple[list[
     rows = ([r for r in rows if r.get("split") == "test"] or rows)[: pairs + HYBRID_WARMUP]
     estimator, _ = build_estimator(root, card, table.column("x").to_numpy())
     folder = tempfile.TemporaryDirectory()
-    hybrid = hybrid_predictor(estimator, checkpoint, Path(folder.name), card)
+    hybrid = hybrid_predictor(estimator, checkpoint, Path(folder.name), card, trust_sigma_m)
     parts = {part: [] for part in ("learned_ms", "sensing_ms", "fit_ms", "total_ms")}
     for i, row in enumerate(rows):
         left = cv2.imread(str(root / row["left_path"]))[:, :, ::-1].copy()  # RGB, as trained
@@ -155,7 +165,9 @@ def bench_hybrid(root: Path, pairs: int, checkpoint: Path | None) -> tuple[list[
         name = part.removesuffix("_ms")
         for stat, value in (("median", np.median(values)), ("p95", np.percentile(values, 95))):
             records.append(
-                hybrid_record(f"hybrid_{name}_{stat}_ms_{dataset}_{resolution}", value, weights)
+                hybrid_record(
+                    f"hybrid_{name}_{stat}_ms_{dataset}_{resolution}", value, weights, trust_sigma_m
+                )
             )
     return records, parts["total_ms"]
 
@@ -167,22 +179,41 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, help="merge the records into this JSON list")
     parser.add_argument("--hybrid", action="store_true", help="time the live hybrid too")
     parser.add_argument("--keypoint-checkpoint", type=Path, help="the hybrid's trained network")
+    parser.add_argument(
+        "--trust-from", type=Path,
+        help="the key points' predictions with their clean validation rows: trust a start "
+        "only within their σ bound (classical.hybrid.trust_bound)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     if args.pairs < 1:
         print("error: --pairs must be at least 1", file=sys.stderr)
         return 2
     try:
+        bound = None
+        if args.trust_from is not None:
+            from stereo_lightning.classical.hybrid import trust_bound
+
+            if not args.trust_from.is_file():
+                raise ValueError(f"--trust-from {args.trust_from}: no such predictions file")
+            bound = trust_bound(args.trust_from)
+            if bound is None:
+                raise ValueError(
+                    f"--trust-from {args.trust_from}: no σ, no low_confidence "
+                    "flags or no validation rows to bound the trust with"
+                )
         records = [r for root in args.data for r in bench_dataset(root, args.pairs)]
         if args.hybrid:
             totals = []
             for root in args.data:
-                found, total = bench_hybrid(root, args.pairs, args.keypoint_checkpoint)
+                found, total = bench_hybrid(root, args.pairs, args.keypoint_checkpoint, bound)
                 records += found
                 totals += total
             weights = (
                 "random" if args.keypoint_checkpoint is None else str(args.keypoint_checkpoint)
             )
-            records.append(hybrid_record("latency_hybrid_pair_ms", np.median(totals), weights))
+            records.append(
+                hybrid_record("latency_hybrid_pair_ms", np.median(totals), weights, bound)
+            )
     except (DatasetError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
