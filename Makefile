@@ -150,7 +150,7 @@ reproduce: setup ## the largest CPU reproduction: SCALE=medium|small SEED=N POSE
 fit-rig: setup ## the field of view that explains the thesis's stated extents (reports/thesis-rig/)
 	$(PY) scripts/fit_thesis_rig.py
 
-gap: setup ## the gap to the thesis, one factor at a time at 813 training pairs (GAP_ARGS=…); rerun to continue
+gap: setup ## the gap to the thesis, one factor at a time at 813 training pairs, CNN, CNN-LSTM and SGBM + ICP (GAP_ARGS=…); rerun to continue
 	$(PY) -m stereo_lightning.pipelines.gap --bench-out benchmarks.json $(GAP_ARGS)
 
 keypoints: setup ## the stereo key-point model and the hybrid on the reproduction's test pairs (KEYPOINTS_ARGS=…); rerun to continue

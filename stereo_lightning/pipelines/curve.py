@@ -38,6 +38,7 @@ import numpy as np
 from stereo_lightning.console import program
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.thesis import TRAINING_PAIRS, TRAINING_SEQUENCES
+from stereo_lightning.pipelines.gap import LSTM_MAX_EPOCHS, lstm_fit_name
 from stereo_lightning.pipelines.reproduce import (
     RECIPES,
     SCALES,
@@ -59,7 +60,6 @@ SECOND_SEED_BELOW = 0.3  # the three smallest sizes get a second training seed
 MAX_EPOCHS = 100
 NAME = "fitted-rig-mirror"  # make gap's variant: the fitted rig, mirroring
 LSTM_FRACTIONS = (1 / 4, 1 / 2, 1.0)
-LSTM_MAX_EPOCHS = 30
 
 
 def fit_name(fraction: float, seed: int) -> str:
@@ -117,7 +117,7 @@ def run_lstm_curve(s: Settings, fractions=LSTM_FRACTIONS) -> dict:
     cnn = best_checkpoint(s.runs / fit_name(1.0, 0) / "run")
     rows, distances = [], []
     for fraction in fractions:
-        name = f"cnn-lstm-{NAME}-train{fraction:.4f}"
+        name = lstm_fit_name(NAME, fraction, cnn_fraction=1.0)  # make gap's name for it too
         extra = ["--model.init_args.cnn_checkpoint", str(cnn), *s.scale.rnn_extra,
                  "--data.init_args.train_fraction", repr(fraction)]  # fmt: skip
         run_dir = fit(s, name, s.scale.rnn_recipe, sequences, LSTM_MAX_EPOCHS, extra)

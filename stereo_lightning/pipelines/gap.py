@@ -8,6 +8,12 @@ seed and early stopping as ``make reproduce`` and scored on its own test split b
 ICP. Neighbouring variants differ in one factor, so their ratio is what that factor is worth;
 the report multiplies them out against the total change. Every step is kept under
 runs/gap and reports/gap, so a rerun (or the next session) continues where a kill stopped it.
+
+The CNN-LSTM rows come after every variant's CNN: each variant's sequence set (the same rig
+and image pipeline) is rendered, the CNN-LSTM (make reproduce's recipe, the curve's epoch cap)
+is fitted on the same fraction of its train split from that variant's CNN, and it is scored on
+the test sequences' last frames beside that CNN and SGBM + ICP there. ``--no-cnn-lstm`` leaves
+them out.
 """
 
 from __future__ import annotations
@@ -29,15 +35,19 @@ from stereo_lightning.evaluation.bootstrap import interval, ratio_interval
 from stereo_lightning.evaluation.predictions import error_distances, read_predictions
 from stereo_lightning.pipelines.reproduce import (
     RECIPES,
+    RUN_VERSION,
     SCALES,
     Settings,
+    best_checkpoint,
     classical,
+    dataset_name,
     evaluate,
     fit,
     predict,
     render,
     run_summary,
 )
+from stereo_lightning.pipelines.reproduce_report import label_of
 from stereo_lightning.pipelines.steps import REPO
 
 PROGRAM = "gap"
@@ -49,19 +59,29 @@ class Variant:
     label: str
     render_config: str
     recipe: str  # a key of reproduce.RECIPES
+    sequences_config: str  # the sequence set of the same rig and image pipeline (CNN-LSTM rows)
 
 
 # In the order the factors are applied: each row changes one thing from the row above.
 VARIANTS = (
     Variant("old-rig-thesis", "90° rig, thesis recipe", "cnn-12-20-bg-rot-boom-medium-hfov90",
-            "thesis"),
+            "thesis", "rnn-12-20-medium-hfov90"),
     Variant("old-rig-mirror", "90° rig, + mirroring", "cnn-12-20-bg-rot-boom-medium-hfov90",
-            "mirror"),
+            "mirror", "rnn-12-20-medium-hfov90"),
     Variant("fitted-rig-mirror", "70° rig (fitted), + mirroring", "cnn-12-20-bg-rot-boom-medium",
-            "mirror"),
+            "mirror", "rnn-12-20-medium"),
     Variant("fitted-rig-640-mirror", "70° rig, rendered 640×360 and downscaled, + mirroring",
-            "cnn-12-20-bg-rot-boom-medium-640", "mirror"),
+            "cnn-12-20-bg-rot-boom-medium-640", "mirror", "rnn-12-20-medium-640"),
 )  # fmt: skip
+# The CNN-LSTM's epoch cap: make curve's, so the fitted rig's whole-split CNN-LSTM is one run
+# that both jobs share (an epoch of it costs several of the CNN's).
+LSTM_MAX_EPOCHS = 30
+# The rows of a variant's sequence table, in the report's order.
+SEQUENCE_MODELS = {
+    "cnn_lstm": label_of("cnn-lstm"),
+    "cnn_last_frame": label_of("cnn-last-frame"),
+    "classical_last_frame": label_of("sgbm-icp-last-frame"),
+}
 # What runs first when time is short: the new default, then the rig factor, the thesis's
 # image pipeline and the recipe. The report orders them as VARIANTS does.
 DEFAULT_ORDER = ("fitted-rig-mirror", "old-rig-mirror", "fitted-rig-640-mirror", "old-rig-thesis")
@@ -71,10 +91,22 @@ def settings(out: Path, runs: Path, datasets: Path, workers: int) -> Settings:
     return Settings("medium", SCALES["medium"], None, out, runs, datasets, workers, program=PROGRAM)
 
 
+def cnn_fit_name(variant_key: str, fraction: float) -> str:
+    return f"{variant_key}-train{fraction:.4f}"
+
+
+def lstm_fit_name(variant_key: str, fraction: float, cnn_fraction: float) -> str:
+    """The CNN-LSTM on ``fraction`` of the sequences from the CNN fitted on ``cnn_fraction``
+    of the pairs. From the whole-split CNN the name is make curve's, whose CNN-LSTMs all start
+    there: one name, one run."""
+    name = f"cnn-lstm-{cnn_fit_name(variant_key, fraction)}"
+    return name if cnn_fraction == 1 else f"{name}-cnn{cnn_fraction:.4f}"
+
+
 def run_variant(s: Settings, variant: Variant, fraction: float) -> dict:
     """Render, fit, predict and score one variant; returns its CNN and SGBM + ICP rows."""
     pairs = render(s, variant.render_config, None)
-    name = f"{variant.key}-train{fraction:.4f}"
+    name = cnn_fit_name(variant.key, fraction)
     extra = [*RECIPES[variant.recipe][1], "--data.init_args.train_fraction", repr(fraction)]
     run_dir = fit(s, name, SCALES["medium"].cnn_recipe, pairs, s.scale.cnn_max_epochs, extra)
     cnn = predict(s, name, run_dir)
@@ -88,6 +120,39 @@ def run_variant(s: Settings, variant: Variant, fraction: float) -> dict:
         "fit": run_summary(run_dir),
         "cnn": summary(rows[variant.label], cnn),
         "classical": summary(rows[CLASSICAL_LABEL], sgbm),
+    }
+
+
+def run_sequences(s: Settings, variant: Variant, fraction: float) -> dict:
+    """The variant's CNN-LSTM, its CNN on the last frames and SGBM + ICP there, on its
+    sequence set's test split; the CNN-LSTM fitted on ``fraction`` of the train sequences,
+    starting from the variant's CNN (fitted first, by run_variant)."""
+    sequences = render(s, variant.sequences_config, None)
+    cnn_name = cnn_fit_name(variant.key, fraction)
+    cnn_run = s.runs / cnn_name / RUN_VERSION
+    name = lstm_fit_name(variant.key, fraction, fraction)
+    extra = ["--model.init_args.cnn_checkpoint", str(best_checkpoint(cnn_run)),
+             *s.scale.rnn_extra, "--data.init_args.train_fraction", repr(fraction)]  # fmt: skip
+    lstm_run = fit(s, name, s.scale.rnn_recipe, sequences, LSTM_MAX_EPOCHS, extra)
+    found = {
+        "cnn_lstm": predict(s, name, lstm_run),
+        "cnn_last_frame": predict(s, f"{cnn_name}-last-frame", cnn_run, [
+            "--data.init_args.root", str(sequences),
+            "--data.init_args.dataset_name", dataset_name(sequences),
+            "--data.init_args.last_frame_only", "true",
+            "--data.init_args.predict_split", "test",
+            "--data.init_args.mirror", "false",
+        ]),
+        "classical_last_frame": classical(
+            s, sequences, f"classical-{variant.sequences_config}", last_frames=True
+        ),
+    }  # fmt: skip
+    report = evaluate(s, sequences, [(SEQUENCE_MODELS[k], path) for k, path in found.items()])
+    rows = {entry["label"]: entry for entry in report["models"]}
+    return {
+        "sequences": sequences.name,
+        "lstm_fit": run_summary(lstm_run),
+        **{key: summary(rows[SEQUENCE_MODELS[key]], path) for key, path in found.items()},
     }
 
 
@@ -108,7 +173,9 @@ def factors(results: list[dict], model: str = "cnn") -> list[dict]:
     """Each neighbouring pair's RMSE ratio (after / before) with its 90 % interval, and the
     product of the ratios beside the total change from the first variant to the last. Paired
     where both variants' test sets are the same poses (one dataset, or one plan rendered two
-    ways, as the 640×360 pipeline is); unpaired where a rig change drew other poses."""
+    ways, as the 640×360 pipeline is); unpaired where a rig change drew other poses. Only the
+    variants that have ``model``'s row (the CNN-LSTM's come after every CNN) are chained."""
+    results = [r for r in results if model in r]
     rows = []
     for before, after in itertools.pairwise(results):
         a, b = (error_distances(Path(r[model]["predictions"])) for r in (after, before))
@@ -161,7 +228,8 @@ def write_report(out: Path, results: list[dict], fraction: float) -> Path:
                 f"| {result['label']} | {name} | {row['count']} | {cm_interval(row, 'rmse')} | "
                 f"{cm_interval(row, 'median')} | {100 * row['p95_m']:.1f} | {axes} | {epoch} |"
             )
-    chain = {model: factors(results, model) for model in ("cnn", "classical")}
+    lines += sequence_table(results)
+    chain = {model: factors(results, model) for model in ("cnn", "classical", *SEQUENCE_MODELS)}
     if chain["cnn"]:
         lines += ["", "## One factor at a time: RMSE after / before", "",
                   "| from | to | CNN | SGBM + ICP |", "|---|---|---|---|"]  # fmt: skip
@@ -176,12 +244,46 @@ def write_report(out: Path, results: list[dict], fraction: float) -> Path:
             f"CNN: the factors multiply to {product:.3f}, the change from the first variant to "
             f"the last ({total:.3f}); each row is one factor's share of it.",
         ]
+    if chain["cnn_lstm"]:
+        lines += ["", "## The sequences' last frames, one factor at a time: RMSE after / before",
+                  "", "| from | to | CNN-LSTM | CNN, last frame | SGBM + ICP, last frame |",
+                  "|---|---|---|---|---|"]  # fmt: skip
+        for row in zip(*(chain[model] for model in SEQUENCE_MODELS), strict=True):
+            cells = [f"{f['ratio']:.2f} [{f['interval'][0]:.2f}, {f['interval'][1]:.2f}]"
+                     for f in row]  # fmt: skip
+            lines.append(f"| {row[0]['from']} | {row[0]['to']} | {' | '.join(cells)} |")
     out.mkdir(parents=True, exist_ok=True)
     payload = {"fraction": fraction, "variants": results, "factors": chain}
     stem = report_stem(fraction)
     (out / f"{stem}.json").write_text(json.dumps(payload, indent=2) + "\n")
     (out / f"{stem}.md").write_text("\n".join(lines) + "\n")
     return out / f"{stem}.md"
+
+
+def sequence_table(results: list[dict]) -> list[str]:
+    """The CNN-LSTM, its CNN and SGBM + ICP on each variant's test sequences' last frames."""
+    done = [r for r in results if "cnn_lstm" in r]
+    if not done:
+        return []
+    lines = [
+        "", "## The CNN-LSTM, on each variant's sequence set", "",
+        "The same fraction of each sequence set's train split; scored on the last frame of its "
+        "test sequences. The CNN-LSTM starts from the variant's CNN above.", "",
+        "| variant | sequences | model | n | RMSE cm | median cm | p95 cm | x / y / z RMSE cm "
+        "| best epoch |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]  # fmt: skip
+    for result in done:
+        for model, name in SEQUENCE_MODELS.items():
+            row = result[model]
+            axes = " / ".join(f"{100 * row[f'rmse_{a}_m']:.1f}" for a in "xyz")
+            epoch = result["lstm_fit"]["best_epoch"] if model == "cnn_lstm" else "—"
+            lines.append(
+                f"| {result['label']} | `{result['sequences']}` | {name} | {row['count']} | "
+                f"{cm_interval(row, 'rmse')} | {cm_interval(row, 'median')} | "
+                f"{100 * row['p95_m']:.1f} | {axes} | {epoch} |"
+            )
+    return lines
 
 
 def report_stem(fraction: float) -> str:
@@ -198,7 +300,9 @@ def benchmark_records(results: list[dict], fraction: float) -> list[dict]:
     records = []
     for result in results:
         precision = result["fit"].get("precision")
-        for model in ("cnn", "classical"):
+        for model in ("cnn", "classical", *SEQUENCE_MODELS):
+            if model not in result:
+                continue
             row = result[model]
             stem = f"gap_{result['variant'].replace('-', '_')}_{model}_test"
             for key in ("rmse", "median"):
@@ -230,6 +334,11 @@ def main(argv: list[str] | None = None) -> int:
                         help="where the variants' datasets are rendered")  # fmt: skip
     parser.add_argument("--workers", type=int, default=2, help="render processes")
     parser.add_argument("--bench-out", type=Path, help="merge the figures into this")
+    parser.add_argument(
+        "--no-cnn-lstm", action="store_true",
+        help="leave out the CNN-LSTM rows (each variant's sequence set, rendered and fitted "
+        "after every variant's CNN)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     chosen = [name for name in args.variants.split(",") if name]
     unknown = [name for name in chosen if name not in known]
@@ -243,6 +352,9 @@ def main(argv: list[str] | None = None) -> int:
     for name in chosen:
         results.append(run_variant(s, known[name], args.train_fraction))
         write_report(args.out, results, args.train_fraction)  # what is done so far
+    for result in [] if args.no_cnn_lstm else results:
+        result.update(run_sequences(s, known[result["variant"]], args.train_fraction))
+        write_report(args.out, results, args.train_fraction)
     if args.bench_out:
         from stereo_lightning.machine.benchrecord import emit
 

@@ -82,3 +82,95 @@ def test_one_plan_rendered_two_ways_is_compared_paired(tmp_path):
         pq.write_table(predictions_table(ids, truth + 0.1, truth, "test"), paths[name])
     assert same_test_poses(paths["native"], paths["640"])
     assert not same_test_poses(paths["native"], paths["other-rig"])
+
+
+def _sequence_rows(tmp_path, key: str, error_m: float) -> dict:
+    """A variant's three last-frame rows on 30 test sequences of its own rig."""
+    ids, true = np.arange(30), np.random.default_rng(len(key) % 2).normal(15.0, 2.0, (30, 3))
+    rows = {}
+    for model, scale in (("cnn_lstm", error_m), ("cnn_last_frame", 2 * error_m),
+                         ("classical_last_frame", 0.1)):  # fmt: skip
+        offsets = np.random.default_rng(len(model)).normal(0, scale, (30, 3))
+        path = tmp_path / f"{key}-{model}.parquet"
+        pq.write_table(predictions_table(ids, true + offsets, true, "test"), path)
+        distance = np.linalg.norm(offsets, axis=1)
+        entry = {"overall": {"count": 30, "rmse_m": float(np.sqrt(np.mean(distance**2))),
+                             "median_m": float(np.median(distance)), "p95_m": 1.0,
+                             "rmse_x_m": 0.1, "rmse_y_m": 0.1, "rmse_z_m": 0.1}}  # fmt: skip
+        rows[model] = summary(entry, path)
+    return {"sequences": f"rnn-{key}", "lstm_fit": {"best_epoch": 9}, **rows}
+
+
+def test_the_cnn_lstm_rows_get_their_table_their_factors_and_their_records(tmp_path):
+    old = {**_variant(tmp_path, "old-rig-mirror", "old", 0.8),
+           **_sequence_rows(tmp_path, "old-rig-mirror", 0.6)}  # fmt: skip
+    fitted = {**_variant(tmp_path, "fitted-rig-mirror", "fitted", 0.4),
+              **_sequence_rows(tmp_path, "fitted-rig-mirror", 0.3)}  # fmt: skip
+    pending = _variant(tmp_path, "fitted-rig-640-mirror", "fitted", 0.38)  # its CNN-LSTM not yet
+    text = write_report(tmp_path / "report", [old, fitted, pending], 1.0).read_text()
+    saved = json.loads((tmp_path / "report" / "report-train1.json").read_text())
+    assert len(saved["factors"]["cnn"]) == 2  # every CNN is chained
+    (lstm,) = saved["factors"]["cnn_lstm"]  # only the variants whose CNN-LSTM is done
+    assert lstm["to"] == fitted["label"] and not lstm["paired"]
+    assert lstm["ratio"] == pytest.approx(fitted["cnn_lstm"]["rmse_m"] / old["cnn_lstm"]["rmse_m"])
+    assert "## The CNN-LSTM, on each variant's sequence set" in text
+    assert "`rnn-old-rig-mirror`" in text and "CNN-LSTM Transfer-train" in text
+    assert "## The sequences' last frames, one factor at a time" in text
+    from stereo_lightning.pipelines.gap import benchmark_records
+
+    names = {r["name"] for r in benchmark_records([old, fitted, pending], 1.0)}
+    assert "gap_old_rig_mirror_cnn_lstm_test_rmse_m" in names
+    assert "gap_fitted_rig_mirror_cnn_last_frame_test_median_high_m" in names
+    assert "gap_fitted_rig_640_mirror_cnn_test_rmse_m" in names
+    assert "gap_fitted_rig_640_mirror_cnn_lstm_test_rmse_m" not in names
+
+
+def test_the_cnn_lstm_starts_from_its_variants_cnn_and_shares_the_curves_whole_split_run(
+    tmp_path, monkeypatch
+):
+    """At the whole split the fitted rig's CNN-LSTM is make curve's run (one name, one fit);
+    at a fraction it starts from that fraction's CNN, so it gets a name of its own."""
+    from stereo_lightning.pipelines import gap
+
+    assert gap.lstm_fit_name("fitted-rig-mirror", 1.0, 1.0) == (
+        "cnn-lstm-fitted-rig-mirror-train1.0000"
+    )
+    assert gap.lstm_fit_name("fitted-rig-mirror", 0.25, 0.25) == (
+        "cnn-lstm-fitted-rig-mirror-train0.2500-cnn0.2500"
+    )
+    asked = {}
+
+    def fit(s, name, recipe, data, epochs, extra):
+        asked["fit"] = (name, recipe, data.name, epochs, list(extra))
+        return tmp_path / "runs" / name / "run"
+
+    def predict(s, name, run_dir, extra=()):
+        asked.setdefault("predict", []).append((name, run_dir.parent.name, list(extra)))
+        return tmp_path / f"{name}.parquet"
+
+    labels = list(gap.SEQUENCE_MODELS.values())
+    report = {"models": [{"label": label, "overall": {}} for label in labels]}
+    monkeypatch.setattr(gap, "render", lambda s, config, count: tmp_path / config)
+    monkeypatch.setattr(gap, "dataset_name", lambda data: data.name)
+    monkeypatch.setattr(gap, "fit", fit)
+    monkeypatch.setattr(gap, "predict", predict)
+    monkeypatch.setattr(gap, "best_checkpoint", lambda run: run / "checkpoints" / "best.ckpt")
+    monkeypatch.setattr(gap, "classical", lambda s, data, name, last_frames: tmp_path / name)
+    monkeypatch.setattr(gap, "evaluate", lambda s, data, entries: report)
+    monkeypatch.setattr(gap, "summary", lambda entry, path: {"predictions": str(path)})
+    monkeypatch.setattr(gap, "run_summary", lambda run: {"best_epoch": 3})
+    s = gap.settings(tmp_path / "out", tmp_path / "runs", tmp_path / "datasets", 1)
+    variant = next(v for v in gap.VARIANTS if v.key == "old-rig-mirror")
+    found = gap.run_sequences(s, variant, 0.25)
+    name, recipe, data, epochs, extra = asked["fit"]
+    assert name == "cnn-lstm-old-rig-mirror-train0.2500-cnn0.2500"
+    assert data == "rnn-12-20-medium-hfov90" and epochs == gap.LSTM_MAX_EPOCHS
+    assert recipe == "transfer-train-warmup"  # make reproduce's CNN-LSTM recipe
+    cnn = extra[extra.index("--model.init_args.cnn_checkpoint") + 1]
+    assert cnn.endswith("old-rig-mirror-train0.2500/run/checkpoints/best.ckpt")
+    assert extra[extra.index("--data.init_args.train_fraction") + 1] == "0.25"
+    (last_frame,) = [p for p in asked["predict"] if p[0].endswith("-last-frame")]
+    assert last_frame[1] == "old-rig-mirror-train0.2500"  # the variant's own CNN
+    assert "--data.init_args.last_frame_only" in last_frame[2]
+    assert found["sequences"] == "rnn-12-20-medium-hfov90"
+    assert set(gap.SEQUENCE_MODELS) <= set(found)
