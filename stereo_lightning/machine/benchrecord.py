@@ -15,16 +15,13 @@ from pathlib import Path
 
 
 def machine_description() -> str:
-    cpu = platform.machine()
-    cpuinfo = Path("/proc/cpuinfo")
-    if cpuinfo.exists():
-        names = [
-            ln.split(":", 1)[1].strip()
-            for ln in cpuinfo.read_text().splitlines()
-            if ln.startswith("model name")
-        ]
-        cpu = names[0] if names else cpu
-    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
+    """'AMD EPYC (avx512_bf16), 2 cores, Python 3.11.7': the model name alone does not tell
+    the machine types apart (an AMD EPYC comes with and without bf16 units), its bf16 flags do."""
+    from stereo_lightning.machine.hardware import BF16_FLAGS, cpu_flags, cpu_model
+
+    units = [flag for flag in BF16_FLAGS if flag in cpu_flags()]
+    kind = " + ".join(units) if units else "no bf16 units"
+    return f"{cpu_model()} ({kind}), {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
 def record(

@@ -47,3 +47,21 @@ def test_bf16_is_named_emulated_only_without_the_flags():
     assert reason and "emulated" in reason and "amx_bf16" in reason
     assert hardware.emulation_reason("bf16", frozenset({"amx_bf16"})) is None
     assert hardware.emulation_reason("fp32", frozenset({"avx2"})) is None
+
+
+@pytest.mark.parametrize(
+    ("flags", "kind"),
+    [
+        ({"avx2", "avx512f"}, "(no bf16 units)"),
+        ({"avx512f", "avx512_bf16"}, "(avx512_bf16)"),
+        ({"amx_bf16", "avx512_bf16"}, "(amx_bf16 + avx512_bf16)"),
+    ],
+)
+def test_a_benchmark_record_names_the_bf16_units_beside_the_model(monkeypatch, flags, kind):
+    """Both AMD EPYC types report the same model name; the record tells them apart."""
+    from stereo_lightning.machine.benchrecord import record
+
+    monkeypatch.setattr(hardware, "cpu_flags", lambda: frozenset(flags))
+    monkeypatch.setattr(hardware, "cpu_model", lambda: "AMD EPYC")
+    machine = record("x", 1.0, "ms")["machine"]
+    assert machine.startswith(f"AMD EPYC {kind}, ") and " cores, Python " in machine
