@@ -10,20 +10,25 @@ from stereo_lightning.evaluation.predictions import predictions_table
 from stereo_lightning.pipelines.gap import VARIANTS, main, summary, write_report
 
 
-def _variant(tmp_path, key: str, data: str, error_m: float) -> dict:
-    ids = np.arange(40)
-    # Each rig's plan draws its own poses; one plan rendered twice (the 640 pipeline) has one.
-    true = np.random.default_rng(len(data)).normal(15.0, 2.0, (40, 3))
+def _scored(tmp_path, key: str, true: np.ndarray, scales: dict[str, float]) -> dict:
+    """Each model's summary row (gap.summary) of predictions off the truth by ``scales`` m."""
     rows = {}
-    for model, scale in (("cnn", error_m), ("classical", 0.1)):
-        offsets = np.random.default_rng(len(key)).normal(0, scale, (40, 3))
+    for model, scale in scales.items():
+        offsets = np.random.default_rng(len(key) + len(model)).normal(0, scale, true.shape)
         path = tmp_path / f"{key}-{model}.parquet"
-        pq.write_table(predictions_table(ids, true + offsets, true, "test"), path)
+        pq.write_table(predictions_table(np.arange(len(true)), true + offsets, true, "test"), path)
         distance = np.linalg.norm(offsets, axis=1)
-        entry = {"overall": {"count": 40, "rmse_m": float(np.sqrt(np.mean(distance**2))),
+        entry = {"overall": {"count": len(true), "rmse_m": float(np.sqrt(np.mean(distance**2))),
                              "median_m": float(np.median(distance)), "p95_m": 1.0,
                              "rmse_x_m": 0.1, "rmse_y_m": 0.1, "rmse_z_m": 0.1}}  # fmt: skip
         rows[model] = summary(entry, path)
+    return rows
+
+
+def _variant(tmp_path, key: str, data: str, error_m: float) -> dict:
+    # Each rig's plan draws its own poses; one plan rendered twice (the 640 pipeline) has one.
+    true = np.random.default_rng(len(data)).normal(15.0, 2.0, (40, 3))
+    rows = _scored(tmp_path, key, true, {"cnn": error_m, "classical": 0.1})
     label = next(v.label for v in VARIANTS if v.key == key)
     return {"variant": key, "label": label, "data": data, "fit": {"best_epoch": 7}, **rows}
 
@@ -86,18 +91,9 @@ def test_one_plan_rendered_two_ways_is_compared_paired(tmp_path):
 
 def _sequence_rows(tmp_path, key: str, error_m: float) -> dict:
     """A variant's three last-frame rows on 30 test sequences of its own rig."""
-    ids, true = np.arange(30), np.random.default_rng(len(key) % 2).normal(15.0, 2.0, (30, 3))
-    rows = {}
-    for model, scale in (("cnn_lstm", error_m), ("cnn_last_frame", 2 * error_m),
-                         ("classical_last_frame", 0.1)):  # fmt: skip
-        offsets = np.random.default_rng(len(model)).normal(0, scale, (30, 3))
-        path = tmp_path / f"{key}-{model}.parquet"
-        pq.write_table(predictions_table(ids, true + offsets, true, "test"), path)
-        distance = np.linalg.norm(offsets, axis=1)
-        entry = {"overall": {"count": 30, "rmse_m": float(np.sqrt(np.mean(distance**2))),
-                             "median_m": float(np.median(distance)), "p95_m": 1.0,
-                             "rmse_x_m": 0.1, "rmse_y_m": 0.1, "rmse_z_m": 0.1}}  # fmt: skip
-        rows[model] = summary(entry, path)
+    true = np.random.default_rng(len(key) % 2).normal(15.0, 2.0, (30, 3))
+    scales = {"cnn_lstm": error_m, "cnn_last_frame": 2 * error_m, "classical_last_frame": 0.1}
+    rows = _scored(tmp_path, key, true, scales)
     return {"sequences": f"rnn-{key}", "lstm_fit": {"best_epoch": 9}, **rows}
 
 
