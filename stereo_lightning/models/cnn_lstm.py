@@ -73,7 +73,17 @@ class AxisLSTMHead(nn.Module):
                 nn.init.zeros_(branch.log_sigma.bias)
 
     def forward(self, per_frame: torch.Tensor) -> torch.Tensor:
-        """(B, T, 3) → (B, 3) metres, or with uncertainty (B, 6): metres, then log σ."""
+        """(B, T, 3) → (B, 3) metres, or with uncertainty (B, 6): metres, then log σ.
+
+        Always in fp32, under bf16 autocast too: the LSTMs read metres, and bf16's 8
+        significant bits round ranges of 16–32 m to steps of 12.5 cm, half the most a receiver
+        moves between two frames, which is what they are there to read (the streaming
+        predictor runs this part in fp32 as well).
+        """
+        with torch.autocast(per_frame.device.type, enabled=False):
+            return self._forward(per_frame.float())
+
+    def _forward(self, per_frame: torch.Tensor) -> torch.Tensor:
         per_axis = [
             branch(per_frame[:, :, i : i + 1]) for i, branch in enumerate(self.axes.values())
         ]

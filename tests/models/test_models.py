@@ -184,6 +184,24 @@ def test_cnn_lstm_runs_the_cnn_on_every_frame_and_the_head_on_its_outputs():
         assert torch.equal(x_branch(per_frame[:, :, :1]), x_branch(changed[:, :, :1]))
 
 
+def test_the_recurrent_head_runs_in_fp32_under_bf16_autocast():
+    """bf16 would round the per-frame metres the LSTMs read (16–32 m to 12.5 cm steps): the
+    head answers under autocast as it does without, in fp32, and its gradients are fp32's."""
+    torch.manual_seed(0)
+    model = build_cnn_lstm("tiny", "full_train", hidden=16)
+    per_frame = 16.0 + torch.rand(2, 4, 3)
+    expected = model.head(per_frame)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        found = model.head(per_frame)
+        bf16_input = model.head(per_frame.bfloat16())
+        whole = model(torch.rand(2, 4, 3, 36, 64))
+    assert found.dtype == torch.float32 and torch.equal(found, expected)
+    assert bf16_input.dtype == torch.float32  # a bf16 CNN's output is read in fp32 too
+    assert whole.dtype == torch.float32
+    found.sum().backward()
+    assert all(p.grad.dtype == torch.float32 for p in model.head.parameters())
+
+
 def test_keras_lstm_matches_torch_lstm_with_one_bias():
     torch.manual_seed(0)
     ours = KerasLSTM(1, 12)
