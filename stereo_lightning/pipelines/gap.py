@@ -220,23 +220,17 @@ def write_report(out: Path, results: list[dict], fraction: float) -> Path:
     ]
     for result in results:
         for model in ("cnn", "classical"):
-            row = result[model]
-            axes = " / ".join(f"{100 * row[f'rmse_{a}_m']:.1f}" for a in "xyz")
             epoch = result["fit"]["best_epoch"] if model == "cnn" else "—"
             name = "CNN" if model == "cnn" else CLASSICAL_LABEL
-            lines.append(
-                f"| {result['label']} | {name} | {row['count']} | {cm_interval(row, 'rmse')} | "
-                f"{cm_interval(row, 'median')} | {100 * row['p95_m']:.1f} | {axes} | {epoch} |"
-            )
-    lines += sequence_table(results)
+            lines.append(f"| {result['label']} | {name} | {figures(result[model])} | {epoch} |")
     chain = {model: factors(results, model) for model in ("cnn", "classical", *SEQUENCE_MODELS)}
     if chain["cnn"]:
         lines += ["", "## One factor at a time: RMSE after / before", "",
                   "| from | to | CNN | SGBM + ICP |", "|---|---|---|---|"]  # fmt: skip
         for cnn, sgbm in zip(chain["cnn"], chain["classical"], strict=True):
-            cells = [f"{f['ratio']:.2f} [{f['interval'][0]:.2f}, {f['interval'][1]:.2f}]"
-                     for f in (cnn, sgbm)]  # fmt: skip
-            lines.append(f"| {cnn['from']} | {cnn['to']} | {cells[0]} | {cells[1]} |")
+            lines.append(
+                f"| {cnn['from']} | {cnn['to']} | {ratio_cell(cnn)} | {ratio_cell(sgbm)} |"
+            )
         product = float(np.prod([f["ratio"] for f in chain["cnn"]]))
         total = results[-1]["cnn"]["rmse_m"] / results[0]["cnn"]["rmse_m"]
         lines += [
@@ -244,14 +238,14 @@ def write_report(out: Path, results: list[dict], fraction: float) -> Path:
             f"CNN: the factors multiply to {product:.3f}, the change from the first variant to "
             f"the last ({total:.3f}); each row is one factor's share of it.",
         ]
+    lines += sequence_table(results)
     if chain["cnn_lstm"]:
         lines += ["", "## The sequences' last frames, one factor at a time: RMSE after / before",
                   "", "| from | to | CNN-LSTM | CNN, last frame | SGBM + ICP, last frame |",
                   "|---|---|---|---|---|"]  # fmt: skip
         for row in zip(*(chain[model] for model in SEQUENCE_MODELS), strict=True):
-            cells = [f"{f['ratio']:.2f} [{f['interval'][0]:.2f}, {f['interval'][1]:.2f}]"
-                     for f in row]  # fmt: skip
-            lines.append(f"| {row[0]['from']} | {row[0]['to']} | {' | '.join(cells)} |")
+            cells = " | ".join(ratio_cell(f) for f in row)
+            lines.append(f"| {row[0]['from']} | {row[0]['to']} | {cells} |")
     out.mkdir(parents=True, exist_ok=True)
     payload = {"fraction": fraction, "variants": results, "factors": chain}
     stem = report_stem(fraction)
@@ -275,15 +269,22 @@ def sequence_table(results: list[dict]) -> list[str]:
     ]  # fmt: skip
     for result in done:
         for model, name in SEQUENCE_MODELS.items():
-            row = result[model]
-            axes = " / ".join(f"{100 * row[f'rmse_{a}_m']:.1f}" for a in "xyz")
             epoch = result["lstm_fit"]["best_epoch"] if model == "cnn_lstm" else "—"
-            lines.append(
-                f"| {result['label']} | `{result['sequences']}` | {name} | {row['count']} | "
-                f"{cm_interval(row, 'rmse')} | {cm_interval(row, 'median')} | "
-                f"{100 * row['p95_m']:.1f} | {axes} | {epoch} |"
-            )
+            lines.append(f"| {result['label']} | `{result['sequences']}` | {name} | "
+                         f"{figures(result[model])} | {epoch} |")  # fmt: skip
     return lines
+
+
+def figures(row: dict) -> str:
+    """A summary row's cells: n, RMSE and median with their intervals, p95, per-axis RMSE."""
+    axes = " / ".join(f"{100 * row[f'rmse_{a}_m']:.1f}" for a in "xyz")
+    return (f"{row['count']} | {cm_interval(row, 'rmse')} | {cm_interval(row, 'median')} | "
+            f"{100 * row['p95_m']:.1f} | {axes}")  # fmt: skip
+
+
+def ratio_cell(factor: dict) -> str:
+    low, high = factor["interval"]
+    return f"{factor['ratio']:.2f} [{low:.2f}, {high:.2f}]"
 
 
 def report_stem(fraction: float) -> str:
