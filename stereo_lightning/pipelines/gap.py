@@ -60,6 +60,7 @@ class Variant:
     render_config: str
     recipe: str  # a key of reproduce.RECIPES
     sequences_config: str  # the sequence set of the same rig and image pipeline (CNN-LSTM rows)
+    chained: bool = True  # one step of the chain; False: a cross-check beside it (INTERACTION)
 
 
 # In the order the factors are applied: each row changes one thing from the row above.
@@ -72,7 +73,14 @@ VARIANTS = (
             "mirror", "rnn-12-20-medium"),
     Variant("fitted-rig-640-mirror", "70° rig, rendered 640×360 and downscaled, + mirroring",
             "cnn-12-20-bg-rot-boom-medium-640", "mirror", "rnn-12-20-medium-640"),
+    # Off the chain: the rig factor under the thesis's recipe, so that two factors are also
+    # measured each alone from one base and their product set against their joint change.
+    Variant("fitted-rig-thesis", "70° rig (fitted), thesis recipe", "cnn-12-20-bg-rot-boom-medium",
+            "thesis", "rnn-12-20-medium", chained=False),
 )  # fmt: skip
+# (base, one factor alone, the other alone, both): the recipe and the rig from the 90° rig's
+# thesis recipe. A chain's ratios multiply to its total change by construction; these do not.
+INTERACTION = ("old-rig-thesis", "old-rig-mirror", "fitted-rig-thesis", "fitted-rig-mirror")
 # The CNN-LSTM's epoch cap: make curve's, so the fitted rig's whole-split CNN-LSTM is one run
 # that both jobs share (an epoch of it costs several of the CNN's).
 LSTM_MAX_EPOCHS = 30
@@ -84,7 +92,13 @@ SEQUENCE_MODELS = {
 }
 # What runs first when time is short: the new default, then the rig factor, the thesis's
 # image pipeline and the recipe. The report orders them as VARIANTS does.
-DEFAULT_ORDER = ("fitted-rig-mirror", "old-rig-mirror", "fitted-rig-640-mirror", "old-rig-thesis")
+DEFAULT_ORDER = (
+    "fitted-rig-mirror",
+    "old-rig-mirror",
+    "fitted-rig-640-mirror",
+    "old-rig-thesis",
+    "fitted-rig-thesis",
+)
 
 
 def settings(out: Path, runs: Path, datasets: Path, workers: int) -> Settings:
@@ -174,8 +188,10 @@ def factors(results: list[dict], model: str = "cnn") -> list[dict]:
     product of the ratios beside the total change from the first variant to the last. Paired
     where both variants' test sets are the same poses (one dataset, or one plan rendered two
     ways, as the 640×360 pipeline is); unpaired where a rig change drew other poses. Only the
-    variants that have ``model``'s row (the CNN-LSTM's come after every CNN) are chained."""
-    results = [r for r in results if model in r]
+    variants that have ``model``'s row (the CNN-LSTM's come after every CNN) are chained, and
+    only the chain's (``Variant.chained``)."""
+    chain = {v.key for v in VARIANTS if v.chained}
+    results = [r for r in results if model in r and r["variant"] in chain]
     rows = []
     for before, after in itertools.pairwise(results):
         a, b = (error_distances(Path(r[model]["predictions"])) for r in (after, before))
@@ -232,12 +248,15 @@ def write_report(out: Path, results: list[dict], fraction: float) -> Path:
                 f"| {cnn['from']} | {cnn['to']} | {ratio_cell(cnn)} | {ratio_cell(sgbm)} |"
             )
         product = float(np.prod([f["ratio"] for f in chain["cnn"]]))
-        total = results[-1]["cnn"]["rmse_m"] / results[0]["cnn"]["rmse_m"]
+        ends = [r for r in results if r["variant"] in {v.key for v in VARIANTS if v.chained}]
+        total = ends[-1]["cnn"]["rmse_m"] / ends[0]["cnn"]["rmse_m"]
         lines += [
             "",
             f"CNN: the factors multiply to {product:.3f}, the change from the first variant to "
-            f"the last ({total:.3f}); each row is one factor's share of it.",
+            f"the last ({total:.3f}), as a chain's ratios do by construction; each row is one "
+            "factor's share of it, in this order.",
         ]
+    lines += interaction_lines(results)
     lines += sequence_table(results)
     if chain["cnn_lstm"]:
         lines += ["", "## The sequences' last frames, one factor at a time: RMSE after / before",
@@ -252,6 +271,34 @@ def write_report(out: Path, results: list[dict], fraction: float) -> Path:
     (out / f"{stem}.json").write_text(json.dumps(payload, indent=2) + "\n")
     (out / f"{stem}.md").write_text("\n".join(lines) + "\n")
     return out / f"{stem}.md"
+
+
+def interaction(results: list[dict], model: str = "cnn") -> dict | None:
+    """The recipe and the rig factors each measured alone from the 90° rig's thesis recipe,
+    their product, and the change the two made together (INTERACTION's four variants)."""
+    found = {r["variant"]: r[model]["rmse_m"] for r in results if model in r}
+    if not all(key in found for key in INTERACTION):
+        return None
+    base, first, second, both = (found[key] for key in INTERACTION)
+    product = (first / base) * (second / base)
+    together = both / base
+    return {"first": first / base, "second": second / base, "product": product,
+            "together": together, "mismatch": product / together - 1}  # fmt: skip
+
+
+def interaction_lines(results: list[dict]) -> list[str]:
+    found = interaction(results)
+    if found is None:
+        return []
+    labels = {v.key: v.label for v in VARIANTS}
+    base, first, second, both = (labels[key] for key in INTERACTION)
+    return [
+        "", "## Two factors, each alone and together (CNN RMSE after / before)", "",
+        f"From {base}: mirroring alone ({first}) {found['first']:.3f}, the fitted rig alone "
+        f"({second}) {found['second']:.3f}; their product {found['product']:.3f} against "
+        f"{found['together']:.3f} for both at once ({both}): the product is "
+        f"{100 * found['mismatch']:+.1f} % off the joint change.",
+    ]  # fmt: skip
 
 
 def sequence_table(results: list[dict]) -> list[str]:
@@ -354,6 +401,8 @@ def main(argv: list[str] | None = None) -> int:
         results.append(run_variant(s, known[name], args.train_fraction))
         write_report(args.out, results, args.train_fraction)  # what is done so far
     for result in [] if args.no_cnn_lstm else results:
+        if not known[result["variant"]].chained:
+            continue  # the CNN cross-check needs no sequences
         result.update(run_sequences(s, known[result["variant"]], args.train_fraction))
         write_report(args.out, results, args.train_fraction)
     if args.bench_out:

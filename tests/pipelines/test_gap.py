@@ -170,3 +170,32 @@ def test_the_cnn_lstm_starts_from_its_variants_cnn_and_shares_the_curves_whole_s
     assert "--data.init_args.last_frame_only" in last_frame[2]
     assert found["sequences"] == "rnn-12-20-medium-hfov90"
     assert set(gap.SEQUENCE_MODELS) <= set(found)
+
+
+def test_two_factors_measured_alone_are_set_against_their_joint_change_off_the_chain(tmp_path):
+    """The fitted rig under the thesis's recipe is no step of the chain (whose ratios multiply
+    to its total by construction); with it the recipe and the rig are each measured alone from
+    the 90° thesis base, and their product is compared with the change both made at once."""
+    from stereo_lightning.pipelines.gap import interaction
+
+    results = [
+        _variant(tmp_path, "old-rig-thesis", "old", 1.0),
+        _variant(tmp_path, "old-rig-mirror", "old", 0.8),
+        _variant(tmp_path, "fitted-rig-mirror", "fitted", 0.4),
+        _variant(tmp_path, "fitted-rig-thesis", "fitted", 0.6),
+    ]
+    text = write_report(tmp_path / "report", results, 1.0).read_text()
+    saved = json.loads((tmp_path / "report" / "report-train1.json").read_text())
+    chained = [f["to"] for f in saved["factors"]["cnn"]]
+    assert chained == [results[1]["label"], results[2]["label"]]  # the cross-check is left out
+    rmse = {r["variant"]: r["cnn"]["rmse_m"] for r in results}
+    found = interaction(results)
+    base = rmse["old-rig-thesis"]
+    product = (rmse["old-rig-mirror"] / base) * (rmse["fitted-rig-thesis"] / base)
+    assert found["product"] == pytest.approx(product)
+    assert found["together"] == pytest.approx(rmse["fitted-rig-mirror"] / base)
+    assert found["mismatch"] == pytest.approx(product / found["together"] - 1)
+    assert "## Two factors, each alone and together" in text
+    assert f"{100 * found['mismatch']:+.1f} % off the joint change" in text
+    assert interaction(results[:3]) is None  # without the cross-check, no such line
+    assert "## Two factors" not in write_report(tmp_path / "three", results[:3], 1.0).read_text()
