@@ -1,8 +1,9 @@
 """What this machine's CPU computes natively, read from /proc/cpuinfo (no torch import).
 
 The project runs on CPUs that differ from session to session: on one with AMX-BF16 or
-AVX512-BF16, bf16 matrix products run several times faster than fp32 and training and inference
-default to bf16; elsewhere bf16 is emulated (slower than fp32), so fp32 stays the default.
+AVX512-BF16, bf16 matrix products run faster than fp32 (about 5× with AMX; 2.3× on an AMD EPYC
+with AVX512-BF16 alone) and training and inference default to bf16; elsewhere bf16 is emulated
+(slower than fp32), so fp32 stays the default.
 """
 
 from __future__ import annotations
