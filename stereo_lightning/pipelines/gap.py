@@ -34,15 +34,16 @@ from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.bootstrap import interval, ratio_interval
 from stereo_lightning.evaluation.predictions import error_distances, read_predictions
 from stereo_lightning.pipelines.reproduce import (
+    NO_MIRROR,
     RECIPES,
     RUN_VERSION,
     SCALES,
     Settings,
     best_checkpoint,
     classical,
-    dataset_name,
     evaluate,
     fit,
+    last_frame_args,
     predict,
     render,
     run_summary,
@@ -78,6 +79,7 @@ VARIANTS = (
     Variant("fitted-rig-thesis", "70° rig (fitted), thesis recipe", "cnn-12-20-bg-rot-boom-medium",
             "thesis", "rnn-12-20-medium", chained=False),
 )  # fmt: skip
+CHAIN = frozenset(v.key for v in VARIANTS if v.chained)
 # (base, one factor alone, the other alone, both): the recipe and the rig from the 90° rig's
 # thesis recipe. A chain's ratios multiply to its total change by construction; these do not.
 INTERACTION = ("old-rig-thesis", "old-rig-mirror", "fitted-rig-thesis", "fitted-rig-mirror")
@@ -150,13 +152,8 @@ def run_sequences(s: Settings, variant: Variant, fraction: float) -> dict:
     lstm_run = fit(s, name, s.scale.rnn_recipe, sequences, LSTM_MAX_EPOCHS, extra)
     found = {
         "cnn_lstm": predict(s, name, lstm_run),
-        "cnn_last_frame": predict(s, f"{cnn_name}-last-frame", cnn_run, [
-            "--data.init_args.root", str(sequences),
-            "--data.init_args.dataset_name", dataset_name(sequences),
-            "--data.init_args.last_frame_only", "true",
-            "--data.init_args.predict_split", "test",
-            "--data.init_args.mirror", "false",
-        ]),
+        "cnn_last_frame": predict(s, f"{cnn_name}-last-frame", cnn_run,
+                                  [*last_frame_args(sequences), *NO_MIRROR]),
         "classical_last_frame": classical(
             s, sequences, f"classical-{variant.sequences_config}", last_frames=True
         ),
@@ -190,8 +187,7 @@ def factors(results: list[dict], model: str = "cnn") -> list[dict]:
     ways, as the 640×360 pipeline is); unpaired where a rig change drew other poses. Only the
     variants that have ``model``'s row (the CNN-LSTM's come after every CNN) are chained, and
     only the chain's (``Variant.chained``)."""
-    chain = {v.key for v in VARIANTS if v.chained}
-    results = [r for r in results if model in r and r["variant"] in chain]
+    results = [r for r in results if model in r and r["variant"] in CHAIN]
     rows = []
     for before, after in itertools.pairwise(results):
         a, b = (error_distances(Path(r[model]["predictions"])) for r in (after, before))
@@ -248,7 +244,7 @@ def write_report(out: Path, results: list[dict], fraction: float) -> Path:
                 f"| {cnn['from']} | {cnn['to']} | {ratio_cell(cnn)} | {ratio_cell(sgbm)} |"
             )
         product = float(np.prod([f["ratio"] for f in chain["cnn"]]))
-        ends = [r for r in results if r["variant"] in {v.key for v in VARIANTS if v.chained}]
+        ends = [r for r in results if r["variant"] in CHAIN]
         total = ends[-1]["cnn"]["rmse_m"] / ends[0]["cnn"]["rmse_m"]
         lines += [
             "",

@@ -142,14 +142,9 @@ def run(
 def last_frames(s: Settings, name: str, run_dir: Path, sequences: Path, sgbm: Path | None) -> dict:
     """The key points, the hybrid and SGBM + ICP on the last frame of each sequence: the
     frame the thesis's CNN-LSTM is scored on, each frame on its own (no memory)."""
-    from stereo_lightning.pipelines.reproduce import dataset_name
+    from stereo_lightning.pipelines.reproduce import last_frame_args
 
-    on_last_frames = [
-        "--data.init_args.root", str(sequences),
-        "--data.init_args.dataset_name", dataset_name(sequences),
-        "--data.init_args.last_frame_only", "true",
-        "--data.init_args.predict_split", "val,test",
-    ]  # fmt: skip
+    on_last_frames = last_frame_args(sequences, "val,test")
     keypoints = predict(s, f"{name}-last-frame", run_dir, on_last_frames)
     classical_last = sgbm or classical(s, sequences, "classical-sequences", last_frames=True)
     mixed = hybrid(s, sequences, keypoints, f"hybrid-{name}-last-frame", last_frames=True,

@@ -236,6 +236,20 @@ def dataset_name(data: Path) -> str:
 
 
 # -- what the runs say ---------------------------------------------------------------------------
+def last_frame_args(sequences: Path, split: str = "test") -> list[str]:
+    """predict's overrides that run a pair model on the last frame of each sequence of
+    ``split`` (the frame the CNN-LSTM is scored on)."""
+    return [
+        "--data.init_args.root", str(sequences),
+        "--data.init_args.dataset_name", dataset_name(sequences),
+        "--data.init_args.last_frame_only", "true",
+        "--data.init_args.predict_split", split,
+    ]  # fmt: skip
+
+
+NO_MIRROR = ["--data.init_args.mirror", "false"]  # a mirroring CNN predicts on the frames as seen
+
+
 def run_summary(run_dir: Path) -> dict:
     """Best epoch, epochs run and precision of a finished fit, from its folder."""
     import yaml
@@ -336,18 +350,7 @@ def reproduce(s: Settings) -> dict:
         pose = [(POSE_LABEL, predict(s, "yolo-pose", pose_run, every_split))]
 
     # "CNN on the last frame": the CNN the CNN-LSTM starts from, on the same sequences.
-    last_frame = predict(
-        s,
-        "cnn-last-frame",
-        cnn_run,
-        [
-            "--data.init_args.root", str(sequences),
-            "--data.init_args.dataset_name", dataset_name(sequences),
-            "--data.init_args.last_frame_only", "true",
-            "--data.init_args.predict_split", "test",
-            "--data.init_args.mirror", "false",
-        ],
-    )  # fmt: skip
+    last_frame = predict(s, "cnn-last-frame", cnn_run, [*last_frame_args(sequences), *NO_MIRROR])
     lstm_extra = ["--model.init_args.cnn_checkpoint", str(best_checkpoint(cnn_run))]
     lstm_run = fit(
         s, "cnn-lstm", sc.rnn_recipe, sequences, sc.rnn_max_epochs,
