@@ -13,6 +13,8 @@ import platform
 import sys
 from pathlib import Path
 
+from stereo_lightning.machine.joblock import exclusive
+
 
 def machine_description() -> str:
     """'AMD EPYC (avx512_bf16), 2 cores, Python 3.11.7': the model name alone does not tell
@@ -64,12 +66,14 @@ def skipped(name: str, unit: str, reason: str, command: str | None = None) -> di
 def merge_into(path: Path, records: list[dict]) -> None:
     """Merge records into the JSON list at path (atomically), replacing same-named ones."""
     path = Path(path)
-    existing = json.loads(path.read_text()) if path.exists() else []
-    by_name = {r["name"]: r for r in existing}
-    by_name.update({r["name"]: r for r in records})
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(sorted(by_name.values(), key=lambda r: r["name"]), indent=2) + "\n")
-    os.replace(tmp, path)
+    with exclusive(path):  # two jobs finishing together must not drop each other's records
+        existing = json.loads(path.read_text()) if path.exists() else []
+        by_name = {r["name"]: r for r in existing}
+        by_name.update({r["name"]: r for r in records})
+        tmp = path.with_suffix(".json.tmp")
+        ordered = sorted(by_name.values(), key=lambda r: r["name"])
+        tmp.write_text(json.dumps(ordered, indent=2) + "\n")
+        os.replace(tmp, path)
 
 
 def emit(records: list[dict], out: Path | None) -> None:

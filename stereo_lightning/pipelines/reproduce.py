@@ -25,6 +25,7 @@ from pathlib import Path
 
 from stereo_lightning.console import program
 from stereo_lightning.errors import exit_on_input_error
+from stereo_lightning.machine.joblock import held
 from stereo_lightning.pipelines.reproduce_report import (
     THESIS_M,
     curve_id,
@@ -155,7 +156,8 @@ def render(s: Settings, config_name: str, count: int | None) -> Path:
     extra = [] if count is None else ["--count", str(count)]
     extra += [] if s.seed is None else ["--seed", str(s.seed)]
     args = render_args(f"configs/render/{config_name}.yaml", out, s.workers, extra)
-    step(s, f"render {out.name}", args, f"render-{out.name}")
+    with held(out, f"render {out.name}", s.program):
+        step(s, f"render {out.name}", args, f"render-{out.name}")
     return out
 
 
@@ -165,6 +167,14 @@ def fit(s: Settings, name: str, recipe: str, data: Path, epochs: int, extra=()) 
     run_dir = s.runs / name / RUN_VERSION
     if (run_dir / FIT_DONE).exists():
         return run_dir
+    with held(s.runs / name, f"train {name}", s.program):
+        if not (run_dir / FIT_DONE).exists():  # the job that held it may have finished it
+            _fit_while_held(s, name, recipe, data, epochs, extra)
+    return run_dir
+
+
+def _fit_while_held(s: Settings, name: str, recipe: str, data: Path, epochs: int, extra=()) -> None:
+    run_dir = s.runs / name / RUN_VERSION
     patience = ["--early_stopping.patience_epochs", str(s.scale.patience_epochs)]
     args = fit_command(
         f"configs/train/model/{recipe}.yaml", data, save_dir=s.runs, name=name, version=RUN_VERSION,
@@ -180,7 +190,6 @@ def fit(s: Settings, name: str, recipe: str, data: Path, epochs: int, extra=()) 
     step(s, f"train {name}", args, f"fit-{name}")
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / FIT_DONE).write_text(time.strftime("%Y-%m-%dT%H:%M:%S\n"))
-    return run_dir
 
 
 def saved_precision(run_dir: Path) -> str | None:
