@@ -58,13 +58,22 @@ GAP_CNN_PREDICTIONS = (
 
 
 FAMILIES = "-families"  # the medium set's plan with three receiver families (--families)
+# --input 640x360: the same poses rendered at 640x360 (make gap's downscaled-render set), seen
+# by the network at that size, f twice the native set's.
+INPUT_SIZES = {"320x180": (320, 180), "640x360": (640, 360)}
+DEFAULT_INPUT = "320x180"
+RENDER_640 = "-640"
 
 
-def settings(out: Path, runs: Path, datasets: Path, workers: int, families=False) -> Settings:
+def settings(
+    out: Path, runs: Path, datasets: Path, workers: int, families=False, input_size=DEFAULT_INPUT
+) -> Settings:  # fmt: skip
     scale = SCALES["medium"]
     if families:
         scale = replace(scale, pairs_config=scale.pairs_config + FAMILIES,
                         keypoint_recipe=scale.keypoint_recipe + FAMILIES)  # fmt: skip
+    if input_size == "640x360":
+        scale = replace(scale, pairs_config=scale.pairs_config + RENDER_640)
     return Settings("medium", scale, None, out, runs, datasets, workers, program=PROGRAM)
 
 
@@ -94,15 +103,19 @@ def run(
     sequences: Path | None = None,
     sgbm: tuple[Path | None, Path | None] = (None, None),
     train_degradations: Path | None = None,
+    input_size: str = DEFAULT_INPUT,
 ) -> dict:
     """Fit the key-point model on ``fraction`` of the scale's pair set, and score it, SGBM +
     ICP and the hybrid on its test pairs; with ``sequences``, on the last frame of each test
     sequence too. ``sgbm``: SGBM + ICP's prediction files (pairs, last frames) where a caller
     has them already (make reproduce); else they are made here. ``train_degradations``: a
-    degradation config drawn per training pair (domain randomisation; the DataModule's)."""
+    degradation config drawn per training pair (domain randomisation; the DataModule's).
+    ``input_size``: the network's (W x H) of INPUT_SIZES, on a set rendered at that size."""
     pairs = render(s, s.scale.pairs_config, s.scale.pairs_count)
     name = f"keypoint-train{fraction:.4f}"
+    width, height = INPUT_SIZES[input_size]
     extra = ["--data.init_args.train_fraction", repr(fraction)]
+    extra += ["--model.init_args.input_size", f"[{width}, {height}]"]
     if train_degradations is not None:
         extra += ["--data.init_args.train_degradations", str(train_degradations)]
     run_dir = fit(s, name, s.scale.keypoint_recipe, pairs, s.scale.keypoint_max_epochs,
@@ -125,6 +138,7 @@ def run(
     result = {
         "fraction": fraction,
         "train_degradations": None if train_degradations is None else str(train_degradations),
+        "input_size": [width, height],
         "data": pairs.name,
         "data_root": str(pairs),
         "fit": run_summary(run_dir),
@@ -310,6 +324,12 @@ def benchmark_records(result: dict, command: str | None = None) -> list[dict]:
         command = (
             command or f"make keypoints KEYPOINTS_ARGS='--families --train-fraction {fraction}'"
         )
+    if result.get("input_size", [320, 180]) != [320, 180]:  # another input: figures of its own
+        size = "x".join(map(str, result["input_size"]))
+        prefix = f"keypoints_input{size}_train{fraction:g}".replace(".", "_")
+        command = command or (
+            f"make keypoints KEYPOINTS_ARGS='--input {size} --train-fraction {fraction}'"
+        )
     if result.get("train_degradations"):  # domain randomised: figures of their own
         prefix = f"keypoints_randomised_train{fraction:g}".replace(".", "_")
         command = command or (
@@ -349,6 +369,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="a degradation config drawn per training pair, e.g. "
                         "configs/degrade/randomise.yaml (reports/keypoints/randomised/)",
                         )  # fmt: skip
+    parser.add_argument("--input", choices=sorted(INPUT_SIZES), default=DEFAULT_INPUT,
+                        help="the network's input (W x H); 640x360 trains on the same poses "
+                        "rendered at 640x360 (reports/keypoints/input640x360/)")  # fmt: skip
     parser.add_argument("--out", type=Path, default=REPO / "reports" / "keypoints")
     parser.add_argument("--runs", type=Path, default=REPO / "runs" / "keypoints")
     parser.add_argument("--datasets", type=Path, default=REPO / "datasets")
@@ -365,14 +388,16 @@ def main(argv: list[str] | None = None) -> int:
     if args.train_degradations is not None and not args.train_degradations.is_file():
         parser.error(f"--train-degradations {args.train_degradations}: no such file")
     variant = [*(["families"] if args.families else []),
-               *(["randomised"] if args.train_degradations else [])]  # fmt: skip
+               *(["randomised"] if args.train_degradations else []),
+               *([f"input{args.input}"] if args.input != DEFAULT_INPUT else [])]  # fmt: skip
     folder = args.out.joinpath(*variant)
     out = folder / f"train{args.train_fraction:g}"
     runs = args.runs.joinpath(*variant)
-    s = settings(out, runs, args.datasets, args.workers, families=args.families)
-    # make gap's CNN saw the A-10 set only: no second start on the three-family one.
-    cnn = None if args.families else args.cnn_predictions
-    result = run(s, args.train_fraction, cnn, train_degradations=args.train_degradations)
+    s = settings(out, runs, args.datasets, args.workers, args.families, args.input)
+    # make gap's CNN saw the native A-10 set only: no second start on another set.
+    cnn = None if args.families or args.input != DEFAULT_INPUT else args.cnn_predictions
+    result = run(s, args.train_fraction, cnn, train_degradations=args.train_degradations,
+                 input_size=args.input)  # fmt: skip
     report = write_report(out, result)
     if args.bench_out:
         from stereo_lightning.machine.benchrecord import emit

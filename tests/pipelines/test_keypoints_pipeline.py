@@ -145,3 +145,42 @@ def test_a_randomised_fit_has_its_own_records_and_says_so_in_its_report(tmp_path
     assert not any(name.startswith("keypoints_train") for name in records)
     assert config in randomised_note(result)
     assert randomised_note({**result, "train_degradations": None}) == ""
+
+
+def test_the_640_input_trains_at_that_size_on_the_640_render_with_records_of_its_own(
+    tmp_path, monkeypatch
+):  # fmt: skip
+    from stereo_lightning.pipelines import keypoints
+    from stereo_lightning.pipelines.steps import REPO
+
+    s = keypoints.settings(tmp_path / "out", tmp_path / "runs", tmp_path, 1, input_size="640x360")
+    assert s.scale.pairs_config == "cnn-12-20-bg-rot-boom-medium-640"
+    assert (REPO / "configs" / "render" / f"{s.scale.pairs_config}.yaml").is_file()
+
+    class Fitted(Exception):
+        pass
+
+    def fake_fit(s, name, recipe, data, epochs, extra):
+        raise Fitted(extra)
+
+    monkeypatch.setattr(keypoints, "render", lambda s, config, count: tmp_path / config)
+    monkeypatch.setattr(keypoints, "fit", fake_fit)
+    with pytest.raises(Fitted) as fitted:
+        keypoints.run(s, 0.25, input_size="640x360")
+    extra = fitted.value.args[0]
+    assert extra[extra.index("--model.init_args.input_size") + 1] == "[640, 360]"
+
+    row = {"rmse_m": 0.2, "median_m": 0.1, "rmse_interval_m": [0.1, 0.3],
+           "median_interval_m": [0.1, 0.1], "rotation_rmse_deg": 1.0}  # fmt: skip
+    result = {"fraction": 0.25, "data": "x-640", "fit": {"precision": "bf16-mixed"},
+              "input_size": [640, 360], "models": {KEYPOINT_LABEL: row, HYBRID_LABEL: row}}
+    records = {r["name"]: r for r in benchmark_records(result)}
+    found = records["keypoints_input640x360_train0_25_keypoint_test_rmse_m"]
+    assert "--input 640x360" in found["command"]
+    assert not any(name.startswith("keypoints_train0_25") for name in records)
+
+
+def test_an_input_size_that_is_not_offered_is_refused(capsys):
+    with pytest.raises(SystemExit) as exited:
+        main(["--input", "1280x720"])
+    assert exited.value.code == 2 and "invalid choice: '1280x720'" in capsys.readouterr().err
