@@ -172,8 +172,13 @@ def test_the_640_input_trains_at_that_size_on_the_640_render_with_records_of_its
 
     row = {"rmse_m": 0.2, "median_m": 0.1, "rmse_interval_m": [0.1, 0.3],
            "median_interval_m": [0.1, 0.1], "rotation_rmse_deg": 1.0}  # fmt: skip
-    result = {"fraction": 0.25, "data": "x-640", "fit": {"precision": "bf16-mixed"},
-              "input_size": [640, 360], "models": {KEYPOINT_LABEL: row, HYBRID_LABEL: row}}
+    result = {
+        "fraction": 0.25,
+        "data": "x-640",
+        "fit": {"precision": "bf16-mixed"},
+        "input_size": [640, 360],
+        "models": {KEYPOINT_LABEL: row, HYBRID_LABEL: row},
+    }
     records = {r["name"]: r for r in benchmark_records(result)}
     found = records["keypoints_input640x360_train0_25_keypoint_test_rmse_m"]
     assert "--input 640x360" in found["command"]
