@@ -234,7 +234,8 @@ def write_report(out: Path, result: dict) -> Path:
         "",
         f"Data: `{result['data']}`. The key-point model trained on "
         f"{'all' if result['fraction'] == 1 else format(result['fraction'], 'g')} of "
-        f"its train split{randomised_note(result)} (best epoch {fit_summary['best_epoch']}, "
+        f"its train split{randomised_note(result)}, seeing each image at "
+        f"{input_note(result)} (best epoch {fit_summary['best_epoch']}, "
         f"precision {fit_summary.get('precision')}); test: its test split, clean. Written by "
         "`python -m stereo_lightning.pipelines.keypoints` (`make keypoints`).",
         "",
@@ -244,6 +245,11 @@ def write_report(out: Path, result: dict) -> Path:
     (out / "report.json").write_text(json.dumps(result, indent=2) + "\n")
     (out / "report.md").write_text("\n".join(lines) + "\n")
     return out / "report.md"
+
+
+def input_note(result: dict) -> str:
+    width, height = result.get("input_size", INPUT_SIZES[DEFAULT_INPUT])
+    return f"{width} × {height}"
 
 
 def randomised_note(result: dict) -> str:
@@ -385,6 +391,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--train-fraction must lie in (0, 1], got {args.train_fraction}")
     started = time.perf_counter()
     # One folder per training size: each keeps its own predictions, evaluation and report.
+    if args.families and args.input != DEFAULT_INPUT:
+        parser.error(f"--input {args.input} has no three-family render; drop --families or it")
     if args.train_degradations is not None and not args.train_degradations.is_file():
         parser.error(f"--train-degradations {args.train_degradations}: no such file")
     variant = [*(["families"] if args.families else []),

@@ -170,18 +170,19 @@ def test_the_640_input_trains_at_that_size_on_the_640_render_with_records_of_its
     extra = fitted.value.args[0]
     assert extra[extra.index("--model.init_args.input_size") + 1] == "[640, 360]"
 
-    row = {"rmse_m": 0.2, "median_m": 0.1, "rmse_interval_m": [0.1, 0.3],
-           "median_interval_m": [0.1, 0.1], "rotation_rmse_deg": 1.0}  # fmt: skip
+    row, _ = _model(tmp_path, "kp", 0.2)
     result = {
         "fraction": 0.25,
         "data": "x-640",
-        "fit": {"precision": "bf16-mixed"},
+        "fit": {"precision": "bf16-mixed", "best_epoch": 30},
+        "hybrid_paths": {},
         "input_size": [640, 360],
         "models": {KEYPOINT_LABEL: row, HYBRID_LABEL: row},
     }
     records = {r["name"]: r for r in benchmark_records(result)}
     found = records["keypoints_input640x360_train0_25_keypoint_test_rmse_m"]
     assert "--input 640x360" in found["command"]
+    assert "seeing each image at 640 × 360" in write_report(tmp_path / "r", result).read_text()
     assert not any(name.startswith("keypoints_train0_25") for name in records)
 
 
@@ -189,3 +190,6 @@ def test_an_input_size_that_is_not_offered_is_refused(capsys):
     with pytest.raises(SystemExit) as exited:
         main(["--input", "1280x720"])
     assert exited.value.code == 2 and "invalid choice: '1280x720'" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exited:
+        main(["--input", "640x360", "--families"])
+    assert exited.value.code == 2 and "no three-family render" in capsys.readouterr().err
