@@ -17,8 +17,10 @@ from lightning.pytorch import LightningDataModule
 from lightning.pytorch.trainer.states import TrainerFn
 from torch.utils.data import DataLoader, Dataset
 
+from stereo_lightning.data.alternate import AlternateRenders
 from stereo_lightning.data.cache import DataError, SplitArrays, load_split_arrays
 from stereo_lightning.data.randomise import RandomiseError, load_train_degradations
+from stereo_lightning.studio.splits import train_subset
 
 ALL_SPLITS = "all"
 
@@ -71,19 +73,6 @@ class MemmapSplit(Dataset):
 def _batch_as_is(batch: dict) -> dict:
     """The dataset already returns whole batches (module-level so workers can pickle it)."""
     return batch
-
-
-def train_subset(count: int, fraction: float) -> np.ndarray | None:
-    """Sorted indices of a fixed random ``fraction`` of ``count`` samples (None: all). The
-    permutation is seeded once, so a smaller fraction is a subset of a larger one and every
-    run with the same fraction trains on the same samples."""
-    if fraction >= 1.0:
-        return None
-    keep = max(1, round(count * fraction))
-    return np.sort(np.random.default_rng(TRAIN_SUBSET_SEED).permutation(count)[:keep])
-
-
-TRAIN_SUBSET_SEED = 20220301
 
 
 def mirror_left_right(images: torch.Tensor, targets: torch.Tensor, flip: torch.Tensor):
@@ -144,6 +133,11 @@ class BaseDataModule(LightningDataModule):
             validation and test splits stay clean. Off in the thesis's recipe.
         train_degradation_copies: draws per training sample (the train split grows as many
             times over).
+        train_alternate: a dataset of the same poses rendered another way (e.g. with Cycles:
+            the same config's seed, count and splits, ``render.only_split: train``); each
+            training sample takes its image from it with probability
+            ``train_alternate_share`` (``stereo_lightning.data.alternate``). Labels, landmarks
+            and rig stay the main dataset's, and are checked to be the alternate's too.
         cache_dir: where the decoded cache is kept (default ``<root>/cache``, or a folder under
             ~/.cache/stereo_lightning when the dataset is read-only).
     """
@@ -169,6 +163,8 @@ class BaseDataModule(LightningDataModule):
         mirror: bool = False,
         train_degradations: str | None = None,
         train_degradation_copies: int = 1,
+        train_alternate: str | None = None,
+        train_alternate_share: float = 0.5,
         cache_dir: str | None = None,
     ):
         super().__init__()
@@ -207,6 +203,13 @@ class BaseDataModule(LightningDataModule):
         elif train_degradation_copies != 1:
             raise DataError("train_degradation_copies needs train_degradations")
         self.cache_dir = None if cache_dir is None else Path(cache_dir)
+        self.train_alternate = None if train_alternate is None else Path(train_alternate)
+        self.train_alternate_share = float(train_alternate_share)
+        self.alternate: AlternateRenders | None = None
+        if self.train_alternate is not None and not 0 < self.train_alternate_share <= 1:
+            raise DataError(
+                f"train_alternate_share must lie in (0, 1], got {train_alternate_share}"
+            )
         self.root = Path(root)
         self.dataset_name = dataset_name
         self.size = (int(size[0]), int(size[1]))
@@ -282,11 +285,34 @@ class BaseDataModule(LightningDataModule):
         stage = self.trainer.state.fn if self.trainer is not None else None
         for split in self.splits_for(stage):
             self.arrays(split)
+        if self.train_alternate is not None and self.train_split in self.splits_for(stage):
+            self.alternate_arrays()
 
     def setup(self, stage: str) -> None:
         for split in self.splits_for(stage):
             if split not in self.datasets:
                 self.datasets[split] = self.split_dataset(split)
+        if self.train_split in self.datasets and self.train_alternate and self.alternate is None:
+            self.alternate = self.alternate_renders(self.datasets[self.train_split])
+
+    def alternate_renders(self, train: MemmapSplit) -> AlternateRenders:
+        """The alternate render's train split, cached as the main one is, checked to hold the
+        same poses as ``train``."""
+        renders = AlternateRenders(self.alternate_arrays(), self.train_alternate_share)
+        renders.check_same_poses(train.sample_ids, train.labels, self.train_alternate)
+        return renders
+
+    def alternate_arrays(self) -> SplitArrays:
+        """The alternate render's train split, decoded as the main one (no degradations: it
+        is the other render as it came), into its own cache."""
+        alternate = self.train_alternate
+        if not (alternate / "dataset.json").is_file():
+            raise DataError(f"train_alternate {alternate}: not a dataset (no dataset.json)")
+        return load_split_arrays(
+            alternate, self.train_split, size=self.size, view=self.view,
+            grayscale=self.grayscale, frames=self.frames, workers=self.decode_workers,
+            **self.cache_options(),
+        )  # fmt: skip
 
     def _loader(self, split: str, shuffle: bool) -> DataLoader:
         if split not in self.datasets:
@@ -314,6 +340,9 @@ class BaseDataModule(LightningDataModule):
         return [self._loader(split, shuffle=False) for split in self.predict_splits()]
 
     def on_after_batch_transfer(self, batch: dict, dataloader_idx: int) -> dict:
+        training = self.trainer is not None and self.trainer.training
+        if self.alternate is not None and training and batch["image"].dtype == torch.uint8:
+            batch["image"] = self.alternate.swap(batch["image"], batch["sample_id"])
         if batch["image"].dtype == torch.uint8:
             batch["image"] = images_to_float(batch["image"])
         if self.mirror and self.trainer is not None and self.trainer.training:

@@ -63,6 +63,8 @@ FAMILIES = "-families"  # the medium set's plan with three receiver families (--
 INPUT_SIZES = {"320x180": (320, 180), "640x360": (640, 360)}
 DEFAULT_INPUT = "320x180"
 RENDER_640 = "-640"
+# --train-alternate cycles: half the training images from a Cycles render of the same poses.
+ALTERNATES = {"cycles": "-cycles-train"}
 
 
 def settings(
@@ -75,6 +77,20 @@ def settings(
     if input_size == "640x360":
         scale = replace(scale, pairs_config=scale.pairs_config + RENDER_640)
     return Settings("medium", scale, None, out, runs, datasets, workers, program=PROGRAM)
+
+
+def alternate_render(s: Settings, kind: str, fraction: float) -> Path:
+    """The training pairs of ``fraction`` rendered the ``kind`` way (ALTERNATES), from its
+    config (configs/render/<pairs config><suffix><fraction>.yaml), rendered on first use."""
+    from stereo_lightning.errors import InputError
+
+    config = f"{s.scale.pairs_config}{ALTERNATES[kind]}{fraction:g}"
+    if not (REPO / "configs" / "render" / f"{config}.yaml").is_file():
+        raise InputError(
+            f"--train-alternate {kind} at --train-fraction {fraction:g}: no render config "
+            f"configs/render/{config}.yaml (copy the 0.25 one and set render.only_fraction)"
+        )
+    return render(s, config, None)
 
 
 def hybrid(
@@ -104,13 +120,16 @@ def run(
     sgbm: tuple[Path | None, Path | None] = (None, None),
     train_degradations: Path | None = None,
     input_size: str = DEFAULT_INPUT,
+    train_alternate: str | None = None,
 ) -> dict:
     """Fit the key-point model on ``fraction`` of the scale's pair set, and score it, SGBM +
     ICP and the hybrid on its test pairs; with ``sequences``, on the last frame of each test
     sequence too. ``sgbm``: SGBM + ICP's prediction files (pairs, last frames) where a caller
     has them already (make reproduce); else they are made here. ``train_degradations``: a
     degradation config drawn per training pair (domain randomisation; the DataModule's).
-    ``input_size``: the network's (W x H) of INPUT_SIZES, on a set rendered at that size."""
+    ``input_size``: the network's (W x H) of INPUT_SIZES, on a set rendered at that size.
+    ``train_alternate``: a key of ALTERNATES, the other render each training pair's image is
+    drawn from half the time (the training pairs alone, rendered by ``alternate_render``)."""
     pairs = render(s, s.scale.pairs_config, s.scale.pairs_count)
     name = f"keypoint-train{fraction:.4f}"
     width, height = INPUT_SIZES[input_size]
@@ -118,6 +137,9 @@ def run(
     extra += ["--model.init_args.input_size", f"[{width}, {height}]"]
     if train_degradations is not None:
         extra += ["--data.init_args.train_degradations", str(train_degradations)]
+    if train_alternate is not None:
+        other = alternate_render(s, train_alternate, fraction)
+        extra += ["--data.init_args.train_alternate", str(other)]
     run_dir = fit(s, name, s.scale.keypoint_recipe, pairs, s.scale.keypoint_max_epochs,
                   extra)  # fmt: skip
     # The validation split too: evaluate fits σ's temperature there (and scores the test).
@@ -139,6 +161,7 @@ def run(
         "fraction": fraction,
         "train_degradations": None if train_degradations is None else str(train_degradations),
         "input_size": [width, height],
+        "train_alternate": train_alternate,
         "data": pairs.name,
         "data_root": str(pairs),
         "fit": run_summary(run_dir),
@@ -234,7 +257,7 @@ def write_report(out: Path, result: dict) -> Path:
         "",
         f"Data: `{result['data']}`. The key-point model trained on "
         f"{'all' if result['fraction'] == 1 else format(result['fraction'], 'g')} of "
-        f"its train split{randomised_note(result)}, seeing each image at "
+        f"its train split{training_images_note(result)}, seeing each image at "
         f"{input_note(result)} (best epoch {fit_summary['best_epoch']}, "
         f"precision {fit_summary.get('precision')}); test: its test split, clean. Written by "
         "`python -m stereo_lightning.pipelines.keypoints` (`make keypoints`).",
@@ -252,9 +275,12 @@ def input_note(result: dict) -> str:
     return f"{width} × {height}"
 
 
-def randomised_note(result: dict) -> str:
-    config = result.get("train_degradations")
-    return "" if config is None else f", each training pair degraded per sample by `{config}`"
+def training_images_note(result: dict) -> str:
+    config, other = result.get("train_degradations"), result.get("train_alternate")
+    note = "" if config is None else f", each training pair degraded per sample by `{config}`"
+    if other:
+        note += f", each training pair's image drawn half the time from a {other} render"
+    return note
 
 
 def format_tables(result: dict) -> list[str]:
@@ -336,6 +362,12 @@ def benchmark_records(result: dict, command: str | None = None) -> list[dict]:
         command = command or (
             f"make keypoints KEYPOINTS_ARGS='--input {size} --train-fraction {fraction}'"
         )
+    if result.get("train_alternate"):  # another render in training: figures of its own
+        kind = result["train_alternate"]
+        prefix = f"keypoints_with{kind}_train{fraction:g}".replace(".", "_")
+        command = command or (
+            f"make keypoints KEYPOINTS_ARGS='--train-alternate {kind} --train-fraction {fraction}'"
+        )
     if result.get("train_degradations"):  # domain randomised: figures of their own
         prefix = f"keypoints_randomised_train{fraction:g}".replace(".", "_")
         command = command or (
@@ -378,6 +410,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--input", choices=sorted(INPUT_SIZES), default=DEFAULT_INPUT,
                         help="the network's input (W x H); 640x360 trains on the same poses "
                         "rendered at 640x360 (reports/keypoints/input640x360/)")  # fmt: skip
+    parser.add_argument("--train-alternate", choices=sorted(ALTERNATES),
+                        help="half the training images (drawn per pair) from this render of "
+                        "the same poses (reports/keypoints/with-cycles/)")  # fmt: skip
     parser.add_argument("--out", type=Path, default=REPO / "reports" / "keypoints")
     parser.add_argument("--runs", type=Path, default=REPO / "runs" / "keypoints")
     parser.add_argument("--datasets", type=Path, default=REPO / "datasets")
@@ -391,13 +426,17 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--train-fraction must lie in (0, 1], got {args.train_fraction}")
     started = time.perf_counter()
     # One folder per training size: each keeps its own predictions, evaluation and report.
+    if args.train_alternate and (args.families or args.input != DEFAULT_INPUT):
+        parser.error(f"--train-alternate {args.train_alternate} is rendered for the native "
+                     "A-10 set only; drop --families and --input")  # fmt: skip
     if args.families and args.input != DEFAULT_INPUT:
         parser.error(f"--input {args.input} has no three-family render; drop --families or it")
     if args.train_degradations is not None and not args.train_degradations.is_file():
         parser.error(f"--train-degradations {args.train_degradations}: no such file")
     variant = [*(["families"] if args.families else []),
                *(["randomised"] if args.train_degradations else []),
-               *([f"input{args.input}"] if args.input != DEFAULT_INPUT else [])]  # fmt: skip
+               *([f"input{args.input}"] if args.input != DEFAULT_INPUT else []),
+               *([f"with-{args.train_alternate}"] if args.train_alternate else [])]  # fmt: skip
     folder = args.out.joinpath(*variant)
     out = folder / f"train{args.train_fraction:g}"
     runs = args.runs.joinpath(*variant)
@@ -405,7 +444,7 @@ def main(argv: list[str] | None = None) -> int:
     # make gap's CNN saw the native A-10 set only: no second start on another set.
     cnn = None if args.families or args.input != DEFAULT_INPUT else args.cnn_predictions
     result = run(s, args.train_fraction, cnn, train_degradations=args.train_degradations,
-                 input_size=args.input)  # fmt: skip
+                 input_size=args.input, train_alternate=args.train_alternate)  # fmt: skip
     report = write_report(out, result)
     if args.bench_out:
         from stereo_lightning.machine.benchrecord import emit

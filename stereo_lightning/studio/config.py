@@ -90,6 +90,11 @@ def within(low: float, high: float, open_ends: bool = False):
     return rule
 
 
+def fraction_or_null(key, value):
+    if value is not None and not 0 < value <= 1:
+        _fail(key, value, "must lie in (0, 1] or be null")
+
+
 def one_of(choices: tuple[str, ...], or_null: bool = False):
     def rule(key, value):
         if value is None and or_null:
@@ -319,6 +324,9 @@ class RenderConfig:
     # Render only the sequences of this split, with the plan's poses unchanged: the same
     # config with another engine and only_split: test is a renderer hold-out test set.
     only_split: str | None = checked(None, one_of(SPLIT_NAMES, or_null=True))
+    # With only_split: train, only the fixed random fraction of its pairs that a DataModule's
+    # train_fraction of the same value trains on (a Cycles copy of what one fit uses).
+    only_fraction: float | None = checked(None, fraction_or_null)
 
 
 @dataclass(frozen=True)
@@ -513,6 +521,11 @@ def _validate(config: StudioConfig) -> None:
         _fail("splits", config.splits.counts(), "at least one split must be > 0")
     _validate_right_error(config.camera.right_error)
     _validate_variation(config.scene)
+    render = config.render
+    if render.only_fraction is not None and (render.only_split, config.kind) != ("train", "single"):
+        _fail("render.only_fraction", render.only_fraction,
+              "needs render.only_split: train and kind single (the pairs a train_fraction "
+              "draws)")  # fmt: skip
 
 
 def _validate_variation(scene: SceneConfig) -> None:

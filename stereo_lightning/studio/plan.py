@@ -27,7 +27,7 @@ from stereo_lightning.studio.samplers import (
 )
 from stereo_lightning.studio.scene_draws import MANIFEST_COLUMNS as SCENE_COLUMNS
 from stereo_lightning.studio.scene_draws import draw_for_sequence
-from stereo_lightning.studio.splits import assign_splits
+from stereo_lightning.studio.splits import assign_splits, train_subset
 from stereo_lightning.studio.trajectories import VARIANTS, sample_trajectory
 
 IMAGE_DIR = "images"
@@ -96,6 +96,7 @@ def build_plan(config: StudioConfig, sequences=None) -> pa.Table:
     split_of = assign_splits(seed, config.splits, total)
     if config.render.only_split is not None:  # the same poses, one split's sequences only
         ids = ids[split_of[ids] == config.render.only_split]
+        ids = only_fraction_of(ids, config, split_of)
     noise = config.sampling.rotation_noise_deg
     x_range = config.sampling.x_range_m
 
@@ -148,11 +149,21 @@ def build_plan(config: StudioConfig, sequences=None) -> pa.Table:
     return pa.Table.from_pydict(columns, schema=schema_for(config.name))
 
 
+def only_fraction_of(ids: np.ndarray, config: StudioConfig, split_of: np.ndarray) -> np.ndarray:
+    """``ids`` (a shard's, or all) less the train sequences outside ``render.only_fraction``:
+    the subset is drawn over the whole train split, so every shard keeps the same pairs."""
+    train = np.flatnonzero(split_of == "train")
+    kept = train_subset(len(train), config.render.only_fraction or 1.0)
+    return ids if kept is None else ids[np.isin(ids, train[kept])]
+
+
 def split_counts(config: StudioConfig) -> dict[str, dict[str, int]]:
     """Sequences and frames per split of the whole dataset (for the card)."""
     splits = assign_splits(config.seed, config.splits, config.count).astype(str)
     if config.render.only_split is not None:
         splits = splits[splits == config.render.only_split]
+        kept = train_subset(len(splits), config.render.only_fraction or 1.0)
+        splits = splits if kept is None else splits[kept]
     names, counts = np.unique(splits, return_counts=True)
     frames = frames_per_sequence(config)
     return {

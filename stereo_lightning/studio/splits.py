@@ -29,6 +29,22 @@ def split_sizes(splits: SplitsConfig, total: int) -> dict[str, int]:
     return {name: int(size) for name, size in zip(names, sizes, strict=True)}
 
 
+# Fixed once: the training subsets of every learning curve, and the renders made for them.
+TRAIN_SUBSET_SEED = 20220301
+
+
+def train_subset(count: int, fraction: float) -> np.ndarray | None:
+    """Sorted indices of a fixed random ``fraction`` of ``count`` samples (None: all). The
+    permutation is seeded once, so a smaller fraction is a subset of a larger one and every
+    use with the same fraction picks the same samples: the DataModules' ``train_fraction``
+    over a train split, and a render's ``render.only_fraction`` over the same split's
+    sequences (sorted by id, as the decoded cache orders a pair set's samples)."""
+    if fraction >= 1.0:
+        return None
+    keep = max(1, round(count * fraction))
+    return np.sort(np.random.default_rng(TRAIN_SUBSET_SEED).permutation(count)[:keep])
+
+
 def assign_splits(seed: int, splits: SplitsConfig, total: int) -> np.ndarray:
     """Split name of each of the ``total`` sequences (object array indexed by sequence id)."""
     sizes = split_sizes(splits, total)

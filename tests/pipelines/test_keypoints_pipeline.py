@@ -131,7 +131,7 @@ def test_a_set_of_several_families_is_scored_per_family_and_named_apart(tmp_path
 
 
 def test_a_randomised_fit_has_its_own_records_and_says_so_in_its_report(tmp_path):
-    from stereo_lightning.pipelines.keypoints import randomised_note
+    from stereo_lightning.pipelines.keypoints import training_images_note
 
     row = {"rmse_m": 0.2, "median_m": 0.1, "rmse_interval_m": [0.1, 0.3],
            "median_interval_m": [0.1, 0.1], "rotation_rmse_deg": 1.0}  # fmt: skip
@@ -143,8 +143,8 @@ def test_a_randomised_fit_has_its_own_records_and_says_so_in_its_report(tmp_path
     found = records["keypoints_randomised_train0_25_keypoint_test_rmse_m"]
     assert found["value"] == 0.2 and f"--train-degradations {config}" in found["command"]
     assert not any(name.startswith("keypoints_train") for name in records)
-    assert config in randomised_note(result)
-    assert randomised_note({**result, "train_degradations": None}) == ""
+    assert config in training_images_note(result)
+    assert training_images_note({**result, "train_degradations": None}) == ""
 
 
 def test_the_640_input_trains_at_that_size_on_the_640_render_with_records_of_its_own(
@@ -193,3 +193,50 @@ def test_an_input_size_that_is_not_offered_is_refused(capsys):
     with pytest.raises(SystemExit) as exited:
         main(["--input", "640x360", "--families"])
     assert exited.value.code == 2 and "no three-family render" in capsys.readouterr().err
+
+
+def test_cycles_in_training_renders_the_fits_pairs_and_passes_them_as_the_alternate(
+    tmp_path, monkeypatch
+):  # fmt: skip
+    from stereo_lightning.errors import InputError
+    from stereo_lightning.pipelines import keypoints
+    from stereo_lightning.studio.config import load_config
+    from stereo_lightning.studio.plan import split_counts
+
+    s = keypoints.settings(tmp_path / "out", tmp_path / "runs", tmp_path, 1)
+    rendered = []
+
+    class Fitted(Exception):
+        pass
+
+    def fake_render(s, config, count):
+        rendered.append(config)
+        return tmp_path / config
+
+    def fake_fit(s, name, recipe, data, epochs, extra):
+        raise Fitted(data, extra)
+
+    monkeypatch.setattr(keypoints, "render", fake_render)
+    monkeypatch.setattr(keypoints, "fit", fake_fit)
+    with pytest.raises(Fitted) as fitted:
+        keypoints.run(s, 0.25, train_alternate="cycles")
+    data, extra = fitted.value.args
+    assert data == tmp_path / "cnn-12-20-bg-rot-boom-medium"  # trained on the main render
+    other = "cnn-12-20-bg-rot-boom-medium-cycles-train0.25"
+    assert rendered == ["cnn-12-20-bg-rot-boom-medium", other]
+    assert extra[extra.index("--data.init_args.train_alternate") + 1] == str(tmp_path / other)
+    config = load_config(f"configs/render/{other}.yaml")
+    main_config = load_config("configs/render/cnn-12-20-bg-rot-boom-medium.yaml")
+    assert config.render.engine == "cycles" and (config.seed, config.count, config.splits) == (
+        main_config.seed, main_config.count, main_config.splits)  # fmt: skip
+    assert split_counts(config) == {"train": {"sequences": 813, "frames": 813}}
+    with pytest.raises(InputError, match=r"no render config .*cycles-train0\.5\.yaml"):
+        keypoints.run(s, 0.5, train_alternate="cycles")
+
+    row, _ = _model(tmp_path, "kp", 0.2)
+    result = {"fraction": 0.25, "data": "x", "train_alternate": "cycles", "hybrid_paths": {},
+              "fit": {"precision": "32-true", "best_epoch": 3},
+              "models": {KEYPOINT_LABEL: row, HYBRID_LABEL: row}}  # fmt: skip
+    names = {r["name"] for r in benchmark_records(result)}
+    assert "keypoints_withcycles_train0_25_keypoint_test_rmse_m" in names
+    assert "half the time from a cycles render" in write_report(tmp_path / "r", result).read_text()

@@ -179,3 +179,40 @@ def test_an_unknown_only_split_is_refused():
 
     with pytest.raises(ConfigError, match=r"render\.only_split"):
         _config(render={"only_split": "tset"})
+
+
+def _pairs_config(**render):
+    return config_from_dict({
+        "name": "pairs-test", "seed": 4, "count": 40, "kind": "single",
+        "sampling": {"x_range_m": [12.0, 20.0]},
+        "splits": {"train": 30338, "val": 5353, "val_offline": 6299, "test": 4666},
+        "render": render,
+    })  # fmt: skip
+
+
+def test_only_fraction_renders_the_train_pairs_a_train_fraction_trains_on():
+    from stereo_lightning.studio.splits import train_subset
+
+    full = build_plan(_pairs_config()).to_pylist()
+    train = sorted((r for r in full if r["split"] == "train"), key=lambda r: r["sample_id"])
+    wanted = [train[i] for i in train_subset(len(train), 0.25)]  # the DataModule's draw
+    quarter = _pairs_config(only_split="train", only_fraction=0.25, engine="cycles")
+    rows = build_plan(quarter).to_pylist()
+    assert len(rows) == len(wanted) == round(len(train) * 0.25) and len(rows) < len(train)
+    for key in ("sample_id", "x", "y", "z", "roll", "left_path"):
+        assert [r[key] for r in rows] == [r[key] for r in wanted]
+    sharded = [build_plan(quarter, shard_sequences(40, i, 3)) for i in range(3)]
+    ids = sorted(i for table in sharded for i in table["sample_id"].to_pylist())
+    assert ids == [r["sample_id"] for r in rows]  # the draw is over the split, not a shard
+    assert split_counts(quarter) == {"train": {"sequences": len(rows), "frames": len(rows)}}
+
+
+def test_only_fraction_outside_a_pair_sets_train_split_is_refused():
+    from stereo_lightning.studio.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"render\.only_fraction: needs render\.only_split"):
+        _pairs_config(only_split="test", only_fraction=0.5)
+    with pytest.raises(ConfigError, match=r"render\.only_fraction: needs .* kind single"):
+        _config(render={"only_split": "train", "only_fraction": 0.5})
+    with pytest.raises(ConfigError, match=r"render\.only_fraction: must lie in \(0, 1\]"):
+        _pairs_config(only_split="train", only_fraction=1.5)
