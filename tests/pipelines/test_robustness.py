@@ -28,6 +28,13 @@ def test_the_default_sweeps_load_with_five_levels_each():
     assert all(len(s.values) >= 5 for s in sweeps)
 
 
+def test_the_exposure_only_sweeps_are_the_default_ones_levels():
+    default = {s.label: s for s in load_sweeps("configs/robustness/sweeps.yaml")}
+    quick = load_sweeps("configs/robustness/exposure.yaml")
+    assert [s.label for s in quick] == ["exposure", "gamma"]
+    assert all(s == default[s.label] for s in quick)  # rows comparable with the full sweep's
+
+
 @pytest.mark.parametrize(
     ("sweeps", "match"),
     [
