@@ -345,7 +345,7 @@ class BaseDataModule(LightningDataModule):
             batch["image"] = self.alternate.swap(batch["image"], batch["sample_id"])
         if batch["image"].dtype == torch.uint8:
             batch["image"] = images_to_float(batch["image"])
-        if self.mirror and self.trainer is not None and self.trainer.training:
+        if self.mirror and training:
             flip = torch.rand(len(batch["target"]), device=batch["target"].device) < 0.5
             batch["image"], batch["target"] = mirror_left_right(
                 batch["image"], batch["target"], flip
