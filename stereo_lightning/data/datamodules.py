@@ -137,7 +137,8 @@ class BaseDataModule(LightningDataModule):
             the same config's seed, count and splits, ``render.only_split: train``); each
             training sample takes its image from it with probability
             ``train_alternate_share`` (``stereo_lightning.data.alternate``). Labels, landmarks
-            and rig stay the main dataset's, and are checked to be the alternate's too.
+            and rig stay the main dataset's, and are checked to be the alternate's too;
+            ``train_degradations`` apply to both renders.
         cache_dir: where the decoded cache is kept (default ``<root>/cache``, or a folder under
             ~/.cache/stereo_lightning when the dataset is read-only).
     """
@@ -303,15 +304,16 @@ class BaseDataModule(LightningDataModule):
         return renders
 
     def alternate_arrays(self) -> SplitArrays:
-        """The alternate render's train split, decoded as the main one (no degradations: it
-        is the other render as it came), into its own cache."""
+        """The alternate render's train split, decoded as the main one and given the same
+        ``train_degradations`` (the same draws per sample: one seed, one plan), so that a
+        randomised fit is randomised whichever render a sample takes; into its own cache."""
         alternate = self.train_alternate
         if not (alternate / "dataset.json").is_file():
             raise DataError(f"train_alternate {alternate}: not a dataset (no dataset.json)")
         return load_split_arrays(
             alternate, self.train_split, size=self.size, view=self.view,
             grayscale=self.grayscale, frames=self.frames, workers=self.decode_workers,
-            **self.cache_options(),
+            degradations=self.train_degradations, **self.cache_options(),
         )  # fmt: skip
 
     def _loader(self, split: str, shuffle: bool) -> DataLoader:

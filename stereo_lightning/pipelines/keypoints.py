@@ -350,33 +350,28 @@ def benchmark_records(result: dict, command: str | None = None) -> list[dict]:
     from stereo_lightning.machine.benchrecord import record
 
     fraction = result["fraction"]
-    prefix = "reproduce" if fraction == 1 else f"keypoints_train{fraction:g}".replace(".", "_")
-    if result["data"].endswith(FAMILIES):  # the three-family set: figures of their own
-        prefix = f"keypoints_families_train{fraction:g}".replace(".", "_")
-        command = (
-            command or f"make keypoints KEYPOINTS_ARGS='--families --train-fraction {fraction}'"
-        )
-    if result.get("input_size", [320, 180]) != [320, 180]:  # another input: figures of its own
+    tags, options = [], []  # what sets the fit apart from make keypoints's own, and its option
+    if result["data"].endswith(FAMILIES):
+        tags, options = [*tags, "families"], [*options, "--families"]
+    if result.get("input_size", [320, 180]) != [320, 180]:
         size = "x".join(map(str, result["input_size"]))
-        prefix = f"keypoints_input{size}_train{fraction:g}".replace(".", "_")
-        command = command or (
-            f"make keypoints KEYPOINTS_ARGS='--input {size} --train-fraction {fraction}'"
-        )
-    if result.get("train_alternate"):  # another render in training: figures of its own
+        tags, options = [*tags, f"input{size}"], [*options, f"--input {size}"]
+    if result.get("train_alternate"):
         kind = result["train_alternate"]
-        prefix = f"keypoints_with{kind}_train{fraction:g}".replace(".", "_")
+        tags, options = [*tags, f"with{kind}"], [*options, f"--train-alternate {kind}"]
+    if result.get("train_degradations"):
+        tags = [*tags, "randomised"]
+        options = [*options, f"--train-degradations {result['train_degradations']}"]
+    if tags:  # figures of their own
+        prefix = "_".join(["keypoints", *tags, f"train{fraction:g}"]).replace(".", "_")
         command = command or (
-            f"make keypoints KEYPOINTS_ARGS='--train-alternate {kind} --train-fraction {fraction}'"
+            f"make keypoints KEYPOINTS_ARGS='{' '.join(options)} --train-fraction {fraction}'"
         )
-    if result.get("train_degradations"):  # domain randomised: figures of their own
-        prefix = f"keypoints_randomised_train{fraction:g}".replace(".", "_")
-        command = command or (
-            "make keypoints KEYPOINTS_ARGS='--train-degradations "
-            f"{result['train_degradations']} --train-fraction {fraction}'"
+    else:
+        prefix = "reproduce" if fraction == 1 else f"keypoints_train{fraction:g}".replace(".", "_")
+        command = command or "make keypoints" + (
+            "" if fraction == 0.25 else f" KEYPOINTS_ARGS='--train-fraction {fraction}'"
         )
-    command = command or "make keypoints" + (
-        "" if fraction == 0.25 else f" KEYPOINTS_ARGS='--train-fraction {fraction}'"
-    )
     precision = result["fit"].get("precision")
     records = []
     for key, label in (("keypoint", KEYPOINT_LABEL), ("hybrid", HYBRID_LABEL)):

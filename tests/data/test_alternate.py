@@ -101,3 +101,22 @@ def test_an_alternate_of_other_poses_or_fewer_samples_is_refused(renders, tmp_pa
         StereoPairDataModule(str(main), size=SIZE, train_alternate=str(tmp_path)).setup("fit")
     with pytest.raises(DataError, match=r"train_alternate_share must lie in \(0, 1\]"):
         StereoPairDataModule(str(main), train_alternate=str(main), train_alternate_share=0)
+
+
+def test_a_randomised_fit_is_randomised_whichever_render_a_sample_takes(renders, tmp_path):
+    import yaml
+
+    main, other = renders
+    noise = tmp_path / "noise.yaml"
+    noise.write_text(yaml.safe_dump({"degradations": [
+        {"kind": "sensor_noise", "full_well_e": 0, "read_sigma_dn": [4, 8]}]}))  # fmt: skip
+    clean = StereoPairDataModule(str(main), size=SIZE, train_alternate=str(other))
+    clean.setup("fit")
+    noisy = StereoPairDataModule(
+        str(main), size=SIZE, train_alternate=str(other), train_degradations=str(noise)
+    )
+    noisy.setup("fit")
+    plain, degraded = clean.alternate.images, noisy.alternate.images
+    assert plain.shape == degraded.shape and not np.array_equal(plain, degraded)
+    spread = np.std(np.asarray(degraded, float) - np.asarray(plain, float))
+    assert 3 < spread < 12  # the draws' read noise, as on the main render

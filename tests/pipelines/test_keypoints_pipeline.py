@@ -240,3 +240,17 @@ def test_cycles_in_training_renders_the_fits_pairs_and_passes_them_as_the_altern
     names = {r["name"] for r in benchmark_records(result)}
     assert "keypoints_withcycles_train0_25_keypoint_test_rmse_m" in names
     assert "half the time from a cycles render" in write_report(tmp_path / "r", result).read_text()
+
+
+def test_a_fit_with_cycles_and_photometric_draws_has_records_apart_from_each_alone(tmp_path):
+    row, _ = _model(tmp_path, "kp", 0.2)
+    base = {"fraction": 0.25, "data": "x", "fit": {"precision": "32-true"},
+            "models": {KEYPOINT_LABEL: row, HYBRID_LABEL: row}}  # fmt: skip
+    config = "configs/degrade/randomise-photometric.yaml"
+    both = benchmark_records({**base, "train_alternate": "cycles", "train_degradations": config})
+    alone = [benchmark_records({**base, "train_alternate": "cycles"}),
+             benchmark_records({**base, "train_degradations": config})]  # fmt: skip
+    names = {r["name"] for r in both}
+    assert "keypoints_withcycles_randomised_train0_25_keypoint_test_rmse_m" in names
+    assert not names & {r["name"] for records in alone for r in records}
+    assert f"--train-alternate cycles --train-degradations {config}" in both[0]["command"]
