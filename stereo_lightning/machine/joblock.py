@@ -9,7 +9,7 @@ from __future__ import annotations
 import fcntl
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -27,32 +27,35 @@ def held(output: Path, what: str, program: str) -> Iterator[None]:
     """Hold ``output`` for this job for the block's length; wait (with one line saying so)
     while another job holds it. The kernel drops the lock when its holder dies, so a killed
     job never leaves it held."""
+    began = []
+
+    def say_waiting():
+        began.append(time.monotonic())
+        print(f"[{program}] {what}: another job is on it; waiting for that job",
+              file=sys.stderr, flush=True)  # fmt: skip
+
+    with exclusive(output, on_wait=say_waiting):
+        if began:
+            minutes = (time.monotonic() - began[0]) / 60
+            print(f"[{program}] {what}: the other job let go after {minutes:.0f} min",
+                  file=sys.stderr, flush=True)  # fmt: skip
+        yield
+
+
+@contextmanager
+def exclusive(output: Path, on_wait: Callable[[], None] | None = None) -> Iterator[None]:
+    """Hold ``output`` for the block's length, waiting while another job holds it (after
+    calling ``on_wait``, if given); silent, for writes of a moment such as merging records
+    into one JSON file."""
     path = lock_path(output)
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("a") as handle:
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            print(f"[{program}] {what}: another job is on it; waiting for that job",
-                  file=sys.stderr, flush=True)  # fmt: skip
-            began = time.monotonic()
+            if on_wait is not None:
+                on_wait()
             fcntl.flock(handle, fcntl.LOCK_EX)
-            minutes = (time.monotonic() - began) / 60
-            print(f"[{program}] {what}: the other job let go after {minutes:.0f} min",
-                  file=sys.stderr, flush=True)  # fmt: skip
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-
-
-@contextmanager
-def exclusive(output: Path) -> Iterator[None]:
-    """As ``held``, silently: for writes of a moment (merging records into one JSON file)."""
-    path = lock_path(output)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("a") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
         try:
             yield
         finally:
