@@ -13,11 +13,15 @@ labelling and no change to what an epoch is.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
-from stereo_lightning.data.cache import DataError, SplitArrays
+from stereo_lightning.data.cache import DataError
+
+if TYPE_CHECKING:
+    from stereo_lightning.data.datamodules import MemmapSplit
 
 LABEL_TOLERANCE_M = 1e-4  # the same pose written by two renders: equal to float32 rounding
 
@@ -26,11 +30,10 @@ class AlternateRenders:
     """The alternate render's cached train split, indexed by sample id, and how often a
     training sample takes its image from it (``share``)."""
 
-    def __init__(self, arrays: SplitArrays, share: float):
-        self.arrays = arrays
+    def __init__(self, split: MemmapSplit, share: float):
+        self.split = split
         self.share = float(share)
-        self.row_of = {int(s): row for row, s in enumerate(arrays.sample_ids.tolist())}
-        self._images: np.ndarray | None = None
+        self.row_of = {int(s): row for row, s in enumerate(split.sample_ids.tolist())}
 
     def check_same_poses(self, sample_ids: np.ndarray, labels: np.ndarray, root: Path) -> None:
         """Every training sample must be in the alternate render, at the same label."""
@@ -42,7 +45,7 @@ class AlternateRenders:
                 "and splits) into it"
             )
         rows = self.rows(sample_ids)
-        worst = float(np.abs(self.arrays.labels[rows] - labels).max()) if len(rows) else 0.0
+        worst = float(np.abs(self.split.labels[rows] - labels).max()) if len(rows) else 0.0
         if worst > LABEL_TOLERANCE_M:
             raise DataError(
                 f"train_alternate {root}: its labels differ from the training set's by up to "
@@ -52,12 +55,6 @@ class AlternateRenders:
     def rows(self, sample_ids) -> np.ndarray:
         return np.array([self.row_of[int(s)] for s in sample_ids], dtype=np.int64)
 
-    @property
-    def images(self) -> np.ndarray:
-        if self._images is None:
-            self._images = np.load(self.arrays.images_path, mmap_mode="r")
-        return self._images
-
     def swap(self, images: torch.Tensor, sample_ids: torch.Tensor) -> torch.Tensor:
         """``images`` (uint8, as batched) with a random ``share`` of its samples' images
         replaced by the alternate render's of the same samples."""
@@ -66,9 +63,10 @@ class AlternateRenders:
             return images
         chosen = torch.nonzero(take).flatten()
         rows = self.rows(sample_ids[chosen].tolist())
+        memmap = self.split.images
         order = np.argsort(rows)  # one sorted fancy-index of the memmap
-        stored = np.empty((len(rows), *self.images.shape[1:]), dtype=self.images.dtype)
-        stored[order] = self.images[rows[order]]
+        stored = np.empty((len(rows), *memmap.shape[1:]), dtype=memmap.dtype)
+        stored[order] = memmap[rows[order]]
         images = images.clone()
         images[chosen] = torch.from_numpy(stored).to(images.device)
         return images

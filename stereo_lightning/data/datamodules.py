@@ -299,7 +299,8 @@ class BaseDataModule(LightningDataModule):
     def alternate_renders(self, train: MemmapSplit) -> AlternateRenders:
         """The alternate render's train split, cached as the main one is, checked to hold the
         same poses as ``train``."""
-        renders = AlternateRenders(self.alternate_arrays(), self.train_alternate_share)
+        other = MemmapSplit(self.alternate_arrays(), self.train_split)
+        renders = AlternateRenders(other, self.train_alternate_share)
         renders.check_same_poses(train.sample_ids, train.labels, self.train_alternate)
         return renders
 

@@ -116,7 +116,7 @@ def test_a_randomised_fit_is_randomised_whichever_render_a_sample_takes(renders,
         str(main), size=SIZE, train_alternate=str(other), train_degradations=str(noise)
     )
     noisy.setup("fit")
-    plain, degraded = clean.alternate.images, noisy.alternate.images
+    plain, degraded = clean.alternate.split.images, noisy.alternate.split.images
     assert plain.shape == degraded.shape and not np.array_equal(plain, degraded)
     spread = np.std(np.asarray(degraded, float) - np.asarray(plain, float))
     assert 3 < spread < 12  # the draws' read noise, as on the main render
