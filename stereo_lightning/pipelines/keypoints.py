@@ -62,7 +62,7 @@ FAMILIES = "-families"  # the medium set's plan with three receiver families (--
 # by the network at that size, f twice the native set's.
 INPUT_SIZES = {"320x180": (320, 180), "640x360": (640, 360)}
 DEFAULT_INPUT = "320x180"
-RENDER_640 = "-640"
+INPUT_RENDERS = {"320x180": "", "640x360": "-640"}  # the pair set's config suffix per input
 # --train-alternate cycles: half the training images from a Cycles render of the same poses.
 ALTERNATES = {"cycles": "-cycles-train"}
 
@@ -74,8 +74,7 @@ def settings(
     if families:
         scale = replace(scale, pairs_config=scale.pairs_config + FAMILIES,
                         keypoint_recipe=scale.keypoint_recipe + FAMILIES)  # fmt: skip
-    if input_size == "640x360":
-        scale = replace(scale, pairs_config=scale.pairs_config + RENDER_640)
+    scale = replace(scale, pairs_config=scale.pairs_config + INPUT_RENDERS[input_size])
     return Settings("medium", scale, None, out, runs, datasets, workers, program=PROGRAM)
 
 
@@ -353,7 +352,8 @@ def benchmark_records(result: dict, command: str | None = None) -> list[dict]:
     tags, options = [], []  # what sets the fit apart from make keypoints's own, and its option
     if result["data"].endswith(FAMILIES):
         tags, options = [*tags, "families"], [*options, "--families"]
-    if result.get("input_size", [320, 180]) != [320, 180]:
+    default_size = list(INPUT_SIZES[DEFAULT_INPUT])
+    if result.get("input_size", default_size) != default_size:
         size = "x".join(map(str, result["input_size"]))
         tags, options = [*tags, f"input{size}"], [*options, f"--input {size}"]
     if result.get("train_alternate"):
