@@ -30,11 +30,12 @@ POSE ?=
 KEYPOINTS ?=
 GAP_ARGS ?=
 KEYPOINTS_ARGS ?=
+RECTIFICATION_ARGS ?=
 TB_PORT ?= 6006
 TB_HOST ?= localhost
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-slow test-slurm test-hostile lint blender-deps render preview train-cnn train-rnn train-svr tensorboard compare evaluate robustness bench demo demo-seeds reproduce fit-rig gap keypoints keypoint-curve curve clean
+.PHONY: help setup test test-slow test-slurm test-hostile lint blender-deps render preview train-cnn train-rnn train-svr tensorboard compare evaluate robustness rectification-cost bench demo demo-seeds reproduce fit-rig gap keypoints keypoint-curve curve clean
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | \
@@ -106,6 +107,12 @@ robustness: setup ## RMSE against level of each degradation for CKPTS="…" and 
 	$(PY) -m stereo_lightning.pipelines.robustness --data $(DATA) --split $(SPLIT) \
 	  $(if $(CKPTS),--ckpts $(CKPTS)) $(if $(LIMIT),--limit $(LIMIT)) \
 	  $(if $(RENDERED),--rendered-data $(RENDERED)) $(ROBUSTNESS_ARGS)
+
+# The drifted render of the medium set's test poses (configs/render/…-calibration-test.yaml).
+DRIFTED ?= datasets/cnn-12-20-bg-rot-boom-medium-calibration-test
+rectification-cost: setup ## what rectifying a drifted pair costs SGBM + ICP: DATA's first LIMIT test pairs beside DRIFTED, a drifted render of their poses
+	$(PY) -m stereo_lightning.classical.rectification_cost --data $(DATA) --drifted $(DRIFTED) \
+	  $(if $(LIMIT),--limit $(LIMIT)) $(RECTIFICATION_ARGS)
 
 KEYPOINT_CHECKPOINT = $(firstword $(wildcard runs/keypoints/keypoint-train1.0000/run/checkpoints/best_*.ckpt))
 # Its own validation and test predictions: the trust bound the hybrid is scored with.

@@ -372,7 +372,7 @@ def real_scene_factory(config: StudioConfig) -> Callable[[], object]:
     def make():
         from blender.scene import StudioScene  # imports bpy: only where frames are rendered
 
-        return StudioScene(config)
+        return StudioScene(config, workbench_aa=config.render.workbench_aa)
 
     return make
 

@@ -47,3 +47,28 @@ def payload_checkpoint(path: Path, marker: Path, state_dict: dict | None = None)
 
     torch.save({"state_dict": state_dict or {}, "hyper_parameters": _Payload(marker)}, path)
     return path
+
+
+def miscalibrated_copy(clean, out, yaw_deg: float = 0.4):
+    """The clean fake set under another name, its card and manifest saying that its right
+    camera was turned by ``yaw_deg`` (the pixels are the clean ones)."""
+    import json
+    import shutil
+
+    import pyarrow as pa
+
+    from stereo_lightning.dataset.manifest import read_manifest, schema_for
+    from stereo_lightning.testing import write_manifest
+
+    shutil.copytree(clean, out, ignore=shutil.ignore_patterns("cache"))
+    card = json.loads((out / "dataset.json").read_text())
+    card["calibration_error"] = {"enabled": yaw_deg != 0}
+    card["name"] = card["config"]["name"] = out.name
+    (out / "dataset.json").write_text(json.dumps(card))
+    table = read_manifest(out)
+    index = table.schema.get_field_index("right_yaw_error_deg")
+    table = table.set_column(
+        index, "right_yaw_error_deg", pa.array([yaw_deg] * table.num_rows, pa.float64())
+    )
+    write_manifest(out, table.cast(schema_for(card["name"])))
+    return out

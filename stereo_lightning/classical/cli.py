@@ -258,7 +258,7 @@ def run(args) -> tuple[Path, int, int]:
     sigma = np.zeros_like(labels)
     paths = np.full(len(rows), "classical", dtype=object)
     for i, row in enumerate(rows):
-        left, right = (_read_image(args.data / row[key]) for key in ("left_path", "right_path"))
+        left, right = (read_image(args.data / row[key]) for key in ("left_path", "right_path"))
         told = None
         if args.rig == "true":
             told = RightCameraError.from_values(row[c] for c in RIG_ERROR_COLUMNS)
@@ -355,7 +355,7 @@ def latency_records(timings: dict[str, np.ndarray], resolution: str, dataset: st
     return records
 
 
-def _read_image(path: Path) -> np.ndarray:
+def read_image(path: Path) -> np.ndarray:
     image = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if image is None:
         raise DatasetError(f"{path}: missing or unreadable image")

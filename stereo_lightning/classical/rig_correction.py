@@ -47,6 +47,20 @@ def to_nominal_orientation(
     )  # fmt: skip
 
 
+def from_nominal_orientation(
+    rig: StereoRig, error: RightCameraError, right_image: np.ndarray
+) -> np.ndarray:
+    """The inverse warp: a nominal right image re-projected to the turned camera's orientation.
+    Followed by ``to_nominal_orientation`` it gives the image back on its own pixel grid, blurred
+    by two interpolations: what the interpolation alone costs (``rectification_cost``)."""
+    if not any((error.roll_deg, error.pitch_deg, error.yaw_deg)):
+        return right_image
+    return cv2.warpPerspective(
+        right_image, np.linalg.inv(orientation_homography(rig, error)), (rig.width, rig.height),
+        flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0,
+    )  # fmt: skip
+
+
 def scaled_rig(rig: StereoRig, error: RightCameraError) -> StereoRig:
     """The rectified rig after ``to_nominal_orientation``: nominal but for the baseline."""
     return rig.with_error(RightCameraError(baseline_scale=error.baseline_scale))

@@ -32,6 +32,9 @@ KINDS = ("sphere_grid", "single", "sequence")
 SPLIT_NAMES = ("train", "val", "val_offline", "test", "holdout")  # SplitsConfig's fields
 SUBJECTS = ("receiver", "sphere")
 ENGINES = ("workbench", "cycles")
+# Blender's Workbench anti-aliasing (scene.display.render_aa): jittered redraws on top of the
+# studio's 2×2 supersampling; the default leaves them off (blender/scene/studio.py).
+WORKBENCH_AA = ("OFF", "FXAA", "5", "8", "11", "16", "32")
 TRAJECTORY_VARIANTS = ("12-50", "12-20")
 PROCEDURAL = "procedural"
 # The procedural receiver families (stereo_lightning/studio/receivers.py builds each).
@@ -327,6 +330,9 @@ class RenderConfig:
     # With only_split: train, only the fixed random fraction of its pairs that a DataModule's
     # train_fraction of the same value trains on (a Cycles copy of what one fit uses).
     only_fraction: float | None = checked(None, fraction_or_null)
+    # More anti-aliasing than the default's, for measuring what aliasing costs (a Workbench
+    # render's views agree in their aliasing only while they share a pixel grid).
+    workbench_aa: str = checked("OFF", one_of(WORKBENCH_AA))
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@ from stereo_lightning.pipelines.robustness import (
 )
 from stereo_lightning.pipelines.robustness import main as robustness_main
 from stereo_lightning.testing import write_fake_dataset
+from tests.helpers import miscalibrated_copy
 from tests.tiny_fit import fit_config
 
 SMALL = (64, 36)
@@ -148,30 +149,6 @@ def test_a_checkpoint_outside_a_run_folder_is_one_line(tiny_run, tmp_path, capsy
     assert code == 2
     assert "not in a run folder with its config.yaml" in capsys.readouterr().err
     assert not (tmp_path / "r").exists() and not (tmp_path / "w").exists()
-
-
-def miscalibrated_copy(clean, out, yaw_deg: float = 0.4):
-    """The clean fake set under another name, its card and manifest saying that its right
-    camera was turned by ``yaw_deg`` (the pixels are the clean ones)."""
-    import shutil
-
-    import pyarrow as pa
-
-    from stereo_lightning.dataset.manifest import read_manifest, schema_for
-    from stereo_lightning.testing import write_manifest
-
-    shutil.copytree(clean, out, ignore=shutil.ignore_patterns("cache"))
-    card = json.loads((out / "dataset.json").read_text())
-    card["calibration_error"] = {"enabled": yaw_deg != 0}
-    card["name"] = card["config"]["name"] = out.name
-    (out / "dataset.json").write_text(json.dumps(card))
-    table = read_manifest(out)
-    index = table.schema.get_field_index("right_yaw_error_deg")
-    table = table.set_column(
-        index, "right_yaw_error_deg", pa.array([yaw_deg] * table.num_rows, pa.float64())
-    )
-    write_manifest(out, table.cast(schema_for(card["name"])))
-    return out
 
 
 def test_the_calibration_section_scores_every_model_and_sgbm_told_the_true_rig(

@@ -76,6 +76,7 @@ def test_unknown_keys_are_named(raw, key):
         ({"kind": "video"}, "kind", "video"),
         ({"render": {"engine": "eevee"}}, "render.engine", "eevee"),
         ({"render": {"cycles_samples": 0}}, "render.cycles_samples", "0"),
+        ({"render": {"workbench_aa": 8}}, "render.workbench_aa", "8"),
         ({"scene": {"subject": "tanker"}}, "scene.subject", "tanker"),
         ({"scene": {"ground": {"depth_below_m": -1000}}}, "scene.ground.depth_below_m", "-1000"),
         ({"scene": {"sphere_color": [2, 0, 0]}}, "scene.sphere_color", "2"),
