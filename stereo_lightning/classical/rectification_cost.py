@@ -16,7 +16,8 @@ however small the drift. Five conditions of the same poses separate the causes:
 - ``drifted, nominal rig``: what a system that knows only its nominal calibration gets.
 
 The drifted render must be of the clean set's poses (``render.only_split`` of the same config
-with ``camera.right_error``). ``make rectification-cost`` writes report.json and report.md.
+with ``camera.right_error``). ``make rectification-cost`` writes report.json and report.md;
+docs/robustness.md ("What rectification costs") has what they showed: aliasing, mostly.
 """
 
 from __future__ import annotations
