@@ -245,7 +245,7 @@ def run(args) -> tuple[Path, int, int]:
         learned.check_covers(row["sample_id"] for row in rows)
     estimator, with_boom = estimator_for(rows[0]["receiver_family"])
     sgbm = estimator.sgbm
-    fallback = np.array([float(all_x.min() + all_x.max()) / 2, 0.0, 0.0])
+    fallback = fallback_position(all_x)
     predicted = np.empty_like(labels)
     # ICP's body → world turn as the datasets' (roll, pitch, yaw); a failed pair gets the
     # nominal attitude, zero, what one knows without looking.
@@ -353,6 +353,12 @@ def latency_records(timings: dict[str, np.ndarray], resolution: str, dataset: st
                 record(f"classical_{name}_{statistic}_ms_{dataset}_{resolution}", value, "ms")
             )
     return records
+
+
+def fallback_position(all_x: np.ndarray) -> np.ndarray:
+    """A pair SGBM + ICP cannot fit is predicted at the centre of the dataset's depth range, on
+    the axis: what one knows without looking."""
+    return np.array([float(all_x.min() + all_x.max()) / 2, 0.0, 0.0])
 
 
 def read_image(path: Path) -> np.ndarray:

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stereo_lightning.classical.cli import build_estimator, read_image
+from stereo_lightning.classical.cli import build_estimator, fallback_position, read_image
 from stereo_lightning.classical.pipeline import NoReceiverError
 from stereo_lightning.classical.rig_correction import from_nominal_orientation
 from stereo_lightning.console import program
@@ -51,7 +51,12 @@ SAME_POSE_M = 1e-6
 
 
 def paired_rows(
-    clean: Dataset, drifted: Dataset, split: str, limit: int | None, only: set[int] | None = None
+    clean: Dataset,
+    clean_rows: list[dict],
+    drifted: Dataset,
+    split: str,
+    limit: int | None,
+    only: set[int] | None = None,
 ):
     """(clean row, drifted row) of the split's first ``limit`` clean pairs (of those whose ids
     are in ``only``, where given), refusing a drifted set that is not a drifted render of the
@@ -64,7 +69,7 @@ def paired_rows(
             f"--drifted {drifted.root}: not a re-render of {clean.root}'s poses "
             f"(seed {other.get('seed')} against {card.get('seed')}, or the same set)"
         )
-    rows = [r for r in clean.manifest().to_pylist() if r["split"] == split]
+    rows = [r for r in clean_rows if r["split"] == split]
     rows = [r for r in rows if only is None or r["sample_id"] in only][:limit]
     if not rows:
         raise InputError(f"--data {clean.root}: split {split!r} is empty")
@@ -128,11 +133,11 @@ def measure(
     only = None
     if only_pairs_of is not None:
         only = set(Dataset(only_pairs_of).manifest(["sample_id"])["sample_id"].to_pylist())
-    pairs = paired_rows(clean, other, split, limit, only)
     table = clean.manifest()
-    estimator, _ = build_estimator(data, clean.card(), table.column("x").to_numpy())
+    pairs = paired_rows(clean, table.to_pylist(), other, split, limit, only)
     all_x = table.column("x").to_numpy()
-    fallback = np.array([float(all_x.min() + all_x.max()) / 2, 0.0, 0.0])  # as classical's
+    estimator, _ = build_estimator(data, clean.card(), all_x)
+    fallback = fallback_position(all_x)
     errors = {name: np.empty(len(pairs)) for name in CONDITIONS}
     failed = dict.fromkeys(CONDITIONS, 0)
     drift = np.empty(len(pairs))

@@ -40,11 +40,7 @@ def to_nominal_orientation(
     from outside the true image are black, which SGBM's texture check leaves out)."""
     if not any((error.roll_deg, error.pitch_deg, error.yaw_deg)):
         return right_image
-    homography = orientation_homography(rig, error)
-    return cv2.warpPerspective(
-        right_image, homography, (rig.width, rig.height), flags=cv2.INTER_LINEAR,
-        borderMode=cv2.BORDER_CONSTANT, borderValue=0,
-    )  # fmt: skip
+    return _warped(rig, right_image, orientation_homography(rig, error))
 
 
 def from_nominal_orientation(
@@ -55,9 +51,13 @@ def from_nominal_orientation(
     by two interpolations: what the interpolation alone costs (``rectification_cost``)."""
     if not any((error.roll_deg, error.pitch_deg, error.yaw_deg)):
         return right_image
+    return _warped(rig, right_image, np.linalg.inv(orientation_homography(rig, error)))
+
+
+def _warped(rig: StereoRig, image: np.ndarray, homography: np.ndarray) -> np.ndarray:
     return cv2.warpPerspective(
-        right_image, np.linalg.inv(orientation_homography(rig, error)), (rig.width, rig.height),
-        flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0,
+        image, homography, (rig.width, rig.height), flags=cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT, borderValue=0,
     )  # fmt: skip
 
 
