@@ -108,8 +108,10 @@ robustness: setup ## RMSE against level of each degradation for CKPTS="…" and 
 	  $(if $(CKPTS),--ckpts $(CKPTS)) $(if $(LIMIT),--limit $(LIMIT)) \
 	  $(if $(RENDERED),--rendered-data $(RENDERED)) $(ROBUSTNESS_ARGS)
 
-# The drifted render of the medium set's test poses (configs/render/…-calibration-test.yaml).
+# The drifted render of the medium set's test poses (configs/render/…-calibration-test.yaml),
+# beside that set itself unless DATA=… is given.
 DRIFTED ?= datasets/cnn-12-20-bg-rot-boom-medium-calibration-test
+rectification-cost: DATA = datasets/cnn-12-20-bg-rot-boom-medium
 rectification-cost: setup ## what rectifying a drifted pair costs SGBM + ICP: DATA's first LIMIT test pairs beside DRIFTED, a drifted render of their poses
 	$(PY) -m stereo_lightning.classical.rectification_cost --data $(DATA) --drifted $(DRIFTED) \
 	  $(if $(LIMIT),--limit $(LIMIT)) $(RECTIFICATION_ARGS)
