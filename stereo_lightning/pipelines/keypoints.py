@@ -63,6 +63,9 @@ FAMILIES = "-families"  # the medium set's plan with three receiver families (--
 INPUT_SIZES = {"320x180": (320, 180), "640x360": (640, 360)}
 DEFAULT_INPUT = "320x180"
 INPUT_RENDERS = {"320x180": "", "640x360": "-640"}  # the pair set's config suffix per input
+# --finish 640x360: SGBM + ICP, the SGBM + ICP the hybrid finishes with and the scores on the
+# same poses rendered at that size, the network trained and run at its own input as ever (the
+# two renders share sample ids, so its estimates start ICP on the other).
 # --train-alternate cycles: half the training images from a Cycles render of the same poses.
 ALTERNATES = {"cycles": "-cycles-train"}
 
@@ -120,6 +123,7 @@ def run(
     train_degradations: Path | None = None,
     input_size: str = DEFAULT_INPUT,
     train_alternate: str | None = None,
+    finish: str | None = None,
 ) -> dict:
     """Fit the key-point model on ``fraction`` of the scale's pair set, and score it, SGBM +
     ICP and the hybrid on its test pairs; with ``sequences``, on the last frame of each test
@@ -128,7 +132,8 @@ def run(
     degradation config drawn per training pair (domain randomisation; the DataModule's).
     ``input_size``: the network's (W x H) of INPUT_SIZES, on a set rendered at that size.
     ``train_alternate``: a key of ALTERNATES, the other render each training pair's image is
-    drawn from half the time (the training pairs alone, rendered by ``alternate_render``)."""
+    drawn from half the time (the training pairs alone, rendered by ``alternate_render``).
+    ``finish``: a key of INPUT_SIZES, the render SGBM + ICP and the scores use instead."""
     pairs = render(s, s.scale.pairs_config, s.scale.pairs_count)
     name = f"keypoint-train{fraction:.4f}"
     width, height = INPUT_SIZES[input_size]
@@ -143,8 +148,13 @@ def run(
                   extra)  # fmt: skip
     # The validation split too: evaluate fits σ's temperature there (and scores the test).
     keypoints = predict(s, name, run_dir, ["--data.init_args.predict_split", "val,test"])
-    classical_pairs = sgbm[0] or classical(s, pairs, f"classical-{pairs.name}")
-    mixed = hybrid(s, pairs, keypoints, f"hybrid-{name}", split="val,test", trust_from=keypoints)
+    scored_on = pairs
+    if finish is not None:
+        base = s.scale.pairs_config.removesuffix(INPUT_RENDERS[input_size])
+        scored_on = render(s, base + INPUT_RENDERS[finish], s.scale.pairs_count)
+    classical_pairs = sgbm[0] or classical(s, scored_on, f"classical-{scored_on.name}")
+    mixed = hybrid(s, scored_on, keypoints, f"hybrid-{name}", split="val,test",
+                   trust_from=keypoints)  # fmt: skip
     entries = [
         (KEYPOINT_LABEL, keypoints),
         (HYBRID_LABEL, mixed),
@@ -153,7 +163,7 @@ def run(
     paths = {HYBRID_LABEL: path_counts(mixed)}
     if cnn_predictions is not None and cnn_predictions.is_file():
         # Any learned file can start it: the thesis CNN's too (same test split).
-        from_cnn = hybrid(s, pairs, cnn_predictions, f"hybrid-{cnn_predictions.stem}")
+        from_cnn = hybrid(s, scored_on, cnn_predictions, f"hybrid-{cnn_predictions.stem}")
         entries.insert(2, (CNN_HYBRID_LABEL, from_cnn))
         paths[CNN_HYBRID_LABEL] = path_counts(from_cnn)
     result = {
@@ -161,13 +171,15 @@ def run(
         "train_degradations": None if train_degradations is None else str(train_degradations),
         "input_size": [width, height],
         "train_alternate": train_alternate,
+        "finish_size": None if finish is None else list(INPUT_SIZES[finish]),
         "data": pairs.name,
         "data_root": str(pairs),
+        "scored_on": scored_on.name,
         "fit": run_summary(run_dir),
-        **scored(s, pairs, entries),
+        **scored(s, scored_on, entries),
         "hybrid_paths": paths,
     }
-    by_family = per_family(pairs, entries)
+    by_family = per_family(scored_on, entries)
     if by_family:
         result["per_family"] = by_family
     if sequences is not None:
@@ -258,7 +270,8 @@ def write_report(out: Path, result: dict) -> Path:
         f"{'all' if result['fraction'] == 1 else format(result['fraction'], 'g')} of "
         f"its train split{training_images_note(result)}, seeing each image at "
         f"{input_note(result)} (best epoch {fit_summary['best_epoch']}, "
-        f"precision {fit_summary.get('precision')}); test: its test split, clean. Written by "
+        f"precision {fit_summary.get('precision')}); test: its test split, clean"
+        f"{finish_note(result)}. Written by "
         "`python -m stereo_lightning.pipelines.keypoints` (`make keypoints`).",
         "",
         *format_tables(result),
@@ -267,6 +280,14 @@ def write_report(out: Path, result: dict) -> Path:
     (out / "report.json").write_text(json.dumps(result, indent=2) + "\n")
     (out / "report.md").write_text("\n".join(lines) + "\n")
     return out / "report.md"
+
+
+def finish_note(result: dict) -> str:
+    if not result.get("finish_size"):
+        return ""
+    width, height = result["finish_size"]
+    return (f"; SGBM + ICP, alone and finishing the hybrid, on `{result['scored_on']}`, the "
+            f"same poses rendered at {width} × {height}, where every row is scored")  # fmt: skip
 
 
 def input_note(result: dict) -> str:
@@ -356,6 +377,9 @@ def benchmark_records(result: dict, command: str | None = None) -> list[dict]:
     if result.get("input_size", default_size) != default_size:
         size = "x".join(map(str, result["input_size"]))
         tags, options = [*tags, f"input{size}"], [*options, f"--input {size}"]
+    if result.get("finish_size"):
+        size = "x".join(map(str, result["finish_size"]))
+        tags, options = [*tags, f"finish{size}"], [*options, f"--finish {size}"]
     if result.get("train_alternate"):
         kind = result["train_alternate"]
         tags, options = [*tags, f"with{kind}"], [*options, f"--train-alternate {kind}"]
@@ -408,6 +432,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--train-alternate", choices=sorted(ALTERNATES),
                         help="half the training images (drawn per pair) from this render of "
                         "the same poses (reports/keypoints/with-cycles/)")  # fmt: skip
+    parser.add_argument("--finish", choices=sorted(INPUT_SIZES),
+                        help="SGBM + ICP (alone and finishing the hybrid) on the same poses "
+                        "rendered at this size; the network is the --input one, reused "
+                        "(reports/keypoints/…/finish640x360/)")  # fmt: skip
     parser.add_argument("--out", type=Path, default=REPO / "reports" / "keypoints")
     parser.add_argument("--runs", type=Path, default=REPO / "runs" / "keypoints")
     parser.add_argument("--datasets", type=Path, default=REPO / "datasets")
@@ -426,20 +454,26 @@ def main(argv: list[str] | None = None) -> int:
                      "A-10 set only; drop --families and --input")  # fmt: skip
     if args.families and args.input != DEFAULT_INPUT:
         parser.error(f"--input {args.input} has no three-family render; drop --families or it")
+    if args.finish is not None and (args.families or args.finish == args.input):
+        parser.error(f"--finish {args.finish}: the A-10 set's other size only; drop "
+                     "--families, and pick a size other than --input")  # fmt: skip
     if args.train_degradations is not None and not args.train_degradations.is_file():
         parser.error(f"--train-degradations {args.train_degradations}: no such file")
     variant = [*(["families"] if args.families else []),
                *(["randomised"] if args.train_degradations else []),
                *([f"input{args.input}"] if args.input != DEFAULT_INPUT else []),
                *([f"with-{args.train_alternate}"] if args.train_alternate else [])]  # fmt: skip
-    folder = args.out.joinpath(*variant)
+    # The finish changes what is scored, not what is trained: the fit is the variant's own.
+    folder = args.out.joinpath(*variant, *([f"finish{args.finish}"] if args.finish else []))
     out = folder / f"train{args.train_fraction:g}"
     runs = args.runs.joinpath(*variant)
     s = settings(out, runs, args.datasets, args.workers, args.families, args.input)
     # make gap's CNN saw the native A-10 set only: no second start on another set.
-    cnn = None if args.families or args.input != DEFAULT_INPUT else args.cnn_predictions
+    native = not args.families and args.input == DEFAULT_INPUT and args.finish is None
+    cnn = args.cnn_predictions if native else None
     result = run(s, args.train_fraction, cnn, train_degradations=args.train_degradations,
-                 input_size=args.input, train_alternate=args.train_alternate)  # fmt: skip
+                 input_size=args.input, train_alternate=args.train_alternate,
+                 finish=args.finish)  # fmt: skip
     report = write_report(out, result)
     if args.bench_out:
         from stereo_lightning.machine.benchrecord import emit

@@ -186,6 +186,54 @@ def test_the_640_input_trains_at_that_size_on_the_640_render_with_records_of_its
     assert not any(name.startswith("keypoints_train0_25") for name in records)
 
 
+def test_the_640_finish_reuses_the_fit_and_scores_sgbm_and_the_hybrid_on_the_640_render(
+    tmp_path, monkeypatch
+):  # fmt: skip
+    from stereo_lightning.pipelines import keypoints
+
+    s = keypoints.settings(tmp_path / "out", tmp_path / "runs", tmp_path, 1)
+    seen = {}
+
+    class Finished(Exception):
+        pass
+
+    def fake_hybrid(s, data, start_from, name, **kwargs):
+        seen["hybrid"] = (data.name, start_from.name)
+        raise Finished
+
+    monkeypatch.setattr(keypoints, "render", lambda s, config, count: tmp_path / config)
+    monkeypatch.setattr(keypoints, "fit", lambda *args: tmp_path / "runs" / "kp" / "run")
+    monkeypatch.setattr(keypoints, "predict", lambda s, name, run_dir, extra: tmp_path / "kp.pq")
+    monkeypatch.setattr(
+        keypoints, "classical", lambda s, data, name: seen.setdefault("sgbm", data.name)
+    )
+    monkeypatch.setattr(keypoints, "hybrid", fake_hybrid)
+    with pytest.raises(Finished):
+        keypoints.run(s, 0.25, finish="640x360")
+    # The network's own (320 × 180) estimates start ICP on the 640 × 360 render of its poses.
+    assert seen == {"sgbm": "cnn-12-20-bg-rot-boom-medium-640",
+                    "hybrid": ("cnn-12-20-bg-rot-boom-medium-640", "kp.pq")}  # fmt: skip
+
+    row, _ = _model(tmp_path, "kp", 0.2)
+    result = {"fraction": 0.25, "data": "x", "scored_on": "x-640", "finish_size": [640, 360],
+              "fit": {"precision": "bf16-mixed", "best_epoch": 30}, "hybrid_paths": {},
+              "models": {KEYPOINT_LABEL: row, HYBRID_LABEL: row}}  # fmt: skip
+    records = {r["name"]: r for r in benchmark_records(result)}
+    found = records["keypoints_finish640x360_train0_25_hybrid_test_rmse_m"]
+    assert "--finish 640x360" in found["command"]
+    assert (
+        "`x-640`, the same poses rendered at 640 × 360"
+        in write_report(tmp_path / "r", result).read_text()
+    )
+
+
+def test_a_finish_of_the_inputs_own_size_or_of_the_families_set_is_refused(capsys):
+    for args in (["--finish", "320x180"], ["--finish", "640x360", "--families"]):
+        with pytest.raises(SystemExit) as exited:
+            main(args)
+        assert exited.value.code == 2 and "--finish" in capsys.readouterr().err
+
+
 def test_an_input_size_that_is_not_offered_is_refused(capsys):
     with pytest.raises(SystemExit) as exited:
         main(["--input", "1280x720"])
