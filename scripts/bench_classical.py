@@ -20,6 +20,8 @@ ICP's a little (a far start takes more iterations), so the record says which it 
 ``--trust-from`` names the key points' own predictions on their clean validation split: the
 hybrid then trusts a vouched-for start only within their σ bound
 (``classical.hybrid.trust_bound``), as `make keypoints` scores it; the record gives the bound.
+``--window-margin-m`` times the windowed hybrid (SGBM after the network, in the box a trusted
+start's receiver covers; ``stereo.window_around``); the record gives the margin.
 """
 
 from __future__ import annotations
@@ -122,15 +124,26 @@ def hybrid_predictor(
 HYBRID_WARMUP = 5
 
 
-def hybrid_record(name: str, value: float, weights: str, trust_sigma_m: float | None) -> dict:
-    """A hybrid timing: fp32 (the key-point network's precision here), with which weights and
-    which trust bound (None: every vouched-for start trusted)."""
+def hybrid_record(
+    name: str,
+    value: float,
+    weights: str,
+    trust_sigma_m: float | None,
+    window_margin_m: float | None,
+) -> dict:
+    """A hybrid timing: fp32 (the key-point network's precision here), with which weights,
+    which trust bound (None: every vouched-for start trusted) and which search window's
+    margin (None: SGBM on the whole image, beside the network)."""
     return {**record(name, value, "ms", precision="fp32"), "weights": weights,
-            "trust_sigma_m": trust_sigma_m}  # fmt: skip
+            "trust_sigma_m": trust_sigma_m, "window_margin_m": window_margin_m}  # fmt: skip
 
 
 def bench_hybrid(
-    root: Path, pairs: int, checkpoint: Path | None, trust_sigma_m: float | None = None
+    root: Path,
+    pairs: int,
+    checkpoint: Path | None,
+    trust_sigma_m: float | None = None,
+    window_margin_m: float | None = None,
 ) -> tuple[list[dict], list]:
     import torch
 
@@ -143,7 +156,8 @@ def bench_hybrid(
     rows = table.to_pylist()
     # A trained network is timed on pairs it did not learn from (its start sets ICP's work).
     rows = ([r for r in rows if r.get("split") == "test"] or rows)[: pairs + HYBRID_WARMUP]
-    estimator, _ = build_estimator(root, card, table.column("x").to_numpy())
+    all_x = table.column("x").to_numpy()
+    estimator, _ = build_estimator(root, card, all_x, window_margin_m=window_margin_m)
     folder = tempfile.TemporaryDirectory()
     hybrid = hybrid_predictor(estimator, checkpoint, Path(folder.name), card, trust_sigma_m)
     parts = {part: [] for part in ("learned_ms", "sensing_ms", "fit_ms", "total_ms")}
@@ -166,7 +180,11 @@ def bench_hybrid(
         for stat, value in (("median", np.median(values)), ("p95", np.percentile(values, 95))):
             records.append(
                 hybrid_record(
-                    f"hybrid_{name}_{stat}_ms_{dataset}_{resolution}", value, weights, trust_sigma_m
+                    f"hybrid_{name}_{stat}_ms_{dataset}_{resolution}",
+                    value,
+                    weights,
+                    trust_sigma_m,
+                    window_margin_m,
                 )
             )
     return records, parts["total_ms"]
@@ -184,7 +202,15 @@ def main(argv: list[str] | None = None) -> int:
         help="the key points' predictions with their clean validation rows: trust a start "
         "only within their σ bound (classical.hybrid.trust_bound)",
     )  # fmt: skip
+    parser.add_argument(
+        "--window-margin-m", type=float,
+        help="the hybrid's SGBM matches only the box a trusted start's receiver covers, "
+        "grown by this many metres, after the network (default: the whole image, beside it)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
+    if args.window_margin_m is not None and args.window_margin_m < 0:
+        print("error: --window-margin-m must be at least 0", file=sys.stderr)
+        return 2
     if args.pairs < 1:
         print("error: --pairs must be at least 1", file=sys.stderr)
         return 2
@@ -205,14 +231,22 @@ def main(argv: list[str] | None = None) -> int:
         if args.hybrid:
             totals = []
             for root in args.data:
-                found, total = bench_hybrid(root, args.pairs, args.keypoint_checkpoint, bound)
+                found, total = bench_hybrid(
+                    root, args.pairs, args.keypoint_checkpoint, bound, args.window_margin_m
+                )
                 records += found
                 totals += total
             weights = (
                 "random" if args.keypoint_checkpoint is None else str(args.keypoint_checkpoint)
             )
             records.append(
-                hybrid_record("latency_hybrid_pair_ms", np.median(totals), weights, bound)
+                hybrid_record(
+                    "latency_hybrid_pair_ms",
+                    np.median(totals),
+                    weights,
+                    bound,
+                    args.window_margin_m,
+                )
             )
     except (DatasetError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)

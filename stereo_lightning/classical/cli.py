@@ -132,6 +132,13 @@ def parser() -> argparse.ArgumentParser:
         "refines it, and the 5σ rule keeps it) only where its σ is no longer than this "
         "(metres; classical.hybrid.trust_bound fits one on a clean validation split)",
     )
+    p.add_argument(
+        "--window-margin-m",
+        type=float,
+        help="with --start-from: where an estimate is trusted, SGBM matches only the image "
+        "box and the disparities of the receiver at that pose grown by this many metres "
+        "(default: the whole image, every disparity)",
+    )
     p.add_argument("--bench-out", type=Path, help="also merge the latency records into this")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     return p
@@ -179,6 +186,7 @@ def build_estimator(
     trim: float = ICPParams.trim,
     mask_boom: bool = True,
     family: str | None = None,
+    window_margin_m: float | None = None,
 ) -> tuple[ClassicalEstimator, bool]:
     """The estimator for a dataset: its rig, its receiver's cloud, a disparity range from
     the nearest nose to the farthest tail of its labels' range, and the boom's mask when
@@ -196,8 +204,9 @@ def build_estimator(
     noise = float(card.get("config", {}).get("sampling", {}).get("rotation_noise_deg", 0.0))
     max_rotation = np.sqrt(3) * noise + 3.0 if noise > 0 else 0.0
     estimator = ClassicalEstimator(
-        rig, model, sgbm, cloud, ICPParams(trim=trim), dilate, max_rotation_deg=max_rotation
-    )
+        rig, model, sgbm, cloud, ICPParams(trim=trim), dilate, max_rotation_deg=max_rotation,
+        window_margin_m=window_margin_m,
+    )  # fmt: skip
     return estimator, with_boom
 
 
@@ -216,6 +225,8 @@ def run(args) -> tuple[Path, int, int]:
         raise InputError(f"--trust-sigma-m must be positive metres, got {args.trust_sigma_m}")
     if args.trust_sigma_m is not None and args.start_from is None:
         raise InputError("--trust-sigma-m needs --start-from (it bounds a learned file's trust)")
+    if args.window_margin_m is not None and args.start_from is None:
+        raise InputError("--window-margin-m needs --start-from (the window is a start's)")
     _check_output(args)
     data = Dataset(args.data)
     card, table = data.card(), data.manifest()
@@ -236,6 +247,7 @@ def run(args) -> tuple[Path, int, int]:
             estimators[family] = build_estimator(
                 args.data, card, all_x, args.block_size, args.trim,
                 mask_boom=not args.no_boom_mask, family=family,
+                window_margin_m=args.window_margin_m,
             )  # fmt: skip
         return estimators[family]
 

@@ -24,10 +24,12 @@ from stereo_lightning.classical.icp import (
 )
 from stereo_lightning.classical.rig_correction import scaled_rig, to_nominal_orientation
 from stereo_lightning.classical.stereo import (
+    SearchWindow,
     SGBMParams,
     disparity_map,
     point_cloud,
     untextured_mask,
+    window_around,
 )
 from stereo_lightning.studio.camera import LEFT, SIDES, StereoRig
 from stereo_lightning.studio.model_cloud import ModelCloud
@@ -125,12 +127,19 @@ class ClassicalEstimator:
         icp_params: ICPParams | None = None,
         boom_dilate_px: int | None = None,
         max_rotation_deg: float = 15.0,
+        window_margin_m: float | None = None,
     ):
         """``boom_dilate_px``: leave out the pixels the static boom covers, grown by this many
         (None: keep them; ``boom.boom_mask``); ``max_rotation_deg``: the largest plausible
         turn from the nominal attitude (from the dataset's rotation noise); a fit turned
         farther is replaced by a fixed-attitude fit, and 0 fixes the attitude from the start
-        (a dataset without rotation noise)."""
+        (a dataset without rotation noise); ``window_margin_m``: where a trusted start is
+        given (``estimate(start=…, search=False)``), SGBM matches only the image box and the
+        disparities the receiver's model covers at that pose, grown by this margin
+        (``stereo.window_around``); None: always the whole image."""
+        if window_margin_m is not None and window_margin_m < 0:
+            raise ValueError(f"window margin must be at least 0 m, not {window_margin_m}")
+        self.window_margin_m = window_margin_m
         self.rig = rig
         # ICP's cost follows the model's size: one point per 20-cm voxel (8.6k of the 30k) was
         # measured as accurate (19.6 against 20.4 cm at 10 cm) and 12 % faster.
@@ -230,15 +239,35 @@ class ClassicalEstimator:
         kept (both fits see the same sensed points and keep the same number of pairs, so
         their residuals compare). ``search=False`` trusts the start (the learned model did
         not flag it): ICP runs from it alone, the search only if that fit turns implausibly;
-        the hybrid's fast path (classical.hybrid). ``sense`` then ``fit`` in one call."""
-        return self.fit(self.sense(left, right, right_error), start, search)
+        the hybrid's fast path (classical.hybrid), where SGBM searches only the start's window
+        if the estimator has a ``window_margin_m``. ``sense`` then ``fit`` in one call."""
+        window = self.search_window(start) if start is not None and not search else None
+        return self.fit(self.sense(left, right, right_error, window), start, search)
+
+    def search_window(self, start: tuple[np.ndarray, np.ndarray]) -> SearchWindow | None:
+        """Where SGBM need look for the receiver at a trusted ``start`` (position, body →
+        world rotation); None without a ``window_margin_m`` (the whole image)."""
+        if self.window_margin_m is None:
+            return None
+        position, rotation = (np.asarray(v, dtype=float) for v in start)
+        world = self.model.points @ rotation.T + position
+        window = window_around(self.rig, world, self.window_margin_m, self.sgbm.block_size)
+        if window is None or window.num_disparities <= self.sgbm.num_disparities:
+            return window
+        # A start nearer than the dataset's range searches no more than the whole image does.
+        return replace(window, num_disparities=self.sgbm.num_disparities)
 
     def sense(
-        self, left: np.ndarray, right: np.ndarray, right_error: RightCameraError | None = None
+        self,
+        left: np.ndarray,
+        right: np.ndarray,
+        right_error: RightCameraError | None = None,
+        window: SearchWindow | None = None,
     ) -> SensedCloud:
-        """SGBM and the receiver's sensed cloud; NoReceiverError where it is too thin to fit.
-        Apart from ``fit`` so that a caller can run it beside a learned model (it needs
-        neither the start nor the GIL for most of its time)."""
+        """SGBM (in ``window`` only, if given) and the receiver's sensed cloud;
+        NoReceiverError where it is too thin to fit. Apart from ``fit`` so that a caller can
+        run it beside a learned model (it needs neither the start nor the GIL for most of
+        its time)."""
         expected = (self.rig.height, self.rig.width)
         for side, image in (("left", left), ("right", right)):
             if image.shape[:2] != expected:
@@ -251,7 +280,7 @@ class ClassicalEstimator:
         if right_error is not None and not right_error.is_nominal:
             right = to_nominal_orientation(self.rig, right_error, right)
             rig = scaled_rig(self.rig, right_error)
-        disparity = disparity_map(left, right, self.sgbm)
+        disparity = disparity_map(left, right, self.sgbm, window)
         after_sgbm = time.perf_counter()
         points = self.sensed_cloud(disparity, left, rig)
         after_cloud = time.perf_counter()

@@ -8,7 +8,7 @@ are, and depth is f·B/d directly.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -66,25 +66,96 @@ def num_disparities_for(rig: StereoRig, nearest_depth_m: float) -> int:
     return 16 * max(1, math.ceil(float(rig.disparity(nearest_depth_m)) / 16))
 
 
-def disparity_map(left: np.ndarray, right: np.ndarray, params: SGBMParams) -> np.ndarray:
-    """Left-view disparity in pixels (float32, H×W); NaN where SGBM found no match.
+@dataclass(frozen=True)
+class SearchWindow:
+    """Where SGBM looks: rows and columns of the left image (half-open pixel ranges) and the
+    disparities searched there, from 0 up. A trusted start says where the receiver is, so the
+    rest of the image and the disparities of anything nearer need not be matched. The floor
+    stays at 0: searched from the receiver's farthest disparity up, the ground and the sky
+    behind it (3–10 px away) took false matches at the receiver's depth, and the 640 × 360
+    hybrid's RMSE rose from 5.7 to 33 cm on 60 test pairs."""
 
-    SGBM leaves the leftmost ``num_disparities`` columns unmatched (their match could lie left
-    of the right image); that is 30 % of a 320-px image at 96 disparities, and a receiver near
-    the left edge would lose a wing. Padding both images on the left by that many columns
-    lets those pixels match whenever their partner is inside the right image.
+    rows: tuple[int, int]
+    cols: tuple[int, int]
+    num_disparities: int  # a multiple of 16, covering the nearest point's disparity
+
+    def __post_init__(self):
+        (r0, r1), (c0, c1) = self.rows, self.cols
+        if not (0 <= r0 < r1 and 0 <= c0 < c1):
+            raise ValueError(f"an empty search window: rows {self.rows}, columns {self.cols}")
+        if self.num_disparities <= 0 or self.num_disparities % 16:
+            raise ValueError(
+                f"num_disparities must be a positive multiple of 16, not {self.num_disparities}"
+            )
+
+
+def disparity_map(
+    left: np.ndarray,
+    right: np.ndarray,
+    params: SGBMParams,
+    window: SearchWindow | None = None,
+) -> np.ndarray:
+    """Left-view disparity in pixels (float32, H×W); NaN where SGBM found no match, and
+    outside ``window`` when one is given (SGBM then runs on that crop, at its disparities).
+
+    SGBM leaves the leftmost ``num_disparities`` columns of what it is given
+    unmatched (their match could lie left of the right image); that is 30 % of a 320-px image
+    at 96 disparities, and a receiver near the left edge would lose a wing. So the crop (the
+    whole image without a window) starts that many columns left of the first column wanted,
+    padded by replication where that is left of the image, and every wanted pixel can match
+    whenever its partner is inside the right image.
     """
     if left.shape != right.shape:
         raise ValueError(f"left {left.shape} and right {right.shape} images differ in size")
+    height, width = left.shape[:2]
     channels = 1 if left.ndim == 2 else left.shape[2]
-    pad = params.num_disparities
-    padded = [
-        cv2.copyMakeBorder(image, 0, 0, pad, 0, cv2.BORDER_REPLICATE) for image in (left, right)
-    ]
-    raw = params.matcher(channels).compute(*padded)[:, pad:]
-    disparity = raw.astype(np.float32) / _DISPARITY_SCALE
-    disparity[raw <= 0] = np.nan  # invalid (minDisparity − 1) and zero (at infinity)
+    if window is not None:
+        params = replace(params, num_disparities=window.num_disparities)
+        (r0, r1), (c0, c1) = window.rows, window.cols
+        r1, c1 = min(r1, height), min(c1, width)
+    else:
+        (r0, r1), (c0, c1) = (0, height), (0, width)
+    reach = params.num_disparities
+    first = c0 - reach
+    crops = [image[r0:r1, max(first, 0) : c1] for image in (left, right)]
+    if first < 0:
+        crops = [cv2.copyMakeBorder(c, 0, 0, -first, 0, cv2.BORDER_REPLICATE) for c in crops]
+    raw = params.matcher(channels).compute(*crops)[:, reach:]
+    found = raw.astype(np.float32) / _DISPARITY_SCALE
+    found[raw <= 0] = np.nan  # invalid (minDisparity − 1) and zero (at infinity)
+    if window is None:
+        return found
+    disparity = np.full((height, width), np.nan, dtype=np.float32)
+    disparity[r0:r1, c0:c1] = found
     return disparity
+
+
+def window_around(
+    rig: StereoRig,
+    points_world: np.ndarray,
+    margin_m: float,
+    block_size: int,
+) -> SearchWindow | None:
+    """The search window that holds ``points_world`` (the receiver's model at a learned pose)
+    in the left image and in depth, were the pose off by up to ``margin_m`` in any direction:
+    the nearest depth brought nearer by the margin (the disparities searched reach it) and the
+    image box grown by the margin's width at that depth (and half a block). None where no
+    point is in front of the camera."""
+    if margin_m < 0:
+        raise ValueError(f"margin must be at least 0 m, not {margin_m}")
+    pixels, depth = rig.project(points_world, LEFT)
+    ahead = depth > 0
+    if not ahead.any():
+        return None
+    pixels, depth = pixels[ahead], depth[ahead]
+    near = max(float(depth.min()) - margin_m, 0.5)
+    grow = rig.focal_px * margin_m / near + block_size // 2 + 1
+    c0 = int(np.clip(np.floor(pixels[:, 0].min() - grow), 0, rig.width - 1))
+    c1 = int(np.clip(np.ceil(pixels[:, 0].max() + grow), c0 + 1, rig.width))
+    r0 = int(np.clip(np.floor(pixels[:, 1].min() - grow), 0, rig.height - 1))
+    r1 = int(np.clip(np.ceil(pixels[:, 1].max() + grow), r0 + 1, rig.height))
+    nearest = int(np.ceil(rig.disparity(near)))
+    return SearchWindow((r0, r1), (c0, c1), 16 * max(1, math.ceil((nearest + 1) / 16)))
 
 
 def untextured_mask(image: np.ndarray, block_size: int, min_gradient: float) -> np.ndarray:

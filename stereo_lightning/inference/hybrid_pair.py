@@ -6,9 +6,12 @@ anything returning ``position``, ``attitude_deg`` and ``sigma_m``) and, beside i
 thread, SGBM and the sensed cloud (OpenCV and numpy's large operations let go of the GIL, so
 on two cores the two halves overlap); then ICP from the learned estimate, and from its own
 translation search unless the learned estimate vouches for itself (``low_confidence``
-False). It answers as the batch hybrid does (``classical.hybrid.decide``, the same rule and
-the same output): ICP's better fit unless it has no cloud or flags itself, else the learned
-estimate with its σ.
+False). With an estimator that has a ``window_margin_m`` SGBM waits for the learned estimate
+instead, and where it is trusted matches only the image box the receiver covers there
+(``ClassicalEstimator.search_window``): less work, none of it beside the network. It
+answers as the batch hybrid does (``classical.hybrid.decide``, the same rule and the same
+output): ICP's better fit unless it has no cloud or flags itself, else the learned estimate
+with its σ.
 """
 
 from __future__ import annotations
@@ -26,7 +29,8 @@ from stereo_lightning.rotations import euler_to_matrix
 class HybridPairPredictor:
     """``predictor(left, right)`` → dict of ``position`` (3,) m, ``attitude_deg`` (3,),
     ``sigma_m`` (3,), ``path`` (one of classical.hybrid.PATHS) and
-    ``timings_ms``: ``learned_ms`` and ``sensing_ms`` (SGBM and the cloud; the two overlap),
+    ``timings_ms``: ``learned_ms`` and ``sensing_ms`` (SGBM and the cloud; the two overlap
+    unless the estimator searches a window, where sensing follows the learned answer),
     ``fit_ms`` (ICP, after both) and ``total_ms``, the pair's wall clock."""
 
     def __init__(self, learned, estimator, trust_sigma_m: float | None = None):
@@ -37,23 +41,29 @@ class HybridPairPredictor:
 
     def __call__(self, left: np.ndarray, right: np.ndarray, right_error=None) -> dict:
         began = time.perf_counter()
-        sensing = self._sensing.submit(self._sense, left, right, right_error)
+        windowed = self.estimator.window_margin_m is not None
+        sensing = None
+        if not windowed:
+            sensing = self._sensing.submit(self._sense, left, right, right_error)
         found = self.learned(left, right)
         learned_ms = 1e3 * (time.perf_counter() - began)
         position = np.asarray(found["position"], dtype=float)
         attitude = np.asarray(found.get("attitude_deg", np.zeros(3)), dtype=float)
         sigma = np.asarray(found.get("sigma_m", np.full(3, np.nan)), dtype=float)
         learned = Decision(position, attitude, sigma, "learned")
-        sensed, sensing_ms = sensing.result()
-        after_both = time.perf_counter()
-        estimate = None
         trusted = not bool(found.get("low_confidence", True))  # as classical.hybrid reads it
         if self.trust_sigma_m is not None:
             trusted = trusted and bool(np.linalg.norm(sigma) <= self.trust_sigma_m)
+        start = (position, euler_to_matrix(attitude))
+        if sensing is None:
+            window = self.estimator.search_window(start) if trusted else None
+            sensed, sensing_ms = self._sense(left, right, right_error, window)
+        else:
+            sensed, sensing_ms = sensing.result()
+        after_both = time.perf_counter()
+        estimate = None
         if sensed is not None:
-            estimate = self.estimator.fit(
-                sensed, start=(position, euler_to_matrix(attitude)), search=not trusted
-            )
+            estimate = self.estimator.fit(sensed, start=start, search=not trusted)
         decision = decide(estimate, learned, trusted)
         end = time.perf_counter()
         return {
@@ -69,10 +79,10 @@ class HybridPairPredictor:
             },
         }
 
-    def _sense(self, left, right, right_error):
+    def _sense(self, left, right, right_error, window=None):
         began = time.perf_counter()
         try:
-            sensed = self.estimator.sense(left, right, right_error)
+            sensed = self.estimator.sense(left, right, right_error, window)
         except NoReceiverError:
             sensed = None
         return sensed, 1e3 * (time.perf_counter() - began)

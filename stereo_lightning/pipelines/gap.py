@@ -337,10 +337,14 @@ def report_stem(fraction: float) -> str:
 
 
 def benchmark_records(results: list[dict], fraction: float) -> list[dict]:
-    """Each variant's CNN and SGBM + ICP test RMSE and median, with their 90 % intervals."""
+    """Each variant's CNN and SGBM + ICP test RMSE and median, with their 90 % intervals;
+    named ``gap_<variant>_…`` at the default 1/4 of the split and ``gap_train<fraction>_
+    <variant>_…`` at any other, so that one size's figures never replace another's."""
     from stereo_lightning.machine.benchrecord import record
 
-    command = "make gap" + ("" if fraction == 0.25 else f" GAP_ARGS='--train-fraction {fraction}'")
+    default = fraction == 0.25
+    command = "make gap" + ("" if default else f" GAP_ARGS='--train-fraction {fraction}'")
+    prefix = "gap" if default else f"gap_train{fraction:g}".replace(".", "p")
     records = []
     for result in results:
         precision = result["fit"].get("precision")
@@ -348,7 +352,7 @@ def benchmark_records(results: list[dict], fraction: float) -> list[dict]:
             if model not in result:
                 continue
             row = result[model]
-            stem = f"gap_{result['variant'].replace('-', '_')}_{model}_test"
+            stem = f"{prefix}_{result['variant'].replace('-', '_')}_{model}_test"
             for key in ("rmse", "median"):
                 records.append(record(f"{stem}_{key}_m", row[f"{key}_m"], "m", command, precision))
                 for end, value in zip(("low", "high"), row[f"{key}_interval_m"], strict=True):

@@ -45,8 +45,8 @@ def test_the_hybrid_is_timed_with_the_bound_of_the_key_points_validation_rows(
 ):
     asked = []
 
-    def timed(root, pairs, checkpoint, trust_sigma_m=None):
-        asked.append(trust_sigma_m)
+    def timed(root, pairs, checkpoint, trust_sigma_m=None, window_margin_m=None):
+        asked.append((trust_sigma_m, window_margin_m))
         return [], [12.0, 14.0]
 
     monkeypatch.setattr(bench_classical, "bench_dataset", lambda root, pairs: [])
@@ -54,12 +54,13 @@ def test_the_hybrid_is_timed_with_the_bound_of_the_key_points_validation_rows(
     out = tmp_path / "benchmarks.json"
     trust = _keypoint_file(dataset, tmp_path / "keypoints.parquet")
     argv = ["--data", str(dataset), "--hybrid", "--trust-from", str(trust), "--out", str(out)]
-    assert bench_classical.main(argv) == 0
-    assert asked == [pytest.approx(0.1 * np.sqrt(3))]
+    assert bench_classical.main([*argv, "--window-margin-m", "1.0"]) == 0
+    assert asked == [(pytest.approx(0.1 * np.sqrt(3)), 1.0)]
     latency = {r["name"]: r for r in json.loads(out.read_text())}["latency_hybrid_pair_ms"]
     assert latency["value"] == 13.0
     assert latency["trust_sigma_m"] == pytest.approx(0.1 * np.sqrt(3))
-    assert latency["weights"] == "random"
+    assert latency["weights"] == "random" and latency["window_margin_m"] == 1.0
+    assert bench_classical.main([*argv, "--window-margin-m", "-1"]) == 2
 
 
 @pytest.mark.parametrize(

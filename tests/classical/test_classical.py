@@ -25,10 +25,12 @@ from stereo_lightning.classical.pipeline import (
 )
 from stereo_lightning.classical.rig_correction import orientation_homography, scaled_rig
 from stereo_lightning.classical.stereo import (
+    SearchWindow,
     SGBMParams,
     disparity_map,
     num_disparities_for,
     point_cloud,
+    window_around,
 )
 from stereo_lightning.studio import aircraft
 from stereo_lightning.studio.aircraft import Part
@@ -460,3 +462,65 @@ def test_the_live_hybrid_finishes_a_learned_start_and_falls_back_where_icp_has_n
     )
     assert bounded["path"] in ("classical", "classical-from-learned")
     assert np.linalg.norm(bounded["position"] - position) < TOLERANCE_M
+
+
+def test_a_search_window_matches_as_the_whole_image_does_inside_it_and_nothing_outside():
+    """SGBM on the window's crop gives the whole image's disparities there (the crop reaches
+    as far left as the disparities it searches), and leaves the rest unmatched."""
+    rotation, position = rotation_matrix(3.0, -2.0, 4.0), np.array([14.6, 2.3, -0.8])
+    left = render(RIG_640, LEFT, rotation, position)
+    right = render(RIG_640, RIGHT, rotation, position)
+    sgbm = SGBMParams(num_disparities=num_disparities_for(RIG_640, 8.0))
+    cloud = ellipsoid_cloud(5_000)
+    world = cloud.points @ rotation.T + position
+    window = window_around(RIG_640, world, margin_m=0.5, block_size=sgbm.block_size)
+    (r0, r1), (c0, c1) = window.rows, window.cols
+    pixels, depth = RIG_640.project(world, LEFT)
+    assert (pixels[:, 0] >= c0).all() and (pixels[:, 0] <= c1).all()
+    assert (pixels[:, 1] >= r0).all() and (pixels[:, 1] <= r1).all()
+    assert window.num_disparities >= RIG_640.disparity(depth.min() - 0.5)
+    assert window.num_disparities < sgbm.num_disparities  # fewer than the whole range
+    assert (r1 - r0) * (c1 - c0) < 0.5 * RIG_640.width * RIG_640.height
+
+    whole = disparity_map(left, right, sgbm)
+    windowed = disparity_map(left, right, sgbm, window)
+    inside = np.zeros(whole.shape, dtype=bool)
+    inside[r0:r1, c0:c1] = True
+    assert np.isnan(windowed[~inside]).all()
+    both = inside & np.isfinite(whole) & np.isfinite(windowed)
+    assert both.sum() > 0.95 * (inside & np.isfinite(whole)).sum()
+    assert np.median(np.abs(whole[both] - windowed[both])) == 0.0
+    assert np.mean(np.abs(whole[both] - windowed[both]) > 1.0) < 0.02
+
+
+def test_a_windowed_trusted_start_is_as_accurate_and_the_live_hybrid_senses_after_it():
+    rotation, position = rotation_matrix(3.0, -2.0, 4.0), np.array([14.6, 2.3, -0.8])
+    left = render(RIG_640, LEFT, rotation, position)
+    right = render(RIG_640, RIGHT, rotation, position)
+    sgbm = SGBMParams(num_disparities=num_disparities_for(RIG_640, 8.0))
+    windowed = ClassicalEstimator(
+        RIG_640, ellipsoid_cloud(30_000), sgbm, CloudParams(far_m=30.0), window_margin_m=1.0
+    )
+    start = (position + np.array([0.4, -0.2, 0.1]), rotation_matrix(2.0, -1.0, 3.0))
+    assert windowed.search_window(start) is not None
+    estimate = windowed.estimate(left, right, start=start, search=False)
+    assert np.linalg.norm(estimate.position - position) < TOLERANCE_M
+    # An untrusted start is searched for over the whole image, as without a margin.
+    assert windowed.estimate(left, right, start=start).sensed_points >= estimate.sensed_points
+
+    from stereo_lightning.inference.hybrid_pair import HybridPairPredictor
+
+    answer = {"position": start[0], "attitude_deg": np.array([2.0, -1.0, 3.0]),
+              "sigma_m": np.full(3, 0.2), "low_confidence": False}  # fmt: skip
+    found = HybridPairPredictor(lambda left, right: answer, windowed)(left, right)
+    assert found["path"] == "classical-from-learned"
+    assert np.linalg.norm(found["position"] - position) < TOLERANCE_M
+    timings = found["timings_ms"]
+    assert timings["total_ms"] >= timings["learned_ms"] + timings["sensing_ms"]
+
+
+def test_a_negative_window_margin_is_refused():
+    with pytest.raises(ValueError, match="window margin"):
+        ClassicalEstimator(RIG_640, ellipsoid_cloud(1_000), window_margin_m=-0.1)
+    with pytest.raises(ValueError, match="empty search window"):
+        SearchWindow((10, 10), (0, 5), 16)

@@ -232,3 +232,29 @@ def test_a_trust_bound_keeps_the_long_sigma_estimates_searched_and_is_checked(
         assert match in capsys.readouterr().err
     alone = ["--data", str(dataset), "--out", str(tmp_path / "x.parquet"), "--trust-sigma-m", "1"]
     assert main(alone) == 2 and "needs --start-from" in capsys.readouterr().err
+
+
+def test_a_window_margin_searches_the_trusted_pairs_windows_and_is_checked(
+    dataset, tmp_path, monkeypatch, capsys
+):
+    """--window-margin-m: SGBM matches a window only where the learned start is trusted; the
+    margin needs a learned file and must not be negative."""
+    import stereo_lightning.classical.pipeline as pipeline
+
+    windows = []
+    real = pipeline.disparity_map
+    monkeypatch.setattr(pipeline, "disparity_map",
+                        lambda *a, **k: windows.append(a[3] if len(a) > 3 else None)
+                        or real(*a, **k))  # fmt: skip
+    test_ids = [r["sample_id"] for r in read_manifest(dataset).to_pylist() if r["split"] == "test"]
+    flags = np.arange(len(test_ids)) % 2 == 1
+    learned = _learned_file(dataset, tmp_path / "flagged.parquet", flags=flags)
+    out = tmp_path / "hybrid.parquet"
+    command = ["--data", str(dataset), "--out", str(out), "--start-from", str(learned)]
+    assert main([*command, "--window-margin-m", "1.0"]) == 0
+    order = [r["sample_id"] for r in read_manifest(dataset).to_pylist() if r["split"] == "test"]
+    assert [w is not None for w in windows] == [not flags[test_ids.index(i)] for i in order]
+    assert main([*command, "--overwrite", "--window-margin-m", "-1"]) == 2
+    assert "window margin must be at least 0" in capsys.readouterr().err
+    alone = ["--data", str(dataset), "--out", str(tmp_path / "x.parquet"), "--window-margin-m", "1"]
+    assert main(alone) == 2 and "needs --start-from" in capsys.readouterr().err

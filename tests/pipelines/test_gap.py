@@ -115,10 +115,13 @@ def test_the_cnn_lstm_rows_get_their_table_their_factors_and_their_records(tmp_p
     from stereo_lightning.pipelines.gap import benchmark_records
 
     names = {r["name"] for r in benchmark_records([old, fitted, pending], 1.0)}
-    assert "gap_old_rig_mirror_cnn_lstm_test_rmse_m" in names
-    assert "gap_fitted_rig_mirror_cnn_last_frame_test_median_high_m" in names
-    assert "gap_fitted_rig_640_mirror_cnn_test_rmse_m" in names
-    assert "gap_fitted_rig_640_mirror_cnn_lstm_test_rmse_m" not in names
+    assert "gap_train1_old_rig_mirror_cnn_lstm_test_rmse_m" in names
+    assert "gap_train1_fitted_rig_mirror_cnn_last_frame_test_median_high_m" in names
+    assert "gap_train1_fitted_rig_640_mirror_cnn_test_rmse_m" in names
+    assert "gap_train1_fitted_rig_640_mirror_cnn_lstm_test_rmse_m" not in names
+    # The default quarter keeps its names: the two sizes' figures sit side by side.
+    quarter = {r["name"] for r in benchmark_records([old, fitted, pending], 0.25)}
+    assert "gap_fitted_rig_640_mirror_cnn_test_rmse_m" in quarter and not names & quarter
 
 
 def test_the_cnn_lstm_starts_from_its_variants_cnn_and_shares_the_curves_whole_split_run(
