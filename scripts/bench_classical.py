@@ -148,9 +148,10 @@ def bench_hybrid(
     import torch
 
     # One core for the network, the other for SGBM beside it (OpenCV's own threads would
-    # take the network's core: 56 against 61 ms a pair, measured on the AMD EPYC).
+    # take the network's core: 56 against 61 ms a pair, measured on the AMD EPYC). Windowed,
+    # SGBM follows the network and has both cores.
     torch.set_num_threads(1)
-    cv2.setNumThreads(1)
+    cv2.setNumThreads(1 if window_margin_m is None else 2)
     card = Dataset(root).card()
     table = read_manifest(root)
     rows = table.to_pylist()
