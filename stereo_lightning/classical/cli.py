@@ -136,8 +136,8 @@ def parser() -> argparse.ArgumentParser:
         "--window-margin-m",
         type=float,
         help="with --start-from: where an estimate is trusted, SGBM matches only the image "
-        "box and the disparities of the receiver at that pose grown by this many metres "
-        "(default: the whole image, every disparity)",
+        "box its receiver covers, grown by this many metres, up to the disparity of its "
+        "nearest point this much nearer (default: the whole image, every disparity)",
     )
     p.add_argument("--bench-out", type=Path, help="also merge the latency records into this")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out")

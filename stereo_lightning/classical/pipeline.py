@@ -134,9 +134,9 @@ class ClassicalEstimator:
         turn from the nominal attitude (from the dataset's rotation noise); a fit turned
         farther is replaced by a fixed-attitude fit, and 0 fixes the attitude from the start
         (a dataset without rotation noise); ``window_margin_m``: where a trusted start is
-        given (``estimate(start=…, search=False)``), SGBM matches only the image box and the
-        disparities the receiver's model covers at that pose, grown by this margin
-        (``stereo.window_around``); None: always the whole image."""
+        given (``estimate(start=…, search=False)``), SGBM matches only the image box the
+        receiver's model covers at that pose and the disparities up to its nearest point's,
+        both grown by this margin (``stereo.window_around``); None: always the whole image."""
         if window_margin_m is not None and window_margin_m < 0:
             raise ValueError(f"window margin must be at least 0 m, not {window_margin_m}")
         self.window_margin_m = window_margin_m

@@ -18,9 +18,11 @@ from __future__ import annotations
 
 import time
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 
 import numpy as np
 
+from stereo_lightning.classical.bias import ICP_PATHS, AxisBias
 from stereo_lightning.classical.hybrid import Decision, decide
 from stereo_lightning.classical.pipeline import NoReceiverError
 from stereo_lightning.rotations import euler_to_matrix
@@ -33,10 +35,15 @@ class HybridPairPredictor:
     unless the estimator searches a window, where sensing follows the learned answer),
     ``fit_ms`` (ICP, after both) and ``total_ms``, the pair's wall clock."""
 
-    def __init__(self, learned, estimator, trust_sigma_m: float | None = None):
+    def __init__(
+        self, learned, estimator, trust_sigma_m: float | None = None, bias: AxisBias | None = None
+    ):
+        """``bias``: ICP's systematic error, fitted on validation (``classical.bias``), taken
+        off the answer wherever ICP's fit is it."""
         self.learned = learned
         self.estimator = estimator
         self.trust_sigma_m = trust_sigma_m  # as classical --trust-sigma-m
+        self.bias = bias
         self._sensing = ThreadPoolExecutor(1, thread_name_prefix="sgbm")
 
     def __call__(self, left: np.ndarray, right: np.ndarray, right_error=None) -> dict:
@@ -65,6 +72,8 @@ class HybridPairPredictor:
         if sensed is not None:
             estimate = self.estimator.fit(sensed, start=start, search=not trusted)
         decision = decide(estimate, learned, trusted)
+        if self.bias is not None and decision.path in ICP_PATHS:
+            decision = replace(decision, position=self.bias.correct(decision.position))
         end = time.perf_counter()
         return {
             "position": decision.position,

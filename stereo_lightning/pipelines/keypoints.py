@@ -26,6 +26,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
+from stereo_lightning.classical.bias import MIN_PAIRS, validation_icp_rows
 from stereo_lightning.classical.hybrid import HOLD_SIGMAS, PATHS, trust_bound
 from stereo_lightning.console import program
 from stereo_lightning.errors import exit_on_input_error
@@ -43,12 +44,14 @@ from stereo_lightning.pipelines.reproduce import (
     run_summary,
     step,
 )
-from stereo_lightning.pipelines.steps import REPO, classical_command
+from stereo_lightning.pipelines.steps import PY, REPO, classical_command
 
 PROGRAM = "keypoints"
 KEYPOINT_LABEL = "Stereo key points"
 HYBRID_LABEL = "SGBM + ICP, key-point start"  # the hybrid (classical.hybrid) from them
 CNN_HYBRID_LABEL = "SGBM + ICP, CNN start"
+# The hybrid with ICP's systematic error, fitted on its validation rows, taken off (classical.bias).
+DEBIASED_LABEL = "SGBM + ICP, key-point start, bias off"
 # The same estimators on the last frame of each test sequence (make reproduce KEYPOINTS=1).
 LAST_FRAME = ", last frame"
 # make gap's CNN on the same pairs (mirroring, 813 training pairs): a second learned start.
@@ -114,6 +117,22 @@ def hybrid(
     return predictions
 
 
+def debias(s: Settings, predictions: Path) -> Path | None:
+    """The hybrid's file with ICP's bias, fitted on its validation rows, taken off its ICP rows
+    (``python -m stereo_lightning.classical.bias``); None where too few validation pairs were
+    ICP's to fit it (a small scale's)."""
+    out = predictions.with_name(f"{predictions.stem}-debiased.parquet")
+    if not out.exists():
+        if validation_icp_rows(pq.read_table(predictions)) < MIN_PAIRS:
+            print(f"[{PROGRAM}] ICP's bias: fewer than {MIN_PAIRS} validation pairs in "
+                  f"{predictions.name}, left on")  # fmt: skip
+            return None
+        args = [PY, "-m", "stereo_lightning.classical.bias", "--predictions", str(predictions),
+                "--out", str(out), "--bias-out", str(out.with_suffix(".bias.json"))]  # fmt: skip
+        step(s, f"ICP's bias off {predictions.stem}", args, f"debias-{predictions.stem}")
+    return out
+
+
 def run(
     s: Settings,
     fraction: float,
@@ -155,9 +174,11 @@ def run(
     classical_pairs = sgbm[0] or classical(s, scored_on, f"classical-{scored_on.name}")
     mixed = hybrid(s, scored_on, keypoints, f"hybrid-{name}", split="val,test",
                    trust_from=keypoints)  # fmt: skip
+    debiased = debias(s, mixed)
     entries = [
         (KEYPOINT_LABEL, keypoints),
         (HYBRID_LABEL, mixed),
+        *([(DEBIASED_LABEL, debiased)] if debiased is not None else []),
         (CLASSICAL_LABEL, classical_pairs),
     ]
     paths = {HYBRID_LABEL: path_counts(mixed)}
@@ -398,7 +419,11 @@ def benchmark_records(result: dict, command: str | None = None) -> list[dict]:
         )
     precision = result["fit"].get("precision")
     records = []
-    for key, label in (("keypoint", KEYPOINT_LABEL), ("hybrid", HYBRID_LABEL)):
+    estimators = (("keypoint", KEYPOINT_LABEL), ("hybrid", HYBRID_LABEL),
+                  ("hybrid_debiased", DEBIASED_LABEL))  # fmt: skip
+    for key, label in estimators:
+        if label not in result["models"]:  # a report from before the bias step
+            continue
         row = result["models"][label]
         for stat in ("rmse", "median"):
             name = f"{prefix}_{key}_test_{stat}"

@@ -524,3 +524,24 @@ def test_a_negative_window_margin_is_refused():
         ClassicalEstimator(RIG_640, ellipsoid_cloud(1_000), window_margin_m=-0.1)
     with pytest.raises(ValueError, match="empty search window"):
         SearchWindow((10, 10), (0, 5), 16)
+
+
+def test_the_live_hybrid_takes_a_fitted_bias_off_icps_answers_only(estimator_640):
+    from stereo_lightning.classical.bias import AxisBias
+    from stereo_lightning.inference.hybrid_pair import HybridPairPredictor
+
+    rotation, position = rotation_matrix(3.0, -2.0, 4.0), np.array([14.6, 2.3, -0.8])
+    guess = {"position": position + np.array([0.3, -0.2, 0.1]),
+             "attitude_deg": np.array([2.0, -1.0, 3.0]), "sigma_m": np.full(3, 0.3)}  # fmt: skip
+    bias = AxisBias(slope=(0.0, 0.01, 0.0), offset_m=(0.1, 0.0, 0.0), pairs=100)
+    plain = HybridPairPredictor(lambda left, right: guess, estimator_640)
+    corrected = HybridPairPredictor(lambda left, right: guess, estimator_640, bias=bias)
+    pair = [render(RIG_640, side, rotation, position) for side in (LEFT, RIGHT)]
+    found, fixed = plain(*pair), corrected(*pair)
+    assert fixed["path"] == found["path"] != "learned"
+    np.testing.assert_allclose(fixed["position"], bias.correct(found["position"]))
+    assert abs(fixed["position"][0] - (found["position"][0] - 0.1)) < 1e-9
+    far = np.array([500.0, 0.0, 0.0])  # nothing sensed: the learned answer, left as it is
+    empty = corrected(*[render(RIG_640, side, rotation, far) for side in (LEFT, RIGHT)])
+    assert empty["path"] == "learned"
+    np.testing.assert_array_equal(empty["position"], guess["position"])

@@ -302,3 +302,39 @@ def test_a_fit_with_cycles_and_photometric_draws_has_records_apart_from_each_alo
     assert "keypoints_withcycles_randomised_train0_25_keypoint_test_rmse_m" in names
     assert not names & {r["name"] for records in alone for r in records}
     assert f"--train-alternate cycles --train-degradations {config}" in both[0]["command"]
+
+
+def test_the_hybrid_gets_a_row_with_icps_bias_off_where_validation_can_fit_it(tmp_path):
+    """keypoints.debias: the bias step on the hybrid's file (val and test rows), its records
+    beside the hybrid's; too few validation pairs and the row is left out, not failed."""
+    from stereo_lightning.pipelines import keypoints
+
+    s = keypoints.settings(tmp_path / "out", tmp_path / "runs", tmp_path, 1)
+    rng = np.random.default_rng(0)
+    true = np.c_[rng.uniform(12, 20, 120), rng.uniform(-6, 6, 120), rng.uniform(-4, 6, 120)]
+    predicted = true * 1.008 + 0.02 + rng.normal(0, 0.01, true.shape)
+    splits = np.where(np.arange(120) % 2, "val", "test")
+    paths = np.array(["classical-from-learned"] * 120)
+    mixed = tmp_path / "hybrid.parquet"
+    pq.write_table(predictions_table(np.arange(120), predicted, true, splits,
+                                     extra={"path": paths}), mixed)  # fmt: skip
+    debiased = keypoints.debias(s, mixed)
+    assert debiased == tmp_path / "hybrid-debiased.parquet" and debiased.is_file()
+    assert debiased.with_suffix(".bias.json").is_file()
+    corrected = pq.read_table(debiased).column("x_pred").to_numpy()
+    test = splits == "test"
+    assert (
+        np.abs(corrected - true[:, 0])[test].mean() < 0.3 * np.abs(predicted - true)[test, 0].mean()
+    )
+
+    few = tmp_path / "few.parquet"
+    pq.write_table(predictions_table(np.arange(40), predicted[:40], true[:40], splits[:40],
+                                     extra={"path": paths[:40]}), few)  # fmt: skip
+    assert keypoints.debias(s, few) is None and not (tmp_path / "few-debiased.parquet").exists()
+
+    row, _ = _model(tmp_path, "kp", 0.2)
+    result = {"fraction": 1.0, "data": "x", "fit": {"precision": "bf16-mixed"},
+              "hybrid_paths": {}, "models": {KEYPOINT_LABEL: row, HYBRID_LABEL: row,
+                                             keypoints.DEBIASED_LABEL: row}}  # fmt: skip
+    names = {r["name"] for r in benchmark_records(result)}
+    assert {"reproduce_hybrid_debiased_test_rmse_m", "reproduce_hybrid_test_rmse_m"} <= names

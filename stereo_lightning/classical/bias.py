@@ -1,0 +1,198 @@
+"""The classical fit's systematic position error, measured on validation and taken off.
+
+SGBM + ICP on the studio's renders is not only noisy but biased: the sensed surface lies
+1–2 cm inside the receiver's (the renders' shading and specular highlight, docs/keypoints.md),
+so ICP settles a little too far and a little too far out to the side, by about 0.6–0.9 % of
+the lateral and vertical offsets. The depth pass of the same renders gives ICP no bias, so it
+is the sensing of these images, not the rig or the model: a bias of the camera and scene, to
+be calibrated as a camera is, on pairs with known truth.
+
+``fit_bias`` fits, per axis, the error as an affine function of the estimate (error = slope ·
+estimate + offset) on the validation rows where ICP decided, once by least squares and once
+more without the rows beyond three robust σ of that fit (gross misses are not the bias);
+``AxisBias.correct`` inverts it. ``python -m stereo_lightning.classical.bias --predictions F
+--out G`` writes F with its ICP rows corrected: the test rows (and any other split) by the
+fit on all of F's validation rows, each validation row by the fit on the other half of them
+(two folds), so that no row is corrected by a fit that saw it and ``evaluate`` can still
+calibrate σ on validation. numpy and pyarrow only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from stereo_lightning.console import program
+from stereo_lightning.dataset import DatasetError
+from stereo_lightning.errors import InputError, check_writable_folder, exit_on_input_error
+from stereo_lightning.evaluation.predictions import PREDICTED_COLUMNS, TRUE_COLUMNS
+
+# The hybrid's paths where ICP's fit is the answer (classical.hybrid.PATHS); a file of SGBM +
+# ICP alone has no path column, and there every row that did not fail is ICP's.
+ICP_PATHS = ("classical", "classical-from-learned")
+# Fewer validation rows than this and three slopes and offsets are not worth fitting.
+MIN_PAIRS = 30
+ROBUST_SIGMAS = 3.0
+METADATA_KEY = b"stereo_lightning.bias"
+
+
+@dataclass(frozen=True)
+class AxisBias:
+    """error_a = slope_a · estimate_a + offset_a, per axis (x, y, z), fitted on ``pairs``."""
+
+    slope: tuple[float, float, float]
+    offset_m: tuple[float, float, float]
+    pairs: int
+
+    def correct(self, position: np.ndarray) -> np.ndarray:
+        """Positions (..., 3) with the bias taken off."""
+        position = np.asarray(position, dtype=float)
+        return (position - np.asarray(self.offset_m)) / (1.0 + np.asarray(self.slope))
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self))
+
+    @classmethod
+    def from_json(cls, text: str) -> AxisBias:
+        found = json.loads(text)
+        try:
+            bias = cls(tuple(found["slope"]), tuple(found["offset_m"]), int(found["pairs"]))
+        except (KeyError, TypeError, ValueError) as error:
+            raise DatasetError(f"not an axis bias: {error}") from None
+        if len(bias.slope) != 3 or len(bias.offset_m) != 3:
+            raise DatasetError("an axis bias has three slopes and three offsets")
+        return bias
+
+
+def fit_bias(predicted: np.ndarray, true: np.ndarray) -> AxisBias:
+    """The per-axis affine bias of ``predicted`` (N, 3) against ``true`` (N, 3), robustly."""
+    predicted, true = (np.asarray(a, dtype=float) for a in (predicted, true))
+    if len(predicted) < MIN_PAIRS:
+        raise InputError(
+            f"{len(predicted)} validation pairs decided by ICP: at least {MIN_PAIRS} are needed "
+            "to fit its bias"
+        )
+    slopes, offsets = [], []
+    for axis in range(3):
+        estimate, error = predicted[:, axis], predicted[:, axis] - true[:, axis]
+        kept = np.ones(len(error), dtype=bool)
+        for _ in range(2):  # least squares, then again without the gross misses
+            design = np.c_[estimate[kept], np.ones(kept.sum())]
+            (slope, offset), *_ = np.linalg.lstsq(design, error[kept], rcond=None)
+            residual = error - (slope * estimate + offset)
+            spread = 1.4826 * np.median(np.abs(residual - np.median(residual)))
+            kept = np.abs(residual) <= ROBUST_SIGMAS * max(spread, 1e-6)
+        slopes.append(float(slope))
+        offsets.append(float(offset))
+    return AxisBias(tuple(slopes), tuple(offsets), len(predicted))
+
+
+def icp_rows(table: pa.Table) -> np.ndarray:
+    """Which rows hold ICP's own fit: the hybrid's ICP paths, or SGBM + ICP's rows that did
+    not fail."""
+    names = table.schema.names
+    if "path" in names:
+        return np.isin(np.asarray(table.column("path").to_pylist(), dtype=object), ICP_PATHS)
+    if "failed" in names:
+        return ~np.asarray(table.column("failed").to_pylist(), dtype=bool)
+    return np.ones(table.num_rows, dtype=bool)
+
+
+def validation_icp_rows(table: pa.Table) -> int:
+    """How many validation rows hold ICP's own fit (what ``fit_bias`` would be fitted on)."""
+    if "split" not in table.schema.names:
+        return 0
+    split = np.asarray(table.column("split").to_pylist(), dtype=object)
+    return int(np.sum(icp_rows(table) & (split == "val")))
+
+
+def _columns(table: pa.Table, names) -> np.ndarray:
+    return np.stack([table.column(n).to_numpy().astype(float) for n in names], axis=1)
+
+
+def debiased_table(table: pa.Table) -> tuple[pa.Table, AxisBias]:
+    """``table`` with its ICP rows corrected (the module's docstring says by which fit) and
+    the whole validation fit in its metadata; returns it and that fit."""
+    wanted = ("split", *PREDICTED_COLUMNS, *TRUE_COLUMNS)
+    missing = [c for c in wanted if c not in table.schema.names]
+    if missing:
+        raise DatasetError(f"a predictions file without {', '.join(missing)}")
+    predicted, true = _columns(table, PREDICTED_COLUMNS), _columns(table, TRUE_COLUMNS)
+    split = np.asarray(table.column("split").to_pylist(), dtype=object)
+    icp = icp_rows(table)
+    validation = icp & (split == "val")
+    if not (split == "val").any():
+        raise InputError("the predictions hold no validation rows to fit the bias on")
+    bias = fit_bias(predicted[validation], true[validation])
+    corrected = predicted.copy()
+    others = icp & (split != "val")
+    corrected[others] = bias.correct(predicted[others])
+    rows = np.flatnonzero(validation)
+    folds = np.arange(len(rows)) % 2  # alternate rows: both folds span the split's poses
+    for fold in (0, 1):
+        fitted_on, applied_to = rows[folds != fold], rows[folds == fold]
+        corrected[applied_to] = fit_bias(predicted[fitted_on], true[fitted_on]).correct(
+            predicted[applied_to]
+        )
+    for axis, name in enumerate(PREDICTED_COLUMNS):
+        index = table.schema.get_field_index(name)
+        table = table.set_column(index, name, pa.array(corrected[:, axis]))
+    metadata = {**(table.schema.metadata or {}), METADATA_KEY: bias.to_json().encode()}
+    return table.replace_schema_metadata(metadata), bias
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=program("python -m stereo_lightning.classical.bias"),
+        description="Fit SGBM + ICP's systematic position error on a predictions file's "
+        "validation rows and write the file with its ICP rows corrected.",
+    )
+    p.add_argument(
+        "--predictions", type=Path, required=True,
+        help="SGBM + ICP's or the hybrid's predictions, with validation rows",
+    )  # fmt: skip
+    p.add_argument("--out", type=Path, required=True, help="the corrected predictions to write")
+    p.add_argument("--bias-out", type=Path,
+                   help="also write the fit as JSON (the live hybrid's --bias)")  # fmt: skip
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    return p
+
+
+@exit_on_input_error
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    if not args.predictions.is_file():
+        raise InputError(f"--predictions {args.predictions}: no such file")
+    for path in (args.out, args.bias_out):
+        if path is not None and path.exists() and not args.overwrite:
+            raise InputError(f"{path} exists; pass --overwrite or another path")
+    if args.out.resolve() == args.predictions.resolve():
+        raise InputError("--out must not be the --predictions file itself")
+    check_writable_folder(args.out.parent)
+    try:
+        table = pq.read_table(args.predictions)
+    except (pa.ArrowInvalid, OSError) as error:
+        message = f"--predictions {args.predictions}: not a Parquet file ({error})"
+        raise InputError(message) from None
+    table, bias = debiased_table(table)
+    tmp = args.out.with_name(f".{args.out.name}.tmp-{os.getpid()}")
+    pq.write_table(table, tmp)
+    os.replace(tmp, args.out)
+    if args.bias_out is not None:
+        args.bias_out.write_text(bias.to_json() + "\n")
+    slopes = " / ".join(f"{100 * s:+.2f} %" for s in bias.slope)
+    offsets = " / ".join(f"{100 * o:+.1f}" for o in bias.offset_m)
+    print(f"wrote {args.out}: bias x / y / z {slopes} of the estimate, {offsets} cm "
+          f"(fitted on {bias.pairs} validation pairs)")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,112 @@
+"""classical.bias: ICP's systematic error fitted on validation rows and taken off the rest."""
+
+import json
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from stereo_lightning.classical.bias import (
+    METADATA_KEY,
+    AxisBias,
+    debiased_table,
+    fit_bias,
+    main,
+)
+from stereo_lightning.errors import InputError
+from stereo_lightning.evaluation.predictions import predictions_table
+
+SLOPE = (0.002, 0.008, 0.006)
+OFFSET = (0.015, -0.004, -0.02)
+
+
+def biased(count: int, seed: int, gross: int = 0):
+    """Truths in the reproduction's box, estimates with SLOPE/OFFSET's bias, 1 cm of noise and
+    ``gross`` misses of metres."""
+    rng = np.random.default_rng(seed)
+    true = np.c_[rng.uniform(12, 20, count), rng.uniform(-7, 7, count), rng.uniform(-5, 7, count)]
+    predicted = (true * (1 + np.asarray(SLOPE)) + OFFSET) + rng.normal(0, 0.01, true.shape)
+    predicted[:gross] += rng.choice([-1, 1], (gross, 3)) * rng.uniform(1, 4, (gross, 3))
+    return predicted, true
+
+
+def hybrid_file(path, count=200, paths=None, splits=None):
+    predicted, true = biased(count, seed=1, gross=6)
+    splits = splits if splits is not None else np.where(np.arange(count) % 2, "val", "test")
+    paths = paths if paths is not None else np.array(["classical-from-learned"] * count)
+    table = predictions_table(np.arange(count), predicted, true, splits,
+                              metadata={"stereo_lightning.model": "hybrid"},
+                              extra={"path": paths})  # fmt: skip
+    pq.write_table(table, path)
+    return path, predicted, true
+
+
+def test_the_fit_finds_the_bias_through_gross_misses_and_takes_it_off():
+    predicted, true = biased(300, seed=0, gross=15)  # 5 % of misses by metres
+    bias = fit_bias(predicted, true)
+    np.testing.assert_allclose(bias.slope, SLOPE, atol=7e-4)
+    np.testing.assert_allclose(bias.offset_m, OFFSET, atol=0.01)
+    clean, truth = biased(300, seed=2)
+    before = np.linalg.norm(clean - truth, axis=1)
+    after = np.linalg.norm(bias.correct(clean) - truth, axis=1)
+    assert np.median(after) < 0.35 * np.median(before)
+    assert AxisBias.from_json(bias.to_json()) == bias
+
+
+def test_icp_rows_are_corrected_out_of_sample_and_the_learned_ones_are_kept(tmp_path):
+    count = 200
+    paths = np.array(["classical-from-learned"] * count, dtype=object)
+    paths[::10] = "learned"  # the learned answer: not ICP's, nothing to correct
+    source, predicted, true = hybrid_file(tmp_path / "hybrid.parquet", count, paths=paths)
+    table, bias = debiased_table(pq.read_table(source))
+    corrected = np.stack([table.column(c).to_numpy() for c in ("x_pred", "y_pred", "z_pred")], 1)
+    learned = paths == "learned"
+    np.testing.assert_array_equal(corrected[learned], predicted[learned])
+    split = np.asarray(table.column("split").to_pylist())
+    tested = ~learned & (split == "test")
+    np.testing.assert_allclose(corrected[tested], bias.correct(predicted[tested]))
+    # Each validation row by the other fold's fit: close to, but not, the whole split's.
+    validated = ~learned & (split == "val")
+    whole = bias.correct(predicted[validated])
+    assert not np.allclose(corrected[validated], whole, atol=1e-9, rtol=0)
+    np.testing.assert_allclose(corrected[validated], whole, atol=6e-3)  # 45-row folds
+    error = lambda p: np.median(np.linalg.norm(p - true[tested], axis=1))  # noqa: E731
+    assert error(corrected[tested]) < 0.5 * error(predicted[tested])
+    saved = json.loads(table.schema.metadata[METADATA_KEY])
+    assert saved["pairs"] == validated.sum() and len(saved["slope"]) == 3
+    assert table.schema.metadata[b"stereo_lightning.model"] == b"hybrid"
+    assert table.column_names == pq.read_table(source).column_names
+
+
+def test_a_file_without_enough_validation_rows_is_refused(tmp_path):
+    none, *_ = hybrid_file(tmp_path / "test-only.parquet", 100, splits=np.array(["test"] * 100))
+    with pytest.raises(InputError, match="no validation rows"):
+        debiased_table(pq.read_table(none))
+    splits = np.array(["test"] * 100, dtype=object)
+    splits[:20] = "val"
+    few, *_ = hybrid_file(tmp_path / "few.parquet", 100, splits=splits)
+    with pytest.raises(InputError, match="at least 30"):
+        debiased_table(pq.read_table(few))
+
+
+def test_the_command_writes_the_corrected_file_and_its_fit_and_refuses_bad_input(tmp_path, capsys):
+    source, *_ = hybrid_file(tmp_path / "hybrid.parquet")
+    out, fit = tmp_path / "debiased.parquet", tmp_path / "bias.json"
+    command = ["--predictions", str(source), "--out", str(out), "--bias-out", str(fit)]
+    assert main(command) == 0
+    assert "fitted on" in capsys.readouterr().out
+    bias = AxisBias.from_json(fit.read_text())
+    np.testing.assert_allclose(bias.slope, SLOPE, atol=2e-3)
+    written = out.read_bytes()
+    assert main(command) == 2 and "exists" in capsys.readouterr().err
+    assert out.read_bytes() == written  # nothing already written is lost
+    garbage = tmp_path / "garbage.parquet"
+    garbage.write_text("not parquet")
+    for argv, message in (
+        (["--predictions", str(tmp_path / "missing.parquet"), "--out", str(out)], "no such file"),
+        (["--predictions", str(garbage), "--out", str(tmp_path / "x.parquet")], "not a Parquet"),
+        (["--predictions", str(source), "--out", str(source), "--overwrite"], "must not be"),
+    ):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and message in err[0]
