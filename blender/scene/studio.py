@@ -268,7 +268,7 @@ class StudioScene:
         shading.use_world_space_lighting = False
         shading.show_cavity = False
         shading.show_object_outline = False
-        shading.show_specular_highlight = True
+        shading.show_specular_highlight = self.config.render.workbench_specular
         # Workbench's shadow volumes double the frame time on the CPU rasteriser and add little
         # here (the ground is hundreds of metres below); studio light alone shades the body.
         shading.show_shadows = False

@@ -333,6 +333,10 @@ class RenderConfig:
     # More anti-aliasing than the default's, for measuring what aliasing costs (a Workbench
     # render's views agree in their aliasing only while they share a pixel grid).
     workbench_aa: str = checked("OFF", one_of(WORKBENCH_AA))
+    # Workbench's specular highlight: view-dependent, so the two cameras see it on different
+    # surface points and stereo places a shiny receiver's surface slightly inside it
+    # (docs/keypoints.md, "Where it comes from"). Off, for measuring what it costs.
+    workbench_specular: bool = True
 
 
 @dataclass(frozen=True)

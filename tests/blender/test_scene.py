@@ -554,3 +554,21 @@ def test_each_receiver_family_renders_where_its_own_vertices_project(tmp_path):
         extents[name] = found[1] - found[0]
     # 25 m of transport span against 10 m of fighter: one body at a time in the image.
     assert extents["transport"] > 2 * extents["fighter"], extents
+
+
+def test_the_specular_highlight_can_be_turned_off_and_moves_no_pixel_of_the_receiver(tmp_path):
+    """render.workbench_specular: false changes the receiver's shading, not where it is."""
+    images = {}
+    for specular in (True, False):
+        cfg = config("receiver")
+        cfg["render"]["workbench_specular"] = specular
+        jobs = [
+            {"position": [14.0, 1.0, 0.5], "left": f"{specular}.png", "right": f"{specular}-r.png"}
+        ]
+        render(tmp_path, cfg, jobs, SHARED_CACHE)
+        images[specular] = rgb(tmp_path / f"{specular}.png")
+    sky = images[True][0, 0]
+    body = [np.abs(image - sky).sum(axis=2) > 30 for image in images.values()]
+    assert body[0].sum() > 50 and np.array_equal(body[0], body[1])
+    assert np.abs(images[True] - images[False])[body[0]].max() > 10
+    assert np.array_equal(images[True][~body[0]], images[False][~body[0]])

@@ -77,6 +77,7 @@ def test_unknown_keys_are_named(raw, key):
         ({"render": {"engine": "eevee"}}, "render.engine", "eevee"),
         ({"render": {"cycles_samples": 0}}, "render.cycles_samples", "0"),
         ({"render": {"workbench_aa": 8}}, "render.workbench_aa", "8"),
+        ({"render": {"workbench_specular": "no"}}, "render.workbench_specular", "no"),
         ({"scene": {"subject": "tanker"}}, "scene.subject", "tanker"),
         ({"scene": {"ground": {"depth_below_m": -1000}}}, "scene.ground.depth_below_m", "-1000"),
         ({"scene": {"sphere_color": [2, 0, 0]}}, "scene.sphere_color", "2"),
