@@ -117,35 +117,60 @@ def _columns(table: pa.Table, names) -> np.ndarray:
     return np.stack([table.column(n).to_numpy().astype(float) for n in names], axis=1)
 
 
-def debiased_table(table: pa.Table) -> tuple[pa.Table, AxisBias]:
-    """``table`` with its ICP rows corrected (the module's docstring says by which fit) and
-    the whole validation fit in its metadata; returns it and that fit."""
+def _checked(table: pa.Table) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The estimates, the truths and the split of a predictions table."""
     wanted = ("split", *PREDICTED_COLUMNS, *TRUE_COLUMNS)
     missing = [c for c in wanted if c not in table.schema.names]
     if missing:
         raise DatasetError(f"a predictions file without {', '.join(missing)}")
-    predicted, true = _columns(table, PREDICTED_COLUMNS), _columns(table, TRUE_COLUMNS)
     split = np.asarray(table.column("split").to_pylist(), dtype=object)
-    icp = icp_rows(table)
-    validation = icp & (split == "val")
+    return _columns(table, PREDICTED_COLUMNS), _columns(table, TRUE_COLUMNS), split
+
+
+def fit_bias_from(table: pa.Table) -> AxisBias:
+    """The bias of a predictions table's validation rows decided by ICP."""
+    predicted, true, split = _checked(table)
     if not (split == "val").any():
         raise InputError("the predictions hold no validation rows to fit the bias on")
-    bias = fit_bias(predicted[validation], true[validation])
-    corrected = predicted.copy()
+    validation = icp_rows(table) & (split == "val")
+    return fit_bias(predicted[validation], true[validation])
+
+
+def _with_positions(table: pa.Table, positions: np.ndarray, bias: AxisBias) -> pa.Table:
+    for axis, name in enumerate(PREDICTED_COLUMNS):
+        index = table.schema.get_field_index(name)
+        table = table.set_column(index, name, pa.array(positions[:, axis]))
+    metadata = {**(table.schema.metadata or {}), METADATA_KEY: bias.to_json().encode()}
+    return table.replace_schema_metadata(metadata)
+
+
+def corrected_table(table: pa.Table, bias: AxisBias) -> pa.Table:
+    """``table`` with every ICP row corrected by a fit made elsewhere (a clean validation
+    split's, applied to a shifted test set: none of its rows may be in that fit)."""
+    predicted, _, _ = _checked(table)
+    icp = icp_rows(table)
+    positions = predicted.copy()
+    positions[icp] = bias.correct(predicted[icp])
+    return _with_positions(table, positions, bias)
+
+
+def debiased_table(table: pa.Table) -> tuple[pa.Table, AxisBias]:
+    """``table`` with its ICP rows corrected (the module's docstring says by which fit) and
+    the whole validation fit in its metadata; returns it and that fit."""
+    predicted, true, split = _checked(table)
+    bias = fit_bias_from(table)
+    icp = icp_rows(table)
+    positions = predicted.copy()
     others = icp & (split != "val")
-    corrected[others] = bias.correct(predicted[others])
-    rows = np.flatnonzero(validation)
+    positions[others] = bias.correct(predicted[others])
+    rows = np.flatnonzero(icp & (split == "val"))
     folds = np.arange(len(rows)) % 2  # alternate rows: both folds span the split's poses
     for fold in (0, 1):
         fitted_on, applied_to = rows[folds != fold], rows[folds == fold]
-        corrected[applied_to] = fit_bias(predicted[fitted_on], true[fitted_on]).correct(
+        positions[applied_to] = fit_bias(predicted[fitted_on], true[fitted_on]).correct(
             predicted[applied_to]
         )
-    for axis, name in enumerate(PREDICTED_COLUMNS):
-        index = table.schema.get_field_index(name)
-        table = table.set_column(index, name, pa.array(corrected[:, axis]))
-    metadata = {**(table.schema.metadata or {}), METADATA_KEY: bias.to_json().encode()}
-    return table.replace_schema_metadata(metadata), bias
+    return _with_positions(table, positions, bias), bias
 
 
 def parser() -> argparse.ArgumentParser:

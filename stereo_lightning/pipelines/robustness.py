@@ -35,6 +35,7 @@ from pathlib import Path
 import yaml
 
 from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
+from stereo_lightning.classical.bias import AxisBias, corrected_table, fit_bias_from
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
 from stereo_lightning.dataset.manifest import OPTIONAL_DEFAULTS
@@ -140,6 +141,9 @@ class Settings:
     rendered: tuple[Path, ...] = ()  # the same poses rendered again under other conditions
     hybrid_from: tuple[str, ...] = ()  # labels whose estimates start SGBM + ICP (the hybrid)
     hybrid_trust_sigma_m: float | None = None  # classical --trust-sigma-m for the hybrids
+    # ICP's bias fitted on a clean validation split (classical.bias): each hybrid gets a row
+    # with it taken off, to see whether a clean fit holds under each shift.
+    hybrid_bias: AxisBias | None = None
 
     def log(self, name: str) -> Path:
         return self.out / "logs" / f"{name}.log"
@@ -267,6 +271,38 @@ def hybrid_label(learned: str) -> str:
     return f"{SGBM_LABEL} from {learned}"
 
 
+def debiased_label(learned: str) -> str:
+    return f"{hybrid_label(learned)}, bias off"
+
+
+def hybrid_labels(s: Settings, learned: str) -> list[str]:
+    """The rows one learned model's hybrid gives: itself, and with ICP's bias off."""
+    return [hybrid_label(learned), *([debiased_label(learned)] if s.hybrid_bias else [])]
+
+
+def debiased_predictions(s: Settings, predictions: Path) -> Path:
+    """A hybrid's file with the clean validation fit of ICP's bias taken off its ICP rows."""
+    key = hashlib.sha256(s.hybrid_bias.to_json().encode()).hexdigest()[:8]
+    out = predictions.with_name(f"{predictions.stem}-bias-{key}.parquet")
+    if not out.exists():
+        import pyarrow.parquet as pq
+
+        tmp = out.with_name(f".{out.name}.tmp")
+        pq.write_table(corrected_table(pq.read_table(predictions), s.hybrid_bias), tmp)
+        tmp.replace(out)
+    return out
+
+
+def hybrid_predictions(s: Settings, data: Path, sequences: bool, learned: str, start: Path,
+                       rig="nominal") -> dict[str, Path]:  # fmt: skip
+    """The hybrid from one learned model's file on one set, and its bias-off twin."""
+    found = classical_predictions(s, data, sequences, rig=rig, start=(learned, start))
+    rows = {hybrid_label(learned): found}
+    if s.hybrid_bias is not None:
+        rows[debiased_label(learned)] = debiased_predictions(s, found)
+    return rows
+
+
 def file_key(path: Path) -> str:
     """A prediction file's name, size and time: a new start file runs the hybrid anew."""
     stat = path.stat()
@@ -342,8 +378,9 @@ def rendered_section(s: Settings, data: Path, clean: dict[str, Path]) -> dict:
     drifted = bool(card.get("calibration_error", {}).get("enabled"))
     models = {m: model_predictions(s, m, c, data) for m, c in s.models.items()}
     nominal = classical_predictions(s, data, False)
-    hybrids = {hybrid_label(m): classical_predictions(s, data, False, start=(m, models[m]))
-               for m in s.hybrid_from}  # fmt: skip
+    hybrids = {}
+    for m in s.hybrid_from:
+        hybrids.update(hybrid_predictions(s, data, False, m, models[m]))
     samples = set(pq.read_table(nominal, columns=["sample_id"])["sample_id"].to_pylist())
     rows = {}
     for label, path in [*models.items(), (SGBM_LABEL, nominal), *hybrids.items()]:
@@ -368,9 +405,9 @@ def rendered_section(s: Settings, data: Path, clean: dict[str, Path]) -> dict:
         for m, path in told_models.items():
             rows[m]["told_true_rig"] = scores(path, s.split, samples)
         for m in s.hybrid_from:  # both halves told, where the learned one can be
-            start = (m, told_models.get(m, models[m]))
-            told = classical_predictions(s, data, False, rig="true", start=start)
-            rows[hybrid_label(m)]["told_true_rig"] = scores(told, s.split, samples)
+            start = told_models.get(m, models[m])
+            for label, told in hybrid_predictions(s, data, False, m, start, "true").items():
+                rows[label]["told_true_rig"] = scores(told, s.split, samples)
         errors = dataset.manifest(["sample_id", *RIG_ERROR_COLUMNS]).to_pydict()
         section["largest_rig_error"] = {  # the farthest any pair is from a perfect rig
             c: float(np.max(np.abs(np.asarray(errors[c]) - OPTIONAL_DEFAULTS[c])))
@@ -557,13 +594,13 @@ def robustness(s: Settings, sweeps: list[Sweep], command: str) -> dict:
     for data in s.rendered:
         check_rendered_set(s, card, data)
     sequences = card.get("kind") == "sequence" or card.get("frames_per_sequence", 1) > 1
-    labels = [*s.models, SGBM_LABEL, *[hybrid_label(m) for m in s.hybrid_from]]
+    labels = [*s.models, SGBM_LABEL, *[h for m in s.hybrid_from for h in hybrid_labels(s, m)]]
 
     def predictions_for(data: Path) -> dict[str, Path]:
         found = {m: model_predictions(s, m, c, data) for m, c in s.models.items()}
         found[SGBM_LABEL] = classical_predictions(s, data, sequences)
         for m in s.hybrid_from:
-            found[hybrid_label(m)] = classical_predictions(s, data, sequences, start=(m, found[m]))
+            found.update(hybrid_predictions(s, data, sequences, m, found[m]))
         return found
 
     clean = predictions_for(s.data)
@@ -642,7 +679,29 @@ def parser() -> argparse.ArgumentParser:
         help="the hybrids trust a vouched-for estimate only within this σ length (metres; "
         "classical --trust-sigma-m)",
     )
+    p.add_argument(
+        "--hybrid-bias-from",
+        type=Path,
+        help="a clean hybrid's predictions with validation rows (make keypoints's): ICP's "
+        "bias fitted there (classical.bias) is taken off each hybrid, one more row each",
+    )
     return p
+
+
+def bias_from_file(path: Path) -> AxisBias:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    if not path.is_file():
+        raise RobustnessError(f"--hybrid-bias-from {path}: no such file")
+    try:
+        table = pq.read_table(path)
+    except (pa.ArrowInvalid, OSError) as error:
+        raise RobustnessError(f"--hybrid-bias-from {path}: not a Parquet file ({error})") from None
+    try:
+        return fit_bias_from(table)
+    except InputError as error:
+        raise RobustnessError(f"--hybrid-bias-from {path}: {error}") from None
 
 
 def settings_from(args) -> Settings:
@@ -659,6 +718,11 @@ def settings_from(args) -> Settings:
     unknown = [m for m in args.hybrid_from if m not in labels]
     if unknown:
         raise RobustnessError(f"--hybrid-from: {unknown[0]!r} is not one of --labels {labels}")
+    bias = None
+    if args.hybrid_bias_from is not None:
+        if not args.hybrid_from:
+            raise RobustnessError("--hybrid-bias-from needs --hybrid-from (it is the hybrid's)")
+        bias = bias_from_file(args.hybrid_bias_from)
     name = args.data.name
     return Settings(
         data=args.data,
@@ -671,6 +735,7 @@ def settings_from(args) -> Settings:
         rendered=tuple(args.rendered_data),
         hybrid_from=tuple(args.hybrid_from),
         hybrid_trust_sigma_m=args.hybrid_trust_sigma_m,
+        hybrid_bias=bias,
     )
 
 

@@ -2,9 +2,12 @@
 
 import json
 
+import numpy as np
+import pyarrow.parquet as pq
 import pytest
 import yaml
 
+from stereo_lightning.evaluation.predictions import predictions_table
 from stereo_lightning.pipelines.robustness import (
     RobustnessError,
     Sweep,
@@ -212,6 +215,40 @@ def test_the_hybrid_from_a_model_is_one_more_row_everywhere_and_told_the_true_ri
     # own beside the unbounded one (the file name says the bound).
     assert robustness_main([*args, "--hybrid-from", "tiny", "--hybrid-trust-sigma-m", "0"]) == 2
     assert "--hybrid-trust-sigma-m: must be positive" in capsys.readouterr().err
+
+    # ICP's bias fitted on a clean hybrid's validation rows: a bias-off twin of each hybrid
+    # row, its files the hybrid's with the fit taken off every ICP row.
+    from stereo_lightning.classical.bias import AxisBias, fit_bias_from
+
+    clean = base / "clean-hybrid.parquet"
+    rng = np.random.default_rng(0)
+    true = np.c_[rng.uniform(12, 20, 60), rng.uniform(-6, 6, 60), rng.uniform(-4, 6, 60)]
+    paths = {"path": np.array(["classical"] * 60)}
+    pq.write_table(predictions_table(np.arange(60), true * 1.01 + 0.02, true, "val", extra=paths),
+                   clean)  # fmt: skip
+    bias = fit_bias_from(pq.read_table(clean))
+    assert robustness_main([*args, "--hybrid-bias-from", str(clean)]) == 2
+    assert "--hybrid-bias-from needs --hybrid-from" in capsys.readouterr().err
+    missing = ["--hybrid-from", "tiny", "--hybrid-bias-from", str(base / "none.parquet")]
+    assert robustness_main([*args, *missing]) == 2
+    assert "no such file" in capsys.readouterr().err
+    assert robustness_main([*args, "--hybrid-from", "tiny", "--hybrid-bias-from", str(clean)]) == 0
+    report = json.loads((out / "report.json").read_text())
+    off = "SGBM + ICP from tiny, bias off"
+    assert report["models"] == ["tiny", "SGBM + ICP", "SGBM + ICP from tiny", off]
+    (section,) = report["rendered"]
+    assert "told_true_rig" in section["rows"][off]
+    twins = sorted((out / "predictions").glob("*/hybrid-tiny-*-bias-*.parquet"))
+    assert len(twins) == 4
+    for twin in twins:
+        source = pq.read_table(twin.with_name(twin.name.split("-bias-")[0] + ".parquet"))
+        found = pq.read_table(twin)
+        assert AxisBias.from_json(found.schema.metadata[b"stereo_lightning.bias"]) == bias
+        icp = np.isin(source.column("path").to_pylist(), ["classical", "classical-from-learned"])
+        before = np.stack([source.column(c).to_numpy() for c in ("x_pred", "y_pred", "z_pred")], 1)
+        after = np.stack([found.column(c).to_numpy() for c in ("x_pred", "y_pred", "z_pred")], 1)
+        np.testing.assert_allclose(after[icp], bias.correct(before[icp]))
+        np.testing.assert_array_equal(after[~icp], before[~icp])
 
 
 def test_a_hybrid_trust_bound_runs_a_copy_of_its_own_with_the_bound(tmp_path, monkeypatch):
