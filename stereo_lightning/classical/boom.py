@@ -43,10 +43,12 @@ def boom_mask(rig: StereoRig, side: str, parts=None, dilate_px: int = 3) -> np.n
 def matches_in_mask(disparity: np.ndarray, right_mask: np.ndarray) -> np.ndarray:
     """Left pixels whose match (column − disparity) falls on the right image's mask: in the
     right view the boom hides their partner, so their disparity is the boom's or nonsense."""
-    rows, cols = np.indices(disparity.shape)
-    with np.errstate(invalid="ignore"):
-        partner = np.round(cols - np.nan_to_num(disparity, nan=0.0)).astype(np.int64)
+    # Only the matched pixels: a search window leaves most of the map unmatched, and the
+    # whole 640 × 360 grid cost 6–19 ms a pair.
+    rows, cols = np.nonzero(np.isfinite(disparity))
+    partner = np.round(cols - disparity[rows, cols].astype(np.float64)).astype(np.int64)
     inside = (partner >= 0) & (partner < disparity.shape[1])
+    rows, cols, partner = rows[inside], cols[inside], partner[inside]
     hit = np.zeros(disparity.shape, dtype=bool)
-    hit[inside] = right_mask[rows[inside], partner[inside]]
-    return hit & np.isfinite(disparity)
+    hit[rows, cols] = right_mask[rows, partner]
+    return hit
