@@ -1,9 +1,7 @@
-# The 500 test pairs of cnn-12-20-bg-rot-boom-medium (the same seed, count and splits, so the
-# same poses and pixels) with the depth pass, so that `make robustness` can sweep haze (its
-# attenuation needs each pixel's distance) beside the other six degradations; the timing of
-# `make bench` (scripts/bench_robustness.py) runs on it.
-# python blender/render_sequences.py --config configs/render/cnn-12-20-bg-rot-boom-medium-depth-test.yaml \
-#   --out datasets/cnn-12-20-bg-rot-boom-medium-depth-test --workers 2
+# cnn-12-20-bg-rot-boom-medium's test pairs (same seed, rig and poses) with a depth pass, so that
+# each landmark a nearer surface covers is marked hidden (keypoints/labels.py): for
+# scripts/keypoint_hidden_errors.py (docs/keypoints.md, "Hidden landmarks"); --shard 0/5 is
+# about 100 test pairs.
 name: cnn-12-20-bg-rot-boom-medium-depth-test
 seed: 2022
 kind: single
@@ -18,4 +16,4 @@ scene:
   receiver: {model: procedural}
   boom: true
   ground: {enabled: true, depth_below_m: 1000.0, texture: procedural, texture_seed: 7}
-render: {engine: workbench, only_split: test, depth: true}
+render: {engine: workbench, depth: true, only_split: test}
