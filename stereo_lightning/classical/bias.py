@@ -10,7 +10,7 @@ be calibrated as a camera is, on pairs with known truth.
 ``fit_bias`` fits, per axis, the error as an affine function of the estimate (error = slope ·
 estimate + offset) on the validation rows where ICP decided, once by least squares and once
 more without the rows beyond three robust σ of that fit (gross misses are not the bias);
-``AxisBias.correct`` inverts it. ``python -m stereo_lightning.classical.bias --predictions F
+``AxisBias.correct`` subtracts it. ``python -m stereo_lightning.classical.bias --predictions F
 --out G`` writes F with its ICP rows corrected: the test rows (and any other split) by the
 fit on all of F's validation rows, each validation row by the fit on the other half of them
 (two folds), so that no row is corrected by a fit that saw it and ``evaluate`` can still
@@ -52,9 +52,10 @@ class AxisBias:
     pairs: int
 
     def correct(self, position: np.ndarray) -> np.ndarray:
-        """Positions (..., 3) with the bias taken off."""
+        """Positions (..., 3) less the error the fit expects at them (it was fitted against
+        the estimate, which is what a live pair has)."""
         position = np.asarray(position, dtype=float)
-        return (position - np.asarray(self.offset_m)) / (1.0 + np.asarray(self.slope))
+        return position - (np.asarray(self.slope) * position + np.asarray(self.offset_m))
 
     def to_json(self) -> str:
         return json.dumps(asdict(self))
