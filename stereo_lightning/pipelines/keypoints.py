@@ -200,6 +200,8 @@ def run(
         **scored(s, scored_on, entries),
         "hybrid_paths": paths,
     }
+    if debiased is not None:
+        result["bias_off_ratio"] = paired_ratios(debiased, mixed)
     by_family = per_family(scored_on, entries)
     if by_family:
         result["per_family"] = by_family
@@ -276,6 +278,19 @@ def summary(entry: dict, predictions: Path) -> dict:
     return found
 
 
+def paired_ratios(after: Path, before: Path) -> dict[str, list[float]]:
+    """RMSE and median of ``after`` over ``before`` on the same test pairs, each with its
+    paired 90 % bootstrap interval: [ratio, low, high]."""
+    from stereo_lightning.evaluation.bootstrap import STATISTICS, ratio_interval
+
+    a, b = error_distances(after, "test"), error_distances(before, "test")
+    ratios = {}
+    for stat in ("rmse", "median"):
+        value = STATISTICS[stat](a) / STATISTICS[stat](b)
+        ratios[stat] = [value, *ratio_interval(a, b, stat, paired=True)]
+    return ratios
+
+
 def path_counts(predictions: Path) -> dict[str, int]:
     """How many test pairs each path decided (a file may hold the validation split too)."""
     paths = flag_columns(predictions, ("path",), "test")["path"].tolist()
@@ -330,6 +345,12 @@ def format_tables(result: dict) -> list[str]:
     each hybrid's pairs. Shared with make reproduce's report."""
     lines = ["RMSE and median with their 90 % bootstrap interval over the test pairs.", ""]
     lines += _model_tables(result)
+    if result.get("bias_off_ratio"):
+        rmse, median = (result["bias_off_ratio"][k] for k in ("rmse", "median"))
+        lines += ["", f"ICP's bias off (fitted on the validation split, `classical.bias`), "
+                  f"against the hybrid on the same test pairs: RMSE × {rmse[0]:.2f} "
+                  f"[{rmse[1]:.2f}, {rmse[2]:.2f}], median × {median[0]:.2f} "
+                  f"[{median[1]:.2f}, {median[2]:.2f}] (paired 90 % bootstrap)."]  # fmt: skip
     if result.get("per_family"):
         names = sorted({n for rows in result["per_family"].values() for n in rows})
         header = "| model | " + " | ".join(names) + " |"

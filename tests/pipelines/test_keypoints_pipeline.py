@@ -327,6 +327,14 @@ def test_the_hybrid_gets_a_row_with_icps_bias_off_where_validation_can_fit_it(tm
         np.abs(corrected - true[:, 0])[test].mean() < 0.3 * np.abs(predicted - true)[test, 0].mean()
     )
 
+    ratios = keypoints.paired_ratios(debiased, mixed)
+    assert ratios["rmse"][1] <= ratios["rmse"][0] <= ratios["rmse"][2] < 1.0
+    assert ratios["median"][0] < 0.5  # the bias was most of the error here
+    row, _ = _model(tmp_path, "kp", 0.2)
+    text = keypoints.format_tables({"models": {HYBRID_LABEL: row}, "hybrid_paths": {},
+                                    "bias_off_ratio": ratios})  # fmt: skip
+    assert f"RMSE × {ratios['rmse'][0]:.2f} [{ratios['rmse'][1]:.2f}" in "\n".join(text)
+
     few = tmp_path / "few.parquet"
     pq.write_table(predictions_table(np.arange(40), predicted[:40], true[:40], splits[:40],
                                      extra={"path": paths[:40]}), few)  # fmt: skip
