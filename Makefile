@@ -35,7 +35,7 @@ TB_PORT ?= 6006
 TB_HOST ?= localhost
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-slow test-slurm test-hostile lint blender-deps render preview train-cnn train-rnn train-svr tensorboard compare evaluate robustness rectification-cost bench demo demo-seeds reproduce fit-rig gap keypoints keypoint-curve curve clean
+.PHONY: help setup test test-slow test-slurm test-hostile lint blender-deps render preview train-cnn train-rnn train-svr tensorboard compare evaluate robustness rectification-cost icp-bias-sources bench demo demo-seeds reproduce fit-rig gap keypoints keypoint-curve curve clean
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | \
@@ -115,6 +115,13 @@ rectification-cost: DATA = datasets/cnn-12-20-bg-rot-boom-medium
 rectification-cost: setup ## what rectifying a drifted pair costs SGBM + ICP: DATA's first LIMIT test pairs beside DRIFTED, a drifted render of their poses
 	$(PY) -m stereo_lightning.classical.rectification_cost --data $(DATA) --drifted $(DRIFTED) \
 	  $(if $(LIMIT),--limit $(LIMIT)) $(RECTIFICATION_ARGS)
+
+BIAS_SETS = cnn-12-20-bg-rot-boom-medium-640-depth cnn-12-20-bg-rot-boom-medium-640-depth-nospecular
+icp-bias-sources: setup ## where SGBM + ICP's bias comes from: ICP from the true pose on 40 pairs' sensed and depth-pass clouds, with and without the specular highlight (renders them first)
+	@for set in $(BIAS_SETS); do \
+	  $(MAKE) --no-print-directory render DATASET=$$set RENDER_ARGS="--shard 0/125" || exit 1; \
+	  echo "$$set:"; $(PY) scripts/icp_bias_sources.py --data datasets/$$set --split all --pairs 40 || exit 1; \
+	done
 
 KEYPOINT_CHECKPOINT = $(firstword $(wildcard runs/keypoints/keypoint-train1.0000/run/checkpoints/best_*.ckpt))
 # Its own validation and test predictions: the trust bound the hybrid is scored with.
