@@ -72,3 +72,16 @@ def miscalibrated_copy(clean, out, yaw_deg: float = 0.4):
     )
     write_manifest(out, table.cast(schema_for(card["name"])))
     return out
+
+
+def load_script(relative: str):
+    """A script under the repository (``scripts/x.py``) as a module, registered in sys.modules
+    under its stem (dataclasses look their module up there)."""
+    import importlib.util
+
+    path = REPO / relative
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[path.stem] = module
+    spec.loader.exec_module(module)
+    return module

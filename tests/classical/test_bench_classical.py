@@ -1,9 +1,7 @@
 """scripts/bench_classical.py --trust-from: the live hybrid is timed with the trust bound it is
 scored with, the record names the bound, and a file that cannot give one is one line."""
 
-import importlib.util
 import json
-import sys
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -12,13 +10,9 @@ import pytest
 from stereo_lightning.dataset.manifest import read_manifest
 from stereo_lightning.evaluation.predictions import predictions_table
 from stereo_lightning.testing import write_fake_dataset
-from tests.helpers import REPO
+from tests.helpers import load_script
 
-SCRIPT = REPO / "scripts/bench_classical.py"
-spec = importlib.util.spec_from_file_location("bench_classical", SCRIPT)
-bench_classical = importlib.util.module_from_spec(spec)
-sys.modules["bench_classical"] = bench_classical
-spec.loader.exec_module(bench_classical)
+bench_classical = load_script("scripts/bench_classical.py")
 
 
 @pytest.fixture

@@ -1,21 +1,14 @@
 """scripts/icp_bias_sources.py: the slopes it reports, the depth pass's cloud, its refusals."""
 
-import importlib.util
-import sys
-
 import numpy as np
 
 from stereo_lightning.classical.pipeline import ClassicalEstimator, CloudParams
 from stereo_lightning.studio.camera import LEFT, StereoRig
 from stereo_lightning.studio.model_cloud import receiver_cloud
 from stereo_lightning.testing import write_fake_dataset
-from tests.helpers import REPO
+from tests.helpers import load_script
 
-SCRIPT = REPO / "scripts/icp_bias_sources.py"
-spec = importlib.util.spec_from_file_location("icp_bias_sources", SCRIPT)
-sources = importlib.util.module_from_spec(spec)
-sys.modules["icp_bias_sources"] = sources
-spec.loader.exec_module(sources)
+sources = load_script("scripts/icp_bias_sources.py")
 
 
 def test_a_lateral_scale_is_reported_as_its_slope_and_a_strayed_fit_is_left_out():

@@ -1,18 +1,11 @@
 """scripts/keypoint_hidden_errors.py: errors grouped by the hidden mark, and its refusals."""
 
-import importlib.util
-import sys
-
 import numpy as np
 
 from stereo_lightning.testing import write_fake_dataset
-from tests.helpers import REPO
+from tests.helpers import load_script
 
-SCRIPT = REPO / "scripts/keypoint_hidden_errors.py"
-spec = importlib.util.spec_from_file_location("keypoint_hidden_errors", SCRIPT)
-hidden_errors = importlib.util.module_from_spec(spec)
-sys.modules["keypoint_hidden_errors"] = hidden_errors
-spec.loader.exec_module(hidden_errors)
+hidden_errors = load_script("scripts/keypoint_hidden_errors.py")
 
 
 def test_the_seen_and_the_hidden_landmarks_are_scored_apart():
