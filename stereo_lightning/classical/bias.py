@@ -32,7 +32,11 @@ import pyarrow.parquet as pq
 from stereo_lightning.console import program
 from stereo_lightning.dataset import DatasetError
 from stereo_lightning.errors import InputError, check_writable_folder, exit_on_input_error
-from stereo_lightning.evaluation.predictions import PREDICTED_COLUMNS, TRUE_COLUMNS
+from stereo_lightning.evaluation.predictions import (
+    PREDICTED_COLUMNS,
+    TRUE_COLUMNS,
+    read_predictions_table,
+)
 
 # The hybrid's paths where ICP's fit is the answer (classical.hybrid.PATHS); a file of SGBM +
 # ICP alone has no path column, and there every row that did not fail is ICP's.
@@ -194,19 +198,13 @@ def parser() -> argparse.ArgumentParser:
 @exit_on_input_error
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
-    if not args.predictions.is_file():
-        raise InputError(f"--predictions {args.predictions}: no such file")
+    table = read_predictions_table(args.predictions)
     for path in (args.out, args.bias_out):
         if path is not None and path.exists() and not args.overwrite:
             raise InputError(f"{path} exists; pass --overwrite or another path")
     if args.out.resolve() == args.predictions.resolve():
         raise InputError("--out must not be the --predictions file itself")
     check_writable_folder(args.out.parent)
-    try:
-        table = pq.read_table(args.predictions)
-    except (pa.ArrowInvalid, OSError) as error:
-        message = f"--predictions {args.predictions}: not a Parquet file ({error})"
-        raise InputError(message) from None
     table, bias = debiased_table(table)
     tmp = args.out.with_name(f".{args.out.name}.tmp-{os.getpid()}")
     pq.write_table(table, tmp)

@@ -73,7 +73,9 @@ def predictions_table(
     return table
 
 
-def read_predictions(path: Path, label: str) -> Predictions:
+def read_predictions_table(path: Path) -> pa.Table:
+    """A prediction file's table, checked: a Parquet file with the required columns and rows;
+    one clear DatasetError otherwise."""
     path = Path(path)
     if path.suffix == ".ckpt":
         raise DatasetError(
@@ -91,6 +93,12 @@ def read_predictions(path: Path, label: str) -> Predictions:
         raise DatasetError(f"{path}: lacks column(s) {', '.join(missing)}")
     if table.num_rows == 0:
         raise DatasetError(f"{path}: no rows")
+    return table
+
+
+def read_predictions(path: Path, label: str) -> Predictions:
+    path = Path(path)
+    table = read_predictions_table(path)
 
     def column(name):
         return table.column(name).to_numpy(zero_copy_only=False)

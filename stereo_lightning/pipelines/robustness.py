@@ -689,19 +689,12 @@ def parser() -> argparse.ArgumentParser:
 
 
 def bias_from_file(path: Path) -> AxisBias:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+    from stereo_lightning.evaluation.predictions import read_predictions_table
 
-    if not path.is_file():
-        raise RobustnessError(f"--hybrid-bias-from {path}: no such file")
     try:
-        table = pq.read_table(path)
-    except (pa.ArrowInvalid, OSError) as error:
-        raise RobustnessError(f"--hybrid-bias-from {path}: not a Parquet file ({error})") from None
-    try:
-        return fit_bias_from(table)
+        return fit_bias_from(read_predictions_table(path))
     except InputError as error:
-        raise RobustnessError(f"--hybrid-bias-from {path}: {error}") from None
+        raise RobustnessError(f"--hybrid-bias-from: {error}") from None
 
 
 def settings_from(args) -> Settings:

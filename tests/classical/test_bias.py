@@ -103,8 +103,14 @@ def test_the_command_writes_the_corrected_file_and_its_fit_and_refuses_bad_input
     garbage = tmp_path / "garbage.parquet"
     garbage.write_text("not parquet")
     for argv, message in (
-        (["--predictions", str(tmp_path / "missing.parquet"), "--out", str(out)], "no such file"),
-        (["--predictions", str(garbage), "--out", str(tmp_path / "x.parquet")], "not a Parquet"),
+        (
+            ["--predictions", str(tmp_path / "missing.parquet"), "--out", str(out)],
+            "no such predictions file",
+        ),
+        (
+            ["--predictions", str(garbage), "--out", str(tmp_path / "x.parquet")],
+            "not a readable Parquet",
+        ),
         (["--predictions", str(source), "--out", str(source), "--overwrite"], "must not be"),
     ):
         assert main(argv) == 2

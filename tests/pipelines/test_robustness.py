@@ -231,7 +231,7 @@ def test_the_hybrid_from_a_model_is_one_more_row_everywhere_and_told_the_true_ri
     assert "--hybrid-bias-from needs --hybrid-from" in capsys.readouterr().err
     missing = ["--hybrid-from", "tiny", "--hybrid-bias-from", str(base / "none.parquet")]
     assert robustness_main([*args, *missing]) == 2
-    assert "no such file" in capsys.readouterr().err
+    assert "no such predictions file" in capsys.readouterr().err
     assert robustness_main([*args, "--hybrid-from", "tiny", "--hybrid-bias-from", str(clean)]) == 0
     report = json.loads((out / "report.json").read_text())
     off = "SGBM + ICP from tiny, bias off"
