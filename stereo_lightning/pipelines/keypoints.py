@@ -122,13 +122,15 @@ def debias(s: Settings, predictions: Path) -> Path | None:
     (``python -m stereo_lightning.classical.bias``); None where too few validation pairs were
     ICP's to fit it (a small scale's)."""
     out = predictions.with_name(f"{predictions.stem}-debiased.parquet")
-    if not out.exists():
+    # Made again when the hybrid's file is newer (a rerun that replaced it).
+    if not out.exists() or out.stat().st_mtime_ns < predictions.stat().st_mtime_ns:
         if validation_icp_rows(pq.read_table(predictions)) < MIN_PAIRS:
             print(f"[{PROGRAM}] ICP's bias: fewer than {MIN_PAIRS} validation pairs in "
                   f"{predictions.name}, left on")  # fmt: skip
             return None
         args = [PY, "-m", "stereo_lightning.classical.bias", "--predictions", str(predictions),
-                "--out", str(out), "--bias-out", str(out.with_suffix(".bias.json"))]  # fmt: skip
+                "--out", str(out), "--bias-out", str(out.with_suffix(".bias.json")),
+                "--overwrite"]  # fmt: skip
         step(s, f"ICP's bias off {predictions.stem}", args, f"debias-{predictions.stem}")
     return out
 

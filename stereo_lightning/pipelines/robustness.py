@@ -281,8 +281,10 @@ def hybrid_labels(s: Settings, learned: str) -> list[str]:
 
 
 def debiased_predictions(s: Settings, predictions: Path) -> Path:
-    """A hybrid's file with the clean validation fit of ICP's bias taken off its ICP rows."""
-    key = hashlib.sha256(s.hybrid_bias.to_json().encode()).hexdigest()[:8]
+    """A hybrid's file with the clean validation fit of ICP's bias taken off its ICP rows; its
+    name keys both the fit and the hybrid's file, so a new one of either is corrected anew."""
+    identity = s.hybrid_bias.to_json() + file_key(predictions)
+    key = hashlib.sha256(identity.encode()).hexdigest()[:8]
     out = predictions.with_name(f"{predictions.stem}-bias-{key}.parquet")
     if not out.exists():
         import pyarrow.parquet as pq

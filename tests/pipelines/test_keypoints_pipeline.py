@@ -1,5 +1,7 @@
 """make keypoints's report and records: intervals beside every figure, the hybrid's paths."""
 
+import os
+
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
@@ -327,6 +329,11 @@ def test_the_hybrid_gets_a_row_with_icps_bias_off_where_validation_can_fit_it(tm
         np.abs(corrected - true[:, 0])[test].mean() < 0.3 * np.abs(predicted - true)[test, 0].mean()
     )
 
+    made = debiased.stat().st_mtime_ns
+    assert keypoints.debias(s, mixed) == debiased and debiased.stat().st_mtime_ns == made
+    os.utime(mixed, ns=(made + 10**9, made + 10**9))  # the hybrid re-made since: made again
+    keypoints.debias(s, mixed)
+    assert debiased.stat().st_mtime_ns > made
     ratios = keypoints.paired_ratios(debiased, mixed)
     assert ratios["rmse"][1] <= ratios["rmse"][0] <= ratios["rmse"][2] < 1.0
     assert ratios["median"][0] < 0.5  # the bias was most of the error here
