@@ -14,7 +14,9 @@ more without the rows beyond three robust σ of that fit (gross misses are not t
 --out G`` writes F with its ICP rows corrected: the test rows (and any other split) by the
 fit on all of F's validation rows, each validation row by the fit on the other half of them
 (two folds), so that no row is corrected by a fit that saw it and ``evaluate`` can still
-calibrate σ on validation. numpy and pyarrow only.
+calibrate σ on validation. ``--fit-on C`` fits on C's validation rows instead and corrects
+every ICP row of F with that fit (F another run of the same camera, none of its rows in C's
+fit). numpy and pyarrow only.
 """
 
 from __future__ import annotations
@@ -188,6 +190,12 @@ def parser() -> argparse.ArgumentParser:
         "--predictions", type=Path, required=True,
         help="SGBM + ICP's or the hybrid's predictions, with validation rows",
     )  # fmt: skip
+    p.add_argument(
+        "--fit-on", type=Path,
+        help="fit on this file's validation rows instead (a clean run's) and correct every "
+        "ICP row of --predictions with it (another run of the same camera: a shifted test "
+        "set, a windowed SGBM)",
+    )  # fmt: skip
     p.add_argument("--out", type=Path, required=True, help="the corrected predictions to write")
     p.add_argument("--bias-out", type=Path,
                    help="also write the fit as JSON (the live hybrid's --bias)")  # fmt: skip
@@ -205,7 +213,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.out.resolve() == args.predictions.resolve():
         raise InputError("--out must not be the --predictions file itself")
     check_writable_folder(args.out.parent)
-    table, bias = debiased_table(table)
+    if args.fit_on is None:
+        table, bias = debiased_table(table)
+    else:
+        bias = fit_bias_from(read_predictions_table(args.fit_on))
+        table = corrected_table(table, bias)
     tmp = args.out.with_name(f".{args.out.name}.tmp-{os.getpid()}")
     pq.write_table(table, tmp)
     os.replace(tmp, args.out)

@@ -100,6 +100,13 @@ def test_the_command_writes_the_corrected_file_and_its_fit_and_refuses_bad_input
     written = out.read_bytes()
     assert main(command) == 2 and "exists" in capsys.readouterr().err
     assert out.read_bytes() == written  # nothing already written is lost
+    # A clean run's fit on another run's rows: every ICP row corrected by that one fit.
+    other, predicted, _ = hybrid_file(tmp_path / "other.parquet", count=60)
+    applied = tmp_path / "applied.parquet"
+    assert main(["--predictions", str(other), "--fit-on", str(source), "--out", str(applied)]) == 0
+    found = pq.read_table(applied)
+    corrected = np.stack([found.column(c).to_numpy() for c in ("x_pred", "y_pred", "z_pred")], 1)
+    np.testing.assert_allclose(corrected, bias.correct(predicted))
     garbage = tmp_path / "garbage.parquet"
     garbage.write_text("not parquet")
     for argv, message in (
