@@ -3,9 +3,9 @@
 SGBM + ICP on the studio's renders is not only noisy but biased: the sensed surface lies
 about a centimetre inside the receiver's (the renders' shading and specular highlight,
 docs/keypoints.md), so ICP settles a little too far and a little too far out to the side,
-by about 0.6–0.9 % of the lateral and vertical offsets. The depth pass of the same renders gives ICP no bias, so it
-is the sensing of these images, not the rig or the model: a bias of the camera and scene, to
-be calibrated as a camera is, on pairs with known truth.
+by about 0.6–0.9 % of the lateral and vertical offsets. The depth pass of the same renders
+gives ICP no bias, so it is the sensing of these images, not the rig or the model: a bias of
+the camera and scene, to be calibrated as a camera is, on pairs with known truth.
 
 ``fit_bias`` fits, per axis, the error as an affine function of the estimate (error = slope ·
 estimate + offset) on the validation rows where ICP decided, once by least squares and once
