@@ -188,7 +188,7 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--predictions", type=Path, required=True,
-        help="SGBM + ICP's or the hybrid's predictions, with validation rows",
+        help="SGBM + ICP's or the hybrid's predictions, with validation rows (unless --fit-on)",
     )  # fmt: skip
     p.add_argument(
         "--fit-on", type=Path,
@@ -198,7 +198,8 @@ def parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     p.add_argument("--out", type=Path, required=True, help="the corrected predictions to write")
     p.add_argument("--bias-out", type=Path,
-                   help="also write the fit as JSON (the live hybrid's --bias)")  # fmt: skip
+                   help="also write the fit as JSON (AxisBias.from_json reads it: the live "
+                   "hybrid's bias=)")  # fmt: skip
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     return p
 
