@@ -2,7 +2,8 @@
 
     .venv/bin/python scripts/icp_bias_sources.py --data datasets/X [--pairs 40] [--split test]
 
-For each of the first ``--pairs`` pairs of the split (every row with ``--split all``) ICP is
+For each of the first ``--pairs`` pairs of the split (every row with ``--split all``; of each
+receiver family's, one summary each, in a set that mixes them) ICP is
 started at the pose the manifest records, so that no search or learned start is involved, on
 two clouds: SGBM's sensed cloud (the classical pipeline's own), and, where the set was
 rendered with a depth pass (``render.depth: true``), the left depth map back-projected (the
@@ -95,24 +96,39 @@ def main(argv: list[str] | None = None) -> int:
         rows = [r for r in table.to_pylist() if args.split in ("all", r["split"])]
         if not rows:
             raise DatasetError(f"{args.data}: no rows in split {args.split!r}")
-        estimator, _ = build_estimator(args.data, data.card(), table.column("x").to_numpy())
+        all_x = table.column("x").to_numpy()
+        families = sorted({row.get("receiver_family") or "" for row in rows})
+        estimators = {f: build_estimator(args.data, data.card(), all_x, family=f or None)[0]
+                      for f in families}  # fmt: skip
     except DatasetError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     with_depth = bool(rows[0].get("left_depth_path"))
     rng = np.random.default_rng(0)
+    for family in families:
+        family_rows = [r for r in rows if (r.get("receiver_family") or "") == family]
+        if len(families) > 1:
+            print(f"{family}:")
+        measure(estimators[family], args.data, family_rows[: args.pairs], with_depth, rng)
+    if not with_depth:
+        print("(no depth pass in this set: render it with render.depth: true for that row)")
+    return 0
+
+
+def measure(estimator, root: Path, rows: list[dict], with_depth: bool, rng) -> None:
+    """ICP from each row's true pose on its clouds; prints one summary line per cloud."""
     found = {"sensed": ([], [], []), "depth pass": ([], [], [])}
-    for row in rows[: args.pairs]:
+    for row in rows:
         rotation = euler_to_matrix(np.array([row[a] for a in ANGLES]))
         position = np.array([row["x"], row["y"], row["z"]])
         clouds = {}
         try:
-            left, right = (read_image(args.data / row[k]) for k in ("left_path", "right_path"))
+            left, right = (read_image(root / row[k]) for k in ("left_path", "right_path"))
             clouds["sensed"] = estimator.sense(left, right).points
         except NoReceiverError:
             pass
         if with_depth:
-            depth = read_depth(args.data / row["left_depth_path"])
+            depth = read_depth(root / row["left_depth_path"])
             clouds["depth pass"] = depth_cloud(estimator, depth, rng)
         for name, points in clouds.items():
             fit = icp(points, estimator.model, position, viewpoint=estimator.viewpoint,
@@ -125,9 +141,6 @@ def main(argv: list[str] | None = None) -> int:
     for name, (truths, errors, distances) in found.items():
         if truths:
             print(summary(name, truths, errors, distances))
-    if not with_depth:
-        print("(no depth pass in this set: render it with render.depth: true for that row)")
-    return 0
 
 
 if __name__ == "__main__":

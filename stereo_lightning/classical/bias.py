@@ -16,7 +16,8 @@ fit on all of F's validation rows, each validation row by the fit on the other h
 (two folds), so that no row is corrected by a fit that saw it and ``evaluate`` can still
 calibrate σ on validation. ``--fit-on C`` fits on C's validation rows instead and corrects
 every ICP row of F with that fit (F another run of the same camera, none of its rows in C's
-fit). numpy and pyarrow only.
+fit). ``--by-family DATA`` fits each receiver family of a set that mixes them on its own
+rows (the bias follows the receiver's shape). numpy and pyarrow only.
 """
 
 from __future__ import annotations
@@ -43,8 +44,10 @@ from stereo_lightning.evaluation.predictions import (
 # The hybrid's paths where ICP's fit is the answer (classical.hybrid.PATHS); a file of SGBM +
 # ICP alone has no path column, and there every row that did not fail is ICP's.
 ICP_PATHS = ("classical", "classical-from-learned")
-# Fewer validation rows than this and three slopes and offsets are not worth fitting.
+# Fewer rows than this and three slopes and offsets are not worth fitting…
 MIN_PAIRS = 30
+# …so a file's own validation rows, corrected by the other fold's fit, need twice as many.
+MIN_VALIDATION_PAIRS = 2 * MIN_PAIRS
 ROBUST_SIGMAS = 3.0
 METADATA_KEY = b"stereo_lightning.bias"
 
@@ -76,6 +79,17 @@ class AxisBias:
         if len(bias.slope) != 3 or len(bias.offset_m) != 3:
             raise DatasetError("an axis bias has three slopes and three offsets")
         return bias
+
+
+def biases_from_json(text: str) -> dict[str, AxisBias]:
+    """A written fit (``--bias-out``, or a corrected file's metadata) by group: one fit under
+    the key "" or, fitted ``--by-family``, one per family."""
+    found = json.loads(text)
+    if isinstance(found, dict) and "slope" in found:
+        return {"": AxisBias.from_json(text)}
+    if not isinstance(found, dict):
+        raise DatasetError("not an axis bias, nor one per group")
+    return {group: AxisBias.from_json(json.dumps(fit)) for group, fit in found.items()}
 
 
 def fit_bias(predicted: np.ndarray, true: np.ndarray) -> AxisBias:
@@ -143,11 +157,11 @@ def fit_bias_from(table: pa.Table) -> AxisBias:
     return fit_bias(predicted[validation], true[validation])
 
 
-def _with_positions(table: pa.Table, positions: np.ndarray, bias: AxisBias) -> pa.Table:
+def _with_positions(table: pa.Table, positions: np.ndarray, fit_json: str) -> pa.Table:
     for axis, name in enumerate(PREDICTED_COLUMNS):
         index = table.schema.get_field_index(name)
         table = table.set_column(index, name, pa.array(positions[:, axis]))
-    metadata = {**(table.schema.metadata or {}), METADATA_KEY: bias.to_json().encode()}
+    metadata = {**(table.schema.metadata or {}), METADATA_KEY: fit_json.encode()}
     return table.replace_schema_metadata(metadata)
 
 
@@ -158,26 +172,73 @@ def corrected_table(table: pa.Table, bias: AxisBias) -> pa.Table:
     icp = icp_rows(table)
     positions = predicted.copy()
     positions[icp] = bias.correct(predicted[icp])
-    return _with_positions(table, positions, bias)
+    return _with_positions(table, positions, bias.to_json())
 
 
-def debiased_table(table: pa.Table) -> tuple[pa.Table, AxisBias]:
-    """``table`` with its ICP rows corrected (the module's docstring says by which fit) and
-    the whole validation fit in its metadata; returns it and that fit."""
-    predicted, true, split = _checked(table)
-    bias = fit_bias_from(table)
-    icp = icp_rows(table)
-    positions = predicted.copy()
+def _debias(predicted, true, split, icp, positions) -> AxisBias:
+    """Corrects ``positions`` in place where ``icp``: the validation rows by the other
+    fold's fit, the rest by the fit on all of them; returns that fit."""
+    validation = icp & (split == "val")
+    if validation.sum() < MIN_VALIDATION_PAIRS:
+        raise InputError(
+            f"{validation.sum()} validation pairs decided by ICP: at least "
+            f"{MIN_VALIDATION_PAIRS} are needed (two folds of {MIN_PAIRS})"
+        )
+    bias = fit_bias(predicted[validation], true[validation])
     others = icp & (split != "val")
     positions[others] = bias.correct(predicted[others])
-    rows = np.flatnonzero(icp & (split == "val"))
+    rows = np.flatnonzero(validation)
     folds = np.arange(len(rows)) % 2  # alternate rows: both folds span the split's poses
     for fold in (0, 1):
         fitted_on, applied_to = rows[folds != fold], rows[folds == fold]
         positions[applied_to] = fit_bias(predicted[fitted_on], true[fitted_on]).correct(
             predicted[applied_to]
         )
-    return _with_positions(table, positions, bias), bias
+    return bias
+
+
+def debiased_table(table: pa.Table) -> tuple[pa.Table, AxisBias]:
+    """``table`` with its ICP rows corrected (the module's docstring says by which fit) and
+    the whole validation fit in its metadata; returns it and that fit."""
+    predicted, true, split = _checked(table)
+    if not (split == "val").any():
+        raise InputError("the predictions hold no validation rows to fit the bias on")
+    positions = predicted.copy()
+    bias = _debias(predicted, true, split, icp_rows(table), positions)
+    return _with_positions(table, positions, bias.to_json()), bias
+
+
+def debiased_by_group(table: pa.Table, groups: np.ndarray) -> tuple[pa.Table, dict]:
+    """``debiased_table`` within each group of rows (``groups``: one label per row, the
+    receiver family of each pair): one fit per group, each from its own validation rows,
+    since what SGBM senses of a receiver depends on its shape. Returns the table (every
+    group's fit in its metadata) and the fits by group."""
+    predicted, true, split = _checked(table)
+    groups = np.asarray(groups, dtype=object)
+    icp, positions, biases = icp_rows(table), predicted.copy(), {}
+    for group in sorted(set(groups.tolist())):
+        member = groups == group
+        if not (member & (split == "val")).any():
+            raise InputError(f"{group}: no validation rows to fit its bias on")
+        try:
+            biases[group] = _debias(predicted, true, split, icp & member, positions)
+        except InputError as error:
+            raise InputError(f"{group}: {error}") from None
+    fits = json.dumps({group: asdict(bias) for group, bias in biases.items()})
+    return _with_positions(table, positions, fits), biases
+
+
+def family_of_rows(table: pa.Table, data: Path) -> np.ndarray:
+    """Each prediction row's receiver family, from the dataset's manifest."""
+    from stereo_lightning.dataset import Dataset
+
+    manifest = Dataset(data).manifest(["sample_id", "receiver_family"]).to_pydict()
+    family = dict(zip(manifest["sample_id"], manifest["receiver_family"], strict=True))
+    ids = table.column("sample_id").to_pylist()
+    missing = [i for i in ids if i not in family]
+    if missing:
+        raise DatasetError(f"{data}: no sample {missing[0]} of the predictions in its manifest")
+    return np.array([family[i] or "" for i in ids], dtype=object)
 
 
 def parser() -> argparse.ArgumentParser:
@@ -195,6 +256,11 @@ def parser() -> argparse.ArgumentParser:
         help="fit on this file's validation rows instead (a clean run's) and correct every "
         "ICP row of --predictions with it (another run of the same camera: a shifted test "
         "set, a windowed SGBM)",
+    )  # fmt: skip
+    p.add_argument(
+        "--by-family", type=Path, metavar="DATA",
+        help="one fit per receiver family, each on its own validation rows (DATA: the "
+        "dataset the predictions are of, whose manifest gives each pair's family)",
     )  # fmt: skip
     p.add_argument("--out", type=Path, required=True, help="the corrected predictions to write")
     p.add_argument("--bias-out", type=Path,
@@ -214,20 +280,28 @@ def main(argv: list[str] | None = None) -> int:
     if args.out.resolve() == args.predictions.resolve():
         raise InputError("--out must not be the --predictions file itself")
     check_writable_folder(args.out.parent)
-    if args.fit_on is None:
+    if args.by_family is not None and args.fit_on is not None:
+        raise InputError("--by-family fits on --predictions' own rows; not with --fit-on")
+    if args.by_family is not None:
+        table, biases = debiased_by_group(table, family_of_rows(table, args.by_family))
+    elif args.fit_on is None:
         table, bias = debiased_table(table)
+        biases = {"": bias}
     else:
         bias = fit_bias_from(read_predictions_table(args.fit_on))
         table = corrected_table(table, bias)
+        biases = {"": bias}
     tmp = args.out.with_name(f".{args.out.name}.tmp-{os.getpid()}")
     pq.write_table(table, tmp)
     os.replace(tmp, args.out)
     if args.bias_out is not None:
-        args.bias_out.write_text(bias.to_json() + "\n")
-    slopes = " / ".join(f"{100 * s:+.2f} %" for s in bias.slope)
-    offsets = " / ".join(f"{100 * o:+.1f}" for o in bias.offset_m)
-    print(f"wrote {args.out}: bias x / y / z {slopes} of the estimate, {offsets} cm "
-          f"(fitted on {bias.pairs} validation pairs)")  # fmt: skip
+        args.bias_out.write_text(table.schema.metadata[METADATA_KEY].decode() + "\n")
+    print(f"wrote {args.out}")
+    for group, bias in biases.items():
+        slopes = " / ".join(f"{100 * s:+.2f} %" for s in bias.slope)
+        offsets = " / ".join(f"{100 * o:+.1f}" for o in bias.offset_m)
+        print(f"  {group + ': ' if group else ''}bias x / y / z {slopes} of the estimate, "
+              f"{offsets} cm (fitted on {bias.pairs} validation pairs)")  # fmt: skip
     return 0
 
 

@@ -45,6 +45,7 @@ from stereo_lightning.classical.pipeline import (
 from stereo_lightning.classical.stereo import SGBMParams, num_disparities_for
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset, DatasetError
+from stereo_lightning.dataset.card import receiver_families
 from stereo_lightning.dataset.manifest import SPLITS
 from stereo_lightning.errors import InputError, check_writable_folder, exit_on_input_error
 from stereo_lightning.evaluation.predictions import SIGMA_COLUMNS, predictions_table
@@ -159,7 +160,7 @@ def model_cloud_for(root: Path, card: dict, family: str | None = None) -> ModelC
     """The receiver cloud ICP aligns to: the dataset's (``receiver_points.npy``), or in a set
     that mixes families, the one of ``family`` (the row's ``receiver_family``)."""
     receiver = card.get("config", {}).get("scene", {}).get("receiver", {})
-    families = list(receiver.get("families") or ["a10"])
+    families = receiver_families(card)
     mixed = family is not None and len(families) > 1
     path = Path(root) / cloud_names(family if mixed else None)[0]
     if path.is_file():

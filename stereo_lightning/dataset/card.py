@@ -160,6 +160,12 @@ def calibration_error_section(config: StudioConfig, rig: StereoRig) -> dict:
     return section
 
 
+def receiver_families(card: dict) -> list[str]:
+    """The receiver families a card's set mixes (the A-10-class alone in most sets)."""
+    receiver = ((card.get("config") or {}).get("scene") or {}).get("receiver") or {}
+    return list(receiver.get("families") or ["a10"])
+
+
 def card_path(root: Path) -> Path:
     return Path(root) / CARD_NAME
 

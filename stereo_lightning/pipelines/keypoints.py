@@ -26,9 +26,15 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
-from stereo_lightning.classical.bias import MIN_PAIRS, validation_icp_rows
+from stereo_lightning.classical.bias import (
+    MIN_VALIDATION_PAIRS,
+    family_of_rows,
+    validation_icp_rows,
+)
 from stereo_lightning.classical.hybrid import HOLD_SIGMAS, PATHS, trust_bound
 from stereo_lightning.console import program
+from stereo_lightning.dataset import Dataset
+from stereo_lightning.dataset.card import receiver_families
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.predictions import error_distances, flag_columns
 from stereo_lightning.pipelines.gap import cm_interval
@@ -117,20 +123,26 @@ def hybrid(
     return predictions
 
 
-def debias(s: Settings, predictions: Path) -> Path | None:
+def debias(s: Settings, predictions: Path, data: Path | None = None) -> Path | None:
     """The hybrid's file with ICP's bias, fitted on its validation rows, taken off its ICP rows
-    (``python -m stereo_lightning.classical.bias``); None where too few validation pairs were
-    ICP's to fit it (a small scale's)."""
+    (``python -m stereo_lightning.classical.bias``), one fit per receiver family where
+    ``data``, the set it is of, mixes them; None where too few validation pairs were ICP's
+    to fit it (a small scale's)."""
     out = predictions.with_name(f"{predictions.stem}-debiased.parquet")
     # Made again when the hybrid's file is newer (a rerun that replaced it).
     if not out.exists() or out.stat().st_mtime_ns < predictions.stat().st_mtime_ns:
-        if validation_icp_rows(pq.read_table(predictions)) < MIN_PAIRS:
-            print(f"[{PROGRAM}] ICP's bias: fewer than {MIN_PAIRS} validation pairs in "
-                  f"{predictions.name}, left on")  # fmt: skip
+        table = pq.read_table(predictions)
+        by_family = data is not None and len(receiver_families(Dataset(data).card())) > 1
+        groups = family_of_rows(table, data) if by_family else np.zeros(table.num_rows)
+        fewest = min(validation_icp_rows(table.filter(groups == g)) for g in set(groups))
+        if fewest < MIN_VALIDATION_PAIRS:
+            where = "of a family in" if by_family else "in"
+            print(f"[{PROGRAM}] ICP's bias: fewer than {MIN_VALIDATION_PAIRS} validation pairs "
+                  f"{where} {predictions.name}, left on")  # fmt: skip
             return None
         args = [PY, "-m", "stereo_lightning.classical.bias", "--predictions", str(predictions),
                 "--out", str(out), "--bias-out", str(out.with_suffix(".bias.json")),
-                "--overwrite"]  # fmt: skip
+                "--overwrite", *(["--by-family", str(data)] if by_family else [])]  # fmt: skip
         step(s, f"ICP's bias off {predictions.stem}", args, f"debias-{predictions.stem}")
     return out
 
@@ -176,7 +188,7 @@ def run(
     classical_pairs = sgbm[0] or classical(s, scored_on, f"classical-{scored_on.name}")
     mixed = hybrid(s, scored_on, keypoints, f"hybrid-{name}", split="val,test",
                    trust_from=keypoints)  # fmt: skip
-    debiased = debias(s, mixed)
+    debiased = debias(s, mixed, scored_on)
     entries = [
         (KEYPOINT_LABEL, keypoints),
         (HYBRID_LABEL, mixed),

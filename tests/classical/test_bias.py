@@ -9,7 +9,10 @@ import pytest
 from stereo_lightning.classical.bias import (
     METADATA_KEY,
     AxisBias,
+    biases_from_json,
+    debiased_by_group,
     debiased_table,
+    family_of_rows,
     fit_bias,
     main,
 )
@@ -85,7 +88,7 @@ def test_a_file_without_enough_validation_rows_is_refused(tmp_path):
     splits = np.array(["test"] * 100, dtype=object)
     splits[:20] = "val"
     few, *_ = hybrid_file(tmp_path / "few.parquet", 100, splits=splits)
-    with pytest.raises(InputError, match="at least 30"):
+    with pytest.raises(InputError, match="at least 60"):
         debiased_table(pq.read_table(few))
 
 
@@ -123,3 +126,44 @@ def test_the_command_writes_the_corrected_file_and_its_fit_and_refuses_bad_input
         assert main(argv) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and message in err[0]
+
+
+def test_each_family_gets_its_own_fit_and_a_family_with_too_few_rows_is_named():
+    """Two receivers biased oppositely in depth: one pooled fit would help neither."""
+    rng = np.random.default_rng(3)
+    count = 400
+    true = np.c_[rng.uniform(12, 20, count), rng.uniform(-6, 6, count), rng.uniform(-4, 6, count)]
+    family = np.where(np.arange(count) % 2, "fighter", "a10").astype(object)
+    offset = np.where(family == "a10", 0.06, -0.05)[:, None] * [1, 0, 0]
+    predicted = true * 1.006 + offset + rng.normal(0, 0.005, true.shape)
+    split = np.where(np.arange(count) % 4 < 2, "val", "test")
+    table = predictions_table(np.arange(count), predicted, true, split,
+                              extra={"path": np.array(["classical"] * count)})  # fmt: skip
+    corrected, biases = debiased_by_group(table, family)
+    assert set(biases) == {"a10", "fighter"}
+    assert biases["a10"].offset_m[0] == pytest.approx(0.06, abs=0.01)
+    assert biases["fighter"].offset_m[0] == pytest.approx(-0.05, abs=0.01)
+    x = corrected.column("x_pred").to_numpy()
+    test = split == "test"
+    assert np.abs(x - true[:, 0])[test].mean() < 0.01  # pooled, each would keep ~5 cm
+    assert biases_from_json(corrected.schema.metadata[METADATA_KEY].decode()) == biases
+    few = family.copy()
+    few[:8] = "transport"  # 4 validation rows
+    with pytest.raises(InputError, match=r"transport: 4 validation pairs.*at least 60"):
+        debiased_by_group(table, few)
+
+
+def test_the_family_of_each_row_comes_from_the_datasets_manifest(tmp_path):
+    from stereo_lightning.dataset.manifest import read_manifest
+    from stereo_lightning.testing import write_fake_dataset
+
+    data = write_fake_dataset(tmp_path / "data", name="fake-bias", size=(64, 36))
+    rows = read_manifest(data).to_pylist()[:5]
+    ids = [r["sample_id"] for r in rows]
+    true = np.array([[r["x"], r["y"], r["z"]] for r in rows])
+    table = predictions_table(ids, true, true, "test")
+    found = family_of_rows(table, data)
+    assert list(found) == [r.get("receiver_family") or "" for r in rows]
+    stranger = predictions_table([10**9], true[:1], true[:1], "test")
+    with pytest.raises(InputError, match="no sample 1000000000"):
+        family_of_rows(stranger, data)

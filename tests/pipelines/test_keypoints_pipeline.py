@@ -1,6 +1,7 @@
 """make keypoints's report and records: intervals beside every figure, the hybrid's paths."""
 
 import os
+from types import SimpleNamespace
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -353,3 +354,27 @@ def test_the_hybrid_gets_a_row_with_icps_bias_off_where_validation_can_fit_it(tm
                                              keypoints.DEBIASED_LABEL: row}}  # fmt: skip
     names = {r["name"] for r in benchmark_records(result)}
     assert {"reproduce_hybrid_debiased_test_rmse_m", "reproduce_hybrid_test_rmse_m"} <= names
+
+
+def test_a_set_of_several_families_gets_one_bias_fit_per_family(tmp_path, monkeypatch):
+    from stereo_lightning.pipelines import keypoints
+
+    s = keypoints.settings(tmp_path / "out", tmp_path / "runs", tmp_path, 1)
+    rng = np.random.default_rng(1)
+    true = np.c_[rng.uniform(20, 28, 240), rng.uniform(-6, 6, 240), rng.uniform(-4, 6, 240)]
+    splits = np.where(np.arange(240) % 2, "val", "test")
+    mixed = tmp_path / "hybrid.parquet"
+    paths = {"path": np.array(["classical"] * 240)}
+    pq.write_table(predictions_table(np.arange(240), true + 0.02, true, splits, extra=paths), mixed)
+    families = np.where(np.arange(240) % 4 < 2, "a10", "fighter").astype(object)
+    card = {"config": {"scene": {"receiver": {"families": ["a10", "fighter"]}}}}
+    monkeypatch.setattr(keypoints, "Dataset", lambda data: SimpleNamespace(card=lambda: card))
+    monkeypatch.setattr(keypoints, "family_of_rows", lambda table, data: families)
+    asked = []
+    monkeypatch.setattr(keypoints, "step", lambda s, name, args, log: asked.append(args))
+    keypoints.debias(s, mixed, tmp_path / "families-set")
+    (args,) = asked
+    assert args[args.index("--by-family") + 1] == str(tmp_path / "families-set")
+    # 60 validation pairs a family are needed (two folds of 30): with 30 the row is left out.
+    families[:120] = "transport"
+    assert keypoints.debias(s, mixed, tmp_path / "families-set") is None and len(asked) == 1
