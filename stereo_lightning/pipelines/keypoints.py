@@ -514,9 +514,8 @@ def main(argv: list[str] | None = None) -> int:
                      "A-10 set only; drop --families and --input")  # fmt: skip
     if args.families and args.input != DEFAULT_INPUT:
         parser.error(f"--input {args.input} has no three-family render; drop --families or it")
-    if args.finish is not None and (args.families or args.finish == args.input):
-        parser.error(f"--finish {args.finish}: the A-10 set's other size only; drop "
-                     "--families, and pick a size other than --input")  # fmt: skip
+    if args.finish is not None and args.finish == args.input:
+        parser.error(f"--finish {args.finish}: the network's own input size; pick the other")
     if args.train_degradations is not None and not args.train_degradations.is_file():
         parser.error(f"--train-degradations {args.train_degradations}: no such file")
     variant = [*(["families"] if args.families else []),

@@ -18,6 +18,7 @@ from stereo_lightning.pipelines.keypoints import (
     summary,
     write_report,
 )
+from tests.helpers import REPO
 
 
 def _model(tmp_path, name: str, error_m: float, paths=None, flags=None) -> tuple[dict, object]:
@@ -230,11 +231,35 @@ def test_the_640_finish_reuses_the_fit_and_scores_sgbm_and_the_hybrid_on_the_640
     )
 
 
-def test_a_finish_of_the_inputs_own_size_or_of_the_families_set_is_refused(capsys):
-    for args in (["--finish", "320x180"], ["--finish", "640x360", "--families"]):
-        with pytest.raises(SystemExit) as exited:
-            main(args)
-        assert exited.value.code == 2 and "--finish" in capsys.readouterr().err
+def test_a_finish_of_the_inputs_own_size_is_refused(capsys):
+    with pytest.raises(SystemExit) as exited:
+        main(["--finish", "320x180"])
+    assert exited.value.code == 2 and "--finish 320x180" in capsys.readouterr().err
+
+
+def test_the_families_set_finishes_on_its_own_640_render(tmp_path, monkeypatch):
+    from stereo_lightning.pipelines import keypoints
+
+    s = keypoints.settings(tmp_path / "out", tmp_path / "runs", tmp_path, 1, families=True)
+    rendered = []
+
+    class Finished(Exception):
+        pass
+
+    def fake_render(s, config, count):
+        rendered.append(config)
+        if config.endswith("-640"):
+            raise Finished
+        return tmp_path / config
+
+    monkeypatch.setattr(keypoints, "render", fake_render)
+    monkeypatch.setattr(keypoints, "fit", lambda *args: tmp_path / "runs" / "kp" / "run")
+    monkeypatch.setattr(keypoints, "predict", lambda s, name, run_dir, extra: tmp_path / "kp.pq")
+    with pytest.raises(Finished):
+        keypoints.run(s, 1.0, finish="640x360")
+    assert rendered == ["cnn-12-20-bg-rot-boom-medium-families",
+                        "cnn-12-20-bg-rot-boom-medium-families-640"]  # fmt: skip
+    assert (REPO / "configs/render/cnn-12-20-bg-rot-boom-medium-families-640.yaml").is_file()
 
 
 def test_an_input_size_that_is_not_offered_is_refused(capsys):
