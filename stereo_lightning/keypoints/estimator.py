@@ -8,7 +8,13 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from stereo_lightning.keypoints.geometry import fit_pose, refine_pose, triangulate
+from stereo_lightning.keypoints.geometry import (
+    CONSENSUS_SIGMAS,
+    consensus,
+    fit_pose,
+    refine_pose,
+    triangulate,
+)
 from stereo_lightning.keypoints.heatmaps import decode
 from stereo_lightning.keypoints.landmarks import template
 from stereo_lightning.studio.camera import StereoRig
@@ -38,10 +44,14 @@ class KeypointGeometry:
     above 2 m (160 pairs in all; docs/keypoints.md)."""
 
     def __init__(self, rig: StereoRig, family, input_size: tuple[int, int], stride: int,
-                 min_confidence: float = 0.1, max_attitude_deg: float | None = None):  # fmt: skip
+                 min_confidence: float = 0.1, max_attitude_deg: float | None = None,
+                 consensus_sigmas: float | None = CONSENSUS_SIGMAS):  # fmt: skip
         """``family``: one receiver family's name, or several (a model trained on a set that
-        mixes them: heat map k is landmark k of whichever family a pair shows)."""
+        mixes them: heat map k is landmark k of whichever family a pair shows).
+        ``consensus_sigmas``: the landmarks one rigid pose must explain before the fit
+        (``geometry.consensus``); None fits every detected landmark."""
         self.rig, self.stride, self.min_confidence = rig, stride, min_confidence
+        self.consensus_sigmas = consensus_sigmas
         self.max_attitude_deg = max_attitude_deg
         names = [family] if isinstance(family, str) else list(family)
         self.bodies = {name: np.asarray(template(name)[1], dtype=float) for name in names}
@@ -59,6 +69,17 @@ class KeypointGeometry:
         pixels, confidence, sigma = (t.detach().cpu().double().numpy() for t in decoded)
         pixels, sigma = pixels * self.scale, sigma * self.scale.mean()
         n = len(pixels) // 2
+
+        def pairs(values):  # (2N, K, …) left images then right → (N, 2, K, …)
+            return np.stack([values[:n], values[n:]], axis=1)
+
+        return self.fit_detections(pairs(pixels), pairs(confidence), pairs(sigma), rigs, families)
+
+    def fit_detections(self, pixels, confidence, sigma_px, rigs=None,
+                       families=None) -> dict[str, np.ndarray]:  # fmt: skip
+        """The poses of N pairs from their decoded landmarks in the rig's pixels: ``pixels``
+        (N, 2, K, 2), ``confidence`` and ``sigma_px`` (N, 2, K), side 0 the left image."""
+        n = len(pixels)
         found = {
             "position": np.tile([FALLBACK_RANGE_M, 0.0, 0.0], (n, 1)),
             "attitude": np.zeros((n, 3)),
@@ -69,22 +90,19 @@ class KeypointGeometry:
         for i in range(n):
             body = self.body if families is None else self.bodies[families[i]]
             k = len(body)  # a family with fewer landmarks leaves the last heat maps unused
-            seen = (confidence[i, :k] > self.min_confidence) & (
-                confidence[n + i, :k] > self.min_confidence
-            )
+            seen = (confidence[i, :, :k] > self.min_confidence).all(axis=0)
             rig = self.rig if rigs is None else rigs[i]
-            points, covariances = triangulate(
-                rig, pixels[i, :k], pixels[n + i, :k], np.stack([sigma[i, :k], sigma[n + i, :k]], 1)
-            )
+            detected, spread = pixels[i, :, :k], sigma_px[i, :, :k]
+            points, covariances = triangulate(rig, detected[0], detected[1], spread.T)
             seen &= (points[:, 0] > PLAUSIBLE_DEPTH_M[0]) & (points[:, 0] < PLAUSIBLE_DEPTH_M[1])
+            seen = consensus(rig, body, points, detected, spread, seen, self.consensus_sigmas)
             try:
                 pose = fit_pose(body, points, covariances, use=seen)
             except ValueError:  # fewer than three landmarks in both images
                 continue
             # From the triangulated fit to the pose that best reprojects into both images.
             used = seen & np.isfinite(points).all(axis=1)
-            pose = refine_pose(rig, body, np.stack([pixels[i, :k], pixels[n + i, :k]]),
-                               np.stack([sigma[i, :k], sigma[n + i, :k]]), used, pose)  # fmt: skip
+            pose = refine_pose(rig, body, detected, spread, used, pose)
             found["position"][i], found["attitude"][i] = pose.position, pose.attitude_deg
             found["sigma"][i], found["used"][i] = pose.sigma_m, pose.used
             turned = np.abs(pose.attitude_deg).max()

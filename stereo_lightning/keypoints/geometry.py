@@ -17,6 +17,7 @@ form (``pose_jacobian``).
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +26,12 @@ from stereo_lightning.rotations import euler_to_matrix, matrix_to_euler
 from stereo_lightning.studio.camera import LEFT, RIGHT, StereoRig
 
 _STEP_PX = 1e-3  # central-difference step in pixels
+
+# Written into every key-point prediction file (``KeypointTask.prediction_metadata``); the
+# pipelines predict again where a file holds another, so that a change in what the geometry
+# answers reaches every report. "2": the consensus before the fit.
+GEOMETRY_VERSION = "2"
+GEOMETRY_METADATA_KEY = "stereo_lightning.keypoint_geometry"
 
 
 @dataclass(frozen=True)
@@ -220,6 +227,70 @@ def fit_pose(template_points, points, covariances=None, use=None) -> PoseFit:
     return PoseFit(
         translation, rotation, pose_covariance[:3, :3], rotation_sigma, residual, int(use.sum())
     )
+
+
+# A landmark belongs to the consensus where the pose of the best three-landmark fit reprojects
+# it within this many of its own σ of its detection, in both images. A wrong peak is tens of
+# pixels off (another part of the airframe, the boom, a mate in the other image); the depth
+# noise of a three-point fit moves the right ones a few pixels.
+CONSENSUS_SIGMAS = 3.0
+
+
+def _kabsch_batch(template_points: np.ndarray, points: np.ndarray):
+    """Unweighted R (S, 3, 3), t (S, 3) of S small fits of (S, m, 3) template points onto
+    (S, m, 3) points, each a proper rotation."""
+    q_mean, x_mean = template_points.mean(axis=1), points.mean(axis=1)
+    cross = np.einsum("smi,smj->sij", template_points - q_mean[:, None],
+                      points - x_mean[:, None])  # fmt: skip
+    u, _, vt = np.linalg.svd(cross)
+    flip = np.sign(np.linalg.det(np.swapaxes(vt, 1, 2) @ np.swapaxes(u, 1, 2)))
+    fix = np.ones((len(cross), 3))
+    fix[:, 2] = np.where(flip == 0, 1.0, flip)
+    rotation = np.swapaxes(vt, 1, 2) @ (fix[:, :, None] * np.swapaxes(u, 1, 2))
+    return rotation, x_mean - np.einsum("sij,sj->si", rotation, q_mean)
+
+
+def consensus(rig: StereoRig, template_points, points, pixels, sigma_px, use,
+              sigmas: float | None = CONSENSUS_SIGMAS) -> np.ndarray:  # fmt: skip
+    """Which of the ``use`` landmarks one rigid pose explains (RANSAC, every triple tried).
+
+    Each triple of triangulated points ``points`` (K, 3) gives the template's pose (Kabsch);
+    that pose is projected into both images and scored against the detections ``pixels``
+    (2, K, 2) by the truncated squared residual over each detection's σ (``sigma_px`` (2, K);
+    MSAC: a landmark beyond ``sigmas`` costs the same however far). The best pose's landmarks
+    within ``sigmas`` in both images are returned as the new ``use`` (K,). Why: a single wrong
+    peak that passes the confidence gate (a landmark behind the boom, matched to a different
+    part in the other image) triangulates metres off, and the least-squares fit then turns the
+    template through it; a flipped start the refinement cannot leave. Fewer than four
+    candidates, a consensus of fewer than three, or ``sigmas`` None: ``use`` as given."""
+    use = np.asarray(use, dtype=bool) & np.isfinite(points).all(axis=1)
+    candidates = np.flatnonzero(use)
+    if sigmas is None or len(candidates) < 4:
+        return use
+    triples = np.array(list(itertools.combinations(range(len(candidates)), 3)))
+    body = np.asarray(template_points, dtype=float)[candidates]
+    rotation, translation = _kabsch_batch(body[triples], np.asarray(points)[candidates][triples])
+    world = np.einsum("sij,mj->smi", rotation, body) + translation[:, None]  # (S, m, 3)
+    tolerance = sigmas * np.asarray(sigma_px, dtype=float)[:, candidates]  # (2, m)
+    inside = np.ones(world.shape[:2], dtype=bool)
+    cost = np.zeros(len(world))
+    for side, name in enumerate((LEFT, RIGHT)):
+        camera = projection_matrix(rig, name)
+        h = world @ camera[:, :3].T + camera[:, 3]
+        in_front = h[..., 2] > 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = h[..., :2] / h[..., 2:]
+        distance = np.linalg.norm(uv - np.asarray(pixels, dtype=float)[side, candidates], axis=-1)
+        distance = np.where(in_front & np.isfinite(distance), distance, np.inf)
+        scaled = distance / tolerance[side]
+        inside &= scaled <= 1.0
+        cost += np.sum(np.minimum(scaled, 1.0) ** 2, axis=1)
+    best = int(np.argmin(cost))
+    if inside[best].sum() < 3:
+        return use
+    chosen = np.zeros_like(use)
+    chosen[candidates[inside[best]]] = True
+    return chosen
 
 
 # The two-view refinement's robust loss: a landmark's image residual beyond this many of its

@@ -115,7 +115,8 @@ def hybrid(
     bound = None if trust_from is None else trust_bound(trust_from)
     suffix = "" if bound is None else f"-trust{bound:.3f}"
     predictions = s.out / "predictions" / f"{name}{suffix}.parquet"
-    if not predictions.exists():
+    # Made again when the start is newer (its model predicted again, by a newer geometry).
+    if not predictions.exists() or predictions.stat().st_mtime_ns < start_from.stat().st_mtime_ns:
         args = classical_command(data, predictions, overwrite=True, start_from=start_from,
                                  last_frames=last_frames, split=split,
                                  trust_sigma_m=bound)  # fmt: skip

@@ -41,6 +41,7 @@ from stereo_lightning.pipelines.steps import (
     fit_command,
     newest,
     predict_command,
+    predictions_current,
     render_args,
     run_step,
 )
@@ -210,11 +211,10 @@ def best_checkpoint(run_dir: Path) -> Path:
 def predict(s: Settings, name: str, run_dir: Path, extra=()) -> Path:
     """Predictions of the run's best checkpoint (its own test split unless ``extra`` says)."""
     predictions = s.out / "predictions" / f"{name}.parquet"
-    if predictions.exists():
+    checkpoint = best_checkpoint(run_dir)
+    if predictions_current(predictions, checkpoint):
         return predictions
-    args = predict_command(
-        best_checkpoint(run_dir), None, None, predictions, s.out / "predict" / name, True
-    )
+    args = predict_command(checkpoint, None, None, predictions, s.out / "predict" / name, True)
     step(s, f"predict {name}", [*args, *extra], f"predict-{name}")
     return predictions
 

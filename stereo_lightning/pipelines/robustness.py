@@ -47,6 +47,7 @@ from stereo_lightning.pipelines.steps import (
     StepFailed,
     classical_command,
     predict_command,
+    predictions_current,
     run_config,
     run_step,
 )
@@ -224,10 +225,11 @@ def model_predictions(
     suffix = "-true-rig" if told_true_rig else ""
     name = f"{safe(label)}-{checkpoint_key(checkpoint)}{suffix}"
     predictions = s.out / "predictions" / data.name / f"{name}.parquet"
-    if predictions.exists():
+    if predictions_current(predictions, checkpoint):
         return predictions
     root_dir = s.out / "predict" / data.name / f"{safe(label)}{suffix}"
-    args = predict_command(checkpoint, data, s.split, predictions, root_dir)
+    # Overwrite: a file that is here is of an older key-point geometry.
+    args = predict_command(checkpoint, data, s.split, predictions, root_dir, overwrite=True)
     args += ["--data.init_args.rig", "true"] if told_true_rig else []
     told = " (true rig)" if told_true_rig else ""
     run_step(f"predict {label}{told} on {data.name}", args,

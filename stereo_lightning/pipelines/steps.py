@@ -20,6 +20,30 @@ def run_config(checkpoint: Path) -> Path:
     return Path(checkpoint).parent.parent / "config.yaml"
 
 
+def is_keypoint_run(checkpoint: Path) -> bool:
+    """Whether the checkpoint's run trained the key-point task (its config.yaml says)."""
+    import yaml
+
+    config = yaml.safe_load(run_config(checkpoint).read_text()) or {}
+    return (config.get("model") or {}).get("class_path", "").endswith("KeypointTask")
+
+
+def predictions_current(predictions: Path, checkpoint: Path) -> bool:
+    """Whether a prediction file of ``checkpoint`` can be reused: it exists and, for a
+    key-point model, was written by today's geometry (``keypoints.geometry.GEOMETRY_VERSION``);
+    a file of an older geometry is predicted again."""
+    if not predictions.exists():
+        return False
+    if not run_config(checkpoint).is_file() or not is_keypoint_run(checkpoint):
+        return True
+    import pyarrow.parquet as pq
+
+    from stereo_lightning.keypoints.geometry import GEOMETRY_METADATA_KEY, GEOMETRY_VERSION
+
+    metadata = pq.read_schema(predictions).metadata or {}
+    return metadata.get(GEOMETRY_METADATA_KEY.encode()) == GEOMETRY_VERSION.encode()
+
+
 def predict_command(
     checkpoint: Path, data: Path | None, split: str | None, output: Path, root_dir: Path,
     overwrite=False,

@@ -170,6 +170,10 @@ class PredictionWriter(BasePredictionWriter):
         # Duplicates come only from DDP padding; keep one row per sample, sorted.
         _, first = np.unique(frame["sample_id"], return_index=True)
         table = table.take(pa.array(first))
+        # What produced the rows beyond the checkpoint (the key points' geometry version).
+        metadata = getattr(pl_module, "prediction_metadata", None)
+        if metadata:
+            table = table.replace_schema_metadata({k: str(v) for k, v in metadata.items()})
         assert self._path is not None
         self._path.parent.mkdir(parents=True, exist_ok=True)
         tmp = self._path.with_name(f".{self._path.name}.tmp-{os.getpid()}")

@@ -10,9 +10,12 @@ the network there.
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import torch
 
 from stereo_lightning.keypoints.estimator import KeypointGeometry
+from stereo_lightning.keypoints.geometry import GEOMETRY_METADATA_KEY, GEOMETRY_VERSION
 from stereo_lightning.keypoints.heatmaps import focal_loss, heatmap_targets, offset_loss
 from stereo_lightning.keypoints.landmarks import template
 from stereo_lightning.models.errors import ModelError
@@ -95,6 +98,8 @@ class KeypointTask(BaseTask):
         self._geometry = None
         self._pair_rigs = None  # the DataModule's per-pair true rigs, where it is told them
         self._data_families: list[str] | None = None  # what a batch's family_index indexes
+
+    prediction_metadata: ClassVar[dict[str, str]] = {GEOMETRY_METADATA_KEY: GEOMETRY_VERSION}
 
     def standardise_targets_from(self, datamodule) -> None:
         """Nothing to standardise: the network regresses pixels, the geometry metres."""

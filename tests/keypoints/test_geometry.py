@@ -6,6 +6,7 @@ import pytest
 from stereo_lightning.keypoints.geometry import (
     _kabsch,
     _rotation_vector,
+    consensus,
     fit_pose,
     pose_jacobian,
     project_landmarks,
@@ -163,6 +164,45 @@ def test_a_landmark_that_does_not_fit_the_template_widens_the_sigma():
     doubtful = fit_pose(body, *triangulate(RIG, wrong[0], wrong[1], sigma))
     assert np.all(doubtful.sigma_m > 3 * clean.sigma_m)
     assert variance_factor(np.zeros((4, 3)), np.zeros((4, 3, 3)), np.ones(4)) == 1.0
+
+
+@pytest.mark.parametrize("shift_px", [20.0, 60.0])
+def test_a_wrong_peak_in_one_image_is_left_out_of_the_fit_by_the_consensus(shift_px):
+    """A landmark matched to the wrong place in the right image (behind the boom, on another
+    part) triangulates metres off. Every triple's pose votes; the best leaves that landmark
+    out and keeps the rest, and the fit without it lands within centimetres, where the fit
+    through it is ten or more off even after the robust refinement."""
+    from stereo_lightning.keypoints.estimator import KeypointGeometry
+
+    _, body = template("a10")
+    labels = project_landmarks(RIG, *POSE, body)
+    pixels = labels.pixels + np.random.default_rng(0).normal(0, 0.5, labels.pixels.shape)
+    pixels[1, 3, 0] -= shift_px
+    sigma = np.full((2, len(body)), 2.0)
+    points, _ = triangulate(RIG, pixels[0], pixels[1], sigma.T)
+    kept = consensus(RIG, body, points, pixels, sigma, np.ones(len(body), dtype=bool))
+    np.testing.assert_array_equal(kept, np.arange(len(body)) != 3)
+    confidence = np.ones((1, 2, len(body)))
+    errors = {}
+    for sigmas in (None, 3.0):
+        geometry = KeypointGeometry(RIG, "a10", (RIG.width, RIG.height), 4, consensus_sigmas=sigmas)
+        found = geometry.fit_detections(pixels[None], confidence, sigma[None])
+        errors[sigmas] = np.linalg.norm(found["position"][0] - POSE[0])
+    assert errors[3.0] < 0.03 < 0.05 < errors[None]
+
+
+def test_the_consensus_keeps_exact_detections_and_leaves_too_few_to_vote_alone():
+    _, body = template("a10")
+    labels = project_landmarks(RIG, *POSE, body)
+    sigma = np.full((2, len(body)), 1.0)
+    points, _ = triangulate(RIG, labels.pixels[0], labels.pixels[1])
+    every = np.ones(len(body), dtype=bool)
+    np.testing.assert_array_equal(consensus(RIG, body, points, labels.pixels, sigma, every), every)
+    three = np.arange(len(body)) < 3
+    wrong = labels.pixels.copy()
+    wrong[1, 0, 0] -= 50.0  # three landmarks cannot outvote one of them: left as given
+    np.testing.assert_array_equal(consensus(RIG, body, points, wrong, sigma, three), three)
+    assert consensus(RIG, body, points, wrong, sigma, every, sigmas=None).all()
 
 
 def perfect_heat_maps(rig, position, attitude_deg, body, stride=4):

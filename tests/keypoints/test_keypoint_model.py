@@ -83,6 +83,16 @@ def test_a_fit_logs_the_estimators_metres_and_predicts_pose_and_sigma(keypoint_r
     assert np.isfinite(table["sigma_x_m"].to_numpy()).all()
     saved = json.dumps(table.schema.names)
     assert "yaw_true" in saved
+    # The file says which geometry answered; one of an older geometry is predicted again.
+    from stereo_lightning.keypoints.geometry import GEOMETRY_METADATA_KEY, GEOMETRY_VERSION
+    from stereo_lightning.pipelines.steps import predictions_current
+
+    assert table.schema.metadata[GEOMETRY_METADATA_KEY.encode()] == GEOMETRY_VERSION.encode()
+    assert predictions_current(out, keypoint_run["ckpt"])
+    older = keypoint_run["base"] / "older.parquet"
+    pq.write_table(table.replace_schema_metadata({GEOMETRY_METADATA_KEY: "1"}), older)
+    assert not predictions_current(older, keypoint_run["ckpt"])
+    assert not predictions_current(keypoint_run["base"] / "absent.parquet", keypoint_run["ckpt"])
 
 
 def test_predictions_told_the_true_rig_triangulate_through_each_pairs_drift(keypoint_run, tmp_path):

@@ -403,3 +403,31 @@ def test_a_set_of_several_families_gets_one_bias_fit_per_family(tmp_path, monkey
     # 60 validation pairs a family are needed (two folds of 30): with 30 the row is left out.
     families[:120] = "transport"
     assert keypoints.debias(s, mixed, tmp_path / "families-set") is None and len(asked) == 1
+
+
+def test_the_hybrid_runs_again_when_its_start_is_newer(tmp_path, monkeypatch):
+    """A start file predicted again (a newer key-point geometry) makes its hybrid stale; an
+    older one reuses it."""
+    from stereo_lightning.pipelines import keypoints
+
+    s = keypoints.settings(tmp_path / "out", tmp_path / "runs", tmp_path, 1)
+    runs = []
+
+    def fake_step(s, label, args, log):
+        runs.append(label)
+        out = args[args.index("--out") + 1]
+        with open(out, "w") as handle:
+            handle.write("rows")
+
+    monkeypatch.setattr(keypoints, "step", fake_step)
+    start = tmp_path / "kp.parquet"
+    start.write_text("start")
+    (s.out / "predictions").mkdir(parents=True)
+    made = keypoints.hybrid(s, tmp_path, start, "hybrid-kp")
+    assert made.is_file() and len(runs) == 1
+    keypoints.hybrid(s, tmp_path, start, "hybrid-kp")
+    assert len(runs) == 1
+    later = made.stat().st_mtime_ns + 10**9
+    os.utime(start, ns=(later, later))
+    keypoints.hybrid(s, tmp_path, start, "hybrid-kp")
+    assert len(runs) == 2
