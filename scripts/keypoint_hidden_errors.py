@@ -24,49 +24,11 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from stereo_lightning.dataset import Dataset, DatasetError  # noqa: E402
+from stereo_lightning.dataset import Dataset  # noqa: E402
 from stereo_lightning.errors import InputError  # noqa: E402
+from stereo_lightning.inference.detections import decoded_landmarks  # noqa: E402
 
 FAR_PX = 3.0  # an error beyond this many pixels is a misplaced landmark, not noise
-BATCH = 16
-
-
-def landmark_predictions(checkpoint: Path, root: Path, rows: list[dict]) -> dict[str, np.ndarray]:
-    """The network's decoded landmarks for ``rows`` in the set's pixels: ``pixels`` (N, 2, K,
-    2), ``confidence`` and ``sigma_px`` (N, 2, K); side 0 is the left image."""
-    import cv2
-    import torch
-
-    from stereo_lightning.keypoints.heatmaps import decode
-    from stereo_lightning.models.keypoint import STRIDE
-    from stereo_lightning.models.preprocessing import resize_area, to_chw_float
-    from stereo_lightning.models.registry import load_model
-
-    network = load_model(checkpoint).eval()
-    if not hasattr(network, "landmarks"):
-        raise InputError(f"--ckpt {checkpoint}: not a key-point network's checkpoint")
-    _, height, width = network.input_size
-    rig = Dataset(root).rig()
-    scale = np.array([rig.width / width, rig.height / height])
-    found = {"pixels": [], "confidence": [], "sigma_px": []}
-    for start in range(0, len(rows), BATCH):
-        batch = rows[start : start + BATCH]
-        images = []
-        for side in ("left_path", "right_path"):
-            for row in batch:
-                image = cv2.imread(str(root / row[side]))
-                if image is None:
-                    raise DatasetError(f"{root / row[side]}: missing or unreadable image")
-                images.append(to_chw_float(resize_area(image[:, :, ::-1], height, width)))
-        with torch.no_grad():
-            heat, offsets = network(torch.from_numpy(np.stack(images)))
-        decoded = decode(heat, offsets, STRIDE)
-        pixels, confidence, sigma = (t.double().numpy() for t in decoded)
-        n = len(batch)
-        found["pixels"].append(np.stack([pixels[:n], pixels[n:]], axis=1) * scale)
-        found["confidence"].append(np.stack([confidence[:n], confidence[n:]], axis=1))
-        found["sigma_px"].append(np.stack([sigma[:n], sigma[n:]], axis=1) * scale.mean())
-    return {key: np.concatenate(parts) for key, parts in found.items()}
 
 
 def group_lines(errors, confidence, sigma, seen, hidden) -> list[str]:
@@ -100,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
         if labels.hidden is None:
             raise InputError(f"{args.data}: no depth pass (render it with render.depth: true)")
         rows = Dataset(args.data).manifest(split=args.split).to_pylist()
-        found = landmark_predictions(args.ckpt, args.data, rows)
+        found = decoded_landmarks(args.ckpt, args.data, rows)
     except InputError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

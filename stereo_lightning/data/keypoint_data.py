@@ -86,10 +86,9 @@ class KeypointPairDataModule(StereoPairDataModule):
         """The dataset's per-axis attitude spread (``sampling.rotation_noise_deg``): a fit
         turned beyond it is flagged low-confidence."""
         from stereo_lightning.dataset import Dataset
+        from stereo_lightning.dataset.card import rotation_noise_deg
 
-        card = Dataset(self.root).card()
-        noise = ((card.get("config") or {}).get("sampling") or {}).get("rotation_noise_deg")
-        return None if noise is None else float(noise)
+        return rotation_noise_deg(Dataset(self.root).card())
 
     def split_dataset(self, split: str) -> MemmapSplit:
         from stereo_lightning.dataset import Dataset

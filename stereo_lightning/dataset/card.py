@@ -166,6 +166,12 @@ def receiver_families(card: dict) -> list[str]:
     return list(receiver.get("families") or ["a10"])
 
 
+def rotation_noise_deg(card: dict) -> float | None:
+    """A card's per-axis attitude spread (``sampling.rotation_noise_deg``), None if unset."""
+    noise = ((card.get("config") or {}).get("sampling") or {}).get("rotation_noise_deg")
+    return None if noise is None else float(noise)
+
+
 def card_path(root: Path) -> Path:
     return Path(root) / CARD_NAME
 

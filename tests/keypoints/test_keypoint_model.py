@@ -95,6 +95,22 @@ def test_a_fit_logs_the_estimators_metres_and_predicts_pose_and_sigma(keypoint_r
     assert not predictions_current(keypoint_run["base"] / "absent.parquet", keypoint_run["ckpt"])
 
 
+def test_the_consensus_sweep_fits_one_network_pass_every_way(keypoint_run, capsys):
+    from tests.helpers import load_script
+
+    sweep = load_script("scripts/keypoint_consensus_sweep.py")
+    args = ["--ckpt", str(keypoint_run["ckpt"]), "--data", str(keypoint_run["data"])]
+    assert sweep.main([*args, "--split", "test", "--sigmas", "2", "3"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split(":")[0].strip() for line in lines[1:]] == [
+        "no consensus",
+        "consensus at 2 σ",
+        "consensus at 3 σ",
+    ]
+    assert sweep.main([*args, "--split", "nowhere"]) == 2
+    assert "split 'nowhere' is empty or absent" in capsys.readouterr().err
+
+
 def test_predictions_told_the_true_rig_triangulate_through_each_pairs_drift(keypoint_run, tmp_path):
     """``--data.init_args.rig true``: each pair's recorded calibration error is the rig the
     key points are triangulated through; ``nominal`` ignores it; anything else is refused."""
