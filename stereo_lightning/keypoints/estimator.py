@@ -12,7 +12,9 @@ from stereo_lightning.keypoints.geometry import (
     CONSENSUS_SIGMAS,
     consensus,
     fit_pose,
+    level_start,
     refine_pose,
+    reprojection_cost,
     triangulate,
 )
 from stereo_lightning.keypoints.heatmaps import decode
@@ -60,6 +62,11 @@ class KeypointGeometry:
         # Pixels at the network's input size → pixels of the rig's images.
         self.scale = np.array([rig.width / width, rig.height / height])
 
+    def turned_too_far(self, pose) -> bool:
+        """Whether a fit is turned beyond ``max_attitude_deg`` on some axis (never, unset)."""
+        limit = self.max_attitude_deg
+        return limit is not None and limit > 0 and bool(np.abs(pose.attitude_deg).max() > limit)
+
     def poses(self, heat: torch.Tensor, offsets: torch.Tensor, rigs=None,
               families=None) -> dict[str, np.ndarray]:  # fmt: skip
         """``rigs``: one rig per pair to triangulate through (each pair's true rig, a drifted
@@ -103,11 +110,19 @@ class KeypointGeometry:
             # From the triangulated fit to the pose that best reprojects into both images.
             used = seen & np.isfinite(points).all(axis=1)
             pose = refine_pose(rig, body, detected, spread, used, pose)
+            if self.turned_too_far(pose):
+                # A rigid fit can turn the template into a wrong basin (a flip the refinement
+                # cannot leave); the same landmarks from the unturned start, where they
+                # reproject better, are the answer instead.
+                start = level_start(body, points, covariances, used)
+                level = refine_pose(rig, body, detected, spread, used, start)
+                costs = [reprojection_cost(rig, body, detected, spread, used, fit)
+                         for fit in (pose, level)]  # fmt: skip
+                if level is not start and costs[1] < costs[0]:
+                    pose = level
             found["position"][i], found["attitude"][i] = pose.position, pose.attitude_deg
             found["sigma"][i], found["used"][i] = pose.sigma_m, pose.used
-            turned = np.abs(pose.attitude_deg).max()
-            limit = self.max_attitude_deg
-            flagged = limit is not None and limit > 0 and turned > limit
+            flagged = self.turned_too_far(pose)
             found["low_confidence"][i] = flagged
             if flagged:
                 found["sigma"][i] *= FLAGGED_SIGMA_FACTOR

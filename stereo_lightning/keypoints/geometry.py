@@ -29,8 +29,9 @@ _STEP_PX = 1e-3  # central-difference step in pixels
 
 # Written into every key-point prediction file (``KeypointTask.prediction_metadata``); the
 # pipelines predict again where a file holds another, so that a change in what the geometry
-# answers reaches every report. "2": the consensus before the fit.
-GEOMETRY_VERSION = "2"
+# answers reaches every report. "2": the consensus before the fit; "3": a fit turned beyond
+# the rotation noise tried again from the unturned start.
+GEOMETRY_VERSION = "3"
 GEOMETRY_METADATA_KEY = "stereo_lightning.keypoint_geometry"
 
 
@@ -232,8 +233,9 @@ def fit_pose(template_points, points, covariances=None, use=None) -> PoseFit:
 # A landmark belongs to the consensus where the pose of the best three-landmark fit reprojects
 # it within this many of its own σ of its detection, in both images. A wrong peak is tens of
 # pixels off (another part of the airframe, the boom, a mate in the other image); the depth
-# noise of a three-point fit moves the right ones a few pixels.
-CONSENSUS_SIGMAS = 3.0
+# noise of a three-point fit moves the right ones a few pixels. Chosen on the validation
+# splits with scripts/keypoint_consensus_sweep.py (docs/keypoints.md, "The consensus").
+CONSENSUS_SIGMAS = 2.0
 
 
 def _kabsch_batch(template_points: np.ndarray, points: np.ndarray):
@@ -315,6 +317,67 @@ def _rotation_from_vector(vector: np.ndarray) -> np.ndarray:
 MAX_DEPARTURE_M = 10.0
 
 
+def _linearised(cameras, body, observed, weights, rotation, translation):
+    """The template ``body`` (k, 3) at (R, t) against detections ``observed`` (2, k, 2) in the
+    two ``cameras`` (3×4 each): whitened residuals (2·2k,) and their Jacobian (2·2k, 6) in
+    (δt, ω), each image's rows over the detections' σ (``weights`` (2, k) = 1/σ)."""
+    turned = body @ rotation.T  # R q
+    world = turned + translation
+    residuals, jacobians = [], []
+    for side, camera in enumerate(cameras):
+        h = world @ camera[:, :3].T + camera[:, 3]
+        uv = h[:, :2] / h[:, 2:]
+        # d(u, v)/dX = (P_row − (u, v)·P_2) / h_2; dX/d(δt, ω) = [I, −[Rq]ₓ].
+        d_uv = (camera[None, :2, :3] - uv[:, :, None] * camera[None, 2:3, :3]) / h[:, 2:, None]
+        d_pose = np.concatenate(
+            [np.broadcast_to(np.eye(3), (len(body), 3, 3)), -_cross_matrix(turned)], axis=2
+        )
+        w = weights[side][:, None]
+        residuals.append(((uv - observed[side]) * w).ravel())
+        jacobians.append((d_uv @ d_pose * w[:, :, None]).reshape(-1, 6))
+    return np.concatenate(residuals), np.concatenate(jacobians)
+
+
+def _robust_cost(residual: np.ndarray) -> float:
+    """Huber cost of whitened (u, v) residual pairs, quadratic within ``HUBER_SIGMAS``."""
+    norm = np.hypot(residual[0::2], residual[1::2])
+    return float(np.sum(np.where(norm <= HUBER_SIGMAS, norm**2 / 2,
+                                 HUBER_SIGMAS * (norm - HUBER_SIGMAS / 2))))  # fmt: skip
+
+
+def _refinement_inputs(rig, template_points, pixels, sigma_px, use):
+    body = np.asarray(template_points, dtype=float)[use]
+    observed = np.asarray(pixels, dtype=float)[:, use]  # (2, k, 2)
+    weights = 1.0 / np.maximum(np.asarray(sigma_px, dtype=float)[:, use], 1e-6)  # (2, k)
+    cameras = [projection_matrix(rig, side) for side in (LEFT, RIGHT)]
+    return cameras, body, observed, weights
+
+
+def level_start(template_points, points, covariances, use) -> PoseFit:
+    """The template unturned (the attitude a receiver holds in the refuelling position, about
+    which the sets' rotation noise is drawn), placed on the weighted centroid of the ``use``
+    triangulated points: a start for ``refine_pose`` that no wrong turn of a rigid fit took.
+    It carries no σ: only a refinement from it (which has one) is an answer."""
+    body = np.asarray(template_points, dtype=float)[use]
+    seen, cov = np.asarray(points, dtype=float)[use], np.asarray(covariances)[use]
+    w = point_weights(cov)
+    w = w / w.sum()
+    fitted = body + (w @ seen - w @ body)
+    residual = float(np.sqrt(np.sum(w * np.sum((fitted - seen) ** 2, axis=1))))
+    return PoseFit(w @ seen - w @ body, np.eye(3), np.zeros((3, 3)), 0.0, residual, len(body))
+
+
+def reprojection_cost(rig: StereoRig, template_points, pixels, sigma_px, use, pose: PoseFit):
+    """The refinement's robust cost of ``pose``: how well it reprojects the ``use`` landmarks
+    onto their detections in both images, each residual over its σ (lower is better)."""
+    cameras, body, observed, weights = _refinement_inputs(rig, template_points, pixels, sigma_px,
+                                                          use)  # fmt: skip
+    with np.errstate(divide="ignore", invalid="ignore"):
+        residual = _linearised(cameras, body, observed, weights, pose.rotation, pose.position)[0]
+    cost = _robust_cost(residual)
+    return cost if np.isfinite(cost) else np.inf
+
+
 def refine_pose(rig: StereoRig, template_points, pixels, sigma_px, use, start: PoseFit) -> PoseFit:
     """The pose that best reprojects the template into both images: Gauss–Newton on every
     seen landmark's pixel residual in the left and the right image, each over its own σ,
@@ -328,36 +391,14 @@ def refine_pose(rig: StereoRig, template_points, pixels, sigma_px, use, start: P
     (2, K) are the left and right detections; ``use`` (K,) the landmarks seen in both.
     σ: the Gauss–Newton covariance (JᵀWJ)⁻¹, scaled up by the a-posteriori variance
     factor where the residuals spread more than their σ allow."""
-    body = np.asarray(template_points, dtype=float)[use]
-    observed = np.asarray(pixels, dtype=float)[:, use]  # (2, k, 2)
-    weights = 1.0 / np.maximum(np.asarray(sigma_px, dtype=float)[:, use], 1e-6)  # (2, k)
-    cameras = [projection_matrix(rig, side) for side in (LEFT, RIGHT)]
+    cameras, body, observed, weights = _refinement_inputs(rig, template_points, pixels, sigma_px,
+                                                          use)  # fmt: skip
     rotation, translation = start.rotation, start.position.copy()
 
     def linearised(rotation, translation):
-        """Whitened residuals (2·2k,) and their Jacobian (2·2k, 6) in (δt, ω)."""
-        turned = body @ rotation.T  # R q
-        world = turned + translation
-        residuals, jacobians = [], []
-        for side, camera in enumerate(cameras):
-            h = world @ camera[:, :3].T + camera[:, 3]
-            uv = h[:, :2] / h[:, 2:]
-            # d(u, v)/dX = (P_row − (u, v)·P_2) / h_2; dX/d(δt, ω) = [I, −[Rq]ₓ].
-            d_uv = (camera[None, :2, :3] - uv[:, :, None] * camera[None, 2:3, :3]) / h[:, 2:, None]
-            d_pose = np.concatenate(
-                [np.broadcast_to(np.eye(3), (len(body), 3, 3)), -_cross_matrix(turned)], axis=2
-            )
-            w = weights[side][:, None]
-            residuals.append(((uv - observed[side]) * w).ravel())
-            jacobians.append((d_uv @ d_pose * w[:, :, None]).reshape(-1, 6))
-        return np.concatenate(residuals), np.concatenate(jacobians)
+        return _linearised(cameras, body, observed, weights, rotation, translation)
 
-    def robust_cost(residual):
-        norm = np.hypot(residual[0::2], residual[1::2])
-        return float(np.sum(np.where(norm <= HUBER_SIGMAS, norm**2 / 2,
-                                     HUBER_SIGMAS * (norm - HUBER_SIGMAS / 2))))  # fmt: skip
-
-    start_cost = robust_cost(linearised(rotation, translation)[0])
+    start_cost = _robust_cost(linearised(rotation, translation)[0])
     for _ in range(REFINE_ITERATIONS):
         residual, jacobian = linearised(rotation, translation)
         norm = np.hypot(residual[0::2], residual[1::2])  # per landmark and image, in σ
@@ -377,7 +418,7 @@ def refine_pose(rig: StereoRig, template_points, pixels, sigma_px, use, start: P
     moved = float(np.linalg.norm(translation - start.position))
     if not (np.isfinite(covariance).all() and np.isfinite(translation).all()
             and np.isfinite(residual).all() and np.all(np.diag(covariance) >= 0)
-            and robust_cost(residual) <= start_cost
+            and _robust_cost(residual) <= start_cost
             and moved <= MAX_DEPARTURE_M):  # fmt: skip
         # Landmarks behind a camera or all in a line (a wrecked image's detections), a step
         # that made the fit worse, or one that walked off along the line of sight: no

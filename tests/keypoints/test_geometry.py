@@ -4,13 +4,16 @@ import numpy as np
 import pytest
 
 from stereo_lightning.keypoints.geometry import (
+    PoseFit,
     _kabsch,
     _rotation_vector,
     consensus,
     fit_pose,
+    level_start,
     pose_jacobian,
     project_landmarks,
     refine_pose,
+    reprojection_cost,
     triangulate,
     variance_factor,
     world_points,
@@ -203,6 +206,38 @@ def test_the_consensus_keeps_exact_detections_and_leaves_too_few_to_vote_alone()
     wrong[1, 0, 0] -= 50.0  # three landmarks cannot outvote one of them: left as given
     np.testing.assert_array_equal(consensus(RIG, body, points, wrong, sigma, three), three)
     assert consensus(RIG, body, points, wrong, sigma, every, sigmas=None).all()
+
+
+def test_a_fit_turned_into_the_wrong_basin_is_tried_again_from_the_unturned_start(monkeypatch):
+    """A rigid fit flipped by wrong depths is a basin the refinement cannot leave: from it the
+    template stays turned and metres off. From the unturned start the same landmarks give the
+    pose, at a far lower reprojection cost, and the estimator answers with that one."""
+    from stereo_lightning.keypoints import estimator
+
+    _, body = template("a10")
+    body = np.asarray(body, dtype=float)
+    labels = project_landmarks(RIG, *POSE, body)
+    pixels = labels.pixels + np.random.default_rng(0).normal(0, 0.3, labels.pixels.shape)
+    sigma, use = np.full((2, len(body)), 1.0), np.ones(len(body), dtype=bool)
+    points, covariances = triangulate(RIG, pixels[0], pixels[1], sigma.T)
+    good = fit_pose(body, points, covariances)
+    turned = euler_to_matrix(np.array([180.0, 0.0, 30.0]))
+    flipped = PoseFit(good.position + np.array([3.0, 0.0, 0.0]), turned,
+                      good.position_covariance, 0.0, 0.0, len(body))  # fmt: skip
+    stuck = refine_pose(RIG, body, pixels, sigma, use, flipped)
+    assert np.linalg.norm(stuck.position - POSE[0]) > 2.0
+    level = refine_pose(RIG, body, pixels, sigma, use, level_start(body, points, covariances, use))
+    assert np.linalg.norm(level.position - POSE[0]) < 0.05
+    costs = [reprojection_cost(RIG, body, pixels, sigma, use, fit) for fit in (stuck, level)]
+    assert costs[1] < 0.01 * costs[0]
+
+    monkeypatch.setattr(estimator, "fit_pose", lambda *args, **kwargs: flipped)
+    for limit, recovered in ((5.0, True), (None, False)):  # no limit: nothing is tried again
+        geometry = estimator.KeypointGeometry(RIG, "a10", (RIG.width, RIG.height), 4,
+                                              max_attitude_deg=limit)  # fmt: skip
+        found = geometry.fit_detections(pixels[None], np.ones((1, 2, len(body))), sigma[None])
+        error = np.linalg.norm(found["position"][0] - POSE[0])
+        assert bool(error < 0.05) is recovered and not found["low_confidence"][0]
 
 
 def perfect_heat_maps(rig, position, attitude_deg, body, stride=4):
