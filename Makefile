@@ -123,9 +123,16 @@ icp-bias-sources: setup ## where SGBM + ICP's bias comes from: ICP from the true
 	  echo "$$set:"; $(PY) scripts/icp_bias_sources.py --data datasets/$$set --split all --pairs 40 || exit 1; \
 	done
 
+# The whole-split network where make keypoints KEYPOINTS_ARGS="--train-fraction 1" trained
+# it, else the default run's 813-pair one; with its own validation and test predictions,
+# the trust bound the hybrid is scored with.
+ifneq ($(wildcard runs/keypoints/keypoint-train1.0000/run/checkpoints/best_*.ckpt),)
 KEYPOINT_CHECKPOINT = $(firstword $(wildcard runs/keypoints/keypoint-train1.0000/run/checkpoints/best_*.ckpt))
-# Its own validation and test predictions: the trust bound the hybrid is scored with.
-KEYPOINT_PREDICTIONS = $(wildcard reports/keypoints/predictions/keypoint-train1.0000.parquet)
+KEYPOINT_PREDICTIONS = $(wildcard reports/keypoints/train1/predictions/keypoint-train1.0000.parquet)
+else
+KEYPOINT_CHECKPOINT = $(firstword $(wildcard runs/keypoints/keypoint-train0.2500/run/checkpoints/best_*.ckpt))
+KEYPOINT_PREDICTIONS = $(wildcard reports/keypoints/train0.25/predictions/keypoint-train0.2500.parquet)
+endif
 
 bench: setup ## every benchmark: figures into benchmarks.json, their table into BENCHMARKS.md
 	$(PY) scripts/bench_render.py --out benchmarks.json
@@ -138,12 +145,12 @@ bench: setup ## every benchmark: figures into benchmarks.json, their table into 
 	$(PY) scripts/bench_classical.py --data datasets/cnn-12-20-bg-rot-small \
 	  datasets/cnn-12-20-bg-rot-boom-small --pairs 20 --out benchmarks.json
 	# The live hybrid needs a trained key-point network (its start decides ICP's work):
-	# make keypoints KEYPOINTS_ARGS="--train-fraction 1" trains it on the medium set.
+	# make keypoints trains one on the medium set.
 	$(if $(KEYPOINT_CHECKPOINT),\
 	  $(PY) scripts/bench_classical.py --data datasets/cnn-12-20-bg-rot-boom-medium --pairs 40 \
 	    --hybrid --keypoint-checkpoint $(KEYPOINT_CHECKPOINT) \
 	    $(if $(KEYPOINT_PREDICTIONS),--trust-from $(KEYPOINT_PREDICTIONS)) --out benchmarks.json,\
-	  @echo "bench: skipping the live hybrid: run make keypoints KEYPOINTS_ARGS=\"--train-fraction 1\" first")
+	  @echo "bench: skipping the live hybrid: run make keypoints first")
 	$(PY) scripts/bench_svr.py --out benchmarks.json
 	$(if $(wildcard datasets/cnn-12-20-bg-rot-boom-medium/dataset.json),\
 	  $(PY) scripts/bench_precision_accuracy.py --seeds 0 1 --out benchmarks.json,\
