@@ -2,7 +2,9 @@
 
     labels = project_landmarks(rig, position, attitude_deg, template_points)
     points, covariances = triangulate(rig, left_px, right_px, sigma_px)
-    pose = fit_pose(template_points, points, covariances)
+    use = consensus(rig, template_points, points, pixels, sigma_px, seen)
+    pose = fit_pose(template_points, points, covariances, use=use)
+    pose = refine_pose(rig, template_points, pixels, sigma_px, use, pose)
 
 Triangulation is the linear (DLT) two-view solution through each camera's own pose, so it is
 exact for any rig the dataset records: the nominal one, or a drifted right camera's true pose
@@ -12,7 +14,9 @@ template's origin is the label's reference point, so the translation is the labe
 σ is carried to first order: pixel σ → each point's covariance (the triangulation's
 Jacobian) → the pose's covariance (the fit's Jacobian). The triangulation's Jacobian is taken
 by central differences of the DLT solution (eight batched SVDs per pair), the fit's in closed
-form (``pose_jacobian``).
+form (``pose_jacobian``). ``consensus`` first leaves out the landmarks no rigid pose of the
+template explains with the rest (RANSAC over every triple); ``refine_pose`` then fits the
+template's reprojection in both images (``keypoints.estimator`` chains them).
 """
 
 from __future__ import annotations
