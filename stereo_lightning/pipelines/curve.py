@@ -173,6 +173,9 @@ def format_report(result: dict) -> str:
             *fits_table(lstm["rows"], "training sequences"),
             *curve_sentence(lstm, THESIS_M["cnn_lstm"], "training sequences", TRAINING_SEQUENCES),
         ]
+    else:
+        lines += ["", "The CNN-LSTM's three sizes are not fitted yet: rerun `make curve` to "
+                  "continue them (this report is written again when they are)."]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 
@@ -268,6 +271,20 @@ def benchmark_records(result: dict, precision: str | None) -> list[dict]:
     return found
 
 
+def write_outputs(args, result: dict) -> None:
+    """report.json, report.md and the figure under ``args.out``; the records into
+    ``args.bench_out`` where given."""
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "report.json").write_text(json.dumps(result, indent=2) + "\n")
+    (args.out / "report.md").write_text(format_report(result))
+    plot(result, args.out / "learning_curve.png")
+    if args.bench_out:
+        from stereo_lightning.machine.benchrecord import emit
+
+        precision = run_summary(args.runs / fit_name(1.0, 0) / "run").get("precision")
+        emit(benchmark_records(result, precision), args.bench_out)
+
+
 @exit_on_input_error
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
@@ -285,16 +302,11 @@ def main(argv: list[str] | None = None) -> int:
                  args.workers, program=PROGRAM)  # fmt: skip
     started = time.perf_counter()
     result = run_curve(s)
+    # The CNN's curve is reported as soon as its fits are done: the CNN-LSTM's three sizes
+    # take many hours more (sessions, at this scale), and the report is written again after.
+    write_outputs(args, result)
     result["cnn_lstm"] = run_lstm_curve(s)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "report.json").write_text(json.dumps(result, indent=2) + "\n")
-    (args.out / "report.md").write_text(format_report(result))
-    plot(result, args.out / "learning_curve.png")
-    if args.bench_out:
-        from stereo_lightning.machine.benchrecord import emit
-
-        precision = run_summary(args.runs / fit_name(1.0, 0) / "run").get("precision")
-        emit(benchmark_records(result, precision), args.bench_out)
+    write_outputs(args, result)
     minutes = (time.perf_counter() - started) / 60
     print(f"[{PROGRAM}] done in {minutes:.1f} min; report: {args.out / 'report.md'}")
     return 0

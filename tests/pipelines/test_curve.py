@@ -46,6 +46,7 @@ def test_the_plan_shares_the_gaps_fits_and_the_report_says_where_a_cap_bound():
     text = format_report(result)
     assert "| 3,251 | 0 | 100.0 | 70.0 | 39 (the cap bound) | 40 |" in text
     assert "n^**-0.40** [-0.50, -0.30]" in text and "20,000,000 training pairs" in text
+    assert "The CNN-LSTM's three sizes are not fitted yet" in text
     names = {r["name"] for r in benchmark_records(result, "32-true")}
     assert {
         "reproduce_learning_curve_exponent_low",
@@ -84,3 +85,36 @@ def test_the_cnn_lstms_sizes_have_their_section_figure_panel_and_records(tmp_pat
     plot(result, tmp_path / "curve.png")
     width, height = Image.open(tmp_path / "curve.png").size
     assert width > 1.8 * height  # two panels side by side
+
+
+def test_the_cnns_curve_is_reported_before_the_cnn_lstms_fits_begin(tmp_path, monkeypatch):
+    """The CNN-LSTM's sizes take sessions: the CNN's report, figure and records land first,
+    and are written again with the CNN-LSTM's section once it is fitted."""
+    import json
+
+    from stereo_lightning.pipelines import curve
+
+    rows = [{"fraction": f, "seed": 0, "pairs": int(3251 * f), "rmse_m": 1.0 * f**-0.4,
+             "median_m": 0.7, "best_epoch": 12, "epochs_cap": 100} for f in FRACTIONS]  # fmt: skip
+    result = {"data": "pairs", "train_pairs": 3251, "rows": rows, "exponent": -0.4,
+              "prefactor_m": 30.0, "size_at_target": 2.0e7,
+              "points": [(r["pairs"], r["rmse_m"]) for r in rows],
+              "interval": {"exponent": [-0.5, -0.3], "size_at_target": [1e6, 1e9]}}  # fmt: skip
+    out, bench = tmp_path / "report", tmp_path / "benchmarks.json"
+    seen = {}
+
+    def lstm_curve(s):
+        seen["report"] = (out / "report.md").read_text()
+        seen["records"] = {r["name"] for r in json.loads(bench.read_text())}
+        raise KeyboardInterrupt  # the session ends during the CNN-LSTM's fits
+
+    monkeypatch.setattr(curve, "run_curve", lambda s: dict(result))
+    monkeypatch.setattr(curve, "run_lstm_curve", lstm_curve)
+    monkeypatch.setattr(curve, "run_summary", lambda run_dir: {"precision": "bf16-mixed"})
+    try:
+        curve.main(["--out", str(out), "--runs", str(tmp_path / "runs"), "--bench-out", str(bench)])
+    except KeyboardInterrupt:
+        pass
+    assert "n^**-0.40**" in seen["report"] and "not fitted yet" in seen["report"]
+    assert "reproduce_learning_curve_exponent" in seen["records"]
+    assert (out / "learning_curve.png").is_file()
