@@ -6,7 +6,8 @@
 The network runs once on every pair of the split (``inference.detections``); the geometry
 (``keypoints.estimator.KeypointGeometry``, the training task's own, through the set's nominal
 rig and with its rotation noise as the flag's limit) then fits the detections with no
-consensus and with each threshold of ``--sigmas`` (``geometry.consensus``). One line each:
+consensus and with each threshold of ``--sigmas`` (``geometry.consensus``; the unturned
+retry of a fit turned beyond the rotation noise is on in every line). One line each:
 RMSE, median and p95 of the position error, errors above 2 m (and those not flagged), the
 flagged pairs, the attitude's geodesic RMSE and, on a set that mixes receiver families, each
 family's RMSE / median. ``CONSENSUS_SIGMAS`` was chosen with it on the validation splits
