@@ -154,11 +154,17 @@ def test_a_checkpoint_outside_a_run_folder_is_one_line(tiny_run, tmp_path, capsy
     assert not (tmp_path / "r").exists() and not (tmp_path / "w").exists()
 
 
+@pytest.fixture(scope="module")
+def calibrated(tiny_run):
+    """The tiny set re-rendered with a drifted right camera (its pixels the clean ones)."""
+    return miscalibrated_copy(tiny_run["data"], tiny_run["base"] / "calibrated")
+
+
 def test_the_calibration_section_scores_every_model_and_sgbm_told_the_true_rig(
-    tiny_run, first_sweep
+    tiny_run, first_sweep, calibrated
 ):
     base = tiny_run["base"]
-    calibration = miscalibrated_copy(tiny_run["data"], base / "calibrated")
+    calibration = calibrated
     sweeps = base / "no-sweeps.yaml"  # first_sweep's level, in its report folder: only the
     sweeps.write_text(yaml.safe_dump({"sweeps": {  # re-rendered set's predictions are new
         "jpeg": {"parameter": "quality", "values": [5], "none": 100}}}))  # fmt: skip
@@ -182,14 +188,16 @@ def test_the_calibration_section_scores_every_model_and_sgbm_told_the_true_rig(
 
 
 def test_the_hybrid_from_a_model_is_one_more_row_everywhere_and_told_the_true_rig(
-    tiny_run, first_sweep, capsys
+    tiny_run, first_sweep, calibrated, capsys
 ):
     base = tiny_run["base"]
-    calibration = miscalibrated_copy(tiny_run["data"], base / "calibrated-hybrid")
+    calibration = calibrated
     sweeps = base / "jpeg-only.yaml"
     sweeps.write_text(yaml.safe_dump({"sweeps": {
         "jpeg": {"parameter": "quality", "values": [5], "none": 100}}}))  # fmt: skip
-    out = base / "report-hybrid"
+    # first_sweep's folder: the model's and SGBM + ICP's files there are reused (a test of a
+    # minute otherwise), the hybrids are new.
+    out = base / "report"
     args = ["--data", str(tiny_run["data"]), "--ckpts", str(tiny_run["ckpt"]),
             "--labels", "tiny", "--sweeps", str(sweeps), "--out", str(out),
             "--work", str(base / "work"), "--workers", "1",
