@@ -244,7 +244,7 @@ CONSENSUS_SIGMAS = 2.0
 
 def _kabsch_batch(template_points: np.ndarray, points: np.ndarray):
     """Unweighted R (S, 3, 3), t (S, 3) of S small fits of (S, m, 3) template points onto
-    (S, m, 3) points, each a proper rotation."""
+    (S, m, 3) points, each a proper rotation (``_kabsch`` for one weighted fit)."""
     q_mean, x_mean = template_points.mean(axis=1), points.mean(axis=1)
     cross = np.einsum("smi,smj->sij", template_points - q_mean[:, None],
                       points - x_mean[:, None])  # fmt: skip
@@ -366,9 +366,9 @@ def level_start(template_points, points, covariances, use) -> PoseFit:
     seen, cov = np.asarray(points, dtype=float)[use], np.asarray(covariances)[use]
     w = point_weights(cov)
     w = w / w.sum()
-    fitted = body + (w @ seen - w @ body)
-    residual = float(np.sqrt(np.sum(w * np.sum((fitted - seen) ** 2, axis=1))))
-    return PoseFit(w @ seen - w @ body, np.eye(3), np.zeros((3, 3)), 0.0, residual, len(body))
+    translation = w @ seen - w @ body
+    residual = float(np.sqrt(np.sum(w * np.sum((body + translation - seen) ** 2, axis=1))))
+    return PoseFit(translation, np.eye(3), np.zeros((3, 3)), 0.0, residual, len(body))
 
 
 def reprojection_cost(rig: StereoRig, template_points, pixels, sigma_px, use, pose: PoseFit):
