@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import os
 import shutil
 import sys
 from dataclasses import dataclass
@@ -291,7 +292,7 @@ def debiased_predictions(s: Settings, predictions: Path) -> Path:
     if not out.exists():
         import pyarrow.parquet as pq
 
-        tmp = out.with_name(f".{out.name}.tmp")
+        tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")  # two runs at once: apart
         pq.write_table(corrected_table(pq.read_table(predictions), s.hybrid_bias), tmp)
         tmp.replace(out)
     return out
