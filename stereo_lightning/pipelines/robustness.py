@@ -49,6 +49,7 @@ from stereo_lightning.pipelines.steps import (
     classical_command,
     predict_command,
     predictions_current,
+    run_class_path,
     run_config,
     run_step,
 )
@@ -241,9 +242,7 @@ def model_predictions(
 def can_be_told_the_rig(checkpoint: Path) -> bool:
     """Whether the checkpoint's DataModule takes each pair's true rig (the key-point one):
     the thesis's CNNs see |L − R| and have no rig to be told."""
-    config = yaml.safe_load(run_config(checkpoint).read_text()) or {}
-    data = (config.get("data") or {}).get("class_path", "")
-    return data.endswith("KeypointPairDataModule")
+    return run_class_path(checkpoint, "data").endswith("KeypointPairDataModule")
 
 
 def classical_predictions(

@@ -20,12 +20,18 @@ def run_config(checkpoint: Path) -> Path:
     return Path(checkpoint).parent.parent / "config.yaml"
 
 
-def is_keypoint_run(checkpoint: Path) -> bool:
-    """Whether the checkpoint's run trained the key-point task (its config.yaml says)."""
+def run_class_path(checkpoint: Path, section: str) -> str:
+    """The class a checkpoint's run built for ``section`` ("model", "data"), from its
+    config.yaml ("" where unset)."""
     import yaml
 
     config = yaml.safe_load(run_config(checkpoint).read_text()) or {}
-    return (config.get("model") or {}).get("class_path", "").endswith("KeypointTask")
+    return (config.get(section) or {}).get("class_path", "")
+
+
+def is_keypoint_run(checkpoint: Path) -> bool:
+    """Whether the checkpoint's run trained the key-point task (its config.yaml says)."""
+    return run_class_path(checkpoint, "model").endswith("KeypointTask")
 
 
 def predictions_current(predictions: Path, checkpoint: Path) -> bool:
