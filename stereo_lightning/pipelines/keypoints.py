@@ -67,6 +67,9 @@ GAP_CNN_PREDICTIONS = (
 
 
 FAMILIES = "-families"  # the medium set's plan with three receiver families (--families)
+# --range: the pair set's plan rules; 12-50 is the thesis's whole approach at the medium size.
+RANGES = {"12-20": "cnn-12-20-bg-rot-boom-medium", "12-50": "cnn-12-50-medium"}
+DEFAULT_RANGE = "12-20"
 # --input 640x360: the same poses rendered at 640x360 (make gap's downscaled-render set), seen
 # by the network at that size, f twice the native set's.
 INPUT_SIZES = {"320x180": (320, 180), "640x360": (640, 360)}
@@ -80,14 +83,21 @@ ALTERNATES = {"cycles": "-cycles-train"}
 
 
 def settings(
-    out: Path, runs: Path, datasets: Path, workers: int, families=False, input_size=DEFAULT_INPUT
+    out: Path, runs: Path, datasets: Path, workers: int, families=False, input_size=DEFAULT_INPUT,
+    range_m: str = DEFAULT_RANGE,
 ) -> Settings:  # fmt: skip
-    scale = SCALES["medium"]
+    scale = replace(SCALES["medium"], pairs_config=RANGES[range_m])
     if families:
         scale = replace(scale, pairs_config=scale.pairs_config + FAMILIES,
                         keypoint_recipe=scale.keypoint_recipe + FAMILIES)  # fmt: skip
     scale = replace(scale, pairs_config=scale.pairs_config + INPUT_RENDERS[input_size])
     return Settings("medium", scale, None, out, runs, datasets, workers, program=PROGRAM)
+
+
+def range_of(pairs_config: str) -> str:
+    """The RANGES key whose plan a pair config (or a variant of it) follows."""
+    return max((k for k, base in RANGES.items() if pairs_config.startswith(base)),
+               key=lambda k: len(RANGES[k]))  # fmt: skip
 
 
 def alternate_render(s: Settings, kind: str, fraction: float) -> Path:
@@ -209,6 +219,7 @@ def run(
         "train_alternate": train_alternate,
         "finish_size": None if finish is None else list(INPUT_SIZES[finish]),
         "data": pairs.name,
+        "range": range_of(s.scale.pairs_config),
         "data_root": str(pairs),
         "scored_on": scored_on.name,
         "fit": run_summary(run_dir),
@@ -430,6 +441,9 @@ def benchmark_records(result: dict, command: str | None = None) -> list[dict]:
     tags, options = [], []  # what sets the fit apart from make keypoints's own, and its option
     if result["data"].endswith(FAMILIES):
         tags, options = [*tags, "families"], [*options, "--families"]
+    range_m = result.get("range", DEFAULT_RANGE)
+    if range_m != DEFAULT_RANGE:
+        tags, options = [*tags, range_m.replace("-", "_")], [*options, f"--range {range_m}"]
     default_size = list(INPUT_SIZES[DEFAULT_INPUT])
     if result.get("input_size", default_size) != default_size:
         size = "x".join(map(str, result["input_size"]))
@@ -483,6 +497,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--families", action="store_true",
                         help="train and score on the medium plan with three receiver families "
                         "(reports/keypoints/families/, per-family rows)")  # fmt: skip
+    parser.add_argument("--range", choices=sorted(RANGES), default=DEFAULT_RANGE,
+                        help="the pair set's range rules: 12-50 trains and scores on the "
+                        "thesis's 12-50 m plan at the medium size (reports/keypoints/range12-50/, "
+                        "scored per range band)")  # fmt: skip
     parser.add_argument("--train-degradations", type=Path,
                         help="a degradation config drawn per training pair, e.g. "
                         "configs/degrade/randomise.yaml (reports/keypoints/randomised/)",
@@ -513,13 +531,17 @@ def main(argv: list[str] | None = None) -> int:
     if args.train_alternate and (args.families or args.input != DEFAULT_INPUT):
         parser.error(f"--train-alternate {args.train_alternate} is rendered for the native "
                      "A-10 set only; drop --families and --input")  # fmt: skip
+    if args.range != DEFAULT_RANGE and (args.families or args.train_alternate):
+        parser.error(f"--range {args.range} has no three-family or Cycles render; drop "
+                     "--families and --train-alternate")  # fmt: skip
     if args.families and args.input != DEFAULT_INPUT:
         parser.error(f"--input {args.input} has no three-family render; drop --families or it")
     if args.finish is not None and args.finish == args.input:
         parser.error(f"--finish {args.finish}: the network's own input size; pick the other")
     if args.train_degradations is not None and not args.train_degradations.is_file():
         parser.error(f"--train-degradations {args.train_degradations}: no such file")
-    variant = [*(["families"] if args.families else []),
+    variant = [*([f"range{args.range}"] if args.range != DEFAULT_RANGE else []),
+               *(["families"] if args.families else []),
                *(["randomised"] if args.train_degradations else []),
                *([f"input{args.input}"] if args.input != DEFAULT_INPUT else []),
                *([f"with-{args.train_alternate}"] if args.train_alternate else [])]  # fmt: skip
@@ -527,9 +549,10 @@ def main(argv: list[str] | None = None) -> int:
     folder = args.out.joinpath(*variant, *([f"finish{args.finish}"] if args.finish else []))
     out = folder / f"train{args.train_fraction:g}"
     runs = args.runs.joinpath(*variant)
-    s = settings(out, runs, args.datasets, args.workers, args.families, args.input)
+    s = settings(out, runs, args.datasets, args.workers, args.families, args.input, args.range)
     # make gap's CNN saw the native A-10 set only: no second start on another set.
-    native = not args.families and args.input == DEFAULT_INPUT and args.finish is None
+    native = (not args.families and args.input == DEFAULT_INPUT and args.finish is None
+              and args.range == DEFAULT_RANGE)  # fmt: skip
     cnn = args.cnn_predictions if native else None
     result = run(s, args.train_fraction, cnn, train_degradations=args.train_degradations,
                  input_size=args.input, train_alternate=args.train_alternate,

@@ -379,9 +379,21 @@ class StudioConfig:
 # Loading
 
 
+EXTENDS = "extends"  # a config's base: another config file, beside it or relative to it
+MAX_EXTENDS_DEPTH = 8
+
+
 def load_config(path: Path | str, overrides: dict[str, Any] | None = None) -> StudioConfig:
-    """Read a YAML file, apply command-line overrides (dotted keys), validate everything."""
+    """Read a YAML file (merged over the config it ``extends``, if any), apply command-line
+    overrides (dotted keys), validate everything."""
     path = Path(path)
+    raw = _read_extended(path, chain=())
+    if "name" not in raw:
+        raise ConfigError(f"{path}: name: missing; every render config names its dataset")
+    return config_from_dict(raw, overrides)
+
+
+def _read_mapping(path: Path) -> dict[str, Any]:
     if not path.is_file():
         raise ConfigError(f"config file not found: {path}")
     try:
@@ -392,9 +404,38 @@ def load_config(path: Path | str, overrides: dict[str, Any] | None = None) -> St
         raise ConfigError(f"{path}: an empty config; a render config names at least its dataset")
     if not isinstance(raw, dict):
         raise ConfigError(f"{path}: the top level must be a mapping, not {type(raw).__name__}")
-    if "name" not in raw:
-        raise ConfigError(f"{path}: name: missing; every render config names its dataset")
-    return config_from_dict(raw, overrides)
+    return raw
+
+
+def _read_extended(path: Path, chain: tuple[Path, ...]) -> dict[str, Any]:
+    """A config's mapping with the chain of ``extends:`` bases merged under it: a variant names
+    only what it changes. The base path is relative to the variant's folder."""
+    resolved = path.resolve()
+    if resolved in chain:
+        raise ConfigError(f"{path}: {EXTENDS}: a cycle ({' -> '.join(p.name for p in chain)})")
+    if len(chain) >= MAX_EXTENDS_DEPTH:
+        raise ConfigError(f"{path}: {EXTENDS}: more than {MAX_EXTENDS_DEPTH} levels")
+    raw = _read_mapping(path)
+    base_name = raw.pop(EXTENDS, None)
+    if base_name is None:
+        return raw
+    if not isinstance(base_name, str) or not base_name.endswith((".yaml", ".yml")):
+        raise ConfigError(f"{path}: {EXTENDS}: expected a .yaml file name, got {base_name!r}")
+    base = _read_extended(path.parent / base_name, (*chain, resolved))
+    return _merged(base, raw)
+
+
+def _merged(base: dict[str, Any], variant: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """``variant`` over ``base``: mappings merged key by key, every other value (and ``splits``,
+    which names its splits as a whole) replaced."""
+    merged = _deep_copy(base)
+    for key, value in variant.items():
+        dotted = f"{prefix}{key}"
+        if isinstance(value, dict) and isinstance(merged.get(key), dict) and dotted != "splits":
+            merged[key] = _merged(merged[key], value, f"{dotted}.")
+        else:
+            merged[key] = _deep_copy(value)
+    return merged
 
 
 def config_from_dict(raw: dict[str, Any], overrides: dict[str, Any] | None = None) -> StudioConfig:

@@ -135,6 +135,40 @@ def test_bad_files_are_config_errors(tmp_path):
         load_config(tmp_path / "nameless.yaml")
 
 
+def test_a_variant_extends_its_base_naming_only_what_it_changes(tmp_path):
+    (tmp_path / "base.yaml").write_text(
+        "name: base\nseed: 3\ncount: 40\n"
+        "camera: {hfov_deg: 70.0, resolution: [320, 180]}\n"
+        "splits: {train: 3, val: 1, test: 1}\n"
+        "scene: {boom: true, ground: {enabled: true, texture_seed: 9}}\n"
+    )
+    (tmp_path / "variants").mkdir()
+    (tmp_path / "variants" / "big.yaml").write_text(
+        "extends: ../base.yaml\nname: big\ncamera: {resolution: [640, 360]}\n"
+        "splits: {train: 1, test: 1}\nscene: {ground: {texture_seed: 4}}\n"
+    )
+    big = load_config(tmp_path / "variants" / "big.yaml")
+    base = load_config(tmp_path / "base.yaml")
+    assert (big.name, big.camera.resolution, big.camera.hfov_deg) == ("big", (640, 360), 70.0)
+    assert (big.seed, big.count, big.scene.boom, big.scene.ground.enabled) == (3, 40, True, True)
+    assert big.scene.ground.texture_seed == 4 and base.scene.ground.texture_seed == 9
+    assert big.splits.counts()["val"] == 0  # splits replaced whole, as everywhere
+    assert "extends" not in big.to_dict()  # the card records the merged config
+
+
+def test_extends_refuses_cycles_missing_bases_and_non_yaml(tmp_path):
+    (tmp_path / "a.yaml").write_text("extends: b.yaml\nname: a\n")
+    (tmp_path / "b.yaml").write_text("extends: a.yaml\nname: b\n")
+    with pytest.raises(ConfigError, match="a cycle"):
+        load_config(tmp_path / "a.yaml")
+    (tmp_path / "c.yaml").write_text("extends: nowhere.yaml\nname: c\n")
+    with pytest.raises(ConfigError, match=r"not found: .*nowhere\.yaml"):
+        load_config(tmp_path / "c.yaml")
+    (tmp_path / "d.yaml").write_text("extends: [a.yaml]\nname: d\n")
+    with pytest.raises(ConfigError, match=r"d\.yaml: extends: expected a \.yaml file name"):
+        load_config(tmp_path / "d.yaml")
+
+
 def _alias_bomb(levels: int = 9, width: int = 9, where: str = "name") -> str:
     lines = ["a0: &a0 x"]
     for level in range(1, levels):
