@@ -172,6 +172,12 @@ def rotation_noise_deg(card: dict) -> float | None:
     return None if noise is None else float(noise)
 
 
+def rig_hfov_deg(card: dict) -> float | None:
+    """A card's horizontal field of view (the rig a figure was measured on), None if unset."""
+    hfov = ((card.get("config") or {}).get("camera") or {}).get("hfov_deg")
+    return None if hfov is None else float(hfov)
+
+
 def card_path(root: Path) -> Path:
     return Path(root) / CARD_NAME
 

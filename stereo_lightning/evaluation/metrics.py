@@ -56,6 +56,11 @@ def position_metrics(predicted, true) -> dict[str, float]:
       ``mean_distance_m`` = mean ‖p − t‖.
     - ``r2`` = mean over axes of 1 − SS_res/SS_tot (scikit-learn's ``uniform_average``, what
       the thesis's SVR reports); ``r2_x``… per axis; NaN for an axis whose truth is constant.
+    - ``rmse_pooled_m`` = sqrt(mean over samples *and axes* of (p_a − t_a)²) = rmse / √3:
+      what Keras's RootMeanSquaredError and sqrt of scikit-learn's mean_squared_error give on
+      a three-column target; ``rmse_axis_mean_m`` = the mean of the three per-axis RMSEs
+      (scikit-learn's RMSE scorer). The per-coordinate readings of a thesis's "RMSE"
+      (docs/thesis.md §6).
     - ``median_m`` = median of ‖p − t‖ and ``p95_m`` its 95th percentile (linear
       interpolation, numpy's default): beside the RMSE they tell a few failures by metres
       (a high RMSE over a low median) from an error every sample shares.
@@ -86,6 +91,8 @@ def position_metrics(predicted, true) -> dict[str, float]:
         r2 = 1.0 - np.sum(residual[:, k] ** 2) / total if total > 0 else float("nan")
         metrics[f"r2_{axis}"] = float(r2)
         r2_per_axis.append(r2)
+    metrics["rmse_pooled_m"] = float(np.sqrt(np.mean(residual**2)))
+    metrics["rmse_axis_mean_m"] = float(np.mean([metrics[f"rmse_{a}_m"] for a in AXES]))
     finite = [r for r in r2_per_axis if np.isfinite(r)]
     metrics["r2"] = float(np.mean(finite)) if finite else float("nan")
     return metrics

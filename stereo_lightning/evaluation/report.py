@@ -118,7 +118,10 @@ def markdown(report: dict) -> str:
         width, height = rig["resolution"]
         lines += [
             f"Rig: {width}×{height} px, f = {rig['focal_px']:.2f} px, B = {rig['baseline_m']} m. "
-            "Errors in cm; RMSE is of the Euclidean error (docs/thesis.md §6); "
+            "Errors in cm; RMSE is of the Euclidean error, pooled RMSE the root of the "
+            "mean squared error over samples and axes (RMSE/√3) and axis-mean RMSE the "
+            "mean of the per-axis RMSEs: the two per-coordinate readings (docs/thesis.md §6); "
+            "R² is scikit-learn's uniform average over the axes; "
             "disparity pixels convert "
             "each sample's depth (x) error dZ at depth Z to f·B·dZ/Z² at the dataset's "
             "resolution.",
@@ -127,16 +130,18 @@ def markdown(report: dict) -> str:
     else:
         lines += ["The dataset card records no rig: no disparity-pixel figures.", ""]
     lines += [
-        "| model | n | RMSE | RMSE x | RMSE y | RMSE z | MAE | p95 | R² "
-        "| latency median / p95 (ms) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| model | n | RMSE | pooled RMSE | axis-mean RMSE | RMSE x | RMSE y | RMSE z | MAE "
+        "| p95 | R² | latency median / p95 (ms) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for model in report["models"]:
         m = model["overall"]
         latency = model["latency"]
         timing = f"{latency['median_ms']:.1f} / {latency['p95_ms']:.1f}" if latency else "—"
         lines.append(
-            f"| {model['label']} | {m['count']} | {_cm(m['rmse_m'])} | {_cm(m['rmse_x_m'])} | "
+            f"| {model['label']} | {m['count']} | {_cm(m['rmse_m'])} | "
+            f"{_cm(m.get('rmse_pooled_m'))} | {_cm(m.get('rmse_axis_mean_m'))} | "
+            f"{_cm(m['rmse_x_m'])} | "
             f"{_cm(m['rmse_y_m'])} | {_cm(m['rmse_z_m'])} | {_cm(m['mae_m'])} | "
             f"{_cm(m['p95_m'])} | {_num(m['r2'])} | {timing} |"
         )

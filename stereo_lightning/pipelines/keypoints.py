@@ -34,7 +34,7 @@ from stereo_lightning.classical.bias import (
 from stereo_lightning.classical.hybrid import HOLD_SIGMAS, PATHS, trust_bound
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
-from stereo_lightning.dataset.card import receiver_families
+from stereo_lightning.dataset.card import receiver_families, rig_hfov_deg
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.predictions import error_distances, flag_columns
 from stereo_lightning.pipelines.gap import cm_interval
@@ -220,6 +220,7 @@ def run(
         "finish_size": None if finish is None else list(INPUT_SIZES[finish]),
         "data": pairs.name,
         "range": range_of(s.scale.pairs_config),
+        "rig_hfov_deg": rig_hfov_deg(Dataset(scored_on).card()),
         "data_root": str(pairs),
         "scored_on": scored_on.name,
         "fit": run_summary(run_dir),
@@ -432,9 +433,12 @@ def _model_tables(result: dict) -> list[str]:
     return lines
 
 
-def benchmark_records(result: dict, command: str | None = None) -> list[dict]:
+def benchmark_records(
+    result: dict, command: str | None = None, prefix: str | None = None
+) -> list[dict]:
     """The key-point model's and the hybrid's test figures: named as the reproduction's when
-    trained on the whole train split, by their training fraction otherwise."""
+    trained on the whole train split, by their training fraction otherwise (``prefix``, where
+    given, names them instead). Each names the rig's field of view it was measured through."""
     from stereo_lightning.machine.benchrecord import record
 
     fraction = result["fraction"]
@@ -457,7 +461,9 @@ def benchmark_records(result: dict, command: str | None = None) -> list[dict]:
     if result.get("train_degradations"):
         tags = [*tags, "randomised"]
         options = [*options, f"--train-degradations {result['train_degradations']}"]
-    if tags:  # figures of their own
+    if prefix is not None:
+        command = command or "make keypoints"
+    elif tags:  # figures of their own
         prefix = "_".join(["keypoints", *tags, f"train{fraction:g}"]).replace(".", "_")
         command = command or (
             f"make keypoints KEYPOINTS_ARGS='{' '.join(options)} --train-fraction {fraction}'"
@@ -484,7 +490,8 @@ def benchmark_records(result: dict, command: str | None = None) -> list[dict]:
     if rotation is not None:
         records.append(record(f"{prefix}_keypoint_rotation_error_deg", rotation, "deg", command,
                               precision))  # fmt: skip
-    return records
+    hfov = result.get("rig_hfov_deg")
+    return [{**r, "rig_hfov_deg": hfov} for r in records] if hfov is not None else records
 
 
 @exit_on_input_error

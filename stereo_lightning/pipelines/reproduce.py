@@ -72,6 +72,7 @@ class Scale:
     pose_max_epochs: int = 100
     keypoint_recipe: str | None = None  # beyond the thesis: key points and the hybrid
     keypoint_max_epochs: int = 100
+    keypoint_finish: str | None = None  # the hybrid again, finished on the pairs at this size
 
 
 SCALES = {
@@ -89,6 +90,7 @@ SCALES = {
         pose_max_epochs=30,  # the allocentric head still improved at epoch 14 of 20 (docs/pose.md)
         keypoint_recipe="keypoint",
         keypoint_max_epochs=60,  # early stopping chose epoch 24 of 35 on all 3,251 pairs
+        keypoint_finish="640x360",
         cnn_max_epochs=40,
         rnn_max_epochs=12,
         patience_epochs=10,
@@ -103,6 +105,7 @@ SCALES = {
         pose_max_epochs=2,
         keypoint_recipe="keypoint-quick",
         keypoint_max_epochs=2,
+        keypoint_finish="640x360",
         pairs_count=96,
         sequences_count=40,
         cnn_max_epochs=2,
@@ -403,6 +406,8 @@ def reproduce(s: Settings) -> dict:
         result["keypoints"] = beyond_the_thesis(
             s, cnn_predictions[chosen], sequences, (sgbm_pairs, sgbm_sequences)
         )
+        if sc.keypoint_finish:
+            result["keypoints_finish"] = finished_at(s, sc.keypoint_finish)
     write_report(s, result)
     return result
 
@@ -418,6 +423,18 @@ def beyond_the_thesis(s: Settings, cnn_predictions: Path, sequences: Path, sgbm)
 
     beside = replace(s, out=s.out / "keypoints", timings={})
     return run(beside, 1.0, cnn_predictions, sequences, sgbm)
+
+
+def finished_at(s: Settings, finish: str) -> dict:
+    """The same key-point network (its fit reused) starting SGBM + ICP on the pairs' render at
+    ``finish`` (a key of pipelines.keypoints.INPUT_SIZES), every row scored there: the most
+    precise estimator, in ``keypoints/finish<size>/``."""
+    from dataclasses import replace
+
+    from stereo_lightning.pipelines.keypoints import run
+
+    beside = replace(s, out=s.out / "keypoints" / f"finish{finish}", timings={})
+    return run(beside, 1.0, finish=finish)
 
 
 def confident_only(predictions: Path) -> dict:
@@ -444,6 +461,8 @@ def build_results(
     """Everything the report says, as data (``report.json``): each model's test metrics by
     short id, the runs' best epochs, the learning curve's fit and interval, split sizes and
     step times. Reads the run folders and prediction files; formats nothing."""
+    from stereo_lightning.dataset import Dataset
+    from stereo_lightning.dataset.card import rig_hfov_deg
     from stereo_lightning.machine.hardware import cpu_model
 
     recipes = {r: model_row(pair_report, f"yolo-{r}") for r in cnn_runs}
@@ -469,6 +488,7 @@ def build_results(
         "seed": s.seed,
         "machine": cpu_model(),
         "precision": runs[1.0]["precision"],
+        "rig_hfov_deg": rig_hfov_deg(Dataset(pairs).card()),
         "pairs": {
             "dataset": pairs.name,
             "splits": splits(pairs),
@@ -555,6 +575,17 @@ def benchmark_records(result: dict) -> list[dict]:
             result["sequences"]["cnn_last_frame"]["rmse_m"],
             "m",
         ),
+        # The per-coordinate readings of the thesis's "RMSE" (docs/thesis.md §6), beside.
+        *[
+            (f"reproduce_{model}_test_{reading}_m", row.get(f"{reading}_m"), "m")
+            for model, row in (
+                ("yolo", result["pairs"]["yolo"]),
+                ("sgbm_icp", result["pairs"]["sgbm_icp"]),
+                ("cnn_lstm", result["sequences"]["cnn_lstm"]),
+                ("cnn_last_frame", result["sequences"]["cnn_last_frame"]),
+            )
+            for reading in ("rmse_pooled", "rmse_axis_mean")
+        ],
         # Its own three-size curve; make curve's five sizes and seeds own the plain names.
         ("reproduce_curve3_exponent", result["learning_curve"]["exponent"], "1"),
         *[
@@ -604,7 +635,13 @@ def benchmark_records(result: dict) -> list[dict]:
         from stereo_lightning.pipelines.keypoints import benchmark_records as keypoint_records
 
         records += keypoint_records(result["keypoints"], command + " KEYPOINTS=1")
-    return records
+        if result.get("keypoints_finish"):
+            size = "x".join(map(str, result["keypoints_finish"]["finish_size"]))
+            records += keypoint_records(result["keypoints_finish"], command + " KEYPOINTS=1",
+                                        prefix=f"reproduce_finish{size}")  # fmt: skip
+    # Which camera every figure was measured through: the 90° first guess and the fitted 70°
+    # rig give figures of the same names.
+    return [{**r, "rig_hfov_deg": result.get("rig_hfov_deg")} for r in records]
 
 
 @exit_on_input_error

@@ -99,6 +99,21 @@ def test_r2_agrees_with_scikit_learn():
     assert position_metrics(predicted, true)["r2"] == pytest.approx(r2_score(true, predicted))
 
 
+def test_the_per_coordinate_readings_agree_with_keras_and_scikit_learn():
+    from sklearn.metrics import mean_squared_error, root_mean_squared_error
+
+    rng = np.random.default_rng(3)
+    true = rng.normal(size=(50, 3)) * [5.0, 9.0, 3.0]
+    predicted = true + rng.normal(size=(50, 3)) * [0.1, 1.0, 0.3]
+    m = position_metrics(predicted, true)
+    # Keras's RootMeanSquaredError and sqrt(mean_squared_error): one mean over samples and axes.
+    assert m["rmse_pooled_m"] == pytest.approx(np.sqrt(mean_squared_error(true, predicted)))
+    assert m["rmse_pooled_m"] == pytest.approx(m["rmse_m"] / np.sqrt(3))
+    # scikit-learn's RMSE scorer: the per-axis RMSEs, averaged.
+    assert m["rmse_axis_mean_m"] == pytest.approx(root_mean_squared_error(true, predicted))
+    assert m["rmse_pooled_m"] > m["rmse_axis_mean_m"]  # one axis dominates the error
+
+
 def test_perfect_predictions_score_zero_error_and_r2_one():
     m = position_metrics(TRUE, TRUE)
     assert m["rmse_m"] == 0 and m["p95_m"] == 0 and m["r2"] == 1

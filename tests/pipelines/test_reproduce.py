@@ -26,7 +26,7 @@ def test_a_curve_that_does_not_fall_never_reaches_the_target():
 def overall(rmse, median=None):
     row = {"count": 10, "rmse_m": rmse, "median_m": median or rmse / 2, "p95_m": rmse * 2}
     row |= {"r2": 0.9} | {f"rmse_{a}_m": rmse / math.sqrt(3) for a in "xyz"}
-    return row
+    return row | {"rmse_pooled_m": rmse / math.sqrt(3), "rmse_axis_mean_m": rmse / math.sqrt(3)}
 
 
 def test_table_rows_are_centimetres_with_median_and_p95():
@@ -51,6 +51,7 @@ def test_benchmark_records_carry_the_issue_names_machine_and_precision():
         "pairs": {"yolo": overall(0.5), "sgbm_icp": overall(0.6)},
         "sequences": {"cnn_lstm": overall(0.3), "cnn_last_frame": overall(0.4)},
         "learning_curve": {"exponent": -0.4},
+        "rig_hfov_deg": 70.0,
     }
     records = {r["name"]: r for r in reproduce.benchmark_records(result)}
     for name in (
@@ -63,6 +64,8 @@ def test_benchmark_records_carry_the_issue_names_machine_and_precision():
         assert records[name]["precision"] == "bf16-mixed" and records[name]["machine"]
         assert records[name]["command"] == "make reproduce"
     assert records["reproduce_cnn_lstm_test_rmse_m"]["value"] == 0.3
+    assert records["reproduce_yolo_test_rmse_pooled_m"]["value"] == pytest.approx(0.5 / 3**0.5)
+    assert all(r["rig_hfov_deg"] == 70.0 for r in records.values())
 
 
 def test_the_pose_row_gives_the_issue_records_and_its_section():
