@@ -31,11 +31,12 @@ KEYPOINTS ?=
 GAP_ARGS ?=
 KEYPOINTS_ARGS ?=
 RECTIFICATION_ARGS ?=
+CONFIRM ?=
 TB_PORT ?= 6006
 TB_HOST ?= localhost
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-slow test-slurm test-hostile lint blender-deps render preview train-cnn train-rnn train-svr tensorboard compare evaluate robustness rectification-cost icp-bias-sources bench demo demo-seeds reproduce fit-rig gap keypoints keypoint-curve curve clean
+.PHONY: help setup test clean-runs test-slow test-slurm test-hostile lint blender-deps render preview train-cnn train-rnn train-svr tensorboard compare evaluate robustness rectification-cost icp-bias-sources bench demo demo-seeds reproduce fit-rig gap keypoints keypoint-curve curve clean
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | \
@@ -185,5 +186,10 @@ curve: setup ## the CNN's learning curve at five sizes (two seeds at the three s
 keypoint-curve: setup ## the key-point model's learning curve from the sizes make keypoints trained (reports/keypoints/curve.md)
 	$(PY) -m stereo_lightning.pipelines.keypoint_curve --bench-out benchmarks.json
 
-clean: ## remove caches and run logs (keeps .venv and datasets)
-	rm -rf .pytest_cache .ruff_cache runs lightning_logs
+clean: ## remove caches (keeps .venv, datasets/, runs/ and reports/)
+	rm -rf .pytest_cache .ruff_cache lightning_logs
+	find . -name __pycache__ -type d -prune -not -path './.venv/*' -exec rm -rf {} +
+
+clean-runs: ## delete every training run under runs/ (checkpoints included): needs CONFIRM=1
+	@test "$(CONFIRM)" = 1 || { echo "clean-runs: deletes runs/ and every checkpoint in it; run make clean-runs CONFIRM=1" >&2; exit 2; }
+	rm -rf runs

@@ -35,6 +35,7 @@ JOBS = {
     "predict": ("stereo_lightning.tasks.cli", "write a checkpoint's predictions to Parquet"),
     "svr": ("stereo_lightning.svr.cli", "the SVR baseline: fit | predict"),
     "classical": ("stereo_lightning.classical.cli", "SGBM + ICP over a dataset split"),
+    "estimate": ("stereo_lightning.estimator.cli", "the shipped estimator on a pair or a split"),
     "evaluate": ("stereo_lightning.evaluation.cli", "score prediction files: report + plots"),
     "compare": ("stereo_lightning.pipelines.compare", "checkpoints + SGBM + ICP on a split"),
     "ensemble": ("stereo_lightning.evaluation.ensemble", "seeded models' files -> mean + sigma"),

@@ -38,3 +38,25 @@ def test_ci_runs_the_readme_test_command():
     readme = (REPO / "README.md").read_text()
     assert "make test" in readme
     assert any(line.strip() == "make test" for line in ci.splitlines())
+
+
+def test_make_clean_keeps_runs_and_datasets_and_deleting_runs_needs_confirm(tmp_path):
+    import shutil
+    import subprocess
+
+    shutil.copy(REPO / "Makefile", tmp_path / "Makefile")
+    for kept in ("runs/m/run/checkpoints/best.ckpt", "datasets/d/dataset.json", "reports/r.md"):
+        (tmp_path / kept).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / kept).write_text("x")
+    (tmp_path / ".pytest_cache").mkdir()
+
+    def make(*args):
+        return subprocess.run(["make", "-s", *args], cwd=tmp_path, capture_output=True, text=True)
+
+    assert make("clean").returncode == 0
+    assert not (tmp_path / ".pytest_cache").exists()
+    assert all((tmp_path / p).is_dir() for p in ("runs/m/run/checkpoints", "datasets/d", "reports"))
+    refused = make("clean-runs")
+    assert refused.returncode != 0 and "CONFIRM=1" in refused.stderr
+    assert (tmp_path / "runs/m/run/checkpoints/best.ckpt").is_file()
+    assert make("clean-runs", "CONFIRM=1").returncode == 0 and not (tmp_path / "runs").exists()

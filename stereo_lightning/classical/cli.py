@@ -192,14 +192,26 @@ def build_estimator(
     """The estimator for a dataset: its rig, its receiver's cloud, a disparity range from
     the nearest nose to the farthest tail of its labels' range, and the boom's mask when
     the boom was rendered. Returns it and whether the boom is masked."""
-    rig = Dataset(root).rig()
-    nearest = max(1.0, float(np.min(all_x)) - _NEAR_MARGIN_M)
+    rig, model = Dataset(root).rig(), model_cloud_for(root, card, family)
+    depths = (float(np.min(all_x)), float(np.max(all_x)))
+    return estimator_for_rig(rig, model, card, depths, block_size, trim, mask_boom,
+                             window_margin_m)  # fmt: skip
+
+
+def estimator_for_rig(
+    rig, model: ModelCloud, card: dict, depths_m: tuple[float, float],
+    block_size: int = SGBMParams.block_size, trim: float = ICPParams.trim, mask_boom=True,
+    window_margin_m: float | None = None,
+) -> tuple[ClassicalEstimator, bool]:  # fmt: skip
+    """``build_estimator`` for a rig and a receiver cloud in hand: ``depths_m`` the nearest and
+    farthest reference depth the receiver may be at; the boom and the rotation noise are the
+    card's. Returns the estimator and whether the boom is masked."""
+    nearest = max(1.0, depths_m[0] - _NEAR_MARGIN_M)
     sgbm = SGBMParams(num_disparities=num_disparities_for(rig, nearest), block_size=block_size)
-    cloud = CloudParams(far_m=float(np.max(all_x)) + _FAR_MARGIN_M)
+    cloud = CloudParams(far_m=depths_m[1] + _FAR_MARGIN_M)
     with_boom = "boom" in card.get("degradations", []) and mask_boom
     # SGBM smears a near edge's disparity over half a block.
     dilate = sgbm.block_size // 2 + 1 if with_boom else None
-    model = model_cloud_for(root, card, family)
     # The receiver turns by at most the noise about each axis (√3 × it in all); 3° of margin.
     # Without rotation noise the attitude is known: 0 fixes it.
     noise = float(card.get("config", {}).get("sampling", {}).get("rotation_noise_deg", 0.0))

@@ -30,8 +30,10 @@ from stereo_lightning.rotations import euler_to_matrix
 
 class HybridPairPredictor:
     """``predictor(left, right)`` → dict of ``position`` (3,) m, ``attitude_deg`` (3,),
-    ``sigma_m`` (3,), ``path`` (one of classical.hybrid.PATHS) and
-    ``timings_ms``: ``learned_ms`` and ``sensing_ms`` (SGBM and the cloud; the two overlap
+    ``sigma_m`` (3,), ``path`` (one of classical.hybrid.PATHS), ``learned_low_confidence``
+    (the learned estimate flagged itself) and
+    ``timings_ms`` for a pair of H×W×3 uint8 RGB images of the rig's size:
+    ``learned_ms`` and ``sensing_ms`` (SGBM and the cloud; the two overlap
     unless the estimator searches a window, where sensing follows the learned answer),
     ``fit_ms`` (ICP, after both) and ``total_ms``, the pair's wall clock."""
 
@@ -80,6 +82,7 @@ class HybridPairPredictor:
             "attitude_deg": decision.attitude_deg,
             "sigma_m": decision.sigma_m,
             "path": decision.path,
+            "learned_low_confidence": bool(found.get("low_confidence", True)),
             "timings_ms": {
                 "learned_ms": learned_ms,
                 "sensing_ms": sensing_ms,
@@ -90,6 +93,9 @@ class HybridPairPredictor:
 
     def _sense(self, left, right, right_error, window=None):
         began = time.perf_counter()
+        # The pair comes as the network was trained on it, RGB; OpenCV's grey (what SGBM
+        # matches, and what the batch pipeline reads from disk) weighs BGR.
+        left, right = (np.ascontiguousarray(image[..., ::-1]) for image in (left, right))
         try:
             sensed = self.estimator.sense(left, right, right_error, window)
         except NoReceiverError:

@@ -1,0 +1,145 @@
+"""``stereo-lightning estimate``: the shipped estimator on one pair or on a dataset split.
+
+    stereo-lightning estimate --left L.png --right R.png [--card datasets/X/dataset.json]
+    stereo-lightning estimate --data datasets/X [--split test] --out predictions.parquet
+
+One pair prints one JSON line (position, attitude, σ, the path that answered, timings); a
+dataset writes the predictions file ``evaluate`` reads (docs/data-format.md), with the
+attitude, σ, path and per-pair latency. ``--weights`` takes other estimator weights (written
+by scripts/ship_estimator.py), ``--finish none`` answers with the key points alone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from stereo_lightning.console import program
+from stereo_lightning.errors import InputError, check_writable_folder, exit_on_input_error
+from stereo_lightning.estimator.estimator import DEFAULT_FINISH, FINISHES, PRECISION, Estimator
+
+PROGRESS_EVERY = 50  # pairs between progress lines on stderr
+
+
+def parser() -> argparse.ArgumentParser:
+    found = argparse.ArgumentParser(
+        prog=program("python -m stereo_lightning.estimator"),
+        description=__doc__.splitlines()[0],
+    )
+    pair = found.add_argument_group("one pair")
+    pair.add_argument("--left", type=Path, help="the left image (PNG or JPEG)")
+    pair.add_argument("--right", type=Path, help="the right image")
+    pair.add_argument("--card", type=Path,
+                      help="dataset.json of the rig the pair was taken with (default: the "
+                      "weights' training rig)")  # fmt: skip
+    data = found.add_argument_group("a dataset")
+    data.add_argument("--data", type=Path, help="a dataset folder (holding dataset.json)")
+    data.add_argument("--split", default="test", help="split(s), comma-separated, or all")
+    data.add_argument("--out", type=Path, help="the predictions file to write (.parquet)")
+    data.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    data.add_argument("--limit", type=int, help="the first N pairs of the split only")
+    found.add_argument("--weights", type=Path, help="estimator weights (default: the shipped)")
+    found.add_argument("--finish", choices=FINISHES, default=DEFAULT_FINISH,
+                       help="sgbm-icp: the key points start SGBM + ICP (the hybrid); none: "
+                       "the key points alone")  # fmt: skip
+    return found
+
+
+@exit_on_input_error
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    if args.data is not None:
+        if args.left or args.right or args.card:
+            raise InputError("give --data or --left/--right (with --card), not both")
+        return estimate_dataset(args)
+    if args.left is None or args.right is None:
+        raise InputError("give --left and --right (one pair) or --data (a dataset)")
+    estimator = Estimator.load(args.weights, args.card, args.finish)
+    found = estimator.estimate(read_rgb(args.left), read_rgb(args.right))
+    print(json.dumps({**found, "finish": args.finish, "precision": PRECISION}))
+    return 0
+
+
+def estimate_dataset(args) -> int:
+    from stereo_lightning.dataset import Dataset, DatasetError
+
+    out = args.out
+    if out is None or out.suffix != ".parquet":
+        raise InputError(f"--out {out}: give the .parquet file to write")
+    if out.exists() and not args.overwrite:
+        raise InputError(f"--out {out} exists; pass --overwrite or another --out")
+    if args.limit is not None and args.limit < 1:
+        raise InputError("--limit must be at least 1")
+    check_writable_folder(out.parent)
+    data = Dataset(args.data)
+    rows = data.manifest().to_pylist()
+    if args.split != "all":
+        rows = [row for row in rows if row["split"] in args.split.split(",")]
+    rows = rows[: args.limit] if args.limit else rows
+    if not rows:
+        raise DatasetError(f"{args.data}: split {args.split!r} is empty")
+    estimator = Estimator.load(args.weights, data.card(), args.finish)
+    found, began = [], time.perf_counter()
+    for i, row in enumerate(rows, 1):
+        left, right = (read_rgb(args.data / row[key]) for key in ("left_path", "right_path"))
+        found.append(estimator.estimate(left, right))
+        if i % PROGRESS_EVERY == 0 or i == len(rows):
+            rate = i / (time.perf_counter() - began)
+            print(f"[estimate] {i}/{len(rows)} pairs, {rate:.1f} pairs/s", file=sys.stderr)
+    write_predictions(out, rows, found, estimator, data.card().get("name", ""))
+    print(f"wrote {out} ({len(rows)} pairs)")
+    return 0
+
+
+def write_predictions(out: Path, rows: list[dict], found: list[dict], estimator, dataset: str):
+    import pyarrow.parquet as pq
+
+    from stereo_lightning.evaluation.predictions import SIGMA_COLUMNS, predictions_table
+    from stereo_lightning.rotations import ANGLES
+
+    def stacked(key):
+        return np.array([f[key] for f in found], dtype=float)
+
+    attitude, sigma = stacked("attitude_deg"), stacked("sigma_m")
+    table = predictions_table(
+        [row["sample_id"] for row in rows],
+        stacked("position"),
+        [[row["x"], row["y"], row["z"]] for row in rows],
+        [row["split"] for row in rows],
+        latency_ms=[f["timings_ms"]["total_ms"] for f in found],
+        metadata={
+            "stereo_lightning.model": f"estimator finish={estimator.finish}",
+            "stereo_lightning.dataset": dataset,
+            "stereo_lightning.model_card": json.dumps(estimator.model_card),
+            "stereo_lightning.precision": PRECISION,
+        },
+        extra={
+            **{f"{a}_pred": attitude[:, k] for k, a in enumerate(ANGLES)},
+            **{f"{a}_true": [row[a] for row in rows] for a in ANGLES},
+            **{name: sigma[:, k] for k, name in enumerate(SIGMA_COLUMNS)},
+            "path": np.array([f["path"] for f in found], dtype=str),
+            "low_confidence": np.array([f["low_confidence"] for f in found], dtype=bool),
+        },
+    )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
+    pq.write_table(table, tmp)
+    os.replace(tmp, out)
+
+
+def read_rgb(path: Path) -> np.ndarray:
+    """An image as H×W×3 uint8 RGB (what the network was trained on); one line where it is
+    missing or unreadable."""
+    from stereo_lightning.classical.cli import read_image
+
+    return np.ascontiguousarray(read_image(Path(path))[:, :, ::-1])
+
+
+if __name__ == "__main__":
+    sys.exit(main())

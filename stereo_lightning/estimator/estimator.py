@@ -1,0 +1,137 @@
+"""The project's best estimator behind one call: ``Estimator.load().estimate(left, right)``.
+
+The stereo key-point network finds the receiver's landmarks in both images, triangulates them
+through the rig and fits the receiver's template (docs/keypoints.md); with the SGBM + ICP
+finish (the default) its pose starts ICP on the pair's sensed cloud and the hybrid's rule
+keeps whichever answer it trusts, less ICP's bias fitted on validation. σ is multiplied by the
+temperature fitted on validation for the path's estimator, so 1σ covers about 68 % of errors.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from stereo_lightning.errors import InputError
+from stereo_lightning.estimator.weights import EstimatorWeights, WeightsError
+
+FINISHES = ("sgbm-icp", "none")
+DEFAULT_FINISH = "sgbm-icp"
+SHIPPED_WEIGHTS = Path(__file__).with_name("shipped") / "keypoints-a10-12-20.npz"
+PRECISION = "fp32"  # the live network's: at one pair a batch, bf16 gained nothing measured
+
+
+@dataclass
+class Estimator:
+    """``estimate(left, right)`` for H×W×3 uint8 RGB images of the card's rig → a dict of
+    ``position`` [x, y, z] m, ``attitude_deg`` [roll, pitch, yaw], ``sigma_m`` per axis
+    (calibrated), ``path`` (which estimator answered: "learned", "classical",
+    "classical-from-learned", "learned-over-icp"), ``low_confidence`` (the key points
+    flagged their own fit) and ``timings_ms``."""
+
+    learned: object  # inference.pair.KeypointPairPredictor
+    hybrid: object | None  # inference.hybrid_pair.HybridPairPredictor, None: no finish
+    weights: EstimatorWeights
+    card: dict
+    finish: str
+
+    @classmethod
+    def load(
+        cls, weights: Path | str | None = None, card: Path | str | dict | None = None,
+        finish: str = DEFAULT_FINISH,
+    ) -> Estimator:  # fmt: skip
+        """``weights``: an estimator weights file (default: the shipped one); ``card``: the
+        dataset card (``dataset.json``, or its dict) of the rig the pairs were taken with
+        (default: the training set's own rig); ``finish``: one of FINISHES."""
+        from stereo_lightning.dataset import rig_from_card
+        from stereo_lightning.dataset.card import rotation_noise_deg
+        from stereo_lightning.inference.pair import KeypointPairPredictor
+        from stereo_lightning.models.errors import ModelError
+        from stereo_lightning.models.registry import load_model
+
+        if finish not in FINISHES:
+            raise InputError(f"finish: {finish!r} is not one of {', '.join(FINISHES)}")
+        found = EstimatorWeights.load(Path(weights) if weights is not None else SHIPPED_WEIGHTS)
+        meta = found.metadata
+        card = read_card(card) if card is not None else meta["card"]
+        try:
+            network = load_model(found.torch_state())
+        except ModelError as error:
+            raise WeightsError(f"weights: {error}") from None
+        rig = rig_from_card(card)
+        family = meta.get("family", "a10")
+        learned = KeypointPairPredictor(
+            network, rig, family, max_attitude_deg=rotation_noise_deg(card)
+        )
+        hybrid = None if finish == "none" else _hybrid(learned, card, family, meta)
+        return cls(learned, hybrid, found, card, finish)
+
+    def estimate(self, left: np.ndarray, right: np.ndarray) -> dict:
+        began = time.perf_counter()
+        if self.hybrid is None:
+            found = self.learned(left, right)
+            found["path"] = "learned"
+            found["timings_ms"] = {"learned_ms": 1e3 * (time.perf_counter() - began)}
+            temperature = self.temperature("keypoints")
+        else:
+            found = self.hybrid(left, right)
+            found["low_confidence"] = found["learned_low_confidence"]
+            temperature = self.temperature("hybrid")
+        found["timings_ms"]["total_ms"] = 1e3 * (time.perf_counter() - began)
+        return {
+            "position": [float(v) for v in found["position"]],
+            "attitude_deg": [float(v) for v in found["attitude_deg"]],
+            "sigma_m": [float(v) * temperature for v in found["sigma_m"]],
+            "path": found["path"],
+            "low_confidence": bool(found.get("low_confidence")),
+            "timings_ms": {k: round(float(v), 3) for k, v in found["timings_ms"].items()},
+        }
+
+    def temperature(self, estimator: str) -> float:
+        """σ's factor for ``estimator`` ("keypoints" or "hybrid"), fitted on validation."""
+        return float((self.weights.metadata.get("sigma_temperature") or {}).get(estimator, 1.0))
+
+    @property
+    def model_card(self) -> dict:
+        return dict(self.weights.metadata.get("model_card") or {})
+
+
+def _hybrid(learned, card: dict, family: str, meta: dict):
+    from stereo_lightning.classical.bias import AxisBias
+    from stereo_lightning.classical.cli import estimator_for_rig
+    from stereo_lightning.inference.hybrid_pair import HybridPairPredictor
+    from stereo_lightning.studio.model_cloud import receiver_cloud
+
+    x_range = ((card.get("config") or {}).get("sampling") or {}).get("x_range_m")
+    if not x_range:
+        raise InputError("card: config.sampling.x_range_m missing; SGBM's disparity range needs it")
+    classical, _ = estimator_for_rig(
+        learned.geometry.rig, receiver_cloud(family=family), card, tuple(map(float, x_range))
+    )
+    bias = meta.get("icp_bias")
+    bias = None if bias is None else AxisBias(tuple(bias["slope"]), tuple(bias["offset_m"]),
+                                              int(bias["pairs"]))  # fmt: skip
+    return HybridPairPredictor(learned, classical, meta.get("trust_sigma_m"), bias)
+
+
+def read_card(card: Path | str | dict) -> dict:
+    """A dataset card as a dict: given, or read from ``dataset.json`` (or the folder holding
+    it); one line naming the file where it is not one."""
+    import json
+
+    if isinstance(card, dict):
+        return card
+    path = Path(card)
+    path = path / "dataset.json" if path.is_dir() else path
+    try:
+        found = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(f"--card {path}: no such file") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise InputError(f"--card {path}: not a dataset card ({type(error).__name__})") from None
+    if not isinstance(found, dict) or "camera" not in found:
+        raise InputError(f"--card {path}: not a dataset card (no camera section)")
+    return found

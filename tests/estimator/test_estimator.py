@@ -1,0 +1,108 @@
+"""The estimator's weights file, its Python API and `stereo-lightning estimate`, on a fake set
+with an untrained network (the shipped model's figures: test_shipped_estimator.py)."""
+
+import json
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+import torch
+
+from stereo_lightning.estimator import Estimator
+from stereo_lightning.estimator.cli import main as estimate_main
+from stereo_lightning.estimator.weights import EstimatorWeights, WeightsError
+from stereo_lightning.evaluation.predictions import read_predictions
+from stereo_lightning.keypoints.landmarks import template
+from stereo_lightning.models.keypoint import KeypointNet
+from stereo_lightning.testing import write_fake_dataset
+
+SIZE = (64, 36)
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    root = write_fake_dataset(tmp_path_factory.mktemp("estimate") / "set", size=SIZE)
+    card = json.loads((root / "dataset.json").read_text())
+    card.setdefault("config", {}).setdefault("sampling", {})["x_range_m"] = [12.0, 20.0]
+    (root / "dataset.json").write_text(json.dumps(card))
+    return root
+
+
+@pytest.fixture(scope="module")
+def weights(dataset, tmp_path_factory):
+    torch.manual_seed(0)
+    network = KeypointNet(len(template("a10")[1]), (3, SIZE[1], SIZE[0]), width=4)
+    state = {k: v.numpy() for k, v in network.state_dict().items()}
+    card = json.loads((dataset / "dataset.json").read_text())
+    metadata = {"family": "a10", "card": card, "sigma_temperature": {"keypoints": 2.0,
+                "hybrid": 3.0}, "trust_sigma_m": 0.5, "icp_bias": None,
+                "model_card": {"data": "fake"}}  # fmt: skip
+    return EstimatorWeights(state, metadata).save(tmp_path_factory.mktemp("w") / "w.npz")
+
+
+def test_weights_round_trip_as_plain_arrays(weights):
+    found = EstimatorWeights.load(weights)
+    with np.load(weights, allow_pickle=False) as raw:  # no pickle needed to read any of it
+        assert set(raw.files) == {*found.state, "__metadata__"}
+    assert found.metadata["sigma_temperature"] == {"keypoints": 2.0, "hybrid": 3.0}
+
+
+def test_weights_of_anything_else_are_refused_in_one_line(tmp_path):
+    np.savez(tmp_path / "other.npz", a=np.zeros(3))
+    with pytest.raises(WeightsError, match="no 'stereo-lightning estimator weights 1'"):
+        EstimatorWeights.load(tmp_path / "other.npz")
+    (tmp_path / "text.npz").write_text("not a zip")
+    with pytest.raises(WeightsError, match="not an estimator weights file"):
+        EstimatorWeights.load(tmp_path / "text.npz")
+    with pytest.raises(WeightsError, match="must be a numeric array"):
+        EstimatorWeights({"a": np.array([object()])}).save(tmp_path / "bad.npz")
+
+
+def test_estimate_scales_sigma_by_its_paths_temperature(dataset, weights):
+    import cv2
+
+    left = cv2.imread(str(next((dataset / "images").rglob("*left*.png"))))[:, :, ::-1]
+    right = cv2.imread(str(next((dataset / "images").rglob("*right*.png"))))[:, :, ::-1]
+    alone = Estimator.load(weights, dataset / "dataset.json", finish="none")
+    found = alone.estimate(left.copy(), right.copy())
+    assert found["path"] == "learned" and len(found["position"]) == 3
+    raw = alone.learned(left.copy(), right.copy())["sigma_m"]
+    assert found["sigma_m"] == pytest.approx(2.0 * np.asarray(raw))
+    hybrid = Estimator.load(weights, dataset / "dataset.json")
+    answer = hybrid.estimate(left.copy(), right.copy())
+    assert answer["path"] in {"learned", "classical", "classical-from-learned", "learned-over-icp"}
+    assert {"learned_ms", "sensing_ms", "fit_ms", "total_ms"} <= set(answer["timings_ms"])
+
+
+def test_estimate_writes_what_evaluate_reads_and_one_json_line_per_pair(
+    dataset, weights, tmp_path, capsys
+):
+    out = tmp_path / "p.parquet"
+    args = ["--data", str(dataset), "--split", "test", "--out", str(out),
+            "--weights", str(weights), "--finish", "none"]  # fmt: skip
+    assert estimate_main(args) == 0
+    found = read_predictions(out, "estimator")
+    assert len(found.sample_ids) == 4 and found.sigma is not None
+    assert set(pq.read_table(out).column("path").to_pylist()) == {"learned"}
+    assert estimate_main(args) == 2  # a second run does not replace the first
+    capsys.readouterr()
+    image = sorted((dataset / "images").rglob("*.png"))
+    left = next(p for p in image if "left" in p.name)
+    right = next(p for p in image if "right" in p.name)
+    assert estimate_main(["--left", str(left), "--right", str(right), "--card",
+                          str(dataset / "dataset.json"), "--weights", str(weights),
+                          "--finish", "none"]) == 0  # fmt: skip
+    line = json.loads(capsys.readouterr().out.strip())
+    assert line["finish"] == "none" and len(line["sigma_m"]) == 3
+
+
+def test_bad_input_is_one_line_and_exit_2(dataset, weights, tmp_path, capsys):
+    for args in (
+        ["--left", str(tmp_path / "missing.png"), "--right", str(tmp_path / "missing.png"),
+         "--weights", str(weights)],
+        ["--data", str(dataset), "--out", str(tmp_path / "p.csv"), "--weights", str(weights)],
+        ["--data", str(dataset), "--left", "x.png", "--out", str(tmp_path / "p.parquet")],
+        ["--left", "a.png"],
+    ):  # fmt: skip
+        assert estimate_main(args) == 2
+        assert len(capsys.readouterr().err.strip().splitlines()) == 1, args
