@@ -75,28 +75,42 @@ class Estimator:
             found = self.learned(left, right)
             found["path"] = "learned"
             found["timings_ms"] = {"learned_ms": 1e3 * (time.perf_counter() - began)}
-            temperature = self.temperature("keypoints")
+            temperature = self.weights.metadata.get("keypoint_sigma_temperature")
         else:
             found = self.hybrid(left, right)
             found["low_confidence"] = found["learned_low_confidence"]
-            temperature = self.temperature("hybrid")
+            temperature = self.finish_calibration().get("sigma_temperature")
         found["timings_ms"]["total_ms"] = 1e3 * (time.perf_counter() - began)
         return {
             "position": [float(v) for v in found["position"]],
             "attitude_deg": [float(v) for v in found["attitude_deg"]],
-            "sigma_m": [float(v) * temperature for v in found["sigma_m"]],
+            "sigma_m": [float(v) * (temperature or 1.0) for v in found["sigma_m"]],
+            "sigma_calibrated": temperature is not None,
             "path": found["path"],
             "low_confidence": bool(found.get("low_confidence")),
             "timings_ms": {k: round(float(v), 3) for k, v in found["timings_ms"].items()},
         }
 
-    def temperature(self, estimator: str) -> float:
-        """σ's factor for ``estimator`` ("keypoints" or "hybrid"), fitted on validation."""
-        return float((self.weights.metadata.get("sigma_temperature") or {}).get(estimator, 1.0))
+    def finish_calibration(self) -> dict:
+        """What was fitted on validation for the hybrid finishing at this card's resolution
+        (``sigma_temperature``, ``icp_bias``): ICP's bias and the hybrid's σ differ with the
+        pixels SGBM sees. Empty at a resolution the weights were not calibrated at."""
+        return finish_calibration(self.weights.metadata, self.card)
 
     @property
     def model_card(self) -> dict:
         return dict(self.weights.metadata.get("model_card") or {})
+
+
+def resolution_key(card: dict) -> str:
+    from stereo_lightning.dataset import rig_from_card
+
+    rig = rig_from_card(card)
+    return f"{rig.width}x{rig.height}"
+
+
+def finish_calibration(meta: dict, card: dict) -> dict:
+    return dict((meta.get("finishes") or {}).get(resolution_key(card)) or {})
 
 
 def _hybrid(learned, card: dict, family: str, meta: dict):
@@ -111,7 +125,7 @@ def _hybrid(learned, card: dict, family: str, meta: dict):
     classical, _ = estimator_for_rig(
         learned.geometry.rig, receiver_cloud(family=family), card, tuple(map(float, x_range))
     )
-    bias = meta.get("icp_bias")
+    bias = finish_calibration(meta, card).get("icp_bias")
     bias = None if bias is None else AxisBias(tuple(bias["slope"]), tuple(bias["offset_m"]),
                                               int(bias["pairs"]))  # fmt: skip
     return HybridPairPredictor(learned, classical, meta.get("trust_sigma_m"), bias)

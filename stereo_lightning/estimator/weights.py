@@ -32,8 +32,9 @@ class WeightsError(InputError):
 class EstimatorWeights:
     """``state``: the network's state dict as numpy arrays (its architecture tag included);
     ``metadata``: ``family``, ``card`` (the training set's dataset card: its rig and rules),
-    ``sigma_temperature`` ({"keypoints": T, "hybrid": T}), ``trust_sigma_m``, ``icp_bias``
-    (AxisBias fields, or None) and ``model_card`` (data, recipe, command, commit, figures)."""
+    ``keypoint_sigma_temperature``, ``trust_sigma_m``, ``finishes`` (per finish resolution
+    "WxH": the hybrid's ``sigma_temperature`` and ``icp_bias``, AxisBias fields or None) and
+    ``model_card`` (data, recipe, command, commit, test figures, machine)."""
 
     state: dict[str, np.ndarray]
     metadata: dict = field(default_factory=dict)
@@ -80,3 +81,11 @@ class EstimatorWeights:
         import torch
 
         return {name: torch.from_numpy(np.array(value)) for name, value in self.state.items()}
+
+
+def state_from_checkpoint(checkpoint: Path) -> dict[str, np.ndarray]:
+    """A trained run's state dict (read as data, never unpickled as code) as numpy arrays."""
+    from stereo_lightning.models.registry import read_state_dict
+
+    return {key: value.detach().cpu().numpy() for key, value in read_state_dict(checkpoint).items()
+            if hasattr(value, "detach")}  # fmt: skip

@@ -34,9 +34,9 @@ def weights(dataset, tmp_path_factory):
     network = KeypointNet(len(template("a10")[1]), (3, SIZE[1], SIZE[0]), width=4)
     state = {k: v.numpy() for k, v in network.state_dict().items()}
     card = json.loads((dataset / "dataset.json").read_text())
-    metadata = {"family": "a10", "card": card, "sigma_temperature": {"keypoints": 2.0,
-                "hybrid": 3.0}, "trust_sigma_m": 0.5, "icp_bias": None,
-                "model_card": {"data": "fake"}}  # fmt: skip
+    metadata = {"family": "a10", "card": card, "keypoint_sigma_temperature": 2.0,
+                "trust_sigma_m": 0.5, "model_card": {"data": "fake"},
+                "finishes": {"64x36": {"sigma_temperature": 3.0, "icp_bias": None}}}  # fmt: skip
     return EstimatorWeights(state, metadata).save(tmp_path_factory.mktemp("w") / "w.npz")
 
 
@@ -44,7 +44,7 @@ def test_weights_round_trip_as_plain_arrays(weights):
     found = EstimatorWeights.load(weights)
     with np.load(weights, allow_pickle=False) as raw:  # no pickle needed to read any of it
         assert set(raw.files) == {*found.state, "__metadata__"}
-    assert found.metadata["sigma_temperature"] == {"keypoints": 2.0, "hybrid": 3.0}
+    assert found.metadata["finishes"]["64x36"]["sigma_temperature"] == 3.0
 
 
 def test_weights_of_anything_else_are_refused_in_one_line(tmp_path):
@@ -72,6 +72,7 @@ def test_estimate_scales_sigma_by_its_paths_temperature(dataset, weights):
     answer = hybrid.estimate(left.copy(), right.copy())
     assert answer["path"] in {"learned", "classical", "classical-from-learned", "learned-over-icp"}
     assert {"learned_ms", "sensing_ms", "fit_ms", "total_ms"} <= set(answer["timings_ms"])
+    assert answer["sigma_calibrated"] and hybrid.finish_calibration()["sigma_temperature"] == 3.0
 
 
 def test_estimate_writes_what_evaluate_reads_and_one_json_line_per_pair(

@@ -253,3 +253,25 @@ def test_a_model_of_several_families_trains_on_a_mixed_set_and_one_family_is_ref
     assert "error: the dataset holds receiver family fighter the model was not given" in (
         capsys.readouterr().err
     )
+
+
+def test_estimator_weights_from_a_run_answer_as_its_checkpoint_does(keypoint_run, tmp_path):
+    from stereo_lightning.dataset import Dataset
+    from stereo_lightning.estimator import Estimator
+    from stereo_lightning.estimator.weights import EstimatorWeights, state_from_checkpoint
+    from stereo_lightning.inference.pair import KeypointPairPredictor
+    from stereo_lightning.models.registry import load_model
+
+    data, ckpt = keypoint_run["data"], keypoint_run["ckpt"]
+    dataset = Dataset(data)
+    path = EstimatorWeights(state_from_checkpoint(ckpt), {"card": dataset.card()}).save(
+        tmp_path / "w.npz"
+    )
+    row = next(r for r in dataset.manifest().to_pylist() if r["split"] == "test")
+    left, right = (
+        np.asarray(Image.open(data / row[k]).convert("RGB")) for k in ("left_path", "right_path")
+    )
+    shipped = Estimator.load(path, finish="none").estimate(left, right)
+    direct = KeypointPairPredictor(load_model(ckpt), dataset.rig(), "a10")(left, right)
+    np.testing.assert_allclose(shipped["position"], direct["position"], atol=1e-6)
+    assert not shipped["sigma_calibrated"]  # no temperature was given: σ as the network says

@@ -1,0 +1,62 @@
+"""scripts/ship_estimator.py: what it takes from each finish's reports into the weights."""
+
+import json
+
+import numpy as np
+
+from stereo_lightning.evaluation.predictions import predictions_table
+from tests.helpers import load_script
+
+ship = load_script("scripts/ship_estimator.py")
+
+
+def a_finish(folder, size, temperatures, slope):
+    """One finish's report folder as make keypoints writes it, reduced to what is read."""
+    predictions = folder / "predictions"
+    predictions.mkdir(parents=True)
+    keypoints = predictions / "keypoint-train1.0000.parquet"
+    n = 40
+    sigma = np.linspace(0.1, 0.5, n)
+    table = predictions_table(np.arange(n), np.zeros((n, 3)), np.zeros((n, 3)), ["val"] * n,
+                              extra={"low_confidence": np.zeros(n, dtype=bool),
+                                     **{f"sigma_{a}_m": sigma for a in "xyz"}})  # fmt: skip
+    import pyarrow.parquet as pq
+
+    pq.write_table(table, keypoints)
+    debiased = predictions / "hybrid-keypoint-train1.0000-trust0.800-debiased.parquet"
+    fit = {"slope": [slope, 0.0, 0.0], "offset_m": [0.01, 0.0, 0.0], "pairs": 30}
+    debiased.with_suffix(".bias.json").write_text(json.dumps(fit))
+    row = {"count": 500, "rmse_m": 0.05, "median_m": 0.03, "p95_m": 0.08,
+           "rmse_interval_m": [0.04, 0.06], "median_interval_m": [0.02, 0.04]}  # fmt: skip
+    result = {
+        "scored_on": f"set-{size}",
+        "fit": {"best_epoch": 20, "precision": "bf16-mixed"},
+        "models": {ship.KEYPOINT_LABEL: {**row, "predictions": str(keypoints)},
+                   ship.DEBIASED_LABEL: {**row, "predictions": str(debiased)}},
+    }  # fmt: skip
+    (folder / "report.json").write_text(json.dumps(result))
+    width, height = map(int, size.split("x"))
+    evaluated = {
+        "rig": {"resolution": [width, height]},
+        "models": [{"label": label, "calibration": {"calibrated": {"temperature": t}}}
+                   for label, t in temperatures.items()],
+    }  # fmt: skip
+    (folder / f"set-{size}").mkdir()
+    (folder / f"set-{size}" / "report.json").write_text(json.dumps(evaluated))
+    return folder
+
+
+def test_each_finish_keeps_its_own_bias_and_temperature_and_the_key_points_theirs(tmp_path):
+    low = a_finish(tmp_path / "a", "320x180",
+                   {ship.KEYPOINT_LABEL: 1.5, ship.DEBIASED_LABEL: 2.0}, 0.007)  # fmt: skip
+    high = a_finish(tmp_path / "b", "640x360",
+                    {ship.KEYPOINT_LABEL: 9.0, ship.DEBIASED_LABEL: 3.0}, 0.004)  # fmt: skip
+    meta = ship.ship_metadata([low, high], {"name": "set"}, tmp_path / "best.ckpt")
+    assert meta["keypoint_sigma_temperature"] == 1.5  # the first folder's: one network
+    assert meta["finishes"]["320x180"]["sigma_temperature"] == 2.0
+    assert meta["finishes"]["640x360"]["icp_bias"]["slope"] == [0.004, 0.0, 0.0]
+    norm = np.sqrt(3) * np.linspace(0.1, 0.5, 40)
+    assert meta["trust_sigma_m"] == np.quantile(norm, 0.95)
+    card = ship.model_card_markdown(meta)
+    assert "| SGBM + ICP at 640x360 | SGBM + ICP, key-point start, bias off | 500 |" in card
+    assert "5.0 [4.0, 6.0]" in card
