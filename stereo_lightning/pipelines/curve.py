@@ -60,6 +60,9 @@ SECOND_SEED_BELOW = 0.3  # the three smallest sizes get a second training seed
 MAX_EPOCHS = 100
 NAME = "fitted-rig-mirror"  # make gap's variant: the fitted rig, mirroring
 LSTM_FRACTIONS = (1 / 4, 1 / 2, 1.0)
+# The thesis's figure read as the pooled per-coordinate RMSE (docs/thesis.md §6) is this many
+# times smaller than the Euclidean RMSE of the same errors: its Euclidean twin is √3 × it.
+POOLED_TO_EUCLIDEAN = float(np.sqrt(3))
 
 
 def fit_name(fraction: float, seed: int) -> str:
@@ -102,6 +105,14 @@ def run_curve(s: Settings, fractions=FRACTIONS) -> dict:
     curve = fit_learning_curve(list(zip(sizes, means, strict=True)), THESIS_M["yolo"])
     found = seeded_curve_interval(sizes, distances, THESIS_M["yolo"])
     curve["interval"] = {key: [float(v) for v in value] for key, value in found.items()}
+    pooled = POOLED_TO_EUCLIDEAN * THESIS_M["yolo"]
+    curve["pooled"] = {
+        "target_m": pooled,
+        "size_at_target": fit_learning_curve(list(zip(sizes, means, strict=True)),
+                                             pooled)["size_at_target"],
+        "interval": [float(v) for v in
+                     seeded_curve_interval(sizes, distances, pooled)["size_at_target"]],
+    }  # fmt: skip
     return {"data": pairs.name, "train_pairs": train_pairs, "rows": rows,
             "points": list(zip(sizes, means, strict=True)), **curve}  # fmt: skip
 
@@ -135,6 +146,12 @@ def run_lstm_curve(s: Settings, fractions=LSTM_FRACTIONS) -> dict:
     curve = fit_learning_curve(points, THESIS_M["cnn_lstm"])
     found = curve_interval(sizes, distances, THESIS_M["cnn_lstm"])
     curve["interval"] = {key: [float(v) for v in value] for key, value in found.items()}
+    pooled = POOLED_TO_EUCLIDEAN * THESIS_M["cnn_lstm"]
+    curve["pooled"] = {
+        "target_m": pooled,
+        "size_at_target": fit_learning_curve(points, pooled)["size_at_target"],
+        "interval": [float(v) for v in curve_interval(sizes, distances, pooled)["size_at_target"]],
+    }
     return {"data": sequences.name, "train_sequences": train_sequences, "rows": rows,
             "points": points, **curve}  # fmt: skip
 
@@ -202,6 +219,21 @@ def curve_sentence(result: dict, target_m: float, unit: str, thesis_size: int) -
         f"mean over its seeds; the thesis's {100 * target_m:.2f} cm at {reach_text} {unit} "
         f"[{near:,.0f}, {far:,.0f}] (the thesis trained on {thesis_size:,}). Intervals: 90 % "
         "bootstrap over the test pairs and the seeds.",
+        *pooled_sentence(result.get("pooled"), unit, thesis_size),
+    ]
+
+
+def pooled_sentence(pooled: dict | None, unit: str, thesis_size: int) -> list[str]:
+    """Where the curve reaches the thesis's figure read as a pooled per-coordinate RMSE."""
+    if not pooled or pooled.get("size_at_target") is None:
+        return []
+    near, far = pooled["interval"]
+    reach = pooled["size_at_target"]
+    return [
+        "",
+        f"Read as the pooled per-coordinate RMSE (docs/thesis.md §6), the thesis's figure is "
+        f"{100 * pooled['target_m']:.2f} cm of Euclidean error: reached at {reach:,.0f} {unit} "
+        f"[{near:,.0f}, {far:,.0f}], {reach / thesis_size:.1f}× the thesis's {thesis_size:,}.",
     ]
 
 
@@ -256,6 +288,11 @@ def benchmark_records(result: dict, precision: str | None) -> list[dict]:
     for name, (value, key, unit) in values.items():
         if value is not None:
             found += with_interval(name, value, result["interval"][key], unit, command, precision)
+    pooled = result.get("pooled") or {}
+    if pooled.get("size_at_target") is not None:
+        found += with_interval("reproduce_thesis_size_pairs_needed_pooled",
+                               pooled["size_at_target"], pooled["interval"], "pairs", command,
+                               precision)  # fmt: skip
     lstm = result.get("cnn_lstm")
     if lstm:
         whole = max(lstm["rows"], key=lambda row: row["fraction"])
@@ -268,6 +305,12 @@ def benchmark_records(result: dict, precision: str | None) -> list[dict]:
                 "curve_cnn_lstm_exponent", lstm["exponent"], lstm["interval"]["exponent"], "1",
                 command, precision,
             )  # fmt: skip
+        for reading, fitted in (("", lstm), ("_pooled", lstm.get("pooled") or {})):
+            reach = fitted.get("size_at_target")
+            bounds = lstm["interval"]["size_at_target"] if not reading else fitted.get("interval")
+            if reach is not None and bounds:
+                found += with_interval(f"curve_cnn_lstm_thesis_size_sequences_needed{reading}",
+                                       reach, bounds, "sequences", command, precision)  # fmt: skip
     return found
 
 

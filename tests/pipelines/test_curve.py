@@ -66,11 +66,15 @@ def test_the_cnn_lstms_sizes_have_their_section_figure_panel_and_records(tmp_pat
                   "best_epoch": 29 if f == 1.0 else 9, "epochs_cap": 30}
                  for f in LSTM_FRACTIONS]  # fmt: skip
     curve = {"exponent": -0.3, "prefactor_m": 4.0, "size_at_target": 5.0e6,
-             "interval": {"exponent": [-0.4, -0.2], "size_at_target": [1e5, 1e9]}}  # fmt: skip
+             "interval": {"exponent": [-0.4, -0.2], "size_at_target": [1e5, 1e9]},
+             "pooled": {"target_m": 0.0248, "size_at_target": 8.0e5,
+                        "interval": [2e4, 3e7]}}  # fmt: skip
     result = {"data": "pairs", "train_pairs": 3251, "rows": rows, "exponent": -0.4,
               "prefactor_m": 30.0, "size_at_target": 2.0e7,
               "points": [(r["pairs"], r["rmse_m"]) for r in rows],
               "interval": {"exponent": [-0.5, -0.3], "size_at_target": [1e6, 1e9]},
+              "pooled": {"target_m": 0.1448, "size_at_target": 123_000.0,
+                         "interval": [80_000.0, 200_000.0]},
               "cnn_lstm": {"data": "seqs", "train_sequences": 1147, "rows": lstm_rows,
                            "points": [(r["pairs"], r["rmse_m"]) for r in lstm_rows],
                            **curve}}  # fmt: skip
@@ -82,6 +86,12 @@ def test_the_cnn_lstms_sizes_have_their_section_figure_panel_and_records(tmp_pat
     assert records["curve_cnn_lstm_whole_split_test_rmse_m"] == 0.5
     assert records["curve_cnn_lstm_whole_split_test_rmse_high_m"] == 0.6
     assert records["curve_cnn_lstm_exponent_low"] == -0.4
+    assert records["reproduce_thesis_size_pairs_needed_pooled"] == 123_000.0
+    assert records["reproduce_thesis_size_pairs_needed_pooled_high"] == 200_000.0
+    assert records["curve_cnn_lstm_thesis_size_sequences_needed_pooled_low"] == 2e4
+    assert records["curve_cnn_lstm_thesis_size_sequences_needed"] == 5.0e6
+    assert "14.48 cm of Euclidean error: reached at 123,000 training pairs" in text
+    assert "4.1× the thesis's 30,338" in text
     plot(result, tmp_path / "curve.png")
     width, height = Image.open(tmp_path / "curve.png").size
     assert width > 1.8 * height  # two panels side by side
