@@ -39,6 +39,7 @@ JOBS = {
     "evaluate": ("stereo_lightning.evaluation.cli", "score prediction files: report + plots"),
     "compare": ("stereo_lightning.pipelines.compare", "checkpoints + SGBM + ICP on a split"),
     "ensemble": ("stereo_lightning.evaluation.ensemble", "seeded models' files -> mean + sigma"),
+    "track": ("stereo_lightning.tracking.cli", "track per-frame estimates of sequences"),
     "stream": ("stereo_lightning.inference.stream_predict", "stream a CNN-LSTM over sequences"),
     "export": ("stereo_lightning.inference.export", "export a checkpoint to ONNX"),
     "reproduce": ("stereo_lightning.pipelines.reproduce", "the CPU reproduction (make reproduce)"),

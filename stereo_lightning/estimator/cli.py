@@ -2,11 +2,15 @@
 
     stereo-lightning estimate --left L.png --right R.png [--card datasets/X/dataset.json]
     stereo-lightning estimate --data datasets/X [--split test] --out predictions.parquet
+    stereo-lightning estimate --sequence datasets/S [--split test] --out tracked.parquet
 
 One pair prints one JSON line (position, attitude, σ, the path that answered, timings); a
 dataset writes the predictions file ``evaluate`` reads (docs/data-format.md), with the
 attitude, σ, path and per-pair latency. ``--weights`` takes other estimator weights (written
 by scripts/ship_estimator.py), ``--finish none`` answers with the key points alone.
+``--sequence`` estimates every frame of a sequence set's split (written beside ``--out`` as
+``<name>-frames.parquet``) and tracks each sequence over time (``stereo-lightning track``):
+``--out`` holds the tracked estimate at the last frame of each sequence.
 """
 
 from __future__ import annotations
@@ -40,6 +44,9 @@ def parser() -> argparse.ArgumentParser:
                       "weights' training rig)")  # fmt: skip
     data = found.add_argument_group("a dataset")
     data.add_argument("--data", type=Path, help="a dataset folder (holding dataset.json)")
+    data.add_argument(
+        "--sequence", type=Path, help="a sequence set's folder: every frame estimated, then tracked"
+    )
     data.add_argument("--split", default="test", help="split(s), comma-separated, or all")
     data.add_argument("--out", type=Path, help="the predictions file to write (.parquet)")
     data.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
@@ -54,9 +61,11 @@ def parser() -> argparse.ArgumentParser:
 @exit_on_input_error
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
-    if args.data is not None:
+    if args.data is not None and args.sequence is not None:
+        raise InputError("give --data or --sequence, not both")
+    if args.data is not None or args.sequence is not None:
         if args.left or args.right or args.card:
-            raise InputError("give --data or --left/--right (with --card), not both")
+            raise InputError("give --data/--sequence or --left/--right (with --card), not both")
         return estimate_dataset(args)
     if args.left is None or args.right is None:
         raise InputError("give --left and --right (one pair) or --data (a dataset)")
@@ -72,28 +81,36 @@ def estimate_dataset(args) -> int:
     out = args.out
     if out is None or out.suffix != ".parquet":
         raise InputError(f"--out {out}: give the .parquet file to write")
-    if out.exists() and not args.overwrite:
-        raise InputError(f"--out {out} exists; pass --overwrite or another --out")
+    frames_out = out.with_name(f"{out.stem}-frames.parquet") if args.sequence else out
+    for path in {out, frames_out}:
+        if path.exists() and not args.overwrite:
+            raise InputError(f"--out {path} exists; pass --overwrite or another --out")
     if args.limit is not None and args.limit < 1:
         raise InputError("--limit must be at least 1")
     check_writable_folder(out.parent)
-    data = Dataset(args.data)
+    data = Dataset(args.sequence or args.data)
     rows = data.manifest().to_pylist()
     if args.split != "all":
         rows = [row for row in rows if row["split"] in args.split.split(",")]
     rows = rows[: args.limit] if args.limit else rows
     if not rows:
-        raise DatasetError(f"{args.data}: split {args.split!r} is empty")
+        raise DatasetError(f"{data.root}: split {args.split!r} is empty")
     estimator = Estimator.load(args.weights, data.card(), args.finish)
     found, began = [], time.perf_counter()
     for i, row in enumerate(rows, 1):
-        left, right = (read_rgb(args.data / row[key]) for key in ("left_path", "right_path"))
+        left, right = (read_rgb(data.root / row[key]) for key in ("left_path", "right_path"))
         found.append(estimator.estimate(left, right))
         if i % PROGRESS_EVERY == 0 or i == len(rows):
             rate = i / (time.perf_counter() - began)
             print(f"[estimate] {i}/{len(rows)} pairs, {rate:.1f} pairs/s", file=sys.stderr)
-    write_predictions(out, rows, found, estimator, data.card().get("name", ""))
-    print(f"wrote {out} ({len(rows)} pairs)")
+    write_predictions(frames_out, rows, found, estimator, data.card().get("name", ""))
+    if args.sequence is None:
+        print(f"wrote {out} ({len(rows)} pairs)")
+        return 0
+    from stereo_lightning.tracking.cli import write_tracked
+
+    count = write_tracked(data, frames_out, out)
+    print(f"wrote {out} ({count} tracked sequences) and {frames_out} ({len(rows)} frames)")
     return 0
 
 

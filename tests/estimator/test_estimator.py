@@ -107,3 +107,18 @@ def test_bad_input_is_one_line_and_exit_2(dataset, weights, tmp_path, capsys):
     ):  # fmt: skip
         assert estimate_main(args) == 2
         assert len(capsys.readouterr().err.strip().splitlines()) == 1, args
+
+
+def test_a_sequence_set_is_estimated_frame_by_frame_and_tracked(weights, tmp_path):
+    root = write_fake_dataset(tmp_path / "seqs", kind="sequence", size=SIZE,
+                              splits={"train": 1, "val": 1, "test": 2})  # fmt: skip
+    card = json.loads((root / "dataset.json").read_text())
+    card.setdefault("config", {}).setdefault("sampling", {})["x_range_m"] = [12.0, 20.0]
+    (root / "dataset.json").write_text(json.dumps(card))
+    out = tmp_path / "tracked.parquet"
+    args = ["--sequence", str(root), "--out", str(out), "--weights", str(weights),
+            "--finish", "none"]  # fmt: skip
+    assert estimate_main(args) == 0
+    assert pq.read_metadata(tmp_path / "tracked-frames.parquet").num_rows == 8  # 2 × 4 frames
+    tracked = pq.read_table(out)
+    assert tracked.num_rows == 2 and "fused" in tracked.column_names
