@@ -60,6 +60,7 @@ CNN_HYBRID_LABEL = "SGBM + ICP, CNN start"
 DEBIASED_LABEL = "SGBM + ICP, key-point start, bias off"
 # The same estimators on the last frame of each test sequence (make reproduce KEYPOINTS=1).
 LAST_FRAME = ", last frame"
+TRACKED = ", tracked to the last frame"  # every frame estimated, then tracking.kalman
 # make gap's CNN on the same pairs (mirroring, 813 training pairs): a second learned start.
 GAP_CNN_PREDICTIONS = (
     REPO / "reports" / "gap" / "predictions" / "fitted-rig-mirror-train0.2500.parquet"
@@ -247,13 +248,32 @@ def last_frames(s: Settings, name: str, run_dir: Path, sequences: Path, sgbm: Pa
     classical_last = sgbm or classical(s, sequences, "classical-sequences", last_frames=True)
     mixed = hybrid(s, sequences, keypoints, f"hybrid-{name}-last-frame", last_frames=True,
                    split="val,test", trust_from=keypoints)  # fmt: skip
+    # Every frame, each on its own, then tracked over its sequence (tracking.kalman): the
+    # estimators with memory, scored on the same last frames.
+    every_frame = last_frame_args(sequences, "val,test", every_frame=True)
+    keypoints_all = predict(s, f"{name}-every-frame", run_dir, every_frame)
+    mixed_all = hybrid(s, sequences, keypoints_all, f"hybrid-{name}-every-frame",
+                       split="val,test", trust_from=keypoints_all)  # fmt: skip
     entries = [(KEYPOINT_LABEL + LAST_FRAME, keypoints), (HYBRID_LABEL + LAST_FRAME, mixed),
+               (KEYPOINT_LABEL + TRACKED, tracked(s, sequences, keypoints_all)),
+               (HYBRID_LABEL + TRACKED, tracked(s, sequences, mixed_all)),
                (CLASSICAL_LABEL + LAST_FRAME, classical_last)]  # fmt: skip
     return {
         "data": sequences.name,
         **scored(s, sequences, entries),
         "hybrid_paths": {HYBRID_LABEL + LAST_FRAME: path_counts(mixed)},
     }
+
+
+def tracked(s: Settings, sequences: Path, per_frame: Path) -> Path:
+    """``per_frame``'s estimates tracked over each sequence, at its last frame (``track``);
+    made again when the per-frame file is newer."""
+    out = per_frame.with_name(f"{per_frame.stem}-tracked.parquet")
+    if not out.exists() or out.stat().st_mtime_ns < per_frame.stat().st_mtime_ns:
+        args = [PY, "-m", "stereo_lightning.tracking", "--data", str(sequences),
+                "--predictions", str(per_frame), "--out", str(out), "--overwrite"]  # fmt: skip
+        step(s, f"track {per_frame.stem}", args, f"track-{per_frame.stem}")
+    return out
 
 
 def per_family(data: Path, entries: list[tuple[str, Path]]) -> dict | None:

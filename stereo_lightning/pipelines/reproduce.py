@@ -248,13 +248,13 @@ def dataset_name(data: Path) -> str:
 
 
 # -- what the runs say ---------------------------------------------------------------------------
-def last_frame_args(sequences: Path, split: str = "test") -> list[str]:
+def last_frame_args(sequences: Path, split: str = "test", every_frame: bool = False) -> list[str]:
     """predict's overrides that run a pair model on the last frame of each sequence of
-    ``split`` (the frame the CNN-LSTM is scored on)."""
+    ``split`` (the frame the CNN-LSTM is scored on), or on ``every_frame``."""
     return [
         "--data.init_args.root", str(sequences),
         "--data.init_args.dataset_name", dataset_name(sequences),
-        "--data.init_args.last_frame_only", "true",
+        "--data.init_args.last_frame_only", "false" if every_frame else "true",
         "--data.init_args.predict_split", split,
     ]  # fmt: skip
 

@@ -431,3 +431,53 @@ def test_the_hybrid_runs_again_when_its_start_is_newer(tmp_path, monkeypatch):
     os.utime(start, ns=(later, later))
     keypoints.hybrid(s, tmp_path, start, "hybrid-kp")
     assert len(runs) == 2
+
+
+def test_the_sequences_are_scored_on_each_last_frame_and_tracked_over_every_frame(
+    tmp_path, monkeypatch
+):  # fmt: skip
+    from stereo_lightning.pipelines import keypoints
+    from stereo_lightning.pipelines.keypoints import TRACKED
+
+    s = keypoints.settings(tmp_path / "out", tmp_path / "runs", tmp_path, 1)
+    predicted, hybrids, tracked, scored = [], [], [], {}
+
+    def fake_predict(s, name, run_dir, extra):
+        predicted.append((name, extra[extra.index("--data.init_args.last_frame_only") + 1]))
+        return tmp_path / f"{name}.parquet"
+
+    def fake_hybrid(s, data, start_from, name, **kwargs):
+        hybrids.append((start_from.stem, kwargs.get("last_frames", False)))
+        return tmp_path / f"{name}.parquet"
+
+    monkeypatch.setattr(keypoints, "predict", fake_predict)
+    monkeypatch.setattr(keypoints, "hybrid", fake_hybrid)
+    monkeypatch.setattr("stereo_lightning.pipelines.reproduce.dataset_name", lambda d: "seqs")
+    monkeypatch.setattr(
+        keypoints, "tracked", lambda s, data, per_frame: tracked.append(per_frame.stem) or per_frame
+    )
+    monkeypatch.setattr(
+        keypoints, "scored", lambda s, data, entries: scored.update(entries) or {"models": {}}
+    )
+    monkeypatch.setattr(keypoints, "path_counts", lambda path: {})
+    keypoints.last_frames(s, "kp", tmp_path / "run", tmp_path / "seqs", tmp_path / "sgbm.pq")
+    assert predicted == [("kp-last-frame", "true"), ("kp-every-frame", "false")]
+    assert hybrids == [("kp-last-frame", True), ("kp-every-frame", False)]
+    assert tracked == ["kp-every-frame", "hybrid-kp-every-frame"]
+    assert {KEYPOINT_LABEL + TRACKED, HYBRID_LABEL + TRACKED} <= set(scored)
+
+
+def test_the_12_50_range_trains_on_its_own_set_with_records_of_its_own(tmp_path):
+    from stereo_lightning.pipelines import keypoints
+
+    s = keypoints.settings(tmp_path / "o", tmp_path / "r", tmp_path, 1, range_m="12-50")
+    assert s.scale.pairs_config == "cnn-12-50-medium"
+    assert keypoints.range_of("cnn-12-50-medium-640") == "12-50"
+    assert keypoints.range_of("cnn-12-20-bg-rot-boom-medium-families") == "12-20"
+    row, _ = _model(tmp_path, "kp", 0.2)
+    result = {"fraction": 1.0, "data": "cnn-12-50-medium", "range": "12-50",
+              "rig_hfov_deg": 70.0, "fit": {"precision": "bf16-mixed"}, "hybrid_paths": {},
+              "models": {KEYPOINT_LABEL: row, HYBRID_LABEL: row}}  # fmt: skip
+    records = {r["name"]: r for r in benchmark_records(result)}
+    found = records["keypoints_12_50_train1_hybrid_test_median_m"]
+    assert "--range 12-50" in found["command"] and found["rig_hfov_deg"] == 70.0
