@@ -70,6 +70,8 @@ GAP_CNN_PREDICTIONS = (
 FAMILIES = "-families"  # the medium set's plan with three receiver families (--families)
 # --range: the pair set's plan rules; 12-50 is the thesis's whole approach at the medium size.
 RANGES = {"12-20": "cnn-12-20-bg-rot-boom-medium", "12-50": "cnn-12-50-medium"}
+# Their sequence sets (--sequences): the last frames, each alone and tracked over the sequence.
+RANGE_SEQUENCES = {"12-20": "rnn-12-20-medium", "12-50": "rnn-12-50-medium"}
 DEFAULT_RANGE = "12-20"
 # --input 640x360: the same poses rendered at 640x360 (make gap's downscaled-render set), seen
 # by the network at that size, f twice the native set's.
@@ -528,6 +530,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="the pair set's range rules: 12-50 trains and scores on the "
                         "thesis's 12-50 m plan at the medium size (reports/keypoints/range12-50/, "
                         "scored per range band)")  # fmt: skip
+    parser.add_argument("--sequences", action="store_true",
+                        help="also score the range's sequence set (RANGE_SEQUENCES) on the last "
+                        "frame of each test sequence, each frame alone and tracked")  # fmt: skip
     parser.add_argument("--train-degradations", type=Path,
                         help="a degradation config drawn per training pair, e.g. "
                         "configs/degrade/randomise.yaml (reports/keypoints/randomised/)",
@@ -581,9 +586,10 @@ def main(argv: list[str] | None = None) -> int:
     native = (not args.families and args.input == DEFAULT_INPUT and args.finish is None
               and args.range == DEFAULT_RANGE)  # fmt: skip
     cnn = args.cnn_predictions if native else None
-    result = run(s, args.train_fraction, cnn, train_degradations=args.train_degradations,
-                 input_size=args.input, train_alternate=args.train_alternate,
-                 finish=args.finish)  # fmt: skip
+    sequences = render(s, RANGE_SEQUENCES[args.range], None) if args.sequences else None
+    result = run(s, args.train_fraction, cnn, sequences,
+                 train_degradations=args.train_degradations, input_size=args.input,
+                 train_alternate=args.train_alternate, finish=args.finish)  # fmt: skip
     report = write_report(out, result)
     if args.bench_out:
         from stereo_lightning.machine.benchrecord import emit
