@@ -9,18 +9,7 @@
 # (docs/keypoints.md).
 # python blender/render_sequences.py --config configs/render/cnn-12-20-bg-rot-boom-medium-families.yaml \
 #   --out datasets/cnn-12-20-bg-rot-boom-medium-families --workers 2
+extends: cnn-12-20-bg-rot-boom-medium.yaml
 name: cnn-12-20-bg-rot-boom-medium-families
-seed: 2022
-kind: single
-count: 5000
-camera: {hfov_deg: 70.0, resolution: [320, 180], baseline_m: 2.0}
-sampling:
-  x_range_m: [20.0, 28.0]
-  rotation_noise_deg: 5.0
-splits: {train: 30338, val: 5353, val_offline: 6299, test: 4666}  # thesis 3.2.1
-scene:
-  subject: receiver
-  receiver: {model: procedural, families: [a10, fighter, transport]}
-  boom: true
-  ground: {enabled: true, depth_below_m: 1000.0, texture: procedural, texture_seed: 7}
-render: {engine: workbench}
+sampling: {x_range_m: [20.0, 28.0]}
+scene: {receiver: {families: [a10, fighter, transport]}}

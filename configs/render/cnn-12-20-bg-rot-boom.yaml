@@ -1,16 +1,4 @@
 # cnn-12-20-bg-rot-boom: + rotational noise + the boom.
+extends: cnn-12-20-bg-rot.yaml
 name: cnn-12-20-bg-rot-boom
-seed: 2022
-kind: single
-count: 46656
-camera: {hfov_deg: 70.0, resolution: [640, 360], baseline_m: 2.0}
-sampling:
-  x_range_m: [12.0, 20.0]
-  rotation_noise_deg: 5.0
-splits: {train: 30338, val: 5353, val_offline: 6299, test: 4666}  # thesis 3.2.1
-scene:
-  subject: receiver
-  receiver: {model: procedural}
-  boom: true
-  ground: {enabled: true, depth_below_m: 1000.0, texture: procedural, texture_seed: 7}
-render: {engine: workbench}
+scene: {boom: true}

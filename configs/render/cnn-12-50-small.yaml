@@ -1,18 +1,7 @@
 # cnn-12-50: 12-50 m, ground + boom (thesis 4.2.1; its test size 6,299 is a typo: the 4-way fractions
 # of chapter III are kept).
 # Small variant: the same plan rules at a size that renders in minutes here.
+extends: cnn-12-50.yaml
 name: cnn-12-50-small
-seed: 2022
-kind: single
 count: 300
-camera: {hfov_deg: 70.0, resolution: [320, 180], baseline_m: 2.0}
-sampling:
-  x_range_m: [12.0, 50.0]
-  rotation_noise_deg: 0.0
-splits: {train: 30338, val: 5353, val_offline: 6299, test: 4666}  # thesis 3.2.1
-scene:
-  subject: receiver
-  receiver: {model: procedural}
-  boom: true
-  ground: {enabled: true, depth_below_m: 1000.0, texture: procedural, texture_seed: 7}
-render: {engine: workbench}
+camera: {resolution: [320, 180]}

@@ -2,19 +2,7 @@
 # count is in sequences; the manifest holds 4 rows per sequence.
 # Medium variant, the sequence set of `make reproduce` (SCALE=medium): 1,500 sequences with the
 # thesis's 3-way split fractions, rendered at 320x180.
+extends: rnn-12-20.yaml
 name: rnn-12-20-medium
-seed: 2022
-kind: sequence
 count: 1500
-camera: {hfov_deg: 70.0, resolution: [320, 180], baseline_m: 2.0}
-sampling:
-  x_range_m: [12.0, 20.0]
-  rotation_noise_deg: 0.0
-  trajectory: {variant: "12-20"}
-splits: {train: 11952, val: 2110, test: 1563}  # thesis 4.2.2, by sequence
-scene:
-  subject: receiver
-  receiver: {model: procedural}
-  boom: true
-  ground: {enabled: true, depth_below_m: 1000.0, texture: procedural, texture_seed: 7}
-render: {engine: workbench}
+camera: {resolution: [320, 180]}
