@@ -1,6 +1,6 @@
 """Attitude as the datasets record it, and the errors between attitudes (numpy only).
 
-The convention is the studio's (docs/data-format.md): (roll, pitch, yaw) in degrees,
+The convention is the studio's (docs/reference/data-format.md): (roll, pitch, yaw) in degrees,
 R = Rz(yaw) · Ry(pitch) · Rx(roll), body → world; ``stereo_lightning.studio.aircraft`` builds
 the same matrix for rendering. The error between two attitudes is the geodesic angle of
 R_pred · R_trueᵀ, in degrees: the single turn that takes one onto the other, independent of

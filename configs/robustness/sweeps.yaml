@@ -2,7 +2,7 @@
 # clearly severe (the clean images are level 0, placed on the plot's axis at `none`). `fixed`
 # holds the degradation's other parameters; a value may be [low, high], drawn per sample. A
 # second sweep of one degradation gets its own name and says its `kind`.
-# Units and meanings: stereo_lightning/studio/degrade.py and docs/data-format.md.
+# Units and meanings: stereo_lightning/studio/degrade.py and docs/reference/data-format.md.
 sweeps:
   sensor_noise:
     parameter: read_sigma_dn       # Gaussian read noise, 8-bit steps (1 DN = 1/255 of white)

@@ -16,8 +16,8 @@ is written per pair (``path``): ``classical`` (ICP from its own search),
 ``classical-from-learned`` (ICP from the learned start), ``learned`` (no usable ICP fit) or
 ``learned-over-icp`` (a vouched-for estimate kept against ICP's).
 
-numpy only: the learned estimates come from a prediction file (any model's; docs/
-data-format.md), read by ``evaluation.predictions``.
+numpy only: the learned estimates come from a prediction file (any model's;
+docs/reference/data-format.md), read by ``evaluation.predictions``.
 """
 
 from __future__ import annotations

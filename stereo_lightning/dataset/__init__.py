@@ -5,10 +5,10 @@ robustness report, degrade, preview, resumed renders) opens it as ``Dataset(root
 missing or broken file means the same thing everywhere: a ``DatasetError`` (an InputError:
 one line naming the file, exit 2). The one exception is asked for by name:
 ``card(required=False)`` is None for a folder with no card yet (a render about to start).
-The format itself is docs/data-format.md; this package holds all of it: the manifest schema
-(``manifest``), the card (``card``), the frames' checksums (``frame_records``) and the lock a
-writer holds on a folder (``lock``). Pure Python (no torch, no bpy): Blender's interpreter
-reads and writes datasets through it too.
+The format itself is docs/reference/data-format.md; this package holds all of it: the
+manifest schema (``manifest``), the card (``card``), the frames' checksums
+(``frame_records``) and the lock a writer holds on a folder (``lock``). Pure Python (no
+torch, no bpy): Blender's interpreter reads and writes datasets through it too.
 """
 
 from __future__ import annotations

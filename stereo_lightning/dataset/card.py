@@ -149,7 +149,7 @@ def calibration_error_section(config: StudioConfig, rig: StereoRig) -> dict:
             "about world axes through its centre, at left centre + baseline_scale x nominal "
             "offset; per sequence: the fixed values plus uniform draws within +/- per_sequence, "
             "seeded by (seed, sequence_id, 'rig_error'); each frame's values are in the "
-            "manifest columns right_*_error_deg and baseline_scale (docs/data-format.md)"
+            "manifest columns right_*_error_deg and baseline_scale (docs/reference/data-format.md)"
         ),
         "fixed": {k: v for k, v in to_plain(error).items() if k != "per_sequence"},
         "per_sequence_half_width": to_plain(error.per_sequence),

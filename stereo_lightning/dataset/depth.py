@@ -8,7 +8,7 @@ import numpy as np
 
 
 def read_depth(path: Path) -> np.ndarray:
-    """The H×W depth map (float64, metres) of a depth EXR (docs/data-format.md)."""
+    """The H×W depth map (float64, metres) of a depth EXR (docs/reference/data-format.md)."""
     import OpenEXR
 
     with OpenEXR.File(str(path)) as exr:

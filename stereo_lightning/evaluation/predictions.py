@@ -6,7 +6,7 @@ manifest's), ``split``, ``x_pred``, ``y_pred``, ``z_pred`` (the model's estimate
 receiver's reference point, metres) and ``x_true``, ``y_true``, ``z_true``. An optional
 ``latency_ms`` column holds the time each prediction took; the report then quotes its median
 and 95th percentile. Optional ``roll_pred``, ``pitch_pred``, ``yaw_pred`` with ``roll_true``…
-(degrees, docs/data-format.md's convention) add the attitude errors, and ``sigma_x_m``,
+(degrees, docs/reference/data-format.md's convention) add the attitude errors, and ``sigma_x_m``,
 ``sigma_y_m``, ``sigma_z_m`` (a predicted per-axis standard deviation, metres) the
 calibration of that uncertainty. Other columns are ignored.
 """

@@ -58,7 +58,7 @@ def stream_predictions(
 
 
 def extra_columns(extras: dict[str, np.ndarray], true_attitudes: np.ndarray) -> dict:
-    """The pose outputs as the prediction file's columns (docs/data-format.md)."""
+    """The pose outputs as the prediction file's columns (docs/reference/data-format.md)."""
     columns = {}
     if "attitude_deg" in extras:
         for k, angle in enumerate(("roll", "pitch", "yaw")):

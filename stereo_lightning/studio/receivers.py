@@ -1,9 +1,9 @@
 """Procedural receiver families: the A-10-class of aircraft.py and two more, built from parts.
 
-Every family is pure data in the body frame of docs/data-format.md (+X aft, the nose facing the
-tanker at −X; +Y left; +Z up; metres) and follows one rule for its **label point**: the centre
-of its axis-aligned bounding box at rest, which is the origin of its frame (the parts are
-shifted so). Each has the key points the visibility sampler needs (``nose``,
+Every family is pure data in the body frame of docs/reference/data-format.md (+X aft, the
+nose facing the tanker at −X; +Y left; +Z up; metres) and follows one rule for its **label
+point**: the centre of its axis-aligned bounding box at rest, which is the origin of its frame
+(the parts are shifted so). Each has the key points the visibility sampler needs (``nose``,
 ``fuselage_centre``, ``tail``, both ``*_wingtip`` and ``*_mid_wing``; stereo_lightning/studio/
 samplers.py), and its model cloud is sampled from the same meshes the renderer builds.
 

@@ -7,7 +7,7 @@ networks assume) stays as it is, and the *true* right camera
 
 - turns by (roll, pitch, yaw) degrees about the world axes X (forward), Y (left), Z (up),
   through its own centre, composed as everywhere in the project (R = Rz(yaw) Ry(pitch)
-  Rx(roll), docs/data-format.md);
+  Rx(roll), docs/reference/data-format.md);
 - sits at the left camera's centre plus ``baseline_scale`` times the nominal offset, so the
   true baseline is ``baseline_scale · B`` and the left camera is the reference.
 

@@ -13,7 +13,7 @@ so |L − R| has the same background everywhere and a network can learn to ignor
 - sky: its colour, each channel moved by up to ± ``sky_color_per_sequence`` (both engines).
 
 All frames of a sequence share their draw (one flight, one place, one time of day). The draws
-are manifest columns (docs/data-format.md), so a reader knows each frame's conditions.
+are manifest columns (docs/reference/data-format.md), so a reader knows each frame's conditions.
 """
 
 from __future__ import annotations

@@ -207,9 +207,9 @@ def test_procedural_receiver_covers_the_projection_of_its_own_vertices(tmp_path)
 
 
 def test_the_attitude_convention_is_what_the_pixels_show(tmp_path):
-    # docs/data-format.md: R = Rz(yaw) Ry(pitch) Rx(roll), body → world. A large attitude,
-    # rendered, covers the projection of the vertices turned by that matrix, and not by the
-    # same angles composed the other way round (which a mixed-up convention would give).
+    # docs/reference/data-format.md: R = Rz(yaw) Ry(pitch) Rx(roll), body → world. A large
+    # attitude, rendered, covers the projection of the vertices turned by that matrix, and not
+    # by the same angles composed the other way round (which a mixed-up convention would give).
     position, rotation = np.array([18.0, 0.5, 0.0]), (20.0, -15.0, 35.0)
     job = {"position": list(position), "rotation_deg": list(rotation)}
     job |= {"left": "l.png", "right": "r.png", "left_mask": "lm.png", "right_mask": "rm.png"}
