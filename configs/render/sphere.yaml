@@ -4,7 +4,7 @@
 # large. A 4 m sphere with a 63 deg horizontal field (16:9) puts 230 points on the grid (the
 # thesis: 229); the full SVR grid then picks the thesis's winner family (RBF, PCA 0.5) and
 # scores R^2 0.94, where a 1 m sphere at 52.5 deg (233 points) scored 0.30 with its images
-# too small for HOG neighbours to overlap (BENCHMARKS.md). count must equal the grid size.
+# too small for HOG neighbours to overlap (docs/thesis.md §9). count must equal the grid size.
 name: sphere
 seed: 2022
 kind: sphere_grid
