@@ -159,6 +159,13 @@ bench: setup ## every benchmark: figures into benchmarks.json, their table into 
 	  $(PY) scripts/bench_robustness.py --out benchmarks.json,\
 	  @echo "bench: skipping the robustness timing: run make reproduce first (its CNN is timed)")
 	$(PY) scripts/benchmarks_table.py benchmarks.json BENCHMARKS.md
+	$(PY) scripts/results_table.py
+
+.PHONY: docs
+docs: setup ## regenerate the README's results table, BENCHMARKS.md and docs/reference/ from benchmarks.json and the code
+	$(PY) scripts/results_table.py
+	$(PY) scripts/benchmarks_table.py benchmarks.json BENCHMARKS.md
+	$(PY) scripts/reference_docs.py
 
 demo: setup ## the main job on a small default (render, train, evaluate, report)
 	$(PY) -m stereo_lightning.pipelines.demo $(DEMO_ARGS)
