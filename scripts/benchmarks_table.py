@@ -107,6 +107,7 @@ AREAS = (
     ("make keypoints and make keypoint-curve", ("keypoints_",)),
     ("Robustness", ("robustness_",)),
     ("SVR", ("svr_",)),
+    ("make thesis-reading", ("thesis_reading_",)),
 )  # fmt: skip
 OTHER = "Other"
 
