@@ -28,6 +28,8 @@ FITTED_HFOV_DEG = 70.0
 # - reproduce_keypoint/reproduce_hybrid are written by `make keypoints --train-fraction 1` on
 #   the medium set after it was rendered at the fitted 70° (its SGBM + ICP on those pairs is
 #   gap's fitted-rig figure, 75.0 cm); keypoints_* come from the same job at other sizes.
+#   (`make reproduce KEYPOINTS=1` writes them too, and reproduce_finish640x360_*, with the rig
+#   named in the record.)
 # - every other reproduce_* record comes from the one recorded `make reproduce`, which ran on
 #   the first-guess 90° rig before `make fit-rig` moved the configs to 70°
 #   (docs/reproduction.md); a later run's records name their rig with `rig_hfov_deg`.
@@ -100,10 +102,12 @@ ROWS = (
         Source("keypoints_train0_25_hybrid_test", QUARTER),
     )),
     Row("Hybrid, SGBM + ICP at 640×360", "500 pairs", "—", (
+        Source("reproduce_finish640x360_hybrid_test", WHOLE),
         Source("keypoints_finish640x360_train1_hybrid_test", WHOLE),
         Source("keypoints_finish640x360_train0_25_hybrid_test", QUARTER),
     )),
     Row("Hybrid at 640×360, ICP's bias off", "500 pairs", "—", (
+        Source("reproduce_finish640x360_hybrid_debiased_test", WHOLE),
         Source("keypoints_finish640x360_train1_hybrid_debiased_test", WHOLE),
         Source("keypoints_finish640x360_train0_25_hybrid_debiased_test", QUARTER),
     )),
