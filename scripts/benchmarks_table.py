@@ -11,9 +11,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import sys
 from pathlib import Path
+
+from stereo_lightning.machine.benchrecord import machine_type
 
 HEADER_TEMPLATE = """\
 # Benchmarks
@@ -110,11 +111,6 @@ AREAS = (
     ("make thesis-reading", ("thesis_reading_",)),
 )  # fmt: skip
 OTHER = "Other"
-
-
-def machine_type(record: dict) -> str:
-    """The machine without the Python version: what the figure depends on."""
-    return re.sub(r",\s*Python [0-9.]+$", "", record.get("machine", "")).strip()
 
 
 def latest(records: list[dict]) -> list[dict]:

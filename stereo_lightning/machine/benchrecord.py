@@ -10,6 +10,7 @@ import datetime as _dt
 import json
 import os
 import platform
+import re
 import sys
 from pathlib import Path
 
@@ -24,6 +25,12 @@ def machine_description() -> str:
     units = [flag for flag in BF16_FLAGS if flag in cpu_flags()]
     kind = " + ".join(units) if units else "no bf16 units"
     return f"{cpu_model()} ({kind}), {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
+def machine_type(entry: dict) -> str:
+    """A record's machine without the Python version: what its figures depend on (the tables
+    of BENCHMARKS.md and the README group by it)."""
+    return re.sub(r",\s*Python [0-9.]+$", "", entry.get("machine", "")).strip()
 
 
 def record(
