@@ -60,6 +60,7 @@ CNN_HYBRID_LABEL = "SGBM + ICP, CNN start"
 DEBIASED_LABEL = "SGBM + ICP, key-point start, bias off"
 # The same estimators on the last frame of each test sequence (make reproduce KEYPOINTS=1).
 LAST_FRAME = ", last frame"
+TRACKED = ", tracked to the last frame"  # every frame estimated, then tracking.kalman
 # make gap's CNN on the same pairs (mirroring, 813 training pairs): a second learned start.
 GAP_CNN_PREDICTIONS = (
     REPO / "reports" / "gap" / "predictions" / "fitted-rig-mirror-train0.2500.parquet"
@@ -69,6 +70,8 @@ GAP_CNN_PREDICTIONS = (
 FAMILIES = "-families"  # the medium set's plan with three receiver families (--families)
 # --range: the pair set's plan rules; 12-50 is the thesis's whole approach at the medium size.
 RANGES = {"12-20": "cnn-12-20-bg-rot-boom-medium", "12-50": "cnn-12-50-medium"}
+# Their sequence sets (--sequences): the last frames, each alone and tracked over the sequence.
+RANGE_SEQUENCES = {"12-20": "rnn-12-20-medium", "12-50": "rnn-12-50-medium"}
 DEFAULT_RANGE = "12-20"
 # --input 640x360: the same poses rendered at 640x360 (make gap's downscaled-render set), seen
 # by the network at that size, f twice the native set's.
@@ -247,13 +250,32 @@ def last_frames(s: Settings, name: str, run_dir: Path, sequences: Path, sgbm: Pa
     classical_last = sgbm or classical(s, sequences, "classical-sequences", last_frames=True)
     mixed = hybrid(s, sequences, keypoints, f"hybrid-{name}-last-frame", last_frames=True,
                    split="val,test", trust_from=keypoints)  # fmt: skip
+    # Every frame, each on its own, then tracked over its sequence (tracking.kalman): the
+    # estimators with memory, scored on the same last frames.
+    every_frame = last_frame_args(sequences, "val,test", every_frame=True)
+    keypoints_all = predict(s, f"{name}-every-frame", run_dir, every_frame)
+    mixed_all = hybrid(s, sequences, keypoints_all, f"hybrid-{name}-every-frame",
+                       split="val,test", trust_from=keypoints_all)  # fmt: skip
     entries = [(KEYPOINT_LABEL + LAST_FRAME, keypoints), (HYBRID_LABEL + LAST_FRAME, mixed),
+               (KEYPOINT_LABEL + TRACKED, tracked(s, sequences, keypoints_all)),
+               (HYBRID_LABEL + TRACKED, tracked(s, sequences, mixed_all)),
                (CLASSICAL_LABEL + LAST_FRAME, classical_last)]  # fmt: skip
     return {
         "data": sequences.name,
         **scored(s, sequences, entries),
         "hybrid_paths": {HYBRID_LABEL + LAST_FRAME: path_counts(mixed)},
     }
+
+
+def tracked(s: Settings, sequences: Path, per_frame: Path) -> Path:
+    """``per_frame``'s estimates tracked over each sequence, at its last frame (``track``);
+    made again when the per-frame file is newer."""
+    out = per_frame.with_name(f"{per_frame.stem}-tracked.parquet")
+    if not out.exists() or out.stat().st_mtime_ns < per_frame.stat().st_mtime_ns:
+        args = [PY, "-m", "stereo_lightning.tracking", "--data", str(sequences),
+                "--predictions", str(per_frame), "--out", str(out), "--overwrite"]  # fmt: skip
+        step(s, f"track {per_frame.stem}", args, f"track-{per_frame.stem}")
+    return out
 
 
 def per_family(data: Path, entries: list[tuple[str, Path]]) -> dict | None:
@@ -508,6 +530,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="the pair set's range rules: 12-50 trains and scores on the "
                         "thesis's 12-50 m plan at the medium size (reports/keypoints/range12-50/, "
                         "scored per range band)")  # fmt: skip
+    parser.add_argument("--sequences", action="store_true",
+                        help="also score the range's sequence set (RANGE_SEQUENCES) on the last "
+                        "frame of each test sequence, each frame alone and tracked")  # fmt: skip
     parser.add_argument("--train-degradations", type=Path,
                         help="a degradation config drawn per training pair, e.g. "
                         "configs/degrade/randomise.yaml (reports/keypoints/randomised/)",
@@ -561,9 +586,10 @@ def main(argv: list[str] | None = None) -> int:
     native = (not args.families and args.input == DEFAULT_INPUT and args.finish is None
               and args.range == DEFAULT_RANGE)  # fmt: skip
     cnn = args.cnn_predictions if native else None
-    result = run(s, args.train_fraction, cnn, train_degradations=args.train_degradations,
-                 input_size=args.input, train_alternate=args.train_alternate,
-                 finish=args.finish)  # fmt: skip
+    sequences = render(s, RANGE_SEQUENCES[args.range], None) if args.sequences else None
+    result = run(s, args.train_fraction, cnn, sequences,
+                 train_degradations=args.train_degradations, input_size=args.input,
+                 train_alternate=args.train_alternate, finish=args.finish)  # fmt: skip
     report = write_report(out, result)
     if args.bench_out:
         from stereo_lightning.machine.benchrecord import emit
