@@ -31,7 +31,7 @@ OUT = REPO / "docs" / "reference"
 HELP_COLUMNS = "100"
 TRAINING_POINTER = (
     "LightningCLI over the tasks and DataModules: `--config` a recipe "
-    "(`configs/train/model/`) then a dataset (`configs/train/data/`); "
+    "(`configs/train/model/`) and `--data.init_args.root` the dataset folder; "
     "`stereo-lightning {job} --help` lists every trainer, model and data option "
     '(`docs/user-guide.md`, "Training").'
 )

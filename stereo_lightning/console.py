@@ -2,7 +2,7 @@
 
     stereo-lightning render --config configs/render/cnn-12-20-bg-small.yaml --out datasets/x
     stereo-lightning fit --config configs/train/model/yolo.yaml \
-        --config configs/train/data/cnn-12-20-bg.yaml
+        --data.init_args.root datasets/cnn-12-20-bg
     stereo-lightning evaluate --data datasets/x --out reports/x --predictions p.parquet
     stereo-lightning reproduce --scale small
 

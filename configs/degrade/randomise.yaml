@@ -2,7 +2,7 @@
 # add, each drawn per training sample and applied with the probability given (about one
 # sample in eight stays clean). Ranges span mild to the sweeps' middle levels
 # (configs/robustness/sweeps.yaml), leaving the severe ones for testing.
-# python -m stereo_lightning fit --config configs/train/model/yolo.yaml --config configs/train/data/cnn-12-20-bg-rot-boom-medium.yaml \
+# python -m stereo_lightning fit --config configs/train/model/yolo.yaml --data.init_args.root datasets/cnn-12-20-bg-rot-boom-medium \
 #   --data.init_args.train_degradations configs/degrade/randomise.yaml
 degradations:
   - {kind: exposure, gain: [0.15, 1.0], probability: 0.4}

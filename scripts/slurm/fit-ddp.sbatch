@@ -4,9 +4,9 @@
 # nodes follow the allocation, so the same file serves one CPU node and many GPU nodes:
 #
 #   sbatch --nodes=1 --ntasks-per-node=2 scripts/slurm/fit-ddp.sbatch \
-#       --config configs/train/model/medium.yaml --config configs/train/data/cnn-12-50.yaml --trainer.accelerator cpu
+#       --config configs/train/model/medium.yaml --data.init_args.root datasets/cnn-12-50 --trainer.accelerator cpu
 #   sbatch --nodes=2 --ntasks-per-node=4 --gres=gpu:4 scripts/slurm/fit-ddp.sbatch \
-#       --config configs/train/model/medium.yaml --config configs/train/data/cnn-12-50.yaml --trainer.accelerator gpu
+#       --config configs/train/model/medium.yaml --data.init_args.root datasets/cnn-12-50 --trainer.accelerator gpu
 #
 # Arguments go to `stereo_lightning fit` unchanged; batch_size is per process.
 #SBATCH --job-name=fit-ddp

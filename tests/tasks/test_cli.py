@@ -25,7 +25,6 @@ from stereo_lightning.testing import write_fake_dataset
 
 REPO = Path(__file__).resolve().parents[2]
 RECIPES = REPO / "configs" / "train" / "model"
-DATA_FILES = REPO / "configs" / "train" / "data"
 SMALL = (64, 36)
 
 
@@ -95,23 +94,23 @@ class ParseOnlyCLI(StereoCLI):
         pass
 
 
-def composed(recipe: Path, data_file: Path, *extra: str):
-    args = ["--config", str(recipe), "--config", str(data_file), *extra]
+def composed(recipe: Path, root: str, *extra: str):
+    args = ["--config", str(recipe), "--data.init_args.root", root, *extra]
     return build_cli(args, run=False, cli_class=ParseOnlyCLI).config
 
 
-def data_file_for(recipe: Path) -> Path:
+def dataset_for(recipe: Path) -> str:
     sequences = "Sequence" in yaml.safe_load(recipe.read_text())["model"]["class_path"]
-    return DATA_FILES / ("rnn-12-20.yaml" if sequences else "cnn-12-20-bg.yaml")
+    return "datasets/rnn-12-20" if sequences else "datasets/cnn-12-20-bg"
 
 
 @pytest.mark.parametrize("recipe", sorted(RECIPES.glob("*.yaml")), ids=lambda p: p.stem)
-def test_every_recipe_composes_with_a_data_file_into_a_run_named_after_both(recipe):
-    data_file = data_file_for(recipe)
-    config = composed(recipe, data_file)
+def test_every_recipe_composes_with_a_dataset_into_a_run_named_after_both(recipe):
+    root = dataset_for(recipe)
+    config = composed(recipe, root)
     model, data = config["model"], config["data"]
     assert model["class_path"].startswith("stereo_lightning.tasks.")
-    assert data["init_args"]["root"] == f"datasets/{data_file.stem}"
+    assert data["init_args"]["root"] == root
     assert data["init_args"]["dataset_name"] is None  # the DataModule reads it from the root
     assert list(model["init_args"]["input_size"]) == list(data["init_args"]["size"])  # linked
     assert "size:" not in recipe.read_text().replace("_size:", ""), "stated once: input_size"
@@ -121,24 +120,14 @@ def test_every_recipe_composes_with_a_data_file_into_a_run_named_after_both(reci
         model["class_path"].rpartition(".")[2],
         model["init_args"].get("variant") or model["init_args"].get("arch"),
     )
-    assert name == f"{prefix}-{data_file.stem}"
-
-
-@pytest.mark.parametrize("data_file", sorted(DATA_FILES.glob("*.yaml")), ids=lambda p: p.stem)
-def test_every_data_file_names_a_dataset_render_config_and_composes(data_file):
-    assert (REPO / "configs" / "render" / data_file.name).is_file()
-    recipe = RECIPES / ("transfer-train.yaml" if data_file.stem.startswith("rnn-") else "yolo.yaml")
-    config = composed(recipe, data_file)
-    assert config["data"]["init_args"]["root"] == f"datasets/{data_file.stem}"
-    assert yaml.safe_load(data_file.read_text()).keys() == {"data"}, "a data file holds data only"
+    assert name == f"{prefix}-{Path(root).name}"
 
 
 def test_a_run_named_on_the_command_line_keeps_its_name():
-    config = composed(RECIPES / "yolo.yaml", DATA_FILES / "cnn-12-20-bg.yaml",
+    config = composed(RECIPES / "yolo.yaml", "datasets/cnn-12-20-bg",
                       "--trainer.logger.init_args.name", "mine")  # fmt: skip
     assert config["trainer"]["logger"]["init_args"]["name"] == "mine"
-    config = composed(RECIPES / "yolo.yaml", DATA_FILES / "cnn-12-20-bg.yaml",
-                      "--data.init_args.root", "/data/my-boom-pairs")  # fmt: skip
+    config = composed(RECIPES / "yolo.yaml", "/data/my-boom-pairs")
     assert config["trainer"]["logger"]["init_args"]["name"] == "yolo-my-boom-pairs"
 
 

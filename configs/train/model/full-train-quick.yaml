@@ -1,5 +1,5 @@
 # The full-train CNN-LSTM for a CPU smoke run on a small render: minutes on 2 cores; numbers mean little.
-# Compose with a sequence dataset: python -m stereo_lightning fit --config configs/train/model/full-train-quick.yaml --config configs/train/data/<dataset>.yaml
+# Compose with a sequence dataset: python -m stereo_lightning fit --config configs/train/model/full-train-quick.yaml --data.init_args.root datasets/<dataset>
 # (the run is named full-train-<dataset> under runs/ unless --trainer.logger.init_args.name says otherwise)
 model:
   class_path: stereo_lightning.tasks.SequenceRegressionTask

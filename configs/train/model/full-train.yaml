@@ -1,5 +1,5 @@
 # The thesis's CNN-LSTM, full-train: CNN and LSTMs from random weights together (docs/thesis.md §7, tables 8 and 9).
-# Compose with a sequence dataset: python -m stereo_lightning fit --config configs/train/model/full-train.yaml --config configs/train/data/<dataset>.yaml
+# Compose with a sequence dataset: python -m stereo_lightning fit --config configs/train/model/full-train.yaml --data.init_args.root datasets/<dataset>
 # (the run is named full-train-<dataset> under runs/ unless --trainer.logger.init_args.name says otherwise)
 model:
   class_path: stereo_lightning.tasks.SequenceRegressionTask

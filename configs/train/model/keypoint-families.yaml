@@ -2,7 +2,7 @@
 # A-10-class, the fighter and the transport (heat map k is landmark k of the family each pair
 # shows; 13 maps, the A-10's count), each pair fitted to its own family's template. For a dataset
 # that mixes the three (cnn-12-20-bg-rot-boom-medium-families; make keypoints --families).
-# Compose with a pair dataset: python -m stereo_lightning fit --config configs/train/model/keypoint-families.yaml --config configs/train/data/<dataset>.yaml
+# Compose with a pair dataset: python -m stereo_lightning fit --config configs/train/model/keypoint-families.yaml --data.init_args.root datasets/<dataset>
 # (the run is named keypoint-<dataset> under runs/ unless --trainer.logger.init_args.name says otherwise)
 # val_rmse is the whole estimator's position error (m): heat maps, triangulation and the fit.
 model:

@@ -1,7 +1,7 @@
 # Beyond the thesis: the stereo key-point model (docs/keypoints.md): 13 A-10 landmarks as heat maps on
 # each image, triangulated through the dataset's rig and fitted to the family's template.
 # The key-point model of `make keypoints` and `make reproduce KEYPOINTS=1` (SCALE=medium).
-# Compose with a pair dataset: python -m stereo_lightning fit --config configs/train/model/keypoint.yaml --config configs/train/data/<dataset>.yaml
+# Compose with a pair dataset: python -m stereo_lightning fit --config configs/train/model/keypoint.yaml --data.init_args.root datasets/<dataset>
 # (the run is named keypoint-<dataset> under runs/ unless --trainer.logger.init_args.name says otherwise)
 # val_rmse is the whole estimator's position error (m): heat maps, triangulation and the fit.
 model:

@@ -1,6 +1,6 @@
 # The thesis's Medium CNN (docs/thesis.md §7, tables 4 and 7; the CNN the 12–50 m CNN-LSTMs start from).
 # The thesis's recipe (Adam 1e-3, batch 32, early stopping after 20 epochs without a better val_rmse).
-# Compose with a dataset: python -m stereo_lightning fit --config configs/train/model/medium.yaml --config configs/train/data/<dataset>.yaml
+# Compose with a dataset: python -m stereo_lightning fit --config configs/train/model/medium.yaml --data.init_args.root datasets/<dataset>
 # (the run is named medium-<dataset> under runs/ unless --trainer.logger.init_args.name says otherwise)
 model:
   class_path: stereo_lightning.tasks.PositionRegressionTask

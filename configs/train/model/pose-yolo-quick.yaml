@@ -3,7 +3,7 @@
 # sight, turned into the world attitude with the predicted position) and a log-σ head read its
 # last hidden layer (stereo_lightning/models/pose.py).
 # Batch 16 and at most 10 epochs: `make reproduce SCALE=small` (the pipeline, not the numbers).
-# Compose with a pair dataset: python -m stereo_lightning fit --config configs/train/model/pose-yolo-quick.yaml --config configs/train/data/<dataset>.yaml
+# Compose with a pair dataset: python -m stereo_lightning fit --config configs/train/model/pose-yolo-quick.yaml --data.init_args.root datasets/<dataset>
 # (the run is named pose-yolo-<dataset> under runs/ unless --trainer.logger.init_args.name says otherwise)
 model:
   class_path: stereo_lightning.tasks.PoseRegressionTask

@@ -3,7 +3,7 @@
 # sight, turned into the world attitude with the predicted position) and a log-σ head read its
 # last hidden layer (stereo_lightning/models/pose.py).
 # The pose model of `make reproduce` (SCALE=medium), on pairs with rotation noise.
-# Compose with a pair dataset: python -m stereo_lightning fit --config configs/train/model/pose-yolo.yaml --config configs/train/data/<dataset>.yaml
+# Compose with a pair dataset: python -m stereo_lightning fit --config configs/train/model/pose-yolo.yaml --data.init_args.root datasets/<dataset>
 # (the run is named pose-yolo-<dataset> under runs/ unless --trainer.logger.init_args.name says otherwise)
 model:
   class_path: stereo_lightning.tasks.PoseRegressionTask

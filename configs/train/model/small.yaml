@@ -1,6 +1,6 @@
 # The thesis's Small CNN (docs/thesis.md §7, table 4), the one network fed 640×360.
 # The thesis's recipe (Adam 1e-3, batch 32, early stopping after 20 epochs without a better val_rmse).
-# Compose with a dataset: python -m stereo_lightning fit --config configs/train/model/small.yaml --config configs/train/data/<dataset>.yaml
+# Compose with a dataset: python -m stereo_lightning fit --config configs/train/model/small.yaml --data.init_args.root datasets/<dataset>
 # (the run is named small-<dataset> under runs/ unless --trainer.logger.init_args.name says otherwise)
 model:
   class_path: stereo_lightning.tasks.PositionRegressionTask

@@ -1,6 +1,6 @@
 # The thesis's CNN-LSTM, transfer-static: the trained YOLO-inspired CNN frozen, only the LSTMs and
 # the head learn (docs/thesis.md §7, tables 8 and 9).
-# Compose with a sequence dataset: python -m stereo_lightning fit --config configs/train/model/transfer-static.yaml --config configs/train/data/<dataset>.yaml --model.init_args.cnn_checkpoint PATH
+# Compose with a sequence dataset: python -m stereo_lightning fit --config configs/train/model/transfer-static.yaml --data.init_args.root datasets/<dataset> --model.init_args.cnn_checkpoint PATH
 # (the run is named transfer-static-<dataset> under runs/ unless --trainer.logger.init_args.name says otherwise)
 model:
   class_path: stereo_lightning.tasks.SequenceRegressionTask

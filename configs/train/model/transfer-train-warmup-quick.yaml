@@ -1,7 +1,7 @@
 # The CNN-LSTM of `make demo` and `make reproduce SCALE=small`: transfer-train with the frozen
 # warm-up of transfer-train-warmup, batch 4 for more steps from few sequences, at most 8 epochs;
 # minutes on 2 cores, numbers mean little.
-# Compose with a sequence dataset: python -m stereo_lightning fit --config configs/train/model/transfer-train-warmup-quick.yaml --config configs/train/data/<dataset>.yaml --model.init_args.cnn_checkpoint PATH
+# Compose with a sequence dataset: python -m stereo_lightning fit --config configs/train/model/transfer-train-warmup-quick.yaml --data.init_args.root datasets/<dataset> --model.init_args.cnn_checkpoint PATH
 # (the run is named transfer-train-<dataset> under runs/ unless --trainer.logger.init_args.name says otherwise)
 model:
   class_path: stereo_lightning.tasks.SequenceRegressionTask

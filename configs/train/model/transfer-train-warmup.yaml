@@ -2,7 +2,7 @@
 # pairs with the boom. Beside the thesis's recipe, the transferred CNN stays frozen for the first
 # epochs and then learns at a tenth of the head's rate (a random head's gradients otherwise wreck
 # it; see SequenceRegressionTask); batch 8. Thesis: validation 1.61 cm, test 1.43 cm.
-# Compose with a sequence dataset: python -m stereo_lightning fit --config configs/train/model/transfer-train-warmup.yaml --config configs/train/data/<dataset>.yaml --model.init_args.cnn_checkpoint PATH
+# Compose with a sequence dataset: python -m stereo_lightning fit --config configs/train/model/transfer-train-warmup.yaml --data.init_args.root datasets/<dataset> --model.init_args.cnn_checkpoint PATH
 # (the run is named transfer-train-<dataset> under runs/ unless --trainer.logger.init_args.name says otherwise)
 model:
   class_path: stereo_lightning.tasks.SequenceRegressionTask

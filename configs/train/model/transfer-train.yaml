@@ -1,7 +1,7 @@
 # The thesis's CNN-LSTM, transfer-train: the YOLO-inspired CNN trained on pairs, then trained on with
 # an LSTM per axis over 4 frames (docs/thesis.md §7, tables 8 and 9: its best, 1.43 cm on rnn-12-20's test split;
 # the thesis's 12–20 m CNN-LSTMs start from the yolo CNN of cnn-12-20-bg).
-# Compose with a sequence dataset: python -m stereo_lightning fit --config configs/train/model/transfer-train.yaml --config configs/train/data/<dataset>.yaml --model.init_args.cnn_checkpoint PATH
+# Compose with a sequence dataset: python -m stereo_lightning fit --config configs/train/model/transfer-train.yaml --data.init_args.root datasets/<dataset> --model.init_args.cnn_checkpoint PATH
 # (the run is named transfer-train-<dataset> under runs/ unless --trainer.logger.init_args.name says otherwise)
 model:
   class_path: stereo_lightning.tasks.SequenceRegressionTask

@@ -1,6 +1,6 @@
 # The YOLO-inspired CNN for CPU runs on a few hundred pairs (make demo, make reproduce SCALE=small):
 # batch 16 for more steps from few pairs, at most 10 epochs; the numbers it reaches mean little.
-# Compose with a dataset: python -m stereo_lightning fit --config configs/train/model/yolo-quick.yaml --config configs/train/data/<dataset>.yaml
+# Compose with a dataset: python -m stereo_lightning fit --config configs/train/model/yolo-quick.yaml --data.init_args.root datasets/<dataset>
 # (the run is named yolo-<dataset> under runs/ unless --trainer.logger.init_args.name says otherwise)
 model:
   class_path: stereo_lightning.tasks.PositionRegressionTask

@@ -1,7 +1,7 @@
 # The thesis's YOLO-inspired CNN (docs/thesis.md §7, table 4: its best, 8.36 cm on the test split of
 # cnn-12-20-bg-rot-boom), the CNN of `make reproduce` and `make train-cnn`'s default.
 # The thesis's recipe (Adam 1e-3, batch 32, early stopping after 20 epochs without a better val_rmse).
-# Compose with a dataset: python -m stereo_lightning fit --config configs/train/model/yolo.yaml --config configs/train/data/<dataset>.yaml
+# Compose with a dataset: python -m stereo_lightning fit --config configs/train/model/yolo.yaml --data.init_args.root datasets/<dataset>
 # (the run is named yolo-<dataset> under runs/ unless --trainer.logger.init_args.name says otherwise)
 model:
   class_path: stereo_lightning.tasks.PositionRegressionTask
