@@ -181,18 +181,9 @@ def run(
     ``train_alternate``: a key of ALTERNATES, the other render each training pair's image is
     drawn from half the time (the training pairs alone, rendered by ``alternate_render``).
     ``finish``: a key of INPUT_SIZES, the render SGBM + ICP and the scores use instead."""
-    pairs = render(s, s.scale.pairs_config, s.scale.pairs_count)
+    pairs, run_dir = fit_keypoints(s, fraction, train_degradations, input_size, train_alternate)
     name = f"keypoint-train{fraction:.4f}"
     width, height = INPUT_SIZES[input_size]
-    extra = ["--data.init_args.train_fraction", repr(fraction)]
-    extra += ["--model.init_args.input_size", f"[{width}, {height}]"]
-    if train_degradations is not None:
-        extra += ["--data.init_args.train_degradations", str(train_degradations)]
-    if train_alternate is not None:
-        other = alternate_render(s, train_alternate, fraction)
-        extra += ["--data.init_args.train_alternate", str(other)]
-    run_dir = fit(s, name, s.scale.keypoint_recipe, pairs, s.scale.keypoint_max_epochs,
-                  extra)  # fmt: skip
     # The validation split too: evaluate fits σ's temperature there (and scores the test).
     keypoints = predict(s, name, run_dir, ["--data.init_args.predict_split", "val,test"])
     scored_on = pairs
@@ -238,6 +229,26 @@ def run(
     if sequences is not None:
         result["sequences"] = last_frames(s, name, run_dir, sequences, sgbm[1])
     return result
+
+
+def fit_keypoints(
+    s: Settings, fraction: float, train_degradations: Path | None = None,
+    input_size: str = DEFAULT_INPUT, train_alternate: str | None = None,
+) -> tuple[Path, Path]:  # fmt: skip
+    """The key-point model's fit on ``fraction`` of the scale's pair set (``run``'s
+    arguments); returns the pair set and the run folder. Done once: a later call finds it."""
+    pairs = render(s, s.scale.pairs_config, s.scale.pairs_count)
+    width, height = INPUT_SIZES[input_size]
+    extra = ["--data.init_args.train_fraction", repr(fraction)]
+    extra += ["--model.init_args.input_size", f"[{width}, {height}]"]
+    if train_degradations is not None:
+        extra += ["--data.init_args.train_degradations", str(train_degradations)]
+    if train_alternate is not None:
+        other = alternate_render(s, train_alternate, fraction)
+        extra += ["--data.init_args.train_alternate", str(other)]
+    run_dir = fit(s, f"keypoint-train{fraction:.4f}", s.scale.keypoint_recipe, pairs,
+                  s.scale.keypoint_max_epochs, extra)  # fmt: skip
+    return pairs, run_dir
 
 
 def last_frames(s: Settings, name: str, run_dir: Path, sequences: Path, sgbm: Path | None) -> dict:

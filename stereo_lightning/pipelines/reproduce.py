@@ -20,7 +20,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from stereo_lightning.console import program
@@ -344,6 +344,12 @@ def reproduce(s: Settings) -> dict:
     sc = s.scale
     pairs = render(s, sc.pairs_config, sc.pairs_count)
     sequences = render(s, sc.sequences_config, sc.sequences_count)
+    if s.keypoints and sc.keypoint_recipe:
+        # The estimator beyond the thesis is fitted first: the project ships it, and its
+        # scores below need only what follows.
+        from stereo_lightning.pipelines.keypoints import fit_keypoints
+
+        fit_keypoints(replace(s, out=s.out / "keypoints", timings={}), 1.0)
 
     cnn_runs, cnn_predictions = {}, {}
     for recipe, (_, extra) in RECIPES.items():
@@ -417,7 +423,6 @@ def beyond_the_thesis(s: Settings, cnn_predictions: Path, sequences: Path, sgbm)
     chosen CNN, on the test pairs and the sequences' last frames (pipelines.keypoints),
     scored apart so that the thesis's rows keep their own σ calibration. Its steps' report
     folder is ``keypoints/`` under this one; its runs sit beside the CNNs'."""
-    from dataclasses import replace
 
     from stereo_lightning.pipelines.keypoints import run
 
@@ -429,7 +434,6 @@ def finished_at(s: Settings, finish: str) -> dict:
     """The same key-point network (its fit reused) starting SGBM + ICP on the pairs' render at
     ``finish`` (a key of pipelines.keypoints.INPUT_SIZES), every row scored there: the most
     precise estimator, in ``keypoints/finish<size>/``."""
-    from dataclasses import replace
 
     from stereo_lightning.pipelines.keypoints import run
 
