@@ -36,7 +36,7 @@ TB_PORT ?= 6006
 TB_HOST ?= localhost
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test clean-runs test-slow test-slurm test-hostile lint blender-deps render preview train-cnn train-rnn train-svr tensorboard compare evaluate robustness rectification-cost icp-bias-sources bench demo demo-seeds reproduce fit-rig thesis-reading gap keypoints keypoint-curve curve clean
+.PHONY: help setup test clean-runs test-slow test-slurm test-hostile lint blender-deps render preview train-cnn train-rnn train-svr tensorboard compare evaluate robustness rectification-cost icp-bias-sources bench demo demo-seeds reproduce fit-rig thesis-reading svr-gap gap keypoints keypoint-curve curve clean
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | \
@@ -183,6 +183,9 @@ fit-rig: setup ## the field of view that explains the thesis's stated extents (r
 
 thesis-reading: setup ## which reading of the thesis's RMSE (Euclidean, pooled, per-axis mean) its SVR's R² allows (reports/thesis-reading/)
 	$(PY) scripts/thesis_reading.py --bench-out benchmarks.json
+
+svr-gap: setup ## the SVR's gap to the thesis one factor at a time: field of view, sphere size, the RMSE's readings (reports/svr-gap/)
+	$(PY) scripts/svr_gap.py --bench-out benchmarks.json
 
 gap: setup ## the gap to the thesis, one factor at a time at 813 training pairs, CNN, CNN-LSTM and SGBM + ICP (GAP_ARGS=…); rerun to continue
 	$(PY) -m stereo_lightning.pipelines.gap --bench-out benchmarks.json $(GAP_ARGS)
