@@ -166,19 +166,29 @@ def figure(by_name: dict[str, dict], stem: str, stat: str) -> tuple[str, list[di
     return shown, [main, low, high]
 
 
+def thesis_cell(figure: str) -> str:
+    """The thesis's figure as it reports it, and beside it the Euclidean RMSE it means under
+    the pooled reading the evidence favours (√3 × it, docs/thesis.md §6)."""
+    try:
+        return f"{figure} ({float(figure) * 3**0.5:.1f})"
+    except ValueError:
+        return figure
+
+
 def table(records: list[dict]) -> str:
     """The Markdown between the markers: the table, then one footnote per run it cites."""
     by_name = latest(records)
     runs: list[tuple] = []
     lines = [
         "| estimator | test | rig | trained on | RMSE cm [90 %] | median cm [90 %] "
-        "| thesis cm | run |",
+        "| thesis cm (Euclidean if pooled) | run |",
         "|---|---|---|---|---:|---:|---:|---|",
     ]
     for row in ROWS:
         source = choose(row, by_name)
         if source is None:
-            lines.append(f"| {row.label} | {row.test} | — | — | — | — | {row.thesis} | — |")
+            lines.append(f"| {row.label} | {row.test} | — | — | — | — | "
+                         f"{thesis_cell(row.thesis)} | — |")  # fmt: skip
             continue
         hfov = rig_of(by_name[f"{source.stem}_rmse_m"])
         rig = RIG_NAMES.get(hfov, f"{hfov:g}°" if hfov is not None else "—")
@@ -190,7 +200,7 @@ def table(records: list[dict]) -> str:
                 runs.append(key)
             marks.append(f"[{runs.index(key) + 1}]")
         lines.append(f"| {row.label} | {row.test} | {rig} | {source.train} | {rmse} | {median} "
-                     f"| {row.thesis} | {''.join(marks)} |")  # fmt: skip
+                     f"| {thesis_cell(row.thesis)} | {''.join(marks)} |")  # fmt: skip
     lines.append("")
     for number, (command, machine, precision, day) in enumerate(runs, 1):
         lines.append(f"- [{number}] `{command}`: {machine}, "

@@ -55,7 +55,7 @@ def test_missing_records_give_dashes_and_one_footnote_per_run():
         record("gap_fitted_rig_mirror_classical_test_rmse_m", 0.75, "make gap"),
         record("keypoints_train0_25_hybrid_test_median_m", 0.07, "make keypoints", "2026-12-18"),
     ])  # fmt: skip
-    assert row_of(text, MIRROR.label)[2:] == ["—"] * 4 + ["8.36", "—"]
+    assert row_of(text, MIRROR.label)[2:] == ["—"] * 4 + ["8.36 (14.5)", "—"]
     assert row_of(text, "Stereo key points")[-1] == "[2]"
     assert row_of(text, "Hybrid: key points + SGBM + ICP at 320×180")[-1] == "[2][3]"
     footnotes = [line for line in text.splitlines() if line.startswith("- [")]
