@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 import struct
 import zlib
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -105,34 +106,66 @@ def _wrapped(delta: np.ndarray, period: float) -> np.ndarray:
     return (delta + period / 2) % period - period / 2
 
 
+@dataclass(frozen=True)
+class _Tile:
+    """One tile being drawn: its random stream (every layer draws from it in a fixed order),
+    its size and the east/north metres of every pixel."""
+
+    rng: np.random.Generator
+    n: int
+    mpp: float
+
+    @property
+    def extent(self) -> float:
+        return self.n * self.mpp
+
+    @property
+    def coords(self) -> np.ndarray:
+        return (np.arange(self.n, dtype=np.float32) + 0.5) * self.mpp
+
+    def noise(self, feature_m: float) -> np.ndarray:
+        return _periodic_noise(self.rng, self.n, max(feature_m / self.mpp, 0.5))
+
+
 def aerial_image(seed: int, size_px: int = TILE_PX, metres_per_pixel: float = METRES_PER_PIXEL):
     """A periodic size_px² aerial tile, uint8 RGB (sRGB); rows run along y, columns along x."""
     if size_px < 64 or metres_per_pixel <= 0:
         raise ValueError("aerial texture: size_px must be >= 64 and metres_per_pixel > 0")
-    rng = np.random.default_rng([GENERATOR_VERSION, int(seed)])
-    n, mpp = int(size_px), float(metres_per_pixel)
-    extent = n * mpp
-    coords = (np.arange(n, dtype=np.float32) + 0.5) * mpp
-    ex, ny = np.meshgrid(coords, coords)  # east (x) and north (y) of every pixel, metres
-
-    def noise(feature_m):
-        return _periodic_noise(rng, n, max(feature_m / mpp, 0.5))
-
+    tile = _Tile(np.random.default_rng([GENERATOR_VERSION, int(seed)]), int(size_px),
+                 float(metres_per_pixel))  # fmt: skip
+    ex, ny = np.meshgrid(tile.coords, tile.coords)  # east (x) and north (y) of each pixel, m
     # Field boundaries wander a little, as hedges do.
-    warp_x, warp_y = noise(350.0) * 12.0, noise(350.0) * 12.0
-    wx, wy = (ex + warp_x) % extent, (ny + warp_y) % extent
+    warp_x, warp_y = tile.noise(350.0) * 12.0, tile.noise(350.0) * 12.0
+    wx, wy = (ex + warp_x) % tile.extent, (ny + warp_y) % tile.extent
+    image, column_edges = _fields(tile, wx, wy)
+    # Woods: where a slow noise field is high, with a canopy texture of single trees.
+    woods = tile.noise(700.0) > 1.05
+    canopy = 1.0 + 0.18 * tile.noise(6.0)
+    image[woods] = FOREST * canopy[woods][:, None]
+    roads = _roads(tile, column_edges, wx, wy)
+    image[roads] = ROAD
+    _river(tile, image, ny, roads)
+    for _ in range(tile.rng.integers(3, 6)):
+        _town(tile, image)
+    # Light and haze vary slowly over kilometres; sensor grain at the pixel.
+    shade = 1.0 + 0.06 * tile.noise(1500.0)
+    shade += 0.03 * tile.rng.standard_normal((tile.n, tile.n)).astype(np.float32)
+    image *= shade[..., None]
+    return np.clip(image, 0, 255).astype(np.uint8)
 
-    # Fields: columns of random width, each cut into rows of random length; periodic because
-    # the pieces tile [0, extent) exactly.
-    column_edges = _partition(rng, extent, 180.0, 650.0)
+
+def _fields(tile: _Tile, wx: np.ndarray, wy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Fields: columns of random width, each cut into rows of random length (periodic because
+    the pieces tile [0, extent) exactly), striped by their crop, hedged where they meet.
+    Returns the image and the columns' edges (some roads run along them)."""
+    rng, n = tile.rng, tile.n
+    column_edges = _partition(rng, tile.extent, 180.0, 650.0)
     column = _piece(column_edges, wx)
     parcel = np.zeros((n, n), dtype=np.int64)
-    along_y = np.zeros((n, n), dtype=bool)
     for c in range(len(column_edges) + 1):
         in_column = column == c
-        row_edges = _partition(rng, extent, 120.0, 520.0)
-        rows = _piece(row_edges, wy[in_column])
-        parcel[in_column] = c * 1000 + rows
+        row_edges = _partition(rng, tile.extent, 120.0, 520.0)
+        parcel[in_column] = c * 1000 + _piece(row_edges, wy[in_column])
     parcel_ids, parcel_index = np.unique(parcel, return_inverse=True)
     parcel_index = parcel_index.reshape(n, n)
     count = len(parcel_ids)
@@ -144,22 +177,20 @@ def aerial_image(seed: int, size_px: int = TILE_PX, metres_per_pixel: float = ME
     phase = np.where(along_y, wx, wy) / stripe_period[parcel_index]
     stripes = 1.0 + 0.05 * np.sin(2 * np.pi * phase, dtype=np.float32)
     image = CROPS[crop][parcel_index] * (brightness[parcel_index] * stripes)[..., None]
-
     # Hedges: a darker line wherever the parcel changes between neighbouring pixels.
     border = (parcel_index != np.roll(parcel_index, 1, axis=0)) | (
         parcel_index != np.roll(parcel_index, 1, axis=1)
     )
     image[border] *= 0.72
+    return image, column_edges
 
-    # Woods: where a slow noise field is high, with a canopy texture of single trees.
-    woods = noise(700.0) > 1.05
-    canopy = 1.0 + 0.18 * noise(6.0)
-    image[woods] = FOREST * canopy[woods][:, None]
 
-    # Roads along some field-column edges and along a few straight east-west lines.
+def _roads(tile: _Tile, column_edges: np.ndarray, wx: np.ndarray, wy: np.ndarray) -> np.ndarray:
+    """Roads along some field-column edges and along a few straight east-west lines."""
+    rng, extent = tile.rng, tile.extent
     road_half_width = 4.0
     road_edges = np.sort(column_edges[rng.random(len(column_edges)) < 0.35])
-    roads = np.zeros((n, n), dtype=bool)
+    roads = np.zeros((tile.n, tile.n), dtype=bool)
     if len(road_edges):
         # Distance to the nearest road edge on the torus: neighbours from searchsorted.
         ring = np.concatenate([road_edges - extent, road_edges, road_edges + extent])
@@ -169,61 +200,62 @@ def aerial_image(seed: int, size_px: int = TILE_PX, metres_per_pixel: float = ME
     for _ in range(rng.integers(2, 4)):
         row_distance = np.abs(_wrapped(wy - rng.uniform(0, extent), extent))
         roads |= row_distance < road_half_width
-    image[roads] = ROAD
+    return roads
 
-    # A river meandering west to east: sines with whole periods across the tile keep it periodic.
-    centre_y = np.full(n, rng.uniform(0, extent), dtype=np.float32)
+
+def _river(tile: _Tile, image: np.ndarray, ny: np.ndarray, roads: np.ndarray) -> None:
+    """A river meandering west to east: sines with whole periods across the tile keep it
+    periodic; trees along its banks, roads crossing it on bridges."""
+    rng, extent = tile.rng, tile.extent
+    centre_y = np.full(tile.n, rng.uniform(0, extent), dtype=np.float32)
     for k in range(1, 5):
         centre_y += (
             rng.uniform(120.0, 400.0)
             / k
-            * np.sin(2 * np.pi * k * coords / extent + rng.uniform(0, 2 * np.pi))
+            * np.sin(2 * np.pi * k * tile.coords / extent + rng.uniform(0, 2 * np.pi))
         )
-    half_width = 22.0 + 8.0 * noise(500.0)
+    half_width = 22.0 + 8.0 * tile.noise(500.0)
     distance = np.abs(_wrapped(ny - centre_y[None, :], extent))
     image[(distance < half_width + 10.0) & ~roads] = FOREST * 1.1  # riparian trees
     image[distance < half_width] = (
-        WATER * (1.0 + 0.04 * noise(60.0))[distance < half_width][:, None]
+        WATER * (1.0 + 0.04 * tile.noise(60.0))[distance < half_width][:, None]
     )
 
-    # Towns: a noisy blob around each centre, filled with street grids and roofs. Work in a
-    # window around the centre (wrapping over the edges) rather than on the whole tile.
-    for _ in range(rng.integers(3, 6)):
-        cx, cy = rng.uniform(0, extent, 2)
-        radius = rng.uniform(300.0, 850.0)
-        angle = rng.uniform(0, np.pi / 2)
-        spacing = rng.uniform(70.0, 110.0)
-        salt = int(rng.integers(1 << 30))
-        edge_noise = noise(400.0)
-        half = min(int(2.0 * radius / mpp) + 1, n // 2)
-        rows = (int(cy / mpp) + np.arange(-half, half)) % n
-        cols = (int(cx / mpp) + np.arange(-half, half)) % n
-        window = np.ix_(rows, cols)
-        dx = _wrapped(coords[cols][None, :] - cx, extent)
-        dy = _wrapped(coords[rows][:, None] - cy, extent)
-        inside = np.hypot(dx, dy) < radius * (1.0 + 0.25 * edge_noise[window])
-        # Town-local axes rotated by `angle`; streets every `spacing` metres both ways.
-        u = dx * np.cos(angle) + dy * np.sin(angle)
-        v = -dx * np.sin(angle) + dy * np.cos(angle)
-        street = (np.abs(_wrapped(u, spacing)) < 5.0) | (np.abs(_wrapped(v, spacing)) < 5.0)
-        plot = 22.0  # building plots within each block
-        plot_u, plot_v = np.floor(u / plot).astype(np.int64), np.floor(v / plot).astype(np.int64)
-        plot_hash = (plot_u * 73856093) ^ (plot_v * 19349663) ^ salt
-        roof = ROOFS[plot_hash % len(ROOFS)]
-        in_plot = (np.abs(_wrapped(u, plot)) < plot / 2 - 3.0) & (
-            np.abs(_wrapped(v, plot)) < plot / 2 - 3.0
-        )
-        built = (plot_hash // 7) % 5 != 0  # some plots are yards
-        town = np.where((in_plot & built)[..., None], roof, TOWN_GROUND)
-        town = np.where(street[..., None], ROAD * 0.95, town)
-        patch = image[window]
-        patch[inside] = town[inside]
-        image[window] = patch
 
-    # Light and haze vary slowly over kilometres; sensor grain at the pixel.
-    shade = 1.0 + 0.06 * noise(1500.0) + 0.03 * rng.standard_normal((n, n)).astype(np.float32)
-    image *= shade[..., None]
-    return np.clip(image, 0, 255).astype(np.uint8)
+def _town(tile: _Tile, image: np.ndarray) -> None:
+    """A town: a noisy blob around a centre, filled with street grids and roofs, drawn in a
+    window around the centre (wrapping over the edges) rather than on the whole tile."""
+    rng, n, mpp, extent, coords = tile.rng, tile.n, tile.mpp, tile.extent, tile.coords
+    cx, cy = rng.uniform(0, extent, 2)
+    radius = rng.uniform(300.0, 850.0)
+    angle = rng.uniform(0, np.pi / 2)
+    spacing = rng.uniform(70.0, 110.0)
+    salt = int(rng.integers(1 << 30))
+    edge_noise = tile.noise(400.0)
+    half = min(int(2.0 * radius / mpp) + 1, n // 2)
+    rows = (int(cy / mpp) + np.arange(-half, half)) % n
+    cols = (int(cx / mpp) + np.arange(-half, half)) % n
+    window = np.ix_(rows, cols)
+    dx = _wrapped(coords[cols][None, :] - cx, extent)
+    dy = _wrapped(coords[rows][:, None] - cy, extent)
+    inside = np.hypot(dx, dy) < radius * (1.0 + 0.25 * edge_noise[window])
+    # Town-local axes rotated by `angle`; streets every `spacing` metres both ways.
+    u = dx * np.cos(angle) + dy * np.sin(angle)
+    v = -dx * np.sin(angle) + dy * np.cos(angle)
+    street = (np.abs(_wrapped(u, spacing)) < 5.0) | (np.abs(_wrapped(v, spacing)) < 5.0)
+    plot = 22.0  # building plots within each block
+    plot_u, plot_v = np.floor(u / plot).astype(np.int64), np.floor(v / plot).astype(np.int64)
+    plot_hash = (plot_u * 73856093) ^ (plot_v * 19349663) ^ salt
+    roof = ROOFS[plot_hash % len(ROOFS)]
+    in_plot = (np.abs(_wrapped(u, plot)) < plot / 2 - 3.0) & (
+        np.abs(_wrapped(v, plot)) < plot / 2 - 3.0
+    )
+    built = (plot_hash // 7) % 5 != 0  # some plots are yards
+    town = np.where((in_plot & built)[..., None], roof, TOWN_GROUND)
+    town = np.where(street[..., None], ROAD * 0.95, town)
+    patch = image[window]
+    patch[inside] = town[inside]
+    image[window] = patch
 
 
 def write_png(path: Path, rgb: np.ndarray) -> None:
