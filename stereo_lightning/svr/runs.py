@@ -57,58 +57,17 @@ def fit(
     shutil.rmtree(staging, ignore_errors=True)
     staging.mkdir(parents=True)
     try:
-        # The bank covers train then holdout rows; test images stay out of model selection.
-        bank_dir = staging / "feature_bank"
+        selection, bank_seconds = _select(train, holdout, grid, settings, staging, log)
+        # Retrain the winner on all non-test data, from images this time.
         non_test_images = np.concatenate([train.images, holdout.images])
         non_test_labels = np.concatenate([train.labels, holdout.labels])
-        t0 = time.perf_counter()
-        build_bank(non_test_images, bank_dir, grid.hog_settings(), settings.n_jobs)
-        bank_seconds = time.perf_counter() - t0
-        log(f"HOG feature bank: {len(grid.hog_settings())} settings in {bank_seconds:.1f} s")
-        candidates = grid.candidates()
-        selection = select_model(
-            candidates,
-            str(bank_dir),
-            train.labels,
-            holdout.labels,
-            settings,
-            log=log,
-        )
-        shutil.rmtree(bank_dir)
-
-        # Retrain the winner on all non-test data, from images this time.
         model = build_pipeline(selection.winner).fit(non_test_images, non_test_labels)
         non_test_predicted = model.predict(non_test_images)
         test_predicted = model.predict(test.images)
-        report = {
-            "dataset": str(data),
-            "splits": counts,
-            "view": view,
-            "size": list(size),
-            "seed": settings.seed,
-            "n_jobs": settings.n_jobs,
-            "grid": grid.as_dict(),
-            "candidates": len(candidates),
-            "overfit_ratio": settings.overfit_ratio,
-            "seconds": {
-                "feature_bank": bank_seconds,
-                "search": selection.seconds,
-                "total": time.perf_counter() - started,
-            },
-            "searches": selection.rounds,
-            "removed_overfitters": selection.removed,
-            "top_candidates": selection.top,
-            "winner": {
-                "params": selection.winner,
-                "name": describe(selection.winner),
-                "train_rmse": selection.winner_train_rmse,
-                "holdout_rmse": selection.winner_holdout_rmse,
-            },
-            "metrics": {
-                "non_test": position_metrics(non_test_predicted, non_test_labels),
-                "test": position_metrics(test_predicted, test.labels),
-            },
-            "versions": _versions(),
+        report = _report(data, counts, view, size, grid, settings, selection, bank_seconds)
+        report["metrics"] = {
+            "non_test": position_metrics(non_test_predicted, non_test_labels),
+            "test": position_metrics(test_predicted, test.labels),
         }
         meta = {"params": selection.winner, "view": view, "size": list(size)}
         model_file.save(model, {**meta, "dataset": str(data)}, staging)
@@ -136,6 +95,52 @@ def fit(
         f"R² {test_metrics['r2']:.4f}; run in {out}"
     )
     return report
+
+
+def _select(train, holdout, grid: Grid, settings: SearchSettings, staging: Path, log):
+    """The search over ``grid`` on a HOG + PCA bank of the train and holdout images (the
+    test images stay out of model selection); returns the selection and the bank's seconds."""
+    bank_dir = staging / "feature_bank"
+    started = time.perf_counter()
+    build_bank(np.concatenate([train.images, holdout.images]), bank_dir, grid.hog_settings(),
+               settings.n_jobs)  # fmt: skip
+    bank_seconds = time.perf_counter() - started
+    log(f"HOG feature bank: {len(grid.hog_settings())} settings in {bank_seconds:.1f} s")
+    selection = select_model(grid.candidates(), str(bank_dir), train.labels, holdout.labels,
+                             settings, log=log)  # fmt: skip
+    shutil.rmtree(bank_dir)
+    return selection, bank_seconds
+
+
+def _report(data: Path, counts: dict, view, size, grid: Grid, settings: SearchSettings,
+            selection, bank_seconds: float) -> dict:  # fmt: skip
+    """The run's report.json before its metrics, figures and total time: what was searched
+    and what won."""
+    return {
+        "dataset": str(data),
+        "splits": counts,
+        "view": view,
+        "size": list(size),
+        "seed": settings.seed,
+        "n_jobs": settings.n_jobs,
+        "grid": grid.as_dict(),
+        "candidates": len(grid.candidates()),
+        "overfit_ratio": settings.overfit_ratio,
+        "seconds": {
+            "feature_bank": bank_seconds,
+            "search": selection.seconds,
+        },
+        "searches": selection.rounds,
+        "removed_overfitters": selection.removed,
+        "top_candidates": selection.top,
+        "winner": {
+            "params": selection.winner,
+            "name": describe(selection.winner),
+            "train_rmse": selection.winner_train_rmse,
+            "holdout_rmse": selection.winner_holdout_rmse,
+        },
+        "versions": _versions(),
+    }
 
 
 def load_bundle(path: Path) -> dict:
