@@ -43,10 +43,11 @@ from stereo_lightning.dataset.frame_records import (
     frame_verified,
     load_records,
 )
-from stereo_lightning.dataset.lock import LockHeld, RenderLock
+from stereo_lightning.dataset.lock import CardLock, LockHeld, RenderLock, other_renders
 from stereo_lightning.dataset.manifest import (
     CARD_NAME,
     MANIFEST_DIR,
+    SHARD_FILE,
     manifest_dataset_name,
     shard_is_current,
     shard_name,
@@ -71,8 +72,9 @@ from stereo_lightning.studio.scene_draws import SceneDraw
 
 SCRIPT = Path(__file__).resolve().parent / "render_sequences.py"
 TEMP_PREFIX = ".tmp-"
-OWN_PREFIXES = (TEMP_PREFIX, ".render-shard-")  # what a render leaves at the folder's top
-_SHARD_FILE = re.compile(r"^shard-(\d{5})-of-(\d{5})\.parquet$")
+# What a render leaves at the folder's top: temporary files, its locks, and the card's own
+# temporaries (another shard may be writing the card this instant).
+OWN_PREFIXES = (TEMP_PREFIX, ".render-", f".{CARD_NAME}.tmp-", f".{cards.HUMAN_CARD_NAME}.tmp-")
 
 
 # The project's own error classes (stereo_lightning/errors.py), under the names the render's
@@ -97,9 +99,8 @@ class Job:
     workers: int
     resume: bool
     plan: pa.Table  # the shard's rows
-    existing_card: dict | None
+    existing_card: dict | None  # as prepare found it; start_dataset reads it again, locked
     command: list[str]
-    replaces_frameless: bool = False  # a failed first attempt's card, to go under the lock
 
 
 # ---------------------------------------------------------------------------------------------
@@ -146,21 +147,10 @@ def prepare(args, command: list[str], worker: tuple[int, int] | None = None) -> 
         # A config without a seed gets one drawn now and recorded; a resumed run reuses it.
         seed = existing["seed"] if existing else seeding.draw_dataset_seed()
         config = with_overrides(config, {"seed": seed})
-    replaces = bool(existing) and bool(cards.config_mismatch(existing, config))
-    replaces = replaces and not _holds_frames(out)
-    if replaces:
-        # A first attempt that failed before its first frame (a resolution the renderer could
-        # not allocate, say) left a card and nothing else: a corrected retry replaces it.
-        existing = None
+    if existing and _replaceable(out, existing, config):
+        existing = None  # start_dataset replaces it
     if existing:
-        differs = cards.config_mismatch(existing, config)
-        if differs:
-            before = _lookup(existing["config"], differs)
-            now = _lookup(config.to_dict(), differs)
-            raise InputError(
-                f"{out} holds a different dataset ({existing['name']!r}): {differs} is "
-                f"{before!r} there, {now!r} here; choose another --out"
-            )
+        _refuse_another_dataset(out, existing, config)
     sequences = shard_sequences(config.count, *shard)
     if worker is not None:
         sequences = worker_sequences(sequences, *worker)
@@ -180,7 +170,6 @@ def prepare(args, command: list[str], worker: tuple[int, int] | None = None) -> 
         plan,
         existing,
         command,
-        replaces_frameless=replaces,
     )
 
 
@@ -202,10 +191,10 @@ def _inspect_output(out: Path, config: StudioConfig, shard: tuple[int, int]) -> 
                 f"{out} is not empty and holds no {CARD_NAME}; refusing to write into it"
             )
         return None
-    if card["name"] != config.name:
+    if card["name"] != config.name and _holds_frames(out):
         raise InputError(f"{out} holds dataset {card['name']!r}, not {config.name!r}")
     for path in (out / MANIFEST_DIR).glob("shard-*.parquet"):
-        match = _SHARD_FILE.match(path.name)
+        match = SHARD_FILE.match(path.name)
         if match and int(match.group(2)) != shard[1]:
             raise InputError(
                 f"{out} was rendered in {int(match.group(2))} shards ({path.name}); "
@@ -221,11 +210,54 @@ def _holds_frames(out: Path) -> bool:
     return frame is not None or any((out / MANIFEST_DIR).glob("shard-*.parquet"))
 
 
+def _replaceable(out: Path, card: dict, config: StudioConfig) -> bool:
+    """A first attempt that failed before its first frame (a resolution the renderer could not
+    allocate, a receiver model Blender could not read) left a card and nothing else: a
+    corrected retry, under another config or name, replaces it."""
+    another = card["name"] != config.name or cards.config_mismatch(card, config)
+    return bool(another) and not _holds_frames(out) and not other_renders(out)
+
+
+def _refuse_another_dataset(out: Path, card: dict, config: StudioConfig) -> None:
+    if card["name"] != config.name:
+        raise InputError(f"{out} holds dataset {card['name']!r}, not {config.name!r}")
+    differs = cards.config_mismatch(card, config)
+    if differs:
+        before = _lookup(card["config"], differs)
+        now = _lookup(config.to_dict(), differs)
+        raise InputError(
+            f"{out} holds a different dataset ({card['name']!r}): {differs} is "
+            f"{before!r} there, {now!r} here; choose another --out"
+        )
+
+
 def _forget_frameless_dataset(out: Path) -> None:
-    for name in (CARD_NAME, "README.md"):
+    for name in (CARD_NAME, cards.HUMAN_CARD_NAME):
         (out / name).unlink(missing_ok=True)
     for cloud in out.glob("receiver_points*"):
         cloud.unlink()
+    images = out / "images"
+    for folder in sorted(images.rglob("*"), reverse=True) if images.is_dir() else ():
+        if folder.is_dir() and not any(folder.iterdir()):
+            folder.rmdir()  # the failed attempt's empty sequence folders, deepest first
+    if images.is_dir() and not any(images.iterdir()):
+        images.rmdir()
+
+
+def start_dataset(job: Job) -> dict | None:
+    """The card, written once for all shards of the plan: under the card lock, whichever
+    shard comes first writes it; the others, started at the same instant or later, wait and
+    then find it and check it is their plan's. Returns the card that was there before."""
+    with CardLock(job.out):
+        card = Dataset(job.out).card(required=False)
+        if card is not None and _replaceable(job.out, card, job.config):
+            _forget_frameless_dataset(job.out)
+            card = None
+        if card is None:
+            cards.write_card(job.out, cards.build_card(job.config, None, job.command))
+            return None
+        _refuse_another_dataset(job.out, card, job.config)
+        return card
 
 
 def _lookup(plain: dict, dotted: str):
@@ -407,14 +439,11 @@ def run(job: Job, make_scene: Callable[[], object], progress=None) -> int:
 def _run_locked(job: Job, make_scene: Callable[[], object], progress=None) -> int:
     config, out = job.config, job.out
     rows = job.plan.to_pylist()
-    if job.replaces_frameless:
-        _forget_frameless_dataset(out)
-    if job.existing_card is None:
-        cards.write_card(out, cards.build_card(config, None, job.command))
+    existing_card = start_dataset(job)
     write_missing_clouds(out, config)
     ledger = FrameLedger(out)  # one for the whole run: each complete frame is hashed once
     done = sum(ledger.complete(row) for row in rows)
-    blender_version = (job.existing_card or {}).get("blender_version")
+    blender_version = (existing_card or {}).get("blender_version")
     bar = progress(total=len(rows), initial=done, desc=config.name) if progress else None
     try:
         if done < len(rows):
@@ -446,14 +475,15 @@ def _run_locked(job: Job, make_scene: Callable[[], object], progress=None) -> in
     shard_path = out / MANIFEST_DIR / shard_name(*job.shard)
     if not shard_is_current(shard_path, job.plan):  # a complete dataset needs no write
         write_shard(job.plan, shard_path)
-    card = Dataset(out).card(required=False)
-    if not blender_version and not card.get("blender_version"):
+    if not blender_version and not Dataset(out).card().get("blender_version"):
         # Every frame was there already (a render killed after its frames, before its card
         # was finished): ask Blender itself rather than leave the card without a version.
         blender_version = blender_version_of_this_interpreter()
-    if blender_version and card.get("blender_version") != blender_version:
-        card["blender_version"] = blender_version
-        cards.write_card(out, card)
+    with CardLock(out):  # another shard may be adding the version too
+        card = Dataset(out).card()
+        if blender_version and card.get("blender_version") != blender_version:
+            card["blender_version"] = blender_version
+            cards.write_card(out, card)
     return 0
 
 

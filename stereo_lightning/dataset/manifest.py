@@ -8,6 +8,7 @@ can refuse a manifest of another dataset.
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 import pyarrow as pa
@@ -107,6 +108,9 @@ def write_shard(table: pa.Table, path: Path) -> None:
 
 def shard_name(index: int, count: int) -> str:
     return f"shard-{index:05d}-of-{count:05d}.parquet"
+
+
+SHARD_FILE = re.compile(r"^shard-(\d{5})-of-(\d{5})\.parquet$")  # what shard_name writes
 
 
 def read_manifest(root: Path, dataset_name: str | None = None, columns=None) -> pa.Table:

@@ -350,6 +350,7 @@ def test_a_second_render_into_a_locked_folder_is_refused_and_a_stale_lock_is_tak
 ):
     import json
     import os
+    import signal
     import socket
     import subprocess
     import sys
@@ -359,18 +360,35 @@ def test_a_second_render_into_a_locked_folder_is_refused_and_a_stale_lock_is_tak
     out = tmp_path / "data"
     out.mkdir()
     lock = lock_path(out, (0, 1))
-    alive = os.getppid()  # a process that is certainly running
-    lock.write_text(json.dumps({"host": socket.gethostname(), "pid": alive, "started": 0}))
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import sys, time\nfrom stereo_lightning.dataset.lock import "
+         f"RenderLock\nRenderLock({str(out)!r}, (0, 1)).acquire()\nprint('held', flush=True)\n"
+         "time.sleep(60)"],
+        stdout=subprocess.PIPE, text=True, cwd=REPO,
+    )  # fmt: skip
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        capsys.readouterr()
+        assert render("--config", config_path, "--out", out) == 2
+        assert f"being rendered by process {holder.pid}" in one_line_error(capsys)
+        assert not (out / "dataset.json").exists()
+        # Killed, and not yet reaped (a zombie answers kill(pid, 0)): the kernel has dropped
+        # its lock all the same, so the render takes it over at once.
+        os.kill(holder.pid, signal.SIGKILL)
+        assert render("--config", config_path, "--out", out) == 0
+    finally:
+        holder.kill()
+        holder.wait()
+    assert not lock.exists()  # released at the end
+
+    # A lock left by a process of another host is not taken: it may be alive there.
+    out = tmp_path / "elsewhere"
+    out.mkdir()
+    lock = lock_path(out, (0, 1))
+    lock.write_text(json.dumps({"host": socket.gethostname() + "-other", "pid": 1, "started": 0}))
     capsys.readouterr()
     assert render("--config", config_path, "--out", out) == 2
-    assert f"being rendered by process {alive}" in one_line_error(capsys)
-    assert not (out / "dataset.json").exists()
-
-    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
-                          capture_output=True, text=True).stdout.strip()  # fmt: skip
-    lock.write_text(json.dumps({"host": socket.gethostname(), "pid": int(gone), "started": 0}))
-    assert render("--config", config_path, "--out", out) == 0  # stale: taken over
-    assert not lock.exists()  # released at the end
+    assert "on " + socket.gethostname() + "-other" in one_line_error(capsys)
 
 
 @pytest.mark.parametrize(
@@ -522,3 +540,33 @@ def test_a_failed_first_attempt_without_frames_is_replaced_by_the_corrected_conf
     assert (out / "dataset.json").exists() and not list(out.rglob("*.png"))
     assert render("--config", config_path, "--out", out) == 0  # not "a different dataset"
     assert Dataset(out).card()["camera"]["resolution"] == [16, 9]
+
+
+def test_a_failed_first_attempt_is_replaced_under_another_name_but_not_while_it_runs(
+    tmp_path, config_path, capsys
+):
+    import json
+    import os
+    import socket
+
+    from stereo_lightning.dataset.lock import lock_path
+
+    class BadModel(FakeScene):  # what Blender says of a .glb it cannot read
+        def __init__(self, config):
+            raise RuntimeError("glTF import failed: invalid buffer")
+
+    out = tmp_path / "data"
+    assert render("--config", config_path, "--out", out, scene=BadModel) != 0
+    assert {"dataset.json", "README.md"} <= {p.name for p in out.iterdir()}
+    renamed = tmp_path / "renamed.yaml"
+    renamed.write_text(CONFIG.replace("name: cli-test", "name: other"))
+    # While another render of that dataset runs (its lock held by a live process), its
+    # card is not pulled from under it, even with no frame finished yet.
+    held = lock_path(out, (0, 1))
+    held.write_text(json.dumps({"host": socket.gethostname(), "pid": os.getppid()}))
+    capsys.readouterr()
+    assert render("--config", renamed, "--out", out) == 2
+    assert "holds dataset 'cli-test', not 'other'" in one_line_error(capsys)
+    held.unlink()
+    assert render("--config", renamed, "--out", out) == 0  # not "holds dataset 'cli-test'"
+    assert Dataset(out).card()["name"] == "other"
