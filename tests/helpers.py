@@ -58,13 +58,13 @@ def miscalibrated_copy(clean, out, yaw_deg: float = 0.4):
     import pyarrow as pa
 
     from stereo_lightning.dataset.manifest import read_manifest, schema_for
-    from stereo_lightning.testing import write_manifest
+    from stereo_lightning.testing import write_card_only, write_manifest
 
     shutil.copytree(clean, out, ignore=shutil.ignore_patterns("cache"))
     card = json.loads((out / "dataset.json").read_text())
     card["calibration_error"] = {"enabled": yaw_deg != 0}
     card["name"] = card["config"]["name"] = out.name
-    (out / "dataset.json").write_text(json.dumps(card))
+    write_card_only(out, card)
     table = read_manifest(out)
     index = table.schema.get_field_index("right_yaw_error_deg")
     table = table.set_column(

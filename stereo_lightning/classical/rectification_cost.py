@@ -89,13 +89,13 @@ def paired_rows(
     return pairs
 
 
-def pair_images(clean_root: Path, drifted_root: Path, row: dict, twin: dict, rig):
+def pair_images(clean: Dataset, drifted: Dataset, row: dict, twin: dict, rig):
     """Each condition's (left, right, rig error the estimator is told) for one pose."""
     error = RightCameraError.from_values(twin[c] for c in RIG_ERROR_COLUMNS)
     turn = RightCameraError(error.roll_deg, error.pitch_deg, error.yaw_deg, 1.0)
-    left, right = (read_image(clean_root / row[k]) for k in ("left_path", "right_path"))
+    left, right = (read_image(clean, row[k]) for k in ("left_path", "right_path"))
     drifted_left, drifted_right = (
-        read_image(drifted_root / twin[k]) for k in ("left_path", "right_path")
+        read_image(drifted, twin[k]) for k in ("left_path", "right_path")
     )
     return error, {
         "clean": (left, right, None),
@@ -142,7 +142,7 @@ def measure(
     failed = dict.fromkeys(CONDITIONS, 0)
     drift = np.empty(len(pairs))
     for i, (row, twin) in enumerate(pairs):
-        error, conditions = pair_images(data, drifted, row, twin, estimator.rig)
+        error, conditions = pair_images(clean, other, row, twin, estimator.rig)
         drift[i] = np.linalg.norm([error.roll_deg, error.pitch_deg, error.yaw_deg])
         truth = np.array([row["x"], row["y"], row["z"]])
         for name, (left, right, told) in conditions.items():

@@ -19,7 +19,6 @@ import hashlib
 import json
 import os
 import shutil
-import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,7 +30,6 @@ import pyarrow.compute as pc
 
 from stereo_lightning.data.randomise import TrainDegradations
 from stereo_lightning.dataset import Dataset, DatasetError
-from stereo_lightning.dataset.frame_records import load_records
 from stereo_lightning.dataset.manifest import (
     ATTITUDE_COLUMNS,
     LABEL_COLUMNS,
@@ -138,6 +136,8 @@ def load_split_arrays(
     key = _cache_key(rows, descriptor, _randomisation_version(degradations))
     cache_root = Path(cache_root) if cache_root is not None else default_cache_root(root)
     cache_dir = cache_root / f"{descriptor}-{key}"
+    if (cache_dir / "meta.json").exists() and not _built_from(cache_dir, samples):
+        shutil.rmtree(cache_dir)  # edited since it was built: what it holds is not trusted
     if not (cache_dir / "meta.json").exists():
         try:
             _build(root, cache_dir, samples, size, view, grayscale, workers, transform)
@@ -226,12 +226,6 @@ def _split_rows(root: Path, split: str, dataset_name: str | None) -> pa.Table:
         raise DataError(
             f"{root}: split {split!r} is empty (the manifest has {', '.join(present) or 'none'})"
         )
-    for column in LABEL_COLUMNS:
-        values = rows[column].to_numpy(zero_copy_only=False)
-        bad = ~np.isfinite(values.astype(np.float64))
-        if bad.any():
-            sample = rows["sample_id"][int(np.argmax(bad))].as_py()
-            raise DataError(f"{root}: label column {column!r} is NaN/inf at sample_id {sample}")
     for column in ("left_path", "right_path"):
         if rows[column].null_count:
             raise DataError(f"{root}: column {column!r} has empty paths in split {split!r}")
@@ -381,12 +375,12 @@ def _decode_into(
     from stereo_lightning.models import preprocessing
 
     frames = len(samples.left[0])
-    recorded = RecordedChecksums(Path(root))
+    dataset = Dataset(root)  # one per build: each folder's frame records read once
 
     def decode_one(index: int) -> None:
         sample, frame = divmod(index, frames)
-        left = _decode(root, samples.left[sample][frame], expected, recorded)
-        right = _decode(root, samples.right[sample][frame], expected, recorded)
+        left = _decode(root, samples.left[sample][frame], expected, dataset)
+        right = _decode(root, samples.right[sample][frame], expected, dataset)
         if transform is not None:
             left, right = transform(left, right, sample, frame)
         flat[index] = _prepare(preprocessing, left, right, size, view, grayscale)
@@ -400,34 +394,13 @@ def _decode_into(
             raise
 
 
-class RecordedChecksums:
-    """The SHA-256 the render recorded for each file (``.frames.jsonl`` beside the images),
-    read once per folder. The cache is built once, so its bytes are checked then: two images
-    swapped or edited since rendering would train on wrong labels without a word."""
-
-    def __init__(self, root: Path):
-        self.root, self._folders, self._lock = root, {}, threading.Lock()
-
-    def check(self, relative: str, data: bytes) -> None:
-        folder = (self.root / relative).parent
-        with self._lock:
-            if folder not in self._folders:
-                self._folders[folder] = load_records(folder)
-        record = self._folders[folder].get(relative)
-        if record is not None and hashlib.sha256(data).hexdigest() != record[1]:
-            raise DataError(
-                f"{self.root / relative}: not the file the render wrote (its checksum differs "
-                "from the dataset's record: swapped, edited or damaged since)"
-            )
-
-
-def _decode(
-    root: Path, relative: str, expected: tuple[int, int] | None, recorded: RecordedChecksums
-) -> np.ndarray:
+def _decode(root: Path, relative: str, expected: tuple[int, int] | None, data: Dataset):
     path = Path(root) / relative
-    data = np.fromfile(path, dtype=np.uint8)
-    recorded.check(relative, data.tobytes())
-    image = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
+    try:  # checked against the render's record as it is read: the cache is built once
+        raw = np.frombuffer(data.image_bytes(relative), dtype=np.uint8)
+    except DatasetError as error:
+        raise DataError(str(error)) from None
+    image = cv2.imdecode(raw, cv2.IMREAD_COLOR) if raw.size else None
     if image is None:
         raise DataError(f"{path}: image truncated or unreadable")
     if expected is not None and (image.shape[1], image.shape[0]) != expected:
@@ -460,6 +433,21 @@ def _remove_stale(cache_root: Path, descriptor: str, keep: Path) -> None:
         suffix = other.name[len(descriptor) + 1 :]
         if other != keep and other.is_dir() and "-" not in suffix:
             shutil.rmtree(other, ignore_errors=True)
+
+
+def _built_from(cache_dir: Path, samples: _Samples) -> bool:
+    """Whether the cache's labels, attitudes and ids are the manifest's rows it is keyed by
+    (an edited labels.npy would train on wrong targets); its images are as written when its
+    frames' checksums were checked, and not hashed again on every open."""
+    try:
+        arrays = _open(cache_dir)
+    except (OSError, ValueError):
+        return False
+    expected = (samples.labels, samples.attitudes, samples.sample_ids, samples.sequence_ids)
+    found = (arrays.labels, arrays.attitudes, arrays.sample_ids, arrays.sequence_ids)
+    return len(arrays.images) == len(samples.labels) and all(
+        a.shape == b.shape and np.array_equal(a, b) for a, b in zip(expected, found, strict=True)
+    )
 
 
 def _open(cache_dir: Path) -> SplitArrays:

@@ -4,8 +4,17 @@ numpy without Blender (``fake_dataset``)."""
 from stereo_lightning.testing.fake_dataset import (
     manifest_row,
     project_disc,
+    record_frames,
+    write_card_only,
     write_fake_dataset,
     write_manifest,
 )
 
-__all__ = ["manifest_row", "project_disc", "write_fake_dataset", "write_manifest"]
+__all__ = [
+    "manifest_row",
+    "project_disc",
+    "record_frames",
+    "write_card_only",
+    "write_fake_dataset",
+    "write_manifest",
+]

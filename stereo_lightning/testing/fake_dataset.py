@@ -14,6 +14,8 @@ import cv2
 import numpy as np
 import pyarrow as pa
 
+from stereo_lightning.dataset.card import DIGEST_KEY, card_digest
+from stereo_lightning.dataset.frame_records import append_frame
 from stereo_lightning.dataset.manifest import (
     CARD_NAME,
     MANIFEST_DIR,
@@ -93,6 +95,7 @@ def write_fake_dataset(
                     (root / rel).parent.mkdir(parents=True, exist_ok=True)
                     cv2.imwrite(str(root / rel), project_disc(position, camera_y, size, background))
                     paths.append(rel)
+                append_frame(root, paths)  # the checksums a render records
                 values = manifest_row(
                     sample_id, split, position, paths, sequence_id=sequence_id,
                     frame_index=frame, time=t, attitude=attitude, degradations=["ground"],
@@ -111,8 +114,24 @@ def write_fake_dataset(
         "camera": StereoRig(width, height, 90.0, 2.0).card(),
         "degradations": [],
     }
-    (root / CARD_NAME).write_text(json.dumps(card, indent=2))
+    write_card_only(root, card)
     return root
+
+
+def record_frames(root: Path) -> None:
+    """Record every manifest frame's files as they are now, as if rendered so: for a test
+    that draws other images on purpose (a render of other light, a pair with nothing in it)."""
+    from stereo_lightning.dataset.manifest import read_manifest
+
+    for row in read_manifest(root, columns=["left_path", "right_path"]).to_pylist():
+        append_frame(root, [row["left_path"], row["right_path"]])
+
+
+def write_card_only(root: Path, card: dict) -> None:
+    """``card`` as the dataset's dataset.json, with its digest (as a render writes it), and
+    without the README a render writes beside it: what a test edits a card with."""
+    card = {**card, DIGEST_KEY: card_digest(card)}
+    (Path(root) / CARD_NAME).write_text(json.dumps(card, indent=2))
 
 
 def manifest_row(

@@ -11,7 +11,7 @@ from stereo_lightning.classical.hybrid import PATHS
 from stereo_lightning.dataset.manifest import CARD_NAME, read_manifest
 from stereo_lightning.evaluation.predictions import REQUIRED_COLUMNS
 from stereo_lightning.studio.model_cloud import NPY_NAME, PLY_NAME
-from stereo_lightning.testing import write_fake_dataset
+from stereo_lightning.testing import record_frames, write_card_only, write_fake_dataset
 
 
 @pytest.fixture
@@ -50,6 +50,7 @@ def test_a_pair_with_nothing_to_fit_is_failed_and_predicted_at_the_range_centre(
     first = next(r for r in rows if r["split"] == "test")
     for key in ("left_path", "right_path"):
         cv2.imwrite(str(dataset / first[key]), np.full((36, 64, 3), 90, dtype=np.uint8))
+    record_frames(dataset)
     out = tmp_path / "classical.parquet"
     assert main(["--data", str(dataset), "--out", str(out)]) == 0
     table = pq.read_table(out).to_pylist()
@@ -73,7 +74,7 @@ def test_refuses_to_overwrite_and_a_card_without_a_rig(dataset, tmp_path, capsys
     assert out.read_bytes() == b"keep me"
     card = json.loads((dataset / CARD_NAME).read_text())
     del card["camera"]
-    (dataset / CARD_NAME).write_text(json.dumps(card))
+    write_card_only(dataset, card)
     fresh = tmp_path / "fresh.parquet"
     assert main(["--data", str(dataset), "--out", str(fresh)]) == 2
     err = capsys.readouterr().err
@@ -86,7 +87,7 @@ def test_refuses_a_missing_image(dataset, tmp_path, capsys):
     (dataset / first["left_path"]).unlink()
     out = tmp_path / "classical.parquet"
     assert main(["--data", str(dataset), "--out", str(out)]) == 2
-    assert "unreadable image" in capsys.readouterr().err
+    assert "image missing or unreadable" in capsys.readouterr().err
     assert not out.exists()
 
 
@@ -129,6 +130,7 @@ def test_the_hybrid_answers_with_the_learned_estimate_where_icp_fails(dataset, t
     first = next(r for r in rows if r["split"] == "test")
     for key in ("left_path", "right_path"):  # nothing to see: ICP has no cloud
         cv2.imwrite(str(dataset / first[key]), np.full((36, 64, 3), 90, dtype=np.uint8))
+    record_frames(dataset)
     learned = _learned_file(dataset, tmp_path / "learned.parquet", offset=(0.3, 0.0, 0.0))
     out = tmp_path / "hybrid.parquet"
     assert main(["--data", str(dataset), "--out", str(out), "--start-from", str(learned)]) == 0

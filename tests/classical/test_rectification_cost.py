@@ -14,7 +14,7 @@ from stereo_lightning.classical.rig_correction import (
 )
 from stereo_lightning.studio.camera import RIGHT, StereoRig
 from stereo_lightning.studio.rig_error import RightCameraError
-from stereo_lightning.testing import write_fake_dataset
+from stereo_lightning.testing import write_card_only, write_fake_dataset
 from stereo_lightning.testing.fake_dataset import SINGLE_SPLITS
 from tests.helpers import miscalibrated_copy
 
@@ -87,7 +87,7 @@ def other_poses(path, claimed_seed=None):
     if claimed_seed is not None:
         card = json.loads((drifted / "dataset.json").read_text())
         card["seed"] = claimed_seed
-        (drifted / "dataset.json").write_text(json.dumps(card))
+        write_card_only(drifted, card)
     return drifted
 
 

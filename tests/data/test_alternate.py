@@ -10,7 +10,7 @@ import torch
 from stereo_lightning.data.cache import DataError
 from stereo_lightning.data.datamodules import StereoPairDataModule
 from stereo_lightning.data.keypoint_data import KeypointPairDataModule
-from stereo_lightning.testing import write_fake_dataset
+from stereo_lightning.testing import record_frames, write_fake_dataset
 
 SIZE = (64, 36)
 
@@ -28,6 +28,7 @@ def renders(tmp_path_factory):
     shutil.copytree(main, other)
     for path in (other / "images").rglob("*.png"):
         cv2.imwrite(str(path), cv2.imread(str(path)) // 2)
+    record_frames(other)  # as the other render wrote them
     return main, other
 
 

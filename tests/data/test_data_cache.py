@@ -1,6 +1,5 @@
 """The decoded memmap cache: contents, reuse, invalidation, and one-line errors on bad data."""
 
-import json
 import shutil
 
 import cv2
@@ -11,10 +10,11 @@ import pytest
 
 from stereo_lightning.data import cache
 from stereo_lightning.data.cache import CACHE_DIR, DataError, load_split_arrays
+from stereo_lightning.dataset.frame_records import append_frame
 from stereo_lightning.dataset.manifest import read_manifest
 from stereo_lightning.errors import InputError
 from stereo_lightning.models import preprocessing
-from stereo_lightning.testing import write_fake_dataset, write_manifest
+from stereo_lightning.testing import write_card_only, write_fake_dataset, write_manifest
 
 SIZE = (64, 36)
 
@@ -123,12 +123,13 @@ def test_truncated_image_is_named(pairs):
     row = _first_train_row(pairs)
     path = pairs / row["left_path"]
     path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
-    assert row["left_path"] in _one_line_error(pairs, "truncated or unreadable")
+    assert row["left_path"] in _one_line_error(pairs, "damaged since")  # its checksum
 
 
 def test_image_of_another_size_than_the_card_is_named(pairs):
     row = _first_train_row(pairs)
     cv2.imwrite(str(pairs / row["left_path"]), np.zeros((18, 32, 3), np.uint8))
+    append_frame(pairs, [row["left_path"], row["right_path"]])  # recorded as if rendered so
     message = _one_line_error(pairs, "32x18, the dataset card says 64x36")
     assert row["left_path"] in message
 
@@ -138,7 +139,7 @@ def test_nan_label_is_named(pairs):
     z = table["z"].to_numpy().copy()
     z[5] = np.nan
     write_manifest(pairs, table.set_column(table.schema.get_field_index("z"), "z", pa.array(z)))
-    _one_line_error(pairs, "label column 'z' is NaN/inf at sample_id 5")
+    _one_line_error(pairs, "label 'z' is NaN or infinite at sample_id 5")
 
 
 def test_missing_column_is_named(pairs):
@@ -173,7 +174,7 @@ def test_sequence_with_a_missing_frame_is_named(sequences):
 def test_unreadable_card_is_named(pairs):
     (pairs / "dataset.json").write_text("{not json")
     _one_line_error(pairs, "dataset.json: unreadable dataset card")
-    (pairs / "dataset.json").write_text(json.dumps({"name": "pairs"}))  # a card without size
+    write_card_only(pairs, {"name": "pairs"})  # a card without size
     assert load_split_arrays(pairs, "train", size=SIZE).images.shape[0] == 12
 
 

@@ -6,6 +6,7 @@ import threading
 from stereo_lightning.machine.benchrecord import merge_into, record
 from stereo_lightning.machine.joblock import exclusive, held, lock_path
 from stereo_lightning.pipelines import reproduce
+from stereo_lightning.testing import write_card_only
 
 WAIT_S = 0.3  # long enough for a thread that does not block to finish its work
 
@@ -67,7 +68,7 @@ def test_a_fit_another_job_finished_while_this_one_waited_is_not_trained_again(
     )  # fmt: skip
     data = tmp_path / "datasets" / "pairs"
     data.mkdir(parents=True)
-    (data / "dataset.json").write_text(json.dumps({"name": "pairs"}))
+    write_card_only(data, {"name": "pairs"})
     run_dir = s.runs / "yolo-thesis" / reproduce.RUN_VERSION
 
     with held(s.runs / "yolo-thesis", "train yolo-thesis", "gap"):

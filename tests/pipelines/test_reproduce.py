@@ -6,6 +6,7 @@ import math
 import pytest
 
 from stereo_lightning.pipelines import reproduce, reproduce_report
+from stereo_lightning.testing import write_card_only
 
 
 def test_the_learning_curve_fit_recovers_a_power_law_and_where_it_reaches_the_target():
@@ -129,7 +130,7 @@ def settings(tmp_path):
 def fake_data(tmp_path):
     data = tmp_path / "datasets" / "pairs"
     data.mkdir(parents=True)
-    (data / "dataset.json").write_text(json.dumps({"name": "pairs"}))
+    write_card_only(data, {"name": "pairs"})
     return data
 
 

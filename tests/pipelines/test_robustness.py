@@ -15,7 +15,7 @@ from stereo_lightning.pipelines.robustness import (
     load_sweeps,
 )
 from stereo_lightning.pipelines.robustness import main as robustness_main
-from stereo_lightning.testing import write_fake_dataset
+from stereo_lightning.testing import write_card_only, write_fake_dataset
 from tests.helpers import miscalibrated_copy
 from tests.tiny_fit import fit_config
 
@@ -281,7 +281,7 @@ def test_a_hybrid_trust_bound_runs_a_copy_of_its_own_with_the_bound(tmp_path, mo
 def test_a_rerender_of_other_poses_is_refused_in_one_line(tiny_run, tmp_path, capsys):
     other = miscalibrated_copy(tiny_run["data"], tmp_path / "other")
     card = json.loads((other / "dataset.json").read_text())
-    (other / "dataset.json").write_text(json.dumps({**card, "seed": card["seed"] + 1}))
+    write_card_only(other, {**card, "seed": card["seed"] + 1})
     args = ["--data", str(tiny_run["data"]), "--out", str(tmp_path / "r"),
             "--work", str(tmp_path / "w"), "--rendered-data", str(other)]  # fmt: skip
     assert robustness_main(args) == 2

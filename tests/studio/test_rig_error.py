@@ -104,6 +104,7 @@ def test_a_card_edited_after_rendering_is_refused_by_every_reader(tmp_path):
     (tmp_path / "dataset.json").write_text(json.dumps(card, indent=2))
     with pytest.raises(DatasetError, match="edited after it was written"):
         Dataset(tmp_path).card()
-    del card["digest"]  # a card from before digests: read as it is
+    del card["digest"]  # deleted with it: nothing says the baseline is not the rendered one
     (tmp_path / "dataset.json").write_text(json.dumps(card))
-    assert Dataset(tmp_path).card()["camera"]["baseline_m"] == 2.2
+    with pytest.raises(DatasetError, match="has no digest"):
+        Dataset(tmp_path).card()

@@ -21,7 +21,8 @@ from sklearn.multioutput import MultiOutputRegressor
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVR
 
-from stereo_lightning.dataset.manifest import CARD_NAME, schema_for
+from stereo_lightning.dataset.frame_records import append_frame
+from stereo_lightning.dataset.manifest import schema_for
 from stereo_lightning.evaluation.cli import main as evaluate
 from stereo_lightning.evaluation.metrics import euclidean_rmse
 from stereo_lightning.studio.camera import StereoRig
@@ -38,7 +39,7 @@ from stereo_lightning.svr.pipeline import (
 from stereo_lightning.svr.runs import load_bundle
 from stereo_lightning.svr.search import halving_min_resources, rmse_scorer
 from stereo_lightning.tasks.callbacks import PredictionWriter
-from stereo_lightning.testing import manifest_row, write_manifest
+from stereo_lightning.testing import manifest_row, write_card_only, write_manifest
 from tests.helpers import pickle_payload
 
 REPO = Path(__file__).resolve().parents[2]
@@ -115,12 +116,13 @@ def write_sphere_dataset(
             image = draw_sphere(position, camera_y, size, radius)
             cv2.imwrite(str(root / rel), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
             paths.append(rel)
+        append_frame(root, paths)
         values = manifest_row(sample_id, split, position, paths)
         for field, value in values.items():
             rows[field].append(value)
     write_manifest(root, pa.Table.from_pydict(rows, schema=schema_for(name)), shards=1)
     card = {"name": name, "camera": StereoRig(*size, HFOV_DEG, 2.0).card()}
-    (root / CARD_NAME).write_text(json.dumps(card))
+    write_card_only(root, card)
     return root
 
 
