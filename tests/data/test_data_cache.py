@@ -216,3 +216,12 @@ def test_two_images_swapped_after_rendering_are_caught_when_the_cache_is_built(p
     second.write_bytes(a)
     message = _one_line_error(pairs, "not the file the render wrote")
     assert rows[0]["left_path"] in message or rows[1]["left_path"] in message
+
+
+def test_a_cache_edited_since_it_was_built_is_rebuilt_from_its_manifest(pairs):
+    first = load_split_arrays(pairs, "train", size=SIZE)
+    clean = first.labels.copy()
+    np.save(first.cache_dir / "labels.npy", clean + 7.0)  # every target 7 m off
+    again = load_split_arrays(pairs, "train", size=SIZE)
+    assert again.cache_dir == first.cache_dir  # the same manifest's key
+    np.testing.assert_array_equal(again.labels, clean)
