@@ -146,8 +146,8 @@ class Dataset:
         return dict(zip(names.tolist(), counts.tolist(), strict=True))
 
     def labels(self, split: str | None = None) -> dict[str, np.ndarray]:
-        """sample_id, x, y, z and split as arrays, optionally of one split."""
-        table = self.manifest(["sample_id", "x", "y", "z", "split"], split)
+        """sample_id, sequence_id, x, y, z and split as arrays, optionally of one split."""
+        table = self.manifest(["sample_id", "sequence_id", "x", "y", "z", "split"], split)
         return {name: table[name].to_numpy(zero_copy_only=False) for name in table.column_names}
 
     # -- the images ----------------------------------------------------------------------------

@@ -126,6 +126,11 @@ def run(args) -> Path:
             temperatures[label] = temperature
         if args.split is not None:
             predictions = select_split(predictions, manifest, args.split, str(path))
+        else:  # every split the file was predicted on, each whole
+            for split in sorted(
+                set(predictions.split.tolist()) if predictions.split is not None else ()
+            ):
+                select_split(predictions, manifest, split, str(path))
         models.append(predictions)
     dataset = card.get("name") or manifest_dataset_name(args.data) or str(args.data)
     if args.split is not None:

@@ -32,6 +32,9 @@ ATTITUDE_TRUE_COLUMNS = ("roll_true", "pitch_true", "yaw_true")
 SIGMA_COLUMNS = ("sigma_x_m", "sigma_y_m", "sigma_z_m")
 #: Labels pass through float32 caches on their way to a prediction file.
 LABEL_TOLERANCE_M = 1e-3
+#: No position, σ or angle of a prediction file is anywhere near this (metres or degrees): a
+#: value beyond it (1e300) is a broken file, and would overflow every score computed from it.
+ABSURD_VALUE = 1e6
 
 
 @dataclass(frozen=True)
@@ -108,8 +111,7 @@ def read_predictions(path: Path, label: str) -> Predictions:
         raise DatasetError(f"{path}: sample_id has duplicates")
     predicted = np.stack([column(n) for n in PREDICTED_COLUMNS], axis=1).astype(float)
     true = np.stack([column(n) for n in TRUE_COLUMNS], axis=1).astype(float)
-    if not (np.all(np.isfinite(predicted)) and np.all(np.isfinite(true))):
-        raise DatasetError(f"{path}: NaN or infinite positions")
+    _check_plausible(path, predicted, true, names=("positions",))
     latency = None
     if LATENCY_COLUMN in table.column_names:
         latency = column(LATENCY_COLUMN).astype(float)
@@ -119,8 +121,7 @@ def read_predictions(path: Path, label: str) -> Predictions:
         if not all(n in table.column_names for n in names):
             return None
         values = np.stack([column(n) for n in names], axis=1).astype(float)[order]
-        if not np.all(np.isfinite(values)):
-            raise DatasetError(f"{path}: NaN or infinite values in {', '.join(names)}")
+        _check_plausible(path, values, names=names)
         return values
 
     sigma = optional(SIGMA_COLUMNS)
@@ -137,6 +138,18 @@ def read_predictions(path: Path, label: str) -> Predictions:
         sigma,
         np.asarray(column("split"), dtype=object)[order] if "split" in table.column_names else None,
     )
+
+
+def _check_plausible(path: Path, *arrays: np.ndarray, names: tuple[str, ...]) -> None:
+    what = ", ".join(names)
+    for values in arrays:
+        if not np.all(np.isfinite(values)):
+            raise DatasetError(f"{path}: NaN or infinite values in {what}")
+        if np.any(np.abs(values) > ABSURD_VALUE):
+            raise DatasetError(
+                f"{path}: values in {what} beyond ±{ABSURD_VALUE:g} (one is "
+                f"{float(values.flat[np.argmax(np.abs(values))]):g}): not a model's estimates"
+            )
 
 
 def flag_columns(
@@ -174,6 +187,7 @@ def select_split(
     keep = np.array([sid in in_split for sid in predictions.sample_ids.tolist()], dtype=bool)
     if not keep.any():
         raise DatasetError(f"{source}: no predictions for split {split!r}")
+    _check_covers_split(predictions.sample_ids[keep], labels, split, source)
 
     def kept(values):
         return None if values is None else values[keep]
@@ -188,6 +202,25 @@ def select_split(
         attitude_true=kept(predictions.attitude_true),
         sigma=kept(predictions.sigma),
     )
+
+
+def _check_covers_split(sample_ids: np.ndarray, labels: dict[str, np.ndarray], split: str,
+                        source: str) -> None:  # fmt: skip
+    """Every sequence of the split predicted (a pair is a sequence of one; a sequence model
+    answers on each sequence's last frame): scored on the rest, the split's figures would be
+    another subset's."""
+    in_split = labels["split"] == split
+    sequence_of = dict(zip(labels["sample_id"].tolist(), labels["sequence_id"].tolist(),
+                           strict=True))  # fmt: skip
+    predicted = {sequence_of[int(sample)] for sample in sample_ids.tolist()}
+    wanted = set(labels["sequence_id"][in_split].tolist())
+    missing = sorted(wanted - predicted)
+    if missing:
+        raise DatasetError(
+            f"{source}: {len(missing)} of the {len(wanted)} sequences (pairs) of split "
+            f"{split!r} have no prediction (first sequence_id {missing[0]}); predict the whole "
+            "split"
+        )
 
 
 def check_against_manifest(predictions: Predictions, labels: dict[str, np.ndarray], source: str):

@@ -260,3 +260,15 @@ def test_a_window_margin_searches_the_trusted_pairs_windows_and_is_checked(
     assert "window margin must be at least 0" in capsys.readouterr().err
     alone = ["--data", str(dataset), "--out", str(tmp_path / "x.parquet"), "--window-margin-m", "1"]
     assert main(alone) == 2 and "needs --start-from" in capsys.readouterr().err
+
+
+def test_a_start_file_of_values_no_model_gives_is_refused_before_any_pair(
+    dataset, tmp_path, capsys
+):
+    learned = _learned_file(dataset, tmp_path / "learned.parquet", offset=(1e300, 0.0, 0.0))
+    out = tmp_path / "hybrid.parquet"
+    capsys.readouterr()
+    assert main(["--data", str(dataset), "--out", str(out), "--start-from", str(learned)]) == 2
+    err = capsys.readouterr().err
+    assert "beyond ±1e+06" in err and err.count("\n") == 1
+    assert not out.exists()

@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
@@ -328,3 +329,38 @@ def test_errors_and_flags_of_one_split_leave_the_others_out(tmp_path):
         False,
         True,
     ]
+
+
+def test_cli_refuses_a_file_missing_some_of_a_splits_samples(dataset, tmp_path, capsys):
+    whole = tmp_path / "whole.parquet"
+    _write_predictions(dataset, whole, [0.0, 0.0, 0.0])
+    table = pq.read_table(whole)
+    short = tmp_path / "short.parquet"
+    pq.write_table(table.slice(1), short)  # the first test sample left out
+    out = tmp_path / "report"
+    for split in (["--split", "test"], []):  # asked for, or the split the file names
+        capsys.readouterr()
+        assert main(["--data", str(dataset), "--out", str(out), "--predictions", str(short),
+                     *split]) == 2  # fmt: skip
+        err = capsys.readouterr().err.strip()
+        assert (
+            f"1 of the {table.num_rows} sequences (pairs) of split 'test' have no prediction" in err
+        )
+        assert "\n" not in err and not out.exists()
+
+
+@pytest.mark.parametrize("value", [1e300, np.inf, np.nan])
+def test_cli_refuses_values_no_model_gives(dataset, tmp_path, capsys, value):
+    a = tmp_path / "a.parquet"
+    _write_predictions(dataset, a, [0.0, 0.0, 0.0])
+    table = pq.read_table(a)
+    x = table["x_pred"].to_numpy().copy()
+    x[0] = value
+    pq.write_table(table.set_column(table.schema.get_field_index("x_pred"), "x_pred",
+                                    pa.array(x)), a)  # fmt: skip
+    out = tmp_path / "report"
+    capsys.readouterr()
+    assert main(["--data", str(dataset), "--out", str(out), "--predictions", str(a)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert ("beyond ±1e+06" if np.isfinite(value) else "NaN or infinite") in err
+    assert "\n" not in err and not out.exists()
