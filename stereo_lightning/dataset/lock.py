@@ -44,12 +44,14 @@ def other_renders(out: Path) -> list[int]:
     for path in Path(out).glob(".render-shard-*.lock"):
         owner = FolderLock(path)._owner()
         if owner and owner[1] == socket.gethostname() and owner[0] != os.getpid():
-            if _alive(owner[0]):
+            if process_alive(owner[0]):
                 found.append(owner[0])
     return found
 
 
-def _alive(pid: int) -> bool:
+def process_alive(pid: int) -> bool:
+    """Whether process ``pid`` of this host is running (a zombie counts as running: where
+    that matters, hold a kernel lock instead)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:

@@ -33,6 +33,7 @@ written.
 from __future__ import annotations
 
 import argparse
+import glob
 import json
 import os
 import shutil
@@ -50,6 +51,7 @@ from stereo_lightning.dataset import Dataset
 from stereo_lightning.dataset.card import write_card
 from stereo_lightning.dataset.depth import read_depth
 from stereo_lightning.dataset.frame_records import append_frame
+from stereo_lightning.dataset.lock import process_alive
 from stereo_lightning.dataset.manifest import (
     MANIFEST_DIR,
     schema_for,
@@ -363,6 +365,7 @@ def run(args) -> Path:
     job = prepare(args)
     final = job["out"]
     check_writable_folder(final.parent)
+    remove_dead_stagings(final)
     staging = final.with_name(f".{final.name}.tmp-{os.getpid()}")
     shutil.rmtree(staging, ignore_errors=True)
     try:
@@ -373,6 +376,16 @@ def run(args) -> Path:
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return final
+
+
+def remove_dead_stagings(final: Path) -> None:
+    """The hidden folders killed degrades into ``final`` left (named by their process): a
+    running one's is left alone."""
+    prefix = f".{final.name}.tmp-"
+    for staging in final.parent.glob(f"{glob.escape(prefix)}*"):
+        pid = staging.name.removeprefix(prefix)
+        if pid.isdigit() and not process_alive(int(pid)):
+            shutil.rmtree(staging, ignore_errors=True)
 
 
 def _degrade_into(out: Path, job: dict, args) -> None:
@@ -417,6 +430,9 @@ def _degrade_into(out: Path, job: dict, args) -> None:
             "degradation_seed": seed,
             "degradations": sorted({*card.get("degradations", []), *kinds}),
             "splits": copied_split_counts(rows),
+            # What was copied (--limit copies fewer), not the clean card's totals.
+            "frames": len(rows),
+            "sequences": len({row["sequence_id"] for row in rows}),
             "created_by": " ".join(
                 [program("python -m stereo_lightning.studio.degrade"), *sys.argv[1:]]
             ),

@@ -221,3 +221,19 @@ def test_a_failed_degrade_leaves_nothing_that_blocks_its_retry(clean, tmp_path, 
     err = capsys.readouterr().err.strip()
     assert code == 2 and err.startswith("error: cannot write") and "\n" not in err
     assert not full.exists() and not list(tmp_path.glob(".full.tmp-*"))
+
+
+def test_a_killed_degrades_hidden_folder_goes_on_the_next_run_a_running_ones_stays(clean, tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True).stdout.strip()  # fmt: skip
+    killed = tmp_path / f".dk9.tmp-{gone}"
+    running = tmp_path / f".dk9.tmp-{os.getppid()}"  # a process certainly alive
+    for staging in (killed, running):
+        (staging / "images").mkdir(parents=True)
+    code, out = degrade(clean, tmp_path, CONFIG, "dk9")
+    assert code == 0 and (out / "dataset.json").exists()
+    assert not killed.exists() and running.is_dir()
