@@ -5,9 +5,13 @@ tail. The caller imports neither bpy nor torch, and never forks after importing 
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
+import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from stereo_lightning.console import REPO
@@ -134,19 +138,22 @@ def run_step(step: str, args: list[str], log: Path, program: str = "demo") -> fl
     with log.open("a") as handle:
         handle.write(f"$ {' '.join(map(str, args))}\n")
         handle.flush()
-        process = subprocess.Popen(args, cwd=REPO, stdout=handle, stderr=subprocess.STDOUT, env=env)
+        # A group of its own (a render's workers join it), so a stop reaches all of it.
+        process = subprocess.Popen(args, cwd=REPO, stdout=handle, stderr=subprocess.STDOUT,
+                                   env=env, start_new_session=True)  # fmt: skip
         try:
-            while True:
-                try:
-                    returncode = process.wait(timeout=HEARTBEAT_S)
-                    break
-                except subprocess.TimeoutExpired:
-                    minutes = (time.perf_counter() - started) / 60
-                    print(f"[{program}] {step}: {minutes:.0f} min so far; {latest_line(log)}",
-                          flush=True)  # fmt: skip
-        except BaseException:  # Ctrl-C or a kill of the caller: the child goes too
-            process.kill()
-            process.wait()
+            with _terminate_raises():
+                while True:
+                    try:
+                        returncode = process.wait(timeout=HEARTBEAT_S)
+                        break
+                    except subprocess.TimeoutExpired:
+                        minutes = (time.perf_counter() - started) / 60
+                        print(f"[{program}] {step}: {minutes:.0f} min so far; "
+                              f"{latest_line(log)}", flush=True)  # fmt: skip
+        except BaseException as stop:  # Ctrl-C or a kill -TERM of the caller: the child too
+            interrupted = isinstance(stop, KeyboardInterrupt)
+            _stop_group(process, signal.SIGINT if interrupted else signal.SIGTERM)
             raise
     seconds = time.perf_counter() - started
     if returncode != 0:
@@ -154,6 +161,41 @@ def run_step(step: str, args: list[str], log: Path, program: str = "demo") -> fl
         raise StepFailed(f"{program}: step '{step}' failed (exit {returncode}); {log}:\n{tail}")
     print(f"[{program}] {step}: {seconds:.0f} s", flush=True)
     return seconds
+
+
+# How long a stopped step has to end (a render finishes its frame, a fit its checkpoint write)
+# before its group is killed.
+STOP_GRACE_S = 30.0
+
+
+@contextmanager
+def _terminate_raises() -> Iterator[None]:
+    """SIGTERM ends this process by raising SystemExit (exit 143) rather than at once, so the
+    step's child is stopped first instead of left running with PPID 1."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def terminated(signum, frame):
+        raise SystemExit(128 + signum)
+
+    previous = signal.signal(signal.SIGTERM, terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _stop_group(process: subprocess.Popen, how: int) -> None:
+    """Pass the stop on to the child's process group and wait for it; killed past the grace."""
+    try:
+        os.killpg(process.pid, how)
+        process.wait(timeout=STOP_GRACE_S)
+    except ProcessLookupError:
+        pass
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+    process.wait()
 
 
 def latest_line(log: Path, width: int = 140) -> str:

@@ -51,3 +51,34 @@ def test_every_core_jobs_command_line_is_built_by_its_one_builder():
             continue
         found += [f"{path.name}: {m.group(0)}" for m in hand_built.finditer(path.read_text())]
     assert not found, found
+
+
+@pytest.mark.parametrize("how", ["SIGTERM", "SIGINT"])
+def test_a_stopped_caller_stops_its_steps_child_and_waits_for_it(tmp_path, how):
+    """`kill -TERM` (or Ctrl-C) to make reproduce must not leave its render running with
+    PPID 1: the stop is passed to the step's process group, and the caller waits for it."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    from tests.helpers import REPO
+
+    pid_file = tmp_path / "child.pid"
+    child = f"import os, time; open({str(pid_file)!r}, 'w').write(str(os.getpid())); time.sleep(60)"
+    caller = (
+        "import sys\nfrom stereo_lightning.pipelines import steps\n"
+        f"steps.run_step('render', [sys.executable, '-c', {child!r}], "
+        f"__import__('pathlib').Path({str(tmp_path / 'step.log')!r}))\n"
+    )
+    process = subprocess.Popen([sys.executable, "-c", caller], cwd=REPO,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+    deadline = time.monotonic() + 30
+    while not pid_file.is_file() or not pid_file.read_text():
+        assert time.monotonic() < deadline and process.poll() is None
+        time.sleep(0.05)
+    child_pid = int(pid_file.read_text())
+    process.send_signal(getattr(signal, how))
+    assert process.wait(timeout=30) != 0
+    with pytest.raises(ProcessLookupError):  # gone, and reaped by the caller
+        os.kill(child_pid, 0)
