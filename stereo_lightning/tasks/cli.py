@@ -80,7 +80,9 @@ class GuardedSaveConfig(SaveConfigCallback):
     folder (e.g. an explicit logger version) holding a different config is refused. The same
     config again (a resumed run) is fine, and so is one that differs only in
     ``trainer.max_epochs`` (a run continued for more epochs) or in the linked
-    ``data.init_args.size``."""
+    ``data.init_args.size``. A folder whose run never finished an epoch (it died in its
+    sanity check: a config.yaml and no checkpoint) holds nothing to protect, and is reused
+    by the corrected retry."""
 
     IGNORED = ("ckpt_path",)
     IGNORED_TRAINER = ("max_epochs",)
@@ -100,7 +102,7 @@ class GuardedSaveConfig(SaveConfigCallback):
             if trainer.is_global_zero and existing.is_file():
                 old = self._comparable(yaml.safe_load(existing.read_text()))
                 new = self._comparable(yaml.safe_load(self.parser.dump(self.config)))
-                if old != new:
+                if old != new and _trained_in(existing.parent):
                     raise RunFolderTaken(
                         f"{existing.parent} already holds a run of another config; "
                         "choose another --trainer.logger.init_args.version or name"
@@ -120,6 +122,11 @@ class GuardedSaveConfig(SaveConfigCallback):
         data["init_args"] = {k: v for k, v in (data.get("init_args") or {}).items() if k != "size"}
         config["data"] = data
         return config
+
+
+def _trained_in(run_dir: Path) -> bool:
+    """Whether a run folder holds a checkpoint: every finished epoch writes last.ckpt."""
+    return next(Path(run_dir).rglob("*.ckpt"), None) is not None
 
 
 def _without_nulls(value):

@@ -366,6 +366,23 @@ def test_a_run_folder_of_another_config_is_not_overwritten(trained_run, capsys):
     assert (run_dir / "config.yaml").read_text() == before
 
 
+def test_a_run_folder_whose_fit_died_before_its_first_epoch_takes_the_corrected_retry(
+    trained_run,
+):
+    """A fit that died in its sanity check left its config.yaml and no checkpoint: nothing
+    there to protect, so the retry under the corrected config trains into that folder."""
+    died = trained_run["run_dir"].with_name("died-in-sanity-check")
+    died.mkdir()
+    (died / "config.yaml").write_text((trained_run["run_dir"] / "config.yaml").read_text())
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(trained_run["work"])
+        main(["fit", "--config", str(trained_run["config"]), "--model.init_args.lr", "0.5",
+              "--trainer.max_epochs", "1",
+              "--trainer.logger.init_args.version", died.name])  # fmt: skip
+    assert yaml.safe_load((died / "config.yaml").read_text())["model"]["init_args"]["lr"] == 0.5
+    assert (died / "checkpoints" / "last.ckpt").is_file()
+
+
 @pytest.mark.parametrize(
     ("extra", "match"),
     [
