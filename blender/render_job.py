@@ -132,10 +132,15 @@ def load_job_config(args) -> StudioConfig:
     return config
 
 
-def prepare(args, command: list[str], worker: tuple[int, int] | None = None) -> Job:
+# A plan of more sequences than this takes seconds or more (minutes for millions): it shows
+# its progress, so a big count is not mistaken for a hang.
+PLAN_PROGRESS_FROM = 10_000
+
+
+def prepare(args, command: list[str], worker: tuple[int, int] | None = None, progress=None) -> Job:
     """Everything that can refuse the run, checked before anything is written. A worker
     (k of K) trusts its parent, which checked the folder and wrote the card, and plans only
-    its own part of the shard."""
+    its own part of the shard. ``progress`` (tqdm's signature) shows a long plan's progress."""
     inspect_output = worker is None
     config = load_job_config(args)
     shard = parse_fraction(args.shard, "--shard") if args.shard else (0, 1)
@@ -154,7 +159,14 @@ def prepare(args, command: list[str], worker: tuple[int, int] | None = None) -> 
     sequences = shard_sequences(config.count, *shard)
     if worker is not None:
         sequences = worker_sequences(sequences, *worker)
-    plan = build_plan(config, sequences)
+    bar = None
+    if progress is not None and len(sequences) >= PLAN_PROGRESS_FROM:
+        bar = progress(total=len(sequences), desc=f"{config.name}: planning", unit="sequence")
+    try:
+        plan = build_plan(config, sequences, on_sequence=bar.update if bar else None)
+    finally:
+        if bar:
+            bar.close()
     if inspect_output and existing and not args.resume and _shard_started(out, shard, plan):
         raise InputError(
             f"{out} already holds dataset {config.name!r}; pass --resume to continue it or "
@@ -165,7 +177,7 @@ def prepare(args, command: list[str], worker: tuple[int, int] | None = None) -> 
         Path(args.config).resolve(),
         out,
         shard,
-        args.workers,
+        min(args.workers, max(1, len(sequences))),  # a worker per sequence at most
         args.resume,
         plan,
         existing,

@@ -94,11 +94,19 @@ def main(argv: list[str] | None = None, make_scene=None) -> int:
         print(missing_module_message(error.name), file=sys.stderr)
         return EXIT_INPUT
 
+    from tqdm import tqdm
+
+    def progress(**kwargs):
+        kwargs = {"unit": "frame", **kwargs}
+        return tqdm(file=sys.stderr, mininterval=0.5, dynamic_ncols=True, **kwargs)
+
     worker = None
     try:
         if args.worker:
             worker = render_job.parse_fraction(args.worker, "--worker")
-        job = render_job.prepare(args, command=list(argv), worker=worker)
+        job = render_job.prepare(
+            args, command=list(argv), worker=worker, progress=None if worker else progress
+        )
     except (ConfigError, render_job.InputError) as error:  # an OutputError is one too
         print(f"{PROGRAM}: {error}", file=sys.stderr)
         return EXIT_INPUT
@@ -114,11 +122,6 @@ def main(argv: list[str] | None = None, make_scene=None) -> int:
         except render_job.OutputError as error:  # its last line is what the parent reports
             print(f"{PROGRAM}: {error}", file=sys.stderr)
             return 1
-    from tqdm import tqdm
-
-    def progress(**kwargs):
-        return tqdm(unit="frame", file=sys.stderr, mininterval=0.5, dynamic_ncols=True, **kwargs)
-
     try:
         code = render_job.run(job, factory, progress)
         if code == 0:

@@ -82,8 +82,9 @@ def sphere_positions(config: StudioConfig, rig: StereoRig, seed: int) -> np.ndar
     return grid[np.sort(chosen)]
 
 
-def build_plan(config: StudioConfig, sequences=None) -> pa.Table:
-    """Manifest rows (sorted by sample_id) of the given sequence ids, or of all of them."""
+def build_plan(config: StudioConfig, sequences=None, on_sequence=None) -> pa.Table:
+    """Manifest rows (sorted by sample_id) of the given sequence ids, or of all of them;
+    ``on_sequence()`` is called after each sequence is planned (a progress bar's update)."""
     if config.seed is None:
         raise ValueError("build_plan needs a resolved seed (the command line draws one)")
     seed = config.seed
@@ -127,6 +128,8 @@ def build_plan(config: StudioConfig, sequences=None) -> pa.Table:
                 seed, sequence_id, variant, x_range, rotation, rig, seen_by
             )
             times, positions = trajectory.times_s, trajectory.positions
+        if on_sequence is not None:
+            on_sequence()
         for frame_index in range(frames):
             columns["sample_id"].append(sequence_id * frames + frame_index)
             columns["sequence_id"].append(sequence_id)

@@ -570,3 +570,21 @@ def test_a_failed_first_attempt_is_replaced_under_another_name_but_not_while_it_
     held.unlink()
     assert render("--config", renamed, "--out", out) == 0  # not "holds dataset 'cli-test'"
     assert Dataset(out).card()["name"] == "other"
+
+
+def test_workers_are_capped_at_the_sequences_to_render(tmp_path, config_path, monkeypatch):
+    from blender import render_job
+
+    monkeypatch.setattr(render_job, "_run_workers", lambda *a: pytest.fail("started workers"))
+    out = tmp_path / "data"
+    assert render("--config", config_path, "--out", out, "--count", "1", "--workers", "6") == 0
+    assert FakeScene.calls == 1  # rendered here: one frame needs no six processes
+
+
+def test_a_long_plan_shows_its_progress(tmp_path, config_path, monkeypatch, capsys):
+    from blender import render_job
+
+    monkeypatch.setattr(render_job, "PLAN_PROGRESS_FROM", 2)  # a count of millions, in small
+    capsys.readouterr()
+    assert render("--config", config_path, "--out", tmp_path / "data") == 0
+    assert "cli-test: planning" in capsys.readouterr().err
