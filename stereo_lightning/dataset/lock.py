@@ -25,7 +25,7 @@ CARD_LOCK_NAME = ".render-card.lock"
 
 # Locks this process holds, by path: a process taking a lock it already holds (a second fit in
 # one interpreter) takes it over rather than waiting on itself.
-_HELD: dict[str, int] = {}
+_HELD: dict[str, FolderLock] = {}
 
 
 class LockHeld(RuntimeError):
@@ -85,7 +85,6 @@ def _release(path: Path, fd: int) -> None:
     """Remove the file while still holding it (a waiter then finds its inode orphaned)."""
     path.unlink(missing_ok=True)
     os.close(fd)
-    _HELD.pop(str(path), None)
 
 
 class FolderLock:
@@ -102,7 +101,7 @@ class FolderLock:
     def acquire(self) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         if str(self.path) in _HELD:
-            _release(self.path, _HELD[str(self.path)])
+            _HELD[str(self.path)].release()
         fd = _open_locked(self.path, wait=False)
         if fd is None:
             raise LockHeld(self._held_message())
@@ -115,7 +114,7 @@ class FolderLock:
             os.close(fd)
             raise
         self._fd = fd
-        _HELD[str(self.path)] = fd
+        _HELD[str(self.path)] = self
 
     def _owner(self, fd: int | None = None) -> tuple[int, str] | None:
         try:
@@ -146,6 +145,7 @@ class FolderLock:
         if self._fd is not None:
             _release(self.path, self._fd)
             self._fd = None
+            _HELD.pop(str(self.path), None)
 
     def __enter__(self) -> FolderLock:
         self.acquire()
