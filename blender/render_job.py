@@ -99,7 +99,6 @@ class Job:
     workers: int
     resume: bool
     plan: pa.Table  # the shard's rows
-    existing_card: dict | None  # as prepare found it; start_dataset reads it again, locked
     command: list[str]
 
 
@@ -180,7 +179,6 @@ def prepare(args, command: list[str], worker: tuple[int, int] | None = None, pro
         min(args.workers, max(1, len(sequences))),  # a worker per sequence at most
         args.resume,
         plan,
-        existing,
         command,
     )
 
@@ -491,11 +489,9 @@ def _run_locked(job: Job, make_scene: Callable[[], object], progress=None) -> in
         # Every frame was there already (a render killed after its frames, before its card
         # was finished): ask Blender itself rather than leave the card without a version.
         blender_version = blender_version_of_this_interpreter()
-    with CardLock(out):  # another shard may be adding the version too
-        card = Dataset(out).card()
-        if blender_version and card.get("blender_version") != blender_version:
-            card["blender_version"] = blender_version
-            cards.write_card(out, card)
+    if blender_version and Dataset(out).card().get("blender_version") != blender_version:
+        with CardLock(out):  # another shard may be adding it too
+            cards.write_card(out, {**Dataset(out).card(), "blender_version": blender_version})
     return 0
 
 
