@@ -395,3 +395,274 @@ def test_a_fit_whose_run_folder_fills_up_says_so_in_one_line(job, pairs, full_di
     assert result.returncode == 2 and "Traceback" not in said, said[-3000:]
     last = result.stderr.strip().splitlines()[-1]
     assert last.startswith("error: cannot write") and "No space left" in last, last
+
+
+# -- 5. the render array, datasets and predictions checked, retries unblocked (issue 39) ---
+def test_shards_of_one_plan_started_at_the_same_instant_both_render(base, tmp_path):
+    """As a Slurm array starts them: whichever comes first writes the card, the other waits."""
+    config = tmp_path / "array.yaml"
+    config.write_text(TINY_RENDER.format(name="array"))
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    script = REPO / "blender" / "render_sequences.py"
+    for round_ in range(3):
+        out = tmp_path / f"round-{round_}"
+        shards = [subprocess.Popen([sys.executable, script, "--config", config, "--out", out,
+                                    "--shard", f"{i}/2"], cwd=base, env=env, text=True,
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                  for i in range(2)]  # fmt: skip
+        said = [shard.communicate(timeout=240)[1] for shard in shards]
+        assert [shard.returncode for shard in shards] == [0, 0], said
+        from stereo_lightning.dataset import Dataset
+
+        assert Dataset(out).manifest().num_rows == 2
+
+
+def _rewritten(data: Path, edit) -> Path:
+    """The manifest of ``data`` through ``edit`` (a table → table), its shards as they were."""
+    from stereo_lightning.dataset.manifest import read_manifest, schema_for
+    from stereo_lightning.testing import write_manifest
+
+    shards = len(list((data / "manifest").glob("shard-*.parquet")))
+    table = edit(read_manifest(data))
+    write_manifest(data, table.cast(schema_for(json.loads((data / "dataset.json").read_text())
+                                               ["name"])), shards)  # fmt: skip
+    return data
+
+
+def test_a_dataset_is_checked_before_classical_trusts_it(job, rendered, tmp_path):
+    import pyarrow as pa
+
+    def checksums(folder: Path) -> dict:
+        return {p: p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+    from stereo_lightning.dataset.manifest import read_manifest
+
+    # classical reads the test split's images (and checks those): two of them swapped,
+    # one a link to the other.
+    test = [r["left_path"] for r in read_manifest(rendered).to_pylist() if r["split"] == "test"]
+    swapped = _copy(rendered, tmp_path / "swapped")
+    first, second = (swapped / test[0]).read_bytes(), (swapped / test[1]).read_bytes()
+    (swapped / test[0]).write_bytes(second)
+    (swapped / test[1]).write_bytes(first)
+    linked = _copy(rendered, tmp_path / "linked")
+    (linked / test[0]).unlink()
+    (linked / test[0]).symlink_to(rendered / test[1])
+    undigested = _copy(rendered, tmp_path / "undigested")
+    card = json.loads((undigested / "dataset.json").read_text())
+    del card["digest"]
+    card["camera"]["baseline_m"] *= 2
+    (undigested / "dataset.json").write_text(json.dumps(card))
+
+    def column(table, name, values):
+        return table.set_column(table.schema.get_field_index(name), name, pa.array(values))
+
+    nan = _rewritten(
+        _copy(rendered, tmp_path / "nan"),
+        lambda t: column(t, "x", [float("nan"), *t["x"].to_pylist()[1:]]),
+    )
+    bogus = _rewritten(
+        _copy(rendered, tmp_path / "bogus"),
+        lambda t: column(t, "split", ["bogus", *t["split"].to_pylist()[1:]]),
+    )
+    deleted = _rewritten(_copy(rendered, tmp_path / "deleted"), lambda t: t.slice(1))
+    doubled = _copy(rendered, tmp_path / "doubled")
+    shard = next((doubled / "manifest").glob("shard-*.parquet"))
+    (doubled / "manifest" / "shard-00000-of-00001 (copy).parquet").write_bytes(shard.read_bytes())
+    for data, mention in [(swapped, "not the file the render wrote"),
+                          (linked, "symbolic link"), (undigested, "has no digest"),
+                          (nan, "NaN"), (bogus, "'bogus'"), (deleted, "the card records"),
+                          (doubled, "not a shard of this manifest")]:  # fmt: skip
+        before = checksums(data)
+        out = tmp_path / f"{data.name}.parquet"
+        refused(job("classical", "--data", data, "--out", out), mention)
+        assert not out.exists() and checksums(data) == before
+
+
+def test_fit_refuses_swapped_images_whose_frame_records_were_deleted(job, rendered, tmp_path):
+    data = _copy(rendered, tmp_path / "unrecorded")
+    lefts = sorted((data / "images").rglob("*left*.png"))
+    first, second = lefts[0].read_bytes(), lefts[1].read_bytes()
+    lefts[0].write_bytes(second)
+    lefts[1].write_bytes(first)
+    for records in (data / "images").rglob(".frames.jsonl"):
+        records.unlink()
+    refused(job("fit", "--model", "stereo_lightning.tasks.PositionRegressionTask",
+                "--model.init_args.arch", "tiny", "--model.init_args.input_size", "[64, 36]",
+                "--data", "stereo_lightning.data.datamodules.StereoPairDataModule",
+                "--data.init_args.root", data, "--trainer.max_epochs", "1",
+                "--trainer.logger.init_args.save_dir", tmp_path / "runs"),
+            "no frame record")  # fmt: skip
+
+
+def test_a_training_cache_edited_since_it_was_built_is_rebuilt(job, tmp_path):
+    import numpy as np
+
+    data = write_fake_dataset(tmp_path / "cached", name="cached", size=SMALL)
+    args = ["fit", "--model", "stereo_lightning.tasks.PositionRegressionTask",
+            "--model.init_args.arch", "tiny", "--model.init_args.input_size", "[64, 36]",
+            "--data", "stereo_lightning.data.datamodules.StereoPairDataModule",
+            "--data.init_args.root", data, "--trainer.max_epochs", "1",
+            "--trainer.enable_progress_bar", "false",
+            "--trainer.logger.init_args.save_dir", tmp_path / "runs"]  # fmt: skip
+    assert job(*args).returncode == 0
+    labels = next((data / "cache").glob("train-*/labels.npy"))
+    clean = np.load(labels)
+    np.save(labels, clean + 7.0)
+    again = job(*args)
+    assert again.returncode == 0, again.stderr[-2000:]
+    np.testing.assert_array_equal(np.load(next((data / "cache").glob("train-*/labels.npy"))),
+                                  clean)  # fmt: skip
+
+
+def test_predictions_short_of_the_split_or_absurd_are_refused(job, pairs, tmp_path):
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    from stereo_lightning.dataset.manifest import read_manifest
+    from stereo_lightning.evaluation.predictions import predictions_table
+
+    test = [r for r in read_manifest(pairs).to_pylist() if r["split"] == "test"]
+    true = np.array([[r["x"], r["y"], r["z"]] for r in test])
+    ids = [r["sample_id"] for r in test]
+    short, absurd = tmp_path / "short.parquet", tmp_path / "absurd.parquet"
+    pq.write_table(predictions_table(ids[1:], true[1:], true[1:], "test"), short)
+    pq.write_table(predictions_table(ids, np.add(true, [1e300, 0, 0]), true, "test"), absurd)
+    out = tmp_path / "report"
+    refused(
+        job("evaluate", "--data", pairs, "--predictions", short, "--split", "test", "--out", out),
+        "1 of the 4 sequences (pairs) of split 'test' have no prediction",
+    )
+    refused(job("evaluate", "--data", pairs, "--predictions", absurd, "--out", out), "beyond")
+    refused(job("classical", "--data", pairs, "--start-from", absurd, "--split", "test",
+                "--out", tmp_path / "hybrid.parquet"), "beyond")  # fmt: skip
+    assert not out.exists() and not (tmp_path / "hybrid.parquet").exists()
+
+
+def test_a_resume_right_after_a_kill_9_is_not_told_the_dead_render_runs(base, render, tmp_path):
+    import time
+
+    config = tmp_path / "killed.yaml"
+    config.write_text(TINY_RENDER.format(name="killed").replace("count: 2", "count: 40")
+                      .replace("test: 0", "test: 38"))  # fmt: skip
+    out = tmp_path / "killed"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    first = subprocess.Popen([sys.executable, REPO / "blender" / "render_sequences.py",
+                              "--config", config, "--out", out], cwd=base, env=env,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 120
+        while not list((out / "images").rglob("*.png")) if (out / "images").is_dir() else True:
+            assert time.monotonic() < deadline and first.poll() is None
+            time.sleep(0.1)
+        first.kill()  # and not reaped yet: a zombie, whose pid still answers
+        time.sleep(0.5)
+        resumed = render("--config", config, "--out", out, "--resume", timeout=600)
+    finally:
+        first.wait()
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+
+
+def test_a_render_that_failed_in_blender_does_not_block_a_retry_under_another_config(
+    render, tmp_path
+):
+    model = tmp_path / "broken.glb"
+    model.write_bytes(b"glTF" + struct.pack("<II", 2, 28) + b"\0" * 16)  # a header, no scene
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(TINY_RENDER.format(name="first") + f"scene: {{receiver: {{model: {model}}}}}\n")
+    out = tmp_path / "data"
+    failed = render("--config", bad, "--out", out)
+    assert failed.returncode != 0
+    good = tmp_path / "good.yaml"
+    good.write_text(TINY_RENDER.format(name="second"))
+    retried = render("--config", good, "--out", out)
+    assert retried.returncode == 0, retried.stderr[-2000:]
+    assert json.loads((out / "dataset.json").read_text())["name"] == "second"
+
+
+def test_a_cnn_lstm_run_folder_left_by_a_sanity_check_takes_the_corrected_retry(job, tmp_path):
+    """What a CNN-LSTM fit that died in its sanity check leaves: config.yaml, no checkpoint."""
+    sequences = write_fake_dataset(tmp_path / "seqs", name="seqs", kind="sequence", size=SMALL)
+    args = ["fit", "--model", "stereo_lightning.tasks.SequenceRegressionTask",
+            "--model.init_args.cnn_arch", "tiny", "--model.init_args.input_size", "[64, 36]",
+            "--model.init_args.variant", "full-train",
+            "--data", "stereo_lightning.data.datamodules.StereoSequenceDataModule",
+            "--data.init_args.root", sequences, "--trainer.max_epochs", "1",
+            "--trainer.logger.init_args.save_dir", tmp_path / "runs",
+            "--trainer.logger.init_args.name", "lstm",
+            "--trainer.logger.init_args.version", "v"]  # fmt: skip
+    run_dir = tmp_path / "runs" / "lstm" / "v"
+    run_dir.mkdir(parents=True)
+    (run_dir / "config.yaml").write_text("model: {class_path: a.config.that.failed}\n")
+    result = job(*args)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert (run_dir / "checkpoints" / "last.ckpt").is_file()
+
+
+def test_a_killed_degrade_leaves_no_hidden_folder_after_the_next_run(job, tmp_path):
+    import signal
+    import time
+
+    data = write_fake_dataset(tmp_path / "clean", name="clean", size=SMALL)
+    degrade_config = sorted((REPO / "configs" / "degrade").glob("*.yaml"))[0]
+    out = tmp_path / "dk9"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    killed = subprocess.Popen([sys.executable, "-m", "stereo_lightning", "degrade", "--data",
+                               data, "--config", degrade_config, "--out", out], env=env,
+                              cwd=tmp_path, stderr=subprocess.DEVNULL)  # fmt: skip
+    deadline = time.monotonic() + 120
+    while not list(tmp_path.glob(".dk9.tmp-*")):
+        assert time.monotonic() < deadline and killed.poll() is None
+        time.sleep(0.05)
+    killed.send_signal(signal.SIGKILL)
+    killed.wait()
+    retried = job("degrade", "--data", data, "--config", degrade_config, "--out", out)
+    assert retried.returncode == 0, retried.stderr[-2000:]
+    assert not list(tmp_path.glob(".dk9.tmp-*"))
+
+
+def test_a_terminated_reproduce_leaves_no_render_running(tmp_path):
+    import signal
+    import time
+
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    reproduce = subprocess.Popen(
+        [sys.executable, "-m", "stereo_lightning.pipelines.reproduce", "--scale", "small",
+         "--out", tmp_path / "out", "--runs", tmp_path / "runs", "--datasets",
+         tmp_path / "datasets", "--workers", "1"],
+        cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    children = Path(f"/proc/{reproduce.pid}/task/{reproduce.pid}/children")
+    deadline = time.monotonic() + 120
+    while not children.read_text().split():
+        assert time.monotonic() < deadline and reproduce.poll() is None
+        time.sleep(0.1)
+    step = int(children.read_text().split()[0])
+    reproduce.send_signal(signal.SIGTERM)
+    assert reproduce.wait(timeout=60) != 0
+    with pytest.raises(ProcessLookupError):
+        os.killpg(step, 0)  # the step's whole group gone, none left with PPID 1
+
+
+def test_one_frame_is_rendered_by_one_process_and_a_huge_count_says_it_is_planning(
+    base, render, tmp_path
+):
+    import time
+
+    config = tmp_path / "count.yaml"
+    config.write_text(TINY_RENDER.format(name="count"))
+    one = render("--config", config, "--out", tmp_path / "one", "--count", "1", "--workers", "6")
+    assert one.returncode == 0, one.stderr[-2000:]
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    huge = subprocess.Popen([sys.executable, REPO / "blender" / "render_sequences.py",
+                             "--config", config, "--out", tmp_path / "huge",
+                             "--count", "10000000"], cwd=base, env=env, text=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+    started = time.monotonic()
+    try:
+        said = ""
+        while "planning" not in said and time.monotonic() - started < 60:
+            said += huge.stderr.read(1)
+    finally:
+        huge.kill()
+        huge.wait()
+    assert "count: planning" in said
