@@ -37,8 +37,8 @@ def lock_path(out: Path, shard: tuple[int, int]) -> Path:
 
 
 def other_renders(out: Path) -> list[int]:
-    """Process ids of this host's other renders that record a shard lock in ``out`` and are
-    still running, by their ids: what a render must not pull a card from under. (A process
+    """Process ids of this host's other renders into ``out`` that are still running, by the
+    ids their shard locks record: what a render must not pull a card from under. (A process
     killed this instant may still count for a moment; here that errs on the safe side.)"""
     found = []
     for path in Path(out).glob(".render-shard-*.lock"):
