@@ -12,8 +12,9 @@ SHA-256 are recorded beside it (stereo_lightning.dataset.frame_records). A frame
 every file matches its record; complete frames are never rendered again, and a frame whose file
 was cut short or changed is rendered again. The manifest shard is written (atomically) only
 when every frame of the shard is complete. One render at a time per shard and folder
-(stereo_lightning.dataset.lock); a write that fails for lack of space or permission ends
-the run with one line naming the folder.
+(stereo_lightning.dataset.lock), and the card written once for all shards under the card lock
+(``start_dataset``: shards of a job array start in any order, at the same instant); a write
+that fails for lack of space or permission ends the run with one line naming the folder.
 """
 
 from __future__ import annotations
