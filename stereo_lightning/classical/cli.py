@@ -271,7 +271,7 @@ def run(args) -> tuple[Path, int, int]:
     sigma = np.zeros_like(labels)
     paths = np.full(len(rows), "classical", dtype=object)
     for i, row in enumerate(rows):
-        left, right = (read_image(data, row[key]) for key in ("left_path", "right_path"))
+        left, right = (read_dataset_image(data, row[key]) for key in ("left_path", "right_path"))
         told = None
         if args.rig == "true":
             told = RightCameraError.from_values(row[c] for c in RIG_ERROR_COLUMNS)
@@ -374,7 +374,15 @@ def fallback_position(all_x: np.ndarray) -> np.ndarray:
     return np.array([float(all_x.min() + all_x.max()) / 2, 0.0, 0.0])
 
 
-def read_image(data: Dataset, relative: str) -> np.ndarray:
+def read_image(path: Path) -> np.ndarray:
+    """An image file as it is (BGR): one a user names, not a dataset's (read_dataset_image)."""
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if image is None:
+        raise DatasetError(f"{path}: missing or unreadable image")
+    return image
+
+
+def read_dataset_image(data: Dataset, relative: str) -> np.ndarray:
     """One image of ``data``, its checksum checked against the render's record first (a
     swapped or linked image would give another pair's range without a word)."""
     raw = np.frombuffer(data.image_bytes(relative), dtype=np.uint8)

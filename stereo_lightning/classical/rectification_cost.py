@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stereo_lightning.classical.cli import build_estimator, fallback_position, read_image
+from stereo_lightning.classical.cli import build_estimator, fallback_position, read_dataset_image
 from stereo_lightning.classical.pipeline import NoReceiverError
 from stereo_lightning.classical.rig_correction import from_nominal_orientation
 from stereo_lightning.console import program
@@ -93,9 +93,9 @@ def pair_images(clean: Dataset, drifted: Dataset, row: dict, twin: dict, rig):
     """Each condition's (left, right, rig error the estimator is told) for one pose."""
     error = RightCameraError.from_values(twin[c] for c in RIG_ERROR_COLUMNS)
     turn = RightCameraError(error.roll_deg, error.pitch_deg, error.yaw_deg, 1.0)
-    left, right = (read_image(clean, row[k]) for k in ("left_path", "right_path"))
+    left, right = (read_dataset_image(clean, row[k]) for k in ("left_path", "right_path"))
     drifted_left, drifted_right = (
-        read_image(drifted, twin[k]) for k in ("left_path", "right_path")
+        read_dataset_image(drifted, twin[k]) for k in ("left_path", "right_path")
     )
     return error, {
         "clean": (left, right, None),
