@@ -232,12 +232,15 @@ def degrade_image(image, steps, parameters, rig, depth, rng_for) -> np.ndarray:
     return image
 
 
-def _read_png(path: Path) -> np.ndarray:
+def _read_png(clean: Dataset, relative: str) -> np.ndarray:
+    """A clean image, checked against its frame record first: a swapped one would carry its
+    labels into the degraded copy, whose fresh records would then vouch for it."""
     import cv2
 
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    raw = np.frombuffer(clean.image_bytes(relative), dtype=np.uint8)
+    image = cv2.imdecode(raw, cv2.IMREAD_COLOR) if raw.size else None
     if image is None:
-        raise DegradeError(f"{path}: missing or unreadable image")
+        raise DegradeError(f"{clean.root / relative}: missing or unreadable image")
     return image[..., ::-1]
 
 
@@ -266,8 +269,9 @@ def degrade_frame(job: dict) -> tuple[int, dict]:
             params["length_px"] = float(np.hypot(du, dv) * params["exposure_s"])
             params["angle_deg"] = float(np.degrees(np.arctan2(-dv, du)))
         parameters.append(params)
+    dataset = Dataset(clean)  # per frame: its sequence folder's records read once
     for side in ("left", "right"):
-        image = _read_png(clean / row[f"{side}_path"])
+        image = _read_png(dataset, row[f"{side}_path"])
         depth = None
         if any(s["kind"] == "haze" for s in steps):
             depth = read_depth(clean / row[f"{side}_depth_path"])

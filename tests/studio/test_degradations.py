@@ -1,6 +1,7 @@
 """Image degradations: each with a known answer, and the degrade command end to end."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -237,3 +238,17 @@ def test_a_killed_degrades_hidden_folder_goes_on_the_next_run_a_running_ones_sta
     code, out = degrade(clean, tmp_path, CONFIG, "dk9")
     assert code == 0 and (out / "dataset.json").exists()
     assert not killed.exists() and running.is_dir()
+
+
+def test_a_swapped_source_image_is_refused_not_copied(clean, tmp_path, capsys):
+    import shutil
+
+    swapped = Path(shutil.copytree(clean, tmp_path / "swapped-source"))
+    first, second = sorted(swapped.rglob("*_left.png"))[:2]
+    a, b = first.read_bytes(), second.read_bytes()
+    first.write_bytes(b)
+    second.write_bytes(a)
+    code, out = degrade(swapped, tmp_path, CONFIG, "from-swapped")
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "not the file the render wrote" in err and "\n" not in err
+    assert not out.exists()
