@@ -33,6 +33,7 @@ written.
 from __future__ import annotations
 
 import argparse
+import glob
 import json
 import os
 import shutil
@@ -50,6 +51,7 @@ from stereo_lightning.dataset import Dataset
 from stereo_lightning.dataset.card import write_card
 from stereo_lightning.dataset.depth import read_depth
 from stereo_lightning.dataset.frame_records import append_frame
+from stereo_lightning.dataset.lock import process_alive
 from stereo_lightning.dataset.manifest import (
     MANIFEST_DIR,
     schema_for,
@@ -230,12 +232,15 @@ def degrade_image(image, steps, parameters, rig, depth, rng_for) -> np.ndarray:
     return image
 
 
-def _read_png(path: Path) -> np.ndarray:
+def _read_png(clean: Dataset, relative: str) -> np.ndarray:
+    """A clean image, checked against its frame record first: a swapped one would carry its
+    labels into the degraded copy, whose fresh records would then vouch for it."""
     import cv2
 
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    raw = np.frombuffer(clean.image_bytes(relative), dtype=np.uint8)
+    image = cv2.imdecode(raw, cv2.IMREAD_COLOR) if raw.size else None
     if image is None:
-        raise DegradeError(f"{path}: missing or unreadable image")
+        raise DegradeError(f"{clean.root / relative}: missing or unreadable image")
     return image[..., ::-1]
 
 
@@ -264,8 +269,9 @@ def degrade_frame(job: dict) -> tuple[int, dict]:
             params["length_px"] = float(np.hypot(du, dv) * params["exposure_s"])
             params["angle_deg"] = float(np.degrees(np.arctan2(-dv, du)))
         parameters.append(params)
+    dataset = Dataset(clean)  # per frame: its sequence folder's records read once
     for side in ("left", "right"):
-        image = _read_png(clean / row[f"{side}_path"])
+        image = _read_png(dataset, row[f"{side}_path"])
         depth = None
         if any(s["kind"] == "haze" for s in steps):
             depth = read_depth(clean / row[f"{side}_depth_path"])
@@ -363,6 +369,7 @@ def run(args) -> Path:
     job = prepare(args)
     final = job["out"]
     check_writable_folder(final.parent)
+    remove_dead_stagings(final)
     staging = final.with_name(f".{final.name}.tmp-{os.getpid()}")
     shutil.rmtree(staging, ignore_errors=True)
     try:
@@ -373,6 +380,16 @@ def run(args) -> Path:
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return final
+
+
+def remove_dead_stagings(final: Path) -> None:
+    """The hidden folders killed degrades into ``final`` left (named by their process): a
+    running one's is left alone."""
+    prefix = f".{final.name}.tmp-"
+    for staging in final.parent.glob(f"{glob.escape(prefix)}*"):
+        pid = staging.name.removeprefix(prefix)
+        if pid.isdigit() and not process_alive(int(pid)):
+            shutil.rmtree(staging, ignore_errors=True)
 
 
 def _degrade_into(out: Path, job: dict, args) -> None:
@@ -417,6 +434,9 @@ def _degrade_into(out: Path, job: dict, args) -> None:
             "degradation_seed": seed,
             "degradations": sorted({*card.get("degradations", []), *kinds}),
             "splits": copied_split_counts(rows),
+            # What was copied (--limit copies fewer), not the clean card's totals.
+            "frames": len(rows),
+            "sequences": len({row["sequence_id"] for row in rows}),
             "created_by": " ".join(
                 [program("python -m stereo_lightning.studio.degrade"), *sys.argv[1:]]
             ),

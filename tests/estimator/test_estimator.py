@@ -14,17 +14,22 @@ from stereo_lightning.estimator.weights import EstimatorWeights, WeightsError
 from stereo_lightning.evaluation.predictions import read_predictions
 from stereo_lightning.keypoints.landmarks import template
 from stereo_lightning.models.keypoint import KeypointNet
-from stereo_lightning.testing import write_fake_dataset
+from stereo_lightning.testing import write_card_only, write_fake_dataset
 
 SIZE = (64, 36)
 
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
-    root = write_fake_dataset(tmp_path_factory.mktemp("estimate") / "set", size=SIZE)
+    return with_x_range(write_fake_dataset(tmp_path_factory.mktemp("estimate") / "set", size=SIZE))
+
+
+def with_x_range(root):
+    """A fake set's card with the sampling range SGBM's disparity range is drawn from."""
     card = json.loads((root / "dataset.json").read_text())
+    card.pop("digest", None)
     card.setdefault("config", {}).setdefault("sampling", {})["x_range_m"] = [12.0, 20.0]
-    (root / "dataset.json").write_text(json.dumps(card))
+    write_card_only(root, card)
     return root
 
 
@@ -110,11 +115,8 @@ def test_bad_input_is_one_line_and_exit_2(dataset, weights, tmp_path, capsys):
 
 
 def test_a_sequence_set_is_estimated_frame_by_frame_and_tracked(weights, tmp_path):
-    root = write_fake_dataset(tmp_path / "seqs", kind="sequence", size=SIZE,
-                              splits={"train": 1, "val": 1, "test": 2})  # fmt: skip
-    card = json.loads((root / "dataset.json").read_text())
-    card.setdefault("config", {}).setdefault("sampling", {})["x_range_m"] = [12.0, 20.0]
-    (root / "dataset.json").write_text(json.dumps(card))
+    root = with_x_range(write_fake_dataset(tmp_path / "seqs", kind="sequence", size=SIZE,
+                                           splits={"train": 1, "val": 1, "test": 2}))  # fmt: skip
     out = tmp_path / "tracked.parquet"
     args = ["--sequence", str(root), "--out", str(out), "--weights", str(weights),
             "--finish", "none"]  # fmt: skip

@@ -3,16 +3,16 @@ grid, drawn in numpy."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pyarrow as pa
 
-from stereo_lightning.dataset.manifest import CARD_NAME, schema_for
+from stereo_lightning.dataset.frame_records import append_frame
+from stereo_lightning.dataset.manifest import schema_for
 from stereo_lightning.studio.camera import StereoRig
-from stereo_lightning.testing import manifest_row, write_manifest
+from stereo_lightning.testing import manifest_row, write_card_only, write_manifest
 
 REPO = Path(__file__).resolve().parents[2]
 SPHERE_RADIUS_M = 1.0
@@ -88,12 +88,13 @@ def write_sphere_dataset(
             image = draw_sphere(position, camera_y, size, radius)
             cv2.imwrite(str(root / rel), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
             paths.append(rel)
+        append_frame(root, paths)
         values = manifest_row(sample_id, split, position, paths)
         for field, value in values.items():
             rows[field].append(value)
     write_manifest(root, pa.Table.from_pydict(rows, schema=schema_for(name)), shards=1)
     card = {"name": name, "camera": StereoRig(*size, HFOV_DEG, 2.0).card()}
-    (root / CARD_NAME).write_text(json.dumps(card))
+    write_card_only(root, card)
     return root
 
 
