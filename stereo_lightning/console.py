@@ -1,4 +1,5 @@
-"""``stereo-lightning``: one console command for every job, installed by ``make setup``.
+"""``stereo-lightning``: one console command for every job, installed by ``make setup`` (or
+``pip install .``, which runs from any folder: see stereo_lightning/project_files.py).
 
     stereo-lightning render --config configs/render/cnn-12-20-bg-small.yaml --out datasets/x
     stereo-lightning fit --config configs/train/model/yolo.yaml \
@@ -18,11 +19,12 @@ from __future__ import annotations
 import importlib
 import os
 import sys
-from pathlib import Path
+
+from stereo_lightning import project_files
 
 NAME = "stereo-lightning"
 PROG_ENV = "STEREO_LIGHTNING_PROG"  # how a job's parser names itself when run from here
-REPO = Path(__file__).resolve().parents[1]  # the repository root: the one place it is computed
+REPO = project_files.ROOT  # the checkout's root, or where a wheel put the project's files
 
 # job: (module, what it does). fit/validate/test/predict share the training CLI.
 JOBS = {
@@ -50,6 +52,9 @@ JOBS = {
     ),
 }
 TRAINING = ("fit", "validate", "test", "predict")
+# Jobs that run their steps from the checkout's root and write datasets/, runs/ and reports/
+# inside it: an installed wheel has none to run in.
+CHECKOUT_ONLY = ("compare", "reproduce", "robustness", "demo")
 
 
 def program(default: str) -> str:
@@ -73,9 +78,14 @@ def main(argv: list[str] | None = None) -> int:
     if job not in JOBS:
         print(f"{NAME}: unknown job {job!r}; one of {', '.join(JOBS)}", file=sys.stderr)
         return 2
+    if job in CHECKOUT_ONLY and not project_files.IN_CHECKOUT:
+        print(f"{NAME} {job}: runs only from a checkout of the project (make {job})",
+              file=sys.stderr)  # fmt: skip
+        return 2
     os.environ[PROG_ENV] = f"{NAME} {job}"
-    if str(REPO) not in sys.path:
-        sys.path.insert(0, str(REPO))  # the `blender` package lives beside the package
+    if project_files.IN_CHECKOUT and str(REPO) not in sys.path:
+        sys.path.insert(0, str(REPO))  # a checkout's `blender` package lives beside the package
+    rest = project_files.with_project_configs(rest)
     module = importlib.import_module(JOBS[job][0])
     if job in TRAINING:
         sys.argv = [NAME]  # LightningCLI names itself after argv[0]; its args come from here
