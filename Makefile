@@ -1,54 +1,93 @@
 # Every user-facing job is a target here; `make help` lists them.
 SHELL := /bin/bash
+# Every variable a target reads, with its default; `make help` lists each with the ## line above
+# it (a comment after a value would end the value in spaces).
+## the interpreter of .venv (make setup)
 PY := .venv/bin/python
+## render, preview: the config configs/render/DATASET.yaml
 DATASET ?= sphere-small
+## render, preview: the dataset folder
 OUT ?= datasets/$(DATASET)
-BLENDER ?= blender
-PYTEST_ARGS ?=
-# Test processes: one per core (pytest-xdist); whole files stay on one process, so a
-# module's fixtures are built once. PYTEST_WORKERS=0 runs everything in this process.
-PYTEST_WORKERS ?= auto
+## render: child processes
 WORKERS ?= 1
-ARCH ?= yolo
-VARIANT ?= transfer-train
-DATA ?= datasets/cnn-12-20-bg-rot-boom-small
-# The training recipe (configs/train/model/<ARCH or VARIANT>.yaml unless given); the run is
-# named after the model and the data folder (runs/<model>-<dataset>/).
-CONFIG ?=
-CNN_CKPT ?=
-TRAIN_ARGS ?=
-SVR_ARGS ?=
-DEMO_ARGS ?=
-CKPTS ?=
-SPLIT ?= test
-PREDICTIONS ?=
-REPORT ?= reports/evaluate
+## render: extra arguments, passed through as they are
 RENDER_ARGS ?=
-SCALE ?= medium
-SEED ?=
-POSE ?=
-KEYPOINTS ?=
-GAP_ARGS ?=
-KEYPOINTS_ARGS ?=
+## blender-deps: the Blender executable
+BLENDER ?= blender
+## the dataset a job reads (train-svr: datasets/sphere)
+DATA ?= datasets/cnn-12-20-bg-rot-boom-small
+train-svr: DATA = datasets/sphere
+rectification-cost: DATA = datasets/cnn-12-20-bg-rot-boom-medium
+## compare, evaluate, robustness: the split scored
+SPLIT ?= test
+## train-cnn: a recipe in configs/train/model/
+ARCH ?= yolo
+## train-rnn: a recipe in configs/train/model/
+VARIANT ?= transfer-train
+## train-cnn, train-rnn: a recipe file in place of ARCH or VARIANT (the run is runs/<model>-<dataset>/)
+CONFIG ?=
+## train-rnn: the CNN checkpoint the CNN-LSTM starts from
+CNN_CKPT ?=
+## train-cnn, train-rnn: extra fit arguments
+TRAIN_ARGS ?=
+## train-svr: extra arguments
+SVR_ARGS ?=
+## compare, robustness: checkpoints to score
+CKPTS ?=
+## evaluate: prediction files to score
+PREDICTIONS ?=
+## evaluate: the report folder
+REPORT ?= reports/evaluate
+## robustness, rectification-cost: the first N pairs only
+LIMIT ?=
+## robustness: re-renders of DATA's poses
+RENDERED ?=
+## robustness: extra arguments
+ROBUSTNESS_ARGS ?=
+## rectification-cost: the drifted render of the medium set's test poses (…-calibration-test.yaml)
+DRIFTED ?= datasets/cnn-12-20-bg-rot-boom-medium-calibration-test
+## rectification-cost: extra arguments
 RECTIFICATION_ARGS ?=
-CONFIRM ?=
+## icp-bias-sources: the sets rendered
+BIAS_SETS := cnn-12-20-bg-rot-boom-medium-640-depth cnn-12-20-bg-rot-boom-medium-640-depth-nospecular
+## demo, demo-seeds: extra arguments
+DEMO_ARGS ?=
+## reproduce: medium | small
+SCALE ?= medium
+## reproduce: a training seed
+SEED ?=
+## reproduce: 1 adds the 6-DoF row
+POSE ?=
+## reproduce: 1 adds the key points and the hybrid
+KEYPOINTS ?=
+## gap: extra arguments
+GAP_ARGS ?=
+## keypoints: extra arguments
+KEYPOINTS_ARGS ?=
+## tensorboard: the port
 TB_PORT ?= 6006
+## tensorboard: the host
 TB_HOST ?= localhost
+## test, test-slow, test-slurm, test-hostile: extra pytest arguments
+PYTEST_ARGS ?=
+## test: processes (pytest-xdist), auto = one per core, 0 = none
+PYTEST_WORKERS ?= auto
+## clean-runs: 1 to delete runs/
+CONFIRM ?=
 
 .DEFAULT_GOAL := help
 .PHONY: help setup test clean-runs test-slow test-slurm test-hostile lint blender-deps render preview train-cnn train-rnn train-svr tensorboard compare evaluate robustness rectification-cost icp-bias-sources bench demo demo-seeds reproduce fit-rig thesis-reading gap keypoints keypoint-curve curve clean
 
-help: ## list the targets
-	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | \
-	  awk 'BEGIN {FS = ":.*?## "}; {printf "  make %-14s %s\n", $$1, $$2}'
-	@echo "Extra arguments, passed through as they are: RENDER_ARGS (render), TRAIN_ARGS"
-	@echo "  (train-cnn, train-rnn), SVR_ARGS (train-svr), ROBUSTNESS_ARGS (robustness),"
-	@echo "  DEMO_ARGS (demo), GAP_ARGS (gap), KEYPOINTS_ARGS (keypoints), PYTEST_ARGS (test)."
-	@echo "  PYTEST_WORKERS (test): test processes, auto = one per core, 0 = none."
+help: ## list the targets and the variables they read
+	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*?## "}; {printf "  make %-14s %s\n", $$1, $$2}'
+	@echo "Variables (make TARGET VAR=value), with their defaults:"
+	@awk '/^## / {doc = substr($$0, 4); next} doc && /^[A-Z_]+ [:?]?=/ {split($$0, v, / [:?]?= ?/); \
+	  printf "  %-18s %s%s\n", v[1], doc, v[2] == "" ? "" : " [" v[2] "]"} {doc = ""}' $(MAKEFILE_LIST)
 
 setup: ## create .venv with the pinned set and the Debian libraries bpy needs (idempotent)
 	@bash scripts/setup.sh
 
+# Whole test files stay on one process, so a module's fixtures are built once.
 test: setup ## run the test suite (fast tests; slow ones are `make test-slow`)
 	$(PY) -m pytest -q -n $(PYTEST_WORKERS) --dist loadfile $(PYTEST_ARGS)
 
@@ -78,17 +117,12 @@ preview: setup ## contact sheet (left, right, |L-R|) and x/y/z histograms into r
 	$(PY) -m stereo_lightning.studio.preview --data $(OUT) --out reports/$(DATASET)
 
 train-cnn: setup ## train a CNN: ARCH=yolo|small|medium|large (a recipe in configs/train/model/) DATA=datasets/… [CONFIG=…]
-	@config=$${CONFIG:-configs/train/model/$(ARCH).yaml}; \
-	  test -f "$$config" || { echo "train-cnn: no $$config; ARCH names a recipe in configs/train/model/ (or pass CONFIG=path)" >&2; exit 2; }; \
-	  test -f "$(DATA)/dataset.json" || { echo "train-cnn: $(DATA) holds no dataset; render it first (make render DATASET=…)" >&2; exit 2; }; \
-	  set -x; $(PY) -m stereo_lightning fit --config "$$config" --data.init_args.root $(DATA) $(TRAIN_ARGS)
+	@$(PY) scripts/train_recipe.py train-cnn --recipe "$(ARCH)" --named-by ARCH --config "$(CONFIG)" \
+	  --data "$(DATA)" -- $(TRAIN_ARGS)
 
 train-rnn: setup ## train a CNN-LSTM: VARIANT=transfer-train|transfer-static|full-train (transfer-*-from-medium for 12–50 m) CNN_CKPT=… DATA=datasets/rnn-12-50
-	@config=$${CONFIG:-configs/train/model/$(VARIANT).yaml}; \
-	  test -f "$$config" || { echo "train-rnn: no $$config; VARIANT names a recipe in configs/train/model/ (or pass CONFIG=path)" >&2; exit 2; }; \
-	  test -f "$(DATA)/dataset.json" || { echo "train-rnn: $(DATA) holds no dataset; render it first (make render DATASET=…)" >&2; exit 2; }; \
-	  set -x; $(PY) -m stereo_lightning fit --config "$$config" --data.init_args.root $(DATA) \
-	  $(if $(CNN_CKPT),--model.init_args.cnn_checkpoint $(CNN_CKPT)) $(TRAIN_ARGS)
+	@$(PY) scripts/train_recipe.py train-rnn --recipe "$(VARIANT)" --named-by VARIANT --config "$(CONFIG)" \
+	  --data "$(DATA)" --cnn-checkpoint "$(CNN_CKPT)" -- $(TRAIN_ARGS)
 
 train-svr: setup ## the SVR baseline of thesis chapter II: DATA=datasets/sphere
 	$(PY) -m stereo_lightning.svr fit --data $(DATA) --out runs/svr/$(notdir $(DATA)) $(SVR_ARGS)
@@ -109,58 +143,18 @@ robustness: setup ## RMSE against level of each degradation for CKPTS="…" and 
 	  $(if $(CKPTS),--ckpts $(CKPTS)) $(if $(LIMIT),--limit $(LIMIT)) \
 	  $(if $(RENDERED),--rendered-data $(RENDERED)) $(ROBUSTNESS_ARGS)
 
-# The drifted render of the medium set's test poses (configs/render/…-calibration-test.yaml),
-# beside that set itself unless DATA=… is given.
-DRIFTED ?= datasets/cnn-12-20-bg-rot-boom-medium-calibration-test
-rectification-cost: DATA = datasets/cnn-12-20-bg-rot-boom-medium
 rectification-cost: setup ## what rectifying a drifted pair costs SGBM + ICP: DATA's first LIMIT test pairs beside DRIFTED, a drifted render of their poses
 	$(PY) -m stereo_lightning.classical.rectification_cost --data $(DATA) --drifted $(DRIFTED) \
 	  $(if $(LIMIT),--limit $(LIMIT)) $(RECTIFICATION_ARGS)
 
-BIAS_SETS = cnn-12-20-bg-rot-boom-medium-640-depth cnn-12-20-bg-rot-boom-medium-640-depth-nospecular
 icp-bias-sources: setup ## where SGBM + ICP's bias comes from: ICP from the true pose on 40 pairs' sensed and depth-pass clouds, with and without the specular highlight (renders them first)
 	@for set in $(BIAS_SETS); do \
 	  $(MAKE) --no-print-directory render DATASET=$$set RENDER_ARGS="--shard 0/125" || exit 1; \
 	  echo "$$set:"; $(PY) scripts/icp_bias_sources.py --data datasets/$$set --split all --pairs 40 || exit 1; \
 	done
 
-# The whole-split network where make keypoints KEYPOINTS_ARGS="--train-fraction 1" trained
-# it, else the default run's 813-pair one; with its own validation and test predictions,
-# the trust bound the hybrid is scored with.
-ifneq ($(wildcard runs/keypoints/keypoint-train1.0000/run/checkpoints/best_*.ckpt),)
-KEYPOINT_CHECKPOINT = $(firstword $(wildcard runs/keypoints/keypoint-train1.0000/run/checkpoints/best_*.ckpt))
-KEYPOINT_PREDICTIONS = $(wildcard reports/keypoints/train1/predictions/keypoint-train1.0000.parquet)
-else
-KEYPOINT_CHECKPOINT = $(firstword $(wildcard runs/keypoints/keypoint-train0.2500/run/checkpoints/best_*.ckpt))
-KEYPOINT_PREDICTIONS = $(wildcard reports/keypoints/train0.25/predictions/keypoint-train0.2500.parquet)
-endif
-
 bench: setup ## every benchmark: figures into benchmarks.json, their table into BENCHMARKS.md
-	$(PY) scripts/bench_render.py --out benchmarks.json
-	$(PY) scripts/bench_training.py --out benchmarks.json
-	# The latency targets are for an idle machine: OpenMP's default (active) wait, not the
-	# script's passive default for shared cores.
-	OMP_WAIT_POLICY=ACTIVE $(PY) scripts/bench_latency.py --out benchmarks.json
-	$(MAKE) render DATASET=cnn-12-20-bg-rot-small
-	$(MAKE) render DATASET=cnn-12-20-bg-rot-boom-small
-	$(PY) scripts/bench_classical.py --data datasets/cnn-12-20-bg-rot-small \
-	  datasets/cnn-12-20-bg-rot-boom-small --pairs 20 --out benchmarks.json
-	# The live hybrid needs a trained key-point network (its start decides ICP's work):
-	# make keypoints trains one on the medium set.
-	$(if $(KEYPOINT_CHECKPOINT),\
-	  $(PY) scripts/bench_classical.py --data datasets/cnn-12-20-bg-rot-boom-medium --pairs 40 \
-	    --hybrid --keypoint-checkpoint $(KEYPOINT_CHECKPOINT) \
-	    $(if $(KEYPOINT_PREDICTIONS),--trust-from $(KEYPOINT_PREDICTIONS)) --out benchmarks.json,\
-	  @echo "bench: skipping the live hybrid: run make keypoints first")
-	$(PY) scripts/bench_svr.py --out benchmarks.json
-	$(if $(wildcard datasets/cnn-12-20-bg-rot-boom-medium/dataset.json),\
-	  $(PY) scripts/bench_precision_accuracy.py --seeds 0 1 --out benchmarks.json,\
-	  @echo "bench: skipping the bf16 accuracy check: run make reproduce first (it renders its data)")
-	$(if $(wildcard runs/reproduce/yolo-mirror/run/fit.done),\
-	  $(PY) scripts/bench_robustness.py --out benchmarks.json,\
-	  @echo "bench: skipping the robustness timing: run make reproduce first (its CNN is timed)")
-	$(PY) scripts/benchmarks_table.py benchmarks.json BENCHMARKS.md
-	$(PY) scripts/results_table.py
+	$(PY) scripts/bench.py
 
 .PHONY: docs
 docs: setup ## regenerate the README's results table, BENCHMARKS.md and docs/reference/ from benchmarks.json and the code
