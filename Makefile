@@ -14,7 +14,7 @@ WORKERS ?= 1
 RENDER_ARGS ?=
 ## blender-deps: the Blender executable
 BLENDER ?= blender
-## the dataset a job reads (train-svr: datasets/sphere)
+## the dataset a job reads (train-svr: datasets/sphere; rectification-cost: the medium set)
 DATA ?= datasets/cnn-12-20-bg-rot-boom-small
 train-svr: DATA = datasets/sphere
 rectification-cost: DATA = datasets/cnn-12-20-bg-rot-boom-medium

@@ -41,7 +41,9 @@ def refusal(target: str, config: Path, named_by: str, data: Path) -> str | None:
     return None
 
 
-def fit_command(config: Path, data: Path, cnn_checkpoint: str | None, extra: list[str]):
+def fit_command(
+    config: Path, data: Path, cnn_checkpoint: str | None, extra: list[str]
+) -> list[str]:
     command = [sys.executable, "-m", "stereo_lightning", "fit", "--config", str(config)]
     command += ["--data.init_args.root", str(data)]
     if cnn_checkpoint:
