@@ -7,6 +7,8 @@ import sys
 import sysconfig
 from pathlib import Path
 
+import pytest
+
 from stereo_lightning import console, project_files
 from stereo_lightning.project_files import ROOT, project_file, with_project_configs
 from tests.helpers import REPO
@@ -117,3 +119,15 @@ def test_a_job_that_needs_a_checkout_says_so_when_installed(monkeypatch, capsys)
     assert capsys.readouterr().err.strip() == (
         "stereo-lightning demo: runs only from a checkout of the project (make demo)"
     )
+
+
+def test_an_installed_package_finds_a_configs_asset_in_the_working_folder(tmp_path, monkeypatch):
+    from stereo_lightning.studio import config
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "models").mkdir()
+    (tmp_path / "models/a10.glb").write_bytes(b"glTF")
+    with pytest.raises(config.ConfigError, match="asset file not found"):
+        config.asset_path("models/a10.glb")  # a checkout's assets are its own
+    monkeypatch.setattr(project_files, "IN_CHECKOUT", False)
+    assert config.asset_path("models/a10.glb") == tmp_path / "models/a10.glb"

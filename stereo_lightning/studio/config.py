@@ -21,11 +21,12 @@ from typing import Any
 
 import yaml
 
-from stereo_lightning.console import REPO as REPO_ROOT  # the one place it is computed
+from stereo_lightning import project_files
 from stereo_lightning.errors import InputError
 from stereo_lightning.studio.plain_yaml import read_plain_yaml
 from stereo_lightning.studio.rig_error import RightCameraError
 
+REPO_ROOT = project_files.ROOT  # the checkout, or where a wheel put the project's files
 ASSET_DIR = REPO_ROOT / "blend_assets"
 
 KINDS = ("sphere_grid", "single", "sequence")
@@ -607,9 +608,11 @@ def _validate_right_error(error: RightErrorConfig) -> None:
 
 
 def asset_path(value: str, key: str = "asset") -> Path:
-    """Resolve an asset named in a config: absolute, else the repo root, then blend_assets/."""
+    """Resolve an asset named in a config: absolute, else the repo root (an installed package:
+    the working folder first), then blend_assets/."""
     path = Path(value).expanduser()
-    candidates = [path] if path.is_absolute() else [REPO_ROOT / path, ASSET_DIR / path]
+    roots = [REPO_ROOT] if project_files.IN_CHECKOUT else [Path.cwd(), REPO_ROOT]
+    candidates = [path] if path.is_absolute() else [*(r / path for r in roots), ASSET_DIR / path]
     for candidate in candidates:
         if candidate.is_file():
             return candidate
