@@ -79,6 +79,8 @@ def _fresh_environment(folder: Path, wheel: Path) -> Path:
 
 
 def test_the_wheel_renders_and_evaluates_from_another_folder(tmp_path):
+    if not (REPO / ".git").exists():
+        pytest.skip("git names the files a wheel is built from; this tree is no clone")
     source = _checkout_copy(tmp_path / "source")
     wheels = tmp_path / "wheels"
     subprocess.run(
