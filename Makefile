@@ -76,7 +76,7 @@ PYTEST_WORKERS ?= auto
 CONFIRM ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test clean-runs test-slow test-slurm test-hostile lint blender-deps render preview train-cnn train-rnn train-svr tensorboard compare evaluate robustness rectification-cost icp-bias-sources bench demo demo-seeds reproduce fit-rig thesis-reading svr-gap gap keypoints keypoint-curve curve clean
+.PHONY: help setup test clean-runs test-slow test-slurm test-hostile lint blender-deps render preview train-cnn train-rnn train-svr tensorboard compare evaluate robustness rectification-cost icp-bias-sources bench demo demo-seeds reproduce fit-rig thesis-reading svr-gap estimate-figure gap keypoints keypoint-curve curve clean
 
 help: ## list the targets and the variables they read
 	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*?## "}; {printf "  make %-14s %s\n", $$1, $$2}'
@@ -161,6 +161,9 @@ docs: setup ## regenerate the README's results table, BENCHMARKS.md and docs/ref
 	$(PY) scripts/results_table.py
 	$(PY) scripts/benchmarks_table.py benchmarks.json BENCHMARKS.md
 	$(PY) scripts/reference_docs.py
+
+estimate-figure: setup ## the README's picture: a test pair of the 640 x 360 medium set, its detected key points and the estimate (docs/images/estimate.png)
+	$(PY) scripts/estimate_figure.py --data datasets/cnn-12-20-bg-rot-boom-medium-640
 
 demo: setup ## the main job on a small default (render, train, evaluate, report)
 	$(PY) -m stereo_lightning.pipelines.demo $(DEMO_ARGS)
