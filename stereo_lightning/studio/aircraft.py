@@ -208,9 +208,6 @@ _WING_HALF_SPAN = SPAN_M / 2 - 0.9  # outboard of the 1.8 m-wide centre section 
 
 
 def _design_parts() -> tuple[Part, ...]:
-    fin_x = LENGTH_M - _FIN_ROOT_CHORD / 2  # fin root trailing edges are the aftmost points
-    fin_centre_z = _FIN_ROOT_Z + _FIN_HEIGHT / 2
-    half_wing_centre_y = 0.9 + _WING_HALF_SPAN / 2
     wing_x = _WING_ROOT_LE + _WING_ROOT_CHORD / 2
     parts = [
         Part("fuselage_nose", "ellipsoid", (3.4, 0.0, 0.0), (6.8, 1.75, 2.0), HULL_GREY),
@@ -227,65 +224,12 @@ def _design_parts() -> tuple[Part, ...]:
             LIGHT_GREY,
         ),
     ]
+    # The right half is the left one turned 180° about X: its root (local −y) lands at +y.
     for side, sign, rotation in (
         ("left", 1.0, (0.0, 0.0, 0.0)),
         ("right", -1.0, (180.0, 0.0, 0.0)),
     ):
-        # The right half is the left one turned 180° about X: its root (local −y) lands at +y.
-        parts.append(
-            Part(
-                f"wing_{side}",
-                "tapered_slab",
-                (wing_x, sign * half_wing_centre_y, _WING_Z),
-                (_WING_ROOT_CHORD, _WING_HALF_SPAN, 0.32),
-                LIGHT_GREY,
-                rotation_deg=rotation,
-                taper=_WING_TAPER,
-                sweep=_WING_SWEEP,
-            )
-        )
-        parts += [
-            Part(
-                f"gear_pod_{side}",
-                "ellipsoid",
-                (6.9, sign * 1.9, _POD_Z),
-                (3.0, 0.75, _POD_HEIGHT),
-                HULL_GREY,
-            ),
-            Part(
-                f"engine_{side}",
-                "cylinder_x",
-                (_ENGINE_X, sign * _ENGINE_Y, _ENGINE_Z),
-                (_ENGINE_LEN, _ENGINE_D, _ENGINE_D),
-                LIGHT_GREY,
-                taper=0.78,
-            ),
-            Part(
-                f"intake_{side}",
-                "cylinder_x",
-                (_ENGINE_X - _ENGINE_LEN / 2 - 0.01, sign * _ENGINE_Y, _ENGINE_Z),
-                (0.04, _ENGINE_D * 0.8, _ENGINE_D * 0.8),
-                INTAKE_DARK,
-            ),
-            Part(
-                f"pylon_{side}",
-                "box",
-                (_ENGINE_X + 0.2, sign * 1.0, 0.95),
-                (2.2, 0.25, 0.7),
-                HULL_GREY,
-                rotation_deg=(sign * 30.0, 0.0, 0.0),
-            ),
-            Part(
-                f"fin_{side}",
-                "tapered_slab",
-                (fin_x, sign * _STAB_SPAN / 2, fin_centre_z),
-                (_FIN_ROOT_CHORD, _FIN_HEIGHT, 0.16),
-                HULL_GREY,
-                rotation_deg=(90.0, 0.0, 0.0),  # local +y (the tip) -> +z
-                taper=_FIN_TAPER,
-                sweep=_FIN_SWEEP,
-            ),
-        ]
+        parts += _side_parts(side, sign, rotation)
     parts.append(
         Part(
             "horizontal_tail",
@@ -296,6 +240,67 @@ def _design_parts() -> tuple[Part, ...]:
         )
     )
     return tuple(parts)
+
+
+def _side_parts(side: str, sign: float, rotation: tuple[float, float, float]) -> list[Part]:
+    """One side's wing half, gear pod, engine, intake, pylon and fin (``sign`` +1 left)."""
+    fin_x = LENGTH_M - _FIN_ROOT_CHORD / 2  # fin root trailing edges are the aftmost points
+    fin_centre_z = _FIN_ROOT_Z + _FIN_HEIGHT / 2
+    half_wing_centre_y = 0.9 + _WING_HALF_SPAN / 2
+    wing_x = _WING_ROOT_LE + _WING_ROOT_CHORD / 2
+    parts = [
+        Part(
+            f"wing_{side}",
+            "tapered_slab",
+            (wing_x, sign * half_wing_centre_y, _WING_Z),
+            (_WING_ROOT_CHORD, _WING_HALF_SPAN, 0.32),
+            LIGHT_GREY,
+            rotation_deg=rotation,
+            taper=_WING_TAPER,
+            sweep=_WING_SWEEP,
+        ),
+        Part(
+            f"gear_pod_{side}",
+            "ellipsoid",
+            (6.9, sign * 1.9, _POD_Z),
+            (3.0, 0.75, _POD_HEIGHT),
+            HULL_GREY,
+        ),
+        Part(
+            f"engine_{side}",
+            "cylinder_x",
+            (_ENGINE_X, sign * _ENGINE_Y, _ENGINE_Z),
+            (_ENGINE_LEN, _ENGINE_D, _ENGINE_D),
+            LIGHT_GREY,
+            taper=0.78,
+        ),
+        Part(
+            f"intake_{side}",
+            "cylinder_x",
+            (_ENGINE_X - _ENGINE_LEN / 2 - 0.01, sign * _ENGINE_Y, _ENGINE_Z),
+            (0.04, _ENGINE_D * 0.8, _ENGINE_D * 0.8),
+            INTAKE_DARK,
+        ),
+        Part(
+            f"pylon_{side}",
+            "box",
+            (_ENGINE_X + 0.2, sign * 1.0, 0.95),
+            (2.2, 0.25, 0.7),
+            HULL_GREY,
+            rotation_deg=(sign * 30.0, 0.0, 0.0),
+        ),
+        Part(
+            f"fin_{side}",
+            "tapered_slab",
+            (fin_x, sign * _STAB_SPAN / 2, fin_centre_z),
+            (_FIN_ROOT_CHORD, _FIN_HEIGHT, 0.16),
+            HULL_GREY,
+            rotation_deg=(90.0, 0.0, 0.0),  # local +y (the tip) -> +z
+            taper=_FIN_TAPER,
+            sweep=_FIN_SWEEP,
+        ),
+    ]
+    return parts
 
 
 def _design_key_points() -> dict[str, tuple[float, float, float]]:
