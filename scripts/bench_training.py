@@ -97,6 +97,61 @@ def train_samples_per_s(
     return timer.samples_per_s, timer.samples_per_cpu_s
 
 
+def loader_records(root: Path, batch_size: int, command: str, records: list) -> dict:
+    """The loader's samples a second at 0, 1 and 2 worker processes (records appended)."""
+    rates = {}
+    for workers in (0, 1, 2):
+        candidate = StereoPairDataModule(
+            str(root), size=SIZE, batch_size=batch_size, num_workers=workers
+        )
+        candidate.setup("fit")
+        rates[workers] = loader_samples_per_s(candidate, epochs=5)
+        name = f"loader_samples_per_s_320x180_bs{batch_size}_workers{workers}"
+        records.append(record(name, rates[workers], "samples/s", command))
+    return rates
+
+
+def layout_records(datamodule, cores: int, args, command: str, records: list) -> dict:
+    """Training samples a second at one thread and all cores, NCHW and channels-last."""
+    rates = {}
+    for threads in sorted({1, cores}):
+        for channels_last in (False, True):
+            rate, per_cpu_s = train_samples_per_s(
+                datamodule, channels_last, threads, args.steps, args.warmup
+            )
+            rates[(threads, channels_last)] = rate
+            layout = "channels_last" if channels_last else "nchw"
+            name = f"train_samples_per_s_yolo_320x180_bs{args.batch_size}"
+            name += f"_threads{threads}_{layout}"
+            records.append(record(name, rate, "samples/s", command))
+            cpu_name = name.replace("_per_s_", "_per_cpu_s_")
+            records.append(record(cpu_name, per_cpu_s, "samples/CPU-s", command))
+    return rates
+
+
+def precision_records(datamodule, cores: int, args, command: str, records: list) -> None:
+    """fp32 against bf16 autocast (the default where the CPU has AMX / AVX512-BF16), same
+    data, all cores, channels-last: the ratio is what the default buys on this CPU; skipped
+    with the reason where bf16 would be emulated."""
+    by_precision = {}
+    emulated = emulation_reason("bf16")
+    for label, precision in (("fp32", "32-true"), ("bf16", "bf16-mixed")):
+        name = f"train_yolo_samples_per_s_{label}"
+        if label == "bf16" and emulated:
+            records.append(skipped(name, "samples/s", emulated, command))
+            continue
+        rate, _ = train_samples_per_s(datamodule, True, cores, args.steps, args.warmup, precision)
+        by_precision[label] = rate
+        records.append(record(name, rate, "samples/s", command, precision))
+    if emulated:
+        records.append(skipped("train_yolo_bf16_over_fp32", "x", emulated, command))
+    else:
+        ratio = by_precision["bf16"] / by_precision["fp32"]
+        records.append(
+            record("train_yolo_bf16_over_fp32", ratio, "x", command, "bf16-mixed vs 32-true")
+        )
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--frames", type=int, default=320, help="generated training pairs")
@@ -125,51 +180,9 @@ def main(argv: list[str] | None = None) -> None:
             record("cache_build_frames_per_s_320x180", args.frames / build_s, "frames/s", command)
         )
 
-        loader_rates = {}
-        for workers in (0, 1, 2):
-            candidate = StereoPairDataModule(
-                str(root), size=SIZE, batch_size=args.batch_size, num_workers=workers
-            )
-            candidate.setup("fit")
-            loader_rates[workers] = loader_samples_per_s(candidate, epochs=5)
-            name = f"loader_samples_per_s_320x180_bs{args.batch_size}_workers{workers}"
-            records.append(record(name, loader_rates[workers], "samples/s", command))
-
-        train_rates = {}
-        for threads in sorted({1, cores}):
-            for channels_last in (False, True):
-                rate, per_cpu_s = train_samples_per_s(
-                    datamodule, channels_last, threads, args.steps, args.warmup
-                )
-                train_rates[(threads, channels_last)] = rate
-                layout = "channels_last" if channels_last else "nchw"
-                name = f"train_samples_per_s_yolo_320x180_bs{args.batch_size}"
-                name += f"_threads{threads}_{layout}"
-                records.append(record(name, rate, "samples/s", command))
-                cpu_name = name.replace("_per_s_", "_per_cpu_s_")
-                records.append(record(cpu_name, per_cpu_s, "samples/CPU-s", command))
-
-        # fp32 against bf16 autocast (the default where the CPU has AMX / AVX512-BF16), same
-        # data, all cores, channels-last: the ratio is what the default buys on this CPU.
-        by_precision = {}
-        emulated = emulation_reason("bf16")
-        for label, precision in (("fp32", "32-true"), ("bf16", "bf16-mixed")):
-            name = f"train_yolo_samples_per_s_{label}"
-            if label == "bf16" and emulated:
-                records.append(skipped(name, "samples/s", emulated, command))
-                continue
-            rate, _ = train_samples_per_s(
-                datamodule, True, cores, args.steps, args.warmup, precision
-            )
-            by_precision[label] = rate
-            records.append(record(name, rate, "samples/s", command, precision))
-        if emulated:
-            records.append(skipped("train_yolo_bf16_over_fp32", "x", emulated, command))
-        else:
-            ratio = by_precision["bf16"] / by_precision["fp32"]
-            records.append(
-                record("train_yolo_bf16_over_fp32", ratio, "x", command, "bf16-mixed vs 32-true")
-            )
+        loader_rates = loader_records(root, args.batch_size, command, records)
+        train_rates = layout_records(datamodule, cores, args, command, records)
+        precision_records(datamodule, cores, args, command, records)
 
     best_train = max(train_rates.values())
     best_loader = max(loader_rates.values())

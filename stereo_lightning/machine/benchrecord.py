@@ -1,7 +1,8 @@
 """Benchmark records: every figure `make bench` produces lands in benchmarks.json.
 
-A record is {name, value, unit, command, date, machine}; merging replaces records of the same
-name, so reruns update figures in place and old ones stay comparable in git history.
+A record is {name, value, unit, command, date, machine}; merging replaces the record of the
+same name and machine type, so a rerun updates its figure in place, another machine type's
+figure stays beside it, and old ones stay comparable in git history.
 """
 
 from __future__ import annotations
@@ -71,14 +72,17 @@ def skipped(name: str, unit: str, reason: str, command: str | None = None) -> di
 
 
 def merge_into(path: Path, records: list[dict]) -> None:
-    """Merge records into the JSON list at path (atomically), replacing same-named ones."""
+    """Merge records into the JSON list at path (atomically), replacing the same figure's
+    record of the same machine type."""
     path = Path(path)
     with exclusive(path):  # two jobs finishing together must not drop each other's records
         existing = json.loads(path.read_text()) if path.exists() else []
-        by_name = {r["name"]: r for r in existing}
-        by_name.update({r["name"]: r for r in records})
+        # One record per figure and machine type: a rerun replaces its own machine's figure,
+        # another machine's stays beside it (compared as ratios of one run, never across).
+        latest = {(r["name"], machine_type(r)): r for r in existing}
+        latest.update({(r["name"], machine_type(r)): r for r in records})
         tmp = path.with_suffix(".json.tmp")
-        ordered = sorted(by_name.values(), key=lambda r: r["name"])
+        ordered = sorted(latest.values(), key=lambda r: (r["name"], machine_type(r)))
         tmp.write_text(json.dumps(ordered, indent=2) + "\n")
         os.replace(tmp, path)
 

@@ -91,3 +91,22 @@ def test_merging_records_waits_for_a_job_merging_into_the_same_file(tmp_path):
         assert [r["name"] for r in json.loads(path.read_text())] == ["first"]
     merging.join(5)
     assert [r["name"] for r in json.loads(path.read_text())] == ["first", "second"]
+
+
+def test_a_rerun_replaces_its_machines_record_and_keeps_anothers(tmp_path):
+    import json
+
+    path = tmp_path / "benchmarks.json"
+    amd = {
+        **record("latency_ms", 10.0, "ms"),
+        "machine": "AMD EPYC (avx512_bf16), 2 cores, Python 3.11.7",
+    }
+    xeon = {
+        **amd,
+        "value": 7.0,
+        "machine": "Intel(R) Xeon(R) Processor (amx_bf16), 2 cores, Python 3.11.7",
+    }
+    merge_into(path, [amd, xeon])
+    merge_into(path, [{**amd, "value": 9.0, "machine": amd["machine"].replace("3.11.7", "3.11.9")}])
+    found = {r["machine"][:5]: r["value"] for r in json.loads(path.read_text())}
+    assert found == {"AMD E": 9.0, "Intel": 7.0}
