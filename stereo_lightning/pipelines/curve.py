@@ -38,6 +38,7 @@ import numpy as np
 from stereo_lightning.console import program
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.thesis import TRAINING_PAIRS, TRAINING_SEQUENCES
+from stereo_lightning.pipelines.formatting import THESIS_M, cm
 from stereo_lightning.pipelines.gap import LSTM_MAX_EPOCHS, lstm_fit_name
 from stereo_lightning.pipelines.reproduce import (
     RECIPES,
@@ -51,7 +52,6 @@ from stereo_lightning.pipelines.reproduce import (
     run_summary,
     split_size,
 )
-from stereo_lightning.pipelines.reproduce_report import THESIS_M
 from stereo_lightning.pipelines.steps import REPO
 
 PROGRAM = "curve"
@@ -202,8 +202,8 @@ def fits_table(rows: list[dict], size: str) -> list[str]:
     for row in rows:
         bound = row["epochs_cap"] is not None and row["best_epoch"] >= row["epochs_cap"] - 1
         epoch = f"{row['best_epoch']}{' (the cap bound)' if bound else ''}"
-        lines.append(f"| {row['pairs']:,} | {row['seed']} | {100 * row['rmse_m']:.1f} | "
-                     f"{100 * row['median_m']:.1f} | {epoch} | {row['epochs_cap']} |")  # fmt: skip
+        lines.append(f"| {row['pairs']:,} | {row['seed']} | {cm(row['rmse_m'])} | "
+                     f"{cm(row['median_m'])} | {epoch} | {row['epochs_cap']} |")  # fmt: skip
     return lines
 
 

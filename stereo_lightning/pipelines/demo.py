@@ -22,6 +22,7 @@ from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.thesis import REPORTED
+from stereo_lightning.pipelines.formatting import cm
 from stereo_lightning.pipelines.steps import (
     PY,
     REPO,
@@ -196,10 +197,6 @@ def latencies(s: Settings) -> dict[str, float]:
             r"cnn_lstm_yolo_stream_fp32(_onnxruntime_cnn)?_frame_total_t\d+_median_ms"
         ),
     }
-
-
-def cm(value) -> str:
-    return "—" if value is None else f"{100 * value:.2f}"
 
 
 def table_rows(reports: dict, latency: dict) -> list[list[str]]:

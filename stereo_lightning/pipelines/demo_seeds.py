@@ -22,6 +22,7 @@ from pathlib import Path
 from stereo_lightning.console import program
 from stereo_lightning.errors import OneLineParser, exit_on_input_error
 from stereo_lightning.pipelines import demo
+from stereo_lightning.pipelines.formatting import cm
 from stereo_lightning.pipelines.steps import REPO
 
 COLUMNS = {  # report key: (dataset, model label)
@@ -68,13 +69,13 @@ def format_report(rows: list[dict], epochs: tuple[int, int]) -> str:
         "|---|---|---|---|---|---|",
     ]
     for row in rows:
-        cells = [f"{100 * row[k]['rmse_m']:.1f} (R² {row[k]['r2']:.2f})" for k in COLUMNS]
+        cells = [f"{cm(row[k]['rmse_m'])} (R² {row[k]['r2']:.2f})" for k in COLUMNS]
         cells += ["yes" if row[k] else "no" for k in ("beat_the_mean", "earns_its_frames")]
         lines.append(f"| {row['seed']} | " + " | ".join(cells) + " |")
     ranges = []
     for key, (_, label) in COLUMNS.items():
-        values = [100 * row[key]["rmse_m"] for row in rows]
-        ranges.append(f"{label} {min(values):.1f}–{max(values):.1f} cm")
+        values = [row[key]["rmse_m"] for row in rows]
+        ranges.append(f"{label} {cm(min(values))}–{cm(max(values))} cm")
     earned = sum(row["earns_its_frames"] for row in rows)
     above = sum(row["beat_the_mean"] for row in rows)
     lines += [

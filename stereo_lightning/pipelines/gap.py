@@ -33,6 +33,7 @@ from stereo_lightning.console import program
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.bootstrap import interval, ratio_interval
 from stereo_lightning.evaluation.predictions import error_distances, read_predictions
+from stereo_lightning.pipelines.formatting import cm, cm_interval, label_of
 from stereo_lightning.pipelines.reproduce import (
     NO_MIRROR,
     RECIPES,
@@ -48,7 +49,6 @@ from stereo_lightning.pipelines.reproduce import (
     render,
     run_summary,
 )
-from stereo_lightning.pipelines.reproduce_report import label_of
 from stereo_lightning.pipelines.steps import REPO
 
 PROGRAM = "gap"
@@ -210,12 +210,6 @@ def same_test_poses(first: Path, second: Path) -> bool:
     return bool(np.allclose(a.true[order_a], b.true[order_b], atol=1e-6))
 
 
-def cm_interval(row: dict, key: str) -> str:
-    """A summary row's figure in cm with its 90 % interval: '115.6 [110.1, 120.8]'."""
-    low, high = row[f"{key}_interval_m"]
-    return f"{100 * row[f'{key}_m']:.1f} [{100 * low:.1f}, {100 * high:.1f}]"
-
-
 def write_report(out: Path, results: list[dict], fraction: float) -> Path:
     order = [v.key for v in VARIANTS]
     results = sorted(results, key=lambda r: order.index(r["variant"]))
@@ -320,9 +314,9 @@ def sequence_table(results: list[dict]) -> list[str]:
 
 def figures(row: dict) -> str:
     """A summary row's cells: n, RMSE and median with their intervals, p95, per-axis RMSE."""
-    axes = " / ".join(f"{100 * row[f'rmse_{a}_m']:.1f}" for a in "xyz")
+    axes = " / ".join(cm(row[f"rmse_{a}_m"]) for a in "xyz")
     return (f"{row['count']} | {cm_interval(row, 'rmse')} | {cm_interval(row, 'median')} | "
-            f"{100 * row['p95_m']:.1f} | {axes}")  # fmt: skip
+            f"{cm(row['p95_m'])} | {axes}")  # fmt: skip
 
 
 def ratio_cell(factor: dict) -> str:

@@ -21,8 +21,8 @@ from pathlib import Path
 
 from stereo_lightning.console import program
 from stereo_lightning.errors import InputError, exit_on_input_error
+from stereo_lightning.pipelines.formatting import THESIS_M, cm
 from stereo_lightning.pipelines.keypoints import HYBRID_LABEL, KEYPOINT_LABEL
-from stereo_lightning.pipelines.reproduce_report import THESIS_M
 from stereo_lightning.pipelines.steps import REPO
 
 ESTIMATORS = {"keypoint": KEYPOINT_LABEL, "hybrid": HYBRID_LABEL, "cnn": "YOLO CNN (make gap)"}
@@ -101,8 +101,8 @@ def format_curve(curves: dict, cnn_exponent: float | None) -> str:
     for key, label in ESTIMATORS.items():
         for row in curves[key]["rows"]:
             epoch = "—" if row["best_epoch"] is None else row["best_epoch"]
-            lines.append(f"| {label} | {row['pairs']:,} | {100 * row['rmse_m']:.1f} | "
-                         f"{100 * row['median_m']:.1f} | {epoch} |")  # fmt: skip
+            lines.append(f"| {label} | {row['pairs']:,} | {cm(row['rmse_m'])} | "
+                         f"{cm(row['median_m'])} | {epoch} |")  # fmt: skip
     lines.append("")
     for key, label in ESTIMATORS.items():
         curve = curves[key]

@@ -37,7 +37,7 @@ from stereo_lightning.dataset import Dataset
 from stereo_lightning.dataset.card import receiver_families, rig_hfov_deg
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.predictions import error_distances, flag_columns
-from stereo_lightning.pipelines.gap import cm_interval
+from stereo_lightning.pipelines.formatting import cm, cm_interval
 from stereo_lightning.pipelines.gap import summary as interval_summary
 from stereo_lightning.pipelines.reproduce import (
     SCALES,
@@ -406,7 +406,7 @@ def format_tables(result: dict) -> list[str]:
         lines += ["", "Per receiver family (test pairs; RMSE / median cm):", "", header,
                   "|---|" + "---|" * len(names)]  # fmt: skip
         for label, rows in result["per_family"].items():
-            cells = [f"{100 * rows[n]['rmse_m']:.1f} / {100 * rows[n]['median_m']:.1f} "
+            cells = [f"{cm(rows[n]['rmse_m'])} / {cm(rows[n]['median_m'])} "
                      f"(n {rows[n]['count']})" if n in rows else "—" for n in names]  # fmt: skip
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
     if result.get("sequences"):
@@ -422,12 +422,12 @@ def _model_tables(result: dict) -> list[str]:
         "|---|---|---|---|---|---|---|---|",
     ]
     for label, row in result["models"].items():
-        axes = " / ".join(f"{100 * row[f'rmse_{a}_m']:.1f}" for a in "xyz")
+        axes = " / ".join(cm(row[f"rmse_{a}_m"]) for a in "xyz")
         rotation = row["rotation_rmse_deg"]
         lines.append(
             f"| {label} | {row['count']} | {cm_interval(row, 'rmse')} | "
             f"{cm_interval(row, 'median')} | "
-            f"{100 * row['p95_m']:.1f} | {axes} | {row['beyond_2m']} | "
+            f"{cm(row['p95_m'])} | {axes} | {row['beyond_2m']} | "
             f"{'—' if rotation is None else f'{rotation:.2f}°'} |"
         )
     flagged = {label: row["self_flags"] for label, row in result["models"].items()
@@ -440,8 +440,7 @@ def _model_tables(result: dict) -> list[str]:
                   "| model | flagged | > 2 m not flagged | RMSE of the rest cm | "
                   "median of the rest cm |", "|---|---|---|---|---|"]  # fmt: skip
         for label, f in flagged.items():
-            rest = [("—" if f[k] is None else f"{100 * f[k]:.1f}")
-                    for k in ("kept_rmse_m", "kept_median_m")]  # fmt: skip
+            rest = [cm(f[k]) for k in ("kept_rmse_m", "kept_median_m")]
             lines.append(f"| {label} | {f['flagged']} | {f['beyond_2m_unflagged']} | "
                          f"{rest[0]} | {rest[1]} |")  # fmt: skip
     lines += ["", "Which path decided each hybrid's pairs (`learned`: ICP failed or flagged "

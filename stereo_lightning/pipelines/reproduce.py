@@ -26,14 +26,8 @@ from pathlib import Path
 from stereo_lightning.console import program
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.machine.joblock import held
-from stereo_lightning.pipelines.reproduce_report import (
-    THESIS_M,
-    curve_id,
-    curve_label,
-    format_report,
-    label_of,
-    plot_learning_curve,
-)
+from stereo_lightning.pipelines.formatting import THESIS_M, curve_id, curve_label, label_of
+from stereo_lightning.pipelines.reproduce_report import format_report, plot_learning_curve
 from stereo_lightning.pipelines.steps import (
     REPO,
     classical_command,
@@ -320,7 +314,7 @@ def learning_curve_interval(s: Settings, chosen: str, fractions, points) -> dict
 
 
 def model_entry(report: dict, row_id: str) -> dict | None:
-    """The evaluation report's row of ``row_id`` (reproduce_report.ROW_LABELS)."""
+    """The evaluation report's row of ``row_id`` (formatting.ROW_LABELS)."""
     return next((m for m in report["models"] if m["label"] == label_of(row_id)), None)
 
 

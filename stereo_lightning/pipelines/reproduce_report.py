@@ -1,52 +1,16 @@
 """`make reproduce`'s report as text and a figure, from its result alone.
 
 ``reproduce.build_results`` reads the runs, the prediction files and the evaluation reports
-into one dictionary (``report.json``); everything here only formats it. Rows are known by
-short ids (``yolo-mirror``, ``sgbm-icp``, …); their display labels live in ``ROW_LABELS``, the
-one place a label is spelled, which the evaluation reports' rows are also found by.
+into one dictionary (``report.json``); everything here only formats it, rows known by their
+short ids (``pipelines.formatting.ROW_LABELS``).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
-from stereo_lightning.evaluation.thesis import REPORTED, TRAINING_PAIRS
-from stereo_lightning.evaluation.thesis import figure as thesis_figure
-
-ROW_LABELS = {
-    "yolo-thesis": "YOLO-inspired CNN, thesis recipe",
-    "yolo-mirror": "YOLO-inspired CNN, + mirroring",
-    "sgbm-icp": CLASSICAL_LABEL,
-    "pose": "YOLO-inspired CNN + attitude + σ (beyond the thesis)",
-    "cnn-lstm": "CNN-LSTM Transfer-train",
-    "cnn-last-frame": "CNN on the last frame",
-    "sgbm-icp-last-frame": "SGBM + ICP, last frame",
-}
-
-# What the thesis reports for the same models and data (its tables; test splits).
-THESIS_M = {key: REPORTED[key].metres for key in ("yolo", "cnn_lstm", "classical")}
-THESIS_TEXT = {
-    key: thesis_figure(key) for key in ("yolo", "cnn_lstm", "cnn_last_frame", "classical")
-}
-
-
-def curve_id(fraction: float) -> str:
-    return f"curve-{fraction:g}"
-
-
-def curve_label(fraction: float) -> str:
-    return f"YOLO-inspired CNN, {fraction:g} of train"
-
-
-def label_of(row_id: str) -> str:
-    if row_id.startswith("curve-"):
-        return curve_label(float(row_id.removeprefix("curve-")))
-    return ROW_LABELS[row_id]
-
-
-def cm(value) -> str:
-    return "—" if value is None else f"{100 * value:.1f}"
+from stereo_lightning.evaluation.thesis import TRAINING_PAIRS
+from stereo_lightning.pipelines.formatting import THESIS_M, THESIS_TEXT, cm, label_of
 
 
 def table(rows: list[tuple[str, dict, str]]) -> str:

@@ -41,7 +41,7 @@ from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
 from stereo_lightning.dataset.manifest import OPTIONAL_DEFAULTS
 from stereo_lightning.errors import InputError, exit_on_input_error
-from stereo_lightning.pipelines.reproduce_report import cm
+from stereo_lightning.pipelines.formatting import cm
 from stereo_lightning.pipelines.steps import (
     PY,
     REPO,

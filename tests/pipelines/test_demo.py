@@ -45,11 +45,11 @@ def test_rows_give_centimetres_latency_and_the_thesis_beside_each_model():
         "CNN-LSTM streaming, int8",
     ]
     yolo = rows["YOLO-inspired CNN"]
-    assert yolo[1] == demo.PAIRS and yolo[3] == "25.00" and yolo[4] == "12.50 / 12.50 / 12.50"
+    assert yolo[1] == demo.PAIRS and yolo[3] == "25.0" and yolo[4] == "12.5 / 12.5 / 12.5"
     assert yolo[6] == "19.5" and "8.36 cm" in yolo[7]
     assert rows["SGBM + ICP"][6] == "90.0"  # from the prediction file's latency column
     assert rows["CNN-LSTM Transfer-train"][6] == "—"
-    assert rows["CNN-LSTM streaming, int8"][3] == "52.00"
+    assert rows["CNN-LSTM streaming, int8"][3] == "52.0"
     assert rows["CNN-LSTM streaming, int8"][6] == "41.0"
 
 
@@ -66,8 +66,8 @@ def test_the_report_says_how_small_the_run_was(tmp_path):
     assert table in text
     assert f"{demo.PAIRS}: 240 frames at 320×180" in text
     assert "at most 10 epochs" in text and "training seed 0" in text
-    assert "**The CNN-LSTM earns its frames in this run**: 50.00 cm" in text
-    assert "60.00 cm for the CNN it started from on the same 20 last frames (beaten)" in text
+    assert "**The CNN-LSTM earns its frames in this run**: 50.0 cm" in text
+    assert "60.0 cm for the CNN it started from on the same 20 last frames (beaten)" in text
     saved = json.loads((settings.out / "report.json").read_text())
     assert saved["latency_ms"] == {"yolo": 19.5} and saved["timings_s"] == {"fit SVR": 60.0}
 

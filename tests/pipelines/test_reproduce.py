@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from stereo_lightning.pipelines import reproduce, reproduce_report
+from stereo_lightning.pipelines import formatting, reproduce, reproduce_report
 
 
 def test_the_learning_curve_fit_recovers_a_power_law_and_where_it_reaches_the_target():
@@ -244,13 +244,13 @@ def test_the_report_is_built_from_the_runs_and_written_by_id(tmp_path):
     flags = {"low_confidence": np.array([1, 0, 0, 0, 0, 0, 0, 1]), "failed": np.eye(8)[0]}
     pq.write_table(predictions_table(ids, np.full((8, 3), 0.1), true, "test", extra=flags),
                    s.out / "predictions" / "classical-pairs.parquet")  # fmt: skip
-    labels = reproduce_report.ROW_LABELS
+    labels = formatting.ROW_LABELS
     pair_report = {"models": [
         {"label": labels["yolo-thesis"], "overall": overall(2.0)},
         {"label": labels["yolo-mirror"], "overall": overall(1.5)},
         {"label": labels["sgbm-icp"], "overall": overall(1.75, 0.115)},
-        {"label": reproduce.curve_label(1 / 16), "overall": overall(3.1)},
-        {"label": reproduce.curve_label(1 / 4), "overall": overall(2.3)},
+        {"label": formatting.curve_label(1 / 16), "overall": overall(3.1)},
+        {"label": formatting.curve_label(1 / 4), "overall": overall(2.3)},
     ]}  # fmt: skip
     sequence_report = {"models": [
         {"label": labels["cnn-lstm"], "overall": overall(0.54)},
