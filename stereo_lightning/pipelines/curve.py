@@ -39,19 +39,20 @@ from stereo_lightning.console import program
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.thesis import TRAINING_PAIRS, TRAINING_SEQUENCES
 from stereo_lightning.pipelines.formatting import THESIS_M, cm
-from stereo_lightning.pipelines.gap import LSTM_MAX_EPOCHS, lstm_fit_name
-from stereo_lightning.pipelines.reproduce import (
+from stereo_lightning.pipelines.runs import (
+    LSTM_MAX_EPOCHS,
     RECIPES,
     SCALES,
     Settings,
     best_checkpoint,
     fit,
-    fit_learning_curve,
+    lstm_fit_name,
     predict,
     render,
     run_summary,
     split_size,
 )
+from stereo_lightning.pipelines.scoring import fit_learning_curve
 from stereo_lightning.pipelines.steps import REPO
 
 PROGRAM = "curve"

@@ -31,10 +31,11 @@ import numpy as np
 from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
 from stereo_lightning.errors import exit_on_input_error
-from stereo_lightning.evaluation.bootstrap import interval, ratio_interval
+from stereo_lightning.evaluation.bootstrap import ratio_interval
 from stereo_lightning.evaluation.predictions import error_distances, read_predictions
 from stereo_lightning.pipelines.formatting import cm, cm_interval, label_of
-from stereo_lightning.pipelines.reproduce import (
+from stereo_lightning.pipelines.runs import (
+    LSTM_MAX_EPOCHS,
     NO_MIRROR,
     RECIPES,
     RUN_VERSION,
@@ -42,13 +43,16 @@ from stereo_lightning.pipelines.reproduce import (
     Settings,
     best_checkpoint,
     classical,
+    cnn_fit_name,
     evaluate,
     fit,
     last_frame_args,
+    lstm_fit_name,
     predict,
     render,
     run_summary,
 )
+from stereo_lightning.pipelines.scoring import summary
 from stereo_lightning.pipelines.steps import REPO
 
 PROGRAM = "gap"
@@ -59,7 +63,7 @@ class Variant:
     key: str
     label: str
     render_config: str
-    recipe: str  # a key of reproduce.RECIPES
+    recipe: str  # a key of runs.RECIPES
     sequences_config: str  # the sequence set of the same rig and image pipeline (CNN-LSTM rows)
     chained: bool = True  # one step of the chain; False: a cross-check beside it (INTERACTION)
 
@@ -83,9 +87,6 @@ CHAIN = frozenset(v.key for v in VARIANTS if v.chained)
 # (base, one factor alone, the other alone, both): the recipe and the rig from the 90° rig's
 # thesis recipe. A chain's ratios multiply to its total change by construction; these do not.
 INTERACTION = ("old-rig-thesis", "old-rig-mirror", "fitted-rig-thesis", "fitted-rig-mirror")
-# The CNN-LSTM's epoch cap: make curve's, so the fitted rig's whole-split CNN-LSTM is one run
-# that both jobs share (an epoch of it costs several of the CNN's).
-LSTM_MAX_EPOCHS = 30
 # The rows of a variant's sequence table, in the report's order.
 SEQUENCE_MODELS = {
     "cnn_lstm": label_of("cnn-lstm"),
@@ -105,18 +106,6 @@ DEFAULT_ORDER = (
 
 def settings(out: Path, runs: Path, datasets: Path, workers: int) -> Settings:
     return Settings("medium", SCALES["medium"], None, out, runs, datasets, workers, program=PROGRAM)
-
-
-def cnn_fit_name(variant_key: str, fraction: float) -> str:
-    return f"{variant_key}-train{fraction:.4f}"
-
-
-def lstm_fit_name(variant_key: str, fraction: float, cnn_fraction: float) -> str:
-    """The CNN-LSTM on ``fraction`` of the sequences from the CNN fitted on ``cnn_fraction``
-    of the pairs. From the whole-split CNN the name is make curve's, whose CNN-LSTMs all start
-    there: one name, one run."""
-    name = f"cnn-lstm-{cnn_fit_name(variant_key, fraction)}"
-    return name if cnn_fraction == 1 else f"{name}-cnn{cnn_fraction:.4f}"
 
 
 def run_variant(s: Settings, variant: Variant, fraction: float) -> dict:
@@ -164,19 +153,6 @@ def run_sequences(s: Settings, variant: Variant, fraction: float) -> dict:
         "sequences": sequences.name,
         "lstm_fit": run_summary(lstm_run),
         **{key: summary(rows[SEQUENCE_MODELS[key]], path) for key, path in found.items()},
-    }
-
-
-def summary(entry: dict, predictions: Path) -> dict:
-    """One model's row of an evaluate report, with bootstrap intervals over its test pairs."""
-    overall = entry["overall"]
-    keys = ("count", "rmse_m", "median_m", "p95_m", "rmse_x_m", "rmse_y_m", "rmse_z_m")
-    errors = error_distances(predictions, "test")  # a file may hold the validation split too
-    return {
-        **{key: overall.get(key) for key in keys},
-        "predictions": str(predictions),
-        "rmse_interval_m": list(interval(errors, "rmse")),
-        "median_interval_m": list(interval(errors, "median")),
     }
 
 

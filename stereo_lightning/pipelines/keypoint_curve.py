@@ -23,6 +23,8 @@ from stereo_lightning.console import program
 from stereo_lightning.errors import InputError, exit_on_input_error
 from stereo_lightning.pipelines.formatting import THESIS_M, cm
 from stereo_lightning.pipelines.keypoints import HYBRID_LABEL, KEYPOINT_LABEL
+from stereo_lightning.pipelines.runs import split_size
+from stereo_lightning.pipelines.scoring import fit_learning_curve
 from stereo_lightning.pipelines.steps import REPO
 
 ESTIMATORS = {"keypoint": KEYPOINT_LABEL, "hybrid": HYBRID_LABEL, "cnn": "YOLO CNN (make gap)"}
@@ -32,8 +34,6 @@ GAP_PREDICTIONS = REPO / "reports" / "gap" / "predictions"
 
 def curve_points(reports: Path) -> list[dict]:
     """Every finished training size: its fraction, pairs and each estimator's test file."""
-    from stereo_lightning.pipelines.reproduce import split_size
-
     points = []
     for report in sorted(reports.glob("train*/report.json")):
         result = json.loads(report.read_text())
@@ -53,8 +53,6 @@ def data_root(result: dict) -> Path:
 
 def cnn_points(gap_predictions: Path, data: Path) -> list[dict]:
     """make gap's fitted-rig mirrored CNN at each size it trained (same test pairs)."""
-    from stereo_lightning.pipelines.reproduce import split_size
-
     points = []
     for path in sorted(gap_predictions.glob("fitted-rig-mirror-train*.parquet")):
         fraction = float(path.stem.removeprefix("fitted-rig-mirror-train"))
@@ -70,7 +68,6 @@ def fit_curves(points: list[dict]) -> dict:
 
     from stereo_lightning.evaluation.bootstrap import curve_interval
     from stereo_lightning.evaluation.predictions import error_distances
-    from stereo_lightning.pipelines.reproduce import fit_learning_curve
 
     curves = {}
     for key in ESTIMATORS:

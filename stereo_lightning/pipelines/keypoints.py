@@ -35,21 +35,23 @@ from stereo_lightning.classical.hybrid import HOLD_SIGMAS, PATHS, trust_bound
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
 from stereo_lightning.dataset.card import receiver_families, rig_hfov_deg
-from stereo_lightning.errors import exit_on_input_error
+from stereo_lightning.errors import InputError, exit_on_input_error
 from stereo_lightning.evaluation.predictions import error_distances, flag_columns
 from stereo_lightning.pipelines.formatting import cm, cm_interval
-from stereo_lightning.pipelines.gap import summary as interval_summary
-from stereo_lightning.pipelines.reproduce import (
+from stereo_lightning.pipelines.runs import (
     SCALES,
     Settings,
     classical,
     evaluate,
     fit,
+    last_frame_args,
     predict,
     render,
     run_summary,
     step,
 )
+from stereo_lightning.pipelines.scoring import samples_by_family, scores
+from stereo_lightning.pipelines.scoring import summary as interval_summary
 from stereo_lightning.pipelines.steps import PY, REPO, classical_command
 
 PROGRAM = "keypoints"
@@ -106,8 +108,6 @@ def range_of(pairs_config: str) -> str:
 def alternate_render(s: Settings, kind: str, fraction: float) -> Path:
     """The training pairs of ``fraction`` rendered the ``kind`` way (ALTERNATES), from its
     config (configs/render/<pairs config><suffix><fraction>.yaml), rendered on first use."""
-    from stereo_lightning.errors import InputError
-
     config = f"{s.scale.pairs_config}{ALTERNATES[kind]}{fraction:g}"
     if not (REPO / "configs" / "render" / f"{config}.yaml").is_file():
         raise InputError(
@@ -243,8 +243,6 @@ def run(
 def last_frames(s: Settings, name: str, run_dir: Path, sequences: Path, sgbm: Path | None) -> dict:
     """The key points, the hybrid and SGBM + ICP on the last frame of each sequence: the
     frame the thesis's CNN-LSTM is scored on, each frame on its own (no memory)."""
-    from stereo_lightning.pipelines.reproduce import last_frame_args
-
     on_last_frames = last_frame_args(sequences, "val,test")
     keypoints = predict(s, f"{name}-last-frame", run_dir, on_last_frames)
     classical_last = sgbm or classical(s, sequences, "classical-sequences", last_frames=True)
@@ -281,9 +279,6 @@ def tracked(s: Settings, sequences: Path, per_frame: Path) -> Path:
 def per_family(data: Path, entries: list[tuple[str, Path]]) -> dict | None:
     """Each model's test RMSE and median per receiver family, where the set mixes them (the
     grouping and the scores are make robustness's)."""
-    from stereo_lightning.dataset import Dataset
-    from stereo_lightning.pipelines.robustness import samples_by_family, scores
-
     test = Dataset(data).manifest(["sample_id"], split="test")["sample_id"].to_pylist()
     groups = samples_by_family(data, set(test))
     if len(groups) < 2:

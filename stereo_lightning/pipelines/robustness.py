@@ -42,6 +42,7 @@ from stereo_lightning.dataset import Dataset
 from stereo_lightning.dataset.manifest import OPTIONAL_DEFAULTS
 from stereo_lightning.errors import InputError, exit_on_input_error
 from stereo_lightning.pipelines.formatting import cm
+from stereo_lightning.pipelines.scoring import samples_by_family, scores
 from stereo_lightning.pipelines.steps import (
     PY,
     REPO,
@@ -316,33 +317,6 @@ def file_key(path: Path) -> str:
 
 def safe(label: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "-" for c in label)
-
-
-def scores(predictions: Path, split: str, samples: set[int] | None) -> dict:
-    """Position metrics of one predictions file over the split (and the samples kept)."""
-    import numpy as np
-
-    from stereo_lightning.evaluation.metrics import position_metrics
-    from stereo_lightning.evaluation.predictions import read_predictions
-
-    found = read_predictions(predictions, predictions.stem)
-    keep = np.ones(len(found.sample_ids), dtype=bool)
-    if found.split is not None:
-        keep &= found.split == split
-    if samples is not None:
-        keep &= np.isin(found.sample_ids, sorted(samples))
-    return position_metrics(found.predicted[keep], found.true[keep])
-
-
-def samples_by_family(data: Path, samples: set[int]) -> dict[str, set[int]]:
-    """The given samples of a set by receiver family, sorted by name (rows without one left
-    out): one group per family where the set mixes them."""
-    families = Dataset(data).manifest(["sample_id", "receiver_family"]).to_pydict()
-    by_family: dict[str, set[int]] = {}
-    for sample, name in zip(families["sample_id"], families["receiver_family"], strict=True):
-        if sample in samples and name is not None:
-            by_family.setdefault(name, set()).add(sample)
-    return dict(sorted(by_family.items()))
 
 
 def level_samples(data: Path) -> set[int]:

@@ -150,9 +150,9 @@ def test_the_cnn_lstm_starts_from_its_variants_cnn_and_shares_the_curves_whole_s
     labels = list(gap.SEQUENCE_MODELS.values())
     report = {"models": [{"label": label, "overall": {}} for label in labels]}
     monkeypatch.setattr(gap, "render", lambda s, config, count: tmp_path / config)
-    from stereo_lightning.pipelines import reproduce
+    from stereo_lightning.pipelines import runs
 
-    monkeypatch.setattr(reproduce, "dataset_name", lambda data: data.name)
+    monkeypatch.setattr(runs, "dataset_name", lambda data: data.name)
     monkeypatch.setattr(gap, "fit", fit)
     monkeypatch.setattr(gap, "predict", predict)
     monkeypatch.setattr(gap, "best_checkpoint", lambda run: run / "checkpoints" / "best.ckpt")

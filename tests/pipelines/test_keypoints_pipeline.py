@@ -452,7 +452,7 @@ def test_the_sequences_are_scored_on_each_last_frame_and_tracked_over_every_fram
 
     monkeypatch.setattr(keypoints, "predict", fake_predict)
     monkeypatch.setattr(keypoints, "hybrid", fake_hybrid)
-    monkeypatch.setattr("stereo_lightning.pipelines.reproduce.dataset_name", lambda d: "seqs")
+    monkeypatch.setattr("stereo_lightning.pipelines.runs.dataset_name", lambda d: "seqs")
     monkeypatch.setattr(
         keypoints, "tracked", lambda s, data, per_frame: tracked.append(per_frame.stem) or per_frame
     )

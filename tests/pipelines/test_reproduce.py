@@ -5,22 +5,22 @@ import math
 
 import pytest
 
-from stereo_lightning.pipelines import formatting, reproduce, reproduce_report
+from stereo_lightning.pipelines import formatting, reproduce, reproduce_report, runs, scoring
 
 
 def test_the_learning_curve_fit_recovers_a_power_law_and_where_it_reaches_the_target():
     sizes = [200, 800, 3200]
     points = [(n, 5.0 * n**-0.4) for n in sizes]
-    fit = reproduce.fit_learning_curve(points, target_m=0.1)
+    fit = scoring.fit_learning_curve(points, target_m=0.1)
     assert fit["exponent"] == pytest.approx(-0.4)
     assert fit["prefactor_m"] == pytest.approx(5.0)
     assert fit["size_at_target"] == pytest.approx((0.1 / 5.0) ** (1 / -0.4))
 
 
 def test_a_curve_that_does_not_fall_never_reaches_the_target():
-    fit = reproduce.fit_learning_curve([(100, 1.0), (400, 1.2)], target_m=0.1)
+    fit = scoring.fit_learning_curve([(100, 1.0), (400, 1.2)], target_m=0.1)
     assert fit["exponent"] > 0 and fit["size_at_target"] is None
-    assert reproduce.fit_learning_curve([(100, 1.0)], 0.1)["exponent"] is None
+    assert scoring.fit_learning_curve([(100, 1.0)], 0.1)["exponent"] is None
 
 
 def overall(rmse, median=None):
@@ -99,17 +99,15 @@ def test_the_pose_row_gives_the_issue_records_and_its_section():
 
 def test_the_learning_curve_plot_is_written(tmp_path):
     points = [(200, 2.0), (800, 1.2), (3200, 0.8)]
-    fit = reproduce.fit_learning_curve(points, 0.0836)
+    fit = scoring.fit_learning_curve(points, 0.0836)
     reproduce.plot_learning_curve(points, fit, 0.6, tmp_path / "curve.png")
     assert (tmp_path / "curve.png").stat().st_size > 10_000
 
 
 def test_settings_name_datasets_by_seed(tmp_path):
-    s = reproduce.Settings("small", reproduce.SCALES["small"], 7, tmp_path, tmp_path, tmp_path, 1)
+    s = runs.Settings("small", runs.SCALES["small"], 7, tmp_path, tmp_path, tmp_path, 1)
     assert s.dataset("rnn-12-20-small").name == "rnn-12-20-small-seed7"
-    s = reproduce.Settings(
-        "small", reproduce.SCALES["small"], None, tmp_path, tmp_path, tmp_path, 1
-    )
+    s = runs.Settings("small", runs.SCALES["small"], None, tmp_path, tmp_path, tmp_path, 1)
     assert s.dataset("rnn-12-20-small").name == "rnn-12-20-small"
 
 
@@ -117,14 +115,14 @@ def test_settings_name_datasets_by_seed(tmp_path):
 def recorded_steps(monkeypatch):
     calls = []
     monkeypatch.setattr(
-        reproduce, "run_step", lambda name, args, log, program: calls.append(args) or 1.5
+        runs, "run_step", lambda name, args, log, program: calls.append(args) or 1.5
     )
     return calls
 
 
 def settings(tmp_path):
-    return reproduce.Settings(
-        "small", reproduce.SCALES["small"], None, tmp_path / "out", tmp_path / "runs",
+    return runs.Settings(
+        "small", runs.SCALES["small"], None, tmp_path / "out", tmp_path / "runs",
         tmp_path / "datasets", 1,
     )  # fmt: skip
 
@@ -138,30 +136,30 @@ def fake_data(tmp_path):
 
 def test_a_fit_trains_into_a_fixed_folder_and_continues_from_last_ckpt(tmp_path, recorded_steps):
     s, data = settings(tmp_path), fake_data(tmp_path)
-    run_dir = reproduce.fit(s, "yolo-thesis", "yolo-cfg", data, 5)
+    run_dir = runs.fit(s, "yolo-thesis", "yolo-cfg", data, 5)
     first = recorded_steps[-1]
-    assert run_dir == s.runs / "yolo-thesis" / "run" and (run_dir / reproduce.FIT_DONE).exists()
+    assert run_dir == s.runs / "yolo-thesis" / "run" and (run_dir / runs.FIT_DONE).exists()
     assert first[first.index("--trainer.logger.init_args.version") + 1] == "run"
     assert first[first.index("--data.init_args.dataset_name") + 1] == "pairs"
     assert "--ckpt_path" not in first
 
-    reproduce.fit(s, "yolo-thesis", "yolo-cfg", data, 5)  # finished: nothing runs
+    runs.fit(s, "yolo-thesis", "yolo-cfg", data, 5)  # finished: nothing runs
     assert len(recorded_steps) == 1
 
-    (run_dir / reproduce.FIT_DONE).unlink()  # as if killed mid-fit
+    (run_dir / runs.FIT_DONE).unlink()  # as if killed mid-fit
     (run_dir / "checkpoints").mkdir(parents=True)
     (run_dir / "checkpoints" / "last.ckpt").write_bytes(b"")
-    reproduce.fit(s, "yolo-thesis", "yolo-cfg", data, 5)
+    runs.fit(s, "yolo-thesis", "yolo-cfg", data, 5)
     resumed = recorded_steps[-1]
     assert resumed[resumed.index("--ckpt_path") + 1] == str(run_dir / "checkpoints" / "last.ckpt")
     assert "--trainer.precision" not in resumed  # no saved config: the CPU's default
-    timings = json.loads((s.out / reproduce.TIMINGS).read_text())
+    timings = json.loads((s.out / runs.TIMINGS).read_text())
     assert timings == {"train yolo-thesis": 3.0}  # summed over both invocations
 
     # Begun in fp32 on a machine without AMX, continued on one with it: still fp32.
-    (run_dir / reproduce.FIT_DONE).unlink()
+    (run_dir / runs.FIT_DONE).unlink()
     (run_dir / "config.yaml").write_text("trainer:\n  precision: 32-true\n")
-    reproduce.fit(s, "yolo-thesis", "yolo-cfg", data, 5)
+    runs.fit(s, "yolo-thesis", "yolo-cfg", data, 5)
     again = recorded_steps[-1]
     assert again[again.index("--trainer.precision") + 1] == "32-true"
 
@@ -171,7 +169,7 @@ def test_renders_resume_and_pass_the_seed(tmp_path, recorded_steps):
     s.seed = 7
     (s.datasets / "cnn-12-20-bg-rot-boom-small-seed7").mkdir()
     (s.datasets / "cnn-12-20-bg-rot-boom-small-seed7" / "dataset.json").write_text("{}")
-    out = reproduce.render(s, "cnn-12-20-bg-rot-boom-small", 96)
+    out = runs.render(s, "cnn-12-20-bg-rot-boom-small", 96)
     args = recorded_steps[-1]
     assert out.name == "cnn-12-20-bg-rot-boom-small-seed7" and "--resume" in args
     assert args[args.index("--seed") + 1] == "7" and args[args.index("--count") + 1] == "96"
