@@ -22,7 +22,7 @@ from pathlib import Path
 from stereo_lightning.console import program
 from stereo_lightning.errors import InputError, exit_on_input_error
 from stereo_lightning.pipelines.formatting import THESIS_M, cm
-from stereo_lightning.pipelines.keypoints import HYBRID_LABEL, KEYPOINT_LABEL
+from stereo_lightning.pipelines.keypoint_runs import HYBRID_LABEL, KEYPOINT_LABEL
 from stereo_lightning.pipelines.runs import split_size
 from stereo_lightning.pipelines.scoring import fit_learning_curve
 from stereo_lightning.pipelines.steps import REPO

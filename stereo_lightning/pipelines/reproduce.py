@@ -19,11 +19,14 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from stereo_lightning.console import program
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.pipelines.formatting import THESIS_M, curve_id, curve_label, label_of
+from stereo_lightning.pipelines.keypoint_report import benchmark_records as keypoint_records
+from stereo_lightning.pipelines.keypoint_runs import run as score_keypoints
 from stereo_lightning.pipelines.reproduce_report import format_report, plot_learning_curve
 from stereo_lightning.pipelines.runs import (
     NO_MIRROR,
@@ -150,27 +153,19 @@ def reproduce(s: Settings) -> dict:
 
 def beyond_the_thesis(s: Settings, cnn_predictions: Path, sequences: Path, sgbm) -> dict:
     """The stereo key-point model on the whole train split, the hybrid from it and from the
-    chosen CNN, on the test pairs and the sequences' last frames (pipelines.keypoints),
+    chosen CNN, on the test pairs and the sequences' last frames (pipelines.keypoint_runs),
     scored apart so that the thesis's rows keep their own σ calibration. Its steps' report
     folder is ``keypoints/`` under this one; its runs sit beside the CNNs'."""
-    from dataclasses import replace
-
-    from stereo_lightning.pipelines.keypoints import run
-
     beside = replace(s, out=s.out / "keypoints", timings={})
-    return run(beside, 1.0, cnn_predictions, sequences, sgbm)
+    return score_keypoints(beside, 1.0, cnn_predictions, sequences, sgbm)
 
 
 def finished_at(s: Settings, finish: str) -> dict:
     """The same key-point network (its fit reused) starting SGBM + ICP on the pairs' render at
-    ``finish`` (a key of pipelines.keypoints.INPUT_SIZES), every row scored there: the most
+    ``finish`` (a key of pipelines.keypoint_runs.INPUT_SIZES), every row scored there: the most
     precise estimator, in ``keypoints/finish<size>/``."""
-    from dataclasses import replace
-
-    from stereo_lightning.pipelines.keypoints import run
-
     beside = replace(s, out=s.out / "keypoints" / f"finish{finish}", timings={})
-    return run(beside, 1.0, finish=finish)
+    return score_keypoints(beside, 1.0, finish=finish)
 
 
 def confident_only(predictions: Path) -> dict:
@@ -330,34 +325,13 @@ def benchmark_records(result: dict) -> list[dict]:
             for recipe, row in result["pairs"].get("yolo_by_recipe", {}).items()
         ],
     ]
-    pose = result.get("pose")
-    if pose:
-        values += [
-            ("reproduce_pose_rotation_error_deg", pose["attitude"]["rotation_rmse_deg"], "deg"),
-            (
-                "reproduce_pose_zero_rotation_error_deg",
-                pose["zero_rotation"]["rotation_rmse_deg"],
-                "deg",
-            ),
-            (
-                "reproduce_icp_rotation_error_deg",
-                (pose["icp_attitude"] or {}).get("rotation_rmse_deg"),
-                "deg",
-            ),
-        ]
-        if pose["calibration"]:
-            values += [
-                ("reproduce_pose_coverage_1sigma", pose["calibration"]["coverage_1sigma"], "1"),
-                ("reproduce_pose_coverage_2sigma", pose["calibration"]["coverage_2sigma"], "1"),
-            ]
+    values += pose_values(result.get("pose"))
     records = [
         record(name, value, unit, command, precision=precision)
         for name, value, unit in values
         if value is not None
     ]
     if result.get("keypoints"):
-        from stereo_lightning.pipelines.keypoints import benchmark_records as keypoint_records
-
         records += keypoint_records(result["keypoints"], command + " KEYPOINTS=1")
         if result.get("keypoints_finish"):
             size = "x".join(map(str, result["keypoints_finish"]["finish_size"]))
@@ -366,6 +340,31 @@ def benchmark_records(result: dict) -> list[dict]:
     # Which camera every figure was measured through: the 90° first guess and the fitted 70°
     # rig give figures of the same names.
     return [{**r, "rig_hfov_deg": result.get("rig_hfov_deg")} for r in records]
+
+
+def pose_values(pose: dict | None) -> list[tuple[str, float | None, str]]:
+    """The 6-DoF row's figures (``pose_summary``), where make reproduce POSE=1 fitted it."""
+    if not pose:
+        return []
+    values = [
+        ("reproduce_pose_rotation_error_deg", pose["attitude"]["rotation_rmse_deg"], "deg"),
+        (
+            "reproduce_pose_zero_rotation_error_deg",
+            pose["zero_rotation"]["rotation_rmse_deg"],
+            "deg",
+        ),
+        (
+            "reproduce_icp_rotation_error_deg",
+            (pose["icp_attitude"] or {}).get("rotation_rmse_deg"),
+            "deg",
+        ),
+    ]
+    if pose["calibration"]:
+        values += [
+            ("reproduce_pose_coverage_1sigma", pose["calibration"]["coverage_1sigma"], "1"),
+            ("reproduce_pose_coverage_2sigma", pose["calibration"]["coverage_2sigma"], "1"),
+        ]
+    return values
 
 
 @exit_on_input_error

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from stereo_lightning.evaluation.thesis import TRAINING_PAIRS
 from stereo_lightning.pipelines.formatting import THESIS_M, THESIS_TEXT, cm, label_of
+from stereo_lightning.pipelines.keypoint_report import format_tables
 
 
 def table(rows: list[tuple[str, dict, str]]) -> str:
@@ -215,8 +216,6 @@ def _keypoints_section(result: dict) -> str:
     found = result.get("keypoints")
     if not found:
         return ""
-    from stereo_lightning.pipelines.keypoints import format_tables
-
     run = found["fit"]
     tables = "\n".join(format_tables(found))
     return f"""

@@ -8,7 +8,7 @@ import pytest
 
 from stereo_lightning.evaluation.predictions import predictions_table
 from stereo_lightning.pipelines.keypoint_curve import main
-from stereo_lightning.pipelines.keypoints import HYBRID_LABEL, KEYPOINT_LABEL
+from stereo_lightning.pipelines.keypoint_runs import HYBRID_LABEL, KEYPOINT_LABEL
 from stereo_lightning.testing import write_fake_dataset
 
 

@@ -8,16 +8,16 @@ import pyarrow.parquet as pq
 import pytest
 
 from stereo_lightning.evaluation.predictions import predictions_table
-from stereo_lightning.pipelines.keypoints import (
+from stereo_lightning.pipelines import keypoint_report, keypoint_runs, keypoints
+from stereo_lightning.pipelines.keypoint_report import benchmark_records
+from stereo_lightning.pipelines.keypoint_runs import (
     HYBRID_LABEL,
     KEYPOINT_LABEL,
     LAST_FRAME,
-    benchmark_records,
-    main,
     path_counts,
     summary,
-    write_report,
 )
+from stereo_lightning.pipelines.keypoints import main, write_report
 from tests.helpers import REPO
 
 
@@ -104,7 +104,8 @@ def test_a_set_of_several_families_is_scored_per_family_and_named_apart(tmp_path
     import pyarrow as pa
 
     from stereo_lightning.dataset.manifest import read_manifest
-    from stereo_lightning.pipelines.keypoints import per_family, settings
+    from stereo_lightning.pipelines.keypoint_runs import per_family
+    from stereo_lightning.pipelines.keypoints import settings
     from stereo_lightning.testing import write_fake_dataset, write_manifest
 
     data = write_fake_dataset(tmp_path / "mixed", name="mixed", splits={"train": 4, "test": 6})
@@ -154,7 +155,6 @@ def test_a_randomised_fit_has_its_own_records_and_says_so_in_its_report(tmp_path
 def test_the_640_input_trains_at_that_size_on_the_640_render_with_records_of_its_own(
     tmp_path, monkeypatch
 ):  # fmt: skip
-    from stereo_lightning.pipelines import keypoints
     from stereo_lightning.pipelines.steps import REPO
 
     s = keypoints.settings(tmp_path / "out", tmp_path / "runs", tmp_path, 1, input_size="640x360")
@@ -167,10 +167,10 @@ def test_the_640_input_trains_at_that_size_on_the_640_render_with_records_of_its
     def fake_fit(s, name, recipe, data, epochs, extra):
         raise Fitted(extra)
 
-    monkeypatch.setattr(keypoints, "render", lambda s, config, count: tmp_path / config)
-    monkeypatch.setattr(keypoints, "fit", fake_fit)
+    monkeypatch.setattr(keypoint_runs, "render", lambda s, config, count: tmp_path / config)
+    monkeypatch.setattr(keypoint_runs, "fit", fake_fit)
     with pytest.raises(Fitted) as fitted:
-        keypoints.run(s, 0.25, input_size="640x360")
+        keypoint_runs.run(s, 0.25, input_size="640x360")
     extra = fitted.value.args[0]
     assert extra[extra.index("--model.init_args.input_size") + 1] == "[640, 360]"
 
@@ -193,7 +193,6 @@ def test_the_640_input_trains_at_that_size_on_the_640_render_with_records_of_its
 def test_the_640_finish_reuses_the_fit_and_scores_sgbm_and_the_hybrid_on_the_640_render(
     tmp_path, monkeypatch
 ):  # fmt: skip
-    from stereo_lightning.pipelines import keypoints
 
     s = keypoints.settings(tmp_path / "out", tmp_path / "runs", tmp_path, 1)
     seen = {}
@@ -205,15 +204,17 @@ def test_the_640_finish_reuses_the_fit_and_scores_sgbm_and_the_hybrid_on_the_640
         seen["hybrid"] = (data.name, start_from.name)
         raise Finished
 
-    monkeypatch.setattr(keypoints, "render", lambda s, config, count: tmp_path / config)
-    monkeypatch.setattr(keypoints, "fit", lambda *args: tmp_path / "runs" / "kp" / "run")
-    monkeypatch.setattr(keypoints, "predict", lambda s, name, run_dir, extra: tmp_path / "kp.pq")
+    monkeypatch.setattr(keypoint_runs, "render", lambda s, config, count: tmp_path / config)
+    monkeypatch.setattr(keypoint_runs, "fit", lambda *args: tmp_path / "runs" / "kp" / "run")
     monkeypatch.setattr(
-        keypoints, "classical", lambda s, data, name: seen.setdefault("sgbm", data.name)
+        keypoint_runs, "predict", lambda s, name, run_dir, extra: tmp_path / "kp.pq"
     )
-    monkeypatch.setattr(keypoints, "hybrid", fake_hybrid)
+    monkeypatch.setattr(
+        keypoint_runs, "classical", lambda s, data, name: seen.setdefault("sgbm", data.name)
+    )
+    monkeypatch.setattr(keypoint_runs, "hybrid", fake_hybrid)
     with pytest.raises(Finished):
-        keypoints.run(s, 0.25, finish="640x360")
+        keypoint_runs.run(s, 0.25, finish="640x360")
     # The network's own (320 × 180) estimates start ICP on the 640 × 360 render of its poses.
     assert seen == {"sgbm": "cnn-12-20-bg-rot-boom-medium-640",
                     "hybrid": ("cnn-12-20-bg-rot-boom-medium-640", "kp.pq")}  # fmt: skip
@@ -238,7 +239,6 @@ def test_a_finish_of_the_inputs_own_size_is_refused(capsys):
 
 
 def test_the_families_set_finishes_on_its_own_640_render(tmp_path, monkeypatch):
-    from stereo_lightning.pipelines import keypoints
 
     s = keypoints.settings(tmp_path / "out", tmp_path / "runs", tmp_path, 1, families=True)
     rendered = []
@@ -252,11 +252,13 @@ def test_the_families_set_finishes_on_its_own_640_render(tmp_path, monkeypatch):
             raise Finished
         return tmp_path / config
 
-    monkeypatch.setattr(keypoints, "render", fake_render)
-    monkeypatch.setattr(keypoints, "fit", lambda *args: tmp_path / "runs" / "kp" / "run")
-    monkeypatch.setattr(keypoints, "predict", lambda s, name, run_dir, extra: tmp_path / "kp.pq")
+    monkeypatch.setattr(keypoint_runs, "render", fake_render)
+    monkeypatch.setattr(keypoint_runs, "fit", lambda *args: tmp_path / "runs" / "kp" / "run")
+    monkeypatch.setattr(
+        keypoint_runs, "predict", lambda s, name, run_dir, extra: tmp_path / "kp.pq"
+    )
     with pytest.raises(Finished):
-        keypoints.run(s, 1.0, finish="640x360")
+        keypoint_runs.run(s, 1.0, finish="640x360")
     assert rendered == ["cnn-12-20-bg-rot-boom-medium-families",
                         "cnn-12-20-bg-rot-boom-medium-families-640"]  # fmt: skip
     assert (REPO / "configs/render/cnn-12-20-bg-rot-boom-medium-families-640.yaml").is_file()
@@ -275,7 +277,6 @@ def test_cycles_in_training_renders_the_fits_pairs_and_passes_them_as_the_altern
     tmp_path, monkeypatch
 ):  # fmt: skip
     from stereo_lightning.errors import InputError
-    from stereo_lightning.pipelines import keypoints
     from stereo_lightning.studio.config import load_config
     from stereo_lightning.studio.plan import split_counts
 
@@ -292,10 +293,10 @@ def test_cycles_in_training_renders_the_fits_pairs_and_passes_them_as_the_altern
     def fake_fit(s, name, recipe, data, epochs, extra):
         raise Fitted(data, extra)
 
-    monkeypatch.setattr(keypoints, "render", fake_render)
-    monkeypatch.setattr(keypoints, "fit", fake_fit)
+    monkeypatch.setattr(keypoint_runs, "render", fake_render)
+    monkeypatch.setattr(keypoint_runs, "fit", fake_fit)
     with pytest.raises(Fitted) as fitted:
-        keypoints.run(s, 0.25, train_alternate="cycles")
+        keypoint_runs.run(s, 0.25, train_alternate="cycles")
     data, extra = fitted.value.args
     assert data == tmp_path / "cnn-12-20-bg-rot-boom-medium"  # trained on the main render
     other = "cnn-12-20-bg-rot-boom-medium-cycles-train0.25"
@@ -307,7 +308,7 @@ def test_cycles_in_training_renders_the_fits_pairs_and_passes_them_as_the_altern
         main_config.seed, main_config.count, main_config.splits)  # fmt: skip
     assert split_counts(config) == {"train": {"sequences": 813, "frames": 813}}
     with pytest.raises(InputError, match=r"no render config .*cycles-train0\.5\.yaml"):
-        keypoints.run(s, 0.5, train_alternate="cycles")
+        keypoint_runs.run(s, 0.5, train_alternate="cycles")
 
     row, _ = _model(tmp_path, "kp", 0.2)
     result = {"fraction": 0.25, "data": "x", "train_alternate": "cycles", "hybrid_paths": {},
@@ -333,9 +334,8 @@ def test_a_fit_with_cycles_and_photometric_draws_has_records_apart_from_each_alo
 
 
 def test_the_hybrid_gets_a_row_with_icps_bias_off_where_validation_can_fit_it(tmp_path):
-    """keypoints.debias: the bias step on the hybrid's file (val and test rows), its records
+    """keypoint_runs.debias: the bias step on the hybrid's file (val and test rows), its records
     beside the hybrid's; too few validation pairs and the row is left out, not failed."""
-    from stereo_lightning.pipelines import keypoints
 
     s = keypoints.settings(tmp_path / "out", tmp_path / "runs", tmp_path, 1)
     rng = np.random.default_rng(0)
@@ -346,7 +346,7 @@ def test_the_hybrid_gets_a_row_with_icps_bias_off_where_validation_can_fit_it(tm
     mixed = tmp_path / "hybrid.parquet"
     pq.write_table(predictions_table(np.arange(120), predicted, true, splits,
                                      extra={"path": paths}), mixed)  # fmt: skip
-    debiased = keypoints.debias(s, mixed)
+    debiased = keypoint_runs.debias(s, mixed)
     assert debiased == tmp_path / "hybrid-debiased.parquet" and debiased.is_file()
     assert debiased.with_suffix(".bias.json").is_file()
     corrected = pq.read_table(debiased).column("x_pred").to_numpy()
@@ -356,33 +356,32 @@ def test_the_hybrid_gets_a_row_with_icps_bias_off_where_validation_can_fit_it(tm
     )
 
     made = debiased.stat().st_mtime_ns
-    assert keypoints.debias(s, mixed) == debiased and debiased.stat().st_mtime_ns == made
+    assert keypoint_runs.debias(s, mixed) == debiased and debiased.stat().st_mtime_ns == made
     os.utime(mixed, ns=(made + 10**9, made + 10**9))  # the hybrid re-made since: made again
-    keypoints.debias(s, mixed)
+    keypoint_runs.debias(s, mixed)
     assert debiased.stat().st_mtime_ns > made
-    ratios = keypoints.paired_ratios(debiased, mixed)
+    ratios = keypoint_runs.paired_ratios(debiased, mixed)
     assert ratios["rmse"][1] <= ratios["rmse"][0] <= ratios["rmse"][2] < 1.0
     assert ratios["median"][0] < 0.5  # the bias was most of the error here
     row, _ = _model(tmp_path, "kp", 0.2)
-    text = keypoints.format_tables({"models": {HYBRID_LABEL: row}, "hybrid_paths": {},
+    text = keypoint_report.format_tables({"models": {HYBRID_LABEL: row}, "hybrid_paths": {},
                                     "bias_off_ratio": ratios})  # fmt: skip
     assert f"RMSE × {ratios['rmse'][0]:.2f} [{ratios['rmse'][1]:.2f}" in "\n".join(text)
 
     few = tmp_path / "few.parquet"
     pq.write_table(predictions_table(np.arange(40), predicted[:40], true[:40], splits[:40],
                                      extra={"path": paths[:40]}), few)  # fmt: skip
-    assert keypoints.debias(s, few) is None and not (tmp_path / "few-debiased.parquet").exists()
+    assert keypoint_runs.debias(s, few) is None and not (tmp_path / "few-debiased.parquet").exists()
 
     row, _ = _model(tmp_path, "kp", 0.2)
     result = {"fraction": 1.0, "data": "x", "fit": {"precision": "bf16-mixed"},
               "hybrid_paths": {}, "models": {KEYPOINT_LABEL: row, HYBRID_LABEL: row,
-                                             keypoints.DEBIASED_LABEL: row}}  # fmt: skip
+                                             keypoint_runs.DEBIASED_LABEL: row}}  # fmt: skip
     names = {r["name"] for r in benchmark_records(result)}
     assert {"reproduce_hybrid_debiased_test_rmse_m", "reproduce_hybrid_test_rmse_m"} <= names
 
 
 def test_a_set_of_several_families_gets_one_bias_fit_per_family(tmp_path, monkeypatch):
-    from stereo_lightning.pipelines import keypoints
 
     s = keypoints.settings(tmp_path / "out", tmp_path / "runs", tmp_path, 1)
     rng = np.random.default_rng(1)
@@ -393,22 +392,21 @@ def test_a_set_of_several_families_gets_one_bias_fit_per_family(tmp_path, monkey
     pq.write_table(predictions_table(np.arange(240), true + 0.02, true, splits, extra=paths), mixed)
     families = np.where(np.arange(240) % 4 < 2, "a10", "fighter").astype(object)
     card = {"config": {"scene": {"receiver": {"families": ["a10", "fighter"]}}}}
-    monkeypatch.setattr(keypoints, "Dataset", lambda data: SimpleNamespace(card=lambda: card))
-    monkeypatch.setattr(keypoints, "family_of_rows", lambda table, data: families)
+    monkeypatch.setattr(keypoint_runs, "Dataset", lambda data: SimpleNamespace(card=lambda: card))
+    monkeypatch.setattr(keypoint_runs, "family_of_rows", lambda table, data: families)
     asked = []
-    monkeypatch.setattr(keypoints, "step", lambda s, name, args, log: asked.append(args))
-    keypoints.debias(s, mixed, tmp_path / "families-set")
+    monkeypatch.setattr(keypoint_runs, "step", lambda s, name, args, log: asked.append(args))
+    keypoint_runs.debias(s, mixed, tmp_path / "families-set")
     (args,) = asked
     assert args[args.index("--by-family") + 1] == str(tmp_path / "families-set")
     # 60 validation pairs a family are needed (two folds of 30): with 30 the row is left out.
     families[:120] = "transport"
-    assert keypoints.debias(s, mixed, tmp_path / "families-set") is None and len(asked) == 1
+    assert keypoint_runs.debias(s, mixed, tmp_path / "families-set") is None and len(asked) == 1
 
 
 def test_the_hybrid_runs_again_when_its_start_is_newer(tmp_path, monkeypatch):
     """A start file predicted again (a newer key-point geometry) makes its hybrid stale; an
     older one reuses it."""
-    from stereo_lightning.pipelines import keypoints
 
     s = keypoints.settings(tmp_path / "out", tmp_path / "runs", tmp_path, 1)
     runs = []
@@ -419,25 +417,24 @@ def test_the_hybrid_runs_again_when_its_start_is_newer(tmp_path, monkeypatch):
         with open(out, "w") as handle:
             handle.write("rows")
 
-    monkeypatch.setattr(keypoints, "step", fake_step)
+    monkeypatch.setattr(keypoint_runs, "step", fake_step)
     start = tmp_path / "kp.parquet"
     start.write_text("start")
     (s.out / "predictions").mkdir(parents=True)
-    made = keypoints.hybrid(s, tmp_path, start, "hybrid-kp")
+    made = keypoint_runs.hybrid(s, tmp_path, start, "hybrid-kp")
     assert made.is_file() and len(runs) == 1
-    keypoints.hybrid(s, tmp_path, start, "hybrid-kp")
+    keypoint_runs.hybrid(s, tmp_path, start, "hybrid-kp")
     assert len(runs) == 1
     later = made.stat().st_mtime_ns + 10**9
     os.utime(start, ns=(later, later))
-    keypoints.hybrid(s, tmp_path, start, "hybrid-kp")
+    keypoint_runs.hybrid(s, tmp_path, start, "hybrid-kp")
     assert len(runs) == 2
 
 
 def test_the_sequences_are_scored_on_each_last_frame_and_tracked_over_every_frame(
     tmp_path, monkeypatch
 ):  # fmt: skip
-    from stereo_lightning.pipelines import keypoints
-    from stereo_lightning.pipelines.keypoints import TRACKED
+    from stereo_lightning.pipelines.keypoint_runs import TRACKED
 
     s = keypoints.settings(tmp_path / "out", tmp_path / "runs", tmp_path, 1)
     predicted, hybrids, tracked, scored = [], [], [], {}
@@ -450,17 +447,19 @@ def test_the_sequences_are_scored_on_each_last_frame_and_tracked_over_every_fram
         hybrids.append((start_from.stem, kwargs.get("last_frames", False)))
         return tmp_path / f"{name}.parquet"
 
-    monkeypatch.setattr(keypoints, "predict", fake_predict)
-    monkeypatch.setattr(keypoints, "hybrid", fake_hybrid)
+    monkeypatch.setattr(keypoint_runs, "predict", fake_predict)
+    monkeypatch.setattr(keypoint_runs, "hybrid", fake_hybrid)
     monkeypatch.setattr("stereo_lightning.pipelines.runs.dataset_name", lambda d: "seqs")
     monkeypatch.setattr(
-        keypoints, "tracked", lambda s, data, per_frame: tracked.append(per_frame.stem) or per_frame
+        keypoint_runs,
+        "tracked",
+        lambda s, data, per_frame: tracked.append(per_frame.stem) or per_frame,
     )
     monkeypatch.setattr(
-        keypoints, "scored", lambda s, data, entries: scored.update(entries) or {"models": {}}
+        keypoint_runs, "scored", lambda s, data, entries: scored.update(entries) or {"models": {}}
     )
-    monkeypatch.setattr(keypoints, "path_counts", lambda path: {})
-    keypoints.last_frames(s, "kp", tmp_path / "run", tmp_path / "seqs", tmp_path / "sgbm.pq")
+    monkeypatch.setattr(keypoint_runs, "path_counts", lambda path: {})
+    keypoint_runs.last_frames(s, "kp", tmp_path / "run", tmp_path / "seqs", tmp_path / "sgbm.pq")
     assert predicted == [("kp-last-frame", "true"), ("kp-every-frame", "false")]
     assert hybrids == [("kp-last-frame", True), ("kp-every-frame", False)]
     assert tracked == ["kp-every-frame", "hybrid-kp-every-frame"]
@@ -468,12 +467,11 @@ def test_the_sequences_are_scored_on_each_last_frame_and_tracked_over_every_fram
 
 
 def test_the_12_50_range_trains_on_its_own_set_with_records_of_its_own(tmp_path):
-    from stereo_lightning.pipelines import keypoints
 
     s = keypoints.settings(tmp_path / "o", tmp_path / "r", tmp_path, 1, range_m="12-50")
     assert s.scale.pairs_config == "cnn-12-50-medium"
-    assert keypoints.range_of("cnn-12-50-medium-640") == "12-50"
-    assert keypoints.range_of("cnn-12-20-bg-rot-boom-medium-families") == "12-20"
+    assert keypoint_runs.range_of("cnn-12-50-medium-640") == "12-50"
+    assert keypoint_runs.range_of("cnn-12-20-bg-rot-boom-medium-families") == "12-20"
     row, _ = _model(tmp_path, "kp", 0.2)
     result = {"fraction": 1.0, "data": "cnn-12-50-medium", "range": "12-50",
               "rig_hfov_deg": 70.0, "fit": {"precision": "bf16-mixed"}, "hybrid_paths": {},
