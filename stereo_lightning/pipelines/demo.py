@@ -15,29 +15,33 @@ import os
 import re
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.thesis import REPORTED
+from stereo_lightning.pipelines.demo_runs import (
+    CNN_LABEL,
+    CNN_LAST_FRAME_LABEL,
+    LSTM_LABEL,
+    PAIRS,
+    SEQUENCES,
+    SPHERE,
+    Settings,
+    evaluate,
+    lstm_beats,
+    overall,
+    render,
+    run,
+    train_learned,
+)
 from stereo_lightning.pipelines.formatting import cm
 from stereo_lightning.pipelines.steps import (
     PY,
     REPO,
     classical_command,
-    evaluate_command,
-    fit_command,
-    newest,
-    predict_command,
-    render_args,
-    run_step,
 )
-
-# The CNN learns on pairs with the boom because the sequences its CNN-LSTM inherits it for
-# have the boom (thesis 4.2.2).
-SPHERE, PAIRS, SEQUENCES = "sphere-small", "cnn-12-20-bg-rot-boom-small", "rnn-12-20-small"
 
 # docs/thesis.md §7: what the thesis reports for the closest model and data, per demo row.
 THESIS = {
@@ -48,85 +52,6 @@ THESIS = {
         ("cnn_lstm_stream_fp32", "cnn_lstm_stream"), ("cnn_lstm_stream_int8", "cnn_lstm_stream"),
     )
 }  # fmt: skip
-
-
-@dataclass
-class Settings:
-    out: Path
-    runs: Path
-    datasets: Path
-    cnn_epochs: int
-    rnn_epochs: int
-    workers: int
-    svr_args: list[str]
-    seed: int = 0  # the training seed of both fits (seed_everything)
-
-
-def run(step: str, args: list[str], log: Path) -> float:
-    """Run one step, its output into a log file; a failure stops the demo with its tail."""
-    if log.exists():
-        log.unlink()  # a rerun's log is that run's alone
-    return run_step(step, args, log, program="demo")
-
-
-def render(name: str, s: Settings, timings: dict) -> Path:
-    out = s.datasets / name
-    args = render_args(f"configs/render/{name}.yaml", out, s.workers)
-    timings[f"render {name}"] = run(f"render {name}", args, s.out / "logs" / f"render-{name}.log")
-    return out
-
-
-def train(
-    config: str, data: Path, name: str, s: Settings, epochs: int, timings: dict, extra=()
-) -> Path:
-    """Fit, then predict the test split with the best checkpoint; returns the predictions."""
-    predictions = s.out / "predictions" / f"{name}.parquet"
-    if predictions.exists():
-        return predictions
-    extra = [*extra, "--seed_everything", str(s.seed)]
-    fit = fit_command(config, data, save_dir=s.runs, name=name, max_epochs=epochs, extra=extra)
-    timings[f"train {name}"] = run(f"train {name}", fit, s.out / "logs" / f"fit-{name}.log")
-    run_dir = newest(f"{name}/version_*", s.runs)
-    best = newest("checkpoints/best_*.ckpt", run_dir)
-    # No logger: the predict run's own config lands in its own folder, not in a training run.
-    predict = predict_command(best, None, None, predictions, s.out / name)
-    run(f"predict {name}", predict, s.out / "logs" / f"predict-{name}.log")
-    return predictions
-
-
-CNN_LABEL, CNN_LAST_FRAME_LABEL = "YOLO-inspired CNN", "YOLO-inspired CNN, last frame"
-LSTM_LABEL = "CNN-LSTM Transfer-train"
-
-
-@dataclass(frozen=True)
-class Learned:
-    """The demo's learned models: prediction files and the checkpoints they came from."""
-
-    cnn: Path  # the CNN on the test pairs
-    cnn_last_frame: Path  # the same CNN on each test sequence's last frame
-    lstm: Path
-    cnn_checkpoint: Path
-    lstm_checkpoint: Path
-
-
-def train_learned(pairs: Path, sequences: Path, s: Settings, timings: dict) -> Learned:
-    """The YOLO-inspired CNN on the pairs, the Transfer-train CNN-LSTM from it on the
-    sequences, and the CNN on the sequences' last frames: the baseline the CNN-LSTM must beat
-    to earn its frames."""
-    cnn = train("configs/train/model/yolo-quick.yaml", pairs, "yolo", s, s.cnn_epochs, timings)
-    cnn_checkpoint = newest("checkpoints/best_*.ckpt", newest("yolo/version_*", s.runs))
-    lstm = train(
-        "configs/train/model/transfer-train-warmup-quick.yaml", sequences, "cnn-lstm", s,
-        s.rnn_epochs, timings, extra=["--model.init_args.cnn_checkpoint", str(cnn_checkpoint)],
-    )  # fmt: skip
-    lstm_checkpoint = newest("checkpoints/best_*.ckpt", newest("cnn-lstm/version_*", s.runs))
-    last_frame = s.out / "predictions" / "yolo-last-frame.parquet"
-    if not last_frame.exists():
-        args = predict_command(cnn_checkpoint, sequences, "test", last_frame, s.out / "yolo")
-        args += ["--data.init_args.last_frame_only", "true"]
-        run("predict CNN on the sequences' last frames", args,
-            s.out / "logs" / "predict-yolo-last-frame.log")  # fmt: skip
-    return Learned(cnn, last_frame, lstm, cnn_checkpoint, lstm_checkpoint)
 
 
 def fit_svr(data: Path, s: Settings, timings: dict) -> Path:
@@ -164,13 +89,6 @@ def classical(data: Path, s: Settings, timings: dict) -> Path:
         args = classical_command(data, predictions)
         timings["SGBM + ICP"] = run("SGBM + ICP", args, s.out / "logs" / "classical.log")
     return predictions
-
-
-def evaluate(data: Path, entries: list[tuple[str, Path]], s: Settings) -> dict:
-    out = s.out / data.name
-    args = evaluate_command(data, out, entries)
-    run(f"evaluate on {data.name}", args, s.out / "logs" / f"evaluate-{data.name}.log")
-    return json.loads((out / "report.json").read_text())
 
 
 def latencies(s: Settings) -> dict[str, float]:
@@ -232,18 +150,6 @@ def table_rows(reports: dict, latency: dict) -> list[list[str]]:
             ]
         )
     return rows
-
-
-def overall(reports: dict, dataset: str, label: str) -> dict:
-    return next(m for m in reports[dataset]["models"] if m["label"] == label)["overall"]
-
-
-def lstm_beats(reports: dict) -> tuple[bool, bool]:
-    """Whether the CNN-LSTM beat its own CNN on the same last frames, and the test split's
-    mean (R² > 0): it earns its frames where both hold."""
-    lstm = overall(reports, SEQUENCES, LSTM_LABEL)
-    cnn = overall(reports, SEQUENCES, CNN_LAST_FRAME_LABEL)
-    return bool(lstm["rmse_m"] < cnn["rmse_m"]), bool(lstm["r2"] > 0)
 
 
 def lstm_verdict(reports: dict) -> str:

@@ -4,7 +4,7 @@
 
 The demo trains its CNN and CNN-LSTM on a few hundred samples for a few epochs, so what they
 reach moves with the training seed. This runs the demo's own learned steps
-(``demo.train_learned``: the same renders, recipes and epochs) once per seed, into
+(``demo_runs.train_learned``: the same renders, recipes and epochs) once per seed, into
 reports/demo-seeds/seed<N>/ and runs/demo-seeds/seed<N>/, scores each as the demo does, and
 tabulates per seed the CNN's and the CNN-LSTM's test RMSE and R², the CNN on the sequences'
 last frames, and whether the CNN-LSTM earned its frames (beat that CNN and the test split's
@@ -21,36 +21,47 @@ from pathlib import Path
 
 from stereo_lightning.console import program
 from stereo_lightning.errors import OneLineParser, exit_on_input_error
-from stereo_lightning.pipelines import demo
+from stereo_lightning.pipelines.demo_runs import (
+    CNN_LABEL,
+    CNN_LAST_FRAME_LABEL,
+    LSTM_LABEL,
+    PAIRS,
+    SEQUENCES,
+    Settings,
+    evaluate,
+    lstm_beats,
+    overall,
+    render,
+    train_learned,
+)
 from stereo_lightning.pipelines.formatting import cm
 from stereo_lightning.pipelines.steps import REPO
 
 COLUMNS = {  # report key: (dataset, model label)
-    "cnn": (demo.PAIRS, demo.CNN_LABEL),
-    "cnn_last_frame": (demo.SEQUENCES, demo.CNN_LAST_FRAME_LABEL),
-    "cnn_lstm": (demo.SEQUENCES, demo.LSTM_LABEL),
+    "cnn": (PAIRS, CNN_LABEL),
+    "cnn_last_frame": (SEQUENCES, CNN_LAST_FRAME_LABEL),
+    "cnn_lstm": (SEQUENCES, LSTM_LABEL),
 }
 
 
 def run_seed(seed: int, out: Path, runs: Path, datasets: Path, epochs: tuple[int, int]) -> dict:
     """The demo's learned models at one training seed, scored on the demo's test splits."""
-    s = demo.Settings(out / f"seed{seed}", runs / f"seed{seed}", datasets, *epochs, 2, [], seed)
+    s = Settings(out / f"seed{seed}", runs / f"seed{seed}", datasets, *epochs, 2, [], seed)
     s.out.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
-    pairs = demo.render(demo.PAIRS, s, timings)
-    sequences = demo.render(demo.SEQUENCES, s, timings)
-    learned = demo.train_learned(pairs, sequences, s, timings)
+    pairs = render(PAIRS, s, timings)
+    sequences = render(SEQUENCES, s, timings)
+    learned = train_learned(pairs, sequences, s, timings)
     reports = {
-        demo.PAIRS: demo.evaluate(pairs, [(demo.CNN_LABEL, learned.cnn)], s),
-        demo.SEQUENCES: demo.evaluate(sequences, [(demo.LSTM_LABEL, learned.lstm),
-                                                  (demo.CNN_LAST_FRAME_LABEL,
-                                                   learned.cnn_last_frame)], s),
+        PAIRS: evaluate(pairs, [(CNN_LABEL, learned.cnn)], s),
+        SEQUENCES: evaluate(sequences, [(LSTM_LABEL, learned.lstm),
+                                        (CNN_LAST_FRAME_LABEL, learned.cnn_last_frame)], s),
     }  # fmt: skip
     row = {"seed": seed}
     for key, (dataset, label) in COLUMNS.items():
-        found = demo.overall(reports, dataset, label)
+        found = overall(reports, dataset, label)
         row[key] = {"rmse_m": found["rmse_m"], "r2": found["r2"], "count": found["count"]}
-    beats_cnn, beats_mean = demo.lstm_beats(reports)
+    beats_cnn, beats_mean = lstm_beats(reports)
     row["beat_the_mean"] = bool(row["cnn"]["r2"] > 0 and beats_mean)
     row["earns_its_frames"] = beats_cnn and beats_mean
     return row
