@@ -52,7 +52,7 @@ from stereo_lightning.pipelines.runs import (
     render,
     run_summary,
 )
-from stereo_lightning.pipelines.scoring import summary
+from stereo_lightning.pipelines.scoring import rows_by_label, summary
 from stereo_lightning.pipelines.steps import REPO
 
 PROGRAM = "gap"
@@ -117,7 +117,7 @@ def run_variant(s: Settings, variant: Variant, fraction: float) -> dict:
     cnn = predict(s, name, run_dir)
     sgbm = classical(s, pairs, f"classical-{variant.render_config}")
     report = evaluate(s, pairs, [(variant.label, cnn), (CLASSICAL_LABEL, sgbm)])
-    rows = {entry["label"]: entry for entry in report["models"]}
+    rows = rows_by_label(report)
     return {
         "variant": variant.key,
         "label": variant.label,
@@ -148,7 +148,7 @@ def run_sequences(s: Settings, variant: Variant, fraction: float) -> dict:
         ),
     }  # fmt: skip
     report = evaluate(s, sequences, [(SEQUENCE_MODELS[k], path) for k, path in found.items()])
-    rows = {entry["label"]: entry for entry in report["models"]}
+    rows = rows_by_label(report)
     return {
         "sequences": sequences.name,
         "lstm_fit": run_summary(lstm_run),

@@ -1,12 +1,7 @@
-"""The stereo key-point model's fit and its scoring beside SGBM + ICP and the hybrid: what
-``make keypoints`` measures at a training fraction, and ``make reproduce KEYPOINTS=1`` beside
-the thesis's rows, on the whole train split and the sequences' last frames.
-
-The key-point model (docs/keypoints.md) is fitted on a fraction of the scale's pair set and
-predicts its validation and test splits; SGBM + ICP runs on its own and started from the
-key-point estimates (the hybrid: ``classical --start-from``), ICP's bias is taken off the
-hybrid where enough validation pairs allow, and ``evaluate`` scores them all with 90 %
-bootstrap intervals and which path decided the hybrid's pairs.
+"""The stereo key-point model's fit and its scoring beside SGBM + ICP and the hybrid
+(``run``): what ``make keypoints`` measures at a training fraction, and ``make reproduce
+KEYPOINTS=1`` beside the thesis's rows, on the whole train split and the sequences' last
+frames. The steps are the ones ``pipelines.keypoints`` and docs/keypoints.md describe.
 """
 
 from __future__ import annotations
@@ -38,7 +33,7 @@ from stereo_lightning.pipelines.runs import (
     run_summary,
     step,
 )
-from stereo_lightning.pipelines.scoring import samples_by_family, scores
+from stereo_lightning.pipelines.scoring import rows_by_label, samples_by_family, scores
 from stereo_lightning.pipelines.scoring import summary as interval_summary
 from stereo_lightning.pipelines.steps import PY, REPO, classical_command
 
@@ -264,7 +259,7 @@ def scored(s: Settings, data: Path, entries: list[tuple[str, Path]]) -> dict:
     68.3 % coverage on the validation split: the key points' errors are heavy-tailed, and the
     NLL temperature is set by the few gross ones (docs/keypoints.md)."""
     report = evaluate(s, data, entries, ["--calibration-method", "coverage"])
-    rows = {entry["label"]: entry for entry in report["models"]}
+    rows = rows_by_label(report)
     return {"models": {label: summary(rows[label], path) for label, path in entries}}
 
 

@@ -6,11 +6,9 @@ of it (the learning curve); trains a Transfer-train CNN-LSTM from the best CNN; 
 on the same test splits; scores "CNN on the last frame" of each test sequence beside the
 CNN-LSTM; and writes ``report.md`` and ``report.json`` with the thesis's numbers beside ours.
 
-Every step is a public command run as a child process (see stereo_lightning.pipelines.steps). A step
-whose result exists is skipped; a killed render continues with ``--resume``; a killed fit
-continues from its run folder's ``last.ckpt`` (the last finished epoch, with the same best
-checkpoint and early-stopping state). So rerunning the same command after a kill, at any
-point, continues where it stopped.
+Every step is a public command run as a child process, skipped when its result exists and
+continued when a kill stopped it (``pipelines.runs``): rerunning the same command after a kill,
+at any point, continues where it stopped.
 """
 
 from __future__ import annotations

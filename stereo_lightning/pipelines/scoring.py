@@ -15,6 +15,11 @@ from stereo_lightning.evaluation.metrics import position_metrics
 from stereo_lightning.evaluation.predictions import error_distances, read_predictions
 
 
+def rows_by_label(report: dict) -> dict[str, dict]:
+    """An evaluate report's model rows, each by the label it was given."""
+    return {entry["label"]: entry for entry in report["models"]}
+
+
 def summary(entry: dict, predictions: Path) -> dict:
     """One model's row of an evaluate report, with bootstrap intervals over its test pairs."""
     overall = entry["overall"]
