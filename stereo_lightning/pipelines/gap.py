@@ -31,9 +31,11 @@ import numpy as np
 from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
 from stereo_lightning.errors import exit_on_input_error
-from stereo_lightning.evaluation.bootstrap import interval, ratio_interval
+from stereo_lightning.evaluation.bootstrap import ratio_interval
 from stereo_lightning.evaluation.predictions import error_distances, read_predictions
-from stereo_lightning.pipelines.reproduce import (
+from stereo_lightning.pipelines.formatting import cm, cm_interval, label_of
+from stereo_lightning.pipelines.runs import (
+    LSTM_MAX_EPOCHS,
     NO_MIRROR,
     RECIPES,
     RUN_VERSION,
@@ -41,14 +43,16 @@ from stereo_lightning.pipelines.reproduce import (
     Settings,
     best_checkpoint,
     classical,
+    cnn_fit_name,
     evaluate,
     fit,
     last_frame_args,
+    lstm_fit_name,
     predict,
     render,
     run_summary,
 )
-from stereo_lightning.pipelines.reproduce_report import label_of
+from stereo_lightning.pipelines.scoring import rows_by_label, summary
 from stereo_lightning.pipelines.steps import REPO
 
 PROGRAM = "gap"
@@ -59,7 +63,7 @@ class Variant:
     key: str
     label: str
     render_config: str
-    recipe: str  # a key of reproduce.RECIPES
+    recipe: str  # a key of runs.RECIPES
     sequences_config: str  # the sequence set of the same rig and image pipeline (CNN-LSTM rows)
     chained: bool = True  # one step of the chain; False: a cross-check beside it (INTERACTION)
 
@@ -83,9 +87,6 @@ CHAIN = frozenset(v.key for v in VARIANTS if v.chained)
 # (base, one factor alone, the other alone, both): the recipe and the rig from the 90° rig's
 # thesis recipe. A chain's ratios multiply to its total change by construction; these do not.
 INTERACTION = ("old-rig-thesis", "old-rig-mirror", "fitted-rig-thesis", "fitted-rig-mirror")
-# The CNN-LSTM's epoch cap: make curve's, so the fitted rig's whole-split CNN-LSTM is one run
-# that both jobs share (an epoch of it costs several of the CNN's).
-LSTM_MAX_EPOCHS = 30
 # The rows of a variant's sequence table, in the report's order.
 SEQUENCE_MODELS = {
     "cnn_lstm": label_of("cnn-lstm"),
@@ -107,18 +108,6 @@ def settings(out: Path, runs: Path, datasets: Path, workers: int) -> Settings:
     return Settings("medium", SCALES["medium"], None, out, runs, datasets, workers, program=PROGRAM)
 
 
-def cnn_fit_name(variant_key: str, fraction: float) -> str:
-    return f"{variant_key}-train{fraction:.4f}"
-
-
-def lstm_fit_name(variant_key: str, fraction: float, cnn_fraction: float) -> str:
-    """The CNN-LSTM on ``fraction`` of the sequences from the CNN fitted on ``cnn_fraction``
-    of the pairs. From the whole-split CNN the name is make curve's, whose CNN-LSTMs all start
-    there: one name, one run."""
-    name = f"cnn-lstm-{cnn_fit_name(variant_key, fraction)}"
-    return name if cnn_fraction == 1 else f"{name}-cnn{cnn_fraction:.4f}"
-
-
 def run_variant(s: Settings, variant: Variant, fraction: float) -> dict:
     """Render, fit, predict and score one variant; returns its CNN and SGBM + ICP rows."""
     pairs = render(s, variant.render_config, None)
@@ -128,7 +117,7 @@ def run_variant(s: Settings, variant: Variant, fraction: float) -> dict:
     cnn = predict(s, name, run_dir)
     sgbm = classical(s, pairs, f"classical-{variant.render_config}")
     report = evaluate(s, pairs, [(variant.label, cnn), (CLASSICAL_LABEL, sgbm)])
-    rows = {entry["label"]: entry for entry in report["models"]}
+    rows = rows_by_label(report)
     return {
         "variant": variant.key,
         "label": variant.label,
@@ -159,24 +148,11 @@ def run_sequences(s: Settings, variant: Variant, fraction: float) -> dict:
         ),
     }  # fmt: skip
     report = evaluate(s, sequences, [(SEQUENCE_MODELS[k], path) for k, path in found.items()])
-    rows = {entry["label"]: entry for entry in report["models"]}
+    rows = rows_by_label(report)
     return {
         "sequences": sequences.name,
         "lstm_fit": run_summary(lstm_run),
         **{key: summary(rows[SEQUENCE_MODELS[key]], path) for key, path in found.items()},
-    }
-
-
-def summary(entry: dict, predictions: Path) -> dict:
-    """One model's row of an evaluate report, with bootstrap intervals over its test pairs."""
-    overall = entry["overall"]
-    keys = ("count", "rmse_m", "median_m", "p95_m", "rmse_x_m", "rmse_y_m", "rmse_z_m")
-    errors = error_distances(predictions, "test")  # a file may hold the validation split too
-    return {
-        **{key: overall.get(key) for key in keys},
-        "predictions": str(predictions),
-        "rmse_interval_m": list(interval(errors, "rmse")),
-        "median_interval_m": list(interval(errors, "median")),
     }
 
 
@@ -208,12 +184,6 @@ def same_test_poses(first: Path, second: Path) -> bool:
         return False
     order_a, order_b = np.argsort(a.sample_ids), np.argsort(b.sample_ids)
     return bool(np.allclose(a.true[order_a], b.true[order_b], atol=1e-6))
-
-
-def cm_interval(row: dict, key: str) -> str:
-    """A summary row's figure in cm with its 90 % interval: '115.6 [110.1, 120.8]'."""
-    low, high = row[f"{key}_interval_m"]
-    return f"{100 * row[f'{key}_m']:.1f} [{100 * low:.1f}, {100 * high:.1f}]"
 
 
 def write_report(out: Path, results: list[dict], fraction: float) -> Path:
@@ -320,9 +290,9 @@ def sequence_table(results: list[dict]) -> list[str]:
 
 def figures(row: dict) -> str:
     """A summary row's cells: n, RMSE and median with their intervals, p95, per-axis RMSE."""
-    axes = " / ".join(f"{100 * row[f'rmse_{a}_m']:.1f}" for a in "xyz")
+    axes = " / ".join(cm(row[f"rmse_{a}_m"]) for a in "xyz")
     return (f"{row['count']} | {cm_interval(row, 'rmse')} | {cm_interval(row, 'median')} | "
-            f"{100 * row['p95_m']:.1f} | {axes}")  # fmt: skip
+            f"{cm(row['p95_m'])} | {axes}")  # fmt: skip
 
 
 def ratio_cell(factor: dict) -> str:
