@@ -16,6 +16,7 @@ blender/render_sequences.py -- …``); through this command their help and error
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import os
 import sys
@@ -60,6 +61,13 @@ CHECKOUT_ONLY = ("compare", "reproduce", "robustness", "demo")
 def program(default: str) -> str:
     """The name a job's parser shows: ``stereo-lightning <job>`` when run from here."""
     return os.environ.get(PROG_ENV) or default
+
+
+def job_parser(module: str, doc: str | None) -> argparse.ArgumentParser:
+    """A job's argument parser, named as the console runs it (``program``) and described by
+    the first line of its module's docstring."""
+    description = doc.splitlines()[0] if doc else None
+    return argparse.ArgumentParser(prog=program(f"python -m {module}"), description=description)
 
 
 def usage() -> str:

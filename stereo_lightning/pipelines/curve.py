@@ -27,7 +27,6 @@ same command after a kill.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
@@ -35,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stereo_lightning.console import program
+from stereo_lightning.console import job_parser
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.thesis import TRAINING_PAIRS, TRAINING_SEQUENCES
 from stereo_lightning.pipelines.formatting import THESIS_M, cm
@@ -331,10 +330,7 @@ def write_outputs(args, result: dict) -> None:
 
 @exit_on_input_error
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog=program("python -m stereo_lightning.pipelines.curve"),
-        description=__doc__.splitlines()[0],
-    )
+    parser = job_parser("stereo_lightning.pipelines.curve", __doc__)
     parser.add_argument("--out", type=Path, default=REPO / "reports" / "curve")
     parser.add_argument("--runs", type=Path, default=REPO / "runs" / "gap",
                         help="run folders (make gap's: its fits are shared)")  # fmt: skip

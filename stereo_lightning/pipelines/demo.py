@@ -9,7 +9,6 @@ every number beside the thesis's, and says how small the run was.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import re
@@ -18,7 +17,7 @@ import time
 from pathlib import Path
 
 from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
-from stereo_lightning.console import program
+from stereo_lightning.console import job_parser
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.thesis import REPORTED
 from stereo_lightning.pipelines.demo_runs import (
@@ -220,10 +219,7 @@ Per-dataset reports with range bands, disparity-pixel errors and residual plots:
 
 @exit_on_input_error
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog=program("python -m stereo_lightning.pipelines.demo"),
-        description=__doc__.splitlines()[0],
-    )
+    parser = job_parser("stereo_lightning.pipelines.demo", __doc__)
     parser.add_argument("--out", type=Path, help="default reports/demo (--seed N: demo-seedN)")
     parser.add_argument("--runs", type=Path, help="default runs/demo (--seed N: demo-seedN)")
     parser.add_argument("--datasets", type=Path, default=REPO / "datasets")

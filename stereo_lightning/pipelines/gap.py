@@ -18,7 +18,6 @@ them out.
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import json
 import sys
@@ -29,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
-from stereo_lightning.console import program
+from stereo_lightning.console import job_parser
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.bootstrap import ratio_interval
 from stereo_lightning.evaluation.predictions import error_distances, read_predictions
@@ -332,10 +331,7 @@ def benchmark_records(results: list[dict], fraction: float) -> list[dict]:
 
 @exit_on_input_error
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog=program("python -m stereo_lightning.pipelines.gap"),
-        description=__doc__.splitlines()[0],
-    )
+    parser = job_parser("stereo_lightning.pipelines.gap", __doc__)
     known = {v.key: v for v in VARIANTS}
     parser.add_argument(
         "--variants", default=",".join(DEFAULT_ORDER),

@@ -14,12 +14,11 @@ trained. Writes ``curve.md``,
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
 
-from stereo_lightning.console import program
+from stereo_lightning.console import job_parser
 from stereo_lightning.errors import InputError, exit_on_input_error
 from stereo_lightning.pipelines.formatting import THESIS_M, cm
 from stereo_lightning.pipelines.keypoint_runs import HYBRID_LABEL, KEYPOINT_LABEL
@@ -159,10 +158,7 @@ def records(curves: dict) -> list[dict]:
 
 @exit_on_input_error
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog=program("python -m stereo_lightning.pipelines.keypoint_curve"),
-        description=__doc__.splitlines()[0],
-    )
+    parser = job_parser("stereo_lightning.pipelines.keypoint_curve", __doc__)
     parser.add_argument("--reports", type=Path, default=REPO / "reports" / "keypoints")
     parser.add_argument(
         "--cnn-predictions", type=Path, default=GAP_PREDICTIONS,

@@ -22,7 +22,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from stereo_lightning.console import program
+from stereo_lightning.console import job_parser
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.pipelines.keypoint_report import benchmark_records, format_tables
 from stereo_lightning.pipelines.keypoint_runs import (
@@ -121,10 +121,7 @@ def refuse_what_is_not_rendered(parser: argparse.ArgumentParser, args) -> None:
 
 @exit_on_input_error
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog=program("python -m stereo_lightning.pipelines.keypoints"),
-        description=__doc__.splitlines()[0],
-    )
+    parser = job_parser("stereo_lightning.pipelines.keypoints", __doc__)
     parser.add_argument("--train-fraction", type=float, default=0.25)
     parser.add_argument("--families", action="store_true",
                         help="train and score on the medium plan with three receiver families "

@@ -13,14 +13,13 @@ at any point, continues where it stopped.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
 from dataclasses import replace
 from pathlib import Path
 
-from stereo_lightning.console import program
+from stereo_lightning.console import job_parser
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.pipelines.formatting import THESIS_M, curve_id, curve_label, label_of
 from stereo_lightning.pipelines.keypoint_report import benchmark_records as keypoint_records
@@ -372,10 +371,7 @@ def pose_values(pose: dict | None) -> list[tuple[str, float | None, str]]:
 
 @exit_on_input_error
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog=program("python -m stereo_lightning.pipelines.reproduce"),
-        description=__doc__.splitlines()[0],
-    )
+    parser = job_parser("stereo_lightning.pipelines.reproduce", __doc__)
     parser.add_argument("--scale", default="medium", choices=sorted(SCALES))
     parser.add_argument("--seed", type=int, help="the datasets' seed (default: the configs')")
     parser.add_argument("--out", type=Path, help="report folder (default reports/reproduce…)")
