@@ -40,6 +40,7 @@ from stereo_lightning.evaluation.predictions import (
     TRUE_COLUMNS,
     read_predictions_table,
 )
+from stereo_lightning.output_guard import refuse_destructive_output
 
 # The hybrid's paths where ICP's fit is the answer (classical.hybrid.PATHS); a file of SGBM +
 # ICP alone has no path column, and there every row that did not fail is ICP's.
@@ -273,12 +274,14 @@ def parser() -> argparse.ArgumentParser:
 @exit_on_input_error
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    inputs = [args.predictions, args.fit_on, args.by_family]
+    refuse_destructive_output(args.out, inputs)
+    if args.bias_out is not None:
+        refuse_destructive_output(args.bias_out, [*inputs, args.out], what="--bias-out")
     table = read_predictions_table(args.predictions)
     for path in (args.out, args.bias_out):
         if path is not None and path.exists() and not args.overwrite:
             raise InputError(f"{path} exists; pass --overwrite or another path")
-    if args.out.resolve() == args.predictions.resolve():
-        raise InputError("--out must not be the --predictions file itself")
     check_writable_folder(args.out.parent)
     if args.by_family is not None and args.fit_on is not None:
         raise InputError("--by-family fits on --predictions' own rows; not with --fit-on")

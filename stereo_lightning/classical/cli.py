@@ -50,6 +50,7 @@ from stereo_lightning.dataset.manifest import SPLITS
 from stereo_lightning.errors import InputError, check_writable_folder, exit_on_input_error
 from stereo_lightning.evaluation.predictions import SIGMA_COLUMNS, predictions_table
 from stereo_lightning.machine.benchrecord import emit, record
+from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.rotations import ANGLES, matrix_to_euler
 from stereo_lightning.studio.aircraft import LENGTH_M, SPAN_M
 from stereo_lightning.studio.model_cloud import (
@@ -214,6 +215,7 @@ def build_estimator(
 def _check_output(args) -> None:
     if args.out.suffix != ".parquet":
         raise ValueError(f"--out {args.out}: give a .parquet file")
+    refuse_destructive_output(args.out, [args.data, args.start_from])
     if args.out.exists() and not args.overwrite:
         raise ValueError(f"--out {args.out} exists; pass --overwrite or another --out")
     check_writable_folder(args.out.parent)  # before the whole split runs, not after

@@ -26,6 +26,7 @@ from stereo_lightning.evaluation.predictions import (
     select_split,
 )
 from stereo_lightning.evaluation.report import REPORT_MARKDOWN, build_report, write_report
+from stereo_lightning.output_guard import refuse_destructive_output
 
 
 def parser() -> argparse.ArgumentParser:
@@ -110,6 +111,7 @@ def run(args) -> Path:
     if len(set(labels)) != len(labels):
         raise InputError("--labels must be distinct")
     bands_from_edges(args.bands)  # refuse bad edges before reading anything
+    refuse_destructive_output(args.out, [args.data, *args.predictions], folder=True)
     existing = Path(args.out) / REPORT_MARKDOWN
     if existing.exists() and not args.overwrite:
         raise InputError(

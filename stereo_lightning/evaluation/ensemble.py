@@ -28,6 +28,7 @@ from stereo_lightning.console import program
 from stereo_lightning.dataset import DatasetError
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.predictions import Predictions, predictions_table, read_predictions
+from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.rotations import ANGLES, euler_to_matrix, matrix_to_euler
 
 
@@ -90,8 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.out.exists() and not args.overwrite:
         raise DatasetError(f"--out {args.out} exists; pass --overwrite or another --out")
-    if any(args.out.resolve() == p.resolve() for p in args.predictions):
-        raise DatasetError(f"--out {args.out} is one of the --predictions; choose another --out")
+    refuse_destructive_output(args.out, args.predictions)
     members = [read_predictions(p, p.stem) for p in args.predictions]
     result = combine(members)
     splits = pq.read_table(args.predictions[0], columns=["sample_id", "split"]).to_pydict()

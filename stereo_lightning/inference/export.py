@@ -36,6 +36,7 @@ from stereo_lightning.models.cnn_lstm import CNNLSTM
 from stereo_lightning.models.errors import ModelError
 from stereo_lightning.models.keypoint import KeypointNet
 from stereo_lightning.models.pose import PoseCNN
+from stereo_lightning.output_guard import refuse_destructive_output
 
 DEFAULT_OPSET = 17
 INPUT_NAME, OUTPUT_NAME = "difference_images", "position"
@@ -209,6 +210,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--overwrite", action="store_true")
     parser.add_argument("--inference-form", action="store_true", help="fold up-sampling")
     args = parser.parse_args(argv)
+    refuse_destructive_output(args.out, [args.checkpoint], what="out")
     model = load_model(args.checkpoint)
     if args.inference_form:
         model = with_inference_cnn(model)

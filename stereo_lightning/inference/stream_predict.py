@@ -31,6 +31,7 @@ from stereo_lightning.inference.recurrent_products import BACKENDS
 from stereo_lightning.inference.streaming import StreamingCNNLSTM
 from stereo_lightning.models.cnn_lstm import CNNLSTM
 from stereo_lightning.models.errors import ArchitectureMismatch, ModelError
+from stereo_lightning.output_guard import refuse_destructive_output
 
 
 def stream_predictions(
@@ -93,6 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--overwrite", action="store_true")
     args = parser.parse_args(argv)
+    refuse_destructive_output(args.out, [args.checkpoint, args.data])
     if args.out.exists() and not args.overwrite:
         raise ModelError(f"{args.out} exists; pass --overwrite to replace it")
     model = load_model(args.checkpoint)

@@ -20,6 +20,7 @@ from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
 from stereo_lightning.errors import InputError, exit_on_input_error
+from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.pipelines.steps import (
     REPO,
     StepFailed,
@@ -45,6 +46,7 @@ def label_of(checkpoint: Path) -> str:
 
 def check(args) -> None:
     Dataset(args.data).manifest(["sample_id", "split"], split=args.split)  # one line if not
+    refuse_destructive_output(args.out, [args.data, *args.ckpts], folder=True)
     for checkpoint in args.ckpts:
         if not checkpoint.is_file():
             raise CompareError(f"--ckpts: {checkpoint} does not exist")

@@ -41,6 +41,7 @@ from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
 from stereo_lightning.dataset.manifest import OPTIONAL_DEFAULTS
 from stereo_lightning.errors import InputError, exit_on_input_error
+from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.pipelines.reproduce_report import cm
 from stereo_lightning.pipelines.steps import (
     PY,
@@ -742,6 +743,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     command = " ".join([program("python -m stereo_lightning.pipelines.robustness"), *argv])
     s = settings_from(args)
+    refuse_destructive_output(s.out, [s.data, *s.models.values()], folder=True)
     sweeps = load_sweeps(args.sweeps)
     try:
         robustness(s, sweeps, command)

@@ -57,6 +57,7 @@ from stereo_lightning.dataset.manifest import (
     write_shard,
 )
 from stereo_lightning.errors import InputError, check_writable_folder, exit_on_input_error
+from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.studio import degradations as ops
 from stereo_lightning.studio.plain_yaml import read_plain_yaml
 from stereo_lightning.studio.seeding import generator
@@ -303,6 +304,7 @@ def prepare(args) -> dict:
         if step["kind"] == "lens_distortion":
             check_invertible(index, step, card["camera"])
     out = Path(args.out)
+    refuse_destructive_output(out, [clean, args.config])
     if out.exists() and any(out.iterdir()):
         raise DegradeError(f"--out {out}: exists and is not empty; choose another folder")
     if args.workers < 1:

@@ -19,6 +19,7 @@ from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
 from stereo_lightning.dataset.manifest import ManifestError
 from stereo_lightning.errors import exit_on_input_error
+from stereo_lightning.output_guard import refuse_destructive_output
 
 
 def _load_rgb(path: Path) -> np.ndarray:
@@ -106,6 +107,7 @@ def main(argv: list[str] | None = None) -> int:
         raise ManifestError(f"{root}: no dataset.json (not a rendered dataset)")
     manifest = Dataset(root).manifest()
     out = Path(args.out) if args.out else Path("reports") / card["name"]
+    refuse_destructive_output(out, [root], folder=True)
     out.mkdir(parents=True, exist_ok=True)
     rows = label_rows(manifest)
     contact_sheet(root, rows, out / "samples.png", args.samples)

@@ -17,6 +17,7 @@ import numpy as np
 from stereo_lightning import __version__, errors
 from stereo_lightning.dataset.manifest import HOLDOUT, TEST, TRAIN
 from stereo_lightning.evaluation.metrics import position_metrics
+from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.svr import model_file
 from stereo_lightning.svr.bank import build_bank
 from stereo_lightning.svr.data import load_split, native_size, split_counts
@@ -45,6 +46,7 @@ def fit(
     log=print,
 ) -> dict:
     data, out = Path(data), Path(out)
+    refuse_destructive_output(out, [data], folder=True)
     if out.exists():
         raise InputError(f"{out} already exists; choose a new --out (nothing was overwritten)")
     started = time.perf_counter()
@@ -151,6 +153,7 @@ def load_bundle(path: Path) -> dict:
 def predict(model: Path, data: Path, split: str, out: Path, log=print) -> Path:
     """Predictions of a saved fit for one split, as Parquet (see `write_predictions`)."""
     out = Path(out)
+    refuse_destructive_output(out, [model, data])
     if out.exists():
         raise InputError(f"{out} already exists; choose a new --out (nothing was overwritten)")
     bundle = load_bundle(model)

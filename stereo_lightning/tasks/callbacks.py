@@ -13,6 +13,8 @@ import torch
 from lightning.pytorch import LightningModule, Trainer
 from lightning.pytorch.callbacks import BasePredictionWriter, EarlyStopping, ModelCheckpoint
 
+from stereo_lightning.output_guard import refuse_destructive_output
+
 
 class EpochEarlyStopping(EarlyStopping):
     """EarlyStopping whose patience is in epochs, as the thesis means it ("20 epochs").
@@ -84,6 +86,8 @@ class AtomicModelCheckpoint(ModelCheckpoint):
         self._last_checkpoint_saved = str(final)
 
 
+OUTPUT_OPTION = "--prediction_writer.output"
+
 # predict_step's optional outputs → their columns in the file.
 EXTRA_OUTPUTS = {
     "attitude_pred": ("roll_pred", "pitch_pred", "yaw_pred"),
@@ -114,6 +118,8 @@ class PredictionWriter(BasePredictionWriter):
     def on_predict_start(self, trainer: Trainer, pl_module: LightningModule) -> None:
         log_dir = trainer.log_dir  # collective: every rank asks
         path = Path(self.output) if self.output else Path(log_dir or ".") / "predictions.parquet"
+        root = getattr(trainer.datamodule, "root", None)
+        refuse_destructive_output(path, [trainer.ckpt_path, root], what=OUTPUT_OPTION)
         if path.exists() and not self.overwrite:
             raise FileExistsError(
                 f"{path} exists; pass --prediction_writer.overwrite true or another "

@@ -23,12 +23,19 @@ from lightning.pytorch.cli import LightningArgumentParser, LightningCLI, SaveCon
 from stereo_lightning.data.cache import DataError
 from stereo_lightning.data.datamodules import BaseDataModule
 from stereo_lightning.dataset.lock import FolderLock, LockHeld
-from stereo_lightning.errors import unwritable, write_error_line
+from stereo_lightning.errors import (
+    InputError,
+    check_writable_folder,
+    unwritable,
+    write_error_line,
+)
 from stereo_lightning.machine.hardware import default_trainer_precision
 from stereo_lightning.models.errors import ModelError
 from stereo_lightning.models.registry import load_checkpoint_file
+from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.tasks.base import BaseTask
 from stereo_lightning.tasks.callbacks import (
+    OUTPUT_OPTION,
     AtomicModelCheckpoint,
     EpochEarlyStopping,
     PredictionWriter,
@@ -156,6 +163,8 @@ class StereoCLI(LightningCLI):
         _name_the_run(config)
         if self.subcommand in ("validate", "test", "predict"):
             _log_into_the_run_of_its_config(config)
+        if self.subcommand == "predict":
+            _check_prediction_output(config)
 
     def _parse_ckpt_path(self) -> None:
         """LightningCLI would overwrite the config's model arguments with those stored in the
@@ -282,6 +291,21 @@ def _name_the_run(config) -> None:
     logger["init_args"]["name"] = f"{prefix}-{Path(str(root)).name}"
 
 
+def _check_prediction_output(config) -> None:
+    """A named predictions file must not be an input of the command (its checkpoint, its
+    configs, its dataset) and its folder must take a file: refused before the Trainer starts
+    and says its banner. PredictionWriter checks the default path (the run's folder) again
+    once the Trainer names it."""
+    output = (config.get("prediction_writer") or {}).get("output")
+    if output is None:
+        return
+    root = ((config.get("data") or {}).get("init_args") or {}).get("root")
+    configs = [str(path) for path in config.get("config") or []]
+    inputs = [config.get("ckpt_path"), root, *configs]
+    refuse_destructive_output(output, inputs, what=OUTPUT_OPTION)
+    check_writable_folder(Path(output).parent, OUTPUT_OPTION)
+
+
 def _log_into_the_run_of_its_config(config) -> None:
     """``test --config runs/<name>/version_0/config.yaml``: the fit saved its config with the
     logger's version unset (the next free one), which would open version_1 beside the run.
@@ -330,7 +354,7 @@ def build_cli(
     )
 
 
-INPUT_ERRORS = (CLIInputError, RunFolderTaken, DataError, ModelError, FileExistsError)
+INPUT_ERRORS = (CLIInputError, RunFolderTaken, DataError, ModelError, FileExistsError, InputError)
 
 
 def one_line(error: BaseException) -> str:

@@ -577,3 +577,24 @@ def test_a_second_fit_into_a_run_folder_in_use_is_refused(datasets, tmp_path, ca
         main(["fit", "--config", str(config), "--trainer.max_epochs", "1",
               "--trainer.logger.init_args.version", "shared"])  # fmt: skip
     assert (run_dir / "checkpoints" / "last.ckpt").exists() and not (run_dir / ".fit.lock").exists()
+
+
+def test_predictions_are_never_written_over_the_commands_own_inputs(trained_run, capsys):
+    """The checkpoint, the config and a dataset's manifest are refused as the output, before
+    the Trainer starts: each is what predicting reads."""
+    best = next((trained_run["run_dir"] / "checkpoints").glob("best_epoch*.ckpt"))
+    config = trained_run["config"]
+    shard = sorted((Path(yaml.safe_load(config.read_text())["data"]["init_args"]["root"])
+                    / "manifest").glob("*.parquet"))[0]  # fmt: skip
+    for output, match in ((best, "checkpoint"), (config, "is the input"), (shard, "dataset")):
+        before = output.read_bytes()
+        with pytest.MonkeyPatch.context() as patch:
+            patch.chdir(trained_run["work"])
+            refused(
+                capsys,
+                ["predict", "--config", str(config), "--ckpt_path", str(best),
+                 "--prediction_writer.output", str(output),
+                 "--prediction_writer.overwrite", "true"],
+                match,
+            )  # fmt: skip
+        assert output.read_bytes() == before
