@@ -23,7 +23,7 @@ import yaml
 
 from stereo_lightning.console import REPO as REPO_ROOT  # the one place it is computed
 from stereo_lightning.errors import InputError
-from stereo_lightning.studio.plain_yaml import read_plain_yaml
+from stereo_lightning.studio.plain_yaml import ConfigRefused, read_plain_yaml
 from stereo_lightning.studio.rig_error import RightCameraError
 
 ASSET_DIR = REPO_ROOT / "blend_assets"
@@ -394,10 +394,14 @@ def load_config(path: Path | str, overrides: dict[str, Any] | None = None) -> St
 
 
 def _read_mapping(path: Path) -> dict[str, Any]:
-    if not path.is_file():
+    if not path.exists():
         raise ConfigError(f"config file not found: {path}")
     try:
         raw = read_plain_yaml(path)
+    except ConfigRefused as error:
+        raise ConfigError(f"{path}: {error}") from None
+    except OSError as error:
+        raise ConfigError(f"{path}: cannot read ({error.strerror})") from None
     except yaml.YAMLError as error:
         raise ConfigError(f"{path}: not valid YAML ({str(error).splitlines()[0]})") from None
     if raw is None or raw == {}:
