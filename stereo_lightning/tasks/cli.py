@@ -41,6 +41,11 @@ from stereo_lightning.tasks.callbacks import (
     PredictionWriter,
 )
 from stereo_lightning.tasks.tag_units import metrics_table
+from stereo_lightning.tasks.trusted_config import (
+    TRUSTED_MODE,
+    UntrustedConfig,
+    check_config_files,
+)
 
 # On a machine with Slurm installed Lightning warns at every fit run outside a job that srun
 # "is available but not used": a fit on a login node or a workstation is not a mistake, and
@@ -73,6 +78,7 @@ class RunFolderTaken(Exception):
 class OneLineErrorParser(LightningArgumentParser):
     def __init__(self, *args, **kwargs):
         kwargs.setdefault("allow_abbrev", False)  # "--trainer.max_epoch" must not pass
+        kwargs.setdefault("parser_mode", TRUSTED_MODE)  # every value loaded is checked first
         super().__init__(*args, **kwargs)
 
     def error(self, message: str, ex: Exception | None = None):
@@ -354,7 +360,10 @@ def build_cli(
     )
 
 
-INPUT_ERRORS = (CLIInputError, RunFolderTaken, DataError, ModelError, FileExistsError, InputError)
+INPUT_ERRORS = (
+    CLIInputError, RunFolderTaken, DataError, ModelError, FileExistsError, InputError,
+    UntrustedConfig,
+)  # fmt: skip
 
 
 def one_line(error: BaseException) -> str:
@@ -407,6 +416,7 @@ def main(args: list[str] | None = None) -> StereoCLI:
     stderr."""
     with ThreadWriteErrors() as threads:
         try:
+            check_config_files(sys.argv[1:] if args is None else args)
             cli = build_cli(args)
         except Exception as error:
             cause = input_error(error)
