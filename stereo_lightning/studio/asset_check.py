@@ -6,17 +6,22 @@ scene imports (.blend, .glb, .gltf, .obj, .fbx) with geometry in it. The checks 
 and (for text formats) the content, and a PNG's chunks and image data in full, with the
 standard library only, so Blender's own Python runs them too; where Pillow is installed (the
 project's environment) every other image is decoded in full as well. libjpeg conceals some
-damage inside a JPEG's scan data (it decodes what it can): that is not caught. A file that
-passes may still fail inside Blender (a .blend without a mesh object, say); a file that fails
-would certainly have produced a wrong or failed render.
+damage inside a JPEG's scan data (it decodes what it can): that is not caught. Every path a
+model names (a glTF's buffer and image ``uri``s, an OBJ's ``mtllib`` and its textures) must
+stay inside the model's folder (data: URIs are fine): a buffer ``../../../etc/passwd`` once
+rendered that file's bytes as vertices. An FBX's or a .blend's own references are not read
+here. A file that passes may still fail inside Blender (a .blend without a mesh object, say);
+a file that fails would certainly have produced a wrong or failed render.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import struct
 import zlib
 from pathlib import Path
+from urllib.parse import unquote
 
 # A ground image larger than this is refused before Blender allocates it: 8192² RGBA float is
 # already 1 GiB, and a header may claim 60000² with a few bytes behind it.
@@ -151,15 +156,18 @@ def check_model_file(path: Path) -> None:
         raise ValueError(f"{path} is not a Blender file")
     if suffix == ".glb" and not data.startswith(b"glTF"):
         raise ValueError(f"{path} is not a binary glTF file")
-    if suffix == ".gltf":
-        try:
-            meshes = json.loads(data.decode("utf-8")).get("meshes")
-        except (UnicodeDecodeError, json.JSONDecodeError, AttributeError):
-            raise ValueError(f"{path} is not a glTF (JSON) file") from None
-        if not meshes:
+    if suffix in (".gltf", ".glb"):
+        document = _gltf_json(path, data)
+        if not document.get("meshes"):
             raise ValueError(f"{path}: the glTF file holds no mesh")
+        for kind in ("buffers", "images"):
+            for index, entry in enumerate(document.get(kind) or []):
+                uri = entry.get("uri") if isinstance(entry, dict) else None
+                if uri is not None:
+                    _check_inside(path, path.parent, unquote(str(uri)), f"{kind}[{index}].uri")
     if suffix == ".obj":
         lines = data.decode("utf-8", errors="replace").splitlines()
+        _check_obj_references(path, lines)
         vertices = sum(line.startswith("v ") for line in lines)
         faces = sum(line.startswith("f ") for line in lines)
         if vertices < 3 or faces < 1:
@@ -171,6 +179,62 @@ def check_model_file(path: Path) -> None:
         data.startswith(b"Kaydara FBX Binary") or b"FBXHeaderExtension" in data[:4096]
     ):
         raise ValueError(f"{path} is not an FBX file")
+
+
+def _gltf_json(path: Path, data: bytes) -> dict:
+    """A .gltf's JSON, or a .glb's first chunk (12-byte header, then length, b"JSON", JSON)."""
+    if path.suffix.lower() == ".glb":
+        if len(data) < 20 or data[16:20] != b"JSON":
+            raise ValueError(f"{path}: a binary glTF without its JSON chunk")
+        (length,) = struct.unpack("<I", data[12:16])
+        data = data[20 : 20 + length]
+    try:
+        document = json.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        raise ValueError(f"{path} is not a glTF (JSON) file") from None
+    if not isinstance(document, dict):
+        raise ValueError(f"{path} is not a glTF (JSON) file")
+    return document
+
+
+# An OBJ names its material libraries, and a material library its textures, by path: each
+# is read by Blender's importer.
+_MTL_FILE_KEYS = ("map_", "bump", "disp", "decal", "refl", "norm")
+
+
+def _check_obj_references(path: Path, lines: list[str]) -> None:
+    folder = path.parent
+    for line in lines:
+        keyword, _, rest = line.strip().partition(" ")
+        if keyword != "mtllib":
+            continue
+        for name in rest.split():
+            _check_inside(path, folder, name, "mtllib")
+            library = folder / name
+            if not library.is_file():
+                continue  # Blender imports the mesh without its materials
+            for entry in library.read_text(errors="replace").splitlines():
+                key, _, value = entry.strip().partition(" ")
+                if key.lower().startswith(_MTL_FILE_KEYS) and value.split():
+                    # options (-s 1 1 1, -bm 0.5) come first; the file name is last
+                    _check_inside(library, library.parent, value.split()[-1], key)
+
+
+def _check_inside(asset: Path, folder: Path, reference: str, where: str) -> None:
+    """A path inside a user's asset may name only a file beside it or below (or be a data:
+    URI): one that leaves the asset's folder (``../../etc/passwd``, an absolute path, a URL,
+    a symlink out) would render, or send, a file the config never named."""
+    if reference.startswith("data:"):
+        return
+    if (
+        "://" in reference
+        or reference.startswith(("file:", "/", "\\"))
+        or (len(reference) > 1 and reference[1] == ":")
+    ):
+        raise ValueError(f"{asset}: {where} {reference!r} is not a path beside the asset")
+    root = Path(os.path.realpath(folder))
+    if not Path(os.path.realpath(root / reference)).is_relative_to(root):
+        raise ValueError(f"{asset}: {where} {reference!r} leaves the asset's folder")
 
 
 def _read(path: Path) -> bytes:

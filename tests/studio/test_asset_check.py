@@ -103,3 +103,70 @@ def test_a_tiff_cut_short_is_decoded_and_refused(tmp_path):
     path.write_bytes(data[: len(data) // 2])  # its magic and header are intact
     with pytest.raises(ValueError, match="damaged image"):
         check_image_file(path)
+
+
+def _gltf(uri: str, image_uri: str | None = None) -> dict:
+    document = {
+        "asset": {"version": "2.0"},
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+        "buffers": [{"uri": uri, "byteLength": 36}],
+    }
+    if image_uri is not None:
+        document["images"] = [{"uri": image_uri}]
+    return document
+
+
+def _glb(document: dict) -> bytes:
+    import json
+    import struct
+
+    body = json.dumps(document).encode()
+    body += b" " * (-len(body) % 4)
+    chunk = struct.pack("<I", len(body)) + b"JSON" + body
+    return b"glTF" + struct.pack("<II", 2, 12 + len(chunk)) + chunk
+
+
+@pytest.mark.parametrize(
+    "uri",
+    ["../../../../../../etc/passwd", "%2E%2E/%2E%2E/etc/passwd", "/etc/passwd",
+     "file:///etc/passwd", "https://example.com/b.bin", "sub/../../outside.bin", "link.bin"],
+)  # fmt: skip
+@pytest.mark.parametrize("suffix", [".gltf", ".glb"])
+def test_a_gltf_naming_a_file_outside_its_folder_is_refused(tmp_path, uri, suffix):
+    import json
+
+    folder = tmp_path / "asset"
+    folder.mkdir()
+    (folder / "link.bin").symlink_to("/etc/passwd")  # a symlink out is as far out
+    for document in (_gltf(uri), _gltf("mesh.bin", image_uri=uri)):
+        path = folder / f"receiver{suffix}"
+        path.write_bytes(_glb(document) if suffix == ".glb" else json.dumps(document).encode())
+        with pytest.raises(ValueError, match=r"\.uri .*(leaves the asset's folder|not a path)"):
+            check_model_file(path)
+
+
+def test_a_gltf_with_its_files_beside_it_or_inline_passes(tmp_path):
+    import json
+
+    (tmp_path / "textures").mkdir()
+    path = tmp_path / "receiver.gltf"
+    document = _gltf("mesh%20data.bin", image_uri="textures/skin.png")
+    document["buffers"].append({"uri": "data:application/octet-stream;base64,AAAA"})
+    path.write_text(json.dumps(document))
+    check_model_file(path)
+    (tmp_path / "receiver.glb").write_bytes(_glb(_gltf("data:application/gltf-buffer;base64,")))
+    check_model_file(tmp_path / "receiver.glb")
+
+
+def test_an_obj_whose_material_names_a_file_outside_is_refused(tmp_path):
+    mesh = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
+    path = tmp_path / "receiver.obj"
+    path.write_text("mtllib ../../etc/passwd\n" + mesh)
+    with pytest.raises(ValueError, match=r"mtllib .* leaves the asset's folder"):
+        check_model_file(path)
+    (tmp_path / "skin.mtl").write_text("newmtl skin\nmap_Kd -s 1 1 1 ../../../etc/passwd\n")
+    path.write_text("mtllib skin.mtl\n" + mesh)
+    with pytest.raises(ValueError, match=r"map_Kd .* leaves the asset's folder"):
+        check_model_file(path)
+    (tmp_path / "skin.mtl").write_text("newmtl skin\nmap_Kd -s 1 1 1 skin.png\n")
+    check_model_file(path)  # the corrected material passes
