@@ -18,6 +18,7 @@ from __future__ import annotations
 import os
 import pickle
 import re
+import warnings
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -147,7 +148,11 @@ def load_checkpoint_file(path: Path, *, mmap: bool = False) -> object:
     callable (``os.system``, a class to build) is refused instead of run. The project's own
     checkpoints need nothing more. ``mmap`` leaves the tensors on disk (a cheap check)."""
     try:
-        return torch.load(path, map_location="cpu", weights_only=True, mmap=mmap)
+        with warnings.catch_warnings():
+            # A pickle of another protocol than torch's (a raw pickle.dumps) makes torch warn
+            # before the refusal below: the refusal is the one line said.
+            warnings.filterwarnings("ignore", message="Detected pickle protocol")
+            return torch.load(path, map_location="cpu", weights_only=True, mmap=mmap)
     except pickle.UnpicklingError:
         raise UnsafeCheckpoint(
             f"checkpoint {path} holds Python objects beyond weights and plain values; "

@@ -24,6 +24,7 @@ from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.pipelines.steps import (
     REPO,
     StepFailed,
+    check_run_checkpoints,
     classical_command,
     evaluate_command,
     predict_command,
@@ -47,14 +48,7 @@ def label_of(checkpoint: Path) -> str:
 def check(args) -> None:
     Dataset(args.data).manifest(["sample_id", "split"], split=args.split)  # one line if not
     refuse_destructive_output(args.out, [args.data, *args.ckpts], folder=True)
-    for checkpoint in args.ckpts:
-        if not checkpoint.is_file():
-            raise CompareError(f"--ckpts: {checkpoint} does not exist")
-        if not run_config(checkpoint).is_file():
-            raise CompareError(
-                f"--ckpts: {checkpoint} is not in a run folder with its config.yaml "
-                f"(expected {run_config(checkpoint)})"
-            )
+    check_run_checkpoints(args.ckpts)
     labels = [label_of(c) for c in args.ckpts]
     if len(set(labels)) != len(labels):
         raise CompareError(f"--ckpts: two checkpoints of one run: {labels}")

@@ -47,11 +47,11 @@ from stereo_lightning.pipelines.steps import (
     PY,
     REPO,
     StepFailed,
+    check_run_checkpoints,
     classical_command,
     predict_command,
     predictions_current,
     run_class_path,
-    run_config,
     run_step,
 )
 from stereo_lightning.studio.plain_yaml import read_plain_yaml
@@ -164,14 +164,7 @@ def check_inputs(s: Settings) -> dict:
     table = Dataset(s.data).manifest(["sample_id", "split", "left_depth_path"])
     if s.split not in set(table["split"].to_pylist()):
         raise RobustnessError(f"--split {s.split}: not in {s.data}")
-    for checkpoint in s.models.values():
-        if not checkpoint.is_file():
-            raise RobustnessError(f"--ckpts: {checkpoint} does not exist")
-        if not run_config(checkpoint).is_file():
-            raise RobustnessError(
-                f"--ckpts: {checkpoint} is not in a run folder with its config.yaml "
-                f"(expected {run_config(checkpoint)})"
-            )
+    check_run_checkpoints(list(s.models.values()))
     if s.workers < 1:
         raise RobustnessError(f"--workers: must be >= 1, got {s.workers}")
     return {"card": card, "has_depth": table["left_depth_path"].null_count == 0}

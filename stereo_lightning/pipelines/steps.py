@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 from stereo_lightning.console import REPO
+from stereo_lightning.errors import InputError
 
 PY = sys.executable
 
@@ -18,6 +19,45 @@ PY = sys.executable
 def run_config(checkpoint: Path) -> Path:
     """runs/<name>/<version>/checkpoints/x.ckpt → runs/<name>/<version>/config.yaml"""
     return Path(checkpoint).parent.parent / "config.yaml"
+
+
+# Reads each file named with torch's restricted unpickler (the tensors left on disk) and says
+# the first refusal in one line: run as a child, as this process imports no torch.
+_READ_AS_DATA = """
+import sys
+from stereo_lightning.models.errors import ModelError
+from stereo_lightning.models.registry import load_checkpoint_file
+for path in sys.argv[1:]:
+    try:
+        load_checkpoint_file(path, mmap=True)
+    except ModelError as error:
+        sys.exit(str(error))
+"""
+
+
+def check_run_checkpoints(checkpoints: list[Path]) -> None:
+    """Each ``--ckpts`` file exists, lies in a run folder with its config.yaml, and holds data
+    only: refused here in one line (an InputError), before any step runs, rather than as a
+    failed step's log."""
+    for checkpoint in checkpoints:
+        if not checkpoint.is_file():
+            raise InputError(f"--ckpts: {checkpoint} does not exist")
+        if not run_config(checkpoint).is_file():
+            raise InputError(
+                f"--ckpts: {checkpoint} is not in a run folder with its config.yaml "
+                f"(expected {run_config(checkpoint)})"
+            )
+    if not checkpoints:
+        return
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]),
+    }
+    read = subprocess.run([PY, "-c", _READ_AS_DATA, *map(str, checkpoints)], capture_output=True,
+                          text=True, env=env)  # fmt: skip
+    if read.returncode != 0:
+        said = read.stderr.strip().splitlines() or [f"exit {read.returncode}"]
+        raise InputError(f"--ckpts: {said[-1]}")
 
 
 def run_class_path(checkpoint: Path, section: str) -> str:

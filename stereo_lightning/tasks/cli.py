@@ -11,6 +11,7 @@ and exit status 2.
 from __future__ import annotations
 
 import importlib
+import pickle
 import re
 import sys
 import threading
@@ -360,13 +361,20 @@ def build_cli(
     )
 
 
+# pickle.UnpicklingError: a checkpoint Lightning resolves itself (--ckpt_path last, best) is
+# read with the restricted unpickler too, but after _parse_ckpt_path could check it.
 INPUT_ERRORS = (
     CLIInputError, RunFolderTaken, DataError, ModelError, FileExistsError, InputError,
-    UntrustedConfig,
+    UntrustedConfig, pickle.UnpicklingError,
 )  # fmt: skip
 
 
 def one_line(error: BaseException) -> str:
+    if isinstance(error, pickle.UnpicklingError):  # torch's explanation runs to many lines
+        return (
+            "--ckpt_path: the checkpoint holds Python objects beyond weights and plain values; "
+            "refused: a checkpoint is loaded as data, never as code"
+        )
     text = re.sub(r"\s+", " ", str(error)).strip()
     # jsonargparse explains a bad subclass value by trying every Union member; the first
     # member's complaint is the one that matters ("Option 'x' is not accepted").

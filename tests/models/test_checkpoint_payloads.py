@@ -113,3 +113,39 @@ def test_a_cnn_lstm_fit_refuses_it_as_its_cnn_checkpoint(evil, tmp_path):
             "trainer": {"max_epochs": 1, "enable_progress_bar": False},
         })  # fmt: skip
     assert stop.value.code == 2 and not evil["marker"].exists()
+
+
+def test_a_raw_pickle_is_refused_without_torchs_warning(tmp_path, capsys):
+    import warnings
+
+    from stereo_lightning.inference.export import main as export
+    from tests.helpers import pickle_payload
+
+    marker = tmp_path / "payload-ran"
+    raw = tmp_path / "raw.ckpt"
+    raw.write_bytes(pickle_payload(marker))
+    with warnings.catch_warnings(record=True) as said:
+        warnings.simplefilter("always")
+        err = _one_line_refusal(capsys, export([str(raw), str(tmp_path / "m.onnx")]))
+    assert "never as code" in err and not marker.exists()
+    assert not [w for w in said if "pickle protocol" in str(w.message)]
+
+
+def test_a_payload_resumed_as_last_is_refused_in_one_line(evil, pairs, tmp_path, capsys):
+    import shutil
+
+    checkpoints = tmp_path / "runs" / "evil" / "v0" / "checkpoints"
+    checkpoints.mkdir(parents=True)
+    shutil.copy(evil["path"], checkpoints / "last.ckpt")
+    args = [
+        "fit",
+        "--model", "stereo_lightning.tasks.PositionRegressionTask",
+        "--model.init_args.arch", "tiny", "--model.init_args.input_size", "[64, 36]",
+        "--data", "stereo_lightning.data.datamodules.StereoPairDataModule",
+        "--data.init_args.root", str(pairs), "--trainer.max_epochs", "1",
+        "--trainer.logger.init_args.save_dir", str(tmp_path / "runs"),
+        "--trainer.logger.init_args.name", "evil", "--trainer.logger.init_args.version", "v0",
+        "--ckpt_path", "last",
+    ]  # fmt: skip
+    assert "never as code" in _one_line_refusal(capsys, _cli(args))
+    assert not evil["marker"].exists()
