@@ -189,7 +189,22 @@ class StereoCLI(LightningCLI):
         check_checkpoint_file(Path(path))
 
     def before_fit(self) -> None:
+        self._check_last_checkpoint()
         self._take_run_folder()
+
+    def _check_last_checkpoint(self) -> None:
+        """``--ckpt_path last`` is resolved by Lightning once the fit has begun (its data set
+        up, its summary said): the file it will resume from is checked here instead, as a
+        named one is, before anything is said."""
+        subcommand = self.config.get("subcommand")
+        config = self.config[subcommand] if subcommand else self.config
+        if str(config.get("ckpt_path")) != "last" or self.trainer.checkpoint_callback is None:
+            return
+        log_dir = self.trainer.log_dir  # collective: every rank asks
+        folder = self.trainer.checkpoint_callback.dirpath or Path(log_dir or ".") / "checkpoints"
+        last = Path(folder) / f"{AtomicModelCheckpoint.CHECKPOINT_NAME_LAST}.ckpt"
+        if last.is_file():
+            check_checkpoint_file(last)
 
     def _take_run_folder(self) -> None:
         """One fit per run folder, as one render per dataset shard: a second fit into the
