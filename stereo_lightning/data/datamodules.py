@@ -293,6 +293,14 @@ class BaseDataModule(LightningDataModule):
         for split in self.splits_for(stage):
             if split not in self.datasets:
                 self.datasets[split] = self.split_dataset(split)
+        scored = {"fit": self.val_split, "validate": self.val_split, "test": self.test_split}
+        split = scored.get(str(getattr(stage, "value", stage)))
+        if split is not None and len(self.datasets[split]) == 1:
+            # R² (and a spread) of one sample is undefined: torchmetrics would end the run in
+            # a traceback at the first validation, after the summary.
+            raise DataError(
+                f"{self.root}: the {split} split holds one sample; scoring it needs at least two"
+            )
         if self.train_split in self.datasets and self.train_alternate and self.alternate is None:
             self.alternate = self.alternate_renders(self.datasets[self.train_split])
 

@@ -193,3 +193,13 @@ def test_last_frame_only_gives_one_pair_per_sequence(sequences):
         from stereo_lightning.data.cache import load_split_arrays
 
         load_split_arrays(sequences, "test", size=SIZE, frames=4, last_frame_only=True)
+
+
+def test_a_scored_split_of_one_sample_is_refused_in_one_line(tmp_path):
+    one = write_fake_dataset(tmp_path / "one", name="one", size=SIZE,
+                             splits={"train": 3, "val": 1, "test": 1})  # fmt: skip
+    datamodule = StereoPairDataModule(str(one), size=SIZE, batch_size=2)
+    for stage, split in (("fit", "val"), ("validate", "val"), ("test", "test")):
+        with pytest.raises(DataError, match=f"the {split} split holds one sample"):
+            datamodule.setup(stage)
+    datamodule.setup("predict")  # predicting scores nothing: one sample is fine
