@@ -53,6 +53,7 @@ from stereo_lightning.machine.benchrecord import emit, record
 from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.rotations import ANGLES, matrix_to_euler
 from stereo_lightning.studio.aircraft import LENGTH_M, SPAN_M
+from stereo_lightning.studio.asset_check import PNG_SIGNATURE, check_png_data
 from stereo_lightning.studio.model_cloud import (
     ModelCloud,
     cloud_names,
@@ -377,7 +378,15 @@ def fallback_position(all_x: np.ndarray) -> np.ndarray:
 
 
 def read_image(path: Path) -> np.ndarray:
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    try:
+        data = Path(path).read_bytes()
+        if data.startswith(PNG_SIGNATURE):  # checked whole first: libpng would print a line
+            check_png_data(path, data)
+    except OSError:
+        raise DatasetError(f"{path}: missing or unreadable image") from None
+    except ValueError as damaged:
+        raise DatasetError(str(damaged)) from None
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
     if image is None:
         raise DatasetError(f"{path}: missing or unreadable image")
     return image

@@ -28,8 +28,9 @@ from urllib.parse import unquote
 MAX_IMAGE_PIXELS = 8192 * 8192
 _PNG_CHANNELS = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}  # colour type → samples per pixel
 
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 IMAGE_MAGIC = {
-    ".png": (b"\x89PNG\r\n\x1a\n",),
+    ".png": (PNG_SIGNATURE,),
     ".jpg": (b"\xff\xd8\xff",),
     ".jpeg": (b"\xff\xd8\xff",),
     ".tif": (b"II*\x00", b"MM\x00*"),
@@ -61,10 +62,8 @@ def check_image_file(path: Path) -> None:
         )
     if suffix == ".webp" and data[8:12] != b"WEBP":
         raise ValueError(f"{path} is not a WEBP image (its first bytes say otherwise)")
-    if suffix == ".png" and not data.endswith(b"IEND\xaeB`\x82"):
-        raise ValueError(f"{path}: PNG cut short (no IEND chunk)")
     if suffix == ".png":
-        _check_png(path, data)
+        check_png_data(path, data)
     _decode_with_pillow_if_there(path)
     if suffix in (".jpg", ".jpeg") and b"\xff\xd9" not in data[-64:]:
         raise ValueError(f"{path}: JPEG cut short (no end-of-image marker)")
@@ -92,9 +91,12 @@ def _decode_with_pillow_if_there(path: Path) -> None:
         raise ValueError(f"{path}: damaged image ({error})") from None
 
 
-def _check_png(path: Path, data: bytes) -> None:
-    """Every chunk's CRC, a bounded size, and the image data inflated in full to exactly the
-    bytes its header promises: Blender reads a damaged PNG as magenta and goes on."""
+def check_png_data(path: Path, data: bytes) -> None:
+    """A PNG's bytes whole: ended by IEND, every chunk's CRC right, a bounded size, and the
+    image data inflated in full to exactly the bytes its header promises. Blender reads a
+    damaged PNG as magenta and goes on; libpng (OpenCV's decoder) prints its own line first."""
+    if not data.endswith(b"IEND\xaeB`\x82"):
+        raise ValueError(f"{path}: PNG cut short (no IEND chunk)")
     position, header, compressed = 8, None, []
     while position < len(data):
         if position + 12 > len(data):

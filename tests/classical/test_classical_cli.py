@@ -90,6 +90,22 @@ def test_refuses_a_missing_image(dataset, tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("kept", ["half", "all but the last 40 bytes"])
+def test_a_truncated_image_is_one_line_and_libpng_says_nothing(dataset, tmp_path, capfd, kept):
+    first = next(r for r in read_manifest(dataset).to_pylist() if r["split"] == "test")
+    image = dataset / first["left_path"]
+    whole = image.read_bytes()
+    image.write_bytes(whole[: len(whole) // 2] if kept == "half" else whole[:-40])
+    out = tmp_path / "classical.parquet"
+    capfd.readouterr()
+    assert main(["--data", str(dataset), "--out", str(out)]) == 2
+    said = capfd.readouterr().err.strip().splitlines()  # the process's stderr: libpng's too
+    assert len(said) == 1 and "PNG cut short" in said[0], said
+    assert not out.exists()
+    image.write_bytes(whole)
+    assert main(["--data", str(dataset), "--out", str(out)]) == 0  # the retry works
+
+
 def test_the_rotation_limit_follows_the_cards_rotation_noise(dataset):
     from stereo_lightning.classical.cli import build_estimator
 
