@@ -30,8 +30,15 @@ def _load_rgb(path: Path) -> np.ndarray:
 
 
 def label_rows(manifest) -> list[dict]:
-    """One row per sequence: its last frame (the label frame)."""
+    """One row per sequence: its last frame (the label frame). A label that is not a finite
+    number is refused, naming its sample: a histogram of it has no range to draw."""
     rows = manifest.to_pylist()
+    for row in rows:
+        bad = next((axis for axis in "xyz" if not np.isfinite(row[axis])), None)
+        if bad is not None:
+            raise ManifestError(
+                f"sample {row['sample_id']}: label {bad} = {row[bad]} is not a finite number"
+            )
     last = {}
     for row in rows:
         current = last.get(row["sequence_id"])
@@ -108,8 +115,8 @@ def main(argv: list[str] | None = None) -> int:
     manifest = Dataset(root).manifest()
     out = Path(args.out) if args.out else Path("reports") / card["name"]
     refuse_destructive_output(out, [root], folder=True)
+    rows = label_rows(manifest)  # refused before anything is written
     out.mkdir(parents=True, exist_ok=True)
-    rows = label_rows(manifest)
     contact_sheet(root, rows, out / "samples.png", args.samples)
     position_histograms(rows, out / "positions.png", card["name"])
     print(f"preview: wrote {out / 'samples.png'} and {out / 'positions.png'}")

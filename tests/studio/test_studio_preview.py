@@ -42,3 +42,22 @@ def test_preview_refuses_a_folder_that_is_not_a_dataset(tmp_path, capsys):
     assert preview.main(["--data", str(tmp_path), "--out", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "dataset.json" in err
+
+
+def test_preview_refuses_a_label_that_is_not_finite_in_one_line(tmp_path, capsys):
+    import pyarrow as pa
+
+    from stereo_lightning.dataset.manifest import read_manifest, schema_for
+    from stereo_lightning.testing import write_fake_dataset, write_manifest
+
+    data = write_fake_dataset(tmp_path / "inf", name="inf", size=(32, 18))
+    table = read_manifest(data)
+    x = table.column("x").to_pylist()
+    x[1] = float("inf")
+    table = table.set_column(table.schema.get_field_index("x"), "x", pa.array(x, pa.float64()))
+    write_manifest(data, table.cast(schema_for("inf")))
+    out = tmp_path / "preview"
+    assert preview.main(["--data", str(data), "--out", str(out)]) == 2
+    said = capsys.readouterr().err.strip().splitlines()
+    assert len(said) == 1 and "label x = inf is not a finite number" in said[0], said
+    assert not out.exists()
