@@ -187,6 +187,7 @@ def prepare(args, command: list[str], worker: tuple[int, int] | None = None) -> 
 def _inspect_output(out: Path, config: StudioConfig, shard: tuple[int, int]) -> dict | None:
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out}: exists and is not a folder")
+    errors.check_no_file_in_the_way(out)  # said now, not by the lock's mkdir
     if not out.is_dir():
         return None
     card = Dataset(out).card(required=False)

@@ -59,13 +59,20 @@ def write_error_line(error: OSError) -> str:
     return f"cannot write {where}: {error.strerror or os.strerror(error.errno)}"
 
 
-def check_writable_folder(folder: Path, what: str = "--out") -> None:
-    """Refuse, before any work, an output folder that exists but cannot be written to: a job
-    that runs for minutes must not fail only when it saves."""
+def check_no_file_in_the_way(folder: Path, what: str = "--out") -> Path | None:
+    """Refuse an output folder below a file (``a-file/out``): mkdir would say ENOTDIR from
+    deep inside the job. Returns the nearest part of ``folder`` that exists."""
     folder = Path(folder)
     existing = next((p for p in (folder, *folder.parents) if p.exists()), None)
     if existing is not None and not existing.is_dir():
         raise InputError(f"{what} {folder}: {existing} is a file, not a folder")
+    return existing
+
+
+def check_writable_folder(folder: Path, what: str = "--out") -> None:
+    """Refuse, before any work, an output folder that exists but cannot be written to: a job
+    that runs for minutes must not fail only when it saves."""
+    existing = check_no_file_in_the_way(folder, what)
     if existing is not None and not os.access(existing, os.W_OK | os.X_OK):
         raise InputError(f"{what} {folder}: {existing} is not writable")
 

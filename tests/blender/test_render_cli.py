@@ -522,3 +522,13 @@ def test_a_failed_first_attempt_without_frames_is_replaced_by_the_corrected_conf
     assert (out / "dataset.json").exists() and not list(out.rglob("*.png"))
     assert render("--config", config_path, "--out", out) == 0  # not "a different dataset"
     assert Dataset(out).card()["camera"]["resolution"] == [16, 9]
+
+
+def test_an_out_below_a_file_is_one_line_and_the_file_is_kept(tmp_path, config_path, capsys):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    capsys.readouterr()
+    assert render("--config", config_path, "--out", blocker / "data") == 2
+    assert "a-file is a file, not a folder" in one_line_error(capsys)
+    assert blocker.read_text() == "not a folder"
+    assert render("--config", config_path, "--out", tmp_path / "data") == 0  # the retry
