@@ -19,6 +19,7 @@ from sklearn.pipeline import Pipeline
 
 from stereo_lightning import errors
 from stereo_lightning.svr.pipeline import (
+    FAMILIES,
     LINEAR_FAMILY,
     HogFeatures,
     LinearMap,
@@ -30,6 +31,7 @@ PARAMS_FILE = "model.json"
 ARRAYS_FILE = "model.npz"
 # /3: parameters and arrays as data (/2 was a joblib pickle, which is never read).
 KIND = "stereo_lightning.svr/3"
+MAX_IMAGE_SIDE = 8192  # pixels: a model of a larger image is no model this project fits
 _SVR_ARRAYS = ("target_mean_", "target_scale_", "feature_mean_", "support_rows_", "dual_coef_")
 
 
@@ -78,12 +80,29 @@ def load(path: Path) -> tuple[Pipeline, dict]:
     kind = meta.get("kind") if isinstance(meta, dict) else None
     if kind != KIND:
         raise ModelFileError(f"{params_path}: saved as {kind!r}, this version reads {KIND}")
+    size = meta.get("size")
+    if not (
+        isinstance(size, list)
+        and len(size) == 2
+        and all(type(n) is int and 1 <= n <= MAX_IMAGE_SIDE for n in size)
+    ):
+        raise ModelFileError(f"{params_path}: size {size!r} is not [width, height] in pixels")
     try:
         with np.load(arrays_path, allow_pickle=False) as stored:
             arrays = {name: stored[name] for name in stored.files}
         pipeline = _rebuild(meta["fitted"], arrays)
-    except (ValueError, KeyError, TypeError, OSError, zipfile.BadZipFile) as error:
-        raise ModelFileError(f"{folder}: a damaged SVR model ({type(error).__name__})") from None
+        # One blank image through the whole pipeline: a hand-edited parameter or an array of
+        # another shape fails here, in one line, not in the middle of predicting a split.
+        with np.errstate(all="ignore"):
+            pipeline.predict(np.zeros((1, size[1], size[0], 3), np.uint8))
+    except (
+        ValueError, KeyError, TypeError, IndexError, AttributeError, ArithmeticError, OSError,
+        zipfile.BadZipFile,
+    ) as error:  # fmt: skip
+        detail = (str(error).strip().splitlines() or [""])[0][:200]
+        raise ModelFileError(
+            f"{folder}: a damaged or edited SVR model ({type(error).__name__}: {detail})"
+        ) from None
     return pipeline, {k: v for k, v in meta.items() if k != "fitted"}
 
 
@@ -94,6 +113,8 @@ def _rebuild(fitted: dict, arrays: dict[str, np.ndarray]) -> Pipeline:
     if (reduce.components_ is None) != (fitted["variance"] is None):
         raise KeyError("pca_components")
     model = PositionRegressor(**fitted["model"])
+    if model.family not in FAMILIES:
+        raise ValueError(f"family must be one of {FAMILIES}, not {model.family!r}")
     if model.family == LINEAR_FAMILY:
         model.model_ = LinearMap(arrays["linear_coef"], arrays["linear_intercept"])
     else:
