@@ -598,3 +598,30 @@ def test_predictions_are_never_written_over_the_commands_own_inputs(trained_run,
                 match,
             )  # fmt: skip
         assert output.read_bytes() == before
+
+
+def test_predicting_into_a_read_only_folder_is_one_line_before_the_trainer(trained_run, capsys):
+    import os
+
+    best = next((trained_run["run_dir"] / "checkpoints").glob("best_epoch*.ckpt"))
+    read_only = trained_run["work"] / "read-only"
+    read_only.mkdir(exist_ok=True)
+    real_access = os.access
+
+    def access(path, mode, *args, **kwargs):  # as a read-only mount answers, even to root
+        if Path(path) == read_only and mode & os.W_OK:
+            return False
+        return real_access(path, mode, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(trained_run["work"])
+        patch.setattr(os, "access", access)
+        capsys.readouterr()
+        with pytest.raises(SystemExit) as exit_info:
+            main(["predict", "--config", str(trained_run["config"]), "--ckpt_path", str(best),
+                  "--prediction_writer.output", str(read_only / "p.parquet")])  # fmt: skip
+    assert exit_info.value.code == 2
+    said = [line for line in capsys.readouterr().err.strip().splitlines()
+            if not line.startswith("Seed set to")]  # fmt: skip
+    assert len(said) == 1 and "is not writable" in said[0], said
+    assert not list(read_only.iterdir())
