@@ -378,8 +378,11 @@ def test_a_second_render_into_a_locked_folder_is_refused_and_a_stale_lock_is_tak
     [
         ("ground: {enabled: true, texture: TEXTURE}", "fake.png", b"not an image", "not a PNG"),
         ("receiver: {model: TEXTURE}", "notes.obj", b"hello\n", "needs vertices and faces"),
+        ("receiver: {model: TEXTURE}", "out.gltf",
+         b'{"meshes": [{}], "buffers": [{"uri": "../../../../../../etc/passwd"}]}',
+         "leaves the asset's folder"),
     ],
-)
+)  # fmt: skip
 def test_a_bad_user_asset_is_refused_before_anything_is_written(
     tmp_path, config_path, capsys, key, filename, content, match
 ):
