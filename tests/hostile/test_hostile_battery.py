@@ -395,3 +395,265 @@ def test_a_fit_whose_run_folder_fills_up_says_so_in_one_line(job, pairs, full_di
     assert result.returncode == 2 and "Traceback" not in said, said[-3000:]
     last = result.stderr.strip().splitlines()[-1]
     assert last.startswith("error: cannot write") and "No space left" in last, last
+
+
+# -- 5. issue 39: what a command is given, it never destroys ------------------------------
+def _digests(*paths: Path) -> dict:
+    """SHA-256 of every file under each path (a file or a folder)."""
+    import hashlib
+
+    files = [f for p in paths for f in ([p] if p.is_file() else sorted(p.rglob("*")))]
+    return {f: hashlib.sha256(f.read_bytes()).hexdigest() for f in files if f.is_file()}
+
+
+def test_no_command_writes_over_its_own_input_a_dataset_or_a_checkpoint(job, run, pairs, tmp_path):
+    import shutil
+
+    checkpoint = Path(shutil.copy(run["ckpt"], tmp_path / "C.ckpt"))
+    data = _copy(pairs, tmp_path / "D")
+    shard = sorted((data / "manifest").glob("*.parquet"))[0]
+    start = tmp_path / "S.parquet"
+    made = job("classical", "--data", data, "--out", start, "--limit", "2")
+    assert made.returncode == 0, made.stderr[-2000:]
+    before = _digests(checkpoint, data, start, run["config"])
+    predict = ["predict", "--config", run["config"], "--ckpt_path", checkpoint,
+               "--trainer.logger", "false", "--prediction_writer.overwrite", "true"]  # fmt: skip
+    trials = [
+        (["export", checkpoint, checkpoint, "--overwrite"], "is the input"),
+        (["stream", checkpoint, "--data", data, "--out", checkpoint, "--overwrite"], "input"),
+        ([*predict, "--prediction_writer.output", checkpoint], "is the input"),
+        ([*predict, "--prediction_writer.output", run["config"]], "is the input"),
+        ([*predict, "--data.init_args.root", data, "--prediction_writer.output", shard],
+         "inside the dataset"),
+        (["classical", "--data", data, "--out", shard, "--overwrite"], "inside the dataset"),
+        (["classical", "--data", data, "--start-from", start, "--out", start, "--overwrite"],
+         "is the input"),
+        (["evaluate", "--data", data, "--predictions", start, "--out", data, "--overwrite"],
+         "inside the dataset"),
+    ]  # fmt: skip
+    for args, mention in trials:
+        refused(job(*args), mention)
+    assert _digests(checkpoint, data, start, run["config"]) == before
+    retried = job("classical", "--data", data, "--start-from", start, "--limit", "2",
+                  "--out", tmp_path / "hybrid.parquet")  # fmt: skip
+    assert retried.returncode == 0, retried.stderr[-2000:]
+
+
+def test_configs_are_bounded_utf8_and_without_duplicate_keys_or_callables(
+    job, render, run, pairs, tmp_path
+):
+    good_render = TINY_RENDER.format(name="bounded")
+    configs = {
+        "duplicate.yaml": (good_render + "seed: 4\n").encode(),
+        "utf16.yaml": good_render.encode("utf-16"),
+        "large.yaml": b"name: x\nnote: " + b"x" * (50 << 20) + b"\n",
+        "fit-duplicate.yaml": (run["config"].read_text() + "trainer: {max_epochs: 2}\n").encode(),
+        "lambda.yaml": run["config"].read_text().replace(
+            "trainer:", "trainer:\n  callbacks:\n  - class_path: lightning.pytorch.callbacks."
+            "LambdaCallback\n    init_args: {on_fit_start: os.system}", 1).encode(),
+    }  # fmt: skip
+    for name, content in configs.items():
+        (tmp_path / name).write_bytes(content)
+    before = _digests(tmp_path, pairs)
+    out, runs = tmp_path / "out", tmp_path / "runs"
+    degrade_config = sorted((REPO / "configs" / "degrade").glob("*.yaml"))[0]
+    fit = ["fit", "--trainer.logger.init_args.save_dir", runs]
+    for args, mention in [
+        ([render, "duplicate.yaml"], "duplicate key 'seed'"),
+        ([render, "utf16.yaml"], "UTF-8"),
+        ([render, "large.yaml"], "1 MiB"),
+        ([job, "degrade", "--data", pairs, "--out", out, "--config"], "/dev/zero"),
+        ([job, "robustness", "--data", pairs, "--out", out, "--work", tmp_path / "w",
+          "--sweeps"], "/dev/zero"),
+        ([job, *fit, "--config", run["config"], "--data.init_args.train_degradations"],
+         "/dev/zero"),
+        ([job, *fit, "--config"], "/dev/zero"),
+        ([job, *fit, "--config", tmp_path / "large.yaml"], "1 MiB"),
+        ([job, *fit, "--config", tmp_path / "fit-duplicate.yaml"], "duplicate key 'trainer'"),
+        ([job, *fit, "--config", tmp_path / "lambda.yaml"], "LambdaCallback"),
+        ([job, *fit, "--config", run["config"], "--trainer.callbacks",
+          "[{class_path: os.system}]"], "os.system"),
+    ]:  # fmt: skip
+        runner, *rest = args
+        if runner is render:
+            rest = ["--config", tmp_path / rest[0], "--out", out]
+        elif rest[-1] in ("--config", "--sweeps", "--data.init_args.train_degradations"):
+            rest = [*rest, "/dev/zero"]
+        refused(runner(*rest, timeout=120), mention)
+        assert not out.exists() and not runs.exists()
+    assert _digests(tmp_path, pairs) == before
+    (tmp_path / "duplicate.yaml").write_text(good_render)
+    retried = render("--config", tmp_path / "duplicate.yaml", "--out", out)
+    assert retried.returncode == 0, retried.stderr[-2000:]
+    retried = job("degrade", "--data", pairs, "--config", degrade_config, "--out", tmp_path / "d")
+    assert retried.returncode == 0, retried.stderr[-2000:]
+
+
+_TRIANGLE = {
+    "asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+    "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+    "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 36}],
+    "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
+                   "min": [0, 0, 0], "max": [10, 8, 0]}],
+}  # fmt: skip
+
+
+def test_a_gltf_receiver_reading_a_file_outside_its_folder_is_refused(render, tmp_path):
+    asset = tmp_path / "asset"
+    asset.mkdir()
+    (asset / "triangle.bin").write_bytes(struct.pack("<9f", 0, 0, 0, 10, 0, 0, 0, 8, 0))
+    model = asset / "receiver.gltf"
+    config = tmp_path / "gltf.yaml"
+    receiver = f"scene: {{receiver: {{model: {model}}}}}\n"
+    config.write_text(TINY_RENDER.format(name="gltf") + receiver)
+    out = tmp_path / "out"
+    for uri in ("../../../../../../etc/passwd", "/etc/passwd", "%2E%2E/%2E%2E/etc/passwd"):
+        model.write_text(json.dumps({**_TRIANGLE, "buffers": [{"uri": uri, "byteLength": 36}]}))
+        refused(render("--config", config, "--out", out, timeout=60), "uri", "asset")
+        assert not out.exists()
+    model.write_text(json.dumps({**_TRIANGLE, "buffers": [{"uri": "triangle.bin",
+                                                           "byteLength": 36}]}))  # fmt: skip
+    retried = render("--config", config, "--out", out, timeout=600)
+    assert retried.returncode == 0, retried.stderr[-3000:]
+
+
+# -- 6. issue 39: several lines or a traceback, now one line -------------------------------
+def test_what_ended_in_a_traceback_or_several_lines_is_one_line(job, render, run, tmp_path):
+    one = write_fake_dataset(tmp_path / "one", name="one", size=SMALL,
+                             splits={"train": 4, "val": 1, "test": 1})  # fmt: skip
+    refused(job("fit", "--config", run["config"], "--data.init_args.root", one,
+                "--data.init_args.dataset_name", "one",
+                "--trainer.logger.init_args.save_dir", tmp_path / "runs"),
+            "holds one sample")  # fmt: skip
+    refused(job("test", "--config", run["config"], "--ckpt_path", run["ckpt"],
+                "--data.init_args.root", one, "--data.init_args.dataset_name", "one",
+                "--trainer.logger", "false"), "holds one sample")  # fmt: skip
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    config = tmp_path / "r.yaml"
+    config.write_text(TINY_RENDER.format(name="blocked"))
+    refused(render("--config", config, "--out", blocker / "data", timeout=60), "a-file")
+    assert blocker.read_text() == "not a folder"
+    retried = render("--config", config, "--out", tmp_path / "data", timeout=600)
+    assert retried.returncode == 0, retried.stderr[-2000:]
+
+
+def test_payloads_and_raw_pickles_are_one_line_everywhere(job, run, evil, pairs, tmp_path):
+    import shutil
+
+    path, marker = evil
+    raw = tmp_path / "raw.ckpt"
+    raw.write_bytes(pickle_payload(marker))
+    # A run folder whose last.ckpt is the payload: resumed with --ckpt_path last, compared,
+    # swept for robustness.
+    runs = tmp_path / "runs"
+    run_dir = runs / "evil" / "v0"
+    shutil.copytree(run["run_dir"], run_dir, ignore=shutil.ignore_patterns(".fit.lock"))
+    for old in (run_dir / "checkpoints").glob("*.ckpt"):
+        old.unlink()
+    shutil.copy(path, run_dir / "checkpoints" / "last.ckpt")
+    before = _digests(run_dir)
+    for args in [
+        ["fit", "--config", run["config"], "--ckpt_path", "last",
+         "--trainer.logger.init_args.save_dir", runs, "--trainer.logger.init_args.name", "evil",
+         "--trainer.logger.init_args.version", "v0", "--trainer.max_epochs", "2"],
+        ["compare", "--data", pairs, "--ckpts", run_dir / "checkpoints" / "last.ckpt",
+         "--out", tmp_path / "compare"],
+        ["robustness", "--data", pairs, "--ckpts", run_dir / "checkpoints" / "last.ckpt",
+         "--out", tmp_path / "robustness", "--work", tmp_path / "work"],
+        ["export", raw, tmp_path / "m.onnx"],
+        ["stream", raw, "--data", pairs, "--out", tmp_path / "s.parquet"],
+    ]:  # fmt: skip
+        refused(job(*args), "never as code")
+        assert not marker.exists()
+    assert _digests(run_dir) == before
+    assert not (tmp_path / "compare").exists() and not (tmp_path / "robustness").exists()
+    retried = job("export", run["ckpt"], tmp_path / "m.onnx")
+    assert retried.returncode == 0, retried.stderr[-2000:]
+
+
+def test_an_edited_svr_model_a_non_finite_label_and_a_truncated_image_are_one_line(job, tmp_path):
+    import numpy as np
+    import pyarrow as pa
+
+    from stereo_lightning.dataset.manifest import read_manifest, schema_for
+    from stereo_lightning.svr import model_file
+    from stereo_lightning.svr.pipeline import build_pipeline
+    from stereo_lightning.testing import write_manifest
+
+    data = write_fake_dataset(tmp_path / "clean", name="clean", size=SMALL)
+    rng = np.random.default_rng(0)
+    images = rng.integers(0, 255, size=(12, SMALL[1], SMALL[0], 3), dtype=np.uint8)
+    pipeline = build_pipeline(
+        {
+            "hog__colour": "rgb",
+            "hog__cell_size": 8,
+            "hog__bins": 5,
+            "hog__cells_per_block": 2,
+            "reduce__variance": None,
+            "model__family": "linear",
+        }
+    ).fit(images, rng.normal(size=(12, 3)))
+    folder = tmp_path / "svr"
+    model_file.save(pipeline, {"params": {}, "view": "left", "size": list(SMALL)}, folder)
+    params = folder / model_file.PARAMS_FILE
+    whole = params.read_text()
+    edited = json.loads(whole)
+    edited["fitted"]["hog"]["cell_size"] = "eight"
+    params.write_text(json.dumps(edited))
+    out = tmp_path / "svr.parquet"
+    refused(job("svr", "predict", "--model", folder, "--data", data, "--out", out), "edited")
+    params.write_text(whole)
+    retried = job("svr", "predict", "--model", folder, "--data", data, "--out", out)
+    assert retried.returncode == 0, retried.stderr[-2000:]
+
+    infinite = _copy(data, tmp_path / "infinite")
+    table = read_manifest(infinite)
+    x = table.column("x").to_pylist()
+    x[0] = float("inf")
+    write_manifest(
+        infinite,
+        table.set_column(table.schema.get_field_index("x"), "x", pa.array(x, pa.float64())).cast(
+            schema_for("clean")
+        ),
+    )
+    refused(job("preview", "--data", infinite, "--out", tmp_path / "preview"), "not a finite")
+    assert not (tmp_path / "preview").exists()
+    retried = job("preview", "--data", data, "--out", tmp_path / "preview")
+    assert retried.returncode == 0, retried.stderr[-2000:]
+
+    first = next(r for r in table.to_pylist() if r["split"] == "test")
+    image = data / first["left_path"]
+    png = image.read_bytes()
+    image.write_bytes(png[:-40])
+    refused(job("classical", "--data", data, "--out", tmp_path / "c.parquet"), "PNG cut short")
+    image.write_bytes(png)
+    retried = job("classical", "--data", data, "--out", tmp_path / "c.parquet")
+    assert retried.returncode == 0, retried.stderr[-2000:]
+
+
+def test_predicting_into_a_read_only_folder_is_one_line(job, run, tmp_path):
+    mount = tmp_path / "read-only"
+    mount.mkdir()
+    made = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m,ro", "tmpfs", str(mount)],
+                          capture_output=True, text=True)  # fmt: skip
+    if made.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {made.stderr.strip() or made.returncode}")
+    try:
+        refused(job("predict", "--config", run["config"], "--ckpt_path", run["ckpt"],
+                    "--trainer.logger", "false",
+                    "--prediction_writer.output", mount / "p.parquet"), "not writable")  # fmt: skip
+    finally:
+        subprocess.run(["umount", str(mount)], capture_output=True)
+    retried = job(
+        "predict",
+        "--config",
+        run["config"],
+        "--ckpt_path",
+        run["ckpt"],
+        "--trainer.logger",
+        "false",
+        "--prediction_writer.output",
+        tmp_path / "p.parquet",
+    )
+    assert retried.returncode == 0, retried.stderr[-2000:]
