@@ -19,8 +19,8 @@ import re
 from pathlib import Path
 
 import yaml
-from jsonargparse import set_dumper, set_loader
-from jsonargparse._loaders_dumpers import dumpers, yaml_load
+from jsonargparse import get_loader, set_dumper, set_loader
+from jsonargparse._loaders_dumpers import dumpers  # no public getter; YAML's is reused as is
 
 from stereo_lightning.studio.plain_yaml import (
     ConfigRefused,
@@ -35,6 +35,7 @@ REFUSED_CLASSES = ("LambdaCallback",)
 TRUSTED_MODE = "stereo_lightning_yaml"
 CONFIG_OPTIONS = ("--config", "-c")
 
+_JSONARGPARSE_YAML = get_loader("yaml")  # what the checked text is then parsed by
 _DOTTED_NAME = re.compile(r"[A-Za-z_]\w*(?:\.[A-Za-z_]\w*)+")
 # The ends of file names, which look like dotted names ("model.yaml") and import nothing.
 _FILE_SUFFIXES = frozenset(
@@ -56,7 +57,7 @@ def trusted_yaml_load(text: str):
         raise UntrustedConfig(str(error)) from None
     except yaml.YAMLError:
         pass  # not YAML: jsonargparse's own loader says so, or takes the value as a string
-    return yaml_load(text)
+    return _JSONARGPARSE_YAML(text)
 
 
 def check_names(value, where: str = "") -> None:
