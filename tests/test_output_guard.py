@@ -139,3 +139,28 @@ def test_preview_and_degrade_refuse_an_output_inside_their_dataset(tmp_path, cap
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 2 and all("inside the dataset" in line for line in lines), lines
     assert {path: digest(path) for path in data.rglob("*") if path.is_file()} == before
+
+
+@pytest.mark.parametrize(
+    "module, args",
+    [
+        ("stereo_lightning.pipelines.demo", ["--out"]),
+        ("stereo_lightning.pipelines.demo_seeds", ["--out"]),
+        ("stereo_lightning.pipelines.reproduce", ["--out"]),
+        ("stereo_lightning.pipelines.gap", ["--out"]),
+        ("stereo_lightning.pipelines.curve", ["--out"]),
+        ("stereo_lightning.pipelines.keypoints", ["--out"]),
+        ("stereo_lightning.pipelines.keypoint_curve", ["--reports"]),
+        ("stereo_lightning.classical.rectification_cost", ["--data", "D", "--drifted", "D", "--out"]),
+    ],
+)  # fmt: skip
+def test_every_pipeline_refuses_a_report_folder_inside_a_dataset(module, args, files, capsys):
+    import importlib
+
+    dataset = str(files["dataset"])
+    args = [dataset if arg == "D" else arg for arg in args] + [dataset]
+    before = {path: digest(path) for path in files["dataset"].rglob("*") if path.is_file()}
+    assert importlib.import_module(module).main(args) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "inside the dataset" in lines[0], lines
+    assert {path: digest(path) for path in files["dataset"].rglob("*") if path.is_file()} == before

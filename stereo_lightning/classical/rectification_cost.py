@@ -36,6 +36,7 @@ from stereo_lightning.classical.rig_correction import from_nominal_orientation
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
 from stereo_lightning.errors import InputError, OneLineParser, exit_on_input_error
+from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.studio.rig_error import MANIFEST_COLUMNS as RIG_ERROR_COLUMNS
 from stereo_lightning.studio.rig_error import RightCameraError
 
@@ -219,6 +220,7 @@ def parser() -> argparse.ArgumentParser:
 @exit_on_input_error
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    refuse_destructive_output(args.out, [args.data, args.drifted], folder=True)
     if args.limit < 1:
         raise InputError(f"--limit must be at least 1, got {args.limit}")
     report = measure(args.data, args.drifted, args.split, args.limit, args.only_pairs_of)

@@ -38,6 +38,7 @@ import numpy as np
 from stereo_lightning.console import program
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.thesis import TRAINING_PAIRS, TRAINING_SEQUENCES
+from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.pipelines.gap import LSTM_MAX_EPOCHS, lstm_fit_name
 from stereo_lightning.pipelines.reproduce import (
     RECIPES,
@@ -298,6 +299,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=2, help="render processes")
     parser.add_argument("--bench-out", type=Path, help="merge the figures into this")
     args = parser.parse_args(argv)
+    refuse_destructive_output(args.out, folder=True)  # the report folder, before any step
     s = Settings("medium", SCALES["medium"], None, args.out, args.runs, args.datasets,
                  args.workers, program=PROGRAM)  # fmt: skip
     started = time.perf_counter()

@@ -22,6 +22,7 @@ from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.thesis import REPORTED
+from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.pipelines.steps import (
     PY,
     REPO,
@@ -348,6 +349,7 @@ def main(argv: list[str] | None = None) -> int:
         args.svr_args.split(),
         args.seed,
     )
+    refuse_destructive_output(s.out, folder=True)  # the report folder, before any step
     s.out.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
     started = time.perf_counter()

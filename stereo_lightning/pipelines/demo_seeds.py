@@ -21,6 +21,7 @@ from pathlib import Path
 
 from stereo_lightning.console import program
 from stereo_lightning.errors import OneLineParser, exit_on_input_error
+from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.pipelines import demo
 from stereo_lightning.pipelines.steps import REPO
 
@@ -110,6 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cnn-epochs", type=int, default=10)
     parser.add_argument("--rnn-epochs", type=int, default=8)
     args = parser.parse_args(argv)
+    refuse_destructive_output(args.out, folder=True)  # the report folder, before any seed
     started = time.perf_counter()
     epochs = (args.cnn_epochs, args.rnn_epochs)
     rows = [run_seed(seed, args.out, args.runs, args.datasets, epochs) for seed in args.seeds]

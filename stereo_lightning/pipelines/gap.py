@@ -33,6 +33,7 @@ from stereo_lightning.console import program
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.bootstrap import interval, ratio_interval
 from stereo_lightning.evaluation.predictions import error_distances, read_predictions
+from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.pipelines.reproduce import (
     NO_MIRROR,
     RECIPES,
@@ -394,6 +395,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"unknown variants {unknown}; choose from {', '.join(known)}")
     if not 0 < args.train_fraction <= 1:
         parser.error(f"--train-fraction must lie in (0, 1], got {args.train_fraction}")
+    refuse_destructive_output(args.out, folder=True)  # the report folder, before any step
     s = settings(args.out, args.runs, args.datasets, args.workers)
     started = time.perf_counter()
     results = []

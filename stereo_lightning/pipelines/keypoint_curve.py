@@ -21,6 +21,7 @@ from pathlib import Path
 
 from stereo_lightning.console import program
 from stereo_lightning.errors import InputError, exit_on_input_error
+from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.pipelines.keypoints import HYBRID_LABEL, KEYPOINT_LABEL
 from stereo_lightning.pipelines.reproduce_report import THESIS_M
 from stereo_lightning.pipelines.steps import REPO
@@ -173,6 +174,7 @@ def main(argv: list[str] | None = None) -> int:
     )  # fmt: skip
     parser.add_argument("--bench-out", type=Path, help="merge the exponents into this")
     args = parser.parse_args(argv)
+    refuse_destructive_output(args.reports, folder=True)  # where the curve is written
     points = curve_points(args.reports)
     sizes = len(points)
     if points:

@@ -37,6 +37,7 @@ from stereo_lightning.dataset import Dataset
 from stereo_lightning.dataset.card import receiver_families
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.predictions import error_distances, flag_columns
+from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.pipelines.gap import cm_interval
 from stereo_lightning.pipelines.gap import summary as interval_summary
 from stereo_lightning.pipelines.reproduce import (
@@ -549,6 +550,7 @@ def main(argv: list[str] | None = None) -> int:
     folder = args.out.joinpath(*variant, *([f"finish{args.finish}"] if args.finish else []))
     out = folder / f"train{args.train_fraction:g}"
     runs = args.runs.joinpath(*variant)
+    refuse_destructive_output(out, folder=True)  # the report folder, before any step
     s = settings(out, runs, args.datasets, args.workers, args.families, args.input, args.range)
     # make gap's CNN saw the native A-10 set only: no second start on another set.
     native = (not args.families and args.input == DEFAULT_INPUT and args.finish is None

@@ -26,6 +26,7 @@ from pathlib import Path
 from stereo_lightning.console import program
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.machine.joblock import held
+from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.pipelines.reproduce_report import (
     THESIS_M,
     curve_id,
@@ -646,6 +647,7 @@ def main(argv: list[str] | None = None) -> int:
         pose=args.pose,
         keypoints=args.keypoints,
     )
+    refuse_destructive_output(s.out, folder=True)  # the report folder, before any step
     started = time.perf_counter()
     result = reproduce(s)
     if args.bench_out:
