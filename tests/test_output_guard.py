@@ -151,7 +151,8 @@ def test_preview_and_degrade_refuse_an_output_inside_their_dataset(tmp_path, cap
         ("stereo_lightning.pipelines.curve", ["--out"]),
         ("stereo_lightning.pipelines.keypoints", ["--out"]),
         ("stereo_lightning.pipelines.keypoint_curve", ["--reports"]),
-        ("stereo_lightning.classical.rectification_cost", ["--data", "D", "--drifted", "D", "--out"]),
+        ("stereo_lightning.classical.rectification_cost",
+         ["--data", "D", "--drifted", "D", "--out"]),
     ],
 )  # fmt: skip
 def test_every_pipeline_refuses_a_report_folder_inside_a_dataset(module, args, files, capsys):
