@@ -25,6 +25,11 @@ EXIT_INPUT_ERROR = 2
 WRITE_ERRNOS = (errno.EACCES, errno.EROFS, errno.ENOSPC, errno.EPERM, errno.EDQUOT)
 # A file where the output's folder should be: open() says ENOTDIR, mkdir() EEXIST.
 IN_THE_WAY_ERRNOS = (errno.ENOTDIR, errno.EEXIST)
+# What every refusal of a checkpoint that is not data says, after the file's name.
+CHECKPOINT_NOT_DATA = (
+    "holds Python objects beyond weights and plain values; "
+    "refused: a checkpoint is loaded as data, never as code"
+)
 
 
 class InputError(ValueError):

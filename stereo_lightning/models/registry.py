@@ -25,6 +25,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from stereo_lightning.errors import CHECKPOINT_NOT_DATA
 from stereo_lightning.models.cnn import (
     KERAS_LEAKY_SLOPE,
     THESIS_SPECS,
@@ -142,12 +143,6 @@ def read_state_dict(source: StateSource) -> dict[str, object]:
     return {key.replace("_orig_mod.", ""): value for key, value in source.items()}
 
 
-NOT_DATA = (
-    "holds Python objects beyond weights and plain values; "
-    "refused: a checkpoint is loaded as data, never as code"
-)
-
-
 def load_checkpoint_file(path: Path, *, mmap: bool = False) -> object:
     """A checkpoint's contents, read as data: torch's restricted unpickler only (tensors,
     containers, numbers, strings), never the full one, so a file whose pickle names a Python
@@ -160,7 +155,7 @@ def load_checkpoint_file(path: Path, *, mmap: bool = False) -> object:
             warnings.filterwarnings("ignore", message="Detected pickle protocol")
             return torch.load(path, map_location="cpu", weights_only=True, mmap=mmap)
     except pickle.UnpicklingError:
-        raise UnsafeCheckpoint(f"checkpoint {path} {NOT_DATA}") from None
+        raise UnsafeCheckpoint(f"checkpoint {path} {CHECKPOINT_NOT_DATA}") from None
     except (RuntimeError, EOFError, OSError, ValueError, KeyError) as error:
         first_line = (str(error).strip().splitlines() or [type(error).__name__])[0]
         raise ModelError(f"checkpoint {path} is not readable: {first_line}") from None

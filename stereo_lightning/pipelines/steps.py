@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from stereo_lightning.console import REPO
-from stereo_lightning.errors import InputError
+from stereo_lightning.errors import CHECKPOINT_NOT_DATA, InputError
 
 PY = sys.executable
 
@@ -21,18 +21,58 @@ def run_config(checkpoint: Path) -> Path:
     return Path(checkpoint).parent.parent / "config.yaml"
 
 
-# Reads each file named with torch's restricted unpickler (the tensors left on disk) and says
-# the first refusal in one line: run as a child, as this process imports no torch.
-_READ_AS_DATA = """
-import sys
-from stereo_lightning.models.errors import ModelError
-from stereo_lightning.models.registry import load_checkpoint_file
-for path in sys.argv[1:]:
+# What a checkpoint's pickle may name: torch's tensors and storages and plain containers, as
+# torch's restricted unpickler reads them. The check here reads the names without torch (this
+# process imports none) and without unpickling: the step that loads the file reads it again
+# with that unpickler, which stays the guard.
+_DATA_MODULES = ("torch", "collections", "_codecs")
+_DATA_BUILTINS = ("set", "frozenset", "bytearray", "slice", "complex")
+_STRING_PUSHES = ("SHORT_BINUNICODE", "BINUNICODE", "BINUNICODE8", "UNICODE")
+
+
+def _pickled_names(data: bytes) -> list[str]:
+    """The ``module.name`` of every global a pickle imports; ``?`` where it cannot tell."""
+    import pickletools
+
+    names, recent = [], []
+    for op, arg, _ in pickletools.genops(data):
+        if op.name in ("GLOBAL", "INST"):
+            names.append(str(arg).replace(" ", "."))
+        elif op.name == "STACK_GLOBAL":  # module and name are the two strings pushed last
+            pushed = recent[-2:]
+            plain = len(pushed) == 2 and all(o == "str" for o, _ in pushed)
+            names.append(".".join(str(a) for _, a in pushed) if plain else "?")
+        if op.name not in ("MEMOIZE", "PUT", "BINPUT", "LONG_BINPUT"):
+            recent.append(("str" if op.name in _STRING_PUSHES else op.name, arg))
+    return names
+
+
+def _is_data(name: str) -> bool:
+    module, _, attribute = name.rpartition(".")
+    if module == "builtins":
+        return attribute in _DATA_BUILTINS
+    return module.partition(".")[0] in _DATA_MODULES
+
+
+def check_checkpoint_is_data(checkpoint: Path) -> None:
+    """A torch archive (a zip holding data.pkl) whose pickle names no code."""
+    import zipfile
+
     try:
-        load_checkpoint_file(path, mmap=True)
-    except ModelError as error:
-        sys.exit(str(error))
-"""
+        with zipfile.ZipFile(checkpoint) as archive:
+            pickles = [name for name in archive.namelist() if name.endswith("data.pkl")]
+            data = archive.read(pickles[0]) if pickles else None
+    except (zipfile.BadZipFile, OSError):
+        data = None
+    if data is None:
+        raise InputError(f"--ckpts: {checkpoint}: not a PyTorch checkpoint (truncated or another "
+                         "format)")  # fmt: skip
+    try:
+        names = _pickled_names(data)
+    except ValueError:  # pickletools: a damaged pickle
+        raise InputError(f"--ckpts: {checkpoint}: a damaged checkpoint (its pickle)") from None
+    if not all(_is_data(name) for name in names):
+        raise InputError(f"--ckpts: checkpoint {checkpoint} {CHECKPOINT_NOT_DATA}")
 
 
 def check_run_checkpoints(checkpoints: list[Path]) -> None:
@@ -47,17 +87,7 @@ def check_run_checkpoints(checkpoints: list[Path]) -> None:
                 f"--ckpts: {checkpoint} is not in a run folder with its config.yaml "
                 f"(expected {run_config(checkpoint)})"
             )
-    if not checkpoints:
-        return
-    env = {
-        **os.environ,
-        "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]),
-    }
-    read = subprocess.run([PY, "-c", _READ_AS_DATA, *map(str, checkpoints)], capture_output=True,
-                          text=True, env=env)  # fmt: skip
-    if read.returncode != 0:
-        said = read.stderr.strip().splitlines() or [f"exit {read.returncode}"]
-        raise InputError(f"--ckpts: {said[-1]}")
+        check_checkpoint_is_data(checkpoint)
 
 
 def run_class_path(checkpoint: Path, section: str) -> str:

@@ -25,6 +25,7 @@ from stereo_lightning.data.cache import DataError
 from stereo_lightning.data.datamodules import BaseDataModule
 from stereo_lightning.dataset.lock import FolderLock, LockHeld
 from stereo_lightning.errors import (
+    CHECKPOINT_NOT_DATA,
     InputError,
     check_writable_folder,
     unwritable,
@@ -32,7 +33,7 @@ from stereo_lightning.errors import (
 )
 from stereo_lightning.machine.hardware import default_trainer_precision
 from stereo_lightning.models.errors import ModelError
-from stereo_lightning.models.registry import NOT_DATA, load_checkpoint_file
+from stereo_lightning.models.registry import load_checkpoint_file
 from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.tasks.base import BaseTask
 from stereo_lightning.tasks.callbacks import (
@@ -386,7 +387,7 @@ INPUT_ERRORS = (
 
 def one_line(error: BaseException) -> str:
     if isinstance(error, pickle.UnpicklingError):  # torch's explanation runs to many lines
-        return f"--ckpt_path: the checkpoint {NOT_DATA}"
+        return f"--ckpt_path: the checkpoint {CHECKPOINT_NOT_DATA}"
     text = re.sub(r"\s+", " ", str(error)).strip()
     # jsonargparse explains a bad subclass value by trying every Union member; the first
     # member's complaint is the one that matters ("Option 'x' is not accepted").

@@ -57,7 +57,7 @@ def test_a_run_checkpoint_holding_code_is_refused_in_one_line_before_any_step(tm
     import torch
 
     from stereo_lightning.errors import InputError
-    from tests.helpers import payload_checkpoint
+    from tests.helpers import payload_checkpoint, pickle_payload
 
     (tmp_path / "run" / "checkpoints").mkdir(parents=True)
     (tmp_path / "run" / "config.yaml").write_text("model: {}\n")
@@ -65,10 +65,15 @@ def test_a_run_checkpoint_holding_code_is_refused_in_one_line_before_any_step(tm
     torch.save({"state_dict": {"w": torch.zeros(2)}}, good)
     marker = tmp_path / "payload-ran"
     payload = payload_checkpoint(tmp_path / "run" / "checkpoints" / "payload.ckpt", marker)
-    # One child reads both (torch is imported once): the good one passes, the payload not.
+    # The pickle's names are read, never unpickled: the good one passes, the payload not.
     with pytest.raises(InputError, match="never as code") as refused:
         steps.check_run_checkpoints([good, payload])
     assert "\n" not in str(refused.value) and str(payload) in str(refused.value)
+    assert not marker.exists()
+    raw = tmp_path / "run" / "checkpoints" / "raw.ckpt"
+    raw.write_bytes(pickle_payload(marker))  # a bare pickle is no torch archive
+    with pytest.raises(InputError, match="not a PyTorch checkpoint"):
+        steps.check_run_checkpoints([raw])
     assert not marker.exists()
     with pytest.raises(InputError, match="not in a run folder"):
         steps.check_run_checkpoints([payload.rename(tmp_path / "loose.ckpt")])
