@@ -10,7 +10,7 @@ links) to:
 * a ``.ckpt`` file, or a file inside a ``checkpoints`` folder;
 * a file tracked by git in the repository (or, for an output folder, a folder holding one).
 
-Pure Python, no git needed: where ``git ls-files`` cannot run, the last rule is skipped.
+No git needed: where ``git ls-files`` cannot run, the last rule is skipped.
 """
 
 from __future__ import annotations
@@ -21,9 +21,9 @@ from collections.abc import Iterable
 from functools import cache
 from pathlib import Path
 
+from stereo_lightning.dataset.manifest import CARD_NAME  # what makes a folder a dataset
 from stereo_lightning.errors import InputError
 
-DATASET_CARD = "dataset.json"  # what makes a folder a dataset (dataset/card.py writes it)
 CHECKPOINT_SUFFIX = ".ckpt"
 CHECKPOINT_FOLDER = "checkpoints"
 
@@ -40,7 +40,7 @@ def refuse_destructive_output(
     given = Path(out)
     resolved = Path(os.path.realpath(given))
     enclosing = (resolved, *resolved.parents) if folder else resolved.parents
-    dataset = next((p for p in enclosing if (p / DATASET_CARD).is_file()), None)
+    dataset = next((p for p in enclosing if (p / CARD_NAME).is_file()), None)
     if dataset is not None:
         raise InputError(
             f"{what} {given} is inside the dataset {dataset}; write outputs outside datasets"
