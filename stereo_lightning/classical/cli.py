@@ -50,8 +50,10 @@ from stereo_lightning.dataset.manifest import SPLITS
 from stereo_lightning.errors import InputError, check_writable_folder, exit_on_input_error
 from stereo_lightning.evaluation.predictions import SIGMA_COLUMNS, predictions_table
 from stereo_lightning.machine.benchrecord import emit, record
+from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.rotations import ANGLES, matrix_to_euler
 from stereo_lightning.studio.aircraft import LENGTH_M, SPAN_M
+from stereo_lightning.studio.asset_check import PNG_SIGNATURE, check_png_data
 from stereo_lightning.studio.model_cloud import (
     ModelCloud,
     cloud_names,
@@ -226,6 +228,7 @@ def estimator_for_rig(
 def _check_output(args) -> None:
     if args.out.suffix != ".parquet":
         raise ValueError(f"--out {args.out}: give a .parquet file")
+    refuse_destructive_output(args.out, [args.data, args.start_from])
     if args.out.exists() and not args.overwrite:
         raise ValueError(f"--out {args.out} exists; pass --overwrite or another --out")
     check_writable_folder(args.out.parent)  # before the whole split runs, not after
@@ -388,7 +391,15 @@ def fallback_position(all_x: np.ndarray) -> np.ndarray:
 
 def read_image(path: Path) -> np.ndarray:
     """An image file as it is (BGR): one a user names, not a dataset's (read_dataset_image)."""
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    try:
+        data = Path(path).read_bytes()
+        if data.startswith(PNG_SIGNATURE):  # checked whole first: libpng would print a line
+            check_png_data(path, data)
+    except OSError:
+        raise DatasetError(f"{path}: missing or unreadable image") from None
+    except ValueError as damaged:
+        raise DatasetError(str(damaged)) from None
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
     if image is None:
         raise DatasetError(f"{path}: missing or unreadable image")
     return image

@@ -18,12 +18,14 @@ from __future__ import annotations
 import os
 import pickle
 import re
+import warnings
 from collections.abc import Mapping
 from pathlib import Path
 
 import torch
 from torch import nn
 
+from stereo_lightning.errors import CHECKPOINT_NOT_DATA
 from stereo_lightning.models.cnn import (
     KERAS_LEAKY_SLOPE,
     THESIS_SPECS,
@@ -147,12 +149,13 @@ def load_checkpoint_file(path: Path, *, mmap: bool = False) -> object:
     callable (``os.system``, a class to build) is refused instead of run. The project's own
     checkpoints need nothing more. ``mmap`` leaves the tensors on disk (a cheap check)."""
     try:
-        return torch.load(path, map_location="cpu", weights_only=True, mmap=mmap)
+        with warnings.catch_warnings():
+            # A pickle of another protocol than torch's (a raw pickle.dumps) makes torch warn
+            # before the refusal below: the refusal is the one line said.
+            warnings.filterwarnings("ignore", message="Detected pickle protocol")
+            return torch.load(path, map_location="cpu", weights_only=True, mmap=mmap)
     except pickle.UnpicklingError:
-        raise UnsafeCheckpoint(
-            f"checkpoint {path} holds Python objects beyond weights and plain values; "
-            "refused: a checkpoint is loaded as data, never as code"
-        ) from None
+        raise UnsafeCheckpoint(f"checkpoint {path} {CHECKPOINT_NOT_DATA}") from None
     except (RuntimeError, EOFError, OSError, ValueError, KeyError) as error:
         first_line = (str(error).strip().splitlines() or [type(error).__name__])[0]
         raise ModelError(f"checkpoint {path} is not readable: {first_line}") from None

@@ -20,9 +20,11 @@ from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
 from stereo_lightning.errors import InputError, exit_on_input_error
+from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.pipelines.steps import (
     REPO,
     StepFailed,
+    check_run_checkpoints,
     classical_command,
     evaluate_command,
     predict_command,
@@ -45,14 +47,8 @@ def label_of(checkpoint: Path) -> str:
 
 def check(args) -> None:
     Dataset(args.data).manifest(["sample_id", "split"], split=args.split)  # one line if not
-    for checkpoint in args.ckpts:
-        if not checkpoint.is_file():
-            raise CompareError(f"--ckpts: {checkpoint} does not exist")
-        if not run_config(checkpoint).is_file():
-            raise CompareError(
-                f"--ckpts: {checkpoint} is not in a run folder with its config.yaml "
-                f"(expected {run_config(checkpoint)})"
-            )
+    refuse_destructive_output(args.out, [args.data, *args.ckpts], folder=True)
+    check_run_checkpoints(args.ckpts)
     labels = [label_of(c) for c in args.ckpts]
     if len(set(labels)) != len(labels):
         raise CompareError(f"--ckpts: two checkpoints of one run: {labels}")

@@ -24,6 +24,7 @@ from pathlib import Path
 
 from stereo_lightning.console import job_parser
 from stereo_lightning.errors import exit_on_input_error
+from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.pipelines.keypoint_report import benchmark_records, format_tables
 from stereo_lightning.pipelines.keypoint_runs import (
     ALTERNATES,
@@ -168,6 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     # One folder per training size: each keeps its own predictions, evaluation and report.
     out = folder / f"train{args.train_fraction:g}"
     runs = args.runs.joinpath(*variant)
+    refuse_destructive_output(out, folder=True)  # the report folder, before any step
     s = settings(out, runs, args.datasets, args.workers, args.families, args.input, args.range)
     # make gap's CNN saw the native A-10 set only: no second start on another set.
     native = (not args.families and args.input == DEFAULT_INPUT and args.finish is None

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from stereo_lightning.console import job_parser
 from stereo_lightning.errors import exit_on_input_error
+from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.pipelines.formatting import THESIS_M, curve_id, curve_label, label_of
 from stereo_lightning.pipelines.keypoint_report import benchmark_records as keypoint_records
 from stereo_lightning.pipelines.keypoint_runs import fit_keypoints
@@ -405,6 +406,7 @@ def main(argv: list[str] | None = None) -> int:
         pose=args.pose,
         keypoints=args.keypoints,
     )
+    refuse_destructive_output(s.out, folder=True)  # the report folder, before any step
     started = time.perf_counter()
     result = reproduce(s)
     if args.bench_out:

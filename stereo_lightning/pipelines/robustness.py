@@ -41,17 +41,18 @@ from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
 from stereo_lightning.dataset.manifest import OPTIONAL_DEFAULTS
 from stereo_lightning.errors import InputError, exit_on_input_error
+from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.pipelines.formatting import cm
 from stereo_lightning.pipelines.scoring import samples_by_family, scores
 from stereo_lightning.pipelines.steps import (
     PY,
     REPO,
     StepFailed,
+    check_run_checkpoints,
     classical_command,
     predict_command,
     predictions_current,
     run_class_path,
-    run_config,
     run_step,
 )
 from stereo_lightning.studio.plain_yaml import read_plain_yaml
@@ -164,14 +165,7 @@ def check_inputs(s: Settings) -> dict:
     table = Dataset(s.data).manifest(["sample_id", "split", "left_depth_path"])
     if s.split not in set(table["split"].to_pylist()):
         raise RobustnessError(f"--split {s.split}: not in {s.data}")
-    for checkpoint in s.models.values():
-        if not checkpoint.is_file():
-            raise RobustnessError(f"--ckpts: {checkpoint} does not exist")
-        if not run_config(checkpoint).is_file():
-            raise RobustnessError(
-                f"--ckpts: {checkpoint} is not in a run folder with its config.yaml "
-                f"(expected {run_config(checkpoint)})"
-            )
+    check_run_checkpoints(list(s.models.values()))
     if s.workers < 1:
         raise RobustnessError(f"--workers: must be >= 1, got {s.workers}")
     return {"card": card, "has_depth": table["left_depth_path"].null_count == 0}
@@ -716,6 +710,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     command = " ".join([program("python -m stereo_lightning.pipelines.robustness"), *argv])
     s = settings_from(args)
+    refuse_destructive_output(s.out, [s.data, *s.models.values()], folder=True)
     sweeps = load_sweeps(args.sweeps)
     try:
         robustness(s, sweeps, command)

@@ -11,6 +11,7 @@ and exit status 2.
 from __future__ import annotations
 
 import importlib
+import pickle
 import re
 import sys
 import threading
@@ -23,17 +24,30 @@ from lightning.pytorch.cli import LightningArgumentParser, LightningCLI, SaveCon
 from stereo_lightning.data.cache import DataError
 from stereo_lightning.data.datamodules import BaseDataModule
 from stereo_lightning.dataset.lock import FolderLock, LockHeld
-from stereo_lightning.errors import unwritable, write_error_line
+from stereo_lightning.errors import (
+    CHECKPOINT_NOT_DATA,
+    InputError,
+    check_writable_folder,
+    unwritable,
+    write_error_line,
+)
 from stereo_lightning.machine.hardware import default_trainer_precision
 from stereo_lightning.models.errors import ModelError
 from stereo_lightning.models.registry import load_checkpoint_file
+from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.tasks.base import BaseTask
 from stereo_lightning.tasks.callbacks import (
+    OUTPUT_OPTION,
     AtomicModelCheckpoint,
     EpochEarlyStopping,
     PredictionWriter,
 )
 from stereo_lightning.tasks.tag_units import metrics_table
+from stereo_lightning.tasks.trusted_config import (
+    TRUSTED_MODE,
+    UntrustedConfig,
+    check_config_files,
+)
 
 # On a machine with Slurm installed Lightning warns at every fit run outside a job that srun
 # "is available but not used": a fit on a login node or a workstation is not a mistake, and
@@ -66,6 +80,7 @@ class RunFolderTaken(Exception):
 class OneLineErrorParser(LightningArgumentParser):
     def __init__(self, *args, **kwargs):
         kwargs.setdefault("allow_abbrev", False)  # "--trainer.max_epoch" must not pass
+        kwargs.setdefault("parser_mode", TRUSTED_MODE)  # every value loaded is checked first
         super().__init__(*args, **kwargs)
 
     def error(self, message: str, ex: Exception | None = None):
@@ -163,6 +178,8 @@ class StereoCLI(LightningCLI):
         _name_the_run(config)
         if self.subcommand in ("validate", "test", "predict"):
             _log_into_the_run_of_its_config(config)
+        if self.subcommand == "predict":
+            _check_prediction_output(config)
 
     def _parse_ckpt_path(self) -> None:
         """LightningCLI would overwrite the config's model arguments with those stored in the
@@ -180,7 +197,22 @@ class StereoCLI(LightningCLI):
         check_checkpoint_file(Path(path))
 
     def before_fit(self) -> None:
+        self._check_last_checkpoint()
         self._take_run_folder()
+
+    def _check_last_checkpoint(self) -> None:
+        """``--ckpt_path last`` is resolved by Lightning once the fit has begun (its data set
+        up, its summary said): the file it will resume from is checked here instead, as a
+        named one is, before anything is said."""
+        subcommand = self.config.get("subcommand")
+        config = self.config[subcommand] if subcommand else self.config
+        if str(config.get("ckpt_path")) != "last" or self.trainer.checkpoint_callback is None:
+            return
+        log_dir = self.trainer.log_dir  # collective: every rank asks
+        folder = self.trainer.checkpoint_callback.dirpath or Path(log_dir or ".") / "checkpoints"
+        last = Path(folder) / f"{AtomicModelCheckpoint.CHECKPOINT_NAME_LAST}.ckpt"
+        if last.is_file():
+            check_checkpoint_file(last)
 
     def _take_run_folder(self) -> None:
         """One fit per run folder, as one render per dataset shard: a second fit into the
@@ -289,6 +321,21 @@ def _name_the_run(config) -> None:
     logger["init_args"]["name"] = f"{prefix}-{Path(str(root)).name}"
 
 
+def _check_prediction_output(config) -> None:
+    """A named predictions file must not be an input of the command (its checkpoint, its
+    configs, its dataset) and its folder must take a file: refused before the Trainer starts
+    and says its banner. PredictionWriter checks the default path (the run's folder) again
+    once the Trainer names it."""
+    output = (config.get("prediction_writer") or {}).get("output")
+    if output is None:
+        return
+    root = ((config.get("data") or {}).get("init_args") or {}).get("root")
+    configs = [str(path) for path in config.get("config") or []]
+    inputs = [config.get("ckpt_path"), root, *configs]
+    refuse_destructive_output(output, inputs, what=OUTPUT_OPTION)
+    check_writable_folder(Path(output).parent, OUTPUT_OPTION)
+
+
 def _log_into_the_run_of_its_config(config) -> None:
     """``test --config runs/<name>/version_0/config.yaml``: the fit saved its config with the
     logger's version unset (the next free one), which would open version_1 beside the run.
@@ -337,10 +384,17 @@ def build_cli(
     )
 
 
-INPUT_ERRORS = (CLIInputError, RunFolderTaken, DataError, ModelError, FileExistsError)
+# pickle.UnpicklingError: a checkpoint Lightning resolves itself (--ckpt_path last, best) is
+# read with the restricted unpickler too, but after _parse_ckpt_path could check it.
+INPUT_ERRORS = (
+    CLIInputError, RunFolderTaken, DataError, ModelError, FileExistsError, InputError,
+    UntrustedConfig, pickle.UnpicklingError,
+)  # fmt: skip
 
 
 def one_line(error: BaseException) -> str:
+    if isinstance(error, pickle.UnpicklingError):  # torch's explanation runs to many lines
+        return f"--ckpt_path: the checkpoint {CHECKPOINT_NOT_DATA}"
     text = re.sub(r"\s+", " ", str(error)).strip()
     # jsonargparse explains a bad subclass value by trying every Union member; the first
     # member's complaint is the one that matters ("Option 'x' is not accepted").
@@ -390,6 +444,7 @@ def main(args: list[str] | None = None) -> StereoCLI:
     stderr."""
     with ThreadWriteErrors() as threads:
         try:
+            check_config_files(sys.argv[1:] if args is None else args)
             cli = build_cli(args)
         except Exception as error:
             cause = input_error(error)

@@ -396,8 +396,11 @@ def test_a_second_render_into_a_locked_folder_is_refused_and_a_stale_lock_is_tak
     [
         ("ground: {enabled: true, texture: TEXTURE}", "fake.png", b"not an image", "not a PNG"),
         ("receiver: {model: TEXTURE}", "notes.obj", b"hello\n", "needs vertices and faces"),
+        ("receiver: {model: TEXTURE}", "out.gltf",
+         b'{"meshes": [{}], "buffers": [{"uri": "../../../../../../etc/passwd"}]}',
+         "leaves the asset's folder"),
     ],
-)
+)  # fmt: skip
 def test_a_bad_user_asset_is_refused_before_anything_is_written(
     tmp_path, config_path, capsys, key, filename, content, match
 ):
@@ -588,3 +591,13 @@ def test_a_long_plan_shows_its_progress(tmp_path, config_path, monkeypatch, caps
     capsys.readouterr()
     assert render("--config", config_path, "--out", tmp_path / "data") == 0
     assert "cli-test: planning" in capsys.readouterr().err
+
+
+def test_an_out_below_a_file_is_one_line_and_the_file_is_kept(tmp_path, config_path, capsys):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    capsys.readouterr()
+    assert render("--config", config_path, "--out", blocker / "data") == 2
+    assert "a-file is a file, not a folder" in one_line_error(capsys)
+    assert blocker.read_text() == "not a folder"
+    assert render("--config", config_path, "--out", tmp_path / "data") == 0  # the retry

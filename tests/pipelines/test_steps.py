@@ -82,3 +82,29 @@ def test_a_stopped_caller_stops_its_steps_child_and_waits_for_it(tmp_path, how):
     assert process.wait(timeout=30) != 0
     with pytest.raises(ProcessLookupError):  # gone, and reaped by the caller
         os.kill(child_pid, 0)
+
+
+def test_a_run_checkpoint_holding_code_is_refused_in_one_line_before_any_step(tmp_path):
+    import torch
+
+    from stereo_lightning.errors import InputError
+    from tests.helpers import payload_checkpoint, pickle_payload
+
+    (tmp_path / "run" / "checkpoints").mkdir(parents=True)
+    (tmp_path / "run" / "config.yaml").write_text("model: {}\n")
+    good = tmp_path / "run" / "checkpoints" / "good.ckpt"
+    torch.save({"state_dict": {"w": torch.zeros(2)}}, good)
+    marker = tmp_path / "payload-ran"
+    payload = payload_checkpoint(tmp_path / "run" / "checkpoints" / "payload.ckpt", marker)
+    # The pickle's names are read, never unpickled: the good one passes, the payload not.
+    with pytest.raises(InputError, match="never as code") as refused:
+        steps.check_run_checkpoints([good, payload])
+    assert "\n" not in str(refused.value) and str(payload) in str(refused.value)
+    assert not marker.exists()
+    raw = tmp_path / "run" / "checkpoints" / "raw.ckpt"
+    raw.write_bytes(pickle_payload(marker))  # a bare pickle is no torch archive
+    with pytest.raises(InputError, match="not a PyTorch checkpoint"):
+        steps.check_run_checkpoints([raw])
+    assert not marker.exists()
+    with pytest.raises(InputError, match="not in a run folder"):
+        steps.check_run_checkpoints([payload.rename(tmp_path / "loose.ckpt")])
