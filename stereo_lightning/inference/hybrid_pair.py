@@ -95,7 +95,10 @@ class HybridPairPredictor:
         began = time.perf_counter()
         # The pair comes as the network was trained on it, RGB; OpenCV's grey (what SGBM
         # matches, and what the batch pipeline reads from disk) weighs BGR.
-        left, right = (np.ascontiguousarray(image[..., ::-1]) for image in (left, right))
+        left, right = (
+            np.ascontiguousarray(image[..., ::-1]) if image.ndim == 3 else image
+            for image in (left, right)
+        )
         try:
             sensed = self.estimator.sense(left, right, right_error, window)
         except NoReceiverError:

@@ -22,6 +22,8 @@ UNITS = {
     "bias_y": "m (mean signed error: predicted − true)",
     "bias_z": "m (mean signed error: predicted − true)",
     "mean_distance": "m (mean Euclidean error)",
+    "rmse_pooled": "m (root of the mean squared error over samples and axes: RMSE / √3)",
+    "rmse_axis_mean": "m (mean of the three per-axis RMSEs)",
     "median": "m (median Euclidean error)",
     "p95": "m (95th percentile of the Euclidean error)",
     "max": "m (largest Euclidean error)",

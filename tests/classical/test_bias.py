@@ -121,7 +121,7 @@ def test_the_command_writes_the_corrected_file_and_its_fit_and_refuses_bad_input
             ["--predictions", str(garbage), "--out", str(tmp_path / "x.parquet")],
             "not a readable Parquet",
         ),
-        (["--predictions", str(source), "--out", str(source), "--overwrite"], "must not be"),
+        (["--predictions", str(source), "--out", str(source), "--overwrite"], "is the input"),
     ):
         assert main(argv) == 2
         err = capsys.readouterr().err.strip().splitlines()

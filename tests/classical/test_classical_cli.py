@@ -6,8 +6,9 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from stereo_lightning.classical.cli import main
+from stereo_lightning.classical.cli import main, read_image
 from stereo_lightning.classical.hybrid import PATHS
+from stereo_lightning.dataset import DatasetError
 from stereo_lightning.dataset.manifest import CARD_NAME, read_manifest
 from stereo_lightning.evaluation.predictions import REQUIRED_COLUMNS
 from stereo_lightning.studio.model_cloud import NPY_NAME, PLY_NAME
@@ -101,8 +102,14 @@ def test_a_truncated_image_is_one_line_and_libpng_says_nothing(dataset, tmp_path
     capfd.readouterr()
     assert main(["--data", str(dataset), "--out", str(out)]) == 2
     said = capfd.readouterr().err.strip().splitlines()  # the process's stderr: libpng's too
-    assert len(said) == 1 and "PNG cut short" in said[0], said
-    assert not out.exists()
+    # A dataset's image is checked against its frame record before it is decoded.
+    assert len(said) == 1 and "not the file the render wrote" in said[0], said
+    assert first["left_path"] in said[0] and not out.exists()
+    # One a user names (estimate --left) has no record: its PNG is checked whole instead.
+    (tmp_path / "cut.png").write_bytes(image.read_bytes())
+    with pytest.raises(DatasetError, match="PNG cut short"):
+        read_image(tmp_path / "cut.png")
+    assert capfd.readouterr().err == ""  # libpng said nothing
     image.write_bytes(whole)
     assert main(["--data", str(dataset), "--out", str(out)]) == 0  # the retry works
 

@@ -5,7 +5,7 @@ import threading
 
 from stereo_lightning.machine.benchrecord import merge_into, record
 from stereo_lightning.machine.joblock import exclusive, held, lock_path
-from stereo_lightning.pipelines import reproduce
+from stereo_lightning.pipelines import runs
 from stereo_lightning.testing import write_card_only
 
 WAIT_S = 0.3  # long enough for a thread that does not block to finish its work
@@ -61,22 +61,22 @@ def test_a_fit_another_job_finished_while_this_one_waited_is_not_trained_again(
     tmp_path, monkeypatch
 ):  # fmt: skip
     calls = []
-    monkeypatch.setattr(reproduce, "run_step", lambda *args: calls.append(args) or 1.0)
-    s = reproduce.Settings(
-        "small", reproduce.SCALES["small"], None, tmp_path / "out", tmp_path / "runs",
+    monkeypatch.setattr(runs, "run_step", lambda *args: calls.append(args) or 1.0)
+    s = runs.Settings(
+        "small", runs.SCALES["small"], None, tmp_path / "out", tmp_path / "runs",
         tmp_path / "datasets", 1,
     )  # fmt: skip
     data = tmp_path / "datasets" / "pairs"
     data.mkdir(parents=True)
     write_card_only(data, {"name": "pairs"})
-    run_dir = s.runs / "yolo-thesis" / reproduce.RUN_VERSION
+    run_dir = s.runs / "yolo-thesis" / runs.RUN_VERSION
 
     with held(s.runs / "yolo-thesis", "train yolo-thesis", "gap"):
-        waiting = started(lambda: reproduce.fit(s, "yolo-thesis", "yolo-cfg", data, 5))
+        waiting = started(lambda: runs.fit(s, "yolo-thesis", "yolo-cfg", data, 5))
         waiting.join(WAIT_S)
         assert waiting.is_alive() and calls == []
         run_dir.mkdir(parents=True)
-        (run_dir / reproduce.FIT_DONE).write_text("done by the other job\n")
+        (run_dir / runs.FIT_DONE).write_text("done by the other job\n")
     waiting.join(5)
     assert not waiting.is_alive() and calls == []
 

@@ -59,5 +59,5 @@ def test_preview_refuses_a_label_that_is_not_finite_in_one_line(tmp_path, capsys
     out = tmp_path / "preview"
     assert preview.main(["--data", str(data), "--out", str(out)]) == 2
     said = capsys.readouterr().err.strip().splitlines()
-    assert len(said) == 1 and "label x = inf is not a finite number" in said[0], said
+    assert len(said) == 1 and "label 'x' is NaN or infinite" in said[0], said
     assert not out.exists()

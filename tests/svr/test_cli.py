@@ -136,10 +136,11 @@ def test_bad_input_is_one_line_and_exit_2(sphere_set, tmp_path):
     marker = tmp_path / "payload-ran"
     bogus = tmp_path / "model.joblib"
     bogus.write_bytes(pickle_payload(marker))
-    for model in (bogus, tmp_path):
+    (tmp_path / "no-model").mkdir()
+    for model in (bogus, tmp_path / "no-model"):
         foreign = _run_cli(
             "predict", "--model", str(model), "--data", str(sphere_set),
-            "--out", str(tmp_path / "p.parquet"),
+            "--out", str(tmp_path / "predictions" / "p.parquet"),
         )  # fmt: skip
         assert foreign.returncode == 2 and len(foreign.stderr.strip().splitlines()) == 1
         assert (

@@ -562,23 +562,31 @@ def test_a_kill_during_a_checkpoint_write_leaves_last_ckpt_whole(trained_run, mo
 
 
 def test_a_second_fit_into_a_run_folder_in_use_is_refused(datasets, tmp_path, capsys):
-    import json
-    import os
-    import socket
+    import subprocess
+    import sys
+
+    from tests.helpers import REPO
 
     config = tiny_config(tmp_path, datasets["tiny"])
     run_dir = tmp_path / "runs" / "tiny-tiny" / "shared"
-    run_dir.mkdir(parents=True)
-    owner = {"host": socket.gethostname(), "pid": os.getppid(), "started": 0}  # alive
-    (run_dir / ".fit.lock").write_text(json.dumps(owner))
-    with pytest.MonkeyPatch.context() as patch:
-        patch.chdir(tmp_path)
-        refused(capsys, ["fit", "--config", str(config), "--trainer.max_epochs", "1",
-                         "--trainer.logger.init_args.version", "shared"],
-                f"is being trained by process {os.getppid()}")  # fmt: skip
-    assert not list(run_dir.glob("events.*")) and not (run_dir / "checkpoints").exists()
-    (run_dir / ".fit.lock").write_text(json.dumps({**owner, "pid": 2**22 + 7}))  # gone: stale
-    with pytest.MonkeyPatch.context() as patch:
+    # Another process training into the folder: it holds the run's lock until it is killed.
+    hold = ("import sys, time\nfrom stereo_lightning.dataset.lock import FolderLock\n"
+            "FolderLock(sys.argv[1], 'trained').acquire()\nprint('held', flush=True)\n"
+            "time.sleep(60)\n")  # fmt: skip
+    holder = subprocess.Popen([sys.executable, "-c", hold, str(run_dir / ".fit.lock")],
+                              cwd=REPO, stdout=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.MonkeyPatch.context() as patch:
+            patch.chdir(tmp_path)
+            refused(capsys, ["fit", "--config", str(config), "--trainer.max_epochs", "1",
+                             "--trainer.logger.init_args.version", "shared"],
+                    f"is being trained by process {holder.pid}")  # fmt: skip
+        assert not list(run_dir.glob("events.*")) and not (run_dir / "checkpoints").exists()
+    finally:
+        holder.kill()
+        holder.wait()
+    with pytest.MonkeyPatch.context() as patch:  # the holder gone, its lock is free at once
         patch.chdir(tmp_path)
         main(["fit", "--config", str(config), "--trainer.max_epochs", "1",
               "--trainer.logger.init_args.version", "shared"])  # fmt: skip
