@@ -12,7 +12,6 @@ from stereo_lightning.errors import InputError, OneLineParser, exit_on_input_err
 from stereo_lightning.svr.data import DEFAULT_VIEW, VIEWS
 from stereo_lightning.svr.search import Grid, SearchError, SearchSettings
 
-PROG = program("python -m stereo_lightning.svr")
 DEFAULT_GRID = Grid()
 
 
@@ -60,7 +59,8 @@ def _joined(values) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = OneLineParser(prog=PROG, description=__doc__)
+    # Named when built, not at import: the console names its jobs after importing them.
+    parser = OneLineParser(prog=program("python -m stereo_lightning.svr"), description=__doc__)
     jobs = parser.add_subparsers(dest="job", required=True, parser_class=OneLineParser)
 
     fit = jobs.add_parser("fit", help="search the grid, retrain the winner, test and report")
