@@ -888,7 +888,7 @@ def test_an_edited_svr_model_a_non_finite_label_and_a_truncated_image_are_one_li
             schema_for("clean")
         ),
     )
-    refused(job("preview", "--data", infinite, "--out", tmp_path / "preview"), "not a finite")
+    refused(job("preview", "--data", infinite, "--out", tmp_path / "preview"), "NaN or infinite")
     assert not (tmp_path / "preview").exists()
     retried = job("preview", "--data", data, "--out", tmp_path / "preview")
     assert retried.returncode == 0, retried.stderr[-2000:]
@@ -897,7 +897,9 @@ def test_an_edited_svr_model_a_non_finite_label_and_a_truncated_image_are_one_li
     image = data / first["left_path"]
     png = image.read_bytes()
     image.write_bytes(png[:-40])
-    refused(job("classical", "--data", data, "--out", tmp_path / "c.parquet"), "PNG cut short")
+    # A dataset's image is checked against its frame record before libpng sees it.
+    refused(job("classical", "--data", data, "--out", tmp_path / "c.parquet"),
+            "not the file the render wrote", first["left_path"])  # fmt: skip
     image.write_bytes(png)
     retried = job("classical", "--data", data, "--out", tmp_path / "c.parquet")
     assert retried.returncode == 0, retried.stderr[-2000:]
