@@ -30,7 +30,8 @@ def decoded_landmarks(checkpoint: Path, root: Path, rows: list[dict]) -> dict[st
     if not hasattr(network, "landmarks"):
         raise InputError(f"--ckpt {checkpoint}: not a key-point network's checkpoint")
     _, height, width = network.input_size
-    rig = Dataset(root).rig()
+    data = Dataset(root)
+    rig = data.rig()
     scale = np.array([rig.width / width, rig.height / height])
     found = {"pixels": [], "confidence": [], "sigma_px": []}
     for start in range(0, len(rows), BATCH):
@@ -38,7 +39,9 @@ def decoded_landmarks(checkpoint: Path, root: Path, rows: list[dict]) -> dict[st
         images = []
         for side in ("left_path", "right_path"):
             for row in batch:
-                image = cv2.imread(str(root / row[side]))
+                # Checked against its frame record as it is read (a swapped image misleads).
+                raw = np.frombuffer(data.image_bytes(row[side]), dtype=np.uint8)
+                image = cv2.imdecode(raw, cv2.IMREAD_COLOR)
                 if image is None:
                     raise DatasetError(f"{root / row[side]}: missing or unreadable image")
                 images.append(to_chw_float(resize_area(image[:, :, ::-1], height, width)))

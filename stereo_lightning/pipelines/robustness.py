@@ -436,6 +436,7 @@ def contact_sheet(clean: Path, levels: dict[str, list[Path]], path: Path) -> Non
     row per degradation, a column per level."""
     import cv2
     import matplotlib
+    import numpy as np
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -447,7 +448,9 @@ def contact_sheet(clean: Path, levels: dict[str, list[Path]], path: Path) -> Non
     relative = table["left_path"][table["sample_id"].index(sample)]
 
     def image(folder: Path):
-        picture = cv2.imread(str(folder / relative), cv2.IMREAD_COLOR)
+        # Each copy's image checked against its own frame record as it is read.
+        raw = np.frombuffer(Dataset(folder).image_bytes(relative), dtype=np.uint8)
+        picture = cv2.imdecode(raw, cv2.IMREAD_COLOR)
         return None if picture is None else picture[..., ::-1]
 
     columns = 1 + max(len(row) for row in levels.values())

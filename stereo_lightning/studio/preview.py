@@ -22,10 +22,13 @@ from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.output_guard import refuse_destructive_output
 
 
-def _load_rgb(path: Path) -> np.ndarray:
+def _load_rgb(data: Dataset, relative: str) -> np.ndarray:
+    """One of the dataset's images as RGB, checked against its frame record as it is read."""
+    import io
+
     from PIL import Image
 
-    with Image.open(path) as image:
+    with Image.open(io.BytesIO(data.image_bytes(relative))) as image:
         return np.asarray(image.convert("RGB"))
 
 
@@ -60,7 +63,7 @@ def contact_sheet(root: Path, rows: list[dict], path: Path, samples: int, seed: 
     figure, axes = plt.subplots(len(chosen), 3, figsize=(9, 1.9 * len(chosen)), squeeze=False)
     for line, index in zip(axes, chosen, strict=True):
         row = rows[index]
-        left, right = _load_rgb(root / row["left_path"]), _load_rgb(root / row["right_path"])
+        left, right = (_load_rgb(Dataset(root), row[side]) for side in ("left_path", "right_path"))
         difference = np.abs(left.astype(np.int16) - right.astype(np.int16)).astype(np.uint8)
         for ax, image, title in zip(
             line, (left, right, difference), ("left", "right", "|L − R|"), strict=True

@@ -8,6 +8,7 @@ from stereo_lightning.dataset.manifest import write_shard
 from stereo_lightning.studio import preview
 from stereo_lightning.studio.config import config_from_dict
 from stereo_lightning.studio.plan import build_plan
+from stereo_lightning.testing import record_frames
 
 
 def _fake_dataset(root):
@@ -24,6 +25,7 @@ def _fake_dataset(root):
             Image.fromarray(np.full((18, 32, 3), value, np.uint8)).save(path)
     write_shard(plan, root / "manifest" / "shard-00000-of-00001.parquet")
     write_card(root, build_card(config, "test", ["test"]))
+    record_frames(root)  # as a render records what it wrote
     return plan
 
 
@@ -61,3 +63,15 @@ def test_preview_refuses_a_label_that_is_not_finite_in_one_line(tmp_path, capsys
     said = capsys.readouterr().err.strip().splitlines()
     assert len(said) == 1 and "label 'x' is NaN or infinite" in said[0], said
     assert not out.exists()
+
+
+def test_preview_refuses_an_image_swapped_since_it_was_rendered(tmp_path, capsys):
+    plan = _fake_dataset(tmp_path / "data")
+    row = plan.to_pylist()[-1]  # a label frame: the contact sheet draws those
+    left, right = (tmp_path / "data" / row[k] for k in ("left_path", "right_path"))
+    left_bytes, right_bytes = left.read_bytes(), right.read_bytes()
+    left.write_bytes(right_bytes)
+    right.write_bytes(left_bytes)
+    assert preview.main(["--data", str(tmp_path / "data"), "--out", str(tmp_path / "r")]) == 2
+    said = capsys.readouterr().err.strip().splitlines()
+    assert len(said) == 1 and "not the file the render wrote" in said[0], said
