@@ -85,3 +85,21 @@ def load_script(relative: str):
     sys.modules[path.stem] = module
     spec.loader.exec_module(module)
     return module
+
+
+def until(attempt, timeout_s: float = 5.0):
+    """``attempt()``'s first truthy answer, retried for up to ``timeout_s``: a killed process's
+    kernel lock is dropped a few milliseconds after it dies (the kernel closes an exiting
+    task's files on a deferred work queue), not at the instant ``kill`` returns."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while not (found := attempt()):
+        assert time.monotonic() < deadline, f"{attempt} never succeeded in {timeout_s} s"
+        time.sleep(0.01)
+    return found
+
+
+def wait_until_zombie(pid: int) -> None:
+    """Until ``pid`` has died but is not yet reaped (a SIGKILL is delivered asynchronously)."""
+    until(lambda: Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z")

@@ -356,6 +356,7 @@ def test_a_second_render_into_a_locked_folder_is_refused_and_a_stale_lock_is_tak
     import sys
 
     from stereo_lightning.dataset.lock import lock_path
+    from tests.helpers import until, wait_until_zombie
 
     out = tmp_path / "data"
     out.mkdir()
@@ -375,7 +376,8 @@ def test_a_second_render_into_a_locked_folder_is_refused_and_a_stale_lock_is_tak
         # Killed, and not yet reaped (a zombie answers kill(pid, 0)): the kernel has dropped
         # its lock all the same, so the render takes it over at once.
         os.kill(holder.pid, signal.SIGKILL)
-        assert render("--config", config_path, "--out", out) == 0
+        wait_until_zombie(holder.pid)  # the kill is delivered, not yet reaped
+        until(lambda: render("--config", config_path, "--out", out) == 0)
     finally:
         holder.kill()
         holder.wait()

@@ -21,7 +21,7 @@ from stereo_lightning.dataset.lock import (
     other_renders,
     process_alive,
 )
-from tests.helpers import REPO
+from tests.helpers import REPO, until, wait_until_zombie
 
 HOLD = (
     "import sys, time\nfrom stereo_lightning.dataset.lock import RenderLock\n"
@@ -45,10 +45,18 @@ def test_a_held_shard_is_refused_naming_its_holder_and_free_the_moment_it_is_kil
         assert other_renders(tmp_path) == [process.pid]
         RenderLock(tmp_path, (1, 2)).acquire()  # another shard locks separately
         os.kill(process.pid, signal.SIGKILL)
-        time.sleep(0.2)  # not reaped: a zombie that kill(pid, 0) still finds
+        wait_until_zombie(process.pid)  # not reaped: a zombie that kill(pid, 0) still finds
         assert process_alive(process.pid)
         lock = RenderLock(tmp_path, (0, 2))
-        lock.acquire()  # at once, with no wait for the dead to be reaped
+
+        def taken() -> bool:
+            try:
+                lock.acquire()  # with no wait for the dead to be reaped
+            except LockHeld:
+                return False
+            return True
+
+        until(taken)
         assert json.loads(lock_path(tmp_path, (0, 2)).read_text())["pid"] == os.getpid()
         lock.release()
         assert not lock_path(tmp_path, (0, 2)).exists()
