@@ -194,14 +194,18 @@ def _inspect_output(out: Path, config: StudioConfig, shard: tuple[int, int]) -> 
     found = manifest_dataset_name(out)
     if found is not None and found != config.name:
         raise InputError(f"{out} holds dataset {found!r} (manifest), not {config.name!r}")
-    if card is None:
-        # Only a render's own leftovers (a stale lock, temporary files) may be there; anything
-        # else, hidden files such as .git/ included, belongs to someone else.
-        foreign = [p.name for p in out.iterdir() if not p.name.startswith(OWN_PREFIXES)]
-        if foreign:
+    # Only a render's own leftovers (a stale lock, temporary files) may be there without a
+    # card; anything else, hidden files such as .git/ included, belongs to someone else...
+    if card is None and any(not p.name.startswith(OWN_PREFIXES) for p in out.iterdir()):
+        # ...unless a sibling shard, started at the same instant, is writing the card and its
+        # README now: look again once it lets go of the card lock.
+        with CardLock(out):
+            card = Dataset(out).card(required=False)
+        if card is None:
             raise InputError(
                 f"{out} is not empty and holds no {CARD_NAME}; refusing to write into it"
             )
+    if card is None:
         return None
     if card["name"] != config.name and _holds_frames(out):
         raise InputError(f"{out} holds dataset {card['name']!r}, not {config.name!r}")
