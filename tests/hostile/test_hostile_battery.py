@@ -240,12 +240,17 @@ def _copy(dataset: Path, where: Path) -> Path:
     return Path(shutil.copytree(dataset, where, ignore=shutil.ignore_patterns("cache")))
 
 
+def swap_first_two_left_images(data: Path) -> None:
+    """Exchange two pairs' left images: each file intact, each at the other's place."""
+    lefts = sorted((data / "images").rglob("*left*.png"))
+    first, second = lefts[0].read_bytes(), lefts[1].read_bytes()
+    lefts[0].write_bytes(second)
+    lefts[1].write_bytes(first)
+
+
 def test_swapped_images_are_refused_when_read_for_training(job, rendered, tmp_path):
     data = _copy(rendered, tmp_path / "swapped")
-    images = sorted((data / "images").rglob("*left*.png"))
-    first, second = images[0].read_bytes(), images[1].read_bytes()
-    images[0].write_bytes(second)
-    images[1].write_bytes(first)
+    swap_first_two_left_images(data)
     refused(job("fit", "--model", "stereo_lightning.tasks.PositionRegressionTask",
                 "--model.init_args.arch", "tiny", "--model.init_args.input_size", "[64, 36]",
                 "--data", "stereo_lightning.data.datamodules.StereoPairDataModule",
@@ -480,10 +485,7 @@ def test_a_dataset_is_checked_before_classical_trusts_it(job, rendered, tmp_path
 
 def test_fit_refuses_swapped_images_whose_frame_records_were_deleted(job, rendered, tmp_path):
     data = _copy(rendered, tmp_path / "unrecorded")
-    lefts = sorted((data / "images").rglob("*left*.png"))
-    first, second = lefts[0].read_bytes(), lefts[1].read_bytes()
-    lefts[0].write_bytes(second)
-    lefts[1].write_bytes(first)
+    swap_first_two_left_images(data)
     for records in (data / "images").rglob(".frames.jsonl"):
         records.unlink()
     refused(job("fit", "--model", "stereo_lightning.tasks.PositionRegressionTask",
