@@ -81,7 +81,7 @@ def main() -> int:
 
     from stereo_lightning.dataset import Dataset
     from stereo_lightning.estimator import Estimator
-    from stereo_lightning.estimator.cli import read_rgb
+    from stereo_lightning.estimator.cli import dataset_rgb
 
     data = Dataset(args.data)
     rows = [r for r in data.manifest().to_pylist() if r["split"] == "test"]
@@ -89,7 +89,7 @@ def main() -> int:
     if row is None:
         raise SystemExit(f"estimate-figure: no test sample {args.sample} in {args.data}")
     estimator = Estimator.load(args.weights, data.card())
-    left, right = (read_rgb(args.data / row[k]) for k in ("left_path", "right_path"))
+    left, right = (dataset_rgb(data, row[k]) for k in ("left_path", "right_path"))
     found = estimator.estimate(left, right)
     detected, confidence = detected_landmarks(estimator, left, right)
     true = np.array([row["x"], row["y"], row["z"]])

@@ -98,7 +98,7 @@ def estimate_dataset(args) -> int:
     estimator = Estimator.load(args.weights, data.card(), args.finish)
     found, began = [], time.perf_counter()
     for i, row in enumerate(rows, 1):
-        left, right = (read_rgb(data.root / row[key]) for key in ("left_path", "right_path"))
+        left, right = (dataset_rgb(data, row[key]) for key in ("left_path", "right_path"))
         found.append(estimator.estimate(left, right))
         if i % PROGRESS_EVERY == 0 or i == len(rows):
             rate = i / (time.perf_counter() - began)
@@ -148,6 +148,14 @@ def write_predictions(out: Path, rows: list[dict], found: list[dict], estimator,
     tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
     pq.write_table(table, tmp)
     os.replace(tmp, out)
+
+
+def dataset_rgb(data, relative: str) -> np.ndarray:
+    """One of a dataset's images as RGB, checked against its frame record as it is read (as
+    every job reads a dataset's images)."""
+    from stereo_lightning.classical.cli import read_dataset_image
+
+    return np.ascontiguousarray(read_dataset_image(data, relative)[:, :, ::-1])
 
 
 def read_rgb(path: Path) -> np.ndarray:
