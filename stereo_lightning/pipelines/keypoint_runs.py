@@ -6,6 +6,7 @@ frames. The steps are the ones ``pipelines.keypoints`` and docs/keypoints.md des
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -211,6 +212,10 @@ def run(
         result["per_family"] = by_family
     if sequences is not None:
         result["sequences"] = last_frames(s, name, run_dir, sequences, sgbm[1])
+    # Beside its steps: what scripts/ship_estimator.py reads (make keypoints also writes it,
+    # with its report.md; make reproduce keeps its own whole report apart).
+    s.out.mkdir(parents=True, exist_ok=True)
+    (s.out / "report.json").write_text(json.dumps(result, indent=2) + "\n")
     return result
 
 

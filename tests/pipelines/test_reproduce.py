@@ -277,3 +277,41 @@ def test_the_report_is_built_from_the_runs_and_written_by_id(tmp_path):
     assert (s.out / "report.md").read_text() == text
     assert json.loads((s.out / "report.json").read_text())["pairs"]["yolo"]["rmse_m"] == 1.5
     assert (s.out / "learning_curve.png").stat().st_size > 10_000
+
+
+class StopAtTheThesisCNN(Exception):
+    pass
+
+
+def test_the_key_points_are_fitted_and_scored_before_the_thesis_cnn_is_trained(
+    tmp_path, monkeypatch
+):
+    """The shipped estimator's reports come first (scripts/ship_estimator.py reads them); the
+    rows that need the CNN and the sequences are scored again at the end."""
+    calls = []
+
+    def stop(*args, **kwargs):
+        raise StopAtTheThesisCNN
+
+    monkeypatch.setattr(reproduce, "render", lambda s, config, count: tmp_path / config)
+    monkeypatch.setattr(reproduce, "fit_keypoints", lambda s, f: calls.append(("fit", s.out.name)))
+    monkeypatch.setattr(
+        reproduce, "classical", lambda s, data, name, **k: calls.append(name) or tmp_path / name
+    )
+    monkeypatch.setattr(
+        reproduce, "score_keypoints",
+        lambda s, f, cnn=None, seq=None, sgbm=(None, None), finish=None: calls.append(
+            ("score", s.out.relative_to(tmp_path / "out").as_posix(), cnn, sgbm[0], finish)
+        ),
+    )  # fmt: skip
+    monkeypatch.setattr(reproduce, "fit", stop)
+    s = settings(tmp_path)
+    s.keypoints = True
+    with pytest.raises(StopAtTheThesisCNN):
+        reproduce.reproduce(s)
+    assert calls == [
+        ("fit", "keypoints"),
+        "classical-pairs",
+        ("score", "keypoints", None, tmp_path / "classical-pairs", None),
+        ("score", "keypoints/finish640x360", None, None, "640x360"),
+    ]
