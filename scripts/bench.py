@@ -65,6 +65,32 @@ def hybrid_step(root: Path) -> list[str] | str:
     return [*command, "--out", RECORDS]
 
 
+# The live estimator's whole path (scripts/profile_hybrid.py) at the 640 × 360 finish: each
+# pair of the reproduction's 640 test pairs alone, and the frames of the 640 sequences tracked.
+PROFILED_SETS = (
+    Path("datasets/cnn-12-20-bg-rot-boom-medium-640"),
+    Path("datasets/rnn-12-20-medium-640"),
+)
+SHIPPED = Path("stereo_lightning/estimator/shipped/keypoints-a10-12-20.npz")
+
+
+def profile_steps(root: Path) -> list[list[str] | str]:
+    if not (root / SHIPPED).is_file():
+        return [
+            "the live estimator's profile: ship the estimator first (scripts/ship_estimator.py)"
+        ]
+    found = []
+    for data in PROFILED_SETS:
+        if (root / data / "dataset.json").is_file():
+            found.append(python("scripts/profile_hybrid.py", "--data", str(data), "--pairs", "60",
+                                "--out", RECORDS))  # fmt: skip
+        else:
+            found.append(
+                f"the live estimator's profile on {data.name}: make render DATASET={data.name}"
+            )
+    return found
+
+
 def steps(root: Path = REPO) -> list[list[str] | str]:
     """The commands in order; a string in place of one says why it is skipped."""
     sets = [str(Path("datasets") / name) for name in PAIR_SETS]
@@ -75,6 +101,7 @@ def steps(root: Path = REPO) -> list[list[str] | str]:
         *[render(name) for name in PAIR_SETS],
         python("scripts/bench_classical.py", "--data", *sets, "--pairs", "20", "--out", RECORDS),
         hybrid_step(root),
+        *profile_steps(root),
         python("scripts/bench_svr.py", "--out", RECORDS),
         python("scripts/bench_precision_accuracy.py", "--seeds", "0", "1", "--out", RECORDS)
         if (root / MEDIUM_SET / "dataset.json").is_file()

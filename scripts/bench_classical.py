@@ -169,7 +169,7 @@ def bench_hybrid(
         if i < HYBRID_WARMUP:
             continue
         for part, value in found["timings_ms"].items():
-            parts[part].append(value)
+            parts.setdefault(part, []).append(value)
     folder.cleanup()
     cv2.setNumThreads(-1)  # OpenCV's default again, for whatever is timed next
     rig = estimator.rig

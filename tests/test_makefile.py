@@ -98,7 +98,8 @@ def test_bench_skips_what_needs_another_job_and_stops_at_the_first_failure(tmp_p
     steps = bench.steps(tmp_path)
     skipped = [step for step in steps if isinstance(step, str)]
     assert [s.split(":")[0] for s in skipped] == [
-        "the live hybrid", "the bf16 accuracy check", "the robustness timing",
+        "the live hybrid", "the live estimator's profile", "the bf16 accuracy check",
+        "the robustness timing",
     ]  # fmt: skip
     commands = [step for step in steps if not isinstance(step, str)]
     renders = [i for i, c in enumerate(commands) if "render" in c]
@@ -113,3 +114,15 @@ def test_bench_skips_what_needs_another_job_and_stops_at_the_first_failure(tmp_p
         return 3 if len(ran) == 2 else 0
 
     assert bench.main(run) == 3 and len(ran) == 2
+
+
+def test_bench_profiles_the_shipped_estimator_on_each_rendered_640_set(tmp_path):
+    (tmp_path / bench.SHIPPED).parent.mkdir(parents=True)
+    (tmp_path / bench.SHIPPED).write_bytes(b"")
+    pairs, sequences = bench.PROFILED_SETS
+    (tmp_path / pairs).mkdir(parents=True)
+    (tmp_path / pairs / "dataset.json").write_text("{}")
+    found = bench.profile_steps(tmp_path)
+    assert found[0][1:4] == ["scripts/profile_hybrid.py", "--data", str(pairs)]
+    assert found[1] == (f"the live estimator's profile on {sequences.name}: "
+                        f"make render DATASET={sequences.name}")  # fmt: skip

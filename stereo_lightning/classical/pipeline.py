@@ -90,6 +90,7 @@ class SensedCloud:
     points: np.ndarray
     rig: StereoRig
     timings_ms: dict[str, float]
+    window: SearchWindow | None = None  # where SGBM looked (None: the whole image)
 
 
 @dataclass
@@ -115,6 +116,17 @@ class ClassicalEstimator:
     # and p95 on 200 test pairs (16.0, 7.0, 20.7 cm against 15.9, 7.0, 20.7 with the search's
     # settings) in half the fit's time (9.8 against 19.3 ms; docs/keypoints.md).
     refine_points = 800
+    # A window (``window_margin_m``, a start's): SGBM matches the grey images and, for a
+    # trusted start, every n-th row, n the least that keeps its work (pixels × disparities)
+    # within window_max_cells, so a receiver at 12 m costs what one at 20 m does; a trusted
+    # start's cloud keeps window_points before its outlier test (its refinement fits
+    # refine_points of them). What each costs and gains: docs/keypoints.md, "Camera rate".
+    window_max_cells = 6_000_000
+    window_grey = True
+    window_points = 1000
+    # An untrusted start (flagged, or its σ beyond the trust bound) still bounds the search:
+    # its window is grown by this many times the margin, and ICP searches the cloud there.
+    untrusted_margin_factor = 3.0
     refine_tolerance_m = 3e-3
     refine_iterations = 20
 
@@ -172,18 +184,21 @@ class ClassicalEstimator:
         return masks
 
     def sensed_cloud(
-        self, disparity: np.ndarray, left: np.ndarray, rig: StereoRig | None = None
-    ) -> np.ndarray:
+        self, disparity: np.ndarray, left: np.ndarray, rig: StereoRig | None = None,
+        max_points: int | None = None,
+    ) -> np.ndarray:  # fmt: skip
+        """``max_points``: the subsample kept before the outlier test (default the cloud's)."""
         rig = rig or self.rig
+        max_points = max_points or self.cloud.max_points
         exclude = untextured_mask(left, self.sgbm.block_size, self.cloud.min_gradient)
         masks = self.boom_masks(rig)
         if masks is not None:
             left_boom, right_boom = masks
             exclude |= left_boom | matches_in_mask(disparity, right_boom)
         points, _ = point_cloud(disparity, rig, self.cloud.far_m, exclude)
-        if len(points) > self.cloud.max_points:
+        if len(points) > max_points:
             rng = np.random.default_rng(self.cloud.seed)
-            points = points[rng.choice(len(points), self.cloud.max_points, replace=False)]
+            points = points[rng.choice(len(points), max_points, replace=False)]
         return remove_outliers(points, self.cloud)
 
     def _fit(self, sensed, rig, start, search: bool) -> tuple[ICPResult, float, bool, str]:
@@ -239,23 +254,38 @@ class ClassicalEstimator:
         kept (both fits see the same sensed points and keep the same number of pairs, so
         their residuals compare). ``search=False`` trusts the start (the learned model did
         not flag it): ICP runs from it alone, the search only if that fit turns implausibly;
-        the hybrid's fast path (classical.hybrid), where SGBM searches only the start's window
-        if the estimator has a ``window_margin_m``. ``sense`` then ``fit`` in one call."""
-        window = self.search_window(start) if start is not None and not search else None
-        return self.fit(self.sense(left, right, right_error, window), start, search)
+        the hybrid's fast path (classical.hybrid). With a ``window_margin_m`` SGBM matches
+        only the start's window (``search_window``: wider for an untrusted start).
+        ``sense`` then ``fit`` in one call."""
+        window = None if start is None else self.search_window(start, trusted=not search)
+        cap = self.window_points if window is not None and not search else None
+        return self.fit(self.sense(left, right, right_error, window, cap), start, search)
 
-    def search_window(self, start: tuple[np.ndarray, np.ndarray]) -> SearchWindow | None:
-        """Where SGBM need look for the receiver at a trusted ``start`` (position, body →
-        world rotation); None without a ``window_margin_m`` (the whole image)."""
+    def search_window(
+        self, start: tuple[np.ndarray, np.ndarray], trusted: bool = True,
+        margin_m: float | None = None,
+    ) -> SearchWindow | None:  # fmt: skip
+        """Where SGBM need look for the receiver at ``start`` (position, body → world
+        rotation), grown by ``margin_m`` (default ``window_margin_m``, and
+        ``untrusted_margin_factor`` times it where the start is not ``trusted``); None
+        without a ``window_margin_m`` (the whole image)."""
         if self.window_margin_m is None:
             return None
         position, rotation = (np.asarray(v, dtype=float) for v in start)
         world = self.model.points @ rotation.T + position
-        window = window_around(self.rig, world, self.window_margin_m, self.sgbm.block_size)
-        if window is None or window.num_disparities <= self.sgbm.num_disparities:
-            return window
+        if margin_m is None:
+            factor = 1.0 if trusted else self.untrusted_margin_factor
+            margin_m = self.window_margin_m * factor
+        window = window_around(self.rig, world, margin_m, self.sgbm.block_size)
+        if window is None:
+            return None
         # A start nearer than the dataset's range searches no more than the whole image does.
-        return replace(window, num_disparities=self.sgbm.num_disparities)
+        disparities = min(window.num_disparities, self.sgbm.num_disparities)
+        window = replace(window, num_disparities=disparities, grey=self.window_grey)
+        # Skipping rows thins the cloud the search needs (a test pair's search on every third
+        # row of the wide window ended 11 cm off, on every row 1 cm): an untrusted start's
+        # window keeps them all.
+        return window.within(self.window_max_cells) if trusted else window
 
     def sense(
         self,
@@ -263,11 +293,13 @@ class ClassicalEstimator:
         right: np.ndarray,
         right_error: RightCameraError | None = None,
         window: SearchWindow | None = None,
+        max_points: int | None = None,
     ) -> SensedCloud:
-        """SGBM (in ``window`` only, if given) and the receiver's sensed cloud;
-        NoReceiverError where it is too thin to fit. Apart from ``fit`` so that a caller can
-        run it beside a learned model (it needs neither the start nor the GIL for most of
-        its time)."""
+        """SGBM (in ``window`` only, if given) and the receiver's sensed cloud, subsampled to
+        ``max_points`` before its outlier test (default the cloud's ``max_points``; a trusted
+        start's refinement needs ``window_points``); NoReceiverError where it is too thin to
+        fit. Apart from ``fit`` so that a caller can run it beside a learned model (it needs
+        neither the start nor the GIL for most of its time)."""
         expected = (self.rig.height, self.rig.width)
         for side, image in (("left", left), ("right", right)):
             if image.shape[:2] != expected:
@@ -282,7 +314,7 @@ class ClassicalEstimator:
             rig = scaled_rig(self.rig, right_error)
         disparity = disparity_map(left, right, self.sgbm, window)
         after_sgbm = time.perf_counter()
-        points = self.sensed_cloud(disparity, left, rig)
+        points = self.sensed_cloud(disparity, left, rig, max_points)
         after_cloud = time.perf_counter()
         timings = {
             "sgbm_ms": 1e3 * (after_sgbm - began),
@@ -295,7 +327,7 @@ class ClassicalEstimator:
             # A refusal costs time too: a latency that skipped the failures would flatter.
             error.timings_ms = {**timings, "icp_ms": 0.0, "total_ms": sum(timings.values())}
             raise error
-        return SensedCloud(points, rig, timings)
+        return SensedCloud(points, rig, timings, window)
 
     def fit(
         self,
@@ -310,9 +342,11 @@ class ClassicalEstimator:
         result, rotation_deg, turned, started_from = self._fit(
             points, rig, start, search=search or start is None
         )
-        if turned and not search and start is not None:
+        if turned and not search and start is not None and sensed.window is None:
             # The trusted start led ICP astray: the pair gets the whole search as well, as
-            # an untrusted start does.
+            # an untrusted start does. Not in a window: it holds the start's box alone, and
+            # the search there took 70–190 ms a pair to end flagged all the same, so the
+            # learned estimate answers (the hybrid's rule).
             result, rotation_deg, turned, started_from = self._fit(points, rig, start, True)
         # Few sensed points (the boom hides most of it) or a fit turned implausibly: the
         # prediction is kept, flagged.

@@ -78,15 +78,49 @@ class SearchWindow:
     rows: tuple[int, int]
     cols: tuple[int, int]
     num_disparities: int  # a multiple of 16, covering the nearest point's disparity
+    # Every row_step-th row only: disparity runs along rows, so skipping rows keeps each
+    # match's precision and loses only density (ICP's refinement uses 800 points of thousands).
+    row_step: int = 1
+    grey: bool = False  # match the grey images (OpenCV's weights), not the three channels
 
     def __post_init__(self):
         (r0, r1), (c0, c1) = self.rows, self.cols
         if not (0 <= r0 < r1 and 0 <= c0 < c1):
             raise ValueError(f"an empty search window: rows {self.rows}, columns {self.cols}")
+        if self.row_step < 1:
+            raise ValueError(f"row_step must be at least 1, not {self.row_step}")
         if self.num_disparities <= 0 or self.num_disparities % 16:
             raise ValueError(
                 f"num_disparities must be a positive multiple of 16, not {self.num_disparities}"
             )
+
+    @property
+    def cells(self) -> int:
+        """SGBM's work here: the pixels it matches (the crop reaches num_disparities columns
+        left of the window, see disparity_map) times the disparities at each."""
+        (r0, r1), (c0, c1) = self.rows, self.cols
+        rows = len(range(r0, r1, self.row_step))
+        return rows * (c1 - c0 + self.num_disparities) * self.num_disparities
+
+    def holds(self, other: SearchWindow) -> bool:
+        """Whether SGBM here matched every pixel and disparity ``other`` asks for."""
+        (r0, r1), (c0, c1) = self.rows, self.cols
+        (q0, q1), (d0, d1) = other.rows, other.cols
+        inside = r0 <= q0 and q1 <= r1 and c0 <= d0 and d1 <= c1
+        return inside and self.num_disparities >= other.num_disparities
+
+    def within(self, max_cells: int) -> SearchWindow:
+        """The same window with every n-th row only, the least n that brings SGBM's work to
+        ``max_cells``: a near receiver covers more pixels and more disparities, so its pair
+        would take several times a far one's."""
+        if max_cells < 1:
+            raise ValueError(f"max_cells must be at least 1, not {max_cells}")
+        found = replace(
+            self, row_step=max(1, math.ceil(replace(self, row_step=1).cells / max_cells))
+        )
+        while found.cells > max_cells and found.row_step < found.rows[1] - found.rows[0]:
+            found = replace(found, row_step=found.row_step + 1)  # an odd count of rows
+        return found
 
 
 def disparity_map(
@@ -96,7 +130,8 @@ def disparity_map(
     window: SearchWindow | None = None,
 ) -> np.ndarray:
     """Left-view disparity in pixels (float32, H×W); NaN where SGBM found no match, and
-    outside ``window`` when one is given (SGBM then runs on that crop, at its disparities).
+    outside ``window`` when one is given (SGBM then runs on that crop, at its disparities,
+    rows and channels).
 
     SGBM leaves the leftmost ``num_disparities`` columns of what it is given
     unmatched (their match could lie left of the right image); that is 30 % of a 320-px image
@@ -108,16 +143,19 @@ def disparity_map(
     if left.shape != right.shape:
         raise ValueError(f"left {left.shape} and right {right.shape} images differ in size")
     height, width = left.shape[:2]
-    channels = 1 if left.ndim == 2 else left.shape[2]
+    step = 1
     if window is not None:
         params = replace(params, num_disparities=window.num_disparities)
         (r0, r1), (c0, c1) = window.rows, window.cols
-        r1, c1 = min(r1, height), min(c1, width)
+        r1, c1, step = min(r1, height), min(c1, width), window.row_step
+        if window.grey and left.ndim == 3:
+            left, right = (cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) for image in (left, right))
     else:
         (r0, r1), (c0, c1) = (0, height), (0, width)
+    channels = 1 if left.ndim == 2 else left.shape[2]
     reach = params.num_disparities
     first = c0 - reach
-    crops = [image[r0:r1, max(first, 0) : c1] for image in (left, right)]
+    crops = [image[r0:r1:step, max(first, 0) : c1] for image in (left, right)]
     if first < 0:
         crops = [cv2.copyMakeBorder(c, 0, 0, -first, 0, cv2.BORDER_REPLICATE) for c in crops]
     raw = params.matcher(channels).compute(*crops)[:, reach:]
@@ -126,7 +164,7 @@ def disparity_map(
     if window is None:
         return found
     disparity = np.full((height, width), np.nan, dtype=np.float32)
-    disparity[r0:r1, c0:c1] = found
+    disparity[r0:r1:step, c0:c1] = found
     return disparity
 
 

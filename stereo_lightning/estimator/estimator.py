@@ -10,7 +10,7 @@ temperature fitted on validation for the path's estimator, so 1σ covers about 6
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +22,23 @@ FINISHES = ("sgbm-icp", "none")
 DEFAULT_FINISH = "sgbm-icp"
 SHIPPED_WEIGHTS = Path(__file__).with_name("shipped") / "keypoints-a10-12-20.npz"
 PRECISION = "fp32"  # the live network's: at one pair a batch, bf16 gained nothing measured
+
+
+@dataclass(frozen=True)
+class LiveSettings:
+    """How the estimator's finish bounds its work per pair (docs/keypoints.md, "Camera
+    rate"; scripts/profile_hybrid.py measures each). ``window_margin_m``: SGBM matches only
+    the box the start's receiver covers, grown by this much (classical.stereo.window_around):
+    at 640 × 360 the whole image at the range's 272 disparities took 132 ms a pair.
+    ``refine_points`` and ``refine_iterations``: the trusted start's ICP, on that many
+    sensed points for at most that many iterations."""
+
+    window_margin_m: float = 1.0
+    refine_points: int = 400
+    refine_iterations: int = 10
+
+
+LIVE = LiveSettings()
 
 
 @dataclass
@@ -64,20 +81,24 @@ class Estimator:
         rig = rig_from_card(card)
         family = meta.get("family", "a10")
         learned = KeypointPairPredictor(
-            network, rig, family, max_attitude_deg=rotation_noise_deg(card)
-        )
+            network, rig, family, run_network=onnx_runner(network),
+            max_attitude_deg=rotation_noise_deg(card),
+        )  # fmt: skip
         hybrid = None if finish == "none" else _hybrid(learned, card, family, meta)
         return cls(learned, hybrid, found, card, finish)
 
-    def estimate(self, left: np.ndarray, right: np.ndarray) -> dict:
+    def estimate(self, left: np.ndarray, right: np.ndarray, prior=None) -> dict:
+        """``prior``: where a tracker expects the receiver, (position, body → world rotation,
+        margin m): SGBM starts there beside the network (``estimator.stream``)."""
         began = time.perf_counter()
         if self.hybrid is None:
             found = self.learned(left, right)
             found["path"] = "learned"
-            found["timings_ms"] = {"learned_ms": 1e3 * (time.perf_counter() - began)}
+            learned_ms = 1e3 * (time.perf_counter() - began)
+            found["timings_ms"] = {"learned_ms": learned_ms, **found.get("timings_ms", {})}
             temperature = self.weights.metadata.get("keypoint_sigma_temperature")
         else:
-            found = self.hybrid(left, right)
+            found = self.hybrid(left, right, prior=prior)
             found["low_confidence"] = found["learned_low_confidence"]
             temperature = self.finish_calibration().get("sigma_temperature")
         found["timings_ms"]["total_ms"] = 1e3 * (time.perf_counter() - began)
@@ -88,6 +109,8 @@ class Estimator:
             "sigma_calibrated": temperature is not None,
             "path": found["path"],
             "low_confidence": bool(found.get("low_confidence")),
+            "sensed_ahead": bool(found.get("sensed_ahead", False)),
+            "sgbm_row_step": int(found.get("sgbm_row_step", 1)),
             "timings_ms": {k: round(float(v), 3) for k, v in found["timings_ms"].items()},
         }
 
@@ -113,6 +136,20 @@ def finish_calibration(meta: dict, card: dict) -> dict:
     return dict((meta.get("finishes") or {}).get(resolution_key(card)) or {})
 
 
+def onnx_runner(network):
+    """The network in onnxruntime at one thread (8 against torch's 10.5 ms on both images of
+    a pair, channels-last, measured by scripts/profile_hybrid.py), exported in memory: the
+    other core is SGBM's."""
+    import tempfile
+
+    from stereo_lightning.inference.export import export_onnx
+    from stereo_lightning.inference.pair import OnnxKeypointRunner
+
+    with tempfile.TemporaryDirectory(prefix="estimator-") as folder:
+        model = export_onnx(network, Path(folder) / "keypoints.onnx").read_bytes()
+    return OnnxKeypointRunner(model, threads=1)
+
+
 def _hybrid(learned, card: dict, family: str, meta: dict):
     from stereo_lightning.classical.bias import AxisBias
     from stereo_lightning.classical.cli import estimator_for_rig
@@ -123,8 +160,12 @@ def _hybrid(learned, card: dict, family: str, meta: dict):
     if not x_range:
         raise InputError("card: config.sampling.x_range_m missing; SGBM's disparity range needs it")
     classical, _ = estimator_for_rig(
-        learned.geometry.rig, receiver_cloud(family=family), card, tuple(map(float, x_range))
-    )
+        learned.geometry.rig, receiver_cloud(family=family), card, tuple(map(float, x_range)),
+        window_margin_m=LIVE.window_margin_m,
+    )  # fmt: skip
+    classical.refine_points = LIVE.refine_points
+    classical.refine_params = replace(classical.refine_params,
+                                      max_iterations=LIVE.refine_iterations)  # fmt: skip
     bias = finish_calibration(meta, card).get("icp_bias")
     bias = None if bias is None else AxisBias(tuple(bias["slope"]), tuple(bias["offset_m"]),
                                               int(bias["pairs"]))  # fmt: skip

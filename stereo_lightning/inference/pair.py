@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import torch
 
@@ -75,10 +77,13 @@ class KeypointPairPredictor:
                     f"{rig.width}x{rig.height}: the landmarks are triangulated in its pixels"
                 )
         width, height = self.size
+        began = time.perf_counter()
         images = np.stack(
             [to_chw_float(resize_area(image, height, width)) for image in (left, right)]
         )
+        preprocessed = time.perf_counter()
         heat, offsets = self.run_network(images)
+        networked = time.perf_counter()
         found = self.geometry.poses(torch.as_tensor(heat), torch.as_tensor(offsets))
         return {
             "position": found["position"][0],
@@ -86,6 +91,11 @@ class KeypointPairPredictor:
             "sigma_m": found["sigma"][0],
             "landmarks_used": int(found["used"][0]),
             "low_confidence": bool(found["low_confidence"][0]),
+            "timings_ms": {
+                "preprocess_ms": 1e3 * (preprocessed - began),
+                "network_ms": 1e3 * (networked - preprocessed),
+                "geometry_ms": 1e3 * (time.perf_counter() - networked),
+            },
         }
 
 
@@ -93,16 +103,19 @@ class OnnxKeypointRunner:
     """The key-point network exported to ONNX (``inference.export``), in onnxruntime: a
     ``run_network`` for ``KeypointPairPredictor``. At one thread on the 2-core AMD EPYC it
     ran both images in 12.6 ms against torch's 21.0 (docs/keypoints.md), which is what lets a
-    pair's network and its SGBM share two cores."""
+    pair's network and its SGBM share two cores. ``onnx_model``: the file, or its bytes."""
 
-    def __init__(self, onnx_path, threads: int = 1):
+    def __init__(self, onnx_model, threads: int = 1):
         import onnxruntime
 
         options = onnxruntime.SessionOptions()
         options.intra_op_num_threads = threads
         options.inter_op_num_threads = 1
+        # Idle workers spinning after a call take the core the geometry or SGBM runs on next.
+        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+        model = onnx_model if isinstance(onnx_model, bytes) else str(onnx_model)
         self.session = onnxruntime.InferenceSession(
-            str(onnx_path), options, providers=["CPUExecutionProvider"]
+            model, options, providers=["CPUExecutionProvider"]
         )
         self.input_name = self.session.get_inputs()[0].name
 

@@ -6,6 +6,8 @@ same in both views), so the truth is known to the millimetre and the test measur
 baseline.
 """
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -493,6 +495,43 @@ def test_a_search_window_matches_as_the_whole_image_does_inside_it_and_nothing_o
     assert np.mean(np.abs(whole[both] - windowed[both]) > 1.0) < 0.02
 
 
+def test_a_window_within_a_budget_skips_rows_and_its_fit_stays_accurate():
+    """Disparity runs along rows: every other row keeps each match's precision, and the
+    trusted fit on that cloud is as accurate. A grey window matches OpenCV's grey image."""
+    rotation, position = rotation_matrix(3.0, -2.0, 4.0), np.array([14.6, 2.3, -0.8])
+    left = render(RIG_640, LEFT, rotation, position)
+    right = render(RIG_640, RIGHT, rotation, position)
+    sgbm = SGBMParams(num_disparities=num_disparities_for(RIG_640, 8.0))
+    model = ellipsoid_cloud(30_000)
+    world = model.points @ rotation.T + position
+    window = window_around(RIG_640, world, margin_m=1.0, block_size=sgbm.block_size)
+    half = window.within(replace(window, row_step=2).cells)
+    assert half.row_step == 2 and window.within(half.cells - 1).row_step == 3
+    assert window.within(10 * window.cells).row_step == 1
+    skipped = disparity_map(left, right, sgbm, half)
+    (r0, r1), _ = half.rows, half.cols
+    kept_rows = np.zeros(len(skipped), dtype=bool)
+    kept_rows[r0:r1:2] = True
+    assert np.isnan(skipped[~kept_rows]).all() and np.isfinite(skipped[kept_rows]).any()
+
+    windowed = ClassicalEstimator(RIG_640, model, sgbm, CloudParams(far_m=30.0),
+                                  window_margin_m=1.0)  # fmt: skip
+    windowed.window_max_cells = window.cells // 3
+    start = (position + np.array([0.4, -0.2, 0.1]), rotation_matrix(2.0, -1.0, 3.0))
+    assert windowed.search_window(start).row_step >= 3
+    estimate = windowed.estimate(left, right, start=start, search=False)
+    assert np.linalg.norm(estimate.position - position) < TOLERANCE_M
+
+    grey = disparity_map(left, right, sgbm, window)
+    colour = [np.dstack([image] * 3) for image in (left, right)]
+    assert np.array_equal(disparity_map(*colour, sgbm, replace(window, grey=True)), grey,
+                          equal_nan=True)  # fmt: skip
+    with pytest.raises(ValueError, match="row_step"):
+        replace(window, row_step=0)
+    with pytest.raises(ValueError, match="max_cells"):
+        window.within(0)
+
+
 def test_a_windowed_trusted_start_is_as_accurate_and_the_live_hybrid_senses_after_it():
     rotation, position = rotation_matrix(3.0, -2.0, 4.0), np.array([14.6, 2.3, -0.8])
     left = render(RIG_640, LEFT, rotation, position)
@@ -505,8 +544,13 @@ def test_a_windowed_trusted_start_is_as_accurate_and_the_live_hybrid_senses_afte
     assert windowed.search_window(start) is not None
     estimate = windowed.estimate(left, right, start=start, search=False)
     assert np.linalg.norm(estimate.position - position) < TOLERANCE_M
-    # An untrusted start is searched for over the whole image, as without a margin.
-    assert windowed.estimate(left, right, start=start).sensed_points >= estimate.sensed_points
+    # An untrusted start is searched for in a window grown by untrusted_margin_factor.
+    trusted, untrusted = windowed.search_window(start), windowed.search_window(start, False)
+    assert untrusted.rows[0] < trusted.rows[0] and untrusted.cols[1] > trusted.cols[1]
+    assert untrusted.num_disparities >= trusted.num_disparities
+    searched = windowed.estimate(left, right, start=start)
+    assert searched.started_from in ("search", "learned")
+    assert np.linalg.norm(searched.position - position) < TOLERANCE_M
 
     from stereo_lightning.inference.hybrid_pair import HybridPairPredictor
 
@@ -517,6 +561,29 @@ def test_a_windowed_trusted_start_is_as_accurate_and_the_live_hybrid_senses_afte
     assert np.linalg.norm(found["position"] - position) < TOLERANCE_M
     timings = found["timings_ms"]
     assert timings["total_ms"] >= timings["learned_ms"] + timings["sensing_ms"]
+
+
+def test_a_trackers_prior_senses_beside_the_network_where_its_window_holds_the_start():
+    """With a prior the window is sensed before the learned answer; its cloud serves where
+    the learned start's window lies inside it, and is sensed again where it does not."""
+    from stereo_lightning.inference.hybrid_pair import HybridPairPredictor
+
+    rotation, position = rotation_matrix(3.0, -2.0, 4.0), np.array([14.6, 2.3, -0.8])
+    left = render(RIG_640, LEFT, rotation, position)
+    right = render(RIG_640, RIGHT, rotation, position)
+    sgbm = SGBMParams(num_disparities=num_disparities_for(RIG_640, 8.0))
+    windowed = ClassicalEstimator(RIG_640, ellipsoid_cloud(30_000), sgbm, CloudParams(far_m=30.0),
+                                  window_margin_m=1.0)  # fmt: skip
+    start = position + np.array([0.1, -0.1, 0.05])
+    answer = {"position": start, "attitude_deg": np.array([3.0, -2.0, 4.0]),
+              "sigma_m": np.full(3, 0.1), "low_confidence": False}  # fmt: skip
+    hybrid = HybridPairPredictor(lambda left, right: dict(answer), windowed)
+    near = hybrid(left, right, prior=(position, rotation, 1.5))
+    assert near["sensed_ahead"] and near["path"] == "classical-from-learned"
+    assert np.linalg.norm(near["position"] - position) < TOLERANCE_M
+    far = hybrid(left, right, prior=(position + np.array([0.0, 3.0, 0.0]), rotation, 1.0))
+    assert not far["sensed_ahead"] and far["path"] == "classical-from-learned"
+    assert np.linalg.norm(far["position"] - position) < TOLERANCE_M
 
 
 def test_a_negative_window_margin_is_refused():

@@ -262,8 +262,8 @@ def test_a_trust_bound_keeps_the_long_sigma_estimates_searched_and_is_checked(
 def test_a_window_margin_searches_the_trusted_pairs_windows_and_is_checked(
     dataset, tmp_path, monkeypatch, capsys
 ):
-    """--window-margin-m: SGBM matches a window only where the learned start is trusted; the
-    margin needs a learned file and must not be negative."""
+    """--window-margin-m: SGBM matches the learned start's window, every row of a wider one
+    where the start is flagged; the margin needs a learned file and must not be negative."""
     import stereo_lightning.classical.pipeline as pipeline
 
     windows = []
@@ -278,7 +278,12 @@ def test_a_window_margin_searches_the_trusted_pairs_windows_and_is_checked(
     command = ["--data", str(dataset), "--out", str(out), "--start-from", str(learned)]
     assert main([*command, "--window-margin-m", "1.0"]) == 0
     order = [r["sample_id"] for r in read_manifest(dataset).to_pylist() if r["split"] == "test"]
-    assert [w is not None for w in windows] == [not flags[test_ids.index(i)] for i in order]
+    assert all(w is not None for w in windows)
+    flagged = [bool(flags[test_ids.index(i)]) for i in order]
+    sizes = [(w.rows[1] - w.rows[0]) * (w.cols[1] - w.cols[0]) for w in windows]
+    trusted = [s for s, f in zip(sizes, flagged, strict=True) if not f]
+    wide = [s for s, f in zip(sizes, flagged, strict=True) if f]
+    assert min(wide) > max(trusted)
     assert main([*command, "--overwrite", "--window-margin-m", "-1"]) == 2
     assert "window margin must be at least 0" in capsys.readouterr().err
     alone = ["--data", str(dataset), "--out", str(tmp_path / "x.parquet"), "--window-margin-m", "1"]
