@@ -64,6 +64,8 @@ KEYPOINTS ?=
 GAP_ARGS ?=
 ## keypoints: extra arguments
 KEYPOINTS_ARGS ?=
+## track-figure: its arguments (the sequence set and every frame's estimates, with σ)
+TRACK_ARGS ?=
 ## tensorboard: the port
 TB_PORT ?= 6006
 ## tensorboard: the host
@@ -192,6 +194,9 @@ keypoints: setup ## the stereo key-point model and the hybrid on the reproductio
 
 curve: setup ## the CNN's learning curve at five sizes (two seeds at the three smallest) and the CNN-LSTM's at three (reports/curve/; after make gap's whole-split fit); rerun to continue
 	$(PY) -m stereo_lightning.pipelines.curve --bench-out benchmarks.json
+
+track-figure: setup ## a few test trajectories, each frame, the causal track and the smoother against the truth (TRACK_ARGS="--data D --predictions P [--out F.png]")
+	$(PY) scripts/track_figure.py $(TRACK_ARGS)
 
 keypoint-curve: setup ## the key-point model's learning curve from the sizes make keypoints trained (reports/keypoints/curve.md)
 	$(PY) -m stereo_lightning.pipelines.keypoint_curve --bench-out benchmarks.json
