@@ -13,6 +13,7 @@ from stereo_lightning.pipelines.keypoint_runs import (
     HYBRID_LABEL,
     INPUT_SIZES,
     KEYPOINT_LABEL,
+    TRACKED,
 )
 
 
@@ -37,11 +38,40 @@ def format_tables(result: dict) -> list[str]:
             cells = [f"{cm(rows[n]['rmse_m'])} / {cm(rows[n]['median_m'])} "
                      f"(n {rows[n]['count']})" if n in rows else "—" for n in names]  # fmt: skip
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines += _band_table(result)
     if result.get("sequences"):
         lines += ["", f"On the last frame of each test sequence of `{result['sequences']['data']}` "
-                  "(each frame on its own):", ""]  # fmt: skip
+                  "(each frame on its own, or tracked over its frames):", ""]  # fmt: skip
         lines += _model_tables(result["sequences"])
+        lines += _coverage_lines(result["sequences"])
     return lines
+
+
+def _band_table(result: dict) -> list[str]:
+    """Per range band of the true depth, where the test pairs span more than one."""
+    rows = {label: row.get("bands") or [] for label, row in result["models"].items()}
+    if max((len(bands) for bands in rows.values()), default=0) < 2:
+        return []
+    lines = ["", "By range band (true x; test pairs):", "",
+             "| model | band m | n | RMSE cm | median cm | median / range |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    for label, bands in rows.items():
+        for band in bands:
+            lines.append(f"| {label} | {band['band']} | {band['count']} | {cm(band['rmse_m'])} | "
+                         f"{cm(band['median_m'])} | "
+                         f"{100 * band['median_fraction_of_range']:.2f} % |")  # fmt: skip
+    return lines
+
+
+def _coverage_lines(result: dict) -> list[str]:
+    """σ's coverage of each row that has one (at the temperature fitted on validation)."""
+    found = [f"{label} {100 * c['coverage_1sigma']:.0f} / {100 * c['coverage_2sigma']:.0f} %"
+             for label, row in result["models"].items() if (c := row.get("coverage"))
+             and c.get("coverage_1sigma") is not None]  # fmt: skip
+    if not found:
+        return []
+    return ["", "σ's 1σ / 2σ coverage on the test split (temperature fitted on validation): "
+            + "; ".join(found) + "."]  # fmt: skip
 
 
 def _model_tables(result: dict) -> list[str]:
@@ -139,5 +169,60 @@ def benchmark_records(
     if rotation is not None:
         records.append(record(f"{prefix}_keypoint_rotation_error_deg", rotation, "deg", command,
                               precision))  # fmt: skip
+    for key, label in estimators:
+        records += band_records(result["models"].get(label), f"{prefix}_{key}", command, precision)
+    records += approach_records(result, command, precision)
     hfov = result.get("rig_hfov_deg")
     return [{**r, "rig_hfov_deg": hfov} for r in records] if hfov is not None else records
+
+
+def band_records(row: dict | None, prefix: str, command: str, precision) -> list[dict]:
+    """One estimator's test figures per range band (``scoring.band_scores``)."""
+    from stereo_lightning.machine.benchrecord import record
+
+    records = []
+    for band in (row or {}).get("bands", []):
+        name = f"{prefix}_band_{band['band'].replace('-', '_')}"
+        for stat in ("rmse", "median"):
+            records.append(record(f"{name}_{stat}_m", band[f"{stat}_m"], "m", command, precision))
+        fraction = band["median_fraction_of_range"]
+        records.append(record(f"{name}_median_fraction_of_range", fraction, "1", command,
+                              precision))  # fmt: skip
+    return records
+
+
+def approach_records(result: dict, command: str, precision) -> list[dict]:
+    """The whole-approach figures under their own names: at 12–50 m on the whole train split
+    ``keypoints_12_50_{hybrid,keypoint}_test_*`` (the hybrid with ICP's bias off where it was
+    fitted, as the estimator answers), and for any range scored on its sequences
+    ``tracker_<range>_last_frame_{rmse,median}_m`` and ``tracker_<range>_coverage_{1,2}sigma``
+    (the hybrid tracked over each sequence, at its last frame; σ's coverage at the temperature
+    fitted on validation), with ``tracker_coverage_{1,2}sigma`` naming the range they are of."""
+    from stereo_lightning.machine.benchrecord import record
+
+    range_m = result.get("range", DEFAULT_RANGE)
+    tag = range_m.replace("-", "_")
+    finish = "x".join(map(str, result.get("finish_size") or INPUT_SIZES[DEFAULT_INPUT]))
+    extra = {"range_m": range_m, "finish": finish, "train_fraction": result["fraction"]}
+    records = []
+    models = result["models"]
+    if range_m == "12-50" and result["fraction"] == 1:
+        hybrid = DEBIASED_LABEL if DEBIASED_LABEL in models else HYBRID_LABEL
+        for stat in ("rmse", "median"):
+            records.append({**record(f"keypoints_12_50_hybrid_test_{stat}_m",
+                                     models[hybrid][f"{stat}_m"], "m", command, precision),
+                            "estimator": hybrid})  # fmt: skip
+        rmse = models[KEYPOINT_LABEL]["rmse_m"]
+        records.append(record("keypoints_12_50_keypoint_test_rmse_m", rmse, "m", command,
+                              precision))  # fmt: skip
+    tracked = ((result.get("sequences") or {}).get("models") or {}).get(HYBRID_LABEL + TRACKED)
+    if tracked:
+        for stat in ("rmse", "median"):
+            records.append(record(f"tracker_{tag}_last_frame_{stat}_m", tracked[f"{stat}_m"],
+                                  "m", command, precision))  # fmt: skip
+        for k in (1, 2):
+            value = (tracked.get("coverage") or {}).get(f"coverage_{k}sigma")
+            if value is not None:
+                for name in (f"tracker_{tag}_coverage_{k}sigma", f"tracker_coverage_{k}sigma"):
+                    records.append(record(name, value, "1", command, precision))
+    return [{**r, **extra} for r in records]

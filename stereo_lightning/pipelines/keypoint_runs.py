@@ -34,7 +34,7 @@ from stereo_lightning.pipelines.runs import (
     run_summary,
     step,
 )
-from stereo_lightning.pipelines.scoring import rows_by_label, samples_by_family, scores
+from stereo_lightning.pipelines.scoring import band_scores, rows_by_label, samples_by_family, scores
 from stereo_lightning.pipelines.scoring import summary as interval_summary
 from stereo_lightning.pipelines.steps import PY, REPO, classical_command
 
@@ -286,6 +286,12 @@ def summary(entry: dict, predictions: Path) -> dict:
     found = interval_summary(entry, predictions)
     errors = error_distances(predictions, "test")
     found["beyond_2m"] = int(np.sum(errors > 2.0))
+    found["bands"] = band_scores(predictions)
+    calibration = entry.get("calibration") or {}
+    fitted = calibration.get("calibrated") or calibration.get("raw")
+    if fitted:  # σ's coverage on the test split, at the temperature fitted on validation
+        found["coverage"] = {k: fitted.get(k) for k in ("coverage_1sigma", "coverage_2sigma")}
+        found["coverage"]["calibrated"] = "calibrated" in calibration
     found["rotation_rmse_deg"] = (entry.get("attitude") or {}).get("rotation_rmse_deg")
     if "low_confidence" in pq.read_schema(predictions).names:
         flagged = flag_columns(predictions, ("low_confidence",), "test")["low_confidence"].astype(

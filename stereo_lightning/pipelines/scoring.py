@@ -4,6 +4,7 @@ and a learning curve's power law."""
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -11,7 +12,7 @@ import numpy as np
 
 from stereo_lightning.dataset import Dataset
 from stereo_lightning.evaluation.bootstrap import interval
-from stereo_lightning.evaluation.metrics import position_metrics
+from stereo_lightning.evaluation.metrics import DEFAULT_BAND_EDGES_M, position_metrics
 from stereo_lightning.evaluation.predictions import error_distances, read_predictions
 
 
@@ -31,6 +32,30 @@ def summary(entry: dict, predictions: Path) -> dict:
         "rmse_interval_m": list(interval(errors, "rmse")),
         "median_interval_m": list(interval(errors, "median")),
     }
+
+
+def band_scores(predictions: Path, edges=DEFAULT_BAND_EDGES_M, split: str = "test") -> list[dict]:
+    """Per range band of the true depth ([low, high), the last closed): the count, RMSE and
+    median of the split's errors, and the median of each error over its own range (the
+    issue's "within 1 % of the range"); bands no sample falls in are left out."""
+    found = read_predictions(predictions, predictions.stem)
+    keep = (
+        np.ones(len(found.sample_ids), dtype=bool) if found.split is None else found.split == split
+    )
+    errors = np.linalg.norm(found.predicted[keep] - found.true[keep], axis=1)
+    depth = found.true[keep, 0]
+    rows = []
+    for k, (low, high) in enumerate(itertools.pairwise(edges)):
+        inside = (depth >= low) & ((depth < high) | ((k == len(edges) - 2) & (depth == high)))
+        if not inside.any():
+            continue
+        band = errors[inside]
+        rows.append({
+            "band": f"{low:g}-{high:g}", "count": int(inside.sum()),
+            "rmse_m": float(np.sqrt(np.mean(band**2))), "median_m": float(np.median(band)),
+            "median_fraction_of_range": float(np.median(band / depth[inside])),
+        })  # fmt: skip
+    return rows
 
 
 def scores(predictions: Path, split: str, samples: set[int] | None) -> dict:

@@ -479,3 +479,69 @@ def test_the_12_50_range_trains_on_its_own_set_with_records_of_its_own(tmp_path)
     records = {r["name"]: r for r in benchmark_records(result)}
     found = records["keypoints_12_50_train1_hybrid_test_median_m"]
     assert "--range 12-50" in found["command"] and found["rig_hfov_deg"] == 70.0
+
+
+def _approach_model(tmp_path, name: str, fraction_of_range: float, sigma_scale=1.0):
+    """A 12-50 m file whose errors are ``fraction_of_range`` of each pair's range, with σ."""
+    ids = np.arange(60)
+    true = np.zeros((60, 3))
+    true[:, 0] = np.linspace(12.0, 50.0, 60)
+    offsets = np.zeros((60, 3))
+    offsets[:, 1] = fraction_of_range * true[:, 0]
+    sigma = np.abs(offsets) + 0.01
+    path = tmp_path / f"{name}.parquet"
+    extra = {f"sigma_{a}_m": sigma_scale * sigma[:, k] for k, a in enumerate("xyz")}
+    pq.write_table(predictions_table(ids, true + offsets, true, "test", extra=extra), path)
+    distance = np.abs(offsets[:, 1])
+    entry = {"overall": {"count": 60, "rmse_m": float(np.sqrt(np.mean(distance**2))),
+                         "median_m": float(np.median(distance)), "p95_m": 1.0,
+                         "rmse_x_m": 0.0, "rmse_y_m": 0.1, "rmse_z_m": 0.0},
+             "calibration": {
+                 "raw": {"coverage_1sigma": 0.5, "coverage_2sigma": 0.8},
+                 "calibrated": {"coverage_1sigma": 0.69, "coverage_2sigma": 0.95}}}  # fmt: skip
+    return summary(entry, path)
+
+
+def test_the_approach_is_scored_per_band_and_recorded_under_the_issues_names(tmp_path):
+    keypoint = _approach_model(tmp_path, "kp", 0.005)
+    assert [b["band"] for b in keypoint["bands"]] == ["12-20", "20-30", "30-50"]
+    assert all(b["median_fraction_of_range"] == pytest.approx(0.005) for b in keypoint["bands"])
+    assert sum(b["count"] for b in keypoint["bands"]) == 60
+    assert keypoint["coverage"] == {"coverage_1sigma": 0.69, "coverage_2sigma": 0.95,
+                                    "calibrated": True}  # fmt: skip
+    hybrid = _approach_model(tmp_path, "hybrid", 0.002)
+    tracked = _approach_model(tmp_path, "tracked", 0.001)
+    result = {"fraction": 1.0, "data": "cnn-12-50-medium", "range": "12-50",
+              "finish_size": [640, 360], "fit": {"precision": "bf16-mixed"},
+              "models": {KEYPOINT_LABEL: keypoint, HYBRID_LABEL: hybrid},
+              "sequences": {"models": {HYBRID_LABEL + keypoint_runs.TRACKED: tracked}}}  # fmt: skip
+    records = {r["name"]: r for r in benchmark_records(result)}
+    assert records["keypoints_12_50_hybrid_test_median_m"]["value"] == hybrid["median_m"]
+    assert records["keypoints_12_50_hybrid_test_rmse_m"]["estimator"] == HYBRID_LABEL
+    assert records["keypoints_12_50_keypoint_test_rmse_m"]["finish"] == "640x360"
+    band = records[
+        "keypoints_12_50_finish640x360_train1_keypoint_band_30_50_median_fraction_of_range"
+    ]
+    assert band["value"] == pytest.approx(0.005)
+    assert records["tracker_12_50_last_frame_rmse_m"]["value"] == tracked["rmse_m"]
+    assert records["tracker_coverage_2sigma"]["value"] == 0.95
+    assert records["tracker_coverage_1sigma"]["range_m"] == "12-50"
+    # At 12-20 m (make reproduce's) the tracker is named by its range; no 12-50 names.
+    result |= {"range": "12-20", "data": "cnn-12-20-bg-rot-boom-medium", "finish_size": None}
+    names = {r["name"] for r in benchmark_records(result)}
+    assert "tracker_12_20_last_frame_rmse_m" in names
+    assert not any(n.startswith("keypoints_12_50") for n in names)
+
+
+def test_the_report_has_the_band_table_and_the_trackers_coverage(tmp_path):
+    keypoint = _approach_model(tmp_path, "kp", 0.005)
+    tracked = _approach_model(tmp_path, "tracked", 0.001)
+    result = {"fraction": 1.0, "data": "cnn-12-50-medium", "range": "12-50",
+              "fit": {"precision": "bf16-mixed", "best_epoch": 20}, "hybrid_paths": {},
+              "models": {KEYPOINT_LABEL: keypoint | {"rotation_rmse_deg": None}},
+              "sequences": {"data": "rnn-12-50-medium", "hybrid_paths": {}, "models": {
+                  HYBRID_LABEL + keypoint_runs.TRACKED: tracked | {"rotation_rmse_deg": None},
+              }}}  # fmt: skip
+    text = "\n".join(keypoint_report.format_tables(result))
+    assert f"| {KEYPOINT_LABEL} | 30-50 | 32 |" in text and "0.50 % |" in text
+    assert "tracked to the last frame 69 / 95 %" in text
