@@ -19,6 +19,7 @@ from pathlib import Path
 from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.console import job_parser
 from stereo_lightning.errors import exit_on_input_error
+from stereo_lightning.estimator.estimator import SHIPPED_WEIGHTS
 from stereo_lightning.evaluation.thesis import REPORTED
 from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.pipelines.demo_runs import (
@@ -91,6 +92,34 @@ def classical(data: Path, s: Settings, timings: dict) -> Path:
     return predictions
 
 
+# The shipped estimator on the demo's test pairs (with the finish, then the key points alone):
+# no training, so it runs wherever the weights are.
+ESTIMATOR_ROWS = {
+    "estimator": ("Shipped estimator: key points + SGBM + ICP", "sgbm-icp"),
+    "estimator_keypoints": ("Shipped estimator: key points alone", "none"),
+}
+
+
+def shipped_estimator(data: Path, s: Settings, timings: dict) -> dict[str, Path]:
+    """The shipped estimator's predictions of the test split per row of ESTIMATOR_ROWS, and
+    its picture of the first test pair (``estimate.png``); none without shipped weights."""
+    if not SHIPPED_WEIGHTS.is_file():
+        return {}
+    found = {}
+    for key, (label, finish) in ESTIMATOR_ROWS.items():
+        predictions = s.out / "predictions" / f"{key}.parquet"
+        if not predictions.exists():
+            args = [PY, "-m", "stereo_lightning.estimator", "--data", str(data),
+                    "--split", "test", "--out", str(predictions), "--finish", finish]  # fmt: skip
+            timings[label] = run(label, args, s.out / "logs" / f"{key}.log")
+        found[label] = predictions
+    picture = s.out / "estimate.png"
+    if not picture.exists():
+        args = [PY, "scripts/estimate_figure.py", "--data", str(data), "--out", str(picture)]
+        run("estimator picture", args, s.out / "logs" / "estimate-figure.log")
+    return found
+
+
 def latencies(s: Settings) -> dict[str, float]:
     """Batch-1 latency of the YOLO CNN and of the streaming CNN-LSTM per new frame (ms)."""
     path = s.out / "latency.json"
@@ -127,8 +156,11 @@ def table_rows(reports: dict, latency: dict) -> list[list[str]]:
         "cnn_last_frame": (SEQUENCES, CNN_LAST_FRAME_LABEL),
         "cnn_lstm_stream_fp32": (SEQUENCES, "CNN-LSTM streaming, fp32"),
         "cnn_lstm_stream_int8": (SEQUENCES, "CNN-LSTM streaming, int8"),
+        **{key: (PAIRS, label) for key, (label, _) in ESTIMATOR_ROWS.items()},
     }.items():
-        entry = next(m for m in reports[dataset]["models"] if m["label"] == label)
+        entry = next((m for m in reports[dataset]["models"] if m["label"] == label), None)
+        if entry is None:  # the estimator's rows, without shipped weights
+            continue
         o = entry["overall"]
         if key in latency and latency[key] is not None:
             ms = f"{latency[key]:.1f}"
@@ -146,7 +178,7 @@ def table_rows(reports: dict, latency: dict) -> list[list[str]]:
                 axes,
                 f"{o['r2']:.4f}",
                 ms,
-                f"{THESIS[key][1]} ({THESIS[key][0]})",
+                f"{THESIS[key][1]} ({THESIS[key][0]})" if key in THESIS else "—",
             ]
         )
     return rows
@@ -205,8 +237,9 @@ it ran. The two streaming rows are the trained CNN-LSTM run frame by frame
 (`stereo_lightning.inference.stream_predict`, one CNN pass per new frame, the open windows' LSTM
 states kept): at fp32 its answers are the batch model's, at int8 (8-bit recurrent weights) they
 show what the faster path costs in accuracy; their latency is the last frame's, recurrent
-products included, as they ran. The thesis's numbers are for its own data; only the SGBM + ICP
-row here is measured on the same test split as the CNN.
+products included, as they ran. The thesis's numbers are for its own data; the SGBM + ICP
+row and the shipped estimator's are measured on the same test split as the CNN.
+{estimator_note(s)}
 
 Per-dataset reports with range bands, disparity-pixel errors and residual plots:
 {", ".join(f"[{n}]({n}/report.md)" for n in reports)}. Step times: {spent}.
@@ -216,6 +249,23 @@ Per-dataset reports with range bands, disparity-pixel errors and residual plots:
         json.dumps({"reports": reports, "latency_ms": latency, "timings_s": timings}, indent=2)
     )
     return table
+
+
+def estimator_note(s: Settings) -> str:
+    """What the shipped estimator's rows are (trained on the medium set, not in this run),
+    with its picture; or why they are missing."""
+    if not SHIPPED_WEIGHTS.is_file():
+        where = (
+            SHIPPED_WEIGHTS.relative_to(REPO)
+            if SHIPPED_WEIGHTS.is_relative_to(REPO)
+            else SHIPPED_WEIGHTS
+        )
+        return f"\nThe shipped estimator's rows are missing: no weights at `{where}`."
+    return ("\nThe shipped estimator was not trained in this run: its weights "
+            "(`stereo_lightning/estimator/shipped/`, MODEL_CARD.md beside them) answer the "
+            "same test pairs, by `stereo-lightning estimate`, its latency per pair as it ran. "
+            "Its first test pair, the landmarks it found and the template at its estimate:\n\n"
+            "![the estimator on a test pair](estimate.png)")  # fmt: skip
 
 
 @exit_on_input_error
@@ -263,10 +313,13 @@ def main(argv: list[str] | None = None) -> int:
         p: stream(learned.lstm_checkpoint, sequences, p, s, timings) for p in ("fp32", "int8")
     }
     sgbm = classical(pairs, s, timings)
+    shipped = shipped_estimator(pairs, s, timings)
 
     reports = {
         SPHERE: evaluate(sphere, [("SVR", svr)], s),
-        PAIRS: evaluate(pairs, [(CNN_LABEL, learned.cnn), (CLASSICAL_LABEL, sgbm)], s),
+        PAIRS: evaluate(
+            pairs, [(CNN_LABEL, learned.cnn), (CLASSICAL_LABEL, sgbm), *shipped.items()], s
+        ),
         SEQUENCES: evaluate(
             sequences,
             [

@@ -81,3 +81,31 @@ def test_a_cnn_lstm_no_better_than_its_cnn_or_the_mean_is_said_not_to_earn_its_f
     lstm["rmse_m"], lstm["r2"] = 0.4, -0.1  # better than the CNN, worse than the mean
     text = demo.lstm_verdict(reports)
     assert "does not earn its frames" in text and "R² 0: not beaten" in text
+
+
+def test_the_shipped_estimators_rows_join_the_pairs_table_where_the_weights_are(
+    tmp_path, monkeypatch
+):
+    reports = fake_reports()
+    labels = [label for label, _ in demo.ESTIMATOR_ROWS.values()]
+    reports[demo.PAIRS]["models"] += [model_entry(labels[0], 0.04, 35.0),
+                                      model_entry(labels[1], 0.11, 20.0)]  # fmt: skip
+    rows = {row[0]: row for row in demo.table_rows(reports, {})}
+    assert rows[labels[0]][3] == "4.0" and rows[labels[0]][6] == "35.0"
+    assert rows[labels[1]][7] == "—"  # no thesis figure beside it
+    assert labels[0] not in {r[0] for r in demo.table_rows(fake_reports(), {})}
+
+    # Without weights nothing runs and the report says why; with them, one estimate a row.
+    settings = demo.Settings(tmp_path / "out", tmp_path / "runs", tmp_path, 10, 4, 2, [])
+    monkeypatch.setattr(demo, "SHIPPED_WEIGHTS", tmp_path / "none.npz")
+    assert demo.shipped_estimator(tmp_path / "pairs", settings, {}) == {}
+    assert "rows are missing" in demo.estimator_note(settings)
+    ran = []
+    monkeypatch.setattr(demo, "SHIPPED_WEIGHTS", tmp_path / "w.npz")
+    (tmp_path / "w.npz").write_bytes(b"")
+    monkeypatch.setattr(demo, "run", lambda name, args, log: ran.append(args) or 1.0)
+    found = demo.shipped_estimator(tmp_path / "pairs", settings, {})
+    assert list(found) == labels
+    assert [a[a.index("--finish") + 1] for a in ran[:2]] == ["sgbm-icp", "none"]
+    assert "scripts/estimate_figure.py" in ran[2]
+    assert "estimate.png" in demo.estimator_note(settings)
