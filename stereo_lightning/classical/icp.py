@@ -31,12 +31,29 @@ class ICPParams:
     max_acceleration: float = 16.0  # Besl–McKay: at most this multiple of the plain step…
     alignment_cosine: float = 0.9  # …while successive steps are this well aligned
     radius_m: float = 5.0  # a radian of rotation weighs like this many metres in that test
+    # Translation only: the fallback where a free fit turns implausibly, and a receiver
+    # rendered at its nominal attitude.
+    fixed_rotation: bool = False
 
     def __post_init__(self):
         if not 0 < self.trim <= 1:
             raise ValueError(f"trim must be in (0, 1], not {self.trim}")
         if self.max_iterations < 1 or self.visibility_rounds < 1:
             raise ValueError("max_iterations and visibility_rounds must be at least 1")
+
+
+@dataclass(frozen=True)
+class SearchParams:
+    """``translation_search``'s grid of starts and its cheap translation-only ICP there."""
+
+    depth_offsets_m: tuple[float, ...] = (0.0, 1.5, 3.0, 4.5, 6.0)  # behind the guess, along +X
+    lateral_offsets_m: tuple[float, ...] = (-1.5, 0.0, 1.5)  # beside it, along Y
+    iterations: int = 10
+    visibility_rounds: int = 1
+    trim: float = 0.8
+    sample: int = 200  # sensed points
+    model_sample: int = 3000  # model points
+    seed: int = 0
 
 
 @dataclass(frozen=True)
@@ -151,14 +168,7 @@ def translation_search(
     viewpoint,
     rig: StereoRig | None = None,
     masks: tuple[np.ndarray, np.ndarray] | None = None,
-    depth_offsets_m: tuple[float, ...] = (0.0, 1.5, 3.0, 4.5, 6.0),
-    lateral_offsets_m: tuple[float, ...] = (-1.5, 0.0, 1.5),
-    iterations: int = 10,
-    visibility_rounds: int = 1,
-    trim: float = 0.8,
-    sample: int = 200,
-    model_sample: int = 3000,
-    seed: int = 0,
+    search: SearchParams = SearchParams(),
 ) -> list[tuple[float, np.ndarray]]:
     """Translation-only ICP (the receiver's nominal attitude) from a grid of starts around
     the guess; returns (score, translation) best first, scored by the trimmed mean
@@ -180,23 +190,23 @@ def translation_search(
     with the boom 53 cm (was 197; 134 along the line of sight). 200 sensed and 3000 model
     points, 10 iterations: the search takes ~60 ms of CPU (300/4000/15: 14.9 cm, +60 ms).
     """
-    rng = np.random.default_rng(seed)
-    if len(sensed) > sample:
-        sensed = sensed[rng.choice(len(sensed), sample, replace=False)]
-    if len(model.points) > model_sample:
-        pick = rng.choice(len(model.points), model_sample, replace=False)
+    rng = np.random.default_rng(search.seed)
+    if len(sensed) > search.sample:
+        sensed = sensed[rng.choice(len(sensed), search.sample, replace=False)]
+    if len(model.points) > search.model_sample:
+        pick = rng.choice(len(model.points), search.model_sample, replace=False)
         model = ModelCloud(model.points[pick], model.normals[pick])
     depth_axis, across = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
-    kept_count = max(1, round(trim * len(sensed)))
+    kept_count = max(1, round(search.trim * len(sensed)))
     settled = []
-    for depth in depth_offsets_m:
-        for lateral in lateral_offsets_m:
+    for depth in search.depth_offsets_m:
+        for lateral in search.lateral_offsets_m:
             candidate = translation + depth * depth_axis + lateral * across
-            for _ in range(visibility_rounds):
+            for _ in range(search.visibility_rounds):
                 seen = visible(model, np.eye(3), candidate, viewpoint, rig, masks=masks)
                 model_points = model.points[seen] if seen.sum() >= 3 else model.points
                 tree = cKDTree(model_points)
-                for _ in range(iterations + 1):
+                for _ in range(search.iterations + 1):
                     distance, index = tree.query(sensed - candidate, workers=1)
                     kept = np.argpartition(distance, kept_count - 1)[:kept_count]
                     step = (sensed[kept] - candidate - model_points[index[kept]]).mean(axis=0)
@@ -230,7 +240,6 @@ def icp(
     initial_rotation: np.ndarray | None = None,
     rig: StereoRig | None = None,
     masks: tuple[np.ndarray, np.ndarray] | None = None,
-    fixed_rotation: bool = False,
 ) -> ICPResult:
     """Align the model onto the sensed cloud; the result maps body → world.
 
@@ -240,7 +249,8 @@ def icp(
     metre short. Besl and McKay's remedy (their ICP paper, 1992, "accelerated ICP"): while
     successive steps point the same way, take a multiple of the step (doubling, at most
     ``params.max_acceleration``), and fall back to the plain step when the trimmed RMS rises.
-    ``fixed_rotation``: translation only (the fallback when the free fit turns implausibly).
+    ``params.fixed_rotation``: translation only (the fallback when the free fit turns
+    implausibly).
     """
     if len(sensed) < 3:
         raise ValueError(f"ICP needs at least 3 sensed points, got {len(sensed)}")
@@ -269,7 +279,7 @@ def icp(
                 rms, rotation, translation, step_rotation, step_translation, _ = previous
                 factor, direction = 1.0, None
             else:
-                if fixed_rotation:
+                if params.fixed_rotation:
                     step_rotation = np.eye(3)
                     step_translation = (body[kept] - model_points[index[kept]]).mean(axis=0)
                 else:

@@ -214,20 +214,21 @@ class ClassicalEstimator:
         if not search and len(sensed) > self.refine_points:
             rng = np.random.default_rng(self.cloud.seed)
             sensed = sensed[rng.choice(len(sensed), self.refine_points, replace=False)]
-        fit = dict(viewpoint=self.viewpoint, params=params, rig=rig, masks=masks)
         # A receiver rendered at its nominal attitude (no rotation noise) is fitted with the
         # attitude fixed: three degrees of freedom, not six.
         fixed = self.max_rotation_deg <= 0
+        params = replace(params, fixed_rotation=fixed)
+        fit = dict(viewpoint=self.viewpoint, params=params, rig=rig, masks=masks)
         result, started_from = None, "search"
         if search:
             guess = centroid_guess(sensed, self.model, self.viewpoint, rig, masks)
             _, start_translation = translation_search(
                 sensed, self.model, guess, self.viewpoint, rig, masks
             )[0]
-            result = icp(sensed, self.model, start_translation, **fit, fixed_rotation=fixed)
+            result = icp(sensed, self.model, start_translation, **fit)
         if start is not None:
             position, rotation = (np.asarray(v, dtype=float) for v in start)
-            learned = icp(sensed, self.model, position, **fit, fixed_rotation=fixed,
+            learned = icp(sensed, self.model, position, **fit,
                           initial_rotation=None if fixed else rotation)  # fmt: skip
             if result is None or learned.rms_m < result.rms_m:
                 result, start_translation, started_from = learned, position, "learned"
@@ -236,7 +237,8 @@ class ClassicalEstimator:
         if turned and search:  # a trusted start that turned is searched afresh (estimate)
             # The receiver turns by the dataset's few degrees: a fit turned tens of degrees
             # has matched the wrong surfaces (with the boom hiding most of the receiver).
-            result = icp(sensed, self.model, start_translation, **fit, fixed_rotation=True)
+            turned_fit = {**fit, "params": replace(params, fixed_rotation=True)}
+            result = icp(sensed, self.model, start_translation, **turned_fit)
         return result, rotation_deg, turned, started_from
 
     def estimate(

@@ -271,7 +271,7 @@ def test_fixed_rotation_icp_keeps_the_attitude_and_finds_the_translation():
     viewpoint, position = np.array([0.0, 1.0, 0.0]), np.array([16.0, -1.0, 0.5])
     sensed = model.points[visible(model, np.eye(3), position, viewpoint)] + position
     start = position + np.array([0.4, 0.3, -0.2])
-    result = icp(sensed, model, start, viewpoint, fixed_rotation=True)
+    result = icp(sensed, model, start, viewpoint, ICPParams(fixed_rotation=True))
     np.testing.assert_array_equal(result.rotation, np.eye(3))
     assert np.linalg.norm(result.translation - position) < 0.02
 
