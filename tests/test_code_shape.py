@@ -30,7 +30,6 @@ ALLOWED = {
     "stereo_lightning/data/cache.py::_decode_into": "parameters",
     "stereo_lightning/pipelines/keypoint_runs.py::run": "parameters",
     "stereo_lightning/pipelines/steps.py::classical_command": "parameters",
-    "stereo_lightning/svr/cli.py::build_parser": "lines",
     "stereo_lightning/testing/fake_dataset.py::write_fake_dataset": "parameters",
     "stereo_lightning/testing/fake_dataset.py::manifest_row": "parameters",
     "blender/scene/studio.py::StudioScene.render_pair": "parameters",

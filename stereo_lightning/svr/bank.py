@@ -93,7 +93,20 @@ def build_bank(
     Parallel(n_jobs=n_jobs)(delayed(_write_gram)(bank_dir, s) for s in settings)
 
 
-class BankedHogPca(TransformerMixin, BaseEstimator):
+class HogParameters(BaseEstimator):
+    """A pipeline step's four HOG parameters (one `HogSetting`) as scikit-learn parameters."""
+
+    def __init__(self, colour=GRAY, cell_size=8, bins=9, cells_per_block=3):
+        self.colour = colour
+        self.cell_size = cell_size
+        self.bins = bins
+        self.cells_per_block = cells_per_block
+
+    def _setting(self) -> HogSetting:
+        return HogSetting(self.colour, self.cell_size, self.bins, self.cells_per_block)
+
+
+class BankedHogPca(TransformerMixin, HogParameters):
     """HOG then PCA by look-up, equal to `HogFeatures` → `OptionalPca` on the images of the rows
     in X (a column of bank row numbers), up to the sign of each component.
 
@@ -120,16 +133,10 @@ class BankedHogPca(TransformerMixin, BaseEstimator):
         variance=None,
         compact=False,
     ):
+        super().__init__(colour, cell_size, bins, cells_per_block)
         self.bank_dir = bank_dir
-        self.colour = colour
-        self.cell_size = cell_size
-        self.bins = bins
-        self.cells_per_block = cells_per_block
         self.variance = variance
         self.compact = compact
-
-    def _setting(self) -> HogSetting:
-        return HogSetting(self.colour, self.cell_size, self.bins, self.cells_per_block)
 
     def _features(self) -> np.ndarray:
         return np.load(bank_path(self.bank_dir, self._setting()), mmap_mode="r")

@@ -58,6 +58,20 @@ def _joined(values) -> str:
     )
 
 
+# The grid's options: flag, Grid field, parser of the comma-separated values, what the help
+# says before the default.
+GRID_OPTIONS = (
+    ("--colours", "colours", _list_of(str, ("gray", "rgb")), ""),
+    ("--pca", "pca", _list_of(float), "fractions of variance kept, none = no PCA; "),
+    ("--C", "C", _list_of(float), ""),
+    ("--kernels", "kernels", _list_of(str, ("rbf", "linear")), ""),
+    ("--cells", "cell_sizes", _list_of(int), "HOG cell sizes (px); "),
+    ("--bins", "bins", _list_of(int), "HOG orientation bins; "),
+    ("--blocks", "blocks", _list_of(int), "HOG cells per block side; "),
+    ("--families", "families", _list_of(str, ("svr", "linear")), "model families; "),
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     # Named when built, not at import: the console names its jobs after importing them.
     parser = OneLineParser(prog=program("python -m stereo_lightning.svr"), description=__doc__)
@@ -78,50 +92,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="WxH the images are resized to (default: the card's resolution)",
     )
-    g = DEFAULT_GRID
-    fit.add_argument(
-        "--colours",
-        type=_list_of(str, ("gray", "rgb")),
-        default=g.colours,
-        help=f"default {_joined(g.colours)}",
-    )
-    fit.add_argument(
-        "--pca",
-        type=_list_of(float),
-        default=g.pca,
-        help=f"fractions of variance kept, none = no PCA; default {_joined(g.pca)}",
-    )
-    fit.add_argument("--C", type=_list_of(float), default=g.C, help=f"default {_joined(g.C)}")
-    fit.add_argument(
-        "--kernels",
-        type=_list_of(str, ("rbf", "linear")),
-        default=g.kernels,
-        help=f"default {_joined(g.kernels)}",
-    )
-    fit.add_argument(
-        "--cells",
-        type=_list_of(int),
-        default=g.cell_sizes,
-        help=f"HOG cell sizes (px); default {_joined(g.cell_sizes)}",
-    )
-    fit.add_argument(
-        "--bins",
-        type=_list_of(int),
-        default=g.bins,
-        help=f"HOG orientation bins; default {_joined(g.bins)}",
-    )
-    fit.add_argument(
-        "--blocks",
-        type=_list_of(int),
-        default=g.blocks,
-        help=f"HOG cells per block side; default {_joined(g.blocks)}",
-    )
-    fit.add_argument(
-        "--families",
-        type=_list_of(str, ("svr", "linear")),
-        default=g.families,
-        help=f"model families; default {_joined(g.families)}",
-    )
+    for flag, field, kind, what in GRID_OPTIONS:
+        default = getattr(DEFAULT_GRID, field)
+        fit.add_argument(flag, type=kind, default=default, help=f"{what}default {_joined(default)}")
     fit.add_argument(
         "--overfit-ratio",
         type=float,
@@ -156,16 +129,7 @@ def main(argv: list[str] | None = None) -> int:
                     max_searches=args.max_searches,
                     factor=args.factor,
                 )
-                grid = Grid(
-                    colours=args.colours,
-                    pca=args.pca,
-                    C=args.C,
-                    kernels=args.kernels,
-                    cell_sizes=args.cells,
-                    bins=args.bins,
-                    blocks=args.blocks,
-                    families=args.families,
-                )
+                grid = Grid(**{field: getattr(args, flag[2:]) for flag, field, *_ in GRID_OPTIONS})
             except ValueError as error:
                 raise InputError(str(error)) from None
             fit(args.data, args.out, grid, view=args.view, size=args.size, settings=settings)

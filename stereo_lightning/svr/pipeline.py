@@ -16,8 +16,8 @@ from sklearn.linear_model import LinearRegression
 from sklearn.pipeline import Pipeline
 from sklearn.svm import SVR
 
-from stereo_lightning.svr.bank import BankedHogPca
-from stereo_lightning.svr.hog import GRAY, hog_features
+from stereo_lightning.svr.bank import BankedHogPca, HogParameters
+from stereo_lightning.svr.hog import hog_features
 from stereo_lightning.svr.wide import min_norm_least_squares, pca_fit
 
 SVR_FAMILY, LINEAR_FAMILY = "svr", "linear"
@@ -25,14 +25,8 @@ FAMILIES = (SVR_FAMILY, LINEAR_FAMILY)
 KERNELS = ("rbf", "linear")
 
 
-class HogFeatures(TransformerMixin, BaseEstimator):
+class HogFeatures(TransformerMixin, HogParameters):
     """(N, H, W, 3) uint8 images → (N, F) float32 HOG features (L2-Hys blocks)."""
-
-    def __init__(self, colour=GRAY, cell_size=8, bins=9, cells_per_block=3):
-        self.colour = colour
-        self.cell_size = cell_size
-        self.bins = bins
-        self.cells_per_block = cells_per_block
 
     def fit(self, X, y=None):
         return self
@@ -175,30 +169,27 @@ def build_pipeline(params: dict) -> Pipeline:
     return Pipeline(steps).set_params(**params)
 
 
-def to_search_params(params: dict) -> dict:
-    """A candidate's parameters for `build_search_pipeline`, whose first step does HOG + PCA."""
+def _renamed(params: dict, variance: tuple[str, str], prefix: tuple[str, str]) -> dict:
+    """``params`` with the PCA step's variance and the HOG step's prefix renamed (old, new)."""
     renamed = {}
     for name, value in params.items():
-        if name == "reduce__variance":
-            renamed["features__variance"] = value
-        elif name.startswith("hog__"):
-            renamed["features__" + name.removeprefix("hog__")] = value
+        if name == variance[0]:
+            renamed[variance[1]] = value
+        elif name.startswith(prefix[0]):
+            renamed[prefix[1] + name.removeprefix(prefix[0])] = value
         else:
             renamed[name] = value
     return renamed
+
+
+def to_search_params(params: dict) -> dict:
+    """A candidate's parameters for `build_search_pipeline`, whose first step does HOG + PCA."""
+    return _renamed(params, ("reduce__variance", "features__variance"), ("hog__", "features__"))
 
 
 def from_search_params(params: dict) -> dict:
     """The inverse of `to_search_params`."""
-    renamed = {}
-    for name, value in params.items():
-        if name == "features__variance":
-            renamed["reduce__variance"] = value
-        elif name.startswith("features__"):
-            renamed["hog__" + name.removeprefix("features__")] = value
-        else:
-            renamed[name] = value
-    return renamed
+    return _renamed(params, ("features__variance", "reduce__variance"), ("features__", "hog__"))
 
 
 def build_search_pipeline(params: dict, bank_dir: str) -> Pipeline:
