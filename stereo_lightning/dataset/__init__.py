@@ -87,6 +87,17 @@ class Dataset:
             )
         return card
 
+    def card_or_raise(self, error: type[Exception], missing: str) -> dict:
+        """The card, any problem with it raised as ``error``, and ``missing`` when there is
+        none: for a command that names its own input in its refusals."""
+        try:
+            card = self.card(required=False)
+        except ValueError as problem:
+            raise error(str(problem)) from None
+        if card is None:
+            raise error(missing)
+        return card
+
     @cached_property
     def name(self) -> str:
         return self.card()["name"]

@@ -23,11 +23,11 @@ from stereo_lightning.errors import InputError, exit_on_input_error
 from stereo_lightning.output_guard import refuse_destructive_output
 from stereo_lightning.pipelines.steps import (
     REPO,
-    StepFailed,
     check_run_checkpoints,
     classical_command,
     evaluate_command,
     predict_command,
+    reported,
     run_config,
     run_step,
 )
@@ -96,13 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     check(args)
     if not args.ckpts:
         print(f"[{PROGRAM}] no --ckpts: only SGBM + ICP is scored", file=sys.stderr)
-    try:
-        report = compare(args)
-    except StepFailed as failed:
-        print(failed, file=sys.stderr)
-        return 1
-    print(f"[{PROGRAM}] report: {report}")
-    return 0
+    return reported(PROGRAM, lambda: compare(args))
 
 
 if __name__ == "__main__":

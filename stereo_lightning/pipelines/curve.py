@@ -53,7 +53,7 @@ from stereo_lightning.pipelines.runs import (
     split_size,
 )
 from stereo_lightning.pipelines.scoring import fit_learning_curve
-from stereo_lightning.pipelines.steps import REPO
+from stereo_lightning.pipelines.steps import REPO, emit_records, job_done
 
 PROGRAM = "curve"
 FRACTIONS = (1 / 16, 1 / 8, 1 / 4, 1 / 2, 1.0)
@@ -322,11 +322,12 @@ def write_outputs(args, result: dict) -> None:
     (args.out / "report.json").write_text(json.dumps(result, indent=2) + "\n")
     (args.out / "report.md").write_text(format_report(result))
     plot(result, args.out / "learning_curve.png")
-    if args.bench_out:
-        from stereo_lightning.machine.benchrecord import emit
 
+    def records() -> list[dict]:
         precision = run_summary(args.runs / fit_name(1.0, 0) / "run").get("precision")
-        emit(benchmark_records(result, precision), args.bench_out)
+        return benchmark_records(result, precision)
+
+    emit_records(args.bench_out, records)
 
 
 @exit_on_input_error
@@ -349,9 +350,7 @@ def main(argv: list[str] | None = None) -> int:
     write_outputs(args, result)
     result["cnn_lstm"] = run_lstm_curve(s)
     write_outputs(args, result)
-    minutes = (time.perf_counter() - started) / 60
-    print(f"[{PROGRAM}] done in {minutes:.1f} min; report: {args.out / 'report.md'}")
-    return 0
+    return job_done(PROGRAM, started, args.out / "report.md")
 
 
 if __name__ == "__main__":

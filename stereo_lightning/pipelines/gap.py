@@ -53,7 +53,7 @@ from stereo_lightning.pipelines.runs import (
     run_summary,
 )
 from stereo_lightning.pipelines.scoring import rows_by_label, summary
-from stereo_lightning.pipelines.steps import REPO
+from stereo_lightning.pipelines.steps import REPO, job_done
 
 PROGRAM = "gap"
 
@@ -373,14 +373,9 @@ def main(argv: list[str] | None = None) -> int:
             continue  # the CNN cross-check needs no sequences
         result.update(run_sequences(s, known[result["variant"]], args.train_fraction))
         write_report(args.out, results, args.train_fraction)
-    if args.bench_out:
-        from stereo_lightning.machine.benchrecord import emit
-
-        emit(benchmark_records(results, args.train_fraction), args.bench_out)
-    minutes = (time.perf_counter() - started) / 60
     report = args.out / f"{report_stem(args.train_fraction)}.md"
-    print(f"[{PROGRAM}] done in {minutes:.1f} min; report: {report}")
-    return 0
+    return job_done(PROGRAM, started, report, args.bench_out,
+                    lambda: benchmark_records(results, args.train_fraction))  # fmt: skip
 
 
 if __name__ == "__main__":

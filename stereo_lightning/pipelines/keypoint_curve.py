@@ -25,7 +25,7 @@ from stereo_lightning.pipelines.formatting import THESIS_M, cm
 from stereo_lightning.pipelines.keypoint_runs import HYBRID_LABEL, KEYPOINT_LABEL
 from stereo_lightning.pipelines.runs import split_size
 from stereo_lightning.pipelines.scoring import fit_learning_curve
-from stereo_lightning.pipelines.steps import REPO
+from stereo_lightning.pipelines.steps import REPO, emit_records
 
 ESTIMATORS = {"keypoint": KEYPOINT_LABEL, "hybrid": HYBRID_LABEL, "cnn": "YOLO CNN (make gap)"}
 # make gap's mirrored CNN on the same rig and test pairs: the thesis model's curve beside it.
@@ -186,10 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     (args.reports / "curve.json").write_text(json.dumps(curves, indent=2) + "\n")
     (args.reports / "curve.md").write_text(format_curve(curves, cnn))
     plot(curves, args.reports / "learning_curve.png")
-    if args.bench_out:
-        from stereo_lightning.machine.benchrecord import emit
-
-        emit(records(curves), args.bench_out)
+    emit_records(args.bench_out, lambda: records(curves))
     print(f"[keypoint-curve] {args.reports / 'curve.md'}")
     return 0
 

@@ -37,7 +37,7 @@ from stereo_lightning.pipelines.keypoint_runs import (
     run,
 )
 from stereo_lightning.pipelines.runs import SCALES, Settings, render
-from stereo_lightning.pipelines.steps import REPO
+from stereo_lightning.pipelines.steps import REPO, job_done
 
 PROGRAM = "keypoints"
 # make gap's CNN on the same pairs (mirroring, 813 training pairs): a second learned start.
@@ -180,13 +180,7 @@ def main(argv: list[str] | None = None) -> int:
                  train_degradations=args.train_degradations, input_size=args.input,
                  train_alternate=args.train_alternate, finish=args.finish)  # fmt: skip
     report = write_report(out, result)
-    if args.bench_out:
-        from stereo_lightning.machine.benchrecord import emit
-
-        emit(benchmark_records(result), args.bench_out)
-    minutes = (time.perf_counter() - started) / 60
-    print(f"[{PROGRAM}] done in {minutes:.1f} min; report: {report}")
-    return 0
+    return job_done(PROGRAM, started, report, args.bench_out, lambda: benchmark_records(result))
 
 
 if __name__ == "__main__":

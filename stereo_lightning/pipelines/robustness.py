@@ -47,11 +47,11 @@ from stereo_lightning.pipelines.scoring import samples_by_family, scores
 from stereo_lightning.pipelines.steps import (
     PY,
     REPO,
-    StepFailed,
     check_run_checkpoints,
     classical_command,
     predict_command,
     predictions_current,
+    reported,
     run_class_path,
     run_step,
 )
@@ -156,12 +156,9 @@ class Settings:
 
 def check_inputs(s: Settings) -> dict:
     """The clean set's card and whether it has a depth pass; one line for anything wrong."""
-    try:
-        card = Dataset(s.data).card(required=False)
-    except ValueError as error:
-        raise RobustnessError(str(error)) from None
-    if card is None:
-        raise RobustnessError(f"--data {s.data}: no dataset card (dataset.json)")
+    card = Dataset(s.data).card_or_raise(
+        RobustnessError, f"--data {s.data}: no dataset card (dataset.json)"
+    )
     table = Dataset(s.data).manifest(["sample_id", "split", "left_depth_path"])
     if s.split not in set(table["split"].to_pylist()):
         raise RobustnessError(f"--split {s.split}: not in {s.data}")
@@ -319,12 +316,7 @@ def level_samples(data: Path) -> set[int]:
 
 def check_rendered_set(s: Settings, card: dict, data: Path) -> dict:
     """A re-render must be of the same poses (the clean set's seed) and hold the split."""
-    try:
-        found = Dataset(data).card(required=False)
-    except ValueError as error:
-        raise RobustnessError(str(error)) from None
-    if found is None:
-        raise RobustnessError(f"--rendered-data {data}: no dataset card")
+    found = Dataset(data).card_or_raise(RobustnessError, f"--rendered-data {data}: no dataset card")
     if found.get("seed") != card.get("seed"):
         raise RobustnessError(
             f"--rendered-data {data}: seed {found.get('seed')} is not the clean set's "
@@ -715,13 +707,12 @@ def main(argv: list[str] | None = None) -> int:
     s = settings_from(args)
     refuse_destructive_output(s.out, [s.data, *s.models.values()], folder=True)
     sweeps = load_sweeps(args.sweeps)
-    try:
+
+    def job() -> Path:
         robustness(s, sweeps, command)
-    except StepFailed as failed:
-        print(failed, file=sys.stderr)
-        return 1
-    print(f"[{PROGRAM}] report: {s.out / 'report.md'}")
-    return 0
+        return s.out / "report.md"
+
+    return reported(PROGRAM, job)
 
 
 if __name__ == "__main__":

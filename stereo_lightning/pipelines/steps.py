@@ -10,7 +10,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -231,6 +231,35 @@ def run_step(step: str, args: list[str], log: Path, program: str = "demo") -> fl
         raise StepFailed(f"{program}: step '{step}' failed (exit {returncode}); {log}:\n{tail}")
     print(f"[{program}] {step}: {seconds:.0f} s", flush=True)
     return seconds
+
+
+def reported(program: str, job: Callable[[], Path]) -> int:
+    """A composed job's exit status: 1 with the failed step's message on stderr, else 0 with
+    one line naming the report ``job`` returns."""
+    try:
+        report = job()
+    except StepFailed as failed:
+        print(failed, file=sys.stderr)
+        return 1
+    print(f"[{program}] report: {report}")
+    return 0
+
+
+def emit_records(bench_out: Path | None, records: Callable[[], list[dict]]) -> None:
+    """Merge a job's benchmark records (made only then) into ``--bench-out`` where given."""
+    if bench_out:
+        from stereo_lightning.machine.benchrecord import emit
+
+        emit(records(), bench_out)
+
+
+def job_done(program: str, started: float, report: Path, bench_out: Path | None = None,
+             records: Callable[[], list[dict]] = list) -> int:  # fmt: skip
+    """The end of a long job: its records into ``--bench-out``, then its time and report."""
+    emit_records(bench_out, records)
+    minutes = (time.perf_counter() - started) / 60
+    print(f"[{program}] done in {minutes:.1f} min; report: {report}")
+    return 0
 
 
 # How long a stopped step has to end (a render finishes its frame, a fit its checkpoint write)

@@ -290,12 +290,9 @@ def degrade_frame(job: dict) -> tuple[int, dict]:
 
 def prepare(args) -> dict:
     clean = Path(args.data)
-    try:
-        card = Dataset(clean).card(required=False)
-    except ValueError as error:
-        raise DegradeError(str(error)) from None
-    if card is None:
-        raise DegradeError(f"{clean}: no dataset card (dataset.json); render it first")
+    card = Dataset(clean).card_or_raise(
+        DegradeError, f"{clean}: no dataset card (dataset.json); render it first"
+    )
     config = load_degradation_config(args.config)
     table = Dataset(clean).manifest()
     if (

@@ -79,6 +79,9 @@ def adam(params, **options) -> torch.optim.Adam:
 class BaseTask(LightningModule, ABC):
     monitor = "val_rmse"
     mode = "min"
+    # What a run is named after: this init arg, after ``run_name_tag`` (None: the class).
+    run_name_arg: str | None = None
+    run_name_tag = ""
 
     def __init__(self) -> None:
         super().__init__()
@@ -94,7 +97,9 @@ class BaseTask(LightningModule, ABC):
     def run_name_prefix(cls, init_args) -> str:
         """What a run of this task is called before its dataset's name (``yolo`` in
         ``runs/yolo-cnn-12-20-bg``), from the task's parsed ``init_args``."""
-        return cls.__name__.removesuffix("Task").lower()
+        if cls.run_name_arg is None:
+            return cls.__name__.removesuffix("Task").lower()
+        return f"{cls.run_name_tag}{init_args[cls.run_name_arg]}"
 
     @abstractmethod
     def configure_models(self) -> None:

@@ -12,20 +12,27 @@ from torchmetrics import MeanAbsoluteError, Metric, MetricCollection, R2Score
 AXES = ("x", "y", "z")
 
 
-class EuclideanRMSE(Metric):
-    """sqrt(mean over samples of the squared Euclidean distance), metres: the thesis's RMSE."""
+class _ErrorMetric(Metric):
+    """A metric of position errors, lower better, from per-batch state."""
 
     is_differentiable = False
     higher_is_better = False
     full_state_update = False
+
+
+class _RootMeanSquare(_ErrorMetric):
+    """sqrt(mean of the squared errors that ``squared`` picks from a batch), metres."""
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.add_state("sum_squared", torch.tensor(0.0, dtype=torch.float64), dist_reduce_fx="sum")
         self.add_state("count", torch.tensor(0, dtype=torch.long), dist_reduce_fx="sum")
 
+    def squared(self, preds: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        raise NotImplementedError
+
     def update(self, preds: torch.Tensor, target: torch.Tensor) -> None:
-        squared = (preds.detach().double() - target.double()).pow(2).sum(dim=-1)
+        squared = self.squared(preds, target)
         self.sum_squared += squared.sum()
         self.count += squared.numel()
 
@@ -33,34 +40,26 @@ class EuclideanRMSE(Metric):
         return (self.sum_squared / self.count).sqrt().float()
 
 
-class AxisRMSE(Metric):
-    """RMSE of one axis (0 = x, 1 = y, 2 = z), metres."""
+class EuclideanRMSE(_RootMeanSquare):
+    """sqrt(mean over samples of the squared Euclidean distance), metres: the thesis's RMSE."""
 
-    is_differentiable = False
-    higher_is_better = False
-    full_state_update = False
+    def squared(self, preds: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        return (preds.detach().double() - target.double()).pow(2).sum(dim=-1)
+
+
+class AxisRMSE(_RootMeanSquare):
+    """RMSE of one axis (0 = x, 1 = y, 2 = z), metres."""
 
     def __init__(self, axis: int, **kwargs):
         super().__init__(**kwargs)
         self.axis = axis
-        self.add_state("sum_squared", torch.tensor(0.0, dtype=torch.float64), dist_reduce_fx="sum")
-        self.add_state("count", torch.tensor(0, dtype=torch.long), dist_reduce_fx="sum")
 
-    def update(self, preds: torch.Tensor, target: torch.Tensor) -> None:
-        error = preds.detach()[..., self.axis].double() - target[..., self.axis].double()
-        self.sum_squared += error.pow(2).sum()
-        self.count += error.numel()
-
-    def compute(self) -> torch.Tensor:
-        return (self.sum_squared / self.count).sqrt().float()
+    def squared(self, preds: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        return (preds.detach()[..., self.axis].double() - target[..., self.axis].double()).pow(2)
 
 
-class EuclideanErrorPercentile(Metric):
+class EuclideanErrorPercentile(_ErrorMetric):
     """The q-quantile of the Euclidean error over all samples of the epoch, metres."""
-
-    is_differentiable = False
-    higher_is_better = False
-    full_state_update = False
 
     def __init__(self, q: float = 0.95, **kwargs):
         super().__init__(**kwargs)

@@ -40,6 +40,7 @@ class PoseTraining:
     task class: ``class X(PoseTraining, PositionRegressionTask)``."""
 
     attitude_weight = 1.0
+    run_name_tag = "pose-"
 
     # -- steps ---------------------------------------------------------------------------------
     def _outputs_and_losses(self, batch: dict) -> tuple[dict, dict]:
@@ -160,10 +161,6 @@ class PoseRegressionTask(PoseTraining, PositionRegressionTask):
             predicted position.
     """
 
-    @classmethod
-    def run_name_prefix(cls, init_args) -> str:
-        return f"pose-{init_args['arch']}"
-
     def __init__(
         self,
         arch: str = "yolo",
@@ -201,10 +198,6 @@ class PoseSequenceRegressionTask(PoseTraining, SequenceRegressionTask):
     """SequenceRegressionTask with the pose heads: the attitude of a transferred pose CNN
     (``cnn_checkpoint`` of a PoseRegressionTask with ``attitude``), and with ``uncertainty`` a
     per-axis σ on the LSTM states. Other arguments as SequenceRegressionTask's."""
-
-    @classmethod
-    def run_name_prefix(cls, init_args) -> str:
-        return f"pose-{init_args['variant']}"
 
     def __init__(
         self,

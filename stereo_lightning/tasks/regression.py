@@ -25,9 +25,7 @@ class PositionRegressionTask(BaseTask):
             (faster on CPU and on GPU tensor cores; the weights' values are unchanged).
     """
 
-    @classmethod
-    def run_name_prefix(cls, init_args) -> str:
-        return str(init_args["arch"])
+    run_name_arg = "arch"
 
     def __init__(
         self,
@@ -87,9 +85,7 @@ class SequenceRegressionTask(BaseTask):
         channels_last: keep the CNN's convolution weights NHWC (see PositionRegressionTask).
     """
 
-    @classmethod
-    def run_name_prefix(cls, init_args) -> str:
-        return str(init_args["variant"])
+    run_name_arg = "variant"
 
     def __init__(
         self,
