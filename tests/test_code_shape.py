@@ -32,7 +32,6 @@ ALLOWED = {
     "stereo_lightning/pipelines/steps.py::classical_command": "parameters",
     "stereo_lightning/testing/fake_dataset.py::write_fake_dataset": "parameters",
     "stereo_lightning/testing/fake_dataset.py::manifest_row": "parameters",
-    "blender/scene/studio.py::StudioScene.render_pair": "parameters",
 }
 
 

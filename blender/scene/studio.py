@@ -21,6 +21,9 @@ from __future__ import annotations
 import math
 import os
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 import bpy
@@ -50,6 +53,43 @@ WORKBENCH_AA = "OFF"  # render_aa of the colour render, on top of SUPERSAMPLE
 FALLBACK_AA = "8"  # where the compositor cannot shrink (Blender 3.4): Workbench's, as precise
 PNG_COMPRESSION = 15  # percent: fast to write, still lossless
 DEFAULT_CACHE = Path(tempfile.gettempdir()) / "stereo_lightning-cache"
+
+
+@dataclass(frozen=True)
+class PairFiles:
+    """Where one pair's files go: both images, and each camera's depth and mask if wanted."""
+
+    left: Path
+    right: Path
+    left_depth: Path | None = None
+    right_depth: Path | None = None
+    left_mask: Path | None = None
+    right_mask: Path | None = None
+
+    def sides(self) -> tuple[tuple[str, Path, Path | None, Path | None], ...]:
+        """(camera, image, depth, mask) of each camera, left first."""
+        return (
+            ("left", self.left, self.left_depth, self.left_mask),
+            ("right", self.right, self.right_depth, self.right_mask),
+        )
+
+
+def _copied(value):
+    """A plain value as it is; a bpy array (a colour) as a tuple of its values, not a view."""
+    return value if isinstance(value, str | int | float) else tuple(value)
+
+
+@contextmanager
+def _attributes_set(changes) -> Iterator[None]:
+    """Set each (object, attribute, value) of ``changes``, and put back what was there."""
+    saved = [(target, name, _copied(getattr(target, name))) for target, name, _ in changes]
+    for target, name, value in changes:
+        setattr(target, name, value)
+    try:
+        yield
+    finally:
+        for target, name, value in saved:
+            setattr(target, name, value)
 
 
 class StudioScene:
@@ -95,22 +135,19 @@ class StudioScene:
         position,
         rotation_deg=(0.0, 0.0, 0.0),
         *,
-        left: Path,
-        right: Path,
-        left_depth: Path | None = None,
-        right_depth: Path | None = None,
-        left_mask: Path | None = None,
-        right_mask: Path | None = None,
         right_error=None,
         scene_draw: SceneDraw | None = None,
         receiver_family: str | None = None,
+        **files: Path | None,
     ) -> None:
         """Pose the subject (reference point at `position`, rotated R = Rz·Ry·Rx by
         (roll, pitch, yaw) degrees about it), place the right camera where a calibration
         error puts it (``right_error``: a RightCameraError; None, the nominal rig) and write
-        both cameras' files. ``scene_draw``: the sequence's ground, sun and sky
+        both cameras' files (``files``: the fields of PairFiles, ``left=`` and ``right=``
+        at least). ``scene_draw``: the sequence's ground, sun and sky
         (stereo_lightning/studio/scene_draws.py); None keeps the config's fixed ones.
         ``receiver_family``: which procedural family to show (None: the config's first)."""
+        pair = PairFiles(**files)
         self.subject.location = tuple(float(v) for v in position)
         self.subject.rotation_euler = tuple(math.radians(float(a)) for a in rotation_deg)
         if right_error is not None and not isinstance(right_error, RightCameraError):
@@ -122,10 +159,7 @@ class StudioScene:
                 scene_draw = SceneDraw(**scene_draw)
             self._place_ground(scene_draw)
             self._light(scene_draw)
-        for side, image, depth, mask in (
-            ("left", left, left_depth, left_mask),
-            ("right", right, right_depth, right_mask),
-        ):
+        for side, image, depth, mask in pair.sides():
             self.scene.camera = self.cameras[side]
             self._render_image(Path(image), None if depth is None else Path(depth))
             if mask is not None:
@@ -193,41 +227,28 @@ class StudioScene:
 
     def _render_mask(self, path: Path) -> None:
         """Workbench, flat object colours, no anti-aliasing, no ground, black world."""
-        scene, shading, world = self.scene, self.scene.display.shading, self.scene.world
-        saved = (
-            scene.render.engine,
-            shading.light,
-            shading.color_type,
-            shading.show_shadows,
-            shading.show_specular_highlight,
-            scene.display.render_aa,
-            tuple(world.color),
-        )
-        scene.render.engine = "BLENDER_WORKBENCH"
-        shading.light, shading.color_type = "FLAT", "OBJECT"
-        shading.show_shadows = shading.show_specular_highlight = False
-        scene.display.render_aa = "OFF"
-        world.color = (0.0, 0.0, 0.0)
-        scene.render.use_compositing = False
-        scene.render.resolution_percentage = 100
-        if self.ground is not None:
-            self.ground.hide_render = True
-        settings = scene.render.image_settings
-        settings.file_format, settings.color_mode, settings.color_depth = "PNG", "BW", "8"
-        try:
-            self._render_to(path)
-        finally:
+        scene, shading = self.scene, self.scene.display.shading
+        flat = [
+            (scene.render, "engine", "BLENDER_WORKBENCH"),
+            (shading, "light", "FLAT"),
+            (shading, "color_type", "OBJECT"),
+            (shading, "show_shadows", False),
+            (shading, "show_specular_highlight", False),
+            (scene.display, "render_aa", "OFF"),
+            (scene.world, "color", (0.0, 0.0, 0.0)),
+        ]
+        with _attributes_set(flat):
+            scene.render.use_compositing = False
+            scene.render.resolution_percentage = 100
             if self.ground is not None:
-                self.ground.hide_render = False
-            (
-                scene.render.engine,
-                shading.light,
-                shading.color_type,
-                shading.show_shadows,
-                shading.show_specular_highlight,
-                scene.display.render_aa,
-                world.color,
-            ) = saved
+                self.ground.hide_render = True
+            settings = scene.render.image_settings
+            settings.file_format, settings.color_mode, settings.color_depth = "PNG", "BW", "8"
+            try:
+                self._render_to(path)
+            finally:
+                if self.ground is not None:
+                    self.ground.hide_render = False
 
     def _render_to(self, path: Path) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
