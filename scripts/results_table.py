@@ -67,24 +67,36 @@ class Row:
 WHOLE = "3,251 pairs"
 QUARTER = "813 pairs"
 SEQUENCES = "1,147 sequences"
+
+
+def cnn_sources(recipe: str) -> tuple[Source, ...]:
+    """The CNN of one recipe (thesis, mirror): make reproduce's, then make gap's on the fitted
+    rig and on the old one, each on the whole train split before the quarter."""
+    sizes = (("train1_", WHOLE), ("", QUARTER))
+    gap = [
+        Source(f"gap_{train}{rig}_rig_{recipe}_cnn_test", size)
+        for rig in ("fitted", "old")
+        for train, size in sizes
+    ]
+    return (Source(f"reproduce_yolo_{recipe}_recipe_test", WHOLE), *gap)
+
+
+def finish_sources(estimator: str) -> tuple[Source, ...]:
+    """An estimator finished by SGBM + ICP at 640×360: make reproduce's, then make keypoints'
+    on the whole train split, then on the quarter."""
+    return (
+        Source(f"reproduce_finish640x360_{estimator}_test", WHOLE),
+        Source(f"keypoints_finish640x360_train1_{estimator}_test", WHOLE),
+        Source(f"keypoints_finish640x360_train0_25_{estimator}_test", QUARTER),
+    )
+
+
 # Every record name the table reads, and the order the candidates are tried in: make
 # reproduce's own first (the one command the table is meant to come from), then the same
 # size from make gap or make keypoints, then their default 813-pair runs.
 ROWS = (
-    Row("YOLO-inspired CNN, the thesis's recipe", "500 pairs", "8.36", (
-        Source("reproduce_yolo_thesis_recipe_test", WHOLE),
-        Source("gap_train1_fitted_rig_thesis_cnn_test", WHOLE),
-        Source("gap_fitted_rig_thesis_cnn_test", QUARTER),
-        Source("gap_train1_old_rig_thesis_cnn_test", WHOLE),
-        Source("gap_old_rig_thesis_cnn_test", QUARTER),
-    )),
-    Row("YOLO-inspired CNN, + left–right mirroring", "500 pairs", "8.36", (
-        Source("reproduce_yolo_mirror_recipe_test", WHOLE),
-        Source("gap_train1_fitted_rig_mirror_cnn_test", WHOLE),
-        Source("gap_fitted_rig_mirror_cnn_test", QUARTER),
-        Source("gap_train1_old_rig_mirror_cnn_test", WHOLE),
-        Source("gap_old_rig_mirror_cnn_test", QUARTER),
-    )),
+    Row("YOLO-inspired CNN, the thesis's recipe", "500 pairs", "8.36", cnn_sources("thesis")),
+    Row("YOLO-inspired CNN, + left–right mirroring", "500 pairs", "8.36", cnn_sources("mirror")),
     Row("CNN-LSTM, Transfer-train (last frame)", "150 sequences", "1.43", (
         Source("reproduce_cnn_lstm_test", SEQUENCES),
         Source("gap_train1_fitted_rig_mirror_cnn_lstm_test", SEQUENCES),
@@ -103,16 +115,8 @@ ROWS = (
         Source("reproduce_hybrid_test", WHOLE),
         Source("keypoints_train0_25_hybrid_test", QUARTER),
     )),
-    Row("Hybrid, SGBM + ICP at 640×360", "500 pairs", "—", (
-        Source("reproduce_finish640x360_hybrid_test", WHOLE),
-        Source("keypoints_finish640x360_train1_hybrid_test", WHOLE),
-        Source("keypoints_finish640x360_train0_25_hybrid_test", QUARTER),
-    )),
-    Row("Hybrid at 640×360, ICP's bias off", "500 pairs", "—", (
-        Source("reproduce_finish640x360_hybrid_debiased_test", WHOLE),
-        Source("keypoints_finish640x360_train1_hybrid_debiased_test", WHOLE),
-        Source("keypoints_finish640x360_train0_25_hybrid_debiased_test", QUARTER),
-    )),
+    Row("Hybrid, SGBM + ICP at 640×360", "500 pairs", "—", finish_sources("hybrid")),
+    Row("Hybrid at 640×360, ICP's bias off", "500 pairs", "—", finish_sources("hybrid_debiased")),
     Row("SVR (thesis ch. II), sphere set", "sphere test split", "114.5", (
         Source("svr_sphere_test", "—"),
     )),

@@ -40,6 +40,18 @@ def pickle_payload(marker: Path) -> bytes:
     return pickle.dumps({"kind": "stereo_lightning.svr/2", "pipeline": _Payload(marker)})
 
 
+def tiny_fit_args(data, runs, epochs: int | None = 1, subcommand: str = "fit") -> list[str]:
+    """The training CLI's ``subcommand`` for the tiny CNN on a fake 64×36 pair set at ``data``,
+    for ``epochs`` (None: the trainer's default), its run folder under ``runs``."""
+    args = [subcommand, "--model", "stereo_lightning.tasks.PositionRegressionTask",
+            "--model.init_args.arch", "tiny", "--model.init_args.input_size", "[64, 36]",
+            "--data", "stereo_lightning.data.datamodules.StereoPairDataModule",
+            "--data.init_args.root", str(data)]  # fmt: skip
+    if epochs is not None:
+        args += ["--trainer.max_epochs", str(epochs)]
+    return [*args, "--trainer.logger.init_args.save_dir", str(runs)]
+
+
 def payload_checkpoint(path: Path, marker: Path, state_dict: dict | None = None) -> Path:
     """A torch checkpoint (a real zip archive with data.pkl) whose pickle runs a command:
     ``state_dict`` (e.g. a real network's) makes it pass every check short of unpickling."""

@@ -177,6 +177,14 @@ def families(key, names):
         _fail(key, names, "names a family twice")
 
 
+class _OffWhenDefault:
+    """A group of values whose defaults (zero spreads, no draws) mean: nothing varies."""
+
+    @property
+    def enabled(self) -> bool:
+        return self != type(self)()
+
+
 @dataclass(frozen=True)
 class RightErrorSpread:
     """Half-widths of the uniform per-sequence draw added to the fixed error."""
@@ -188,16 +196,12 @@ class RightErrorSpread:
 
 
 @dataclass(frozen=True)
-class RightErrorConfig(RightCameraError):
+class RightErrorConfig(_OffWhenDefault, RightCameraError):
     """Calibration error: the true right camera against the nominal rig, its fixed part (the
     fields of rig_error.RightCameraError, one shape) plus a per-sequence spread. All zero
     (scale 1): a perfect rig."""
 
     per_sequence: RightErrorSpread = field(default_factory=RightErrorSpread)
-
-    @property
-    def enabled(self) -> bool:
-        return self != RightErrorConfig()
 
 
 @dataclass(frozen=True)
@@ -259,7 +263,7 @@ class ReceiverConfig:
 
 
 @dataclass(frozen=True)
-class GroundVariation:
+class GroundVariation(_OffWhenDefault):
     """Per-sequence draws that change the ground under the rig (uniform in ± each half-width;
     stereo_lightning/studio/scene_draws.py). All zero and empty: the same ground everywhere."""
 
@@ -268,10 +272,6 @@ class GroundVariation:
     depth_below_m: float = checked(0.0, at_least_zero)  # the ground's depth varies by up to this
     texture_seeds: tuple[int, ...] = ()  # more procedural tiles to draw from
     textures: tuple[str, ...] = checked((), user_textures)  # the user's ground images to draw from
-
-    @property
-    def enabled(self) -> bool:
-        return self != GroundVariation()
 
 
 @dataclass(frozen=True)
@@ -285,16 +285,12 @@ class GroundConfig:
 
 
 @dataclass(frozen=True)
-class SunVariation:
+class SunVariation(_OffWhenDefault):
     """Half-widths of per-sequence draws around the sun's fixed values."""
 
     elevation_deg: float = checked(0.0, at_least_zero)
     azimuth_deg: float = checked(0.0, at_least_zero)
     strength: float = checked(0.0, at_least_zero)
-
-    @property
-    def enabled(self) -> bool:
-        return self != SunVariation()
 
 
 @dataclass(frozen=True)

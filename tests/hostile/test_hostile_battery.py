@@ -23,7 +23,7 @@ from pathlib import Path
 import pytest
 
 from stereo_lightning.testing import write_fake_dataset
-from tests.helpers import REPO, payload_checkpoint, pickle_payload
+from tests.helpers import REPO, payload_checkpoint, pickle_payload, tiny_fit_args
 
 pytestmark = pytest.mark.slow
 
@@ -251,12 +251,7 @@ def swap_first_two_left_images(data: Path) -> None:
 def test_swapped_images_are_refused_when_read_for_training(job, rendered, tmp_path):
     data = _copy(rendered, tmp_path / "swapped")
     swap_first_two_left_images(data)
-    refused(job("fit", "--model", "stereo_lightning.tasks.PositionRegressionTask",
-                "--model.init_args.arch", "tiny", "--model.init_args.input_size", "[64, 36]",
-                "--data", "stereo_lightning.data.datamodules.StereoPairDataModule",
-                "--data.init_args.root", data, "--trainer.max_epochs", "1",
-                "--trainer.logger.init_args.save_dir", tmp_path / "runs"),
-            "not the file the render wrote")  # fmt: skip
+    refused(job(*tiny_fit_args(data, tmp_path / "runs")), "not the file the render wrote")
 
 
 def test_a_card_edited_after_rendering_is_refused(job, rendered, tmp_path):
@@ -325,6 +320,17 @@ def test_a_second_fit_into_a_run_folder_in_use_is_refused(job, run):
     refused(result, "elsewhere")
 
 
+def tmpfs(mount: Path, options: str) -> Path:
+    """A tmpfs mounted at ``mount`` (made here) with ``options``; the test is skipped where
+    this machine cannot mount one. The caller unmounts it."""
+    mount.mkdir()
+    made = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(mount)],
+                          capture_output=True, text=True)  # fmt: skip
+    if made.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {made.stderr.strip() or made.returncode}")
+    return mount
+
+
 # -- 4. a full disk, for real (a tmpfs; needs root and mount, as CI's machine has) ----------
 @pytest.fixture
 def full_disk(tmp_path):
@@ -332,12 +338,7 @@ def full_disk(tmp_path):
     (the receiver cloud alone is 2.5 MB)."""
     import contextlib
 
-    mount = tmp_path / "disk"
-    mount.mkdir()
-    made = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=8m", "tmpfs", str(mount)],
-                          capture_output=True, text=True)  # fmt: skip
-    if made.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {made.stderr.strip() or made.returncode}")
+    mount = tmpfs(tmp_path / "disk", "size=8m")
 
     def fill(free: int) -> Path:
         ballast = mount / "ballast"
@@ -389,11 +390,7 @@ def test_a_render_that_ran_out_of_disk_resumes_whole_once_there_is_space(
 
 def test_a_fit_whose_run_folder_fills_up_says_so_in_one_line(job, pairs, full_disk):
     disk = full_disk(free=16 * 1024)
-    result = job("fit", "--model", "stereo_lightning.tasks.PositionRegressionTask",
-                 "--model.init_args.arch", "tiny", "--model.init_args.input_size", "[64, 36]",
-                 "--data", "stereo_lightning.data.datamodules.StereoPairDataModule",
-                 "--data.init_args.root", pairs, "--trainer.max_epochs", "2",
-                 "--trainer.logger.init_args.save_dir", disk / "runs")  # fmt: skip
+    result = job(*tiny_fit_args(pairs, disk / "runs", epochs=2))
     # The fit had started (its summary and warnings are said): no traceback, from any thread,
     # and its last word is the one line of the rule.
     said = result.stderr + result.stdout
@@ -488,24 +485,14 @@ def test_fit_refuses_swapped_images_whose_frame_records_were_deleted(job, render
     swap_first_two_left_images(data)
     for records in (data / "images").rglob(".frames.jsonl"):
         records.unlink()
-    refused(job("fit", "--model", "stereo_lightning.tasks.PositionRegressionTask",
-                "--model.init_args.arch", "tiny", "--model.init_args.input_size", "[64, 36]",
-                "--data", "stereo_lightning.data.datamodules.StereoPairDataModule",
-                "--data.init_args.root", data, "--trainer.max_epochs", "1",
-                "--trainer.logger.init_args.save_dir", tmp_path / "runs"),
-            "no frame record")  # fmt: skip
+    refused(job(*tiny_fit_args(data, tmp_path / "runs")), "no frame record")
 
 
 def test_a_training_cache_edited_since_it_was_built_is_rebuilt(job, tmp_path):
     import numpy as np
 
     data = write_fake_dataset(tmp_path / "cached", name="cached", size=SMALL)
-    args = ["fit", "--model", "stereo_lightning.tasks.PositionRegressionTask",
-            "--model.init_args.arch", "tiny", "--model.init_args.input_size", "[64, 36]",
-            "--data", "stereo_lightning.data.datamodules.StereoPairDataModule",
-            "--data.init_args.root", data, "--trainer.max_epochs", "1",
-            "--trainer.enable_progress_bar", "false",
-            "--trainer.logger.init_args.save_dir", tmp_path / "runs"]  # fmt: skip
+    args = [*tiny_fit_args(data, tmp_path / "runs"), "--trainer.enable_progress_bar", "false"]
     assert job(*args).returncode == 0
     labels = next((data / "cache").glob("train-*/labels.npy"))
     clean = np.load(labels)
@@ -908,12 +895,7 @@ def test_an_edited_svr_model_a_non_finite_label_and_a_truncated_image_are_one_li
 
 
 def test_predicting_into_a_read_only_folder_is_one_line(job, run, tmp_path):
-    mount = tmp_path / "read-only"
-    mount.mkdir()
-    made = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m,ro", "tmpfs", str(mount)],
-                          capture_output=True, text=True)  # fmt: skip
-    if made.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {made.stderr.strip() or made.returncode}")
+    mount = tmpfs(tmp_path / "read-only", "size=1m,ro")
     try:
         refused(job("predict", "--config", run["config"], "--ckpt_path", run["ckpt"],
                     "--trainer.logger", "false",

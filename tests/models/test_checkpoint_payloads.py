@@ -9,7 +9,7 @@ from stereo_lightning.models.registry import build_cnn, load_model, read_state_d
 # Imported here, not in a test: Lightning's log handler binds the stderr of its first import.
 from stereo_lightning.tasks.cli import main as training_cli
 from stereo_lightning.testing import write_fake_dataset
-from tests.helpers import payload_checkpoint
+from tests.helpers import payload_checkpoint, tiny_fit_args
 from tests.tiny_fit import fit_config
 
 SMALL = (64, 36)
@@ -72,12 +72,7 @@ def _cli(args) -> int:
 @pytest.mark.parametrize("subcommand", ["fit", "validate", "test", "predict"])
 def test_the_training_cli_refuses_it_as_ckpt_path(subcommand, evil, pairs, tmp_path, capsys):
     args = [
-        subcommand,
-        "--model", "stereo_lightning.tasks.PositionRegressionTask",
-        "--model.init_args.arch", "tiny", "--model.init_args.input_size", "[64, 36]",
-        "--data", "stereo_lightning.data.datamodules.StereoPairDataModule",
-        "--data.init_args.root", str(pairs),
-        "--trainer.logger.init_args.save_dir", str(tmp_path / "runs"),
+        *tiny_fit_args(pairs, tmp_path / "runs", epochs=None, subcommand=subcommand),
         "--ckpt_path", str(evil["path"]),
     ]  # fmt: skip
     err = _one_line_refusal(capsys, _cli(args))
@@ -85,15 +80,7 @@ def test_the_training_cli_refuses_it_as_ckpt_path(subcommand, evil, pairs, tmp_p
 
 
 def test_weights_only_false_is_refused(pairs, tmp_path, capsys):
-    args = [
-        "fit",
-        "--model", "stereo_lightning.tasks.PositionRegressionTask",
-        "--model.init_args.arch", "tiny", "--model.init_args.input_size", "[64, 36]",
-        "--data", "stereo_lightning.data.datamodules.StereoPairDataModule",
-        "--data.init_args.root", str(pairs), "--trainer.max_epochs", "0",
-        "--trainer.logger.init_args.save_dir", str(tmp_path / "runs"),
-        "--weights_only", "false",
-    ]  # fmt: skip
+    args = [*tiny_fit_args(pairs, tmp_path / "runs", epochs=0), "--weights_only", "false"]
     assert "--weights_only false is refused" in _one_line_refusal(capsys, _cli(args))
 
 
@@ -138,12 +125,7 @@ def test_a_payload_resumed_as_last_is_refused_in_one_line(evil, pairs, tmp_path,
     checkpoints.mkdir(parents=True)
     shutil.copy(evil["path"], checkpoints / "last.ckpt")
     args = [
-        "fit",
-        "--model", "stereo_lightning.tasks.PositionRegressionTask",
-        "--model.init_args.arch", "tiny", "--model.init_args.input_size", "[64, 36]",
-        "--data", "stereo_lightning.data.datamodules.StereoPairDataModule",
-        "--data.init_args.root", str(pairs), "--trainer.max_epochs", "1",
-        "--trainer.logger.init_args.save_dir", str(tmp_path / "runs"),
+        *tiny_fit_args(pairs, tmp_path / "runs"),
         "--trainer.logger.init_args.name", "evil", "--trainer.logger.init_args.version", "v0",
         "--ckpt_path", "last",
     ]  # fmt: skip

@@ -7,7 +7,7 @@ import pytest
 
 from stereo_lightning.pipelines.compare import main as compare_main
 from stereo_lightning.testing import write_fake_dataset
-from tests.tiny_fit import fit_config
+from tests.tiny_fit import fit_tiny_cnn
 
 SMALL = (64, 36)
 
@@ -16,14 +16,7 @@ SMALL = (64, 36)
 def tiny_run(tmp_path_factory):
     base = tmp_path_factory.mktemp("compare")
     data = write_fake_dataset(base / "pairs", name="pairs", size=SMALL)
-    run = fit_config(base, {
-        "model": {"class_path": "stereo_lightning.tasks.PositionRegressionTask",
-                  "init_args": {"arch": "tiny", "input_size": list(SMALL), "lr": 0.01}},
-        "data": {"class_path": "stereo_lightning.data.datamodules.StereoPairDataModule",
-                 "init_args": {"root": str(data), "batch_size": 4}},
-        "trainer": {"max_epochs": 1, "enable_progress_bar": False},
-    })  # fmt: skip
-    return {**run, "data": data}
+    return fit_tiny_cnn(base, data)
 
 
 def test_every_checkpoint_and_sgbm_are_scored_in_one_report(tiny_run, capsys):

@@ -1,6 +1,7 @@
 """`make robustness`: sweeps, the doubling level, and a whole run on a tiny fake dataset."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -17,7 +18,7 @@ from stereo_lightning.pipelines.robustness import (
 from stereo_lightning.pipelines.robustness import main as robustness_main
 from stereo_lightning.testing import write_card_only, write_fake_dataset
 from tests.helpers import miscalibrated_copy
-from tests.tiny_fit import fit_config
+from tests.tiny_fit import fit_tiny_cnn
 
 SMALL = (64, 36)
 
@@ -72,15 +73,7 @@ def test_the_doubling_level_is_interpolated_between_the_levels_around_it():
 def tiny_run(tmp_path_factory):
     base = tmp_path_factory.mktemp("robust")
     data = write_fake_dataset(base / "clean", name="clean", size=SMALL)
-    run = fit_config(base, {
-        "model": {"class_path": "stereo_lightning.tasks.PositionRegressionTask",
-                  "init_args": {"arch": "tiny", "input_size": list(SMALL), "lr": 0.01}},
-        "data": {"class_path": "stereo_lightning.data.datamodules.StereoPairDataModule",
-                 "init_args": {"root": str(data), "dataset_name": "clean",
-                               "batch_size": 4}},
-        "trainer": {"max_epochs": 2, "enable_progress_bar": False},
-    })  # fmt: skip
-    return {**run, "data": data}
+    return fit_tiny_cnn(base, data, max_epochs=2, dataset_name="clean")
 
 
 @pytest.fixture(scope="module")
@@ -160,19 +153,25 @@ def calibrated(tiny_run):
     return miscalibrated_copy(tiny_run["data"], tiny_run["base"] / "calibrated")
 
 
+def rendered_jpeg_args(tiny_run, rendered: Path, sweeps_name: str) -> list[str]:
+    """robustness's arguments for the tiny run with one JPEG level (first_sweep's, so its
+    report folder's files are reused) and ``rendered`` as the re-rendered set."""
+    base = tiny_run["base"]
+    sweeps = base / sweeps_name
+    sweeps.write_text(yaml.safe_dump({"sweeps": {
+        "jpeg": {"parameter": "quality", "values": [5], "none": 100}}}))  # fmt: skip
+    return ["--data", str(tiny_run["data"]), "--ckpts", str(tiny_run["ckpt"]),
+            "--labels", "tiny", "--sweeps", str(sweeps), "--out", str(base / "report"),
+            "--work", str(base / "work"), "--workers", "1",
+            "--rendered-data", str(rendered)]  # fmt: skip
+
+
 def test_the_calibration_section_scores_every_model_and_sgbm_told_the_true_rig(
     tiny_run, first_sweep, calibrated
 ):
-    base = tiny_run["base"]
-    calibration = calibrated
-    sweeps = base / "no-sweeps.yaml"  # first_sweep's level, in its report folder: only the
-    sweeps.write_text(yaml.safe_dump({"sweeps": {  # re-rendered set's predictions are new
-        "jpeg": {"parameter": "quality", "values": [5], "none": 100}}}))  # fmt: skip
-    out = base / "report"
-    args = ["--data", str(tiny_run["data"]), "--ckpts", str(tiny_run["ckpt"]),
-            "--labels", "tiny", "--sweeps", str(sweeps), "--out", str(out),
-            "--work", str(base / "work"), "--workers", "1",
-            "--rendered-data", str(calibration)]  # fmt: skip
+    # first_sweep's level, in its report folder: only the re-rendered set's predictions are new
+    args = rendered_jpeg_args(tiny_run, calibrated, "no-sweeps.yaml")
+    out = tiny_run["base"] / "report"
     assert robustness_main(args) == 0
     (section,) = json.loads((out / "report.json").read_text())["rendered"]
     assert section["samples"] == 4 and section["largest_rig_error"]["right_yaw_error_deg"] == 0.4
@@ -190,18 +189,10 @@ def test_the_calibration_section_scores_every_model_and_sgbm_told_the_true_rig(
 def test_the_hybrid_from_a_model_is_one_more_row_everywhere_and_told_the_true_rig(
     tiny_run, first_sweep, calibrated, capsys
 ):
-    base = tiny_run["base"]
-    calibration = calibrated
-    sweeps = base / "jpeg-only.yaml"
-    sweeps.write_text(yaml.safe_dump({"sweeps": {
-        "jpeg": {"parameter": "quality", "values": [5], "none": 100}}}))  # fmt: skip
     # first_sweep's folder: the model's and SGBM + ICP's files there are reused (a test of a
     # minute otherwise), the hybrids are new.
-    out = base / "report"
-    args = ["--data", str(tiny_run["data"]), "--ckpts", str(tiny_run["ckpt"]),
-            "--labels", "tiny", "--sweeps", str(sweeps), "--out", str(out),
-            "--work", str(base / "work"), "--workers", "1",
-            "--rendered-data", str(calibration)]  # fmt: skip
+    args = rendered_jpeg_args(tiny_run, calibrated, "jpeg-only.yaml")
+    base, out = tiny_run["base"], tiny_run["base"] / "report"
     assert robustness_main([*args, "--hybrid-from", "other"]) == 2
     assert "--hybrid-from: 'other' is not one of --labels" in capsys.readouterr().err
     assert robustness_main([*args, "--hybrid-from", "tiny"]) == 0

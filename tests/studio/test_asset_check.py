@@ -20,41 +20,35 @@ def test_real_images_and_meshes_pass(tmp_path):
     check_model_file(blend)
 
 
-@pytest.mark.parametrize(
-    ("name", "content", "match"),
-    [
-        ("text.png", b"this is not an image\n", "is not a PNG image"),
-        ("empty.png", b"", "is empty"),
-        ("cut.png", b"\x89PNG\r\n\x1a\n" + bytes(40), "cut short"),
-        ("photo.jpg", b"GIF89a", "is not a JPG image"),
-        ("ground.gif", b"GIF89a", "unsupported image type"),
-        ("fake.webp", b"RIFF\x00\x00\x00\x00WAVE", "is not a WEBP image"),
-    ],
-)
-def test_bad_ground_images_are_named(tmp_path, name, content, match):
-    path = tmp_path / name
-    path.write_bytes(content)
-    with pytest.raises(ValueError, match=match):
-        check_image_file(path)
+BAD_GROUND_IMAGES = [
+    ("text.png", b"this is not an image\n", "is not a PNG image"),
+    ("empty.png", b"", "is empty"),
+    ("cut.png", b"\x89PNG\r\n\x1a\n" + bytes(40), "cut short"),
+    ("photo.jpg", b"GIF89a", "is not a JPG image"),
+    ("ground.gif", b"GIF89a", "unsupported image type"),
+    ("fake.webp", b"RIFF\x00\x00\x00\x00WAVE", "is not a WEBP image"),
+]
+BAD_RECEIVER_MODELS = [
+    ("notes.obj", b"hello world\n", "needs vertices and faces"),
+    ("empty.obj", b"", "is empty"),
+    ("random.blend", bytes(range(256)), "is not a Blender file"),
+    ("random.fbx", bytes(range(256)), "is not an FBX file"),
+    ("random.glb", b"\x00" * 20, "is not a binary glTF"),
+    ("nomesh.gltf", b'{"asset": {"version": "2.0"}}', "holds no mesh"),
+    ("model.stl", b"solid x", "unsupported model type"),
+]
 
 
 @pytest.mark.parametrize(
-    ("name", "content", "match"),
-    [
-        ("notes.obj", b"hello world\n", "needs vertices and faces"),
-        ("empty.obj", b"", "is empty"),
-        ("random.blend", bytes(range(256)), "is not a Blender file"),
-        ("random.fbx", bytes(range(256)), "is not an FBX file"),
-        ("random.glb", b"\x00" * 20, "is not a binary glTF"),
-        ("nomesh.gltf", b'{"asset": {"version": "2.0"}}', "holds no mesh"),
-        ("model.stl", b"solid x", "unsupported model type"),
-    ],
+    ("check", "name", "content", "match"),
+    [(check_image_file, *case) for case in BAD_GROUND_IMAGES]
+    + [(check_model_file, *case) for case in BAD_RECEIVER_MODELS],
 )
-def test_bad_receiver_models_are_named(tmp_path, name, content, match):
+def test_bad_ground_images_and_receiver_models_are_named(tmp_path, check, name, content, match):
     path = tmp_path / name
     path.write_bytes(content)
     with pytest.raises(ValueError, match=match):
-        check_model_file(path)
+        check(path)
 
 
 def _chunk(kind: bytes, body: bytes) -> bytes:
