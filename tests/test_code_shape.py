@@ -25,7 +25,6 @@ ALLOWED = {
     "stereo_lightning/classical/icp.py::translation_search": "parameters",
     "stereo_lightning/classical/icp.py::icp": "parameters",
     # being reworked on this branch, one commit each
-    "stereo_lightning/classical/cli.py::run": "lines",
     "stereo_lightning/data/cache.py::load_split_arrays": "parameters",
     "stereo_lightning/data/cache.py::_decode_into": "parameters",
     "stereo_lightning/pipelines/keypoint_runs.py::run": "parameters",

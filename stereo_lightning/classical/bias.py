@@ -24,16 +24,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 
 from stereo_lightning.console import program
 from stereo_lightning.dataset import DatasetError
+from stereo_lightning.dataset.atomic import write_table
 from stereo_lightning.errors import InputError, check_writable_folder, exit_on_input_error
 from stereo_lightning.evaluation.predictions import (
     PREDICTED_COLUMNS,
@@ -294,9 +293,7 @@ def main(argv: list[str] | None = None) -> int:
         bias = fit_bias_from(read_predictions_table(args.fit_on))
         table = corrected_table(table, bias)
         biases = {"": bias}
-    tmp = args.out.with_name(f".{args.out.name}.tmp-{os.getpid()}")
-    pq.write_table(table, tmp)
-    os.replace(tmp, args.out)
+    write_table(table, args.out)
     if args.bias_out is not None:
         args.bias_out.write_text(table.schema.metadata[METADATA_KEY].decode() + "\n")
     print(f"wrote {args.out}")

@@ -27,12 +27,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
-import pyarrow.parquet as pq
 
 from stereo_lightning.classical.hybrid import LearnedStarts, decide
 from stereo_lightning.classical.icp import ICPParams
@@ -45,6 +44,7 @@ from stereo_lightning.classical.pipeline import (
 from stereo_lightning.classical.stereo import SGBMParams, num_disparities_for
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset, DatasetError
+from stereo_lightning.dataset.atomic import write_table
 from stereo_lightning.dataset.card import receiver_families
 from stereo_lightning.dataset.manifest import SPLITS
 from stereo_lightning.errors import InputError, check_writable_folder, exit_on_input_error
@@ -236,7 +236,7 @@ def _check_output(args) -> None:
         raise ValueError("--limit must be at least 1")
 
 
-def run(args) -> tuple[Path, int, int]:
+def _check_args(args) -> None:
     if args.trust_sigma_m is not None and not args.trust_sigma_m > 0:
         raise InputError(f"--trust-sigma-m must be positive metres, got {args.trust_sigma_m}")
     if args.trust_sigma_m is not None and args.start_from is None:
@@ -244,8 +244,11 @@ def run(args) -> tuple[Path, int, int]:
     if args.window_margin_m is not None and args.start_from is None:
         raise InputError("--window-margin-m needs --start-from (the window is a start's)")
     _check_output(args)
-    data = Dataset(args.data)
-    card, table = data.card(), data.manifest()
+
+
+def _chosen_rows(args, table) -> list[dict]:
+    """The manifest rows of ``--split`` (``--last-frames``: each sequence's last), up to
+    ``--limit``."""
     rows = table.to_pylist()
     if args.split != ALL_SPLITS:
         rows = [row for row in rows if row["split"] in args.split.split(",")]
@@ -253,8 +256,120 @@ def run(args) -> tuple[Path, int, int]:
         rows = last_frames(rows)
     if not rows:
         raise DatasetError(f"{args.data}: split {args.split!r} is empty")
-    rows = rows[: args.limit] if args.limit else rows
+    return rows[: args.limit] if args.limit else rows
+
+
+@dataclass
+class _Estimates:
+    """run's answer for each row: the position, ICP's attitude as the datasets' (roll, pitch,
+    yaw; a failed pair keeps the nominal zero, what one knows without looking), σ and the path
+    (the hybrid's), each stage's time, the sensed points and the two flags."""
+
+    predicted: np.ndarray
+    attitude: np.ndarray
+    sigma: np.ndarray
+    paths: np.ndarray
+    timings: dict[str, np.ndarray]
+    sensed: np.ndarray
+    failed: np.ndarray
+    low_confidence: np.ndarray
+
+    @classmethod
+    def empty(cls, count: int) -> _Estimates:
+        return cls(
+            predicted=np.empty((count, 3)),
+            attitude=np.zeros((count, 3)),
+            sigma=np.zeros((count, 3)),
+            paths=np.full(count, "classical", dtype=object),
+            timings={stage: np.empty(count) for stage in STAGES},
+            sensed=np.zeros(count, dtype=np.int64),
+            failed=np.zeros(count, dtype=bool),
+            low_confidence=np.zeros(count, dtype=bool),
+        )
+
+    def record(self, i: int, estimate, fallback: np.ndarray, error=None) -> None:
+        """Row ``i``'s SGBM + ICP ``estimate``, or, where it found no receiver (``error``),
+        the fallback position, flagged."""
+        if estimate is None:
+            self.failed[i], self.low_confidence[i], self.predicted[i] = True, True, fallback
+            for stage in STAGES:
+                self.timings[stage][i] = (error.timings_ms or {}).get(stage, np.nan)
+            return
+        self.predicted[i], self.sensed[i] = estimate.position, estimate.sensed_points
+        self.attitude[i] = matrix_to_euler(estimate.rotation)
+        self.low_confidence[i] = estimate.low_confidence
+        for stage in STAGES:
+            self.timings[stage][i] = estimate.timings_ms[stage]
+
+    def decide(self, i: int, decision) -> None:
+        """The hybrid's answer for row ``i`` (classical.hybrid.decide)."""
+        self.predicted[i], self.attitude[i], self.sigma[i] = (
+            decision.position,
+            decision.attitude_deg,
+            decision.sigma_m,
+        )
+        self.paths[i] = decision.path
+
+
+def _estimate_rows(args, data: Dataset, rows, estimator_for, learned, fallback) -> _Estimates:
+    """SGBM + ICP (from the learned starts, where given) on each row's pair."""
+    found = _Estimates.empty(len(rows))
+    for i, row in enumerate(rows):
+        left, right = (read_dataset_image(data, row[key]) for key in ("left_path", "right_path"))
+        told = None
+        if args.rig == "true":
+            told = RightCameraError.from_values(row[c] for c in RIG_ERROR_COLUMNS)
+        estimator = estimator_for(row["receiver_family"])[0]
+        start = learned.start(row["sample_id"]) if learned is not None else None
+        search = learned is None or not learned.is_trusted(row["sample_id"])
+        try:
+            estimate = estimator.estimate(left, right, told, start=start, search=search)
+        except NoReceiverError as error:
+            estimate = None
+            found.record(i, None, fallback, error)
+        else:
+            found.record(i, estimate, fallback)
+        if learned is not None:
+            found.decide(i, decide(estimate, learned.answer(row["sample_id"]), not search))
+    return found
+
+
+def _predictions_table(args, card: dict, rows, found: _Estimates, with_boom: bool, sgbm, hybrid):
+    """The predictions file's table, its metadata saying how it was made."""
+    metadata = {
+        "stereo_lightning.model": "hybrid" if hybrid else "classical sgbm+icp",
+        "stereo_lightning.dataset": card.get("name", ""),
+        "stereo_lightning.boom_mask": str(with_boom),
+        "stereo_lightning.rig": args.rig,
+        "stereo_lightning.trust_sigma_m": str(args.trust_sigma_m),
+        "stereo_lightning.sgbm": json.dumps(sgbm.__dict__),
+    }
     labels = np.array([[row["x"], row["y"], row["z"]] for row in rows])
+    true_attitude = np.array([[row[a] for a in ANGLES] for row in rows], dtype=np.float64)
+    return predictions_table(
+        [row["sample_id"] for row in rows],
+        found.predicted,
+        labels,
+        [row["split"] for row in rows],
+        latency_ms=found.timings["total_ms"],
+        metadata=metadata,
+        extra={
+            **{stage: found.timings[stage] for stage in STAGES if stage != "total_ms"},
+            **{f"{a}_pred": found.attitude[:, k] for k, a in enumerate(ANGLES)},
+            **{f"{a}_true": true_attitude[:, k] for k, a in enumerate(ANGLES)},
+            "sensed_points": found.sensed,
+            "failed": found.failed,
+            "low_confidence": found.low_confidence,
+            **(_hybrid_columns(found.paths, found.sigma) if hybrid else {}),
+        },
+    )
+
+
+def run(args) -> tuple[Path, int, int]:
+    _check_args(args)
+    data = Dataset(args.data)
+    card, table = data.card(), data.manifest()
+    rows = _chosen_rows(args, table)
     all_x = table.column("x").to_numpy()
     estimators = {}
 
@@ -272,84 +387,19 @@ def run(args) -> tuple[Path, int, int]:
         learned = LearnedStarts(args.start_from, args.trust_sigma_m)
         learned.check_covers(row["sample_id"] for row in rows)
     estimator, with_boom = estimator_for(rows[0]["receiver_family"])
-    sgbm = estimator.sgbm
-    fallback = fallback_position(all_x)
-    predicted = np.empty_like(labels)
-    # ICP's body → world turn as the datasets' (roll, pitch, yaw); a failed pair gets the
-    # nominal attitude, zero, what one knows without looking.
-    attitude = np.zeros_like(labels)
-    true_attitude = np.array([[row[a] for a in ANGLES] for row in rows], dtype=np.float64)
-    timings = {stage: np.empty(len(rows)) for stage in STAGES}
-    sensed = np.zeros(len(rows), dtype=np.int64)
-    failed = np.zeros(len(rows), dtype=bool)
-    low_confidence = np.zeros(len(rows), dtype=bool)
-    sigma = np.zeros_like(labels)
-    paths = np.full(len(rows), "classical", dtype=object)
-    for i, row in enumerate(rows):
-        left, right = (read_dataset_image(data, row[key]) for key in ("left_path", "right_path"))
-        told = None
-        if args.rig == "true":
-            told = RightCameraError.from_values(row[c] for c in RIG_ERROR_COLUMNS)
-        estimator = estimator_for(row["receiver_family"])[0]
-        start = learned.start(row["sample_id"]) if learned is not None else None
-        search = learned is None or not learned.is_trusted(row["sample_id"])
-        try:
-            estimate = estimator.estimate(left, right, told, start=start, search=search)
-        except NoReceiverError as error:
-            failed[i], low_confidence[i], predicted[i] = True, True, fallback
-            for stage in STAGES:
-                timings[stage][i] = (error.timings_ms or {}).get(stage, np.nan)
-            estimate = None
-        else:
-            predicted[i], sensed[i] = estimate.position, estimate.sensed_points
-            attitude[i] = matrix_to_euler(estimate.rotation)
-            low_confidence[i] = estimate.low_confidence
-            for stage in STAGES:
-                timings[stage][i] = estimate.timings_ms[stage]
-        if learned is not None:
-            decision = decide(estimate, learned.answer(row["sample_id"]), not search)
-            predicted[i], attitude[i], sigma[i] = (
-                decision.position,
-                decision.attitude_deg,
-                decision.sigma_m,
-            )
-            paths[i] = decision.path
-    metadata = {
-        "stereo_lightning.model": "classical sgbm+icp" if learned is None else "hybrid",
-        "stereo_lightning.dataset": card.get("name", ""),
-        "stereo_lightning.boom_mask": str(with_boom),
-        "stereo_lightning.rig": args.rig,
-        "stereo_lightning.trust_sigma_m": str(args.trust_sigma_m),
-        "stereo_lightning.sgbm": json.dumps(sgbm.__dict__),
-    }
-    result = predictions_table(
-        [row["sample_id"] for row in rows],
-        predicted,
-        labels,
-        [row["split"] for row in rows],
-        latency_ms=timings["total_ms"],
-        metadata=metadata,
-        extra={
-            **{stage: timings[stage] for stage in STAGES if stage != "total_ms"},
-            **{f"{a}_pred": attitude[:, k] for k, a in enumerate(ANGLES)},
-            **{f"{a}_true": true_attitude[:, k] for k, a in enumerate(ANGLES)},
-            "sensed_points": sensed,
-            "failed": failed,
-            "low_confidence": low_confidence,
-            **(_hybrid_columns(paths, sigma) if learned is not None else {}),
-        },
-    )
+    found = _estimate_rows(args, data, rows, estimator_for, learned, fallback_position(all_x))
+    hybrid = learned is not None
+    result = _predictions_table(args, card, rows, found, with_boom, estimator.sgbm, hybrid)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_name(f".{args.out.name}.tmp-{os.getpid()}")
-    pq.write_table(result, tmp)
-    os.replace(tmp, args.out)
-    rig = estimator.rig
-    records = latency_records(timings, f"{rig.width}x{rig.height}", card.get("name", "dataset"))
+    write_table(result, args.out)
+    rig = estimator.rig  # every family's estimator has the dataset's one rig
+    name = card.get("name", "dataset")
+    records = latency_records(found.timings, f"{rig.width}x{rig.height}", name)
     latency_path = args.out.with_suffix(".latency.json")
     latency_path.write_text(json.dumps(records, indent=2) + "\n")
     if args.bench_out:
         emit(records, args.bench_out)
-    return args.out, int(failed.sum()), len(rows)
+    return args.out, int(found.failed.sum()), len(rows)
 
 
 def _hybrid_columns(paths: np.ndarray, sigma: np.ndarray) -> dict:

@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import stereo_lightning
+from stereo_lightning.dataset.atomic import write_atomically
 from stereo_lightning.dataset.manifest import CARD_NAME
 from stereo_lightning.errors import InputError
 from stereo_lightning.studio.camera import StereoRig
@@ -242,9 +242,7 @@ def human_card(card: dict) -> str:
 
 
 def _write_atomically(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    write_atomically(path, lambda tmp: tmp.write_text(text))
 
 
 def config_mismatch(card: dict[str, Any], config: StudioConfig) -> str | None:

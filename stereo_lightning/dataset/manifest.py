@@ -7,7 +7,6 @@ can refuse a manifest of another dataset.
 
 from __future__ import annotations
 
-import os
 import re
 from pathlib import Path
 
@@ -15,6 +14,7 @@ import pyarrow as pa
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
+from stereo_lightning.dataset.atomic import write_table
 from stereo_lightning.errors import InputError
 
 MANIFEST_DIR = "manifest"
@@ -101,9 +101,7 @@ def schema_for(dataset_name: str) -> pa.Schema:
 def write_shard(table: pa.Table, path: Path) -> None:
     """Write atomically: a reader (or a resumed run) never sees a half-written shard."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    pq.write_table(table, tmp)
-    os.replace(tmp, path)
+    write_table(table, path)
 
 
 def shard_name(index: int, count: int) -> str:

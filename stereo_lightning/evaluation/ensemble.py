@@ -17,7 +17,6 @@ samples; a file of other samples is refused in one line.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
@@ -26,6 +25,7 @@ import pyarrow.parquet as pq
 
 from stereo_lightning.console import program
 from stereo_lightning.dataset import DatasetError
+from stereo_lightning.dataset.atomic import write_table
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.predictions import Predictions, predictions_table, read_predictions
 from stereo_lightning.output_guard import refuse_destructive_output
@@ -74,9 +74,7 @@ def write(result: dict, splits, path: Path, labels: list[str]) -> None:
         metadata={"stereo_lightning.model": f"ensemble of {', '.join(labels)}"},
     )  # fmt: skip
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    pq.write_table(table, tmp)
-    os.replace(tmp, path)
+    write_table(table, path)
 
 
 @exit_on_input_error

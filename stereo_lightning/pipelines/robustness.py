@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import os
 import shutil
 import sys
 from dataclasses import dataclass
@@ -39,6 +38,7 @@ from stereo_lightning.classical import LABEL as CLASSICAL_LABEL
 from stereo_lightning.classical.bias import AxisBias, corrected_table, fit_bias_from
 from stereo_lightning.console import program
 from stereo_lightning.dataset import Dataset
+from stereo_lightning.dataset.atomic import write_table
 from stereo_lightning.dataset.manifest import OPTIONAL_DEFAULTS
 from stereo_lightning.errors import InputError, exit_on_input_error
 from stereo_lightning.output_guard import refuse_destructive_output
@@ -283,9 +283,7 @@ def debiased_predictions(s: Settings, predictions: Path) -> Path:
     if not out.exists():
         import pyarrow.parquet as pq
 
-        tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")  # two runs at once: apart
-        pq.write_table(corrected_table(pq.read_table(predictions), s.hybrid_bias), tmp)
-        tmp.replace(out)
+        write_table(corrected_table(pq.read_table(predictions), s.hybrid_bias), out)
     return out
 
 

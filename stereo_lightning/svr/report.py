@@ -4,22 +4,19 @@ TensorBoard scalars, text and figures, and prediction tables."""
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
-import pyarrow.parquet as pq
 
+from stereo_lightning.dataset.atomic import write_atomically, write_table
 from stereo_lightning.evaluation.predictions import predictions_table
 from stereo_lightning.evaluation.report import finite_or_null
 
 
 def write_json(data: dict, path: Path) -> None:
     """Strict JSON, atomically: an undefined metric (R² of a constant axis) is null."""
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     text = json.dumps(finite_or_null(data), indent=2, allow_nan=False, default=_jsonable)
-    tmp.write_text(text + "\n")
-    os.replace(tmp, path)
+    write_atomically(path, lambda tmp: tmp.write_text(text + "\n"))
 
 
 def _jsonable(value):
@@ -36,9 +33,7 @@ def write_predictions(
     """The prediction file every model of the project writes (`stereo_lightning.evaluation.
     predictions`): sample_id, split, x/y/z_pred, x/y/z_true, metres."""
     table = predictions_table(sample_ids, predicted, true, split=split)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    pq.write_table(table, tmp)
-    os.replace(tmp, path)
+    write_table(table, path)
 
 
 def candidates_markdown(rows: list[dict]) -> str:

@@ -8,11 +8,11 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 import torch
 from lightning.pytorch import LightningModule, Trainer
 from lightning.pytorch.callbacks import BasePredictionWriter, EarlyStopping, ModelCheckpoint
 
+from stereo_lightning.dataset.atomic import write_table
 from stereo_lightning.output_guard import refuse_destructive_output
 
 
@@ -182,6 +182,4 @@ class PredictionWriter(BasePredictionWriter):
             table = table.replace_schema_metadata({k: str(v) for k, v in metadata.items()})
         assert self._path is not None
         self._path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = self._path.with_name(f".{self._path.name}.tmp-{os.getpid()}")
-        pq.write_table(table, tmp)
-        os.replace(tmp, self._path)
+        write_table(table, self._path)
