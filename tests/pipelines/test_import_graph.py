@@ -9,7 +9,12 @@ import stereo_lightning.pipelines
 PACKAGE = "stereo_lightning.pipelines"
 FOLDER = Path(stereo_lightning.pipelines.__file__).parent
 # A module that is one job's own part, imported by that job alone.
-JOB_PARTS = {"reproduce_report": "reproduce"}
+JOB_PARTS = {
+    "reproduce_report": "reproduce",
+    "robustness_sweeps": "robustness",
+    "robustness_steps": "robustness",
+    "robustness_report": "robustness",
+}
 
 
 def modules() -> dict[str, ast.Module]:

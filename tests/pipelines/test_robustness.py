@@ -253,10 +253,12 @@ def test_the_hybrid_from_a_model_is_one_more_row_everywhere_and_told_the_true_ri
 def test_a_hybrid_trust_bound_runs_a_copy_of_its_own_with_the_bound(tmp_path, monkeypatch):
     from dataclasses import replace
 
-    from stereo_lightning.pipelines import robustness
+    from stereo_lightning.pipelines import robustness, robustness_steps
 
     ran = []
-    monkeypatch.setattr(robustness, "run_step", lambda label, args, log, program: ran.append(args))
+    monkeypatch.setattr(
+        robustness_steps, "run_step", lambda label, args, log, program: ran.append(args)
+    )
     data, start = tmp_path / "clean", tmp_path / "kp.parquet"
     start.write_bytes(b"x")
     s = robustness.Settings(data, "test", 10, {}, tmp_path / "out", tmp_path / "work", 1)
