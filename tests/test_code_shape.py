@@ -15,7 +15,7 @@ ROOTS = ("stereo_lightning", "blender", "scripts")
 
 # Each exception, by "path::qualified name", with the limit it may pass. The LightningCLI
 # `__init__`s of the LightningModules and DataModules are the config schema: their parameters
-# are the YAML keys. The others are being reworked and leave this list when they are.
+# are the YAML keys. The icp ones are being reworked and leave this list when they are.
 ALLOWED = {
     "stereo_lightning/data/datamodules.py::BaseDataModule.__init__": "parameters",
     "stereo_lightning/tasks/keypoint.py::KeypointTask.__init__": "parameters",
@@ -24,13 +24,6 @@ ALLOWED = {
     "stereo_lightning/tasks/regression.py::SequenceRegressionTask.__init__": "parameters",
     "stereo_lightning/classical/icp.py::translation_search": "parameters",
     "stereo_lightning/classical/icp.py::icp": "parameters",
-    # being reworked on this branch, one commit each
-    "stereo_lightning/data/cache.py::load_split_arrays": "parameters",
-    "stereo_lightning/data/cache.py::_decode_into": "parameters",
-    "stereo_lightning/pipelines/keypoint_runs.py::run": "parameters",
-    "stereo_lightning/pipelines/steps.py::classical_command": "parameters",
-    "stereo_lightning/testing/fake_dataset.py::write_fake_dataset": "parameters",
-    "stereo_lightning/testing/fake_dataset.py::manifest_row": "parameters",
 }
 
 

@@ -90,29 +90,44 @@ class SplitArrays:
         return self.label_range(2)
 
 
-def load_split_arrays(
-    root: Path,
-    split: str,
-    size: tuple[int, int] = (320, 180),
-    view: str = "diff",
-    grayscale: bool = False,
-    frames: int = 1,
-    dataset_name: str | None = None,
-    workers: int | None = None,
-    last_frame_only: bool = False,
-    cache_root: Path | None = None,
-    degradations: TrainDegradations | None = None,
-) -> SplitArrays:
-    """The split's arrays, from the cache when it is current, else decoded now.
+@dataclass(frozen=True)
+class Preparation:
+    """How each decoded frame becomes a network's input: resized to ``size`` (W, H), the
+    ``view`` of VIEWS, in grey or in colour."""
 
-    `size` is (W, H). `frames` > 1 groups rows into sequences by sequence_id, ordered by
-    frame_index; the label and sample_id are those of the last frame. `last_frame_only` keeps
-    one row per sequence, its last frame: the pair a CNN-LSTM's answer is compared on.
-    `dataset_name`, when given, must be the name recorded in the manifest. `cache_root` is
-    where the cache lives (default: see `default_cache_root`). `degradations` (domain
+    size: tuple[int, int]
+    view: str
+    grayscale: bool
+
+
+@dataclass(frozen=True)
+class ArrayOptions:
+    """``load_split_arrays``' keywords. `size` is (W, H). `frames` > 1 groups rows into
+    sequences by sequence_id, ordered by frame_index; the label and sample_id are those of the
+    last frame. `last_frame_only` keeps one row per sequence, its last frame: the pair a
+    CNN-LSTM's answer is compared on. `dataset_name`, when given, must be the name recorded in
+    the manifest. `workers`: decoding threads (default: one per CPU). `cache_root` is where
+    the cache lives (default: see `default_cache_root`). `degradations` (domain
     randomisation, see `stereo_lightning.data.randomise`) degrades each sample's images per
-    draw before preprocessing, ``degradations.copies`` draws per sample.
-    """
+    draw before preprocessing, ``degradations.copies`` draws per sample."""
+
+    size: tuple[int, int] = (320, 180)
+    view: str = "diff"
+    grayscale: bool = False
+    frames: int = 1
+    dataset_name: str | None = None
+    workers: int | None = None
+    last_frame_only: bool = False
+    cache_root: Path | None = None
+    degradations: TrainDegradations | None = None
+
+
+def load_split_arrays(root: Path, split: str, **options) -> SplitArrays:
+    """The split's arrays, from the cache when it is current, else decoded now; ``options``
+    are the fields of ArrayOptions."""
+    o = ArrayOptions(**options)
+    size, view, grayscale, frames = o.size, o.view, o.grayscale, o.frames
+    last_frame_only, degradations, cache_root = o.last_frame_only, o.degradations, o.cache_root
     root = Path(root)
     if view not in VIEWS:
         raise DataError(f"view {view!r} is not one of {', '.join(VIEWS)}")
@@ -121,7 +136,7 @@ def load_split_arrays(
     size = (int(size[0]), int(size[1]))
     if last_frame_only and frames != 1:
         raise DataError(f"last_frame_only selects single frames; frames is {frames}")
-    rows = _split_rows(root, split, dataset_name)
+    rows = _split_rows(root, split, o.dataset_name)
     if last_frame_only:
         rows = _last_frames(rows)
     samples = _group_into_samples(root, rows, frames)
@@ -140,7 +155,8 @@ def load_split_arrays(
         shutil.rmtree(cache_dir)  # edited since it was built: what it holds is not trusted
     if not (cache_dir / "meta.json").exists():
         try:
-            _build(root, cache_dir, samples, size, view, grayscale, workers, transform)
+            prepared = Preparation(size, view, grayscale)
+            _build(root, cache_dir, samples, prepared, o.workers, transform)
         except OSError as error:
             raise DataError(
                 f"cannot write the decoded cache into {cache_root} ({error.strerror or error}); "
@@ -307,12 +323,11 @@ def _build(
     root: Path,
     cache_dir: Path,
     samples: _Samples,
-    size: tuple[int, int],
-    view: str,
-    grayscale: bool,
+    prepared: Preparation,
     workers: int | None,
     transform=None,
 ) -> None:
+    size, view, grayscale = prepared.size, prepared.view, prepared.grayscale
     for path_lists in (samples.left, samples.right):
         for paths in path_lists:
             for rel in paths:
@@ -330,17 +345,8 @@ def _build(
     tmp.mkdir(parents=True)
     try:
         images = np.lib.format.open_memmap(tmp / "images.npy", "w+", np.uint8, shape)
-        _decode_into(
-            images.reshape(count * frames, height, width, channels),
-            root,
-            samples,
-            expected,
-            size,
-            view,
-            grayscale,
-            workers,
-            transform,
-        )
+        flat = images.reshape(count * frames, height, width, channels)
+        _decode_into(flat, root, samples, expected, prepared, workers, transform)
         images.flush()
         del images  # close the map before the folder is renamed
         np.save(tmp / "labels.npy", samples.labels)
@@ -367,7 +373,7 @@ def _build(
 
 
 def _decode_into(
-    flat: np.ndarray, root, samples, expected, size, view, grayscale, workers, transform=None
+    flat: np.ndarray, root, samples, expected, prepared: Preparation, workers, transform=None
 ) -> None:
     """Decode every frame into its row of `flat` (N·T rows), on threads: OpenCV's decoding
     and resizing release the GIL. `transform` (left, right, sample, frame) → (left, right)
@@ -383,7 +389,9 @@ def _decode_into(
         right = _decode(root, samples.right[sample][frame], expected, dataset)
         if transform is not None:
             left, right = transform(left, right, sample, frame)
-        flat[index] = _prepare(preprocessing, left, right, size, view, grayscale)
+        flat[index] = _prepare(
+            preprocessing, left, right, prepared.size, prepared.view, prepared.grayscale
+        )
 
     with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
         try:

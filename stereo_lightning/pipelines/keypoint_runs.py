@@ -6,6 +6,7 @@ frames. The steps are the ones ``pipelines.keypoints`` and docs/keypoints.md des
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +36,7 @@ from stereo_lightning.pipelines.runs import (
 )
 from stereo_lightning.pipelines.scoring import rows_by_label, samples_by_family, scores
 from stereo_lightning.pipelines.scoring import summary as interval_summary
-from stereo_lightning.pipelines.steps import PY, REPO, classical_command
+from stereo_lightning.pipelines.steps import PY, REPO, HybridStart, classical_command
 
 KEYPOINT_LABEL = "Stereo key points"
 HYBRID_LABEL = "SGBM + ICP, key-point start"  # the hybrid (classical.hybrid) from them
@@ -93,9 +94,8 @@ def hybrid(
     predictions = s.out / "predictions" / f"{name}{suffix}.parquet"
     # Made again when the start is newer (its model predicted again, by a newer geometry).
     if not predictions.exists() or predictions.stat().st_mtime_ns < start_from.stat().st_mtime_ns:
-        args = classical_command(data, predictions, overwrite=True, start_from=start_from,
-                                 last_frames=last_frames, split=split,
-                                 trust_sigma_m=bound)  # fmt: skip
+        args = classical_command(data, predictions, overwrite=True, last_frames=last_frames,
+                                 split=split, start=HybridStart(start_from, bound))  # fmt: skip
         step(s, f"SGBM + ICP from {start_from.stem}", args, f"hybrid-{name}")
     return predictions
 
@@ -144,16 +144,23 @@ def fit_keypoints(
     return pairs, run_dir
 
 
+@dataclass(frozen=True)
+class Training:
+    """How the key-point model is fitted beyond its recipe (``run``'s keywords of that name)."""
+
+    train_degradations: Path | None = None
+    input_size: str = DEFAULT_INPUT
+    train_alternate: str | None = None
+
+
 def run(
     s: Settings,
     fraction: float,
     cnn_predictions: Path | None = None,
     sequences: Path | None = None,
     sgbm: tuple[Path | None, Path | None] = (None, None),
-    train_degradations: Path | None = None,
-    input_size: str = DEFAULT_INPUT,
-    train_alternate: str | None = None,
     finish: str | None = None,
+    **training,
 ) -> dict:
     """Fit the key-point model on ``fraction`` of the scale's pair set, and score it, SGBM +
     ICP and the hybrid on its test pairs; with ``sequences``, on the last frame of each test
@@ -162,16 +169,19 @@ def run(
     degradation config drawn per training pair (domain randomisation; the DataModule's).
     ``input_size``: the network's (W x H) of INPUT_SIZES, on a set rendered at that size.
     ``train_alternate``: a key of ALTERNATES, the other render each training pair's image is
-    drawn from half the time (the training pairs alone, rendered by ``alternate_render``).
-    ``finish``: a key of INPUT_SIZES, the render SGBM + ICP and the scores use instead."""
-    pairs, run_dir = fit_keypoints(s, fraction, train_degradations, input_size, train_alternate)
+    drawn from half the time (the training pairs alone, rendered by ``alternate_render``);
+    these three are ``training``, the fields of Training. ``finish``: a key of INPUT_SIZES,
+    the render SGBM + ICP and the scores use instead."""
+    t = Training(**training)
+    pairs, run_dir = fit_keypoints(s, fraction, t.train_degradations, t.input_size,
+                                   t.train_alternate)  # fmt: skip
     name = f"keypoint-train{fraction:.4f}"
-    width, height = INPUT_SIZES[input_size]
+    width, height = INPUT_SIZES[t.input_size]
     # The validation split too: evaluate fits σ's temperature there (and scores the test).
     keypoints = predict(s, name, run_dir, ["--data.init_args.predict_split", "val,test"])
     scored_on = pairs
     if finish is not None:
-        base = s.scale.pairs_config.removesuffix(INPUT_RENDERS[input_size])
+        base = s.scale.pairs_config.removesuffix(INPUT_RENDERS[t.input_size])
         scored_on = render(s, base + INPUT_RENDERS[finish], s.scale.pairs_count)
     classical_pairs = sgbm[0] or classical(s, scored_on, f"classical-{scored_on.name}")
     mixed = hybrid(s, scored_on, keypoints, f"hybrid-{name}", split="val,test",
@@ -191,9 +201,9 @@ def run(
         paths[CNN_HYBRID_LABEL] = path_counts(from_cnn)
     result = {
         "fraction": fraction,
-        "train_degradations": None if train_degradations is None else str(train_degradations),
+        "train_degradations": None if t.train_degradations is None else str(t.train_degradations),
         "input_size": [width, height],
-        "train_alternate": train_alternate,
+        "train_alternate": t.train_alternate,
         "finish_size": None if finish is None else list(INPUT_SIZES[finish]),
         "data": pairs.name,
         "range": range_of(s.scale.pairs_config),

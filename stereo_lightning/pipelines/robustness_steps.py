@@ -21,6 +21,7 @@ from stereo_lightning.pipelines.robustness_sweeps import RobustnessError, Sweep
 from stereo_lightning.pipelines.scoring import samples_by_family, scores
 from stereo_lightning.pipelines.steps import (
     PY,
+    HybridStart,
     check_run_checkpoints,
     classical_command,
     predict_command,
@@ -152,9 +153,9 @@ def classical_predictions(
         return predictions
     # The degraded copies hold the limited split already.
     limit = s.limit if data == s.data or data in s.rendered else None
-    start_from = None if start is None else start[1]
+    hybrid = None if start is None else HybridStart(start[1], trust)
     args = classical_command(data, predictions, split=s.split, last_frames=sequences, rig=rig,
-                             limit=limit, start_from=start_from, trust_sigma_m=trust)  # fmt: skip
+                             limit=limit, start=hybrid)  # fmt: skip
     name = SGBM_LABEL if start is None else hybrid_label(start[0])
     label = f"{name}{' (true rig)' if told else ''} on {data.name}"
     run_step(label, args, s.log(f"classical-{data.name}-{stem}{suffix}"), PROGRAM)

@@ -12,6 +12,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 from stereo_lightning.console import REPO
@@ -163,20 +164,30 @@ def fit_command(
     return [*args, *map(str, extra)]
 
 
+@dataclass(frozen=True)
+class HybridStart:
+    """Where SGBM + ICP starts as the hybrid: a learned predictions file, each estimate trusted
+    within ``trust_sigma_m`` (None: the classical command's own rule)."""
+
+    predictions: Path
+    trust_sigma_m: float | None = None
+
+
 def classical_command(
     data: Path, out: Path, *, split: str = "test", overwrite: bool = False,
     last_frames: bool = False, rig: str = "nominal", limit: int | None = None,
-    start_from: Path | None = None, trust_sigma_m: float | None = None,
+    start: HybridStart | None = None,
 ) -> list[str]:  # fmt: skip
-    """SGBM + ICP over one split (``start_from``: the hybrid, from a learned file, trusted
-    within ``trust_sigma_m``)."""
+    """SGBM + ICP over one split (``start``: the hybrid, from a learned file)."""
     args = [PY, "-m", "stereo_lightning.classical", "--data", str(data), "--split", split]
     args += ["--out", str(out), "--rig", rig]
     args += ["--overwrite"] if overwrite else []
     args += ["--last-frames"] if last_frames else []
     args += ["--limit", str(limit)] if limit is not None else []
-    args += ["--start-from", str(start_from)] if start_from is not None else []
-    args += ["--trust-sigma-m", repr(trust_sigma_m)] if trust_sigma_m is not None else []
+    if start is not None:
+        args += ["--start-from", str(start.predictions)]
+        trust = start.trust_sigma_m
+        args += ["--trust-sigma-m", repr(trust)] if trust is not None else []
     return args
 
 

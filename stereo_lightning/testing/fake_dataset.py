@@ -8,6 +8,7 @@ can fail. Rig as docs/thesis.md §1 (cameras at y = ±1 m, 90° HFOV, looking al
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -54,23 +55,43 @@ def project_disc(
     return image
 
 
+@dataclass(frozen=True)
+class FakeOptions:
+    """The rest of a fake dataset (``write_fake_dataset``'s keywords of these names): frames per
+    sequence, the seed, the manifest's shards, and ``attitude_noise_deg``, roll, pitch and yaw
+    drawn per sequence uniformly in ±that (labels only: the disc looks the same at every
+    attitude), from an RNG of its own, so the images do not change."""
+
+    frames: int = 4
+    seed: int = 0
+    shards: int = 2
+    attitude_noise_deg: float = 0.0
+
+
+@dataclass(frozen=True)
+class FramePlace:
+    """A frame's place in its sequence (``manifest_row``)."""
+
+    sequence_id: int
+    frame_index: int = 0
+    time: float = 0.0
+
+
 def write_fake_dataset(
     root: Path,
     name: str = "fake",
     kind: str = "single",
     splits: dict[str, int] | None = None,
     size: tuple[int, int] = (64, 36),
-    frames: int = 4,
-    seed: int = 0,
-    shards: int = 2,
-    attitude_noise_deg: float = 0.0,
+    **options,
 ) -> Path:
     """Write a dataset of `kind` "single" (pairs) or "sequence" (`frames` per sequence).
 
-    `splits` counts pairs (single) or sequences (sequence) per split. `attitude_noise_deg`
-    draws roll, pitch and yaw per sequence uniformly in ±that (labels only: the disc looks
-    the same at every attitude), from an RNG of its own, so the images do not change.
+    `splits` counts pairs (single) or sequences (sequence) per split; ``options`` are the
+    fields of FakeOptions.
     """
+    o = FakeOptions(**options)
+    frames, seed, shards, attitude_noise_deg = o.frames, o.seed, o.shards, o.attitude_noise_deg
     attitude_rng = np.random.default_rng(seed + 1)
     root = Path(root)
     rng = np.random.default_rng(seed)
@@ -97,8 +118,8 @@ def write_fake_dataset(
                     paths.append(rel)
                 append_frame(root, paths)  # the checksums a render records
                 values = manifest_row(
-                    sample_id, split, position, paths, sequence_id=sequence_id,
-                    frame_index=frame, time=t, attitude=attitude, degradations=["ground"],
+                    sample_id, split, position, paths, FramePlace(sequence_id, frame, t),
+                    attitude=attitude, degradations=["ground"],
                 )  # fmt: skip
                 for field, value in values.items():
                     rows[field].append(value)
@@ -139,19 +160,18 @@ def manifest_row(
     split: str,
     position,
     paths: list[str],
-    sequence_id: int | None = None,
-    frame_index: int = 0,
-    time: float = 0.0,
+    place: FramePlace | None = None,
     attitude=(0.0, 0.0, 0.0),
     degradations: list[str] | None = None,
 ) -> dict:
-    """One frame's manifest values: the given ones, no depth or masks, a perfect rig and the
-    columns' other defaults."""
+    """One frame's manifest values: the given ones (no ``place``: a sequence of its own), no
+    depth or masks, a perfect rig and the columns' other defaults."""
+    place = place or FramePlace(sample_id)
     return {
         "sample_id": sample_id,
-        "sequence_id": sample_id if sequence_id is None else sequence_id,
-        "frame_index": frame_index,
-        "time": time,
+        "sequence_id": place.sequence_id,
+        "frame_index": place.frame_index,
+        "time": place.time,
         **{axis: float(v) for axis, v in zip("xyz", position, strict=True)},
         **{angle: float(v) for angle, v in zip(("roll", "pitch", "yaw"), attitude, strict=True)},
         "split": str(split),
