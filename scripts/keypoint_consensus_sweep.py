@@ -16,7 +16,6 @@ family's RMSE / median. ``CONSENSUS_SIGMAS`` was chosen with it on the validatio
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -25,6 +24,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from scripts.landmark_args import check_checkpoint, decoded_split, landmark_parser  # noqa: E402
 from stereo_lightning.dataset import Dataset  # noqa: E402
 from stereo_lightning.errors import InputError  # noqa: E402
 
@@ -74,26 +74,19 @@ def line(label: str, result: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--ckpt", type=Path, required=True, help="a key-point checkpoint")
-    parser.add_argument("--data", type=Path, required=True, help="the set to fit")
-    parser.add_argument("--split", default="val", help="the split to fit (default: val)")
+    parser = landmark_parser(__doc__, "the set to fit", "val", "the split to fit (default: val)")
     parser.add_argument("--sigmas", type=float, nargs="+", default=[1.5, 2.0, 3.0, 4.0],
                         help="consensus thresholds to try, in σ of each detection")  # fmt: skip
     args = parser.parse_args(argv)
     try:
-        if not args.ckpt.is_file():
-            raise InputError(f"--ckpt {args.ckpt}: no such checkpoint")
+        check_checkpoint(args.ckpt)
         if any(value <= 0 for value in args.sigmas):
             raise InputError(f"--sigmas {args.sigmas}: every threshold must be above 0")
         dataset = Dataset(args.data)
-        rows = dataset.manifest(split=args.split).to_pylist()  # refuses an empty split
+        rows, found = decoded_split(args)
         from stereo_lightning.dataset.card import receiver_families, rotation_noise_deg
-        from stereo_lightning.inference.detections import decoded_landmarks
         from stereo_lightning.keypoints.estimator import KeypointGeometry
         from stereo_lightning.models.keypoint import STRIDE
-
-        found = decoded_landmarks(args.ckpt, args.data, rows)
     except InputError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

@@ -15,7 +15,6 @@ placed worse and whether the network says so. docs/keypoints.md ("Hidden landmar
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -24,9 +23,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from stereo_lightning.dataset import Dataset  # noqa: E402
+from scripts.landmark_args import check_checkpoint, decoded_split, landmark_parser  # noqa: E402
 from stereo_lightning.errors import InputError  # noqa: E402
-from stereo_lightning.inference.detections import decoded_landmarks  # noqa: E402
 
 FAR_PX = 3.0  # an error beyond this many pixels is a misplaced landmark, not noise
 
@@ -48,21 +46,16 @@ def group_lines(errors, confidence, sigma, seen, hidden) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--ckpt", type=Path, required=True, help="a key-point checkpoint")
-    parser.add_argument("--data", type=Path, required=True, help="a set with a depth pass")
-    parser.add_argument("--split", default="test", help="the split to score")
+    parser = landmark_parser(__doc__, "a set with a depth pass", "test", "the split to score")
     args = parser.parse_args(argv)
     try:
         from stereo_lightning.keypoints.labels import dataset_landmarks
 
-        if not args.ckpt.is_file():
-            raise InputError(f"--ckpt {args.ckpt}: no such checkpoint")
+        check_checkpoint(args.ckpt)
         labels = dataset_landmarks(args.data, split=args.split)
         if labels.hidden is None:
             raise InputError(f"{args.data}: no depth pass (render it with render.depth: true)")
-        rows = Dataset(args.data).manifest(split=args.split).to_pylist()
-        found = decoded_landmarks(args.ckpt, args.data, rows)
+        rows, found = decoded_split(args)
     except InputError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

@@ -180,20 +180,22 @@ def markdown(report: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _table_section(title: str, text: str, columns: str, alignment: str) -> list[str]:
+    """A section's first lines: its heading, one paragraph, then its table's head."""
+    return ["", f"## {title}", "", text, "", columns, alignment]
+
+
 def attitude_section(report: dict) -> list[str]:
     with_attitude = [m for m in report["models"] if "attitude" in m]
     if not with_attitude:
         return []
-    lines = [
-        "",
-        "## Attitude (degrees)",
-        "",
+    lines = _table_section(
+        "Attitude (degrees)",
         "Geodesic error: the single turn between the predicted and the true attitude.",
-        "",
         "| model | geodesic RMSE | median | p95 | roll RMSE / p95 | pitch RMSE / p95 "
         "| yaw RMSE / p95 |",
         "|---|---:|---:|---:|---:|---:|---:|",
-    ]
+    )
     rows = [(m["label"], m["attitude"]) for m in with_attitude]
     rows.append(("predicting zero rotation", with_attitude[0]["zero_rotation"]))
     for label, a in rows:
@@ -217,19 +219,16 @@ def uncertainty_section(report: dict) -> list[str]:
     with_sigma = [m for m in report["models"] if "calibration" in m]
     if not with_sigma:
         return []
-    lines = [
-        "",
-        "## Uncertainty",
-        "",
+    lines = _table_section(
+        "Uncertainty",
         "Share of per-axis errors inside 1σ and 2σ (a calibrated Gaussian: 68.3 % and 95.4 %); "
         "calibrated: σ times a temperature fitted on the validation split"
         f" ({TEMPERATURE_TEXT[report.get('calibration_method', 'nll')]}). Risk–coverage: the "
         "RMSE (cm) of the most confident half, and of all.",
-        "",
         "| model | σ | T | within 1σ | within 2σ | NLL | RMSE, 50 % kept | RMSE, all "
         "| flagged (‖σ‖ > threshold) | RMSE of the rest |",
         "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
-    ]
+    )
     for model in with_sigma:
         for name, c in model["calibration"].items():
             curve = dict(zip(c["risk_coverage"]["fraction"], c["risk_coverage"]["rmse_m"],

@@ -17,7 +17,7 @@ samplers.py), and its model cloud is sampled from the same meshes the renderer b
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from types import MappingProxyType
 
 import numpy as np
@@ -117,6 +117,17 @@ class Surface:
         return part, top
 
 
+def _both_sides(parts: list[Part]) -> list[Part]:
+    """Each part of the left side (+Y, named without its side) and its mirror image across the
+    centreline, side by side: the left ones, then the right ones."""
+    return [
+        replace(part, name=f"{part.name}_{side}", centre=(x, sign * y, z))
+        for side, sign in (("left", 1.0), ("right", -1.0))
+        for part in parts
+        for x, y, z in [part.centre]
+    ]
+
+
 def _fighter() -> Family:
     # Wing: 4.6 m root chord from x 6.2, 40° leading-edge sweep, tips 4.98 m out (10.0 m span).
     wing, wing_points = Surface(6.2, 0.75, 0.0, 4.6, 4.23, 0.22, 0.25, 3.5).wing(
@@ -169,27 +180,11 @@ def _transport() -> Family:
         *tail,
         fin,
     ]
-    for side, sign in (("left", 1.0), ("right", -1.0)):
-        parts += [
-            Part(
-                f"nacelle_{side}",
-                "cylinder_x",
-                (7.9, sign * nacelle_y, nacelle_z),
-                (4.2, 1.2, 1.3),
-                TRANSPORT_GREY,
-                taper=0.7,
-            ),
-            Part(
-                f"spinner_{side}",
-                "ellipsoid",
-                (5.6, sign * nacelle_y, nacelle_z),
-                (0.8, 0.6, 0.6),
-                LIGHT_GREY,
-            ),
-            Part(
-                f"sponson_{side}", "ellipsoid", (9.5, sign * 1.6, -1.1), (4.5, 0.9, 1.0), HULL_GREY
-            ),
-        ]
+    engine = Part("nacelle", "cylinder_x", (7.9, nacelle_y, nacelle_z), (4.2, 1.2, 1.3),
+                  TRANSPORT_GREY, taper=0.7)  # fmt: skip
+    spinner = Part("spinner", "ellipsoid", (5.6, nacelle_y, nacelle_z), (0.8, 0.6, 0.6), LIGHT_GREY)
+    sponson = Part("sponson", "ellipsoid", (9.5, 1.6, -1.1), (4.5, 0.9, 1.0), HULL_GREY)
+    parts += _both_sides([engine, spinner, sponson])
     points = {
         "nose": (0.0, 0.0, 0.0),
         "tail": (19.9, 0.0, 0.55),

@@ -353,17 +353,7 @@ def test_a_refinement_without_a_well_posed_answer_keeps_the_triangulated_fit():
 
 def _exact_maps(rig, body, stride=4):
     """The heat maps and offsets a perfect network gives for ``body`` at POSE (one pair)."""
-    import torch
-
-    from stereo_lightning.keypoints.heatmaps import heatmap_targets
-
-    labels = project_landmarks(rig, *POSE, body)
-    grid = (rig.height // stride, rig.width // stride)
-    pixels = torch.as_tensor(labels.pixels, dtype=torch.float64)
-    heat, offsets, _, _ = heatmap_targets(pixels, torch.as_tensor(labels.inside), grid, stride)
-    logits = torch.logit(heat.float().clamp(1e-4, 1 - 1e-4))
-    offset_maps = offsets.float()[..., None, None].expand(*offsets.shape, *grid)
-    return logits, offset_maps.reshape(2, -1, *grid)
+    return perfect_heat_maps(rig, *POSE, body, stride)
 
 
 def test_a_model_of_several_families_fits_each_pair_with_its_own_template():
