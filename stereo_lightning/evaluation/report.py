@@ -185,10 +185,17 @@ def _table_section(title: str, text: str, columns: str, alignment: str) -> list[
     return ["", f"## {title}", "", text, "", columns, alignment]
 
 
+def _models_section(report: dict, key: str, lines_of) -> list[str]:
+    """``lines_of(report, models)`` for the models whose entry has ``key``; none: no lines."""
+    models = [m for m in report["models"] if key in m]
+    return lines_of(report, models) if models else []
+
+
 def attitude_section(report: dict) -> list[str]:
-    with_attitude = [m for m in report["models"] if "attitude" in m]
-    if not with_attitude:
-        return []
+    return _models_section(report, "attitude", _attitude_lines)
+
+
+def _attitude_lines(report: dict, with_attitude: list[dict]) -> list[str]:
     lines = _table_section(
         "Attitude (degrees)",
         "Geodesic error: the single turn between the predicted and the true attitude.",
@@ -216,9 +223,10 @@ TEMPERATURE_TEXT = {
 
 
 def uncertainty_section(report: dict) -> list[str]:
-    with_sigma = [m for m in report["models"] if "calibration" in m]
-    if not with_sigma:
-        return []
+    return _models_section(report, "calibration", _uncertainty_lines)
+
+
+def _uncertainty_lines(report: dict, with_sigma: list[dict]) -> list[str]:
     lines = _table_section(
         "Uncertainty",
         "Share of per-axis errors inside 1σ and 2σ (a calibrated Gaussian: 68.3 % and 95.4 %); "
