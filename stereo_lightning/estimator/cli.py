@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -115,8 +114,7 @@ def estimate_dataset(args) -> int:
 
 
 def write_predictions(out: Path, rows: list[dict], found: list[dict], estimator, dataset: str):
-    import pyarrow.parquet as pq
-
+    from stereo_lightning.dataset.atomic import write_table
     from stereo_lightning.evaluation.predictions import SIGMA_COLUMNS, predictions_table
     from stereo_lightning.rotations import ANGLES
 
@@ -145,9 +143,7 @@ def write_predictions(out: Path, rows: list[dict], found: list[dict], estimator,
         },
     )
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
-    pq.write_table(table, tmp)
-    os.replace(tmp, out)
+    write_table(table, out)
 
 
 def dataset_rgb(data, relative: str) -> np.ndarray:

@@ -10,8 +10,9 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 from stereo_lightning.console import REPO
@@ -163,20 +164,30 @@ def fit_command(
     return [*args, *map(str, extra)]
 
 
+@dataclass(frozen=True)
+class HybridStart:
+    """Where SGBM + ICP starts as the hybrid: a learned predictions file, each estimate trusted
+    within ``trust_sigma_m`` (None: the classical command's own rule)."""
+
+    predictions: Path
+    trust_sigma_m: float | None = None
+
+
 def classical_command(
     data: Path, out: Path, *, split: str = "test", overwrite: bool = False,
     last_frames: bool = False, rig: str = "nominal", limit: int | None = None,
-    start_from: Path | None = None, trust_sigma_m: float | None = None,
+    start: HybridStart | None = None,
 ) -> list[str]:  # fmt: skip
-    """SGBM + ICP over one split (``start_from``: the hybrid, from a learned file, trusted
-    within ``trust_sigma_m``)."""
+    """SGBM + ICP over one split (``start``: the hybrid, from a learned file)."""
     args = [PY, "-m", "stereo_lightning.classical", "--data", str(data), "--split", split]
     args += ["--out", str(out), "--rig", rig]
     args += ["--overwrite"] if overwrite else []
     args += ["--last-frames"] if last_frames else []
     args += ["--limit", str(limit)] if limit is not None else []
-    args += ["--start-from", str(start_from)] if start_from is not None else []
-    args += ["--trust-sigma-m", repr(trust_sigma_m)] if trust_sigma_m is not None else []
+    if start is not None:
+        args += ["--start-from", str(start.predictions)]
+        trust = start.trust_sigma_m
+        args += ["--trust-sigma-m", repr(trust)] if trust is not None else []
     return args
 
 
@@ -231,6 +242,35 @@ def run_step(step: str, args: list[str], log: Path, program: str = "demo") -> fl
         raise StepFailed(f"{program}: step '{step}' failed (exit {returncode}); {log}:\n{tail}")
     print(f"[{program}] {step}: {seconds:.0f} s", flush=True)
     return seconds
+
+
+def reported(program: str, job: Callable[[], Path]) -> int:
+    """A composed job's exit status: 1 with the failed step's message on stderr, else 0 with
+    one line naming the report ``job`` returns."""
+    try:
+        report = job()
+    except StepFailed as failed:
+        print(failed, file=sys.stderr)
+        return 1
+    print(f"[{program}] report: {report}")
+    return 0
+
+
+def emit_records(bench_out: Path | None, records: Callable[[], list[dict]]) -> None:
+    """Merge a job's benchmark records (made only then) into ``--bench-out`` where given."""
+    if bench_out:
+        from stereo_lightning.machine.benchrecord import emit
+
+        emit(records(), bench_out)
+
+
+def job_done(program: str, started: float, report: Path, bench_out: Path | None = None,
+             records: Callable[[], list[dict]] = list) -> int:  # fmt: skip
+    """The end of a long job: its records into ``--bench-out``, then its time and report."""
+    emit_records(bench_out, records)
+    minutes = (time.perf_counter() - started) / 60
+    print(f"[{program}] done in {minutes:.1f} min; report: {report}")
+    return 0
 
 
 # How long a stopped step has to end (a render finishes its frame, a fit its checkpoint write)

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
@@ -137,13 +136,11 @@ def main(argv: list[str] | None = None) -> int:
 def write_tracked(data, predictions: Path, out: Path, model: MotionModel | None = None,
                   smoothed=False, all_frames=False) -> int:  # fmt: skip
     """The tracked table of ``predictions`` written to ``out`` atomically; its row count."""
-    import pyarrow.parquet as pq
+    from stereo_lightning.dataset.atomic import write_table
 
     table = tracked_table(data, predictions, model or MotionModel(), smoothed, all_frames)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
-    pq.write_table(table, tmp)
-    os.replace(tmp, out)
+    write_table(table, out)
     return table.num_rows
 
 

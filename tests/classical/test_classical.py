@@ -6,6 +6,7 @@ same in both views), so the truth is known to the millimetre and the test measur
 baseline.
 """
 
+import functools
 from dataclasses import replace
 
 import numpy as np
@@ -466,13 +467,28 @@ def test_the_live_hybrid_finishes_a_learned_start_and_falls_back_where_icp_has_n
     assert np.linalg.norm(bounded["position"] - position) < TOLERANCE_M
 
 
+# The receiver the 640 × 360 window tests share, and its pair (rendered once).
+POSE_640 = (rotation_matrix(3.0, -2.0, 4.0), np.array([14.6, 2.3, -0.8]))
+
+
+@functools.cache
+def _rendered_640() -> tuple[np.ndarray, np.ndarray]:
+    rotation, position = POSE_640
+    return render(RIG_640, LEFT, rotation, position), render(RIG_640, RIGHT, rotation, position)
+
+
+def pair_640() -> tuple[np.ndarray, np.ndarray]:
+    return tuple(image.copy() for image in _rendered_640())  # a test may draw on its copy
+
+
+def sgbm_640() -> SGBMParams:
+    return SGBMParams(num_disparities=num_disparities_for(RIG_640, 8.0))
+
+
 def test_a_search_window_matches_as_the_whole_image_does_inside_it_and_nothing_outside():
     """SGBM on the window's crop gives the whole image's disparities there (the crop reaches
     as far left as the disparities it searches), and leaves the rest unmatched."""
-    rotation, position = rotation_matrix(3.0, -2.0, 4.0), np.array([14.6, 2.3, -0.8])
-    left = render(RIG_640, LEFT, rotation, position)
-    right = render(RIG_640, RIGHT, rotation, position)
-    sgbm = SGBMParams(num_disparities=num_disparities_for(RIG_640, 8.0))
+    (rotation, position), (left, right), sgbm = POSE_640, pair_640(), sgbm_640()
     cloud = ellipsoid_cloud(5_000)
     world = cloud.points @ rotation.T + position
     window = window_around(RIG_640, world, margin_m=0.5, block_size=sgbm.block_size)
@@ -498,10 +514,7 @@ def test_a_search_window_matches_as_the_whole_image_does_inside_it_and_nothing_o
 def test_a_window_within_a_budget_skips_rows_and_its_fit_stays_accurate():
     """Disparity runs along rows: every other row keeps each match's precision, and the
     trusted fit on that cloud is as accurate. A grey window matches OpenCV's grey image."""
-    rotation, position = rotation_matrix(3.0, -2.0, 4.0), np.array([14.6, 2.3, -0.8])
-    left = render(RIG_640, LEFT, rotation, position)
-    right = render(RIG_640, RIGHT, rotation, position)
-    sgbm = SGBMParams(num_disparities=num_disparities_for(RIG_640, 8.0))
+    (rotation, position), (left, right), sgbm = POSE_640, pair_640(), sgbm_640()
     model = ellipsoid_cloud(30_000)
     world = model.points @ rotation.T + position
     window = window_around(RIG_640, world, margin_m=1.0, block_size=sgbm.block_size)
@@ -533,10 +546,7 @@ def test_a_window_within_a_budget_skips_rows_and_its_fit_stays_accurate():
 
 
 def test_a_windowed_trusted_start_is_as_accurate_and_the_live_hybrid_senses_after_it():
-    rotation, position = rotation_matrix(3.0, -2.0, 4.0), np.array([14.6, 2.3, -0.8])
-    left = render(RIG_640, LEFT, rotation, position)
-    right = render(RIG_640, RIGHT, rotation, position)
-    sgbm = SGBMParams(num_disparities=num_disparities_for(RIG_640, 8.0))
+    (_, position), (left, right), sgbm = POSE_640, pair_640(), sgbm_640()
     windowed = ClassicalEstimator(
         RIG_640, ellipsoid_cloud(30_000), sgbm, CloudParams(far_m=30.0), window_margin_m=1.0
     )
@@ -568,10 +578,7 @@ def test_a_trackers_prior_senses_beside_the_network_where_its_window_holds_the_s
     the learned start's window lies inside it, and is sensed again where it does not."""
     from stereo_lightning.inference.hybrid_pair import HybridPairPredictor
 
-    rotation, position = rotation_matrix(3.0, -2.0, 4.0), np.array([14.6, 2.3, -0.8])
-    left = render(RIG_640, LEFT, rotation, position)
-    right = render(RIG_640, RIGHT, rotation, position)
-    sgbm = SGBMParams(num_disparities=num_disparities_for(RIG_640, 8.0))
+    (rotation, position), (left, right), sgbm = POSE_640, pair_640(), sgbm_640()
     windowed = ClassicalEstimator(RIG_640, ellipsoid_cloud(30_000), sgbm, CloudParams(far_m=30.0),
                                   window_margin_m=1.0)  # fmt: skip
     start = position + np.array([0.1, -0.1, 0.05])
