@@ -165,7 +165,7 @@ docs: setup ## regenerate the README's results table, BENCHMARKS.md and docs/ref
 	$(PY) scripts/reference_docs.py
 
 estimate-figure: setup ## the README's picture: a test pair of the 640 x 360 medium set, its detected key points and the estimate (docs/images/estimate.png)
-	$(PY) scripts/estimate_figure.py --data datasets/cnn-12-20-bg-rot-boom-medium-640
+	$(PY) scripts/estimate_figure.py --data datasets/cnn-12-20-bg-rot-boom-medium-640-scored
 
 demo: setup ## the main job on a small default (render, train, evaluate, report)
 	$(PY) -m stereo_lightning.pipelines.demo $(DEMO_ARGS)

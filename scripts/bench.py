@@ -68,8 +68,8 @@ def hybrid_step(root: Path) -> list[str] | str:
 # The live estimator's whole path (scripts/profile_hybrid.py) at the 640 × 360 finish: each
 # pair of the reproduction's 640 test pairs alone, and the frames of the 640 sequences tracked.
 PROFILED_SETS = (
-    Path("datasets/cnn-12-20-bg-rot-boom-medium-640"),
-    Path("datasets/rnn-12-20-medium-640"),
+    Path("datasets/cnn-12-20-bg-rot-boom-medium-640-scored"),
+    Path("datasets/rnn-12-20-medium-640-scored"),
 )
 SHIPPED = Path("stereo_lightning/estimator/shipped/keypoints-a10-12-20.npz")
 

@@ -1,7 +1,8 @@
 """The README's picture: a test pair, the landmarks the network found in each image, and the
 receiver's template drawn at the estimate (make estimate-figure).
 
-    .venv/bin/python scripts/estimate_figure.py --data datasets/cnn-12-20-bg-rot-boom-medium-640 \\
+    .venv/bin/python scripts/estimate_figure.py \\
+        --data datasets/cnn-12-20-bg-rot-boom-medium-640-scored \\
         [--weights W] [--sample N] [--out docs/images/estimate.png]
 
 The estimator is the shipped one (or ``--weights``) with the SGBM + ICP finish on ``--data``'s

@@ -57,6 +57,8 @@ DEFAULT_RANGE = "12-20"
 INPUT_SIZES = {"320x180": (320, 180), "640x360": (640, 360)}
 DEFAULT_INPUT = "320x180"
 INPUT_RENDERS = {"320x180": "", "640x360": "-640"}  # the pair set's config suffix per input
+# The finish's render: the same poses at that size, its validation and test splits only.
+FINISH_RENDERS = {"320x180": "", "640x360": "-640-scored"}
 # --finish 640x360: SGBM + ICP, the SGBM + ICP the hybrid finishes with and the scores on the
 # same poses rendered at that size, the network trained and run at its own input as ever (the
 # two renders share sample ids, so its estimates start ICP on the other).
@@ -183,7 +185,7 @@ def run(
     scored_on = pairs
     if finish is not None:
         base = s.scale.pairs_config.removesuffix(INPUT_RENDERS[t.input_size])
-        scored_on = render(s, base + INPUT_RENDERS[finish], s.scale.pairs_count)
+        scored_on = render(s, base + FINISH_RENDERS[finish], s.scale.pairs_count)
     classical_pairs = sgbm[0] or classical(s, scored_on, f"classical-{scored_on.name}")
     mixed = hybrid(s, scored_on, keypoints, f"hybrid-{name}", split="val,test",
                    trust_from=keypoints)  # fmt: skip

@@ -167,6 +167,18 @@ def nearer_than_max_range(key, value):
         _fail(key, value, f"must stay within {MAX_RANGE_M:g} m")
 
 
+def split_names(key, names):
+    if names is None:
+        return
+    if not names:
+        _fail(key, names, "name at least one split")
+    for name in names:
+        if name not in SPLIT_NAMES:
+            _fail(key, names, f"{name!r} is not one of {', '.join(SPLIT_NAMES)}")
+    if len(set(names)) != len(names):
+        _fail(key, names, "names a split twice")
+
+
 def families(key, names):
     if not names:
         _fail(key, names, "name at least one family")
@@ -324,6 +336,9 @@ class RenderConfig:
     # Render only the sequences of this split, with the plan's poses unchanged: the same
     # config with another engine and only_split: test is a renderer hold-out test set.
     only_split: str | None = checked(None, one_of(SPLIT_NAMES, or_null=True))
+    # Several splits' sequences, the same way: a finish's render at another resolution needs
+    # the validation pairs (its calibration) and the test pairs, not the training ones.
+    only_splits: tuple[str, ...] | None = checked(None, split_names)
     # With only_split: train, only the fixed random fraction of its pairs that a DataModule's
     # train_fraction of the same value trains on (a Cycles copy of what one fit uses).
     only_fraction: float | None = checked(None, fraction_or_null)
@@ -334,6 +349,10 @@ class RenderConfig:
     # surface points and stereo places a shiny receiver's surface slightly inside it
     # (docs/keypoints.md, "Where it comes from"). Off, for measuring what it costs.
     workbench_specular: bool = True
+
+    def kept_splits(self) -> tuple[str, ...] | None:
+        """The splits whose sequences are rendered (None: every split)."""
+        return (self.only_split,) if self.only_split is not None else self.only_splits
 
 
 @dataclass(frozen=True)
@@ -574,6 +593,8 @@ def _validate(config: StudioConfig) -> None:
     _validate_right_error(config.camera.right_error)
     _validate_variation(config.scene)
     render = config.render
+    if render.only_split is not None and render.only_splits is not None:
+        _fail("render.only_splits", list(render.only_splits), "give only_split or only_splits")
     if render.only_fraction is not None and (render.only_split, config.kind) != ("train", "single"):
         _fail("render.only_fraction", render.only_fraction,
               "needs render.only_split: train and kind single (the pairs a train_fraction "

@@ -95,8 +95,9 @@ def build_plan(config: StudioConfig, sequences=None, on_sequence=None) -> pa.Tab
     rig = StereoRig.from_config(config.camera)
     frames = frames_per_sequence(config)
     split_of = assign_splits(seed, config.splits, total)
-    if config.render.only_split is not None:  # the same poses, one split's sequences only
-        ids = ids[split_of[ids] == config.render.only_split]
+    kept = config.render.kept_splits()
+    if kept is not None:  # the same poses, the named splits' sequences only
+        ids = ids[np.isin(split_of[ids], kept)]
         ids = only_fraction_of(ids, config, split_of)
     noise = config.sampling.rotation_noise_deg
     x_range = config.sampling.x_range_m
@@ -163,8 +164,8 @@ def only_fraction_of(ids: np.ndarray, config: StudioConfig, split_of: np.ndarray
 def split_counts(config: StudioConfig) -> dict[str, dict[str, int]]:
     """Sequences and frames per split of the whole dataset (for the card)."""
     splits = assign_splits(config.seed, config.splits, config.count).astype(str)
-    if config.render.only_split is not None:
-        splits = splits[splits == config.render.only_split]
+    if config.render.kept_splits() is not None:
+        splits = splits[np.isin(splits, config.render.kept_splits())]
         kept = train_subset(len(splits), config.render.only_fraction or 1.0)
         splits = splits if kept is None else splits[kept]
     names, counts = np.unique(splits, return_counts=True)

@@ -216,8 +216,8 @@ def test_the_640_finish_reuses_the_fit_and_scores_sgbm_and_the_hybrid_on_the_640
     with pytest.raises(Finished):
         keypoint_runs.run(s, 0.25, finish="640x360")
     # The network's own (320 × 180) estimates start ICP on the 640 × 360 render of its poses.
-    assert seen == {"sgbm": "cnn-12-20-bg-rot-boom-medium-640",
-                    "hybrid": ("cnn-12-20-bg-rot-boom-medium-640", "kp.pq")}  # fmt: skip
+    assert seen == {"sgbm": "cnn-12-20-bg-rot-boom-medium-640-scored",
+                    "hybrid": ("cnn-12-20-bg-rot-boom-medium-640-scored", "kp.pq")}  # fmt: skip
 
     row, _ = _model(tmp_path, "kp", 0.2)
     result = {"fraction": 0.25, "data": "x", "scored_on": "x-640", "finish_size": [640, 360],
@@ -248,7 +248,7 @@ def test_the_families_set_finishes_on_its_own_640_render(tmp_path, monkeypatch):
 
     def fake_render(s, config, count):
         rendered.append(config)
-        if config.endswith("-640"):
+        if config.endswith("-640-scored"):
             raise Finished
         return tmp_path / config
 
@@ -260,8 +260,25 @@ def test_the_families_set_finishes_on_its_own_640_render(tmp_path, monkeypatch):
     with pytest.raises(Finished):
         keypoint_runs.run(s, 1.0, finish="640x360")
     assert rendered == ["cnn-12-20-bg-rot-boom-medium-families",
-                        "cnn-12-20-bg-rot-boom-medium-families-640"]  # fmt: skip
-    assert (REPO / "configs/render/cnn-12-20-bg-rot-boom-medium-families-640.yaml").is_file()
+                        "cnn-12-20-bg-rot-boom-medium-families-640-scored"]  # fmt: skip
+
+
+def test_every_pair_set_a_finish_scores_has_its_validation_and_test_render():
+    from stereo_lightning.studio.config import load_config
+
+    for base in [
+        *keypoint_runs.RANGES.values(),
+        keypoint_runs.RANGES["12-20"] + keypoint_runs.FAMILIES,
+    ]:
+        for size, suffix in keypoint_runs.FINISH_RENDERS.items():
+            if not suffix:
+                continue
+            config = load_config(REPO / "configs/render" / f"{base}{suffix}.yaml")
+            plain = load_config(REPO / "configs/render" / f"{base}.yaml")
+            assert config.render.kept_splits() == ("val", "test")
+            assert list(config.camera.resolution) == list(keypoint_runs.INPUT_SIZES[size])
+            assert (config.seed, config.count, config.splits) == (plain.seed, plain.count,
+                                                                  plain.splits)  # fmt: skip
 
 
 def test_an_input_size_that_is_not_offered_is_refused(capsys):

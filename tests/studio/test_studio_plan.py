@@ -216,3 +216,26 @@ def test_only_fraction_outside_a_pair_sets_train_split_is_refused():
         _config(render={"only_split": "train", "only_fraction": 0.5})
     with pytest.raises(ConfigError, match=r"render\.only_fraction: must lie in \(0, 1\]"):
         _pairs_config(only_split="train", only_fraction=1.5)
+
+
+def test_only_splits_renders_several_splits_sequences_with_the_full_plans_poses():
+    from stereo_lightning.studio.config import ConfigError
+
+    full = build_plan(_config()).to_pylist()
+    scored = _config(render={"only_splits": ["val", "test"]})
+    rows = build_plan(scored).to_pylist()
+    expected = [r for r in full if r["split"] in ("val", "test")]
+    assert rows and {r["split"] for r in rows} == {"val", "test"}
+    for key in ("sample_id", "x", "y", "z", "roll", "pitch", "yaw", "left_path"):
+        assert [r[key] for r in rows] == [r[key] for r in expected]
+    card = build_card(scored, "5.0.1", ["render"])
+    assert set(card["splits"]) == {"val", "test"} and card["frames"] == len(rows)
+    refused = [
+        ({"only_splits": ["val", "tset"]}, "'tset' is not one of"),
+        ({"only_splits": ["val", "val"]}, "names a split twice"),
+        ({"only_splits": []}, "name at least one split"),
+        ({"only_splits": ["val"], "only_split": "test"}, "give only_split or"),
+    ]
+    for bad, message in refused:
+        with pytest.raises(ConfigError, match=message):
+            _config(render=bad)
