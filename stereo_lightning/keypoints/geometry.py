@@ -114,19 +114,21 @@ def triangulate(rig: StereoRig, left_px, right_px, sigma_px=None) -> tuple[np.nd
     same σ in u and v); zero covariances without σ."""
     left, right = np.asarray(left_px, dtype=float), np.asarray(right_px, dtype=float)
     p_left, p_right = projection_matrix(rig, LEFT), projection_matrix(rig, RIGHT)
-    points = _dlt(p_left, p_right, left, right)
-    count = len(points)
+    count = len(left)
     covariances = np.zeros((count, 3, 3))
     if sigma_px is None:
-        return points, covariances
+        return _dlt(p_left, p_right, left, right), covariances
     sigma = np.broadcast_to(np.asarray(sigma_px, dtype=float).reshape(count, -1), (count, 2))
+    # The points and the central differences of the Jacobian in one batched solve: each
+    # 4×4 system is solved on its own all the same, nine calls' overhead saved.
+    steps = np.zeros((9, 1, 4))  # none, then +/- a step in u_left, v_left, u_right, v_right
+    for k in range(4):
+        steps[1 + 2 * k, 0, k], steps[2 + 2 * k, 0, k] = _STEP_PX, -_STEP_PX
+    solved = _dlt(p_left, p_right, left + steps[:, :, :2], right + steps[:, :, 2:])
+    points = solved[0]
     jacobian = np.empty((count, 3, 4))
-    for k in range(4):  # u_left, v_left, u_right, v_right
-        step = np.zeros((count, 4))
-        step[:, k] = _STEP_PX
-        plus = _dlt(p_left, p_right, left + step[:, :2], right + step[:, 2:])
-        minus = _dlt(p_left, p_right, left - step[:, :2], right - step[:, 2:])
-        jacobian[:, :, k] = (plus - minus) / (2 * _STEP_PX)
+    for k in range(4):
+        jacobian[:, :, k] = (solved[1 + 2 * k] - solved[2 + 2 * k]) / (2 * _STEP_PX)
     variances = np.repeat(sigma**2, 2, axis=1)  # (K, 4): σ_left², σ_left², σ_right², σ_right²
     covariances = np.einsum("kij,kj,klj->kil", jacobian, variances, jacobian)
     return points, covariances

@@ -94,11 +94,13 @@ def decode(logits: torch.Tensor, offsets: torch.Tensor, stride: int):
     # Spread: the heat map's own probabilities in a window around the peak, as a density.
     half = SPREAD_WINDOW // 2
     padded = F.pad(torch.sigmoid(logits.float()), (half, half, half, half))
-    window = torch.stack(
-        [padded[batch, landmark, rows + dr, columns + dc]
-         for dr in range(SPREAD_WINDOW) for dc in range(SPREAD_WINDOW)],
-        dim=-1,
-    )  # fmt: skip
+    # The window's cells in one gather: (N, K, window²), row-major as the grid below.
+    span = torch.arange(SPREAD_WINDOW, device=logits.device)
+    window_rows = (rows[..., None, None] + span[:, None]).expand(n, k, SPREAD_WINDOW, SPREAD_WINDOW)
+    window_cols = (columns[..., None, None] + span[None, :]).expand(n, k, SPREAD_WINDOW,
+                                                                     SPREAD_WINDOW)  # fmt: skip
+    window = padded[batch[..., None, None], landmark[..., None, None], window_rows, window_cols]
+    window = window.reshape(n, k, -1)
     grid = torch.arange(SPREAD_WINDOW, device=logits.device, dtype=torch.float32) - half
     dr, dc = torch.meshgrid(grid, grid, indexing="ij")
     weights = window / window.sum(-1, keepdim=True).clamp(min=1e-8)
