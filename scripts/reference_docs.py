@@ -36,8 +36,8 @@ TRAINING_POINTER = (
     '(`docs/user-guide.md`, "Training").'
 )
 
-# What a plain rule function accepts; the rule factories (within, one_of, asset_name) are read
-# from their closures in rule_text.
+# What a plain rule function accepts; the rule factories (within, one_of, asset_name,
+# distinct_names) are read from their closures in rule_text.
 RULES = {
     "positive": "> 0",
     "at_least_zero": "≥ 0",
@@ -50,7 +50,6 @@ RULES = {
     "resolution": f"[width, height], each > 0 and at most {render_config.MAX_RESOLUTION_PX}",
     "range_m": f"[near, far], 0 < near ≤ far ≤ {render_config.MAX_RANGE_M:g}",
     "nearer_than_max_range": f"≤ {render_config.MAX_RANGE_M:g}",
-    "families": f"one or more of {', '.join(render_config.FAMILY_NAMES)}, none twice",
 }
 
 
@@ -115,6 +114,8 @@ def rule_text(rule) -> str:
         return "one of " + ", ".join(free["choices"]) + (" or null" if free["or_null"] else "")
     if name == "asset_name":
         return f"`{render_config.PROCEDURAL}` or a file ending in {', '.join(free['suffixes'])}"
+    if name == "distinct_names":
+        return f"one or more of {', '.join(free['choices'])}, none twice"
     return RULES.get(name, name)
 
 

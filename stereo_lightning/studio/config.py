@@ -167,26 +167,26 @@ def nearer_than_max_range(key, value):
         _fail(key, value, f"must stay within {MAX_RANGE_M:g} m")
 
 
-def split_names(key, names):
-    if names is None:
-        return
-    if not names:
-        _fail(key, names, "name at least one split")
-    for name in names:
-        if name not in SPLIT_NAMES:
-            _fail(key, names, f"{name!r} is not one of {', '.join(SPLIT_NAMES)}")
-    if len(set(names)) != len(names):
-        _fail(key, names, "names a split twice")
+def distinct_names(choices: tuple[str, ...], noun: str):
+    """A rule for a list of names: at least one, each one of ``choices``, none twice (None,
+    where the field allows it, passes)."""
+
+    def rule(key, names):
+        if names is None:
+            return
+        if not names:
+            _fail(key, names, f"name at least one {noun}")
+        for name in names:
+            if name not in choices:
+                _fail(key, names, f"{name!r} is not one of {', '.join(choices)}")
+        if len(set(names)) != len(names):
+            _fail(key, names, f"names a {noun} twice")
+
+    return rule
 
 
-def families(key, names):
-    if not names:
-        _fail(key, names, "name at least one family")
-    for name in names:
-        if name not in FAMILY_NAMES:
-            _fail(key, names, f"{name!r} is not one of {', '.join(FAMILY_NAMES)}")
-    if len(set(names)) != len(names):
-        _fail(key, names, "names a family twice")
+split_names = distinct_names(SPLIT_NAMES, "split")
+families = distinct_names(FAMILY_NAMES, "family")
 
 
 class _OffWhenDefault:
