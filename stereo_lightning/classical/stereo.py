@@ -79,7 +79,8 @@ class SearchWindow:
     cols: tuple[int, int]
     num_disparities: int  # a multiple of 16, covering the nearest point's disparity
     # Every row_step-th row only: disparity runs along rows, so skipping rows keeps each
-    # match's precision and loses only density (ICP's refinement uses 800 points of thousands).
+    # match's precision and loses only density (ICP's refinement fits a few hundred of the
+    # thousands of points a window senses).
     row_step: int = 1
     grey: bool = False  # match the grey images (OpenCV's weights), not the three channels
 
@@ -103,7 +104,8 @@ class SearchWindow:
         return rows * (c1 - c0 + self.num_disparities) * self.num_disparities
 
     def holds(self, other: SearchWindow) -> bool:
-        """Whether SGBM here matched every pixel and disparity ``other`` asks for."""
+        """Whether SGBM here covered the box and the disparities ``other`` asks for (at this
+        window's own row step, which may be the sparser)."""
         (r0, r1), (c0, c1) = self.rows, self.cols
         (q0, q1), (d0, d1) = other.rows, other.cols
         inside = r0 <= q0 and q1 <= r1 and c0 <= d0 and d1 <= c1
