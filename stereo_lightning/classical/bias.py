@@ -43,7 +43,7 @@ from stereo_lightning.output_guard import refuse_destructive_output
 
 # The hybrid's paths where ICP's fit is the answer (classical.hybrid.PATHS); a file of SGBM +
 # ICP alone has no path column, and there every row that did not fail is ICP's.
-ICP_PATHS = ("classical", "classical-from-learned")
+ICP_PATHS = ("classical", "classical-from-learned", "sparse-from-learned")
 # Fewer rows than this and three slopes and offsets are not worth fitting…
 MIN_PAIRS = 30
 # …so a file's own validation rows, corrected by the other fold's fit, need twice as many.

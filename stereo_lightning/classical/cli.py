@@ -136,6 +136,13 @@ def parser() -> argparse.ArgumentParser:
         "(metres; classical.hybrid.trust_bound fits one on a clean validation split)",
     )
     p.add_argument(
+        "--sparse-within-sigmas",
+        type=float,
+        help="with --start-from: where ICP flags itself only for a thin cloud, keep its "
+        "refinement of the learned start if it lies within this many lengths of the learned "
+        "σ (default: the learned estimate answers every flagged pair)",
+    )
+    p.add_argument(
         "--window-margin-m",
         type=float,
         help="with --start-from: where an estimate is trusted, SGBM matches only the image "
@@ -243,6 +250,11 @@ def _check_args(args) -> None:
         raise InputError("--trust-sigma-m needs --start-from (it bounds a learned file's trust)")
     if args.window_margin_m is not None and args.start_from is None:
         raise InputError("--window-margin-m needs --start-from (the window is a start's)")
+    sparse = args.sparse_within_sigmas
+    if sparse is not None and not sparse > 0:
+        raise InputError(f"--sparse-within-sigmas must be positive, got {sparse}")
+    if sparse is not None and args.start_from is None:
+        raise InputError("--sparse-within-sigmas needs --start-from (it bounds by a learned σ)")
     _check_output(args)
 
 
@@ -330,7 +342,8 @@ def _estimate_rows(args, data: Dataset, rows, estimator_for, learned, fallback) 
         else:
             found.record(i, estimate, fallback)
         if learned is not None:
-            found.decide(i, decide(estimate, learned.answer(row["sample_id"]), not search))
+            answer = learned.answer(row["sample_id"])
+            found.decide(i, decide(estimate, answer, not search, args.sparse_within_sigmas))
     return found
 
 
@@ -342,6 +355,7 @@ def _predictions_table(args, card: dict, rows, found: _Estimates, with_boom: boo
         "stereo_lightning.boom_mask": str(with_boom),
         "stereo_lightning.rig": args.rig,
         "stereo_lightning.trust_sigma_m": str(args.trust_sigma_m),
+        "stereo_lightning.sparse_within_sigmas": str(args.sparse_within_sigmas),
         "stereo_lightning.sgbm": json.dumps(sgbm.__dict__),
     }
     labels = np.array([[row["x"], row["y"], row["z"]] for row in rows])

@@ -13,8 +13,10 @@ bound (``trust_bound``: the σ length of the model's own clean validation answer
 estimate is vouched for only within it: shown what it was not trained on, a network vouches
 for wrong answers, with longer σ. Which decided
 is written per pair (``path``): ``classical`` (ICP from its own search),
-``classical-from-learned`` (ICP from the learned start), ``learned`` (no usable ICP fit) or
-``learned-over-icp`` (a vouched-for estimate kept against ICP's).
+``classical-from-learned`` (ICP from the learned start), ``learned`` (no usable ICP fit),
+``learned-over-icp`` (a vouched-for estimate kept against ICP's) or, with the opt-in sparse
+rule (``decide``'s ``sparse_within_sigmas``), ``sparse-from-learned``: ICP flagged itself only
+for a thin cloud, refined from the learned start and stayed near it.
 
 numpy only: the learned estimates come from a prediction file (any model's;
 docs/reference/data-format.md), read by ``evaluation.predictions``.
@@ -32,7 +34,13 @@ from stereo_lightning.dataset import DatasetError
 from stereo_lightning.evaluation.predictions import flag_columns, read_predictions
 from stereo_lightning.rotations import euler_to_matrix, matrix_to_euler
 
-PATHS = ("classical", "classical-from-learned", "learned", "learned-over-icp")
+PATHS = (
+    "classical",
+    "classical-from-learned",
+    "learned",
+    "learned-over-icp",
+    "sparse-from-learned",
+)
 # A vouched-for learned estimate is kept where ICP moves it by more than this many times its
 # σ (the length of the per-axis σ). On make robustness's 100 test pairs of the fitted rig, with
 # the key points' raw σ (docs/robustness.md): 5 left the clean rig's hybrid as it was and
@@ -124,16 +132,43 @@ def trust_bound(path: Path, split: str = "val", quantile: float = TRUST_QUANTILE
     return float(np.quantile(np.linalg.norm(sigma, axis=1), quantile))
 
 
-def decide(estimate, learned: Decision, trusted: bool = False) -> Decision:
+def decide(
+    estimate, learned: Decision, trusted: bool = False, sparse_within_sigmas: float | None = None
+) -> Decision:
     """The hybrid's answer for one pair: ICP's fit unless it failed (``estimate`` None) or
     flagged itself, or unless the learned estimate is ``trusted`` (its model vouched for it)
-    and ICP's fit lies beyond HOLD_SIGMAS of its σ; else the learned estimate."""
-    if estimate is None or estimate.low_confidence:
+    and ICP's fit lies beyond HOLD_SIGMAS of its σ; else the learned estimate.
+
+    ``sparse_within_sigmas`` (opt-in): a fit flagged for its thin cloud alone (not turned),
+    that refined the learned start (not its own search, which wanders on a few hundred
+    points), answers where it lies within this many lengths of the learned σ of the start,
+    with the learned σ (a few hundred points cannot vouch for their own residual)."""
+    if estimate is None:
         return learned
-    if trusted:
-        departure = float(np.linalg.norm(np.asarray(estimate.position) - learned.position))
-        if departure > HOLD_SIGMAS * float(np.linalg.norm(learned.sigma_m)):
-            return replace(learned, path="learned-over-icp")
+    if estimate.low_confidence:
+        if _sparse_refinement_holds(estimate, learned, sparse_within_sigmas):
+            return Decision(estimate.position, matrix_to_euler(estimate.rotation),
+                            learned.sigma_m, "sparse-from-learned")  # fmt: skip
+        return learned
+    if trusted and _departure_m(estimate, learned) > HOLD_SIGMAS * _sigma_length(learned):
+        return replace(learned, path="learned-over-icp")
     sigma = np.full(3, max(float(estimate.icp.rms_m), MIN_CLASSICAL_SIGMA_M))
     path = "classical" if estimate.started_from == "search" else "classical-from-learned"
     return Decision(estimate.position, matrix_to_euler(estimate.rotation), sigma, path)
+
+
+def _sparse_refinement_holds(estimate, learned: Decision, within_sigmas: float | None) -> bool:
+    if within_sigmas is None or getattr(estimate, "turned", True):
+        return False
+    if estimate.started_from != "learned":
+        return False
+    # A σ that is not a number bounds nothing: the flagged fit is not taken on its word.
+    return bool(_departure_m(estimate, learned) <= within_sigmas * _sigma_length(learned))
+
+
+def _departure_m(estimate, learned: Decision) -> float:
+    return float(np.linalg.norm(np.asarray(estimate.position) - learned.position))
+
+
+def _sigma_length(learned: Decision) -> float:
+    return float(np.linalg.norm(learned.sigma_m))

@@ -107,6 +107,9 @@ class Estimate:
     # Which start ICP's kept fit came from: its own translation search, or a learned
     # estimate handed in (``estimate(start=…)``), whichever ended with the smaller residual.
     started_from: str = "search"
+    # The free fit turned beyond the dataset's rotation noise (one of low_confidence's two
+    # causes; the other is a cloud under CloudParams.confident_points).
+    turned: bool = False
 
 
 class ClassicalEstimator:
@@ -365,6 +368,7 @@ class ClassicalEstimator:
             rotation_deg,
             low_confidence,
             started_from,
+            turned,
         )
 
 

@@ -40,14 +40,17 @@ class HybridPairPredictor:
     ``fit_ms`` (ICP, after both) and ``total_ms``, the pair's wall clock."""
 
     def __init__(
-        self, learned, estimator, trust_sigma_m: float | None = None, bias: AxisBias | None = None
-    ):
+        self, learned, estimator, trust_sigma_m: float | None = None, bias: AxisBias | None = None,
+        sparse_within_sigmas: float | None = None,
+    ):  # fmt: skip
         """``bias``: ICP's systematic error, fitted on validation (``classical.bias``), taken
-        off the answer wherever ICP's fit is it."""
+        off the answer wherever ICP's fit is it; ``sparse_within_sigmas``: the opt-in rule for
+        a fit flagged for its thin cloud alone (``classical.hybrid.decide``)."""
         self.learned = learned
         self.estimator = estimator
         self.trust_sigma_m = trust_sigma_m  # as classical --trust-sigma-m
         self.bias = bias
+        self.sparse_within_sigmas = sparse_within_sigmas
         self._sensing = ThreadPoolExecutor(1, thread_name_prefix="sgbm")
 
     def __call__(self, left: np.ndarray, right: np.ndarray, right_error=None, prior=None) -> dict:
@@ -74,7 +77,7 @@ class HybridPairPredictor:
         estimate = None
         if sensed.points is not None:
             estimate = self.estimator.fit(sensed.points, start=start, search=not trusted)
-        decision = decide(estimate, learned, trusted)
+        decision = decide(estimate, learned, trusted, self.sparse_within_sigmas)
         if self.bias is not None and decision.path in ICP_PATHS:
             decision = replace(decision, position=self.bias.correct(decision.position))
         end = time.perf_counter()

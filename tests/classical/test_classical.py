@@ -6,6 +6,7 @@ same in both views), so the truth is known to the millimetre and the test measur
 baseline.
 """
 
+import copy
 import functools
 from dataclasses import replace
 
@@ -174,8 +175,15 @@ def test_sgbm_and_icp_recover_a_known_pose_from_a_rendered_pair(
     )
     assert angle < 2.0
     assert estimate.sensed_points > 500
+    assert not (estimate.low_confidence or estimate.turned)
     assert set(estimate.timings_ms) == {"sgbm_ms", "cloud_ms", "icp_ms", "total_ms"}
     assert estimate.timings_ms["total_ms"] >= estimate.timings_ms["icp_ms"] > 0
+    # Told that the receiver never turns more than a degree, the same fit is flagged for its
+    # turn (not its cloud: the sparse rule tells the two apart).
+    strict = copy.copy(estimator_640)
+    strict.max_rotation_deg = 1.0
+    flagged = strict.estimate(left, right)
+    assert flagged.turned and flagged.low_confidence
 
 
 def test_told_the_true_rig_sgbm_and_icp_undo_a_calibration_error(estimator_640):

@@ -300,3 +300,35 @@ def test_a_start_file_of_values_no_model_gives_is_refused_before_any_pair(
     err = capsys.readouterr().err
     assert "beyond ±1e+06" in err and err.count("\n") == 1
     assert not out.exists()
+
+
+def test_the_sparse_rule_keeps_a_thin_clouds_refinement_and_is_checked(
+    dataset, tmp_path, monkeypatch, capsys
+):
+    """--sparse-within-sigmas: a fit flagged for its thin cloud alone that refined the learned
+    start answers (path ``sparse-from-learned``) where the learned answer would otherwise;
+    the bound must be positive and needs a learned file."""
+    from dataclasses import replace
+
+    from stereo_lightning.classical.pipeline import ClassicalEstimator
+
+    real = ClassicalEstimator.fit
+    monkeypatch.setattr(
+        ClassicalEstimator,
+        "fit",  # every cloud read as too thin to vouch
+        lambda self, *a, **k: replace(real(self, *a, **k), low_confidence=True),
+    )
+    learned = _learned_file(dataset, tmp_path / "learned.parquet", offset=(0.3, 0, 0), flags=False)
+    out = tmp_path / "hybrid.parquet"
+    command = ["--data", str(dataset), "--out", str(out), "--start-from", str(learned)]
+    assert main(command) == 0
+    assert set(pq.read_table(out)["path"].to_pylist()) <= {"learned"}
+    assert main([*command, "--overwrite", "--sparse-within-sigmas", "3"]) == 0
+    table = pq.read_table(out)
+    assert "sparse-from-learned" in table["path"].to_pylist()
+    assert table.schema.metadata[b"stereo_lightning.sparse_within_sigmas"] == b"3.0"
+    assert main([*command, "--overwrite", "--sparse-within-sigmas", "0"]) == 2
+    assert "must be positive" in capsys.readouterr().err
+    alone = ["--data", str(dataset), "--out", str(tmp_path / "x.parquet"),
+             "--sparse-within-sigmas", "3"]  # fmt: skip
+    assert main(alone) == 2 and "needs --start-from" in capsys.readouterr().err

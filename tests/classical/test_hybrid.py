@@ -12,11 +12,11 @@ LEARNED = Decision(np.array([15.0, 1.0, -0.5]), np.array([1.0, 2.0, 3.0]),
 REACH_M = HOLD_SIGMAS * float(np.linalg.norm(LEARNED.sigma_m))  # 0.29 m
 
 
-def icp_fit(offset_m, started_from="learned", low_confidence=False, rms_m=0.01):
+def icp_fit(offset_m, started_from="learned", low_confidence=False, rms_m=0.01, turned=False):
     return SimpleNamespace(
         position=LEARNED.position + np.asarray(offset_m), rotation=np.eye(3),
         low_confidence=low_confidence, started_from=started_from,
-        icp=SimpleNamespace(rms_m=rms_m),
+        icp=SimpleNamespace(rms_m=rms_m), turned=turned,
     )  # fmt: skip
 
 
@@ -51,3 +51,36 @@ def test_no_fit_or_a_flagged_fit_gives_the_learned_answer(trusted):
 def test_a_learned_sigma_that_is_not_a_number_holds_nothing():
     unknown = Decision(LEARNED.position, LEARNED.attitude_deg, np.full(3, np.nan), "learned")
     assert decide(icp_fit([5.0, 0, 0]), unknown, trusted=True).path == "classical-from-learned"
+
+
+SPARSE = 3.0  # the opt-in rule's bound, in lengths of the learned σ
+SPARSE_REACH_M = SPARSE * float(np.linalg.norm(LEARNED.sigma_m))
+
+
+@pytest.mark.parametrize("trusted", [False, True])
+def test_a_thin_clouds_refinement_near_the_learned_start_answers_under_the_sparse_rule(trusted):
+    thin = icp_fit([0.9 * SPARSE_REACH_M, 0, 0], low_confidence=True)
+    found = decide(thin, LEARNED, trusted, sparse_within_sigmas=SPARSE)
+    assert found.path == "sparse-from-learned" and found.path in PATHS
+    assert found.position[0] == pytest.approx(LEARNED.position[0] + 0.9 * SPARSE_REACH_M)
+    assert np.array_equal(found.sigma_m, LEARNED.sigma_m)  # not the thin cloud's residual
+    assert decide(thin, LEARNED, trusted) is LEARNED  # the rule is opt-in
+
+
+@pytest.mark.parametrize(
+    "why",
+    [
+        dict(offset_m=[0, 0, 1.1 * SPARSE_REACH_M]),  # wandered beyond the bound
+        dict(offset_m=[0.01, 0, 0], turned=True),  # flagged for its turn, not its cloud
+        dict(offset_m=[0.01, 0, 0], started_from="search"),  # its own search, not the start
+    ],
+)
+def test_the_sparse_rule_leaves_the_learned_answer_where_the_flagged_fit_is_not_a_refinement(why):
+    fit = icp_fit(low_confidence=True, **why)
+    assert decide(fit, LEARNED, True, sparse_within_sigmas=SPARSE) is LEARNED
+
+
+def test_the_sparse_rule_takes_nothing_on_a_learned_sigma_that_is_not_a_number():
+    unknown = Decision(LEARNED.position, LEARNED.attitude_deg, np.full(3, np.nan), "learned")
+    fit = icp_fit([0.01, 0, 0], low_confidence=True)
+    assert decide(fit, unknown, True, sparse_within_sigmas=SPARSE) is unknown
