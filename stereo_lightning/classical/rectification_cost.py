@@ -15,6 +15,9 @@ however small the drift. Five conditions of the same poses separate the causes:
   part of the correction is worth;
 - ``drifted, nominal rig``: what a system that knows only its nominal calibration gets.
 
+``--prefilter-sigma`` blurs both images of every condition alike before SGBM (a Gaussian of
+that many pixels): whether a low-pass after the render can stand in for the optics' before it.
+
 The drifted render must be of the clean set's poses (``render.only_split`` of the same config
 with ``camera.right_error``). ``make rectification-cost`` writes report.json and report.md;
 docs/robustness.md ("What rectification costs") has what they showed: aliasing, mostly.
@@ -127,9 +130,17 @@ def by_drift_tercile(drift_deg: np.ndarray, errors: dict[str, np.ndarray]) -> li
     return rows
 
 
+def prefiltered(image: np.ndarray, sigma_px: float) -> np.ndarray:
+    """``image`` under a Gaussian blur of ``sigma_px`` (0: as it is)."""
+    import cv2
+
+    return image if sigma_px == 0 else cv2.GaussianBlur(image, (0, 0), sigma_px)
+
+
 def measure(
-    data: Path, drifted: Path, split: str, limit: int | None, only_pairs_of: Path | None = None
-) -> dict:
+    data: Path, drifted: Path, split: str, limit: int | None, only_pairs_of: Path | None = None,
+    prefilter_sigma_px: float = 0.0,
+) -> dict:  # fmt: skip
     clean, other = Dataset(data), Dataset(drifted)
     only = None
     if only_pairs_of is not None:
@@ -147,6 +158,7 @@ def measure(
         drift[i] = np.linalg.norm([error.roll_deg, error.pitch_deg, error.yaw_deg])
         truth = np.array([row["x"], row["y"], row["z"]])
         for name, (left, right, told) in conditions.items():
+            left, right = (prefiltered(v, prefilter_sigma_px) for v in (left, right))
             try:
                 position = estimator.estimate(left, right, told).position
             except NoReceiverError:
@@ -155,6 +167,7 @@ def measure(
     return {
         "data": str(data), "drifted": str(drifted), "split": split, "pairs": len(pairs),
         "only_pairs_of": None if only_pairs_of is None else str(only_pairs_of),
+        "prefilter_sigma_px": prefilter_sigma_px,
         "conditions": {n: {**scores(errors[n]), "failed": failed[n]} for n in CONDITIONS},
         "by_drift_tercile": by_drift_tercile(drift, errors),
     }  # fmt: skip
@@ -166,6 +179,8 @@ def markdown(report: dict) -> str:
         "",
         f"Clean `{report['data']}`, drifted `{report['drifted']}`"
         + (f", the pairs `{report['only_pairs_of']}` holds" if report["only_pairs_of"] else "")
+        + (f", both images blurred by σ {report['prefilter_sigma_px']:g} px"
+           if report.get("prefilter_sigma_px") else "")
         + " (stereo_lightning/classical/rectification_cost.py).",
         "",
         "| condition | RMSE cm | median cm | p95 cm | no cloud |",
@@ -213,6 +228,12 @@ def parser() -> argparse.ArgumentParser:
         type=Path,
         help="score only the pairs this dataset holds (a shard rendered otherwise)",
     )
+    p.add_argument(
+        "--prefilter-sigma",
+        type=float,
+        default=0.0,
+        help="blur both images of every condition by a Gaussian of this many pixels first",
+    )
     p.add_argument("--out", type=Path, default=Path("reports/rectification-cost"))
     return p
 
@@ -223,7 +244,10 @@ def main(argv: list[str] | None = None) -> int:
     refuse_destructive_output(args.out, [args.data, args.drifted], folder=True)
     if args.limit < 1:
         raise InputError(f"--limit must be at least 1, got {args.limit}")
-    report = measure(args.data, args.drifted, args.split, args.limit, args.only_pairs_of)
+    if not args.prefilter_sigma >= 0:
+        raise InputError(f"--prefilter-sigma must be at least 0 px, got {args.prefilter_sigma}")
+    report = measure(args.data, args.drifted, args.split, args.limit, args.only_pairs_of,
+                     args.prefilter_sigma)  # fmt: skip
     write(report, args.out)
     print(markdown(report), end="")
     return 0

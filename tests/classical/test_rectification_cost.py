@@ -81,6 +81,24 @@ def test_writes_every_condition_and_a_drift_that_is_not_in_the_pixels_costs_only
     assert json.loads((out / "report.json").read_text())["pairs"] == 2
 
 
+def test_a_prefilter_blurs_both_images_of_every_condition_and_is_checked(clean, tmp_path, capsys):
+    import stereo_lightning.classical.rectification_cost as cost
+
+    drifted = miscalibrated_copy(clean, tmp_path / "drifted", yaw_deg=0.4)
+    out = tmp_path / "report"
+    args = ["--data", str(clean), "--drifted", str(drifted), "--limit", "2", "--out", str(out)]
+    assert main([*args, "--prefilter-sigma", "1.5"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["prefilter_sigma_px"] == 1.5
+    assert "both images blurred by σ 1.5 px" in (out / "report.md").read_text()
+    spot = np.zeros((9, 9, 3), np.uint8)
+    spot[4, 4] = 255
+    blurred = cost.prefiltered(spot, 1.5)
+    assert blurred[4, 4, 0] < 255 and blurred[4, 6, 0] > 0 and cost.prefiltered(spot, 0) is spot
+    assert main([*args, "--prefilter-sigma", "-1"]) == 2
+    assert "--prefilter-sigma must be at least 0" in capsys.readouterr().err
+
+
 def other_poses(path, claimed_seed=None):
     """A drifted set of another seed's poses; its card may claim the clean set's seed."""
     drifted = miscalibrated_copy(write_fake_dataset(path.parent / "other", seed=99), path)
