@@ -40,15 +40,20 @@ def boom_mask(rig: StereoRig, side: str, parts=None, dilate_px: int = 3) -> np.n
     return mask.astype(bool)
 
 
-def matches_in_mask(disparity: np.ndarray, right_mask: np.ndarray) -> np.ndarray:
+def matches_in_mask(
+    disparity: np.ndarray, right_mask: np.ndarray, origin: tuple[int, int] = (0, 0)
+) -> np.ndarray:
     """Left pixels whose match (column − disparity) falls on the right image's mask: in the
-    right view the boom hides their partner, so their disparity is the boom's or nonsense."""
+    right view the boom hides their partner, so their disparity is the boom's or nonsense.
+    ``origin`` (row, column): where ``disparity`` starts in the image (``right_mask`` is the
+    whole image's); the answer has the disparity's shape."""
     # Only the matched pixels: a search window leaves most of the map unmatched, and the
     # whole 640 × 360 grid cost 6–19 ms a pair.
+    r0, c0 = origin
     rows, cols = np.nonzero(np.isfinite(disparity))
-    partner = np.round(cols - disparity[rows, cols].astype(np.float64)).astype(np.int64)
-    inside = (partner >= 0) & (partner < disparity.shape[1])
+    partner = np.round(cols + c0 - disparity[rows, cols].astype(np.float64)).astype(np.int64)
+    inside = (partner >= 0) & (partner < right_mask.shape[1])
     rows, cols, partner = rows[inside], cols[inside], partner[inside]
     hit = np.zeros(disparity.shape, dtype=bool)
-    hit[rows, cols] = right_mask[rows, partner]
+    hit[rows, cols] = right_mask[rows + r0, partner]
     return hit

@@ -188,17 +188,25 @@ class ClassicalEstimator:
 
     def sensed_cloud(
         self, disparity: np.ndarray, left: np.ndarray, rig: StereoRig | None = None,
-        max_points: int | None = None,
+        max_points: int | None = None, window: SearchWindow | None = None,
     ) -> np.ndarray:  # fmt: skip
-        """``max_points``: the subsample kept before the outlier test (default the cloud's)."""
+        """``max_points``: the subsample kept before the outlier test (default the cloud's);
+        ``window``: where SGBM matched (``disparity`` is NaN elsewhere), so that the masks and
+        the cloud are made of that box alone, with the same points as from the whole image."""
         rig = rig or self.rig
         max_points = max_points or self.cloud.max_points
-        exclude = untextured_mask(left, self.sgbm.block_size, self.cloud.min_gradient)
+        box = ((0, rig.height), (0, rig.width))
+        if window is not None:
+            (r0, r1), (c0, c1) = window.rows, window.cols
+            box = ((r0, min(r1, rig.height)), (c0, min(c1, rig.width)))
+        (r0, r1), (c0, c1) = box
+        disparity = disparity[r0:r1, c0:c1]
+        exclude = untextured_mask(left, self.sgbm.block_size, self.cloud.min_gradient, box)
         masks = self.boom_masks(rig)
         if masks is not None:
             left_boom, right_boom = masks
-            exclude |= left_boom | matches_in_mask(disparity, right_boom)
-        points, _ = point_cloud(disparity, rig, self.cloud.far_m, exclude)
+            exclude |= left_boom[r0:r1, c0:c1] | matches_in_mask(disparity, right_boom, (r0, c0))
+        points, _ = point_cloud(disparity, rig, self.cloud.far_m, exclude, (r0, c0))
         if len(points) > max_points:
             rng = np.random.default_rng(self.cloud.seed)
             points = points[rng.choice(len(points), max_points, replace=False)]
@@ -319,7 +327,7 @@ class ClassicalEstimator:
             rig = scaled_rig(self.rig, right_error)
         disparity = disparity_map(left, right, self.sgbm, window)
         after_sgbm = time.perf_counter()
-        points = self.sensed_cloud(disparity, left, rig, max_points)
+        points = self.sensed_cloud(disparity, left, rig, max_points, window)
         after_cloud = time.perf_counter()
         timings = {
             "sgbm_ms": 1e3 * (after_sgbm - began),

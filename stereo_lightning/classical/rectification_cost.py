@@ -179,8 +179,11 @@ def markdown(report: dict) -> str:
         "",
         f"Clean `{report['data']}`, drifted `{report['drifted']}`"
         + (f", the pairs `{report['only_pairs_of']}` holds" if report["only_pairs_of"] else "")
-        + (f", both images blurred by σ {report['prefilter_sigma_px']:g} px"
-           if report.get("prefilter_sigma_px") else "")
+        + (
+            f", both images blurred by σ {report['prefilter_sigma_px']:g} px"
+            if report.get("prefilter_sigma_px")
+            else ""
+        )
         + " (stereo_lightning/classical/rectification_cost.py).",
         "",
         "| condition | RMSE cm | median cm | p95 cm | no cloud |",

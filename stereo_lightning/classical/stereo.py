@@ -15,6 +15,8 @@ import numpy as np
 
 from stereo_lightning.studio.camera import LEFT, StereoRig
 
+# An image part: (rows, columns), each a half-open pixel range.
+Box = tuple[tuple[int, int], tuple[int, int]]
 # SGBM's output is fixed-point with 4 fractional bits.
 _DISPARITY_SCALE = 16.0
 
@@ -198,19 +200,27 @@ def window_around(
     return SearchWindow((r0, r1), (c0, c1), 16 * max(1, math.ceil((nearest + 1) / 16)))
 
 
-def untextured_mask(image: np.ndarray, block_size: int, min_gradient: float) -> np.ndarray:
+def untextured_mask(
+    image: np.ndarray, block_size: int, min_gradient: float, box: Box | None = None
+) -> np.ndarray:
     """Pixels whose neighbourhood has too little horizontal intensity change to match.
 
     Stereo matching along a row is ill-posed where the image does not change along the row:
     the haze line at the horizon, flat sky, the boom's long edges. SGBM's smoothness term
     fills such places with a neighbour's disparity (the receiver's, at the horizon), so they
     are dropped: the mean |∂I/∂u| over the matching block must reach ``min_gradient`` grey
-    levels per pixel.
+    levels per pixel. ``box`` (rows, columns: half-open ranges): the mask of that part of the
+    image only, the same values as the whole image's there (it is computed on the box grown
+    by the filters' reach).
     """
-    grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    (r0, r1), (c0, c1) = box if box is not None else ((0, image.shape[0]), (0, image.shape[1]))
+    reach = block_size // 2 + 1  # the blur's half-width, plus the Sobel's one pixel
+    top, left = max(r0 - reach, 0), max(c0 - reach, 0)
+    crop = image[top : min(r1 + reach, image.shape[0]), left : min(c1 + reach, image.shape[1])]
+    grey = crop if crop.ndim == 2 else cv2.cvtColor(crop, cv2.COLOR_BGR2GRAY)
     gradient = np.abs(cv2.Sobel(grey.astype(np.float32), cv2.CV_32F, 1, 0, ksize=3)) / 4.0
     mean = cv2.blur(gradient, (block_size, block_size))
-    return mean < min_gradient
+    return mean[r0 - top : r1 - top, c0 - left : c1 - left] < min_gradient
 
 
 def point_cloud(
@@ -218,16 +228,20 @@ def point_cloud(
     rig: StereoRig,
     far_m: float,
     exclude: np.ndarray | None = None,
+    origin: tuple[int, int] = (0, 0),
 ) -> tuple[np.ndarray, np.ndarray]:
     """World points of the left view's valid disparities nearer than ``far_m``.
 
-    ``exclude`` is a boolean H×W mask of left-image pixels to drop (the boom). Returns the
-    points (N, 3) and their pixel indices (N, 2: row, column).
+    ``exclude`` is a boolean mask of left-image pixels to drop (the boom), the disparity's
+    shape. ``origin`` (row, column): where ``disparity`` starts in the image, when it is a
+    part of it (a search window's box). Returns the points (N, 3) and their pixel indices
+    (N, 2: row, column, in the whole image).
     """
-    if disparity.shape != (rig.height, rig.width):
+    (height, width), (r0, c0) = disparity.shape, origin
+    if not (0 <= r0 and r0 + height <= rig.height and 0 <= c0 and c0 + width <= rig.width):
         raise ValueError(
-            f"disparity map is {disparity.shape[1]}x{disparity.shape[0]}, "
-            f"the rig {rig.width}x{rig.height}"
+            f"disparity map is {width}x{height} at ({c0}, {r0}), "
+            f"not inside the rig's {rig.width}x{rig.height}"
         )
     min_disparity = float(rig.disparity(far_m))
     with np.errstate(invalid="ignore"):
@@ -235,7 +249,9 @@ def point_cloud(
     if exclude is not None:
         valid &= ~exclude
     rows, cols = np.nonzero(valid)
+    found = disparity[rows, cols].astype(float)
+    rows, cols = rows + r0, cols + c0
     # Pixel (row i, column j) has its centre at (j + 0.5, i + 0.5): camera.py's convention.
     pixels = np.stack([cols + 0.5, rows + 0.5], axis=1)
-    depth = rig.depth_from_disparity(disparity[rows, cols].astype(float))
+    depth = rig.depth_from_disparity(found)
     return rig.back_project(pixels, depth, LEFT), np.stack([rows, cols], axis=1)

@@ -519,6 +519,26 @@ def test_a_search_window_matches_as_the_whole_image_does_inside_it_and_nothing_o
     assert np.mean(np.abs(whole[both] - windowed[both]) > 1.0) < 0.02
 
 
+def test_a_windows_cloud_is_made_of_its_box_alone_with_the_whole_images_points():
+    """The masks and the cloud of a window's disparities come from its box (grown by the
+    texture filter's reach), point for point what the whole image's masks give; the boom
+    mask and the box's origin included."""
+    from stereo_lightning.classical.stereo import untextured_mask
+
+    (rotation, position), (left, right), sgbm = POSE_640, pair_640(), sgbm_640()
+    estimator = ClassicalEstimator(RIG_640, ellipsoid_cloud(5_000), sgbm,
+                                   CloudParams(far_m=30.0), boom_dilate_px=2)  # fmt: skip
+    world = estimator.model.points @ rotation.T + position
+    window = window_around(RIG_640, world, margin_m=0.5, block_size=sgbm.block_size)
+    disparity = disparity_map(left, right, sgbm, window)
+    boxed = estimator.sensed_cloud(disparity, left, max_points=800, window=window)
+    whole = estimator.sensed_cloud(disparity, left, max_points=800)
+    assert len(boxed) > 300 and np.array_equal(boxed, whole)
+    box = ((5, 40), (RIG_640.width - 30, RIG_640.width))  # reaches the image's right edge
+    full = untextured_mask(left, 5, 2.0)
+    assert np.array_equal(untextured_mask(left, 5, 2.0, box), full[5:40, -30:])
+
+
 def test_a_window_within_a_budget_skips_rows_and_its_fit_stays_accurate():
     """Disparity runs along rows: every other row keeps each match's precision, and the
     trusted fit on that cloud is as accurate. A grey window matches OpenCV's grey image."""
