@@ -83,11 +83,16 @@ def reproduce(s: Settings) -> dict:
     pairs = render(s, sc.pairs_config, sc.pairs_count)
     sequences = render(s, sc.sequences_config, sc.sequences_count)
     if s.keypoints and sc.keypoint_recipe:
-        # The estimator beyond the thesis is fitted and scored first: the project ships it
-        # (scripts/ship_estimator.py reads these reports). The rows that need the thesis's CNN
-        # and the sequences join at the end, reusing every prediction made here.
+        # The estimator beyond the thesis is fitted and scored first, on the pairs and the
+        # sequences (tracked): the project ships it (scripts/ship_estimator.py reads these
+        # reports). The rows that need the thesis's CNN join at the end, reusing every
+        # prediction made here.
         fit_keypoints(replace(s, out=s.out / "keypoints", timings={}), 1.0)
-        beyond_the_thesis(s, None, None, (classical(s, pairs, "classical-pairs"), None))
+        early_sgbm = (
+            classical(s, pairs, "classical-pairs"),
+            classical(s, sequences, "classical-sequences", last_frames=True),
+        )
+        beyond_the_thesis(s, None, sequences, early_sgbm)
         if sc.keypoint_finish:
             finished_at(s, sc.keypoint_finish)
 

@@ -286,8 +286,9 @@ class StopAtTheThesisCNN(Exception):
 def test_the_key_points_are_fitted_and_scored_before_the_thesis_cnn_is_trained(
     tmp_path, monkeypatch
 ):
-    """The shipped estimator's reports come first (scripts/ship_estimator.py reads them); the
-    rows that need the CNN and the sequences are scored again at the end."""
+    """The shipped estimator's reports come first (scripts/ship_estimator.py reads them), its
+    sequences' rows (the tracker's) with them; the rows that need the CNN are scored again at
+    the end."""
     calls = []
 
     def stop(*args, **kwargs):
@@ -301,7 +302,7 @@ def test_the_key_points_are_fitted_and_scored_before_the_thesis_cnn_is_trained(
     monkeypatch.setattr(
         reproduce, "score_keypoints",
         lambda s, f, cnn=None, seq=None, sgbm=(None, None), finish=None: calls.append(
-            ("score", s.out.relative_to(tmp_path / "out").as_posix(), cnn, sgbm[0], finish)
+            ("score", s.out.relative_to(tmp_path / "out").as_posix(), cnn, seq, *sgbm, finish)
         ),
     )  # fmt: skip
     monkeypatch.setattr(reproduce, "fit", stop)
@@ -309,9 +310,12 @@ def test_the_key_points_are_fitted_and_scored_before_the_thesis_cnn_is_trained(
     s.keypoints = True
     with pytest.raises(StopAtTheThesisCNN):
         reproduce.reproduce(s)
+    sequences = tmp_path / s.scale.sequences_config
     assert calls == [
         ("fit", "keypoints"),
         "classical-pairs",
-        ("score", "keypoints", None, tmp_path / "classical-pairs", None),
-        ("score", "keypoints/finish640x360", None, None, "640x360"),
-    ]
+        "classical-sequences",
+        ("score", "keypoints", None, sequences, tmp_path / "classical-pairs",
+         tmp_path / "classical-sequences", None),
+        ("score", "keypoints/finish640x360", None, None, None, None, "640x360"),
+    ]  # fmt: skip
