@@ -54,6 +54,12 @@ def parser() -> argparse.ArgumentParser:
     found.add_argument("--finish", choices=FINISHES, default=DEFAULT_FINISH,
                        help="sgbm-icp: the key points start SGBM + ICP (the hybrid); none: "
                        "the key points alone")  # fmt: skip
+    found.add_argument(
+        "--cascade",
+        action="store_true",
+        help="look again at a receiver beyond 25 m in the window around it, at the images' "
+        "own resolution (a detector-then-landmarks cascade)",
+    )
     return found
 
 
@@ -68,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
         return estimate_dataset(args)
     if args.left is None or args.right is None:
         raise InputError("give --left and --right (one pair) or --data (a dataset)")
-    estimator = Estimator.load(args.weights, args.card, args.finish)
+    estimator = Estimator.load(args.weights, args.card, args.finish, args.cascade)
     found = estimator.estimate(read_rgb(args.left), read_rgb(args.right))
     print(json.dumps({**found, "finish": args.finish, "precision": PRECISION}))
     return 0
@@ -94,7 +100,7 @@ def estimate_dataset(args) -> int:
     rows = rows[: args.limit] if args.limit else rows
     if not rows:
         raise DatasetError(f"{data.root}: split {args.split!r} is empty")
-    estimator = Estimator.load(args.weights, data.card(), args.finish)
+    estimator = Estimator.load(args.weights, data.card(), args.finish, args.cascade)
     found, began = [], time.perf_counter()
     for i, row in enumerate(rows, 1):
         left, right = (dataset_rgb(data, row[key]) for key in ("left_path", "right_path"))
@@ -129,7 +135,8 @@ def write_predictions(out: Path, rows: list[dict], found: list[dict], estimator,
         [row["split"] for row in rows],
         latency_ms=[f["timings_ms"]["total_ms"] for f in found],
         metadata={
-            "stereo_lightning.model": f"estimator finish={estimator.finish}",
+            "stereo_lightning.model": f"estimator finish={estimator.finish}"
+            + (" cascade" if estimator.cascade else ""),
             "stereo_lightning.dataset": dataset,
             "stereo_lightning.model_card": json.dumps(estimator.model_card),
             "stereo_lightning.precision": PRECISION,

@@ -55,14 +55,23 @@ class Estimator:
     card: dict
     finish: str
 
+    @property
+    def cascade(self) -> bool:
+        """Whether a far receiver gets a second look (``load(cascade=True)``)."""
+        from stereo_lightning.inference.cascade import CascadeKeypointPredictor
+
+        return isinstance(self.learned, CascadeKeypointPredictor)
+
     @classmethod
     def load(
         cls, weights: Path | str | None = None, card: Path | str | dict | None = None,
-        finish: str = DEFAULT_FINISH,
+        finish: str = DEFAULT_FINISH, cascade: bool = False,
     ) -> Estimator:  # fmt: skip
         """``weights``: an estimator weights file (default: the shipped one); ``card``: the
         dataset card (``dataset.json``, or its dict) of the rig the pairs were taken with
-        (default: the training set's own rig); ``finish``: one of FINISHES."""
+        (default: the training set's own rig); ``finish``: one of FINISHES; ``cascade``: a
+        far receiver is looked at again in the window around it (inference.cascade), where
+        the card's images are larger than the network's input."""
         from stereo_lightning.dataset import rig_from_card
         from stereo_lightning.dataset.card import rotation_noise_deg
         from stereo_lightning.inference.pair import KeypointPairPredictor
@@ -84,6 +93,10 @@ class Estimator:
             network, rig, family, run_network=onnx_runner(network),
             max_attitude_deg=rotation_noise_deg(card),
         )  # fmt: skip
+        if cascade:
+            from stereo_lightning.inference.cascade import CascadeKeypointPredictor
+
+            learned = CascadeKeypointPredictor(learned)
         hybrid = None if finish == "none" else _hybrid(learned, card, family, meta)
         return cls(learned, hybrid, found, card, finish)
 

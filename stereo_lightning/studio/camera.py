@@ -78,6 +78,21 @@ class StereoRig:
         cx, cy = self.principal_point
         return np.array([[self.focal_px, 0.0, cx], [0.0, self.focal_px, cy], [0.0, 0.0, 1.0]])
 
+    def window(self, origin_px: tuple[int, int], size_px: tuple[int, int]) -> CroppedRig:
+        """The rig whose images are the (width, height) ``size_px`` window at column, row
+        ``origin_px`` of this one's, in both views alike: the same cameras and focal length,
+        the principal point moved by the origin (a crop stays rectified)."""
+        (c0, r0), (width, height) = origin_px, size_px
+        if not (0 <= c0 and c0 + width <= self.width and 0 <= r0 and r0 + height <= self.height):
+            raise ValueError(
+                f"a {width}x{height} window at ({c0}, {r0}) is not inside the {self.width}x"
+                f"{self.height} images"
+            )
+        cx, cy = self.principal_point
+        hfov = float(np.degrees(2 * np.arctan(width / 2 / self.focal_px)))
+        return CroppedRig(width, height, hfov, self.baseline_m, self.right_error,
+                          (cx - c0, cy - r0))  # fmt: skip
+
     # -- extrinsics ------------------------------------------------------------------------
     def centre(self, side: str) -> np.ndarray:
         half = self.baseline_m / 2.0
@@ -241,3 +256,16 @@ def _side(side: str) -> str:
 def rotation_matrix(roll_deg, pitch_deg, yaw_deg) -> np.ndarray:
     """R = Rz(yaw) @ Ry(pitch) @ Rx(roll): Blender's 'XYZ' Euler with (roll, pitch, yaw)."""
     return euler_to_matrix((roll_deg, pitch_deg, yaw_deg))
+
+
+@dataclass(frozen=True)
+class CroppedRig(StereoRig):
+    """A window of another rig's images (``StereoRig.window``): its focal length is the
+    parent's (``hfov_deg`` is the window's own field of view, which gives it back) and its
+    principal point is where the parent's optical axis falls in the window."""
+
+    principal_px: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def principal_point(self) -> tuple[float, float]:
+        return self.principal_px

@@ -102,6 +102,22 @@ def test_estimate_writes_what_evaluate_reads_and_one_json_line_per_pair(
     assert line["finish"] == "none" and len(line["sigma_m"]) == 3
 
 
+def test_the_cascade_is_an_option_of_the_estimator_and_its_predictions_say_so(
+    dataset, weights, tmp_path
+):
+    from stereo_lightning.inference.cascade import CascadeKeypointPredictor
+
+    assert Estimator.load(weights, dataset / "dataset.json", "none", cascade=True).cascade
+    assert not Estimator.load(weights, dataset / "dataset.json", "none").cascade
+    out = tmp_path / "c.parquet"
+    assert estimate_main(["--data", str(dataset), "--out", str(out), "--weights", str(weights),
+                          "--finish", "none", "--cascade"]) == 0  # fmt: skip
+    model = pq.read_schema(out).metadata[b"stereo_lightning.model"].decode()
+    assert model == "estimator finish=none cascade"
+    hybrid = Estimator.load(weights, dataset / "dataset.json", cascade=True)
+    assert isinstance(hybrid.hybrid.learned, CascadeKeypointPredictor)  # the finish starts there
+
+
 def test_bad_input_is_one_line_and_exit_2(dataset, weights, tmp_path, capsys):
     for args in (
         ["--left", str(tmp_path / "missing.png"), "--right", str(tmp_path / "missing.png"),
