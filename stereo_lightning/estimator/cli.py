@@ -51,6 +51,12 @@ def parser() -> argparse.ArgumentParser:
     data.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
     data.add_argument("--limit", type=int, help="the first N pairs of the split only")
     found.add_argument("--weights", type=Path, help="estimator weights (default: the shipped)")
+    found.add_argument(
+        "--checkpoint",
+        type=Path,
+        help="a key-point run's checkpoint instead of weights, read as data: uncalibrated (no "
+        "σ temperature, trust bound or ICP bias)",
+    )
     found.add_argument("--finish", choices=FINISHES, default=DEFAULT_FINISH,
                        help="sgbm-icp: the key points start SGBM + ICP (the hybrid); none: "
                        "the key points alone")  # fmt: skip
@@ -74,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
         return estimate_dataset(args)
     if args.left is None or args.right is None:
         raise InputError("give --left and --right (one pair) or --data (a dataset)")
-    estimator = Estimator.load(args.weights, args.card, args.finish, args.cascade)
+    estimator = load_estimator(args, args.card)
     found = estimator.estimate(read_rgb(args.left), read_rgb(args.right))
     print(json.dumps({**found, "finish": args.finish, "precision": PRECISION}))
     return 0
@@ -100,7 +106,7 @@ def estimate_dataset(args) -> int:
     rows = rows[: args.limit] if args.limit else rows
     if not rows:
         raise DatasetError(f"{data.root}: split {args.split!r} is empty")
-    estimator = Estimator.load(args.weights, data.card(), args.finish, args.cascade)
+    estimator = load_estimator(args, data.card())
     found, began = [], time.perf_counter()
     for i, row in enumerate(rows, 1):
         left, right = (dataset_rgb(data, row[key]) for key in ("left_path", "right_path"))
@@ -117,6 +123,31 @@ def estimate_dataset(args) -> int:
     count = write_tracked(data, frames_out, out)
     print(f"wrote {out} ({count} tracked sequences) and {frames_out} ({len(rows)} frames)")
     return 0
+
+
+def load_estimator(args, card) -> Estimator:
+    """The estimator of ``--weights`` (or of ``--checkpoint``, as uncalibrated weights) for
+    the rig of ``card`` (a path or a card's dict; None: the weights' own)."""
+    import tempfile
+
+    if args.checkpoint is None:
+        return Estimator.load(args.weights, card, args.finish, args.cascade)
+    if args.weights is not None:
+        raise InputError("give --weights or --checkpoint, not both")
+    if card is None:
+        raise InputError("--checkpoint needs --card (a checkpoint holds no rig)")
+    from stereo_lightning.estimator.estimator import read_card
+    from stereo_lightning.estimator.weights import EstimatorWeights, state_from_checkpoint
+    from stereo_lightning.models.errors import ModelError
+
+    try:
+        state = state_from_checkpoint(args.checkpoint)
+    except (OSError, ModelError) as error:
+        raise InputError(f"--checkpoint {args.checkpoint}: {error}") from None
+    weights = EstimatorWeights(state, {"family": "a10", "card": read_card(card)})
+    with tempfile.TemporaryDirectory(prefix="estimate-") as folder:
+        return Estimator.load(weights.save(Path(folder) / "checkpoint.npz"), card, args.finish,
+                              args.cascade)  # fmt: skip
 
 
 def write_predictions(out: Path, rows: list[dict], found: list[dict], estimator, dataset: str):

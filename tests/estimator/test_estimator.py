@@ -118,6 +118,23 @@ def test_the_cascade_is_an_option_of_the_estimator_and_its_predictions_say_so(
     assert isinstance(hybrid.hybrid.learned, CascadeKeypointPredictor)  # the finish starts there
 
 
+def test_a_runs_checkpoint_is_read_as_uncalibrated_weights(dataset, tmp_path, capsys):
+    torch.manual_seed(0)
+    network = KeypointNet(len(template("a10")[1]), (3, SIZE[1], SIZE[0]), width=4)
+    checkpoint = tmp_path / "best.ckpt"
+    torch.save({"state_dict": {f"model.{k}": v for k, v in network.state_dict().items()}},
+               checkpoint)  # fmt: skip
+    out = tmp_path / "p.parquet"
+    args = ["--data", str(dataset), "--out", str(out), "--finish", "none"]
+    assert estimate_main([*args, "--checkpoint", str(checkpoint)]) == 0
+    assert len(read_predictions(out, "estimator").sample_ids) == 4
+    assert estimate_main([*args, "--overwrite", "--checkpoint", str(tmp_path / "no.ckpt")]) == 2
+    assert "--checkpoint" in capsys.readouterr().err
+    assert estimate_main([*args, "--overwrite", "--checkpoint", str(checkpoint),
+                          "--weights", str(checkpoint)]) == 2  # fmt: skip
+    assert "not both" in capsys.readouterr().err
+
+
 def test_bad_input_is_one_line_and_exit_2(dataset, weights, tmp_path, capsys):
     for args in (
         ["--left", str(tmp_path / "missing.png"), "--right", str(tmp_path / "missing.png"),
