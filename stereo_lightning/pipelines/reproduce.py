@@ -92,9 +92,13 @@ def reproduce(s: Settings) -> dict:
             classical(s, pairs, "classical-pairs"),
             classical(s, sequences, "classical-sequences", last_frames=True),
         )
-        beyond_the_thesis(s, None, sequences, early_sgbm)
+        early = {"keypoints": beyond_the_thesis(s, None, sequences, early_sgbm)}
         if sc.keypoint_finish:
-            finished_at(s, sc.keypoint_finish)
+            early["keypoints_finish"] = finished_at(s, sc.keypoint_finish)
+        if s.bench_out is not None:
+            from stereo_lightning.machine.benchrecord import emit
+
+            emit(keypoint_part_records(early, reproduce_command(s.scale_name)), s.bench_out)
 
     cnn_runs, cnn_predictions = {}, {}
     for recipe, (_, extra) in RECIPES.items():
@@ -288,12 +292,26 @@ def pose_summary(pair_report: dict) -> dict | None:
     }
 
 
+def reproduce_command(scale: str) -> str:
+    return "make reproduce" + (f" SCALE={scale}" if scale != "medium" else "")
+
+
+def keypoint_part_records(result: dict, command: str) -> list[dict]:
+    """The records of the key points' rows (``result["keypoints"]`` and, where scored,
+    ``result["keypoints_finish"]``), each naming the rig's field of view."""
+    records = keypoint_records(result["keypoints"], command + " KEYPOINTS=1")
+    if result.get("keypoints_finish"):
+        size = "x".join(map(str, result["keypoints_finish"]["finish_size"]))
+        records += keypoint_records(result["keypoints_finish"], command + " KEYPOINTS=1",
+                                    prefix=f"reproduce_finish{size}")  # fmt: skip
+    hfov = result["keypoints"].get("rig_hfov_deg")
+    return [{**r, "rig_hfov_deg": hfov} for r in records]
+
+
 def benchmark_records(result: dict) -> list[dict]:
     from stereo_lightning.machine.benchrecord import record
 
-    command = "make reproduce" + (
-        f" SCALE={result['scale']}" if result["scale"] != "medium" else ""
-    )
+    command = reproduce_command(result["scale"])
     precision = result["precision"]
     values = [
         ("reproduce_yolo_test_rmse_m", result["pairs"]["yolo"]["rmse_m"], "m"),
@@ -343,15 +361,12 @@ def benchmark_records(result: dict) -> list[dict]:
         for name, value, unit in values
         if value is not None
     ]
-    if result.get("keypoints"):
-        records += keypoint_records(result["keypoints"], command + " KEYPOINTS=1")
-        if result.get("keypoints_finish"):
-            size = "x".join(map(str, result["keypoints_finish"]["finish_size"]))
-            records += keypoint_records(result["keypoints_finish"], command + " KEYPOINTS=1",
-                                        prefix=f"reproduce_finish{size}")  # fmt: skip
     # Which camera every figure was measured through: the 90° first guess and the fitted 70°
     # rig give figures of the same names.
-    return [{**r, "rig_hfov_deg": result.get("rig_hfov_deg")} for r in records]
+    records = [{**r, "rig_hfov_deg": result.get("rig_hfov_deg")} for r in records]
+    if result.get("keypoints"):
+        records += keypoint_part_records(result, command)
+    return records
 
 
 def pose_values(pose: dict | None) -> list[tuple[str, float | None, str]]:
@@ -414,6 +429,7 @@ def main(argv: list[str] | None = None) -> int:
         args.workers,
         pose=args.pose,
         keypoints=args.keypoints,
+        bench_out=args.bench_out,
     )
     refuse_destructive_output(s.out, folder=True)  # the report folder, before any step
     started = time.perf_counter()

@@ -111,6 +111,9 @@ class Settings:
     pose: bool = False  # the 6-DoF row beyond the thesis (make reproduce POSE=1)
     keypoints: bool = False  # key points and the hybrid (make reproduce KEYPOINTS=1)
     program: str = "reproduce"  # the job whose steps these are, as its progress lines name it
+    # Where a job merges the records of each part as it finishes (a long run's early parts
+    # then count even if it is stopped before its end); None: at the end only, or not at all.
+    bench_out: Path | None = None
 
     @property
     def suffix(self) -> str:

@@ -48,6 +48,7 @@ def test_the_report_and_records_carry_intervals_and_the_hybrids_paths(tmp_path):
         "classical-from-learned": 6,
         "learned": 4,
         "learned-over-icp": 0,
+        "sparse-from-learned": 0,  # the opt-in sparse rule: off
     }
     result = {"fraction": 0.25, "data": "pairs", "fit": {"best_epoch": 9, "precision": "32-true"},
               "models": {KEYPOINT_LABEL: keypoint, HYBRID_LABEL: mixed},

@@ -319,3 +319,33 @@ def test_the_key_points_are_fitted_and_scored_before_the_thesis_cnn_is_trained(
          tmp_path / "classical-sequences", None),
         ("score", "keypoints/finish640x360", None, None, None, None, "640x360"),
     ]  # fmt: skip
+
+
+def test_the_key_points_records_are_merged_as_soon_as_they_are_scored(tmp_path, monkeypatch):
+    """A long reproduction stopped after its key points keeps their records (benchmarks.json),
+    each naming the rig; the run's end merges them again with the rest."""
+    import json
+
+    monkeypatch.setattr(reproduce, "render", lambda s, config, count: tmp_path / config)
+    monkeypatch.setattr(reproduce, "fit_keypoints", lambda s, f: None)
+    monkeypatch.setattr(reproduce, "classical", lambda s, data, name, **k: tmp_path / name)
+    monkeypatch.setattr(
+        reproduce, "score_keypoints",
+        lambda s, f, cnn=None, seq=None, sgbm=(None, None), finish=None: {
+            "rig_hfov_deg": 70.0, "finish_size": [640, 360] if finish else None,
+            "part": "finish" if finish else "pairs"},
+    )  # fmt: skip
+    monkeypatch.setattr(
+        reproduce, "keypoint_records",
+        lambda result, command, prefix="reproduce": [
+            {"name": f"{prefix}_{result['part']}", "value": 1.0, "unit": "m", "command": command,
+             "date": "2026-12-25T00:00:00+00:00", "machine": "test"}],
+    )  # fmt: skip
+    monkeypatch.setattr(reproduce, "fit", lambda *a, **k: (_ for _ in ()).throw(StopAtTheThesisCNN))
+    s = settings(tmp_path)
+    s.keypoints, s.bench_out = True, tmp_path / "benchmarks.json"
+    with pytest.raises(StopAtTheThesisCNN):
+        reproduce.reproduce(s)
+    found = {r["name"]: r for r in json.loads(s.bench_out.read_text())}
+    assert set(found) == {"reproduce_pairs", "reproduce_finish640x360_finish"}
+    assert all(r["rig_hfov_deg"] == 70.0 and "KEYPOINTS=1" in r["command"] for r in found.values())
