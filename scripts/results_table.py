@@ -41,6 +41,7 @@ RIG_OF_FAMILY = (
     (r"gap(_train[0-9p]+)?_fitted_rig_", 70.0),
     (r"reproduce_(keypoint|hybrid)_", 70.0),
     (r"keypoints_", 70.0),
+    (r"tracker_", 70.0),
     (r"reproduce_", 90.0),
     (r"svr_sphere_", 63.0),
 )
@@ -117,6 +118,18 @@ ROWS = (
     )),
     Row("Hybrid, SGBM + ICP at 640×360", "500 pairs", "—", finish_sources("hybrid")),
     Row("Hybrid at 640×360, ICP's bias off", "500 pairs", "—", finish_sources("hybrid_debiased")),
+    Row("Stereo key points, 12–50 m", "500 pairs", "—", (
+        Source("keypoints_12_50_keypoint_test", WHOLE),
+    )),
+    Row("Hybrid at 640×360, ICP's bias off, 12–50 m", "500 pairs", "—", (
+        Source("keypoints_12_50_hybrid_test", WHOLE),
+    )),
+    Row("Hybrid tracked over each sequence (last frame), 12–20 m", "150 sequences", "1.43", (
+        Source("tracker_12_20_last_frame", SEQUENCES),
+    )),
+    Row("Hybrid tracked over each sequence (last frame), 12–50 m", "150 sequences", "6.69", (
+        Source("tracker_12_50_last_frame", SEQUENCES),
+    )),
     Row("SVR (thesis ch. II), sphere set", "sphere test split", "114.5", (
         Source("svr_sphere_test", "—"),
     )),

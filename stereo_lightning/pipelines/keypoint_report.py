@@ -191,6 +191,20 @@ def band_records(row: dict | None, prefix: str, command: str, precision) -> list
     return records
 
 
+def figure_records(stem: str, scored: dict, command: str, precision) -> list[dict]:
+    """``<stem>_{rmse,median}_m`` of one scored row, each with its 90 % interval as
+    ``<stem>_<stat>_{low,high}_m`` where the row has one."""
+    from stereo_lightning.machine.benchrecord import record
+
+    found = []
+    for stat in ("rmse", "median"):
+        found.append(record(f"{stem}_{stat}_m", scored[f"{stat}_m"], "m", command, precision))
+        for end, value in zip(("low", "high"), scored.get(f"{stat}_interval_m") or (),
+                              strict=False):  # fmt: skip
+            found.append(record(f"{stem}_{stat}_{end}_m", value, "m", command, precision))
+    return found
+
+
 def approach_records(result: dict, command: str, precision) -> list[dict]:
     """The whole-approach figures under their own names: at 12–50 m on the whole train split
     ``keypoints_12_50_{hybrid,keypoint}_test_*`` (the hybrid with ICP's bias off where it was
@@ -208,18 +222,13 @@ def approach_records(result: dict, command: str, precision) -> list[dict]:
     models = result["models"]
     if range_m == "12-50" and result["fraction"] == 1:
         hybrid = DEBIASED_LABEL if DEBIASED_LABEL in models else HYBRID_LABEL
-        for stat in ("rmse", "median"):
-            records.append({**record(f"keypoints_12_50_hybrid_test_{stat}_m",
-                                     models[hybrid][f"{stat}_m"], "m", command, precision),
-                            "estimator": hybrid})  # fmt: skip
-        rmse = models[KEYPOINT_LABEL]["rmse_m"]
-        records.append(record("keypoints_12_50_keypoint_test_rmse_m", rmse, "m", command,
-                              precision))  # fmt: skip
+        for stem, label in (("hybrid", hybrid), ("keypoint", KEYPOINT_LABEL)):
+            found = figure_records(f"keypoints_12_50_{stem}_test", models[label], command,
+                                   precision)  # fmt: skip
+            records += [{**r, "estimator": label} for r in found]
     tracked = ((result.get("sequences") or {}).get("models") or {}).get(HYBRID_LABEL + TRACKED)
     if tracked:
-        for stat in ("rmse", "median"):
-            records.append(record(f"tracker_{tag}_last_frame_{stat}_m", tracked[f"{stat}_m"],
-                                  "m", command, precision))  # fmt: skip
+        records += figure_records(f"tracker_{tag}_last_frame", tracked, command, precision)
         for k in (1, 2):
             value = (tracked.get("coverage") or {}).get(f"coverage_{k}sigma")
             if value is not None:
