@@ -62,9 +62,13 @@ def parser() -> argparse.ArgumentParser:
                        "the key points alone")  # fmt: skip
     found.add_argument(
         "--cascade",
-        action="store_true",
-        help="look again at a receiver beyond 25 m in the window around it, at the images' "
-        "own resolution (a detector-then-landmarks cascade)",
+        nargs="?",
+        type=float,
+        const=True,
+        default=False,
+        metavar="FROM_M",
+        help="look again at a receiver beyond FROM_M metres (default 25) in the window around "
+        "it, at the images' own resolution (a detector-then-landmarks cascade)",
     )
     return found
 
@@ -167,7 +171,7 @@ def write_predictions(out: Path, rows: list[dict], found: list[dict], estimator,
         latency_ms=[f["timings_ms"]["total_ms"] for f in found],
         metadata={
             "stereo_lightning.model": f"estimator finish={estimator.finish}"
-            + (" cascade" if estimator.cascade else ""),
+            + (f" cascade={estimator.learned.from_m:g}m" if estimator.cascade else ""),
             "stereo_lightning.dataset": dataset,
             "stereo_lightning.model_card": json.dumps(estimator.model_card),
             "stereo_lightning.precision": PRECISION,

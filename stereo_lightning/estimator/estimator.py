@@ -65,7 +65,7 @@ class Estimator:
     @classmethod
     def load(
         cls, weights: Path | str | None = None, card: Path | str | dict | None = None,
-        finish: str = DEFAULT_FINISH, cascade: bool = False,
+        finish: str = DEFAULT_FINISH, cascade: bool | float = False,
     ) -> Estimator:  # fmt: skip
         """``weights``: an estimator weights file (default: the shipped one); ``card``: the
         dataset card (``dataset.json``, or its dict) of the rig the pairs were taken with
@@ -93,10 +93,15 @@ class Estimator:
             network, rig, family, run_network=onnx_runner(network),
             max_attitude_deg=rotation_noise_deg(card),
         )  # fmt: skip
-        if cascade:
-            from stereo_lightning.inference.cascade import CascadeKeypointPredictor
+        if cascade is not False:
+            from stereo_lightning.inference.cascade import CASCADE_FROM_M, CascadeKeypointPredictor
 
-            learned = CascadeKeypointPredictor(learned)
+            from_m = CASCADE_FROM_M if cascade is True else float(cascade)
+            if not from_m > 0:
+                raise InputError(
+                    f"cascade: the range it starts from must be positive, not {from_m}"
+                )
+            learned = CascadeKeypointPredictor(learned, from_m)
         hybrid = None if finish == "none" else _hybrid(learned, card, family, meta)
         return cls(learned, hybrid, found, card, finish)
 

@@ -8,6 +8,7 @@ import pyarrow.parquet as pq
 import pytest
 import torch
 
+from stereo_lightning.errors import InputError
 from stereo_lightning.estimator import Estimator
 from stereo_lightning.estimator.cli import main as estimate_main
 from stereo_lightning.estimator.weights import EstimatorWeights, WeightsError
@@ -113,7 +114,12 @@ def test_the_cascade_is_an_option_of_the_estimator_and_its_predictions_say_so(
     assert estimate_main(["--data", str(dataset), "--out", str(out), "--weights", str(weights),
                           "--finish", "none", "--cascade"]) == 0  # fmt: skip
     model = pq.read_schema(out).metadata[b"stereo_lightning.model"].decode()
-    assert model == "estimator finish=none cascade"
+    assert model == "estimator finish=none cascade=25m"
+    assert estimate_main(["--data", str(dataset), "--out", str(out), "--weights", str(weights),
+                          "--finish", "none", "--cascade", "30", "--overwrite"]) == 0  # fmt: skip
+    assert pq.read_schema(out).metadata[b"stereo_lightning.model"].endswith(b"cascade=30m")
+    with pytest.raises(InputError, match="must be positive"):
+        Estimator.load(weights, dataset / "dataset.json", "none", cascade=0.0)
     hybrid = Estimator.load(weights, dataset / "dataset.json", cascade=True)
     assert isinstance(hybrid.hybrid.learned, CascadeKeypointPredictor)  # the finish starts there
 

@@ -539,7 +539,7 @@ def test_the_approach_is_scored_per_band_and_recorded_under_the_issues_names(tmp
     assert records["keypoints_12_50_keypoint_test_rmse_m"]["finish"] == "640x360"
     assert records["keypoints_12_50_keypoint_test_median_m"]["value"] == keypoint["median_m"]
     for stat in ("rmse", "median"):  # each with its interval, as the README's table reads it
-        low, high = keypoint[f"{stat}_interval_m"]
+        low, _ = keypoint[f"{stat}_interval_m"]
         assert records[f"keypoints_12_50_keypoint_test_{stat}_low_m"]["value"] == low
         assert (
             records[f"tracker_12_50_last_frame_{stat}_high_m"]["value"]
