@@ -17,6 +17,9 @@ import numpy as np
 import torch
 
 from stereo_lightning.keypoints.cascade import window_of, zoom_for
+from stereo_lightning.keypoints.estimator import KeypointGeometry
+from stereo_lightning.models.keypoint import STRIDE
+from stereo_lightning.models.preprocessing import resize_area, to_chw_float
 
 # A receiver beyond this is looked at again, brought as close as it (docs/keypoints.md).
 CASCADE_FROM_M = 25.0
@@ -26,14 +29,13 @@ MAX_ZOOM = 2.0
 
 
 class CascadeKeypointPredictor:
-    def __init__(self, first, from_m: float = CASCADE_FROM_M, max_zoom: float = MAX_ZOOM):
-        from stereo_lightning.keypoints.estimator import KeypointGeometry
-        from stereo_lightning.models.keypoint import STRIDE
+    """``predictor(left, right)``: ``first``'s answer (its dict, with ``stage``), or the second
+    look's where the first placed the receiver beyond ``from_m`` metres."""
 
+    def __init__(self, first, from_m: float = CASCADE_FROM_M, max_zoom: float = MAX_ZOOM):
         self.first, self.from_m, self.max_zoom = first, from_m, max_zoom
         self.geometry = first.geometry  # the whole image's: what a caller's finish reads
-        self._window_geometry = {}  # by window size
-        self._geometry_args = (first.geometry, STRIDE, KeypointGeometry)
+        self._window_geometry = {}  # by window size: the input → window pixel scale
 
     def __call__(self, left: np.ndarray, right: np.ndarray) -> dict:
         began = time.perf_counter()
@@ -52,13 +54,11 @@ class CascadeKeypointPredictor:
         return {**second, "stage": "window", "zoom": zoom, "timings_ms": timings}
 
     def _second_look(self, crops, window_rig) -> dict:
-        from stereo_lightning.models.preprocessing import resize_area, to_chw_float
-
-        whole, stride, geometry_class = self._geometry_args
+        whole = self.geometry
         size = (window_rig.width, window_rig.height)
         if size not in self._window_geometry:
-            self._window_geometry[size] = geometry_class(
-                window_rig, list(whole.bodies), self.first.size, stride,
+            self._window_geometry[size] = KeypointGeometry(
+                window_rig, list(whole.bodies), self.first.size, STRIDE,
                 min_confidence=whole.min_confidence, max_attitude_deg=whole.max_attitude_deg,
                 consensus_sigmas=whole.consensus_sigmas,
             )  # fmt: skip
