@@ -140,6 +140,8 @@ def benchmark_records(
     if result.get("train_degradations"):
         tags = [*tags, "randomised"]
         options = [*options, f"--train-degradations {result['train_degradations']}"]
+    if result.get("sequences"):  # scored on them too: the same names, the command says so
+        options = [*options, "--sequences"]
     if prefix is not None:
         command = command or "make keypoints"
     elif tags:  # figures of their own

@@ -550,6 +550,7 @@ def test_the_approach_is_scored_per_band_and_recorded_under_the_issues_names(tmp
     ]
     assert band["value"] == pytest.approx(0.005)
     assert records["tracker_12_50_last_frame_rmse_m"]["value"] == tracked["rmse_m"]
+    assert "--sequences" in records["tracker_12_50_last_frame_rmse_m"]["command"]
     assert records["tracker_coverage_2sigma"]["value"] == 0.95
     assert records["tracker_coverage_1sigma"]["range_m"] == "12-50"
     # At 12-20 m (make reproduce's) the tracker is named by its range; no 12-50 names.
