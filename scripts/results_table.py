@@ -125,10 +125,10 @@ ROWS = (
         Source("keypoints_12_50_hybrid_test", WHOLE),
     )),
     Row("Hybrid tracked over each sequence (last frame), 12–20 m", "150 sequences", "1.43", (
-        Source("tracker_12_20_last_frame", SEQUENCES),
+        Source("tracker_12_20_last_frame", WHOLE),
     )),
     Row("Hybrid tracked over each sequence (last frame), 12–50 m", "150 sequences", "6.69", (
-        Source("tracker_12_50_last_frame", SEQUENCES),
+        Source("tracker_12_50_last_frame", WHOLE),
     )),
     Row("SVR (thesis ch. II), sphere set", "sphere test split", "114.5", (
         Source("svr_sphere_test", "—"),
