@@ -123,7 +123,7 @@ def model_card_markdown(meta: dict) -> str:
     lines += [
         "",
         "Use: `stereo-lightning estimate --left L.png --right R.png --card dataset.json`, or",
-        "`Estimator.load().estimate(left, right)` (docs/estimator.md).",
+        "`Estimator.load().estimate(left, right)` (docs/user-guide.md, \"The estimator\").",
     ]
     return "\n".join(lines) + "\n"
 
