@@ -111,14 +111,19 @@ def model_card_markdown(meta: dict) -> str:
         "| finish | estimator | test pairs | RMSE cm [90 %] | median cm [90 %] | p95 cm |",
         "|---|---|---:|---:|---:|---:|",
     ]
+    shown = set()
     for size, rows in card["test"].items():
         for label, row in rows.items():
+            finish = "none" if label == KEYPOINT_LABEL else f"SGBM + ICP at {size}"
+            if finish in shown:  # the key points alone are the same at every finish
+                continue
+            shown.add(finish)
             rmse, median = (
                 "{:.1f} [{:.1f}, {:.1f}]".format(100 * row[f"{stat}_m"],
                                                  *[100 * v for v in row[f"{stat}_interval_m"]])
                 for stat in ("rmse", "median")
             )  # fmt: skip
-            lines.append(f"| SGBM + ICP at {size} | {label} | {row['count']} | {rmse} | "
+            lines.append(f"| {finish} | {label} | {row['count']} | {rmse} | "
                          f"{median} | {100 * row['p95_m']:.1f} |")  # fmt: skip
     lines += [
         "",

@@ -1,7 +1,8 @@
 """The shipped estimator's figures on a pair set rendered here with a seed of its own, so a
 change to the studio, the rig, the estimator or the weights that breaks it fails: the median
 position error of 40 fresh pairs of the medium rules within 10 cm with the SGBM + ICP finish,
-20 cm with the key points alone (docs/estimator.md; MODEL_CARD.md beside the weights)."""
+20 cm with the key points alone (docs/user-guide.md, "The estimator"; MODEL_CARD.md beside
+the weights)."""
 
 import os
 import random
