@@ -83,22 +83,7 @@ def reproduce(s: Settings) -> dict:
     pairs = render(s, sc.pairs_config, sc.pairs_count)
     sequences = render(s, sc.sequences_config, sc.sequences_count)
     if s.keypoints and sc.keypoint_recipe:
-        # The estimator beyond the thesis is fitted and scored first, on the pairs and the
-        # sequences (tracked): the project ships it (scripts/ship_estimator.py reads these
-        # reports). The rows that need the thesis's CNN join at the end, reusing every
-        # prediction made here.
-        fit_keypoints(replace(s, out=s.out / "keypoints", timings={}), 1.0)
-        early_sgbm = (
-            classical(s, pairs, "classical-pairs"),
-            classical(s, sequences, "classical-sequences", last_frames=True),
-        )
-        early = {"keypoints": beyond_the_thesis(s, None, sequences, early_sgbm)}
-        if sc.keypoint_finish:
-            early["keypoints_finish"] = finished_at(s, sc.keypoint_finish)
-        if s.bench_out is not None:
-            from stereo_lightning.machine.benchrecord import emit
-
-            emit(keypoint_part_records(early, reproduce_command(s.scale_name)), s.bench_out)
+        keypoints_first(s, pairs, sequences)
 
     cnn_runs, cnn_predictions = {}, {}
     for recipe, (_, extra) in RECIPES.items():
@@ -165,6 +150,25 @@ def reproduce(s: Settings) -> dict:
             result["keypoints_finish"] = finished_at(s, sc.keypoint_finish)
     write_report(s, result)
     return result
+
+
+def keypoints_first(s: Settings, pairs: Path, sequences: Path) -> None:
+    """The estimator beyond the thesis, fitted and scored before the thesis's models, on the
+    pairs and the sequences (tracked): the project ships it (scripts/ship_estimator.py reads
+    these reports), and its records are merged at once. The rows that need the thesis's CNN
+    join at the end, reusing every prediction made here."""
+    fit_keypoints(replace(s, out=s.out / "keypoints", timings={}), 1.0)
+    sgbm = (
+        classical(s, pairs, "classical-pairs"),
+        classical(s, sequences, "classical-sequences", last_frames=True),
+    )
+    early = {"keypoints": beyond_the_thesis(s, None, sequences, sgbm)}
+    if s.scale.keypoint_finish:
+        early["keypoints_finish"] = finished_at(s, s.scale.keypoint_finish)
+    if s.bench_out is not None:
+        from stereo_lightning.machine.benchrecord import emit
+
+        emit(keypoint_part_records(early, reproduce_command(s.scale_name)), s.bench_out)
 
 
 def beyond_the_thesis(s: Settings, cnn_predictions: Path, sequences: Path, sgbm) -> dict:
