@@ -63,6 +63,9 @@ def draw(path: Path, left, right, detected, confidence, projected, caption: str,
                      linewidths=1.5, label="detected landmarks")  # fmt: skip
         axis.scatter(*projected[k].T, s=40, marker="x", color="#ff2d55", linewidths=1.5,
                      label="template at the estimate")  # fmt: skip
+        # The image's own extent: a landmark the estimate puts outside it is not drawn.
+        axis.set_xlim(0, image.shape[1])
+        axis.set_ylim(image.shape[0], 0)
         axis.set_title(f"{title} image", fontsize=10)
         axis.set_axis_off()
     axes[0].legend(loc="lower left", fontsize=8, framealpha=0.8)
