@@ -128,7 +128,7 @@ def model_card_markdown(meta: dict) -> str:
     lines += [
         "",
         "Use: `stereo-lightning estimate --left L.png --right R.png --card dataset.json`, or",
-        "`Estimator.load().estimate(left, right)` (docs/user-guide.md, \"The estimator\").",
+        '`Estimator.load().estimate(left, right)` (docs/user-guide.md, "The estimator").',
     ]
     return "\n".join(lines) + "\n"
 
