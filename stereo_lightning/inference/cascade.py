@@ -16,6 +16,7 @@ import time
 import numpy as np
 import torch
 
+from stereo_lightning.inference.pair import first_pose
 from stereo_lightning.keypoints.cascade import window_of, zoom_for
 from stereo_lightning.keypoints.estimator import KeypointGeometry
 from stereo_lightning.models.keypoint import STRIDE
@@ -66,11 +67,6 @@ class CascadeKeypointPredictor:
         width, height = self.first.size
         images = np.stack([to_chw_float(resize_area(c, height, width)) for c in crops])
         heat, offsets = self.first.run_network(images)
-        found = geometry.poses(torch.as_tensor(heat), torch.as_tensor(offsets), rigs=[window_rig])
-        return {
-            "position": found["position"][0],
-            "attitude_deg": found["attitude"][0],
-            "sigma_m": found["sigma"][0],
-            "landmarks_used": int(found["used"][0]),
-            "low_confidence": bool(found["low_confidence"][0]),
-        }
+        return first_pose(
+            geometry.poses(torch.as_tensor(heat), torch.as_tensor(offsets), rigs=[window_rig])
+        )

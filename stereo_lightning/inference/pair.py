@@ -86,17 +86,24 @@ class KeypointPairPredictor:
         networked = time.perf_counter()
         found = self.geometry.poses(torch.as_tensor(heat), torch.as_tensor(offsets))
         return {
-            "position": found["position"][0],
-            "attitude_deg": found["attitude"][0],
-            "sigma_m": found["sigma"][0],
-            "landmarks_used": int(found["used"][0]),
-            "low_confidence": bool(found["low_confidence"][0]),
+            **first_pose(found),
             "timings_ms": {
                 "preprocess_ms": 1e3 * (preprocessed - began),
                 "network_ms": 1e3 * (networked - preprocessed),
                 "geometry_ms": 1e3 * (time.perf_counter() - networked),
             },
         }
+
+
+def first_pose(found: dict) -> dict:
+    """The live answer's fields of ``KeypointGeometry.poses``'s first (only) pair."""
+    return {
+        "position": found["position"][0],
+        "attitude_deg": found["attitude"][0],
+        "sigma_m": found["sigma"][0],
+        "landmarks_used": int(found["used"][0]),
+        "low_confidence": bool(found["low_confidence"][0]),
+    }
 
 
 class OnnxKeypointRunner:
