@@ -56,10 +56,9 @@ STAGES = ("preprocess", "network", "geometry", "sgbm", "cloud", "fit", "track", 
 
 def weights_from_checkpoint(checkpoint: Path, card: dict, folder: Path) -> Path:
     """An uncalibrated weights file of a key-point run's checkpoint, for profiling it."""
-    from stereo_lightning.estimator.weights import EstimatorWeights, state_from_checkpoint
+    from stereo_lightning.estimator.weights import uncalibrated_weights
 
-    weights = EstimatorWeights(state_from_checkpoint(checkpoint), {"family": "a10", "card": card})
-    return weights.save(folder / "profiled.npz")
+    return uncalibrated_weights(checkpoint, card, folder / "profiled.npz")
 
 
 def pairs_of(data: Dataset, split: str, count: int) -> list[dict]:

@@ -158,7 +158,7 @@ def decide(
 
 
 def _sparse_refinement_holds(estimate, learned: Decision, within_sigmas: float | None) -> bool:
-    if within_sigmas is None or getattr(estimate, "turned", True):
+    if within_sigmas is None or estimate.turned:
         return False
     if estimate.started_from != "learned":
         return False

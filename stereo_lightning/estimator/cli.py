@@ -141,17 +141,16 @@ def load_estimator(args, card) -> Estimator:
     if card is None:
         raise InputError("--checkpoint needs --card (a checkpoint holds no rig)")
     from stereo_lightning.estimator.estimator import read_card
-    from stereo_lightning.estimator.weights import EstimatorWeights, state_from_checkpoint
+    from stereo_lightning.estimator.weights import uncalibrated_weights
     from stereo_lightning.models.errors import ModelError
 
-    try:
-        state = state_from_checkpoint(args.checkpoint)
-    except (OSError, ModelError) as error:
-        raise InputError(f"--checkpoint {args.checkpoint}: {error}") from None
-    weights = EstimatorWeights(state, {"family": "a10", "card": read_card(card)})
     with tempfile.TemporaryDirectory(prefix="estimate-") as folder:
-        return Estimator.load(weights.save(Path(folder) / "checkpoint.npz"), card, args.finish,
-                              args.cascade)  # fmt: skip
+        try:
+            weights = uncalibrated_weights(args.checkpoint, read_card(card),
+                                           Path(folder) / "checkpoint.npz")  # fmt: skip
+        except (OSError, ModelError) as error:
+            raise InputError(f"--checkpoint {args.checkpoint}: {error}") from None
+        return Estimator.load(weights, card, args.finish, args.cascade)
 
 
 def write_predictions(out: Path, rows: list[dict], found: list[dict], estimator, dataset: str):

@@ -89,3 +89,11 @@ def state_from_checkpoint(checkpoint: Path) -> dict[str, np.ndarray]:
 
     return {key: value.detach().cpu().numpy() for key, value in read_state_dict(checkpoint).items()
             if hasattr(value, "detach")}  # fmt: skip
+
+
+def uncalibrated_weights(checkpoint: Path, card: dict, out: Path) -> Path:
+    """A key-point run's checkpoint (read as data) as a weights file at ``out``, for the rig
+    of ``card``: no σ temperature, trust bound or ICP bias (what ``ship_estimator`` adds)."""
+    return EstimatorWeights(
+        state_from_checkpoint(checkpoint), {"family": "a10", "card": card}
+    ).save(out)
