@@ -26,6 +26,7 @@ import numpy as np
 from stereo_lightning.console import program
 from stereo_lightning.errors import InputError, check_writable_folder, exit_on_input_error
 from stereo_lightning.estimator.estimator import DEFAULT_FINISH, FINISHES, PRECISION, Estimator
+from stereo_lightning.keypoints.cascade import CASCADE_FROM_M
 
 PROGRESS_EVERY = 50  # pairs between progress lines on stderr
 
@@ -64,11 +65,10 @@ def parser() -> argparse.ArgumentParser:
         "--cascade",
         nargs="?",
         type=float,
-        const=True,
-        default=False,
+        const=CASCADE_FROM_M,
         metavar="FROM_M",
-        help="look again at a receiver beyond FROM_M metres (default 25) in the window around "
-        "it, at the images' own resolution (a detector-then-landmarks cascade)",
+        help=f"look again at a receiver beyond FROM_M metres (default {CASCADE_FROM_M:g}) in the "
+        "window around it, at the images' own resolution (a detector-then-landmarks cascade)",
     )
     return found
 
@@ -170,7 +170,7 @@ def write_predictions(out: Path, rows: list[dict], found: list[dict], estimator,
         latency_ms=[f["timings_ms"]["total_ms"] for f in found],
         metadata={
             "stereo_lightning.model": f"estimator finish={estimator.finish}"
-            + (f" cascade={estimator.learned.from_m:g}m" if estimator.cascade else ""),
+            + (f" cascade={estimator.cascade_from_m:g}m" if estimator.cascade_from_m else ""),
             "stereo_lightning.dataset": dataset,
             "stereo_lightning.model_card": json.dumps(estimator.model_card),
             "stereo_lightning.precision": PRECISION,

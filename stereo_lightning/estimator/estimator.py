@@ -56,22 +56,22 @@ class Estimator:
     finish: str
 
     @property
-    def cascade(self) -> bool:
-        """Whether a far receiver gets a second look (``load(cascade=True)``)."""
-        from stereo_lightning.inference.cascade import CascadeKeypointPredictor
-
-        return isinstance(self.learned, CascadeKeypointPredictor)
+    def cascade_from_m(self) -> float | None:
+        """The range from which a far receiver gets a second look (``load``'s); None: never."""
+        return getattr(self.learned, "from_m", None)
 
     @classmethod
     def load(
         cls, weights: Path | str | None = None, card: Path | str | dict | None = None,
-        finish: str = DEFAULT_FINISH, cascade: bool | float = False,
+        finish: str = DEFAULT_FINISH, cascade_from_m: float | None = None,
     ) -> Estimator:  # fmt: skip
         """``weights``: an estimator weights file (default: the shipped one); ``card``: the
         dataset card (``dataset.json``, or its dict) of the rig the pairs were taken with
-        (default: the training set's own rig); ``finish``: one of FINISHES; ``cascade``: a
-        far receiver is looked at again in the window around it (inference.cascade), where
-        the card's images are larger than the network's input."""
+        (default: the training set's own rig); ``finish``: one of FINISHES;
+        ``cascade_from_m``: a receiver placed beyond this range is looked at again in the
+        window around it (inference.cascade; the CLI's default is keypoints.cascade.
+        CASCADE_FROM_M), where the card's images are larger than the network's input; None:
+        one look."""
         from stereo_lightning.dataset import rig_from_card
         from stereo_lightning.dataset.card import rotation_noise_deg
         from stereo_lightning.inference.pair import KeypointPairPredictor
@@ -93,15 +93,14 @@ class Estimator:
             network, rig, family, run_network=onnx_runner(network),
             max_attitude_deg=rotation_noise_deg(card),
         )  # fmt: skip
-        if cascade is not False:
-            from stereo_lightning.inference.cascade import CASCADE_FROM_M, CascadeKeypointPredictor
+        if cascade_from_m is not None:
+            from stereo_lightning.inference.cascade import CascadeKeypointPredictor
 
-            from_m = CASCADE_FROM_M if cascade is True else float(cascade)
-            if not from_m > 0:
+            if not cascade_from_m > 0:
                 raise InputError(
-                    f"cascade: the range it starts from must be positive, not {from_m}"
+                    f"cascade: the range it starts from must be positive, not {cascade_from_m}"
                 )
-            learned = CascadeKeypointPredictor(learned, from_m)
+            learned = CascadeKeypointPredictor(learned, float(cascade_from_m))
         hybrid = None if finish == "none" else _hybrid(learned, card, family, meta)
         return cls(learned, hybrid, found, card, finish)
 

@@ -17,13 +17,11 @@ import numpy as np
 import torch
 
 from stereo_lightning.inference.pair import first_pose
-from stereo_lightning.keypoints.cascade import window_of, zoom_for
+from stereo_lightning.keypoints.cascade import CASCADE_FROM_M, window_of, zoom_for
 from stereo_lightning.keypoints.estimator import KeypointGeometry
 from stereo_lightning.models.keypoint import STRIDE
 from stereo_lightning.models.preprocessing import resize_area, to_chw_float
 
-# A receiver beyond this is looked at again, brought as close as it (docs/keypoints.md).
-CASCADE_FROM_M = 25.0
 # The window is at most this many times smaller than the image: 2 puts the 320 × 180 input on
 # a 640 × 360 image's own pixels, so that the second look never upsamples.
 MAX_ZOOM = 2.0

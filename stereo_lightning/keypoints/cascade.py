@@ -15,6 +15,9 @@ import numpy as np
 
 from stereo_lightning.studio.camera import LEFT, RIGHT, StereoRig
 
+# A receiver beyond this is looked at again, brought as close as it (docs/keypoints.md).
+CASCADE_FROM_M = 25.0
+
 
 def zoom_for(range_m: float, from_m: float, max_zoom: float) -> float:
     """How much closer the second look brings a receiver the first pass placed at ``range_m``:

@@ -108,8 +108,9 @@ def test_the_cascade_is_an_option_of_the_estimator_and_its_predictions_say_so(
 ):
     from stereo_lightning.inference.cascade import CascadeKeypointPredictor
 
-    assert Estimator.load(weights, dataset / "dataset.json", "none", cascade=True).cascade
-    assert not Estimator.load(weights, dataset / "dataset.json", "none").cascade
+    card = dataset / "dataset.json"
+    assert Estimator.load(weights, card, "none", cascade_from_m=25.0).cascade_from_m == 25.0
+    assert Estimator.load(weights, card, "none").cascade_from_m is None
     out = tmp_path / "c.parquet"
     assert estimate_main(["--data", str(dataset), "--out", str(out), "--weights", str(weights),
                           "--finish", "none", "--cascade"]) == 0  # fmt: skip
@@ -119,8 +120,8 @@ def test_the_cascade_is_an_option_of_the_estimator_and_its_predictions_say_so(
                           "--finish", "none", "--cascade", "30", "--overwrite"]) == 0  # fmt: skip
     assert pq.read_schema(out).metadata[b"stereo_lightning.model"].endswith(b"cascade=30m")
     with pytest.raises(InputError, match="must be positive"):
-        Estimator.load(weights, dataset / "dataset.json", "none", cascade=0.0)
-    hybrid = Estimator.load(weights, dataset / "dataset.json", cascade=True)
+        Estimator.load(weights, dataset / "dataset.json", "none", cascade_from_m=0.0)
+    hybrid = Estimator.load(weights, dataset / "dataset.json", cascade_from_m=25.0)
     assert isinstance(hybrid.hybrid.learned, CascadeKeypointPredictor)  # the finish starts there
 
 
