@@ -195,11 +195,11 @@ class ClassicalEstimator:
         the cloud are made of that box alone, with the same points as from the whole image."""
         rig = rig or self.rig
         max_points = max_points or self.cloud.max_points
-        box = ((0, rig.height), (0, rig.width))
-        if window is not None:
-            (r0, r1), (c0, c1) = window.rows, window.cols
-            box = ((r0, min(r1, rig.height)), (c0, min(c1, rig.width)))
-        (r0, r1), (c0, c1) = box
+        (r0, r1), (c0, c1) = (
+            (window.rows, window.cols) if window else ((0, rig.height), (0, rig.width))
+        )
+        r1, c1 = min(r1, rig.height), min(c1, rig.width)  # as disparity_map clips the window
+        box = ((r0, r1), (c0, c1))
         disparity = disparity[r0:r1, c0:c1]
         exclude = untextured_mask(left, self.sgbm.block_size, self.cloud.min_gradient, box)
         masks = self.boom_masks(rig)
