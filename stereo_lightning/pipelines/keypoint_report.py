@@ -161,12 +161,8 @@ def benchmark_records(
     for key, label in estimators:
         if label not in result["models"]:  # a report from before the bias step
             continue
-        row = result["models"][label]
-        for stat in ("rmse", "median"):
-            name = f"{prefix}_{key}_test_{stat}"
-            records.append(record(f"{name}_m", row[f"{stat}_m"], "m", command, precision))
-            for end, value in zip(("low", "high"), row[f"{stat}_interval_m"], strict=True):
-                records.append(record(f"{name}_{end}_m", value, "m", command, precision))
+        records += figure_records(f"{prefix}_{key}_test", result["models"][label], command,
+                                  precision)  # fmt: skip
     rotation = result["models"][KEYPOINT_LABEL]["rotation_rmse_deg"]
     if rotation is not None:
         records.append(record(f"{prefix}_keypoint_rotation_error_deg", rotation, "deg", command,
@@ -201,8 +197,8 @@ def figure_records(stem: str, scored: dict, command: str, precision) -> list[dic
     found = []
     for stat in ("rmse", "median"):
         found.append(record(f"{stem}_{stat}_m", scored[f"{stat}_m"], "m", command, precision))
-        for end, value in zip(("low", "high"), scored.get(f"{stat}_interval_m") or (),
-                              strict=False):  # fmt: skip
+        interval = scored.get(f"{stat}_interval_m")
+        for end, value in zip(("low", "high"), interval or (), strict=interval is not None):
             found.append(record(f"{stem}_{stat}_{end}_m", value, "m", command, precision))
     return found
 
