@@ -1,16 +1,19 @@
 """Where one live pair's milliseconds go: the estimator's whole path, stage by stage.
 
     .venv/bin/python scripts/profile_hybrid.py --data DIR [--weights W.npz | --checkpoint C.ckpt]
-        [--pairs 40] [--finish sgbm-icp|none] [--out benchmarks.json]
+        [--pairs 40] [--finish sgbm-icp|none] [--search-every-untrusted] [--out benchmarks.json]
 
 Runs ``Estimator.estimate`` (stereo_lightning.estimator: the key-point network in onnxruntime
 on one thread, its geometry, then SGBM in the trusted start's window, the sensed cloud and ICP
 from the start; the hybrid's rule) on the ``--split`` pairs of --data at its own resolution,
 then the tracker's update with the answer (estimator.stream), and times each stage as the
-estimator reports it:
-``preprocess`` (both images to the network's input), ``network``, ``geometry`` (decoding,
-triangulation, consensus, the template fit), ``sgbm``, ``cloud``, ``fit`` (ICP and the rule),
-``track`` (the Kalman update) and ``total`` (the pair's wall clock, the update included).
+estimator reports it: ``preprocess`` (both images to the network's input), ``network``,
+``geometry`` (decoding, triangulation, consensus, the template fit), ``sgbm``, ``cloud``,
+``fit`` (ICP and the rule), ``track`` (the Kalman update) and ``total`` (the pair's wall
+clock, the update included).
+
+An untrusted start is refined first and searched only where that fit flags itself, as the
+live estimator does (``--search-every-untrusted``: every one, as the batch hybrid does).
 
 A pair set's pairs are each their own track (SGBM after the network). A sequence set's frames
 are tracked over each sequence: from its second frame the track's prediction windows SGBM, which
@@ -136,6 +139,10 @@ def main(argv: list[str] | None = None) -> int:
         "--split", default="test", help="the pairs to time: a split, or all (a fresh set)"
     )
     parser.add_argument("--finish", choices=("sgbm-icp", "none"), default="sgbm-icp")
+    parser.add_argument("--search-every-untrusted", action="store_true",
+                        help="ICP's translation search for every untrusted start, as the batch "
+                        "hybrid does (the live default: only where the start's fit flags "
+                        "itself, estimator.LiveSettings)")  # fmt: skip
     parser.add_argument("--out", type=Path, help="merge the records into this JSON list")
     args = parser.parse_args(argv)
     from stereo_lightning.estimator import Estimator
@@ -152,6 +159,8 @@ def main(argv: list[str] | None = None) -> int:
             if args.checkpoint is not None:
                 weights = weights_from_checkpoint(args.checkpoint, card, Path(folder))
             estimator = Estimator.load(weights, card, args.finish)
+        if args.search_every_untrusted and estimator.hybrid is not None:
+            estimator.hybrid.search_when_flagged = False
         rows = pairs_of(data, args.split, args.pairs)
         if len(rows) <= WARMUP:
             raise InputError(f"--data {args.data}: fewer than {WARMUP + 1} {args.split} pairs")
@@ -160,7 +169,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 2
     rig, tracked = data.rig(), card.get("kind") == "sequence"
-    extra = {"finish": args.finish, "weights": str(args.checkpoint or args.weights or "shipped")}
+    extra = {
+        "finish": args.finish,
+        "weights": str(args.checkpoint or args.weights or "shipped"),
+        "untrusted_search": "every" if args.search_every_untrusted else "when-flagged",
+    }
     records = records_of(found, (rig.width, rig.height), tracked, extra)
     for stage in STAGES:
         values = found[stage]

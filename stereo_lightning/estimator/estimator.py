@@ -17,6 +17,7 @@ import numpy as np
 
 from stereo_lightning.errors import InputError
 from stereo_lightning.estimator.weights import EstimatorWeights, WeightsError
+from stereo_lightning.machine.blas_threads import one_blas_thread
 
 FINISHES = ("sgbm-icp", "none")
 DEFAULT_FINISH = "sgbm-icp"
@@ -31,11 +32,17 @@ class LiveSettings:
     the box the start's receiver covers, grown by this much (classical.stereo.window_around):
     at 640 × 360 the whole image at the range's 272 disparities took 132 ms a pair.
     ``refine_points`` and ``refine_iterations``: the trusted start's ICP, on that many
-    sensed points for at most that many iterations."""
+    sensed points for at most that many iterations. ``search_when_flagged``: an untrusted
+    start is refined the same way first (from its wider window's cloud, capped as a trusted
+    start's), and ICP's own translation search runs only where that fit flags itself; the
+    batch hybrid searches every untrusted pair. ``untrusted_margin_factor``: that wider
+    window's margin, in window margins (the batch default 3)."""
 
     window_margin_m: float = 1.0
     refine_points: int = 400
     refine_iterations: int = 10
+    search_when_flagged: bool = True
+    untrusted_margin_factor: float = 2.0
 
 
 LIVE = LiveSettings()
@@ -108,16 +115,17 @@ class Estimator:
         """``prior``: where a tracker expects the receiver, (position, body → world rotation,
         margin m): SGBM starts there beside the network (``estimator.stream``)."""
         began = time.perf_counter()
-        if self.hybrid is None:
-            found = self.learned(left, right)
-            found["path"] = "learned"
-            learned_ms = 1e3 * (time.perf_counter() - began)
-            found["timings_ms"] = {"learned_ms": learned_ms, **found.get("timings_ms", {})}
-            temperature = self.weights.metadata.get("keypoint_sigma_temperature")
-        else:
-            found = self.hybrid(left, right, prior=prior)
-            found["low_confidence"] = found["learned_low_confidence"]
-            temperature = self.finish_calibration().get("sigma_temperature")
+        with one_blas_thread():
+            if self.hybrid is None:
+                found = self.learned(left, right)
+                found["path"] = "learned"
+                learned_ms = 1e3 * (time.perf_counter() - began)
+                found["timings_ms"] = {"learned_ms": learned_ms, **found.get("timings_ms", {})}
+                temperature = self.weights.metadata.get("keypoint_sigma_temperature")
+            else:
+                found = self.hybrid(left, right, prior=prior)
+                found["low_confidence"] = found["learned_low_confidence"]
+                temperature = self.finish_calibration().get("sigma_temperature")
         found["timings_ms"]["total_ms"] = 1e3 * (time.perf_counter() - began)
         return {
             "position": [float(v) for v in found["position"]],
@@ -181,12 +189,14 @@ def _hybrid(learned, card: dict, family: str, meta: dict):
         window_margin_m=LIVE.window_margin_m,
     )  # fmt: skip
     classical.refine_points = LIVE.refine_points
+    classical.untrusted_margin_factor = LIVE.untrusted_margin_factor
     classical.refine_params = replace(classical.refine_params,
                                       max_iterations=LIVE.refine_iterations)  # fmt: skip
     bias = finish_calibration(meta, card).get("icp_bias")
     bias = None if bias is None else AxisBias(tuple(bias["slope"]), tuple(bias["offset_m"]),
                                               int(bias["pairs"]))  # fmt: skip
-    return HybridPairPredictor(learned, classical, meta.get("trust_sigma_m"), bias)
+    return HybridPairPredictor(learned, classical, meta.get("trust_sigma_m"), bias,
+                               search_when_flagged=LIVE.search_when_flagged)  # fmt: skip
 
 
 def read_card(card: Path | str | dict) -> dict:

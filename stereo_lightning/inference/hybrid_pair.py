@@ -41,16 +41,20 @@ class HybridPairPredictor:
 
     def __init__(
         self, learned, estimator, trust_sigma_m: float | None = None, bias: AxisBias | None = None,
-        sparse_within_sigmas: float | None = None,
+        sparse_within_sigmas: float | None = None, search_when_flagged: bool = False,
     ):  # fmt: skip
         """``bias``: ICP's systematic error, fitted on validation (``classical.bias``), taken
         off the answer wherever ICP's fit is it; ``sparse_within_sigmas``: the opt-in rule for
-        a fit flagged for its thin cloud alone (``classical.hybrid.decide``)."""
+        a fit flagged for its thin cloud alone (``classical.hybrid.decide``);
+        ``search_when_flagged``: an untrusted start is refined as a trusted one is, on a cloud
+        capped as its is, and ICP's translation search runs only where that fit flags itself
+        (False: the search runs for every untrusted start, as in the batch hybrid)."""
         self.learned = learned
         self.estimator = estimator
         self.trust_sigma_m = trust_sigma_m  # as classical --trust-sigma-m
         self.bias = bias
         self.sparse_within_sigmas = sparse_within_sigmas
+        self.search_when_flagged = search_when_flagged
         self._sensing = ThreadPoolExecutor(1, thread_name_prefix="sgbm")
 
     def __call__(self, left: np.ndarray, right: np.ndarray, right_error=None, prior=None) -> dict:
@@ -74,9 +78,7 @@ class HybridPairPredictor:
         start = (position, euler_to_matrix(attitude))
         sensed, window = self._sensed(ahead, start, trusted, (left, right, right_error))
         after_both = time.perf_counter()
-        estimate = None
-        if sensed.points is not None:
-            estimate = self.estimator.fit(sensed.points, start=start, search=not trusted)
+        estimate = None if sensed.points is None else self._fit(sensed.points, start, trusted)
         decision = decide(estimate, learned, trusted, self.sparse_within_sigmas)
         if self.bias is not None and decision.path in ICP_PATHS:
             decision = replace(decision, position=self.bias.correct(decision.position))
@@ -100,6 +102,16 @@ class HybridPairPredictor:
             and ahead.window is not None
             and window is ahead.window,
         }
+
+    def _fit(self, points, start, trusted: bool):
+        """ICP from the learned start; with its own search too where the start is not
+        trusted (only where the start's fit flags itself, with ``search_when_flagged``)."""
+        if trusted or not self.search_when_flagged:
+            return self.estimator.fit(points, start=start, search=not trusted)
+        refined = self.estimator.fit(points, start=start, search=False)
+        if not refined.low_confidence:
+            return refined
+        return self.estimator.fit(points, start=start, search=True)
 
     def _start_ahead(self, left, right, right_error, prior) -> _Ahead | None:
         """What runs beside the network: SGBM on the whole image (no window) or in the
@@ -131,7 +143,8 @@ class HybridPairPredictor:
             cv2.setNumThreads(ahead.threads)
             if trusted and wanted is not None and ahead.window.holds(wanted):
                 return sensed, ahead.window
-        cap = self.estimator.window_points if trusted else None
+        capped = trusted or self.search_when_flagged
+        cap = self.estimator.window_points if capped else None
         return self._sense(*images, wanted, cap), wanted
 
     def _sense(self, left, right, right_error, window=None, max_points=None):

@@ -621,6 +621,63 @@ def test_a_trackers_prior_senses_beside_the_network_where_its_window_holds_the_s
     assert np.linalg.norm(far["position"] - position) < TOLERANCE_M
 
 
+def test_the_live_hybrid_searches_an_untrusted_start_only_where_its_refined_fit_flags_itself(
+    monkeypatch,
+):
+    """``search_when_flagged``: an untrusted start near the receiver is refined, with no
+    translation search, on a cloud capped at ``window_points``, and lands where the batch
+    hybrid's searched fit does; where the refined fit flags itself, the search follows."""
+    import stereo_lightning.classical.pipeline as pipeline
+    from stereo_lightning.inference.hybrid_pair import HybridPairPredictor
+
+    (_, position), (left, right), sgbm = POSE_640, pair_640(), sgbm_640()
+    windowed = ClassicalEstimator(RIG_640, ellipsoid_cloud(30_000), sgbm, CloudParams(far_m=30.0),
+                                  window_margin_m=1.0)  # fmt: skip
+    searches, capped = [], []
+    real_search, real_sense = pipeline.translation_search, windowed.sense
+    monkeypatch.setattr(pipeline, "translation_search",
+                        lambda *a, **k: searches.append(1) or real_search(*a, **k))  # fmt: skip
+    monkeypatch.setattr(windowed, "sense",
+                        lambda *a, **k: capped.append(a[4] if len(a) > 4 else k.get("max_points"))
+                        or real_sense(*a, **k))  # fmt: skip
+    near = {"position": position + np.array([0.4, -0.2, 0.1]),
+            "attitude_deg": np.array([2.0, -1.0, 3.0]), "sigma_m": np.full(3, 0.5)}  # fmt: skip
+    batch = HybridPairPredictor(lambda left, right: near, windowed)(left, right)
+    assert searches and capped == [None]
+    searches.clear(), capped.clear()
+    live = HybridPairPredictor(lambda left, right: near, windowed, search_when_flagged=True)
+    found = live(left, right)
+    assert not searches and capped == [windowed.window_points]
+    assert found["path"] == "classical-from-learned"
+    assert batch["path"] in ("classical", "classical-from-learned")
+    assert np.linalg.norm(found["position"] - position) < TOLERANCE_M
+    assert np.linalg.norm(found["position"] - batch["position"]) < TOLERANCE_M
+
+    refined = []
+    real_fit = windowed.fit
+    monkeypatch.setattr(windowed, "fit", lambda *a, **k: refined.append(k["search"])
+                        or replace(real_fit(*a, **k), low_confidence=not k["search"]))  # fmt: skip
+    flagged = live(left, right)
+    assert refined == [False, True] and searches  # refined, flagged, then searched
+    assert np.linalg.norm(flagged["position"] - position) < TOLERANCE_M
+
+
+def test_one_blas_thread_holds_inside_and_is_restored_after():
+    from threadpoolctl import threadpool_info
+
+    from stereo_lightning.machine.blas_threads import one_blas_thread
+
+    def blas_threads():
+        return {lib["filepath"]: lib["num_threads"] for lib in threadpool_info()
+                if lib["user_api"] == "blas"}  # fmt: skip
+
+    before = blas_threads()
+    assert before, "numpy's BLAS is not visible to threadpoolctl"
+    with one_blas_thread():
+        assert set(blas_threads().values()) == {1}
+    assert blas_threads() == before
+
+
 def test_a_negative_window_margin_is_refused():
     with pytest.raises(ValueError, match="window margin"):
         ClassicalEstimator(RIG_640, ellipsoid_cloud(1_000), window_margin_m=-0.1)
