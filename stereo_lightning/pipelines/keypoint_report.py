@@ -208,8 +208,9 @@ def approach_records(result: dict, command: str, precision) -> list[dict]:
     ``keypoints_12_50_{hybrid,keypoint}_test_*`` (the hybrid with ICP's bias off where it was
     fitted, as the estimator answers), and for any range scored on its sequences
     ``tracker_<range>_last_frame_{rmse,median}_m`` and ``tracker_<range>_coverage_{1,2}sigma``
-    (the hybrid tracked over each sequence, at its last frame; σ's coverage at the temperature
-    fitted on validation), with ``tracker_coverage_{1,2}sigma`` naming the range they are of."""
+    (the hybrid tracked over each sequence, at its last frame, with ICP's bias off where the
+    finish fitted it; σ's coverage at the temperature fitted on validation), with
+    ``tracker_coverage_{1,2}sigma`` naming the range they are of."""
     from stereo_lightning.machine.benchrecord import record
 
     range_m = result.get("range", DEFAULT_RANGE)
@@ -224,7 +225,11 @@ def approach_records(result: dict, command: str, precision) -> list[dict]:
             found = figure_records(f"keypoints_12_50_{stem}_test", models[label], command,
                                    precision)  # fmt: skip
             records += [{**r, "estimator": label} for r in found]
-    tracked = ((result.get("sequences") or {}).get("models") or {}).get(HYBRID_LABEL + TRACKED)
+    sequence_models = (result.get("sequences") or {}).get("models") or {}
+    # As the estimator answers: with ICP's bias off where the finish fitted it.
+    tracked = sequence_models.get(DEBIASED_LABEL + TRACKED) or sequence_models.get(
+        HYBRID_LABEL + TRACKED
+    )
     if tracked:
         records += figure_records(f"tracker_{tag}_last_frame", tracked, command, precision)
         for k in (1, 2):

@@ -223,7 +223,7 @@ def run(
     if by_family:
         result["per_family"] = by_family
     if sequences is not None:
-        result["sequences"] = last_frames(s, name, run_dir, sequences, sgbm[1])
+        result["sequences"] = last_frames(s, name, run_dir, sequences, sgbm[1], finish)
     # Beside its steps: what scripts/ship_estimator.py reads (make keypoints also writes it,
     # with its report.md; make reproduce keeps its own whole report apart).
     s.out.mkdir(parents=True, exist_ok=True)
@@ -231,27 +231,41 @@ def run(
     return result
 
 
-def last_frames(s: Settings, name: str, run_dir: Path, sequences: Path, sgbm: Path | None) -> dict:
+def last_frames(
+    s: Settings, name: str, run_dir: Path, sequences: Path, sgbm: Path | None,
+    finish: str | None = None,
+) -> dict:  # fmt: skip
     """The key points, the hybrid and SGBM + ICP on the last frame of each sequence: the
-    frame the thesis's CNN-LSTM is scored on, each frame on its own (no memory)."""
+    frame the thesis's CNN-LSTM is scored on, each frame on its own (no memory); then every
+    frame, tracked. ``finish``: SGBM + ICP, and the scores, on the sequences' render at that
+    size (FINISH_RENDERS), the network on ``sequences`` as ever; the tracked hybrid is then
+    also tracked with ICP's bias, fitted on the validation frames, taken off."""
     on_last_frames = last_frame_args(sequences, "val,test")
     keypoints = predict(s, f"{name}-last-frame", run_dir, on_last_frames)
-    classical_last = sgbm or classical(s, sequences, "classical-sequences", last_frames=True)
-    mixed = hybrid(s, sequences, keypoints, f"hybrid-{name}-last-frame", last_frames=True,
+    finished = sequences
+    if finish is not None:
+        finished = render(s, sequences.name + FINISH_RENDERS[finish], None)
+    if sgbm is None:
+        label = "classical-sequences" if finish is None else f"classical-{finished.name}"
+        sgbm = classical(s, finished, label, last_frames=True)
+    mixed = hybrid(s, finished, keypoints, f"hybrid-{name}-last-frame", last_frames=True,
                    split="val,test", trust_from=keypoints)  # fmt: skip
     # Every frame, each on its own, then tracked over its sequence (tracking.kalman): the
     # estimators with memory, scored on the same last frames.
     every_frame = last_frame_args(sequences, "val,test", every_frame=True)
     keypoints_all = predict(s, f"{name}-every-frame", run_dir, every_frame)
-    mixed_all = hybrid(s, sequences, keypoints_all, f"hybrid-{name}-every-frame",
+    mixed_all = hybrid(s, finished, keypoints_all, f"hybrid-{name}-every-frame",
                        split="val,test", trust_from=keypoints_all)  # fmt: skip
     entries = [(KEYPOINT_LABEL + LAST_FRAME, keypoints), (HYBRID_LABEL + LAST_FRAME, mixed),
                (KEYPOINT_LABEL + TRACKED, tracked(s, sequences, keypoints_all)),
-               (HYBRID_LABEL + TRACKED, tracked(s, sequences, mixed_all)),
-               (CLASSICAL_LABEL + LAST_FRAME, classical_last)]  # fmt: skip
+               (HYBRID_LABEL + TRACKED, tracked(s, finished, mixed_all))]  # fmt: skip
+    debiased_all = None if finish is None else debias(s, mixed_all, finished)
+    if debiased_all is not None:
+        entries.append((DEBIASED_LABEL + TRACKED, tracked(s, finished, debiased_all)))
+    entries.append((CLASSICAL_LABEL + LAST_FRAME, sgbm))
     return {
-        "data": sequences.name,
-        **scored(s, sequences, entries),
+        "data": finished.name,
+        **scored(s, finished, entries),
         "hybrid_paths": {HYBRID_LABEL + LAST_FRAME: path_counts(mixed)},
     }
 

@@ -147,7 +147,7 @@ def reproduce(s: Settings) -> dict:
             s, cnn_predictions[chosen], sequences, (sgbm_pairs, sgbm_sequences)
         )
         if sc.keypoint_finish:
-            result["keypoints_finish"] = finished_at(s, sc.keypoint_finish)
+            result["keypoints_finish"] = finished_at(s, sc.keypoint_finish, sequences)
     write_report(s, result)
     return result
 
@@ -164,7 +164,7 @@ def keypoints_first(s: Settings, pairs: Path, sequences: Path) -> None:
     )
     early = {"keypoints": beyond_the_thesis(s, None, sequences, sgbm)}
     if s.scale.keypoint_finish:
-        early["keypoints_finish"] = finished_at(s, s.scale.keypoint_finish)
+        early["keypoints_finish"] = finished_at(s, s.scale.keypoint_finish, sequences)
     if s.bench_out is not None:
         from stereo_lightning.machine.benchrecord import emit
 
@@ -180,12 +180,12 @@ def beyond_the_thesis(s: Settings, cnn_predictions: Path, sequences: Path, sgbm)
     return score_keypoints(beside, 1.0, cnn_predictions, sequences, sgbm)
 
 
-def finished_at(s: Settings, finish: str) -> dict:
-    """The same key-point network (its fit reused) starting SGBM + ICP on the pairs' render at
-    ``finish`` (a key of pipelines.keypoint_runs.INPUT_SIZES), every row scored there: the most
-    precise estimator, in ``keypoints/finish<size>/``."""
+def finished_at(s: Settings, finish: str, sequences: Path) -> dict:
+    """The same key-point network (its fit reused) starting SGBM + ICP on the pairs' and the
+    sequences' renders at ``finish`` (a key of pipelines.keypoint_runs.INPUT_SIZES), every
+    row scored there: the most precise estimator, in ``keypoints/finish<size>/``."""
     beside = replace(s, out=s.out / "keypoints" / f"finish{finish}", timings={})
-    return score_keypoints(beside, 1.0, finish=finish)
+    return score_keypoints(beside, 1.0, None, sequences, finish=finish)
 
 
 def confident_only(predictions: Path) -> dict:
@@ -304,6 +304,9 @@ def keypoint_part_records(result: dict, command: str) -> list[dict]:
     """The records of the key points' rows (``result["keypoints"]`` and, where scored,
     ``result["keypoints_finish"]``), each naming the rig's field of view."""
     records = keypoint_records(result["keypoints"], command + " KEYPOINTS=1")
+    if (result.get("keypoints_finish") or {}).get("sequences"):
+        # The tracker's figures are the finish's, the estimator as it runs live.
+        records = [r for r in records if not r["name"].startswith("tracker_")]
     if result.get("keypoints_finish"):
         size = "x".join(map(str, result["keypoints_finish"]["finish_size"]))
         records += keypoint_records(result["keypoints_finish"], command + " KEYPOINTS=1",

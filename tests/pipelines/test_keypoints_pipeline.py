@@ -282,6 +282,18 @@ def test_every_pair_set_a_finish_scores_has_its_validation_and_test_render():
                                                                   plain.splits)  # fmt: skip
 
 
+def test_every_sequence_set_a_finish_scores_has_its_validation_and_test_render():
+    from stereo_lightning.studio.config import load_config
+
+    for base in keypoints.RANGE_SEQUENCES.values():
+        config = load_config(REPO / "configs/render" / f"{base}-640-scored.yaml")
+        plain = load_config(REPO / "configs/render" / f"{base}.yaml")
+        assert config.render.kept_splits() == ("val", "test")
+        assert list(config.camera.resolution) == [640, 360]
+        assert (config.seed, config.count, config.splits, config.kind) == (
+            plain.seed, plain.count, plain.splits, plain.kind)  # fmt: skip
+
+
 def test_an_input_size_that_is_not_offered_is_refused(capsys):
     with pytest.raises(SystemExit) as exited:
         main(["--input", "1280x720"])
@@ -483,6 +495,23 @@ def test_the_sequences_are_scored_on_each_last_frame_and_tracked_over_every_fram
     assert tracked == ["kp-every-frame", "hybrid-kp-every-frame"]
     assert {KEYPOINT_LABEL + TRACKED, HYBRID_LABEL + TRACKED} <= set(scored)
 
+    # With a finish, SGBM + ICP run on the sequences' render at that size (the network on its
+    # own), and the hybrid is tracked with ICP's bias off as well.
+    hybrids.clear(), tracked.clear(), scored.clear()
+    finished_on = []
+    monkeypatch.setattr(keypoint_runs, "render", lambda s, config, count: tmp_path / config)
+    monkeypatch.setattr(keypoint_runs, "hybrid", lambda s, data, start_from, name, **kw:
+                        finished_on.append(data.name) or tmp_path / f"{name}.parquet")  # fmt: skip
+    monkeypatch.setattr(keypoint_runs, "classical", lambda s, data, name, **kw:
+                        finished_on.append(data.name) or tmp_path / "sgbm640.pq")  # fmt: skip
+    monkeypatch.setattr(keypoint_runs, "debias", lambda s, predictions, data:
+                        predictions.with_name(f"{predictions.stem}-debiased.parquet"))  # fmt: skip
+    keypoint_runs.last_frames(s, "kp", tmp_path / "run", tmp_path / "seqs", None, "640x360")
+    assert finished_on == ["seqs-640-scored"] * 3
+    assert tracked == ["kp-every-frame", "hybrid-kp-every-frame",
+                       "hybrid-kp-every-frame-debiased"]  # fmt: skip
+    assert keypoint_runs.DEBIASED_LABEL + TRACKED in scored
+
 
 def test_the_12_50_range_trains_on_its_own_set_with_records_of_its_own(tmp_path):
 
@@ -533,6 +562,13 @@ def test_the_approach_is_scored_per_band_and_recorded_under_the_issues_names(tmp
               "finish_size": [640, 360], "fit": {"precision": "bf16-mixed"},
               "models": {KEYPOINT_LABEL: keypoint, HYBRID_LABEL: hybrid},
               "sequences": {"models": {HYBRID_LABEL + keypoint_runs.TRACKED: tracked}}}  # fmt: skip
+    # Where the finish fitted ICP's bias, the tracker's records are the bias-off hybrid's.
+    debiased = _approach_model(tmp_path, "tracked-debiased", 0.0005)
+    with_bias_off = {**result, "sequences": {"models": {
+        HYBRID_LABEL + keypoint_runs.TRACKED: tracked,
+        keypoint_runs.DEBIASED_LABEL + keypoint_runs.TRACKED: debiased}}}  # fmt: skip
+    chosen = {r["name"]: r for r in benchmark_records(with_bias_off)}
+    assert chosen["tracker_12_50_last_frame_rmse_m"]["value"] == debiased["rmse_m"]
     records = {r["name"]: r for r in benchmark_records(result)}
     assert records["keypoints_12_50_hybrid_test_median_m"]["value"] == hybrid["median_m"]
     assert records["keypoints_12_50_hybrid_test_rmse_m"]["estimator"] == HYBRID_LABEL
@@ -572,3 +608,30 @@ def test_the_report_has_the_band_table_and_the_trackers_coverage(tmp_path):
     text = "\n".join(keypoint_report.format_tables(result))
     assert f"| {KEYPOINT_LABEL} | 30-50 | 32 |" in text and "0.50 % |" in text
     assert "tracked to the last frame 69 / 95 %" in text
+
+
+def test_make_reproduces_tracker_records_are_the_finishs_where_it_tracked_the_sequences(tmp_path):
+    from stereo_lightning.pipelines.reproduce import keypoint_part_records
+
+    keypoint = _approach_model(tmp_path, "kp", 0.005)
+    at_320 = _approach_model(tmp_path, "tracked320", 0.002)
+    at_640 = _approach_model(tmp_path, "tracked640", 0.001)
+    base = {"fraction": 1.0, "data": "cnn-12-20-bg-rot-boom-medium", "range": "12-20",
+            "rig_hfov_deg": 70.0, "fit": {"precision": "bf16-mixed"},
+            "models": {KEYPOINT_LABEL: keypoint, HYBRID_LABEL: keypoint}}  # fmt: skip
+    tracked = keypoint_runs.DEBIASED_LABEL + keypoint_runs.TRACKED
+    result = {
+        "keypoints": {**base, "sequences": {"models": {HYBRID_LABEL + keypoint_runs.TRACKED:
+                                                       at_320}}},
+        "keypoints_finish": {**base, "finish_size": [640, 360],
+                             "sequences": {"models": {tracked: at_640}}},
+    }  # fmt: skip
+    records = keypoint_part_records(result, "make reproduce")
+    rmse = [r for r in records if r["name"] == "tracker_12_20_last_frame_rmse_m"]
+    assert [r["value"] for r in rmse] == [at_640["rmse_m"]]
+    assert rmse[0]["finish"] == "640x360"
+    # Without the finish's sequences, the 320 × 180 tracker's stand.
+    result["keypoints_finish"] = {**base, "finish_size": [640, 360]}
+    rmse = [r for r in keypoint_part_records(result, "make reproduce")
+            if r["name"] == "tracker_12_20_last_frame_rmse_m"]  # fmt: skip
+    assert [r["value"] for r in rmse] == [at_320["rmse_m"]]

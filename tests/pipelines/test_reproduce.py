@@ -317,7 +317,8 @@ def test_the_key_points_are_fitted_and_scored_before_the_thesis_cnn_is_trained(
         "classical-sequences",
         ("score", "keypoints", None, sequences, tmp_path / "classical-pairs",
          tmp_path / "classical-sequences", None),
-        ("score", "keypoints/finish640x360", None, None, None, None, "640x360"),
+        # The same network finishing on the 640 renders of the pairs and the sequences.
+        ("score", "keypoints/finish640x360", None, sequences, None, None, "640x360"),
     ]  # fmt: skip
 
 

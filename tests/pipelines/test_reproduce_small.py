@@ -57,7 +57,8 @@ def test_small_reproduction_survives_a_kill_and_writes_its_report(tmp_path):
     )
     assert "## Beyond the thesis" in text and "Stereo key points, last frame" in text
     finished = report["keypoints_finish"]  # the same network, SGBM + ICP on the 640 render
-    assert finished["scored_on"].endswith("-640") and finished["finish_size"] == [640, 360]
+    assert finished["scored_on"].endswith("-640-scored") and finished["finish_size"] == [640, 360]
+    assert finished["sequences"]["data"].endswith("-640-scored")  # the tracked finish too
     assert finished["fit"] == beyond["fit"]  # the fit reused, not trained again
     resumed = (tmp_path / "report" / "logs" / "fit-yolo-thesis.log").read_text()
     assert "--ckpt_path" in resumed  # the second invocation continued the killed fit
