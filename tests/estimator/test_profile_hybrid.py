@@ -41,3 +41,26 @@ def test_every_stage_is_recorded_with_the_error_and_a_bad_argument_is_one_line(t
     records = {r["name"]: r for r in json.loads(out.read_text())}
     assert "latency_hybrid_stream_64_p95_ms" in records
     assert 0 <= records["hybrid_stream_sensed_ahead_fraction_64x36"]["value"] <= 1
+
+
+def test_two_live_rules_answer_every_pair_and_the_live_one_is_restored(tmp_path, capsys):
+    """scripts/compare_live_rules.py: both rules on every pair, side by side; afterwards the
+    estimator's rule is the live one again."""
+    import stereo_lightning.estimator.estimator as live
+
+    compare = load_script("scripts/compare_live_rules.py")
+    data = with_x_range(write_fake_dataset(tmp_path / "set", size=SIZE))
+    torch.manual_seed(0)
+    network = KeypointNet(len(template("a10")[1]), (3, SIZE[1], SIZE[0]), width=4)
+    card = json.loads((data / "dataset.json").read_text())
+    state = {k: v.numpy() for k, v in network.state_dict().items()}
+    weights = EstimatorWeights(state, {"family": "a10", "card": card}).save(tmp_path / "w.npz")
+    one_thread = live.one_blas_thread
+    for against in ("batch", "margin3"):
+        args = ["--data", str(data), "--split", "train", "--pairs", "4", "--weights", str(weights)]
+        assert compare.main([*args, "--against", against]) == 0
+        lines = capsys.readouterr().out.splitlines()
+        assert lines[1].split()[0] == "live" and lines[2].split()[0] == against
+        assert all("p95" in line and "RMSE" in line for line in lines[1:])
+    assert live.one_blas_thread is one_thread
+    assert compare.main(["--data", str(data), "--split", "nowhere", "--weights", str(weights)]) == 2
