@@ -242,19 +242,20 @@ def last_frames(
     also tracked with ICP's bias, fitted on the validation frames, taken off."""
     on_last_frames = last_frame_args(sequences, "val,test")
     keypoints = predict(s, f"{name}-last-frame", run_dir, on_last_frames)
-    finished = sequences
+    finished, on = sequences, ""
     if finish is not None:
         finished = render(s, sequences.name + FINISH_RENDERS[finish], None)
+        on = f"-{finish}"  # its own files: a report folder may hold the 320 × 180 ones too
     if sgbm is None:
         label = "classical-sequences" if finish is None else f"classical-{finished.name}"
         sgbm = classical(s, finished, label, last_frames=True)
-    mixed = hybrid(s, finished, keypoints, f"hybrid-{name}-last-frame", last_frames=True,
+    mixed = hybrid(s, finished, keypoints, f"hybrid-{name}-last-frame{on}", last_frames=True,
                    split="val,test", trust_from=keypoints)  # fmt: skip
     # Every frame, each on its own, then tracked over its sequence (tracking.kalman): the
     # estimators with memory, scored on the same last frames.
     every_frame = last_frame_args(sequences, "val,test", every_frame=True)
     keypoints_all = predict(s, f"{name}-every-frame", run_dir, every_frame)
-    mixed_all = hybrid(s, finished, keypoints_all, f"hybrid-{name}-every-frame",
+    mixed_all = hybrid(s, finished, keypoints_all, f"hybrid-{name}-every-frame{on}",
                        split="val,test", trust_from=keypoints_all)  # fmt: skip
     entries = [(KEYPOINT_LABEL + LAST_FRAME, keypoints), (HYBRID_LABEL + LAST_FRAME, mixed),
                (KEYPOINT_LABEL + TRACKED, tracked(s, sequences, keypoints_all)),

@@ -508,8 +508,8 @@ def test_the_sequences_are_scored_on_each_last_frame_and_tracked_over_every_fram
                         predictions.with_name(f"{predictions.stem}-debiased.parquet"))  # fmt: skip
     keypoint_runs.last_frames(s, "kp", tmp_path / "run", tmp_path / "seqs", None, "640x360")
     assert finished_on == ["seqs-640-scored"] * 3
-    assert tracked == ["kp-every-frame", "hybrid-kp-every-frame",
-                       "hybrid-kp-every-frame-debiased"]  # fmt: skip
+    assert tracked == ["kp-every-frame", "hybrid-kp-every-frame-640x360",
+                       "hybrid-kp-every-frame-640x360-debiased"]  # fmt: skip
     assert keypoint_runs.DEBIASED_LABEL + TRACKED in scored
 
 
