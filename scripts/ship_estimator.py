@@ -24,11 +24,13 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from stereo_lightning.evaluation.calibration import temperature_text  # noqa: E402
+
 KEYPOINT_LABEL = "Stereo key points"
 DEBIASED_LABEL = "SGBM + ICP, key-point start, bias off"
 
 
-def temperature(evaluate_report: dict, label: str) -> float | None:
+def temperature(evaluate_report: dict, label: str) -> float | list[float] | None:
     entry = next((m for m in evaluate_report["models"] if m["label"] == label), None)
     calibrated = ((entry or {}).get("calibration") or {}).get("calibrated") or {}
     return calibrated.get("temperature")
@@ -105,7 +107,7 @@ def model_card_markdown(meta: dict) -> str:
         f"- Made by `{card['command']}` at commit `{card['commit'][:12]}`, packaged by "
         "`scripts/ship_estimator.py`.",
         f"- Calibrated on the validation split: key-point σ × "
-        f"{meta['keypoint_sigma_temperature']:.3f}; trusted starts where ‖σ‖ ≤ "
+        f"{temperature_text(meta['keypoint_sigma_temperature'])}; trusted starts where ‖σ‖ ≤ "
         f"{meta['trust_sigma_m']:.3f} m.",
         "",
         "| finish | estimator | test pairs | RMSE cm [90 %] | median cm [90 %] | p95 cm |",

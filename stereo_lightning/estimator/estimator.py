@@ -127,10 +127,13 @@ class Estimator:
                 found["low_confidence"] = found["learned_low_confidence"]
                 temperature = self.finish_calibration().get("sigma_temperature")
         found["timings_ms"]["total_ms"] = 1e3 * (time.perf_counter() - began)
+        # One factor, or one per axis (evaluation.calibration's coverage-per-axis).
+        factor = np.asarray(1.0 if temperature is None else temperature, dtype=float)
+        sigma = np.asarray(found["sigma_m"], dtype=float) * factor
         return {
             "position": [float(v) for v in found["position"]],
             "attitude_deg": [float(v) for v in found["attitude_deg"]],
-            "sigma_m": [float(v) * (temperature or 1.0) for v in found["sigma_m"]],
+            "sigma_m": [float(v) for v in sigma],
             "sigma_calibrated": temperature is not None,
             "path": found["path"],
             "low_confidence": bool(found.get("low_confidence")),

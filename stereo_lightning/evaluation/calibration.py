@@ -10,7 +10,10 @@ For residuals r = predicted − true and predicted standard deviations σ (both 
 - **temperature**: one factor T on every σ fitted on a validation split; the NLL of T·σ is
   least at T² = mean((r/σ)²), in closed form (``nll``). A few gross errors set that mean, so
   for heavy-tailed errors ``coverage`` fits T to put 68.3 % of the per-axis errors inside
-  1σ instead (the 68.3 % quantile of |r/σ|).
+  1σ instead (the 68.3 % quantile of |r/σ|), and ``coverage-per-axis`` fits one such T per
+  axis: a stereo estimate's depth σ and its lateral σ can be wrong by different factors (on
+  the 12–50 m tracked hybrid, 0.60 against 0.13 and 0.17), and one T for all three then
+  leaves the tails of the worst-scaled axis outside 2σ.
 - **risk–coverage**: samples ordered by their predicted uncertainty (the norm of σ), the RMSE
   of the most confident fraction kept; ``flag`` says which samples exceed a threshold.
 """
@@ -46,16 +49,19 @@ def nll(residual, sigma) -> float:
     return float(np.mean(np.log(sigma) + 0.5 * standardised**2) + 0.5 * math.log(2 * math.pi))
 
 
-TEMPERATURE_METHODS = ("nll", "coverage")
+TEMPERATURE_METHODS = ("nll", "coverage", "coverage-per-axis")
 ONE_SIGMA = 0.6827  # P(|Z| ≤ 1) for a standard normal Z
 
 
-def fit_temperature(residual, sigma, method: str = "nll") -> float:
+def fit_temperature(residual, sigma, method: str = "nll") -> float | np.ndarray:
     """The factor T on σ: ``nll`` minimises the NLL of T·σ, sqrt(mean((r/σ)²)); ``coverage``
-    puts 68.3 % of the per-axis errors inside T·σ."""
+    puts 68.3 % of the per-axis errors inside T·σ; ``coverage-per-axis`` does so on each
+    axis apart, a (3,) T."""
     standardised = np.abs(np.asarray(residual) / np.asarray(sigma))
     if method == "coverage":
         return float(np.quantile(standardised, ONE_SIGMA))
+    if method == "coverage-per-axis":
+        return np.quantile(standardised, ONE_SIGMA, axis=0)
     if method != "nll":
         raise ValueError(f"unknown temperature method {method!r}; one of {TEMPERATURE_METHODS}")
     return float(np.sqrt(np.mean(standardised**2)))
@@ -97,15 +103,28 @@ def flagged_summary(residual, sigma, threshold_m: float) -> dict:
     }
 
 
+def temperature_value(temperature) -> float | list[float]:
+    """A temperature as a report keeps it: one number, or one per axis."""
+    found = np.asarray(temperature, dtype=float)
+    return float(found) if found.ndim == 0 else [float(t) for t in found]
+
+
+def temperature_text(temperature) -> str:
+    """``0.41``, or ``0.60 / 0.13 / 0.17`` for x / y / z."""
+    found = np.atleast_1d(np.asarray(temperature, dtype=float))
+    return " / ".join(f"{t:.2f}" for t in found)
+
+
 def calibration_metrics(
-    residual, sigma, temperature: float = 1.0, threshold_m: float | None = None
+    residual, sigma, temperature: float | np.ndarray = 1.0, threshold_m: float | None = None
 ) -> dict:
-    """Everything above for σ scaled by ``temperature`` (and the flags at ``threshold_m``)."""
-    scaled = np.asarray(sigma, dtype=float) * temperature
+    """Everything above for σ scaled by ``temperature`` (one factor, or one per axis) and the
+    flags at ``threshold_m``."""
+    scaled = np.asarray(sigma, dtype=float) * np.asarray(temperature, dtype=float)
     flags = {} if threshold_m is None else {"flags": flagged_summary(residual, scaled, threshold_m)}
     return {
         **flags,
-        "temperature": float(temperature),
+        "temperature": temperature_value(temperature),
         "coverage_1sigma": coverage(residual, scaled, 1.0),
         "coverage_2sigma": coverage(residual, scaled, 2.0),
         "nll": nll(residual, scaled),

@@ -14,6 +14,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
+from stereo_lightning.evaluation.calibration import temperature_text
+
 AXES = ("x", "y", "z")
 
 
@@ -95,7 +97,7 @@ def calibration_figure(residual: np.ndarray, sigma: np.ndarray, calibration: dic
     of ``evaluation.calibration.calibration_metrics`` (its temperature is applied to σ)."""
     import matplotlib.pyplot as plt
 
-    scaled = np.asarray(sigma) * calibration["temperature"]
+    scaled = np.asarray(sigma) * np.asarray(calibration["temperature"])
     figure, axes = plt.subplots(1, 3, figsize=(12, 3.6))
     nominal = calibration["reliability"]["nominal"]
     axes[0].plot([0, 1], [0, 1], ":", color="0.5", label="calibrated")
@@ -123,6 +125,6 @@ def calibration_figure(residual: np.ndarray, sigma: np.ndarray, calibration: dic
     axes[2].set_ylabel("RMSE of those kept (m)")
     for axis in axes:
         axis.grid(True, alpha=0.3)
-    figure.suptitle(f"{title} (T = {calibration['temperature']:.2f})", fontsize=10)
+    figure.suptitle(f"{title} (T = {temperature_text(calibration['temperature'])})", fontsize=10)
     figure.tight_layout()
     return figure

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stereo_lightning.evaluation.calibration import calibration_metrics
+from stereo_lightning.evaluation.calibration import calibration_metrics, temperature_text
 from stereo_lightning.evaluation.metrics import (
     DEFAULT_BAND_EDGES_M,
     PERCENTILE,
@@ -219,6 +219,7 @@ def _attitude_lines(report: dict, with_attitude: list[dict]) -> list[str]:
 TEMPERATURE_TEXT = {
     "nll": "least Gaussian NLL there",
     "coverage": "putting 68.3 % of its per-axis errors inside 1σ",
+    "coverage-per-axis": "putting 68.3 % of each axis's errors inside its 1σ, T for x / y / z",
 }
 
 
@@ -250,7 +251,7 @@ def _uncertainty_lines(report: dict, with_sigma: list[dict]) -> list[str]:
                 else "— | — |"
             )
             lines.append(
-                f"| {model['label']} | {name} | {c['temperature']:.2f} | "
+                f"| {model['label']} | {name} | {temperature_text(c['temperature'])} | "
                 f"{100 * c['coverage_1sigma']:.1f} % | {100 * c['coverage_2sigma']:.1f} % | "
                 f"{c['nll']:.3f} | {_cm(half)} | {_cm(curve[1.0])} | {flagged}"
             )

@@ -299,9 +299,11 @@ def per_family(data: Path, entries: list[tuple[str, Path]]) -> dict | None:
 
 def scored(s: Settings, data: Path, entries: list[tuple[str, Path]]) -> dict:
     """``evaluate``'s rows of ``entries`` with their intervals. σ's temperature is fitted to
-    68.3 % coverage on the validation split: the key points' errors are heavy-tailed, and the
-    NLL temperature is set by the few gross ones (docs/keypoints.md)."""
-    report = evaluate(s, data, entries, ["--calibration-method", "coverage"])
+    68.3 % coverage on the validation split, one per axis: the key points' errors are
+    heavy-tailed, and the NLL temperature is set by the few gross ones; and depth σ and
+    lateral σ are off by different factors, which one factor leaves in the 2σ tails
+    (docs/keypoints.md)."""
+    report = evaluate(s, data, entries, ["--calibration-method", "coverage-per-axis"])
     rows = rows_by_label(report)
     return {"models": {label: summary(rows[label], path) for label, path in entries}}
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from stereo_lightning.evaluation.calibration import temperature_text
 from stereo_lightning.evaluation.thesis import TRAINING_PAIRS
 from stereo_lightning.pipelines.formatting import THESIS_M, THESIS_TEXT, cm, label_of
 from stereo_lightning.pipelines.keypoint_report import format_tables
@@ -103,7 +104,8 @@ def pose_section(pose: dict) -> str:
         ]
         for label, c in (("as predicted", raw), ("calibrated on validation", calibrated)):
             lines.append(
-                f"| {label} | {c['temperature']:.2f} | {100 * c['coverage_1sigma']:.1f} % | "
+                f"| {label} | {temperature_text(c['temperature'])} | "
+                f"{100 * c['coverage_1sigma']:.1f} % | "
                 f"{100 * c['coverage_2sigma']:.1f} % | {c['nll']:.3f} |"
             )
         lines.append("\nA calibrated Gaussian σ covers 68.3 % at 1σ and 95.4 % at 2σ.")

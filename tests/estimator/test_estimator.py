@@ -74,6 +74,9 @@ def test_estimate_scales_sigma_by_its_paths_temperature(dataset, weights):
     assert found["path"] == "learned" and len(found["position"]) == 3
     raw = alone.learned(left.copy(), right.copy())["sigma_m"]
     assert found["sigma_m"] == pytest.approx(2.0 * np.asarray(raw))
+    alone.weights.metadata["keypoint_sigma_temperature"] = [2.0, 0.5, 1.0]  # one per axis
+    per_axis = alone.estimate(left.copy(), right.copy())["sigma_m"]
+    assert per_axis == pytest.approx(np.array([2.0, 0.5, 1.0]) * np.asarray(raw))
     hybrid = Estimator.load(weights, dataset / "dataset.json")
     answer = hybrid.estimate(left.copy(), right.copy())
     assert answer["path"] in {"learned", "classical", "classical-from-learned", "learned-over-icp"}

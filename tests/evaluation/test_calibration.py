@@ -13,6 +13,7 @@ from stereo_lightning.evaluation.calibration import (
     flag,
     reliability,
     risk_coverage,
+    temperature_text,
 )
 from stereo_lightning.evaluation.cli import main
 from stereo_lightning.evaluation.predictions import predictions_table
@@ -63,6 +64,25 @@ def test_a_few_gross_errors_set_the_nll_temperature_and_not_the_coverage_one():
         fit_temperature(residual, sigma, "median")
 
 
+def test_an_axis_whose_sigma_is_off_by_its_own_factor_gets_its_own_temperature():
+    """Depth σ four times too small, lateral σ right: one factor puts 68 % of all errors inside
+    1σ but leaves the depth tails outside 2σ; one per axis covers 68 / 95 % on every axis."""
+    residual, sigma = gaussian()
+    sigma = sigma.copy()
+    sigma[:, 0] /= 4
+    one = fit_temperature(residual, sigma, "coverage")
+    per_axis = fit_temperature(residual, sigma, "coverage-per-axis")
+    assert per_axis.shape == (3,)
+    assert per_axis[0] == pytest.approx(4.0, rel=0.08)
+    assert per_axis[1:] == pytest.approx([1.0, 1.0], rel=0.08)
+    shared = calibration_metrics(residual, sigma, one)
+    apart = calibration_metrics(residual, sigma, per_axis)
+    assert shared["coverage_2sigma"] < 0.9 < 0.94 < apart["coverage_2sigma"]
+    assert apart["coverage_1sigma"] == pytest.approx(0.683, abs=0.005)
+    assert apart["temperature"] == pytest.approx(per_axis.tolist())  # kept as a list
+    assert temperature_text(per_axis).count(" / ") == 2 and temperature_text(one).count("/") == 0
+
+
 def test_risk_coverage_keeps_the_confident_samples_first_and_flag_uses_the_norm():
     residual = np.array([[0.1, 0, 0], [1.0, 0, 0], [0.2, 0, 0], [2.0, 0, 0]])
     sigma = np.array([[0.1] * 3, [1.0] * 3, [0.2] * 3, [2.0] * 3])
@@ -105,6 +125,12 @@ def test_the_report_has_attitude_against_zero_rotation_and_calibrated_sigma(tmp_
                  "--predictions", str(path), "--labels", "pose",
                  "--calibration-method", "coverage"]) == 0  # fmt: skip
     assert "putting 68.3 % of its per-axis errors inside 1σ" in (out / "report.md").read_text()
+    assert main(["--data", str(data), "--out", str(out), "--split", "test", "--overwrite",
+                 "--predictions", str(path), "--labels", "pose",
+                 "--calibration-method", "coverage-per-axis"]) == 0  # fmt: skip
+    model = json.loads((out / "report.json").read_text())["models"][0]
+    assert len(model["calibration"]["calibrated"]["temperature"]) == 3
+    assert "T for x / y / z" in (out / "report.md").read_text()
 
 
 def test_an_ensemble_averages_positions_and_rotations_and_its_sigma_is_the_spread(tmp_path):
