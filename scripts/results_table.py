@@ -124,10 +124,10 @@ ROWS = (
     Row("Hybrid at 640×360, ICP's bias off, 12–50 m", "500 pairs", "—", (
         Source("keypoints_12_50_hybrid_test", WHOLE),
     )),
-    Row("Hybrid tracked over each sequence (last frame), 12–20 m", "150 sequences", "1.43", (
+    Row("Hybrid at {finish}{bias_off}, tracked (last frame), 12–20 m", "150 sequences", "1.43", (
         Source("tracker_12_20_last_frame", WHOLE),
     )),
-    Row("Hybrid tracked over each sequence (last frame), 12–50 m", "150 sequences", "6.69", (
+    Row("Hybrid at {finish}{bias_off}, tracked (last frame), 12–50 m", "150 sequences", "6.69", (
         Source("tracker_12_50_last_frame", WHOLE),
     )),
     Row("SVR (thesis ch. II), sphere set", "sphere test split", "114.5", (
@@ -183,6 +183,14 @@ def figure(by_name: dict[str, dict], stem: str, stat: str) -> tuple[str, list[di
     return shown, [main, low, high]
 
 
+def label_of(row: Row, record: dict | None) -> str:
+    """The row's label, its ``{finish}`` and ``{bias_off}`` from the record it shows (the
+    finish's size; ", ICP's bias off" where the record's estimator had it taken off)."""
+    finish = (record or {}).get("finish", "320x180").replace("x", "×")
+    bias_off = ", ICP's bias off" if "bias off" in (record or {}).get("estimator", "") else ""
+    return row.label.format(finish=finish, bias_off=bias_off)
+
+
 def thesis_cell(figure: str) -> str:
     """The thesis's figure as it reports it, and beside it the Euclidean RMSE it means under
     the pooled reading the evidence favours (√3 × it, docs/thesis.md §6)."""
@@ -204,7 +212,7 @@ def table(records: list[dict]) -> str:
     for row in ROWS:
         source = choose(row, by_name)
         if source is None:
-            lines.append(f"| {row.label} | {row.test} | — | — | — | — | "
+            lines.append(f"| {label_of(row, None)} | {row.test} | — | — | — | — | "
                          f"{thesis_cell(row.thesis)} | — |")  # fmt: skip
             continue
         hfov = rig_of(by_name[f"{source.stem}_rmse_m"])
@@ -216,7 +224,8 @@ def table(records: list[dict]) -> str:
             if key not in runs:
                 runs.append(key)
             marks.append(f"[{runs.index(key) + 1}]")
-        lines.append(f"| {row.label} | {row.test} | {rig} | {source.train} | {rmse} | {median} "
+        label = label_of(row, by_name[f"{source.stem}_rmse_m"])
+        lines.append(f"| {label} | {row.test} | {rig} | {source.train} | {rmse} | {median} "
                      f"| {thesis_cell(row.thesis)} | {''.join(marks)} |")  # fmt: skip
     lines.append("")
     for number, (command, machine, precision, day) in enumerate(runs, 1):

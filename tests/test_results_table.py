@@ -86,3 +86,18 @@ def test_check_mode_says_stale_in_one_line(tmp_path, capsys):
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
     assert results_table.main(args) == 0
     assert results_table.main([*args, "--check"]) == 0
+
+
+def test_a_tracker_row_names_the_finish_and_the_bias_step_of_the_record_it_shows():
+    stem = "tracker_12_50_last_frame"
+    tracked = "SGBM + ICP, key-point start, tracked to the last frame"
+    at_320 = [record(f"{stem}_rmse_m", 0.40, rig_hfov_deg=70.0, finish="320x180",
+                     estimator=tracked)]  # fmt: skip
+    text = results_table.table(at_320)
+    assert "| Hybrid at 320×180, tracked (last frame), 12–50 m |" in text
+    at_640 = [record(f"{stem}_rmse_m", 0.15, day="2026-12-25", rig_hfov_deg=70.0,
+                     finish="640x360", estimator="SGBM + ICP, key-point start, bias off, "
+                     "tracked to the last frame")]  # fmt: skip
+    row = row_of(results_table.table(at_320 + at_640),
+                 "Hybrid at 640×360, ICP's bias off, tracked (last frame), 12–50 m")  # fmt: skip
+    assert row[4] == "15.0"

@@ -227,11 +227,12 @@ def approach_records(result: dict, command: str, precision) -> list[dict]:
             records += [{**r, "estimator": label} for r in found]
     sequence_models = (result.get("sequences") or {}).get("models") or {}
     # As the estimator answers: with ICP's bias off where the finish fitted it.
-    tracked = sequence_models.get(DEBIASED_LABEL + TRACKED) or sequence_models.get(
-        HYBRID_LABEL + TRACKED
-    )
+    label = next((k for k in (DEBIASED_LABEL + TRACKED, HYBRID_LABEL + TRACKED)
+                  if k in sequence_models), None)  # fmt: skip
+    tracked = sequence_models.get(label)
     if tracked:
-        records += figure_records(f"tracker_{tag}_last_frame", tracked, command, precision)
+        found = figure_records(f"tracker_{tag}_last_frame", tracked, command, precision)
+        records += [{**r, "estimator": label} for r in found]
         for k in (1, 2):
             value = (tracked.get("coverage") or {}).get(f"coverage_{k}sigma")
             if value is not None:
