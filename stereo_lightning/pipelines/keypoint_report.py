@@ -134,6 +134,9 @@ def benchmark_records(
     if result.get("finish_size"):
         size = "x".join(map(str, result["finish_size"]))
         tags, options = [*tags, f"finish{size}"], [*options, f"--finish {size}"]
+    if result.get("sparse_within_sigmas") is not None:
+        k = result["sparse_within_sigmas"]
+        tags, options = [*tags, f"sparse{k:g}"], [*options, f"--sparse-within-sigmas {k:g}"]
     if result.get("train_alternate"):
         kind = result["train_alternate"]
         tags, options = [*tags, f"with{kind}"], [*options, f"--train-alternate {kind}"]

@@ -86,19 +86,23 @@ def alternate_render(s: Settings, kind: str, fraction: float) -> Path:
 
 def hybrid(
     s: Settings, data: Path, start_from: Path, name: str, last_frames=False, split="test",
-    trust_from: Path | None = None,
+    trust_from: Path | None = None, sparse_within_sigmas: float | None = None,
 ) -> Path:  # fmt: skip
     """SGBM + ICP started from a learned file; ``split="val,test"`` where that file holds the
     validation split too, so that ``evaluate`` can calibrate the hybrid's σ there.
     ``trust_from``: a learned file with clean validation rows (the key points' own) whose σ
-    bounds where the start is trusted (``classical.hybrid.trust_bound``)."""
+    bounds where the start is trusted (``classical.hybrid.trust_bound``);
+    ``sparse_within_sigmas``: the opt-in rule for thin clouds (``classical
+    --sparse-within-sigmas``), its files named for it."""
     bound = None if trust_from is None else trust_bound(trust_from)
     suffix = "" if bound is None else f"-trust{bound:.3f}"
+    suffix += "" if sparse_within_sigmas is None else f"-sparse{sparse_within_sigmas:g}"
     predictions = s.out / "predictions" / f"{name}{suffix}.parquet"
     # Made again when the start is newer (its model predicted again, by a newer geometry).
     if not predictions.exists() or predictions.stat().st_mtime_ns < start_from.stat().st_mtime_ns:
+        start = HybridStart(start_from, bound, sparse_within_sigmas)
         args = classical_command(data, predictions, overwrite=True, last_frames=last_frames,
-                                 split=split, start=HybridStart(start_from, bound))  # fmt: skip
+                                 split=split, start=start)  # fmt: skip
         step(s, f"SGBM + ICP from {start_from.stem}", args, f"hybrid-{name}")
     return predictions
 
@@ -163,6 +167,7 @@ def run(
     sequences: Path | None = None,
     sgbm: tuple[Path | None, Path | None] = (None, None),
     finish: str | None = None,
+    sparse_within_sigmas: float | None = None,
     **training,
 ) -> dict:
     """Fit the key-point model on ``fraction`` of the scale's pair set, and score it, SGBM +
@@ -174,7 +179,8 @@ def run(
     ``train_alternate``: a key of ALTERNATES, the other render each training pair's image is
     drawn from half the time (the training pairs alone, rendered by ``alternate_render``);
     these three are ``training``, the fields of Training. ``finish``: a key of INPUT_SIZES,
-    the render SGBM + ICP and the scores use instead."""
+    the render SGBM + ICP and the scores use instead. ``sparse_within_sigmas``: the pairs'
+    hybrid with the opt-in thin-cloud rule (``classical --sparse-within-sigmas``)."""
     t = Training(**training)
     pairs, run_dir = fit_keypoints(s, fraction, t.train_degradations, t.input_size,
                                    t.train_alternate)  # fmt: skip
@@ -188,7 +194,7 @@ def run(
         scored_on = render(s, base + FINISH_RENDERS[finish], s.scale.pairs_count)
     classical_pairs = sgbm[0] or classical(s, scored_on, f"classical-{scored_on.name}")
     mixed = hybrid(s, scored_on, keypoints, f"hybrid-{name}", split="val,test",
-                   trust_from=keypoints)  # fmt: skip
+                   trust_from=keypoints, sparse_within_sigmas=sparse_within_sigmas)  # fmt: skip
     debiased = debias(s, mixed, scored_on)
     entries = [
         (KEYPOINT_LABEL, keypoints),
@@ -208,6 +214,7 @@ def run(
         "input_size": [width, height],
         "train_alternate": t.train_alternate,
         "finish_size": None if finish is None else list(INPUT_SIZES[finish]),
+        "sparse_within_sigmas": sparse_within_sigmas,
         "data": pairs.name,
         "range": range_of(s.scale.pairs_config),
         "rig_hfov_deg": rig_hfov_deg(Dataset(scored_on).card()),

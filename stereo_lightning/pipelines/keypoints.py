@@ -70,7 +70,7 @@ def write_report(out: Path, result: dict) -> Path:
         f"its train split{training_images_note(result)}, seeing each image at "
         f"{input_note(result)} (best epoch {fit_summary['best_epoch']}, "
         f"precision {fit_summary.get('precision')}); test: its test split, clean"
-        f"{finish_note(result)}. Written by "
+        f"{finish_note(result)}{sparse_note(result)}. Written by "
         "`python -m stereo_lightning.pipelines.keypoints` (`make keypoints`).",
         "",
         *format_tables(result),
@@ -87,6 +87,15 @@ def finish_note(result: dict) -> str:
     width, height = result["finish_size"]
     return (f"; SGBM + ICP, alone and finishing the hybrid, on `{result['scored_on']}`, the "
             f"same poses rendered at {width} × {height}, where every row is scored")  # fmt: skip
+
+
+def sparse_note(result: dict) -> str:
+    k = result.get("sparse_within_sigmas")
+    if k is None:
+        return ""
+    return (f"; the hybrid with the thin-cloud rule at K = {k:g} (`classical "
+            f"--sparse-within-sigmas {k:g}`: a fit flagged only for its thin cloud answers "
+            "where it lies within K of the key points' σ)")  # fmt: skip
 
 
 def input_note(result: dict) -> str:
@@ -116,6 +125,8 @@ def refuse_what_is_not_rendered(parser: argparse.ArgumentParser, args) -> None:
         parser.error(f"--input {args.input} has no three-family render; drop --families or it")
     if args.finish is not None and args.finish == args.input:
         parser.error(f"--finish {args.finish}: the network's own input size; pick the other")
+    if args.sparse_within_sigmas is not None and not args.sparse_within_sigmas > 0:
+        parser.error(f"--sparse-within-sigmas must be positive, got {args.sparse_within_sigmas}")
     if args.train_degradations is not None and not args.train_degradations.is_file():
         parser.error(f"--train-degradations {args.train_degradations}: no such file")
 
@@ -148,6 +159,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="SGBM + ICP (alone and finishing the hybrid) on the same poses "
                         "rendered at this size; the network is the --input one, reused "
                         "(reports/keypoints/…/finish640x360/)")  # fmt: skip
+    parser.add_argument("--sparse-within-sigmas", type=float, metavar="K",
+                        help="the pairs' hybrid with the opt-in thin-cloud rule (classical "
+                        "--sparse-within-sigmas K), scored in a folder of its own "
+                        "(…/sparse<K>/); the fit is reused")  # fmt: skip
     parser.add_argument("--out", type=Path, default=REPO / "reports" / "keypoints")
     parser.add_argument("--runs", type=Path, default=REPO / "runs" / "keypoints")
     parser.add_argument("--datasets", type=Path, default=REPO / "datasets")
@@ -164,8 +179,13 @@ def main(argv: list[str] | None = None) -> int:
                *(["randomised"] if args.train_degradations else []),
                *([f"input{args.input}"] if args.input != DEFAULT_INPUT else []),
                *([f"with-{args.train_alternate}"] if args.train_alternate else [])]  # fmt: skip
-    # The finish changes what is scored, not what is trained: the fit is the variant's own.
-    folder = args.out.joinpath(*variant, *([f"finish{args.finish}"] if args.finish else []))
+    # The finish and the sparse rule change what is scored, not what is trained: the fit is
+    # the variant's own.
+    scoring = [
+        *([f"finish{args.finish}"] if args.finish else []),
+        *([f"sparse{args.sparse_within_sigmas:g}"] if args.sparse_within_sigmas else []),
+    ]
+    folder = args.out.joinpath(*variant, *scoring)
     # One folder per training size: each keeps its own predictions, evaluation and report.
     out = folder / f"train{args.train_fraction:g}"
     runs = args.runs.joinpath(*variant)
@@ -178,7 +198,8 @@ def main(argv: list[str] | None = None) -> int:
     sequences = render(s, RANGE_SEQUENCES[args.range], None) if args.sequences else None
     result = run(s, args.train_fraction, cnn, sequences,
                  train_degradations=args.train_degradations, input_size=args.input,
-                 train_alternate=args.train_alternate, finish=args.finish)  # fmt: skip
+                 train_alternate=args.train_alternate, finish=args.finish,
+                 sparse_within_sigmas=args.sparse_within_sigmas)  # fmt: skip
     report = write_report(out, result)
     return job_done(PROGRAM, started, report, args.bench_out, lambda: benchmark_records(result))
 

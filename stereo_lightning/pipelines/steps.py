@@ -167,10 +167,13 @@ def fit_command(
 @dataclass(frozen=True)
 class HybridStart:
     """Where SGBM + ICP starts as the hybrid: a learned predictions file, each estimate trusted
-    within ``trust_sigma_m`` (None: the classical command's own rule)."""
+    within ``trust_sigma_m`` (None: the classical command's own rule); ``sparse_within_sigmas``:
+    the opt-in rule for a fit flagged for its thin cloud alone (``classical
+    --sparse-within-sigmas``; None: off)."""
 
     predictions: Path
     trust_sigma_m: float | None = None
+    sparse_within_sigmas: float | None = None
 
 
 def classical_command(
@@ -188,6 +191,8 @@ def classical_command(
         args += ["--start-from", str(start.predictions)]
         trust = start.trust_sigma_m
         args += ["--trust-sigma-m", repr(trust)] if trust is not None else []
+        sparse = start.sparse_within_sigmas
+        args += ["--sparse-within-sigmas", repr(sparse)] if sparse is not None else []
     return args
 
 

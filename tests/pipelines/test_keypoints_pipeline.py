@@ -635,3 +635,46 @@ def test_make_reproduces_tracker_records_are_the_finishs_where_it_tracked_the_se
     rmse = [r for r in keypoint_part_records(result, "make reproduce")
             if r["name"] == "tracker_12_20_last_frame_rmse_m"]  # fmt: skip
     assert [r["value"] for r in rmse] == [at_320["rmse_m"]]
+
+
+def test_the_sparse_rule_runs_the_pairs_hybrid_with_its_bound_and_has_records_apart(
+    tmp_path, monkeypatch
+):  # fmt: skip
+    """--sparse-within-sigmas K: the pairs' hybrid is run with ``classical
+    --sparse-within-sigmas K``, its file named for it; its records and report say so."""
+    from stereo_lightning.pipelines.steps import HybridStart, classical_command
+
+    args = classical_command(tmp_path / "d", tmp_path / "o.pq",
+                             start=HybridStart(tmp_path / "kp.pq", 0.8, 3.0))  # fmt: skip
+    assert args[args.index("--sparse-within-sigmas") + 1] == "3.0"
+    assert "--sparse-within-sigmas" not in classical_command(
+        tmp_path / "d", tmp_path / "o.pq", start=HybridStart(tmp_path / "kp.pq", 0.8)
+    )
+
+    s = keypoints.settings(tmp_path / "out", tmp_path / "runs", tmp_path, 1)
+    commands = []
+    monkeypatch.setattr(keypoint_runs, "trust_bound", lambda path: 0.8)
+    monkeypatch.setattr(keypoint_runs, "step", lambda s, name, args, log: commands.append(args))
+    start = tmp_path / "kp.parquet"
+    start.write_bytes(b"")
+    found = keypoint_runs.hybrid(s, tmp_path / "d", start, "hybrid-kp", trust_from=start,
+                                 sparse_within_sigmas=3.0)  # fmt: skip
+    assert found.name == "hybrid-kp-trust0.800-sparse3.parquet"
+    assert "--sparse-within-sigmas" in commands[0]
+
+    row, _ = _model(tmp_path, "kp", 0.2)
+    result = {"fraction": 1.0, "data": "cnn-12-20-bg-rot-boom-medium-families",
+              "finish_size": [640, 360], "scored_on": "x-640", "sparse_within_sigmas": 3.0,
+              "hybrid_paths": {},
+              "fit": {"precision": "bf16-mixed", "best_epoch": 30},
+              "models": {KEYPOINT_LABEL: row, HYBRID_LABEL: row}}  # fmt: skip
+    records = {r["name"]: r for r in benchmark_records(result)}
+    found = records["keypoints_families_finish640x360_sparse3_train1_hybrid_test_rmse_m"]
+    assert "--sparse-within-sigmas 3" in found["command"]
+    assert "thin-cloud rule at K = 3" in write_report(tmp_path / "r", result).read_text()
+
+
+def test_a_sparse_bound_that_is_not_positive_is_refused(capsys):
+    with pytest.raises(SystemExit) as exited:
+        main(["--sparse-within-sigmas", "0"])
+    assert exited.value.code == 2 and "--sparse-within-sigmas" in capsys.readouterr().err
