@@ -40,10 +40,14 @@ def parser() -> argparse.ArgumentParser:
     found.add_argument("--acceleration-sigma", type=float, nargs=3, metavar=("X", "Y", "Z"),
                        help="the white acceleration's σ per position axis, m/s² (default: "
                        "the motion model's)")  # fmt: skip
+    found.add_argument("--sigma-scale", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                       help="multiply each frame's σ per axis before it is fused (e.g. the "
+                       "per-axis temperature evaluate fitted on validation frames)")  # fmt: skip
     return found
 
 
-def tracked_table(data, predictions: Path, model: MotionModel, smoothed=False, all_frames=False):
+def tracked_table(data, predictions: Path, model: MotionModel, smoothed=False, all_frames=False,
+                  sigma_scale=None):  # fmt: skip
     from stereo_lightning.dataset import DatasetError
     from stereo_lightning.evaluation.predictions import (
         SIGMA_COLUMNS,
@@ -72,6 +76,8 @@ def tracked_table(data, predictions: Path, model: MotionModel, smoothed=False, a
     if sigma is None:  # a file without σ speaks through its own error, as the hybrid reads it
         sigma = np.broadcast_to(np.sqrt(np.mean((found.predicted - found.true) ** 2, axis=0)),
                                 found.predicted.shape)  # fmt: skip
+    if sigma_scale is not None:  # a calibrated measurement noise
+        sigma = sigma * np.asarray(sigma_scale, dtype=float)
     rows = {"sample_id": [], "split": [], "predicted": [], "true": [], "attitude": [],
             "attitude_true": [], "sigma": [], "fused": [], "restarted": []}  # fmt: skip
     for sequence in sorted(frames_of):
@@ -127,18 +133,21 @@ def main(argv: list[str] | None = None) -> int:
             raise InputError("--acceleration-sigma must be at least 0")
         model = MotionModel(acceleration_sigma=(*args.acceleration_sigma,
                                                 *model.acceleration_sigma[3:]))  # fmt: skip
+    if args.sigma_scale is not None and min(args.sigma_scale) <= 0:
+        raise InputError("--sigma-scale must be positive")
     count = write_tracked(Dataset(args.data), args.predictions, args.out, model, args.smooth,
-                          args.all_frames)  # fmt: skip
+                          args.all_frames, args.sigma_scale)  # fmt: skip
     print(f"wrote {args.out} ({count} tracked estimates)")
     return 0
 
 
 def write_tracked(data, predictions: Path, out: Path, model: MotionModel | None = None,
-                  smoothed=False, all_frames=False) -> int:  # fmt: skip
+                  smoothed=False, all_frames=False, sigma_scale=None) -> int:  # fmt: skip
     """The tracked table of ``predictions`` written to ``out`` atomically; its row count."""
     from stereo_lightning.dataset.atomic import write_table
 
-    table = tracked_table(data, predictions, model or MotionModel(), smoothed, all_frames)
+    table = tracked_table(data, predictions, model or MotionModel(), smoothed, all_frames,
+                          sigma_scale)  # fmt: skip
     out.parent.mkdir(parents=True, exist_ok=True)
     write_table(table, out)
     return table.num_rows

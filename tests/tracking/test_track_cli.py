@@ -53,3 +53,20 @@ def test_its_own_input_and_an_existing_output_are_refused(sequences, capsys):
     for args in (["--out", str(frames), "--overwrite"], ["--out", str(frames)]):
         assert track_main(["--data", str(root), "--predictions", str(frames), *args]) == 2
         assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+def test_a_sigma_scale_sets_the_measurement_noise_the_track_fuses(sequences, tmp_path, capsys):
+    """--sigma-scale: each frame's σ times the factors before fusing; the last frame's σ
+    scales with them (one frame's weight against the others' is unchanged when all scale)."""
+    root, frames, _ = sequences
+    base = ["--data", str(root), "--predictions", str(frames)]
+    plain, scaled = tmp_path / "plain.parquet", tmp_path / "scaled.parquet"
+    assert track_main([*base, "--out", str(plain)]) == 0
+    assert track_main([*base, "--out", str(scaled), "--sigma-scale", "0.5", "1", "2"]) == 0
+    before, after = read_predictions(plain, "plain"), read_predictions(scaled, "scaled")
+    ratio = np.median(after.sigma / before.sigma, axis=0)
+    assert ratio[0] < 0.9 and ratio[1] == pytest.approx(1.0) and ratio[2] > 1.1
+    capsys.readouterr()
+    assert track_main([*base, "--out", str(tmp_path / "x.parquet"), "--sigma-scale",
+                       "0", "1", "1"]) == 2  # fmt: skip
+    assert "--sigma-scale" in capsys.readouterr().err
