@@ -3,7 +3,7 @@ the truth, with their ±σ.
 
     .venv/bin/python scripts/track_figure.py --data datasets/rnn-12-50-medium \\
         --predictions <every frame's estimates, with σ> [--sequences 4] [--split test] \\
-        [--out docs/images/tracks.png]
+        [--out docs/images/tracks.png] [--sigma-scale X Y Z]
 
 ``--predictions``: a model's estimates of every frame (``make keypoints --sequences`` writes
 the key points' and the hybrid's as ``…-every-frame.parquet``; ``stereo-lightning estimate
@@ -39,9 +39,12 @@ def spread_over_range(last_range: dict[int, float], count: int) -> list[int]:
     return [ordered[r] for r in dict.fromkeys(ranks.tolist())]
 
 
-def trajectories(data: Dataset, predictions: Path, split: str, count: int) -> list[dict]:
-    """Per drawn sequence: its frames' times, truth, per-frame estimate and σ, and the
-    filter's and the smoother's estimates and σ (all (F, 3) in metres)."""
+def trajectories(
+    data: Dataset, predictions: Path, split: str, count: int, sigma_scale=None
+) -> list[dict]:
+    """Per drawn sequence: its frames' times, truth, per-frame estimate and σ (times
+    ``sigma_scale`` per axis, where given, before the track fuses it), and the filter's and
+    the smoother's estimates and σ (all (F, 3) in metres)."""
     from stereo_lightning.evaluation.predictions import read_predictions
     from stereo_lightning.tracking.cli import tracked_table
     from stereo_lightning.tracking.kalman import MotionModel
@@ -61,7 +64,8 @@ def trajectories(data: Dataset, predictions: Path, split: str, count: int) -> li
                   for s, rows in by_sequence.items()}  # fmt: skip
     tracks = {}
     for smoothed in (False, True):
-        table = tracked_table(data, predictions, MotionModel(), smoothed, all_frames=True)
+        table = tracked_table(data, predictions, MotionModel(), smoothed, all_frames=True,
+                              sigma_scale=sigma_scale)  # fmt: skip
         ids = table.column("sample_id").to_numpy()
         values = np.stack([table.column(f"{a}_pred").to_numpy() for a in AXES], axis=1)
         sigma = np.stack([table.column(f"sigma_{a}_m").to_numpy() for a in AXES], axis=1)
@@ -75,7 +79,8 @@ def trajectories(data: Dataset, predictions: Path, split: str, count: int) -> li
             "sequence": sequence,
             "time": np.array([r["time"] for r in rows]),
             "truth": frames.true[index],
-            "frames": frames.predicted[index], "frames_sigma": frames.sigma[index],
+            "frames": frames.predicted[index],
+            "frames_sigma": frames.sigma[index] * np.asarray(sigma_scale or 1.0),
             "tracked": np.array([tracks[False][i][0] for i in ids]),
             "tracked_sigma": np.array([tracks[False][i][1] for i in ids]),
             "smoothed": np.array([tracks[True][i][0] for i in ids]),
@@ -127,6 +132,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sequences", type=int, default=4, help="how many to draw")
     parser.add_argument("--split", default="test")
     parser.add_argument("--out", type=Path, default=REPO / "docs" / "images" / "tracks.png")
+    parser.add_argument("--sigma-scale", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                        help="each frame's σ times these, as `track --sigma-scale` (e.g. the "
+                        "per-axis temperature fitted on validation)")  # fmt: skip
     args = parser.parse_args(argv)
     try:
         if args.sequences < 1:
@@ -134,7 +142,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.out.suffix != ".png":
             raise InputError(f"--out {args.out}: give a .png file")
         data = Dataset(args.data)
-        drawn = trajectories(data, args.predictions, args.split, args.sequences)
+        if args.sigma_scale is not None and min(args.sigma_scale) <= 0:
+            raise InputError("--sigma-scale must be positive")
+        drawn = trajectories(data, args.predictions, args.split, args.sequences,
+                             args.sigma_scale)  # fmt: skip
         title = f"{data.card().get('name', args.data.name)}: {args.predictions.stem}"
         print(f"wrote {draw(drawn, title, args.out)}")
     except (InputError, DatasetError) as error:

@@ -39,6 +39,11 @@ def test_the_drawn_sequences_span_the_range_and_carry_every_frames_tracks(tmp_pa
         assert np.allclose(found["tracked_sigma"][0], 0.2)
         assert np.all(found["tracked_sigma"][-1] < 0.2)
 
+    # --sigma-scale: the bars and the band are the scaled σ's.
+    scaled = track_figure.trajectories(Dataset(root), frames, "test", 3, (0.5, 1.0, 2.0))
+    assert np.allclose(scaled[0]["frames_sigma"], drawn[0]["frames_sigma"] * [0.5, 1.0, 2.0])
+    assert np.allclose(scaled[0]["tracked_sigma"][0], [0.1, 0.2, 0.4])
+
     out = tmp_path / "tracks.png"
     assert track_figure.main(["--data", str(root), "--predictions", str(frames),
                               "--sequences", "3", "--out", str(out)]) == 0  # fmt: skip
