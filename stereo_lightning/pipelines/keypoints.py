@@ -123,6 +123,9 @@ def refuse_what_is_not_rendered(parser: argparse.ArgumentParser, args) -> None:
                      "--families and --train-alternate")  # fmt: skip
     if args.families and args.input != DEFAULT_INPUT:
         parser.error(f"--input {args.input} has no three-family render; drop --families or it")
+    if args.sequences and args.input != DEFAULT_INPUT:
+        parser.error(f"--sequences with --input {args.input}: the sequence sets are rendered at "
+                     f"{DEFAULT_INPUT} for the network; drop one")  # fmt: skip
     if args.finish is not None and args.finish == args.input:
         parser.error(f"--finish {args.finish}: the network's own input size; pick the other")
     if args.sparse_within_sigmas is not None and not args.sparse_within_sigmas > 0:

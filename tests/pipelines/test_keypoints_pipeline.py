@@ -678,3 +678,9 @@ def test_a_sparse_bound_that_is_not_positive_is_refused(capsys):
     with pytest.raises(SystemExit) as exited:
         main(["--sparse-within-sigmas", "0"])
     assert exited.value.code == 2 and "--sparse-within-sigmas" in capsys.readouterr().err
+
+
+def test_the_sequences_are_refused_for_a_network_whose_input_they_are_not_rendered_at(capsys):
+    with pytest.raises(SystemExit) as exited:
+        main(["--input", "640x360", "--sequences"])
+    assert exited.value.code == 2 and "--sequences with --input 640x360" in capsys.readouterr().err
