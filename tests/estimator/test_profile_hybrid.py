@@ -14,13 +14,18 @@ from tests.helpers import load_script
 profile_hybrid = load_script("scripts/profile_hybrid.py")
 
 
-def test_every_stage_is_recorded_with_the_error_and_a_bad_argument_is_one_line(tmp_path, capsys):
+def fake_set_and_weights(tmp_path):
+    """A fake pair set with the card's range, and an untrained tiny network's weights for it."""
     data = with_x_range(write_fake_dataset(tmp_path / "set", size=SIZE))
     torch.manual_seed(0)
     network = KeypointNet(len(template("a10")[1]), (3, SIZE[1], SIZE[0]), width=4)
     card = json.loads((data / "dataset.json").read_text())
     state = {k: v.numpy() for k, v in network.state_dict().items()}
-    weights = EstimatorWeights(state, {"family": "a10", "card": card}).save(tmp_path / "w.npz")
+    return data, EstimatorWeights(state, {"family": "a10", "card": card}).save(tmp_path / "w.npz")
+
+
+def test_every_stage_is_recorded_with_the_error_and_a_bad_argument_is_one_line(tmp_path, capsys):
+    data, weights = fake_set_and_weights(tmp_path)
     out = tmp_path / "bench.json"
     args = ["--data", str(data), "--split", "all", "--pairs", "6", "--weights", str(weights)]
     assert profile_hybrid.main([*args, "--out", str(out)]) == 0
@@ -49,12 +54,7 @@ def test_two_live_rules_answer_every_pair_and_the_live_one_is_restored(tmp_path,
     import stereo_lightning.estimator.estimator as live
 
     compare = load_script("scripts/compare_live_rules.py")
-    data = with_x_range(write_fake_dataset(tmp_path / "set", size=SIZE))
-    torch.manual_seed(0)
-    network = KeypointNet(len(template("a10")[1]), (3, SIZE[1], SIZE[0]), width=4)
-    card = json.loads((data / "dataset.json").read_text())
-    state = {k: v.numpy() for k, v in network.state_dict().items()}
-    weights = EstimatorWeights(state, {"family": "a10", "card": card}).save(tmp_path / "w.npz")
+    data, weights = fake_set_and_weights(tmp_path)
     one_thread = live.one_blas_thread
     for against in ("batch", "margin3"):
         args = ["--data", str(data), "--split", "train", "--pairs", "4", "--weights", str(weights)]
