@@ -45,8 +45,8 @@ def rules(estimator, against: str) -> dict:
 
         return apply
 
-    # The live path before LiveSettings' untrusted rule: every untrusted start searched in a
-    # window of three margins, BLAS's own threads.
+    # batch: the live path before LiveSettings' untrusted rule (every untrusted start searched
+    # in a window of three margins, BLAS's own threads); margin3: the live rule in that window.
     other = (set_rule(False, False, 3.0) if against == "batch"
              else set_rule(True, True, 3.0))  # fmt: skip
     return {"live": set_rule(True, True, margin), against: other}
