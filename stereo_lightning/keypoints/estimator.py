@@ -1,6 +1,7 @@
 """From a network's heat maps to poses: decode each landmark in both images, triangulate the
-pairs through the rig, fit the family's template (docs/keypoints.md). Shared by the training
-task (validation, test, predict) and the live pair predictor, so both give the same answer.
+pairs through the rig, fit the family's template, or fit it in one image where the other does
+not see the receiver (docs/keypoints.md). Shared by the training task (validation, test,
+predict) and the live pair predictor, so both give the same answer.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from stereo_lightning.keypoints.geometry import (
 )
 from stereo_lightning.keypoints.heatmaps import decode
 from stereo_lightning.keypoints.landmarks import template
+from stereo_lightning.keypoints.one_view import one_image_instead
 from stereo_lightning.studio.camera import StereoRig
 
 # Where no pose can be fitted (fewer than 3 landmarks seen in both images) the estimate is the
@@ -94,36 +96,49 @@ class KeypointGeometry:
             "used": np.zeros(n, dtype=int),
             "low_confidence": np.ones(n, dtype=bool),
         }
+        found["images"] = np.zeros(n, dtype=int)  # 2: the stereo fit, 1: one image's, 0: none
         for i in range(n):
             body = self.body if families is None else self.bodies[families[i]]
             k = len(body)  # a family with fewer landmarks leaves the last heat maps unused
-            seen = (confidence[i, :, :k] > self.min_confidence).all(axis=0)
             rig = self.rig if rigs is None else rigs[i]
             detected, spread = pixels[i, :, :k], sigma_px[i, :, :k]
-            points, covariances = triangulate(rig, detected[0], detected[1], spread.T)
-            seen &= (points[:, 0] > PLAUSIBLE_DEPTH_M[0]) & (points[:, 0] < PLAUSIBLE_DEPTH_M[1])
-            seen = consensus(rig, body, points, detected, spread, seen, self.consensus_sigmas)
-            try:
-                pose = fit_pose(body, points, covariances, use=seen)
-            except ValueError:  # fewer than three landmarks in both images
+            seen_in = confidence[i, :, :k] > self.min_confidence  # (2, k): each image's
+            pose = self._stereo_pose(rig, body, detected, spread, seen_in.all(axis=0))
+            alone = one_image_instead(rig, body, detected, spread, seen_in, pose)
+            if alone is not None:
+                pose = alone
+            if pose is None:
                 continue
-            # From the triangulated fit to the pose that best reprojects into both images.
-            used = seen & np.isfinite(points).all(axis=1)
-            pose = refine_pose(rig, body, detected, spread, used, pose)
-            if self.turned_too_far(pose):
-                # A rigid fit can turn the template into a wrong basin (a flip the refinement
-                # cannot leave); the same landmarks from the unturned start, where they
-                # reproject better, are the answer instead.
-                start = level_start(body, points, covariances, used)
-                level = refine_pose(rig, body, detected, spread, used, start)
-                costs = [reprojection_cost(rig, body, detected, spread, used, fit)
-                         for fit in (pose, level)]  # fmt: skip
-                if level is not start and costs[1] < costs[0]:
-                    pose = level
             found["position"][i], found["attitude"][i] = pose.position, pose.attitude_deg
             found["sigma"][i], found["used"][i] = pose.sigma_m, pose.used
+            found["images"][i] = 1 if alone is not None else 2
             flagged = self.turned_too_far(pose)
             found["low_confidence"][i] = flagged
             if flagged:
                 found["sigma"][i] *= FLAGGED_SIGMA_FACTOR
         return found
+
+    def _stereo_pose(self, rig, body, detected, spread, seen):
+        """The pose from the landmarks ``seen`` (k,) in both images: triangulated, the
+        consensus, the rigid fit, the refinement in both images; None: fewer than three."""
+        points, covariances = triangulate(rig, detected[0], detected[1], spread.T)
+        seen = seen & (points[:, 0] > PLAUSIBLE_DEPTH_M[0]) & (points[:, 0] < PLAUSIBLE_DEPTH_M[1])
+        seen = consensus(rig, body, points, detected, spread, seen, self.consensus_sigmas)
+        try:
+            pose = fit_pose(body, points, covariances, use=seen)
+        except ValueError:  # fewer than three landmarks in both images
+            return None
+        # From the triangulated fit to the pose that best reprojects into both images.
+        used = seen & np.isfinite(points).all(axis=1)
+        pose = refine_pose(rig, body, detected, spread, used, pose)
+        if self.turned_too_far(pose):
+            # A rigid fit can turn the template into a wrong basin (a flip the refinement
+            # cannot leave); the same landmarks from the unturned start, where they reproject
+            # better, are the answer instead.
+            start = level_start(body, points, covariances, used)
+            level = refine_pose(rig, body, detected, spread, used, start)
+            costs = [reprojection_cost(rig, body, detected, spread, used, fit)
+                     for fit in (pose, level)]  # fmt: skip
+            if level is not start and costs[1] < costs[0]:
+                pose = level
+        return pose

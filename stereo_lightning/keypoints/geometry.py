@@ -34,8 +34,9 @@ _STEP_PX = 1e-3  # central-difference step in pixels
 # Written into every key-point prediction file (``KeypointTask.prediction_metadata``); the
 # pipelines predict again where a file holds another, so that a change in what the geometry
 # answers reaches every report. "2": the consensus before the fit; "3": a fit turned beyond
-# the rotation noise tried again from the unturned start.
-GEOMETRY_VERSION = "3"
+# the rotation noise tried again from the unturned start; "4": one image's fit where the other
+# does not see the receiver (``keypoints.one_view``).
+GEOMETRY_VERSION = "4"
 GEOMETRY_METADATA_KEY = "stereo_lightning.keypoint_geometry"
 
 
@@ -57,6 +58,9 @@ class PoseFit:
     rotation_sigma_deg: float  # 1σ of the turn, degrees (the rotation's covariance, summed)
     residual_m: float  # weighted RMS distance of template to points after the fit
     used: int  # landmarks that took part
+    # χ² of the fit's residuals over its degrees of freedom, where above 1 (the factor the
+    # covariance was scaled up by): how much more the landmarks disagree than their σ allow.
+    variance_factor: float = 1.0
 
     @property
     def attitude_deg(self) -> np.ndarray:
@@ -229,11 +233,11 @@ def fit_pose(template_points, points, covariances=None, use=None) -> PoseFit:
     # a wrong pose. What gives it away is the template not fitting: the a-posteriori variance
     # factor (χ² of the fit's residuals over its degrees of freedom) scales the covariance up
     # where the landmarks disagree more than their spreads allow, never down.
-    pose_covariance = pose_covariance * variance_factor(fitted - x, cov, weights)
+    factor = variance_factor(fitted - x, cov, weights)
+    pose_covariance = pose_covariance * factor
     rotation_sigma = float(np.degrees(np.sqrt(np.trace(pose_covariance[3:, 3:]))))
-    return PoseFit(
-        translation, rotation, pose_covariance[:3, :3], rotation_sigma, residual, int(use.sum())
-    )
+    return PoseFit(translation, rotation, pose_covariance[:3, :3], rotation_sigma, residual,
+                   int(use.sum()), factor)  # fmt: skip
 
 
 # A landmark belongs to the consensus where the pose of the best three-landmark fit reprojects
@@ -339,8 +343,12 @@ def _linearised(cameras, body, observed, weights, rotation, translation):
             [np.broadcast_to(np.eye(3), (len(body), 3, 3)), -_cross_matrix(turned)], axis=2
         )
         w = weights[side][:, None]
-        residuals.append(((uv - observed[side]) * w).ravel())
-        jacobians.append((d_uv @ d_pose * w[:, :, None]).reshape(-1, 6))
+        # A landmark this image does not see (weight 0) adds zero rows, even where it lands
+        # on the camera's plane.
+        seen = w > 0
+        residuals.append(np.where(seen, (uv - observed[side]) * w, 0.0).ravel())
+        jacobians.append(np.where(seen[:, :, None], d_uv @ d_pose * w[:, :, None], 0.0)
+                         .reshape(-1, 6))  # fmt: skip
     return np.concatenate(residuals), np.concatenate(jacobians)
 
 
@@ -352,11 +360,29 @@ def _robust_cost(residual: np.ndarray) -> float:
 
 
 def _refinement_inputs(rig, template_points, pixels, sigma_px, use):
-    body = np.asarray(template_points, dtype=float)[use]
-    observed = np.asarray(pixels, dtype=float)[:, use]  # (2, k, 2)
-    weights = 1.0 / np.maximum(np.asarray(sigma_px, dtype=float)[:, use], 1e-6)  # (2, k)
+    """``use``: (K,) the landmarks seen in both images, or (2, K) per image (a landmark one
+    image does not see weighs nothing there: its rows of the residual are zero)."""
+    use = np.asarray(use, dtype=bool)
+    per_image = np.broadcast_to(use, (2, len(use))) if use.ndim == 1 else use
+    either = per_image.any(axis=0)
+    body = np.asarray(template_points, dtype=float)[either]
+    observed = np.asarray(pixels, dtype=float)[:, either]  # (2, k, 2)
+    weights = 1.0 / np.maximum(np.asarray(sigma_px, dtype=float)[:, either], 1e-6)  # (2, k)
+    weights = np.where(per_image[:, either], weights, 0.0)
     cameras = [projection_matrix(rig, side) for side in (LEFT, RIGHT)]
     return cameras, body, observed, weights
+
+
+def whitened_residuals(rig: StereoRig, template_points, pixels, sigma_px, pose) -> np.ndarray:
+    """(2, K) how far ``pose`` reprojects each landmark from its detection in each image, in
+    the detection's own σ (``pose`` anything with ``position`` and ``rotation``)."""
+    every = np.ones(len(template_points), dtype=bool)
+    cameras, body, observed, weights = _refinement_inputs(rig, template_points, pixels, sigma_px,
+                                                          every)  # fmt: skip
+    with np.errstate(divide="ignore", invalid="ignore"):
+        residual = _linearised(cameras, body, observed, weights, pose.rotation, pose.position)[0]
+    norm = np.hypot(residual[0::2], residual[1::2]).reshape(2, -1)
+    return np.where(np.isfinite(norm), norm, np.inf)
 
 
 def level_start(template_points, points, covariances, use) -> PoseFit:
@@ -394,7 +420,8 @@ def refine_pose(rig: StereoRig, template_points, pixels, sigma_px, use, start: P
     points weighs each point by one isotropic figure, so that depth noise turns the template.
     In the images every residual is a pixel with its own σ; the fit there keeps the
     triangulation's depth noise out of the attitude. ``pixels`` (2, K, 2) and ``sigma_px``
-    (2, K) are the left and right detections; ``use`` (K,) the landmarks seen in both.
+    (2, K) are the left and right detections; ``use`` (K,) the landmarks seen in both, or
+    (2, K) those each image sees (one image alone: ``keypoints.one_view``).
     σ: the Gauss–Newton covariance (JᵀWJ)⁻¹, scaled up by the a-posteriori variance
     factor where the residuals spread more than their σ allow."""
     cameras, body, observed, weights = _refinement_inputs(rig, template_points, pixels, sigma_px,
@@ -408,7 +435,7 @@ def refine_pose(rig: StereoRig, template_points, pixels, sigma_px, use, start: P
     for _ in range(REFINE_ITERATIONS):
         residual, jacobian = linearised(rotation, translation)
         norm = np.hypot(residual[0::2], residual[1::2])  # per landmark and image, in σ
-        robust = np.repeat(np.where(norm <= HUBER_SIGMAS, 1.0, HUBER_SIGMAS / norm), 2)
+        robust = np.repeat(HUBER_SIGMAS / np.maximum(norm, HUBER_SIGMAS), 2)
         scaled = np.sqrt(robust)
         step = -np.linalg.lstsq(jacobian * scaled[:, None], residual * scaled, rcond=None)[0]
         translation = translation + step[:3]
@@ -430,10 +457,10 @@ def refine_pose(rig: StereoRig, template_points, pixels, sigma_px, use, start: P
         # that made the fit worse, or one that walked off along the line of sight: no
         # well-posed refinement, the triangulated fit stands.
         return start
-    dof = len(residual) - 6
+    dof = 2 * int(np.count_nonzero(weights)) - 6
     factor = max(1.0, float(residual @ residual) / dof) if dof > 0 else 1.0
     covariance = covariance * factor
     rotation_sigma = float(np.degrees(np.sqrt(np.trace(covariance[3:, 3:]))))
     # residual_m stays the triangulated fit's: the refinement's residuals are pixels.
     return PoseFit(translation, rotation, covariance[:3, :3], rotation_sigma, start.residual_m,
-                   start.used)  # fmt: skip
+                   start.used, factor)  # fmt: skip
