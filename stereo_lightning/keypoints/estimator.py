@@ -20,7 +20,7 @@ from stereo_lightning.keypoints.geometry import (
 )
 from stereo_lightning.keypoints.heatmaps import decode
 from stereo_lightning.keypoints.landmarks import template
-from stereo_lightning.keypoints.one_view import one_image_instead
+from stereo_lightning.keypoints.one_view import DEFAULT_RULE, OneImageRule, one_image_instead
 from stereo_lightning.studio.camera import StereoRig
 
 # Where no pose can be fitted (fewer than 3 landmarks seen in both images) the estimate is the
@@ -49,13 +49,15 @@ class KeypointGeometry:
 
     def __init__(self, rig: StereoRig, family, input_size: tuple[int, int], stride: int,
                  min_confidence: float = 0.1, max_attitude_deg: float | None = None,
-                 consensus_sigmas: float | None = CONSENSUS_SIGMAS):  # fmt: skip
+                 consensus_sigmas: float | None = CONSENSUS_SIGMAS,
+                 one_image: OneImageRule | None = DEFAULT_RULE):  # fmt: skip
         """``family``: one receiver family's name, or several (a model trained on a set that
         mixes them: heat map k is landmark k of whichever family a pair shows).
         ``consensus_sigmas``: the landmarks one rigid pose must explain before the fit
-        (``geometry.consensus``); None fits every detected landmark."""
+        (``geometry.consensus``); None fits every detected landmark. ``one_image``: when one
+        image's fit answers instead (``keypoints.one_view``); None: never."""
         self.rig, self.stride, self.min_confidence = rig, stride, min_confidence
-        self.consensus_sigmas = consensus_sigmas
+        self.consensus_sigmas, self.one_image = consensus_sigmas, one_image
         self.max_attitude_deg = max_attitude_deg
         names = [family] if isinstance(family, str) else list(family)
         self.bodies = {name: np.asarray(template(name)[1], dtype=float) for name in names}
@@ -104,7 +106,10 @@ class KeypointGeometry:
             detected, spread = pixels[i, :, :k], sigma_px[i, :, :k]
             seen_in = confidence[i, :, :k] > self.min_confidence  # (2, k): each image's
             pose = self._stereo_pose(rig, body, detected, spread, seen_in.all(axis=0))
-            alone = one_image_instead(rig, body, detected, spread, seen_in, pose)
+            alone = None
+            if self.one_image is not None:
+                alone = one_image_instead(self.one_image, rig, body, detected, spread, seen_in,
+                                          pose)  # fmt: skip
             if alone is not None:
                 pose = alone
             if pose is None:

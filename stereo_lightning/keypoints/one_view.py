@@ -14,6 +14,8 @@ again.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from stereo_lightning.keypoints.geometry import (
@@ -84,29 +86,37 @@ def fit_one_view(rig: StereoRig, template_points, pixels, sigma_px, use,
                    pose.rotation_sigma_deg, pose.residual_m, int(use.sum()))  # fmt: skip
 
 
-# When one image's fit replaces the stereo one, chosen on the validation splits of the 12–20 m
-# and 12–50 m sets (val and val_offline, 1,249 pairs each) as the fewest landmarks at which
-# none of the four got worse than the stereo fit alone (docs/keypoints.md, "One image"): it
-# explains this many landmarks more than the stereo consensus kept…
-MORE_LANDMARKS = 5
-# …or the stereo fit's ‖σ‖ is this many times its own. Two images pin a pose at least as well
-# as one, so a stereo σ above one image's is the variance factor saying the two disagree.
-SIGMA_FACTOR = 1.5
+@dataclass(frozen=True)
+class OneImageRule:
+    """When one image's fit replaces the stereo one: it explains ``more_landmarks`` more than
+    the stereo consensus kept, or the stereo fit's ‖σ‖ is ``sigma_factor`` times its own (two
+    images pin a pose at least as well as one, so a stereo σ above one image's is the
+    variance factor saying the two disagree). The defaults were chosen on the validation
+    splits of the 12–20 m and 12–50 m sets (val and val_offline) as the fewest landmarks at
+    which none of the four got worse than the stereo fit alone, with
+    ``scripts/keypoint_one_image_sweep.py`` (docs/keypoints.md, "One image")."""
+
+    more_landmarks: int = 5
+    sigma_factor: float = 1.5
 
 
-def one_image_instead(rig: StereoRig, template_points, pixels, sigma_px, seen,
-                      stereo: PoseFit | None) -> PoseFit | None:  # fmt: skip
-    """One image's pose where it should answer instead of ``stereo`` (the stereo fit; None
-    where there was none); None where the stereo fit stands. ``seen`` (2, K): the landmarks
-    each image sees. Of the two images' fits, the one that explains the most landmarks or,
-    within one of that, the sharper.
+# The rule the estimator answers by.
+DEFAULT_RULE = OneImageRule()
+
+
+def one_image_instead(rule: OneImageRule, rig: StereoRig, template_points, pixels, sigma_px,
+                      seen, stereo: PoseFit | None) -> PoseFit | None:  # fmt: skip
+    """One image's pose where ``rule`` says it should answer instead of ``stereo`` (the
+    stereo fit; None where there was none); None where the stereo fit stands. ``seen``
+    (2, K): the landmarks each image sees. Of the two images' fits, the one that explains the
+    most landmarks or, within one of that, the sharper.
 
     Only where it could win is it fitted, to keep the pair's time: no stereo fit, an image
-    that sees ``MORE_LANDMARKS`` more than the consensus kept, or a stereo fit whose
+    that sees ``rule.more_landmarks`` more than the consensus kept, or a stereo fit whose
     residuals scaled its σ up."""
     seen = np.asarray(seen, dtype=bool)
     if stereo is not None:
-        outnumbered = seen.sum(axis=1).max() >= stereo.used + MORE_LANDMARKS
+        outnumbered = seen.sum(axis=1).max() >= stereo.used + rule.more_landmarks
         if not (outnumbered or stereo.variance_factor > 1.0):
             return None
     fits = [fit_one_view(rig, template_points, pixels, sigma_px, seen[side], side)
@@ -116,8 +126,8 @@ def one_image_instead(rig: StereoRig, template_points, pixels, sigma_px, seen,
         return None
     most = max(fit.used for fit in fits)
     best = min((fit for fit in fits if fit.used >= most - 1), key=_spread)
-    if (stereo is None or stereo.used + MORE_LANDMARKS <= best.used
-            or _spread(stereo) > SIGMA_FACTOR * _spread(best)):  # fmt: skip
+    if (stereo is None or stereo.used + rule.more_landmarks <= best.used
+            or _spread(stereo) > rule.sigma_factor * _spread(best)):  # fmt: skip
         return best
     return None
 

@@ -111,6 +111,24 @@ def test_the_consensus_sweep_fits_one_network_pass_every_way(keypoint_run, capsy
     assert "split 'nowhere' is empty or absent" in capsys.readouterr().err
 
 
+def test_the_one_image_sweep_fits_one_network_pass_under_each_rule(keypoint_run, capsys):
+    from tests.helpers import load_script
+
+    sweep = load_script("scripts/keypoint_one_image_sweep.py")
+    args = ["--ckpt", str(keypoint_run["ckpt"]), "--data", str(keypoint_run["data"])]
+    assert sweep.main([*args, "--split", "test", "--rules", "5:1.5", "1:0.01"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split(":")[0].strip() for line in lines[1:]] == [
+        "stereo fit alone",
+        "one image at 5 more or σ × 1.5",
+        "one image at 1 more or σ × 0.01",
+    ]
+    assert lines[1].endswith("one image answered 0")
+    for bad, why in (("5", "give MORE:FACTOR"), ("0:1.5", "MORE must be 1 or more")):
+        assert sweep.main([*args, "--rules", bad]) == 2
+        assert why in capsys.readouterr().err
+
+
 def test_predictions_told_the_true_rig_triangulate_through_each_pairs_drift(keypoint_run, tmp_path):
     """``--data.init_args.rig true``: each pair's recorded calibration error is the rig the
     key points are triangulated through; ``nominal`` ignores it; anything else is refused."""

@@ -58,21 +58,17 @@ def test_one_image_fixes_the_pose_and_its_sigma_is_wider_in_depth_than_two():
     assert fit_one_view(RIG, body, pixels, sigma, np.arange(len(body)) < 4, 0) is None
 
 
-def test_a_pose_hidden_from_one_camera_is_answered_from_the_image_that_sees_it(monkeypatch):
+def test_a_pose_hidden_from_one_camera_is_answered_from_the_image_that_sees_it():
     """The stereo consensus keeps the few landmarks that happen to agree and lands metres
     off; the left image alone explains every landmark, so it answers, within its σ."""
-    from stereo_lightning.keypoints import one_view
-
     body, pixels, sigma = far_pair()
     hidden = hide_right_image(pixels)
     confidence = np.ones((1, 2, len(body)))
     geometry = KeypointGeometry(RIG, "a10", (RIG.width, RIG.height), 4)
     found = geometry.fit_detections(hidden[None], confidence, sigma[None])
     assert found["images"][0] == 1 and found["used"][0] == len(body)
-    with monkeypatch.context() as never:  # the stereo fit whatever one image explains
-        never.setattr(one_view, "MORE_LANDMARKS", 99)
-        never.setattr(one_view, "SIGMA_FACTOR", np.inf)
-        stereo = geometry.fit_detections(hidden[None], confidence, sigma[None])
+    stereo_only = KeypointGeometry(RIG, "a10", (RIG.width, RIG.height), 4, one_image=None)
+    stereo = stereo_only.fit_detections(hidden[None], confidence, sigma[None])
     assert stereo["images"][0] == 2 and np.linalg.norm(stereo["position"][0] - FAR[0]) > 5.0
     error = found["position"][0] - FAR[0]
     assert np.linalg.norm(error) < 1.0 and np.all(np.abs(error) < 3 * found["sigma"][0])
