@@ -24,8 +24,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from scripts.landmark_args import check_checkpoint, decoded_split, landmark_parser  # noqa: E402
-from stereo_lightning.dataset import Dataset  # noqa: E402
+from scripts.landmark_args import SplitToFit, check_checkpoint, landmark_parser  # noqa: E402
 from stereo_lightning.errors import InputError  # noqa: E402
 
 GROSS_M = 2.0
@@ -82,29 +81,15 @@ def main(argv: list[str] | None = None) -> int:
         check_checkpoint(args.ckpt)
         if any(value <= 0 for value in args.sigmas):
             raise InputError(f"--sigmas {args.sigmas}: every threshold must be above 0")
-        dataset = Dataset(args.data)
-        rows, found = decoded_split(args)
-        from stereo_lightning.dataset.card import receiver_families, rotation_noise_deg
-        from stereo_lightning.keypoints.estimator import KeypointGeometry
-        from stereo_lightning.models.keypoint import STRIDE
+        split = SplitToFit(args)
     except InputError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    names = receiver_families(dataset.card())
-    families = [row.get("receiver_family") or names[0] for row in rows] if len(names) > 1 else None
-    noise = rotation_noise_deg(dataset.card())
-    rig = dataset.rig()
-    print(f"{len(rows)} pairs of {args.data.name} ({args.split}), {args.ckpt}:")
+    print(split.heading)
     for sigmas in (None, *args.sigmas):
-        # The detections are in the set's pixels already: the geometry's input size is the rig's.
-        geometry = KeypointGeometry(
-            rig, names if families else names[0], (rig.width, rig.height), STRIDE,
-            max_attitude_deg=noise, consensus_sigmas=sigmas,
-        )  # fmt: skip
-        fitted = geometry.fit_detections(found["pixels"], found["confidence"], found["sigma_px"],
-                                         families=families)  # fmt: skip
+        fitted = split.fit(consensus_sigmas=sigmas)
         label = "no consensus" if sigmas is None else f"consensus at {sigmas:g} σ"
-        print("  " + line(label, scores(fitted, rows, families)))
+        print("  " + line(label, scores(fitted, split.rows, split.families)))
     return 0
 
 

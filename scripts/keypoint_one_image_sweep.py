@@ -22,8 +22,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from scripts.keypoint_consensus_sweep import line, scores  # noqa: E402
-from scripts.landmark_args import check_checkpoint, decoded_split, landmark_parser  # noqa: E402
-from stereo_lightning.dataset import Dataset  # noqa: E402
+from scripts.landmark_args import SplitToFit, check_checkpoint, landmark_parser  # noqa: E402
 from stereo_lightning.errors import InputError  # noqa: E402
 
 
@@ -49,32 +48,18 @@ def main(argv: list[str] | None = None) -> int:
     try:
         check_checkpoint(args.ckpt)
         rules = [parse_rule(text) for text in args.rules]
-        dataset = Dataset(args.data)
-        rows, found = decoded_split(args)
-        from stereo_lightning.dataset.card import receiver_families, rotation_noise_deg
-        from stereo_lightning.keypoints.estimator import KeypointGeometry
-        from stereo_lightning.models.keypoint import STRIDE
+        split = SplitToFit(args)
     except InputError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    names = receiver_families(dataset.card())
-    families = [row.get("receiver_family") or names[0] for row in rows] if len(names) > 1 else None
-    noise = rotation_noise_deg(dataset.card())
-    rig = dataset.rig()
-    print(f"{len(rows)} pairs of {args.data.name} ({args.split}), {args.ckpt}:")
+    print(split.heading)
     for rule in (None, *rules):
-        # The detections are in the set's pixels already: the geometry's input size is the rig's.
-        geometry = KeypointGeometry(
-            rig, names if families else names[0], (rig.width, rig.height), STRIDE,
-            max_attitude_deg=noise, one_image=rule,
-        )  # fmt: skip
-        fitted = geometry.fit_detections(found["pixels"], found["confidence"], found["sigma_px"],
-                                         families=families)  # fmt: skip
+        fitted = split.fit(one_image=rule)
         label = "stereo fit alone"
         if rule is not None:
             label = f"one image at {rule.more_landmarks} more or σ × {rule.sigma_factor:g}"
-        alone = int((fitted["images"] == 1).sum())
-        print(f"  {line(label, scores(fitted, rows, families))}; one image answered {alone}")
+        figures = line(label, scores(fitted, split.rows, split.families))
+        print(f"  {figures}; one image answered {int((fitted['images'] == 1).sum())}")
     return 0
 
 
