@@ -66,8 +66,12 @@ def test_a_stopped_caller_stops_its_steps_child_and_waits_for_it(tmp_path, how):
 
     pid_file = tmp_path / "child.pid"
     child = f"import os, time; open({str(pid_file)!r}, 'w').write(str(os.getpid())); time.sleep(60)"
+    # Ctrl-C reaches a foreground process, which Python gives its KeyboardInterrupt handler;
+    # a job started in the background (as a CI runner may start this suite) inherits SIGINT
+    # ignored, so the caller takes the foreground's handler back.
     caller = (
-        "import sys\nfrom stereo_lightning.pipelines import steps\n"
+        "import signal, sys\nsignal.signal(signal.SIGINT, signal.default_int_handler)\n"
+        "from stereo_lightning.pipelines import steps\n"
         f"steps.run_step('render', [sys.executable, '-c', {child!r}], "
         f"__import__('pathlib').Path({str(tmp_path / 'step.log')!r}))\n"
     )
