@@ -10,6 +10,7 @@ from stereo_lightning.pipelines.keypoint_runs import (
     DEFAULT_INPUT,
     DEFAULT_RANGE,
     FAMILIES,
+    FUSED_LABEL,
     HYBRID_LABEL,
     INPUT_SIZES,
     KEYPOINT_LABEL,
@@ -241,4 +242,14 @@ def approach_records(result: dict, command: str, precision) -> list[dict]:
             if value is not None:
                 for name in (f"tracker_{tag}_coverage_{k}sigma", f"tracker_coverage_{k}sigma"):
                     records.append(record(name, value, "1", command, precision))
+    # Not yet the live estimator's answer: under names of its own.
+    fused = sequence_models.get(FUSED_LABEL + TRACKED)
+    if fused:
+        found = figure_records(f"tracker_{tag}_fused_last_frame", fused, command, precision)
+        records += [{**r, "estimator": FUSED_LABEL + TRACKED} for r in found]
+        for k in (1, 2):
+            value = (fused.get("coverage") or {}).get(f"coverage_{k}sigma")
+            if value is not None:
+                name = f"tracker_{tag}_fused_coverage_{k}sigma"
+                records.append(record(name, value, "1", command, precision))
     return [{**r, **extra} for r in records]

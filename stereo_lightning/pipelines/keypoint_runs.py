@@ -47,6 +47,9 @@ DEBIASED_LABEL = "SGBM + ICP, key-point start, bias off"
 # The same estimators on the last frame of each test sequence (make reproduce KEYPOINTS=1).
 LAST_FRAME = ", last frame"
 TRACKED = ", tracked to the last frame"  # every frame estimated, then tracking.kalman
+# Each frame's hybrid (bias off where fitted) and key points averaged per axis, the weights
+# fitted on the validation frames (tracking.fusion), then tracked.
+FUSED_LABEL = "SGBM + ICP and key points, averaged per axis"
 
 FAMILIES = "-families"  # the medium set's plan with three receiver families (--families)
 # --range: the pair set's plan rules; 12-50 is the thesis's whole approach at the medium size.
@@ -246,7 +249,8 @@ def last_frames(
     frame the thesis's CNN-LSTM is scored on, each frame on its own (no memory); then every
     frame, tracked. ``finish``: SGBM + ICP, and the scores, on the sequences' render at that
     size (FINISH_RENDERS), the network on ``sequences`` as ever; the tracked hybrid is then
-    also tracked with ICP's bias, fitted on the validation frames, taken off."""
+    also tracked with ICP's bias, fitted on the validation frames, taken off. Last, each
+    frame's hybrid and key points averaged per axis (``fused``), tracked."""
     on_last_frames = last_frame_args(sequences, "val,test")
     keypoints = predict(s, f"{name}-last-frame", run_dir, on_last_frames)
     finished, on = sequences, ""
@@ -270,6 +274,8 @@ def last_frames(
     debiased_all = None if finish is None else debias(s, mixed_all, finished)
     if debiased_all is not None:
         entries.append((DEBIASED_LABEL + TRACKED, tracked(s, finished, debiased_all)))
+    fused_all = fused(s, mixed_all if debiased_all is None else debiased_all, keypoints_all)
+    entries.append((FUSED_LABEL + TRACKED, tracked(s, finished, fused_all)))
     entries.append((CLASSICAL_LABEL + LAST_FRAME, sgbm))
     return {
         "data": finished.name,
@@ -286,6 +292,20 @@ def tracked(s: Settings, sequences: Path, per_frame: Path) -> Path:
         args = [PY, "-m", "stereo_lightning.tracking", "--data", str(sequences),
                 "--predictions", str(per_frame), "--out", str(out), "--overwrite"]  # fmt: skip
         step(s, f"track {per_frame.stem}", args, f"track-{per_frame.stem}")
+    return out
+
+
+def fused(s: Settings, hybrid_frames: Path, keypoint_frames: Path) -> Path:
+    """Each frame's hybrid and key-point estimates averaged per axis, the weights fitted on
+    the validation frames (``tracking.fusion``: their errors are nearly uncorrelated); made
+    again when either file is newer."""
+    out = hybrid_frames.with_name(f"{hybrid_frames.stem}-fused.parquet")
+    newest = max(p.stat().st_mtime_ns for p in (hybrid_frames, keypoint_frames))
+    if not out.exists() or out.stat().st_mtime_ns < newest:
+        args = [PY, "-m", "stereo_lightning.tracking.fusion", "--first", str(hybrid_frames),
+                "--second", str(keypoint_frames), "--out", str(out), "--fit-split", "val",
+                "--overwrite"]  # fmt: skip
+        step(s, f"fuse {hybrid_frames.stem}", args, f"fuse-{hybrid_frames.stem}")
     return out
 
 

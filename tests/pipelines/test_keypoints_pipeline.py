@@ -489,15 +489,24 @@ def test_the_sequences_are_scored_on_each_last_frame_and_tracked_over_every_fram
         keypoint_runs, "scored", lambda s, data, entries: scored.update(entries) or {"models": {}}
     )
     monkeypatch.setattr(keypoint_runs, "path_counts", lambda path: {})
+    fused = []
+
+    def fake_fused(s, hybrid_frames, keypoint_frames):
+        fused.append((hybrid_frames.stem, keypoint_frames.stem))
+        return hybrid_frames.with_name(f"{hybrid_frames.stem}-fused.parquet")
+
+    monkeypatch.setattr(keypoint_runs, "fused", fake_fused)
     keypoint_runs.last_frames(s, "kp", tmp_path / "run", tmp_path / "seqs", tmp_path / "sgbm.pq")
     assert predicted == [("kp-last-frame", "true"), ("kp-every-frame", "false")]
     assert hybrids == [("kp-last-frame", True), ("kp-every-frame", False)]
-    assert tracked == ["kp-every-frame", "hybrid-kp-every-frame"]
-    assert {KEYPOINT_LABEL + TRACKED, HYBRID_LABEL + TRACKED} <= set(scored)
+    assert tracked == ["kp-every-frame", "hybrid-kp-every-frame", "hybrid-kp-every-frame-fused"]
+    assert fused == [("hybrid-kp-every-frame", "kp-every-frame")]
+    assert {KEYPOINT_LABEL + TRACKED, HYBRID_LABEL + TRACKED,
+            keypoint_runs.FUSED_LABEL + TRACKED} <= set(scored)  # fmt: skip
 
     # With a finish, SGBM + ICP run on the sequences' render at that size (the network on its
     # own), and the hybrid is tracked with ICP's bias off as well.
-    hybrids.clear(), tracked.clear(), scored.clear()
+    hybrids.clear(), tracked.clear(), scored.clear(), fused.clear()
     finished_on = []
     monkeypatch.setattr(keypoint_runs, "render", lambda s, config, count: tmp_path / config)
     monkeypatch.setattr(keypoint_runs, "hybrid", lambda s, data, start_from, name, **kw:
@@ -509,8 +518,10 @@ def test_the_sequences_are_scored_on_each_last_frame_and_tracked_over_every_fram
     keypoint_runs.last_frames(s, "kp", tmp_path / "run", tmp_path / "seqs", None, "640x360")
     assert finished_on == ["seqs-640-scored"] * 3
     assert tracked == ["kp-every-frame", "hybrid-kp-every-frame-640x360",
-                       "hybrid-kp-every-frame-640x360-debiased"]  # fmt: skip
+                       "hybrid-kp-every-frame-640x360-debiased",
+                       "hybrid-kp-every-frame-640x360-debiased-fused"]  # fmt: skip
     assert keypoint_runs.DEBIASED_LABEL + TRACKED in scored
+    assert fused == [("hybrid-kp-every-frame-640x360-debiased", "kp-every-frame")]  # bias off
 
 
 def test_the_12_50_range_trains_on_its_own_set_with_records_of_its_own(tmp_path):
@@ -569,6 +580,16 @@ def test_the_approach_is_scored_per_band_and_recorded_under_the_issues_names(tmp
         keypoint_runs.DEBIASED_LABEL + keypoint_runs.TRACKED: debiased}}}  # fmt: skip
     chosen = {r["name"]: r for r in benchmark_records(with_bias_off)}
     assert chosen["tracker_12_50_last_frame_rmse_m"]["value"] == debiased["rmse_m"]
+    # The per-axis average of the hybrid and the key points, under names of its own.
+    averaged = _approach_model(tmp_path, "tracked-fused", 0.0002)
+    with_bias_off["sequences"]["models"][keypoint_runs.FUSED_LABEL + keypoint_runs.TRACKED] = (
+        averaged
+    )
+    chosen = {r["name"]: r for r in benchmark_records(with_bias_off)}
+    assert chosen["tracker_12_50_last_frame_rmse_m"]["value"] == debiased["rmse_m"]
+    assert chosen["tracker_12_50_fused_last_frame_rmse_m"]["value"] == averaged["rmse_m"]
+    assert "averaged per axis" in chosen["tracker_12_50_fused_last_frame_median_m"]["estimator"]
+    assert chosen["tracker_12_50_fused_coverage_2sigma"]["value"] == 0.95
     records = {r["name"]: r for r in benchmark_records(result)}
     assert records["keypoints_12_50_hybrid_test_median_m"]["value"] == hybrid["median_m"]
     assert records["keypoints_12_50_hybrid_test_rmse_m"]["estimator"] == HYBRID_LABEL
