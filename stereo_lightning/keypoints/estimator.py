@@ -23,8 +23,9 @@ from stereo_lightning.keypoints.landmarks import template
 from stereo_lightning.keypoints.one_view import DEFAULT_RULE, OneImageRule, one_image_instead
 from stereo_lightning.studio.camera import StereoRig
 
-# Where no pose can be fitted (fewer than 3 landmarks seen in both images) the estimate is the
-# ray through the image centre at this depth: counted in every metric, never dropped…
+# Where no pose can be fitted (fewer than 3 landmarks seen in both images, and too few in
+# either alone) the estimate is the ray through the image centre at this depth: counted in
+# every metric, never dropped…
 FALLBACK_RANGE_M = 16.0
 # …and its σ: wide enough to say "not seen" (a prediction file's σ must be finite).
 FALLBACK_SIGMA_M = 10.0
@@ -42,7 +43,8 @@ FLAGGED_SIGMA_FACTOR = 3.0
 class KeypointGeometry:
     """``poses(heat, offsets)`` for a network's outputs on N pairs (the N left images, then
     the N right ones) → position (N, 3) m, attitude (N, 3) deg, σ (N, 3) m, the number of
-    landmarks each fit used (N,) and ``low_confidence`` (N,): no fit, or a fit turned beyond
+    landmarks each fit used (N,), the ``images`` it came from (N,: 2, 1 where one image
+    answered, 0 for no fit) and ``low_confidence`` (N,): no fit, or a fit turned beyond
     ``max_attitude_deg`` on some axis (the dataset's rotation noise), the rule SGBM + ICP
     flags itself by. On the 813-pair model's 500 test pairs that rule flagged all 24 errors
     above 2 m (160 pairs in all; docs/keypoints.md)."""
