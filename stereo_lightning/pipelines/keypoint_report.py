@@ -161,7 +161,7 @@ def benchmark_records(
     precision = result["fit"].get("precision")
     records = []
     estimators = (("keypoint", KEYPOINT_LABEL), ("hybrid", HYBRID_LABEL),
-                  ("hybrid_debiased", DEBIASED_LABEL))  # fmt: skip
+                  ("hybrid_debiased", DEBIASED_LABEL), ("averaged", FUSED_LABEL))  # fmt: skip
     for key, label in estimators:
         if label not in result["models"]:  # a report from before the bias step
             continue

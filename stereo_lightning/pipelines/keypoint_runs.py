@@ -47,8 +47,8 @@ DEBIASED_LABEL = "SGBM + ICP, key-point start, bias off"
 # The same estimators on the last frame of each test sequence (make reproduce KEYPOINTS=1).
 LAST_FRAME = ", last frame"
 TRACKED = ", tracked to the last frame"  # every frame estimated, then tracking.kalman
-# Each frame's hybrid (bias off where fitted) and key points averaged per axis, the weights
-# fitted on the validation frames (tracking.fusion), then tracked.
+# Each pair's (or frame's) hybrid, bias off where fitted, and key points averaged per axis,
+# the weights fitted on the validation rows (tracking.fusion).
 FUSED_LABEL = "SGBM + ICP and key points, averaged per axis"
 
 FAMILIES = "-families"  # the medium set's plan with three receiver families (--families)
@@ -203,6 +203,7 @@ def run(
         (KEYPOINT_LABEL, keypoints),
         (HYBRID_LABEL, mixed),
         *([(DEBIASED_LABEL, debiased)] if debiased is not None else []),
+        (FUSED_LABEL, fused(s, mixed if debiased is None else debiased, keypoints)),
         (CLASSICAL_LABEL, classical_pairs),
     ]
     paths = {HYBRID_LABEL: path_counts(mixed)}
@@ -296,9 +297,9 @@ def tracked(s: Settings, sequences: Path, per_frame: Path) -> Path:
 
 
 def fused(s: Settings, hybrid_frames: Path, keypoint_frames: Path) -> Path:
-    """Each frame's hybrid and key-point estimates averaged per axis, the weights fitted on
-    the validation frames (``tracking.fusion``: their errors are nearly uncorrelated); made
-    again when either file is newer."""
+    """Each pair's or frame's hybrid and key-point estimates averaged per axis, the weights
+    fitted on the validation rows (``tracking.fusion``: their errors are nearly
+    uncorrelated); made again when either file is newer."""
     out = hybrid_frames.with_name(f"{hybrid_frames.stem}-fused.parquet")
     newest = max(p.stat().st_mtime_ns for p in (hybrid_frames, keypoint_frames))
     if not out.exists() or out.stat().st_mtime_ns < newest:

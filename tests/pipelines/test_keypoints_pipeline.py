@@ -264,6 +264,68 @@ def test_the_families_set_finishes_on_its_own_640_render(tmp_path, monkeypatch):
                         "cnn-12-20-bg-rot-boom-medium-families-640-scored"]  # fmt: skip
 
 
+def test_the_pairs_are_averaged_with_the_key_points_after_the_bias_step(tmp_path, monkeypatch):
+    s = keypoints.settings(tmp_path / "out", tmp_path / "runs", tmp_path, 1)
+    seen = {}
+
+    class Finished(Exception):
+        pass
+
+    def fake_fused(s, hybrid_frames, keypoint_frames):
+        seen["fused"] = (hybrid_frames.name, keypoint_frames.name)
+        return tmp_path / "averaged.pq"
+
+    def fake_scored(s, data, entries):
+        seen["entries"] = dict(entries)
+        raise Finished
+
+    monkeypatch.setattr(keypoint_runs, "render", lambda s, config, count: tmp_path / config)
+    monkeypatch.setattr(keypoint_runs, "fit", lambda *args: tmp_path / "runs" / "kp" / "run")
+    monkeypatch.setattr(
+        keypoint_runs, "predict", lambda s, name, run_dir, extra: tmp_path / "kp.pq"
+    )
+    monkeypatch.setattr(keypoint_runs, "classical", lambda s, data, name: tmp_path / "sgbm.pq")
+    monkeypatch.setattr(
+        keypoint_runs, "hybrid", lambda s, data, start, name, **kw: tmp_path / "h.pq"
+    )
+    monkeypatch.setattr(keypoint_runs, "debias", lambda s, p, data: tmp_path / "h-debiased.pq")
+    monkeypatch.setattr(keypoint_runs, "fused", fake_fused)
+    monkeypatch.setattr(keypoint_runs, "path_counts", lambda path: {})
+    monkeypatch.setattr(keypoint_runs, "rig_hfov_deg", lambda card: 70.0)
+    monkeypatch.setattr(keypoint_runs, "run_summary", lambda run_dir: {})
+    monkeypatch.setattr(keypoint_runs, "Dataset", lambda root: type("Set", (), {"card": dict})())
+    monkeypatch.setattr(keypoint_runs, "scored", fake_scored)
+    with pytest.raises(Finished):
+        keypoint_runs.run(s, 0.25, finish="640x360")
+    assert seen["fused"] == ("h-debiased.pq", "kp.pq")
+    assert seen["entries"][keypoint_runs.FUSED_LABEL] == tmp_path / "averaged.pq"
+
+
+def test_the_average_is_made_again_only_when_an_input_is_newer(tmp_path, monkeypatch):
+    import os
+    from pathlib import Path
+
+    s = keypoints.settings(tmp_path / "out", tmp_path / "runs", tmp_path, 1)
+    steps = []
+
+    def fake_step(s, title, args, log):
+        steps.append(args)
+        Path(args[args.index("--out") + 1]).write_text("made")
+
+    monkeypatch.setattr(keypoint_runs, "step", fake_step)
+    hybrid, points = tmp_path / "h.parquet", tmp_path / "kp.parquet"
+    hybrid.write_text("h"), points.write_text("k")
+    out = keypoint_runs.fused(s, hybrid, points)
+    assert out == tmp_path / "h-fused.parquet" and len(steps) == 1
+    assert steps[0][steps[0].index("--fit-split") + 1] == "val"
+    keypoint_runs.fused(s, hybrid, points)
+    assert len(steps) == 1  # current: not made again
+    later = out.stat().st_mtime_ns + 10**9
+    os.utime(points, ns=(later, later))
+    keypoint_runs.fused(s, hybrid, points)
+    assert len(steps) == 2
+
+
 def test_every_pair_set_a_finish_scores_has_its_validation_and_test_render():
     from stereo_lightning.studio.config import load_config
 
