@@ -82,6 +82,20 @@ def check_writable_folder(folder: Path, what: str = "--out") -> None:
         raise InputError(f"{what} {folder}: {existing} is not writable")
 
 
+def check_parquet_out(out: Path, overwrite: bool, inputs: dict[str, Path]) -> None:
+    """Refuse, before any work, an ``--out`` that is not a .parquet file, one that exists
+    without ``overwrite``, one that is one of the ``inputs`` (flag → path), or one whose
+    folder cannot be written to."""
+    if out.suffix != ".parquet":
+        raise InputError(f"--out {out}: give the .parquet file to write")
+    if out.exists() and not overwrite:
+        raise InputError(f"--out {out} exists; pass --overwrite or another --out")
+    for flag, path in inputs.items():
+        if out.resolve() == Path(path).resolve():
+            raise InputError(f"--out {out} is the {flag} file; choose another --out")
+    check_writable_folder(out.parent)
+
+
 def exit_on_input_error(main: Callable[..., int]) -> Callable[..., int]:
     """A command's ``main`` that prints ``error: <message>`` and returns 2 on InputError or
     on an output it cannot write."""

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from stereo_lightning.console import program
-from stereo_lightning.errors import InputError, check_writable_folder, exit_on_input_error
+from stereo_lightning.errors import InputError, check_parquet_out, exit_on_input_error
 from stereo_lightning.tracking.kalman import Measurement, MotionModel, smooth, track
 
 TIME_COLUMN = "time"  # the manifest's seconds since the sequence's first frame
@@ -120,13 +120,7 @@ def main(argv: list[str] | None = None) -> int:
     from stereo_lightning.dataset import Dataset
 
     args = parser().parse_args(argv)
-    if args.out.suffix != ".parquet":
-        raise InputError(f"--out {args.out}: give the .parquet file to write")
-    if args.out.exists() and not args.overwrite:
-        raise InputError(f"--out {args.out} exists; pass --overwrite or another --out")
-    if args.out.resolve() == args.predictions.resolve():
-        raise InputError(f"--out {args.out} is the --predictions file; choose another --out")
-    check_writable_folder(args.out.parent)
+    check_parquet_out(args.out, args.overwrite, {"--predictions": args.predictions})
     model = MotionModel()
     if args.acceleration_sigma is not None:
         if min(args.acceleration_sigma) < 0:

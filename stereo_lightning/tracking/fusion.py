@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from stereo_lightning.console import program
-from stereo_lightning.errors import InputError, check_writable_folder, exit_on_input_error
+from stereo_lightning.errors import InputError, check_parquet_out, exit_on_input_error
 
 
 def axis_weights(first_error: np.ndarray, second_error: np.ndarray) -> np.ndarray:
@@ -102,13 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     from stereo_lightning.dataset.atomic import write_table
 
     args = parser().parse_args(argv)
-    if args.out.suffix != ".parquet":
-        raise InputError(f"--out {args.out}: give the .parquet file to write")
-    if args.out.exists() and not args.overwrite:
-        raise InputError(f"--out {args.out} exists; pass --overwrite or another --out")
-    if args.out.resolve() in (args.first.resolve(), args.second.resolve()):
-        raise InputError(f"--out {args.out} is an input; choose another --out")
-    check_writable_folder(args.out.parent)
+    check_parquet_out(args.out, args.overwrite, {"--first": args.first, "--second": args.second})
     table, weights = fused_table(args.first, args.second, args.fit_split)
     write_table(table, args.out)
     weights_file = args.out.with_suffix(".weights.json")

@@ -58,6 +58,8 @@ def test_the_fused_file_is_sharper_than_either_on_the_rows_it_was_not_fitted_on(
     assert "weight of the second per axis" in capsys.readouterr().out
     assert main(args) == 2  # never over what was written
     assert "exists; pass --overwrite" in capsys.readouterr().err
+    assert main([*args[:4], "--out", args[1], "--overwrite"]) == 2  # nor over an input
+    assert "is the --first file" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("mismatch", ["missing frames", "another set's truth"])
