@@ -124,10 +124,12 @@ ROWS = (
     Row("Hybrid at 640×360, ICP's bias off, 12–50 m", "500 pairs", "—", (
         Source("keypoints_12_50_hybrid_test", WHOLE),
     )),
-    Row("Hybrid at {finish}{bias_off}, tracked (last frame), 12–20 m", "150 sequences", "1.43", (
+    Row("Hybrid{averaged} at {finish}{bias_off}, tracked (last frame), 12–20 m",
+        "150 sequences", "1.43", (
         Source("tracker_12_20_last_frame", WHOLE),
     )),
-    Row("Hybrid at {finish}{bias_off}, tracked (last frame), 12–50 m", "150 sequences", "6.69", (
+    Row("Hybrid{averaged} at {finish}{bias_off}, tracked (last frame), 12–50 m",
+        "150 sequences", "6.69", (
         Source("tracker_12_50_last_frame", WHOLE),
     )),
     Row("SVR (thesis ch. II), sphere set", "sphere test split", "114.5", (
@@ -184,11 +186,14 @@ def figure(by_name: dict[str, dict], stem: str, stat: str) -> tuple[str, list[di
 
 
 def label_of(row: Row, record: dict | None) -> str:
-    """The row's label, its ``{finish}`` and ``{bias_off}`` from the record it shows (the
-    finish's size; ", ICP's bias off" where the record's estimator had it taken off)."""
+    """The row's label, its ``{finish}``, ``{bias_off}`` and ``{averaged}`` from the record
+    it shows (the finish's size; ", ICP's bias off" where the record's estimator had it taken
+    off; " and key points averaged" where its answer was averaged with the key points')."""
     finish = (record or {}).get("finish", "320x180").replace("x", "×")
-    bias_off = ", ICP's bias off" if "bias off" in (record or {}).get("estimator", "") else ""
-    return row.label.format(finish=finish, bias_off=bias_off)
+    estimator = (record or {}).get("estimator", "")
+    bias_off = ", ICP's bias off" if "bias off" in estimator else ""
+    averaged = " and key points averaged" if "averaged" in estimator else ""
+    return row.label.format(finish=finish, bias_off=bias_off, averaged=averaged)
 
 
 def thesis_cell(figure: str) -> str:

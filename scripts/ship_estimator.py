@@ -8,9 +8,10 @@
 Each ``--reports`` folder is one finish of `make keypoints` / `make reproduce KEYPOINTS=1`
 (its report.json, its evaluate report, its prediction files). From them: the key points' σ
 temperature and the trust bound (fitted on the validation split), and per finish resolution
-the hybrid's σ temperature and ICP's bias (both fitted on validation); the test figures go
-into the model card. Writes the ``.npz`` (weights only, stereo_lightning.estimator.weights)
-and ``MODEL_CARD.md`` beside it.
+the hybrid's σ temperature and ICP's bias (both fitted on validation), and where the folder
+scored it, the weights that average the hybrid's answer with the key points' and that
+average's own σ temperature; the test figures go into the model card. Writes the ``.npz``
+(weights only, stereo_lightning.estimator.weights) and ``MODEL_CARD.md`` beside it.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from stereo_lightning.evaluation.calibration import temperature_text  # noqa: E4
 
 KEYPOINT_LABEL = "Stereo key points"
 DEBIASED_LABEL = "SGBM + ICP, key-point start, bias off"
+AVERAGED_LABEL = "SGBM + ICP and key points, averaged per axis"
 
 
 def temperature(evaluate_report: dict, label: str) -> float | list[float] | None:
@@ -67,10 +69,16 @@ def ship_metadata(reports: list[Path], card: dict, checkpoint: Path) -> dict:
                 "pairs": bias.pairs,
             },
         }
+        if AVERAGED_LABEL in models:
+            weights_file = Path(models[AVERAGED_LABEL]["predictions"]).with_suffix(".weights.json")
+            finishes[size]["averaging"] = {
+                "second_weight": json.loads(weights_file.read_text())["second_weight"],
+                "sigma_temperature": temperature(evaluated, AVERAGED_LABEL),
+            }
         figures[size] = {
             label: {k: models[label][k] for k in ("count", "rmse_m", "median_m", "p95_m",
                                                   "rmse_interval_m", "median_interval_m")}
-            for label in (KEYPOINT_LABEL, DEBIASED_LABEL)
+            for label in (KEYPOINT_LABEL, DEBIASED_LABEL, AVERAGED_LABEL) if label in models
         }  # fmt: skip
         fit = result["fit"]
     commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True,
@@ -109,6 +117,13 @@ def model_card_markdown(meta: dict) -> str:
         f"- Calibrated on the validation split: key-point σ × "
         f"{temperature_text(meta['keypoint_sigma_temperature'])}; trusted starts where ‖σ‖ ≤ "
         f"{meta['trust_sigma_m']:.3f} m.",
+        *[
+            f"- At {size} the hybrid's answer is averaged with the key points', their weight "
+            f"per axis {' / '.join(f'{w:.2f}' for w in found['averaging']['second_weight'])} "
+            "(x / y / z), fitted on validation; `--no-average` answers with the hybrid alone."
+            for size, found in meta["finishes"].items()
+            if found.get("averaging")
+        ],
         "",
         "| finish | estimator | test pairs | RMSE cm [90 %] | median cm [90 %] | p95 cm |",
         "|---|---|---:|---:|---:|---:|",
@@ -117,9 +132,9 @@ def model_card_markdown(meta: dict) -> str:
     for size, rows in card["test"].items():
         for label, row in rows.items():
             finish = "none" if label == KEYPOINT_LABEL else f"SGBM + ICP at {size}"
-            if finish in shown:  # the key points alone are the same at every finish
+            if (finish, label) in shown:  # the key points alone are the same at every finish
                 continue
-            shown.add(finish)
+            shown.add((finish, label))
             rmse, median = (
                 "{:.1f} [{:.1f}, {:.1f}]".format(100 * row[f"{stat}_m"],
                                                  *[100 * v for v in row[f"{stat}_interval_m"]])

@@ -101,3 +101,11 @@ def test_a_tracker_row_names_the_finish_and_the_bias_step_of_the_record_it_shows
     row = row_of(results_table.table(at_320 + at_640),
                  "Hybrid at 640×360, ICP's bias off, tracked (last frame), 12–50 m")  # fmt: skip
     assert row[4] == "15.0"
+    averaged = [record(f"{stem}_rmse_m", 0.14, day="2026-12-26", rig_hfov_deg=70.0,
+                       finish="640x360", estimator="SGBM + ICP and key points, averaged per "
+                       "axis, tracked to the last frame")]  # fmt: skip
+    row = row_of(
+        results_table.table(at_640 + averaged),
+        "Hybrid and key points averaged at 640×360, tracked (last frame), 12–50 m",
+    )
+    assert row[4] == "14.0"

@@ -7,7 +7,9 @@
 One pair prints one JSON line (position, attitude, σ, the path that answered, timings); a
 dataset writes the predictions file ``evaluate`` reads (docs/data-format.md), with the
 attitude, σ, path and per-pair latency. ``--weights`` takes other estimator weights (written
-by scripts/ship_estimator.py), ``--finish none`` answers with the key points alone.
+by scripts/ship_estimator.py), ``--finish none`` answers with the key points alone, and
+``--no-average`` with the hybrid alone (by default its answer is averaged with the key points'
+where the weights were calibrated for that).
 ``--sequence`` estimates every frame of a sequence set's split (written beside ``--out`` as
 ``<name>-frames.parquet``) and tracks each sequence over time (``stereo-lightning track``):
 ``--out`` holds the tracked estimate at the last frame of each sequence.
@@ -61,6 +63,10 @@ def parser() -> argparse.ArgumentParser:
     found.add_argument("--finish", choices=FINISHES, default=DEFAULT_FINISH,
                        help="sgbm-icp: the key points start SGBM + ICP (the hybrid); none: "
                        "the key points alone")  # fmt: skip
+    found.add_argument("--no-average", dest="average", action="store_false",
+                       help="the hybrid's answer alone, not averaged with the key points' "
+                       "(the default where the weights hold averaging weights for the "
+                       "finish's resolution)")  # fmt: skip
     found.add_argument(
         "--cascade",
         nargs="?",
@@ -135,7 +141,7 @@ def load_estimator(args, card) -> Estimator:
     import tempfile
 
     if args.checkpoint is None:
-        return Estimator.load(args.weights, card, args.finish, args.cascade)
+        return Estimator.load(args.weights, card, args.finish, args.cascade, args.average)
     if args.weights is not None:
         raise InputError("give --weights or --checkpoint, not both")
     if card is None:
@@ -150,7 +156,7 @@ def load_estimator(args, card) -> Estimator:
                                            Path(folder) / "checkpoint.npz")  # fmt: skip
         except (OSError, ModelError) as error:
             raise InputError(f"--checkpoint {args.checkpoint}: {error}") from None
-        return Estimator.load(weights, card, args.finish, args.cascade)
+        return Estimator.load(weights, card, args.finish, args.cascade, args.average)
 
 
 def write_predictions(out: Path, rows: list[dict], found: list[dict], estimator, dataset: str):
@@ -181,6 +187,7 @@ def write_predictions(out: Path, rows: list[dict], found: list[dict], estimator,
             **{name: sigma[:, k] for k, name in enumerate(SIGMA_COLUMNS)},
             "path": np.array([f["path"] for f in found], dtype=str),
             "low_confidence": np.array([f["low_confidence"] for f in found], dtype=bool),
+            "averaged": np.array([f["averaged"] for f in found], dtype=bool),
         },
     )
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -3,8 +3,11 @@
 The stereo key-point network finds the receiver's landmarks in both images, triangulates them
 through the rig and fits the receiver's template (docs/keypoints.md); with the SGBM + ICP
 finish (the default) its pose starts ICP on the pair's sensed cloud and the hybrid's rule
-keeps whichever answer it trusts, less ICP's bias fitted on validation. σ is multiplied by the
-temperature fitted on validation for the path's estimator, so 1σ covers about 68 % of errors.
+keeps whichever answer it trusts, less ICP's bias fitted on validation. Where the weights carry
+them for the finish's resolution, that answer and the key points' own are then averaged per
+axis with weights fitted on validation (tracking.fusion: the two errors are nearly
+uncorrelated). σ is multiplied by the temperature fitted on validation for the estimator that
+answered, so 1σ covers about 68 % of errors.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import numpy as np
 from stereo_lightning.errors import InputError
 from stereo_lightning.estimator.weights import EstimatorWeights, WeightsError
 from stereo_lightning.machine.blas_threads import one_blas_thread
+from stereo_lightning.tracking.fusion import averaged
 
 FINISHES = ("sgbm-icp", "none")
 DEFAULT_FINISH = "sgbm-icp"
@@ -53,14 +57,16 @@ class Estimator:
     """``estimate(left, right)`` for H×W×3 uint8 RGB images of the card's rig → a dict of
     ``position`` [x, y, z] m, ``attitude_deg`` [roll, pitch, yaw], ``sigma_m`` per axis
     (calibrated), ``path`` (which estimator answered: "learned", "classical",
-    "classical-from-learned", "learned-over-icp"), ``low_confidence`` (the key points
-    flagged their own fit) and ``timings_ms``."""
+    "classical-from-learned", "learned-over-icp"), ``averaged`` (that answer was averaged
+    with the key points'), ``low_confidence`` (the key points flagged their own fit) and
+    ``timings_ms``."""
 
     learned: object  # inference.pair.KeypointPairPredictor
     hybrid: object | None  # inference.hybrid_pair.HybridPairPredictor, None: no finish
     weights: EstimatorWeights
     card: dict
     finish: str
+    average: bool = True  # where the finish's calibration has averaging weights
 
     @property
     def cascade_from_m(self) -> float | None:
@@ -70,7 +76,7 @@ class Estimator:
     @classmethod
     def load(
         cls, weights: Path | str | None = None, card: Path | str | dict | None = None,
-        finish: str = DEFAULT_FINISH, cascade_from_m: float | None = None,
+        finish: str = DEFAULT_FINISH, cascade_from_m: float | None = None, average: bool = True,
     ) -> Estimator:  # fmt: skip
         """``weights``: an estimator weights file (default: the shipped one); ``card``: the
         dataset card (``dataset.json``, or its dict) of the rig the pairs were taken with
@@ -78,7 +84,8 @@ class Estimator:
         ``cascade_from_m``: a receiver placed beyond this range is looked at again in the
         window around it (inference.cascade; the CLI's default is keypoints.cascade.
         CASCADE_FROM_M), where the card's images are larger than the network's input; None:
-        one look."""
+        one look; ``average``: the finish's answer averaged with the key points' where the
+        weights were calibrated for it (False: the hybrid's answer alone)."""
         from stereo_lightning.dataset import rig_from_card
         from stereo_lightning.dataset.card import rotation_noise_deg
         from stereo_lightning.inference.pair import KeypointPairPredictor
@@ -109,7 +116,7 @@ class Estimator:
                 )
             learned = CascadeKeypointPredictor(learned, float(cascade_from_m))
         hybrid = None if finish == "none" else _hybrid(learned, card, family, meta)
-        return cls(learned, hybrid, found, card, finish)
+        return cls(learned, hybrid, found, card, finish, average)
 
     def estimate(self, left: np.ndarray, right: np.ndarray, prior=None) -> dict:
         """``prior``: where a tracker expects the receiver, (position, body → world rotation,
@@ -125,7 +132,17 @@ class Estimator:
             else:
                 found = self.hybrid(left, right, prior=prior)
                 found["low_confidence"] = found["learned_low_confidence"]
-                temperature = self.finish_calibration().get("sigma_temperature")
+                calibration = self.finish_calibration()
+                averaging = calibration.get("averaging") if self.average else None
+                if averaging:
+                    found["position"], found["sigma_m"] = averaged(
+                        found["position"], found["learned_position"],
+                        averaging["second_weight"], found["sigma_m"], found["learned_sigma_m"],
+                    )  # fmt: skip
+                    temperature = averaging.get("sigma_temperature")
+                else:
+                    temperature = calibration.get("sigma_temperature")
+                found["averaged"] = bool(averaging)
         found["timings_ms"]["total_ms"] = 1e3 * (time.perf_counter() - began)
         # One factor, or one per axis (evaluation.calibration's coverage-per-axis).
         factor = np.asarray(1.0 if temperature is None else temperature, dtype=float)
@@ -136,6 +153,7 @@ class Estimator:
             "sigma_m": [float(v) for v in sigma],
             "sigma_calibrated": temperature is not None,
             "path": found["path"],
+            "averaged": bool(found.get("averaged", False)),
             "low_confidence": bool(found.get("low_confidence")),
             "sensed_ahead": bool(found.get("sensed_ahead", False)),
             "sgbm_row_step": int(found.get("sgbm_row_step", 1)),
@@ -144,8 +162,10 @@ class Estimator:
 
     def finish_calibration(self) -> dict:
         """What was fitted on validation for the hybrid finishing at this card's resolution
-        (``sigma_temperature``, ``icp_bias``): ICP's bias and the hybrid's σ differ with the
-        pixels SGBM sees. Empty at a resolution the weights were not calibrated at."""
+        (``sigma_temperature``, ``icp_bias``, and ``averaging``: ``second_weight``, the key
+        points' weight per axis, and its own ``sigma_temperature``): ICP's bias and the
+        hybrid's σ differ with the pixels SGBM sees. Empty at a resolution the weights were
+        not calibrated at."""
         return finish_calibration(self.weights.metadata, self.card)
 
     @property

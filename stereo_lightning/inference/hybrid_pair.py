@@ -33,7 +33,8 @@ from stereo_lightning.rotations import euler_to_matrix
 class HybridPairPredictor:
     """``predictor(left, right)`` → dict of ``position`` (3,) m, ``attitude_deg`` (3,),
     ``sigma_m`` (3,), ``path`` (one of classical.hybrid.PATHS), ``learned_low_confidence``
-    (the learned estimate flagged itself) and
+    (the learned estimate flagged itself), ``learned_position`` and ``learned_sigma_m`` (the
+    learned estimate itself, whatever answered: what the estimator averages with) and
     ``timings_ms`` for a pair of H×W×3 uint8 RGB images of the rig's size:
     ``learned_ms`` and ``sensing_ms`` (SGBM and the cloud; the two overlap
     unless the estimator searches a window, where sensing follows the learned answer),
@@ -89,6 +90,8 @@ class HybridPairPredictor:
             "sigma_m": decision.sigma_m,
             "path": decision.path,
             "learned_low_confidence": bool(found.get("low_confidence", True)),
+            "learned_position": position,
+            "learned_sigma_m": sigma,
             "timings_ms": {
                 "learned_ms": learned_ms,
                 **found.get("timings_ms", {}),  # the learned estimator's own stages

@@ -207,15 +207,32 @@ def figure_records(stem: str, scored: dict, command: str, precision) -> list[dic
     return found
 
 
+def tracker_records(stem: str, tracked: dict, label: str, command: str, precision,
+                    shared: bool = False) -> list[dict]:  # fmt: skip
+    """``<stem>_last_frame_{rmse,median}_m`` and ``<stem>_coverage_{1,2}sigma`` of one tracked
+    model; ``shared``: the coverage under ``tracker_coverage_{1,2}sigma`` too."""
+    from stereo_lightning.machine.benchrecord import record
+
+    found = figure_records(f"{stem}_last_frame", tracked, command, precision)
+    for k in (1, 2):
+        value = (tracked.get("coverage") or {}).get(f"coverage_{k}sigma")
+        if value is not None:
+            names = [f"{stem}_coverage_{k}sigma", *([f"tracker_coverage_{k}sigma"] * shared)]
+            found += [record(name, value, "1", command, precision) for name in names]
+    return [{**r, "estimator": label} for r in found]
+
+
 def approach_records(result: dict, command: str, precision) -> list[dict]:
     """The whole-approach figures under their own names: at 12–50 m on the whole train split
     ``keypoints_12_50_{hybrid,keypoint}_test_*`` (the hybrid with ICP's bias off where it was
-    fitted, as the estimator answers), and for any range scored on its sequences
+    fitted; the pairs' average is ``keypoints_*_averaged_*``), and for any range scored on
+    its sequences
     ``tracker_<range>_last_frame_{rmse,median}_m`` and ``tracker_<range>_coverage_{1,2}sigma``
-    (the hybrid tracked over each sequence, at its last frame, with ICP's bias off where the
-    finish fitted it; σ's coverage at the temperature fitted on validation), with
-    ``tracker_coverage_{1,2}sigma`` naming the range they are of."""
-    from stereo_lightning.machine.benchrecord import record
+    (tracked over each sequence, at its last frame, as the estimator answers: each frame's
+    hybrid, with ICP's bias off where the finish fitted it, averaged with its key points where
+    that was scored; σ's coverage at the temperature fitted on validation), with
+    ``tracker_coverage_{1,2}sigma`` naming the range they are of, and the hybrid alone tracked
+    as ``tracker_<range>_hybrid_*`` where the average answers."""
 
     range_m = result.get("range", DEFAULT_RANGE)
     tag = range_m.replace("-", "_")
@@ -230,26 +247,15 @@ def approach_records(result: dict, command: str, precision) -> list[dict]:
                                    precision)  # fmt: skip
             records += [{**r, "estimator": label} for r in found]
     sequence_models = (result.get("sequences") or {}).get("models") or {}
-    # As the estimator answers: with ICP's bias off where the finish fitted it.
-    label = next((k for k in (DEBIASED_LABEL + TRACKED, HYBRID_LABEL + TRACKED)
-                  if k in sequence_models), None)  # fmt: skip
-    tracked = sequence_models.get(label)
-    if tracked:
-        found = figure_records(f"tracker_{tag}_last_frame", tracked, command, precision)
-        records += [{**r, "estimator": label} for r in found]
-        for k in (1, 2):
-            value = (tracked.get("coverage") or {}).get(f"coverage_{k}sigma")
-            if value is not None:
-                for name in (f"tracker_{tag}_coverage_{k}sigma", f"tracker_coverage_{k}sigma"):
-                    records.append(record(name, value, "1", command, precision))
-    # Not yet the live estimator's answer: under names of its own.
-    fused = sequence_models.get(FUSED_LABEL + TRACKED)
-    if fused:
-        found = figure_records(f"tracker_{tag}_fused_last_frame", fused, command, precision)
-        records += [{**r, "estimator": FUSED_LABEL + TRACKED} for r in found]
-        for k in (1, 2):
-            value = (fused.get("coverage") or {}).get(f"coverage_{k}sigma")
-            if value is not None:
-                name = f"tracker_{tag}_fused_coverage_{k}sigma"
-                records.append(record(name, value, "1", command, precision))
+    # As the estimator answers: averaged with the key points where that was scored, the
+    # hybrid with ICP's bias off where the finish fitted it; the hybrid alone beside it.
+    labels = [k for k in (FUSED_LABEL + TRACKED, DEBIASED_LABEL + TRACKED, HYBRID_LABEL + TRACKED)
+              if k in sequence_models]  # fmt: skip
+    if labels:
+        records += tracker_records(f"tracker_{tag}", sequence_models[labels[0]], labels[0],
+                                   command, precision, shared=True)  # fmt: skip
+    hybrid_alone = next((k for k in labels if k != FUSED_LABEL + TRACKED), None)
+    if labels and hybrid_alone and hybrid_alone != labels[0]:
+        records += tracker_records(f"tracker_{tag}_hybrid", sequence_models[hybrid_alone],
+                                   hybrid_alone, command, precision)  # fmt: skip
     return [{**r, **extra} for r in records]

@@ -39,6 +39,18 @@ def axis_weights(first_error: np.ndarray, second_error: np.ndarray) -> np.ndarra
     return np.clip(np.array(weights), 0.0, 1.0)
 
 
+def averaged(first, second, weights, first_sigma=None, second_sigma=None):
+    """(position, σ) of (1 − w)·first + w·second per axis, for one estimate or (N, 3) of
+    them; σ as for independent errors (None where either σ is)."""
+    weights = np.asarray(weights, dtype=float)
+    position = (1 - weights) * np.asarray(first, float) + weights * np.asarray(second, float)
+    if first_sigma is None or second_sigma is None:
+        return position, None
+    sigma = np.hypot((1 - weights) * np.asarray(first_sigma, float),
+                     weights * np.asarray(second_sigma, float))  # fmt: skip
+    return position, sigma
+
+
 def fused_table(first_path: Path, second_path: Path, fit_split: str):
     """The fused predictions (a table in the predictions format) and the weights."""
     from stereo_lightning.dataset import DatasetError
@@ -68,11 +80,12 @@ def fused_table(first_path: Path, second_path: Path, fit_split: str):
     first_error = first.predicted - first.true
     second_error = second.predicted[matched] - first.true
     weights = axis_weights(first_error[fitting], second_error[fitting])
-    predicted = (1 - weights) * first.predicted + weights * second.predicted[matched]
+    predicted, sigma = averaged(
+        first.predicted, second.predicted[matched], weights, first.sigma,
+        None if second.sigma is None else second.sigma[matched],
+    )  # fmt: skip
     extra = {}
-    if first.sigma is not None and second.sigma is not None:
-        sigma = np.sqrt(((1 - weights) * first.sigma) ** 2
-                        + (weights * second.sigma[matched]) ** 2)  # fmt: skip
+    if sigma is not None:
         extra.update({name: sigma[:, k] for k, name in enumerate(SIGMA_COLUMNS)})
     for names, values in ((ATTITUDE_PRED_COLUMNS, first.attitude_pred),
                           (ATTITUDE_TRUE_COLUMNS, first.attitude_true)):  # fmt: skip

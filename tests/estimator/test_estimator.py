@@ -84,6 +84,37 @@ def test_estimate_scales_sigma_by_its_paths_temperature(dataset, weights):
     assert answer["sigma_calibrated"] and hybrid.finish_calibration()["sigma_temperature"] == 3.0
 
 
+def test_the_hybrid_is_averaged_with_the_key_points_where_the_weights_say_how(
+    dataset, weights, tmp_path
+):
+    import cv2
+
+    found = EstimatorWeights.load(weights)
+    averaging = {"second_weight": [0.25, 0.5, 1.0], "sigma_temperature": [1.0, 2.0, 4.0]}
+    finishes = {"64x36": {**found.metadata["finishes"]["64x36"], "averaging": averaging}}
+    with_averaging = EstimatorWeights(found.state, {**found.metadata, "finishes": finishes})
+    with_averaging = with_averaging.save(tmp_path / "averaging.npz")
+    left = cv2.imread(str(next((dataset / "images").rglob("*left*.png"))))[:, :, ::-1]
+    right = cv2.imread(str(next((dataset / "images").rglob("*right*.png"))))[:, :, ::-1]
+    card = dataset / "dataset.json"
+    alone = Estimator.load(with_averaging, card, average=False)
+    hybrid = alone.estimate(left.copy(), right.copy())
+    learned = alone.learned(left.copy(), right.copy())
+    answer = Estimator.load(with_averaging, card).estimate(left.copy(), right.copy())
+    assert answer["averaged"] and not hybrid["averaged"] and answer["path"] == hybrid["path"]
+    w = np.array(averaging["second_weight"])
+    expected = (1 - w) * np.array(hybrid["position"]) + w * np.asarray(learned["position"])
+    assert answer["position"] == pytest.approx(expected)
+    raw_hybrid_sigma = np.array(hybrid["sigma_m"]) / 3.0  # the hybrid's own temperature
+    expected_sigma = np.array(averaging["sigma_temperature"]) * np.hypot(
+        (1 - w) * raw_hybrid_sigma, w * np.asarray(learned["sigma_m"])
+    )  # fmt: skip
+    assert answer["sigma_m"] == pytest.approx(expected_sigma)
+    assert answer["attitude_deg"] == pytest.approx(hybrid["attitude_deg"])  # the hybrid's
+    unchanged = Estimator.load(weights, card).estimate(left.copy(), right.copy())
+    assert not unchanged["averaged"]  # weights without averaging answer as before
+
+
 def test_estimate_writes_what_evaluate_reads_and_one_json_line_per_pair(
     dataset, weights, tmp_path, capsys
 ):

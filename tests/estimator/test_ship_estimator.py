@@ -10,8 +10,9 @@ from tests.helpers import load_script
 ship = load_script("scripts/ship_estimator.py")
 
 
-def a_finish(folder, size, temperatures, slope):
-    """One finish's report folder as make keypoints writes it, reduced to what is read."""
+def a_finish(folder, size, temperatures, slope, averaging_weights=None):
+    """One finish's report folder as make keypoints writes it, reduced to what is read;
+    with ``averaging_weights``, its averaged row and the weights beside its file too."""
     predictions = folder / "predictions"
     predictions.mkdir(parents=True)
     keypoints = predictions / "keypoint-train1.0000.parquet"
@@ -34,6 +35,13 @@ def a_finish(folder, size, temperatures, slope):
         "models": {ship.KEYPOINT_LABEL: {**row, "predictions": str(keypoints)},
                    ship.DEBIASED_LABEL: {**row, "predictions": str(debiased)}},
     }  # fmt: skip
+    if averaging_weights is not None:
+        averaged = debiased.with_name(f"{debiased.stem}-fused.parquet")
+        averaged.with_suffix(".weights.json").write_text(
+            json.dumps({"second_weight": averaging_weights, "fit_split": "val"})
+        )  # fmt: skip
+        result["models"][ship.AVERAGED_LABEL] = {**row, "rmse_m": 0.04,
+                                                 "predictions": str(averaged)}  # fmt: skip
     (folder / "report.json").write_text(json.dumps(result))
     width, height = map(int, size.split("x"))
     evaluated = {
@@ -60,3 +68,21 @@ def test_each_finish_keeps_its_own_bias_and_temperature_and_the_key_points_their
     card = ship.model_card_markdown(meta)
     assert "| SGBM + ICP at 640x360 | SGBM + ICP, key-point start, bias off | 500 |" in card
     assert "5.0 [4.0, 6.0]" in card
+
+
+def test_a_finish_that_scored_the_average_ships_its_weights_and_temperature(tmp_path):
+    low = a_finish(tmp_path / "a", "320x180",
+                   {ship.KEYPOINT_LABEL: 1.5, ship.DEBIASED_LABEL: 2.0}, 0.007)  # fmt: skip
+    temperatures = {ship.KEYPOINT_LABEL: 1.5, ship.DEBIASED_LABEL: 3.0,
+                    ship.AVERAGED_LABEL: [1.1, 1.2, 1.3]}  # fmt: skip
+    high = a_finish(tmp_path / "b", "640x360", temperatures, 0.004, [0.3, 0.6, 0.4])
+    meta = ship.ship_metadata([low, high], {"name": "set"}, tmp_path / "best.ckpt")
+    assert "averaging" not in meta["finishes"]["320x180"]  # that folder did not score it
+    assert meta["finishes"]["640x360"]["averaging"] == {
+        "second_weight": [0.3, 0.6, 0.4],
+        "sigma_temperature": [1.1, 1.2, 1.3],
+    }
+    card = ship.model_card_markdown(meta)
+    assert "| SGBM + ICP at 640x360 | SGBM + ICP and key points, averaged per axis | 500 |" in card
+    assert "| SGBM + ICP at 640x360 | SGBM + ICP, key-point start, bias off | 500 |" in card
+    assert "At 640x360 the hybrid's answer is averaged" in card and "0.30 / 0.60 / 0.40" in card

@@ -642,16 +642,18 @@ def test_the_approach_is_scored_per_band_and_recorded_under_the_issues_names(tmp
         keypoint_runs.DEBIASED_LABEL + keypoint_runs.TRACKED: debiased}}}  # fmt: skip
     chosen = {r["name"]: r for r in benchmark_records(with_bias_off)}
     assert chosen["tracker_12_50_last_frame_rmse_m"]["value"] == debiased["rmse_m"]
-    # The per-axis average of the hybrid and the key points, under names of its own.
+    # Where each frame's hybrid and key points were averaged, the estimator answers with the
+    # average: the tracker's records are its, the hybrid alone's under names of their own.
     averaged = _approach_model(tmp_path, "tracked-fused", 0.0002)
     with_bias_off["sequences"]["models"][keypoint_runs.FUSED_LABEL + keypoint_runs.TRACKED] = (
         averaged
     )
     chosen = {r["name"]: r for r in benchmark_records(with_bias_off)}
-    assert chosen["tracker_12_50_last_frame_rmse_m"]["value"] == debiased["rmse_m"]
-    assert chosen["tracker_12_50_fused_last_frame_rmse_m"]["value"] == averaged["rmse_m"]
-    assert "averaged per axis" in chosen["tracker_12_50_fused_last_frame_median_m"]["estimator"]
-    assert chosen["tracker_12_50_fused_coverage_2sigma"]["value"] == 0.95
+    assert chosen["tracker_12_50_last_frame_rmse_m"]["value"] == averaged["rmse_m"]
+    assert "averaged per axis" in chosen["tracker_12_50_last_frame_median_m"]["estimator"]
+    assert chosen["tracker_12_50_hybrid_last_frame_rmse_m"]["value"] == debiased["rmse_m"]
+    assert "bias off" in chosen["tracker_12_50_hybrid_coverage_2sigma"]["estimator"]
+    assert "averaged per axis" in chosen["tracker_coverage_1sigma"]["estimator"]
     records = {r["name"]: r for r in benchmark_records(result)}
     assert records["keypoints_12_50_hybrid_test_median_m"]["value"] == hybrid["median_m"]
     assert records["keypoints_12_50_hybrid_test_rmse_m"]["estimator"] == HYBRID_LABEL
