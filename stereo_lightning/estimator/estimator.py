@@ -40,13 +40,19 @@ class LiveSettings:
     start is refined the same way first (from its wider window's cloud, capped as a trusted
     start's), and ICP's own translation search runs only where that fit flags itself; the
     batch hybrid searches every untrusted pair. ``untrusted_margin_factor``: that wider
-    window's margin, in window margins (the batch default 3)."""
+    window's margin, in window margins (the batch default 3). ``window_max_cells``: a trusted
+    window's SGBM work (pixels × disparities) beyond which only every n-th row is matched: a
+    receiver at 12 m covers several times the pixels and disparities of one at 20 m. Thinned,
+    its cloud often falls under the confident count and the key points answer; four times
+    the budget took the live hybrid from 7.0 to 5.3 cm RMSE on 200 validation pairs and its
+    p95 from 33 to 66 ms (docs/keypoints.md, "Camera rate")."""
 
     window_margin_m: float = 1.0
     refine_points: int = 400
     refine_iterations: int = 10
     search_when_flagged: bool = True
     untrusted_margin_factor: float = 2.0
+    window_max_cells: int = 6_000_000
 
 
 LIVE = LiveSettings()
@@ -213,6 +219,7 @@ def _hybrid(learned, card: dict, family: str, meta: dict):
     )  # fmt: skip
     classical.refine_points = LIVE.refine_points
     classical.untrusted_margin_factor = LIVE.untrusted_margin_factor
+    classical.window_max_cells = LIVE.window_max_cells
     classical.refine_params = replace(classical.refine_params,
                                       max_iterations=LIVE.refine_iterations)  # fmt: skip
     bias = finish_calibration(meta, card).get("icp_bias")

@@ -115,6 +115,48 @@ def test_the_hybrid_is_averaged_with_the_key_points_where_the_weights_say_how(
     assert not unchanged["averaged"]  # weights without averaging answer as before
 
 
+class FakeHybrid:
+    """HybridPairPredictor's contract: ICP answers every other pair, with ``bias`` taken off
+    where it is set."""
+
+    def __init__(self, bias):
+        self.bias, self.calls = bias, 0
+
+    def __call__(self, left, right):
+        self.calls += 1
+        icp = self.calls % 2 == 1
+        position = np.array([15.0 + self.calls, 1.0, 0.5])
+        if icp and self.bias is not None:
+            position = self.bias.correct(position)
+        return {"position": position, "sigma_m": np.full(3, 0.05),
+                "path": "classical-from-learned" if icp else "learned",
+                "learned_position": np.array([15.0, 1.0, 0.5]), "learned_sigma_m": np.ones(3),
+                "timings_ms": {"total_ms": 25.0}}  # fmt: skip
+
+
+def test_the_live_answers_are_the_hybrids_with_its_bias_left_on_for_the_time(dataset):
+    from types import SimpleNamespace
+
+    from stereo_lightning.classical.bias import AxisBias
+    from stereo_lightning.dataset import Dataset
+    from stereo_lightning.estimator.calibrate import bias_off, live_answers
+
+    bias = AxisBias((0.5, 0.0, 0.0), (1.0, 0.0, 0.0), 40)
+    estimator = SimpleNamespace(hybrid=FakeHybrid(bias))
+    data = Dataset(dataset)
+    answers = live_answers(estimator, data, "test")
+    assert estimator.hybrid.bias is bias  # put back
+    assert answers.icp.tolist() == [True, False, True, False]
+    assert answers.position[:, 0].tolist() == [16.0, 17.0, 18.0, 19.0]  # the bias left on
+    truth = [r["x"] for r in data.manifest(["split", "x"]).to_pylist() if r["split"] == "test"]
+    assert answers.true[:, 0].tolist() == truth and answers.latency_ms.tolist() == [25.0] * 4
+    taken_off = bias_off(answers, bias)
+    assert taken_off[:, 0].tolist() == [16.0 - 9.0, 17.0, 18.0 - 10.0, 19.0]
+    assert len(live_answers(estimator, data, "test", limit=2)) == 2
+    with pytest.raises(Exception, match="split 'holdout' is empty"):
+        live_answers(estimator, data, "holdout")
+
+
 def test_estimate_writes_what_evaluate_reads_and_one_json_line_per_pair(
     dataset, weights, tmp_path, capsys
 ):

@@ -86,3 +86,19 @@ def test_a_finish_that_scored_the_average_ships_its_weights_and_temperature(tmp_
     assert "| SGBM + ICP at 640x360 | SGBM + ICP and key points, averaged per axis | 500 |" in card
     assert "| SGBM + ICP at 640x360 | SGBM + ICP, key-point start, bias off | 500 |" in card
     assert "At 640x360 the hybrid's answer is averaged" in card and "0.30 / 0.60 / 0.40" in card
+
+
+def test_the_live_figures_and_where_the_finish_was_fitted_are_on_the_card(tmp_path):
+    high = a_finish(tmp_path / "b", "640x360",
+                    {ship.KEYPOINT_LABEL: 1.5, ship.DEBIASED_LABEL: 3.0}, 0.004)  # fmt: skip
+    meta = ship.ship_metadata([high], {"name": "set"}, tmp_path / "best.ckpt")
+    row = {"count": 500, "rmse_m": 0.061, "median_m": 0.034, "p95_m": 0.12,
+           "rmse_interval_m": [0.055, 0.067], "median_interval_m": [0.032, 0.036],
+           "coverage_1sigma": 0.68, "coverage_2sigma": 0.95}  # fmt: skip
+    meta["model_card"]["live_test"] = {"640x360": {"hybrid": row, "averaged": row,
+                                                   "icp_share": 0.84}}  # fmt: skip
+    meta["finishes"]["640x360"]["fitted_on"] = {"path": "live", "pairs": 574, "data": "set-640"}
+    card = ship.model_card_markdown(meta)
+    assert "| SGBM + ICP at 640x360 | hybrid (`--no-average`) | 500 | 6.1 [5.5, 6.7] |" in card
+    assert "| 68 / 95 % | 84 % |" in card
+    assert "own answers to 574 validation pairs of `set-640`" in card
