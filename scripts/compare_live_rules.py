@@ -1,15 +1,16 @@
 """The live estimator under two rules for its untrusted starts, alternated pair by pair.
 
     .venv/bin/python scripts/compare_live_rules.py --data DIR [--split val] [--pairs 495]
-        [--against batch|margin3] [--weights W.npz]
+        [--against batch|margin3|budget4] [--weights W.npz]
 
 This machine type's speed drifts by a third within minutes, so two rules timed in two runs are
 not comparable; here both answer every pair in one process, in alternating order, and each
 rule's p95 and p99 (ms) and RMSE and median (cm) are printed side by side. ``batch``: every
 untrusted start searched in a window of three margins, with BLAS's own threads (the batch
 hybrid's rule, and the live path before ``estimator.LiveSettings.search_when_flagged``);
-``margin3``: the untrusted window at three window margins instead of LiveSettings' two. The
-live estimator is the other rule. Run it on an otherwise idle machine.
+``margin3``: the untrusted window at three window margins instead of LiveSettings' two;
+``budget4``: four times LiveSettings' ``window_max_cells``, so a near receiver's window is
+matched on more of its rows. The live estimator is the other rule. Run it on an otherwise idle machine.
 """
 
 from __future__ import annotations
@@ -36,19 +37,25 @@ def rules(estimator, against: str) -> dict:
 
     blas, hybrid = live.one_blas_thread, estimator.hybrid
     margin = hybrid.estimator.untrusted_margin_factor
+    budget = hybrid.estimator.window_max_cells
 
-    def set_rule(search_when_flagged, one_thread, factor):
+    def set_rule(search_when_flagged, one_thread, factor, cells=budget):
         def apply():
             hybrid.search_when_flagged = search_when_flagged
             live.one_blas_thread = blas if one_thread else contextlib.nullcontext
             hybrid.estimator.untrusted_margin_factor = factor
+            hybrid.estimator.window_max_cells = cells
 
         return apply
 
     # batch: the live path before LiveSettings' untrusted rule (every untrusted start searched
-    # in a window of three margins, BLAS's own threads); margin3: the live rule in that window.
-    other = (set_rule(False, False, 3.0) if against == "batch"
-             else set_rule(True, True, 3.0))  # fmt: skip
+    # in a window of three margins, BLAS's own threads); margin3: the live rule in that window;
+    # budget4: the live rule with four times the trusted window's row budget.
+    other = {
+        "batch": set_rule(False, False, 3.0),
+        "margin3": set_rule(True, True, 3.0),
+        "budget4": set_rule(True, True, margin, 4 * budget),
+    }[against]
     return {"live": set_rule(True, True, margin), against: other}
 
 
@@ -57,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--data", type=Path, required=True)
     parser.add_argument("--split", default="val")
     parser.add_argument("--pairs", type=int, default=495)
-    parser.add_argument("--against", choices=("batch", "margin3"), default="batch")
+    parser.add_argument("--against", choices=("batch", "margin3", "budget4"), default="batch")
     parser.add_argument("--weights", type=Path, help="estimator weights (default: the shipped)")
     args = parser.parse_args(argv)
     from stereo_lightning.estimator import Estimator

@@ -56,7 +56,7 @@ def test_two_live_rules_answer_every_pair_and_the_live_one_is_restored(tmp_path,
     compare = load_script("scripts/compare_live_rules.py")
     data, weights = fake_set_and_weights(tmp_path)
     one_thread = live.one_blas_thread
-    for against in ("batch", "margin3"):
+    for against in ("batch", "margin3", "budget4"):
         args = ["--data", str(data), "--split", "train", "--pairs", "4", "--weights", str(weights)]
         assert compare.main([*args, "--against", against]) == 0
         lines = capsys.readouterr().out.splitlines()
