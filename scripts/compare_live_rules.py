@@ -10,7 +10,8 @@ untrusted start searched in a window of three margins, with BLAS's own threads (
 hybrid's rule, and the live path before ``estimator.LiveSettings.search_when_flagged``);
 ``margin3``: the untrusted window at three window margins instead of LiveSettings' two;
 ``budget4``: four times LiveSettings' ``window_max_cells``, so a near receiver's window is
-matched on more of its rows. The live estimator is the other rule. Run it on an otherwise idle machine.
+matched on more of its rows. The live estimator is the other rule. Run it on an otherwise
+idle machine.
 """
 
 from __future__ import annotations

@@ -32,6 +32,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from stereo_lightning.evaluation.calibration import temperature_text  # noqa: E402
+from stereo_lightning.tracking.fusion import describe  # noqa: E402
 
 KEYPOINT_LABEL = "Stereo key points"
 DEBIASED_LABEL = "SGBM + ICP, key-point start, bias off"
@@ -77,8 +78,10 @@ def ship_metadata(reports: list[Path], card: dict, checkpoint: Path) -> dict:
         }
         if AVERAGED_LABEL in models:
             weights_file = Path(models[AVERAGED_LABEL]["predictions"]).with_suffix(".weights.json")
+            fitted = json.loads(weights_file.read_text())
+            fitted.pop("fit_split", None)
             finishes[size]["averaging"] = {
-                "second_weight": json.loads(weights_file.read_text())["second_weight"],
+                **fitted,
                 "sigma_temperature": temperature(evaluated, AVERAGED_LABEL),
             }
         figures[size] = {
@@ -201,9 +204,9 @@ def model_card_markdown(meta: dict) -> str:
             if (found.get("fitted_on") or {}).get("path") == "live"
         ],
         *[
-            f"- At {size} the hybrid's answer is averaged with the key points', their weight "
-            f"per axis {' / '.join(f'{w:.2f}' for w in found['averaging']['second_weight'])} "
-            "(x / y / z), fitted on validation; `--no-average` answers with the hybrid alone."
+            f"- At {size} the hybrid's answer is averaged with the key points' "
+            f"{describe(found['averaging'])}, fitted on validation; `--no-average` answers "
+            "with the hybrid alone."
             for size, found in meta["finishes"].items()
             if found.get("averaging")
         ],

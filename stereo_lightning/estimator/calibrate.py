@@ -22,7 +22,7 @@ from stereo_lightning.classical.bias import ICP_PATHS, AxisBias, fit_bias
 from stereo_lightning.evaluation.bootstrap import interval
 from stereo_lightning.evaluation.calibration import coverage, fit_temperature
 from stereo_lightning.machine.blas_threads import one_blas_thread
-from stereo_lightning.tracking.fusion import averaged, axis_weights
+from stereo_lightning.tracking.fusion import fit_fusion, fuse
 
 TEMPERATURE_METHOD = "coverage-per-axis"  # as make keypoints fits its own (pipelines.scored)
 
@@ -93,13 +93,16 @@ def bias_off(answers: LiveAnswers, bias: AxisBias) -> np.ndarray:
 def fit_live_calibration(answers: LiveAnswers) -> dict:
     """A finish's calibration (``Estimator.finish_calibration``'s keys) fitted on the live
     answers of validation pairs: ICP's bias on the pairs ICP answered, then the hybrid's σ
-    temperature, the key points' averaging weight per axis and the average's σ temperature
-    (one per axis, 68.3 % coverage, as ``make keypoints`` fits them on its files)."""
+    temperature, the key points' own (the average weighs the two by their calibrated
+    variances, ``tracking.fusion``) and the average's σ temperature (one per axis, 68.3 %
+    coverage, as ``make keypoints`` fits them on its files)."""
     bias = fit_bias(answers.position[answers.icp], answers.true[answers.icp])
     position = bias_off(answers, bias)
-    weights = axis_weights(position - answers.true, answers.learned_position - answers.true)
-    mean, sigma = averaged(position, answers.learned_position, weights, answers.sigma,
-                           answers.learned_sigma)  # fmt: skip
+    fitted = fit_fusion(position - answers.true, answers.sigma,
+                        answers.learned_position - answers.true, answers.learned_sigma,
+                        "inverse-variance")  # fmt: skip
+    mean, sigma = fuse(fitted, position, answers.learned_position, answers.sigma,
+                       answers.learned_sigma)  # fmt: skip
     return {
         "sigma_temperature": _temperature(position - answers.true, answers.sigma),
         "icp_bias": {
@@ -107,10 +110,7 @@ def fit_live_calibration(answers: LiveAnswers) -> dict:
             "offset_m": list(bias.offset_m),
             "pairs": bias.pairs,
         },
-        "averaging": {
-            "second_weight": [float(w) for w in weights],
-            "sigma_temperature": _temperature(mean - answers.true, sigma),
-        },
+        "averaging": {**fitted, "sigma_temperature": _temperature(mean - answers.true, sigma)},
         "fitted_on": {"path": "live", "pairs": len(answers)},
     }
 
@@ -124,8 +124,8 @@ def live_scores(answers: LiveAnswers, calibration: dict) -> dict[str, dict]:
     position = bias_off(answers, AxisBias(tuple(bias["slope"]), tuple(bias["offset_m"]),
                                           int(bias["pairs"])))  # fmt: skip
     averaging = calibration["averaging"]
-    mean, mean_sigma = averaged(position, answers.learned_position, averaging["second_weight"],
-                                answers.sigma, answers.learned_sigma)  # fmt: skip
+    mean, mean_sigma = fuse(averaging, position, answers.learned_position, answers.sigma,
+                            answers.learned_sigma)  # fmt: skip
     latency = {"latency_median_ms": float(np.median(answers.latency_ms)),
                "latency_p95_ms": float(np.quantile(answers.latency_ms, 0.95))}  # fmt: skip
     return {

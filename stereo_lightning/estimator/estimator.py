@@ -5,8 +5,9 @@ through the rig and fits the receiver's template (docs/keypoints.md); with the S
 finish (the default) its pose starts ICP on the pair's sensed cloud and the hybrid's rule
 keeps whichever answer it trusts, less ICP's bias fitted on validation. Where the weights carry
 them for the finish's resolution, that answer and the key points' own are then averaged per
-axis with weights fitted on validation (tracking.fusion: the two errors are nearly
-uncorrelated). σ is multiplied by the temperature fitted on validation for the estimator that
+axis by the inverse of their variances, each σ scaled by its temperature fitted on validation
+(tracking.fusion: the two errors are nearly uncorrelated, and where one knows it is lost the
+other answers). σ is multiplied by the temperature fitted on validation for the estimator that
 answered, so 1σ covers about 68 % of errors.
 """
 
@@ -21,7 +22,7 @@ import numpy as np
 from stereo_lightning.errors import InputError
 from stereo_lightning.estimator.weights import EstimatorWeights, WeightsError
 from stereo_lightning.machine.blas_threads import one_blas_thread
-from stereo_lightning.tracking.fusion import averaged
+from stereo_lightning.tracking.fusion import fuse
 
 FINISHES = ("sgbm-icp", "none")
 DEFAULT_FINISH = "sgbm-icp"
@@ -141,9 +142,9 @@ class Estimator:
                 calibration = self.finish_calibration()
                 averaging = calibration.get("averaging") if self.average else None
                 if averaging:
-                    found["position"], found["sigma_m"] = averaged(
-                        found["position"], found["learned_position"],
-                        averaging["second_weight"], found["sigma_m"], found["learned_sigma_m"],
+                    found["position"], found["sigma_m"] = fuse(
+                        averaging, found["position"], found["learned_position"],
+                        found["sigma_m"], found["learned_sigma_m"],
                     )  # fmt: skip
                     temperature = averaging.get("sigma_temperature")
                 else:
@@ -168,8 +169,9 @@ class Estimator:
 
     def finish_calibration(self) -> dict:
         """What was fitted on validation for the hybrid finishing at this card's resolution
-        (``sigma_temperature``, ``icp_bias``, and ``averaging``: ``second_weight``, the key
-        points' weight per axis, and its own ``sigma_temperature``): ICP's bias and the
+        (``sigma_temperature``, ``icp_bias``, and ``averaging``: how the hybrid's answer and
+        the key points' are averaged, ``tracking.fusion.fuse``'s, and the average's own
+        ``sigma_temperature``): ICP's bias and the
         hybrid's σ differ with the pixels SGBM sees. Empty at a resolution the weights were
         not calibrated at."""
         return finish_calibration(self.weights.metadata, self.card)

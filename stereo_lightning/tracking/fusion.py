@@ -1,17 +1,21 @@
-"""Two estimators' answers on the same frames, averaged per axis with weights fitted on
+"""Two estimators' answers on the same frames, averaged per axis with what was fitted on
 validation.
 
     python -m stereo_lightning.tracking.fusion --first hybrid.parquet \\
-        --second keypoints.parquet --out fused.parquet [--fit-split val]
+        --second keypoints.parquet --out fused.parquet [--fit-split val] \\
+        [--method inverse-variance|axis]
 
 Why: on the sequences' frames the hybrid's (SGBM + ICP) and the key points' position errors
 are nearly uncorrelated (−0.1 in depth on the 12–20 m validation frames), so a weighted mean
 of the two is sharper than either, where tracking one of them over four frames is not
-(docs/keypoints.md, "Two estimates per frame"). Each axis's weight is the one that minimises
-the mean squared error of the mean on the ``--fit-split`` rows, from the two errors'
-covariance there, clipped to [0, 1]; every other split is only scored. σ is carried as for
-independent errors, √((1 − w)² σ₁² + w² σ₂²), and the file keeps the first's attitude. The
-weights are written beside the output (``<out>.weights.json``).
+(docs/keypoints.md, "Two estimates per frame"). ``inverse-variance`` (the default) weighs each
+frame's two estimates per axis by the inverse of their variances, each σ first scaled by its
+estimator's per-axis temperature fitted to 68.3 % coverage on the ``--fit-split`` rows: where
+one of them knows it is lost (the key points' σ in half the light) the other answers, which
+one weight per axis cannot do. ``axis`` uses one weight per axis for every frame, the one that
+minimises the mean's squared error on the ``--fit-split`` rows, σ carried as for independent
+errors. Every other split is only scored, and the file keeps the first's attitude. What was
+fitted is written beside the output (``<out>.weights.json``).
 """
 
 from __future__ import annotations
@@ -51,8 +55,53 @@ def averaged(first, second, weights, first_sigma=None, second_sigma=None):
     return position, sigma
 
 
-def fused_table(first_path: Path, second_path: Path, fit_split: str):
-    """The fused predictions (a table in the predictions format) and the weights."""
+METHODS = ("inverse-variance", "axis")
+TEMPERATURE_METHOD = "coverage-per-axis"  # as make keypoints fits σ (pipelines.scored)
+
+
+def inverse_variance(first, second, first_sigma, second_sigma):
+    """(position, σ) of the per-axis inverse-variance mean of two estimates (one, or (N, 3)
+    of them) with calibrated σ. Where one σ is not a finite positive number the other
+    estimate answers alone, with its σ."""
+    first, second = np.asarray(first, float), np.asarray(second, float)
+    v1, v2 = (np.square(np.asarray(s, float)) for s in (first_sigma, second_sigma))
+    v1 = np.where(np.isfinite(v1) & (v1 > 0), v1, np.inf)
+    v2 = np.where(np.isfinite(v2) & (v2 > 0), v2, np.inf)
+    both_lost = np.isinf(v1) & np.isinf(v2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        weight = np.where(np.isinf(v2), 0.0, np.where(np.isinf(v1), 1.0, v1 / (v1 + v2)))
+        variance = np.where(np.isinf(v1), v2, np.where(np.isinf(v2), v1, v1 * v2 / (v1 + v2)))
+    weight = np.where(both_lost, 0.0, weight)
+    position = (1 - weight) * first + weight * second
+    return position, np.sqrt(np.where(both_lost, np.nan, variance))
+
+
+def fit_fusion(first_error, first_sigma, second_error, second_sigma, method: str) -> dict:
+    """What ``method`` fits on validation rows: ``second_weight`` per axis (axis), or each
+    estimator's per-axis σ ``temperatures`` (inverse-variance)."""
+    if method == "axis":
+        return {"method": method,
+                "second_weight": axis_weights(first_error, second_error).tolist()}  # fmt: skip
+    from stereo_lightning.evaluation.calibration import fit_temperature
+
+    pairs = ((first_error, first_sigma), (second_error, second_sigma))
+    temperatures = [fit_temperature(e, s, TEMPERATURE_METHOD).tolist() for e, s in pairs]
+    return {"method": method, "temperatures": temperatures}
+
+
+def fuse(fitted: dict, first, second, first_sigma=None, second_sigma=None):
+    """(position, σ) of two estimates under ``fitted`` (``fit_fusion``'s, or an estimator
+    weights file's ``averaging``: a dict with ``second_weight`` alone is the axis method)."""
+    if fitted.get("method", "axis") == "axis":
+        return averaged(first, second, fitted["second_weight"], first_sigma, second_sigma)
+    first_temperature, second_temperature = (np.asarray(t, float) for t in fitted["temperatures"])
+    return inverse_variance(first, second, np.asarray(first_sigma, float) * first_temperature,
+                            np.asarray(second_sigma, float) * second_temperature)  # fmt: skip
+
+
+def fused_table(first_path: Path, second_path: Path, fit_split: str,
+                method: str = "inverse-variance"):  # fmt: skip
+    """The fused predictions (a table in the predictions format) and what was fitted."""
     from stereo_lightning.dataset import DatasetError
     from stereo_lightning.evaluation.predictions import (
         ATTITUDE_PRED_COLUMNS,
@@ -77,13 +126,22 @@ def fused_table(first_path: Path, second_path: Path, fit_split: str):
     fitting = first.split == fit_split
     if not fitting.any():
         raise InputError(f"--fit-split {fit_split!r}: no such rows in {first_path}")
+    if method not in METHODS:
+        raise InputError(f"--method {method!r}: one of {', '.join(METHODS)}")
+    if method == "inverse-variance" and (first.sigma is None or second.sigma is None):
+        missing = first_path if first.sigma is None else second_path
+        raise DatasetError(f"{missing}: no σ columns, which --method inverse-variance weighs by")
     first_error = first.predicted - first.true
     second_error = second.predicted[matched] - first.true
-    weights = axis_weights(first_error[fitting], second_error[fitting])
-    predicted, sigma = averaged(
-        first.predicted, second.predicted[matched], weights, first.sigma,
-        None if second.sigma is None else second.sigma[matched],
-    )  # fmt: skip
+    second_sigma = None if second.sigma is None else second.sigma[matched]
+
+    def rows(sigma):
+        return None if sigma is None else sigma[fitting]
+
+    fitted = fit_fusion(first_error[fitting], rows(first.sigma), second_error[fitting],
+                        rows(second_sigma), method)  # fmt: skip
+    predicted, sigma = fuse(fitted, first.predicted, second.predicted[matched], first.sigma,
+                            second_sigma)  # fmt: skip
     extra = {}
     if sigma is not None:
         extra.update({name: sigma[:, k] for k, name in enumerate(SIGMA_COLUMNS)})
@@ -92,10 +150,19 @@ def fused_table(first_path: Path, second_path: Path, fit_split: str):
         if values is not None:
             extra.update({name: values[:, k] for k, name in enumerate(names)})
     metadata = {"stereo_lightning.model": f"fused {first_path.name} + {second_path.name}",
-                "stereo_lightning.fusion_weights": json.dumps(weights.tolist())}  # fmt: skip
+                "stereo_lightning.fusion": json.dumps(fitted)}  # fmt: skip
     table = predictions_table(first.sample_ids, predicted, first.true, list(first.split),
                               metadata=metadata, extra=extra)  # fmt: skip
-    return table, weights
+    return table, fitted
+
+
+def describe(fitted: dict) -> str:
+    """One phrase of what was fitted, for a log line or a model card."""
+    if fitted.get("method", "axis") == "axis":
+        weights = " / ".join(f"{w:.2f}" for w in fitted["second_weight"])
+        return f"one weight of the second per axis, {weights} (x / y / z)"
+    first, second = (" / ".join(f"{t:.2f}" for t in ts) for ts in fitted["temperatures"])
+    return f"by the inverse of each calibrated variance, σ × {first} and × {second} (x / y / z)"
 
 
 def parser() -> argparse.ArgumentParser:
@@ -106,6 +173,8 @@ def parser() -> argparse.ArgumentParser:
                        help="another's, on the same frames")  # fmt: skip
     found.add_argument("--out", type=Path, required=True, help="the fused predictions (.parquet)")
     found.add_argument("--fit-split", default="val", help="the rows the weights are fitted on")
+    found.add_argument("--method", choices=METHODS, default="inverse-variance",
+                       help="per frame by the calibrated σ, or one weight per axis")  # fmt: skip
     found.add_argument("--overwrite", action="store_true")
     return found
 
@@ -116,15 +185,12 @@ def main(argv: list[str] | None = None) -> int:
 
     args = parser().parse_args(argv)
     check_parquet_out(args.out, args.overwrite, {"--first": args.first, "--second": args.second})
-    table, weights = fused_table(args.first, args.second, args.fit_split)
+    table, fitted = fused_table(args.first, args.second, args.fit_split, args.method)
     write_table(table, args.out)
     weights_file = args.out.with_suffix(".weights.json")
-    weights_file.write_text(json.dumps({"second_weight": weights.tolist(),
-                                        "fit_split": args.fit_split}) + "\n")  # fmt: skip
-    print(
-        f"wrote {args.out} ({table.num_rows} rows; weight of the second per axis "
-        f"{' / '.join(f'{w:.2f}' for w in weights)}, fitted on {args.fit_split})"
-    )
+    weights_file.write_text(json.dumps({**fitted, "fit_split": args.fit_split}) + "\n")
+    print(f"wrote {args.out} ({table.num_rows} rows; {describe(fitted)}, fitted on "
+          f"{args.fit_split})")  # fmt: skip
     return 0
 
 

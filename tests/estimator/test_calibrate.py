@@ -34,9 +34,13 @@ def test_the_bias_weights_and_temperatures_are_the_live_answers_own():
     # error = slope · estimate + offset, fitted against the estimate
     assert bias["slope"][0] == pytest.approx(0.01 / 1.01, abs=0.002)
     assert bias["slope"][1:] == pytest.approx([0, 0], abs=0.002)
-    inverse_variance = HYBRID_NOISE**2 / (HYBRID_NOISE**2 + LEARNED_NOISE**2)
-    assert calibration["averaging"]["second_weight"] == pytest.approx(inverse_variance, abs=0.03)
+    averaging = calibration["averaging"]
+    assert averaging["method"] == "inverse-variance"
+    hybrid_temperature, learned_temperature = averaging["temperatures"]
+    assert hybrid_temperature == pytest.approx([2.0, 2.0, 2.0], rel=0.1)  # σ half the noise
+    assert learned_temperature == pytest.approx([3.0, 3.0, 3.0], rel=0.1)  # a third of it
     assert calibration["sigma_temperature"] == pytest.approx([2.0, 2.0, 2.0], rel=0.1)
+    assert averaging["sigma_temperature"] == pytest.approx([1.0, 1.0, 1.0], rel=0.1)
     assert calibration["fitted_on"] == {"path": "live", "pairs": 4000}
 
 

@@ -113,6 +113,17 @@ def test_the_hybrid_is_averaged_with_the_key_points_where_the_weights_say_how(
     assert answer["attitude_deg"] == pytest.approx(hybrid["attitude_deg"])  # the hybrid's
     unchanged = Estimator.load(weights, card).estimate(left.copy(), right.copy())
     assert not unchanged["averaged"]  # weights without averaging answer as before
+    by_variance = {"method": "inverse-variance", "temperatures": [[2.0] * 3, [0.5] * 3],
+                   "sigma_temperature": [1.0] * 3}  # fmt: skip
+    finishes["64x36"]["averaging"] = by_variance
+    weighted = EstimatorWeights(found.state, {**found.metadata, "finishes": finishes})
+    answer = Estimator.load(weighted.save(tmp_path / "variance.npz"), card).estimate(left, right)
+    v1, v2 = (2.0 * raw_hybrid_sigma) ** 2, (0.5 * np.asarray(learned["sigma_m"])) ** 2
+    expected = (v2 * np.array(hybrid["position"]) + v1 * np.asarray(learned["position"])) / (
+        v1 + v2
+    )
+    assert answer["position"] == pytest.approx(expected)
+    assert answer["sigma_m"] == pytest.approx(np.sqrt(v1 * v2 / (v1 + v2)))
 
 
 class FakeHybrid:

@@ -38,7 +38,7 @@ def a_finish(folder, size, temperatures, slope, averaging_weights=None):
     if averaging_weights is not None:
         averaged = debiased.with_name(f"{debiased.stem}-fused.parquet")
         averaged.with_suffix(".weights.json").write_text(
-            json.dumps({"second_weight": averaging_weights, "fit_split": "val"})
+            json.dumps({"method": "axis", "second_weight": averaging_weights, "fit_split": "val"})
         )  # fmt: skip
         result["models"][ship.AVERAGED_LABEL] = {**row, "rmse_m": 0.04,
                                                  "predictions": str(averaged)}  # fmt: skip
@@ -79,6 +79,7 @@ def test_a_finish_that_scored_the_average_ships_its_weights_and_temperature(tmp_
     meta = ship.ship_metadata([low, high], {"name": "set"}, tmp_path / "best.ckpt")
     assert "averaging" not in meta["finishes"]["320x180"]  # that folder did not score it
     assert meta["finishes"]["640x360"]["averaging"] == {
+        "method": "axis",
         "second_weight": [0.3, 0.6, 0.4],
         "sigma_temperature": [1.1, 1.2, 1.3],
     }

@@ -1,4 +1,5 @@
-"""Two estimators' answers averaged per axis, the weights fitted on validation."""
+"""Two estimators' answers averaged per axis, by their calibrated variances or by one weight
+per axis, what each needs fitted on validation."""
 
 import json
 
@@ -6,7 +7,7 @@ import numpy as np
 import pytest
 
 from stereo_lightning.evaluation.predictions import SIGMA_COLUMNS, predictions_table
-from stereo_lightning.tracking.fusion import axis_weights, main
+from stereo_lightning.tracking.fusion import axis_weights, fit_fusion, fuse, inverse_variance, main
 
 
 def test_the_weights_are_inverse_variance_for_independent_errors_and_clipped():
@@ -17,6 +18,40 @@ def test_the_weights_are_inverse_variance_for_independent_errors_and_clipped():
     assert axis_weights(first, first).tolist() == [0.0, 0.0, 0.0]  # the same answer: keep the first
     worse_alike = first * 3.0  # a second that only magnifies the first's error
     np.testing.assert_array_equal(axis_weights(first, worse_alike), [0.0, 0.0, 0.0])
+
+
+def test_inverse_variance_lets_the_one_that_knows_it_is_lost_drop_out():
+    first, second = np.array([16.0, 1.0, 0.5]), np.array([16.3, 1.1, 0.5])
+    position, sigma = inverse_variance(first, second, [0.1, 0.1, 0.1], [0.1, 0.1, 100.0])
+    assert position[:2] == pytest.approx([16.15, 1.05]) and position[2] == pytest.approx(0.5)
+    assert sigma[:2] == pytest.approx([0.1 / np.sqrt(2)] * 2) and sigma[2] == pytest.approx(
+        0.1, rel=1e-5
+    )
+    lost, sigma = inverse_variance(first, second, [np.nan, 0.1, 0.1], [0.2, np.inf, 0.0])
+    assert lost.tolist() == [16.3, 1.0, 0.5] and sigma[:2].tolist() == [0.2, 0.1]
+    assert np.isnan(inverse_variance(first, second, [np.nan] * 3, [0.0] * 3)[1]).all()
+
+
+def test_per_frame_weights_beat_one_weight_where_the_second_is_sometimes_broken():
+    """The second estimator fails on a fifth of the frames and says so in its σ: one weight
+    per axis has to trust it everywhere or nowhere; the calibrated variances drop it there."""
+    rng = np.random.default_rng(2)
+    n = 20000
+    first_error = rng.normal(0, 0.04, (n, 3))
+    broken = rng.random(n) < 0.2
+    second_sigma = np.where(broken[:, None], 1.0, 0.02) * np.ones((n, 3))
+    second_error = rng.normal(0, 1, (n, 3)) * second_sigma
+    first_sigma = np.full((n, 3), 0.02)  # reported at half its spread: the temperature mends it
+    fitted = fit_fusion(first_error, first_sigma, second_error, second_sigma, "inverse-variance")
+    assert fitted["temperatures"][0] == pytest.approx([2.0] * 3, rel=0.05)
+    by_sigma, _ = fuse(fitted, first_error, second_error, first_sigma, second_sigma)
+    one_weight, _ = fuse(fit_fusion(first_error, None, second_error, None, "axis"),
+                         first_error, second_error)  # fmt: skip
+
+    def rmse(error):
+        return float(np.sqrt(np.mean(np.sum(error**2, axis=1))))
+
+    assert rmse(by_sigma) < 0.75 * min(rmse(one_weight), rmse(first_error))
 
 
 def write(path, ids, predicted, true, sigma, splits):
@@ -52,10 +87,17 @@ def test_the_fused_file_is_sharper_than_either_on_the_rows_it_was_not_fitted_on(
         return float(np.sqrt(np.mean(np.sum((values[test] - true[test]) ** 2, axis=1))))
 
     assert rmse(predicted) < 0.9 * min(rmse(first), rmse(second))
-    weights = json.loads(out.with_suffix(".weights.json").read_text())["second_weight"]
+    fitted = json.loads(out.with_suffix(".weights.json").read_text())
+    assert fitted["method"] == "inverse-variance" and fitted["fit_split"] == "val"
+    first_temperature, second_temperature = fitted["temperatures"]  # σ 0.03 and 0.02 reported
+    assert first_temperature[0] > 1 > first_temperature[1] and second_temperature[0] > 2
+    assert np.all(np.array(fused["sigma_x_m"]) < 0.04)
+    assert "inverse of each calibrated variance" in capsys.readouterr().out
+    axis = tmp_path / "axis.parquet"
+    assert main([*args[:4], "--out", str(axis), "--method", "axis"]) == 0
+    weights = json.loads(axis.with_suffix(".weights.json").read_text())["second_weight"]
     assert weights[0] < 0.5 < weights[1]  # depth from the first, the rest from the second
-    assert np.all(np.array(fused["sigma_x_m"]) < 0.03)
-    assert "weight of the second per axis" in capsys.readouterr().out
+    assert "one weight of the second per axis" in capsys.readouterr().out
     assert main(args) == 2  # never over what was written
     assert "exists; pass --overwrite" in capsys.readouterr().err
     assert main([*args[:4], "--out", args[1], "--overwrite"]) == 2  # nor over an input
