@@ -37,6 +37,7 @@ from stereo_lightning.tracking.fusion import describe  # noqa: E402
 KEYPOINT_LABEL = "Stereo key points"
 DEBIASED_LABEL = "SGBM + ICP, key-point start, bias off"
 AVERAGED_LABEL = "SGBM + ICP and key points, averaged per axis"
+NAMES = ("the hybrid's", "the key points'")  # the averaged pair, as the model card names them
 
 
 def temperature(evaluate_report: dict, label: str) -> float | list[float] | None:
@@ -205,8 +206,8 @@ def model_card_markdown(meta: dict) -> str:
         ],
         *[
             f"- At {size} the hybrid's answer is averaged with the key points' "
-            f"{describe(found['averaging'])}, fitted on validation; `--no-average` answers "
-            "with the hybrid alone."
+            f"{describe(found['averaging'], NAMES)}, fitted on "
+            "validation; `--no-average` answers with the hybrid alone."
             for size, found in meta["finishes"].items()
             if found.get("averaging")
         ],

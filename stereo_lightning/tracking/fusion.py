@@ -156,13 +156,15 @@ def fused_table(first_path: Path, second_path: Path, fit_split: str,
     return table, fitted
 
 
-def describe(fitted: dict) -> str:
-    """One phrase of what was fitted, for a log line or a model card."""
+def describe(fitted: dict, names: tuple[str, str] = ("the first", "the second")) -> str:
+    """One phrase of what was fitted, for a log line or a model card (``names``: the two
+    estimators', possessive)."""
     if fitted.get("method", "axis") == "axis":
         weights = " / ".join(f"{w:.2f}" for w in fitted["second_weight"])
-        return f"one weight of the second per axis, {weights} (x / y / z)"
+        return f"with one weight of {names[1]} per axis, {weights} (x / y / z)"
     first, second = (" / ".join(f"{t:.2f}" for t in ts) for ts in fitted["temperatures"])
-    return f"by the inverse of each calibrated variance, σ × {first} and × {second} (x / y / z)"
+    return (f"by the inverse of each calibrated variance ({names[0]} σ × {first}, {names[1]} "
+            f"× {second}, x / y / z)")  # fmt: skip
 
 
 def parser() -> argparse.ArgumentParser:

@@ -97,7 +97,7 @@ def test_the_fused_file_is_sharper_than_either_on_the_rows_it_was_not_fitted_on(
     assert main([*args[:4], "--out", str(axis), "--method", "axis"]) == 0
     weights = json.loads(axis.with_suffix(".weights.json").read_text())["second_weight"]
     assert weights[0] < 0.5 < weights[1]  # depth from the first, the rest from the second
-    assert "one weight of the second per axis" in capsys.readouterr().out
+    assert "with one weight of the second per axis" in capsys.readouterr().out
     assert main(args) == 2  # never over what was written
     assert "exists; pass --overwrite" in capsys.readouterr().err
     assert main([*args[:4], "--out", args[1], "--overwrite"]) == 2  # nor over an input
