@@ -100,8 +100,10 @@ def fuse(fitted: dict, first, second, first_sigma=None, second_sigma=None):
 
 
 def fused_table(first_path: Path, second_path: Path, fit_split: str,
-                method: str = "inverse-variance"):  # fmt: skip
-    """The fused predictions (a table in the predictions format) and what was fitted."""
+                method: str = "inverse-variance", fitted: dict | None = None):  # fmt: skip
+    """The fused predictions (a table in the predictions format) and what was fitted;
+    ``fitted``: what another pair of files' validation rows fitted (``--fitted``), applied
+    as it is (then no row need be of ``fit_split``)."""
     from stereo_lightning.dataset import DatasetError
     from stereo_lightning.evaluation.predictions import (
         ATTITUDE_PRED_COLUMNS,
@@ -112,7 +114,7 @@ def fused_table(first_path: Path, second_path: Path, fit_split: str,
     )
 
     first, second = read_predictions(first_path, "first"), read_predictions(second_path, "second")
-    if first.split is None:
+    if first.split is None and fitted is None:
         raise DatasetError(f"{first_path}: no split column, so no rows to fit the weights on")
     row_of = {int(s): i for i, s in enumerate(second.sample_ids.tolist())}
     missing = [int(s) for s in first.sample_ids if int(s) not in row_of]
@@ -123,8 +125,9 @@ def fused_table(first_path: Path, second_path: Path, fit_split: str,
     if not np.allclose(first.true, second.true[matched], atol=1e-6):
         raise DatasetError(f"{first_path} and {second_path} disagree on the truth: not the same "
                            "set's frames")  # fmt: skip
+    method = method if fitted is None else fitted.get("method", "axis")
     fitting = first.split == fit_split
-    if not fitting.any():
+    if fitted is None and not fitting.any():
         raise InputError(f"--fit-split {fit_split!r}: no such rows in {first_path}")
     if method not in METHODS:
         raise InputError(f"--method {method!r}: one of {', '.join(METHODS)}")
@@ -138,8 +141,9 @@ def fused_table(first_path: Path, second_path: Path, fit_split: str,
     def rows(sigma):
         return None if sigma is None else sigma[fitting]
 
-    fitted = fit_fusion(first_error[fitting], rows(first.sigma), second_error[fitting],
-                        rows(second_sigma), method)  # fmt: skip
+    if fitted is None:
+        fitted = fit_fusion(first_error[fitting], rows(first.sigma), second_error[fitting],
+                            rows(second_sigma), method)  # fmt: skip
     predicted, sigma = fuse(fitted, first.predicted, second.predicted[matched], first.sigma,
                             second_sigma)  # fmt: skip
     extra = {}
@@ -177,8 +181,28 @@ def parser() -> argparse.ArgumentParser:
     found.add_argument("--fit-split", default="val", help="the rows the weights are fitted on")
     found.add_argument("--method", choices=METHODS, default="inverse-variance",
                        help="per frame by the calibrated σ, or one weight per axis")  # fmt: skip
+    found.add_argument("--fitted", type=Path,
+                       help="a .weights.json another fusion wrote: apply what it fitted (a "
+                       "shifted test set's files with the clean validation's fit)")  # fmt: skip
     found.add_argument("--overwrite", action="store_true")
     return found
+
+
+def read_fitted(path: Path) -> dict:
+    """A ``.weights.json`` as ``fuse`` reads it; one line naming the file where it is not."""
+    try:
+        found = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(f"--fitted {path}: no such file") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise InputError(
+            f"--fitted {path}: not a fusion's weights ({type(error).__name__})"
+        ) from None
+    method = found.get("method", "axis") if isinstance(found, dict) else None
+    needs = {"axis": "second_weight", "inverse-variance": "temperatures"}.get(method)
+    if needs is None or needs not in found:
+        raise InputError(f"--fitted {path}: not a fusion's weights (no method and what it fitted)")
+    return {k: v for k, v in found.items() if k not in ("fit_split", "fitted")}
 
 
 @exit_on_input_error
@@ -187,12 +211,19 @@ def main(argv: list[str] | None = None) -> int:
 
     args = parser().parse_args(argv)
     check_parquet_out(args.out, args.overwrite, {"--first": args.first, "--second": args.second})
-    table, fitted = fused_table(args.first, args.second, args.fit_split, args.method)
+    given = None if args.fitted is None else read_fitted(args.fitted)
+    if (
+        given is not None
+        and args.fitted.resolve() == args.out.with_suffix(".weights.json").resolve()
+    ):
+        raise InputError(f"--fitted {args.fitted}: the file --out would write beside it")
+    table, fitted = fused_table(args.first, args.second, args.fit_split, args.method, given)
     write_table(table, args.out)
     weights_file = args.out.with_suffix(".weights.json")
-    weights_file.write_text(json.dumps({**fitted, "fit_split": args.fit_split}) + "\n")
-    print(f"wrote {args.out} ({table.num_rows} rows; {describe(fitted)}, fitted on "
-          f"{args.fit_split})")  # fmt: skip
+    where = args.fit_split if given is None else str(args.fitted)
+    source = {"fit_split": args.fit_split} if given is None else {"fitted": str(args.fitted)}
+    weights_file.write_text(json.dumps({**fitted, **source}) + "\n")
+    print(f"wrote {args.out} ({table.num_rows} rows; {describe(fitted)}, fitted on {where})")
     return 0
 
 

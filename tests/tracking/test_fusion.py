@@ -104,6 +104,39 @@ def test_the_fused_file_is_sharper_than_either_on_the_rows_it_was_not_fitted_on(
     assert "is the --first file" in capsys.readouterr().err
 
 
+def test_a_fit_is_applied_to_another_pair_of_files_as_it_is(tmp_path, capsys):
+    """A shifted test set has no validation rows of its own: the clean set's fit is applied."""
+    import pyarrow.parquet as pq
+
+    rng = np.random.default_rng(3)
+    n = 200
+    ids, true = np.arange(n), rng.uniform(12, 20, size=(n, 3))
+    splits = ["val"] * (n // 2) + ["test"] * (n // 2)
+    first, second = (true + rng.normal(0, 0.03, (n, 3)) for _ in range(2))
+    sigma = rng.uniform(0.01, 0.05, (n, 3))
+    for name, values in (("a", first), ("b", second)):
+        write(tmp_path / f"{name}.parquet", ids, values, true, sigma, splits)
+    clean = tmp_path / "clean.parquet"
+    assert main(["--first", str(tmp_path / "a.parquet"), "--second", str(tmp_path / "b.parquet"),
+                 "--out", str(clean)]) == 0  # fmt: skip
+    test = slice(n // 2, n)
+    for name, values in (("ta", first), ("tb", second)):
+        write(tmp_path / f"{name}.parquet", ids[test], values[test], true[test], sigma[test],
+              splits[test])  # fmt: skip
+    shifted = tmp_path / "shifted.parquet"
+    args = ["--first", str(tmp_path / "ta.parquet"), "--second", str(tmp_path / "tb.parquet"),
+            "--out", str(shifted), "--fitted", str(clean.with_suffix(".weights.json"))]  # fmt: skip
+    assert main(args) == 0
+    both = [pq.read_table(p).to_pydict() for p in (clean, shifted)]
+    assert both[1]["x_pred"] == pytest.approx(both[0]["x_pred"][n // 2 :])
+    written = json.loads(shifted.with_suffix(".weights.json").read_text())
+    assert written["fitted"].endswith("clean.weights.json") and "fit_split" not in written
+    capsys.readouterr()
+    (tmp_path / "bad.json").write_text('{"method": "axis"}')
+    assert main([*args[:-1], str(tmp_path / "bad.json"), "--overwrite"]) == 2
+    assert "not a fusion's weights" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("mismatch", ["missing frames", "another set's truth"])
 def test_files_of_different_frames_are_refused_in_one_line(tmp_path, capsys, mismatch):
     ids, true = np.arange(4), np.tile([16.0, 0.0, 0.0], (4, 1))
