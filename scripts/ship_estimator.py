@@ -71,11 +71,7 @@ def ship_metadata(reports: list[Path], card: dict, checkpoint: Path) -> dict:
         bias = biases_from_json(debiased.with_suffix(".bias.json").read_text())[""]
         finishes[size] = {
             "sigma_temperature": temperature(evaluated, DEBIASED_LABEL),
-            "icp_bias": {
-                "slope": list(bias.slope),
-                "offset_m": list(bias.offset_m),
-                "pairs": bias.pairs,
-            },
+            "icp_bias": json.loads(bias.to_json()),
         }
         if AVERAGED_LABEL in models:
             weights_file = Path(models[AVERAGED_LABEL]["predictions"]).with_suffix(".weights.json")

@@ -14,6 +14,7 @@ DATA's validation split and fits every one of them on its own answers there
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 
 import numpy as np
@@ -105,11 +106,7 @@ def fit_live_calibration(answers: LiveAnswers) -> dict:
                        answers.learned_sigma)  # fmt: skip
     return {
         "sigma_temperature": _temperature(position - answers.true, answers.sigma),
-        "icp_bias": {
-            "slope": list(bias.slope),
-            "offset_m": list(bias.offset_m),
-            "pairs": bias.pairs,
-        },
+        "icp_bias": json.loads(bias.to_json()),
         "averaging": {**fitted, "sigma_temperature": _temperature(mean - answers.true, sigma)},
         "fitted_on": {"path": "live", "pairs": len(answers)},
     }
@@ -121,8 +118,7 @@ def live_scores(answers: LiveAnswers, calibration: dict) -> dict[str, dict]:
     (m, with 90 % bootstrap intervals), σ's 1σ / 2σ coverage per axis, and the pairs'
     latency (median and p95 ms)."""
     bias = calibration["icp_bias"]
-    position = bias_off(answers, AxisBias(tuple(bias["slope"]), tuple(bias["offset_m"]),
-                                          int(bias["pairs"])))  # fmt: skip
+    position = bias_off(answers, AxisBias.from_dict(bias))
     averaging = calibration["averaging"]
     mean, mean_sigma = fuse(averaging, position, answers.learned_position, answers.sigma,
                             answers.learned_sigma)  # fmt: skip

@@ -225,8 +225,7 @@ def _hybrid(learned, card: dict, family: str, meta: dict):
     classical.refine_params = replace(classical.refine_params,
                                       max_iterations=LIVE.refine_iterations)  # fmt: skip
     bias = finish_calibration(meta, card).get("icp_bias")
-    bias = None if bias is None else AxisBias(tuple(bias["slope"]), tuple(bias["offset_m"]),
-                                              int(bias["pairs"]))  # fmt: skip
+    bias = None if bias is None else AxisBias.from_dict(bias)
     return HybridPairPredictor(learned, classical, meta.get("trust_sigma_m"), bias,
                                search_when_flagged=LIVE.search_when_flagged)  # fmt: skip
 

@@ -16,6 +16,7 @@ from stereo_lightning.classical.bias import (
     fit_bias,
     main,
 )
+from stereo_lightning.dataset import DatasetError
 from stereo_lightning.errors import InputError
 from stereo_lightning.evaluation.predictions import predictions_table
 
@@ -46,14 +47,43 @@ def hybrid_file(path, count=200, paths=None, splits=None):
 
 def test_the_fit_finds_the_bias_through_gross_misses_and_takes_it_off():
     predicted, true = biased(300, seed=0, gross=15)  # 5 % of misses by metres
-    bias = fit_bias(predicted, true)
+    bias = fit_bias(predicted, true, "affine")
     np.testing.assert_allclose(bias.slope, SLOPE, atol=7e-4)
     np.testing.assert_allclose(bias.offset_m, OFFSET, atol=0.01)
     clean, truth = biased(300, seed=2)
     before = np.linalg.norm(clean - truth, axis=1)
-    after = np.linalg.norm(bias.correct(clean) - truth, axis=1)
-    assert np.median(after) < 0.35 * np.median(before)
-    assert AxisBias.from_json(bias.to_json()) == bias
+    for fitted in (bias, fit_bias(predicted, true)):  # the quadratic model holds the affine one
+        after = np.linalg.norm(fitted.correct(clean) - truth, axis=1)
+        assert np.median(after) < 0.35 * np.median(before)
+        assert AxisBias.from_json(fitted.to_json()) == fitted
+
+
+def test_the_quadratic_model_follows_a_depth_error_that_grows_off_the_axis():
+    """A depth error of 0.1 % of the offset from the optical axis squared (y² + z², m²),
+    which no affine function of the depth alone can follow."""
+    rng = np.random.default_rng(4)
+
+    def draw(count):
+        true = np.c_[rng.uniform(12, 20, count), rng.uniform(-7, 7, count),
+                     rng.uniform(-5, 7, count)]  # fmt: skip
+        predicted = true + rng.normal(0, 0.005, true.shape)
+        predicted[:, 0] += 0.001 * (true[:, 1] ** 2 + true[:, 2] ** 2)
+        return predicted, true
+
+    predicted, true = draw(400)
+    quadratic, affine = fit_bias(predicted, true), fit_bias(predicted, true, "affine")
+    assert quadratic.quadratic is not None and affine.quadratic is None
+    np.testing.assert_allclose(quadratic.quadratic[0][4:], [0.001, 0.001], atol=1e-4)
+    clean, truth = draw(400)
+
+    def depth_rmse(bias):
+        return float(np.sqrt(np.mean((bias.correct(clean)[:, 0] - truth[:, 0]) ** 2)))
+
+    assert depth_rmse(quadratic) < 1.2 * 0.005 < 3 * 0.005 < depth_rmse(affine)  # 5 mm: noise
+    with pytest.raises(InputError, match="--model 'cubic'"):
+        fit_bias(predicted, true, "cubic")
+    with pytest.raises(DatasetError, match="six coefficients"):
+        AxisBias.from_dict({**json.loads(quadratic.to_json()), "quadratic": [[0.0] * 5] * 3})
 
 
 def test_icp_rows_are_corrected_out_of_sample_and_the_learned_ones_are_kept(tmp_path):
@@ -61,7 +91,7 @@ def test_icp_rows_are_corrected_out_of_sample_and_the_learned_ones_are_kept(tmp_
     paths = np.array(["classical-from-learned"] * count, dtype=object)
     paths[::10] = "learned"  # the learned answer: not ICP's, nothing to correct
     source, predicted, true = hybrid_file(tmp_path / "hybrid.parquet", count, paths=paths)
-    table, bias = debiased_table(pq.read_table(source))
+    table, bias = debiased_table(pq.read_table(source), "affine")  # 3 terms: 45-row folds hold
     corrected = np.stack([table.column(c).to_numpy() for c in ("x_pred", "y_pred", "z_pred")], 1)
     learned = paths == "learned"
     np.testing.assert_array_equal(corrected[learned], predicted[learned])
@@ -99,7 +129,11 @@ def test_the_command_writes_the_corrected_file_and_its_fit_and_refuses_bad_input
     assert main(command) == 0
     assert "fitted on" in capsys.readouterr().out
     bias = AxisBias.from_json(fit.read_text())
-    np.testing.assert_allclose(bias.slope, SLOPE, atol=2e-3)
+    assert bias.quadratic is not None  # the default model
+    affine_fit = tmp_path / "affine.json"
+    assert main([*command[:2], "--out", str(tmp_path / "affine.parquet"), "--bias-out",
+                 str(affine_fit), "--model", "affine"]) == 0  # fmt: skip
+    np.testing.assert_allclose(AxisBias.from_json(affine_fit.read_text()).slope, SLOPE, atol=2e-3)
     written = out.read_bytes()
     assert main(command) == 2 and "exists" in capsys.readouterr().err
     assert out.read_bytes() == written  # nothing already written is lost
@@ -139,7 +173,7 @@ def test_each_family_gets_its_own_fit_and_a_family_with_too_few_rows_is_named():
     split = np.where(np.arange(count) % 4 < 2, "val", "test")
     table = predictions_table(np.arange(count), predicted, true, split,
                               extra={"path": np.array(["classical"] * count)})  # fmt: skip
-    corrected, biases = debiased_by_group(table, family)
+    corrected, biases = debiased_by_group(table, family, "affine")  # its offsets, read below
     assert set(biases) == {"a10", "fighter"}
     assert biases["a10"].offset_m[0] == pytest.approx(0.06, abs=0.01)
     assert biases["fighter"].offset_m[0] == pytest.approx(-0.05, abs=0.01)
@@ -147,6 +181,8 @@ def test_each_family_gets_its_own_fit_and_a_family_with_too_few_rows_is_named():
     test = split == "test"
     assert np.abs(x - true[:, 0])[test].mean() < 0.01  # pooled, each would keep ~5 cm
     assert biases_from_json(corrected.schema.metadata[METADATA_KEY].decode()) == biases
+    by_default, _ = debiased_by_group(table, family)  # the quadratic model: as well
+    assert np.abs(by_default.column("x_pred").to_numpy() - true[:, 0])[test].mean() < 0.01
     few = family.copy()
     few[:8] = "transport"  # 4 validation rows
     with pytest.raises(InputError, match=r"transport: 4 validation pairs.*at least 60"):

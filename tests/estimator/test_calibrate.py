@@ -4,8 +4,10 @@ its own answers (synthetic answers with a known bias and known noise)."""
 import numpy as np
 import pytest
 
+from stereo_lightning.classical.bias import AxisBias
 from stereo_lightning.estimator.calibrate import (
     LiveAnswers,
+    bias_off,
     fit_live_calibration,
     live_scores,
 )
@@ -30,10 +32,11 @@ def answers(seed: int, n: int = 4000) -> LiveAnswers:
 
 def test_the_bias_weights_and_temperatures_are_the_live_answers_own():
     calibration = fit_live_calibration(answers(0))
-    bias = calibration["icp_bias"]
-    # error = slope · estimate + offset, fitted against the estimate
-    assert bias["slope"][0] == pytest.approx(0.01 / 1.01, abs=0.002)
-    assert bias["slope"][1:] == pytest.approx([0, 0], abs=0.002)
+    fresh = answers(1)
+    corrected = bias_off(fresh, AxisBias.from_dict(calibration["icp_bias"]))
+    error = (corrected - fresh.true)[fresh.icp]
+    assert np.abs(error.mean(axis=0)).max() < 0.003  # the 1 % and the 2 cm are gone
+    np.testing.assert_allclose(error.std(axis=0), HYBRID_NOISE, rtol=0.1)
     averaging = calibration["averaging"]
     assert averaging["method"] == "inverse-variance"
     hybrid_temperature, learned_temperature = averaging["temperatures"]
