@@ -10,14 +10,15 @@ the camera and scene, to be calibrated as a camera is, on pairs with known truth
 ``fit_bias`` fits, per axis, the error as a function of the estimate on the validation rows
 where ICP decided, once by least squares and once more without the rows beyond three robust σ
 of that fit (gross misses are not the bias); ``AxisBias.correct`` subtracts it. ``quadratic``
-(the default ``--model``): error_a = offset_a + the estimate's x, y, z, x², y², z² times seven
-coefficients of its own. The depth error grows with the square of the receiver's offset from
+(the default ``--model``): error_a = offset_a + the estimate's x, y, z, x², y², z², each times
+a coefficient of the axis's own. The depth error grows with the square of the receiver's offset from
 the optical axis, which an affine fit per axis cannot follow: on the reproduction's 640 × 360
 validation pairs (each corrected by the other fold's fit) it takes the hybrid from 4.55 to
 4.05 cm RMSE, and on its sequences' validation frames from 5.08 to 4.60 (docs/keypoints.md,
-"ICP's bias"). ``affine``: error_a = slope_a · estimate_a + offset_a. ``python -m stereo_lightning.classical.bias --predictions F
---out G`` writes F with its ICP rows corrected: the test rows (and any other split) by the
-fit on all of F's validation rows, each validation row by the fit on the other half of them
+"ICP's bias"). ``affine``: error_a = slope_a · estimate_a + offset_a.
+
+``python -m stereo_lightning.classical.bias --predictions F --out G`` writes F with its ICP
+rows corrected: the test rows (and any other split) by the fit on all of F's validation rows, each validation row by the fit on the other half of them
 (two folds), so that no row is corrected by a fit that saw it and ``evaluate`` can still
 calibrate σ on validation. ``--fit-on C`` fits on C's validation rows instead and corrects
 every ICP row of F with that fit (F another run of the same camera, none of its rows in C's
