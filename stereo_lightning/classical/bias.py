@@ -18,12 +18,13 @@ validation pairs (each corrected by the other fold's fit) it takes the hybrid fr
 "ICP's bias"). ``affine``: error_a = slope_a · estimate_a + offset_a.
 
 ``python -m stereo_lightning.classical.bias --predictions F --out G`` writes F with its ICP
-rows corrected: the test rows (and any other split) by the fit on all of F's validation rows, each validation row by the fit on the other half of them
-(two folds), so that no row is corrected by a fit that saw it and ``evaluate`` can still
-calibrate σ on validation. ``--fit-on C`` fits on C's validation rows instead and corrects
-every ICP row of F with that fit (F another run of the same camera, none of its rows in C's
-fit). ``--by-family DATA`` fits each receiver family of a set that mixes them on its own
-rows (the bias follows the receiver's shape). numpy and pyarrow only.
+rows corrected: the test rows (and any other split) by the fit on all of F's validation rows,
+each validation row by the fit on the other half of them (two folds), so that no row is
+corrected by a fit that saw it and ``evaluate`` can still calibrate σ on validation. ``--fit-on
+C`` fits on C's validation rows instead and corrects every ICP row of F with that fit (F
+another run of the same camera, none of its rows in C's fit). ``--by-family DATA`` fits each
+receiver family of a set that mixes them on its own rows (the bias follows the receiver's
+shape). numpy and pyarrow only.
 """
 
 from __future__ import annotations
