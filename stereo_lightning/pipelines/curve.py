@@ -228,13 +228,14 @@ def pooled_sentence(pooled: dict | None, unit: str, thesis_size: int) -> list[st
     """Where the curve reaches the thesis's figure read as a pooled per-coordinate RMSE."""
     if not pooled or pooled.get("size_at_target") is None:
         return []
-    near, far = pooled["interval"]
     reach = pooled["size_at_target"]
+    bounds = pooled.get("interval")  # None where a point's predictions were missing
+    spread = f" [{bounds[0]:,.0f}, {bounds[1]:,.0f}]" if bounds else ""
     return [
         "",
         f"Read as the pooled per-coordinate RMSE (docs/thesis.md §6), the thesis's figure is "
-        f"{100 * pooled['target_m']:.2f} cm of Euclidean error: reached at {reach:,.0f} {unit} "
-        f"[{near:,.0f}, {far:,.0f}], {reach / thesis_size:.1f}× the thesis's {thesis_size:,}.",
+        f"{100 * pooled['target_m']:.2f} cm of Euclidean error: reached at {reach:,.0f} {unit}"
+        f"{spread}, {reach / thesis_size:.1f}× the thesis's {thesis_size:,}.",
     ]
 
 

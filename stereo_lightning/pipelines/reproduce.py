@@ -22,6 +22,7 @@ from pathlib import Path
 from stereo_lightning.console import job_parser
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.output_guard import refuse_destructive_output
+from stereo_lightning.pipelines.curve import POOLED_TO_EUCLIDEAN
 from stereo_lightning.pipelines.formatting import THESIS_M, curve_id, curve_label, label_of
 from stereo_lightning.pipelines.keypoint_report import benchmark_records as keypoint_records
 from stereo_lightning.pipelines.keypoint_runs import fit_keypoints
@@ -50,9 +51,11 @@ PROGRAM = "reproduce"
 POSE_LABEL = label_of("pose")
 
 
-def learning_curve_interval(s: Settings, chosen: str, fractions, points) -> dict | None:
-    """The exponent's and the target size's 90 % intervals, from each curve point's test
-    predictions (the same test pairs at every size); None if a file is missing."""
+def learning_curve_interval(
+    s: Settings, chosen: str, fractions, points, target_m: float = THESIS_M["yolo"]
+) -> dict | None:  # fmt: skip
+    """The exponent's and the size's at ``target_m`` 90 % intervals, from each curve point's
+    test predictions (the same test pairs at every size); None if a file is missing."""
     from stereo_lightning.evaluation.bootstrap import curve_interval
     from stereo_lightning.evaluation.predictions import error_distances
 
@@ -64,8 +67,22 @@ def learning_curve_interval(s: Settings, chosen: str, fractions, points) -> dict
             return None
         distances.append(error_distances(path))
     sizes = sorted(n for n, _ in points)
-    found = curve_interval(sizes, distances, THESIS_M["yolo"])
+    found = curve_interval(sizes, distances, target_m)
     return {key: [float(v) for v in value] for key, value in found.items()}
+
+
+def curve3_size_values(curve: dict) -> list[tuple[str, float | None, str]]:
+    """The three-size curve's size at the thesis's figure: its interval's ends, and the size
+    and its interval under the pooled per-coordinate reading (``curve["pooled"]``)."""
+    stem = "reproduce_curve3_thesis_size_pairs_needed"
+    bounds = (curve.get("interval") or {}).get("size_at_target") or ()
+    pooled = curve.get("pooled") or {}
+    return [
+        *[(f"{stem}_{end}", v, "pairs") for end, v in zip(("low", "high"), bounds, strict=False)],
+        (f"{stem}_pooled", pooled.get("size_at_target"), "pairs"),
+        *[(f"{stem}_pooled_{end}", v, "pairs")
+          for end, v in zip(("low", "high"), pooled.get("interval") or (), strict=False)],
+    ]  # fmt: skip
 
 
 def model_entry(report: dict, row_id: str) -> dict | None:
@@ -230,6 +247,14 @@ def build_results(
     points = [(row["pairs"], row["metrics"]["rmse_m"]) for row in rows]
     curve = fit_learning_curve(points, THESIS_M["yolo"])
     curve["interval"] = learning_curve_interval(s, chosen, sorted(curve_runs), points)
+    # The thesis's figure read as a pooled per-coordinate RMSE (docs/thesis.md §6).
+    pooled = POOLED_TO_EUCLIDEAN * THESIS_M["yolo"]
+    pooled_interval = learning_curve_interval(s, chosen, sorted(curve_runs), points, pooled)
+    curve["pooled"] = {
+        "target_m": pooled,
+        "size_at_target": fit_learning_curve(points, pooled)["size_at_target"],
+        "interval": (pooled_interval or {}).get("size_at_target"),
+    }
 
     def splits(data):
         return {name: split_size(data, name) for name in ("train", "val", "test")}
@@ -357,6 +382,7 @@ def benchmark_records(result: dict) -> list[dict]:
             result["learning_curve"].get("size_at_target"),
             "pairs",
         ),
+        *curve3_size_values(result["learning_curve"]),
         *[
             (f"reproduce_yolo_{recipe}_recipe_test_rmse_m", row["rmse_m"], "m")
             for recipe, row in result["pairs"].get("yolo_by_recipe", {}).items()

@@ -191,7 +191,10 @@ def _curve_text(curve: dict) -> str:
             f"size): exponent [{low:.2f}, {high:.2f}], size for 8.36 cm "
             f"[{near:,.0f}, {far:,.0f}] pairs."
         )
-    return text
+    from stereo_lightning.pipelines.curve import pooled_sentence
+
+    pooled = pooled_sentence(curve.get("pooled"), "training pairs", TRAINING_PAIRS)
+    return text + (" " + pooled[-1] if pooled else "")
 
 
 def _curve_section(result: dict) -> str:

@@ -67,6 +67,17 @@ def test_benchmark_records_carry_the_issue_names_machine_and_precision():
     assert records["reproduce_cnn_lstm_test_rmse_m"]["value"] == 0.3
     assert records["reproduce_yolo_test_rmse_pooled_m"]["value"] == pytest.approx(0.5 / 3**0.5)
     assert all(r["rig_hfov_deg"] == 70.0 for r in records.values())
+    assert not any("size_pairs_needed" in name for name in records)  # no fit, no size
+    result["learning_curve"] = {
+        "exponent": -0.4, "size_at_target": 490_000.0,
+        "interval": {"exponent": [-0.43, -0.39], "size_at_target": [350_000.0, 710_000.0]},
+        "pooled": {"target_m": 0.1448, "size_at_target": 120_000.0,
+                   "interval": [90_000.0, 160_000.0]},
+    }  # fmt: skip
+    records = {r["name"]: r["value"] for r in reproduce.benchmark_records(result)}
+    stem = "reproduce_curve3_thesis_size_pairs_needed"
+    assert [records[f"{stem}{end}"] for end in ("", "_low", "_high")] == [490e3, 350e3, 710e3]
+    assert [records[f"{stem}_pooled{end}"] for end in ("", "_low", "_high")] == [120e3, 90e3, 160e3]
 
 
 def test_the_pose_row_gives_the_issue_records_and_its_section():
