@@ -118,6 +118,8 @@ ROWS = (
     )),
     Row("Hybrid, SGBM + ICP at 640×360", "500 pairs", "—", finish_sources("hybrid")),
     Row("Hybrid at 640×360, ICP's bias off", "500 pairs", "—", finish_sources("hybrid_debiased")),
+    Row("Hybrid and key points averaged at 640×360", "500 pairs", "—",
+        finish_sources("averaged")),
     Row("Stereo key points, 12–50 m", "500 pairs", "—", (
         Source("keypoints_12_50_keypoint_test", WHOLE),
     )),
