@@ -38,7 +38,7 @@ from stereo_lightning.console import job_parser
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.evaluation.thesis import TRAINING_PAIRS, TRAINING_SEQUENCES
 from stereo_lightning.output_guard import refuse_destructive_output
-from stereo_lightning.pipelines.formatting import THESIS_M, cm
+from stereo_lightning.pipelines.formatting import POOLED_TO_EUCLIDEAN, THESIS_M, cm, pooled_sentence
 from stereo_lightning.pipelines.runs import (
     LSTM_MAX_EPOCHS,
     RECIPES,
@@ -61,9 +61,6 @@ SECOND_SEED_BELOW = 0.3  # the three smallest sizes get a second training seed
 MAX_EPOCHS = 100
 NAME = "fitted-rig-mirror"  # make gap's variant: the fitted rig, mirroring
 LSTM_FRACTIONS = (1 / 4, 1 / 2, 1.0)
-# The thesis's figure read as the pooled per-coordinate RMSE (docs/thesis.md §6) is this many
-# times smaller than the Euclidean RMSE of the same errors: its Euclidean twin is √3 × it.
-POOLED_TO_EUCLIDEAN = float(np.sqrt(3))
 
 
 def fit_name(fraction: float, seed: int) -> str:
@@ -221,21 +218,6 @@ def curve_sentence(result: dict, target_m: float, unit: str, thesis_size: int) -
         f"[{near:,.0f}, {far:,.0f}] (the thesis trained on {thesis_size:,}). Intervals: 90 % "
         "bootstrap over the test pairs and the seeds.",
         *pooled_sentence(result.get("pooled"), unit, thesis_size),
-    ]
-
-
-def pooled_sentence(pooled: dict | None, unit: str, thesis_size: int) -> list[str]:
-    """Where the curve reaches the thesis's figure read as a pooled per-coordinate RMSE."""
-    if not pooled or pooled.get("size_at_target") is None:
-        return []
-    reach = pooled["size_at_target"]
-    bounds = pooled.get("interval")  # None where a point's predictions were missing
-    spread = f" [{bounds[0]:,.0f}, {bounds[1]:,.0f}]" if bounds else ""
-    return [
-        "",
-        f"Read as the pooled per-coordinate RMSE (docs/thesis.md §6), the thesis's figure is "
-        f"{100 * pooled['target_m']:.2f} cm of Euclidean error: reached at {reach:,.0f} {unit}"
-        f"{spread}, {reach / thesis_size:.1f}× the thesis's {thesis_size:,}.",
     ]
 
 

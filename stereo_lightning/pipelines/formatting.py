@@ -30,6 +30,9 @@ THESIS_M = {key: REPORTED[key].metres for key in ("yolo", "cnn_lstm", "classical
 THESIS_TEXT = {
     key: thesis_figure(key) for key in ("yolo", "cnn_lstm", "cnn_last_frame", "classical")
 }
+# The thesis's figure read as the pooled per-coordinate RMSE (docs/thesis.md §6) is this many
+# times smaller than the Euclidean RMSE of the same errors: its Euclidean twin is √3 × it.
+POOLED_TO_EUCLIDEAN = 3**0.5
 
 
 def cm(value) -> str:
@@ -55,3 +58,19 @@ def label_of(row_id: str) -> str:
     if row_id.startswith("curve-"):
         return curve_label(float(row_id.removeprefix("curve-")))
     return ROW_LABELS[row_id]
+
+
+def pooled_sentence(pooled: dict | None, unit: str, thesis_size: int) -> list[str]:
+    """Where a learning curve reaches the thesis's figure read as a pooled per-coordinate
+    RMSE (``pooled``: its ``target_m``, ``size_at_target`` and ``interval``)."""
+    if not pooled or pooled.get("size_at_target") is None:
+        return []
+    reach = pooled["size_at_target"]
+    bounds = pooled.get("interval")  # None where a point's predictions were missing
+    spread = f" [{bounds[0]:,.0f}, {bounds[1]:,.0f}]" if bounds else ""
+    return [
+        "",
+        f"Read as the pooled per-coordinate RMSE (docs/thesis.md §6), the thesis's figure is "
+        f"{100 * pooled['target_m']:.2f} cm of Euclidean error: reached at {reach:,.0f} {unit}"
+        f"{spread}, {reach / thesis_size:.1f}× the thesis's {thesis_size:,}.",
+    ]

@@ -22,8 +22,13 @@ from pathlib import Path
 from stereo_lightning.console import job_parser
 from stereo_lightning.errors import exit_on_input_error
 from stereo_lightning.output_guard import refuse_destructive_output
-from stereo_lightning.pipelines.curve import POOLED_TO_EUCLIDEAN
-from stereo_lightning.pipelines.formatting import THESIS_M, curve_id, curve_label, label_of
+from stereo_lightning.pipelines.formatting import (
+    POOLED_TO_EUCLIDEAN,
+    THESIS_M,
+    curve_id,
+    curve_label,
+    label_of,
+)
 from stereo_lightning.pipelines.keypoint_report import benchmark_records as keypoint_records
 from stereo_lightning.pipelines.keypoint_runs import fit_keypoints
 from stereo_lightning.pipelines.keypoint_runs import run as score_keypoints

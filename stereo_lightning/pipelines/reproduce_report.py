@@ -11,7 +11,13 @@ from pathlib import Path
 
 from stereo_lightning.evaluation.calibration import temperature_text
 from stereo_lightning.evaluation.thesis import TRAINING_PAIRS
-from stereo_lightning.pipelines.formatting import THESIS_M, THESIS_TEXT, cm, label_of
+from stereo_lightning.pipelines.formatting import (
+    THESIS_M,
+    THESIS_TEXT,
+    cm,
+    label_of,
+    pooled_sentence,
+)
 from stereo_lightning.pipelines.keypoint_report import format_tables
 
 
@@ -191,8 +197,6 @@ def _curve_text(curve: dict) -> str:
             f"size): exponent [{low:.2f}, {high:.2f}], size for 8.36 cm "
             f"[{near:,.0f}, {far:,.0f}] pairs."
         )
-    from stereo_lightning.pipelines.curve import pooled_sentence
-
     pooled = pooled_sentence(curve.get("pooled"), "training pairs", TRAINING_PAIRS)
     return text + (" " + pooled[-1] if pooled else "")
 
