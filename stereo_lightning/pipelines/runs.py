@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from stereo_lightning.errors import InputError
 from stereo_lightning.machine.joblock import held
 from stereo_lightning.pipelines.formatting import label_of
 from stereo_lightning.pipelines.steps import (
@@ -151,8 +152,11 @@ def render(s: Settings, config_name: str, count: int | None) -> Path:
 
 def fit(s: Settings, name: str, recipe: str, data: Path, epochs: int, extra=()) -> Path:
     """Fit one recipe (configs/train/model/<recipe>.yaml) on ``data`` into runs/<name>/run;
-    continues from last.ckpt after a kill. Returns the run folder."""
+    continues from last.ckpt after a kill. Returns the run folder. A run folder begun on
+    another dataset (a job whose render config changed) is refused in one line: neither kept
+    as this data's fit nor continued on it."""
     run_dir = s.runs / name / RUN_VERSION
+    check_trained_on(run_dir, data)
     if (run_dir / FIT_DONE).exists():
         return run_dir
     with held(s.runs / name, f"train {name}", s.program):
@@ -229,6 +233,27 @@ def evaluate(s: Settings, data: Path, entries: list[tuple[str, Path]], extra=())
 
 def dataset_name(data: Path) -> str:
     return json.loads((Path(data) / "dataset.json").read_text())["name"]
+
+
+def trained_on(run_dir: Path) -> str | None:
+    """The dataset a run folder's fit was begun on (its saved config's data.init_args.
+    dataset_name); None where it holds no such config."""
+    import yaml
+
+    try:
+        config = yaml.safe_load((Path(run_dir) / "config.yaml").read_text())
+    except (OSError, yaml.YAMLError):
+        return None
+    found = ((config or {}).get("data") or {}).get("init_args") or {}
+    return found.get("dataset_name") if isinstance(found, dict) else None
+
+
+def check_trained_on(run_dir: Path, data: Path) -> None:
+    """Refuse a run folder begun on another dataset than ``data``."""
+    began, wanted = trained_on(run_dir), dataset_name(data)
+    if began is not None and began != wanted:
+        raise InputError(f"{run_dir}: trained on {began}, not {wanted}; move it away (or pass "
+                         "another --runs) to train on this data")  # fmt: skip
 
 
 # -- what the runs and the data say -----------------------------------------------------------

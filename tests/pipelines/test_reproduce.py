@@ -5,6 +5,7 @@ import math
 
 import pytest
 
+from stereo_lightning.errors import InputError
 from stereo_lightning.pipelines import formatting, reproduce, reproduce_report, runs, scoring
 from stereo_lightning.testing import write_card_only
 
@@ -174,6 +175,23 @@ def test_a_fit_trains_into_a_fixed_folder_and_continues_from_last_ckpt(tmp_path,
     runs.fit(s, "yolo-thesis", "yolo-cfg", data, 5)
     again = recorded_steps[-1]
     assert again[again.index("--trainer.precision") + 1] == "32-true"
+
+
+def test_a_run_folder_begun_on_another_dataset_is_refused_not_reused(tmp_path, recorded_steps):
+    """A job whose render config changed would otherwise keep the old data's fit as done."""
+    s, data = settings(tmp_path), fake_data(tmp_path)
+    run_dir = runs.fit(s, "yolo-mirror", "yolo-cfg", data, 5)
+    (run_dir / "config.yaml").write_text("data:\n  init_args:\n    dataset_name: pairs\n")
+    assert runs.fit(s, "yolo-mirror", "yolo-cfg", data, 5) == run_dir  # the same data: kept
+    other = tmp_path / "datasets" / "pairs-640"
+    other.mkdir()
+    write_card_only(other, {"name": "pairs-640"})
+    with pytest.raises(InputError, match="trained on pairs, not pairs-640; move it away"):
+        runs.fit(s, "yolo-mirror", "yolo-cfg", other, 5)
+    (run_dir / runs.FIT_DONE).unlink()  # nor continued from its last.ckpt
+    with pytest.raises(InputError, match="trained on pairs"):
+        runs.fit(s, "yolo-mirror", "yolo-cfg", other, 5)
+    assert len(recorded_steps) == 1
 
 
 def test_renders_resume_and_pass_the_seed(tmp_path, recorded_steps):
