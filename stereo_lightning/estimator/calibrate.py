@@ -49,8 +49,8 @@ class LiveAnswers:
 
 def live_answers(estimator, data, split: str, limit: int | None = None) -> LiveAnswers:
     """The estimator's hybrid (``Estimator.hybrid``) on ``split`` of the dataset ``data``,
-    pair by pair as it runs live, with its ICP bias off for the time (the fit is what is
-    being calibrated)."""
+    pair by pair as it runs live, with its ICP bias correction suspended for the time (the
+    bias is what is being fitted)."""
     from stereo_lightning.dataset import DatasetError
     from stereo_lightning.estimator.cli import dataset_rgb
 

@@ -45,8 +45,8 @@ class LiveSettings:
     window's SGBM work (pixels × disparities) beyond which only every n-th row is matched: a
     receiver at 12 m covers several times the pixels and disparities of one at 20 m. Thinned,
     its cloud often falls under the confident count and the key points answer; four times
-    the budget took the live hybrid from 7.0 to 5.3 cm RMSE on 200 validation pairs and its
-    p95 from 33 to 66 ms (docs/keypoints.md, "Camera rate")."""
+    the budget is more accurate and slower (``scripts/compare_live_rules.py --against
+    budget4``; docs/keypoints.md, "What the live path costs in accuracy")."""
 
     window_margin_m: float = 1.0
     refine_points: int = 400
