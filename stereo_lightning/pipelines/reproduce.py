@@ -106,11 +106,18 @@ def reproduce(s: Settings) -> dict:
     sequences = render(s, sc.sequences_config, sc.sequences_count)
     if s.keypoints and sc.keypoint_recipe:
         keypoints_first(s, pairs, sequences)
+    # The thesis's models see the thesis's image pipeline where the scale names it; the
+    # estimator beyond the thesis keeps the native renders it was fitted on.
+    thesis_pairs, thesis_sequences = pairs, sequences
+    if sc.thesis_pairs_config:
+        thesis_pairs = render(s, sc.thesis_pairs_config, sc.pairs_count)
+    if sc.thesis_sequences_config:
+        thesis_sequences = render(s, sc.thesis_sequences_config, sc.sequences_count)
 
     cnn_runs, cnn_predictions = {}, {}
     for recipe, (_, extra) in RECIPES.items():
         name = f"yolo-{recipe}"
-        cnn_runs[recipe] = fit(s, name, sc.cnn_recipe, pairs, sc.cnn_max_epochs, extra)
+        cnn_runs[recipe] = fit(s, name, sc.cnn_recipe, thesis_pairs, sc.cnn_max_epochs, extra)
         cnn_predictions[recipe] = predict(s, name, cnn_runs[recipe])
     chosen = min(cnn_runs, key=lambda r: run_summary(cnn_runs[r])["best_val_rmse_m"])
     cnn_run = cnn_runs[chosen]
@@ -119,32 +126,35 @@ def reproduce(s: Settings) -> dict:
     # every split so that the evaluation fits σ's temperature on the validation split.
     pose = []
     if sc.pose_recipe and s.pose:
-        pose_run = fit(s, "yolo-pose", sc.pose_recipe, pairs, sc.pose_max_epochs)
+        pose_run = fit(s, "yolo-pose", sc.pose_recipe, thesis_pairs, sc.pose_max_epochs)
         every_split = ["--data.init_args.predict_split", "all"]
         pose = [(POSE_LABEL, predict(s, "yolo-pose", pose_run, every_split))]
 
     # "CNN on the last frame": the CNN the CNN-LSTM starts from, on the same sequences.
-    last_frame = predict(s, "cnn-last-frame", cnn_run, [*last_frame_args(sequences), *NO_MIRROR])
+    last_frame = predict(s, "cnn-last-frame", cnn_run,
+                         [*last_frame_args(thesis_sequences), *NO_MIRROR])  # fmt: skip
     lstm_extra = ["--model.init_args.cnn_checkpoint", str(best_checkpoint(cnn_run))]
     lstm_run = fit(
-        s, "cnn-lstm", sc.rnn_recipe, sequences, sc.rnn_max_epochs,
+        s, "cnn-lstm", sc.rnn_recipe, thesis_sequences, sc.rnn_max_epochs,
         [*lstm_extra, *sc.rnn_extra],
     )  # fmt: skip
     lstm = predict(s, "cnn-lstm", lstm_run)
-    sgbm_pairs = classical(s, pairs, "classical-pairs")
-    sgbm_sequences = classical(s, sequences, "classical-sequences", last_frames=True)
+    sgbm_pairs = classical(s, thesis_pairs, classical_name(thesis_pairs, pairs, "pairs"))
+    sgbm_sequences = classical(s, thesis_sequences,
+                               classical_name(thesis_sequences, sequences, "sequences"),
+                               last_frames=True)  # fmt: skip
 
     # The learning curve, with the chosen recipe: the same validation and test splits.
     curve_runs, curve_predictions = {1.0: cnn_run}, {1.0: cnn_predictions[chosen]}
     for fraction in sc.learning_curve_fractions:
         name = f"yolo-{chosen}-train{fraction:.4f}"
         extra = [*RECIPES[chosen][1], "--data.init_args.train_fraction", repr(fraction)]
-        curve_runs[fraction] = fit(s, name, sc.cnn_recipe, pairs, sc.cnn_max_epochs, extra)
+        curve_runs[fraction] = fit(s, name, sc.cnn_recipe, thesis_pairs, sc.cnn_max_epochs, extra)
         curve_predictions[fraction] = predict(s, name, curve_runs[fraction])
 
     pair_report = evaluate(
         s,
-        pairs,
+        thesis_pairs,
         [
             *[(label_of(f"yolo-{r}"), cnn_predictions[r]) for r in RECIPES],
             (label_of("sgbm-icp"), sgbm_pairs),
@@ -154,7 +164,7 @@ def reproduce(s: Settings) -> dict:
     )
     sequence_report = evaluate(
         s,
-        sequences,
+        thesis_sequences,
         [
             (label_of("cnn-lstm"), lstm),
             (label_of("cnn-last-frame"), last_frame),
@@ -162,16 +172,26 @@ def reproduce(s: Settings) -> dict:
         ],
     )
     result = build_results(
-        s, pairs, sequences, pair_report, sequence_report, cnn_runs, chosen, curve_runs
-    )
+        s, thesis_pairs, thesis_sequences, pair_report, sequence_report, cnn_runs, chosen,
+        curve_runs, sgbm_pairs,
+    )  # fmt: skip
     if s.keypoints and sc.keypoint_recipe:
-        result["keypoints"] = beyond_the_thesis(
-            s, cnn_predictions[chosen], sequences, (sgbm_pairs, sgbm_sequences)
+        native_sgbm = (
+            classical(s, pairs, "classical-pairs"),
+            classical(s, sequences, "classical-sequences", last_frames=True),
         )
+        # The same poses, so the CNN's predictions start the hybrid on the native pairs too.
+        result["keypoints"] = beyond_the_thesis(s, cnn_predictions[chosen], sequences, native_sgbm)
         if sc.keypoint_finish:
             result["keypoints_finish"] = finished_at(s, sc.keypoint_finish, sequences)
     write_report(s, result)
     return result
+
+
+def classical_name(data: Path, native: Path, kind: str) -> str:
+    """SGBM + ICP's predictions file name on ``data``: ``classical-<kind>`` on the scale's
+    native render, named by the set on another (a file is reused by its name)."""
+    return f"classical-{kind}" if data == native else f"classical-{data.name}"
 
 
 def keypoints_first(s: Settings, pairs: Path, sequences: Path) -> None:
@@ -229,8 +249,9 @@ def confident_only(predictions: Path) -> dict:
 
 
 def build_results(
-    s, pairs, sequences, pair_report, sequence_report, cnn_runs, chosen, curve_runs
-) -> dict:
+    s, pairs, sequences, pair_report, sequence_report, cnn_runs, chosen, curve_runs,
+    sgbm_pairs: Path | None = None,
+) -> dict:  # fmt: skip
     """Everything the report says, as data (``report.json``): each model's test metrics by
     short id, the runs' best epochs, the learning curve's fit and interval, split sizes and
     step times. Reads the run folders and prediction files; formats nothing."""
@@ -277,7 +298,9 @@ def build_results(
             "yolo": recipes[chosen],
             "yolo_by_recipe": recipes,
             "sgbm_icp": model_row(pair_report, "sgbm-icp"),
-            "sgbm_icp_unflagged": confident_only(s.out / "predictions" / "classical-pairs.parquet"),
+            "sgbm_icp_unflagged": confident_only(
+                sgbm_pairs or s.out / "predictions" / "classical-pairs.parquet"
+            ),
         },
         "sequences": {
             "dataset": sequences.name,

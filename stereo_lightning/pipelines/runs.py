@@ -55,6 +55,10 @@ class Scale:
     keypoint_recipe: str | None = None  # beyond the thesis: key points and the hybrid
     keypoint_max_epochs: int = 100
     keypoint_finish: str | None = None  # the hybrid again, finished on the pairs at this size
+    # The thesis's models (its CNNs, the CNN-LSTM, the learning curve, SGBM + ICP beside them)
+    # on other renders of the same poses, where given: the thesis's image pipeline.
+    thesis_pairs_config: str | None = None
+    thesis_sequences_config: str | None = None
 
 
 SCALES = {
@@ -68,6 +72,10 @@ SCALES = {
         "rnn-12-20-medium",
         "yolo",
         "transfer-train-warmup",
+        # As the thesis made its images: rendered at 640 × 360 and scaled down to the CNNs'
+        # 320 × 180 (make gap: ×0.90 [0.87, 0.93] on the CNN's RMSE against the native render).
+        thesis_pairs_config="cnn-12-20-bg-rot-boom-medium-640",
+        thesis_sequences_config="rnn-12-20-medium-640",
         pose_recipe="pose-yolo",
         pose_max_epochs=30,  # the allocentric head still improved at epoch 14 of 20 (docs/pose.md)
         keypoint_recipe="keypoint",

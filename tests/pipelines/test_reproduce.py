@@ -379,3 +379,57 @@ def test_the_key_points_records_are_merged_as_soon_as_they_are_scored(tmp_path, 
     found = {r["name"]: r for r in json.loads(s.bench_out.read_text())}
     assert set(found) == {"reproduce_pairs", "reproduce_finish640x360_finish"}
     assert all(r["rig_hfov_deg"] == 70.0 and "KEYPOINTS=1" in r["command"] for r in found.values())
+
+
+class StopAtTheEvaluation(Exception):
+    pass
+
+
+def test_the_thesis_models_see_the_thesis_renders_and_the_key_points_the_native_ones(
+    tmp_path, monkeypatch
+):
+    """The medium scale's CNNs, CNN-LSTM, curve and SGBM + ICP beside them train and score on
+    its 640 × 360 renders scaled down; the estimator beyond the thesis on the native ones."""
+    from dataclasses import replace
+
+    fits, sensed = [], []
+    monkeypatch.setattr(reproduce, "render", lambda s, config, count: tmp_path / config)
+    monkeypatch.setattr(
+        reproduce, "fit", lambda s, name, recipe, data, *a: fits.append((name, data.name))
+        or tmp_path / "runs" / name
+    )  # fmt: skip
+    predicted = {}
+
+    def predict(s, name, run, *args):
+        predicted[name] = args
+        return tmp_path / name
+
+    monkeypatch.setattr(reproduce, "predict", predict)
+    monkeypatch.setattr(reproduce, "best_checkpoint", lambda run: run / "best.ckpt")
+    monkeypatch.setattr(reproduce, "run_summary", lambda run: {"best_val_rmse_m": 1.0})
+    monkeypatch.setattr(reproduce, "last_frame_args", lambda data, *a, **k: [data.name])
+    monkeypatch.setattr(
+        reproduce, "classical", lambda s, data, name, **k: sensed.append((data.name, name))
+        or tmp_path / name
+    )  # fmt: skip
+
+    def stop(*args, **kwargs):
+        raise StopAtTheEvaluation
+
+    monkeypatch.setattr(reproduce, "evaluate", stop)
+    medium = runs.SCALES["medium"]
+    s = settings(tmp_path)
+    s.scale = replace(s.scale, thesis_pairs_config=medium.thesis_pairs_config,
+                      thesis_sequences_config=medium.thesis_sequences_config)  # fmt: skip
+    with pytest.raises(StopAtTheEvaluation):
+        reproduce.reproduce(s)
+    by_name = dict(fits)
+    assert by_name["yolo-thesis"] == by_name["yolo-mirror"] == "cnn-12-20-bg-rot-boom-medium-640"
+    assert by_name["cnn-lstm"] == "rnn-12-20-medium-640"
+    assert predicted["cnn-last-frame"][0][0] == "rnn-12-20-medium-640"  # its last frames
+    assert all(data.endswith("-640") for name, data in fits if "train0" in name)
+    assert sensed == [
+        ("cnn-12-20-bg-rot-boom-medium-640", "classical-cnn-12-20-bg-rot-boom-medium-640"),
+        ("rnn-12-20-medium-640", "classical-rnn-12-20-medium-640"),
+    ]
+    assert reproduce.classical_name(tmp_path / "a", tmp_path / "a", "pairs") == "classical-pairs"
