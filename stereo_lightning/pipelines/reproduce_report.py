@@ -244,6 +244,12 @@ def _splits(sizes: dict) -> str:
     return f"{sizes['train']:,}", f"{sizes['val']:,}", f"{sizes['test']:,}"
 
 
+def _scaled_down(result: dict) -> str:
+    """Where the thesis's models saw 640 × 360 renders scaled down (the ``-640`` sets)."""
+    names = (result["pairs"]["dataset"], result["sequences"]["dataset"])
+    return ", rendered at 640×360 and scaled down" if all(n.endswith("-640") for n in names) else ""
+
+
 def format_report(result: dict) -> str:
     """The report's Markdown, from ``build_results``'s dictionary alone."""
     p, q = result["pairs"], result["sequences"]
@@ -259,9 +265,9 @@ Machine: {machine}, training precision `{precision}`. Datasets: `{p["dataset"]}`
 ({pair_train} train / {pair_val} val /
 {pair_test} test pairs) and `{q["dataset"]}`
 ({seq_train} / {seq_val} /
-{seq_test} sequences), 320×180, the thesis's split fractions. Every
-number below is on the test split, touched only after model selection on the validation split.
-How the variant, the recipe and the scale were chosen: `docs/reproduction.md`.
+{seq_test} sequences), the CNNs' input 320×180{_scaled_down(result)}, the thesis's split
+fractions. Every number below is on the test split, touched only after model selection on the
+validation split. How the variant, the recipe and the scale were chosen: `docs/reproduction.md`.
 
 {_pair_section(result)}
 {_sequence_section(result)}

@@ -433,3 +433,12 @@ def test_the_thesis_models_see_the_thesis_renders_and_the_key_points_the_native_
         ("rnn-12-20-medium-640", "classical-rnn-12-20-medium-640"),
     ]
     assert reproduce.classical_name(tmp_path / "a", tmp_path / "a", "pairs") == "classical-pairs"
+
+
+def test_the_report_says_where_the_thesis_models_saw_scaled_down_renders():
+    def result(pairs, sequences):
+        return {"pairs": {"dataset": pairs}, "sequences": {"dataset": sequences}}
+
+    scaled = reproduce_report._scaled_down(result("cnn-medium-640", "rnn-medium-640"))
+    assert scaled == ", rendered at 640×360 and scaled down"
+    assert reproduce_report._scaled_down(result("cnn-medium", "rnn-medium")) == ""
