@@ -106,13 +106,7 @@ def reproduce(s: Settings) -> dict:
     sequences = render(s, sc.sequences_config, sc.sequences_count)
     if s.keypoints and sc.keypoint_recipe:
         keypoints_first(s, pairs, sequences)
-    # The thesis's models see the thesis's image pipeline where the scale names it; the
-    # estimator beyond the thesis keeps the native renders it was fitted on.
-    thesis_pairs, thesis_sequences = pairs, sequences
-    if sc.thesis_pairs_config:
-        thesis_pairs = render(s, sc.thesis_pairs_config, sc.pairs_count)
-    if sc.thesis_sequences_config:
-        thesis_sequences = render(s, sc.thesis_sequences_config, sc.sequences_count)
+    thesis_pairs, thesis_sequences = thesis_renders(s, pairs, sequences)
 
     cnn_runs, cnn_predictions = {}, {}
     for recipe, (_, extra) in RECIPES.items():
@@ -140,9 +134,8 @@ def reproduce(s: Settings) -> dict:
     )  # fmt: skip
     lstm = predict(s, "cnn-lstm", lstm_run)
     sgbm_pairs = classical(s, thesis_pairs, classical_name(thesis_pairs, pairs, "pairs"))
-    sgbm_sequences = classical(s, thesis_sequences,
-                               classical_name(thesis_sequences, sequences, "sequences"),
-                               last_frames=True)  # fmt: skip
+    sgbm_sequences = classical(s, thesis_sequences, classical_name(thesis_sequences, sequences,
+                               "sequences"), last_frames=True)  # fmt: skip
 
     # The learning curve, with the chosen recipe: the same validation and test splits.
     curve_runs, curve_predictions = {1.0: cnn_run}, {1.0: cnn_predictions[chosen]}
@@ -173,19 +166,38 @@ def reproduce(s: Settings) -> dict:
     )
     result = build_results(
         s, thesis_pairs, thesis_sequences, pair_report, sequence_report, cnn_runs, chosen,
-        curve_runs, sgbm_pairs,
+        curve_runs,
     )  # fmt: skip
     if s.keypoints and sc.keypoint_recipe:
-        native_sgbm = (
-            classical(s, pairs, "classical-pairs"),
-            classical(s, sequences, "classical-sequences", last_frames=True),
-        )
-        # The same poses, so the CNN's predictions start the hybrid on the native pairs too.
-        result["keypoints"] = beyond_the_thesis(s, cnn_predictions[chosen], sequences, native_sgbm)
-        if sc.keypoint_finish:
-            result["keypoints_finish"] = finished_at(s, sc.keypoint_finish, sequences)
+        result.update(keypoint_rows(s, cnn_predictions[chosen], pairs, sequences))
     write_report(s, result)
     return result
+
+
+def thesis_renders(s: Settings, pairs: Path, sequences: Path) -> tuple[Path, Path]:
+    """The sets the thesis's models train and are scored on: the scale's thesis renders where
+    it names them (the thesis's image pipeline), else ``pairs`` and ``sequences``; the
+    estimator beyond the thesis keeps the native renders it was fitted on."""
+    sc = s.scale
+    return (
+        render(s, sc.thesis_pairs_config, sc.pairs_count) if sc.thesis_pairs_config else pairs,
+        render(s, sc.thesis_sequences_config, sc.sequences_count)
+        if sc.thesis_sequences_config else sequences,
+    )  # fmt: skip
+
+
+def keypoint_rows(s: Settings, cnn_predictions: Path, pairs: Path, sequences: Path) -> dict:
+    """The report's key-point parts at the end, with the chosen CNN's hybrid row: the same
+    poses as the thesis's renders, so its predictions start the hybrid on the native pairs,
+    beside SGBM + ICP on those."""
+    native_sgbm = (
+        classical(s, pairs, "classical-pairs"),
+        classical(s, sequences, "classical-sequences", last_frames=True),
+    )
+    found = {"keypoints": beyond_the_thesis(s, cnn_predictions, sequences, native_sgbm)}
+    if s.scale.keypoint_finish:
+        found["keypoints_finish"] = finished_at(s, s.scale.keypoint_finish, sequences)
+    return found
 
 
 def classical_name(data: Path, native: Path, kind: str) -> str:
@@ -249,9 +261,8 @@ def confident_only(predictions: Path) -> dict:
 
 
 def build_results(
-    s, pairs, sequences, pair_report, sequence_report, cnn_runs, chosen, curve_runs,
-    sgbm_pairs: Path | None = None,
-) -> dict:  # fmt: skip
+    s, pairs, sequences, pair_report, sequence_report, cnn_runs, chosen, curve_runs
+) -> dict:
     """Everything the report says, as data (``report.json``): each model's test metrics by
     short id, the runs' best epochs, the learning curve's fit and interval, split sizes and
     step times. Reads the run folders and prediction files; formats nothing."""
@@ -285,6 +296,10 @@ def build_results(
     def splits(data):
         return {name: split_size(data, name) for name in ("train", "val", "test")}
 
+    # SGBM + ICP's file as the evaluation read it (named by the set where it is not native).
+    sgbm_source = (model_entry(pair_report, "sgbm-icp") or {}).get("source")
+    sgbm_file = Path(sgbm_source or s.out / "predictions" / "classical-pairs.parquet")
+
     return {
         "scale": s.scale_name,
         "seed": s.seed,
@@ -298,9 +313,7 @@ def build_results(
             "yolo": recipes[chosen],
             "yolo_by_recipe": recipes,
             "sgbm_icp": model_row(pair_report, "sgbm-icp"),
-            "sgbm_icp_unflagged": confident_only(
-                sgbm_pairs or s.out / "predictions" / "classical-pairs.parquet"
-            ),
+            "sgbm_icp_unflagged": confident_only(sgbm_file),
         },
         "sequences": {
             "dataset": sequences.name,
