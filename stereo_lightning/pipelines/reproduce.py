@@ -186,10 +186,13 @@ def thesis_renders(s: Settings, pairs: Path, sequences: Path) -> tuple[Path, Pat
     )  # fmt: skip
 
 
-def keypoint_rows(s: Settings, cnn_predictions: Path, pairs: Path, sequences: Path) -> dict:
-    """The report's key-point parts at the end, with the chosen CNN's hybrid row: the same
-    poses as the thesis's renders, so its predictions start the hybrid on the native pairs,
-    beside SGBM + ICP on those."""
+def keypoint_rows(
+    s: Settings, cnn_predictions: Path | None, pairs: Path, sequences: Path
+) -> dict:  # fmt: skip
+    """The report's key-point parts (``keypoints``, and ``keypoints_finish`` where the scale
+    finishes at another size), beside SGBM + ICP on the native pairs and sequences; with
+    ``cnn_predictions`` (the chosen CNN's, at the end: the same poses as the thesis's
+    renders) the hybrid started from them too."""
     native_sgbm = (
         classical(s, pairs, "classical-pairs"),
         classical(s, sequences, "classical-sequences", last_frames=True),
@@ -212,13 +215,7 @@ def keypoints_first(s: Settings, pairs: Path, sequences: Path) -> None:
     these reports), and its records are merged at once. The rows that need the thesis's CNN
     join at the end, reusing every prediction made here."""
     fit_keypoints(replace(s, out=s.out / "keypoints", timings={}), 1.0)
-    sgbm = (
-        classical(s, pairs, "classical-pairs"),
-        classical(s, sequences, "classical-sequences", last_frames=True),
-    )
-    early = {"keypoints": beyond_the_thesis(s, None, sequences, sgbm)}
-    if s.scale.keypoint_finish:
-        early["keypoints_finish"] = finished_at(s, s.scale.keypoint_finish, sequences)
+    early = keypoint_rows(s, None, pairs, sequences)
     if s.bench_out is not None:
         from stereo_lightning.machine.benchrecord import emit
 
