@@ -16,8 +16,8 @@ average's own σ temperature; the test figures go into the model card. With ``--
 set's finish is then calibrated again on the live estimator's own answers to its validation
 pairs (stereo_lightning.estimator.calibrate: the live path senses less than the batch hybrid,
 and its answers differ), and its test pairs are scored as the estimator answers them. Writes
-the ``.npz``
-(weights only, stereo_lightning.estimator.weights) and ``MODEL_CARD.md`` beside it.
+the ``.npz`` (weights only, stereo_lightning.estimator.weights) and ``MODEL_CARD.md`` beside
+it.
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from stereo_lightning.evaluation.calibration import temperature_text  # noqa: E402
+from stereo_lightning.pipelines.formatting import cm_interval  # noqa: E402
 from stereo_lightning.tracking.fusion import describe  # noqa: E402
 
 KEYPOINT_LABEL = "Stereo key points"
@@ -166,11 +167,7 @@ def live_markdown(meta: dict) -> list[str]:
         for key, answer in (("hybrid", "hybrid (`--no-average`)"),
                             ("averaged", "averaged with the key points")):  # fmt: skip
             row = scores[key]
-            rmse, median = (
-                "{:.1f} [{:.1f}, {:.1f}]".format(100 * row[f"{stat}_m"],
-                                                 *[100 * v for v in row[f"{stat}_interval_m"]])
-                for stat in ("rmse", "median")
-            )  # fmt: skip
+            rmse, median = cm_interval(row, "rmse"), cm_interval(row, "median")
             lines.append(
                 f"| SGBM + ICP at {size} | {answer} | {row['count']} | {rmse} | {median} | "
                 f"{100 * row['p95_m']:.1f} | {100 * row['coverage_1sigma']:.0f} / "
@@ -218,11 +215,7 @@ def model_card_markdown(meta: dict) -> str:
             if (finish, label) in shown:  # the key points alone are the same at every finish
                 continue
             shown.add((finish, label))
-            rmse, median = (
-                "{:.1f} [{:.1f}, {:.1f}]".format(100 * row[f"{stat}_m"],
-                                                 *[100 * v for v in row[f"{stat}_interval_m"]])
-                for stat in ("rmse", "median")
-            )  # fmt: skip
+            rmse, median = cm_interval(row, "rmse"), cm_interval(row, "median")
             lines.append(f"| {finish} | {label} | {row['count']} | {rmse} | "
                          f"{median} | {100 * row['p95_m']:.1f} |")  # fmt: skip
     lines += live_markdown(meta)
