@@ -254,8 +254,7 @@ def approach_records(result: dict, command: str, precision) -> list[dict]:
     if labels:
         records += tracker_records(f"tracker_{tag}", sequence_models[labels[0]], labels[0],
                                    command, precision, shared=True)  # fmt: skip
-    hybrid_alone = next((k for k in labels if k != FUSED_LABEL + TRACKED), None)
-    if labels and hybrid_alone and hybrid_alone != labels[0]:
-        records += tracker_records(f"tracker_{tag}_hybrid", sequence_models[hybrid_alone],
-                                   hybrid_alone, command, precision)  # fmt: skip
+    if labels[0:1] == [FUSED_LABEL + TRACKED] and len(labels) > 1:
+        records += tracker_records(f"tracker_{tag}_hybrid", sequence_models[labels[1]],
+                                   labels[1], command, precision)  # fmt: skip
     return [{**r, **extra} for r in records]

@@ -192,14 +192,21 @@ def _fit_while_held(s: Settings, name: str, recipe: str, data: Path, epochs: int
     (run_dir / FIT_DONE).write_text(time.strftime("%Y-%m-%dT%H:%M:%S\n"))
 
 
-def saved_precision(run_dir: Path) -> str | None:
-    """The trainer precision a run folder's saved config records, if it has one."""
+def saved_config(run_dir: Path) -> dict | None:
+    """The config a run folder's fit saved as it began (LightningCLI's config.yaml); None
+    where it has none."""
     import yaml
 
-    path = run_dir / "config.yaml"
-    if not path.is_file():
+    path = Path(run_dir) / "config.yaml"
+    return (yaml.safe_load(path.read_text()) or {}) if path.is_file() else None
+
+
+def saved_precision(run_dir: Path) -> str | None:
+    """The trainer precision a run folder's saved config records, if it has one."""
+    config = saved_config(run_dir)
+    if config is None:
         return None
-    precision = (yaml.safe_load(path.read_text()).get("trainer") or {}).get("precision")
+    precision = (config.get("trainer") or {}).get("precision")
     return None if precision is None else str(precision)
 
 
@@ -245,14 +252,14 @@ def dataset_name(data: Path) -> str:
 
 def trained_on(run_dir: Path) -> str | None:
     """The dataset a run folder's fit was begun on (its saved config's data.init_args.
-    dataset_name); None where it holds no such config."""
+    dataset_name); None where it holds no such config, or one that cannot be read."""
     import yaml
 
     try:
-        config = yaml.safe_load((Path(run_dir) / "config.yaml").read_text())
+        config = saved_config(run_dir) or {}
     except (OSError, yaml.YAMLError):
         return None
-    found = ((config or {}).get("data") or {}).get("init_args") or {}
+    found = (config.get("data") or {}).get("init_args") or {}
     return found.get("dataset_name") if isinstance(found, dict) else None
 
 
