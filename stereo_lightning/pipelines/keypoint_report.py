@@ -236,7 +236,9 @@ def approach_records(result: dict, command: str, precision) -> list[dict]:
 
     range_m = result.get("range", DEFAULT_RANGE)
     tag = range_m.replace("-", "_")
-    finish = "x".join(map(str, result.get("finish_size") or INPUT_SIZES[DEFAULT_INPUT]))
+    # The images SGBM matched: the finish's, else the network's own.
+    finish = "x".join(map(str, result.get("finish_size") or result.get("input_size")
+                          or INPUT_SIZES[DEFAULT_INPUT]))  # fmt: skip
     extra = {"range_m": range_m, "finish": finish, "train_fraction": result["fraction"]}
     records = []
     models = result["models"]

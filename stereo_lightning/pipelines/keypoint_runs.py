@@ -234,7 +234,9 @@ def run(
     if by_family:
         result["per_family"] = by_family
     if sequences is not None:
-        result["sequences"] = last_frames(s, name, run_dir, sequences, sgbm[1], finish)
+        result["sequences"] = last_frames(s, name, run_dir, sequences, sgbm[1], finish,
+                                          debias_frames=finish is not None
+                                          or t.input_size != DEFAULT_INPUT)  # fmt: skip
     # Beside its steps: what scripts/ship_estimator.py reads (make keypoints also writes it,
     # with its report.md; make reproduce keeps its own whole report apart).
     s.out.mkdir(parents=True, exist_ok=True)
@@ -244,14 +246,15 @@ def run(
 
 def last_frames(
     s: Settings, name: str, run_dir: Path, sequences: Path, sgbm: Path | None,
-    finish: str | None = None,
+    finish: str | None = None, debias_frames: bool | None = None,
 ) -> dict:  # fmt: skip
     """The key points, the hybrid and SGBM + ICP on the last frame of each sequence: the
     frame the thesis's CNN-LSTM is scored on, each frame on its own (no memory); then every
     frame, tracked. ``finish``: SGBM + ICP, and the scores, on the sequences' render at that
-    size (FINISH_RENDERS), the network on ``sequences`` as ever; the tracked hybrid is then
-    also tracked with ICP's bias, fitted on the validation frames, taken off. Last, each
-    frame's hybrid and key points averaged per axis (``fused``), tracked."""
+    size (FINISH_RENDERS), the network on ``sequences`` as ever. ``debias_frames`` (default:
+    with a finish): the tracked hybrid is also tracked with ICP's bias, fitted on the
+    validation frames, taken off, as where the network itself sees 640 × 360 frames. Last,
+    each frame's hybrid and key points averaged per axis (``fused``), tracked."""
     on_last_frames = last_frame_args(sequences, "val,test")
     keypoints = predict(s, f"{name}-last-frame", run_dir, on_last_frames)
     finished, on = sequences, ""
@@ -272,7 +275,8 @@ def last_frames(
     entries = [(KEYPOINT_LABEL + LAST_FRAME, keypoints), (HYBRID_LABEL + LAST_FRAME, mixed),
                (KEYPOINT_LABEL + TRACKED, tracked(s, sequences, keypoints_all)),
                (HYBRID_LABEL + TRACKED, tracked(s, finished, mixed_all))]  # fmt: skip
-    debiased_all = None if finish is None else debias(s, mixed_all, finished)
+    debias_frames = finish is not None if debias_frames is None else debias_frames
+    debiased_all = debias(s, mixed_all, finished) if debias_frames else None
     if debiased_all is not None:
         entries.append((DEBIASED_LABEL + TRACKED, tracked(s, finished, debiased_all)))
     fused_all = fused(s, mixed_all if debiased_all is None else debiased_all, keypoints_all)

@@ -31,6 +31,7 @@ from stereo_lightning.pipelines.keypoint_runs import (
     DEFAULT_INPUT,
     DEFAULT_RANGE,
     FAMILIES,
+    FINISH_RENDERS,
     INPUT_RENDERS,
     INPUT_SIZES,
     RANGES,
@@ -46,6 +47,13 @@ GAP_CNN_PREDICTIONS = (
 )
 # Each range's sequence set (--sequences): the last frames, each alone and tracked over them.
 RANGE_SEQUENCES = {"12-20": "rnn-12-20-medium", "12-50": "rnn-12-50-medium"}
+
+
+def sequence_config(range_m: str, input_size: str) -> str:
+    """The render config of the range's sequences as the network of ``input_size`` sees them:
+    at 640 × 360 the finish's render of them (validation and test frames, all that is scored)."""
+    return RANGE_SEQUENCES[range_m] + ("" if input_size == DEFAULT_INPUT
+                                       else FINISH_RENDERS[input_size])  # fmt: skip
 
 
 def settings(
@@ -123,9 +131,11 @@ def refuse_what_is_not_rendered(parser: argparse.ArgumentParser, args) -> None:
                      "--families and --train-alternate")  # fmt: skip
     if args.families and args.input != DEFAULT_INPUT:
         parser.error(f"--input {args.input} has no three-family render; drop --families or it")
-    if args.sequences and args.input != DEFAULT_INPUT:
-        parser.error(f"--sequences with --input {args.input}: the sequence sets are rendered at "
-                     f"{DEFAULT_INPUT} for the network; drop one")  # fmt: skip
+    config = sequence_config(args.range, args.input)
+    if args.sequences and not (REPO / "configs" / "render" / f"{config}.yaml").is_file():
+        parser.error(f"--sequences with --input {args.input}: no render config "
+                     f"configs/render/{config}.yaml to show the network the sequences at "
+                     "that size; drop one")  # fmt: skip
     if args.finish is not None and args.finish == args.input:
         parser.error(f"--finish {args.finish}: the network's own input size; pick the other")
     if args.sparse_within_sigmas is not None and not args.sparse_within_sigmas > 0:
@@ -198,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
     native = (not args.families and args.input == DEFAULT_INPUT and args.finish is None
               and args.range == DEFAULT_RANGE)  # fmt: skip
     cnn = args.cnn_predictions if native else None
-    sequences = render(s, RANGE_SEQUENCES[args.range], None) if args.sequences else None
+    sequences = render(s, sequence_config(args.range, args.input), None) if args.sequences else None
     result = run(s, args.train_fraction, cnn, sequences,
                  train_degradations=args.train_degradations, input_size=args.input,
                  train_alternate=args.train_alternate, finish=args.finish,

@@ -585,6 +585,19 @@ def test_the_sequences_are_scored_on_each_last_frame_and_tracked_over_every_fram
     assert keypoint_runs.DEBIASED_LABEL + TRACKED in scored
     assert fused == [("hybrid-kp-every-frame-640x360-debiased", "kp-every-frame")]  # bias off
 
+    # A network that sees 640 × 360 frames itself: its hybrid on those same frames, tracked
+    # with ICP's bias off too.
+    hybrids.clear(), tracked.clear(), scored.clear(), fused.clear(), finished_on.clear()
+    keypoint_runs.last_frames(s, "kp", tmp_path / "run", tmp_path / "seqs-640-scored", None,
+                              debias_frames=True)  # fmt: skip
+    assert finished_on == ["seqs-640-scored"] * 3
+    assert tracked == [
+        "kp-every-frame",
+        "hybrid-kp-every-frame",
+        "hybrid-kp-every-frame-debiased",
+        "hybrid-kp-every-frame-debiased-fused",
+    ]
+
 
 def test_the_12_50_range_trains_on_its_own_set_with_records_of_its_own(tmp_path):
 
@@ -674,6 +687,10 @@ def test_the_approach_is_scored_per_band_and_recorded_under_the_issues_names(tmp
     assert "--sequences" in records["tracker_12_50_last_frame_rmse_m"]["command"]
     assert records["tracker_coverage_2sigma"]["value"] == 0.95
     assert records["tracker_coverage_1sigma"]["range_m"] == "12-50"
+    # A network that sees 640 × 360 itself: its records name the images SGBM matched.
+    own = {**result, "finish_size": None, "input_size": [640, 360]}
+    assert {r["name"]: r for r in benchmark_records(own)}[
+        "tracker_12_50_last_frame_rmse_m"]["finish"] == "640x360"  # fmt: skip
     # At 12-20 m (make reproduce's) the tracker is named by its range; no 12-50 names.
     result |= {"range": "12-20", "data": "cnn-12-20-bg-rot-boom-medium", "finish_size": None}
     names = {r["name"] for r in benchmark_records(result)}
@@ -765,7 +782,15 @@ def test_a_sparse_bound_that_is_not_positive_is_refused(capsys):
     assert exited.value.code == 2 and "--sparse-within-sigmas" in capsys.readouterr().err
 
 
-def test_the_sequences_are_refused_for_a_network_whose_input_they_are_not_rendered_at(capsys):
+def test_a_640_network_sees_the_sequences_render_at_its_own_size(capsys, monkeypatch):
+    assert keypoints.sequence_config("12-50", "640x360") == "rnn-12-50-medium-640-scored"
+    assert keypoints.sequence_config("12-20", "320x180") == "rnn-12-20-medium"
+    for range_m in keypoints.RANGE_SEQUENCES:
+        assert (REPO / "configs/render" / f"{keypoints.sequence_config(range_m, '640x360')}.yaml"
+                ).is_file()  # fmt: skip
+    # Where no render config shows the network the sequences at its size, one line and exit 2.
+    monkeypatch.setitem(keypoints.RANGE_SEQUENCES, "12-20", "rnn-12-50-small")
     with pytest.raises(SystemExit) as exited:
         main(["--input", "640x360", "--sequences"])
-    assert exited.value.code == 2 and "--sequences with --input 640x360" in capsys.readouterr().err
+    error = capsys.readouterr().err
+    assert exited.value.code == 2 and "rnn-12-50-small-640-scored.yaml" in error
