@@ -156,6 +156,8 @@ def main() -> int:
     parser.add_argument("--split-draws", type=int, default=40,
                         help="redrawn test splits of the sphere set (0: none)")  # fmt: skip
     args = parser.parse_args()
+    if args.split_draws < 0:
+        parser.error(f"--split-draws must be 0 or more, got {args.split_draws}")
     rows = [variant(name, args.out, args.datasets, args.runs) for name, _ in VARIANTS]
     name = VARIANTS[0][0]
     drawn = draws_of(name, args.datasets, args.runs, args.split_draws) if args.split_draws else []
