@@ -95,9 +95,11 @@ class GuardedSaveConfig(SaveConfigCallback):
     folder (e.g. an explicit logger version) holding a different config is refused. The same
     config again (a resumed run) is fine, and so is one that differs only in
     ``trainer.max_epochs`` (a run continued for more epochs) or in the linked
-    ``data.init_args.size``. A folder whose run never finished an epoch (it died in its
-    sanity check: a config.yaml and no checkpoint) holds nothing to protect, and is reused
-    by the corrected retry."""
+    ``data.init_args.size``, or whose data root and run folder are spelled by another path to
+    the same folder (a second checkout whose ``datasets`` and ``runs`` link to the same
+    store). A folder whose run never finished an epoch (it died in its sanity check: a
+    config.yaml and no checkpoint) holds nothing to protect, and is reused by the corrected
+    retry."""
 
     IGNORED = ("ckpt_path",)
     IGNORED_TRAINER = ("max_epochs",)
@@ -135,13 +137,25 @@ class GuardedSaveConfig(SaveConfigCallback):
         data = dict(config.get("data") or {})
         # Linked from model.init_args.input_size; runs saved before the link wrote it out.
         data["init_args"] = {k: v for k, v in (data.get("init_args") or {}).items() if k != "size"}
+        if "root" in data["init_args"]:
+            data["init_args"]["root"] = _resolved(data["init_args"]["root"])
         config["data"] = data
+        logger = trainer.get("logger")
+        arguments = logger.get("init_args") if isinstance(logger, dict) else None
+        if isinstance(arguments, dict) and "save_dir" in arguments:
+            trainer["logger"] = {**logger, "init_args": {
+                **arguments, "save_dir": _resolved(arguments["save_dir"])}}  # fmt: skip
         return config
 
 
 def _trained_in(run_dir: Path) -> bool:
     """Whether a run folder holds a checkpoint: every finished epoch writes last.ckpt."""
     return next(Path(run_dir).rglob("*.ckpt"), None) is not None
+
+
+def _resolved(path) -> str:
+    """A path as the folder it reaches (links followed), for comparing two spellings."""
+    return str(Path(path).resolve()) if isinstance(path, str) else path
 
 
 def _without_nulls(value):

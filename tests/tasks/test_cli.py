@@ -4,6 +4,7 @@ checkpoints, predictions, and one-line refusals of bad input."""
 import itertools
 import os
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -353,6 +354,42 @@ def test_a_run_folder_of_another_config_is_not_overwritten(trained_run, capsys):
             "already holds a run of another config",
         )  # fmt: skip
     assert (run_dir / "config.yaml").read_text() == before
+
+
+def test_a_run_folder_reached_through_links_to_the_same_data_is_the_same_run(
+    trained_run, datasets, tmp_path
+):
+    """A second checkout whose datasets and runs link to the same store resumes the run: its
+    config spells the data root and the run folder by other paths to the same folders."""
+    copy = trained_run["run_dir"].with_name("linked")
+    shutil.copytree(trained_run["run_dir"], copy)
+    other = tmp_path / "second-checkout"
+    other.mkdir()
+    (other / "datasets").symlink_to(datasets["tiny"].parent)
+    (other / "runs").symlink_to((trained_run["work"] / "runs").resolve())
+    saved = yaml.safe_load((copy / "config.yaml").read_text())
+    saved["trainer"]["logger"]["init_args"]["version"] = copy.name  # as the pipelines name it
+    (copy / "config.yaml").write_text(yaml.safe_dump(saved))
+    logger = saved["trainer"]["logger"]["init_args"]
+    runs_below = copy.parent.parent.resolve().relative_to((trained_run["work"] / "runs").resolve())
+    logger.update(save_dir=str(other / "runs" / runs_below), version=copy.name)
+    saved["data"]["init_args"]["root"] = str(other / "datasets" / datasets["tiny"].name)
+    config = tmp_path / "linked.yaml"
+    config.write_text(yaml.safe_dump(saved))
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(other)
+        cli = main(["fit", "--config", str(config), "--ckpt_path",
+                    str(copy / "checkpoints" / "last.ckpt")])  # fmt: skip
+    assert Path(cli.trainer.log_dir).resolve() == copy.resolve()
+    # Data elsewhere under the same name is another run's: still refused.
+    moved = tmp_path / "moved"
+    shutil.copytree(datasets["tiny"], moved / datasets["tiny"].name)
+    saved["data"]["init_args"]["root"] = str(moved / datasets["tiny"].name)
+    config.write_text(yaml.safe_dump(saved))
+    with pytest.MonkeyPatch.context() as patch, pytest.raises(SystemExit):
+        patch.chdir(other)
+        main(["fit", "--config", str(config), "--ckpt_path",
+              str(copy / "checkpoints" / "last.ckpt")])  # fmt: skip
 
 
 def test_a_run_folder_whose_fit_died_before_its_first_epoch_takes_the_corrected_retry(
