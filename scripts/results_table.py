@@ -120,17 +120,17 @@ ROWS = (
     Row("Hybrid at 640×360, ICP's bias off", "500 pairs", "—", finish_sources("hybrid_debiased")),
     Row("Hybrid and key points averaged at 640×360", "500 pairs", "—",
         finish_sources("averaged")),
-    Row("Stereo key points, 12–50 m", "500 pairs", "—", (
+    Row("Stereo key points{network}, 12–50 m", "500 pairs", "—", (
         Source("keypoints_12_50_keypoint_test", WHOLE),
     )),
-    Row("Hybrid at 640×360, ICP's bias off, 12–50 m", "500 pairs", "—", (
+    Row("Hybrid at 640×360{network}, ICP's bias off, 12–50 m", "500 pairs", "—", (
         Source("keypoints_12_50_hybrid_test", WHOLE),
     )),
     Row("Hybrid{averaged} at {finish}{bias_off}, tracked (last frame), 12–20 m",
         "150 sequences", "1.43", (
         Source("tracker_12_20_last_frame", WHOLE),
     )),
-    Row("Hybrid{averaged} at {finish}{bias_off}, tracked (last frame), 12–50 m",
+    Row("Hybrid{averaged} at {finish}{network}{bias_off}, tracked (last frame), 12–50 m",
         "150 sequences", "6.69", (
         Source("tracker_12_50_last_frame", WHOLE),
     )),
@@ -188,14 +188,17 @@ def figure(by_name: dict[str, dict], stem: str, stat: str) -> tuple[str, list[di
 
 
 def label_of(row: Row, record: dict | None) -> str:
-    """The row's label, its ``{finish}``, ``{bias_off}`` and ``{averaged}`` from the record
-    it shows (the finish's size; ", ICP's bias off" where the record's estimator had it taken
-    off; " and key points averaged" where its answer was averaged with the key points')."""
+    """The row's label, its ``{finish}``, ``{network}``, ``{bias_off}`` and ``{averaged}``
+    from the record it shows (the finish's size; the network's input where it is not the
+    default 320×180; ", ICP's bias off" where the record's estimator had it taken off; " and
+    key points averaged" where its answer was averaged with the key points')."""
     finish = (record or {}).get("finish", "320x180").replace("x", "×")
+    size = (record or {}).get("input", "320x180")
+    network = "" if size == "320x180" else f" (network at {size.replace('x', '×')})"
     estimator = (record or {}).get("estimator", "")
     bias_off = ", ICP's bias off" if "bias off" in estimator else ""
     averaged = " and key points averaged" if "averaged" in estimator else ""
-    return row.label.format(finish=finish, bias_off=bias_off, averaged=averaged)
+    return row.label.format(finish=finish, network=network, bias_off=bias_off, averaged=averaged)
 
 
 def thesis_cell(figure: str) -> str:

@@ -109,3 +109,15 @@ def test_a_tracker_row_names_the_finish_and_the_bias_step_of_the_record_it_shows
         "Hybrid and key points averaged at 640×360, tracked (last frame), 12–50 m",
     )
     assert row[4] == "14.0"
+
+
+def test_a_12_50_row_names_the_networks_input_where_it_is_not_320x180():
+    stem = "keypoints_12_50_keypoint_test"
+    at_640 = [record(f"{stem}_rmse_m", 0.165, rig_hfov_deg=70.0, finish="640x360",
+                     input="640x360", estimator="Stereo key points")]  # fmt: skip
+    row = row_of(results_table.table(at_640),
+                 "Stereo key points (network at 640×360), 12–50 m")  # fmt: skip
+    assert row[4] == "16.5"
+    at_320 = [record(f"{stem}_rmse_m", 0.304, rig_hfov_deg=70.0, finish="640x360",
+                     estimator="Stereo key points")]  # fmt: skip
+    assert "| Stereo key points, 12–50 m |" in results_table.table(at_320)

@@ -239,7 +239,9 @@ def approach_records(result: dict, command: str, precision) -> list[dict]:
     # The images SGBM matched: the finish's, else the network's own.
     finish = "x".join(map(str, result.get("finish_size") or result.get("input_size")
                           or INPUT_SIZES[DEFAULT_INPUT]))  # fmt: skip
-    extra = {"range_m": range_m, "finish": finish, "train_fraction": result["fraction"]}
+    network = "x".join(map(str, result.get("input_size") or INPUT_SIZES[DEFAULT_INPUT]))
+    extra = {"range_m": range_m, "finish": finish, "input": network,
+             "train_fraction": result["fraction"]}  # fmt: skip
     records = []
     models = result["models"]
     if range_m == "12-50" and result["fraction"] == 1:

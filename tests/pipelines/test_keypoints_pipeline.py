@@ -689,8 +689,8 @@ def test_the_approach_is_scored_per_band_and_recorded_under_the_issues_names(tmp
     assert records["tracker_coverage_1sigma"]["range_m"] == "12-50"
     # A network that sees 640 × 360 itself: its records name the images SGBM matched.
     own = {**result, "finish_size": None, "input_size": [640, 360]}
-    assert {r["name"]: r for r in benchmark_records(own)}[
-        "tracker_12_50_last_frame_rmse_m"]["finish"] == "640x360"  # fmt: skip
+    tracker = {r["name"]: r for r in benchmark_records(own)}["tracker_12_50_last_frame_rmse_m"]
+    assert (tracker["finish"], tracker["input"]) == ("640x360", "640x360")
     # At 12-20 m (make reproduce's) the tracker is named by its range; no 12-50 names.
     result |= {"range": "12-20", "data": "cnn-12-20-bg-rot-boom-medium", "finish_size": None}
     names = {r["name"] for r in benchmark_records(result)}
