@@ -171,16 +171,30 @@ def exact_heat_maps(rig, body: np.ndarray, stride: int, grid: tuple[int, int]):
     return logits, offset_maps.reshape(2, -1, *grid)
 
 
+# The key-point network's inputs timed: the shipped 320 × 180, and the 640 × 360 the 12–50 m
+# network sees (docs/keypoints.md, "The network at 640 × 360"), whose records say the size.
+KEYPOINT_INPUTS = ((320, 180), (640, 360))
+
+
 def bench_keypoint_pair(iterations: int, thread_counts: list[int]) -> list[dict]:
-    """One pair through the stereo key-point estimator at fp32 (docs/keypoints.md): the
-    network on both images (random weights: the cost does not depend on them) and the
-    geometry (decode, triangulate, fit) on exact heat maps of every landmark."""
+    """One pair through the stereo key-point estimator at fp32 (docs/keypoints.md) at each of
+    KEYPOINT_INPUTS: the network on both images (random weights: the cost does not depend on
+    them) and the geometry (decode, triangulate, fit) on exact heat maps of every landmark."""
+    records = []
+    for width, height in KEYPOINT_INPUTS:
+        tag = "" if (width, height) == KEYPOINT_INPUTS[0] else f"_{width}x{height}"
+        records += _keypoint_pair_at(width, height, tag, iterations, thread_counts)
+    return records
+
+
+def _keypoint_pair_at(width: int, height: int, tag: str, iterations: int,
+                      thread_counts: list[int]) -> list[dict]:  # fmt: skip
     from stereo_lightning.keypoints.estimator import KeypointGeometry
     from stereo_lightning.keypoints.landmarks import template
     from stereo_lightning.models.keypoint import STRIDE, KeypointNet
     from stereo_lightning.studio.camera import StereoRig
 
-    rig = StereoRig(hfov_deg=70.0, width=320, height=180, baseline_m=2.0)
+    rig = StereoRig(hfov_deg=70.0, width=width, height=height, baseline_m=2.0)
     body = np.asarray(template("a10")[1], dtype=float)
     network = KeypointNet(len(body), (3, rig.height, rig.width)).eval()
     geometry = KeypointGeometry(rig, "a10", (rig.width, rig.height), STRIDE)
@@ -206,9 +220,9 @@ def bench_keypoint_pair(iterations: int, thread_counts: list[int]) -> list[dict]
                 [n + f for n, f in zip(net.wall, fit.wall, strict=True)],
                 [n + f for n, f in zip(net.cpu, fit.cpu, strict=True)],
             )
-            records += summary(f"keypoint_pair{runtime}_network_t{threads}", net)
-            records += summary(f"keypoint_pair{runtime}_geometry_t{threads}", fit)
-            records += summary(f"keypoint_pair{runtime}_total_t{threads}", total)
+            records += summary(f"keypoint_pair{tag}{runtime}_network_t{threads}", net)
+            records += summary(f"keypoint_pair{tag}{runtime}_geometry_t{threads}", fit)
+            records += summary(f"keypoint_pair{tag}{runtime}_total_t{threads}", total)
     folder.cleanup()
     return records
 
