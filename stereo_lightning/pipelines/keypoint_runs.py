@@ -234,9 +234,8 @@ def run(
     if by_family:
         result["per_family"] = by_family
     if sequences is not None:
-        result["sequences"] = last_frames(s, name, run_dir, sequences, sgbm[1], finish,
-                                          debias_frames=finish is not None
-                                          or t.input_size != DEFAULT_INPUT)  # fmt: skip
+        at_640 = finish is not None or t.input_size != DEFAULT_INPUT  # SGBM matched 640 × 360
+        result["sequences"] = last_frames(s, name, run_dir, sequences, sgbm[1], finish, at_640)
     # Beside its steps: what scripts/ship_estimator.py reads (make keypoints also writes it,
     # with its report.md; make reproduce keeps its own whole report apart).
     s.out.mkdir(parents=True, exist_ok=True)
@@ -246,15 +245,14 @@ def run(
 
 def last_frames(
     s: Settings, name: str, run_dir: Path, sequences: Path, sgbm: Path | None,
-    finish: str | None = None, debias_frames: bool | None = None,
+    finish: str | None = None, debias_frames: bool = False,
 ) -> dict:  # fmt: skip
     """The key points, the hybrid and SGBM + ICP on the last frame of each sequence: the
     frame the thesis's CNN-LSTM is scored on, each frame on its own (no memory); then every
     frame, tracked. ``finish``: SGBM + ICP, and the scores, on the sequences' render at that
-    size (FINISH_RENDERS), the network on ``sequences`` as ever. ``debias_frames`` (default:
-    with a finish): the tracked hybrid is also tracked with ICP's bias, fitted on the
-    validation frames, taken off, as where the network itself sees 640 × 360 frames. Last,
-    each frame's hybrid and key points averaged per axis (``fused``), tracked."""
+    size (FINISH_RENDERS), the network on ``sequences`` as ever. ``debias_frames``: the
+    tracked hybrid is also tracked with ICP's bias, fitted on the validation frames, taken
+    off. Last, each frame's hybrid and key points averaged per axis (``fused``), tracked."""
     on_last_frames = last_frame_args(sequences, "val,test")
     keypoints = predict(s, f"{name}-last-frame", run_dir, on_last_frames)
     finished, on = sequences, ""
@@ -275,7 +273,6 @@ def last_frames(
     entries = [(KEYPOINT_LABEL + LAST_FRAME, keypoints), (HYBRID_LABEL + LAST_FRAME, mixed),
                (KEYPOINT_LABEL + TRACKED, tracked(s, sequences, keypoints_all)),
                (HYBRID_LABEL + TRACKED, tracked(s, finished, mixed_all))]  # fmt: skip
-    debias_frames = finish is not None if debias_frames is None else debias_frames
     debiased_all = debias(s, mixed_all, finished) if debias_frames else None
     if debiased_all is not None:
         entries.append((DEBIASED_LABEL + TRACKED, tracked(s, finished, debiased_all)))

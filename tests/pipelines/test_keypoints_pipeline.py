@@ -577,7 +577,8 @@ def test_the_sequences_are_scored_on_each_last_frame_and_tracked_over_every_fram
                         finished_on.append(data.name) or tmp_path / "sgbm640.pq")  # fmt: skip
     monkeypatch.setattr(keypoint_runs, "debias", lambda s, predictions, data:
                         predictions.with_name(f"{predictions.stem}-debiased.parquet"))  # fmt: skip
-    keypoint_runs.last_frames(s, "kp", tmp_path / "run", tmp_path / "seqs", None, "640x360")
+    keypoint_runs.last_frames(s, "kp", tmp_path / "run", tmp_path / "seqs", None, "640x360",
+                              debias_frames=True)  # fmt: skip
     assert finished_on == ["seqs-640-scored"] * 3
     assert tracked == ["kp-every-frame", "hybrid-kp-every-frame-640x360",
                        "hybrid-kp-every-frame-640x360-debiased",
